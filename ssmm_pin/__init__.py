@@ -1,0 +1,48 @@
+"""ssmm_pin: robust NMPC for skid-steer mobile manipulators, built on Pinocchio.
+
+The closed loop reads as three objects: a :class:`~ssmm_pin.model.Robot` (URDF -> Pinocchio
+model), a plant (:mod:`ssmm_pin.plant`: what the world does) and a controller
+(:mod:`ssmm_pin.control`: what it believes and commands), run by :mod:`ssmm_pin.experiments`.
+"""
+
+from ssmm_pin.errors import (
+    CompilationError,
+    ControllerError,
+    FrameNotFoundError,
+    InertiaError,
+    JointNotFoundError,
+    MissingJointError,
+    ResultError,
+    ScenarioError,
+    SsmmError,
+    SymbolicBackendError,
+    TrajectoryError,
+    UnreachableTargetError,
+    UrdfError,
+    UrdfNotFoundError,
+    UrdfParseError,
+)
+from ssmm_pin.model import Robot, load_robot
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "CompilationError",
+    "ControllerError",
+    "FrameNotFoundError",
+    "InertiaError",
+    "JointNotFoundError",
+    "MissingJointError",
+    "ResultError",
+    "Robot",
+    "ScenarioError",
+    "SsmmError",
+    "SymbolicBackendError",
+    "TrajectoryError",
+    "UnreachableTargetError",
+    "UrdfError",
+    "UrdfNotFoundError",
+    "UrdfParseError",
+    "__version__",
+    "load_robot",
+]

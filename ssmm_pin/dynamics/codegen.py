@@ -1,0 +1,69 @@
+"""C code generation of CasADi functions, compiled once and cached on disk.
+
+``compiled(functions)`` writes the functions with CasADi's code generator, compiles them with the
+system C compiler (``$CC``, default ``cc``) and loads them back with ``casadi.external``. The
+shared library is keyed by the functions' serialized content, so each set is compiled once per
+machine. When no compiler works, :class:`~ssmm_pin.errors.CompilationError` says so; callers
+may fall back to the interpreted functions (``codegen=False``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+from ssmm_pin.dynamics.symbolic import cache_root
+from ssmm_pin.errors import CompilationError
+
+#: Compiler flags. -O2 keeps the compile of large expression graphs within a minute.
+CFLAGS = ("-O2", "-fPIC", "-shared", "-march=native")
+
+
+def _key(functions: list[ca.Function], flags: tuple[str, ...]) -> str:
+    h = hashlib.sha256()
+    for f in functions:
+        h.update(f.serialize().encode())
+    h.update(" ".join(flags).encode())
+    h.update(ca.__version__.encode())
+    return h.hexdigest()[:20]
+
+
+def compiled(functions: list[ca.Function], name: str, flags: tuple[str, ...] = CFLAGS) -> dict[str, ca.Function]:
+    """Compile ``functions`` into one shared library ``name`` and return them loaded from it.
+
+    Args:
+        functions: CasADi functions with distinct names.
+        name: a label for the library (its file is ``<cache>/codegen/<name>-<hash>.so``).
+        flags: C compiler flags.
+
+    Raises:
+        CompilationError: the compiler is missing or fails; the message has its output.
+    """
+    folder = cache_root() / "codegen"
+    folder.mkdir(parents=True, exist_ok=True)
+    lib = folder / f"{name}-{_key(functions, flags)}.so"
+    if not lib.is_file():
+        cc = os.environ.get("CC", "cc")
+        if shutil.which(cc) is None:
+            raise CompilationError(f"no C compiler '{cc}' on PATH (set $CC) to compile {name}")
+        with tempfile.TemporaryDirectory(dir=folder, prefix=".tmp-") as tmp:
+            gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+            for f in functions:
+                gen.add(f)
+            gen.generate(tmp + os.sep)
+            out = Path(tmp) / f"{name}.so"
+            proc = subprocess.run(
+                [cc, *flags, str(Path(tmp) / f"{name}.c"), "-o", str(out), "-lm"],
+                capture_output=True,
+                text=True,
+            )
+            if proc.returncode != 0:
+                raise CompilationError(f"{cc} failed on {name}.c: {proc.stderr[-2000:]}")
+            os.replace(out, lib)
+    return {f.name(): ca.external(f.name(), str(lib)) for f in functions}

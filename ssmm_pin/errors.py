@@ -1,0 +1,73 @@
+"""One exception hierarchy for ssmm_pin.
+
+Every error a user can cause derives from :class:`SsmmError`; each message names the bad value,
+where it came from (file, element, key) and what would be valid.
+"""
+
+from __future__ import annotations
+
+
+class SsmmError(Exception):
+    """Base class of every ssmm_pin error."""
+
+
+class UrdfError(SsmmError):
+    """A URDF that cannot be used as an SSMM description."""
+
+
+class UrdfNotFoundError(UrdfError, FileNotFoundError):
+    """The URDF file does not exist."""
+
+
+class UrdfParseError(UrdfError):
+    """The URDF file is not well-formed XML or not a URDF."""
+
+
+class MissingJointError(UrdfError):
+    """A joint the SSMM needs (the planar base joints) is missing or has the wrong type."""
+
+
+class FrameNotFoundError(UrdfError, KeyError):
+    """A frame (e.g. the end effector) is not in the model."""
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0]) if self.args else ""
+
+
+class JointNotFoundError(SsmmError, KeyError):
+    """A joint name is not in the model."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""
+
+
+class InertiaError(UrdfError):
+    """A link's inertial parameters are not physical."""
+
+
+class SymbolicBackendError(SsmmError):
+    """The symbolic dynamics cannot be generated (no pinocchio.casadi, no compiled generator)."""
+
+
+class CompilationError(SsmmError):
+    """Code generation or compilation of a CasADi function failed."""
+
+
+class ScenarioError(SsmmError):
+    """A scenario file or override is invalid."""
+
+
+class TrajectoryError(SsmmError):
+    """A reference cannot be built (e.g. an unreachable arm target)."""
+
+
+class UnreachableTargetError(TrajectoryError):
+    """An arm target lies outside the arm's reach or joint limits."""
+
+
+class ControllerError(SsmmError):
+    """A controller is misconfigured."""
+
+
+class ResultError(SsmmError):
+    """A run folder cannot be read or written."""

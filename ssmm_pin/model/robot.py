@@ -1,0 +1,332 @@
+"""The SSMM as one URDF -> one :class:`pinocchio.Model`, with its numeric dynamics.
+
+Everything else in ssmm_pin (the NMPC prediction model, the ADRC nominal model, the plant) is
+built from a :class:`Robot`. Joints and frames are looked up by name, never by fixed offsets.
+
+Conventions (SI units throughout):
+
+- ``q`` is Pinocchio's configuration (size ``nq``): ``base_x`` [m], ``base_y`` [m], ``base_yaw`` as
+  (cos, sin) of the heading (a continuous joint), then the arm joints [rad].
+- ``v`` is the generalized velocity (size ``nv``): [m/s, m/s, rad/s, arm rad/s].
+- ``u`` is the paper's input (eq. 7): ``[tau_b, F_b, tau_1, ..., tau_n]``: the yaw torque [N m],
+  the traction force along the heading [N], the arm torques [N m]. ``B(q) u`` maps it to
+  generalized forces.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from ssmm_pin.errors import FrameNotFoundError, JointNotFoundError, SsmmError, UrdfParseError
+from ssmm_pin.model.urdf import (
+    BASE_JOINTS,
+    check_base_joints,
+    check_inertials,
+    default_urdf_path,
+    read_urdf,
+)
+
+#: Table 3's gravity [m/s^2].
+GRAVITY = 9.8062
+#: Reflected motor inertia added to every arm joint [kg m^2]: a rotor of 1e-5 kg m^2 behind a
+#: 100:1 gearbox (1e-5 * 100^2). Without it the Table 3 arm (joint inertias ~0.005 kg m^2) is too
+#: stiff for a 50 ms shooting interval (see README, "The arm is stiff").
+DEFAULT_ARM_ARMATURE = 0.1
+#: Name of the end-effector frame of the paper's SSMM.
+DEFAULT_EE_FRAME = "end_effector"
+
+
+@dataclass(frozen=True)
+class JointInfo:
+    """Where a named joint lives in ``q`` and ``v``."""
+
+    name: str
+    id: int
+    idx_q: int
+    idx_v: int
+    nq: int
+    nv: int
+
+
+class Robot:
+    """An SSMM model: the planar base joints plus a fixed-base arm, loaded from a URDF.
+
+    Build it with :func:`load_robot`. The Pinocchio model is the single source of truth; numeric
+    methods use Pinocchio's algorithms (CRBA, RNEA, ABA, energies) and :meth:`symbolic` returns
+    the same algorithms as named ``casadi.Function`` objects.
+    """
+
+    def __init__(self, model: pin.Model, urdf_path: Path, ee_frame: str, visual_model=None):
+        self.model = model
+        self.data = model.createData()
+        self.urdf_path = Path(urdf_path)
+        self.visual_model = visual_model
+        if not model.existFrame(ee_frame):
+            raise FrameNotFoundError(
+                f"{urdf_path}: no frame named '{ee_frame}' for the end effector "
+                f"(frames: {[f.name for f in model.frames]})"
+            )
+        self.ee_frame = ee_frame
+        self.ee_frame_id = model.getFrameId(ee_frame)
+        self.base_joint_names = tuple(BASE_JOINTS)
+        self.arm_joint_names = tuple(
+            n for n in list(model.names)[1:] if n not in BASE_JOINTS
+        )
+        self._joints = {
+            name: JointInfo(
+                name=name,
+                id=jid,
+                idx_q=model.joints[jid].idx_q,
+                idx_v=model.joints[jid].idx_v,
+                nq=model.joints[jid].nq,
+                nv=model.joints[jid].nv,
+            )
+            for jid, name in enumerate(model.names)
+            if jid > 0
+        }
+        for name in self.arm_joint_names:
+            if self._joints[name].nq != 1 or self._joints[name].nv != 1:
+                raise SsmmError(
+                    f"{urdf_path}: arm joint '{name}' has nq={self._joints[name].nq}, "
+                    f"nv={self._joints[name].nv}; only 1-DoF arm joints are supported"
+                )
+
+    # ------------------------------------------------------------------ sizes and names
+    @property
+    def nq(self) -> int:
+        """Size of the configuration vector."""
+        return self.model.nq
+
+    @property
+    def nv(self) -> int:
+        """Number of degrees of freedom."""
+        return self.model.nv
+
+    @property
+    def n_arm(self) -> int:
+        """Number of arm joints."""
+        return len(self.arm_joint_names)
+
+    @property
+    def nu(self) -> int:
+        """Size of the paper's input ``u = [tau_b, F_b, tau_1..tau_n]``."""
+        return 2 + self.n_arm
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """Names of the entries of ``u``."""
+        return ("tau_b", "F_b") + tuple(f"tau_{n}" for n in self.arm_joint_names)
+
+    def joint(self, name: str) -> JointInfo:
+        """Index information of the joint called ``name``.
+
+        Raises:
+            JointNotFoundError: listing the joints of the model.
+        """
+        try:
+            return self._joints[name]
+        except KeyError:
+            raise JointNotFoundError(
+                f"no joint named '{name}' in {self.urdf_path} (joints: {list(self._joints)})"
+            ) from None
+
+    def frame_id(self, name: str) -> int:
+        """Pinocchio index of the frame ``name``.
+
+        Raises:
+            FrameNotFoundError: listing the frames of the model.
+        """
+        if not self.model.existFrame(name):
+            raise FrameNotFoundError(
+                f"no frame named '{name}' in {self.urdf_path} "
+                f"(frames: {[f.name for f in self.model.frames]})"
+            )
+        return self.model.getFrameId(name)
+
+    @cached_property
+    def arm_idx_q(self) -> np.ndarray:
+        """Indices of the arm joints in ``q``."""
+        return np.array([self._joints[n].idx_q for n in self.arm_joint_names], dtype=int)
+
+    @cached_property
+    def arm_idx_v(self) -> np.ndarray:
+        """Indices of the arm joints in ``v``."""
+        return np.array([self._joints[n].idx_v for n in self.arm_joint_names], dtype=int)
+
+    @cached_property
+    def content_hash(self) -> str:
+        """Hash of the model's full content (used to key caches of generated code)."""
+        return hashlib.sha256(self.model.saveToString().encode()).hexdigest()[:16]
+
+    # ------------------------------------------------------------------ configurations
+    def configuration(self, x: float = 0.0, y: float = 0.0, yaw: float = 0.0, arm=None) -> np.ndarray:
+        """Configuration ``q`` from a base pose (x, y [m], yaw [rad]) and arm angles [rad]."""
+        q = pin.neutral(self.model)
+        q[self.joint("base_x").idx_q] = x
+        q[self.joint("base_y").idx_q] = y
+        j = self.joint("base_yaw")
+        if j.nq == 2:
+            q[j.idx_q : j.idx_q + 2] = (np.cos(yaw), np.sin(yaw))
+        else:
+            q[j.idx_q] = yaw
+        if arm is not None:
+            q[self.arm_idx_q] = np.asarray(arm, dtype=float)
+        return q
+
+    def base_pose(self, q: np.ndarray) -> np.ndarray:
+        """Base pose ``[x, y, yaw]`` from ``q`` (yaw in (-pi, pi])."""
+        j = self.joint("base_yaw")
+        yaw = np.arctan2(q[j.idx_q + 1], q[j.idx_q]) if j.nq == 2 else q[j.idx_q]
+        return np.array([q[self.joint("base_x").idx_q], q[self.joint("base_y").idx_q], yaw])
+
+    def random_configuration(self, rng: np.random.Generator, yaw_turns: float = 3.0) -> np.ndarray:
+        """A random configuration within the arm limits, with a yaw over several turns."""
+        lo = self.model.lowerPositionLimit[self.arm_idx_q]
+        hi = self.model.upperPositionLimit[self.arm_idx_q]
+        return self.configuration(
+            x=rng.uniform(-20, 20),
+            y=rng.uniform(-20, 20),
+            yaw=rng.uniform(-2 * np.pi * yaw_turns, 2 * np.pi * yaw_turns),
+            arm=rng.uniform(lo, hi),
+        )
+
+    # ------------------------------------------------------------------ input map
+    def input_map(self, q: np.ndarray) -> np.ndarray:
+        """``B(q)`` (nv x nu): generalized forces from ``u = [tau_b, F_b, tau_1..]``.
+
+        ``F_b`` [N] acts along the heading, ``tau_b`` [N m] about the vertical axis, each arm
+        torque [N m] on its joint.
+        """
+        _, _, yaw = self.base_pose(q)
+        B = np.zeros((self.nv, self.nu))
+        B[self.joint("base_yaw").idx_v, 0] = 1.0
+        B[self.joint("base_x").idx_v, 1] = np.cos(yaw)
+        B[self.joint("base_y").idx_v, 1] = np.sin(yaw)
+        for k, iv in enumerate(self.arm_idx_v):
+            B[iv, 2 + k] = 1.0
+        return B
+
+    @cached_property
+    def input_limits(self) -> np.ndarray:
+        """Bounds ``|u_i| <= limit_i`` from the URDF efforts: [N m, N, N m...] (section 6.1)."""
+        eff = self.model.effortLimit
+        return np.array(
+            [eff[self.joint("base_yaw").idx_v], eff[self.joint("base_x").idx_v]]
+            + [eff[i] for i in self.arm_idx_v]
+        )
+
+    @property
+    def damping(self) -> np.ndarray:
+        """Viscous friction per DoF (URDF ``<dynamics damping>``, Table 3's b1..b5) [N s/m or N m s/rad]."""
+        return np.asarray(self.model.damping, dtype=float).copy()
+
+    # ------------------------------------------------------------------ numeric dynamics
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Full symmetric joint-space inertia ``M(q)`` (CRBA, including armature)."""
+        M = pin.crba(self.model, self.data, q).copy()
+        return np.triu(M) + np.triu(M, 1).T
+
+    def coriolis_matrix(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Coriolis matrix ``C(q, v)`` with ``Mdot - 2 C`` skew-symmetric."""
+        return pin.computeCoriolisMatrix(self.model, self.data, q, v).copy()
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """Generalized gravity ``G(q)`` (RNEA with v = a = 0)."""
+        return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
+
+    def nonlinear_effects(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``C(q, v) v + G(q)`` (RNEA with a = 0)."""
+        return pin.nonLinearEffects(self.model, self.data, q, v).copy()
+
+    def rnea(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """Inverse dynamics ``M a + C v + G`` (RNEA)."""
+        return pin.rnea(self.model, self.data, q, v, a).copy()
+
+    def forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Accelerations ``M^-1 (tau - C v - G)`` (ABA); ``tau`` are generalized forces."""
+        return pin.aba(self.model, self.data, q, v, tau).copy()
+
+    def kinetic_energy(self, q: np.ndarray, v: np.ndarray) -> float:
+        """``1/2 v^T M(q) v`` [J], including the armature."""
+        return float(pin.computeKineticEnergy(self.model, self.data, q, v))
+
+    def potential_energy(self, q: np.ndarray) -> float:
+        """Gravitational potential energy ``P(q)`` [J] (zero at height 0)."""
+        return float(pin.computePotentialEnergy(self.model, self.data, q))
+
+    def frame_position(self, q: np.ndarray, frame: str | None = None) -> np.ndarray:
+        """World position [m] of ``frame`` (default: the end effector)."""
+        fid = self.ee_frame_id if frame is None else self.frame_id(frame)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return self.data.oMf[fid].translation.copy()
+
+    def center_of_mass(self, q: np.ndarray) -> np.ndarray:
+        """World position of the whole robot's centre of mass [m]."""
+        return pin.centerOfMass(self.model, self.data, q).copy()
+
+    @property
+    def total_mass(self) -> float:
+        """Mass of the whole robot [kg]."""
+        return float(sum(i.mass for i in self.model.inertias))
+
+    # ------------------------------------------------------------------ symbolic dynamics
+    def symbolic(self):
+        """Pinocchio's algorithms as named ``casadi.Function`` objects (see :mod:`ssmm_pin.dynamics`)."""
+        from ssmm_pin.dynamics.symbolic import SymbolicDynamics
+
+        return SymbolicDynamics.for_robot(self)
+
+    def __repr__(self) -> str:
+        return (
+            f"Robot({self.urdf_path.name}: nq={self.nq}, nv={self.nv}, "
+            f"arm={list(self.arm_joint_names)}, ee='{self.ee_frame}', mass={self.total_mass:.3f} kg)"
+        )
+
+
+def build_model(urdf_path: Path, armature: float, gravity: float):
+    """Parse and check a URDF into a Pinocchio model (and its visual model)."""
+    root = read_urdf(urdf_path)
+    check_base_joints(root, urdf_path)
+    check_inertials(root, urdf_path)
+    try:
+        model = pin.buildModelFromUrdf(str(urdf_path))
+    except (RuntimeError, ValueError) as exc:
+        raise UrdfParseError(f"{urdf_path}: Pinocchio cannot build a model: {exc}") from exc
+    model.gravity.linear = np.array([0.0, 0.0, -gravity])
+    for jid, name in enumerate(model.names):
+        if jid > 0 and name not in BASE_JOINTS:
+            j = model.joints[jid]
+            model.armature[j.idx_v : j.idx_v + j.nv] = armature
+    return model
+
+
+def load_robot(
+    urdf: str | Path | None = None,
+    *,
+    armature: float = DEFAULT_ARM_ARMATURE,
+    ee_frame: str = DEFAULT_EE_FRAME,
+    gravity: float = GRAVITY,
+) -> Robot:
+    """Load an SSMM from a URDF (default: the paper's robot, ``urdf/ssmm.urdf``).
+
+    Args:
+        urdf: path of an SSMM URDF: the planar base joints ``base_x``, ``base_y``, ``base_yaw``
+            plus an arm. Default: the shipped paper robot.
+        armature: reflected motor inertia added to every arm joint [kg m^2].
+        ee_frame: name of the end-effector frame.
+        gravity: gravity acceleration [m/s^2] (Table 3: 9.8062).
+
+    Raises:
+        UrdfNotFoundError, UrdfParseError, MissingJointError, InertiaError, FrameNotFoundError.
+    """
+    path = default_urdf_path() if urdf is None else Path(urdf)
+    if armature < 0 or not np.isfinite(armature):
+        raise SsmmError(f"armature must be a finite value >= 0 kg m^2, got {armature}")
+    model = build_model(path, armature, gravity)
+    return Robot(model, path, ee_frame)

@@ -1,0 +1,133 @@
+"""Reading and checking SSMM URDF files before Pinocchio sees them.
+
+Pinocchio's parser reports few problems by file and element; these checks do, so that a user
+gets a :class:`~ssmm_pin.errors.UrdfError` naming the file, the element and the value.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from ssmm_pin.errors import InertiaError, MissingJointError, UrdfNotFoundError, UrdfParseError
+
+#: Names of the planar base joints every SSMM URDF must have, with their URDF types.
+BASE_JOINTS: dict[str, tuple[str, ...]] = {
+    "base_x": ("prismatic",),
+    "base_y": ("prismatic",),
+    "base_yaw": ("continuous", "revolute"),
+}
+#: Required axis of each base joint, in the joint frame.
+BASE_AXES = {"base_x": (1.0, 0.0, 0.0), "base_y": (0.0, 1.0, 0.0), "base_yaw": (0.0, 0.0, 1.0)}
+
+
+def default_urdf_path() -> Path:
+    """Path of the paper's SSMM URDF, in a source checkout or an installed package."""
+    checkout = Path(__file__).resolve().parents[2] / "urdf" / "ssmm.urdf"
+    if checkout.is_file():  # running from a source tree (or an editable install)
+        return checkout
+    installed = resources.files("ssmm_pin") / "data" / "ssmm.urdf"
+    if installed.is_file():
+        return Path(str(installed))
+    raise UrdfNotFoundError(
+        f"the SSMM URDF was found neither at {installed} (installed package) nor at {checkout} "
+        "(source checkout); reinstall ssmm_pin or pass load_robot(urdf=PATH)"
+    )
+
+
+def read_urdf(path: str | Path) -> ET.Element:
+    """Parse ``path`` and return its ``<robot>`` element.
+
+    Raises:
+        UrdfNotFoundError: the file does not exist.
+        UrdfParseError: malformed XML, or a root element other than ``<robot>``.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise UrdfNotFoundError(f"URDF file not found: {path}")
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise UrdfParseError(f"{path}: malformed XML ({exc})") from exc
+    if root.tag != "robot":
+        raise UrdfParseError(f"{path}: root element is <{root.tag}>, a URDF needs <robot>")
+    return root
+
+
+def check_base_joints(root: ET.Element, path: Path) -> None:
+    """Require the planar base joints ``base_x``, ``base_y`` (prismatic) and ``base_yaw``.
+
+    Raises:
+        MissingJointError: a base joint is absent, of the wrong type, or about the wrong axis.
+    """
+    joints = {j.get("name"): j for j in root.iter("joint")}
+    for name, types in BASE_JOINTS.items():
+        joint = joints.get(name)
+        if joint is None:
+            raise MissingJointError(
+                f"{path}: no joint named '{name}'; an SSMM URDF needs the planar base joints "
+                f"{list(BASE_JOINTS)} (found joints: {sorted(k for k in joints if k)})"
+            )
+        jtype = joint.get("type")
+        if jtype not in types:
+            raise MissingJointError(
+                f"{path}: joint '{name}' has type '{jtype}', expected one of {list(types)}"
+            )
+        axis_el = joint.find("axis")
+        axis = tuple(float(a) for a in (axis_el.get("xyz", "1 0 0") if axis_el is not None else "1 0 0").split())
+        if not np.allclose(axis, BASE_AXES[name]):
+            raise MissingJointError(
+                f"{path}: joint '{name}' has axis {axis}, expected {BASE_AXES[name]}"
+            )
+
+
+def check_inertials(root: ET.Element, path: Path) -> None:
+    """Require physical inertial parameters for every link.
+
+    A mass must be finite and >= 0; an inertia tensor (about the centre of mass) must be symmetric
+    positive semi-definite, positive definite when the mass is positive, and its principal moments
+    must satisfy the triangle inequality ``I_a + I_b >= I_c``.
+
+    Raises:
+        InertiaError: naming the file, the link and the offending value.
+    """
+    for link in root.iter("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        name = link.get("name")
+        mass_el = inertial.find("mass")
+        try:
+            mass = float(mass_el.get("value")) if mass_el is not None else 0.0
+        except (TypeError, ValueError) as exc:
+            raise InertiaError(f"{path}: link '{name}': mass value is not a number") from exc
+        if not np.isfinite(mass) or mass < 0.0:
+            raise InertiaError(f"{path}: link '{name}': mass {mass} kg is not >= 0")
+        inertia_el = inertial.find("inertia")
+        if inertia_el is None:
+            continue
+        try:
+            c = {k: float(inertia_el.get(k, "0")) for k in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")}
+        except ValueError as exc:
+            raise InertiaError(f"{path}: link '{name}': an inertia entry is not a number") from exc
+        tensor = np.array(
+            [[c["ixx"], c["ixy"], c["ixz"]], [c["ixy"], c["iyy"], c["iyz"]], [c["ixz"], c["iyz"], c["izz"]]]
+        )
+        moments = np.linalg.eigvalsh(tensor)
+        tol = 1e-12 * max(1.0, float(np.max(np.abs(moments))))
+        if mass > 0.0 and moments[0] <= 0.0:
+            raise InertiaError(
+                f"{path}: link '{name}': inertia {c} is not positive definite "
+                f"(principal moments {moments.tolist()} kg m^2)"
+            )
+        if moments[0] < -tol:
+            raise InertiaError(f"{path}: link '{name}': inertia {c} has a negative principal moment")
+        a, b, cc = moments
+        if a + b < cc - tol:
+            raise InertiaError(
+                f"{path}: link '{name}': principal moments {moments.tolist()} kg m^2 violate the "
+                "triangle inequality I_a + I_b >= I_c"
+            )

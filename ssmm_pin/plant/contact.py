@@ -1,0 +1,125 @@
+"""Wheel-terrain contact of a four-wheel skid-steer base, as CasADi expressions.
+
+Per wheel ``i`` (contact frame ``wheel_<i>_contact`` of the URDF, rigidly on the base):
+
+- normal load ``N_i`` from the static weight distribution of the whole robot, using where the
+  robot's centre of mass is (the arm moves it): ``N_i = m g (1/2 + s_x c_x / L) (1/2 + s_y c_y / W)``
+  with ``(c_x, c_y)`` the CoM in the base frame, ``L``/``W`` wheelbase/track, ``s = +-1``;
+- commanded traction along the wheel: the base command becomes left/right side tractions
+  ``F_L = F_b/2 - tau_b/W``, ``F_R = F_b/2 + tau_b/W``, split evenly between a side's wheels;
+- rolling resistance ``-c_rr N_i tanh(v_long / v_eps)`` and lateral friction
+  ``-mu N_i tanh(v_lat / v_eps)``: smooth through zero velocity, so a robot at rest with no input
+  feels no force (no creep). The lateral skidding of the wheels when the base turns is what makes
+  turning cost yaw torque, more on grippier ground;
+- friction circle: the in-plane force ``f`` is bounded by ``mu N_i`` with the smooth saturation
+  ``f * mu N tanh(|f| / (mu N)) / |f|``.
+
+The forces act on the robot as generalized forces ``J_i^T f_i`` through Pinocchio's contact-frame
+Jacobians (``frames_jacobian``); nothing here writes the base equations by hand.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ssmm_pin.errors import ScenarioError
+
+WHEELS = ("fl", "fr", "rl", "rr")
+
+
+@dataclass(frozen=True)
+class ContactParams:
+    """Parameters of the wheel-terrain contact.
+
+    Attributes:
+        rolling_resistance: coefficient ``c_rr`` (dimensionless, force per normal load).
+        v_eps: smoothing velocity of the friction laws [m/s].
+    """
+
+    rolling_resistance: float = 0.01
+    v_eps: float = 0.02
+
+    def __post_init__(self):
+        if not (self.rolling_resistance >= 0):
+            raise ScenarioError(f"contact.rolling_resistance must be >= 0, got {self.rolling_resistance}")
+        if not (self.v_eps > 0):
+            raise ScenarioError(f"contact.v_eps must be > 0 m/s, got {self.v_eps}")
+
+
+def _smooth_norm(x, y, eps=1e-9):
+    return ca.sqrt(x * x + y * y + eps * eps)
+
+
+class WheelContactModel:
+    """Builds the contact forces of the four wheels for a :class:`~ssmm_pin.model.Robot`."""
+
+    def __init__(self, robot, params: ContactParams = ContactParams()):
+        self.robot = robot
+        self.params = params
+        self.frame_ids = [robot.frame_id(f"wheel_{w}_contact") for w in WHEELS]
+        q0 = robot.configuration()
+        base = robot.frame_position(q0, "base_link")
+        pts = np.array([robot.frame_position(q0, f"wheel_{w}_contact") - base for w in WHEELS])
+        self.wheel_xy = pts[:, :2]  # in the base frame [m]
+        self.wheelbase = float(pts[:, 0].max() - pts[:, 0].min())
+        self.track = float(pts[:, 1].max() - pts[:, 1].min())
+        self.sign_x = np.sign(pts[:, 0])
+        self.sign_y = np.sign(pts[:, 1])
+
+    def normal_loads(self, sym, q):
+        """Normal load of each wheel [N] (CasADi, 4 entries) from the CoM position."""
+        r = self.robot
+        com = sym.center_of_mass(q)
+        jx, jy, jyaw = r.joint("base_x"), r.joint("base_y"), r.joint("base_yaw")
+        c, s = q[jyaw.idx_q], q[jyaw.idx_q + 1]
+        dx, dy = com[0] - q[jx.idx_q], com[1] - q[jy.idx_q]
+        cx, cy = c * dx + s * dy, -s * dx + c * dy  # CoM in the base frame
+        weight = r.total_mass * float(-r.model.gravity.linear[2])
+        loads = []
+        for i in range(4):
+            fx = 0.5 + self.sign_x[i] * cx / self.wheelbase
+            fy = 0.5 + self.sign_y[i] * cy / self.track
+            loads.append(weight * ca.fmax(fx, 0.0) * ca.fmax(fy, 0.0))
+        return ca.vertcat(*loads)
+
+    def generalized_forces(self, sym, q, v, u, mu):
+        """Contact forces on the robot.
+
+        Args:
+            sym: the robot's :class:`~ssmm_pin.dynamics.SymbolicDynamics`.
+            q, v: configuration and velocity relative to the ground (CasADi).
+            u: the paper's input ``[tau_b, F_b, ...]`` (CasADi).
+            mu: friction coefficient under each wheel (CasADi, 4 entries).
+
+        Returns:
+            ``(tau_contact, power_traction, loads)``: generalized contact forces (nv), the power
+            the drives deliver through the ground [W], the normal loads [N].
+        """
+        r = self.robot
+        p = self.params
+        jyaw = r.joint("base_yaw")
+        c, s = q[jyaw.idx_q], q[jyaw.idx_q + 1]
+        heading, lateral = ca.vertcat(c, s), ca.vertcat(-s, c)
+        J = sym.frames_jacobian(q)
+        loads = self.normal_loads(sym, q)
+        tau_b, F_b = u[0], u[1]
+        side = {-1.0: F_b / 2 - tau_b / self.track, 1.0: F_b / 2 + tau_b / self.track}
+        tau = ca.SX.zeros(r.nv) if isinstance(q, ca.SX) else ca.MX.zeros(r.nv)
+        power_traction = 0
+        for i, fid in enumerate(self.frame_ids):
+            Ji = J[6 * fid : 6 * fid + 2, :]  # world x, y rows of the linear part
+            vc = ca.mtimes(Ji, v)
+            v_long, v_lat = ca.dot(vc, heading), ca.dot(vc, lateral)
+            muN = mu[i] * loads[i] + 1e-9
+            f_trac = side[float(self.sign_y[i])] / 2
+            f_long = f_trac - p.rolling_resistance * loads[i] * ca.tanh(v_long / p.v_eps)
+            f_lat = -muN * ca.tanh(v_lat / p.v_eps)
+            norm = _smooth_norm(f_long, f_lat)
+            scale = muN * ca.tanh(norm / muN) / norm
+            f = scale * (f_long * heading + f_lat * lateral)
+            tau = tau + ca.mtimes(Ji.T, f)
+            power_traction = power_traction + scale * f_trac * v_long
+        return tau, power_traction, loads

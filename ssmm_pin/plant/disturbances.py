@@ -1,0 +1,64 @@
+"""The paper's speed disturbances (section 6.2), applied to the base as slip.
+
+The ground carries the base by an extra velocity: ``dv`` [m/s] along the heading and ``domega``
+[rad/s] about the vertical. Instants are fractions of the run, so they scale with its length.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ssmm_pin.errors import ScenarioError
+
+
+@dataclass(frozen=True)
+class SpeedDisturbance:
+    """Piecewise-constant slip velocities.
+
+    Attributes:
+        enabled: apply the disturbance at all.
+        linear_levels: linear slip [m/s]; level k holds from ``k / len(levels)`` of the run
+            (the paper: [0, 0.1, 0.25, 0.35, 0.45], a step every 20 %).
+        angular_amplitude: angular slip [rad/s] (the paper: 0.3).
+        angular_start: fraction of the run where the angular step starts (the paper: 0.6).
+        angular_end: fraction of the run where it ends (1.0: held to the end).
+    """
+
+    enabled: bool = True
+    linear_levels: tuple[float, ...] = (0.0, 0.1, 0.25, 0.35, 0.45)
+    angular_amplitude: float = 0.3
+    angular_start: float = 0.6
+    angular_end: float = 1.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "linear_levels", tuple(float(v) for v in self.linear_levels))
+        if not self.linear_levels:
+            raise ScenarioError("disturbance.linear_levels: needs at least one level [m/s]")
+        if not (0.0 <= self.angular_start <= self.angular_end <= 1.0):
+            raise ScenarioError(
+                f"disturbance: need 0 <= angular_start ({self.angular_start}) <= angular_end "
+                f"({self.angular_end}) <= 1 (fractions of the run)"
+            )
+
+    def at(self, t: float, duration: float) -> tuple[float, float]:
+        """``(dv [m/s], domega [rad/s])`` at time ``t`` [s] of a run of ``duration`` [s]."""
+        if not self.enabled:
+            return 0.0, 0.0
+        frac = t / duration
+        k = min(int(np.floor(frac * len(self.linear_levels) + 1e-9)), len(self.linear_levels) - 1)
+        dv = self.linear_levels[max(k, 0)]
+        on = frac >= self.angular_start - 1e-12 and (self.angular_end >= 1.0 or frac < self.angular_end - 1e-12)
+        return float(dv), float(self.angular_amplitude if on else 0.0)
+
+    def step_times(self, duration: float) -> list[float]:
+        """Instants [s] where a level changes (for figures)."""
+        if not self.enabled:
+            return []
+        n = len(self.linear_levels)
+        times = [duration * k / n for k in range(1, n)]
+        times.append(duration * self.angular_start)
+        if self.angular_end < 1.0:
+            times.append(duration * self.angular_end)
+        return sorted(set(times))
