@@ -1,0 +1,17 @@
+"""The world: wheel-terrain contact, terrain friction map, slip disturbances, the simulator."""
+
+from ssmm_pin.plant.contact import ContactParams, WheelContactModel
+from ssmm_pin.plant.disturbances import SpeedDisturbance
+from ssmm_pin.plant.simulator import Measurement, Plant
+from ssmm_pin.plant.terrain import SURFACES, Patch, Terrain
+
+__all__ = [
+    "SURFACES",
+    "ContactParams",
+    "Measurement",
+    "Patch",
+    "Plant",
+    "SpeedDisturbance",
+    "Terrain",
+    "WheelContactModel",
+]
