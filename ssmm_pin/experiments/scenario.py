@@ -1,0 +1,277 @@
+"""Scenarios: TOML files loaded into frozen, validated parameters.
+
+A scenario file has a top level (``name``, ``description``, ``duration``) and sections
+``[path]``, ``[arm]``, ``[disturbance]``, ``[terrain]`` (with ``[[terrain.patches]]``),
+``[contact]``, ``[mismatch]``, ``[timing]``, ``[initial]``; every key is optional except
+``name`` and ``duration``. An unknown key, a wrong type or a bad value is a
+:class:`~ssmm_pin.errors.ScenarioError` naming the file and the key.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import tomllib
+import typing
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import tomli_w
+
+from ssmm_pin.errors import ScenarioError, SsmmError
+from ssmm_pin.plant import ContactParams, Patch, SpeedDisturbance, Terrain
+from ssmm_pin.reference import ArmSquare
+
+
+@dataclass(frozen=True)
+class PathSpec:
+    """Base path: ``kind`` is circle (radius, speed), lemniscate (length, width, period) or
+    square (side, speed, turn_time); lengths [m], speeds [m/s], times [s]."""
+
+    kind: str = "circle"
+    radius: float = 15.0
+    speed: float = 0.5
+    length: float = 30.0
+    width: float = 15.0
+    period: float = 190.0
+    side: float = 20.0
+    turn_time: float = 6.0
+
+    def __post_init__(self):
+        if self.kind not in ("circle", "lemniscate", "square"):
+            raise ScenarioError(f"path.kind: unknown path '{self.kind}' (valid: circle, lemniscate, square)")
+
+    def build(self):
+        from ssmm_pin.reference import Circle, Lemniscate, SquarePath
+
+        if self.kind == "circle":
+            return Circle(self.radius, self.speed)
+        if self.kind == "lemniscate":
+            return Lemniscate(self.length, self.width, self.period)
+        return SquarePath(self.side, self.speed, self.turn_time)
+
+
+@dataclass(frozen=True)
+class Mismatch:
+    """Model mismatch of section 6.3: relative changes applied to the controller's model."""
+
+    enabled: bool = False
+    base_mass: float = 0.30
+    arm_mass: float = 0.10
+    base_inertia: float = 0.30
+    link1_length: float = 0.35
+
+    def __post_init__(self):
+        for f in ("base_mass", "arm_mass", "base_inertia", "link1_length"):
+            if getattr(self, f) <= -1:
+                raise ScenarioError(f"mismatch.{f}: a relative change must be > -1, got {getattr(self, f)}")
+
+
+@dataclass(frozen=True)
+class Timing:
+    """``plant_dt`` integration step [s]; ``control_period`` zero-order hold of the controller [s]."""
+
+    plant_dt: float = 0.001
+    control_period: float = 0.05
+
+    def __post_init__(self):
+        if not (self.plant_dt > 0 and self.control_period > 0):
+            raise ScenarioError("timing: plant_dt and control_period must be > 0 s")
+        n = round(self.control_period / self.plant_dt)
+        if n < 1 or abs(n * self.plant_dt - self.control_period) > 1e-9:
+            raise ScenarioError(
+                f"timing: control_period {self.control_period} s must be a multiple of plant_dt {self.plant_dt} s"
+            )
+
+
+@dataclass(frozen=True)
+class Initial:
+    """Initial base pose offset from the reference's start: ``offset`` = (dx [m], dy [m], dyaw [rad])."""
+
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        object.__setattr__(self, "offset", tuple(float(v) for v in self.offset))
+        if len(self.offset) != 3:
+            raise ScenarioError(f"initial.offset: needs (dx, dy, dyaw), got {self.offset}")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One experiment: what the world is, what the robot must track, for how long."""
+
+    name: str
+    duration: float
+    description: str = ""
+    path: PathSpec = field(default_factory=PathSpec)
+    arm: ArmSquare = field(default_factory=ArmSquare)
+    disturbance: SpeedDisturbance = field(default_factory=lambda: SpeedDisturbance(enabled=False))
+    terrain: Terrain = field(default_factory=Terrain)
+    contact: ContactParams = field(default_factory=ContactParams)
+    mismatch: Mismatch = field(default_factory=Mismatch)
+    timing: Timing = field(default_factory=Timing)
+    initial: Initial = field(default_factory=Initial)
+    source: str = ""
+
+    def __post_init__(self):
+        if not self.duration > 0:
+            raise ScenarioError(f"{self.source or 'scenario'}: duration must be > 0 s, got {self.duration}")
+
+    def to_dict(self) -> dict:
+        """The scenario as plain TOML-able data (what was run, overrides applied)."""
+        d = dataclasses.asdict(self)
+        d.pop("source")
+        d["terrain"]["patches"] = [
+            {k: v for k, v in p.items() if not (k == "mu" and p["surface"] != "custom")}
+            for p in d["terrain"]["patches"]
+        ]
+        return d
+
+    def to_toml(self) -> str:
+        return tomli_w.dumps(self.to_dict())
+
+    def with_duration(self, duration: float) -> Scenario:
+        return dataclasses.replace(self, duration=float(duration))
+
+    def build_reference(self, robot):
+        from ssmm_pin.reference import ArmReference, Reference
+
+        return Reference(path=self.path.build(), arm=ArmReference.build(robot, self.arm, self.duration))
+
+
+_SECTIONS = {
+    "path": PathSpec,
+    "arm": ArmSquare,
+    "disturbance": SpeedDisturbance,
+    "contact": ContactParams,
+    "mismatch": Mismatch,
+    "timing": Timing,
+    "initial": Initial,
+}
+
+
+def _coerce(value, hint, where: str):
+    origin = typing.get_origin(hint)
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ScenarioError(f"{where}: expected a number, got {value!r}")
+        return float(value)
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ScenarioError(f"{where}: expected true or false, got {value!r}")
+        return value
+    if hint is str:
+        if not isinstance(value, str):
+            raise ScenarioError(f"{where}: expected a string, got {value!r}")
+        return value
+    if origin is tuple:
+        if not isinstance(value, list):
+            raise ScenarioError(f"{where}: expected a list of numbers, got {value!r}")
+        return tuple(_coerce(v, float, f"{where}[{i}]") for i, v in enumerate(value))
+    raise ScenarioError(f"{where}: unsupported type {hint}")
+
+
+def _build(cls, data: dict, where: str, skip=()):
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{where}: expected a table, got {data!r}")
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls) if f.name not in skip]
+    kwargs = {}
+    for key, value in data.items():
+        if key not in names:
+            raise ScenarioError(f"{where}: unknown key '{key}' (valid: {names})")
+        kwargs[key] = _coerce(value, hints[key], f"{where}.{key}")
+    try:
+        return cls(**kwargs)
+    except SsmmError as exc:
+        raise ScenarioError(f"{where}: {exc}") from exc
+
+
+def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
+    """Validate ``data`` (parsed TOML) into a :class:`Scenario`; ``source`` names it in errors."""
+    data = copy.deepcopy(data)
+    top = {}
+    for key in ("name", "description", "duration"):
+        if key in data:
+            top[key] = _coerce(data.pop(key), float if key == "duration" else str, f"{source}: {key}")
+    for key in ("name", "duration"):
+        if key not in top:
+            raise ScenarioError(f"{source}: missing required key '{key}'")
+    sections = {}
+    for key, value in data.items():
+        if key == "terrain":
+            if not isinstance(value, dict):
+                raise ScenarioError(f"{source}: terrain: expected a table")
+            value = dict(value)
+            patches = value.pop("patches", [])
+            if not isinstance(patches, list):
+                raise ScenarioError(f"{source}: terrain.patches: expected an array of tables")
+            built = []
+            for i, p in enumerate(patches):
+                built.append(_build(Patch, p, f"{source}: terrain.patches[{i}]"))
+            terrain = _build(Terrain, value, f"{source}: terrain", skip=("patches",))
+            sections["terrain"] = Terrain(mu=terrain.mu, patches=tuple(built))
+        elif key in _SECTIONS:
+            sections[key] = _build(_SECTIONS[key], value, f"{source}: {key}")
+        else:
+            raise ScenarioError(
+                f"{source}: unknown key '{key}' (valid: name, description, duration, "
+                f"{', '.join(['terrain', *_SECTIONS])})"
+            )
+    try:
+        return Scenario(**top, **sections, source=source)
+    except SsmmError as exc:
+        raise ScenarioError(f"{source}: {exc}") from exc
+
+
+def scenario_dir() -> Path:
+    """Folder of the scenarios shipped with ssmm_pin."""
+    return Path(str(resources.files("ssmm_pin") / "scenarios"))
+
+
+def available_scenarios() -> dict[str, Path]:
+    """Shipped scenario names and their files."""
+    return {p.stem: p for p in sorted(scenario_dir().glob("*.toml"))}
+
+
+def parse_override(text: str) -> tuple[list[str], object]:
+    """``KEY=VALUE`` (dotted key, TOML value; a bare word is a string) -> (key path, value)."""
+    if "=" not in text:
+        raise ScenarioError(f"--set {text!r}: expected KEY=VALUE, e.g. disturbance.angular_amplitude=0.2")
+    key, raw = text.split("=", 1)
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key.strip().split("."), value
+
+
+def load_scenario(name_or_path: str | Path, overrides: list[str] = ()) -> Scenario:
+    """Load a shipped scenario by name or any scenario TOML by path, with ``KEY=VALUE`` overrides.
+
+    Raises:
+        ScenarioError: unknown name (lists the shipped ones), unreadable file, bad key or value.
+    """
+    path = Path(name_or_path)
+    shipped = available_scenarios()
+    if str(name_or_path) in shipped:
+        path = shipped[str(name_or_path)]
+    elif not path.is_file():
+        raise ScenarioError(
+            f"unknown scenario '{name_or_path}': neither a shipped scenario ({', '.join(shipped)}) nor a file"
+        )
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML ({exc})") from exc
+    for text in overrides:
+        keys, value = parse_override(text)
+        node = data
+        for k in keys[:-1]:
+            node = node.setdefault(k, {})
+            if not isinstance(node, dict):
+                raise ScenarioError(f"--set {text!r}: '{k}' is not a section")
+        node[keys[-1]] = value
+    source = str(path) + (f" (with --set {', '.join(overrides)})" if overrides else "")
+    return scenario_from_dict(data, source)

@@ -1,0 +1,41 @@
+"""References: base paths (circle, lemniscate, square) and the arm square through Pinocchio IK."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ssmm_pin.reference.arm import ArmReference, ArmSquare, arm_reach, shoulder_position, solve_ik
+from ssmm_pin.reference.paths import BaseReference, Circle, Lemniscate, SquarePath
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The whole-body reference of a run: a base path and the arm's joint references.
+
+    ``sample(t)`` returns a dict of arrays (one row per time): ``x, y, yaw, v, w, s`` of the base
+    and ``arm`` (joint angles [rad], shape (n, n_arm)).
+    """
+
+    path: object
+    arm: ArmReference
+
+    def sample(self, t) -> dict[str, np.ndarray]:
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        b = self.path.sample(t)
+        return {"t": t, "x": b.x, "y": b.y, "yaw": b.yaw, "v": b.v, "w": b.w, "s": b.s, "arm": self.arm.angles(t)}
+
+
+__all__ = [
+    "ArmReference",
+    "ArmSquare",
+    "BaseReference",
+    "Circle",
+    "Lemniscate",
+    "Reference",
+    "SquarePath",
+    "arm_reach",
+    "shoulder_position",
+    "solve_ik",
+]

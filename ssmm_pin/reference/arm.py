@@ -1,0 +1,145 @@
+"""Arm references: a square of end-effector targets turned into joint angles by Pinocchio IK."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ssmm_pin.errors import TrajectoryError, UnreachableTargetError
+
+#: The paper's corner-change instants of the circle test (15, 65, 115 s of a 190 s run), as fractions.
+PAPER_SWITCH_FRACTIONS = (15 / 190, 65 / 190, 115 / 190)
+
+
+@dataclass(frozen=True)
+class ArmSquare:
+    """End-effector square in the base frame; each corner is held, then the next one.
+
+    Attributes:
+        width: side along the base's y axis [m].
+        height: side along the vertical [m].
+        center: centre of the square relative to the shoulder (origin of the second arm joint),
+            in the base frame [m]. The default lies inside the Table 3 arm's thin reach shell
+            (0.120 m to 0.158 m from the shoulder); the paper's 0.35 m x 0.25 m square does not.
+        switch_fractions: fractions of the run where the target moves to the next corner.
+    """
+
+    width: float = 0.04
+    height: float = 0.03
+    center: tuple[float, float, float] = (0.14, 0.0, 0.03)
+    switch_fractions: tuple[float, ...] = PAPER_SWITCH_FRACTIONS
+
+    def __post_init__(self):
+        object.__setattr__(self, "center", tuple(float(c) for c in self.center))
+        object.__setattr__(self, "switch_fractions", tuple(float(c) for c in self.switch_fractions))
+        if len(self.center) != 3:
+            raise TrajectoryError(f"arm square: center needs 3 coordinates [m], got {self.center}")
+        if self.width < 0 or self.height < 0:
+            raise TrajectoryError("arm square: width and height must be >= 0 m")
+        f = self.switch_fractions
+        if any(not 0 < a < 1 for a in f) or list(f) != sorted(f):
+            raise TrajectoryError(f"arm square: switch_fractions must increase within (0, 1), got {f}")
+
+    def corners(self) -> np.ndarray:
+        """The corners (relative to the shoulder, base frame) in visiting order [m]."""
+        c = np.array(self.center)
+        w, h = self.width / 2, self.height / 2
+        offsets = [(-w, -h), (w, -h), (w, h), (-w, h)]
+        return np.array([c + np.array([0.0, dy, dz]) for dy, dz in offsets])
+
+
+def shoulder_position(robot) -> np.ndarray:
+    """Shoulder (origin of the second arm joint, or the first) at the neutral configuration,
+    relative to the base frame origin [m]."""
+    q0 = robot.configuration()
+    names = robot.arm_joint_names
+    joint = robot.joint(names[1] if len(names) > 1 else names[0])
+    pin.forwardKinematics(robot.model, robot.data, q0)
+    base = robot.frame_position(q0, "base_link")
+    return robot.data.oMi[joint.id].translation - base
+
+
+def arm_reach(robot) -> float:
+    """Upper bound of the end effector's distance from the shoulder [m] (sum of segment lengths)."""
+    q0 = robot.configuration()
+    pin.forwardKinematics(robot.model, robot.data, q0)
+    pin.updateFramePlacements(robot.model, robot.data)
+    names = robot.arm_joint_names
+    start = 1 if len(names) > 1 else 0
+    pts = [robot.data.oMi[robot.joint(n).id].translation for n in names[start:]]
+    pts.append(robot.data.oMf[robot.ee_frame_id].translation)
+    return float(sum(np.linalg.norm(b - a) for a, b in zip(pts[:-1], pts[1:])))
+
+
+def solve_ik(robot, target: np.ndarray, q_arm0=None, tol: float = 1e-6, max_iter: int = 200) -> np.ndarray:
+    """Arm joint angles [rad] putting the end effector at ``target`` (base frame, relative to the
+    base origin) [m], within the joint limits (damped least squares on Pinocchio's frame
+    Jacobian, projected on the limits, several starts).
+
+    Raises:
+        UnreachableTargetError: no start reaches the target within 1e-4 m; the message gives
+            the target, its distance from the shoulder and the arm's reach.
+    """
+    model, data = robot.model, robot.data
+    lo = model.lowerPositionLimit[robot.arm_idx_q]
+    hi = model.upperPositionLimit[robot.arm_idx_q]
+    base = robot.frame_position(robot.configuration(), "base_link")
+    goal = base + np.asarray(target, dtype=float)
+    rng = np.random.default_rng(0)
+    starts = [np.zeros(robot.n_arm) if q_arm0 is None else np.asarray(q_arm0, dtype=float)]
+    starts += [rng.uniform(lo, hi) for _ in range(15)]
+    best, best_err = None, np.inf
+    for qa in starts:
+        qa = np.clip(qa, lo, hi)
+        for _ in range(max_iter):
+            q = robot.configuration(arm=qa)
+            pin.framesForwardKinematics(model, data, q)
+            err = goal - data.oMf[robot.ee_frame_id].translation
+            if np.linalg.norm(err) < tol:
+                break
+            J = pin.computeFrameJacobian(model, data, q, robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)[:3, robot.arm_idx_v]
+            dq = J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(3), err)
+            qa = np.clip(qa + dq, lo, hi)
+        e = np.linalg.norm(goal - robot.frame_position(robot.configuration(arm=qa)))
+        if e < best_err:
+            best, best_err = qa, e
+        if e < tol:
+            break
+    if best_err > 1e-4:
+        dist = np.linalg.norm(np.asarray(target) - shoulder_position(robot))
+        raise UnreachableTargetError(
+            f"arm target {np.round(target, 4).tolist()} m (base frame) is unreachable: it lies "
+            f"{dist:.4f} m from the shoulder, the arm's reach is {arm_reach(robot):.4f} m "
+            f"(closest IK solution misses by {best_err:.4f} m within the joint limits)"
+        )
+    return best
+
+
+@dataclass(frozen=True)
+class ArmReference:
+    """Piecewise-constant arm joint references from an :class:`ArmSquare`."""
+
+    square: ArmSquare
+    targets: np.ndarray  # corners in the base frame relative to the base origin [m]
+    joint_angles: np.ndarray  # (n_corners, n_arm) [rad]
+    duration: float
+
+    @classmethod
+    def build(cls, robot, square: ArmSquare, duration: float) -> ArmReference:
+        targets = square.corners() + shoulder_position(robot)
+        angles, prev = [], None
+        for target in targets:
+            prev = solve_ik(robot, target, q_arm0=prev)
+            angles.append(prev)
+        return cls(square=square, targets=targets, joint_angles=np.array(angles), duration=duration)
+
+    def index(self, t) -> np.ndarray:
+        """Index of the held corner at times ``t`` [s]."""
+        edges = np.array(self.square.switch_fractions) * self.duration
+        return np.minimum(np.searchsorted(edges, np.asarray(t), side="right"), len(self.targets) - 1)
+
+    def angles(self, t) -> np.ndarray:
+        """Joint references at times ``t`` [s], shape (len(t), n_arm)."""
+        return self.joint_angles[self.index(np.atleast_1d(t))]
