@@ -106,7 +106,7 @@ class WheelContactModel:
         J = sym.frames_jacobian(q)
         loads = self.normal_loads(sym, q)
         tau_b, F_b = u[0], u[1]
-        side = {-1.0: F_b / 2 - tau_b / self.track, 1.0: F_b / 2 + tau_b / self.track}
+        side = {1.0: F_b / 2 - tau_b / self.track, -1.0: F_b / 2 + tau_b / self.track}  # left, right
         tau = ca.SX.zeros(r.nv) if isinstance(q, ca.SX) else ca.MX.zeros(r.nv)
         power_traction = 0
         for i, fid in enumerate(self.frame_ids):

@@ -1,0 +1,77 @@
+"""The contract every controller follows.
+
+``reset()`` restores the state a controller had when built; ``step(t, measurement, reference)``
+returns a :class:`Command`. Everything that changes during a run lives on the instance.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Command:
+    """One control decision.
+
+    Attributes:
+        u_n: nominal input (NMPC, or the whole input of a controller without a compensator).
+        u_c: compensation (ADRC); zeros for controllers without one.
+        u: the input applied, ``sat(u_n + u_c)`` within the input bounds.
+        stats: ``solve_time`` [s], ``failed`` (bool), ``iterations``, ``status`` and extras.
+    """
+
+    u_n: np.ndarray
+    u_c: np.ndarray
+    u: np.ndarray
+    stats: dict = field(default_factory=dict)
+
+
+def tracking_errors(robot, q, v, ref: dict, k: int = 0) -> dict[str, np.ndarray]:
+    """Errors of the paper's outputs at reference row ``k``, as reference minus measurement.
+
+    Base: ``yaw`` (wrapped heading error [rad]), ``along`` and ``cross`` (position error along
+    and across the reference heading [m]), ``v`` (forward speed error [m/s]), ``w`` (yaw-rate
+    error [rad/s]); arm: ``arm`` (joint errors [rad]), ``arm_v`` (joint speed errors [rad/s]).
+    """
+    x, y, yaw = robot.base_pose(q)
+    ry = ref["yaw"][k]
+    dx, dy = ref["x"][k] - x, ref["y"][k] - y
+    c, s = np.cos(ry), np.sin(ry)
+    ix, iy, iw = (robot.joint(n).idx_v for n in ("base_x", "base_y", "base_yaw"))
+    fwd = np.cos(yaw) * v[ix] + np.sin(yaw) * v[iy]
+    return {
+        "yaw": np.array([np.arctan2(np.sin(ry - yaw), np.cos(ry - yaw))]),
+        "along": np.array([c * dx + s * dy]),
+        "cross": np.array([-s * dx + c * dy]),
+        "v": np.array([ref["v"][k] - fwd]),
+        "w": np.array([ref["w"][k] - v[iw]]),
+        "arm": ref["arm"][k] - q[robot.arm_idx_q],
+        "arm_v": -v[robot.arm_idx_v],
+    }
+
+
+class Controller(abc.ABC):
+    """Base class of all controllers (PID, NMPC, R-NMPC)."""
+
+    name: str = "controller"
+
+    def __init__(self, robot):
+        self.robot = robot
+        self.u_max = robot.input_limits.copy()
+
+    def saturate(self, u: np.ndarray) -> np.ndarray:
+        """Clip ``u`` into the input bounds; a non-finite entry becomes 0."""
+        u = np.where(np.isfinite(u), u, 0.0)
+        return np.clip(u, -self.u_max, self.u_max)
+
+    @abc.abstractmethod
+    def reset(self) -> None:
+        """Restore the state the controller had when it was built."""
+
+    @abc.abstractmethod
+    def step(self, t: float, measurement, reference) -> Command:
+        """The command at time ``t`` [s] from a :class:`~ssmm_pin.plant.Measurement` and a
+        :class:`~ssmm_pin.reference.Reference`."""

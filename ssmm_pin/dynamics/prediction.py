@@ -1,0 +1,87 @@
+"""The nominal model: what a controller believes about the SSMM.
+
+Eq. 7 of the paper on Pinocchio's symbolic ABA, with the viscous friction ``b1..b5`` of the URDF
+and an idealised contact: no rolling resistance, no friction limit, and the wheels' lateral
+grip as a stiff viscous force ``-c_lat v_lat`` at the base (the skid-steer's "no side slip").
+
+State ``x = [q, v]`` (size nq + nv); ``step`` advances it by ``dt`` with ``substeps`` RK4 steps
+on the configuration manifold (Pinocchio's ``integrate``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ssmm_pin.errors import SsmmError
+
+#: Lateral damping of the idealised contact [N s/m].
+DEFAULT_LATERAL_DAMPING = 200.0
+
+
+@dataclass(frozen=True)
+class NominalModelParams:
+    """``dt`` [s] of one prediction step, RK4 ``substeps`` per step, ``lateral_damping`` [N s/m]."""
+
+    dt: float = 0.05
+    substeps: int = 2
+    lateral_damping: float = DEFAULT_LATERAL_DAMPING
+
+    def __post_init__(self):
+        if not (self.dt > 0 and self.substeps >= 1 and self.lateral_damping >= 0):
+            raise SsmmError(f"nominal model: need dt > 0 s, substeps >= 1, lateral_damping >= 0; got {self}")
+
+
+class NominalModel:
+    """Symbolic and numeric prediction model of one robot (see module docstring)."""
+
+    def __init__(self, robot, params: NominalModelParams = NominalModelParams()):
+        self.robot = robot
+        self.params = params
+        sym = robot.symbolic()
+        self.sym = sym
+        nq, nv, nu = robot.nq, robot.nv, robot.nu
+        self.nx = nq + nv
+        x, u = ca.SX.sym("x", self.nx), ca.SX.sym("u", nu)
+        q, v = x[:nq], x[nq:]
+        jyaw = robot.joint("base_yaw")
+        c, s = q[jyaw.idx_q], q[jyaw.idx_q + 1]
+        ix, iy = robot.joint("base_x").idx_v, robot.joint("base_y").idx_v
+        v_lat = -s * v[ix] + c * v[iy]
+        tau = ca.mtimes(sym.input_map(q), u) - ca.mtimes(ca.diag(ca.DM(robot.damping)), v)
+        tau[ix] -= params.lateral_damping * v_lat * (-s)
+        tau[iy] -= params.lateral_damping * v_lat * c
+        a = sym.aba(q, v, tau)
+        self.ode = ca.Function("nominal_ode", [x, u], [ca.vertcat(v, a)], ["x", "u"], ["xdot"])
+
+        h = params.dt / params.substeps
+        xk = x
+        for _ in range(params.substeps):
+            xk = self._rk4(xk, u, h)
+        self.step = ca.Function("nominal_step", [x, u], [xk], ["x", "u"], ["x_next"])
+        V = sym.kinetic_energy(q, v) + sym.potential_energy(q)
+        self.storage = ca.Function("storage", [x], [V], ["x"], ["V"])
+        self.supply = ca.Function("supply", [x, u], [ca.dot(v, ca.mtimes(sym.input_map(q), u))], ["x", "u"], ["power"])
+
+    def _rk4(self, x, u, h):
+        nq = self.robot.nq
+        integ = self.sym.integrate
+
+        def moved(xx, d, scale):
+            return ca.vertcat(integ(xx[:nq], scale * d[: self.robot.nv]), xx[nq:] + scale * d[self.robot.nv :])
+
+        k1 = self.ode(x, u)
+        k2 = self.ode(moved(x, k1, h / 2), u)
+        k3 = self.ode(moved(x, k2, h / 2), u)
+        k4 = self.ode(moved(x, k3, h), u)
+        return moved(x, (k1 + 2 * k2 + 2 * k3 + k4) / 6, h)
+
+    def state(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``x = [q, v]``."""
+        return np.concatenate([q, v])
+
+    def simulate(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """One numeric step of ``dt``."""
+        return np.asarray(self.step(x, u)).ravel()

@@ -1,0 +1,64 @@
+"""The paper's performance indices (section 6, after its ref. [30]) and tracking statistics.
+
+With ``e_b = [e_yaw, e_along, e_cross]`` the base errors (heading [rad], position error along and
+across the reference heading [m]) and ``e_a`` the arm joint errors [rad], ``u_b = [tau_b, F_b]``,
+``u_a`` the arm torques, all integrated over the run with the control period ``dt``:
+
+- ``C_zeta_b = int ||e_b||^2 dt``, ``C_zeta_a = int ||e_a||^2 dt``;
+- ``C_u_b = int ||u_b||^2 dt``, ``C_u_a = int ||u_a||^2 dt``;
+- ``C_tot_x = int (e_x^T Q_x e_x + u_x^T R_x u_x) dt`` with Table 2's weights:
+  ``Q_b = diag(60, 100, 100)`` (theta_b, s and our cross-track term, weighted as s),
+  ``R_b = diag(0.1, 1)``, ``Q_a = diag(150, 70, 90)``, ``R_a = diag(1, 0.1, 0.1)``;
+- ``rms_position_error_b``, ``max_position_error_b``: Euclidean base position error [m].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+Q_BASE = np.array([60.0, 100.0, 100.0])
+R_BASE = np.array([0.1, 1.0])
+Q_ARM_3R = np.array([150.0, 70.0, 90.0])
+R_ARM_3R = np.array([1.0, 0.1, 0.1])
+
+
+def arm_weights(n_arm: int) -> tuple[np.ndarray, np.ndarray]:
+    """Table 2's arm weights, repeated from the last one for arms with more than 3 joints."""
+    q = np.array([Q_ARM_3R[min(i, 2)] for i in range(n_arm)])
+    r = np.array([R_ARM_3R[min(i, 2)] for i in range(n_arm)])
+    return q, r
+
+
+def base_errors(x, y, yaw, rx, ry, ryaw) -> np.ndarray:
+    """Rows ``[e_yaw, e_along, e_cross]`` (reference minus robot)."""
+    dx, dy = rx - x, ry - y
+    c, s = np.cos(ryaw), np.sin(ryaw)
+    e_yaw = np.arctan2(np.sin(ryaw - yaw), np.cos(ryaw - yaw))
+    return np.column_stack([e_yaw, c * dx + s * dy, -s * dx + c * dy])
+
+
+def compute_metrics(base_pose: np.ndarray, ref: dict, arm_q: np.ndarray, u: np.ndarray, dt: float) -> dict[str, float]:
+    """Metrics of one run.
+
+    Args:
+        base_pose: (K, 3) robot x [m], y [m], yaw [rad] at the control instants where ``u`` was applied.
+        ref: reference rows at those instants (``x, y, yaw, arm``).
+        arm_q: (K, n_arm) arm joint angles [rad].
+        u: (K, nu) applied inputs.
+        dt: control period [s].
+    """
+    eb = base_errors(base_pose[:, 0], base_pose[:, 1], base_pose[:, 2], ref["x"], ref["y"], ref["yaw"])
+    ea = ref["arm"] - arm_q
+    ub, ua = u[:, :2], u[:, 2:]
+    qa, ra = arm_weights(ea.shape[1])
+    pos = np.hypot(eb[:, 1], eb[:, 2])
+    return {
+        "C_zeta_b": float(np.sum(eb**2) * dt),
+        "C_u_b": float(np.sum(ub**2) * dt),
+        "C_tot_b": float((np.sum(eb**2 * Q_BASE) + np.sum(ub**2 * R_BASE)) * dt),
+        "C_zeta_a": float(np.sum(ea**2) * dt),
+        "C_u_a": float(np.sum(ua**2) * dt),
+        "C_tot_a": float((np.sum(ea**2 * qa) + np.sum(ua**2 * ra)) * dt),
+        "rms_position_error_b": float(np.sqrt(np.mean(pos**2))),
+        "max_position_error_b": float(np.max(pos)),
+    }

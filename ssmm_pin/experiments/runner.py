@@ -1,0 +1,188 @@
+"""Closed-loop runs: a controller in a scenario's world, and the run's saved result.
+
+A run folder holds ``metrics.json``, ``scenario.toml`` (the exact configuration), ``metadata.json``
+and ``timeseries.npz`` (NumPy arrays, one row per control instant; names in
+:data:`TIMESERIES_DOC`); it is written to a temporary folder and renamed into place.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ssmm_pin.errors import ResultError
+from ssmm_pin.experiments.metrics import compute_metrics
+from ssmm_pin.plant import Plant
+
+#: Arrays of ``timeseries.npz``: name -> meaning [unit].
+TIMESERIES_DOC = {
+    "t": "control instants [s], K rows",
+    "q": "configuration at each instant (Pinocchio layout), (K, nq)",
+    "v": "measured generalized velocity (relative to ground + slip), (K, nv)",
+    "base_pose": "x [m], y [m], yaw [rad, unwrapped] of the base, (K, 3)",
+    "ee": "end-effector world position [m], (K, 3)",
+    "ref_x, ref_y, ref_yaw, ref_v, ref_w, ref_s": "base reference [m, m, rad, m/s, rad/s, m], (K,)",
+    "ref_arm": "arm joint reference [rad], (K, n_arm)",
+    "u_n, u_c, u": "nominal, compensation and applied input [N m, N, N m...], (K, nu)",
+    "slip": "ground slip: linear [m/s] along the heading, angular [rad/s], (K, 2)",
+    "mu": "friction coefficient under wheels fl, fr, rl, rr, (K, 4)",
+    "solve_time": "controller wall time per step [s], (K,)",
+    "failed": "controller step failed / did not converge (1) or not (0), (K,)",
+}
+
+
+@dataclass
+class Result:
+    """A finished run: time series (see :data:`TIMESERIES_DOC`), metrics and metadata."""
+
+    series: dict[str, np.ndarray]
+    metrics: dict[str, float]
+    metadata: dict = field(default_factory=dict)
+    scenario_toml: str = ""
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self.series[key]
+
+    def save(self, folder: str | Path) -> Path:
+        """Write the run folder (atomically: temporary folder, then rename). Returns its path."""
+        folder = Path(folder)
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}-", dir=folder.parent))
+        try:
+            np.savez_compressed(tmp / "timeseries.npz", **self.series)
+            (tmp / "metrics.json").write_text(json.dumps(self.metrics, indent=2))
+            (tmp / "metadata.json").write_text(json.dumps(self.metadata, indent=2, default=str))
+            (tmp / "scenario.toml").write_text(self.scenario_toml)
+            for extra in getattr(self, "_extra_files", []):
+                shutil.copy(extra, tmp / Path(extra).name)
+            if folder.exists():
+                shutil.rmtree(folder)
+            tmp.rename(folder)
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp, ignore_errors=True)
+        return folder
+
+    @classmethod
+    def load(cls, folder: str | Path) -> Result:
+        """Read a run folder written by :meth:`save`.
+
+        Raises:
+            ResultError: the folder or one of its files is missing or unreadable.
+        """
+        folder = Path(folder)
+        try:
+            with np.load(folder / "timeseries.npz") as data:
+                series = {k: data[k] for k in data.files}
+            metrics = json.loads((folder / "metrics.json").read_text())
+            metadata = json.loads((folder / "metadata.json").read_text())
+            scenario = (folder / "scenario.toml").read_text()
+        except (OSError, ValueError) as exc:
+            raise ResultError(f"{folder}: not a readable run folder ({exc})") from exc
+        return cls(series=series, metrics=metrics, metadata=metadata, scenario_toml=scenario)
+
+
+def build_plant(scenario, robot, codegen: bool = True) -> Plant:
+    """The world of ``scenario`` for the true ``robot``."""
+    return Plant(
+        robot,
+        terrain=scenario.terrain,
+        contact=scenario.contact,
+        disturbance=scenario.disturbance,
+        duration=scenario.duration,
+        dt=scenario.timing.plant_dt,
+        control_period=scenario.timing.control_period,
+        codegen=codegen,
+    )
+
+
+def initial_configuration(scenario, robot, reference) -> np.ndarray:
+    """Start on the reference (plus the scenario's offset) with the arm at its first target."""
+    r0 = reference.sample([0.0])
+    dx, dy, dyaw = scenario.initial.offset
+    return robot.configuration(r0["x"][0] + dx, r0["y"][0] + dy, r0["yaw"][0] + dyaw, arm=r0["arm"][0])
+
+
+def run(scenario, controller, robot, *, reference=None, plant=None, progress: bool = True, label: str = "") -> Result:
+    """Run ``controller`` in ``scenario``'s world on the true ``robot``.
+
+    Args:
+        scenario: a :class:`~ssmm_pin.experiments.scenario.Scenario`.
+        controller: a :class:`~ssmm_pin.control.Controller` (reset before the run).
+        robot: the true robot (the plant's); the controller holds its own model.
+        reference, plant: prebuilt ones (default: built from the scenario).
+        progress: show a progress bar over simulated time.
+    """
+    from tqdm import tqdm
+
+    reference = scenario.build_reference(robot) if reference is None else reference
+    plant = build_plant(scenario, robot) if plant is None else plant
+    period = scenario.timing.control_period
+    n_steps = int(round(scenario.duration / period))
+    meas = plant.reset(initial_configuration(scenario, robot, reference))
+    controller.reset()
+    rows: dict[str, list] = {k: [] for k in ("t", "q", "v", "u_n", "u_c", "u", "slip", "mu", "solve_time", "failed", "ee")}
+    yaw_unwrapped, prev_yaw = [], None
+    wall = time.perf_counter()
+    bar = tqdm(total=n_steps, desc=label or f"{controller.name} {scenario.name}", unit="step",
+               disable=not progress, leave=False, mininterval=0.5)
+    for _ in range(n_steps):
+        cmd = controller.step(meas.t, meas, reference)
+        u = controller.saturate(np.asarray(cmd.u, dtype=float))
+        x, y, yaw = robot.base_pose(meas.q)
+        prev_yaw = yaw if prev_yaw is None else prev_yaw + np.arctan2(np.sin(yaw - prev_yaw), np.cos(yaw - prev_yaw))
+        yaw_unwrapped.append(prev_yaw)
+        rows["t"].append(meas.t)
+        rows["q"].append(meas.q)
+        rows["v"].append(meas.v)
+        rows["ee"].append(robot.frame_position(meas.q))
+        rows["u_n"].append(cmd.u_n)
+        rows["u_c"].append(cmd.u_c)
+        rows["u"].append(u)
+        rows["slip"].append(plant.disturbance.at(meas.t, plant.duration))
+        rows["mu"].append(plant.wheel_friction())
+        rows["solve_time"].append(float(cmd.stats.get("solve_time", 0.0)))
+        rows["failed"].append(bool(cmd.stats.get("failed", False)))
+        meas = plant.advance(u)
+        bar.update(1)
+    bar.close()
+    wall = time.perf_counter() - wall
+    series = {k: np.asarray(v, dtype=float) for k, v in rows.items()}
+    series["failed"] = series["failed"].astype(np.int8)
+    t = series["t"]
+    ref = reference.sample(t)
+    for k in ("x", "y", "yaw", "v", "w", "s"):
+        series[f"ref_{k}"] = ref[k]
+    series["ref_arm"] = ref["arm"]
+    pose = np.array([[robot.base_pose(q)[0], robot.base_pose(q)[1], yw] for q, yw in zip(series["q"], yaw_unwrapped)])
+    series["base_pose"] = pose
+    metrics = compute_metrics(pose, ref, series["q"][:, robot.arm_idx_q], series["u"], period)
+    st = series["solve_time"] * 1e3
+    metrics.update(
+        solve_time_ms_median=float(np.median(st)),
+        solve_time_ms_p95=float(np.percentile(st, 95)),
+        solver_failures=int(series["failed"].sum()),
+        realtime_factor=float(scenario.duration / wall),
+        duration_s=float(scenario.duration),
+        controller=controller.name,
+        scenario=scenario.name,
+    )
+    metadata = {
+        "controller": controller.name,
+        "scenario": scenario.name,
+        "robot_urdf": str(robot.urdf_path),
+        "arm_joints": list(robot.arm_joint_names),
+        "input_names": list(robot.input_names),
+        "disturbance_step_times": plant.disturbance.step_times(scenario.duration),
+        "arm_switch_times": [f * scenario.duration for f in scenario.arm.switch_fractions],
+        "wall_time_s": wall,
+        "plant_codegen": plant.codegen,
+        "timeseries": TIMESERIES_DOC,
+    }
+    return Result(series=series, metrics=metrics, metadata=metadata, scenario_toml=scenario.to_toml())
