@@ -1,0 +1,210 @@
+"""The world: plant physics, disturbances, references, IK, scenarios, runner."""
+
+import re
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import ssmm_pin
+from ssmm_pin.control import PidController
+from ssmm_pin.experiments import Result, available_scenarios, load_scenario, run
+from ssmm_pin.experiments.scenario import scenario_from_dict
+from ssmm_pin.model.variants import mismatched_robot
+from ssmm_pin.plant import ContactParams, Patch, Plant, SpeedDisturbance, Terrain
+from ssmm_pin.reference import ArmReference, ArmSquare, Circle, Lemniscate, shoulder_position, solve_ik
+
+
+@pytest.fixture(scope="module")
+def plant(robot):
+    return Plant(robot, duration=100.0)
+
+
+def test_rest_stays_at_rest(robot, plant):
+    q0 = robot.configuration(3.0, -1.0, 0.4, arm=[0.0, 0.0, 0.0])
+    plant.reset(q0)
+    hold = np.zeros(robot.nu)
+    hold[2:] = robot.gravity(q0)[robot.arm_idx_v]  # hold the arm against gravity
+    for _ in range(40):  # 2 s
+        m = plant.advance(hold)
+    assert np.max(np.abs(m.v)) < 1e-9
+    assert np.max(np.abs(pin.difference(robot.model, q0, m.q))) < 1e-9
+
+
+def test_straight_drive_settles_where_traction_balances_friction(robot, plant):
+    """F_b = b2 v + c_rr m g at steady state (rolling resistance saturated)."""
+    F = 2.5
+    weight = robot.total_mass * 9.8062
+    v_ss = (F - plant.contact.params.rolling_resistance * weight) / robot.damping[robot.joint("base_x").idx_v]
+    q0 = robot.configuration(arm=[0.0, 0.0, 0.0])
+    u = np.zeros(robot.nu)
+    u[1] = F
+    u[2:] = robot.gravity(q0)[robot.arm_idx_v]
+    for v0 in (v_ss, 0.5 * v_ss):
+        v = np.zeros(robot.nv)
+        v[robot.joint("base_x").idx_v] = v0
+        plant.reset(q0, v)
+        speeds = []
+        for _ in range(200):  # 10 s
+            speeds.append(plant.advance(u).v[robot.joint("base_x").idx_v])
+        if v0 == v_ss:
+            assert np.max(np.abs(np.array(speeds) - v_ss)) < 0.01 * v_ss
+        else:
+            gaps = np.abs(np.array(speeds) - v_ss)
+            assert np.all(np.diff(gaps) < 0), "the speed does not approach the balance speed"
+
+
+def _steady_turn_torque(robot, mu, w=0.3):
+    plant = Plant(robot, terrain=Terrain(mu=mu), duration=10.0)
+    q = robot.configuration(arm=[0.0, 0.0, 0.0])
+    v = np.zeros(robot.nv)
+    v[robot.joint("base_yaw").idx_v] = w
+    iw = robot.joint("base_yaw").idx_v
+    lo, hi = 0.0, 100.0
+    for _ in range(60):  # bisection on the yaw acceleration
+        tau = 0.5 * (lo + hi)
+        u = np.zeros(robot.nu)
+        u[0] = tau
+        u[2:] = robot.gravity(q)[robot.arm_idx_v]
+        a = np.asarray(plant.ode(q, v, u, [mu] * 4, np.zeros(robot.nv))[1]).ravel()
+        lo, hi = (tau, hi) if a[iw] < 0 else (lo, tau)
+    return 0.5 * (lo + hi)
+
+
+def test_turning_costs_more_yaw_torque_on_grippier_ground(robot):
+    taus = [_steady_turn_torque(robot, mu) for mu in (0.25, 0.5, 0.9)]
+    assert taus[0] < taus[1] < taus[2]
+    assert taus[0] > 1.0  # skidding resistance well above the viscous b1 * w = 0.3 N m
+
+
+def test_energy_balance_over_a_run(robot):
+    scen = load_scenario("circle-disturbance", ["disturbance.enabled=false"]).with_duration(20.0)
+    from ssmm_pin.experiments import build_plant
+
+    plant = build_plant(scen, robot)
+    ref = scen.build_reference(robot)
+    ctrl = PidController(robot)
+    res = run(scen, ctrl, robot, reference=ref, plant=plant, progress=False)
+    assert res.metrics["rms_position_error_b"] < 1.0
+    # Re-run by hand from the same start to read the plant's energy accounts.
+    q0 = res["q"][0]
+    plant.reset(q0)
+    e0 = plant.energy()
+    for u in res["u"]:
+        plant.advance(u)
+    w_in, w_diss = plant.work
+    change = plant.energy() - e0
+    assert abs(change - (w_in - w_diss)) <= 1e-3 * max(abs(w_in), abs(w_diss))
+    assert w_diss > 0
+
+
+def test_disturbance_instants_and_amplitudes():
+    d = SpeedDisturbance()
+    T = 190.0
+    for frac, level in zip((0.0, 0.2, 0.4, 0.6, 0.8), (0.0, 0.1, 0.25, 0.35, 0.45)):
+        assert d.at(frac * T + 0.01, T)[0] == level
+        if frac > 0:
+            assert d.at(frac * T - 0.01, T)[0] != level
+    assert d.at(0.6 * T - 0.01, T)[1] == 0.0 and d.at(0.6 * T + 0.01, T)[1] == 0.3 and d.at(T, T)[1] == 0.3
+    assert d.step_times(100.0) == pytest.approx([20, 40, 60, 80])
+    assert SpeedDisturbance(enabled=False).at(150, T) == (0.0, 0.0)
+
+
+def test_slip_moves_the_base(robot):
+    plant = Plant(robot, disturbance=SpeedDisturbance(linear_levels=(0.4,), angular_amplitude=0.0), duration=10.0)
+    q0 = robot.configuration(arm=[0.0, 0.0, 0.0])
+    plant.reset(q0)
+    hold = np.zeros(robot.nu)
+    hold[2:] = robot.gravity(q0)[robot.arm_idx_v]
+    for _ in range(20):
+        m = plant.advance(hold)
+    assert robot.base_pose(m.q)[0] == pytest.approx(0.4 * 1.0, rel=0.05)
+
+
+def test_circle_and_lemniscate_references():
+    c = Circle(15.0, 0.5).sample(np.linspace(0, 190, 3801))
+    assert np.allclose(c.v, 0.5) and np.allclose(c.w / c.v, 1 / 15)
+    assert np.allclose(np.hypot(np.gradient(c.x, c.t), np.gradient(c.y, c.t))[5:-5], 0.5, rtol=1e-3)
+    le = Lemniscate(30.0, 15.0, 190.0).sample(np.linspace(0, 190, 20001))
+    assert np.ptp(le.x) == pytest.approx(30.0, rel=1e-4) and np.ptp(le.y) == pytest.approx(15.0, rel=1e-4)
+    speed = np.hypot(np.gradient(le.x, le.t), np.gradient(le.y, le.t))
+    assert np.allclose(le.v[5:-5], speed[5:-5], rtol=1e-3)
+
+
+def test_ik_reaches_and_refuses(robot):
+    ref = ArmReference.build(robot, ArmSquare(), 190.0)
+    for target, angles in zip(ref.targets, ref.joint_angles):
+        q = robot.configuration(arm=angles)
+        base = robot.frame_position(q, "base_link")
+        assert np.linalg.norm(robot.frame_position(q) - base - target) < 1e-4
+        assert np.all(angles >= robot.model.lowerPositionLimit[robot.arm_idx_q])
+        assert np.all(angles <= robot.model.upperPositionLimit[robot.arm_idx_q])
+    paper = shoulder_position(robot) + np.array([0.35, 0.0, 0.25])
+    with pytest.raises(ssmm_pin.UnreachableTargetError, match=r"reach is 0.158"):
+        solve_ik(robot, paper)
+    with pytest.raises(ssmm_pin.UnreachableTargetError):
+        ArmReference.build(robot, ArmSquare(width=0.35, height=0.25), 190.0)
+
+
+def test_mismatched_model_differs_by_the_stated_percentages(robot, tmp_path):
+    m = mismatched_robot(robot, tmp_path)
+    def mass(r, link):
+        return r.model.inertias[r.model.frames[r.model.getFrameId(link)].parentJoint]
+    assert mass(m, "base_link").mass == pytest.approx(1.3 * 12.0)
+    assert mass(m, "base_link").inertia[2, 2] == pytest.approx(1.3 * 0.5)
+    for link, m0 in (("arm_link_1", 2.867), ("arm_link_2", 0.633), ("arm_link_3", 0.79)):
+        assert mass(m, link).mass == pytest.approx(1.1 * m0)
+    j2 = robot.joint("arm_joint_2").id
+    assert m.model.jointPlacements[j2].translation[2] == pytest.approx(1.35 * 0.06)
+    assert robot.model.jointPlacements[j2].translation[2] == pytest.approx(0.06)  # original untouched
+    assert mass(robot, "base_link").mass == pytest.approx(12.0)
+
+
+@pytest.mark.parametrize("name", sorted(available_scenarios()))
+def test_each_scenario_loads_and_runs(robot, name):
+    scen = load_scenario(name)
+    assert scen.duration >= 100
+    res = run(scen.with_duration(5.0), PidController(robot), robot, progress=False)
+    assert len(res["t"]) == 100 and np.all(np.isfinite(res["q"]))
+    assert np.all(np.isfinite(list(v for v in res.metrics.values() if isinstance(v, float))))
+
+
+def test_terrain_patches_change_wheel_friction(robot):
+    t = Terrain(mu=0.7, patches=(Patch("mud hole", "mud", (0.0, 0.0), (0.5, 0.2)),))
+    plant = Plant(robot, terrain=t, duration=1.0)
+    plant.reset(robot.configuration(0.0, 0.0, 0.0))
+    assert plant.wheel_friction().tolist() == [0.7] * 4  # wheels at y = +-0.27 lie outside
+    plant.reset(robot.configuration(0.0, 0.27, 0.0))
+    assert sorted(plant.wheel_friction().tolist()) == [0.25, 0.25, 0.7, 0.7]
+
+
+def test_scenario_errors_name_file_and_key(tmp_path):
+    good = (available_scenarios()["circle-disturbance"]).read_text()
+    cases = {
+        "unknown key": (good.replace("radius = 15.0", "radius = 15.0\nradiuss = 3"), r"path.*unknown key 'radiuss'"),
+        "wrong type": (good.replace("radius = 15.0", 'radius = "big"'), r"path.radius: expected a number"),
+        "negative duration": (good.replace("duration = 190.0", "duration = -5.0"), r"duration must be > 0"),
+        "unknown patch": (good + '\n[[terrain.patches]]\nname = "p"\nsurface = "lava"\ncenter = [0.0, 0.0]\nsize = [1.0, 1.0]\n',
+                          r"terrain.patches\[0\].*unknown surface 'lava'"),
+    }
+    for label, (text, pattern) in cases.items():
+        path = tmp_path / f"{label.replace(' ', '_')}.toml"
+        path.write_text(text)
+        with pytest.raises(ssmm_pin.ScenarioError, match=pattern) as err:
+            load_scenario(path)
+        assert str(path) in str(err.value), label
+    with pytest.raises(ssmm_pin.ScenarioError, match="circle-disturbance"):
+        load_scenario("no-such-scenario")
+
+
+def test_result_round_trip(robot, tmp_path):
+    scen = load_scenario("circle-disturbance").with_duration(2.0)
+    res = run(scen, PidController(robot), robot, progress=False)
+    folder = res.save(tmp_path / "run")
+    back = Result.load(folder)
+    assert back.metrics == res.metrics
+    assert set(back.series) == set(res.series)
+    assert np.array_equal(back["u"], res["u"])
+    again = scenario_from_dict(__import__("tomllib").loads(back.scenario_toml), "saved")
+    assert again.to_dict() == scen.to_dict()
+    assert not any(p.name.startswith(".") for p in tmp_path.iterdir())
