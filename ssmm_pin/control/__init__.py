@@ -1,6 +1,42 @@
 """Controllers sharing one contract: PID, NMPC, ADRC compensation, R-NMPC."""
 
+from ssmm_pin.control.adrc import AdrcCompensator, AdrcParams, RobustNmpcController, fal
 from ssmm_pin.control.base import Command, Controller, tracking_errors
+from ssmm_pin.control.nmpc import NmpcController, NmpcParams
 from ssmm_pin.control.pid import PidController, PidGains
 
-__all__ = ["Command", "Controller", "PidController", "PidGains", "tracking_errors"]
+CONTROLLERS = ("pid", "nmpc", "rnmpc")
+
+
+def make_controller(name: str, robot, period: float = 0.05, **nmpc_options) -> Controller:
+    """Build a controller by name for the robot model it predicts with.
+
+    Raises:
+        ControllerError: unknown name (lists the valid ones).
+    """
+    from ssmm_pin.errors import ControllerError
+
+    if name == "pid":
+        return PidController(robot, period=period)
+    if name == "nmpc":
+        return NmpcController(robot, NmpcParams(dt=period, **nmpc_options))
+    if name == "rnmpc":
+        return RobustNmpcController(robot, NmpcParams(dt=period, **nmpc_options))
+    raise ControllerError(f"unknown controller '{name}' (valid: {', '.join(CONTROLLERS)})")
+
+
+__all__ = [
+    "CONTROLLERS",
+    "AdrcCompensator",
+    "AdrcParams",
+    "Command",
+    "Controller",
+    "NmpcController",
+    "NmpcParams",
+    "PidController",
+    "PidGains",
+    "RobustNmpcController",
+    "fal",
+    "make_controller",
+    "tracking_errors",
+]

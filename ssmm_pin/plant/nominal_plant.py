@@ -1,0 +1,44 @@
+"""A plant that is the controller's nominal model: no slip, no contact limits, no mismatch.
+
+Used to check a controller against the model it believes (e.g. NMPC tracking on its own model).
+It has the :class:`~ssmm_pin.plant.Plant` interface the runner uses.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ssmm_pin.plant.disturbances import SpeedDisturbance
+from ssmm_pin.plant.simulator import Measurement
+
+
+class NominalPlant:
+    """Advances a :class:`~ssmm_pin.dynamics.prediction.NominalModel` by its own step."""
+
+    codegen = False
+
+    def __init__(self, model, duration: float):
+        self.model = model
+        self.robot = model.robot
+        self.duration = float(duration)
+        self.control_period = model.params.dt
+        self.disturbance = SpeedDisturbance(enabled=False)
+        self.reset(self.robot.configuration())
+
+    def reset(self, q0, v0=None) -> Measurement:
+        self.t = 0.0
+        v0 = np.zeros(self.robot.nv) if v0 is None else np.asarray(v0, dtype=float)
+        self.x = self.model.state(np.asarray(q0, dtype=float), v0)
+        return self.measure()
+
+    def measure(self) -> Measurement:
+        nq = self.robot.nq
+        return Measurement(t=self.t, q=self.x[:nq].copy(), v=self.x[nq:].copy())
+
+    def advance(self, u) -> Measurement:
+        self.x = self.model.simulate(self.x, np.asarray(u, dtype=float))
+        self.t += self.control_period
+        return self.measure()
+
+    def wheel_friction(self) -> np.ndarray:
+        return np.full(4, np.nan)
