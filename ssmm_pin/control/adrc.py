@@ -134,9 +134,9 @@ class AdrcCompensator:
         """Update the observer with the measurement and return ``u_c``."""
         p, r = self.params, self.robot
         if self.x_nom is None or self._too_far(measurement.q):
-            self.x_nom = self.model.state(measurement.q, measurement.v)
-            self.z = np.zeros((3, self.n))
             self.resyncs += self.x_nom is not None
+            self.x_nom = self.model.state(measurement.q, measurement.v)
+            self.z[:2] = 0.0  # the error restarts at 0; the disturbance estimate z3 is kept
         q_nom = self.x_nom[: r.nq]
         y = self.outputs(measurement.q, q_nom)
         b0 = self.b0(measurement.q)
