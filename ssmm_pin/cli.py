@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -35,6 +37,64 @@ def _cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _scenario(args):
+    from ssmm_pin.experiments import load_scenario
+
+    scen = load_scenario(args.scenario, args.set or [])
+    return scen.with_duration(args.duration) if args.duration is not None else scen
+
+
+def _out(args, default: str) -> Path:
+    return Path(args.out) if args.out else Path("runs") / default
+
+
+def _cmd_scenarios(args) -> int:
+    from ssmm_pin.experiments import available_scenarios, load_scenario
+
+    for name in available_scenarios():
+        s = load_scenario(name)
+        print(f"{name:24s} {s.duration:6.0f} s  {s.description}")
+    return 0
+
+
+def _cmd_run(args) -> int:
+    from ssmm_pin import load_robot
+    from ssmm_pin.experiments.compare import run_one
+
+    scen = _scenario(args)
+    out = _out(args, f"{scen.name}-{args.controller}")
+    res = run_one(scen, args.controller, load_robot(), out)
+    print(json.dumps(res.metrics, indent=2))
+    print(f"run folder: {out}")
+    return 0
+
+
+def _cmd_compare(args) -> int:
+    from ssmm_pin import load_robot
+    from ssmm_pin.experiments.compare import compare
+
+    scen = _scenario(args)
+    out = _out(args, f"{scen.name}-compare")
+    compare(scen, load_robot(), out)
+    print((out / "report.md").read_text())
+    print(f"comparison folder: {out}")
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    from ssmm_pin import load_robot
+    from ssmm_pin.experiments import load_scenario
+    from ssmm_pin.experiments.compare import compare
+
+    scen = load_scenario("circle-disturbance").with_duration(args.duration)
+    out = Path(args.out) if args.out else Path("runs") / "demo"
+    print(f"demo: PID, NMPC and R-NMPC on {scen.name}, {scen.duration:.0f} s (first run compiles the NMPC, ~1 min)")
+    compare(scen, load_robot(), out)
+    print((out / "report.md").read_text())
+    print(f"figures: {out / 'tracking.png'}, {out / 'indices.png'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``ssmm-pin``."""
     parser = argparse.ArgumentParser(prog="ssmm-pin", description=__doc__)
@@ -42,6 +102,25 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("info", help="print the model, the symbolic backend, M(q0) and G(q0)")
     p.add_argument("--urdf", default=None, help="an SSMM URDF (default: the paper's robot)")
     p.set_defaults(func=_cmd_info)
+    p = sub.add_parser("scenarios", help="list the shipped scenarios")
+    p.set_defaults(func=_cmd_scenarios)
+    from ssmm_pin.control import CONTROLLERS
+
+    for name, func, hlp in (("run", _cmd_run, "one controller on a scenario"),
+                            ("compare", _cmd_compare, "PID, NMPC and R-NMPC on a scenario")):
+        p = sub.add_parser(name, help=hlp)
+        p.add_argument("scenario", help="a shipped scenario name (see `ssmm-pin scenarios`) or a TOML path")
+        if name == "run":
+            p.add_argument("--controller", choices=CONTROLLERS, default="rnmpc")
+        p.add_argument("--duration", type=float, default=None, help="run length [s] (default: the scenario's)")
+        p.add_argument("--out", default=None, help="output folder (default: runs/<scenario>-...)")
+        p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                       help="override a scenario value, e.g. disturbance.angular_amplitude=0.2 (repeatable)")
+        p.set_defaults(func=func)
+    p = sub.add_parser("demo", help="a short circle-disturbance comparison with figures (the Quick start job)")
+    p.add_argument("--duration", type=float, default=30.0)
+    p.add_argument("--out", default=None)
+    p.set_defaults(func=_cmd_demo)
     return parser
 
 

@@ -1,0 +1,117 @@
+"""Experiments the CLI and scripts run: one controller, or all three side by side."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+import tempfile
+from pathlib import Path
+
+from ssmm_pin.control import CONTROLLERS, make_controller
+from ssmm_pin.experiments.runner import Result, build_plant, run
+from ssmm_pin.model.variants import mismatched_robot
+
+#: The paper's reported changes (section 6), in %: (metric, controller, baseline) -> percent.
+PAPER_CLAIMS: dict[str, list[tuple[str, str, str, float]]] = {
+    "circle-disturbance": [
+        ("C_zeta_b", "nmpc", "pid", -40), ("C_zeta_b", "rnmpc", "pid", -69),
+        ("C_zeta_a", "rnmpc", "nmpc", +19), ("C_u_b", "rnmpc", "pid", -72), ("C_u_a", "rnmpc", "pid", -40),
+    ],
+    "lemniscate-disturbance": [
+        ("C_zeta_b", "rnmpc", "pid", -89), ("C_zeta_b", "rnmpc", "nmpc", -79),
+        ("C_zeta_a", "rnmpc", "pid", -14), ("C_zeta_a", "rnmpc", "nmpc", -27),
+        ("C_u_b", "rnmpc", "pid", -76), ("C_u_b", "nmpc", "pid", -58),
+    ],
+    "circle-mismatch": [
+        ("C_zeta_b", "nmpc", "pid", -55), ("C_zeta_b", "rnmpc", "pid", -76),
+        ("C_u_b", "nmpc", "pid", -60), ("C_u_b", "rnmpc", "pid", -24),
+        ("C_u_a", "nmpc", "pid", -90), ("C_u_a", "rnmpc", "pid", -90),
+    ],
+    "lemniscate-mismatch": [
+        ("C_zeta_b", "pid", "nmpc", -80), ("C_zeta_b", "rnmpc", "nmpc", -95),
+        ("C_zeta_a", "rnmpc", "pid", -48), ("C_zeta_a", "nmpc", "pid", -4),
+        ("C_u_b", "nmpc", "pid", -81), ("C_u_b", "rnmpc", "pid", -79),
+    ],
+    "square-mismatch": [],
+}
+
+
+def controller_robot(scenario, robot, folder: Path):
+    """The robot model the controllers predict with: the true one, or the mismatched one."""
+    m = scenario.mismatch
+    if not m.enabled:
+        return robot
+    return mismatched_robot(robot, folder, base_mass=m.base_mass, arm_mass=m.arm_mass,
+                            base_inertia=m.base_inertia, link1_length=m.link1_length)
+
+
+def run_one(scenario, controller_name: str, robot, out: Path, progress: bool = True, figures: bool = True) -> Result:
+    """One run into the folder ``out`` (metrics, time series, scenario, figures)."""
+    from ssmm_pin.viz.figures import tracking_figure
+
+    work = Path(tempfile.mkdtemp(prefix="ssmm-model-"))
+    try:
+        model_robot = controller_robot(scenario, robot, work)
+        ctrl = make_controller(controller_name, model_robot, scenario.timing.control_period)
+        res = run(scenario, ctrl, robot, progress=progress)
+        if scenario.mismatch.enabled:
+            res._extra_files = [model_robot.urdf_path]
+        folder = res.save(out)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    if figures:
+        tracking_figure({controller_name: res}, folder / "tracking.png", f"{scenario.name}: {controller_name}")
+    return res
+
+
+def improvement(new: float, base: float) -> float:
+    """Change of ``new`` against ``base`` in % (negative: lower, i.e. better for a cost)."""
+    return 100.0 * (new - base) / base if base else float("nan")
+
+
+def compare(scenario, robot, out: Path, controllers=CONTROLLERS, progress: bool = True) -> dict[str, Result]:
+    """All ``controllers`` on ``scenario``: run folders, metrics.csv, report.md and figures in ``out``."""
+    from ssmm_pin.viz.figures import metrics_figure, tracking_figure
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    results = {}
+    plant_reference = scenario.build_reference(robot)
+    del plant_reference  # built per run; kept here to fail early on an unreachable arm square
+    for name in controllers:
+        results[name] = run_one(scenario, name, robot, out / name, progress=progress, figures=False)
+    keys = list(next(iter(results.values())).metrics)
+    tmp = out / ".metrics.csv.tmp"
+    with tmp.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        for res in results.values():
+            w.writerow(res.metrics)
+    tmp.replace(out / "metrics.csv")
+    tracking_figure(results, out / "tracking.png", f"{scenario.name} ({scenario.duration:.0f} s)")
+    metrics_figure({n: r.metrics for n, r in results.items()}, out / "indices.png", scenario.name)
+    (out / "scenario.toml").write_text(scenario.to_toml())
+    report = report_markdown(scenario, {n: r.metrics for n, r in results.items()})
+    (out / ".report.md.tmp").write_text(report)
+    (out / ".report.md.tmp").replace(out / "report.md")
+    (out / "summary.json").write_text(json.dumps({n: r.metrics for n, r in results.items()}, indent=2))
+    return results
+
+
+def report_markdown(scenario, metrics: dict[str, dict]) -> str:
+    """The improvement table of one test, ours next to the paper's."""
+    lines = [f"# {scenario.name} ({scenario.duration:.0f} s)", "", scenario.description, ""]
+    lines += ["| metric | " + " | ".join(metrics) + " |", "|---|" + "---|" * len(metrics)]
+    for key in ("C_zeta_b", "C_u_b", "C_tot_b", "C_zeta_a", "C_u_a", "C_tot_a", "rms_position_error_b",
+                "max_position_error_b", "solve_time_ms_median", "solve_time_ms_p95", "solver_failures", "realtime_factor"):
+        lines.append(f"| {key} | " + " | ".join(f"{m[key]:.4g}" for m in metrics.values()) + " |")
+    claims = PAPER_CLAIMS.get(scenario.name, [])
+    if claims:
+        lines += ["", "| change | paper | ours |", "|---|---|---|"]
+        for key, ctrl, base, paper in claims:
+            if ctrl in metrics and base in metrics:
+                ours = improvement(metrics[ctrl][key], metrics[base][key])
+                lines.append(f"| {key}: {ctrl} vs {base} | {paper:+.0f} % | {ours:+.0f} % |")
+    lines.append("")
+    return "\n".join(lines)

@@ -1,0 +1,1 @@
+"""Figures (matplotlib) and, lazily, the 3D view."""

@@ -1,0 +1,95 @@
+"""Paper-style figures (matplotlib, headless Agg): tracking (Figs. 4/7/9/11) and index bars (Figs. 5/8/10/12)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from ssmm_pin.experiments.metrics import base_errors  # noqa: E402
+
+COLORS = {"pid": "tab:orange", "nmpc": "tab:blue", "rnmpc": "tab:green"}
+LABELS = {"pid": "PID", "nmpc": "NMPC", "rnmpc": "R-NMPC"}
+
+
+def _mark(ax, times):
+    for t in times:
+        ax.axvline(t, color="0.6", lw=0.8, ls=":")
+
+
+def tracking_figure(results: dict, path: Path, title: str = "") -> Path:
+    """3 x 4 grid: base path, arm EE path, joint errors/efforts, base x/y errors and efforts."""
+    fig, axes = plt.subplots(3, 4, figsize=(18, 11))
+    any_res = next(iter(results.values()))
+    marks = any_res.metadata.get("disturbance_step_times", []) + any_res.metadata.get("arm_switch_times", [])
+    ax = axes[0, 0]
+    ax.plot(any_res["ref_x"], any_res["ref_y"], "k--", lw=1, label="reference")
+    for name, res in results.items():
+        ax.plot(res["base_pose"][:, 0], res["base_pose"][:, 1], color=COLORS.get(name), label=LABELS.get(name, name))
+    ax.set(xlabel="x [m]", ylabel="y [m]", title="base path")
+    ax.axis("equal")
+    ax.legend(fontsize=8)
+    ax = axes[0, 1]
+    for name, res in results.items():
+        ee = res["ee"] - np.column_stack([res["base_pose"][:, :2], np.zeros(len(res["t"]))])
+        c, s = np.cos(res["base_pose"][:, 2]), np.sin(res["base_pose"][:, 2])
+        lateral = -s * ee[:, 0] + c * ee[:, 1]
+        ax.plot(lateral, ee[:, 2], color=COLORS.get(name), lw=1, label=LABELS.get(name, name))
+    ax.set(xlabel="end effector, lateral in base frame [m]", ylabel="height [m]", title="arm path")
+    names = any_res.metadata.get("input_names", [])
+    t = any_res["t"]
+    for j in range(min(3, any_res["ref_arm"].shape[1])):
+        ea, ua = axes[j, 2], axes[j, 3]
+        for name, res in results.items():
+            iq = res["q"][:, -res["ref_arm"].shape[1] + j]
+            ea.plot(res["t"], res["ref_arm"][:, j] - iq, color=COLORS.get(name), lw=1)
+            ua.plot(res["t"], res["u"][:, 2 + j], color=COLORS.get(name), lw=1)
+        ea.set(xlabel="t [s]", ylabel=f"e theta_{j + 1} [rad]")
+        ua.set(xlabel="t [s]", ylabel=f"{names[2 + j] if len(names) > 2 + j else f'tau_{j + 1}'} [N m]")
+        _mark(ea, marks)
+        _mark(ua, marks)
+    for name, res in results.items():
+        e = base_errors(*res["base_pose"].T, res["ref_x"], res["ref_y"], res["ref_yaw"])
+        axes[1, 0].plot(res["t"], res["ref_x"] - res["base_pose"][:, 0], color=COLORS.get(name), lw=1)
+        axes[2, 0].plot(res["t"], res["ref_y"] - res["base_pose"][:, 1], color=COLORS.get(name), lw=1)
+        axes[1, 1].plot(res["t"], res["u"][:, 1], color=COLORS.get(name), lw=1)
+        axes[2, 1].plot(res["t"], res["u"][:, 0], color=COLORS.get(name), lw=1)
+        del e
+    axes[1, 0].set(xlabel="t [s]", ylabel="e x_b [m]")
+    axes[2, 0].set(xlabel="t [s]", ylabel="e y_b [m]")
+    axes[1, 1].set(xlabel="t [s]", ylabel="F_b [N]")
+    axes[2, 1].set(xlabel="t [s]", ylabel="tau_b [N m]")
+    for a in (axes[1, 0], axes[2, 0], axes[1, 1], axes[2, 1]):
+        _mark(a, marks)
+    fig.suptitle(title + "   (dotted: disturbance steps and arm target changes)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def metrics_figure(metrics: dict[str, dict], path: Path, title: str = "") -> Path:
+    """Bars of C_zeta, C_u, C_tot for base and arm per controller (log scale)."""
+    keys = ["C_zeta_b", "C_u_b", "C_tot_b", "C_zeta_a", "C_u_a", "C_tot_a"]
+    fig, axes = plt.subplots(1, len(keys), figsize=(18, 3.8))
+    for ax, key in zip(axes, keys):
+        names = list(metrics)
+        vals = [metrics[n][key] for n in names]
+        ax.bar([LABELS.get(n, n) for n in names], vals, color=[COLORS.get(n, "0.5") for n in names])
+        ax.set_yscale("log")
+        ax.set_title(key)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _save(fig, path: Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp.png")
+    fig.savefig(tmp, dpi=90)
+    plt.close(fig)
+    tmp.replace(path)
+    return path

@@ -1,0 +1,64 @@
+"""The ssmm-pin command line: run folders, overrides, errors, compare."""
+
+import json
+import tomllib
+
+import numpy as np
+import pytest
+
+from ssmm_pin.cli import main
+from ssmm_pin.experiments import Result
+from ssmm_pin.experiments.metrics import base_errors
+
+
+def test_run_writes_every_file_with_consistent_metrics(tmp_path, capsys):
+    out = tmp_path / "run"
+    rc = main(["run", "circle-disturbance", "--controller", "pid", "--duration", "4", "--out", str(out),
+               "--set", "disturbance.angular_amplitude=0.2", "--set", "terrain.mu=0.5"])
+    assert rc == 0
+    for name in ("metrics.json", "timeseries.npz", "scenario.toml", "metadata.json", "tracking.png"):
+        assert (out / name).is_file(), name
+    metrics = json.loads((out / "metrics.json").read_text())
+    for key in ("C_zeta_b", "C_u_b", "C_tot_b", "C_zeta_a", "C_u_a", "C_tot_a", "rms_position_error_b",
+                "max_position_error_b", "solve_time_ms_median", "solve_time_ms_p95", "solver_failures",
+                "realtime_factor", "duration_s", "controller", "scenario"):
+        assert key in metrics, key
+    res = Result.load(out)
+    e = base_errors(*res["base_pose"].T, res["ref_x"], res["ref_y"], res["ref_yaw"])
+    assert metrics["C_zeta_b"] == pytest.approx(np.sum(e**2) * 0.05, rel=1e-12)
+    assert metrics["C_u_b"] == pytest.approx(np.sum(res["u"][:, :2] ** 2) * 0.05, rel=1e-12)
+    scen = tomllib.loads((out / "scenario.toml").read_text())
+    assert scen["disturbance"]["angular_amplitude"] == 0.2 and scen["terrain"]["mu"] == 0.5
+    assert scen["duration"] == 4.0
+    assert np.allclose(res["mu"], 0.5)
+
+
+def test_bad_names_and_overrides(tmp_path, capsys):
+    assert main(["run", "no-such", "--controller", "pid", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "ScenarioError" in err and "circle-disturbance" in err and "square-mismatch" in err
+    assert main(["run", "circle-disturbance", "--controller", "pid", "--set", "path.radiuz=3"]) == 2
+    assert "unknown key 'radiuz'" in capsys.readouterr().err
+    assert main(["run", "circle-disturbance", "--controller", "pid", "--set", "path.radius=big"]) == 2
+    assert "path.radius: expected a number" in capsys.readouterr().err
+    assert main(["run", "circle-disturbance", "--controller", "pid", "--set", "nonsense"]) == 2
+    assert "KEY=VALUE" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
+def test_scenarios_lists_all(capsys):
+    assert main(["scenarios"]) == 0
+    out = capsys.readouterr().out
+    for name in ("circle-disturbance", "lemniscate-disturbance", "circle-mismatch", "lemniscate-mismatch", "square-mismatch"):
+        assert name in out
+
+
+def test_compare_writes_table_report_and_figures(tmp_path):
+    out = tmp_path / "cmp"
+    assert main(["compare", "circle-mismatch", "--duration", "3", "--out", str(out)]) == 0
+    for name in ("metrics.csv", "report.md", "tracking.png", "indices.png", "scenario.toml"):
+        assert (out / name).is_file(), name
+    rows = (out / "metrics.csv").read_text().strip().splitlines()
+    assert len(rows) == 4 and rows[1].split(",")[-2:] == ["pid", "circle-mismatch"]
+    assert "| C_zeta_b: nmpc vs pid | -55 % |" in (out / "report.md").read_text()
+    assert (out / "nmpc" / "mismatched.urdf").is_file()  # the controller's model is kept
