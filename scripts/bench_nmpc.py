@@ -78,6 +78,8 @@ def main(argv=None) -> int:
                 ctrl = NmpcController(robot, NmpcParams(solver=mode))
             m = run(scen, ctrl, robot, progress=False).metrics
             rows.append((mode, m["solve_time_ms_median"], m["solve_time_ms_p95"], m["solver_failures"], m["rms_position_error_b"]))
+            print(f"{mode}: median {m['solve_time_ms_median']:.2f} ms, p95 {m['solve_time_ms_p95']:.2f} ms, "
+                  f"failures {m['solver_failures']}, RMS base error {m['rms_position_error_b']:.3f} m", flush=True)
         except RuntimeError as exc:  # e.g. a solver plugin that refuses the problem
             rows.append((mode, float("nan"), float("nan"), -1, float("nan")))
             print(f"{mode}: {str(exc).splitlines()[-1][:200]}")
