@@ -283,7 +283,7 @@ class NmpcController(Controller):
         failed = (not ok) or not np.all(np.isfinite(w))
         if failed:
             self.failures += 1
-            w = w0 if self._w is not None else w0  # the shifted previous plan
+            w = w0  # the shifted previous plan (or the initial rollout)
         if not np.all(np.isfinite(w)):
             w = np.nan_to_num(w0)
         self._w = w

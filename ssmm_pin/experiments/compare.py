@@ -77,8 +77,7 @@ def compare(scenario, robot, out: Path, controllers=CONTROLLERS, progress: bool 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results = {}
-    plant_reference = scenario.build_reference(robot)
-    del plant_reference  # built per run; kept here to fail early on an unreachable arm square
+    scenario.build_reference(robot)  # fail early on an unreachable arm square, before any run
     for name in controllers:
         results[name] = run_one(scenario, name, robot, out / name, progress=progress, figures=False)
     keys = list(next(iter(results.values())).metrics)

@@ -10,8 +10,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ssmm_pin.experiments.metrics import base_errors  # noqa: E402
-
 COLORS = {"pid": "tab:orange", "nmpc": "tab:blue", "rnmpc": "tab:green"}
 LABELS = {"pid": "PID", "nmpc": "NMPC", "rnmpc": "R-NMPC"}
 
@@ -53,12 +51,10 @@ def tracking_figure(results: dict, path: Path, title: str = "") -> Path:
         _mark(ea, marks)
         _mark(ua, marks)
     for name, res in results.items():
-        e = base_errors(*res["base_pose"].T, res["ref_x"], res["ref_y"], res["ref_yaw"])
         axes[1, 0].plot(res["t"], res["ref_x"] - res["base_pose"][:, 0], color=COLORS.get(name), lw=1)
         axes[2, 0].plot(res["t"], res["ref_y"] - res["base_pose"][:, 1], color=COLORS.get(name), lw=1)
         axes[1, 1].plot(res["t"], res["u"][:, 1], color=COLORS.get(name), lw=1)
         axes[2, 1].plot(res["t"], res["u"][:, 0], color=COLORS.get(name), lw=1)
-        del e
     axes[1, 0].set(xlabel="t [s]", ylabel="e x_b [m]")
     axes[2, 0].set(xlabel="t [s]", ylabel="e y_b [m]")
     axes[1, 1].set(xlabel="t [s]", ylabel="F_b [N]")
