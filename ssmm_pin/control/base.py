@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ssmm_pin.experiments.metrics import base_errors
+
 
 @dataclass(frozen=True)
 class Command:
@@ -37,15 +39,13 @@ def tracking_errors(robot, q, v, ref: dict, k: int = 0) -> dict[str, np.ndarray]
     error [rad/s]); arm: ``arm`` (joint errors [rad]), ``arm_v`` (joint speed errors [rad/s]).
     """
     x, y, yaw = robot.base_pose(q)
-    ry = ref["yaw"][k]
-    dx, dy = ref["x"][k] - x, ref["y"][k] - y
-    c, s = np.cos(ry), np.sin(ry)
+    e_yaw, e_along, e_cross = base_errors(x, y, yaw, ref["x"][k], ref["y"][k], ref["yaw"][k])[0]
     ix, iy, iw = (robot.joint(n).idx_v for n in ("base_x", "base_y", "base_yaw"))
     fwd = np.cos(yaw) * v[ix] + np.sin(yaw) * v[iy]
     return {
-        "yaw": np.array([np.arctan2(np.sin(ry - yaw), np.cos(ry - yaw))]),
-        "along": np.array([c * dx + s * dy]),
-        "cross": np.array([-s * dx + c * dy]),
+        "yaw": np.array([e_yaw]),
+        "along": np.array([e_along]),
+        "cross": np.array([e_cross]),
         "v": np.array([ref["v"][k] - fwd]),
         "w": np.array([ref["w"][k] - v[iw]]),
         "arm": ref["arm"][k] - q[robot.arm_idx_q],

@@ -159,7 +159,6 @@ class NmpcController(Controller):
                 ubg.append(1e-3)
         G = ca.vertcat(*g)
         self._lbg, self._ubg = np.array(lbg), np.array(ubg)
-        self._npass = N if p.passivity else 0
         # Bounds on w.
         lbx, ubx = [], []
         qlo, qhi = np.full(nx, -np.inf), np.full(nx, np.inf)
@@ -174,6 +173,8 @@ class NmpcController(Controller):
         self._W, self._P, self._residual, self._G = W, P, residual, G
         self.nw, self.np_ = W.shape[0], P.shape[0]
         self.objective = ca.Function("objective", [W, P], [0.5 * ca.sumsqr(residual)])
+        pass_rows = [nx + k * (nx + 1) + nx for k in range(N)] if p.passivity else []
+        self._passivity_fun = ca.Function("nmpc_passivity", [W, P], [G[pass_rows]]).expand() if pass_rows else None
 
         if p.solver == "rti":
             Jr = ca.jacobian(residual, W)
@@ -184,8 +185,7 @@ class NmpcController(Controller):
             self.codegen = False
             if p.codegen:
                 try:
-                    key = f"nmpc_{r.content_hash}_{N}_{p.substeps}_{int(p.passivity)}_{abs(hash((p.q_pos, p.q_vel, p.q_u, p.p_n, p.p_n_vel, p.dt, p.lateral_damping))) % 10**8}"
-                    qp_data = compiled([qp_data], key)["nmpc_qp_data"]
+                    qp_data = compiled([qp_data], "nmpc_qp_data")["nmpc_qp_data"]  # keyed by content
                     self.codegen = True
                 except CompilationError:
                     pass
@@ -290,7 +290,7 @@ class NmpcController(Controller):
         self.last_plan = w
         u = self.saturate(self._u0(w))
         stats = {"solve_time": elapsed, "failed": failed, **info}
-        if self._npass:
+        if self._passivity_fun is not None:
             stats["passivity_max"] = self.passivity_residual(w, pvec)
         return u, stats
 
@@ -308,12 +308,7 @@ class NmpcController(Controller):
 
     def passivity_residual(self, w: np.ndarray, pvec: np.ndarray) -> float:
         """max_k of V(x_{k+1}) - V(x_k) - supplied energy, for the plan ``w`` [J]."""
-        if not hasattr(self, "_g_fun"):
-            self._g_fun = ca.Function("nmpc_g", [self._W, self._P], [self._G])
-        g = np.asarray(self._g_fun(w, pvec)).ravel()
-        nx = self.model.nx
-        idx = [nx + k * (nx + 1) + nx for k in range(self.params.horizon)]
-        return float(np.max(g[idx]))
+        return float(np.max(np.asarray(self._passivity_fun(w, pvec))))
 
     def step(self, t, measurement, reference) -> Command:
         x0 = self.model.state(measurement.q, measurement.v)

@@ -56,7 +56,7 @@ def run_one(scenario, controller_name: str, robot, out: Path, progress: bool = T
         ctrl = make_controller(controller_name, model_robot, scenario.timing.control_period)
         res = run(scenario, ctrl, robot, progress=progress)
         if scenario.mismatch.enabled:
-            res._extra_files = [model_robot.urdf_path]
+            res.extra_files.append(model_robot.urdf_path)
         folder = res.save(out)
     finally:
         shutil.rmtree(work, ignore_errors=True)

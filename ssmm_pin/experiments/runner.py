@@ -45,6 +45,7 @@ class Result:
     metrics: dict[str, float]
     metadata: dict = field(default_factory=dict)
     scenario_toml: str = ""
+    extra_files: list[Path] = field(default_factory=list)  # copied into the run folder (e.g. a model URDF)
 
     def __getitem__(self, key: str) -> np.ndarray:
         return self.series[key]
@@ -59,7 +60,7 @@ class Result:
             (tmp / "metrics.json").write_text(json.dumps(self.metrics, indent=2))
             (tmp / "metadata.json").write_text(json.dumps(self.metadata, indent=2, default=str))
             (tmp / "scenario.toml").write_text(self.scenario_toml)
-            for extra in getattr(self, "_extra_files", []):
+            for extra in self.extra_files:
                 shutil.copy(extra, tmp / Path(extra).name)
             if folder.exists():
                 shutil.rmtree(folder)
@@ -146,10 +147,10 @@ def run(scenario, controller, robot, *, reference=None, plant=None, progress: bo
         rows["u_c"].append(cmd.u_c)
         rows["u"].append(u)
         rows["slip"].append(plant.disturbance.at(meas.t, plant.duration))
-        rows["mu"].append(plant.wheel_friction())
         rows["solve_time"].append(float(cmd.stats.get("solve_time", 0.0)))
         rows["failed"].append(bool(cmd.stats.get("failed", False)))
         meas = plant.advance(u)
+        rows["mu"].append(plant.last_mu)  # the friction under each wheel during that period
         bar.update(1)
     bar.close()
     wall = time.perf_counter() - wall
@@ -160,7 +161,8 @@ def run(scenario, controller, robot, *, reference=None, plant=None, progress: bo
     for k in ("x", "y", "yaw", "v", "w", "s"):
         series[f"ref_{k}"] = ref[k]
     series["ref_arm"] = ref["arm"]
-    pose = np.array([[robot.base_pose(q)[0], robot.base_pose(q)[1], yw] for q, yw in zip(series["q"], yaw_unwrapped)])
+    pose = np.array([robot.base_pose(q) for q in series["q"]])
+    pose[:, 2] = yaw_unwrapped
     series["base_pose"] = pose
     metrics = compute_metrics(pose, ref, series["q"][:, robot.arm_idx_q], series["u"], period)
     st = series["solve_time"] * 1e3

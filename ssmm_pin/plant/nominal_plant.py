@@ -35,6 +35,8 @@ class NominalPlant:
         nq = self.robot.nq
         return Measurement(t=self.t, q=self.x[:nq].copy(), v=self.x[nq:].copy())
 
+    last_mu = np.full(4, np.nan)  # no terrain in the nominal model
+
     def advance(self, u) -> Measurement:
         self.x = self.model.simulate(self.x, np.asarray(u, dtype=float))
         self.t += self.control_period

@@ -139,7 +139,7 @@ class Plant:
         self.codegen = False
         if codegen:
             try:
-                fns = compiled([advance, wheels], f"plant_{r.content_hash}_{self.n_sub}")
+                fns = compiled([advance, wheels], "plant")  # the cache is keyed by the functions' content
                 advance, wheels = fns["plant_advance"], fns["plant_wheels"]
                 self.codegen = True
             except CompilationError:
@@ -154,6 +154,7 @@ class Plant:
         self.q = np.array(q0, dtype=float)
         self.v = np.zeros(self.robot.nv) if v0 is None else np.array(v0, dtype=float)
         self.work = np.zeros(2)
+        self.last_mu = np.full(4, np.nan)  # friction under the wheels during the last period
         return self.measure()
 
     def slip(self, t: float) -> np.ndarray:
@@ -190,8 +191,8 @@ class Plant:
         if u.shape != (self.robot.nu,) or not np.all(np.isfinite(u)):
             raise SsmmError(f"plant: input u must be {self.robot.nu} finite values, got {u}")
         x = np.concatenate([self.q, self.v, self.work])
-        mu = self.wheel_friction()
-        x = np.asarray(self._advance(x, u, mu, self.slip(self.t))).ravel()
+        self.last_mu = self.wheel_friction()
+        x = np.asarray(self._advance(x, u, self.last_mu, self.slip(self.t))).ravel()
         nq, nv = self.robot.nq, self.robot.nv
         self.q, self.v, self.work = x[:nq], x[nq : nq + nv], x[nq + nv :]
         j = self.robot.joint("base_yaw")  # keep (cos, sin) on the unit circle against round-off
