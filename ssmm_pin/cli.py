@@ -48,6 +48,58 @@ def _out(args, default: str) -> Path:
     return Path(args.out) if args.out else Path("runs") / default
 
 
+def _cmd_view(args) -> int:
+    import signal
+    import time
+    import tomllib
+
+    from ssmm_pin import load_robot
+    from ssmm_pin.experiments import Result
+    from ssmm_pin.experiments.scenario import scenario_from_dict
+    from ssmm_pin.viz.meshcat_view import MeshcatServer, RobotViewer, write_html
+
+    run_dir = Path(args.run_dir)
+    res = Result.load(run_dir)
+    terrain = scenario_from_dict(tomllib.loads(res.scenario_toml), str(run_dir / "scenario.toml")).terrain
+    robot = load_robot(res.metadata.get("robot_urdf") if args.urdf is None else args.urdf)
+    if args.html:
+        start = time.perf_counter()
+        path = write_html(res, robot, args.html, fps=args.fps, terrain=terrain)
+        print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - start:.1f} s")
+        return 0
+    with MeshcatServer(run_dir / "meshcat.log") as server:
+        signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+        viewer = RobotViewer(robot, server.zmq_url)
+        viewer.add_terrain(terrain)
+        frames = viewer.animate(res, args.fps)
+        print(f"playing {frames} frames of {run_dir} at {server.web_url}", flush=True)
+        print("stop with Ctrl-C", flush=True)
+        try:
+            deadline = time.monotonic() + args.exit_after if args.exit_after else None
+            while deadline is None or time.monotonic() < deadline:
+                time.sleep(0.2)
+        except KeyboardInterrupt:
+            pass
+    return 0
+
+
+def _html_for(args, folders: list[Path]) -> None:
+    if not getattr(args, "html", False):
+        return
+    import tomllib
+
+    from ssmm_pin import load_robot
+    from ssmm_pin.experiments import Result
+    from ssmm_pin.experiments.scenario import scenario_from_dict
+    from ssmm_pin.viz.meshcat_view import write_html
+
+    robot = load_robot()
+    for folder in folders:
+        res = Result.load(folder)
+        terrain = scenario_from_dict(tomllib.loads(res.scenario_toml), str(folder)).terrain
+        print(f"3D view: {write_html(res, robot, folder / 'animation.html', terrain=terrain)}")
+
+
 def _cmd_scenarios(args) -> int:
     from ssmm_pin.experiments import available_scenarios, load_scenario
 
@@ -64,6 +116,7 @@ def _cmd_run(args) -> int:
     scen = _scenario(args)
     out = _out(args, f"{scen.name}-{args.controller}")
     res = run_one(scen, args.controller, load_robot(), out)
+    _html_for(args, [out])
     print(json.dumps(res.metrics, indent=2))
     print(f"run folder: {out}")
     return 0
@@ -75,7 +128,8 @@ def _cmd_compare(args) -> int:
 
     scen = _scenario(args)
     out = _out(args, f"{scen.name}-compare")
-    compare(scen, load_robot(), out)
+    results = compare(scen, load_robot(), out)
+    _html_for(args, [out / name for name in results])
     print((out / "report.md").read_text())
     print(f"comparison folder: {out}")
     return 0
@@ -90,8 +144,10 @@ def _cmd_demo(args) -> int:
     out = Path(args.out) if args.out else Path("runs") / "demo"
     print(f"demo: PID, NMPC and R-NMPC on {scen.name}, {scen.duration:.0f} s (first run compiles the NMPC, ~1 min)")
     compare(scen, load_robot(), out)
+    _html_for(argparse.Namespace(html=True), [out / "rnmpc"])
+    (out / "rnmpc" / "animation.html").replace(out / "animation.html")
     print((out / "report.md").read_text())
-    print(f"figures: {out / 'tracking.png'}, {out / 'indices.png'}")
+    print(f"figures: {out / 'tracking.png'}, {out / 'indices.png'}; 3D: {out / 'animation.html'} (R-NMPC)")
     return 0
 
 
@@ -116,7 +172,15 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--out", default=None, help="output folder (default: runs/<scenario>-...)")
         p.add_argument("--set", action="append", metavar="KEY=VALUE",
                        help="override a scenario value, e.g. disturbance.angular_amplitude=0.2 (repeatable)")
+        p.add_argument("--html", action="store_true", help="also write animation.html (self-contained 3D view) per run")
         p.set_defaults(func=func)
+    p = sub.add_parser("view", help="play a run folder in the browser (meshcat), or write it as HTML")
+    p.add_argument("run_dir", help="a run folder (from `ssmm-pin run` or `compare`)")
+    p.add_argument("--html", default=None, metavar="FILE", help="write a self-contained HTML page instead of serving")
+    p.add_argument("--fps", type=float, default=10.0, help="animation frame rate [frames/s] (subsampling)")
+    p.add_argument("--urdf", default=None, help="robot URDF (default: the one recorded in the run)")
+    p.add_argument("--exit-after", type=float, default=None, metavar="S", help="stop serving after S seconds")
+    p.set_defaults(func=_cmd_view)
     p = sub.add_parser("demo", help="a short circle-disturbance comparison with figures (the Quick start job)")
     p.add_argument("--duration", type=float, default=30.0)
     p.add_argument("--out", default=None)

@@ -14,9 +14,9 @@ from ssmm_pin.experiments.metrics import base_errors
 def test_run_writes_every_file_with_consistent_metrics(tmp_path, capsys):
     out = tmp_path / "run"
     rc = main(["run", "circle-disturbance", "--controller", "pid", "--duration", "4", "--out", str(out),
-               "--set", "disturbance.angular_amplitude=0.2", "--set", "terrain.mu=0.5"])
+               "--set", "disturbance.angular_amplitude=0.2", "--set", "terrain.mu=0.5", "--html"])
     assert rc == 0
-    for name in ("metrics.json", "timeseries.npz", "scenario.toml", "metadata.json", "tracking.png"):
+    for name in ("metrics.json", "timeseries.npz", "scenario.toml", "metadata.json", "tracking.png", "animation.html"):
         assert (out / name).is_file(), name
     metrics = json.loads((out / "metrics.json").read_text())
     for key in ("C_zeta_b", "C_u_b", "C_tot_b", "C_zeta_a", "C_u_a", "C_tot_a", "rms_position_error_b",
