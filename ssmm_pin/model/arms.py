@@ -1,0 +1,257 @@
+"""Mount another fixed-base arm on the skid-steer base.
+
+:func:`compose_urdf` builds one URDF (with yourdfpy) from the paper's base (its 3R arm removed)
+and any fixed-base arm URDF: an example-robot-data arm by name (:data:`ARMS`) or a file. The arm
+is attached to ``base_link`` by a fixed joint ``arm_mount`` at a configurable pose; gripper,
+finger and mimic joints are locked (turned into fixed joints at a configurable value); an
+``end_effector`` frame is added at the arm's tool link; mesh paths are made absolute and
+checked; arm link/joint names that clash with the base's are prefixed with ``arm_``.
+
+:func:`append_arm_model` builds the same robot with ``pinocchio.appendModel`` instead: the two
+routes give the same model up to the order of the joints (index by name).
+"""
+
+from __future__ import annotations
+
+import copy
+import re
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import yourdfpy
+
+from ssmm_pin.errors import UrdfError, UrdfNotFoundError
+from ssmm_pin.model.urdf import default_urdf_path
+
+#: example-robot-data fixed-base arms: name -> (URDF path under robots/, default tool link).
+ARMS: dict[str, tuple[str, str | None]] = {
+    "z1": ("z1_description/urdf/z1.urdf", "link06"),
+    "panda": ("panda_description/urdf/panda.urdf", "panda_hand_tcp"),
+    "ur3": ("ur_description/urdf/ur3_robot.urdf", "tool0"),
+    "ur5": ("ur_description/urdf/ur5_robot.urdf", "tool0"),
+    "ur10": ("ur_description/urdf/ur10_robot.urdf", "tool0"),
+    "xarm7": ("xarm_description/urdf/xarm7.urdf", None),
+}
+#: Default mount of the arm: on the top face of the base, at its centre [m, rad].
+DEFAULT_MOUNT = (0.0, 0.0, 0.1, 0.0, 0.0, 0.0)
+#: Joints locked by default: names matching this pattern, and every mimic joint.
+LOCK_PATTERN = re.compile(r"finger|gripper", re.IGNORECASE)
+#: Links and joints of the paper's 3R arm (removed before mounting another arm).
+PAPER_ARM = {"links": ("arm_link_1", "arm_link_2", "arm_link_3", "end_effector"),
+             "joints": ("arm_joint_1", "arm_joint_2", "arm_joint_3", "end_effector_joint")}
+
+
+class ArmError(UrdfError):
+    """An arm cannot be mounted (unknown name, floating root, nothing actuated, unreadable mesh)."""
+
+
+def robots_share() -> Path:
+    """example-robot-data's ``robots/`` folder."""
+    import pinocchio as pin
+
+    return Path(pin.__file__.split("cmeel.prefix")[0]) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
+
+
+def arm_urdf_path(arm: str | Path) -> tuple[Path, str | None]:
+    """The URDF file of ``arm`` (a name of :data:`ARMS` or a path) and its default tool link.
+
+    Raises:
+        ArmError: an unknown name (listing the available arms).
+        UrdfNotFoundError: a path that does not exist.
+    """
+    if str(arm) in ARMS:
+        rel, tool = ARMS[str(arm)]
+        return robots_share() / rel, tool
+    path = Path(arm)
+    if path.suffix == ".urdf" or path.exists():
+        if not path.is_file():
+            raise UrdfNotFoundError(f"arm URDF file not found: {path}")
+        return path, None
+    raise ArmError(f"unknown arm '{arm}': give a URDF path or one of {sorted(ARMS)}")
+
+
+def _resolve_mesh(filename: str, urdf_path: Path) -> Path:
+    if filename.startswith("package://"):
+        rest = filename[len("package://"):]
+        for root in (robots_share().parent.parent, robots_share()):  # share/, share/example-robot-data/robots
+            cand = root / rest
+            if cand.is_file():
+                return cand
+        return robots_share().parent.parent / rest
+    if filename.startswith("file://"):
+        return Path(filename[len("file://"):])
+    p = Path(filename)
+    return p if p.is_absolute() else (urdf_path.parent / p).resolve()
+
+
+def _motion(joint, value: float) -> np.ndarray:
+    """Homogeneous transform of ``joint`` moved to ``value`` [rad or m]."""
+    axis = np.asarray(joint.axis if joint.axis is not None else (1.0, 0.0, 0.0), dtype=float)
+    axis = axis / np.linalg.norm(axis)
+    T = np.eye(4)
+    if joint.type == "prismatic":
+        T[:3, 3] = axis * value
+    else:
+        K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+        T[:3, :3] = np.eye(3) + np.sin(value) * K + (1 - np.cos(value)) * K @ K
+    return T
+
+
+def _rpy_matrix(xyz_rpy) -> np.ndarray:
+    x, y, z, r, p, yw = (float(v) for v in xyz_rpy)
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(yw), np.sin(yw)
+    T = np.eye(4)
+    T[:3, :3] = [[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                 [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                 [-sp, cp * sr, cp * cr]]
+    T[:3, 3] = (x, y, z)
+    return T
+
+
+def load_arm(arm: str | Path, lock: dict[str, float] | None = None):
+    """The arm's URDF (yourdfpy, meshes not loaded) with absolute mesh paths, locked joints and
+    its root link. Returns ``(urdf, path, root_link, tool_link, locked_names)``.
+
+    Raises:
+        ArmError: floating root, no actuated joint left, or an unreadable mesh (with the file).
+    """
+    path, tool = arm_urdf_path(arm)
+    try:
+        urdf = yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=False)
+    except Exception as exc:  # yourdfpy raises various parser errors
+        raise ArmError(f"{path}: cannot read the arm URDF ({exc})") from exc
+    robot = copy.deepcopy(urdf.robot)
+    children = {j.child for j in robot.joints}
+    roots = [link.name for link in robot.links if link.name not in children]
+    if len(roots) != 1:
+        raise ArmError(f"{path}: expected one root link, found {roots}")
+    root = roots[0]
+    for j in robot.joints:
+        if j.parent == root and j.type in ("floating", "planar"):
+            raise ArmError(f"{path}: the arm has a {j.type} root joint '{j.name}'; mount a fixed-base arm")
+    # Drop a 'world' root attached by a fixed joint: the arm's own base link becomes the root.
+    if root == "world":
+        first = [j for j in robot.joints if j.parent == "world"]
+        if len(first) == 1 and first[0].type == "fixed":
+            robot.joints.remove(first[0])
+            robot.links = [link for link in robot.links if link.name != "world"]
+            root = first[0].child
+    lock = dict(lock or {})
+    locked = []
+    for j in robot.joints:
+        if j.type in ("revolute", "continuous", "prismatic") and (j.mimic is not None or LOCK_PATTERN.search(j.name) or j.name in lock):
+            value = lock.get(j.name, 0.0)
+            j.origin = (np.eye(4) if j.origin is None else np.asarray(j.origin)) @ _motion(j, value)
+            j.type, j.mimic, j.limit, j.dynamics = "fixed", None, None, None
+            locked.append(j.name)
+    actuated = [j.name for j in robot.joints if j.type in ("revolute", "continuous", "prismatic")]
+    if not actuated:
+        raise ArmError(f"{path}: no actuated joint in the arm (joints: {[j.name for j in robot.joints]})")
+    for link in robot.links:
+        for geom in [*link.visuals, *link.collisions]:
+            mesh = geom.geometry.mesh if geom.geometry is not None else None
+            if mesh is not None:
+                resolved = _resolve_mesh(mesh.filename, path)
+                if not resolved.is_file():
+                    raise ArmError(f"{path}: link '{link.name}': mesh '{mesh.filename}' cannot be read ({resolved})")
+                mesh.filename = str(resolved)
+    if tool is None or tool not in {link.name for link in robot.links}:
+        last = [j for j in robot.joints if j.name == actuated[-1]][0]
+        tool = last.child
+    return robot, path, root, tool, locked
+
+
+def compose_urdf(arm: str | Path, out_path: str | Path, mount=DEFAULT_MOUNT, lock: dict[str, float] | None = None,
+                 base_urdf: str | Path | None = None) -> Path:
+    """Write the URDF of the skid-steer base carrying ``arm`` to ``out_path`` (see module docstring).
+
+    Args:
+        arm: an example-robot-data arm name (:data:`ARMS`) or the path of a fixed-base arm URDF.
+        out_path: where to write the composed URDF.
+        mount: (x, y, z [m], roll, pitch, yaw [rad]) of the arm's root in ``base_link``.
+        lock: values [rad or m] of locked joints (default 0; grippers, fingers, mimic joints are
+            always locked; any joint named here is locked too).
+        base_urdf: the base (default: the paper's SSMM, whose 3R arm is removed).
+    """
+    base = yourdfpy.URDF.load(str(base_urdf or default_urdf_path()), load_meshes=False, build_scene_graph=False)
+    robot = copy.deepcopy(base.robot)
+    robot.links = [link for link in robot.links if link.name not in PAPER_ARM["links"]]
+    robot.joints = [j for j in robot.joints if j.name not in PAPER_ARM["joints"]]
+    arm_robot, arm_path, root, tool, _ = load_arm(arm, lock)
+    taken = {link.name for link in robot.links} | {j.name for j in robot.joints}
+
+    def rename(name):
+        return f"arm_{name}" if name in taken or name == "end_effector" else name
+
+    names = {link.name: rename(link.name) for link in arm_robot.links}
+    for link in arm_robot.links:
+        link.name = names[link.name]
+    for j in arm_robot.joints:
+        j.name, j.parent, j.child = rename(j.name), names[j.parent], names[j.child]
+    robot.links += arm_robot.links
+    robot.joints += arm_robot.joints
+    robot.joints.append(yourdfpy.Joint(name="arm_mount", type="fixed", parent="base_link", child=names[root],
+                                       origin=_rpy_matrix(mount)))
+    robot.links.append(yourdfpy.Link(name="end_effector"))
+    robot.joints.append(yourdfpy.Joint(name="end_effector_joint", type="fixed", parent=names[tool],
+                                       child="end_effector", origin=np.eye(4)))
+    known = {m.name for m in robot.materials}
+    robot.materials += [m for m in arm_robot.materials if m.name not in known]
+    robot.name = f"ssmm_{Path(str(arm)).stem}"
+    out_path = Path(out_path)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkstemp(suffix=".urdf", dir=out_path.parent)[1])
+    yourdfpy.URDF(robot=robot, build_scene_graph=False, load_meshes=False).write_xml_file(str(tmp))
+    tmp.replace(out_path)
+    return out_path
+
+
+def append_arm_model(arm: str | Path, mount=DEFAULT_MOUNT, lock: dict[str, float] | None = None, armature: float = 0.1,
+                     gravity: float = 9.8062):
+    """The same robot built with ``pinocchio.appendModel`` (base without its 3R arm + the arm model
+    with its locked joints removed by ``buildReducedModel``). Returns a ``pinocchio.Model``."""
+    import pinocchio as pin
+
+    base = yourdfpy.URDF.load(str(default_urdf_path()), load_meshes=False, build_scene_graph=False)
+    robot = copy.deepcopy(base.robot)
+    robot.links = [link for link in robot.links if link.name not in PAPER_ARM["links"]]
+    robot.joints = [j for j in robot.joints if j.name not in PAPER_ARM["joints"]]
+    with tempfile.TemporaryDirectory() as tmp:
+        base_path = Path(tmp) / "base.urdf"
+        yourdfpy.URDF(robot=robot, build_scene_graph=False, load_meshes=False).write_xml_file(str(base_path))
+        base_model = pin.buildModelFromUrdf(str(base_path))
+    path, _ = arm_urdf_path(arm)
+    arm_model = pin.buildModelFromUrdf(str(path))
+    _, _, _, _, locked = load_arm(arm, lock)
+    lock = dict(lock or {})
+    q_lock = pin.neutral(arm_model)
+    ids = []
+    for name in locked:
+        jid = arm_model.getJointId(name)
+        if jid < arm_model.njoints:
+            q_lock[arm_model.joints[jid].idx_q] = lock.get(name, 0.0)
+            ids.append(jid)
+    arm_model = pin.buildReducedModel(arm_model, ids, q_lock) if ids else arm_model
+    taken = {f.name for f in base_model.frames}
+    bodies = {f.name for f in arm_model.frames if f.type == pin.FrameType.BODY}
+    for i in range(1, len(arm_model.frames)):  # same renaming rule as compose_urdf
+        f = arm_model.frames[i]
+        if f.name in taken:
+            f.name = f"arm_{f.name}"
+        if f.type == pin.FrameType.FIXED_JOINT and f.name in bodies:  # z1: joint and link 'gripperStator'
+            f.name = f"{f.name}_joint"
+        arm_model.frames[i] = f
+    for jid in range(1, arm_model.njoints):
+        if arm_model.names[jid] in taken:
+            arm_model.names[jid] = f"arm_{arm_model.names[jid]}"
+    fid = base_model.getFrameId("base_link", pin.FrameType.BODY)
+    T = _rpy_matrix(mount)
+    model = pin.appendModel(base_model, arm_model, fid, pin.SE3(T[:3, :3], T[:3, 3]))
+    model.gravity.linear = np.array([0.0, 0.0, -gravity])
+    base_names = {"base_x", "base_y", "base_yaw"}
+    for jid in range(1, model.njoints):
+        if model.names[jid] not in base_names:
+            j = model.joints[jid]
+            model.armature[j.idx_v : j.idx_v + j.nv] = armature
+    return model
