@@ -61,7 +61,13 @@ def _cmd_view(args) -> int:
     run_dir = Path(args.run_dir)
     res = Result.load(run_dir)
     terrain = scenario_from_dict(tomllib.loads(res.scenario_toml), str(run_dir / "scenario.toml")).terrain
-    robot = load_robot(res.metadata.get("robot_urdf") if args.urdf is None else args.urdf)
+    kept = run_dir / Path(res.metadata.get("robot_urdf", "")).name  # the composed URDF kept with the run
+    if args.arm is not None:
+        robot = load_robot(arm=args.arm)
+    elif args.urdf is not None:
+        robot = load_robot(args.urdf)
+    else:
+        robot = load_robot(kept if kept.suffix == ".urdf" and kept.is_file() else res.metadata.get("robot_urdf"))
     if args.html:
         start = time.perf_counter()
         path = write_html(res, robot, args.html, fps=args.fps, terrain=terrain)
@@ -93,7 +99,7 @@ def _html_for(args, folders: list[Path]) -> None:
     from ssmm_pin.experiments.scenario import scenario_from_dict
     from ssmm_pin.viz.meshcat_view import write_html
 
-    robot = load_robot()
+    robot = load_robot(arm=getattr(args, "arm", None))
     for folder in folders:
         res = Result.load(folder)
         terrain = scenario_from_dict(tomllib.loads(res.scenario_toml), str(folder)).terrain
@@ -115,7 +121,7 @@ def _cmd_run(args) -> int:
 
     scen = _scenario(args)
     out = _out(args, f"{scen.name}-{args.controller}")
-    res = run_one(scen, args.controller, load_robot(), out)
+    res = run_one(scen, args.controller, load_robot(arm=args.arm), out)
     _html_for(args, [out])
     print(json.dumps(res.metrics, indent=2))
     print(f"run folder: {out}")
@@ -128,7 +134,7 @@ def _cmd_compare(args) -> int:
 
     scen = _scenario(args)
     out = _out(args, f"{scen.name}-compare")
-    results = compare(scen, load_robot(), out)
+    results = compare(scen, load_robot(arm=args.arm), out)
     _html_for(args, [out / name for name in results])
     print((out / "report.md").read_text())
     print(f"comparison folder: {out}")
@@ -173,12 +179,15 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--set", action="append", metavar="KEY=VALUE",
                        help="override a scenario value, e.g. disturbance.angular_amplitude=0.2 (repeatable)")
         p.add_argument("--html", action="store_true", help="also write animation.html (self-contained 3D view) per run")
+        p.add_argument("--arm", default=None, metavar="NAME|PATH",
+                       help="mount another arm: an example-robot-data name (z1, panda, ur5, ...) or a fixed-base arm URDF")
         p.set_defaults(func=func)
     p = sub.add_parser("view", help="play a run folder in the browser (meshcat), or write it as HTML")
     p.add_argument("run_dir", help="a run folder (from `ssmm-pin run` or `compare`)")
     p.add_argument("--html", default=None, metavar="FILE", help="write a self-contained HTML page instead of serving")
     p.add_argument("--fps", type=float, default=10.0, help="animation frame rate [frames/s] (subsampling)")
     p.add_argument("--urdf", default=None, help="robot URDF (default: the one recorded in the run)")
+    p.add_argument("--arm", default=None, metavar="NAME|PATH", help="the arm the run was made with (default: the recorded URDF)")
     p.add_argument("--exit-after", type=float, default=None, metavar="S", help="stop serving after S seconds")
     p.set_defaults(func=_cmd_view)
     p = sub.add_parser("demo", help="a short circle-disturbance comparison with figures (the Quick start job)")

@@ -28,6 +28,7 @@ not available there so exact Hessian, QPs by proxqp), ``"fatrop"``.
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -187,8 +188,8 @@ class NmpcController(Controller):
                 try:
                     qp_data = compiled([qp_data], "nmpc_qp_data")["nmpc_qp_data"]  # keyed by content
                     self.codegen = True
-                except CompilationError:
-                    pass
+                except CompilationError as exc:
+                    warnings.warn(f"NMPC runs its QP data interpreted (slower): {exc}", RuntimeWarning, stacklevel=2)
             self._qp_data = qp_data
             Hs = ca.Sparsity(H.sparsity())
             self._qp = ca.conic("nmpc_qp", p.qp_solver, {"h": Hs, "a": A.sparsity()}, self._qp_options())

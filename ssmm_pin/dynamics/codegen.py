@@ -23,6 +23,9 @@ from ssmm_pin.errors import CompilationError
 
 #: Compiler flags. -O2 keeps the compile of large expression graphs within a minute.
 CFLAGS = ("-O2", "-fPIC", "-shared", "-march=native")
+#: Optimization levels tried in turn when the compiler fails (gcc 12 can crash on very large
+#: generated files at -O2, e.g. the NMPC of a 6-joint arm).
+FALLBACK_LEVELS = ("-O1", "-O0")
 
 
 def _key(functions: list[ca.Function], flags: tuple[str, ...]) -> str:
@@ -58,12 +61,18 @@ def compiled(functions: list[ca.Function], name: str, flags: tuple[str, ...] = C
                 gen.add(f)
             gen.generate(tmp + os.sep)
             out = Path(tmp) / f"{name}.so"
-            proc = subprocess.run(
-                [cc, *flags, str(Path(tmp) / f"{name}.c"), "-o", str(out), "-lm"],
-                capture_output=True,
-                text=True,
-            )
-            if proc.returncode != 0:
-                raise CompilationError(f"{cc} failed on {name}.c: {proc.stderr[-2000:]}")
+            levels = [flags] + [tuple(level if f.startswith("-O") else f for f in flags) for level in FALLBACK_LEVELS]
+            errors = []
+            for attempt in levels:
+                proc = subprocess.run(
+                    [cc, *attempt, str(Path(tmp) / f"{name}.c"), "-o", str(out), "-lm"],
+                    capture_output=True,
+                    text=True,
+                )
+                if proc.returncode == 0:
+                    break
+                errors.append(f"{' '.join(attempt)}: {proc.stderr[-600:]}")
+            else:
+                raise CompilationError(f"{cc} failed on {name}.c with every flag set: {' | '.join(errors)}")
             os.replace(out, lib)
     return {f.name(): ca.external(f.name(), str(lib)) for f in functions}

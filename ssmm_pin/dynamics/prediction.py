@@ -56,11 +56,14 @@ class NominalModel:
         a = sym.aba(q, v, tau)
         self.ode = ca.Function("nominal_ode", [x, u], [ca.vertcat(v, a)], ["x", "u"], ["xdot"])
 
+        # The step calls the ODE (MX calls of the SX function) instead of inlining it 4 x substeps
+        # times: generated code and its Jacobian then hold one copy of the dynamics.
         h = params.dt / params.substeps
-        xk = x
+        X, U = ca.MX.sym("x", self.nx), ca.MX.sym("u", nu)
+        xk = X
         for _ in range(params.substeps):
-            xk = self._rk4(xk, u, h)
-        self.step = ca.Function("nominal_step", [x, u], [xk], ["x", "u"], ["x_next"])
+            xk = self._rk4(xk, U, h)
+        self.step = ca.Function("nominal_step", [X, U], [xk], ["x", "u"], ["x_next"])
         V = sym.kinetic_energy(q, v) + sym.potential_energy(q)
         self.storage = ca.Function("storage", [x], [V], ["x"], ["V"])
         self.supply = ca.Function("supply", [x, u], [ca.dot(v, ca.mtimes(sym.input_map(q), u))], ["x", "u"], ["power"])

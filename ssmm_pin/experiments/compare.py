@@ -10,6 +10,7 @@ from pathlib import Path
 
 from ssmm_pin.control import CONTROLLERS, make_controller
 from ssmm_pin.experiments.runner import Result, build_plant, run
+from ssmm_pin.model.urdf import default_urdf_path
 from ssmm_pin.model.variants import mismatched_robot
 
 #: The paper's reported changes (section 6), in %: (metric, controller, baseline) -> percent.
@@ -53,10 +54,13 @@ def run_one(scenario, controller_name: str, robot, out: Path, progress: bool = T
     work = Path(tempfile.mkdtemp(prefix="ssmm-model-"))
     try:
         model_robot = controller_robot(scenario, robot, work)
-        ctrl = make_controller(controller_name, model_robot, scenario.timing.control_period)
+        options = scenario.control.nmpc_options() if controller_name != "pid" else {}
+        ctrl = make_controller(controller_name, model_robot, scenario.timing.control_period, **options)
         res = run(scenario, ctrl, robot, progress=progress)
         if scenario.mismatch.enabled:
             res.extra_files.append(model_robot.urdf_path)
+        if robot.urdf_path.resolve() != default_urdf_path().resolve():
+            res.extra_files.append(robot.urdf_path)  # e.g. the composed URDF of another arm
         folder = res.save(out)
     finally:
         shutil.rmtree(work, ignore_errors=True)

@@ -2,7 +2,7 @@
 
 A scenario file has a top level (``name``, ``description``, ``duration``) and sections
 ``[path]``, ``[arm]``, ``[disturbance]``, ``[terrain]`` (with ``[[terrain.patches]]``),
-``[contact]``, ``[mismatch]``, ``[timing]``, ``[initial]``; every key is optional except
+``[contact]``, ``[mismatch]``, ``[timing]``, ``[initial]``, ``[control]``; every key is optional except
 ``name`` and ``duration``. An unknown key, a wrong type or a bad value is a
 :class:`~ssmm_pin.errors.ScenarioError` naming the file and the key.
 """
@@ -86,6 +86,29 @@ class Timing:
 
 
 @dataclass(frozen=True)
+class ControlSpec:
+    """NMPC weights of the scenario (empty: Table 2's defaults). Layout of each list: base heading,
+    base along-track, then one value per arm joint; the last value repeats for longer arms, so
+    the 3R values carry over to any arm and a full list sets every joint."""
+
+    q_pos: tuple[float, ...] = ()
+    q_vel: tuple[float, ...] = ()
+    q_u: tuple[float, ...] = ()
+    p_n: tuple[float, ...] = ()
+
+    def __post_init__(self):
+        for name in ("q_pos", "q_vel", "q_u", "p_n"):
+            values = tuple(float(v) for v in getattr(self, name))
+            object.__setattr__(self, name, values)
+            if values and (len(values) < 3 or min(values) < 0):
+                raise ScenarioError(f"control.{name}: needs >= 3 weights >= 0 (base heading, along, arm...), got {values}")
+
+    def nmpc_options(self) -> dict:
+        """Keyword arguments for :class:`~ssmm_pin.control.NmpcParams` (only the set ones)."""
+        return {k: getattr(self, k) for k in ("q_pos", "q_vel", "q_u", "p_n") if getattr(self, k)}
+
+
+@dataclass(frozen=True)
 class Initial:
     """Initial base pose offset from the reference's start: ``offset`` = (dx [m], dy [m], dyaw [rad])."""
 
@@ -112,6 +135,7 @@ class Scenario:
     mismatch: Mismatch = field(default_factory=Mismatch)
     timing: Timing = field(default_factory=Timing)
     initial: Initial = field(default_factory=Initial)
+    control: ControlSpec = field(default_factory=ControlSpec)
     source: str = ""
 
     def __post_init__(self):
@@ -148,6 +172,7 @@ _SECTIONS = {
     "mismatch": Mismatch,
     "timing": Timing,
     "initial": Initial,
+    "control": ControlSpec,
 }
 
 

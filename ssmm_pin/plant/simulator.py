@@ -15,6 +15,7 @@ control period (zero-order hold); the whole period is one call of a compiled Cas
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import casadi as ca
@@ -142,8 +143,8 @@ class Plant:
                 fns = compiled([advance, wheels], "plant")  # the cache is keyed by the functions' content
                 advance, wheels = fns["plant_advance"], fns["plant_wheels"]
                 self.codegen = True
-            except CompilationError:
-                pass  # the interpreted functions work, slower
+            except CompilationError as exc:
+                warnings.warn(f"plant runs interpreted (slower): {exc}", RuntimeWarning, stacklevel=2)
         self._advance = advance
         self._wheels = wheels
 

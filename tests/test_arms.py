@@ -1,0 +1,99 @@
+"""Other arms on the skid-steer base: composition, locking, errors, dynamics, the closed loop."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import ssmm_pin
+from ssmm_pin.control import NmpcController, RobustNmpcController
+from ssmm_pin.experiments import load_scenario, run
+from ssmm_pin.model.arms import ARMS, ArmError, append_arm_model
+
+ARM_NAMES = ("z1", "panda")
+
+
+@pytest.fixture(scope="module", params=ARM_NAMES)
+def arm_robot(request):
+    return request.param, ssmm_pin.load_robot(arm=request.param)
+
+
+def test_composed_model_is_the_appended_model(arm_robot, rng):
+    name, robot = arm_robot
+    model = append_arm_model(name)
+    data = model.createData()
+    assert sorted(model.names[1:]) == sorted(robot.base_joint_names + robot.arm_joint_names)
+    for _ in range(10):
+        q = robot.random_configuration(rng)
+        qa, perm = pin.neutral(model), []
+        for jid in range(1, model.njoints):  # the two routes order joints differently: map by name
+            j, ja = robot.joint(model.names[jid]), model.joints[jid]
+            qa[ja.idx_q : ja.idx_q + ja.nq] = q[j.idx_q : j.idx_q + j.nq]
+            perm += list(range(j.idx_v, j.idx_v + j.nv))
+        Ma = pin.crba(model, data, qa)
+        Ma = np.triu(Ma) + np.triu(Ma, 1).T
+        assert np.max(np.abs(robot.mass_matrix(q)[np.ix_(perm, perm)] - Ma)) < 1e-12
+
+
+def test_grippers_are_locked_and_limits_come_from_the_urdf(arm_robot):
+    name, robot = arm_robot
+    n = {"z1": 6, "panda": 7}[name]
+    assert robot.n_arm == n and robot.nu == 2 + n
+    assert not any("finger" in j or "Gripper" in j for j in robot.arm_joint_names)
+    lo = robot.model.lowerPositionLimit[robot.arm_idx_q]
+    hi = robot.model.upperPositionLimit[robot.arm_idx_q]
+    assert np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo < hi)
+    assert np.all(robot.input_limits[2:] > 0) and robot.input_limits[:2].tolist() == [100.0, 50.0]
+
+
+def test_symbolic_matches_numeric(arm_robot, rng):
+    _, robot = arm_robot
+    sym = robot.symbolic()
+    for _ in range(10):
+        q = robot.random_configuration(rng)
+        v, tau = rng.normal(size=robot.nv), rng.normal(size=robot.nv)
+        assert np.allclose(np.asarray(sym.aba(q, v, tau)).ravel(), robot.forward_dynamics(q, v, tau), atol=1e-9)
+        assert np.allclose(np.asarray(sym.crba(q)), robot.mass_matrix(q), atol=1e-9)
+        assert np.allclose(np.asarray(sym.rnea(q, v, tau)).ravel(), robot.rnea(q, v, tau), atol=1e-9)
+        assert np.allclose(np.asarray(sym.frame_position(q)).ravel(), robot.frame_position(q), atol=1e-12)
+
+
+def test_viewer_scene_holds_the_arm_links(arm_robot):
+    from ssmm_pin.viz.meshcat_view import MeshcatServer, RobotViewer
+
+    name, robot = arm_robot
+    link = {"z1": "link03", "panda": "panda_link4"}[name]
+    with MeshcatServer() as server:
+        viewer = RobotViewer(robot, server.zmq_url)
+        nodes = viewer.link_nodes
+    assert any(n.startswith(link) for n in nodes), nodes
+    assert any(n.startswith("base_link") for n in nodes)
+
+
+@pytest.mark.parametrize("controller", ["nmpc", "rnmpc"])
+def test_closed_loop_with_other_arms(arm_robot, controller):
+    _, robot = arm_robot
+    scen = load_scenario("circle-disturbance").with_duration(10.0)
+    ctrl = NmpcController(robot) if controller == "nmpc" else RobustNmpcController(robot)
+    res = run(scen, ctrl, robot, progress=False)
+    assert np.all(np.isfinite(res["q"])) and np.all(np.isfinite(res["u"]))
+    assert np.all(np.abs(res["u"]) <= robot.input_limits + 1e-9)
+    assert res["ref_arm"].shape[1] == robot.n_arm
+    assert res.metrics["rms_position_error_b"] < 5.0
+
+
+def test_arm_errors(tmp_path):
+    with pytest.raises(ArmError, match=r"unknown arm 'spot'.*panda.*z1"):
+        ssmm_pin.load_robot(arm="spot")
+    body = '<link name="a"><inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>{vis}</link><link name="b"><inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+    cases = {
+        "floating.urdf": (f'<robot name="f"><link name="w"/>{body.format(vis="")}<joint name="free" type="floating"><parent link="w"/><child link="a"/></joint><joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>', "floating root joint"),
+        "fixed.urdf": (f'<robot name="x">{body.format(vis="")}<joint name="j" type="fixed"><parent link="a"/><child link="b"/></joint></robot>', "no actuated joint"),
+        "mesh.urdf": (f'<robot name="m">{body.format(vis=chr(60) + "visual><geometry><mesh filename=" + chr(34) + "meshes/nope.stl" + chr(34) + "/></geometry></visual>")}<joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>', r"mesh 'meshes/nope.stl' cannot be read"),
+    }
+    for fname, (text, pattern) in cases.items():
+        path = tmp_path / fname
+        path.write_text(text)
+        with pytest.raises(ArmError, match=pattern) as err:
+            ssmm_pin.load_robot(arm=path)
+        assert str(path) in str(err.value)
+    assert set(ARM_NAMES) <= set(ARMS)
