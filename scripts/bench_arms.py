@@ -1,0 +1,37 @@
+"""NMPC (default RTI) wall time per control step against the arm's DoF: the paper's 3R arm,
+z1 (6) and panda (7) on the base, 10 s of circle with disturbances each, in one run.
+
+    python scripts/bench_arms.py [--duration 10] [--arms 3r,z1,panda]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from ssmm_pin import load_robot
+from ssmm_pin.control import NmpcController
+from ssmm_pin.experiments import load_scenario, run
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--duration", type=float, default=10.0)
+    ap.add_argument("--arms", default="3r,z1,panda")
+    args = ap.parse_args(argv)
+    scen = load_scenario("circle-disturbance").with_duration(args.duration)
+    print(f"{'arm':6s} {'DoF':>4s} {'build [s]':>9s} {'median [ms]':>12s} {'p95 [ms]':>9s} {'failures':>9s} {'RMS base [m]':>13s}")
+    for arm in args.arms.split(","):
+        robot = load_robot(arm=None if arm == "3r" else arm)
+        start = time.perf_counter()
+        ctrl = NmpcController(robot)
+        build = time.perf_counter() - start
+        m = run(scen, ctrl, robot, progress=False).metrics
+        print(f"{arm:6s} {robot.n_arm:4d} {build:9.1f} {m['solve_time_ms_median']:12.2f} {m['solve_time_ms_p95']:9.2f} "
+              f"{m['solver_failures']:9d} {m['rms_position_error_b']:13.3f}", flush=True)
+    print("(build: generating and compiling the QP data, cached on disk after the first run)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
