@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from ssmm_pin.errors import SsmmError
+from ssmm_pin.errors import ScenarioError, SsmmError
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
@@ -106,6 +107,21 @@ def _html_for(args, folders: list[Path]) -> None:
         print(f"3D view: {write_html(res, robot, folder / 'animation.html', terrain=terrain)}")
 
 
+def _cmd_sweep(args) -> int:
+    from ssmm_pin.experiments.sweep import SweepSpec, parse_vary, sweep
+
+    if not args.vary:
+        raise ScenarioError("sweep: give at least one --vary KEY=LO:HI:N")
+    spec = SweepSpec(scenario=args.scenario, controllers=tuple(args.controller or ["pid", "nmpc", "rnmpc"]),
+                     vary=dict(parse_vary(v) for v in args.vary), samples=args.samples, seed=args.seed,
+                     duration=args.duration, overrides=tuple(args.set or []))
+    out = Path(args.out) if args.out else Path("runs") / f"sweep-{Path(args.scenario).stem}"
+    rows = sweep(spec, out, workers=args.workers, scheduler=args.scheduler, dask_local=args.dask_local)
+    failed = sum(r["status"] != "ok" for r in rows)
+    print(f"{len(rows)} runs ({failed} failed) in {out / 'results.csv'}; figures: {out}/sweep_*.png")
+    return 0
+
+
 def _cmd_scenarios(args) -> int:
     from ssmm_pin.experiments import available_scenarios, load_scenario
 
@@ -182,6 +198,19 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--arm", default=None, metavar="NAME|PATH",
                        help="mount another arm: an example-robot-data name (z1, panda, ur5, ...) or a fixed-base arm URDF")
         p.set_defaults(func=func)
+    p = sub.add_parser("sweep", help="many runs over scenario parameters (local process pool, or Dask)")
+    p.add_argument("scenario", help="a shipped scenario name or a TOML path")
+    p.add_argument("--controller", action="append", choices=CONTROLLERS, help="repeatable (default: all three)")
+    p.add_argument("--vary", action="append", metavar="KEY=LO:HI:N", help="a swept parameter (repeatable; grid of all)")
+    p.add_argument("--samples", type=int, default=None, help="random draws in the --vary ranges instead of the grid")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--duration", type=float, default=None, help="run length [s] (default: the scenario's)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="fixed override of every run")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://host:8786")
+    p.add_argument("--dask-local", action="store_true", help="run on a Dask LocalCluster of --workers processes")
+    p.add_argument("--out", default=None)
+    p.set_defaults(func=_cmd_sweep)
     p = sub.add_parser("view", help="play a run folder in the browser (meshcat), or write it as HTML")
     p.add_argument("run_dir", help="a run folder (from `ssmm-pin run` or `compare`)")
     p.add_argument("--html", default=None, metavar="FILE", help="write a self-contained HTML page instead of serving")

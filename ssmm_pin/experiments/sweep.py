@@ -1,0 +1,221 @@
+"""Robustness sweeps: many closed-loop runs over scenario parameters, on a local process pool
+(default) or on Dask (a LocalCluster or an existing scheduler).
+
+Each point is ``(controller, {key: value})`` with dotted scenario keys (as ``--set``). Points come
+from a grid (``--vary KEY=LO:HI:N`` per key, all combinations) or from ``samples`` random draws in
+the same ranges (``seed``). Results go to ``results.csv`` (one row per point: varied values,
+every metric, ``status`` = ok | error and the ``error`` message), rewritten atomically after each
+finished run, so an interrupted sweep resumes without redoing finished points. A point that
+raises is recorded with its error and the sweep goes on.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import itertools
+import json
+import os
+import tempfile
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ssmm_pin.errors import ScenarioError
+
+#: Columns whose values depend on the machine's load, not on the run (left out of comparisons).
+TIMING_COLUMNS = ("solve_time_ms_median", "solve_time_ms_p95", "realtime_factor")
+METRIC_COLUMNS = ("C_zeta_b", "C_u_b", "C_tot_b", "C_zeta_a", "C_u_a", "C_tot_a", "rms_position_error_b",
+                  "max_position_error_b", "solver_failures", *TIMING_COLUMNS)
+
+
+def parse_vary(text: str) -> tuple[str, tuple[float, float, int]]:
+    """``KEY=LO:HI:N`` -> (key, (lo, hi, n)).
+
+    Raises:
+        ScenarioError: a malformed range.
+    """
+    try:
+        key, rng = text.split("=", 1)
+        lo, hi, n = rng.split(":")
+        lo_f, hi_f, n_i = float(lo), float(hi), int(n)
+    except ValueError:
+        raise ScenarioError(f"--vary {text!r}: expected KEY=LO:HI:N, e.g. disturbance.angular_amplitude=0:0.3:4") from None
+    if n_i < 1:
+        raise ScenarioError(f"--vary {text!r}: N must be >= 1")
+    return key.strip(), (lo_f, hi_f, n_i)
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """What to sweep.
+
+    Attributes:
+        scenario: a shipped scenario name or a TOML path.
+        controllers: controller names.
+        vary: key -> (lo, hi, n).
+        samples: random draws per controller instead of the grid (None: grid).
+        seed: seed of the random draws.
+        duration: run length [s] (None: the scenario's).
+        overrides: fixed ``KEY=VALUE`` overrides applied to every run.
+    """
+
+    scenario: str
+    controllers: tuple[str, ...]
+    vary: dict = field(default_factory=dict)
+    samples: int | None = None
+    seed: int = 0
+    duration: float | None = None
+    overrides: tuple[str, ...] = ()
+
+    def points(self) -> list[dict]:
+        """Every point of the sweep, in a fixed order, each with a stable ``run_id``."""
+        keys = sorted(self.vary)
+        if self.samples is None:
+            axes = [np.linspace(lo, hi, n) if n > 1 else np.array([lo]) for lo, hi, n in (self.vary[k] for k in keys)]
+            combos = [tuple(float(v) for v in c) for c in itertools.product(*axes)]
+        else:
+            rng = np.random.default_rng(self.seed)
+            combos = [tuple(float(rng.uniform(*self.vary[k][:2])) for k in keys) for _ in range(self.samples)]
+        pts = []
+        for ctrl in self.controllers:
+            for combo in combos:
+                values = dict(zip(keys, combo))
+                ident = json.dumps([ctrl, values, self.scenario, self.duration, list(self.overrides)], sort_keys=True)
+                pts.append({"run_id": hashlib.sha256(ident.encode()).hexdigest()[:12], "controller": ctrl, "values": values})
+        return pts
+
+
+def run_point(spec: SweepSpec, point: dict) -> dict:
+    """One closed-loop run of the sweep; never raises: errors are returned in the row."""
+    from ssmm_pin import load_robot
+    from ssmm_pin.control import make_controller
+    from ssmm_pin.experiments.compare import controller_robot
+    from ssmm_pin.experiments.runner import run
+    from ssmm_pin.experiments.scenario import load_scenario
+
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    row = {"run_id": point["run_id"], "controller": point["controller"], **point["values"]}
+    try:
+        sets = list(spec.overrides) + [f"{k}={v!r}" for k, v in point["values"].items()]
+        scen = load_scenario(spec.scenario, sets)
+        if spec.duration:
+            scen = scen.with_duration(spec.duration)
+        robot = load_robot()
+        with tempfile.TemporaryDirectory() as tmp:
+            model = controller_robot(scen, robot, Path(tmp))
+            ctrl = make_controller(point["controller"], model, scen.timing.control_period,
+                                   **(scen.control.nmpc_options() if point["controller"] != "pid" else {}))
+            metrics = run(scen, ctrl, robot, progress=False).metrics
+        row.update({k: metrics[k] for k in METRIC_COLUMNS}, status="ok", error="")
+    except Exception as exc:  # a sweep records every failure and goes on  # noqa: BLE001
+        row.update({k: float("nan") for k in METRIC_COLUMNS}, status="error", error=f"{type(exc).__name__}: {exc}")
+    return row
+
+
+def _write_table(rows: list[dict], path: Path, keys: list[str]) -> None:
+    cols = ["run_id", "controller", *keys, *METRIC_COLUMNS, "status", "error"]
+    tmp = path.with_name(f".{path.name}.tmp")
+    with tmp.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=cols)
+        w.writeheader()
+        for row in sorted(rows, key=lambda r: r["run_id"]):
+            w.writerow({c: row.get(c, "") for c in cols})
+    tmp.replace(path)
+
+
+def read_table(path: Path) -> list[dict]:
+    """Rows of a ``results.csv`` (numbers parsed)."""
+    if not path.is_file():
+        return []
+    with path.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    for row in rows:
+        for k, v in row.items():
+            if k not in ("run_id", "controller", "status", "error"):
+                try:
+                    row[k] = float(v)
+                except ValueError:
+                    pass
+    return rows
+
+
+def sweep(spec: SweepSpec, out: str | Path, workers: int = 1, scheduler: str | None = None, dask_local: bool = False,
+          max_runs: int | None = None, progress: bool = True) -> list[dict]:
+    """Run the sweep into ``out`` (``results.csv`` and figures); returns the rows.
+
+    Args:
+        workers: processes of the local pool (or Dask LocalCluster workers).
+        scheduler: address of an existing Dask scheduler (``tcp://host:8786``).
+        dask_local: run on a Dask LocalCluster of ``workers`` processes.
+        max_runs: stop after this many new runs (for tests of interruption; None: all).
+    """
+    from tqdm import tqdm
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    table = out / "results.csv"
+    keys = sorted(spec.vary)
+    done = {r["run_id"]: r for r in read_table(table)}
+    todo = [p for p in spec.points() if p["run_id"] not in done]
+    if max_runs is not None:
+        todo = todo[:max_runs]
+    rows = list(done.values())
+    bar = tqdm(total=len(todo), desc=f"sweep {spec.scenario}", unit="run", disable=not progress)
+
+    def finished(row):
+        rows.append(row)
+        _write_table(rows, table, keys)
+        bar.update(1)
+
+    if scheduler or dask_local:
+        from dask.distributed import Client, LocalCluster, as_completed as dask_completed
+
+        cluster = None if scheduler else LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                                      dashboard_address=None)
+        try:
+            with Client(scheduler or cluster) as client:
+                futures = [client.submit(run_point, spec, p, pure=False) for p in todo]
+                for fut in dask_completed(futures):
+                    finished(fut.result())
+        finally:
+            if cluster is not None:
+                cluster.close()
+    elif workers > 1:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = [pool.submit(run_point, spec, p) for p in todo]
+            for fut in as_completed(futures):
+                finished(fut.result())
+    else:
+        for p in todo:
+            finished(run_point(spec, p))
+    bar.close()
+    (out / "sweep.json").write_text(json.dumps({"scenario": spec.scenario, "controllers": list(spec.controllers),
+                                                "vary": spec.vary, "samples": spec.samples, "seed": spec.seed,
+                                                "duration": spec.duration, "overrides": list(spec.overrides)}, indent=2))
+    figures(read_table(table), keys, out)
+    return read_table(table)
+
+
+def figures(rows: list[dict], keys: list[str], out: Path) -> None:
+    """C_zeta_b and success rate against each varied parameter, per controller."""
+    from ssmm_pin.viz.figures import COLORS, LABELS, _save
+    import matplotlib.pyplot as plt
+
+    for key in keys:
+        fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
+        for ctrl in sorted({r["controller"] for r in rows}):
+            mine = [r for r in rows if r["controller"] == ctrl]
+            xs = sorted({r[key] for r in mine})
+            ok = [[r for r in mine if r[key] == x and r["status"] == "ok"] for x in xs]
+            a.plot(xs, [np.mean([r["C_zeta_b"] for r in o]) if o else np.nan for o in ok], "o-",
+                   color=COLORS.get(ctrl), label=LABELS.get(ctrl, ctrl))
+            b.plot(xs, [len(o) / max(1, sum(r[key] == x for r in mine)) for o, x in zip(ok, xs)], "o-",
+                   color=COLORS.get(ctrl), label=LABELS.get(ctrl, ctrl))
+        a.set(xlabel=key, ylabel="C_zeta_b (mean of successful runs)", yscale="log")
+        b.set(xlabel=key, ylabel="success rate", ylim=(-0.05, 1.05))
+        a.legend(fontsize=8)
+        fig.tight_layout()
+        _save(fig, out / f"sweep_{key.replace('.', '_')}.png")
