@@ -201,7 +201,7 @@ def sweep(spec: SweepSpec, out: str | Path, workers: int = 1, scheduler: str | N
 
 def figures(rows: list[dict], keys: list[str], out: Path) -> None:
     """C_zeta_b and success rate against each varied parameter, per controller."""
-    from ssmm_pin.viz.figures import COLORS, LABELS, _save
+    from ssmm_pin.viz.figures import COLORS, LABELS, save_figure
     import matplotlib.pyplot as plt
 
     for key in keys:
@@ -218,4 +218,4 @@ def figures(rows: list[dict], keys: list[str], out: Path) -> None:
         b.set(xlabel=key, ylabel="success rate", ylim=(-0.05, 1.05))
         a.legend(fontsize=8)
         fig.tight_layout()
-        _save(fig, out / f"sweep_{key.replace('.', '_')}.png")
+        save_figure(fig, out / f"sweep_{key.replace('.', '_')}.png")

@@ -63,7 +63,7 @@ def tracking_figure(results: dict, path: Path, title: str = "") -> Path:
         _mark(a, marks)
     fig.suptitle(title + "   (dotted: disturbance steps and arm target changes)")
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def metrics_figure(metrics: dict[str, dict], path: Path, title: str = "") -> Path:
@@ -78,10 +78,11 @@ def metrics_figure(metrics: dict[str, dict], path: Path, title: str = "") -> Pat
         ax.set_title(key)
     fig.suptitle(title)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
-def _save(fig, path: Path) -> Path:
+def save_figure(fig, path: Path) -> Path:
+    """Write ``fig`` as PNG to ``path`` (temporary file, then rename) and close it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.tmp.png")
