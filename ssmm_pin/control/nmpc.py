@@ -165,9 +165,12 @@ class NmpcController(Controller):
         qlo, qhi = np.full(nx, -np.inf), np.full(nx, np.inf)
         qlo[r.arm_idx_q] = r.model.lowerPositionLimit[r.arm_idx_q]
         qhi[r.arm_idx_q] = r.model.upperPositionLimit[r.arm_idx_q]
+        free = np.full(nx, np.inf)
         for k in range(N):
-            lbx += [*qlo, *(-self.u_max)]
-            ubx += [*qhi, *self.u_max]
+            # x_0 is fixed to the measurement by a constraint: bounding it too could only make the
+            # problem infeasible when the robot sits (numerically) on or past a joint limit.
+            lbx += [*(-free if k == 0 else qlo), *(-self.u_max)]
+            ubx += [*(free if k == 0 else qhi), *self.u_max]
         lbx += list(qlo)
         ubx += list(qhi)
         self._lbx, self._ubx = np.array(lbx), np.array(ubx)

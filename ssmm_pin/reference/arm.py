@@ -73,10 +73,12 @@ def arm_reach(robot) -> float:
     return float(sum(np.linalg.norm(b - a) for a, b in zip(pts[:-1], pts[1:])))
 
 
-def solve_ik(robot, target: np.ndarray, q_arm0=None, tol: float = 1e-6, max_iter: int = 200) -> np.ndarray:
+def solve_ik(robot, target: np.ndarray, q_arm0=None, tol: float = 1e-6, max_iter: int = 200,
+             margin: float = 0.02) -> np.ndarray:
     """Arm joint angles [rad] putting the end effector at ``target`` (base frame, relative to the
     base origin) [m], within the joint limits (damped least squares on Pinocchio's frame
-    Jacobian, projected on the limits, several starts).
+    Jacobian, projected on the limits shrunk by ``margin`` of each joint's range, so that a
+    reference never sits on a limit the controllers must respect; several starts).
 
     Raises:
         UnreachableTargetError: no start reaches the target within 1e-4 m; the message gives
@@ -85,6 +87,7 @@ def solve_ik(robot, target: np.ndarray, q_arm0=None, tol: float = 1e-6, max_iter
     model, data = robot.model, robot.data
     lo = model.lowerPositionLimit[robot.arm_idx_q]
     hi = model.upperPositionLimit[robot.arm_idx_q]
+    lo, hi = lo + margin * (hi - lo), hi - margin * (hi - lo)
     base = robot.frame_position(robot.configuration(), "base_link")
     goal = base + np.asarray(target, dtype=float)
     rng = np.random.default_rng(0)
