@@ -2,7 +2,10 @@
 formulation of the same OCP written as a typical user would, in one closed-loop run each on the
 circle (no disturbances), with the tracking error each achieves.
 
-    python scripts/bench_nmpc.py [--duration 10] [--modes rti,rti-nopass,ipopt,sqp,fatrop,opti]
+    python scripts/bench_nmpc.py [--duration 5] [--modes rti,rti-nopass,rti-exact,rti-hpipm,rti-sparse,ipopt,sqp,fatrop,opti]
+
+Times are wall time of the whole control step (parameters, warm start, solve), as the runner
+records them; "speed-up" is against the plain Opti + IPOPT baseline of the same run.
 """
 
 from __future__ import annotations
@@ -16,6 +19,20 @@ import numpy as np
 from ssmm_pin import load_robot
 from ssmm_pin.control import Command, Controller, NmpcController, NmpcParams
 from ssmm_pin.experiments import load_scenario, run
+
+
+#: Benchmark modes: NmpcParams overrides (and "opti", the plain baseline).
+MODES = {
+    "rti": {},
+    "rti-nopass": {"passivity": False},
+    "rti-exact": {"sensitivities": "exact"},
+    "rti-hpipm": {"qp_solver": "hpipm"},
+    "rti-sparse": {"qp_solver": "proxqp"},
+    "ipopt": {"solver": "ipopt"},
+    "sqp": {"solver": "sqp"},
+    "fatrop": {"solver": "fatrop"},
+    "opti": None,
+}
 
 
 class OptiBaseline(Controller):
@@ -44,11 +61,11 @@ class OptiBaseline(Controller):
         self.ref_ctrl.reset()
 
     def step(self, t, measurement, reference):
+        start = time.perf_counter()
         x0 = self.ref_ctrl.model.state(measurement.q, measurement.v)
         pvec = self.ref_ctrl.parameters(t, x0, reference)
         self.opti.set_value(self.p, pvec)
         self.opti.set_initial(self.w, self.ref_ctrl._initial_guess(x0))
-        start = time.perf_counter()
         try:
             sol = self.opti.solve()
             w, failed = sol.value(self.w), False
@@ -62,8 +79,8 @@ class OptiBaseline(Controller):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--duration", type=float, default=10.0)
-    ap.add_argument("--modes", default="rti,rti-nopass,ipopt,sqp,fatrop,opti")
+    ap.add_argument("--duration", type=float, default=5.0)
+    ap.add_argument("--modes", default=",".join(MODES))
     args = ap.parse_args(argv)
     robot = load_robot()
     scen = load_scenario("circle-disturbance", ["disturbance.enabled=false"]).with_duration(args.duration)
@@ -72,10 +89,10 @@ def main(argv=None) -> int:
         try:
             if mode == "opti":
                 ctrl = OptiBaseline(robot, NmpcController(robot, NmpcParams(solver="ipopt")))
-            elif mode == "rti-nopass":
-                ctrl = NmpcController(robot, NmpcParams(passivity=False))
+            elif mode in MODES:
+                ctrl = NmpcController(robot, NmpcParams(**MODES[mode]))
             else:
-                ctrl = NmpcController(robot, NmpcParams(solver=mode))
+                raise SystemExit(f"--modes: unknown mode '{mode}' (valid: {', '.join(MODES)})")
             m = run(scen, ctrl, robot, progress=False).metrics
             rows.append((mode, m["solve_time_ms_median"], m["solve_time_ms_p95"], m["solver_failures"], m["rms_position_error_b"]))
             print(f"{mode}: median {m['solve_time_ms_median']:.2f} ms, p95 {m['solve_time_ms_p95']:.2f} ms, "

@@ -33,9 +33,11 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
+import proxsuite
+
 
 from ssmm_pin.control.base import Command, Controller
-from ssmm_pin.dynamics.codegen import compiled
+from ssmm_pin.dynamics.codegen import BufferedFunction, compiled
 from ssmm_pin.dynamics.prediction import NominalModel, NominalModelParams
 from ssmm_pin.errors import CompilationError, ControllerError
 
@@ -44,6 +46,35 @@ Q_POS_3R = (60.0, 100.0, 150.0, 70.0, 90.0)
 Q_VEL_3R = (10.0, 100.0, 1.0, 0.1, 0.1)
 Q_U_3R = (0.1, 1.0, 1.0, 0.1, 0.1)
 SOLVERS = ("rti", "ipopt", "sqp", "fatrop")
+SENSITIVITIES = ("frozen", "exact")
+#: ``qp_solver`` value of the condensed QP solved by proxsuite's dense ProxQP (the default).
+CONDENSED = "proxqp-dense"
+#: Slack of the discrete passivity constraint [J] (absorbs the trapezoidal rule's error).
+PASSIVITY_EPS = 1e-3
+#: "No bound" for the dense QP (ProxQP takes large finite values).
+INFINITY = 1e20
+#: Stage groups of the condensing's forward sweep (each with a register just wide enough).
+FORWARD_GROUPS = 1
+#: Flags of the small per-stage functions of the RTI (compiled in seconds, so -O3 pays).
+FAST_CFLAGS = ("-O3", "-fPIC", "-shared", "-march=native")
+
+
+def rk4_transfer(J, Bc, h: float, substeps: int):
+    """Transfer matrices of ``substeps`` RK4 steps of length ``h`` [s] on the linear system
+    ``dx/dt = J x + Bc u`` (J, Bc frozen): ``Phi = sum_{i<=4} (hJ)^i / i!`` and
+    ``Gamma = h sum_{i<=3} (hJ)^i / (i+1)! Bc``, composed ``substeps`` times."""
+    n = J.shape[0]
+    hJ = h * J
+    powers = [ca.SX.eye(n)]
+    for _ in range(4):
+        powers.append(ca.mtimes(powers[-1], hJ))
+    fact = (1.0, 1.0, 2.0, 6.0, 24.0, 120.0)
+    Phi = sum(powers[i] / fact[i] for i in range(5))
+    Gam = h * ca.mtimes(sum(powers[i] / fact[i + 1] for i in range(4)), Bc)
+    A, B = Phi, Gam
+    for _ in range(substeps - 1):
+        A, B = ca.mtimes(Phi, A), ca.mtimes(Phi, B) + Gam
+    return A, B
 
 
 def _arm_weights(values: tuple, n_arm: int) -> list[float]:
@@ -60,7 +91,14 @@ class NmpcParams:
         dt: interval length [s] (= the control period).
         substeps: RK4 steps per interval of the prediction model.
         solver: one of :data:`SOLVERS`.
-        qp_solver: CasADi conic plugin used by "rti" (proxqp, osqp, qrqp, hpipm...).
+        qp_solver: QP of "rti": ``"proxqp-dense"`` (default: states condensed out, the dense QP
+            of N nu inputs solved by proxsuite's ProxQP, warm-started) or a CasADi conic plugin on
+            the sparse stage-structured QP: "hpipm" (Riccati interior point), "proxqp", "osqp",
+            "qrqp"...
+        sensitivities: "frozen" (default): the RTI's A_k, B_k are the RK4 transfer matrices of the
+            dynamics linearized at (x_k, u_k) (an inexact-Jacobian SQP: the gaps use the exact
+            step, so a converged plan is still dynamically exact); "exact": the Jacobians of the
+            RK4 step (about 4x slower to evaluate, 10x slower to compile).
         passivity: add the discrete passivity constraint.
         q_pos, q_vel, q_u, p_n: Table 2 weights, 3R layout (first two: base; then arm joints,
             the last value repeats for longer arms). ``p_n_vel``: terminal weights on the
@@ -72,7 +110,8 @@ class NmpcParams:
     dt: float = 0.05
     substeps: int = 2
     solver: str = "rti"
-    qp_solver: str = "proxqp"
+    qp_solver: str = CONDENSED
+    sensitivities: str = "frozen"
     passivity: bool = True
     q_pos: tuple = Q_POS_3R
     q_vel: tuple = Q_VEL_3R
@@ -86,6 +125,8 @@ class NmpcParams:
     def __post_init__(self):
         if self.solver not in SOLVERS:
             raise ControllerError(f"nmpc.solver: unknown solver '{self.solver}' (valid: {', '.join(SOLVERS)})")
+        if self.sensitivities not in SENSITIVITIES:
+            raise ControllerError(f"nmpc.sensitivities: unknown value '{self.sensitivities}' (valid: {', '.join(SENSITIVITIES)})")
         if self.horizon < 1 or self.dt <= 0 or self.substeps < 1:
             raise ControllerError(f"nmpc: need horizon >= 1, dt > 0 s, substeps >= 1; got {self}")
 
@@ -133,16 +174,38 @@ class NmpcController(Controller):
         stage = ca.Function("stage_residual", [x, ref], [ca.vertcat(wq * pos_err, wv * vel_err)])
         terminal = ca.Function("terminal_residual", [x, ref], [ca.vertcat(wn * pos_err, wnv * vel_err)])
 
+        self._stage_residual, self._terminal_residual, self._wu = stage, terminal, wu
+        # Input reference along the reference: the nominal model's friction on the base speeds and
+        # gravity on the arm joints (the base is planar, so G of the arm does not depend on it).
+        q_ref = ca.SX(r.configuration())
+        q_ref[list(r.arm_idx_q)] = ref[5:]
+        uref = ca.SX.zeros(nu)
+        uref[0] = r.damping[iw] * ref[4]
+        uref[1] = r.damping[ix] * ref[3]
+        uref[2:] = self.model.sym.gravity(q_ref)[list(r.arm_idx_v)]
+        self._uref = ca.Function("nmpc_uref", [ref], [uref])
+        self._uref_map = self._uref.map(N)
+        self._build_nlp()
+        if p.solver == "rti":
+            self._build_rti()
+        else:
+            self._nlp = ca.nlpsol("nmpc_nlp", p.solver if p.solver != "sqp" else "sqpmethod", self._nlp_def,
+                                  self._nlp_options())
+
+    def _build_nlp(self) -> None:
+        """The whole OCP as one NLP (IPOPT, sqpmethod, FATROP; also the reference of the RTI)."""
+        r, p = self.robot, self.params
+        N, nx, nu, nq = p.horizon, self.model.nx, r.nu, r.nq
+        stage, terminal, wu = self._stage_residual, self._terminal_residual, self._wu
         # Stage-interleaved decision vector and parameters.
         W = ca.MX.sym("w", N * (nx + nu) + nx)
-        P = ca.MX.sym("p", nx + (N + 1) * self.nref + N * nu)
+        P = ca.MX.sym("p", nx + (N + 1) * self.nref)
         xs = [W[k * (nx + nu) : k * (nx + nu) + nx] for k in range(N + 1)]
         us = [W[k * (nx + nu) + nx : (k + 1) * (nx + nu)] for k in range(N)]
         x0 = P[:nx]
         refs = [P[nx + k * self.nref : nx + (k + 1) * self.nref] for k in range(N + 1)]
-        urefs = [P[nx + (N + 1) * self.nref + k * nu : nx + (N + 1) * self.nref + (k + 1) * nu] for k in range(N)]
         res = [stage(xs[k], refs[k]) for k in range(N)]
-        res += [wu * (us[k] - urefs[k]) for k in range(N)]
+        res += [wu * (us[k] - self._uref(refs[k])) for k in range(N)]
         res.append(terminal(xs[N], refs[N]))
         residual = ca.vertcat(*res)
         g, lbg, ubg = [xs[0] - x0], [0.0] * nx, [0.0] * nx
@@ -157,7 +220,7 @@ class NmpcController(Controller):
                 supplied = p.dt / 2 * ca.dot(vk + vk1, ca.mtimes(B(xs[k][:nq]), us[k]))
                 g.append(V(xs[k + 1]) - V(xs[k]) - supplied)
                 lbg.append(-ca.inf)
-                ubg.append(1e-3)
+                ubg.append(PASSIVITY_EPS)
         G = ca.vertcat(*g)
         self._lbg, self._ubg = np.array(lbg), np.array(ubg)
         # Bounds on w.
@@ -179,30 +242,226 @@ class NmpcController(Controller):
         self.objective = ca.Function("objective", [W, P], [0.5 * ca.sumsqr(residual)])
         pass_rows = [nx + k * (nx + 1) + nx for k in range(N)] if p.passivity else []
         self._passivity_fun = ca.Function("nmpc_passivity", [W, P], [G[pass_rows]]).expand() if pass_rows else None
+        self._nlp_def = {"x": W, "p": P, "f": 0.5 * ca.sumsqr(residual), "g": G}
 
-        if p.solver == "rti":
-            Jr = ca.jacobian(residual, W)
-            H = ca.mtimes(Jr.T, Jr)
-            gvec = ca.mtimes(Jr.T, residual)
-            A = ca.jacobian(G, W)
-            qp_data = ca.Function("nmpc_qp_data", [W, P], [H, gvec, A, G], ["w", "p"], ["H", "g", "A", "G"])
-            self.codegen = False
-            if p.codegen:
-                try:
-                    qp_data = compiled([qp_data], "nmpc_qp_data")["nmpc_qp_data"]  # keyed by content
-                    self.codegen = True
-                except CompilationError as exc:
-                    warnings.warn(f"NMPC runs its QP data interpreted (slower): {exc}", RuntimeWarning, stacklevel=2)
-            self._qp_data = qp_data
-            Hs = ca.Sparsity(H.sparsity())
-            self._qp = ca.conic("nmpc_qp", p.qp_solver, {"h": Hs, "a": A.sparsity()}, self._qp_options())
+    def _dynamics_linearization(self) -> ca.Function:
+        """``nmpc_dyn(x, u) -> (F, A, B)``: the prediction step and its sensitivities (see
+        ``NmpcParams.sensitivities``)."""
+        r, p, m = self.robot, self.params, self.model
+        nq, nv, nx, nu = r.nq, r.nv, m.nx, r.nu
+        if p.sensitivities == "exact":
+            X, U = ca.MX.sym("x", nx), ca.MX.sym("u", nu)
+            F = m.step(X, U)
+            fn = ca.Function("nmpc_dyn", [X, U], [F, ca.jacobian(F, X), ca.jacobian(F, U)])
         else:
-            nlp = {"x": W, "p": P, "f": 0.5 * ca.sumsqr(residual), "g": G}
-            self._nlp = ca.nlpsol("nmpc_nlp", p.solver if p.solver != "sqp" else "sqpmethod", nlp, self._nlp_options())
+            x, u, h = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("h")
+            q, v = x[:nq], x[nq:]
+            # d/dt of the configuration in its own coordinates (e.g. cos/sin of the yaw).
+            qdot = ca.substitute(ca.jacobian(m.sym.integrate(q, h * v), h), h, 0)
+            f = ca.vertcat(qdot, m.ode(x, u)[nv:])
+            A, B = rk4_transfer(ca.jacobian(f, x), ca.jacobian(f, u), p.dt / p.substeps, p.substeps)
+            # The yaw as (cos, sin): only its tangent direction moves the robot (the exact step
+            # renormalizes); project the radial one out, or the linearization sees ABA with a
+            # scaled rotation and the RTI diverges.
+            yaw = r.joint("base_yaw")
+            if yaw.nq == 2:
+                i = yaw.idx_q
+                t = ca.vertcat(-q[i + 1], q[i])
+                Pi = ca.SX.eye(nx)
+                Pi[i : i + 2, i : i + 2] = ca.mtimes(t, t.T) / ca.dot(t, t)
+                A = ca.mtimes(A, Pi)
+            fn = ca.Function("nmpc_dyn", [x, u], [m.step(x, u), A, B])
+        return fn
+
+    def _build_rti(self) -> None:
+        """One Gauss-Newton SQP iteration per step, its QP built from per-stage functions.
+
+        The sparse QP in the stage layout HPIPM expects: per stage k the linearized gap
+        ``-A_k dx_k - B_k du_k + dx_{k+1} = F_k - x_{k+1}``, then the passivity row with
+        ``x_{k+1}`` replaced by ``F(x_k, u_k)`` (so that it involves stage k only; equal at a
+        closed gap); ``x_0`` is fixed by its bounds. Or (default) the same QP condensed
+        (:meth:`_condensing`). Dynamics, costs and the condensing are one generated C library.
+        """
+        r, p = self.robot, self.params
+        N, nx, nu, nq = p.horizon, self.model.nx, r.nu, r.nq
+        nz = nx + nu
+        dyn = self._dynamics_linearization()
+        self._dyn = dyn
+        x, u, xn, ref = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("xn", nx), ca.SX.sym("ref", self.nref)
+        z = ca.vertcat(x, u)
+        res = ca.vertcat(self._stage_residual(x, ref), self._wu * (u - self._uref(ref)))
+        Jr = ca.jacobian(res, z)
+        stage_cost = ca.Function("nmpc_stage_cost", [x, u, ref], [ca.densify(ca.mtimes(Jr.T, Jr)), ca.mtimes(Jr.T, res)])
+        rN = self._terminal_residual(x, ref)
+        JN = ca.jacobian(rN, x)
+        term_cost = ca.Function("nmpc_terminal_cost", [x, ref], [ca.densify(ca.mtimes(JN.T, JN)), ca.mtimes(JN.T, rN)])
+        funs = [stage_cost, term_cost]
+        if p.passivity:
+            Asym, Bsym = ca.SX.sym("A", nx, nx), ca.SX.sym("B", nx, nu)
+            V, Bq = self.model.storage, self.model.sym.input_map
+            pv = V(xn) - V(x) - p.dt / 2 * ca.dot(x[nq:] + xn[nq:], ca.mtimes(Bq(x[:nq]), u))
+            dpn = ca.jacobian(pv, xn)
+            dpx = ca.jacobian(pv, x) + ca.mtimes(dpn, Asym)
+            dpu = ca.jacobian(pv, u) + ca.mtimes(dpn, Bsym)
+            funs.append(ca.Function("nmpc_passivity_lin", [x, u, xn, Asym, Bsym], [pv, ca.densify(ca.horzcat(dpx, dpu))]))
+        stage_cost, term_cost = funs[0], funs[1]
+
+        W, P = ca.MX.sym("w", N * nz + nx), ca.MX.sym("p", nx + (N + 1) * self.nref)
+        Z = ca.reshape(W[: N * nz], nz, N)
+        Xs, Us = Z[:nx, :], Z[nx:, :]
+        XN = W[N * nz :]
+        X1 = ca.horzcat(Xs[:, 1:], XN)
+        R = ca.reshape(P[nx:], self.nref, N + 1)
+        Fs, As, Bs = dyn.map(N)(Xs, Us)
+        Hs, gs = stage_cost.map(N)(Xs, Us, R[:, :N])
+        HN, gN = term_cost(XN, R[:, N])
+        H = ca.diagcat(*[Hs[:, k * nz : (k + 1) * nz] for k in range(N)], HN)
+        gvec = ca.vertcat(ca.vec(gs), gN)
+        ng = 1 if p.passivity else 0
+        if p.passivity:
+            ps, dps = funs[2].map(N)(Xs, Us, Fs, As, Bs)
+        rows, values = [], []
+        eye = ca.MX(ca.DM.eye(nx))
+        for k in range(N):
+            left, right = k * nz, N * nz + nx - (k + 1) * nz - nx
+            blk = ca.horzcat(-As[:, k * nx : (k + 1) * nx], -Bs[:, k * nu : (k + 1) * nu], eye)
+            if p.passivity:
+                blk = ca.vertcat(blk, ca.horzcat(dps[:, k * nz : (k + 1) * nz], ca.MX(1, nx)))
+            rows.append(ca.horzcat(ca.MX(nx + ng, left), blk, ca.MX(nx + ng, right)))
+            values.append(X1[:, k] - Fs[:, k])
+            if p.passivity:
+                values.append(ps[k])
+        lbg, ubg = [], []
+        for _ in range(N):
+            lbg += [0.0] * nx + ([-np.inf] if p.passivity else [])
+            ubg += [0.0] * nx + ([PASSIVITY_EPS] if p.passivity else [])
+        self._rti_lbg, self._rti_ubg = np.array(lbg), np.array(ubg)
+        if p.qp_solver == CONDENSED:
+            fn = self._condensing(W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, *((ps, dps) if p.passivity else ()))
+        else:
+            fn = ca.Function("nmpc_qp_data", [W, P], [H, gvec, ca.vertcat(*rows), ca.vertcat(*values)],
+                             ["w", "p"], ["H", "g", "A", "G"])
+        self.codegen = False
+        if p.codegen:
+            try:
+                lib = compiled([fn, dyn], f"nmpc_{fn.name()}", FAST_CFLAGS)
+                fn, dyn = lib[fn.name()], lib[dyn.name()]
+                self.codegen = True
+            except CompilationError as exc:
+                warnings.warn(f"NMPC runs its QP data interpreted (slower): {exc}", RuntimeWarning, stacklevel=2)
+        self._dyn = dyn
+        self._dyn_buf = BufferedFunction(dyn)
+        if p.qp_solver == CONDENSED:
+            self._qp_cond = BufferedFunction(fn)
+            self._dense_qp = None
+        else:
+            self._qp_data = fn
+            opts = self._qp_options()
+            if p.qp_solver == "hpipm":
+                opts.update({"N": N, "nx": [nx] * (N + 1), "nu": [nu] * N + [0], "ng": [ng] * N + [0]})
+            self._qp = ca.conic("nmpc_qp", p.qp_solver, {"h": H.sparsity(), "a": ca.vertcat(*rows).sparsity()}, opts)
+
+    def _condensing(self, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, ps=None, dps=None) -> ca.Function:
+        """``nmpc_qp_condensed(w, p)``: the RTI's QP with the states eliminated (``dx = Gam du + c``).
+
+        With ``A_k, B_k`` the sensitivities, ``d_k = F_k - x_{k+1}`` the gaps and the stage Hessians
+        ``[[Q_k, S_k^T], [S_k, R_k]]``: ``c_0 = dx_0``, ``c_{k+1} = A_k c_k + d_k``; backwards
+        ``P_N = Q_N``, ``P_k = Q_k + A_k^T P_{k+1} A_k``, ``lam_k = q_k + Q_k c_k + A_k^T lam_{k+1}``;
+        the condensed Hessian has the diagonal blocks ``R_i + B_i^T P_{i+1} B_i`` and below them
+        ``(S_j + B_j^T P_{j+1} A_j) Gam_{j,i}``; the gradient is ``r_i + S_i c_i + B_i^T lam_{i+1}``.
+        ``Gam_{j,i}`` (``i < j``) is built forwards in a shift register ``[Gam_{j,j-1}, ...,
+        Gam_{j,0}]`` so that every stage runs the same small dense function (``mapaccum``: one
+        compact loop in the generated code), then reordered by constant index maps.
+        """
+        p, nx, nu = self.params, self.model.nx, self.robot.nu
+        N, nz, nU = p.horizon, nx + nu, p.horizon * nu
+        # c: forward.
+        c = [P[:nx] - W[:nx]]
+        for k in range(N):
+            c.append(ca.mtimes(As[:, k * nx : (k + 1) * nx], c[k]) + Fs[:, k] - X1[:, k])
+        C = ca.horzcat(*c)
+        # Backward sweep: P_k, lam_k; per stage K_k, Rbar_k, gbar_k.
+        Pk, lk = ca.SX.sym("P", nx, nx), ca.SX.sym("lam", nx)
+        a, b, h, g, ck = ca.SX.sym("A", nx, nx), ca.SX.sym("B", nx, nu), ca.SX.sym("H", nz, nz), ca.SX.sym("g", nz), ca.SX.sym("c", nx)
+        Qk, Sk, Rk, qk, rk = h[:nx, :nx], h[nx:, :nx], h[nx:, nx:], g[:nx], g[nx:]
+        BP = ca.mtimes(b.T, Pk)
+        back = ca.Function(
+            "nmpc_cond_back", [Pk, lk, a, b, h, g, ck],
+            [Qk + ca.mtimes([a.T, Pk, a]), qk + ca.mtimes(Qk, ck) + ca.mtimes(a.T, lk),
+             Sk + ca.mtimes(BP, a), Rk + ca.mtimes(BP, b), rk + ca.mtimes(Sk, ck) + ca.mtimes(b.T, lk)])
+        rev = lambda M, w: ca.horzcat(*[M[:, k * w : (k + 1) * w] for k in range(N - 1, -1, -1)])  # noqa: E731
+        PN, lamN = HN, gN + ca.mtimes(HN, C[:, N])
+        _, _, Ks, Rbar, gbar = back.mapaccum("nmpc_cond_backward", N, 2)(
+            PN, lamN, rev(As, nx), rev(Bs, nu), rev(Hs, nz), rev(gs, 1), rev(C[:, :N], 1))
+        Ks, Rbar, gbar = rev(Ks, nx), rev(Rbar, nu), rev(gbar, 1)
+        # Forward sweep of the shift register G_j = [Gam_{j,j-1}, ..., Gam_{j,0}, 0...]. G_j has j
+        # nonzero blocks: the stages run in groups whose register is only as wide as needed.
+        dpxs = ca.horzcat(*[dps[:, k * nz : k * nz + nx] for k in range(N)]) if ps is not None else ca.MX.zeros(1, N * nx)
+        G = ca.MX.zeros(nx, 0)
+        Gs, Ys, Ds = [], [], []
+        bounds = np.linspace(0, N, min(N, FORWARD_GROUPS) + 1).round().astype(int)
+        for lo, hi in zip(bounds[:-1], bounds[1:]):
+            width = hi * nu
+            Gr, kk = ca.SX.sym("G", nx, width), ca.SX.sym("K", nu, nx)
+            dpx = ca.SX.sym("dpx", 1, nx)
+            fwd = ca.Function(
+                f"nmpc_cond_fwd{hi}", [Gr, a, b, kk, dpx],
+                [ca.horzcat(b, ca.mtimes(a, Gr[:, : width - nu])), ca.mtimes(kk, Gr), ca.mtimes(dpx, Gr)])
+            G = ca.horzcat(G, ca.MX.zeros(nx, width - G.shape[1]))
+            out = fwd.mapaccum(f"nmpc_cond_forward{hi}", hi - lo, 1)(
+                G, As[:, lo * nx : hi * nx], Bs[:, lo * nu : hi * nu], Ks[:, lo * nx : hi * nx], dpxs[:, lo * nx : hi * nx])
+            for M, rows, acc in ((out[0], nx, Gs), (out[1], nu, Ys), (out[2], 1, Ds)):
+                acc.extend(ca.horzcat(M[:, k * width : (k + 1) * width], ca.MX.zeros(rows, nU - width)) for k in range(hi - lo))
+            G = out[0][:, (hi - lo - 1) * width :]
+        Gs, Ys, Ds = ca.horzcat(*Gs), ca.horzcat(*Ys), ca.horzcat(*Ds)
+        Yv, Gv, Dv = ca.vec(Ys), ca.vec(Gs), ca.vec(Ds)
+        def reorder(vec, nrows_stage, first_stage):
+            """Dense (N nrows_stage) x nU matrix from the per-stage register blocks."""
+            ent, where = [], []
+            for j in range(N):  # output block j holds the register at stage first_stage + j
+                st = first_stage + j
+                for rr in range(nrows_stage):
+                    for i in range(N):
+                        m = st - 1 - i
+                        if 0 <= m < N:
+                            col = j * nU + m * nu  # column of the register block in the horzcat
+                            for e in range(nu):
+                                ent.append((col + e) * nrows_stage + rr)
+                                where.append(((i * nu + e) * N * nrows_stage) + j * nrows_stage + rr)
+            out = ca.MX.zeros(N * nrows_stage * nU, 1)
+            out[where] = vec[ent]
+            return ca.reshape(out, N * nrows_stage, nU)
+        lower = reorder(Yv, nu, 0)  # stage j uses G_j (before the update)
+        Gam = reorder(Gv, nx, 1)  # the accumulated outputs are G_1..G_N
+        Hc = ca.diagcat(*[Rbar[:, i * nu : (i + 1) * nu] for i in range(N)]) + lower + lower.T
+        gc = ca.vec(gbar)
+        cs = ca.vec(C[:, 1:])
+        # Inequalities: arm joint limits on x_1..x_N, then the passivity rows; box on du.
+        r = self.robot
+        arm = np.asarray(r.arm_idx_q)
+        lim = np.concatenate([k * nx + arm for k in range(N)]).tolist()
+        xs = ca.vertcat(*[W[k * nz : k * nz + nx] for k in range(1, N)], W[N * nz :])
+        base = xs[lim] + cs[lim]
+        Cm = Gam[lim, :]
+        lo = ca.DM(np.tile(r.model.lowerPositionLimit[arm], N)) - base
+        hi = ca.DM(np.tile(r.model.upperPositionLimit[arm], N)) - base
+        if ps is not None:
+            dpu = ca.diagcat(*[dps[:, k * nz + nx : (k + 1) * nz] for k in range(N)])
+            Cm = ca.vertcat(Cm, reorder(Dv, 1, 0) + dpu)
+            pp = ca.vertcat(*[ps[k] + ca.mtimes(dps[:, k * nz : k * nz + nx], c[k]) for k in range(N)])
+            lo = ca.vertcat(lo, -INFINITY * ca.DM.ones(N))
+            hi = ca.vertcat(hi, PASSIVITY_EPS - pp)
+        u0 = ca.vec(Us)
+        umax = ca.DM(np.tile(self.u_max, N))
+        outs = [ca.densify(Hc), gc, ca.densify(Cm), lo, hi, -umax - u0, umax - u0, Gam, cs]
+        names = ["H", "g", "C", "lo", "hi", "lb", "ub", "Gam", "c"]
+        return ca.Function("nmpc_qp_condensed", [W, P], outs, ["w", "p"], names)
 
     def _qp_options(self) -> dict:
         if self.params.qp_solver == "proxqp":
             return {"error_on_fail": False, "proxqp": {"eps_abs": 1e-6, "max_iter": 200, "verbose": False}}
+        if self.params.qp_solver == "hpipm":
+            return {"error_on_fail": False, "hpipm": {"mode": "speed", "iter_max": 50, "warm_start": 0}}
         if self.params.qp_solver == "osqp":
             return {"error_on_fail": False, "osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6}}
         return {"error_on_fail": False, "print_problem": False} if self.params.qp_solver != "qrqp" else {"error_on_fail": False, "print_iter": False, "print_header": False}
@@ -223,40 +482,40 @@ class NmpcController(Controller):
     # ------------------------------------------------------------------ contract
     def reset(self) -> None:
         self._w = None
+        self._dense_qp = None
         self._lam_g = None
         self.failures = 0
         self.last_plan = None
 
     def parameters(self, t: float, x0: np.ndarray, reference) -> np.ndarray:
-        """The parameter vector: measured state, reference rows over the horizon, input references."""
-        r, p = self.robot, self.params
-        times = t + p.dt * np.arange(p.horizon + 1)
-        ref = reference.sample(times)
-        rows = np.column_stack([ref["x"], ref["y"], ref["yaw"], ref["v"], ref["w"], ref["arm"]])
-        urefs = np.zeros((p.horizon, r.nu))
-        urefs[:, 0] = r.damping[r.joint("base_yaw").idx_v] * ref["w"][:-1]
-        urefs[:, 1] = r.damping[r.joint("base_x").idx_v] * ref["v"][:-1]
-        q = r.configuration()
-        for k in range(p.horizon):
-            q[r.arm_idx_q] = ref["arm"][k]
-            urefs[k, 2:] = r.gravity(q)[r.arm_idx_v]
-        self._urefs = urefs
-        return np.concatenate([x0, rows.ravel(), urefs.ravel()])
+        """The parameter vector: measured state, then the reference rows ``[x, y, yaw, v, w, arm]``
+        at ``t + k dt``, k = 0..N."""
+        p = self.params
+        ref = reference.sample(t + p.dt * np.arange(p.horizon + 1))
+        self._ref_rows = np.column_stack([ref["x"], ref["y"], ref["yaw"], ref["v"], ref["w"], ref["arm"]])
+        return np.concatenate([x0, self._ref_rows.ravel()])
+
+    def _advance(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """One numeric prediction step (the compiled one when the RTI has it)."""
+        if self.params.solver == "rti":
+            return self._dyn_buf(x, u)[0].copy()
+        return self.model.simulate(x, u)
 
     def _initial_guess(self, x0: np.ndarray) -> np.ndarray:
         p, nx, nu = self.params, self.model.nx, self.robot.nu
         if self._w is None:
+            urefs = np.asarray(self._uref_map(self._ref_rows[:-1].T)).T
             w, x = [], x0.copy()
             for k in range(p.horizon):
-                u = np.clip(self._urefs[k], -self.u_max, self.u_max)
+                u = np.clip(urefs[k], -self.u_max, self.u_max)
                 w += [x, u]
-                x = self.model.simulate(x, u)
+                x = self._advance(x, u)
             w.append(x)
             return np.concatenate(w)
         # Shift the previous plan by one interval; repeat the last input.
         old = self._w
         w = np.concatenate([old[nx + nu :], old[-(nx + nu) : -nx], old[-nx:]])
-        w[-nx:] = self.model.simulate(w[-(2 * nx + nu) : -(nx + nu)], w[-(nx + nu) : -nx])
+        w[-nx:] = self._advance(w[-(2 * nx + nu) : -(nx + nu)], w[-(nx + nu) : -nx])
         w[:nx] = x0
         if not np.all(np.isfinite(w)):  # a diverged plan: start again from a rollout
             self._w = None
@@ -269,9 +528,9 @@ class NmpcController(Controller):
 
     def plan(self, t: float, x0: np.ndarray, reference) -> tuple[np.ndarray, dict]:
         """Solve the OCP from state ``x0``; returns (u_0, stats). Never returns a NaN."""
+        start = time.perf_counter()  # the whole step: parameters, warm start, solve
         pvec = self.parameters(t, x0, reference)
         w0 = self._initial_guess(x0)
-        start = time.perf_counter()
         if self.params.solver == "rti":
             w, ok, info = self._rti(w0, pvec)
         else:
@@ -299,16 +558,47 @@ class NmpcController(Controller):
         return u, stats
 
     def _rti(self, w0, pvec):
+        if self.params.qp_solver == CONDENSED:
+            return self._rti_condensed(w0, pvec)
         H, g, A, G = self._qp_data(w0, pvec)
-        lbx, ubx = self._lbx - w0, self._ubx - w0
         Gv = np.asarray(G).ravel()
         if not (np.all(np.isfinite(Gv)) and np.all(np.isfinite(np.asarray(g)))):
             return w0, False, {"iterations": 0, "status": "non-finite linearization"}
-        sol = self._qp(h=H, g=g, a=A, lbx=lbx, ubx=ubx, lba=self._lbg - Gv, uba=self._ubg - Gv)
+        nx = self.model.nx
+        lbx, ubx = self._lbx - w0, self._ubx - w0
+        lbx[:nx] = ubx[:nx] = pvec[:nx] - w0[:nx]  # x_0 = measurement
+        sol = self._qp(h=H, g=g, a=A, lbx=lbx, ubx=ubx, lba=self._rti_lbg - Gv, uba=self._rti_ubg - Gv)
         st = self._qp.stats()
         dw = np.asarray(sol["x"]).ravel()
         ok = bool(st.get("success", False)) and np.all(np.isfinite(dw))
         return w0 + dw, ok, {"iterations": 1, "status": st.get("return_status", "")}
+
+    def _rti_condensed(self, w0, pvec):
+        p, nx, nu = self.params, self.model.nx, self.robot.nu
+        N = p.horizon
+        H, g, C, lo, hi, lb, ub, Gam, c = self._qp_cond(w0, pvec)
+        if not (np.all(np.isfinite(H)) and np.all(np.isfinite(g)) and np.all(np.isfinite(C))):
+            return w0, False, {"iterations": 0, "status": "non-finite linearization"}
+        qp = self._dense_qp
+        if qp is None:
+            qp = self._dense_qp = proxsuite.proxqp.dense.QP(N * nu, 0, C.shape[0], True)
+            qp.settings.eps_abs = 1e-6
+            qp.settings.max_iter = 200
+            qp.settings.verbose = False
+            qp.init(H, g, None, None, C, lo, hi, lb, ub)
+        else:
+            qp.update(H, g, None, None, C, lo, hi, lb, ub)
+        qp.solve()
+        du = qp.results.x
+        ok = qp.results.info.status == proxsuite.proxqp.PROXQP_SOLVED and bool(np.all(np.isfinite(du)))
+        dx = Gam @ du + c
+        w = w0.copy()
+        Zw = w[: N * (nx + nu)].reshape(N, nx + nu)
+        Zw[:, nx:] += du.reshape(N, nu)
+        Zw[1:, :nx] += dx[: (N - 1) * nx].reshape(N - 1, nx)
+        w[-nx:] += dx[-nx:]
+        w[:nx] = pvec[:nx]
+        return w, ok, {"iterations": 1, "status": qp.results.info.status.name, "qp_iterations": qp.results.info.iter}
 
     def passivity_residual(self, w: np.ndarray, pvec: np.ndarray) -> float:
         """max_k of V(x_{k+1}) - V(x_k) - supplied energy, for the plan ``w`` [J]."""

@@ -17,6 +17,7 @@ import tempfile
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 from ssmm_pin.dynamics.symbolic import cache_root
 from ssmm_pin.errors import CompilationError
@@ -76,3 +77,37 @@ def compiled(functions: list[ca.Function], name: str, flags: tuple[str, ...] = C
                 raise CompilationError(f"{cc} failed on {name}.c with every flag set: {' | '.join(errors)}")
             os.replace(out, lib)
     return {f.name(): ca.external(f.name(), str(lib)) for f in functions}
+
+
+class BufferedFunction:
+    """Calls a (compiled) ``casadi.Function`` on preallocated NumPy buffers.
+
+    ``casadi.Function.__call__`` converts every output to a ``DM`` and back, which costs more than
+    evaluating small generated functions (milliseconds for a few 100 x 100 outputs). This wrapper
+    binds fixed input and output arrays once (``Function.buffer``); :meth:`__call__` copies the
+    inputs in, evaluates, and returns the outputs as dense arrays (views, overwritten by the next
+    call). Outputs are reshaped column-major, as CasADi stores them; every output must be dense.
+    """
+
+    def __init__(self, function: ca.Function):
+        for i in range(function.n_out()):
+            if not function.sparsity_out(i).is_dense():
+                raise CompilationError(f"{function.name()}: output {function.name_out(i)} is sparse; densify it")
+        self.function = function
+        self._buf, self._trigger = function.buffer()
+        self._in = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
+        self._out = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
+        for i, a in enumerate(self._in):
+            self._buf.set_arg(i, memoryview(a))
+        for i, a in enumerate(self._out):
+            self._buf.set_res(i, memoryview(a))
+        self._views = [
+            a.reshape(function.size_out(i), order="F") if function.size2_out(i) > 1 else a
+            for i, a in enumerate(self._out)
+        ]
+
+    def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
+        for dst, src in zip(self._in, args):
+            np.copyto(dst, np.ravel(src, order="F"))
+        self._trigger()
+        return self._views

@@ -1,0 +1,117 @@
+"""The RTI's QP: RK4 transfer matrices, frozen sensitivities, condensing, buffered calls, each
+against an independent computation."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from ssmm_pin.control import NmpcController, NmpcParams
+from ssmm_pin.control.nmpc import rk4_transfer
+from ssmm_pin.dynamics.codegen import BufferedFunction
+from ssmm_pin.errors import CompilationError, ControllerError
+from ssmm_pin.experiments import load_scenario
+from ssmm_pin.experiments.runner import initial_configuration
+
+
+def test_rk4_transfer_is_the_jacobian_of_rk4_on_a_linear_system(rng):
+    n, m, h, steps = 4, 2, 0.05, 3
+    J, Bc = rng.normal(size=(n, n)), rng.normal(size=(n, m))
+    x, u = ca.SX.sym("x", n), ca.SX.sym("u", m)
+    f = lambda z: ca.mtimes(J, z) + ca.mtimes(Bc, u)  # noqa: E731
+    xk = x
+    for _ in range(steps):  # explicit RK4, written out
+        k1 = f(xk)
+        k2 = f(xk + h / 2 * k1)
+        k3 = f(xk + h / 2 * k2)
+        k4 = f(xk + h * k3)
+        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    jac = ca.Function("j", [x, u], [ca.jacobian(xk, x), ca.jacobian(xk, u)])
+    A_ref, B_ref = (np.array(M) for M in jac(np.zeros(n), np.zeros(m)))
+    A, B = rk4_transfer(ca.SX(J), ca.SX(Bc), h, steps)
+    assert np.allclose(np.array(ca.DM(A)), A_ref, atol=1e-12)
+    assert np.allclose(np.array(ca.DM(B)), B_ref, atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def problem(robot):
+    scen = load_scenario("circle-disturbance", ["disturbance.enabled=false"])
+    ref = scen.build_reference(robot)
+    x0 = np.concatenate([initial_configuration(scen, robot, ref), np.zeros(robot.nv)])
+    return ref, x0
+
+
+def _tangent_basis(robot, q):
+    """Columns: every velocity, every joint, the yaw's tangent (-sin, cos) on its (cos, sin)."""
+    T = np.eye(robot.nq + robot.nv)
+    i = robot.joint("base_yaw").idx_q
+    T[i : i + 2, i] = [-q[i + 1], q[i]]
+    return np.delete(T, i + 1, axis=1)
+
+
+def test_frozen_sensitivities_converge_to_the_exact_jacobian_on_the_manifold(robot, rng):
+    """Same step; A, B differ from the exact Jacobians by O(dt^2) in every direction on the
+    manifold (a quarter of dt: at least 6x smaller)."""
+    errors = {}
+    for dt in (0.05, 0.0125):
+        fr = NmpcController(robot, NmpcParams(dt=dt, codegen=False))._dynamics_linearization()
+        ex = NmpcController(robot, NmpcParams(dt=dt, sensitivities="exact", codegen=False))._dynamics_linearization()
+        gen = np.random.default_rng(7)
+        worst = 0.0
+        for _ in range(5):
+            q = robot.configuration(yaw=gen.uniform(-np.pi, np.pi), arm=gen.uniform(-0.5, 0.5, robot.n_arm))
+            x, u = np.concatenate([q, gen.normal(size=robot.nv) * 0.3]), gen.normal(size=robot.nu) * 5
+            F1, A1, B1 = (np.array(M) for M in fr(x, u))
+            F2, A2, B2 = (np.array(M) for M in ex(x, u))
+            assert np.allclose(F1, F2, atol=1e-12)
+            T = _tangent_basis(robot, q)
+            worst = max(worst, np.abs((A1 - A2) @ T).max(), np.abs(B1 - B2).max() / dt)
+        errors[dt] = worst
+    assert errors[0.05] < 0.2, errors
+    assert errors[0.0125] < errors[0.05] / 6, errors
+
+
+def test_condensed_qp_step_equals_the_sparse_qp_step(robot, problem):
+    ref, x0 = problem
+    steps = {}
+    for qp in ("proxqp-dense", "proxqp"):
+        ctrl = NmpcController(robot, NmpcParams(qp_solver=qp))
+        p = ctrl.parameters(0.0, x0, ref)
+        w0 = ctrl._initial_guess(x0)
+        w, ok, _ = ctrl._rti(w0, p)
+        assert ok
+        steps[qp] = w - w0
+    scale = np.abs(steps["proxqp"]).max()
+    assert scale > 1e-2  # the step is not trivial
+    assert np.abs(steps["proxqp-dense"] - steps["proxqp"]).max() < 1e-4 * scale
+
+
+def test_condensed_qp_keeps_bounds_and_passivity_at_every_step(robot, problem):
+    ref, x0 = problem
+    ctrl = NmpcController(robot, NmpcParams())
+    nx, nu = ctrl.model.nx, robot.nu
+    x = x0
+    for k in range(40):
+        u, stats = ctrl.plan(0.05 * k, x, ref)
+        assert not stats["failed"]
+        plan = ctrl.last_plan[: ctrl.params.horizon * (nx + nu)].reshape(-1, nx + nu)
+        assert np.all(np.abs(plan[:, nx:]) <= robot.input_limits + 1e-6)
+        x = ctrl._advance(x, u)
+    assert stats["passivity_max"] <= 1e-3 + 1e-4
+
+
+def test_unknown_sensitivities_is_a_named_error():
+    with pytest.raises(ControllerError, match="sensitivities.*valid: frozen, exact"):
+        NmpcParams(sensitivities="secant")
+
+
+def test_buffered_function_equals_the_casadi_call(rng):
+    x = ca.SX.sym("x", 3, 2)
+    f = ca.Function("f", [x], [ca.densify(ca.mtimes(x, x.T)), ca.sum2(x)])
+    fb = BufferedFunction(f)
+    X = rng.normal(size=(3, 2))
+    got = fb(X)
+    ref = f(X)
+    assert np.allclose(got[0], np.array(ref[0])) and np.allclose(got[1], np.array(ref[1]).ravel())
+    sparse = ca.Function("g", [x], [ca.diag(ca.vec(x))])
+    with pytest.raises(CompilationError, match="sparse"):
+        BufferedFunction(sparse)
