@@ -62,3 +62,17 @@ def test_compare_writes_table_report_and_figures(tmp_path):
     assert len(rows) == 4 and rows[1].split(",")[-2:] == ["pid", "circle-mismatch"]
     assert "| C_zeta_b: nmpc vs pid | -55 % |" in (out / "report.md").read_text()
     assert (out / "nmpc" / "mismatched.urdf").is_file()  # the controller's model is kept
+
+
+def test_circle_disturbance_30s_orders_rnmpc_nmpc_pid(tmp_path):
+    """The paper's headline (Figure 5): on the 30 s circle with the speed disturbances the base
+    tracking cost orders R-NMPC < NMPC < PID."""
+    out = tmp_path / "cmp"
+    assert main(["compare", "circle-disturbance", "--duration", "30", "--out", str(out)]) == 0
+    rows = {}
+    with open(out / "metrics.csv") as fh:
+        header = fh.readline().strip().split(",")
+        for line in fh:
+            row = dict(zip(header, line.strip().split(",")))
+            rows[row["controller"]] = float(row["C_zeta_b"])
+    assert rows["rnmpc"] < rows["nmpc"] < rows["pid"], rows

@@ -42,8 +42,7 @@ from ssmm_pin.dynamics.prediction import NominalModel, NominalModelParams
 from ssmm_pin.errors import CompilationError, ControllerError
 
 Q_POS_3R = (60.0, 100.0, 150.0, 70.0, 90.0)
-#: Table 2 has (0.1, 1, 1, 0.1, 0.1); the base velocity weights are raised (see README, deviations).
-Q_VEL_3R = (10.0, 100.0, 1.0, 0.1, 0.1)
+Q_VEL_3R = (0.1, 1.0, 1.0, 0.1, 0.1)
 Q_U_3R = (0.1, 1.0, 1.0, 0.1, 0.1)
 SOLVERS = ("rti", "ipopt", "sqp", "fatrop")
 SENSITIVITIES = ("frozen", "exact")
@@ -119,6 +118,8 @@ class NmpcParams:
     p_n: tuple = Q_POS_3R
     p_n_vel: tuple = (0.0, 0.0, 0.0, 0.0, 0.0)
     lateral_damping: float = 200.0
+    friction_v_eps: float = 0.5
+    input_scaling: bool = True
     max_iter: int = 50
     codegen: bool = True
 
@@ -144,7 +145,7 @@ class NmpcController(Controller):
     def __init__(self, robot, params: NmpcParams = NmpcParams()):
         super().__init__(robot)
         self.params = params
-        self.model = NominalModel(robot, NominalModelParams(params.dt, params.substeps, params.lateral_damping))
+        self.model = NominalModel(robot, NominalModelParams(params.dt, params.substeps, params.lateral_damping, friction_v_eps=params.friction_v_eps))
         self._build()
         self.reset()
 
@@ -158,7 +159,10 @@ class NmpcController(Controller):
         jyaw = r.joint("base_yaw")
         wq = np.sqrt([p.q_pos[0], p.q_pos[1], p.q_pos[1]] + _arm_weights(p.q_pos, na))
         wv = np.sqrt([p.q_vel[0], p.q_vel[1], p.q_vel[1]] + _arm_weights(p.q_vel, na))
+        # Q_u on inputs normalized by their bounds (see NmpcParams.input_scaling).
         wu = np.sqrt([p.q_u[0], p.q_u[1]] + _arm_weights(p.q_u, na))
+        if p.input_scaling:
+            wu = wu / self.u_max
         wn = np.sqrt([p.p_n[0], p.p_n[1], p.p_n[1]] + _arm_weights(p.p_n, na))
         wnv = np.sqrt([p.p_n_vel[0], p.p_n_vel[1], p.p_n_vel[1]] + _arm_weights(p.p_n_vel, na))
 
@@ -175,14 +179,20 @@ class NmpcController(Controller):
         terminal = ca.Function("terminal_residual", [x, ref], [ca.vertcat(wn * pos_err, wnv * vel_err)])
 
         self._stage_residual, self._terminal_residual, self._wu = stage, terminal, wu
-        # Input reference along the reference: the nominal model's friction on the base speeds and
-        # gravity on the arm joints (the base is planar, so G of the arm does not depend on it).
+        # Input reference along the reference: what the nominal model needs to hold the reference
+        # motion (its friction and ground resistance at the reference speeds, gravity on the arm;
+        # inertial terms left out).
         q_ref = ca.SX(r.configuration())
+        q_ref[r.joint("base_x").idx_q], q_ref[r.joint("base_y").idx_q] = ref[0], ref[1]
+        q_ref[jyaw.idx_q], q_ref[jyaw.idx_q + 1] = ca.cos(ref[2]), ca.sin(ref[2])
         q_ref[list(r.arm_idx_q)] = ref[5:]
+        v_ref = ca.SX.zeros(r.nv)
+        v_ref[ix], v_ref[iy], v_ref[iw] = ref[3] * ca.cos(ref[2]), ref[3] * ca.sin(ref[2]), ref[4]
+        need = self.model.resistance(ca.vertcat(q_ref, v_ref)) + self.model.sym.gravity(q_ref)
         uref = ca.SX.zeros(nu)
-        uref[0] = r.damping[iw] * ref[4]
-        uref[1] = r.damping[ix] * ref[3]
-        uref[2:] = self.model.sym.gravity(q_ref)[list(r.arm_idx_v)]
+        uref[0] = need[iw]
+        uref[1] = ca.cos(ref[2]) * need[ix] + ca.sin(ref[2]) * need[iy]
+        uref[2:] = need[list(r.arm_idx_v)]
         self._uref = ca.Function("nmpc_uref", [ref], [uref])
         self._uref_map = self._uref.map(N)
         self._build_nlp()

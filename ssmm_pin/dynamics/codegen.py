@@ -27,6 +27,9 @@ CFLAGS = ("-O2", "-fPIC", "-shared", "-march=native")
 #: Optimization levels tried in turn when the compiler fails (gcc 12 can crash on very large
 #: generated files at -O2, e.g. the NMPC of a 6-joint arm).
 FALLBACK_LEVELS = ("-O1", "-O0")
+#: Generated sources larger than this [bytes] start at -O1: gcc's time at -O2/-O3 grows much
+#: faster than the code's speed on the straight-line code of larger arms (minutes for a 7-DoF NMPC).
+LARGE_SOURCE = 4_000_000
 
 
 def _key(functions: list[ca.Function], flags: tuple[str, ...]) -> str:
@@ -63,6 +66,8 @@ def compiled(functions: list[ca.Function], name: str, flags: tuple[str, ...] = C
             gen.generate(tmp + os.sep)
             out = Path(tmp) / f"{name}.so"
             levels = [flags] + [tuple(level if f.startswith("-O") else f for f in flags) for level in FALLBACK_LEVELS]
+            if (Path(tmp) / f"{name}.c").stat().st_size > LARGE_SOURCE:
+                levels = levels[1:]
             errors = []
             for attempt in levels:
                 proc = subprocess.run(

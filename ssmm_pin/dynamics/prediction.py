@@ -1,8 +1,13 @@
 """The nominal model: what a controller believes about the SSMM.
 
 Eq. 7 of the paper on Pinocchio's symbolic ABA, with the viscous friction ``b1..b5`` of the URDF
-and an idealised contact: no rolling resistance, no friction limit, and the wheels' lateral
-grip as a stiff viscous force ``-c_lat v_lat`` at the base (the skid-steer's "no side slip").
+and the wheel-terrain interaction the controller can know (section 4: "integrated into the
+prediction model"): the plant's contact law (:meth:`~ssmm_pin.plant.contact.WheelContactModel.
+resistance_forces`: rolling resistance and the lateral friction that resists turning) on the
+nominal ground ``ground_mu``, smoothed over ``friction_v_eps`` (the plant's 0.02 m/s would make
+the prediction too stiff for RK4 at 25 ms), without the friction circle; plus the wheels'
+lateral grip as a viscous force ``-c_lat v_lat`` at the base (the skid-steer's "no side slip").
+Unknown to it: patches of other ground, slip disturbances, the friction limit.
 
 State ``x = [q, v]`` (size nq + nv); ``step`` advances it by ``dt`` with ``substeps`` RK4 steps
 on the configuration manifold (Pinocchio's ``integrate``).
@@ -23,13 +28,20 @@ DEFAULT_LATERAL_DAMPING = 200.0
 
 @dataclass(frozen=True)
 class NominalModelParams:
-    """``dt`` [s] of one prediction step, RK4 ``substeps`` per step, ``lateral_damping`` [N s/m]."""
+    """``dt`` [s] of one prediction step, RK4 ``substeps`` per step, ``lateral_damping`` [N s/m];
+    the nominal ground: ``ground_mu`` (friction coefficient, None: no wheel-terrain resistance),
+    ``rolling_resistance`` (force per normal load), ``friction_v_eps`` [m/s]."""
 
     dt: float = 0.05
     substeps: int = 2
     lateral_damping: float = DEFAULT_LATERAL_DAMPING
+    ground_mu: float | None = 0.7
+    rolling_resistance: float = 0.01
+    friction_v_eps: float = 0.5
 
     def __post_init__(self):
+        if self.ground_mu is not None and not (self.ground_mu > 0 and self.friction_v_eps > 0 and self.rolling_resistance >= 0):
+            raise SsmmError(f"nominal model: need ground_mu > 0, friction_v_eps > 0 m/s, rolling_resistance >= 0; got {self}")
         if not (self.dt > 0 and self.substeps >= 1 and self.lateral_damping >= 0):
             raise SsmmError(f"nominal model: need dt > 0 s, substeps >= 1, lateral_damping >= 0; got {self}")
 
@@ -50,9 +62,17 @@ class NominalModel:
         c, s = q[jyaw.idx_q], q[jyaw.idx_q + 1]
         ix, iy = robot.joint("base_x").idx_v, robot.joint("base_y").idx_v
         v_lat = -s * v[ix] + c * v[iy]
-        tau = ca.mtimes(sym.input_map(q), u) - ca.mtimes(ca.diag(ca.DM(robot.damping)), v)
-        tau[ix] -= params.lateral_damping * v_lat * (-s)
-        tau[iy] -= params.lateral_damping * v_lat * c
+        passive = -ca.mtimes(ca.diag(ca.DM(robot.damping)), v)
+        passive[ix] -= params.lateral_damping * v_lat * (-s)
+        passive[iy] -= params.lateral_damping * v_lat * c
+        if params.ground_mu is not None:
+            from ssmm_pin.plant.contact import WheelContactModel  # the plant's law, nominal ground
+
+            passive += WheelContactModel(robot).resistance_forces(
+                sym, q, v, params.ground_mu, params.rolling_resistance, params.friction_v_eps)
+        #: ``resistance(x) -> tau``: the generalized forces friction and ground oppose to the motion.
+        self.resistance = ca.Function("nominal_resistance", [x], [-passive], ["x"], ["tau"])
+        tau = ca.mtimes(sym.input_map(q), u) + passive
         a = sym.aba(q, v, tau)
         self.ode = ca.Function("nominal_ode", [x, u], [ca.vertcat(v, a)], ["x", "u"], ["xdot"])
 

@@ -85,6 +85,26 @@ class WheelContactModel:
             loads.append(weight * ca.fmax(fx, 0.0) * ca.fmax(fy, 0.0))
         return ca.vertcat(*loads)
 
+    def resistance_forces(self, sym, q, v, mu: float, rolling_resistance: float, v_eps: float):
+        """Generalized resistive forces of the ground alone (nv, CasADi): rolling resistance and
+        lateral friction of each wheel with smoothing ``v_eps`` [m/s], no friction circle, one
+        friction coefficient ``mu`` for every wheel. What a prediction model can know of the
+        contact (see :mod:`ssmm_pin.dynamics.prediction`)."""
+        r = self.robot
+        jyaw = r.joint("base_yaw")
+        c, s = q[jyaw.idx_q], q[jyaw.idx_q + 1]
+        heading, lateral = ca.vertcat(c, s), ca.vertcat(-s, c)
+        J = sym.frames_jacobian(q)
+        loads = self.normal_loads(sym, q)
+        tau = ca.SX.zeros(r.nv) if isinstance(q, ca.SX) else ca.MX.zeros(r.nv)
+        for i, fid in enumerate(self.frame_ids):
+            Ji = J[6 * fid : 6 * fid + 2, :]
+            vc = ca.mtimes(Ji, v)
+            v_long, v_lat = ca.dot(vc, heading), ca.dot(vc, lateral)
+            f = -loads[i] * (rolling_resistance * ca.tanh(v_long / v_eps) * heading + mu * ca.tanh(v_lat / v_eps) * lateral)
+            tau = tau + ca.mtimes(Ji.T, f)
+        return tau
+
     def generalized_forces(self, sym, q, v, u, mu):
         """Contact forces on the robot.
 
