@@ -85,23 +85,31 @@ class WheelContactModel:
             loads.append(weight * ca.fmax(fx, 0.0) * ca.fmax(fy, 0.0))
         return ca.vertcat(*loads)
 
-    def resistance_forces(self, sym, q, v, mu: float, rolling_resistance: float, v_eps: float):
-        """Generalized resistive forces of the ground alone (nv, CasADi): rolling resistance and
-        lateral friction of each wheel with smoothing ``v_eps`` [m/s], no friction circle, one
-        friction coefficient ``mu`` for every wheel. What a prediction model can know of the
-        contact (see :mod:`ssmm_pin.dynamics.prediction`)."""
+    def _wheels(self, sym, q, v):
+        """Per wheel: (Jacobian rows of its world x, y velocity, v_long, v_lat, heading, lateral,
+        normal load), and a zero generalized-force vector of q's CasADi type."""
         r = self.robot
         jyaw = r.joint("base_yaw")
         c, s = q[jyaw.idx_q], q[jyaw.idx_q + 1]
         heading, lateral = ca.vertcat(c, s), ca.vertcat(-s, c)
         J = sym.frames_jacobian(q)
         loads = self.normal_loads(sym, q)
-        tau = ca.SX.zeros(r.nv) if isinstance(q, ca.SX) else ca.MX.zeros(r.nv)
+        wheels = []
         for i, fid in enumerate(self.frame_ids):
-            Ji = J[6 * fid : 6 * fid + 2, :]
+            Ji = J[6 * fid : 6 * fid + 2, :]  # world x, y rows of the linear part
             vc = ca.mtimes(Ji, v)
-            v_long, v_lat = ca.dot(vc, heading), ca.dot(vc, lateral)
-            f = -loads[i] * (rolling_resistance * ca.tanh(v_long / v_eps) * heading + mu * ca.tanh(v_lat / v_eps) * lateral)
+            wheels.append((Ji, ca.dot(vc, heading), ca.dot(vc, lateral), heading, lateral, loads[i]))
+        zero = ca.SX.zeros(r.nv) if isinstance(q, ca.SX) else ca.MX.zeros(r.nv)
+        return wheels, zero, loads
+
+    def resistance_forces(self, sym, q, v, mu: float, rolling_resistance: float, v_eps: float):
+        """Generalized resistive forces of the ground alone (nv, CasADi): rolling resistance and
+        lateral friction of each wheel with smoothing ``v_eps`` [m/s], no friction circle, one
+        friction coefficient ``mu`` for every wheel. What a prediction model can know of the
+        contact (see :mod:`ssmm_pin.dynamics.prediction`)."""
+        wheels, tau, _ = self._wheels(sym, q, v)
+        for Ji, v_long, v_lat, heading, lateral, load in wheels:
+            f = -load * (rolling_resistance * ca.tanh(v_long / v_eps) * heading + mu * ca.tanh(v_lat / v_eps) * lateral)
             tau = tau + ca.mtimes(Ji.T, f)
         return tau
 
@@ -118,21 +126,12 @@ class WheelContactModel:
             ``(tau_contact, power_traction, loads)``: generalized contact forces (nv), the power
             the drives deliver through the ground [W], the normal loads [N].
         """
-        r = self.robot
         p = self.params
-        jyaw = r.joint("base_yaw")
-        c, s = q[jyaw.idx_q], q[jyaw.idx_q + 1]
-        heading, lateral = ca.vertcat(c, s), ca.vertcat(-s, c)
-        J = sym.frames_jacobian(q)
-        loads = self.normal_loads(sym, q)
+        wheels, tau, loads = self._wheels(sym, q, v)
         tau_b, F_b = u[0], u[1]
         side = {1.0: F_b / 2 - tau_b / self.track, -1.0: F_b / 2 + tau_b / self.track}  # left, right
-        tau = ca.SX.zeros(r.nv) if isinstance(q, ca.SX) else ca.MX.zeros(r.nv)
         power_traction = 0
-        for i, fid in enumerate(self.frame_ids):
-            Ji = J[6 * fid : 6 * fid + 2, :]  # world x, y rows of the linear part
-            vc = ca.mtimes(Ji, v)
-            v_long, v_lat = ca.dot(vc, heading), ca.dot(vc, lateral)
+        for i, (Ji, v_long, v_lat, heading, lateral, _) in enumerate(wheels):
             muN = mu[i] * loads[i] + 1e-9
             f_trac = side[float(self.sign_y[i])] / 2
             f_long = f_trac - p.rolling_resistance * loads[i] * ca.tanh(v_long / p.v_eps)
