@@ -2,7 +2,7 @@
 formulation of the same OCP written as a typical user would, in one closed-loop run each on the
 circle (no disturbances), with the tracking error each achieves.
 
-    python scripts/bench_nmpc.py [--duration 5] [--modes rti,rti-nopass,rti-exact,rti-hpipm,rti-sparse,ipopt,sqp,fatrop,opti]
+    python scripts/bench_nmpc.py [--duration 5] [--modes rti,rti-nopass,rti-exact,rti-hpipm,rti-sparse,ipopt,sqp,fatrop,fatrop-nopass,opti]
 
 Times are wall time of the whole control step (parameters, warm start, solve), as the runner
 records them; "speed-up" is against the plain Opti + IPOPT baseline of the same run.
@@ -30,7 +30,8 @@ MODES = {
     "rti-sparse": {"qp_solver": "proxqp"},
     "ipopt": {"solver": "ipopt"},
     "sqp": {"solver": "sqp"},
-    "fatrop": {"solver": "fatrop"},
+    "fatrop": {"solver": "fatrop"},  # refuses the passivity rows (they couple x_k and x_{k+1})
+    "fatrop-nopass": {"solver": "fatrop", "passivity": False},
     "opti": None,
 }
 

@@ -484,6 +484,7 @@ class NmpcController(Controller):
                               "warm_start_init_point": "yes", "mu_init": 1e-3}}
         if p.solver == "fatrop":
             return {"expand": True, "print_time": False, "error_on_fail": False, "structure_detection": "auto",
+                    "equality": [bool(lo == hi) for lo, hi in zip(self._lbg, self._ubg)],
                     "fatrop": {"print_level": 0, "max_iter": p.max_iter}}
         return {"expand": True, "print_time": False, "error_on_fail": False, "qpsol": "proxqp",
                 "max_iter": p.max_iter, "print_header": False, "print_iteration": False, "print_status": False,
