@@ -478,7 +478,9 @@ class NmpcController(Controller):
         if self.params.qp_solver == "proxqp":
             return {"error_on_fail": False, "proxqp": {"eps_abs": 1e-6, "max_iter": 200, "verbose": False}}
         if self.params.qp_solver == "hpipm":
-            return {"error_on_fail": False, "hpipm": {"mode": "speed", "iter_max": 50, "warm_start": 0}}
+            # "inf": HPIPM boxes every state; CasADi's default 1e8 for the absent bounds made it
+            # stall at its iteration limit on every step (measured); 1e4 is far above any state.
+            return {"error_on_fail": False, "inf": 1e4, "hpipm": {"mode": "speed", "iter_max": 50}}
         if self.params.qp_solver == "osqp":
             return {"error_on_fail": False, "osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6}}
         return {"error_on_fail": False, "print_problem": False} if self.params.qp_solver != "qrqp" else {"error_on_fail": False, "print_iter": False, "print_header": False}
