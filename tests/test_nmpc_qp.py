@@ -71,9 +71,10 @@ def test_frozen_sensitivities_converge_to_the_exact_jacobian_on_the_manifold(rob
 
 
 def test_condensed_qp_step_equals_the_sparse_qp_step(robot, problem):
+    """The default condensed QP, and HPIPM on the stage structure, give the sparse QP's step."""
     ref, x0 = problem
     steps = {}
-    for qp in ("proxqp-dense", "proxqp"):
+    for qp in ("proxqp-dense", "proxqp", "hpipm"):
         ctrl = NmpcController(robot, NmpcParams(qp_solver=qp))
         p = ctrl.parameters(0.0, x0, ref)
         w0 = ctrl._initial_guess(x0)
@@ -83,6 +84,7 @@ def test_condensed_qp_step_equals_the_sparse_qp_step(robot, problem):
     scale = np.abs(steps["proxqp"]).max()
     assert scale > 1e-2  # the step is not trivial
     assert np.abs(steps["proxqp-dense"] - steps["proxqp"]).max() < 1e-4 * scale
+    assert np.abs(steps["hpipm"] - steps["proxqp"]).max() < 1e-4 * scale
 
 
 def test_condensed_qp_keeps_bounds_and_passivity_at_every_step(robot, problem):
