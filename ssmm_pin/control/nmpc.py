@@ -54,8 +54,6 @@ CONDENSED = "proxqp-dense"
 PASSIVITY_EPS = 1e-3
 #: "No bound" for the dense QP (ProxQP takes large finite values).
 INFINITY = 1e20
-#: Stage groups of the condensing's forward sweep (each with a register just wide enough).
-FORWARD_GROUPS = 1
 #: Flags of the small per-stage functions of the RTI (compiled in seconds, so -O3 pays).
 FAST_CFLAGS = ("-O3", "-fPIC", "-shared", "-march=native")
 
@@ -303,7 +301,6 @@ class NmpcController(Controller):
         N, nx, nu, nq = p.horizon, self.model.nx, r.nu, r.nq
         nz = nx + nu
         dyn = self._dynamics_linearization()
-        self._dyn = dyn
         x, u, xn, ref = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("xn", nx), ca.SX.sym("ref", self.nref)
         z = ca.vertcat(x, u)
         res = ca.vertcat(self._stage_residual(x, ref), self._wu * (u - self._uref(ref)))
@@ -312,7 +309,6 @@ class NmpcController(Controller):
         rN = self._terminal_residual(x, ref)
         JN = ca.jacobian(rN, x)
         term_cost = ca.Function("nmpc_terminal_cost", [x, ref], [ca.densify(ca.mtimes(JN.T, JN)), ca.mtimes(JN.T, rN)])
-        funs = [stage_cost, term_cost]
         if p.passivity:
             Asym, Bsym = ca.SX.sym("A", nx, nx), ca.SX.sym("B", nx, nu)
             V, Bq = self.model.storage, self.model.sym.input_map
@@ -320,8 +316,7 @@ class NmpcController(Controller):
             dpn = ca.jacobian(pv, xn)
             dpx = ca.jacobian(pv, x) + ca.mtimes(dpn, Asym)
             dpu = ca.jacobian(pv, u) + ca.mtimes(dpn, Bsym)
-            funs.append(ca.Function("nmpc_passivity_lin", [x, u, xn, Asym, Bsym], [pv, ca.densify(ca.horzcat(dpx, dpu))]))
-        stage_cost, term_cost = funs[0], funs[1]
+            passivity_lin = ca.Function("nmpc_passivity_lin", [x, u, xn, Asym, Bsym], [pv, ca.densify(ca.horzcat(dpx, dpu))])
 
         W, P = ca.MX.sym("w", N * nz + nx), ca.MX.sym("p", nx + (N + 1) * self.nref)
         Z = ca.reshape(W[: N * nz], nz, N)
@@ -332,22 +327,9 @@ class NmpcController(Controller):
         Fs, As, Bs = dyn.map(N)(Xs, Us)
         Hs, gs = stage_cost.map(N)(Xs, Us, R[:, :N])
         HN, gN = term_cost(XN, R[:, N])
-        H = ca.diagcat(*[Hs[:, k * nz : (k + 1) * nz] for k in range(N)], HN)
-        gvec = ca.vertcat(ca.vec(gs), gN)
         ng = 1 if p.passivity else 0
         if p.passivity:
-            ps, dps = funs[2].map(N)(Xs, Us, Fs, As, Bs)
-        rows, values = [], []
-        eye = ca.MX(ca.DM.eye(nx))
-        for k in range(N):
-            left, right = k * nz, N * nz + nx - (k + 1) * nz - nx
-            blk = ca.horzcat(-As[:, k * nx : (k + 1) * nx], -Bs[:, k * nu : (k + 1) * nu], eye)
-            if p.passivity:
-                blk = ca.vertcat(blk, ca.horzcat(dps[:, k * nz : (k + 1) * nz], ca.MX(1, nx)))
-            rows.append(ca.horzcat(ca.MX(nx + ng, left), blk, ca.MX(nx + ng, right)))
-            values.append(X1[:, k] - Fs[:, k])
-            if p.passivity:
-                values.append(ps[k])
+            ps, dps = passivity_lin.map(N)(Xs, Us, Fs, As, Bs)
         lbg, ubg = [], []
         for _ in range(N):
             lbg += [0.0] * nx + ([-np.inf] if p.passivity else [])
@@ -356,18 +338,32 @@ class NmpcController(Controller):
         if p.qp_solver == CONDENSED:
             fn = self._condensing(W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, *((ps, dps) if p.passivity else ()))
         else:
+            H = ca.diagcat(*[Hs[:, k * nz : (k + 1) * nz] for k in range(N)], HN)
+            gvec = ca.vertcat(ca.vec(gs), gN)
+            rows, values = [], []
+            eye = ca.MX(ca.DM.eye(nx))
+            for k in range(N):
+                left, right = k * nz, N * nz + nx - (k + 1) * nz - nx
+                blk = ca.horzcat(-As[:, k * nx : (k + 1) * nx], -Bs[:, k * nu : (k + 1) * nu], eye)
+                if p.passivity:
+                    blk = ca.vertcat(blk, ca.horzcat(dps[:, k * nz : (k + 1) * nz], ca.MX(1, nx)))
+                rows.append(ca.horzcat(ca.MX(nx + ng, left), blk, ca.MX(nx + ng, right)))
+                values.append(X1[:, k] - Fs[:, k])
+                if p.passivity:
+                    values.append(ps[k])
             fn = ca.Function("nmpc_qp_data", [W, P], [H, gvec, ca.vertcat(*rows), ca.vertcat(*values)],
                              ["w", "p"], ["H", "g", "A", "G"])
+        step = self.model.step  # the warm start's rollout needs the step alone, not its sensitivities
         self.codegen = False
         if p.codegen:
             try:
-                lib = compiled([fn, dyn], f"nmpc_{fn.name()}", FAST_CFLAGS)
-                fn, dyn = lib[fn.name()], lib[dyn.name()]
+                lib = compiled([fn, dyn, step], f"nmpc_{fn.name()}", FAST_CFLAGS)
+                fn, dyn, step = lib[fn.name()], lib[dyn.name()], lib[step.name()]
                 self.codegen = True
             except CompilationError as exc:
                 warnings.warn(f"NMPC runs its QP data interpreted (slower): {exc}", RuntimeWarning, stacklevel=2)
         self._dyn = dyn
-        self._dyn_buf = BufferedFunction(dyn)
+        self._step_buf = BufferedFunction(step)
         if p.qp_solver == CONDENSED:
             self._qp_cond = BufferedFunction(fn)
             self._dense_qp = None
@@ -376,7 +372,7 @@ class NmpcController(Controller):
             opts = self._qp_options()
             if p.qp_solver == "hpipm":
                 opts.update({"N": N, "nx": [nx] * (N + 1), "nu": [nu] * N + [0], "ng": [ng] * N + [0]})
-            self._qp = ca.conic("nmpc_qp", p.qp_solver, {"h": H.sparsity(), "a": ca.vertcat(*rows).sparsity()}, opts)
+            self._qp = ca.conic("nmpc_qp", p.qp_solver, {"h": fn.sparsity_out(0), "a": fn.sparsity_out(2)}, opts)
 
     def _condensing(self, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, ps=None, dps=None) -> ca.Function:
         """``nmpc_qp_condensed(w, p)``: the RTI's QP with the states eliminated (``dx = Gam du + c``).
@@ -411,26 +407,13 @@ class NmpcController(Controller):
         _, _, Ks, Rbar, gbar = back.mapaccum("nmpc_cond_backward", N, 2)(
             PN, lamN, rev(As, nx), rev(Bs, nu), rev(Hs, nz), rev(gs, 1), rev(C[:, :N], 1))
         Ks, Rbar, gbar = rev(Ks, nx), rev(Rbar, nu), rev(gbar, 1)
-        # Forward sweep of the shift register G_j = [Gam_{j,j-1}, ..., Gam_{j,0}, 0...]. G_j has j
-        # nonzero blocks: the stages run in groups whose register is only as wide as needed.
+        # Forward sweep of the shift register G_j = [Gam_{j,j-1}, ..., Gam_{j,0}, 0...] (measured:
+        # splitting it into narrower groups for the zero blocks cost more glue than it saved).
         dpxs = ca.horzcat(*[dps[:, k * nz : k * nz + nx] for k in range(N)]) if ps is not None else ca.MX.zeros(1, N * nx)
-        G = ca.MX.zeros(nx, 0)
-        Gs, Ys, Ds = [], [], []
-        bounds = np.linspace(0, N, min(N, FORWARD_GROUPS) + 1).round().astype(int)
-        for lo, hi in zip(bounds[:-1], bounds[1:]):
-            width = hi * nu
-            Gr, kk = ca.SX.sym("G", nx, width), ca.SX.sym("K", nu, nx)
-            dpx = ca.SX.sym("dpx", 1, nx)
-            fwd = ca.Function(
-                f"nmpc_cond_fwd{hi}", [Gr, a, b, kk, dpx],
-                [ca.horzcat(b, ca.mtimes(a, Gr[:, : width - nu])), ca.mtimes(kk, Gr), ca.mtimes(dpx, Gr)])
-            G = ca.horzcat(G, ca.MX.zeros(nx, width - G.shape[1]))
-            out = fwd.mapaccum(f"nmpc_cond_forward{hi}", hi - lo, 1)(
-                G, As[:, lo * nx : hi * nx], Bs[:, lo * nu : hi * nu], Ks[:, lo * nx : hi * nx], dpxs[:, lo * nx : hi * nx])
-            for M, rows, acc in ((out[0], nx, Gs), (out[1], nu, Ys), (out[2], 1, Ds)):
-                acc.extend(ca.horzcat(M[:, k * width : (k + 1) * width], ca.MX.zeros(rows, nU - width)) for k in range(hi - lo))
-            G = out[0][:, (hi - lo - 1) * width :]
-        Gs, Ys, Ds = ca.horzcat(*Gs), ca.horzcat(*Ys), ca.horzcat(*Ds)
+        G, kk, dpx = ca.SX.sym("G", nx, nU), ca.SX.sym("K", nu, nx), ca.SX.sym("dpx", 1, nx)
+        fwd = ca.Function("nmpc_cond_fwd", [G, a, b, kk, dpx],
+                          [ca.horzcat(b, ca.mtimes(a, G[:, : nU - nu])), ca.mtimes(kk, G), ca.mtimes(dpx, G)])
+        Gs, Ys, Ds = fwd.mapaccum("nmpc_cond_forward", N, 1)(ca.MX.zeros(nx, nU), As, Bs, Ks, dpxs)
         Yv, Gv, Dv = ca.vec(Ys), ca.vec(Gs), ca.vec(Ds)
         def reorder(vec, nrows_stage, first_stage):
             """Dense (N nrows_stage) x nU matrix from the per-stage register blocks."""
@@ -518,7 +501,7 @@ class NmpcController(Controller):
     def _advance(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """One numeric prediction step (the compiled one when the RTI has it)."""
         if self.params.solver == "rti":
-            return self._dyn_buf(x, u)[0].copy()
+            return self._step_buf(x, u)[0].copy()
         return self.model.simulate(x, u)
 
     def _initial_guess(self, x0: np.ndarray) -> np.ndarray:
