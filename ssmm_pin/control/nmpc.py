@@ -81,6 +81,54 @@ def _arm_weights(values: tuple, n_arm: int) -> list[float]:
     return [arm[min(i, len(arm) - 1)] for i in range(n_arm)]
 
 
+class _Pool:
+    """Dense matrices assembled from MX blocks by one constant gather each (CasADi MX).
+
+    ``add`` registers a block and returns it; ``index(block)`` gives the positions of its entries
+    (column-major) in ``vector()``, the concatenation of every block after a leading zero (index 0:
+    the structural zeros of the assembled matrices); ``gather(src, idx)`` is the matrix ``src[idx]``.
+    """
+
+    def __init__(self):
+        self._blocks, self._offset, self._where = [], 1, {}
+
+    def add(self, block):
+        self._where[id(block)] = (self._offset, block.shape)
+        self._blocks.append(block)
+        self._offset += block.numel()
+        return block
+
+    def split(self, block, width: int) -> list:
+        """Register ``block`` and return its column slices of ``width`` (views into the pool)."""
+        self.add(block)
+        base, (rows, cols) = self._where[id(block)]
+        return [_Piece(base + m * width * rows, (rows, width)) for m in range(cols // width)]
+
+    def index(self, block) -> np.ndarray:
+        base, (rows, cols) = block.where if isinstance(block, _Piece) else self._where[id(block)]
+        return base + np.arange(rows * cols).reshape(cols, rows).T
+
+    def vector(self):
+        return ca.vertcat(ca.MX.zeros(1), *[ca.vec(b) for b in self._blocks])
+
+    @staticmethod
+    def gather(src, idx: np.ndarray):
+        rows, cols = idx.shape
+        return ca.reshape(src[idx.ravel(order="F").tolist()], rows, cols)
+
+
+@dataclass(frozen=True)
+class _Piece:
+    """A column slice of a pooled block: its first index in the pool and its shape."""
+
+    base: int
+    shape: tuple
+
+    @property
+    def where(self):
+        return self.base, self.shape
+
+
 @dataclass(frozen=True)
 class NmpcParams:
     """NMPC settings.
@@ -382,9 +430,11 @@ class NmpcController(Controller):
         ``P_N = Q_N``, ``P_k = Q_k + A_k^T P_{k+1} A_k``, ``lam_k = q_k + Q_k c_k + A_k^T lam_{k+1}``;
         the condensed Hessian has the diagonal blocks ``R_i + B_i^T P_{i+1} B_i`` and below them
         ``(S_j + B_j^T P_{j+1} A_j) Gam_{j,i}``; the gradient is ``r_i + S_i c_i + B_i^T lam_{i+1}``.
-        ``Gam_{j,i}`` (``i < j``) is built forwards in a shift register ``[Gam_{j,j-1}, ...,
-        Gam_{j,0}]`` so that every stage runs the same small dense function (``mapaccum``: one
-        compact loop in the generated code), then reordered by constant index maps.
+        ``Gam_{j,i}`` (``i < j``) is built forwards one input column at a time, only its nonzero
+        blocks (N(N-1)/2 products ``A_j Gam_{j,i}``; measured: half the time of a fixed-width
+        shift register that multiplies its zero blocks too), by one small dense function
+        ``mapaccum``'ed over the stages (compact loops in the generated code); the blocks land in
+        the dense outputs by one constant gather each (:class:`_Pool`).
         """
         p, nx, nu = self.params, self.model.nx, self.robot.nu
         N, nz, nU = p.horizon, nx + nu, p.horizon * nu
@@ -407,53 +457,68 @@ class NmpcController(Controller):
         _, _, Ks, Rbar, gbar = back.mapaccum("nmpc_cond_backward", N, 2)(
             PN, lamN, rev(As, nx), rev(Bs, nu), rev(Hs, nz), rev(gs, 1), rev(C[:, :N], 1))
         Ks, Rbar, gbar = rev(Ks, nx), rev(Rbar, nu), rev(gbar, 1)
-        # Forward sweep of the shift register G_j = [Gam_{j,j-1}, ..., Gam_{j,0}, 0...] (measured:
-        # splitting it into narrower groups for the zero blocks cost more glue than it saved).
+        # Forward, per input i (exact lower-triangular work): Gam_{i+1,i} = B_i, Gam_{j+1,i} =
+        # A_j Gam_{j,i}, with K_j Gam_{j,i} (condensed Hessian) and dpx_j Gam_{j,i} (passivity rows)
+        # on the way; one small body, mapaccum'ed over j = i+1..N-1 for each i.
         dpxs = ca.horzcat(*[dps[:, k * nz : k * nz + nx] for k in range(N)]) if ps is not None else ca.MX.zeros(1, N * nx)
-        G, kk, dpx = ca.SX.sym("G", nx, nU), ca.SX.sym("K", nu, nx), ca.SX.sym("dpx", 1, nx)
-        fwd = ca.Function("nmpc_cond_fwd", [G, a, b, kk, dpx],
-                          [ca.horzcat(b, ca.mtimes(a, G[:, : nU - nu])), ca.mtimes(kk, G), ca.mtimes(dpx, G)])
-        Gs, Ys, Ds = fwd.mapaccum("nmpc_cond_forward", N, 1)(ca.MX.zeros(nx, nU), As, Bs, Ks, dpxs)
-        Yv, Gv, Dv = ca.vec(Ys), ca.vec(Gs), ca.vec(Ds)
-        def reorder(vec, nrows_stage, first_stage):
-            """Dense (N nrows_stage) x nU matrix from the per-stage register blocks."""
-            ent, where = [], []
-            for j in range(N):  # output block j holds the register at stage first_stage + j
-                st = first_stage + j
-                for rr in range(nrows_stage):
-                    for i in range(N):
-                        m = st - 1 - i
-                        if 0 <= m < N:
-                            col = j * nU + m * nu  # column of the register block in the horzcat
-                            for e in range(nu):
-                                ent.append((col + e) * nrows_stage + rr)
-                                where.append(((i * nu + e) * N * nrows_stage) + j * nrows_stage + rr)
-            out = ca.MX.zeros(N * nrows_stage * nU, 1)
-            out[where] = vec[ent]
-            return ca.reshape(out, N * nrows_stage, nU)
-        lower = reorder(Yv, nu, 0)  # stage j uses G_j (before the update)
-        Gam = reorder(Gv, nx, 1)  # the accumulated outputs are G_1..G_N
-        Hc = ca.diagcat(*[Rbar[:, i * nu : (i + 1) * nu] for i in range(N)]) + lower + lower.T
+        gam, kk, dpx = ca.SX.sym("Gam", nx, nu), ca.SX.sym("K", nu, nx), ca.SX.sym("dpx", 1, nx)
+        col = ca.Function("nmpc_cond_col", [gam, a, kk, dpx], [ca.mtimes(a, gam), ca.mtimes(kk, gam), ca.mtimes(dpx, gam)])
+        pool = _Pool()
+        gam_at, y_at, d_at = {}, {}, {}  # (j, i) -> piece of Gam_{j,i}, K_j Gam_{j,i}, dpx_j Gam_{j,i}
+        for i, piece in enumerate(pool.split(Bs, nu)):
+            gam_at[i + 1, i] = piece
+        for i in range(N):
+            L = N - 1 - i
+            if L == 0:
+                continue
+            sl = slice((i + 1) * nx, N * nx)
+            G_, Y_, D_ = col.mapaccum(f"nmpc_cond_col{L}", L, 1)(Bs[:, i * nu : (i + 1) * nu], As[:, sl], Ks[:, sl], dpxs[:, sl])
+            for m, piece in enumerate(pool.split(G_, nu)):
+                gam_at[i + 2 + m, i] = piece
+            for m, piece in enumerate(pool.split(Y_, nu)):
+                y_at[i + 1 + m, i] = piece
+            for m, piece in enumerate(pool.split(D_, nu)):
+                d_at[i + 1 + m, i] = piece
+        rbar = pool.split(Rbar, nu)
+        # Condensed Hessian: diagonal R_i + B_i^T P_{i+1} B_i, below it K_j Gam_{j,i}, above the transpose.
+        hc = np.zeros((nU, nU), dtype=np.int64)
+        for i in range(N):
+            hc[i * nu : (i + 1) * nu, i * nu : (i + 1) * nu] = pool.index(rbar[i])
+            for j in range(i + 1, N):
+                blk = pool.index(y_at[j, i])
+                hc[j * nu : (j + 1) * nu, i * nu : (i + 1) * nu] = blk
+                hc[i * nu : (i + 1) * nu, j * nu : (j + 1) * nu] = blk.T
+        gam_idx = np.zeros((N * nx, nU), dtype=np.int64)  # index 0: the pool's zero
+        for (j, i), piece in gam_at.items():
+            gam_idx[(j - 1) * nx : j * nx, i * nu : (i + 1) * nu] = pool.index(piece)
         gc = ca.vec(gbar)
         cs = ca.vec(C[:, 1:])
         # Inequalities: arm joint limits on x_1..x_N, then the passivity rows; box on du.
         r = self.robot
         arm = np.asarray(r.arm_idx_q)
-        lim = np.concatenate([k * nx + arm for k in range(N)]).tolist()
+        lim = np.concatenate([k * nx + arm for k in range(N)])
         xs = ca.vertcat(*[W[k * nz : k * nz + nx] for k in range(1, N)], W[N * nz :])
-        base = xs[lim] + cs[lim]
-        Cm = Gam[lim, :]
+        base = xs[lim.tolist()] + cs[lim.tolist()]
+        cm = gam_idx[lim]
         lo = ca.DM(np.tile(r.model.lowerPositionLimit[arm], N)) - base
         hi = ca.DM(np.tile(r.model.upperPositionLimit[arm], N)) - base
         if ps is not None:
-            dpu = ca.diagcat(*[dps[:, k * nz + nx : (k + 1) * nz] for k in range(N)])
-            Cm = ca.vertcat(Cm, reorder(Dv, 1, 0) + dpu)
+            # Row k: dpx_k dx_k + dpu_k du_k with dx_k = sum_{i<k} Gam_{k,i} du_i + c_k.
+            dpu = [pool.add(dps[:, k * nz + nx : (k + 1) * nz]) for k in range(N)]
+            prow = np.zeros((N, nU), dtype=np.int64)
+            for k in range(N):
+                prow[k, k * nu : (k + 1) * nu] = pool.index(dpu[k])
+                for i in range(k):
+                    prow[k, i * nu : (i + 1) * nu] = pool.index(d_at[k, i])
+            cm = np.vstack([cm, prow])
             pp = ca.vertcat(*[ps[k] + ca.mtimes(dps[:, k * nz : k * nz + nx], c[k]) for k in range(N)])
             lo = ca.vertcat(lo, -INFINITY * ca.DM.ones(N))
             hi = ca.vertcat(hi, PASSIVITY_EPS - pp)
+        src = pool.vector()
+        Hc, Gam, Cm = pool.gather(src, hc), pool.gather(src, gam_idx), pool.gather(src, cm)
         u0 = ca.vec(Us)
         umax = ca.DM(np.tile(self.u_max, N))
-        outs = [ca.densify(Hc), gc, ca.densify(Cm), lo, hi, -umax - u0, umax - u0, Gam, cs]
+        outs = [Hc, gc, Cm, lo, hi, -umax - u0, umax - u0, Gam, cs]
         names = ["H", "g", "C", "lo", "hi", "lb", "ub", "Gam", "c"]
         return ca.Function("nmpc_qp_condensed", [W, P], outs, ["w", "p"], names)
 
