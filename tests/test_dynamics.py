@@ -4,6 +4,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from ssmm_pin.dynamics.prediction import NominalModel
+
 N_STATES = 50
 
 
@@ -132,3 +134,19 @@ def test_storage_rate_equals_supplied_minus_dissipated_power(robot, rng):
         dV = (energy(robot, qf, vf) - energy(robot, qb, vb)) / (2 * h)
         expected = v @ (robot.input_map(q) @ u) - v @ D @ v
         assert dV == pytest.approx(expected, rel=1e-5, abs=1e-6)
+
+
+def test_nominal_ode_equals_pinocchio_aba_anywhere_on_the_ground(robot, rng):
+    """The nominal ODE (evaluated at the base's origin, see NominalModel) is Pinocchio's numeric
+    ABA under B(q) u minus the nominal resistance, at base positions far from the origin."""
+    model = NominalModel(robot)
+    for q, v, _ in random_states(robot, rng, 5):
+        q = q.copy()
+        q[robot.joint("base_x").idx_q], q[robot.joint("base_y").idx_q] = rng.uniform(-50, 50, 2)
+        u = rng.uniform(-1, 1, robot.nu) * robot.input_limits * 0.3
+        x = model.state(q, v)
+        tau = robot.input_map(q) @ u - np.asarray(model.resistance(x)).ravel()
+        expected = pin.aba(robot.model, robot.data, q, v, tau)
+        xdot = np.asarray(model.ode(x, u)).ravel()
+        np.testing.assert_allclose(xdot[: robot.nv], v)
+        np.testing.assert_allclose(xdot[robot.nv :], expected, rtol=1e-9, atol=1e-9)

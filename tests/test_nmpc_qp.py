@@ -117,3 +117,16 @@ def test_buffered_function_equals_the_casadi_call(rng):
     sparse = ca.Function("g", [x], [ca.diag(ca.vec(x))])
     with pytest.raises(CompilationError, match="sparse"):
         BufferedFunction(sparse)
+
+
+def test_a_non_finite_linearization_is_a_counted_failure_and_no_nan_leaves(robot, problem):
+    ref, x0 = problem
+    ctrl = NmpcController(robot, NmpcParams())
+    ctrl.plan(0.0, x0, ref)
+    bad = x0.copy()
+    bad[-1] = np.inf  # e.g. a broken joint encoder
+    u, stats = ctrl.plan(0.05, bad, ref)
+    assert stats["failed"] and ctrl.failures == 1
+    assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= robot.input_limits)
+    u, stats = ctrl.plan(0.10, x0, ref)  # and it recovers on the next good measurement
+    assert not stats["failed"] and np.all(np.isfinite(u))

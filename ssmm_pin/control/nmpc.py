@@ -56,6 +56,9 @@ PASSIVITY_EPS = 1e-3
 INFINITY = 1e20
 #: Flags of the small per-stage functions of the RTI (compiled in seconds, so -O3 pays).
 FAST_CFLAGS = ("-O3", "-fPIC", "-shared", "-march=native")
+#: Options of the RTI's SX functions: common subexpressions eliminated (e.g. the RK4 step and the
+#: Jacobian share the ODE at the stage: 7 % fewer operations in ``nmpc_dyn``).
+SX_OPTS = {"cse": True}
 
 
 def rk4_transfer(J, Bc, h: float, substeps: int):
@@ -250,10 +253,11 @@ class NmpcController(Controller):
         self._uref_map = self._uref.map(N)
         self._build_nlp()
         if p.solver == "rti":
-            self._build_rti()
+            self._build_rti()  # compiles the passivity residual with the rest
         else:
             self._nlp = ca.nlpsol("nmpc_nlp", p.solver if p.solver != "sqp" else "sqpmethod", self._nlp_def,
                                   self._nlp_options())
+        self._passivity_fun = BufferedFunction(self._passivity_def) if self._passivity_def is not None else None
 
     def _build_nlp(self) -> None:
         """The whole OCP as one NLP (IPOPT, sqpmethod, FATROP; also the reference of the RTI)."""
@@ -304,7 +308,7 @@ class NmpcController(Controller):
         self.nw, self.np_ = W.shape[0], P.shape[0]
         self.objective = ca.Function("objective", [W, P], [0.5 * ca.sumsqr(residual)])
         pass_rows = [nx + k * (nx + 1) + nx for k in range(N)] if p.passivity else []
-        self._passivity_fun = ca.Function("nmpc_passivity", [W, P], [G[pass_rows]]).expand() if pass_rows else None
+        self._passivity_def = ca.Function("nmpc_passivity", [W, P], [G[pass_rows]]).expand() if pass_rows else None
         self._nlp_def = {"x": W, "p": P, "f": 0.5 * ca.sumsqr(residual), "g": G}
 
     def _dynamics_linearization(self) -> ca.Function:
@@ -333,7 +337,7 @@ class NmpcController(Controller):
                 Pi = ca.SX.eye(nx)
                 Pi[i : i + 2, i : i + 2] = ca.mtimes(t, t.T) / ca.dot(t, t)
                 A = ca.mtimes(A, Pi)
-            fn = ca.Function("nmpc_dyn", [x, u], [m.step(x, u), A, B])
+            fn = ca.Function("nmpc_dyn", [x, u], [m.step(x, u), A, B], SX_OPTS)
         return fn
 
     def _build_rti(self) -> None:
@@ -353,18 +357,18 @@ class NmpcController(Controller):
         z = ca.vertcat(x, u)
         res = ca.vertcat(self._stage_residual(x, ref), self._wu * (u - self._uref(ref)))
         Jr = ca.jacobian(res, z)
-        stage_cost = ca.Function("nmpc_stage_cost", [x, u, ref], [ca.densify(ca.mtimes(Jr.T, Jr)), ca.mtimes(Jr.T, res)])
+        stage_cost = ca.Function("nmpc_stage_cost", [x, u, ref], [ca.densify(ca.mtimes(Jr.T, Jr)), ca.mtimes(Jr.T, res)], SX_OPTS)
         rN = self._terminal_residual(x, ref)
         JN = ca.jacobian(rN, x)
-        term_cost = ca.Function("nmpc_terminal_cost", [x, ref], [ca.densify(ca.mtimes(JN.T, JN)), ca.mtimes(JN.T, rN)])
+        term_cost = ca.Function("nmpc_terminal_cost", [x, ref], [ca.densify(ca.mtimes(JN.T, JN)), ca.mtimes(JN.T, rN)], SX_OPTS)
         if p.passivity:
-            Asym, Bsym = ca.SX.sym("A", nx, nx), ca.SX.sym("B", nx, nu)
+            Asym, Bsym = ca.SX.sym("A", dyn.sparsity_out(1)), ca.SX.sym("B", nx, nu)
             V, Bq = self.model.storage, self.model.sym.input_map
             pv = V(xn) - V(x) - p.dt / 2 * ca.dot(x[nq:] + xn[nq:], ca.mtimes(Bq(x[:nq]), u))
             dpn = ca.jacobian(pv, xn)
             dpx = ca.jacobian(pv, x) + ca.mtimes(dpn, Asym)
             dpu = ca.jacobian(pv, u) + ca.mtimes(dpn, Bsym)
-            passivity_lin = ca.Function("nmpc_passivity_lin", [x, u, xn, Asym, Bsym], [pv, ca.densify(ca.horzcat(dpx, dpu))])
+            passivity_lin = ca.Function("nmpc_passivity_lin", [x, u, xn, Asym, Bsym], [pv, ca.densify(ca.horzcat(dpx, dpu))], SX_OPTS)
 
         W, P = ca.MX.sym("w", N * nz + nx), ca.MX.sym("p", nx + (N + 1) * self.nref)
         Z = ca.reshape(W[: N * nz], nz, N)
@@ -402,14 +406,18 @@ class NmpcController(Controller):
             fn = ca.Function("nmpc_qp_data", [W, P], [H, gvec, ca.vertcat(*rows), ca.vertcat(*values)],
                              ["w", "p"], ["H", "g", "A", "G"])
         step = self.model.step  # the warm start's rollout needs the step alone, not its sensitivities
+        funs = [fn, dyn, step] + ([self._passivity_def] if self._passivity_def is not None else [])
         self.codegen = False
         if p.codegen:
             try:
-                lib = compiled([fn, dyn, step], f"nmpc_{fn.name()}", FAST_CFLAGS)
-                fn, dyn, step = lib[fn.name()], lib[dyn.name()], lib[step.name()]
+                lib = compiled(funs, f"nmpc_{fn.name()}", FAST_CFLAGS)
+                funs = [lib[f.name()] for f in funs]
                 self.codegen = True
             except CompilationError as exc:
                 warnings.warn(f"NMPC runs its QP data interpreted (slower): {exc}", RuntimeWarning, stacklevel=2)
+        fn, dyn, step = funs[:3]
+        if self._passivity_def is not None:
+            self._passivity_def = funs[3]
         self._dyn = dyn
         self._step_buf = BufferedFunction(step)
         if p.qp_solver == CONDENSED:
@@ -445,13 +453,15 @@ class NmpcController(Controller):
         C = ca.horzcat(*c)
         # Backward sweep: P_k, lam_k; per stage K_k, Rbar_k, gbar_k.
         Pk, lk = ca.SX.sym("P", nx, nx), ca.SX.sym("lam", nx)
-        a, b, h, g, ck = ca.SX.sym("A", nx, nx), ca.SX.sym("B", nx, nu), ca.SX.sym("H", nz, nz), ca.SX.sym("g", nz), ca.SX.sym("c", nx)
+        # A_k with the sparsity of the sensitivities (the base position's identity columns).
+        a = ca.SX.sym("A", As[:, :nx].sparsity())
+        b, h, g, ck = ca.SX.sym("B", nx, nu), ca.SX.sym("H", nz, nz), ca.SX.sym("g", nz), ca.SX.sym("c", nx)
         Qk, Sk, Rk, qk, rk = h[:nx, :nx], h[nx:, :nx], h[nx:, nx:], g[:nx], g[nx:]
         BP = ca.mtimes(b.T, Pk)
         back = ca.Function(
             "nmpc_cond_back", [Pk, lk, a, b, h, g, ck],
             [Qk + ca.mtimes([a.T, Pk, a]), qk + ca.mtimes(Qk, ck) + ca.mtimes(a.T, lk),
-             Sk + ca.mtimes(BP, a), Rk + ca.mtimes(BP, b), rk + ca.mtimes(Sk, ck) + ca.mtimes(b.T, lk)])
+             Sk + ca.mtimes(BP, a), Rk + ca.mtimes(BP, b), rk + ca.mtimes(Sk, ck) + ca.mtimes(b.T, lk)], SX_OPTS)
         rev = lambda M, w: ca.horzcat(*[M[:, k * w : (k + 1) * w] for k in range(N - 1, -1, -1)])  # noqa: E731
         PN, lamN = HN, gN + ca.mtimes(HN, C[:, N])
         _, _, Ks, Rbar, gbar = back.mapaccum("nmpc_cond_backward", N, 2)(
@@ -462,7 +472,7 @@ class NmpcController(Controller):
         # on the way; one small body, mapaccum'ed over j = i+1..N-1 for each i.
         dpxs = ca.horzcat(*[dps[:, k * nz : k * nz + nx] for k in range(N)]) if ps is not None else ca.MX.zeros(1, N * nx)
         gam, kk, dpx = ca.SX.sym("Gam", nx, nu), ca.SX.sym("K", nu, nx), ca.SX.sym("dpx", 1, nx)
-        col = ca.Function("nmpc_cond_col", [gam, a, kk, dpx], [ca.mtimes(a, gam), ca.mtimes(kk, gam), ca.mtimes(dpx, gam)])
+        col = ca.Function("nmpc_cond_col", [gam, a, kk, dpx], [ca.mtimes(a, gam), ca.mtimes(kk, gam), ca.mtimes(dpx, gam)], SX_OPTS)
         pool = _Pool()
         gam_at, y_at, d_at = {}, {}, {}  # (j, i) -> piece of Gam_{j,i}, K_j Gam_{j,i}, dpx_j Gam_{j,i}
         for i, piece in enumerate(pool.split(Bs, nu)):
@@ -515,11 +525,12 @@ class NmpcController(Controller):
             lo = ca.vertcat(lo, -INFINITY * ca.DM.ones(N))
             hi = ca.vertcat(hi, PASSIVITY_EPS - pp)
         src = pool.vector()
-        Hc, Gam, Cm = pool.gather(src, hc), pool.gather(src, gam_idx), pool.gather(src, cm)
+        # C transposed: its NumPy view ``C_T.T`` is then row-major, as ProxQP stores it (no copy).
+        Hc, Gam, CmT = pool.gather(src, hc), pool.gather(src, gam_idx), pool.gather(src, cm.T)
         u0 = ca.vec(Us)
         umax = ca.DM(np.tile(self.u_max, N))
-        outs = [Hc, gc, Cm, lo, hi, -umax - u0, umax - u0, Gam, cs]
-        names = ["H", "g", "C", "lo", "hi", "lb", "ub", "Gam", "c"]
+        outs = [Hc, gc, CmT, lo, hi, -umax - u0, umax - u0, Gam, cs]
+        names = ["H", "g", "C_T", "lo", "hi", "lb", "ub", "Gam", "c"]
         return ca.Function("nmpc_qp_condensed", [W, P], outs, ["w", "p"], names)
 
     def _qp_options(self) -> dict:
@@ -611,13 +622,15 @@ class NmpcController(Controller):
             if ok:
                 self._lam_g = np.asarray(sol["lam_g"]).ravel()
         elapsed = time.perf_counter() - start
-        failed = (not ok) or not np.all(np.isfinite(w))
+        failed = (not ok) or not np.isfinite(w.sum())
         if failed:
             self.failures += 1
             w = w0  # the shifted previous plan (or the initial rollout)
-        if not np.all(np.isfinite(w)):
-            w = np.nan_to_num(w0)
-        self._w = w
+        if np.isfinite(w.sum()):
+            self._w = w
+        else:  # nothing finite to shift (e.g. a non-finite measurement): restart from a rollout
+            w = np.nan_to_num(w0, nan=0.0, posinf=0.0, neginf=0.0)
+            self._w = None
         self.last_plan = w
         u = self.saturate(self._u0(w))
         stats = {"solve_time": elapsed, "failed": failed, **info}
@@ -644,8 +657,10 @@ class NmpcController(Controller):
     def _rti_condensed(self, w0, pvec):
         p, nx, nu = self.params, self.model.nx, self.robot.nu
         N = p.horizon
-        H, g, C, lo, hi, lb, ub, Gam, c = self._qp_cond(w0, pvec)
-        if not (np.all(np.isfinite(H)) and np.all(np.isfinite(g)) and np.all(np.isfinite(C))):
+        H, g, C_T, lo, hi, lb, ub, Gam, c = self._qp_cond(w0, pvec)
+        # Row-major views, as ProxQP stores its matrices (H is symmetric: H.T is H).
+        H, C = H.T, C_T.T
+        if not np.isfinite(H.sum() + C_T.sum() + g.sum()):  # any NaN or inf makes the sum one
             return w0, False, {"iterations": 0, "status": "non-finite linearization"}
         qp = self._dense_qp
         if qp is None:
@@ -657,8 +672,9 @@ class NmpcController(Controller):
         else:
             qp.update(H, g, None, None, C, lo, hi, lb, ub)
         qp.solve()
-        du = qp.results.x
-        ok = qp.results.info.status == proxsuite.proxqp.PROXQP_SOLVED and bool(np.all(np.isfinite(du)))
+        res = qp.results
+        du, status = res.x, res.info.status
+        ok = status == proxsuite.proxqp.PROXQP_SOLVED and bool(np.isfinite(du.sum()))
         dx = Gam @ du + c
         w = w0.copy()
         Zw = w[: N * (nx + nu)].reshape(N, nx + nu)
@@ -666,11 +682,11 @@ class NmpcController(Controller):
         Zw[1:, :nx] += dx[: (N - 1) * nx].reshape(N - 1, nx)
         w[-nx:] += dx[-nx:]
         w[:nx] = pvec[:nx]
-        return w, ok, {"iterations": 1, "status": qp.results.info.status.name, "qp_iterations": qp.results.info.iter}
+        return w, ok, {"iterations": 1, "status": status.name, "qp_iterations": res.info.iter}
 
     def passivity_residual(self, w: np.ndarray, pvec: np.ndarray) -> float:
         """max_k of V(x_{k+1}) - V(x_k) - supplied energy, for the plan ``w`` [J]."""
-        return float(np.max(np.asarray(self._passivity_fun(w, pvec))))
+        return float(np.max(self._passivity_fun(w, pvec)[0]))
 
     def step(self, t, measurement, reference) -> Command:
         x0 = self.model.state(measurement.q, measurement.v)

@@ -72,8 +72,15 @@ class NominalModel:
                 sym, q, v, params.ground_mu, params.rolling_resistance, params.friction_v_eps)
         #: ``resistance(x) -> tau``: the generalized forces friction and ground oppose to the motion.
         self.resistance = ca.Function("nominal_resistance", [x], [-passive], ["x"], ["tau"])
-        tau = ca.mtimes(sym.input_map(q), u) + passive
-        a = sym.aba(q, v, tau)
+        # The nominal ground is flat and uniform: the dynamics do not depend on where the base is.
+        # Evaluated at the base's (x, y) = 0, the graph loses that (numerically null) dependence:
+        # 12 % fewer operations in the ODE, 24 % in its Jacobian, whose zero columns become
+        # structural (measured with casadi's n_instructions).
+        q0 = ca.vertcat(q)
+        q0[robot.joint("base_x").idx_q], q0[robot.joint("base_y").idx_q] = 0, 0
+        passive0 = ca.substitute(passive, q, q0)
+        tau = ca.mtimes(sym.input_map(q0), u) + passive0
+        a = sym.aba(q0, v, tau)
         self.ode = ca.Function("nominal_ode", [x, u], [ca.vertcat(v, a)], ["x", "u"], ["xdot"])
 
         # The step calls the ODE (MX calls of the SX function) instead of inlining it 4 x substeps
