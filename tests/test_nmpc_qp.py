@@ -97,7 +97,7 @@ def test_condensed_qp_keeps_bounds_and_passivity_at_every_step(robot, problem):
         assert not stats["failed"]
         plan = ctrl.last_plan[: ctrl.params.horizon * (nx + nu)].reshape(-1, nx + nu)
         assert np.all(np.abs(plan[:, nx:]) <= robot.input_limits + 1e-6)
-        x = ctrl._advance(x, u)
+        x = ctrl.predict(x, u)
     assert stats["passivity_max"] <= 1e-3 + 1e-4
 
 

@@ -82,11 +82,16 @@ class AdrcParams:
 
 
 class AdrcCompensator:
-    """The ESO-based compensator of one robot's nominal model (see module docstring)."""
+    """The ESO-based compensator of one robot's nominal model (see module docstring).
 
-    def __init__(self, robot, model, params: AdrcParams, period: float):
+    ``simulate(x, u) -> x_next``: one period of the nominal model (default ``model.simulate``;
+    the R-NMPC passes its NMPC's compiled step).
+    """
+
+    def __init__(self, robot, model, params: AdrcParams, period: float, simulate=None):
         self.robot = robot
         self.model = model
+        self.simulate = model.simulate if simulate is None else simulate
         self.params = params
         self.period = period
         self.n = 2 + robot.n_arm
@@ -159,7 +164,7 @@ class AdrcCompensator:
 
     def advance_nominal(self, u_n: np.ndarray, u_c_applied: np.ndarray) -> None:
         """Move the nominal model by one period with ``u_n``; remember the applied ``u_c``."""
-        self.x_nom = self.model.simulate(self.x_nom, u_n)
+        self.x_nom = self.simulate(self.x_nom, u_n)
         self.last_u_c = u_c_applied
 
 
@@ -172,7 +177,7 @@ class RobustNmpcController(Controller):
         super().__init__(robot)
         self.plan_from_nominal = plan_from_nominal
         self.nmpc = NmpcController(robot, nmpc)
-        self.adrc = AdrcCompensator(robot, self.nmpc.model, adrc, nmpc.dt)
+        self.adrc = AdrcCompensator(robot, self.nmpc.model, adrc, nmpc.dt, simulate=self.nmpc.predict)
         self.reset()
 
     def reset(self) -> None:

@@ -574,8 +574,9 @@ class NmpcController(Controller):
         self._ref_rows = np.column_stack([ref["x"], ref["y"], ref["yaw"], ref["v"], ref["w"], ref["arm"]])
         return np.concatenate([x0, self._ref_rows.ravel()])
 
-    def _advance(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """One numeric prediction step (the compiled one when the RTI has it)."""
+    def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """One step of ``dt`` of the nominal model from ``x = [q, v]`` under ``u`` (the compiled step
+        when the RTI has it)."""
         if self.params.solver == "rti":
             return self._step_buf(x, u)[0].copy()
         return self.model.simulate(x, u)
@@ -588,13 +589,13 @@ class NmpcController(Controller):
             for k in range(p.horizon):
                 u = np.clip(urefs[k], -self.u_max, self.u_max)
                 w += [x, u]
-                x = self._advance(x, u)
+                x = self.predict(x, u)
             w.append(x)
             return np.concatenate(w)
         # Shift the previous plan by one interval; repeat the last input.
         old = self._w
         w = np.concatenate([old[nx + nu :], old[-(nx + nu) : -nx], old[-nx:]])
-        w[-nx:] = self._advance(w[-(2 * nx + nu) : -(nx + nu)], w[-(nx + nu) : -nx])
+        w[-nx:] = self.predict(w[-(2 * nx + nu) : -(nx + nu)], w[-(nx + nu) : -nx])
         w[:nx] = x0
         if not np.all(np.isfinite(w)):  # a diverged plan: start again from a rollout
             self._w = None
