@@ -2,10 +2,12 @@
 formulation of the same OCP written as a typical user would, in one closed-loop run each on the
 circle (no disturbances), with the tracking error each achieves.
 
-    python scripts/bench_nmpc.py [--duration 5] [--modes rti,rti-nopass,rti-exact,rti-hpipm,rti-sparse,ipopt,sqp,fatrop,fatrop-nopass,opti]
+    python scripts/bench_nmpc.py [--duration 5] [--repeats 3] [--modes rti,rti-nopass,rti-exact,rti-hpipm,rti-sparse,ipopt,sqp,fatrop,fatrop-nopass,opti]
 
 Times are wall time of the whole control step (parameters, warm start, solve), as the runner
-records them; "speed-up" is against the plain Opti + IPOPT baseline of the same run.
+records them; "speed-up" is against the plain Opti + IPOPT baseline of the same run. The RTI
+modes (milliseconds per step, where this shared machine's noise matters) pool their steps over
+``--repeats`` identical closed-loop runs; the converging solvers run once.
 """
 
 from __future__ import annotations
@@ -82,7 +84,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--duration", type=float, default=5.0)
     ap.add_argument("--modes", default=",".join(MODES))
+    ap.add_argument("--repeats", type=int, default=3, help="closed-loop runs pooled per RTI mode (default 3)")
     args = ap.parse_args(argv)
+    if args.repeats < 1:
+        raise SystemExit(f"--repeats: need at least 1 run, got {args.repeats}")
     robot = load_robot()
     scen = load_scenario("circle-disturbance", ["disturbance.enabled=false"]).with_duration(args.duration)
     rows = []
@@ -94,15 +99,19 @@ def main(argv=None) -> int:
                 ctrl = NmpcController(robot, NmpcParams(**MODES[mode]))
             else:
                 raise SystemExit(f"--modes: unknown mode '{mode}' (valid: {', '.join(MODES)})")
-            m = run(scen, ctrl, robot, progress=False).metrics
-            rows.append((mode, m["solve_time_ms_median"], m["solve_time_ms_p95"], m["solver_failures"], m["rms_position_error_b"]))
-            print(f"{mode}: median {m['solve_time_ms_median']:.2f} ms, p95 {m['solve_time_ms_p95']:.2f} ms, "
-                  f"failures {m['solver_failures']}, RMS base error {m['rms_position_error_b']:.3f} m", flush=True)
+            results = [run(scen, ctrl, robot, progress=False) for _ in range(args.repeats if mode.startswith("rti") else 1)]
+            times = 1e3 * np.concatenate([r["solve_time"] for r in results])
+            med, p95 = float(np.median(times)), float(np.percentile(times, 95))
+            fail, rms = results[0].metrics["solver_failures"], results[0].metrics["rms_position_error_b"]
+            rows.append((mode, med, p95, fail, rms))
+            print(f"{mode}: median {med:.2f} ms, p95 {p95:.2f} ms over {len(times)} steps ({len(results)} runs), "
+                  f"failures {fail}, RMS base error {rms:.3f} m", flush=True)
         except RuntimeError as exc:  # e.g. a solver plugin that refuses the problem
             rows.append((mode, float("nan"), float("nan"), -1, float("nan")))
             print(f"{mode}: {str(exc).splitlines()[-1][:200]}")
     base = next((r[1] for r in rows if r[0] == "opti"), float("nan"))
-    print(f"N = 20, dt = 0.05 s, {args.duration:.0f} s closed loop on the circle, median over {int(args.duration / 0.05)} steps")
+    print(f"N = 20, dt = 0.05 s, {args.duration:.0f} s closed loop on the circle ({int(args.duration / 0.05)} steps per run; "
+          f"RTI modes pooled over {args.repeats} runs)")
     print(f"{'mode':12s} {'median [ms]':>12s} {'p95 [ms]':>9s} {'failures':>9s} {'RMS base err [m]':>17s} {'speed-up vs opti':>17s}")
     for mode, med, p95, fail, rms in rows:
         print(f"{mode:12s} {med:12.2f} {p95:9.2f} {fail:9d} {rms:17.3f} {base / med:17.1f}")
