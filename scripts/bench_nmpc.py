@@ -2,12 +2,12 @@
 formulation of the same OCP written as a typical user would, in one closed-loop run each on the
 circle (no disturbances), with the tracking error each achieves.
 
-    python scripts/bench_nmpc.py [--duration 5] [--repeats 3] [--modes rti,rti-nopass,rti-exact,rti-hpipm,rti-sparse,ipopt,sqp,fatrop,fatrop-nopass,opti]
+    python scripts/bench_nmpc.py [--duration 5] [--repeats 3] [--modes rti,rti-nopass,...,opti]
 
 Times are wall time of the whole control step (parameters, warm start, solve), as the runner
-records them; "speed-up" is against the plain Opti + IPOPT baseline of the same run. The RTI
-modes (milliseconds per step, where this shared machine's noise matters) pool their steps over
-``--repeats`` identical closed-loop runs; the converging solvers run once.
+records them; "speed-up" is against the plain Opti + IPOPT baseline of the same run. The modes
+on the RTI's QP ("rti*", "sqp*": milliseconds per step, where this shared machine's noise
+matters) pool their steps over ``--repeats`` identical closed-loop runs; the NLP solvers run once.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ import numpy as np
 
 from ssmm_pin import load_robot
 from ssmm_pin.control import Command, Controller, NmpcController, NmpcParams
+from ssmm_pin.control.nmpc import QP_SOLVERS
 from ssmm_pin.experiments import load_scenario, run
 
 
@@ -30,12 +31,14 @@ MODES = {
     "rti-exact": {"sensitivities": "exact"},
     "rti-hpipm": {"qp_solver": "hpipm"},
     "rti-sparse": {"qp_solver": "proxqp"},
-    "ipopt": {"solver": "ipopt"},
     "sqp": {"solver": "sqp"},
-    "fatrop": {"solver": "fatrop"},  # refuses the passivity rows (they couple x_k and x_{k+1})
-    "fatrop-nopass": {"solver": "fatrop", "passivity": False},
+    "sqp-exact": {"solver": "sqp", "sensitivities": "exact"},
+    "ipopt": {"solver": "ipopt"},
+    "fatrop": {"solver": "fatrop"},
+    "sqpmethod": {"solver": "sqpmethod"},  # CasADi's SQP: ~10 s per step here, not in the default set
     "opti": None,
 }
+DEFAULT_MODES = [m for m in MODES if m != "sqpmethod"]
 
 
 class OptiBaseline(Controller):
@@ -83,23 +86,26 @@ class OptiBaseline(Controller):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--duration", type=float, default=5.0)
-    ap.add_argument("--modes", default=",".join(MODES))
+    ap.add_argument("--modes", default=",".join(DEFAULT_MODES), help=f"comma-separated, of: {', '.join(MODES)}")
     ap.add_argument("--repeats", type=int, default=3, help="closed-loop runs pooled per RTI mode (default 3)")
     args = ap.parse_args(argv)
     if args.repeats < 1:
         raise SystemExit(f"--repeats: need at least 1 run, got {args.repeats}")
+    modes = args.modes.split(",")
+    unknown = [m for m in modes if m not in MODES]
+    if unknown:
+        raise SystemExit(f"--modes: unknown mode(s) {', '.join(unknown)} (valid: {', '.join(MODES)})")
     robot = load_robot()
     scen = load_scenario("circle-disturbance", ["disturbance.enabled=false"]).with_duration(args.duration)
     rows = []
-    for mode in args.modes.split(","):
+    for mode in modes:
         try:
             if mode == "opti":
                 ctrl = OptiBaseline(robot, NmpcController(robot, NmpcParams(solver="ipopt")))
-            elif mode in MODES:
-                ctrl = NmpcController(robot, NmpcParams(**MODES[mode]))
             else:
-                raise SystemExit(f"--modes: unknown mode '{mode}' (valid: {', '.join(MODES)})")
-            results = [run(scen, ctrl, robot, progress=False) for _ in range(args.repeats if mode.startswith("rti") else 1)]
+                ctrl = NmpcController(robot, NmpcParams(**MODES[mode]))
+            fast = mode != "opti" and ctrl.params.solver in QP_SOLVERS
+            results = [run(scen, ctrl, robot, progress=False) for _ in range(args.repeats if fast else 1)]
             times = 1e3 * np.concatenate([r["solve_time"] for r in results])
             med, p95 = float(np.median(times)), float(np.percentile(times, 95))
             fail, rms = results[0].metrics["solver_failures"], results[0].metrics["rms_position_error_b"]

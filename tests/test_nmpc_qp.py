@@ -130,3 +130,20 @@ def test_a_non_finite_linearization_is_a_counted_failure_and_no_nan_leaves(robot
     assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= robot.input_limits)
     u, stats = ctrl.plan(0.10, x0, ref)  # and it recovers on the next good measurement
     assert not stats["failed"] and np.all(np.isfinite(u))
+
+
+def test_sqp_ipopt_and_fatrop_converge_to_the_same_plan(robot, problem):
+    """Three solvers of the same OCP with passivity (our Gauss-Newton SQP on ProxQP with exact
+    sensitivities, IPOPT and FATROP with exact Hessians) agree on the optimal inputs."""
+    ref, x0 = problem
+    plans = {}
+    for solver, extra in (("sqp", {"sensitivities": "exact", "sqp_tol": 1e-9}), ("ipopt", {}), ("fatrop", {})):
+        ctrl = NmpcController(robot, NmpcParams(solver=solver, **extra))
+        _, stats = ctrl.plan(0.0, x0, ref)
+        assert not stats["failed"], (solver, stats)
+        nx, nu = ctrl.model.nx, robot.nu
+        U = ctrl.last_plan[: ctrl.params.horizon * (nx + nu)].reshape(-1, nx + nu)[:, nx:]
+        plans[solver] = U / robot.input_limits
+    assert np.abs(plans["sqp"]).max() > 0.05  # not a trivial plan
+    assert np.abs(plans["ipopt"] - plans["sqp"]).max() < 1e-4  # measured: 4e-6 (IPOPT's tol 1e-6)
+    assert np.abs(plans["fatrop"] - plans["sqp"]).max() < 1e-4  # measured: 8e-8

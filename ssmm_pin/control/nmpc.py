@@ -23,8 +23,11 @@ Solvers (``solver=``): ``"rti"`` (default: one Gauss-Newton SQP iteration per co
 stage the RK4 step, its sensitivities and the cost and passivity linearizations, the states
 condensed out, all in one CasADi-generated C library; the dense QP by proxsuite's ProxQP, or the
 sparse stage-structured QP by a CasADi conic plugin, see ``NmpcParams.qp_solver``),
-``"ipopt"`` (converged reference, exact Hessian), ``"sqp"`` (CasADi sqpmethod, exact Hessian,
-QPs by proxqp), ``"fatrop"`` (without the passivity rows only: it refuses their structure).
+``"sqp"`` (the RTI's Gauss-Newton step iterated to convergence: an SQP on proxsuite's ProxQP,
+full steps from the shifted plan, stopped when the scaled step is below ``NmpcParams.sqp_tol``),
+``"ipopt"`` (converged reference, exact Hessian), ``"fatrop"`` (exact Hessian, the passivity row
+written with ``x_{k+1} = F(x_k, u_k)`` so that it is stage-wise, as FATROP's structure needs),
+``"sqpmethod"`` (CasADi's SQP, exact Hessian, QPs by proxqp).
 """
 
 from __future__ import annotations
@@ -46,7 +49,9 @@ from ssmm_pin.errors import CompilationError, ControllerError
 Q_POS_3R = (60.0, 100.0, 150.0, 70.0, 90.0)
 Q_VEL_3R = (0.1, 1.0, 1.0, 0.1, 0.1)
 Q_U_3R = (0.1, 1.0, 1.0, 0.1, 0.1)
-SOLVERS = ("rti", "ipopt", "sqp", "fatrop")
+SOLVERS = ("rti", "sqp", "ipopt", "fatrop", "sqpmethod")
+#: Solvers built on the RTI's stage functions and QP (the others build one NLP for ``nlpsol``).
+QP_SOLVERS = ("rti", "sqp")
 SENSITIVITIES = ("frozen", "exact")
 #: ``qp_solver`` value of the condensed QP solved by proxsuite's dense ProxQP (the default).
 CONDENSED = "proxqp-dense"
@@ -141,7 +146,7 @@ class NmpcParams:
         dt: interval length [s] (= the control period).
         substeps: RK4 steps per interval of the prediction model.
         solver: one of :data:`SOLVERS`.
-        qp_solver: QP of "rti": ``"proxqp-dense"`` (default: states condensed out, the dense QP
+        qp_solver: QP of "rti" and "sqp": ``"proxqp-dense"`` (default: states condensed out, the dense QP
             of N nu inputs solved by proxsuite's ProxQP, warm-started) or a CasADi conic plugin on
             the sparse stage-structured QP: "hpipm" (Riccati interior point), "proxqp", "osqp",
             "qrqp"...
@@ -158,6 +163,8 @@ class NmpcParams:
         input_scaling: weigh ``q_u`` on inputs normalized by their bounds (default; Table 2's
             values in N and N m would outweigh metre-scale tracking errors).
         max_iter: iteration limit of the converging solvers.
+        sqp_tol: "sqp" has converged when its step is below this, states as they are [m, rad,
+            m/s, rad/s], inputs over their bounds.
         codegen: compile the generated C code (else CasADi's VM; slower).
     """
 
@@ -177,6 +184,7 @@ class NmpcParams:
     friction_v_eps: float = 0.5
     input_scaling: bool = True
     max_iter: int = 50
+    sqp_tol: float = 1e-6
     codegen: bool = True
 
     def __post_init__(self):
@@ -184,6 +192,8 @@ class NmpcParams:
             raise ControllerError(f"nmpc.solver: unknown solver '{self.solver}' (valid: {', '.join(SOLVERS)})")
         if self.sensitivities not in SENSITIVITIES:
             raise ControllerError(f"nmpc.sensitivities: unknown value '{self.sensitivities}' (valid: {', '.join(SENSITIVITIES)})")
+        if self.max_iter < 1 or not self.sqp_tol > 0:
+            raise ControllerError(f"nmpc: need max_iter >= 1 and sqp_tol > 0; got max_iter={self.max_iter}, sqp_tol={self.sqp_tol}")
         if self.horizon < 1 or self.dt <= 0 or self.substeps < 1:
             raise ControllerError(f"nmpc: need horizon >= 1, dt > 0 s, substeps >= 1; got {self}")
 
@@ -252,11 +262,11 @@ class NmpcController(Controller):
         self._uref = ca.Function("nmpc_uref", [ref], [uref])
         self._uref_map = self._uref.map(N)
         self._build_nlp()
-        if p.solver == "rti":
+        self._step_buf = None
+        if p.solver in QP_SOLVERS:
             self._build_rti()  # compiles the passivity residual with the rest
         else:
-            self._nlp = ca.nlpsol("nmpc_nlp", p.solver if p.solver != "sqp" else "sqpmethod", self._nlp_def,
-                                  self._nlp_options())
+            self._nlp = ca.nlpsol("nmpc_nlp", p.solver, self._nlp_def, self._nlp_options())
         self._passivity_fun = BufferedFunction(self._passivity_def) if self._passivity_def is not None else None
 
     def _build_nlp(self) -> None:
@@ -279,13 +289,16 @@ class NmpcController(Controller):
         step, V = self.model.step, self.model.storage
         B = self.model.sym.input_map
         for k in range(N):
-            g.append(xs[k + 1] - step(xs[k], us[k]))  # gap first, as FATROP expects
+            Fk = step(xs[k], us[k])
+            g.append(xs[k + 1] - Fk)  # gap first, as FATROP expects
             lbg += [0.0] * nx
             ubg += [0.0] * nx
             if p.passivity:
-                vk, vk1 = xs[k][nq:], xs[k + 1][nq:]
+                # With x_{k+1} = F(x_k, u_k) (equal at a closed gap): the row then involves stage k
+                # only, the structure FATROP (and the RTI's stage QP) need.
+                vk, vk1 = xs[k][nq:], Fk[nq:]
                 supplied = p.dt / 2 * ca.dot(vk + vk1, ca.mtimes(B(xs[k][:nq]), us[k]))
-                g.append(V(xs[k + 1]) - V(xs[k]) - supplied)
+                g.append(V(Fk) - V(xs[k]) - supplied)
                 lbg.append(-ca.inf)
                 ubg.append(PASSIVITY_EPS)
         G = ca.vertcat(*g)
@@ -304,11 +317,16 @@ class NmpcController(Controller):
         lbx += list(qlo)
         ubx += list(qhi)
         self._lbx, self._ubx = np.array(lbx), np.array(ubx)
+        self._w_scale = np.concatenate([*([np.ones(nx), self.u_max] * N), np.ones(nx)])
         self._W, self._P, self._residual, self._G = W, P, residual, G
         self.nw, self.np_ = W.shape[0], P.shape[0]
         self.objective = ca.Function("objective", [W, P], [0.5 * ca.sumsqr(residual)])
-        pass_rows = [nx + k * (nx + 1) + nx for k in range(N)] if p.passivity else []
-        self._passivity_def = ca.Function("nmpc_passivity", [W, P], [G[pass_rows]]).expand() if pass_rows else None
+        # The plan's own passivity residual (with its x_{k+1}, not F(x_k, u_k)): what the stats report.
+        self._passivity_def = None
+        if p.passivity:
+            rows = [V(xs[k + 1]) - V(xs[k]) - p.dt / 2 * ca.dot(xs[k][nq:] + xs[k + 1][nq:], ca.mtimes(B(xs[k][:nq]), us[k]))
+                    for k in range(N)]
+            self._passivity_def = ca.Function("nmpc_passivity", [W, P], [ca.vertcat(*rows)]).expand()
         self._nlp_def = {"x": W, "p": P, "f": 0.5 * ca.sumsqr(residual), "g": G}
 
     def _dynamics_linearization(self) -> ca.Function:
@@ -577,7 +595,7 @@ class NmpcController(Controller):
     def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """One step of ``dt`` of the nominal model from ``x = [q, v]`` under ``u`` (the compiled step
         when the RTI has it)."""
-        if self.params.solver == "rti":
+        if self._step_buf is not None:
             return self._step_buf(x, u)[0].copy()
         return self.model.simulate(x, u)
 
@@ -613,6 +631,8 @@ class NmpcController(Controller):
         w0 = self._initial_guess(x0)
         if self.params.solver == "rti":
             w, ok, info = self._rti(w0, pvec)
+        elif self.params.solver == "sqp":
+            w, ok, info = self._sqp(w0, pvec)
         else:
             sol = self._nlp(x0=w0, p=pvec, lbx=self._lbx, ubx=self._ubx, lbg=self._lbg, ubg=self._ubg,
                             **({} if self._lam_g is None else {"lam_g0": self._lam_g}))
@@ -654,6 +674,19 @@ class NmpcController(Controller):
         dw = np.asarray(sol["x"]).ravel()
         ok = bool(st.get("success", False)) and np.all(np.isfinite(dw))
         return w0 + dw, ok, {"iterations": 1, "status": st.get("return_status", "")}
+
+    def _sqp(self, w, pvec):
+        """Gauss-Newton SQP: the RTI's step repeated until it is below ``sqp_tol`` (scaled)."""
+        p = self.params
+        for it in range(1, p.max_iter + 1):
+            w_new, ok, info = self._rti(w, pvec)
+            if not ok:
+                return w, False, {**info, "iterations": it}
+            step = float(np.max(np.abs(w_new - w) / self._w_scale))
+            w = w_new
+            if step < p.sqp_tol:
+                return w, True, {**info, "iterations": it, "step": step}
+        return w, False, {**info, "iterations": p.max_iter, "status": "iteration limit", "step": step}
 
     def _rti_condensed(self, w0, pvec):
         p, nx, nu = self.params, self.model.nx, self.robot.nu
