@@ -34,7 +34,8 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -89,32 +90,40 @@ def _arm_weights(values: tuple, n_arm: int) -> list[float]:
     return [arm[min(i, len(arm) - 1)] for i in range(n_arm)]
 
 
+class _Piece(NamedTuple):
+    """A block registered in a :class:`_Pool`: its first index in the pool and its shape."""
+
+    base: int
+    shape: tuple
+
+
 class _Pool:
     """Dense matrices assembled from MX blocks by one constant gather each (CasADi MX).
 
-    ``add`` registers a block and returns it; ``index(block)`` gives the positions of its entries
-    (column-major) in ``vector()``, the concatenation of every block after a leading zero (index 0:
-    the structural zeros of the assembled matrices); ``gather(src, idx)`` is the matrix ``src[idx]``.
+    ``add`` registers a block, ``split`` a block cut into column slices; both return
+    :class:`_Piece` s whose ``index`` gives the positions of their entries (column-major) in
+    ``vector()``, the concatenation of every block after a leading zero (index 0: the structural
+    zeros of the assembled matrices); ``gather(src, idx)`` is the matrix ``src[idx]``.
     """
 
     def __init__(self):
-        self._blocks, self._offset, self._where = [], 1, {}
+        self._blocks, self._offset = [], 1
 
-    def add(self, block):
-        self._where[id(block)] = (self._offset, block.shape)
+    def add(self, block) -> _Piece:
+        piece = _Piece(self._offset, block.shape)
         self._blocks.append(block)
         self._offset += block.numel()
-        return block
+        return piece
 
-    def split(self, block, width: int) -> list:
-        """Register ``block`` and return its column slices of ``width`` (views into the pool)."""
-        self.add(block)
-        base, (rows, cols) = self._where[id(block)]
-        return [_Piece(base + m * width * rows, (rows, width)) for m in range(cols // width)]
+    def split(self, block, width: int) -> list[_Piece]:
+        whole = self.add(block)
+        rows, cols = whole.shape
+        return [_Piece(whole.base + m * width * rows, (rows, width)) for m in range(cols // width)]
 
-    def index(self, block) -> np.ndarray:
-        base, (rows, cols) = block.where if isinstance(block, _Piece) else self._where[id(block)]
-        return base + np.arange(rows * cols).reshape(cols, rows).T
+    @staticmethod
+    def index(piece: _Piece) -> np.ndarray:
+        rows, cols = piece.shape
+        return piece.base + np.arange(rows * cols).reshape(cols, rows).T
 
     def vector(self):
         return ca.vertcat(ca.MX.zeros(1), *[ca.vec(b) for b in self._blocks])
@@ -123,18 +132,6 @@ class _Pool:
     def gather(src, idx: np.ndarray):
         rows, cols = idx.shape
         return ca.reshape(src[idx.ravel(order="F").tolist()], rows, cols)
-
-
-@dataclass(frozen=True)
-class _Piece:
-    """A column slice of a pooled block: its first index in the pool and its shape."""
-
-    base: int
-    shape: tuple
-
-    @property
-    def where(self):
-        return self.base, self.shape
 
 
 @dataclass(frozen=True)
