@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 import ssmm_pin
-from ssmm_pin.control import PidController
+from ssmm_pin.control import PidController, make_controller
 from ssmm_pin.experiments import Result, available_scenarios, load_scenario, run
 from ssmm_pin.experiments.scenario import scenario_from_dict
 from ssmm_pin.model.variants import mismatched_robot
@@ -208,3 +208,15 @@ def test_result_round_trip(robot, tmp_path):
     again = scenario_from_dict(__import__("tomllib").loads(back.scenario_toml), "saved")
     assert again.to_dict() == scen.to_dict()
     assert not any(p.name.startswith(".") for p in tmp_path.iterdir())
+
+
+def test_scenario_control_section_sets_the_nmpc_solver(robot):
+    scen = load_scenario("circle-disturbance", ["control.solver=sqp", "control.passivity=false", "control.horizon=10"])
+    ctrl = make_controller("nmpc", robot, **scen.control.nmpc_options())
+    assert (ctrl.params.solver, ctrl.params.passivity, ctrl.params.horizon) == ("sqp", False, 10)
+    assert 'solver = "sqp"' in scen.to_toml()  # the run folder records it
+    for override, pattern in (("control.solver=fmincon", r"control.*unknown solver 'fmincon' \(valid: rti, sqp"),
+                              ("control.qp_solver=gurobi2", r"control.*unknown QP solver 'gurobi2'"),
+                              ("control.horizon=2.5", r"control.horizon: expected an integer")):
+        with pytest.raises(ssmm_pin.ScenarioError, match=pattern):
+            load_scenario("circle-disturbance", [override])

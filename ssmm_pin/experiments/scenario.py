@@ -87,25 +87,45 @@ class Timing:
 
 @dataclass(frozen=True)
 class ControlSpec:
-    """NMPC weights of the scenario (empty: Table 2's defaults). Layout of each list: base heading,
-    base along-track, then one value per arm joint; the last value repeats for longer arms, so
-    the 3R values carry over to any arm and a full list sets every joint."""
+    """NMPC settings of the scenario (unset: :class:`~ssmm_pin.control.NmpcParams`' defaults).
+
+    Weights (empty: Table 2's): layout of each list: base heading, base along-track, then one
+    value per arm joint; the last value repeats for longer arms, so the 3R values carry over to
+    any arm and a full list sets every joint. Solver settings: ``solver`` ("rti", "sqp", "ipopt",
+    "fatrop", "sqpmethod"), ``qp_solver`` ("proxqp-dense" or a CasADi conic plugin),
+    ``sensitivities`` ("frozen", "exact"), ``passivity`` (the constraint of eq. 10-14 on/off),
+    ``horizon`` (N; 0: the default 20).
+    """
 
     q_pos: tuple[float, ...] = ()
     q_vel: tuple[float, ...] = ()
     q_u: tuple[float, ...] = ()
     p_n: tuple[float, ...] = ()
+    solver: str = ""
+    qp_solver: str = ""
+    sensitivities: str = ""
+    passivity: bool = True
+    horizon: int = 0
 
     def __post_init__(self):
         for name in ("q_pos", "q_vel", "q_u", "p_n"):
             values = tuple(float(v) for v in getattr(self, name))
             object.__setattr__(self, name, values)
             if values and (len(values) < 3 or min(values) < 0):
-                raise ScenarioError(f"control.{name}: needs >= 3 weights >= 0 (base heading, along, arm...), got {values}")
+                raise ScenarioError(f"{name}: needs >= 3 weights >= 0 (base heading, along, arm...), got {values}")
+        if self.horizon < 0:
+            raise ScenarioError(f"horizon: needs N >= 1 (or 0: the default), got {self.horizon}")
+        from ssmm_pin.control.nmpc import NmpcParams
+
+        NmpcParams(**self.nmpc_options())  # the solver settings are validated where they are defined
 
     def nmpc_options(self) -> dict:
         """Keyword arguments for :class:`~ssmm_pin.control.NmpcParams` (only the set ones)."""
-        return {k: getattr(self, k) for k in ("q_pos", "q_vel", "q_u", "p_n") if getattr(self, k)}
+        opts = {k: getattr(self, k) for k in ("q_pos", "q_vel", "q_u", "p_n", "solver", "qp_solver", "sensitivities", "horizon")
+                if getattr(self, k)}
+        if not self.passivity:
+            opts["passivity"] = False
+        return opts
 
 
 @dataclass(frozen=True)
@@ -182,6 +202,10 @@ def _coerce(value, hint, where: str):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ScenarioError(f"{where}: expected a number, got {value!r}")
         return float(value)
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ScenarioError(f"{where}: expected an integer, got {value!r}")
+        return value
     if hint is bool:
         if not isinstance(value, bool):
             raise ScenarioError(f"{where}: expected true or false, got {value!r}")
