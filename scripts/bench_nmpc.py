@@ -87,7 +87,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--duration", type=float, default=5.0)
     ap.add_argument("--modes", default=",".join(DEFAULT_MODES), help=f"comma-separated, of: {', '.join(MODES)}")
-    ap.add_argument("--repeats", type=int, default=3, help="closed-loop runs pooled per RTI mode (default 3)")
+    ap.add_argument("--repeats", type=int, default=3, help="closed-loop runs pooled per mode on the RTI's QP (default 3)")
     args = ap.parse_args(argv)
     if args.repeats < 1:
         raise SystemExit(f"--repeats: need at least 1 run, got {args.repeats}")
@@ -105,7 +105,8 @@ def main(argv=None) -> int:
             else:
                 ctrl = NmpcController(robot, NmpcParams(**MODES[mode]))
             fast = mode != "opti" and ctrl.params.solver in QP_SOLVERS
-            results = [run(scen, ctrl, robot, progress=False) for _ in range(args.repeats if fast else 1)]
+            # the NLP solvers take minutes: show their progress
+            results = [run(scen, ctrl, robot, progress=not fast, label=mode) for _ in range(args.repeats if fast else 1)]
             times = 1e3 * np.concatenate([r["solve_time"] for r in results])
             med, p95 = float(np.median(times)), float(np.percentile(times, 95))
             fail, rms = results[0].metrics["solver_failures"], results[0].metrics["rms_position_error_b"]
