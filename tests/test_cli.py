@@ -1,5 +1,6 @@
 """The ssmm-pin command line: run folders, overrides, errors, compare."""
 
+import csv
 import json
 import tomllib
 
@@ -69,10 +70,6 @@ def test_circle_disturbance_30s_orders_rnmpc_nmpc_pid(tmp_path):
     tracking cost orders R-NMPC < NMPC < PID."""
     out = tmp_path / "cmp"
     assert main(["compare", "circle-disturbance", "--duration", "30", "--out", str(out)]) == 0
-    rows = {}
-    with open(out / "metrics.csv") as fh:
-        header = fh.readline().strip().split(",")
-        for line in fh:
-            row = dict(zip(header, line.strip().split(",")))
-            rows[row["controller"]] = float(row["C_zeta_b"])
+    with open(out / "metrics.csv", newline="") as fh:
+        rows = {row["controller"]: float(row["C_zeta_b"]) for row in csv.DictReader(fh)}
     assert rows["rnmpc"] < rows["nmpc"] < rows["pid"], rows

@@ -261,6 +261,13 @@ class NmpcController(Controller):
         uref[2:] = need[list(r.arm_idx_v)]
         self._uref = ca.Function("nmpc_uref", [ref], [uref])
         self._uref_map = self._uref.map(N)
+        # The discrete passivity row (eq. 10-14): V(x_{k+1}) - V(x_k) - supplied energy
+        # (trapezoidal), kept <= PASSIVITY_EPS; called with x_{k+1} = F(x_k, u_k) in the NLP and
+        # the QP, with the plan's own x_{k+1} in the stats.
+        xn, u = ca.SX.sym("xn", self.model.nx), ca.SX.sym("u", nu)
+        supplied = p.dt / 2 * ca.dot(v + xn[nq:], ca.mtimes(self.model.sym.input_map(q), u))
+        V = self.model.storage
+        self._passivity_row = ca.Function("nmpc_passivity_row", [x, u, xn], [V(xn) - V(x) - supplied])
         self._build_nlp()
         self._step_buf = None
         if p.solver in QP_SOLVERS:
@@ -272,7 +279,7 @@ class NmpcController(Controller):
     def _build_nlp(self) -> None:
         """The whole OCP as one NLP (IPOPT, sqpmethod, FATROP; also the reference of the RTI)."""
         r, p = self.robot, self.params
-        N, nx, nu, nq = p.horizon, self.model.nx, r.nu, r.nq
+        N, nx, nu = p.horizon, self.model.nx, r.nu
         stage, terminal, wu = self._stage_residual, self._terminal_residual, self._wu
         # Stage-interleaved decision vector and parameters.
         W = ca.MX.sym("w", N * (nx + nu) + nx)
@@ -286,8 +293,7 @@ class NmpcController(Controller):
         res.append(terminal(xs[N], refs[N]))
         residual = ca.vertcat(*res)
         g, lbg, ubg = [xs[0] - x0], [0.0] * nx, [0.0] * nx
-        step, V = self.model.step, self.model.storage
-        B = self.model.sym.input_map
+        step, prow = self.model.step, self._passivity_row
         for k in range(N):
             Fk = step(xs[k], us[k])
             g.append(xs[k + 1] - Fk)  # gap first, as FATROP expects
@@ -296,9 +302,7 @@ class NmpcController(Controller):
             if p.passivity:
                 # With x_{k+1} = F(x_k, u_k) (equal at a closed gap): the row then involves stage k
                 # only, the structure FATROP (and the RTI's stage QP) need.
-                vk, vk1 = xs[k][nq:], Fk[nq:]
-                supplied = p.dt / 2 * ca.dot(vk + vk1, ca.mtimes(B(xs[k][:nq]), us[k]))
-                g.append(V(Fk) - V(xs[k]) - supplied)
+                g.append(prow(xs[k], us[k], Fk))
                 lbg.append(-ca.inf)
                 ubg.append(PASSIVITY_EPS)
         G = ca.vertcat(*g)
@@ -324,8 +328,7 @@ class NmpcController(Controller):
         # The plan's own passivity residual (with its x_{k+1}, not F(x_k, u_k)): what the stats report.
         self._passivity_def = None
         if p.passivity:
-            rows = [V(xs[k + 1]) - V(xs[k]) - p.dt / 2 * ca.dot(xs[k][nq:] + xs[k + 1][nq:], ca.mtimes(B(xs[k][:nq]), us[k]))
-                    for k in range(N)]
+            rows = [prow(xs[k], us[k], xs[k + 1]) for k in range(N)]
             self._passivity_def = ca.Function("nmpc_passivity", [W, P], [ca.vertcat(*rows)]).expand()
         self._nlp_def = {"x": W, "p": P, "f": 0.5 * ca.sumsqr(residual), "g": G}
 
@@ -381,8 +384,7 @@ class NmpcController(Controller):
         term_cost = ca.Function("nmpc_terminal_cost", [x, ref], [ca.densify(ca.mtimes(JN.T, JN)), ca.mtimes(JN.T, rN)], SX_OPTS)
         if p.passivity:
             Asym, Bsym = ca.SX.sym("A", dyn.sparsity_out(1)), ca.SX.sym("B", nx, nu)
-            V, Bq = self.model.storage, self.model.sym.input_map
-            pv = V(xn) - V(x) - p.dt / 2 * ca.dot(x[nq:] + xn[nq:], ca.mtimes(Bq(x[:nq]), u))
+            pv = self._passivity_row(x, u, xn)
             dpn = ca.jacobian(pv, xn)
             dpx = ca.jacobian(pv, x) + ca.mtimes(dpn, Asym)
             dpu = ca.jacobian(pv, u) + ca.mtimes(dpn, Bsym)

@@ -86,8 +86,8 @@ class WheelContactModel:
         return ca.vertcat(*loads)
 
     def _wheels(self, sym, q, v):
-        """Per wheel: (Jacobian rows of its world x, y velocity, v_long, v_lat, heading, lateral,
-        normal load), and a zero generalized-force vector of q's CasADi type."""
+        """Per wheel (Jacobian rows of its world x, y velocity, v_long, v_lat); the base's heading
+        and lateral directions; the normal loads; a zero generalized-force vector of q's type."""
         r = self.robot
         jyaw = r.joint("base_yaw")
         c, s = q[jyaw.idx_q], q[jyaw.idx_q + 1]
@@ -95,21 +95,21 @@ class WheelContactModel:
         J = sym.frames_jacobian(q)
         loads = self.normal_loads(sym, q)
         wheels = []
-        for i, fid in enumerate(self.frame_ids):
+        for fid in self.frame_ids:
             Ji = J[6 * fid : 6 * fid + 2, :]  # world x, y rows of the linear part
             vc = ca.mtimes(Ji, v)
-            wheels.append((Ji, ca.dot(vc, heading), ca.dot(vc, lateral), heading, lateral, loads[i]))
+            wheels.append((Ji, ca.dot(vc, heading), ca.dot(vc, lateral)))
         zero = ca.SX.zeros(r.nv) if isinstance(q, ca.SX) else ca.MX.zeros(r.nv)
-        return wheels, zero, loads
+        return wheels, heading, lateral, loads, zero
 
     def resistance_forces(self, sym, q, v, mu: float, rolling_resistance: float, v_eps: float):
         """Generalized resistive forces of the ground alone (nv, CasADi): rolling resistance and
         lateral friction of each wheel with smoothing ``v_eps`` [m/s], no friction circle, one
         friction coefficient ``mu`` for every wheel. What a prediction model can know of the
         contact (see :mod:`ssmm_pin.dynamics.prediction`)."""
-        wheels, tau, _ = self._wheels(sym, q, v)
-        for Ji, v_long, v_lat, heading, lateral, load in wheels:
-            f = -load * (rolling_resistance * ca.tanh(v_long / v_eps) * heading + mu * ca.tanh(v_lat / v_eps) * lateral)
+        wheels, heading, lateral, loads, tau = self._wheels(sym, q, v)
+        for i, (Ji, v_long, v_lat) in enumerate(wheels):
+            f = -loads[i] * (rolling_resistance * ca.tanh(v_long / v_eps) * heading + mu * ca.tanh(v_lat / v_eps) * lateral)
             tau = tau + ca.mtimes(Ji.T, f)
         return tau
 
@@ -127,11 +127,11 @@ class WheelContactModel:
             the drives deliver through the ground [W], the normal loads [N].
         """
         p = self.params
-        wheels, tau, loads = self._wheels(sym, q, v)
+        wheels, heading, lateral, loads, tau = self._wheels(sym, q, v)
         tau_b, F_b = u[0], u[1]
         side = {1.0: F_b / 2 - tau_b / self.track, -1.0: F_b / 2 + tau_b / self.track}  # left, right
         power_traction = 0
-        for i, (Ji, v_long, v_lat, heading, lateral, _) in enumerate(wheels):
+        for i, (Ji, v_long, v_lat) in enumerate(wheels):
             muN = mu[i] * loads[i] + 1e-9
             f_trac = side[float(self.sign_y[i])] / 2
             f_long = f_trac - p.rolling_resistance * loads[i] * ca.tanh(v_long / p.v_eps)
