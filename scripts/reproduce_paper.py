@@ -5,7 +5,11 @@ percentages next to the paper's.
     python scripts/reproduce_paper.py [--out runs/paper] [--duration S] [--tests a,b,...] [--workers 2]
 
 The tests run in ``--workers`` processes (one test per process at a time; the per-run progress
-bars are off then, a bar over tests remains).
+bars are off then, a bar over tests remains). Unless ``--no-converged``, each test also runs NMPC
+and R-NMPC with the OCP solved to convergence (``control.solver=sqp``, folders ``nmpc-sqp``,
+``rnmpc-sqp``) and REPORT.md checks the default real-time iteration against it: C_zeta_b within
+10 %, the mean |du| per step of every input at most 1.5x the converged one's + 0.05 (N m or N),
+no failed solve.
 """
 
 from __future__ import annotations
@@ -15,23 +19,66 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
+import numpy as np
 from tqdm import tqdm
 
 from ssmm_pin import load_robot
 from ssmm_pin.experiments import available_scenarios, load_scenario
-from ssmm_pin.experiments.compare import compare, report_markdown
+from ssmm_pin.experiments.compare import compare, report_markdown, run_one
+from ssmm_pin.experiments.metrics import input_variation
+
+#: Acceptance of the default NMPC against the converged OCP (issue 13): C_zeta_b within this
+#: fraction, input variation at most ``DU_FACTOR`` x the converged one's + ``DU_SLACK`` [N m or N].
+CZB_TOLERANCE, DU_FACTOR, DU_SLACK = 0.10, 1.5, 0.05
 
 
-def _one_test(name: str, out: str, duration: float | None, progress: bool) -> tuple[str, str, float]:
-    """Run the three controllers on one test; returns (name, report section, wall time [s])."""
+def converged_check(results: dict, converged: dict) -> tuple[list[str], bool]:
+    """Markdown rows comparing each default controller with its converged-OCP run, and whether
+    every row passes."""
+    rows, ok_all = [], True
+    for name, conv in converged.items():
+        res = results[name]
+        czb, czb_c = res.metrics["C_zeta_b"], conv.metrics["C_zeta_b"]
+        du, du_c = input_variation(res["u"]), input_variation(conv["u"])
+        limit = DU_FACTOR * du_c + DU_SLACK
+        ok = (abs(czb - czb_c) <= CZB_TOLERANCE * czb_c and bool(np.all(du <= limit))
+              and res.metrics["solver_failures"] == 0)
+        ok_all &= ok
+        worst = int(np.argmax(du / limit))
+        rows.append(f"| {name} | {czb:.4g} | {czb_c:.4g} | {100 * (czb - czb_c) / czb_c:+.1f} % | "
+                    f"{du[0]:.3f} / {du_c[0]:.3f} | {du[1]:.3f} / {du_c[1]:.3f} | {np.max(du[2:]):.4f} / {np.max(du_c[2:]):.4f} | "
+                    f"{du[worst] / limit[worst]:.2f} | {res.metrics['solver_failures']} / {conv.metrics['solver_failures']} | "
+                    f"{res.metrics['solve_time_ms_median']:.2f} / {res.metrics['solve_time_ms_p95']:.2f} | {'yes' if ok else '**no**'} |")
+    return rows, ok_all
+
+
+CHECK_HEADER = [
+    "| controller | C_zeta_b | converged | change | mean abs d tau_b [N m] (default / converged) | d F_b [N] | "
+    "d tau_arm, worst joint [N m] | worst du / limit | failures (default / conv.) | step median / p95 [ms] | pass |",
+    "|---|---|---|---|---|---|---|---|---|---|---|",
+]
+
+
+def _one_test(name: str, out: str, duration: float | None, progress: bool, converged: bool = True) -> tuple[str, str, float]:
+    """Run the three controllers on one test (and NMPC, R-NMPC with the converged OCP); returns
+    (name, report section, wall time [s])."""
     robot = load_robot()
     scen = load_scenario(name)
     if duration:
         scen = scen.with_duration(duration)
     t0 = time.perf_counter()
-    results = compare(scen, robot, Path(out) / name, progress=progress)
-    wall = time.perf_counter() - t0
+    folder = Path(out) / name
+    results = compare(scen, robot, folder, progress=progress)
     section = report_markdown(scen, {n: r.metrics for n, r in results.items()})
+    if converged:
+        conv_scen = load_scenario(name, ["control.solver=sqp"])
+        if duration:
+            conv_scen = conv_scen.with_duration(duration)
+        conv = {n: run_one(conv_scen, n, robot, folder / f"{n}-sqp", progress=progress) for n in ("nmpc", "rnmpc")}
+        rows, ok = converged_check(results, conv)
+        section += "\nDefault (RTI) against the OCP solved to convergence (`control.solver=sqp`): " + \
+            ("every criterion holds." if ok else "**a criterion fails.**") + "\n\n" + "\n".join(CHECK_HEADER + rows) + "\n\n"
+    wall = time.perf_counter() - t0
     return name, section + f"wall time: {wall:.1f} s; figures: `{name}/tracking.png`, `{name}/indices.png`\n", wall
 
 
@@ -41,6 +88,8 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=None, help="shorten every test (default: full length)")
     ap.add_argument("--tests", default=",".join(available_scenarios()))
     ap.add_argument("--workers", type=int, default=2, help="processes (default 2; 1 = in this process)")
+    ap.add_argument("--no-converged", dest="converged", action="store_false",
+                    help="skip the NMPC/R-NMPC runs with the OCP solved to convergence")
     args = ap.parse_args(argv)
     names = args.tests.split(",")
     known = available_scenarios()
@@ -55,11 +104,11 @@ def main(argv=None) -> int:
     sections: dict[str, str] = {}
     if args.workers == 1:
         for name in names:
-            _, sections[name], wall = _one_test(name, str(out), args.duration, True)
+            _, sections[name], wall = _one_test(name, str(out), args.duration, True, args.converged)
             print(f"{name}: done in {wall:.1f} s", flush=True)
     else:
         with ProcessPoolExecutor(max_workers=args.workers) as pool:
-            jobs = [pool.submit(_one_test, n, str(out), args.duration, False) for n in names]
+            jobs = [pool.submit(_one_test, n, str(out), args.duration, False, args.converged) for n in names]
             for job in tqdm(as_completed(jobs), total=len(jobs), desc="tests", unit="test"):
                 name, sections[name], wall = job.result()
                 tqdm.write(f"{name}: done in {wall:.1f} s")

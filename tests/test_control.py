@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from ssmm_pin.control import AdrcParams, NmpcController, PidController, RobustNmpcController, fal
+from ssmm_pin.control import AdrcParams, Command, NmpcController, PidController, RobustNmpcController, fal
 from ssmm_pin.experiments import load_scenario, run
 from ssmm_pin.plant.nominal_plant import NominalPlant
 
@@ -25,7 +25,8 @@ class ControllerContract:
         res = run(scen, ctrl, robot, progress=False)
         u = res["u"]
         assert np.all(np.isfinite(u)) and np.all(np.isfinite(res["q"]))
-        assert np.all(np.abs(u) <= robot.input_limits + 1e-9)
+        assert np.all(np.abs(u) <= robot.input_limits + 1e-9)  # the runner applies u as returned
+        assert res.metrics["input_bound_violations"] == 0 and res.metrics["non_finite_inputs"] == 0
         assert np.all(np.abs(res["u_n"] + res["u_c"] - u) < 1e-9)
         assert np.max(np.abs(res["slip"][:, 0])) == pytest.approx(0.45)
 
@@ -35,6 +36,34 @@ class ControllerContract:
         first = run(scen, ctrl, robot, progress=False)["u"]
         second = run(scen, ctrl, robot, progress=False)["u"]  # run() resets the controller
         assert np.allclose(first, second, atol=1e-9)
+
+
+class _Misbehaving(PidController):
+    """A PID whose command leaves the bounds at step 3 and is NaN at step 5."""
+
+    name = "misbehaving"
+
+    def reset(self):
+        super().reset()
+        self.k = 0
+
+    def step(self, t, measurement, reference):
+        cmd = super().step(t, measurement, reference)
+        self.k += 1
+        u = cmd.u.copy()
+        if self.k == 3:
+            u[0] = 2 * self.u_max[0]
+        if self.k == 5:
+            u[1] = np.nan
+        return Command(u_n=u, u_c=cmd.u_c, u=u, stats=cmd.stats)
+
+
+def test_runner_applies_the_command_as_returned_and_counts_bad_ones(robot, disturbed):
+    res = run(disturbed.with_duration(0.5), _Misbehaving(robot), robot, progress=False)
+    assert res.metrics["input_bound_violations"] == 1 and res.metrics["non_finite_inputs"] == 1
+    assert res["bound_violation"].tolist()[2] == 1 and res["non_finite"].tolist()[4] == 1
+    assert res["u"][2, 0] == pytest.approx(2 * robot.input_limits[0])  # applied, not clipped
+    assert res["u"][4, 1] == 0.0 and np.all(np.isfinite(res["q"]))  # a NaN cannot be applied: 0
 
 
 class TestPid(ControllerContract):

@@ -1,15 +1,18 @@
 """The RTI's QP: RK4 transfer matrices, frozen sensitivities, condensing, buffered calls, each
 against an independent computation."""
 
+from pathlib import Path
+
 import casadi as ca
 import numpy as np
 import pytest
 
 from ssmm_pin.control import NmpcController, NmpcParams
-from ssmm_pin.control.nmpc import rk4_transfer
+from ssmm_pin.control.nmpc import dynamics_linearization, rk4_transfer
 from ssmm_pin.dynamics.codegen import BufferedFunction
 from ssmm_pin.errors import CompilationError, ControllerError
-from ssmm_pin.experiments import load_scenario
+from ssmm_pin.experiments import load_scenario, run
+from ssmm_pin.experiments.metrics import input_variation
 from ssmm_pin.experiments.runner import initial_configuration
 
 
@@ -53,8 +56,8 @@ def test_frozen_sensitivities_converge_to_the_exact_jacobian_on_the_manifold(rob
     manifold (a quarter of dt: at least 6x smaller)."""
     errors = {}
     for dt in (0.05, 0.0125):
-        fr = NmpcController(robot, NmpcParams(dt=dt, codegen=False))._dynamics_linearization()
-        ex = NmpcController(robot, NmpcParams(dt=dt, sensitivities="exact", codegen=False))._dynamics_linearization()
+        fr = dynamics_linearization(NmpcController(robot, NmpcParams(dt=dt, codegen=False)).ocp)
+        ex = dynamics_linearization(NmpcController(robot, NmpcParams(dt=dt, sensitivities="exact", codegen=False)).ocp)
         gen = np.random.default_rng(7)
         worst = 0.0
         for _ in range(5):
@@ -76,11 +79,11 @@ def test_condensed_qp_step_equals_the_sparse_qp_step(robot, problem):
     steps = {}
     for qp in ("proxqp-dense", "proxqp", "hpipm"):
         ctrl = NmpcController(robot, NmpcParams(qp_solver=qp))
-        p = ctrl.parameters(0.0, x0, ref)
-        w0 = ctrl._initial_guess(x0)
-        w, ok, _ = ctrl._rti(w0, p)
-        assert ok
-        steps[qp] = w - w0
+        p, rows = ctrl.ocp.parameters(0.0, x0, ref)
+        w0 = ctrl.warm_start(x0, rows)
+        sol = ctrl.rti.solve(w0, p)
+        assert sol.found
+        steps[qp] = sol.w - w0
     scale = np.abs(steps["proxqp"]).max()
     assert scale > 1e-2  # the step is not trivial
     assert np.abs(steps["proxqp-dense"] - steps["proxqp"]).max() < 1e-4 * scale
@@ -147,3 +150,44 @@ def test_sqp_ipopt_and_fatrop_converge_to_the_same_plan(robot, problem):
     assert np.abs(plans["sqp"]).max() > 0.05  # not a trivial plan
     assert np.abs(plans["ipopt"] - plans["sqp"]).max() < 1e-4  # measured: 4e-6 (IPOPT's tol 1e-6)
     assert np.abs(plans["fatrop"] - plans["sqp"]).max() < 1e-4  # measured: 8e-8
+
+
+GOLDEN = Path(__file__).with_name("data") / "nmpc_golden.npz"
+
+
+def test_the_package_split_reproduces_the_recorded_rti_step_and_closed_loop(robot):
+    """``tests/data/nmpc_golden.npz`` was recorded by the single-module NMPC (see
+    ``tests/data/record_nmpc_golden.py``): the same step at a state where a passivity correction
+    is active, and the same 3 s closed loop under the paper's disturbances."""
+    gold = np.load(GOLDEN)
+    ctrl = NmpcController(robot)
+    sol = ctrl.rti.solve(gold["w0"], gold["p"])
+    assert sol.found and sol.extras["socs"] > 0
+    assert np.abs(sol.w - gold["w"]).max() < 1e-7 * np.abs(gold["w"]).max()
+    scen = load_scenario("circle-disturbance").with_duration(3.0)
+    res = run(scen, ctrl, robot, progress=False)
+    assert np.abs(res["u"] - gold["u"]).max() < 1e-6 * robot.input_limits.max()
+
+
+def test_default_nmpc_input_does_not_chatter_against_the_converged_ocp(robot):
+    """20 s of the paper's disturbed circle: the default (one RTI step, passivity corrections) and
+    the OCP solved to convergence track alike and change their inputs alike (issue 13's bound:
+    mean |du| per step <= 1.5x the converged one's + 0.05 N m or N, C_zeta_b within 10 %).
+    Without the corrections the RTI's tau_b flips by ~17 N m every step here (measured)."""
+    scen = load_scenario("circle-disturbance").with_duration(20.0)
+    results = {s: run(scen, NmpcController(robot, NmpcParams(solver=s)), robot, progress=False) for s in ("rti", "sqp")}
+    du = {s: input_variation(r["u"]) for s, r in results.items()}
+    assert np.all(du["rti"] <= 1.5 * du["sqp"] + 0.05), du
+    czb = {s: r.metrics["C_zeta_b"] for s, r in results.items()}
+    assert abs(czb["rti"] - czb["sqp"]) <= 0.1 * czb["sqp"], czb
+    assert results["rti"].metrics["solver_failures"] == 0
+    assert results["rti"].metrics["input_bound_violations"] == 0 and results["rti"].metrics["non_finite_inputs"] == 0
+
+
+def test_without_passivity_corrections_the_rti_chatters(robot):
+    """The cause, kept measurable: with ``passivity_soc=0`` the input swings (what the default
+    fixes); the same short run with the corrections does not."""
+    scen = load_scenario("circle-disturbance").with_duration(25.0)
+    du = {n: input_variation(run(scen, NmpcController(robot, NmpcParams(passivity_soc=n)), robot, progress=False)["u"])[0]
+          for n in (0, 3)}
+    assert du[0] > 2.0 and du[3] < 0.5, du

@@ -107,7 +107,8 @@ def report_markdown(scenario, metrics: dict[str, dict]) -> str:
     lines = [f"# {scenario.name} ({scenario.duration:.0f} s)", "", scenario.description, ""]
     lines += ["| metric | " + " | ".join(metrics) + " |", "|---|" + "---|" * len(metrics)]
     for key in ("C_zeta_b", "C_u_b", "C_tot_b", "C_zeta_a", "C_u_a", "C_tot_a", "rms_position_error_b",
-                "max_position_error_b", "solve_time_ms_median", "solve_time_ms_p95", "solver_failures", "realtime_factor"):
+                "max_position_error_b", "du_tau_b", "du_F_b", "du_a", "solve_time_ms_median", "solve_time_ms_p95",
+                "solver_failures", "input_bound_violations", "non_finite_inputs", "realtime_factor"):
         lines.append(f"| {key} | " + " | ".join(f"{m[key]:.4g}" for m in metrics.values()) + " |")
     claims = PAPER_CLAIMS.get(scenario.name, [])
     if claims:

@@ -9,7 +9,10 @@ across the reference heading [m]) and ``e_a`` the arm joint errors [rad], ``u_b 
 - ``C_tot_x = int (e_x^T Q_x e_x + u_x^T R_x u_x) dt`` with Table 2's weights:
   ``Q_b = diag(60, 100, 100)`` (theta_b, s and our cross-track term, weighted as s),
   ``R_b = diag(0.1, 1)``, ``Q_a = diag(150, 70, 90)``, ``R_a = diag(1, 0.1, 0.1)``;
-- ``rms_position_error_b``, ``max_position_error_b``: Euclidean base position error [m].
+- ``rms_position_error_b``, ``max_position_error_b``: Euclidean base position error [m];
+- input variation (chattering) indices, the mean absolute change of an input per control step,
+  ``mean_k |u_{k+1} - u_k|``: ``du_tau_b`` [N m], ``du_F_b`` [N], ``du_a`` (mean over the arm
+  joints) [N m] and ``du_a_max`` (the arm joint that changes most) [N m].
 """
 
 from __future__ import annotations
@@ -37,6 +40,15 @@ def base_errors(x, y, yaw, rx, ry, ryaw) -> np.ndarray:
     return np.column_stack([e_yaw, c * dx + s * dy, -s * dx + c * dy])
 
 
+def input_variation(u: np.ndarray) -> np.ndarray:
+    """Mean absolute change of each input per control step, ``mean_k |u_{k+1} - u_k|`` (nu,),
+    in the inputs' units [N m, N, N m...]; zeros for fewer than two steps."""
+    u = np.asarray(u, dtype=float)
+    if len(u) < 2:
+        return np.zeros(u.shape[1])
+    return np.mean(np.abs(np.diff(u, axis=0)), axis=0)
+
+
 def compute_metrics(base_pose: np.ndarray, ref: dict, arm_q: np.ndarray, u: np.ndarray, dt: float) -> dict[str, float]:
     """Metrics of one run.
 
@@ -52,6 +64,7 @@ def compute_metrics(base_pose: np.ndarray, ref: dict, arm_q: np.ndarray, u: np.n
     ub, ua = u[:, :2], u[:, 2:]
     qa, ra = arm_weights(ea.shape[1])
     pos = np.hypot(eb[:, 1], eb[:, 2])
+    du = input_variation(u)
     return {
         "C_zeta_b": float(np.sum(eb**2) * dt),
         "C_u_b": float(np.sum(ub**2) * dt),
@@ -61,4 +74,8 @@ def compute_metrics(base_pose: np.ndarray, ref: dict, arm_q: np.ndarray, u: np.n
         "C_tot_a": float((np.sum(ea**2 * qa) + np.sum(ua**2 * ra)) * dt),
         "rms_position_error_b": float(np.sqrt(np.mean(pos**2))),
         "max_position_error_b": float(np.max(pos)),
+        "du_tau_b": float(du[0]),
+        "du_F_b": float(du[1]),
+        "du_a": float(np.mean(du[2:])) if len(du) > 2 else 0.0,
+        "du_a_max": float(np.max(du[2:])) if len(du) > 2 else 0.0,
     }

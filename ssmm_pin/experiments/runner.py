@@ -34,7 +34,18 @@ TIMESERIES_DOC = {
     "mu": "friction coefficient under wheels fl, fr, rl, rr, (K, 4)",
     "solve_time": "controller wall time per step [s], (K,)",
     "failed": "controller step failed / did not converge (1) or not (0), (K,)",
+    "bound_violation": "inputs the controller returned outside their bounds |u| <= u_max (applied as returned), (K,)",
+    "non_finite": "inputs the controller returned as NaN or inf (0 was applied instead), (K,)",
 }
+#: Relative tolerance of the input-bound check [-] (floating-point round-off of a saturation).
+BOUND_TOLERANCE = 1e-9
+
+
+def input_events(u: np.ndarray, u_max: np.ndarray) -> tuple[int, int]:
+    """(inputs beyond their bounds, non-finite inputs) in one command ``u`` with bounds ``u_max``."""
+    finite = np.isfinite(u)
+    beyond = finite & (np.abs(np.where(finite, u, 0.0)) > u_max * (1.0 + BOUND_TOLERANCE))
+    return int(beyond.sum()), int((~finite).sum())
 
 
 @dataclass
@@ -128,14 +139,21 @@ def run(scenario, controller, robot, *, reference=None, plant=None, progress: bo
     n_steps = int(round(scenario.duration / period))
     meas = plant.reset(initial_configuration(scenario, robot, reference))
     controller.reset()
-    rows: dict[str, list] = {k: [] for k in ("t", "q", "v", "u_n", "u_c", "u", "slip", "mu", "solve_time", "failed", "ee")}
+    keys = ("t", "q", "v", "u_n", "u_c", "u", "slip", "mu", "solve_time", "failed", "bound_violation", "non_finite", "ee")
+    rows: dict[str, list] = {k: [] for k in keys}
     yaw_unwrapped, prev_yaw = [], None
     wall = time.perf_counter()
     bar = tqdm(total=n_steps, desc=label or f"{controller.name} {scenario.name}", unit="step",
                disable=not progress, leave=False, mininterval=0.5)
     for _ in range(n_steps):
         cmd = controller.step(meas.t, meas, reference)
-        u = controller.saturate(np.asarray(cmd.u, dtype=float))
+        # The command is applied as the controller returned it (no clipping here: a controller
+        # that leaves its bounds is counted, not silently corrected); a NaN or inf cannot be
+        # applied to a plant, so it is counted and replaced by 0.
+        u = np.asarray(cmd.u, dtype=float)
+        beyond, non_finite = input_events(u, robot.input_limits)
+        if non_finite:
+            u = np.where(np.isfinite(u), u, 0.0)
         x, y, yaw = robot.base_pose(meas.q)
         prev_yaw = yaw if prev_yaw is None else prev_yaw + np.arctan2(np.sin(yaw - prev_yaw), np.cos(yaw - prev_yaw))
         yaw_unwrapped.append(prev_yaw)
@@ -149,6 +167,8 @@ def run(scenario, controller, robot, *, reference=None, plant=None, progress: bo
         rows["slip"].append(plant.disturbance.at(meas.t, plant.duration))
         rows["solve_time"].append(float(cmd.stats.get("solve_time", 0.0)))
         rows["failed"].append(bool(cmd.stats.get("failed", False)))
+        rows["bound_violation"].append(beyond)
+        rows["non_finite"].append(non_finite)
         meas = plant.advance(u)
         rows["mu"].append(plant.last_mu)  # the friction under each wheel during that period
         bar.update(1)
@@ -156,6 +176,8 @@ def run(scenario, controller, robot, *, reference=None, plant=None, progress: bo
     wall = time.perf_counter() - wall
     series = {k: np.asarray(v, dtype=float) for k, v in rows.items()}
     series["failed"] = series["failed"].astype(np.int8)
+    for k in ("bound_violation", "non_finite"):
+        series[k] = series[k].astype(np.int32)
     t = series["t"]
     ref = reference.sample(t)
     for k in ("x", "y", "yaw", "v", "w", "s"):
@@ -170,6 +192,8 @@ def run(scenario, controller, robot, *, reference=None, plant=None, progress: bo
         solve_time_ms_median=float(np.median(st)),
         solve_time_ms_p95=float(np.percentile(st, 95)),
         solver_failures=int(series["failed"].sum()),
+        input_bound_violations=int(series["bound_violation"].sum()),
+        non_finite_inputs=int(series["non_finite"].sum()),
         realtime_factor=float(scenario.duration / wall),
         duration_s=float(scenario.duration),
         controller=controller.name,

@@ -28,7 +28,8 @@ from ssmm_pin.errors import ScenarioError
 #: Columns whose values depend on the machine's load, not on the run (left out of comparisons).
 TIMING_COLUMNS = ("solve_time_ms_median", "solve_time_ms_p95", "realtime_factor")
 METRIC_COLUMNS = ("C_zeta_b", "C_u_b", "C_tot_b", "C_zeta_a", "C_u_a", "C_tot_a", "rms_position_error_b",
-                  "max_position_error_b", "solver_failures", *TIMING_COLUMNS)
+                  "max_position_error_b", "du_tau_b", "du_F_b", "du_a", "solver_failures", "input_bound_violations",
+                  "non_finite_inputs", *TIMING_COLUMNS)
 
 
 def parse_vary(text: str) -> tuple[str, tuple[float, float, int]]:

@@ -66,16 +66,27 @@ def tracking_figure(results: dict, path: Path, title: str = "") -> Path:
     return save_figure(fig, path)
 
 
+#: Index panels of :func:`metrics_figure`: key -> title (the input-variation indices show chattering).
+INDEX_PANELS = {
+    "C_zeta_b": "C_zeta_b", "C_u_b": "C_u_b", "C_tot_b": "C_tot_b",
+    "C_zeta_a": "C_zeta_a", "C_u_a": "C_u_a", "C_tot_a": "C_tot_a",
+    "du_tau_b": "mean |d tau_b| per step [N m]", "du_F_b": "mean |d F_b| per step [N]",
+    "du_a": "mean |d tau_arm| per step [N m]",
+}
+
+
 def metrics_figure(metrics: dict[str, dict], path: Path, title: str = "") -> Path:
-    """Bars of C_zeta, C_u, C_tot for base and arm per controller (log scale)."""
-    keys = ["C_zeta_b", "C_u_b", "C_tot_b", "C_zeta_a", "C_u_a", "C_tot_a"]
-    fig, axes = plt.subplots(1, len(keys), figsize=(18, 3.8))
-    for ax, key in zip(axes, keys):
+    """Bars of C_zeta, C_u, C_tot (base, arm) and of the input-variation indices per controller,
+    on linear axes from zero, each bar labelled with its value."""
+    keys = [k for k in INDEX_PANELS if all(k in m for m in metrics.values())]
+    fig, axes = plt.subplots(1, len(keys), figsize=(2.3 * len(keys), 3.8))
+    for ax, key in zip(np.atleast_1d(axes), keys):
         names = list(metrics)
         vals = [metrics[n][key] for n in names]
-        ax.bar([LABELS.get(n, n) for n in names], vals, color=[COLORS.get(n, "0.5") for n in names])
-        ax.set_yscale("log")
-        ax.set_title(key)
+        bars = ax.bar([LABELS.get(n, n) for n in names], vals, color=[COLORS.get(n, "0.5") for n in names])
+        ax.bar_label(bars, labels=[f"{v:.3g}" for v in vals], fontsize=7)
+        ax.set_ylim(0, 1.15 * max(max(vals), 1e-12))
+        ax.set_title(INDEX_PANELS[key], fontsize=9)
     fig.suptitle(title)
     fig.tight_layout()
     return save_figure(fig, path)

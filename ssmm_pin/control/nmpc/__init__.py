@@ -1,0 +1,77 @@
+"""NMPC of eq. 9: multiple shooting on the nominal model (Pinocchio's symbolic ABA).
+
+Decision variables, interleaved stage by stage: ``w = [x_0, u_0, x_1, u_1, ..., x_N]`` with
+``x = [q, v]`` (nq + nv) and ``u`` the paper's input. Constraints: ``x_0 = x_meas``; the gaps
+``x_{k+1} - F(x_k, u_k) = 0`` (F: ``substeps`` RK4 steps of the nominal model over ``dt``);
+``|u| <= u_max`` (section 6.1); arm joints within their URDF limits; optionally the discrete
+passivity constraint (eq. 10-14)
+
+    V(x_{k+1}) - V(x_k) <= dt/2 (v_k + v_{k+1})^T B(q_k) u_k + eps,
+
+with the storage ``V = 1/2 v^T M v + P`` from Pinocchio's symbolic energies and the supplied
+energy by the trapezoidal rule (``eps`` = 1e-3 J absorbs its discretization error).
+
+Cost (Table 2): the paper's outputs ``[theta_b, s, theta_1..3]`` map to our state as the heading
+error, the along-track error (for s) and a cross-track error (weighted as s: the paper has no
+lateral coordinate); velocities as yaw-rate, forward-speed, lateral-speed (weighted as forward)
+and joint-speed errors. ``Q_zeta = diag(60, 100, 150, 70, 90, 0.1, 1, 1, 0.1, 0.1)``,
+``Q_u = diag(0.1, 1, 1, 0.1, 0.1)`` on ``(u - u_ref) / u_max`` (inputs normalized by their
+bounds; ``u_ref``: what the nominal model needs along the reference: friction, ground resistance,
+gravity), ``P_N = diag(60, 100, 150, 70, 90)`` on the terminal positions.
+
+Solvers (``solver=``): ``"rti"`` (default: one Gauss-Newton SQP iteration per control step; per
+stage the RK4 step, its sensitivities and the cost and passivity linearizations, the states
+condensed out, all in one CasADi-generated C library; the dense QP by proxsuite's ProxQP, or the
+sparse stage-structured QP by a CasADi conic plugin, see ``NmpcParams.qp_solver``),
+``"sqp"`` (the RTI's Gauss-Newton step iterated to convergence: an SQP on proxsuite's ProxQP,
+full steps from the shifted plan, stopped when the scaled step is below ``NmpcParams.sqp_tol``),
+``"ipopt"`` (converged reference, exact Hessian), ``"fatrop"`` (exact Hessian, the passivity row
+written with ``x_{k+1} = F(x_k, u_k)`` so that it is stage-wise, as FATROP's structure needs),
+``"sqpmethod"`` (CasADi's SQP, exact Hessian, QPs by proxqp).
+
+The package, one idea per file: :mod:`.params` (settings, constants), :mod:`.ocp` (the problem:
+layout, residuals, input reference, passivity row, bounds, the NLP), :mod:`.linearization` (the
+RTI's stage functions and condensing, compiled), :mod:`.solvers` (``solve(w0, p) -> Solution``
+each), :mod:`.controller` (warm start, fallback, stats).
+"""
+
+from ssmm_pin.control.nmpc.controller import NmpcController
+from ssmm_pin.control.nmpc.linearization import QpFunctions, dynamics_linearization, qp_functions, rk4_transfer
+from ssmm_pin.control.nmpc.ocp import Ocp
+from ssmm_pin.control.nmpc.params import (
+    CONDENSED,
+    PASSIVITY_EPS,
+    Q_POS_3R,
+    Q_U_3R,
+    Q_VEL_3R,
+    QP_SOLVERS,
+    SENSITIVITIES,
+    SOLVERS,
+    NmpcParams,
+    arm_weights,
+)
+from ssmm_pin.control.nmpc.solvers import CondensedRti, NlpSolver, Solution, SparseRti, Sqp
+
+__all__ = [
+    "CONDENSED",
+    "PASSIVITY_EPS",
+    "QP_SOLVERS",
+    "Q_POS_3R",
+    "Q_U_3R",
+    "Q_VEL_3R",
+    "SENSITIVITIES",
+    "SOLVERS",
+    "CondensedRti",
+    "NlpSolver",
+    "NmpcController",
+    "NmpcParams",
+    "Ocp",
+    "QpFunctions",
+    "Solution",
+    "SparseRti",
+    "Sqp",
+    "arm_weights",
+    "dynamics_linearization",
+    "qp_functions",
+    "rk4_transfer",
+]

@@ -1,0 +1,127 @@
+"""The NMPC controller: warm start, solve, fallback, stats (the controller contract)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ssmm_pin.control.base import Command, Controller
+from ssmm_pin.control.nmpc.linearization import qp_functions
+from ssmm_pin.control.nmpc.ocp import Ocp
+from ssmm_pin.control.nmpc.params import CONDENSED, QP_SOLVERS, NmpcParams
+from ssmm_pin.control.nmpc.solvers import CondensedRti, NlpSolver, Solution, SparseRti, Sqp
+from ssmm_pin.dynamics.codegen import BufferedFunction
+from ssmm_pin.dynamics.prediction import NominalModel, NominalModelParams
+
+
+class NmpcController(Controller):
+    """The NMPC of eq. 9 on a nominal model (see :mod:`ssmm_pin.control.nmpc`).
+
+    Each step: the parameters (measurement, reference over the horizon), the warm start (the
+    previous plan shifted by one interval, or a rollout of ``u_ref``), one solve. A failed solve
+    is counted (``failures``) and the warm start is applied instead; a NaN never leaves.
+
+    Args:
+        robot: the robot whose nominal model the controller predicts with (possibly mismatched).
+        params: :class:`NmpcParams`.
+
+    Attributes:
+        ocp: the :class:`Ocp`.
+        solver: the solver (``solve(w0, p) -> Solution``).
+        last_plan: the plan of the last step (what was applied from).
+        last_solution: the solver's :class:`Solution` of the last step.
+        failures: failed steps since ``reset``.
+    """
+
+    name = "nmpc"
+
+    def __init__(self, robot, params: NmpcParams = NmpcParams()):
+        super().__init__(robot)
+        self.params = params
+        self.model = NominalModel(robot, NominalModelParams(params.dt, params.substeps, params.lateral_damping,
+                                                            friction_v_eps=params.friction_v_eps))
+        self.ocp = Ocp(robot, self.model, params)
+        self._step_buf, self.codegen = None, False
+        passivity_rows = self.ocp.passivity_rows
+        if params.solver in QP_SOLVERS:
+            functions = qp_functions(self.ocp)
+            self.codegen = functions.codegen
+            self._step_buf = BufferedFunction(functions.step)
+            passivity_rows = functions.passivity_rows
+            rti = CondensedRti(self.ocp, functions) if params.qp_solver == CONDENSED else SparseRti(self.ocp, functions)
+            self.rti = rti
+            self.solver = rti if params.solver == "rti" else Sqp(self.ocp, rti)
+        else:
+            self.rti = None
+            self.solver = NlpSolver(self.ocp)
+        self._passivity = BufferedFunction(passivity_rows) if passivity_rows is not None else None
+        self.reset()
+
+    # ------------------------------------------------------------------ contract
+    def reset(self) -> None:
+        self._w = None
+        self.solver.reset()
+        self.failures = 0
+        self.last_plan = None
+        self.last_solution = None
+
+    def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """One step of ``dt`` of the nominal model from ``x = [q, v]`` under ``u`` (the compiled step
+        when the RTI has it)."""
+        if self._step_buf is not None:
+            return self._step_buf(x, u)[0].copy()
+        return self.model.simulate(x, u)
+
+    def warm_start(self, x0: np.ndarray, ref_rows: np.ndarray) -> np.ndarray:
+        """The previous plan shifted by one interval from the measurement ``x0``, or (first step,
+        or after a diverged plan) a rollout of ``u_ref`` (clipped to the bounds) along the
+        reference rows ``ref_rows``."""
+        if self._w is not None:
+            w = self.ocp.shifted(self._w, x0, self.predict)
+            if np.all(np.isfinite(w)):
+                return w
+            self._w = None  # a diverged plan: start again from a rollout
+        urefs = np.asarray(self.ocp.uref_map(ref_rows[:-1].T)).T
+        w, x = [], x0.copy()
+        for k in range(self.ocp.N):
+            u = np.clip(urefs[k], -self.u_max, self.u_max)
+            w += [x, u]
+            x = self.predict(x, u)
+        w.append(x)
+        return np.concatenate(w)
+
+    def plan(self, t: float, x0: np.ndarray, reference) -> tuple[np.ndarray, dict]:
+        """Solve the OCP from state ``x0`` at time ``t`` [s]; returns (u_0, stats). Never returns a
+        NaN. Stats: ``solve_time`` [s] (the whole step: parameters, warm start, solve),
+        ``failed``, ``iterations``, ``status``, the solver's extras and ``passivity_max`` [J]."""
+        start = time.perf_counter()
+        pvec, ref_rows = self.ocp.parameters(t, x0, reference)
+        w0 = self.warm_start(x0, ref_rows)
+        sol: Solution = self.solver.solve(w0, pvec)
+        elapsed = time.perf_counter() - start
+        w = sol.w
+        failed = (not sol.found) or not np.isfinite(w.sum())
+        if failed:
+            self.failures += 1
+            w = w0  # the shifted previous plan (or the initial rollout)
+        if np.isfinite(w.sum()):
+            self._w = w
+        else:  # nothing finite to shift (e.g. a non-finite measurement): restart from a rollout
+            w = np.nan_to_num(w0, nan=0.0, posinf=0.0, neginf=0.0)
+            self._w = None
+        self.last_plan, self.last_solution = w, sol
+        u = self.saturate(self.ocp.first_input(w))
+        stats = {"solve_time": elapsed, "failed": failed, "iterations": sol.iterations, "status": sol.status, **sol.extras}
+        if self._passivity is not None:
+            stats["passivity_max"] = self.passivity_residual(w, pvec)
+        return u, stats
+
+    def passivity_residual(self, w: np.ndarray, pvec: np.ndarray) -> float:
+        """max_k of the NLP's passivity rows at the plan ``w`` [J] (<= 1e-3 J when it holds)."""
+        return float(np.max(self._passivity(w, pvec)[0]))
+
+    def step(self, t, measurement, reference) -> Command:
+        x0 = self.model.state(measurement.q, measurement.v)
+        u, stats = self.plan(t, x0, reference)
+        return Command(u_n=u, u_c=np.zeros_like(u), u=u, stats=stats)

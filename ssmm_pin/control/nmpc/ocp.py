@@ -1,0 +1,188 @@
+"""The optimal control problem of eq. 9: layout, residuals, input reference, passivity row, bounds.
+
+Decision variables, interleaved stage by stage: ``w = [x_0, u_0, x_1, u_1, ..., x_N]`` with
+``x = [q, v]`` (nq + nv) and ``u`` the paper's input; parameters ``p = [x_meas, ref_0, ...,
+ref_N]`` with reference rows ``[x, y, yaw, v, w, arm...]``. Everything a solver needs of the
+problem is here as named ``casadi.Function`` s and arrays; the solvers (:mod:`.solvers`) and the
+stage linearization (:mod:`.linearization`) only read it.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ssmm_pin.control.nmpc.params import PASSIVITY_EPS, NmpcParams, arm_weights
+
+
+class Ocp:
+    """The OCP of eq. 9 on a nominal model.
+
+    Args:
+        robot: the robot the model was built from (joint names, limits, input bounds).
+        model: the :class:`~ssmm_pin.dynamics.prediction.NominalModel` predicted with.
+        params: :class:`~ssmm_pin.control.nmpc.NmpcParams`.
+
+    Attributes:
+        N, nx, nu, nz, nref: horizon, state, input, stage (nx + nu) and reference-row sizes.
+        nw, np_: sizes of the decision vector ``w`` and the parameter vector ``p``.
+        u_max: input bounds (section 6.1) [N m, N, N m...].
+        stage_residual, terminal_residual: ``(x, ref) -> r`` (weighted output errors, Table 2).
+        input_weights: ``sqrt(Q_u)`` per input (over ``u_max`` when ``params.input_scaling``).
+        uref: ``(ref) -> u_ref``: what the nominal model needs to hold the reference motion.
+        passivity_row: ``(x, u, xn) -> V(xn) - V(x) - dt/2 (v + vn)^T B(q) u`` [J] (eq. 10-14,
+            trapezoidal supplied energy); constrained ``<= PASSIVITY_EPS`` with ``xn = F(x, u)``.
+        passivity_rows: ``(w, p) -> (N,)``: the NLP's passivity rows at a plan (``None`` without).
+        objective: ``(w, p) -> 1/2 ||residual||^2``.
+        lbx, ubx, lbg, ubg: bounds of ``w`` and of the NLP's constraints ``g``.
+        w_scale: per-entry scale of ``w`` (1 for states, ``u_max`` for inputs).
+        nlp: the NLP as a dict for ``casadi.nlpsol`` (``x``, ``p``, ``f``, ``g``).
+        W, P, G: the NLP's symbols and constraint expression (MX).
+    """
+
+    def __init__(self, robot, model, params: NmpcParams):
+        self.robot, self.model, self.params = robot, model, params
+        self.N, self.nx, self.nu = params.horizon, model.nx, robot.nu
+        self.nz = self.nx + self.nu
+        self.nref = 5 + robot.n_arm  # x, y, yaw, v, w, arm...
+        self.u_max = robot.input_limits.copy()
+        self._residuals()
+        self._input_reference()
+        self._passivity()
+        self._nlp()
+
+    # ------------------------------------------------------------------ pieces
+    def _residuals(self) -> None:
+        r, p, na = self.robot, self.params, self.robot.n_arm
+        ix, iy, iw = (r.joint(n).idx_v for n in ("base_x", "base_y", "base_yaw"))
+        jyaw = r.joint("base_yaw")
+        wq = np.sqrt([p.q_pos[0], p.q_pos[1], p.q_pos[1]] + arm_weights(p.q_pos, na))
+        wv = np.sqrt([p.q_vel[0], p.q_vel[1], p.q_vel[1]] + arm_weights(p.q_vel, na))
+        # Q_u on inputs normalized by their bounds (see NmpcParams.input_scaling).
+        wu = np.sqrt([p.q_u[0], p.q_u[1]] + arm_weights(p.q_u, na))
+        if p.input_scaling:
+            wu = wu / self.u_max
+        wn = np.sqrt([p.p_n[0], p.p_n[1], p.p_n[1]] + arm_weights(p.p_n, na))
+        wnv = np.sqrt([p.p_n_vel[0], p.p_n_vel[1], p.p_n_vel[1]] + arm_weights(p.p_n_vel, na))
+        x, ref = ca.SX.sym("x", self.nx), ca.SX.sym("ref", self.nref)
+        q, v = x[: r.nq], x[r.nq :]
+        c, s = q[jyaw.idx_q], q[jyaw.idx_q + 1]
+        rc, rs = ca.cos(ref[2]), ca.sin(ref[2])
+        dx, dy = ref[0] - q[r.joint("base_x").idx_q], ref[1] - q[r.joint("base_y").idx_q]
+        e_yaw = ca.atan2(c * rs - s * rc, c * rc + s * rs)
+        pos_err = ca.vertcat(e_yaw, rc * dx + rs * dy, -rs * dx + rc * dy, ref[5:] - q[list(r.arm_idx_q)])
+        fwd, lat = c * v[ix] + s * v[iy], -s * v[ix] + c * v[iy]
+        vel_err = ca.vertcat(ref[4] - v[iw], ref[3] - fwd, -lat, -v[list(r.arm_idx_v)])
+        self.stage_residual = ca.Function("stage_residual", [x, ref], [ca.vertcat(wq * pos_err, wv * vel_err)], ["x", "ref"], ["r"])
+        self.terminal_residual = ca.Function("terminal_residual", [x, ref], [ca.vertcat(wn * pos_err, wnv * vel_err)], ["x", "ref"], ["r"])
+        self.input_weights = wu
+
+    def _input_reference(self) -> None:
+        """``u_ref`` along the reference: the nominal model's friction and ground resistance at the
+        reference speeds and gravity on the arm (inertial terms left out)."""
+        r, nu = self.robot, self.nu
+        ix, iy, iw = (r.joint(n).idx_v for n in ("base_x", "base_y", "base_yaw"))
+        jyaw = r.joint("base_yaw")
+        ref = ca.SX.sym("ref", self.nref)
+        q_ref = ca.SX(r.configuration())
+        q_ref[r.joint("base_x").idx_q], q_ref[r.joint("base_y").idx_q] = ref[0], ref[1]
+        q_ref[jyaw.idx_q], q_ref[jyaw.idx_q + 1] = ca.cos(ref[2]), ca.sin(ref[2])
+        q_ref[list(r.arm_idx_q)] = ref[5:]
+        v_ref = ca.SX.zeros(r.nv)
+        v_ref[ix], v_ref[iy], v_ref[iw] = ref[3] * ca.cos(ref[2]), ref[3] * ca.sin(ref[2]), ref[4]
+        need = self.model.resistance(ca.vertcat(q_ref, v_ref)) + self.model.sym.gravity(q_ref)
+        uref = ca.SX.zeros(nu)
+        uref[0] = need[iw]
+        uref[1] = ca.cos(ref[2]) * need[ix] + ca.sin(ref[2]) * need[iy]
+        uref[2:] = need[list(r.arm_idx_v)]
+        self.uref = ca.Function("nmpc_uref", [ref], [uref], ["ref"], ["u_ref"])
+        self.uref_map = self.uref.map(self.N)
+
+    def _passivity(self) -> None:
+        nq, nu = self.robot.nq, self.nu
+        x, xn, u = ca.SX.sym("x", self.nx), ca.SX.sym("xn", self.nx), ca.SX.sym("u", nu)
+        supplied = self.params.dt / 2 * ca.dot(x[nq:] + xn[nq:], ca.mtimes(self.model.sym.input_map(x[:nq]), u))
+        V = self.model.storage
+        self.passivity_row = ca.Function("nmpc_passivity_row", [x, u, xn], [V(xn) - V(x) - supplied], ["x", "u", "xn"], ["p"])
+
+    def _nlp(self) -> None:
+        """The whole OCP as one NLP (IPOPT, sqpmethod, FATROP; also the reference of the RTI)."""
+        r, p = self.robot, self.params
+        N, nx, nu, nz = self.N, self.nx, self.nu, self.nz
+        W = ca.MX.sym("w", N * nz + nx)
+        P = ca.MX.sym("p", nx + (N + 1) * self.nref)
+        xs = [W[k * nz : k * nz + nx] for k in range(N + 1)]
+        us = [W[k * nz + nx : (k + 1) * nz] for k in range(N)]
+        refs = [P[nx + k * self.nref : nx + (k + 1) * self.nref] for k in range(N + 1)]
+        res = [self.stage_residual(xs[k], refs[k]) for k in range(N)]
+        res += [self.input_weights * (us[k] - self.uref(refs[k])) for k in range(N)]
+        res.append(self.terminal_residual(xs[N], refs[N]))
+        residual = ca.vertcat(*res)
+        g, lbg, ubg = [xs[0] - P[:nx]], [0.0] * nx, [0.0] * nx
+        step, prow = self.model.step, self.passivity_row
+        for k in range(N):
+            Fk = step(xs[k], us[k])
+            g.append(xs[k + 1] - Fk)  # gap first, as FATROP expects
+            lbg += [0.0] * nx
+            ubg += [0.0] * nx
+            if p.passivity:
+                # With x_{k+1} = F(x_k, u_k) (equal at a closed gap): the row then involves stage k
+                # only, the structure FATROP (and the RTI's stage QP) need.
+                g.append(prow(xs[k], us[k], Fk))
+                lbg.append(-ca.inf)
+                ubg.append(PASSIVITY_EPS)
+        self.G = ca.vertcat(*g)
+        self.lbg, self.ubg = np.array(lbg), np.array(ubg)
+        qlo, qhi = np.full(nx, -np.inf), np.full(nx, np.inf)
+        qlo[r.arm_idx_q] = r.model.lowerPositionLimit[r.arm_idx_q]
+        qhi[r.arm_idx_q] = r.model.upperPositionLimit[r.arm_idx_q]
+        free = np.full(nx, np.inf)
+        lbx, ubx = [], []
+        for k in range(N):
+            # x_0 is fixed to the measurement by a constraint: bounding it too could only make the
+            # problem infeasible when the robot sits (numerically) on or past a joint limit.
+            lbx += [*(-free if k == 0 else qlo), *(-self.u_max)]
+            ubx += [*(free if k == 0 else qhi), *self.u_max]
+        self.lbx, self.ubx = np.array(lbx + list(qlo)), np.array(ubx + list(qhi))
+        self.w_scale = np.concatenate([*([np.ones(nx), self.u_max] * N), np.ones(nx)])
+        self.W, self.P = W, P
+        self.nw, self.np_ = W.shape[0], P.shape[0]
+        self.objective = ca.Function("objective", [W, P], [0.5 * ca.sumsqr(residual)], ["w", "p"], ["f"])
+        self.constraints = ca.Function("constraints", [W, P], [self.G], ["w", "p"], ["g"])
+        # The NLP's passivity rows at a plan (x_{k+1} = F(x_k, u_k): the energy balance of the
+        # plan's inputs on the nominal model): what the stats report.
+        self.passivity_rows = None
+        if p.passivity:
+            rows = [prow(xs[k], us[k], step(xs[k], us[k])) for k in range(N)]
+            self.passivity_rows = ca.Function("nmpc_passivity", [W, P], [ca.vertcat(*rows)], ["w", "p"], ["rows"]).expand()
+        self.nlp = {"x": W, "p": P, "f": 0.5 * ca.sumsqr(residual), "g": self.G}
+
+    # ------------------------------------------------------------------ layout
+    def parameters(self, t: float, x0: np.ndarray, reference) -> tuple[np.ndarray, np.ndarray]:
+        """The parameter vector (measured state ``x0``, then the reference rows ``[x, y, yaw, v, w,
+        arm]`` at ``t + k dt`` [s], k = 0..N) and those rows as an (N + 1, nref) array."""
+        ref = reference.sample(t + self.params.dt * np.arange(self.N + 1))
+        rows = np.column_stack([ref["x"], ref["y"], ref["yaw"], ref["v"], ref["w"], ref["arm"]])
+        return np.concatenate([x0, rows.ravel()]), rows
+
+    def inputs(self, w: np.ndarray) -> np.ndarray:
+        """The plan's inputs, (N, nu)."""
+        return w[: self.N * self.nz].reshape(self.N, self.nz)[:, self.nx :]
+
+    def states(self, w: np.ndarray) -> np.ndarray:
+        """The plan's states x_0..x_N, (N + 1, nx)."""
+        Z = w[: self.N * self.nz].reshape(self.N, self.nz)[:, : self.nx]
+        return np.vstack([Z, w[self.N * self.nz :]])
+
+    def first_input(self, w: np.ndarray) -> np.ndarray:
+        """u_0 of the plan ``w``."""
+        return w[self.nx : self.nz]
+
+    def shifted(self, w: np.ndarray, x0: np.ndarray, predict) -> np.ndarray:
+        """The plan ``w`` moved on by one interval (the last input repeated, the last state
+        predicted by ``predict(x, u)``), starting at the measurement ``x0``."""
+        nx, nz = self.nx, self.nz
+        out = np.concatenate([w[nz:], w[-(nx + self.nu) : -nx], w[-nx:]])
+        out[-nx:] = predict(out[-(nx + nz) : -nz], out[-nz:-nx])
+        out[:nx] = x0
+        return out

@@ -1,0 +1,102 @@
+"""NMPC settings (:class:`NmpcParams`) and the constants of the OCP they configure."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+from ssmm_pin.errors import ControllerError
+
+#: Table 2's weights in the paper's 3R layout (base heading, base along-track, arm joints 1..3).
+Q_POS_3R = (60.0, 100.0, 150.0, 70.0, 90.0)
+Q_VEL_3R = (0.1, 1.0, 1.0, 0.1, 0.1)
+Q_U_3R = (0.1, 1.0, 1.0, 0.1, 0.1)
+SOLVERS = ("rti", "sqp", "ipopt", "fatrop", "sqpmethod")
+#: Solvers built on the RTI's stage functions and QP (the others build one NLP for ``nlpsol``).
+QP_SOLVERS = ("rti", "sqp")
+SENSITIVITIES = ("frozen", "exact")
+#: ``qp_solver`` value of the condensed QP solved by proxsuite's dense ProxQP (the default).
+CONDENSED = "proxqp-dense"
+#: Slack of the discrete passivity constraint [J] (absorbs the trapezoidal rule's error).
+PASSIVITY_EPS = 1e-3
+
+
+def arm_weights(values: tuple, n_arm: int) -> list[float]:
+    """The arm part of a 3R-layout weight tuple for ``n_arm`` joints (the last value repeats)."""
+    arm = list(values[2:])
+    return [arm[min(i, len(arm) - 1)] for i in range(n_arm)]
+
+
+@dataclass(frozen=True)
+class NmpcParams:
+    """NMPC settings.
+
+    Attributes:
+        horizon: number of shooting intervals N.
+        dt: interval length [s] (= the control period).
+        substeps: RK4 steps per interval of the prediction model.
+        solver: one of :data:`SOLVERS`.
+        qp_solver: QP of "rti" and "sqp": ``"proxqp-dense"`` (default: states condensed out, the dense QP
+            of N nu inputs solved by proxsuite's ProxQP, warm-started) or a CasADi conic plugin on
+            the sparse stage-structured QP: "hpipm" (Riccati interior point), "proxqp", "osqp",
+            "qrqp"...
+        sensitivities: "frozen" (default): the RTI's A_k, B_k are the RK4 transfer matrices of the
+            dynamics linearized at (x_k, u_k) (an inexact-Jacobian SQP: the gaps use the exact
+            step, so a converged plan is still dynamically exact); "exact": the Jacobians of the
+            RK4 step (about 4x slower to evaluate, 10x slower to compile).
+        passivity: add the discrete passivity constraint.
+        q_pos, q_vel, q_u, p_n: Table 2 weights, 3R layout (first two: base; then arm joints,
+            the last value repeats for longer arms). ``p_n_vel``: terminal weights on the
+            velocity errors (Table 2 has none: zeros).
+        lateral_damping: the nominal model's lateral grip [N s/m].
+        friction_v_eps: smoothing of the nominal model's wheel-terrain friction [m/s].
+        input_scaling: weigh ``q_u`` on inputs normalized by their bounds (default; Table 2's
+            values in N and N m would outweigh metre-scale tracking errors).
+        max_iter: iteration limit of the converging solvers.
+        sqp_tol: "sqp" has converged when its step is below this, states as they are [m, rad,
+            m/s, rad/s], inputs over their bounds.
+        passivity_soc: second-order corrections of the passivity rows per QP of the condensed
+            "rti" and "sqp" (0: none). After a QP step in which a passivity row is active, its
+            bound is shifted by the row's linearization error at the new plan (the nonlinear row
+            minus its linear model along the step) and the QP re-solved with the same matrices,
+            up to this many times. The shift is zero at a converged plan: the problem is unchanged.
+            Without it the RTI's input chatters under disturbance (the rows are concave in u; their
+            tangent cuts off the optimum: see the README's Speed section).
+        codegen: compile the generated C code (else CasADi's VM; slower).
+    """
+
+    horizon: int = 20
+    dt: float = 0.05
+    substeps: int = 2
+    solver: str = "rti"
+    qp_solver: str = CONDENSED
+    sensitivities: str = "frozen"
+    passivity: bool = True
+    q_pos: tuple = Q_POS_3R
+    q_vel: tuple = Q_VEL_3R
+    q_u: tuple = Q_U_3R
+    p_n: tuple = Q_POS_3R
+    p_n_vel: tuple = (0.0, 0.0, 0.0, 0.0, 0.0)
+    lateral_damping: float = 200.0
+    friction_v_eps: float = 0.5
+    input_scaling: bool = True
+    max_iter: int = 50
+    sqp_tol: float = 1e-6
+    passivity_soc: int = 3
+    codegen: bool = True
+
+    def __post_init__(self):
+        if self.solver not in SOLVERS:
+            raise ControllerError(f"nmpc.solver: unknown solver '{self.solver}' (valid: {', '.join(SOLVERS)})")
+        if self.sensitivities not in SENSITIVITIES:
+            raise ControllerError(f"nmpc.sensitivities: unknown value '{self.sensitivities}' (valid: {', '.join(SENSITIVITIES)})")
+        if self.qp_solver != CONDENSED and not ca.has_conic(self.qp_solver):
+            raise ControllerError(f"nmpc.qp_solver: unknown QP solver '{self.qp_solver}' (valid: {CONDENSED}, or a CasADi "
+                                  f"conic plugin such as hpipm, proxqp, osqp, qrqp)")
+        if self.passivity_soc < 0:
+            raise ControllerError(f"nmpc.passivity_soc: needs >= 0 corrections, got {self.passivity_soc}")
+        if self.max_iter < 1 or not self.sqp_tol > 0:
+            raise ControllerError(f"nmpc: need max_iter >= 1 and sqp_tol > 0; got max_iter={self.max_iter}, sqp_tol={self.sqp_tol}")
+        if self.horizon < 1 or self.dt <= 0 or self.substeps < 1:
+            raise ControllerError(f"nmpc: need horizon >= 1, dt > 0 s, substeps >= 1; got {self}")

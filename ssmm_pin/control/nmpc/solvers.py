@@ -1,0 +1,240 @@
+"""Solvers of the OCP: each ``solve(w0, p) -> Solution`` from a warm start ``w0``.
+
+- :class:`CondensedRti`: one Gauss-Newton SQP step on the condensed QP (proxsuite's dense ProxQP),
+  with second-order corrections of the active passivity rows;
+- :class:`SparseRti`: the same step on the stage-structured QP by a CasADi conic plugin;
+- :class:`Sqp`: an RTI step iterated until it is below ``sqp_tol`` (scaled);
+- :class:`NlpSolver`: ``casadi.nlpsol`` (IPOPT, FATROP, sqpmethod) on the whole NLP.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+import proxsuite
+
+from ssmm_pin.control.nmpc.linearization import QpFunctions
+from ssmm_pin.control.nmpc.params import PASSIVITY_EPS
+from ssmm_pin.dynamics.codegen import BufferedFunction
+
+
+@dataclass
+class Solution:
+    """What a solver found.
+
+    Attributes:
+        w: the plan (the warm start itself when nothing usable was found).
+        found: the solver succeeded (QP solved, NLP converged) and ``w`` is finite.
+        status: the solver's own status text.
+        iterations: SQP iterations (1 for an RTI step).
+        extras: solver details: ``qp_iterations``, ``socs`` (passivity corrections), ``step``...
+    """
+
+    w: np.ndarray
+    found: bool
+    status: str = ""
+    iterations: int = 0
+    extras: dict = field(default_factory=dict)
+
+
+def _non_finite(w0: np.ndarray) -> Solution:
+    return Solution(w0, False, "non-finite linearization", 0)
+
+
+class CondensedRti:
+    """One RTI step on the condensed QP, solved by proxsuite's dense ProxQP (warm-started).
+
+    After a step in which a passivity row is active, that row's bound is shifted by its
+    linearization error at the new plan (the nonlinear row minus its linear model along the step)
+    and the QP re-solved with the same Hessian and rows, up to ``params.passivity_soc`` times
+    (second-order corrections, e.g. Nocedal and Wright, Numerical Optimization, sec. 15.6). The
+    shift is zero at a converged plan, so the problem solved is unchanged; without it the step
+    chatters under disturbance (the rows are concave in u: their tangent cuts off the optimum).
+    """
+
+    def __init__(self, ocp, functions: QpFunctions):
+        self.ocp, self.params = ocp, ocp.params
+        self.qp_data = BufferedFunction(functions.qp)
+        self.passivity_stage = BufferedFunction(functions.passivity_stage) if functions.passivity_stage is not None else None
+        self.qp = None
+        self.last_qp = None  # (H, g, C, lo, hi, lb, ub) of the last step, for inspection
+
+    def reset(self) -> None:
+        self.qp = None
+
+    def plan_of_step(self, w0: np.ndarray, pvec: np.ndarray, du: np.ndarray, Gam, c) -> np.ndarray:
+        """The plan ``w0 + dw`` of a condensed QP step ``du`` (states ``dx = Gam du + c``)."""
+        N, nx, nu, nz = self.ocp.N, self.ocp.nx, self.ocp.nu, self.ocp.nz
+        dx = Gam @ du + c
+        w = w0.copy()
+        Zw = w[: N * nz].reshape(N, nz)
+        Zw[:, nx:] += du.reshape(N, nu)
+        Zw[1:, :nx] += dx[: (N - 1) * nx].reshape(N - 1, nx)
+        w[-nx:] += dx[-nx:]
+        w[:nx] = pvec[:nx]
+        return w
+
+    def solve(self, w0: np.ndarray, pvec: np.ndarray) -> Solution:
+        N, nu = self.ocp.N, self.ocp.nu
+        H, g, C_T, lo, hi, lb, ub, Gam, c = self.qp_data(w0, pvec)
+        # Row-major views, as ProxQP stores its matrices (H is symmetric: H.T is H).
+        H, C = H.T, C_T.T
+        if not np.isfinite(H.sum() + C_T.sum() + g.sum()):  # any NaN or inf makes the sum one
+            return _non_finite(w0)
+        qp = self.qp
+        if qp is None:
+            qp = self.qp = proxsuite.proxqp.dense.QP(N * nu, 0, C.shape[0], True)
+            qp.settings.eps_abs = 1e-6
+            qp.settings.max_iter = 200
+            qp.settings.verbose = False
+            qp.init(H, g, None, None, C, lo, hi, lb, ub)
+        else:
+            qp.update(H, g, None, None, C, lo, hi, lb, ub)
+        qp.solve()
+        res = qp.results
+        du = res.x
+        found = res.info.status == proxsuite.proxqp.PROXQP_SOLVED and bool(np.isfinite(du.sum()))
+        qp_iterations = res.info.iter
+        w = self.plan_of_step(w0, pvec, du, Gam, c)
+        self.last_qp = (H, g, C, lo, hi, lb, ub)
+        socs = 0
+        if found and self.passivity_stage is not None and self.params.passivity_soc:
+            w, socs, found = self._passivity_corrections(w, w0, pvec, C, lo, hi, lb, ub, Gam, c)
+        return Solution(w, found, qp.results.info.status.name, 1, {"qp_iterations": qp_iterations, "socs": socs})
+
+    def _passivity_corrections(self, w, w0, pvec, C, lo, hi, lb, ub, Gam, c):
+        """Row k's linear model along the step is ``l_k(du) = pp_k + C_k du`` (``pp_k = eps -
+        hi_k``); at the new plan the row is ``p_k``, so its model is off by ``e_k = p_k - l_k(du)``.
+        The QP is re-solved with ``l_k(du') + e_k <= eps`` for the active rows (only bounds
+        change). Returns (plan, corrections made, found)."""
+        N, nx, nz, qp = self.ocp.N, self.ocp.nx, self.ocp.nz, self.qp
+        first = C.shape[0] - N  # the passivity rows follow the joint-limit rows
+        hi_soc = hi.copy()
+        for n in range(1, self.params.passivity_soc + 1):
+            active = np.flatnonzero(qp.results.z[first : first + N] > 1e-10)
+            if active.size == 0:
+                return w, n - 1, True
+            du = qp.results.x
+            for k in active:
+                row = float(self.passivity_stage(w[k * nz : k * nz + nx], w[k * nz + nx : (k + 1) * nz])[0][0])
+                i = first + k
+                hi_soc[i] = PASSIVITY_EPS - row + float(C[i] @ du)
+            qp.update(l=lo, u=hi_soc, l_box=lb, u_box=ub)  # same H and rows: no new factorization of H
+            qp.solve()
+            du = qp.results.x
+            if qp.results.info.status != proxsuite.proxqp.PROXQP_SOLVED or not np.isfinite(du.sum()):
+                return w, n, False
+            w = self.plan_of_step(w0, pvec, du, Gam, c)
+        return w, self.params.passivity_soc, True
+
+
+class SparseRti:
+    """One RTI step on the sparse stage-structured QP, by a CasADi conic plugin (HPIPM, ...)."""
+
+    def __init__(self, ocp, functions: QpFunctions):
+        self.ocp, p = ocp, ocp.params
+        self.qp_data, self.lbg, self.ubg = functions.qp, functions.lbg, functions.ubg
+        N, nx, nu = ocp.N, ocp.nx, ocp.nu
+        opts = self.options(p.qp_solver)
+        if p.qp_solver == "hpipm":
+            ng = 1 if p.passivity else 0
+            opts.update({"N": N, "nx": [nx] * (N + 1), "nu": [nu] * N + [0], "ng": [ng] * N + [0]})
+        fn = functions.qp
+        self.qp = ca.conic("nmpc_qp", p.qp_solver, {"h": fn.sparsity_out(0), "a": fn.sparsity_out(2)}, opts)
+
+    @staticmethod
+    def options(qp_solver: str) -> dict:
+        """Options of the conic plugin ``qp_solver``."""
+        if qp_solver == "proxqp":
+            return {"error_on_fail": False, "proxqp": {"eps_abs": 1e-6, "max_iter": 200, "verbose": False}}
+        if qp_solver == "hpipm":
+            # "inf": HPIPM boxes every state; CasADi's default 1e8 for the absent bounds made it
+            # stall at its iteration limit on every step (measured); 1e4 is far above any state.
+            return {"error_on_fail": False, "inf": 1e4, "hpipm": {"mode": "speed", "iter_max": 50}}
+        if qp_solver == "osqp":
+            return {"error_on_fail": False, "osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6}}
+        if qp_solver == "qrqp":
+            return {"error_on_fail": False, "print_iter": False, "print_header": False}
+        return {"error_on_fail": False, "print_problem": False}
+
+    def reset(self) -> None:
+        pass
+
+    def solve(self, w0: np.ndarray, pvec: np.ndarray) -> Solution:
+        H, g, A, G = self.qp_data(w0, pvec)
+        Gv = np.asarray(G).ravel()
+        if not (np.all(np.isfinite(Gv)) and np.all(np.isfinite(np.asarray(g)))):
+            return _non_finite(w0)
+        nx = self.ocp.nx
+        lbx, ubx = self.ocp.lbx - w0, self.ocp.ubx - w0
+        lbx[:nx] = ubx[:nx] = pvec[:nx] - w0[:nx]  # x_0 = measurement
+        sol = self.qp(h=H, g=g, a=A, lbx=lbx, ubx=ubx, lba=self.lbg - Gv, uba=self.ubg - Gv)
+        st = self.qp.stats()
+        dw = np.asarray(sol["x"]).ravel()
+        found = bool(st.get("success", False)) and bool(np.all(np.isfinite(dw)))
+        return Solution(w0 + dw, found, st.get("return_status", ""), 1)
+
+
+class Sqp:
+    """Gauss-Newton SQP: an RTI step (``step.solve``) repeated until the step, scaled by
+    ``ocp.w_scale``, is below ``params.sqp_tol``, at most ``params.max_iter`` times."""
+
+    def __init__(self, ocp, step):
+        self.ocp, self.step = ocp, step
+
+    def reset(self) -> None:
+        self.step.reset()
+
+    def solve(self, w: np.ndarray, pvec: np.ndarray) -> Solution:
+        p = self.ocp.params
+        sol, size = None, float("inf")
+        for it in range(1, p.max_iter + 1):
+            sol = self.step.solve(w, pvec)
+            if not sol.found:
+                return Solution(w, False, sol.status, it, sol.extras)
+            size = float(np.max(np.abs(sol.w - w) / self.ocp.w_scale))
+            w = sol.w
+            if size < p.sqp_tol:
+                return Solution(w, True, sol.status, it, {**sol.extras, "step": size})
+        return Solution(w, False, "iteration limit", p.max_iter, {**sol.extras, "step": size})
+
+
+class NlpSolver:
+    """The whole NLP by ``casadi.nlpsol`` (``params.solver``: ipopt, fatrop, sqpmethod), with the
+    constraint multipliers of the last success as the next warm start."""
+
+    def __init__(self, ocp):
+        self.ocp = ocp
+        self.nlp = ca.nlpsol("nmpc_nlp", ocp.params.solver, ocp.nlp, self.options(ocp))
+        self.lam_g = None
+
+    @staticmethod
+    def options(ocp) -> dict:
+        p = ocp.params
+        if p.solver == "ipopt":
+            return {"expand": True, "print_time": False, "error_on_fail": False,
+                    "ipopt": {"print_level": 0, "max_iter": p.max_iter, "tol": 1e-6, "sb": "yes",
+                              "warm_start_init_point": "yes", "mu_init": 1e-3}}
+        if p.solver == "fatrop":
+            return {"expand": True, "print_time": False, "error_on_fail": False, "structure_detection": "auto",
+                    "equality": [bool(lo == hi) for lo, hi in zip(ocp.lbg, ocp.ubg)],
+                    "fatrop": {"print_level": 0, "max_iter": p.max_iter}}
+        return {"expand": True, "print_time": False, "error_on_fail": False, "qpsol": "proxqp",
+                "max_iter": p.max_iter, "print_header": False, "print_iteration": False, "print_status": False,
+                "qpsol_options": {"error_on_fail": False, "proxqp": {"eps_abs": 1e-6}}, "convexify_strategy": "regularize"}
+
+    def reset(self) -> None:
+        self.lam_g = None
+
+    def solve(self, w0: np.ndarray, pvec: np.ndarray) -> Solution:
+        o = self.ocp
+        sol = self.nlp(x0=w0, p=pvec, lbx=o.lbx, ubx=o.ubx, lbg=o.lbg, ubg=o.ubg,
+                       **({} if self.lam_g is None else {"lam_g0": self.lam_g}))
+        st = self.nlp.stats()
+        w = np.asarray(sol["x"]).ravel()
+        found = bool(st.get("success", False)) and bool(np.isfinite(w.sum()))
+        if found:
+            self.lam_g = np.asarray(sol["lam_g"]).ravel()
+        return Solution(w, found, st.get("return_status", ""), int(st.get("iter_count", -1)))
