@@ -33,6 +33,7 @@ from ssmm_pin.experiments.metrics import input_variation
 MODES = {
     "rti": {},
     "rti-nosoc": {"passivity_soc": 0},
+    "rti-1it": {"rti_max_iter": 1},
     "rti-nopass": {"passivity": False},
     "rti-exact": {"sensitivities": "exact"},
     "rti-hpipm": {"qp_solver": "hpipm"},
@@ -44,7 +45,7 @@ MODES = {
     "sqpmethod": {"solver": "sqpmethod"},
     "opti": None,
 }
-DEFAULT_MODES = ["rti", "rti-nosoc", "rti-nopass", "rti-exact", "rti-hpipm", "sqp"]
+DEFAULT_MODES = ["rti", "rti-nosoc", "rti-1it", "rti-nopass", "rti-exact", "rti-hpipm", "sqp"]
 #: The converged reference the ratios are taken against.
 CONVERGED = "sqp"
 

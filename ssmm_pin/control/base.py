@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ssmm_pin.experiments.metrics import base_errors
+from ssmm_pin.reference.errors import base_errors
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ssmm_pin.reference.errors import base_errors
+
 Q_BASE = np.array([60.0, 100.0, 100.0])
 R_BASE = np.array([0.1, 1.0])
 Q_ARM_3R = np.array([150.0, 70.0, 90.0])
@@ -30,14 +32,6 @@ def arm_weights(n_arm: int) -> tuple[np.ndarray, np.ndarray]:
     q = np.array([Q_ARM_3R[min(i, 2)] for i in range(n_arm)])
     r = np.array([R_ARM_3R[min(i, 2)] for i in range(n_arm)])
     return q, r
-
-
-def base_errors(x, y, yaw, rx, ry, ryaw) -> np.ndarray:
-    """Rows ``[e_yaw, e_along, e_cross]`` (reference minus robot)."""
-    dx, dy = rx - x, ry - y
-    c, s = np.cos(ryaw), np.sin(ryaw)
-    e_yaw = np.arctan2(np.sin(ryaw - yaw), np.cos(ryaw - yaw))
-    return np.column_stack([e_yaw, c * dx + s * dy, -s * dx + c * dy])
 
 
 def input_variation(u: np.ndarray) -> np.ndarray:

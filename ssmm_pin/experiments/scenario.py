@@ -19,9 +19,13 @@ from pathlib import Path
 
 import tomli_w
 
+from ssmm_pin.control.nmpc.params import NmpcParams as _NmpcParams
 from ssmm_pin.errors import ScenarioError, SsmmError
 from ssmm_pin.plant import ContactParams, Patch, SpeedDisturbance, Terrain
 from ssmm_pin.reference import ArmSquare
+
+#: The NMPC's default number of passivity corrections (recorded in every scenario.toml).
+DEFAULT_PASSIVITY_SOC = _NmpcParams.passivity_soc
 
 
 @dataclass(frozen=True)
@@ -94,7 +98,8 @@ class ControlSpec:
     any arm and a full list sets every joint. Solver settings: ``solver`` ("rti", "sqp", "ipopt",
     "fatrop", "sqpmethod"), ``qp_solver`` ("proxqp-dense" or a CasADi conic plugin),
     ``sensitivities`` ("frozen", "exact"), ``passivity`` (the constraint of eq. 10-14 on/off),
-    ``horizon`` (N; 0: the default 20).
+    ``horizon`` (N; 0: the default 20), ``passivity_soc`` (second-order corrections of the active
+    passivity rows per QP, see :class:`~ssmm_pin.control.NmpcParams`).
     """
 
     q_pos: tuple[float, ...] = ()
@@ -106,6 +111,7 @@ class ControlSpec:
     sensitivities: str = ""
     passivity: bool = True
     horizon: int = 0
+    passivity_soc: int = DEFAULT_PASSIVITY_SOC
 
     def __post_init__(self):
         for name in ("q_pos", "q_vel", "q_u", "p_n"):
@@ -125,6 +131,7 @@ class ControlSpec:
                 if getattr(self, k)}
         if not self.passivity:
             opts["passivity"] = False
+        opts["passivity_soc"] = self.passivity_soc
         return opts
 
 

@@ -50,7 +50,7 @@ from ssmm_pin.control.nmpc.params import (
     NmpcParams,
     arm_weights,
 )
-from ssmm_pin.control.nmpc.solvers import CondensedRti, NlpSolver, Solution, SparseRti, Sqp
+from ssmm_pin.control.nmpc.solvers import CondensedRti, EarlyStoppedRti, NlpSolver, Solution, SparseRti, Sqp
 
 __all__ = [
     "CONDENSED",
@@ -62,6 +62,7 @@ __all__ = [
     "SENSITIVITIES",
     "SOLVERS",
     "CondensedRti",
+    "EarlyStoppedRti",
     "NlpSolver",
     "NmpcController",
     "NmpcParams",

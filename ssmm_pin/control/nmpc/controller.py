@@ -10,7 +10,7 @@ from ssmm_pin.control.base import Command, Controller
 from ssmm_pin.control.nmpc.linearization import qp_functions
 from ssmm_pin.control.nmpc.ocp import Ocp
 from ssmm_pin.control.nmpc.params import CONDENSED, QP_SOLVERS, NmpcParams
-from ssmm_pin.control.nmpc.solvers import CondensedRti, NlpSolver, Solution, SparseRti, Sqp
+from ssmm_pin.control.nmpc.solvers import CondensedRti, EarlyStoppedRti, NlpSolver, Solution, SparseRti, Sqp
 from ssmm_pin.dynamics.codegen import BufferedFunction
 from ssmm_pin.dynamics.prediction import NominalModel, NominalModelParams
 
@@ -51,7 +51,7 @@ class NmpcController(Controller):
             passivity_rows = functions.passivity_rows
             rti = CondensedRti(self.ocp, functions) if params.qp_solver == CONDENSED else SparseRti(self.ocp, functions)
             self.rti = rti
-            self.solver = rti if params.solver == "rti" else Sqp(self.ocp, rti)
+            self.solver = EarlyStoppedRti(self.ocp, rti) if params.solver == "rti" else Sqp(self.ocp, rti)
         else:
             self.rti = None
             self.solver = NlpSolver(self.ocp)

@@ -63,6 +63,9 @@ class NmpcParams:
             up to this many times. The shift is zero at a converged plan: the problem is unchanged.
             Without it the RTI's input chatters under disturbance (the rows are concave in u; their
             tangent cuts off the optimum: see the README's Speed section).
+        rti_max_iter: SQP iterations of "rti" in one control step: a further iteration (from the
+            last one's plan, re-linearized) only while the passivity corrections of the last one
+            did not settle within ``passivity_soc``; 1 gives the plain real-time iteration.
         codegen: compile the generated C code (else CasADi's VM; slower).
     """
 
@@ -83,7 +86,8 @@ class NmpcParams:
     input_scaling: bool = True
     max_iter: int = 50
     sqp_tol: float = 1e-6
-    passivity_soc: int = 3
+    passivity_soc: int = 10
+    rti_max_iter: int = 3
     codegen: bool = True
 
     def __post_init__(self):
@@ -94,6 +98,8 @@ class NmpcParams:
         if self.qp_solver != CONDENSED and not ca.has_conic(self.qp_solver):
             raise ControllerError(f"nmpc.qp_solver: unknown QP solver '{self.qp_solver}' (valid: {CONDENSED}, or a CasADi "
                                   f"conic plugin such as hpipm, proxqp, osqp, qrqp)")
+        if self.rti_max_iter < 1:
+            raise ControllerError(f"nmpc.rti_max_iter: needs >= 1 iteration, got {self.rti_max_iter}")
         if self.passivity_soc < 0:
             raise ControllerError(f"nmpc.passivity_soc: needs >= 0 corrections, got {self.passivity_soc}")
         if self.max_iter < 1 or not self.sqp_tol > 0:

@@ -19,6 +19,15 @@ from ssmm_pin.control.nmpc.linearization import QpFunctions
 from ssmm_pin.control.nmpc.params import PASSIVITY_EPS
 from ssmm_pin.dynamics.codegen import BufferedFunction
 
+#: A constraint of the QP is active when its ProxQP multiplier exceeds this.
+ACTIVE_TOL = 1e-10
+#: The passivity corrections stop when no row's shift changes by more than this [J].
+SOC_TOL = 1e-7
+#: Feasibility tolerance of the corrected steps (in the rows' and bounds' units).
+FEAS_TOL = 1e-7
+#: Range of measured slopes (row against its bound) the secant corrections trust; else slope 1.
+SECANT_SLOPES = (0.05, 20.0)
+
 
 @dataclass
 class Solution:
@@ -99,35 +108,105 @@ class CondensedRti:
         qp_iterations = res.info.iter
         w = self.plan_of_step(w0, pvec, du, Gam, c)
         self.last_qp = (H, g, C, lo, hi, lb, ub)
-        socs = 0
+        socs, settled = 0, True
         if found and self.passivity_stage is not None and self.params.passivity_soc:
-            w, socs, found = self._passivity_corrections(w, w0, pvec, C, lo, hi, lb, ub, Gam, c)
-        return Solution(w, found, qp.results.info.status.name, 1, {"qp_iterations": qp_iterations, "socs": socs})
+            w, socs, found, settled = self._passivity_corrections(w, w0, pvec, H, g, C, lo, hi, lb, ub, Gam, c)
+        return Solution(w, found, qp.results.info.status.name, 1,
+                        {"qp_iterations": qp_iterations, "socs": socs, "settled": settled})
 
-    def _passivity_corrections(self, w, w0, pvec, C, lo, hi, lb, ub, Gam, c):
+    def _passivity_corrections(self, w, w0, pvec, H, g, C, lo, hi, lb, ub, Gam, c):
         """Row k's linear model along the step is ``l_k(du) = pp_k + C_k du`` (``pp_k = eps -
         hi_k``); at the new plan the row is ``p_k``, so its model is off by ``e_k = p_k - l_k(du)``.
         The QP is re-solved with ``l_k(du') + e_k <= eps`` for the active rows (only bounds
-        change). Returns (plan, corrections made, found)."""
+        change), until the shifts settle (``SOC_TOL``) or ``params.passivity_soc`` corrections.
+        From the second correction of a row on, its bound moves by a secant step (the row's
+        response to its bound measured by the last two corrections) instead of slope 1.
+
+        When the passivity rows are the QP's only active constraints (the usual case), the
+        re-solve keeps that active set and solves its equality-constrained QP directly (``H``
+        solved once per active set; a row whose multiplier turns negative leaves the set); the
+        result is checked against every bound and row, and ProxQP re-solves whenever the check
+        fails or another constraint is active. Returns (plan, corrections, found, settled)."""
         N, nx, nz, qp = self.ocp.N, self.ocp.nx, self.ocp.nz, self.qp
-        first = C.shape[0] - N  # the passivity rows follow the joint-limit rows
+        n_rows = C.shape[0]
+        first = n_rows - N  # the passivity rows follow the joint-limit rows
+        du = qp.results.x.copy()
         hi_soc = hi.copy()
-        for n in range(1, self.params.passivity_soc + 1):
-            active = np.flatnonzero(qp.results.z[first : first + N] > 1e-10)
-            if active.size == 0:
-                return w, n - 1, True
-            du = qp.results.x
-            for k in active:
-                row = float(self.passivity_stage(w[k * nz : k * nz + nx], w[k * nz + nx : (k + 1) * nz])[0][0])
-                i = first + k
-                hi_soc[i] = PASSIVITY_EPS - row + float(C[i] @ du)
+        history: dict[int, tuple[float, float]] = {}  # row -> (its bound, its excess) one correction ago
+        solved: dict[tuple, tuple] = {}  # active set -> (H^-1 g, H^-1 C_A^T)
+        n = 0
+        while True:
+            z = qp.results.z
+            active = first + np.flatnonzero(z[first:n_rows] > ACTIVE_TOL)
+            direct = not (np.any(np.abs(z[:first]) > ACTIVE_TOL) or np.any(np.abs(z[n_rows:]) > ACTIVE_TOL))
+            history = {i: h for i, h in history.items() if i in active}
+            while True:
+                if active.size == 0:
+                    return w, n, True, True
+                if n == self.params.passivity_soc:
+                    return w, n, True, False
+                shift = 0.0
+                for i in active:
+                    k = i - first
+                    row = float(self.passivity_stage(w[k * nz : k * nz + nx], w[k * nz + nx : (k + 1) * nz])[0][0])
+                    excess = row - PASSIVITY_EPS  # the row's distance above eps at this bound (0: settled)
+                    new = PASSIVITY_EPS - row + float(C[i] @ du)  # the plain correction
+                    if i in history:
+                        b_old, e_old = history[i]
+                        if abs(hi_soc[i] - b_old) > SOC_TOL:
+                            slope = (excess - e_old) / (hi_soc[i] - b_old)
+                            if SECANT_SLOPES[0] <= slope <= SECANT_SLOPES[1]:
+                                new = hi_soc[i] - excess / slope
+                    history[i] = (hi_soc[i], excess)
+                    shift = max(shift, abs(new - hi_soc[i]))
+                    hi_soc[i] = new
+                if shift < SOC_TOL:
+                    return w, n, True, True
+                n += 1
+                step = None
+                if direct:
+                    key = tuple(active)
+                    if key not in solved:
+                        X = np.linalg.solve(H, np.column_stack([g, C[active].T]))
+                        solved[key] = (X[:, 0], X[:, 1:])
+                    step = self._equality_step(*solved[key], C, active, hi_soc)
+                    if step is not None and not self._feasible(step, C, lo, hi_soc, lb, ub):
+                        step = None
+                if step is None:
+                    break  # ProxQP decides the active set
+                du = step
+                w = self.plan_of_step(w0, pvec, du, Gam, c)
             qp.update(l=lo, u=hi_soc, l_box=lb, u_box=ub)  # same H and rows: no new factorization of H
             qp.solve()
-            du = qp.results.x
+            du = qp.results.x.copy()
             if qp.results.info.status != proxsuite.proxqp.PROXQP_SOLVED or not np.isfinite(du.sum()):
-                return w, n, False
+                return w, n, False, False
             w = self.plan_of_step(w0, pvec, du, Gam, c)
-        return w, self.params.passivity_soc, True
+
+    @staticmethod
+    def _equality_step(Hg, Y, C, active, b):
+        """``argmin 1/2 du^T H du + g^T du`` with the rows ``active`` of ``C du <= b`` as
+        equalities (``Hg = H^-1 g``, ``Y = H^-1 C_A^T``); while a multiplier is negative, the row
+        with the most negative one leaves. ``None`` if it cannot be formed."""
+        keep = np.arange(len(active))
+        while keep.size:
+            CA, YA = C[active[keep]], Y[:, keep]
+            try:
+                # multipliers of C_A du <= b_A (>= 0 when the row holds the step back)
+                lam = np.linalg.solve(CA @ YA, -(b[active[keep]] + CA @ Hg))
+            except np.linalg.LinAlgError:
+                return None
+            if np.all(lam >= 0.0):
+                return -Hg - YA @ lam
+            keep = np.delete(keep, int(np.argmin(lam)))
+        return -Hg
+
+    @staticmethod
+    def _feasible(du, C, lo, hi, lb, ub) -> bool:
+        """``du`` within its box and every row within its bounds (up to ``FEAS_TOL``)."""
+        Cdu = C @ du
+        return bool(np.all(du >= lb - FEAS_TOL) and np.all(du <= ub + FEAS_TOL)
+                    and np.all(Cdu >= lo - FEAS_TOL) and np.all(Cdu <= hi + FEAS_TOL))
 
 
 class SparseRti:
@@ -175,6 +254,29 @@ class SparseRti:
         dw = np.asarray(sol["x"]).ravel()
         found = bool(st.get("success", False)) and bool(np.all(np.isfinite(dw)))
         return Solution(w0 + dw, found, st.get("return_status", ""), 1)
+
+
+class EarlyStoppedRti:
+    """The real-time iteration: one SQP step (``step.solve``) per control step, and another, up to
+    ``params.rti_max_iter`` in all, only while the last one's passivity corrections did not settle
+    (a linearization too far from the plan for its corrections to converge)."""
+
+    def __init__(self, ocp, step):
+        self.ocp, self.step = ocp, step
+
+    def reset(self) -> None:
+        self.step.reset()
+
+    def solve(self, w: np.ndarray, pvec: np.ndarray) -> Solution:
+        sol, socs = self.step.solve(w, pvec), 0
+        it = 1
+        while True:
+            socs += sol.extras.get("socs", 0)
+            if not sol.found or sol.extras.get("settled", True) or it >= self.ocp.params.rti_max_iter:
+                break
+            sol = self.step.solve(sol.w, pvec)
+            it += 1
+        return Solution(sol.w, sol.found, sol.status, it, {**sol.extras, "socs": socs})
 
 
 class Sqp:
