@@ -27,6 +27,7 @@ from ssmm_pin import load_robot
 from ssmm_pin.control import Command, Controller, NmpcController, NmpcParams
 from ssmm_pin.control.nmpc import QP_SOLVERS
 from ssmm_pin.experiments import available_scenarios, load_scenario, run
+from ssmm_pin.experiments.compare import controller_robot
 from ssmm_pin.experiments.metrics import input_variation
 
 #: Benchmark modes: NmpcParams overrides (and "opti", the plain baseline).
@@ -109,12 +110,15 @@ def main(argv=None) -> int:
         modes.append(CONVERGED)  # the reference of the ratios
     robot = load_robot()
     scen = load_scenario(args.scenario).with_duration(args.duration)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    model = controller_robot(scen, robot, out)  # the mismatched model when the scenario has one
     rows = {}
     for mode in modes:
         if mode == "opti":
-            ctrl = OptiBaseline(robot, NmpcController(robot, NmpcParams(solver="ipopt")))
+            ctrl = OptiBaseline(robot, NmpcController(model, NmpcParams(solver="ipopt")))
         else:
-            ctrl = NmpcController(robot, NmpcParams(**MODES[mode]))
+            ctrl = NmpcController(model, NmpcParams(**MODES[mode]))
         fast = mode != "opti" and ctrl.params.solver in QP_SOLVERS
         results = [run(scen, ctrl, robot, progress=True, label=mode) for _ in range(args.repeats if fast else 1)]
         times = 1e3 * np.concatenate([r["solve_time"] for r in results])
@@ -137,8 +141,6 @@ def main(argv=None) -> int:
                      f"{r['du'][0]:.3f} | {q[0]:.2f} | {r['du'][1]:.3f} | {q[1]:.2f} | {r['du'][2]:.4f} | {q[2]:.2f} |")
     text = "\n".join(lines) + "\n"
     print(text)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     tmp = out / ".bench_nmpc.md.tmp"
     tmp.write_text(text)
     tmp.replace(out / "bench_nmpc.md")

@@ -155,10 +155,12 @@ def test_sqp_ipopt_and_fatrop_converge_to_the_same_plan(robot, problem):
 GOLDEN = Path(__file__).with_name("data") / "nmpc_golden.npz"
 
 
-def test_the_package_split_reproduces_the_recorded_rti_step_and_closed_loop(robot):
-    """``tests/data/nmpc_golden.npz`` was recorded by the single-module NMPC (see
-    ``tests/data/record_nmpc_golden.py``): the same step at a state where a passivity correction
-    is active, and the same 3 s closed loop under the paper's disturbances."""
+def test_the_nmpc_reproduces_its_recorded_step_and_closed_loop(robot):
+    """``tests/data/nmpc_golden.npz`` (``tests/data/record_nmpc_golden.py``): the same step at a
+    state where a passivity correction is active, and the same 3 s closed loop under the paper's
+    disturbances. First recorded by the single-module NMPC: this test passed against it after the
+    package split (commit ddb2bc7); re-recorded when the corrections were meant to change
+    (commit 2c1ce20), it now guards the controller against unintended change."""
     gold = np.load(GOLDEN)
     ctrl = NmpcController(robot)
     sol = ctrl.rti.solve(gold["w0"], gold["p"])

@@ -9,7 +9,7 @@ import tempfile
 from pathlib import Path
 
 from ssmm_pin.control import CONTROLLERS, make_controller
-from ssmm_pin.experiments.runner import Result, build_plant, run
+from ssmm_pin.experiments.runner import Result, run
 from ssmm_pin.model.urdf import default_urdf_path
 from ssmm_pin.model.variants import mismatched_robot
 

@@ -122,7 +122,12 @@ def initial_configuration(scenario, robot, reference) -> np.ndarray:
 
 
 def run(scenario, controller, robot, *, reference=None, plant=None, progress: bool = True, label: str = "") -> Result:
-    """Run ``controller`` in ``scenario``'s world on the true ``robot``.
+    """Run ``controller`` in ``scenario``'s world on the true ``robot``, with one BLAS thread.
+
+    The controllers' matrices are small (the NMPC's condensed QP is 100 x 100): OpenBLAS threads
+    only cost there, and with two runs in parallel on two cores their busy-waiting made each NMPC
+    step ten times slower (11 ms instead of 1.1 ms, measured); the thread count is restored after
+    the run.
 
     Args:
         scenario: a :class:`~ssmm_pin.experiments.scenario.Scenario`.
@@ -131,6 +136,13 @@ def run(scenario, controller, robot, *, reference=None, plant=None, progress: bo
         reference, plant: prebuilt ones (default: built from the scenario).
         progress: show a progress bar over simulated time.
     """
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _run(scenario, controller, robot, reference, plant, progress, label)
+
+
+def _run(scenario, controller, robot, reference, plant, progress: bool, label: str) -> Result:
     from tqdm import tqdm
 
     reference = scenario.build_reference(robot) if reference is None else reference

@@ -1,5 +1,6 @@
-"""Records ``nmpc_golden.npz``: what the default NMPC did before ``ssmm_pin/control/nmpc.py`` was
-split into a package (recorded at the commit that added the passivity corrections).
+"""Records ``nmpc_golden.npz``: what the default NMPC does. First recorded by the single-module
+``ssmm_pin/control/nmpc.py`` to check its split into a package (commit ddb2bc7), re-recorded when
+the passivity corrections were meant to change (commit 2c1ce20).
 
     python tests/data/record_nmpc_golden.py
 

@@ -156,7 +156,7 @@ def qp_functions(ocp) -> QpFunctions:
     closed gap); ``x_0`` is fixed by its bounds. Or (default) the same QP condensed
     (:func:`condensed_qp`). Dynamics, costs and the condensing are one generated C library.
     """
-    r, p = ocp.robot, ocp.params
+    p = ocp.params
     N, nx, nu = p.horizon, ocp.nx, ocp.nu
     nz = nx + nu
     dyn = dynamics_linearization(ocp)

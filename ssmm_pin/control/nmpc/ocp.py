@@ -108,7 +108,7 @@ class Ocp:
     def _nlp(self) -> None:
         """The whole OCP as one NLP (IPOPT, sqpmethod, FATROP; also the reference of the RTI)."""
         r, p = self.robot, self.params
-        N, nx, nu, nz = self.N, self.nx, self.nu, self.nz
+        N, nx, nz = self.N, self.nx, self.nz
         W = ca.MX.sym("w", N * nz + nx)
         P = ca.MX.sym("p", nx + (N + 1) * self.nref)
         xs = [W[k * nz : k * nz + nx] for k in range(N + 1)]

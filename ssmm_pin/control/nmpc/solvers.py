@@ -127,7 +127,7 @@ class CondensedRti:
         solved once per active set; a row whose multiplier turns negative leaves the set); the
         result is checked against every bound and row, and ProxQP re-solves whenever the check
         fails or another constraint is active. Returns (plan, corrections, found, settled)."""
-        N, nx, nz, qp = self.ocp.N, self.ocp.nx, self.ocp.nz, self.qp
+        N, qp = self.ocp.N, self.qp
         n_rows = C.shape[0]
         first = n_rows - N  # the passivity rows follow the joint-limit rows
         du = qp.results.x.copy()
@@ -142,13 +142,13 @@ class CondensedRti:
             history = {i: h for i, h in history.items() if i in active}
             while True:
                 if active.size == 0:
-                    return w, n, True, True
+                    return self._plan(w, n, w0, pvec, du, Gam, c), n, True, True
                 if n == self.params.passivity_soc:
-                    return w, n, True, False
+                    return self._plan(w, n, w0, pvec, du, Gam, c), n, True, False
                 shift = 0.0
                 for i in active:
                     k = i - first
-                    row = float(self.passivity_stage(w[k * nz : k * nz + nx], w[k * nz + nx : (k + 1) * nz])[0][0])
+                    row = float(self.passivity_stage(*self._stage(k, w0, pvec, du, Gam, c))[0][0])
                     excess = row - PASSIVITY_EPS  # the row's distance above eps at this bound (0: settled)
                     new = PASSIVITY_EPS - row + float(C[i] @ du)  # the plain correction
                     if i in history:
@@ -161,7 +161,7 @@ class CondensedRti:
                     shift = max(shift, abs(new - hi_soc[i]))
                     hi_soc[i] = new
                 if shift < SOC_TOL:
-                    return w, n, True, True
+                    return self._plan(w, n, w0, pvec, du, Gam, c), n, True, True
                 n += 1
                 step = None
                 if direct:
@@ -175,13 +175,24 @@ class CondensedRti:
                 if step is None:
                     break  # ProxQP decides the active set
                 du = step
-                w = self.plan_of_step(w0, pvec, du, Gam, c)
             qp.update(l=lo, u=hi_soc, l_box=lb, u_box=ub)  # same H and rows: no new factorization of H
             qp.solve()
             du = qp.results.x.copy()
             if qp.results.info.status != proxsuite.proxqp.PROXQP_SOLVED or not np.isfinite(du.sum()):
                 return w, n, False, False
-            w = self.plan_of_step(w0, pvec, du, Gam, c)
+
+    def _plan(self, w, n, w0, pvec, du, Gam, c) -> np.ndarray:
+        """The plan of the corrected step ``du`` (``w``, the uncorrected plan, if ``n == 0``)."""
+        return self.plan_of_step(w0, pvec, du, Gam, c) if n else w
+
+    def _stage(self, k, w0, pvec, du, Gam, c) -> tuple[np.ndarray, np.ndarray]:
+        """``(x_k, u_k)`` of the plan of the step ``du`` (only stage k's rows of ``Gam``)."""
+        nx, nu, nz = self.ocp.nx, self.ocp.nu, self.ocp.nz
+        u = w0[k * nz + nx : (k + 1) * nz] + du[k * nu : (k + 1) * nu]
+        if k == 0:
+            return pvec[:nx], u
+        rows = slice((k - 1) * nx, k * nx)
+        return w0[k * nz : k * nz + nx] + Gam[rows] @ du + c[rows], u
 
     @staticmethod
     def _equality_step(Hg, Y, C, active, b):
@@ -191,11 +202,17 @@ class CondensedRti:
         keep = np.arange(len(active))
         while keep.size:
             CA, YA = C[active[keep]], Y[:, keep]
-            try:
-                # multipliers of C_A du <= b_A (>= 0 when the row holds the step back)
-                lam = np.linalg.solve(CA @ YA, -(b[active[keep]] + CA @ Hg))
-            except np.linalg.LinAlgError:
-                return None
+            S, rhs = CA @ YA, -(b[active[keep]] + CA @ Hg)
+            # multipliers of C_A du <= b_A (>= 0 when the row holds the step back)
+            if keep.size == 1:  # the usual case: a scalar (np.linalg.solve costs ~10 us of overhead)
+                if not S[0, 0] > 0.0:
+                    return None
+                lam = rhs / S[0, 0]
+            else:
+                try:
+                    lam = np.linalg.solve(S, rhs)
+                except np.linalg.LinAlgError:
+                    return None
             if np.all(lam >= 0.0):
                 return -Hg - YA @ lam
             keep = np.delete(keep, int(np.argmin(lam)))
