@@ -193,3 +193,30 @@ def test_without_passivity_corrections_the_rti_chatters(robot):
     du = {n: input_variation(run(scen, NmpcController(robot, NmpcParams(passivity_soc=n)), robot, progress=False)["u"])[0]
           for n in (0, 3)}
     assert du[0] > 2.0 and du[3] < 0.5, du
+
+
+def test_equality_step_of_the_corrections_equals_proxqp_on_the_inequality_qp(rng):
+    """The corrections' direct solve (active rows as equalities, a row whose multiplier turns
+    negative dropped) against ProxQP on the same inequality-constrained QP."""
+    import proxsuite
+
+    from ssmm_pin.control.nmpc import CondensedRti
+
+    n, m = 12, 6
+    L = rng.normal(size=(n, n))
+    H, g = L @ L.T + n * np.eye(n), rng.normal(size=n)
+    C = rng.normal(size=(m, n))
+    free = -np.linalg.solve(H, g)
+    b = C @ free + rng.uniform(0.2, 1.0, m)  # every row slack at the unconstrained minimum ...
+    b[:2] -= 2.0  # ... but two, which must hold the step back
+    qp = proxsuite.proxqp.dense.QP(n, 0, m)
+    qp.settings.eps_abs = 1e-10
+    qp.init(H, g, None, None, C, -1e20 * np.ones(m), b)
+    qp.solve()
+    active = np.flatnonzero(qp.results.z > 1e-8)
+    assert active.size >= 1
+    candidates = np.union1d(active, [m - 1])  # one row more than ProxQP's active set
+    X = np.linalg.solve(H, np.column_stack([g, C[candidates].T]))
+    du = CondensedRti._equality_step(X[:, 0], X[:, 1:], C, candidates, b)
+    assert np.abs(du - qp.results.x).max() < 1e-7
+    assert CondensedRti._feasible(du, C, -1e20 * np.ones(m), b, -1e20 * np.ones(n), 1e20 * np.ones(n))
