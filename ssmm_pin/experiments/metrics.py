@@ -19,19 +19,20 @@ from __future__ import annotations
 
 import numpy as np
 
+from ssmm_pin.control.nmpc.params import Q_POS_3R, Q_U_3R
+from ssmm_pin.control.nmpc.params import arm_weights as nmpc_arm_weights
 from ssmm_pin.reference.errors import base_errors
 
-Q_BASE = np.array([60.0, 100.0, 100.0])
-R_BASE = np.array([0.1, 1.0])
-Q_ARM_3R = np.array([150.0, 70.0, 90.0])
-R_ARM_3R = np.array([1.0, 0.1, 0.1])
+#: Table 2's weights, from their one definition (:mod:`ssmm_pin.control.nmpc.params`): base
+#: heading, along-track and our cross-track term (weighted as s); base inputs tau_b, F_b.
+Q_BASE = np.array([Q_POS_3R[0], Q_POS_3R[1], Q_POS_3R[1]])
+R_BASE = np.array(Q_U_3R[:2])
 
 
 def arm_weights(n_arm: int) -> tuple[np.ndarray, np.ndarray]:
-    """Table 2's arm weights, repeated from the last one for arms with more than 3 joints."""
-    q = np.array([Q_ARM_3R[min(i, 2)] for i in range(n_arm)])
-    r = np.array([R_ARM_3R[min(i, 2)] for i in range(n_arm)])
-    return q, r
+    """Table 2's arm weights (Q on the joint errors, R on the torques) for ``n_arm`` joints, the
+    last one repeated for arms with more than 3 joints (the NMPC's rule)."""
+    return np.array(nmpc_arm_weights(Q_POS_3R, n_arm)), np.array(nmpc_arm_weights(Q_U_3R, n_arm))
 
 
 def input_variation(u: np.ndarray) -> np.ndarray:
