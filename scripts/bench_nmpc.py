@@ -85,8 +85,8 @@ class OptiBaseline(Controller):
         except RuntimeError:
             w, failed = self.opti.debug.value(self.w), True
         elapsed = time.perf_counter() - start
-        ctrl._w = np.asarray(w).ravel()
-        u = self.saturate(ctrl.ocp.first_input(ctrl._w))
+        ctrl.set_plan(w)
+        u = self.saturate(ctrl.ocp.first_input(ctrl.last_plan))
         return Command(u_n=u, u_c=np.zeros_like(u), u=u, stats={"solve_time": elapsed, "failed": failed})
 
 
@@ -133,11 +133,12 @@ def main(argv=None) -> int:
     ref = rows[CONVERGED]
     lines = [f"{args.scenario}, {args.duration:.0f} s, N = 20, dt = 0.05 s; ratios against `{CONVERGED}` (the OCP to convergence); "
              f"RTI modes' times pooled over {args.repeats} runs", "",
-             "| mode | median [ms] | p95 [ms] | failures | C_zeta_b | ratio | du tau_b [N m] | ratio | du F_b [N] | ratio | "
-             "du arm, worst [N m] | ratio |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| mode | median [ms] | p95 [ms] | median / converged's | failures | C_zeta_b | ratio | du tau_b [N m] | ratio | "
+             "du F_b [N] | ratio | du arm, worst [N m] | ratio |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for mode, r in rows.items():
         q = r["du"] / np.maximum(ref["du"], 1e-12)
-        lines.append(f"| `{mode}` | {r['median']:.2f} | {r['p95']:.2f} | {r['fail']} | {r['czb']:.4g} | {r['czb'] / ref['czb']:.2f} | "
+        lines.append(f"| `{mode}` | {r['median']:.2f} | {r['p95']:.2f} | {r['median'] / ref['median']:.2f} | {r['fail']} | "
+                     f"{r['czb']:.4g} | {r['czb'] / ref['czb']:.2f} | "
                      f"{r['du'][0]:.3f} | {q[0]:.2f} | {r['du'][1]:.3f} | {q[1]:.2f} | {r['du'][2]:.4f} | {q[2]:.2f} |")
     text = "\n".join(lines) + "\n"
     print(text)

@@ -73,6 +73,13 @@ class NmpcController(Controller):
             return self._step_buf(x, u)[0].copy()
         return self.model.simulate(x, u)
 
+    def set_plan(self, w: np.ndarray) -> None:
+        """Make ``w`` the plan the next step's warm start shifts (e.g. a plan found by another
+        solver of the same :attr:`ocp`); a non-finite ``w`` makes it start from a rollout."""
+        w = np.asarray(w, dtype=float).ravel()
+        self._w = w.copy() if np.all(np.isfinite(w)) else None
+        self.last_plan = w
+
     def warm_start(self, x0: np.ndarray, ref_rows: np.ndarray) -> np.ndarray:
         """The previous plan shifted by one interval from the measurement ``x0``, or (first step,
         or after a diverged plan) a rollout of ``u_ref`` (clipped to the bounds) along the
