@@ -216,7 +216,7 @@ def test_equality_step_of_the_corrections_equals_proxqp_on_the_inequality_qp(rng
     active = np.flatnonzero(qp.results.z > 1e-8)
     assert active.size >= 1
     candidates = np.union1d(active, [m - 1])  # one row more than ProxQP's active set
-    X = np.linalg.solve(H, np.column_stack([g, C[candidates].T]))
-    du = CondensedRti._equality_step(X[:, 0], X[:, 1:], C, candidates, b)
+    system = CondensedRti.active_set_system(H, g, C, candidates)
+    du = CondensedRti._equality_step(system, b[candidates])
     assert np.abs(du - qp.results.x).max() < 1e-7
     assert CondensedRti._feasible(du, C, -1e20 * np.ones(m), b, -1e20 * np.ones(n), 1e20 * np.ones(n))

@@ -133,7 +133,7 @@ class CondensedRti:
         du = qp.results.x.copy()
         hi_soc = hi.copy()
         history: dict[int, tuple[float, float]] = {}  # row -> (its bound, its excess) one correction ago
-        solved: dict[tuple, tuple] = {}  # active set -> (H^-1 g, H^-1 C_A^T)
+        solved: dict[tuple, tuple] = {}  # active set -> its system (active_set_system)
         n = 0
         while True:
             z = qp.results.z
@@ -167,9 +167,8 @@ class CondensedRti:
                 if direct:
                     key = tuple(active)
                     if key not in solved:
-                        X = np.linalg.solve(H, np.column_stack([g, C[active].T]))
-                        solved[key] = (X[:, 0], X[:, 1:])
-                    step = self._equality_step(*solved[key], C, active, hi_soc)
+                        solved[key] = self.active_set_system(H, g, C, active)
+                    step = self._equality_step(solved[key], hi_soc[active])
                     if step is not None and not self._feasible(step, C, lo, hi_soc, lb, ub):
                         step = None
                 if step is None:
@@ -195,26 +194,33 @@ class CondensedRti:
         return w0[k * nz : k * nz + nx] + Gam[rows] @ du + c[rows], u
 
     @staticmethod
-    def _equality_step(Hg, Y, C, active, b):
-        """``argmin 1/2 du^T H du + g^T du`` with the rows ``active`` of ``C du <= b`` as
-        equalities (``Hg = H^-1 g``, ``Y = H^-1 C_A^T``); while a multiplier is negative, the row
-        with the most negative one leaves. ``None`` if it cannot be formed."""
-        keep = np.arange(len(active))
+    def active_set_system(H, g, C, active) -> tuple:
+        """What the corrections' direct solves on the rows ``active`` need, computed once per active
+        set: ``H^-1 g``, ``Y = H^-1 C_A^T``, ``S = C_A Y`` and ``C_A H^-1 g``, and a cache of
+        inverses of ``S``'s principal blocks."""
+        X = np.linalg.solve(H, np.column_stack([g, C[active].T]))
+        Hg, Y = X[:, 0], X[:, 1:]
+        CA = C[active]
+        return Hg, Y, CA @ Y, CA @ Hg, {}
+
+    @staticmethod
+    def _equality_step(system, b_active):
+        """``argmin 1/2 du^T H du + g^T du`` with the active rows as equalities ``C_A du = b_A``
+        (``system`` from :meth:`active_set_system`); while a multiplier is negative, the row with
+        the most negative one leaves. ``None`` if a block of ``S`` is singular."""
+        Hg, Y, S, CAHg, inverses = system
+        keep = np.arange(len(b_active))
         while keep.size:
-            CA, YA = C[active[keep]], Y[:, keep]
-            S, rhs = CA @ YA, -(b[active[keep]] + CA @ Hg)
-            # multipliers of C_A du <= b_A (>= 0 when the row holds the step back)
-            if keep.size == 1:  # the usual case: a scalar (np.linalg.solve costs ~10 us of overhead)
-                if not S[0, 0] > 0.0:
-                    return None
-                lam = rhs / S[0, 0]
-            else:
+            key = tuple(keep)
+            if key not in inverses:
                 try:
-                    lam = np.linalg.solve(S, rhs)
+                    inverses[key] = np.linalg.inv(S[np.ix_(keep, keep)])
                 except np.linalg.LinAlgError:
                     return None
+            # multipliers of C_A du <= b_A (>= 0 when the row holds the step back)
+            lam = inverses[key] @ -(b_active[keep] + CAHg[keep])
             if np.all(lam >= 0.0):
-                return -Hg - YA @ lam
+                return -Hg - Y[:, keep] @ lam
             keep = np.delete(keep, int(np.argmin(lam)))
         return -Hg
 
