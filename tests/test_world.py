@@ -220,3 +220,21 @@ def test_scenario_control_section_sets_the_nmpc_solver(robot):
                               ("control.horizon=2.5", r"control.horizon: expected an integer")):
         with pytest.raises(ssmm_pin.ScenarioError, match=pattern):
             load_scenario("circle-disturbance", [override])
+
+
+def test_scenario_control_defaults_are_the_nmpc_defaults_and_are_recorded():
+    """No placeholders: an unset [control] key holds NmpcParams' own value, so scenario.toml says
+    which solver ran; a placeholder of old run folders (horizon = 0, empty weights) is a named error."""
+    import tomllib
+
+    from ssmm_pin.control import NmpcParams
+
+    scen = load_scenario("circle-disturbance")
+    defaults = NmpcParams()
+    written = tomllib.loads(scen.to_toml())["control"]
+    assert written["solver"] == defaults.solver == "rti" and written["horizon"] == defaults.horizon == 20
+    assert tuple(written["q_pos"]) == defaults.q_pos and written["passivity_soc"] == defaults.passivity_soc
+    with pytest.raises(ssmm_pin.ScenarioError, match=r"control.*horizon=0"):
+        load_scenario("circle-disturbance", ["control.horizon=0"])
+    with pytest.raises(ssmm_pin.ScenarioError, match=r"q_pos: needs >= 3 weights.*Table 2's"):
+        load_scenario("circle-disturbance", ["control.q_pos=[]"])

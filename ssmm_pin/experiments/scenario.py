@@ -24,8 +24,8 @@ from ssmm_pin.errors import ScenarioError, SsmmError
 from ssmm_pin.plant import ContactParams, Patch, SpeedDisturbance, Terrain
 from ssmm_pin.reference import ArmSquare
 
-#: The NMPC's default number of passivity corrections (recorded in every scenario.toml).
-DEFAULT_PASSIVITY_SOC = _NmpcParams.passivity_soc
+#: The NMPC's defaults, which the scenarios' ``[control]`` section starts from.
+_NMPC_DEFAULTS = _NmpcParams()
 
 
 @dataclass(frozen=True)
@@ -91,48 +91,41 @@ class Timing:
 
 @dataclass(frozen=True)
 class ControlSpec:
-    """NMPC settings of the scenario (unset: :class:`~ssmm_pin.control.NmpcParams`' defaults).
+    """NMPC settings of the scenario; the defaults are :class:`~ssmm_pin.control.NmpcParams`' own,
+    so a run folder's ``scenario.toml`` records the values the controller used.
 
-    Weights (empty: Table 2's): layout of each list: base heading, base along-track, then one
-    value per arm joint; the last value repeats for longer arms, so the 3R values carry over to
+    Weights: layout of each list: base heading, base along-track, then one value per arm joint;
+    the last value repeats for longer arms, so the 3R values (Table 2's by default) carry over to
     any arm and a full list sets every joint. Solver settings: ``solver`` ("rti", "sqp", "ipopt",
     "fatrop", "sqpmethod"), ``qp_solver`` ("proxqp-dense" or a CasADi conic plugin),
     ``sensitivities`` ("frozen", "exact"), ``passivity`` (the constraint of eq. 10-14 on/off),
-    ``horizon`` (N; 0: the default 20), ``passivity_soc`` (second-order corrections of the active
-    passivity rows per QP, see :class:`~ssmm_pin.control.NmpcParams`).
+    ``horizon`` (N), ``passivity_soc`` (second-order corrections of the active passivity rows per
+    QP). Validated by :class:`~ssmm_pin.control.NmpcParams`.
     """
 
-    q_pos: tuple[float, ...] = ()
-    q_vel: tuple[float, ...] = ()
-    q_u: tuple[float, ...] = ()
-    p_n: tuple[float, ...] = ()
-    solver: str = ""
-    qp_solver: str = ""
-    sensitivities: str = ""
-    passivity: bool = True
-    horizon: int = 0
-    passivity_soc: int = DEFAULT_PASSIVITY_SOC
+    q_pos: tuple[float, ...] = _NMPC_DEFAULTS.q_pos
+    q_vel: tuple[float, ...] = _NMPC_DEFAULTS.q_vel
+    q_u: tuple[float, ...] = _NMPC_DEFAULTS.q_u
+    p_n: tuple[float, ...] = _NMPC_DEFAULTS.p_n
+    solver: str = _NMPC_DEFAULTS.solver
+    qp_solver: str = _NMPC_DEFAULTS.qp_solver
+    sensitivities: str = _NMPC_DEFAULTS.sensitivities
+    passivity: bool = _NMPC_DEFAULTS.passivity
+    horizon: int = _NMPC_DEFAULTS.horizon
+    passivity_soc: int = _NMPC_DEFAULTS.passivity_soc
 
     def __post_init__(self):
         for name in ("q_pos", "q_vel", "q_u", "p_n"):
             values = tuple(float(v) for v in getattr(self, name))
             object.__setattr__(self, name, values)
-            if values and (len(values) < 3 or min(values) < 0):
-                raise ScenarioError(f"{name}: needs >= 3 weights >= 0 (base heading, along, arm...), got {values}")
-        if self.horizon < 0:
-            raise ScenarioError(f"horizon: needs N >= 1 (or 0: the default), got {self.horizon}")
-        from ssmm_pin.control.nmpc import NmpcParams
-
-        NmpcParams(**self.nmpc_options())  # the solver settings are validated where they are defined
+            if len(values) < 3 or min(values) < 0:
+                raise ScenarioError(f"{name}: needs >= 3 weights >= 0 (base heading, along, arm...), got {values} "
+                                    f"(Table 2's: {getattr(_NMPC_DEFAULTS, name)})")
+        _NmpcParams(**self.nmpc_options())  # the solver settings are validated where they are defined
 
     def nmpc_options(self) -> dict:
-        """Keyword arguments for :class:`~ssmm_pin.control.NmpcParams` (only the set ones)."""
-        opts = {k: getattr(self, k) for k in ("q_pos", "q_vel", "q_u", "p_n", "solver", "qp_solver", "sensitivities", "horizon")
-                if getattr(self, k)}
-        if not self.passivity:
-            opts["passivity"] = False
-        opts["passivity_soc"] = self.passivity_soc
-        return opts
+        """Keyword arguments for :class:`~ssmm_pin.control.NmpcParams`."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
 
 @dataclass(frozen=True)

@@ -105,4 +105,5 @@ class NmpcParams:
         if self.max_iter < 1 or not self.sqp_tol > 0:
             raise ControllerError(f"nmpc: need max_iter >= 1 and sqp_tol > 0; got max_iter={self.max_iter}, sqp_tol={self.sqp_tol}")
         if self.horizon < 1 or self.dt <= 0 or self.substeps < 1:
-            raise ControllerError(f"nmpc: need horizon >= 1, dt > 0 s, substeps >= 1; got {self}")
+            raise ControllerError(f"nmpc: need horizon >= 1, dt > 0 s, substeps >= 1; got horizon={self.horizon}, "
+                                  f"dt={self.dt}, substeps={self.substeps}")
