@@ -11,7 +11,7 @@ from pathlib import Path
 from ssmm_pin.control import CONTROLLERS, make_controller
 from ssmm_pin.experiments.runner import Result, run
 from ssmm_pin.model.urdf import default_urdf_path
-from ssmm_pin.model.variants import mismatched_robot
+from ssmm_pin.model.variants import PAPER_MISMATCH, mismatched_robot
 
 #: The paper's reported changes (section 6), in %: (metric, controller, baseline) -> percent.
 PAPER_CLAIMS: dict[str, list[tuple[str, str, str, float]]] = {
@@ -43,8 +43,7 @@ def controller_robot(scenario, robot, folder: Path):
     m = scenario.mismatch
     if not m.enabled:
         return robot
-    return mismatched_robot(robot, folder, base_mass=m.base_mass, arm_mass=m.arm_mass,
-                            base_inertia=m.base_inertia, link1_length=m.link1_length)
+    return mismatched_robot(robot, folder, **{key: getattr(m, key) for key in PAPER_MISMATCH})
 
 
 def run_one(scenario, controller_name: str, robot, out: Path, progress: bool = True, figures: bool = True) -> Result:

@@ -21,6 +21,7 @@ import tomli_w
 
 from ssmm_pin.control.nmpc.params import NmpcParams as _NmpcParams
 from ssmm_pin.errors import ScenarioError, SsmmError
+from ssmm_pin.model.variants import PAPER_MISMATCH
 from ssmm_pin.plant import ContactParams, Patch, SpeedDisturbance, Terrain
 from ssmm_pin.reference import ArmSquare
 
@@ -61,13 +62,13 @@ class Mismatch:
     """Model mismatch of section 6.3: relative changes applied to the controller's model."""
 
     enabled: bool = False
-    base_mass: float = 0.30
-    arm_mass: float = 0.10
-    base_inertia: float = 0.30
-    link1_length: float = 0.35
+    base_mass: float = PAPER_MISMATCH["base_mass"]
+    arm_mass: float = PAPER_MISMATCH["arm_mass"]
+    base_inertia: float = PAPER_MISMATCH["base_inertia"]
+    link1_length: float = PAPER_MISMATCH["link1_length"]
 
     def __post_init__(self):
-        for f in ("base_mass", "arm_mass", "base_inertia", "link1_length"):
+        for f in PAPER_MISMATCH:
             if getattr(self, f) <= -1:
                 raise ScenarioError(f"mismatch.{f}: a relative change must be > -1, got {getattr(self, f)}")
 

@@ -22,6 +22,7 @@ import numpy as np
 import yourdfpy
 
 from ssmm_pin.errors import UrdfError, UrdfNotFoundError
+from ssmm_pin.model.robot import DEFAULT_ARM_ARMATURE, GRAVITY
 from ssmm_pin.model.urdf import default_urdf_path
 
 #: example-robot-data fixed-base arms: name -> (URDF path under robots/, default tool link).
@@ -207,8 +208,8 @@ def compose_urdf(arm: str | Path, out_path: str | Path, mount=DEFAULT_MOUNT, loc
     return out_path
 
 
-def append_arm_model(arm: str | Path, mount=DEFAULT_MOUNT, lock: dict[str, float] | None = None, armature: float = 0.1,
-                     gravity: float = 9.8062):
+def append_arm_model(arm: str | Path, mount=DEFAULT_MOUNT, lock: dict[str, float] | None = None,
+                     armature: float = DEFAULT_ARM_ARMATURE, gravity: float = GRAVITY):
     """The same robot built with ``pinocchio.appendModel`` (base without its 3R arm + the arm model
     with its locked joints removed by ``buildReducedModel``). Returns a ``pinocchio.Model``."""
     import pinocchio as pin

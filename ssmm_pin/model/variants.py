@@ -10,18 +10,21 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-import yourdfpy
 
 from ssmm_pin.model.robot import Robot, load_robot
+
+#: Section 6.3's model mismatch, relative changes of the controller's model: the one definition
+#: (the keys and defaults of the scenarios' ``[mismatch]`` section come from here).
+PAPER_MISMATCH = {"base_mass": 0.30, "arm_mass": 0.10, "base_inertia": 0.30, "link1_length": 0.35}
 
 
 def mismatched_urdf(
     robot: Robot,
     out_path: Path,
-    base_mass: float = 0.30,
-    arm_mass: float = 0.10,
-    base_inertia: float = 0.30,
-    link1_length: float = 0.35,
+    base_mass: float = PAPER_MISMATCH["base_mass"],
+    arm_mass: float = PAPER_MISMATCH["arm_mass"],
+    base_inertia: float = PAPER_MISMATCH["base_inertia"],
+    link1_length: float = PAPER_MISMATCH["link1_length"],
 ) -> Path:
     """Write a copy of ``robot``'s URDF with relative parameter changes to ``out_path``.
 
@@ -33,6 +36,8 @@ def mismatched_urdf(
         link1_length: relative change of the first arm link's length: the offset from the first
             to the second arm joint and the first link's centre of mass scale with it.
     """
+    import yourdfpy  # imported here: scenarios read PAPER_MISMATCH without loading trimesh
+
     urdf = yourdfpy.URDF.load(str(robot.urdf_path), load_meshes=False, build_scene_graph=False)
     base = urdf.link_map["base_link"]
     base.inertial.mass *= 1.0 + base_mass
