@@ -6,6 +6,7 @@ model), a plant (:mod:`ssmm_pin.plant`: what the world does) and a controller
 """
 
 from ssmm_pin.errors import (
+    ArmError,
     CompilationError,
     ControllerError,
     FrameNotFoundError,
@@ -21,12 +22,14 @@ from ssmm_pin.errors import (
     UrdfError,
     UrdfNotFoundError,
     UrdfParseError,
+    ViewerError,
 )
 from ssmm_pin.model import Robot, load_robot
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "ArmError",
     "CompilationError",
     "ControllerError",
     "FrameNotFoundError",
@@ -43,6 +46,7 @@ __all__ = [
     "UrdfError",
     "UrdfNotFoundError",
     "UrdfParseError",
+    "ViewerError",
     "__version__",
     "load_robot",
 ]

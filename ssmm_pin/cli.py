@@ -21,7 +21,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
     q0 = robot.configuration()
     print(robot)
     print(f"urdf: {robot.urdf_path}")
-    print(f"joints (name: idx_q, idx_v):")
+    print("joints (name: idx_q, idx_v):")
     for name in robot.base_joint_names + robot.arm_joint_names:
         j = robot.joint(name)
         print(f"  {name}: q[{j.idx_q}:{j.idx_q + j.nq}] v[{j.idx_v}]")

@@ -45,6 +45,10 @@ class InertiaError(UrdfError):
     """A link's inertial parameters are not physical."""
 
 
+class ArmError(UrdfError):
+    """An arm cannot be mounted (unknown name, floating root, nothing actuated, unreadable mesh)."""
+
+
 class SymbolicBackendError(SsmmError):
     """The symbolic dynamics cannot be generated (no pinocchio.casadi, no compiled generator)."""
 
@@ -71,3 +75,7 @@ class ControllerError(SsmmError):
 
 class ResultError(SsmmError):
     """A run folder cannot be read or written."""
+
+
+class ViewerError(SsmmError):
+    """The meshcat server cannot be started or reached."""

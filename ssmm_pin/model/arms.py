@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import yourdfpy
 
-from ssmm_pin.errors import UrdfError, UrdfNotFoundError
+from ssmm_pin.errors import ArmError, UrdfNotFoundError
 from ssmm_pin.model.robot import DEFAULT_ARM_ARMATURE, GRAVITY
 from ssmm_pin.model.urdf import default_urdf_path
 
@@ -41,10 +41,6 @@ LOCK_PATTERN = re.compile(r"finger|gripper", re.IGNORECASE)
 #: Links and joints of the paper's 3R arm (removed before mounting another arm).
 PAPER_ARM = {"links": ("arm_link_1", "arm_link_2", "arm_link_3", "end_effector"),
              "joints": ("arm_joint_1", "arm_joint_2", "arm_joint_3", "end_effector_joint")}
-
-
-class ArmError(UrdfError):
-    """An arm cannot be mounted (unknown name, floating root, nothing actuated, unreadable mesh)."""
 
 
 def robots_share() -> Path:

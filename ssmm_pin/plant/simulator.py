@@ -20,7 +20,6 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-import pinocchio as pin
 
 from ssmm_pin.dynamics.codegen import compiled
 from ssmm_pin.errors import CompilationError, SsmmError
@@ -96,7 +95,6 @@ class Plant:
         q, v = ca.SX.sym("q", nq), ca.SX.sym("v", nv)
         u, mu, slip = ca.SX.sym("u", nu), ca.SX.sym("mu", 4), ca.SX.sym("slip", nv)
         D = ca.diag(ca.DM(r.damping))
-        B = sym.input_map(q)
         tau_c, p_trac, loads = self.contact.generalized_forces(sym, q, v, u, mu)
         arm_tau = ca.SX.zeros(nv)
         for k, iv in enumerate(r.arm_idx_v):

@@ -39,7 +39,6 @@ def tracking_figure(results: dict, path: Path, title: str = "") -> Path:
         ax.plot(lateral, ee[:, 2], color=COLORS.get(name), lw=1, label=LABELS.get(name, name))
     ax.set(xlabel="end effector, lateral in base frame [m]", ylabel="height [m]", title="arm path")
     names = any_res.metadata.get("input_names", [])
-    t = any_res["t"]
     for j in range(min(3, any_res["ref_arm"].shape[1])):
         ea, ua = axes[j, 2], axes[j, 3]
         for name, res in results.items():

@@ -24,17 +24,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ssmm_pin.errors import SsmmError
+from ssmm_pin.errors import ViewerError
 
 #: Default frame rate of recorded animations [frames/s].
 DEFAULT_FPS = 10.0
 #: Scene paths of the overlays.
 REFERENCE_PATH, TRAIL_PATH, EE_TRACE_PATH, TARGET_PATH, TERRAIN_PATH = (
     "reference", "base_trail", "ee_trace", "arm_target", "terrain")
-
-
-class ViewerError(SsmmError):
-    """The meshcat server cannot be started or reached."""
 
 
 class MeshcatServer:
