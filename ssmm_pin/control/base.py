@@ -31,6 +31,11 @@ class Command:
     stats: dict = field(default_factory=dict)
 
 
+def zero_non_finite(u: np.ndarray) -> np.ndarray:
+    """``u`` with every NaN or inf entry replaced by 0."""
+    return np.where(np.isfinite(u), u, 0.0)
+
+
 def tracking_errors(robot, q, v, ref: dict, k: int = 0) -> dict[str, np.ndarray]:
     """Errors of the paper's outputs at reference row ``k``, as reference minus measurement.
 
@@ -64,8 +69,7 @@ class Controller(abc.ABC):
 
     def saturate(self, u: np.ndarray) -> np.ndarray:
         """Clip ``u`` into the input bounds; a non-finite entry becomes 0."""
-        u = np.where(np.isfinite(u), u, 0.0)
-        return np.clip(u, -self.u_max, self.u_max)
+        return np.clip(zero_non_finite(u), -self.u_max, self.u_max)
 
     @abc.abstractmethod
     def reset(self) -> None:

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ssmm_pin.control.base import zero_non_finite
 from ssmm_pin.errors import ResultError
 from ssmm_pin.experiments.metrics import compute_metrics
 from ssmm_pin.plant import Plant
@@ -165,7 +166,7 @@ def _run(scenario, controller, robot, reference, plant, progress: bool, label: s
         u = np.asarray(cmd.u, dtype=float)
         beyond, non_finite = input_events(u, robot.input_limits)
         if non_finite:
-            u = np.where(np.isfinite(u), u, 0.0)
+            u = zero_non_finite(u)
         x, y, yaw = robot.base_pose(meas.q)
         prev_yaw = yaw if prev_yaw is None else prev_yaw + np.arctan2(np.sin(yaw - prev_yaw), np.cos(yaw - prev_yaw))
         yaw_unwrapped.append(prev_yaw)

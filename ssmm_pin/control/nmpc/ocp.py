@@ -165,15 +165,6 @@ class Ocp:
         rows = np.column_stack([ref["x"], ref["y"], ref["yaw"], ref["v"], ref["w"], ref["arm"]])
         return np.concatenate([x0, rows.ravel()]), rows
 
-    def inputs(self, w: np.ndarray) -> np.ndarray:
-        """The plan's inputs, (N, nu)."""
-        return w[: self.N * self.nz].reshape(self.N, self.nz)[:, self.nx :]
-
-    def states(self, w: np.ndarray) -> np.ndarray:
-        """The plan's states x_0..x_N, (N + 1, nx)."""
-        Z = w[: self.N * self.nz].reshape(self.N, self.nz)[:, : self.nx]
-        return np.vstack([Z, w[self.N * self.nz :]])
-
     def first_input(self, w: np.ndarray) -> np.ndarray:
         """u_0 of the plan ``w``."""
         return w[self.nx : self.nz]

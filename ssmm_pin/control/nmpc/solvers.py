@@ -68,7 +68,6 @@ class CondensedRti:
         self.qp_data = BufferedFunction(functions.qp)
         self.passivity_stage = BufferedFunction(functions.passivity_stage) if functions.passivity_stage is not None else None
         self.qp = None
-        self.last_qp = None  # (H, g, C, lo, hi, lb, ub) of the last step, for inspection
 
     def reset(self) -> None:
         self.qp = None
@@ -106,15 +105,13 @@ class CondensedRti:
         du = res.x
         found = res.info.status == proxsuite.proxqp.PROXQP_SOLVED and bool(np.isfinite(du.sum()))
         qp_iterations = res.info.iter
-        w = self.plan_of_step(w0, pvec, du, Gam, c)
-        self.last_qp = (H, g, C, lo, hi, lb, ub)
         socs, settled = 0, True
         if found and self.passivity_stage is not None and self.params.passivity_soc:
-            w, socs, found, settled = self._passivity_corrections(w, w0, pvec, H, g, C, lo, hi, lb, ub, Gam, c)
-        return Solution(w, found, qp.results.info.status.name, 1,
+            du, socs, found, settled = self._passivity_corrections(w0, pvec, H, g, C, lo, hi, lb, ub, Gam, c)
+        return Solution(self.plan_of_step(w0, pvec, du, Gam, c), found, qp.results.info.status.name, 1,
                         {"qp_iterations": qp_iterations, "socs": socs, "settled": settled})
 
-    def _passivity_corrections(self, w, w0, pvec, H, g, C, lo, hi, lb, ub, Gam, c):
+    def _passivity_corrections(self, w0, pvec, H, g, C, lo, hi, lb, ub, Gam, c):
         """Row k's linear model along the step is ``l_k(du) = pp_k + C_k du`` (``pp_k = eps -
         hi_k``); at the new plan the row is ``p_k``, so its model is off by ``e_k = p_k - l_k(du)``.
         The QP is re-solved with ``l_k(du') + e_k <= eps`` for the active rows (only bounds
@@ -126,7 +123,8 @@ class CondensedRti:
         re-solve keeps that active set and solves its equality-constrained QP directly (``H``
         solved once per active set; a row whose multiplier turns negative leaves the set); the
         result is checked against every bound and row, and ProxQP re-solves whenever the check
-        fails or another constraint is active. Returns (plan, corrections, found, settled)."""
+        fails or another constraint is active. Returns (the corrected step ``du``, corrections,
+        found, settled); on a failed re-solve, the last good step."""
         N, qp = self.ocp.N, self.qp
         n_rows = C.shape[0]
         first = n_rows - N  # the passivity rows follow the joint-limit rows
@@ -142,9 +140,9 @@ class CondensedRti:
             history = {i: h for i, h in history.items() if i in active}
             while True:
                 if active.size == 0:
-                    return self._plan(w, n, w0, pvec, du, Gam, c), n, True, True
+                    return du, n, True, True
                 if n == self.params.passivity_soc:
-                    return self._plan(w, n, w0, pvec, du, Gam, c), n, True, False
+                    return du, n, True, False
                 shift = 0.0
                 for i in active:
                     k = i - first
@@ -161,7 +159,7 @@ class CondensedRti:
                     shift = max(shift, abs(new - hi_soc[i]))
                     hi_soc[i] = new
                 if shift < SOC_TOL:
-                    return self._plan(w, n, w0, pvec, du, Gam, c), n, True, True
+                    return du, n, True, True
                 n += 1
                 step = None
                 if direct:
@@ -176,13 +174,9 @@ class CondensedRti:
                 du = step
             qp.update(l=lo, u=hi_soc, l_box=lb, u_box=ub)  # same H and rows: no new factorization of H
             qp.solve()
+            if qp.results.info.status != proxsuite.proxqp.PROXQP_SOLVED or not np.isfinite(qp.results.x.sum()):
+                return du, n, False, False
             du = qp.results.x.copy()
-            if qp.results.info.status != proxsuite.proxqp.PROXQP_SOLVED or not np.isfinite(du.sum()):
-                return w, n, False, False
-
-    def _plan(self, w, n, w0, pvec, du, Gam, c) -> np.ndarray:
-        """The plan of the corrected step ``du`` (``w``, the uncorrected plan, if ``n == 0``)."""
-        return self.plan_of_step(w0, pvec, du, Gam, c) if n else w
 
     def _stage(self, k, w0, pvec, du, Gam, c) -> tuple[np.ndarray, np.ndarray]:
         """``(x_k, u_k)`` of the plan of the step ``du`` (only stage k's rows of ``Gam``)."""
