@@ -3,6 +3,9 @@ PID, NMPC and R-NMPC; writes one comparison folder per test and REPORT.md with o
 percentages next to the paper's.
 
     python scripts/reproduce_paper.py [--out runs/paper] [--duration S] [--tests a,b,...] [--workers 2]
+                                      [--gains FILE ...]
+
+The baselines run with the shipped (tuned) gains, or those of ``--gains`` files (``ssmm-pin tune``).
 
 The tests run in ``--workers`` processes (one test per process at a time; the per-run progress
 bars are off then, a bar over tests remains). Unless ``--no-converged``, each test also runs NMPC
@@ -24,7 +27,7 @@ from tqdm import tqdm
 
 from ssmm_pin import load_robot
 from ssmm_pin.experiments import available_scenarios, load_scenario
-from ssmm_pin.experiments.compare import compare, report_markdown, run_one
+from ssmm_pin.experiments.compare import compare, run_one
 from ssmm_pin.experiments.metrics import input_variation
 
 #: Acceptance of the default NMPC against the converged OCP (issue 13): C_zeta_b within this
@@ -59,19 +62,20 @@ CHECK_HEADER = [
 ]
 
 
-def _one_test(name: str, out: str, duration: float | None, progress: bool, converged: bool = True) -> tuple[str, str, float]:
+def _one_test(name: str, out: str, duration: float | None, progress: bool, converged: bool = True,
+              gains: tuple[str, ...] = ()) -> tuple[str, str, float]:
     """Run the three controllers on one test (and NMPC, R-NMPC with the converged OCP); returns
     (name, report section, wall time [s])."""
     robot = load_robot()
-    scen = load_scenario(name)
+    scen = load_scenario(name, gains=gains)
     if duration:
         scen = scen.with_duration(duration)
     t0 = time.perf_counter()
     folder = Path(out) / name
     results = compare(scen, robot, folder, progress=progress)
-    section = report_markdown(scen, {n: r.metrics for n, r in results.items()})
+    section = (folder / "report.md").read_text()
     if converged:
-        conv_scen = load_scenario(name, ["control.solver=sqp"])
+        conv_scen = load_scenario(name, ["control.solver=sqp"], gains=gains)
         if duration:
             conv_scen = conv_scen.with_duration(duration)
         conv = {n: run_one(conv_scen, n, robot, folder / f"{n}-sqp", progress=progress) for n in ("nmpc", "rnmpc")}
@@ -88,6 +92,8 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=None, help="shorten every test (default: full length)")
     ap.add_argument("--tests", default=",".join(available_scenarios()))
     ap.add_argument("--workers", type=int, default=2, help="processes (default 2; 1 = in this process)")
+    ap.add_argument("--gains", action="append", default=[], metavar="FILE",
+                    help="gains file(s) of the baselines (default: the shipped tuned gains)")
     ap.add_argument("--no-converged", dest="converged", action="store_false",
                     help="skip the NMPC/R-NMPC runs with the OCP solved to convergence")
     args = ap.parse_args(argv)
@@ -104,11 +110,11 @@ def main(argv=None) -> int:
     sections: dict[str, str] = {}
     if args.workers == 1:
         for name in names:
-            _, sections[name], wall = _one_test(name, str(out), args.duration, True, args.converged)
+            _, sections[name], wall = _one_test(name, str(out), args.duration, True, args.converged, tuple(args.gains))
             print(f"{name}: done in {wall:.1f} s", flush=True)
     else:
         with ProcessPoolExecutor(max_workers=args.workers) as pool:
-            jobs = [pool.submit(_one_test, n, str(out), args.duration, False, args.converged) for n in names]
+            jobs = [pool.submit(_one_test, n, str(out), args.duration, False, args.converged, tuple(args.gains)) for n in names]
             for job in tqdm(as_completed(jobs), total=len(jobs), desc="tests", unit="test"):
                 name, sections[name], wall = job.result()
                 tqdm.write(f"{name}: done in {wall:.1f} s")

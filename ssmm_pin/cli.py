@@ -41,7 +41,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
 def _scenario(args):
     from ssmm_pin.experiments import load_scenario
 
-    scen = load_scenario(args.scenario, args.set or [])
+    scen = load_scenario(args.scenario, args.set or [], gains=args.gains or [])
     return scen.with_duration(args.duration) if args.duration is not None else scen
 
 
@@ -108,13 +108,15 @@ def _html_for(args, folders: list[Path]) -> None:
 
 
 def _cmd_sweep(args) -> int:
+    from ssmm_pin.experiments.scenario import gains_overrides
     from ssmm_pin.experiments.sweep import SweepSpec, parse_vary, sweep
 
     if not args.vary:
         raise ScenarioError("sweep: give at least one --vary KEY=LO:HI:N")
     spec = SweepSpec(scenario=args.scenario, controllers=tuple(args.controller or ["pid", "nmpc", "rnmpc"]),
                      vary=dict(parse_vary(v) for v in args.vary), samples=args.samples, seed=args.seed,
-                     duration=args.duration, overrides=tuple(args.set or []))
+                     duration=args.duration,
+                     overrides=tuple(o for g in args.gains or [] for o in gains_overrides(g)) + tuple(args.set or []))
     out = Path(args.out) if args.out else Path("runs") / f"sweep-{Path(args.scenario).stem}"
     rows = sweep(spec, out, workers=args.workers, scheduler=args.scheduler, dask_local=args.dask_local)
     failed = sum(r["status"] != "ok" for r in rows)
@@ -157,6 +159,26 @@ def _cmd_compare(args) -> int:
     return 0
 
 
+def _cmd_tune(args) -> int:
+    from ssmm_pin.experiments import load_scenario
+    from ssmm_pin.experiments.tuning import GAINS_CLASS, neighbours_markdown, tune, write_tune_folder
+
+    scenarios = []
+    for name in args.scenario:
+        scen = load_scenario(name, args.set or [], gains=args.gains or [])
+        scenarios.append(scen.with_duration(args.duration) if args.duration is not None else scen)
+    start = getattr(scenarios[0], args.controller) if args.controller in GAINS_CLASS else None
+    result = tune(args.controller, scenarios, budget=args.budget, seed=args.seed, n_init=args.n_init,
+                  workers=args.workers, start=start)
+    out = Path(args.out) if args.out else Path("runs") / f"tune-{args.controller}"
+    write_tune_folder(result, out)
+    print(neighbours_markdown(result))
+    worst = result.worst_neighbour()
+    print(f"{result.settings['evaluations']} evaluations; best ±20 % neighbour: {worst.knob} x{worst.factor} "
+          f"({worst.change:+.2%}); gains: {out / 'gains.toml'} (use with --gains), figure: {out / 'tuning.png'}")
+    return 0
+
+
 def _cmd_demo(args) -> int:
     from ssmm_pin import load_robot
     from ssmm_pin.experiments import load_scenario
@@ -171,6 +193,9 @@ def _cmd_demo(args) -> int:
     print((out / "report.md").read_text())
     print(f"figures: {out / 'tracking.png'}, {out / 'indices.png'}; 3D: {out / 'animation.html'} (R-NMPC)")
     return 0
+
+
+GAINS_HELP = "a gains file ([pid] / [adrc] tables, e.g. from `ssmm-pin tune`) over the scenario's (repeatable)"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -195,6 +220,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--set", action="append", metavar="KEY=VALUE",
                        help="override a scenario value, e.g. disturbance.angular_amplitude=0.2 (repeatable)")
         p.add_argument("--html", action="store_true", help="also write animation.html (self-contained 3D view) per run")
+        p.add_argument("--gains", action="append", metavar="FILE", help=GAINS_HELP)
         p.add_argument("--arm", default=None, metavar="NAME|PATH",
                        help="mount another arm: an example-robot-data name (z1, panda, ur5, ...) or a fixed-base arm URDF")
         p.set_defaults(func=func)
@@ -206,6 +232,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--duration", type=float, default=None, help="run length [s] (default: the scenario's)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="fixed override of every run")
+    p.add_argument("--gains", action="append", metavar="FILE", help=GAINS_HELP)
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://host:8786")
     p.add_argument("--dask-local", action="store_true", help="run on a Dask LocalCluster of --workers processes")
@@ -219,6 +246,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--arm", default=None, metavar="NAME|PATH", help="the arm the run was made with (default: the recorded URDF)")
     p.add_argument("--exit-after", type=float, default=None, metavar="S", help="stop serving after S seconds")
     p.set_defaults(func=_cmd_view)
+    p = sub.add_parser("tune", help="tune the PID's or the ADRC's free gains on the nominal case of scenarios")
+    p.add_argument("scenario", nargs="+", help="the tests whose nominal cases (no disturbance, no mismatch) make the objective")
+    p.add_argument("--controller", choices=["pid", "adrc"], required=True, help="pid, or adrc (run in the R-NMPC)")
+    p.add_argument("--budget", type=int, default=150, help="closed-loop evaluations (one run per scenario each)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the Sobol start points")
+    p.add_argument("--n-init", type=int, default=8, help="Sobol start points per channel group")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes for the Sobol points and the check")
+    p.add_argument("--duration", type=float, default=None, help="run length [s] (default: each scenario's)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override of every scenario")
+    p.add_argument("--gains", action="append", metavar="FILE", help="start from these gains (default: the shipped ones)")
+    p.add_argument("--out", default=None, help="output folder (default: runs/tune-<controller>)")
+    p.set_defaults(func=_cmd_tune)
     p = sub.add_parser("demo", help="a short circle-disturbance comparison with figures (the Quick start job)")
     p.add_argument("--duration", type=float, default=30.0)
     p.add_argument("--out", default=None)

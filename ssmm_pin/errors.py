@@ -73,6 +73,10 @@ class ControllerError(SsmmError):
     """A controller is misconfigured."""
 
 
+class RunAborted(SsmmError):
+    """A closed-loop run stopped early: the robot left the reference by more than allowed."""
+
+
 class ResultError(SsmmError):
     """A run folder cannot be read or written."""
 

@@ -1,6 +1,5 @@
 """The world: plant physics, disturbances, references, IK, scenarios, runner."""
 
-import re
 
 import numpy as np
 import pinocchio as pin
@@ -11,7 +10,7 @@ from ssmm_pin.control import PidController, make_controller
 from ssmm_pin.experiments import Result, available_scenarios, load_scenario, run
 from ssmm_pin.experiments.scenario import scenario_from_dict
 from ssmm_pin.model.variants import mismatched_robot
-from ssmm_pin.plant import ContactParams, Patch, Plant, SpeedDisturbance, Terrain
+from ssmm_pin.plant import Patch, Plant, SpeedDisturbance, Terrain
 from ssmm_pin.reference import ArmReference, ArmSquare, Circle, Lemniscate, shoulder_position, solve_ik
 
 

@@ -1,5 +1,7 @@
 """Controllers sharing one contract: PID, NMPC, ADRC compensation, R-NMPC."""
 
+from __future__ import annotations
+
 from ssmm_pin.control.adrc import AdrcCompensator, AdrcParams, RobustNmpcController, fal
 from ssmm_pin.control.base import Command, Controller, tracking_errors
 from ssmm_pin.control.nmpc import NmpcController, NmpcParams
@@ -8,8 +10,11 @@ from ssmm_pin.control.pid import PidController, PidGains
 CONTROLLERS = ("pid", "nmpc", "rnmpc")
 
 
-def make_controller(name: str, robot, period: float = 0.05, **nmpc_options) -> Controller:
-    """Build a controller by name for the robot model it predicts with.
+def make_controller(name: str, robot, period: float = 0.05, *, pid: PidGains | None = None,
+                    adrc: AdrcParams | None = None, **nmpc_options) -> Controller:
+    """Build a controller by name for the robot model it predicts with: ``pid`` gains for "pid"
+    (default :class:`PidGains`' tuned ones), ``nmpc_options`` (:class:`NmpcParams` fields) for
+    "nmpc" and "rnmpc", ``adrc`` for "rnmpc" (default :class:`AdrcParams`' tuned ones).
 
     Raises:
         ControllerError: unknown name (lists the valid ones).
@@ -17,11 +22,11 @@ def make_controller(name: str, robot, period: float = 0.05, **nmpc_options) -> C
     from ssmm_pin.errors import ControllerError
 
     if name == "pid":
-        return PidController(robot, period=period)
+        return PidController(robot, pid or PidGains(), period=period)
     if name == "nmpc":
         return NmpcController(robot, NmpcParams(dt=period, **nmpc_options))
     if name == "rnmpc":
-        return RobustNmpcController(robot, NmpcParams(dt=period, **nmpc_options))
+        return RobustNmpcController(robot, NmpcParams(dt=period, **nmpc_options), adrc or AdrcParams())
     raise ControllerError(f"unknown controller '{name}' (valid: {', '.join(CONTROLLERS)})")
 
 

@@ -34,8 +34,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ssmm_pin.control.base import Command, Controller
+from ssmm_pin.control.base import Command, Controller, check_gains
 from ssmm_pin.control.nmpc import NmpcController, NmpcParams
+from ssmm_pin.errors import ControllerError
 
 
 def fal(e, alpha: float, delta: float):
@@ -79,6 +80,18 @@ class AdrcParams:
     linear: bool = False
     substeps: int = 5
     u_c_max: float = 1.0
+
+    def __post_init__(self):
+        for name, value in vars(self).items():
+            if isinstance(value, list):
+                object.__setattr__(self, name, tuple(value))
+        check_gains(self, {"observer_bandwidth": 2, "controller_bandwidth": 2, "controller_scale": 2,
+                           "observer_alpha": 3, "observer_delta": 2, "resync_error": 2, "control_alpha": 2},
+                    positive=("observer_bandwidth", "controller_bandwidth", "observer_scale", "controller_scale",
+                              "observer_delta", "resync_error", "control_delta", "substeps", "u_c_max"),
+                    unit_interval=("observer_alpha", "control_alpha"))
+        if not isinstance(self.substeps, int):
+            raise ControllerError(f"AdrcParams.substeps: needs an integer >= 1, got {self.substeps!r}")
 
 
 class AdrcCompensator:

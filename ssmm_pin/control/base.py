@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ssmm_pin.errors import ControllerError
 from ssmm_pin.reference.errors import base_errors
 
 
@@ -34,6 +35,27 @@ class Command:
 def zero_non_finite(u: np.ndarray) -> np.ndarray:
     """``u`` with every NaN or inf entry replaced by 0."""
     return np.where(np.isfinite(u), u, 0.0)
+
+
+def check_gains(params, lengths: dict[str, int], positive=(), unit_interval=()) -> None:
+    """Validate the numeric fields of a frozen gain dataclass ``params``: finite and >= 0 (> 0 for
+    the fields in ``positive``, in (0, 1] for those in ``unit_interval``), tuples of the lengths in
+    ``lengths``. Raises :class:`~ssmm_pin.errors.ControllerError` naming the field and its value."""
+    owner = type(params).__name__
+    for name, value in vars(params).items():
+        if isinstance(value, bool) or isinstance(value, str):
+            continue
+        flat = value if isinstance(value, tuple) else (value,)
+        if name in lengths and len(flat) != lengths[name]:
+            raise ControllerError(f"{owner}.{name}: needs {lengths[name]} values, got {value!r}")
+        for v in flat:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+                raise ControllerError(f"{owner}.{name}: needs finite numbers, got {value!r}")
+            if name in unit_interval and not 0 < v <= 1:
+                raise ControllerError(f"{owner}.{name}: needs values in (0, 1], got {value!r}")
+            if v < 0 or (name in positive and v == 0):
+                valid = "> 0" if name in positive else ">= 0"
+                raise ControllerError(f"{owner}.{name}: needs values {valid}, got {value!r}")
 
 
 def tracking_errors(robot, q, v, ref: dict, k: int = 0) -> dict[str, np.ndarray]:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ssmm_pin.control.base import Command, Controller, tracking_errors
+from ssmm_pin.control.base import Command, Controller, check_gains, tracking_errors
 
 
 @dataclass(frozen=True)
@@ -30,6 +30,11 @@ class PidGains:
     arm: tuple[float, float, float] = (8.0, 2.0, 1.5)
     derivative_filter: float = 0.02  # time constant of the derivative filter [s]
     integral_limit: float = 5.0  # |integral state| bound [error unit * s]
+
+    def __post_init__(self):
+        for name in ("along", "heading", "arm"):
+            object.__setattr__(self, name, tuple(getattr(self, name)))
+        check_gains(self, {"along": 3, "heading": 3, "arm": 3}, positive=("cross_heading_max", "integral_limit"))
 
 
 class PidController(Controller):

@@ -9,6 +9,7 @@ import tempfile
 from pathlib import Path
 
 from ssmm_pin.control import CONTROLLERS, make_controller
+from ssmm_pin.experiments.effort import holding_effort
 from ssmm_pin.experiments.runner import Result, run
 from ssmm_pin.model.urdf import default_urdf_path
 from ssmm_pin.model.variants import PAPER_MISMATCH, mismatched_robot
@@ -46,6 +47,14 @@ def controller_robot(scenario, robot, folder: Path):
     return mismatched_robot(robot, folder, **{key: getattr(m, key) for key in PAPER_MISMATCH})
 
 
+def scenario_controller(scenario, controller_name: str, model_robot):
+    """The controller ``controller_name`` with the scenario's settings (``[control]`` for the
+    NMPC, ``[pid]``, ``[adrc]``) for the robot model it predicts with."""
+    options = scenario.control.nmpc_options() if controller_name != "pid" else {}
+    return make_controller(controller_name, model_robot, scenario.timing.control_period,
+                           pid=scenario.pid, adrc=scenario.adrc, **options)
+
+
 def run_one(scenario, controller_name: str, robot, out: Path, progress: bool = True, figures: bool = True) -> Result:
     """One run into the folder ``out`` (metrics, time series, scenario, figures)."""
     from ssmm_pin.viz.figures import tracking_figure
@@ -53,8 +62,7 @@ def run_one(scenario, controller_name: str, robot, out: Path, progress: bool = T
     work = Path(tempfile.mkdtemp(prefix="ssmm-model-"))
     try:
         model_robot = controller_robot(scenario, robot, work)
-        options = scenario.control.nmpc_options() if controller_name != "pid" else {}
-        ctrl = make_controller(controller_name, model_robot, scenario.timing.control_period, **options)
+        ctrl = scenario_controller(scenario, controller_name, model_robot)
         res = run(scenario, ctrl, robot, progress=progress)
         if scenario.mismatch.enabled:
             res.extra_files.append(model_robot.urdf_path)
@@ -94,21 +102,30 @@ def compare(scenario, robot, out: Path, controllers=CONTROLLERS, progress: bool 
     tracking_figure(results, out / "tracking.png", f"{scenario.name} ({scenario.duration:.0f} s)")
     metrics_figure({n: r.metrics for n, r in results.items()}, out / "indices.png", scenario.name)
     (out / "scenario.toml").write_text(scenario.to_toml())
-    report = report_markdown(scenario, {n: r.metrics for n, r in results.items()})
+    first = next(iter(results.values()))
+    holding = holding_effort(robot, scenario, first["t"])
+    report = report_markdown(scenario, {n: r.metrics for n, r in results.items()}, holding)
     (out / ".report.md.tmp").write_text(report)
     (out / ".report.md.tmp").replace(out / "report.md")
-    (out / "summary.json").write_text(json.dumps({n: r.metrics for n, r in results.items()}, indent=2))
+    summary = {**{n: r.metrics for n, r in results.items()}, "holding_effort": holding}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return results
 
 
-def report_markdown(scenario, metrics: dict[str, dict]) -> str:
-    """The improvement table of one test, ours next to the paper's."""
+def report_markdown(scenario, metrics: dict[str, dict], holding: dict[str, float] | None = None) -> str:
+    """The improvement table of one test, ours next to the paper's; with ``holding``
+    (:func:`~ssmm_pin.experiments.effort.holding_effort`), the share of each controller's C_u
+    that only holds the reference against the ground, friction and gravity."""
     lines = [f"# {scenario.name} ({scenario.duration:.0f} s)", "", scenario.description, ""]
     lines += ["| metric | " + " | ".join(metrics) + " |", "|---|" + "---|" * len(metrics)]
     for key in ("C_zeta_b", "C_u_b", "C_tot_b", "C_zeta_a", "C_u_a", "C_tot_a", "rms_position_error_b",
                 "max_position_error_b", "du_tau_b", "du_F_b", "du_a", "solve_time_ms_median", "solve_time_ms_p95",
                 "solver_failures", "input_bound_violations", "non_finite_inputs", "realtime_factor"):
         lines.append(f"| {key} | " + " | ".join(f"{m[key]:.4g}" for m in metrics.values()) + " |")
+    if holding:
+        for key in ("C_u_b", "C_u_a"):
+            lines.append(f"| {key} holding the reference (any controller) | "
+                         + " | ".join(f"{holding[key]:.4g} ({100 * holding[key] / m[key]:.0f} %)" for m in metrics.values()) + " |")
     claims = PAPER_CLAIMS.get(scenario.name, [])
     if claims:
         lines += ["", "| change | paper | ours |", "|---|---|---|"]

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,7 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from ssmm_pin.control.base import zero_non_finite
-from ssmm_pin.errors import ResultError
+from ssmm_pin.errors import ResultError, RunAborted
+from ssmm_pin.experiments.folders import atomic_folder
 from ssmm_pin.experiments.metrics import compute_metrics
 from ssmm_pin.plant import Plant
 
@@ -64,23 +64,14 @@ class Result:
 
     def save(self, folder: str | Path) -> Path:
         """Write the run folder (atomically: temporary folder, then rename). Returns its path."""
-        folder = Path(folder)
-        folder.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}-", dir=folder.parent))
-        try:
+        with atomic_folder(folder) as tmp:
             np.savez_compressed(tmp / "timeseries.npz", **self.series)
             (tmp / "metrics.json").write_text(json.dumps(self.metrics, indent=2))
             (tmp / "metadata.json").write_text(json.dumps(self.metadata, indent=2, default=str))
             (tmp / "scenario.toml").write_text(self.scenario_toml)
             for extra in self.extra_files:
                 shutil.copy(extra, tmp / Path(extra).name)
-            if folder.exists():
-                shutil.rmtree(folder)
-            tmp.rename(folder)
-        finally:
-            if tmp.exists():
-                shutil.rmtree(tmp, ignore_errors=True)
-        return folder
+        return Path(folder)
 
     @classmethod
     def load(cls, folder: str | Path) -> Result:
@@ -122,7 +113,8 @@ def initial_configuration(scenario, robot, reference) -> np.ndarray:
     return robot.configuration(r0["x"][0] + dx, r0["y"][0] + dy, r0["yaw"][0] + dyaw, arm=r0["arm"][0])
 
 
-def run(scenario, controller, robot, *, reference=None, plant=None, progress: bool = True, label: str = "") -> Result:
+def run(scenario, controller, robot, *, reference=None, plant=None, progress: bool = True, label: str = "",
+        abort_error: float | None = None) -> Result:
     """Run ``controller`` in ``scenario``'s world on the true ``robot``, with one BLAS thread.
 
     The controllers' matrices are small (the NMPC's condensed QP is 100 x 100): OpenBLAS threads
@@ -136,14 +128,16 @@ def run(scenario, controller, robot, *, reference=None, plant=None, progress: bo
         robot: the true robot (the plant's); the controller holds its own model.
         reference, plant: prebuilt ones (default: built from the scenario).
         progress: show a progress bar over simulated time.
+        abort_error: stop with :class:`~ssmm_pin.errors.RunAborted` as soon as the base is farther
+            than this from the reference [m] (a diverging loop, e.g. while tuning; default: never).
     """
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1, user_api="blas"):
-        return _run(scenario, controller, robot, reference, plant, progress, label)
+        return _run(scenario, controller, robot, reference, plant, progress, label, abort_error)
 
 
-def _run(scenario, controller, robot, reference, plant, progress: bool, label: str) -> Result:
+def _run(scenario, controller, robot, reference, plant, progress: bool, label: str, abort_error=None) -> Result:
     from tqdm import tqdm
 
     reference = scenario.build_reference(robot) if reference is None else reference
@@ -168,6 +162,13 @@ def _run(scenario, controller, robot, reference, plant, progress: bool, label: s
         if non_finite:
             u = zero_non_finite(u)
         x, y, yaw = robot.base_pose(meas.q)
+        if abort_error is not None:
+            r = reference.sample([meas.t])
+            off = float(np.hypot(x - r["x"][0], y - r["y"][0]))
+            if not off <= abort_error:
+                bar.close()
+                raise RunAborted(f"{controller.name} on {scenario.name}: the base is {off:.3g} m from the reference "
+                                 f"at t = {meas.t:.2f} s (abort_error = {abort_error} m)")
         prev_yaw = yaw if prev_yaw is None else prev_yaw + np.arctan2(np.sin(yaw - prev_yaw), np.cos(yaw - prev_yaw))
         yaw_unwrapped.append(prev_yaw)
         rows["t"].append(meas.t)

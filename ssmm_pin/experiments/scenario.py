@@ -2,7 +2,8 @@
 
 A scenario file has a top level (``name``, ``description``, ``duration``) and sections
 ``[path]``, ``[arm]``, ``[disturbance]``, ``[terrain]`` (with ``[[terrain.patches]]``),
-``[contact]``, ``[mismatch]``, ``[timing]``, ``[initial]``, ``[control]``; every key is optional except
+``[contact]``, ``[mismatch]``, ``[timing]``, ``[initial]``, ``[control]`` (the NMPC), ``[pid]``
+(:class:`~ssmm_pin.control.PidGains`), ``[adrc]`` (:class:`~ssmm_pin.control.AdrcParams`); every key is optional except
 ``name`` and ``duration``. An unknown key, a wrong type or a bad value is a
 :class:`~ssmm_pin.errors.ScenarioError` naming the file and the key.
 """
@@ -19,7 +20,9 @@ from pathlib import Path
 
 import tomli_w
 
+from ssmm_pin.control.adrc import AdrcParams
 from ssmm_pin.control.nmpc.params import NmpcParams as _NmpcParams
+from ssmm_pin.control.pid import PidGains
 from ssmm_pin.errors import ScenarioError, SsmmError
 from ssmm_pin.model.variants import PAPER_MISMATCH
 from ssmm_pin.plant import ContactParams, Patch, SpeedDisturbance, Terrain
@@ -157,6 +160,8 @@ class Scenario:
     timing: Timing = field(default_factory=Timing)
     initial: Initial = field(default_factory=Initial)
     control: ControlSpec = field(default_factory=ControlSpec)
+    pid: PidGains = field(default_factory=PidGains)
+    adrc: AdrcParams = field(default_factory=AdrcParams)
     source: str = ""
 
     def __post_init__(self):
@@ -194,7 +199,11 @@ _SECTIONS = {
     "timing": Timing,
     "initial": Initial,
     "control": ControlSpec,
+    "pid": PidGains,
+    "adrc": AdrcParams,
 }
+#: Sections a gains file (``ssmm-pin tune``'s output, ``--gains FILE``) may hold.
+GAIN_SECTIONS = ("pid", "adrc")
 
 
 def _coerce(value, hint, where: str):
@@ -297,8 +306,41 @@ def parse_override(text: str) -> tuple[list[str], object]:
     return key.strip().split("."), value
 
 
-def load_scenario(name_or_path: str | Path, overrides: list[str] = ()) -> Scenario:
-    """Load a shipped scenario by name or any scenario TOML by path, with ``KEY=VALUE`` overrides.
+def read_gains(path: str | Path) -> dict[str, dict]:
+    """The ``[pid]`` / ``[adrc]`` tables of a gains file (``ssmm-pin tune``'s output; its
+    ``[tune]`` table, how the gains were found, is not read).
+
+    Raises:
+        ScenarioError: missing or unreadable file, or another top-level table.
+    """
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise ScenarioError(f"--gains {path}: cannot read it ({exc})") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"--gains {path}: not valid TOML ({exc})") from exc
+    unknown = set(data) - {*GAIN_SECTIONS, "tune"}
+    if unknown:
+        raise ScenarioError(f"--gains {path}: unknown table(s) {sorted(unknown)} (valid: {', '.join(GAIN_SECTIONS)}, tune)")
+    return {k: data[k] for k in GAIN_SECTIONS if k in data}
+
+
+def gains_overrides(path: str | Path) -> list[str]:
+    """A gains file as ``--set`` overrides (``pid.along=[...]``...), e.g. for a sweep's workers,
+    which may not see the file."""
+    def toml(value) -> str:
+        if isinstance(value, list):
+            return "[" + ", ".join(toml(v) for v in value) + "]"
+        return tomli_w.dumps({"v": value})[4:].strip()
+
+    return [f"{section}.{key}={toml(value)}" for section, table in read_gains(path).items() for key, value in table.items()]
+
+
+def load_scenario(name_or_path: str | Path, overrides: list[str] = (), gains: list[str | Path] = ()) -> Scenario:
+    """Load a shipped scenario by name or any scenario TOML by path, with the ``[pid]`` /
+    ``[adrc]`` tables of the ``gains`` files (see :func:`read_gains`) over the file's, and then
+    ``KEY=VALUE`` overrides.
 
     Raises:
         ScenarioError: unknown name (lists the shipped ones), unreadable file, bad key or value.
@@ -315,6 +357,9 @@ def load_scenario(name_or_path: str | Path, overrides: list[str] = ()) -> Scenar
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML ({exc})") from exc
+    for gains_file in gains:
+        for section, table in read_gains(gains_file).items():
+            data[section] = {**data.get(section, {}), **table}
     for text in overrides:
         keys, value = parse_override(text)
         node = data
@@ -323,5 +368,6 @@ def load_scenario(name_or_path: str | Path, overrides: list[str] = ()) -> Scenar
             if not isinstance(node, dict):
                 raise ScenarioError(f"--set {text!r}: '{k}' is not a section")
         node[keys[-1]] = value
-    source = str(path) + (f" (with --set {', '.join(overrides)})" if overrides else "")
+    source = str(path) + "".join(f" (with --gains {g})" for g in gains)
+    source += f" (with --set {', '.join(overrides)})" if overrides else ""
     return scenario_from_dict(data, source)

@@ -92,8 +92,7 @@ class SweepSpec:
 def run_point(spec: SweepSpec, point: dict) -> dict:
     """One closed-loop run of the sweep; never raises: errors are returned in the row."""
     from ssmm_pin import load_robot
-    from ssmm_pin.control import make_controller
-    from ssmm_pin.experiments.compare import controller_robot
+    from ssmm_pin.experiments.compare import controller_robot, scenario_controller
     from ssmm_pin.experiments.runner import run
     from ssmm_pin.experiments.scenario import load_scenario
 
@@ -107,8 +106,7 @@ def run_point(spec: SweepSpec, point: dict) -> dict:
         robot = load_robot()
         with tempfile.TemporaryDirectory() as tmp:
             model = controller_robot(scen, robot, Path(tmp))
-            ctrl = make_controller(point["controller"], model, scen.timing.control_period,
-                                   **(scen.control.nmpc_options() if point["controller"] != "pid" else {}))
+            ctrl = scenario_controller(scen, point["controller"], model)
             metrics = run(scen, ctrl, robot, progress=False).metrics
         row.update({k: metrics[k] for k in METRIC_COLUMNS}, status="ok", error="")
     except Exception as exc:  # a sweep records every failure and goes on  # noqa: BLE001

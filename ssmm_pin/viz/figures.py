@@ -100,3 +100,42 @@ def save_figure(fig, path: Path) -> Path:
     plt.close(fig)
     tmp.replace(path)
     return path
+
+
+def tuning_figure(result, path: Path) -> Path:
+    """A tune (:class:`~ssmm_pin.experiments.tuning.TuneResult`): per channel group, the objective
+    of every evaluation (by phase) and the best so far; and the ±20 % neighbours' changes."""
+    from ssmm_pin.experiments.tuning import GROUP_OBJECTIVE
+
+    groups = list(result.objective)
+    fig, axes = plt.subplots(1, len(groups) + 1, figsize=(5.0 * (len(groups) + 1), 3.8))
+    markers = {"start": "*", "sobol": "s", "nelder-mead": ".", "neighbours": "x"}
+    for ax, group in zip(axes, groups):
+        evs = [e for e in result.history if e.group == group]
+        f = np.array([e.objective() for e in evs])
+        idx = np.array([e.index for e in evs])
+        for phase, m in markers.items():
+            sel = np.array([e.phase == phase for e in evs])
+            if sel.any():
+                ax.plot(idx[sel], f[sel], m, label=phase, ms=6 if m != "." else 4)
+        ax.plot(idx, np.minimum.accumulate(f), "k-", lw=1, label="best so far")
+        finite = f[f < 1e11]
+        if finite.size:
+            ax.set_ylim(0.98 * finite.min(), min(finite.max(), 3 * finite.min()))
+        ax.set_xlabel("evaluation")
+        ax.set_ylabel(GROUP_OBJECTIVE[group])
+        ax.set_title(f"{result.controller}: {group} gains")
+        ax.legend(fontsize=7)
+    ax = axes[-1]
+    names = sorted({n.knob for n in result.neighbours}, key=[n.knob for n in result.neighbours].index)
+    for j, (factor, color) in enumerate(((0.8, "tab:blue"), (1.2, "tab:orange"))):
+        ch = [100 * next((n.change for n in result.neighbours if n.knob == k and abs(n.factor - factor) < 1e-9), np.nan)
+              for k in names]
+        ax.barh(np.arange(len(names)) + (j - 0.5) * 0.4, ch, 0.4, color=color, label=f"x{factor}")
+    ax.axvline(-2.0, color="r", ls="--", lw=1, label="-2 % (acceptance)")
+    ax.set_yticks(np.arange(len(names)), names, fontsize=7)
+    ax.set_xlabel("objective change against the tuned gains [%]")
+    ax.set_title("±20 % neighbours")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return save_figure(fig, path)
