@@ -20,15 +20,20 @@ def main(argv=None) -> int:
     ap.add_argument("--arms", default="3r,z1,panda")
     args = ap.parse_args(argv)
     scen = load_scenario("circle-disturbance").with_duration(args.duration)
-    print(f"{'arm':6s} {'DoF':>4s} {'build [s]':>9s} {'median [ms]':>12s} {'p95 [ms]':>9s} {'failures':>9s} {'RMS base [m]':>13s}")
+    print(
+        f"{'arm':6s} {'DoF':>4s} {'build [s]':>9s} {'median [ms]':>12s} {'p95 [ms]':>9s} {'failures':>9s} {'RMS base [m]':>13s}"
+    )
     for arm in args.arms.split(","):
         robot = load_robot(arm=None if arm == "3r" else arm)
         start = time.perf_counter()
         ctrl = NmpcController(robot)
         build = time.perf_counter() - start
         m = run(scen, ctrl, robot, progress=False).metrics
-        print(f"{arm:6s} {robot.n_arm:4d} {build:9.1f} {m['solve_time_ms_median']:12.2f} {m['solve_time_ms_p95']:9.2f} "
-              f"{m['solver_failures']:9d} {m['rms_position_error_b']:13.3f}", flush=True)
+        print(
+            f"{arm:6s} {robot.n_arm:4d} {build:9.1f} {m['solve_time_ms_median']:12.2f} {m['solve_time_ms_p95']:9.2f} "
+            f"{m['solver_failures']:9d} {m['rms_position_error_b']:13.3f}",
+            flush=True,
+        )
     print("(build: generating and compiling the QP data, cached on disk after the first run)")
     return 0
 

@@ -48,7 +48,10 @@ def main(argv=None) -> int:
     gen = compiled([sym.aba, sym.rnea, sym.crba], f"bench_{robot.content_hash}")
     batch = 1000  # evaluations inside one call: the per-evaluation cost without Python's call overhead
     mapped = {f.name(): f.map(batch) for f in (sym.aba, sym.rnea, sym.crba)}
-    mapped_c = compiled([ca_rename(f.map(batch), f"{f.name()}_map") for f in (sym.aba, sym.rnea, sym.crba)], f"benchmap_{robot.content_hash}")
+    mapped_c = compiled(
+        [ca_rename(f.map(batch), f"{f.name()}_map") for f in (sym.aba, sym.rnea, sym.crba)],
+        f"benchmap_{robot.content_hash}",
+    )
     Q, V, T = np.tile(q, (batch, 1)).T, np.tile(v, (batch, 1)).T, np.tile(tau, (batch, 1)).T
     rows = [
         ("ABA", lambda: pin.aba(model, data, q, v, tau), lambda: sym.aba(q, v, tau), lambda: gen["aba"](q, v, tau)),
@@ -56,12 +59,14 @@ def main(argv=None) -> int:
         ("CRBA", lambda: pin.crba(model, data, q), lambda: sym.crba(q), lambda: gen["crba"](q)),
     ]
     args_of = {"aba": (Q, V, T), "rnea": (Q, V, T), "crba": (Q,)}
-    print(f"{'algorithm':8s} {'pinocchio':>10s} {'casadi VM':>10s} {'casadi C':>9s} | {'VM batched':>10s} {'C batched':>9s} | {'C batched / pinocchio':>21s}")
+    print(
+        f"{'algorithm':8s} {'pinocchio':>10s} {'casadi VM':>10s} {'casadi C':>9s} | {'VM batched':>10s} {'C batched':>9s} | {'C batched / pinocchio':>21s}"
+    )
     for name, f_pin, f_sym, f_gen in rows:
         a, b, c = (per_call_us(f, args.repeat) for f in (f_pin, f_sym, f_gen))
         key = name.lower()
-        d = per_call_us(lambda: mapped[key](*args_of[key]), 20) / batch
-        e = per_call_us(lambda: mapped_c[f"{key}_map"](*args_of[key]), 20) / batch
+        d = per_call_us(lambda: mapped[key](*args_of[key]), 20) / batch  # noqa: B023 (called at once)
+        e = per_call_us(lambda: mapped_c[f"{key}_map"](*args_of[key]), 20) / batch  # noqa: B023 (called at once)
         print(f"{name:8s} {a:10.2f} {b:10.2f} {c:9.2f} | {d:10.2f} {e:9.2f} | {e / a:21.2f}")
     print("microseconds per evaluation; the first three columns are single calls from Python (a")
     print("casadi.Function call from Python costs ~20-50 us by itself), 'batched' runs 1000 evaluations")

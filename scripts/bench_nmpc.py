@@ -67,7 +67,9 @@ class OptiBaseline(Controller):
         self.opti.subject_to(self.opti.bounded(ocp.lbg, ocp.constraints(self.w, self.p), ocp.ubg))
         idx = np.flatnonzero(np.isfinite(ocp.lbx) | np.isfinite(ocp.ubx))
         self.opti.subject_to(self.opti.bounded(ocp.lbx[idx], self.w[idx.tolist()], ocp.ubx[idx]))
-        self.opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "max_iter": ocp.params.max_iter, "sb": "yes"})
+        self.opti.solver(
+            "ipopt", {"print_time": False}, {"print_level": 0, "max_iter": ocp.params.max_iter, "sb": "yes"}
+        )
 
     def reset(self):
         self.ref_ctrl.reset()
@@ -95,7 +97,9 @@ def main(argv=None) -> int:
     ap.add_argument("--scenario", default="circle-disturbance", help="a shipped scenario (default: circle-disturbance)")
     ap.add_argument("--duration", type=float, default=30.0, help="closed-loop length [s] (default 30)")
     ap.add_argument("--modes", default=",".join(DEFAULT_MODES), help=f"comma-separated, of: {', '.join(MODES)}")
-    ap.add_argument("--repeats", type=int, default=3, help="closed-loop runs pooled per mode on the RTI's QP (default 3)")
+    ap.add_argument(
+        "--repeats", type=int, default=3, help="closed-loop runs pooled per mode on the RTI's QP (default 3)"
+    )
     ap.add_argument("--out", default="runs/bench_nmpc", help="folder of bench_nmpc.md (default runs/bench_nmpc)")
     args = ap.parse_args(argv)
     if args.repeats < 1:
@@ -124,22 +128,36 @@ def main(argv=None) -> int:
         times = 1e3 * np.concatenate([r["solve_time"] for r in results])
         res = results[0]
         du = input_variation(res["u"])
-        rows[mode] = {"median": float(np.median(times)), "p95": float(np.percentile(times, 95)),
-                      "fail": res.metrics["solver_failures"], "czb": res.metrics["C_zeta_b"],
-                      "du": np.array([du[0], du[1], du[2:].max()]), "steps": len(times)}
+        rows[mode] = {
+            "median": float(np.median(times)),
+            "p95": float(np.percentile(times, 95)),
+            "fail": res.metrics["solver_failures"],
+            "czb": res.metrics["C_zeta_b"],
+            "du": np.array([du[0], du[1], du[2:].max()]),
+            "steps": len(times),
+        }
         r = rows[mode]
-        print(f"{mode}: median {r['median']:.2f} ms, p95 {r['p95']:.2f} ms over {r['steps']} steps, C_zeta_b {r['czb']:.4g}, "
-              f"du {np.round(r['du'], 4).tolist()}, failures {r['fail']}", flush=True)
+        print(
+            f"{mode}: median {r['median']:.2f} ms, p95 {r['p95']:.2f} ms over {r['steps']} steps, C_zeta_b {r['czb']:.4g}, "
+            f"du {np.round(r['du'], 4).tolist()}, failures {r['fail']}",
+            flush=True,
+        )
     ref = rows[CONVERGED]
-    lines = [f"{args.scenario}, {args.duration:.0f} s, N = 20, dt = 0.05 s; ratios against `{CONVERGED}` (the OCP to convergence); "
-             f"RTI modes' times pooled over {args.repeats} runs", "",
-             "| mode | median [ms] | p95 [ms] | median / converged's | failures | C_zeta_b | ratio | du tau_b [N m] | ratio | "
-             "du F_b [N] | ratio | du arm, worst [N m] | ratio |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"{args.scenario}, {args.duration:.0f} s, N = 20, dt = 0.05 s; ratios against `{CONVERGED}` (the OCP to convergence); "
+        f"RTI modes' times pooled over {args.repeats} runs",
+        "",
+        "| mode | median [ms] | p95 [ms] | median / converged's | failures | C_zeta_b | ratio | du tau_b [N m] | ratio | "
+        "du F_b [N] | ratio | du arm, worst [N m] | ratio |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for mode, r in rows.items():
         q = r["du"] / np.maximum(ref["du"], 1e-12)
-        lines.append(f"| `{mode}` | {r['median']:.2f} | {r['p95']:.2f} | {r['median'] / ref['median']:.2f} | {r['fail']} | "
-                     f"{r['czb']:.4g} | {r['czb'] / ref['czb']:.2f} | "
-                     f"{r['du'][0]:.3f} | {q[0]:.2f} | {r['du'][1]:.3f} | {q[1]:.2f} | {r['du'][2]:.4f} | {q[2]:.2f} |")
+        lines.append(
+            f"| `{mode}` | {r['median']:.2f} | {r['p95']:.2f} | {r['median'] / ref['median']:.2f} | {r['fail']} | "
+            f"{r['czb']:.4g} | {r['czb'] / ref['czb']:.2f} | "
+            f"{r['du'][0]:.3f} | {q[0]:.2f} | {r['du'][1]:.3f} | {q[1]:.2f} | {r['du'][2]:.4f} | {q[2]:.2f} |"
+        )
     text = "\n".join(lines) + "\n"
     print(text)
     tmp = out / ".bench_nmpc.md.tmp"

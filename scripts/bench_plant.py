@@ -37,8 +37,10 @@ def main(argv=None) -> int:
     for label, codegen in (("compiled C", True), ("CasADi VM", False)):
         plant = Plant(robot, disturbance=dist, duration=args.seconds, codegen=codegen)
         wall = simulate(plant, robot, args.seconds)
-        print(f"{label:11s}: {args.seconds:.0f} s simulated in {wall:.3f} s wall -> {args.seconds / wall:7.1f}x real time "
-              f"({wall / args.seconds * 1e3:.2f} ms per simulated second, {wall / (args.seconds / plant.dt) * 1e6:.2f} us per 1 ms step)")
+        print(
+            f"{label:11s}: {args.seconds:.0f} s simulated in {wall:.3f} s wall -> {args.seconds / wall:7.1f}x real time "
+            f"({wall / args.seconds * 1e3:.2f} ms per simulated second, {wall / (args.seconds / plant.dt) * 1e6:.2f} us per 1 ms step)"
+        )
     return 0
 
 

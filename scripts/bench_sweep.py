@@ -18,19 +18,32 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", type=int, default=8)
     ap.add_argument("--duration", type=float, default=10.0)
     args = ap.parse_args(argv)
-    spec = SweepSpec(scenario="circle-disturbance", controllers=("nmpc",),
-                     vary={"disturbance.angular_amplitude": (0.0, 0.3, args.runs)}, duration=args.duration)
-    sweep(SweepSpec(spec.scenario, spec.controllers, {"terrain.mu": (0.7, 0.7, 1)}, duration=1.0),
-          tempfile.mkdtemp(), progress=False)  # warm the code-generation cache
+    spec = SweepSpec(
+        scenario="circle-disturbance",
+        controllers=("nmpc",),
+        vary={"disturbance.angular_amplitude": (0.0, 0.3, args.runs)},
+        duration=args.duration,
+    )
+    sweep(
+        SweepSpec(spec.scenario, spec.controllers, {"terrain.mu": (0.7, 0.7, 1)}, duration=1.0),
+        tempfile.mkdtemp(),
+        progress=False,
+    )  # warm the code-generation cache
     times = {}
-    for label, kw in (("local, 1 worker", {"workers": 1}), ("local, 2 workers", {"workers": 2}),
-                      ("dask, 1 worker", {"workers": 1, "dask_local": True}), ("dask, 2 workers", {"workers": 2, "dask_local": True})):
+    for label, kw in (
+        ("local, 1 worker", {"workers": 1}),
+        ("local, 2 workers", {"workers": 2}),
+        ("dask, 1 worker", {"workers": 1, "dask_local": True}),
+        ("dask, 2 workers", {"workers": 2, "dask_local": True}),
+    ):
         start = time.perf_counter()
         rows = sweep(spec, tempfile.mkdtemp(), progress=False, **kw)
         times[label] = time.perf_counter() - start
         print(f"{label:17s}: {times[label]:6.1f} s for {len(rows)} runs", flush=True)
-    print(f"speed-up with 2 workers: local {times['local, 1 worker'] / times['local, 2 workers']:.2f}x, "
-          f"dask {times['dask, 1 worker'] / times['dask, 2 workers']:.2f}x")
+    print(
+        f"speed-up with 2 workers: local {times['local, 1 worker'] / times['local, 2 workers']:.2f}x, "
+        f"dask {times['dask, 1 worker'] / times['dask, 2 workers']:.2f}x"
+    )
     return 0
 
 

@@ -29,7 +29,9 @@ def main(argv=None) -> int:
             start = time.perf_counter()
             path = write_html(res, robot, Path(tmp) / f"a{fps:.0f}.html", fps=fps)
             wall = time.perf_counter() - start
-            print(f"{args.duration:.0f} s run at {fps:.0f} frames/s: {path.stat().st_size / 1e6:.1f} MB, written in {wall:.1f} s")
+            print(
+                f"{args.duration:.0f} s run at {fps:.0f} frames/s: {path.stat().st_size / 1e6:.1f} MB, written in {wall:.1f} s"
+            )
     return 0
 
 

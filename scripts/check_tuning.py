@@ -45,10 +45,14 @@ TUNED_ON = ("circle-disturbance", "lemniscate-disturbance", "square-mismatch")
 def check_neighbours(gains: list[str], workers: int) -> str:
     scen0 = load_scenario(TUNED_ON[0], gains=gains)
     scenarios = [nominal_scenario(load_scenario(n, gains=gains)) for n in TUNED_ON]
-    lines = ["# The tuned gains against their ±20 % neighbours", "",
-             f"Nominal {', '.join(TUNED_ON)} (no disturbance, no mismatch), full length.", "",
-             "| controller | group | objective | tuned | knob | change at -20 % | at +20 % | locally optimal (none better by > 2 %) |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "# The tuned gains against their ±20 % neighbours",
+        "",
+        f"Nominal {', '.join(TUNED_ON)} (no disturbance, no mismatch), full length.",
+        "",
+        "| controller | group | objective | tuned | knob | change at -20 % | at +20 % | locally optimal (none better by > 2 %) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for controller, params in (("pid", scen0.pid), ("adrc", scen0.adrc)):
         ev = Evaluator(controller, scenarios, budget=4 * len(KNOBS[controller]) + 2, workers=workers, progress=True)
         try:
@@ -59,9 +63,11 @@ def check_neighbours(gains: list[str], workers: int) -> str:
                 for k in knobs:
                     lo = next(n for n in near if n.knob == k.name and n.factor < 1)
                     hi = next(n for n in near if n.knob == k.name and n.factor > 1)
-                    lines.append(f"| {controller} | {group} | {GROUP_OBJECTIVE[group]} | {f0:.5g} | {k.name} = "
-                                 f"{values_of(params, [k])[0]:.4g} {k.unit} | {lo.change:+.2%} | {hi.change:+.2%} | "
-                                 f"{'yes' if ok else '**no**'} |")
+                    lines.append(
+                        f"| {controller} | {group} | {GROUP_OBJECTIVE[group]} | {f0:.5g} | {k.name} = "
+                        f"{values_of(params, [k])[0]:.4g} {k.unit} | {lo.change:+.2%} | {hi.change:+.2%} | "
+                        f"{'yes' if ok else '**no**'} |"
+                    )
         finally:
             ev.close()
     return "\n".join(lines) + "\n"
@@ -93,18 +99,24 @@ def check_orderings(gains: list[str], samples: int, paper: Path, workers: int, s
     with ProcessPoolExecutor(workers) as pool:
         futures = [pool.submit(_pid_run, name, gains, b) for name, b in jobs]
         czb = [f.result() for f in tqdm(futures, desc="PID in the ±20 % box", unit="run")]
-    lines = ["# Orderings of C_zeta_b with the PID's gains in the ±20 % box", "",
-             f"{samples} Sobol draws of all {len(knobs)} PID knobs at once, each within x0.8..x1.2 of the shipped gains; "
-             f"NMPC and R-NMPC from `{paper}`.", "",
-             "| test | PID, shipped | PID, box min / max | NMPC | R-NMPC | R-NMPC < NMPC < PID in every draw |",
-             "|---|---|---|---|---|---|"]
+    lines = [
+        "# Orderings of C_zeta_b with the PID's gains in the ±20 % box",
+        "",
+        f"{samples} Sobol draws of all {len(knobs)} PID knobs at once, each within x0.8..x1.2 of the shipped gains; "
+        f"NMPC and R-NMPC from `{paper}`.",
+        "",
+        "| test | PID, shipped | PID, box min / max | NMPC | R-NMPC | R-NMPC < NMPC < PID in every draw |",
+        "|---|---|---|---|---|---|",
+    ]
     for i, name in enumerate(tests):
         summary = json.loads((paper / name / "summary.json").read_text())
         vals = np.array(czb[i * samples : (i + 1) * samples])
         nmpc, rnmpc = summary["nmpc"]["C_zeta_b"], summary["rnmpc"]["C_zeta_b"]
         holds = bool(np.all((rnmpc < nmpc) & (nmpc < vals)))
-        lines.append(f"| {name} | {summary['pid']['C_zeta_b']:.4g} | {vals.min():.4g} / {vals.max():.4g} | {nmpc:.4g} | "
-                     f"{rnmpc:.4g} | {'yes' if holds else f'**no** ({int(np.sum(vals <= nmpc))} draws with PID <= NMPC)'} |")
+        lines.append(
+            f"| {name} | {summary['pid']['C_zeta_b']:.4g} | {vals.min():.4g} / {vals.max():.4g} | {nmpc:.4g} | "
+            f"{rnmpc:.4g} | {'yes' if holds else f'**no** ({int(np.sum(vals <= nmpc))} draws with PID <= NMPC)'} |"
+        )
     return "\n".join(lines) + "\n"
 
 

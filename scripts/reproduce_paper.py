@@ -44,14 +44,19 @@ def converged_check(results: dict, converged: dict) -> tuple[list[str], bool]:
         czb, czb_c = res.metrics["C_zeta_b"], conv.metrics["C_zeta_b"]
         du, du_c = input_variation(res["u"]), input_variation(conv["u"])
         limit = DU_FACTOR * du_c + DU_SLACK
-        ok = (abs(czb - czb_c) <= CZB_TOLERANCE * czb_c and bool(np.all(du <= limit))
-              and res.metrics["solver_failures"] == 0)
+        ok = (
+            abs(czb - czb_c) <= CZB_TOLERANCE * czb_c
+            and bool(np.all(du <= limit))
+            and res.metrics["solver_failures"] == 0
+        )
         ok_all &= ok
         worst = int(np.argmax(du / limit))
-        rows.append(f"| {name} | {czb:.4g} | {czb_c:.4g} | {100 * (czb - czb_c) / czb_c:+.1f} % | "
-                    f"{du[0]:.3f} / {du_c[0]:.3f} | {du[1]:.3f} / {du_c[1]:.3f} | {np.max(du[2:]):.4f} / {np.max(du_c[2:]):.4f} | "
-                    f"{du[worst] / limit[worst]:.2f} | {res.metrics['solver_failures']} / {conv.metrics['solver_failures']} | "
-                    f"{res.metrics['solve_time_ms_median']:.2f} / {res.metrics['solve_time_ms_p95']:.2f} | {'yes' if ok else '**no**'} |")
+        rows.append(
+            f"| {name} | {czb:.4g} | {czb_c:.4g} | {100 * (czb - czb_c) / czb_c:+.1f} % | "
+            f"{du[0]:.3f} / {du_c[0]:.3f} | {du[1]:.3f} / {du_c[1]:.3f} | {np.max(du[2:]):.4f} / {np.max(du_c[2:]):.4f} | "
+            f"{du[worst] / limit[worst]:.2f} | {res.metrics['solver_failures']} / {conv.metrics['solver_failures']} | "
+            f"{res.metrics['solve_time_ms_median']:.2f} / {res.metrics['solve_time_ms_p95']:.2f} | {'yes' if ok else '**no**'} |"
+        )
     return rows, ok_all
 
 
@@ -62,8 +67,9 @@ CHECK_HEADER = [
 ]
 
 
-def _one_test(name: str, out: str, duration: float | None, progress: bool, converged: bool = True,
-              gains: tuple[str, ...] = ()) -> tuple[str, str, float]:
+def _one_test(
+    name: str, out: str, duration: float | None, progress: bool, converged: bool = True, gains: tuple[str, ...] = ()
+) -> tuple[str, str, float]:
     """Run the three controllers on one test (and NMPC, R-NMPC with the converged OCP); returns
     (name, report section, wall time [s])."""
     robot = load_robot()
@@ -80,8 +86,13 @@ def _one_test(name: str, out: str, duration: float | None, progress: bool, conve
             conv_scen = conv_scen.with_duration(duration)
         conv = {n: run_one(conv_scen, n, robot, folder / f"{n}-sqp", progress=progress) for n in ("nmpc", "rnmpc")}
         rows, ok = converged_check(results, conv)
-        section += "\nDefault (RTI) against the OCP solved to convergence (`control.solver=sqp`): " + \
-            ("every criterion holds." if ok else "**a criterion fails.**") + "\n\n" + "\n".join(CHECK_HEADER + rows) + "\n\n"
+        section += (
+            "\nDefault (RTI) against the OCP solved to convergence (`control.solver=sqp`): "
+            + ("every criterion holds." if ok else "**a criterion fails.**")
+            + "\n\n"
+            + "\n".join(CHECK_HEADER + rows)
+            + "\n\n"
+        )
     wall = time.perf_counter() - t0
     return name, section + f"wall time: {wall:.1f} s; figures: `{name}/tracking.png`, `{name}/indices.png`\n", wall
 
@@ -92,10 +103,19 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=None, help="shorten every test (default: full length)")
     ap.add_argument("--tests", default=",".join(available_scenarios()))
     ap.add_argument("--workers", type=int, default=2, help="processes (default 2; 1 = in this process)")
-    ap.add_argument("--gains", action="append", default=[], metavar="FILE",
-                    help="gains file(s) of the baselines (default: the shipped tuned gains)")
-    ap.add_argument("--no-converged", dest="converged", action="store_false",
-                    help="skip the NMPC/R-NMPC runs with the OCP solved to convergence")
+    ap.add_argument(
+        "--gains",
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="gains file(s) of the baselines (default: the shipped tuned gains)",
+    )
+    ap.add_argument(
+        "--no-converged",
+        dest="converged",
+        action="store_false",
+        help="skip the NMPC/R-NMPC runs with the OCP solved to convergence",
+    )
     args = ap.parse_args(argv)
     names = args.tests.split(",")
     known = available_scenarios()
@@ -114,7 +134,10 @@ def main(argv=None) -> int:
             print(f"{name}: done in {wall:.1f} s", flush=True)
     else:
         with ProcessPoolExecutor(max_workers=args.workers) as pool:
-            jobs = [pool.submit(_one_test, n, str(out), args.duration, False, args.converged, tuple(args.gains)) for n in names]
+            jobs = [
+                pool.submit(_one_test, n, str(out), args.duration, False, args.converged, tuple(args.gains))
+                for n in names
+            ]
             for job in tqdm(as_completed(jobs), total=len(jobs), desc="tests", unit="test"):
                 name, sections[name], wall = job.result()
                 tqdm.write(f"{name}: done in {wall:.1f} s")

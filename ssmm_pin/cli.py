@@ -113,10 +113,15 @@ def _cmd_sweep(args) -> int:
 
     if not args.vary:
         raise ScenarioError("sweep: give at least one --vary KEY=LO:HI:N")
-    spec = SweepSpec(scenario=args.scenario, controllers=tuple(args.controller or ["pid", "nmpc", "rnmpc"]),
-                     vary=dict(parse_vary(v) for v in args.vary), samples=args.samples, seed=args.seed,
-                     duration=args.duration,
-                     overrides=tuple(o for g in args.gains or [] for o in gains_overrides(g)) + tuple(args.set or []))
+    spec = SweepSpec(
+        scenario=args.scenario,
+        controllers=tuple(args.controller or ["pid", "nmpc", "rnmpc"]),
+        vary=dict(parse_vary(v) for v in args.vary),
+        samples=args.samples,
+        seed=args.seed,
+        duration=args.duration,
+        overrides=tuple(o for g in args.gains or [] for o in gains_overrides(g)) + tuple(args.set or []),
+    )
     out = Path(args.out) if args.out else Path("runs") / f"sweep-{Path(args.scenario).stem}"
     rows = sweep(spec, out, workers=args.workers, scheduler=args.scheduler, dask_local=args.dask_local)
     failed = sum(r["status"] != "ok" for r in rows)
@@ -168,14 +173,23 @@ def _cmd_tune(args) -> int:
         scen = load_scenario(name, args.set or [], gains=args.gains or [])
         scenarios.append(scen.with_duration(args.duration) if args.duration is not None else scen)
     start = getattr(scenarios[0], args.controller) if args.controller in GAINS_CLASS else None
-    result = tune(args.controller, scenarios, budget=args.budget, seed=args.seed, n_init=args.n_init,
-                  workers=args.workers, start=start)
+    result = tune(
+        args.controller,
+        scenarios,
+        budget=args.budget,
+        seed=args.seed,
+        n_init=args.n_init,
+        workers=args.workers,
+        start=start,
+    )
     out = Path(args.out) if args.out else Path("runs") / f"tune-{args.controller}"
     write_tune_folder(result, out)
     print(neighbours_markdown(result))
     worst = result.worst_neighbour()
-    print(f"{result.settings['evaluations']} evaluations; best ±20 % neighbour: {worst.knob} x{worst.factor} "
-          f"({worst.change:+.2%}); gains: {out / 'gains.toml'} (use with --gains), figure: {out / 'tuning.png'}")
+    print(
+        f"{result.settings['evaluations']} evaluations; best ±20 % neighbour: {worst.knob} x{worst.factor} "
+        f"({worst.change:+.2%}); gains: {out / 'gains.toml'} (use with --gains), figure: {out / 'tuning.png'}"
+    )
     return 0
 
 
@@ -209,20 +223,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_scenarios)
     from ssmm_pin.control import CONTROLLERS
 
-    for name, func, hlp in (("run", _cmd_run, "one controller on a scenario"),
-                            ("compare", _cmd_compare, "PID, NMPC and R-NMPC on a scenario")):
+    for name, func, hlp in (
+        ("run", _cmd_run, "one controller on a scenario"),
+        ("compare", _cmd_compare, "PID, NMPC and R-NMPC on a scenario"),
+    ):
         p = sub.add_parser(name, help=hlp)
         p.add_argument("scenario", help="a shipped scenario name (see `ssmm-pin scenarios`) or a TOML path")
         if name == "run":
             p.add_argument("--controller", choices=CONTROLLERS, default="rnmpc")
         p.add_argument("--duration", type=float, default=None, help="run length [s] (default: the scenario's)")
         p.add_argument("--out", default=None, help="output folder (default: runs/<scenario>-...)")
-        p.add_argument("--set", action="append", metavar="KEY=VALUE",
-                       help="override a scenario value, e.g. disturbance.angular_amplitude=0.2 (repeatable)")
+        p.add_argument(
+            "--set",
+            action="append",
+            metavar="KEY=VALUE",
+            help="override a scenario value, e.g. disturbance.angular_amplitude=0.2 (repeatable)",
+        )
         p.add_argument("--html", action="store_true", help="also write animation.html (self-contained 3D view) per run")
         p.add_argument("--gains", action="append", metavar="FILE", help=GAINS_HELP)
-        p.add_argument("--arm", default=None, metavar="NAME|PATH",
-                       help="mount another arm: an example-robot-data name (z1, panda, ur5, ...) or a fixed-base arm URDF")
+        p.add_argument(
+            "--arm",
+            default=None,
+            metavar="NAME|PATH",
+            help="mount another arm: an example-robot-data name (z1, panda, ur5, ...) or a fixed-base arm URDF",
+        )
         p.set_defaults(func=func)
     p = sub.add_parser("sweep", help="many runs over scenario parameters (local process pool, or Dask)")
     p.add_argument("scenario", help="a shipped scenario name or a TOML path")
@@ -234,7 +258,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="fixed override of every run")
     p.add_argument("--gains", action="append", metavar="FILE", help=GAINS_HELP)
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://host:8786")
+    p.add_argument(
+        "--scheduler", default=None, metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://host:8786"
+    )
     p.add_argument("--dask-local", action="store_true", help="run on a Dask LocalCluster of --workers processes")
     p.add_argument("--out", default=None)
     p.set_defaults(func=_cmd_sweep)
@@ -243,19 +269,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--html", default=None, metavar="FILE", help="write a self-contained HTML page instead of serving")
     p.add_argument("--fps", type=float, default=10.0, help="animation frame rate [frames/s] (subsampling)")
     p.add_argument("--urdf", default=None, help="robot URDF (default: the one recorded in the run)")
-    p.add_argument("--arm", default=None, metavar="NAME|PATH", help="the arm the run was made with (default: the recorded URDF)")
+    p.add_argument(
+        "--arm", default=None, metavar="NAME|PATH", help="the arm the run was made with (default: the recorded URDF)"
+    )
     p.add_argument("--exit-after", type=float, default=None, metavar="S", help="stop serving after S seconds")
     p.set_defaults(func=_cmd_view)
     p = sub.add_parser("tune", help="tune the PID's or the ADRC's free gains on the nominal case of scenarios")
-    p.add_argument("scenario", nargs="+", help="the tests whose nominal cases (no disturbance, no mismatch) make the objective")
+    p.add_argument(
+        "scenario", nargs="+", help="the tests whose nominal cases (no disturbance, no mismatch) make the objective"
+    )
     p.add_argument("--controller", choices=["pid", "adrc"], required=True, help="pid, or adrc (run in the R-NMPC)")
     p.add_argument("--budget", type=int, default=150, help="closed-loop evaluations (one run per scenario each)")
     p.add_argument("--seed", type=int, default=0, help="seed of the Sobol start points")
     p.add_argument("--n-init", type=int, default=8, help="Sobol start points per channel group")
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes for the Sobol points and the check")
+    p.add_argument(
+        "--workers", type=int, default=os.cpu_count() or 1, help="processes for the Sobol points and the check"
+    )
     p.add_argument("--duration", type=float, default=None, help="run length [s] (default: each scenario's)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override of every scenario")
-    p.add_argument("--gains", action="append", metavar="FILE", help="start from these gains (default: the shipped ones)")
+    p.add_argument(
+        "--gains", action="append", metavar="FILE", help="start from these gains (default: the shipped ones)"
+    )
     p.add_argument("--out", default=None, help="output folder (default: runs/tune-<controller>)")
     p.set_defaults(func=_cmd_tune)
     p = sub.add_parser("demo", help="a short circle-disturbance comparison with figures (the Quick start job)")

@@ -86,9 +86,18 @@ def test_arm_errors(tmp_path):
         ssmm_pin.load_robot(arm="spot")
     body = '<link name="a"><inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>{vis}</link><link name="b"><inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>'
     cases = {
-        "floating.urdf": (f'<robot name="f"><link name="w"/>{body.format(vis="")}<joint name="free" type="floating"><parent link="w"/><child link="a"/></joint><joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>', "floating root joint"),
-        "fixed.urdf": (f'<robot name="x">{body.format(vis="")}<joint name="j" type="fixed"><parent link="a"/><child link="b"/></joint></robot>', "no actuated joint"),
-        "mesh.urdf": (f'<robot name="m">{body.format(vis=chr(60) + "visual><geometry><mesh filename=" + chr(34) + "meshes/nope.stl" + chr(34) + "/></geometry></visual>")}<joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>', r"mesh 'meshes/nope.stl' cannot be read"),
+        "floating.urdf": (
+            f'<robot name="f"><link name="w"/>{body.format(vis="")}<joint name="free" type="floating"><parent link="w"/><child link="a"/></joint><joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>',
+            "floating root joint",
+        ),
+        "fixed.urdf": (
+            f'<robot name="x">{body.format(vis="")}<joint name="j" type="fixed"><parent link="a"/><child link="b"/></joint></robot>',
+            "no actuated joint",
+        ),
+        "mesh.urdf": (
+            f'<robot name="m">{body.format(vis=chr(60) + "visual><geometry><mesh filename=" + chr(34) + "meshes/nope.stl" + chr(34) + "/></geometry></visual>")}<joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>',
+            r"mesh 'meshes/nope.stl' cannot be read",
+        ),
     }
     for fname, (text, pattern) in cases.items():
         path = tmp_path / fname

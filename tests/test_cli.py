@@ -14,15 +14,44 @@ from ssmm_pin.experiments.metrics import base_errors
 
 def test_run_writes_every_file_with_consistent_metrics(tmp_path, capsys):
     out = tmp_path / "run"
-    rc = main(["run", "circle-disturbance", "--controller", "pid", "--duration", "4", "--out", str(out),
-               "--set", "disturbance.angular_amplitude=0.2", "--set", "terrain.mu=0.5", "--html"])
+    rc = main(
+        [
+            "run",
+            "circle-disturbance",
+            "--controller",
+            "pid",
+            "--duration",
+            "4",
+            "--out",
+            str(out),
+            "--set",
+            "disturbance.angular_amplitude=0.2",
+            "--set",
+            "terrain.mu=0.5",
+            "--html",
+        ]
+    )
     assert rc == 0
     for name in ("metrics.json", "timeseries.npz", "scenario.toml", "metadata.json", "tracking.png", "animation.html"):
         assert (out / name).is_file(), name
     metrics = json.loads((out / "metrics.json").read_text())
-    for key in ("C_zeta_b", "C_u_b", "C_tot_b", "C_zeta_a", "C_u_a", "C_tot_a", "rms_position_error_b",
-                "max_position_error_b", "solve_time_ms_median", "solve_time_ms_p95", "solver_failures",
-                "realtime_factor", "duration_s", "controller", "scenario"):
+    for key in (
+        "C_zeta_b",
+        "C_u_b",
+        "C_tot_b",
+        "C_zeta_a",
+        "C_u_a",
+        "C_tot_a",
+        "rms_position_error_b",
+        "max_position_error_b",
+        "solve_time_ms_median",
+        "solve_time_ms_p95",
+        "solver_failures",
+        "realtime_factor",
+        "duration_s",
+        "controller",
+        "scenario",
+    ):
         assert key in metrics, key
     res = Result.load(out)
     e = base_errors(*res["base_pose"].T, res["ref_x"], res["ref_y"], res["ref_yaw"])
@@ -50,7 +79,13 @@ def test_bad_names_and_overrides(tmp_path, capsys):
 def test_scenarios_lists_all(capsys):
     assert main(["scenarios"]) == 0
     out = capsys.readouterr().out
-    for name in ("circle-disturbance", "lemniscate-disturbance", "circle-mismatch", "lemniscate-mismatch", "square-mismatch"):
+    for name in (
+        "circle-disturbance",
+        "lemniscate-disturbance",
+        "circle-mismatch",
+        "lemniscate-mismatch",
+        "square-mismatch",
+    ):
         assert name in out
 
 

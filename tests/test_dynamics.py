@@ -66,8 +66,10 @@ def test_mass_matrix_spd_and_skew_property(robot, rng):
         M = robot.mass_matrix(q)
         assert np.allclose(M, M.T, atol=1e-14)
         assert np.linalg.eigvalsh(M).min() > 0
-        Mdot = (robot.mass_matrix(pin.integrate(robot.model, q, v * h))
-                - robot.mass_matrix(pin.integrate(robot.model, q, -v * h))) / (2 * h)
+        Mdot = (
+            robot.mass_matrix(pin.integrate(robot.model, q, v * h))
+            - robot.mass_matrix(pin.integrate(robot.model, q, -v * h))
+        ) / (2 * h)
         S = Mdot - 2 * robot.coriolis_matrix(q, v)
         assert np.max(np.abs(S + S.T)) < 1e-6, "Mdot - 2C is not skew-symmetric"
 
@@ -85,15 +87,19 @@ def test_gravity_is_gradient_of_potential(robot, rng):
         for i in range(robot.nv):
             e = np.zeros(robot.nv)
             e[i] = h
-            grad[i] = (robot.potential_energy(pin.integrate(robot.model, q, e))
-                       - robot.potential_energy(pin.integrate(robot.model, q, -e))) / (2 * h)
+            grad[i] = (
+                robot.potential_energy(pin.integrate(robot.model, q, e))
+                - robot.potential_energy(pin.integrate(robot.model, q, -e))
+            ) / (2 * h)
         assert np.allclose(grad, robot.gravity(q), atol=1e-6)
 
 
 def rk4(robot, q, v, force, dt):
     """One RK4 step on the configuration manifold; ``force(q, v)`` gives generalized forces."""
+
     def f(qq, vv):
         return vv, robot.forward_dynamics(qq, vv, force(qq, vv))
+
     k1 = f(q, v)
     k2 = f(pin.integrate(robot.model, q, 0.5 * dt * k1[0]), v + 0.5 * dt * k1[1])
     k3 = f(pin.integrate(robot.model, q, 0.5 * dt * k2[0]), v + 0.5 * dt * k2[1])
@@ -127,7 +133,7 @@ def test_storage_rate_equals_supplied_minus_dissipated_power(robot, rng):
         u = rng.uniform(-1, 1, robot.nu) * robot.input_limits * 0.2
 
         def force(qq, vv):
-            return robot.input_map(qq) @ u - D @ vv
+            return robot.input_map(qq) @ u - D @ vv  # noqa: B023 (used within the iteration)
 
         qf, vf = rk4(robot, q, v, force, h)
         qb, vb = rk4(robot, q, v, force, -h)

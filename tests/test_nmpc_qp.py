@@ -190,8 +190,10 @@ def test_without_passivity_corrections_the_rti_chatters(robot):
     """The cause, kept measurable: with ``passivity_soc=0`` the input swings (what the default
     fixes); the same short run with the corrections does not."""
     scen = load_scenario("circle-disturbance").with_duration(25.0)
-    du = {n: input_variation(run(scen, NmpcController(robot, NmpcParams(passivity_soc=n)), robot, progress=False)["u"])[0]
-          for n in (0, 3)}
+    du = {
+        n: input_variation(run(scen, NmpcController(robot, NmpcParams(passivity_soc=n)), robot, progress=False)["u"])[0]
+        for n in (0, 3)
+    }
     assert du[0] > 2.0 and du[3] < 0.5, du
 
 

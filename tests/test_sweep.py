@@ -5,9 +5,12 @@ import numpy as np
 from ssmm_pin.cli import main
 from ssmm_pin.experiments.sweep import TIMING_COLUMNS, SweepSpec, read_table, sweep
 
-SPEC = SweepSpec(scenario="circle-disturbance", controllers=("pid",),
-                 vary={"disturbance.angular_amplitude": (0.0, 0.3, 3), "terrain.mu": (0.4, 0.8, 2)},
-                 duration=2.0)
+SPEC = SweepSpec(
+    scenario="circle-disturbance",
+    controllers=("pid",),
+    vary={"disturbance.angular_amplitude": (0.0, 0.3, 3), "terrain.mu": (0.4, 0.8, 2)},
+    duration=2.0,
+)
 
 
 def comparable(rows):
@@ -24,7 +27,9 @@ def test_local_pool_and_dask_give_the_same_table(tmp_path):
 
 
 def test_a_failing_run_is_recorded_and_the_sweep_goes_on(tmp_path):
-    spec = SweepSpec(scenario="circle-disturbance", controllers=("pid",), vary={"arm.width": (0.02, 0.5, 2)}, duration=1.0)
+    spec = SweepSpec(
+        scenario="circle-disturbance", controllers=("pid",), vary={"arm.width": (0.02, 0.5, 2)}, duration=1.0
+    )
     rows = sweep(spec, tmp_path, progress=False)
     status = {r["arm.width"]: r for r in rows}
     assert status[0.02]["status"] == "ok"
@@ -46,8 +51,29 @@ def test_interrupted_sweep_resumes_to_the_same_table(tmp_path):
 
 def test_cli_sweep_and_random_samples(tmp_path, capsys):
     out = tmp_path / "cli"
-    assert main(["sweep", "circle-disturbance", "--controller", "pid", "--vary", "terrain.mu=0.3:0.9:2",
-                 "--samples", "2", "--seed", "3", "--duration", "1", "--workers", "1", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "sweep",
+                "circle-disturbance",
+                "--controller",
+                "pid",
+                "--vary",
+                "terrain.mu=0.3:0.9:2",
+                "--samples",
+                "2",
+                "--seed",
+                "3",
+                "--duration",
+                "1",
+                "--workers",
+                "1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     rows = read_table(out / "results.csv")
     assert len(rows) == 2 and all(0.3 <= r["terrain.mu"] <= 0.9 for r in rows)
     assert main(["sweep", "circle-disturbance", "--vary", "terrain.mu=0.3:0.9"]) == 2

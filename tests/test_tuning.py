@@ -29,8 +29,10 @@ TUNED_ON = ("circle-disturbance", "lemniscate-disturbance", "square-mismatch")
 
 def test_gains_files_and_scenario_tables_reach_the_controllers(tmp_path, robot):
     gains = tmp_path / "gains.toml"
-    gains.write_text("[pid]\nheading = [11.0, 0.5, 2.0]\ncross_to_heading = 0.25\n[adrc]\nobserver_bandwidth = [3.0, 9.0]\n"
-                     "[tune]\nanything = 1\n")
+    gains.write_text(
+        "[pid]\nheading = [11.0, 0.5, 2.0]\ncross_to_heading = 0.25\n[adrc]\nobserver_bandwidth = [3.0, 9.0]\n"
+        "[tune]\nanything = 1\n"
+    )
     scen = load_scenario("circle-disturbance", gains=[gains])
     assert scen.pid.heading == (11.0, 0.5, 2.0) and scen.pid.cross_to_heading == 0.25
     assert scen.pid.along == PidGains().along  # what the file does not set stays
@@ -75,7 +77,9 @@ def test_knob_vectors_round_trip():
         x = np.arange(1.0, len(knobs) + 1.0)
         p = with_values(cls(), knobs, x)
         assert np.array_equal(values_of(p, knobs), x)
-        assert all(k.low <= v <= k.high for k, v in zip(knobs, values_of(cls(), knobs))), "shipped gains outside the box"
+        assert all(k.low <= v <= k.high for k, v in zip(knobs, values_of(cls(), knobs))), (
+            "shipped gains outside the box"
+        )
 
 
 def test_tuning_finds_a_local_optimum_on_a_short_run(tmp_path):
@@ -139,8 +143,10 @@ def test_holding_inputs_match_rolling_resistance_and_gravity_on_a_straight_line(
     b_arm = robot.damping[robot.arm_idx_v]
     rate = (ref["arm"][2] - ref["arm"][0]) / 0.1
     assert np.allclose(u[1, 2:], g_arm + b_arm * rate, atol=1e-4)
-    slipped = dataclasses.replace(scen, disturbance=dataclasses.replace(scen.disturbance, enabled=True,
-                                  linear_levels=(0.2,), angular_amplitude=0.0))
+    slipped = dataclasses.replace(
+        scen,
+        disturbance=dataclasses.replace(scen.disturbance, enabled=True, linear_levels=(0.2,), angular_amplitude=0.0),
+    )
     u2 = holding_inputs(robot, slipped, t)
     assert u2[1, 1] == pytest.approx(crr * weight * np.tanh(0.3 / veps) + b_x * 0.3, rel=1e-3)
 

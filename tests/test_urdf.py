@@ -11,7 +11,14 @@ from ssmm_pin.model.urdf import default_urdf_path
 
 TABLE3_MASSES = {"base_link": 12.0, "arm_link_1": 2.867, "arm_link_2": 0.633, "arm_link_3": 0.79}
 LIMITS = {"arm_joint_1": np.pi, "arm_joint_2": 0.7 * np.pi, "arm_joint_3": 0.6 * np.pi}
-DAMPING = {"base_yaw": 1.0, "base_x": 0.07, "base_y": 0.07, "arm_joint_1": 0.12, "arm_joint_2": 0.12, "arm_joint_3": 0.12}
+DAMPING = {
+    "base_yaw": 1.0,
+    "base_x": 0.07,
+    "base_y": 0.07,
+    "arm_joint_1": 0.12,
+    "arm_joint_2": 0.12,
+    "arm_joint_3": 0.12,
+}
 
 
 @pytest.fixture(scope="module")
@@ -126,8 +133,10 @@ def test_other_ssmm_urdf_symbolic_matches_numeric(tmp_path, rng):
     text = default_urdf_path().read_text()
     text = re.sub(r'<joint name="arm_joint_3".*?</joint>', "", text, flags=re.S)
     text = re.sub(r'<link name="arm_link_3">.*?</link>', "", text, flags=re.S)
-    text = text.replace('<parent link="arm_link_3"/><child link="end_effector"/>',
-                        '<parent link="arm_link_2"/><child link="end_effector"/>')
+    text = text.replace(
+        '<parent link="arm_link_3"/><child link="end_effector"/>',
+        '<parent link="arm_link_2"/><child link="end_effector"/>',
+    )
     text = text.replace('<mass value="0.633"/>', '<mass value="1.5"/>')
     path = tmp_path / "ssmm2.urdf"
     path.write_text(text)

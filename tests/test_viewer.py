@@ -18,8 +18,15 @@ from ssmm_pin.experiments import load_scenario, run
 from ssmm_pin.viz.meshcat_view import MeshcatServer, RobotViewer, write_html
 
 CHROMIUM = "/usr/bin/chromium"
-FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
-         "--disable-component-update", "--disable-sync"]
+FLAGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 VISUALS = "['meshcat', 'ssmm', 'visuals']"
 
 
@@ -39,20 +46,34 @@ def browser():
 
 
 def expected_links(robot):
-    return {f"{link}_0" for link in ("base_link", "arm_link_1", "arm_link_2", "arm_link_3",
-                                     "wheel_fl_link", "wheel_fr_link", "wheel_rl_link", "wheel_rr_link")}
+    return {
+        f"{link}_0"
+        for link in (
+            "base_link",
+            "arm_link_1",
+            "arm_link_2",
+            "arm_link_3",
+            "wheel_fl_link",
+            "wheel_fr_link",
+            "wheel_rl_link",
+            "wheel_rr_link",
+        )
+    }
 
 
 def check_scene(page, robot, shot):
-    page.wait_for_function(f"window.viewer && window.viewer.scene_tree.find({VISUALS}).children"
-                           f" && Object.keys(window.viewer.scene_tree.find({VISUALS}).children).length >= 8",
-                           timeout=30000)
+    page.wait_for_function(
+        f"window.viewer && window.viewer.scene_tree.find({VISUALS}).children"
+        f" && Object.keys(window.viewer.scene_tree.find({VISUALS}).children).length >= 8",
+        timeout=30000,
+    )
     names = set(page.evaluate(f"Object.keys(window.viewer.scene_tree.find({VISUALS}).children)"))
     assert expected_links(robot) <= names, names
     top = set(page.evaluate("Object.keys(window.viewer.scene_tree.find(['meshcat']).children)"))
     assert {"reference", "base_trail", "ee_trace", "arm_target"} <= top, top
-    n_ref = page.evaluate("window.viewer.scene_tree.find(['meshcat', 'reference']).object.children[0]"
-                          ".geometry.attributes.position.count")
+    n_ref = page.evaluate(
+        "window.viewer.scene_tree.find(['meshcat', 'reference']).object.children[0].geometry.attributes.position.count"
+    )
     assert n_ref > 100  # the reference line holds the path
     where = f"""() => {{ const o = window.viewer.scene_tree.find({VISUALS[:-1]}, 'base_link_0']).object;
         const v = new o.position.constructor(); o.getWorldPosition(v); return [v.x, v.y, v.z]; }}"""
@@ -67,8 +88,9 @@ def check_scene(page, robot, shot):
 def test_self_contained_html_in_browser(robot, run_dir, browser, tmp_path):
     from ssmm_pin.experiments import Result
 
-    page_path = write_html(Result.load(run_dir), robot, tmp_path / "animation.html",
-                           terrain=load_scenario("square-mismatch").terrain)
+    page_path = write_html(
+        Result.load(run_dir), robot, tmp_path / "animation.html", terrain=load_scenario("square-mismatch").terrain
+    )
     page = browser.new_page(viewport={"width": 1024, "height": 768})
     requests = []
     page.on("request", lambda r: requests.append(r.url))
@@ -80,8 +102,12 @@ def test_self_contained_html_in_browser(robot, run_dir, browser, tmp_path):
 
 
 def test_live_view_in_browser_and_server_stopped(robot, run_dir, browser, tmp_path):
-    proc = subprocess.Popen([sys.executable, "-m", "ssmm_pin.cli", "view", str(run_dir), "--exit-after", "120"],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ssmm_pin.cli", "view", str(run_dir), "--exit-after", "120"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     try:
         url = None
         deadline = time.monotonic() + 60

@@ -1,6 +1,5 @@
 """The world: plant physics, disturbances, references, IK, scenarios, runner."""
 
-
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -147,8 +146,10 @@ def test_ik_reaches_and_refuses(robot):
 
 def test_mismatched_model_differs_by_the_stated_percentages(robot, tmp_path):
     m = mismatched_robot(robot, tmp_path)
+
     def mass(r, link):
         return r.model.inertias[r.model.frames[r.model.getFrameId(link)].parentJoint]
+
     assert mass(m, "base_link").mass == pytest.approx(1.3 * 12.0)
     assert mass(m, "base_link").inertia[2, 2] == pytest.approx(1.3 * 0.5)
     for link, m0 in (("arm_link_1", 2.867), ("arm_link_2", 0.633), ("arm_link_3", 0.79)):
@@ -183,8 +184,10 @@ def test_scenario_errors_name_file_and_key(tmp_path):
         "unknown key": (good.replace("radius = 15.0", "radius = 15.0\nradiuss = 3"), r"path.*unknown key 'radiuss'"),
         "wrong type": (good.replace("radius = 15.0", 'radius = "big"'), r"path.radius: expected a number"),
         "negative duration": (good.replace("duration = 190.0", "duration = -5.0"), r"duration must be > 0"),
-        "unknown patch": (good + '\n[[terrain.patches]]\nname = "p"\nsurface = "lava"\ncenter = [0.0, 0.0]\nsize = [1.0, 1.0]\n',
-                          r"terrain.patches\[0\].*unknown surface 'lava'"),
+        "unknown patch": (
+            good + '\n[[terrain.patches]]\nname = "p"\nsurface = "lava"\ncenter = [0.0, 0.0]\nsize = [1.0, 1.0]\n',
+            r"terrain.patches\[0\].*unknown surface 'lava'",
+        ),
     }
     for label, (text, pattern) in cases.items():
         path = tmp_path / f"{label.replace(' ', '_')}.toml"
@@ -214,9 +217,11 @@ def test_scenario_control_section_sets_the_nmpc_solver(robot):
     ctrl = make_controller("nmpc", robot, **scen.control.nmpc_options())
     assert (ctrl.params.solver, ctrl.params.passivity, ctrl.params.horizon) == ("sqp", False, 10)
     assert 'solver = "sqp"' in scen.to_toml()  # the run folder records it
-    for override, pattern in (("control.solver=fmincon", r"control.*unknown solver 'fmincon' \(valid: rti, sqp"),
-                              ("control.qp_solver=gurobi2", r"control.*unknown QP solver 'gurobi2'"),
-                              ("control.horizon=2.5", r"control.horizon: expected an integer")):
+    for override, pattern in (
+        ("control.solver=fmincon", r"control.*unknown solver 'fmincon' \(valid: rti, sqp"),
+        ("control.qp_solver=gurobi2", r"control.*unknown QP solver 'gurobi2'"),
+        ("control.horizon=2.5", r"control.horizon: expected an integer"),
+    ):
         with pytest.raises(ssmm_pin.ScenarioError, match=pattern):
             load_scenario("circle-disturbance", [override])
 

@@ -10,8 +10,15 @@ from ssmm_pin.control.pid import PidController, PidGains
 CONTROLLERS = ("pid", "nmpc", "rnmpc")
 
 
-def make_controller(name: str, robot, period: float = 0.05, *, pid: PidGains | None = None,
-                    adrc: AdrcParams | None = None, **nmpc_options) -> Controller:
+def make_controller(
+    name: str,
+    robot,
+    period: float = 0.05,
+    *,
+    pid: PidGains | None = None,
+    adrc: AdrcParams | None = None,
+    **nmpc_options,
+) -> Controller:
     """Build a controller by name for the robot model it predicts with: ``pid`` gains for "pid"
     (default :class:`PidGains`' tuned ones), ``nmpc_options`` (:class:`NmpcParams` fields) for
     "nmpc" and "rnmpc", ``adrc`` for "rnmpc" (default :class:`AdrcParams`' tuned ones).

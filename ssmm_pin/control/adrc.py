@@ -85,11 +85,30 @@ class AdrcParams:
         for name, value in vars(self).items():
             if isinstance(value, list):
                 object.__setattr__(self, name, tuple(value))
-        check_gains(self, {"observer_bandwidth": 2, "controller_bandwidth": 2, "controller_scale": 2,
-                           "observer_alpha": 3, "observer_delta": 2, "resync_error": 2, "control_alpha": 2},
-                    positive=("observer_bandwidth", "controller_bandwidth", "observer_scale", "controller_scale",
-                              "observer_delta", "resync_error", "control_delta", "substeps", "u_c_max"),
-                    unit_interval=("observer_alpha", "control_alpha"))
+        check_gains(
+            self,
+            {
+                "observer_bandwidth": 2,
+                "controller_bandwidth": 2,
+                "controller_scale": 2,
+                "observer_alpha": 3,
+                "observer_delta": 2,
+                "resync_error": 2,
+                "control_alpha": 2,
+            },
+            positive=(
+                "observer_bandwidth",
+                "controller_bandwidth",
+                "observer_scale",
+                "controller_scale",
+                "observer_delta",
+                "resync_error",
+                "control_delta",
+                "substeps",
+                "u_c_max",
+            ),
+            unit_interval=("observer_alpha", "control_alpha"),
+        )
         if not isinstance(self.substeps, int):
             raise ControllerError(f"AdrcParams.substeps: needs an integer >= 1, got {self.substeps!r}")
 
@@ -186,7 +205,9 @@ class RobustNmpcController(Controller):
 
     name = "rnmpc"
 
-    def __init__(self, robot, nmpc: NmpcParams = NmpcParams(), adrc: AdrcParams = AdrcParams(), plan_from_nominal: bool = False):
+    def __init__(
+        self, robot, nmpc: NmpcParams = NmpcParams(), adrc: AdrcParams = AdrcParams(), plan_from_nominal: bool = False
+    ):
         super().__init__(robot)
         self.plan_from_nominal = plan_from_nominal
         self.nmpc = NmpcController(robot, nmpc)

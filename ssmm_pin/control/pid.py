@@ -58,7 +58,9 @@ class PidController(Controller):
         g, r = self.gains, self.robot
         ref = reference.sample([t])
         e = tracking_errors(r, measurement.q, measurement.v, ref)
-        heading_err = e["yaw"][0] + np.clip(g.cross_to_heading * e["cross"][0], -g.cross_heading_max, g.cross_heading_max)
+        heading_err = e["yaw"][0] + np.clip(
+            g.cross_to_heading * e["cross"][0], -g.cross_heading_max, g.cross_heading_max
+        )
         err = np.concatenate([[heading_err, e["along"][0]], e["arm"]])
         rate = np.concatenate([[e["w"][0], e["v"][0]], e["arm_v"]])
         a = self.period / (g.derivative_filter + self.period)

@@ -40,8 +40,12 @@ class NominalModelParams:
     friction_v_eps: float = 0.5
 
     def __post_init__(self):
-        if self.ground_mu is not None and not (self.ground_mu > 0 and self.friction_v_eps > 0 and self.rolling_resistance >= 0):
-            raise SsmmError(f"nominal model: need ground_mu > 0, friction_v_eps > 0 m/s, rolling_resistance >= 0; got {self}")
+        if self.ground_mu is not None and not (
+            self.ground_mu > 0 and self.friction_v_eps > 0 and self.rolling_resistance >= 0
+        ):
+            raise SsmmError(
+                f"nominal model: need ground_mu > 0, friction_v_eps > 0 m/s, rolling_resistance >= 0; got {self}"
+            )
         if not (self.dt > 0 and self.substeps >= 1 and self.lateral_damping >= 0):
             raise SsmmError(f"nominal model: need dt > 0 s, substeps >= 1, lateral_damping >= 0; got {self}")
 
@@ -69,7 +73,8 @@ class NominalModel:
             from ssmm_pin.plant.contact import WheelContactModel  # the plant's law, nominal ground
 
             passive += WheelContactModel(robot).resistance_forces(
-                sym, q, v, params.ground_mu, params.rolling_resistance, params.friction_v_eps)
+                sym, q, v, params.ground_mu, params.rolling_resistance, params.friction_v_eps
+            )
         #: ``resistance(x) -> tau``: the generalized forces friction and ground oppose to the motion.
         self.resistance = ca.Function("nominal_resistance", [x], [-passive], ["x"], ["tau"])
         # The nominal ground is flat and uniform: the dynamics do not depend on where the base is.

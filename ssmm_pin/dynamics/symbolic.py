@@ -99,9 +99,7 @@ def _generate_with_symgen(model: pin.Model, out_dir: Path) -> None:
         )
     model_txt = out_dir / "model.txt"
     model.saveToText(str(model_txt))
-    proc = subprocess.run(
-        [str(exe), str(model_txt), str(out_dir)], capture_output=True, text=True, env=_runtime_env()
-    )
+    proc = subprocess.run([str(exe), str(model_txt), str(out_dir)], capture_output=True, text=True, env=_runtime_env())
     if proc.returncode != 0:
         raise SymbolicBackendError(
             f"{exe} failed (exit {proc.returncode}) on the model text {model_txt}: {proc.stderr.strip()}"
@@ -124,9 +122,7 @@ def _generate_with_pinocchio_casadi(model: pin.Model) -> dict[str, ca.Function]:
     fns["coriolis"] = ca.Function(
         "coriolis", [q, v], [cpin.computeCoriolisMatrix(cmodel, cdata, q, v)], ["q", "v"], ["C"]
     )
-    fns["gravity"] = ca.Function(
-        "gravity", [q], [cpin.computeGeneralizedGravity(cmodel, cdata, q)], ["q"], ["g"]
-    )
+    fns["gravity"] = ca.Function("gravity", [q], [cpin.computeGeneralizedGravity(cmodel, cdata, q)], ["q"], ["g"])
     fns["nonlinear_effects"] = ca.Function(
         "nonlinear_effects", [q, v], [cpin.nonLinearEffects(cmodel, cdata, q, v)], ["q", "v"], ["nle"]
     )
@@ -137,9 +133,7 @@ def _generate_with_pinocchio_casadi(model: pin.Model) -> dict[str, ca.Function]:
         "potential_energy", [q], [cpin.computePotentialEnergy(cmodel, cdata, q)], ["q"], ["P"]
     )
     fns["integrate"] = ca.Function("integrate", [q, v], [cpin.integrate(cmodel, q, v)], ["q", "v"], ["q_next"])
-    fns["difference"] = ca.Function(
-        "difference", [q, q1], [cpin.difference(cmodel, q, q1)], ["q0", "q1"], ["dq"]
-    )
+    fns["difference"] = ca.Function("difference", [q, q1], [cpin.difference(cmodel, q, q1)], ["q0", "q1"], ["dq"])
     cpin.computeJointJacobians(cmodel, cdata, q)
     cpin.updateFramePlacements(cmodel, cdata)
     pos, rot, jac = [], [], []

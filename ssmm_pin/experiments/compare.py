@@ -17,23 +17,35 @@ from ssmm_pin.model.variants import PAPER_MISMATCH, mismatched_robot
 #: The paper's reported changes (section 6), in %: (metric, controller, baseline) -> percent.
 PAPER_CLAIMS: dict[str, list[tuple[str, str, str, float]]] = {
     "circle-disturbance": [
-        ("C_zeta_b", "nmpc", "pid", -40), ("C_zeta_b", "rnmpc", "pid", -69),
-        ("C_zeta_a", "rnmpc", "nmpc", +19), ("C_u_b", "rnmpc", "pid", -72), ("C_u_a", "rnmpc", "pid", -40),
+        ("C_zeta_b", "nmpc", "pid", -40),
+        ("C_zeta_b", "rnmpc", "pid", -69),
+        ("C_zeta_a", "rnmpc", "nmpc", +19),
+        ("C_u_b", "rnmpc", "pid", -72),
+        ("C_u_a", "rnmpc", "pid", -40),
     ],
     "lemniscate-disturbance": [
-        ("C_zeta_b", "rnmpc", "pid", -89), ("C_zeta_b", "rnmpc", "nmpc", -79),
-        ("C_zeta_a", "rnmpc", "pid", -14), ("C_zeta_a", "rnmpc", "nmpc", -27),
-        ("C_u_b", "rnmpc", "pid", -76), ("C_u_b", "nmpc", "pid", -58),
+        ("C_zeta_b", "rnmpc", "pid", -89),
+        ("C_zeta_b", "rnmpc", "nmpc", -79),
+        ("C_zeta_a", "rnmpc", "pid", -14),
+        ("C_zeta_a", "rnmpc", "nmpc", -27),
+        ("C_u_b", "rnmpc", "pid", -76),
+        ("C_u_b", "nmpc", "pid", -58),
     ],
     "circle-mismatch": [
-        ("C_zeta_b", "nmpc", "pid", -55), ("C_zeta_b", "rnmpc", "pid", -76),
-        ("C_u_b", "nmpc", "pid", -60), ("C_u_b", "rnmpc", "pid", -24),
-        ("C_u_a", "nmpc", "pid", -90), ("C_u_a", "rnmpc", "pid", -90),
+        ("C_zeta_b", "nmpc", "pid", -55),
+        ("C_zeta_b", "rnmpc", "pid", -76),
+        ("C_u_b", "nmpc", "pid", -60),
+        ("C_u_b", "rnmpc", "pid", -24),
+        ("C_u_a", "nmpc", "pid", -90),
+        ("C_u_a", "rnmpc", "pid", -90),
     ],
     "lemniscate-mismatch": [
-        ("C_zeta_b", "pid", "nmpc", -80), ("C_zeta_b", "rnmpc", "nmpc", -95),
-        ("C_zeta_a", "rnmpc", "pid", -48), ("C_zeta_a", "nmpc", "pid", -4),
-        ("C_u_b", "nmpc", "pid", -81), ("C_u_b", "rnmpc", "pid", -79),
+        ("C_zeta_b", "pid", "nmpc", -80),
+        ("C_zeta_b", "rnmpc", "nmpc", -95),
+        ("C_zeta_a", "rnmpc", "pid", -48),
+        ("C_zeta_a", "nmpc", "pid", -4),
+        ("C_u_b", "nmpc", "pid", -81),
+        ("C_u_b", "rnmpc", "pid", -79),
     ],
     "square-mismatch": [],
 }
@@ -51,8 +63,9 @@ def scenario_controller(scenario, controller_name: str, model_robot):
     """The controller ``controller_name`` with the scenario's settings (``[control]`` for the
     NMPC, ``[pid]``, ``[adrc]``) for the robot model it predicts with."""
     options = scenario.control.nmpc_options() if controller_name != "pid" else {}
-    return make_controller(controller_name, model_robot, scenario.timing.control_period,
-                           pid=scenario.pid, adrc=scenario.adrc, **options)
+    return make_controller(
+        controller_name, model_robot, scenario.timing.control_period, pid=scenario.pid, adrc=scenario.adrc, **options
+    )
 
 
 def run_one(scenario, controller_name: str, robot, out: Path, progress: bool = True, figures: bool = True) -> Result:
@@ -118,14 +131,33 @@ def report_markdown(scenario, metrics: dict[str, dict], holding: dict[str, float
     that only holds the reference against the ground, friction and gravity."""
     lines = [f"# {scenario.name} ({scenario.duration:.0f} s)", "", scenario.description, ""]
     lines += ["| metric | " + " | ".join(metrics) + " |", "|---|" + "---|" * len(metrics)]
-    for key in ("C_zeta_b", "C_u_b", "C_tot_b", "C_zeta_a", "C_u_a", "C_tot_a", "rms_position_error_b",
-                "max_position_error_b", "du_tau_b", "du_F_b", "du_a", "solve_time_ms_median", "solve_time_ms_p95",
-                "solver_failures", "input_bound_violations", "non_finite_inputs", "realtime_factor"):
+    for key in (
+        "C_zeta_b",
+        "C_u_b",
+        "C_tot_b",
+        "C_zeta_a",
+        "C_u_a",
+        "C_tot_a",
+        "rms_position_error_b",
+        "max_position_error_b",
+        "du_tau_b",
+        "du_F_b",
+        "du_a",
+        "solve_time_ms_median",
+        "solve_time_ms_p95",
+        "solver_failures",
+        "input_bound_violations",
+        "non_finite_inputs",
+        "realtime_factor",
+    ):
         lines.append(f"| {key} | " + " | ".join(f"{m[key]:.4g}" for m in metrics.values()) + " |")
     if holding:
         for key in ("C_u_b", "C_u_a"):
-            lines.append(f"| {key} holding the reference (any controller) | "
-                         + " | ".join(f"{holding[key]:.4g} ({100 * holding[key] / m[key]:.0f} %)" for m in metrics.values()) + " |")
+            lines.append(
+                f"| {key} holding the reference (any controller) | "
+                + " | ".join(f"{holding[key]:.4g} ({100 * holding[key] / m[key]:.0f} %)" for m in metrics.values())
+                + " |"
+            )
     claims = PAPER_CLAIMS.get(scenario.name, [])
     if claims:
         lines += ["", "| change | paper | ours |", "|---|---|---|"]

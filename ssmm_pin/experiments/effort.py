@@ -25,9 +25,15 @@ def holding_inputs(robot, scenario, t: np.ndarray) -> np.ndarray:
     from ssmm_pin.dynamics.prediction import NominalModel, NominalModelParams
 
     ref = scenario.build_reference(robot).sample(np.asarray(t, dtype=float))
-    model = NominalModel(robot, NominalModelParams(
-        lateral_damping=0.0, ground_mu=scenario.terrain.mu,
-        rolling_resistance=scenario.contact.rolling_resistance, friction_v_eps=scenario.contact.v_eps))
+    model = NominalModel(
+        robot,
+        NominalModelParams(
+            lateral_damping=0.0,
+            ground_mu=scenario.terrain.mu,
+            rolling_resistance=scenario.contact.rolling_resistance,
+            friction_v_eps=scenario.contact.v_eps,
+        ),
+    )
     arm_rate = np.gradient(ref["arm"], t, axis=0) if len(t) > 1 else np.zeros_like(ref["arm"])
     jx, jy, jyaw = (robot.joint(n).idx_v for n in ("base_x", "base_y", "base_yaw"))
     out = np.zeros((len(t), robot.nu))

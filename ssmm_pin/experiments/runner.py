@@ -113,8 +113,17 @@ def initial_configuration(scenario, robot, reference) -> np.ndarray:
     return robot.configuration(r0["x"][0] + dx, r0["y"][0] + dy, r0["yaw"][0] + dyaw, arm=r0["arm"][0])
 
 
-def run(scenario, controller, robot, *, reference=None, plant=None, progress: bool = True, label: str = "",
-        abort_error: float | None = None) -> Result:
+def run(
+    scenario,
+    controller,
+    robot,
+    *,
+    reference=None,
+    plant=None,
+    progress: bool = True,
+    label: str = "",
+    abort_error: float | None = None,
+) -> Result:
     """Run ``controller`` in ``scenario``'s world on the true ``robot``, with one BLAS thread.
 
     The controllers' matrices are small (the NMPC's condensed QP is 100 x 100): OpenBLAS threads
@@ -146,12 +155,32 @@ def _run(scenario, controller, robot, reference, plant, progress: bool, label: s
     n_steps = int(round(scenario.duration / period))
     meas = plant.reset(initial_configuration(scenario, robot, reference))
     controller.reset()
-    keys = ("t", "q", "v", "u_n", "u_c", "u", "slip", "mu", "solve_time", "failed", "bound_violation", "non_finite", "ee")
+    keys = (
+        "t",
+        "q",
+        "v",
+        "u_n",
+        "u_c",
+        "u",
+        "slip",
+        "mu",
+        "solve_time",
+        "failed",
+        "bound_violation",
+        "non_finite",
+        "ee",
+    )
     rows: dict[str, list] = {k: [] for k in keys}
     yaw_unwrapped, prev_yaw = [], None
     wall = time.perf_counter()
-    bar = tqdm(total=n_steps, desc=label or f"{controller.name} {scenario.name}", unit="step",
-               disable=not progress, leave=False, mininterval=0.5)
+    bar = tqdm(
+        total=n_steps,
+        desc=label or f"{controller.name} {scenario.name}",
+        unit="step",
+        disable=not progress,
+        leave=False,
+        mininterval=0.5,
+    )
     for _ in range(n_steps):
         cmd = controller.step(meas.t, meas, reference)
         # The command is applied as the controller returned it (no clipping here: a controller
@@ -167,8 +196,10 @@ def _run(scenario, controller, robot, reference, plant, progress: bool, label: s
             off = float(np.hypot(x - r["x"][0], y - r["y"][0]))
             if not off <= abort_error:
                 bar.close()
-                raise RunAborted(f"{controller.name} on {scenario.name}: the base is {off:.3g} m from the reference "
-                                 f"at t = {meas.t:.2f} s (abort_error = {abort_error} m)")
+                raise RunAborted(
+                    f"{controller.name} on {scenario.name}: the base is {off:.3g} m from the reference "
+                    f"at t = {meas.t:.2f} s (abort_error = {abort_error} m)"
+                )
         prev_yaw = yaw if prev_yaw is None else prev_yaw + np.arctan2(np.sin(yaw - prev_yaw), np.cos(yaw - prev_yaw))
         yaw_unwrapped.append(prev_yaw)
         rows["t"].append(meas.t)

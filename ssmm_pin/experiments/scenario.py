@@ -123,8 +123,10 @@ class ControlSpec:
             values = tuple(float(v) for v in getattr(self, name))
             object.__setattr__(self, name, values)
             if len(values) < 3 or min(values) < 0:
-                raise ScenarioError(f"{name}: needs >= 3 weights >= 0 (base heading, along, arm...), got {values} "
-                                    f"(Table 2's: {getattr(_NMPC_DEFAULTS, name)})")
+                raise ScenarioError(
+                    f"{name}: needs >= 3 weights >= 0 (base heading, along, arm...), got {values} "
+                    f"(Table 2's: {getattr(_NMPC_DEFAULTS, name)})"
+                )
         _NmpcParams(**self.nmpc_options())  # the solver settings are validated where they are defined
 
     def nmpc_options(self) -> dict:
@@ -322,19 +324,24 @@ def read_gains(path: str | Path) -> dict[str, dict]:
         raise ScenarioError(f"--gains {path}: not valid TOML ({exc})") from exc
     unknown = set(data) - {*GAIN_SECTIONS, "tune"}
     if unknown:
-        raise ScenarioError(f"--gains {path}: unknown table(s) {sorted(unknown)} (valid: {', '.join(GAIN_SECTIONS)}, tune)")
+        raise ScenarioError(
+            f"--gains {path}: unknown table(s) {sorted(unknown)} (valid: {', '.join(GAIN_SECTIONS)}, tune)"
+        )
     return {k: data[k] for k in GAIN_SECTIONS if k in data}
 
 
 def gains_overrides(path: str | Path) -> list[str]:
     """A gains file as ``--set`` overrides (``pid.along=[...]``...), e.g. for a sweep's workers,
     which may not see the file."""
+
     def toml(value) -> str:
         if isinstance(value, list):
             return "[" + ", ".join(toml(v) for v in value) + "]"
         return tomli_w.dumps({"v": value})[4:].strip()
 
-    return [f"{section}.{key}={toml(value)}" for section, table in read_gains(path).items() for key, value in table.items()]
+    return [
+        f"{section}.{key}={toml(value)}" for section, table in read_gains(path).items() for key, value in table.items()
+    ]
 
 
 def load_scenario(name_or_path: str | Path, overrides: list[str] = (), gains: list[str | Path] = ()) -> Scenario:

@@ -27,9 +27,23 @@ from ssmm_pin.errors import ScenarioError
 
 #: Columns whose values depend on the machine's load, not on the run (left out of comparisons).
 TIMING_COLUMNS = ("solve_time_ms_median", "solve_time_ms_p95", "realtime_factor")
-METRIC_COLUMNS = ("C_zeta_b", "C_u_b", "C_tot_b", "C_zeta_a", "C_u_a", "C_tot_a", "rms_position_error_b",
-                  "max_position_error_b", "du_tau_b", "du_F_b", "du_a", "solver_failures", "input_bound_violations",
-                  "non_finite_inputs", *TIMING_COLUMNS)
+METRIC_COLUMNS = (
+    "C_zeta_b",
+    "C_u_b",
+    "C_tot_b",
+    "C_zeta_a",
+    "C_u_a",
+    "C_tot_a",
+    "rms_position_error_b",
+    "max_position_error_b",
+    "du_tau_b",
+    "du_F_b",
+    "du_a",
+    "solver_failures",
+    "input_bound_violations",
+    "non_finite_inputs",
+    *TIMING_COLUMNS,
+)
 
 
 def parse_vary(text: str) -> tuple[str, tuple[float, float, int]]:
@@ -43,7 +57,9 @@ def parse_vary(text: str) -> tuple[str, tuple[float, float, int]]:
         lo, hi, n = rng.split(":")
         lo_f, hi_f, n_i = float(lo), float(hi), int(n)
     except ValueError:
-        raise ScenarioError(f"--vary {text!r}: expected KEY=LO:HI:N, e.g. disturbance.angular_amplitude=0:0.3:4") from None
+        raise ScenarioError(
+            f"--vary {text!r}: expected KEY=LO:HI:N, e.g. disturbance.angular_amplitude=0:0.3:4"
+        ) from None
     if n_i < 1:
         raise ScenarioError(f"--vary {text!r}: N must be >= 1")
     return key.strip(), (lo_f, hi_f, n_i)
@@ -85,7 +101,9 @@ class SweepSpec:
             for combo in combos:
                 values = dict(zip(keys, combo))
                 ident = json.dumps([ctrl, values, self.scenario, self.duration, list(self.overrides)], sort_keys=True)
-                pts.append({"run_id": hashlib.sha256(ident.encode()).hexdigest()[:12], "controller": ctrl, "values": values})
+                pts.append(
+                    {"run_id": hashlib.sha256(ident.encode()).hexdigest()[:12], "controller": ctrl, "values": values}
+                )
         return pts
 
 
@@ -141,8 +159,15 @@ def read_table(path: Path) -> list[dict]:
     return rows
 
 
-def sweep(spec: SweepSpec, out: str | Path, workers: int = 1, scheduler: str | None = None, dask_local: bool = False,
-          max_runs: int | None = None, progress: bool = True) -> list[dict]:
+def sweep(
+    spec: SweepSpec,
+    out: str | Path,
+    workers: int = 1,
+    scheduler: str | None = None,
+    dask_local: bool = False,
+    max_runs: int | None = None,
+    progress: bool = True,
+) -> list[dict]:
     """Run the sweep into ``out`` (``results.csv`` and figures); returns the rows.
 
     Args:
@@ -170,10 +195,14 @@ def sweep(spec: SweepSpec, out: str | Path, workers: int = 1, scheduler: str | N
         bar.update(1)
 
     if scheduler or dask_local:
-        from dask.distributed import Client, LocalCluster, as_completed as dask_completed
+        from dask.distributed import Client, LocalCluster
+        from dask.distributed import as_completed as dask_completed
 
-        cluster = None if scheduler else LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                                      dashboard_address=None)
+        cluster = (
+            None
+            if scheduler
+            else LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        )
         try:
             with Client(scheduler or cluster) as client:
                 futures = [client.submit(run_point, spec, p, pure=False) for p in todo]
@@ -191,17 +220,29 @@ def sweep(spec: SweepSpec, out: str | Path, workers: int = 1, scheduler: str | N
         for p in todo:
             finished(run_point(spec, p))
     bar.close()
-    (out / "sweep.json").write_text(json.dumps({"scenario": spec.scenario, "controllers": list(spec.controllers),
-                                                "vary": spec.vary, "samples": spec.samples, "seed": spec.seed,
-                                                "duration": spec.duration, "overrides": list(spec.overrides)}, indent=2))
+    (out / "sweep.json").write_text(
+        json.dumps(
+            {
+                "scenario": spec.scenario,
+                "controllers": list(spec.controllers),
+                "vary": spec.vary,
+                "samples": spec.samples,
+                "seed": spec.seed,
+                "duration": spec.duration,
+                "overrides": list(spec.overrides),
+            },
+            indent=2,
+        )
+    )
     figures(read_table(table), keys, out)
     return read_table(table)
 
 
 def figures(rows: list[dict], keys: list[str], out: Path) -> None:
     """C_zeta_b and success rate against each varied parameter, per controller."""
-    from ssmm_pin.viz.figures import COLORS, LABELS, save_figure
     import matplotlib.pyplot as plt
+
+    from ssmm_pin.viz.figures import COLORS, LABELS, save_figure
 
     for key in keys:
         fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
@@ -209,10 +250,20 @@ def figures(rows: list[dict], keys: list[str], out: Path) -> None:
             mine = [r for r in rows if r["controller"] == ctrl]
             xs = sorted({r[key] for r in mine})
             ok = [[r for r in mine if r[key] == x and r["status"] == "ok"] for x in xs]
-            a.plot(xs, [np.mean([r["C_zeta_b"] for r in o]) if o else np.nan for o in ok], "o-",
-                   color=COLORS.get(ctrl), label=LABELS.get(ctrl, ctrl))
-            b.plot(xs, [len(o) / max(1, sum(r[key] == x for r in mine)) for o, x in zip(ok, xs)], "o-",
-                   color=COLORS.get(ctrl), label=LABELS.get(ctrl, ctrl))
+            a.plot(
+                xs,
+                [np.mean([r["C_zeta_b"] for r in o]) if o else np.nan for o in ok],
+                "o-",
+                color=COLORS.get(ctrl),
+                label=LABELS.get(ctrl, ctrl),
+            )
+            b.plot(
+                xs,
+                [len(o) / max(1, sum(r[key] == x for r in mine)) for o, x in zip(ok, xs)],
+                "o-",
+                color=COLORS.get(ctrl),
+                label=LABELS.get(ctrl, ctrl),
+            )
         a.set(xlabel=key, ylabel="C_zeta_b (mean of successful runs)", yscale="log")
         b.set(xlabel=key, ylabel="success rate", ylim=(-0.05, 1.05))
         a.legend(fontsize=8)

@@ -200,7 +200,9 @@ class Evaluator:
         if self.pool is None or len(todo) < 2:
             results = (evaluate(self.controller, p, self.scenarios) for _, p in todo)
         else:
-            results = (f.result() for f in [self.pool.submit(evaluate, self.controller, p, self.scenarios) for _, p in todo])
+            results = (
+                f.result() for f in [self.pool.submit(evaluate, self.controller, p, self.scenarios) for _, p in todo]
+            )
         for (key, _), metrics in zip(todo, results):  # the bar moves with each evaluation
             self.cache[key] = metrics
             self.evaluations += 1
@@ -261,8 +263,17 @@ def neighbours(controller, params, knobs, group, evaluator, step=NEIGHBOUR_STEP)
     return f0, [Neighbour(name, factor, r[obj], r[obj] / f0 - 1.0) for (name, factor), r in zip(labels, res[1:])]
 
 
-def tune(controller: str, scenarios, *, budget: int = 150, seed: int = 0, n_init: int = 8, workers: int = 1,
-         start=None, progress: bool = True) -> TuneResult:
+def tune(
+    controller: str,
+    scenarios,
+    *,
+    budget: int = 150,
+    seed: int = 0,
+    n_init: int = 8,
+    workers: int = 1,
+    start=None,
+    progress: bool = True,
+) -> TuneResult:
     """Tune ``controller``'s free gains (see the module docstring) on the nominal versions of
     ``scenarios`` with at most about ``budget`` closed-loop evaluations (each: one run per
     scenario).
@@ -295,8 +306,11 @@ def tune(controller: str, scenarios, *, budget: int = 150, seed: int = 0, n_init
         for gi, group in enumerate(groups):
             knobs = tuple(k for k in knobs_all if k.group == group)
             left = budget - evaluator.used
-            share = left if gi == len(groups) - 1 else int(round(left * len(knobs) / sum(
-                1 for k in knobs_all if k.group in groups[gi:])))
+            share = (
+                left
+                if gi == len(groups) - 1
+                else int(round(left * len(knobs) / sum(1 for k in knobs_all if k.group in groups[gi:])))
+            )
             stop_at = evaluator.used + share - 2 * len(knobs)  # keep the final neighbours' check within budget
             lo = np.log([k.low for k in knobs])
             hi = np.log([k.high for k in knobs])
@@ -322,9 +336,18 @@ def tune(controller: str, scenarios, *, budget: int = 150, seed: int = 0, n_init
                 simplex = [x0] + [x0 + np.where(np.arange(len(x0)) == i, np.log(1.3), 0.0) for i in range(len(x0))]
                 simplex = np.clip(np.array(simplex), lo, hi)
                 try:
-                    minimize(f, x0, method="Nelder-Mead", bounds=list(zip(lo, hi)),
-                             options={"initial_simplex": simplex, "xatol": 0.01, "fatol": 1e-4 * abs(f(x0)),
-                                      "maxfev": 10_000})
+                    minimize(
+                        f,
+                        x0,
+                        method="Nelder-Mead",
+                        bounds=list(zip(lo, hi)),
+                        options={
+                            "initial_simplex": simplex,
+                            "xatol": 0.01,
+                            "fatol": 1e-4 * abs(f(x0)),
+                            "maxfev": 10_000,
+                        },
+                    )
                 except _BudgetSpent:
                     pass
                 group_hist = [e for e in evaluator.history if e.group == group]
@@ -343,10 +366,18 @@ def tune(controller: str, scenarios, *, budget: int = 150, seed: int = 0, n_init
             checks += near
     finally:
         evaluator.close()
-    settings = {"controller": controller, "evaluated_in": EVALUATED_BY[controller],
-                "scenarios": [s.name for s in scenarios], "budget": budget, "seed": seed, "n_init": n_init,
-                "evaluations": evaluator.used, "objective": {g: GROUP_OBJECTIVE[g] for g in groups},
-                "neighbour_step": NEIGHBOUR_STEP, "date": datetime.date.today().isoformat()}
+    settings = {
+        "controller": controller,
+        "evaluated_in": EVALUATED_BY[controller],
+        "scenarios": [s.name for s in scenarios],
+        "budget": budget,
+        "seed": seed,
+        "n_init": n_init,
+        "evaluations": evaluator.used,
+        "objective": {g: GROUP_OBJECTIVE[g] for g in groups},
+        "neighbour_step": NEIGHBOUR_STEP,
+        "date": datetime.date.today().isoformat(),
+    }
     return TuneResult(controller, params, start, objective, start_objective, checks, evaluator.history, settings)
 
 
@@ -359,15 +390,23 @@ def gains_toml(result: TuneResult) -> str:
     import tomli_w
 
     table = {k.field: getattr(result.params, k.field) for k in KNOBS[result.controller]}
-    info = {**result.settings,
-            "objective_start": result.start_objective, "objective_tuned": result.objective,
-            "worst_neighbour_change": result.worst_neighbour().change if result.neighbours else 0.0}
-    head = (f"# {result.controller} gains from `ssmm-pin tune` ({result.settings['date']}): minimise "
-            + ", ".join(f"{v} ({g} gains)" for g, v in result.settings["objective"].items())
-            + " summed over the nominal " + ", ".join(result.settings["scenarios"]) + ".\n"
-            "# Use them with `--gains FILE` (run, compare, sweep, reproduce_paper.py).\n")
-    return head + tomli_w.dumps({result.controller: {k: list(v) if isinstance(v, tuple) else v for k, v in table.items()},
-                                 "tune": info})
+    info = {
+        **result.settings,
+        "objective_start": result.start_objective,
+        "objective_tuned": result.objective,
+        "worst_neighbour_change": result.worst_neighbour().change if result.neighbours else 0.0,
+    }
+    head = (
+        f"# {result.controller} gains from `ssmm-pin tune` ({result.settings['date']}): minimise "
+        + ", ".join(f"{v} ({g} gains)" for g, v in result.settings["objective"].items())
+        + " summed over the nominal "
+        + ", ".join(result.settings["scenarios"])
+        + ".\n"
+        "# Use them with `--gains FILE` (run, compare, sweep, reproduce_paper.py).\n"
+    )
+    return head + tomli_w.dumps(
+        {result.controller: {k: list(v) if isinstance(v, tuple) else v for k, v in table.items()}, "tune": info}
+    )
 
 
 def write_tune_folder(result: TuneResult, out: Path) -> Path:
@@ -385,8 +424,15 @@ def write_tune_folder(result: TuneResult, out: Path) -> Path:
             w = csv.writer(fh)
             w.writerow(["evaluation", "group", "phase", *names, *KEPT_METRICS])
             for e in result.history:
-                w.writerow([e.index, e.group, e.phase, *[e.values.get(n, "") for n in names],
-                            *[e.metrics[m] for m in KEPT_METRICS]])
+                w.writerow(
+                    [
+                        e.index,
+                        e.group,
+                        e.phase,
+                        *[e.values.get(n, "") for n in names],
+                        *[e.metrics[m] for m in KEPT_METRICS],
+                    ]
+                )
         (tmp / "neighbours.md").write_text(neighbours_markdown(result))
         tuning_figure(result, tmp / "tuning.png")
     return Path(out)
@@ -395,17 +441,27 @@ def write_tune_folder(result: TuneResult, out: Path) -> Path:
 def neighbours_markdown(result: TuneResult) -> str:
     """The tuned gains and their ±20 % check as a Markdown table."""
     knobs = {k.name: k for k in KNOBS[result.controller]}
-    lines = [f"# {result.controller}: tuned gains and their ±{NEIGHBOUR_STEP:.0%} neighbours", "",
-             f"Objective per group on the nominal {', '.join(result.settings['scenarios'])}: "
-             + ", ".join(f"{g}: {GROUP_OBJECTIVE[g]} {result.start_objective[g]:.5g} (start) -> "
-                         f"{result.objective[g]:.5g} (tuned)" for g in result.objective), "",
-             "| knob | unit | start | tuned | objective change at -20 % | at +20 % |", "|---|---|---|---|---|---|"]
+    lines = [
+        f"# {result.controller}: tuned gains and their ±{NEIGHBOUR_STEP:.0%} neighbours",
+        "",
+        f"Objective per group on the nominal {', '.join(result.settings['scenarios'])}: "
+        + ", ".join(
+            f"{g}: {GROUP_OBJECTIVE[g]} {result.start_objective[g]:.5g} (start) -> {result.objective[g]:.5g} (tuned)"
+            for g in result.objective
+        ),
+        "",
+        "| knob | unit | start | tuned | objective change at -20 % | at +20 % |",
+        "|---|---|---|---|---|---|",
+    ]
     start = dict(zip(knobs, values_of(result.start, knobs.values())))
     tuned = dict(zip(knobs, values_of(result.params, knobs.values())))
     by = {(n.knob, n.factor < 1): n for n in result.neighbours}
     for name, k in knobs.items():
         lo, hi = by.get((name, True)), by.get((name, False))
-        lines.append(f"| {name} | {k.unit} | {start[name]:.4g} | {tuned[name]:.4g} | "
-                     f"{lo.change:+.2%} | {hi.change:+.2%} |" if lo and hi else f"| {name} | {k.unit} | {start[name]:.4g} | {tuned[name]:.4g} | - | - |")
+        lines.append(
+            f"| {name} | {k.unit} | {start[name]:.4g} | {tuned[name]:.4g} | {lo.change:+.2%} | {hi.change:+.2%} |"
+            if lo and hi
+            else f"| {name} | {k.unit} | {start[name]:.4g} | {tuned[name]:.4g} | - | - |"
+        )
     lines.append("")
     return "\n".join(lines)

@@ -39,8 +39,10 @@ DEFAULT_MOUNT = (0.0, 0.0, 0.1, 0.0, 0.0, 0.0)
 #: Joints locked by default: names matching this pattern, and every mimic joint.
 LOCK_PATTERN = re.compile(r"finger|gripper", re.IGNORECASE)
 #: Links and joints of the paper's 3R arm (removed before mounting another arm).
-PAPER_ARM = {"links": ("arm_link_1", "arm_link_2", "arm_link_3", "end_effector"),
-             "joints": ("arm_joint_1", "arm_joint_2", "arm_joint_3", "end_effector_joint")}
+PAPER_ARM = {
+    "links": ("arm_link_1", "arm_link_2", "arm_link_3", "end_effector"),
+    "joints": ("arm_joint_1", "arm_joint_2", "arm_joint_3", "end_effector_joint"),
+}
 
 
 def robots_share() -> Path:
@@ -70,14 +72,14 @@ def arm_urdf_path(arm: str | Path) -> tuple[Path, str | None]:
 
 def _resolve_mesh(filename: str, urdf_path: Path) -> Path:
     if filename.startswith("package://"):
-        rest = filename[len("package://"):]
+        rest = filename[len("package://") :]
         for root in (robots_share().parent.parent, robots_share()):  # share/, share/example-robot-data/robots
             cand = root / rest
             if cand.is_file():
                 return cand
         return robots_share().parent.parent / rest
     if filename.startswith("file://"):
-        return Path(filename[len("file://"):])
+        return Path(filename[len("file://") :])
     p = Path(filename)
     return p if p.is_absolute() else (urdf_path.parent / p).resolve()
 
@@ -99,9 +101,11 @@ def _rpy_matrix(xyz_rpy) -> np.ndarray:
     x, y, z, r, p, yw = (float(v) for v in xyz_rpy)
     cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(yw), np.sin(yw)
     T = np.eye(4)
-    T[:3, :3] = [[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                 [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                 [-sp, cp * sr, cp * cr]]
+    T[:3, :3] = [
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ]
     T[:3, 3] = (x, y, z)
     return T
 
@@ -137,7 +141,9 @@ def load_arm(arm: str | Path, lock: dict[str, float] | None = None):
     lock = dict(lock or {})
     locked = []
     for j in robot.joints:
-        if j.type in ("revolute", "continuous", "prismatic") and (j.mimic is not None or LOCK_PATTERN.search(j.name) or j.name in lock):
+        if j.type in ("revolute", "continuous", "prismatic") and (
+            j.mimic is not None or LOCK_PATTERN.search(j.name) or j.name in lock
+        ):
             value = lock.get(j.name, 0.0)
             j.origin = (np.eye(4) if j.origin is None else np.asarray(j.origin)) @ _motion(j, value)
             j.type, j.mimic, j.limit, j.dynamics = "fixed", None, None, None
@@ -159,8 +165,13 @@ def load_arm(arm: str | Path, lock: dict[str, float] | None = None):
     return robot, path, root, tool, locked
 
 
-def compose_urdf(arm: str | Path, out_path: str | Path, mount=DEFAULT_MOUNT, lock: dict[str, float] | None = None,
-                 base_urdf: str | Path | None = None) -> Path:
+def compose_urdf(
+    arm: str | Path,
+    out_path: str | Path,
+    mount=DEFAULT_MOUNT,
+    lock: dict[str, float] | None = None,
+    base_urdf: str | Path | None = None,
+) -> Path:
     """Write the URDF of the skid-steer base carrying ``arm`` to ``out_path`` (see module docstring).
 
     Args:
@@ -188,11 +199,15 @@ def compose_urdf(arm: str | Path, out_path: str | Path, mount=DEFAULT_MOUNT, loc
         j.name, j.parent, j.child = rename(j.name), names[j.parent], names[j.child]
     robot.links += arm_robot.links
     robot.joints += arm_robot.joints
-    robot.joints.append(yourdfpy.Joint(name="arm_mount", type="fixed", parent="base_link", child=names[root],
-                                       origin=_rpy_matrix(mount)))
+    robot.joints.append(
+        yourdfpy.Joint(name="arm_mount", type="fixed", parent="base_link", child=names[root], origin=_rpy_matrix(mount))
+    )
     robot.links.append(yourdfpy.Link(name="end_effector"))
-    robot.joints.append(yourdfpy.Joint(name="end_effector_joint", type="fixed", parent=names[tool],
-                                       child="end_effector", origin=np.eye(4)))
+    robot.joints.append(
+        yourdfpy.Joint(
+            name="end_effector_joint", type="fixed", parent=names[tool], child="end_effector", origin=np.eye(4)
+        )
+    )
     known = {m.name for m in robot.materials}
     robot.materials += [m for m in arm_robot.materials if m.name not in known]
     robot.name = f"ssmm_{Path(str(arm)).stem}"
@@ -204,8 +219,13 @@ def compose_urdf(arm: str | Path, out_path: str | Path, mount=DEFAULT_MOUNT, loc
     return out_path
 
 
-def append_arm_model(arm: str | Path, mount=DEFAULT_MOUNT, lock: dict[str, float] | None = None,
-                     armature: float = DEFAULT_ARM_ARMATURE, gravity: float = GRAVITY):
+def append_arm_model(
+    arm: str | Path,
+    mount=DEFAULT_MOUNT,
+    lock: dict[str, float] | None = None,
+    armature: float = DEFAULT_ARM_ARMATURE,
+    gravity: float = GRAVITY,
+):
     """The same robot built with ``pinocchio.appendModel`` (base without its 3R arm + the arm model
     with its locked joints removed by ``buildReducedModel``). Returns a ``pinocchio.Model``."""
     import pinocchio as pin

@@ -75,9 +75,7 @@ class Robot:
         self.ee_frame = ee_frame
         self.ee_frame_id = model.getFrameId(ee_frame)
         self.base_joint_names = tuple(BASE_JOINTS)
-        self.arm_joint_names = tuple(
-            n for n in list(model.names)[1:] if n not in BASE_JOINTS
-        )
+        self.arm_joint_names = tuple(n for n in list(model.names)[1:] if n not in BASE_JOINTS)
         self._joints = {
             name: JointInfo(
                 name=name,
@@ -144,8 +142,7 @@ class Robot:
         """
         if not self.model.existFrame(name):
             raise FrameNotFoundError(
-                f"no frame named '{name}' in {self.urdf_path} "
-                f"(frames: {[f.name for f in self.model.frames]})"
+                f"no frame named '{name}' in {self.urdf_path} (frames: {[f.name for f in self.model.frames]})"
             )
         return self.model.getFrameId(name)
 
@@ -217,8 +214,7 @@ class Robot:
         """Bounds ``|u_i| <= limit_i`` from the URDF efforts: [N m, N, N m...] (section 6.1)."""
         eff = self.model.effortLimit
         return np.array(
-            [eff[self.joint("base_yaw").idx_v], eff[self.joint("base_x").idx_v]]
-            + [eff[i] for i in self.arm_idx_v]
+            [eff[self.joint("base_yaw").idx_v], eff[self.joint("base_x").idx_v]] + [eff[i] for i in self.arm_idx_v]
         )
 
     @property
@@ -315,8 +311,11 @@ def _composed_arm_urdf(arm, mount, lock, base_urdf) -> Path:
     if len(mount) != 6:
         raise SsmmError(f"mount must be (x, y, z, roll, pitch, yaw), got {mount}")
     arm_path, _ = arm_urdf_path(arm)
-    key = hashlib.sha256(repr((str(arm_path.resolve()), arm_path.read_bytes(), mount, sorted((lock or {}).items()),
-                               str(base_urdf))).encode()).hexdigest()[:12]
+    key = hashlib.sha256(
+        repr(
+            (str(arm_path.resolve()), arm_path.read_bytes(), mount, sorted((lock or {}).items()), str(base_urdf))
+        ).encode()
+    ).hexdigest()[:12]
     out = cache_root() / "arms" / f"ssmm_{Path(str(arm)).stem}-{key}.urdf"
     if not out.is_file():
         compose_urdf(arm, out, mount=mount, lock=lock, base_urdf=base_urdf)

@@ -73,15 +73,11 @@ def check_base_joints(root: ET.Element, path: Path) -> None:
             )
         jtype = joint.get("type")
         if jtype not in types:
-            raise MissingJointError(
-                f"{path}: joint '{name}' has type '{jtype}', expected one of {list(types)}"
-            )
+            raise MissingJointError(f"{path}: joint '{name}' has type '{jtype}', expected one of {list(types)}")
         axis_el = joint.find("axis")
         axis = tuple(float(a) for a in (axis_el.get("xyz", "1 0 0") if axis_el is not None else "1 0 0").split())
         if not np.allclose(axis, BASE_AXES[name]):
-            raise MissingJointError(
-                f"{path}: joint '{name}' has axis {axis}, expected {BASE_AXES[name]}"
-            )
+            raise MissingJointError(f"{path}: joint '{name}' has axis {axis}, expected {BASE_AXES[name]}")
 
 
 def check_inertials(root: ET.Element, path: Path) -> None:

@@ -109,7 +109,9 @@ class WheelContactModel:
         contact (see :mod:`ssmm_pin.dynamics.prediction`)."""
         wheels, heading, lateral, loads, tau = self._wheels(sym, q, v)
         for i, (Ji, v_long, v_lat) in enumerate(wheels):
-            f = -loads[i] * (rolling_resistance * ca.tanh(v_long / v_eps) * heading + mu * ca.tanh(v_lat / v_eps) * lateral)
+            f = -loads[i] * (
+                rolling_resistance * ca.tanh(v_long / v_eps) * heading + mu * ca.tanh(v_lat / v_eps) * lateral
+            )
             tau = tau + ca.mtimes(Ji.T, f)
         return tau
 

@@ -71,9 +71,7 @@ class Plant:
     ):
         n_sub = round(control_period / dt)
         if dt <= 0 or n_sub < 1 or abs(n_sub * dt - control_period) > 1e-9:
-            raise SsmmError(
-                f"plant: control_period {control_period} s must be a positive multiple of dt {dt} s"
-            )
+            raise SsmmError(f"plant: control_period {control_period} s must be a positive multiple of dt {dt} s")
         if duration <= 0:
             raise SsmmError(f"plant: duration must be > 0 s, got {duration}")
         self.robot = robot
@@ -104,8 +102,11 @@ class Plant:
         p_in = ca.dot(v, arm_tau) + p_trac  # actuator power [W]
         p_total = ca.dot(v, tau)
         ode = ca.Function(
-            "plant_ode", [q, v, u, mu, slip], [v + slip, a, p_in, p_in - p_total],
-            ["q", "v", "u", "mu", "slip"], ["qdot", "a", "p_in", "p_diss"],
+            "plant_ode",
+            [q, v, u, mu, slip],
+            [v + slip, a, p_in, p_in - p_total],
+            ["q", "v", "u", "mu", "slip"],
+            ["qdot", "a", "p_in", "p_diss"],
         )
         h = self.dt
         w = ca.SX.sym("w", 2)  # accumulated [actuator work, dissipated energy] [J]
@@ -131,8 +132,11 @@ class Plant:
         wheel_q = ca.SX.sym("q", nq)
         pos, _ = sym.frames_placement(wheel_q)
         wheels = ca.Function(
-            "plant_wheels", [wheel_q], [pos[:2, self.contact.frame_ids], self.contact.normal_loads(sym, wheel_q)],
-            ["q"], ["xy", "loads"],
+            "plant_wheels",
+            [wheel_q],
+            [pos[:2, self.contact.frame_ids], self.contact.normal_loads(sym, wheel_q)],
+            ["q"],
+            ["xy", "loads"],
         )
         self.ode = ode
         self.codegen = False

@@ -45,8 +45,7 @@ class Patch:
             object.__setattr__(self, "mu", SURFACES[self.surface])
         else:
             raise ScenarioError(
-                f"patch '{self.name}': unknown surface '{self.surface}' "
-                f"(valid: {sorted(SURFACES) + ['custom']})"
+                f"patch '{self.name}': unknown surface '{self.surface}' (valid: {sorted(SURFACES) + ['custom']})"
             )
         if len(self.center) != 2 or len(self.size) != 2 or min(self.size) <= 0:
             raise ScenarioError(f"patch '{self.name}': center needs (x, y) and size two lengths > 0 m")

@@ -73,8 +73,9 @@ def arm_reach(robot) -> float:
     return float(sum(np.linalg.norm(b - a) for a, b in zip(pts[:-1], pts[1:])))
 
 
-def solve_ik(robot, target: np.ndarray, q_arm0=None, tol: float = 1e-6, max_iter: int = 200,
-             margin: float = 0.02) -> np.ndarray:
+def solve_ik(
+    robot, target: np.ndarray, q_arm0=None, tol: float = 1e-6, max_iter: int = 200, margin: float = 0.02
+) -> np.ndarray:
     """Arm joint angles [rad] putting the end effector at ``target`` (base frame, relative to the
     base origin) [m], within the joint limits (damped least squares on Pinocchio's frame
     Jacobian, projected on the limits shrunk by ``margin`` of each joint's range, so that a
@@ -102,7 +103,9 @@ def solve_ik(robot, target: np.ndarray, q_arm0=None, tol: float = 1e-6, max_iter
             err = goal - data.oMf[robot.ee_frame_id].translation
             if np.linalg.norm(err) < tol:
                 break
-            J = pin.computeFrameJacobian(model, data, q, robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)[:3, robot.arm_idx_v]
+            J = pin.computeFrameJacobian(model, data, q, robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)[
+                :3, robot.arm_idx_v
+            ]
             dq = J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(3), err)
             qa = np.clip(qa + dq, lo, hi)
         e = np.linalg.norm(goal - robot.frame_position(robot.configuration(arm=qa)))

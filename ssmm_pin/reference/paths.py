@@ -53,8 +53,13 @@ class Circle:
         w = self.speed / self.radius
         th = w * t
         return BaseReference(
-            t=t, x=self.radius * np.sin(th), y=self.radius * (1 - np.cos(th)), yaw=th,
-            v=np.full_like(t, self.speed), w=np.full_like(t, w), s=self.speed * t,
+            t=t,
+            x=self.radius * np.sin(th),
+            y=self.radius * (1 - np.cos(th)),
+            yaw=th,
+            v=np.full_like(t, self.speed),
+            w=np.full_like(t, w),
+            s=self.speed * t,
         )
 
 

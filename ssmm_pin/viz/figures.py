@@ -67,9 +67,14 @@ def tracking_figure(results: dict, path: Path, title: str = "") -> Path:
 
 #: Index panels of :func:`metrics_figure`: key -> title (the input-variation indices show chattering).
 INDEX_PANELS = {
-    "C_zeta_b": "C_zeta_b", "C_u_b": "C_u_b", "C_tot_b": "C_tot_b",
-    "C_zeta_a": "C_zeta_a", "C_u_a": "C_u_a", "C_tot_a": "C_tot_a",
-    "du_tau_b": "mean |d tau_b| per step [N m]", "du_F_b": "mean |d F_b| per step [N]",
+    "C_zeta_b": "C_zeta_b",
+    "C_u_b": "C_u_b",
+    "C_tot_b": "C_tot_b",
+    "C_zeta_a": "C_zeta_a",
+    "C_u_a": "C_u_a",
+    "C_tot_a": "C_tot_a",
+    "du_tau_b": "mean |d tau_b| per step [N m]",
+    "du_F_b": "mean |d F_b| per step [N]",
     "du_a": "mean |d tau_arm| per step [N m]",
 }
 
@@ -129,8 +134,10 @@ def tuning_figure(result, path: Path) -> Path:
     ax = axes[-1]
     names = sorted({n.knob for n in result.neighbours}, key=[n.knob for n in result.neighbours].index)
     for j, (factor, color) in enumerate(((0.8, "tab:blue"), (1.2, "tab:orange"))):
-        ch = [100 * next((n.change for n in result.neighbours if n.knob == k and abs(n.factor - factor) < 1e-9), np.nan)
-              for k in names]
+        ch = [
+            100 * next((n.change for n in result.neighbours if n.knob == k and abs(n.factor - factor) < 1e-9), np.nan)
+            for k in names
+        ]
         ax.barh(np.arange(len(names)) + (j - 0.5) * 0.4, ch, 0.4, color=color, label=f"x{factor}")
     ax.axvline(-2.0, color="r", ls="--", lw=1, label="-2 % (acceptance)")
     ax.set_yticks(np.arange(len(names)), names, fontsize=7)

@@ -30,7 +30,12 @@ from ssmm_pin.errors import ViewerError
 DEFAULT_FPS = 10.0
 #: Scene paths of the overlays.
 REFERENCE_PATH, TRAIL_PATH, EE_TRACE_PATH, TARGET_PATH, TERRAIN_PATH = (
-    "reference", "base_trail", "ee_trace", "arm_target", "terrain")
+    "reference",
+    "base_trail",
+    "ee_trace",
+    "arm_target",
+    "terrain",
+)
 
 
 class MeshcatServer:
@@ -46,7 +51,10 @@ class MeshcatServer:
         self._log = open(self.log_path, "w")
         self.proc = subprocess.Popen(
             [sys.executable, "-u", "-m", "meshcat.servers.zmqserver"],
-            stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
         )
         self.zmq_url = self.web_url = None
         deadline = time.monotonic() + timeout
@@ -84,8 +92,9 @@ class MeshcatServer:
 def _visual_model(robot):
     import pinocchio as pin
 
-    return pin.buildGeomFromUrdf(robot.model, str(robot.urdf_path), pin.GeometryType.VISUAL,
-                                 package_dirs=[str(Path(robot.urdf_path).parent)])
+    return pin.buildGeomFromUrdf(
+        robot.model, str(robot.urdf_path), pin.GeometryType.VISUAL, package_dirs=[str(Path(robot.urdf_path).parent)]
+    )
 
 
 class RobotViewer:
@@ -139,8 +148,10 @@ class RobotViewer:
             shade = float(np.clip(patch.mu / 0.9, 0, 1))
             color = (int(255 * (1 - shade)) << 16) | (int(200 * shade) << 8) | 40
             node = self.vis[f"{TERRAIN_PATH}/{k}_{patch.surface}"]
-            node.set_object(g.Box([patch.size[0], patch.size[1], 0.004]),
-                            g.MeshLambertMaterial(color=color, opacity=0.6, transparent=True))
+            node.set_object(
+                g.Box([patch.size[0], patch.size[1], 0.004]),
+                g.MeshLambertMaterial(color=color, opacity=0.6, transparent=True),
+            )
             node.set_transform(tf.translation_matrix([patch.center[0], patch.center[1], 0.002]))
 
     def animate(self, result, fps: float = DEFAULT_FPS) -> int:
@@ -158,9 +169,9 @@ class RobotViewer:
         idx = np.arange(0, len(t), stride)
         pose = result["base_pose"]
         self.add_reference(result["ref_x"], result["ref_y"])
-        self.add_line(TRAIL_PATH, np.column_stack([pose[idx, 0], pose[idx, 1], np.full(len(idx), 0.02)]), 0x1f77b4)
-        self.add_line(EE_TRACE_PATH, result["ee"][idx], 0x2ca02c)
-        self.vis[TARGET_PATH].set_object(g.Sphere(0.01), g.MeshLambertMaterial(color=0xd62728))
+        self.add_line(TRAIL_PATH, np.column_stack([pose[idx, 0], pose[idx, 1], np.full(len(idx), 0.02)]), 0x1F77B4)
+        self.add_line(EE_TRACE_PATH, result["ee"][idx], 0x2CA02C)
+        self.vis[TARGET_PATH].set_object(g.Sphere(0.01), g.MeshLambertMaterial(color=0xD62728))
         targets = self._targets(result)
         anim = anim_mod.Animation(default_framerate=fps)
         viewer = self.viz.viewer

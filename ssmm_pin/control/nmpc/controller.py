@@ -39,8 +39,12 @@ class NmpcController(Controller):
     def __init__(self, robot, params: NmpcParams = NmpcParams()):
         super().__init__(robot)
         self.params = params
-        self.model = NominalModel(robot, NominalModelParams(params.dt, params.substeps, params.lateral_damping,
-                                                            friction_v_eps=params.friction_v_eps))
+        self.model = NominalModel(
+            robot,
+            NominalModelParams(
+                params.dt, params.substeps, params.lateral_damping, friction_v_eps=params.friction_v_eps
+            ),
+        )
         self.ocp = Ocp(robot, self.model, params)
         self._step_buf, self.codegen = None, False
         passivity_rows = self.ocp.passivity_rows
@@ -119,7 +123,13 @@ class NmpcController(Controller):
             self._w = None
         self.last_plan, self.last_solution = w, sol
         u = self.saturate(self.ocp.first_input(w))
-        stats = {"solve_time": elapsed, "failed": failed, "iterations": sol.iterations, "status": sol.status, **sol.extras}
+        stats = {
+            "solve_time": elapsed,
+            "failed": failed,
+            "iterations": sol.iterations,
+            "status": sol.status,
+            **sol.extras,
+        }
         if self._passivity is not None:
             stats["passivity_max"] = self.passivity_residual(w, pvec)
         return u, stats

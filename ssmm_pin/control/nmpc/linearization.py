@@ -164,17 +164,23 @@ def qp_functions(ocp) -> QpFunctions:
     z = ca.vertcat(x, u)
     res = ca.vertcat(ocp.stage_residual(x, ref), ocp.input_weights * (u - ocp.uref(ref)))
     Jr = ca.jacobian(res, z)
-    stage_cost = ca.Function("nmpc_stage_cost", [x, u, ref], [ca.densify(ca.mtimes(Jr.T, Jr)), ca.mtimes(Jr.T, res)], SX_OPTS)
+    stage_cost = ca.Function(
+        "nmpc_stage_cost", [x, u, ref], [ca.densify(ca.mtimes(Jr.T, Jr)), ca.mtimes(Jr.T, res)], SX_OPTS
+    )
     rN = ocp.terminal_residual(x, ref)
     JN = ca.jacobian(rN, x)
-    term_cost = ca.Function("nmpc_terminal_cost", [x, ref], [ca.densify(ca.mtimes(JN.T, JN)), ca.mtimes(JN.T, rN)], SX_OPTS)
+    term_cost = ca.Function(
+        "nmpc_terminal_cost", [x, ref], [ca.densify(ca.mtimes(JN.T, JN)), ca.mtimes(JN.T, rN)], SX_OPTS
+    )
     if p.passivity:
         Asym, Bsym = ca.SX.sym("A", dyn.sparsity_out(1)), ca.SX.sym("B", nx, nu)
         pv = ocp.passivity_row(x, u, xn)
         dpn = ca.jacobian(pv, xn)
         dpx = ca.jacobian(pv, x) + ca.mtimes(dpn, Asym)
         dpu = ca.jacobian(pv, u) + ca.mtimes(dpn, Bsym)
-        passivity_lin = ca.Function("nmpc_passivity_lin", [x, u, xn, Asym, Bsym], [pv, ca.densify(ca.horzcat(dpx, dpu))], SX_OPTS)
+        passivity_lin = ca.Function(
+            "nmpc_passivity_lin", [x, u, xn, Asym, Bsym], [pv, ca.densify(ca.horzcat(dpx, dpu))], SX_OPTS
+        )
 
     W, P = ca.MX.sym("w", N * nz + nx), ca.MX.sym("p", nx + (N + 1) * ocp.nref)
     Z = ca.reshape(W[: N * nz], nz, N)
@@ -208,13 +214,18 @@ def qp_functions(ocp) -> QpFunctions:
             values.append(X1[:, k] - Fs[:, k])
             if p.passivity:
                 values.append(ps[k])
-        fn = ca.Function("nmpc_qp_data", [W, P], [H, gvec, ca.vertcat(*rows), ca.vertcat(*values)],
-                         ["w", "p"], ["H", "g", "A", "G"])
+        fn = ca.Function(
+            "nmpc_qp_data", [W, P], [H, gvec, ca.vertcat(*rows), ca.vertcat(*values)], ["w", "p"], ["H", "g", "A", "G"]
+        )
     funs = [fn, dyn, ocp.model.step]  # the warm start's rollout needs the step alone
     if p.passivity:
         # One stage's passivity row at (x, u, F(x, u)): the nonlinear value the second-order
         # correction compares with the QP's linear model of it.
-        funs.append(ca.Function("nmpc_passivity_stage", [x, u], [ocp.passivity_row(x, u, ocp.model.step(x, u))], ["x", "u"], ["p"]))
+        funs.append(
+            ca.Function(
+                "nmpc_passivity_stage", [x, u], [ocp.passivity_row(x, u, ocp.model.step(x, u))], ["x", "u"], ["p"]
+            )
+        )
         funs.append(ocp.passivity_rows)
     codegen = False
     if p.codegen:
@@ -224,10 +235,16 @@ def qp_functions(ocp) -> QpFunctions:
             codegen = True
         except CompilationError as exc:
             warnings.warn(f"NMPC runs its QP data interpreted (slower): {exc}", RuntimeWarning, stacklevel=2)
-    return QpFunctions(qp=funs[0], dynamics=funs[1], step=funs[2],
-                       passivity_stage=funs[3] if p.passivity else None,
-                       passivity_rows=funs[4] if p.passivity else None,
-                       lbg=np.array(lbg), ubg=np.array(ubg), codegen=codegen)
+    return QpFunctions(
+        qp=funs[0],
+        dynamics=funs[1],
+        step=funs[2],
+        passivity_stage=funs[3] if p.passivity else None,
+        passivity_rows=funs[4] if p.passivity else None,
+        lbg=np.array(lbg),
+        ubg=np.array(ubg),
+        codegen=codegen,
+    )
 
 
 def condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, ps=None, dps=None) -> ca.Function:
@@ -259,20 +276,31 @@ def condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, ps=None, dps
     Qk, Sk, Rk, qk, rk = h[:nx, :nx], h[nx:, :nx], h[nx:, nx:], g[:nx], g[nx:]
     BP = ca.mtimes(b.T, Pk)
     back = ca.Function(
-        "nmpc_cond_back", [Pk, lk, a, b, h, g, ck],
-        [Qk + ca.mtimes([a.T, Pk, a]), qk + ca.mtimes(Qk, ck) + ca.mtimes(a.T, lk),
-         Sk + ca.mtimes(BP, a), Rk + ca.mtimes(BP, b), rk + ca.mtimes(Sk, ck) + ca.mtimes(b.T, lk)], SX_OPTS)
+        "nmpc_cond_back",
+        [Pk, lk, a, b, h, g, ck],
+        [
+            Qk + ca.mtimes([a.T, Pk, a]),
+            qk + ca.mtimes(Qk, ck) + ca.mtimes(a.T, lk),
+            Sk + ca.mtimes(BP, a),
+            Rk + ca.mtimes(BP, b),
+            rk + ca.mtimes(Sk, ck) + ca.mtimes(b.T, lk),
+        ],
+        SX_OPTS,
+    )
     rev = lambda M, w: ca.horzcat(*[M[:, k * w : (k + 1) * w] for k in range(N - 1, -1, -1)])  # noqa: E731
     PN, lamN = HN, gN + ca.mtimes(HN, C[:, N])
     _, _, Ks, Rbar, gbar = back.mapaccum("nmpc_cond_backward", N, 2)(
-        PN, lamN, rev(As, nx), rev(Bs, nu), rev(Hs, nz), rev(gs, 1), rev(C[:, :N], 1))
+        PN, lamN, rev(As, nx), rev(Bs, nu), rev(Hs, nz), rev(gs, 1), rev(C[:, :N], 1)
+    )
     Ks, Rbar, gbar = rev(Ks, nx), rev(Rbar, nu), rev(gbar, 1)
     # Forward, per input i (exact lower-triangular work): Gam_{i+1,i} = B_i, Gam_{j+1,i} =
     # A_j Gam_{j,i}, with K_j Gam_{j,i} (condensed Hessian) and dpx_j Gam_{j,i} (passivity rows)
     # on the way; one small body, mapaccum'ed over j = i+1..N-1 for each i.
     dpxs = ca.horzcat(*[dps[:, k * nz : k * nz + nx] for k in range(N)]) if ps is not None else ca.MX.zeros(1, N * nx)
     gam, kk, dpx = ca.SX.sym("Gam", nx, nu), ca.SX.sym("K", nu, nx), ca.SX.sym("dpx", 1, nx)
-    col = ca.Function("nmpc_cond_col", [gam, a, kk, dpx], [ca.mtimes(a, gam), ca.mtimes(kk, gam), ca.mtimes(dpx, gam)], SX_OPTS)
+    col = ca.Function(
+        "nmpc_cond_col", [gam, a, kk, dpx], [ca.mtimes(a, gam), ca.mtimes(kk, gam), ca.mtimes(dpx, gam)], SX_OPTS
+    )
     pool = _Pool()
     gam_at, y_at, d_at = {}, {}, {}  # (j, i) -> piece of Gam_{j,i}, K_j Gam_{j,i}, dpx_j Gam_{j,i}
     for i, piece in enumerate(pool.split(Bs, nu)):
@@ -282,7 +310,9 @@ def condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, ps=None, dps
         if L == 0:
             continue
         sl = slice((i + 1) * nx, N * nx)
-        G_, Y_, D_ = col.mapaccum(f"nmpc_cond_col{L}", L, 1)(Bs[:, i * nu : (i + 1) * nu], As[:, sl], Ks[:, sl], dpxs[:, sl])
+        G_, Y_, D_ = col.mapaccum(f"nmpc_cond_col{L}", L, 1)(
+            Bs[:, i * nu : (i + 1) * nu], As[:, sl], Ks[:, sl], dpxs[:, sl]
+        )
         for m, piece in enumerate(pool.split(G_, nu)):
             gam_at[i + 2 + m, i] = piece
         for m, piece in enumerate(pool.split(Y_, nu)):

@@ -73,8 +73,12 @@ class Ocp:
         pos_err = ca.vertcat(e_yaw, rc * dx + rs * dy, -rs * dx + rc * dy, ref[5:] - q[list(r.arm_idx_q)])
         fwd, lat = c * v[ix] + s * v[iy], -s * v[ix] + c * v[iy]
         vel_err = ca.vertcat(ref[4] - v[iw], ref[3] - fwd, -lat, -v[list(r.arm_idx_v)])
-        self.stage_residual = ca.Function("stage_residual", [x, ref], [ca.vertcat(wq * pos_err, wv * vel_err)], ["x", "ref"], ["r"])
-        self.terminal_residual = ca.Function("terminal_residual", [x, ref], [ca.vertcat(wn * pos_err, wnv * vel_err)], ["x", "ref"], ["r"])
+        self.stage_residual = ca.Function(
+            "stage_residual", [x, ref], [ca.vertcat(wq * pos_err, wv * vel_err)], ["x", "ref"], ["r"]
+        )
+        self.terminal_residual = ca.Function(
+            "terminal_residual", [x, ref], [ca.vertcat(wn * pos_err, wnv * vel_err)], ["x", "ref"], ["r"]
+        )
         self.input_weights = wu
 
     def _input_reference(self) -> None:
@@ -103,7 +107,9 @@ class Ocp:
         x, xn, u = ca.SX.sym("x", self.nx), ca.SX.sym("xn", self.nx), ca.SX.sym("u", nu)
         supplied = self.params.dt / 2 * ca.dot(x[nq:] + xn[nq:], ca.mtimes(self.model.sym.input_map(x[:nq]), u))
         V = self.model.storage
-        self.passivity_row = ca.Function("nmpc_passivity_row", [x, u, xn], [V(xn) - V(x) - supplied], ["x", "u", "xn"], ["p"])
+        self.passivity_row = ca.Function(
+            "nmpc_passivity_row", [x, u, xn], [V(xn) - V(x) - supplied], ["x", "u", "xn"], ["p"]
+        )
 
     def _nlp(self) -> None:
         """The whole OCP as one NLP (IPOPT, sqpmethod, FATROP; also the reference of the RTI)."""
@@ -154,7 +160,9 @@ class Ocp:
         self.passivity_rows = None
         if p.passivity:
             rows = [prow(xs[k], us[k], step(xs[k], us[k])) for k in range(N)]
-            self.passivity_rows = ca.Function("nmpc_passivity", [W, P], [ca.vertcat(*rows)], ["w", "p"], ["rows"]).expand()
+            self.passivity_rows = ca.Function(
+                "nmpc_passivity", [W, P], [ca.vertcat(*rows)], ["w", "p"], ["rows"]
+            ).expand()
         self.nlp = {"x": W, "p": P, "f": 0.5 * ca.sumsqr(residual), "g": self.G}
 
     # ------------------------------------------------------------------ layout

@@ -94,16 +94,24 @@ class NmpcParams:
         if self.solver not in SOLVERS:
             raise ControllerError(f"nmpc.solver: unknown solver '{self.solver}' (valid: {', '.join(SOLVERS)})")
         if self.sensitivities not in SENSITIVITIES:
-            raise ControllerError(f"nmpc.sensitivities: unknown value '{self.sensitivities}' (valid: {', '.join(SENSITIVITIES)})")
+            raise ControllerError(
+                f"nmpc.sensitivities: unknown value '{self.sensitivities}' (valid: {', '.join(SENSITIVITIES)})"
+            )
         if self.qp_solver != CONDENSED and not ca.has_conic(self.qp_solver):
-            raise ControllerError(f"nmpc.qp_solver: unknown QP solver '{self.qp_solver}' (valid: {CONDENSED}, or a CasADi "
-                                  f"conic plugin such as hpipm, proxqp, osqp, qrqp)")
+            raise ControllerError(
+                f"nmpc.qp_solver: unknown QP solver '{self.qp_solver}' (valid: {CONDENSED}, or a CasADi "
+                f"conic plugin such as hpipm, proxqp, osqp, qrqp)"
+            )
         if self.rti_max_iter < 1:
             raise ControllerError(f"nmpc.rti_max_iter: needs >= 1 iteration, got {self.rti_max_iter}")
         if self.passivity_soc < 0:
             raise ControllerError(f"nmpc.passivity_soc: needs >= 0 corrections, got {self.passivity_soc}")
         if self.max_iter < 1 or not self.sqp_tol > 0:
-            raise ControllerError(f"nmpc: need max_iter >= 1 and sqp_tol > 0; got max_iter={self.max_iter}, sqp_tol={self.sqp_tol}")
+            raise ControllerError(
+                f"nmpc: need max_iter >= 1 and sqp_tol > 0; got max_iter={self.max_iter}, sqp_tol={self.sqp_tol}"
+            )
         if self.horizon < 1 or self.dt <= 0 or self.substeps < 1:
-            raise ControllerError(f"nmpc: need horizon >= 1, dt > 0 s, substeps >= 1; got horizon={self.horizon}, "
-                                  f"dt={self.dt}, substeps={self.substeps}")
+            raise ControllerError(
+                f"nmpc: need horizon >= 1, dt > 0 s, substeps >= 1; got horizon={self.horizon}, "
+                f"dt={self.dt}, substeps={self.substeps}"
+            )

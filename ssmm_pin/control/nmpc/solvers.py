@@ -66,7 +66,9 @@ class CondensedRti:
     def __init__(self, ocp, functions: QpFunctions):
         self.ocp, self.params = ocp, ocp.params
         self.qp_data = BufferedFunction(functions.qp)
-        self.passivity_stage = BufferedFunction(functions.passivity_stage) if functions.passivity_stage is not None else None
+        self.passivity_stage = (
+            BufferedFunction(functions.passivity_stage) if functions.passivity_stage is not None else None
+        )
         self.qp = None
 
     def reset(self) -> None:
@@ -108,8 +110,13 @@ class CondensedRti:
         socs, settled = 0, True
         if found and self.passivity_stage is not None and self.params.passivity_soc:
             du, socs, found, settled = self._passivity_corrections(w0, pvec, H, g, C, lo, hi, lb, ub, Gam, c)
-        return Solution(self.plan_of_step(w0, pvec, du, Gam, c), found, qp.results.info.status.name, 1,
-                        {"qp_iterations": qp_iterations, "socs": socs, "settled": settled})
+        return Solution(
+            self.plan_of_step(w0, pvec, du, Gam, c),
+            found,
+            qp.results.info.status.name,
+            1,
+            {"qp_iterations": qp_iterations, "socs": socs, "settled": settled},
+        )
 
     def _passivity_corrections(self, w0, pvec, H, g, C, lo, hi, lb, ub, Gam, c):
         """Row k's linear model along the step is ``l_k(du) = pp_k + C_k du`` (``pp_k = eps -
@@ -222,8 +229,12 @@ class CondensedRti:
     def _feasible(du, C, lo, hi, lb, ub) -> bool:
         """``du`` within its box and every row within its bounds (up to ``FEAS_TOL``)."""
         Cdu = C @ du
-        return bool(np.all(du >= lb - FEAS_TOL) and np.all(du <= ub + FEAS_TOL)
-                    and np.all(Cdu >= lo - FEAS_TOL) and np.all(Cdu <= hi + FEAS_TOL))
+        return bool(
+            np.all(du >= lb - FEAS_TOL)
+            and np.all(du <= ub + FEAS_TOL)
+            and np.all(Cdu >= lo - FEAS_TOL)
+            and np.all(Cdu <= hi + FEAS_TOL)
+        )
 
 
 class SparseRti:
@@ -333,24 +344,55 @@ class NlpSolver:
     def options(ocp) -> dict:
         p = ocp.params
         if p.solver == "ipopt":
-            return {"expand": True, "print_time": False, "error_on_fail": False,
-                    "ipopt": {"print_level": 0, "max_iter": p.max_iter, "tol": 1e-6, "sb": "yes",
-                              "warm_start_init_point": "yes", "mu_init": 1e-3}}
+            return {
+                "expand": True,
+                "print_time": False,
+                "error_on_fail": False,
+                "ipopt": {
+                    "print_level": 0,
+                    "max_iter": p.max_iter,
+                    "tol": 1e-6,
+                    "sb": "yes",
+                    "warm_start_init_point": "yes",
+                    "mu_init": 1e-3,
+                },
+            }
         if p.solver == "fatrop":
-            return {"expand": True, "print_time": False, "error_on_fail": False, "structure_detection": "auto",
-                    "equality": [bool(lo == hi) for lo, hi in zip(ocp.lbg, ocp.ubg)],
-                    "fatrop": {"print_level": 0, "max_iter": p.max_iter}}
-        return {"expand": True, "print_time": False, "error_on_fail": False, "qpsol": "proxqp",
-                "max_iter": p.max_iter, "print_header": False, "print_iteration": False, "print_status": False,
-                "qpsol_options": {"error_on_fail": False, "proxqp": {"eps_abs": 1e-6}}, "convexify_strategy": "regularize"}
+            return {
+                "expand": True,
+                "print_time": False,
+                "error_on_fail": False,
+                "structure_detection": "auto",
+                "equality": [bool(lo == hi) for lo, hi in zip(ocp.lbg, ocp.ubg)],
+                "fatrop": {"print_level": 0, "max_iter": p.max_iter},
+            }
+        return {
+            "expand": True,
+            "print_time": False,
+            "error_on_fail": False,
+            "qpsol": "proxqp",
+            "max_iter": p.max_iter,
+            "print_header": False,
+            "print_iteration": False,
+            "print_status": False,
+            "qpsol_options": {"error_on_fail": False, "proxqp": {"eps_abs": 1e-6}},
+            "convexify_strategy": "regularize",
+        }
 
     def reset(self) -> None:
         self.lam_g = None
 
     def solve(self, w0: np.ndarray, pvec: np.ndarray) -> Solution:
         o = self.ocp
-        sol = self.nlp(x0=w0, p=pvec, lbx=o.lbx, ubx=o.ubx, lbg=o.lbg, ubg=o.ubg,
-                       **({} if self.lam_g is None else {"lam_g0": self.lam_g}))
+        sol = self.nlp(
+            x0=w0,
+            p=pvec,
+            lbx=o.lbx,
+            ubx=o.ubx,
+            lbg=o.lbg,
+            ubg=o.ubg,
+            **({} if self.lam_g is None else {"lam_g0": self.lam_g}),
+        )
         st = self.nlp.stats()
         w = np.asarray(sol["x"]).ravel()
         found = bool(st.get("success", False)) and bool(np.isfinite(w.sum()))
