@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -57,7 +58,7 @@ def _cmd_view(args) -> int:
     from ssmm_pin import load_robot
     from ssmm_pin.experiments import Result
     from ssmm_pin.experiments.scenario import scenario_from_dict
-    from ssmm_pin.viz.meshcat_view import MeshcatServer, RobotViewer, write_html
+    from ssmm_pin.viz.meshcat_view import RobotViewer, ViewServer, page_config, write_html
 
     run_dir = Path(args.run_dir)
     res = Result.load(run_dir)
@@ -74,12 +75,13 @@ def _cmd_view(args) -> int:
         path = write_html(res, robot, args.html, fps=args.fps, terrain=terrain)
         print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - start:.1f} s")
         return 0
-    with MeshcatServer(run_dir / "meshcat.log") as server:
+    with ViewServer(run_dir / "meshcat.log") as server:
         signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
         viewer = RobotViewer(robot, server.zmq_url)
         viewer.add_terrain(terrain)
         frames = viewer.animate(res, args.fps)
-        print(f"playing {frames} frames of {run_dir} at {server.web_url}", flush=True)
+        server.set_page(page_config({"ssmm": viewer}, np.column_stack([res["ref_x"], res["ref_y"]])))
+        print(f"playing {frames} frames of {run_dir} at {server.url}", flush=True)
         print("stop with Ctrl-C", flush=True)
         try:
             deadline = time.monotonic() + args.exit_after if args.exit_after else None
@@ -90,7 +92,9 @@ def _cmd_view(args) -> int:
     return 0
 
 
-def _html_for(args, folders: list[Path]) -> None:
+def _html_for(args, folders: list[Path], together: Path | None = None) -> None:
+    """With ``--html``: an animation page per run folder, and with ``together`` one page with
+    every run of ``folders`` on the same path (the comparison)."""
     if not getattr(args, "html", False):
         return
     import tomllib
@@ -101,10 +105,59 @@ def _html_for(args, folders: list[Path]) -> None:
     from ssmm_pin.viz.meshcat_view import write_html
 
     robot = load_robot(arm=getattr(args, "arm", None))
+    runs = {}
     for folder in folders:
-        res = Result.load(folder)
+        res = runs[folder.name] = Result.load(folder)
         terrain = scenario_from_dict(tomllib.loads(res.scenario_toml), str(folder)).terrain
         print(f"3D view: {write_html(res, robot, folder / 'animation.html', terrain=terrain)}")
+    if together is not None:
+        print(f"3D view, all controllers: {write_html(runs, robot, together, terrain=terrain)}")
+
+
+def _serve_until_interrupted(exit_after: float | None) -> None:
+    """Keep a view up until Ctrl-C / SIGTERM (or ``exit_after`` seconds)."""
+    import time
+
+    deadline = time.monotonic() + exit_after if exit_after else None
+    try:
+        while deadline is None or time.monotonic() < deadline:
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        pass
+
+
+@contextlib.contextmanager
+def _live_view(args, scen, robot, names: list[str], log: Path):
+    """With ``--view``: the managed meshcat server and the page of a live scene with one robot
+    per name; yields the scene (or None without ``--view``)."""
+    if not getattr(args, "view", False):
+        yield None
+        return
+    from ssmm_pin.experiments.runner import initial_configuration
+    from ssmm_pin.viz.figures import COLORS, LABELS
+    from ssmm_pin.viz.meshcat_view import LiveScene, ViewServer
+
+    ref = scen.build_reference(robot)
+    t = np.arange(0.0, scen.duration, scen.timing.control_period)
+    rows = ref.sample(t)
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with ViewServer(log) as server:
+        live = LiveScene(
+            server,
+            robot,
+            np.column_stack([rows["x"], rows["y"]]),
+            {n: (COLORS.get(n, "tab:gray"), LABELS.get(n, n)) for n in names},
+            rate=args.view_rate,
+            terrain=scen.terrain,
+            q0=initial_configuration(scen, robot, ref),
+        )
+        print(
+            f"live view: {server.url} (at most {args.view_rate:g} updates/s; Ctrl-C stops the run and the view)",
+            flush=True,
+        )
+        yield live
+        print("run finished; the view stays up: stop it with Ctrl-C", flush=True)
+        _serve_until_interrupted(args.exit_after)
 
 
 def _cmd_sweep(args) -> int:
@@ -144,7 +197,9 @@ def _cmd_run(args) -> int:
 
     scen = _scenario(args)
     out = _out(args, f"{scen.name}-{args.controller}")
-    res = run_one(scen, args.controller, load_robot(arm=args.arm), out)
+    robot = load_robot(arm=args.arm)
+    with _live_view(args, scen, robot, [args.controller], out.parent / f"{out.name}-meshcat.log") as live:
+        res = run_one(scen, args.controller, robot, out, observer=live.observer(args.controller) if live else None)
     _html_for(args, [out])
     print(json.dumps(res.metrics, indent=2))
     print(f"run folder: {out}")
@@ -153,12 +208,15 @@ def _cmd_run(args) -> int:
 
 def _cmd_compare(args) -> int:
     from ssmm_pin import load_robot
+    from ssmm_pin.control import CONTROLLERS
     from ssmm_pin.experiments.compare import compare
 
     scen = _scenario(args)
     out = _out(args, f"{scen.name}-compare")
-    results = compare(scen, load_robot(arm=args.arm), out)
-    _html_for(args, [out / name for name in results])
+    robot = load_robot(arm=args.arm)
+    with _live_view(args, scen, robot, list(CONTROLLERS), out / "meshcat.log") as live:
+        results = compare(scen, robot, out, live=live)
+    _html_for(args, [out / name for name in results], together=out / "animation.html")
     print((out / "report.md").read_text())
     print(f"comparison folder: {out}")
     return 0
@@ -239,8 +297,27 @@ def build_parser() -> argparse.ArgumentParser:
             metavar="KEY=VALUE",
             help="override a scenario value, e.g. disturbance.angular_amplitude=0.2 (repeatable)",
         )
-        p.add_argument("--html", action="store_true", help="also write animation.html (self-contained 3D view) per run")
+        p.add_argument(
+            "--html",
+            action="store_true",
+            help="also write animation.html (self-contained 3D view) per run; compare: also one page with all three",
+        )
         p.add_argument("--gains", action="append", metavar="FILE", help=GAINS_HELP)
+        p.add_argument("--view", action="store_true", help="watch the run(s) live in the browser (prints the URL)")
+        p.add_argument(
+            "--view-rate",
+            type=float,
+            default=10.0,
+            metavar="HZ",
+            help="most live-view updates per second of wall time (default 10)",
+        )
+        p.add_argument(
+            "--exit-after",
+            type=float,
+            default=None,
+            metavar="S",
+            help="with --view: stop serving S seconds after the run (default: at Ctrl-C)",
+        )
         p.add_argument(
             "--arm",
             default=None,
@@ -302,11 +379,24 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ssmm-pin``."""
     args = build_parser().parse_args(argv)
+    if getattr(args, "view", False):  # SIGTERM stops a live view like Ctrl-C: servers and run end cleanly
+        import signal
+
+        def _interrupt(*_):
+            raise KeyboardInterrupt
+
+        signal.signal(signal.SIGTERM, _interrupt)
     try:
         return int(args.func(args) or 0)
     except SsmmError as exc:
         print(f"ssmm-pin: error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(
+            "ssmm-pin: interrupted (the view's servers are stopped; an unfinished run leaves no folder)",
+            file=sys.stderr,
+        )
+        return 130
 
 
 if __name__ == "__main__":

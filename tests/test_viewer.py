@@ -3,11 +3,16 @@
 A missing browser fails these tests; they never skip.
 """
 
+import base64
+import io
+import os
 import re
+import signal
 import subprocess
 import sys
 import time
 import urllib.request
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,6 +33,10 @@ FLAGS = [
     "--disable-sync",
 ]
 VISUALS = "['meshcat', 'ssmm', 'visuals']"
+#: Where the pixel tests leave their screenshots for a person to look at.
+SHOTS = Path(os.environ.get("SSMM_PIN_SCREENSHOTS", "runs/test-screenshots"))
+#: The robot's share of the frame that "in view at a readable size" means here.
+MIN_ROBOT_FRACTION = 0.005
 
 
 @pytest.fixture(scope="module")
@@ -70,19 +79,76 @@ def check_scene(page, robot, shot):
     names = set(page.evaluate(f"Object.keys(window.viewer.scene_tree.find({VISUALS}).children)"))
     assert expected_links(robot) <= names, names
     top = set(page.evaluate("Object.keys(window.viewer.scene_tree.find(['meshcat']).children)"))
-    assert {"reference", "base_trail", "ee_trace", "arm_target"} <= top, top
+    assert {"reference", "ssmm"} <= top, top
+    own = set(page.evaluate("Object.keys(window.viewer.scene_tree.find(['meshcat', 'ssmm']).children)"))
+    assert {"visuals", "base_trail", "ee_trace", "arm_target"} <= own, own
     n_ref = page.evaluate(
         "window.viewer.scene_tree.find(['meshcat', 'reference']).object.children[0].geometry.attributes.position.count"
     )
     assert n_ref > 100  # the reference line holds the path
-    where = f"""() => {{ const o = window.viewer.scene_tree.find({VISUALS[:-1]}, 'base_link_0']).object;
-        const v = new o.position.constructor(); o.getWorldPosition(v); return [v.x, v.y, v.z]; }}"""
-    a = np.array(page.evaluate(where))
+    a = base_position(page)
     page.wait_for_timeout(1500)
-    b = np.array(page.evaluate(where))
+    b = base_position(page)
     assert np.linalg.norm(b - a) > 0.05, "the base does not move while the animation plays"
     page.screenshot(path=str(shot))
     assert shot.stat().st_size > 10_000
+
+
+def start_cli(args: list[str], url_pattern: str, timeout: float):
+    """``ssmm-pin ARGS`` in a subprocess, and the URL it prints (matched by ``url_pattern``)."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ssmm_pin.cli", *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    url, deadline = None, time.monotonic() + timeout
+    while url is None and time.monotonic() < deadline and proc.poll() is None:
+        m = re.search(url_pattern, proc.stdout.readline())
+        url = m.group(1) if m else None
+    if url is None:
+        proc.kill()
+        raise AssertionError(f"ssmm-pin {' '.join(args)} printed no URL matching {url_pattern!r}")
+    return proc, url
+
+
+def base_position(page, root="ssmm"):
+    """The robot's base position in meshcat's frame [m]."""
+    where = f"""() => {{ const o = window.viewer.scene_tree.find(['meshcat', '{root}', 'visuals', 'base_link_0']).object;
+        const v = new o.position.constructor(); o.getWorldPosition(v); window.viewer.scene.worldToLocal(v);
+        return [v.x, v.y, v.z]; }}"""
+    return np.array(page.evaluate(where))
+
+
+def _png(data_url: str) -> np.ndarray:
+    from matplotlib.image import imread
+
+    return imread(io.BytesIO(base64.b64decode(data_url.split(",", 1)[1])), format="png")[..., :3]
+
+
+def robot_masks(page, shot: str) -> dict[str, np.ndarray]:
+    """Per robot of the page, the pixels of the main view that change when its visuals are
+    hidden (both frames rendered in one call, so nothing moves in between; the minimap is left
+    out); saves a screenshot for a person to look at."""
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(SHOTS / f"{shot}.png"))
+    caps = page.evaluate("ssmmView.captureSet()")
+    inset = page.evaluate("ssmmView.insetRect()")
+    shown = _png(caps["shown"])
+    h, w = shown.shape[:2]
+    keep = np.ones((h, w), bool)
+    top = h - inset["y"] - inset["height"] - 3
+    keep[max(top, 0) : h - inset["y"] + 3, max(inset["x"] - 3, 0) : inset["x"] + inset["width"] + 3] = False
+    return {name: (np.abs(shown - _png(url)).max(axis=-1) > 0.04) & keep for name, url in caps["hidden"].items()}
+
+
+def assert_in_frame(mask: np.ndarray, what: str, min_fraction: float = MIN_ROBOT_FRACTION) -> None:
+    """The robot covers at least ``min_fraction`` of the frame and does not touch its border."""
+    h, w = mask.shape
+    frac = float(mask.mean())
+    assert frac >= min_fraction, f"{what}: the robot covers {frac:.3%} of the frame (< {min_fraction:.1%})"
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    assert rows[0] > 1 and rows[-1] < h - 2 and cols[0] > 1 and cols[-1] < w - 2, (
+        f"{what}: the robot touches the frame's border (rows {rows[0]}..{rows[-1]} of {h}, "
+        f"columns {cols[0]}..{cols[-1]} of {w})"
+    )
 
 
 def test_self_contained_html_in_browser(robot, run_dir, browser, tmp_path):
@@ -101,21 +167,64 @@ def test_self_contained_html_in_browser(robot, run_dir, browser, tmp_path):
     page.close()
 
 
+@pytest.fixture(scope="module")
+def circle_runs(robot):
+    """20 s of the circle with disturbances, each controller (what the demo's page shows)."""
+    from ssmm_pin.experiments.compare import scenario_controller
+
+    scen = load_scenario("circle-disturbance").with_duration(20.0)
+    return {
+        name: run(scen, scenario_controller(scen, name, robot), robot, progress=False)
+        for name in ("pid", "nmpc", "rnmpc")
+    }
+
+
+def test_animation_page_keeps_the_robot_in_frame(robot, circle_runs, browser, tmp_path):
+    """At the first frame and after seconds of play, the robot covers >= 0.5 % of the window
+    and does not touch its border; the camera follows (the robot moves metres, stays in view);
+    the minimap holds the whole path; "whole path" and follow can be switched off."""
+    page_path = write_html(circle_runs["rnmpc"], robot, tmp_path / "animation.html")
+    page = browser.new_page(viewport={"width": 1200, "height": 800})
+    page.goto(page_path.as_uri())
+    page.wait_for_function("window.ssmmView !== undefined && window.ssmmView.following()", timeout=30000)
+    page.wait_for_timeout(300)
+    assert_in_frame(robot_masks(page, "animation-first")["ssmm"], "first frame")
+    start = base_position(page)
+    page.wait_for_timeout(5000)
+    assert np.linalg.norm(base_position(page)[:2] - start[:2]) > 1.0, "the animation does not play"
+    assert_in_frame(robot_masks(page, "animation-5s")["ssmm"], "after 5 s of play")
+    page.click("#ssmm-follow")  # the control in the page turns following off
+    assert not page.evaluate("ssmmView.following()")
+    page.click("#ssmm-whole")
+    page.wait_for_timeout(300)
+    page.screenshot(path=str(SHOTS / "animation-whole-path.png"))
+    page.close()
+
+
+def test_compare_page_has_every_controller_in_frame(robot, circle_runs, browser, tmp_path):
+    """One page, three robots on the same path at the same time, coloured per controller with a
+    legend; each one in frame at the start and after play; each can be hidden."""
+    page_path = write_html(circle_runs, robot, tmp_path / "compare.html")
+    page = browser.new_page(viewport={"width": 1200, "height": 800})
+    page.goto(page_path.as_uri())
+    page.wait_for_function("window.ssmmView !== undefined", timeout=30000)
+    page.wait_for_timeout(300)
+    assert page.evaluate("ssmmView.robots") == ["pid", "nmpc", "rnmpc"]
+    legend = page.inner_text("#ssmm-panel")
+    assert all(label in legend for label in ("PID", "NMPC", "R-NMPC")), legend
+    for when in ("compare-first", "compare-5s"):
+        masks = robot_masks(page, when)
+        for name, mask in masks.items():
+            assert_in_frame(mask, f"{when}: {name}", min_fraction=0.001)
+        page.wait_for_timeout(5000)
+    page.uncheck("input[data-robot=pid]")
+    assert not page.evaluate("viewer.scene_tree.find(['meshcat', 'pid']).object.visible")
+    page.close()
+
+
 def test_live_view_in_browser_and_server_stopped(robot, run_dir, browser, tmp_path):
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "ssmm_pin.cli", "view", str(run_dir), "--exit-after", "120"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
+    proc, url = start_cli(["view", str(run_dir), "--exit-after", "120"], r"at (http://\S+)", 60)
     try:
-        url = None
-        deadline = time.monotonic() + 60
-        while url is None and time.monotonic() < deadline:
-            line = proc.stdout.readline()
-            m = re.search(r"at (http://\S+)", line)
-            url = m.group(1) if m else None
-        assert url, "ssmm-pin view printed no URL"
         page = browser.new_page(viewport={"width": 1024, "height": 768})
         page.goto(url)
         check_scene(page, robot, tmp_path / "live.png")
@@ -153,3 +262,48 @@ def test_scene_holds_the_urdf_links(robot):
     with MeshcatServer() as server:
         viewer = RobotViewer(robot, server.zmq_url)
         assert set(viewer.link_nodes) == expected_links(robot)
+
+
+def test_run_view_shows_the_run_live_and_ctrl_c_stops_it(browser, tmp_path):
+    """`ssmm-pin run ... --view`: the page shows the robot moving while the run computes, keeps
+    it in frame (first frame and seconds later), and Ctrl-C stops the run and the server."""
+    proc, url = start_cli(
+        [
+            "run",
+            "circle-disturbance",
+            "--controller",
+            "nmpc",
+            "--duration",
+            "190",
+            "--view",
+            "--out",
+            str(tmp_path / "live"),
+        ],
+        r"live view: (http://\S+)",
+        120,
+    )
+    try:
+        page = browser.new_page(viewport={"width": 1200, "height": 800})
+        page.goto(url)
+        page.wait_for_function("window.ssmmView !== undefined && window.ssmmView.following()", timeout=30000)
+        a = base_position(page, "nmpc")
+        deadline = time.monotonic() + 120  # the first NMPC of a fresh cache compiles first
+        while np.linalg.norm(base_position(page, "nmpc")[:2] - a[:2]) < 0.5 and time.monotonic() < deadline:
+            page.wait_for_timeout(200)
+        assert np.linalg.norm(base_position(page, "nmpc")[:2] - a[:2]) >= 0.5, "the live view does not move"
+        assert proc.poll() is None, "the run ended before it could be watched"
+        assert_in_frame(robot_masks(page, "live-first")["nmpc"], "live view")
+        page.wait_for_timeout(3000)
+        assert_in_frame(robot_masks(page, "live-3s")["nmpc"], "live view, 3 s later")
+        assert proc.poll() is None, "the run ended before it could be watched"
+        proc.send_signal(signal.SIGINT)  # Ctrl-C
+        out, _ = proc.communicate(timeout=20)
+        assert proc.returncode == 130, out
+        assert "interrupted" in out
+        page.close()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    with pytest.raises(OSError):
+        urllib.request.urlopen(url, timeout=3)  # the server of the page is stopped
+    assert not (tmp_path / "live").exists()  # an interrupted run leaves no folder

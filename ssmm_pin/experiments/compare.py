@@ -68,15 +68,18 @@ def scenario_controller(scenario, controller_name: str, model_robot):
     )
 
 
-def run_one(scenario, controller_name: str, robot, out: Path, progress: bool = True, figures: bool = True) -> Result:
-    """One run into the folder ``out`` (metrics, time series, scenario, figures)."""
+def run_one(
+    scenario, controller_name: str, robot, out: Path, progress: bool = True, figures: bool = True, observer=None
+) -> Result:
+    """One run into the folder ``out`` (metrics, time series, scenario, figures); ``observer``
+    as in :func:`~ssmm_pin.experiments.runner.run` (e.g. a live view)."""
     from ssmm_pin.viz.figures import tracking_figure
 
     work = Path(tempfile.mkdtemp(prefix="ssmm-model-"))
     try:
         model_robot = controller_robot(scenario, robot, work)
         ctrl = scenario_controller(scenario, controller_name, model_robot)
-        res = run(scenario, ctrl, robot, progress=progress)
+        res = run(scenario, ctrl, robot, progress=progress, observer=observer)
         if scenario.mismatch.enabled:
             res.extra_files.append(model_robot.urdf_path)
         if robot.urdf_path.resolve() != default_urdf_path().resolve():
@@ -94,8 +97,10 @@ def improvement(new: float, base: float) -> float:
     return 100.0 * (new - base) / base if base else float("nan")
 
 
-def compare(scenario, robot, out: Path, controllers=CONTROLLERS, progress: bool = True) -> dict[str, Result]:
-    """All ``controllers`` on ``scenario``: run folders, metrics.csv, report.md and figures in ``out``."""
+def compare(scenario, robot, out: Path, controllers=CONTROLLERS, progress: bool = True, live=None) -> dict[str, Result]:
+    """All ``controllers`` on ``scenario``: run folders, metrics.csv, report.md and figures in
+    ``out``; with ``live`` (a :class:`~ssmm_pin.viz.meshcat_view.LiveScene` with one robot per
+    controller), each run is shown while it computes."""
     from ssmm_pin.viz.figures import metrics_figure, tracking_figure
 
     out = Path(out)
@@ -103,7 +108,8 @@ def compare(scenario, robot, out: Path, controllers=CONTROLLERS, progress: bool 
     results = {}
     scenario.build_reference(robot)  # fail early on an unreachable arm square, before any run
     for name in controllers:
-        results[name] = run_one(scenario, name, robot, out / name, progress=progress, figures=False)
+        observer = live.observer(name) if live is not None else None
+        results[name] = run_one(scenario, name, robot, out / name, progress=progress, figures=False, observer=observer)
     keys = list(next(iter(results.values())).metrics)
     tmp = out / ".metrics.csv.tmp"
     with tmp.open("w", newline="") as f:

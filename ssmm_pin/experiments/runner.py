@@ -123,6 +123,7 @@ def run(
     progress: bool = True,
     label: str = "",
     abort_error: float | None = None,
+    observer=None,
 ) -> Result:
     """Run ``controller`` in ``scenario``'s world on the true ``robot``, with one BLAS thread.
 
@@ -139,14 +140,18 @@ def run(
         progress: show a progress bar over simulated time.
         abort_error: stop with :class:`~ssmm_pin.errors.RunAborted` as soon as the base is farther
             than this from the reference [m] (a diverging loop, e.g. while tuning; default: never).
+        observer: called as ``observer(t, q, base_pose)`` at each control instant, e.g. a
+            :class:`~ssmm_pin.viz.meshcat_view.LiveView` (it should return quickly).
     """
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1, user_api="blas"):
-        return _run(scenario, controller, robot, reference, plant, progress, label, abort_error)
+        return _run(scenario, controller, robot, reference, plant, progress, label, abort_error, observer)
 
 
-def _run(scenario, controller, robot, reference, plant, progress: bool, label: str, abort_error=None) -> Result:
+def _run(
+    scenario, controller, robot, reference, plant, progress: bool, label: str, abort_error=None, observer=None
+) -> Result:
     from tqdm import tqdm
 
     reference = scenario.build_reference(robot) if reference is None else reference
@@ -200,6 +205,8 @@ def _run(scenario, controller, robot, reference, plant, progress: bool, label: s
                     f"{controller.name} on {scenario.name}: the base is {off:.3g} m from the reference "
                     f"at t = {meas.t:.2f} s (abort_error = {abort_error} m)"
                 )
+        if observer is not None:
+            observer(meas.t, meas.q, (x, y, yaw))
         prev_yaw = yaw if prev_yaw is None else prev_yaw + np.arctan2(np.sin(yaw - prev_yaw), np.cos(yaw - prev_yaw))
         yaw_unwrapped.append(prev_yaw)
         rows["t"].append(meas.t)

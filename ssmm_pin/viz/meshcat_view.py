@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import os
 import re
 import signal
@@ -28,6 +29,11 @@ from ssmm_pin.errors import ViewerError
 
 #: Default frame rate of recorded animations [frames/s].
 DEFAULT_FPS = 10.0
+#: Most updates per second of wall time of the live view (``ssmm-pin run --view``).
+LIVE_RATE = 10.0
+#: Where the camera sits relative to the robot it follows (world axes) [m]: behind-left and
+#: above, so the robot covers a few % of the window (the page's minimap shows the whole path).
+CAMERA_OFFSET = (-1.6, -1.6, 1.3)
 #: Scene paths of the overlays.
 REFERENCE_PATH, TRAIL_PATH, EE_TRACE_PATH, TARGET_PATH, TERRAIN_PATH = (
     "reference",
@@ -42,15 +48,20 @@ class MeshcatServer:
     """A meshcat server process owned by ssmm_pin.
 
     Its output goes to ``log_path``; ``zmq_url`` and ``web_url`` are read from it. The server
-    picks free ports itself (a busy port moves it to the next one). ``stop()`` (also on context
-    exit) terminates it by its process id.
+    picks free ports itself (a busy port moves it to the next one). With ``page``, it also serves
+    that HTML file at ``page_url`` (:mod:`ssmm_pin.viz.meshcat_server`). ``stop()`` (also on
+    context exit) terminates it by its process id.
     """
 
-    def __init__(self, log_path: str | Path | None = None, timeout: float = 20.0):
+    def __init__(self, log_path: str | Path | None = None, timeout: float = 20.0, page: str | Path | None = None):
         self.log_path = Path(log_path) if log_path else Path(tempfile.mkstemp(prefix="meshcat-", suffix=".log")[1])
         self._log = open(self.log_path, "w")
+        self.page_url = None
+        command = [sys.executable, "-u", "-m", "meshcat.servers.zmqserver"]
+        if page is not None:  # the same server also serves ssmm_pin's page (same origin as the websocket)
+            command = [sys.executable, "-u", "-m", "ssmm_pin.viz.meshcat_server", "--page", str(page)]
         self.proc = subprocess.Popen(
-            [sys.executable, "-u", "-m", "meshcat.servers.zmqserver"],
+            command,
             stdout=self._log,
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
@@ -62,8 +73,10 @@ class MeshcatServer:
             text = self.log_path.read_text()
             zmq = re.search(r"zmq_url=(\S+)", text)
             web = re.search(r"web_url=(\S+)", text)
-            if zmq and web:
+            page_url = re.search(r"page_url=(\S+)", text)
+            if zmq and web and (page is None or page_url):
                 self.zmq_url, self.web_url = zmq.group(1), web.group(1)
+                self.page_url = page_url.group(1) if page_url else None
                 break
             if self.proc.poll() is not None:
                 break
@@ -97,46 +110,86 @@ def _visual_model(robot):
     )
 
 
+def _hex(color) -> int:
+    """A matplotlib colour as 0xRRGGBB."""
+    from matplotlib.colors import to_hex
+
+    return int(to_hex(color)[1:], 16)
+
+
 class RobotViewer:
-    """The robot and overlays in a meshcat scene.
+    """One robot and its overlays in a meshcat scene.
 
     Args:
         robot: the :class:`~ssmm_pin.model.Robot` to show (its URDF visuals).
-        zmq_url: a running meshcat server (e.g. :attr:`MeshcatServer.zmq_url`).
-        root: scene path of the robot (its links are under ``<root>/visuals/<link>_<k>``).
+        zmq_url: a running meshcat server (e.g. :attr:`MeshcatServer.zmq_url`); or
+        vis: a ``meshcat.Visualizer`` shared with other robots (one scene, one animation).
+        root: scene path of the robot: its links are under ``<root>/visuals/<link>_<k>``, its
+            trail, end-effector trace and arm target under ``<root>/``.
+        color: one colour for all its links (a matplotlib colour; default: the URDF's materials).
+        label: its name in the page's legend.
     """
 
-    def __init__(self, robot, zmq_url: str, root: str = "ssmm"):
+    def __init__(self, robot, zmq_url: str | None = None, root: str = "ssmm", vis=None, color=None, label: str = ""):
         import meshcat
         from pinocchio.visualize import MeshcatVisualizer
 
-        self.robot = robot
-        with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints its own URL banner
-            self.vis = meshcat.Visualizer(zmq_url=zmq_url)
+        if vis is None:
+            if zmq_url is None:
+                raise ViewerError("RobotViewer: give zmq_url (a running meshcat server) or vis (a shared scene)")
+            with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints its own URL banner
+                vis = meshcat.Visualizer(zmq_url=zmq_url)
+        self.robot, self.vis, self.root, self.color = robot, vis, root, color
+        self.label = label or root
         self.visual_model = _visual_model(robot)
         self.viz = MeshcatVisualizer(robot.model, self.visual_model, self.visual_model)
         self.viz.initViewer(viewer=self.vis)
-        self.viz.loadViewerModel(rootNodeName=root)
-        self.root = root
+        rgba = None
+        if color is not None:
+            from matplotlib.colors import to_rgba
+
+            rgba = list(to_rgba(color))
+        self.viz.loadViewerModel(rootNodeName=root, visual_color=rgba)
+        self._trail: list[np.ndarray] = []
 
     @property
     def link_nodes(self) -> list[str]:
         """Scene names of the robot's visual geometries."""
         return [g.name for g in self.visual_model.geometryObjects]
 
+    @property
+    def base_node(self) -> str:
+        """Scene path of the base's visual (what the camera follows)."""
+        base = self.robot.model.getFrameId("base_link")
+        name = next((g.name for g in self.visual_model.geometryObjects if g.parentFrame == base), self.link_nodes[0])
+        return f"meshcat/{self.root}/visuals/{name}"
+
+    def page_entry(self, name: str) -> dict:
+        """This robot in the page's legend and camera (see ``view.js``)."""
+        from matplotlib.colors import to_hex
+
+        return {
+            "name": name,
+            "label": self.label,
+            "color": to_hex(self.color if self.color is not None else "tab:red"),
+            "root": f"meshcat/{self.root}",
+            "base": self.base_node,
+            "extras": [],
+        }
+
     def show(self, q: np.ndarray) -> None:
         """Display the configuration ``q``."""
         self.viz.display(q)
 
     def add_line(self, name: str, points: np.ndarray, color: int) -> None:
-        """A polyline through ``points`` (n, 3) [m]."""
+        """A polyline through ``points`` (n, 3) [m] at the scene path ``name``."""
         import meshcat.geometry as g
 
         pts = np.asarray(points, dtype=np.float32).T
         self.vis[name].set_object(g.Line(g.PointsGeometry(pts), g.LineBasicMaterial(color=color, linewidth=2)))
 
     def add_reference(self, x: np.ndarray, y: np.ndarray, z: float = 0.01) -> None:
-        """The base reference path as a line on the ground."""
+        """The base reference path as a line on the ground (shared by every robot of the scene)."""
         self.add_line(REFERENCE_PATH, np.column_stack([x, y, np.full(len(x), z)]), 0x222222)
 
     def add_terrain(self, terrain) -> None:
@@ -154,39 +207,48 @@ class RobotViewer:
             )
             node.set_transform(tf.translation_matrix([patch.center[0], patch.center[1], 0.002]))
 
+    def trail_color(self) -> int:
+        return _hex(self.color) if self.color is not None else 0x1F77B4
+
+    def add_overlays(self, result, idx: np.ndarray) -> None:
+        """The run's base trail and end-effector trace at the frames ``idx``, and the arm target."""
+        import meshcat.geometry as g
+
+        pose = result["base_pose"]
+        trail = np.column_stack([pose[idx, 0], pose[idx, 1], np.full(len(idx), 0.02)])
+        self.add_line(f"{self.root}/{TRAIL_PATH}", trail, self.trail_color())
+        self.add_line(f"{self.root}/{EE_TRACE_PATH}", result["ee"][idx], 0x2CA02C)
+        self.vis[f"{self.root}/{TARGET_PATH}"].set_object(g.Sphere(0.01), g.MeshLambertMaterial(color=0xD62728))
+
+    def display_in(self, frame, q: np.ndarray, target: np.ndarray | None = None) -> None:
+        """Display ``q`` (and the arm target) in an animation frame."""
+        import meshcat.transformations as tf
+
+        viewer = self.viz.viewer
+        try:
+            self.viz.viewer = frame
+            self.viz.display(q)
+        finally:
+            self.viz.viewer = viewer
+        if target is not None:
+            frame[f"{self.root}/{TARGET_PATH}"].set_transform(tf.translation_matrix(target))
+
     def animate(self, result, fps: float = DEFAULT_FPS) -> int:
         """Load a recorded run as an animation (subsampled to ``fps``); returns the frame count.
 
         Adds the reference, the base trail, the end-effector trace and a moving arm target.
         """
-        import meshcat.animation as anim_mod
-        import meshcat.geometry as g
-        import meshcat.transformations as tf
+        return animate_scene({self.root: (self, result)}, fps)
 
-        t = result["t"]
-        period = float(t[1] - t[0]) if len(t) > 1 else 1.0
-        stride = max(1, int(round(1.0 / (fps * period))))
-        idx = np.arange(0, len(t), stride)
-        pose = result["base_pose"]
-        self.add_reference(result["ref_x"], result["ref_y"])
-        self.add_line(TRAIL_PATH, np.column_stack([pose[idx, 0], pose[idx, 1], np.full(len(idx), 0.02)]), 0x1F77B4)
-        self.add_line(EE_TRACE_PATH, result["ee"][idx], 0x2CA02C)
-        self.vis[TARGET_PATH].set_object(g.Sphere(0.01), g.MeshLambertMaterial(color=0xD62728))
-        targets = self._targets(result)
-        anim = anim_mod.Animation(default_framerate=fps)
-        viewer = self.viz.viewer
-        try:
-            for frame_no, k in enumerate(idx):
-                with anim.at_frame(self.vis, frame_no) as frame:
-                    self.viz.viewer = frame
-                    self.viz.display(result["q"][k])
-                    frame[TARGET_PATH].set_transform(tf.translation_matrix(targets[k]))
-        finally:
-            self.viz.viewer = viewer
-        self.vis.set_animation(anim, play=True, repetitions=1000)
-        return len(idx)
+    def live_update(self, q: np.ndarray, trail_point: np.ndarray | None = None) -> None:
+        """Show ``q`` now and extend the base trail (the live view)."""
+        self.viz.display(q)
+        if trail_point is not None:
+            self._trail.append(np.asarray(trail_point, dtype=float))
+            if len(self._trail) > 1:
+                self.add_line(f"{self.root}/{TRAIL_PATH}", np.array(self._trail), self.trail_color())
 
-    def _targets(self, result) -> np.ndarray:
+    def targets(self, result) -> np.ndarray:
         """World position of the arm's target at each instant (forward kinematics of the joint reference)."""
         r = self.robot
         out = np.zeros((len(result["t"]), 3))
@@ -201,20 +263,204 @@ class RobotViewer:
         return self.vis.static_html()
 
 
-def write_html(result, robot, path: str | Path, fps: float = DEFAULT_FPS, terrain=None) -> Path:
-    """Write a self-contained animation page of ``result`` to ``path`` (temporary file, then rename).
+def frame_indices(t: np.ndarray, fps: float) -> np.ndarray:
+    """The control instants shown at ``fps`` frames per second of simulated time."""
+    period = float(t[1] - t[0]) if len(t) > 1 else 1.0
+    return np.arange(0, len(t), max(1, int(round(1.0 / (fps * period)))))
 
-    Starts and stops its own meshcat server.
-    """
+
+def animate_scene(entries: dict, fps: float = DEFAULT_FPS) -> int:
+    """One animation of several robots' runs in one scene (``entries``: name -> (RobotViewer,
+    Result), all on the scene of the first viewer, same instants): reference, trails, traces,
+    arm targets; returns the frame count."""
+    import meshcat.animation as anim_mod
+
+    viewers = [v for v, _ in entries.values()]
+    first = next(iter(entries.values()))[1]
+    vis = viewers[0].vis
+    idx = frame_indices(first["t"], fps)
+    viewers[0].add_reference(first["ref_x"], first["ref_y"])
+    targets = []
+    for viewer, res in entries.values():
+        k_max = len(res["t"]) - 1
+        viewer.add_overlays(res, np.minimum(idx, k_max))
+        targets.append(viewer.targets(res))
+    anim = anim_mod.Animation(default_framerate=fps)
+    for frame_no, k in enumerate(idx):
+        with anim.at_frame(vis, frame_no) as frame:
+            for (viewer, res), tg in zip(entries.values(), targets):
+                kk = min(k, len(res["t"]) - 1)
+                viewer.display_in(frame, res["q"][kk], tg[kk])
+    vis.set_animation(anim, play=True, repetitions=1000)
+    return len(idx)
+
+
+def page_config(viewers: dict, path_xy: np.ndarray, follow: bool = True) -> dict:
+    """The page's settings for ``view.js``: its robots (name -> RobotViewer), the path's box
+    [m], the camera's offset from the robot [m] and whether it follows from the start."""
+    path_xy = np.asarray(path_xy, dtype=float)
+    lo, hi = path_xy.min(axis=0), path_xy.max(axis=0)
+    return {
+        "robots": [v.page_entry(name) for name, v in viewers.items()],
+        "bbox": [float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])],
+        "offset": list(CAMERA_OFFSET),
+        "follow": bool(follow),
+    }
+
+
+def view_script(config: dict) -> str:
+    """The ``<script>`` blocks that add ssmm_pin's camera, minimap and legend to a meshcat page."""
+    js = (Path(__file__).with_name("view.js")).read_text()
+    return f"<script>window.SSMM_VIEW = {json.dumps(config)};</script>\n<script>\n{js}\n</script>\n"
+
+
+def with_view(html: str, config: dict) -> str:
+    """A meshcat page (static or live) with :func:`view_script` before its ``</body>``."""
+    cut = html.rfind("</body>")
+    if cut < 0:
+        raise ViewerError("not a meshcat page: no </body>")
+    return html[:cut] + view_script(config) + html[cut:]
+
+
+def _atomic_write(path: Path, text: str) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with MeshcatServer() as server:
-        viewer = RobotViewer(robot, server.zmq_url)
-        if terrain is not None:
-            viewer.add_terrain(terrain)
-        viewer.animate(result, fps)
-        html = viewer.static_html()
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(html)
+    tmp.write_text(text)
     tmp.replace(path)
     return path
+
+
+def write_html(results, robot, path: str | Path, fps: float = DEFAULT_FPS, terrain=None, follow: bool = True) -> Path:
+    """Write a self-contained animation page to ``path`` (temporary file, then rename): one run
+    (a :class:`~ssmm_pin.experiments.Result`, the robot in its URDF colours) or several on the
+    same path (a dict controller -> Result: one robot per controller, coloured as in the
+    figures, with a legend to show or hide each). The camera follows the robot(s) (a control in
+    the page, key F); a minimap shows the whole path. Starts and stops its own meshcat server.
+    """
+    import meshcat
+
+    from ssmm_pin.viz.figures import COLORS, LABELS
+
+    single = not isinstance(results, dict)
+    runs = {"ssmm": results} if single else dict(results)
+    if not runs:
+        raise ViewerError("write_html: no run to show")
+    with MeshcatServer() as server:
+        with contextlib.redirect_stdout(io.StringIO()):
+            vis = meshcat.Visualizer(zmq_url=server.zmq_url)
+        viewers = {}
+        for name, res in runs.items():
+            ctrl = res.metadata.get("controller", name) if single else name
+            color = None if single else COLORS.get(name, "tab:gray")
+            viewers[name] = RobotViewer(robot, vis=vis, root=name, color=color, label=LABELS.get(ctrl, ctrl))
+        first = next(iter(runs.values()))
+        if terrain is not None:
+            viewers[next(iter(viewers))].add_terrain(terrain)
+        animate_scene({n: (viewers[n], runs[n]) for n in runs}, fps)
+        html = vis.static_html()
+    config = page_config(viewers, np.column_stack([first["ref_x"], first["ref_y"]]), follow)
+    return _atomic_write(Path(path), with_view(html, config))
+
+
+def live_page(config: dict) -> str:
+    """A page that connects to the websocket of the meshcat server that serves it and shows its
+    scene with ssmm_pin's camera, minimap and legend (the live view)."""
+    import meshcat
+
+    js = (Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js").read_text()
+    page = (
+        "<!DOCTYPE html><html><head><meta charset=utf-8><title>ssmm_pin live view</title>"
+        "<style>body{margin:0}#meshcat-pane{width:100vw;height:100vh;overflow:hidden}</style></head>"
+        f'<body><div id="meshcat-pane"></div><script>{js}</script><script>'
+        'var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));'
+        "viewer.connect();</script></body></html>"
+    )
+    return with_view(page, config)
+
+
+class ViewServer:
+    """The managed meshcat server, also serving ssmm_pin's page of its scene.
+
+    ``url`` is the page to open; ``zmq_url`` is where the scene is sent. ``set_page(config)``
+    (re)writes the page's settings (read by the browsers that load it next). The server stops
+    with :meth:`stop` (also on context exit).
+    """
+
+    def __init__(self, log_path: str | Path | None = None):
+        self._dir = Path(tempfile.mkdtemp(prefix="ssmm-view-"))
+        self.page_path = self._dir / "live.html"
+        self.set_page({"robots": [], "bbox": [-1.0, -1.0, 1.0, 1.0], "offset": list(CAMERA_OFFSET), "follow": True})
+        self.meshcat = MeshcatServer(log_path, page=self.page_path)
+        self.zmq_url, self.url = self.meshcat.zmq_url, self.meshcat.page_url
+
+    def set_page(self, config: dict) -> None:
+        """The robots, path box and camera of the page."""
+        _atomic_write(self.page_path, live_page(config))
+
+    def stop(self) -> None:
+        self.meshcat.stop()
+        import shutil
+
+        shutil.rmtree(self._dir, ignore_errors=True)
+
+    def __enter__(self) -> ViewServer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+class LiveScene:
+    """Runs shown while they compute, on a :class:`ViewServer`'s page: one robot per name
+    (coloured, in the legend), the reference and the terrain; each robot's pose and trail are
+    sent at most ``rate`` times per second of wall time.
+
+    ``observer(name)`` is the runner's ``observer`` for that robot's run
+    (:func:`~ssmm_pin.experiments.runner.run`).
+    """
+
+    def __init__(
+        self,
+        server: ViewServer,
+        robot,
+        reference_xy: np.ndarray,
+        names: dict,
+        rate: float = LIVE_RATE,
+        terrain=None,
+        q0: np.ndarray | None = None,
+    ):
+        import meshcat
+
+        if not rate > 0:
+            raise ViewerError(f"live view: rate must be > 0 updates/s, got {rate}")
+        with contextlib.redirect_stdout(io.StringIO()):
+            vis = meshcat.Visualizer(zmq_url=server.zmq_url)
+        self.viewers = {
+            name: RobotViewer(robot, vis=vis, root=name, color=color, label=label)
+            for name, (color, label) in names.items()
+        }
+        first = next(iter(self.viewers.values()))
+        reference_xy = np.asarray(reference_xy, dtype=float)
+        first.add_reference(reference_xy[:, 0], reference_xy[:, 1])
+        if terrain is not None:
+            first.add_terrain(terrain)
+        if q0 is not None:
+            for viewer in self.viewers.values():
+                viewer.show(q0)
+        server.set_page(page_config(self.viewers, reference_xy, follow=True))
+        self.period = 1.0 / rate
+        self.updates = dict.fromkeys(self.viewers, 0)
+
+    def observer(self, name: str):
+        """The per-step callback of robot ``name``'s run."""
+        viewer, last = self.viewers[name], [-float("inf")]
+
+        def update(t: float, q: np.ndarray, pose) -> None:
+            now = time.monotonic()
+            if now - last[0] >= self.period:
+                last[0] = now
+                viewer.live_update(q, np.array([pose[0], pose[1], 0.02]))
+                self.updates[name] += 1
+
+        return update
