@@ -103,19 +103,23 @@ def check_orderings(gains: list[str], samples: int, paper: Path, workers: int, s
         "# Orderings of C_zeta_b with the PID's gains in the ±20 % box",
         "",
         f"{samples} Sobol draws of all {len(knobs)} PID knobs at once, each within x0.8..x1.2 of the shipped gains; "
-        f"NMPC and R-NMPC from `{paper}`.",
+        f"NMPC and R-NMPC from `{paper}`. The PID columns count the draws in which the ordering holds; it "
+        "flips in the box when that count is neither 0 nor all.",
         "",
-        "| test | PID, shipped | PID, box min / max | NMPC | R-NMPC | R-NMPC < NMPC < PID in every draw |",
-        "|---|---|---|---|---|---|",
+        "| test | PID, shipped | PID, box min / max | NMPC | R-NMPC | R-NMPC < PID | NMPC < PID | R-NMPC < NMPC | "
+        "flips in the box |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for i, name in enumerate(tests):
         summary = json.loads((paper / name / "summary.json").read_text())
         vals = np.array(czb[i * samples : (i + 1) * samples])
         nmpc, rnmpc = summary["nmpc"]["C_zeta_b"], summary["rnmpc"]["C_zeta_b"]
-        holds = bool(np.all((rnmpc < nmpc) & (nmpc < vals)))
+        n_r, n_n = int(np.sum(rnmpc < vals)), int(np.sum(nmpc < vals))
+        flips = [w for w, n in (("R-NMPC vs PID", n_r), ("NMPC vs PID", n_n)) if n not in (0, samples)]
         lines.append(
             f"| {name} | {summary['pid']['C_zeta_b']:.4g} | {vals.min():.4g} / {vals.max():.4g} | {nmpc:.4g} | "
-            f"{rnmpc:.4g} | {'yes' if holds else f'**no** ({int(np.sum(vals <= nmpc))} draws with PID <= NMPC)'} |"
+            f"{rnmpc:.4g} | {n_r}/{samples} | {n_n}/{samples} | {'yes' if rnmpc < nmpc else 'no'} | "
+            f"{'**' + ', '.join(flips) + '**' if flips else 'none'} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -57,10 +57,16 @@ def test_bad_gains_are_named_errors(tmp_path):
     bad.write_text("[nmpc]\nhorizon = 3\n")
     with pytest.raises(ScenarioError, match=r"unknown table\(s\) \['nmpc'\]"):
         load_scenario("circle-disturbance", gains=[bad])
-    with pytest.raises(ScenarioError, match="cannot read"):
+    with pytest.raises(ScenarioError, match=r"missing.toml: no such file, nor a shipped gains name \(hand-tuned\)"):
         load_scenario("circle-disturbance", gains=[tmp_path / "missing.toml"])
     with pytest.raises(ControllerError, match="along: needs 3 values"):
         PidGains(along=(1.0, 2.0))
+
+
+def test_the_hand_placed_gains_are_shipped_by_name():
+    hand = load_scenario("circle-disturbance", gains=["hand-tuned"])
+    assert hand.pid.heading == (30.0, 5.0, 8.0) and hand.adrc.observer_bandwidth == (6.0, 8.0)
+    assert hand.pid != PidGains() and hand.adrc != AdrcParams()  # the defaults are the tuned ones
 
 
 def test_nominal_scenario_keeps_the_test_but_not_its_disturbance_or_mismatch():

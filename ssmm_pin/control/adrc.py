@@ -25,7 +25,9 @@ branch as in Han 2009). ``linear=True`` gives Gao's linear ESO (all exponents 1)
 Gains: bandwidth parametrization (Gao 2003): ``beta = (3 w_o, 3 w_o^2, w_o^3)``,
 ``kp = w_c^2``, ``kd = 2 w_c``, per channel group (base, arm); Table 2's values, which do not
 define a working design as printed, enter as the scale of the observer (``beta_i = 0.9``) and
-of the controller gains (``beta_bar = 0.5`` base, ``0.8`` arm). See the README.
+of the controller gains (``beta_bar = 0.5`` base, ``0.8`` arm). See the README. The bandwidths
+and the cross-track gain are tuned by the project's one procedure
+(:mod:`ssmm_pin.experiments.tuning`, README "Fair baselines") on the nominal tests.
 """
 
 from __future__ import annotations
@@ -65,15 +67,20 @@ class AdrcParams:
         linear: use the linear ESO and control law (all exponents 1).
         substeps: Euler sub-steps of the observer per control period.
         u_c_max: bound on |u_c| as a fraction of the input bounds.
+
+    The bandwidths and ``cross_track_gain`` are the tuned ones of ``ssmm-pin tune
+    circle-disturbance lemniscate-disturbance square-mismatch --controller adrc`` (budget 60,
+    seed 0; 4 significant digits); the hand-placed ones they replace (observer 6 / 8 rad/s,
+    controller 2 / 4 rad/s, cross-track 0.5 rad/m) are in the shipped ``hand-tuned`` gains file.
     """
 
-    observer_bandwidth: tuple[float, float] = (6.0, 8.0)
-    controller_bandwidth: tuple[float, float] = (2.0, 4.0)
+    observer_bandwidth: tuple[float, float] = (1.205, 7.492)
+    controller_bandwidth: tuple[float, float] = (1.246, 2.882)
     observer_scale: float = 0.9
     controller_scale: tuple[float, float] = (0.5, 0.8)
     observer_alpha: tuple[float, float, float] = (1.0, 0.5, 0.25)
     observer_delta: tuple[float, float] = (0.2, 1.2)
-    cross_track_gain: float = 0.5
+    cross_track_gain: float = 3.206
     resync_error: tuple[float, float] = (1.0, 0.5)
     control_alpha: tuple[float, float] = (1.0, 1.0)
     control_delta: float = 0.05

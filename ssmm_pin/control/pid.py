@@ -4,10 +4,10 @@ Channels: forward force ``F_b`` from the along-track error, yaw torque ``tau_b``
 error plus a cross-track correction (the heading is steered towards the path), and one loop per
 arm joint. Each has feed-forward of the nominal friction/gravity the reference needs.
 
-Tuning (documented in the README): base loops placed for a ~1.5 s time constant with the base
-mass/yaw inertia, arm loops for ~0.3 s with the arm's joint inertia (armature included), then
-adjusted in simulation on the circle without disturbances; integral gains small, with the
-integrator clamped when the output saturates (conditional integration).
+Gains: the defaults of :class:`PidGains` are tuned by the project's one procedure
+(:mod:`ssmm_pin.experiments.tuning`, README "Fair baselines"): Table 2's C_tot_b (base loops)
+and C_tot_a (arm loops) on the nominal circle, lemniscate and square (no disturbance, no
+mismatch). The integrator is clamped when the output saturates (conditional integration).
 """
 
 from __future__ import annotations
@@ -21,13 +21,17 @@ from ssmm_pin.control.base import Command, Controller, check_gains, tracking_err
 
 @dataclass(frozen=True)
 class PidGains:
-    """Gains per channel: base along-track [N/m, N/(m s), N s/m], heading [N m/rad...], arm."""
+    """Gains (kp, ki, kd) per channel: base along-track [N/m, N/(m s), N s/m], heading [N m/rad,
+    N m/(rad s), N m s/rad], arm joints [same as heading]; the defaults are the tuned ones of
+    ``ssmm-pin tune circle-disturbance lemniscate-disturbance square-mismatch --controller pid``
+    (budget 150, seed 0; 4 significant digits); the hand-placed gains they replace are in the
+    shipped ``hand-tuned`` gains file."""
 
-    along: tuple[float, float, float] = (40.0, 4.0, 30.0)
-    heading: tuple[float, float, float] = (30.0, 5.0, 8.0)
-    cross_to_heading: float = 0.6  # rad of heading correction per metre of cross-track error
+    along: tuple[float, float, float] = (20.86, 0.5026, 23.02)
+    heading: tuple[float, float, float] = (148.1, 97.05, 1.248)
+    cross_to_heading: float = 0.224  # rad of heading correction per metre of cross-track error
     cross_heading_max: float = 0.6  # [rad]
-    arm: tuple[float, float, float] = (8.0, 2.0, 1.5)
+    arm: tuple[float, float, float] = (9.165, 1.941, 1.359)
     derivative_filter: float = 0.02  # time constant of the derivative filter [s]
     integral_limit: float = 5.0  # |integral state| bound [error unit * s]
 

@@ -119,7 +119,12 @@ def compare(scenario, robot, out: Path, controllers=CONTROLLERS, progress: bool 
             w.writerow(res.metrics)
     tmp.replace(out / "metrics.csv")
     tracking_figure(results, out / "tracking.png", f"{scenario.name} ({scenario.duration:.0f} s)")
-    metrics_figure({n: r.metrics for n, r in results.items()}, out / "indices.png", scenario.name)
+    metrics_figure(
+        {n: r.metrics for n, r in results.items()},
+        out / "indices.png",
+        scenario.name,
+        PAPER_CLAIMS.get(scenario.name, ()),
+    )
     (out / "scenario.toml").write_text(scenario.to_toml())
     first = next(iter(results.values()))
     holding = holding_effort(robot, scenario, first["t"])

@@ -291,6 +291,11 @@ def scenario_dir() -> Path:
     return Path(str(resources.files("ssmm_pin") / "scenarios"))
 
 
+def available_gains() -> dict[str, Path]:
+    """Shipped gains files (``scenarios/gains/*.toml``) by name."""
+    return {p.stem: p for p in sorted((scenario_dir() / "gains").glob("*.toml"))}
+
+
 def available_scenarios() -> dict[str, Path]:
     """Shipped scenario names and their files."""
     return {p.stem: p for p in sorted(scenario_dir().glob("*.toml"))}
@@ -310,12 +315,18 @@ def parse_override(text: str) -> tuple[list[str], object]:
 
 def read_gains(path: str | Path) -> dict[str, dict]:
     """The ``[pid]`` / ``[adrc]`` tables of a gains file (``ssmm-pin tune``'s output; its
-    ``[tune]`` table, how the gains were found, is not read).
+    ``[tune]`` table, how the gains were found, is not read), by path or by the name of a
+    shipped one (:func:`available_gains`, e.g. ``hand-tuned``).
 
     Raises:
         ScenarioError: missing or unreadable file, or another top-level table.
     """
     path = Path(path)
+    shipped = available_gains()
+    if not path.is_file() and str(path) in shipped:
+        path = shipped[str(path)]
+    elif not path.exists():
+        raise ScenarioError(f"--gains {path}: no such file, nor a shipped gains name ({', '.join(shipped)})")
     try:
         data = tomllib.loads(path.read_text())
     except OSError as exc:

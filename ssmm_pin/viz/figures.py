@@ -58,11 +58,49 @@ def tracking_figure(results: dict, path: Path, title: str = "") -> Path:
     axes[2, 0].set(xlabel="t [s]", ylabel="e y_b [m]")
     axes[1, 1].set(xlabel="t [s]", ylabel="F_b [N]")
     axes[2, 1].set(xlabel="t [s]", ylabel="tau_b [N m]")
+    _chatter_inset(axes[1, 1], results, 1, "N")
+    _chatter_inset(axes[2, 1], results, 0, "N m")
     for a in (axes[1, 0], axes[2, 0], axes[1, 1], axes[2, 1]):
         _mark(a, marks)
     fig.suptitle(title + "   (dotted: disturbance steps and arm target changes)")
     fig.tight_layout()
     return save_figure(fig, path)
+
+
+#: Length of the zoomed window of the input panels [s].
+ZOOM_WINDOW = 3.0
+
+
+def _chatter_inset(ax, results: dict, col: int, unit: str) -> None:
+    """An inset of input ``col`` over the :data:`ZOOM_WINDOW` where it changes most from step to
+    step (any controller), at a scale where a step-to-step chatter is visible, and each
+    controller's mean |du| per step in the legend (the input-variation index)."""
+    best, where = -1.0, None
+    for res in results.values():
+        t, du = res["t"], np.abs(np.diff(res["u"][:, col]))
+        if len(du) < 2:
+            return
+        n = max(1, int(round(ZOOM_WINDOW / (t[1] - t[0]))))
+        window = np.convolve(du, np.ones(n), "valid")
+        k = int(np.argmax(window))
+        if window[k] > best:
+            best, where = float(window[k]), (t[k], t[min(k + n, len(t) - 1)])
+    inset = ax.inset_axes([0.56, 0.56, 0.42, 0.4])
+    for name, res in results.items():
+        sel = (res["t"] >= where[0]) & (res["t"] <= where[1])
+        du = float(np.mean(np.abs(np.diff(res["u"][:, col])))) if len(res["t"]) > 1 else 0.0
+        inset.plot(
+            res["t"][sel],
+            res["u"][sel, col],
+            color=COLORS.get(name),
+            lw=0.8,
+            marker=".",
+            ms=2,
+            label=f"{LABELS.get(name, name)}: mean |du| {du:.3g} {unit}",
+        )
+    inset.set_title(f"zoom: {where[0]:.0f}-{where[1]:.0f} s (largest step-to-step change)", fontsize=7)
+    inset.tick_params(labelsize=6)
+    inset.legend(fontsize=5, loc="lower left")
 
 
 #: Index panels of :func:`metrics_figure`: key -> title (the input-variation indices show chattering).
@@ -79,19 +117,61 @@ INDEX_PANELS = {
 }
 
 
-def metrics_figure(metrics: dict[str, dict], path: Path, title: str = "") -> Path:
-    """Bars of C_zeta, C_u, C_tot (base, arm) and of the input-variation indices per controller,
-    on linear axes from zero, each bar labelled with its value."""
+def relative_to_pid(metrics: dict[str, dict], key: str, claims=()) -> tuple[dict, dict]:
+    """Change of index ``key`` of each controller but PID against PID [%], ours and the
+    paper's (NaN where ``claims`` gives none)."""
+    base = metrics["pid"][key]
+    others = [n for n in metrics if n != "pid"]
+    ours = {n: 100.0 * (metrics[n][key] - base) / base if base else float("nan") for n in others}
+    paper = {n: float("nan") for n in others}
+    for k, ctrl, baseline, pct in claims:
+        if k == key and baseline == "pid" and ctrl in paper:
+            paper[ctrl] = float(pct)
+    return ours, paper
+
+
+def metrics_figure(metrics: dict[str, dict], path: Path, title: str = "", claims=()) -> Path:
+    """Top row: bars of C_zeta, C_u, C_tot (base, arm) and of the input-variation indices per
+    controller, on linear axes from zero, each bar labelled with its value. Bottom row: the
+    change of each index against PID in % (the paper's way), with the paper's own figures
+    (``claims``: (metric, controller, baseline, percent), e.g.
+    :data:`~ssmm_pin.experiments.compare.PAPER_CLAIMS`) as black outlines beside ours."""
     keys = [k for k in INDEX_PANELS if all(k in m for m in metrics.values())]
-    fig, axes = plt.subplots(1, len(keys), figsize=(2.3 * len(keys), 3.8))
-    for ax, key in zip(np.atleast_1d(axes), keys):
-        names = list(metrics)
+    names = list(metrics)
+    others = [n for n in names if n != "pid"]
+    relative = "pid" in metrics and bool(others)
+    fig, axes = plt.subplots(
+        2 if relative else 1, len(keys), figsize=(2.3 * len(keys), 7.2 if relative else 3.8), squeeze=False
+    )
+    for j, key in enumerate(keys):
+        ax = axes[0, j]
         vals = [metrics[n][key] for n in names]
         bars = ax.bar([LABELS.get(n, n) for n in names], vals, color=[COLORS.get(n, "0.5") for n in names])
         ax.bar_label(bars, labels=[f"{v:.3g}" for v in vals], fontsize=7)
         ax.set_ylim(0, 1.15 * max(max(vals), 1e-12))
         ax.set_title(INDEX_PANELS[key], fontsize=9)
-    fig.suptitle(title)
+        ax.tick_params(axis="x", labelsize=7)
+        if not relative:
+            continue
+        ax = axes[1, j]
+        x = np.arange(len(others))
+        ours_by, theirs_by = relative_to_pid(metrics, key, claims)
+        ours, theirs = [ours_by[n] for n in others], [theirs_by[n] for n in others]
+        bars = ax.bar(x - 0.2, ours, 0.4, color=[COLORS.get(n, "0.5") for n in others], label="ours")
+        ax.bar_label(bars, labels=[f"{v:+.0f}%" for v in ours], fontsize=7)
+        if np.any(np.isfinite(theirs)):
+            pb = ax.bar(x + 0.2, theirs, 0.4, fill=False, edgecolor="k", hatch="//", label="paper")
+            ax.bar_label(pb, labels=[f"{v:+.0f}%" if np.isfinite(v) else "" for v in theirs], fontsize=7)
+        ax.axhline(0.0, color="k", lw=0.8)
+        ax.set_xticks(x, [LABELS.get(n, n) for n in others])
+        lo = min([0.0, *[v for v in ours + theirs if np.isfinite(v)]])
+        hi = max([0.0, *[v for v in ours + theirs if np.isfinite(v)]])
+        pad = 0.15 * max(hi - lo, 1.0)
+        ax.set_ylim(lo - pad, hi + pad)
+        ax.set_title(f"{key} vs PID [%]", fontsize=9)
+        if j == 0:
+            ax.legend(fontsize=7, loc="best")
+    fig.suptitle(title + ("   (bottom: change against PID; hatched: the paper's figure)" if relative else ""))
     fig.tight_layout()
     return save_figure(fig, path)
 
