@@ -253,17 +253,20 @@ def _cmd_tune(args) -> int:
 
 def _cmd_demo(args) -> int:
     from ssmm_pin import load_robot
-    from ssmm_pin.experiments import load_scenario
+    from ssmm_pin.experiments import Result, load_scenario
     from ssmm_pin.experiments.compare import compare
+    from ssmm_pin.viz.meshcat_view import write_html
 
     scen = load_scenario("circle-disturbance").with_duration(args.duration)
     out = Path(args.out) if args.out else Path("runs") / "demo"
     print(f"demo: PID, NMPC and R-NMPC on {scen.name}, {scen.duration:.0f} s (first run compiles the NMPC, ~1 min)")
-    compare(scen, load_robot(), out)
-    _html_for(argparse.Namespace(html=True), [out / "rnmpc"])
-    (out / "rnmpc" / "animation.html").replace(out / "animation.html")
+    robot = load_robot()
+    results = compare(scen, robot, out)
+    path = write_html(
+        {name: Result.load(out / name) for name in results}, robot, out / "animation.html", terrain=scen.terrain
+    )
     print((out / "report.md").read_text())
-    print(f"figures: {out / 'tracking.png'}, {out / 'indices.png'}; 3D: {out / 'animation.html'} (R-NMPC)")
+    print(f"figures: {out / 'tracking.png'}, {out / 'indices.png'}; 3D: {path} (the three controllers)")
     return 0
 
 
