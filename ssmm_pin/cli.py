@@ -179,6 +179,13 @@ def _cmd_sweep(args) -> int:
     rows = sweep(spec, out, workers=args.workers, scheduler=args.scheduler, dask_local=args.dask_local)
     failed = sum(r["status"] != "ok" for r in rows)
     print(f"{len(rows)} runs ({failed} failed) in {out / 'results.csv'}; figures: {out}/sweep_*.png")
+    summary = json.loads((out / "summary.json").read_text())
+    for ctrl, c in summary.items():
+        print(
+            f"  {ctrl}: {c['runs']} runs, {c['failed_runs']} failed, {c['solver_failures']} solver failures, "
+            f"{c['input_bound_violations']} bound violations, {c['non_finite_inputs']} non-finite inputs"
+        )
+    print(f"reliability per controller (with the run ids): {out / 'summary.json'}")
     return 0
 
 
@@ -394,11 +401,9 @@ def main(argv: list[str] | None = None) -> int:
     except SsmmError as exc:
         print(f"ssmm-pin: error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(
-            "ssmm-pin: interrupted (the view's servers are stopped; an unfinished run leaves no folder)",
-            file=sys.stderr,
-        )
+    except KeyboardInterrupt as exc:
+        why = str(exc) or "the servers are stopped; an unfinished run leaves no folder"
+        print(f"ssmm-pin: interrupted: {why}", file=sys.stderr)
         return 130
 
 

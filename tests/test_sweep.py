@@ -1,9 +1,18 @@
 """Sweeps: local pool and Dask give the same table; failures are recorded; interrupted sweeps resume."""
 
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
 import numpy as np
+import pytest
 
 from ssmm_pin.cli import main
-from ssmm_pin.experiments.sweep import TIMING_COLUMNS, SweepSpec, read_table, sweep
+from ssmm_pin.experiments.sweep import TIMING_COLUMNS, SweepSpec, read_table, reliability_summary, sweep
 
 SPEC = SweepSpec(
     scenario="circle-disturbance",
@@ -78,3 +87,126 @@ def test_cli_sweep_and_random_samples(tmp_path, capsys):
     assert len(rows) == 2 and all(0.3 <= r["terrain.mu"] <= 0.9 for r in rows)
     assert main(["sweep", "circle-disturbance", "--vary", "terrain.mu=0.3:0.9"]) == 2
     assert "KEY=LO:HI:N" in capsys.readouterr().err
+
+
+def test_summary_counts_failures_and_events_per_controller(tmp_path):
+    rows = [
+        {
+            "run_id": "a",
+            "controller": "nmpc",
+            "status": "ok",
+            "solver_failures": 2.0,
+            "input_bound_violations": 0.0,
+            "non_finite_inputs": 0.0,
+        },
+        {"run_id": "b", "controller": "nmpc", "status": "error", "solver_failures": float("nan")},
+        {
+            "run_id": "c",
+            "controller": "nmpc",
+            "status": "ok",
+            "solver_failures": 0.0,
+            "input_bound_violations": 3.0,
+            "non_finite_inputs": 1.0,
+        },
+        {
+            "run_id": "d",
+            "controller": "pid",
+            "status": "ok",
+            "solver_failures": 0.0,
+            "input_bound_violations": 0.0,
+            "non_finite_inputs": 0.0,
+        },
+    ]
+    s = reliability_summary(rows)
+    assert s["nmpc"]["runs"] == 3 and s["nmpc"]["failed_runs"] == 1 and s["nmpc"]["failed_run_ids"] == ["b"]
+    assert s["nmpc"]["solver_failures"] == 2 and s["nmpc"]["solver_failures_run_ids"] == ["a"]
+    assert s["nmpc"]["input_bound_violations"] == 3 and s["nmpc"]["non_finite_inputs_run_ids"] == ["c"]
+    assert s["pid"] == {**s["pid"], "runs": 1, "failed_runs": 0, "solver_failures": 0, "non_finite_inputs": 0}
+    sweep(SPEC, tmp_path, max_runs=3, progress=False)  # a real sweep writes it
+    written = json.loads((tmp_path / "summary.json").read_text())
+    assert written["pid"]["runs"] == 3 and written["pid"]["failed_runs"] == 0
+
+
+LONG = [
+    "sweep",
+    "circle-disturbance",
+    "--controller",
+    "pid",
+    "--vary",
+    "disturbance.angular_amplitude=0:0.3:40",
+    "--duration",
+    "20",
+    "--workers",
+    "2",
+]
+
+
+def _rows(path) -> int:
+    return len(read_table(path)) if path.is_file() else 0
+
+
+@pytest.mark.parametrize(
+    ("backend", "how"),
+    [
+        ("pool", "SIGINT to the group"),
+        ("pool", "SIGINT to the main process"),
+        ("pool", "SIGTERM"),
+        ("dask", "SIGINT to the group"),
+    ],
+)
+def test_a_signal_stops_the_sweep_and_its_workers_within_5_s(tmp_path, backend, how):
+    out = tmp_path / "sweep"
+    args = [sys.executable, "-m", "ssmm_pin.cli", *LONG, "--out", str(out)] + (
+        ["--dask-local"] if backend == "dask" else []
+    )
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while _rows(out / "results.csv") < 2 and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.1)
+        assert proc.poll() is None and _rows(out / "results.csv") >= 2, "the sweep did not start"
+        children = _children(proc.pid)
+        sent = time.monotonic()
+        if how == "SIGINT to the group":
+            os.killpg(proc.pid, signal.SIGINT)
+        elif how == "SIGINT to the main process":
+            proc.send_signal(signal.SIGINT)
+        else:
+            proc.send_signal(signal.SIGTERM)
+        out_text, _ = proc.communicate(timeout=30)
+        took = time.monotonic() - sent
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert took <= 5.0, f"{how}: the sweep took {took:.1f} s to stop"
+    assert proc.returncode == 130, out_text
+    assert "run the same command again to resume" in out_text
+    rows = read_table(out / "results.csv")  # complete rows only, every one finished
+    assert 2 <= len(rows) < 40 and all(r["status"] == "ok" for r in rows)
+    time.sleep(0.5)
+    alive = [p for p in children if _alive(p)]
+    assert not alive, f"workers left running: {alive}"
+
+
+def _children(pid: int) -> list[int]:
+    """Every descendant process of ``pid`` (from /proc)."""
+    kids, frontier = [], [pid]
+    while frontier:
+        parent = frontier.pop()
+        for stat in Path("/proc").glob("[0-9]*/stat"):
+            try:
+                fields = stat.read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == parent:
+                kids.append(int(stat.parent.name))
+                frontier.append(int(stat.parent.name))
+    return kids
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"

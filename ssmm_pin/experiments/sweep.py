@@ -16,6 +16,7 @@ import hashlib
 import itertools
 import json
 import os
+import signal
 import tempfile
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
@@ -159,6 +160,63 @@ def read_table(path: Path) -> list[dict]:
     return rows
 
 
+def _main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+def _raise_interrupt(*_):
+    raise KeyboardInterrupt
+
+
+def _run_pool(spec, todo, finished, workers: int) -> None:
+    """The runs on a local process pool; on an interrupt the pending runs are cancelled and the
+    workers terminated (``shutdown`` alone would wait for every queued run)."""
+    pool = ProcessPoolExecutor(max_workers=workers)
+    try:
+        futures = [pool.submit(run_point, spec, p) for p in todo]
+        for fut in as_completed(futures):
+            finished(fut.result())
+    except BaseException:
+        procs = list((getattr(pool, "_processes", None) or {}).values())  # no public API before Python 3.14
+        for proc in procs:
+            proc.terminate()
+        for proc in procs:
+            proc.join(timeout=1.0)
+            if proc.is_alive():
+                proc.kill()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
+
+
+def _run_dask(spec, todo, finished, workers: int, scheduler: str | None) -> None:
+    """The runs on Dask (a scheduler's cluster, or a LocalCluster of ``workers`` processes); on an
+    interrupt the futures are cancelled and a LocalCluster closed."""
+    from dask.distributed import Client, LocalCluster
+    from dask.distributed import as_completed as dask_completed
+
+    cluster = (
+        None
+        if scheduler
+        else LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+    )
+    client = Client(scheduler or cluster)
+    futures = []
+    try:
+        futures = [client.submit(run_point, spec, p, pure=False) for p in todo]
+        for fut in dask_completed(futures):
+            finished(fut.result())
+    except BaseException:
+        client.cancel(futures, force=True)
+        raise
+    finally:
+        client.close(timeout=2)
+        if cluster is not None:
+            cluster.close(timeout=2)
+
+
 def sweep(
     spec: SweepSpec,
     out: str | Path,
@@ -175,6 +233,10 @@ def sweep(
         scheduler: address of an existing Dask scheduler (``tcp://host:8786``).
         dask_local: run on a Dask LocalCluster of ``workers`` processes.
         max_runs: stop after this many new runs (for tests of interruption; None: all).
+
+    Raises:
+        KeyboardInterrupt: on Ctrl-C or SIGTERM, after the workers are stopped; its message says
+            how many runs ``results.csv`` holds and how to resume.
     """
     from tqdm import tqdm
 
@@ -194,31 +256,26 @@ def sweep(
         _write_table(rows, table, keys)
         bar.update(1)
 
-    if scheduler or dask_local:
-        from dask.distributed import Client, LocalCluster
-        from dask.distributed import as_completed as dask_completed
-
-        cluster = (
-            None
-            if scheduler
-            else LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
-        )
-        try:
-            with Client(scheduler or cluster) as client:
-                futures = [client.submit(run_point, spec, p, pure=False) for p in todo]
-                for fut in dask_completed(futures):
-                    finished(fut.result())
-        finally:
-            if cluster is not None:
-                cluster.close()
-    elif workers > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = [pool.submit(run_point, spec, p) for p in todo]
-            for fut in as_completed(futures):
-                finished(fut.result())
-    else:
-        for p in todo:
-            finished(run_point(spec, p))
+    # Ctrl-C (SIGINT to the process group or to this process) and SIGTERM stop the sweep: the
+    # pending runs are cancelled and the workers stopped, results.csv keeps every finished run.
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt) if _main_thread() else None
+    try:
+        if scheduler or dask_local:
+            _run_dask(spec, todo, finished, workers, scheduler)
+        elif workers > 1:
+            _run_pool(spec, todo, finished, workers)
+        else:
+            for p in todo:
+                finished(run_point(spec, p))
+    except KeyboardInterrupt:
+        bar.close()
+        raise KeyboardInterrupt(
+            f"sweep stopped: {len(rows)} of {len(done) + len(todo)} runs are in {table}; "
+            "run the same command again to resume (finished runs are not redone)"
+        ) from None
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     bar.close()
     (out / "sweep.json").write_text(
         json.dumps(
@@ -234,8 +291,46 @@ def sweep(
             indent=2,
         )
     )
-    figures(read_table(table), keys, out)
-    return read_table(table)
+    final = read_table(table)
+    summary = reliability_summary(final)
+    tmp = out / ".summary.json.tmp"
+    tmp.write_text(json.dumps(summary, indent=2))
+    tmp.replace(out / "summary.json")
+    figures(final, keys, out)
+    return final
+
+
+#: Per-run counts that the sweep's summary totals.
+EVENT_COLUMNS = ("solver_failures", "input_bound_violations", "non_finite_inputs")
+
+
+def reliability_summary(rows: list[dict]) -> dict[str, dict]:
+    """Per controller: runs, runs that failed (error), and the totals of solver failures, input
+    bound violations and non-finite inputs over the finished runs, each with the run ids where
+    they happened (``summary.json``)."""
+    out: dict[str, dict] = {}
+    for row in rows:
+        c = out.setdefault(
+            row["controller"],
+            {
+                "runs": 0,
+                "failed_runs": 0,
+                "failed_run_ids": [],
+                **{k: 0 for k in EVENT_COLUMNS},
+                **{f"{k}_run_ids": [] for k in EVENT_COLUMNS},
+            },
+        )
+        c["runs"] += 1
+        if row.get("status") != "ok":
+            c["failed_runs"] += 1
+            c["failed_run_ids"].append(row["run_id"])
+            continue
+        for k in EVENT_COLUMNS:
+            n = int(row.get(k) or 0)
+            if n:
+                c[k] += n
+                c[f"{k}_run_ids"].append(row["run_id"])
+    return out
 
 
 def figures(rows: list[dict], keys: list[str], out: Path) -> None:
