@@ -258,6 +258,25 @@ def _cmd_tune(args) -> int:
     return 0
 
 
+def _cmd_cache(args) -> int:
+    from ssmm_pin.dynamics import cache
+
+    if args.action == "clear":
+        n = cache.clear()
+        print(f"removed {n} entries from {cache.cache_root()}")
+        return 0
+    info = cache.info()
+    print(
+        f"cache: {info['root']} ($SSMM_PIN_CACHE), {info['bytes'] / 1e6:.1f} MB of {info['limit_bytes'] / 1e6:.0f} MB "
+        "($SSMM_PIN_CACHE_MAX_MB; least recently used entries go first)"
+    )
+    for part, p in info["parts"].items():
+        print(f"  {part:9s} {p['entries']:4d} entries, {p['bytes'] / 1e6:8.1f} MB")
+    if info["oldest"]:
+        print(f"least recently used: {info['oldest']}")
+    return 0
+
+
 def _cmd_demo(args) -> int:
     from ssmm_pin import load_robot
     from ssmm_pin.experiments import Result, load_scenario
@@ -379,6 +398,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", default=None, help="output folder (default: runs/tune-<controller>)")
     p.set_defaults(func=_cmd_tune)
+    p = sub.add_parser("cache", help="the generated-code cache: size and entries, or clear it")
+    p.add_argument("action", choices=["info", "clear"])
+    p.set_defaults(func=_cmd_cache)
     p = sub.add_parser("demo", help="a short circle-disturbance comparison with figures (the Quick start job)")
     p.add_argument("--duration", type=float, default=30.0)
     p.add_argument("--out", default=None)

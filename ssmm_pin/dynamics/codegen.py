@@ -3,7 +3,7 @@
 ``compiled(functions)`` writes the functions with CasADi's code generator, compiles them with the
 system C compiler (``$CC``, default ``cc``) and loads them back with ``casadi.external``. The
 shared library is keyed by the functions' serialized content, so each set is compiled once per
-machine. When no compiler works, :class:`~ssmm_pin.errors.CompilationError` says so; callers
+machine (:mod:`ssmm_pin.dynamics.cache`: locked while built, least recently used first out). When no compiler works, :class:`~ssmm_pin.errors.CompilationError` says so; callers
 may fall back to the interpreted functions (``codegen=False``).
 """
 
@@ -14,12 +14,13 @@ import os
 import shutil
 import subprocess
 import tempfile
+import time
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-from ssmm_pin.dynamics.symbolic import cache_root
+from ssmm_pin.dynamics.cache import cache_root, enforce_limit, entry_lock, log_build, touch
 from ssmm_pin.errors import CompilationError
 
 #: Compiler flags. -O2 keeps the compile of large expression graphs within a minute.
@@ -55,33 +56,44 @@ def compiled(functions: list[ca.Function], name: str, flags: tuple[str, ...] = C
     folder = cache_root() / "codegen"
     folder.mkdir(parents=True, exist_ok=True)
     lib = folder / f"{name}-{_key(functions, flags)}.so"
-    if not lib.is_file():
-        cc = os.environ.get("CC", "cc")
-        if shutil.which(cc) is None:
-            raise CompilationError(f"no C compiler '{cc}' on PATH (set $CC) to compile {name}")
-        with tempfile.TemporaryDirectory(dir=folder, prefix=".tmp-") as tmp:
-            gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-            for f in functions:
-                gen.add(f)
-            gen.generate(tmp + os.sep)
-            out = Path(tmp) / f"{name}.so"
-            levels = [flags] + [tuple(level if f.startswith("-O") else f for f in flags) for level in FALLBACK_LEVELS]
-            if (Path(tmp) / f"{name}.c").stat().st_size > LARGE_SOURCE:
-                levels = levels[1:]
-            errors = []
-            for attempt in levels:
-                proc = subprocess.run(
-                    [cc, *attempt, str(Path(tmp) / f"{name}.c"), "-o", str(out), "-lm"],
-                    capture_output=True,
-                    text=True,
-                )
-                if proc.returncode == 0:
-                    break
-                errors.append(f"{' '.join(attempt)}: {proc.stderr[-600:]}")
-            else:
-                raise CompilationError(f"{cc} failed on {name}.c with every flag set: {' | '.join(errors)}")
-            os.replace(out, lib)
-    return {f.name(): ca.external(f.name(), str(lib)) for f in functions}
+    with entry_lock(lib):  # a second process building the same library waits, then loads it
+        if not lib.is_file():
+            start = time.perf_counter()
+            _build(functions, name, flags, folder, lib)
+            log_build("codegen", lib.name, time.perf_counter() - start)
+    touch(lib)
+    loaded = {f.name(): ca.external(f.name(), str(lib)) for f in functions}
+    enforce_limit(keep=(lib,))
+    return loaded
+
+
+def _build(functions, name: str, flags: tuple[str, ...], folder: Path, lib: Path) -> None:
+    """Generate and compile ``functions`` into ``lib`` (temporary folder, then rename)."""
+    cc = os.environ.get("CC", "cc")
+    if shutil.which(cc) is None:
+        raise CompilationError(f"no C compiler '{cc}' on PATH (set $CC) to compile {name}")
+    with tempfile.TemporaryDirectory(dir=folder, prefix=".tmp-") as tmp:
+        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        for f in functions:
+            gen.add(f)
+        gen.generate(tmp + os.sep)
+        out = Path(tmp) / f"{name}.so"
+        levels = [flags] + [tuple(level if f.startswith("-O") else f for f in flags) for level in FALLBACK_LEVELS]
+        if (Path(tmp) / f"{name}.c").stat().st_size > LARGE_SOURCE:
+            levels = levels[1:]
+        errors = []
+        for attempt in levels:
+            proc = subprocess.run(
+                [cc, *attempt, str(Path(tmp) / f"{name}.c"), "-o", str(out), "-lm"],
+                capture_output=True,
+                text=True,
+            )
+            if proc.returncode == 0:
+                break
+            errors.append(f"{' '.join(attempt)}: {proc.stderr[-600:]}")
+        else:
+            raise CompilationError(f"{cc} failed on {name}.c with every flag set: {' | '.join(errors)}")
+        os.replace(out, lib)
 
 
 class BufferedFunction:

@@ -21,12 +21,14 @@ import shutil
 import subprocess
 import sysconfig
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 import pinocchio as pin
 
+from ssmm_pin.dynamics.cache import cache_root, enforce_limit, entry_lock, log_build, touch
 from ssmm_pin.errors import SymbolicBackendError
 
 #: Bump when the set or meaning of the generated functions changes (invalidates caches).
@@ -47,11 +49,6 @@ FUNCTION_NAMES = (
     "frames_jacobian",
     "center_of_mass",
 )
-
-
-def cache_root() -> Path:
-    """Folder of ssmm_pin's on-disk caches (``$SSMM_PIN_CACHE`` or ``~/.cache/ssmm_pin``)."""
-    return Path(os.environ.get("SSMM_PIN_CACHE", Path.home() / ".cache" / "ssmm_pin"))
 
 
 def _has_pinocchio_casadi() -> bool:
@@ -162,27 +159,36 @@ def generate_functions(model: pin.Model) -> tuple[dict[str, ca.Function], str, P
     """The functions of :data:`FUNCTION_NAMES` for ``model``: (functions, backend, cache folder)."""
     backend = backend_name()
     folder = cache_root() / "symbolic" / _cache_key(model, backend)
-    if not all((folder / f"{n}.casadi").is_file() for n in FUNCTION_NAMES):
-        folder.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=".tmp-", dir=folder.parent))
-        try:
-            if backend == "pinocchio.casadi":
-                for name, fn in _generate_with_pinocchio_casadi(model).items():
-                    (tmp / f"{name}.casadi").write_text(fn.serialize())
-            else:
-                _generate_with_symgen(model, tmp)
-            missing = [n for n in FUNCTION_NAMES if not (tmp / f"{n}.casadi").is_file()]
-            if missing:
-                raise SymbolicBackendError(f"backend {backend} did not produce {missing} in {tmp}")
-            try:
-                tmp.rename(folder)
-            except OSError:  # another process filled the cache first: keep its copy
-                shutil.rmtree(tmp, ignore_errors=True)
-        finally:
-            if tmp.exists():
-                shutil.rmtree(tmp, ignore_errors=True)
+    with entry_lock(folder):  # a second process generating the same model waits, then loads it
+        if not all((folder / f"{n}.casadi").is_file() for n in FUNCTION_NAMES):
+            start = time.perf_counter()
+            _generate_into(model, backend, folder)
+            log_build("symbolic", folder.name, time.perf_counter() - start)
+    touch(folder)
     fns = {n: ca.Function.deserialize((folder / f"{n}.casadi").read_text()) for n in FUNCTION_NAMES}
+    enforce_limit(keep=(folder,))
     return fns, backend, folder
+
+
+def _generate_into(model: pin.Model, backend: str, folder: Path) -> None:
+    """Generate the functions of ``model`` into ``folder`` (temporary folder, then rename)."""
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".tmp-", dir=folder.parent))
+    try:
+        if backend == "pinocchio.casadi":
+            for name, fn in _generate_with_pinocchio_casadi(model).items():
+                (tmp / f"{name}.casadi").write_text(fn.serialize())
+        else:
+            _generate_with_symgen(model, tmp)
+        missing = [n for n in FUNCTION_NAMES if not (tmp / f"{n}.casadi").is_file()]
+        if missing:
+            raise SymbolicBackendError(f"backend {backend} did not produce {missing} in {tmp}")
+        if folder.exists():  # an incomplete entry (an older crash): replaced
+            shutil.rmtree(folder)
+        tmp.rename(folder)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
 
 
 @dataclass(frozen=True)

@@ -304,7 +304,7 @@ def build_model(urdf_path: Path, armature: float, gravity: float):
 
 def _composed_arm_urdf(arm, mount, lock, base_urdf) -> Path:
     """Compose (once per arm, mount, lock and base) the URDF of the base carrying ``arm``."""
-    from ssmm_pin.dynamics.symbolic import cache_root
+    from ssmm_pin.dynamics.cache import cache_root
     from ssmm_pin.model.arms import DEFAULT_MOUNT, arm_urdf_path, compose_urdf
 
     mount = tuple(float(v) for v in (DEFAULT_MOUNT if mount is None else mount))

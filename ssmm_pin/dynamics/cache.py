@@ -1,0 +1,142 @@
+"""The on-disk cache of generated code: bounded, least-recently-used first out, and safe when
+several processes build the same entry at once.
+
+Entries are the compiled libraries (``codegen/*.so``), the symbolic functions of a model
+(``symbolic/<key>/``) and composed URDFs (``arms/*.urdf``) under :func:`cache_root`. An entry's
+modification time is its last use (:func:`touch`). After a build, :func:`enforce_limit` removes the
+least recently used entries until the cache is below ``$SSMM_PIN_CACHE_MAX_MB`` (default
+:data:`DEFAULT_LIMIT_MB`); a process that has a library loaded keeps using it (Linux unlinks the
+file, not the mapping). A build holds an exclusive lock on its entry (``<entry>.lock``,
+``fcntl.flock``): a second process that wants the same entry waits and then loads the first one's
+result instead of compiling again; results are written to a temporary path and renamed.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import shutil
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+from ssmm_pin.errors import SsmmError
+
+#: Default size limit of the cache [MB].
+DEFAULT_LIMIT_MB = 2048.0
+#: The cache's parts, each a folder of entries.
+PARTS = ("codegen", "symbolic", "arms")
+
+
+def cache_root() -> Path:
+    """Folder of ssmm_pin's on-disk caches (``$SSMM_PIN_CACHE`` or ``~/.cache/ssmm_pin``)."""
+    return Path(os.environ.get("SSMM_PIN_CACHE", Path.home() / ".cache" / "ssmm_pin"))
+
+
+def limit_bytes() -> int:
+    """The size limit from ``$SSMM_PIN_CACHE_MAX_MB`` (a named error for a bad value)."""
+    raw = os.environ.get("SSMM_PIN_CACHE_MAX_MB", str(DEFAULT_LIMIT_MB))
+    try:
+        mb = float(raw)
+    except ValueError:
+        mb = float("nan")
+    if not mb > 0:
+        raise SsmmError(f"$SSMM_PIN_CACHE_MAX_MB must be a size in MB > 0, got {raw!r}")
+    return int(mb * 1e6)
+
+
+@contextlib.contextmanager
+def entry_lock(entry: Path) -> Iterator[None]:
+    """Hold the exclusive lock of ``entry`` (blocks while another process holds it)."""
+    entry.parent.mkdir(parents=True, exist_ok=True)
+    with open(entry.with_name(entry.name + ".lock"), "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def touch(entry: Path) -> None:
+    """Record a use of ``entry`` (its modification time)."""
+    with contextlib.suppress(OSError):
+        os.utime(entry)
+
+
+def _size(path: Path) -> int:
+    if path.is_dir():
+        return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+    return path.stat().st_size
+
+
+def entries() -> list[dict]:
+    """Every cache entry: part, path, size [bytes] and last use [s since the epoch], oldest first."""
+    out = []
+    for part in PARTS:
+        folder = cache_root() / part
+        if not folder.is_dir():
+            continue
+        for path in folder.iterdir():
+            if path.name.startswith(".") or path.suffix in (".lock", ".log"):
+                continue
+            with contextlib.suppress(OSError):
+                out.append({"part": part, "path": path, "size": _size(path), "last_use": path.stat().st_mtime})
+    return sorted(out, key=lambda e: e["last_use"])
+
+
+def log_build(part: str, name: str, seconds: float) -> None:
+    """One line in ``<part>/build.log`` per build (when, what, how long, which process)."""
+    folder = cache_root() / part
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(folder / "build.log", "a") as fh:
+        fh.write(f"{time.strftime('%Y-%m-%dT%H:%M:%S')} {name} {seconds:.2f}s pid={os.getpid()}\n")
+
+
+def enforce_limit(keep: tuple[Path, ...] = ()) -> list[Path]:
+    """Remove the least recently used entries (never those in ``keep``) until the cache is within
+    :func:`limit_bytes`; returns the removed paths."""
+    limit = limit_bytes()
+    items = entries()
+    total = sum(e["size"] for e in items)
+    removed = []
+    keep = {Path(k).resolve() for k in keep}
+    for e in items:
+        if total <= limit:
+            break
+        if e["path"].resolve() in keep:
+            continue
+        with entry_lock(e["path"]):
+            if e["path"].is_dir():
+                shutil.rmtree(e["path"], ignore_errors=True)
+            else:
+                with contextlib.suppress(OSError):
+                    e["path"].unlink()
+        total -= e["size"]
+        removed.append(e["path"])
+    return removed
+
+
+def info() -> dict:
+    """Where the cache is, its limit, and per part the entries and their size."""
+    items = entries()
+    parts = {p: {"entries": 0, "bytes": 0} for p in PARTS}
+    for e in items:
+        parts[e["part"]]["entries"] += 1
+        parts[e["part"]]["bytes"] += e["size"]
+    return {
+        "root": str(cache_root()),
+        "limit_bytes": limit_bytes(),
+        "bytes": sum(e["size"] for e in items),
+        "parts": parts,
+        "oldest": str(items[0]["path"]) if items else None,
+        "newest": str(items[-1]["path"]) if items else None,
+    }
+
+
+def clear() -> int:
+    """Remove every entry (and the locks and logs); returns how many entries there were."""
+    n = len(entries())
+    for part in PARTS:
+        shutil.rmtree(cache_root() / part, ignore_errors=True)
+    return n
