@@ -35,6 +35,7 @@ MODES = {
     "rti": {},
     "rti-nosoc": {"passivity_soc": 0},
     "rti-1it": {"rti_max_iter": 1},
+    "rti-nostep": {"rti_step_tol": float("inf")},
     "rti-nopass": {"passivity": False},
     "rti-exact": {"sensitivities": "exact"},
     "rti-hpipm": {"qp_solver": "hpipm"},
@@ -46,7 +47,7 @@ MODES = {
     "sqpmethod": {"solver": "sqpmethod"},
     "opti": None,
 }
-DEFAULT_MODES = ["rti", "rti-nosoc", "rti-1it", "rti-nopass", "rti-exact", "rti-hpipm", "sqp"]
+DEFAULT_MODES = ["rti", "rti-nostep", "rti-nosoc", "rti-1it", "rti-nopass", "rti-exact", "rti-hpipm", "sqp"]
 #: The converged reference the ratios are taken against.
 CONVERGED = "sqp"
 

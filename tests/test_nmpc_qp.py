@@ -160,7 +160,8 @@ def test_the_nmpc_reproduces_its_recorded_step_and_closed_loop(robot):
     state where a passivity correction is active, and the same 3 s closed loop under the paper's
     disturbances. First recorded by the single-module NMPC: this test passed against it after the
     package split (commit ddb2bc7); re-recorded when the corrections were meant to change
-    (commit 2c1ce20), it now guards the controller against unintended change."""
+    (commit 2c1ce20) and when the RTI was given its step-size criterion (``rti_step_tol``), it
+    now guards the controller against unintended change."""
     gold = np.load(GOLDEN)
     ctrl = NmpcController(robot)
     sol = ctrl.rti.solve(gold["w0"], gold["p"])
@@ -187,11 +188,14 @@ def test_default_nmpc_input_does_not_chatter_against_the_converged_ocp(robot):
 
 
 def test_without_passivity_corrections_the_rti_chatters(robot):
-    """The cause, kept measurable: with ``passivity_soc=0`` the input swings (what the default
+    """The cause, kept measurable: the plain real-time iteration (one step, ``rti_max_iter=1``)
+    without passivity corrections (``passivity_soc=0``) swings the input (what the default
     fixes); the same short run with the corrections does not."""
     scen = load_scenario("circle-disturbance").with_duration(25.0)
     du = {
-        n: input_variation(run(scen, NmpcController(robot, NmpcParams(passivity_soc=n)), robot, progress=False)["u"])[0]
+        n: input_variation(
+            run(scen, NmpcController(robot, NmpcParams(passivity_soc=n, rti_max_iter=1)), robot, progress=False)["u"]
+        )[0]
         for n in (0, 3)
     }
     assert du[0] > 2.0 and du[3] < 0.5, du

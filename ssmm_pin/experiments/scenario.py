@@ -104,7 +104,7 @@ class ControlSpec:
     "fatrop", "sqpmethod"), ``qp_solver`` ("proxqp-dense" or a CasADi conic plugin),
     ``sensitivities`` ("frozen", "exact"), ``passivity`` (the constraint of eq. 10-14 on/off),
     ``horizon`` (N), ``passivity_soc`` (second-order corrections of the active passivity rows per
-    QP). Validated by :class:`~ssmm_pin.control.NmpcParams`.
+    QP), ``rti_max_iter`` and ``rti_step_tol`` (when "rti" iterates again). Validated by :class:`~ssmm_pin.control.NmpcParams`.
     """
 
     q_pos: tuple[float, ...] = _NMPC_DEFAULTS.q_pos
@@ -117,6 +117,8 @@ class ControlSpec:
     passivity: bool = _NMPC_DEFAULTS.passivity
     horizon: int = _NMPC_DEFAULTS.horizon
     passivity_soc: int = _NMPC_DEFAULTS.passivity_soc
+    rti_max_iter: int = _NMPC_DEFAULTS.rti_max_iter
+    rti_step_tol: float = _NMPC_DEFAULTS.rti_step_tol
 
     def __post_init__(self):
         for name in ("q_pos", "q_vel", "q_u", "p_n"):

@@ -1,6 +1,8 @@
 """Records ``nmpc_golden.npz``: what the default NMPC does. First recorded by the single-module
 ``ssmm_pin/control/nmpc.py`` to check its split into a package (commit ddb2bc7), re-recorded when
-the passivity corrections were meant to change (commit 2c1ce20).
+the passivity corrections were meant to change (commit 2c1ce20), and again when the real-time
+iteration was given its step-size criterion (``rti_step_tol``; with ``rti_step_tol=inf`` the
+previous recording is reproduced to 1e-12).
 
     python tests/data/record_nmpc_golden.py
 

@@ -65,7 +65,12 @@ class NmpcParams:
             tangent cuts off the optimum: see the README's Speed section).
         rti_max_iter: SQP iterations of "rti" in one control step: a further iteration (from the
             last one's plan, re-linearized) only while the passivity corrections of the last one
-            did not settle within ``passivity_soc``; 1 gives the plain real-time iteration.
+            did not settle within ``passivity_soc``, or its step was larger than
+            ``rti_step_tol``; 1 gives the plain real-time iteration.
+        rti_step_tol: a step of "rti" larger than this, scaled as ``Ocp.w_scale`` (states as they
+            are [m, rad, m/s, rad/s], inputs by their bounds), is followed by a further iteration
+            (up to ``rti_max_iter``): the linearization was too far from the solution, as under a
+            persistent slip the model does not know. ``inf``: never.
         codegen: compile the generated C code (else CasADi's VM; slower).
     """
 
@@ -88,6 +93,7 @@ class NmpcParams:
     sqp_tol: float = 1e-6
     passivity_soc: int = 10
     rti_max_iter: int = 3
+    rti_step_tol: float = 1.0
     codegen: bool = True
 
     def __post_init__(self):
@@ -104,6 +110,8 @@ class NmpcParams:
             )
         if self.rti_max_iter < 1:
             raise ControllerError(f"nmpc.rti_max_iter: needs >= 1 iteration, got {self.rti_max_iter}")
+        if not self.rti_step_tol > 0:
+            raise ControllerError(f"nmpc.rti_step_tol: needs a step size > 0 (inf: never), got {self.rti_step_tol}")
         if self.passivity_soc < 0:
             raise ControllerError(f"nmpc.passivity_soc: needs >= 0 corrections, got {self.passivity_soc}")
         if self.max_iter < 1 or not self.sqp_tol > 0:
