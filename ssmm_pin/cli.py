@@ -114,16 +114,36 @@ def _html_for(args, folders: list[Path], together: Path | None = None) -> None:
         print(f"3D view, all controllers: {write_html(runs, robot, together, terrain=terrain)}")
 
 
+def _stop_at_the_next_step() -> None:
+    """Ctrl-C and SIGTERM ask the running closed loop to stop at its next control step (a
+    ``KeyboardInterrupt`` raised inside CasADi's C code can surface as a ``SystemError``); a
+    second Ctrl-C interrupts at once."""
+    import signal
+
+    from ssmm_pin.experiments.runner import request_stop, stop_requested
+
+    def handler(signum, frame):
+        if stop_requested() and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        request_stop()
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+
+
 def _serve_until_interrupted(exit_after: float | None) -> None:
     """Keep a view up until Ctrl-C / SIGTERM (or ``exit_after`` seconds)."""
     import time
 
+    from ssmm_pin.experiments.runner import _STOP  # the flag the signal handler sets
+
     deadline = time.monotonic() + exit_after if exit_after else None
     try:
-        while deadline is None or time.monotonic() < deadline:
-            time.sleep(0.2)
+        while (deadline is None or time.monotonic() < deadline) and not _STOP.is_set():
+            time.sleep(0.1)
     except KeyboardInterrupt:
         pass
+    _STOP.clear()
 
 
 @contextlib.contextmanager
@@ -411,13 +431,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ssmm-pin``."""
     args = build_parser().parse_args(argv)
-    if getattr(args, "view", False):  # SIGTERM stops a live view like Ctrl-C: servers and run end cleanly
-        import signal
-
-        def _interrupt(*_):
-            raise KeyboardInterrupt
-
-        signal.signal(signal.SIGTERM, _interrupt)
+    if args.command in ("run", "compare", "demo"):
+        _stop_at_the_next_step()
     try:
         return int(args.func(args) or 0)
     except SsmmError as exc:

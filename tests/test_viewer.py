@@ -124,19 +124,19 @@ def _png(data_url: str) -> np.ndarray:
 
 
 def robot_masks(page, shot: str) -> dict[str, np.ndarray]:
-    """Per robot of the page, the pixels of the main view that change when its visuals are
-    hidden (both frames rendered in one call, so nothing moves in between; the minimap is left
-    out); saves a screenshot for a person to look at."""
+    """Per robot of the page, the pixels of the main view where it is: the frame with only its
+    visuals shown against the frame with no robot's (rendered in one call, so nothing moves in
+    between; the minimap is left out); saves a screenshot for a person to look at."""
     SHOTS.mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(SHOTS / f"{shot}.png"))
     caps = page.evaluate("ssmmView.captureSet()")
     inset = page.evaluate("ssmmView.insetRect()")
-    shown = _png(caps["shown"])
-    h, w = shown.shape[:2]
+    none = _png(caps["none"])
+    h, w = none.shape[:2]
     keep = np.ones((h, w), bool)
     top = h - inset["y"] - inset["height"] - 3
     keep[max(top, 0) : h - inset["y"] + 3, max(inset["x"] - 3, 0) : inset["x"] + inset["width"] + 3] = False
-    return {name: (np.abs(shown - _png(url)).max(axis=-1) > 0.04) & keep for name, url in caps["hidden"].items()}
+    return {name: (np.abs(_png(url) - none).max(axis=-1) > 0.04) & keep for name, url in caps["alone"].items()}
 
 
 def assert_in_frame(mask: np.ndarray, what: str, min_fraction: float = MIN_ROBOT_FRACTION) -> None:
@@ -215,7 +215,7 @@ def test_compare_page_has_every_controller_in_frame(robot, circle_runs, browser,
     for when in ("compare-first", "compare-5s"):
         masks = robot_masks(page, when)
         for name, mask in masks.items():
-            assert_in_frame(mask, f"{when}: {name}", min_fraction=0.001)
+            assert_in_frame(mask, f"{when}: {name}")
         page.wait_for_timeout(5000)
     page.uncheck("input[data-robot=pid]")
     assert not page.evaluate("viewer.scene_tree.find(['meshcat', 'pid']).object.visible")
@@ -274,7 +274,7 @@ def test_run_view_shows_the_run_live_and_ctrl_c_stops_it(browser, tmp_path):
             "--controller",
             "nmpc",
             "--duration",
-            "190",
+            "1500",
             "--view",
             "--out",
             str(tmp_path / "live"),
@@ -297,7 +297,8 @@ def test_run_view_shows_the_run_live_and_ctrl_c_stops_it(browser, tmp_path):
         assert_in_frame(robot_masks(page, "live-3s")["nmpc"], "live view, 3 s later")
         assert proc.poll() is None, "the run ended before it could be watched"
         proc.send_signal(signal.SIGINT)  # Ctrl-C
-        out, _ = proc.communicate(timeout=20)
+        proc.wait(timeout=20)
+        out = proc.stdout.read()
         assert proc.returncode == 130, out
         assert "interrupted" in out
         page.close()

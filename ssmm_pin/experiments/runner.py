@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +39,22 @@ TIMESERIES_DOC = {
     "bound_violation": "inputs the controller returned outside their bounds |u| <= u_max (applied as returned), (K,)",
     "non_finite": "inputs the controller returned as NaN or inf (0 was applied instead), (K,)",
 }
+#: Set by :func:`request_stop` (e.g. from a SIGINT handler): the running closed loop stops at
+#: its next control step with ``KeyboardInterrupt``. A signal that raises inside CasADi's or
+#: NumPy's C code can surface as a ``SystemError`` instead, so the CLI only sets this flag.
+_STOP = threading.Event()
+
+
+def request_stop(*_) -> None:
+    """Ask the running closed loop to stop at its next control step (signal-handler safe)."""
+    _STOP.set()
+
+
+def stop_requested() -> bool:
+    """Whether :func:`request_stop` was called and not yet acted on."""
+    return _STOP.is_set()
+
+
 #: Relative tolerance of the input-bound check [-] (floating-point round-off of a saturation).
 BOUND_TOLERANCE = 1e-9
 
@@ -187,6 +204,12 @@ def _run(
         mininterval=0.5,
     )
     for _ in range(n_steps):
+        if _STOP.is_set():
+            _STOP.clear()
+            bar.close()
+            raise KeyboardInterrupt(
+                f"{controller.name} on {scenario.name} stopped at t = {meas.t:.2f} s; no run folder written"
+            )
         cmd = controller.step(meas.t, meas, reference)
         # The command is applied as the controller returned it (no clipping here: a controller
         # that leaves its bounds is counted, not silently corrected); a NaN or inf cannot be

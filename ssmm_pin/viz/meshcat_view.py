@@ -32,8 +32,9 @@ DEFAULT_FPS = 10.0
 #: Most updates per second of wall time of the live view (``ssmm-pin run --view``).
 LIVE_RATE = 10.0
 #: Where the camera sits relative to the robot it follows (world axes) [m]: behind-left and
-#: above, so the robot covers a few % of the window (the page's minimap shows the whole path).
-CAMERA_OFFSET = (-1.6, -1.6, 1.3)
+#: above, ~2 m away, so the robot covers 0.6-3 % of the window whatever its heading (the page's
+#: minimap shows the whole path).
+CAMERA_OFFSET = (-1.25, -1.25, 1.05)
 #: Scene paths of the overlays.
 REFERENCE_PATH, TRAIL_PATH, EE_TRACE_PATH, TARGET_PATH, TERRAIN_PATH = (
     "reference",

@@ -164,9 +164,7 @@
   }
 
   // --- every frame: discs on the robots; in follow mode the rig moves with their centroid.
-  function tick() {
-    requestAnimationFrame(tick);
-    placeFrame();
+  function followStep() {
     cfg.robots.forEach((r, i) => {
       const p = scenePosition(r.base);
       discs[i].position.set(p.x, p.y, 0.05);
@@ -176,6 +174,11 @@
       if (state.last) shift(state.last, c);
       state.last = c;
     }
+  }
+  function tick() {
+    requestAnimationFrame(tick);
+    placeFrame();
+    followStep();
     v.set_dirty();
   }
 
@@ -190,6 +193,7 @@
   // One frame of the main view with the named robots' visuals hidden (a PNG data URL), rendered
   // and read within one call so that nothing moves in between (the pixel tests' masks).
   function capture(hide) {
+    followStep(); // the robot may have moved since the last frame (the live view's updates)
     const nodes = cfg.robots.filter((r) => hide.includes(r.name)).map((r) => node(r.root + "/visuals").object);
     const saved = nodes.map((o) => o.visible);
     nodes.forEach((o) => (o.visible = false));
@@ -199,10 +203,12 @@
     v.render();
     return url;
   }
+  // Per robot, the frame with only that robot's visuals shown ("alone"), and the frame with
+  // none ("none"): their difference is where that robot is, even where robots overlap.
   function captureSet() {
-    const out = { shown: capture([]), hidden: {} };
-    cfg.robots.forEach((r) => (out.hidden[r.name] = capture([r.name])));
-    out.all_hidden = capture(cfg.robots.map((r) => r.name));
+    const names = cfg.robots.map((r) => r.name);
+    const out = { none: capture(names), alone: {} };
+    names.forEach((n) => (out.alone[n] = capture(names.filter((m) => m !== n))));
     return out;
   }
 
