@@ -242,3 +242,41 @@ def test_scenario_control_defaults_are_the_nmpc_defaults_and_are_recorded():
         load_scenario("circle-disturbance", ["control.horizon=0"])
     with pytest.raises(ssmm_pin.ScenarioError, match=r"q_pos: needs >= 3 weights.*Table 2's"):
         load_scenario("circle-disturbance", ["control.q_pos=[]"])
+
+
+def test_both_plants_implement_the_world_contract_and_the_runner_refuses_others(robot):
+    from ssmm_pin.control import PidController
+    from ssmm_pin.dynamics.prediction import NominalModel
+    from ssmm_pin.errors import SsmmError
+    from ssmm_pin.experiments import load_scenario, run
+    from ssmm_pin.experiments.runner import build_plant
+    from ssmm_pin.plant.nominal_plant import NominalPlant
+    from ssmm_pin.plant.world import World
+
+    scen = load_scenario("circle-disturbance").with_duration(13.0)  # past the first two slip steps
+    plant = build_plant(scen, robot)
+    nominal = NominalPlant(NominalModel(robot), scen.duration)
+    assert isinstance(plant, World) and isinstance(nominal, World)
+    res = run(scen, PidController(robot), robot, plant=plant, progress=False)
+    # the record is the disturbance the plant applied, period by period, and the terrain's mu
+    expected = np.array([scen.disturbance.at(t, scen.duration) for t in res["t"]])
+    assert np.array_equal(res["slip"], expected) and np.abs(res["slip"][:, 0]).max() > 0.05
+    assert np.all(np.isfinite(res["mu"])) and res.metadata["world"]["engine"] == "pinocchio"
+    assert res.metadata["disturbance_step_times"] == scen.disturbance.step_times(scen.duration)
+    res = run(scen.with_duration(2.0), PidController(robot), robot, plant=nominal, progress=False)
+    assert (
+        np.all(res["slip"] == 0) and np.all(np.isnan(res["mu"])) and res.metadata["world"]["engine"] == "nominal-model"
+    )
+
+    class NotAWorld:  # no record(), no describe()
+        duration, control_period = 2.0, 0.05
+
+        def __init__(self, true_robot):
+            self.robot = true_robot
+
+        def reset(self, q0, v0=None): ...
+
+        def advance(self, u): ...
+
+    with pytest.raises(SsmmError, match=r"plant NotAWorld does not implement the World contract"):
+        run(scen.with_duration(2.0), PidController(robot), robot, plant=NotAWorld(robot), progress=False)

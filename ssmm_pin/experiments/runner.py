@@ -17,10 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from ssmm_pin.control.base import zero_non_finite
-from ssmm_pin.errors import ResultError, RunAborted
+from ssmm_pin.errors import ResultError, RunAborted, SsmmError
 from ssmm_pin.experiments.folders import atomic_folder
 from ssmm_pin.experiments.metrics import compute_metrics
 from ssmm_pin.plant import Plant
+from ssmm_pin.plant.world import World
 
 #: Arrays of ``timeseries.npz``: name -> meaning [unit].
 TIMESERIES_DOC = {
@@ -173,6 +174,12 @@ def _run(
 
     reference = scenario.build_reference(robot) if reference is None else reference
     plant = build_plant(scenario, robot) if plant is None else plant
+    if not isinstance(plant, World):
+        raise SsmmError(
+            f"run: plant {type(plant).__name__} does not implement the World contract "
+            "(robot, duration, control_period, reset, advance, record, describe; ssmm_pin/plant/world.py)"
+        )
+    world = plant.describe()
     period = scenario.timing.control_period
     n_steps = int(round(scenario.duration / period))
     meas = plant.reset(initial_configuration(scenario, robot, reference))
@@ -239,13 +246,14 @@ def _run(
         rows["u_n"].append(cmd.u_n)
         rows["u_c"].append(cmd.u_c)
         rows["u"].append(u)
-        rows["slip"].append(plant.disturbance.at(meas.t, plant.duration))
         rows["solve_time"].append(float(cmd.stats.get("solve_time", 0.0)))
         rows["failed"].append(bool(cmd.stats.get("failed", False)))
         rows["bound_violation"].append(beyond)
         rows["non_finite"].append(non_finite)
         meas = plant.advance(u)
-        rows["mu"].append(plant.last_mu)  # the friction under each wheel during that period
+        last = plant.record()  # the slip and the friction under each wheel during that period
+        rows["slip"].append(last["slip"])
+        rows["mu"].append(last["mu"])
         bar.update(1)
     bar.close()
     wall = time.perf_counter() - wall
@@ -280,10 +288,11 @@ def _run(
         "robot_urdf": str(robot.urdf_path),
         "arm_joints": list(robot.arm_joint_names),
         "input_names": list(robot.input_names),
-        "disturbance_step_times": plant.disturbance.step_times(scenario.duration),
+        "disturbance_step_times": world["disturbance_step_times"],
         "arm_switch_times": [f * scenario.duration for f in scenario.arm.switch_fractions],
         "wall_time_s": wall,
-        "plant_codegen": plant.codegen,
+        "plant_codegen": world.get("codegen", False),
+        "world": world,
         "timeseries": TIMESERIES_DOC,
     }
     return Result(series=series, metrics=metrics, metadata=metadata, scenario_toml=scenario.to_toml())

@@ -1,28 +1,24 @@
 """A plant that is the controller's nominal model: no slip, no contact limits, no mismatch.
 
 Used to check a controller against the model it believes (e.g. NMPC tracking on its own model).
-It has the :class:`~ssmm_pin.plant.Plant` interface the runner uses.
+It implements the :class:`~ssmm_pin.plant.world.World` contract the runner uses.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ssmm_pin.plant.disturbances import SpeedDisturbance
 from ssmm_pin.plant.simulator import Measurement
 
 
 class NominalPlant:
     """Advances a :class:`~ssmm_pin.dynamics.prediction.NominalModel` by its own step."""
 
-    codegen = False
-
     def __init__(self, model, duration: float):
         self.model = model
         self.robot = model.robot
         self.duration = float(duration)
         self.control_period = model.params.dt
-        self.disturbance = SpeedDisturbance(enabled=False)
         self.reset(self.robot.configuration())
 
     def reset(self, q0, v0=None) -> Measurement:
@@ -35,12 +31,14 @@ class NominalPlant:
         nq = self.robot.nq
         return Measurement(t=self.t, q=self.x[:nq].copy(), v=self.x[nq:].copy())
 
-    last_mu = np.full(4, np.nan)  # no terrain in the nominal model
-
     def advance(self, u) -> Measurement:
         self.x = self.model.simulate(self.x, np.asarray(u, dtype=float))
         self.t += self.control_period
         return self.measure()
 
-    def wheel_friction(self) -> np.ndarray:
-        return np.full(4, np.nan)
+    def record(self) -> dict[str, np.ndarray]:
+        """No slip and no terrain in the nominal model."""
+        return {"slip": np.zeros(2), "mu": np.full(4, np.nan)}
+
+    def describe(self) -> dict:
+        return {"engine": "nominal-model", "disturbance_step_times": [], "codegen": False}

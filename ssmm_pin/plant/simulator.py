@@ -205,6 +205,22 @@ class Plant:
             raise SsmmError(f"plant: the state became non-finite at t = {self.t:.3f} s (input {u})")
         return self.measure()
 
+    def record(self) -> dict[str, np.ndarray]:
+        """The slip applied at the start of the last period and the friction under each wheel
+        during it (the :class:`~ssmm_pin.plant.world.World` contract)."""
+        return {
+            "slip": np.asarray(self.disturbance.at(self.t - self.control_period, self.duration), dtype=float),
+            "mu": np.asarray(self.last_mu, dtype=float),
+        }
+
+    def describe(self) -> dict:
+        """``engine``, the disturbance's step times [s] and whether the plant runs generated C."""
+        return {
+            "engine": "pinocchio",
+            "disturbance_step_times": self.disturbance.step_times(self.duration),
+            "codegen": bool(self.codegen),
+        }
+
     def energy(self) -> float:
         """Kinetic + potential energy of the robot [J] (velocity relative to the ground)."""
         return self.robot.kinetic_energy(self.q, self.v) + self.robot.potential_energy(self.q)
