@@ -278,6 +278,33 @@ def _cmd_tune(args) -> int:
     return 0
 
 
+def _cmd_arms(args) -> int:
+    from ssmm_pin.model.arms import registry_arms
+
+    arms = registry_arms()
+    near = ("continuous joints", "does not load")  # serial arms that could be mounted but for this
+    shown = {n: i for n, i in arms.items() if args.all or i.mountable or i.status.startswith(near)}
+    print(f"{'name':28s} {'DoF':>3s}  {'tool link':28s} mountable")
+    for name, info in shown.items():
+        why = (
+            "yes"
+            if info.mountable
+            else (
+                f"no: {info.continuous} continuous joint(s), not supported yet"
+                if info.status == "ok"
+                else f"no: {info.status}"
+            )
+        )
+        print(f"{name:28s} {info.dof:3d}  {info.tool or '-':28s} {why}")
+    hidden = len(arms) - len(shown)
+    if hidden:
+        print(
+            f"({hidden} more robots of example-robot-data's registry are not fixed-base serial arms: --all lists them)"
+        )
+    print("mount one with --arm NAME (run, compare, sweep) or load_robot(arm=NAME, tool=LINK)")
+    return 0
+
+
 def _cmd_cache(args) -> int:
     from ssmm_pin.dynamics import cache
 
@@ -418,6 +445,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", default=None, help="output folder (default: runs/tune-<controller>)")
     p.set_defaults(func=_cmd_tune)
+    p = sub.add_parser("arms", help="the arms of example-robot-data's registry that mount on the base (DoF, tool link)")
+    p.add_argument("--all", action="store_true", help="also the registry's robots that are not fixed-base serial arms")
+    p.set_defaults(func=_cmd_arms)
     p = sub.add_parser("cache", help="the generated-code cache: size and entries, or clear it")
     p.add_argument("action", choices=["info", "clear"])
     p.set_defaults(func=_cmd_cache)

@@ -7,7 +7,7 @@ import pytest
 import ssmm_pin
 from ssmm_pin.control import NmpcController, RobustNmpcController
 from ssmm_pin.experiments import load_scenario, run
-from ssmm_pin.model.arms import ARMS, ArmError, append_arm_model
+from ssmm_pin.model.arms import ArmError, append_arm_model, registry_arms
 
 ARM_NAMES = ("z1", "panda")
 
@@ -105,4 +105,40 @@ def test_arm_errors(tmp_path):
         with pytest.raises(ArmError, match=pattern) as err:
             ssmm_pin.load_robot(arm=path)
         assert str(path) in str(err.value)
-    assert set(ARM_NAMES) <= set(ARMS)
+    assert all(registry_arms()[n].mountable for n in ARM_NAMES)
+
+
+MOUNTABLE = sorted(n for n, i in registry_arms().items() if i.mountable)
+
+
+def test_the_registry_gives_the_arms_and_refuses_the_rest_with_reasons(capsys):
+    arms = registry_arms()
+    assert {"z1", "panda", "ur5", "xarm7"} <= set(MOUNTABLE) and len(arms) > 50
+    assert arms["panda"].tool == "panda_hand_tcp" and arms["ur5"].tool == "tool0" and arms["panda"].dof == 7
+    assert arms["kinova"].continuous == 3 and "continuous joints" in arms["kinova"].status  # issue 14
+    assert (
+        "does not load on the base" in arms["talos_arm"].status and "not positive definite" in arms["talos_arm"].status
+    )
+    with pytest.raises(ArmError, match=r"'solo12' of example-robot-data cannot be mounted: floating base"):
+        ssmm_pin.load_robot(arm="solo12")
+    with pytest.raises(ArmError, match=r"'baxter' .* not a serial arm: the actuated joints branch"):
+        ssmm_pin.load_robot(arm="baxter")
+    with pytest.raises(ArmError, match=r"unknown arm 'kuka'.*'panda'"):
+        ssmm_pin.load_robot(arm="kuka")
+    from ssmm_pin.cli import main
+
+    assert main(["arms"]) == 0
+    out = capsys.readouterr().out
+    assert "panda" in out and "panda_hand_tcp" in out and "continuous joints (nq = 2): not supported yet" in out
+
+
+@pytest.mark.parametrize("name", MOUNTABLE)
+def test_every_mountable_registry_arm_composes_and_loads_with_exact_dynamics(name, rng):
+    """Every fixed-base serial arm of the registry: composed by name, loaded by Pinocchio, with
+    its symbolic mass matrix equal to Pinocchio's CRBA at random configurations."""
+    robot = ssmm_pin.load_robot(arm=name)
+    assert robot.n_arm == registry_arms()[name].dof
+    crba = robot.symbolic().crba
+    for _ in range(3):
+        q = robot.random_configuration(rng)
+        assert np.max(np.abs(np.asarray(crba(q)) - robot.mass_matrix(q))) < 1e-9

@@ -1,7 +1,8 @@
 """Mount another fixed-base arm on the skid-steer base.
 
 :func:`compose_urdf` builds one URDF (with yourdfpy) from the paper's base (its 3R arm removed)
-and any fixed-base arm URDF: an example-robot-data arm by name (:data:`ARMS`) or a file. The arm
+and any fixed-base arm URDF: an arm of example-robot-data's registry by name
+(:func:`registry_arms`: its loaders, not a list of our own) or a file. The arm
 is attached to ``base_link`` by a fixed joint ``arm_mount`` at a configurable pose; gripper,
 finger and mimic joints are locked (turned into fixed joints at a configurable value); an
 ``end_effector`` frame is added at the arm's tool link; mesh paths are made absolute and
@@ -14,8 +15,10 @@ routes give the same model up to the order of the joints (index by name).
 from __future__ import annotations
 
 import copy
+import functools
 import re
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -25,15 +28,13 @@ from ssmm_pin.errors import ArmError, UrdfNotFoundError
 from ssmm_pin.model.robot import DEFAULT_ARM_ARMATURE, GRAVITY
 from ssmm_pin.model.urdf import default_urdf_path
 
-#: example-robot-data fixed-base arms: name -> (URDF path under robots/, default tool link).
-ARMS: dict[str, tuple[str, str | None]] = {
-    "z1": ("z1_description/urdf/z1.urdf", "link06"),
-    "panda": ("panda_description/urdf/panda.urdf", "panda_hand_tcp"),
-    "ur3": ("ur_description/urdf/ur3_robot.urdf", "tool0"),
-    "ur5": ("ur_description/urdf/ur5_robot.urdf", "tool0"),
-    "ur10": ("ur_description/urdf/ur10_robot.urdf", "tool0"),
-    "xarm7": ("xarm_description/urdf/xarm7.urdf", None),
-}
+#: Default tool link of an arm: the first of these patterns that names a link reached from the
+#: last actuated joint through fixed joints (the deepest such link); else that joint's child.
+TOOL_PATTERNS = (r"tcp", r"tool", r"flange|end_?effector|(^|_)ee($|_)", r"hand")
+#: Fewest actuated joints of a mountable arm (its reference is a point in 3-D).
+MIN_ARM_DOF = 3
+#: URDF joint types that move (the rest are fixed, or locked into fixed).
+ACTUATED = ("revolute", "continuous", "prismatic")
 #: Default mount of the arm: on the top face of the base, at its centre [m, rad].
 DEFAULT_MOUNT = (0.0, 0.0, 0.1, 0.0, 0.0, 0.0)
 #: Joints locked by default: names matching this pattern, and every mimic joint.
@@ -52,22 +53,150 @@ def robots_share() -> Path:
     return Path(pin.__file__.split("cmeel.prefix")[0]) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
 
 
+def _loaders() -> dict:
+    """example-robot-data's registry of robot loaders (name -> loader class)."""
+    from example_robot_data.robots_loader import ROBOTS
+
+    return dict(ROBOTS)
+
+
+def registry_urdf(name: str) -> Path:
+    """The URDF file a registry loader describes (its ``path``, ``urdf_subpath``, ``urdf_filename``)."""
+    loader = _loaders()[name]
+    return robots_share() / loader.path / loader.urdf_subpath / loader.urdf_filename
+
+
+@dataclass(frozen=True)
+class ArmInfo:
+    """One robot of the registry as an arm: its URDF, actuated joints (DoF), how many of them
+    are continuous (nq = 2), the default tool link, and ``status``: "ok", or why it cannot be
+    mounted (floating base, not a serial chain)."""
+
+    name: str
+    urdf: Path
+    dof: int
+    continuous: int
+    tool: str | None
+    status: str
+
+    @property
+    def mountable(self) -> bool:
+        """A fixed-base serial arm of 3 or more joints, all with nq = nv (continuous joints are not
+        supported yet: issue 14), that loads on the base."""
+        return self.status == "ok"
+
+
+@functools.cache
+def registry_arms() -> dict[str, ArmInfo]:
+    """Every robot of example-robot-data's registry, classified as an arm (see :class:`ArmInfo`)."""
+    out = {}
+    for name, loader in sorted(_loaders().items()):
+        path = registry_urdf(name)
+        if loader.free_flyer:
+            out[name] = ArmInfo(name, path, 0, 0, None, "floating base (its loader adds a free-flyer joint)")
+            continue
+        try:
+            robot, _, _, tool, _ = load_arm(path)
+        except (ArmError, UrdfNotFoundError) as exc:
+            out[name] = ArmInfo(name, path, 0, 0, None, f"not an arm: {exc}")
+            continue
+        actuated = [j for j in robot.joints if j.type in ACTUATED]
+        why = _serial_chain_problem(robot)
+        if why is None and len(actuated) < MIN_ARM_DOF:
+            why = f"{len(actuated)} joint(s): an arm needs {MIN_ARM_DOF} or more (the end effector tracks a 3-D point)"
+        if why is None and any(j.type == "continuous" for j in actuated):
+            why = "continuous joints (nq = 2): not supported yet (issue 14)"
+        if why is None:
+            why = _load_problem(path)
+        out[name] = ArmInfo(name, path, len(actuated), sum(j.type == "continuous" for j in actuated), tool, why or "ok")
+    return out
+
+
+def _load_problem(path: Path) -> str | None:
+    """None if the arm, mounted on the base, loads as an SSMM (URDF checks, Pinocchio); else why."""
+    from ssmm_pin.errors import SsmmError
+    from ssmm_pin.model.robot import load_robot
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "ssmm_arm.urdf"
+        try:
+            compose_urdf(path, out)
+            load_robot(out)
+        except SsmmError as exc:
+            return f"does not load on the base: {str(exc).replace(str(out), 'the composed URDF')}"
+    return None
+
+
+def _serial_chain_problem(robot) -> str | None:
+    """None if the actuated joints form one chain from the root; else what branches."""
+    by_child = {j.child: j for j in robot.joints}
+
+    def actuated_ancestor(joint):
+        link = joint.parent
+        while link in by_child:
+            parent = by_child[link]
+            if parent.type in ACTUATED:
+                return parent.name
+            link = parent.parent
+        return None
+
+    children: dict[str | None, list[str]] = {}
+    for j in robot.joints:
+        if j.type in ACTUATED:
+            children.setdefault(actuated_ancestor(j), []).append(j.name)
+    branches = {k: v for k, v in children.items() if len(v) > 1}
+    if branches:
+        at, names = next(iter(branches.items()))
+        return f"not a serial arm: the actuated joints branch after {at or 'the root'} into {names}"
+    return None
+
+
 def arm_urdf_path(arm: str | Path) -> tuple[Path, str | None]:
-    """The URDF file of ``arm`` (a name of :data:`ARMS` or a path) and its default tool link.
+    """The URDF file of ``arm`` (a name of example-robot-data's registry, or a path) and its
+    default tool link (None: :data:`TOOL_PATTERNS`' rule).
 
     Raises:
-        ArmError: an unknown name (listing the available arms).
+        ArmError: an unknown name (listing the registry's arms), or a registry robot that is not
+            a fixed-base serial arm (saying why).
         UrdfNotFoundError: a path that does not exist.
     """
-    if str(arm) in ARMS:
-        rel, tool = ARMS[str(arm)]
-        return robots_share() / rel, tool
+    loaders = _loaders()
+    if str(arm) in loaders and not Path(str(arm)).exists():
+        info = registry_arms()[str(arm)]
+        if info.status != "ok":
+            raise ArmError(
+                f"arm '{arm}' of example-robot-data cannot be mounted: {info.status}; mount a fixed-base "
+                f"serial arm (`ssmm-pin arms` lists them), or give a URDF path ({info.urdf})"
+            )
+        return info.urdf, None
     path = Path(arm)
     if path.suffix == ".urdf" or path.exists():
         if not path.is_file():
             raise UrdfNotFoundError(f"arm URDF file not found: {path}")
         return path, None
-    raise ArmError(f"unknown arm '{arm}': give a URDF path or one of {sorted(ARMS)}")
+    valid = [n for n, i in registry_arms().items() if i.mountable]
+    raise ArmError(
+        f"unknown arm '{arm}': give a URDF path or one of example-robot-data's arms {valid} (`ssmm-pin arms`)"
+    )
+
+
+def default_tool(robot, last_actuated) -> str:
+    """The tool link of :data:`TOOL_PATTERNS`' rule, below the joint ``last_actuated``."""
+    fixed_children: dict[str, list[str]] = {}
+    for j in robot.joints:
+        if j.type == "fixed":
+            fixed_children.setdefault(j.parent, []).append(j.child)
+    reached, frontier, depth = [], [(last_actuated.child, 0)], {}
+    while frontier:
+        link, d = frontier.pop()
+        reached.append(link)
+        depth[link] = d
+        frontier += [(c, d + 1) for c in fixed_children.get(link, [])]
+    for pattern in TOOL_PATTERNS:
+        hits = [link for link in reached if re.search(pattern, link, re.IGNORECASE)]
+        if hits:
+            return max(hits, key=lambda link: depth[link])
+    return last_actuated.child
 
 
 def _resolve_mesh(filename: str, urdf_path: Path) -> Path:
@@ -110,14 +239,15 @@ def _rpy_matrix(xyz_rpy) -> np.ndarray:
     return T
 
 
-def load_arm(arm: str | Path, lock: dict[str, float] | None = None):
+def load_arm(arm: str | Path, lock: dict[str, float] | None = None, tool: str | None = None):
     """The arm's URDF (yourdfpy, meshes not loaded) with absolute mesh paths, locked joints and
     its root link. Returns ``(urdf, path, root_link, tool_link, locked_names)``.
 
     Raises:
         ArmError: floating root, no actuated joint left, or an unreadable mesh (with the file).
     """
-    path, tool = arm_urdf_path(arm)
+    path, default = arm_urdf_path(arm)
+    tool = tool or default
     try:
         urdf = yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=False)
     except Exception as exc:  # yourdfpy raises various parser errors
@@ -148,7 +278,7 @@ def load_arm(arm: str | Path, lock: dict[str, float] | None = None):
             j.origin = (np.eye(4) if j.origin is None else np.asarray(j.origin)) @ _motion(j, value)
             j.type, j.mimic, j.limit, j.dynamics = "fixed", None, None, None
             locked.append(j.name)
-    actuated = [j.name for j in robot.joints if j.type in ("revolute", "continuous", "prismatic")]
+    actuated = [j.name for j in robot.joints if j.type in ACTUATED]
     if not actuated:
         raise ArmError(f"{path}: no actuated joint in the arm (joints: {[j.name for j in robot.joints]})")
     for link in robot.links:
@@ -159,9 +289,11 @@ def load_arm(arm: str | Path, lock: dict[str, float] | None = None):
                 if not resolved.is_file():
                     raise ArmError(f"{path}: link '{link.name}': mesh '{mesh.filename}' cannot be read ({resolved})")
                 mesh.filename = str(resolved)
-    if tool is None or tool not in {link.name for link in robot.links}:
-        last = [j for j in robot.joints if j.name == actuated[-1]][0]
-        tool = last.child
+    links = {link.name for link in robot.links}
+    if tool is not None and tool not in links:
+        raise ArmError(f"{path}: tool link '{tool}' is not a link of the arm (links: {sorted(links)})")
+    if tool is None:
+        tool = default_tool(robot, [j for j in robot.joints if j.name == actuated[-1]][0])
     return robot, path, root, tool, locked
 
 
@@ -171,22 +303,26 @@ def compose_urdf(
     mount=DEFAULT_MOUNT,
     lock: dict[str, float] | None = None,
     base_urdf: str | Path | None = None,
+    tool: str | None = None,
 ) -> Path:
     """Write the URDF of the skid-steer base carrying ``arm`` to ``out_path`` (see module docstring).
 
     Args:
-        arm: an example-robot-data arm name (:data:`ARMS`) or the path of a fixed-base arm URDF.
+        arm: an arm of example-robot-data's registry by name (:func:`registry_arms`) or the path of
+            a fixed-base arm URDF.
         out_path: where to write the composed URDF.
         mount: (x, y, z [m], roll, pitch, yaw [rad]) of the arm's root in ``base_link``.
         lock: values [rad or m] of locked joints (default 0; grippers, fingers, mimic joints are
             always locked; any joint named here is locked too).
         base_urdf: the base (default: the paper's SSMM, whose 3R arm is removed).
+        tool: the arm's link the ``end_effector`` frame is attached to (default: the rule of
+            :data:`TOOL_PATTERNS`).
     """
     base = yourdfpy.URDF.load(str(base_urdf or default_urdf_path()), load_meshes=False, build_scene_graph=False)
     robot = copy.deepcopy(base.robot)
     robot.links = [link for link in robot.links if link.name not in PAPER_ARM["links"]]
     robot.joints = [j for j in robot.joints if j.name not in PAPER_ARM["joints"]]
-    arm_robot, arm_path, root, tool, _ = load_arm(arm, lock)
+    arm_robot, arm_path, root, tool, _ = load_arm(arm, lock, tool)
     taken = {link.name for link in robot.links} | {j.name for j in robot.joints}
 
     def rename(name):

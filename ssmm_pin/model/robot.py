@@ -302,7 +302,7 @@ def build_model(urdf_path: Path, armature: float, gravity: float):
     return model
 
 
-def _composed_arm_urdf(arm, mount, lock, base_urdf) -> Path:
+def _composed_arm_urdf(arm, mount, lock, base_urdf, tool=None) -> Path:
     """Compose (once per arm, mount, lock and base) the URDF of the base carrying ``arm``."""
     from ssmm_pin.dynamics.cache import cache_root
     from ssmm_pin.model.arms import DEFAULT_MOUNT, arm_urdf_path, compose_urdf
@@ -313,12 +313,12 @@ def _composed_arm_urdf(arm, mount, lock, base_urdf) -> Path:
     arm_path, _ = arm_urdf_path(arm)
     key = hashlib.sha256(
         repr(
-            (str(arm_path.resolve()), arm_path.read_bytes(), mount, sorted((lock or {}).items()), str(base_urdf))
+            (str(arm_path.resolve()), arm_path.read_bytes(), mount, sorted((lock or {}).items()), str(base_urdf), tool)
         ).encode()
     ).hexdigest()[:12]
     out = cache_root() / "arms" / f"ssmm_{Path(str(arm)).stem}-{key}.urdf"
     if not out.is_file():
-        compose_urdf(arm, out, mount=mount, lock=lock, base_urdf=base_urdf)
+        compose_urdf(arm, out, mount=mount, lock=lock, base_urdf=base_urdf, tool=tool)
     return out
 
 
@@ -328,6 +328,7 @@ def load_robot(
     arm: str | Path | None = None,
     mount=None,
     lock: dict[str, float] | None = None,
+    tool: str | None = None,
     armature: float = DEFAULT_ARM_ARMATURE,
     ee_frame: str = DEFAULT_EE_FRAME,
     gravity: float = GRAVITY,
@@ -337,12 +338,14 @@ def load_robot(
     Args:
         urdf: path of an SSMM URDF: the planar base joints ``base_x``, ``base_y``, ``base_yaw``
             plus an arm. Default: the shipped paper robot.
-        arm: mount another fixed-base arm instead of the 3R arm: an example-robot-data name
-            (``ssmm_pin.model.arms.ARMS``: z1, panda, ur3, ur5, ur10, xarm7) or a URDF path. The
-            composed URDF is written to ``$SSMM_PIN_CACHE/arms/`` (``Robot.urdf_path``).
+        arm: mount another fixed-base arm instead of the 3R arm: a name of example-robot-data's
+            registry (``ssmm-pin arms``, :func:`ssmm_pin.model.arms.registry_arms`) or a URDF
+            path. The composed URDF is written to ``$SSMM_PIN_CACHE/arms/`` (``Robot.urdf_path``).
         mount: (x, y, z [m], roll, pitch, yaw [rad]) of the arm in ``base_link`` (default: top
             centre of the base).
         lock: values of locked joints [rad or m] (grippers, fingers and mimic joints are locked).
+        tool: the arm's link that carries the end-effector frame (default: a rule, see
+            :data:`ssmm_pin.model.arms.TOOL_PATTERNS`).
         armature: reflected motor inertia added to every arm joint [kg m^2].
         ee_frame: name of the end-effector frame.
         gravity: gravity acceleration [m/s^2] (Table 3: 9.8062).
@@ -352,7 +355,7 @@ def load_robot(
     """
     path = default_urdf_path() if urdf is None else Path(urdf)
     if arm is not None:
-        path = _composed_arm_urdf(arm, mount, lock, path if urdf is not None else None)
+        path = _composed_arm_urdf(arm, mount, lock, path if urdf is not None else None, tool)
     if armature < 0 or not np.isfinite(armature):
         raise SsmmError(f"armature must be a finite value >= 0 kg m^2, got {armature}")
     model = build_model(path, armature, gravity)
