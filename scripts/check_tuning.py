@@ -27,6 +27,7 @@ from tqdm import tqdm
 
 from ssmm_pin.control import PidGains
 from ssmm_pin.experiments import available_scenarios, load_scenario
+from ssmm_pin.experiments.folders import write_text_atomic
 from ssmm_pin.experiments.tuning import (
     GROUP_OBJECTIVE,
     KNOBS,
@@ -137,8 +138,7 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     if args.part in ("neighbours", "all"):
         text = check_neighbours(args.gains, args.workers)
-        (out / ".neighbours.md.tmp").write_text(text)
-        (out / ".neighbours.md.tmp").replace(out / "neighbours.md")
+        write_text_atomic(out / "neighbours.md", text)
         print(text)
     if args.part in ("orderings", "all"):
         paper = Path(args.paper)
@@ -146,8 +146,7 @@ def main(argv=None) -> int:
         if missing:
             ap.error(f"--paper {paper}: no summary.json for {', '.join(missing)}; run scripts/reproduce_paper.py first")
         text = check_orderings(args.gains, args.samples, paper, args.workers)
-        (out / ".orderings.md.tmp").write_text(text)
-        (out / ".orderings.md.tmp").replace(out / "orderings.md")
+        write_text_atomic(out / "orderings.md", text)
         print(text)
     return 0
 

@@ -135,15 +135,15 @@ def _serve_until_interrupted(exit_after: float | None) -> None:
     """Keep a view up until Ctrl-C / SIGTERM (or ``exit_after`` seconds)."""
     import time
 
-    from ssmm_pin.experiments.runner import _STOP  # the flag the signal handler sets
+    from ssmm_pin.experiments.runner import clear_stop, stop_requested
 
     deadline = time.monotonic() + exit_after if exit_after else None
     try:
-        while (deadline is None or time.monotonic() < deadline) and not _STOP.is_set():
+        while (deadline is None or time.monotonic() < deadline) and not stop_requested():
             time.sleep(0.1)
     except KeyboardInterrupt:
         pass
-    _STOP.clear()
+    clear_stop()
 
 
 @contextlib.contextmanager

@@ -10,6 +10,8 @@ from pathlib import Path
 
 from ssmm_pin.control import CONTROLLERS, make_controller
 from ssmm_pin.experiments.effort import holding_effort
+from ssmm_pin.experiments.folders import write_text_atomic
+from ssmm_pin.experiments.metrics import REPORTED
 from ssmm_pin.experiments.runner import Result, run
 from ssmm_pin.model.urdf import default_urdf_path
 from ssmm_pin.model.variants import PAPER_MISMATCH, mismatched_robot
@@ -129,8 +131,7 @@ def compare(scenario, robot, out: Path, controllers=CONTROLLERS, progress: bool 
     first = next(iter(results.values()))
     holding = holding_effort(robot, scenario, first["t"])
     report = report_markdown(scenario, {n: r.metrics for n, r in results.items()}, holding)
-    (out / ".report.md.tmp").write_text(report)
-    (out / ".report.md.tmp").replace(out / "report.md")
+    write_text_atomic(out / "report.md", report)
     summary = {**{n: r.metrics for n, r in results.items()}, "holding_effort": holding}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return results
@@ -142,25 +143,7 @@ def report_markdown(scenario, metrics: dict[str, dict], holding: dict[str, float
     that only holds the reference against the ground, friction and gravity."""
     lines = [f"# {scenario.name} ({scenario.duration:.0f} s)", "", scenario.description, ""]
     lines += ["| metric | " + " | ".join(metrics) + " |", "|---|" + "---|" * len(metrics)]
-    for key in (
-        "C_zeta_b",
-        "C_u_b",
-        "C_tot_b",
-        "C_zeta_a",
-        "C_u_a",
-        "C_tot_a",
-        "rms_position_error_b",
-        "max_position_error_b",
-        "du_tau_b",
-        "du_F_b",
-        "du_a",
-        "solve_time_ms_median",
-        "solve_time_ms_p95",
-        "solver_failures",
-        "input_bound_violations",
-        "non_finite_inputs",
-        "realtime_factor",
-    ):
+    for key in REPORTED:
         lines.append(f"| {key} | " + " | ".join(f"{m[key]:.4g}" for m in metrics.values()) + " |")
     if holding:
         for key in ("C_u_b", "C_u_a"):

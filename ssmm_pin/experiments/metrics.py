@@ -23,6 +23,14 @@ from ssmm_pin.control.nmpc.params import Q_POS_3R, Q_U_3R
 from ssmm_pin.control.nmpc.params import arm_weights as nmpc_arm_weights
 from ssmm_pin.reference.errors import base_errors
 
+#: The indices a report, a comparison table and a sweep's results.csv show, in this order.
+REPORTED = (
+    "C_zeta_b", "C_u_b", "C_tot_b", "C_zeta_a", "C_u_a", "C_tot_a",
+    "rms_position_error_b", "max_position_error_b", "du_tau_b", "du_F_b", "du_a",
+    "solve_time_ms_median", "solve_time_ms_p95",
+    "solver_failures", "input_bound_violations", "non_finite_inputs", "realtime_factor",
+)  # fmt: skip
+
 #: Table 2's weights, from their one definition (:mod:`ssmm_pin.control.nmpc.params`): base
 #: heading, along-track and our cross-track term (weighted as s); base inputs tau_b, F_b.
 Q_BASE = np.array([Q_POS_3R[0], Q_POS_3R[1], Q_POS_3R[1]])

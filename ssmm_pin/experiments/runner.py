@@ -51,6 +51,11 @@ def request_stop(*_) -> None:
     _STOP.set()
 
 
+def clear_stop() -> None:
+    """Forget a stop request (e.g. one that ended a live view after its run)."""
+    _STOP.clear()
+
+
 def stop_requested() -> bool:
     """Whether :func:`request_stop` was called and not yet acted on."""
     return _STOP.is_set()

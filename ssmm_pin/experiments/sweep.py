@@ -25,26 +25,13 @@ from pathlib import Path
 import numpy as np
 
 from ssmm_pin.errors import ScenarioError
+from ssmm_pin.experiments.folders import write_text_atomic
+from ssmm_pin.experiments.metrics import REPORTED
 
 #: Columns whose values depend on the machine's load, not on the run (left out of comparisons).
 TIMING_COLUMNS = ("solve_time_ms_median", "solve_time_ms_p95", "realtime_factor")
-METRIC_COLUMNS = (
-    "C_zeta_b",
-    "C_u_b",
-    "C_tot_b",
-    "C_zeta_a",
-    "C_u_a",
-    "C_tot_a",
-    "rms_position_error_b",
-    "max_position_error_b",
-    "du_tau_b",
-    "du_F_b",
-    "du_a",
-    "solver_failures",
-    "input_bound_violations",
-    "non_finite_inputs",
-    *TIMING_COLUMNS,
-)
+#: results.csv's metric columns: the reported indices, the machine-dependent ones last.
+METRIC_COLUMNS = (*(k for k in REPORTED if k not in TIMING_COLUMNS), *TIMING_COLUMNS)
 
 
 def parse_vary(text: str) -> tuple[str, tuple[float, float, int]]:
@@ -293,9 +280,7 @@ def sweep(
     )
     final = read_table(table)
     summary = reliability_summary(final)
-    tmp = out / ".summary.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=2))
-    tmp.replace(out / "summary.json")
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=2))
     figures(final, keys, out)
     return final
 

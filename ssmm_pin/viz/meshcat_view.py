@@ -323,15 +323,6 @@ def with_view(html: str, config: dict) -> str:
     return html[:cut] + view_script(config) + html[cut:]
 
 
-def _atomic_write(path: Path, text: str) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
-    return path
-
-
 def write_html(results, robot, path: str | Path, fps: float = DEFAULT_FPS, terrain=None, follow: bool = True) -> Path:
     """Write a self-contained animation page to ``path`` (temporary file, then rename): one run
     (a :class:`~ssmm_pin.experiments.Result`, the robot in its URDF colours) or several on the
@@ -361,7 +352,9 @@ def write_html(results, robot, path: str | Path, fps: float = DEFAULT_FPS, terra
         animate_scene({n: (viewers[n], runs[n]) for n in runs}, fps)
         html = vis.static_html()
     config = page_config(viewers, np.column_stack([first["ref_x"], first["ref_y"]]), follow)
-    return _atomic_write(Path(path), with_view(html, config))
+    from ssmm_pin.experiments.folders import write_text_atomic
+
+    return write_text_atomic(path, with_view(html, config))
 
 
 def live_page(config: dict) -> str:
@@ -397,7 +390,9 @@ class ViewServer:
 
     def set_page(self, config: dict) -> None:
         """The robots, path box and camera of the page."""
-        _atomic_write(self.page_path, live_page(config))
+        from ssmm_pin.experiments.folders import write_text_atomic
+
+        write_text_atomic(self.page_path, live_page(config))
 
     def stop(self) -> None:
         self.meshcat.stop()

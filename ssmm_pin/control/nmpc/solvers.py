@@ -284,6 +284,12 @@ class SparseRti:
         return Solution(w0 + dw, found, st.get("return_status", ""), 1)
 
 
+def step_size(ocp, w_new: np.ndarray, w_old: np.ndarray) -> float:
+    """The largest change of the plan, scaled by ``ocp.w_scale`` (states as they are, inputs by
+    their bounds): what "rti" and "sqp" compare with ``rti_step_tol`` and ``sqp_tol``."""
+    return float(np.max(np.abs(w_new - w_old) / ocp.w_scale))
+
+
 class EarlyStoppedRti:
     """The real-time iteration: one SQP step (``step.solve``) per control step, and another, up to
     ``params.rti_max_iter`` in all, only while the last one did not converge enough: its passivity
@@ -305,7 +311,7 @@ class EarlyStoppedRti:
             socs += sol.extras.get("socs", 0)
             if not sol.found or it >= p.rti_max_iter:
                 break
-            size = float(np.max(np.abs(sol.w - w) / self.ocp.w_scale))
+            size = step_size(self.ocp, sol.w, w)
             if sol.extras.get("settled", True) and size <= p.rti_step_tol:
                 break
             w = sol.w
@@ -331,7 +337,7 @@ class Sqp:
             sol = self.step.solve(w, pvec)
             if not sol.found:
                 return Solution(w, False, sol.status, it, sol.extras)
-            size = float(np.max(np.abs(sol.w - w) / self.ocp.w_scale))
+            size = step_size(self.ocp, sol.w, w)
             w = sol.w
             if size < p.sqp_tol:
                 return Solution(w, True, sol.status, it, {**sol.extras, "step": size})
