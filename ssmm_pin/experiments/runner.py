@@ -39,6 +39,8 @@ TIMESERIES_DOC = {
     "failed": "controller step failed / did not converge (1) or not (0), (K,)",
     "bound_violation": "inputs the controller returned outside their bounds |u| <= u_max (applied as returned), (K,)",
     "non_finite": "inputs the controller returned as NaN or inf (0 was applied instead), (K,)",
+    "world_body": "MuJoCo world only: base position [m] and quaternion (w, x, y, z) after each period, (K, 7)",
+    "world_wheel_angle": "MuJoCo world only: wheel angles fl, fr, rl, rr [rad] after each period, (K, 4)",
 }
 #: Set by :func:`request_stop` (e.g. from a SIGINT handler): the running closed loop stops at
 #: its next control step with ``KeyboardInterrupt``. A signal that raises inside CasADi's or
@@ -81,6 +83,7 @@ class Result:
     metadata: dict = field(default_factory=dict)
     scenario_toml: str = ""
     extra_files: list[Path] = field(default_factory=list)  # copied into the run folder (e.g. a model URDF)
+    extra_texts: dict[str, str] = field(default_factory=dict)  # written into it (e.g. the MuJoCo model)
 
     def __getitem__(self, key: str) -> np.ndarray:
         return self.series[key]
@@ -94,6 +97,8 @@ class Result:
             (tmp / "scenario.toml").write_text(self.scenario_toml)
             for extra in self.extra_files:
                 shutil.copy(extra, tmp / Path(extra).name)
+            for name, text in self.extra_texts.items():
+                (tmp / name).write_text(text)
         return Path(folder)
 
     @classmethod
@@ -115,18 +120,21 @@ class Result:
         return cls(series=series, metrics=metrics, metadata=metadata, scenario_toml=scenario)
 
 
-def build_plant(scenario, robot, codegen: bool = True) -> Plant:
-    """The world of ``scenario`` for the true ``robot``."""
-    return Plant(
-        robot,
-        terrain=scenario.terrain,
-        contact=scenario.contact,
-        disturbance=scenario.disturbance,
-        duration=scenario.duration,
-        dt=scenario.timing.plant_dt,
-        control_period=scenario.timing.control_period,
-        codegen=codegen,
-    )
+def build_plant(scenario, robot, codegen: bool = True) -> World:
+    """The world of ``scenario`` for the true ``robot``: our plant, or MuJoCo's when the
+    scenario's ``[plant] engine`` is "mujoco"."""
+    common = {
+        "terrain": scenario.terrain,
+        "contact": scenario.contact,
+        "disturbance": scenario.disturbance,
+        "duration": scenario.duration,
+        "control_period": scenario.timing.control_period,
+    }
+    if scenario.plant.engine == "mujoco":
+        from ssmm_pin.plant.mujoco_world import MujocoPlant
+
+        return MujocoPlant(robot, params=scenario.plant.mujoco_params(), **common)
+    return Plant(robot, dt=scenario.timing.plant_dt, codegen=codegen, **common)
 
 
 def initial_configuration(scenario, robot, reference) -> np.ndarray:
@@ -182,7 +190,8 @@ def _run(
     if not isinstance(plant, World):
         raise SsmmError(
             f"run: plant {type(plant).__name__} does not implement the World contract "
-            "(robot, duration, control_period, reset, advance, record, describe; ssmm_pin/plant/world.py)"
+            "(robot, duration, control_period, reset, advance, record, describe, model_files; "
+            "ssmm_pin/plant/world.py)"
         )
     world = plant.describe()
     period = scenario.timing.control_period
@@ -259,6 +268,9 @@ def _run(
         last = plant.record()  # the slip and the friction under each wheel during that period
         rows["slip"].append(last["slip"])
         rows["mu"].append(last["mu"])
+        for k, value in last.items():  # what only this world has, e.g. MuJoCo's 3D base pose
+            if k not in ("slip", "mu"):
+                rows.setdefault(f"world_{k}", []).append(value)
         bar.update(1)
     bar.close()
     wall = time.perf_counter() - wall
@@ -300,4 +312,10 @@ def _run(
         "world": world,
         "timeseries": TIMESERIES_DOC,
     }
-    return Result(series=series, metrics=metrics, metadata=metadata, scenario_toml=scenario.to_toml())
+    return Result(
+        series=series,
+        metrics=metrics,
+        metadata=metadata,
+        scenario_toml=scenario.to_toml(),
+        extra_texts=plant.model_files(),
+    )

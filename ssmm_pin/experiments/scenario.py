@@ -2,7 +2,7 @@
 
 A scenario file has a top level (``name``, ``description``, ``duration``) and sections
 ``[path]``, ``[arm]``, ``[disturbance]``, ``[terrain]`` (with ``[[terrain.patches]]``),
-``[contact]``, ``[mismatch]``, ``[timing]``, ``[initial]``, ``[control]`` (the NMPC), ``[pid]``
+``[contact]``, ``[mismatch]``, ``[timing]``, ``[plant]`` (the world's engine), ``[initial]``, ``[control]`` (the NMPC), ``[pid]``
 (:class:`~ssmm_pin.control.PidGains`), ``[adrc]`` (:class:`~ssmm_pin.control.AdrcParams`); every key is optional except
 ``name`` and ``duration``. An unknown key, a wrong type or a bad value is a
 :class:`~ssmm_pin.errors.ScenarioError` naming the file and the key.
@@ -93,6 +93,40 @@ class Timing:
             )
 
 
+#: The worlds a scenario can run in (``[plant] engine``).
+ENGINES = ("pinocchio", "mujoco")
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """Which world runs the scenario: ``engine`` "pinocchio" (our plant: Pinocchio's ABA and our
+    wheel-terrain law, :class:`~ssmm_pin.plant.Plant`) or "mujoco" (MuJoCo with real wheels,
+    :class:`~ssmm_pin.plant.mujoco_world.MujocoPlant`), and the MuJoCo world's settings:
+    ``mujoco_timestep`` [s], ``wheel_mass`` [kg], ``mujoco_impratio``, ``settle_time`` [s]
+    (see :class:`~ssmm_pin.plant.mujoco_world.MujocoParams`)."""
+
+    engine: str = "pinocchio"
+    mujoco_timestep: float = 0.002
+    wheel_mass: float = 0.5
+    mujoco_impratio: float = 10.0
+    settle_time: float = 0.3
+
+    def __post_init__(self):
+        if self.engine not in ENGINES:
+            raise ScenarioError(f"plant.engine: unknown engine '{self.engine}' (valid: {', '.join(ENGINES)})")
+        self.mujoco_params()  # validated where they are defined
+
+    def mujoco_params(self):
+        from ssmm_pin.plant.mujoco_world import MujocoParams
+
+        return MujocoParams(
+            timestep=self.mujoco_timestep,
+            wheel_mass=self.wheel_mass,
+            impratio=self.mujoco_impratio,
+            settle_time=self.settle_time,
+        )
+
+
 @dataclass(frozen=True)
 class ControlSpec:
     """NMPC settings of the scenario; the defaults are :class:`~ssmm_pin.control.NmpcParams`' own,
@@ -162,6 +196,7 @@ class Scenario:
     contact: ContactParams = field(default_factory=ContactParams)
     mismatch: Mismatch = field(default_factory=Mismatch)
     timing: Timing = field(default_factory=Timing)
+    plant: PlantSpec = field(default_factory=PlantSpec)
     initial: Initial = field(default_factory=Initial)
     control: ControlSpec = field(default_factory=ControlSpec)
     pid: PidGains = field(default_factory=PidGains)
@@ -201,6 +236,7 @@ _SECTIONS = {
     "contact": ContactParams,
     "mismatch": Mismatch,
     "timing": Timing,
+    "plant": PlantSpec,
     "initial": Initial,
     "control": ControlSpec,
     "pid": PidGains,
@@ -274,7 +310,7 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
             for i, p in enumerate(patches):
                 built.append(_build(Patch, p, f"{source}: terrain.patches[{i}]"))
             terrain = _build(Terrain, value, f"{source}: terrain", skip=("patches",))
-            sections["terrain"] = Terrain(mu=terrain.mu, patches=tuple(built))
+            sections["terrain"] = dataclasses.replace(terrain, patches=tuple(built))
         elif key in _SECTIONS:
             sections[key] = _build(_SECTIONS[key], value, f"{source}: {key}")
         else:

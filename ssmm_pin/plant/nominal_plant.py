@@ -40,5 +40,9 @@ class NominalPlant:
         """No slip and no terrain in the nominal model."""
         return {"slip": np.zeros(2), "mu": np.full(4, np.nan)}
 
+    def model_files(self) -> dict[str, str]:
+        """Nothing beyond the scenario: the controller's own model."""
+        return {}
+
     def describe(self) -> dict:
         return {"engine": "nominal-model", "disturbance_step_times": [], "codegen": False}

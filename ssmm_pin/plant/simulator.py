@@ -22,7 +22,7 @@ import casadi as ca
 import numpy as np
 
 from ssmm_pin.dynamics.codegen import compiled
-from ssmm_pin.errors import CompilationError, SsmmError
+from ssmm_pin.errors import CompilationError, ScenarioError, SsmmError
 from ssmm_pin.plant.contact import ContactParams, WheelContactModel
 from ssmm_pin.plant.disturbances import SpeedDisturbance
 from ssmm_pin.plant.terrain import Terrain
@@ -74,6 +74,11 @@ class Plant:
             raise SsmmError(f"plant: control_period {control_period} s must be a positive multiple of dt {dt} s")
         if duration <= 0:
             raise SsmmError(f"plant: duration must be > 0 s, got {duration}")
+        if terrain.rough_amplitude > 0:
+            raise ScenarioError(
+                f"terrain.rough_amplitude = {terrain.rough_amplitude} m: this plant's ground is flat (a planar "
+                'wheel law); rough terrain runs on MuJoCo (plant.engine = "mujoco")'
+            )
         self.robot = robot
         self.terrain = terrain
         self.contact = WheelContactModel(robot, contact)
@@ -212,6 +217,10 @@ class Plant:
             "slip": np.asarray(self.disturbance.at(self.t - self.control_period, self.duration), dtype=float),
             "mu": np.asarray(self.last_mu, dtype=float),
         }
+
+    def model_files(self) -> dict[str, str]:
+        """Nothing beyond the scenario: the plant is generated from the robot's URDF (in the run folder)."""
+        return {}
 
     def describe(self) -> dict:
         """``engine``, the disturbance's step times [s] and whether the plant runs generated C."""

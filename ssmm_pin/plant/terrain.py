@@ -1,4 +1,9 @@
-"""Terrain: a friction map mu(x, y) made of named patches on a uniform ground."""
+"""Terrain: a friction map mu(x, y) made of named patches on a uniform ground, and its heights.
+
+The ground is flat unless ``rough_amplitude > 0``: then its height is a smooth random field
+(a sum of plane waves, seeded), which only the MuJoCo world simulates (the Pinocchio plant's
+wheel law is planar and refuses it).
+"""
 
 from __future__ import annotations
 
@@ -59,16 +64,58 @@ class Patch:
         )
 
 
+#: Plane waves summed into the rough terrain's height field.
+ROUGH_WAVES = 24
+
+
 @dataclass(frozen=True)
 class Terrain:
-    """Uniform ground of friction ``mu`` with patches on top (a later patch wins where they overlap)."""
+    """Uniform ground of friction ``mu`` with patches on top (a later patch wins where they overlap).
+
+    Attributes:
+        mu: friction coefficient of the ground outside the patches.
+        patches: the friction patches.
+        rough_amplitude: RMS height of the rough terrain [m]; 0 is flat ground (default).
+        rough_wavelength: the bumps' typical wavelength [m] (each wave's is drawn in 0.6-1.4x it).
+        rough_seed: seed of the waves' directions, wavelengths and phases.
+    """
 
     mu: float = SURFACES["dry_soil"]
     patches: tuple[Patch, ...] = field(default_factory=tuple)
+    rough_amplitude: float = 0.0
+    rough_wavelength: float = 2.0
+    rough_seed: int = 0
 
     def __post_init__(self):
         if not (np.isfinite(self.mu) and self.mu > 0):
             raise ScenarioError(f"terrain: mu must be > 0, got {self.mu}")
+        if not (0.0 <= self.rough_amplitude <= 0.1):
+            raise ScenarioError(
+                f"terrain.rough_amplitude: needs 0 (flat) to 0.1 m RMS (the wheel radius is 0.1 m), "
+                f"got {self.rough_amplitude}"
+            )
+        if not (0.3 <= self.rough_wavelength <= 50.0):
+            raise ScenarioError(f"terrain.rough_wavelength: needs 0.3 to 50 m, got {self.rough_wavelength}")
+
+    @property
+    def rough_cell(self) -> float:
+        """Grid spacing of the sampled heights [m]: a tenth of the wavelength, 5-25 cm."""
+        return float(np.clip(self.rough_wavelength / 10, 0.05, 0.25))
+
+    def height(self, x, y) -> np.ndarray:
+        """Ground height at the points (x, y) [m]: 0 on flat ground; else ``rough_amplitude``
+        times a sum of :data:`ROUGH_WAVES` unit plane waves scaled to unit RMS."""
+        x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        h = np.zeros(np.broadcast(x, y).shape)
+        if self.rough_amplitude == 0:
+            return h
+        rng = np.random.default_rng(self.rough_seed)
+        angle = rng.uniform(0, 2 * np.pi, ROUGH_WAVES)
+        k = 2 * np.pi / (self.rough_wavelength * rng.uniform(0.6, 1.4, ROUGH_WAVES))
+        phase = rng.uniform(0, 2 * np.pi, ROUGH_WAVES)
+        for a, kk, ph in zip(angle, k, phase):
+            h += np.sin(kk * (np.cos(a) * x + np.sin(a) * y) + ph)
+        return self.rough_amplitude * np.sqrt(2.0 / ROUGH_WAVES) * h
 
     def mu_at(self, x, y) -> np.ndarray:
         """Friction coefficient at the points (x, y) [m]."""

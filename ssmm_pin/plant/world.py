@@ -4,7 +4,7 @@ A world holds the true robot and advances it under an input held for one control
 record it reports the slip it applied and the friction under each wheel during the last period,
 and describes itself for the run's metadata. :class:`~ssmm_pin.plant.Plant` (Pinocchio's ABA and
 our wheel-terrain law) and :class:`~ssmm_pin.plant.nominal_plant.NominalPlant` (the controller's
-own model) implement it; another engine (e.g. MuJoCo, issue 17) implements the same methods.
+own model) implement it, and so does :class:`~ssmm_pin.plant.mujoco_world.MujocoPlant` (MuJoCo).
 """
 
 from __future__ import annotations
@@ -18,7 +18,9 @@ from ssmm_pin.plant.simulator import Measurement
 
 @runtime_checkable
 class World(Protocol):
-    """The plant contract of :func:`~ssmm_pin.experiments.runner.run`.
+    """The plant contract of :func:`~ssmm_pin.experiments.runner.run` (and of every command
+    that runs a scenario: the scenario's ``[plant] engine`` picks the world,
+    :func:`~ssmm_pin.experiments.runner.build_plant`).
 
     Attributes:
         robot: the true :class:`~ssmm_pin.model.Robot`.
@@ -47,4 +49,8 @@ class World(Protocol):
     def describe(self) -> dict:
         """The world for the run's metadata: ``engine``, ``disturbance_step_times`` [s], and any
         engine facts (e.g. ``codegen``)."""
+        ...
+
+    def model_files(self) -> dict[str, str]:
+        """Files that describe the world's model, for the run folder: name -> text (may be empty)."""
         ...

@@ -1,0 +1,181 @@
+"""The MuJoCo world against ours: rest, straight drive, turning, mass matrix, moving ground."""
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ssmm_pin.errors import ScenarioError
+from ssmm_pin.experiments import build_plant, load_scenario, run
+from ssmm_pin.plant import Plant, SpeedDisturbance, Terrain
+from ssmm_pin.plant.mujoco_world import MujocoPlant
+from ssmm_pin.plant.world import World
+
+
+@pytest.fixture(scope="module")
+def world(robot):
+    return MujocoPlant(robot, duration=100.0)
+
+
+def _hold(robot, q):
+    u = np.zeros(robot.nu)
+    u[2:] = robot.gravity(q)[robot.arm_idx_v]  # hold the arm against gravity
+    return u
+
+
+def test_it_is_a_world_and_records_what_only_it_has(robot, world):
+    assert isinstance(world, World)
+    world.reset(robot.configuration(arm=[0.0, 0.0, 0.0]))
+    world.advance(_hold(robot, robot.configuration()))
+    rec = world.record()
+    assert rec["body"].shape == (7,) and rec["wheel_angle"].shape == (4,)
+    assert world.describe()["engine"] == "mujoco"
+
+
+def test_rest_stays_at_rest(robot, world):
+    q0 = robot.configuration(3.0, -1.0, 0.4, arm=[0.0, 0.0, 0.0])
+    m0 = world.reset(q0)
+    hold = _hold(robot, q0)
+    for _ in range(100):  # 5 s
+        m = world.advance(hold)
+    creep = np.linalg.norm(m.q[:2] - m0.q[:2])
+    assert creep < 1e-3, f"the base crept {creep * 1e3:.2f} mm in 5 s"
+    assert abs(pin.difference(robot.model, m0.q, m.q)[robot.joint("base_yaw").idx_v]) < 1e-3
+    assert abs(world.base_pose3d()[2] - world.base_height) < 2e-3  # sits on its wheels
+
+
+def test_straight_drive_settles_where_traction_balances_friction(robot, world):
+    """As in our plant: F_b = b2 v + c_rr m g at the steady speed (here 1 m/s)."""
+    ix = robot.joint("base_x").idx_v
+    weight = robot.total_mass * 9.8062
+    v_ss = 1.0
+    F = 0.01 * weight + robot.damping[ix] * v_ss
+    q0 = robot.configuration(arm=[0.0, 0.0, 0.0])
+    u = _hold(robot, q0)
+    u[1] = F
+    for v0 in (v_ss, 0.5 * v_ss):
+        v = np.zeros(robot.nv)
+        v[ix] = v0
+        world.reset(q0, v)
+        speeds = np.array([world.advance(u).v[ix] for _ in range(100)])  # 5 s
+        if v0 == v_ss:
+            assert np.max(np.abs(speeds - v_ss)) < 0.02 * v_ss
+        else:  # the balance speed's time constant is m / b2 ~ 4 min: it approaches, slowly
+            assert speeds[-1] > speeds[0] + 0.005 and speeds[-1] < v_ss
+
+
+def _speed_after(robot, plant, F, seconds):
+    q0 = robot.configuration(arm=[0.0, 0.0, 0.0])
+    plant.reset(q0)
+    u = _hold(robot, q0)
+    u[1] = F
+    for _ in range(int(round(seconds / plant.control_period))):
+        m = plant.advance(u)
+    return m.v[robot.joint("base_x").idx_v]
+
+
+def _yaw_after(robot, plant, tau, seconds):
+    q0 = robot.configuration(arm=[0.0, 0.0, 0.0])
+    plant.reset(q0)
+    u = _hold(robot, q0)
+    u[0] = tau
+    yaw, prev = 0.0, robot.base_pose(q0)[2]
+    for _ in range(int(round(seconds / plant.control_period))):
+        now = robot.base_pose(plant.advance(u).q)[2]
+        yaw += np.arctan2(np.sin(now - prev), np.cos(now - prev))
+        prev = now
+    return yaw
+
+
+def test_traction_and_turning_order_with_friction_as_in_our_plant(robot):
+    """A drive beyond ice's traction is slower on ice; a turn under a moderate torque (12 N m,
+    below the breakaway on grippy ground) is faster on slippery ground."""
+    mus = (0.1, 0.4, 0.9)
+    results = {}
+    for engine in ("mujoco", "pinocchio"):
+        speeds, yaws = [], []
+        for mu in mus:
+            kind = MujocoPlant if engine == "mujoco" else Plant
+            plant = kind(robot, terrain=Terrain(mu=mu), duration=10.0)
+            speeds.append(_speed_after(robot, plant, 40.0, 2.0))
+            yaws.append(_yaw_after(robot, plant, 12.0, 2.0))
+        results[engine] = (speeds, yaws)
+        print(engine, "speeds", np.round(speeds, 3), "yaw", np.round(yaws, 3))
+        assert speeds[0] < speeds[1] <= speeds[2] + 1e-6, f"{engine}: drive speeds {speeds} on mu {mus}"
+        assert yaws[0] > yaws[1] > yaws[2], f"{engine}: yaw turned {yaws} on mu {mus}"
+    # the two worlds agree where neither saturates: full traction on grippy ground
+    s_mj, s_pin = results["mujoco"][0][2], results["pinocchio"][0][2]
+    assert abs(s_mj - s_pin) < 0.1 * s_pin, (s_mj, s_pin)
+
+
+def test_mass_matrix_and_gravity_equal_pinocchio(robot, world, rng):
+    """The imported model, wheels locked, base flat: MuJoCo's M and G are Pinocchio's."""
+    m = world.model
+    d = mujoco.MjData(m)
+    b = world._base_v
+    idx = [b, b + 1, b + 5, *world._arm_v]
+    pin_idx = [robot.joint(n).idx_v for n in ("base_x", "base_y", "base_yaw")] + list(world._pin_arm_v)
+    for _ in range(5):
+        q = robot.random_configuration(rng)
+        x, y, yaw = robot.base_pose(q)
+        d.qpos[:] = 0
+        d.qpos[world._base_q : world._base_q + 7] = [x, y, world.base_height, np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]
+        d.qpos[world._arm_q] = q[world._pin_arm_q]
+        d.qvel[:] = 0
+        mujoco.mj_forward(m, d)
+        M = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, M)
+        M_pin = robot.mass_matrix(q)[np.ix_(pin_idx, pin_idx)]
+        np.testing.assert_allclose(M[np.ix_(idx, idx)], M_pin, atol=1e-9, rtol=1e-9)
+        np.testing.assert_allclose(d.qfrc_bias[world._arm_v], robot.gravity(q)[world._pin_arm_v], atol=1e-9)
+        assert d.qfrc_bias[b + 2] == pytest.approx(robot.total_mass * 9.8062, rel=1e-12)
+
+
+def test_moving_ground_carries_a_braked_robot_by_the_disturbance(robot):
+    dist = SpeedDisturbance(linear_levels=(0.2,), angular_amplitude=0.3, angular_start=0.0)
+    world = MujocoPlant(robot, disturbance=dist, duration=4.0)
+    q0 = robot.configuration(2.0, 1.0, 0.5, arm=[0.0, 0.0, 0.0])
+    world.reset(q0)
+    world.set_brakes(True)
+    hold = _hold(robot, q0)
+    xs = []
+    for _ in range(80):  # 4 s
+        m = world.advance(hold)
+        xs.append(robot.base_pose(m.q))
+    world.set_brakes(False)
+    x, y, yaw = xs[-1]
+    assert yaw - 0.5 == pytest.approx(0.3 * 4.0, abs=0.03)
+    # the ground under the base moves 0.2 m/s along the heading while the heading turns at 0.3
+    # rad/s: an arc of length 0.8 m
+    t = np.linspace(0, 4.0, 4001)
+    arc = np.array([2.0, 1.0]) + np.array(
+        [np.trapezoid(0.2 * np.cos(0.5 + 0.3 * t), t), np.trapezoid(0.2 * np.sin(0.5 + 0.3 * t), t)]
+    )
+    assert np.hypot(x - arc[0], y - arc[1]) < 0.02, (x, y, arc)
+
+
+def test_scenario_selects_the_engine_and_refuses_rough_terrain_on_ours(robot):
+    scen = load_scenario("circle-disturbance", ["plant.engine=mujoco"]).with_duration(1.0)
+    assert isinstance(build_plant(scen, robot), MujocoPlant)
+    with pytest.raises(ScenarioError, match="plant.engine"):
+        load_scenario("circle-disturbance", ["plant.engine=bullet"])
+    rough = load_scenario("circle-disturbance", ["terrain.rough_amplitude=0.02"])
+    with pytest.raises(ScenarioError, match="rough terrain runs on MuJoCo"):
+        build_plant(rough, robot)
+
+
+def test_pid_tracks_on_mujoco_flat_and_rough(robot):
+    from ssmm_pin.experiments.compare import scenario_controller
+
+    for extra in ([], ["terrain.rough_amplitude=0.005", "terrain.rough_wavelength=2.0"]):
+        scen = load_scenario("circle-disturbance", ["plant.engine=mujoco", "disturbance.enabled=false", *extra])
+        scen = scen.with_duration(10.0)
+        res = run(scen, scenario_controller(scen, "pid", robot), robot, progress=False)
+        err = np.hypot(res["base_pose"][:, 0] - res["ref_x"], res["base_pose"][:, 1] - res["ref_y"])
+        assert np.sqrt(np.mean(err**2)) < 0.15, extra
+        body = res["world_body"]
+        if extra:  # on bumps the base pitches, rolls and moves up and down
+            tilt = 2 * np.arcsin(np.clip(np.hypot(body[:, 4], body[:, 5]), 0, 1))
+            assert np.ptp(body[:, 2]) > 5e-3 and np.max(tilt) > 0.01
+        assert np.ptp(res["world_wheel_angle"][:, 0]) > 1.0  # the wheels turn
+        assert res.metadata["world"]["engine"] == "mujoco"
