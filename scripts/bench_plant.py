@@ -1,7 +1,12 @@
-"""Wall time per simulated second of the plant alone (1 ms RK4 steps), as a ratio to real time:
-compiled C (default) against CasADi's virtual machine, in one run.
+"""Wall time per simulated second of the worlds alone, as a ratio to real time, in one run: our
+plant (1 ms RK4 steps) compiled to C and on CasADi's virtual machine, and the MuJoCo world at its
+own time step (2 ms, the default) and at 1 ms, on flat and rough ground; with the paper's slip
+disturbance on and a constant input.
 
-    python scripts/bench_plant.py [--seconds 20]
+    python scripts/bench_plant.py [--seconds 20] [--repeats 3]
+
+Each line is the best of ``--repeats`` (the machine is shared); the ratio column is against our
+compiled plant in the same run.
 """
 
 from __future__ import annotations
@@ -12,14 +17,15 @@ import time
 import numpy as np
 
 from ssmm_pin import load_robot
-from ssmm_pin.plant import Plant, SpeedDisturbance
+from ssmm_pin.plant import Plant, SpeedDisturbance, Terrain
+from ssmm_pin.plant.mujoco_world import MujocoParams, MujocoPlant
 
 
 def simulate(plant, robot, seconds: float) -> float:
     q0 = robot.configuration(arm=[0.1, 0.5, -0.3])
     plant.reset(q0)
     u = np.zeros(robot.nu)
-    u[:2] = (5.0, 10.0)
+    u[:2] = (15.0, 3.0)  # a slow turning drive (stays on the rough terrain's 160 m square)
     u[2:] = robot.gravity(q0)[robot.arm_idx_v]
     n = int(round(seconds / plant.control_period))
     t = time.perf_counter()
@@ -31,15 +37,31 @@ def simulate(plant, robot, seconds: float) -> float:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seconds", type=float, default=20.0)
+    ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args(argv)
     robot = load_robot()
     dist = SpeedDisturbance()
-    for label, codegen in (("compiled C", True), ("CasADi VM", False)):
-        plant = Plant(robot, disturbance=dist, duration=args.seconds, codegen=codegen)
-        wall = simulate(plant, robot, args.seconds)
+    rough = Terrain(rough_amplitude=0.005, rough_wavelength=2.0)
+    worlds = {
+        "ours, compiled C (1 ms RK4)": lambda: Plant(robot, disturbance=dist, duration=args.seconds),
+        "ours, CasADi VM (1 ms RK4)": lambda: Plant(robot, disturbance=dist, duration=args.seconds, codegen=False),
+        "MuJoCo, 2 ms (default)": lambda: MujocoPlant(robot, disturbance=dist, duration=args.seconds),
+        "MuJoCo, 1 ms": lambda: MujocoPlant(
+            robot, disturbance=dist, duration=args.seconds, params=MujocoParams(timestep=0.001)
+        ),
+        "MuJoCo, 2 ms, rough 5 mm RMS": lambda: MujocoPlant(
+            robot, terrain=rough, disturbance=dist, duration=args.seconds
+        ),
+    }
+    baseline = None
+    print(f"{'world':32s} {'x real time':>12s} {'ms / sim. s':>12s} {'vs ours (C)':>12s}")
+    for label, make in worlds.items():
+        plant = make()
+        wall = min(simulate(plant, robot, args.seconds) for _ in range(args.repeats))
+        baseline = wall if baseline is None else baseline
         print(
-            f"{label:11s}: {args.seconds:.0f} s simulated in {wall:.3f} s wall -> {args.seconds / wall:7.1f}x real time "
-            f"({wall / args.seconds * 1e3:.2f} ms per simulated second, {wall / (args.seconds / plant.dt) * 1e6:.2f} us per 1 ms step)"
+            f"{label:32s} {args.seconds / wall:12.1f} {wall / args.seconds * 1e3:12.2f} {baseline / wall:11.2f}x",
+            flush=True,
         )
     return 0
 

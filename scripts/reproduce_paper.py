@@ -3,7 +3,10 @@ PID, NMPC and R-NMPC; writes one comparison folder per test and REPORT.md with o
 percentages next to the paper's.
 
     python scripts/reproduce_paper.py [--out runs/paper] [--duration S] [--tests a,b,...] [--workers 2]
-                                      [--gains FILE ...]
+                                      [--gains FILE ...] [--engine pinocchio|mujoco]
+
+``--engine mujoco`` runs every test in the MuJoCo world (``plant.engine=mujoco``: real wheels on a
+free-floating base) instead of our plant; the controllers are the same.
 
 The baselines run with the shipped (tuned) gains, or those of ``--gains`` files (``ssmm-pin tune``).
 
@@ -28,7 +31,9 @@ from tqdm import tqdm
 from ssmm_pin import load_robot
 from ssmm_pin.experiments import available_scenarios, load_scenario
 from ssmm_pin.experiments.compare import compare, run_one
+from ssmm_pin.experiments.folders import write_text_atomic
 from ssmm_pin.experiments.metrics import input_variation
+from ssmm_pin.experiments.scenario import ENGINES
 
 #: Acceptance of the default NMPC against the converged OCP (issue 13): C_zeta_b within this
 #: fraction, input variation at most ``DU_FACTOR`` x the converged one's + ``DU_SLACK`` [N m or N].
@@ -68,12 +73,19 @@ CHECK_HEADER = [
 
 
 def _one_test(
-    name: str, out: str, duration: float | None, progress: bool, converged: bool = True, gains: tuple[str, ...] = ()
+    name: str,
+    out: str,
+    duration: float | None,
+    progress: bool,
+    converged: bool = True,
+    gains: tuple[str, ...] = (),
+    engine: str = "pinocchio",
 ) -> tuple[str, str, float]:
-    """Run the three controllers on one test (and NMPC, R-NMPC with the converged OCP); returns
-    (name, report section, wall time [s])."""
+    """Run the three controllers on one test (and NMPC, R-NMPC with the converged OCP) in the
+    world ``engine``; returns (name, report section, wall time [s])."""
     robot = load_robot()
-    scen = load_scenario(name, gains=gains)
+    world = [f"plant.engine={engine}"]
+    scen = load_scenario(name, world, gains=gains)
     if duration:
         scen = scen.with_duration(duration)
     t0 = time.perf_counter()
@@ -81,7 +93,7 @@ def _one_test(
     results = compare(scen, robot, folder, progress=progress)
     section = (folder / "report.md").read_text()
     if converged:
-        conv_scen = load_scenario(name, ["control.solver=sqp"], gains=gains)
+        conv_scen = load_scenario(name, [*world, "control.solver=sqp"], gains=gains)
         if duration:
             conv_scen = conv_scen.with_duration(duration)
         conv = {n: run_one(conv_scen, n, robot, folder / f"{n}-sqp", progress=progress) for n in ("nmpc", "rnmpc")}
@@ -116,6 +128,12 @@ def main(argv=None) -> int:
         action="store_false",
         help="skip the NMPC/R-NMPC runs with the OCP solved to convergence",
     )
+    ap.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default="pinocchio",
+        help="the world the tests run in (default: our plant; mujoco: MuJoCo with real wheels)",
+    )
     args = ap.parse_args(argv)
     names = args.tests.split(",")
     known = available_scenarios()
@@ -130,22 +148,25 @@ def main(argv=None) -> int:
     sections: dict[str, str] = {}
     if args.workers == 1:
         for name in names:
-            _, sections[name], wall = _one_test(name, str(out), args.duration, True, args.converged, tuple(args.gains))
+            _, sections[name], wall = _one_test(
+                name, str(out), args.duration, True, args.converged, tuple(args.gains), args.engine
+            )
             print(f"{name}: done in {wall:.1f} s", flush=True)
     else:
         with ProcessPoolExecutor(max_workers=args.workers) as pool:
             jobs = [
-                pool.submit(_one_test, n, str(out), args.duration, False, args.converged, tuple(args.gains))
+                pool.submit(
+                    _one_test, n, str(out), args.duration, False, args.converged, tuple(args.gains), args.engine
+                )
                 for n in names
             ]
             for job in tqdm(as_completed(jobs), total=len(jobs), desc="tests", unit="test"):
                 name, sections[name], wall = job.result()
                 tqdm.write(f"{name}: done in {wall:.1f} s")
-    text = ["# Reproduction of the paper's tests", ""] + [sections[n] for n in names]
+    world = "our plant (Pinocchio)" if args.engine == "pinocchio" else "MuJoCo (real wheels, free-floating base)"
+    text = ["# Reproduction of the paper's tests", "", f"World: {world}.", ""] + [sections[n] for n in names]
     text.append(f"Total wall time: {time.perf_counter() - start:.1f} s ({args.workers} worker(s))")
-    tmp = out / ".REPORT.md.tmp"
-    tmp.write_text("\n".join(text))
-    tmp.replace(out / "REPORT.md")
+    write_text_atomic(out / "REPORT.md", "\n".join(text))
     print((out / "REPORT.md").read_text())
     return 0
 

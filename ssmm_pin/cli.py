@@ -78,7 +78,7 @@ def _cmd_view(args) -> int:
     with ViewServer(run_dir / "meshcat.log") as server:
         signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
         viewer = RobotViewer(robot, server.zmq_url)
-        viewer.add_terrain(terrain)
+        viewer.add_terrain(terrain, res)
         frames = viewer.animate(res, args.fps)
         server.set_page(page_config({"ssmm": viewer}, np.column_stack([res["ref_x"], res["ref_y"]])))
         print(f"playing {frames} frames of {run_dir} at {server.url}", flush=True)

@@ -5,6 +5,7 @@ A missing browser fails these tests; they never skip.
 
 import base64
 import io
+import json
 import os
 import re
 import signal
@@ -308,3 +309,39 @@ def test_run_view_shows_the_run_live_and_ctrl_c_stops_it(browser, tmp_path):
     with pytest.raises(OSError):
         urllib.request.urlopen(url, timeout=3)  # the server of the page is stopped
     assert not (tmp_path / "live").exists()  # an interrupted run leaves no folder
+
+
+def _placement_in_scene(page, path: list[str]) -> np.ndarray:
+    """The 4x4 placement of a scene object relative to meshcat's root (z up, as in the robot's world)."""
+    js = f"""() => {{ const f = (p) => window.viewer.scene_tree.find(p).object;
+        const o = f({json.dumps(path)}), root = f(['meshcat']); root.updateMatrixWorld(true);
+        return root.matrixWorld.clone().invert().multiply(o.matrixWorld).elements; }}"""
+    return np.array(page.evaluate(js)).reshape(4, 4).T
+
+
+def test_mujoco_run_replays_with_the_base_tilting_and_the_wheels_turning(robot, browser, tmp_path):
+    """A MuJoCo run on rough ground: the replay tilts the base as the run did and turns the
+    wheels (their spokes), and keeps the robot in frame."""
+    from ssmm_pin.experiments.compare import scenario_controller
+
+    scen = load_scenario(
+        "circle-disturbance",
+        ["plant.engine=mujoco", "disturbance.enabled=false", "terrain.rough_amplitude=0.005"],
+    ).with_duration(10.0)
+    res = run(scen, scenario_controller(scen, "pid", robot), robot, progress=False)
+    page = browser.new_page(viewport={"width": 1200, "height": 800})
+    page.goto(write_html(res, robot, tmp_path / "mujoco.html", terrain=scen.terrain).as_uri())
+    page.wait_for_function("window.ssmmView !== undefined && window.ssmmView.following()", timeout=30000)
+    tilts, spokes = [], []
+    for _ in range(8):
+        base = _placement_in_scene(page, ["meshcat", "ssmm", "visuals", "base_link_0"])
+        spoke = _placement_in_scene(page, ["meshcat", "ssmm", "wheel_spokes", "fl"])
+        tilts.append(np.degrees(np.arccos(np.clip(base[2, 2], -1, 1))))
+        spokes.append(np.arctan2(spoke[:3, 0] @ base[:3, 2], spoke[:3, 0] @ base[:3, 0]))
+        page.wait_for_timeout(400)
+    assert max(tilts) > 0.2, f"the base never tilts in the replay: {np.round(tilts, 2)} deg"
+    assert np.ptp(np.unwrap(spokes)) > 0.5, f"the wheels do not turn: {np.round(spokes, 2)} rad"
+    assert_in_frame(robot_masks(page, "mujoco-rough")["ssmm"], "MuJoCo replay")
+    heights = "window.viewer.scene_tree.find(['meshcat', 'terrain', 'heights']).object.children[0].geometry"
+    assert page.evaluate(f"{heights}.attributes.position.count") > 1000  # the bumps are drawn
+    page.close()

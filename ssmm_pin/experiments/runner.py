@@ -39,8 +39,9 @@ TIMESERIES_DOC = {
     "failed": "controller step failed / did not converge (1) or not (0), (K,)",
     "bound_violation": "inputs the controller returned outside their bounds |u| <= u_max (applied as returned), (K,)",
     "non_finite": "inputs the controller returned as NaN or inf (0 was applied instead), (K,)",
-    "world_body": "MuJoCo world only: base position [m] and quaternion (w, x, y, z) after each period, (K, 7)",
-    "world_wheel_angle": "MuJoCo world only: wheel angles fl, fr, rl, rr [rad] after each period, (K, 4)",
+    "world_body": "MuJoCo world only: base position [m] and quaternion (w, x, y, z) at each instant, (K, 7)",
+    "world_wheel_angle": "MuJoCo world only: wheel angles fl, fr, rl, rr [rad] at each instant, (K, 4)",
+    "world_ground": "MuJoCo world only: x [m], y [m], yaw [rad] the slip has moved the ground by, (K, 3)",
 }
 #: Set by :func:`request_stop` (e.g. from a SIGINT handler): the running closed loop stops at
 #: its next control step with ``KeyboardInterrupt``. A signal that raises inside CasADi's or

@@ -49,8 +49,9 @@ from ssmm_pin.plant.terrain import Terrain
 #: The planar base of the URDF (replaced by MuJoCo's free joint).
 PLANAR_JOINTS = ("base_x", "base_y", "base_yaw")
 PLANAR_LINKS = ("world", "base_x_link", "base_y_link")
-#: Half size of the simulated ground [m] (the platform's box or heightfield).
-GROUND_HALF_SIZE = 80.0
+#: Half size of the simulated ground [m]: the platform's flat box, and its heightfield on rough
+#: terrain (sampled every ``Terrain.rough_cell``, so kept smaller).
+GROUND_HALF_SIZE, ROUGH_HALF_SIZE = 500.0, 80.0
 #: Mass [kg] and rotational inertia [kg m^2] of the ground platform: heavy enough not to feel the
 #: robot between two settings of its velocity (<1e-4 m/s in a period), light enough for MuJoCo's
 #: solver (1e6 kg made the contacts jitter: the robot crept and turned at rest).
@@ -297,7 +298,7 @@ def mujoco_spec(robot, terrain: Terrain, contact: ContactParams, params: MujocoP
         ("ground_yaw", mujoco.mjtJoint.mjJNT_HINGE, [0, 0, 1]),
     ):
         ground.add_joint(name=name, type=kind, axis=axis)
-    L = GROUND_HALF_SIZE
+    L = ROUGH_HALF_SIZE if terrain.rough_amplitude > 0 else GROUND_HALF_SIZE
     common = {"friction": [terrain.mu, 0.005, 0.0001], "priority": 0, "rgba": [0.55, 0.5, 0.42, 1], "mass": 0.0}
     if terrain.rough_amplitude > 0:
         cell = terrain.rough_cell
@@ -415,6 +416,7 @@ class MujocoPlant:
         d.qpos[self._arm_q] = q0[self._pin_arm_q]
         self.t = 0.0
         self._slip = np.zeros(2)
+        self._start = (np.full(7, np.nan), np.full(4, np.nan), np.full(3, np.nan))
         self.last_mu = np.full(4, np.nan)
         self.ctrl = np.zeros(m.nu)
         mujoco.mj_forward(m, d)
@@ -513,10 +515,11 @@ class MujocoPlant:
         g = self._ground_geom
         R = d.geom_xmat[g].reshape(3, 3)
         local = (R.T @ (d.qpos[self._base_q : self._base_q + 3] - d.geom_xpos[g]))[:2]
-        if np.max(np.abs(local)) > GROUND_HALF_SIZE - 2.0:
+        half = ROUGH_HALF_SIZE if self.terrain.rough_amplitude > 0 else GROUND_HALF_SIZE
+        if np.max(np.abs(local)) > half - 2.0:
             raise SsmmError(
                 f"mujoco plant: at t = {self.t:.2f} s the robot is at {local.round(1)} m on a ground of "
-                f"+-{GROUND_HALF_SIZE} m (the slip carried it off the simulated ground)"
+                f"+-{half} m (it drove, or the slip carried it, off the simulated ground)"
             )
 
     def advance(self, u: np.ndarray) -> Measurement:
@@ -533,6 +536,11 @@ class MujocoPlant:
         if u.shape != (r.nu,) or not np.all(np.isfinite(u)):
             raise SsmmError(f"mujoco plant: input u must be {r.nu} finite values, got {u}")
         self._slip = np.asarray(self.disturbance.at(self.t, self.duration), dtype=float)
+        self._start = (
+            self.base_pose3d(),
+            d.qpos[self._wheel_q].copy(),
+            self.ground_pose(),
+        )  # the measurement's instant
         self._move_ground(*self._slip)
         xy = self.wheel_positions()
         self.last_mu = self.terrain.mu_at(xy[:, 0], xy[:, 1])
@@ -556,13 +564,24 @@ class MujocoPlant:
 
     def record(self) -> dict[str, np.ndarray]:
         """The slip and the friction under the wheels of the last period, plus what only this
-        world has: ``body`` (base position [m] and quaternion w, x, y, z) and ``wheel_angle`` [rad]."""
+        world has, at the period's start (the instant of the measurement the controller acted
+        on): ``body`` (base position [m] and quaternion w, x, y, z), ``wheel_angle`` [rad] and
+        ``ground`` (:meth:`ground_pose`)."""
+        body, wheels, ground = self._start
         return {
             "slip": self._slip.copy(),
             "mu": np.asarray(self.last_mu, dtype=float),
-            "body": self.base_pose3d(),
-            "wheel_angle": self.data.qpos[self._wheel_q].copy(),
+            "body": body.copy(),
+            "wheel_angle": wheels.copy(),
+            "ground": ground.copy(),
         }
+
+    def ground_pose(self) -> np.ndarray:
+        """Where the slip has carried the ground: x [m], y [m], yaw [rad] of its geom, which
+        starts at the world's origin (a terrain point (x0, y0) is now at this pose times it)."""
+        g = self._ground_geom
+        R = self.data.geom_xmat[g].reshape(3, 3)
+        return np.array([*self.data.geom_xpos[g, :2], np.arctan2(R[1, 0], R[0, 0])])
 
     def describe(self) -> dict:
         """``engine`` "mujoco", its version, time step and settings, the disturbance's step times."""

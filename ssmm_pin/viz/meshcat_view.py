@@ -36,13 +36,16 @@ LIVE_RATE = 10.0
 #: minimap shows the whole path).
 CAMERA_OFFSET = (-1.25, -1.25, 1.05)
 #: Scene paths of the overlays.
-REFERENCE_PATH, TRAIL_PATH, EE_TRACE_PATH, TARGET_PATH, TERRAIN_PATH = (
+REFERENCE_PATH, TRAIL_PATH, EE_TRACE_PATH, TARGET_PATH, TERRAIN_PATH, SPOKES_PATH = (
     "reference",
     "base_trail",
     "ee_trace",
     "arm_target",
     "terrain",
+    "wheel_spokes",
 )
+#: The rough terrain's mesh, under TERRAIN_PATH (the slip moves it in a MuJoCo run's replay).
+HEIGHTS_NODE = "heights"
 
 
 class MeshcatServer:
@@ -193,11 +196,14 @@ class RobotViewer:
         """The base reference path as a line on the ground (shared by every robot of the scene)."""
         self.add_line(REFERENCE_PATH, np.column_stack([x, y, np.full(len(x), z)]), 0x222222)
 
-    def add_terrain(self, terrain) -> None:
-        """Terrain patches as flat boxes coloured by friction (red: slippery, green: grippy)."""
+    def add_terrain(self, terrain, result=None) -> None:
+        """Terrain patches as flat boxes coloured by friction (red: slippery, green: grippy);
+        and a rough terrain's heights as a mesh over where ``result``'s robot drove."""
         import meshcat.geometry as g
         import meshcat.transformations as tf
 
+        if terrain.rough_amplitude > 0 and result is not None:
+            self.add_heights(terrain, result)
         for k, patch in enumerate(terrain.patches):
             shade = float(np.clip(patch.mu / 0.9, 0, 1))
             color = (int(255 * (1 - shade)) << 16) | (int(200 * shade) << 8) | 40
@@ -207,6 +213,32 @@ class RobotViewer:
                 g.MeshLambertMaterial(color=color, opacity=0.6, transparent=True),
             )
             node.set_transform(tf.translation_matrix([patch.center[0], patch.center[1], 0.002]))
+
+    def add_heights(self, terrain, result, margin: float = 3.0, max_side: int = 200) -> None:
+        """The rough terrain's heights as a mesh (shaded brown to green with height) over the
+        box the robot covered on the ground (in the ground's frame: the slip moves it) plus
+        ``margin`` [m], at most ``max_side`` x ``max_side`` vertices."""
+        import meshcat.geometry as g
+
+        pose = result["base_pose"][:, :2]
+        ground = result.series.get("world_ground")
+        if ground is not None:  # the robot's positions in the ground's own frame
+            c, s = np.cos(ground[:, 2]), np.sin(ground[:, 2])
+            d = pose - ground[:, :2]
+            pose = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])
+        lo, hi = pose.min(axis=0) - margin, pose.max(axis=0) + margin
+        n = int(np.clip(np.ceil(np.max(hi - lo) / terrain.rough_cell), 2, max_side))
+        X, Y = np.meshgrid(np.linspace(lo[0], hi[0], n), np.linspace(lo[1], hi[1], n))
+        Z = terrain.height(X, Y)
+        vertices = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()]).astype(np.float32)
+        k = np.arange(n * n).reshape(n, n)[:-1, :-1].ravel()
+        faces = np.concatenate([np.column_stack([k, k + 1, k + n]), np.column_stack([k + 1, k + n + 1, k + n])])
+        shade = ((Z - Z.min()) / max(np.ptp(Z), 1e-9)).ravel()[:, None]
+        color = ((1 - shade) * np.array([0.45, 0.35, 0.25]) + shade * np.array([0.45, 0.6, 0.3])).astype(np.float32)
+        self.vis[f"{TERRAIN_PATH}/{HEIGHTS_NODE}"].set_object(
+            g.TriangularMeshGeometry(vertices, faces.astype(np.uint32), color=color),
+            g.MeshLambertMaterial(vertexColors=True),
+        )
 
     def trail_color(self) -> int:
         return _hex(self.color) if self.color is not None else 0x1F77B4
@@ -221,18 +253,74 @@ class RobotViewer:
         self.add_line(f"{self.root}/{EE_TRACE_PATH}", result["ee"][idx], 0x2CA02C)
         self.vis[f"{self.root}/{TARGET_PATH}"].set_object(g.Sphere(0.01), g.MeshLambertMaterial(color=0xD62728))
 
-    def display_in(self, frame, q: np.ndarray, target: np.ndarray | None = None) -> None:
-        """Display ``q`` (and the arm target) in an animation frame."""
+    def display_in(
+        self,
+        frame,
+        q: np.ndarray,
+        target: np.ndarray | None = None,
+        body: np.ndarray | None = None,
+        wheel_angle: np.ndarray | None = None,
+    ) -> None:
+        """Display ``q`` (and the arm target) in an animation frame; with ``body`` (the base's
+        3D position [m] and quaternion w, x, y, z) and ``wheel_angle`` [rad] of a MuJoCo run, the
+        base pitches, rolls and bounces as it did, and the wheels turn."""
         import meshcat.transformations as tf
 
         viewer = self.viz.viewer
         try:
             self.viz.viewer = frame
-            self.viz.display(q)
+            if body is None:
+                self.viz.display(q)
+            else:
+                self._display_3d(q, np.asarray(body, dtype=float), wheel_angle)
         finally:
             self.viz.viewer = viewer
         if target is not None:
             frame[f"{self.root}/{TARGET_PATH}"].set_transform(tf.translation_matrix(target))
+
+    def _display_3d(self, q: np.ndarray, body: np.ndarray, wheel_angle: np.ndarray | None) -> None:
+        """The geometry placements of ``q``, moved rigidly from the planar base pose to the true
+        3D one, each wheel's turned about its axle (a spoke shows it: a cylinder looks the same
+        at every angle)."""
+        import pinocchio as pin
+        from pinocchio.visualize.meshcat_visualizer import applyScalingOnHomegeneousTransform
+
+        from ssmm_pin.plant.contact import WHEELS
+
+        viz, model = self.viz, self.robot.model
+        pin.forwardKinematics(model, viz.data, q)
+        pin.updateFramePlacements(model, viz.data)
+        pin.updateGeometryPlacements(model, viz.data, viz.visual_model, viz.visual_data)
+        planar = viz.data.oMf[model.getFrameId("base_link")]
+        w, x, y, z = body[3:7]
+        true = pin.SE3(pin.Quaternion(w, x, y, z).normalized().matrix(), body[:3])
+        move = true * planar.inverse()
+        wheel_frames = {model.getFrameId(f"wheel_{n}_link"): k for k, n in enumerate(WHEELS)}
+        for k, visual in enumerate(viz.visual_model.geometryObjects):
+            M = viz.visual_data.oMg[k]
+            if wheel_angle is not None and visual.parentFrame in wheel_frames:
+                oMf = viz.data.oMf[visual.parentFrame]
+                spin = pin.SE3(pin.utils.rotate("y", float(wheel_angle[wheel_frames[visual.parentFrame]])), np.zeros(3))
+                M = oMf * spin * oMf.inverse() * M
+            T = applyScalingOnHomegeneousTransform((move * M).homogeneous, visual.meshScale)
+            viz.viewer[viz.getViewerNodeName(visual, pin.GeometryType.VISUAL)].set_transform(T)
+        if wheel_angle is None:
+            return
+        for k, n in enumerate(WHEELS):
+            fid = model.getFrameId(f"wheel_{n}_link")
+            spin = pin.SE3(pin.utils.rotate("y", float(wheel_angle[k])), np.zeros(3))
+            viz.viewer[f"{self.root}/{SPOKES_PATH}/{n}"].set_transform((move * viz.data.oMf[fid] * spin).homogeneous)
+
+    def add_spokes(self) -> None:
+        """A light bar across each wheel's face, so a replay shows the wheels turning."""
+        import meshcat.geometry as g
+
+        from ssmm_pin.plant.contact import WHEELS
+
+        for n in WHEELS:
+            self.vis[f"{self.root}/{SPOKES_PATH}/{n}"].set_object(
+                g.Box([0.17, 0.065, 0.025]), g.MeshLambertMaterial(color=0xDDDDDD)
+            )
 
     def animate(self, result, fps: float = DEFAULT_FPS) -> int:
         """Load a recorded run as an animation (subsampled to ``fps``); returns the frame count.
@@ -275,6 +363,7 @@ def animate_scene(entries: dict, fps: float = DEFAULT_FPS) -> int:
     Result), all on the scene of the first viewer, same instants): reference, trails, traces,
     arm targets; returns the frame count."""
     import meshcat.animation as anim_mod
+    import meshcat.transformations as tf
 
     viewers = [v for v, _ in entries.values()]
     first = next(iter(entries.values()))[1]
@@ -285,13 +374,29 @@ def animate_scene(entries: dict, fps: float = DEFAULT_FPS) -> int:
     for viewer, res in entries.values():
         k_max = len(res["t"]) - 1
         viewer.add_overlays(res, np.minimum(idx, k_max))
+        if "world_wheel_angle" in res.series:
+            viewer.add_spokes()
         targets.append(viewer.targets(res))
+    ground = first.series.get("world_ground")
     anim = anim_mod.Animation(default_framerate=fps)
     for frame_no, k in enumerate(idx):
         with anim.at_frame(vis, frame_no) as frame:
             for (viewer, res), tg in zip(entries.values(), targets):
                 kk = min(k, len(res["t"]) - 1)
-                viewer.display_in(frame, res["q"][kk], tg[kk])
+                body = res.series.get("world_body")  # a MuJoCo run: the 3D base and the wheels
+                wheels = res.series.get("world_wheel_angle")
+                viewer.display_in(
+                    frame,
+                    res["q"][kk],
+                    tg[kk],
+                    None if body is None else body[kk],
+                    None if wheels is None else wheels[kk],
+                )
+            if ground is not None:  # the ground the slip carries (and its bumps with it)
+                x, y, yaw = ground[min(k, len(ground) - 1)]
+                frame[f"{TERRAIN_PATH}/{HEIGHTS_NODE}"].set_transform(
+                    tf.translation_matrix([x, y, 0.0]) @ tf.rotation_matrix(yaw, [0, 0, 1])
+                )
     vis.set_animation(anim, play=True, repetitions=1000)
     return len(idx)
 
@@ -348,7 +453,7 @@ def write_html(results, robot, path: str | Path, fps: float = DEFAULT_FPS, terra
             viewers[name] = RobotViewer(robot, vis=vis, root=name, color=color, label=LABELS.get(ctrl, ctrl))
         first = next(iter(runs.values()))
         if terrain is not None:
-            viewers[next(iter(viewers))].add_terrain(terrain)
+            viewers[next(iter(viewers))].add_terrain(terrain, first)
         animate_scene({n: (viewers[n], runs[n]) for n in runs}, fps)
         html = vis.static_html()
     config = page_config(viewers, np.column_stack([first["ref_x"], first["ref_y"]]), follow)
