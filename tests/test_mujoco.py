@@ -41,7 +41,7 @@ def test_rest_stays_at_rest(robot, world):
     creep = np.linalg.norm(m.q[:2] - m0.q[:2])
     assert creep < 1e-3, f"the base crept {creep * 1e3:.2f} mm in 5 s"
     assert abs(pin.difference(robot.model, m0.q, m.q)[robot.joint("base_yaw").idx_v]) < 1e-3
-    assert abs(world.base_pose3d()[2] - world.base_height) < 2e-3  # sits on its wheels
+    assert abs(world.base_pose3d()[2] - world.base_height) < 2e-3  # on its (preloaded) tyres
 
 
 def test_straight_drive_settles_where_traction_balances_friction(robot, world):
@@ -97,7 +97,7 @@ def test_traction_and_turning_order_with_friction_as_in_our_plant(robot):
         for mu in mus:
             kind = MujocoPlant if engine == "mujoco" else Plant
             plant = kind(robot, terrain=Terrain(mu=mu), duration=10.0)
-            speeds.append(_speed_after(robot, plant, 40.0, 2.0))
+            speeds.append(_speed_after(robot, plant, 30.0, 1.0))  # below the drives' rated speed
             yaws.append(_yaw_after(robot, plant, 12.0, 2.0))
         results[engine] = (speeds, yaws)
         print(engine, "speeds", np.round(speeds, 3), "yaw", np.round(yaws, 3))
@@ -179,3 +179,34 @@ def test_pid_tracks_on_mujoco_flat_and_rough(robot):
             assert np.ptp(body[:, 2]) > 5e-3 and np.max(tilt) > 0.01
         assert np.ptp(res["world_wheel_angle"][:, 0]) > 1.0  # the wheels turn
         assert res.metadata["world"]["engine"] == "mujoco"
+
+
+def test_drive_curve_gives_full_torque_to_the_rated_speed_and_none_at_the_top():
+    from ssmm_pin.plant.mujoco_world import drive_torque
+
+    cmd = np.array([2.0, 2.0, 2.0, -2.0])
+    out = drive_torque(cmd, np.array([10.0, 30.0, 45.0, 45.0]), rated=20.0, top=40.0)
+    np.testing.assert_allclose(out, [2.0, 1.0, 0.0, -2.0])  # braking a fast wheel gets all of it
+
+
+def _wheels_in_contact(plant) -> int:
+    d = plant.data
+    wheels = set(plant._wheel_geoms.tolist())
+    return len({g for i in range(d.ncon) for g in (d.contact[i].geom1, d.contact[i].geom2) if g in wheels})
+
+
+def test_tyres_keep_the_four_wheels_on_rough_ground(robot):
+    """A rigid four-wheel chassis stands on three wheels somewhere on bumps; on tyres it stands
+    on four (the skid-steer's turning resistance needs them)."""
+    from ssmm_pin.plant.mujoco_world import MujocoParams
+
+    rough = Terrain(rough_amplitude=0.01, rough_wavelength=2.0, rough_seed=3)
+    counts = {}
+    for k in (4000.0, 0.0):
+        plant = MujocoPlant(robot, terrain=rough, duration=10.0, params=MujocoParams(tyre_stiffness=k))
+        counts[k] = []
+        for x in np.linspace(-10, 10, 9):
+            plant.reset(robot.configuration(x, 0.5 * x, 0.3 * x, arm=[0.0, 0.0, 0.0]))
+            counts[k].append(_wheels_in_contact(plant))
+    assert min(counts[4000.0]) == 4, counts
+    assert min(counts[0.0]) < 4, counts

@@ -102,7 +102,9 @@ class PlantSpec:
     """Which world runs the scenario: ``engine`` "pinocchio" (our plant: Pinocchio's ABA and our
     wheel-terrain law, :class:`~ssmm_pin.plant.Plant`) or "mujoco" (MuJoCo with real wheels,
     :class:`~ssmm_pin.plant.mujoco_world.MujocoPlant`), and the MuJoCo world's settings:
-    ``mujoco_timestep`` [s], ``wheel_mass`` [kg], ``mujoco_impratio``, ``settle_time`` [s]
+    ``mujoco_timestep`` [s], ``wheel_mass`` [kg], ``mujoco_impratio``, ``settle_time`` [s],
+    ``tyre_stiffness`` [N/m], ``tyre_damping`` [N s/m], ``wheel_rated_speed`` and
+    ``wheel_max_speed`` [rad/s] (the drives' torque-speed curve)
     (see :class:`~ssmm_pin.plant.mujoco_world.MujocoParams`)."""
 
     engine: str = "pinocchio"
@@ -110,6 +112,10 @@ class PlantSpec:
     wheel_mass: float = 0.5
     mujoco_impratio: float = 10.0
     settle_time: float = 0.3
+    tyre_stiffness: float = 4000.0
+    tyre_damping: float = 120.0
+    wheel_rated_speed: float = 20.0
+    wheel_max_speed: float = 40.0
 
     def __post_init__(self):
         if self.engine not in ENGINES:
@@ -124,6 +130,10 @@ class PlantSpec:
             wheel_mass=self.wheel_mass,
             impratio=self.mujoco_impratio,
             settle_time=self.settle_time,
+            tyre_stiffness=self.tyre_stiffness,
+            tyre_damping=self.tyre_damping,
+            wheel_rated_speed=self.wheel_rated_speed,
+            wheel_max_speed=self.wheel_max_speed,
         )
 
 

@@ -67,12 +67,22 @@ class MujocoParams:
         wheel_mass: mass of each wheel [kg], taken out of the base's mass.
         impratio: ratio of frictional to normal constraint impedance (MuJoCo's ``impratio``).
         settle_time: at reset, how long the robot settles onto the ground with its arm held [s].
+        tyre_stiffness: vertical stiffness of each tyre [N/m] (a preloaded slide joint under the
+            wheel; 0: rigid wheels). A rigid four-wheel chassis rocks on three wheels on bumps.
+        tyre_damping: the tyre's vertical damping [N s/m].
+        wheel_rated_speed, wheel_max_speed: the wheel drives' torque-speed curve
+            (:func:`drive_torque`) [rad/s]: 20 and 40, i.e. 2 and 4 m/s at the rim, 4-8x the
+            paper's 0.5 m/s.
     """
 
     timestep: float = 0.002
     wheel_mass: float = 0.5
     impratio: float = 10.0
     settle_time: float = 0.3
+    tyre_stiffness: float = 4000.0
+    tyre_damping: float = 120.0
+    wheel_rated_speed: float = 20.0
+    wheel_max_speed: float = 40.0
 
     def __post_init__(self):
         if not (0 < self.timestep <= 0.01):
@@ -81,6 +91,16 @@ class MujocoParams:
             raise ScenarioError(f"plant.wheel_mass: needs > 0 kg, got {self.wheel_mass}")
         if not (self.impratio >= 1):
             raise ScenarioError(f"plant.mujoco_impratio: needs >= 1, got {self.impratio}")
+        if not (self.tyre_stiffness >= 0 and self.tyre_damping >= 0):
+            raise ScenarioError(
+                f"plant.tyre_stiffness ({self.tyre_stiffness} N/m) and plant.tyre_damping "
+                f"({self.tyre_damping} N s/m): need >= 0"
+            )
+        if not (0 < self.wheel_rated_speed < self.wheel_max_speed):
+            raise ScenarioError(
+                f"plant.wheel_rated_speed ({self.wheel_rated_speed}) and plant.wheel_max_speed "
+                f"({self.wheel_max_speed}): need 0 < rated < max [rad/s]"
+            )
         if not (self.settle_time >= 0):
             raise ScenarioError(f"plant.settle_time: needs >= 0 s, got {self.settle_time}")
 
@@ -267,6 +287,16 @@ def mujoco_spec(robot, terrain: Terrain, contact: ContactParams, params: MujocoP
         body.ipos, body.iquat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]  # the centre of mass on the axle
         body.inertia = np.diag(wi.inertia)
         body.explicitinertial = True
+        if params.tyre_stiffness > 0:  # the tyre's deflection: a spring along the base's z
+            load = weight / 4 - params.wheel_mass * float(-robot.model.gravity.linear[2])
+            body.add_joint(
+                name=f"tyre_{w}",
+                type=mujoco.mjtJoint.mjJNT_SLIDE,
+                axis=[0, 0, 1],
+                stiffness=[params.tyre_stiffness, 0.0, 0.0],
+                damping=[params.tyre_damping, 0.0, 0.0],
+                springref=-load / params.tyre_stiffness,  # preloaded: at rest the wheel is where the URDF has it
+            )
         body.add_joint(
             name=f"wheel_{w}",
             type=mujoco.mjtJoint.mjJNT_HINGE,
@@ -328,6 +358,16 @@ def mujoco_spec(robot, terrain: Terrain, contact: ContactParams, params: MujocoP
         )
     spec.worldbody.add_light(pos=[0, 0, 30], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
     return spec
+
+
+def drive_torque(command: np.ndarray, speed: np.ndarray, rated: float, top: float) -> np.ndarray:
+    """What a wheel drive delivers [N m] of its ``command`` at the wheel's ``speed`` [rad/s]: all of
+    it up to the ``rated`` speed, then linearly less, nothing at the ``top`` speed, when it drives
+    the wheel faster (braking and reversing always get all of it). Without such a curve a wheel
+    that leaves the ground spins up without bound under a torque meant to move the robot."""
+    driving = command * speed > 0
+    left = np.clip((top - np.abs(speed)) / (top - rated), 0.0, 1.0)
+    return np.where(driving, command * left, command)
 
 
 class MujocoPlant:
@@ -545,9 +585,13 @@ class MujocoPlant:
         xy = self.wheel_positions()
         self.last_mu = self.terrain.mu_at(xy[:, 0], xy[:, 1])
         m.geom_friction[self._wheel_geoms, 0] = self.last_mu
-        d.ctrl[:4] = self.wheel_torques(u)
+        tau = self.wheel_torques(u)
         d.ctrl[4:] = u[2:]
-        mujoco.mj_step(m, d, nstep=self.n_sub)
+        for _ in range(self.n_sub):  # the drives' torque-speed curve acts at every step
+            d.ctrl[:4] = drive_torque(
+                tau, d.qvel[self._wheel_v], self.params.wheel_rated_speed, self.params.wheel_max_speed
+            )
+            mujoco.mj_step(m, d)
         self.t += self.control_period
         if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
             raise SsmmError(f"mujoco plant: the state became non-finite at t = {self.t:.3f} s (input {u})")
