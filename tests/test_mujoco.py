@@ -210,3 +210,19 @@ def test_tyres_keep_the_four_wheels_on_rough_ground(robot):
             counts[k].append(_wheels_in_contact(plant))
     assert min(counts[4000.0]) == 4, counts
     assert min(counts[0.0]) < 4, counts
+
+
+def test_a_sweep_runs_on_mujoco_over_the_terrain_roughness(tmp_path):
+    from ssmm_pin.experiments.sweep import SweepSpec, sweep
+
+    spec = SweepSpec(
+        scenario="circle-disturbance",
+        controllers=("pid",),
+        vary={"terrain.rough_amplitude": (0.0, 0.01, 2)},
+        duration=3.0,
+        overrides=("plant.engine=mujoco",),
+    )
+    rows = sweep(spec, tmp_path, progress=False)
+    assert [r["status"] for r in rows] == ["ok", "ok"], rows
+    assert sorted(float(r["terrain.rough_amplitude"]) for r in rows) == [0.0, 0.01]
+    assert all(float(r["C_zeta_b"]) < 1.0 for r in rows)
