@@ -1,6 +1,6 @@
 """Wall time per simulated second of the worlds alone, as a ratio to real time, in one run: our
 plant (1 ms RK4 steps) compiled to C and on CasADi's virtual machine, and the MuJoCo world at its
-own time step (2 ms, the default) and at 1 ms, on flat and rough ground; with the paper's slip
+own time step (1 ms, the default) and at 2 ms, on flat and rough ground; with the paper's slip
 disturbance on and a constant input.
 
     python scripts/bench_plant.py [--seconds 20] [--repeats 3]
@@ -45,11 +45,11 @@ def main(argv=None) -> int:
     worlds = {
         "ours, compiled C (1 ms RK4)": lambda: Plant(robot, disturbance=dist, duration=args.seconds),
         "ours, CasADi VM (1 ms RK4)": lambda: Plant(robot, disturbance=dist, duration=args.seconds, codegen=False),
-        "MuJoCo, 2 ms (default)": lambda: MujocoPlant(robot, disturbance=dist, duration=args.seconds),
-        "MuJoCo, 1 ms": lambda: MujocoPlant(
-            robot, disturbance=dist, duration=args.seconds, params=MujocoParams(timestep=0.001)
+        "MuJoCo, 1 ms (default)": lambda: MujocoPlant(robot, disturbance=dist, duration=args.seconds),
+        "MuJoCo, 2 ms": lambda: MujocoPlant(
+            robot, disturbance=dist, duration=args.seconds, params=MujocoParams(timestep=0.002)
         ),
-        "MuJoCo, 2 ms, rough 5 mm RMS": lambda: MujocoPlant(
+        "MuJoCo, 1 ms, rough 5 mm RMS": lambda: MujocoPlant(
             robot, terrain=rough, disturbance=dist, duration=args.seconds
         ),
     }

@@ -108,7 +108,7 @@ class PlantSpec:
     (see :class:`~ssmm_pin.plant.mujoco_world.MujocoParams`)."""
 
     engine: str = "pinocchio"
-    mujoco_timestep: float = 0.002
+    mujoco_timestep: float = 0.001
     wheel_mass: float = 0.5
     mujoco_impratio: float = 10.0
     settle_time: float = 0.3

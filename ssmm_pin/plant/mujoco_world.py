@@ -27,9 +27,11 @@ real ground has and our Pinocchio plant models by a force law (:mod:`ssmm_pin.pl
 - **rough terrain** (:class:`~ssmm_pin.plant.terrain.Terrain` ``rough_*``): the platform's geom
   is a heightfield of the terrain's heights instead of a flat box.
 
-Time step and solver (:class:`MujocoParams`): 2 ms, ``implicitfast``, elliptic friction cones with
+Time step and solver (:class:`MujocoParams`): 1 ms, ``implicitfast``, elliptic friction cones with
 ``impratio`` 10 (less tangential creep of the soft contacts), MuJoCo's default contact softness
-(time constant 20 ms, ten steps: stable with the 0.16 kN of the robot's weight on four wheels).
+(time constant 20 ms, twenty steps). 2 ms is as stable, but under the paper's angular slip the
+skidding wheels stick and slip and the tracking figures moved with the step: PID's C_zeta_b on
+circle-disturbance 2.19 at 2 ms, 1.25 at 1 ms and at 0.5 ms.
 """
 
 from __future__ import annotations
@@ -75,7 +77,7 @@ class MujocoParams:
             paper's 0.5 m/s.
     """
 
-    timestep: float = 0.002
+    timestep: float = 0.001
     wheel_mass: float = 0.5
     impratio: float = 10.0
     settle_time: float = 0.3
@@ -360,14 +362,18 @@ def mujoco_spec(robot, terrain: Terrain, contact: ContactParams, params: MujocoP
     return spec
 
 
-def drive_torque(command: np.ndarray, speed: np.ndarray, rated: float, top: float) -> np.ndarray:
+def drive_torque(command, speed, rated: float, top: float) -> list[float]:
     """What a wheel drive delivers [N m] of its ``command`` at the wheel's ``speed`` [rad/s]: all of
     it up to the ``rated`` speed, then linearly less, nothing at the ``top`` speed, when it drives
     the wheel faster (braking and reversing always get all of it). Without such a curve a wheel
-    that leaves the ground spins up without bound under a torque meant to move the robot."""
-    driving = command * speed > 0
-    left = np.clip((top - np.abs(speed)) / (top - rated), 0.0, 1.0)
-    return np.where(driving, command * left, command)
+    that leaves the ground spins up without bound under a torque meant to move the robot.
+
+    Plain floats: it runs at every MuJoCo step (1.5 us here, against 10 us with numpy's ufuncs).
+    """
+    span = top - rated
+    return [
+        c * min(1.0, max(0.0, (top - abs(w)) / span)) if c * w > 0 else c for c, w in zip(list(command), list(speed))
+    ]
 
 
 class MujocoPlant:
