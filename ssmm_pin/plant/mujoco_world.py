@@ -7,7 +7,10 @@ real ground has and our Pinocchio plant models by a force law (:mod:`ssmm_pin.pl
 - the base is **free-floating** (MuJoCo free joint): it can pitch, roll and bounce;
 - four **wheels** are bodies on hinge joints (axis along the base's y) with cylinder geoms in
   contact with the ground. Their mass ``wheel_mass`` is taken out of the base's inertial (with the
-  parallel-axis terms), so base + locked wheels is exactly the URDF's base body;
+  parallel-axis terms), so base + locked wheels is exactly the URDF's base body. Each sits on a
+  preloaded vertical spring-damper, its **tyre** (at rest the wheel is where the URDF puts it);
+- the wheel **drives** deliver the commanded torque up to a rated speed and less above it
+  (:func:`drive_torque`), applied at every MuJoCo step;
 - the arm's joints keep the URDF's damping; the armature is Pinocchio's (not in the URDF);
   gravity is Pinocchio's (Table 3's 9.8062 m/s^2, not MuJoCo's default 9.81);
 - the paper's input ``u = [tau_b, F_b, arm torques]`` drives wheel motors through the skid-steer
@@ -18,8 +21,10 @@ real ground has and our Pinocchio plant models by a force law (:mod:`ssmm_pin.pl
   and b2 (plane) acts on the base's velocity relative to the ground, as in our plant;
 - the **ground is a platform** (slides x, y and a hinge about z, 1e4 kg) that carries the robot.
   The paper's slip disturbance moves it: at each control period its velocity is set so that the
-  ground point under the base moves by ``dv`` along the heading and turns at ``domega``. The slip
-  then acts on the robot through the wheels' contact, as a real sliding ground would;
+  ground point under the base moves by ``dv`` along the heading and turns at ``domega`` about the
+  base. The slip then acts on the robot through the wheels' contact, as a real sliding ground
+  would (a torque-driven wheel rolls along a ground moving under it: mostly the angular slip,
+  sideways at the wheels, pushes the robot);
 - **friction patches** are fixed in the world (the scenario's map), while the ground moves under
   the robot: so a patch cannot be a geom of the moving ground. Each wheel's geom gets, at each
   control period, the friction of the map under it, and wins the contact's friction (MuJoCo's geom
@@ -205,9 +210,9 @@ def robot_urdf_for_mujoco(robot, wheel_mass: float) -> tuple[str, WheelGeometry,
         name = el.get("name")
         if el.tag == "link" and (name in PLANAR_LINKS or name in wheel_links):
             root.remove(el)
-        elif el.tag == "joint" and (
-            name in PLANAR_JOINTS or el.find("child").get("link") in wheel_links or el.find("child") is None
-        ):
+        elif el.tag == "joint" and name in PLANAR_JOINTS:
+            root.remove(el)
+        elif el.tag == "joint" and el.find("child") is not None and el.find("child").get("link") in wheel_links:
             root.remove(el)
     for link in root.iter("link"):
         if link.get("name") == "base_link":
