@@ -108,8 +108,14 @@ def test_traction_and_turning_order_with_friction_as_in_our_plant(robot):
     assert abs(s_mj - s_pin) < 0.1 * s_pin, (s_mj, s_pin)
 
 
-def test_mass_matrix_and_gravity_equal_pinocchio(robot, world, rng):
-    """The imported model, wheels locked, base flat: MuJoCo's M and G are Pinocchio's."""
+@pytest.mark.parametrize("arm", [None, "z1"])
+def test_mass_matrix_and_gravity_equal_pinocchio(robot, rng, arm):
+    """The imported model (the paper's robot, and z1's composed URDF), wheels locked, base flat:
+    MuJoCo's M and G are Pinocchio's."""
+    from ssmm_pin import load_robot
+
+    robot = robot if arm is None else load_robot(arm=arm)
+    world = MujocoPlant(robot, duration=10.0)
     m = world.model
     d = mujoco.MjData(m)
     b = world._base_v
@@ -118,7 +124,7 @@ def test_mass_matrix_and_gravity_equal_pinocchio(robot, world, rng):
     for _ in range(5):
         q = robot.random_configuration(rng)
         x, y, yaw = robot.base_pose(q)
-        d.qpos[:] = 0
+        d.qpos[:] = m.qpos0  # the tyres at their rest length
         d.qpos[world._base_q : world._base_q + 7] = [x, y, world.base_height, np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]
         d.qpos[world._arm_q] = q[world._pin_arm_q]
         d.qvel[:] = 0
