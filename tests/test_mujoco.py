@@ -232,3 +232,33 @@ def test_a_sweep_runs_on_mujoco_over_the_terrain_roughness(tmp_path):
     assert [r["status"] for r in rows] == ["ok", "ok"], rows
     assert sorted(float(r["terrain.rough_amplitude"]) for r in rows) == [0.0, 0.01]
     assert all(float(r["C_zeta_b"]) < 1.0 for r in rows)
+
+
+def test_a_friction_patch_acts_where_the_scenario_puts_it(robot):
+    """An ice patch under the start: the wheels carry its friction and slip there, the map is
+    recorded; off the patch the same drive has the ground's grip."""
+    from ssmm_pin.plant import Patch
+
+    ice = Terrain(mu=0.9, patches=(Patch("ice", "ice", center=(0.0, 0.0), size=(4.0, 4.0)),))
+    speeds = {}
+    for name, terrain in (("ice", ice), ("ground", Terrain(mu=0.9))):
+        plant = MujocoPlant(robot, terrain=terrain, duration=10.0)
+        speeds[name] = _speed_after(robot, plant, 30.0, 1.0)
+        if name == "ice":
+            np.testing.assert_allclose(plant.record()["mu"], 0.1)
+    assert speeds["ice"] < 0.7 * speeds["ground"], speeds
+
+
+def test_cli_run_on_mujoco_keeps_the_model_and_the_engine(tmp_path):
+    import json
+
+    from ssmm_pin.cli import main
+
+    out = tmp_path / "run"
+    assert main(["run", "circle-disturbance", "--controller", "pid", "--duration", "2", "--out", str(out),
+                 "--set", "plant.engine=mujoco"]) == 0  # fmt: skip
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["world"]["engine"] == "mujoco" and meta["world"]["timestep"] == 0.001
+    model = mujoco.MjModel.from_xml_path(str(out / "mujoco_world.xml"))  # the kept model loads
+    assert model.nu == 4 + 3
+    assert 'engine = "mujoco"' in (out / "scenario.toml").read_text()
