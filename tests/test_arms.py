@@ -135,10 +135,22 @@ def test_the_registry_gives_the_arms_and_refuses_the_rest_with_reasons(capsys):
 @pytest.mark.parametrize("name", MOUNTABLE)
 def test_every_mountable_registry_arm_composes_and_loads_with_exact_dynamics(name, rng):
     """Every fixed-base serial arm of the registry: composed by name, loaded by Pinocchio, with
-    its symbolic mass matrix equal to Pinocchio's CRBA at random configurations."""
+    its symbolic mass matrix equal to Pinocchio's CRBA at random configurations, and the IK
+    reaching targets the arm can reach (forward kinematics of random joint angles 5 % inside
+    the limits)."""
+    from ssmm_pin.reference import solve_ik
+
     robot = ssmm_pin.load_robot(arm=name)
     assert robot.n_arm == registry_arms()[name].dof
     crba = robot.symbolic().crba
     for _ in range(3):
         q = robot.random_configuration(rng)
         assert np.max(np.abs(np.asarray(crba(q)) - robot.mass_matrix(q))) < 1e-9
+    lo, hi = robot.model.lowerPositionLimit[robot.arm_idx_q], robot.model.upperPositionLimit[robot.arm_idx_q]
+    base = robot.frame_position(robot.configuration(), "base_link")
+    for _ in range(5):
+        target = robot.frame_position(
+            robot.configuration(arm=rng.uniform(lo + 0.05 * (hi - lo), hi - 0.05 * (hi - lo)))
+        )
+        qa = solve_ik(robot, target - base)
+        assert np.linalg.norm(robot.frame_position(robot.configuration(arm=qa)) - target) < 1e-4

@@ -73,6 +73,22 @@ def arm_reach(robot) -> float:
     return float(sum(np.linalg.norm(b - a) for a, b in zip(pts[:-1], pts[1:])))
 
 
+def _bounded_step(J: np.ndarray, err: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``argmin |J dq - err|^2 + 1e-6 |dq|^2`` with ``lo <= dq <= hi`` (ProxQP, box constraints):
+    the damped least-squares step when the joint limits cut it. Clipping the free step instead
+    turns it away from the target, and the iteration stalled against a limit 1-2 cm short of
+    targets the arm reaches (UR5, UR10 of example-robot-data)."""
+    import proxsuite
+
+    n = J.shape[1]
+    qp = proxsuite.proxqp.dense.QP(n, 0, 0, True)
+    qp.settings.eps_abs = 1e-10
+    qp.settings.verbose = False
+    qp.init(J.T @ J + 1e-6 * np.eye(n), -J.T @ err, None, None, None, None, None, lo, hi)
+    qp.solve()
+    return np.clip(qp.results.x, lo, hi)
+
+
 def solve_ik(
     robot, target: np.ndarray, q_arm0=None, tol: float = 1e-6, max_iter: int = 200, margin: float = 0.02
 ) -> np.ndarray:
@@ -81,11 +97,17 @@ def solve_ik(
     Jacobian, projected on the limits shrunk by ``margin`` of each joint's range, so that a
     reference never sits on a limit the controllers must respect; several starts).
 
+    When no start reaches the target, a second pass runs from the same starts with steps of at
+    most :data:`IK_TRUST` rad and the joint limits inside each step's least-squares problem
+    (:func:`_bounded_step`): the full steps overshoot far from the solution and the clip
+    stalls them against a limit (UR5/UR10 with their limited joints missed reachable targets by
+    2-6 cm). The first pass is the original scheme, so every target it reached keeps its angles.
+
     Raises:
         UnreachableTargetError: no start reaches the target within 1e-4 m; the message gives
             the target, its distance from the shoulder and the arm's reach.
     """
-    model, data = robot.model, robot.data
+    model = robot.model
     lo = model.lowerPositionLimit[robot.arm_idx_q]
     hi = model.upperPositionLimit[robot.arm_idx_q]
     lo, hi = lo + margin * (hi - lo), hi - margin * (hi - lo)
@@ -95,24 +117,14 @@ def solve_ik(
     starts = [np.zeros(robot.n_arm) if q_arm0 is None else np.asarray(q_arm0, dtype=float)]
     starts += [rng.uniform(lo, hi) for _ in range(15)]
     best, best_err = None, np.inf
-    for qa in starts:
-        qa = np.clip(qa, lo, hi)
-        for _ in range(max_iter):
-            q = robot.configuration(arm=qa)
-            pin.framesForwardKinematics(model, data, q)
-            err = goal - data.oMf[robot.ee_frame_id].translation
-            if np.linalg.norm(err) < tol:
-                break
-            J = pin.computeFrameJacobian(model, data, q, robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)[
-                :3, robot.arm_idx_v
-            ]
-            dq = J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(3), err)
-            qa = np.clip(qa + dq, lo, hi)
-        e = np.linalg.norm(goal - robot.frame_position(robot.configuration(arm=qa)))
-        if e < best_err:
-            best, best_err = qa, e
-        if e < tol:
-            break
+    for careful in (False, True):
+        for qa in starts:
+            qa = _descend(robot, goal, np.clip(qa, lo, hi), lo, hi, tol, max_iter, careful)
+            e = np.linalg.norm(goal - robot.frame_position(robot.configuration(arm=qa)))
+            if e < best_err:
+                best, best_err = qa, e
+            if e < tol:
+                return best
     if best_err > 1e-4:
         dist = np.linalg.norm(np.asarray(target) - shoulder_position(robot))
         raise UnreachableTargetError(
@@ -121,6 +133,32 @@ def solve_ik(
             f"(closest IK solution misses by {best_err:.4f} m within the joint limits)"
         )
     return best
+
+
+#: Largest joint step [rad] of :func:`solve_ik`'s second pass.
+IK_TRUST = 0.5
+
+
+def _descend(robot, goal, qa, lo, hi, tol, max_iter, careful: bool) -> np.ndarray:
+    """Damped least-squares iterations from ``qa`` towards the world point ``goal``; ``careful``:
+    trust-region steps with the limits inside the step (see :func:`solve_ik`)."""
+    model, data = robot.model, robot.data
+    for _ in range(max_iter):
+        q = robot.configuration(arm=qa)
+        pin.framesForwardKinematics(model, data, q)
+        err = goal - data.oMf[robot.ee_frame_id].translation
+        if np.linalg.norm(err) < tol:
+            break
+        J = pin.computeFrameJacobian(model, data, q, robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)[:3, robot.arm_idx_v]
+        dq = J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(3), err)
+        if careful:
+            norm = np.linalg.norm(dq)
+            if norm > IK_TRUST:
+                dq *= IK_TRUST / norm
+            if np.any(qa + dq < lo) or np.any(qa + dq > hi):
+                dq = _bounded_step(J, err, np.maximum(lo - qa, -IK_TRUST), np.minimum(hi - qa, IK_TRUST))
+        qa = np.clip(qa + dq, lo, hi)
+    return qa
 
 
 @dataclass(frozen=True)
