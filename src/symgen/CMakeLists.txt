@@ -12,7 +12,7 @@ list(GET _paths 0 CMEEL_PREFIX)
 list(GET _paths 1 CASADI_DIR)
 message(STATUS "cmeel prefix: ${CMEEL_PREFIX}; casadi: ${CASADI_DIR}")
 
-add_executable(ssmm-symgen main.cpp aba.cpp rnea.cpp crba.cpp kinematics.cpp)
+add_executable(ssmm-symgen main.cpp aba.cpp rnea.cpp crba.cpp kinematics.cpp parametric.cpp)
 set_target_properties(ssmm-symgen PROPERTIES CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
 target_compile_definitions(ssmm-symgen PRIVATE
   BOOST_MPL_LIMIT_LIST_SIZE=30 BOOST_MPL_LIMIT_VECTOR_SIZE=30 BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS

@@ -47,4 +47,5 @@ namespace ssmm_symgen
   std::vector<casadi::Function> build_rnea(const Model & model);
   std::vector<casadi::Function> build_crba(const Model & model);
   std::vector<casadi::Function> build_kinematics(const Model & model);
+  std::vector<casadi::Function> build_parametric(const Model & model);
 } // namespace ssmm_symgen
