@@ -104,7 +104,7 @@ class PlantSpec:
     :class:`~ssmm_pin.plant.mujoco_world.MujocoPlant`), and the MuJoCo world's settings:
     ``mujoco_timestep`` [s], ``wheel_mass`` [kg], ``mujoco_impratio``, ``settle_time`` [s],
     ``tyre_stiffness`` [N/m], ``tyre_damping`` [N s/m], ``wheel_rated_speed`` and
-    ``wheel_max_speed`` [rad/s] (the drives' torque-speed curve)
+    ``wheel_max_speed`` [rad/s] (the drives' torque-speed curve), ``drive_period`` [s]
     (see :class:`~ssmm_pin.plant.mujoco_world.MujocoParams`)."""
 
     engine: str = "pinocchio"
@@ -116,6 +116,7 @@ class PlantSpec:
     tyre_damping: float = 120.0
     wheel_rated_speed: float = 20.0
     wheel_max_speed: float = 40.0
+    drive_period: float = 0.002
 
     def __post_init__(self):
         if self.engine not in ENGINES:
@@ -134,6 +135,7 @@ class PlantSpec:
             tyre_damping=self.tyre_damping,
             wheel_rated_speed=self.wheel_rated_speed,
             wheel_max_speed=self.wheel_max_speed,
+            drive_period=self.drive_period,
         )
 
 

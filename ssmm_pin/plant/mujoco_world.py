@@ -10,7 +10,7 @@ real ground has and our Pinocchio plant models by a force law (:mod:`ssmm_pin.pl
   parallel-axis terms), so base + locked wheels is exactly the URDF's base body. Each sits on a
   preloaded vertical spring-damper, its **tyre** (at rest the wheel is where the URDF puts it);
 - the wheel **drives** deliver the commanded torque up to a rated speed and less above it
-  (:func:`drive_torque`), applied at every MuJoCo step;
+  (:func:`drive_torque`), updated every ``drive_period`` (2 ms);
 - the arm's joints keep the URDF's damping; the armature is Pinocchio's (not in the URDF);
   gravity is Pinocchio's (Table 3's 9.8062 m/s^2, not MuJoCo's default 9.81);
 - the paper's input ``u = [tau_b, F_b, arm torques]`` drives wheel motors through the skid-steer
@@ -80,6 +80,8 @@ class MujocoParams:
         wheel_rated_speed, wheel_max_speed: the wheel drives' torque-speed curve
             (:func:`drive_torque`) [rad/s]: 20 and 40, i.e. 2 and 4 m/s at the rim, 4-8x the
             paper's 0.5 m/s.
+        drive_period: how often the drives update their torque from the wheels' speed [s]
+            (2 ms: a 500 Hz current loop; each update is one C call of MuJoCo's steps).
     """
 
     timestep: float = 0.001
@@ -90,6 +92,7 @@ class MujocoParams:
     tyre_damping: float = 120.0
     wheel_rated_speed: float = 20.0
     wheel_max_speed: float = 40.0
+    drive_period: float = 0.002
 
     def __post_init__(self):
         if not (0 < self.timestep <= 0.01):
@@ -108,6 +111,8 @@ class MujocoParams:
                 f"plant.wheel_rated_speed ({self.wheel_rated_speed}) and plant.wheel_max_speed "
                 f"({self.wheel_max_speed}): need 0 < rated < max [rad/s]"
             )
+        if not (0 < self.drive_period <= 0.01):
+            raise ScenarioError(f"plant.drive_period: needs 0 < period <= 0.01 s, got {self.drive_period}")
         if not (self.settle_time >= 0):
             raise ScenarioError(f"plant.settle_time: needs >= 0 s, got {self.settle_time}")
 
@@ -373,7 +378,8 @@ def drive_torque(command, speed, rated: float, top: float) -> list[float]:
     the wheel faster (braking and reversing always get all of it). Without such a curve a wheel
     that leaves the ground spins up without bound under a torque meant to move the robot.
 
-    Plain floats: it runs at every MuJoCo step (1.5 us here, against 10 us with numpy's ufuncs).
+    Plain floats: it runs every 2 ms of simulated time (1.7 us here, against 10 us with numpy's
+    ufuncs).
     """
     span = top - rated
     return [
@@ -412,6 +418,11 @@ class MujocoPlant:
         self.robot, self.terrain, self.contact_params = robot, terrain, contact
         self.disturbance, self.params = disturbance, params
         self.duration, self.control_period, self.n_sub = float(duration), float(control_period), n_sub
+        # the drives update their torque every drive_period: whole MuJoCo steps dividing the period
+        k = max(1, round(params.drive_period / params.timestep))
+        while n_sub % k:
+            k -= 1
+        self.drive_steps = k
         self.spec = mujoco_spec(robot, terrain, contact, params)
         self.model = self.spec.compile()
         self.data = mujoco.MjData(self.model)
@@ -596,13 +607,13 @@ class MujocoPlant:
         xy = self.wheel_positions()
         self.last_mu = self.terrain.mu_at(xy[:, 0], xy[:, 1])
         m.geom_friction[self._wheel_geoms, 0] = self.last_mu
-        tau = self.wheel_torques(u)
+        tau = self.wheel_torques(u).tolist()
         d.ctrl[4:] = u[2:]
-        for _ in range(self.n_sub):  # the drives' torque-speed curve acts at every step
-            d.ctrl[:4] = drive_torque(
-                tau, d.qvel[self._wheel_v], self.params.wheel_rated_speed, self.params.wheel_max_speed
-            )
-            mujoco.mj_step(m, d)
+        rated, top = self.params.wheel_rated_speed, self.params.wheel_max_speed
+        qvel, wheel_v, ctrl = d.qvel, self._wheel_v.tolist(), d.ctrl
+        for _ in range(self.n_sub // self.drive_steps):  # the drives' torque-speed curve
+            ctrl[:4] = drive_torque(tau, [qvel[i] for i in wheel_v], rated, top)
+            mujoco.mj_step(m, d, nstep=self.drive_steps)
         self.t += self.control_period
         if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
             raise SsmmError(f"mujoco plant: the state became non-finite at t = {self.t:.3f} s (input {u})")
