@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import hashlib
 import shutil
-import subprocess
 import tempfile
 import time
 from pathlib import Path
@@ -39,7 +38,7 @@ import numpy as np
 import pinocchio as pin
 
 from ssmm_pin.dynamics.cache import cache_root, enforce_limit, entry_lock, log_build, touch
-from ssmm_pin.dynamics.symbolic import SYMGEN_VERSION, _runtime_env, symgen_executable
+from ssmm_pin.dynamics.symbolic import SYMGEN_VERSION, _generate_with_symgen
 from ssmm_pin.errors import SymbolicBackendError
 
 #: The functions :func:`parametric_functions` returns.
@@ -121,27 +120,14 @@ def parametric_functions(model: pin.Model) -> dict[str, ca.Function]:
 
 
 def _generate(model: pin.Model, folder: Path) -> None:
-    exe = symgen_executable()
-    if exe is None:
-        raise SymbolicBackendError(
-            "parametric functions need the compiled generator 'ssmm-symgen'; reinstall with "
-            "`pip install .` from the ssmm_pin checkout (it needs a C++17 compiler)"
-        )
+    """The compiled generator's parametric functions into ``folder`` (temporary folder, then rename)."""
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".tmp-", dir=folder.parent))
     try:
-        model.saveToText(str(tmp / "model.txt"))
-        proc = subprocess.run(
-            [str(exe), "--parametric", str(tmp / "model.txt"), str(tmp)],
-            capture_output=True,
-            text=True,
-            env=_runtime_env(),
-        )
-        if proc.returncode != 0:
-            raise SymbolicBackendError(f"{exe} --parametric failed (exit {proc.returncode}): {proc.stderr.strip()}")
+        _generate_with_symgen(model, tmp, ("--parametric",))
         missing = [n for n in PARAMETRIC_NAMES if not (tmp / f"{n}.casadi").is_file()]
         if missing:
-            raise SymbolicBackendError(f"{exe} --parametric did not produce {missing}")
+            raise SymbolicBackendError(f"ssmm-symgen --parametric did not produce {missing} in {tmp}")
         if folder.exists():
             shutil.rmtree(folder)
         tmp.rename(folder)

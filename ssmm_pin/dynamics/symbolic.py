@@ -86,7 +86,8 @@ def _runtime_env() -> dict[str, str]:
     return env
 
 
-def _generate_with_symgen(model: pin.Model, out_dir: Path) -> None:
+def _generate_with_symgen(model: pin.Model, out_dir: Path, flags: tuple[str, ...] = ()) -> None:
+    """Run ``ssmm-symgen [flags] MODEL_TEXT OUT_DIR`` on ``model`` (e.g. ``("--parametric",)``)."""
     exe = symgen_executable()
     if exe is None:
         raise SymbolicBackendError(
@@ -96,7 +97,9 @@ def _generate_with_symgen(model: pin.Model, out_dir: Path) -> None:
         )
     model_txt = out_dir / "model.txt"
     model.saveToText(str(model_txt))
-    proc = subprocess.run([str(exe), str(model_txt), str(out_dir)], capture_output=True, text=True, env=_runtime_env())
+    proc = subprocess.run(
+        [str(exe), *flags, str(model_txt), str(out_dir)], capture_output=True, text=True, env=_runtime_env()
+    )
     if proc.returncode != 0:
         raise SymbolicBackendError(
             f"{exe} failed (exit {proc.returncode}) on the model text {model_txt}: {proc.stderr.strip()}"

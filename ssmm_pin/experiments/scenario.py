@@ -26,6 +26,7 @@ from ssmm_pin.control.pid import PidGains
 from ssmm_pin.errors import ScenarioError, SsmmError
 from ssmm_pin.model.variants import PAPER_MISMATCH
 from ssmm_pin.plant import ContactParams, Patch, SpeedDisturbance, Terrain
+from ssmm_pin.plant.mujoco_world import MujocoParams as _MujocoParams
 from ssmm_pin.reference import ArmSquare
 
 #: The NMPC's defaults, which the scenarios' ``[control]`` section starts from.
@@ -93,6 +94,9 @@ class Timing:
             )
 
 
+#: The MuJoCo world's defaults, which the scenarios' ``[plant]`` section starts from.
+_MUJOCO_DEFAULTS = _MujocoParams()
+_MUJOCO_FIELDS = dataclasses.fields(_MujocoParams)
 #: The worlds a scenario can run in (``[plant] engine``).
 ENGINES = ("pinocchio", "mujoco")
 
@@ -108,35 +112,25 @@ class PlantSpec:
     (see :class:`~ssmm_pin.plant.mujoco_world.MujocoParams`)."""
 
     engine: str = "pinocchio"
-    mujoco_timestep: float = 0.001
-    wheel_mass: float = 0.5
-    mujoco_impratio: float = 10.0
-    settle_time: float = 0.3
-    tyre_stiffness: float = 4000.0
-    tyre_damping: float = 120.0
-    wheel_rated_speed: float = 20.0
-    wheel_max_speed: float = 40.0
-    drive_period: float = 0.002
+    mujoco_timestep: float = _MUJOCO_DEFAULTS.timestep
+    wheel_mass: float = _MUJOCO_DEFAULTS.wheel_mass
+    mujoco_impratio: float = _MUJOCO_DEFAULTS.impratio
+    settle_time: float = _MUJOCO_DEFAULTS.settle_time
+    tyre_stiffness: float = _MUJOCO_DEFAULTS.tyre_stiffness
+    tyre_damping: float = _MUJOCO_DEFAULTS.tyre_damping
+    wheel_rated_speed: float = _MUJOCO_DEFAULTS.wheel_rated_speed
+    wheel_max_speed: float = _MUJOCO_DEFAULTS.wheel_max_speed
+    drive_period: float = _MUJOCO_DEFAULTS.drive_period
 
     def __post_init__(self):
         if self.engine not in ENGINES:
             raise ScenarioError(f"plant.engine: unknown engine '{self.engine}' (valid: {', '.join(ENGINES)})")
         self.mujoco_params()  # validated where they are defined
 
-    def mujoco_params(self):
-        from ssmm_pin.plant.mujoco_world import MujocoParams
-
-        return MujocoParams(
-            timestep=self.mujoco_timestep,
-            wheel_mass=self.wheel_mass,
-            impratio=self.mujoco_impratio,
-            settle_time=self.settle_time,
-            tyre_stiffness=self.tyre_stiffness,
-            tyre_damping=self.tyre_damping,
-            wheel_rated_speed=self.wheel_rated_speed,
-            wheel_max_speed=self.wheel_max_speed,
-            drive_period=self.drive_period,
-        )
+    def mujoco_params(self) -> _MujocoParams:
+        """The MuJoCo world's settings (the ``mujoco_`` prefix of a key dropped)."""
+        keys = {f.name: f"mujoco_{f.name}" if hasattr(self, f"mujoco_{f.name}") else f.name for f in _MUJOCO_FIELDS}
+        return _MujocoParams(**{name: getattr(self, key) for name, key in keys.items()})
 
 
 @dataclass(frozen=True)
