@@ -53,6 +53,10 @@ class SymbolicBackendError(SsmmError):
     """The symbolic dynamics cannot be generated (no pinocchio.casadi, no compiled generator)."""
 
 
+class ModelStructureError(SymbolicBackendError):
+    """A robot handed to functions built for another structure (joints, tree, frames, zeros)."""
+
+
 class CompilationError(SsmmError):
     """Code generation or compilation of a CasADi function failed."""
 

@@ -151,8 +151,8 @@ def test_nominal_ode_equals_pinocchio_aba_anywhere_on_the_ground(robot, rng):
         q[robot.joint("base_x").idx_q], q[robot.joint("base_y").idx_q] = rng.uniform(-50, 50, 2)
         u = rng.uniform(-1, 1, robot.nu) * robot.input_limits * 0.3
         x = model.state(q, v)
-        tau = robot.input_map(q) @ u - np.asarray(model.resistance(x)).ravel()
+        tau = robot.input_map(q) @ u - model.resistance_at(x)
         expected = pin.aba(robot.model, robot.data, q, v, tau)
-        xdot = np.asarray(model.ode(x, u)).ravel()
+        xdot = np.asarray(model.ode(x, u, model.theta_value)).ravel()
         np.testing.assert_allclose(xdot[: robot.nv], v)
         np.testing.assert_allclose(xdot[robot.nv :], expected, rtol=1e-9, atol=1e-9)

@@ -56,15 +56,16 @@ def test_frozen_sensitivities_converge_to_the_exact_jacobian_on_the_manifold(rob
     manifold (a quarter of dt: at least 6x smaller)."""
     errors = {}
     for dt in (0.05, 0.0125):
-        fr = dynamics_linearization(NmpcController(robot, NmpcParams(dt=dt, codegen=False)).ocp)
+        frozen = NmpcController(robot, NmpcParams(dt=dt, codegen=False))
+        fr, theta = dynamics_linearization(frozen.ocp), frozen.model.theta_value
         ex = dynamics_linearization(NmpcController(robot, NmpcParams(dt=dt, sensitivities="exact", codegen=False)).ocp)
         gen = np.random.default_rng(7)
         worst = 0.0
         for _ in range(5):
             q = robot.configuration(yaw=gen.uniform(-np.pi, np.pi), arm=gen.uniform(-0.5, 0.5, robot.n_arm))
             x, u = np.concatenate([q, gen.normal(size=robot.nv) * 0.3]), gen.normal(size=robot.nu) * 5
-            F1, A1, B1 = (np.array(M) for M in fr(x, u))
-            F2, A2, B2 = (np.array(M) for M in ex(x, u))
+            F1, A1, B1 = (np.array(M) for M in fr(x, u, theta))
+            F2, A2, B2 = (np.array(M) for M in ex(x, u, theta))
             assert np.allclose(F1, F2, atol=1e-12)
             T = _tangent_basis(robot, q)
             worst = max(worst, np.abs((A1 - A2) @ T).max(), np.abs(B1 - B2).max() / dt)
@@ -164,7 +165,10 @@ def test_the_nmpc_reproduces_its_recorded_step_and_closed_loop(robot):
     now guards the controller against unintended change."""
     gold = np.load(GOLDEN)
     ctrl = NmpcController(robot)
-    sol = ctrl.rti.solve(gold["w0"], gold["p"])
+    p = gold["p"]
+    if p.size == ctrl.ocp.np_ - ctrl.ocp.ntheta:  # recorded before the model's parameters joined p
+        p = np.concatenate([p, ctrl.ocp.theta_value])
+    sol = ctrl.rti.solve(gold["w0"], p)
     assert sol.found and sol.extras["socs"] > 0
     assert np.abs(sol.w - gold["w"]).max() < 1e-7 * np.abs(gold["w"]).max()
     scen = load_scenario("circle-disturbance").with_duration(3.0)

@@ -3,8 +3,10 @@
 #include <pinocchio/algorithm/aba.hpp>
 #include <pinocchio/algorithm/center-of-mass.hpp>
 #include <pinocchio/algorithm/crba.hpp>
+#include <pinocchio/algorithm/energy.hpp>
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
+#include <pinocchio/algorithm/joint-configuration.hpp>
 #include <pinocchio/algorithm/kinematics.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
 
@@ -94,6 +96,33 @@ namespace ssmm_symgen
       ADVector com = pinocchio::centerOfMass(ad, data, q.eig, false);
       out.emplace_back("center_of_mass_p", casadi::SXVector{q.cs, p.cs}, casadi::SXVector{to_sx(com)},
                        Names{"q", "p"}, Names{"com"});
+    }
+    {
+      // Pinocchio's energies (the kinetic energy of the bodies: no armature, as
+      // computeKineticEnergy), the storage function of the NMPC's passivity row.
+      ADModel ad = model.cast<SX>();
+      SymVector p = parametrize(model, ad);
+      ADData data(ad);
+      SymVector q("q", model.nq), v("v", model.nv);
+      SX T = pinocchio::computeKineticEnergy(ad, data, q.eig, v.eig);
+      out.emplace_back("kinetic_energy_p", casadi::SXVector{q.cs, v.cs, p.cs}, casadi::SXVector{T},
+                       Names{"q", "v", "p"}, Names{"T"});
+      SX P = pinocchio::computePotentialEnergy(ad, data, q.eig);
+      out.emplace_back("potential_energy_p", casadi::SXVector{q.cs, p.cs}, casadi::SXVector{P}, Names{"q", "p"},
+                       Names{"P"});
+    }
+    {
+      // The configuration manifold depends on the joints only: no parameters.
+      ADModel ad = model.cast<SX>();
+      SymVector q("q", model.nq), v("v", model.nv), q1("q1", model.nq);
+      ADVector q_next(model.nq);
+      pinocchio::integrate(ad, q.eig, v.eig, q_next);
+      out.emplace_back("integrate", casadi::SXVector{q.cs, v.cs}, casadi::SXVector{to_sx(q_next)},
+                       Names{"q", "v"}, Names{"q_next"});
+      ADVector dq(model.nv);
+      pinocchio::difference(ad, q.eig, q1.eig, dq);
+      out.emplace_back("difference", casadi::SXVector{q.cs, q1.cs}, casadi::SXVector{to_sx(dq)},
+                       Names{"q0", "q1"}, Names{"dq"});
     }
     return out;
   }

@@ -21,8 +21,17 @@ callers apply it (``Robot.damping``).
 
 Functions: ``aba_p(q, v, tau, p) -> a``, ``rnea_p(q, v, a, p) -> tau``, ``crba_p(q, p) -> M``,
 ``frames_position_p(q, p) -> positions (3 x nframes)``, ``frames_jacobian_p(q, p) -> J (6 nframes
-x nv, LOCAL_WORLD_ALIGNED)``, ``center_of_mass_p(q, p) -> com``. They come from the compiled
-generator (``ssmm-symgen --parametric``) and are cached by :func:`structure_key`.
+x nv, LOCAL_WORLD_ALIGNED)``, ``center_of_mass_p(q, p) -> com``, ``kinetic_energy_p(q, v, p) -> T``
+(the bodies' energy, without the armature, as Pinocchio's ``computeKineticEnergy``),
+``potential_energy_p(q, p) -> P``; and, with no parameters, ``integrate(q, v)``,
+``difference(q0, q1)``. They come from the compiled generator (``ssmm-symgen --parametric``) and
+are cached by :func:`structure_key`.
+
+:class:`ParametricDynamics` is what a prediction model is built on: these functions evaluated at
+a symbol ``theta`` (the entries of ``[parameter_vector(model), damping]`` that are not zero), so
+that the generated and compiled code of a controller depends on the robot's structure only, and a
+mismatched model or a Monte Carlo draw is a new value of ``theta`` (see
+:class:`~ssmm_pin.dynamics.prediction.NominalModel`).
 """
 
 from __future__ import annotations
@@ -38,11 +47,22 @@ import numpy as np
 import pinocchio as pin
 
 from ssmm_pin.dynamics.cache import cache_root, enforce_limit, entry_lock, log_build, touch
-from ssmm_pin.dynamics.symbolic import SYMGEN_VERSION, _generate_with_symgen
-from ssmm_pin.errors import SymbolicBackendError
+from ssmm_pin.dynamics.symbolic import SYMGEN_VERSION, _generate_with_symgen, _input_map_function
+from ssmm_pin.errors import ModelStructureError, SymbolicBackendError
 
 #: The functions :func:`parametric_functions` returns.
-PARAMETRIC_NAMES = ("aba_p", "rnea_p", "crba_p", "frames_position_p", "frames_jacobian_p", "center_of_mass_p")
+PARAMETRIC_NAMES = (
+    "aba_p",
+    "rnea_p",
+    "crba_p",
+    "frames_position_p",
+    "frames_jacobian_p",
+    "center_of_mass_p",
+    "kinetic_energy_p",
+    "potential_energy_p",
+    "integrate",
+    "difference",
+)
 #: Parameters per joint in :func:`parameter_vector`: ten dynamic parameters, three of placement.
 PER_JOINT = 13
 
@@ -134,3 +154,129 @@ def _generate(model: pin.Model, folder: Path) -> None:
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+class ParametricDynamics:
+    """Pinocchio's symbolic algorithms of one robot structure at the parameter symbol ``theta``.
+
+    ``theta`` holds the entries of ``[parameter_vector(model), damping]`` (the viscous friction
+    b1..b5 per DoF last) that are not zero in the robot it was built from: which entries are zero
+    is part of the structure (:attr:`key`). That keeps the graphs as small as with the numbers
+    baked in (the paper's robot: 26 parameters, 5 % more operations in ABA than the numeric
+    model's functions, against 25 % with all 89), and a mismatch that scales masses, inertias and
+    lengths keeps the zeros. A robot whose zeros differ gets its own instance (and code).
+
+    The methods take CasADi SX arguments and return SX expressions in ``q, v, ...`` and
+    ``theta``; build functions with ``theta`` as an input. Get the value of ``theta`` for a robot
+    of this structure with :meth:`values`.
+
+    Attributes:
+        theta: the SX symbol of the parameters.
+        names: a name per entry of ``theta`` (e.g. ``base_yaw.m``, ``damping[3]``).
+        key: the structure and its zero pattern.
+        damping: SX, the viscous friction per DoF [N s/m or N m s/rad].
+        total_mass: SX, the robot's mass [kg].
+    """
+
+    _memo: dict[str, ParametricDynamics] = {}
+
+    def __init__(self, robot):
+        model = robot.model
+        self.robot = robot
+        self.fns = parametric_functions(model)
+        full = self._full_vector(robot)
+        self.n_full = full.size
+        self.free = np.flatnonzero(full != 0.0)
+        self.key = self._key(robot, self.free)
+        all_names = parameter_names(model) + [f"damping[{k}]" for k in range(model.nv)]
+        self.names = [all_names[i] for i in self.free]
+        self.theta = ca.SX.sym("theta", self.free.size)
+        p = ca.SX.zeros(self.n_full)
+        for k, i in enumerate(self.free):
+            p[int(i)] = self.theta[k]
+        n_pin = self.n_full - model.nv
+        self._p, self.damping = p[:n_pin], p[n_pin:]
+        massive = [j for j in range(1, model.njoints) if model.inertias[j].mass > 0]
+        self.total_mass = sum((p[PER_JOINT * (j - 1)] for j in massive), ca.SX(0))
+        self.input_map = _input_map_function(robot)
+        self.integrate, self.difference = self.fns["integrate"], self.fns["difference"]
+
+    @staticmethod
+    def _full_vector(robot) -> np.ndarray:
+        return np.concatenate([parameter_vector(robot.model), robot.damping])
+
+    @staticmethod
+    def _key(robot, free: np.ndarray) -> str:
+        h = hashlib.sha256(structure_key(robot.model).encode())
+        h.update(np.asarray(free, dtype=np.int64).tobytes())
+        return h.hexdigest()[:20]
+
+    @classmethod
+    def for_robot(cls, robot) -> ParametricDynamics:
+        """The instance of ``robot``'s structure and zero pattern (one per process)."""
+        full = cls._full_vector(robot)
+        key = cls._key(robot, np.flatnonzero(full != 0.0))
+        if key not in cls._memo:
+            cls._memo[key] = cls(robot)
+        return cls._memo[key]
+
+    def values(self, robot) -> np.ndarray:
+        """``theta`` of ``robot`` (a robot of this structure, e.g. a mismatched copy).
+
+        Raises:
+            ModelStructureError: ``robot`` has another structure, or a parameter that is zero here
+                is not zero there (it needs :meth:`for_robot` of its own).
+        """
+        if structure_key(robot.model) != structure_key(self.robot.model):
+            raise ModelStructureError(
+                f"{robot!r} does not have the structure of {self.robot!r} (joints, tree or frames "
+                "differ); build its own ParametricDynamics.for_robot"
+            )
+        full = self._full_vector(robot)
+        outside = np.setdiff1d(np.flatnonzero(full != 0.0), self.free)
+        if outside.size:
+            all_names = parameter_names(robot.model) + [f"damping[{k}]" for k in range(robot.model.nv)]
+            bad = {all_names[i]: float(full[i]) for i in outside[:5]}
+            raise ModelStructureError(
+                f"{robot!r}: parameters {bad} are zero in the structure these functions were built "
+                "for; build its own ParametricDynamics.for_robot"
+            )
+        return full[self.free].copy()
+
+    # ------------------------------------------------------------------ algorithms at theta
+    def aba(self, q, v, tau):
+        """Joint accelerations (Pinocchio's ABA) [m/s^2, rad/s^2]."""
+        return self.fns["aba_p"](q, v, tau, self._p)
+
+    def rnea(self, q, v, a):
+        """Generalized forces (Pinocchio's RNEA) [N, N m]."""
+        return self.fns["rnea_p"](q, v, a, self._p)
+
+    def crba(self, q):
+        """The mass matrix with the armature (Pinocchio's CRBA, full and symmetric)."""
+        return self.fns["crba_p"](q, self._p)
+
+    def gravity(self, q):
+        """Generalized gravity ``G(q)`` [N, N m] (RNEA at rest)."""
+        zero = ca.SX.zeros(self.robot.nv)
+        return self.fns["rnea_p"](q, zero, zero, self._p)
+
+    def kinetic_energy(self, q, v):
+        """The bodies' kinetic energy [J] (Pinocchio's ``computeKineticEnergy``: no armature)."""
+        return self.fns["kinetic_energy_p"](q, v, self._p)
+
+    def potential_energy(self, q):
+        """Gravitational potential energy [J] (zero at height 0)."""
+        return self.fns["potential_energy_p"](q, self._p)
+
+    def center_of_mass(self, q):
+        """World position of the robot's centre of mass [m]."""
+        return self.fns["center_of_mass_p"](q, self._p)
+
+    def frames_position(self, q):
+        """World positions of every frame (3 x nframes) [m]."""
+        return self.fns["frames_position_p"](q, self._p)
+
+    def frames_jacobian(self, q):
+        """Stacked LOCAL_WORLD_ALIGNED frame Jacobians (6 nframes x nv)."""
+        return self.fns["frames_jacobian_p"](q, self._p)

@@ -10,7 +10,9 @@ lateral grip as a viscous force ``-c_lat v_lat`` at the base (the skid-steer's "
 Unknown to it: patches of other ground, slip disturbances, the friction limit.
 
 State ``x = [q, v]`` (size nq + nv); ``step`` advances it by ``dt`` with ``substeps`` RK4 steps
-on the configuration manifold (Pinocchio's ``integrate``).
+on the configuration manifold (Pinocchio's ``integrate``). The model's parameters (masses, centres
+of mass, inertias, joint placements, armature, b1..b5) are an input ``theta`` of every function,
+so that one generated code serves every mismatched or sampled model of a structure.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ssmm_pin.dynamics.parametric import ParametricDynamics
 from ssmm_pin.errors import SsmmError
 
 #: Lateral damping of the idealised contact [N s/m].
@@ -51,13 +54,30 @@ class NominalModelParams:
 
 
 class NominalModel:
-    """Symbolic and numeric prediction model of one robot (see module docstring)."""
+    """Symbolic and numeric prediction model of one robot (see module docstring).
+
+    Its functions take the model's parameters ``theta`` as their last input
+    (:class:`~ssmm_pin.dynamics.parametric.ParametricDynamics`): they, and the code generated
+    from them, depend on the robot's structure only. A mismatched robot of the same structure
+    gives the same functions and another :attr:`theta_value`.
+
+    Attributes:
+        sym: the :class:`~ssmm_pin.dynamics.parametric.ParametricDynamics` of the structure.
+        theta: the parameters' SX symbol; theta_value: the robot's values of it.
+        nx: state size (nq + nv).
+        ode: ``(x, u, theta) -> xdot``; step: ``(x, u, theta) -> x_next`` (``dt``);
+        resistance: ``(x, theta) -> tau``: the generalized forces friction and ground oppose;
+        storage: ``(x, theta) -> V`` [J] (kinetic plus potential energy);
+        supply: ``(x, u) -> v^T B(q) u`` [W].
+    """
 
     def __init__(self, robot, params: NominalModelParams = NominalModelParams()):
         self.robot = robot
         self.params = params
-        sym = robot.symbolic()
-        self.sym = sym
+        sym = ParametricDynamics.for_robot(robot)
+        self.sym, self.theta = sym, sym.theta
+        self.theta_value = sym.values(robot)
+        th = self.theta
         nq, nv, nu = robot.nq, robot.nv, robot.nu
         self.nx = nq + nv
         x, u = ca.SX.sym("x", self.nx), ca.SX.sym("u", nu)
@@ -66,7 +86,7 @@ class NominalModel:
         c, s = q[jyaw.idx_q], q[jyaw.idx_q + 1]
         ix, iy = robot.joint("base_x").idx_v, robot.joint("base_y").idx_v
         v_lat = -s * v[ix] + c * v[iy]
-        passive = -ca.mtimes(ca.diag(ca.DM(robot.damping)), v)
+        passive = -sym.damping * v
         passive[ix] -= params.lateral_damping * v_lat * (-s)
         passive[iy] -= params.lateral_damping * v_lat * c
         if params.ground_mu is not None:
@@ -75,8 +95,7 @@ class NominalModel:
             passive += WheelContactModel(robot).resistance_forces(
                 sym, q, v, params.ground_mu, params.rolling_resistance, params.friction_v_eps
             )
-        #: ``resistance(x) -> tau``: the generalized forces friction and ground oppose to the motion.
-        self.resistance = ca.Function("nominal_resistance", [x], [-passive], ["x"], ["tau"])
+        self.resistance = ca.Function("nominal_resistance", [x, th], [-passive], ["x", "theta"], ["tau"])
         # The nominal ground is flat and uniform: the dynamics do not depend on where the base is.
         # Evaluated at the base's (x, y) = 0, the graph loses that (numerically null) dependence:
         # 12 % fewer operations in the ODE, 24 % in its Jacobian, whose zero columns become
@@ -86,31 +105,31 @@ class NominalModel:
         passive0 = ca.substitute(passive, q, q0)
         tau = ca.mtimes(sym.input_map(q0), u) + passive0
         a = sym.aba(q0, v, tau)
-        self.ode = ca.Function("nominal_ode", [x, u], [ca.vertcat(v, a)], ["x", "u"], ["xdot"])
+        self.ode = ca.Function("nominal_ode", [x, u, th], [ca.vertcat(v, a)], ["x", "u", "theta"], ["xdot"])
 
         # The step calls the ODE (MX calls of the SX function) instead of inlining it 4 x substeps
         # times: generated code and its Jacobian then hold one copy of the dynamics.
         h = params.dt / params.substeps
-        X, U = ca.MX.sym("x", self.nx), ca.MX.sym("u", nu)
+        X, U, TH = ca.MX.sym("x", self.nx), ca.MX.sym("u", nu), ca.MX.sym("theta", th.numel())
         xk = X
         for _ in range(params.substeps):
-            xk = self._rk4(xk, U, h)
-        self.step = ca.Function("nominal_step", [X, U], [xk], ["x", "u"], ["x_next"])
+            xk = self._rk4(xk, U, TH, h)
+        self.step = ca.Function("nominal_step", [X, U, TH], [xk], ["x", "u", "theta"], ["x_next"])
         V = sym.kinetic_energy(q, v) + sym.potential_energy(q)
-        self.storage = ca.Function("storage", [x], [V], ["x"], ["V"])
+        self.storage = ca.Function("storage", [x, th], [V], ["x", "theta"], ["V"])
         self.supply = ca.Function("supply", [x, u], [ca.dot(v, ca.mtimes(sym.input_map(q), u))], ["x", "u"], ["power"])
 
-    def _rk4(self, x, u, h):
+    def _rk4(self, x, u, th, h):
         nq = self.robot.nq
         integ = self.sym.integrate
 
         def moved(xx, d, scale):
             return ca.vertcat(integ(xx[:nq], scale * d[: self.robot.nv]), xx[nq:] + scale * d[self.robot.nv :])
 
-        k1 = self.ode(x, u)
-        k2 = self.ode(moved(x, k1, h / 2), u)
-        k3 = self.ode(moved(x, k2, h / 2), u)
-        k4 = self.ode(moved(x, k3, h), u)
+        k1 = self.ode(x, u, th)
+        k2 = self.ode(moved(x, k1, h / 2), u, th)
+        k3 = self.ode(moved(x, k2, h / 2), u, th)
+        k4 = self.ode(moved(x, k3, h), u, th)
         return moved(x, (k1 + 2 * k2 + 2 * k3 + k4) / 6, h)
 
     def state(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -118,5 +137,9 @@ class NominalModel:
         return np.concatenate([q, v])
 
     def simulate(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """One numeric step of ``dt``."""
-        return np.asarray(self.step(x, u)).ravel()
+        """One numeric step of ``dt`` at the robot's parameters."""
+        return np.asarray(self.step(x, u, self.theta_value)).ravel()
+
+    def resistance_at(self, x: np.ndarray) -> np.ndarray:
+        """The resistance at the robot's parameters [N, N m] (numeric)."""
+        return np.asarray(self.resistance(x, self.theta_value)).ravel()

@@ -248,6 +248,12 @@ class SymbolicDynamics:
         cls._memo[key] = sym
         return sym
 
+    @property
+    def total_mass(self) -> float:
+        """The robot's mass [kg] (a number here; an expression of the parameters in
+        :class:`~ssmm_pin.dynamics.parametric.ParametricDynamics`)."""
+        return self.robot.total_mass
+
     def frame(self, name: str) -> ca.Function:
         """``frame_position_<name>(q) -> p``: world position [m] of the frame ``name``."""
         return _frame_position_function(self.robot, self.frames_placement, name)

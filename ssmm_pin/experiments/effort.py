@@ -47,7 +47,7 @@ def holding_inputs(robot, scenario, t: np.ndarray) -> np.ndarray:
         v[jy] -= dv * np.sin(ref["yaw"][k])
         v[jyaw] -= dw
         v[robot.arm_idx_v] = arm_rate[k]
-        tau = robot.rnea(q, v, np.zeros(robot.nv)) + np.asarray(model.resistance(model.state(q, v))).ravel()
+        tau = robot.rnea(q, v, np.zeros(robot.nv)) + model.resistance_at(model.state(q, v))
         out[k] = np.linalg.lstsq(robot.input_map(q), tau, rcond=None)[0]
     return out
 

@@ -77,7 +77,7 @@ class WheelContactModel:
         c, s = q[jyaw.idx_q], q[jyaw.idx_q + 1]
         dx, dy = com[0] - q[jx.idx_q], com[1] - q[jy.idx_q]
         cx, cy = c * dx + s * dy, -s * dx + c * dy  # CoM in the base frame
-        weight = r.total_mass * float(-r.model.gravity.linear[2])
+        weight = sym.total_mass * float(-r.model.gravity.linear[2])
         loads = []
         for i in range(4):
             fx = 0.5 + self.sign_x[i] * cx / self.wheelbase

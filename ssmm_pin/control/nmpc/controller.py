@@ -74,7 +74,7 @@ class NmpcController(Controller):
         """One step of ``dt`` of the nominal model from ``x = [q, v]`` under ``u`` (the compiled step
         when the RTI has it)."""
         if self._step_buf is not None:
-            return self._step_buf(x, u)[0].copy()
+            return self._step_buf(x, u, self.model.theta_value)[0].copy()
         return self.model.simulate(x, u)
 
     def set_plan(self, w: np.ndarray) -> None:
@@ -93,7 +93,7 @@ class NmpcController(Controller):
             if np.all(np.isfinite(w)):
                 return w
             self._w = None  # a diverged plan: start again from a rollout
-        urefs = np.asarray(self.ocp.uref_map(ref_rows[:-1].T)).T
+        urefs = np.asarray(self.ocp.uref_map(ref_rows[:-1].T, self.model.theta_value)).T
         w, x = [], x0.copy()
         for k in range(self.ocp.N):
             u = np.clip(urefs[k], -self.u_max, self.u_max)

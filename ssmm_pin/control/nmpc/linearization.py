@@ -92,20 +92,20 @@ class _Pool:
 
 
 def dynamics_linearization(ocp) -> ca.Function:
-    """``nmpc_dyn(x, u) -> (F, A, B)``: the prediction step and its sensitivities (see
-    ``NmpcParams.sensitivities``)."""
+    """``nmpc_dyn(x, u, theta) -> (F, A, B)``: the prediction step and its sensitivities (see
+    ``NmpcParams.sensitivities``) at the model parameters ``theta``."""
     r, p, m = ocp.robot, ocp.params, ocp.model
     nq, nv, nx, nu = r.nq, r.nv, m.nx, r.nu
     if p.sensitivities == "exact":
-        X, U = ca.MX.sym("x", nx), ca.MX.sym("u", nu)
-        F = m.step(X, U)
-        fn = ca.Function("nmpc_dyn", [X, U], [F, ca.jacobian(F, X), ca.jacobian(F, U)])
+        X, U, TH = ca.MX.sym("x", nx), ca.MX.sym("u", nu), ca.MX.sym("theta", ocp.ntheta)
+        F = m.step(X, U, TH)
+        fn = ca.Function("nmpc_dyn", [X, U, TH], [F, ca.jacobian(F, X), ca.jacobian(F, U)])
     else:
-        x, u, h = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("h")
+        x, u, h, th = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("h"), m.theta
         q, v = x[:nq], x[nq:]
         # d/dt of the configuration in its own coordinates (e.g. cos/sin of the yaw).
         qdot = ca.substitute(ca.jacobian(m.sym.integrate(q, h * v), h), h, 0)
-        f = ca.vertcat(qdot, m.ode(x, u)[nv:])
+        f = ca.vertcat(qdot, m.ode(x, u, th)[nv:])
         A, B = rk4_transfer(ca.jacobian(f, x), ca.jacobian(f, u), p.dt / p.substeps, p.substeps)
         # The yaw as (cos, sin): only its tangent direction moves the robot (the exact step
         # renormalizes); project the radial one out, or the linearization sees ABA with a
@@ -117,8 +117,13 @@ def dynamics_linearization(ocp) -> ca.Function:
             Pi = ca.SX.eye(nx)
             Pi[i : i + 2, i : i + 2] = ca.mtimes(t, t.T) / ca.dot(t, t)
             A = ca.mtimes(A, Pi)
-        fn = ca.Function("nmpc_dyn", [x, u], [m.step(x, u), A, B], SX_OPTS)
+        fn = ca.Function("nmpc_dyn", [x, u, th], [m.step(x, u, th), A, B], SX_OPTS)
     return fn
+
+
+def broadcast_map(fn: ca.Function, n: int) -> ca.Function:
+    """``fn`` mapped over ``n`` stages, its last input (the model parameters) shared by all."""
+    return fn.map(f"{fn.name()}_map", "serial", n, [fn.n_in() - 1], [])
 
 
 @dataclass(frozen=True)
@@ -129,9 +134,10 @@ class QpFunctions:
         qp: ``nmpc_qp_condensed(w, p) -> H, g, C_T, lo, hi, lb, ub, Gam, c`` (the condensed QP
             in the inputs' steps ``du``; ``dx = Gam du + c``) or, for a sparse QP solver,
             ``nmpc_qp_data(w, p) -> H, g, A, G`` (rows ``A dw + G`` within ``lbg, ubg``).
-        dynamics: ``nmpc_dyn(x, u) -> F, A, B``.
-        step: the prediction step ``F(x, u)`` alone (the warm start's rollout).
-        passivity_stage: ``(x, u) -> p(x, u, F(x, u))``, one stage's passivity row, or ``None``.
+        dynamics: ``nmpc_dyn(x, u, theta) -> F, A, B``.
+        step: the prediction step ``F(x, u, theta)`` alone (the warm start's rollout).
+        passivity_stage: ``(x, u, theta) -> p(x, u, F(x, u))``, one stage's passivity row, or
+            ``None``.
         passivity_rows: ``(w, p) -> rows``: the NLP's passivity rows at a plan, or ``None``.
         lbg, ubg: bounds of the sparse QP's rows (gaps, then passivity rows, per stage).
         codegen: whether they are compiled C (else CasADi's virtual machine).
@@ -161,11 +167,12 @@ def qp_functions(ocp) -> QpFunctions:
     nz = nx + nu
     dyn = dynamics_linearization(ocp)
     x, u, xn, ref = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("xn", nx), ca.SX.sym("ref", ocp.nref)
+    th = ocp.model.theta
     z = ca.vertcat(x, u)
-    res = ca.vertcat(ocp.stage_residual(x, ref), ocp.input_weights * (u - ocp.uref(ref)))
+    res = ca.vertcat(ocp.stage_residual(x, ref), ocp.input_weights * (u - ocp.uref(ref, th)))
     Jr = ca.jacobian(res, z)
     stage_cost = ca.Function(
-        "nmpc_stage_cost", [x, u, ref], [ca.densify(ca.mtimes(Jr.T, Jr)), ca.mtimes(Jr.T, res)], SX_OPTS
+        "nmpc_stage_cost", [x, u, ref, th], [ca.densify(ca.mtimes(Jr.T, Jr)), ca.mtimes(Jr.T, res)], SX_OPTS
     )
     rN = ocp.terminal_residual(x, ref)
     JN = ca.jacobian(rN, x)
@@ -174,26 +181,27 @@ def qp_functions(ocp) -> QpFunctions:
     )
     if p.passivity:
         Asym, Bsym = ca.SX.sym("A", dyn.sparsity_out(1)), ca.SX.sym("B", nx, nu)
-        pv = ocp.passivity_row(x, u, xn)
+        pv = ocp.passivity_row(x, u, xn, th)
         dpn = ca.jacobian(pv, xn)
         dpx = ca.jacobian(pv, x) + ca.mtimes(dpn, Asym)
         dpu = ca.jacobian(pv, u) + ca.mtimes(dpn, Bsym)
         passivity_lin = ca.Function(
-            "nmpc_passivity_lin", [x, u, xn, Asym, Bsym], [pv, ca.densify(ca.horzcat(dpx, dpu))], SX_OPTS
+            "nmpc_passivity_lin", [x, u, xn, Asym, Bsym, th], [pv, ca.densify(ca.horzcat(dpx, dpu))], SX_OPTS
         )
 
-    W, P = ca.MX.sym("w", N * nz + nx), ca.MX.sym("p", nx + (N + 1) * ocp.nref)
+    W, P = ca.MX.sym("w", N * nz + nx), ca.MX.sym("p", ocp.np_)
     Z = ca.reshape(W[: N * nz], nz, N)
     Xs, Us = Z[:nx, :], Z[nx:, :]
     XN = W[N * nz :]
     X1 = ca.horzcat(Xs[:, 1:], XN)
-    R = ca.reshape(P[nx:], ocp.nref, N + 1)
-    Fs, As, Bs = dyn.map(N)(Xs, Us)
-    Hs, gs = stage_cost.map(N)(Xs, Us, R[:, :N])
+    R = ca.reshape(P[nx : nx + (N + 1) * ocp.nref], ocp.nref, N + 1)
+    TH = P[nx + (N + 1) * ocp.nref :]
+    Fs, As, Bs = broadcast_map(dyn, N)(Xs, Us, TH)
+    Hs, gs = broadcast_map(stage_cost, N)(Xs, Us, R[:, :N], TH)
     HN, gN = term_cost(XN, R[:, N])
     ng = 1 if p.passivity else 0
     if p.passivity:
-        ps, dps = passivity_lin.map(N)(Xs, Us, Fs, As, Bs)
+        ps, dps = broadcast_map(passivity_lin, N)(Xs, Us, Fs, As, Bs, TH)
     lbg, ubg = [], []
     for _ in range(N):
         lbg += [0.0] * nx + ([-np.inf] if p.passivity else [])
@@ -223,7 +231,11 @@ def qp_functions(ocp) -> QpFunctions:
         # correction compares with the QP's linear model of it.
         funs.append(
             ca.Function(
-                "nmpc_passivity_stage", [x, u], [ocp.passivity_row(x, u, ocp.model.step(x, u))], ["x", "u"], ["p"]
+                "nmpc_passivity_stage",
+                [x, u, th],
+                [ocp.passivity_row(x, u, ocp.model.step(x, u, th), th)],
+                ["x", "u", "theta"],
+                ["p"],
             )
         )
         funs.append(ocp.passivity_rows)

@@ -2,7 +2,9 @@
 
 Decision variables, interleaved stage by stage: ``w = [x_0, u_0, x_1, u_1, ..., x_N]`` with
 ``x = [q, v]`` (nq + nv) and ``u`` the paper's input; parameters ``p = [x_meas, ref_0, ...,
-ref_N]`` with reference rows ``[x, y, yaw, v, w, arm...]``. Everything a solver needs of the
+ref_N, theta]`` with reference rows ``[x, y, yaw, v, w, arm...]`` and ``theta`` the prediction
+model's parameters (:attr:`~ssmm_pin.dynamics.prediction.NominalModel.theta`: masses, inertias,
+lengths, friction; data, so that a mismatched model needs no new code). Everything a solver needs of the
 problem is here as named ``casadi.Function`` s and arrays; the solvers (:mod:`.solvers`) and the
 stage linearization (:mod:`.linearization`) only read it.
 """
@@ -24,13 +26,14 @@ class Ocp:
         params: :class:`~ssmm_pin.control.nmpc.NmpcParams`.
 
     Attributes:
-        N, nx, nu, nz, nref: horizon, state, input, stage (nx + nu) and reference-row sizes.
+        N, nx, nu, nz, nref, ntheta: horizon, state, input, stage (nx + nu), reference-row and
+            model-parameter sizes.
         nw, np_: sizes of the decision vector ``w`` and the parameter vector ``p``.
         u_max: input bounds (section 6.1) [N m, N, N m...].
         stage_residual, terminal_residual: ``(x, ref) -> r`` (weighted output errors, Table 2).
         input_weights: ``sqrt(Q_u)`` per input (over ``u_max`` when ``params.input_scaling``).
-        uref: ``(ref) -> u_ref``: what the nominal model needs to hold the reference motion.
-        passivity_row: ``(x, u, xn) -> V(xn) - V(x) - dt/2 (v + vn)^T B(q) u`` [J] (eq. 10-14,
+        uref: ``(ref, theta) -> u_ref``: what the nominal model needs to hold the reference motion.
+        passivity_row: ``(x, u, xn, theta) -> V(xn) - V(x) - dt/2 (v + vn)^T B(q) u`` [J] (eq. 10-14,
             trapezoidal supplied energy); constrained ``<= PASSIVITY_EPS`` with ``xn = F(x, u)``.
         passivity_rows: ``(w, p) -> (N,)``: the NLP's passivity rows at a plan (``None`` without).
         objective: ``(w, p) -> 1/2 ||residual||^2``.
@@ -45,6 +48,8 @@ class Ocp:
         self.N, self.nx, self.nu = params.horizon, model.nx, robot.nu
         self.nz = self.nx + self.nu
         self.nref = 5 + robot.n_arm  # x, y, yaw, v, w, arm...
+        self.ntheta = model.theta.numel()
+        self.theta_value = model.theta_value
         self.u_max = robot.input_limits.copy()
         self._residuals()
         self._input_reference()
@@ -94,21 +99,23 @@ class Ocp:
         q_ref[list(r.arm_idx_q)] = ref[5:]
         v_ref = ca.SX.zeros(r.nv)
         v_ref[ix], v_ref[iy], v_ref[iw] = ref[3] * ca.cos(ref[2]), ref[3] * ca.sin(ref[2]), ref[4]
-        need = self.model.resistance(ca.vertcat(q_ref, v_ref)) + self.model.sym.gravity(q_ref)
+        th = self.model.theta
+        need = self.model.resistance(ca.vertcat(q_ref, v_ref), th) + self.model.sym.gravity(q_ref)
         uref = ca.SX.zeros(nu)
         uref[0] = need[iw]
         uref[1] = ca.cos(ref[2]) * need[ix] + ca.sin(ref[2]) * need[iy]
         uref[2:] = need[list(r.arm_idx_v)]
-        self.uref = ca.Function("nmpc_uref", [ref], [uref], ["ref"], ["u_ref"])
-        self.uref_map = self.uref.map(self.N)
+        self.uref = ca.Function("nmpc_uref", [ref, th], [uref], ["ref", "theta"], ["u_ref"])
+        #: ``(refs (nref x N), theta) -> u_refs (nu x N)``.
+        self.uref_map = self.uref.map("nmpc_uref_map", "serial", self.N, [1], [])
 
     def _passivity(self) -> None:
         nq, nu = self.robot.nq, self.nu
         x, xn, u = ca.SX.sym("x", self.nx), ca.SX.sym("xn", self.nx), ca.SX.sym("u", nu)
         supplied = self.params.dt / 2 * ca.dot(x[nq:] + xn[nq:], ca.mtimes(self.model.sym.input_map(x[:nq]), u))
-        V = self.model.storage
+        V, th = self.model.storage, self.model.theta
         self.passivity_row = ca.Function(
-            "nmpc_passivity_row", [x, u, xn], [V(xn) - V(x) - supplied], ["x", "u", "xn"], ["p"]
+            "nmpc_passivity_row", [x, u, xn, th], [V(xn, th) - V(x, th) - supplied], ["x", "u", "xn", "theta"], ["p"]
         )
 
     def _nlp(self) -> None:
@@ -116,25 +123,26 @@ class Ocp:
         r, p = self.robot, self.params
         N, nx, nz = self.N, self.nx, self.nz
         W = ca.MX.sym("w", N * nz + nx)
-        P = ca.MX.sym("p", nx + (N + 1) * self.nref)
+        P = ca.MX.sym("p", nx + (N + 1) * self.nref + self.ntheta)
+        TH = P[P.shape[0] - self.ntheta :]
         xs = [W[k * nz : k * nz + nx] for k in range(N + 1)]
         us = [W[k * nz + nx : (k + 1) * nz] for k in range(N)]
         refs = [P[nx + k * self.nref : nx + (k + 1) * self.nref] for k in range(N + 1)]
         res = [self.stage_residual(xs[k], refs[k]) for k in range(N)]
-        res += [self.input_weights * (us[k] - self.uref(refs[k])) for k in range(N)]
+        res += [self.input_weights * (us[k] - self.uref(refs[k], TH)) for k in range(N)]
         res.append(self.terminal_residual(xs[N], refs[N]))
         residual = ca.vertcat(*res)
         g, lbg, ubg = [xs[0] - P[:nx]], [0.0] * nx, [0.0] * nx
         step, prow = self.model.step, self.passivity_row
         for k in range(N):
-            Fk = step(xs[k], us[k])
+            Fk = step(xs[k], us[k], TH)
             g.append(xs[k + 1] - Fk)  # gap first, as FATROP expects
             lbg += [0.0] * nx
             ubg += [0.0] * nx
             if p.passivity:
                 # With x_{k+1} = F(x_k, u_k) (equal at a closed gap): the row then involves stage k
                 # only, the structure FATROP (and the RTI's stage QP) need.
-                g.append(prow(xs[k], us[k], Fk))
+                g.append(prow(xs[k], us[k], Fk, TH))
                 lbg.append(-ca.inf)
                 ubg.append(PASSIVITY_EPS)
         self.G = ca.vertcat(*g)
@@ -159,7 +167,7 @@ class Ocp:
         # plan's inputs on the nominal model): what the stats report.
         self.passivity_rows = None
         if p.passivity:
-            rows = [prow(xs[k], us[k], step(xs[k], us[k])) for k in range(N)]
+            rows = [prow(xs[k], us[k], step(xs[k], us[k], TH), TH) for k in range(N)]
             self.passivity_rows = ca.Function(
                 "nmpc_passivity", [W, P], [ca.vertcat(*rows)], ["w", "p"], ["rows"]
             ).expand()
@@ -167,11 +175,16 @@ class Ocp:
 
     # ------------------------------------------------------------------ layout
     def parameters(self, t: float, x0: np.ndarray, reference) -> tuple[np.ndarray, np.ndarray]:
-        """The parameter vector (measured state ``x0``, then the reference rows ``[x, y, yaw, v, w,
-        arm]`` at ``t + k dt`` [s], k = 0..N) and those rows as an (N + 1, nref) array."""
+        """The parameter vector (measured state ``x0``, the reference rows ``[x, y, yaw, v, w,
+        arm]`` at ``t + k dt`` [s], k = 0..N, then the model's ``theta``) and those rows as an
+        (N + 1, nref) array."""
         ref = reference.sample(t + self.params.dt * np.arange(self.N + 1))
         rows = np.column_stack([ref["x"], ref["y"], ref["yaw"], ref["v"], ref["w"], ref["arm"]])
-        return np.concatenate([x0, rows.ravel()]), rows
+        return np.concatenate([x0, rows.ravel(), self.theta_value]), rows
+
+    def theta(self, pvec: np.ndarray) -> np.ndarray:
+        """The model parameters ``theta`` of the parameter vector ``pvec``."""
+        return pvec[pvec.size - self.ntheta :]
 
     def first_input(self, w: np.ndarray) -> np.ndarray:
         """u_0 of the plan ``w``."""

@@ -153,7 +153,8 @@ class CondensedRti:
                 shift = 0.0
                 for i in active:
                     k = i - first
-                    row = float(self.passivity_stage(*self._stage(k, w0, pvec, du, Gam, c))[0][0])
+                    stage = self._stage(k, w0, pvec, du, Gam, c)
+                    row = float(self.passivity_stage(*stage, self.ocp.theta(pvec))[0][0])
                     excess = row - PASSIVITY_EPS  # the row's distance above eps at this bound (0: settled)
                     new = PASSIVITY_EPS - row + float(C[i] @ du)  # the plain correction
                     if i in history:
