@@ -210,3 +210,17 @@ def _alive(pid: int) -> bool:
     except OSError:
         return False
     return state != "Z"
+
+
+def test_sweep_figures_group_grid_values_and_bin_random_draws():
+    """A grid's figure has a point per value; random draws are binned (each run in one bin)."""
+    from ssmm_pin.experiments.sweep import FIGURE_BINS, figure_groups
+
+    centers, members = figure_groups(np.repeat([0.2, 0.6, 1.0], 4))
+    assert np.allclose(centers, [0.2, 0.6, 1.0]) and [m.size for m in members] == [4, 4, 4]
+    draws = np.random.default_rng(3).uniform(0.0, 0.6, 100)
+    centers, members = figure_groups(draws)
+    assert len(centers) <= FIGURE_BINS and np.all(np.diff(centers) > 0)
+    assert sorted(np.concatenate(members).tolist()) == list(range(100))
+    for c, m in zip(centers, members):  # each run in the bin around its centre
+        assert np.all(np.abs(draws[m] - c) <= 0.6 / FIGURE_BINS / 2 + 1e-12)
