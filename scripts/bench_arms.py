@@ -1,7 +1,9 @@
 """NMPC (default RTI) wall time per control step against the arm's DoF: the paper's 3R arm,
-z1 (6) and panda (7) on the base, 10 s of circle with disturbances each, in one run.
+z1 (6), panda (7), kinova (6, three continuous joints) and so100 (5; its registry loader adds a
+free flyer, so its URDF is mounted by path) on the base, 10 s of circle with disturbances each,
+in one run.
 
-    python scripts/bench_arms.py [--duration 10] [--arms 3r,z1,panda]
+    python scripts/bench_arms.py [--duration 10] [--arms 3r,z1,panda,kinova,so100]
 """
 
 from __future__ import annotations
@@ -12,19 +14,23 @@ import time
 from ssmm_pin import load_robot
 from ssmm_pin.control import NmpcController
 from ssmm_pin.experiments import load_scenario, run
+from ssmm_pin.model.arms import registry_urdf
+
+#: Arms of the registry whose loader adds a free flyer but whose URDF is a fixed-base arm.
+BY_PATH = ("so100", "so101")
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--duration", type=float, default=10.0)
-    ap.add_argument("--arms", default="3r,z1,panda")
+    ap.add_argument("--arms", default="3r,z1,panda,kinova,so100")
     args = ap.parse_args(argv)
     scen = load_scenario("circle-disturbance").with_duration(args.duration)
     print(
         f"{'arm':6s} {'DoF':>4s} {'build [s]':>9s} {'median [ms]':>12s} {'p95 [ms]':>9s} {'failures':>9s} {'RMS base [m]':>13s}"
     )
     for arm in args.arms.split(","):
-        robot = load_robot(arm=None if arm == "3r" else arm)
+        robot = load_robot(arm=None if arm == "3r" else (registry_urdf(arm) if arm in BY_PATH else arm))
         start = time.perf_counter()
         ctrl = NmpcController(robot)
         build = time.perf_counter() - start

@@ -282,19 +282,13 @@ def _cmd_arms(args) -> int:
     from ssmm_pin.model.arms import registry_arms
 
     arms = registry_arms()
-    near = ("continuous joints", "does not load")  # serial arms that could be mounted but for this
+    near = ("does not load",)  # serial arms that could be mounted but for this
     shown = {n: i for n, i in arms.items() if args.all or i.mountable or i.status.startswith(near)}
     print(f"{'name':28s} {'DoF':>3s}  {'tool link':28s} mountable")
     for name, info in shown.items():
-        why = (
-            "yes"
-            if info.mountable
-            else (
-                f"no: {info.continuous} continuous joint(s), not supported yet"
-                if info.status == "ok"
-                else f"no: {info.status}"
-            )
-        )
+        why = "yes" if info.mountable else f"no: {info.status}"
+        if info.mountable and info.continuous:
+            why += f" ({info.continuous} continuous joint(s))"
         print(f"{name:28s} {info.dof:3d}  {info.tool or '-':28s} {why}")
     hidden = len(arms) - len(shown)
     if hidden:

@@ -1,11 +1,14 @@
 """Other arms on the skid-steer base: composition, locking, errors, dynamics, the closed loop."""
 
+import tempfile
+from pathlib import Path
+
 import numpy as np
 import pinocchio as pin
 import pytest
 
 import ssmm_pin
-from ssmm_pin.control import NmpcController, RobustNmpcController
+from ssmm_pin.control import NmpcController, NmpcParams, RobustNmpcController
 from ssmm_pin.experiments import load_scenario, run
 from ssmm_pin.model.arms import ArmError, append_arm_model, registry_arms
 
@@ -115,7 +118,7 @@ def test_the_registry_gives_the_arms_and_refuses_the_rest_with_reasons(capsys):
     arms = registry_arms()
     assert {"z1", "panda", "ur5", "xarm7"} <= set(MOUNTABLE) and len(arms) > 50
     assert arms["panda"].tool == "panda_hand_tcp" and arms["ur5"].tool == "tool0" and arms["panda"].dof == 7
-    assert arms["kinova"].continuous == 3 and "continuous joints" in arms["kinova"].status  # issue 14
+    assert arms["kinova"].continuous == 3 and arms["kinova"].mountable  # continuous joints (issue 14)
     assert (
         "does not load on the base" in arms["talos_arm"].status and "not positive definite" in arms["talos_arm"].status
     )
@@ -129,7 +132,7 @@ def test_the_registry_gives_the_arms_and_refuses_the_rest_with_reasons(capsys):
 
     assert main(["arms"]) == 0
     out = capsys.readouterr().out
-    assert "panda" in out and "panda_hand_tcp" in out and "continuous joints (nq = 2): not supported yet" in out
+    assert "panda" in out and "panda_hand_tcp" in out and "yes (3 continuous joint(s))" in out
 
 
 @pytest.mark.parametrize("name", MOUNTABLE)
@@ -146,7 +149,8 @@ def test_every_mountable_registry_arm_composes_and_loads_with_exact_dynamics(nam
     for _ in range(3):
         q = robot.random_configuration(rng)
         assert np.max(np.abs(np.asarray(crba(q)) - robot.mass_matrix(q))) < 1e-9
-    lo, hi = robot.model.lowerPositionLimit[robot.arm_idx_q], robot.model.upperPositionLimit[robot.arm_idx_q]
+    lo, hi = robot.arm_position_limits
+    lo, hi = np.where(np.isfinite(lo), lo, -np.pi), np.where(np.isfinite(hi), hi, np.pi)  # continuous: a turn
     base = robot.frame_position(robot.configuration(), "base_link")
     for _ in range(5):
         target = robot.frame_position(
@@ -154,3 +158,67 @@ def test_every_mountable_registry_arm_composes_and_loads_with_exact_dynamics(nam
         )
         qa = solve_ik(robot, target - base)
         assert np.linalg.norm(robot.frame_position(robot.configuration(arm=qa)) - target) < 1e-4
+
+
+@pytest.fixture(scope="module")
+def kinova():
+    return ssmm_pin.load_robot(arm="kinova")
+
+
+@pytest.mark.parametrize("name", ["paper", "z1", "kinova"])
+def test_configurations_move_and_compare_on_the_manifold(name, rng):
+    """``integrate`` / ``difference`` round trips, coordinates and back, on composed robots (the
+    base yaw and kinova's three joints are continuous: (cos, sin) in q); an arm error is the short
+    way round a continuous joint."""
+    robot = ssmm_pin.load_robot() if name == "paper" else ssmm_pin.load_robot(arm=name)
+    for _ in range(5):
+        q = robot.random_configuration(rng)
+        dv = rng.normal(size=robot.nv) * 0.5
+        q1 = robot.integrate(q, dv)
+        np.testing.assert_allclose(robot.difference(q, q1), dv, atol=1e-10)
+        c = robot.coordinates(q)
+        np.testing.assert_allclose(robot.from_coordinates(c), q, atol=1e-12)
+        np.testing.assert_allclose(robot.base_pose(q), c[[0, 1, 2]], atol=1e-12)
+        arm = robot.arm_positions(q1)
+        np.testing.assert_allclose(robot.arm_positions(robot.with_arm(q, arm)), arm, atol=1e-12)
+        np.testing.assert_allclose(robot.arm_errors(q, arm), dv[robot.arm_idx_v], atol=1e-10)
+    if name == "kinova":
+        first = robot.arm_joint_names[0]
+        assert robot.joint(first).nq == 2 and not np.isfinite(robot.arm_position_limits[0][0])
+        q = robot.configuration(arm=[-np.pi + 0.1, *robot.arm_positions(robot.configuration())[1:]])
+        ref = robot.arm_positions(q)
+        ref[0] = np.pi - 0.1
+        assert robot.arm_errors(q, ref)[0] == pytest.approx(-0.2, abs=1e-12)  # not 2 pi - 0.2
+
+
+@pytest.mark.parametrize("controller", ["nmpc", "rnmpc", "pid"])
+def test_an_arm_with_continuous_joints_runs_closed_loop(kinova, controller):
+    """Kinova (6 DoF, three continuous joints) on 10 s of the disturbed circle: NMPC and R-NMPC
+    (interpreted: its compile takes minutes, the result is the same) hold the input bounds and the
+    limited joints' limits, never fail, and track the base within 0.15 m RMS; the PID holds its
+    bounds and stays finite. The metrics and figures read the arm through the manifold."""
+    from ssmm_pin.control import make_controller
+    from ssmm_pin.viz.figures import tracking_figure
+
+    scen = load_scenario("circle-disturbance").with_duration(10.0)
+    interpreted = NmpcParams(codegen=False)
+    ctrl = {
+        "nmpc": lambda: NmpcController(kinova, interpreted),
+        "rnmpc": lambda: RobustNmpcController(kinova, nmpc=interpreted),
+        "pid": lambda: make_controller("pid", kinova, scen.timing.control_period),
+    }[controller]()
+    res = run(scen, ctrl, kinova, progress=False)
+    assert np.all(np.isfinite(res["q"])) and np.all(np.isfinite(res["u"]))
+    assert np.all(np.abs(res["u"]) <= kinova.input_limits + 1e-9)
+    assert res.metrics["input_bound_violations"] == 0 and res.metrics["non_finite_inputs"] == 0
+    limited = kinova.limited_arm_idx_q
+    lo, hi = kinova.model.lowerPositionLimit[limited], kinova.model.upperPositionLimit[limited]
+    assert np.all(res["q"][:, limited] >= lo - 1e-3) and np.all(res["q"][:, limited] <= hi + 1e-3)
+    arm_error = np.abs(res["ref_arm"] - res["arm"])
+    assert arm_error.max() < np.pi  # the short way round: never a 2 pi jump
+    if controller != "pid":
+        assert res.metrics["solver_failures"] == 0
+        assert res.metrics["rms_position_error_b"] < 0.15
+        assert arm_error[-1].max() < 0.05  # the arm settles on its corner
+    figure = tracking_figure({controller: res}, Path(tempfile.mkdtemp()) / "tracking.png")
+    assert figure.stat().st_size > 0

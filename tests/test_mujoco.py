@@ -108,10 +108,11 @@ def test_traction_and_turning_order_with_friction_as_in_our_plant(robot):
     assert abs(s_mj - s_pin) < 0.1 * s_pin, (s_mj, s_pin)
 
 
-@pytest.mark.parametrize("arm", [None, "z1"])
+@pytest.mark.parametrize("arm", [None, "z1", "kinova"])
 def test_mass_matrix_and_gravity_equal_pinocchio(robot, rng, arm):
-    """The imported model (the paper's robot, and z1's composed URDF), wheels locked, base flat:
-    MuJoCo's M and G are Pinocchio's."""
+    """The imported model (the paper's robot, z1's and kinova's composed URDFs; kinova's
+    continuous joints are hinges there, their angles Pinocchio's (cos, sin)), wheels locked, base
+    flat: MuJoCo's M and G are Pinocchio's, and the measured configuration is the one set."""
     from ssmm_pin import load_robot
 
     robot = robot if arm is None else load_robot(arm=arm)
@@ -126,7 +127,7 @@ def test_mass_matrix_and_gravity_equal_pinocchio(robot, rng, arm):
         x, y, yaw = robot.base_pose(q)
         d.qpos[:] = m.qpos0  # the tyres at their rest length
         d.qpos[world._base_q : world._base_q + 7] = [x, y, world.base_height, np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]
-        d.qpos[world._arm_q] = q[world._pin_arm_q]
+        d.qpos[world._arm_q] = robot.arm_positions(q)
         d.qvel[:] = 0
         mujoco.mj_forward(m, d)
         M = np.zeros((m.nv, m.nv))
@@ -135,6 +136,8 @@ def test_mass_matrix_and_gravity_equal_pinocchio(robot, rng, arm):
         np.testing.assert_allclose(M[np.ix_(idx, idx)], M_pin, atol=1e-9, rtol=1e-9)
         np.testing.assert_allclose(d.qfrc_bias[world._arm_v], robot.gravity(q)[world._pin_arm_v], atol=1e-9)
         assert d.qfrc_bias[b + 2] == pytest.approx(robot.total_mass * 9.8062, rel=1e-12)
+        world.data.qpos[:] = d.qpos
+        np.testing.assert_allclose(robot.difference(q, world.measure().q), 0.0, atol=1e-9)
 
 
 def test_moving_ground_carries_a_braked_robot_by_the_disturbance(robot):
@@ -262,3 +265,13 @@ def test_cli_run_on_mujoco_keeps_the_model_and_the_engine(tmp_path):
     model = mujoco.MjModel.from_xml_path(str(out / "mujoco_world.xml"))  # the kept model loads
     assert model.nu == 4 + 3
     assert 'engine = "mujoco"' in (out / "scenario.toml").read_text()
+
+
+def test_a_scenario_on_mujoco_refuses_an_arm_with_continuous_joints_by_name():
+    """Kinova's model loads in MuJoCo (its M and G are checked above), but its closed loop
+    diverges there: a scenario on MuJoCo with continuous arm joints is a named error."""
+    from ssmm_pin import load_robot
+
+    scen = load_scenario("circle-disturbance", ["plant.engine=mujoco"])
+    with pytest.raises(ScenarioError, match=r"j2s6s200_joint_1.*continuous.*plant.engine = 'pinocchio'"):
+        build_plant(scen, load_robot(arm="kinova"))

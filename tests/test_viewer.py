@@ -345,3 +345,25 @@ def test_mujoco_run_replays_with_the_base_tilting_and_the_wheels_turning(robot, 
     heights = "window.viewer.scene_tree.find(['meshcat', 'terrain', 'heights']).object.children[0].geometry"
     assert page.evaluate(f"{heights}.attributes.position.count") > 1000  # the bumps are drawn
     page.close()
+
+
+def test_a_run_of_an_arm_with_continuous_joints_replays_with_its_targets(tmp_path):
+    """Kinova (continuous joints): the page holds its links, and the arm targets the viewer draws
+    are the forward kinematics of the reference on the manifold (the end effector reaches them)."""
+    from ssmm_pin import load_robot
+    from ssmm_pin.control import make_controller
+    from ssmm_pin.experiments import load_scenario, run
+    from ssmm_pin.viz.meshcat_view import MeshcatServer, RobotViewer, arm_targets, write_html
+
+    kinova = load_robot(arm="kinova")
+    scen = load_scenario("circle-disturbance", ["disturbance.enabled=false"]).with_duration(2.0)
+    res = run(scen, make_controller("pid", kinova, scen.timing.control_period), kinova, progress=False)
+    with MeshcatServer() as server:
+        assert any(n.startswith("j2s6s200_link_6") for n in RobotViewer(kinova, server.zmq_url).link_nodes)
+    page = write_html(res, kinova, tmp_path / "animation.html")
+    assert page.stat().st_size > 100_000  # the arm's meshes inlined
+    targets = arm_targets(kinova, res)
+    reached = np.array([kinova.frame_position(q) for q in res["q"]])
+    assert np.linalg.norm(targets[-1] - reached[-1]) < 0.03  # the PID has settled on the corner
+    q = res["q"][-1]
+    np.testing.assert_allclose(targets[-1], kinova.frame_position(kinova.with_arm(q, res["ref_arm"][-1])))

@@ -154,7 +154,7 @@ class AdrcCompensator:
         r = self.robot
         pose, pose_n = r.base_pose(q), r.base_pose(self.x_nom[: r.nq])
         ang = np.abs(np.arctan2(np.sin(pose[2] - pose_n[2]), np.cos(pose[2] - pose_n[2])))
-        ang = max(ang, float(np.max(np.abs(q[r.arm_idx_q] - self.x_nom[r.arm_idx_q]))))
+        ang = max(ang, float(np.max(np.abs(r.difference(self.x_nom[: r.nq], q)[r.arm_idx_v]))))
         return np.hypot(*(pose[:2] - pose_n[:2])) > self.params.resync_error[0] or ang > self.params.resync_error[1]
 
     def outputs(self, q, q_nom) -> np.ndarray:
@@ -165,7 +165,7 @@ class AdrcCompensator:
         along = np.cos(yawn) * (x - xn) + np.sin(yawn) * (y - yn)
         cross = -np.sin(yawn) * (x - xn) + np.cos(yawn) * (y - yn)
         dyaw = np.arctan2(np.sin(yaw - yawn), np.cos(yaw - yawn)) + self.params.cross_track_gain * cross
-        return np.concatenate([[dyaw, along], q[r.arm_idx_q] - q_nom[r.arm_idx_q]])
+        return np.concatenate([[dyaw, along], r.difference(q_nom, q)[r.arm_idx_v]])
 
     def b0(self, q) -> np.ndarray:
         """Input gains per channel: the diagonal of ``B^T M^-1 B`` of the nominal model."""

@@ -75,7 +75,7 @@ def tracking_errors(robot, q, v, ref: dict, k: int = 0) -> dict[str, np.ndarray]
         "cross": np.array([e_cross]),
         "v": np.array([ref["v"][k] - fwd]),
         "w": np.array([ref["w"][k] - v[iw]]),
-        "arm": ref["arm"][k] - q[robot.arm_idx_q],
+        "arm": robot.arm_errors(q, ref["arm"][k]),
         "arm_v": -v[robot.arm_idx_v],
     }
 

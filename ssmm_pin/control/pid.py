@@ -72,8 +72,7 @@ class PidController(Controller):
         kp = np.array([g.heading[0], g.along[0]] + [g.arm[0]] * r.n_arm)
         ki = np.array([g.heading[1], g.along[1]] + [g.arm[1]] * r.n_arm)
         kd = np.array([g.heading[2], g.along[2]] + [g.arm[2]] * r.n_arm)
-        q_ref = measurement.q.copy()
-        q_ref[r.arm_idx_q] = ref["arm"][0]
+        q_ref = r.with_arm(measurement.q, ref["arm"][0])
         ff = np.zeros(r.nu)
         ff[0] = r.damping[r.joint("base_yaw").idx_v] * ref["w"][0]
         ff[1] = r.damping[r.joint("base_x").idx_v] * ref["v"][0]

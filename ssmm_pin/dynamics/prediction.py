@@ -82,8 +82,7 @@ class NominalModel:
         self.nx = nq + nv
         x, u = ca.SX.sym("x", self.nx), ca.SX.sym("u", nu)
         q, v = x[:nq], x[nq:]
-        jyaw = robot.joint("base_yaw")
-        c, s = q[jyaw.idx_q], q[jyaw.idx_q + 1]
+        c, s = robot.heading(q)
         ix, iy = robot.joint("base_x").idx_v, robot.joint("base_y").idx_v
         v_lat = -s * v[ix] + c * v[iy]
         passive = -sym.damping * v

@@ -277,10 +277,7 @@ def _frame_position_function(robot, frames_placement: ca.Function, name: str) ->
 def _input_map_function(robot) -> ca.Function:
     q = ca.SX.sym("q", robot.nq)
     j = robot.joint("base_yaw")
-    if j.nq == 2:
-        c, s = q[j.idx_q], q[j.idx_q + 1]
-    else:
-        c, s = ca.cos(q[j.idx_q]), ca.sin(q[j.idx_q])
+    c, s = robot.heading(q)
     B = ca.SX.zeros(robot.nv, robot.nu)
     B[j.idx_v, 0] = 1.0
     B[robot.joint("base_x").idx_v, 1] = c

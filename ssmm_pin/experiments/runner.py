@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ssmm_pin.control.base import zero_non_finite
-from ssmm_pin.errors import ResultError, RunAborted, SsmmError
+from ssmm_pin.errors import ResultError, RunAborted, ScenarioError, SsmmError
 from ssmm_pin.experiments.folders import atomic_folder
 from ssmm_pin.experiments.metrics import compute_metrics
 from ssmm_pin.plant import Plant
@@ -32,6 +32,7 @@ TIMESERIES_DOC = {
     "ee": "end-effector world position [m], (K, 3)",
     "ref_x, ref_y, ref_yaw, ref_v, ref_w, ref_s": "base reference [m, m, rad, m/s, rad/s, m], (K,)",
     "ref_arm": "arm joint reference [rad], (K, n_arm)",
+    "arm": "arm joint positions [rad] (a continuous joint's on the turn nearest its reference), (K, n_arm)",
     "u_n, u_c, u": "nominal, compensation and applied input [N m, N, N m...], (K, nu)",
     "slip": "ground slip: linear [m/s] along the heading, angular [rad/s], (K, 2)",
     "mu": "friction coefficient under wheels fl, fr, rl, rr, (K, 4)",
@@ -134,6 +135,14 @@ def build_plant(scenario, robot, codegen: bool = True) -> World:
     if scenario.plant.engine == "mujoco":
         from ssmm_pin.plant.mujoco_world import MujocoPlant
 
+        continuous = [n for n in robot.arm_joint_names if robot.joint(n).nq == 2]
+        if continuous:
+            raise ScenarioError(
+                f"plant.engine = 'mujoco': arm joints {continuous} are continuous, which the MuJoCo "
+                "world does not run yet: kinova's NMPC diverges there (base RMS error 2.2 m, 120 failed "
+                "solves in 10 s on circle-disturbance) while it tracks on our plant (0.06 m); use "
+                "plant.engine = 'pinocchio'"
+            )
         return MujocoPlant(robot, params=scenario.plant.mujoco_params(), **common)
     return Plant(robot, dt=scenario.timing.plant_dt, codegen=codegen, **common)
 
@@ -287,7 +296,10 @@ def _run(
     pose = np.array([robot.base_pose(q) for q in series["q"]])
     pose[:, 2] = yaw_unwrapped
     series["base_pose"] = pose
-    metrics = compute_metrics(pose, ref, series["q"][:, robot.arm_idx_q], series["u"], period)
+    # The arm's positions as reference minus the manifold's error: a continuous joint's angle on
+    # the turn nearest its reference (the metrics and figures then never see a 2 pi jump).
+    series["arm"] = np.array([ra - robot.arm_errors(q, ra) for q, ra in zip(series["q"], ref["arm"])])
+    metrics = compute_metrics(pose, ref, series["arm"], series["u"], period)
     st = series["solve_time"] * 1e3
     metrics.update(
         solve_time_ms_median=float(np.median(st)),

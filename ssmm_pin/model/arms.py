@@ -81,8 +81,8 @@ class ArmInfo:
 
     @property
     def mountable(self) -> bool:
-        """A fixed-base serial arm of 3 or more joints, all with nq = nv (continuous joints are not
-        supported yet: issue 14), that loads on the base."""
+        """A fixed-base serial arm of 3 or more joints (revolute, prismatic or continuous) that
+        loads on the base."""
         return self.status == "ok"
 
 
@@ -104,8 +104,6 @@ def registry_arms() -> dict[str, ArmInfo]:
         why = _serial_chain_problem(robot)
         if why is None and len(actuated) < MIN_ARM_DOF:
             why = f"{len(actuated)} joint(s): an arm needs {MIN_ARM_DOF} or more (the end effector tracks a 3-D point)"
-        if why is None and any(j.type == "continuous" for j in actuated):
-            why = "continuous joints (nq = 2): not supported yet (issue 14)"
         if why is None:
             why = _load_problem(path)
         out[name] = ArmInfo(name, path, len(actuated), sum(j.type == "continuous" for j in actuated), tool, why or "ok")

@@ -6,7 +6,10 @@ built from a :class:`Robot`. Joints and frames are looked up by name, never by f
 Conventions (SI units throughout):
 
 - ``q`` is Pinocchio's configuration (size ``nq``): ``base_x`` [m], ``base_y`` [m], ``base_yaw`` as
-  (cos, sin) of the heading (a continuous joint), then the arm joints [rad].
+  (cos, sin) of the heading (a continuous joint), then the arm joints [rad] (a continuous arm
+  joint as (cos, sin) too). Read and write positions and errors through the manifold methods
+  (:meth:`Robot.coordinates`, :meth:`Robot.with_arm`, :meth:`Robot.difference`, ...), never by
+  indexing ``q``.
 - ``v`` is the generalized velocity (size ``nv``): [m/s, m/s, rad/s, arm rad/s].
 - ``u`` is the paper's input (eq. 7): ``[tau_b, F_b, tau_1, ..., tau_n]``: the yaw torque [N m],
   the traction force along the heading [N], the arm torques [N m]. ``B(q) u`` maps it to
@@ -20,6 +23,7 @@ from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 import pinocchio as pin
 
@@ -89,10 +93,11 @@ class Robot:
             if jid > 0
         }
         for name in self.arm_joint_names:
-            if self._joints[name].nq != 1 or self._joints[name].nv != 1:
+            j = self._joints[name]
+            if j.nv != 1 or j.nq not in (1, 2):
                 raise SsmmError(
-                    f"{urdf_path}: arm joint '{name}' has nq={self._joints[name].nq}, "
-                    f"nv={self._joints[name].nv}; only 1-DoF arm joints are supported"
+                    f"{urdf_path}: arm joint '{name}' has nq={j.nq}, nv={j.nv}; the arm's joints must "
+                    "have one degree of freedom (revolute, prismatic or continuous)"
                 )
 
     # ------------------------------------------------------------------ sizes and names
@@ -148,7 +153,8 @@ class Robot:
 
     @cached_property
     def arm_idx_q(self) -> np.ndarray:
-        """Indices of the arm joints in ``q``."""
+        """First index of each arm joint in ``q`` (a continuous joint holds (cos, sin) there: read
+        and write positions with :meth:`coordinates`, :meth:`with_arm` and :meth:`difference`)."""
         return np.array([self._joints[n].idx_q for n in self.arm_joint_names], dtype=int)
 
     @cached_property
@@ -161,31 +167,107 @@ class Robot:
         """Hash of the model's full content (used to key caches of generated code)."""
         return hashlib.sha256(self.model.saveToString().encode()).hexdigest()[:16]
 
-    # ------------------------------------------------------------------ configurations
-    def configuration(self, x: float = 0.0, y: float = 0.0, yaw: float = 0.0, arm=None) -> np.ndarray:
-        """Configuration ``q`` from a base pose (x, y [m], yaw [rad]) and arm angles [rad]."""
-        q = pin.neutral(self.model)
-        q[self.joint("base_x").idx_q] = x
-        q[self.joint("base_y").idx_q] = y
+    # ------------------------------------------------------------------ configuration manifold
+    # The one place that says how configurations are moved and compared: Pinocchio's integrate and
+    # difference (a continuous joint, the base yaw included, is a unit complex number (cos, sin) in
+    # q). Everything else reads positions as coordinates and errors as differences.
+    def integrate(self, q: np.ndarray, dv: np.ndarray) -> np.ndarray:
+        """``q`` moved by the tangent step ``dv`` (nv) [m, rad] (Pinocchio's ``integrate``)."""
+        return pin.integrate(self.model, np.asarray(q, dtype=float), np.asarray(dv, dtype=float))
+
+    def difference(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+        """The tangent step ``dv`` (nv) from ``q0`` to ``q1`` [m, rad] (Pinocchio's ``difference``:
+        a continuous joint's in (-pi, pi])."""
+        return pin.difference(self.model, np.asarray(q0, dtype=float), np.asarray(q1, dtype=float))
+
+    def coordinates(self, q: np.ndarray) -> np.ndarray:
+        """Positions (nv) of every joint of ``q``: base x, y [m], yaw [rad], arm joints [rad or m]
+        (the difference from the neutral configuration: continuous joints in (-pi, pi])."""
+        return self.difference(self._neutral, q)
+
+    def from_coordinates(self, c: np.ndarray) -> np.ndarray:
+        """The configuration of the joint positions ``c`` (nv) (inverse of :meth:`coordinates`)."""
+        return self.integrate(self._neutral, c)
+
+    @cached_property
+    def _neutral(self) -> np.ndarray:
+        return pin.neutral(self.model)
+
+    def heading(self, q):
+        """``(cos yaw, sin yaw)`` of the base in ``q`` (NumPy or CasADi): the yaw joint's own
+        coordinates when it is continuous, else the cosine and sine of its angle."""
         j = self.joint("base_yaw")
         if j.nq == 2:
-            q[j.idx_q : j.idx_q + 2] = (np.cos(yaw), np.sin(yaw))
-        else:
-            q[j.idx_q] = yaw
+            return q[j.idx_q], q[j.idx_q + 1]
+        if isinstance(q, (ca.SX, ca.MX)):
+            return ca.cos(q[j.idx_q]), ca.sin(q[j.idx_q])
+        return np.cos(q[j.idx_q]), np.sin(q[j.idx_q])
+
+    def normalized(self, q):
+        """``q`` with each continuous joint's (cos, sin) scaled onto the unit circle (NumPy or
+        CasADi). Pinocchio's ``difference`` reads a pair off the circle as no angle at all (0), so
+        a symbolic difference of states that an optimizer moves off it normalizes them first: its
+        derivative then has no radial part, as the angle itself."""
+        if not isinstance(q, (ca.SX, ca.MX)):
+            return pin.normalize(self.model, np.asarray(q, dtype=float))
+        out = ca.vertcat(q)
+        for name in (*self.base_joint_names, *self.arm_joint_names):
+            j = self._joints[name]
+            if j.nq == 2:
+                pair = q[j.idx_q : j.idx_q + 2]
+                out[j.idx_q : j.idx_q + 2] = pair / ca.norm_2(pair)
+        return out
+
+    def arm_positions(self, q: np.ndarray) -> np.ndarray:
+        """The arm joints' positions in ``q`` [rad or m] (continuous joints in (-pi, pi])."""
+        return self.coordinates(q)[self.arm_idx_v]
+
+    def with_arm(self, q: np.ndarray, arm) -> np.ndarray:
+        """``q`` with the arm joints at the positions ``arm`` [rad or m]."""
+        c = self.coordinates(q)
+        c[self.arm_idx_v] = np.asarray(arm, dtype=float)
+        return self.from_coordinates(c)
+
+    def arm_errors(self, q: np.ndarray, arm_ref) -> np.ndarray:
+        """Arm reference minus the arm's positions in ``q`` [rad or m]: a difference on the
+        manifold, so a continuous joint's error is the short way round (in (-pi, pi])."""
+        return self.difference(q, self.with_arm(q, arm_ref))[self.arm_idx_v]
+
+    @cached_property
+    def arm_position_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper position limits per arm joint [rad or m] from the URDF; a continuous
+        joint has none (-inf, inf)."""
+        lo, hi = np.full(self.n_arm, -np.inf), np.full(self.n_arm, np.inf)
+        for k, name in enumerate(self.arm_joint_names):
+            j = self._joints[name]
+            if j.nq == 1:
+                lo[k], hi[k] = self.model.lowerPositionLimit[j.idx_q], self.model.upperPositionLimit[j.idx_q]
+        return lo, hi
+
+    @cached_property
+    def limited_arm_idx_q(self) -> np.ndarray:
+        """Indices in ``q`` of the arm joints that have position limits (not continuous)."""
+        lo, hi = self.arm_position_limits
+        keep = np.isfinite(lo) | np.isfinite(hi)
+        return self.arm_idx_q[keep]
+
+    def configuration(self, x: float = 0.0, y: float = 0.0, yaw: float = 0.0, arm=None) -> np.ndarray:
+        """Configuration ``q`` from a base pose (x, y [m], yaw [rad]) and arm positions [rad]."""
+        c = np.zeros(self.nv)
+        c[[self.joint(n).idx_v for n in ("base_x", "base_y", "base_yaw")]] = (x, y, yaw)
         if arm is not None:
-            q[self.arm_idx_q] = np.asarray(arm, dtype=float)
-        return q
+            c[self.arm_idx_v] = np.asarray(arm, dtype=float)
+        return self.from_coordinates(c)
 
     def base_pose(self, q: np.ndarray) -> np.ndarray:
-        """Base pose ``[x, y, yaw]`` from ``q`` (yaw in (-pi, pi])."""
-        j = self.joint("base_yaw")
-        yaw = np.arctan2(q[j.idx_q + 1], q[j.idx_q]) if j.nq == 2 else q[j.idx_q]
-        return np.array([q[self.joint("base_x").idx_q], q[self.joint("base_y").idx_q], yaw])
+        """Base pose ``[x, y, yaw]`` from ``q`` (yaw in (-pi, pi] when the yaw joint is continuous)."""
+        return self.coordinates(q)[[self.joint(n).idx_v for n in ("base_x", "base_y", "base_yaw")]]
 
     def random_configuration(self, rng: np.random.Generator, yaw_turns: float = 3.0) -> np.ndarray:
-        """A random configuration within the arm limits, with a yaw over several turns."""
-        lo = self.model.lowerPositionLimit[self.arm_idx_q]
-        hi = self.model.upperPositionLimit[self.arm_idx_q]
+        """A random configuration within the arm limits (continuous joints over a turn), with a
+        yaw over several turns."""
+        lo, hi = self.arm_position_limits
+        lo, hi = np.where(np.isfinite(lo), lo, -np.pi), np.where(np.isfinite(hi), hi, np.pi)
         return self.configuration(
             x=rng.uniform(-20, 20),
             y=rng.uniform(-20, 20),

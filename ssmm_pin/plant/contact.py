@@ -73,8 +73,8 @@ class WheelContactModel:
         """Normal load of each wheel [N] (CasADi, 4 entries) from the CoM position."""
         r = self.robot
         com = sym.center_of_mass(q)
-        jx, jy, jyaw = r.joint("base_x"), r.joint("base_y"), r.joint("base_yaw")
-        c, s = q[jyaw.idx_q], q[jyaw.idx_q + 1]
+        jx, jy = r.joint("base_x"), r.joint("base_y")
+        c, s = r.heading(q)
         dx, dy = com[0] - q[jx.idx_q], com[1] - q[jy.idx_q]
         cx, cy = c * dx + s * dy, -s * dx + c * dy  # CoM in the base frame
         weight = sym.total_mass * float(-r.model.gravity.linear[2])
@@ -89,8 +89,7 @@ class WheelContactModel:
         """Per wheel (Jacobian rows of its world x, y velocity, v_long, v_lat); the base's heading
         and lateral directions; the normal loads; a zero generalized-force vector of q's type."""
         r = self.robot
-        jyaw = r.joint("base_yaw")
-        c, s = q[jyaw.idx_q], q[jyaw.idx_q + 1]
+        c, s = r.heading(q)
         heading, lateral = ca.vertcat(c, s), ca.vertcat(-s, c)
         J = sym.frames_jacobian(q)
         loads = self.normal_loads(sym, q)

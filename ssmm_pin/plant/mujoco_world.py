@@ -273,10 +273,6 @@ def mujoco_spec(robot, terrain: Terrain, contact: ContactParams, params: MujocoP
     base.add_freejoint(name="base")
     for name in robot.arm_joint_names:
         j = robot.joint(name)
-        if j.nq != 1:
-            raise ScenarioError(
-                f"mujoco world: arm joint '{name}' has nq = {j.nq}; only 1-DoF arm joints are supported"
-            )
         joint = spec.joint(name)
         joint.armature = float(robot.model.armature[j.idx_v])
         joint.damping = [float(robot.damping[j.idx_v]), 0.0, 0.0]  # linear (no polynomial terms)
@@ -438,10 +434,9 @@ class MujocoPlant:
         self._wheel_bodies = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"wheel_{w}") for w in WHEELS])
         self._arm_q = np.array([int(jnt[n].qposadr[0]) for n in robot.arm_joint_names])
         self._arm_v = np.array([int(jnt[n].dofadr[0]) for n in robot.arm_joint_names])
-        self._pin_arm_q = np.array([robot.joint(n).idx_q for n in robot.arm_joint_names])
         self._pin_arm_v = np.array([robot.joint(n).idx_v for n in robot.arm_joint_names])
         jx, jy, jyaw = (robot.joint(n) for n in PLANAR_JOINTS)
-        self._pin_xy_q, self._pin_yaw = (jx.idx_q, jy.idx_q), jyaw
+        self._pin_yaw = jyaw
         self._pin_xy_v = (jx.idx_v, jy.idx_v)
         self._b2 = float(robot.damping[jx.idx_v])
         self._b1 = float(robot.damping[jyaw.idx_v])
@@ -475,7 +470,7 @@ class MujocoPlant:
             z0 = self.base_height + float(np.max(self.terrain.height(wx, wy))) + 0.005
         d.qpos[self._base_q : self._base_q + 3] = [x, y, z0]
         d.qpos[self._base_q + 3 : self._base_q + 7] = [np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]
-        d.qpos[self._arm_q] = q0[self._pin_arm_q]
+        d.qpos[self._arm_q] = self.robot.arm_positions(q0)  # a continuous joint's hinge angle too
         self.t = 0.0
         self._slip = np.zeros(2)
         self._start = (np.full(7, np.nan), np.full(4, np.nan), np.full(3, np.nan))
@@ -522,12 +517,12 @@ class MujocoPlant:
         true robot's Pinocchio layout: what the controllers measure on our plant too."""
         d, r = self.data, self.robot
         R = self._rotation()
-        q = np.zeros(r.nq)
+        c = np.zeros(r.nv)  # every joint's position, then q on the manifold
+        c[list(self._pin_xy_v)] = d.qpos[self._base_q : self._base_q + 2]
+        c[self._pin_yaw.idx_v] = np.arctan2(R[1, 0], R[0, 0])
+        c[self._pin_arm_v] = d.qpos[self._arm_q]
+        q = r.from_coordinates(c)
         v = np.zeros(r.nv)
-        q[list(self._pin_xy_q)] = d.qpos[self._base_q : self._base_q + 2]
-        heading = R[:2, 0] / np.linalg.norm(R[:2, 0])
-        q[self._pin_yaw.idx_q : self._pin_yaw.idx_q + 2] = heading
-        q[self._pin_arm_q] = d.qpos[self._arm_q]
         v[list(self._pin_xy_v)] = d.qvel[self._base_v : self._base_v + 2]
         v[self._pin_yaw.idx_v] = (R @ d.qvel[self._base_v + 3 : self._base_v + 6])[2]
         v[self._pin_arm_v] = d.qvel[self._arm_v]

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+import pinocchio as pin
 
 from ssmm_pin.dynamics.codegen import compiled
 from ssmm_pin.errors import CompilationError, ScenarioError, SsmmError
@@ -203,8 +204,8 @@ class Plant:
         x = np.asarray(self._advance(x, u, self.last_mu, self.slip(self.t))).ravel()
         nq, nv = self.robot.nq, self.robot.nv
         self.q, self.v, self.work = x[:nq], x[nq : nq + nv], x[nq + nv :]
-        j = self.robot.joint("base_yaw")  # keep (cos, sin) on the unit circle against round-off
-        self.q[j.idx_q : j.idx_q + 2] /= np.hypot(*self.q[j.idx_q : j.idx_q + 2])
+        # Keep the continuous joints' (cos, sin) on the unit circle against round-off.
+        self.q = pin.normalize(self.robot.model, self.q)
         self.t += self.control_period
         if not np.all(np.isfinite(x)):
             raise SsmmError(f"plant: the state became non-finite at t = {self.t:.3f} s (input {u})")

@@ -107,15 +107,19 @@ def solve_ik(
         UnreachableTargetError: no start reaches the target within 1e-4 m; the message gives
             the target, its distance from the shoulder and the arm's reach.
     """
-    model = robot.model
-    lo = model.lowerPositionLimit[robot.arm_idx_q]
-    hi = model.upperPositionLimit[robot.arm_idx_q]
-    lo, hi = lo + margin * (hi - lo), hi - margin * (hi - lo)
+    lo, hi = robot.arm_position_limits
+    continuous = ~(np.isfinite(lo) & np.isfinite(hi))
+    # A continuous joint has no limits: its angle moves freely (within two turns, never reached)
+    # and is given back in (-pi, pi]; the starts cover one turn.
+    lo, hi = np.where(continuous, -2 * np.pi, lo), np.where(continuous, 2 * np.pi, hi)
+    span = np.where(continuous, 0.0, hi - lo)
+    lo, hi = lo + margin * span, hi - margin * span
+    start_lo, start_hi = np.where(continuous, -np.pi, lo), np.where(continuous, np.pi, hi)
     base = robot.frame_position(robot.configuration(), "base_link")
     goal = base + np.asarray(target, dtype=float)
     rng = np.random.default_rng(0)
     starts = [np.zeros(robot.n_arm) if q_arm0 is None else np.asarray(q_arm0, dtype=float)]
-    starts += [rng.uniform(lo, hi) for _ in range(15)]
+    starts += [rng.uniform(start_lo, start_hi) for _ in range(15)]
     best, best_err = None, np.inf
     for careful in (False, True):
         for qa in starts:
@@ -124,7 +128,7 @@ def solve_ik(
             if e < best_err:
                 best, best_err = qa, e
             if e < tol:
-                return best
+                return _wrapped(best, continuous)
     if best_err > 1e-4:
         dist = np.linalg.norm(np.asarray(target) - shoulder_position(robot))
         raise UnreachableTargetError(
@@ -132,7 +136,12 @@ def solve_ik(
             f"{dist:.4f} m from the shoulder, the arm's reach is {arm_reach(robot):.4f} m "
             f"(closest IK solution misses by {best_err:.4f} m within the joint limits)"
         )
-    return best
+    return _wrapped(best, continuous)
+
+
+def _wrapped(qa: np.ndarray, continuous: np.ndarray) -> np.ndarray:
+    """``qa`` with the continuous joints' angles in (-pi, pi]."""
+    return np.where(continuous, np.arctan2(np.sin(qa), np.cos(qa)), qa)
 
 
 #: Largest joint step [rad] of :func:`solve_ik`'s second pass.

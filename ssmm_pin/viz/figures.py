@@ -19,6 +19,14 @@ def _mark(ax, times):
         ax.axvline(t, color="0.6", lw=0.8, ls=":")
 
 
+def _arm_positions(res) -> np.ndarray:
+    """The run's arm positions (``arm``; a run folder written before it existed: the last
+    entries of ``q``, its arm joints all revolute then)."""
+    if "arm" in res.series:
+        return res["arm"]
+    return res["q"][:, -res["ref_arm"].shape[1] :]
+
+
 def tracking_figure(results: dict, path: Path, title: str = "") -> Path:
     """3 x 4 grid: base path, arm EE path, joint errors/efforts, base x/y errors and efforts."""
     fig, axes = plt.subplots(3, 4, figsize=(18, 11))
@@ -42,8 +50,7 @@ def tracking_figure(results: dict, path: Path, title: str = "") -> Path:
     for j in range(min(3, any_res["ref_arm"].shape[1])):
         ea, ua = axes[j, 2], axes[j, 3]
         for name, res in results.items():
-            iq = res["q"][:, -res["ref_arm"].shape[1] + j]
-            ea.plot(res["t"], res["ref_arm"][:, j] - iq, color=COLORS.get(name), lw=1)
+            ea.plot(res["t"], res["ref_arm"][:, j] - _arm_positions(res)[:, j], color=COLORS.get(name), lw=1)
             ua.plot(res["t"], res["u"][:, 2 + j], color=COLORS.get(name), lw=1)
         ea.set(xlabel="t [s]", ylabel=f"e theta_{j + 1} [rad]")
         ua.set(xlabel="t [s]", ylabel=f"{names[2 + j] if len(names) > 2 + j else f'tau_{j + 1}'} [N m]")

@@ -337,19 +337,18 @@ class RobotViewer:
             if len(self._trail) > 1:
                 self.add_line(f"{self.root}/{TRAIL_PATH}", np.array(self._trail), self.trail_color())
 
-    def targets(self, result) -> np.ndarray:
-        """World position of the arm's target at each instant (forward kinematics of the joint reference)."""
-        r = self.robot
-        out = np.zeros((len(result["t"]), 3))
-        for k, (q, arm) in enumerate(zip(result["q"], result["ref_arm"])):
-            qt = q.copy()
-            qt[r.arm_idx_q] = arm
-            out[k] = r.frame_position(qt)
-        return out
-
     def static_html(self) -> str:
         """The scene as a self-contained HTML page (three.js and geometry inlined)."""
         return self.vis.static_html()
+
+
+def arm_targets(robot, result) -> np.ndarray:
+    """World position of the arm's target at each instant of ``result`` [m]: the end effector at
+    the measured base with the arm at its joint reference (on the manifold: continuous joints too)."""
+    out = np.zeros((len(result["t"]), 3))
+    for k, (q, arm) in enumerate(zip(result["q"], result["ref_arm"])):
+        out[k] = robot.frame_position(robot.with_arm(q, arm))
+    return out
 
 
 def frame_indices(t: np.ndarray, fps: float) -> np.ndarray:
@@ -376,7 +375,7 @@ def animate_scene(entries: dict, fps: float = DEFAULT_FPS) -> int:
         viewer.add_overlays(res, np.minimum(idx, k_max))
         if "world_wheel_angle" in res.series:
             viewer.add_spokes()
-        targets.append(viewer.targets(res))
+        targets.append(arm_targets(viewer.robot, res))
     ground = first.series.get("world_ground")
     anim = anim_mod.Animation(default_framerate=fps)
     for frame_no, k in enumerate(idx):

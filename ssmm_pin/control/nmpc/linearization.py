@@ -107,15 +107,18 @@ def dynamics_linearization(ocp) -> ca.Function:
         qdot = ca.substitute(ca.jacobian(m.sym.integrate(q, h * v), h), h, 0)
         f = ca.vertcat(qdot, m.ode(x, u, th)[nv:])
         A, B = rk4_transfer(ca.jacobian(f, x), ca.jacobian(f, u), p.dt / p.substeps, p.substeps)
-        # The yaw as (cos, sin): only its tangent direction moves the robot (the exact step
-        # renormalizes); project the radial one out, or the linearization sees ABA with a
-        # scaled rotation and the RTI diverges.
-        yaw = r.joint("base_yaw")
-        if yaw.nq == 2:
-            i = yaw.idx_q
-            t = ca.vertcat(-q[i + 1], q[i])
-            Pi = ca.SX.eye(nx)
-            Pi[i : i + 2, i : i + 2] = ca.mtimes(t, t.T) / ca.dot(t, t)
+        # A continuous joint (the yaw, and any such arm joint) as (cos, sin): only its tangent
+        # direction moves the robot (the exact step renormalizes); project the radial one out, or
+        # the linearization sees ABA with a scaled rotation and the RTI diverges.
+        Pi, unit = ca.SX.eye(nx), False
+        for name in (*r.base_joint_names, *r.arm_joint_names):
+            j = r.joint(name)
+            if j.nq == 2:
+                i = j.idx_q
+                t = ca.vertcat(-q[i + 1], q[i])
+                Pi[i : i + 2, i : i + 2] = ca.mtimes(t, t.T) / ca.dot(t, t)
+                unit = True
+        if unit:
             A = ca.mtimes(A, Pi)
         fn = ca.Function("nmpc_dyn", [x, u, th], [m.step(x, u, th), A, B], SX_OPTS)
     return fn
@@ -345,9 +348,10 @@ def condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, ps=None, dps
         gam_idx[(j - 1) * nx : j * nx, i * nu : (i + 1) * nu] = pool.index(piece)
     gc = ca.vec(gbar)
     cs = ca.vec(C[:, 1:])
-    # Inequalities: arm joint limits on x_1..x_N, then the passivity rows; box on du.
+    # Inequalities: arm joint limits on x_1..x_N (joints that have limits), then the passivity
+    # rows; box on du.
     r = ocp.robot
-    arm = np.asarray(r.arm_idx_q)
+    arm = np.asarray(r.limited_arm_idx_q)
     lim = np.concatenate([k * nx + arm for k in range(N)])
     xs = ca.vertcat(*[W[k * nz : k * nz + nx] for k in range(1, N)], W[N * nz :])
     base = xs[lim.tolist()] + cs[lim.tolist()]

@@ -60,7 +60,6 @@ class Ocp:
     def _residuals(self) -> None:
         r, p, na = self.robot, self.params, self.robot.n_arm
         ix, iy, iw = (r.joint(n).idx_v for n in ("base_x", "base_y", "base_yaw"))
-        jyaw = r.joint("base_yaw")
         wq = np.sqrt([p.q_pos[0], p.q_pos[1], p.q_pos[1]] + arm_weights(p.q_pos, na))
         wv = np.sqrt([p.q_vel[0], p.q_vel[1], p.q_vel[1]] + arm_weights(p.q_vel, na))
         # Q_u on inputs normalized by their bounds (see NmpcParams.input_scaling).
@@ -71,11 +70,14 @@ class Ocp:
         wnv = np.sqrt([p.p_n_vel[0], p.p_n_vel[1], p.p_n_vel[1]] + arm_weights(p.p_n_vel, na))
         x, ref = ca.SX.sym("x", self.nx), ca.SX.sym("ref", self.nref)
         q, v = x[: r.nq], x[r.nq :]
-        c, s = q[jyaw.idx_q], q[jyaw.idx_q + 1]
+        c, s = r.heading(q)
         rc, rs = ca.cos(ref[2]), ca.sin(ref[2])
-        dx, dy = ref[0] - q[r.joint("base_x").idx_q], ref[1] - q[r.joint("base_y").idx_q]
-        e_yaw = ca.atan2(c * rs - s * rc, c * rc + s * rs)
-        pos_err = ca.vertcat(e_yaw, rc * dx + rs * dy, -rs * dx + rc * dy, ref[5:] - q[list(r.arm_idx_q)])
+        # Reference minus state on the configuration manifold (Pinocchio's difference): the
+        # heading error wrapped, continuous arm joints the short way round; the state's (cos, sin)
+        # pairs normalized (see Robot.normalized).
+        dq = self.model.sym.difference(r.normalized(q), self.reference_configuration(ref))
+        dx, dy = dq[ix], dq[iy]
+        pos_err = ca.vertcat(dq[iw], rc * dx + rs * dy, -rs * dx + rc * dy, dq[list(r.arm_idx_v)])
         fwd, lat = c * v[ix] + s * v[iy], -s * v[ix] + c * v[iy]
         vel_err = ca.vertcat(ref[4] - v[iw], ref[3] - fwd, -lat, -v[list(r.arm_idx_v)])
         self.stage_residual = ca.Function(
@@ -86,17 +88,23 @@ class Ocp:
         )
         self.input_weights = wu
 
+    def reference_configuration(self, ref):
+        """The configuration (SX) of a reference row ``[x, y, yaw, v, w, arm...]``: the neutral
+        configuration moved by the row's positions (Pinocchio's integrate)."""
+        r = self.robot
+        c = ca.SX.zeros(r.nv)
+        for k, name in enumerate(("base_x", "base_y", "base_yaw")):
+            c[r.joint(name).idx_v] = ref[k]
+        c[list(r.arm_idx_v)] = ref[5:]
+        return self.model.sym.integrate(ca.DM(r.configuration()), c)
+
     def _input_reference(self) -> None:
         """``u_ref`` along the reference: the nominal model's friction and ground resistance at the
         reference speeds and gravity on the arm (inertial terms left out)."""
         r, nu = self.robot, self.nu
         ix, iy, iw = (r.joint(n).idx_v for n in ("base_x", "base_y", "base_yaw"))
-        jyaw = r.joint("base_yaw")
         ref = ca.SX.sym("ref", self.nref)
-        q_ref = ca.SX(r.configuration())
-        q_ref[r.joint("base_x").idx_q], q_ref[r.joint("base_y").idx_q] = ref[0], ref[1]
-        q_ref[jyaw.idx_q], q_ref[jyaw.idx_q + 1] = ca.cos(ref[2]), ca.sin(ref[2])
-        q_ref[list(r.arm_idx_q)] = ref[5:]
+        q_ref = self.reference_configuration(ref)
         v_ref = ca.SX.zeros(r.nv)
         v_ref[ix], v_ref[iy], v_ref[iw] = ref[3] * ca.cos(ref[2]), ref[3] * ca.sin(ref[2]), ref[4]
         th = self.model.theta
@@ -148,8 +156,9 @@ class Ocp:
         self.G = ca.vertcat(*g)
         self.lbg, self.ubg = np.array(lbg), np.array(ubg)
         qlo, qhi = np.full(nx, -np.inf), np.full(nx, np.inf)
-        qlo[r.arm_idx_q] = r.model.lowerPositionLimit[r.arm_idx_q]
-        qhi[r.arm_idx_q] = r.model.upperPositionLimit[r.arm_idx_q]
+        limited = r.limited_arm_idx_q  # continuous joints have no position bound
+        qlo[limited] = r.model.lowerPositionLimit[limited]
+        qhi[limited] = r.model.upperPositionLimit[limited]
         free = np.full(nx, np.inf)
         lbx, ubx = [], []
         for k in range(N):
