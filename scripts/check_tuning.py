@@ -27,7 +27,6 @@ from tqdm import tqdm
 
 from ssmm_pin.control import PidGains
 from ssmm_pin.experiments import available_scenarios, load_scenario
-from ssmm_pin.experiments.folders import write_text_atomic
 from ssmm_pin.experiments.tuning import (
     GROUP_OBJECTIVE,
     KNOBS,
@@ -38,6 +37,7 @@ from ssmm_pin.experiments.tuning import (
     values_of,
     with_values,
 )
+from ssmm_pin.files import write_text_atomic
 
 #: The tests whose nominal cases the shipped gains were tuned on.
 TUNED_ON = ("circle-disturbance", "lemniscate-disturbance", "square-mismatch")

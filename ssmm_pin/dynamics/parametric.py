@@ -37,8 +37,6 @@ mismatched model or a Monte Carlo draw is a new value of ``theta`` (see
 from __future__ import annotations
 
 import hashlib
-import shutil
-import tempfile
 import time
 from pathlib import Path
 
@@ -47,8 +45,9 @@ import numpy as np
 import pinocchio as pin
 
 from ssmm_pin.dynamics.cache import cache_root, enforce_limit, entry_lock, log_build, touch
-from ssmm_pin.dynamics.symbolic import SYMGEN_VERSION, _generate_with_symgen, _input_map_function
+from ssmm_pin.dynamics.symbolic import SYMGEN_VERSION, _generate_with_symgen, _input_map_function, check_generated
 from ssmm_pin.errors import ModelStructureError, SymbolicBackendError
+from ssmm_pin.files import atomic_folder
 
 #: The functions :func:`parametric_functions` returns.
 PARAMETRIC_NAMES = (
@@ -141,19 +140,9 @@ def parametric_functions(model: pin.Model) -> dict[str, ca.Function]:
 
 def _generate(model: pin.Model, folder: Path) -> None:
     """The compiled generator's parametric functions into ``folder`` (temporary folder, then rename)."""
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".tmp-", dir=folder.parent))
-    try:
+    with atomic_folder(folder) as tmp:
         _generate_with_symgen(model, tmp, ("--parametric",))
-        missing = [n for n in PARAMETRIC_NAMES if not (tmp / f"{n}.casadi").is_file()]
-        if missing:
-            raise SymbolicBackendError(f"ssmm-symgen --parametric did not produce {missing} in {tmp}")
-        if folder.exists():
-            shutil.rmtree(folder)
-        tmp.rename(folder)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+        check_generated(tmp, PARAMETRIC_NAMES, "ssmm-symgen --parametric")
 
 
 class ParametricDynamics:
@@ -188,8 +177,7 @@ class ParametricDynamics:
         self.n_full = full.size
         self.free = np.flatnonzero(full != 0.0)
         self.key = self._key(robot, self.free)
-        all_names = parameter_names(model) + [f"damping[{k}]" for k in range(model.nv)]
-        self.names = [all_names[i] for i in self.free]
+        self.names = [self._full_names(model)[i] for i in self.free]
         self.theta = ca.SX.sym("theta", self.free.size)
         p = ca.SX.zeros(self.n_full)
         for k, i in enumerate(self.free):
@@ -204,6 +192,10 @@ class ParametricDynamics:
     @staticmethod
     def _full_vector(robot) -> np.ndarray:
         return np.concatenate([parameter_vector(robot.model), robot.damping])
+
+    @staticmethod
+    def _full_names(model: pin.Model) -> list[str]:
+        return parameter_names(model) + [f"damping[{k}]" for k in range(model.nv)]
 
     @staticmethod
     def _key(robot, free: np.ndarray) -> str:
@@ -235,8 +227,8 @@ class ParametricDynamics:
         full = self._full_vector(robot)
         outside = np.setdiff1d(np.flatnonzero(full != 0.0), self.free)
         if outside.size:
-            all_names = parameter_names(robot.model) + [f"damping[{k}]" for k in range(robot.model.nv)]
-            bad = {all_names[i]: float(full[i]) for i in outside[:5]}
+            names = self._full_names(robot.model)
+            bad = {names[i]: float(full[i]) for i in outside[:5]}
             raise ModelStructureError(
                 f"{robot!r}: parameters {bad} are zero in the structure these functions were built "
                 "for; build its own ParametricDynamics.for_robot"

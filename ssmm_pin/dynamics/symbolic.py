@@ -20,7 +20,6 @@ import os
 import shutil
 import subprocess
 import sysconfig
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +29,7 @@ import pinocchio as pin
 
 from ssmm_pin.dynamics.cache import cache_root, enforce_limit, entry_lock, log_build, touch
 from ssmm_pin.errors import SymbolicBackendError
+from ssmm_pin.files import atomic_folder
 
 #: Bump when the set or meaning of the generated functions changes (invalidates caches).
 SYMGEN_VERSION = "1"
@@ -174,24 +174,22 @@ def generate_functions(model: pin.Model) -> tuple[dict[str, ca.Function], str, P
 
 
 def _generate_into(model: pin.Model, backend: str, folder: Path) -> None:
-    """Generate the functions of ``model`` into ``folder`` (temporary folder, then rename)."""
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".tmp-", dir=folder.parent))
-    try:
+    """Generate the functions of ``model`` into ``folder`` (temporary folder, then rename; an
+    incomplete entry of an older crash is replaced)."""
+    with atomic_folder(folder) as tmp:
         if backend == "pinocchio.casadi":
             for name, fn in _generate_with_pinocchio_casadi(model).items():
                 (tmp / f"{name}.casadi").write_text(fn.serialize())
         else:
             _generate_with_symgen(model, tmp)
-        missing = [n for n in FUNCTION_NAMES if not (tmp / f"{n}.casadi").is_file()]
-        if missing:
-            raise SymbolicBackendError(f"backend {backend} did not produce {missing} in {tmp}")
-        if folder.exists():  # an incomplete entry (an older crash): replaced
-            shutil.rmtree(folder)
-        tmp.rename(folder)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+        check_generated(tmp, FUNCTION_NAMES, f"backend {backend}")
+
+
+def check_generated(folder: Path, names, producer: str) -> None:
+    """Raise :class:`SymbolicBackendError` unless ``folder`` holds ``<name>.casadi`` for every name."""
+    missing = [n for n in names if not (folder / f"{n}.casadi").is_file()]
+    if missing:
+        raise SymbolicBackendError(f"{producer} did not produce {missing} in {folder}")
 
 
 @dataclass(frozen=True)

@@ -10,9 +10,9 @@ from pathlib import Path
 
 from ssmm_pin.control import CONTROLLERS, make_controller
 from ssmm_pin.experiments.effort import holding_effort
-from ssmm_pin.experiments.folders import write_text_atomic
 from ssmm_pin.experiments.metrics import REPORTED
 from ssmm_pin.experiments.runner import Result, run
+from ssmm_pin.files import write_text_atomic
 from ssmm_pin.model.urdf import default_urdf_path
 from ssmm_pin.model.variants import PAPER_MISMATCH, mismatched_robot
 

@@ -18,8 +18,8 @@ import numpy as np
 
 from ssmm_pin.control.base import zero_non_finite
 from ssmm_pin.errors import ResultError, RunAborted, ScenarioError, SsmmError
-from ssmm_pin.experiments.folders import atomic_folder
 from ssmm_pin.experiments.metrics import compute_metrics
+from ssmm_pin.files import atomic_folder
 from ssmm_pin.plant import Plant
 from ssmm_pin.plant.world import World
 

@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from ssmm_pin.errors import ScenarioError
-from ssmm_pin.experiments.folders import write_text_atomic
 from ssmm_pin.experiments.metrics import REPORTED
+from ssmm_pin.files import write_text_atomic
 
 #: Columns whose values depend on the machine's load, not on the run (left out of comparisons).
 TIMING_COLUMNS = ("solve_time_ms_median", "solve_time_ms_p95", "realtime_factor")

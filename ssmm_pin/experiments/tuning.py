@@ -414,7 +414,7 @@ def write_tune_folder(result: TuneResult, out: Path) -> Path:
     (written to a temporary folder, then renamed into place)."""
     import csv
 
-    from ssmm_pin.experiments.folders import atomic_folder
+    from ssmm_pin.files import atomic_folder
     from ssmm_pin.viz.figures import tuning_figure
 
     with atomic_folder(out) as tmp:

@@ -163,6 +163,16 @@ class Robot:
         return np.array([self._joints[n].idx_v for n in self.arm_joint_names], dtype=int)
 
     @cached_property
+    def base_idx_v(self) -> list[int]:
+        """Indices of ``base_x``, ``base_y``, ``base_yaw`` in ``v`` (and in :meth:`coordinates`)."""
+        return [self._joints[n].idx_v for n in BASE_JOINTS]
+
+    @cached_property
+    def continuous_idx_q(self) -> list[int]:
+        """First index in ``q`` of every continuous joint's (cos, sin) pair (the yaw's included)."""
+        return [j.idx_q for j in self._joints.values() if j.nq == 2]
+
+    @cached_property
     def content_hash(self) -> str:
         """Hash of the model's full content (used to key caches of generated code)."""
         return hashlib.sha256(self.model.saveToString().encode()).hexdigest()[:16]
@@ -211,11 +221,8 @@ class Robot:
         if not isinstance(q, (ca.SX, ca.MX)):
             return pin.normalize(self.model, np.asarray(q, dtype=float))
         out = ca.vertcat(q)
-        for name in (*self.base_joint_names, *self.arm_joint_names):
-            j = self._joints[name]
-            if j.nq == 2:
-                pair = q[j.idx_q : j.idx_q + 2]
-                out[j.idx_q : j.idx_q + 2] = pair / ca.norm_2(pair)
+        for i in self.continuous_idx_q:
+            out[i : i + 2] = q[i : i + 2] / ca.norm_2(q[i : i + 2])
         return out
 
     def arm_positions(self, q: np.ndarray) -> np.ndarray:
@@ -254,14 +261,14 @@ class Robot:
     def configuration(self, x: float = 0.0, y: float = 0.0, yaw: float = 0.0, arm=None) -> np.ndarray:
         """Configuration ``q`` from a base pose (x, y [m], yaw [rad]) and arm positions [rad]."""
         c = np.zeros(self.nv)
-        c[[self.joint(n).idx_v for n in ("base_x", "base_y", "base_yaw")]] = (x, y, yaw)
+        c[self.base_idx_v] = (x, y, yaw)
         if arm is not None:
             c[self.arm_idx_v] = np.asarray(arm, dtype=float)
         return self.from_coordinates(c)
 
     def base_pose(self, q: np.ndarray) -> np.ndarray:
         """Base pose ``[x, y, yaw]`` from ``q`` (yaw in (-pi, pi] when the yaw joint is continuous)."""
-        return self.coordinates(q)[[self.joint(n).idx_v for n in ("base_x", "base_y", "base_yaw")]]
+        return self.coordinates(q)[self.base_idx_v]
 
     def random_configuration(self, rng: np.random.Generator, yaw_turns: float = 3.0) -> np.ndarray:
         """A random configuration within the arm limits (continuous joints over a turn), with a

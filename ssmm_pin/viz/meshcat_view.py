@@ -456,7 +456,7 @@ def write_html(results, robot, path: str | Path, fps: float = DEFAULT_FPS, terra
         animate_scene({n: (viewers[n], runs[n]) for n in runs}, fps)
         html = vis.static_html()
     config = page_config(viewers, np.column_stack([first["ref_x"], first["ref_y"]]), follow)
-    from ssmm_pin.experiments.folders import write_text_atomic
+    from ssmm_pin.files import write_text_atomic
 
     return write_text_atomic(path, with_view(html, config))
 
@@ -494,7 +494,7 @@ class ViewServer:
 
     def set_page(self, config: dict) -> None:
         """The robots, path box and camera of the page."""
-        from ssmm_pin.experiments.folders import write_text_atomic
+        from ssmm_pin.files import write_text_atomic
 
         write_text_atomic(self.page_path, live_page(config))
 

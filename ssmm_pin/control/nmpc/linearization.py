@@ -110,15 +110,11 @@ def dynamics_linearization(ocp) -> ca.Function:
         # A continuous joint (the yaw, and any such arm joint) as (cos, sin): only its tangent
         # direction moves the robot (the exact step renormalizes); project the radial one out, or
         # the linearization sees ABA with a scaled rotation and the RTI diverges.
-        Pi, unit = ca.SX.eye(nx), False
-        for name in (*r.base_joint_names, *r.arm_joint_names):
-            j = r.joint(name)
-            if j.nq == 2:
-                i = j.idx_q
+        if r.continuous_idx_q:
+            Pi = ca.SX.eye(nx)
+            for i in r.continuous_idx_q:
                 t = ca.vertcat(-q[i + 1], q[i])
                 Pi[i : i + 2, i : i + 2] = ca.mtimes(t, t.T) / ca.dot(t, t)
-                unit = True
-        if unit:
             A = ca.mtimes(A, Pi)
         fn = ca.Function("nmpc_dyn", [x, u, th], [m.step(x, u, th), A, B], SX_OPTS)
     return fn

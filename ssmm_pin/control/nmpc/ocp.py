@@ -93,8 +93,7 @@ class Ocp:
         configuration moved by the row's positions (Pinocchio's integrate)."""
         r = self.robot
         c = ca.SX.zeros(r.nv)
-        for k, name in enumerate(("base_x", "base_y", "base_yaw")):
-            c[r.joint(name).idx_v] = ref[k]
+        c[r.base_idx_v] = ref[:3]
         c[list(r.arm_idx_v)] = ref[5:]
         return self.model.sym.integrate(ca.DM(r.configuration()), c)
 

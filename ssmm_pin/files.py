@@ -1,4 +1,4 @@
-"""Result folders and files written whole or not at all."""
+"""Files and folders written whole or not at all: results, generated code, caches."""
 
 from __future__ import annotations
 
