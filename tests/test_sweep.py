@@ -181,6 +181,7 @@ def test_a_signal_stops_the_sweep_and_its_workers_within_5_s(tmp_path, backend, 
     assert took <= 5.0, f"{how}: the sweep took {took:.1f} s to stop"
     assert proc.returncode == 130, out_text
     assert "run the same command again to resume" in out_text
+    assert "Traceback" not in out_text, out_text  # the workers leave Ctrl-C to the main process
     rows = read_table(out / "results.csv")  # complete rows only, every one finished
     assert 2 <= len(rows) < 40 and all(r["status"] == "ok" for r in rows)
     time.sleep(0.5)

@@ -18,6 +18,7 @@ import json
 import os
 import signal
 import tempfile
+import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -157,10 +158,19 @@ def _raise_interrupt(*_):
     raise KeyboardInterrupt
 
 
+def _worker_signals() -> None:
+    """Worker start-up: Ctrl-C to the process group is the main process's to handle (it stops
+    the workers); a worker that took it would die mid-run with a traceback of its own, and a Dask
+    nanny would start it again. SIGTERM ends a worker (a forked one inherits the main process's
+    handler, which would only interrupt the run in hand)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def _run_pool(spec, todo, finished, workers: int) -> None:
     """The runs on a local process pool; on an interrupt the pending runs are cancelled and the
     workers terminated (``shutdown`` alone would wait for every queued run)."""
-    pool = ProcessPoolExecutor(max_workers=workers)
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_signals)
     try:
         futures = [pool.submit(run_point, spec, p) for p in todo]
         for fut in as_completed(futures):
@@ -180,9 +190,14 @@ def _run_pool(spec, todo, finished, workers: int) -> None:
 
 def _run_dask(spec, todo, finished, workers: int, scheduler: str | None) -> None:
     """The runs on Dask (a scheduler's cluster, or a LocalCluster of ``workers`` processes); on an
-    interrupt the futures are cancelled and a LocalCluster closed."""
-    from dask.distributed import Client, LocalCluster
+    interrupt the futures are cancelled; a LocalCluster's workers are killed, not restarted by
+    their nannies, before it is closed (a restarted worker would outlive the sweep)."""
+    from dask.distributed import Client, LocalCluster, WorkerPlugin
     from dask.distributed import as_completed as dask_completed
+
+    class WorkerSignals(WorkerPlugin):
+        def setup(self, worker):  # runs on the worker process's main thread
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     cluster = (
         None
@@ -192,16 +207,41 @@ def _run_dask(spec, todo, finished, workers: int, scheduler: str | None) -> None
     client = Client(scheduler or cluster)
     futures = []
     try:
+        if cluster is not None:
+            client.register_plugin(WorkerSignals(), name="ssmm-pin-worker-signals")
         futures = [client.submit(run_point, spec, p, pure=False) for p in todo]
         for fut in dask_completed(futures):
             finished(fut.result())
     except BaseException:
-        client.cancel(futures, force=True)
+        if cluster is None:
+            client.cancel(futures, force=True)
+        else:
+            _kill_local_workers(cluster)
         raise
     finally:
         client.close(timeout=2)
         if cluster is not None:
             cluster.close(timeout=2)
+
+
+def _kill_local_workers(cluster, wait: float = 2.0) -> None:
+    """Kill a LocalCluster's worker processes at once, their nannies told first not to restart
+    them (a run cannot be cancelled mid-step anyway; its row is simply not written)."""
+    import logging
+
+    logging.getLogger("distributed").setLevel(logging.ERROR)  # "lost computed tasks": we know
+    nannies = list(cluster.workers.values())
+    for nanny in nannies:
+        nanny.close_gracefully(reason="sweep interrupted")
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        for pid in [n.pid for n in nannies if n.is_alive()]:
+            try:
+                os.kill(pid, sig)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + wait / 2
+        while time.monotonic() < deadline and any(n.is_alive() for n in nannies):
+            time.sleep(0.05)
 
 
 def sweep(
