@@ -29,8 +29,10 @@ CFLAGS = ("-O2", "-fPIC", "-shared", "-march=native")
 #: generated files at -O2, e.g. the NMPC of a 6-joint arm).
 FALLBACK_LEVELS = ("-O1", "-O0")
 #: Generated sources larger than this [bytes] start at -O1: gcc's time at -O2/-O3 grows much
-#: faster than the code's speed on the straight-line code of larger arms (minutes for a 7-DoF NMPC).
-LARGE_SOURCE = 4_000_000
+#: faster than the code's speed on very large straight-line code. The NMPCs of the 6-7 DoF arms
+#: are 5-7 MB since the plan's passivity rows call the step instead of inlining it (z1: -O3 in
+#: 80 s and 0.90 ms per QP, where its 16 MB source took 115 s at -O1 for 1.28 ms).
+LARGE_SOURCE = 10_000_000
 
 
 def _key(functions: list[ca.Function], flags: tuple[str, ...]) -> str:
@@ -38,6 +40,7 @@ def _key(functions: list[ca.Function], flags: tuple[str, ...]) -> str:
     for f in functions:
         h.update(f.serialize().encode())
     h.update(" ".join(flags).encode())
+    h.update(str(LARGE_SOURCE).encode())  # it decides the level a large source is compiled at
     h.update(ca.__version__.encode())
     return h.hexdigest()[:20]
 

@@ -16,6 +16,7 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
+from ssmm_pin.control.nmpc.ocp import broadcast_map
 from ssmm_pin.control.nmpc.params import CONDENSED, PASSIVITY_EPS
 from ssmm_pin.dynamics.codegen import compiled
 from ssmm_pin.errors import CompilationError
@@ -120,11 +121,6 @@ def dynamics_linearization(ocp) -> ca.Function:
     return fn
 
 
-def broadcast_map(fn: ca.Function, n: int) -> ca.Function:
-    """``fn`` mapped over ``n`` stages, its last input (the model parameters) shared by all."""
-    return fn.map(f"{fn.name()}_map", "serial", n, [fn.n_in() - 1], [])
-
-
 @dataclass(frozen=True)
 class QpFunctions:
     """The RTI's functions of one OCP (compiled together when possible).
@@ -227,17 +223,8 @@ def qp_functions(ocp) -> QpFunctions:
     funs = [fn, dyn, ocp.model.step]  # the warm start's rollout needs the step alone
     if p.passivity:
         # One stage's passivity row at (x, u, F(x, u)): the nonlinear value the second-order
-        # correction compares with the QP's linear model of it.
-        funs.append(
-            ca.Function(
-                "nmpc_passivity_stage",
-                [x, u, th],
-                [ocp.passivity_row(x, u, ocp.model.step(x, u, th), th)],
-                ["x", "u", "theta"],
-                ["p"],
-            )
-        )
-        funs.append(ocp.passivity_rows)
+        # correction compares with the QP's linear model of it; and the plan's N rows.
+        funs += [ocp.passivity_stage, ocp.passivity_rows]
     codegen = False
     if p.codegen:
         try:

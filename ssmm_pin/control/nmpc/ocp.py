@@ -17,6 +17,11 @@ import numpy as np
 from ssmm_pin.control.nmpc.params import PASSIVITY_EPS, NmpcParams, arm_weights
 
 
+def broadcast_map(fn: ca.Function, n: int) -> ca.Function:
+    """``fn`` mapped over ``n`` stages, its last input (the model parameters) shared by all."""
+    return fn.map(f"{fn.name()}_map", "serial", n, [fn.n_in() - 1], [])
+
+
 class Ocp:
     """The OCP of eq. 9 on a nominal model.
 
@@ -35,6 +40,8 @@ class Ocp:
         uref: ``(ref, theta) -> u_ref``: what the nominal model needs to hold the reference motion.
         passivity_row: ``(x, u, xn, theta) -> V(xn) - V(x) - dt/2 (v + vn)^T B(q) u`` [J] (eq. 10-14,
             trapezoidal supplied energy); constrained ``<= PASSIVITY_EPS`` with ``xn = F(x, u)``.
+        passivity_stage: ``(x, u, theta) -> passivity_row(x, u, F(x, u), theta)``: one stage's row
+            of the NLP (``None`` without passivity).
         passivity_rows: ``(w, p) -> (N,)``: the NLP's passivity rows at a plan (``None`` without).
         objective: ``(w, p) -> 1/2 ||residual||^2``.
         lbx, ubx, lbg, ubg: bounds of ``w`` and of the NLP's constraints ``g``.
@@ -173,12 +180,22 @@ class Ocp:
         self.constraints = ca.Function("constraints", [W, P], [self.G], ["w", "p"], ["g"])
         # The NLP's passivity rows at a plan (x_{k+1} = F(x_k, u_k): the energy balance of the
         # plan's inputs on the nominal model): what the stats report.
-        self.passivity_rows = None
+        # Both call the step (MX) rather than inline it: expanded, the N rows were 533 000 lines of
+        # generated C for z1's arm, a third of its NMPC's source and of its compile time.
+        self.passivity_stage = self.passivity_rows = None
         if p.passivity:
-            rows = [prow(xs[k], us[k], step(xs[k], us[k], TH), TH) for k in range(N)]
-            self.passivity_rows = ca.Function(
-                "nmpc_passivity", [W, P], [ca.vertcat(*rows)], ["w", "p"], ["rows"]
-            ).expand()
+            X, U, TH1 = ca.MX.sym("x", nx), ca.MX.sym("u", self.nu), ca.MX.sym("theta", self.ntheta)
+            self.passivity_stage = ca.Function(
+                "nmpc_passivity_stage",
+                [X, U, TH1],
+                [prow(X, U, step(X, U, TH1), TH1)],
+                ["x", "u", "theta"],
+                ["p"],
+            )
+            Xs = ca.horzcat(*xs[:N])
+            Us = ca.horzcat(*us)
+            rows = broadcast_map(self.passivity_stage, N)(Xs, Us, TH)
+            self.passivity_rows = ca.Function("nmpc_passivity", [W, P], [rows.T], ["w", "p"], ["rows"])
         self.nlp = {"x": W, "p": P, "f": 0.5 * ca.sumsqr(residual), "g": self.G}
 
     # ------------------------------------------------------------------ layout
