@@ -245,6 +245,19 @@ def qp_functions(ocp) -> QpFunctions:
     )
 
 
+def symmetric_congruence(a, P):
+    """``a^T P a`` for a symmetric ``P`` (SX), each entry below the diagonal computed once and
+    mirrored: ``P a`` and half of ``a^T (P a)``, 3/4 of the products of the plain
+    ``mtimes([a.T, P, a])`` (which cannot know that ``P`` is symmetric)."""
+    n = a.shape[1]
+    M = ca.mtimes(P, a)
+    out = ca.SX(n, n)
+    for j in range(n):
+        for i in range(j, n):
+            out[i, j] = out[j, i] = ca.dot(a[:, i], M[:, j])
+    return out
+
+
 def condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, ps=None, dps=None) -> ca.Function:
     """``nmpc_qp_condensed(w, p)``: the RTI's QP with the states eliminated (``dx = Gam du + c``).
 
@@ -277,7 +290,7 @@ def condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, ps=None, dps
         "nmpc_cond_back",
         [Pk, lk, a, b, h, g, ck],
         [
-            Qk + ca.mtimes([a.T, Pk, a]),
+            Qk + symmetric_congruence(a, Pk),
             qk + ca.mtimes(Qk, ck) + ca.mtimes(a.T, lk),
             Sk + ca.mtimes(BP, a),
             Rk + ca.mtimes(BP, b),
