@@ -117,7 +117,11 @@ def dynamics_linearization(ocp) -> ca.Function:
                 t = ca.vertcat(-q[i + 1], q[i])
                 Pi[i : i + 2, i : i + 2] = ca.mtimes(t, t.T) / ca.dot(t, t)
             A = ca.mtimes(A, Pi)
-        fn = ca.Function("nmpc_dyn", [x, u, th], [m.step(x, u, th), A, B], SX_OPTS)
+        # The step as calls of the ODE (m.step is an MX function), beside one SX function of the
+        # sensitivities: inlined, the step's 8 ODE evaluations made the stage's code 3x longer.
+        sens = ca.Function("nmpc_sens", [x, u, th], [A, B], SX_OPTS)
+        X, U, TH = ca.MX.sym("x", nx), ca.MX.sym("u", nu), ca.MX.sym("theta", th.numel())
+        fn = ca.Function("nmpc_dyn", [X, U, TH], [m.step(X, U, TH), *sens(X, U, TH)])
     return fn
 
 
