@@ -1,9 +1,10 @@
 """NMPC (default RTI) wall time per control step against the arm's DoF: the paper's 3R arm,
 z1 (6), panda (7), kinova (6, three continuous joints) and so100 (5; its registry loader adds a
 free flyer, so its URDF is mounted by path) on the base, 10 s of circle with disturbances each,
-in one run.
+in one run. Each closed loop runs ``--repeat`` times (the same controller, reset): the row is the
+run with the lowest median (the machines are shared; a slow hour moves every figure by 2x).
 
-    python scripts/bench_arms.py [--duration 10] [--arms 3r,z1,panda,kinova,so100]
+    python scripts/bench_arms.py [--duration 10] [--arms 3r,z1,panda,kinova,so100] [--repeat 3]
 """
 
 from __future__ import annotations
@@ -24,7 +25,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--arms", default="3r,z1,panda,kinova,so100")
+    ap.add_argument(
+        "--repeat", type=int, default=3, help="closed loops per arm; the one with the lowest median is shown"
+    )
     args = ap.parse_args(argv)
+    if args.repeat < 1:
+        ap.error(f"--repeat: needs >= 1 run, got {args.repeat}")
     scen = load_scenario("circle-disturbance").with_duration(args.duration)
     print(
         f"{'arm':6s} {'DoF':>4s} {'build [s]':>9s} {'median [ms]':>12s} {'p95 [ms]':>9s} {'failures':>9s} {'RMS base [m]':>13s}"
@@ -34,13 +40,20 @@ def main(argv=None) -> int:
         start = time.perf_counter()
         ctrl = NmpcController(robot)
         build = time.perf_counter() - start
-        m = run(scen, ctrl, robot, progress=False).metrics
+        runs = []
+        for _ in range(args.repeat):
+            ctrl.reset()
+            runs.append(run(scen, ctrl, robot, progress=False).metrics)
+        m = min(runs, key=lambda r: r["solve_time_ms_median"])
         print(
             f"{arm:6s} {robot.n_arm:4d} {build:9.1f} {m['solve_time_ms_median']:12.2f} {m['solve_time_ms_p95']:9.2f} "
             f"{m['solver_failures']:9d} {m['rms_position_error_b']:13.3f}",
             flush=True,
         )
-    print("(build: generating and compiling the QP data, cached on disk after the first run)")
+    print(
+        f"(build: generating and compiling the QP data, cached on disk after the first run; each row: the run "
+        f"with the lowest median of {args.repeat})"
+    )
     return 0
 
 
