@@ -15,6 +15,7 @@ import csv
 import hashlib
 import itertools
 import json
+import logging
 import os
 import signal
 import tempfile
@@ -197,7 +198,7 @@ def _run_dask(spec, todo, finished, workers: int, scheduler: str | None) -> None
 
     class WorkerSignals(WorkerPlugin):
         def setup(self, worker):  # runs on the worker process's main thread
-            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            _worker_signals()
 
     cluster = (
         None
@@ -206,6 +207,8 @@ def _run_dask(spec, todo, finished, workers: int, scheduler: str | None) -> None
     )
     client = Client(scheduler or cluster)
     futures = []
+    log = logging.getLogger("distributed")
+    level = log.level
     try:
         if cluster is not None:
             client.register_plugin(WorkerSignals(), name="ssmm-pin-worker-signals")
@@ -213,23 +216,24 @@ def _run_dask(spec, todo, finished, workers: int, scheduler: str | None) -> None
         for fut in dask_completed(futures):
             finished(fut.result())
     except BaseException:
+        log.setLevel(logging.ERROR)  # a stopped sweep's "lost computed tasks" warnings: known
         if cluster is None:
             client.cancel(futures, force=True)
         else:
             _kill_local_workers(cluster)
         raise
     finally:
-        client.close(timeout=2)
-        if cluster is not None:
-            cluster.close(timeout=2)
+        try:
+            client.close(timeout=2)
+            if cluster is not None:
+                cluster.close(timeout=2)
+        finally:
+            log.setLevel(level)
 
 
 def _kill_local_workers(cluster, wait: float = 2.0) -> None:
     """Kill a LocalCluster's worker processes at once, their nannies told first not to restart
     them (a run cannot be cancelled mid-step anyway; its row is simply not written)."""
-    import logging
-
-    logging.getLogger("distributed").setLevel(logging.ERROR)  # "lost computed tasks": we know
     nannies = list(cluster.workers.values())
     for nanny in nannies:
         nanny.close_gracefully(reason="sweep interrupted")
