@@ -161,8 +161,9 @@ def test_the_nmpc_reproduces_its_recorded_step_and_closed_loop(robot):
     state where a passivity correction is active, and the same 3 s closed loop under the paper's
     disturbances. First recorded by the single-module NMPC: this test passed against it after the
     package split (commit ddb2bc7); re-recorded when the corrections were meant to change
-    (commit 2c1ce20) and when the RTI was given its step-size criterion (``rti_step_tol``), it
-    now guards the controller against unintended change."""
+    (commit 2c1ce20), when the RTI was given its step-size criterion (``rti_step_tol``) and when
+    its QP came to be solved exactly on a predicted active set, it now guards the controller
+    against unintended change."""
     gold = np.load(GOLDEN)
     ctrl = NmpcController(robot)
     p = gold["p"]
@@ -209,6 +210,7 @@ def test_equality_step_of_the_corrections_equals_proxqp_on_the_inequality_qp(rng
     """The corrections' direct solve (active rows as equalities, a row whose multiplier turns
     negative dropped) against ProxQP on the same inequality-constrained QP."""
     import proxsuite
+    from scipy.linalg import cho_factor
 
     from ssmm_pin.control.nmpc import CondensedRti
 
@@ -226,7 +228,52 @@ def test_equality_step_of_the_corrections_equals_proxqp_on_the_inequality_qp(rng
     active = np.flatnonzero(qp.results.z > 1e-8)
     assert active.size >= 1
     candidates = np.union1d(active, [m - 1])  # one row more than ProxQP's active set
-    system = CondensedRti.active_set_system(H, g, C, candidates)
+    system = CondensedRti.active_set_system(cho_factor(H), g, C, candidates)
     du = CondensedRti._equality_step(system, b[candidates])
     assert np.abs(du - qp.results.x).max() < 1e-7
     assert CondensedRti._feasible(du, C, -1e20 * np.ones(m), b, -1e20 * np.ones(n), 1e20 * np.ones(n))
+
+
+def test_the_predicted_active_set_solve_equals_proxqp_with_rows_and_box_active(rng):
+    """``_Qp.solve`` (the QP on a predicted active set, amended one constraint at a time, ProxQP as
+    the fallback) against ProxQP alone, on random QPs whose solutions hold rows at their upper and
+    lower bounds and inputs on their box: the same solution and active set from the right guess,
+    from none and from a wrong one; without ProxQP from the right guess, and from none when the
+    active set is at most ``ACTIVE_SET_CHANGES`` constraints away."""
+    import proxsuite
+
+    from ssmm_pin.control.nmpc.solvers import ACTIVE_SET_CHANGES, PREDICTED, CondensedRti, _Qp, working_set
+
+    class Rti:  # what _Qp asks of its solver when it falls back to ProxQP
+        qp = None
+        proxqp = CondensedRti.proxqp
+
+    n, m = 14, 6
+    predicted, sides = 0, set()
+    for trial in range(20):
+        L = rng.normal(size=(n, n))
+        H, g = L @ L.T + n * np.eye(n), 5.0 * rng.normal(size=n)
+        C = rng.normal(size=(m, n))
+        free = -np.linalg.solve(H, g)
+        hi = C @ free + rng.uniform(0.2, 1.0, m)
+        lo = C @ free - rng.uniform(0.2, 1.0, m)
+        hi[0], lo[1] = lo[0] + 0.1, hi[1] - 0.1  # row 0 holds the step back from above, row 1 from below
+        lb, ub = free - 1.0, free + 1.0
+        ub[trial % n] = free[trial % n] - 0.2  # and an input sits on its box
+        qp = proxsuite.proxqp.dense.QP(n, 0, m, True)
+        qp.settings.eps_abs = 1e-10
+        qp.init(H, g, None, None, C, lo, hi, lb, ub)
+        qp.solve()
+        assert qp.results.info.status == proxsuite.proxqp.PROXQP_SOLVED
+        truth = working_set(qp.results.z)
+        sides.update(truth)
+        for guess in (truth, (), ((m - 1, 1), (m + 3, -1))):
+            du, z, status = _Qp(Rti(), H, g, C, lo, hi, lb, ub).solve(guess)
+            if guess == truth or (guess == () and len(truth) <= ACTIVE_SET_CHANGES):
+                assert status == PREDICTED, (trial, guess)
+            predicted += status == PREDICTED
+            tol = 1e-7 if status == PREDICTED else 1e-5  # the fallback's ProxQP runs at eps_abs = 1e-6
+            assert np.abs(du - qp.results.x).max() < tol, (trial, guess, status)
+            assert working_set(z) == truth, (trial, guess, status)
+    assert predicted < 60  # some wrong guesses did need ProxQP: the fallback was exercised
+    assert {(0, 1), (1, -1)} <= sides and any(j >= m for j, _ in sides)  # rows at both sides, the box

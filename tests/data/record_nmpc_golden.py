@@ -1,8 +1,10 @@
 """Records ``nmpc_golden.npz``: what the default NMPC does. First recorded by the single-module
 ``ssmm_pin/control/nmpc.py`` to check its split into a package (commit ddb2bc7), re-recorded when
-the passivity corrections were meant to change (commit 2c1ce20), and again when the real-time
+the passivity corrections were meant to change (commit 2c1ce20), again when the real-time
 iteration was given its step-size criterion (``rti_step_tol``; with ``rti_step_tol=inf`` the
-previous recording is reproduced to 1e-12).
+previous recording is reproduced to 1e-12), and when the QP came to be solved exactly on its
+predicted active set instead of by ProxQP to 1e-6 (the recorded step reproduced to 1e-7, the
+3 s closed loop moved by 1.8e-4 N m).
 
     python tests/data/record_nmpc_golden.py
 

@@ -130,9 +130,12 @@ class QpFunctions:
     """The RTI's functions of one OCP (compiled together when possible).
 
     Attributes:
-        qp: ``nmpc_qp_condensed(w, p) -> H, g, C_T, lo, hi, lb, ub, Gam, c`` (the condensed QP
-            in the inputs' steps ``du``; ``dx = Gam du + c``) or, for a sparse QP solver,
-            ``nmpc_qp_data(w, p) -> H, g, A, G`` (rows ``A dw + G`` within ``lbg, ubg``).
+        qp: ``nmpc_qp_condensed(w, p) -> H, g, C_T, lo, hi, lb, ub, A, B, c`` (the condensed QP
+            in the inputs' steps ``du``, the stages' sensitivities and the states' free response
+            ``c``) or, for a sparse QP solver, ``nmpc_qp_data(w, p) -> H, g, A, G`` (rows
+            ``A dw + G`` within ``lbg, ubg``).
+        states: ``nmpc_cond_states(A, B, c, du) -> dx``: the states' steps of a condensed QP step
+            ``du`` (:func:`condensed_states`; ``None`` for a sparse QP).
         dynamics: ``nmpc_dyn(x, u, theta) -> F, A, B``.
         step: the prediction step ``F(x, u, theta)`` alone (the warm start's rollout).
         passivity_stage: ``(x, u, theta) -> p(x, u, F(x, u))``, one stage's passivity row, or
@@ -143,6 +146,7 @@ class QpFunctions:
     """
 
     qp: ca.Function
+    states: ca.Function | None
     dynamics: ca.Function
     step: ca.Function
     passivity_stage: ca.Function | None
@@ -224,7 +228,10 @@ def qp_functions(ocp) -> QpFunctions:
         fn = ca.Function(
             "nmpc_qp_data", [W, P], [H, gvec, ca.vertcat(*rows), ca.vertcat(*values)], ["w", "p"], ["H", "g", "A", "G"]
         )
+    states = condensed_states(ocp) if p.qp_solver == CONDENSED else None
     funs = [fn, dyn, ocp.model.step]  # the warm start's rollout needs the step alone
+    if states is not None:
+        funs.append(states)
     if p.passivity:
         # One stage's passivity row at (x, u, F(x, u)): the nonlinear value the second-order
         # correction compares with the QP's linear model of it; and the plan's N rows.
@@ -237,12 +244,14 @@ def qp_functions(ocp) -> QpFunctions:
             codegen = True
         except CompilationError as exc:
             warnings.warn(f"NMPC runs its QP data interpreted (slower): {exc}", RuntimeWarning, stacklevel=2)
+    named = {f.name(): f for f in funs}
     return QpFunctions(
         qp=funs[0],
+        states=named.get("nmpc_cond_states"),
         dynamics=funs[1],
         step=funs[2],
-        passivity_stage=funs[3] if p.passivity else None,
-        passivity_rows=funs[4] if p.passivity else None,
+        passivity_stage=named.get("nmpc_passivity_stage"),
+        passivity_rows=named.get("nmpc_passivity"),
         lbg=np.array(lbg),
         ubg=np.array(ubg),
         codegen=codegen,
@@ -260,6 +269,24 @@ def symmetric_congruence(a, P):
         for i in range(j, n):
             out[i, j] = out[j, i] = ca.dot(a[:, i], M[:, j])
     return out
+
+
+def condensed_states(ocp) -> ca.Function:
+    """``nmpc_cond_states(A, B, c, du) -> dx``: the states' steps ``dx_1..dx_N`` (stacked) of a
+    condensed QP step ``du``: ``c`` (the free response) plus ``e_{k+1} = A_k e_k + B_k du_k`` from
+    ``e_0 = 0``, i.e. ``Gam du + c`` without forming ``Gam`` (N nx x N nu, the largest output
+    the QP data had: gathering it cost more than this recursion)."""
+    N, nx, nu = ocp.params.horizon, ocp.nx, ocp.nu
+    e, a, b, u = ca.SX.sym("e", nx), ca.SX.sym("A", nx, nx), ca.SX.sym("B", nx, nu), ca.SX.sym("du", nu)
+    stage = ca.Function("nmpc_cond_state", [e, a, b, u], [ca.mtimes(a, e) + ca.mtimes(b, u)], SX_OPTS)
+    A, B, c, du = (
+        ca.MX.sym("A", nx, N * nx),
+        ca.MX.sym("B", nx, N * nu),
+        ca.MX.sym("c", N * nx),
+        ca.MX.sym("du", N * nu),
+    )
+    es = stage.mapaccum("nmpc_cond_states_acc", N)(ca.MX.zeros(nx), A, B, ca.reshape(du, nu, N))
+    return ca.Function("nmpc_cond_states", [A, B, c, du], [ca.vec(es) + c], ["A", "B", "c", "du"], ["dx"])
 
 
 def condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, ps=None, dps=None) -> ca.Function:
@@ -372,9 +399,9 @@ def condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, ps=None, dps
         hi = ca.vertcat(hi, PASSIVITY_EPS - pp)
     src = pool.vector()
     # C transposed: its NumPy view ``C_T.T`` is then row-major, as ProxQP stores it (no copy).
-    Hc, Gam, CmT = pool.gather(src, hc), pool.gather(src, gam_idx), pool.gather(src, cm.T)
+    Hc, CmT = pool.gather(src, hc), pool.gather(src, cm.T)
     u0 = ca.vec(Us)
     umax = ca.DM(np.tile(ocp.u_max, N))
-    outs = [Hc, gc, CmT, lo, hi, -umax - u0, umax - u0, Gam, cs]
-    names = ["H", "g", "C_T", "lo", "hi", "lb", "ub", "Gam", "c"]
+    outs = [Hc, gc, CmT, lo, hi, -umax - u0, umax - u0, ca.densify(As), Bs, cs]
+    names = ["H", "g", "C_T", "lo", "hi", "lb", "ub", "A", "B", "c"]
     return ca.Function("nmpc_qp_condensed", [W, P], outs, ["w", "p"], names)

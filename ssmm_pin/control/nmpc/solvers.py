@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 import proxsuite
+from scipy.linalg.lapack import get_lapack_funcs
 
 from ssmm_pin.control.nmpc.linearization import QpFunctions
 from ssmm_pin.control.nmpc.params import PASSIVITY_EPS
@@ -27,6 +28,10 @@ SOC_TOL = 1e-7
 FEAS_TOL = 1e-7
 #: Range of measured slopes (row against its bound) the secant corrections trust; else slope 1.
 SECANT_SLOPES = (0.05, 20.0)
+#: Changes of a start's active set (one constraint in or out) before ProxQP solves the QP.
+ACTIVE_SET_CHANGES = 4
+#: Status of a QP solved on its predicted active set (not by ProxQP).
+PREDICTED = "PREDICTED_ACTIVE_SET"
 
 
 @dataclass
@@ -52,8 +57,136 @@ def _non_finite(w0: np.ndarray) -> Solution:
     return Solution(w0, False, "non-finite linearization", 0)
 
 
+# LAPACK's Cholesky factorization and solve, called directly (scipy.linalg's checking wrappers
+# cost as much as the factorization of z1's 160 x 160 Hessian).
+_POTRF, _POTRS = get_lapack_funcs(("potrf", "potrs"), dtype=np.float64)
+
+
+def cho_factor(H: np.ndarray):
+    """The upper Cholesky factor of the symmetric ``H`` as ``(factor, lower=False)`` (the layout of
+    ``scipy.linalg.cho_factor``), or ``None`` if ``H`` is not numerically positive definite."""
+    c, info = _POTRF(H, lower=False, clean=False)
+    return (c, False) if info == 0 else None
+
+
+def cho_solve(factor, b: np.ndarray) -> np.ndarray:
+    """``H^-1 b`` from ``cho_factor(H)`` (or ``scipy.linalg.cho_factor``'s)."""
+    x, info = _POTRS(factor[0], b, lower=factor[1])
+    if info != 0:
+        raise np.linalg.LinAlgError(f"potrs: argument {-info} is invalid")
+    return x
+
+
+def working_set(z: np.ndarray) -> tuple:
+    """The active set of a QP's multipliers ``z`` (ProxQP's: rows, then the box; positive at an
+    upper bound): ``((constraint, side), ...)``, side +1 upper, -1 lower."""
+    return tuple((int(j), 1 if z[j] > 0 else -1) for j in np.flatnonzero(np.abs(z) > ACTIVE_TOL))
+
+
+class _Qp:
+    """The condensed QP of one SQP iteration (views of the QP data) and its two solvers: the
+    equality-constrained QP of a predicted active set on ``H``'s Cholesky factor (made once, when
+    first needed), and ProxQP. Rows ``lo <= C du <= hi``, box ``lb <= du <= ub``."""
+
+    def __init__(self, rti, H, g, C, lo, hi, lb, ub):
+        self.rti, self.H, self.g, self.C, self.lo, self.hi, self.lb, self.ub = rti, H, g, C, lo, hi, lb, ub
+        self.iterations = 0  # ProxQP's, over this QP's solves
+        self._factor, self._factored, self._loaded = None, False, False
+
+    @property
+    def factor(self):
+        """``cho_factor(H)``, or ``None`` when ``H`` is not numerically positive definite."""
+        if not self._factored:
+            self._factored = True
+            self._factor = cho_factor(self.H.T)  # H.T: H's own column-major array, no copy to Fortran order
+        return self._factor
+
+    def solve(self, guess: tuple, hi: np.ndarray | None = None):
+        """The QP (upper row bounds ``hi``, else its own) from the active set ``guess``, then from
+        no active constraint: each start is amended up to ``ACTIVE_SET_CHANGES`` times (the most
+        violated constraint joins, or the constraint with the most wrongly signed multiplier
+        leaves) until it is the QP's KKT point; else ProxQP. Returns (du, z, status); du is
+        ``None`` if it failed."""
+        hi = self.hi if hi is None else hi
+        if self.factor is not None:
+            tried = set()
+            for ws in dict.fromkeys((guess, ())):
+                for _ in range(ACTIVE_SET_CHANGES + 1):
+                    if ws in tried:
+                        break
+                    tried.add(ws)
+                    solution, ws = self.on_working_set(ws, hi)
+                    if solution is not None:
+                        return (*solution, PREDICTED)
+        return self.by_proxqp(hi)
+
+    def on_working_set(self, ws: tuple, hi: np.ndarray) -> tuple:
+        """The equality-constrained QP of the active set ``ws``: ``((du, z), ws)`` if it is the QP's
+        KKT point (feasible within ``FEAS_TOL``, multipliers of their sides' sign), else ``(None,
+        amended)`` with the amended active set: without the constraint of the most wrongly signed
+        multiplier, or with the most violated constraint."""
+        C, g = self.C, self.g
+        m, n = C.shape
+        if ws:
+            idx = np.array([j for j, _ in ws])
+            side = np.array([s for _, s in ws], dtype=float)
+            rows = idx < m
+            CW = np.zeros((idx.size, n))
+            CW[rows] = C[idx[rows]]
+            CW[~rows, idx[~rows] - m] = 1.0
+            b = np.where(side > 0, np.concatenate([hi, self.ub])[idx], np.concatenate([self.lo, self.lb])[idx])
+            X = cho_solve(self.factor, np.column_stack([g, CW.T]))
+            Hg, Y = X[:, 0], X[:, 1:]
+            try:
+                zW = np.linalg.solve(CW @ Y, -(b + CW @ Hg))
+            except np.linalg.LinAlgError:  # dependent constraints
+                return None, ()
+            signed = side * zW
+            if np.any(signed < -ACTIVE_TOL):
+                drop = int(np.argmin(signed))
+                return None, ws[:drop] + ws[drop + 1 :]
+            du = -Hg - Y @ zW
+        else:
+            du = -cho_solve(self.factor, g)
+        if not np.isfinite(du.sum()):
+            return None, ()
+        Cdu = C @ du
+        excess = np.concatenate([Cdu - hi, du - self.ub, self.lo - Cdu, self.lb - du])
+        worst = int(np.argmax(excess))
+        if excess[worst] > FEAS_TOL:
+            j = worst % (m + n)
+            return None, tuple(sorted((*ws, (j, 1 if worst < m + n else -1))))
+        z = np.zeros(m + n)
+        if ws:
+            z[idx] = zW
+        return (du, z), ws
+
+    def by_proxqp(self, hi: np.ndarray):
+        """The QP by ProxQP: loaded with this QP on the first call, then only its bounds move."""
+        if self._loaded:
+            qp = self.rti.qp
+            qp.update(l=self.lo, u=hi, l_box=self.lb, u_box=self.ub)  # same H and rows: no new factorization
+            qp.solve()
+        else:
+            qp = self.rti.proxqp(self.H, self.g, self.C, self.lo, hi, self.lb, self.ub)
+            self._loaded = True
+        res = qp.results
+        self.iterations += res.info.iter
+        if res.info.status != proxsuite.proxqp.PROXQP_SOLVED or not np.isfinite(res.x.sum()):
+            return None, None, res.info.status.name
+        return res.x.copy(), res.z.copy(), res.info.status.name
+
+
 class CondensedRti:
-    """One RTI step on the condensed QP, solved by proxsuite's dense ProxQP (warm-started).
+    """One RTI step on the condensed QP: a predicted active set, else proxsuite's dense ProxQP.
+
+    The QP is first solved on the active set of the previous step's QP (then on no active
+    constraint): one Cholesky factorization of ``H`` (LAPACK) and the equality-constrained QP of
+    that set. Its solution is taken only if it is the QP's KKT point: every bound and row holds
+    (``FEAS_TOL``) and every multiplier has the sign of its side. Otherwise ProxQP (warm-started)
+    solves the QP. On this OCP the active set rarely changes from one control step to the next, so
+    ProxQP runs in a few percent of the steps (``extras["qp_iterations"]`` is 0 for a predicted
+    one); both give the same solution, to ProxQP's tolerance (tested).
 
     After a step in which a passivity row is active, that row's bound is shifted by its
     linearization error at the new plan (the nonlinear row minus its linear model along the step)
@@ -66,18 +199,22 @@ class CondensedRti:
     def __init__(self, ocp, functions: QpFunctions):
         self.ocp, self.params = ocp, ocp.params
         self.qp_data = BufferedFunction(functions.qp)
+        self.states = BufferedFunction(functions.states)
         self.passivity_stage = (
             BufferedFunction(functions.passivity_stage) if functions.passivity_stage is not None else None
         )
-        self.qp = None
+        self.reset()
 
     def reset(self) -> None:
         self.qp = None
+        #: The active set of the last QP: ((constraint, side), ...), constraints numbered as
+        #: ProxQP's multipliers ``z`` (rows, then the box on ``du``), side +1 upper, -1 lower.
+        self.working = ()
 
-    def plan_of_step(self, w0: np.ndarray, pvec: np.ndarray, du: np.ndarray, Gam, c) -> np.ndarray:
-        """The plan ``w0 + dw`` of a condensed QP step ``du`` (states ``dx = Gam du + c``)."""
+    def plan_of_step(self, w0: np.ndarray, pvec: np.ndarray, du: np.ndarray, dx: np.ndarray) -> np.ndarray:
+        """The plan ``w0 + dw`` of a condensed QP step ``du`` whose states move by ``dx``
+        (:attr:`states`)."""
         N, nx, nu, nz = self.ocp.N, self.ocp.nx, self.ocp.nu, self.ocp.nz
-        dx = Gam @ du + c
         w = w0.copy()
         Zw = w[: N * nz].reshape(N, nz)
         Zw[:, nx:] += du.reshape(N, nu)
@@ -87,15 +224,37 @@ class CondensedRti:
         return w
 
     def solve(self, w0: np.ndarray, pvec: np.ndarray) -> Solution:
-        N, nu = self.ocp.N, self.ocp.nu
-        H, g, C_T, lo, hi, lb, ub, Gam, c = self.qp_data(w0, pvec)
+        H, g, C_T, lo, hi, lb, ub, A, B, c = self.qp_data(w0, pvec)
+        dx_of = lambda du: self.states(A, B, c, du)[0]  # noqa: E731
         # Row-major views, as ProxQP stores its matrices (H is symmetric: H.T is H).
         H, C = H.T, C_T.T
         if not np.isfinite(H.sum() + C_T.sum() + g.sum()):  # any NaN or inf makes the sum one
             return _non_finite(w0)
+        qp = _Qp(self, H, g, C, lo, hi, lb, ub)
+        du, z, status = qp.solve(self.working)
+        found = du is not None
+        qp_iterations = qp.iterations
+        socs, settled = 0, True
+        if found:
+            self.working = working_set(z)
+            if self.passivity_stage is not None and self.params.passivity_soc:
+                du, socs, found, settled = self._passivity_corrections(w0, pvec, qp, du, z, dx_of)
+        else:
+            du = np.zeros_like(g)
+        return Solution(
+            self.plan_of_step(w0, pvec, du, dx_of(du)),
+            found,
+            status,
+            1,
+            {"qp_iterations": qp_iterations, "socs": socs, "settled": settled},
+        )
+
+    def proxqp(self, H, g, C, lo, hi, lb, ub):
+        """ProxQP (made on the first call, then updated) on the QP; returns it solved."""
         qp = self.qp
         if qp is None:
-            qp = self.qp = proxsuite.proxqp.dense.QP(N * nu, 0, C.shape[0], True)
+            n = H.shape[0]
+            qp = self.qp = proxsuite.proxqp.dense.QP(n, 0, C.shape[0], True)
             qp.settings.eps_abs = 1e-6
             qp.settings.max_iter = 200
             qp.settings.verbose = False
@@ -103,22 +262,9 @@ class CondensedRti:
         else:
             qp.update(H, g, None, None, C, lo, hi, lb, ub)
         qp.solve()
-        res = qp.results
-        du = res.x
-        found = res.info.status == proxsuite.proxqp.PROXQP_SOLVED and bool(np.isfinite(du.sum()))
-        qp_iterations = res.info.iter
-        socs, settled = 0, True
-        if found and self.passivity_stage is not None and self.params.passivity_soc:
-            du, socs, found, settled = self._passivity_corrections(w0, pvec, H, g, C, lo, hi, lb, ub, Gam, c)
-        return Solution(
-            self.plan_of_step(w0, pvec, du, Gam, c),
-            found,
-            qp.results.info.status.name,
-            1,
-            {"qp_iterations": qp_iterations, "socs": socs, "settled": settled},
-        )
+        return qp
 
-    def _passivity_corrections(self, w0, pvec, H, g, C, lo, hi, lb, ub, Gam, c):
+    def _passivity_corrections(self, w0, pvec, qp: _Qp, du, z, dx_of):
         """Row k's linear model along the step is ``l_k(du) = pp_k + C_k du`` (``pp_k = eps -
         hi_k``); at the new plan the row is ``p_k``, so its model is off by ``e_k = p_k - l_k(du)``.
         The QP is re-solved with ``l_k(du') + e_k <= eps`` for the active rows (only bounds
@@ -127,21 +273,20 @@ class CondensedRti:
         response to its bound measured by the last two corrections) instead of slope 1.
 
         When the passivity rows are the QP's only active constraints (the usual case), the
-        re-solve keeps that active set and solves its equality-constrained QP directly (``H``
-        solved once per active set; a row whose multiplier turns negative leaves the set); the
-        result is checked against every bound and row, and ProxQP re-solves whenever the check
-        fails or another constraint is active. Returns (the corrected step ``du``, corrections,
-        found, settled); on a failed re-solve, the last good step."""
-        N, qp = self.ocp.N, self.qp
+        re-solve keeps that active set and solves its equality-constrained QP directly (``H``'s
+        factor reused, one system per active set; a row whose multiplier turns negative leaves the
+        set); the result is checked against every bound and row. Whenever the check fails or
+        another constraint is active, the QP is solved again as in :meth:`solve` (its last active
+        set, else ProxQP). Returns (the corrected step ``du``, corrections, found, settled); on a
+        failed re-solve, the last good step. ``du, z``: the QP's solution and multipliers."""
+        N, C = self.ocp.N, qp.C
         n_rows = C.shape[0]
         first = n_rows - N  # the passivity rows follow the joint-limit rows
-        du = qp.results.x.copy()
-        hi_soc = hi.copy()
+        hi_soc = qp.hi.copy()
         history: dict[int, tuple[float, float]] = {}  # row -> (its bound, its excess) one correction ago
         solved: dict[tuple, tuple] = {}  # active set -> its system (active_set_system)
         n = 0
         while True:
-            z = qp.results.z
             active = first + np.flatnonzero(z[first:n_rows] > ACTIVE_TOL)
             direct = not (np.any(np.abs(z[:first]) > ACTIVE_TOL) or np.any(np.abs(z[n_rows:]) > ACTIVE_TOL))
             history = {i: h for i, h in history.items() if i in active}
@@ -151,9 +296,10 @@ class CondensedRti:
                 if n == self.params.passivity_soc:
                     return du, n, True, False
                 shift = 0.0
+                dx = dx_of(du)
                 for i in active:
                     k = i - first
-                    stage = self._stage(k, w0, pvec, du, Gam, c)
+                    stage = self._stage(k, w0, pvec, du, dx)
                     row = float(self.passivity_stage(*stage, self.ocp.theta(pvec))[0][0])
                     excess = row - PASSIVITY_EPS  # the row's distance above eps at this bound (0: settled)
                     new = PASSIVITY_EPS - row + float(C[i] @ du)  # the plain correction
@@ -173,34 +319,33 @@ class CondensedRti:
                 if direct:
                     key = tuple(active)
                     if key not in solved:
-                        solved[key] = self.active_set_system(H, g, C, active)
+                        solved[key] = self.active_set_system(qp.factor, qp.g, C, active)
                     step = self._equality_step(solved[key], hi_soc[active])
-                    if step is not None and not self._feasible(step, C, lo, hi_soc, lb, ub):
+                    if step is not None and not self._feasible(step, C, qp.lo, hi_soc, qp.lb, qp.ub):
                         step = None
                 if step is None:
-                    break  # ProxQP decides the active set
+                    break  # the active set changes
                 du = step
-            qp.update(l=lo, u=hi_soc, l_box=lb, u_box=ub)  # same H and rows: no new factorization of H
-            qp.solve()
-            if qp.results.info.status != proxsuite.proxqp.PROXQP_SOLVED or not np.isfinite(qp.results.x.sum()):
+            new, z, _ = qp.solve(working_set(z), hi_soc)
+            if new is None:
                 return du, n, False, False
-            du = qp.results.x.copy()
+            du = new
 
-    def _stage(self, k, w0, pvec, du, Gam, c) -> tuple[np.ndarray, np.ndarray]:
-        """``(x_k, u_k)`` of the plan of the step ``du`` (only stage k's rows of ``Gam``)."""
+    def _stage(self, k, w0, pvec, du, dx) -> tuple[np.ndarray, np.ndarray]:
+        """``(x_k, u_k)`` of the plan of the step ``du`` whose states move by ``dx``."""
         nx, nu, nz = self.ocp.nx, self.ocp.nu, self.ocp.nz
         u = w0[k * nz + nx : (k + 1) * nz] + du[k * nu : (k + 1) * nu]
         if k == 0:
             return pvec[:nx], u
-        rows = slice((k - 1) * nx, k * nx)
-        return w0[k * nz : k * nz + nx] + Gam[rows] @ du + c[rows], u
+        return w0[k * nz : k * nz + nx] + dx[(k - 1) * nx : k * nx], u
 
     @staticmethod
-    def active_set_system(H, g, C, active) -> tuple:
+    def active_set_system(factor, g, C, active) -> tuple:
         """What the corrections' direct solves on the rows ``active`` need, computed once per active
-        set: ``H^-1 g``, ``Y = H^-1 C_A^T``, ``S = C_A Y`` and ``C_A H^-1 g``, and a cache of
-        inverses of ``S``'s principal blocks."""
-        X = np.linalg.solve(H, np.column_stack([g, C[active].T]))
+        set from ``H``'s Cholesky factor (:func:`cho_factor`): ``H^-1 g``, ``Y = H^-1
+        C_A^T``, ``S = C_A Y`` and ``C_A H^-1 g``, and a cache of inverses of ``S``'s principal
+        blocks."""
+        X = cho_solve(factor, np.column_stack([g, C[active].T]))
         Hg, Y = X[:, 0], X[:, 1:]
         CA = C[active]
         return Hg, Y, CA @ Y, CA @ Hg, {}
