@@ -277,3 +277,45 @@ def test_the_predicted_active_set_solve_equals_proxqp_with_rows_and_box_active(r
             assert working_set(z) == truth, (trial, guess, status)
     assert predicted < 60  # some wrong guesses did need ProxQP: the fallback was exercised
     assert {(0, 1), (1, -1)} <= sides and any(j >= m for j, _ in sides)  # rows at both sides, the box
+
+
+def test_the_hand_written_condensing_kernel_equals_its_sx_twin(robot, problem):
+    """The compiled QP data (its forward sweep in kernels.condensing_columns, hand-written C) and
+    the interpreted one (the same sweep as SX ``mapaccum`` s) give the same QP, to round-off, at
+    plans of a closed loop under the paper's disturbances."""
+    ref, x0 = problem
+    compiled, interpreted = NmpcController(robot), NmpcController(robot, NmpcParams(codegen=False))
+    assert compiled.codegen and not interpreted.codegen
+    reference = BufferedFunction(interpreted.rti.qp_data.function)
+    scen = load_scenario("circle-disturbance").with_duration(1.5)
+    run(scen, compiled, robot, progress=False)  # a disturbed plan to linearize at
+    p, rows = compiled.ocp.parameters(1.5, x0, ref)
+    w0 = compiled.warm_start(x0, rows)
+    got = [np.array(o) for o in compiled.rti.qp_data(w0, p)]
+    want = [np.array(o) for o in reference(w0, p)]
+    names = [compiled.rti.qp_data.function.name_out(i) for i in range(len(got))]
+    for name, a, b in zip(names, got, want):
+        assert np.abs(a - b).max() <= 1e-10 * max(1.0, np.abs(b).max()), name
+    H = got[0]
+    assert np.abs(H - H.T).max() <= 1e-12 * np.abs(H).max() and np.abs(np.tril(H, -compiled.ocp.nu)).max() > 0
+
+
+def test_without_a_working_c_compiler_the_nmpc_runs_interpreted_and_says_so(robot, problem, tmp_path, monkeypatch):
+    """``CC`` fails (an empty cache, so nothing compiled is found): the condensing kernel and the QP
+    data library both fall back, each with a RuntimeWarning naming the compiler's failure, and
+    the interpreted step gives the compiled step's plan."""
+    ref, x0 = problem
+    compiled = NmpcController(robot)
+    p, rows = compiled.ocp.parameters(0.0, x0, ref)
+    w0 = compiled.warm_start(x0, rows)
+    want = compiled.rti.solve(w0, p).w
+    monkeypatch.setenv("CC", "false")
+    monkeypatch.setenv("SSMM_PIN_CACHE", str(tmp_path))
+    with pytest.warns(RuntimeWarning) as caught:
+        ctrl = NmpcController(robot)
+    said = " ".join(str(w.message) for w in caught)
+    assert "condenses with generated code only" in said and "runs its QP data interpreted" in said
+    assert "false failed" in said
+    assert not ctrl.codegen
+    sol = ctrl.rti.solve(w0, p)
+    assert sol.found and np.abs(sol.w - want).max() < 1e-9 * np.abs(want).max()

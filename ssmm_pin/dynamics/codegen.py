@@ -25,6 +25,8 @@ from ssmm_pin.errors import CompilationError
 
 #: Compiler flags. -O2 keeps the compile of large expression graphs within a minute.
 CFLAGS = ("-O2", "-fPIC", "-shared", "-march=native")
+#: Flags of hand-written kernels (small loops, which -O3 vectorizes).
+KERNEL_CFLAGS = ("-O3", "-fPIC", "-shared", "-march=native")
 #: Optimization levels tried in turn when the compiler fails (gcc 12 can crash on very large
 #: generated files at -O2, e.g. the NMPC of a 6-joint arm).
 FALLBACK_LEVELS = ("-O1", "-O0")
@@ -35,34 +37,40 @@ FALLBACK_LEVELS = ("-O1", "-O0")
 LARGE_SOURCE = 10_000_000
 
 
-def _key(functions: list[ca.Function], flags: tuple[str, ...]) -> str:
+def _key(functions: list[ca.Function], flags: tuple[str, ...], sources: tuple[str, ...] = ()) -> str:
     h = hashlib.sha256()
     for f in functions:
         h.update(f.serialize().encode())
+    for src in sources:
+        h.update(src.encode())
     h.update(" ".join(flags).encode())
     h.update(str(LARGE_SOURCE).encode())  # it decides the level a large source is compiled at
     h.update(ca.__version__.encode())
     return h.hexdigest()[:20]
 
 
-def compiled(functions: list[ca.Function], name: str, flags: tuple[str, ...] = CFLAGS) -> dict[str, ca.Function]:
+def compiled(
+    functions: list[ca.Function], name: str, flags: tuple[str, ...] = CFLAGS, sources: tuple[str, ...] = ()
+) -> dict[str, ca.Function]:
     """Compile ``functions`` into one shared library ``name`` and return them loaded from it.
 
     Args:
         functions: CasADi functions with distinct names.
         name: a label for the library (its file is ``<cache>/codegen/<name>-<hash>.so``).
         flags: C compiler flags.
+        sources: C sources compiled into the same library (the hand-written externals the
+            functions call, e.g. :func:`~ssmm_pin.control.nmpc.kernels.condensing_columns`).
 
     Raises:
         CompilationError: the compiler is missing or fails; the message has its output.
     """
     folder = cache_root() / "codegen"
     folder.mkdir(parents=True, exist_ok=True)
-    lib = folder / f"{name}-{_key(functions, flags)}.so"
+    lib = folder / f"{name}-{_key(functions, flags, sources)}.so"
     with entry_lock(lib):  # a second process building the same library waits, then loads it
         if not lib.is_file():
             start = time.perf_counter()
-            _build(functions, name, flags, folder, lib)
+            _build(functions, name, flags, folder, lib, sources)
             log_build("codegen", lib.name, time.perf_counter() - start)
     touch(lib)
     loaded = {f.name(): ca.external(f.name(), str(lib)) for f in functions}
@@ -70,24 +78,31 @@ def compiled(functions: list[ca.Function], name: str, flags: tuple[str, ...] = C
     return loaded
 
 
-def _build(functions, name: str, flags: tuple[str, ...], folder: Path, lib: Path) -> None:
-    """Generate and compile ``functions`` into ``lib`` (temporary folder, then rename)."""
+def _build(functions, name: str, flags: tuple[str, ...], folder: Path, lib: Path, sources=()) -> None:
+    """Generate and compile ``functions`` (and the C ``sources``) into ``lib`` (temporary folder,
+    then rename)."""
     cc = os.environ.get("CC", "cc")
     if shutil.which(cc) is None:
         raise CompilationError(f"no C compiler '{cc}' on PATH (set $CC) to compile {name}")
     with tempfile.TemporaryDirectory(dir=folder, prefix=".tmp-") as tmp:
-        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-        for f in functions:
-            gen.add(f)
-        gen.generate(tmp + os.sep)
+        files = []
+        if functions:
+            gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+            for f in functions:
+                gen.add(f)
+            gen.generate(tmp + os.sep)
+            files.append(Path(tmp) / f"{name}.c")
+        for i, src in enumerate(sources):
+            files.append(Path(tmp) / f"{name}_extra{i}.c")
+            files[-1].write_text(src)
         out = Path(tmp) / f"{name}.so"
         levels = [flags] + [tuple(level if f.startswith("-O") else f for f in flags) for level in FALLBACK_LEVELS]
-        if (Path(tmp) / f"{name}.c").stat().st_size > LARGE_SOURCE:
+        if files[0].stat().st_size > LARGE_SOURCE:
             levels = levels[1:]
         errors = []
         for attempt in levels:
             proc = subprocess.run(
-                [cc, *attempt, str(Path(tmp) / f"{name}.c"), "-o", str(out), "-lm"],
+                [cc, *attempt, *map(str, files), "-o", str(out), "-lm"],
                 capture_output=True,
                 text=True,
             )
@@ -97,6 +112,24 @@ def _build(functions, name: str, flags: tuple[str, ...], folder: Path, lib: Path
         else:
             raise CompilationError(f"{cc} failed on {name}.c with every flag set: {' | '.join(errors)}")
         os.replace(out, lib)
+
+
+def compiled_source(source: str, name: str, flags: tuple[str, ...] = KERNEL_CFLAGS) -> Path:
+    """The shared library of the C ``source`` (compiled once, cached as ``compiled``'s are).
+
+    Raises:
+        CompilationError: the compiler is missing or fails; the message has its output.
+    """
+    folder = cache_root() / "codegen"
+    folder.mkdir(parents=True, exist_ok=True)
+    lib = folder / f"{name}-{_key([], flags, (source,))}.so"
+    with entry_lock(lib):
+        if not lib.is_file():
+            start = time.perf_counter()
+            _build([], name, flags, folder, lib, (source,))
+            log_build("codegen", lib.name, time.perf_counter() - start)
+    touch(lib)
+    return lib
 
 
 class BufferedFunction:

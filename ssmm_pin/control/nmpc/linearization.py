@@ -16,6 +16,7 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
+from ssmm_pin.control.nmpc.kernels import condensing_columns
 from ssmm_pin.control.nmpc.ocp import broadcast_map
 from ssmm_pin.control.nmpc.params import CONDENSED, PASSIVITY_EPS
 from ssmm_pin.dynamics.codegen import compiled
@@ -209,8 +210,17 @@ def qp_functions(ocp) -> QpFunctions:
     for _ in range(N):
         lbg += [0.0] * nx + ([-np.inf] if p.passivity else [])
         ubg += [0.0] * nx + ([PASSIVITY_EPS] if p.passivity else [])
+    sources = ()
     if p.qp_solver == CONDENSED:
-        fn = condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, *((ps, dps) if p.passivity else ()))
+        kernel = None
+        if p.codegen and N >= 2:
+            try:
+                kernel, source = condensing_columns(N, nx, nu)
+                sources = (source,)
+            except CompilationError as exc:
+                warnings.warn(f"NMPC condenses with generated code only (slower): {exc}", RuntimeWarning, stacklevel=2)
+        pas = (ps, dps) if p.passivity else (None, None)
+        fn = condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, *pas, kernel=kernel)
     else:
         H = ca.diagcat(*[Hs[:, k * nz : (k + 1) * nz] for k in range(N)], HN)
         gvec = ca.vertcat(ca.vec(gs), gN)
@@ -239,7 +249,7 @@ def qp_functions(ocp) -> QpFunctions:
     codegen = False
     if p.codegen:
         try:
-            lib = compiled(funs, f"nmpc_{fn.name()}", FAST_CFLAGS)
+            lib = compiled(funs, f"nmpc_{fn.name()}", FAST_CFLAGS, sources)
             funs = [lib[f.name()] for f in funs]
             codegen = True
         except CompilationError as exc:
@@ -289,7 +299,7 @@ def condensed_states(ocp) -> ca.Function:
     return ca.Function("nmpc_cond_states", [A, B, c, du], [ca.vec(es) + c], ["A", "B", "c", "du"], ["dx"])
 
 
-def condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, ps=None, dps=None) -> ca.Function:
+def condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, ps=None, dps=None, kernel=None) -> ca.Function:
     """``nmpc_qp_condensed(w, p)``: the RTI's QP with the states eliminated (``dx = Gam du + c``).
 
     With ``A_k, B_k`` the sensitivities, ``d_k = F_k - x_{k+1}`` the gaps and the stage Hessians
@@ -301,7 +311,9 @@ def condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, ps=None, dps
     blocks (N(N-1)/2 products ``A_j Gam_{j,i}``; measured: half the time of a fixed-width
     shift register that multiplies its zero blocks too), by one small dense function
     ``mapaccum``'ed over the stages (compact loops in the generated code); the blocks land in
-    the dense outputs by one constant gather each (:class:`_Pool`).
+    the dense outputs by one constant gather each (:class:`_Pool`). With ``kernel``
+    (:func:`~ssmm_pin.control.nmpc.kernels.condensing_columns`), that forward sweep is one call
+    of hand-written C instead (the same products, vectorized by the compiler).
     """
     p, nx, nu = ocp.params, ocp.nx, ocp.nu
     N, nz, nU = p.horizon, nx + nu, p.horizon * nu
@@ -339,28 +351,35 @@ def condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, ps=None, dps
     # A_j Gam_{j,i}, with K_j Gam_{j,i} (condensed Hessian) and dpx_j Gam_{j,i} (passivity rows)
     # on the way; one small body, mapaccum'ed over j = i+1..N-1 for each i.
     dpxs = ca.horzcat(*[dps[:, k * nz : k * nz + nx] for k in range(N)]) if ps is not None else ca.MX.zeros(1, N * nx)
-    gam, kk, dpx = ca.SX.sym("Gam", nx, nu), ca.SX.sym("K", nu, nx), ca.SX.sym("dpx", 1, nx)
-    col = ca.Function(
-        "nmpc_cond_col", [gam, a, kk, dpx], [ca.mtimes(a, gam), ca.mtimes(kk, gam), ca.mtimes(dpx, gam)], SX_OPTS
-    )
     pool = _Pool()
     gam_at, y_at, d_at = {}, {}, {}  # (j, i) -> piece of Gam_{j,i}, K_j Gam_{j,i}, dpx_j Gam_{j,i}
     for i, piece in enumerate(pool.split(Bs, nu)):
         gam_at[i + 1, i] = piece
-    for i in range(N):
-        L = N - 1 - i
-        if L == 0:
-            continue
-        sl = slice((i + 1) * nx, N * nx)
-        G_, Y_, D_ = col.mapaccum(f"nmpc_cond_col{L}", L, 1)(
-            Bs[:, i * nu : (i + 1) * nu], As[:, sl], Ks[:, sl], dpxs[:, sl]
+    if kernel is not None:
+        # The same sweep in one hand-written C call (kernels.condensing_columns), pairs (i, j) in order.
+        G_, Y_, D_ = kernel(ca.densify(As), ca.densify(Bs), ca.densify(Ks), ca.densify(dpxs))
+        pairs = [(i, j) for i in range(N - 1) for j in range(i + 1, N)]
+        for (i, j), g_, y_, d_ in zip(pairs, pool.split(G_, nu), pool.split(Y_, nu), pool.split(D_, nu)):
+            gam_at[j + 1, i], y_at[j, i], d_at[j, i] = g_, y_, d_
+    else:
+        gam, kk, dpx = ca.SX.sym("Gam", nx, nu), ca.SX.sym("K", nu, nx), ca.SX.sym("dpx", 1, nx)
+        col = ca.Function(
+            "nmpc_cond_col", [gam, a, kk, dpx], [ca.mtimes(a, gam), ca.mtimes(kk, gam), ca.mtimes(dpx, gam)], SX_OPTS
         )
-        for m, piece in enumerate(pool.split(G_, nu)):
-            gam_at[i + 2 + m, i] = piece
-        for m, piece in enumerate(pool.split(Y_, nu)):
-            y_at[i + 1 + m, i] = piece
-        for m, piece in enumerate(pool.split(D_, nu)):
-            d_at[i + 1 + m, i] = piece
+        for i in range(N):
+            L = N - 1 - i
+            if L == 0:
+                continue
+            sl = slice((i + 1) * nx, N * nx)
+            G_, Y_, D_ = col.mapaccum(f"nmpc_cond_col{L}", L, 1)(
+                Bs[:, i * nu : (i + 1) * nu], As[:, sl], Ks[:, sl], dpxs[:, sl]
+            )
+            for m, piece in enumerate(pool.split(G_, nu)):
+                gam_at[i + 2 + m, i] = piece
+            for m, piece in enumerate(pool.split(Y_, nu)):
+                y_at[i + 1 + m, i] = piece
+            for m, piece in enumerate(pool.split(D_, nu)):
+                d_at[i + 1 + m, i] = piece
     rbar = pool.split(Rbar, nu)
     # Condensed Hessian: diagonal R_i + B_i^T P_{i+1} B_i, below it K_j Gam_{j,i}, above the transpose.
     hc = np.zeros((nU, nU), dtype=np.int64)
