@@ -279,10 +279,11 @@ def test_the_predicted_active_set_solve_equals_proxqp_with_rows_and_box_active(r
     assert {(0, 1), (1, -1)} <= sides and any(j >= m for j, _ in sides)  # rows at both sides, the box
 
 
-def test_the_hand_written_condensing_kernel_equals_its_sx_twin(robot, problem):
-    """The compiled QP data (its forward sweep in kernels.condensing_columns, hand-written C) and
-    the interpreted one (the same sweep as SX ``mapaccum`` s) give the same QP, to round-off, at
-    plans of a closed loop under the paper's disturbances."""
+def test_the_hand_written_condensing_kernels_equal_their_sx_twins(robot, problem):
+    """The compiled QP data (the condensing's two sweeps in kernels.condensing_columns and
+    condensing_backward, hand-written C) and the interpreted one (the same sweeps as SX
+    ``mapaccum`` s) give the same QP, to round-off, at a plan of a closed loop under the paper's
+    disturbances."""
     ref, x0 = problem
     compiled, interpreted = NmpcController(robot), NmpcController(robot, NmpcParams(codegen=False))
     assert compiled.codegen and not interpreted.codegen

@@ -1,11 +1,12 @@
 """Hand-written C kernels the generated QP data calls (CasADi ``external`` functions).
 
 CasADi generates scalar straight-line C from SX: a dense product of small matrices compiles to
-one scalar multiply-add per entry, which no compiler vectorizes. :func:`condensing_columns` is the
-condensing's forward sweep (:func:`~ssmm_pin.control.nmpc.linearization.condensed_qp`) as plain
-loops over contiguous columns, which ``gcc -O3 -march=native`` turns into SIMD code. Its SX
-twin in ``condensed_qp`` stays the reference (and what runs interpreted); the two are tested
-equal.
+one scalar multiply-add per entry, which no compiler vectorizes. :func:`condensing_columns` and
+:func:`condensing_backward` are the condensing's two sweeps
+(:func:`~ssmm_pin.control.nmpc.linearization.condensed_qp`) as plain loops over contiguous columns
+(every product written as column updates, no reductions), which ``gcc -O3 -march=native`` turns
+into SIMD code. Their SX twins in ``condensed_qp`` stay the reference (and what runs
+interpreted); the two are tested equal.
 """
 
 from __future__ import annotations
@@ -19,9 +20,6 @@ from ssmm_pin.dynamics.codegen import compiled_source
 #: D (1 x N NX). For each input i < N - 1 and stage j = i+1..N-1, pair p in that order, with
 #: Gam_{i+1,i} = B_i: G_p = A_j Gam_{j,i} (= Gam_{j+1,i}), Y_p = K_j Gam_{j,i}, E_p = D_j Gam_{j,i}.
 COLUMNS_C = r"""
-typedef double casadi_real;
-typedef long long int casadi_int;
-
 int NAME(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   const casadi_real *A = arg[0], *B = arg[1], *K = arg[2], *D = arg[3];
   casadi_real *G = res[0], *Y = res[1], *E = res[2];
@@ -54,29 +52,155 @@ int NAME(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real
   }
   return 0;
 }
-
-static const casadi_int NAME_sp_in[4][3] = {{NX, N * NX, 1}, {NX, N * NU, 1}, {NU, N * NX, 1}, {1, N * NX, 1}};
-static const casadi_int NAME_sp_out[3][3] = {{NX, PAIRS * NU, 1}, {NU, PAIRS * NU, 1}, {1, PAIRS * NU, 1}};
-casadi_int NAME_n_in(void) { return 4; }
-casadi_int NAME_n_out(void) { return 3; }
-const casadi_int* NAME_sparsity_in(casadi_int i) { return NAME_sp_in[i]; }
-const casadi_int* NAME_sparsity_out(casadi_int i) { return NAME_sp_out[i]; }
 """
 
 
-def condensing_columns(N: int, nx: int, nu: int) -> tuple[ca.Function, str]:
-    """``nmpc_cond_columns_<N>_<nx>_<nu>(A, B, K, D) -> G, Y, E``: the condensing's forward sweep
-    (:data:`COLUMNS_C`) as a CasADi external (from its own small library, compiled once and
-    cached) and its C source, to be compiled with the generated code that calls it.
+#: The backward sweep of the condensing, for sizes N, NX, NU (NZ = NX + NU), in CasADi's calling
+#: convention. Inputs (dense, column-major): P_N (NX x NX, symmetric), lam_N (NX), A (NX x N NX),
+#: B (NX x N NU), H (NZ x N NZ: the stage Hessians [[Q, S^T], [S, R]]), g (NZ x N: [q; r]),
+#: c (NX x N). From k = N-1 down to 0: K_k = S_k + B_k^T P_{k+1} A_k, Rbar_k = R_k + B_k^T
+#: P_{k+1} B_k, gbar_k = r_k + S_k c_k + B_k^T lam_{k+1}; P_k = Q_k + A_k^T P_{k+1} A_k,
+#: lam_k = q_k + Q_k c_k + A_k^T lam_{k+1}. Outputs K (NU x N NX), Rbar (NU x N NU), gbar (NU x N).
+BACKWARD_C = r"""
+int NAME(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real *PN = arg[0], *lamN = arg[1], *A = arg[2], *B = arg[3], *Hs = arg[4], *gs = arg[5], *cs = arg[6];
+  casadi_real *Ks = res[0], *Rs = res[1], *gb = res[2];
+  casadi_real P[NX * NX], lam[NX], PA[NX * NX], T[NX * NX], aT[NX * NX], bT[NU * NX], BP[NU * NX];
+  (void)iw; (void)w; (void)mem;
+  for (int i = 0; i < NX * NX; ++i) P[i] = PN[i];
+  for (int i = 0; i < NX; ++i) lam[i] = lamN[i];
+  for (int k = N - 1; k >= 0; --k) {
+    const casadi_real *a = A + k * NX * NX, *b = B + k * NX * NU, *h = Hs + k * NZ * NZ, *g = gs + k * NZ;
+    const casadi_real *c = cs + k * NX;
+    casadi_real *K = Ks + k * NU * NX, *R = Rs + k * NU * NU, *gbar = gb + k * NU;
+    for (int l = 0; l < NX; ++l)
+      for (int r = 0; r < NX; ++r) aT[l * NX + r] = a[r * NX + l];
+    for (int l = 0; l < NX; ++l)
+      for (int r = 0; r < NU; ++r) bT[l * NU + r] = b[r * NX + l];
+    /* PA = P a; T = PA^T; BP = b^T P */
+    for (int j = 0; j < NX; ++j) {
+      casadi_real col[NX] = {0};
+      for (int l = 0; l < NX; ++l) {
+        const casadi_real s = a[j * NX + l];
+        for (int r = 0; r < NX; ++r) col[r] += P[l * NX + r] * s;
+      }
+      for (int r = 0; r < NX; ++r) PA[j * NX + r] = col[r];
+    }
+    for (int j = 0; j < NX; ++j)
+      for (int r = 0; r < NX; ++r) T[r * NX + j] = PA[j * NX + r];
+    for (int j = 0; j < NX; ++j) {
+      casadi_real col[NU] = {0};
+      for (int l = 0; l < NX; ++l) {
+        const casadi_real s = P[j * NX + l];
+        for (int r = 0; r < NU; ++r) col[r] += bT[l * NU + r] * s;
+      }
+      for (int r = 0; r < NU; ++r) BP[j * NU + r] = col[r];
+    }
+    /* K = S + BP a; Rbar = R + BP b (S = h[NX:, :NX], R = h[NX:, NX:]) */
+    for (int j = 0; j < NX; ++j) {
+      casadi_real col[NU];
+      for (int r = 0; r < NU; ++r) col[r] = h[j * NZ + NX + r];
+      for (int l = 0; l < NX; ++l) {
+        const casadi_real s = a[j * NX + l];
+        for (int r = 0; r < NU; ++r) col[r] += BP[l * NU + r] * s;
+      }
+      for (int r = 0; r < NU; ++r) K[j * NU + r] = col[r];
+    }
+    for (int j = 0; j < NU; ++j) {
+      casadi_real col[NU];
+      for (int r = 0; r < NU; ++r) col[r] = h[(NX + j) * NZ + NX + r];
+      for (int l = 0; l < NX; ++l) {
+        const casadi_real s = b[j * NX + l];
+        for (int r = 0; r < NU; ++r) col[r] += BP[l * NU + r] * s;
+      }
+      for (int r = 0; r < NU; ++r) R[j * NU + r] = col[r];
+    }
+    /* gbar = r + S c + b^T lam */
+    {
+      casadi_real col[NU];
+      for (int r = 0; r < NU; ++r) col[r] = g[NX + r];
+      for (int l = 0; l < NX; ++l) {
+        const casadi_real sc = c[l], sl = lam[l];
+        for (int r = 0; r < NU; ++r) col[r] += h[l * NZ + NX + r] * sc + bT[l * NU + r] * sl;
+      }
+      for (int r = 0; r < NU; ++r) gbar[r] = col[r];
+    }
+    /* lam = q + Q c + a^T lam; P = Q + a^T (P a) = Q + T a */
+    {
+      casadi_real col[NX];
+      for (int r = 0; r < NX; ++r) col[r] = g[r];
+      for (int l = 0; l < NX; ++l) {
+        const casadi_real sc = c[l], sl = lam[l];
+        for (int r = 0; r < NX; ++r) col[r] += h[l * NZ + r] * sc + aT[l * NX + r] * sl;
+      }
+      for (int r = 0; r < NX; ++r) lam[r] = col[r];
+    }
+    for (int j = 0; j < NX; ++j) {
+      casadi_real col[NX];
+      for (int r = 0; r < NX; ++r) col[r] = h[j * NZ + r];
+      for (int l = 0; l < NX; ++l) {
+        const casadi_real s = a[j * NX + l];
+        for (int r = 0; r < NX; ++r) col[r] += T[l * NX + r] * s;
+      }
+      for (int r = 0; r < NX; ++r) P[j * NX + r] = col[r];
+    }
+  }
+  return 0;
+}
+"""
+
+
+def external_kernel(name: str, body: str, sizes: dict, inputs: list, outputs: list) -> tuple[ca.Function, str]:
+    """A C kernel ``body`` (function ``NAME``, sizes as macros) as a CasADi external: its source
+    with the typedefs, ``#define`` s of ``sizes`` and the dense sparsities of ``inputs`` and
+    ``outputs`` ((rows, cols) each), compiled once into its own small library (cached).
 
     Raises:
         CompilationError: no C compiler works.
     """
+    shape = lambda dims: "{" + ", ".join(f"{{{r}, {c}, 1}}" for r, c in dims) + "}"  # noqa: E731
+    source = "\n".join(
+        [
+            "typedef double casadi_real;",
+            "typedef long long int casadi_int;",
+            *(f"#define {k} {v}" for k, v in sizes.items()),
+            body.replace("NAME", name),
+            f"static const casadi_int NAME_sp_in[{len(inputs)}][3] = {shape(inputs)};",
+            f"static const casadi_int NAME_sp_out[{len(outputs)}][3] = {shape(outputs)};",
+            f"casadi_int NAME_n_in(void) {{ return {len(inputs)}; }}",
+            f"casadi_int NAME_n_out(void) {{ return {len(outputs)}; }}",
+            "const casadi_int* NAME_sparsity_in(casadi_int i) { return NAME_sp_in[i]; }",
+            "const casadi_int* NAME_sparsity_out(casadi_int i) { return NAME_sp_out[i]; }",
+            "",
+        ]
+    ).replace("NAME_", f"{name}_")
+    return ca.external(name, str(compiled_source(source, name))), source
+
+
+def condensing_columns(N: int, nx: int, nu: int) -> tuple[ca.Function, str]:
+    """``nmpc_cond_columns_<N>_<nx>_<nu>(A, B, K, D) -> G, Y, E``: the condensing's forward sweep
+    (:data:`COLUMNS_C`) as a CasADi external and its C source, to be compiled with the generated
+    code that calls it (:func:`external_kernel`)."""
     if N < 2:
         raise ValueError(f"condensing_columns: needs a horizon of at least 2 stages, got N={N}")
-    name = f"nmpc_cond_columns_{N}_{nx}_{nu}"
     pairs = N * (N - 1) // 2
-    defines = f"#define N {N}\n#define NX {nx}\n#define NU {nu}\n#define PAIRS {pairs}\n"
-    source = defines + COLUMNS_C.replace("NAME", name)
-    lib = compiled_source(source, name)
-    return ca.external(name, str(lib)), source
+    return external_kernel(
+        f"nmpc_cond_columns_{N}_{nx}_{nu}",
+        COLUMNS_C,
+        {"N": N, "NX": nx, "NU": nu},
+        [(nx, N * nx), (nx, N * nu), (nu, N * nx), (1, N * nx)],
+        [(nx, pairs * nu), (nu, pairs * nu), (1, pairs * nu)],
+    )
+
+
+def condensing_backward(N: int, nx: int, nu: int) -> tuple[ca.Function, str]:
+    """``nmpc_cond_backward_<N>_<nx>_<nu>(P_N, lam_N, A, B, H, g, c) -> K, Rbar, gbar``: the
+    condensing's backward sweep (:data:`BACKWARD_C`) as a CasADi external and its C source."""
+    nz = nx + nu
+    return external_kernel(
+        f"nmpc_cond_backward_{N}_{nx}_{nu}",
+        BACKWARD_C,
+        {"N": N, "NX": nx, "NU": nu, "NZ": nz},
+        [(nx, nx), (nx, 1), (nx, N * nx), (nx, N * nu), (nz, N * nz), (nz, N), (nx, N)],
+        [(nu, N * nx), (nu, N * nu), (nu, N)],
+    )

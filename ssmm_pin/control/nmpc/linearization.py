@@ -16,7 +16,7 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
-from ssmm_pin.control.nmpc.kernels import condensing_columns
+from ssmm_pin.control.nmpc.kernels import condensing_backward, condensing_columns
 from ssmm_pin.control.nmpc.ocp import broadcast_map
 from ssmm_pin.control.nmpc.params import CONDENSED, PASSIVITY_EPS
 from ssmm_pin.dynamics.codegen import compiled
@@ -212,15 +212,18 @@ def qp_functions(ocp) -> QpFunctions:
         ubg += [0.0] * nx + ([PASSIVITY_EPS] if p.passivity else [])
     sources = ()
     if p.qp_solver == CONDENSED:
-        kernel = None
+        kernels = None
         if p.codegen and N >= 2:
             try:
-                kernel, source = condensing_columns(N, nx, nu)
-                sources = (source,)
+                (columns, src_columns), (backward, src_backward) = (
+                    condensing_columns(N, nx, nu),
+                    condensing_backward(N, nx, nu),
+                )
+                kernels, sources = (columns, backward), (src_columns, src_backward)
             except CompilationError as exc:
                 warnings.warn(f"NMPC condenses with generated code only (slower): {exc}", RuntimeWarning, stacklevel=2)
         pas = (ps, dps) if p.passivity else (None, None)
-        fn = condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, *pas, kernel=kernel)
+        fn = condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, *pas, kernels=kernels)
     else:
         H = ca.diagcat(*[Hs[:, k * nz : (k + 1) * nz] for k in range(N)], HN)
         gvec = ca.vertcat(ca.vec(gs), gN)
@@ -299,7 +302,7 @@ def condensed_states(ocp) -> ca.Function:
     return ca.Function("nmpc_cond_states", [A, B, c, du], [ca.vec(es) + c], ["A", "B", "c", "du"], ["dx"])
 
 
-def condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, ps=None, dps=None, kernel=None) -> ca.Function:
+def condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, ps=None, dps=None, kernels=None) -> ca.Function:
     """``nmpc_qp_condensed(w, p)``: the RTI's QP with the states eliminated (``dx = Gam du + c``).
 
     With ``A_k, B_k`` the sensitivities, ``d_k = F_k - x_{k+1}`` the gaps and the stage Hessians
@@ -311,9 +314,10 @@ def condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, ps=None, dps
     blocks (N(N-1)/2 products ``A_j Gam_{j,i}``; measured: half the time of a fixed-width
     shift register that multiplies its zero blocks too), by one small dense function
     ``mapaccum``'ed over the stages (compact loops in the generated code); the blocks land in
-    the dense outputs by one constant gather each (:class:`_Pool`). With ``kernel``
-    (:func:`~ssmm_pin.control.nmpc.kernels.condensing_columns`), that forward sweep is one call
-    of hand-written C instead (the same products, vectorized by the compiler).
+    the dense outputs by one constant gather each (:class:`_Pool`). With ``kernels``
+    (:func:`~ssmm_pin.control.nmpc.kernels.condensing_columns` and ``condensing_backward``), the
+    two sweeps are one call of hand-written C each instead (the same products, vectorized by the
+    compiler; dense, so without the sparsity of ``A`` and the symmetry of ``P``).
     """
     p, nx, nu = ocp.params, ocp.nx, ocp.nu
     N, nz, nU = p.horizon, nx + nu, p.horizon * nu
@@ -327,26 +331,29 @@ def condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, ps=None, dps
     # A_k with the sparsity of the sensitivities (the base position's identity columns).
     a = ca.SX.sym("A", As[:, :nx].sparsity())
     b, h, g, ck = ca.SX.sym("B", nx, nu), ca.SX.sym("H", nz, nz), ca.SX.sym("g", nz), ca.SX.sym("c", nx)
-    Qk, Sk, Rk, qk, rk = h[:nx, :nx], h[nx:, :nx], h[nx:, nx:], g[:nx], g[nx:]
-    BP = ca.mtimes(b.T, Pk)
-    back = ca.Function(
-        "nmpc_cond_back",
-        [Pk, lk, a, b, h, g, ck],
-        [
-            Qk + symmetric_congruence(a, Pk),
-            qk + ca.mtimes(Qk, ck) + ca.mtimes(a.T, lk),
-            Sk + ca.mtimes(BP, a),
-            Rk + ca.mtimes(BP, b),
-            rk + ca.mtimes(Sk, ck) + ca.mtimes(b.T, lk),
-        ],
-        SX_OPTS,
-    )
-    rev = lambda M, w: ca.horzcat(*[M[:, k * w : (k + 1) * w] for k in range(N - 1, -1, -1)])  # noqa: E731
     PN, lamN = HN, gN + ca.mtimes(HN, C[:, N])
-    _, _, Ks, Rbar, gbar = back.mapaccum("nmpc_cond_backward", N, 2)(
-        PN, lamN, rev(As, nx), rev(Bs, nu), rev(Hs, nz), rev(gs, 1), rev(C[:, :N], 1)
-    )
-    Ks, Rbar, gbar = rev(Ks, nx), rev(Rbar, nu), rev(gbar, 1)
+    if kernels is not None:  # the same sweep in hand-written C (kernels.condensing_backward)
+        Ks, Rbar, gbar = kernels[1](*map(ca.densify, (PN, lamN, As, Bs, Hs, gs, C[:, :N])))
+    else:
+        Qk, Sk, Rk, qk, rk = h[:nx, :nx], h[nx:, :nx], h[nx:, nx:], g[:nx], g[nx:]
+        BP = ca.mtimes(b.T, Pk)
+        back = ca.Function(
+            "nmpc_cond_back",
+            [Pk, lk, a, b, h, g, ck],
+            [
+                Qk + symmetric_congruence(a, Pk),
+                qk + ca.mtimes(Qk, ck) + ca.mtimes(a.T, lk),
+                Sk + ca.mtimes(BP, a),
+                Rk + ca.mtimes(BP, b),
+                rk + ca.mtimes(Sk, ck) + ca.mtimes(b.T, lk),
+            ],
+            SX_OPTS,
+        )
+        rev = lambda M, w: ca.horzcat(*[M[:, k * w : (k + 1) * w] for k in range(N - 1, -1, -1)])  # noqa: E731
+        _, _, Ks, Rbar, gbar = back.mapaccum("nmpc_cond_backward", N, 2)(
+            PN, lamN, rev(As, nx), rev(Bs, nu), rev(Hs, nz), rev(gs, 1), rev(C[:, :N], 1)
+        )
+        Ks, Rbar, gbar = rev(Ks, nx), rev(Rbar, nu), rev(gbar, 1)
     # Forward, per input i (exact lower-triangular work): Gam_{i+1,i} = B_i, Gam_{j+1,i} =
     # A_j Gam_{j,i}, with K_j Gam_{j,i} (condensed Hessian) and dpx_j Gam_{j,i} (passivity rows)
     # on the way; one small body, mapaccum'ed over j = i+1..N-1 for each i.
@@ -355,9 +362,9 @@ def condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, ps=None, dps
     gam_at, y_at, d_at = {}, {}, {}  # (j, i) -> piece of Gam_{j,i}, K_j Gam_{j,i}, dpx_j Gam_{j,i}
     for i, piece in enumerate(pool.split(Bs, nu)):
         gam_at[i + 1, i] = piece
-    if kernel is not None:
+    if kernels is not None:
         # The same sweep in one hand-written C call (kernels.condensing_columns), pairs (i, j) in order.
-        G_, Y_, D_ = kernel(ca.densify(As), ca.densify(Bs), ca.densify(Ks), ca.densify(dpxs))
+        G_, Y_, D_ = kernels[0](ca.densify(As), ca.densify(Bs), ca.densify(Ks), ca.densify(dpxs))
         pairs = [(i, j) for i in range(N - 1) for j in range(i + 1, N)]
         for (i, j), g_, y_, d_ in zip(pairs, pool.split(G_, nu), pool.split(Y_, nu), pool.split(D_, nu)):
             gam_at[j + 1, i], y_at[j, i], d_at[j, i] = g_, y_, d_
