@@ -96,24 +96,16 @@ int NAME(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real
       }
       for (int r = 0; r < NU; ++r) BP[j * NU + r] = col[r];
     }
-    /* K = S + BP a; Rbar = R + BP b (S = h[NX:, :NX], R = h[NX:, NX:]) */
-    for (int j = 0; j < NX; ++j) {
-      casadi_real col[NU];
+    /* [K Rbar] = [S R] + BP [a b] (S = h[NX:, :NX], R = h[NX:, NX:]), column j of both */
+    for (int j = 0; j < NZ; ++j) {
+      const casadi_real *m = j < NX ? a + j * NX : b + (j - NX) * NX;
+      casadi_real *out = j < NX ? K + j * NU : R + (j - NX) * NU, col[NU];
       for (int r = 0; r < NU; ++r) col[r] = h[j * NZ + NX + r];
       for (int l = 0; l < NX; ++l) {
-        const casadi_real s = a[j * NX + l];
+        const casadi_real s = m[l];
         for (int r = 0; r < NU; ++r) col[r] += BP[l * NU + r] * s;
       }
-      for (int r = 0; r < NU; ++r) K[j * NU + r] = col[r];
-    }
-    for (int j = 0; j < NU; ++j) {
-      casadi_real col[NU];
-      for (int r = 0; r < NU; ++r) col[r] = h[(NX + j) * NZ + NX + r];
-      for (int l = 0; l < NX; ++l) {
-        const casadi_real s = b[j * NX + l];
-        for (int r = 0; r < NU; ++r) col[r] += BP[l * NU + r] * s;
-      }
-      for (int r = 0; r < NU; ++r) R[j * NU + r] = col[r];
+      for (int r = 0; r < NU; ++r) out[r] = col[r];
     }
     /* gbar = r + S c + b^T lam */
     {
