@@ -75,7 +75,7 @@ def test_viewer_scene_holds_the_arm_links(arm_robot):
 @pytest.mark.parametrize("controller", ["nmpc", "rnmpc"])
 def test_closed_loop_with_other_arms(arm_robot, controller):
     """z1 and panda on 10 s of the disturbed circle. Interpreted (CasADi's VM, the same closed
-    loop): compiling their NMPC takes 78 s and 125 s at -O3, a third of the suite on an empty cache;
+    loop): compiling their NMPC takes 51 s and 87 s at -O3, a third of the suite on an empty cache;
     ``scripts/bench_arms.py`` runs the compiled ones."""
     _, robot = arm_robot
     scen = load_scenario("circle-disturbance").with_duration(10.0)
