@@ -16,7 +16,8 @@ SOLVERS = ("rti", "sqp", "ipopt", "fatrop", "sqpmethod")
 #: Solvers built on the RTI's stage functions and QP (the others build one NLP for ``nlpsol``).
 QP_SOLVERS = ("rti", "sqp")
 SENSITIVITIES = ("frozen", "exact")
-#: ``qp_solver`` value of the condensed QP solved by proxsuite's dense ProxQP (the default).
+#: ``qp_solver`` value of the condensed dense QP (the default): solved on its predicted active set,
+#: with proxsuite's dense ProxQP as the fallback (the name is ProxQP's, as it was the solver).
 CONDENSED = "proxqp-dense"
 #: Slack of the discrete passivity constraint [J] (absorbs the trapezoidal rule's error).
 PASSIVITY_EPS = 1e-3
@@ -38,7 +39,8 @@ class NmpcParams:
         substeps: RK4 steps per interval of the prediction model.
         solver: one of :data:`SOLVERS`.
         qp_solver: QP of "rti" and "sqp": ``"proxqp-dense"`` (default: states condensed out, the dense QP
-            of N nu inputs solved by proxsuite's ProxQP, warm-started) or a CasADi conic plugin on
+            of N nu inputs solved on its predicted active set, else by proxsuite's ProxQP; see
+            :class:`~ssmm_pin.control.nmpc.solvers.CondensedRti`) or a CasADi conic plugin on
             the sparse stage-structured QP: "hpipm" (Riccati interior point), "proxqp", "osqp",
             "qrqp"...
         sensitivities: "frozen" (default): the RTI's A_k, B_k are the RK4 transfer matrices of the

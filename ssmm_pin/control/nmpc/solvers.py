@@ -1,7 +1,7 @@
 """Solvers of the OCP: each ``solve(w0, p) -> Solution`` from a warm start ``w0``.
 
-- :class:`CondensedRti`: one Gauss-Newton SQP step on the condensed QP (proxsuite's dense ProxQP),
-  with second-order corrections of the active passivity rows;
+- :class:`CondensedRti`: one Gauss-Newton SQP step on the condensed QP (on its predicted active
+  set, else proxsuite's dense ProxQP), with second-order corrections of the active passivity rows;
 - :class:`SparseRti`: the same step on the stage-structured QP by a CasADi conic plugin;
 - :class:`Sqp`: an RTI step iterated until it is below ``sqp_tol`` (scaled);
 - :class:`NlpSolver`: ``casadi.nlpsol`` (IPOPT, FATROP, sqpmethod) on the whole NLP.
