@@ -320,3 +320,24 @@ def test_without_a_working_c_compiler_the_nmpc_runs_interpreted_and_says_so(robo
     assert not ctrl.codegen
     sol = ctrl.rti.solve(w0, p)
     assert sol.found and np.abs(sol.w - want).max() < 1e-9 * np.abs(want).max()
+
+
+def test_a_qp_whose_hessian_has_no_cholesky_factor_goes_to_proxqp(rng):
+    """A Hessian that is not numerically positive definite has no factor: ``_Qp.solve`` hands the
+    QP to ProxQP (here convex but singular, so ProxQP's proximal method still solves it)."""
+    import proxsuite
+
+    from ssmm_pin.control.nmpc.solvers import CondensedRti, _Qp, cho_factor
+
+    class Rti:
+        qp = None
+        proxqp = CondensedRti.proxqp
+
+    n, m = 6, 2
+    H, g = np.diag([2.0, 1.0, 3.0, 1.0, 0.5, 0.0]), rng.normal(size=n)  # positive semidefinite, singular
+    assert cho_factor(H) is None and cho_factor(H + np.eye(n)) is not None
+    C, lo, hi = rng.normal(size=(m, n)), -np.ones(m), np.ones(m)
+    lb, ub = -np.ones(n), np.ones(n)
+    du, z, status = _Qp(Rti(), H, g, C, lo, hi, lb, ub).solve(())
+    assert status == proxsuite.proxqp.PROXQP_SOLVED.name
+    assert np.all(du >= lb - 1e-6) and np.all(du <= ub + 1e-6) and np.all(np.abs(C @ du) <= 1 + 1e-6)
