@@ -4,8 +4,8 @@ CasADi generates scalar straight-line C from SX: a dense product of small matric
 one scalar multiply-add per entry, which no compiler vectorizes. :func:`condensing_columns` and
 :func:`condensing_backward` are the condensing's two sweeps
 (:func:`~ssmm_pin.control.nmpc.linearization.condensed_qp`) as plain loops over contiguous columns
-(every product written as column updates, no reductions), which ``gcc -O3 -march=native`` turns
-into SIMD code. Their SX twins in ``condensed_qp`` stay the reference (and what runs
+(the matrix products written as column updates), which ``gcc -O3 -march=native`` turns into SIMD
+code. Their SX twins in ``condensed_qp`` stay the reference (and what runs
 interpreted); the two are tested equal.
 """
 
@@ -14,6 +14,7 @@ from __future__ import annotations
 import casadi as ca
 
 from ssmm_pin.dynamics.codegen import compiled_source
+from ssmm_pin.errors import ControllerError
 
 #: The forward sweep of the condensing, for sizes N, NX, NU (#defines prepended), in CasADi's
 #: calling convention. Inputs (dense, column-major): A (NX x N NX), B (NX x N NU), K (NU x N NX),
@@ -172,9 +173,14 @@ def external_kernel(name: str, body: str, sizes: dict, inputs: list, outputs: li
 def condensing_columns(N: int, nx: int, nu: int) -> tuple[ca.Function, str]:
     """``nmpc_cond_columns_<N>_<nx>_<nu>(A, B, K, D) -> G, Y, E``: the condensing's forward sweep
     (:data:`COLUMNS_C`) as a CasADi external and its C source, to be compiled with the generated
-    code that calls it (:func:`external_kernel`)."""
+    code that calls it (:func:`external_kernel`).
+
+    Raises:
+        ControllerError: ``N < 2`` (no pair to sweep).
+        CompilationError: no C compiler works.
+    """
     if N < 2:
-        raise ValueError(f"condensing_columns: needs a horizon of at least 2 stages, got N={N}")
+        raise ControllerError(f"condensing_columns: needs a horizon of at least 2 stages, got N={N}")
     pairs = N * (N - 1) // 2
     return external_kernel(
         f"nmpc_cond_columns_{N}_{nx}_{nu}",
