@@ -63,13 +63,26 @@ int NAME(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real
 #: P_{k+1} B_k, gbar_k = r_k + S_k c_k + B_k^T lam_{k+1}; P_k = Q_k + A_k^T P_{k+1} A_k,
 #: lam_k = q_k + Q_k c_k + A_k^T lam_{k+1}. Outputs K (NU x N NX), Rbar (NU x N NU), gbar (NU x N).
 BACKWARD_C = r"""
+/* out (m) += M x, M (m x n, column-major): one column update per entry of x, which vectorizes. */
+static inline void add_product(casadi_real *out, const casadi_real *M, int m, int n, const casadi_real *x) {
+  for (int l = 0; l < n; ++l) {
+    const casadi_real s = x[l];
+    for (int r = 0; r < m; ++r) out[r] += M[l * m + r] * s;
+  }
+}
+
+static inline void copy(casadi_real *dst, const casadi_real *src, int n) {
+  for (int i = 0; i < n; ++i) dst[i] = src[i];
+}
+
 int NAME(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   const casadi_real *PN = arg[0], *lamN = arg[1], *A = arg[2], *B = arg[3], *Hs = arg[4], *gs = arg[5], *cs = arg[6];
   casadi_real *Ks = res[0], *Rs = res[1], *gb = res[2];
-  casadi_real P[NX * NX], lam[NX], PA[NX * NX], T[NX * NX], aT[NX * NX], bT[NU * NX], BP[NU * NX];
+  casadi_real P[NX * NX], lam[NX], PA[NX * NX], T[NX * NX], aT[NX * NX], bT[NU * NX], BP[NU * NX], Q[NX * NX];
+  casadi_real SR[NU * NZ];
   (void)iw; (void)w; (void)mem;
-  for (int i = 0; i < NX * NX; ++i) P[i] = PN[i];
-  for (int i = 0; i < NX; ++i) lam[i] = lamN[i];
+  copy(P, PN, NX * NX);
+  copy(lam, lamN, NX);
   for (int k = N - 1; k >= 0; --k) {
     const casadi_real *a = A + k * NX * NX, *b = B + k * NX * NU, *h = Hs + k * NZ * NZ, *g = gs + k * NZ;
     const casadi_real *c = cs + k * NX;
@@ -78,64 +91,36 @@ int NAME(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real
       for (int r = 0; r < NX; ++r) aT[l * NX + r] = a[r * NX + l];
     for (int l = 0; l < NX; ++l)
       for (int r = 0; r < NU; ++r) bT[l * NU + r] = b[r * NX + l];
-    /* PA = P a; T = PA^T; BP = b^T P */
+    /* Q = h[:NX, :NX] and [S R] = h[NX:, :], column-major (NX x NX and NU x NZ) */
+    for (int j = 0; j < NX; ++j) copy(Q + j * NX, h + j * NZ, NX);
+    for (int j = 0; j < NZ; ++j) copy(SR + j * NU, h + j * NZ + NX, NU);
+    /* PA = P a; T = PA^T = a^T P; BP = b^T P */
+    for (int i = 0; i < NX * NX; ++i) PA[i] = 0;
+    for (int i = 0; i < NU * NX; ++i) BP[i] = 0;
     for (int j = 0; j < NX; ++j) {
-      casadi_real col[NX] = {0};
-      for (int l = 0; l < NX; ++l) {
-        const casadi_real s = a[j * NX + l];
-        for (int r = 0; r < NX; ++r) col[r] += P[l * NX + r] * s;
-      }
-      for (int r = 0; r < NX; ++r) PA[j * NX + r] = col[r];
+      add_product(PA + j * NX, P, NX, NX, a + j * NX);
+      add_product(BP + j * NU, bT, NU, NX, P + j * NX);
     }
     for (int j = 0; j < NX; ++j)
       for (int r = 0; r < NX; ++r) T[r * NX + j] = PA[j * NX + r];
-    for (int j = 0; j < NX; ++j) {
-      casadi_real col[NU] = {0};
-      for (int l = 0; l < NX; ++l) {
-        const casadi_real s = P[j * NX + l];
-        for (int r = 0; r < NU; ++r) col[r] += bT[l * NU + r] * s;
-      }
-      for (int r = 0; r < NU; ++r) BP[j * NU + r] = col[r];
-    }
-    /* [K Rbar] = [S R] + BP [a b] (S = h[NX:, :NX], R = h[NX:, NX:]), column j of both */
+    /* [K Rbar] = [S R] + BP [a b], column j of both */
     for (int j = 0; j < NZ; ++j) {
-      const casadi_real *m = j < NX ? a + j * NX : b + (j - NX) * NX;
-      casadi_real *out = j < NX ? K + j * NU : R + (j - NX) * NU, col[NU];
-      for (int r = 0; r < NU; ++r) col[r] = h[j * NZ + NX + r];
-      for (int l = 0; l < NX; ++l) {
-        const casadi_real s = m[l];
-        for (int r = 0; r < NU; ++r) col[r] += BP[l * NU + r] * s;
-      }
-      for (int r = 0; r < NU; ++r) out[r] = col[r];
+      casadi_real *out = j < NX ? K + j * NU : R + (j - NX) * NU;
+      copy(out, SR + j * NU, NU);
+      add_product(out, BP, NU, NX, j < NX ? a + j * NX : b + (j - NX) * NX);
     }
     /* gbar = r + S c + b^T lam */
-    {
-      casadi_real col[NU];
-      for (int r = 0; r < NU; ++r) col[r] = g[NX + r];
-      for (int l = 0; l < NX; ++l) {
-        const casadi_real sc = c[l], sl = lam[l];
-        for (int r = 0; r < NU; ++r) col[r] += h[l * NZ + NX + r] * sc + bT[l * NU + r] * sl;
-      }
-      for (int r = 0; r < NU; ++r) gbar[r] = col[r];
-    }
-    /* lam = q + Q c + a^T lam; P = Q + a^T (P a) = Q + T a */
-    {
-      casadi_real col[NX];
-      for (int r = 0; r < NX; ++r) col[r] = g[r];
-      for (int l = 0; l < NX; ++l) {
-        const casadi_real sc = c[l], sl = lam[l];
-        for (int r = 0; r < NX; ++r) col[r] += h[l * NZ + r] * sc + aT[l * NX + r] * sl;
-      }
-      for (int r = 0; r < NX; ++r) lam[r] = col[r];
-    }
+    copy(gbar, g + NX, NU);
+    add_product(gbar, SR, NU, NX, c);
+    add_product(gbar, bT, NU, NX, lam);
+    /* lam = q + Q c + a^T lam (into PA's first column, free by now); P = Q + a^T P a = Q + T a */
+    copy(PA, g, NX);
+    add_product(PA, Q, NX, NX, c);
+    add_product(PA, aT, NX, NX, lam);
+    copy(lam, PA, NX);
     for (int j = 0; j < NX; ++j) {
-      casadi_real col[NX];
-      for (int r = 0; r < NX; ++r) col[r] = h[j * NZ + r];
-      for (int l = 0; l < NX; ++l) {
-        const casadi_real s = a[j * NX + l];
-        for (int r = 0; r < NX; ++r) col[r] += T[l * NX + r] * s;
-      }
-      for (int r = 0; r < NX; ++r) P[j * NX + r] = col[r];
+      copy(P + j * NX, Q + j * NX, NX);
+      add_product(P + j * NX, T, NX, NX, a + j * NX);
     }
   }
   return 0;

@@ -77,6 +77,14 @@ def cho_solve(factor, b: np.ndarray) -> np.ndarray:
     return x
 
 
+def constraint_excess(du, C, lo, hi, lb, ub) -> np.ndarray:
+    """How far ``du`` is past each bound, numbered as ProxQP's multipliers (rows, then the box)
+    for the upper bounds, then again for the lower ones: ``[C du - hi, du - ub, lo - C du,
+    lb - du]`` (<= 0 where it holds)."""
+    Cdu = C @ du
+    return np.concatenate([Cdu - hi, du - ub, lo - Cdu, lb - du])
+
+
 def working_set(z: np.ndarray) -> tuple:
     """The active set of a QP's multipliers ``z`` (ProxQP's: rows, then the box; positive at an
     upper bound): ``((constraint, side), ...)``, side +1 upper, -1 lower."""
@@ -150,8 +158,7 @@ class _Qp:
             du = -cho_solve(self.factor, g)
         if not np.isfinite(du.sum()):
             return None, ()
-        Cdu = C @ du
-        excess = np.concatenate([Cdu - hi, du - self.ub, self.lo - Cdu, self.lb - du])
+        excess = constraint_excess(du, C, self.lo, hi, self.lb, self.ub)
         worst = int(np.argmax(excess))
         if excess[worst] > FEAS_TOL:
             j = worst % (m + n)
@@ -374,13 +381,7 @@ class CondensedRti:
     @staticmethod
     def _feasible(du, C, lo, hi, lb, ub) -> bool:
         """``du`` within its box and every row within its bounds (up to ``FEAS_TOL``)."""
-        Cdu = C @ du
-        return bool(
-            np.all(du >= lb - FEAS_TOL)
-            and np.all(du <= ub + FEAS_TOL)
-            and np.all(Cdu >= lo - FEAS_TOL)
-            and np.all(Cdu <= hi + FEAS_TOL)
-        )
+        return bool(constraint_excess(du, C, lo, hi, lb, ub).max() <= FEAS_TOL)
 
 
 class SparseRti:
