@@ -64,15 +64,7 @@ def compiled(
     Raises:
         CompilationError: the compiler is missing or fails; the message has its output.
     """
-    folder = cache_root() / "codegen"
-    folder.mkdir(parents=True, exist_ok=True)
-    lib = folder / f"{name}-{_key(functions, flags, sources)}.so"
-    with entry_lock(lib):  # a second process building the same library waits, then loads it
-        if not lib.is_file():
-            start = time.perf_counter()
-            _build(functions, name, flags, folder, lib, sources)
-            log_build("codegen", lib.name, time.perf_counter() - start)
-    touch(lib)
+    lib = _library(functions, name, flags, sources)
     loaded = {f.name(): ca.external(f.name(), str(lib)) for f in functions}
     enforce_limit(keep=(lib,))
     return loaded
@@ -120,13 +112,18 @@ def compiled_source(source: str, name: str, flags: tuple[str, ...] = KERNEL_CFLA
     Raises:
         CompilationError: the compiler is missing or fails; the message has its output.
     """
+    return _library([], name, flags, (source,))
+
+
+def _library(functions, name: str, flags: tuple[str, ...], sources: tuple[str, ...]) -> Path:
+    """The cached library of ``functions`` and ``sources``, built if it is not there yet."""
     folder = cache_root() / "codegen"
     folder.mkdir(parents=True, exist_ok=True)
-    lib = folder / f"{name}-{_key([], flags, (source,))}.so"
-    with entry_lock(lib):
+    lib = folder / f"{name}-{_key(functions, flags, sources)}.so"
+    with entry_lock(lib):  # a second process building the same library waits, then loads it
         if not lib.is_file():
             start = time.perf_counter()
-            _build([], name, flags, folder, lib, (source,))
+            _build(functions, name, flags, folder, lib, sources)
             log_build("codegen", lib.name, time.perf_counter() - start)
     touch(lib)
     return lib
