@@ -210,8 +210,9 @@ def qp_functions(ocp) -> QpFunctions:
     for _ in range(N):
         lbg += [0.0] * nx + ([-np.inf] if p.passivity else [])
         ubg += [0.0] * nx + ([PASSIVITY_EPS] if p.passivity else [])
-    sources = ()
+    sources, states = (), None
     if p.qp_solver == CONDENSED:
+        states = condensed_states(ocp)
         kernels = None
         if p.codegen and N >= 2:
             try:
@@ -241,7 +242,6 @@ def qp_functions(ocp) -> QpFunctions:
         fn = ca.Function(
             "nmpc_qp_data", [W, P], [H, gvec, ca.vertcat(*rows), ca.vertcat(*values)], ["w", "p"], ["H", "g", "A", "G"]
         )
-    states = condensed_states(ocp) if p.qp_solver == CONDENSED else None
     funs = [fn, dyn, ocp.model.step]  # the warm start's rollout needs the step alone
     if states is not None:
         funs.append(states)
