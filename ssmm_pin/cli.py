@@ -250,30 +250,35 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_tune(args) -> int:
-    from ssmm_pin.experiments import load_scenario
-    from ssmm_pin.experiments.tuning import GAINS_CLASS, neighbours_markdown, tune, write_tune_folder
+    from ssmm_pin.experiments.scenario import gains_overrides
+    from ssmm_pin.experiments.tuning import TrainingSet, neighbours_markdown, tune, write_tune_folder
 
-    scenarios = []
-    for name in args.scenario:
-        scen = load_scenario(name, args.set or [], gains=args.gains or [])
-        scenarios.append(scen.with_duration(args.duration) if args.duration is not None else scen)
-    start = getattr(scenarios[0], args.controller) if args.controller in GAINS_CLASS else None
+    training = TrainingSet(
+        scenarios=tuple(args.scenario),
+        n=args.conditions,
+        duration=args.duration,
+        overrides=tuple(o for g in args.gains or [] for o in gains_overrides(g)) + tuple(args.set or []),
+    )
+    world = training.load()[0].plant.engine
+    out = Path(args.out) if args.out else Path("runs") / f"tune-{args.controller}-{world}"
     result = tune(
         args.controller,
-        scenarios,
+        training,
         budget=args.budget,
         seed=args.seed,
         n_init=args.n_init,
         workers=args.workers,
-        start=start,
+        scheduler=args.scheduler,
+        dask_local=args.dask_local,
+        folder=out,
     )
-    out = Path(args.out) if args.out else Path("runs") / f"tune-{args.controller}"
     write_tune_folder(result, out)
     print(neighbours_markdown(result))
     worst = result.worst_neighbour()
     print(
-        f"{result.settings['evaluations']} evaluations; best ±20 % neighbour: {worst.knob} x{worst.factor} "
-        f"({worst.change:+.2%}); gains: {out / 'gains.toml'} (use with --gains), figure: {out / 'tuning.png'}"
+        f"{result.settings['evaluations']} evaluations ({result.settings['replayed']} replayed from {out / 'history.csv'}); "
+        f"best ±20 % neighbour: {worst.knob} x{worst.factor} ({worst.change:+.2%}); gains: {out / 'gains.toml'} "
+        f"(use with --gains), figure: {out / 'tuning.png'}"
     )
     return 0
 
@@ -421,23 +426,39 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--exit-after", type=float, default=None, metavar="S", help="stop serving after S seconds")
     p.set_defaults(func=_cmd_view)
-    p = sub.add_parser("tune", help="tune the PID's or the ADRC's free gains on the nominal case of scenarios")
+    p = sub.add_parser(
+        "tune", help="tune the PID's or the ADRC's free gains on random disturbed and mismatched training conditions"
+    )
     p.add_argument(
-        "scenario", nargs="+", help="the tests whose nominal cases (no disturbance, no mismatch) make the objective"
+        "scenario",
+        nargs="*",
+        default=["circle-disturbance", "lemniscate-disturbance", "square-mismatch"],
+        help="scenarios whose path kinds the training conditions take in turn (default: the circle, lemniscate "
+        "and square tests; their disturbance, friction and mismatch are drawn, never their values)",
     )
     p.add_argument("--controller", choices=["pid", "adrc"], required=True, help="pid, or adrc (run in the R-NMPC)")
-    p.add_argument("--budget", type=int, default=150, help="closed-loop evaluations (one run per scenario each)")
+    p.add_argument("--budget", type=int, default=150, help="evaluations (one run per training condition each)")
+    p.add_argument(
+        "--conditions", type=int, default=12, help="training conditions (seeds 0, 1, ... of the training split)"
+    )
+    p.add_argument("--duration", type=float, default=60.0, help="length of each training run [s]")
     p.add_argument("--seed", type=int, default=0, help="seed of the Sobol start points")
     p.add_argument("--n-init", type=int, default=8, help="Sobol start points per channel group")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes running the evaluations' runs")
+    p.add_argument("--scheduler", default=None, metavar="ADDR", help="a Dask scheduler's address (tcp://host:8786)")
+    p.add_argument("--dask-local", action="store_true", help="run on a Dask LocalCluster of --workers processes")
     p.add_argument(
-        "--workers", type=int, default=os.cpu_count() or 1, help="processes for the Sobol points and the check"
+        "--set", action="append", metavar="KEY=VALUE", help="override of every run, e.g. plant.engine=mujoco"
     )
-    p.add_argument("--duration", type=float, default=None, help="run length [s] (default: each scenario's)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override of every scenario")
     p.add_argument(
-        "--gains", action="append", metavar="FILE", help="start from these gains (default: the shipped ones)"
+        "--gains", action="append", metavar="FILE", help="start from these gains (default: the world's shipped ones)"
     )
-    p.add_argument("--out", default=None, help="output folder (default: runs/tune-<controller>)")
+    p.add_argument(
+        "--out",
+        default=None,
+        help="output folder (default: runs/tune-<controller>-<world>); a tune into a folder "
+        "with the same settings resumes from its history.csv",
+    )
     p.set_defaults(func=_cmd_tune)
     p = sub.add_parser("arms", help="the arms of example-robot-data's registry that mount on the base (DoF, tool link)")
     p.add_argument("--all", action="store_true", help="also the registry's robots that are not fixed-base serial arms")

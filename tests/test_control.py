@@ -121,9 +121,8 @@ def test_eso_estimates_a_constant_disturbance(robot):
 
 def test_rnmpc_beats_nmpc_under_disturbances(robot, disturbed):
     """The compensator rejects the slip the NMPC's model does not know: with the hand-placed ADRC
-    bandwidths (observer 6 rad/s) R-NMPC tracks the base 30 % better than NMPC on 40 s. (The
-    shipped ADRC gains, tuned on the nominal case where there is nothing to reject, are slower:
-    README, "Fair baselines".)"""
+    bandwidths (observer 6 rad/s, the dataclass's defaults) R-NMPC tracks the base 30 % better
+    than NMPC on 40 s."""
     scen = disturbed.with_duration(40.0)
     hand = load_scenario("circle-disturbance", gains=["hand-tuned"]).adrc
     nmpc = run(scen, NmpcController(robot), robot, progress=False).metrics

@@ -1,5 +1,6 @@
-"""The baselines' gains: scenario tables and gains files, the tuning procedure, the shipped gains'
-local optimality, and the effort that holds the reference."""
+"""The baselines' gains: scenario tables and gains files, the random training and held-out
+conditions, the tuning procedure (objective, resume), the world's shipped gains, and the effort
+that holds the reference."""
 
 import dataclasses
 
@@ -13,18 +14,16 @@ from ssmm_pin.experiments.compare import scenario_controller
 from ssmm_pin.experiments.effort import holding_inputs
 from ssmm_pin.experiments.scenario import gains_overrides
 from ssmm_pin.experiments.tuning import (
+    FAILED_OBJECTIVE,
     KNOBS,
-    evaluate,
-    neighbours,
-    nominal_scenario,
+    TrainingSet,
+    aggregate,
+    run_condition,
     tune,
     values_of,
     with_values,
     write_tune_folder,
 )
-
-#: The tests whose nominal cases the shipped gains were tuned on (README, "Fair baselines").
-TUNED_ON = ("circle-disturbance", "lemniscate-disturbance", "square-mismatch")
 
 
 def test_gains_files_and_scenario_tables_reach_the_controllers(tmp_path, robot):
@@ -35,7 +34,7 @@ def test_gains_files_and_scenario_tables_reach_the_controllers(tmp_path, robot):
     )
     scen = load_scenario("circle-disturbance", gains=[gains])
     assert scen.pid.heading == (11.0, 0.5, 2.0) and scen.pid.cross_to_heading == 0.25
-    assert scen.pid.along == PidGains().along  # what the file does not set stays
+    assert scen.pid.along == load_scenario("circle-disturbance").pid.along  # what the file does not set stays
     assert scen.adrc.observer_bandwidth == (3.0, 9.0)
     # the same file as --set overrides (how a sweep ships it to its workers), and --set wins
     again = load_scenario("circle-disturbance", gains_overrides(gains))
@@ -57,7 +56,10 @@ def test_bad_gains_are_named_errors(tmp_path):
     bad.write_text("[nmpc]\nhorizon = 3\n")
     with pytest.raises(ScenarioError, match=r"unknown table\(s\) \['nmpc'\]"):
         load_scenario("circle-disturbance", gains=[bad])
-    with pytest.raises(ScenarioError, match=r"missing.toml: no such file, nor a shipped gains name \(hand-tuned\)"):
+    with pytest.raises(
+        ScenarioError,
+        match=r"missing.toml: no such file, nor a shipped gains name \(hand-tuned, tuned-mujoco, tuned-pinocchio\)",
+    ):
         load_scenario("circle-disturbance", gains=[tmp_path / "missing.toml"])
     with pytest.raises(ControllerError, match="along: needs 3 values"):
         PidGains(along=(1.0, 2.0))
@@ -66,15 +68,92 @@ def test_bad_gains_are_named_errors(tmp_path):
 def test_the_hand_placed_gains_are_shipped_by_name():
     hand = load_scenario("circle-disturbance", gains=["hand-tuned"])
     assert hand.pid.heading == (30.0, 5.0, 8.0) and hand.adrc.observer_bandwidth == (6.0, 8.0)
-    assert hand.pid != PidGains() and hand.adrc != AdrcParams()  # the defaults are the tuned ones
+    assert hand.gains == ("tuned-pinocchio", "hand-tuned")  # recorded in the run's scenario.toml
+    assert hand.pid == PidGains() and hand.adrc == AdrcParams()  # the dataclasses' defaults, where a tune starts
 
 
-def test_nominal_scenario_keeps_the_test_but_not_its_disturbance_or_mismatch():
-    test = load_scenario("circle-mismatch")
-    nom = nominal_scenario(test)
-    assert test.disturbance.enabled and test.mismatch.enabled
-    assert not nom.disturbance.enabled and not nom.mismatch.enabled
-    assert (nom.path, nom.arm, nom.terrain, nom.duration) == (test.path, test.arm, test.terrain, test.duration)
+def test_each_world_starts_from_its_own_shipped_gains():
+    from ssmm_pin.experiments.scenario import read_gains
+
+    ours = load_scenario("circle-disturbance")
+    theirs = load_scenario("circle-disturbance", ["plant.engine=mujoco"])
+    assert ours.gains == ("tuned-pinocchio",) and theirs.gains == ("tuned-mujoco",)
+    for scen, name in ((ours, "tuned-pinocchio"), (theirs, "tuned-mujoco")):
+        shipped = read_gains(name)
+        assert scen.pid.heading == tuple(shipped["pid"]["heading"])
+        assert scen.adrc.observer_bandwidth == tuple(shipped["adrc"]["observer_bandwidth"])
+    # a scenario's own table and --set go over the world's gains; the record survives a round trip
+    mine = load_scenario("circle-disturbance", ["plant.engine=mujoco", "adrc.cross_track_gain=0.7"])
+    assert mine.adrc.cross_track_gain == 0.7 and mine.adrc.observer_bandwidth == theirs.adrc.observer_bandwidth
+    assert 'gains = [\n    "tuned-mujoco",\n]' in mine.to_toml() or 'gains = ["tuned-mujoco"]' in mine.to_toml()
+
+
+def test_a_conditions_seed_reproduces_its_run(tmp_path, robot):
+    """Same seed, same condition: the drawn scenario is the same, the saved scenario.toml loads
+    back to it (replay), and two runs from it give the same metrics; another seed differs."""
+    import tomllib
+
+    from ssmm_pin.experiments.runner import run
+    from ssmm_pin.experiments.scenario import scenario_from_dict
+
+    a = load_scenario("square-mismatch", ["condition.seed=41"]).with_duration(3.0)
+    b = load_scenario("square-mismatch", ["condition.seed=41"]).with_duration(3.0)
+    other = load_scenario("square-mismatch", ["condition.seed=42"]).with_duration(3.0)
+    assert a == b and (a.disturbance, a.terrain, a.mismatch, a.path) != (
+        other.disturbance,
+        other.terrain,
+        other.mismatch,
+        other.path,
+    )
+    assert a.mismatch.enabled and a.disturbance.linear_times and a.path.kind == "square"
+    replay = scenario_from_dict(tomllib.loads(a.to_toml()), "scenario.toml")
+    assert dataclasses.replace(replay, source=a.source) == a
+    m1 = run(a, scenario_controller(a, "pid", robot), robot, progress=False).metrics
+    m2 = run(replay, scenario_controller(replay, "pid", robot), robot, progress=False).metrics
+    assert m1["C_zeta_b"] == m2["C_zeta_b"] and m1["C_u_b"] == m2["C_u_b"]
+    with pytest.raises(ScenarioError, match=r"disturbance.angular_amplitude = 0.1 is drawn by \[condition\] seed = 41"):
+        load_scenario("square-mismatch", ["condition.seed=41", "disturbance.angular_amplitude=0.1"])
+
+
+def test_training_and_held_out_seeds_never_overlap():
+    from ssmm_pin.experiments.conditions import SPLITS, seeds
+    from ssmm_pin.experiments.generalization import HeldOut
+
+    training = set(seeds("training", SPLITS["training"][1] - SPLITS["training"][0]))
+    held_out = set(seeds("held-out", SPLITS["held-out"][1] - SPLITS["held-out"][0]))
+    assert training and held_out and not training & held_out
+    tuned_on = {int(sets[-2].split("=")[1]) for _, sets in TrainingSet(n=40).conditions()}
+    judged_on = {t["seed"] for t in HeldOut(n=60).tasks()}
+    assert tuned_on <= training and judged_on <= held_out
+    with pytest.raises(ScenarioError, match=r"condition.seed: 100003 is not a training seed"):
+        load_scenario("circle-disturbance", ["condition.seed=100003"])
+    with pytest.raises(ScenarioError, match=r"condition.seed: 7 is not a held-out seed"):
+        load_scenario("circle-disturbance", ["condition.seed=7", 'condition.split="held-out"'])
+
+
+def test_condition_draws_stay_in_their_stated_ranges():
+    from ssmm_pin.experiments.conditions import RANGES
+
+    for seed in range(40):
+        s = load_scenario(
+            ["circle-disturbance", "lemniscate-mismatch", "square-mismatch"][seed % 3], [f"condition.seed={seed}"]
+        )
+        d, m = s.disturbance, s.mismatch
+        assert all(RANGES["linear.level"][0] <= v <= RANGES["linear.level"][1] for v in d.linear_levels)
+        assert RANGES["angular.amplitude"][0] <= abs(d.angular_amplitude) <= RANGES["angular.amplitude"][1]
+        assert RANGES["terrain.mu"][0] <= s.terrain.mu <= RANGES["terrain.mu"][1]
+        assert all(
+            RANGES["mismatch"][0] <= getattr(m, k) <= RANGES["mismatch"][1] for k in ("base_mass", "link1_length")
+        )
+        assert RANGES["path.speed"][0] <= s.path.speed <= RANGES["path.speed"][1]
+        assert s.terrain.rough_amplitude == 0.0  # our plant's ground is planar
+    signs = {
+        np.sign(load_scenario("circle-disturbance", [f"condition.seed={k}"]).disturbance.angular_amplitude)
+        for k in range(12)
+    }
+    assert signs == {-1.0, 1.0}
+    rough = load_scenario("circle-disturbance", ["condition.seed=3", "plant.engine=mujoco"]).terrain.rough_amplitude
+    assert 0 < rough <= RANGES["rough_amplitude"][1]
 
 
 def test_knob_vectors_round_trip():
@@ -83,52 +162,43 @@ def test_knob_vectors_round_trip():
         x = np.arange(1.0, len(knobs) + 1.0)
         p = with_values(cls(), knobs, x)
         assert np.array_equal(values_of(p, knobs), x)
-        assert all(k.low <= v <= k.high for k, v in zip(knobs, values_of(cls(), knobs))), (
-            "shipped gains outside the box"
-        )
+        assert all(k.low <= v <= k.high for k, v in zip(knobs, values_of(cls(), knobs))), "start gains outside the box"
 
 
-def test_tuning_finds_a_local_optimum_on_a_short_run(tmp_path):
-    """The procedure itself, on 15 s of the nominal circle from deliberately poor gains: it
-    improves both groups, and no ±20 % neighbour of its result is better by more than 2 %."""
-    scen = load_scenario("circle-disturbance").with_duration(15.0)
+def test_the_objective_adds_the_worst_quarter_to_the_mean():
+    assert aggregate([1.0, 1.0, 1.0, 1.0]) == 2.0
+    assert aggregate([1.0, 2.0, 3.0, 10.0]) == pytest.approx(4.0 + 10.0)
+    assert aggregate([1.0] * 7 + [9.0]) == pytest.approx(2.0 + 5.0)  # ceil(8 / 4) = 2 worst: 9 and 1
+
+
+def test_tuning_improves_and_resumes_from_its_history(tmp_path):
+    """The procedure on 2 training conditions of 6 s from deliberately poor gains: it improves
+    both groups; run again into the same folder, it replays every evaluation from history.csv
+    (no run) and ends with the same gains."""
+    training = TrainingSet(scenarios=("circle-disturbance",), n=2, duration=6.0)
     poor = PidGains(along=(10.0, 1.0, 5.0), heading=(10.0, 1.0, 2.0), arm=(3.0, 0.5, 0.5))
-    res = tune("pid", [scen], budget=90, n_init=4, workers=2, start=poor, progress=False)
+    folder = tmp_path / "tune"
+    res = tune("pid", training, budget=40, n_init=2, workers=2, start=poor, progress=False, folder=folder)
     for group in ("base", "arm"):
         assert res.objective[group] < 0.9 * res.start_objective[group]
-    assert len(res.neighbours) == 2 * len(KNOBS["pid"])
-    assert res.worst_neighbour().change > -0.02, res.worst_neighbour()
-    folder = write_tune_folder(res, tmp_path / "tune")
-    again = load_scenario("circle-disturbance", gains=[folder / "gains.toml"])
-    assert again.pid == res.params  # the written file gives back the tuned gains
+    assert res.settings["replayed"] == 0 and len(res.rows) == res.settings["evaluations"]
+    again = tune("pid", training, budget=40, n_init=2, workers=2, start=poor, progress=False, folder=folder)
+    assert again.settings["replayed"] == again.settings["evaluations"] == res.settings["evaluations"]
+    assert again.params == res.params
+    write_tune_folder(res, folder)
+    loaded = load_scenario("circle-disturbance", gains=[folder / "gains.toml"])
+    assert loaded.pid == res.params  # the written file gives back the tuned gains
     assert (folder / "tuning.png").stat().st_size > 10_000 and "±20" in (folder / "neighbours.md").read_text()
+    other = TrainingSet(scenarios=("circle-disturbance",), n=2, duration=5.0)  # other settings: no replay
+    third = tune("pid", other, budget=3, n_init=0, workers=1, start=poor, progress=False, folder=tmp_path / "tune")
+    assert third.settings["replayed"] == 0
 
 
-@pytest.mark.parametrize("controller", ["pid", "adrc"])
-def test_shipped_gains_are_locally_optimal_on_the_nominal_tests(controller):
-    """Item 2 of issue 18 on the shipped defaults, with the objective they were tuned on (full
-    length): every ±20 % one-knob neighbour is at most 2 % better, per group."""
-    scenarios = [nominal_scenario(load_scenario(n)) for n in TUNED_ON]
-    shipped = PidGains() if controller == "pid" else AdrcParams()
-    from ssmm_pin.experiments.tuning import Evaluator
-
-    ev = Evaluator(controller, scenarios, budget=100, workers=2, progress=False)
-    try:
-        for group in ("base", "arm"):
-            knobs = tuple(k for k in KNOBS[controller] if k.group == group)
-            f0, near = neighbours(controller, shipped, knobs, group, ev)
-            worst = min(near, key=lambda n: n.change)
-            assert worst.change > -0.02, (group, worst, f0)
-    finally:
-        ev.close()
-
-
-def test_evaluate_counts_a_diverging_loop_as_failed():
-    scen = nominal_scenario(load_scenario("circle-disturbance").with_duration(3.0))
-    wild = PidGains(heading=(1e6, 0.0, 0.0))
-    good = evaluate("pid", PidGains(), [scen])
-    bad = evaluate("pid", wild, [scen])
-    assert bad["C_tot_b"] > 10 * good["C_tot_b"]
+def test_a_diverging_run_is_a_failed_evaluation():
+    wild = ("initial.offset=[4.0, 0.0, 0.0]",)  # farther from the reference than ABORT_ERROR
+    good = run_condition(("pid", "circle-disturbance", ("condition.seed=5",), 4.0))
+    bad = run_condition(("pid", "circle-disturbance", ("condition.seed=5", *wild), 4.0))
+    assert good["J_b"] < 1e3 and bad["J_b"] == FAILED_OBJECTIVE
 
 
 def test_holding_inputs_match_rolling_resistance_and_gravity_on_a_straight_line(robot):

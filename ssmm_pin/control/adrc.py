@@ -68,19 +68,18 @@ class AdrcParams:
         substeps: Euler sub-steps of the observer per control period.
         u_c_max: bound on |u_c| as a fraction of the input bounds.
 
-    The bandwidths and ``cross_track_gain`` are the tuned ones of ``ssmm-pin tune
-    circle-disturbance lemniscate-disturbance square-mismatch --controller adrc`` (budget 60,
-    seed 0; 4 significant digits); the hand-placed ones they replace (observer 6 / 8 rad/s,
-    controller 2 / 4 rad/s, cross-track 0.5 rad/m) are in the shipped ``hand-tuned`` gains file.
+    The default bandwidths and ``cross_track_gain`` are hand-placed (the shipped ``hand-tuned``
+    gains file holds the same values) and are where ``ssmm-pin tune`` starts; a scenario starts
+    from its world's tuned gains instead (``tuned-pinocchio``, ``tuned-mujoco``).
     """
 
-    observer_bandwidth: tuple[float, float] = (1.205, 7.492)
-    controller_bandwidth: tuple[float, float] = (1.246, 2.882)
+    observer_bandwidth: tuple[float, float] = (6.0, 8.0)
+    controller_bandwidth: tuple[float, float] = (2.0, 4.0)
     observer_scale: float = 0.9
     controller_scale: tuple[float, float] = (0.5, 0.8)
     observer_alpha: tuple[float, float, float] = (1.0, 0.5, 0.25)
     observer_delta: tuple[float, float] = (0.2, 1.2)
-    cross_track_gain: float = 3.206
+    cross_track_gain: float = 0.5
     resync_error: tuple[float, float] = (1.0, 0.5)
     control_alpha: tuple[float, float] = (1.0, 1.0)
     control_delta: float = 0.05

@@ -22,16 +22,16 @@ from ssmm_pin.control.base import Command, Controller, check_gains, tracking_err
 @dataclass(frozen=True)
 class PidGains:
     """Gains (kp, ki, kd) per channel: base along-track [N/m, N/(m s), N s/m], heading [N m/rad,
-    N m/(rad s), N m s/rad], arm joints [same as heading]; the defaults are the tuned ones of
-    ``ssmm-pin tune circle-disturbance lemniscate-disturbance square-mismatch --controller pid``
-    (budget 150, seed 0; 4 significant digits); the hand-placed gains they replace are in the
-    shipped ``hand-tuned`` gains file."""
+    N m/(rad s), N m s/rad], arm joints [same as heading]. The defaults are hand-placed (pole
+    placement on the base mass, yaw inertia and joint inertia; the shipped ``hand-tuned`` gains
+    file holds the same values) and are where ``ssmm-pin tune`` starts; a scenario starts from
+    its world's tuned gains instead (``tuned-pinocchio``, ``tuned-mujoco``)."""
 
-    along: tuple[float, float, float] = (20.86, 0.5026, 23.02)
-    heading: tuple[float, float, float] = (148.1, 97.05, 1.248)
-    cross_to_heading: float = 0.224  # rad of heading correction per metre of cross-track error
+    along: tuple[float, float, float] = (40.0, 4.0, 30.0)
+    heading: tuple[float, float, float] = (30.0, 5.0, 8.0)
+    cross_to_heading: float = 0.6  # rad of heading correction per metre of cross-track error
     cross_heading_max: float = 0.6  # [rad]
-    arm: tuple[float, float, float] = (9.165, 1.941, 1.359)
+    arm: tuple[float, float, float] = (8.0, 2.0, 1.5)
     derivative_filter: float = 0.02  # time constant of the derivative filter [s]
     integral_limit: float = 5.0  # |integral state| bound [error unit * s]
 

@@ -9,6 +9,10 @@ across the reference heading [m]) and ``e_a`` the arm joint errors [rad], ``u_b 
 - ``C_tot_x = int (e_x^T Q_x e_x + u_x^T R_x u_x) dt`` with Table 2's weights:
   ``Q_b = diag(60, 100, 100)`` (theta_b, s and our cross-track term, weighted as s),
   ``R_b = diag(0.1, 1)``, ``Q_a = diag(150, 70, 90)``, ``R_a = diag(1, 0.1, 0.1)``;
+- ``C_track_x = int e_x^T Q_x e_x dt``, the tracking part of ``C_tot_x``, and ``C_var_x``, the
+  total variation of its inputs ``sum_k sum_i |u_i,k+1 - u_i,k|`` [N m and N alike]: the terms of
+  the tuner's objective (:mod:`ssmm_pin.experiments.tuning`); :func:`excess_effort` gives the
+  effort above the holding effort;
 - ``rms_position_error_b``, ``max_position_error_b``: Euclidean base position error [m];
 - input variation (chattering) indices, the mean absolute change of an input per control step,
   ``mean_k |u_{k+1} - u_k|``: ``du_tau_b`` [N m], ``du_F_b`` [N], ``du_a`` (mean over the arm
@@ -75,10 +79,27 @@ def compute_metrics(base_pose: np.ndarray, ref: dict, arm_q: np.ndarray, u: np.n
         "C_zeta_a": float(np.sum(ea**2) * dt),
         "C_u_a": float(np.sum(ua**2) * dt),
         "C_tot_a": float((np.sum(ea**2 * qa) + np.sum(ua**2 * ra)) * dt),
+        "C_track_b": float(np.sum(eb**2 * Q_BASE) * dt),
+        "C_track_a": float(np.sum(ea**2 * qa) * dt),
+        "C_var_b": float(np.sum(np.abs(np.diff(ub, axis=0)))),
+        "C_var_a": float(np.sum(np.abs(np.diff(ua, axis=0)))),
         "rms_position_error_b": float(np.sqrt(np.mean(pos**2))),
         "max_position_error_b": float(np.max(pos)),
         "du_tau_b": float(du[0]),
         "du_F_b": float(du[1]),
         "du_a": float(np.mean(du[2:])) if len(du) > 2 else 0.0,
         "du_a_max": float(np.max(du[2:])) if len(du) > 2 else 0.0,
+    }
+
+
+def excess_effort(u: np.ndarray, u_hold: np.ndarray, dt: float) -> dict[str, float]:
+    """The effort above the holding effort, with Table 2's input weights:
+    ``C_excess_b = int (u_b - h_b)^T R_b (u_b - h_b) dt`` and ``C_excess_a`` likewise, for the
+    applied inputs ``u`` and the holding inputs ``u_hold`` (K, nu) at the same instants
+    (:func:`~ssmm_pin.experiments.effort.holding_inputs`); ``dt`` the control period [s]."""
+    d = np.asarray(u, dtype=float) - np.asarray(u_hold, dtype=float)
+    _, ra = arm_weights(d.shape[1] - 2)
+    return {
+        "C_excess_b": float(np.sum(d[:, :2] ** 2 * R_BASE) * dt),
+        "C_excess_a": float(np.sum(d[:, 2:] ** 2 * ra) * dt),
     }

@@ -3,8 +3,11 @@
 A scenario file has a top level (``name``, ``description``, ``duration``) and sections
 ``[path]``, ``[arm]``, ``[disturbance]``, ``[terrain]`` (with ``[[terrain.patches]]``),
 ``[contact]``, ``[mismatch]``, ``[timing]``, ``[plant]`` (the world's engine), ``[initial]``, ``[control]`` (the NMPC), ``[pid]``
-(:class:`~ssmm_pin.control.PidGains`), ``[adrc]`` (:class:`~ssmm_pin.control.AdrcParams`); every key is optional except
-``name`` and ``duration``. An unknown key, a wrong type or a bad value is a
+(:class:`~ssmm_pin.control.PidGains`), ``[adrc]`` (:class:`~ssmm_pin.control.AdrcParams`), ``[condition]`` (a random
+disturbed and mismatched condition, :mod:`ssmm_pin.experiments.conditions`); every key is optional except
+``name`` and ``duration``. The ``[pid]`` and ``[adrc]`` tables start from the gains shipped for the
+scenario's world (``tuned-pinocchio`` or ``tuned-mujoco``, :func:`world_gains`); the top-level
+``gains`` list records which gains files were applied. An unknown key, a wrong type or a bad value is a
 :class:`~ssmm_pin.errors.ScenarioError` naming the file and the key.
 """
 
@@ -24,6 +27,8 @@ from ssmm_pin.control.adrc import AdrcParams
 from ssmm_pin.control.nmpc.params import NmpcParams as _NmpcParams
 from ssmm_pin.control.pid import PidGains
 from ssmm_pin.errors import ScenarioError, SsmmError
+from ssmm_pin.experiments.conditions import DRAWN_KEYS, Condition
+from ssmm_pin.experiments.conditions import apply as apply_condition
 from ssmm_pin.model.variants import PAPER_MISMATCH
 from ssmm_pin.plant import ContactParams, Patch, SpeedDisturbance, Terrain
 from ssmm_pin.plant.mujoco_world import MujocoParams as _MujocoParams
@@ -207,6 +212,8 @@ class Scenario:
     control: ControlSpec = field(default_factory=ControlSpec)
     pid: PidGains = field(default_factory=PidGains)
     adrc: AdrcParams = field(default_factory=AdrcParams)
+    condition: Condition = field(default_factory=Condition)
+    gains: tuple[str, ...] = ()
     source: str = ""
 
     def __post_init__(self):
@@ -217,6 +224,9 @@ class Scenario:
         """The scenario as plain TOML-able data (what was run, overrides applied)."""
         d = dataclasses.asdict(self)
         d.pop("source")
+        d["gains"] = list(self.gains)
+        if not self.condition.active:
+            d.pop("condition")
         d["terrain"]["patches"] = [
             {k: v for k, v in p.items() if not (k == "mu" and p["surface"] != "custom")}
             for p in d["terrain"]["patches"]
@@ -247,6 +257,7 @@ _SECTIONS = {
     "control": ControlSpec,
     "pid": PidGains,
     "adrc": AdrcParams,
+    "condition": Condition,
 }
 #: Sections a gains file (``ssmm-pin tune``'s output, ``--gains FILE``) may hold.
 GAIN_SECTIONS = ("pid", "adrc")
@@ -303,6 +314,23 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
     for key in ("name", "duration"):
         if key not in top:
             raise ScenarioError(f"{source}: missing required key '{key}'")
+    gains = data.pop("gains", None)
+    if gains is None:
+        plant = data.get("plant", {})
+        engine = plant.get("engine", "pinocchio") if isinstance(plant, dict) else None
+        gains = [world_gains(engine)] if engine in ENGINES else []
+    if not (isinstance(gains, list) and all(isinstance(g, str) for g in gains)):
+        raise ScenarioError(f"{source}: gains: expected a list of gains file names or paths, got {gains!r}")
+    for gains_file in gains:  # under the file's own [pid] / [adrc] tables
+        for section, table in read_gains(gains_file).items():
+            if not isinstance(data.get(section, {}), dict):
+                raise ScenarioError(f"{source}: {section}: expected a table, got {data[section]!r}")
+            data[section] = {**table, **data.get(section, {})}
+    top["gains"] = tuple(gains)
+    if "condition" in data:
+        condition = _build(Condition, data["condition"], f"{source}: condition")
+        if condition.active:
+            data = apply_condition(data, condition, source)
     sections = {}
     for key, value in data.items():
         if key == "terrain":
@@ -340,6 +368,14 @@ def available_gains() -> dict[str, Path]:
     return {p.stem: p for p in sorted((scenario_dir() / "gains").glob("*.toml"))}
 
 
+def world_gains(engine: str) -> str:
+    """The name of the gains shipped for the world ``engine`` (``ssmm-pin tune`` on that world's
+    training conditions): ``tuned-pinocchio`` or ``tuned-mujoco``."""
+    if engine not in ENGINES:
+        raise ScenarioError(f"plant.engine: unknown engine '{engine}' (valid: {', '.join(ENGINES)})")
+    return f"tuned-{engine}"
+
+
 def available_scenarios() -> dict[str, Path]:
     """Shipped scenario names and their files."""
     return {p.stem: p for p in sorted(scenario_dir().glob("*.toml"))}
@@ -359,7 +395,7 @@ def parse_override(text: str) -> tuple[list[str], object]:
 
 def read_gains(path: str | Path) -> dict[str, dict]:
     """The ``[pid]`` / ``[adrc]`` tables of a gains file (``ssmm-pin tune``'s output; its
-    ``[tune]`` table, how the gains were found, is not read), by path or by the name of a
+    ``[tune]`` tables, how the gains were found, are not read), by path or by the name of a
     shipped one (:func:`available_gains`, e.g. ``hand-tuned``).
 
     Raises:
@@ -377,10 +413,11 @@ def read_gains(path: str | Path) -> dict[str, dict]:
         raise ScenarioError(f"--gains {path}: cannot read it ({exc})") from exc
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"--gains {path}: not valid TOML ({exc})") from exc
-    unknown = set(data) - {*GAIN_SECTIONS, "tune"}
+    unknown = {k for k in data if k not in GAIN_SECTIONS and not k.startswith("tune")}
     if unknown:
         raise ScenarioError(
-            f"--gains {path}: unknown table(s) {sorted(unknown)} (valid: {', '.join(GAIN_SECTIONS)}, tune)"
+            f"--gains {path}: unknown table(s) {sorted(unknown)} (valid: {', '.join(GAIN_SECTIONS)}, and tune records "
+            "tune, tune_pid, tune_adrc)"
         )
     return {k: data[k] for k in GAIN_SECTIONS if k in data}
 
@@ -397,6 +434,20 @@ def gains_overrides(path: str | Path) -> list[str]:
     return [
         f"{section}.{key}={toml(value)}" for section, table in read_gains(path).items() for key, value in table.items()
     ]
+
+
+def _with_overrides(data: dict, overrides) -> dict:
+    """A copy of ``data`` with the ``KEY=VALUE`` overrides set."""
+    data = copy.deepcopy(data)
+    for text in overrides:
+        keys, value = parse_override(text)
+        node = data
+        for k in keys[:-1]:
+            node = node.setdefault(k, {})
+            if not isinstance(node, dict):
+                raise ScenarioError(f"--set {text!r}: '{k}' is not a section")
+        node[keys[-1]] = value
+    return data
 
 
 def load_scenario(name_or_path: str | Path, overrides: list[str] = (), gains: list[str | Path] = ()) -> Scenario:
@@ -422,14 +473,24 @@ def load_scenario(name_or_path: str | Path, overrides: list[str] = (), gains: li
     for gains_file in gains:
         for section, table in read_gains(gains_file).items():
             data[section] = {**data.get(section, {}), **table}
-    for text in overrides:
-        keys, value = parse_override(text)
-        node = data
-        for k in keys[:-1]:
-            node = node.setdefault(k, {})
-            if not isinstance(node, dict):
-                raise ScenarioError(f"--set {text!r}: '{k}' is not a section")
-        node[keys[-1]] = value
+    merged = _with_overrides(data, overrides)
+    condition = merged.get("condition")
+    if isinstance(condition, dict) and condition.get("seed", -1) != -1:
+        # The draw replaces the file's own values of the drawn keys (for the kind and engine the
+        # overrides leave); an override of a drawn key is an error (scenario_from_dict, strict).
+        drawn = apply_condition(
+            copy.deepcopy(merged), _build(Condition, condition, f"{path}: condition"), str(path), strict=False
+        )
+        for section in DRAWN_KEYS:
+            data.setdefault(section, {}).update(
+                {k: drawn[section][k] for k in DRAWN_KEYS[section] if k in drawn[section]}
+            )
+        merged = _with_overrides(data, overrides)
+    data = merged
+    if gains:
+        plant = data.get("plant", {})
+        engine = plant.get("engine", "pinocchio") if isinstance(plant, dict) else "pinocchio"
+        data["gains"] = [*data.get("gains", [world_gains(engine)] if engine in ENGINES else []), *map(str, gains)]
     source = str(path) + "".join(f" (with --gains {g})" for g in gains)
     source += f" (with --set {', '.join(overrides)})" if overrides else ""
     return scenario_from_dict(data, source)

@@ -177,14 +177,9 @@ def _run_pool(spec, todo, finished, workers: int) -> None:
         for fut in as_completed(futures):
             finished(fut.result())
     except BaseException:
-        procs = list((getattr(pool, "_processes", None) or {}).values())  # no public API before Python 3.14
-        for proc in procs:
-            proc.terminate()
-        for proc in procs:
-            proc.join(timeout=1.0)
-            if proc.is_alive():
-                proc.kill()
-        pool.shutdown(wait=False, cancel_futures=True)
+        from ssmm_pin.experiments.executor import terminate_pool
+
+        terminate_pool(pool)
         raise
     pool.shutdown()
 

@@ -1,48 +1,79 @@
-"""One tuning procedure for the baselines' free gains: the PID's and the ADRC compensator's.
+"""One tuning procedure for every controller's free gains (the PID's, the ADRC compensator's in
+the R-NMPC), on random disturbed and mismatched training conditions of one world.
 
-**Objective.** The paper's total cost with Table 2's weights (:mod:`ssmm_pin.experiments.metrics`),
-per channel group: the base gains minimise ``C_tot_b``, the arm gains ``C_tot_a`` (the loops are
-separate, and a sum would be ~300 parts base to 1 part arm), each summed over the **nominal**
-versions of the given scenarios: the test's path, arm square, terrain and duration, with the
-disturbance and the mismatch off (:func:`nominal_scenario`). The tests themselves are never
-tuned on. The NMPC's weights are the paper's (Table 2) and not tuned.
+**Training set** (:class:`TrainingSet`): ``n`` conditions of the ``training`` split
+(:mod:`ssmm_pin.experiments.conditions`: random slip, friction, patches, model mismatch, path
+size and speed, rough ground on MuJoCo), on the path kinds of the given scenarios in turn, each
+run for ``duration`` seconds, in the world the scenarios (or ``--set plant.engine=...``) name.
+The paper's tests are never tuned on: their values are not drawn, and the held-out split that
+judges the result has a disjoint seed range.
 
-**Search space.** The knobs of :data:`KNOBS`, each in its stated box, searched in log space.
+**Objective**, per channel group (base gains: base terms; arm gains: arm terms; the loops are
+separate), per condition ``J = C_track + w C_var``:
 
-**Optimiser**, per group (base first, then the arm with the tuned base gains): the start gains
-and ``n_init`` scrambled-Sobol points of the box (``seed``), then scipy's bounded Nelder-Mead
-from the best of them; then the ±20 % neighbours of the result, one knob at a time
-(:func:`neighbours`): if one is better, Nelder-Mead restarts from it, while the group's share of
-the ``budget`` (closed-loop evaluations) lasts. The runs are deterministic, so is the result
-for a given seed.
+- ``C_track = int e^T Q e dt``, the tracking error with Table 2's weights (base: heading 60,
+  along- and cross-track 100; arm: 150, 70, 90);
+- ``C_var``, the total variation of the group's inputs, ``sum_k sum_i |u_i,k+1 - u_i,k|`` [N m,
+  N], weighted by :data:`VARIATION_WEIGHT` (base 0.01, arm 0.001 per N m or N): a guard against
+  chattering, not a price on reacting. A 35 N step of F_b that answers a slip step costs 0.35; one
+  N m of chatter at every 50 ms step costs 8 in 40 s; a smooth R-NMPC run pays 1-3, against
+  tracking terms of 20-90 (base) and 0.5-5 (arm) on the 40 s training runs.
+
+The paper's effort terms are left out. Most of ``C_u`` is the effort that only holds the
+reference against the ground (98-105 % of it on the tests), which no gain can change and which
+outweighed the tracking term 15 to 38 times; and the effort above it
+(:func:`~ssmm_pin.experiments.metrics.excess_effort`, kept in ``history.csv`` as ``C_excess``)
+is mostly the answer to the slip steps, which with Table 2's input weights was 50-100 times the
+tracking term on the training runs and made the cheapest tune the one that rejects nothing.
+The group's objective is the mean of ``J`` over the training set plus the mean of its worst
+quarter (:func:`aggregate`), so that one lucky draw cannot carry a gain.
+
+**Search**: the knobs of :data:`KNOBS` in their stated boxes, in log space; per group (base
+first, then the arm with the tuned base gains), the start gains and ``n_init`` scrambled-Sobol
+points, then scipy's bounded Nelder-Mead from the best, then the ±20 % one-knob neighbours of the
+result (:func:`neighbours`): if one is better, Nelder-Mead restarts from it, while the group's
+share of the ``budget`` lasts. The runs are deterministic, and so is the result for a seed.
+
+**Scale**: each evaluation's runs go through an :class:`~ssmm_pin.experiments.executor.Executor`
+(the local process pool, or Dask); every evaluation is appended to ``history.csv`` as it ends, and
+a tune started again into the same folder with the same settings replays it from there instead of
+running it again (resume after Ctrl-C).
 """
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import datetime
+import json
 import math
-from concurrent.futures import ProcessPoolExecutor
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ssmm_pin.control import AdrcParams, PidGains
-from ssmm_pin.errors import ScenarioError
+from ssmm_pin.errors import RunAborted, ScenarioError, SsmmError
+from ssmm_pin.files import write_text_atomic
 
 #: Relative change of each knob in the local-optimality check (:func:`neighbours`).
 NEIGHBOUR_STEP = 0.2
-#: Group -> the metric its knobs minimise.
-GROUP_OBJECTIVE = {"base": "C_tot_b", "arm": "C_tot_a"}
-#: Metrics summed over the nominal scenarios and kept per evaluation.
-KEPT_METRICS = ("C_tot_b", "C_tot_a", "C_zeta_b", "C_u_b", "C_zeta_a", "C_u_a", "solver_failures")
+#: Group -> the per-condition metric its knobs minimise (aggregated by :func:`aggregate`).
+GROUP_OBJECTIVE = {"base": "J_b", "arm": "J_a"}
+#: Per-condition metrics kept with each evaluation (means over the training set).
+KEPT_METRICS = (
+    "J_b", "J_a", "C_track_b", "C_var_b", "C_excess_b", "C_track_a", "C_var_a", "C_excess_a", "C_zeta_b", "C_zeta_a", "solver_failures",
+)  # fmt: skip
+#: Weight of the inputs' total variation in the objective, per group [1/(N m) or 1/N].
+VARIATION_WEIGHT = {"base": 0.01, "arm": 0.001}
 #: Objective of a run that fails or goes non-finite (larger than any real run's).
-FAILED_OBJECTIVE = 1e12
+FAILED_OBJECTIVE = 1e6
 #: A run whose base leaves the reference by more than this is stopped and counts as failed [m]
-#: (a diverging loop would otherwise cost minutes of failed solves; the shipped controllers stay
-#: within 0.3 m on the nominal tests).
-ABORT_ERROR = 2.0
+#: (a diverging loop would otherwise cost minutes of failed solves).
+ABORT_ERROR = 3.0
+#: Share of the worst conditions whose mean is added to the mean (the tail measure).
+TAIL_SHARE = 0.25
 
 
 @dataclass(frozen=True)
@@ -115,106 +146,242 @@ def with_values(params, knobs, values):
     return dataclasses.replace(params, **changes)
 
 
-def nominal_scenario(scenario):
-    """The nominal case of a test: same path, arm square, terrain, timing and duration; no
-    disturbance, no model mismatch."""
-    return dataclasses.replace(
-        scenario,
-        name=f"{scenario.name}-nominal",
-        description=f"nominal case of {scenario.name} (no disturbance, no mismatch)",
-        disturbance=dataclasses.replace(scenario.disturbance, enabled=False),
-        mismatch=dataclasses.replace(scenario.mismatch, enabled=False),
-    )
+def aggregate(values) -> float:
+    """A group's objective over the training set: the mean of the per-condition values plus the
+    mean of their worst :data:`TAIL_SHARE` (at least one condition)."""
+    v = np.sort(np.asarray(values, dtype=float))[::-1]
+    k = max(1, int(math.ceil(TAIL_SHARE * len(v))))
+    return float(np.mean(v) + np.mean(v[:k]))
 
 
-_ROBOT = None
+@dataclass(frozen=True)
+class TrainingSet:
+    """The conditions a tune runs on: ``n`` seeds of ``split`` from its ``start``-th, on the path
+    kinds of ``scenarios`` in turn, each ``duration`` [s] long, with the ``overrides`` (e.g.
+    ``plant.engine=mujoco``) on every run."""
+
+    scenarios: tuple[str, ...] = ("circle-disturbance", "lemniscate-disturbance", "square-mismatch")
+    n: int = 12
+    duration: float = 60.0
+    split: str = "training"
+    start: int = 0
+    overrides: tuple[str, ...] = ()
+
+    def __post_init__(self):
+        from ssmm_pin.experiments.conditions import seeds
+
+        if not self.scenarios or self.n < 1 or not self.duration > 0:
+            raise ScenarioError(
+                f"training set: needs scenarios, n >= 1 and duration > 0 (got {list(self.scenarios)}, "
+                f"{self.n}, {self.duration})"
+            )
+        seeds(self.split, self.n, self.start)  # named error for a split or range that does not exist
+
+    def conditions(self) -> list[tuple[str, list[str]]]:
+        """``(scenario, overrides)`` of each condition, in a fixed order."""
+        from ssmm_pin.experiments.conditions import seeds
+
+        return [
+            (
+                self.scenarios[i % len(self.scenarios)],
+                [*self.overrides, f"condition.seed={seed}", f'condition.split="{self.split}"'],
+            )
+            for i, seed in enumerate(seeds(self.split, self.n, self.start))
+        ]
+
+    def load(self, gains_overrides=()) -> list:
+        """The conditions' scenarios (with the ``gains_overrides`` set)."""
+        from ssmm_pin.experiments.scenario import load_scenario
+
+        return [
+            load_scenario(name, [*sets, *gains_overrides]).with_duration(self.duration)
+            for name, sets in self.conditions()
+        ]
 
 
-def evaluate(controller: str, params, scenarios) -> dict[str, float]:
-    """Closed-loop runs of ``controller`` with the gains ``params`` on each scenario (as given:
-    pass nominal ones), their :data:`KEPT_METRICS` summed; a failed run counts
-    :data:`FAILED_OBJECTIVE`."""
-    global _ROBOT
+def params_overrides(controller: str, params) -> list[str]:
+    """The tunable fields of ``params`` as ``--set`` overrides of the section ``controller``."""
+    out = []
+    for f in sorted({k.field for k in KNOBS[controller]}):
+        v = getattr(params, f)
+        out.append(
+            f"{controller}.{f}="
+            + (f"[{', '.join(repr(float(x)) for x in v)}]" if isinstance(v, tuple) else repr(float(v)))
+        )
+    return out
+
+
+_ROBOTS: dict = {}
+_HOLDING: dict = {}
+
+
+def run_condition(task: tuple) -> dict[str, float]:
+    """One closed-loop run of the tuner: ``(controller, scenario, overrides, duration)``; its
+    :data:`KEPT_METRICS`, or :data:`FAILED_OBJECTIVE` for a run that diverged (its base left the
+    reference by :data:`ABORT_ERROR`) or whose world failed. A bad scenario or a bug raises."""
     from ssmm_pin import load_robot
-    from ssmm_pin.experiments.compare import scenario_controller
+    from ssmm_pin.experiments.compare import controller_robot, scenario_controller
+    from ssmm_pin.experiments.effort import holding_inputs
+    from ssmm_pin.experiments.metrics import excess_effort
     from ssmm_pin.experiments.runner import run
+    from ssmm_pin.experiments.scenario import load_scenario
 
-    if _ROBOT is None:
-        _ROBOT = load_robot()
-    total = dict.fromkeys(KEPT_METRICS, 0.0)
-    for scen in scenarios:
-        scen = dataclasses.replace(scen, **{controller: params})
+    controller, name, overrides, duration = task
+    scen = load_scenario(name, list(overrides)).with_duration(duration)
+    if None not in _ROBOTS:
+        _ROBOTS[None] = load_robot()
+    robot = _ROBOTS[None]
+    failed = dict.fromkeys(KEPT_METRICS, FAILED_OBJECTIVE)
+    with tempfile.TemporaryDirectory() as tmp:
+        model = controller_robot(scen, robot, Path(tmp))
+        ctrl = scenario_controller(scen, EVALUATED_BY[controller], model)
         try:
-            ctrl = scenario_controller(scen, EVALUATED_BY[controller], _ROBOT)
-            metrics = run(scen, ctrl, _ROBOT, progress=False, abort_error=ABORT_ERROR).metrics
-        except Exception:  # a diverging closed loop (e.g. an unstable gain) is a bad point, not an error  # noqa: BLE001
-            metrics = {}
-        for key in KEPT_METRICS:
-            value = float(metrics.get(key, FAILED_OBJECTIVE))
-            total[key] += value if math.isfinite(value) else FAILED_OBJECTIVE
-    return total
+            result = run(scen, ctrl, robot, progress=False, abort_error=ABORT_ERROR)
+        except RunAborted:
+            return failed
+        except SsmmError as exc:  # a world that went unstable at run time; a bad setting is a bug
+            if isinstance(exc, ScenarioError) or type(exc).__name__ in ("ControllerError", "UrdfError"):
+                raise
+            return failed
+    key = scen.to_toml()  # the holding inputs depend on the condition, not on the gains
+    if key not in _HOLDING:
+        if len(_HOLDING) > 256:
+            _HOLDING.clear()
+        _HOLDING[key] = holding_inputs(robot, scen, result["t"])
+    metrics = {**result.metrics, **excess_effort(result["u"], _HOLDING[key], scen.timing.control_period)}
+    metrics["J_b"] = metrics["C_track_b"] + VARIATION_WEIGHT["base"] * metrics["C_var_b"]
+    metrics["J_a"] = metrics["C_track_a"] + VARIATION_WEIGHT["arm"] * metrics["C_var_a"]
+    out = {}
+    for key in KEPT_METRICS:
+        value = float(metrics.get(key, FAILED_OBJECTIVE))
+        out[key] = value if math.isfinite(value) else FAILED_OBJECTIVE
+    return out
 
 
 @dataclass
 class Evaluation:
-    """One evaluated gain set: its group, the group's knob values and the summed metrics."""
+    """One evaluated gain set: its group, every knob's value, the per-condition metrics' means and
+    each group's objective (:func:`aggregate`)."""
 
     index: int
     group: str
-    phase: str  # "start", "sobol", "nelder-mead", "neighbours"
+    phase: str  # "start", "sobol", "nelder-mead", "neighbours", or "resumed"
     values: dict[str, float]
     metrics: dict[str, float]
 
     def objective(self) -> float:
-        return self.metrics[GROUP_OBJECTIVE[self.group]]
+        return self.metrics[f"objective_{self.group}"]
+
+
+def summarize(per_condition: list[dict]) -> dict[str, float]:
+    """An evaluation's record: each kept metric's mean over the conditions, and each group's
+    objective (``objective_base``, ``objective_arm``)."""
+    out = {k: float(np.mean([m[k] for m in per_condition])) for k in KEPT_METRICS}
+    for group, metric in GROUP_OBJECTIVE.items():
+        out[f"objective_{group}"] = aggregate([m[metric] for m in per_condition])
+    return out
+
+
+RECORD_COLUMNS = (*KEPT_METRICS, *(f"objective_{g}" for g in GROUP_OBJECTIVE))
 
 
 class Evaluator:
-    """Evaluates gain sets (in a process pool when ``workers > 1``), memoized, recorded, counted
-    against the budget, with a progress bar."""
+    """Evaluates gain sets on the training set through an executor, memoized, counted against the
+    budget, with a progress bar; with a ``folder``, each evaluation is appended to its
+    ``history.csv`` as it ends, and the evaluations of an earlier tune with the same ``settings``
+    found there are replayed instead of run (resume)."""
 
-    def __init__(self, controller, scenarios, budget, workers, progress):
+    def __init__(self, controller, training: TrainingSet, budget, executor, progress, folder=None, settings=None):
         from tqdm import tqdm
 
-        self.controller, self.scenarios, self.budget = controller, list(scenarios), budget
-        self.pool = ProcessPoolExecutor(workers) if workers > 1 else None
+        self.controller, self.training, self.budget, self.executor = controller, training, budget, executor
         self.history: list[Evaluation] = []
         self.cache: dict[tuple, dict] = {}
         self.recorded: set[tuple] = set()
-        self.evaluations = 0
+        self.rows: list[dict] = []  # history.csv: one row per evaluation
+        self.replayed = 0
+        self.folder = Path(folder) if folder is not None else None
+        self.settings = json.loads(json.dumps(settings or {}))  # as progress.json reads back (lists, not tuples)
+        self.names = [k.name for k in KNOBS[controller]]
+        self.stored = self._read_stored() if self.folder is not None else {}
+        if self.folder is not None:
+            write_text_atomic(self.folder / "progress.json", json.dumps(self.settings, indent=2, sort_keys=True))
         self.bar = tqdm(total=budget, desc=f"tune {controller}", unit="eval", disable=not progress)
+
+    def _read_stored(self) -> dict:
+        """The evaluations of an earlier tune into the same folder with the same settings."""
+        marker, table = self.folder / "progress.json", self.folder / "history.csv"
+        if not (marker.is_file() and table.is_file()) or json.loads(marker.read_text()) != self.settings:
+            return {}
+        with table.open(newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        return {
+            tuple(np.round([float(r[n]) for n in self.names], 12)): {c: float(r[c]) for c in RECORD_COLUMNS}
+            for r in rows
+        }
 
     def close(self):
         self.bar.close()
-        if self.pool is not None:
-            self.pool.shutdown(cancel_futures=True)
 
     @property
     def used(self) -> int:
-        """Closed-loop evaluations so far (a memoized point is not evaluated again)."""
-        return self.evaluations
+        """Evaluations so far, replayed ones included (a memoized point is not counted again)."""
+        return len(self.rows)
 
     def __call__(self, params_list, group: str, phase: str, knobs) -> list[dict]:
-        keys = [tuple(np.round(values_of(p, KNOBS[self.controller]), 12)) for p in params_list]  # every knob
-        todo = [(k, p) for k, p in dict(zip(keys, params_list)).items() if k not in self.cache]
-        if self.pool is None or len(todo) < 2:
-            results = (evaluate(self.controller, p, self.scenarios) for _, p in todo)
-        else:
-            results = (
-                f.result() for f in [self.pool.submit(evaluate, self.controller, p, self.scenarios) for _, p in todo]
-            )
-        for (key, _), metrics in zip(todo, results):  # the bar moves with each evaluation
-            self.cache[key] = metrics
-            self.evaluations += 1
-            self.bar.update(1)
+        keys = [tuple(np.round(values_of(p, KNOBS[self.controller]), 12)) for p in params_list]
+        todo = []
+        for k, p in dict(zip(keys, params_list)).items():
+            if k in self.cache:
+                continue
+            if k in self.stored:
+                self.replayed += 1
+                self._done(k, self.stored[k], group, phase)
+            else:
+                todo.append((k, p))
+        conditions = self.training.conditions()
+        tasks = [
+            (self.controller, name, (*sets, *params_overrides(self.controller, p)), self.training.duration)
+            for _, p in todo
+            for name, sets in conditions
+        ]
+        results: dict[int, list] = {}
+        for i, metrics in self.executor.map(run_condition, tasks):
+            j = i // len(conditions)
+            results.setdefault(j, []).append(metrics)
+            if len(results[j]) == len(conditions):  # the bar and the table move with each evaluation
+                self._done(todo[j][0], summarize(results[j]), group, phase)
         for key, p in zip(keys, params_list):  # a point the other group evaluated is recorded for this one too
             if (key, group) not in self.recorded:
                 self.recorded.add((key, group))
-                values = dict(zip([k.name for k in knobs], values_of(p, knobs)))
+                values = dict(zip(self.names, values_of(p, KNOBS[self.controller])))
                 self.history.append(Evaluation(len(self.history), group, phase, values, self.cache[key]))
         best = min((e.objective() for e in self.history if e.group == group), default=float("nan"))
-        self.bar.set_postfix_str(f"{group}: best {GROUP_OBJECTIVE[group]} {best:.5g}")
+        self.bar.set_postfix_str(f"{group}: best {best:.5g}")
         return [self.cache[k] for k in keys]
+
+    def _done(self, key, record: dict, group: str, phase: str) -> None:
+        self.cache[key] = record
+        self.rows.append(
+            {"evaluation": len(self.rows), "group": group, "phase": phase, **dict(zip(self.names, key)), **record}
+        )
+        self.bar.update(1)
+        if self.folder is not None:
+            write_history(self.rows, self.names, self.folder / "history.csv")
+
+
+def write_history(rows: list[dict], names: list[str], path: Path) -> None:
+    """``history.csv``: one row per evaluation (its index, the group and phase that asked for it,
+    every knob, the metrics' means over the training set and both groups' objectives)."""
+    import io
+
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    cols = ["evaluation", "group", "phase", *names, *RECORD_COLUMNS]
+    w.writerow(cols)
+    for r in rows:
+        w.writerow([r[c] for c in cols])
+    write_text_atomic(path, buf.getvalue())
 
 
 @dataclass
@@ -240,6 +407,7 @@ class TuneResult:
     neighbours: list[Neighbour]
     history: list[Evaluation]
     settings: dict
+    rows: list[dict] = dataclasses.field(default_factory=list)  # history.csv, one row per evaluation
 
     def worst_neighbour(self) -> Neighbour:
         """The neighbour that improves most (most negative ``change``)."""
@@ -258,48 +426,66 @@ def neighbours(controller, params, knobs, group, evaluator, step=NEIGHBOUR_STEP)
             cands.append(with_values(params, knobs, xi))
             labels.append((k.name, factor))
     res = evaluator(cands, group, "neighbours", knobs)
-    obj = GROUP_OBJECTIVE[group]
+    obj = f"objective_{group}"
     f0 = res[0][obj]
     return f0, [Neighbour(name, factor, r[obj], r[obj] / f0 - 1.0) for (name, factor), r in zip(labels, res[1:])]
 
 
 def tune(
     controller: str,
-    scenarios,
+    training: TrainingSet,
     *,
     budget: int = 150,
     seed: int = 0,
     n_init: int = 8,
     workers: int = 1,
+    scheduler: str | None = None,
+    dask_local: bool = False,
     start=None,
+    folder: str | Path | None = None,
     progress: bool = True,
 ) -> TuneResult:
-    """Tune ``controller``'s free gains (see the module docstring) on the nominal versions of
-    ``scenarios`` with at most about ``budget`` closed-loop evaluations (each: one run per
-    scenario).
+    """Tune ``controller``'s free gains (see the module docstring) on the ``training`` conditions
+    with at most about ``budget`` evaluations (each: one run per condition).
 
     Args:
         controller: "pid" or "adrc" (evaluated in the R-NMPC).
-        scenarios: the tests whose nominal cases make the objective.
-        budget: closed-loop evaluations in all, shared by the groups in proportion to their knobs
-            (the neighbours' check of the result is counted too).
+        training: the conditions (:class:`TrainingSet`).
+        budget: evaluations in all, shared by the groups in proportion to their knobs (the
+            neighbours' check of the result is counted too).
         seed: seed of the Sobol points.
         n_init: Sobol points per group before Nelder-Mead.
-        workers: processes evaluating the Sobol points and the neighbours in parallel.
-        start: the gains to start from (default: the shipped ones).
+        workers: processes running the evaluations' runs (local pool, or Dask workers).
+        scheduler, dask_local: run on Dask (a scheduler's address, or a LocalCluster).
+        start: the gains to start from (default: the training scenarios' own).
+        folder: where ``history.csv`` grows during the tune; a tune with the same settings into
+            the same folder replays the evaluations found there (resume after an interrupt).
     """
     from scipy.optimize import minimize
     from scipy.stats import qmc
 
+    from ssmm_pin.experiments.executor import Executor
+
     knobs_all = tunable(controller)
     if budget < 1 or n_init < 0 or workers < 1:
         raise ScenarioError(f"tune: need budget >= 1, n_init >= 0, workers >= 1 (got {budget}, {n_init}, {workers})")
-    scenarios = [nominal_scenario(s) for s in scenarios]
-    if not scenarios:
-        raise ScenarioError("tune: give at least one scenario")
-    start = GAINS_CLASS[controller]() if start is None else start
+    first = training.load()[0]
+    start = getattr(first, controller) if start is None else start
     params = start
-    evaluator = Evaluator(controller, scenarios, budget, workers, progress)
+    settings = {
+        "controller": controller,
+        "evaluated_in": EVALUATED_BY[controller],
+        "training": dataclasses.asdict(training),
+        "world": first.plant.engine,
+        "budget": budget,
+        "seed": seed,
+        "n_init": n_init,
+        "start": params_overrides(controller, start),
+        "objective": {g: f"mean + worst-{TAIL_SHARE:.0%} mean of {m}" for g, m in GROUP_OBJECTIVE.items()},
+        "neighbour_step": NEIGHBOUR_STEP,
+    }
+    executor = Executor(workers, scheduler, dask_local)
+    evaluator = Evaluator(controller, training, budget, executor, progress, folder, settings)
     start_objective, objective, checks = {}, {}, []
     groups = [g for g in GROUP_OBJECTIVE if any(k.group == g for k in knobs_all)]
     try:
@@ -315,7 +501,7 @@ def tune(
             lo = np.log([k.low for k in knobs])
             hi = np.log([k.high for k in knobs])
             x_start = np.clip(np.log(values_of(params, knobs)), lo, hi)
-            obj = GROUP_OBJECTIVE[group]
+            obj = f"objective_{group}"
 
             # The other groups' gains are those of ``base`` (tuned already, or the start's).
             def f(x, base=params, group=group, knobs=knobs, obj=obj, stop_at=stop_at):
@@ -327,8 +513,8 @@ def tune(
             if n_init:
                 sobol = qmc.Sobol(len(knobs), scramble=True, seed=seed + gi).random(n_init)
                 points += list(lo + sobol * (hi - lo))
-            res = evaluator([with_values(params, knobs, np.exp(x)) for x in points], group, "sobol", knobs)
-            next(e for e in evaluator.history if e.group == group).phase = "start"
+            first = evaluator([with_values(params, knobs, np.exp(x_start))], group, "start", knobs)
+            res = first + evaluator([with_values(params, knobs, np.exp(x)) for x in points[1:]], group, "sobol", knobs)
             start_objective[group] = res[0][obj]
             best_x = points[int(np.argmin([r[obj] for r in res]))]
             while True:
@@ -366,19 +552,16 @@ def tune(
             checks += near
     finally:
         evaluator.close()
+        executor.close()
     settings = {
-        "controller": controller,
-        "evaluated_in": EVALUATED_BY[controller],
-        "scenarios": [s.name for s in scenarios],
-        "budget": budget,
-        "seed": seed,
-        "n_init": n_init,
+        **settings,
         "evaluations": evaluator.used,
-        "objective": {g: GROUP_OBJECTIVE[g] for g in groups},
-        "neighbour_step": NEIGHBOUR_STEP,
+        "replayed": evaluator.replayed,
         "date": datetime.date.today().isoformat(),
     }
-    return TuneResult(controller, params, start, objective, start_objective, checks, evaluator.history, settings)
+    return TuneResult(
+        controller, params, start, objective, start_objective, checks, evaluator.history, settings, evaluator.rows
+    )
 
 
 class _BudgetSpent(Exception):
@@ -396,12 +579,11 @@ def gains_toml(result: TuneResult) -> str:
         "objective_tuned": result.objective,
         "worst_neighbour_change": result.worst_neighbour().change if result.neighbours else 0.0,
     }
+    t = result.settings["training"]
     head = (
-        f"# {result.controller} gains from `ssmm-pin tune` ({result.settings['date']}): minimise "
-        + ", ".join(f"{v} ({g} gains)" for g, v in result.settings["objective"].items())
-        + " summed over the nominal "
-        + ", ".join(result.settings["scenarios"])
-        + ".\n"
+        f"# {result.controller} gains from `ssmm-pin tune` ({result.settings['date']}) on the {result.settings['world']} "
+        f"world: per group, the {result.settings['objective']['base'].split(' of ')[0]} of J = C_track + w C_var over "
+        f"{t['n']} random {t['split']} conditions of {t['duration']:g} s (path kinds of {', '.join(t['scenarios'])}).\n"
         "# Use them with `--gains FILE` (run, compare, sweep, reproduce_paper.py).\n"
     )
     return head + tomli_w.dumps(
@@ -410,29 +592,17 @@ def gains_toml(result: TuneResult) -> str:
 
 
 def write_tune_folder(result: TuneResult, out: Path) -> Path:
-    """``gains.toml``, ``history.csv``, ``neighbours.md`` and ``tuning.png`` in ``out``
-    (written to a temporary folder, then renamed into place)."""
-    import csv
-
+    """``gains.toml``, ``history.csv`` (and the ``progress.json`` it resumes with),
+    ``neighbours.md`` and ``tuning.png`` in ``out`` (written to a temporary folder, then renamed
+    into place)."""
     from ssmm_pin.files import atomic_folder
     from ssmm_pin.viz.figures import tuning_figure
 
+    settings = {k: v for k, v in result.settings.items() if k not in ("evaluations", "replayed", "date")}
     with atomic_folder(out) as tmp:
         (tmp / "gains.toml").write_text(gains_toml(result))
-        names = [k.name for k in KNOBS[result.controller]]
-        with (tmp / "history.csv").open("w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(["evaluation", "group", "phase", *names, *KEPT_METRICS])
-            for e in result.history:
-                w.writerow(
-                    [
-                        e.index,
-                        e.group,
-                        e.phase,
-                        *[e.values.get(n, "") for n in names],
-                        *[e.metrics[m] for m in KEPT_METRICS],
-                    ]
-                )
+        write_history(result.rows, [k.name for k in KNOBS[result.controller]], tmp / "history.csv")
+        (tmp / "progress.json").write_text(json.dumps(settings, indent=2, sort_keys=True))
         (tmp / "neighbours.md").write_text(neighbours_markdown(result))
         tuning_figure(result, tmp / "tuning.png")
     return Path(out)
@@ -444,9 +614,11 @@ def neighbours_markdown(result: TuneResult) -> str:
     lines = [
         f"# {result.controller}: tuned gains and their ±{NEIGHBOUR_STEP:.0%} neighbours",
         "",
-        f"Objective per group on the nominal {', '.join(result.settings['scenarios'])}: "
+        f"Objective per group ({result.settings['objective']['base'].split(' of ')[0]} of J over "
+        f"{result.settings['training']['n']} {result.settings['training']['split']} conditions, "
+        f"{result.settings['world']} world): "
         + ", ".join(
-            f"{g}: {GROUP_OBJECTIVE[g]} {result.start_objective[g]:.5g} (start) -> {result.objective[g]:.5g} (tuned)"
+            f"{g}: {result.start_objective[g]:.5g} (start) -> {result.objective[g]:.5g} (tuned)"
             for g in result.objective
         ),
         "",

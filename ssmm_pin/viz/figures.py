@@ -197,8 +197,6 @@ def save_figure(fig, path: Path) -> Path:
 def tuning_figure(result, path: Path) -> Path:
     """A tune (:class:`~ssmm_pin.experiments.tuning.TuneResult`): per channel group, the objective
     of every evaluation (by phase) and the best so far; and the ±20 % neighbours' changes."""
-    from ssmm_pin.experiments.tuning import GROUP_OBJECTIVE
-
     groups = list(result.objective)
     fig, axes = plt.subplots(1, len(groups) + 1, figsize=(5.0 * (len(groups) + 1), 3.8))
     markers = {"start": "*", "sobol": "s", "nelder-mead": ".", "neighbours": "x"}
@@ -211,11 +209,11 @@ def tuning_figure(result, path: Path) -> Path:
             if sel.any():
                 ax.plot(idx[sel], f[sel], m, label=phase, ms=6 if m != "." else 4)
         ax.plot(idx, np.minimum.accumulate(f), "k-", lw=1, label="best so far")
-        finite = f[f < 1e11]
+        finite = f[np.isfinite(f)]
         if finite.size:
             ax.set_ylim(0.98 * finite.min(), min(finite.max(), 3 * finite.min()))
         ax.set_xlabel("evaluation")
-        ax.set_ylabel(GROUP_OBJECTIVE[group])
+        ax.set_ylabel(f"{group} objective (mean + worst quarter of J)")
         ax.set_title(f"{result.controller}: {group} gains")
         ax.legend(fontsize=7)
     ax = axes[-1]

@@ -1,0 +1,57 @@
+"""Make a world's shipped gains file from its two tunes (the PID's and the ADRC's).
+
+    ssmm-pin tune --controller pid --gains hand-tuned --out runs/tune-pid-pinocchio
+    ssmm-pin tune --controller adrc --gains hand-tuned --out runs/tune-adrc-pinocchio
+    python scripts/ship_gains.py runs/tune-pid-pinocchio runs/tune-adrc-pinocchio
+
+writes ssmm_pin/scenarios/gains/tuned-<world>.toml: the [pid] and [adrc] tables, and each tune's
+record as [tune_pid] / [tune_adrc] (how the gains were found; not read by the loader). Refuses
+tunes of different worlds or training sets, and a tune whose ±20 % check found a neighbour better
+by more than 2 %.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tomllib
+from pathlib import Path
+
+import tomli_w
+
+from ssmm_pin.experiments.scenario import scenario_dir
+from ssmm_pin.files import write_text_atomic
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("folders", nargs=2, help="the two tune folders (ssmm-pin tune --out)")
+    ap.add_argument("--out", default=None, help="default: the package's tuned-<world>.toml")
+    args = ap.parse_args()
+    tables, records = {}, {}
+    for folder in args.folders:
+        data = tomllib.loads((Path(folder) / "gains.toml").read_text())
+        record = data["tune"]
+        controller = record["controller"]
+        tables[controller], records[f"tune_{controller}"] = data[controller], record
+        if record["worst_neighbour_change"] <= -0.02:
+            raise SystemExit(f"{folder}: a ±20 % neighbour is better by {-record['worst_neighbour_change']:.1%}")
+    if set(tables) != {"pid", "adrc"}:
+        raise SystemExit(f"need one pid and one adrc tune, got {sorted(tables)}")
+    worlds = {r["world"] for r in records.values()}
+    trainings = {tomli_w.dumps(r["training"]) for r in records.values()}
+    if len(worlds) != 1 or len(trainings) != 1:
+        raise SystemExit(f"the tunes differ in world ({sorted(worlds)}) or training set")
+    world = worlds.pop()
+    t = next(iter(records.values()))["training"]
+    out = Path(args.out) if args.out else scenario_dir() / "gains" / f"tuned-{world}.toml"
+    head = (
+        f"# The gains a scenario on the {world} world starts from (its [pid] / [adrc] tables, --gains and --set go\n"
+        f"# over them): `ssmm-pin tune` of each controller on the same {t['n']} random training conditions of\n"
+        f"# {t['duration']:g} s ({', '.join(t['scenarios'])} path kinds), same budget; [tune_*] say how.\n"
+    )
+    write_text_atomic(out, head + tomli_w.dumps({"pid": tables["pid"], "adrc": tables["adrc"], **records}))
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()

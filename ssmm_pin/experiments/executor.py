@@ -1,0 +1,93 @@
+"""A persistent pool of closed-loop workers for many small batches of runs (the tuner's
+evaluations): the local process pool, or Dask (a LocalCluster or a scheduler's cluster), with the
+sweep's worker set-up and its interrupt handling."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
+
+
+class Executor:
+    """Runs ``fn(item)`` for batches of items: in this process (``workers == 1``), on a local
+    process pool of ``workers`` processes, or on Dask (``scheduler`` address, or ``dask_local``:
+    a LocalCluster of ``workers`` processes). The workers live until :meth:`close`; on an
+    interrupt they are stopped at once (the pool's terminated, a LocalCluster's killed)."""
+
+    def __init__(self, workers: int = 1, scheduler: str | None = None, dask_local: bool = False):
+        from ssmm_pin.experiments.sweep import _worker_signals
+
+        self.workers = workers
+        self.pool = self.client = self.cluster = None
+        if scheduler or dask_local:
+            from dask.distributed import Client, LocalCluster, WorkerPlugin
+
+            class WorkerSignals(WorkerPlugin):
+                def setup(self, worker):
+                    _worker_signals()
+
+            if not scheduler:
+                self.cluster = LocalCluster(
+                    n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+                )
+            self.client = Client(scheduler or self.cluster)
+            if self.cluster is not None:
+                self.client.register_plugin(WorkerSignals(), name="ssmm-pin-worker-signals")
+        elif workers > 1:
+            self.pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_signals)
+
+    def map(self, fn: Callable, items: Iterable) -> Iterator[tuple[int, object]]:
+        """``(index, fn(item))`` for each item, in the order they finish."""
+        items = list(items)
+        try:
+            if self.client is not None:
+                from dask.distributed import as_completed as dask_completed
+
+                futures = {self.client.submit(fn, it, pure=False): i for i, it in enumerate(items)}
+                for fut in dask_completed(futures):
+                    yield futures[fut], fut.result()
+            elif self.pool is not None and len(items) > 1:
+                futures = {self.pool.submit(fn, it): i for i, it in enumerate(items)}
+                for fut in as_completed(futures):
+                    yield futures[fut], fut.result()
+            else:
+                for i, it in enumerate(items):
+                    yield i, fn(it)
+        except BaseException:
+            self.stop()
+            raise
+
+    def stop(self) -> None:
+        """Stop the workers now (an interrupt): pending runs are dropped."""
+        from ssmm_pin.experiments.sweep import _kill_local_workers
+
+        if self.pool is not None:
+            terminate_pool(self.pool)
+            self.pool = None
+        if self.cluster is not None:
+            _kill_local_workers(self.cluster)
+        self.close()
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown()
+            self.pool = None
+        if self.client is not None:
+            self.client.close(timeout=2)
+            self.client = None
+        if self.cluster is not None:
+            self.cluster.close(timeout=2)
+            self.cluster = None
+
+
+def terminate_pool(pool: ProcessPoolExecutor) -> None:
+    """Terminate a process pool's workers now (``shutdown`` alone would wait for every queued
+    run), killing those that do not stop within a second."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())  # no public API before Python 3.14
+    for proc in procs:
+        proc.terminate()
+    for proc in procs:
+        proc.join(timeout=1.0)
+        if proc.is_alive():
+            proc.kill()
+    pool.shutdown(wait=False, cancel_futures=True)
