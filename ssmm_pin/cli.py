@@ -30,6 +30,13 @@ def _cmd_info(args: argparse.Namespace) -> int:
     print(f"damping (b): {robot.damping.tolist()}")
     print(f"armature: {np.asarray(robot.model.armature).tolist()}")
     print(f"symbolic backend: {backend_name()}")
+    from ssmm_pin.experiments.scenario import ENGINES, available_gains, world_gains
+
+    for engine in ENGINES:
+        name = world_gains(engine)
+        print(
+            f"gains on the {engine} world (unless --gains or the scenario says otherwise): {name} ({available_gains()[name]})"
+        )
     sym = robot.symbolic()
     print(f"symbolic functions cached in: {sym.cache_dir}")
     with np.printoptions(precision=4, suppress=True, linewidth=120):

@@ -242,3 +242,20 @@ def test_run_aborts_when_the_base_leaves_the_reference(robot):
     with pytest.raises(RunAborted, match=r"0\.5 m from the reference at t = 0\.00 s \(abort_error = 0\.2 m\)"):
         run(scen, scenario_controller(scen, "pid", robot), robot, progress=False, abort_error=0.2)
     assert run(scen, scenario_controller(scen, "pid", robot), robot, progress=False, abort_error=1.0).metrics
+
+
+def _square(x):
+    return x * x
+
+
+@pytest.mark.parametrize("how", [{"workers": 1}, {"workers": 2}, {"workers": 2, "dask_local": True}])
+def test_the_tuners_executor_runs_every_item_once_on_each_backend(how):
+    from ssmm_pin.experiments.executor import Executor
+
+    ex = Executor(**how)
+    try:
+        for batch in (range(5), range(3, 9)):  # the workers live across batches
+            got = dict(ex.map(_square, list(batch)))
+            assert got == {i: x * x for i, x in enumerate(batch)}
+    finally:
+        ex.close()

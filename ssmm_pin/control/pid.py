@@ -4,10 +4,10 @@ Channels: forward force ``F_b`` from the along-track error, yaw torque ``tau_b``
 error plus a cross-track correction (the heading is steered towards the path), and one loop per
 arm joint. Each has feed-forward of the nominal friction/gravity the reference needs.
 
-Gains: the defaults of :class:`PidGains` are tuned by the project's one procedure
-(:mod:`ssmm_pin.experiments.tuning`, README "Fair baselines"): Table 2's C_tot_b (base loops)
-and C_tot_a (arm loops) on the nominal circle, lemniscate and square (no disturbance, no
-mismatch). The integrator is clamped when the output saturates (conditional integration).
+Gains: the defaults of :class:`PidGains` are hand-placed; the gains a scenario runs with are
+its world's, from the project's one tuning procedure (:mod:`ssmm_pin.experiments.tuning`) on
+random disturbed and mismatched training conditions. The integrator is clamped when the output
+saturates (conditional integration).
 """
 
 from __future__ import annotations
