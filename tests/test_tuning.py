@@ -259,3 +259,19 @@ def test_the_tuners_executor_runs_every_item_once_on_each_backend(how):
             assert got == {i: x * x for i, x in enumerate(batch)}
     finally:
         ex.close()
+
+
+def test_held_out_summary_counts_wins_over_each_controller():
+    from ssmm_pin.experiments.generalization import summarize
+
+    def row(seed, ctrl, czb, status="ok"):
+        return {"seed": seed, "controller": ctrl, "C_zeta_b": czb, "status": status}
+
+    rows = [row(1, "pid", 2.0), row(1, "nmpc", 1.0), row(1, "rnmpc", 0.5)]
+    rows += [row(2, "pid", 1.0), row(2, "nmpc", float("nan"), "diverged"), row(2, "rnmpc", 1.5)]
+    rows += [row(3, "pid", 3.0), row(3, "nmpc", 2.0), row(3, "rnmpc", float("nan"), "diverged")]
+    s = summarize(rows, ("pid", "nmpc", "rnmpc"))
+    assert s["conditions"] == 3
+    assert s["rnmpc_beats_pid"] == {"wins": 1, "of": 3, "share": 1 / 3}  # a diverged R-NMPC loses
+    assert s["rnmpc_beats_nmpc"]["wins"] == 2  # a diverged NMPC loses
+    assert s["controllers"]["nmpc"]["not_finished"] == 1 and s["controllers"]["pid"]["worst_C_zeta_b"] == 3.0
