@@ -189,7 +189,9 @@ def test_tuning_improves_and_resumes_from_its_history(tmp_path):
     loaded = load_scenario("circle-disturbance", gains=[folder / "gains.toml"])
     assert loaded.pid == res.params  # the written file gives back the tuned gains
     assert (folder / "tuning.png").stat().st_size > 10_000 and "±20" in (folder / "neighbours.md").read_text()
-    other = TrainingSet(scenarios=("circle-disturbance",), n=2, duration=5.0)  # other settings: no replay
+    more = tune("pid", training, budget=44, n_init=2, workers=1, start=poor, progress=False, folder=folder)
+    assert more.settings["replayed"] >= 10 and more.settings["evaluations"] > more.settings["replayed"]  # goes on
+    other = TrainingSet(scenarios=("circle-disturbance",), n=2, duration=5.0)  # other runs: no replay
     third = tune("pid", other, budget=3, n_init=0, workers=1, start=poor, progress=False, folder=tmp_path / "tune")
     assert third.settings["replayed"] == 0
 

@@ -282,6 +282,8 @@ def summarize(per_condition: list[dict]) -> dict[str, float]:
     return out
 
 
+#: The settings an earlier tune's evaluations must share to be replayed (what the runs depend on).
+REPLAY_KEYS = ("controller", "evaluated_in", "training", "world")
 RECORD_COLUMNS = (*KEPT_METRICS, *(f"objective_{g}" for g in GROUP_OBJECTIVE))
 
 
@@ -309,9 +311,14 @@ class Evaluator:
         self.bar = tqdm(total=budget, desc=f"tune {controller}", unit="eval", disable=not progress)
 
     def _read_stored(self) -> dict:
-        """The evaluations of an earlier tune into the same folder with the same settings."""
+        """The evaluations of an earlier tune into the same folder of the same controller on the
+        same training set (what a run's metrics depend on; the budget, seed and start may differ:
+        a point evaluated there is the same point here)."""
         marker, table = self.folder / "progress.json", self.folder / "history.csv"
-        if not (marker.is_file() and table.is_file()) or json.loads(marker.read_text()) != self.settings:
+        if not (marker.is_file() and table.is_file()):
+            return {}
+        earlier = json.loads(marker.read_text())
+        if any(earlier.get(k) != self.settings.get(k) for k in REPLAY_KEYS):
             return {}
         with table.open(newline="") as fh:
             rows = list(csv.DictReader(fh))
@@ -458,8 +465,9 @@ def tune(
         workers: processes running the evaluations' runs (local pool, or Dask workers).
         scheduler, dask_local: run on Dask (a scheduler's address, or a LocalCluster).
         start: the gains to start from (default: the training scenarios' own).
-        folder: where ``history.csv`` grows during the tune; a tune with the same settings into
-            the same folder replays the evaluations found there (resume after an interrupt).
+        folder: where ``history.csv`` grows during the tune; a tune of the same controller on the
+            same training set into the same folder replays the evaluations found there (resume
+            after an interrupt, or a larger budget).
     """
     from scipy.optimize import minimize
     from scipy.stats import qmc
