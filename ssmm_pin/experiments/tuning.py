@@ -373,8 +373,14 @@ class Evaluator:
             {"evaluation": len(self.rows), "group": group, "phase": phase, **dict(zip(self.names, key)), **record}
         )
         self.bar.update(1)
-        if self.folder is not None:
-            write_history(self.rows, self.names, self.folder / "history.csv")
+        if self.folder is not None:  # with the earlier tune's rows not replayed (yet), so none is lost
+            seen = {tuple(r[n] for n in self.names) for r in self.rows}
+            rest = [
+                {"evaluation": "", "group": "", "phase": "earlier", **dict(zip(self.names, k)), **v}
+                for k, v in self.stored.items()
+                if k not in seen
+            ]
+            write_history(self.rows + rest, self.names, self.folder / "history.csv")
 
 
 def write_history(rows: list[dict], names: list[str], path: Path) -> None:
