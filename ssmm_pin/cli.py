@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ssmm_pin.errors import ScenarioError, SsmmError
+from ssmm_pin.errors import CompilerInterrupted, ScenarioError, SimulationError, SsmmError
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
@@ -209,6 +209,18 @@ def _cmd_sweep(args) -> int:
     return 0
 
 
+#: Exit status of a run that failed (its status, or a SimulationError); 2 is bad input.
+EXIT_RUN_FAILED = 3
+
+
+def _failed_runs(results: dict) -> int:
+    """0 when every run is "ok"; else each failure's reason on stderr and :data:`EXIT_RUN_FAILED`."""
+    failed = {n: r.metrics for n, r in results.items() if r.metrics.get("status", "ok") != "ok"}
+    for name, m in failed.items():
+        print(f"ssmm-pin: run failed: {name} on {m['scenario']}: {m['status_reason']}", file=sys.stderr)
+    return EXIT_RUN_FAILED if failed else 0
+
+
 def _cmd_scenarios(args) -> int:
     from ssmm_pin.experiments import available_scenarios, load_scenario
 
@@ -230,7 +242,7 @@ def _cmd_run(args) -> int:
     _html_for(args, [out])
     print(json.dumps(res.metrics, indent=2))
     print(f"run folder: {out}")
-    return 0
+    return _failed_runs({args.controller: res})
 
 
 def _cmd_compare(args) -> int:
@@ -246,7 +258,7 @@ def _cmd_compare(args) -> int:
     _html_for(args, [out / name for name in results], together=out / "animation.html")
     print((out / "report.md").read_text())
     print(f"comparison folder: {out}")
-    return 0
+    return _failed_runs(results)
 
 
 def _cmd_tune(args) -> int:
@@ -289,6 +301,8 @@ def _cmd_arms(args) -> int:
         why = "yes" if info.mountable else f"no: {info.status}"
         if info.mountable and info.continuous:
             why += f" ({info.continuous} continuous joint(s))"
+        if info.note:
+            why += f" ({info.note})"
         print(f"{name:28s} {info.dof:3d}  {info.tool or '-':28s} {why}")
     hidden = len(arms) - len(shown)
     if hidden:
@@ -315,6 +329,8 @@ def _cmd_cache(args) -> int:
         print(f"  {part:9s} {p['entries']:4d} entries, {p['bytes'] / 1e6:8.1f} MB")
     if info["oldest"]:
         print(f"least recently used: {info['oldest']}")
+    for fb in info["fallbacks"]:
+        print(f"fallback build: {fb['path']} at {fb['level']} (intended {fb['intended']}; rebuilt at it later)")
     return 0
 
 
@@ -459,6 +475,12 @@ def main(argv: list[str] | None = None) -> int:
         _stop_at_the_next_step()
     try:
         return int(args.func(args) or 0)
+    except SimulationError as exc:
+        print(f"ssmm-pin: run failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return EXIT_RUN_FAILED
+    except CompilerInterrupted as exc:
+        print(f"ssmm-pin: interrupted: {exc}", file=sys.stderr)
+        return 128 + exc.signal
     except SsmmError as exc:
         print(f"ssmm-pin: error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 2

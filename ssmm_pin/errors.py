@@ -61,6 +61,23 @@ class CompilationError(SsmmError):
     """Code generation or compilation of a CasADi function failed."""
 
 
+class CompilerInterrupted(SsmmError):
+    """The C compiler was killed by a signal (an interrupt, a supervisor's SIGTERM, the OOM
+    killer) while it built a library; nothing was cached.
+
+    Attributes:
+        signal: the number of the signal that killed it.
+    """
+
+    def __init__(self, message: str, signal: int):
+        super().__init__(message)
+        self.signal = signal
+
+
+class CacheRebuildWarning(UserWarning):
+    """A cache entry was unusable (checksum, load, compiler, fallback level) and is rebuilt."""
+
+
 class ScenarioError(SsmmError):
     """A scenario file or override is invalid."""
 
@@ -79,6 +96,16 @@ class ControllerError(SsmmError):
 
 class RunAborted(SsmmError):
     """A closed-loop run stopped early: the robot left the reference by more than allowed."""
+
+
+class SimulationError(SsmmError):
+    """A world failed at run time: its state became non-finite, MuJoCo reset it (bad
+    accelerations), or the robot left the simulated ground. The CLI exits with status 3."""
+
+
+class RunFailedWarning(UserWarning):
+    """A run finished but failed: its solver failed in too many steps, or its world went
+    unstable (the run's ``status`` says why; the CLI then exits with status 3)."""
 
 
 class ResultError(SsmmError):

@@ -4,6 +4,7 @@ used entries evicted beyond the size limit, `ssmm-pin cache info|clear`."""
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import casadi as ca
 import pytest
@@ -88,3 +89,115 @@ def test_cache_command_reports_and_clears(tmp_path, monkeypatch, capsys):
     assert main(["cache", "clear"]) == 0
     assert "removed 1 entries" in capsys.readouterr().out
     assert cache.entries() == []
+
+
+# The cache heals: an entry that does not match its manifest, does not load, or was built at a
+# fallback level is rebuilt with a warning naming it; a compiler killed by a signal caches nothing.
+
+BUILD_ONE = (
+    "from tests.test_cache import _fn; from ssmm_pin.dynamics.codegen import compiled; compiled([_fn('h', 2.0)], 'h')"
+)
+
+
+def _built_elsewhere(tmp_path, monkeypatch):
+    """The library of _fn('h') built by another process (not loaded in this one)."""
+    import os
+
+    monkeypatch.setenv("SSMM_PIN_CACHE", str(tmp_path))
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(Path(__file__).parents[1]), os.environ.get("PYTHONPATH", "")]),
+    }
+    subprocess.run([sys.executable, "-c", BUILD_ONE], check=True, env=env, timeout=120)
+    (lib,) = (tmp_path / "codegen").glob("h-*.so")
+    return lib
+
+
+def _value(lib_folder) -> float:
+    return float(compiled([_fn("h", 2.0)], "h")["h"](ca.DM([0.5, 0.0, 0.0]))[0])
+
+
+@pytest.mark.parametrize("damage", ["truncated", "garbage"])
+def test_a_damaged_library_is_rebuilt_with_a_warning_naming_it(tmp_path, monkeypatch, damage):
+    import math
+
+    from ssmm_pin.errors import CacheRebuildWarning
+
+    lib = _built_elsewhere(tmp_path, monkeypatch)
+    data = lib.read_bytes()
+    lib.write_bytes(data[: len(data) // 2] if damage == "truncated" else b"\x7fELF not a library" * 100)
+    with pytest.warns(CacheRebuildWarning, match=rf"{lib.name}.*checksum"):
+        assert math.isclose(_value(lib.parent), 2.0 * math.sin(0.5))
+    assert cache.file_sha256(lib) == cache.read_manifest(lib)["sha256"]
+    assert len((lib.parent / "build.log").read_text().splitlines()) == 2  # built, then rebuilt once
+
+
+def test_a_library_that_does_not_load_is_rebuilt_even_when_its_checksum_matches(tmp_path, monkeypatch):
+    import math
+
+    from ssmm_pin.errors import CacheRebuildWarning
+
+    lib = _built_elsewhere(tmp_path, monkeypatch)
+    lib.write_bytes(b"garbage" * 500)
+    manifest = cache.read_manifest(lib)
+    cache.write_manifest(lib, {**manifest, "sha256": cache.file_sha256(lib)})  # a consistent, broken entry
+    with pytest.warns(CacheRebuildWarning, match=rf"{lib.name}: it does not load"):
+        assert math.isclose(_value(lib.parent), 2.0 * math.sin(0.5))
+
+
+def test_an_entry_without_manifest_or_from_another_compiler_is_rebuilt(tmp_path, monkeypatch):
+    from ssmm_pin.errors import CacheRebuildWarning
+
+    lib = _built_elsewhere(tmp_path, monkeypatch)
+    cache.manifest_path(lib).unlink()
+    with pytest.warns(CacheRebuildWarning, match=rf"{lib.name}: it has no manifest"):
+        _value(lib.parent)
+    cache.write_manifest(lib, {**cache.read_manifest(lib), "compiler": "gcc (Other) 9.1.0"})
+    with pytest.warns(CacheRebuildWarning, match=r"built by 'gcc \(Other\) 9.1.0'"):
+        _value(lib.parent)
+    assert len((lib.parent / "build.log").read_text().splitlines()) == 3
+
+
+def _fake_cc(tmp_path, body: str) -> str:
+    path = tmp_path / "fakecc"
+    path.write_text(f'#!/bin/sh\nif [ "$1" = "--version" ]; then exec cc --version; fi\n{body}\n')
+    path.chmod(0o755)
+    return str(path)
+
+
+def test_a_compiler_killed_by_a_signal_is_an_interrupt_and_caches_nothing(tmp_path, monkeypatch):
+    from ssmm_pin.errors import CompilerInterrupted
+
+    monkeypatch.setenv("SSMM_PIN_CACHE", str(tmp_path))
+    monkeypatch.setenv("CC", _fake_cc(tmp_path, "kill -TERM $$"))
+    with pytest.raises(CompilerInterrupted, match=r"killed by SIGTERM while compiling k-\w+\.so; nothing was cached"):
+        compiled([_fn("k", 1.0)], "k")
+    assert [p.suffix for p in (tmp_path / "codegen").glob("k-*")] == [".lock"]  # no -O1 library under the -O2 key
+    monkeypatch.setenv("CC", _fake_cc(tmp_path, "kill -INT $$"))
+    with pytest.raises(KeyboardInterrupt, match="killed by SIGINT"):
+        compiled([_fn("k", 1.0)], "k")
+    assert [p.suffix for p in (tmp_path / "codegen").glob("k-*")] == [".lock"]
+
+
+def test_a_fallback_build_is_recorded_shown_and_rebuilt_at_the_intended_level_later(tmp_path, monkeypatch, capsys):
+    from ssmm_pin.dynamics import codegen
+    from ssmm_pin.errors import CacheRebuildWarning
+
+    monkeypatch.setenv("SSMM_PIN_CACHE", str(tmp_path))
+    fails_at_o2 = (
+        'case " $* " in *" -O2 "*) echo "internal compiler error: Segmentation fault" >&2; exit 4;; esac\nexec cc "$@"'
+    )
+    monkeypatch.setenv("CC", _fake_cc(tmp_path, fails_at_o2))
+    compiled([_fn("f", 1.0)], "f")
+    (lib,) = (tmp_path / "codegen").glob("f-*.so")
+    manifest = cache.read_manifest(lib)
+    assert (manifest["level"], manifest["intended"]) == ("-O1", "-O2") and "Segmentation fault" in manifest["failed"][0]
+    assert main(["cache", "info"]) == 0
+    assert f"fallback build: {lib} at -O1 (intended -O2" in capsys.readouterr().out
+    monkeypatch.delenv("CC")  # the compiler works again (same compiler: `cc --version` is the same)
+    compiled([_fn("f", 1.0)], "f")  # within FALLBACK_RETRY_S: used as it is
+    assert cache.read_manifest(lib)["level"] == "-O1"
+    monkeypatch.setattr(codegen, "FALLBACK_RETRY_S", 0.0)
+    with pytest.warns(CacheRebuildWarning, match=rf"{lib.name}: it was built at the fallback level -O1; retrying -O2"):
+        compiled([_fn("f", 1.0)], "f")
+    assert cache.read_manifest(lib)["level"] == "-O2" and cache.info()["fallbacks"] == []

@@ -10,12 +10,19 @@ least recently used entries until the cache is below ``$SSMM_PIN_CACHE_MAX_MB`` 
 file, not the mapping). A build holds an exclusive lock on its entry (``<entry>.lock``,
 ``fcntl.flock``): a second process that wants the same entry waits and then loads the first one's
 result instead of compiling again; results are written to a temporary path and renamed.
+
+A compiled library has a manifest beside it (``<entry>.manifest.json``): the optimization level it
+was built at and the one intended (they differ after a fallback), the compiler, CasADi's version
+and the library's SHA-256. :mod:`ssmm_pin.dynamics.codegen` checks it at every use and rebuilds an
+entry that does not match (see :func:`ssmm_pin.dynamics.codegen.compiled`).
 """
 
 from __future__ import annotations
 
 import contextlib
 import fcntl
+import hashlib
+import json
 import os
 import shutil
 import time
@@ -28,6 +35,8 @@ from ssmm_pin.errors import SsmmError
 DEFAULT_LIMIT_MB = 2048.0
 #: The cache's parts, each a folder of entries.
 PARTS = ("codegen", "symbolic", "parametric", "arms")
+#: Suffix of an entry's manifest (beside the entry; not an entry of its own).
+MANIFEST_SUFFIX = ".manifest.json"
 
 
 def cache_root() -> Path:
@@ -65,6 +74,37 @@ def touch(entry: Path) -> None:
         os.utime(entry)
 
 
+def manifest_path(entry: Path) -> Path:
+    """Where ``entry``'s manifest is."""
+    return entry.with_name(entry.name + MANIFEST_SUFFIX)
+
+
+def read_manifest(entry: Path) -> dict | None:
+    """``entry``'s manifest, or None when it is missing or unreadable."""
+    try:
+        data = json.loads(manifest_path(entry).read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def write_manifest(entry: Path, data: dict) -> None:
+    """Write ``entry``'s manifest (temporary file, then rename)."""
+    path = manifest_path(entry)
+    tmp = path.with_name(f".tmp-{os.getpid()}-{path.name}")
+    tmp.write_text(json.dumps(data, indent=1, sort_keys=True))
+    os.replace(tmp, path)
+
+
+def file_sha256(path: Path) -> str:
+    """The SHA-256 of a file's content (hex)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
 def _size(path: Path) -> int:
     if path.is_dir():
         return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
@@ -79,10 +119,14 @@ def entries() -> list[dict]:
         if not folder.is_dir():
             continue
         for path in folder.iterdir():
-            if path.name.startswith(".") or path.suffix in (".lock", ".log"):
+            if path.name.startswith(".") or path.suffix in (".lock", ".log") or path.name.endswith(MANIFEST_SUFFIX):
                 continue
             with contextlib.suppress(OSError):
-                out.append({"part": part, "path": path, "size": _size(path), "last_use": path.stat().st_mtime})
+                e = {"part": part, "path": path, "size": _size(path), "last_use": path.stat().st_mtime}
+                manifest = read_manifest(path) if part == "codegen" else None
+                if manifest:
+                    e["level"], e["intended"] = manifest.get("level"), manifest.get("intended")
+                out.append(e)
     return sorted(out, key=lambda e: e["last_use"])
 
 
@@ -113,13 +157,16 @@ def enforce_limit(keep: tuple[Path, ...] = ()) -> list[Path]:
             else:
                 with contextlib.suppress(OSError):
                     e["path"].unlink()
+            with contextlib.suppress(OSError):
+                manifest_path(e["path"]).unlink()
         total -= e["size"]
         removed.append(e["path"])
     return removed
 
 
 def info() -> dict:
-    """Where the cache is, its limit, and per part the entries and their size."""
+    """Where the cache is, its limit, per part the entries and their size, and the libraries
+    built at a fallback level (``fallbacks``: path, level, intended level)."""
     items = entries()
     parts = {p: {"entries": 0, "bytes": 0} for p in PARTS}
     for e in items:
@@ -132,6 +179,11 @@ def info() -> dict:
         "parts": parts,
         "oldest": str(items[0]["path"]) if items else None,
         "newest": str(items[-1]["path"]) if items else None,
+        "fallbacks": [
+            {"path": str(e["path"]), "level": e["level"], "intended": e["intended"]}
+            for e in items
+            if e.get("level") and e.get("level") != e.get("intended")
+        ],
     }
 
 

@@ -5,23 +5,45 @@ system C compiler (``$CC``, default ``cc``) and loads them back with ``casadi.ex
 shared library is keyed by the functions' serialized content, so each set is compiled once per
 machine (:mod:`ssmm_pin.dynamics.cache`: locked while built, least recently used first out). When no compiler works, :class:`~ssmm_pin.errors.CompilationError` says so; callers
 may fall back to the interpreted functions (``codegen=False``).
+
+The cache heals itself. A compiler that exits with an error is retried at the lower levels of
+:data:`FALLBACK_LEVELS`, and the level a library was built at is recorded in its manifest
+(``ssmm-pin cache info`` lists the fallback builds); such a library is built again at the intended
+level once :data:`FALLBACK_RETRY_S` have passed or the compiler changed. A compiler killed by a
+signal is an interrupt, not a failure: :class:`~ssmm_pin.errors.CompilerInterrupted` (or
+``KeyboardInterrupt`` for SIGINT), and nothing is cached. An entry whose library does not match
+its manifest's checksum, does not load, has no manifest, or was built by another compiler is
+rebuilt with a :class:`~ssmm_pin.errors.CacheRebuildWarning` that names it.
 """
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import hashlib
 import os
 import shutil
+import signal
 import subprocess
 import tempfile
 import time
+import warnings
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-from ssmm_pin.dynamics.cache import cache_root, enforce_limit, entry_lock, log_build, touch
-from ssmm_pin.errors import CompilationError
+from ssmm_pin.dynamics.cache import (
+    cache_root,
+    enforce_limit,
+    entry_lock,
+    file_sha256,
+    log_build,
+    read_manifest,
+    touch,
+    write_manifest,
+)
+from ssmm_pin.errors import CacheRebuildWarning, CompilationError, CompilerInterrupted
 
 #: Compiler flags. -O2 keeps the compile of large expression graphs within a minute.
 CFLAGS = ("-O2", "-fPIC", "-shared", "-march=native")
@@ -35,6 +57,20 @@ FALLBACK_LEVELS = ("-O1", "-O0")
 #: are 4-7 MB since the plan's passivity rows call the step instead of inlining it (z1: -O3 in
 #: 51 s and 0.65 ms per QP today, where its 16 MB source took 115 s at -O1 for 1.28 ms).
 LARGE_SOURCE = 10_000_000
+#: A library built at a fallback level is built again at the intended level this long after its
+#: build [s] (sooner when the compiler changed): the failure may have been a passing one.
+FALLBACK_RETRY_S = 24 * 3600.0
+
+
+@functools.cache
+def compiler_id(cc: str) -> str:
+    """The first line of ``cc --version`` (the compiler and its version), or ``cc`` itself."""
+    try:
+        proc = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.TimeoutExpired):
+        return cc
+    lines = proc.stdout.strip().splitlines()
+    return lines[0] if proc.returncode == 0 and lines else cc
 
 
 def _key(functions: list[ca.Function], flags: tuple[str, ...], sources: tuple[str, ...] = ()) -> str:
@@ -65,14 +101,33 @@ def compiled(
         CompilationError: the compiler is missing or fails; the message has its output.
     """
     lib = _library(functions, name, flags, sources)
-    loaded = {f.name(): ca.external(f.name(), str(lib)) for f in functions}
+    try:
+        loaded = {f.name(): ca.external(f.name(), str(lib)) for f in functions}
+    except RuntimeError as exc:  # it loads but CasADi cannot use it: build it once more
+        warnings.warn(f"cache entry {lib}: CasADi cannot load it ({exc}); rebuilding it", CacheRebuildWarning, 2)
+        with entry_lock(lib):
+            lib.unlink(missing_ok=True)
+        lib = _library(functions, name, flags, sources)
+        try:
+            loaded = {f.name(): ca.external(f.name(), str(lib)) for f in functions}
+        except RuntimeError as again:
+            raise CompilationError(f"the library {lib}, just rebuilt, does not load in CasADi: {again}") from None
     enforce_limit(keep=(lib,))
     return loaded
 
 
-def _build(functions, name: str, flags: tuple[str, ...], folder: Path, lib: Path, sources=()) -> None:
+def _level(flags: tuple[str, ...]) -> str:
+    return next((f for f in flags if f.startswith("-O")), "-O0")
+
+
+def _build(functions, name: str, flags: tuple[str, ...], folder: Path, lib: Path, sources=()) -> dict:
     """Generate and compile ``functions`` (and the C ``sources``) into ``lib`` (temporary folder,
-    then rename)."""
+    then rename); returns its manifest (written beside it).
+
+    Raises:
+        CompilationError: no compiler, or it fails at every level.
+        CompilerInterrupted: the compiler was killed by a signal (KeyboardInterrupt for SIGINT).
+    """
     cc = os.environ.get("CC", "cc")
     if shutil.which(cc) is None:
         raise CompilationError(f"no C compiler '{cc}' on PATH (set $CC) to compile {name}")
@@ -100,10 +155,63 @@ def _build(functions, name: str, flags: tuple[str, ...], folder: Path, lib: Path
             )
             if proc.returncode == 0:
                 break
+            if proc.returncode < 0:  # killed: an interrupt, not a reason to try a lower level
+                sig = signal.Signals(-proc.returncode)
+                msg = f"{cc} was killed by {sig.name} while compiling {lib.name}; nothing was cached, run again"
+                if sig == signal.SIGINT:
+                    raise KeyboardInterrupt(msg)
+                raise CompilerInterrupted(msg, int(sig))
             errors.append(f"{' '.join(attempt)}: {proc.stderr[-600:]}")
         else:
             raise CompilationError(f"{cc} failed on {name}.c with every flag set: {' | '.join(errors)}")
+        manifest = {
+            "level": _level(attempt),
+            "intended": _level(levels[0]),
+            "failed": errors,
+            "compiler": compiler_id(cc),
+            "casadi": ca.__version__,
+            "sha256": file_sha256(out),
+            "built": time.time(),
+        }
         os.replace(out, lib)
+        write_manifest(lib, manifest)
+        return manifest
+
+
+def _loads(lib: Path) -> str | None:
+    """None when the library loads, else why not."""
+    try:
+        handle = ctypes.CDLL(str(lib), mode=os.RTLD_LOCAL | os.RTLD_NOW)
+    except OSError as exc:
+        return str(exc)
+    del handle  # the mapping stays until the process ends or the library is unloaded; harmless
+    return None
+
+
+def unusable(lib: Path) -> str | None:
+    """Why the cached library ``lib`` must be rebuilt, or None when it can be used as it is.
+
+    It must be when it has no readable manifest, its checksum differs from its manifest's, it was
+    built by another compiler or CasADi, it was built at a fallback level more than
+    :data:`FALLBACK_RETRY_S` ago, or it does not load.
+    """
+    manifest = read_manifest(lib)
+    if manifest is None:
+        return "it has no manifest (built by an older ssmm_pin, or its build was interrupted)"
+    if file_sha256(lib) != manifest.get("sha256"):
+        return "its library does not match its manifest's checksum (truncated or overwritten)"
+    cc = compiler_id(os.environ.get("CC", "cc"))
+    if manifest.get("compiler") != cc:
+        return f"it was built by {manifest.get('compiler')!r}, the compiler now is {cc!r}"
+    if manifest.get("casadi") != ca.__version__:
+        return f"it was built with CasADi {manifest.get('casadi')}, this is {ca.__version__}"
+    level, intended = manifest.get("level"), manifest.get("intended")
+    if level != intended and time.time() - float(manifest.get("built", 0.0)) > FALLBACK_RETRY_S:
+        return f"it was built at the fallback level {level}; retrying {intended}"
+    why = _loads(lib)
+    if why:
+        return f"it does not load ({why})"
+    return None
 
 
 def compiled_source(source: str, name: str, flags: tuple[str, ...] = KERNEL_CFLAGS) -> Path:
@@ -121,7 +229,10 @@ def _library(functions, name: str, flags: tuple[str, ...], sources: tuple[str, .
     folder.mkdir(parents=True, exist_ok=True)
     lib = folder / f"{name}-{_key(functions, flags, sources)}.so"
     with entry_lock(lib):  # a second process building the same library waits, then loads it
-        if not lib.is_file():
+        why = unusable(lib) if lib.is_file() else "new"
+        if why:
+            if why != "new":
+                warnings.warn(f"cache entry {lib}: {why}; rebuilding it", CacheRebuildWarning, stacklevel=3)
             start = time.perf_counter()
             _build(functions, name, flags, folder, lib, sources)
             log_build("codegen", lib.name, time.perf_counter() - start)
