@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import re
 import shutil
 import tempfile
 from collections.abc import Iterator
@@ -20,18 +22,47 @@ def write_text_atomic(path: str | Path, text: str) -> Path:
     return path
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
+def _remove_stale(folder: Path) -> None:
+    """Remove the hidden temporary folders of ``folder`` left by processes that died (killed
+    mid-save): their names carry the writer's pid."""
+    mine = re.compile(rf"\.{re.escape(folder.name)}-(\d+)-[a-z0-9_]+(-old)?")
+    for old in folder.parent.glob(f".{folder.name}-*"):
+        m = mine.fullmatch(old.name)
+        if m and int(m[1]) != os.getpid() and not _alive(int(m[1])):
+            shutil.rmtree(old, ignore_errors=True)
+
+
 @contextmanager
 def atomic_folder(folder: str | Path) -> Iterator[Path]:
     """A temporary folder beside ``folder`` to write into; on success it replaces ``folder``
-    (rename), on an error it is removed and ``folder`` is left as it was."""
+    (rename), on an error it is removed and ``folder`` is left as it was.
+
+    A process killed at any instant leaves ``folder`` complete (old or new) or absent, never half
+    written: an old ``folder`` is first renamed away, then the new one renamed into place, and
+    only then is the old one removed. What a killed process left (hidden ``.<name>-<pid>-*``
+    folders) is removed by the next write of ``folder``.
+    """
     folder = Path(folder)
     folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}-", dir=folder.parent))
+    _remove_stale(folder)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}-{os.getpid()}-", dir=folder.parent))
+    trash = tmp.with_name(tmp.name + "-old")
     try:
         yield tmp
         if folder.exists():
-            shutil.rmtree(folder)
+            folder.rename(trash)
         tmp.rename(folder)
     finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+        for leftover in (tmp, trash):
+            if leftover.exists():
+                shutil.rmtree(leftover, ignore_errors=True)

@@ -1,5 +1,7 @@
 """Sweeps: local pool and Dask give the same table; failures are recorded; interrupted sweeps resume."""
 
+import contextlib
+import dataclasses
 import json
 import os
 import signal
@@ -225,3 +227,116 @@ def test_sweep_figures_group_grid_values_and_bin_random_draws():
     assert sorted(np.concatenate(members).tolist()) == list(range(100))
     for c, m in zip(centers, members):  # each run in the bin around its centre
         assert np.all(np.abs(draws[m] - c) <= 0.6 / FIGURE_BINS / 2 + 1e-12)
+
+
+def test_a_failed_run_is_counted_as_failed_and_the_sweep_goes_on(tmp_path, monkeypatch):
+    import ssmm_pin.experiments.runner as runner
+
+    real = runner.run
+
+    def failing_at_high_slip(scen, ctrl, robot, **kw):  # a run that reports itself failed
+        res = real(scen, ctrl, robot, **kw)
+        if scen.disturbance.angular_amplitude > 0.2:
+            res.metrics.update(status="failed", status_reason="the controller failed in 9 of 10 steps")
+        return res
+
+    monkeypatch.setattr(runner, "run", failing_at_high_slip)
+    spec = SweepSpec(
+        scenario="circle-disturbance", controllers=("pid",), vary={"disturbance.angular_amplitude": (0.0, 0.3, 2)}
+    )
+    rows = sweep(dataclasses.replace(spec, duration=0.5), tmp_path, progress=False)
+    by = {r["disturbance.angular_amplitude"]: r for r in rows}
+    assert by[0.0]["status"] == "ok" and by[0.3]["status"] == "failed"
+    assert by[0.3]["error"] == "the controller failed in 9 of 10 steps" and np.isfinite(by[0.3]["C_zeta_b"])
+    summary = json.loads((tmp_path / "summary.json").read_text())["pid"]
+    assert (summary["failed_runs"], summary["error_runs"], summary["failed_run_ids"]) == (1, 0, [by[0.3]["run_id"]])
+
+
+KILLED = ["disturbance.angular_amplitude=0:0.3:4", "--duration", "20", "--workers", "2"]  # runs of 1-2 s
+
+
+def _kill_first_start(attempts: Path, proc, deadline: float = 120.0) -> tuple[str, int]:
+    """SIGKILL the worker of the first run that starts (its pid from the sweep's attempt log)."""
+    end = time.monotonic() + deadline
+    while time.monotonic() < end and proc.poll() is None:
+        for log in attempts.glob("*") if attempts.is_dir() else []:
+            pids = [int(p) for p in log.read_text().split()]
+            if pids:
+                time.sleep(0.3)  # mid-run
+                os.kill(pids[0], signal.SIGKILL)
+                return log.name, pids[0]
+        time.sleep(0.05)
+    raise AssertionError("no run started")
+
+
+@pytest.mark.parametrize("backend", ["pool", "dask"])
+def test_a_worker_killed_mid_run_costs_one_attempt_and_the_sweep_completes(tmp_path, backend):
+    out = tmp_path / "sweep"
+    args = ["sweep", "circle-disturbance", "--controller", "pid", "--vary", *KILLED, "--out", str(out)]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ssmm_pin.cli", *args, *(["--dask-local"] if backend == "dask" else [])],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        run_id, pid = _kill_first_start(out / ".attempts", proc)
+        text, _ = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 0, text
+    rows = {r["run_id"]: r for r in read_table(out / "results.csv")}
+    assert len(rows) == 4 and all(r["status"] == "ok" for r in rows.values()), text
+    assert rows[run_id]["attempts"] == 2  # killed once, started again, finished
+    assert not (out / ".attempts").exists()
+
+
+def test_a_run_whose_worker_dies_every_time_is_an_error_after_one_retry(tmp_path, monkeypatch):
+    import ssmm_pin.experiments.runner as runner
+
+    real = runner.run
+
+    def dies_on_high_slip(scen, ctrl, robot, **kw):  # in the forked workers of the pool
+        if scen.disturbance.angular_amplitude > 0.2:
+            os.kill(os.getpid(), signal.SIGKILL)
+        return real(scen, ctrl, robot, **kw)
+
+    monkeypatch.setattr(runner, "run", dies_on_high_slip)
+    spec = SweepSpec(
+        scenario="circle-disturbance",
+        controllers=("pid",),
+        vary={"disturbance.angular_amplitude": (0.0, 0.3, 3)},
+        duration=0.5,
+    )
+    rows = {r["disturbance.angular_amplitude"]: r for r in sweep(spec, tmp_path, workers=2, progress=False)}
+    assert rows[0.0]["status"] == rows[0.15]["status"] == "ok"
+    assert rows[0.3]["status"] == "error" and "died in each of its 2 attempts" in rows[0.3]["error"]
+
+
+def test_killing_the_main_process_takes_its_pool_workers_within_5_s(tmp_path):
+    out = tmp_path / "sweep"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ssmm_pin.cli", *LONG, "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while _rows(out / "results.csv") < 1 and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.1)
+        workers = _children(proc.pid)
+        assert proc.poll() is None and workers, "the sweep did not start"
+        proc.kill()
+        proc.wait(timeout=10)
+        deadline = time.monotonic() + 5.0
+        while any(_alive(p) for p in workers) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not [p for p in workers if _alive(p)], "pool workers outlived the main process"
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)

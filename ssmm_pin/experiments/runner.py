@@ -3,6 +3,13 @@
 A run folder holds ``metrics.json``, ``scenario.toml`` (the exact configuration), ``metadata.json``
 and ``timeseries.npz`` (NumPy arrays, one row per control instant; names in
 :data:`TIMESERIES_DOC`); it is written to a temporary folder and renamed into place.
+
+A run says whether it failed: ``metrics["status"]`` is "ok" or "failed", and
+``metrics["status_reason"]`` says why. A run fails when its controller failed in more than
+:data:`MAX_FAILED_SHARE` of its steps, or when its world went unstable
+(:class:`~ssmm_pin.errors.SimulationError`: a non-finite state, a MuJoCo reset); the run then
+stops there, its folder holds the steps until then, and :func:`run` issues a
+:class:`~ssmm_pin.errors.RunFailedWarning`.
 """
 
 from __future__ import annotations
@@ -11,13 +18,14 @@ import json
 import shutil
 import threading
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ssmm_pin.control.base import zero_non_finite
-from ssmm_pin.errors import ResultError, RunAborted, ScenarioError, SsmmError
+from ssmm_pin.errors import ResultError, RunAborted, RunFailedWarning, ScenarioError, SimulationError, SsmmError
 from ssmm_pin.experiments.metrics import compute_metrics
 from ssmm_pin.files import atomic_folder
 from ssmm_pin.plant import Plant
@@ -43,6 +51,7 @@ TIMESERIES_DOC = {
     "world_body": "MuJoCo world only: base position [m] and quaternion (w, x, y, z) at each instant, (K, 7)",
     "world_wheel_angle": "MuJoCo world only: wheel angles fl, fr, rl, rr [rad] at each instant, (K, 4)",
     "world_ground": "MuJoCo world only: x [m], y [m], yaw [rad] the slip has moved the ground by, (K, 3)",
+    "world_warnings": "MuJoCo world only: MuJoCo's warnings raised so far (count; by kind in metrics.json), (K, 1)",
 }
 #: Set by :func:`request_stop` (e.g. from a SIGINT handler): the running closed loop stops at
 #: its next control step with ``KeyboardInterrupt``. A signal that raises inside CasADi's or
@@ -63,6 +72,25 @@ def clear_stop() -> None:
 def stop_requested() -> bool:
     """Whether :func:`request_stop` was called and not yet acted on."""
     return _STOP.is_set()
+
+
+#: A run whose controller failed (did not converge, infeasible QP) in more than this share of its
+#: steps is a failed run [-]. An occasional failed solve is survivable (the controller falls back
+#: to its last plan); one in twenty steps is not a controller that works.
+MAX_FAILED_SHARE = 0.05
+
+
+def run_status(failed_steps: int, steps: int, world_error: str = "") -> tuple[str, str]:
+    """(status, reason) of a run: "failed" when its world failed (``world_error``) or its
+    controller failed in more than :data:`MAX_FAILED_SHARE` of its ``steps``, else "ok"."""
+    if world_error:
+        return "failed", f"world unstable: {world_error}"
+    if steps and failed_steps > MAX_FAILED_SHARE * steps:
+        return "failed", (
+            f"the controller failed in {failed_steps} of {steps} steps ({100.0 * failed_steps / steps:.0f} %, "
+            f"more than MAX_FAILED_SHARE = {100.0 * MAX_FAILED_SHARE:.0f} %)"
+        )
+    return "ok", ""
 
 
 #: Relative tolerance of the input-bound check [-] (floating-point round-off of a saturation).
@@ -168,6 +196,11 @@ def run(
 ) -> Result:
     """Run ``controller`` in ``scenario``'s world on the true ``robot``, with one BLAS thread.
 
+    The result's ``metrics["status"]`` is "ok" or "failed" (``metrics["status_reason"]``, see
+    :func:`run_status`); a failed run also issues a :class:`~ssmm_pin.errors.RunFailedWarning`.
+    A world that fails mid-run (:class:`~ssmm_pin.errors.SimulationError`) ends the run there:
+    the result holds the steps until then.
+
     The controllers' matrices are small (the NMPC's condensed QP is 100 x 100): OpenBLAS threads
     only cost there, and with two runs in parallel on two cores their busy-waiting made each NMPC
     step ten times slower (11 ms instead of 1.1 ms, measured); the thread count is restored after
@@ -225,6 +258,7 @@ def _run(
     )
     rows: dict[str, list] = {k: [] for k in keys}
     yaw_unwrapped, prev_yaw = [], None
+    world_error = ""
     wall = time.perf_counter()
     bar = tqdm(
         total=n_steps,
@@ -274,7 +308,16 @@ def _run(
         rows["failed"].append(bool(cmd.stats.get("failed", False)))
         rows["bound_violation"].append(beyond)
         rows["non_finite"].append(non_finite)
-        meas = plant.advance(u)
+        try:
+            meas = plant.advance(u)
+        except SimulationError as exc:  # the run ends here; its rows so far are its result
+            world_error = str(exc)
+            for k in ("slip", "mu"):
+                rows[k].append(np.full(len(rows[k][-1]) if rows[k] else {"slip": 2, "mu": 4}[k], np.nan))
+            for k in [k for k in rows if k.startswith("world_")]:
+                rows[k].append(np.full_like(np.asarray(rows[k][-1], dtype=float), np.nan))
+            bar.update(1)
+            break
         last = plant.record()  # the slip and the friction under each wheel during that period
         rows["slip"].append(last["slip"])
         rows["mu"].append(last["mu"])
@@ -301,6 +344,9 @@ def _run(
     series["arm"] = np.array([ra - robot.arm_errors(q, ra) for q, ra in zip(series["q"], ref["arm"])])
     metrics = compute_metrics(pose, ref, series["arm"], series["u"], period)
     st = series["solve_time"] * 1e3
+    warned = getattr(plant, "warnings", None)
+    world_warnings = dict(warned()) if callable(warned) else {}
+    status, reason = run_status(int(series["failed"].sum()), len(t), world_error)
     metrics.update(
         solve_time_ms_median=float(np.median(st)),
         solve_time_ms_p95=float(np.percentile(st, 95)),
@@ -311,7 +357,14 @@ def _run(
         duration_s=float(scenario.duration),
         controller=controller.name,
         scenario=scenario.name,
+        steps=len(t),
+        steps_planned=n_steps,
+        world_warnings=world_warnings,
+        status=status,
+        status_reason=reason,
     )
+    if status != "ok":
+        warnings.warn(f"{controller.name} on {scenario.name}: run failed: {reason}", RunFailedWarning, stacklevel=3)
     metadata = {
         "controller": controller.name,
         "scenario": scenario.name,

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import math
+import os
 import tomllib
 import typing
 from dataclasses import dataclass, field
@@ -188,6 +190,18 @@ class Initial:
             raise ScenarioError(f"initial.offset: needs (dx, dy, dyaw), got {self.offset}")
 
 
+#: What a run keeps per control step while it runs [bytes] (the rows of its time series as NumPy
+#: arrays in lists; about 1.5 kB measured with the paper's robot, rounded up for bigger arms).
+BYTES_PER_STEP = 4096
+#: A run may use at most this share of the machine's memory for its time series [-].
+MEMORY_SHARE = 0.5
+
+
+def memory_bytes() -> int:
+    """The machine's physical memory [bytes]."""
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+
+
 @dataclass(frozen=True)
 class Scenario:
     """One experiment: what the world is, what the robot must track, for how long."""
@@ -210,8 +224,18 @@ class Scenario:
     source: str = ""
 
     def __post_init__(self):
-        if not self.duration > 0:
-            raise ScenarioError(f"{self.source or 'scenario'}: duration must be > 0 s, got {self.duration}")
+        where = self.source or "scenario"
+        if not (self.duration > 0 and math.isfinite(self.duration)):
+            raise ScenarioError(f"{where}: duration must be > 0 s and finite, got {self.duration}")
+        steps = self.duration / self.timing.control_period
+        need, have = steps * BYTES_PER_STEP, memory_bytes()
+        if need > MEMORY_SHARE * have:
+            longest = MEMORY_SHARE * have / BYTES_PER_STEP * self.timing.control_period
+            raise ScenarioError(
+                f"{where}: duration {self.duration:g} s is {steps:.3g} control steps, whose time series "
+                f"(~{BYTES_PER_STEP} bytes a step) would need {need / 1e9:.3g} GB of this machine's "
+                f"{have / 1e9:.3g} GB; the longest run here is {longest:.4g} s"
+            )
 
     def to_dict(self) -> dict:
         """The scenario as plain TOML-able data (what was run, overrides applied)."""

@@ -4,23 +4,36 @@
 Each point is ``(controller, {key: value})`` with dotted scenario keys (as ``--set``). Points come
 from a grid (``--vary KEY=LO:HI:N`` per key, all combinations) or from ``samples`` random draws in
 the same ranges (``seed``). Results go to ``results.csv`` (one row per point: varied values,
-every metric, ``status`` = ok | error and the ``error`` message), rewritten atomically after each
-finished run, so an interrupted sweep resumes without redoing finished points. A point that
-raises is recorded with its error and the sweep goes on.
+every metric, ``status`` = ok | failed | error and the reason in ``error``), rewritten atomically
+after each finished run, so an interrupted sweep resumes without redoing finished points. A run
+that failed (its controller failed in too many steps, or its world went unstable: the run's own
+``status``) is "failed"; a point that raised is "error" with its exception; both are counted in
+``summary.json`` and the sweep goes on.
+
+Faults: a worker process that dies mid-run (SIGKILL, the OOM killer) costs that run one attempt;
+the run is started once more (:data:`MAX_ATTEMPTS`), and recorded as "error" when its worker died
+in every attempt; the sweep completes. ``attempts`` in results.csv counts the starts of each run.
+A local pool's workers die with the sweep's main process, even when it is killed outright
+(``PR_SET_PDEATHSIG``, and a watchdog on the parent's pid where that is not available).
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import ctypes
 import hashlib
 import itertools
 import json
 import logging
 import os
+import shutil
 import signal
 import tempfile
+import threading
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -34,6 +47,10 @@ from ssmm_pin.files import write_text_atomic
 TIMING_COLUMNS = ("solve_time_ms_median", "solve_time_ms_p95", "realtime_factor")
 #: results.csv's metric columns: the reported indices, the machine-dependent ones last.
 METRIC_COLUMNS = (*(k for k in REPORTED if k not in TIMING_COLUMNS), *TIMING_COLUMNS)
+#: Starts of a run whose worker died before it is recorded as an error (one retry).
+MAX_ATTEMPTS = 2
+#: Folder (in the sweep's output) where each run's starts are logged, one line (pid) per start.
+ATTEMPTS_DIR = ".attempts"
 
 
 def parse_vary(text: str) -> tuple[str, tuple[float, float, int]]:
@@ -116,14 +133,53 @@ def run_point(spec: SweepSpec, point: dict) -> dict:
             model = controller_robot(scen, robot, Path(tmp))
             ctrl = scenario_controller(scen, point["controller"], model)
             metrics = run(scen, ctrl, robot, progress=False).metrics
-        row.update({k: metrics[k] for k in METRIC_COLUMNS}, status="ok", error="")
+        row.update({k: metrics[k] for k in METRIC_COLUMNS}, status=metrics["status"], error=metrics["status_reason"])
     except Exception as exc:  # a sweep records every failure and goes on  # noqa: BLE001
         row.update({k: float("nan") for k in METRIC_COLUMNS}, status="error", error=f"{type(exc).__name__}: {exc}")
     return row
 
 
+def _attempt_log(folder: str | None, run_id: str) -> Path | None:
+    return Path(folder) / run_id if folder else None
+
+
+def attempts_of(folder: str | None, run_id: str) -> list[int]:
+    """The pids of the processes that started run ``run_id`` (oldest first)."""
+    path = _attempt_log(folder, run_id)
+    if path is None or not path.is_file():
+        return []
+    return [int(line) for line in path.read_text().split() if line.isdigit()]
+
+
+def _tracked_run_point(spec: SweepSpec, point: dict, folder: str | None) -> dict:
+    """:func:`run_point`, its start logged (the pid of this worker) in ``folder``."""
+    path = _attempt_log(folder, point["run_id"])
+    if path is not None:
+        with contextlib.suppress(OSError):  # a remote worker may not see the folder
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with path.open("a") as fh:
+                fh.write(f"{os.getpid()}\n")
+    row = run_point(spec, point)
+    row["attempts"] = len(attempts_of(folder, point["run_id"])) or 1
+    return row
+
+
+def _died(point: dict, folder: str | None, why: str) -> dict:
+    """The row of a run whose worker died in each of its attempts."""
+    n = len(attempts_of(folder, point["run_id"])) or MAX_ATTEMPTS
+    return {
+        "run_id": point["run_id"],
+        "controller": point["controller"],
+        **point["values"],
+        **{k: float("nan") for k in METRIC_COLUMNS},
+        "status": "error",
+        "error": f"its worker process died in each of its {n} attempts ({why})",
+        "attempts": n,
+    }
+
+
 def _write_table(rows: list[dict], path: Path, keys: list[str]) -> None:
-    cols = ["run_id", "controller", *keys, *METRIC_COLUMNS, "status", "error"]
+    cols = ["run_id", "controller", *keys, *METRIC_COLUMNS, "status", "error", "attempts"]
     tmp = path.with_name(f".{path.name}.tmp")
     with tmp.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=cols)
@@ -141,7 +197,9 @@ def read_table(path: Path) -> list[dict]:
         rows = list(csv.DictReader(f))
     for row in rows:
         for k, v in row.items():
-            if k not in ("run_id", "controller", "status", "error"):
+            if k == "attempts":
+                row[k] = int(v) if v.isdigit() else v
+            elif k not in ("run_id", "controller", "status", "error"):
                 try:
                     row[k] = float(v)
                 except ValueError:
@@ -168,43 +226,106 @@ def _worker_signals() -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
-def _run_pool(spec, todo, finished, workers: int) -> None:
+#: prctl(2) option: the signal the kernel sends this process when its parent dies.
+PR_SET_PDEATHSIG = 1
+#: How often a pool worker's watchdog checks that the sweep's main process lives [s].
+WATCHDOG_PERIOD = 1.0
+
+
+def _die_with_parent(parent: int) -> None:
+    """End this worker when the process ``parent`` dies, even by SIGKILL: the kernel's parent-death
+    signal (Linux ``prctl``), and a watchdog thread on the parent's pid (other systems, and a
+    parent that died before the ``prctl``)."""
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL))
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(WATCHDOG_PERIOD)
+        os._exit(1)  # reparented: the main process is gone
+
+    threading.Thread(target=watch, name="ssmm-pin-parent-watchdog", daemon=True).start()
+
+
+def _pool_worker(parent: int) -> None:
+    """A pool worker's start-up: :func:`_worker_signals`, and die with the main process."""
+    _worker_signals()
+    _die_with_parent(parent)
+
+
+def _stop_pool(pool) -> None:
+    """Terminate the pool's workers at once (``shutdown`` alone would wait for every queued run)."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())  # no public API before Python 3.14
+    for proc in procs:
+        proc.terminate()
+    for proc in procs:
+        proc.join(timeout=1.0)
+        if proc.is_alive():
+            proc.kill()
+    pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _run_pool(spec, todo, finished, workers: int, attempts: str | None = None) -> None:
     """The runs on a local process pool; on an interrupt the pending runs are cancelled and the
-    workers terminated (``shutdown`` alone would wait for every queued run)."""
-    pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_signals)
-    try:
-        futures = [pool.submit(run_point, spec, p) for p in todo]
-        for fut in as_completed(futures):
-            finished(fut.result())
-    except BaseException:
-        procs = list((getattr(pool, "_processes", None) or {}).values())  # no public API before Python 3.14
-        for proc in procs:
-            proc.terminate()
-        for proc in procs:
-            proc.join(timeout=1.0)
-            if proc.is_alive():
-                proc.kill()
-        pool.shutdown(wait=False, cancel_futures=True)
-        raise
-    pool.shutdown()
+    workers terminated.
+
+    A worker that dies breaks the pool (Python stops all its workers): the runs that had started
+    (logged in ``attempts``) and not finished are started again on a new pool, up to
+    :data:`MAX_ATTEMPTS` starts; the queued ones are submitted again as they were.
+    """
+    pending = list(todo)
+    while pending:
+        pool = ProcessPoolExecutor(max_workers=workers, initializer=_pool_worker, initargs=(os.getpid(),))
+        lost = []
+        try:
+            futures = {pool.submit(_tracked_run_point, spec, p, attempts): p for p in pending}
+            for fut in as_completed(futures):
+                try:
+                    row = fut.result()
+                except BrokenProcessPool:
+                    lost.append(futures[fut])
+                    continue
+                finished(row)
+        except BaseException:
+            _stop_pool(pool)
+            raise
+        pool.shutdown()
+        pending = []
+        for p in lost:
+            if len(attempts_of(attempts, p["run_id"])) >= MAX_ATTEMPTS:
+                finished(_died(p, attempts, "the local pool broke"))
+            else:
+                pending.append(p)
+        if lost:
+            logging.getLogger(__name__).warning(
+                "sweep: a worker died; %d run(s) started again, %d given up", len(pending), len(lost) - len(pending)
+            )
 
 
-def _run_dask(spec, todo, finished, workers: int, scheduler: str | None) -> None:
+def _run_dask(spec, todo, finished, workers: int, scheduler: str | None, attempts: str | None = None) -> None:
     """The runs on Dask (a scheduler's cluster, or a LocalCluster of ``workers`` processes); on an
     interrupt the futures are cancelled; a LocalCluster's workers are killed, not restarted by
-    their nannies, before it is closed (a restarted worker would outlive the sweep)."""
-    from dask.distributed import Client, LocalCluster, WorkerPlugin
+    their nannies, before it is closed (a restarted worker would outlive the sweep).
+
+    A worker that dies mid-run is restarted by its nanny and the scheduler starts the run again
+    (a LocalCluster's scheduler allows :data:`MAX_ATTEMPTS` - 1 such failures per run; an existing
+    scheduler its own ``distributed.scheduler.allowed-failures``); a run that still fails
+    (``KilledWorker``) is recorded as an error and the sweep goes on.
+    """
+    import dask
+    from dask.distributed import Client, KilledWorker, LocalCluster, WorkerPlugin
     from dask.distributed import as_completed as dask_completed
 
     class WorkerSignals(WorkerPlugin):
         def setup(self, worker):  # runs on the worker process's main thread
             _worker_signals()
 
-    cluster = (
-        None
-        if scheduler
-        else LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
-    )
+    with dask.config.set({"distributed.scheduler.allowed-failures": MAX_ATTEMPTS - 1}):
+        cluster = (
+            None
+            if scheduler
+            else LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        )
     client = Client(scheduler or cluster)
     futures = []
     log = logging.getLogger("distributed")
@@ -212,9 +333,16 @@ def _run_dask(spec, todo, finished, workers: int, scheduler: str | None) -> None
     try:
         if cluster is not None:
             client.register_plugin(WorkerSignals(), name="ssmm-pin-worker-signals")
-        futures = [client.submit(run_point, spec, p, pure=False) for p in todo]
+        points = {}
+        for p in todo:
+            points[client.submit(_tracked_run_point, spec, p, attempts, pure=False, retries=0)] = p
+        futures = list(points)
         for fut in dask_completed(futures):
-            finished(fut.result())
+            try:
+                row = fut.result()
+            except KilledWorker as exc:
+                row = _died(points[fut], attempts, f"Dask: {exc}")
+            finished(row)
     except BaseException:
         log.setLevel(logging.ERROR)  # a stopped sweep's "lost computed tasks" warnings: known
         if cluster is None:
@@ -227,6 +355,8 @@ def _run_dask(spec, todo, finished, workers: int, scheduler: str | None) -> None
             client.close(timeout=2)
             if cluster is not None:
                 cluster.close(timeout=2)
+        except TimeoutError:  # a loaded machine (or a worker just restarted): the runs are done
+            log.warning("sweep: the Dask cluster did not close within 2 s; its processes end with this one")
         finally:
             log.setLevel(level)
 
@@ -290,14 +420,16 @@ def sweep(
     # Ctrl-C (SIGINT to the process group or to this process) and SIGTERM stop the sweep: the
     # pending runs are cancelled and the workers stopped, results.csv keeps every finished run.
     previous = signal.signal(signal.SIGTERM, _raise_interrupt) if _main_thread() else None
+    attempts = str(out / ATTEMPTS_DIR)
+    shutil.rmtree(attempts, ignore_errors=True)  # every run to do starts with no attempt
     try:
         if scheduler or dask_local:
-            _run_dask(spec, todo, finished, workers, scheduler)
+            _run_dask(spec, todo, finished, workers, scheduler, attempts)
         elif workers > 1:
-            _run_pool(spec, todo, finished, workers)
+            _run_pool(spec, todo, finished, workers, attempts)
         else:
             for p in todo:
-                finished(run_point(spec, p))
+                finished(_tracked_run_point(spec, p, attempts))
     except KeyboardInterrupt:
         bar.close()
         raise KeyboardInterrupt(
@@ -308,6 +440,7 @@ def sweep(
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
     bar.close()
+    shutil.rmtree(attempts, ignore_errors=True)
     (out / "sweep.json").write_text(
         json.dumps(
             {
@@ -334,7 +467,8 @@ EVENT_COLUMNS = ("solver_failures", "input_bound_violations", "non_finite_inputs
 
 
 def reliability_summary(rows: list[dict]) -> dict[str, dict]:
-    """Per controller: runs, runs that failed (error), and the totals of solver failures, input
+    """Per controller: runs, runs that did not succeed (``failed_runs``: status failed or error;
+    ``error_runs``: those that raised), and the totals of solver failures, input
     bound violations and non-finite inputs over the finished runs, each with the run ids where
     they happened (``summary.json``)."""
     out: dict[str, dict] = {}
@@ -345,6 +479,7 @@ def reliability_summary(rows: list[dict]) -> dict[str, dict]:
                 "runs": 0,
                 "failed_runs": 0,
                 "failed_run_ids": [],
+                "error_runs": 0,
                 **{k: 0 for k in EVENT_COLUMNS},
                 **{f"{k}_run_ids": [] for k in EVENT_COLUMNS},
             },
@@ -353,7 +488,9 @@ def reliability_summary(rows: list[dict]) -> dict[str, dict]:
         if row.get("status") != "ok":
             c["failed_runs"] += 1
             c["failed_run_ids"].append(row["run_id"])
-            continue
+            if row.get("status") != "failed":  # raised: no metrics to total
+                c["error_runs"] += 1
+                continue
         for k in EVENT_COLUMNS:
             n = int(row.get(k) or 0)
             if n:

@@ -41,13 +41,16 @@ circle-disturbance 2.19 at 2 ms, 1.25 at 1 ms and at 0.5 ms.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
+import functools
+import logging
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
 import numpy as np
 
-from ssmm_pin.errors import ScenarioError, SsmmError
+from ssmm_pin.errors import ScenarioError, SimulationError, SsmmError
 from ssmm_pin.plant.contact import WHEELS, ContactParams
 from ssmm_pin.plant.disturbances import SpeedDisturbance
 from ssmm_pin.plant.simulator import Measurement
@@ -63,6 +66,19 @@ GROUND_HALF_SIZE, ROUGH_HALF_SIZE = 500.0, 80.0
 #: robot between two settings of its velocity (<1e-4 m/s in a period), light enough for MuJoCo's
 #: solver (1e6 kg made the contacts jitter: the robot crept and turned at rest).
 PLATFORM_MASS, PLATFORM_INERTIA = 1e4, 1e6
+#: MuJoCo's warnings (``mjtWarning``) read after each control period, by name in the run's
+#: ``world_warnings``. The first three are those after which MuJoCo resets the simulation to the
+#: model's initial state and carries on (:data:`RESET_WARNINGS`): here that is a failed run.
+WARNINGS = {
+    "mjWARN_BADQACC": "bad (NaN, inf or huge) accelerations: MuJoCo reset the simulation",
+    "mjWARN_BADQPOS": "bad positions: MuJoCo reset the simulation",
+    "mjWARN_BADQVEL": "bad velocities: MuJoCo reset the simulation",
+    "mjWARN_CONTACTFULL": "the contact buffer overflowed (contacts were dropped)",
+    "mjWARN_CNSTRFULL": "the constraint buffer overflowed (constraints were dropped)",
+    "mjWARN_INERTIA": "a body's inertia is not physical",
+    "mjWARN_BADCTRL": "bad (NaN or inf) controls: MuJoCo set them to 0",
+}
+RESET_WARNINGS = ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL")
 
 
 @dataclass(frozen=True)
@@ -383,6 +399,27 @@ def drive_torque(command, speed, rated: float, top: float) -> list[float]:
     ]
 
 
+#: MuJoCo's warning messages of this process (newest last; MuJoCo's default handler would print
+#: them and append them to ``MUJOCO_LOG.TXT`` in the current folder).
+MESSAGES: collections.deque[str] = collections.deque(maxlen=100)
+
+
+@functools.cache
+def capture_mujoco_warnings() -> None:
+    """Route MuJoCo's warning messages to :data:`MESSAGES` and the ``ssmm_pin.mujoco`` logger,
+    instead of stdout and a ``MUJOCO_LOG.TXT`` in the current folder (once per process; the
+    counts a run records come from ``MjData.warning``)."""
+    import mujoco
+
+    log = logging.getLogger("ssmm_pin.mujoco")
+
+    def handler(message):
+        MESSAGES.append(str(message))
+        log.warning("MuJoCo: %s", message)
+
+    mujoco.set_mju_user_warning(handler)
+
+
 class MujocoPlant:
     """The :class:`~ssmm_pin.plant.world.World` contract on MuJoCo (see the module's text).
 
@@ -404,6 +441,7 @@ class MujocoPlant:
     ):
         import mujoco
 
+        capture_mujoco_warnings()
         n_sub = round(control_period / params.timestep)
         if n_sub < 1 or abs(n_sub * params.timestep - control_period) > 1e-9:
             raise ScenarioError(
@@ -574,17 +612,35 @@ class MujocoPlant:
         local = (R.T @ (d.qpos[self._base_q : self._base_q + 3] - d.geom_xpos[g]))[:2]
         half = ROUGH_HALF_SIZE if self.terrain.rough_amplitude > 0 else GROUND_HALF_SIZE
         if np.max(np.abs(local)) > half - 2.0:
-            raise SsmmError(
+            raise SimulationError(
                 f"mujoco plant: at t = {self.t:.2f} s the robot is at {local.round(1)} m on a ground of "
                 f"+-{half} m (it drove, or the slip carried it, off the simulated ground)"
             )
+
+    def warnings(self) -> dict[str, int]:
+        """How many times each of MuJoCo's :data:`WARNINGS` was raised since the last reset."""
+        import mujoco
+
+        counts = {name: int(self.data.warning[int(getattr(mujoco.mjtWarning, name))].number) for name in WARNINGS}
+        return {name: n for name, n in counts.items() if n}
+
+    def _check_warnings(self) -> None:
+        """Record MuJoCo's warnings of the last period; a reset is a :class:`SimulationError`."""
+        for name in RESET_WARNINGS:
+            if self.warnings().get(name):
+                raise SimulationError(
+                    f"mujoco plant: {WARNINGS[name]} ({name}) in the period ending at t = {self.t:.3f} s; "
+                    "the run cannot go on from a reset world (reduce plant.mujoco_timestep, or check the "
+                    "inputs and the model's inertias)"
+                )
 
     def advance(self, u: np.ndarray) -> Measurement:
         """Hold ``u`` for one control period (MuJoCo steps in one call); the next measurement.
 
         Raises:
-            SsmmError: ``u`` has the wrong size or is not finite (nothing is applied); the
-                simulation became non-finite or left the ground.
+            SsmmError: ``u`` has the wrong size or is not finite (nothing is applied).
+            SimulationError: the simulation became non-finite, MuJoCo reset it (its warnings
+                :data:`RESET_WARNINGS`), or the robot left the ground.
         """
         import mujoco
 
@@ -611,7 +667,8 @@ class MujocoPlant:
             mujoco.mj_step(m, d, nstep=self.drive_steps)
         self.t += self.control_period
         if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
-            raise SsmmError(f"mujoco plant: the state became non-finite at t = {self.t:.3f} s (input {u})")
+            raise SimulationError(f"mujoco plant: the state became non-finite at t = {self.t:.3f} s (input {u})")
+        self._check_warnings()
         self._check_on_ground()
         return self.measure()
 
@@ -627,7 +684,7 @@ class MujocoPlant:
         """The slip and the friction under the wheels of the last period, plus what only this
         world has, at the period's start (the instant of the measurement the controller acted
         on): ``body`` (base position [m] and quaternion w, x, y, z), ``wheel_angle`` [rad] and
-        ``ground`` (:meth:`ground_pose`)."""
+        ``ground`` (:meth:`ground_pose`), and ``warnings``: MuJoCo's warnings so far (a count)."""
         body, wheels, ground = self._start
         return {
             "slip": self._slip.copy(),
@@ -635,6 +692,7 @@ class MujocoPlant:
             "body": body.copy(),
             "wheel_angle": wheels.copy(),
             "ground": ground.copy(),
+            "warnings": np.array([sum(self.warnings().values())], dtype=float),
         }
 
     def ground_pose(self) -> np.ndarray:

@@ -23,7 +23,7 @@ import numpy as np
 import pinocchio as pin
 
 from ssmm_pin.dynamics.codegen import compiled
-from ssmm_pin.errors import CompilationError, ScenarioError, SsmmError
+from ssmm_pin.errors import CompilationError, ScenarioError, SimulationError, SsmmError
 from ssmm_pin.plant.contact import ContactParams, WheelContactModel
 from ssmm_pin.plant.disturbances import SpeedDisturbance
 from ssmm_pin.plant.terrain import Terrain
@@ -195,6 +195,7 @@ class Plant:
 
         Raises:
             SsmmError: ``u`` has the wrong size or is not finite (nothing is applied).
+            SimulationError: the state became non-finite.
         """
         u = np.asarray(u, dtype=float).ravel()
         if u.shape != (self.robot.nu,) or not np.all(np.isfinite(u)):
@@ -208,7 +209,7 @@ class Plant:
         self.q = pin.normalize(self.robot.model, self.q)
         self.t += self.control_period
         if not np.all(np.isfinite(x)):
-            raise SsmmError(f"plant: the state became non-finite at t = {self.t:.3f} s (input {u})")
+            raise SimulationError(f"plant: the state became non-finite at t = {self.t:.3f} s (input {u})")
         return self.measure()
 
     def record(self) -> dict[str, np.ndarray]:
