@@ -4,6 +4,7 @@ sweep's worker set-up and its interrupt handling."""
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -15,7 +16,7 @@ class Executor:
     interrupt they are stopped at once (the pool's terminated, a LocalCluster's killed)."""
 
     def __init__(self, workers: int = 1, scheduler: str | None = None, dask_local: bool = False):
-        from ssmm_pin.experiments.sweep import _worker_signals
+        from ssmm_pin.experiments.sweep import _pool_worker, _worker_signals
 
         self.workers = workers
         self.pool = self.client = self.cluster = None
@@ -33,8 +34,8 @@ class Executor:
             self.client = Client(scheduler or self.cluster)
             if self.cluster is not None:
                 self.client.register_plugin(WorkerSignals(), name="ssmm-pin-worker-signals")
-        elif workers > 1:
-            self.pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_signals)
+        elif workers > 1:  # its workers die with this process (a SIGKILL leaves none behind)
+            self.pool = ProcessPoolExecutor(max_workers=workers, initializer=_pool_worker, initargs=(os.getpid(),))
 
     def map(self, fn: Callable, items: Iterable) -> Iterator[tuple[int, object]]:
         """``(index, fn(item))`` for each item, in the order they finish."""
@@ -59,10 +60,10 @@ class Executor:
 
     def stop(self) -> None:
         """Stop the workers now (an interrupt): pending runs are dropped."""
-        from ssmm_pin.experiments.sweep import _kill_local_workers
+        from ssmm_pin.experiments.sweep import _kill_local_workers, _stop_pool
 
         if self.pool is not None:
-            terminate_pool(self.pool)
+            _stop_pool(self.pool)
             self.pool = None
         if self.cluster is not None:
             _kill_local_workers(self.cluster)
@@ -78,16 +79,3 @@ class Executor:
         if self.cluster is not None:
             self.cluster.close(timeout=2)
             self.cluster = None
-
-
-def terminate_pool(pool: ProcessPoolExecutor) -> None:
-    """Terminate a process pool's workers now (``shutdown`` alone would wait for every queued
-    run), killing those that do not stop within a second."""
-    procs = list((getattr(pool, "_processes", None) or {}).values())  # no public API before Python 3.14
-    for proc in procs:
-        proc.terminate()
-    for proc in procs:
-        proc.join(timeout=1.0)
-        if proc.is_alive():
-            proc.kill()
-    pool.shutdown(wait=False, cancel_futures=True)

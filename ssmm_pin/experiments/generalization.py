@@ -17,12 +17,13 @@ import io
 import json
 import math
 import tempfile
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ssmm_pin.errors import RunAborted, ScenarioError, SsmmError
+from ssmm_pin.errors import RunAborted, RunFailedWarning
 from ssmm_pin.files import write_text_atomic
 
 #: results.csv's metric columns.
@@ -72,13 +73,13 @@ def run_task(task: dict) -> dict:
         model = controller_robot(scen, robot, Path(tmp))
         ctrl = scenario_controller(scen, task["controller"], model)
         try:
-            metrics = run(scen, ctrl, robot, progress=False, abort_error=ABORT_ERROR).metrics
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RunFailedWarning)  # recorded in the row's status
+                metrics = run(scen, ctrl, robot, progress=False, abort_error=ABORT_ERROR).metrics
         except RunAborted as exc:
             return {**row, **dict.fromkeys(COLUMNS, math.nan), "status": "diverged", "error": str(exc)}
-        except SsmmError as exc:
-            if isinstance(exc, ScenarioError):
-                raise
-            return {**row, **dict.fromkeys(COLUMNS, math.nan), "status": "failed", "error": str(exc)}
+    if metrics["status"] != "ok":
+        return {**row, **dict.fromkeys(COLUMNS, math.nan), "status": "failed", "error": metrics["status_reason"]}
     return {
         **row,
         **{k: float(metrics[k]) for k in COLUMNS},

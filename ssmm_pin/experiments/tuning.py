@@ -48,13 +48,14 @@ import datetime
 import json
 import math
 import tempfile
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ssmm_pin.control import AdrcParams, PidGains
-from ssmm_pin.errors import RunAborted, ScenarioError, SsmmError
+from ssmm_pin.errors import RunAborted, RunFailedWarning, ScenarioError
 from ssmm_pin.files import write_text_atomic
 
 #: Relative change of each knob in the local-optimality check (:func:`neighbours`).
@@ -218,7 +219,8 @@ _HOLDING: dict = {}
 def run_condition(task: tuple) -> dict[str, float]:
     """One closed-loop run of the tuner: ``(controller, scenario, overrides, duration)``; its
     :data:`KEPT_METRICS`, or :data:`FAILED_OBJECTIVE` for a run that diverged (its base left the
-    reference by :data:`ABORT_ERROR`) or whose world failed. A bad scenario or a bug raises."""
+    reference by :data:`ABORT_ERROR`) or failed (its ``status``: the solver failed too often, or
+    the world went unstable). A bad scenario or a bug raises."""
     from ssmm_pin import load_robot
     from ssmm_pin.experiments.compare import controller_robot, scenario_controller
     from ssmm_pin.experiments.effort import holding_inputs
@@ -236,13 +238,13 @@ def run_condition(task: tuple) -> dict[str, float]:
         model = controller_robot(scen, robot, Path(tmp))
         ctrl = scenario_controller(scen, EVALUATED_BY[controller], model)
         try:
-            result = run(scen, ctrl, robot, progress=False, abort_error=ABORT_ERROR)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RunFailedWarning)  # a failed run is a bad point, scored below
+                result = run(scen, ctrl, robot, progress=False, abort_error=ABORT_ERROR)
         except RunAborted:
             return failed
-        except SsmmError as exc:  # a world that went unstable at run time; a bad setting is a bug
-            if isinstance(exc, ScenarioError) or type(exc).__name__ in ("ControllerError", "UrdfError"):
-                raise
-            return failed
+    if result.metrics["status"] != "ok":  # the solver failed too often, or the world went unstable
+        return failed
     key = scen.to_toml()  # the holding inputs depend on the condition, not on the gains
     if key not in _HOLDING:
         if len(_HOLDING) > 256:
