@@ -4,12 +4,12 @@ run: 8 NMPC runs of 10 s on the circle with disturbances.
     python scripts/bench_sweep.py [--runs 8] [--duration 10]
     python scripts/bench_sweep.py --mismatch [--runs 4] [--duration 10]
 
-``--mismatch`` measures issue 15's ratio instead: a sweep of random model mismatch
-(``mismatch.base_mass``, ``mismatch.arm_mass``: every run a new mismatched model) against the same
-sweep over a key that is not a model parameter (``disturbance.angular_amplitude``), same
-scenario, runs and workers, on a cache warmed with the scenario's own models. The goal is a
-ratio of at most 1.3; while the generated code bakes the parameters in, each mismatch run pays a
-code generation and compilation.
+``--mismatch`` measures the cost of model mismatch in a sweep instead: a sweep of random model
+mismatch (``mismatch.base_mass``, ``mismatch.arm_mass``: every run a new mismatched model) against
+the same sweep over a key that is not a model parameter (``disturbance.angular_amplitude``), same
+scenario, runs and workers, on a cache warmed with the scenario's own models. The goal is a ratio
+of at most 1.3: a mismatched model is the nominal structure's generated code with other parameter
+values, so no run generates or compiles code.
 """
 
 from __future__ import annotations

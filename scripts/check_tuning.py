@@ -1,4 +1,4 @@
-"""Evidence for the baselines' tuning (README, "Fair baselines"), in two parts:
+"""Evidence for the baselines' tuning (docs/howto/tuning.md), in two parts:
 
 1. ``neighbours``: the shipped (or ``--gains``) PID and ADRC gains against each of their ±20 %
    one-knob neighbours, on the nominal tests they were tuned on, with the objective they were

@@ -35,7 +35,7 @@ from ssmm_pin.experiments.metrics import input_variation
 from ssmm_pin.experiments.scenario import ENGINES
 from ssmm_pin.files import write_text_atomic
 
-#: Acceptance of the default NMPC against the converged OCP (issue 13): C_zeta_b within this
+#: Acceptance of the default NMPC against the converged OCP: C_zeta_b within this
 #: fraction, input variation at most ``DU_FACTOR`` x the converged one's + ``DU_SLACK`` [N m or N].
 CZB_TOLERANCE, DU_FACTOR, DU_SLACK = 0.10, 1.5, 0.05
 

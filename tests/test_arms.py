@@ -122,7 +122,7 @@ def test_the_registry_gives_the_arms_and_refuses_the_rest_with_reasons(capsys):
     arms = registry_arms()
     assert {"z1", "panda", "ur5", "xarm7"} <= set(MOUNTABLE) and len(arms) > 50
     assert arms["panda"].tool == "panda_hand_tcp" and arms["ur5"].tool == "tool0" and arms["panda"].dof == 7
-    assert arms["kinova"].continuous == 3 and arms["kinova"].mountable  # continuous joints (issue 14)
+    assert arms["kinova"].continuous == 3 and arms["kinova"].mountable  # three continuous joints, still mountable
     assert (
         "does not load on the base" in arms["talos_arm"].status and "not positive definite" in arms["talos_arm"].status
     )

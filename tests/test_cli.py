@@ -104,7 +104,7 @@ def test_circle_disturbance_30s_nmpc_and_rnmpc_beat_the_tuned_pid(tmp_path):
     """The paper's headline (Figure 5) against the tuned PID: on the 30 s circle with the speed
     disturbances both NMPCs track the base better than the PID (measured here: PID 0.545, NMPC
     0.319, R-NMPC 0.373; the nominal-tuned ADRC does not beat the NMPC this early, see the
-    README's "Fair baselines")."""
+    docs/howto/tuning.md)."""
     out = tmp_path / "cmp"
     assert main(["compare", "circle-disturbance", "--duration", "30", "--out", str(out)]) == 0
     with open(out / "metrics.csv", newline="") as fh:

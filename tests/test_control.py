@@ -123,7 +123,7 @@ def test_rnmpc_beats_nmpc_under_disturbances(robot, disturbed):
     """The compensator rejects the slip the NMPC's model does not know: with the hand-placed ADRC
     bandwidths (observer 6 rad/s) R-NMPC tracks the base 30 % better than NMPC on 40 s. (The
     shipped ADRC gains, tuned on the nominal case where there is nothing to reject, are slower:
-    README, "Fair baselines".)"""
+    docs/howto/tuning.md.)"""
     scen = disturbed.with_duration(40.0)
     hand = load_scenario("circle-disturbance", gains=["hand-tuned"]).adrc
     nmpc = run(scen, NmpcController(robot), robot, progress=False).metrics

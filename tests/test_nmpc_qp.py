@@ -179,7 +179,7 @@ def test_the_nmpc_reproduces_its_recorded_step_and_closed_loop(robot):
 
 def test_default_nmpc_input_does_not_chatter_against_the_converged_ocp(robot):
     """20 s of the paper's disturbed circle: the default (one RTI step, passivity corrections) and
-    the OCP solved to convergence track alike and change their inputs alike (issue 13's bound:
+    the OCP solved to convergence track alike and change their inputs alike (the acceptance bound of scripts/reproduce_paper.py:
     mean |du| per step <= 1.5x the converged one's + 0.05 N m or N, C_zeta_b within 10 %).
     Without the corrections the RTI's tau_b flips by ~17 N m every step here (measured)."""
     scen = load_scenario("circle-disturbance").with_duration(20.0)

@@ -23,7 +23,7 @@ from ssmm_pin.experiments.tuning import (
     write_tune_folder,
 )
 
-#: The tests whose nominal cases the shipped gains were tuned on (README, "Fair baselines").
+#: The tests whose nominal cases the shipped gains were tuned on (docs/howto/tuning.md).
 TUNED_ON = ("circle-disturbance", "lemniscate-disturbance", "square-mismatch")
 
 
@@ -106,7 +106,7 @@ def test_tuning_finds_a_local_optimum_on_a_short_run(tmp_path):
 
 @pytest.mark.parametrize("controller", ["pid", "adrc"])
 def test_shipped_gains_are_locally_optimal_on_the_nominal_tests(controller):
-    """Item 2 of issue 18 on the shipped defaults, with the objective they were tuned on (full
+    """The shipped defaults are a local optimum of the objective they were tuned on (full
     length): every ±20 % one-knob neighbour is at most 2 % better, per group."""
     scenarios = [nominal_scenario(load_scenario(n)) for n in TUNED_ON]
     shipped = PidGains() if controller == "pid" else AdrcParams()

@@ -25,9 +25,9 @@ branch as in Han 2009). ``linear=True`` gives Gao's linear ESO (all exponents 1)
 Gains: bandwidth parametrization (Gao 2003): ``beta = (3 w_o, 3 w_o^2, w_o^3)``,
 ``kp = w_c^2``, ``kd = 2 w_c``, per channel group (base, arm); Table 2's values, which do not
 define a working design as printed, enter as the scale of the observer (``beta_i = 0.9``) and
-of the controller gains (``beta_bar = 0.5`` base, ``0.8`` arm). See the README. The bandwidths
+of the controller gains (``beta_bar = 0.5`` base, ``0.8`` arm); see docs/deviations.md. The bandwidths
 and the cross-track gain are tuned by the project's one procedure
-(:mod:`ssmm_pin.experiments.tuning`, README "Fair baselines") on the nominal tests.
+(:mod:`ssmm_pin.experiments.tuning`, docs/howto/tuning.md) on the nominal tests.
 """
 
 from __future__ import annotations
@@ -66,7 +66,7 @@ class AdrcParams:
         control_delta: linear zone of the control law's fal.
         linear: use the linear ESO and control law (all exponents 1).
         substeps: Euler sub-steps of the observer per control period.
-        u_c_max: bound on |u_c| as a fraction of the input bounds.
+        u_c_max: bound on ``|u_c|`` as a fraction of the input bounds.
 
     The bandwidths and ``cross_track_gain`` are the tuned ones of ``ssmm-pin tune
     circle-disturbance lemniscate-disturbance square-mismatch --controller adrc`` (budget 60,

@@ -5,7 +5,7 @@ error plus a cross-track correction (the heading is steered towards the path), a
 arm joint. Each has feed-forward of the nominal friction/gravity the reference needs.
 
 Gains: the defaults of :class:`PidGains` are tuned by the project's one procedure
-(:mod:`ssmm_pin.experiments.tuning`, README "Fair baselines"): Table 2's C_tot_b (base loops)
+(:mod:`ssmm_pin.experiments.tuning`, docs/howto/tuning.md): Table 2's C_tot_b (base loops)
 and C_tot_a (arm loops) on the nominal circle, lemniscate and square (no disturbance, no
 mismatch). The integrator is clamped when the output saturates (conditional integration).
 """

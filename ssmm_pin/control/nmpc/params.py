@@ -64,7 +64,7 @@ class NmpcParams:
             minus its linear model along the step) and the QP re-solved with the same matrices,
             up to this many times. The shift is zero at a converged plan: the problem is unchanged.
             Without it the RTI's input chatters under disturbance (the rows are concave in u; their
-            tangent cuts off the optimum: see the README's Speed section).
+            tangent cuts off the optimum: see docs/design/rti.md).
         rti_max_iter: SQP iterations of "rti" in one control step: a further iteration (from the
             last one's plan, re-linearized) only while the passivity corrections of the last one
             did not settle within ``passivity_soc``, or its step was larger than
