@@ -1,0 +1,56 @@
+"""Sphinx configuration of the ssmm_pin manual (MyST Markdown pages, furo theme).
+
+Built as ``sphinx-build -W --keep-going -b html docs docs/_build/html``; ``tests/test_docs.py``
+runs that build, with warnings as errors, in the test suite.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+DOCS = Path(__file__).resolve().parent
+sys.path.insert(0, str(DOCS.parent))  # the checkout's ssmm_pin, also when it is not installed
+
+project = "ssmm_pin"
+author = "the ssmm_pin authors"
+copyright = "2026, the ssmm_pin authors"  # noqa: A001 (Sphinx's name)
+
+extensions = [
+    "myst_parser",
+    "sphinx.ext.autodoc",
+    "sphinx.ext.napoleon",
+    "sphinxarg.ext",
+]
+source_suffix = {".md": "markdown"}
+exclude_patterns = ["_build"]
+myst_enable_extensions = ["colon_fence", "dollarmath"]
+myst_heading_anchors = 3
+
+html_theme = "furo"
+html_title = "ssmm_pin"
+html_static_path = ["_static"]
+
+autodoc_member_order = "bysource"
+autodoc_typehints = "description"
+autodoc_default_options = {"members": True, "show-inheritance": True}
+napoleon_google_docstring = True
+napoleon_numpy_docstring = False
+
+#: The pages of this manual at the top of docs/. Any other top-level page (a topic added beside
+#: them) is listed under "More topics" on the front page, so that it is in a toctree.
+OWN_PAGES = {"index", "getting-started", "results", "deviations", "changelog"}
+MORE_TOPICS = "<!-- more topics -->"
+
+
+def more_topics(app, docname, source):
+    """Fill the front page's "More topics" toctree with the top-level pages not listed above."""
+    if docname != "index":
+        return
+    extra = sorted(p.stem for p in DOCS.glob("*.md") if p.stem not in OWN_PAGES)
+    block = "```{toctree}\n:caption: More topics\n:maxdepth: 1\n\n" + "\n".join(extra) + "\n```\n" if extra else ""
+    source[0] = source[0].replace(MORE_TOPICS, block)
+
+
+def setup(app):
+    app.connect("source-read", more_topics)
