@@ -73,6 +73,24 @@ def test_python_blocks_run(page, tmp_path, monkeypatch):
     assert ran > 0
 
 
+def test_scenario_files_shown_load():
+    """Every TOML block that is a scenario (it has a top-level ``name`` and ``duration``) loads
+    into a valid :class:`~ssmm_pin.experiments.Scenario`; a gains file loads as gains."""
+    import tomllib
+
+    from ssmm_pin.experiments.scenario import scenario_from_dict
+
+    checked = 0
+    for page in PAGES:
+        for lang, line, text, _ in code_blocks(page):
+            if lang == "toml":
+                data = tomllib.loads(text)
+                if "name" in data and "duration" in data:
+                    scenario_from_dict(data, source=f"{page_id(page)}:{line}")
+                    checked += 1
+    assert checked > 0
+
+
 def shell_commands(page: Path) -> list[tuple[int, list[str]]]:
     """The commands of a page's bash blocks, continuation lines joined and comments dropped."""
     out = []
