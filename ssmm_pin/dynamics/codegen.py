@@ -70,6 +70,18 @@ def compiled(
     return loaded
 
 
+def compiled_library(functions: list[ca.Function], name: str, flags: tuple[str, ...] = CFLAGS) -> Path:
+    """The cached shared library of ``functions`` (as :func:`compiled` builds it), for a program
+    that loads it itself (e.g. with ``casadi.external`` in another environment).
+
+    Raises:
+        CompilationError: the compiler is missing or fails; the message has its output.
+    """
+    lib = _library(functions, name, flags, ())
+    enforce_limit(keep=(lib,))
+    return lib
+
+
 def _build(functions, name: str, flags: tuple[str, ...], folder: Path, lib: Path, sources=()) -> None:
     """Generate and compile ``functions`` (and the C ``sources``) into ``lib`` (temporary folder,
     then rename)."""

@@ -1,0 +1,250 @@
+"""Our default NMPC against the field's own solvers on the same OCP, in one run: Crocoddyl's FDDP
+(one iteration, and converged) and BoxFDDP (input bounds), mim-solvers' CSQP (input bounds and
+joint limits as constraints), all on the paper's robot from the same URDF, every one controlling
+its own copy of the same plant, interleaved step by step; then the floor of our step.
+
+    python scripts/bench_peers.py [--duration 30] [--arm-duration 10] [--arms z1,panda]
+                                  [--peers fddp-1it,fddp,boxfddp,csqp] [--out runs/bench_peers]
+
+The peers run in their own virtual environment, made on the first run (crocoddyl 3.2.1 beside
+our pin 4.1.0 drops gravity; it is correct with pin 4.0.0: see ``docs/peers.md``), behind a
+pipe. Per solver and case: the step's CPU time, median and p95 [ms] (ours: the loop thread's
+CPU time of the whole controller step; the peers': their process's CPU time of the step:
+references set, warm start, solve; the pipe not counted; CPU time, as the machines are shared
+and a niced process waits while it is timed), its ratio to our default's, the peers' CPU time
+outside the Python parts of their models (the C++ of Crocoddyl and Pinocchio, plus the calls'
+dispatch), the wall-time median, failures, mean linearizations per step (iterations), C_zeta_b
+and its ratio to ours, the input variation (mean |u_{k+1} - u_k|: tau_b [N m], F_b [N], the
+arm's worst joint [N m]). The floor: one linearization of the horizon (the generated
+stage functions alone), the condensing alone, the QP alone, at a plan of the run; beside it
+Crocoddyl's own all-C++ floor on the robot (one linearization and one FDDP iteration of a
+full-actuation horizon without our resistance and costs). Writes ``OUT/bench_peers.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+from threadpoolctl import threadpool_limits
+from tqdm import tqdm
+
+from ssmm_pin import load_robot
+from ssmm_pin.control import NmpcController, NmpcParams
+from ssmm_pin.control.nmpc.kernels import condensing_backward, condensing_columns
+from ssmm_pin.control.nmpc.linearization import qp_functions
+from ssmm_pin.control.nmpc.ocp import broadcast_map
+from ssmm_pin.control.nmpc.solvers import _Qp
+from ssmm_pin.dynamics.codegen import BufferedFunction
+from ssmm_pin.experiments import load_scenario
+from ssmm_pin.experiments.compare import controller_robot
+from ssmm_pin.experiments.metrics import input_variation
+from ssmm_pin.experiments.peers import SOLVERS, PeerController, PeerProcess, export_problem, peers_python
+from ssmm_pin.experiments.peers.interleave import interleaved_runs
+
+DEFAULT_PEERS = ("fddp-1it", "fddp", "boxfddp", "csqp")
+#: Peers on the Python model of exactly our formulation (slow: the 3R only).
+DEFAULT_EXACT = ("exact-fddp-1it",)
+#: Our controllers: name -> NmpcParams overrides (the first is the ratios' reference).
+OURS = {"ours": {}, "ours-nopass": {"passivity": False}}
+SCENARIOS = ("circle-disturbance", "lemniscate-mismatch")
+
+
+def median_time(fn, repeats: int) -> float:
+    """Median CPU time (this thread's) of ``fn()`` over ``repeats`` calls [ms] (after one warm-up)."""
+    fn()
+    times = []
+    for _ in range(repeats):
+        start = time.thread_time()
+        fn()
+        times.append(time.thread_time() - start)
+    return 1e3 * float(np.median(times))
+
+
+def floor(ctrl: NmpcController, w: np.ndarray, pvec: np.ndarray, repeats: int = 300) -> dict:
+    """What one linearization of the horizon and one QP cost at least [ms], at the plan ``w``:
+    the stage functions alone (the compiled prediction step with its sensitivities, N times
+    through one map), the condensing alone (the two hand-written sweeps), the QP alone (the
+    condensed QP on the previous active set, as our step solves it; and ProxQP on it), and the
+    whole QP data function (stages, costs, condensing, gathers) for comparison."""
+    ocp = ctrl.ocp
+    N, nx, nu, nz = ocp.N, ocp.nx, ocp.nu, ocp.nz
+    fns = qp_functions(ocp)  # the cached library of the controller
+    X, U, TH = ca.MX.sym("x", nx, N), ca.MX.sym("u", nu, N), ca.MX.sym("theta", ocp.ntheta)
+    stages = BufferedFunction(
+        ca.Function("floor_stages", [X, U, TH], [ca.densify(o) for o in broadcast_map(fns.dynamics, N)(X, U, TH)])
+    )
+    Z = w[: N * nz].reshape(N, nz).T
+    xs, us, th = Z[:nx], Z[nx:], ocp.theta(pvec)
+    kernels = [BufferedFunction(k(N, nx, nu)[0]) for k in (condensing_columns, condensing_backward)]
+    rng = np.random.default_rng(0)
+    kin = [[rng.standard_normal(k.function.nnz_in(i)) for i in range(k.function.n_in())] for k in kernels]
+    data = BufferedFunction(fns.qp)
+    H, g, C_T, lo, hi, lb, ub = (a.copy() for a in data(w, pvec)[:7])
+    rti = ctrl.rti
+    working = rti.working
+
+    def qp_alone():
+        _Qp(rti, H.T, g, C_T.T, lo, hi, lb, ub).solve(working)
+
+    def proxqp_alone():
+        rti.proxqp(H.T, g, C_T.T, lo, hi, lb, ub)
+
+    out = {
+        "stages": median_time(lambda: stages(xs, us, th), repeats),
+        "condensing": sum(median_time(lambda k=k, a=a: k(*a), repeats) for k, a in zip(kernels, kin)),
+        "qp": median_time(qp_alone, repeats),
+        "proxqp": median_time(proxqp_alone, repeats),
+        "qp_data": median_time(lambda: data(w, pvec), repeats),
+    }
+    out["floor"] = out["stages"] + out["condensing"] + out["qp"]
+    return out
+
+
+def case_rows(label: str, runs: dict, peers: set) -> list[dict]:
+    """One row per controller of an interleaved case (see the module docstring)."""
+    rows = []
+    for name, (res, log) in runs.items():
+        t = 1e3 * np.asarray(res["solve_time"])
+        cpu = 1e3 * np.array([s["cpu_time"] for s in log])
+        du = input_variation(res["u"])
+        row = {
+            "case": label,
+            "solver": name,
+            "median": float(np.median(cpu)),
+            "p95": float(np.percentile(cpu, 95)),
+            "wall": float(np.median(t)),
+            "fail": int(res.metrics["solver_failures"]),
+            "iters": float(np.mean([s.get("iterations", 1) for s in log])),
+            "czb": float(res.metrics["C_zeta_b"]),
+            "du": np.array([du[0], du[1], du[2:].max()]),
+            "alone": None,
+        }
+        if name in peers:
+            share = np.array([s["model_time"] for s in log]) / np.maximum(1e-3 * t, 1e-12)
+            row["alone"] = float(np.median(cpu * (1 - share)))
+        rows.append(row)
+    return rows
+
+
+def run_case(python, robot, scen_name: str, duration: float, peers: list[str], out: Path, label: str) -> tuple:
+    """One scenario on one robot, every solver interleaved; returns (rows, our default controller,
+    its run, Crocoddyl's all-C++ floor on the robot)."""
+    scen = load_scenario(scen_name).with_duration(duration)
+    model = controller_robot(scen, robot, out / f"model-{label}")
+    ours = {name: NmpcController(model, NmpcParams(**over)) for name, over in OURS.items()}
+    spec = export_problem(ours["ours"])
+    n_steps = int(round(scen.duration / scen.timing.control_period))
+    with PeerProcess(python) as proc:
+        proc.request("setup", spec=spec, solvers=peers)
+        ctrls = dict(ours)
+        ctrls.update({p: PeerController(model, ours["ours"], proc, p) for p in peers})
+        with tqdm(total=n_steps, desc=label, unit="step", leave=False, mininterval=5) as bar:
+            runs = interleaved_runs(scen, robot, ctrls, on_round=lambda: bar.update(1))
+        res = runs["ours"][0]
+        croc = proc.request("cpp_floor", x0=ours["ours"].model.state(res["q"][-1], res["v"][-1]))
+    return case_rows(label, runs, set(peers)), ours["ours"], res, croc
+
+
+def table(rows: list[dict]) -> list[str]:
+    lines = [
+        "| case | solver | CPU median [ms] | CPU p95 [ms] | median / ours | outside Python [ms] | wall median [ms] | "
+        "failures | linearizations | C_zeta_b | / ours | du tau_b [N m] | du F_b [N] | du arm [N m] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    ref = {r["case"]: r for r in rows if r["solver"] == "ours"}
+    for r in rows:
+        base = ref[r["case"]]
+        alone = "" if r["alone"] is None else f"{r['alone']:.2f}"
+        lines.append(
+            f"| {r['case']} | `{r['solver']}` | {r['median']:.2f} | {r['p95']:.2f} | {r['median'] / base['median']:.2f} | "
+            f"{alone} | {r['wall']:.2f} | {r['fail']} | {r['iters']:.2f} | {r['czb']:.4g} | {r['czb'] / base['czb']:.2f} | "
+            f"{r['du'][0]:.3f} | {r['du'][1]:.3f} | {r['du'][2]:.4f} |"
+        )
+    return lines
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--duration", type=float, default=30.0, help="closed-loop length of the 3R cases [s] (default 30)")
+    ap.add_argument("--arm-duration", type=float, default=10.0, help="of the arms' cases [s] (default 10)")
+    ap.add_argument("--arms", default="z1,panda", help="arms of example-robot-data on the base ('' for none)")
+    ap.add_argument("--peers", default=",".join(DEFAULT_PEERS), help=f"comma-separated, of: {', '.join(SOLVERS)}")
+    ap.add_argument(
+        "--exact-peers",
+        default=",".join(DEFAULT_EXACT),
+        help="further peers of the 3R's cases (default: exact-fddp-1it, the Python model of our exact formulation)",
+    )
+    ap.add_argument("--scenarios", default=",".join(SCENARIOS), help="the 3R's scenarios (the arms: the first)")
+    ap.add_argument("--out", default="runs/bench_peers", help="folder of bench_peers.md (default runs/bench_peers)")
+    args = ap.parse_args(argv)
+    peers = [p for p in args.peers.split(",") if p]
+    exact = [p for p in args.exact_peers.split(",") if p]
+    unknown = [p for p in peers + exact if p not in SOLVERS]
+    if unknown:
+        ap.error(f"--peers: unknown solver(s) {', '.join(unknown)} (valid: {', '.join(SOLVERS)})")
+    if not (args.duration > 0 and args.arm_duration > 0):
+        ap.error(f"--duration, --arm-duration: need > 0 s, got {args.duration}, {args.arm_duration}")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    python = peers_python(progress=print)
+    with PeerProcess(python) as proc:
+        versions = proc.request("versions")
+    print(f"peers: {versions}", flush=True)
+    scenarios = [s for s in args.scenarios.split(",") if s]
+    cases = [("3r", None, s, args.duration) for s in scenarios]
+    cases += [(arm, arm, scenarios[0], args.arm_duration) for arm in args.arms.split(",") if arm]
+    rows, floors = [], {}
+    with threadpool_limits(limits=1, user_api="blas"):  # as the runner does, for every loop at once
+        for robot_name, arm, scen_name, duration in cases:
+            robot = load_robot(arm=arm)
+            label = f"{robot_name} {scen_name} {duration:.0f} s"
+            solvers = peers + (exact if arm is None else [])
+            case, ours, res, croc = run_case(python, robot, scen_name, duration, solvers, out, label)
+            rows += case
+            for line in table(case)[2:]:
+                print(line, flush=True)
+            if robot_name not in floors:
+                # At a plan of the run: the state 10 steps before the end, re-planned by ours.
+                k = len(res["t"]) - 10
+                x0 = ours.model.state(res["q"][k], res["v"][k])
+                reference = load_scenario(scen_name).with_duration(duration).build_reference(robot)
+                ours.plan(float(res["t"][k]), x0, reference)
+                pvec, _ = ours.ocp.parameters(float(res["t"][k]), x0, reference)
+                floors[robot_name] = floor(ours, ours.last_plan, pvec)
+                floors[robot_name]["step"] = next(r["median"] for r in case if r["solver"] == "ours")
+                floors[robot_name]["crocoddyl"] = croc
+    lines = [
+        f"Peers: {', '.join(f'{k} {v}' for k, v in versions.items())} (their own venv). N = 20, dt = 0.05 s, "
+        f"2 RK4 steps per interval for every solver; each case's solvers interleaved step by step on copies of the "
+        f"same plant. Ratios against `ours` (the default RTI, passivity on) of the same case.",
+        "",
+        *table(rows),
+        "",
+        "Floor of our step (CPU time, medians of 300 calls at a plan of the run) [ms]:",
+        "",
+        "| robot | stage functions (N x nmpc_dyn) | condensing (2 kernels) | QP (predicted active set) | floor | "
+        "ProxQP on the same QP | QP data (all of it) | our step median | step / floor | "
+        "Crocoddyl C++: one linearization | one FDDP iteration |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, f in floors.items():
+        c = f["crocoddyl"]
+        lines.append(
+            f"| {name} | {f['stages']:.3f} | {f['condensing']:.3f} | {f['qp']:.3f} | {f['floor']:.3f} | "
+            f"{f['proxqp']:.3f} | {f['qp_data']:.3f} | {f['step']:.3f} | {f['step'] / f['floor']:.2f} | "
+            f"{c['linearization']:.3f} | {c['fddp_iteration']:.3f} |"
+        )
+    text = "\n".join(lines) + "\n"
+    print(text)
+    tmp = out / ".bench_peers.md.tmp"
+    tmp.write_text(text)
+    tmp.replace(out / "bench_peers.md")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
