@@ -178,7 +178,8 @@ def main(argv=None) -> int:
         default=",".join(DEFAULT_EXACT),
         help="further peers of the 3R's cases (default: exact-fddp-1it, the Python model of our exact formulation)",
     )
-    ap.add_argument("--scenarios", default=",".join(SCENARIOS), help="the 3R's scenarios (the arms: the first)")
+    ap.add_argument("--scenarios", default=",".join(SCENARIOS), help="the 3R's scenarios ('' for none)")
+    ap.add_argument("--arm-scenario", default=SCENARIOS[0], help=f"the arms' scenario (default {SCENARIOS[0]})")
     ap.add_argument("--out", default="runs/bench_peers", help="folder of bench_peers.md (default runs/bench_peers)")
     args = ap.parse_args(argv)
     peers = [p for p in args.peers.split(",") if p]
@@ -196,7 +197,7 @@ def main(argv=None) -> int:
     print(f"peers: {versions}", flush=True)
     scenarios = [s for s in args.scenarios.split(",") if s]
     cases = [("3r", None, s, args.duration) for s in scenarios]
-    cases += [(arm, arm, scenarios[0], args.arm_duration) for arm in args.arms.split(",") if arm]
+    cases += [(arm, arm, args.arm_scenario, args.arm_duration) for arm in args.arms.split(",") if arm]
     rows, floors = [], {}
     with threadpool_limits(limits=1, user_api="blas"):  # as the runner does, for every loop at once
         for robot_name, arm, scen_name, duration in cases:

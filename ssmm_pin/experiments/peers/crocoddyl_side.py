@@ -570,7 +570,8 @@ class Server:
 
     def answer(self, msg: dict) -> dict:
         """The answer to one request: ``versions``, ``setup`` (``spec``, ``solvers``), ``reset``
-        (one ``solver`` or all), ``step``, ``aba``, ``rk4`` and ``native_step`` (at ``x``, ``u``), ``cost`` (of a plan)."""
+        (one ``solver`` or all), ``step``, ``aba``, ``rk4`` and ``native_step`` (at ``x``, ``u``), ``free_fwd`` (Crocoddyl's and
+        Pinocchio's forward dynamics at ``x``, ``tau``), ``cpp_floor``, ``cost`` (of a plan)."""
         cmd, dyn, spec = msg["cmd"], self.dyn, self.spec
         if cmd == "versions":
             return {name: metadata.version(name) for name in ("pin", "crocoddyl", "mim-solvers", "casadi", "numpy")}
@@ -595,6 +596,15 @@ class Server:
             return {"x_next": np.array(d.xnext), "Fx": np.array(d.Fx), "Fu": np.array(d.Fu)}
         if cmd == "native_step":  # Crocoddyl's own RK4 (one step of dt) on the same dynamics
             return {"x_next": CrocoddylHorizon(dyn, spec, False).predict(msg["x"], msg["u"])}
+        if cmd == "free_fwd":  # Crocoddyl's own forward dynamics (the gravity pitfall) and Pinocchio's ABA
+            state = crocoddyl.StateMultibody(dyn.model)
+            dam = crocoddyl.DifferentialActionModelFreeFwdDynamics(
+                state, crocoddyl.ActuationModelFull(state), crocoddyl.CostModelSum(state, dyn.nv)
+            )
+            d = dam.createData()
+            q, v = msg["x"][: dyn.nq], msg["x"][dyn.nq :]
+            dam.calc(d, msg["x"], msg["tau"])
+            return {"crocoddyl": np.array(d.xout), "pinocchio": pin.aba(dyn.model, dyn.data, q, v, msg["tau"]).copy()}
         if cmd == "cpp_floor":
             return cpp_floor(dyn, spec, msg["x0"])
         if cmd == "cost":
