@@ -44,6 +44,7 @@ from ssmm_pin.experiments.compare import controller_robot
 from ssmm_pin.experiments.metrics import input_variation
 from ssmm_pin.experiments.peers import SOLVERS, PeerController, PeerProcess, export_problem, peers_python
 from ssmm_pin.experiments.peers.interleave import interleaved_runs
+from ssmm_pin.files import write_text_atomic
 
 DEFAULT_PEERS = ("fddp-1it", "fddp", "boxfddp", "csqp")
 #: Peers on the Python model of exactly our formulation (slow: the 3R only).
@@ -241,9 +242,7 @@ def main(argv=None) -> int:
         )
     text = "\n".join(lines) + "\n"
     print(text)
-    tmp = out / ".bench_peers.md.tmp"
-    tmp.write_text(text)
-    tmp.replace(out / "bench_peers.md")
+    write_text_atomic(out / "bench_peers.md", text)
     return 0
 
 
