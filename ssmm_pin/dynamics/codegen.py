@@ -116,6 +116,18 @@ def compiled(
     return loaded
 
 
+def compiled_library(functions: list[ca.Function], name: str, flags: tuple[str, ...] = CFLAGS) -> Path:
+    """The cached shared library of ``functions`` (as :func:`compiled` builds it), for a program
+    that loads it itself (e.g. with ``casadi.external`` in another environment).
+
+    Raises:
+        CompilationError: the compiler is missing or fails; the message has its output.
+    """
+    lib = _library(functions, name, flags, ())
+    enforce_limit(keep=(lib,))
+    return lib
+
+
 def _level(flags: tuple[str, ...]) -> str:
     return next((f for f in flags if f.startswith("-O")), "-O0")
 
