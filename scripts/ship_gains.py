@@ -44,10 +44,15 @@ def main() -> None:
     world = worlds.pop()
     t = next(iter(records.values()))["training"]
     out = Path(args.out) if args.out else scenario_dir() / "gains" / f"tuned-{world}.toml"
+    budgets = ", ".join(
+        f"{c}: {records[f'tune_{c}']['evaluations']} of a budget of {records[f'tune_{c}']['budget']}"
+        for c in ("pid", "adrc")
+    )
     head = (
         f"# The gains a scenario on the {world} world starts from (its [pid] / [adrc] tables, --gains and --set go\n"
         f"# over them): `ssmm-pin tune` of each controller on the same {t['n']} random training conditions of\n"
-        f"# {t['duration']:g} s ({', '.join(t['scenarios'])} path kinds), same budget; [tune_*] say how.\n"
+        f"# {t['duration']:g} s ({', '.join(t['scenarios'])} path kinds); evaluations {budgets};\n"
+        "# [tune_*] say how (scripts/ship_gains.py).\n"
     )
     write_text_atomic(out, head + tomli_w.dumps({"pid": tables["pid"], "adrc": tables["adrc"], **records}))
     print(f"wrote {out}")
