@@ -6,8 +6,8 @@
 
 writes ssmm_pin/scenarios/gains/tuned-<world>.toml: the [pid] and [adrc] tables, and each tune's
 record as [tune_pid] / [tune_adrc] (how the gains were found; not read by the loader). Refuses
-tunes of different worlds or training sets, and a tune whose ±20 % check found a neighbour better
-by more than 2 %.
+tunes of different worlds or training sets, and (unless --accept-unconverged) a tune whose ±20 %
+check found a neighbour better by more than 2 %.
 """
 
 from __future__ import annotations
@@ -26,6 +26,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("folders", nargs=2, help="the two tune folders (ssmm-pin tune --out)")
     ap.add_argument("--out", default=None, help="default: the package's tuned-<world>.toml")
+    ap.add_argument(
+        "--accept-unconverged",
+        action="store_true",
+        help="ship a tune whose ±20 %% check found a better neighbour (its record says by how much)",
+    )
     args = ap.parse_args()
     tables, records = {}, {}
     for folder in args.folders:
@@ -33,7 +38,7 @@ def main() -> None:
         record = data["tune"]
         controller = record["controller"]
         tables[controller], records[f"tune_{controller}"] = data[controller], record
-        if record["worst_neighbour_change"] <= -0.02:
+        if record["worst_neighbour_change"] <= -0.02 and not args.accept_unconverged:
             raise SystemExit(f"{folder}: a ±20 % neighbour is better by {-record['worst_neighbour_change']:.1%}")
     if set(tables) != {"pid", "adrc"}:
         raise SystemExit(f"need one pid and one adrc tune, got {sorted(tables)}")
