@@ -1,6 +1,6 @@
 """NMPC (default RTI) wall time per control step against the arm's DoF: the paper's 3R arm,
-z1 (6), panda (7), kinova (6, three continuous joints) and so100 (5; its registry loader adds a
-free flyer, so its URDF is mounted by path) on the base, 10 s of circle with disturbances each,
+z1 (6), panda (7), kinova (6, three continuous joints) and so100 (5; its fixed-base URDF, without
+its registry loader's free flyer) on the base, 10 s of circle with disturbances each,
 in one run. Each closed loop runs ``--repeat`` times (the same controller, reset): the row is the
 run with the lowest median (the machines are shared; a slow hour moves every figure by 2x).
 
@@ -15,10 +15,6 @@ import time
 from ssmm_pin import load_robot
 from ssmm_pin.control import NmpcController
 from ssmm_pin.experiments import load_scenario, run
-from ssmm_pin.model.arms import registry_urdf
-
-#: Arms of the registry whose loader adds a free flyer but whose URDF is a fixed-base arm.
-BY_PATH = ("so100", "so101")
 
 
 def main(argv=None) -> int:
@@ -36,7 +32,7 @@ def main(argv=None) -> int:
         f"{'arm':6s} {'DoF':>4s} {'build [s]':>9s} {'median [ms]':>12s} {'p95 [ms]':>9s} {'failures':>9s} {'RMS base [m]':>13s}"
     )
     for arm in args.arms.split(","):
-        robot = load_robot(arm=None if arm == "3r" else (registry_urdf(arm) if arm in BY_PATH else arm))
+        robot = load_robot(arm=None if arm == "3r" else arm)
         start = time.perf_counter()
         ctrl = NmpcController(robot)
         build = time.perf_counter() - start

@@ -1,5 +1,6 @@
 """Other arms on the skid-steer base: composition, locking, errors, dynamics, the closed loop."""
 
+import csv
 import tempfile
 from pathlib import Path
 
@@ -123,9 +124,10 @@ def test_the_registry_gives_the_arms_and_refuses_the_rest_with_reasons(capsys):
     assert {"z1", "panda", "ur5", "xarm7"} <= set(MOUNTABLE) and len(arms) > 50
     assert arms["panda"].tool == "panda_hand_tcp" and arms["ur5"].tool == "tool0" and arms["panda"].dof == 7
     assert arms["kinova"].continuous == 3 and arms["kinova"].mountable  # continuous joints (issue 14)
-    assert (
-        "does not load on the base" in arms["talos_arm"].status and "not positive definite" in arms["talos_arm"].status
-    )
+    assert arms["talos_arm"].mountable  # its point-mass sensor link sits on a fixed joint (merged)
+    for name in ("so100", "so101"):  # LeRobot's arms: a free flyer in the loader, a fixed-base URDF
+        assert arms[name].mountable and arms[name].dof == 5 and "free flyer" in arms[name].note
+    assert "gripper" in arms["so100"].tool and "gripper" in arms["so101"].tool  # below the deepest joint
     with pytest.raises(ArmError, match=r"'solo12' of example-robot-data cannot be mounted: floating base"):
         ssmm_pin.load_robot(arm="solo12")
     with pytest.raises(ArmError, match=r"'baxter' .* not a serial arm: the actuated joints branch"):
@@ -137,6 +139,41 @@ def test_the_registry_gives_the_arms_and_refuses_the_rest_with_reasons(capsys):
     assert main(["arms"]) == 0
     out = capsys.readouterr().out
     assert "panda" in out and "panda_hand_tcp" in out and "yes (3 continuous joint(s))" in out
+    assert "so100" in out and "mounted as its fixed-base URDF" in out
+
+
+def test_a_folder_named_like_an_arm_does_not_shadow_it(tmp_path, monkeypatch):
+    from ssmm_pin.errors import UrdfNotFoundError
+    from ssmm_pin.model.arms import arm_urdf_path
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "ur5").mkdir()  # e.g. a run folder named after the arm
+    assert arm_urdf_path("ur5")[0] == registry_arms()["ur5"].urdf
+    (tmp_path / "my_arm").mkdir()
+    with pytest.raises(UrdfNotFoundError, match=r"tried the path .*my_arm \(a folder, not a URDF file\) and example"):
+        arm_urdf_path("my_arm")
+    own = tmp_path / "ur5.urdf"
+    own.write_text(registry_arms()["ur5"].urdf.read_text())
+    assert arm_urdf_path("ur5.urdf")[0] == Path("ur5.urdf")  # a URDF file is the path
+
+
+def test_point_masses_on_fixed_joints_pass_and_on_moving_joints_are_refused(tmp_path):
+    from ssmm_pin.errors import InertiaError
+    from ssmm_pin.model.urdf import check_inertials, read_urdf
+
+    link = '<link name="{n}"><inertial><mass value="{m}"/><inertia ixx="{i}" iyy="{i}" izz="{i}" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+    joint = '<joint name="j{c}" type="{t}"><parent link="{p}"/><child link="{c}"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>'
+    for jtype, ok in (("fixed", True), ("revolute", False)):
+        path = tmp_path / f"{jtype}.urdf"
+        path.write_text(
+            f'<robot name="r">{link.format(n="a", m=1, i=0.01)}{link.format(n="sensor", m=0.1, i=0)}'
+            f"{joint.format(c='sensor', t=jtype, p='a')}</robot>"
+        )
+        if ok:
+            check_inertials(read_urdf(path), path)
+        else:
+            with pytest.raises(InertiaError, match=r"link 'sensor'.*not positive definite"):
+                check_inertials(read_urdf(path), path)
 
 
 @pytest.mark.parametrize("name", MOUNTABLE)
@@ -226,3 +263,19 @@ def test_an_arm_with_continuous_joints_runs_closed_loop(kinova, controller):
         assert arm_error[-1].max() < 0.05  # the arm settles on its corner
     figure = tracking_figure({controller: res}, Path(tempfile.mkdtemp()) / "tracking.png")
     assert figure.stat().st_size > 0
+
+
+def test_check_arms_runs_the_newly_mountable_arms_without_a_failed_solve(tmp_path, capsys):
+    """scripts/check_arms.py on so100 and talos_arm (mounted since their URDFs were read as they
+    are), interpreted and short: the CI's share of the full check (too slow for CI)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("check_arms", Path(__file__).parents[1] / "scripts" / "check_arms.py")
+    check_arms = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(check_arms)
+    argv = ["--arms", "so100,talos_arm", "--duration", "1", "--controllers", "nmpc", "--out", str(tmp_path)]
+    assert check_arms.main([*argv, "--interpreted"]) == 0, capsys.readouterr().out
+    rows = list(csv.DictReader((tmp_path / "check_arms.csv").open()))
+    assert [r["arm"] for r in rows] == ["so100", "talos_arm"]
+    assert all(r["status"] == "ok" and r["failures"] == "0" and r["steps"] == "20" for r in rows)
+    assert all(float(r["RMS base [m]"]) < 0.5 for r in rows)

@@ -15,6 +15,7 @@ routes give the same model up to the order of the joints (index by name).
 from __future__ import annotations
 
 import copy
+import dataclasses
 import functools
 import re
 import tempfile
@@ -31,6 +32,8 @@ from ssmm_pin.model.urdf import default_urdf_path
 #: Default tool link of an arm: the first of these patterns that names a link reached from the
 #: last actuated joint through fixed joints (the deepest such link); else that joint's child.
 TOOL_PATTERNS = (r"tcp", r"tool", r"flange|end_?effector|(^|_)ee($|_)", r"hand")
+#: Version of the composition rules (a composed URDF cached by an older version is made again).
+COMPOSE_VERSION = 2
 #: Fewest actuated joints of a mountable arm (its reference is a point in 3-D).
 MIN_ARM_DOF = 3
 #: URDF joint types that move (the rest are fixed, or locked into fixed).
@@ -70,7 +73,8 @@ def registry_urdf(name: str) -> Path:
 class ArmInfo:
     """One robot of the registry as an arm: its URDF, actuated joints (DoF), how many of them
     are continuous (nq = 2), the default tool link, and ``status``: "ok", or why it cannot be
-    mounted (floating base, not a serial chain)."""
+    mounted (floating base, not a serial chain); ``note``: how it is mounted when that differs
+    from its loader (e.g. its fixed-base URDF without the loader's free flyer)."""
 
     name: str
     urdf: Path
@@ -78,6 +82,7 @@ class ArmInfo:
     continuous: int
     tool: str | None
     status: str
+    note: str = ""
 
     @property
     def mountable(self) -> bool:
@@ -92,21 +97,26 @@ def registry_arms() -> dict[str, ArmInfo]:
     out = {}
     for name, loader in sorted(_loaders().items()):
         path = registry_urdf(name)
-        if loader.free_flyer:
-            out[name] = ArmInfo(name, path, 0, 0, None, "floating base (its loader adds a free-flyer joint)")
-            continue
+        # A loader's free flyer is its choice, not the URDF's: a URDF is fixed-base (it has no
+        # floating joint), and one that is a serial arm (LeRobot's so100, so101) is mounted
+        # without the free flyer; a floating robot (humanoid, quadruped) is no serial arm.
+        flyer = "floating base (its loader adds a free-flyer joint)" if loader.free_flyer else ""
+        note = "its loader adds a free flyer; mounted as its fixed-base URDF" if flyer else ""
         try:
             robot, _, _, tool, _ = load_arm(path)
         except (ArmError, UrdfNotFoundError) as exc:
-            out[name] = ArmInfo(name, path, 0, 0, None, f"not an arm: {exc}")
+            out[name] = ArmInfo(name, path, 0, 0, None, flyer or f"not an arm: {exc}")
             continue
         actuated = [j for j in robot.joints if j.type in ACTUATED]
         why = _serial_chain_problem(robot)
         if why is None and len(actuated) < MIN_ARM_DOF:
             why = f"{len(actuated)} joint(s): an arm needs {MIN_ARM_DOF} or more (the end effector tracks a 3-D point)"
+        if why is not None and flyer:
+            why = flyer
         if why is None:
             why = _load_problem(path)
-        out[name] = ArmInfo(name, path, len(actuated), sum(j.type == "continuous" for j in actuated), tool, why or "ok")
+        info = ArmInfo(name, path, len(actuated), sum(j.type == "continuous" for j in actuated), tool, why or "ok")
+        out[name] = dataclasses.replace(info, note=note if info.mountable else "")
     return out
 
 
@@ -159,7 +169,8 @@ def arm_urdf_path(arm: str | Path) -> tuple[Path, str | None]:
         UrdfNotFoundError: a path that does not exist.
     """
     loaders = _loaders()
-    if str(arm) in loaders and not Path(str(arm)).exists():
+    path = Path(arm)
+    if str(arm) in loaders and not (path.is_file() and path.suffix == ".urdf"):  # a folder "ur5" is not the arm
         info = registry_arms()[str(arm)]
         if info.status != "ok":
             raise ArmError(
@@ -167,15 +178,31 @@ def arm_urdf_path(arm: str | Path) -> tuple[Path, str | None]:
                 f"serial arm (`ssmm-pin arms` lists them), or give a URDF path ({info.urdf})"
             )
         return info.urdf, None
-    path = Path(arm)
     if path.suffix == ".urdf" or path.exists():
         if not path.is_file():
-            raise UrdfNotFoundError(f"arm URDF file not found: {path}")
+            what = "a folder" if path.is_dir() else "not found"
+            raise UrdfNotFoundError(
+                f"arm '{arm}': tried the path {path.resolve()} ({what}, not a URDF file) and example-robot-data's "
+                f"registry (no arm of that name; `ssmm-pin arms` lists them)"
+            )
         return path, None
     valid = [n for n, i in registry_arms().items() if i.mountable]
     raise ArmError(
         f"unknown arm '{arm}': give a URDF path or one of example-robot-data's arms {valid} (`ssmm-pin arms`)"
     )
+
+
+def _deepest_actuated(robot):
+    """The actuated joint with the most joints between it and the root."""
+    by_child = {j.child: j for j in robot.joints}
+
+    def depth(joint) -> int:
+        n, link = 0, joint.parent
+        while link in by_child:
+            n, link = n + 1, by_child[link].parent
+        return n
+
+    return max((j for j in robot.joints if j.type in ACTUATED), key=depth)
 
 
 def default_tool(robot, last_actuated) -> str:
@@ -290,8 +317,8 @@ def load_arm(arm: str | Path, lock: dict[str, float] | None = None, tool: str | 
     links = {link.name for link in robot.links}
     if tool is not None and tool not in links:
         raise ArmError(f"{path}: tool link '{tool}' is not a link of the arm (links: {sorted(links)})")
-    if tool is None:
-        tool = default_tool(robot, [j for j in robot.joints if j.name == actuated[-1]][0])
+    if tool is None:  # below the deepest actuated joint (a URDF may list its joints in any order)
+        tool = default_tool(robot, _deepest_actuated(robot))
     return robot, path, root, tool, locked
 
 

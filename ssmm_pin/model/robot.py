@@ -394,7 +394,7 @@ def build_model(urdf_path: Path, armature: float, gravity: float):
 def _composed_arm_urdf(arm, mount, lock, base_urdf, tool=None) -> Path:
     """Compose (once per arm, mount, lock and base) the URDF of the base carrying ``arm``."""
     from ssmm_pin.dynamics.cache import cache_root
-    from ssmm_pin.model.arms import DEFAULT_MOUNT, arm_urdf_path, compose_urdf
+    from ssmm_pin.model.arms import COMPOSE_VERSION, DEFAULT_MOUNT, arm_urdf_path, compose_urdf
 
     mount = tuple(float(v) for v in (DEFAULT_MOUNT if mount is None else mount))
     if len(mount) != 6:
@@ -402,7 +402,15 @@ def _composed_arm_urdf(arm, mount, lock, base_urdf, tool=None) -> Path:
     arm_path, _ = arm_urdf_path(arm)
     key = hashlib.sha256(
         repr(
-            (str(arm_path.resolve()), arm_path.read_bytes(), mount, sorted((lock or {}).items()), str(base_urdf), tool)
+            (
+                str(arm_path.resolve()),
+                arm_path.read_bytes(),
+                mount,
+                sorted((lock or {}).items()),
+                str(base_urdf),
+                tool,
+                COMPOSE_VERSION,
+            )
         ).encode()
     ).hexdigest()[:12]
     out = cache_root() / "arms" / f"ssmm_{Path(str(arm)).stem}-{key}.urdf"

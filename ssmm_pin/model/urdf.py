@@ -84,12 +84,14 @@ def check_inertials(root: ET.Element, path: Path) -> None:
     """Require physical inertial parameters for every link.
 
     A mass must be finite and >= 0; an inertia tensor (about the centre of mass) must be symmetric
-    positive semi-definite, positive definite when the mass is positive, and its principal moments
-    must satisfy the triangle inequality ``I_a + I_b >= I_c``.
+    positive semi-definite, positive definite when the mass is positive (except on a link whose
+    parent joint is fixed: a point mass there is merged into the parent body, as Pinocchio does),
+    and its principal moments must satisfy the triangle inequality ``I_a + I_b >= I_c``.
 
     Raises:
         InertiaError: naming the file, the link and the offending value.
     """
+    fixed_child = {c.get("link") for j in root.iter("joint") if j.get("type") == "fixed" for c in j.findall("child")}
     for link in root.iter("link"):
         inertial = link.find("inertial")
         if inertial is None:
@@ -114,7 +116,9 @@ def check_inertials(root: ET.Element, path: Path) -> None:
         )
         moments = np.linalg.eigvalsh(tensor)
         tol = 1e-12 * max(1.0, float(np.max(np.abs(moments))))
-        if mass > 0.0 and moments[0] <= 0.0:
+        # A point mass on a fixed joint (a sensor, a flange) is merged into its parent body by
+        # Pinocchio, which then has an inertia; on a moving joint it would make M singular.
+        if mass > 0.0 and moments[0] <= 0.0 and name not in fixed_child:
             raise InertiaError(
                 f"{path}: link '{name}': inertia {c} is not positive definite "
                 f"(principal moments {moments.tolist()} kg m^2)"
