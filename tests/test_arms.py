@@ -266,16 +266,16 @@ def test_an_arm_with_continuous_joints_runs_closed_loop(kinova, controller):
 
 
 def test_check_arms_runs_the_newly_mountable_arms_without_a_failed_solve(tmp_path, capsys):
-    """scripts/check_arms.py on so100 and talos_arm (mounted since their URDFs were read as they
-    are), interpreted and short: the CI's share of the full check (too slow for CI)."""
+    """scripts/check_arms.py on so100 and so101 (mounted by name since their fixed-base URDFs are
+    used as they are), interpreted and short: the CI's share of the full check (too slow for CI)."""
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("check_arms", Path(__file__).parents[1] / "scripts" / "check_arms.py")
     check_arms = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(check_arms)
-    argv = ["--arms", "so100,talos_arm", "--duration", "1", "--controllers", "nmpc", "--out", str(tmp_path)]
+    argv = ["--arms", "so100,so101", "--duration", "1", "--controllers", "nmpc", "--out", str(tmp_path)]
     assert check_arms.main([*argv, "--interpreted"]) == 0, capsys.readouterr().out
     rows = list(csv.DictReader((tmp_path / "check_arms.csv").open()))
-    assert [r["arm"] for r in rows] == ["so100", "talos_arm"]
+    assert [r["arm"] for r in rows] == ["so100", "so101"]
     assert all(r["status"] == "ok" and r["failures"] == "0" and r["steps"] == "20" for r in rows)
     assert all(float(r["RMS base [m]"]) < 0.5 for r in rows)
