@@ -241,11 +241,11 @@ class CondensedRti:
         du, z, status = qp.solve(self.working)
         found = du is not None
         qp_iterations = qp.iterations
-        socs, settled, soc_status = 0, True, ""
+        socs, settled = 0, True
         if found:
             self.working = working_set(z)
             if self.passivity_stage is not None and self.params.passivity_soc:
-                du, socs, settled, soc_status = self._passivity_corrections(w0, pvec, qp, du, z, dx_of)
+                du, socs, found, settled = self._passivity_corrections(w0, pvec, qp, du, z, dx_of)
         else:
             du = np.zeros_like(g)
         return Solution(
@@ -253,7 +253,7 @@ class CondensedRti:
             found,
             status,
             1,
-            {"qp_iterations": qp_iterations, "socs": socs, "settled": settled, "soc_status": soc_status},
+            {"qp_iterations": qp_iterations, "socs": socs, "settled": settled},
         )
 
     def proxqp(self, H, g, C, lo, hi, lb, ub):
@@ -284,12 +284,8 @@ class CondensedRti:
         factor reused, one system per active set; a row whose multiplier turns negative leaves the
         set); the result is checked against every bound and row. Whenever the check fails or
         another constraint is active, the QP is solved again as in :meth:`solve` (its last active
-        set, else ProxQP). Returns (the corrected step ``du``, corrections, settled, the status of
-        a re-solve that failed or ""); on a failed re-solve, the last good step: a solution of the
-        QP with the previous bounds, so the step is not a failed solve (with an arm held next to
-        its joint limits, e.g. ur10_limited folded onto the scenario's square, a shifted bound
-        can leave no room beside the limit rows, PROXQP_PRIMAL_INFEASIBLE, while the QP itself
-        was solved). ``du, z``: the QP's solution and multipliers."""
+        set, else ProxQP). Returns (the corrected step ``du``, corrections, found, settled); on a
+        failed re-solve, the last good step. ``du, z``: the QP's solution and multipliers."""
         N, C = self.ocp.N, qp.C
         n_rows = C.shape[0]
         first = n_rows - N  # the passivity rows follow the joint-limit rows
@@ -303,9 +299,9 @@ class CondensedRti:
             history = {i: h for i, h in history.items() if i in active}
             while True:
                 if active.size == 0:
-                    return du, n, True, ""
+                    return du, n, True, True
                 if n == self.params.passivity_soc:
-                    return du, n, False, ""
+                    return du, n, True, False
                 shift = 0.0
                 dx = dx_of(du)
                 for i in active:
@@ -324,7 +320,7 @@ class CondensedRti:
                     shift = max(shift, abs(new - hi_soc[i]))
                     hi_soc[i] = new
                 if shift < SOC_TOL:
-                    return du, n, True, ""
+                    return du, n, True, True
                 n += 1
                 step = None
                 if direct:
@@ -337,9 +333,9 @@ class CondensedRti:
                 if step is None:
                     break  # the active set changes
                 du = step
-            new, z, why = qp.solve(working_set(z), hi_soc)
+            new, z, _ = qp.solve(working_set(z), hi_soc)
             if new is None:
-                return du, n, False, why
+                return du, n, False, False
             du = new
 
     def _stage(self, k, w0, pvec, du, dx) -> tuple[np.ndarray, np.ndarray]:
