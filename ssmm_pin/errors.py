@@ -87,3 +87,8 @@ class ResultError(SsmmError):
 
 class ViewerError(SsmmError):
     """The meshcat server cannot be started or reached."""
+
+
+class PeerSetupError(SsmmError):
+    """The peer solvers' environment (Crocoddyl, mim-solvers) could not be made, or its process
+    failed (``scripts/bench_peers.py``)."""

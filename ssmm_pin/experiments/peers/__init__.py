@@ -9,7 +9,7 @@ is Pinocchio's to the last bit. :func:`peers_python` makes that environment once
 
 The peers' side (:mod:`.crocoddyl_side`, run there as a script) gets from ours what it cannot
 build itself without ssmm_pin: our prediction model's resistance and our cost residuals as CasADi
-functions with their tangent Jacobians (:func:`export_problem`, saved to files); it rebuilds the
+functions with their tangent Jacobians (:func:`export_problem`, one compiled library); it rebuilds the
 robot from the same URDF with Pinocchio and integrates the same dynamics. :class:`PeerProcess`
 talks to it through a pipe, :class:`PeerController` is one of its solvers as a controller of ours.
 """
@@ -30,7 +30,7 @@ from ssmm_pin.control.base import Command, Controller
 from ssmm_pin.control.nmpc.linearization import FAST_CFLAGS
 from ssmm_pin.dynamics.cache import cache_root, entry_lock
 from ssmm_pin.dynamics.codegen import compiled_library
-from ssmm_pin.errors import ControllerError, SsmmError
+from ssmm_pin.errors import ControllerError, PeerSetupError
 from ssmm_pin.experiments.peers.protocol import SOLVERS, read_message, write_message
 
 #: The peers' environment: pinned, pin 4.0.0 (see the module docstring); numpy and casadi as ours.
@@ -47,11 +47,15 @@ PEER_REQUIREMENTS = (
 )
 #: The peers' side, run by the peers' interpreter as a script.
 PEER_SCRIPT = Path(__file__).with_name("crocoddyl_side.py")
-__all__ = ["PEER_REQUIREMENTS", "SOLVERS", "PeerController", "PeerProcess", "export_problem", "peers_python"]
-
-
-class PeerSetupError(SsmmError):
-    """The peers' environment could not be made or does not work."""
+__all__ = [
+    "PEER_REQUIREMENTS",
+    "SOLVERS",
+    "PeerSetupError",
+    "PeerController",
+    "PeerProcess",
+    "export_problem",
+    "peers_python",
+]
 
 
 def peers_venv() -> Path:

@@ -70,7 +70,7 @@ class RobotDynamics:
     """Pinocchio's model of the robot and the prediction model's forward dynamics on it.
 
     Args:
-        spec: the setup message (``urdf``, ``gravity``, ``armature``, ``indices``, function files).
+        spec: the setup message (``urdf``, ``gravity``, ``armature``, ``indices``, the compiled ``library``).
     """
 
     def __init__(self, spec: dict):
