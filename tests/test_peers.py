@@ -9,6 +9,9 @@ crocoddyl 3.2.1 wheel for this Python), with pip's message as the reason.
 
 from __future__ import annotations
 
+import threading
+import time
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -113,3 +116,32 @@ def test_peer_cost_equals_ours_at_a_random_plan(peers):
     theirs = proc.request("cost", xs=xs, us=us, rows=rows, urefs=urefs)["cost"]
     assert ours > 1.0  # a plan away from the optimum: every residual counts
     assert theirs == pytest.approx(ours, rel=1e-9)
+
+
+def test_interleaved_loops_take_turns_one_at_a_time():
+    from ssmm_pin.experiments.peers.interleave import Turns
+
+    rounds = []
+    turns = Turns(["a", "b", "c"], on_round=lambda: rounds.append(1))
+    log, running, most = [], [0], [0]
+
+    def loop(name: str, steps: int) -> None:
+        turns.wait(name)
+        for _ in range(steps):  # as TakingTurns.step: hand the turn on, wait for it, then work
+            turns.pass_on(name)
+            turns.wait(name)
+            running[0] += 1
+            most[0] = max(most[0], running[0])
+            log.append(name)
+            time.sleep(0.002)
+            running[0] -= 1
+        turns.pass_on(name, leaving=True)
+
+    threads = [threading.Thread(target=loop, args=a) for a in (("a", 3), ("b", 3), ("c", 2))]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join(timeout=30)
+    assert log == ["a", "b", "c", "a", "b", "c", "a", "b"]  # a fixed round; c stops after 2 steps
+    assert most[0] == 1
+    assert len(rounds) >= 2
