@@ -146,6 +146,18 @@ def test_shell_commands_name_todays_options_and_keys():
     assert checked > 30
 
 
+def test_quick_start_is_what_ci_runs():
+    """The README's two Quick start commands stand verbatim in .ci/run, and the manual's getting
+    started page shows the same two."""
+    quick = next(text for lang, _, text, _ in code_blocks(ROOT / "README.md") if lang == "bash").splitlines()
+    assert len(quick) == 2 and quick[0].startswith("python3 -m venv"), quick
+    ci = (ROOT / ".ci" / "run").read_text()
+    for command in quick:
+        assert command in ci, command
+    started = [text for lang, _, text, _ in code_blocks(ROOT / "docs" / "getting-started.md") if lang == "bash"]
+    assert "\n".join(quick) in started, started
+
+
 def test_no_issue_numbers_in_code_tests_scripts_or_docs():
     """User-facing text and code say what they check, not which tracker item asked for it."""
     pattern = re.compile(r"\bissues? #?\d+", re.IGNORECASE)
