@@ -337,6 +337,36 @@ def _cmd_demo(args) -> int:
     return 0
 
 
+def _cmd_identify(args) -> int:
+    from ssmm_pin import load_robot
+    from ssmm_pin.experiments import load_scenario
+    from ssmm_pin.experiments.excitation import ExcitationParams, excite
+    from ssmm_pin.experiments.identify import identify, summary_markdown
+
+    robot = load_robot(arm=args.arm)
+    out = Path(args.out)
+    folders, holdout = list(args.run_dir), list(args.holdout or [])
+    if args.excite:
+        scen = load_scenario(args.scenario, args.set or [])
+        base = out.parent / f"{out.stem}-excitation"
+        fit_params = ExcitationParams(duration=args.excite_duration, seed=0)
+        held_params = ExcitationParams(duration=args.excite_duration / 2, seed=1)
+        print(
+            f"excitation in the {scen.plant.engine} world: {fit_params.duration:g} s to fit, {held_params.duration:g} s held out"
+        )
+        excite(scen, robot, base / "fit", fit_params)
+        excite(scen, robot, base / "holdout", held_params)
+        folders.append(base / "fit")
+        holdout.append(base / "holdout")
+        print(f"excitation runs: {base / 'fit'}, {base / 'holdout'}")
+    if not folders:
+        raise ScenarioError("identify: give run folders to fit, or --excite to log an excitation run first")
+    result = identify(folders, robot, out, params=args.params, holdout=holdout, steps=args.steps, stride=args.stride)
+    print(summary_markdown(result))
+    print(f"model file: {out} (use with --set model.file={out}); figure: {out.with_suffix('.png')}")
+    return 0
+
+
 GAINS_HELP = "a gains file ([pid] / [adrc] tables, e.g. from `ssmm-pin tune`) over the scenario's (repeatable)"
 
 
@@ -353,7 +383,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     for name, func, hlp in (
         ("run", _cmd_run, "one controller on a scenario"),
-        ("compare", _cmd_compare, "PID, NMPC and R-NMPC on a scenario"),
+        ("compare", _cmd_compare, "PID, NMPC, R-NMPC and the offset-free NMPC on a scenario"),
     ):
         p = sub.add_parser(name, help=hlp)
         p.add_argument("scenario", help="a shipped scenario name (see `ssmm-pin scenarios`) or a TOML path")
@@ -370,7 +400,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(
             "--html",
             action="store_true",
-            help="also write animation.html (self-contained 3D view) per run; compare: also one page with all three",
+            help="also write animation.html (self-contained 3D view) per run; compare: also one page with all of them",
         )
         p.add_argument("--gains", action="append", metavar="FILE", help=GAINS_HELP)
         p.add_argument("--view", action="store_true", help="watch the run(s) live in the browser (prints the URL)")
@@ -439,6 +469,31 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", default=None, help="output folder (default: runs/tune-<controller>)")
     p.set_defaults(func=_cmd_tune)
+    p = sub.add_parser("identify", help="fit the prediction model's parameters to logged runs (a model file)")
+    p.add_argument("run_dir", nargs="*", help="run folders to fit (any world's, in the run-folder format)")
+    p.add_argument("--out", required=True, help="the model file to write (TOML; its figure beside it, .png)")
+    p.add_argument(
+        "--params",
+        action="append",
+        metavar="NAMES",
+        help="parameters or groups to fit, comma-separated (default: ground, b1, arm_friction, base_mass, "
+        "base_inertia, arm_mass, payload_mass; see docs/identification.md)",
+    )
+    p.add_argument(
+        "--holdout", action="append", metavar="RUN_DIR", help="held-out run folders (default: each log's last 25 %%)"
+    )
+    p.add_argument(
+        "--steps", type=int, default=20, help="rollout length of the fit [control periods] (default 20 = 1 s)"
+    )
+    p.add_argument("--stride", type=int, default=5, help="periods between rollout starts (default 5)")
+    p.add_argument("--excite", action="store_true", help="first log an excitation run (and a held-out one) and fit it")
+    p.add_argument("--excite-duration", type=float, default=60.0, help="excitation run length [s] (held out: half)")
+    p.add_argument("--scenario", default="circle-disturbance", help="the world of --excite (its disturbances off)")
+    p.add_argument(
+        "--set", action="append", metavar="KEY=VALUE", help="with --excite: override, e.g. plant.engine=mujoco"
+    )
+    p.add_argument("--arm", default=None, metavar="NAME|PATH", help="the arm the logs were made with")
+    p.set_defaults(func=_cmd_identify)
     p = sub.add_parser("arms", help="the arms of example-robot-data's registry that mount on the base (DoF, tool link)")
     p.add_argument("--all", action="store_true", help="also the registry's robots that are not fixed-base serial arms")
     p.set_defaults(func=_cmd_arms)

@@ -87,3 +87,19 @@ class ResultError(SsmmError):
 
 class ViewerError(SsmmError):
     """The meshcat server cannot be started or reached."""
+
+
+class IdentificationError(SsmmError):
+    """The prediction model cannot be identified from the given logs or parameters."""
+
+
+class LogTooShortError(IdentificationError):
+    """A log has fewer control instants than one prediction rollout needs."""
+
+
+class LogNotFiniteError(IdentificationError):
+    """A log holds a NaN or an infinite value."""
+
+
+class NotExcitedError(IdentificationError):
+    """The logs do not excite a parameter: they say less about it than its prior."""

@@ -167,8 +167,9 @@ def test_the_nmpc_reproduces_its_recorded_step_and_closed_loop(robot):
     gold = np.load(GOLDEN)
     ctrl = NmpcController(robot)
     p = gold["p"]
-    if p.size == ctrl.ocp.np_ - ctrl.ocp.ntheta:  # recorded before the model's parameters joined p
-        p = np.concatenate([p, ctrl.ocp.theta_value])
+    extra = ctrl.ocp.np_ - p.size  # recorded before (some of) the model's parameters joined p
+    if 0 < extra <= ctrl.ocp.ntheta:
+        p = np.concatenate([p, ctrl.ocp.theta_value[-extra:]])
     sol = ctrl.rti.solve(gold["w0"], p)
     assert sol.found and sol.extras["socs"] > 0
     assert np.abs(sol.w - gold["w"]).max() < 1e-7 * np.abs(gold["w"]).max()

@@ -213,11 +213,18 @@ class RobustNmpcController(Controller):
     name = "rnmpc"
 
     def __init__(
-        self, robot, nmpc: NmpcParams = NmpcParams(), adrc: AdrcParams = AdrcParams(), plan_from_nominal: bool = False
+        self,
+        robot,
+        nmpc: NmpcParams = NmpcParams(),
+        adrc: AdrcParams = AdrcParams(),
+        plan_from_nominal: bool = False,
+        model_values: dict | None = None,
     ):
         super().__init__(robot)
         self.plan_from_nominal = plan_from_nominal
-        self.nmpc = NmpcController(robot, nmpc)
+        # model_values: the prediction model's parameters (e.g. identified), which the ADRC's
+        # nominal model shares (it advances with the NMPC's step).
+        self.nmpc = NmpcController(robot, nmpc, model_values=model_values)
         self.adrc = AdrcCompensator(robot, self.nmpc.model, adrc, nmpc.dt, simulate=self.nmpc.predict)
         self.reset()
 

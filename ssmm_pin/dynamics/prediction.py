@@ -10,9 +10,18 @@ lateral grip as a viscous force ``-c_lat v_lat`` at the base (the skid-steer's "
 Unknown to it: patches of other ground, slip disturbances, the friction limit.
 
 State ``x = [q, v]`` (size nq + nv); ``step`` advances it by ``dt`` with ``substeps`` RK4 steps
-on the configuration manifold (Pinocchio's ``integrate``). The model's parameters (masses, centres
-of mass, inertias, joint placements, armature, b1..b5) are an input ``theta`` of every function,
-so that one generated code serves every mismatched or sampled model of a structure.
+on the configuration manifold (Pinocchio's ``integrate``). The model's parameters are an input
+``theta`` of every function, so that one generated code serves every mismatched, sampled or
+identified model of a structure. ``theta`` is, in this order (:attr:`NominalModel.names`):
+
+- the parametric dynamics' entries (masses, first moments, inertias, joint placements, armature,
+  b1..b5: :class:`~ssmm_pin.dynamics.parametric.ParametricDynamics`), e.g. ``base_yaw.m``,
+  ``damping[2]``;
+- the wheel-ground law's: ``ground.mu`` (friction coefficient, the lateral friction that makes
+  turning cost torque), ``ground.rolling_resistance`` (force per normal load),
+  ``ground.v_eps`` (smoothing speed [m/s]), ``ground.lateral_damping`` [N s/m];
+- an input offset per input, ``input_offset.<input>`` [N m or N] (zero unless an estimator sets
+  it): the model is driven by ``u + d``, what the offset-free NMPC's estimate enters as.
 """
 
 from __future__ import annotations
@@ -23,10 +32,12 @@ import casadi as ca
 import numpy as np
 
 from ssmm_pin.dynamics.parametric import ParametricDynamics
-from ssmm_pin.errors import SsmmError
+from ssmm_pin.errors import ModelStructureError, SsmmError
 
 #: Lateral damping of the idealised contact [N s/m].
 DEFAULT_LATERAL_DAMPING = 200.0
+#: Names of the wheel-ground law's entries of ``theta`` (after the parametric dynamics').
+GROUND_NAMES = ("ground.mu", "ground.rolling_resistance", "ground.v_eps", "ground.lateral_damping")
 
 
 @dataclass(frozen=True)
@@ -63,7 +74,9 @@ class NominalModel:
 
     Attributes:
         sym: the :class:`~ssmm_pin.dynamics.parametric.ParametricDynamics` of the structure.
-        theta: the parameters' SX symbol; theta_value: the robot's values of it.
+        theta: the parameters' SX symbol (see the module); names: a name per entry;
+        nominal_value: the robot's (and ``params``') values of it; theta_value: what the model
+            predicts with (``nominal_value`` with the entries of ``values`` replaced).
         nx: state size (nq + nv).
         ode: ``(x, u, theta) -> xdot``; step: ``(x, u, theta) -> x_next`` (``dt``);
         resistance: ``(x, theta) -> tau``: the generalized forces friction and ground oppose;
@@ -71,29 +84,36 @@ class NominalModel:
         supply: ``(x, u) -> v^T B(q) u`` [W].
     """
 
-    def __init__(self, robot, params: NominalModelParams = NominalModelParams()):
+    def __init__(self, robot, params: NominalModelParams = NominalModelParams(), values: dict | None = None):
         self.robot = robot
         self.params = params
         sym = ParametricDynamics.for_robot(robot)
-        self.sym, self.theta = sym, sym.theta
-        self.theta_value = sym.values(robot)
-        th = self.theta
         nq, nv, nu = robot.nq, robot.nv, robot.nu
+        ground = ca.SX.sym("ground", len(GROUND_NAMES))
+        offset = ca.SX.sym("input_offset", nu)
+        self.sym, self.theta = sym, ca.vertcat(sym.theta, ground, offset)
+        self.names = [*sym.names, *GROUND_NAMES, *(f"input_offset.{n}" for n in robot.input_names)]
+        mu = params.ground_mu if params.ground_mu is not None else 0.0
+        ground_value = [mu, params.rolling_resistance, params.friction_v_eps, params.lateral_damping]
+        self.nominal_value = np.concatenate([sym.values(robot), ground_value, np.zeros(nu)])
+        self.theta_value = self.with_values(values or {}, where="NominalModel(values=...)")
+        th = self.theta
         self.nx = nq + nv
         x, u = ca.SX.sym("x", self.nx), ca.SX.sym("u", nu)
         q, v = x[:nq], x[nq:]
         c, s = robot.heading(q)
         ix, iy = robot.joint("base_x").idx_v, robot.joint("base_y").idx_v
         v_lat = -s * v[ix] + c * v[iy]
+        c_lat = ground[3]
         passive = -sym.damping * v
-        passive[ix] -= params.lateral_damping * v_lat * (-s)
-        passive[iy] -= params.lateral_damping * v_lat * c
+        passive[ix] -= c_lat * v_lat * (-s)
+        passive[iy] -= c_lat * v_lat * c
         if params.ground_mu is not None:
             from ssmm_pin.plant.contact import WheelContactModel  # the plant's law, nominal ground
 
-            passive += WheelContactModel(robot).resistance_forces(
-                sym, q, v, params.ground_mu, params.rolling_resistance, params.friction_v_eps
-            )
+            passive += WheelContactModel(robot).resistance_forces(sym, q, v, ground[0], ground[1], ground[2])
+        # The input offset acts as an input: what holding the reference needs is reduced by it.
+        passive += ca.mtimes(sym.input_map(q), offset)
         self.resistance = ca.Function("nominal_resistance", [x, th], [-passive], ["x", "theta"], ["tau"])
         # The nominal ground is flat and uniform: the dynamics do not depend on where the base is.
         # Evaluated at the base's (x, y) = 0, the graph loses that (numerically null) dependence:
@@ -117,6 +137,26 @@ class NominalModel:
         V = sym.kinetic_energy(q, v) + sym.potential_energy(q)
         self.storage = ca.Function("storage", [x, th], [V], ["x", "theta"], ["V"])
         self.supply = ca.Function("supply", [x, u], [ca.dot(v, ca.mtimes(sym.input_map(q), u))], ["x", "u"], ["power"])
+
+    def with_values(self, values: dict, where: str = "model values") -> np.ndarray:
+        """The nominal ``theta`` with the entries named in ``values`` (name -> value) replaced.
+
+        Raises:
+            ModelStructureError: a name that is not one of :attr:`names` (the valid ones listed),
+                or a value that is not a finite number.
+        """
+        out = self.nominal_value.copy()
+        index = {n: i for i, n in enumerate(self.names)}
+        for name, value in values.items():
+            if name not in index:
+                raise ModelStructureError(
+                    f"{where}: '{name}' is not a parameter of this robot's prediction model (valid: "
+                    f"{', '.join(self.names)})"
+                )
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+                raise ModelStructureError(f"{where}: '{name}' = {value!r} is not a finite number")
+            out[index[name]] = float(value)
+        return out
 
     def _rk4(self, x, u, th, h):
         nq = self.robot.nq

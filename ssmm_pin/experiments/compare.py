@@ -1,4 +1,4 @@
-"""Experiments the CLI and scripts run: one controller, or all three side by side."""
+"""Experiments the CLI and scripts run: one controller, or all of them side by side."""
 
 from __future__ import annotations
 
@@ -66,7 +66,15 @@ def scenario_controller(scenario, controller_name: str, model_robot):
     NMPC, ``[pid]``, ``[adrc]``) for the robot model it predicts with."""
     options = scenario.control.nmpc_options() if controller_name != "pid" else {}
     return make_controller(
-        controller_name, model_robot, scenario.timing.control_period, pid=scenario.pid, adrc=scenario.adrc, **options
+        controller_name,
+        model_robot,
+        scenario.timing.control_period,
+        pid=scenario.pid,
+        adrc=scenario.adrc,
+        offset_free=scenario.offset_free,
+        model_values=scenario.model.values() if controller_name != "pid" else None,
+        disturbance_model=scenario.control.disturbance_model,
+        **options,
     )
 
 
@@ -84,6 +92,10 @@ def run_one(
         res = run(scenario, ctrl, robot, progress=progress, observer=observer)
         if scenario.mismatch.enabled:
             res.extra_files.append(model_robot.urdf_path)
+        if scenario.model.file and controller_name != "pid":  # the model predicted with, kept
+            res.extra_files.append(Path(scenario.model.file))
+            res.metadata["model_file"] = str(Path(scenario.model.file).resolve())
+            res.metadata["model_values"] = scenario.model.values()
         if robot.urdf_path.resolve() != default_urdf_path().resolve():
             res.extra_files.append(robot.urdf_path)  # e.g. the composed URDF of another arm
         folder = res.save(out)

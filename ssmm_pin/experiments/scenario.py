@@ -3,7 +3,9 @@
 A scenario file has a top level (``name``, ``description``, ``duration``) and sections
 ``[path]``, ``[arm]``, ``[disturbance]``, ``[terrain]`` (with ``[[terrain.patches]]``),
 ``[contact]``, ``[mismatch]``, ``[timing]``, ``[plant]`` (the world's engine), ``[initial]``, ``[control]`` (the NMPC), ``[pid]``
-(:class:`~ssmm_pin.control.PidGains`), ``[adrc]`` (:class:`~ssmm_pin.control.AdrcParams`); every key is optional except
+(:class:`~ssmm_pin.control.PidGains`), ``[adrc]`` (:class:`~ssmm_pin.control.AdrcParams`),
+``[offset_free]`` (:class:`~ssmm_pin.control.OffsetFreeParams`), ``[model]`` (what the
+controllers predict with, :class:`ModelSpec`); every key is optional except
 ``name`` and ``duration``. An unknown key, a wrong type or a bad value is a
 :class:`~ssmm_pin.errors.ScenarioError` naming the file and the key.
 """
@@ -22,6 +24,7 @@ import tomli_w
 
 from ssmm_pin.control.adrc import AdrcParams
 from ssmm_pin.control.nmpc.params import NmpcParams as _NmpcParams
+from ssmm_pin.control.offset_free import OffsetFreeParams
 from ssmm_pin.control.pid import PidGains
 from ssmm_pin.errors import ScenarioError, SsmmError
 from ssmm_pin.model.variants import PAPER_MISMATCH
@@ -159,8 +162,16 @@ class ControlSpec:
     passivity_soc: int = _NMPC_DEFAULTS.passivity_soc
     rti_max_iter: int = _NMPC_DEFAULTS.rti_max_iter
     rti_step_tol: float = _NMPC_DEFAULTS.rti_step_tol
+    disturbance_model: str = "none"
 
     def __post_init__(self):
+        from ssmm_pin.control import DISTURBANCE_MODELS
+
+        if self.disturbance_model not in DISTURBANCE_MODELS:
+            raise ScenarioError(
+                f"control.disturbance_model: unknown '{self.disturbance_model}' (valid: {', '.join(DISTURBANCE_MODELS)}: "
+                "'input' makes the NMPC predict with an input-disturbance estimate, as 'ofnmpc')"
+            )
         for name in ("q_pos", "q_vel", "q_u", "p_n"):
             values = tuple(float(v) for v in getattr(self, name))
             object.__setattr__(self, name, values)
@@ -173,7 +184,29 @@ class ControlSpec:
 
     def nmpc_options(self) -> dict:
         """Keyword arguments for :class:`~ssmm_pin.control.NmpcParams`."""
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "disturbance_model"}
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """What the controllers predict with: ``file``, a model file of ``ssmm-pin identify``
+    (:mod:`ssmm_pin.experiments.identify`; empty: the robot's nominal model), whose values
+    replace those entries of the NMPC's and the ADRC's nominal model (data: no recompile). A
+    relative path is taken from the working directory."""
+
+    file: str = ""
+
+    def values(self) -> dict[str, float]:
+        """The model file's values (empty without a file).
+
+        Raises:
+            ScenarioError: the file is missing or not a model file.
+        """
+        if not self.file:
+            return {}
+        from ssmm_pin.experiments.identify import read_model_file
+
+        return read_model_file(self.file)
 
 
 @dataclass(frozen=True)
@@ -207,6 +240,8 @@ class Scenario:
     control: ControlSpec = field(default_factory=ControlSpec)
     pid: PidGains = field(default_factory=PidGains)
     adrc: AdrcParams = field(default_factory=AdrcParams)
+    offset_free: OffsetFreeParams = field(default_factory=OffsetFreeParams)
+    model: ModelSpec = field(default_factory=ModelSpec)
     source: str = ""
 
     def __post_init__(self):
@@ -247,9 +282,11 @@ _SECTIONS = {
     "control": ControlSpec,
     "pid": PidGains,
     "adrc": AdrcParams,
+    "offset_free": OffsetFreeParams,
+    "model": ModelSpec,
 }
 #: Sections a gains file (``ssmm-pin tune``'s output, ``--gains FILE``) may hold.
-GAIN_SECTIONS = ("pid", "adrc")
+GAIN_SECTIONS = ("pid", "adrc", "offset_free")
 
 
 def _coerce(value, hint, where: str):

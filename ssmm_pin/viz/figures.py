@@ -10,8 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-COLORS = {"pid": "tab:orange", "nmpc": "tab:blue", "rnmpc": "tab:green"}
-LABELS = {"pid": "PID", "nmpc": "NMPC", "rnmpc": "R-NMPC"}
+COLORS = {"pid": "tab:orange", "nmpc": "tab:blue", "rnmpc": "tab:green", "ofnmpc": "tab:purple"}
+LABELS = {"pid": "PID", "nmpc": "NMPC", "rnmpc": "R-NMPC", "ofnmpc": "offset-free NMPC"}
 
 
 def _mark(ax, times):

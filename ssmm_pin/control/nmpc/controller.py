@@ -13,6 +13,7 @@ from ssmm_pin.control.nmpc.params import CONDENSED, QP_SOLVERS, NmpcParams
 from ssmm_pin.control.nmpc.solvers import CondensedRti, EarlyStoppedRti, NlpSolver, Solution, SparseRti, Sqp
 from ssmm_pin.dynamics.codegen import BufferedFunction
 from ssmm_pin.dynamics.prediction import NominalModel, NominalModelParams
+from ssmm_pin.errors import ControllerError
 
 
 class NmpcController(Controller):
@@ -25,6 +26,9 @@ class NmpcController(Controller):
     Args:
         robot: the robot whose nominal model the controller predicts with (possibly mismatched).
         params: :class:`NmpcParams`.
+        model_values: entries of the prediction model's ``theta`` to predict with instead of the
+            robot's (name -> value, :attr:`~ssmm_pin.dynamics.prediction.NominalModel.names`),
+            e.g. an identified model (:mod:`ssmm_pin.experiments.identify`); data, no new code.
 
     Attributes:
         ocp: the :class:`Ocp`.
@@ -36,7 +40,7 @@ class NmpcController(Controller):
 
     name = "nmpc"
 
-    def __init__(self, robot, params: NmpcParams = NmpcParams()):
+    def __init__(self, robot, params: NmpcParams = NmpcParams(), model_values: dict | None = None):
         super().__init__(robot)
         self.params = params
         self.model = NominalModel(
@@ -44,12 +48,13 @@ class NmpcController(Controller):
             NominalModelParams(
                 params.dt, params.substeps, params.lateral_damping, friction_v_eps=params.friction_v_eps
             ),
+            values=model_values,
         )
         self.ocp = Ocp(robot, self.model, params)
-        self._step_buf, self.codegen = None, False
+        self._step_buf, self.codegen, self.functions = None, False, None
         passivity_rows = self.ocp.passivity_rows
         if params.solver in QP_SOLVERS:
-            functions = qp_functions(self.ocp)
+            functions = self.functions = qp_functions(self.ocp)
             self.codegen = functions.codegen
             self._step_buf = BufferedFunction(functions.step)
             passivity_rows = functions.passivity_rows
@@ -69,6 +74,17 @@ class NmpcController(Controller):
         self.failures = 0
         self.last_plan = None
         self.last_solution = None
+
+    def set_theta(self, theta: np.ndarray) -> None:
+        """Predict with the model parameters ``theta`` from the next step on (data: no new code),
+        e.g. an estimator's input offset (:class:`~ssmm_pin.control.offset_free.OffsetFreeNmpc`)."""
+        theta = np.asarray(theta, dtype=float).ravel()
+        if theta.shape != self.model.theta_value.shape or not np.all(np.isfinite(theta)):
+            raise ControllerError(
+                f"set_theta: needs {self.model.theta_value.size} finite values, got shape {theta.shape}"
+            )
+        self.model.theta_value = theta.copy()
+        self.ocp.theta_value = self.model.theta_value
 
     def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """One step of ``dt`` of the nominal model from ``x = [q, v]`` under ``u`` (the compiled step
