@@ -1,5 +1,6 @@
 """Reproduce the paper's tests: the five shipped scenarios (sec. 6.2 and 6.3) at full length with
-PID, NMPC and R-NMPC; writes one comparison folder per test and REPORT.md with our improvement
+PID, NMPC, R-NMPC and the offset-free NMPC (``ofnmpc``, an input-disturbance estimate inside the
+prediction, where the R-NMPC adds the ADRC outside it); writes one comparison folder per test and REPORT.md with our improvement
 percentages next to the paper's.
 
     python scripts/reproduce_paper.py [--out runs/paper] [--duration S] [--tests a,b,...] [--workers 2]
@@ -81,7 +82,7 @@ def _one_test(
     gains: tuple[str, ...] = (),
     engine: str = "pinocchio",
 ) -> tuple[str, str, float]:
-    """Run the three controllers on one test (and NMPC, R-NMPC with the converged OCP) in the
+    """Run the four controllers on one test (and NMPC, R-NMPC with the converged OCP) in the
     world ``engine``; returns (name, report section, wall time [s])."""
     robot = load_robot()
     world = [f"plant.engine={engine}"]

@@ -95,7 +95,7 @@ def test_compare_writes_table_report_and_figures(tmp_path):
     for name in ("metrics.csv", "report.md", "tracking.png", "indices.png", "scenario.toml"):
         assert (out / name).is_file(), name
     rows = (out / "metrics.csv").read_text().strip().splitlines()
-    assert len(rows) == 4 and rows[1].split(",")[-2:] == ["pid", "circle-mismatch"]
+    assert len(rows) == 5 and rows[1].split(",")[-2:] == ["pid", "circle-mismatch"]  # header + 4 controllers
     assert "| C_zeta_b: nmpc vs pid | -55 % |" in (out / "report.md").read_text()
     assert (out / "nmpc" / "mismatched.urdf").is_file()  # the controller's model is kept
 

@@ -75,9 +75,13 @@ class InputDisturbanceObserver:
         self.offset_idx = np.array([model.names.index(f"input_offset.{n}") for n in robot.input_names])
         self.gain = np.array([params.gain[0]] * 2 + [params.gain[1]] * robot.n_arm)
         self.limit = params.max_offset * robot.input_limits
-        if nmpc.functions is not None:  # the RTI's compiled step and sensitivities
+        if nmpc.functions is not None:  # the RTI's compiled step and input sensitivities, on buffers
+            from ssmm_pin.dynamics.codegen import BufferedFunction
+
             dyn = nmpc.functions.dynamics
-            self._dyn = lambda x, u, th: (lambda o: [np.asarray(o[0]), np.asarray(o[2])])(dyn(x, u, th))
+            X, U, TH = (ca.MX.sym(n, dyn.sparsity_in(i)) for i, n in enumerate(("x", "u", "theta")))
+            F, _, B = dyn(X, U, TH)
+            self._dyn = BufferedFunction(ca.Function("offset_dyn", [X, U, TH], [F, ca.densify(B)]))
         else:  # an NLP solver: the exact sensitivities, interpreted
             X, U, TH = ca.MX.sym("x", model.nx), ca.MX.sym("u", self.nu), ca.MX.sym("theta", model.theta.numel())
             F = model.step(X, U, TH)
