@@ -63,7 +63,7 @@ def test_identification_recovers_known_parameters_within_their_standard_errors(r
         result.standard_error,
     )
     assert np.all(np.abs(result.nominal - truth) > 3 * result.standard_error)  # the nominal was far off
-    assert result.cost_after < 1e-3 * result.cost_before
+    assert result.rms_after < 0.01 * result.rms_before
     assert result.values["base_yaw.m"] == pytest.approx(result.value[result.names.index("base_mass")])
 
 
@@ -115,8 +115,8 @@ class _FakeResult:
     holdout: list = dataclasses.field(default_factory=list)
     steps: int = 20
     iterations: int = 1
-    cost_before: float = 1.0
-    cost_after: float = 0.5
+    rms_before: float = 1.0
+    rms_after: float = 0.5
     errors: dict = dataclasses.field(default_factory=dict)
 
 

@@ -17,11 +17,14 @@ resistance wrong by a factor of two but masked by the velocity's one-step persis
 poorly, while over a second its effect on the heading and the path accumulates.
 
 The objective adds a Gaussian prior toward the nominal values (``prior`` per parameter, in its
-units): ``1/2 sum (r / sigma)^2 + 1/2 sum ((s - s_nominal) / prior)^2``, minimized by a
-Levenberg-Marquardt Gauss-Newton on CasADi's Jacobians of the rollouts, projected onto the
-parameters' physical bounds. The standard errors are the square roots of the diagonal of
-``s2 (J^T J + P)^-1`` at the optimum, with ``s2`` the residuals' mean square (a rollout's
-residuals are correlated, so they are a lower bound of the true uncertainty).
+units): ``1/2 |r|^2 / s2 + 1/2 sum ((s - s_nominal) / prior)^2``, with ``s2`` the residuals' mean
+square at the current estimate (the data counts for as much as it fits: a noise-free log is
+fitted exactly, a world the model cannot reproduce leans on the prior). It is minimized by a
+Levenberg-Marquardt Gauss-Newton on CasADi's Jacobians of the rollouts (compiled once per
+parameter set), each step clipped to the parameters' physical bounds, until the fit's RMS or the
+parameters settle (relative change below ``tol``). The standard errors are the square roots of
+the diagonal of ``(J^T J / s2 + P)^-1`` at the optimum (``P`` the prior's precision); a
+rollout's residuals are correlated, so they are a lower bound of the true uncertainty.
 
 **Bad logs** raise named errors: :class:`~ssmm_pin.errors.LogTooShortError` (fewer samples than
 one rollout needs), :class:`~ssmm_pin.errors.LogNotFiniteError` (a NaN or inf: which array, which
@@ -159,7 +162,13 @@ class ModelParametrization:
         for k, g in zip(("mu", "rolling_resistance", "v_eps", "lateral_damping"), GN):
             nominal[k] = float(ground[k])
             put(g, value.get(k, nominal[k]))
-        lower.update(mu=0.05, rolling_resistance=0.0, v_eps=0.005, lateral_damping=0.0)
+        # The smoothing speed's floor keeps the prediction's RK4 step (h = dt / substeps) stable on
+        # the lateral friction at twice the nominal mu: |lambda h| = 2 mu g h / v_eps < 2.785 (a
+        # sharper law fits a Coulomb world's one-step data as well, but makes the NMPC's step and
+        # its linearization stiff).
+        h = model.params.dt / model.params.substeps
+        v_min = max(2.0 * nominal["mu"] * G * h / RK4_LIMIT, 0.005)
+        lower.update(mu=0.05, rolling_resistance=0.0, v_eps=v_min, lateral_damping=0.0)
         upper.update(mu=3.0, rolling_resistance=0.3, v_eps=2.0, lateral_damping=5000.0)
         prior.update(
             mu=0.5 * nominal["mu"],
@@ -250,6 +259,8 @@ class ModelParametrization:
         return {self.model.names[i]: float(th[i]) for i in self._touched}
 
 
+#: Gravity [m/s^2] and RK4's stability limit on the negative real axis (|lambda h|).
+G, RK4_LIMIT = 9.81, 2.785
 GN = ("ground.mu", "ground.rolling_resistance", "ground.v_eps", "ground.lateral_damping")
 
 
@@ -399,7 +410,8 @@ class FitResult:
     Attributes:
         names, value, standard_error, nominal: per parameter.
         values: the ``theta`` entries they set (a model file's ``[values]``).
-        cost_before, cost_after: the objective at the nominal and at the optimum.
+        rms_before, rms_after: the fitted logs' residual RMS (in units of the residual scales
+            ``SIGMA_Q``, ``SIGMA_V``) at the nominal and at the optimum.
         iterations: Gauss-Newton iterations; steps: the rollout length [periods].
         errors: prediction errors on the held-out logs, ``{"nominal": {...}, "identified": {...}}``.
     """
@@ -409,8 +421,8 @@ class FitResult:
     standard_error: np.ndarray
     nominal: np.ndarray
     values: dict[str, float]
-    cost_before: float
-    cost_after: float
+    rms_before: float
+    rms_after: float
     iterations: int
     steps: int
     logs: list[str]
@@ -427,7 +439,7 @@ def fit(
     steps: int = STEPS,
     stride: int = 5,
     max_iter: int = 30,
-    tol: float = 1e-6,
+    tol: float = 1e-4,
     progress: bool = True,
     check_excitation: bool = True,
     substeps: int = 2,
@@ -462,7 +474,7 @@ def fit(
 
     r, J = roll.evaluate(segs, s)
     s2 = noise(r)
-    cost0 = objective(r, s, s2)
+    rms0 = math.sqrt(s2)
     if check_excitation:
         info = np.sum((J * scale) ** 2, axis=0) / s2  # the data's information on s, in prior units
         weak = [(n, float(i)) for n, i in zip(par.names, info) if not i >= 1.0]
@@ -498,16 +510,14 @@ def fit(
         trace.append((cost, math.sqrt(s2), lam))
         if not improved:
             break
-        rel = (cost - cost_new) / max(cost, 1e-12)
         step = np.max(np.abs(s_new - s) / scale)
         s = s_new
         lam = max(lam / 3.0, 1e-7)
         r, J = roll.evaluate(segs, s)
-        s2 = noise(r)
-        if rel < tol or step < tol:
+        s2_old, s2 = s2, noise(r)
+        if abs(s2_old - s2) < tol * s2_old or step < tol:  # the fit's RMS or the parameters settled
             break
     bar.close()
-    cost = objective(r, s, s2)
     Js = J * scale
     cov = np.linalg.inv(Js.T @ Js / s2 + np.eye(len(s)))
     se = np.sqrt(np.diag(cov)) * scale
@@ -517,8 +527,8 @@ def fit(
         standard_error=se,
         nominal=par.nominal,
         values=par.values(s),
-        cost_before=cost0,
-        cost_after=cost,
+        rms_before=rms0,
+        rms_after=math.sqrt(s2),
         iterations=iterations,
         steps=steps,
         logs=[lg.name for lg in logs],
@@ -647,8 +657,8 @@ def model_file_text(result: FitResult) -> str:
             "holdout": result.holdout,
             "rollout_steps": result.steps,
             "iterations": result.iterations,
-            "cost_before": result.cost_before,
-            "cost_after": result.cost_after,
+            "residual_rms_before": result.rms_before,
+            "residual_rms_after": result.rms_after,
             "errors": result.errors,
         },
     }
