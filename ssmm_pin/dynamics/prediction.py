@@ -92,6 +92,7 @@ class NominalModel:
         ground = ca.SX.sym("ground", len(GROUND_NAMES))
         offset = ca.SX.sym("input_offset", nu)
         self.sym, self.theta = sym, ca.vertcat(sym.theta, ground, offset)
+        self.input_offset = offset  # the entries of theta that drive the model with u + d
         self.names = [*sym.names, *GROUND_NAMES, *(f"input_offset.{n}" for n in robot.input_names)]
         mu = params.ground_mu if params.ground_mu is not None else 0.0
         ground_value = [mu, params.rolling_resistance, params.friction_v_eps, params.lateral_damping]

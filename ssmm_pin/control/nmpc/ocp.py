@@ -126,7 +126,10 @@ class Ocp:
     def _passivity(self) -> None:
         nq, nu = self.robot.nq, self.nu
         x, xn, u = ca.SX.sym("x", self.nx), ca.SX.sym("xn", self.nx), ca.SX.sym("u", nu)
-        supplied = self.params.dt / 2 * ca.dot(x[nq:] + xn[nq:], ca.mtimes(self.model.sym.input_map(x[:nq]), u))
+        # The model is driven by u + d (d: the input offset in theta, zero unless estimated): the
+        # energy it is supplied includes the offset's.
+        u_model = u + self.model.input_offset
+        supplied = self.params.dt / 2 * ca.dot(x[nq:] + xn[nq:], ca.mtimes(self.model.sym.input_map(x[:nq]), u_model))
         V, th = self.model.storage, self.model.theta
         self.passivity_row = ca.Function(
             "nmpc_passivity_row", [x, u, xn, th], [V(xn, th) - V(x, th) - supplied], ["x", "u", "xn", "theta"], ["p"]
