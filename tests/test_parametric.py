@@ -114,6 +114,8 @@ def test_the_nominal_model_of_a_mismatched_robot_is_the_same_code_with_other_par
     aba = ca.Function("f", [q, v, tau, sym.theta], [sym.aba(q, v, tau)])
     energy = ca.Function("e", [q, v, sym.theta], [sym.kinetic_energy(q, v) + sym.potential_energy(q)])
     extras = ca.Function("d", [sym.theta], [sym.damping, sym.total_mass])
+    th_model, th = th, th[: sym.theta.numel()]  # the model's theta: the parametric dynamics' entries first
+    assert np.array_equal(th_model[th.size :], nominal.theta_value[th.size :])  # same ground, no offset
     for _ in range(3):
         qn = other.random_configuration(rng)
         vn, tn = rng.normal(size=robot.nv), rng.normal(size=robot.nv)
