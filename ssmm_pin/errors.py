@@ -119,3 +119,19 @@ class ViewerError(SsmmError):
 class PeerSetupError(SsmmError):
     """The peer solvers' environment (Crocoddyl, mim-solvers) could not be made, or its process
     failed (``scripts/bench_peers.py``)."""
+
+
+class IdentificationError(SsmmError):
+    """The prediction model cannot be identified from the given logs or parameters."""
+
+
+class LogTooShortError(IdentificationError):
+    """A log has fewer control instants than one prediction rollout needs."""
+
+
+class LogNotFiniteError(IdentificationError):
+    """A log holds a NaN or an infinite value."""
+
+
+class NotExcitedError(IdentificationError):
+    """The logs do not excite a parameter: they say less about it than its prior."""
