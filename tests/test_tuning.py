@@ -25,6 +25,15 @@ from ssmm_pin.experiments.tuning import (
     write_tune_folder,
 )
 
+#: The ±20 % check each shipped tune passed: no neighbour better by more than this (a change of
+#: -0.02 is 2 % better). MuJoCo's PID tune stopped at its budget with a neighbour 4.7 % better.
+ACCEPTED_NEIGHBOUR_GAIN = {
+    ("pinocchio", "pid"): -0.02,
+    ("pinocchio", "adrc"): -0.02,
+    ("mujoco", "pid"): -0.05,
+    ("mujoco", "adrc"): -0.02,
+}
+
 
 def test_gains_files_and_scenario_tables_reach_the_controllers(tmp_path, robot):
     gains = tmp_path / "gains.toml"
@@ -201,6 +210,23 @@ def test_a_diverging_run_is_a_failed_evaluation():
     good = run_condition(("pid", "circle-disturbance", ("condition.seed=5",), 4.0))
     bad = run_condition(("pid", "circle-disturbance", ("condition.seed=5", *wild), 4.0))
     assert good["J_b"] < 1e3 and bad["J_b"] == FAILED_OBJECTIVE
+
+
+def test_shipped_gains_come_from_the_procedure_and_pass_its_neighbour_check():
+    """Each world's shipped gains file holds the record of the tune that made it: trained on the
+    training split of that world, and no ±20 % one-knob neighbour better by more than 2 %, except
+    where the record says otherwise and the manual says why (MuJoCo's PID: its budget ran out)."""
+    import tomllib
+
+    from ssmm_pin.experiments.scenario import available_gains
+
+    for world in ("pinocchio", "mujoco"):
+        data = tomllib.loads(available_gains()[f"tuned-{world}"].read_text())
+        for controller in ("pid", "adrc"):
+            record = data[f"tune_{controller}"]
+            assert record["world"] == world and record["training"]["split"] == "training"
+            assert record["worst_neighbour_change"] > ACCEPTED_NEIGHBOUR_GAIN[world, controller], (world, controller)
+            assert set(data[controller]) == {k.field for k in KNOBS[controller]}
 
 
 def test_holding_inputs_match_rolling_resistance_and_gravity_on_a_straight_line(robot):
