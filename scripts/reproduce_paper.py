@@ -4,9 +4,13 @@ percentages next to the paper's.
 
     python scripts/reproduce_paper.py [--out runs/paper] [--duration S] [--tests a,b,...] [--workers 2]
                                       [--gains FILE ...] [--engine pinocchio|mujoco]
+                                      [--set KEY=VALUE ...]
 
 ``--engine mujoco`` runs every test in the MuJoCo world (``plant.engine=mujoco``: real wheels on a
 free-floating base) instead of our plant; the controllers are the same.
+
+``--set KEY=VALUE`` overrides every test's scenario, e.g. ``--set control.passivity=error`` (the
+NMPC's and R-NMPC's passivity mode).
 
 The baselines run with the shipped (tuned) gains, or those of ``--gains`` files (``ssmm-pin tune``).
 
@@ -80,11 +84,12 @@ def _one_test(
     converged: bool = True,
     gains: tuple[str, ...] = (),
     engine: str = "pinocchio",
+    sets: tuple[str, ...] = (),
 ) -> tuple[str, str, float]:
     """Run the three controllers on one test (and NMPC, R-NMPC with the converged OCP) in the
     world ``engine``; returns (name, report section, wall time [s])."""
     robot = load_robot()
-    world = [f"plant.engine={engine}"]
+    world = [f"plant.engine={engine}", *sets]
     scen = load_scenario(name, world, gains=gains)
     if duration:
         scen = scen.with_duration(duration)
@@ -134,6 +139,13 @@ def main(argv=None) -> int:
         default="pinocchio",
         help="the world the tests run in (default: our plant; mujoco: MuJoCo with real wheels)",
     )
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="scenario override of every test, e.g. control.passivity=error",
+    )
     args = ap.parse_args(argv)
     names = args.tests.split(",")
     known = available_scenarios()
@@ -149,14 +161,22 @@ def main(argv=None) -> int:
     if args.workers == 1:
         for name in names:
             _, sections[name], wall = _one_test(
-                name, str(out), args.duration, True, args.converged, tuple(args.gains), args.engine
+                name, str(out), args.duration, True, args.converged, tuple(args.gains), args.engine, tuple(args.set)
             )
             print(f"{name}: done in {wall:.1f} s", flush=True)
     else:
         with ProcessPoolExecutor(max_workers=args.workers) as pool:
             jobs = [
                 pool.submit(
-                    _one_test, n, str(out), args.duration, False, args.converged, tuple(args.gains), args.engine
+                    _one_test,
+                    n,
+                    str(out),
+                    args.duration,
+                    False,
+                    args.converged,
+                    tuple(args.gains),
+                    args.engine,
+                    tuple(args.set),
                 )
                 for n in names
             ]
@@ -164,7 +184,8 @@ def main(argv=None) -> int:
                 name, sections[name], wall = job.result()
                 tqdm.write(f"{name}: done in {wall:.1f} s")
     world = "our plant (Pinocchio)" if args.engine == "pinocchio" else "MuJoCo (real wheels, free-floating base)"
-    text = ["# Reproduction of the paper's tests", "", f"World: {world}.", ""] + [sections[n] for n in names]
+    sets = f" Overrides: `{' '.join(args.set)}`." if args.set else ""
+    text = ["# Reproduction of the paper's tests", "", f"World: {world}.{sets}", ""] + [sections[n] for n in names]
     text.append(f"Total wall time: {time.perf_counter() - start:.1f} s ({args.workers} worker(s))")
     write_text_atomic(out / "REPORT.md", "\n".join(text))
     print((out / "REPORT.md").read_text())

@@ -19,3 +19,14 @@ def sym(robot):
 @pytest.fixture()
 def rng():
     return np.random.default_rng(1234)
+
+
+@pytest.fixture(scope="session")
+def circle_start(robot):
+    """The undisturbed circle's reference and the state at its start, at rest (NMPC tests)."""
+    from ssmm_pin.experiments import load_scenario
+    from ssmm_pin.experiments.runner import initial_configuration
+
+    scen = load_scenario("circle-disturbance", ["disturbance.enabled=false"])
+    ref = scen.build_reference(robot)
+    return ref, np.concatenate([initial_configuration(scen, robot, ref), np.zeros(robot.nv)])

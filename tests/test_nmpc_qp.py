@@ -13,7 +13,6 @@ from ssmm_pin.dynamics.codegen import BufferedFunction
 from ssmm_pin.errors import CompilationError, ControllerError
 from ssmm_pin.experiments import load_scenario, run
 from ssmm_pin.experiments.metrics import input_variation
-from ssmm_pin.experiments.runner import initial_configuration
 
 
 def test_rk4_transfer_is_the_jacobian_of_rk4_on_a_linear_system(rng):
@@ -36,11 +35,8 @@ def test_rk4_transfer_is_the_jacobian_of_rk4_on_a_linear_system(rng):
 
 
 @pytest.fixture(scope="module")
-def problem(robot):
-    scen = load_scenario("circle-disturbance", ["disturbance.enabled=false"])
-    ref = scen.build_reference(robot)
-    x0 = np.concatenate([initial_configuration(scen, robot, ref), np.zeros(robot.nv)])
-    return ref, x0
+def problem(circle_start):
+    return circle_start
 
 
 def _tangent_basis(robot, q):

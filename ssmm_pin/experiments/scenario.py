@@ -142,7 +142,9 @@ class ControlSpec:
     the last value repeats for longer arms, so the 3R values (Table 2's by default) carry over to
     any arm and a full list sets every joint. Solver settings: ``solver`` ("rti", "sqp", "ipopt",
     "fatrop", "sqpmethod"), ``qp_solver`` ("proxqp-dense" or a CasADi conic plugin),
-    ``sensitivities`` ("frozen", "exact"), ``passivity`` (the constraint of eq. 10-14 on/off),
+    ``sensitivities`` ("frozen", "exact"), ``passivity`` (false, "energy": the constraint of eq.
+    10-14, true is read as it; "error": a decrease of the tracking error's storage, with
+    ``error_lambda``, ``error_gain``, ``error_lateral``, ``error_penalty``),
     ``horizon`` (N), ``passivity_soc`` (second-order corrections of the active passivity rows per
     QP), ``rti_max_iter`` and ``rti_step_tol`` (when "rti" iterates again). Validated by :class:`~ssmm_pin.control.NmpcParams`.
     """
@@ -154,11 +156,15 @@ class ControlSpec:
     solver: str = _NMPC_DEFAULTS.solver
     qp_solver: str = _NMPC_DEFAULTS.qp_solver
     sensitivities: str = _NMPC_DEFAULTS.sensitivities
-    passivity: bool = _NMPC_DEFAULTS.passivity
+    passivity: bool | str = _NMPC_DEFAULTS.passivity
     horizon: int = _NMPC_DEFAULTS.horizon
     passivity_soc: int = _NMPC_DEFAULTS.passivity_soc
     rti_max_iter: int = _NMPC_DEFAULTS.rti_max_iter
     rti_step_tol: float = _NMPC_DEFAULTS.rti_step_tol
+    error_lambda: float = _NMPC_DEFAULTS.error_lambda
+    error_gain: float = _NMPC_DEFAULTS.error_gain
+    error_lateral: float = _NMPC_DEFAULTS.error_lateral
+    error_penalty: float = _NMPC_DEFAULTS.error_penalty
 
     def __post_init__(self):
         for name in ("q_pos", "q_vel", "q_u", "p_n"):
@@ -169,7 +175,9 @@ class ControlSpec:
                     f"{name}: needs >= 3 weights >= 0 (base heading, along, arm...), got {values} "
                     f"(Table 2's: {getattr(_NMPC_DEFAULTS, name)})"
                 )
-        _NmpcParams(**self.nmpc_options())  # the solver settings are validated where they are defined
+        # The solver settings are validated where they are defined; the passivity mode recorded
+        # as NmpcParams reads it (true: "energy").
+        object.__setattr__(self, "passivity", _NmpcParams(**self.nmpc_options()).passivity)
 
     def nmpc_options(self) -> dict:
         """Keyword arguments for :class:`~ssmm_pin.control.NmpcParams`."""
@@ -269,6 +277,10 @@ def _coerce(value, hint, where: str):
     if hint is str:
         if not isinstance(value, str):
             raise ScenarioError(f"{where}: expected a string, got {value!r}")
+        return value
+    if hint == bool | str:  # e.g. control.passivity: false or a mode's name
+        if not isinstance(value, (bool, str)):
+            raise ScenarioError(f"{where}: expected true, false or a string, got {value!r}")
         return value
     if origin is tuple:
         if not isinstance(value, list):

@@ -3,13 +3,19 @@
 Decision variables, interleaved stage by stage: ``w = [x_0, u_0, x_1, u_1, ..., x_N]`` with
 ``x = [q, v]`` (nq + nv) and ``u`` the paper's input. Constraints: ``x_0 = x_meas``; the gaps
 ``x_{k+1} - F(x_k, u_k) = 0`` (F: ``substeps`` RK4 steps of the nominal model over ``dt``);
-``|u| <= u_max`` (section 6.1); arm joints within their URDF limits; optionally the discrete
+``|u| <= u_max`` (section 6.1); arm joints within their URDF limits; optionally (``passivity="energy"``) the discrete
 passivity constraint (eq. 10-14)
 
     V(x_{k+1}) - V(x_k) <= dt/2 (v_k + v_{k+1})^T B(q_k) u_k + eps,
 
 with the storage ``V = 1/2 v^T M v + P`` from Pinocchio's symbolic energies and the supplied
-energy by the trapezoidal rule (``eps`` = 1e-3 J absorbs its discretization error).
+energy by the trapezoidal rule (``eps`` = 1e-3 J absorbs its discretization error); or
+(``passivity="error"``) Raff, Ebenbauer and Allgower's constraint on the first input: the storage
+of the tracking error decreases at least as fast as under a passivity-based feedback ``u_p``,
+
+    dV_e/dt(x_0, u_0) <= dV_e/dt(x_0, u_p) + eps,   V_e = 1/2 s^T M(q) s,  s = de + Lambda e,
+
+hard by default, or soft with an L1 penalty (see ``NmpcParams.passivity``).
 
 Cost (Table 2): the paper's outputs ``[theta_b, s, theta_1..3]`` map to our state as the heading
 error, the along-track error (for s) and a cross-track error (weighted as s: the paper has no
@@ -41,6 +47,7 @@ from ssmm_pin.control.nmpc.ocp import Ocp
 from ssmm_pin.control.nmpc.params import (
     CONDENSED,
     PASSIVITY_EPS,
+    PASSIVITY_MODES,
     Q_POS_3R,
     Q_U_3R,
     Q_VEL_3R,
@@ -49,12 +56,14 @@ from ssmm_pin.control.nmpc.params import (
     SOLVERS,
     NmpcParams,
     arm_weights,
+    passivity_mode,
 )
 from ssmm_pin.control.nmpc.solvers import CondensedRti, EarlyStoppedRti, NlpSolver, Solution, SparseRti, Sqp
 
 __all__ = [
     "CONDENSED",
     "PASSIVITY_EPS",
+    "PASSIVITY_MODES",
     "QP_SOLVERS",
     "Q_POS_3R",
     "Q_U_3R",
@@ -72,6 +81,7 @@ __all__ = [
     "SparseRti",
     "Sqp",
     "arm_weights",
+    "passivity_mode",
     "dynamics_linearization",
     "qp_functions",
     "rk4_transfer",

@@ -9,10 +9,13 @@ import numpy as np
 from ssmm_pin.control.base import Command, Controller
 from ssmm_pin.control.nmpc.linearization import qp_functions
 from ssmm_pin.control.nmpc.ocp import Ocp
-from ssmm_pin.control.nmpc.params import CONDENSED, QP_SOLVERS, NmpcParams
+from ssmm_pin.control.nmpc.params import CONDENSED, PASSIVITY_EPS, QP_SOLVERS, NmpcParams
 from ssmm_pin.control.nmpc.solvers import CondensedRti, EarlyStoppedRti, NlpSolver, Solution, SparseRti, Sqp
 from ssmm_pin.dynamics.codegen import BufferedFunction
 from ssmm_pin.dynamics.prediction import NominalModel, NominalModelParams
+
+#: A passivity row of the plan within this of its bound [J] counts as active (``passivity_active``).
+ACTIVE_ROW_TOL = 1e-6
 
 
 class NmpcController(Controller):
@@ -105,7 +108,9 @@ class NmpcController(Controller):
     def plan(self, t: float, x0: np.ndarray, reference) -> tuple[np.ndarray, dict]:
         """Solve the OCP from state ``x0`` at time ``t`` [s]; returns (u_0, stats). Never returns a
         NaN. Stats: ``solve_time`` [s] (the whole step: parameters, warm start, solve),
-        ``failed``, ``iterations``, ``status``, the solver's extras and ``passivity_max`` [J]."""
+        ``failed``, ``iterations``, ``status``, the solver's extras, ``passivity_max`` [J] and
+        ``passivity_active`` (the plan's passivity rows within ``ACTIVE_ROW_TOL`` of their bound
+        or past it)."""
         start = time.perf_counter()
         pvec, ref_rows = self.ocp.parameters(t, x0, reference)
         w0 = self.warm_start(x0, ref_rows)
@@ -131,12 +136,19 @@ class NmpcController(Controller):
             **sol.extras,
         }
         if self._passivity is not None:
-            stats["passivity_max"] = self.passivity_residual(w, pvec)
+            rows = self.passivity_rows(w, pvec)
+            stats["passivity_max"] = float(np.max(rows))
+            stats["passivity_active"] = int(np.count_nonzero(rows >= PASSIVITY_EPS - ACTIVE_ROW_TOL))
         return u, stats
+
+    def passivity_rows(self, w: np.ndarray, pvec: np.ndarray) -> np.ndarray:
+        """The NLP's passivity rows at the plan ``w`` [J] (N energy rows, or the one error row;
+        each <= ``PASSIVITY_EPS`` when it holds)."""
+        return np.asarray(self._passivity(w, pvec)[0]).ravel().copy()
 
     def passivity_residual(self, w: np.ndarray, pvec: np.ndarray) -> float:
         """max_k of the NLP's passivity rows at the plan ``w`` [J] (<= 1e-3 J when it holds)."""
-        return float(np.max(self._passivity(w, pvec)[0]))
+        return float(np.max(self.passivity_rows(w, pvec)))
 
     def step(self, t, measurement, reference) -> Command:
         x0 = self.model.state(measurement.q, measurement.v)

@@ -141,6 +141,8 @@ class QpFunctions:
         step: the prediction step ``F(x, u, theta)`` alone (the warm start's rollout).
         passivity_stage: ``(x, u, theta) -> p(x, u, F(x, u))``, one stage's passivity row, or
             ``None``.
+        error_stage: ``(x, u, ref, theta) -> ``, the error row at the measurement
+            (:attr:`~ssmm_pin.control.nmpc.Ocp.error_row`), or ``None``.
         passivity_rows: ``(w, p) -> rows``: the NLP's passivity rows at a plan, or ``None``.
         lbg, ubg: bounds of the sparse QP's rows (gaps, then passivity rows, per stage).
         codegen: whether they are compiled C (else CasADi's virtual machine).
@@ -151,6 +153,7 @@ class QpFunctions:
     dynamics: ca.Function
     step: ca.Function
     passivity_stage: ca.Function | None
+    error_stage: ca.Function | None
     passivity_rows: ca.Function | None
     lbg: np.ndarray
     ubg: np.ndarray
@@ -183,8 +186,9 @@ def qp_functions(ocp) -> QpFunctions:
     term_cost = ca.Function(
         "nmpc_terminal_cost", [x, ref], [ca.densify(ca.mtimes(JN.T, JN)), ca.mtimes(JN.T, rN)], SX_OPTS
     )
-    if p.passivity:
-        Asym, Bsym = ca.SX.sym("A", dyn.sparsity_out(1)), ca.SX.sym("B", nx, nu)
+    energy, error = p.passivity == "energy", p.passivity == "error"
+    Asym, Bsym = ca.SX.sym("A", dyn.sparsity_out(1)), ca.SX.sym("B", nx, nu)
+    if energy:
         pv = ocp.passivity_row(x, u, xn, th)
         dpn = ca.jacobian(pv, xn)
         dpx = ca.jacobian(pv, x) + ca.mtimes(dpn, Asym)
@@ -203,13 +207,19 @@ def qp_functions(ocp) -> QpFunctions:
     Fs, As, Bs = broadcast_map(dyn, N)(Xs, Us, TH)
     Hs, gs = broadcast_map(stage_cost, N)(Xs, Us, R[:, :N], TH)
     HN, gN = term_cost(XN, R[:, N])
-    ng = 1 if p.passivity else 0
-    if p.passivity:
+    ng = 1 if energy else 0
+    if energy:
         ps, dps = broadcast_map(passivity_lin, N)(Xs, Us, Fs, As, Bs, TH)
+    err = None
+    if error:
+        # The error row: at the measurement x_0 = p[:nx], affine in u_0 (exact linearization).
+        ev = ocp.error_row(x, u, ref, th)
+        error_lin = ca.Function("nmpc_error_lin", [x, u, ref, th], [ev, ca.densify(ca.jacobian(ev, u))], SX_OPTS)
+        err = error_lin(P[:nx], Us[:, 0], R[:, 0], TH)
     lbg, ubg = [], []
     for _ in range(N):
-        lbg += [0.0] * nx + ([-np.inf] if p.passivity else [])
-        ubg += [0.0] * nx + ([PASSIVITY_EPS] if p.passivity else [])
+        lbg += [0.0] * nx + ([-np.inf] if energy else [])
+        ubg += [0.0] * nx + ([PASSIVITY_EPS] if energy else [])
     sources, states = (), None
     if p.qp_solver == CONDENSED:
         states = condensed_states(ocp)
@@ -223,8 +233,8 @@ def qp_functions(ocp) -> QpFunctions:
                 kernels, sources = (columns, backward), (src_columns, src_backward)
             except CompilationError as exc:
                 warnings.warn(f"NMPC condenses with generated code only (slower): {exc}", RuntimeWarning, stacklevel=2)
-        pas = (ps, dps) if p.passivity else (None, None)
-        fn = condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, *pas, kernels=kernels)
+        pas = (ps, dps) if energy else (None, None)
+        fn = condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, *pas, kernels=kernels, error=err)
     else:
         H = ca.diagcat(*[Hs[:, k * nz : (k + 1) * nz] for k in range(N)], HN)
         gvec = ca.vertcat(ca.vec(gs), gN)
@@ -233,11 +243,11 @@ def qp_functions(ocp) -> QpFunctions:
         for k in range(N):
             left, right = k * nz, N * nz + nx - (k + 1) * nz - nx
             blk = ca.horzcat(-As[:, k * nx : (k + 1) * nx], -Bs[:, k * nu : (k + 1) * nu], eye)
-            if p.passivity:
+            if energy:
                 blk = ca.vertcat(blk, ca.horzcat(dps[:, k * nz : (k + 1) * nz], ca.MX(1, nx)))
             rows.append(ca.horzcat(ca.MX(nx + ng, left), blk, ca.MX(nx + ng, right)))
             values.append(X1[:, k] - Fs[:, k])
-            if p.passivity:
+            if energy:
                 values.append(ps[k])
         fn = ca.Function(
             "nmpc_qp_data", [W, P], [H, gvec, ca.vertcat(*rows), ca.vertcat(*values)], ["w", "p"], ["H", "g", "A", "G"]
@@ -245,10 +255,12 @@ def qp_functions(ocp) -> QpFunctions:
     funs = [fn, dyn, ocp.model.step]  # the warm start's rollout needs the step alone
     if states is not None:
         funs.append(states)
-    if p.passivity:
+    if energy:
         # One stage's passivity row at (x, u, F(x, u)): the nonlinear value the second-order
         # correction compares with the QP's linear model of it; and the plan's N rows.
         funs += [ocp.passivity_stage, ocp.passivity_rows]
+    if error:
+        funs += [ocp.error_stage, ocp.passivity_rows]
     codegen = False
     if p.codegen:
         try:
@@ -264,6 +276,7 @@ def qp_functions(ocp) -> QpFunctions:
         dynamics=funs[1],
         step=funs[2],
         passivity_stage=named.get("nmpc_passivity_stage"),
+        error_stage=named.get("nmpc_error_row"),
         passivity_rows=named.get("nmpc_passivity"),
         lbg=np.array(lbg),
         ubg=np.array(ubg),
@@ -302,7 +315,9 @@ def condensed_states(ocp) -> ca.Function:
     return ca.Function("nmpc_cond_states", [A, B, c, du], [ca.vec(es) + c], ["A", "B", "c", "du"], ["dx"])
 
 
-def condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, ps=None, dps=None, kernels=None) -> ca.Function:
+def condensed_qp(
+    ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, ps=None, dps=None, kernels=None, error=None
+) -> ca.Function:
     """``nmpc_qp_condensed(w, p)``: the RTI's QP with the states eliminated (``dx = Gam du + c``).
 
     With ``A_k, B_k`` the sensitivities, ``d_k = F_k - x_{k+1}`` the gaps and the stage Hessians
@@ -318,6 +333,8 @@ def condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, ps=None, dps
     (:func:`~ssmm_pin.control.nmpc.kernels.condensing_columns` and ``condensing_backward``), the
     two sweeps are one call of hand-written C each instead (the same products, vectorized by the
     compiler; dense, so without the sparsity of ``A`` and the symmetry of ``P``).
+    ``error``: the error row at the measurement and its gradient in ``u_0``, its row ``dv/du_0
+    du_0 <= eps - v`` last.
     """
     p, nx, nu = ocp.params, ocp.nx, ocp.nu
     N, nz, nU = p.horizon, nx + nu, p.horizon * nu
@@ -423,6 +440,13 @@ def condensed_qp(ocp, W, P, Xs, Us, X1, Fs, As, Bs, Hs, gs, HN, gN, ps=None, dps
         pp = ca.vertcat(*[ps[k] + ca.mtimes(dps[:, k * nz : k * nz + nx], c[k]) for k in range(N)])
         lo = ca.vertcat(lo, -INFINITY * ca.DM.ones(N))
         hi = ca.vertcat(hi, PASSIVITY_EPS - pp)
+    if error is not None:
+        ev, dev = error
+        erow = np.zeros((1, nU), dtype=np.int64)
+        erow[0, :nu] = pool.index(pool.add(dev))
+        cm = np.vstack([cm, erow])
+        lo = ca.vertcat(lo, -INFINITY)
+        hi = ca.vertcat(hi, PASSIVITY_EPS - ev)
     src = pool.vector()
     # C transposed: its NumPy view ``C_T.T`` is then row-major, as ProxQP stores it (no copy).
     Hc, CmT = pool.gather(src, hc), pool.gather(src, cm.T)

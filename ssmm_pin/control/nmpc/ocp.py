@@ -1,4 +1,4 @@
-"""The optimal control problem of eq. 9: layout, residuals, input reference, passivity row, bounds.
+"""The optimal control problem of eq. 9: layout, residuals, input reference, passivity rows, bounds.
 
 Decision variables, interleaved stage by stage: ``w = [x_0, u_0, x_1, u_1, ..., x_N]`` with
 ``x = [q, v]`` (nq + nv) and ``u`` the paper's input; parameters ``p = [x_meas, ref_0, ...,
@@ -41,8 +41,19 @@ class Ocp:
         passivity_row: ``(x, u, xn, theta) -> V(xn) - V(x) - dt/2 (v + vn)^T B(q) u`` [J] (eq. 10-14,
             trapezoidal supplied energy); constrained ``<= PASSIVITY_EPS`` with ``xn = F(x, u)``.
         passivity_stage: ``(x, u, theta) -> passivity_row(x, u, F(x, u), theta)``: one stage's row
-            of the NLP (``None`` without passivity).
-        passivity_rows: ``(w, p) -> (N,)``: the NLP's passivity rows at a plan (``None`` without).
+            of the NLP (``None`` unless ``params.passivity == "energy"``).
+        error_storage: ``(x, ref, theta) -> V_e = 1/2 s^T M(q) s`` [J]: the storage of the tracking
+            error, ``s = (v_ref - v) + error_lambda e`` (``e``: the reference configuration minus
+            ``q`` on the manifold, its heading error plus ``error_lateral`` times the cross-track
+            error; ``v_ref``: the reference velocity).
+        error_feedback: ``(x, ref, theta) -> u_p``: the passivity-based feedback ``u_ref +
+            error_gain B^T M s``, within the input bounds.
+        error_row: ``(x, u, ref, theta) -> dV_e/dt(x, u) - dV_e/dt(x, u_p)`` [W]: constrained ``<=
+            PASSIVITY_EPS`` at the measurement ``x_0`` for the first input ``u_0`` (affine in
+            ``u_0``: its linearization is exact); ``u_p`` satisfies it, so it is always feasible.
+        error_stage: ``error_row`` (``None`` unless ``params.passivity == "error"``).
+        passivity_rows: ``(w, p) -> rows``: the NLP's passivity rows at a plan: N energy rows, or
+            the one error row (``None`` without passivity).
         objective: ``(w, p) -> 1/2 ||residual||^2``.
         lbx, ubx, lbg, ubg: bounds of ``w`` and of the NLP's constraints ``g``.
         w_scale: per-entry scale of ``w`` (1 for states, ``u_max`` for inputs).
@@ -61,6 +72,7 @@ class Ocp:
         self._residuals()
         self._input_reference()
         self._passivity()
+        self._error_storage()
         self._nlp()
 
     # ------------------------------------------------------------------ pieces
@@ -132,6 +144,43 @@ class Ocp:
             "nmpc_passivity_row", [x, u, xn, th], [V(xn, th) - V(x, th) - supplied], ["x", "u", "xn", "theta"], ["p"]
         )
 
+    def _error_storage(self) -> None:
+        """``error_storage``, ``error_feedback`` and ``error_row`` (see the class docstring): the
+        storage of the tracking error of Slotine and Li's passivity-based tracking, the feedback
+        that dissipates it, and the first input's constraint of Raff, Ebenbauer and Allgower
+        (2007): dissipate the storage at least as fast as that feedback would."""
+        r, p, m = self.robot, self.params, self.model
+        nq, nv = r.nq, r.nv
+        ix, iy, iw = (r.joint(n).idx_v for n in ("base_x", "base_y", "base_yaw"))
+        x, u, ref, th = ca.SX.sym("x", self.nx), ca.SX.sym("u", self.nu), ca.SX.sym("ref", self.nref), m.theta
+        q, v = x[:nq], x[nq:]
+        e = m.sym.difference(r.normalized(q), self.reference_configuration(ref))
+        v_ref = ca.SX.zeros(nv)
+        v_ref[ix], v_ref[iy], v_ref[iw] = ref[3] * ca.cos(ref[2]), ref[3] * ca.sin(ref[2]), ref[4]
+        # A skid-steer corrects a lateral error by turning: the heading error includes
+        # error_lateral times the cross-track error (in the reference's frame).
+        e_lat = -ca.sin(ref[2]) * e[ix] + ca.cos(ref[2]) * e[iy]
+        e[iw] = e[iw] + p.error_lateral * e_lat
+        s = v_ref - v + p.error_lambda * e  # the composite error (the "sliding variable")
+        storage = m.sym.kinetic_energy(q, s)
+        B = m.sym.input_map(q)
+        feedback = self.uref(ref, th) + p.error_gain * ca.mtimes(B.T, ca.mtimes(m.sym.crba(q), s))
+        feedback = ca.fmin(ca.fmax(feedback, -self.u_max), self.u_max)
+        # The part of dV/dt that the input moves: dV/dv . a(x, u) (affine in u: ABA is).
+        dV_dv = ca.jacobian(storage, v)
+        power = ca.Function("nmpc_error_power", [x, u, ref, th], [ca.mtimes(dV_dv, m.ode(x, u, th)[nv:])])
+        self.error_storage = ca.Function("nmpc_error_storage", [x, ref, th], [storage], ["x", "ref", "theta"], ["V"])
+        self.error_feedback = ca.Function(
+            "nmpc_error_feedback", [x, ref, th], [feedback], ["x", "ref", "theta"], ["u_p"]
+        )
+        self.error_row = ca.Function(
+            "nmpc_error_row",
+            [x, u, ref, th],
+            [power(x, u, ref, th) - power(x, feedback, ref, th)],
+            ["x", "u", "ref", "theta"],
+            ["p"],
+        )
+
     def _nlp(self) -> None:
         """The whole OCP as one NLP (IPOPT, sqpmethod, FATROP; also the reference of the RTI)."""
         r, p = self.robot, self.params
@@ -153,7 +202,11 @@ class Ocp:
             g.append(xs[k + 1] - Fk)  # gap first, as FATROP expects
             lbg += [0.0] * nx
             ubg += [0.0] * nx
-            if p.passivity:
+            if p.passivity == "error" and k == 0:
+                g.append(self.error_row(xs[0], us[0], refs[0], TH))
+                lbg.append(-ca.inf)
+                ubg.append(PASSIVITY_EPS)
+            if p.passivity == "energy":
                 # With x_{k+1} = F(x_k, u_k) (equal at a closed gap): the row then involves stage k
                 # only, the structure FATROP (and the RTI's stage QP) need.
                 g.append(prow(xs[k], us[k], Fk, TH))
@@ -182,8 +235,12 @@ class Ocp:
         # plan's inputs on the nominal model): what the stats report.
         # Both call the step (MX) rather than inline it: expanded, the N rows were 533 000 lines of
         # generated C for z1's arm, a third of its NMPC's source and of its compile time.
-        self.passivity_stage = self.passivity_rows = None
-        if p.passivity:
+        self.passivity_stage = self.passivity_rows = self.error_stage = None
+        if p.passivity == "error":
+            self.error_stage = self.error_row
+            rows = self.error_row(xs[0], us[0], refs[0], TH)
+            self.passivity_rows = ca.Function("nmpc_passivity", [W, P], [rows], ["w", "p"], ["rows"])
+        if p.passivity == "energy":
             X, U, TH1 = ca.MX.sym("x", nx), ca.MX.sym("u", self.nu), ca.MX.sym("theta", self.ntheta)
             self.passivity_stage = ca.Function(
                 "nmpc_passivity_stage",

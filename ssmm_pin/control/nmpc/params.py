@@ -21,6 +21,22 @@ SENSITIVITIES = ("frozen", "exact")
 CONDENSED = "proxqp-dense"
 #: Slack of the discrete passivity constraint [J] (absorbs the trapezoidal rule's error).
 PASSIVITY_EPS = 1e-3
+#: Modes of ``NmpcParams.passivity``: no constraint, the paper's energy balance (eq. 10-14) on every
+#: interval, or a decrease of a storage function of the tracking error on the first interval.
+PASSIVITY_MODES = (False, "energy", "error")
+
+
+def passivity_mode(value) -> bool | str:
+    """``NmpcParams.passivity`` normalized to one of :data:`PASSIVITY_MODES` (``True`` is "energy").
+
+    Raises:
+        ControllerError: any other value.
+    """
+    if value is True:
+        return "energy"
+    if value is False or (isinstance(value, str) and value in PASSIVITY_MODES):
+        return value
+    raise ControllerError(f"nmpc.passivity: unknown mode {value!r} (valid: false, true = 'energy', 'energy', 'error')")
 
 
 def arm_weights(values: tuple, n_arm: int) -> list[float]:
@@ -47,7 +63,18 @@ class NmpcParams:
             dynamics linearized at (x_k, u_k) (an inexact-Jacobian SQP: the gaps use the exact
             step, so a converged plan is still dynamically exact); "exact": the Jacobians of the
             RK4 step (about 4x slower to evaluate, 10x slower to compile).
-        passivity: add the discrete passivity constraint.
+        passivity: the passivity constraint, one of :data:`PASSIVITY_MODES`: ``False`` (none);
+            ``"energy"`` (``True`` is read as it): the paper's eq. 10-14 on every interval, the
+            mechanical energy ``V`` of the nominal model may grow by no more than the energy the
+            inputs supply; ``"error"``: a storage of the tracking error, ``V_e = 1/2 s^T M(q) s``
+            with ``s = (v_ref - v) + error_lambda e`` (Slotine and Li's composite error; ``e``
+            the configuration error, whose heading part includes ``error_lateral`` times the
+            cross-track error: a skid-steer corrects that by turning), may decrease no more slowly under the first input than
+            under the passivity-based feedback ``u_p = sat(u_ref + error_gain B^T M s)``:
+            ``dV_e/dt(x_0, u_0) <= dV_e/dt(x_0, u_p) + eps`` (Raff, Ebenbauer and Allgower's
+            constraint, 2007). Affine in ``u_0``, and ``u_p`` satisfies it: feasible by
+            construction. Hard by default; soft with an exact (L1) penalty ``error_penalty`` when
+            that is finite. "rti"/"sqp" take it on the condensed QP only; the NLP solvers, hard.
         q_pos, q_vel, q_u, p_n: Table 2 weights, 3R layout (first two: base; then arm joints,
             the last value repeats for longer arms). ``p_n_vel``: terminal weights on the
             velocity errors (Table 2 has none: zeros).
@@ -74,6 +101,10 @@ class NmpcParams:
             (up to ``rti_max_iter``): the linearization was too far from the solution, as under a
             persistent slip the model does not know. ``inf``: never.
         codegen: compile the generated C code (else CasADi's VM; slower).
+        error_lambda: ``Lambda`` of the composite error ``s = de + Lambda e`` [1/s].
+        error_lateral: cross-track error's share of the heading error in ``e`` [rad/m].
+        error_gain: the feedback's damping per unit of inertia, ``K_d = error_gain M(q)`` [1/s].
+        error_penalty: exact-penalty weight of the "error" row's violation [1/W] (``inf``: hard).
     """
 
     horizon: int = 20
@@ -82,7 +113,7 @@ class NmpcParams:
     solver: str = "rti"
     qp_solver: str = CONDENSED
     sensitivities: str = "frozen"
-    passivity: bool = True
+    passivity: bool | str = True
     q_pos: tuple = Q_POS_3R
     q_vel: tuple = Q_VEL_3R
     q_u: tuple = Q_U_3R
@@ -97,10 +128,24 @@ class NmpcParams:
     rti_max_iter: int = 3
     rti_step_tol: float = 1.0
     codegen: bool = True
+    error_lambda: float = 1.0
+    error_gain: float = 2.0
+    error_lateral: float = 0.0
+    error_penalty: float = float("inf")
 
     def __post_init__(self):
-        if self.solver not in SOLVERS:
-            raise ControllerError(f"nmpc.solver: unknown solver '{self.solver}' (valid: {', '.join(SOLVERS)})")
+        object.__setattr__(self, "passivity", passivity_mode(self.passivity))
+        if self.passivity == "error" and self.solver in QP_SOLVERS and self.qp_solver != CONDENSED:
+            raise ControllerError(
+                f"nmpc.passivity: 'error' is built on the condensed QP (qp_solver='{CONDENSED}'), "
+                f"not on qp_solver='{self.qp_solver}'"
+            )
+        if not (self.error_lambda > 0 and self.error_gain > 0 and self.error_penalty > 0 and self.error_lateral >= 0):
+            raise ControllerError(
+                f"nmpc: need error_lambda > 0 1/s, error_gain > 0 1/s, error_lateral >= 0 rad/m, error_penalty > 0 "
+                f"(inf: hard); got error_lambda={self.error_lambda}, error_gain={self.error_gain}, "
+                f"error_lateral={self.error_lateral}, error_penalty={self.error_penalty}"
+            )
         if self.sensitivities not in SENSITIVITIES:
             raise ControllerError(
                 f"nmpc.sensitivities: unknown value '{self.sensitivities}' (valid: {', '.join(SENSITIVITIES)})"

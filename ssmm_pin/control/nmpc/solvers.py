@@ -32,6 +32,11 @@ SECANT_SLOPES = (0.05, 20.0)
 ACTIVE_SET_CHANGES = 4
 #: Status of a QP solved on its predicted active set (not by ProxQP).
 PREDICTED = "PREDICTED_ACTIVE_SET"
+#: Hessian of the soft error row's slack [1/J^2] (keeps the QP's Hessian positive definite; the
+#: slack's cost is its L1 penalty).
+SLACK_HESSIAN = 1e-3
+#: "No bound" of the dense QP's rows and box (as linearization.INFINITY).
+_FREE = 1e20
 
 
 @dataclass
@@ -195,6 +200,12 @@ class CondensedRti:
     ProxQP runs in a few percent of the steps (``extras["qp_iterations"]`` is 0 for a predicted
     one); both give the same solution, to ProxQP's tolerance (tested).
 
+    With ``passivity="error"`` the QP's last row is the first input's error row; when soft
+    (``error_penalty`` finite), the QP gains a slack ``s >= 0`` on it (``row - s <= eps``) with
+    the cost ``error_penalty s + SLACK_HESSIAN s^2 / 2`` (an exact penalty: the hard row's
+    solution whenever its multiplier is below the penalty); ``extras["error_slack"]`` [J] is the
+    slack of the step.
+
     After a step in which a passivity row is active, that row's bound is shifted by its
     linearization error at the new plan (the nonlinear row minus its linear model along the step)
     and the QP re-solved with the same Hessian and rows, up to ``params.passivity_soc`` times
@@ -210,6 +221,10 @@ class CondensedRti:
         self.passivity_stage = (
             BufferedFunction(functions.passivity_stage) if functions.passivity_stage is not None else None
         )
+        self.error_stage = BufferedFunction(functions.error_stage) if functions.error_stage is not None else None
+        #: Passivity rows at the end of the QP's rows: N energy rows, or the one error row.
+        self.n_passivity = {"energy": ocp.N, "error": 1}.get(self.params.passivity, 0)
+        self.soft = self.error_stage is not None and np.isfinite(self.params.error_penalty)
         self.reset()
 
     def reset(self) -> None:
@@ -224,7 +239,7 @@ class CondensedRti:
         N, nx, nu, nz = self.ocp.N, self.ocp.nx, self.ocp.nu, self.ocp.nz
         w = w0.copy()
         Zw = w[: N * nz].reshape(N, nz)
-        Zw[:, nx:] += du.reshape(N, nu)
+        Zw[:, nx:] += du[: N * nu].reshape(N, nu)
         Zw[1:, :nx] += dx[: (N - 1) * nx].reshape(N - 1, nx)
         w[-nx:] += dx[-nx:]
         w[:nx] = pvec[:nx]
@@ -232,11 +247,14 @@ class CondensedRti:
 
     def solve(self, w0: np.ndarray, pvec: np.ndarray) -> Solution:
         H, g, C_T, lo, hi, lb, ub, A, B, c = self.qp_data(w0, pvec)
-        dx_of = lambda du: self.states(A, B, c, du)[0]  # noqa: E731
+        nU = self.ocp.N * self.ocp.nu
+        dx_of = lambda du: self.states(A, B, c, du[:nU])[0]  # noqa: E731
         # Row-major views, as ProxQP stores its matrices (H is symmetric: H.T is H).
         H, C = H.T, C_T.T
         if not np.isfinite(H.sum() + C_T.sum() + g.sum()):  # any NaN or inf makes the sum one
             return _non_finite(w0)
+        if self.soft:
+            H, g, C, lb, ub = self.with_slack(H, g, C, lb, ub, self.params.error_penalty)
         qp = _Qp(self, H, g, C, lo, hi, lb, ub)
         du, z, status = qp.solve(self.working)
         found = du is not None
@@ -244,17 +262,35 @@ class CondensedRti:
         socs, settled = 0, True
         if found:
             self.working = working_set(z)
-            if self.passivity_stage is not None and self.params.passivity_soc:
+            if self.n_passivity and self.params.passivity_soc:
                 du, socs, found, settled = self._passivity_corrections(w0, pvec, qp, du, z, dx_of)
         else:
             du = np.zeros_like(g)
-        return Solution(
-            self.plan_of_step(w0, pvec, du, dx_of(du)),
-            found,
-            status,
-            1,
-            {"qp_iterations": qp_iterations, "socs": socs, "settled": settled},
-        )
+        extras = {"qp_iterations": qp_iterations, "socs": socs, "settled": settled}
+        if self.soft:
+            extras["error_slack"] = float(du[nU])
+        return Solution(self.plan_of_step(w0, pvec, du, dx_of(du)), found, status, 1, extras)
+
+    @staticmethod
+    def with_slack(H, g, C, lb, ub, penalty: float) -> tuple:
+        """The QP with a slack ``s >= 0`` on its last row (``C_last du - s``), of cost ``penalty s
+        + SLACK_HESSIAN s^2 / 2``: ``(H, g, C, lb, ub)`` of the variables ``[du, s]``."""
+        n, m = H.shape[0], C.shape[0]
+        Hs = np.zeros((n + 1, n + 1))
+        Hs[:n, :n] = H
+        Hs[n, n] = SLACK_HESSIAN
+        Cs = np.zeros((m, n + 1))
+        Cs[:, :n] = C
+        Cs[m - 1, n] = -1.0
+        return Hs, np.append(g, penalty), Cs, np.append(lb, 0.0), np.append(ub, _FREE)
+
+    def _row_value(self, k: int, x: np.ndarray, u: np.ndarray, pvec: np.ndarray) -> float:
+        """Passivity row ``k`` (the energy row of stage k, or the error row) at ``(x_k, u_k)``."""
+        theta = self.ocp.theta(pvec)
+        if self.error_stage is None:
+            return float(self.passivity_stage(x, u, theta)[0][0])
+        nx, nref = self.ocp.nx, self.ocp.nref
+        return float(self.error_stage(x, u, pvec[nx : nx + nref], theta)[0][0])
 
     def proxqp(self, H, g, C, lo, hi, lb, ub):
         """ProxQP (made on the first call, then updated) on the QP; returns it solved."""
@@ -286,9 +322,10 @@ class CondensedRti:
         another constraint is active, the QP is solved again as in :meth:`solve` (its last active
         set, else ProxQP). Returns (the corrected step ``du``, corrections, found, settled); on a
         failed re-solve, the last good step. ``du, z``: the QP's solution and multipliers."""
-        N, C = self.ocp.N, qp.C
+        C = qp.C
         n_rows = C.shape[0]
-        first = n_rows - N  # the passivity rows follow the joint-limit rows
+        first = n_rows - self.n_passivity  # the passivity rows follow the joint-limit rows
+        nU = self.ocp.N * self.ocp.nu  # du's entries (a slack follows them when the error row is soft)
         hi_soc = qp.hi.copy()
         history: dict[int, tuple[float, float]] = {}  # row -> (its bound, its excess) one correction ago
         solved: dict[tuple, tuple] = {}  # active set -> its system (active_set_system)
@@ -306,8 +343,8 @@ class CondensedRti:
                 dx = dx_of(du)
                 for i in active:
                     k = i - first
-                    stage = self._stage(k, w0, pvec, du, dx)
-                    row = float(self.passivity_stage(*stage, self.ocp.theta(pvec))[0][0])
+                    # The row's nonlinear value, its slack (if any) as in its linear model.
+                    row = self._row_value(k, *self._stage(k, w0, pvec, du, dx), pvec) + float(C[i, nU:] @ du[nU:])
                     excess = row - PASSIVITY_EPS  # the row's distance above eps at this bound (0: settled)
                     new = PASSIVITY_EPS - row + float(C[i] @ du)  # the plain correction
                     if i in history:
@@ -393,7 +430,7 @@ class SparseRti:
         N, nx, nu = ocp.N, ocp.nx, ocp.nu
         opts = self.options(p.qp_solver)
         if p.qp_solver == "hpipm":
-            ng = 1 if p.passivity else 0
+            ng = 1 if p.passivity == "energy" else 0
             opts.update({"N": N, "nx": [nx] * (N + 1), "nu": [nu] * N + [0], "ng": [ng] * N + [0]})
         fn = functions.qp
         self.qp = ca.conic("nmpc_qp", p.qp_solver, {"h": fn.sparsity_out(0), "a": fn.sparsity_out(2)}, opts)
