@@ -146,6 +146,8 @@ class NmpcParams:
                 f"(inf: hard); got error_lambda={self.error_lambda}, error_gain={self.error_gain}, "
                 f"error_lateral={self.error_lateral}, error_penalty={self.error_penalty}"
             )
+        if self.solver not in SOLVERS:
+            raise ControllerError(f"nmpc.solver: unknown solver '{self.solver}' (valid: {', '.join(SOLVERS)})")
         if self.sensitivities not in SENSITIVITIES:
             raise ControllerError(
                 f"nmpc.sensitivities: unknown value '{self.sensitivities}' (valid: {', '.join(SENSITIVITIES)})"
