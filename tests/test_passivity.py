@@ -117,7 +117,7 @@ def test_passivity_modes_are_validated_and_set_from_a_scenario(robot):
         NmpcParams(passivity="lyapunov")
     with pytest.raises(ControllerError, match=r"'error' is built on the condensed QP"):
         NmpcParams(passivity="error", qp_solver="hpipm")
-    scen = load_scenario("circle-disturbance", ["control.passivity=error", "control.error_rate=0.5"])
+    scen = load_scenario("circle-disturbance", ["control.passivity=error", "control.error_gain=2.0"])
     assert scen.control.nmpc_options()["passivity"] == "error"
     assert 'passivity = "error"' in scen.to_toml()
     assert load_scenario("circle-disturbance", ["control.passivity=true"]).control.passivity == "energy"
