@@ -439,6 +439,7 @@ def _horizon_figure(summary: dict, horizons, modes, path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     fig, ax = plt.subplots(figsize=(5.5, 3.4), dpi=100)
     for i, m in enumerate(modes):
@@ -450,6 +451,7 @@ def _horizon_figure(summary: dict, horizons, modes, path: Path) -> None:
         ax.errorbar(x, med, yerr=[lo, hi], marker="o", capsize=3, label={"false": "no constraint"}.get(m, f'"{m}"'))
     ax.set_xscale("log")
     ax.set_yscale("log")
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax.set_xticks(horizons, [str(n) for n in horizons])
     ax.set_xlabel("horizon N")
     ax.set_ylabel("C_zeta_b (median, IQR)")
