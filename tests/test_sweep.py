@@ -255,17 +255,18 @@ def test_a_failed_run_is_counted_as_failed_and_the_sweep_goes_on(tmp_path, monke
 KILLED = ["disturbance.angular_amplitude=0:0.3:4", "--duration", "20", "--workers", "2"]  # runs of 1-2 s
 
 
-def _kill_first_start(attempts: Path, proc, deadline: float = 120.0) -> tuple[str, int]:
-    """SIGKILL the worker of the first run that starts (its pid from the sweep's attempt log)."""
+def _kill_first_start(out: Path, proc, deadline: float = 120.0) -> tuple[str, int]:
+    """SIGKILL the worker of a run that has started and not finished (its pid from the sweep's
+    attempt log; the run is not in results.csv yet)."""
     end = time.monotonic() + deadline
     while time.monotonic() < end and proc.poll() is None:
-        for log in attempts.glob("*") if attempts.is_dir() else []:
+        done = {r["run_id"] for r in read_table(out / "results.csv")}
+        for log in (out / ".attempts").glob("*") if (out / ".attempts").is_dir() else []:
             pids = [int(p) for p in log.read_text().split()]
-            if pids:
-                time.sleep(0.3)  # mid-run
+            if pids and log.name not in done:
                 os.kill(pids[0], signal.SIGKILL)
                 return log.name, pids[0]
-        time.sleep(0.05)
+        time.sleep(0.02)
     raise AssertionError("no run started")
 
 
@@ -281,7 +282,7 @@ def test_a_worker_killed_mid_run_costs_one_attempt_and_the_sweep_completes(tmp_p
         start_new_session=True,
     )
     try:
-        run_id, pid = _kill_first_start(out / ".attempts", proc)
+        run_id, pid = _kill_first_start(out, proc)
         text, _ = proc.communicate(timeout=300)
     finally:
         if proc.poll() is None:

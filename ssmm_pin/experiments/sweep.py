@@ -269,16 +269,18 @@ def _run_pool(spec, todo, finished, workers: int, attempts: str | None = None) -
     """The runs on a local process pool; on an interrupt the pending runs are cancelled and the
     workers terminated.
 
-    A worker that dies breaks the pool (Python stops all its workers): the runs that had started
-    (logged in ``attempts``) and not finished are started again on a new pool, up to
-    :data:`MAX_ATTEMPTS` starts; the queued ones are submitted again as they were.
+    A worker that dies breaks the pool (Python then terminates the others, SIGTERM): every run
+    not finished is submitted again on a new pool. A run whose own worker died (by another
+    signal than the pool's SIGTERM; its pid is the last in its ``attempts`` log) is given up
+    after :data:`MAX_ATTEMPTS` such deaths; the runs stopped with the pool are not charged.
     """
-    pending = list(todo)
+    pending, deaths = list(todo), dict.fromkeys((p["run_id"] for p in todo), 0)
     while pending:
         pool = ProcessPoolExecutor(max_workers=workers, initializer=_pool_worker, initargs=(os.getpid(),))
         lost = []
         try:
             futures = {pool.submit(_tracked_run_point, spec, p, attempts): p for p in pending}
+            procs = dict(getattr(pool, "_processes", None) or {})  # started at the first submit (fork)
             for fut in as_completed(futures):
                 try:
                     row = fut.result()
@@ -290,10 +292,14 @@ def _run_pool(spec, todo, finished, workers: int, attempts: str | None = None) -
             _stop_pool(pool)
             raise
         pool.shutdown()
+        died = {pid for pid, proc in procs.items() if proc.exitcode not in (None, 0, -signal.SIGTERM)}
         pending = []
         for p in lost:
-            if len(attempts_of(attempts, p["run_id"])) >= MAX_ATTEMPTS:
-                finished(_died(p, attempts, "the local pool broke"))
+            starts = attempts_of(attempts, p["run_id"])
+            if starts and (starts[-1] in died or not procs):  # no process list: charge every started run
+                deaths[p["run_id"]] += 1
+            if deaths[p["run_id"]] >= MAX_ATTEMPTS:
+                finished(_died(p, attempts, "killed while it ran"))
             else:
                 pending.append(p)
         if lost:
