@@ -35,6 +35,8 @@ LIVE_RATE = 10.0
 #: above, ~2 m away, so the robot covers 0.6-3 % of the window whatever its heading (the page's
 #: minimap shows the whole path).
 CAMERA_OFFSET = (-1.25, -1.25, 1.05)
+#: The property that ends one live update of a robot (``view.js`` applies its transforms then).
+COMMIT_PROPERTY = "ssmm_commit"
 #: Scene paths of the overlays.
 REFERENCE_PATH, TRAIL_PATH, EE_TRACE_PATH, TARGET_PATH, TERRAIN_PATH, SPOKES_PATH = (
     "reference",
@@ -330,8 +332,16 @@ class RobotViewer:
         return animate_scene({self.root: (self, result)}, fps)
 
     def live_update(self, q: np.ndarray, trail_point: np.ndarray | None = None) -> None:
-        """Show ``q`` now and extend the base trail (the live view)."""
+        """Show ``q`` now and extend the base trail (the live view).
+
+        ``display`` sends one transform per link; the update ends with a commit
+        (:data:`COMMIT_PROPERTY` on ``<root>/commit``) until which the page holds them, so that it
+        never draws a robot half at its new pose (a wheel half a metre from its axle: the runs
+        outpace the view's updates, and a loaded machine spreads one update's messages).
+        """
         self.viz.display(q)
+        self._commits = getattr(self, "_commits", 0) + 1
+        self.vis[f"{self.root}/commit"].set_property(COMMIT_PROPERTY, self._commits)
         if trail_point is not None:
             self._trail.append(np.asarray(trail_point, dtype=float))
             if len(self._trail) > 1:

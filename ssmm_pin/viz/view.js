@@ -17,6 +17,30 @@
   const MINIMAP_LAYER = 1;
   const state = { follow: !!cfg.follow, last: null };
 
+  // Live updates: one set_transform per link visual, then a commit (the property ssmm_commit on
+  // <root>/commit). A frame drawn between two links' transforms shows a torn robot (a wheel half
+  // a metre from its axle: the runs outpace the view's updates, and a loaded machine spreads one
+  // update's messages over several frames), so a robot's transforms are held until its commit.
+  const handle = v.handle_command.bind(v);
+  const held = new Map(); // robot root -> its transforms since its last commit
+  const committing = new Set(); // roots whose updates end with a commit (live ones)
+  v.handle_command = function (cmd) {
+    const r = cmd.path ? cfg.robots.find((x) => cmd.path.startsWith("/" + x.root + "/")) : undefined;
+    if (r && cmd.type === "set_property" && cmd.property === "ssmm_commit") {
+      committing.add(r.root);
+      (held.get(r.root) || []).forEach(handle);
+      held.delete(r.root);
+      followStep(); // the camera moves with the robot, not a frame later
+      return;
+    }
+    if (r && cmd.type === "set_transform" && committing.has(r.root)) {
+      if (!held.has(r.root)) held.set(r.root, []);
+      held.get(r.root).push(cmd);
+      return;
+    }
+    handle(cmd);
+  };
+
   function node(path) {
     return v.scene_tree.find(path.split("/").filter((s) => s.length));
   }
