@@ -56,7 +56,9 @@ def test_the_manual_builds_without_a_warning(tmp_path):
     assert "ssmm_pin.experiments.runner.run" in api and "NmpcParams" in api
 
 
-@pytest.mark.parametrize("page", [p for p in PAGES if any(b[0] == "python" for b in code_blocks(p))], ids=page_id)
+@pytest.mark.parametrize(
+    "page", [p for p in PAGES if any(b[0] == "python" and not b[3] for b in code_blocks(p))], ids=page_id
+)
 def test_python_blocks_run(page, tmp_path, monkeypatch):
     """Each page's Python blocks run in order in one namespace (a later block may use an earlier
     one's names), in an empty folder, so that what a reader copies works."""

@@ -195,7 +195,7 @@ def table_markdown(summary: dict) -> str:
 
 def figures(rows: list[dict], controllers, out: Path) -> None:
     """Per-condition dots, R-NMPC's C_zeta_b against each other controller's (below the diagonal:
-    R-NMPC better), coloured by path kind; and the distribution per controller."""
+    R-NMPC better), by path kind; and the distribution per controller."""
     import matplotlib.pyplot as plt
 
     from ssmm_pin.viz.figures import COLORS, LABELS, save_figure
@@ -205,9 +205,12 @@ def figures(rows: list[dict], controllers, out: Path) -> None:
     others = [c for c in controllers if c != "rnmpc"]
     if "rnmpc" in controllers and others:
         fig, axes = plt.subplots(1, len(others), figsize=(5 * len(others), 4.6), squeeze=False)
+        from ssmm_pin.experiments.scenario import load_scenario
+
         kinds = sorted({r["scenario"] for r in rows})
         for ax, c in zip(axes[0], others):
             for kind, marker in zip(kinds, "os^Dv"):
+                path = load_scenario(kind).path.kind
                 pts = [
                     (by[s, c]["C_zeta_b"], by[s, "rnmpc"]["C_zeta_b"])
                     for s in seeds
@@ -215,7 +218,7 @@ def figures(rows: list[dict], controllers, out: Path) -> None:
                 ]
                 pts = np.array([p for p in pts if np.all(np.isfinite(p))])
                 if pts.size:
-                    ax.scatter(pts[:, 0], pts[:, 1], s=22, marker=marker, alpha=0.75, label=kind)
+                    ax.scatter(pts[:, 0], pts[:, 1], s=22, marker=marker, alpha=0.75, label=f"{path} paths")
             lim = [min(ax.get_xlim()[0], ax.get_ylim()[0]), max(ax.get_xlim()[1], ax.get_ylim()[1])]
             ax.plot(lim, lim, "k--", lw=1, label="equal")
             ax.set(xscale="log", yscale="log", xlabel=f"{LABELS.get(c, c)} C_zeta_b", ylabel="R-NMPC C_zeta_b")
