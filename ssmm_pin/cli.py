@@ -354,14 +354,14 @@ def _cmd_demo(args) -> int:
 
     scen = load_scenario("circle-disturbance").with_duration(args.duration)
     out = Path(args.out) if args.out else Path("runs") / "demo"
-    print(f"demo: PID, NMPC and R-NMPC on {scen.name}, {scen.duration:.0f} s (first run compiles the NMPC, ~1 min)")
+    print(f"demo: PID, NMPC, R-NMPC and the offset-free NMPC on {scen.name}, {scen.duration:.0f} s (first run compiles the NMPC, ~1 min)")
     robot = load_robot()
     results = compare(scen, robot, out)
     path = write_html(
         {name: Result.load(out / name) for name in results}, robot, out / "animation.html", terrain=scen.terrain
     )
     print((out / "report.md").read_text())
-    print(f"figures: {out / 'tracking.png'}, {out / 'indices.png'}; 3D: {path} (the three controllers)")
+    print(f"figures: {out / 'tracking.png'}, {out / 'indices.png'}; 3D: {path} (the four controllers)")
     return 0
 
 
