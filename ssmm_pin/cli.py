@@ -354,7 +354,9 @@ def _cmd_demo(args) -> int:
 
     scen = load_scenario("circle-disturbance").with_duration(args.duration)
     out = Path(args.out) if args.out else Path("runs") / "demo"
-    print(f"demo: PID, NMPC, R-NMPC and the offset-free NMPC on {scen.name}, {scen.duration:.0f} s (first run compiles the NMPC, ~1 min)")
+    print(
+        f"demo: PID, NMPC, R-NMPC and the offset-free NMPC on {scen.name}, {scen.duration:.0f} s (first run compiles the NMPC, ~1 min)"
+    )
     robot = load_robot()
     results = compare(scen, robot, out)
     path = write_html(
