@@ -24,7 +24,9 @@ from ssmm_pin.files import write_text_atomic
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("folders", nargs=2, help="the two tune folders (ssmm-pin tune --out)")
+    ap.add_argument(
+        "folders", nargs="+", help="the tune folders (ssmm-pin tune --out): pid, adrc, optionally offset_free"
+    )
     ap.add_argument("--out", default=None, help="default: the package's tuned-<world>.toml")
     ap.add_argument(
         "--accept-unconverged",
@@ -40,8 +42,8 @@ def main() -> None:
         tables[controller], records[f"tune_{controller}"] = data[controller], record
         if record["worst_neighbour_change"] <= -0.02 and not args.accept_unconverged:
             raise SystemExit(f"{folder}: a ±20 % neighbour is better by {-record['worst_neighbour_change']:.1%}")
-    if set(tables) != {"pid", "adrc"}:
-        raise SystemExit(f"need one pid and one adrc tune, got {sorted(tables)}")
+    if not {"pid", "adrc"} <= set(tables) <= {"pid", "adrc", "offset_free"} or len(tables) != len(args.folders):
+        raise SystemExit(f"need one pid, one adrc and at most one offset_free tune, got {sorted(tables)}")
     worlds = {r["world"] for r in records.values()}
     trainings = {tomli_w.dumps(r["training"]) for r in records.values()}
     if len(worlds) != 1 or len(trainings) != 1:
@@ -59,7 +61,7 @@ def main() -> None:
         f"# {t['duration']:g} s ({', '.join(t['scenarios'])} path kinds); evaluations {budgets};\n"
         "# [tune_*] say how (scripts/ship_gains.py).\n"
     )
-    write_text_atomic(out, head + tomli_w.dumps({"pid": tables["pid"], "adrc": tables["adrc"], **records}))
+    write_text_atomic(out, head + tomli_w.dumps({**tables, **records}))
     print(f"wrote {out}")
 
 

@@ -491,7 +491,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="scenarios whose path kinds the training conditions take in turn (default: the circle, lemniscate "
         "and square tests; their disturbance, friction and mismatch are drawn, never their values)",
     )
-    p.add_argument("--controller", choices=["pid", "adrc"], required=True, help="pid, or adrc (run in the R-NMPC)")
+    p.add_argument(
+        "--controller",
+        choices=["pid", "adrc", "offset_free"],
+        required=True,
+        help="pid, adrc (run in the R-NMPC) or offset_free (the observer of the offset-free NMPC, run in it)",
+    )
     p.add_argument("--budget", type=int, default=150, help="evaluations (one run per training condition each)")
     p.add_argument(
         "--conditions", type=int, default=12, help="training conditions (seeds 0, 1, ... of the training split)"

@@ -166,9 +166,11 @@ def test_condition_draws_stay_in_their_stated_ranges():
 
 
 def test_knob_vectors_round_trip():
-    for controller, cls in (("pid", PidGains), ("adrc", AdrcParams)):
+    from ssmm_pin.control import OffsetFreeParams
+
+    for controller, cls in (("pid", PidGains), ("adrc", AdrcParams), ("offset_free", OffsetFreeParams)):
         knobs = KNOBS[controller]
-        x = np.arange(1.0, len(knobs) + 1.0)
+        x = np.linspace(0.1, 0.7, len(knobs))  # inside every box
         p = with_values(cls(), knobs, x)
         assert np.array_equal(values_of(p, knobs), x)
         assert all(k.low <= v <= k.high for k, v in zip(knobs, values_of(cls(), knobs))), "start gains outside the box"

@@ -54,7 +54,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ssmm_pin.control import AdrcParams, PidGains
+from ssmm_pin.control import AdrcParams, OffsetFreeParams, PidGains
 from ssmm_pin.errors import RunAborted, RunFailedWarning, ScenarioError
 from ssmm_pin.files import write_text_atomic
 
@@ -113,9 +113,14 @@ KNOBS: dict[str, tuple[Knob, ...]] = {
         Knob("controller_bandwidth.arm", "controller_bandwidth", 1, "arm", 0.5, 30.0, "rad/s"),
     ),
 }
+KNOBS["offset_free"] = (  # the input-disturbance observer of the offset-free NMPC (at most 0.8: its
+    # +20 % neighbour stays within the observer's (0, 1])
+    Knob("gain.base", "gain", 0, "base", 0.02, 0.8, "-"),
+    Knob("gain.arm", "gain", 1, "arm", 0.02, 0.8, "-"),
+)
 #: The gains dataclass of each tunable controller and the closed loop that evaluates it.
-GAINS_CLASS = {"pid": PidGains, "adrc": AdrcParams}
-EVALUATED_BY = {"pid": "pid", "adrc": "rnmpc"}
+GAINS_CLASS = {"pid": PidGains, "adrc": AdrcParams, "offset_free": OffsetFreeParams}
+EVALUATED_BY = {"pid": "pid", "adrc": "rnmpc", "offset_free": "ofnmpc"}
 
 
 def tunable(controller: str) -> tuple[Knob, ...]:
