@@ -45,15 +45,19 @@ def main() -> None:
     if not {"pid", "adrc"} <= set(tables) <= {"pid", "adrc", "offset_free"} or len(tables) != len(args.folders):
         raise SystemExit(f"need one pid, one adrc and at most one offset_free tune, got {sorted(tables)}")
     worlds = {r["world"] for r in records.values()}
-    trainings = {tomli_w.dumps(r["training"]) for r in records.values()}
+
+    def conditions(training: dict) -> str:  # what the runs are, less the gains each tune started from
+        sets = [o for o in training["overrides"] if o.split(".")[0] not in ("pid", "adrc", "offset_free")]
+        return tomli_w.dumps({**training, "overrides": sets})
+
+    trainings = {conditions(r["training"]) for r in records.values()}
     if len(worlds) != 1 or len(trainings) != 1:
         raise SystemExit(f"the tunes differ in world ({sorted(worlds)}) or training set")
     world = worlds.pop()
     t = next(iter(records.values()))["training"]
     out = Path(args.out) if args.out else scenario_dir() / "gains" / f"tuned-{world}.toml"
     budgets = ", ".join(
-        f"{c}: {records[f'tune_{c}']['evaluations']} of a budget of {records[f'tune_{c}']['budget']}"
-        for c in ("pid", "adrc")
+        f"{c}: {records[f'tune_{c}']['evaluations']} of a budget of {records[f'tune_{c}']['budget']}" for c in tables
     )
     head = (
         f"# The gains a scenario on the {world} world starts from (its [pid] / [adrc] tables, --gains and --set go\n"

@@ -32,6 +32,8 @@ ACCEPTED_NEIGHBOUR_GAIN = {
     ("pinocchio", "adrc"): -0.02,
     ("mujoco", "pid"): -0.05,
     ("mujoco", "adrc"): -0.02,
+    ("pinocchio", "offset_free"): -0.02,
+    ("mujoco", "offset_free"): -0.02,
 }
 
 
@@ -224,7 +226,7 @@ def test_shipped_gains_come_from_the_procedure_and_pass_its_neighbour_check():
 
     for world in ("pinocchio", "mujoco"):
         data = tomllib.loads(available_gains()[f"tuned-{world}"].read_text())
-        for controller in ("pid", "adrc"):
+        for controller in ("pid", "adrc", "offset_free"):
             record = data[f"tune_{controller}"]
             assert record["world"] == world and record["training"]["split"] == "training"
             assert record["worst_neighbour_change"] > ACCEPTED_NEIGHBOUR_GAIN[world, controller], (world, controller)
