@@ -157,7 +157,9 @@ def metrics_figure(metrics: dict[str, dict], path: Path, title: str = "", claims
         ax.bar_label(bars, labels=[f"{v:.3g}" for v in vals], fontsize=7)
         ax.set_ylim(0, 1.15 * max(max(vals), 1e-12))
         ax.set_title(INDEX_PANELS[key], fontsize=9)
-        ax.tick_params(axis="x", labelsize=7)
+        ax.tick_params(axis="x", labelsize=7, labelrotation=35)  # four names fit side by side only slanted
+        for label in ax.get_xticklabels():
+            label.set_horizontalalignment("right")
         if not relative:
             continue
         ax = axes[1, j]
@@ -170,7 +172,7 @@ def metrics_figure(metrics: dict[str, dict], path: Path, title: str = "", claims
             pb = ax.bar(x + 0.2, theirs, 0.4, fill=False, edgecolor="k", hatch="//", label="paper")
             ax.bar_label(pb, labels=[f"{v:+.0f}%" if np.isfinite(v) else "" for v in theirs], fontsize=7)
         ax.axhline(0.0, color="k", lw=0.8)
-        ax.set_xticks(x, [LABELS.get(n, n) for n in others])
+        ax.set_xticks(x, [LABELS.get(n, n) for n in others], rotation=35, ha="right", fontsize=7)
         lo = min([0.0, *[v for v in ours + theirs if np.isfinite(v)]])
         hi = max([0.0, *[v for v in ours + theirs if np.isfinite(v)]])
         pad = 0.15 * max(hi - lo, 1.0)
