@@ -76,8 +76,8 @@ class NmpcParams:
             construction. Hard by default; soft with an exact (L1) penalty ``error_penalty`` when
             that is finite. "rti"/"sqp" take it on the condensed QP only; the NLP solvers, hard.
         q_pos, q_vel, q_u, p_n: Table 2 weights, 3R layout (first two: base; then arm joints,
-            the last value repeats for longer arms). ``p_n_vel``: terminal weights on the
-            velocity errors (Table 2 has none: zeros).
+            the last value repeats for longer arms).
+        p_n_vel: terminal weights on the velocity errors, the same layout (Table 2 has none: zeros).
         lateral_damping: the nominal model's lateral grip [N s/m].
         friction_v_eps: smoothing of the nominal model's wheel-terrain friction [m/s].
         input_scaling: weigh ``q_u`` on inputs normalized by their bounds (default; Table 2's

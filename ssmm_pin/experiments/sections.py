@@ -1,0 +1,232 @@
+"""The scenario's own sections (the others are the parameter dataclasses of the parts they set).
+
+``[path]`` :class:`PathSpec`, ``[mismatch]`` :class:`Mismatch`, ``[timing]`` :class:`Timing`,
+``[plant]`` :class:`PlantSpec` (its ``[plant.mujoco]`` table is the MuJoCo world's own
+:class:`~ssmm_pin.plant.mujoco_world.MujocoParams`), ``[control]`` :class:`ControlSpec` (every
+:class:`~ssmm_pin.control.NmpcParams` setting), ``[model]`` :class:`ModelSpec` and ``[initial]``
+:class:`Initial`. Each validates itself; :mod:`ssmm_pin.experiments.config` reads the tables.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+from ssmm_pin.control import DISTURBANCE_MODELS
+from ssmm_pin.control.nmpc.params import NmpcParams
+from ssmm_pin.errors import ScenarioError
+from ssmm_pin.model.variants import PAPER_MISMATCH
+from ssmm_pin.plant.mujoco_world import MujocoParams
+
+#: The NMPC's defaults, which the scenarios' ``[control]`` section starts from.
+_NMPC_DEFAULTS = NmpcParams()
+#: The worlds a scenario can run in (``[plant] engine``).
+ENGINES = ("pinocchio", "mujoco")
+#: The weight lists of ``[control]`` (3R layout: base heading, base along-track, arm joints...).
+WEIGHTS = ("q_pos", "q_vel", "q_u", "p_n", "p_n_vel")
+
+
+@dataclass(frozen=True)
+class PathSpec:
+    """The base's path.
+
+    Attributes:
+        kind: "circle" (radius, speed), "lemniscate" (length, width, period) or "square" (side,
+            speed, turn_time).
+        radius: the circle's radius [m].
+        speed: speed along the circle or the square's sides [m/s].
+        length: the lemniscate's length along x [m].
+        width: the lemniscate's width along y [m].
+        period: time of one lap of the lemniscate [s].
+        side: the square's side [m].
+        turn_time: time of the square's turn in place at a corner [s].
+    """
+
+    kind: str = "circle"
+    radius: float = 15.0
+    speed: float = 0.5
+    length: float = 30.0
+    width: float = 15.0
+    period: float = 190.0
+    side: float = 20.0
+    turn_time: float = 6.0
+
+    def __post_init__(self):
+        if self.kind not in ("circle", "lemniscate", "square"):
+            raise ScenarioError(f"path.kind: unknown path '{self.kind}' (valid: circle, lemniscate, square)")
+
+    def build(self):
+        from ssmm_pin.reference import Circle, Lemniscate, SquarePath
+
+        if self.kind == "circle":
+            return Circle(self.radius, self.speed)
+        if self.kind == "lemniscate":
+            return Lemniscate(self.length, self.width, self.period)
+        return SquarePath(self.side, self.speed, self.turn_time)
+
+
+@dataclass(frozen=True)
+class Mismatch:
+    """Model mismatch of section 6.3: relative changes applied to the controller's model.
+
+    Attributes:
+        enabled: predict with the mismatched model.
+        base_mass: relative change of the base's mass (> -1).
+        arm_mass: relative change of the arm links' masses (> -1).
+        base_inertia: relative change of the base's yaw inertia (> -1).
+        link1_length: relative change of the first arm link's length (> -1).
+    """
+
+    enabled: bool = False
+    base_mass: float = PAPER_MISMATCH["base_mass"]
+    arm_mass: float = PAPER_MISMATCH["arm_mass"]
+    base_inertia: float = PAPER_MISMATCH["base_inertia"]
+    link1_length: float = PAPER_MISMATCH["link1_length"]
+
+    def __post_init__(self):
+        for f in PAPER_MISMATCH:
+            if getattr(self, f) <= -1:
+                raise ScenarioError(f"mismatch.{f}: a relative change must be > -1, got {getattr(self, f)}")
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Time steps.
+
+    Attributes:
+        plant_dt: integration step of our plant [s].
+        control_period: zero-order hold of the controller [s], a multiple of ``plant_dt``; also
+            the NMPC's interval length.
+    """
+
+    plant_dt: float = 0.001
+    control_period: float = 0.05
+
+    def __post_init__(self):
+        if not (self.plant_dt > 0 and self.control_period > 0):
+            raise ScenarioError("timing: plant_dt and control_period must be > 0 s")
+        n = round(self.control_period / self.plant_dt)
+        if n < 1 or abs(n * self.plant_dt - self.control_period) > 1e-9:
+            raise ScenarioError(
+                f"timing: control_period {self.control_period} s must be a multiple of plant_dt {self.plant_dt} s"
+            )
+
+
+#: The flat spelling of the MuJoCo world's keys in ``[plant]`` (read as ``[plant.mujoco]``).
+_FLAT_MUJOCO_KEYS = {
+    "mujoco_timestep": "timestep",
+    "mujoco_impratio": "impratio",
+    **{k: k for k in ("wheel_mass", "settle_time", "tyre_stiffness", "tyre_damping")},
+    **{k: k for k in ("wheel_rated_speed", "wheel_max_speed", "drive_period")},
+}
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """Which world runs the scenario.
+
+    Attributes:
+        engine: "pinocchio" (our plant: Pinocchio's ABA and our wheel-terrain law,
+            :class:`~ssmm_pin.plant.Plant`) or "mujoco" (MuJoCo with real wheels,
+            :class:`~ssmm_pin.plant.mujoco_world.MujocoPlant`).
+        mujoco: the MuJoCo world's settings, the ``[plant.mujoco]`` table
+            (:class:`~ssmm_pin.plant.mujoco_world.MujocoParams`). The flat spelling in
+            ``[plant]`` (``mujoco_timestep``, ``mujoco_impratio``, ``wheel_mass``...) is read as it.
+    """
+
+    key_aliases: ClassVar[dict[str, tuple[str, ...]]] = {old: ("mujoco", new) for old, new in _FLAT_MUJOCO_KEYS.items()}
+
+    engine: str = "pinocchio"
+    mujoco: MujocoParams = field(default_factory=MujocoParams)
+
+    def __post_init__(self):
+        if self.engine not in ENGINES:
+            raise ScenarioError(f"plant.engine: unknown engine '{self.engine}' (valid: {', '.join(ENGINES)})")
+
+    def mujoco_params(self) -> MujocoParams:
+        """The MuJoCo world's settings (:attr:`mujoco`)."""
+        return self.mujoco
+
+
+@dataclass(frozen=True)
+class ControlSpec(NmpcParams):
+    """The NMPC's settings: every field of :class:`~ssmm_pin.control.NmpcParams`, with its
+    defaults (so a run folder's ``scenario.toml`` records the values the controller used), and
+    which NMPC the name "nmpc" builds. ``dt`` is no key: the NMPC's interval is
+    ``timing.control_period``. Each weight list needs at least 3 values >= 0.
+
+    Attributes:
+        disturbance_model: "none" (the plain NMPC) or "input": "nmpc" predicts with an
+            input-disturbance estimate, as "ofnmpc" does.
+    """
+
+    derived_keys: ClassVar[dict[str, str]] = {
+        "dt": "the NMPC's interval is the control period: set timing.control_period"
+    }
+
+    disturbance_model: str = "none"
+
+    def __post_init__(self):
+        if self.disturbance_model not in DISTURBANCE_MODELS:
+            raise ScenarioError(
+                f"control.disturbance_model: unknown '{self.disturbance_model}' (valid: {', '.join(DISTURBANCE_MODELS)}: "
+                "'input' makes the NMPC predict with an input-disturbance estimate, as 'ofnmpc')"
+            )
+        for name in WEIGHTS:
+            values = tuple(float(v) for v in getattr(self, name))
+            object.__setattr__(self, name, values)
+            if len(values) < 3 or min(values) < 0:
+                raise ScenarioError(
+                    f"{name}: needs >= 3 weights >= 0 (base heading, along, arm...), got {values} "
+                    f"(Table 2's: {getattr(_NMPC_DEFAULTS, name)})"
+                )
+        super().__post_init__()  # the solver settings, validated where they are defined
+
+    def nmpc_options(self) -> dict:
+        """Keyword arguments for :class:`~ssmm_pin.control.NmpcParams` but ``dt`` (the control
+        period, which :func:`~ssmm_pin.control.make_controller` takes)."""
+        skip = ("dt", "disturbance_model")
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in skip}
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """What the controllers predict with.
+
+    Attributes:
+        file: a model file of ``ssmm-pin identify`` (:mod:`ssmm_pin.experiments.identify`;
+            empty: the robot's nominal model), whose values replace those entries of the NMPC's
+            and the ADRC's nominal model (data: no recompile). A relative path is taken from the
+            working directory.
+    """
+
+    file: str = ""
+
+    def values(self) -> dict[str, float]:
+        """The model file's values (empty without a file).
+
+        Raises:
+            ScenarioError: the file is missing or not a model file.
+        """
+        if not self.file:
+            return {}
+        from ssmm_pin.experiments.identify import read_model_file
+
+        return read_model_file(self.file)
+
+
+@dataclass(frozen=True)
+class Initial:
+    """Where the robot starts.
+
+    Attributes:
+        offset: the base pose's offset from the reference's start, (dx [m], dy [m], dyaw [rad]).
+    """
+
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        object.__setattr__(self, "offset", tuple(float(v) for v in self.offset))
+        if len(self.offset) != 3:
+            raise ScenarioError(f"initial.offset: needs (dx, dy, dyaw), got {self.offset}")
