@@ -198,3 +198,23 @@ def test_the_key_reference_is_what_the_dataclasses_say():
     for name in [*NMPC_KEYS, *MUJOCO_KEYS]:
         assert f"| `{name}` |" in full, name
     assert "## `[plant.mujoco]`" in full and "## `[[terrain.patches]]`" in full
+
+
+def test_the_cli_refuses_a_bad_plant_mujoco_key_by_name(tmp_path, capsys):
+    from ssmm_pin.cli import main
+
+    out = tmp_path / "run"
+    assert (
+        main(["run", "circle-disturbance", "--controller", "pid", "--out", str(out), "--set", "plant.mujoco.tyre=1"])
+        == 2
+    )
+    assert "plant.mujoco: unknown key 'tyre'" in capsys.readouterr().err and not out.exists()
+
+
+def test_the_loader_leaves_the_callers_tables_as_they_were():
+    data = {"engine": "mujoco", "wheel_mass": 0.7, "mujoco": {"timestep": 0.002}}
+    from ssmm_pin.experiments.sections import PlantSpec
+
+    plant = build(PlantSpec, data, "t", "plant")
+    assert (plant.mujoco.wheel_mass, plant.mujoco.timestep) == (0.7, 0.002)
+    assert data == {"engine": "mujoco", "wheel_mass": 0.7, "mujoco": {"timestep": 0.002}}

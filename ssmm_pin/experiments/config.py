@@ -97,10 +97,11 @@ def _unalias(cls, data: dict, source: str, path: str) -> dict:
         if old not in data:
             continue
         node = out
-        for part in new[:-1]:
-            node = node.setdefault(part, {})
-            if not isinstance(node, dict):
-                raise _fail(source, f"{path}.{part}" if path else part, f"expected a table, got {node!r}")
+        for part in new[:-1]:  # copied on the way down: the caller's tables stay as they were
+            child = node.get(part, {})
+            if not isinstance(child, dict):
+                raise _fail(source, f"{path}.{part}" if path else part, f"expected a table, got {child!r}")
+            node[part] = node = dict(child)
         if new[-1] in node:
             raise _fail(source, f"{path}.{old}", f"the same setting as {'.'.join((path, *new))}: give one of them")
         node[new[-1]] = data[old]
