@@ -308,6 +308,8 @@ SWEEP_COLUMNS = (
     "failures",
     "step_ms",
     "slack_steps",
+    "active_steps",
+    "soc_steps",
     "wall_s",
 )
 
@@ -353,6 +355,9 @@ def sweep_run(robot, cond: dict, horizon: int, mode: str, duration: float, folde
         row["step_ms"] = 1e3 * float(np.median(times)) if times else float("nan")
     slack = [s.get("error_slack", 0.0) > 1e-9 for s in probe.stats]
     row["slack_steps"] = float(np.mean(slack)) if slack else 0.0
+    # The constraint's rows at the returned plan (on their bound), and the corrections run.
+    row["active_steps"] = float(np.mean([s.get("passivity_active", 0) > 0 for s in probe.stats])) if slack else 0.0
+    row["soc_steps"] = float(np.mean([s.get("socs", 0) > 0 for s in probe.stats])) if slack else 0.0
     row["wall_s"] = time.perf_counter() - start
     return row
 
@@ -400,8 +405,8 @@ def _sweep_outputs(rows: list[dict], out: Path, args) -> None:
         "over the runs that did not diverge (base > 3 m from the reference) [interquartile range].",
         "",
         "| N | mode | runs | C_zeta_b median [IQR] | max error median [m] | diverged | failed solves | "
-        "step median [ms] | steps on the slack |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "step median [ms] | steps on the slack | steps with a row active | steps with corrections |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     summary = {}
     for n in horizons:
@@ -420,7 +425,9 @@ def _sweep_outputs(rows: list[dict], out: Path, args) -> None:
                 f"| {n} | {m} | {len(rs)} | {med:.4g} [{q1:.3g}, {q3:.3g}] | "
                 f"{np.median(me[np.isfinite(me)]) if np.isfinite(me).any() else float('nan'):.3f} | "
                 f"{sum(int(_f(r['diverged'])) for r in rs)} | {np.nansum([_f(r['failures']) for r in rs]):.0f} | "
-                f"{step:.2f} | {100 * np.mean([_f(r['slack_steps']) for r in rs]):.1f} % |"
+                f"{step:.2f} | {100 * np.mean([_f(r['slack_steps']) for r in rs]):.1f} % | "
+                f"{100 * np.nanmean([_f(r.get('active_steps')) for r in rs]):.1f} % | "
+                f"{100 * np.nanmean([_f(r.get('soc_steps')) for r in rs]):.1f} % |"
             )
     ref = summary.get((20, "energy")) or summary.get((20, "false"))
     if ref and (3, "error") in summary:
