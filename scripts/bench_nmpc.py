@@ -24,7 +24,7 @@ import casadi as ca
 import numpy as np
 
 from ssmm_pin import load_robot
-from ssmm_pin.control import Command, Controller, NmpcController, NmpcParams
+from ssmm_pin.control import Command, Controller, NmpcController, NmpcParams, StepStats
 from ssmm_pin.control.nmpc import QP_SOLVERS
 from ssmm_pin.experiments import available_scenarios, load_scenario, run
 from ssmm_pin.experiments.compare import controller_robot
@@ -90,7 +90,7 @@ class OptiBaseline(Controller):
         elapsed = time.perf_counter() - start
         ctrl.set_plan(w)
         u = self.saturate(ctrl.ocp.first_input(ctrl.last_plan))
-        return Command(u_n=u, u_c=np.zeros_like(u), u=u, stats={"solve_time": elapsed, "failed": failed})
+        return Command(u_n=u, u_c=np.zeros_like(u), u=u, stats=StepStats(solve_time=elapsed, failed=failed))
 
 
 def main(argv=None) -> int:

@@ -34,10 +34,11 @@ from tqdm import tqdm
 
 from ssmm_pin import load_robot
 from ssmm_pin.control import NmpcController, NmpcParams
+from ssmm_pin.control.nmpc.active_set import solve_qp
 from ssmm_pin.control.nmpc.kernels import condensing_backward, condensing_columns
 from ssmm_pin.control.nmpc.linearization import qp_functions
 from ssmm_pin.control.nmpc.ocp import broadcast_map
-from ssmm_pin.control.nmpc.solvers import _Qp
+from ssmm_pin.control.nmpc.qp import DenseQp
 from ssmm_pin.dynamics.codegen import BufferedFunction
 from ssmm_pin.experiments import load_scenario
 from ssmm_pin.experiments.compare import controller_robot
@@ -89,10 +90,10 @@ def floor(ctrl: NmpcController, w: np.ndarray, pvec: np.ndarray, repeats: int = 
     working = rti.working
 
     def qp_alone():
-        _Qp(rti, H.T, g, C_T.T, lo, hi, lb, ub).solve(working)
+        solve_qp(DenseQp(H.T, g, C_T.T, lo, hi, lb, ub), working, rti.proxqp)
 
     def proxqp_alone():
-        rti.proxqp(H.T, g, C_T.T, lo, hi, lb, ub)
+        rti.proxqp.solve(DenseQp(H.T, g, C_T.T, lo, hi, lb, ub))
 
     out = {
         "stages": median_time(lambda: stages(xs, us, th), repeats),

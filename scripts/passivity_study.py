@@ -40,7 +40,7 @@ from tqdm import tqdm
 
 from ssmm_pin import load_robot
 from ssmm_pin.control import make_controller
-from ssmm_pin.control.nmpc import PASSIVITY_EPS, NmpcController, NmpcParams
+from ssmm_pin.control.nmpc import PASSIVITY_EPS, NmpcController, NmpcParams, NmpcStats
 from ssmm_pin.dynamics.prediction import NominalModel
 from ssmm_pin.errors import RunAborted
 from ssmm_pin.experiments import available_scenarios, load_scenario, run
@@ -64,7 +64,7 @@ class Probe:
     def __init__(self, inner, every: int = 0):
         self.inner, self.every = inner, every
         self.name = inner.name
-        self.stats: list[dict] = []
+        self.stats: list[NmpcStats] = []
         self.stages: list[tuple[np.ndarray, np.ndarray]] = []
 
     def reset(self) -> None:
@@ -180,11 +180,11 @@ def finding(args) -> int:
                 "steps": len(st),
             }
             if mode == "energy":
-                active = np.array([s.get("passivity_active", 0) for s in st])
+                active = np.array([s.passivity_active for s in st])
                 row.update(
                     active_steps=float(np.mean(active > 0)),
                     active_rows_mean=float(np.mean(active)),
-                    socs_steps=float(np.mean([s.get("socs", 0) > 0 for s in st])),
+                    socs_steps=float(np.mean([s.socs > 0 for s in st])),
                     horizon=probe.inner.ocp.N,
                 )
                 check = EnergyCheck(probe.inner.model, probe.inner.params.dt, probe.inner.params.substeps)
@@ -349,9 +349,9 @@ def sweep_run(robot, cond: dict, horizon: int, mode: str, duration: float, folde
         )
     except RunAborted:
         row.update(C_zeta_b=float("nan"), max_error=float("nan"), diverged=1, failures=float("nan"))
-        times = [s["solve_time"] for s in probe.stats]
+        times = [s.solve_time for s in probe.stats]
         row["step_ms"] = 1e3 * float(np.median(times)) if times else float("nan")
-    slack = [s.get("error_slack", 0.0) > 1e-9 for s in probe.stats]
+    slack = [s.error_slack > 1e-9 for s in probe.stats]
     row["slack_steps"] = float(np.mean(slack)) if slack else 0.0
     row["wall_s"] = time.perf_counter() - start
     return row

@@ -142,8 +142,8 @@ def test_passivity_constraint_holds_at_converged_steps(robot, disturbed):
     ctrl.reset()
     for _ in range(100):
         cmd = ctrl.step(m.t, m, ref)
-        if not cmd.stats["failed"]:
-            worst.append(cmd.stats["passivity_max"])
+        if not cmd.stats.failed:
+            worst.append(cmd.stats.passivity_max)
         m = plant.advance(cmd.u)
     assert len(worst) >= 95
     assert max(worst) <= 1e-3 + 1e-6

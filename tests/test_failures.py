@@ -31,7 +31,7 @@ class FailingEvery:
     def step(self, t, meas, ref):
         cmd = self.inner.step(t, meas, ref)
         self.n += 1
-        return dataclasses.replace(cmd, stats={**cmd.stats, "failed": self.n % self.k == 0})
+        return dataclasses.replace(cmd, stats=dataclasses.replace(cmd.stats, failed=self.n % self.k == 0))
 
 
 def _scen(duration=1.0):
@@ -117,7 +117,7 @@ def test_a_duration_no_run_can_have_is_a_named_error(duration, capsys):
 
 
 def test_command_stats_default_is_not_failed():
-    assert not Command(u=np.zeros(2), u_n=np.zeros(2), u_c=np.zeros(2)).stats.get("failed", False)
+    assert not Command(u=np.zeros(2), u_n=np.zeros(2), u_c=np.zeros(2)).stats.failed
 
 
 SAVER = """

@@ -93,12 +93,12 @@ def test_condensed_qp_keeps_bounds_and_passivity_at_every_step(robot, problem):
     nx, nu = ctrl.model.nx, robot.nu
     x = x0
     for k in range(40):
-        u, stats = ctrl.plan(0.05 * k, x, ref)
-        assert not stats["failed"]
+        step = ctrl.plan(0.05 * k, x, ref)
+        assert not step.stats.failed
         plan = ctrl.last_plan[: ctrl.params.horizon * (nx + nu)].reshape(-1, nx + nu)
         assert np.all(np.abs(plan[:, nx:]) <= robot.input_limits + 1e-6)
-        x = ctrl.predict(x, u)
-    assert stats["passivity_max"] <= 1e-3 + 1e-4
+        x = ctrl.predict(x, step.u)
+    assert step.stats.passivity_max <= 1e-3 + 1e-4
 
 
 def test_unknown_sensitivities_is_a_named_error():
@@ -125,11 +125,11 @@ def test_a_non_finite_linearization_is_a_counted_failure_and_no_nan_leaves(robot
     ctrl.plan(0.0, x0, ref)
     bad = x0.copy()
     bad[-1] = np.inf  # e.g. a broken joint encoder
-    u, stats = ctrl.plan(0.05, bad, ref)
-    assert stats["failed"] and ctrl.failures == 1
-    assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= robot.input_limits)
-    u, stats = ctrl.plan(0.10, x0, ref)  # and it recovers on the next good measurement
-    assert not stats["failed"] and np.all(np.isfinite(u))
+    plan = ctrl.plan(0.05, bad, ref)
+    assert plan.stats.failed and ctrl.failures == 1
+    assert np.all(np.isfinite(plan.u)) and np.all(np.abs(plan.u) <= robot.input_limits)
+    plan = ctrl.plan(0.10, x0, ref)  # and it recovers on the next good measurement
+    assert not plan.stats.failed and np.all(np.isfinite(plan.u))
 
 
 def test_sqp_ipopt_and_fatrop_converge_to_the_same_plan(robot, problem):
@@ -139,8 +139,8 @@ def test_sqp_ipopt_and_fatrop_converge_to_the_same_plan(robot, problem):
     plans = {}
     for solver, extra in (("sqp", {"sensitivities": "exact", "sqp_tol": 1e-9}), ("ipopt", {}), ("fatrop", {})):
         ctrl = NmpcController(robot, NmpcParams(solver=solver, **extra))
-        _, stats = ctrl.plan(0.0, x0, ref)
-        assert not stats["failed"], (solver, stats)
+        stats = ctrl.plan(0.0, x0, ref).stats
+        assert not stats.failed, (solver, stats)
         nx, nu = ctrl.model.nx, robot.nu
         U = ctrl.last_plan[: ctrl.params.horizon * (nx + nu)].reshape(-1, nx + nu)[:, nx:]
         plans[solver] = U / robot.input_limits
@@ -167,11 +167,48 @@ def test_the_nmpc_reproduces_its_recorded_step_and_closed_loop(robot):
     if 0 < extra <= ctrl.ocp.ntheta:
         p = np.concatenate([p, ctrl.ocp.theta_value[-extra:]])
     sol = ctrl.rti.solve(gold["w0"], p)
-    assert sol.found and sol.extras["socs"] > 0
+    assert sol.found and sol.socs > 0
     assert np.abs(sol.w - gold["w"]).max() < 1e-7 * np.abs(gold["w"]).max()
     scen = load_scenario("circle-disturbance").with_duration(3.0)
     res = run(scen, ctrl, robot, progress=False)
     assert np.abs(res["u"] - gold["u"]).max() < 1e-6 * robot.input_limits.max()
+
+
+def test_the_corrections_move_the_rows_their_tangent_held_back_toward_their_bound(robot):
+    """At the recorded step where a correction is active: the first QP stops on the tangents of two
+    energy rows whose nonlinear values are far below the bound (the rows are concave in u); the
+    corrections (a settled :class:`SocResult`) bring both at least 5x closer to it, none past it,
+    and give the recorded plan."""
+    from ssmm_pin.control.nmpc import PASSIVITY_EPS, SocResult
+    from ssmm_pin.control.nmpc.active_set import solve_qp
+    from ssmm_pin.control.nmpc.corrections import PassivityCorrections, StepRows
+    from ssmm_pin.control.nmpc.proxqp import DenseProxQp
+    from ssmm_pin.control.nmpc.qp import ACTIVE_TOL
+
+    gold = np.load(GOLDEN)
+    ctrl = NmpcController(robot)
+    rti, p, w0 = ctrl.rti, gold["p"], gold["w0"]
+    extra = ctrl.ocp.np_ - p.size  # recorded before (some of) the model's parameters joined p
+    if 0 < extra <= ctrl.ocp.ntheta:
+        p = np.concatenate([p, ctrl.ocp.theta_value[-extra:]])
+    data = rti.linearize(w0, p)
+    qp = rti.dense_qp(data)
+    n_inputs = ctrl.ocp.N * ctrl.ocp.nu
+    states = lambda du: rti.states(data.A, data.B, data.c, du[:n_inputs])[0].copy()  # noqa: E731
+    first = solve_qp(qp, (), DenseProxQp())
+    rows = StepRows(ctrl.ocp, rti.passivity_stage, rti.error_stage, w0, p)
+    soc = PassivityCorrections(qp, DenseProxQp(), rows, states, rti.n_passivity, n_inputs, 10).run(first.du, first.z)
+    assert isinstance(soc, SocResult) and soc.found and soc.settled and soc.corrections > 0
+    n_rows = qp.C.shape[0]
+    held = np.flatnonzero(first.z[n_rows - rti.n_passivity : n_rows] > ACTIVE_TOL)
+    assert held.size >= 1
+    before = ctrl.passivity_rows(rti.plan_of_step(w0, p, first.du, states(first.du)), p)
+    w = rti.plan_of_step(w0, p, soc.du, states(soc.du))
+    after = ctrl.passivity_rows(w, p)
+    assert np.all(PASSIVITY_EPS - before[held] > 0.1)  # the tangent held them back [J]
+    assert np.all(PASSIVITY_EPS - after[held] < (PASSIVITY_EPS - before[held]) / 5)
+    assert after.max() <= PASSIVITY_EPS + 1e-9
+    assert np.abs(w - gold["w"]).max() < 1e-7 * np.abs(gold["w"]).max()
 
 
 def test_default_nmpc_input_does_not_chatter_against_the_converged_ocp(robot):
@@ -209,7 +246,8 @@ def test_equality_step_of_the_corrections_equals_proxqp_on_the_inequality_qp(rng
     import proxsuite
     from scipy.linalg import cho_factor
 
-    from ssmm_pin.control.nmpc import CondensedRti
+    from ssmm_pin.control.nmpc.active_set import ActiveSetSystem
+    from ssmm_pin.control.nmpc.qp import DenseQp
 
     n, m = 12, 6
     L = rng.normal(size=(n, n))
@@ -225,25 +263,22 @@ def test_equality_step_of_the_corrections_equals_proxqp_on_the_inequality_qp(rng
     active = np.flatnonzero(qp.results.z > 1e-8)
     assert active.size >= 1
     candidates = np.union1d(active, [m - 1])  # one row more than ProxQP's active set
-    system = CondensedRti.active_set_system(cho_factor(H), g, C, candidates)
-    du = CondensedRti._equality_step(system, b[candidates])
+    du = ActiveSetSystem(cho_factor(H), g, C, candidates).step(b[candidates])
     assert np.abs(du - qp.results.x).max() < 1e-7
-    assert CondensedRti._feasible(du, C, -1e20 * np.ones(m), b, -1e20 * np.ones(n), 1e20 * np.ones(n))
+    assert DenseQp(H, g, C, -1e20 * np.ones(m), b, -1e20 * np.ones(n), 1e20 * np.ones(n)).feasible(du)
 
 
 def test_the_predicted_active_set_solve_equals_proxqp_with_rows_and_box_active(rng):
-    """``_Qp.solve`` (the QP on a predicted active set, amended one constraint at a time, ProxQP as
+    """``solve_qp`` (the QP on a predicted active set, amended one constraint at a time, ProxQP as
     the fallback) against ProxQP alone, on random QPs whose solutions hold rows at their upper and
     lower bounds and inputs on their box: the same solution and active set from the right guess,
     from none and from a wrong one; without ProxQP from the right guess, and from none when the
     active set is at most ``ACTIVE_SET_CHANGES`` constraints away."""
     import proxsuite
 
-    from ssmm_pin.control.nmpc.solvers import ACTIVE_SET_CHANGES, PREDICTED, CondensedRti, _Qp, working_set
-
-    class Rti:  # what _Qp asks of its solver when it falls back to ProxQP
-        qp = None
-        proxqp = CondensedRti.proxqp
+    from ssmm_pin.control.nmpc.active_set import ACTIVE_SET_CHANGES, solve_qp
+    from ssmm_pin.control.nmpc.proxqp import DenseProxQp
+    from ssmm_pin.control.nmpc.qp import PREDICTED, DenseQp, working_set
 
     n, m = 14, 6
     predicted, sides = 0, set()
@@ -265,7 +300,8 @@ def test_the_predicted_active_set_solve_equals_proxqp_with_rows_and_box_active(r
         truth = working_set(qp.results.z)
         sides.update(truth)
         for guess in (truth, (), ((m - 1, 1), (m + 3, -1))):
-            du, z, status = _Qp(Rti(), H, g, C, lo, hi, lb, ub).solve(guess)
+            result = solve_qp(DenseQp(H, g, C, lo, hi, lb, ub), guess, DenseProxQp())
+            du, z, status = result.du, result.z, result.status
             if guess == truth or (guess == () and len(truth) <= ACTIVE_SET_CHANGES):
                 assert status == PREDICTED, (trial, guess)
             predicted += status == PREDICTED
@@ -320,21 +356,21 @@ def test_without_a_working_c_compiler_the_nmpc_runs_interpreted_and_says_so(robo
 
 
 def test_a_qp_whose_hessian_has_no_cholesky_factor_goes_to_proxqp(rng):
-    """A Hessian that is not numerically positive definite has no factor: ``_Qp.solve`` hands the
+    """A Hessian that is not numerically positive definite has no factor: ``solve_qp`` hands the
     QP to ProxQP (here convex but singular, so ProxQP's proximal method still solves it)."""
     import proxsuite
 
-    from ssmm_pin.control.nmpc.solvers import CondensedRti, _Qp, cho_factor
-
-    class Rti:
-        qp = None
-        proxqp = CondensedRti.proxqp
+    from ssmm_pin.control.nmpc.active_set import solve_qp
+    from ssmm_pin.control.nmpc.cholesky import cho_factor
+    from ssmm_pin.control.nmpc.proxqp import DenseProxQp
+    from ssmm_pin.control.nmpc.qp import DenseQp
 
     n, m = 6, 2
     H, g = np.diag([2.0, 1.0, 3.0, 1.0, 0.5, 0.0]), rng.normal(size=n)  # positive semidefinite, singular
     assert cho_factor(H) is None and cho_factor(H + np.eye(n)) is not None
     C, lo, hi = rng.normal(size=(m, n)), -np.ones(m), np.ones(m)
     lb, ub = -np.ones(n), np.ones(n)
-    du, z, status = _Qp(Rti(), H, g, C, lo, hi, lb, ub).solve(())
+    result = solve_qp(DenseQp(H, g, C, lo, hi, lb, ub), (), DenseProxQp())
+    du, status = result.du, result.status
     assert status == proxsuite.proxqp.PROXQP_SOLVED.name
     assert np.all(du >= lb - 1e-6) and np.all(du <= ub + 1e-6) and np.all(np.abs(C @ du) <= 1 + 1e-6)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ssmm_pin.control.adrc import AdrcCompensator, AdrcParams, RobustNmpcController, fal
-from ssmm_pin.control.base import Command, Controller, tracking_errors
+from ssmm_pin.control.base import Command, Controller, StepStats, tracking_errors
 from ssmm_pin.control.nmpc import NmpcController, NmpcParams
 from ssmm_pin.control.offset_free import InputDisturbanceObserver, OffsetFreeNmpc, OffsetFreeParams
 from ssmm_pin.control.pid import PidController, PidGains
@@ -69,6 +69,7 @@ __all__ = [
     "PidController",
     "PidGains",
     "RobustNmpcController",
+    "StepStats",
     "fal",
     "make_controller",
     "tracking_errors",

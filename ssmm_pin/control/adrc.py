@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ssmm_pin.control.base import Command, Controller, check_gains
-from ssmm_pin.control.nmpc import NmpcController, NmpcParams
+from ssmm_pin.control.nmpc import NmpcController, NmpcParams, NmpcStats
 from ssmm_pin.errors import ControllerError
 
 
@@ -207,6 +207,14 @@ class AdrcCompensator:
         self.last_u_c = u_c_applied
 
 
+@dataclass(frozen=True)
+class RobustNmpcStats(NmpcStats):
+    """One R-NMPC step: the NMPC's :class:`~ssmm_pin.control.nmpc.NmpcStats` and ``resyncs``, the
+    ADRC's resynchronizations of its nominal state since ``reset``."""
+
+    resyncs: int = 0
+
+
 class RobustNmpcController(Controller):
     """R-NMPC: ``u = sat(u_n + u_c)`` (eq. 8), NMPC nominal input plus ADRC compensation."""
 
@@ -237,8 +245,9 @@ class RobustNmpcController(Controller):
         # plans; the NMPC input drives the nominal model, the ADRC pulls the robot onto it.
         u_c = self.adrc.compensation(measurement)
         x0 = self.adrc.x_nom if self.plan_from_nominal else self.nmpc.model.state(measurement.q, measurement.v)
-        u_n, stats = self.nmpc.plan(t, x0, reference)
+        plan = self.nmpc.plan(t, x0, reference)
+        u_n = plan.u
         u = self.saturate(u_n + u_c)
         self.adrc.advance_nominal(u_n, u - u_n)
-        stats = {**stats, "resyncs": self.adrc.resyncs}
+        stats = RobustNmpcStats(**vars(plan.stats), resyncs=self.adrc.resyncs)
         return Command(u_n=u_n, u_c=u - u_n, u=u, stats=stats)

@@ -16,6 +16,23 @@ from ssmm_pin.reference.errors import base_errors
 
 
 @dataclass(frozen=True)
+class StepStats:
+    """What a controller reports of one step (controllers that report more subclass it).
+
+    Attributes:
+        solve_time: the controller's wall time of the step [s].
+        failed: the step failed (e.g. the solver did not succeed) and a fallback was applied.
+        iterations: the solver's iterations (0 for a controller without one).
+        status: the solver's status text.
+    """
+
+    solve_time: float = 0.0
+    failed: bool = False
+    iterations: int = 0
+    status: str = ""
+
+
+@dataclass(frozen=True)
 class Command:
     """One control decision.
 
@@ -23,13 +40,13 @@ class Command:
         u_n: nominal input (NMPC, or the whole input of a controller without a compensator).
         u_c: compensation (ADRC); zeros for controllers without one.
         u: the input applied, ``sat(u_n + u_c)`` within the input bounds.
-        stats: ``solve_time`` [s], ``failed`` (bool), ``iterations``, ``status`` and extras.
+        stats: :class:`StepStats` (or a controller's subclass of it).
     """
 
     u_n: np.ndarray
     u_c: np.ndarray
     u: np.ndarray
-    stats: dict = field(default_factory=dict)
+    stats: StepStats = field(default_factory=StepStats)
 
 
 def zero_non_finite(u: np.ndarray) -> np.ndarray:

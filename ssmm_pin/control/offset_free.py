@@ -33,7 +33,7 @@ import casadi as ca
 import numpy as np
 
 from ssmm_pin.control.base import Command, check_gains
-from ssmm_pin.control.nmpc import NmpcController, NmpcParams
+from ssmm_pin.control.nmpc import NmpcController, NmpcParams, NmpcStats
 from ssmm_pin.errors import ControllerError
 
 
@@ -56,6 +56,14 @@ class OffsetFreeParams:
         if isinstance(self.gain, list):
             object.__setattr__(self, "gain", tuple(self.gain))
         check_gains(self, {"gain": 2}, positive=("gain", "max_offset"), unit_interval=("gain",))
+
+
+@dataclass(frozen=True)
+class OffsetFreeStats(NmpcStats):
+    """One step of the offset-free NMPC: :class:`~ssmm_pin.control.nmpc.NmpcStats` and
+    ``input_offset``, the estimate ``d`` predicted with [N m, N, N m...]."""
+
+    input_offset: np.ndarray | None = None
 
 
 class InputDisturbanceObserver:
@@ -148,7 +156,8 @@ class OffsetFreeNmpc(NmpcController):
         theta = self.theta_model.copy()
         theta[self.observer.offset_idx] += d
         self.set_theta(theta)
-        u, stats = self.plan(t, x0, reference)
+        plan = self.plan(t, x0, reference)
+        u = plan.u
         self.observer.remember(x0, u)
-        stats = {**stats, "input_offset": d.copy()}
+        stats = OffsetFreeStats(**vars(plan.stats), input_offset=d.copy())
         return Command(u_n=u, u_c=np.zeros_like(u), u=u, stats=stats)

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ssmm_pin.control.base import Command, Controller, check_gains, tracking_errors
+from ssmm_pin.control.base import Command, Controller, StepStats, check_gains, tracking_errors
 
 
 @dataclass(frozen=True)
@@ -82,4 +82,4 @@ class PidController(Controller):
         # Conditional integration: integrate only the channels that are not saturated.
         free = np.abs(u_free) < self.u_max
         self._integral = np.clip(self._integral + free * err * self.period, -g.integral_limit, g.integral_limit)
-        return Command(u_n=u, u_c=np.zeros_like(u), u=u, stats={"solve_time": 0.0, "failed": False})
+        return Command(u_n=u, u_c=np.zeros_like(u), u=u, stats=StepStats())

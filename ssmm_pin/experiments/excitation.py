@@ -115,7 +115,7 @@ class ExcitationController(Controller):
         gravity = r.gravity(q)[list(r.arm_idx_v)]
         u[2:] = gravity + p.k_p * (arm_ref - arm_q) - p.k_d * vel[list(r.arm_idx_v)] + 1.0 * dither[2:]
         u = np.clip(u, -p.limit * self.u_max, p.limit * self.u_max)
-        return Command(u_n=u, u_c=np.zeros_like(u), u=u, stats={})
+        return Command(u_n=u, u_c=np.zeros_like(u), u=u)
 
 
 def excite(scenario, robot, out, params: ExcitationParams = ExcitationParams(), progress: bool = True):

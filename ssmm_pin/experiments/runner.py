@@ -304,8 +304,8 @@ def _run(
         rows["u_n"].append(cmd.u_n)
         rows["u_c"].append(cmd.u_c)
         rows["u"].append(u)
-        rows["solve_time"].append(float(cmd.stats.get("solve_time", 0.0)))
-        rows["failed"].append(bool(cmd.stats.get("failed", False)))
+        rows["solve_time"].append(float(cmd.stats.solve_time))
+        rows["failed"].append(bool(cmd.stats.failed))
         rows["bound_violation"].append(beyond)
         rows["non_finite"].append(non_finite)
         try:

@@ -39,7 +39,7 @@ def main() -> None:
         pvec, rows = ctrl.ocp.parameters(meas.t, x0, ref)
         w0 = ctrl.warm_start(x0, rows)
         cmd = ctrl.step(meas.t, meas, ref)
-        if step is None and cmd.stats.get("socs", 0) > 0:
+        if step is None and cmd.stats.socs > 0:
             step = {"w0": w0, "p": pvec, "w": NmpcController(robot).rti.solve(w0, pvec).w}
         us.append(cmd.u)
         meas = plant.advance(cmd.u)

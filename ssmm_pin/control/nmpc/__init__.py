@@ -37,12 +37,22 @@ written with ``x_{k+1} = F(x_k, u_k)`` so that it is stage-wise, as FATROP's str
 
 The package, one idea per file: :mod:`.params` (settings, constants), :mod:`.ocp` (the problem:
 layout, residuals, input reference, passivity row, bounds, the NLP), :mod:`.linearization` (the
-RTI's stage functions and condensing, compiled), :mod:`.solvers` (``solve(w0, p) -> Solution``
-each), :mod:`.controller` (warm start, fallback, stats).
+RTI's stage functions, compiled), :mod:`.condensing` (the states condensed out), :mod:`.kernels`
+(its hand-written C sweeps); the solvers, ``solve(w0, p) -> Solution`` each (:mod:`.results`):
+:mod:`.condensed` (one RTI step on the condensed QP) with :mod:`.qp`, :mod:`.active_set`,
+:mod:`.cholesky`, :mod:`.proxqp` and :mod:`.corrections` (its QP and the passivity rows'
+second-order corrections), :mod:`.sparse` (one RTI step by a CasADi conic plugin),
+:mod:`.iterations` (the RTI's early stop, the SQP), :mod:`.nlp` (``casadi.nlpsol``);
+:mod:`.controller` (warm start, fallback, statistics).
 """
 
+from ssmm_pin.control.nmpc.condensed import CondensedRti
+from ssmm_pin.control.nmpc.condensing import QpData, StageLinearization
 from ssmm_pin.control.nmpc.controller import NmpcController
+from ssmm_pin.control.nmpc.corrections import SocResult
+from ssmm_pin.control.nmpc.iterations import EarlyStoppedRti, Sqp
 from ssmm_pin.control.nmpc.linearization import QpFunctions, dynamics_linearization, qp_functions, rk4_transfer
+from ssmm_pin.control.nmpc.nlp import NlpSolver
 from ssmm_pin.control.nmpc.ocp import Ocp
 from ssmm_pin.control.nmpc.params import (
     CONDENSED,
@@ -58,12 +68,15 @@ from ssmm_pin.control.nmpc.params import (
     arm_weights,
     passivity_mode,
 )
-from ssmm_pin.control.nmpc.solvers import CondensedRti, EarlyStoppedRti, NlpSolver, Solution, SparseRti, Sqp
+from ssmm_pin.control.nmpc.proxqp import PROXQP, ProxQpSettings
+from ssmm_pin.control.nmpc.results import NmpcStats, Plan, Solution
+from ssmm_pin.control.nmpc.sparse import SparseRti
 
 __all__ = [
     "CONDENSED",
     "PASSIVITY_EPS",
     "PASSIVITY_MODES",
+    "PROXQP",
     "QP_SOLVERS",
     "Q_POS_3R",
     "Q_U_3R",
@@ -75,11 +88,17 @@ __all__ = [
     "NlpSolver",
     "NmpcController",
     "NmpcParams",
+    "NmpcStats",
     "Ocp",
+    "Plan",
+    "ProxQpSettings",
+    "QpData",
     "QpFunctions",
+    "SocResult",
     "Solution",
     "SparseRti",
     "Sqp",
+    "StageLinearization",
     "arm_weights",
     "passivity_mode",
     "dynamics_linearization",

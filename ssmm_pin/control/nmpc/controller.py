@@ -1,4 +1,4 @@
-"""The NMPC controller: warm start, solve, fallback, stats (the controller contract)."""
+"""The NMPC controller: warm start, solve, fallback, statistics (the controller contract)."""
 
 from __future__ import annotations
 
@@ -7,10 +7,14 @@ import time
 import numpy as np
 
 from ssmm_pin.control.base import Command, Controller
+from ssmm_pin.control.nmpc.condensed import CondensedRti
+from ssmm_pin.control.nmpc.iterations import EarlyStoppedRti, Sqp
 from ssmm_pin.control.nmpc.linearization import qp_functions
+from ssmm_pin.control.nmpc.nlp import NlpSolver
 from ssmm_pin.control.nmpc.ocp import Ocp
 from ssmm_pin.control.nmpc.params import CONDENSED, PASSIVITY_EPS, QP_SOLVERS, NmpcParams
-from ssmm_pin.control.nmpc.solvers import CondensedRti, EarlyStoppedRti, NlpSolver, Solution, SparseRti, Sqp
+from ssmm_pin.control.nmpc.results import NmpcStats, Plan, Solution
+from ssmm_pin.control.nmpc.sparse import SparseRti
 from ssmm_pin.dynamics.codegen import BufferedFunction
 from ssmm_pin.dynamics.prediction import NominalModel, NominalModelParams
 from ssmm_pin.errors import ControllerError
@@ -121,11 +125,10 @@ class NmpcController(Controller):
         w.append(x)
         return np.concatenate(w)
 
-    def plan(self, t: float, x0: np.ndarray, reference) -> tuple[np.ndarray, dict]:
-        """Solve the OCP from state ``x0`` at time ``t`` [s]; returns (u_0, stats). Never returns a
-        NaN. Stats: ``solve_time`` [s] (the whole step: parameters, warm start, solve),
-        ``failed``, ``iterations``, ``status``, the solver's extras, ``passivity_max`` [J] and
-        ``passivity_active`` (the plan's passivity rows within ``ACTIVE_ROW_TOL`` of their bound
+    def plan(self, t: float, x0: np.ndarray, reference) -> Plan:
+        """Solve the OCP from state ``x0`` at time ``t`` [s]: the :class:`Plan` (its ``u`` never
+        NaN), with :class:`NmpcStats` (``solve_time``: the whole step, parameters, warm start and
+        solve; ``passivity_active`` counts the plan's rows within ``ACTIVE_ROW_TOL`` of their bound
         or past it)."""
         start = time.perf_counter()
         pvec, ref_rows = self.ocp.parameters(t, x0, reference)
@@ -144,18 +147,14 @@ class NmpcController(Controller):
             self._w = None
         self.last_plan, self.last_solution = w, sol
         u = self.saturate(self.ocp.first_input(w))
-        stats = {
-            "solve_time": elapsed,
-            "failed": failed,
-            "iterations": sol.iterations,
-            "status": sol.status,
-            **sol.extras,
-        }
+        passivity = {}
         if self._passivity is not None:
             rows = self.passivity_rows(w, pvec)
-            stats["passivity_max"] = float(np.max(rows))
-            stats["passivity_active"] = int(np.count_nonzero(rows >= PASSIVITY_EPS - ACTIVE_ROW_TOL))
-        return u, stats
+            passivity = {
+                "passivity_max": float(np.max(rows)),
+                "passivity_active": int(np.count_nonzero(rows >= PASSIVITY_EPS - ACTIVE_ROW_TOL)),
+            }
+        return Plan(u, w, NmpcStats.of(sol, elapsed, failed, **passivity))
 
     def passivity_rows(self, w: np.ndarray, pvec: np.ndarray) -> np.ndarray:
         """The NLP's passivity rows at the plan ``w`` [J] (N energy rows, or the one error row;
@@ -168,5 +167,5 @@ class NmpcController(Controller):
 
     def step(self, t, measurement, reference) -> Command:
         x0 = self.model.state(measurement.q, measurement.v)
-        u, stats = self.plan(t, x0, reference)
-        return Command(u_n=u, u_c=np.zeros_like(u), u=u, stats=stats)
+        plan = self.plan(t, x0, reference)
+        return Command(u_n=plan.u, u_c=np.zeros_like(plan.u), u=plan.u, stats=plan.stats)

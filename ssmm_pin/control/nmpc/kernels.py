@@ -3,7 +3,7 @@
 CasADi generates scalar straight-line C from SX: a dense product of small matrices compiles to
 one scalar multiply-add per entry, which no compiler vectorizes. :func:`condensing_columns` and
 :func:`condensing_backward` are the condensing's two sweeps
-(:func:`~ssmm_pin.control.nmpc.linearization.condensed_qp`) as plain loops over contiguous columns
+(:func:`~ssmm_pin.control.nmpc.condensing.condensed_qp`) as plain loops over contiguous columns
 (the matrix products written as column updates), which ``gcc -O3 -march=native`` turns into SIMD
 code. Their SX twins in ``condensed_qp`` stay the reference (and what runs
 interpreted); the two are tested equal.

@@ -236,8 +236,8 @@ class Ocp:
         self.constraints = ca.Function("constraints", [W, P], [self.G], ["w", "p"], ["g"])
         # The NLP's passivity rows at a plan (x_{k+1} = F(x_k, u_k): the energy balance of the
         # plan's inputs on the nominal model): what the stats report.
-        # Both call the step (MX) rather than inline it: expanded, the N rows were 533 000 lines of
-        # generated C for z1's arm, a third of its NMPC's source and of its compile time.
+        # Both call the step (MX) rather than inline it: expanded, the N rows were a large share of
+        # the NMPC's generated C and of its compile time (docs/design/rti.md).
         self.passivity_stage = self.passivity_rows = self.error_stage = None
         if p.passivity == "error":
             self.error_stage = self.error_row

@@ -21,12 +21,13 @@ import os
 import subprocess
 import sys
 import threading
+from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-from ssmm_pin.control.base import Command, Controller
+from ssmm_pin.control.base import Command, Controller, StepStats
 from ssmm_pin.control.nmpc.linearization import FAST_CFLAGS
 from ssmm_pin.dynamics.cache import cache_root, entry_lock
 from ssmm_pin.dynamics.codegen import compiled_library
@@ -201,6 +202,17 @@ class PeerProcess:
         self.close()
 
 
+@dataclass(frozen=True)
+class PeerStats(StepStats):
+    """One step of a peer solver (:class:`PeerController`): ``model_time`` [s] (in the peers'
+    Python action models, wall time), ``converged``, ``cpu_time`` [s] (the peers' process's CPU
+    time of the step)."""
+
+    model_time: float = 0.0
+    converged: bool = False
+    cpu_time: float = 0.0
+
+
 class PeerController(Controller):
     """One peer solver (a name of :data:`SOLVERS`) as a controller: the same parameters and
     references as our NMPC ``ctrl`` builds (``Ocp.parameters``, ``u_ref``), the plan in the
@@ -231,9 +243,9 @@ class PeerController(Controller):
         failed = bool(out["failed"])
         self.failures += failed
         u = self.saturate(urefs[0] if failed else out["u"])
-        stats = {
-            "solve_time": out["time"],
-            "failed": failed,
+        stats = PeerStats(
+            solve_time=out["time"],
+            failed=failed,
             **{k: out[k] for k in ("iterations", "model_time", "converged", "cpu_time")},
-        }
+        )
         return Command(u_n=u, u_c=np.zeros_like(u), u=u, stats=stats)

@@ -9,6 +9,7 @@ loop holds the interpreter.
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 
@@ -73,7 +74,7 @@ class TakingTurns(Controller):
         cpu = time.thread_time()
         cmd = self.inner.step(t, measurement, reference)
         cpu = time.thread_time() - cpu
-        self.log.append({"cpu_time": cpu, **cmd.stats})
+        self.log.append({"cpu_time": cpu, **dataclasses.asdict(cmd.stats)})
         return cmd
 
 

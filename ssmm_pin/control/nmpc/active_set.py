@@ -1,0 +1,112 @@
+"""The condensed QP solved on a predicted active set: equality-constrained QPs on ``H``'s
+Cholesky factor, checked against the QP's KKT conditions, with ProxQP as the fallback.
+
+:func:`solve_qp` is the QP solve of the condensed RTI; :class:`ActiveSetSystem` is the direct
+solve its passivity corrections repeat on a fixed set of active rows.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ssmm_pin.control.nmpc.cholesky import Factor, cho_solve
+from ssmm_pin.control.nmpc.proxqp import DenseProxQp
+from ssmm_pin.control.nmpc.qp import ACTIVE_TOL, FEAS_TOL, PREDICTED, DenseQp, QpResult, WorkingSet
+
+#: Changes of a start's active set (one constraint in or out) before ProxQP solves the QP.
+ACTIVE_SET_CHANGES = 4
+
+
+def solve_qp(qp: DenseQp, guess: WorkingSet, proxqp: DenseProxQp, hi: np.ndarray | None = None) -> QpResult:
+    """``qp`` (upper row bounds ``hi``, else its own) from the active set ``guess``, then from no
+    active constraint: each start is amended up to ``ACTIVE_SET_CHANGES`` times (the most violated
+    constraint joins, or the constraint with the most wrongly signed multiplier leaves) until it is
+    the QP's KKT point; else by ``proxqp``."""
+    hi = qp.hi if hi is None else hi
+    if qp.factor is not None:
+        tried = set()
+        for ws in dict.fromkeys((guess, ())):
+            for _ in range(ACTIVE_SET_CHANGES + 1):
+                if ws in tried:
+                    break
+                tried.add(ws)
+                result, ws = on_working_set(qp, ws, hi)
+                if result is not None:
+                    return result
+    return proxqp.solve(qp, hi)
+
+
+def on_working_set(qp: DenseQp, ws: WorkingSet, hi: np.ndarray) -> tuple[QpResult | None, WorkingSet]:
+    """The equality-constrained QP of the active set ``ws``: ``(result, ws)`` if it is the QP's KKT
+    point (feasible within ``FEAS_TOL``, multipliers of their sides' sign), else ``(None,
+    amended)`` with the amended active set: without the constraint of the most wrongly signed
+    multiplier, or with the most violated constraint."""
+    C, g = qp.C, qp.g
+    m, n = C.shape
+    if ws:
+        idx = np.array([j for j, _ in ws])
+        side = np.array([s for _, s in ws], dtype=float)
+        rows = idx < m
+        CW = np.zeros((idx.size, n))
+        CW[rows] = C[idx[rows]]
+        CW[~rows, idx[~rows] - m] = 1.0
+        b = np.where(side > 0, np.concatenate([hi, qp.ub])[idx], np.concatenate([qp.lo, qp.lb])[idx])
+        X = cho_solve(qp.factor, np.column_stack([g, CW.T]))
+        Hg, Y = X[:, 0], X[:, 1:]
+        try:
+            zW = np.linalg.solve(CW @ Y, -(b + CW @ Hg))
+        except np.linalg.LinAlgError:  # dependent constraints
+            return None, ()
+        signed = side * zW
+        if np.any(signed < -ACTIVE_TOL):
+            drop = int(np.argmin(signed))
+            return None, ws[:drop] + ws[drop + 1 :]
+        du = -Hg - Y @ zW
+    else:
+        du = -cho_solve(qp.factor, g)
+    if not np.isfinite(du.sum()):
+        return None, ()
+    excess = qp.excess(du, hi)
+    worst = int(np.argmax(excess))
+    if excess[worst] > FEAS_TOL:
+        j = worst % (m + n)
+        return None, tuple(sorted((*ws, (j, 1 if worst < m + n else -1))))
+    z = np.zeros(m + n)
+    if ws:
+        z[idx] = zW
+    return QpResult(du, z, PREDICTED), ws
+
+
+class ActiveSetSystem:
+    """The QP's rows ``active`` as equalities, ready for repeated solves with moving bounds.
+
+    Computed once per active set from ``H``'s Cholesky factor: ``H^-1 g``, ``Y = H^-1 C_A^T``,
+    ``S = C_A Y`` and ``C_A H^-1 g``; the inverses of ``S``'s principal blocks are cached as they
+    are needed.
+    """
+
+    def __init__(self, factor: Factor, g: np.ndarray, C: np.ndarray, active: np.ndarray):
+        X = cho_solve(factor, np.column_stack([g, C[active].T]))
+        self.Hg, self.Y = X[:, 0], X[:, 1:]
+        CA = C[active]
+        self.S, self.CAHg = CA @ self.Y, CA @ self.Hg
+        self._inverses: dict[tuple, np.ndarray] = {}
+
+    def step(self, b_active: np.ndarray) -> np.ndarray | None:
+        """``argmin 1/2 du^T H du + g^T du`` with the active rows as equalities ``C_A du = b_A``;
+        while a multiplier is negative, the row with the most negative one leaves. ``None`` if a
+        block of ``S`` is singular."""
+        keep = np.arange(len(b_active))
+        while keep.size:
+            key = tuple(keep)
+            if key not in self._inverses:
+                try:
+                    self._inverses[key] = np.linalg.inv(self.S[np.ix_(keep, keep)])
+                except np.linalg.LinAlgError:
+                    return None
+            # multipliers of C_A du <= b_A (>= 0 when the row holds the step back)
+            lam = self._inverses[key] @ -(b_active[keep] + self.CAHg[keep])
+            if np.all(lam >= 0.0):
+                return -self.Hg - self.Y[:, keep] @ lam
+            keep = np.delete(keep, int(np.argmin(lam)))
+        return -self.Hg

@@ -1,0 +1,136 @@
+"""One RTI step on the condensed QP: a predicted active set, else proxsuite's dense ProxQP, with
+second-order corrections of the active passivity rows."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ssmm_pin.control.nmpc.active_set import solve_qp
+from ssmm_pin.control.nmpc.condensing import INFINITY, QpData
+from ssmm_pin.control.nmpc.corrections import PassivityCorrections, StepRows
+from ssmm_pin.control.nmpc.linearization import QpFunctions
+from ssmm_pin.control.nmpc.proxqp import PROXQP, DenseProxQp
+from ssmm_pin.control.nmpc.qp import DenseQp, WorkingSet, working_set
+from ssmm_pin.control.nmpc.results import Solution, non_finite
+from ssmm_pin.dynamics.codegen import BufferedFunction
+
+#: Hessian of the soft error row's slack [1/J^2] (keeps the QP's Hessian positive definite; the
+#: slack's cost is its L1 penalty).
+SLACK_HESSIAN = 1e-3
+
+
+class CondensedRti:
+    """One RTI step on the condensed QP: a predicted active set, else proxsuite's dense ProxQP.
+
+    The QP is first solved on the active set of the previous step's QP (then on no active
+    constraint): one Cholesky factorization of ``H`` (LAPACK) and the equality-constrained QP of
+    that set (:func:`~ssmm_pin.control.nmpc.active_set.solve_qp`). Its solution is taken only if it
+    is the QP's KKT point: every bound and row holds (``FEAS_TOL``) and every multiplier has the
+    sign of its side. Otherwise ProxQP (warm-started) solves the QP. On this OCP the active set
+    rarely changes from one control step to the next, so ProxQP runs in few of the steps
+    (:attr:`Solution.qp_iterations` is 0 for a predicted one); both give the same solution, to
+    ProxQP's tolerance (tested).
+
+    With ``passivity="error"`` the QP's last row is the first input's error row; when soft
+    (``error_penalty`` finite), the QP gains a slack ``s >= 0`` on it (``row - s <= eps``) with
+    the cost ``error_penalty s + SLACK_HESSIAN s^2 / 2`` (an exact penalty: the hard row's
+    solution whenever its multiplier is below the penalty); :attr:`Solution.error_slack` [J] is
+    the slack of the step.
+
+    After a step in which a passivity row is active, that row's bound is shifted by its
+    linearization error at the new plan and the QP re-solved with the same Hessian and rows, up to
+    ``params.passivity_soc`` times (:mod:`~ssmm_pin.control.nmpc.corrections`): without it the step
+    chatters under disturbance (the rows are concave in u: their tangent cuts off the optimum).
+
+    Attributes:
+        proxqp: the :class:`~ssmm_pin.control.nmpc.proxqp.DenseProxQp` of the QPs not solved on
+            their predicted active set (kept from step to step).
+        working: the active set of the last QP.
+    """
+
+    def __init__(self, ocp, functions: QpFunctions):
+        self.ocp, self.params = ocp, ocp.params
+        self.qp_data = BufferedFunction(functions.qp)
+        self.states = BufferedFunction(functions.states)
+        self.passivity_stage = (
+            BufferedFunction(functions.passivity_stage) if functions.passivity_stage is not None else None
+        )
+        self.error_stage = BufferedFunction(functions.error_stage) if functions.error_stage is not None else None
+        #: Passivity rows at the end of the QP's rows: N energy rows, or the one error row.
+        self.n_passivity = {"energy": ocp.N, "error": 1}.get(self.params.passivity, 0)
+        self.soft = self.error_stage is not None and np.isfinite(self.params.error_penalty)
+        self.proxqp = DenseProxQp(PROXQP)
+        self.reset()
+
+    def reset(self) -> None:
+        self.proxqp.reset()
+        #: The active set of the last QP: ((constraint, side), ...), constraints numbered as
+        #: ProxQP's multipliers ``z`` (rows, then the box on ``du``), side +1 upper, -1 lower.
+        self.working: WorkingSet = ()
+
+    def linearize(self, w0: np.ndarray, pvec: np.ndarray) -> QpData:
+        """The condensed QP's data at the plan ``w0`` (views of buffers the next call overwrites)."""
+        return QpData(*self.qp_data(w0, pvec))
+
+    def plan_of_step(self, w0: np.ndarray, pvec: np.ndarray, du: np.ndarray, dx: np.ndarray) -> np.ndarray:
+        """The plan ``w0 + dw`` of a condensed QP step ``du`` whose states move by ``dx``
+        (:attr:`states`)."""
+        N, nx, nu, nz = self.ocp.N, self.ocp.nx, self.ocp.nu, self.ocp.nz
+        w = w0.copy()
+        Zw = w[: N * nz].reshape(N, nz)
+        Zw[:, nx:] += du[: N * nu].reshape(N, nu)
+        Zw[1:, :nx] += dx[: (N - 1) * nx].reshape(N - 1, nx)
+        w[-nx:] += dx[-nx:]
+        w[:nx] = pvec[:nx]
+        return w
+
+    def solve(self, w0: np.ndarray, pvec: np.ndarray) -> Solution:
+        data = self.linearize(w0, pvec)
+        nU = self.ocp.N * self.ocp.nu
+        dx_of = lambda du: self.states(data.A, data.B, data.c, du[:nU])[0]  # noqa: E731
+        if not data.finite():
+            return non_finite(w0)
+        qp = self.dense_qp(data)
+        first = solve_qp(qp, self.working, self.proxqp)
+        du, found, socs, settled = first.du, first.found, 0, True
+        if found:
+            self.working = working_set(first.z)
+            if self.n_passivity and self.params.passivity_soc:
+                rows = StepRows(self.ocp, self.passivity_stage, self.error_stage, w0, pvec)
+                soc = PassivityCorrections(
+                    qp, self.proxqp, rows, dx_of, self.n_passivity, nU, self.params.passivity_soc
+                ).run(du, first.z)
+                du, socs, found, settled = soc.du, soc.corrections, soc.found, soc.settled
+        else:
+            du = np.zeros_like(qp.g)
+        return Solution(
+            self.plan_of_step(w0, pvec, du, dx_of(du)),
+            found,
+            first.status,
+            1,
+            qp_iterations=first.iterations,
+            socs=socs,
+            settled=settled,
+            error_slack=float(du[nU]) if self.soft else 0.0,
+        )
+
+    def dense_qp(self, data: QpData) -> DenseQp:
+        """The QP of ``data`` in ProxQP's row-major layout, with the error row's slack when soft."""
+        # Row-major views, as ProxQP stores its matrices (H is symmetric: H.T is H).
+        H, g, C, lb, ub = data.H.T, data.g, data.C_T.T, data.lb, data.ub
+        if self.soft:
+            H, g, C, lb, ub = self.with_slack(H, g, C, lb, ub, self.params.error_penalty)
+        return DenseQp(H, g, C, data.lo, data.hi, lb, ub)
+
+    @staticmethod
+    def with_slack(H, g, C, lb, ub, penalty: float) -> tuple:
+        """The QP with a slack ``s >= 0`` on its last row (``C_last du - s``), of cost ``penalty s
+        + SLACK_HESSIAN s^2 / 2``: ``(H, g, C, lb, ub)`` of the variables ``[du, s]``."""
+        n, m = H.shape[0], C.shape[0]
+        Hs = np.zeros((n + 1, n + 1))
+        Hs[:n, :n] = H
+        Hs[n, n] = SLACK_HESSIAN
+        Cs = np.zeros((m, n + 1))
+        Cs[:, :n] = C
+        Cs[m - 1, n] = -1.0
+        return Hs, np.append(g, penalty), Cs, np.append(lb, 0.0), np.append(ub, INFINITY)

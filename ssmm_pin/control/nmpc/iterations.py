@@ -1,0 +1,69 @@
+"""How many SQP steps a control step takes: the real-time iteration with an early stop, and the
+SQP iterated to convergence. Each wraps a one-step solver (``step.solve(w, p) -> Solution``:
+:class:`~ssmm_pin.control.nmpc.condensed.CondensedRti` or
+:class:`~ssmm_pin.control.nmpc.sparse.SparseRti`)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ssmm_pin.control.nmpc.results import Solution
+
+
+def step_size(ocp, w_new: np.ndarray, w_old: np.ndarray) -> float:
+    """The largest change of the plan, scaled by ``ocp.w_scale`` (states as they are, inputs by
+    their bounds): what "rti" and "sqp" compare with ``rti_step_tol`` and ``sqp_tol``."""
+    return float(np.max(np.abs(w_new - w_old) / ocp.w_scale))
+
+
+class _Iterations:
+    """SQP steps of the one-step solver ``step`` on ``ocp`` (subclasses say how many)."""
+
+    def __init__(self, ocp, step):
+        self.ocp, self.step = ocp, step
+
+    def reset(self) -> None:
+        self.step.reset()
+
+
+class EarlyStoppedRti(_Iterations):
+    """The real-time iteration: one SQP step (``step.solve``) per control step, and another, up to
+    ``params.rti_max_iter`` in all, only while the last one did not converge enough: its passivity
+    corrections did not settle, or its step (scaled by ``ocp.w_scale``) was larger than
+    ``params.rti_step_tol`` (an SQP with an early stop: a further iteration runs where the slip the
+    model does not know moves the plan most; see docs/design/rti.md)."""
+
+    def solve(self, w: np.ndarray, pvec: np.ndarray) -> Solution:
+        p = self.ocp.params
+        sol, socs, it = self.step.solve(w, pvec), 0, 1
+        while True:
+            socs += sol.socs
+            if not sol.found or it >= p.rti_max_iter:
+                break
+            size = step_size(self.ocp, sol.w, w)
+            if sol.settled and size <= p.rti_step_tol:
+                break
+            w = sol.w
+            sol = self.step.solve(w, pvec)
+            it += 1
+        return replace(sol, iterations=it, socs=socs)
+
+
+class Sqp(_Iterations):
+    """Gauss-Newton SQP: an RTI step (``step.solve``) repeated until the step, scaled by
+    ``ocp.w_scale``, is below ``params.sqp_tol``, at most ``params.max_iter`` times."""
+
+    def solve(self, w: np.ndarray, pvec: np.ndarray) -> Solution:
+        p = self.ocp.params
+        sol, size = None, float("inf")
+        for it in range(1, p.max_iter + 1):
+            sol = self.step.solve(w, pvec)
+            if not sol.found:
+                return replace(sol, w=w, iterations=it)
+            size = step_size(self.ocp, sol.w, w)
+            w = sol.w
+            if size < p.sqp_tol:
+                return replace(sol, iterations=it, step=size)
+        return replace(sol, w=w, found=False, status="iteration limit", iterations=p.max_iter, step=size)

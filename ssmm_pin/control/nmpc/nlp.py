@@ -1,0 +1,75 @@
+"""The whole NLP by ``casadi.nlpsol`` (IPOPT, FATROP, sqpmethod)."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ssmm_pin.control.nmpc.proxqp import PROXQP
+from ssmm_pin.control.nmpc.results import Solution
+
+
+class NlpSolver:
+    """The whole NLP by ``casadi.nlpsol`` (``params.solver``: ipopt, fatrop, sqpmethod), with the
+    constraint multipliers of the last success as the next warm start."""
+
+    def __init__(self, ocp):
+        self.ocp = ocp
+        self.nlp = ca.nlpsol("nmpc_nlp", ocp.params.solver, ocp.nlp, self.options(ocp))
+        self.lam_g = None
+
+    @staticmethod
+    def options(ocp) -> dict:
+        """Options of ``nlpsol`` for ``ocp.params.solver``."""
+        p = ocp.params
+        common = {"expand": True, "print_time": False, "error_on_fail": False}
+        if p.solver == "ipopt":
+            return {
+                **common,
+                "ipopt": {
+                    "print_level": 0,
+                    "max_iter": p.max_iter,
+                    "tol": 1e-6,
+                    "sb": "yes",
+                    "warm_start_init_point": "yes",
+                    "mu_init": 1e-3,
+                },
+            }
+        if p.solver == "fatrop":
+            return {
+                **common,
+                "structure_detection": "auto",
+                "equality": [bool(lo == hi) for lo, hi in zip(ocp.lbg, ocp.ubg)],
+                "fatrop": {"print_level": 0, "max_iter": p.max_iter},
+            }
+        return {
+            **common,
+            "qpsol": "proxqp",
+            "max_iter": p.max_iter,
+            "print_header": False,
+            "print_iteration": False,
+            "print_status": False,
+            "qpsol_options": {"error_on_fail": False, "proxqp": PROXQP.casadi_options()},
+            "convexify_strategy": "regularize",
+        }
+
+    def reset(self) -> None:
+        self.lam_g = None
+
+    def solve(self, w0: np.ndarray, pvec: np.ndarray) -> Solution:
+        o = self.ocp
+        sol = self.nlp(
+            x0=w0,
+            p=pvec,
+            lbx=o.lbx,
+            ubx=o.ubx,
+            lbg=o.lbg,
+            ubg=o.ubg,
+            **({} if self.lam_g is None else {"lam_g0": self.lam_g}),
+        )
+        st = self.nlp.stats()
+        w = np.asarray(sol["x"]).ravel()
+        found = bool(st.get("success", False)) and bool(np.isfinite(w.sum()))
+        if found:
+            self.lam_g = np.asarray(sol["lam_g"]).ravel()
+        return Solution(w, found, st.get("return_status", ""), int(st.get("iter_count", -1)))
