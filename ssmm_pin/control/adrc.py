@@ -244,7 +244,9 @@ class RobustNmpcController(Controller):
         # The ancillary loop first: it (re)synchronizes the nominal state, from which the NMPC
         # plans; the NMPC input drives the nominal model, the ADRC pulls the robot onto it.
         u_c = self.adrc.compensation(measurement)
-        x0 = self.adrc.x_nom if self.plan_from_nominal else self.nmpc.model.state(measurement.q, measurement.v)
+        x0 = self.nmpc.model.state(measurement.q, measurement.v)
+        if self.plan_from_nominal and self.adrc.x_nom is not None:  # x_nom: set by compensation()
+            x0 = self.adrc.x_nom
         plan = self.nmpc.plan(t, x0, reference)
         u_n = plan.u
         u = self.saturate(u_n + u_c)

@@ -27,6 +27,7 @@ reproduces the measured motion, and the NMPC's plan tracks the reference on the 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import casadi as ca
@@ -83,6 +84,7 @@ class InputDisturbanceObserver:
         self.offset_idx = np.array([model.names.index(f"input_offset.{n}") for n in robot.input_names])
         self.gain = np.array([params.gain[0]] * 2 + [params.gain[1]] * robot.n_arm)
         self.limit = params.max_offset * robot.input_limits
+        self._dyn: Callable[[np.ndarray, np.ndarray, np.ndarray], list[np.ndarray]]
         if nmpc.functions is not None:  # the RTI's compiled step and input sensitivities, on buffers
             from ssmm_pin.dynamics.codegen import BufferedFunction
 
@@ -99,7 +101,7 @@ class InputDisturbanceObserver:
 
     def reset(self) -> None:
         self.d = np.zeros(self.nu)
-        self._last = None
+        self._last: tuple[np.ndarray, np.ndarray] | None = None
 
     def update(self, x: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """The estimate after measuring ``x = [q, v]``; ``theta`` is what the last step predicted
@@ -138,7 +140,6 @@ class OffsetFreeNmpc(NmpcController):
     ):
         if not isinstance(offset_free, OffsetFreeParams):
             raise ControllerError(f"offset_free: needs OffsetFreeParams, got {type(offset_free).__name__}")
-        self.observer = None
         super().__init__(robot, params, model_values=model_values)
         self.theta_model = self.model.theta_value.copy()
         self.observer = InputDisturbanceObserver(self, offset_free)
@@ -146,8 +147,9 @@ class OffsetFreeNmpc(NmpcController):
 
     def reset(self) -> None:
         super().reset()
-        if self.observer is not None:
-            self.observer.reset()
+        observer = getattr(self, "observer", None)  # None while NmpcController.__init__ resets
+        if observer is not None:
+            observer.reset()
             self.set_theta(self.theta_model)
 
     def step(self, t, measurement, reference) -> Command:

@@ -41,7 +41,9 @@ def on_working_set(qp: DenseQp, ws: WorkingSet, hi: np.ndarray) -> tuple[QpResul
     point (feasible within ``FEAS_TOL``, multipliers of their sides' sign), else ``(None,
     amended)`` with the amended active set: without the constraint of the most wrongly signed
     multiplier, or with the most violated constraint."""
-    C, g = qp.C, qp.g
+    C, g, factor = qp.C, qp.g, qp.factor
+    if factor is None:  # no equality-constrained QP without H's factor
+        return None, ()
     m, n = C.shape
     if ws:
         idx = np.array([j for j, _ in ws])
@@ -51,7 +53,7 @@ def on_working_set(qp: DenseQp, ws: WorkingSet, hi: np.ndarray) -> tuple[QpResul
         CW[rows] = C[idx[rows]]
         CW[~rows, idx[~rows] - m] = 1.0
         b = np.where(side > 0, np.concatenate([hi, qp.ub])[idx], np.concatenate([qp.lo, qp.lb])[idx])
-        X = cho_solve(qp.factor, np.column_stack([g, CW.T]))
+        X = cho_solve(factor, np.column_stack([g, CW.T]))
         Hg, Y = X[:, 0], X[:, 1:]
         try:
             zW = np.linalg.solve(CW @ Y, -(b + CW @ Hg))
@@ -63,7 +65,7 @@ def on_working_set(qp: DenseQp, ws: WorkingSet, hi: np.ndarray) -> tuple[QpResul
             return None, ws[:drop] + ws[drop + 1 :]
         du = -Hg - Y @ zW
     else:
-        du = -cho_solve(qp.factor, g)
+        du = -cho_solve(factor, g)
     if not np.isfinite(du.sum()):
         return None, ()
     excess = qp.excess(du, hi)

@@ -9,10 +9,12 @@ from ssmm_pin.control.nmpc.active_set import solve_qp
 from ssmm_pin.control.nmpc.condensing import INFINITY, QpData
 from ssmm_pin.control.nmpc.corrections import PassivityCorrections, StepRows
 from ssmm_pin.control.nmpc.linearization import QpFunctions
+from ssmm_pin.control.nmpc.params import CONDENSED
 from ssmm_pin.control.nmpc.proxqp import PROXQP, DenseProxQp
 from ssmm_pin.control.nmpc.qp import DenseQp, WorkingSet, working_set
 from ssmm_pin.control.nmpc.results import Solution, non_finite
 from ssmm_pin.dynamics.codegen import BufferedFunction
+from ssmm_pin.errors import ControllerError
 
 #: Hessian of the soft error row's slack [1/J^2] (keeps the QP's Hessian positive definite; the
 #: slack's cost is its L1 penalty).
@@ -50,6 +52,8 @@ class CondensedRti:
 
     def __init__(self, ocp, functions: QpFunctions):
         self.ocp, self.params = ocp, ocp.params
+        if functions.states is None:
+            raise ControllerError(f"CondensedRti: needs the condensed QP's functions (qp_solver='{CONDENSED}')")
         self.qp_data = BufferedFunction(functions.qp)
         self.states = BufferedFunction(functions.states)
         self.passivity_stage = (
@@ -92,8 +96,11 @@ class CondensedRti:
             return non_finite(w0)
         qp = self.dense_qp(data)
         first = solve_qp(qp, self.working, self.proxqp)
-        du, found, socs, settled = first.du, first.found, 0, True
-        if found:
+        socs, settled = 0, True
+        if first.du is None or first.z is None:
+            du, found = np.zeros_like(qp.g), False
+        else:
+            du, found = first.du, True
             self.working = working_set(first.z)
             if self.n_passivity and self.params.passivity_soc:
                 rows = StepRows(self.ocp, self.passivity_stage, self.error_stage, w0, pvec)
@@ -101,8 +108,6 @@ class CondensedRti:
                     qp, self.proxqp, rows, dx_of, self.n_passivity, nU, self.params.passivity_soc
                 ).run(du, first.z)
                 du, socs, found, settled = soc.du, soc.corrections, soc.found, soc.settled
-        else:
-            du = np.zeros_like(qp.g)
         return Solution(
             self.plan_of_step(w0, pvec, du, dx_of(du)),
             found,

@@ -58,7 +58,10 @@ class NmpcController(Controller):
             values=model_values,
         )
         self.ocp = Ocp(robot, self.model, params)
-        self._step_buf, self.codegen, self.functions = None, False, None
+        self._step_buf: BufferedFunction | None = None
+        self.codegen, self.functions = False, None
+        self.rti: CondensedRti | SparseRti | None = None
+        self.solver: EarlyStoppedRti | Sqp | NlpSolver
         passivity_rows = self.ocp.passivity_rows
         if params.solver in QP_SOLVERS:
             functions = self.functions = qp_functions(self.ocp)
@@ -69,18 +72,17 @@ class NmpcController(Controller):
             self.rti = rti
             self.solver = EarlyStoppedRti(self.ocp, rti) if params.solver == "rti" else Sqp(self.ocp, rti)
         else:
-            self.rti = None
             self.solver = NlpSolver(self.ocp)
         self._passivity = BufferedFunction(passivity_rows) if passivity_rows is not None else None
         self.reset()
 
     # ------------------------------------------------------------------ contract
     def reset(self) -> None:
-        self._w = None
+        self._w: np.ndarray | None = None
         self.solver.reset()
         self.failures = 0
-        self.last_plan = None
-        self.last_solution = None
+        self.last_plan: np.ndarray | None = None
+        self.last_solution: Solution | None = None
 
     def set_theta(self, theta: np.ndarray) -> None:
         """Predict with the model parameters ``theta`` from the next step on (data: no new code),
@@ -117,13 +119,13 @@ class NmpcController(Controller):
                 return w
             self._w = None  # a diverged plan: start again from a rollout
         urefs = np.asarray(self.ocp.uref_map(ref_rows[:-1].T, self.model.theta_value)).T
-        w, x = [], x0.copy()
+        stages, x = [], x0.copy()
         for k in range(self.ocp.N):
             u = np.clip(urefs[k], -self.u_max, self.u_max)
-            w += [x, u]
+            stages += [x, u]
             x = self.predict(x, u)
-        w.append(x)
-        return np.concatenate(w)
+        stages.append(x)
+        return np.concatenate(stages)
 
     def plan(self, t: float, x0: np.ndarray, reference) -> Plan:
         """Solve the OCP from state ``x0`` at time ``t`` [s]: the :class:`Plan` (its ``u`` never
@@ -158,7 +160,13 @@ class NmpcController(Controller):
 
     def passivity_rows(self, w: np.ndarray, pvec: np.ndarray) -> np.ndarray:
         """The NLP's passivity rows at the plan ``w`` [J] (N energy rows, or the one error row;
-        each <= ``PASSIVITY_EPS`` when it holds)."""
+        each <= ``PASSIVITY_EPS`` when it holds).
+
+        Raises:
+            ControllerError: the OCP has no passivity rows (``params.passivity`` is false).
+        """
+        if self._passivity is None:
+            raise ControllerError("passivity_rows: the OCP has none (nmpc.passivity is false)")
         return np.asarray(self._passivity(w, pvec)[0]).ravel().copy()
 
     def passivity_residual(self, w: np.ndarray, pvec: np.ndarray) -> float:

@@ -132,7 +132,7 @@ class PassivityCorrections:
                 du = step
                 continue
             result = solve_qp(self.qp, working_set(z), self.proxqp, self.hi)  # the active set changes
-            if not result.found:
+            if result.du is None or result.z is None:
                 return SocResult(du, self.corrections, False, False)
             du, z = result.du, result.z
             active, direct = self.active_rows(z)
@@ -171,9 +171,12 @@ class PassivityCorrections:
     def direct_step(self, active: np.ndarray) -> np.ndarray | None:
         """The QP's step with the ``active`` rows as equalities at their shifted bounds, if it holds
         every bound and row; else ``None``."""
+        factor = self.qp.factor
+        if factor is None:
+            return None
         key = tuple(active)
         if key not in self.systems:
-            self.systems[key] = ActiveSetSystem(self.qp.factor, self.qp.g, self.qp.C, active)
+            self.systems[key] = ActiveSetSystem(factor, self.qp.g, self.qp.C, active)
         step = self.systems[key].step(self.hi[active])
         if step is not None and not self.qp.feasible(step, self.hi):
             return None

@@ -57,7 +57,6 @@ class Sqp(_Iterations):
 
     def solve(self, w: np.ndarray, pvec: np.ndarray) -> Solution:
         p = self.ocp.params
-        sol, size = None, float("inf")
         for it in range(1, p.max_iter + 1):
             sol = self.step.solve(w, pvec)
             if not sol.found:

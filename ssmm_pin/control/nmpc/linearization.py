@@ -243,8 +243,8 @@ def sparse_qp(lin: StageLinearization, N: int, nx: int, nu: int) -> ca.Function:
     u_k)`` (so that it involves stage k only; equal at a closed gap); ``x_0`` is fixed by its
     bounds."""
     nz = nx + nu
-    energy = lin.energy is not None
-    ng = 1 if energy else 0
+    energy = lin.energy
+    ng = 1 if energy is not None else 0
     Hs, As, Bs = lin.hessians, lin.A, lin.B
     H = ca.diagcat(*[Hs[:, k * nz : (k + 1) * nz] for k in range(N)], lin.terminal_hessian)
     gvec = ca.vertcat(ca.vec(lin.gradients), lin.terminal_gradient)
@@ -253,12 +253,12 @@ def sparse_qp(lin: StageLinearization, N: int, nx: int, nu: int) -> ca.Function:
     for k in range(N):
         left, right = k * nz, N * nz + nx - (k + 1) * nz - nx
         blk = ca.horzcat(-As[:, k * nx : (k + 1) * nx], -Bs[:, k * nu : (k + 1) * nu], eye)
-        if energy:
-            blk = ca.vertcat(blk, ca.horzcat(lin.energy[1][:, k * nz : (k + 1) * nz], ca.MX(1, nx)))
+        if energy is not None:
+            blk = ca.vertcat(blk, ca.horzcat(energy[1][:, k * nz : (k + 1) * nz], ca.MX(1, nx)))
         rows.append(ca.horzcat(ca.MX(nx + ng, left), blk, ca.MX(nx + ng, right)))
         values.append(lin.x_next[:, k] - lin.steps[:, k])
-        if energy:
-            values.append(lin.energy[0][k])
+        if energy is not None:
+            values.append(energy[0][k])
     return ca.Function(
         "nmpc_qp_data",
         [lin.w, lin.p],

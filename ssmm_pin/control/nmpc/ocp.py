@@ -194,7 +194,7 @@ class Ocp:
         xs = [W[k * nz : k * nz + nx] for k in range(N + 1)]
         us = [W[k * nz + nx : (k + 1) * nz] for k in range(N)]
         refs = [P[nx + k * self.nref : nx + (k + 1) * self.nref] for k in range(N + 1)]
-        res = [self.stage_residual(xs[k], refs[k]) for k in range(N)]
+        res: list = [self.stage_residual(xs[k], refs[k]) for k in range(N)]
         res += [self.input_weights * (us[k] - self.uref(refs[k], TH)) for k in range(N)]
         res.append(self.terminal_residual(xs[N], refs[N]))
         residual = ca.vertcat(*res)

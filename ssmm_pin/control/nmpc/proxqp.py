@@ -56,28 +56,31 @@ class DenseProxQp:
         self.reset()
 
     def reset(self) -> None:
-        self.qp = None
+        self.qp: proxsuite.proxqp.dense.QP | None = None
         self._held: DenseQp | None = None
 
-    def load(self, qp: DenseQp, hi: np.ndarray) -> None:
-        """Make ``qp`` (with the upper row bounds ``hi``) the QP ProxQP holds."""
-        if self.qp is None:
-            self.qp = proxsuite.proxqp.dense.QP(qp.H.shape[0], 0, qp.C.shape[0], True)
-            self.settings.apply(self.qp.settings)
-            self.qp.init(qp.H, qp.g, None, None, qp.C, qp.lo, hi, qp.lb, qp.ub)
+    def load(self, qp: DenseQp, hi: np.ndarray) -> proxsuite.proxqp.dense.QP:
+        """Make ``qp`` (with the upper row bounds ``hi``) the QP ProxQP holds; returns ProxQP."""
+        solver = self.qp
+        if solver is None:
+            solver = self.qp = proxsuite.proxqp.dense.QP(qp.H.shape[0], 0, qp.C.shape[0], True)
+            self.settings.apply(solver.settings)
+            solver.init(qp.H, qp.g, None, None, qp.C, qp.lo, hi, qp.lb, qp.ub)
         else:
-            self.qp.update(qp.H, qp.g, None, None, qp.C, qp.lo, hi, qp.lb, qp.ub)
+            solver.update(qp.H, qp.g, None, None, qp.C, qp.lo, hi, qp.lb, qp.ub)
         self._held = qp
+        return solver
 
     def solve(self, qp: DenseQp, hi: np.ndarray | None = None) -> QpResult:
         """``qp`` with the upper row bounds ``hi`` (else its own) by ProxQP."""
         hi = qp.hi if hi is None else hi
-        if self._held is qp:
-            self.qp.update(l=qp.lo, u=hi, l_box=qp.lb, u_box=qp.ub)
+        solver = self.qp
+        if solver is not None and self._held is qp:
+            solver.update(l=qp.lo, u=hi, l_box=qp.lb, u_box=qp.ub)
         else:
-            self.load(qp, hi)
-        self.qp.solve()
-        res = self.qp.results
+            solver = self.load(qp, hi)
+        solver.solve()
+        res = solver.results
         status = res.info.status.name
         if res.info.status != proxsuite.proxqp.PROXQP_SOLVED or not np.isfinite(res.x.sum()):
             return QpResult(None, None, status, res.info.iter)
