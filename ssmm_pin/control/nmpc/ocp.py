@@ -194,7 +194,7 @@ class Ocp:
         xs = [W[k * nz : k * nz + nx] for k in range(N + 1)]
         us = [W[k * nz + nx : (k + 1) * nz] for k in range(N)]
         refs = [P[nx + k * self.nref : nx + (k + 1) * self.nref] for k in range(N + 1)]
-        res = [self.stage_residual(xs[k], refs[k]) for k in range(N)]
+        res: list = [self.stage_residual(xs[k], refs[k]) for k in range(N)]
         res += [self.input_weights * (us[k] - self.uref(refs[k], TH)) for k in range(N)]
         res.append(self.terminal_residual(xs[N], refs[N]))
         residual = ca.vertcat(*res)
@@ -236,8 +236,8 @@ class Ocp:
         self.constraints = ca.Function("constraints", [W, P], [self.G], ["w", "p"], ["g"])
         # The NLP's passivity rows at a plan (x_{k+1} = F(x_k, u_k): the energy balance of the
         # plan's inputs on the nominal model): what the stats report.
-        # Both call the step (MX) rather than inline it: expanded, the N rows were 533 000 lines of
-        # generated C for z1's arm, a third of its NMPC's source and of its compile time.
+        # Both call the step (MX) rather than inline it: expanded, the N rows were a large share of
+        # the NMPC's generated C and of its compile time (docs/design/rti.md).
         self.passivity_stage = self.passivity_rows = self.error_stage = None
         if p.passivity == "error":
             self.error_stage = self.error_row
