@@ -356,8 +356,8 @@ def sweep_run(robot, cond: dict, horizon: int, mode: str, duration: float, folde
     slack = [s.error_slack > 1e-9 for s in probe.stats]
     row["slack_steps"] = float(np.mean(slack)) if slack else 0.0
     # The constraint's rows at the returned plan (on their bound), and the corrections run.
-    row["active_steps"] = float(np.mean([s.get("passivity_active", 0) > 0 for s in probe.stats])) if slack else 0.0
-    row["soc_steps"] = float(np.mean([s.get("socs", 0) > 0 for s in probe.stats])) if slack else 0.0
+    row["active_steps"] = float(np.mean([(s.passivity_active or 0) > 0 for s in probe.stats])) if slack else 0.0
+    row["soc_steps"] = float(np.mean([s.socs > 0 for s in probe.stats])) if slack else 0.0
     row["wall_s"] = time.perf_counter() - start
     return row
 
