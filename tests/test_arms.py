@@ -280,3 +280,19 @@ def test_check_arms_runs_the_newly_mountable_arms_without_a_failed_solve(tmp_pat
     assert [r["arm"] for r in rows] == ["so100", "so101"]
     assert all(r["status"] == "ok" and r["failures"] == "0" and r["steps"] == "20" for r in rows)
     assert all(float(r["RMS base [m]"]) < 0.5 for r in rows)
+
+
+def test_ur10_limited_plans_next_to_its_joint_limits_without_a_failed_solve():
+    """The UR10 with limited joints folds to reach the arm square (elbow and wrists within 0.2 rad
+    of their +-pi limits): there the paper's energy rows are far from linear, their second-order
+    corrections diverge and a re-solve has no feasible step. That ends the corrections, not the
+    solve: the QP's own step stands. Every step of the first 0.3 s is planned."""
+    from ssmm_pin.control import make_controller
+
+    robot = ssmm_pin.load_robot(arm="ur10_limited")
+    scen = load_scenario("circle-disturbance").with_duration(5.0)  # the square's first corner switch in the horizon
+    options = scen.control.nmpc_options() | {"codegen": False}
+    ctrl = make_controller("nmpc", robot, scen.timing.control_period, **options)
+    res = run(scen.with_duration(0.3), ctrl, robot, progress=False, reference=scen.build_reference(robot))
+    assert res.metrics["solver_failures"] == 0
+    assert res.metrics["rms_position_error_b"] < 0.05

@@ -39,9 +39,10 @@ class SocResult:
     """What the corrections of one QP step did.
 
     Attributes:
-        du: the corrected step (on a failed re-solve, the last good one).
+        du: the corrected step (when a re-solve has no feasible step: of the steps so far, the one
+            whose active rows exceed eps least).
         corrections: the corrections made.
-        found: every re-solve succeeded.
+        found: a step was found: always, since the QP's own step stands when a correction fails.
         settled: the shifts settled (or no passivity row was active) within the corrections allowed.
     """
 
@@ -115,10 +116,12 @@ class PassivityCorrections:
         self.history: dict[int, tuple[float, float]] = {}  # row -> (its bound, its excess) one correction ago
         self.systems: dict[tuple, ActiveSetSystem] = {}
         self.corrections = 0
+        self.violation = 0.0  # the largest excess of the active rows over eps at the last shift [J]
 
     def run(self, du: np.ndarray, z: np.ndarray) -> SocResult:
         """The corrected step from the QP's solution ``du`` and multipliers ``z``."""
         active, direct = self.active_rows(z)
+        best, least = du, np.inf  # the step whose active rows exceed eps least, and by how much
         while True:
             if active.size == 0:
                 return SocResult(du, self.corrections, True, True)
@@ -126,6 +129,8 @@ class PassivityCorrections:
                 return SocResult(du, self.corrections, True, False)
             if self.shift_bounds(active, du) < SOC_TOL:
                 return SocResult(du, self.corrections, True, True)
+            if self.violation < least:
+                best, least = du, self.violation
             self.corrections += 1
             step = self.direct_step(active) if direct else None
             if step is not None:
@@ -133,7 +138,11 @@ class PassivityCorrections:
                 continue
             result = solve_qp(self.qp, working_set(z), self.proxqp, self.hi)  # the active set changes
             if result.du is None or result.z is None:
-                return SocResult(du, self.corrections, False, False)
+                # The corrected bounds leave no feasible step (the rows far from linear, next to
+                # other active constraints: the UR10's elbow and wrists at their limits). The
+                # corrections, a refinement, stop; the QP's own step (or a better corrected one)
+                # is still a solution of the step's QP, so the solve has not failed.
+                return SocResult(best, self.corrections, True, False)
             du, z = result.du, result.z
             active, direct = self.active_rows(z)
 
@@ -150,7 +159,7 @@ class PassivityCorrections:
         """Shift the bounds of the ``active`` rows by their linearization errors at the plan of
         ``du`` (by a secant step where a row has a trusted history); returns the largest shift."""
         C, nU, hi = self.qp.C, self.n_inputs, self.hi
-        shift = 0.0
+        shift, self.violation = 0.0, 0.0
         dx = self.states(du)
         for i in active:
             # The row's nonlinear value, its slack (if any) as in its linear model.
@@ -164,6 +173,7 @@ class PassivityCorrections:
                     if SECANT_SLOPES[0] <= slope <= SECANT_SLOPES[1]:
                         new = hi[i] - excess / slope
             self.history[i] = (hi[i], excess)
+            self.violation = max(self.violation, excess)
             shift = max(shift, abs(new - hi[i]))
             hi[i] = new
         return shift
