@@ -128,6 +128,9 @@ def test_the_registry_gives_the_arms_and_refuses_the_rest_with_reasons(capsys):
     for name in ("so100", "so101"):  # LeRobot's arms: a free flyer in the loader, a fixed-base URDF
         assert arms[name].mountable and arms[name].dof == 5 and "free flyer" in arms[name].note
     assert "gripper" in arms["so100"].tool and "gripper" in arms["so101"].tool  # below the deepest joint
+    for name, kg in (("bluevolta_bravo7_no_ee", 201), ("falcon_bravo7_gripper", 405)):  # an ROV carrying a Bravo 7
+        assert not arms[name].mountable and f"a vehicle carrying an arm: {kg} kg" in arms[name].status
+    assert arms["bravo7_no_ee"].mountable  # the same arm without its vehicle
     with pytest.raises(ArmError, match=r"'solo12' of example-robot-data cannot be mounted: floating base"):
         ssmm_pin.load_robot(arm="solo12")
     with pytest.raises(ArmError, match=r"'baxter' .* not a serial arm: the actuated joints branch"):

@@ -113,11 +113,40 @@ def registry_arms() -> dict[str, ArmInfo]:
             why = f"{len(actuated)} joint(s): an arm needs {MIN_ARM_DOF} or more (the end effector tracks a 3-D point)"
         if why is not None and flyer:
             why = flyer
+        if why is None and flyer:
+            why = _vehicle_problem(path)
         if why is None:
             why = _load_problem(path)
         info = ArmInfo(name, path, len(actuated), sum(j.type == "continuous" for j in actuated), tool, why or "ok")
         out[name] = dataclasses.replace(info, note=note if info.mountable else "")
     return out
+
+
+def _vehicle_problem(path: Path) -> str | None:
+    """None if the rigid bodies before the URDF's first joint are lighter than the skid-steer's
+    base they would sit on; else why not. A loader that floats a robot whose URDF is a fixed-base
+    serial chain floats either an arm's small base (LeRobot's so100: 1 kg) or a vehicle that
+    carries an arm (example-robot-data's BlueROV and Falcon with the Bravo 7: 201 and 405 kg)."""
+    import pinocchio as pin
+
+    from ssmm_pin.model.urdf import default_urdf_path
+
+    root = pin.buildModelFromUrdf(str(path)).inertias[0].mass  # the fixed bodies, merged into the world
+    base = _base_mass(default_urdf_path())
+    if root <= base:
+        return None
+    return (
+        f"a vehicle carrying an arm: {root:.0f} kg of rigid bodies before its first joint (its loader "
+        f"floats them), more than the {base:.0f} kg base it would be mounted on"
+    )
+
+
+@functools.cache
+def _base_mass(urdf: Path) -> float:
+    """Mass of the skid-steer's ``base_link`` in ``urdf`` [kg]."""
+    import yourdfpy
+
+    return float(yourdfpy.URDF.load(str(urdf), load_meshes=False).link_map["base_link"].inertial.mass)
 
 
 def _load_problem(path: Path) -> str | None:
