@@ -1,0 +1,143 @@
+"""The commands that run closed loops in this process: ``run`` (one controller), ``compare``
+(the four) and ``demo`` (the Quick start's comparison)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from ssmm_pin.cli.common import GAINS_HELP, failed_runs, out_folder, scenario_of
+from ssmm_pin.cli.views import html_for, live_view
+
+
+def stop_at_the_next_step() -> None:
+    """Ctrl-C and SIGTERM ask the running closed loop to stop at its next control step (a
+    ``KeyboardInterrupt`` raised inside CasADi's C code can surface as a ``SystemError``); a
+    second Ctrl-C interrupts at once."""
+    import signal
+
+    from ssmm_pin.experiments.runner import request_stop, stop_requested
+
+    def handler(signum, frame):
+        if stop_requested() and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        request_stop()
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from ssmm_pin import load_robot
+    from ssmm_pin.experiments.compare import run_one
+
+    scen = scenario_of(args)
+    out = out_folder(args, f"{scen.name}-{args.controller}")
+    robot = load_robot(arm=args.arm)
+    with live_view(args, scen, robot, [args.controller], out.parent / f"{out.name}-meshcat.log") as live:
+        res = run_one(scen, args.controller, robot, out, observer=live.observer(args.controller) if live else None)
+    html_for(args, [out])
+    print(json.dumps(res.metrics, indent=2))
+    print(f"run folder: {out}")
+    return failed_runs({args.controller: res})
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from ssmm_pin import load_robot
+    from ssmm_pin.control import CONTROLLERS
+    from ssmm_pin.experiments.compare import compare
+
+    scen = scenario_of(args)
+    out = out_folder(args, f"{scen.name}-compare")
+    robot = load_robot(arm=args.arm)
+    with live_view(args, scen, robot, list(CONTROLLERS), out / "meshcat.log") as live:
+        results = compare(scen, robot, out, live=live)
+    html_for(args, [out / name for name in results], together=out / "animation.html")
+    print((out / "report.md").read_text())
+    print(f"comparison folder: {out}")
+    return failed_runs(results)
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from ssmm_pin import load_robot
+    from ssmm_pin.experiments import Result, load_scenario
+    from ssmm_pin.experiments.compare import compare
+    from ssmm_pin.viz.meshcat_view import write_html
+
+    scen = load_scenario("circle-disturbance").with_duration(args.duration)
+    out = Path(args.out) if args.out else Path("runs") / "demo"
+    print(
+        f"demo: PID, NMPC, R-NMPC and the offset-free NMPC on {scen.name}, {scen.duration:.0f} s (first run compiles the NMPC, ~1 min)"
+    )
+    robot = load_robot()
+    results = compare(scen, robot, out)
+    path = write_html(
+        {name: Result.load(out / name) for name in results}, robot, out / "animation.html", terrain=scen.terrain
+    )
+    print((out / "report.md").read_text())
+    print(f"figures: {out / 'tracking.png'}, {out / 'indices.png'}; 3D: {path} (the four controllers)")
+    return 0
+
+
+def _add_view_options(p: argparse.ArgumentParser) -> None:
+    """``--view``, ``--view-rate`` and ``--exit-after`` of ``run`` and ``compare``."""
+    p.add_argument("--view", action="store_true", help="watch the run(s) live in the browser (prints the URL)")
+    p.add_argument(
+        "--view-rate",
+        type=float,
+        default=10.0,
+        metavar="HZ",
+        help="most live-view updates per second of wall time (default 10)",
+    )
+    p.add_argument(
+        "--exit-after",
+        type=float,
+        default=None,
+        metavar="S",
+        help="with --view: stop serving S seconds after the run (default: at Ctrl-C)",
+    )
+
+
+def register_run_and_compare(sub) -> None:
+    """``ssmm-pin run`` and ``ssmm-pin compare``."""
+    from ssmm_pin.control import CONTROLLERS
+
+    for name, func, hlp in (
+        ("run", cmd_run, "one controller on a scenario"),
+        ("compare", cmd_compare, "PID, NMPC, R-NMPC and the offset-free NMPC on a scenario"),
+    ):
+        p = sub.add_parser(name, help=hlp)
+        p.add_argument("scenario", help="a shipped scenario name (see `ssmm-pin scenarios`) or a TOML path")
+        if name == "run":
+            p.add_argument("--controller", choices=CONTROLLERS, default="rnmpc")
+        p.add_argument("--duration", type=float, default=None, help="run length [s] (default: the scenario's)")
+        p.add_argument("--out", default=None, help="output folder (default: runs/<scenario>-...)")
+        p.add_argument(
+            "--set",
+            action="append",
+            metavar="KEY=VALUE",
+            help="override a scenario value, e.g. disturbance.angular_amplitude=0.2 (repeatable)",
+        )
+        p.add_argument(
+            "--html",
+            action="store_true",
+            help="also write animation.html (self-contained 3D view) per run; compare: also one page with all of them",
+        )
+        p.add_argument("--gains", action="append", metavar="FILE", help=GAINS_HELP)
+        _add_view_options(p)
+        p.add_argument(
+            "--arm",
+            default=None,
+            metavar="NAME|PATH",
+            help="mount another arm: an example-robot-data name (z1, panda, ur5, ...) or a fixed-base arm URDF",
+        )
+        p.set_defaults(func=func)
+
+
+def register_demo(sub) -> None:
+    """``ssmm-pin demo``."""
+    p = sub.add_parser("demo", help="a short circle-disturbance comparison with figures (the Quick start job)")
+    p.add_argument("--duration", type=float, default=30.0)
+    p.add_argument("--out", default=None)
+    p.set_defaults(func=cmd_demo)
