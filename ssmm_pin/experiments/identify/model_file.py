@@ -1,0 +1,60 @@
+"""The model file ``identify`` writes and ``model.file`` reads (TOML): ``[values]`` (the
+prediction model's entries by name), ``[parameters.<name>]`` and ``[fit]``."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from ssmm_pin.errors import ScenarioError
+from ssmm_pin.experiments.identify.knobs import unit
+
+if TYPE_CHECKING:
+    from ssmm_pin.experiments.identify.fitting import FitResult
+
+
+def model_file_text(result: FitResult) -> str:
+    """The model file (TOML): ``[values]`` (what ``model.file`` reads), ``[parameters.<name>]``
+    (value, standard error, nominal) and ``[fit]``."""
+    import tomli_w
+
+    data = {
+        "values": result.values,
+        "parameters": {
+            n: {"value": float(v), "standard_error": float(e), "nominal": float(m), "unit": unit(n)}
+            for n, v, e, m in zip(result.names, result.value, result.standard_error, result.nominal)
+        },
+        "fit": {
+            "logs": result.logs,
+            "holdout": result.holdout,
+            "rollout_steps": result.steps,
+            "iterations": result.iterations,
+            "residual_rms_before": result.rms_before,
+            "residual_rms_after": result.rms_after,
+            "errors": result.errors,
+        },
+    }
+    return "# ssmm-pin identify: the prediction model's parameters fitted to logged runs\n" + tomli_w.dumps(data)
+
+
+def read_model_file(path: str | Path) -> dict[str, float]:
+    """The ``[values]`` of a model file (``ssmm-pin identify --out``): theta entry -> value.
+
+    Raises:
+        ScenarioError: missing, unreadable, or without a ``[values]`` table of numbers.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"model.file {path}: no such file (write one with `ssmm-pin identify ... --out {path}`)")
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise ScenarioError(f"model.file {path}: not a readable TOML file ({exc})") from exc
+    values = data.get("values")
+    if not isinstance(values, dict) or not values:
+        raise ScenarioError(f"model.file {path}: no [values] table (name = value), as `ssmm-pin identify` writes")
+    for k, v in values.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ScenarioError(f"model.file {path}: [values] {k} = {v!r} is not a number")
+    return {k: float(v) for k, v in values.items()}
