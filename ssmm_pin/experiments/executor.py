@@ -6,7 +6,13 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from typing import Any, TypeVar
+
+from ssmm_pin.experiments.workers import kill_local_workers, pool_worker, register_worker_signals, stop_pool
+
+T = TypeVar("T")
+R = TypeVar("R")
 
 
 class Executor:
@@ -16,16 +22,12 @@ class Executor:
     interrupt they are stopped at once (the pool's terminated, a LocalCluster's killed)."""
 
     def __init__(self, workers: int = 1, scheduler: str | None = None, dask_local: bool = False):
-        from ssmm_pin.experiments.sweep import _pool_worker, _worker_signals
-
         self.workers = workers
-        self.pool = self.client = self.cluster = None
+        self.pool: ProcessPoolExecutor | None = None
+        self.client: Any = None  # a dask.distributed Client, with dask_local its LocalCluster
+        self.cluster: Any = None
         if scheduler or dask_local:
-            from dask.distributed import Client, LocalCluster, WorkerPlugin
-
-            class WorkerSignals(WorkerPlugin):
-                def setup(self, worker):
-                    _worker_signals()
+            from dask.distributed import Client, LocalCluster
 
             if not scheduler:
                 self.cluster = LocalCluster(
@@ -33,24 +35,24 @@ class Executor:
                 )
             self.client = Client(scheduler or self.cluster)
             if self.cluster is not None:
-                self.client.register_plugin(WorkerSignals(), name="ssmm-pin-worker-signals")
+                register_worker_signals(self.client)
         elif workers > 1:  # its workers die with this process (a SIGKILL leaves none behind)
-            self.pool = ProcessPoolExecutor(max_workers=workers, initializer=_pool_worker, initargs=(os.getpid(),))
+            self.pool = ProcessPoolExecutor(max_workers=workers, initializer=pool_worker, initargs=(os.getpid(),))
 
-    def map(self, fn: Callable, items: Iterable) -> Iterator[tuple[int, object]]:
+    def map(self, fn: Callable[[T], R], items: Iterable[T]) -> Iterator[tuple[int, R]]:
         """``(index, fn(item))`` for each item, in the order they finish."""
         items = list(items)
         try:
             if self.client is not None:
                 from dask.distributed import as_completed as dask_completed
 
-                futures = {self.client.submit(fn, it, pure=False): i for i, it in enumerate(items)}
-                for fut in dask_completed(futures):
-                    yield futures[fut], fut.result()
+                remote = {self.client.submit(fn, it, pure=False): i for i, it in enumerate(items)}
+                for fut in dask_completed(remote):
+                    yield remote[fut], fut.result()
             elif self.pool is not None and len(items) > 1:
-                futures = {self.pool.submit(fn, it): i for i, it in enumerate(items)}
-                for fut in as_completed(futures):
-                    yield futures[fut], fut.result()
+                local: dict[Future[R], int] = {self.pool.submit(fn, it): i for i, it in enumerate(items)}
+                for done in as_completed(local):
+                    yield local[done], done.result()
             else:
                 for i, it in enumerate(items):
                     yield i, fn(it)
@@ -60,13 +62,11 @@ class Executor:
 
     def stop(self) -> None:
         """Stop the workers now (an interrupt): pending runs are dropped."""
-        from ssmm_pin.experiments.sweep import _kill_local_workers, _stop_pool
-
         if self.pool is not None:
-            _stop_pool(self.pool)
+            stop_pool(self.pool)
             self.pool = None
         if self.cluster is not None:
-            _kill_local_workers(self.cluster)
+            kill_local_workers(self.cluster)
         self.close()
 
     def close(self) -> None:
