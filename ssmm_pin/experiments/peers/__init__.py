@@ -123,7 +123,7 @@ def export_problem(ctrl) -> dict:
         xs, r, J = _tangent_jacobian(model.sym, lambda xm, res=res: res(xm, ref), nq, nv)
         fns.append(ca.Function(f"peer_{name}", [xs, ref], [ca.densify(r), ca.densify(J)], ["x", "ref"], ["r", "J"]))
     # Compiled as our own stage functions are: the peers' model calls them from Python, where an
-    # interpreted CasADi call (~80 us) would cost more than Pinocchio's ABA and its derivatives.
+    # interpreted CasADi call would cost more than Pinocchio's ABA and its derivatives (docs/peers.md).
     library = compiled_library(fns, "peer_problem", FAST_CFLAGS)
     lim_q = [int(i) for i in robot.limited_arm_idx_q]
     q_to_v = {robot.joint(n).idx_q: robot.joint(n).idx_v for n in robot.arm_joint_names}
@@ -190,7 +190,7 @@ class PeerProcess:
         return out
 
     def close(self) -> None:
-        if self.proc.poll() is None:
+        if self.proc.poll() is None and self.proc.stdin is not None:
             self.proc.stdin.close()
             self.proc.wait(timeout=30)
 

@@ -92,7 +92,7 @@ def interleaved_runs(scenario, robot, controllers: dict, on_round=None) -> dict:
         turns.wait(key)
         try:
             results[key] = run(scenario, wrapped[key], robot, progress=False)
-        except BaseException as exc:  # re-raised in the caller's thread below
+        except BaseException as exc:  # noqa: BLE001 (re-raised in the caller's thread below)
             errors[key] = exc
         finally:
             turns.pass_on(key, leaving=True)
