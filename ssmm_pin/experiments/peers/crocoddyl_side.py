@@ -43,7 +43,15 @@ class Server:
     request ``cmd`` is answered by the method ``on_<cmd>``."""
 
     def __init__(self):
-        self.dyn, self.spec, self.peers = None, None, {}
+        self.dyn: RobotDynamics | None = None
+        self.spec: dict | None = None
+        self.peers: dict[str, PeerController] = {}
+
+    def _problem(self) -> tuple[RobotDynamics, dict]:
+        """The robot's dynamics and the spec of the last ``setup``."""
+        if self.dyn is None or self.spec is None:
+            raise RuntimeError("no problem yet: send a 'setup' request first")
+        return self.dyn, self.spec
 
     def answer(self, msg: dict) -> dict:
         """The answer to one request: ``versions``, ``setup`` (``spec``, ``solvers``), ``reset``
@@ -74,10 +82,11 @@ class Server:
         return self.peers[msg["solver"]].step(msg["x0"], msg["rows"], msg["urefs"])
 
     def on_aba(self, msg: dict) -> dict:
-        return {"a": self.dyn.acceleration(msg["x"], msg["u"])}
+        dyn, _ = self._problem()
+        return {"a": dyn.acceleration(msg["x"], msg["u"])}
 
     def on_rk4(self, msg: dict) -> dict:
-        m = ShootingInterval(self.dyn, self.spec, False, False, False)
+        m = ShootingInterval(*self._problem(), False, False, False)
         d = m.createData()
         m.calc(d, msg["x"], msg["u"])
         m.calcDiff(d, msg["x"], msg["u"])
@@ -85,11 +94,11 @@ class Server:
 
     def on_native_step(self, msg: dict) -> dict:
         """Crocoddyl's own RK4 (one step of dt) on the same dynamics."""
-        return {"x_next": CrocoddylHorizon(self.dyn, self.spec, False).predict(msg["x"], msg["u"])}
+        return {"x_next": CrocoddylHorizon(*self._problem(), False).predict(msg["x"], msg["u"])}
 
     def on_free_fwd(self, msg: dict) -> dict:
         """Crocoddyl's own forward dynamics (the gravity pitfall) and Pinocchio's ABA."""
-        dyn = self.dyn
+        dyn, _ = self._problem()
         state = crocoddyl.StateMultibody(dyn.model)
         dam = crocoddyl.DifferentialActionModelFreeFwdDynamics(
             state, crocoddyl.ActuationModelFull(state), crocoddyl.CostModelSum(state, dyn.nv)
@@ -100,10 +109,10 @@ class Server:
         return {"crocoddyl": np.array(d.xout), "pinocchio": pin.aba(dyn.model, dyn.data, q, v, msg["tau"]).copy()}
 
     def on_cpp_floor(self, msg: dict) -> dict:
-        return cpp_floor(self.dyn, self.spec, msg["x0"])
+        return cpp_floor(*self._problem(), msg["x0"])
 
     def on_cost(self, msg: dict) -> dict:
-        return {"cost": plan_cost(self.dyn, self.spec, msg["xs"], msg["us"], msg["rows"], msg["urefs"])}
+        return {"cost": plan_cost(*self._problem(), msg["xs"], msg["us"], msg["rows"], msg["urefs"])}
 
 
 def serve(stdin, stdout) -> None:

@@ -43,7 +43,7 @@ class PeerController:
         """The previous plan shifted by one interval (last input repeated, last state predicted),
         or a rollout of ``u_ref`` clipped to the bounds (as ours)."""
         predict = self.horizon.predict
-        if self.xs is not None:
+        if self.xs is not None and self.us is not None:
             xs = [x0, *self.xs[2:], predict(self.xs[-1], self.us[-1])]
             us = [*self.us[1:], self.us[-1]]
             if np.all(np.isfinite(np.concatenate(xs + us))):
