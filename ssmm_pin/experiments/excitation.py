@@ -76,7 +76,7 @@ class ExcitationController(Controller):
 
     def reset(self) -> None:
         self.integral = np.zeros(2)
-        self._t = None
+        self._t: float | None = None
 
     def period(self, t: float) -> float:
         """The time since the last step [s] (0 at the first)."""

@@ -216,9 +216,9 @@ def figures(rows: list[dict], controllers, out: Path) -> None:
                     for s in seeds
                     if (s, c) in by and (s, "rnmpc") in by and by[s, c]["scenario"] == kind
                 ]
-                pts = np.array([p for p in pts if np.all(np.isfinite(p))])
-                if pts.size:
-                    ax.scatter(pts[:, 0], pts[:, 1], s=22, marker=marker, alpha=0.75, label=f"{path} paths")
+                finite = np.array([p for p in pts if np.all(np.isfinite(p))])
+                if finite.size:
+                    ax.scatter(finite[:, 0], finite[:, 1], s=22, marker=marker, alpha=0.75, label=f"{path} paths")
             lim = [min(ax.get_xlim()[0], ax.get_ylim()[0]), max(ax.get_xlim()[1], ax.get_ylim()[1])]
             ax.plot(lim, lim, "k--", lw=1, label="equal")
             ax.set(xscale="log", yscale="log", xlabel=f"{LABELS.get(c, c)} C_zeta_b", ylabel="R-NMPC C_zeta_b")
