@@ -93,7 +93,7 @@ class OptiBaseline(Controller):
         return Command(u_n=u, u_c=np.zeros_like(u), u=u, stats={"solve_time": elapsed, "failed": failed})
 
 
-def main(argv=None) -> int:
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenario", default="circle-disturbance", help="a shipped scenario (default: circle-disturbance)")
     ap.add_argument("--duration", type=float, default=30.0, help="closed-loop length [s] (default 30)")
@@ -102,6 +102,52 @@ def main(argv=None) -> int:
         "--repeats", type=int, default=3, help="closed-loop runs pooled per mode on the RTI's QP (default 3)"
     )
     ap.add_argument("--out", default="runs/bench_nmpc", help="folder of bench_nmpc.md (default runs/bench_nmpc)")
+    return ap
+
+
+def _measure(mode: str, scen, robot, model, repeats: int) -> dict:
+    """One mode's step times (pooled over ``repeats`` runs on the RTI's QP), failures, C_zeta_b, du."""
+    if mode == "opti":
+        ctrl = OptiBaseline(robot, NmpcController(model, NmpcParams(solver="ipopt")))
+    else:
+        ctrl = NmpcController(model, NmpcParams(**MODES[mode]))
+    fast = mode != "opti" and ctrl.params.solver in QP_SOLVERS
+    results = [run(scen, ctrl, robot, progress=True, label=mode) for _ in range(repeats if fast else 1)]
+    times = 1e3 * np.concatenate([r["solve_time"] for r in results])
+    res = results[0]
+    du = input_variation(res["u"])
+    return {
+        "median": float(np.median(times)),
+        "p95": float(np.percentile(times, 95)),
+        "fail": res.metrics["solver_failures"],
+        "czb": res.metrics["C_zeta_b"],
+        "du": np.array([du[0], du[1], du[2:].max()]),
+        "steps": len(times),
+    }
+
+
+def _table(rows: dict, args) -> str:
+    ref = rows[CONVERGED]
+    lines = [
+        f"{args.scenario}, {args.duration:.0f} s, N = 20, dt = 0.05 s; ratios against `{CONVERGED}` (the OCP to convergence); "
+        f"RTI modes' times pooled over {args.repeats} runs",
+        "",
+        "| mode | median [ms] | p95 [ms] | median / converged's | failures | C_zeta_b | ratio | du tau_b [N m] | ratio | "
+        "du F_b [N] | ratio | du arm, worst [N m] | ratio |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for mode, r in rows.items():
+        q = r["du"] / np.maximum(ref["du"], 1e-12)
+        lines.append(
+            f"| `{mode}` | {r['median']:.2f} | {r['p95']:.2f} | {r['median'] / ref['median']:.2f} | {r['fail']} | "
+            f"{r['czb']:.4g} | {r['czb'] / ref['czb']:.2f} | "
+            f"{r['du'][0]:.3f} | {q[0]:.2f} | {r['du'][1]:.3f} | {q[1]:.2f} | {r['du'][2]:.4f} | {q[2]:.2f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = _parser()
     args = ap.parse_args(argv)
     if args.repeats < 1:
         ap.error(f"--repeats: need at least 1 run, got {args.repeats}")
@@ -120,46 +166,13 @@ def main(argv=None) -> int:
     model = controller_robot(scen, robot, out)  # the mismatched model when the scenario has one
     rows = {}
     for mode in modes:
-        if mode == "opti":
-            ctrl = OptiBaseline(robot, NmpcController(model, NmpcParams(solver="ipopt")))
-        else:
-            ctrl = NmpcController(model, NmpcParams(**MODES[mode]))
-        fast = mode != "opti" and ctrl.params.solver in QP_SOLVERS
-        results = [run(scen, ctrl, robot, progress=True, label=mode) for _ in range(args.repeats if fast else 1)]
-        times = 1e3 * np.concatenate([r["solve_time"] for r in results])
-        res = results[0]
-        du = input_variation(res["u"])
-        rows[mode] = {
-            "median": float(np.median(times)),
-            "p95": float(np.percentile(times, 95)),
-            "fail": res.metrics["solver_failures"],
-            "czb": res.metrics["C_zeta_b"],
-            "du": np.array([du[0], du[1], du[2:].max()]),
-            "steps": len(times),
-        }
-        r = rows[mode]
+        r = rows[mode] = _measure(mode, scen, robot, model, args.repeats)
         print(
             f"{mode}: median {r['median']:.2f} ms, p95 {r['p95']:.2f} ms over {r['steps']} steps, C_zeta_b {r['czb']:.4g}, "
             f"du {np.round(r['du'], 4).tolist()}, failures {r['fail']}",
             flush=True,
         )
-    ref = rows[CONVERGED]
-    lines = [
-        f"{args.scenario}, {args.duration:.0f} s, N = 20, dt = 0.05 s; ratios against `{CONVERGED}` (the OCP to convergence); "
-        f"RTI modes' times pooled over {args.repeats} runs",
-        "",
-        "| mode | median [ms] | p95 [ms] | median / converged's | failures | C_zeta_b | ratio | du tau_b [N m] | ratio | "
-        "du F_b [N] | ratio | du arm, worst [N m] | ratio |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for mode, r in rows.items():
-        q = r["du"] / np.maximum(ref["du"], 1e-12)
-        lines.append(
-            f"| `{mode}` | {r['median']:.2f} | {r['p95']:.2f} | {r['median'] / ref['median']:.2f} | {r['fail']} | "
-            f"{r['czb']:.4g} | {r['czb'] / ref['czb']:.2f} | "
-            f"{r['du'][0]:.3f} | {q[0]:.2f} | {r['du'][1]:.3f} | {q[1]:.2f} | {r['du'][2]:.4f} | {q[2]:.2f} |"
-        )
-    text = "\n".join(lines) + "\n"
+    text = _table(rows, args)
     print(text)
     tmp = out / ".bench_nmpc.md.tmp"
     tmp.write_text(text)

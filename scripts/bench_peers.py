@@ -168,7 +168,7 @@ def table(rows: list[dict]) -> list[str]:
     return lines
 
 
-def main(argv=None) -> int:
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--duration", type=float, default=30.0, help="closed-loop length of the 3R cases [s] (default 30)")
     ap.add_argument("--arm-duration", type=float, default=10.0, help="of the arms' cases [s] (default 10)")
@@ -182,6 +182,50 @@ def main(argv=None) -> int:
     ap.add_argument("--scenarios", default=",".join(SCENARIOS), help="the 3R's scenarios ('' for none)")
     ap.add_argument("--arm-scenario", default=SCENARIOS[0], help=f"the arms' scenario (default {SCENARIOS[0]})")
     ap.add_argument("--out", default="runs/bench_peers", help="folder of bench_peers.md (default runs/bench_peers)")
+    return ap
+
+
+def _case_floor(ours, res, robot, scen_name: str, duration: float, case: list[dict], croc: dict) -> dict:
+    """The floor of our step at a plan of the run: the state 10 steps before the end, re-planned by ours."""
+    k = len(res["t"]) - 10
+    x0 = ours.model.state(res["q"][k], res["v"][k])
+    reference = load_scenario(scen_name).with_duration(duration).build_reference(robot)
+    ours.plan(float(res["t"][k]), x0, reference)
+    pvec, _ = ours.ocp.parameters(float(res["t"][k]), x0, reference)
+    out = floor(ours, ours.last_plan, pvec)
+    out["step"] = next(r["median"] for r in case if r["solver"] == "ours")
+    out["crocoddyl"] = croc
+    return out
+
+
+def _report(versions: dict, rows: list[dict], floors: dict) -> str:
+    """The table of every case and the floors of our step (bench_peers.md)."""
+    lines = [
+        f"Peers: {', '.join(f'{k} {v}' for k, v in versions.items())} (their own venv). N = 20, dt = 0.05 s, "
+        f"2 RK4 steps per interval for every solver; each case's solvers interleaved step by step on copies of the "
+        f"same plant. Ratios against `ours` (the default RTI, passivity on) of the same case.",
+        "",
+        *table(rows),
+        "",
+        "Floor of our step (CPU time, medians of 300 calls at a plan of the run) [ms]:",
+        "",
+        "| robot | stage functions (N x nmpc_dyn) | condensing (2 kernels) | QP (predicted active set) | floor | "
+        "ProxQP on the same QP | QP data (all of it) | our step median | step / floor | "
+        "Crocoddyl C++: one linearization | one FDDP iteration |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, f in floors.items():
+        c = f["crocoddyl"]
+        lines.append(
+            f"| {name} | {f['stages']:.3f} | {f['condensing']:.3f} | {f['qp']:.3f} | {f['floor']:.3f} | "
+            f"{f['proxqp']:.3f} | {f['qp_data']:.3f} | {f['step']:.3f} | {f['step'] / f['floor']:.2f} | "
+            f"{c['linearization']:.3f} | {c['fddp_iteration']:.3f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = _parser()
     args = ap.parse_args(argv)
     peers = [p for p in args.peers.split(",") if p]
     exact = [p for p in args.exact_peers.split(",") if p]
@@ -210,37 +254,8 @@ def main(argv=None) -> int:
             for line in table(case)[2:]:
                 print(line, flush=True)
             if robot_name not in floors:
-                # At a plan of the run: the state 10 steps before the end, re-planned by ours.
-                k = len(res["t"]) - 10
-                x0 = ours.model.state(res["q"][k], res["v"][k])
-                reference = load_scenario(scen_name).with_duration(duration).build_reference(robot)
-                ours.plan(float(res["t"][k]), x0, reference)
-                pvec, _ = ours.ocp.parameters(float(res["t"][k]), x0, reference)
-                floors[robot_name] = floor(ours, ours.last_plan, pvec)
-                floors[robot_name]["step"] = next(r["median"] for r in case if r["solver"] == "ours")
-                floors[robot_name]["crocoddyl"] = croc
-    lines = [
-        f"Peers: {', '.join(f'{k} {v}' for k, v in versions.items())} (their own venv). N = 20, dt = 0.05 s, "
-        f"2 RK4 steps per interval for every solver; each case's solvers interleaved step by step on copies of the "
-        f"same plant. Ratios against `ours` (the default RTI, passivity on) of the same case.",
-        "",
-        *table(rows),
-        "",
-        "Floor of our step (CPU time, medians of 300 calls at a plan of the run) [ms]:",
-        "",
-        "| robot | stage functions (N x nmpc_dyn) | condensing (2 kernels) | QP (predicted active set) | floor | "
-        "ProxQP on the same QP | QP data (all of it) | our step median | step / floor | "
-        "Crocoddyl C++: one linearization | one FDDP iteration |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for name, f in floors.items():
-        c = f["crocoddyl"]
-        lines.append(
-            f"| {name} | {f['stages']:.3f} | {f['condensing']:.3f} | {f['qp']:.3f} | {f['floor']:.3f} | "
-            f"{f['proxqp']:.3f} | {f['qp_data']:.3f} | {f['step']:.3f} | {f['step'] / f['floor']:.2f} | "
-            f"{c['linearization']:.3f} | {c['fddp_iteration']:.3f} |"
-        )
-    text = "\n".join(lines) + "\n"
+                floors[robot_name] = _case_floor(ours, res, robot, scen_name, duration, case, croc)
+    text = _report(versions, rows, floors)
     print(text)
     write_text_atomic(out / "bench_peers.md", text)
     return 0

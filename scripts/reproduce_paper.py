@@ -115,7 +115,7 @@ def _one_test(
     return name, section + f"wall time: {wall:.1f} s; figures: `{name}/tracking.png`, `{name}/indices.png`\n", wall
 
 
-def main(argv=None) -> int:
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--out", default="runs/paper")
     ap.add_argument("--duration", type=float, default=None, help="shorten every test (default: full length)")
@@ -147,6 +147,28 @@ def main(argv=None) -> int:
         metavar="KEY=VALUE",
         help="scenario override of every test, e.g. control.passivity=error",
     )
+    return ap
+
+
+def _run_tests(args, names: list[str], out: Path) -> dict[str, str]:
+    """Each test's report section: in this process (``--workers 1``) or on a process pool."""
+    sections: dict[str, str] = {}
+    common = (args.converged, tuple(args.gains), args.engine, tuple(args.set))
+    if args.workers == 1:
+        for name in names:
+            _, sections[name], wall = _one_test(name, str(out), args.duration, True, *common)
+            print(f"{name}: done in {wall:.1f} s", flush=True)
+        return sections
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        jobs = [pool.submit(_one_test, n, str(out), args.duration, False, *common) for n in names]
+        for job in tqdm(as_completed(jobs), total=len(jobs), desc="tests", unit="test"):
+            name, sections[name], wall = job.result()
+            tqdm.write(f"{name}: done in {wall:.1f} s")
+    return sections
+
+
+def main(argv=None) -> int:
+    ap = _parser()
     args = ap.parse_args(argv)
     names = args.tests.split(",")
     known = available_scenarios()
@@ -158,32 +180,7 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    sections: dict[str, str] = {}
-    if args.workers == 1:
-        for name in names:
-            _, sections[name], wall = _one_test(
-                name, str(out), args.duration, True, args.converged, tuple(args.gains), args.engine, tuple(args.set)
-            )
-            print(f"{name}: done in {wall:.1f} s", flush=True)
-    else:
-        with ProcessPoolExecutor(max_workers=args.workers) as pool:
-            jobs = [
-                pool.submit(
-                    _one_test,
-                    n,
-                    str(out),
-                    args.duration,
-                    False,
-                    args.converged,
-                    tuple(args.gains),
-                    args.engine,
-                    tuple(args.set),
-                )
-                for n in names
-            ]
-            for job in tqdm(as_completed(jobs), total=len(jobs), desc="tests", unit="test"):
-                name, sections[name], wall = job.result()
-                tqdm.write(f"{name}: done in {wall:.1f} s")
+    sections = _run_tests(args, names, out)
     world = "our plant (Pinocchio)" if args.engine == "pinocchio" else "MuJoCo (real wheels, free-floating base)"
     sets = f" Overrides: `{' '.join(args.set)}`." if args.set else ""
     text = ["# Reproduction of the paper's tests", "", f"World: {world}.{sets}", ""] + [sections[n] for n in names]
