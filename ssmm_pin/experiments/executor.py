@@ -4,12 +4,19 @@ sweep's worker set-up and its interrupt handling."""
 
 from __future__ import annotations
 
+import logging
 import os
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from typing import Any, TypeVar
 
-from ssmm_pin.experiments.workers import kill_local_workers, pool_worker, register_worker_signals, stop_pool
+from ssmm_pin.experiments.workers import (
+    close_dask,
+    kill_local_workers,
+    pool_worker,
+    register_worker_signals,
+    stop_pool,
+)
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -74,8 +81,5 @@ class Executor:
             self.pool.shutdown()
             self.pool = None
         if self.client is not None:
-            self.client.close(timeout=2)
-            self.client = None
-        if self.cluster is not None:
-            self.cluster.close(timeout=2)
-            self.cluster = None
+            close_dask(self.client, self.cluster, logging.getLogger(__name__), "executor")
+        self.client = self.cluster = None

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import logging
 import os
 import signal
 import threading
@@ -93,3 +94,15 @@ def kill_local_workers(cluster, wait: float = 2.0) -> None:
         deadline = time.monotonic() + wait / 2
         while time.monotonic() < deadline and any(n.is_alive() for n in nannies):
             time.sleep(0.05)
+
+
+def close_dask(client, cluster, log: logging.Logger, who: str) -> None:
+    """Close a Dask ``client`` and its LocalCluster ``cluster`` (None: a scheduler's), each within
+    2 s; on a loaded machine (or a worker just restarted) a late one is left to end with this
+    process, with a warning, rather than failing work that is done."""
+    try:
+        client.close(timeout=2)
+        if cluster is not None:
+            cluster.close(timeout=2)
+    except TimeoutError:
+        log.warning("%s: the Dask cluster did not close within 2 s; its processes end with this one", who)

@@ -13,7 +13,13 @@ from concurrent.futures.process import BrokenProcessPool
 
 from ssmm_pin.experiments.sweep.points import MAX_ATTEMPTS, attempts_of, died_row, tracked_run_point
 from ssmm_pin.experiments.sweep.spec import SweepSpec
-from ssmm_pin.experiments.workers import kill_local_workers, pool_worker, register_worker_signals, stop_pool
+from ssmm_pin.experiments.workers import (
+    close_dask,
+    kill_local_workers,
+    pool_worker,
+    register_worker_signals,
+    stop_pool,
+)
 
 #: Called with each finished run's row.
 Finished = Callable[[dict], None]
@@ -69,18 +75,6 @@ def run_pool(spec: SweepSpec, todo: list[dict], finished: Finished, workers: int
             )
 
 
-def _close_dask(client, cluster, log: logging.Logger, level: int) -> None:
-    """Close the client and a LocalCluster (a late one is left to end with this process)."""
-    try:
-        client.close(timeout=2)
-        if cluster is not None:
-            cluster.close(timeout=2)
-    except TimeoutError:  # a loaded machine (or a worker just restarted): the runs are done
-        log.warning("sweep: the Dask cluster did not close within 2 s; its processes end with this one")
-    finally:
-        log.setLevel(level)
-
-
 def run_dask(
     spec: SweepSpec,
     todo: list[dict],
@@ -133,4 +127,7 @@ def run_dask(
             kill_local_workers(cluster)
         raise
     finally:
-        _close_dask(client, cluster, log, level)
+        try:
+            close_dask(client, cluster, log, "sweep")
+        finally:
+            log.setLevel(level)
