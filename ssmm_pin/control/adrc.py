@@ -146,7 +146,7 @@ class AdrcCompensator:
 
     def reset(self) -> None:
         self.z = np.zeros((3, self.n))
-        self.x_nom = None
+        self.x_nom: np.ndarray | None = None
         self.last_u_c = np.zeros(self.n)
         self.resyncs = 0
 

@@ -145,11 +145,11 @@ def enforce_limit(keep: tuple[Path, ...] = ()) -> list[Path]:
     items = entries()
     total = sum(e["size"] for e in items)
     removed = []
-    keep = {Path(k).resolve() for k in keep}
+    kept = {Path(k).resolve() for k in keep}
     for e in items:
         if total <= limit:
             break
-        if e["path"].resolve() in keep:
+        if e["path"].resolve() in kept:
             continue
         with entry_lock(e["path"]):
             if e["path"].is_dir():

@@ -271,9 +271,9 @@ class BufferedFunction:
         self._in = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
         self._out = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
         for i, a in enumerate(self._in):
-            self._buf.set_arg(i, memoryview(a))
+            self._buf.set_arg(i, a.data)
         for i, a in enumerate(self._out):
-            self._buf.set_res(i, memoryview(a))
+            self._buf.set_res(i, a.data)
         self._views = [
             a.reshape(function.size_out(i), order="F") if function.size2_out(i) > 1 else a
             for i, a in enumerate(self._out)

@@ -23,6 +23,7 @@ import sysconfig
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, ClassVar
 
 import casadi as ca
 import pinocchio as pin
@@ -30,6 +31,9 @@ import pinocchio as pin
 from ssmm_pin.dynamics.cache import cache_root, enforce_limit, entry_lock, log_build, touch
 from ssmm_pin.errors import SymbolicBackendError
 from ssmm_pin.files import atomic_folder
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 #: Bump when the set or meaning of the generated functions changes (invalidates caches).
 SYMGEN_VERSION = "1"
@@ -207,7 +211,7 @@ class SymbolicDynamics:
         center_of_mass(q) -> com [m].
     """
 
-    robot: object
+    robot: Robot
     backend: str
     cache_dir: Path
     aba: ca.Function
@@ -226,7 +230,7 @@ class SymbolicDynamics:
     input_map: ca.Function
     frame_position: ca.Function
 
-    _memo = {}  # content hash -> SymbolicDynamics (class-level, per process)
+    _memo: ClassVar[dict[str, SymbolicDynamics]] = {}  # content hash -> SymbolicDynamics (class-level, per process)
 
     @classmethod
     def for_robot(cls, robot) -> SymbolicDynamics:

@@ -122,11 +122,12 @@ def _path_points(kind: str, path: dict, n: int = 64) -> np.ndarray:
     patches), sampled from the reference itself."""
     from ssmm_pin.reference import Circle, Lemniscate, SquarePath
 
+    ref: Circle | Lemniscate | SquarePath
     if kind == "circle":
         ref, lap = Circle(path["radius"], path["speed"]), 2 * np.pi * path["radius"] / path["speed"]
     elif kind == "square":
-        ref = SquarePath(path["side"], path["speed"])
-        lap = 4 * (path["side"] / path["speed"] + ref.turn_time)
+        square = ref = SquarePath(path["side"], path["speed"])
+        lap = 4 * (path["side"] / path["speed"] + square.turn_time)
     else:
         ref, lap = Lemniscate(path["length"], path["width"], path["period"]), path["period"]
     sample = ref.sample(np.linspace(0.0, lap, n, endpoint=False))
@@ -158,7 +159,7 @@ def draw(seed: int, kind: str, engine: str) -> dict[str, dict]:
         raise ScenarioError(f"condition: unknown path kind '{kind}' (valid: circle, lemniscate, square)")
 
     lo, hi = RANGES["linear.levels"]
-    n_levels = int(rng.integers(lo, hi + 1))
+    n_levels = int(rng.integers(int(lo), int(hi) + 1))
     levels = [float(v) for v in rng.uniform(*RANGES["linear.level"], n_levels)]
     cuts = np.sort(rng.uniform(0.05, 0.95, n_levels - 1))
     while n_levels > 1 and np.min(np.diff(np.r_[0.0, cuts])) < 0.02:  # no level shorter than 2 % of the run
@@ -177,7 +178,7 @@ def draw(seed: int, kind: str, engine: str) -> dict[str, dict]:
 
     points = _path_points(kind, path)
     patches = []
-    for i in range(int(rng.integers(RANGES["terrain.patches"][0], RANGES["terrain.patches"][1] + 1))):
+    for i in range(int(rng.integers(int(RANGES["terrain.patches"][0]), int(RANGES["terrain.patches"][1]) + 1))):
         surface = str(rng.choice(PATCH_SURFACES))
         center = points[int(rng.integers(len(points)))]
         patches.append(

@@ -24,6 +24,7 @@ import dataclasses
 import math
 import os
 import tomllib
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
@@ -183,7 +184,8 @@ def _apply_gains(data: dict, source: str) -> tuple[str, ...]:
     tables under ``data``'s own; the list applied."""
     gains = data.pop("gains", None)
     if gains is None:
-        gains = [world_gains(_engine(data))] if _engine(data) else []
+        engine = _engine(data)
+        gains = [world_gains(engine)] if engine else []
     if not (isinstance(gains, list) and all(isinstance(g, str) for g in gains)):
         raise ScenarioError(f"{source}: gains: expected a list of gains file names or paths, got {gains!r}")
     for gains_file in gains:  # under the file's own [pid] / [adrc] tables
@@ -234,7 +236,9 @@ def _with_overrides(data: dict, overrides) -> dict:
     return data
 
 
-def load_scenario(name_or_path: str | Path, overrides: list[str] = (), gains: list[str | Path] = ()) -> Scenario:
+def load_scenario(
+    name_or_path: str | Path, overrides: Sequence[str] = (), gains: Sequence[str | Path] = ()
+) -> Scenario:
     """Load a shipped scenario by name or any scenario TOML by path, with the ``[pid]`` /
     ``[adrc]`` tables of the ``gains`` files (see :func:`read_gains`) over the file's, and then
     ``KEY=VALUE`` overrides.
@@ -272,8 +276,9 @@ def load_scenario(name_or_path: str | Path, overrides: list[str] = (), gains: li
         merged = _with_overrides(data, overrides)
     data = merged
     if gains:
-        shipped = [world_gains(_engine(data))] if _engine(data) else []
-        data["gains"] = [*data.get("gains", shipped), *map(str, gains)]
+        engine = _engine(data)
+        defaults = [world_gains(engine)] if engine else []
+        data["gains"] = [*data.get("gains", defaults), *map(str, gains)]
     source = str(path) + "".join(f" (with --gains {g})" for g in gains)
     source += f" (with --set {', '.join(overrides)})" if overrides else ""
     return scenario_from_dict(data, source)

@@ -18,7 +18,7 @@ class Reference:
     and ``arm`` (joint angles [rad], shape (n, n_arm)).
     """
 
-    path: object
+    path: Circle | Lemniscate | SquarePath
     arm: ArmReference
 
     def sample(self, t) -> dict[str, np.ndarray]:

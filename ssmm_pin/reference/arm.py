@@ -120,11 +120,11 @@ def solve_ik(
     rng = np.random.default_rng(0)
     starts = [np.zeros(robot.n_arm) if q_arm0 is None else np.asarray(q_arm0, dtype=float)]
     starts += [rng.uniform(start_lo, start_hi) for _ in range(15)]
-    best, best_err = None, np.inf
+    best, best_err = starts[0], np.inf
     for careful in (False, True):
         for qa in starts:
             qa = _descend(robot, goal, np.clip(qa, lo, hi), lo, hi, tol, max_iter, careful)
-            e = np.linalg.norm(goal - robot.frame_position(robot.configuration(arm=qa)))
+            e = float(np.linalg.norm(goal - robot.frame_position(robot.configuration(arm=qa))))
             if e < best_err:
                 best, best_err = qa, e
             if e < tol:

@@ -24,12 +24,10 @@ class Buffered:
         self._buf, self._trigger = fn.buffer()
         self._in = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
         self._out = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
-        # casadi's stubs ask for a size that its documented calls (and ours) leave out, and
-        # NumPy's declare the buffer protocol of an array only from Python 3.12 on.
         for i, a in enumerate(self._in):
-            self._buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
+            self._buf.set_arg(i, a.data)
         for i, a in enumerate(self._out):
-            self._buf.set_res(i, memoryview(a))  # type: ignore[call-arg, arg-type]
+            self._buf.set_res(i, a.data)
         self._views = [
             a.reshape(fn.size_out(i), order="F") if fn.size2_out(i) > 1 else a for i, a in enumerate(self._out)
         ]
