@@ -37,9 +37,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ssmm_pin.angles import wrap_angle
 from ssmm_pin.control.base import Command, Controller, check_gains
 from ssmm_pin.control.nmpc import NmpcController, NmpcParams
 from ssmm_pin.errors import ControllerError
+from ssmm_pin.paper import ADRC_CONTROLLER_SCALE, ADRC_OBSERVER_DELTA, ADRC_OBSERVER_SCALE
 
 
 def fal(e, alpha: float, delta: float):
@@ -76,10 +78,10 @@ class AdrcParams:
 
     observer_bandwidth: tuple[float, float] = (6.0, 8.0)
     controller_bandwidth: tuple[float, float] = (2.0, 4.0)
-    observer_scale: float = 0.9
-    controller_scale: tuple[float, float] = (0.5, 0.8)
+    observer_scale: float = ADRC_OBSERVER_SCALE
+    controller_scale: tuple[float, float] = ADRC_CONTROLLER_SCALE
     observer_alpha: tuple[float, float, float] = (1.0, 0.5, 0.25)
-    observer_delta: tuple[float, float] = (0.2, 1.2)
+    observer_delta: tuple[float, float] = ADRC_OBSERVER_DELTA
     cross_track_gain: float = 0.5
     resync_error: tuple[float, float] = (1.0, 0.5)
     control_alpha: tuple[float, float] = (1.0, 1.0)
@@ -153,7 +155,7 @@ class AdrcCompensator:
     def _too_far(self, q) -> bool:
         r = self.robot
         pose, pose_n = r.base_pose(q), r.base_pose(self.x_nom[: r.nq])
-        ang = np.abs(np.arctan2(np.sin(pose[2] - pose_n[2]), np.cos(pose[2] - pose_n[2])))
+        ang = np.abs(wrap_angle(pose[2] - pose_n[2]))
         ang = max(ang, float(np.max(np.abs(r.difference(self.x_nom[: r.nq], q)[r.arm_idx_v]))))
         return np.hypot(*(pose[:2] - pose_n[:2])) > self.params.resync_error[0] or ang > self.params.resync_error[1]
 
@@ -164,7 +166,7 @@ class AdrcCompensator:
         xn, yn, yawn = r.base_pose(q_nom)
         along = np.cos(yawn) * (x - xn) + np.sin(yawn) * (y - yn)
         cross = -np.sin(yawn) * (x - xn) + np.cos(yawn) * (y - yn)
-        dyaw = np.arctan2(np.sin(yaw - yawn), np.cos(yaw - yawn)) + self.params.cross_track_gain * cross
+        dyaw = wrap_angle(yaw - yawn) + self.params.cross_track_gain * cross
         return np.concatenate([[dyaw, along], r.difference(q_nom, q)[r.arm_idx_v]])
 
     def b0(self, q) -> np.ndarray:

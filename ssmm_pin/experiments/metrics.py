@@ -23,8 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ssmm_pin.control.nmpc.params import Q_POS_3R, Q_U_3R
-from ssmm_pin.control.nmpc.params import arm_weights as nmpc_arm_weights
+from ssmm_pin.paper import Q_POS_3R, Q_U_3R
+from ssmm_pin.paper import arm_weights as layout_arm_weights
 from ssmm_pin.reference.errors import base_errors
 
 #: The indices a report, a comparison table and a sweep's results.csv show, in this order.
@@ -35,7 +35,7 @@ REPORTED = (
     "solver_failures", "input_bound_violations", "non_finite_inputs", "realtime_factor",
 )  # fmt: skip
 
-#: Table 2's weights, from their one definition (:mod:`ssmm_pin.control.nmpc.params`): base
+#: Table 2's weights, from their one definition (:mod:`ssmm_pin.paper`): base
 #: heading, along-track and our cross-track term (weighted as s); base inputs tau_b, F_b.
 Q_BASE = np.array([Q_POS_3R[0], Q_POS_3R[1], Q_POS_3R[1]])
 R_BASE = np.array(Q_U_3R[:2])
@@ -44,7 +44,7 @@ R_BASE = np.array(Q_U_3R[:2])
 def arm_weights(n_arm: int) -> tuple[np.ndarray, np.ndarray]:
     """Table 2's arm weights (Q on the joint errors, R on the torques) for ``n_arm`` joints, the
     last one repeated for arms with more than 3 joints (the NMPC's rule)."""
-    return np.array(nmpc_arm_weights(Q_POS_3R, n_arm)), np.array(nmpc_arm_weights(Q_U_3R, n_arm))
+    return np.array(layout_arm_weights(Q_POS_3R, n_arm)), np.array(layout_arm_weights(Q_U_3R, n_arm))
 
 
 def input_variation(u: np.ndarray) -> np.ndarray:

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ssmm_pin.angles import wrap_angle
 from ssmm_pin.control.base import zero_non_finite
 from ssmm_pin.errors import ResultError, RunAborted, RunFailedWarning, ScenarioError, SimulationError, SsmmError
 from ssmm_pin.experiments.metrics import compute_metrics
@@ -295,7 +296,7 @@ def _run(
                 )
         if observer is not None:
             observer(meas.t, meas.q, (x, y, yaw))
-        prev_yaw = yaw if prev_yaw is None else prev_yaw + np.arctan2(np.sin(yaw - prev_yaw), np.cos(yaw - prev_yaw))
+        prev_yaw = yaw if prev_yaw is None else prev_yaw + wrap_angle(yaw - prev_yaw)
         yaw_unwrapped.append(prev_yaw)
         rows["t"].append(meas.t)
         rows["q"].append(meas.q)

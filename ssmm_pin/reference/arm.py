@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from ssmm_pin.angles import wrap_angle
 from ssmm_pin.errors import TrajectoryError, UnreachableTargetError
 
 #: The paper's corner-change instants of the circle test (15, 65, 115 s of a 190 s run), as fractions.
@@ -141,7 +142,7 @@ def solve_ik(
 
 def _wrapped(qa: np.ndarray, continuous: np.ndarray) -> np.ndarray:
     """``qa`` with the continuous joints' angles in (-pi, pi]."""
-    return np.where(continuous, np.arctan2(np.sin(qa), np.cos(qa)), qa)
+    return np.where(continuous, wrap_angle(qa), qa)
 
 
 #: Largest joint step [rad] of :func:`solve_ik`'s second pass.

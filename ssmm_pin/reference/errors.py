@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ssmm_pin.angles import wrap_angle
+
 
 def base_errors(x, y, yaw, rx, ry, ryaw) -> np.ndarray:
     """Rows ``[e_yaw, e_along, e_cross]`` (reference minus robot)."""
     dx, dy = rx - x, ry - y
     c, s = np.cos(ryaw), np.sin(ryaw)
-    e_yaw = np.arctan2(np.sin(ryaw - yaw), np.cos(ryaw - yaw))
+    e_yaw = wrap_angle(ryaw - yaw)
     return np.column_stack([e_yaw, c * dx + s * dy, -s * dx + c * dy])

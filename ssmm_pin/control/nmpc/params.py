@@ -7,11 +7,9 @@ from dataclasses import dataclass
 import casadi as ca
 
 from ssmm_pin.errors import ControllerError
+from ssmm_pin.paper import P_N_3R, Q_POS_3R, Q_U_3R, Q_VEL_3R
+from ssmm_pin.paper import arm_weights as arm_weights  # the NMPC extends Table 2 by this rule
 
-#: Table 2's weights in the paper's 3R layout (base heading, base along-track, arm joints 1..3).
-Q_POS_3R = (60.0, 100.0, 150.0, 70.0, 90.0)
-Q_VEL_3R = (0.1, 1.0, 1.0, 0.1, 0.1)
-Q_U_3R = (0.1, 1.0, 1.0, 0.1, 0.1)
 SOLVERS = ("rti", "sqp", "ipopt", "fatrop", "sqpmethod")
 #: Solvers built on the RTI's stage functions and QP (the others build one NLP for ``nlpsol``).
 QP_SOLVERS = ("rti", "sqp")
@@ -37,12 +35,6 @@ def passivity_mode(value) -> bool | str:
     if value is False or (isinstance(value, str) and value in PASSIVITY_MODES):
         return value
     raise ControllerError(f"nmpc.passivity: unknown mode {value!r} (valid: false, true = 'energy', 'energy', 'error')")
-
-
-def arm_weights(values: tuple, n_arm: int) -> list[float]:
-    """The arm part of a 3R-layout weight tuple for ``n_arm`` joints (the last value repeats)."""
-    arm = list(values[2:])
-    return [arm[min(i, len(arm) - 1)] for i in range(n_arm)]
 
 
 @dataclass(frozen=True)
@@ -75,7 +67,7 @@ class NmpcParams:
             constraint, 2007). Affine in ``u_0``, and ``u_p`` satisfies it: feasible by
             construction. Hard by default; soft with an exact (L1) penalty ``error_penalty`` when
             that is finite. "rti"/"sqp" take it on the condensed QP only; the NLP solvers, hard.
-        q_pos, q_vel, q_u, p_n: Table 2 weights, 3R layout (first two: base; then arm joints,
+        q_pos, q_vel, q_u, p_n: Table 2 weights (:mod:`ssmm_pin.paper`), 3R layout (first two: base; then arm joints,
             the last value repeats for longer arms). ``p_n_vel``: terminal weights on the
             velocity errors (Table 2 has none: zeros).
         lateral_damping: the nominal model's lateral grip [N s/m].
@@ -117,7 +109,7 @@ class NmpcParams:
     q_pos: tuple = Q_POS_3R
     q_vel: tuple = Q_VEL_3R
     q_u: tuple = Q_U_3R
-    p_n: tuple = Q_POS_3R
+    p_n: tuple = P_N_3R
     p_n_vel: tuple = (0.0, 0.0, 0.0, 0.0, 0.0)
     lateral_damping: float = 200.0
     friction_v_eps: float = 0.5

@@ -1,0 +1,12 @@
+"""Angles: the one wrapping rule."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["wrap_angle"]
+
+
+def wrap_angle(angle):
+    """``angle`` [rad] wrapped into (-pi, pi] as ``arctan2(sin, cos)`` (element-wise)."""
+    return np.arctan2(np.sin(angle), np.cos(angle))
