@@ -14,6 +14,7 @@ import pinocchio as pin
 
 from ssmm_pin import load_robot
 from ssmm_pin.dynamics.codegen import compiled
+from ssmm_pin.dynamics.symbolic import SymbolicDynamics
 
 
 def ca_rename(f, name):
@@ -40,7 +41,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=2000)
     args = ap.parse_args(argv)
     robot = load_robot()
-    sym = robot.symbolic()
+    sym = SymbolicDynamics.for_robot(robot)
     model, data = robot.model, robot.data
     rng = np.random.default_rng(0)
     q = robot.random_configuration(rng)

@@ -16,7 +16,7 @@ from ssmm_pin.errors import CompilerInterrupted, ScenarioError, SimulationError,
 
 def _cmd_info(args: argparse.Namespace) -> int:
     from ssmm_pin import load_robot
-    from ssmm_pin.dynamics import backend_name
+    from ssmm_pin.dynamics import SymbolicDynamics, backend_name
 
     robot = load_robot(args.urdf)
     q0 = robot.configuration()
@@ -37,7 +37,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
         print(
             f"gains on the {engine} world (unless --gains or the scenario says otherwise): {name} ({available_gains()[name]})"
         )
-    sym = robot.symbolic()
+    sym = SymbolicDynamics.for_robot(robot)
     print(f"symbolic functions cached in: {sym.cache_dir}")
     with np.printoptions(precision=4, suppress=True, linewidth=120):
         print(f"q0 = {q0}")

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from ssmm_pin import load_robot
+from ssmm_pin.dynamics import SymbolicDynamics
 
 
 @pytest.fixture(scope="session")
@@ -13,7 +14,7 @@ def robot():
 
 @pytest.fixture(scope="session")
 def sym(robot):
-    return robot.symbolic()
+    return SymbolicDynamics.for_robot(robot)
 
 
 @pytest.fixture()

@@ -10,6 +10,7 @@ import pytest
 
 import ssmm_pin
 from ssmm_pin.control import NmpcController, NmpcParams, RobustNmpcController
+from ssmm_pin.dynamics import SymbolicDynamics
 from ssmm_pin.experiments import load_scenario, run
 from ssmm_pin.model.arms import ArmError, append_arm_model, registry_arms
 
@@ -51,7 +52,7 @@ def test_grippers_are_locked_and_limits_come_from_the_urdf(arm_robot):
 
 def test_symbolic_matches_numeric(arm_robot, rng):
     _, robot = arm_robot
-    sym = robot.symbolic()
+    sym = SymbolicDynamics.for_robot(robot)
     for _ in range(10):
         q = robot.random_configuration(rng)
         v, tau = rng.normal(size=robot.nv), rng.normal(size=robot.nv)
@@ -186,7 +187,7 @@ def test_every_mountable_registry_arm_composes_and_loads_with_exact_dynamics(nam
 
     robot = ssmm_pin.load_robot(arm=name)
     assert robot.n_arm == registry_arms()[name].dof
-    crba = robot.symbolic().crba
+    crba = SymbolicDynamics.for_robot(robot).crba
     for _ in range(3):
         q = robot.random_configuration(rng)
         assert np.max(np.abs(np.asarray(crba(q)) - robot.mass_matrix(q))) < 1e-9

@@ -7,18 +7,13 @@ import pytest
 import yourdfpy
 
 import ssmm_pin
+from ssmm_pin import paper
+from ssmm_pin.dynamics import SymbolicDynamics
 from ssmm_pin.model.urdf import default_urdf_path
 
-TABLE3_MASSES = {"base_link": 12.0, "arm_link_1": 2.867, "arm_link_2": 0.633, "arm_link_3": 0.79}
-LIMITS = {"arm_joint_1": np.pi, "arm_joint_2": 0.7 * np.pi, "arm_joint_3": 0.6 * np.pi}
-DAMPING = {
-    "base_yaw": 1.0,
-    "base_x": 0.07,
-    "base_y": 0.07,
-    "arm_joint_1": 0.12,
-    "arm_joint_2": 0.12,
-    "arm_joint_3": 0.12,
-}
+TABLE3_MASSES = paper.MASSES
+LIMITS = paper.JOINT_LIMITS
+DAMPING = paper.FRICTION
 
 
 @pytest.fixture(scope="module")
@@ -32,8 +27,8 @@ def test_yourdfpy_and_pinocchio_agree_with_table3(robot, urdf):
         assert urdf.link_map[link].inertial.mass == pytest.approx(mass)
         jid = model.frames[model.getFrameId(link)].parentJoint
         assert model.inertias[jid].mass == pytest.approx(mass)
-    assert urdf.link_map["base_link"].inertial.inertia[2, 2] == pytest.approx(0.5)
-    assert model.inertias[robot.joint("base_yaw").id].inertia[2, 2] == pytest.approx(0.5)
+    assert urdf.link_map["base_link"].inertial.inertia[2, 2] == pytest.approx(paper.BASE_INERTIA)
+    assert model.inertias[robot.joint("base_yaw").id].inertia[2, 2] == pytest.approx(paper.BASE_INERTIA)
     assert robot.total_mass == pytest.approx(sum(TABLE3_MASSES.values()))
     for name, lim in LIMITS.items():
         j = urdf.joint_map[name]
@@ -41,11 +36,16 @@ def test_yourdfpy_and_pinocchio_agree_with_table3(robot, urdf):
         info = robot.joint(name)
         assert model.lowerPositionLimit[info.idx_q] == pytest.approx(j.limit.lower)
         assert model.upperPositionLimit[info.idx_q] == pytest.approx(j.limit.upper)
-        assert model.effortLimit[info.idx_v] == pytest.approx(j.limit.effort) == pytest.approx(100.0)
+        assert (
+            model.effortLimit[info.idx_v]
+            == pytest.approx(j.limit.effort)
+            == pytest.approx(paper.INPUT_BOUNDS["tau_arm"])
+        )
     for name, b in DAMPING.items():
         assert float(urdf.joint_map[name].dynamics.damping) == pytest.approx(b)
         assert robot.damping[robot.joint(name).idx_v] == pytest.approx(b)
-    assert robot.input_limits.tolist() == pytest.approx([100, 50, 100, 100, 100])
+    bounds = paper.INPUT_BOUNDS
+    assert robot.input_limits.tolist() == pytest.approx([bounds["tau_b"], bounds["F_b"], *[bounds["tau_arm"]] * 3])
     actuated = [n for n, j in urdf.joint_map.items() if j.type != "fixed"]
     assert actuated == list(robot.base_joint_names + robot.arm_joint_names)
 
@@ -142,7 +142,7 @@ def test_other_ssmm_urdf_symbolic_matches_numeric(tmp_path, rng):
     path.write_text(text)
     robot2 = ssmm_pin.load_robot(path)
     assert robot2.arm_joint_names == ("arm_joint_1", "arm_joint_2") and robot2.nu == 4
-    sym2 = robot2.symbolic()
+    sym2 = SymbolicDynamics.for_robot(robot2)
     for _ in range(10):
         q = robot2.random_configuration(rng)
         v = rng.normal(size=robot2.nv)

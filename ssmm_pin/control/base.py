@@ -67,7 +67,7 @@ def tracking_errors(robot, q, v, ref: dict, k: int = 0) -> dict[str, np.ndarray]
     """
     x, y, yaw = robot.base_pose(q)
     e_yaw, e_along, e_cross = base_errors(x, y, yaw, ref["x"][k], ref["y"][k], ref["yaw"][k])[0]
-    ix, iy, iw = (robot.joint(n).idx_v for n in ("base_x", "base_y", "base_yaw"))
+    ix, iy, iw = robot.base_idx_v
     fwd = np.cos(yaw) * v[ix] + np.sin(yaw) * v[iy]
     return {
         "yaw": np.array([e_yaw]),

@@ -30,6 +30,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from ssmm_pin.errors import SsmmError
+from ssmm_pin.files import cache_root  # the folder (model/ caches composed URDFs there too)
 
 #: Default size limit of the cache [MB].
 DEFAULT_LIMIT_MB = 2048.0
@@ -37,11 +38,6 @@ DEFAULT_LIMIT_MB = 2048.0
 PARTS = ("codegen", "symbolic", "parametric", "arms")
 #: Suffix of an entry's manifest (beside the entry; not an entry of its own).
 MANIFEST_SUFFIX = ".manifest.json"
-
-
-def cache_root() -> Path:
-    """Folder of ssmm_pin's on-disk caches (``$SSMM_PIN_CACHE`` or ``~/.cache/ssmm_pin``)."""
-    return Path(os.environ.get("SSMM_PIN_CACHE", Path.home() / ".cache" / "ssmm_pin"))
 
 
 def limit_bytes() -> int:

@@ -35,7 +35,7 @@ def holding_inputs(robot, scenario, t: np.ndarray) -> np.ndarray:
         ),
     )
     arm_rate = np.gradient(ref["arm"], t, axis=0) if len(t) > 1 else np.zeros_like(ref["arm"])
-    jx, jy, jyaw = (robot.joint(n).idx_v for n in ("base_x", "base_y", "base_yaw"))
+    jx, jy, jyaw = robot.base_idx_v
     out = np.zeros((len(t), robot.nu))
     for k in range(len(t)):
         q = robot.configuration(ref["x"][k], ref["y"][k], ref["yaw"][k], arm=ref["arm"][k])

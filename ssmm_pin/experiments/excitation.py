@@ -101,7 +101,7 @@ class ExcitationController(Controller):
         r, p = self.robot, self.params
         q, vel = measurement.q, measurement.v
         v_ref, w_ref, arm_ref = self.references(t)
-        ix, iy, iw = (r.joint(n).idx_v for n in ("base_x", "base_y", "base_yaw"))
+        ix, iy, iw = r.base_idx_v
         yaw = r.base_pose(q)[2]
         forward = np.cos(yaw) * vel[ix] + np.sin(yaw) * vel[iy]
         dither = self.prbs[int(t // 0.25) % self.prbs.shape[0]]

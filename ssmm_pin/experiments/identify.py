@@ -247,7 +247,7 @@ class ModelParametrization:
 
     @staticmethod
     def _damping_dofs(robot) -> dict[str, list[int]]:
-        ix, iy, iw = (robot.joint(n).idx_v for n in ("base_x", "base_y", "base_yaw"))
+        ix, iy, iw = robot.base_idx_v
         out = {"b1": [iw], "b2": [ix, iy]}
         for k, iv in enumerate(robot.arm_idx_v):
             out[f"b{3 + k}"] = [int(iv)]
@@ -613,7 +613,7 @@ def prediction_figure(model: NominalModel, nominal: np.ndarray, identified: np.n
         "nominal": predictions(model, nominal, log, horizon),
         "identified": predictions(model, identified, log, horizon),
     }
-    iw, ix, iy = (r.joint(n).idx_v for n in ("base_yaw", "base_x", "base_y"))
+    ix, iy, iw = r.base_idx_v
 
     def pose(X):
         return np.array([r.base_pose(q) if np.all(np.isfinite(q)) else np.full(3, np.nan) for q in X[:, :nq]])

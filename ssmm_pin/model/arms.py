@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 import yourdfpy
 
-from ssmm_pin.errors import ArmError, UrdfNotFoundError
-from ssmm_pin.model.robot import DEFAULT_ARM_ARMATURE, GRAVITY
+from ssmm_pin.errors import ArmError, SsmmError, UrdfNotFoundError
+from ssmm_pin.model.robot import DEFAULT_ARM_ARMATURE, GRAVITY, robot_from_urdf, set_armature_and_gravity
 from ssmm_pin.model.urdf import default_urdf_path
 
 #: Default tool link of an arm: the first of these patterns that names a link reached from the
@@ -122,14 +122,11 @@ def registry_arms() -> dict[str, ArmInfo]:
 
 def _load_problem(path: Path) -> str | None:
     """None if the arm, mounted on the base, loads as an SSMM (URDF checks, Pinocchio); else why."""
-    from ssmm_pin.errors import SsmmError
-    from ssmm_pin.model.robot import load_robot
-
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "ssmm_arm.urdf"
         try:
             compose_urdf(path, out)
-            load_robot(out)
+            robot_from_urdf(out)
         except SsmmError as exc:
             return f"does not load on the base: {str(exc).replace(str(out), 'the composed URDF')}"
     return None
@@ -426,10 +423,4 @@ def append_arm_model(
     fid = base_model.getFrameId("base_link", pin.FrameType.BODY)
     T = _rpy_matrix(mount)
     model = pin.appendModel(base_model, arm_model, fid, pin.SE3(T[:3, :3], T[:3, 3]))
-    model.gravity.linear = np.array([0.0, 0.0, -gravity])
-    base_names = {"base_x", "base_y", "base_yaw"}
-    for jid in range(1, model.njoints):
-        if model.names[jid] not in base_names:
-            j = model.joints[jid]
-            model.armature[j.idx_v : j.idx_v + j.nv] = armature
-    return model
+    return set_armature_and_gravity(model, armature, gravity)

@@ -2,6 +2,8 @@
 
 Everything else in ssmm_pin (the NMPC prediction model, the ADRC nominal model, the plant) is
 built from a :class:`Robot`. Joints and frames are looked up by name, never by fixed offsets.
+:func:`~ssmm_pin.model.loading.load_robot` builds one (with another arm mounted, if asked);
+:func:`robot_from_urdf` builds one from an SSMM URDF as it is.
 
 Conventions (SI units throughout):
 
@@ -28,16 +30,20 @@ import numpy as np
 import pinocchio as pin
 
 from ssmm_pin.errors import FrameNotFoundError, JointNotFoundError, SsmmError, UrdfParseError
-from ssmm_pin.model.urdf import (
-    BASE_JOINTS,
-    check_base_joints,
-    check_inertials,
-    default_urdf_path,
-    read_urdf,
-)
+from ssmm_pin.model.urdf import BASE_JOINT_NAMES, check_base_joints, check_inertials, read_urdf
+from ssmm_pin.paper import GRAVITY
 
-#: Table 3's gravity [m/s^2].
-GRAVITY = 9.8062
+__all__ = [
+    "DEFAULT_ARM_ARMATURE",
+    "DEFAULT_EE_FRAME",
+    "GRAVITY",
+    "JointInfo",
+    "Robot",
+    "build_model",
+    "robot_from_urdf",
+    "set_armature_and_gravity",
+]
+
 #: Reflected motor inertia added to every arm joint [kg m^2]: a rotor of 1e-5 kg m^2 behind a
 #: 100:1 gearbox (1e-5 * 100^2). Without it the Table 3 arm (joint inertias ~0.005 kg m^2) is too
 #: stiff for a 50 ms shooting interval (see docs/concepts/robot.md, "The arm is stiff").
@@ -78,8 +84,8 @@ class Robot:
             )
         self.ee_frame = ee_frame
         self.ee_frame_id = model.getFrameId(ee_frame)
-        self.base_joint_names = tuple(BASE_JOINTS)
-        self.arm_joint_names = tuple(n for n in list(model.names)[1:] if n not in BASE_JOINTS)
+        self.base_joint_names = BASE_JOINT_NAMES
+        self.arm_joint_names = tuple(n for n in list(model.names)[1:] if n not in BASE_JOINT_NAMES)
         self._joints = {
             name: JointInfo(
                 name=name,
@@ -165,7 +171,7 @@ class Robot:
     @cached_property
     def base_idx_v(self) -> list[int]:
         """Indices of ``base_x``, ``base_y``, ``base_yaw`` in ``v`` (and in :meth:`coordinates`)."""
-        return [self._joints[n].idx_v for n in BASE_JOINTS]
+        return [self._joints[n].idx_v for n in self.base_joint_names]
 
     @cached_property
     def continuous_idx_q(self) -> list[int]:
@@ -360,18 +366,22 @@ class Robot:
         """Mass of the whole robot [kg]."""
         return float(sum(i.mass for i in self.model.inertias))
 
-    # ------------------------------------------------------------------ symbolic dynamics
-    def symbolic(self):
-        """Pinocchio's algorithms as named ``casadi.Function`` objects (see :mod:`ssmm_pin.dynamics`)."""
-        from ssmm_pin.dynamics.symbolic import SymbolicDynamics
-
-        return SymbolicDynamics.for_robot(self)
-
     def __repr__(self) -> str:
         return (
             f"Robot({self.urdf_path.name}: nq={self.nq}, nv={self.nv}, "
             f"arm={list(self.arm_joint_names)}, ee='{self.ee_frame}', mass={self.total_mass:.3f} kg)"
         )
+
+
+def set_armature_and_gravity(model: pin.Model, armature: float, gravity: float) -> pin.Model:
+    """Set ``model``'s gravity to ``gravity`` [m/s^2] (along -z) and the reflected motor inertia
+    ``armature`` [kg m^2] on every joint but the base's (the one place both are applied)."""
+    model.gravity.linear = np.array([0.0, 0.0, -gravity])
+    for jid, name in enumerate(model.names):
+        if jid > 0 and name not in BASE_JOINT_NAMES:
+            j = model.joints[jid]
+            model.armature[j.idx_v : j.idx_v + j.nv] = armature
+    return model
 
 
 def build_model(urdf_path: Path, armature: float, gravity: float):
@@ -383,77 +393,21 @@ def build_model(urdf_path: Path, armature: float, gravity: float):
         model = pin.buildModelFromUrdf(str(urdf_path))
     except (RuntimeError, ValueError) as exc:
         raise UrdfParseError(f"{urdf_path}: Pinocchio cannot build a model: {exc}") from exc
-    model.gravity.linear = np.array([0.0, 0.0, -gravity])
-    for jid, name in enumerate(model.names):
-        if jid > 0 and name not in BASE_JOINTS:
-            j = model.joints[jid]
-            model.armature[j.idx_v : j.idx_v + j.nv] = armature
-    return model
+    return set_armature_and_gravity(model, armature, gravity)
 
 
-def _composed_arm_urdf(arm, mount, lock, base_urdf, tool=None) -> Path:
-    """Compose (once per arm, mount, lock and base) the URDF of the base carrying ``arm``."""
-    from ssmm_pin.dynamics.cache import cache_root
-    from ssmm_pin.model.arms import COMPOSE_VERSION, DEFAULT_MOUNT, arm_urdf_path, compose_urdf
-
-    mount = tuple(float(v) for v in (DEFAULT_MOUNT if mount is None else mount))
-    if len(mount) != 6:
-        raise SsmmError(f"mount must be (x, y, z, roll, pitch, yaw), got {mount}")
-    arm_path, _ = arm_urdf_path(arm)
-    key = hashlib.sha256(
-        repr(
-            (
-                str(arm_path.resolve()),
-                arm_path.read_bytes(),
-                mount,
-                sorted((lock or {}).items()),
-                str(base_urdf),
-                tool,
-                COMPOSE_VERSION,
-            )
-        ).encode()
-    ).hexdigest()[:12]
-    out = cache_root() / "arms" / f"ssmm_{Path(str(arm)).stem}-{key}.urdf"
-    if not out.is_file():
-        compose_urdf(arm, out, mount=mount, lock=lock, base_urdf=base_urdf, tool=tool)
-    return out
-
-
-def load_robot(
-    urdf: str | Path | None = None,
-    *,
-    arm: str | Path | None = None,
-    mount=None,
-    lock: dict[str, float] | None = None,
-    tool: str | None = None,
-    armature: float = DEFAULT_ARM_ARMATURE,
-    ee_frame: str = DEFAULT_EE_FRAME,
-    gravity: float = GRAVITY,
+def robot_from_urdf(
+    path: Path, armature: float = DEFAULT_ARM_ARMATURE, ee_frame: str = DEFAULT_EE_FRAME, gravity: float = GRAVITY
 ) -> Robot:
-    """Load an SSMM from a URDF (default: the paper's robot, ``urdf/ssmm.urdf``).
-
-    Args:
-        urdf: path of an SSMM URDF: the planar base joints ``base_x``, ``base_y``, ``base_yaw``
-            plus an arm. Default: the shipped paper robot.
-        arm: mount another fixed-base arm instead of the 3R arm: a name of example-robot-data's
-            registry (``ssmm-pin arms``, :func:`ssmm_pin.model.arms.registry_arms`) or a URDF
-            path. The composed URDF is written to ``$SSMM_PIN_CACHE/arms/`` (``Robot.urdf_path``).
-        mount: (x, y, z [m], roll, pitch, yaw [rad]) of the arm in ``base_link`` (default: top
-            centre of the base).
-        lock: values of locked joints [rad or m] (grippers, fingers and mimic joints are locked).
-        tool: the arm's link that carries the end-effector frame (default: a rule, see
-            :data:`ssmm_pin.model.arms.TOOL_PATTERNS`).
-        armature: reflected motor inertia added to every arm joint [kg m^2].
-        ee_frame: name of the end-effector frame.
-        gravity: gravity acceleration [m/s^2] (Table 3: 9.8062).
+    """The :class:`Robot` of the SSMM URDF at ``path`` (arguments as
+    :func:`~ssmm_pin.model.loading.load_robot`'s).
 
     Raises:
-        UrdfNotFoundError, UrdfParseError, MissingJointError, InertiaError, FrameNotFoundError.
+        SsmmError: a negative or non-finite armature; the errors of :func:`build_model` and
+            :class:`Robot`.
     """
-    path = default_urdf_path() if urdf is None else Path(urdf)
-    if arm is not None:
-        path = _composed_arm_urdf(arm, mount, lock, path if urdf is not None else None, tool)
     if armature < 0 or not np.isfinite(armature):
         raise SsmmError(f"armature must be a finite value >= 0 kg m^2, got {armature}")
+    path = Path(path)
     model = build_model(path, armature, gravity)
     return Robot(model, path, ee_frame)

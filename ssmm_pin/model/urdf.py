@@ -20,6 +20,8 @@ BASE_JOINTS: dict[str, tuple[str, ...]] = {
     "base_y": ("prismatic",),
     "base_yaw": ("continuous", "revolute"),
 }
+#: The base joints' names, in the order of ``Robot.base_idx_v`` and ``Robot.base_pose`` (x, y, yaw).
+BASE_JOINT_NAMES: tuple[str, ...] = tuple(BASE_JOINTS)
 #: Required axis of each base joint, in the joint frame.
 BASE_AXES = {"base_x": (1.0, 0.0, 0.0), "base_y": (0.0, 1.0, 0.0), "base_yaw": (0.0, 0.0, 1.0)}
 

@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ssmm_pin.model.robot import Robot, load_robot
+from ssmm_pin.model.loading import load_robot
+from ssmm_pin.model.robot import Robot
 
 #: Section 6.3's model mismatch, relative changes of the controller's model: the one definition
 #: (the keys and defaults of the scenarios' ``[mismatch]`` section come from here).

@@ -51,13 +51,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from ssmm_pin.errors import ScenarioError, SimulationError, SsmmError
+from ssmm_pin.model.urdf import BASE_JOINT_NAMES
 from ssmm_pin.plant.contact import WHEELS, ContactParams
 from ssmm_pin.plant.disturbances import SpeedDisturbance
 from ssmm_pin.plant.simulator import Measurement
 from ssmm_pin.plant.terrain import Terrain
 
 #: The planar base of the URDF (replaced by MuJoCo's free joint).
-PLANAR_JOINTS = ("base_x", "base_y", "base_yaw")
+PLANAR_JOINTS = BASE_JOINT_NAMES
 PLANAR_LINKS = ("world", "base_x_link", "base_y_link")
 #: Half size of the simulated ground [m]: the platform's flat box, and its heightfield on rough
 #: terrain (sampled every ``Terrain.rough_cell``, so kept smaller).

@@ -23,6 +23,7 @@ import numpy as np
 import pinocchio as pin
 
 from ssmm_pin.dynamics.codegen import compiled
+from ssmm_pin.dynamics.symbolic import SymbolicDynamics
 from ssmm_pin.errors import CompilationError, ScenarioError, SimulationError, SsmmError
 from ssmm_pin.plant.contact import ContactParams, WheelContactModel
 from ssmm_pin.plant.disturbances import SpeedDisturbance
@@ -94,7 +95,7 @@ class Plant:
     # ------------------------------------------------------------------ CasADi functions
     def _build(self, codegen: bool) -> None:
         r = self.robot
-        sym = r.symbolic()
+        sym = SymbolicDynamics.for_robot(r)
         nq, nv, nu = r.nq, r.nv, r.nu
         q, v = ca.SX.sym("q", nq), ca.SX.sym("v", nv)
         u, mu, slip = ca.SX.sym("u", nu), ca.SX.sym("mu", 4), ca.SX.sym("slip", nv)

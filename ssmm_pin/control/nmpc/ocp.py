@@ -78,7 +78,7 @@ class Ocp:
     # ------------------------------------------------------------------ pieces
     def _residuals(self) -> None:
         r, p, na = self.robot, self.params, self.robot.n_arm
-        ix, iy, iw = (r.joint(n).idx_v for n in ("base_x", "base_y", "base_yaw"))
+        ix, iy, iw = r.base_idx_v
         wq = np.sqrt([p.q_pos[0], p.q_pos[1], p.q_pos[1]] + arm_weights(p.q_pos, na))
         wv = np.sqrt([p.q_vel[0], p.q_vel[1], p.q_vel[1]] + arm_weights(p.q_vel, na))
         # Q_u on inputs normalized by their bounds (see NmpcParams.input_scaling).
@@ -120,7 +120,7 @@ class Ocp:
         """``u_ref`` along the reference: the nominal model's friction and ground resistance at the
         reference speeds and gravity on the arm (inertial terms left out)."""
         r, nu = self.robot, self.nu
-        ix, iy, iw = (r.joint(n).idx_v for n in ("base_x", "base_y", "base_yaw"))
+        ix, iy, iw = r.base_idx_v
         ref = ca.SX.sym("ref", self.nref)
         q_ref = self.reference_configuration(ref)
         v_ref = ca.SX.zeros(r.nv)
@@ -154,7 +154,7 @@ class Ocp:
         (2007): dissipate the storage at least as fast as that feedback would."""
         r, p, m = self.robot, self.params, self.model
         nq, nv = r.nq, r.nv
-        ix, iy, iw = (r.joint(n).idx_v for n in ("base_x", "base_y", "base_yaw"))
+        ix, iy, iw = r.base_idx_v
         x, u, ref, th = ca.SX.sym("x", self.nx), ca.SX.sym("u", self.nu), ca.SX.sym("ref", self.nref), m.theta
         q, v = x[:nq], x[nq:]
         e = m.sym.difference(r.normalized(q), self.reference_configuration(ref))
