@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ssmm_pin.errors import CompilerInterrupted, ScenarioError, SimulationError, SsmmError
+from ssmm_pin.errors import EXIT_RUN_FAILED, CompilerInterrupted, ScenarioError, SimulationError, SsmmError
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
@@ -214,10 +214,6 @@ def _cmd_sweep(args) -> int:
         )
     print(f"reliability per controller (with the run ids): {out / 'summary.json'}")
     return 0
-
-
-#: Exit status of a run that failed (its status, or a SimulationError); 2 is bad input.
-EXIT_RUN_FAILED = 3
 
 
 def _failed_runs(results: dict) -> int:
@@ -573,7 +569,7 @@ def main(argv: list[str] | None = None) -> int:
         return 128 + exc.signal
     except SsmmError as exc:
         print(f"ssmm-pin: error: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return 2
+        return exc.exit_status  # 2 for bad input; 1 for an environment that cannot do the work
     except KeyboardInterrupt as exc:
         why = str(exc) or "the servers are stopped; an unfinished run leaves no folder"
         print(f"ssmm-pin: interrupted: {why}", file=sys.stderr)

@@ -2,13 +2,62 @@
 
 Every error a user can cause derives from :class:`SsmmError`; each message names the bad value,
 where it came from (file, element, key) and what would be valid.
+
+Each error says how the CLI ends on it, in ``exit_status``: 2 for bad input (a file, a name, a
+setting: the default), 3 for a run that failed at run time (:class:`SimulationError`,
+:class:`RunAborted`), 1 for an environment that cannot do the work (a compiler, a backend, a
+server, the peers' packages); a compiler killed by a signal ends with ``128 + signal``.
 """
 
 from __future__ import annotations
 
+__all__ = [
+    "ArmError",
+    "CacheRebuildWarning",
+    "CompilationError",
+    "CompilerInterrupted",
+    "ControllerError",
+    "EXIT_ENVIRONMENT",
+    "EXIT_RUN_FAILED",
+    "EXIT_USAGE",
+    "FrameNotFoundError",
+    "IdentificationError",
+    "InertiaError",
+    "JointNotFoundError",
+    "LogNotFiniteError",
+    "LogTooShortError",
+    "MissingJointError",
+    "ModelStructureError",
+    "NameNotFoundError",
+    "NotExcitedError",
+    "PeerSetupError",
+    "ResultError",
+    "RunAborted",
+    "RunFailedWarning",
+    "ScenarioError",
+    "SimulationError",
+    "SsmmError",
+    "SymbolicBackendError",
+    "TrajectoryError",
+    "UnreachableTargetError",
+    "UrdfError",
+    "UrdfNotFoundError",
+    "UrdfParseError",
+    "ViewerError",
+]
+
+#: ``exit_status`` of bad input (the default), of a run that failed, of an environment that cannot work.
+EXIT_USAGE, EXIT_RUN_FAILED, EXIT_ENVIRONMENT = 2, 3, 1
+
 
 class SsmmError(Exception):
-    """Base class of every ssmm_pin error."""
+    """Base class of every ssmm_pin error.
+
+    Attributes:
+        exit_status: the CLI's exit status when it stops on this error (see the module docstring).
+    """
+
+    exit_status = EXIT_USAGE
 
 
 class UrdfError(SsmmError):
@@ -27,18 +76,20 @@ class MissingJointError(UrdfError):
     """A joint the SSMM needs (the planar base joints) is missing or has the wrong type."""
 
 
-class FrameNotFoundError(UrdfError, KeyError):
-    """A frame (e.g. the end effector) is not in the model."""
+class NameNotFoundError(UrdfError, KeyError):
+    """A name looked up in the model is not there; the message names the URDF and lists the
+    model's names of that kind."""
 
     def __str__(self) -> str:  # KeyError would quote the message
         return str(self.args[0]) if self.args else ""
 
 
-class JointNotFoundError(SsmmError, KeyError):
-    """A joint name is not in the model."""
+class FrameNotFoundError(NameNotFoundError):
+    """A frame (e.g. the end effector) is not in the model."""
 
-    def __str__(self) -> str:
-        return str(self.args[0]) if self.args else ""
+
+class JointNotFoundError(NameNotFoundError):
+    """A joint is not in the model."""
 
 
 class InertiaError(UrdfError):
@@ -52,6 +103,8 @@ class ArmError(UrdfError):
 class SymbolicBackendError(SsmmError):
     """The symbolic dynamics cannot be generated (no pinocchio.casadi, no compiled generator)."""
 
+    exit_status = EXIT_ENVIRONMENT
+
 
 class ModelStructureError(SymbolicBackendError):
     """A robot handed to functions built for another structure (joints, tree, frames, zeros)."""
@@ -59,6 +112,8 @@ class ModelStructureError(SymbolicBackendError):
 
 class CompilationError(SsmmError):
     """Code generation or compilation of a CasADi function failed."""
+
+    exit_status = EXIT_ENVIRONMENT
 
 
 class CompilerInterrupted(SsmmError):
@@ -72,6 +127,11 @@ class CompilerInterrupted(SsmmError):
     def __init__(self, message: str, signal: int):
         super().__init__(message)
         self.signal = signal
+
+    @property
+    def exit_status(self) -> int:  # type: ignore[override]
+        """``128 + signal``, as a shell reports a process killed by that signal."""
+        return 128 + self.signal
 
 
 class CacheRebuildWarning(UserWarning):
@@ -97,10 +157,14 @@ class ControllerError(SsmmError):
 class RunAborted(SsmmError):
     """A closed-loop run stopped early: the robot left the reference by more than allowed."""
 
+    exit_status = EXIT_RUN_FAILED
+
 
 class SimulationError(SsmmError):
     """A world failed at run time: its state became non-finite, MuJoCo reset it (bad
     accelerations), or the robot left the simulated ground. The CLI exits with status 3."""
+
+    exit_status = EXIT_RUN_FAILED
 
 
 class RunFailedWarning(UserWarning):
@@ -115,10 +179,14 @@ class ResultError(SsmmError):
 class ViewerError(SsmmError):
     """The meshcat server cannot be started or reached."""
 
+    exit_status = EXIT_ENVIRONMENT
+
 
 class PeerSetupError(SsmmError):
     """The peer solvers' environment (Crocoddyl, mim-solvers) could not be made, or its process
     failed (``scripts/bench_peers.py``)."""
+
+    exit_status = EXIT_ENVIRONMENT
 
 
 class IdentificationError(SsmmError):
