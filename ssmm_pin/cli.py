@@ -161,8 +161,8 @@ def _live_view(args, scen, robot, names: list[str], log: Path):
         yield None
         return
     from ssmm_pin.experiments.runner import initial_configuration
-    from ssmm_pin.viz.figures import COLORS, LABELS
     from ssmm_pin.viz.meshcat_view import LiveScene, ViewServer
+    from ssmm_pin.viz.style import COLORS, LABELS
 
     ref = scen.build_reference(robot)
     t = np.arange(0.0, scen.duration, scen.timing.control_period)

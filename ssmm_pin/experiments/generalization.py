@@ -196,15 +196,13 @@ def table_markdown(summary: dict) -> str:
 def figures(rows: list[dict], controllers, out: Path) -> None:
     """Per-condition dots, R-NMPC's C_zeta_b against each other controller's (below the diagonal:
     R-NMPC better), by path kind; and the distribution per controller."""
-    import matplotlib.pyplot as plt
-
-    from ssmm_pin.viz.figures import COLORS, LABELS, save_figure
+    from ssmm_pin.viz.figures import COLORS, LABELS, save_figure, subplots
 
     by = {(r["seed"], r["controller"]): r for r in rows}
     seeds = sorted({r["seed"] for r in rows})
     others = [c for c in controllers if c != "rnmpc"]
     if "rnmpc" in controllers and others:
-        fig, axes = plt.subplots(1, len(others), figsize=(5 * len(others), 4.6), squeeze=False)
+        fig, axes = subplots(1, len(others), figsize=(5 * len(others), 4.6), squeeze=False)
         from ssmm_pin.experiments.scenario import load_scenario
 
         kinds = sorted({r["scenario"] for r in rows})
@@ -226,7 +224,7 @@ def figures(rows: list[dict], controllers, out: Path) -> None:
             ax.legend(fontsize=7)
         fig.tight_layout()
         save_figure(fig, out / "heldout_pairs.png")
-    fig, ax = plt.subplots(figsize=(5.5, 4))
+    fig, ax = subplots(figsize=(5.5, 4))
     data = [[by[s, c]["C_zeta_b"] for s in seeds if (s, c) in by and by[s, c]["status"] == "ok"] for c in controllers]
     parts = ax.boxplot(data, tick_labels=[LABELS.get(c, c) for c in controllers], patch_artist=True)
     for patch, c in zip(parts["boxes"], controllers):

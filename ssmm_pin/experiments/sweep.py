@@ -526,12 +526,10 @@ def figure_groups(values: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
 def figures(rows: list[dict], keys: list[str], out: Path) -> None:
     """C_zeta_b of every successful run (dots) with the median per grid value, or per bin of
     random draws (line), and the success rate, against each varied parameter, per controller."""
-    import matplotlib.pyplot as plt
-
-    from ssmm_pin.viz.figures import COLORS, LABELS, save_figure
+    from ssmm_pin.viz.figures import COLORS, LABELS, save_figure, subplots
 
     for key in keys:
-        fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
+        fig, (a, b) = subplots(1, 2, figsize=(11, 4))
         binned = False
         for ctrl in sorted({r["controller"] for r in rows}):
             mine = [r for r in rows if r["controller"] == ctrl]

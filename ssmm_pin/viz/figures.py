@@ -1,17 +1,38 @@
-"""Paper-style figures (matplotlib, headless Agg): tracking (Figs. 4/7/9/11) and index bars (Figs. 5/8/10/12)."""
+"""Paper-style figures: tracking (Figs. 4/7/9/11) and index bars (Figs. 5/8/10/12).
+
+Each figure is a :class:`matplotlib.figure.Figure` drawn by its own Agg canvas
+(:func:`subplots`), outside pyplot: writing one leaves the user's backend and pyplot's figures
+as they were, and works headless.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from ssmm_pin.viz.style import COLORS, LABELS
 
-COLORS = {"pid": "tab:orange", "nmpc": "tab:blue", "rnmpc": "tab:green", "ofnmpc": "tab:purple"}
-LABELS = {"pid": "PID", "nmpc": "NMPC", "rnmpc": "R-NMPC", "ofnmpc": "offset-free NMPC"}
+__all__ = [
+    "COLORS",
+    "LABELS",
+    "metrics_figure",
+    "save_figure",
+    "subplots",
+    "tracking_figure",
+    "tuning_figure",
+]
+
+
+def subplots(nrows: int = 1, ncols: int = 1, *, figsize=None, **kwargs):
+    """``(figure, axes)`` as :func:`matplotlib.pyplot.subplots` returns them, on a figure of its
+    own Agg canvas (not pyplot's: no backend is selected, no window opens); ``kwargs`` go to
+    :meth:`~matplotlib.figure.Figure.subplots`. Write it with :func:`save_figure`."""
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig, fig.subplots(nrows, ncols, **kwargs)
 
 
 def _mark(ax, times):
@@ -29,7 +50,7 @@ def _arm_positions(res) -> np.ndarray:
 
 def tracking_figure(results: dict, path: Path, title: str = "") -> Path:
     """3 x 4 grid: base path, arm EE path, joint errors/efforts, base x/y errors and efforts."""
-    fig, axes = plt.subplots(3, 4, figsize=(18, 11))
+    fig, axes = subplots(3, 4, figsize=(18, 11))
     any_res = next(iter(results.values()))
     marks = any_res.metadata.get("disturbance_step_times", []) + any_res.metadata.get("arm_switch_times", [])
     ax = axes[0, 0]
@@ -147,7 +168,7 @@ def metrics_figure(metrics: dict[str, dict], path: Path, title: str = "", claims
     names = list(metrics)
     others = [n for n in names if n != "pid"]
     relative = "pid" in metrics and bool(others)
-    fig, axes = plt.subplots(
+    fig, axes = subplots(
         2 if relative else 1, len(keys), figsize=(2.3 * len(keys), 7.2 if relative else 3.8), squeeze=False
     )
     for j, key in enumerate(keys):
@@ -186,12 +207,15 @@ def metrics_figure(metrics: dict[str, dict], path: Path, title: str = "", claims
 
 
 def save_figure(fig, path: Path) -> Path:
-    """Write ``fig`` as PNG to ``path`` (temporary file, then rename) and close it."""
+    """Write ``fig`` as PNG to ``path`` (temporary file, then rename); a pyplot figure is closed."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.tmp.png")
     fig.savefig(tmp, dpi=90)
-    plt.close(fig)
+    if getattr(fig.canvas, "manager", None) is not None:  # made by pyplot: it keeps it until closed
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
     tmp.replace(path)
     return path
 
@@ -200,7 +224,7 @@ def tuning_figure(result, path: Path) -> Path:
     """A tune (:class:`~ssmm_pin.experiments.tuning.TuneResult`): per channel group, the objective
     of every evaluation (by phase) and the best so far; and the ±20 % neighbours' changes."""
     groups = list(result.objective)
-    fig, axes = plt.subplots(1, len(groups) + 1, figsize=(5.0 * (len(groups) + 1), 3.8))
+    fig, axes = subplots(1, len(groups) + 1, figsize=(5.0 * (len(groups) + 1), 3.8))
     markers = {"start": "*", "sobol": "s", "nelder-mead": ".", "neighbours": "x"}
     for ax, group in zip(axes, groups):
         evs = [e for e in result.history if e.group == group]

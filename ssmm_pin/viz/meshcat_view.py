@@ -446,7 +446,7 @@ def write_html(results, robot, path: str | Path, fps: float = DEFAULT_FPS, terra
     """
     import meshcat
 
-    from ssmm_pin.viz.figures import COLORS, LABELS
+    from ssmm_pin.viz.style import COLORS, LABELS
 
     single = not isinstance(results, dict)
     runs = {"ssmm": results} if single else dict(results)
