@@ -1,4 +1,8 @@
-"""Experiments the CLI and scripts run: one controller, or all of them side by side."""
+"""Experiments the CLI and scripts run: one controller, or all of them side by side.
+
+The controllers are built by :mod:`ssmm_pin.experiments.controllers` (``controller_robot`` and
+``scenario_controller`` are importable from here too).
+"""
 
 from __future__ import annotations
 
@@ -8,13 +12,23 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from ssmm_pin.control import CONTROLLERS, make_controller
+from ssmm_pin.control import CONTROLLERS
+from ssmm_pin.experiments.controllers import controller_robot, scenario_controller
 from ssmm_pin.experiments.effort import holding_effort
 from ssmm_pin.experiments.metrics import REPORTED
 from ssmm_pin.experiments.runner import Result, run
 from ssmm_pin.files import write_text_atomic
 from ssmm_pin.model.urdf import default_urdf_path
-from ssmm_pin.model.variants import PAPER_MISMATCH, mismatched_robot
+
+__all__ = [
+    "PAPER_CLAIMS",
+    "compare",
+    "controller_robot",
+    "improvement",
+    "report_markdown",
+    "run_one",
+    "scenario_controller",
+]
 
 #: The paper's reported changes (section 6), in %: (metric, controller, baseline) -> percent.
 PAPER_CLAIMS: dict[str, list[tuple[str, str, str, float]]] = {
@@ -51,31 +65,6 @@ PAPER_CLAIMS: dict[str, list[tuple[str, str, str, float]]] = {
     ],
     "square-mismatch": [],
 }
-
-
-def controller_robot(scenario, robot, folder: Path):
-    """The robot model the controllers predict with: the true one, or the mismatched one."""
-    m = scenario.mismatch
-    if not m.enabled:
-        return robot
-    return mismatched_robot(robot, folder, **{key: getattr(m, key) for key in PAPER_MISMATCH})
-
-
-def scenario_controller(scenario, controller_name: str, model_robot):
-    """The controller ``controller_name`` with the scenario's settings (``[control]`` for the
-    NMPC, ``[pid]``, ``[adrc]``) for the robot model it predicts with."""
-    options = scenario.control.nmpc_options() if controller_name != "pid" else {}
-    return make_controller(
-        controller_name,
-        model_robot,
-        scenario.timing.control_period,
-        pid=scenario.pid,
-        adrc=scenario.adrc,
-        offset_free=scenario.offset_free,
-        model_values=scenario.model.values() if controller_name != "pid" else None,
-        disturbance_model=scenario.control.disturbance_model,
-        **options,
-    )
 
 
 def run_one(
