@@ -12,7 +12,6 @@ from pathlib import Path
 
 from ssmm_pin.errors import SsmmError
 from ssmm_pin.files import cache_root
-from ssmm_pin.model.arms import COMPOSE_VERSION, DEFAULT_MOUNT, arm_urdf_path, compose_urdf
 from ssmm_pin.model.robot import DEFAULT_ARM_ARMATURE, DEFAULT_EE_FRAME, GRAVITY, Robot, robot_from_urdf
 from ssmm_pin.model.urdf import default_urdf_path
 
@@ -21,6 +20,9 @@ __all__ = ["load_robot"]
 
 def _composed_arm_urdf(arm, mount, lock, base_urdf, tool=None) -> Path:
     """Compose (once per arm, mount, lock and base) the URDF of the base carrying ``arm``."""
+    # imported here: arms.py reads URDFs with yourdfpy (and trimesh), seconds to import
+    from ssmm_pin.model.arms import COMPOSE_VERSION, DEFAULT_MOUNT, arm_urdf_path, compose_urdf
+
     mount = tuple(float(v) for v in (DEFAULT_MOUNT if mount is None else mount))
     if len(mount) != 6:
         raise SsmmError(f"mount must be (x, y, z, roll, pitch, yaw), got {mount}")
