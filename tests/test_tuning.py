@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from ssmm_pin.control import AdrcParams, PidController, PidGains, RobustNmpcController
-from ssmm_pin.errors import ControllerError, ScenarioError
+from ssmm_pin.errors import ControllerError, RunAborted, ScenarioError
 from ssmm_pin.experiments import load_scenario
-from ssmm_pin.experiments.compare import scenario_controller
+from ssmm_pin.experiments.controllers import scenario_controller
 from ssmm_pin.experiments.effort import holding_inputs
 from ssmm_pin.experiments.scenario import gains_overrides
 from ssmm_pin.experiments.tuning import (
@@ -214,6 +214,27 @@ def test_a_diverging_run_is_a_failed_evaluation():
     good = run_condition(("pid", "circle-disturbance", ("condition.seed=5",), 4.0))
     bad = run_condition(("pid", "circle-disturbance", ("condition.seed=5", *wild), 4.0))
     assert good["J_b"] < 1e3 and bad["J_b"] == FAILED_OBJECTIVE
+
+
+@pytest.mark.parametrize(
+    "error, scored",
+    [(RunAborted("the base left the reference"), True), (TypeError("a bug"), False), (KeyError("x"), False)],
+)
+def test_only_an_aborted_run_is_scored_every_other_error_raises(monkeypatch, error, scored):
+    """The tuner scores a diverging run as a failed evaluation; a bug (any other exception from
+    the run) reaches the caller instead of being optimised around."""
+    from ssmm_pin.experiments import runner
+
+    def run(*args, **kwargs):
+        raise error
+
+    monkeypatch.setattr(runner, "run", run)
+    task = ("pid", "circle-disturbance", ("condition.seed=5",), 1.0)
+    if scored:
+        assert set(run_condition(task).values()) == {FAILED_OBJECTIVE}
+    else:
+        with pytest.raises(type(error)):
+            run_condition(task)
 
 
 def test_shipped_gains_come_from_the_procedure_and_pass_its_neighbour_check():
