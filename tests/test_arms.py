@@ -12,7 +12,8 @@ import ssmm_pin
 from ssmm_pin.control import NmpcController, NmpcParams, RobustNmpcController
 from ssmm_pin.dynamics import SymbolicDynamics
 from ssmm_pin.experiments import load_scenario, run
-from ssmm_pin.model.arms import ArmError, append_arm_model, registry_arms
+from ssmm_pin.model.append import append_arm_model
+from ssmm_pin.model.arms import ArmError, registry_arms
 
 ARM_NAMES = ("z1", "panda")
 

@@ -8,8 +8,9 @@ finger and mimic joints are locked (turned into fixed joints at a configurable v
 ``end_effector`` frame is added at the arm's tool link; mesh paths are made absolute and
 checked; arm link/joint names that clash with the base's are prefixed with ``arm_``.
 
-:func:`append_arm_model` builds the same robot with ``pinocchio.appendModel`` instead: the two
-routes give the same model up to the order of the joints (index by name).
+:func:`~ssmm_pin.model.append.append_arm_model` builds the same robot with
+``pinocchio.appendModel`` instead: the two routes give the same model up to the order of the
+joints (index by name).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import numpy as np
 import yourdfpy
 
 from ssmm_pin.errors import ArmError, SsmmError, UrdfNotFoundError
-from ssmm_pin.model.robot import DEFAULT_ARM_ARMATURE, GRAVITY, robot_from_urdf, set_armature_and_gravity
+from ssmm_pin.model.build import robot_from_urdf
 from ssmm_pin.model.urdf import default_urdf_path
 
 #: Default tool link of an arm: the first of these patterns that names a link reached from the
@@ -248,7 +249,7 @@ def _motion(joint, value: float) -> np.ndarray:
     return T
 
 
-def _rpy_matrix(xyz_rpy) -> np.ndarray:
+def rpy_matrix(xyz_rpy) -> np.ndarray:
     x, y, z, r, p, yw = (float(v) for v in xyz_rpy)
     cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(yw), np.sin(yw)
     T = np.eye(4)
@@ -358,7 +359,7 @@ def compose_urdf(
     robot.links += arm_robot.links
     robot.joints += arm_robot.joints
     robot.joints.append(
-        yourdfpy.Joint(name="arm_mount", type="fixed", parent="base_link", child=names[root], origin=_rpy_matrix(mount))
+        yourdfpy.Joint(name="arm_mount", type="fixed", parent="base_link", child=names[root], origin=rpy_matrix(mount))
     )
     robot.links.append(yourdfpy.Link(name="end_effector"))
     robot.joints.append(
@@ -375,52 +376,3 @@ def compose_urdf(
     yourdfpy.URDF(robot=robot, build_scene_graph=False, load_meshes=False).write_xml_file(str(tmp))
     tmp.replace(out_path)
     return out_path
-
-
-def append_arm_model(
-    arm: str | Path,
-    mount=DEFAULT_MOUNT,
-    lock: dict[str, float] | None = None,
-    armature: float = DEFAULT_ARM_ARMATURE,
-    gravity: float = GRAVITY,
-):
-    """The same robot built with ``pinocchio.appendModel`` (base without its 3R arm + the arm model
-    with its locked joints removed by ``buildReducedModel``). Returns a ``pinocchio.Model``."""
-    import pinocchio as pin
-
-    base = yourdfpy.URDF.load(str(default_urdf_path()), load_meshes=False, build_scene_graph=False)
-    robot = copy.deepcopy(base.robot)
-    robot.links = [link for link in robot.links if link.name not in PAPER_ARM["links"]]
-    robot.joints = [j for j in robot.joints if j.name not in PAPER_ARM["joints"]]
-    with tempfile.TemporaryDirectory() as tmp:
-        base_path = Path(tmp) / "base.urdf"
-        yourdfpy.URDF(robot=robot, build_scene_graph=False, load_meshes=False).write_xml_file(str(base_path))
-        base_model = pin.buildModelFromUrdf(str(base_path))
-    path, _ = arm_urdf_path(arm)
-    arm_model = pin.buildModelFromUrdf(str(path))
-    _, _, _, _, locked = load_arm(arm, lock)
-    lock = dict(lock or {})
-    q_lock = pin.neutral(arm_model)
-    ids = []
-    for name in locked:
-        jid = arm_model.getJointId(name)
-        if jid < arm_model.njoints:
-            q_lock[arm_model.joints[jid].idx_q] = lock.get(name, 0.0)
-            ids.append(jid)
-    arm_model = pin.buildReducedModel(arm_model, ids, q_lock) if ids else arm_model
-    taken = {f.name for f in base_model.frames}
-    bodies = {f.name for f in arm_model.frames if f.type == pin.FrameType.BODY}
-    for i in range(1, len(arm_model.frames)):  # same renaming rule as compose_urdf
-        f = arm_model.frames[i]
-        if f.name in taken:
-            f.name = f"arm_{f.name}"
-        if f.type == pin.FrameType.FIXED_JOINT and f.name in bodies:  # z1: joint and link 'gripperStator'
-            f.name = f"{f.name}_joint"
-        arm_model.frames[i] = f
-    for jid in range(1, arm_model.njoints):
-        if arm_model.names[jid] in taken:
-            arm_model.names[jid] = f"arm_{arm_model.names[jid]}"
-    fid = base_model.getFrameId("base_link", pin.FrameType.BODY)
-    T = _rpy_matrix(mount)
-    model = pin.appendModel(base_model, arm_model, fid, pin.SE3(T[:3, :3], T[:3, 3]))
-    return set_armature_and_gravity(model, armature, gravity)

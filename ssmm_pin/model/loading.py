@@ -1,6 +1,6 @@
 """:func:`load_robot`: an SSMM from its URDF, or the paper's base carrying another arm.
 
-It sits above :mod:`ssmm_pin.model.robot` (the :class:`~ssmm_pin.model.robot.Robot` of a URDF
+It sits above :mod:`ssmm_pin.model.build` (the :class:`~ssmm_pin.model.robot.Robot` of a URDF
 as it is) and :mod:`ssmm_pin.model.arms` (the composition of a base and an arm), so that neither
 of those imports the other's caller.
 """
@@ -12,7 +12,8 @@ from pathlib import Path
 
 from ssmm_pin.errors import SsmmError
 from ssmm_pin.files import cache_root
-from ssmm_pin.model.robot import DEFAULT_ARM_ARMATURE, DEFAULT_EE_FRAME, GRAVITY, Robot, robot_from_urdf
+from ssmm_pin.model.build import DEFAULT_ARM_ARMATURE, DEFAULT_EE_FRAME, GRAVITY, robot_from_urdf
+from ssmm_pin.model.robot import Robot
 from ssmm_pin.model.urdf import default_urdf_path
 
 __all__ = ["load_robot"]
