@@ -11,8 +11,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from ssmm_pin.experiments.scenario import Scenario
 
-#: Exit status of a run that failed (its status, or a SimulationError); 2 is bad input.
-EXIT_RUN_FAILED = 3
+from ssmm_pin.errors import EXIT_RUN_FAILED
 
 GAINS_HELP = "a gains file ([pid] / [adrc] tables, e.g. from `ssmm-pin tune`) over the scenario's (repeatable)"
 

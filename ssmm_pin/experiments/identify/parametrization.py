@@ -86,7 +86,7 @@ def _ground(th: _Theta, rg: _Ranges, model: NominalModel) -> None:
 
 def damping_dofs(robot) -> dict[str, list[int]]:
     """The velocity indices of each viscous friction: b1 the yaw, b2 x and y, b3.. the arm joints."""
-    ix, iy, iw = (robot.joint(n).idx_v for n in ("base_x", "base_y", "base_yaw"))
+    ix, iy, iw = robot.base_idx_v
     out = {"b1": [iw], "b2": [ix, iy]}
     for k, iv in enumerate(robot.arm_idx_v):
         out[f"b{3 + k}"] = [int(iv)]

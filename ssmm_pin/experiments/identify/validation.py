@@ -83,7 +83,7 @@ def predictions(model: NominalModel, theta: np.ndarray, log: Log, horizon: int) 
 def _panels(robot) -> list[tuple[str, Callable[..., np.ndarray]]]:
     """The figure's panels: (label, (states, base poses) -> the plotted series)."""
     nq = robot.nq
-    iw, ix, iy = (robot.joint(n).idx_v for n in ("base_yaw", "base_x", "base_y"))
+    ix, iy, iw = robot.base_idx_v
     panels: list[tuple[str, Callable[..., np.ndarray]]] = [
         ("x [m]", lambda X, p: p[:, 0]),
         ("y [m]", lambda X, p: p[:, 1]),
