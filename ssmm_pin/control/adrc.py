@@ -153,10 +153,11 @@ class AdrcCompensator:
         self.resyncs = 0
 
     def _too_far(self, q) -> bool:
-        r = self.robot
-        pose, pose_n = r.base_pose(q), r.base_pose(self.x_nom[: r.nq])
+        r, x_nom = self.robot, self.x_nom
+        assert x_nom is not None, "the nominal state is set at the first step"
+        pose, pose_n = r.base_pose(q), r.base_pose(x_nom[: r.nq])
         ang = np.abs(wrap_angle(pose[2] - pose_n[2]))
-        ang = max(ang, float(np.max(np.abs(r.difference(self.x_nom[: r.nq], q)[r.arm_idx_v]))))
+        ang = max(ang, float(np.max(np.abs(r.difference(x_nom[: r.nq], q)[r.arm_idx_v]))))
         return np.hypot(*(pose[:2] - pose_n[:2])) > self.params.resync_error[0] or ang > self.params.resync_error[1]
 
     def outputs(self, q, q_nom) -> np.ndarray:

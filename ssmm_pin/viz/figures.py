@@ -103,7 +103,7 @@ def _chatter_inset(ax, results: dict, col: int, unit: str) -> None:
     """An inset of input ``col`` over the :data:`ZOOM_WINDOW` where it changes most from step to
     step (any controller), at a scale where a step-to-step chatter is visible, and each
     controller's mean |du| per step in the legend (the input-variation index)."""
-    best, where = -1.0, None
+    best, where = -1.0, (0.0, 0.0)
     for res in results.values():
         t, du = res["t"], np.abs(np.diff(res["u"][:, col]))
         if len(du) < 2:

@@ -63,6 +63,7 @@ class Evaluator:
         """The evaluations of an earlier tune into the same folder of the same controller on the
         same training set (what a run's metrics depend on; the budget, seed and start may differ:
         a point evaluated there is the same point here)."""
+        assert self.folder is not None
         marker, table = self.folder / "progress.json", self.folder / "history.csv"
         if not (marker.is_file() and table.is_file()):
             return {}
