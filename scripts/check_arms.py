@@ -1,7 +1,9 @@
 """Every arm that ``ssmm-pin arms`` calls mountable, run: 5 s of circle-disturbance with the NMPC
 and the R-NMPC each, one row per arm and controller: the controller's build time (generating and
 compiling its code; near 0 when the cache has it), the step's wall time (median, p95), failed
-solves, the run's status, and the base's and the arm's RMS tracking errors.
+solves, the run's status, the base's and the arm's RMS tracking errors, and where the arm square
+was: the shipped one, or (for an arm whose workspace misses it) the same square where the arm
+reaches it (:func:`~ssmm_pin.reference.arm.reachable_center`, as the error message suggests).
 
 Slow (every arm's NMPC is compiled once, up to a minute or two each on a shared machine): run it
 with ``nice``; ``--arms`` checks some only. The table goes to stdout and to ``<out>/check_arms.md``
@@ -23,10 +25,11 @@ import numpy as np
 
 from ssmm_pin import load_robot
 from ssmm_pin.control import make_controller
-from ssmm_pin.errors import RunFailedWarning, SsmmError
+from ssmm_pin.errors import RunFailedWarning, SsmmError, UnreachableTargetError
 from ssmm_pin.experiments import load_scenario, run
 from ssmm_pin.files import write_text_atomic
 from ssmm_pin.model.arms import registry_arms
+from ssmm_pin.reference.arm import reachable_center
 
 COLUMNS = (
     "arm",
@@ -40,6 +43,7 @@ COLUMNS = (
     "status",
     "RMS base [m]",
     "RMS arm [rad]",
+    "arm square centre [m]",
 )
 
 
@@ -48,6 +52,17 @@ def check(arm: str, controller: str, duration: float, sets: tuple[str, ...] = ()
     overrides ``sets``, as ``--set``; ``codegen``: compiled, else CasADi's VM)."""
     robot = load_robot(arm=arm)
     scen = load_scenario("circle-disturbance", list(sets)).with_duration(duration)
+    centre = "shipped"
+    try:
+        scen.build_reference(robot)
+    except UnreachableTargetError:
+        # An arm whose workspace misses the shipped square (the TALOS arm reaches sideways) runs
+        # the same square where it reaches it, as the error message tells a user to.
+        found = reachable_center(robot, scen.arm)
+        if found is None:
+            raise
+        centre = str(list(found))
+        scen = load_scenario("circle-disturbance", [*sets, f"arm.center={centre}"]).with_duration(duration)
     start = time.perf_counter()
     options = scen.control.nmpc_options() | {"codegen": codegen}
     ctrl = make_controller(controller, robot, scen.timing.control_period, pid=scen.pid, adrc=scen.adrc, **options)
@@ -69,6 +84,7 @@ def check(arm: str, controller: str, duration: float, sets: tuple[str, ...] = ()
         "status": m["status"] if m["status"] == "ok" else f"failed: {m['status_reason']}",
         "RMS base [m]": f"{m['rms_position_error_b']:.3f}",
         "RMS arm [rad]": f"{float(np.sqrt(np.mean(arm_err**2))):.4f}",
+        "arm square centre [m]": centre,
     }
 
 

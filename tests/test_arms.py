@@ -301,3 +301,23 @@ def test_ur10_limited_plans_next_to_its_joint_limits_without_a_failed_solve():
     res = run(scen.with_duration(0.3), ctrl, robot, progress=False, reference=scen.build_reference(robot))
     assert res.metrics["solver_failures"] == 0
     assert res.metrics["rms_position_error_b"] < 0.05
+
+
+def test_an_arm_that_misses_the_shipped_square_is_told_where_it_reaches_it():
+    """The TALOS left arm reaches sideways: the shipped square (0.14 m ahead of the shoulder) is
+    out of its workspace. The error names a centre where it reaches the same square, and there
+    the reference builds, within 1e-4 m of every corner."""
+    from ssmm_pin.errors import UnreachableTargetError
+    from ssmm_pin.reference.arm import ArmReference, ArmSquare, reachable_center
+
+    robot = ssmm_pin.load_robot(arm="talos_arm")
+    with pytest.raises(UnreachableTargetError, match=r"set arm.center = \[") as info:
+        ArmReference.build(robot, ArmSquare(), 10.0)
+    center = reachable_center(robot, ArmSquare())
+    assert center is not None and str(list(center)) in str(info.value)
+    ref = ArmReference.build(robot, ArmSquare(center=center), 10.0)
+    for target, qa in zip(ref.targets, ref.joint_angles):
+        reached = robot.frame_position(robot.configuration(arm=qa)) - robot.frame_position(
+            robot.configuration(), "base_link"
+        )
+        assert np.linalg.norm(reached - target) < 1e-4

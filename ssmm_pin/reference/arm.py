@@ -182,6 +182,25 @@ class ArmReference:
 
     @classmethod
     def build(cls, robot, square: ArmSquare, duration: float) -> ArmReference:
+        """The corners' joint angles by :func:`solve_ik`.
+
+        Raises:
+            UnreachableTargetError: a corner is out of the arm's reach; the message also gives a
+                centre where this arm reaches the whole square (:func:`reachable_center`), if any.
+        """
+        try:
+            return cls._solved(robot, square, duration)
+        except UnreachableTargetError as exc:
+            center = reachable_center(robot, square)
+            if center is None:
+                raise
+            raise UnreachableTargetError(
+                f"{exc}; this arm reaches the same square centred at {list(center)} m from its shoulder "
+                f"(base frame): set arm.center = {list(center)}"
+            ) from exc
+
+    @classmethod
+    def _solved(cls, robot, square: ArmSquare, duration: float) -> ArmReference:
         targets = square.corners() + shoulder_position(robot)
         angles, prev = [], None
         for target in targets:
@@ -197,3 +216,35 @@ class ArmReference:
     def angles(self, t) -> np.ndarray:
         """Joint references at times ``t`` [s], shape (len(t), n_arm)."""
         return self.joint_angles[self.index(np.atleast_1d(t))]
+
+
+#: Workspace samples (random configurations within the joint limits) and how many of them
+#: :func:`reachable_center` tries as centres, nearest to the wanted centre first.
+WORKSPACE_SAMPLES, CENTRE_TRIES = 2000, 12
+
+
+def reachable_center(robot, square: ArmSquare, seed: int = 0) -> tuple[float, float, float] | None:
+    """A centre for ``square`` (relative to the shoulder, base frame, rounded to 1 cm) [m] at which
+    ``robot``'s arm reaches all four corners within its joint limits, or ``None``.
+
+    The candidates are end-effector positions of random configurations within the limits, tried
+    nearest to ``square.center`` first; each is checked by solving the corners' IK. For an arm
+    whose workspace lies elsewhere than the paper's arm's (the TALOS left arm reaches sideways).
+    """
+    lo, hi = robot.arm_position_limits
+    lo, hi = np.where(np.isfinite(lo), lo, -np.pi), np.where(np.isfinite(hi), hi, np.pi)
+    rng = np.random.default_rng(seed)
+    base = robot.frame_position(robot.configuration(), "base_link")
+    origin = base + shoulder_position(robot)
+    points = np.array(
+        [robot.frame_position(robot.configuration(arm=rng.uniform(lo, hi))) - origin for _ in range(WORKSPACE_SAMPLES)]
+    )
+    order = np.argsort(np.linalg.norm(points - np.array(square.center), axis=1))
+    for point in points[order[:CENTRE_TRIES]]:
+        center = tuple(float(c) for c in np.round(point, 2))
+        try:
+            ArmReference._solved(robot, ArmSquare(square.width, square.height, center, square.switch_fractions), 1.0)
+        except UnreachableTargetError:
+            continue
+        return center  # type: ignore[return-value]
+    return None
