@@ -18,7 +18,7 @@ import numpy as np
 
 from ssmm_pin import load_robot
 from ssmm_pin.plant import Plant, SpeedDisturbance, Terrain
-from ssmm_pin.plant.mujoco_world import MujocoParams, MujocoPlant
+from ssmm_pin.plant.mujoco import MujocoParams, MujocoPlant
 
 
 def simulate(plant, robot, seconds: float) -> float:

@@ -76,7 +76,7 @@ def test_a_world_that_goes_unstable_ends_the_run_as_failed(robot):
 
 
 def test_mujoco_resetting_the_world_is_a_simulation_error_and_its_warnings_are_counted(robot, tmp_path, monkeypatch):
-    from ssmm_pin.plant.mujoco_world import MESSAGES, MujocoParams, MujocoPlant
+    from ssmm_pin.plant.mujoco import MESSAGES, MujocoParams, MujocoPlant
 
     monkeypatch.chdir(tmp_path)
 

@@ -8,7 +8,7 @@ import pytest
 from ssmm_pin.errors import ScenarioError
 from ssmm_pin.experiments import build_plant, load_scenario, run
 from ssmm_pin.plant import Plant, SpeedDisturbance, Terrain
-from ssmm_pin.plant.mujoco_world import MujocoPlant
+from ssmm_pin.plant.mujoco import MujocoPlant
 from ssmm_pin.plant.world import World
 
 
@@ -191,7 +191,7 @@ def test_pid_tracks_on_mujoco_flat_and_rough(robot):
 
 
 def test_drive_curve_gives_full_torque_to_the_rated_speed_and_none_at_the_top():
-    from ssmm_pin.plant.mujoco_world import drive_torque
+    from ssmm_pin.plant.mujoco import drive_torque
 
     cmd = np.array([2.0, 2.0, 2.0, -2.0])
     out = drive_torque(cmd, np.array([10.0, 30.0, 45.0, 45.0]), rated=20.0, top=40.0)
@@ -207,7 +207,7 @@ def _wheels_in_contact(plant) -> int:
 def test_tyres_keep_the_four_wheels_on_rough_ground(robot):
     """A rigid four-wheel chassis stands on three wheels somewhere on bumps; on tyres it stands
     on four (the skid-steer's turning resistance needs them)."""
-    from ssmm_pin.plant.mujoco_world import MujocoParams
+    from ssmm_pin.plant.mujoco import MujocoParams
 
     rough = Terrain(rough_amplitude=0.01, rough_wavelength=2.0, rough_seed=3)
     counts = {}

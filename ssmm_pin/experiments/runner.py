@@ -161,7 +161,7 @@ def build_plant(scenario, robot, codegen: bool = True) -> World:
         "control_period": scenario.timing.control_period,
     }
     if scenario.plant.engine == "mujoco":
-        from ssmm_pin.plant.mujoco_world import MujocoPlant
+        from ssmm_pin.plant.mujoco import MujocoPlant
 
         continuous = [n for n in robot.arm_joint_names if robot.joint(n).nq == 2]
         if continuous:

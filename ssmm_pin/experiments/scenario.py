@@ -36,7 +36,7 @@ from ssmm_pin.experiments.conditions import DRAWN_KEYS, Condition
 from ssmm_pin.experiments.conditions import apply as apply_condition
 from ssmm_pin.model.variants import PAPER_MISMATCH
 from ssmm_pin.plant import ContactParams, Patch, SpeedDisturbance, Terrain
-from ssmm_pin.plant.mujoco_world import MujocoParams as _MujocoParams
+from ssmm_pin.plant.mujoco import MujocoParams as _MujocoParams
 from ssmm_pin.reference import ArmSquare
 
 #: The NMPC's defaults, which the scenarios' ``[control]`` section starts from.
@@ -115,11 +115,11 @@ ENGINES = ("pinocchio", "mujoco")
 class PlantSpec:
     """Which world runs the scenario: ``engine`` "pinocchio" (our plant: Pinocchio's ABA and our
     wheel-terrain law, :class:`~ssmm_pin.plant.Plant`) or "mujoco" (MuJoCo with real wheels,
-    :class:`~ssmm_pin.plant.mujoco_world.MujocoPlant`), and the MuJoCo world's settings:
+    :class:`~ssmm_pin.plant.mujoco.MujocoPlant`), and the MuJoCo world's settings:
     ``mujoco_timestep`` [s], ``wheel_mass`` [kg], ``mujoco_impratio``, ``settle_time`` [s],
     ``tyre_stiffness`` [N/m], ``tyre_damping`` [N s/m], ``wheel_rated_speed`` and
     ``wheel_max_speed`` [rad/s] (the drives' torque-speed curve), ``drive_period`` [s]
-    (see :class:`~ssmm_pin.plant.mujoco_world.MujocoParams`)."""
+    (see :class:`~ssmm_pin.plant.mujoco.MujocoParams`)."""
 
     engine: str = "pinocchio"
     mujoco_timestep: float = _MUJOCO_DEFAULTS.timestep

@@ -7,6 +7,7 @@ gets a :class:`~ssmm_pin.errors.UrdfError` naming the file, the element and the 
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
@@ -80,6 +81,78 @@ def check_base_joints(root: ET.Element, path: Path) -> None:
             raise MissingJointError(f"{path}: joint '{name}' has axis {axis}, expected {BASE_AXES[name]}")
 
 
+#: The entries of a URDF ``<inertia>``.
+INERTIA_ENTRIES = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
+
+
+@dataclass(frozen=True)
+class Inertial:
+    """A link's URDF ``<inertial>``, as written.
+
+    Attributes:
+        mass: [kg] (0 without a ``<mass>``).
+        xyz: the centre of mass in the link frame [m].
+        rpy: the orientation of the inertial frame in the link frame [rad].
+        entries: ``ixx`` ... ``iyz`` about the centre of mass in the inertial frame [kg m^2]
+            (``None`` without an ``<inertia>``).
+    """
+
+    mass: float
+    xyz: np.ndarray
+    rpy: np.ndarray
+    entries: dict[str, float] | None
+
+    @property
+    def tensor(self) -> np.ndarray:
+        """The inertia tensor about the centre of mass in the inertial frame [kg m^2] (zero
+        without an ``<inertia>``)."""
+        c = self.entries or dict.fromkeys(INERTIA_ENTRIES, 0.0)
+        return np.array(
+            [[c["ixx"], c["ixy"], c["ixz"]], [c["ixy"], c["iyy"], c["iyz"]], [c["ixz"], c["iyz"], c["izz"]]]
+        )
+
+    def inertia(self):
+        """As a Pinocchio inertia in the link frame (its tensor rotated by ``rpy``), as
+        Pinocchio's URDF parser reads it."""
+        import pinocchio as pin
+
+        R = pin.rpy.rpyToMatrix(self.rpy)
+        return pin.Inertia(self.mass, self.xyz, R @ self.tensor @ R.T)
+
+
+def read_inertial(link: ET.Element, path: Path) -> Inertial | None:
+    """The ``<inertial>`` of ``link`` (``None`` when it has none).
+
+    Raises:
+        InertiaError: a mass, an inertia entry or an origin that is not a number.
+    """
+    inertial = link.find("inertial")
+    if inertial is None:
+        return None
+    name = link.get("name")
+    mass_el = inertial.find("mass")
+    try:
+        mass = float(mass_el.get("value")) if mass_el is not None else 0.0
+    except (TypeError, ValueError) as exc:
+        raise InertiaError(f"{path}: link '{name}': mass value is not a number") from exc
+    origin = inertial.find("origin")
+    try:
+        xyz, rpy = (
+            np.array([float(v) for v in (origin.get(k, "0 0 0") if origin is not None else "0 0 0").split()])
+            for k in ("xyz", "rpy")
+        )
+    except ValueError as exc:
+        raise InertiaError(f"{path}: link '{name}': the inertial origin is not numbers") from exc
+    inertia_el = inertial.find("inertia")
+    entries = None
+    if inertia_el is not None:
+        try:
+            entries = {k: float(inertia_el.get(k, "0")) for k in INERTIA_ENTRIES}
+        except ValueError as exc:
+            raise InertiaError(f"{path}: link '{name}': an inertia entry is not a number") from exc
+    return Inertial(mass=mass, xyz=xyz, rpy=rpy, entries=entries)
+
+
 def check_inertials(root: ET.Element, path: Path) -> None:
     """Require physical inertial parameters for every link.
 
@@ -93,28 +166,16 @@ def check_inertials(root: ET.Element, path: Path) -> None:
     """
     fixed_child = {c.get("link") for j in root.iter("joint") if j.get("type") == "fixed" for c in j.findall("child")}
     for link in root.iter("link"):
-        inertial = link.find("inertial")
+        inertial = read_inertial(link, path)
         if inertial is None:
             continue
-        name = link.get("name")
-        mass_el = inertial.find("mass")
-        try:
-            mass = float(mass_el.get("value")) if mass_el is not None else 0.0
-        except (TypeError, ValueError) as exc:
-            raise InertiaError(f"{path}: link '{name}': mass value is not a number") from exc
+        name, mass = link.get("name"), inertial.mass
         if not np.isfinite(mass) or mass < 0.0:
             raise InertiaError(f"{path}: link '{name}': mass {mass} kg is not >= 0")
-        inertia_el = inertial.find("inertia")
-        if inertia_el is None:
+        if inertial.entries is None:
             continue
-        try:
-            c = {k: float(inertia_el.get(k, "0")) for k in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")}
-        except ValueError as exc:
-            raise InertiaError(f"{path}: link '{name}': an inertia entry is not a number") from exc
-        tensor = np.array(
-            [[c["ixx"], c["ixy"], c["ixz"]], [c["ixy"], c["iyy"], c["iyz"]], [c["ixz"], c["iyz"], c["izz"]]]
-        )
-        moments = np.linalg.eigvalsh(tensor)
+        c = inertial.entries
+        moments = np.linalg.eigvalsh(inertial.tensor)
         tol = 1e-12 * max(1.0, float(np.max(np.abs(moments))))
         # A point mass on a fixed joint (a sensor, a flange) is merged into its parent body by
         # Pinocchio, which then has an inertia; on a moving joint it would make M singular.

@@ -6,7 +6,7 @@ Per wheel ``i`` (contact frame ``wheel_<i>_contact`` of the URDF, rigidly on the
   robot's centre of mass is (the arm moves it): ``N_i = m g (1/2 + s_x c_x / L) (1/2 + s_y c_y / W)``
   with ``(c_x, c_y)`` the CoM in the base frame, ``L``/``W`` wheelbase/track, ``s = +-1``;
 - commanded traction along the wheel: the base command becomes left/right side tractions
-  ``F_L = F_b/2 - tau_b/W``, ``F_R = F_b/2 + tau_b/W``, split evenly between a side's wheels;
+  (:func:`side_tractions`), split evenly between a side's wheels;
 - rolling resistance ``-c_rr N_i tanh(v_long / v_eps)`` and lateral friction
   ``-mu N_i tanh(v_lat / v_eps)``: smooth through zero velocity, so a robot at rest with no input
   feels no force (no creep). The lateral skidding of the wheels when the base turns is what makes
@@ -47,6 +47,13 @@ class ContactParams:
             raise ScenarioError(f"contact.rolling_resistance must be >= 0, got {self.rolling_resistance}")
         if not (self.v_eps > 0):
             raise ScenarioError(f"contact.v_eps must be > 0 m/s, got {self.v_eps}")
+
+
+def side_tractions(tau_b, F_b, track):
+    """The skid-steer relation: the left and right side tractions [N] of the base command
+    ``tau_b`` [N m], ``F_b`` [N] on a base of track ``W`` [m]: ``F_L = F_b/2 - tau_b/W``,
+    ``F_R = F_b/2 + tau_b/W`` (floats or CasADi expressions)."""
+    return F_b / 2 - tau_b / track, F_b / 2 + tau_b / track
 
 
 def _smooth_norm(x, y, eps=1e-9):
@@ -129,8 +136,8 @@ class WheelContactModel:
         """
         p = self.params
         wheels, heading, lateral, loads, tau = self._wheels(sym, q, v)
-        tau_b, F_b = u[0], u[1]
-        side = {1.0: F_b / 2 - tau_b / self.track, -1.0: F_b / 2 + tau_b / self.track}  # left, right
+        left, right = side_tractions(u[0], u[1], self.track)
+        side = {1.0: left, -1.0: right}
         power_traction = 0
         for i, (Ji, v_long, v_lat) in enumerate(wheels):
             muN = mu[i] * loads[i] + 1e-9

@@ -4,7 +4,7 @@ A world holds the true robot and advances it under an input held for one control
 record it reports the slip it applied and the friction under each wheel during the last period,
 and describes itself for the run's metadata. :class:`~ssmm_pin.plant.Plant` (Pinocchio's ABA and
 our wheel-terrain law) and :class:`~ssmm_pin.plant.nominal_plant.NominalPlant` (the controller's
-own model) implement it, and so does :class:`~ssmm_pin.plant.mujoco_world.MujocoPlant` (MuJoCo).
+own model) implement it, and so does :class:`~ssmm_pin.plant.mujoco.MujocoPlant` (MuJoCo).
 """
 
 from __future__ import annotations
