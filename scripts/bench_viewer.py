@@ -20,7 +20,7 @@ from pathlib import Path
 from ssmm_pin import load_robot
 from ssmm_pin.control import PidController
 from ssmm_pin.experiments import load_scenario, run
-from ssmm_pin.viz.meshcat_view import DEFAULT_FPS, write_html
+from ssmm_pin.viz.meshcat import DEFAULT_FPS, write_html
 
 
 def bench_live(duration: float, rate: float, repeats: int) -> None:
@@ -28,7 +28,7 @@ def bench_live(duration: float, rate: float, repeats: int) -> None:
     import numpy as np
 
     from ssmm_pin.experiments.compare import scenario_controller
-    from ssmm_pin.viz.meshcat_view import LiveScene, ViewServer
+    from ssmm_pin.viz.meshcat import LiveScene, ViewServer
 
     robot = load_robot()
     scen = load_scenario("circle-disturbance").with_duration(duration)

@@ -65,7 +65,7 @@ def _cmd_view(args) -> int:
     from ssmm_pin import load_robot
     from ssmm_pin.experiments import Result
     from ssmm_pin.experiments.scenario import scenario_from_dict
-    from ssmm_pin.viz.meshcat_view import RobotViewer, ViewServer, page_config, write_html
+    from ssmm_pin.viz.meshcat import RobotViewer, ViewServer, page_config, write_html
 
     run_dir = Path(args.run_dir)
     res = Result.load(run_dir)
@@ -109,7 +109,7 @@ def _html_for(args, folders: list[Path], together: Path | None = None) -> None:
     from ssmm_pin import load_robot
     from ssmm_pin.experiments import Result
     from ssmm_pin.experiments.scenario import scenario_from_dict
-    from ssmm_pin.viz.meshcat_view import write_html
+    from ssmm_pin.viz.meshcat import write_html
 
     robot = load_robot(arm=getattr(args, "arm", None))
     runs = {}
@@ -162,7 +162,7 @@ def _live_view(args, scen, robot, names: list[str], log: Path):
         return
     from ssmm_pin.experiments.runner import initial_configuration
     from ssmm_pin.viz.figures import COLORS, LABELS
-    from ssmm_pin.viz.meshcat_view import LiveScene, ViewServer
+    from ssmm_pin.viz.meshcat import LiveScene, ViewServer
 
     ref = scen.build_reference(robot)
     t = np.arange(0.0, scen.duration, scen.timing.control_period)
@@ -350,7 +350,7 @@ def _cmd_demo(args) -> int:
     from ssmm_pin import load_robot
     from ssmm_pin.experiments import Result, load_scenario
     from ssmm_pin.experiments.compare import compare
-    from ssmm_pin.viz.meshcat_view import write_html
+    from ssmm_pin.viz.meshcat import write_html
 
     scen = load_scenario("circle-disturbance").with_duration(args.duration)
     out = Path(args.out) if args.out else Path("runs") / "demo"

@@ -62,7 +62,7 @@ def test_symbolic_matches_numeric(arm_robot, rng):
 
 
 def test_viewer_scene_holds_the_arm_links(arm_robot):
-    from ssmm_pin.viz.meshcat_view import MeshcatServer, RobotViewer
+    from ssmm_pin.viz.meshcat import MeshcatServer, RobotViewer
 
     name, robot = arm_robot
     link = {"z1": "link03", "panda": "panda_link4"}[name]

@@ -21,7 +21,7 @@ from playwright.sync_api import sync_playwright
 
 from ssmm_pin.control import PidController
 from ssmm_pin.experiments import load_scenario, run
-from ssmm_pin.viz.meshcat_view import MeshcatServer, RobotViewer, write_html
+from ssmm_pin.viz.meshcat import MeshcatServer, RobotViewer, write_html
 
 CHROMIUM = "/usr/bin/chromium"
 FLAGS = [
@@ -254,7 +254,7 @@ def test_server_answers_after_many_browser_reconnects(browser):
 
 
 def test_viewer_module_starts_nothing_on_import():
-    code = "import sys, ssmm_pin.viz.meshcat_view; print('meshcat' in sys.modules)"
+    code = "import sys, ssmm_pin.viz.meshcat; print('meshcat' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
 
@@ -353,7 +353,7 @@ def test_a_run_of_an_arm_with_continuous_joints_replays_with_its_targets(tmp_pat
     from ssmm_pin import load_robot
     from ssmm_pin.control import make_controller
     from ssmm_pin.experiments import load_scenario, run
-    from ssmm_pin.viz.meshcat_view import MeshcatServer, RobotViewer, arm_targets, write_html
+    from ssmm_pin.viz.meshcat import MeshcatServer, RobotViewer, arm_targets, write_html
 
     kinova = load_robot(arm="kinova")
     scen = load_scenario("circle-disturbance", ["disturbance.enabled=false"]).with_duration(2.0)

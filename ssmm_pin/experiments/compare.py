@@ -113,7 +113,7 @@ def improvement(new: float, base: float) -> float:
 
 def compare(scenario, robot, out: Path, controllers=CONTROLLERS, progress: bool = True, live=None) -> dict[str, Result]:
     """All ``controllers`` on ``scenario``: run folders, metrics.csv, report.md and figures in
-    ``out``; with ``live`` (a :class:`~ssmm_pin.viz.meshcat_view.LiveScene` with one robot per
+    ``out``; with ``live`` (a :class:`~ssmm_pin.viz.meshcat.LiveScene` with one robot per
     controller), each run is shown while it computes."""
     from ssmm_pin.viz.figures import metrics_figure, tracking_figure
 

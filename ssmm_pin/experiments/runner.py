@@ -215,7 +215,7 @@ def run(
         abort_error: stop with :class:`~ssmm_pin.errors.RunAborted` as soon as the base is farther
             than this from the reference [m] (a diverging loop, e.g. while tuning; default: never).
         observer: called as ``observer(t, q, base_pose)`` at each control instant, e.g. a
-            :class:`~ssmm_pin.viz.meshcat_view.LiveView` (it should return quickly).
+            :class:`~ssmm_pin.viz.meshcat.LiveView` (it should return quickly).
     """
     from threadpoolctl import threadpool_limits
 

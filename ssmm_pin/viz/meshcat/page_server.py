@@ -3,11 +3,11 @@
 meshcat's websocket refuses pages of another origin (HTTP 403), so ssmm_pin's live page (the
 scene with its camera, minimap and legend) is served by the same server as the scene:
 
-    python -m ssmm_pin.viz.meshcat_server --page FILE
+    python -m ssmm_pin.viz.meshcat.page_server --page FILE
 
 prints ``zmq_url=``, ``web_url=`` (meshcat's own page) and ``page_url=`` (``FILE``, read at
 each request, so a rewritten file is what the next browser gets). Started and stopped by
-:class:`~ssmm_pin.viz.meshcat_view.MeshcatServer`.
+:class:`~ssmm_pin.viz.meshcat.MeshcatServer`.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 // ssmm_pin's camera, minimap and legend for a meshcat page (a saved animation or the live view).
 //
 // Expects the global `viewer` (a MeshCat.Viewer) and `window.SSMM_VIEW` (written by
-// ssmm_pin/viz/meshcat_view.py):
+// ssmm_pin/viz/meshcat/pages.py):
 //   robots: [{name, label, color: "#rrggbb", root: "meshcat/<root>", base: "<scene path of the
 //             base visual>", extras: [scene paths shown and hidden with the robot]}]
 //   bbox: [xmin, ymin, xmax, ymax] of the path [m]; offset: camera offset from the robot [m];
