@@ -7,6 +7,7 @@ import contextlib
 import json
 import os
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -121,36 +122,36 @@ def _html_for(args, folders: list[Path], together: Path | None = None) -> None:
         print(f"3D view, all controllers: {write_html(runs, robot, together, terrain=terrain)}")
 
 
-def _stop_at_the_next_step() -> None:
-    """Ctrl-C and SIGTERM ask the running closed loop to stop at its next control step (a
-    ``KeyboardInterrupt`` raised inside CasADi's C code can surface as a ``SystemError``); a
-    second Ctrl-C interrupts at once."""
+def _stop_at_the_next_step() -> threading.Event:
+    """Ctrl-C and SIGTERM set the returned event, which the running closed loop reads to stop at
+    its next control step (a ``KeyboardInterrupt`` raised inside CasADi's C code can surface as a
+    ``SystemError``); a second Ctrl-C interrupts at once."""
     import signal
 
-    from ssmm_pin.experiments.runner import request_stop, stop_requested
+    stop = threading.Event()
 
     def handler(signum, frame):
-        if stop_requested() and signum == signal.SIGINT:
+        if stop.is_set() and signum == signal.SIGINT:
             raise KeyboardInterrupt
-        request_stop()
+        stop.set()
 
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)
+    return stop
 
 
-def _serve_until_interrupted(exit_after: float | None) -> None:
-    """Keep a view up until Ctrl-C / SIGTERM (or ``exit_after`` seconds)."""
+def _serve_until_interrupted(exit_after: float | None, stop: threading.Event | None) -> None:
+    """Keep a view up until Ctrl-C / SIGTERM (``stop`` set, or ``exit_after`` seconds)."""
     import time
-
-    from ssmm_pin.experiments.runner import clear_stop, stop_requested
 
     deadline = time.monotonic() + exit_after if exit_after else None
     try:
-        while (deadline is None or time.monotonic() < deadline) and not stop_requested():
+        while (deadline is None or time.monotonic() < deadline) and not (stop is not None and stop.is_set()):
             time.sleep(0.1)
     except KeyboardInterrupt:
         pass
-    clear_stop()
+    if stop is not None:
+        stop.clear()
 
 
 @contextlib.contextmanager
@@ -184,7 +185,7 @@ def _live_view(args, scen, robot, names: list[str], log: Path):
         )
         yield live
         print("run finished; the view stays up: stop it with Ctrl-C", flush=True)
-        _serve_until_interrupted(args.exit_after)
+        _serve_until_interrupted(args.exit_after, args.stop)
 
 
 def _cmd_sweep(args) -> int:
@@ -245,7 +246,8 @@ def _cmd_run(args) -> int:
     out = _out(args, f"{scen.name}-{args.controller}")
     robot = load_robot(arm=args.arm)
     with _live_view(args, scen, robot, [args.controller], out.parent / f"{out.name}-meshcat.log") as live:
-        res = run_one(scen, args.controller, robot, out, observer=live.observer(args.controller) if live else None)
+        observer = live.observer(args.controller) if live else None
+        res = run_one(scen, args.controller, robot, out, observer=observer, stop=args.stop)
     _html_for(args, [out])
     print(json.dumps(res.metrics, indent=2))
     print(f"run folder: {out}")
@@ -261,7 +263,7 @@ def _cmd_compare(args) -> int:
     out = _out(args, f"{scen.name}-compare")
     robot = load_robot(arm=args.arm)
     with _live_view(args, scen, robot, list(CONTROLLERS), out / "meshcat.log") as live:
-        results = compare(scen, robot, out, live=live)
+        results = compare(scen, robot, out, live=live, stop=args.stop)
     _html_for(args, [out / name for name in results], together=out / "animation.html")
     print((out / "report.md").read_text())
     print(f"comparison folder: {out}")
@@ -358,7 +360,7 @@ def _cmd_demo(args) -> int:
         f"demo: PID, NMPC, R-NMPC and the offset-free NMPC on {scen.name}, {scen.duration:.0f} s (first run compiles the NMPC, ~1 min)"
     )
     robot = load_robot()
-    results = compare(scen, robot, out)
+    results = compare(scen, robot, out, stop=args.stop)
     path = write_html(
         {name: Result.load(out / name) for name in results}, robot, out / "animation.html", terrain=scen.terrain
     )
@@ -561,8 +563,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ssmm-pin``."""
     args = build_parser().parse_args(argv)
-    if args.command in ("run", "compare", "demo"):
-        _stop_at_the_next_step()
+    args.stop = _stop_at_the_next_step() if args.command in ("run", "compare", "demo") else None
     try:
         return int(args.func(args) or 0)
     except SimulationError as exc:

@@ -280,3 +280,25 @@ def test_both_plants_implement_the_world_contract_and_the_runner_refuses_others(
 
     with pytest.raises(SsmmError, match=r"plant NotAWorld does not implement the World contract"):
         run(scen.with_duration(2.0), PidController(robot), robot, plant=NotAWorld(robot), progress=False)
+
+
+def test_a_stop_request_ends_the_run_at_its_next_control_step_and_is_consumed(robot):
+    """``run(stop=event)``: an event set during a step (as the CLI's Ctrl-C handler does) stops
+    the run before the next controller step, with KeyboardInterrupt, and is cleared; a run
+    without a request runs to its end."""
+    import threading
+
+    scen = load_scenario("circle-disturbance").with_duration(1.0)
+    stop, seen = threading.Event(), []
+
+    def observer(t, q, pose):  # set during the third control step
+        seen.append(t)
+        if len(seen) == 3:
+            stop.set()
+
+    at = f"t = {3 * scen.timing.control_period:.2f} s"
+    with pytest.raises(KeyboardInterrupt, match=f"pid on circle-disturbance stopped at {at}"):
+        run(scen, PidController(robot), robot, progress=False, observer=observer, stop=stop)
+    assert len(seen) == 3 and not stop.is_set()
+    res = run(scen, PidController(robot), robot, progress=False, stop=stop)
+    assert res.metrics["steps"] == res.metrics["steps_planned"] == round(1.0 / scen.timing.control_period)

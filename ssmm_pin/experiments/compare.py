@@ -79,17 +79,24 @@ def scenario_controller(scenario, controller_name: str, model_robot):
 
 
 def run_one(
-    scenario, controller_name: str, robot, out: Path, progress: bool = True, figures: bool = True, observer=None
+    scenario,
+    controller_name: str,
+    robot,
+    out: Path,
+    progress: bool = True,
+    figures: bool = True,
+    observer=None,
+    stop=None,
 ) -> Result:
     """One run into the folder ``out`` (metrics, time series, scenario, figures); ``observer``
-    as in :func:`~ssmm_pin.experiments.runner.run` (e.g. a live view)."""
+    and ``stop`` as in :func:`~ssmm_pin.experiments.runner.run` (e.g. a live view, a Ctrl-C)."""
     from ssmm_pin.viz.figures import tracking_figure
 
     work = Path(tempfile.mkdtemp(prefix="ssmm-model-"))
     try:
         model_robot = controller_robot(scenario, robot, work)
         ctrl = scenario_controller(scenario, controller_name, model_robot)
-        res = run(scenario, ctrl, robot, progress=progress, observer=observer)
+        res = run(scenario, ctrl, robot, progress=progress, observer=observer, stop=stop)
         if scenario.mismatch.enabled:
             res.extra_files.append(model_robot.urdf_path)
         if scenario.model.file and controller_name != "pid":  # the model predicted with, kept
@@ -111,10 +118,13 @@ def improvement(new: float, base: float) -> float:
     return 100.0 * (new - base) / base if base else float("nan")
 
 
-def compare(scenario, robot, out: Path, controllers=CONTROLLERS, progress: bool = True, live=None) -> dict[str, Result]:
+def compare(
+    scenario, robot, out: Path, controllers=CONTROLLERS, progress: bool = True, live=None, stop=None
+) -> dict[str, Result]:
     """All ``controllers`` on ``scenario``: run folders, metrics.csv, report.md and figures in
     ``out``; with ``live`` (a :class:`~ssmm_pin.viz.meshcat.LiveScene` with one robot per
-    controller), each run is shown while it computes."""
+    controller), each run is shown while it computes; ``stop`` as in
+    :func:`~ssmm_pin.experiments.runner.run` (it stops the run in hand)."""
     from ssmm_pin.viz.figures import metrics_figure, tracking_figure
 
     out = Path(out)
@@ -123,7 +133,9 @@ def compare(scenario, robot, out: Path, controllers=CONTROLLERS, progress: bool 
     scenario.build_reference(robot)  # fail early on an unreachable arm square, before any run
     for name in controllers:
         observer = live.observer(name) if live is not None else None
-        results[name] = run_one(scenario, name, robot, out / name, progress=progress, figures=False, observer=observer)
+        results[name] = run_one(
+            scenario, name, robot, out / name, progress=progress, figures=False, observer=observer, stop=stop
+        )
     keys = list(next(iter(results.values())).metrics)
     tmp = out / ".metrics.csv.tmp"
     with tmp.open("w", newline="") as f:

@@ -53,27 +53,6 @@ TIMESERIES_DOC = {
     "world_ground": "MuJoCo world only: x [m], y [m], yaw [rad] the slip has moved the ground by, (K, 3)",
     "world_warnings": "MuJoCo world only: MuJoCo's warnings raised so far (count; by kind in metrics.json), (K, 1)",
 }
-#: Set by :func:`request_stop` (e.g. from a SIGINT handler): the running closed loop stops at
-#: its next control step with ``KeyboardInterrupt``. A signal that raises inside CasADi's or
-#: NumPy's C code can surface as a ``SystemError`` instead, so the CLI only sets this flag.
-_STOP = threading.Event()
-
-
-def request_stop(*_) -> None:
-    """Ask the running closed loop to stop at its next control step (signal-handler safe)."""
-    _STOP.set()
-
-
-def clear_stop() -> None:
-    """Forget a stop request (e.g. one that ended a live view after its run)."""
-    _STOP.clear()
-
-
-def stop_requested() -> bool:
-    """Whether :func:`request_stop` was called and not yet acted on."""
-    return _STOP.is_set()
-
-
 #: A run whose controller failed (did not converge, infeasible QP) in more than this share of its
 #: steps is a failed run [-]. An occasional failed solve is survivable (the controller falls back
 #: to its last plan); one in twenty steps is not a controller that works.
@@ -167,9 +146,8 @@ def build_plant(scenario, robot, codegen: bool = True) -> World:
         if continuous:
             raise ScenarioError(
                 f"plant.engine = 'mujoco': arm joints {continuous} are continuous, which the MuJoCo "
-                "world does not run yet: kinova's NMPC diverges there (base RMS error 2.2 m, 120 failed "
-                "solves in 10 s on circle-disturbance) while it tracks on our plant (0.06 m); use "
-                "plant.engine = 'pinocchio'"
+                "world does not run yet: kinova's NMPC diverges there while it tracks on our plant "
+                "(docs/howto/arm.md); use plant.engine = 'pinocchio'"
             )
         return MujocoPlant(robot, params=scenario.plant.mujoco_params(), **common)
     return Plant(robot, dt=scenario.timing.plant_dt, codegen=codegen, **common)
@@ -193,6 +171,7 @@ def run(
     label: str = "",
     abort_error: float | None = None,
     observer=None,
+    stop: threading.Event | None = None,
 ) -> Result:
     """Run ``controller`` in ``scenario``'s world on the true ``robot``, with one BLAS thread.
 
@@ -202,9 +181,8 @@ def run(
     the result holds the steps until then.
 
     The controllers' matrices are small (the NMPC's condensed QP is 100 x 100): OpenBLAS threads
-    only cost there, and with two runs in parallel on two cores their busy-waiting made each NMPC
-    step ten times slower (11 ms instead of 1.1 ms, measured); the thread count is restored after
-    the run.
+    only cost there, and with two runs in parallel their busy-waiting made each NMPC step many
+    times slower (``docs/design/rti.md``); the thread count is restored after the run.
 
     Args:
         scenario: a :class:`~ssmm_pin.experiments.scenario.Scenario`.
@@ -212,95 +190,75 @@ def run(
         robot: the true robot (the plant's); the controller holds its own model.
         reference, plant: prebuilt ones (default: built from the scenario).
         progress: show a progress bar over simulated time.
+        label: the progress bar's text (default: the controller's and the scenario's names).
         abort_error: stop with :class:`~ssmm_pin.errors.RunAborted` as soon as the base is farther
             than this from the reference [m] (a diverging loop, e.g. while tuning; default: never).
         observer: called as ``observer(t, q, base_pose)`` at each control instant, e.g. a
-            :class:`~ssmm_pin.viz.meshcat.LiveView` (it should return quickly).
+            :class:`~ssmm_pin.viz.meshcat.LiveScene`'s (it should return quickly).
+        stop: when set (e.g. by a Ctrl-C handler: it is signal-handler safe), the run stops at its
+            next control step with ``KeyboardInterrupt`` and clears it. A signal that raises
+            inside CasADi's or NumPy's C code can surface as a ``SystemError`` instead, so the CLI's
+            handler only sets this.
     """
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1, user_api="blas"):
-        return _run(scenario, controller, robot, reference, plant, progress, label, abort_error, observer)
+        reference = scenario.build_reference(robot) if reference is None else reference
+        plant = _checked_world(build_plant(scenario, robot) if plant is None else plant)
+        loop = _ClosedLoop(
+            scenario, controller, robot, reference, plant, abort_error=abort_error, observer=observer, stop=stop
+        )
+        return loop.run(progress=progress, label=label)
 
 
-def _run(
-    scenario, controller, robot, reference, plant, progress: bool, label: str, abort_error=None, observer=None
-) -> Result:
-    from tqdm import tqdm
-
-    reference = scenario.build_reference(robot) if reference is None else reference
-    plant = build_plant(scenario, robot) if plant is None else plant
+def _checked_world(plant) -> World:
+    """``plant``, if it implements the :class:`~ssmm_pin.plant.world.World` contract."""
     if not isinstance(plant, World):
         raise SsmmError(
             f"run: plant {type(plant).__name__} does not implement the World contract "
             "(robot, duration, control_period, reset, advance, record, describe, model_files; "
             "ssmm_pin/plant/world.py)"
         )
-    world = plant.describe()
-    period = scenario.timing.control_period
-    n_steps = int(round(scenario.duration / period))
-    meas = plant.reset(initial_configuration(scenario, robot, reference))
-    controller.reset()
-    keys = (
-        "t",
-        "q",
-        "v",
-        "u_n",
-        "u_c",
-        "u",
-        "slip",
-        "mu",
-        "solve_time",
-        "failed",
-        "bound_violation",
-        "non_finite",
-        "ee",
-    )
-    rows: dict[str, list] = {k: [] for k in keys}
-    yaw_unwrapped, prev_yaw = [], None
-    world_error = ""
-    wall = time.perf_counter()
-    bar = tqdm(
-        total=n_steps,
-        desc=label or f"{controller.name} {scenario.name}",
-        unit="step",
-        disable=not progress,
-        leave=False,
-        mininterval=0.5,
-    )
-    for _ in range(n_steps):
-        if _STOP.is_set():
-            _STOP.clear()
-            bar.close()
-            raise KeyboardInterrupt(
-                f"{controller.name} on {scenario.name} stopped at t = {meas.t:.2f} s; no run folder written"
-            )
-        cmd = controller.step(meas.t, meas, reference)
-        # The command is applied as the controller returned it (no clipping here: a controller
-        # that leaves its bounds is counted, not silently corrected); a NaN or inf cannot be
-        # applied to a plant, so it is counted and replaced by 0.
-        u = np.asarray(cmd.u, dtype=float)
-        beyond, non_finite = input_events(u, robot.input_limits)
-        if non_finite:
-            u = zero_non_finite(u)
-        x, y, yaw = robot.base_pose(meas.q)
-        if abort_error is not None:
-            r = reference.sample([meas.t])
-            off = float(np.hypot(x - r["x"][0], y - r["y"][0]))
-            if not off <= abort_error:
-                bar.close()
-                raise RunAborted(
-                    f"{controller.name} on {scenario.name}: the base is {off:.3g} m from the reference "
-                    f"at t = {meas.t:.2f} s (abort_error = {abort_error} m)"
-                )
-        if observer is not None:
-            observer(meas.t, meas.q, (x, y, yaw))
+    return plant
+
+
+#: The rows of a run logged at each control step (the world's own ``world_*`` come on top).
+_STEP_KEYS = (
+    "t",
+    "q",
+    "v",
+    "u_n",
+    "u_c",
+    "u",
+    "slip",
+    "mu",
+    "solve_time",
+    "failed",
+    "bound_violation",
+    "non_finite",
+    "ee",
+)
+
+
+class _Log:
+    """The rows of a closed loop, one per control step, and the base's unwrapped yaw."""
+
+    def __init__(self, robot):
+        self.robot = robot
+        self.rows: dict[str, list] = {k: [] for k in _STEP_KEYS}
+        self.yaw_unwrapped: list[float] = []
+        self._prev_yaw = None
+
+    def step(self, meas, cmd, u: np.ndarray, beyond: int, non_finite: int, yaw: float) -> None:
+        """The measurement, the controller's command and the input applied at one instant."""
+        rows, prev_yaw = self.rows, self._prev_yaw
         prev_yaw = yaw if prev_yaw is None else prev_yaw + np.arctan2(np.sin(yaw - prev_yaw), np.cos(yaw - prev_yaw))
-        yaw_unwrapped.append(prev_yaw)
+        self._prev_yaw = prev_yaw
+        self.yaw_unwrapped.append(prev_yaw)
         rows["t"].append(meas.t)
         rows["q"].append(meas.q)
         rows["v"].append(meas.v)
-        rows["ee"].append(robot.frame_position(meas.q))
+        rows["ee"].append(self.robot.frame_position(meas.q))
         rows["u_n"].append(cmd.u_n)
         rows["u_c"].append(cmd.u_c)
         rows["u"].append(u)
@@ -308,80 +266,178 @@ def _run(
         rows["failed"].append(bool(cmd.stats.get("failed", False)))
         rows["bound_violation"].append(beyond)
         rows["non_finite"].append(non_finite)
-        try:
-            meas = plant.advance(u)
-        except SimulationError as exc:  # the run ends here; its rows so far are its result
-            world_error = str(exc)
-            for k in ("slip", "mu"):
-                rows[k].append(np.full(len(rows[k][-1]) if rows[k] else {"slip": 2, "mu": 4}[k], np.nan))
-            for k in [k for k in rows if k.startswith("world_")]:
-                rows[k].append(np.full_like(np.asarray(rows[k][-1], dtype=float), np.nan))
-            bar.update(1)
-            break
-        last = plant.record()  # the slip and the friction under each wheel during that period
+
+    def world(self, last: dict[str, np.ndarray]) -> None:
+        """What the world reported of the period that followed (:meth:`World.record`)."""
+        rows = self.rows
         rows["slip"].append(last["slip"])
         rows["mu"].append(last["mu"])
         for k, value in last.items():  # what only this world has, e.g. MuJoCo's 3D base pose
             if k not in ("slip", "mu"):
                 rows.setdefault(f"world_{k}", []).append(value)
-        bar.update(1)
-    bar.close()
-    wall = time.perf_counter() - wall
-    series = {k: np.asarray(v, dtype=float) for k, v in rows.items()}
-    series["failed"] = series["failed"].astype(np.int8)
-    for k in ("bound_violation", "non_finite"):
-        series[k] = series[k].astype(np.int32)
-    t = series["t"]
-    ref = reference.sample(t)
-    for k in ("x", "y", "yaw", "v", "w", "s"):
-        series[f"ref_{k}"] = ref[k]
-    series["ref_arm"] = ref["arm"]
-    pose = np.array([robot.base_pose(q) for q in series["q"]])
-    pose[:, 2] = yaw_unwrapped
-    series["base_pose"] = pose
-    # The arm's positions as reference minus the manifold's error: a continuous joint's angle on
-    # the turn nearest its reference (the metrics and figures then never see a 2 pi jump).
-    series["arm"] = np.array([ra - robot.arm_errors(q, ra) for q, ra in zip(series["q"], ref["arm"])])
-    metrics = compute_metrics(pose, ref, series["arm"], series["u"], period)
-    st = series["solve_time"] * 1e3
-    warned = getattr(plant, "warnings", None)
-    world_warnings = dict(warned()) if callable(warned) else {}
-    status, reason = run_status(int(series["failed"].sum()), len(t), world_error)
-    metrics.update(
-        solve_time_ms_median=float(np.median(st)),
-        solve_time_ms_p95=float(np.percentile(st, 95)),
-        solver_failures=int(series["failed"].sum()),
-        input_bound_violations=int(series["bound_violation"].sum()),
-        non_finite_inputs=int(series["non_finite"].sum()),
-        realtime_factor=float(scenario.duration / wall),
-        duration_s=float(scenario.duration),
-        controller=controller.name,
-        scenario=scenario.name,
-        steps=len(t),
-        steps_planned=n_steps,
-        world_warnings=world_warnings,
-        status=status,
-        status_reason=reason,
-    )
-    if status != "ok":
-        warnings.warn(f"{controller.name} on {scenario.name}: run failed: {reason}", RunFailedWarning, stacklevel=3)
-    metadata = {
-        "controller": controller.name,
-        "scenario": scenario.name,
-        "robot_urdf": str(robot.urdf_path),
-        "arm_joints": list(robot.arm_joint_names),
-        "input_names": list(robot.input_names),
-        "disturbance_step_times": world["disturbance_step_times"],
-        "arm_switch_times": [f * scenario.duration for f in scenario.arm.switch_fractions],
-        "wall_time_s": wall,
-        "plant_codegen": world.get("codegen", False),
-        "world": world,
-        "timeseries": TIMESERIES_DOC,
-    }
-    return Result(
-        series=series,
-        metrics=metrics,
-        metadata=metadata,
-        scenario_toml=scenario.to_toml(),
-        extra_texts=plant.model_files(),
-    )
+
+    def world_failed(self) -> None:
+        """The world failed in the period that followed: NaN for what it would have reported."""
+        rows = self.rows
+        for k in ("slip", "mu"):
+            rows[k].append(np.full(len(rows[k][-1]) if rows[k] else {"slip": 2, "mu": 4}[k], np.nan))
+        for k in [k for k in rows if k.startswith("world_")]:
+            rows[k].append(np.full_like(np.asarray(rows[k][-1], dtype=float), np.nan))
+
+    def series(self, reference) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """The run's time series (:data:`TIMESERIES_DOC`), and the reference at its instants."""
+        robot = self.robot
+        series = {k: np.asarray(v, dtype=float) for k, v in self.rows.items()}
+        series["failed"] = series["failed"].astype(np.int8)
+        for k in ("bound_violation", "non_finite"):
+            series[k] = series[k].astype(np.int32)
+        ref = reference.sample(series["t"])
+        for k in ("x", "y", "yaw", "v", "w", "s"):
+            series[f"ref_{k}"] = ref[k]
+        series["ref_arm"] = ref["arm"]
+        pose = np.array([robot.base_pose(q) for q in series["q"]])
+        pose[:, 2] = self.yaw_unwrapped
+        series["base_pose"] = pose
+        # The arm's positions as reference minus the manifold's error: a continuous joint's angle on
+        # the turn nearest its reference (the metrics and figures then never see a 2 pi jump).
+        series["arm"] = np.array([ra - robot.arm_errors(q, ra) for q, ra in zip(series["q"], ref["arm"])])
+        return series, ref
+
+
+@dataclass
+class _ClosedLoop:
+    """One run's parts: the controller in the world, with its guards (stop, abort, observer)."""
+
+    scenario: object
+    controller: object
+    robot: object
+    reference: object
+    plant: World
+    abort_error: float | None = None
+    observer: object = None
+    stop: threading.Event | None = None
+
+    @property
+    def _name(self) -> str:
+        return f"{self.controller.name} on {self.scenario.name}"
+
+    def run(self, progress: bool, label: str) -> Result:
+        """Reset the world and the controller, run the loop, and the result."""
+        from tqdm import tqdm
+
+        scenario, plant = self.scenario, self.plant
+        world = plant.describe()
+        n_steps = int(round(scenario.duration / scenario.timing.control_period))
+        meas = plant.reset(initial_configuration(scenario, self.robot, self.reference))
+        self.controller.reset()
+        log = _Log(self.robot)
+        wall = time.perf_counter()
+        with tqdm(
+            total=n_steps,
+            desc=label or f"{self.controller.name} {scenario.name}",
+            unit="step",
+            disable=not progress,
+            leave=False,
+            mininterval=0.5,
+        ) as bar:
+            world_error = self._loop(meas, n_steps, log, bar)
+        wall = time.perf_counter() - wall
+        series, ref = log.series(self.reference)
+        metrics = self._metrics(series, ref, n_steps, wall, world_error)
+        return Result(
+            series=series,
+            metrics=metrics,
+            metadata=self._metadata(world, wall),
+            scenario_toml=scenario.to_toml(),
+            extra_texts=plant.model_files(),
+        )
+
+    def _loop(self, meas, n_steps: int, log: _Log, bar) -> str:
+        """The closed loop's steps; the world's error when it failed mid-run ("" if not)."""
+        for _ in range(n_steps):
+            self._check_stop(meas)
+            cmd = self.controller.step(meas.t, meas, self.reference)
+            # The command is applied as the controller returned it (no clipping here: a controller
+            # that leaves its bounds is counted, not silently corrected); a NaN or inf cannot be
+            # applied to a plant, so it is counted and replaced by 0.
+            u = np.asarray(cmd.u, dtype=float)
+            beyond, non_finite = input_events(u, self.robot.input_limits)
+            if non_finite:
+                u = zero_non_finite(u)
+            x, y, yaw = self.robot.base_pose(meas.q)
+            self._check_abort(meas, x, y)
+            if self.observer is not None:
+                self.observer(meas.t, meas.q, (x, y, yaw))
+            log.step(meas, cmd, u, beyond, non_finite, yaw)
+            try:
+                meas = self.plant.advance(u)
+            except SimulationError as exc:  # the run ends here; its rows so far are its result
+                log.world_failed()
+                bar.update(1)
+                return str(exc)
+            log.world(self.plant.record())  # the slip and the friction under each wheel during that period
+            bar.update(1)
+        return ""
+
+    def _check_stop(self, meas) -> None:
+        """Stop (``KeyboardInterrupt``) when :attr:`stop` is set, and clear it."""
+        if self.stop is not None and self.stop.is_set():
+            self.stop.clear()
+            raise KeyboardInterrupt(f"{self._name} stopped at t = {meas.t:.2f} s; no run folder written")
+
+    def _check_abort(self, meas, x: float, y: float) -> None:
+        """:class:`~ssmm_pin.errors.RunAborted` when the base is beyond :attr:`abort_error`."""
+        if self.abort_error is None:
+            return
+        r = self.reference.sample([meas.t])
+        off = float(np.hypot(x - r["x"][0], y - r["y"][0]))
+        if not off <= self.abort_error:
+            raise RunAborted(
+                f"{self._name}: the base is {off:.3g} m from the reference "
+                f"at t = {meas.t:.2f} s (abort_error = {self.abort_error} m)"
+            )
+
+    def _metrics(self, series: dict, ref: dict, n_steps: int, wall: float, world_error: str) -> dict:
+        """The tracking metrics, the solver's and the inputs' counts, and the run's status."""
+        scenario, t = self.scenario, series["t"]
+        metrics = compute_metrics(series["base_pose"], ref, series["arm"], series["u"], scenario.timing.control_period)
+        st = series["solve_time"] * 1e3
+        warned = getattr(self.plant, "warnings", None)
+        world_warnings = dict(warned()) if callable(warned) else {}
+        status, reason = run_status(int(series["failed"].sum()), len(t), world_error)
+        metrics.update(
+            solve_time_ms_median=float(np.median(st)),
+            solve_time_ms_p95=float(np.percentile(st, 95)),
+            solver_failures=int(series["failed"].sum()),
+            input_bound_violations=int(series["bound_violation"].sum()),
+            non_finite_inputs=int(series["non_finite"].sum()),
+            realtime_factor=float(scenario.duration / wall),
+            duration_s=float(scenario.duration),
+            controller=self.controller.name,
+            scenario=scenario.name,
+            steps=len(t),
+            steps_planned=n_steps,
+            world_warnings=world_warnings,
+            status=status,
+            status_reason=reason,
+        )
+        if status != "ok":
+            warnings.warn(f"{self._name}: run failed: {reason}", RunFailedWarning, stacklevel=4)
+        return metrics
+
+    def _metadata(self, world: dict, wall: float) -> dict:
+        """What ran where: the controller, the scenario, the robot, the world, the wall time."""
+        scenario, robot = self.scenario, self.robot
+        return {
+            "controller": self.controller.name,
+            "scenario": scenario.name,
+            "robot_urdf": str(robot.urdf_path),
+            "arm_joints": list(robot.arm_joint_names),
+            "input_names": list(robot.input_names),
+            "disturbance_step_times": world["disturbance_step_times"],
+            "arm_switch_times": [f * scenario.duration for f in scenario.arm.switch_fractions],
+            "wall_time_s": wall,
+            "plant_codegen": world.get("codegen", False),
+            "world": world,
+            "timeseries": TIMESERIES_DOC,
+        }
