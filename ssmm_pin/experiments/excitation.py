@@ -121,7 +121,7 @@ class ExcitationController(Controller):
 def excite(scenario, robot, out, params: ExcitationParams = ExcitationParams(), progress: bool = True):
     """Run the excitation sequence in ``scenario``'s world (its disturbances and mismatch off,
     ``params.duration`` long) and save the run folder ``out``. Returns the
-    :class:`~ssmm_pin.experiments.runner.Result`."""
+    :class:`~ssmm_pin.experiments.result.Result`."""
     import dataclasses
 
     from ssmm_pin.experiments.runner import run

@@ -1,6 +1,6 @@
 """Identify the prediction model's parameters from logged runs (``ssmm-pin identify``).
 
-The logs are run folders (:class:`~ssmm_pin.experiments.runner.Result`; the format is in
+The logs are run folders (:class:`~ssmm_pin.experiments.result.Result`; the format is in
 ``docs/identification.md``): what is read of one is ``timeseries.npz``'s ``t`` [s], ``q``
 (Pinocchio layout), ``v`` [m/s, rad/s] and ``u`` (the applied input) at each control instant, the
 input held over the period to the next instant.

@@ -1,8 +1,5 @@
-"""Closed-loop runs: a controller in a scenario's world, and the run's saved result.
-
-A run folder holds ``metrics.json``, ``scenario.toml`` (the exact configuration), ``metadata.json``
-and ``timeseries.npz`` (NumPy arrays, one row per control instant; names in
-:data:`TIMESERIES_DOC`); it is written to a temporary folder and renamed into place.
+"""Closed-loop runs: a controller in a scenario's world; its result is a
+:class:`~ssmm_pin.experiments.result.Result` (a run folder).
 
 A run says whether it failed: ``metrics["status"]`` is "ok" or "failed", and
 ``metrics["status_reason"]`` says why. A run fails when its controller failed in more than
@@ -14,45 +11,20 @@ stops there, its folder holds the steps until then, and :func:`run` issues a
 
 from __future__ import annotations
 
-import json
-import shutil
 import threading
 import time
 import warnings
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 
 from ssmm_pin.control.base import zero_non_finite
-from ssmm_pin.errors import ResultError, RunAborted, RunFailedWarning, ScenarioError, SimulationError, SsmmError
+from ssmm_pin.errors import RunAborted, RunFailedWarning, ScenarioError, SimulationError, SsmmError
 from ssmm_pin.experiments.metrics import compute_metrics
-from ssmm_pin.files import atomic_folder
+from ssmm_pin.experiments.result import TIMESERIES_DOC, Result
 from ssmm_pin.plant import Plant
 from ssmm_pin.plant.world import World
 
-#: Arrays of ``timeseries.npz``: name -> meaning [unit].
-TIMESERIES_DOC = {
-    "t": "control instants [s], K rows",
-    "q": "configuration at each instant (Pinocchio layout), (K, nq)",
-    "v": "measured generalized velocity (relative to ground + slip), (K, nv)",
-    "base_pose": "x [m], y [m], yaw [rad, unwrapped] of the base, (K, 3)",
-    "ee": "end-effector world position [m], (K, 3)",
-    "ref_x, ref_y, ref_yaw, ref_v, ref_w, ref_s": "base reference [m, m, rad, m/s, rad/s, m], (K,)",
-    "ref_arm": "arm joint reference [rad], (K, n_arm)",
-    "arm": "arm joint positions [rad] (a continuous joint's on the turn nearest its reference), (K, n_arm)",
-    "u_n, u_c, u": "nominal, compensation and applied input [N m, N, N m...], (K, nu)",
-    "slip": "ground slip: linear [m/s] along the heading, angular [rad/s], (K, 2)",
-    "mu": "friction coefficient under wheels fl, fr, rl, rr, (K, 4)",
-    "solve_time": "controller wall time per step [s], (K,)",
-    "failed": "controller step failed / did not converge (1) or not (0), (K,)",
-    "bound_violation": "inputs the controller returned outside their bounds |u| <= u_max (applied as returned), (K,)",
-    "non_finite": "inputs the controller returned as NaN or inf (0 was applied instead), (K,)",
-    "world_body": "MuJoCo world only: base position [m] and quaternion (w, x, y, z) at each instant, (K, 7)",
-    "world_wheel_angle": "MuJoCo world only: wheel angles fl, fr, rl, rr [rad] at each instant, (K, 4)",
-    "world_ground": "MuJoCo world only: x [m], y [m], yaw [rad] the slip has moved the ground by, (K, 3)",
-    "world_warnings": "MuJoCo world only: MuJoCo's warnings raised so far (count; by kind in metrics.json), (K, 1)",
-}
 #: A run whose controller failed (did not converge, infeasible QP) in more than this share of its
 #: steps is a failed run [-]. An occasional failed solve is survivable (the controller falls back
 #: to its last plan); one in twenty steps is not a controller that works.
@@ -81,52 +53,6 @@ def input_events(u: np.ndarray, u_max: np.ndarray) -> tuple[int, int]:
     finite = np.isfinite(u)
     beyond = finite & (np.abs(np.where(finite, u, 0.0)) > u_max * (1.0 + BOUND_TOLERANCE))
     return int(beyond.sum()), int((~finite).sum())
-
-
-@dataclass
-class Result:
-    """A finished run: time series (see :data:`TIMESERIES_DOC`), metrics and metadata."""
-
-    series: dict[str, np.ndarray]
-    metrics: dict[str, float]
-    metadata: dict = field(default_factory=dict)
-    scenario_toml: str = ""
-    extra_files: list[Path] = field(default_factory=list)  # copied into the run folder (e.g. a model URDF)
-    extra_texts: dict[str, str] = field(default_factory=dict)  # written into it (e.g. the MuJoCo model)
-
-    def __getitem__(self, key: str) -> np.ndarray:
-        return self.series[key]
-
-    def save(self, folder: str | Path) -> Path:
-        """Write the run folder (atomically: temporary folder, then rename). Returns its path."""
-        with atomic_folder(folder) as tmp:
-            np.savez_compressed(tmp / "timeseries.npz", **self.series)
-            (tmp / "metrics.json").write_text(json.dumps(self.metrics, indent=2))
-            (tmp / "metadata.json").write_text(json.dumps(self.metadata, indent=2, default=str))
-            (tmp / "scenario.toml").write_text(self.scenario_toml)
-            for extra in self.extra_files:
-                shutil.copy(extra, tmp / Path(extra).name)
-            for name, text in self.extra_texts.items():
-                (tmp / name).write_text(text)
-        return Path(folder)
-
-    @classmethod
-    def load(cls, folder: str | Path) -> Result:
-        """Read a run folder written by :meth:`save`.
-
-        Raises:
-            ResultError: the folder or one of its files is missing or unreadable.
-        """
-        folder = Path(folder)
-        try:
-            with np.load(folder / "timeseries.npz") as data:
-                series = {k: data[k] for k in data.files}
-            metrics = json.loads((folder / "metrics.json").read_text())
-            metadata = json.loads((folder / "metadata.json").read_text())
-            scenario = (folder / "scenario.toml").read_text()
-        except (OSError, ValueError) as exc:
-            raise ResultError(f"{folder}: not a readable run folder ({exc})") from exc
-        return cls(series=series, metrics=metrics, metadata=metadata, scenario_toml=scenario)
 
 
 def build_plant(scenario, robot, codegen: bool = True) -> World:
