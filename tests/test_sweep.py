@@ -147,6 +147,10 @@ def _rows(path) -> int:
     return len(read_table(path)) if path.is_file() else 0
 
 
+#: What a sweep promises on Ctrl-C or SIGTERM: the main process and every worker gone within [s].
+STOP_WITHIN = 5.0
+
+
 @pytest.mark.parametrize(
     ("backend", "how"),
     [
@@ -161,49 +165,65 @@ def test_a_signal_stops_the_sweep_and_its_workers_within_5_s(tmp_path, backend, 
     args = [sys.executable, "-m", "ssmm_pin.cli", *LONG, "--out", str(out)] + (
         ["--dask-local"] if backend == "dask" else []
     )
-    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    log = tmp_path / "output.txt"  # a file, not a pipe: the sweep can never block on writing its output
+    with log.open("w") as fh:
+        proc = subprocess.Popen(args, stdout=fh, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     try:
         deadline = time.monotonic() + 120
         while _rows(out / "results.csv") < 2 and time.monotonic() < deadline and proc.poll() is None:
             time.sleep(0.1)
         assert proc.poll() is None and _rows(out / "results.csv") >= 2, "the sweep did not start"
         children = _children(proc.pid)
-        sent = time.monotonic()
+        before = _rows(out / "results.csv")
+        deadline = time.monotonic() + STOP_WITHIN
         if how == "SIGINT to the group":
             os.killpg(proc.pid, signal.SIGINT)
         elif how == "SIGINT to the main process":
             proc.send_signal(signal.SIGINT)
         else:
             proc.send_signal(signal.SIGTERM)
-        out_text, _ = proc.communicate(timeout=30)
-        took = time.monotonic() - sent
+        while (proc.poll() is None or any(_alive(p) for p in children)) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        running = ["main"] * (proc.poll() is None) + [p for p in children if _alive(p)]
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
-    assert took <= 5.0, f"{how}: the sweep took {took:.1f} s to stop"
+        proc.wait(timeout=30)
+    out_text = log.read_text()
+    assert not running, f"{how}: still running {STOP_WITHIN} s after the signal: {running}\n{out_text}"
     assert proc.returncode == 130, out_text
     assert "run the same command again to resume" in out_text
     assert "Traceback" not in out_text, out_text  # the workers leave Ctrl-C to the main process
     rows = read_table(out / "results.csv")  # complete rows only, every one finished
-    assert 2 <= len(rows) < 40 and all(r["status"] == "ok" for r in rows)
-    time.sleep(0.5)
-    alive = [p for p in children if _alive(p)]
-    assert not alive, f"workers left running: {alive}"
+    assert before <= len(rows) < 40 and all(r["status"] == "ok" for r in rows)  # stopped, not completed
+
+
+def _parent(pid: int) -> int | None:
+    """The parent process of ``pid`` (from /proc; None when it is gone)."""
+    try:
+        return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def _descends_from(pid: int, ancestor: int) -> bool:
+    """Whether process ``pid`` is a descendant of ``ancestor``."""
+    while pid not in (None, 0, 1):
+        pid = _parent(pid)
+        if pid == ancestor:
+            return True
+    return False
 
 
 def _children(pid: int) -> list[int]:
-    """Every descendant process of ``pid`` (from /proc)."""
+    """Every descendant process of ``pid`` (one pass over /proc)."""
+    parents = {int(d.name): _parent(int(d.name)) for d in Path("/proc").glob("[0-9]*")}
     kids, frontier = [], [pid]
     while frontier:
         parent = frontier.pop()
-        for stat in Path("/proc").glob("[0-9]*/stat"):
-            try:
-                fields = stat.read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if int(fields[1]) == parent:
-                kids.append(int(stat.parent.name))
-                frontier.append(int(stat.parent.name))
+        found = [child for child, p in parents.items() if p == parent]
+        kids += found
+        frontier += found
     return kids
 
 
@@ -252,22 +272,41 @@ def test_a_failed_run_is_counted_as_failed_and_the_sweep_goes_on(tmp_path, monke
     assert (summary["failed_runs"], summary["error_runs"], summary["failed_run_ids"]) == (1, 0, [by[0.3]["run_id"]])
 
 
-KILLED = ["disturbance.angular_amplitude=0:0.3:4", "--duration", "20", "--workers", "2"]  # runs of 1-2 s
+KILLED_RUNS = 4
+KILLED = [f"disturbance.angular_amplitude=0:0.3:{KILLED_RUNS}", "--duration", "60", "--workers", "2"]  # runs of ~2 s
 
 
-def _kill_first_start(out: Path, proc, deadline: float = 120.0) -> tuple[str, int]:
-    """SIGKILL the worker of a run that has started and not finished (its pid from the sweep's
-    attempt log; the run is not in results.csv yet)."""
+def _attempt_pids(folder: Path) -> dict[str, list[int]]:
+    """Run id -> the pids that started it, from the sweep's attempt logs (complete lines only:
+    a worker may be writing one)."""
+    logs = folder.glob("*") if folder.is_dir() else []
+    return {log.name: [int(x) for x in log.read_text().split("\n")[:-1] if x.isdigit()] for log in logs}
+
+
+def _kill_a_worker_mid_run(out: Path, proc, deadline: float = 120.0) -> tuple[str, int]:
+    """SIGKILL a worker in the middle of a run; the run's id and the worker's pid.
+
+    The worker is first stopped (SIGSTOP), so that it cannot finish the run while its state is
+    read: it is in run R when R's attempt log is the only one that holds its pid (a worker that
+    finished R and started another is in two), R is not in results.csv, and some run has not
+    started yet (so a worker that finished R would not be idle). Otherwise it goes on (SIGCONT).
+    Only the sweep's own workers (descendants of its main process) are signalled.
+    """
     end = time.monotonic() + deadline
     while time.monotonic() < end and proc.poll() is None:
-        done = {r["run_id"] for r in read_table(out / "results.csv")}
-        for log in (out / ".attempts").glob("*") if (out / ".attempts").is_dir() else []:
-            pids = [int(p) for p in log.read_text().split()]
-            if pids and log.name not in done:
-                os.kill(pids[0], signal.SIGKILL)
-                return log.name, pids[0]
+        for run_id, pids in _attempt_pids(out / ".attempts").items():
+            if len(pids) != 1 or not _descends_from(pids[0], proc.pid):
+                continue
+            pid = pids[0]
+            os.kill(pid, signal.SIGSTOP)
+            logs = _attempt_pids(out / ".attempts")
+            done = {r["run_id"] for r in read_table(out / "results.csv")}
+            if [r for r, p in logs.items() if pid in p] == [run_id] and run_id not in done and len(logs) < KILLED_RUNS:
+                os.kill(pid, signal.SIGKILL)
+                return run_id, pid
+            os.kill(pid, signal.SIGCONT)
         time.sleep(0.02)
-    raise AssertionError("no run started")
+    raise AssertionError("no worker was seen in the middle of a run")
 
 
 @pytest.mark.parametrize("backend", ["pool", "dask"])
@@ -282,16 +321,25 @@ def test_a_worker_killed_mid_run_costs_one_attempt_and_the_sweep_completes(tmp_p
         start_new_session=True,
     )
     try:
-        run_id, pid = _kill_first_start(out, proc)
+        run_id, pid = _kill_a_worker_mid_run(out, proc)
         text, _ = proc.communicate(timeout=300)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 0, text
     rows = {r["run_id"]: r for r in read_table(out / "results.csv")}
-    assert len(rows) == 4 and all(r["status"] == "ok" for r in rows.values()), text
+    assert len(rows) == KILLED_RUNS and all(r["status"] == "ok" for r in rows.values()), text
     assert rows[run_id]["attempts"] == 2  # killed once, started again, finished
     assert not (out / ".attempts").exists()
+
+
+#: Three short runs at angular slips 0, 0.15 and 0.3 rad/s (for the tests of dying workers).
+THREE_SLIPS = SweepSpec(
+    scenario="circle-disturbance",
+    controllers=("pid",),
+    vary={"disturbance.angular_amplitude": (0.0, 0.3, 3)},
+    duration=0.5,
+)
 
 
 def test_a_run_whose_worker_dies_every_time_is_an_error_after_one_retry(tmp_path, monkeypatch):
@@ -305,15 +353,46 @@ def test_a_run_whose_worker_dies_every_time_is_an_error_after_one_retry(tmp_path
         return real(scen, ctrl, robot, **kw)
 
     monkeypatch.setattr(runner, "run", dies_on_high_slip)
-    spec = SweepSpec(
-        scenario="circle-disturbance",
-        controllers=("pid",),
-        vary={"disturbance.angular_amplitude": (0.0, 0.3, 3)},
-        duration=0.5,
-    )
-    rows = {r["disturbance.angular_amplitude"]: r for r in sweep(spec, tmp_path, workers=2, progress=False)}
+    rows = {r["disturbance.angular_amplitude"]: r for r in sweep(THREE_SLIPS, tmp_path, workers=2, progress=False)}
     assert rows[0.0]["status"] == rows[0.15]["status"] == "ok"
     assert rows[0.3]["status"] == "error" and "died in each of its 2 attempts" in rows[0.3]["error"]
+
+
+def test_a_worker_that_dies_while_the_runs_are_submitted_costs_one_attempt(tmp_path, monkeypatch):
+    """A worker may die before the sweep has submitted every run to its pool (the first run starts
+    at once): the runs not submitted yet are started again with the others, never lost, and the
+    sweep completes. The first pool here waits after each submit until it is broken, as a main
+    process preempted right after the first submit would."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    import ssmm_pin.experiments.runner as runner
+    import ssmm_pin.experiments.sweep as sweep_module
+
+    real, pools = runner.run, []
+
+    def dies_on_its_first_attempt(scen, ctrl, robot, **kw):  # in the forked workers of the pool
+        if scen.disturbance.angular_amplitude == 0.0 and len(pools) == 1:
+            os.kill(os.getpid(), signal.SIGKILL)
+        return real(scen, ctrl, robot, **kw)
+
+    class PreemptedPool(ProcessPoolExecutor):
+        def __init__(self, *args, **kw):
+            super().__init__(*args, **kw)
+            pools.append(self)
+
+        def submit(self, *args, **kw):
+            future = super().submit(*args, **kw)
+            end = time.monotonic() + 60
+            while len(pools) == 1 and not self._broken and time.monotonic() < end:
+                time.sleep(0.01)
+            return future
+
+    monkeypatch.setattr(runner, "run", dies_on_its_first_attempt)
+    monkeypatch.setattr(sweep_module, "ProcessPoolExecutor", PreemptedPool)
+    rows = {r["disturbance.angular_amplitude"]: r for r in sweep(THREE_SLIPS, tmp_path, workers=2, progress=False)}
+    assert pools[0]._broken  # the first pool did break during the submits
+    assert all(r["status"] == "ok" for r in rows.values()), rows
+    assert rows[0.0]["attempts"] == 2 and rows[0.15]["attempts"] == rows[0.3]["attempts"] == 1
 
 
 def test_killing_the_main_process_takes_its_pool_workers_within_5_s(tmp_path):

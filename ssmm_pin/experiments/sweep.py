@@ -279,7 +279,12 @@ def _run_pool(spec, todo, finished, workers: int, attempts: str | None = None) -
         pool = ProcessPoolExecutor(max_workers=workers, initializer=_pool_worker, initargs=(os.getpid(),))
         lost = []
         try:
-            futures = {pool.submit(_tracked_run_point, spec, p, attempts): p for p in pending}
+            futures = {}
+            for p in pending:
+                try:
+                    futures[pool.submit(_tracked_run_point, spec, p, attempts)] = p
+                except BrokenProcessPool:  # a worker died before every run was submitted: not started
+                    lost.append(p)
             procs = dict(getattr(pool, "_processes", None) or {})  # started at the first submit (fork)
             for fut in as_completed(futures):
                 try:
