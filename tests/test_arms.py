@@ -61,6 +61,7 @@ def test_symbolic_matches_numeric(arm_robot, rng):
         assert np.allclose(np.asarray(sym.frame_position(q)).ravel(), robot.frame_position(q), atol=1e-12)
 
 
+@pytest.mark.slow
 def test_viewer_scene_holds_the_arm_links(arm_robot):
     from ssmm_pin.viz.meshcat import MeshcatServer, RobotViewer
 
@@ -73,6 +74,7 @@ def test_viewer_scene_holds_the_arm_links(arm_robot):
     assert any(n.startswith("base_link") for n in nodes)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("controller", ["nmpc", "rnmpc"])
 def test_closed_loop_with_other_arms(arm_robot, controller):
     """z1 and panda on 10 s of the disturbed circle. Interpreted (CasADi's VM, the same closed
@@ -232,6 +234,7 @@ def test_configurations_move_and_compare_on_the_manifold(name, rng):
         assert robot.arm_errors(q, ref)[0] == pytest.approx(-0.2, abs=1e-12)  # not 2 pi - 0.2
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("controller", ["nmpc", "rnmpc", "pid"])
 def test_an_arm_with_continuous_joints_runs_closed_loop(kinova, controller):
     """Kinova (6 DoF, three continuous joints) on 10 s of the disturbed circle: NMPC and R-NMPC
@@ -266,6 +269,7 @@ def test_an_arm_with_continuous_joints_runs_closed_loop(kinova, controller):
     assert figure.stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_check_arms_runs_the_newly_mountable_arms_without_a_failed_solve(tmp_path, capsys):
     """scripts/check_arms.py on so100 and so101 (mounted by name since their fixed-base URDFs are
     used as they are), interpreted and short: the CI's share of the full check (too slow for CI)."""

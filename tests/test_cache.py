@@ -33,6 +33,7 @@ BUILD = textwrap.dedent(
 )
 
 
+@pytest.mark.slow
 def test_two_processes_building_the_same_entry_compile_it_once(tmp_path, monkeypatch):
     import time
 
@@ -117,6 +118,7 @@ def _value(lib_folder) -> float:
     return float(compiled([_fn("h", 2.0)], "h")["h"](ca.DM([0.5, 0.0, 0.0]))[0])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("damage", ["truncated", "garbage"])
 def test_a_damaged_library_is_rebuilt_with_a_warning_naming_it(tmp_path, monkeypatch, damage):
     import math
@@ -132,6 +134,7 @@ def test_a_damaged_library_is_rebuilt_with_a_warning_naming_it(tmp_path, monkeyp
     assert len((lib.parent / "build.log").read_text().splitlines()) == 2  # built, then rebuilt once
 
 
+@pytest.mark.slow
 def test_a_library_that_does_not_load_is_rebuilt_even_when_its_checksum_matches(tmp_path, monkeypatch):
     import math
 
@@ -145,6 +148,7 @@ def test_a_library_that_does_not_load_is_rebuilt_even_when_its_checksum_matches(
         assert math.isclose(_value(lib.parent), 2.0 * math.sin(0.5))
 
 
+@pytest.mark.slow
 def test_an_entry_without_manifest_or_from_another_compiler_is_rebuilt(tmp_path, monkeypatch):
     from ssmm_pin.errors import CacheRebuildWarning
 

@@ -12,6 +12,7 @@ from ssmm_pin.experiments import Result
 from ssmm_pin.experiments.metrics import base_errors
 
 
+@pytest.mark.slow
 def test_run_writes_every_file_with_consistent_metrics(tmp_path, capsys):
     out = tmp_path / "run"
     rc = main(
@@ -89,6 +90,7 @@ def test_scenarios_lists_all(capsys):
         assert name in out
 
 
+@pytest.mark.slow
 def test_compare_writes_table_report_and_figures(tmp_path):
     out = tmp_path / "cmp"
     assert main(["compare", "circle-mismatch", "--duration", "3", "--out", str(out)]) == 0
@@ -102,6 +104,7 @@ def test_compare_writes_table_report_and_figures(tmp_path):
     assert (out / "nmpc" / "mismatched.urdf").is_file()  # the controller's model is kept
 
 
+@pytest.mark.slow
 def test_circle_disturbance_30s_the_disturbance_estimates_beat_the_plain_nmpc(tmp_path):
     """The demo's run (30 s of the disturbed circle): both ways of estimating the slip the NMPC's
     model does not know, the ADRC outside it (R-NMPC) and the input-disturbance estimate inside it

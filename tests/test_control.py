@@ -71,11 +71,13 @@ class TestPid(ControllerContract):
         return PidController(robot)
 
 
+@pytest.mark.slow
 class TestNmpc(ControllerContract):
     def make(self, robot):
         return NmpcController(robot)
 
 
+@pytest.mark.slow
 class TestRnmpc(ControllerContract):
     def make(self, robot):
         return RobustNmpcController(robot)
@@ -87,6 +89,7 @@ def test_fal_branches():
     assert fal(0.3, 1.0, 0.1) == pytest.approx(0.3)
 
 
+@pytest.mark.slow
 def test_nmpc_tracks_circle_on_its_own_model(robot):
     scen = load_scenario("circle-disturbance", ["disturbance.enabled=false"]).with_duration(40.0)
     ctrl = NmpcController(robot)
@@ -108,6 +111,7 @@ class _OffsetPlant(NominalPlant):
         return super().advance(np.asarray(u) + self.offset)
 
 
+@pytest.mark.slow
 def test_eso_estimates_a_constant_disturbance(robot):
     scen = load_scenario("circle-disturbance", ["disturbance.enabled=false"]).with_duration(30.0)
     ctrl = RobustNmpcController(robot, adrc=AdrcParams(resync_error=(10.0, 3.0)))
@@ -119,6 +123,7 @@ def test_eso_estimates_a_constant_disturbance(robot):
         assert u_c[i] == pytest.approx(-d[i], rel=0.05), (i, u_c)
 
 
+@pytest.mark.slow
 def test_rnmpc_beats_nmpc_under_disturbances(robot, disturbed):
     """The compensator rejects the slip the NMPC's model does not know: with the hand-placed ADRC
     bandwidths (observer 6 rad/s, the dataclass's defaults) R-NMPC tracks the base 30 % better
@@ -130,6 +135,7 @@ def test_rnmpc_beats_nmpc_under_disturbances(robot, disturbed):
     assert rnmpc["C_zeta_b"] <= 0.7 * nmpc["C_zeta_b"], (rnmpc["C_zeta_b"], nmpc["C_zeta_b"])
 
 
+@pytest.mark.slow
 def test_passivity_constraint_holds_at_converged_steps(robot, disturbed):
     scen = disturbed.with_duration(5.0)
     ctrl = NmpcController(robot)

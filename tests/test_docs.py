@@ -41,6 +41,7 @@ def page_id(page: Path) -> str:
     return str(page.relative_to(ROOT))
 
 
+@pytest.mark.slow
 def test_the_manual_builds_without_a_warning(tmp_path):
     """sphinx-build -W --keep-going: a broken reference, a docstring autodoc cannot read, a page in
     no toctree or a stale CLI option fails here."""
@@ -59,6 +60,7 @@ def test_the_manual_builds_without_a_warning(tmp_path):
 @pytest.mark.parametrize(
     "page", [p for p in PAGES if any(b[0] == "python" and not b[3] for b in code_blocks(p))], ids=page_id
 )
+@pytest.mark.slow
 def test_python_blocks_run(page, tmp_path, monkeypatch):
     """Each page's Python blocks run in order in one namespace (a later block may use an earlier
     one's names), in an empty folder, so that what a reader copies works."""

@@ -46,6 +46,7 @@ def test_the_failed_share_decides_the_status():
     assert MAX_FAILED_SHARE == 0.05
 
 
+@pytest.mark.slow
 def test_a_run_whose_solver_fails_too_often_is_failed_with_a_warning(robot):
     scen = _scen()
     pid = scenario_controller(scen, "pid", robot)
@@ -56,6 +57,7 @@ def test_a_run_whose_solver_fails_too_often_is_failed_with_a_warning(robot):
     assert ok.metrics["status"] == "ok" and ok.metrics["status_reason"] == ""
 
 
+@pytest.mark.slow
 def test_a_world_that_goes_unstable_ends_the_run_as_failed(robot):
     scen = _scen()
     plant = build_plant(scen, robot)
@@ -75,6 +77,7 @@ def test_a_world_that_goes_unstable_ends_the_run_as_failed(robot):
     assert np.isnan(res["slip"][-1]).all() and np.isfinite(res["slip"][:-1]).all()
 
 
+@pytest.mark.slow
 def test_mujoco_resetting_the_world_is_a_simulation_error_and_its_warnings_are_counted(robot, tmp_path, monkeypatch):
     from ssmm_pin.plant.mujoco import MESSAGES, MujocoParams, MujocoPlant
 
@@ -90,6 +93,7 @@ def test_mujoco_resetting_the_world_is_a_simulation_error_and_its_warnings_are_c
     assert "unstable" in MESSAGES[-1] and not Path("MUJOCO_LOG.TXT").exists()  # captured, not in the cwd
 
 
+@pytest.mark.slow
 def test_cli_run_that_failed_exits_3_and_records_its_status(tmp_path, monkeypatch, capsys):
     import ssmm_pin.experiments.compare as compare
 
@@ -132,6 +136,7 @@ while True:  # the same run folder written again and again, until killed
 """
 
 
+@pytest.mark.slow
 def test_a_process_killed_mid_save_leaves_the_run_folder_complete_or_absent(tmp_path):
     import os
     import random

@@ -49,6 +49,7 @@ def _log(robot, tmp_path, name, controller, duration, values=None, noise=0.0, se
     return res.save(tmp_path / name)
 
 
+@pytest.mark.slow
 def test_identification_recovers_known_parameters_within_their_standard_errors(robot, tmp_path):
     folder = _log(
         robot, tmp_path, "excite", ExcitationController(robot, ExcitationParams(duration=15)), 15, TRUTH, 1e-3
@@ -80,6 +81,7 @@ def test_a_bad_log_gets_a_named_error(robot, tmp_path):
         load_log(folder, robot)
 
 
+@pytest.mark.slow
 def test_a_model_file_sets_what_the_controllers_predict_with(robot, tmp_path):
     model = NominalModel(robot, NominalModelParams(dt=0.05))
     values = {"ground.mu": 1.1, "damping[2]": 2.0}
@@ -129,6 +131,7 @@ class _Pushed(NominalPlant):
         return super().advance(np.asarray(u) + self.push)
 
 
+@pytest.mark.slow
 def test_offset_free_nmpc_removes_a_constant_input_disturbances_steady_error(robot):
     scen = load_scenario("circle-disturbance", ["disturbance.enabled=false"]).with_duration(15.0)
     ref = scen.build_reference(robot)

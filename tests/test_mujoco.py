@@ -87,6 +87,7 @@ def _yaw_after(robot, plant, tau, seconds):
     return yaw
 
 
+@pytest.mark.slow
 def test_traction_and_turning_order_with_friction_as_in_our_plant(robot):
     """A drive beyond ice's traction is slower on ice; a turn under a moderate torque (12 N m,
     below the breakaway on grippy ground) is faster on slippery ground."""
@@ -108,6 +109,7 @@ def test_traction_and_turning_order_with_friction_as_in_our_plant(robot):
     assert abs(s_mj - s_pin) < 0.1 * s_pin, (s_mj, s_pin)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("arm", [None, "z1", "kinova"])
 def test_mass_matrix_and_gravity_equal_pinocchio(robot, rng, arm):
     """The imported model (the paper's robot, z1's and kinova's composed URDFs; kinova's
@@ -173,6 +175,7 @@ def test_scenario_selects_the_engine_and_refuses_rough_terrain_on_ours(robot):
         build_plant(rough, robot)
 
 
+@pytest.mark.slow
 def test_pid_tracks_on_mujoco_flat_and_rough(robot):
     from ssmm_pin.experiments.compare import scenario_controller
 
@@ -204,6 +207,7 @@ def _wheels_in_contact(plant) -> int:
     return len({g for i in range(d.ncon) for g in (d.contact[i].geom1, d.contact[i].geom2) if g in wheels})
 
 
+@pytest.mark.slow
 def test_tyres_keep_the_four_wheels_on_rough_ground(robot):
     """A rigid four-wheel chassis stands on three wheels somewhere on bumps; on tyres it stands
     on four (the skid-steer's turning resistance needs them)."""
@@ -221,6 +225,7 @@ def test_tyres_keep_the_four_wheels_on_rough_ground(robot):
     assert min(counts[0.0]) < 4, counts
 
 
+@pytest.mark.slow
 def test_a_sweep_runs_on_mujoco_over_the_terrain_roughness(tmp_path):
     from ssmm_pin.experiments.sweep import SweepSpec, sweep
 
@@ -252,6 +257,7 @@ def test_a_friction_patch_acts_where_the_scenario_puts_it(robot):
     assert speeds["ice"] < 0.7 * speeds["ground"], speeds
 
 
+@pytest.mark.slow
 def test_cli_run_on_mujoco_keeps_the_model_and_the_engine(tmp_path):
     import json
 

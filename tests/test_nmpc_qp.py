@@ -47,6 +47,7 @@ def _tangent_basis(robot, q):
     return np.delete(T, i + 1, axis=1)
 
 
+@pytest.mark.slow
 def test_frozen_sensitivities_converge_to_the_exact_jacobian_on_the_manifold(robot, rng):
     """Same step; A, B differ from the exact Jacobians by O(dt^2) in every direction on the
     manifold (a quarter of dt: at least 6x smaller)."""
@@ -70,6 +71,7 @@ def test_frozen_sensitivities_converge_to_the_exact_jacobian_on_the_manifold(rob
     assert errors[0.0125] < errors[0.05] / 6, errors
 
 
+@pytest.mark.slow
 def test_condensed_qp_step_equals_the_sparse_qp_step(robot, problem):
     """The default condensed QP, and HPIPM on the stage structure, give the sparse QP's step."""
     ref, x0 = problem
@@ -132,6 +134,7 @@ def test_a_non_finite_linearization_is_a_counted_failure_and_no_nan_leaves(robot
     assert not stats["failed"] and np.all(np.isfinite(u))
 
 
+@pytest.mark.slow
 def test_sqp_ipopt_and_fatrop_converge_to_the_same_plan(robot, problem):
     """Three solvers of the same OCP with passivity (our Gauss-Newton SQP on ProxQP with exact
     sensitivities, IPOPT and FATROP with exact Hessians) agree on the optimal inputs."""
@@ -174,6 +177,7 @@ def test_the_nmpc_reproduces_its_recorded_step_and_closed_loop(robot):
     assert np.abs(res["u"] - gold["u"]).max() < 1e-6 * robot.input_limits.max()
 
 
+@pytest.mark.slow
 def test_default_nmpc_input_does_not_chatter_against_the_converged_ocp(robot):
     """20 s of the paper's disturbed circle: the default (one RTI step, passivity corrections) and
     the OCP solved to convergence track alike and change their inputs alike (the acceptance bound of scripts/reproduce_paper.py:
@@ -189,6 +193,7 @@ def test_default_nmpc_input_does_not_chatter_against_the_converged_ocp(robot):
     assert results["rti"].metrics["input_bound_violations"] == 0 and results["rti"].metrics["non_finite_inputs"] == 0
 
 
+@pytest.mark.slow
 def test_without_passivity_corrections_the_rti_chatters(robot):
     """The cause, kept measurable: the plain real-time iteration (one step, ``rti_max_iter=1``)
     without passivity corrections (``passivity_soc=0``) swings the input (what the default
@@ -276,6 +281,7 @@ def test_the_predicted_active_set_solve_equals_proxqp_with_rows_and_box_active(r
     assert {(0, 1), (1, -1)} <= sides and any(j >= m for j, _ in sides)  # rows at both sides, the box
 
 
+@pytest.mark.slow
 def test_the_hand_written_condensing_kernels_equal_their_sx_twins(robot, problem):
     """The compiled QP data (the condensing's two sweeps in kernels.condensing_columns and
     condensing_backward, hand-written C) and the interpreted one (the same sweeps as SX
@@ -298,6 +304,7 @@ def test_the_hand_written_condensing_kernels_equal_their_sx_twins(robot, problem
     assert np.abs(H - H.T).max() <= 1e-12 * np.abs(H).max() and np.abs(np.tril(H, -compiled.ocp.nu)).max() > 0
 
 
+@pytest.mark.slow
 def test_without_a_working_c_compiler_the_nmpc_runs_interpreted_and_says_so(robot, problem, tmp_path, monkeypatch):
     """``CC`` fails (an empty cache, so nothing compiled is found): the condensing kernel and the QP
     data library both fall back, each with a RuntimeWarning naming the compiler's failure, and

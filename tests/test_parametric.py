@@ -153,6 +153,7 @@ def test_parameters_of_another_structure_are_refused_by_name(robot):
     assert ParametricDynamics.for_robot(skewed).key != sym.key
 
 
+@pytest.mark.slow
 def test_an_nmpc_of_a_mismatched_model_compiles_and_generates_nothing_new(robot, tmp_path):
     """Building the NMPC of a new mismatched model after the nominal one's adds no build to the
     cache's logs (no symbolic generation, no C compilation)."""

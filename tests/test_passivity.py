@@ -66,6 +66,7 @@ def test_error_row_equals_its_definition_at_a_random_plan(robot, circle_start, r
         assert abs(got[0] - expected) <= 1e-6 * max(1.0, abs(expected)), (got, expected)
 
 
+@pytest.mark.slow
 def test_error_row_is_active_where_the_plan_would_dissipate_less_than_the_feedback(robot, circle_start, rng):
     """A nominal closed loop at N = 3 kicked by random base velocities (a slip the model does not
     know): at each step the same QP step with and without the "error" row, from the same warm
@@ -98,6 +99,7 @@ def test_error_row_is_active_where_the_plan_would_dissipate_less_than_the_feedba
     assert seen[True] >= 3 and seen[False] >= 3, seen  # both cases were met
 
 
+@pytest.mark.slow
 def test_short_horizon_closed_loop_with_the_error_row_is_no_worse(robot):
     """N = 3 on the disturbed circle, 10 s: the "error" row tracks the base no worse than no
     passivity constraint, without failed solves."""

@@ -28,6 +28,7 @@ def comparable(rows):
     return sorted(tuple((k, v) for k, v in sorted(r.items()) if k not in TIMING_COLUMNS) for r in rows)
 
 
+@pytest.mark.slow
 def test_local_pool_and_dask_give_the_same_table(tmp_path):
     local = sweep(SPEC, tmp_path / "local", workers=2, progress=False)
     dask = sweep(SPEC, tmp_path / "dask", workers=2, dask_local=True, progress=False)
@@ -37,6 +38,7 @@ def test_local_pool_and_dask_give_the_same_table(tmp_path):
     assert (tmp_path / "local" / "sweep_terrain_mu.png").is_file()
 
 
+@pytest.mark.slow
 def test_a_failing_run_is_recorded_and_the_sweep_goes_on(tmp_path):
     spec = SweepSpec(
         scenario="circle-disturbance", controllers=("pid",), vary={"arm.width": (0.02, 0.5, 2)}, duration=1.0
@@ -48,6 +50,7 @@ def test_a_failing_run_is_recorded_and_the_sweep_goes_on(tmp_path):
     assert np.isnan(status[0.5]["C_zeta_b"])
 
 
+@pytest.mark.slow
 def test_interrupted_sweep_resumes_to_the_same_table(tmp_path):
     whole = sweep(SPEC, tmp_path / "whole", progress=False)
     part = sweep(SPEC, tmp_path / "resumed", max_runs=2, progress=False)
@@ -60,6 +63,7 @@ def test_interrupted_sweep_resumes_to_the_same_table(tmp_path):
             assert r == kept[r["run_id"]]
 
 
+@pytest.mark.slow
 def test_cli_sweep_and_random_samples(tmp_path, capsys):
     out = tmp_path / "cli"
     assert (
@@ -91,6 +95,7 @@ def test_cli_sweep_and_random_samples(tmp_path, capsys):
     assert "KEY=LO:HI:N" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_summary_counts_failures_and_events_per_controller(tmp_path):
     rows = [
         {
@@ -160,6 +165,7 @@ STOP_WITHIN = 5.0
         ("dask", "SIGINT to the group"),
     ],
 )
+@pytest.mark.slow
 def test_a_signal_stops_the_sweep_and_its_workers_within_5_s(tmp_path, backend, how):
     out = tmp_path / "sweep"
     args = [sys.executable, "-m", "ssmm_pin.cli", *LONG, "--out", str(out)] + (
@@ -309,6 +315,7 @@ def _kill_a_worker_mid_run(out: Path, proc, deadline: float = 120.0) -> tuple[st
     raise AssertionError("no worker was seen in the middle of a run")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", ["pool", "dask"])
 def test_a_worker_killed_mid_run_costs_one_attempt_and_the_sweep_completes(tmp_path, backend):
     out = tmp_path / "sweep"
@@ -342,6 +349,7 @@ THREE_SLIPS = SweepSpec(
 )
 
 
+@pytest.mark.slow
 def test_a_run_whose_worker_dies_every_time_is_an_error_after_one_retry(tmp_path, monkeypatch):
     import ssmm_pin.experiments.runner as runner
 
@@ -358,6 +366,7 @@ def test_a_run_whose_worker_dies_every_time_is_an_error_after_one_retry(tmp_path
     assert rows[0.3]["status"] == "error" and "died in each of its 2 attempts" in rows[0.3]["error"]
 
 
+@pytest.mark.slow
 def test_a_worker_that_dies_while_the_runs_are_submitted_costs_one_attempt(tmp_path, monkeypatch):
     """A worker may die before the sweep has submitted every run to its pool (the first run starts
     at once): the runs not submitted yet are started again with the others, never lost, and the
@@ -395,6 +404,7 @@ def test_a_worker_that_dies_while_the_runs_are_submitted_costs_one_attempt(tmp_p
     assert rows[0.0]["attempts"] == 2 and rows[0.15]["attempts"] == rows[0.3]["attempts"] == 1
 
 
+@pytest.mark.slow
 def test_killing_the_main_process_takes_its_pool_workers_within_5_s(tmp_path):
     out = tmp_path / "sweep"
     proc = subprocess.Popen(

@@ -184,6 +184,7 @@ def test_the_objective_adds_the_worst_quarter_to_the_mean():
     assert aggregate([1.0] * 7 + [9.0]) == pytest.approx(2.0 + 5.0)  # ceil(8 / 4) = 2 worst: 9 and 1
 
 
+@pytest.mark.slow
 def test_tuning_improves_and_resumes_from_its_history(tmp_path):
     """The procedure on 2 training conditions of 6 s from deliberately poor gains: it improves
     both groups; run again into the same folder, it replays every evaluation from history.csv
@@ -259,6 +260,7 @@ def test_holding_inputs_match_rolling_resistance_and_gravity_on_a_straight_line(
     assert u2[1, 1] == pytest.approx(crr * weight * np.tanh(0.3 / veps) + b_x * 0.3, rel=1e-3)
 
 
+@pytest.mark.slow
 def test_rnmpc_takes_the_scenarios_adrc_gains(robot):
     scen = load_scenario("circle-disturbance", ["adrc.controller_bandwidth=[1.5, 3.0]"])
     ctrl = scenario_controller(scen, "rnmpc", robot)
@@ -280,6 +282,7 @@ def _square(x):
     return x * x
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("how", [{"workers": 1}, {"workers": 2}, {"workers": 2, "dask_local": True}])
 def test_the_tuners_executor_runs_every_item_once_on_each_backend(how):
     from ssmm_pin.experiments.executor import Executor

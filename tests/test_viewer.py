@@ -88,11 +88,36 @@ def check_scene(page, robot, shot):
     )
     assert n_ref > 100  # the reference line holds the path
     a = base_position(page)
-    page.wait_for_timeout(1500)
-    b = base_position(page)
-    assert np.linalg.norm(b - a) > 0.05, "the base does not move while the animation plays"
+    wait_until(
+        page,
+        lambda: np.linalg.norm(base_position(page) - a) > 0.05,
+        "the base does not move while the animation plays",
+    )
     page.screenshot(path=str(shot))
     assert shot.stat().st_size > 10_000
+
+
+#: How long a page may take to reach a state it should reach in a second or two [s] (generous:
+#: the tests poll, so a fast machine does not wait for it).
+DEADLINE = 60.0
+
+
+def wait_until(page, condition, what, deadline: float = DEADLINE) -> None:
+    """Poll ``condition()`` every 100 ms until it holds; after ``deadline`` fail saying ``what``
+    (a text, or a function that returns one)."""
+    end = time.monotonic() + deadline
+    while not condition():
+        if time.monotonic() > end:
+            raise AssertionError(f"{what() if callable(what) else what} (within {deadline:.0f} s)")
+        page.wait_for_timeout(100)
+
+
+def wait_until_moved(
+    page, start: np.ndarray, distance: float, what: str, root: str = "ssmm", deadline: float = DEADLINE
+) -> None:
+    """Poll until the robot ``root``'s base is ``distance`` [m] from ``start`` in the plane."""
+    moved = lambda: np.linalg.norm(base_position(page, root)[:2] - start[:2]) >= distance  # noqa: E731
+    wait_until(page, moved, what, deadline)
 
 
 def start_cli(args: list[str], url_pattern: str, timeout: float):
@@ -152,6 +177,7 @@ def assert_in_frame(mask: np.ndarray, what: str, min_fraction: float = MIN_ROBOT
     )
 
 
+@pytest.mark.browser
 def test_self_contained_html_in_browser(robot, run_dir, browser, tmp_path):
     from ssmm_pin.experiments import Result
 
@@ -180,6 +206,7 @@ def circle_runs(robot):
     }
 
 
+@pytest.mark.browser
 def test_animation_page_keeps_the_robot_in_frame(robot, circle_runs, browser, tmp_path):
     """At the first frame and after seconds of play, the robot covers >= 0.5 % of the window
     and does not touch its border; the camera follows (the robot moves metres, stays in view);
@@ -191,9 +218,8 @@ def test_animation_page_keeps_the_robot_in_frame(robot, circle_runs, browser, tm
     page.wait_for_timeout(300)
     assert_in_frame(robot_masks(page, "animation-first")["ssmm"], "first frame")
     start = base_position(page)
-    page.wait_for_timeout(5000)
-    assert np.linalg.norm(base_position(page)[:2] - start[:2]) > 1.0, "the animation does not play"
-    assert_in_frame(robot_masks(page, "animation-5s")["ssmm"], "after 5 s of play")
+    wait_until_moved(page, start, 2.0, "the animation does not play")
+    assert_in_frame(robot_masks(page, "animation-later")["ssmm"], "after 2 m of play")
     page.click("#ssmm-follow")  # the control in the page turns following off
     assert not page.evaluate("ssmmView.following()")
     page.click("#ssmm-whole")
@@ -202,6 +228,7 @@ def test_animation_page_keeps_the_robot_in_frame(robot, circle_runs, browser, tm
     page.close()
 
 
+@pytest.mark.browser
 def test_compare_page_has_every_controller_in_frame(robot, circle_runs, browser, tmp_path):
     """One page, three robots on the same path at the same time, coloured per controller with a
     legend; each one in frame at the start and after play; each can be hidden."""
@@ -213,16 +240,19 @@ def test_compare_page_has_every_controller_in_frame(robot, circle_runs, browser,
     assert page.evaluate("ssmmView.robots") == ["pid", "nmpc", "rnmpc"]
     legend = page.inner_text("#ssmm-panel")
     assert all(label in legend for label in ("PID", "NMPC", "R-NMPC")), legend
-    for when in ("compare-first", "compare-5s"):
-        masks = robot_masks(page, when)
-        for name, mask in masks.items():
-            assert_in_frame(mask, f"{when}: {name}")
-        page.wait_for_timeout(5000)
+    start = {name: base_position(page, name) for name in ("pid", "nmpc", "rnmpc")}
+    for name, mask in robot_masks(page, "compare-first").items():
+        assert_in_frame(mask, f"first frame: {name}")
+    for name, where in start.items():  # each robot drives on before the second look
+        wait_until_moved(page, where, 2.0, f"{name} does not move in the comparison", root=name)
+    for name, mask in robot_masks(page, "compare-later").items():
+        assert_in_frame(mask, f"after 2 m of play: {name}")
     page.uncheck("input[data-robot=pid]")
     assert not page.evaluate("viewer.scene_tree.find(['meshcat', 'pid']).object.visible")
     page.close()
 
 
+@pytest.mark.browser
 def test_live_view_in_browser_and_server_stopped(robot, run_dir, browser, tmp_path):
     proc, url = start_cli(["view", str(run_dir), "--exit-after", "120"], r"at (http://\S+)", 60)
     try:
@@ -239,6 +269,7 @@ def test_live_view_in_browser_and_server_stopped(robot, run_dir, browser, tmp_pa
         urllib.request.urlopen(url, timeout=3)  # the server was stopped with the view
 
 
+@pytest.mark.browser
 def test_server_answers_after_many_browser_reconnects(browser):
     with MeshcatServer() as server, MeshcatServer() as second:
         assert second.web_url != server.web_url  # a busy port moves the second server
@@ -265,6 +296,7 @@ def test_scene_holds_the_urdf_links(robot):
         assert set(viewer.link_nodes) == expected_links(robot)
 
 
+@pytest.mark.browser
 def test_run_view_shows_the_run_live_and_ctrl_c_stops_it(browser, tmp_path):
     """`ssmm-pin run ... --view`: the page shows the robot moving while the run computes, keeps
     it in frame (first frame and seconds later), and Ctrl-C stops the run and the server."""
@@ -288,14 +320,13 @@ def test_run_view_shows_the_run_live_and_ctrl_c_stops_it(browser, tmp_path):
         page.goto(url)
         page.wait_for_function("window.ssmmView !== undefined && window.ssmmView.following()", timeout=30000)
         a = base_position(page, "nmpc")
-        deadline = time.monotonic() + 120  # the first NMPC of a fresh cache compiles first
-        while np.linalg.norm(base_position(page, "nmpc")[:2] - a[:2]) < 0.5 and time.monotonic() < deadline:
-            page.wait_for_timeout(200)
-        assert np.linalg.norm(base_position(page, "nmpc")[:2] - a[:2]) >= 0.5, "the live view does not move"
+        # the first NMPC of a fresh cache compiles first
+        wait_until_moved(page, a, 0.5, "the live view does not move", root="nmpc", deadline=120)
         assert proc.poll() is None, "the run ended before it could be watched"
         assert_in_frame(robot_masks(page, "live-first")["nmpc"], "live view")
-        page.wait_for_timeout(3000)
-        assert_in_frame(robot_masks(page, "live-3s")["nmpc"], "live view, 3 s later")
+        b = base_position(page, "nmpc")
+        wait_until_moved(page, b, 1.0, "the live view stops moving", root="nmpc")
+        assert_in_frame(robot_masks(page, "live-later")["nmpc"], "live view, 1 m later")
         assert proc.poll() is None, "the run ended before it could be watched"
         proc.send_signal(signal.SIGINT)  # Ctrl-C
         proc.wait(timeout=20)
@@ -319,6 +350,7 @@ def _placement_in_scene(page, path: list[str]) -> np.ndarray:
     return np.array(page.evaluate(js)).reshape(4, 4).T
 
 
+@pytest.mark.browser
 def test_mujoco_run_replays_with_the_base_tilting_and_the_wheels_turning(robot, browser, tmp_path):
     """A MuJoCo run on rough ground: the replay tilts the base as the run did and turns the
     wheels (their spokes), and keeps the robot in frame."""
@@ -333,20 +365,29 @@ def test_mujoco_run_replays_with_the_base_tilting_and_the_wheels_turning(robot, 
     page.goto(write_html(res, robot, tmp_path / "mujoco.html", terrain=scen.terrain).as_uri())
     page.wait_for_function("window.ssmmView !== undefined && window.ssmmView.following()", timeout=30000)
     tilts, spokes = [], []
-    for _ in range(8):
+
+    def tilted_and_turned() -> bool:  # samples the replay until the base has tilted and a wheel turned
         base = _placement_in_scene(page, ["meshcat", "ssmm", "visuals", "base_link_0"])
         spoke = _placement_in_scene(page, ["meshcat", "ssmm", "wheel_spokes", "fl"])
         tilts.append(np.degrees(np.arccos(np.clip(base[2, 2], -1, 1))))
         spokes.append(np.arctan2(spoke[:3, 0] @ base[:3, 2], spoke[:3, 0] @ base[:3, 0]))
-        page.wait_for_timeout(400)
-    assert max(tilts) > 0.2, f"the base never tilts in the replay: {np.round(tilts, 2)} deg"
-    assert np.ptp(np.unwrap(spokes)) > 0.5, f"the wheels do not turn: {np.round(spokes, 2)} rad"
+        return max(tilts) > 0.2 and np.ptp(np.unwrap(spokes)) > 0.5
+
+    wait_until(
+        page,
+        tilted_and_turned,
+        lambda: (
+            f"the base tilts ({max(tilts):.2f} deg) or the wheels turn (spoke angles "
+            f"{np.round(spokes, 2)} rad) too little in the replay"
+        ),
+    )
     assert_in_frame(robot_masks(page, "mujoco-rough")["ssmm"], "MuJoCo replay")
     heights = "window.viewer.scene_tree.find(['meshcat', 'terrain', 'heights']).object.children[0].geometry"
     assert page.evaluate(f"{heights}.attributes.position.count") > 1000  # the bumps are drawn
     page.close()
 
 
+@pytest.mark.slow
 def test_a_run_of_an_arm_with_continuous_joints_replays_with_its_targets(tmp_path):
     """Kinova (continuous joints): the page holds its links, and the arm targets the viewer draws
     are the forward kinematics of the reference on the manifold (the end effector reaches them)."""

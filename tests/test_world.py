@@ -75,6 +75,7 @@ def test_turning_costs_more_yaw_torque_on_grippier_ground(robot):
     assert taus[0] > 1.0  # skidding resistance well above the viscous b1 * w = 0.3 N m
 
 
+@pytest.mark.slow
 def test_energy_balance_over_a_run(robot):
     scen = load_scenario("circle-disturbance", ["disturbance.enabled=false"]).with_duration(20.0)
     from ssmm_pin.experiments import build_plant
@@ -129,6 +130,7 @@ def test_circle_and_lemniscate_references():
     assert np.allclose(le.v[5:-5], speed[5:-5], rtol=1e-3)
 
 
+@pytest.mark.slow
 def test_ik_reaches_and_refuses(robot):
     ref = ArmReference.build(robot, ArmSquare(), 190.0)
     for target, angles in zip(ref.targets, ref.joint_angles):
