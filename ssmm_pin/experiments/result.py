@@ -58,7 +58,7 @@ class Result:
     def save(self, folder: str | Path) -> Path:
         """Write the run folder (atomically: temporary folder, then rename). Returns its path."""
         with atomic_folder(folder) as tmp:
-            np.savez_compressed(tmp / "timeseries.npz", **self.series)
+            np.savez_compressed(tmp / "timeseries.npz", **self.series)  # type: ignore[arg-type]  # numpy's stub
             (tmp / "metrics.json").write_text(json.dumps(self.metrics, indent=2))
             (tmp / "metadata.json").write_text(json.dumps(self.metadata, indent=2, default=str))
             (tmp / "scenario.toml").write_text(self.scenario_toml)

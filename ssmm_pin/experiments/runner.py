@@ -14,7 +14,9 @@ from __future__ import annotations
 import threading
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -169,11 +171,11 @@ _STEP_KEYS = (
 class _Log:
     """The rows of a closed loop, one per control step, and the base's unwrapped yaw."""
 
-    def __init__(self, robot):
+    def __init__(self, robot) -> None:
         self.robot = robot
         self.rows: dict[str, list] = {k: [] for k in _STEP_KEYS}
         self.yaw_unwrapped: list[float] = []
-        self._prev_yaw = None
+        self._prev_yaw: float | None = None
 
     def step(self, meas, cmd, u: np.ndarray, beyond: int, non_finite: int, yaw: float) -> None:
         """The measurement, the controller's command and the input applied at one instant."""
@@ -234,13 +236,13 @@ class _Log:
 class _ClosedLoop:
     """One run's parts: the controller in the world, with its guards (stop, abort, observer)."""
 
-    scenario: object
-    controller: object
-    robot: object
-    reference: object
+    scenario: Any
+    controller: Any
+    robot: Any
+    reference: Any
     plant: World
     abort_error: float | None = None
-    observer: object = None
+    observer: Callable[[float, np.ndarray, tuple], None] | None = None
     stop: threading.Event | None = None
 
     @property
@@ -326,7 +328,9 @@ class _ClosedLoop:
     def _metrics(self, series: dict, ref: dict, n_steps: int, wall: float, world_error: str) -> dict:
         """The tracking metrics, the solver's and the inputs' counts, and the run's status."""
         scenario, t = self.scenario, series["t"]
-        metrics = compute_metrics(series["base_pose"], ref, series["arm"], series["u"], scenario.timing.control_period)
+        metrics: dict[str, Any] = compute_metrics(
+            series["base_pose"], ref, series["arm"], series["u"], scenario.timing.control_period
+        )
         st = series["solve_time"] * 1e3
         warned = getattr(self.plant, "warnings", None)
         world_warnings = dict(warned()) if callable(warned) else {}

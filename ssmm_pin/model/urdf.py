@@ -132,7 +132,7 @@ def read_inertial(link: ET.Element, path: Path) -> Inertial | None:
     name = link.get("name")
     mass_el = inertial.find("mass")
     try:
-        mass = float(mass_el.get("value")) if mass_el is not None else 0.0
+        mass = float(mass_el.get("value", "")) if mass_el is not None else 0.0
     except (TypeError, ValueError) as exc:
         raise InertiaError(f"{path}: link '{name}': mass value is not a number") from exc
     origin = inertial.find("origin")

@@ -45,8 +45,9 @@ def wheel_geometry(robot, root: ET.Element) -> WheelGeometry:
     for link in root.iter("link"):
         if link.get("name") == "wheel_fl_link":
             cyl = link.find("visual/geometry/cylinder")
-            if cyl is not None and cyl.get("length"):
-                width = float(cyl.get("length"))
+            length = cyl.get("length") if cyl is not None else None
+            if length:
+                width = float(length)
     if not radius > 0:
         raise SsmmError(f"mujoco world: the wheel contact frames of {robot.urdf_path} are at the wheel centres")
     return WheelGeometry(centers=centers, radius=radius, width=width)
@@ -70,19 +71,19 @@ def _write_inertial(link: ET.Element, inertia) -> None:
     ET.SubElement(el, "mass", value=f"{inertia.mass:.17g}")
     Ic = inertia.inertia
     entries = {"ixx": (0, 0), "iyy": (1, 1), "izz": (2, 2), "ixy": (0, 1), "ixz": (0, 2), "iyz": (1, 2)}
-    ET.SubElement(el, "inertia", **{k: f"{Ic[a, b]:.17g}" for k, (a, b) in entries.items()})
+    ET.SubElement(el, "inertia", {k: f"{Ic[a, b]:.17g}" for k, (a, b) in entries.items()})
 
 
 def _remove_planar_base_and_wheels(root: ET.Element) -> None:
     """Take out the planar base joints and links, and the wheel links with their joints."""
     wheel_links = {f"wheel_{w}_link" for w in WHEELS} | {f"wheel_{w}_contact" for w in WHEELS}
     for el in list(root):
-        name = el.get("name")
+        name, child = el.get("name"), el.find("child")
         if el.tag == "link" and (name in PLANAR_LINKS or name in wheel_links):
             root.remove(el)
         elif el.tag == "joint" and name in PLANAR_JOINTS:
             root.remove(el)
-        elif el.tag == "joint" and el.find("child") is not None and el.find("child").get("link") in wheel_links:
+        elif el.tag == "joint" and child is not None and child.get("link") in wheel_links:
             root.remove(el)
 
 
@@ -93,7 +94,7 @@ def _chassis_box(link: ET.Element) -> dict:
         return {}
     origin = link.find("visual/origin")
     return {
-        "size": [float(v) for v in box.get("size").split()],
+        "size": [float(v) for v in box.get("size", "").split()],
         "pos": [float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()],
     }
 
