@@ -19,7 +19,7 @@ from ssmm_pin.control.nmpc.params import SENSITIVITIES, SOLVERS, NmpcParams
 from ssmm_pin.errors import ScenarioError
 from ssmm_pin.experiments.config import build
 from ssmm_pin.experiments.scenario import available_scenarios, load_scenario, scenario_from_dict
-from ssmm_pin.plant.mujoco_world import MujocoParams
+from ssmm_pin.plant.mujoco import MujocoParams
 
 ROOT = Path(__file__).resolve().parents[1]
 #: A valid value other than the default of each string-valued setting.

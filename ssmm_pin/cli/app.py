@@ -39,8 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ssmm-pin``."""
     args = build_parser().parse_args(argv)
-    if args.command in ("run", "compare", "demo"):
-        stop_at_the_next_step()
+    args.stop = stop_at_the_next_step() if args.command in ("run", "compare", "demo") else None
     try:
         return int(args.func(args) or 0)
     except SimulationError as exc:

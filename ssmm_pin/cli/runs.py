@@ -5,27 +5,29 @@ from __future__ import annotations
 
 import argparse
 import json
+import threading
 from pathlib import Path
 
 from ssmm_pin.cli.common import GAINS_HELP, failed_runs, out_folder, scenario_of
 from ssmm_pin.cli.views import html_for, live_view
 
 
-def stop_at_the_next_step() -> None:
-    """Ctrl-C and SIGTERM ask the running closed loop to stop at its next control step (a
-    ``KeyboardInterrupt`` raised inside CasADi's C code can surface as a ``SystemError``); a
-    second Ctrl-C interrupts at once."""
+def stop_at_the_next_step() -> threading.Event:
+    """Ctrl-C and SIGTERM set the returned event, which the running closed loop reads to stop at
+    its next control step (a ``KeyboardInterrupt`` raised inside CasADi's C code can surface as a
+    ``SystemError``); a second Ctrl-C interrupts at once."""
     import signal
 
-    from ssmm_pin.experiments.runner import request_stop, stop_requested
+    stop = threading.Event()
 
     def handler(signum, frame):
-        if stop_requested() and signum == signal.SIGINT:
+        if stop.is_set() and signum == signal.SIGINT:
             raise KeyboardInterrupt
-        request_stop()
+        stop.set()
 
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)
+    return stop
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -36,7 +38,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     out = out_folder(args, f"{scen.name}-{args.controller}")
     robot = load_robot(arm=args.arm)
     with live_view(args, scen, robot, [args.controller], out.parent / f"{out.name}-meshcat.log") as live:
-        res = run_one(scen, args.controller, robot, out, observer=live.observer(args.controller) if live else None)
+        observer = live.observer(args.controller) if live else None
+        res = run_one(scen, args.controller, robot, out, observer=observer, stop=args.stop)
     html_for(args, [out])
     print(json.dumps(res.metrics, indent=2))
     print(f"run folder: {out}")
@@ -52,7 +55,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     out = out_folder(args, f"{scen.name}-compare")
     robot = load_robot(arm=args.arm)
     with live_view(args, scen, robot, list(CONTROLLERS), out / "meshcat.log") as live:
-        results = compare(scen, robot, out, live=live)
+        results = compare(scen, robot, out, live=live, stop=args.stop)
     html_for(args, [out / name for name in results], together=out / "animation.html")
     print((out / "report.md").read_text())
     print(f"comparison folder: {out}")
@@ -63,7 +66,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from ssmm_pin import load_robot
     from ssmm_pin.experiments import Result, load_scenario
     from ssmm_pin.experiments.compare import compare
-    from ssmm_pin.viz.meshcat_view import write_html
+    from ssmm_pin.viz.meshcat import write_html
 
     scen = load_scenario("circle-disturbance").with_duration(args.duration)
     out = Path(args.out) if args.out else Path("runs") / "demo"
@@ -71,7 +74,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         f"demo: PID, NMPC, R-NMPC and the offset-free NMPC on {scen.name}, {scen.duration:.0f} s (first run compiles the NMPC, ~1 min)"
     )
     robot = load_robot()
-    results = compare(scen, robot, out)
+    results = compare(scen, robot, out, stop=args.stop)
     path = write_html(
         {name: Result.load(out / name) for name in results}, robot, out / "animation.html", terrain=scen.terrain
     )

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -42,7 +43,7 @@ def cmd_view(args: argparse.Namespace) -> int:
 
     from ssmm_pin.experiments import Result
     from ssmm_pin.experiments.scenario import scenario_from_dict
-    from ssmm_pin.viz.meshcat_view import RobotViewer, ViewServer, page_config, write_html
+    from ssmm_pin.viz.meshcat import RobotViewer, ViewServer, page_config, write_html
 
     run_dir = Path(args.run_dir)
     res = Result.load(run_dir)
@@ -89,7 +90,7 @@ def html_for(args: argparse.Namespace, folders: list[Path], together: Path | Non
     from ssmm_pin import load_robot
     from ssmm_pin.experiments import Result
     from ssmm_pin.experiments.scenario import scenario_from_dict
-    from ssmm_pin.viz.meshcat_view import write_html
+    from ssmm_pin.viz.meshcat import write_html
 
     robot = load_robot(arm=getattr(args, "arm", None))
     runs = {}
@@ -101,19 +102,18 @@ def html_for(args: argparse.Namespace, folders: list[Path], together: Path | Non
         print(f"3D view, all controllers: {write_html(runs, robot, together, terrain=terrain)}")
 
 
-def serve_until_interrupted(exit_after: float | None) -> None:
-    """Keep a view up until Ctrl-C / SIGTERM (or ``exit_after`` seconds)."""
+def serve_until_interrupted(exit_after: float | None, stop: threading.Event | None) -> None:
+    """Keep a view up until Ctrl-C / SIGTERM (``stop`` set, or ``exit_after`` seconds)."""
     import time
-
-    from ssmm_pin.experiments.runner import clear_stop, stop_requested
 
     deadline = time.monotonic() + exit_after if exit_after else None
     try:
-        while (deadline is None or time.monotonic() < deadline) and not stop_requested():
+        while (deadline is None or time.monotonic() < deadline) and not (stop is not None and stop.is_set()):
             time.sleep(0.1)
     except KeyboardInterrupt:
         pass
-    clear_stop()
+    if stop is not None:
+        stop.clear()
 
 
 @contextlib.contextmanager
@@ -124,7 +124,7 @@ def live_view(args: argparse.Namespace, scen, robot, names: list[str], log: Path
         yield None
         return
     from ssmm_pin.experiments.runner import initial_configuration
-    from ssmm_pin.viz.meshcat_view import LiveScene, ViewServer
+    from ssmm_pin.viz.meshcat import LiveScene, ViewServer
     from ssmm_pin.viz.style import COLORS, LABELS
 
     ref = scen.build_reference(robot)
@@ -147,4 +147,4 @@ def live_view(args: argparse.Namespace, scen, robot, names: list[str], log: Path
         )
         yield live
         print("run finished; the view stays up: stop it with Ctrl-C", flush=True)
-        serve_until_interrupted(args.exit_after)
+        serve_until_interrupted(args.exit_after, args.stop)

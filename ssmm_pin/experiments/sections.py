@@ -2,7 +2,7 @@
 
 ``[path]`` :class:`PathSpec`, ``[mismatch]`` :class:`Mismatch`, ``[timing]`` :class:`Timing`,
 ``[plant]`` :class:`PlantSpec` (its ``[plant.mujoco]`` table is the MuJoCo world's own
-:class:`~ssmm_pin.plant.mujoco_world.MujocoParams`), ``[control]`` :class:`ControlSpec` (every
+:class:`~ssmm_pin.plant.mujoco.MujocoParams`), ``[control]`` :class:`ControlSpec` (every
 :class:`~ssmm_pin.control.NmpcParams` setting), ``[model]`` :class:`ModelSpec` and ``[initial]``
 :class:`Initial`. Each validates itself; :mod:`ssmm_pin.experiments.config` reads the tables.
 """
@@ -17,7 +17,7 @@ from ssmm_pin.control import DISTURBANCE_MODELS
 from ssmm_pin.control.nmpc.params import NmpcParams
 from ssmm_pin.errors import ScenarioError
 from ssmm_pin.model.variants import PAPER_MISMATCH
-from ssmm_pin.plant.mujoco_world import MujocoParams
+from ssmm_pin.plant.mujoco import MujocoParams
 
 #: The NMPC's defaults, which the scenarios' ``[control]`` section starts from.
 _NMPC_DEFAULTS = NmpcParams()
@@ -129,9 +129,9 @@ class PlantSpec:
     Attributes:
         engine: "pinocchio" (our plant: Pinocchio's ABA and our wheel-terrain law,
             :class:`~ssmm_pin.plant.Plant`) or "mujoco" (MuJoCo with real wheels,
-            :class:`~ssmm_pin.plant.mujoco_world.MujocoPlant`).
+            :class:`~ssmm_pin.plant.mujoco.MujocoPlant`).
         mujoco: the MuJoCo world's settings, the ``[plant.mujoco]`` table
-            (:class:`~ssmm_pin.plant.mujoco_world.MujocoParams`). The flat spelling in
+            (:class:`~ssmm_pin.plant.mujoco.MujocoParams`). The flat spelling in
             ``[plant]`` (``mujoco_timestep``, ``mujoco_impratio``, ``wheel_mass``...) is read as it.
     """
 

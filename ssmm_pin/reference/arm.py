@@ -241,10 +241,11 @@ def reachable_center(robot, square: ArmSquare, seed: int = 0) -> tuple[float, fl
     )
     order = np.argsort(np.linalg.norm(points - np.array(square.center), axis=1))
     for point in points[order[:CENTRE_TRIES]]:
-        center = tuple(float(c) for c in np.round(point, 2))
+        cx, cy, cz = (float(c) for c in np.round(point, 2))
+        center = (cx, cy, cz)
         try:
             ArmReference._solved(robot, ArmSquare(square.width, square.height, center, square.switch_fractions), 1.0)
         except UnreachableTargetError:
             continue
-        return center  # type: ignore[return-value]
+        return center
     return None
