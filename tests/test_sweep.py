@@ -375,7 +375,7 @@ def test_a_worker_that_dies_while_the_runs_are_submitted_costs_one_attempt(tmp_p
     from concurrent.futures import ProcessPoolExecutor
 
     import ssmm_pin.experiments.runner as runner
-    import ssmm_pin.experiments.sweep as sweep_module
+    import ssmm_pin.experiments.sweep.backends as sweep_module
 
     real, pools = runner.run, []
 
