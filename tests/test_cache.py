@@ -169,16 +169,32 @@ def _fake_cc(tmp_path, body: str) -> str:
     return str(path)
 
 
+def _killed_by(sig: str) -> str:
+    """A compiler body that dies of ``sig``, whatever disposition it inherited: a shell started in
+    the background of a non-interactive shell ignores SIGINT, and cannot restore its default."""
+    return f"exec {sys.executable} -c 'import os, signal; signal.signal(signal.{sig}, signal.SIG_DFL); os.kill(os.getpid(), signal.{sig})'"
+
+
 def test_a_compiler_killed_by_a_signal_is_an_interrupt_and_caches_nothing(tmp_path, monkeypatch):
     from ssmm_pin.errors import CompilerInterrupted
 
     monkeypatch.setenv("SSMM_PIN_CACHE", str(tmp_path))
-    monkeypatch.setenv("CC", _fake_cc(tmp_path, "kill -TERM $$"))
+    monkeypatch.setenv("CC", _fake_cc(tmp_path, _killed_by("SIGTERM")))
     with pytest.raises(CompilerInterrupted, match=r"killed by SIGTERM while compiling k-\w+\.so; nothing was cached"):
         compiled([_fn("k", 1.0)], "k")
     assert [p.suffix for p in (tmp_path / "codegen").glob("k-*")] == [".lock"]  # no -O1 library under the -O2 key
-    monkeypatch.setenv("CC", _fake_cc(tmp_path, "kill -INT $$"))
+    monkeypatch.setenv("CC", _fake_cc(tmp_path, _killed_by("SIGINT")))
     with pytest.raises(KeyboardInterrupt, match="killed by SIGINT"):
+        compiled([_fn("k", 1.0)], "k")
+    assert [p.suffix for p in (tmp_path / "codegen").glob("k-*")] == [".lock"]
+
+
+def test_a_compiler_that_reports_success_without_a_library_is_a_named_error(tmp_path, monkeypatch):
+    from ssmm_pin.errors import CompilationError
+
+    monkeypatch.setenv("SSMM_PIN_CACHE", str(tmp_path))
+    monkeypatch.setenv("CC", _fake_cc(tmp_path, "exit 0"))
+    with pytest.raises(CompilationError, match=r"exited 0 but wrote no k\.so"):
         compiled([_fn("k", 1.0)], "k")
     assert [p.suffix for p in (tmp_path / "codegen").glob("k-*")] == [".lock"]
 

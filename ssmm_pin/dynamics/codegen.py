@@ -165,8 +165,11 @@ def _build(functions, name: str, flags: tuple[str, ...], folder: Path, lib: Path
                 capture_output=True,
                 text=True,
             )
-            if proc.returncode == 0:
+            if proc.returncode == 0 and out.is_file():
                 break
+            if proc.returncode == 0:  # a compiler that reports success must have written the library
+                errors.append(f"{' '.join(attempt)}: exited 0 but wrote no {out.name}")
+                continue
             if proc.returncode < 0:  # killed: an interrupt, not a reason to try a lower level
                 sig = signal.Signals(-proc.returncode)
                 msg = f"{cc} was killed by {sig.name} while compiling {lib.name}; nothing was cached, run again"
