@@ -29,7 +29,6 @@ from ssmm_pin.errors import RunFailedWarning, SsmmError, UnreachableTargetError
 from ssmm_pin.experiments import load_scenario, run
 from ssmm_pin.files import write_text_atomic
 from ssmm_pin.model.arms import registry_arms
-from ssmm_pin.reference.arm import reachable_center
 
 COLUMNS = (
     "arm",
@@ -54,22 +53,22 @@ def check(arm: str, controller: str, duration: float, sets: tuple[str, ...] = ()
     scen = load_scenario("circle-disturbance", list(sets)).with_duration(duration)
     centre = "shipped"
     try:
-        scen.build_reference(robot)
-    except UnreachableTargetError:
+        reference = scen.build_reference(robot)
+    except UnreachableTargetError as exc:
         # An arm whose workspace misses the shipped square (the TALOS arm reaches sideways) runs
         # the same square where it reaches it, as the error message tells a user to.
-        found = reachable_center(robot, scen.arm)
-        if found is None:
+        if exc.center is None:
             raise
-        centre = str(list(found))
+        centre = str(list(exc.center))
         scen = load_scenario("circle-disturbance", [*sets, f"arm.center={centre}"]).with_duration(duration)
+        reference = scen.build_reference(robot)
     start = time.perf_counter()
     options = scen.control.nmpc_options() | {"codegen": codegen}
     ctrl = make_controller(controller, robot, scen.timing.control_period, pid=scen.pid, adrc=scen.adrc, **options)
     build = time.perf_counter() - start
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RunFailedWarning)  # the row says it
-        res = run(scen, ctrl, robot, progress=False)
+        res = run(scen, ctrl, robot, reference=reference, progress=False)
     m = res.metrics
     arm_err = res["ref_arm"] - res["arm"]
     return {

@@ -147,7 +147,14 @@ class TrajectoryError(SsmmError):
 
 
 class UnreachableTargetError(TrajectoryError):
-    """An arm target lies outside the arm's reach or joint limits."""
+    """An arm target lies outside the arm's reach or joint limits.
+
+    Attributes:
+        center: a centre of the same arm square that the arm does reach (relative to the
+            shoulder, base frame) [m], when one was found; else ``None``.
+    """
+
+    center: tuple[float, float, float] | None = None
 
 
 class ControllerError(SsmmError):

@@ -318,7 +318,7 @@ def test_an_arm_that_misses_the_shipped_square_is_told_where_it_reaches_it():
     with pytest.raises(UnreachableTargetError, match=r"set arm.center = \[") as info:
         ArmReference.build(robot, ArmSquare(), 10.0)
     center = reachable_center(robot, ArmSquare())
-    assert center is not None and str(list(center)) in str(info.value)
+    assert center is not None and info.value.center == center and str(list(center)) in str(info.value)
     ref = ArmReference.build(robot, ArmSquare(center=center), 10.0)
     for target, qa in zip(ref.targets, ref.joint_angles):
         reached = robot.frame_position(robot.configuration(arm=qa)) - robot.frame_position(

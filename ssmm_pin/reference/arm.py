@@ -194,10 +194,12 @@ class ArmReference:
             center = reachable_center(robot, square)
             if center is None:
                 raise
-            raise UnreachableTargetError(
+            error = UnreachableTargetError(
                 f"{exc}; this arm reaches the same square centred at {list(center)} m from its shoulder "
                 f"(base frame): set arm.center = {list(center)}"
-            ) from exc
+            )
+            error.center = center
+            raise error from exc
 
     @classmethod
     def _solved(cls, robot, square: ArmSquare, duration: float) -> ArmReference:
