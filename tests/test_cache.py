@@ -33,14 +33,23 @@ BUILD = textwrap.dedent(
 )
 
 
+#: The same, building in the background (the caller runs on while a thread compiles).
+BUILD_LATER = BUILD.replace(
+    'g = compiled([f], "busy")["busy"]',
+    'from ssmm_pin.dynamics.background import compiled_later\ng = compiled_later([f], "busy").functions()["busy"]',
+)
+
+
 @pytest.mark.slow
-def test_two_processes_building_the_same_entry_compile_it_once(tmp_path, monkeypatch):
+@pytest.mark.parametrize("scripts", [(BUILD, BUILD), (BUILD_LATER, BUILD_LATER), (BUILD, BUILD_LATER)])
+def test_two_processes_building_the_same_entry_compile_it_once(tmp_path, monkeypatch, scripts):
     import time
 
     monkeypatch.setenv("SSMM_PIN_CACHE", str(tmp_path / "cache"))
     start = time.time() + 2.0
     procs = [
-        subprocess.Popen([sys.executable, "-c", BUILD, str(start)], stdout=subprocess.PIPE, text=True) for _ in range(2)
+        subprocess.Popen([sys.executable, "-c", script, str(start)], stdout=subprocess.PIPE, text=True)
+        for script in scripts
     ]
     outs = [p.communicate(timeout=300)[0].strip() for p in procs]
     assert all(p.returncode == 0 for p in procs), outs

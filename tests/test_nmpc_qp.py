@@ -325,7 +325,7 @@ def test_the_hand_written_condensing_kernels_equal_their_sx_twins(robot, problem
     disturbances."""
     ref, x0 = problem
     compiled, interpreted = NmpcController(robot), NmpcController(robot, NmpcParams(codegen=False))
-    assert compiled.codegen and not interpreted.codegen
+    assert compiled.switch_when_built(wait=True) and not interpreted.codegen
     reference = BufferedFunction(interpreted.rti.qp_data.function)
     scen = load_scenario("circle-disturbance").with_duration(1.5)
     run(scen, compiled, robot, progress=False)  # a disturbed plan to linearize at
@@ -347,6 +347,7 @@ def test_without_a_working_c_compiler_the_nmpc_runs_interpreted_and_says_so(robo
     the interpreted step gives the compiled step's plan."""
     ref, x0 = problem
     compiled = NmpcController(robot)
+    compiled.switch_when_built(wait=True)
     p, rows = compiled.ocp.parameters(0.0, x0, ref)
     w0 = compiled.warm_start(x0, rows)
     want = compiled.rti.solve(w0, p).w
@@ -354,6 +355,7 @@ def test_without_a_working_c_compiler_the_nmpc_runs_interpreted_and_says_so(robo
     monkeypatch.setenv("SSMM_PIN_CACHE", str(tmp_path))
     with pytest.warns(RuntimeWarning) as caught:
         ctrl = NmpcController(robot)
+        ctrl.switch_when_built(wait=True)  # its library's build failed in the background
     said = " ".join(str(w.message) for w in caught)
     assert "condenses with generated code only" in said and "runs its QP data interpreted" in said
     assert "false failed" in said

@@ -41,7 +41,11 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     args.stop = stop_at_the_next_step() if args.command in ("run", "compare", "demo") else None
     try:
-        return int(args.func(args) or 0)
+        status = int(args.func(args) or 0)
+        from ssmm_pin.dynamics import background
+
+        background.finish()  # a library still compiling in the background: cache it for the next command
+        return status
     except SimulationError as exc:
         print(f"ssmm-pin: run failed: {type(exc).__name__}: {exc}", file=sys.stderr)
         return EXIT_RUN_FAILED

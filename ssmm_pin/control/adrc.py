@@ -239,6 +239,10 @@ class RobustNmpcController(Controller):
         self.adrc = AdrcCompensator(robot, self.nmpc.model, adrc, nmpc.dt, simulate=self.nmpc.predict)
         self.reset()
 
+    @property
+    def building(self) -> str:
+        return self.nmpc.building
+
     def reset(self) -> None:
         self.nmpc.reset()
         self.adrc.reset()

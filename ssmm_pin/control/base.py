@@ -110,6 +110,12 @@ class Controller(abc.ABC):
         """Clip ``u`` into the input bounds; a non-finite entry becomes 0."""
         return np.clip(zero_non_finite(u), -self.u_max, self.u_max)
 
+    @property
+    def building(self) -> str:
+        """What is being compiled in the background for this controller while it runs without it
+        (e.g. the NMPC's QP data), for a progress bar; "" when nothing is."""
+        return ""
+
     @abc.abstractmethod
     def reset(self) -> None:
         """Restore the state the controller had when it was built."""

@@ -85,7 +85,15 @@ class InputDisturbanceObserver:
         self.gain = np.array([params.gain[0]] * 2 + [params.gain[1]] * robot.n_arm)
         self.limit = params.max_offset * robot.input_limits
         self._dyn: Callable[[np.ndarray, np.ndarray, np.ndarray], list[np.ndarray]]
-        if nmpc.functions is not None:  # the RTI's compiled step and input sensitivities, on buffers
+        self._bind()
+        self.reset()
+
+    def _bind(self) -> None:
+        """The step and its input sensitivity: the RTI's (compiled once built) or, for an NLP
+        solver, the exact ones, interpreted."""
+        nmpc, model = self.nmpc, self.nmpc.model
+        self._source = nmpc.functions.dynamics if nmpc.functions is not None else None
+        if nmpc.functions is not None:  # the RTI's step and input sensitivities, on buffers
             from ssmm_pin.dynamics.codegen import BufferedFunction
 
             dyn = nmpc.functions.dynamics
@@ -97,7 +105,6 @@ class InputDisturbanceObserver:
             F = model.step(X, U, TH)
             fn = ca.Function("offset_dyn", [X, U, TH], [F, ca.densify(ca.jacobian(F, U))])
             self._dyn = lambda x, u, th: [np.asarray(o) for o in fn(x, u, th)]
-        self.reset()
 
     def reset(self) -> None:
         self.d = np.zeros(self.nu)
@@ -106,6 +113,8 @@ class InputDisturbanceObserver:
     def update(self, x: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """The estimate after measuring ``x = [q, v]``; ``theta`` is what the last step predicted
         with. Returns ``d`` [N m, N, N m...]."""
+        if self.nmpc.functions is not None and self.nmpc.functions.dynamics is not self._source:
+            self._bind()  # the NMPC switched to its compiled code
         if self._last is not None and np.all(np.isfinite(x)):
             x_prev, u_prev = self._last
             out = self._dyn(x_prev, u_prev, theta)

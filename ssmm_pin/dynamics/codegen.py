@@ -28,6 +28,7 @@ import subprocess
 import tempfile
 import time
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import casadi as ca
@@ -43,6 +44,7 @@ from ssmm_pin.dynamics.cache import (
     touch,
     write_manifest,
 )
+from ssmm_pin.dynamics.units import LARGE_FUNCTION, LARGE_FUNCTION_LEVEL, split
 from ssmm_pin.errors import CacheRebuildWarning, CompilationError, CompilerInterrupted
 
 #: Compiler flags. -O2 keeps the compile of large expression graphs within a minute.
@@ -80,7 +82,8 @@ def _key(functions: list[ca.Function], flags: tuple[str, ...], sources: tuple[st
     for src in sources:
         h.update(src.encode())
     h.update(" ".join(flags).encode())
-    h.update(str(LARGE_SOURCE).encode())  # it decides the level a large source is compiled at
+    # They decide the level a large source or function is compiled at.
+    h.update(f"{LARGE_SOURCE} {LARGE_FUNCTION} {LARGE_FUNCTION_LEVEL}".encode())
     h.update(ca.__version__.encode())
     return h.hexdigest()[:20]
 
@@ -140,57 +143,152 @@ def _build(functions, name: str, flags: tuple[str, ...], folder: Path, lib: Path
         CompilationError: no compiler, or it fails at every level.
         CompilerInterrupted: the compiler was killed by a signal (KeyboardInterrupt for SIGINT).
     """
+    c_compiler(name)
+    with tempfile.TemporaryDirectory(dir=folder, prefix=".tmp-") as tmp:
+        return compile_into(write_sources(functions, name, sources, Path(tmp)), name, flags, lib)
+
+
+def c_compiler(name: str) -> str:
+    """The C compiler (``$CC``, default ``cc``), or :class:`CompilationError` when it is missing."""
     cc = os.environ.get("CC", "cc")
     if shutil.which(cc) is None:
         raise CompilationError(f"no C compiler '{cc}' on PATH (set $CC) to compile {name}")
-    with tempfile.TemporaryDirectory(dir=folder, prefix=".tmp-") as tmp:
-        files = []
-        if functions:
-            gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-            for f in functions:
-                gen.add(f)
-            gen.generate(tmp + os.sep)
-            files.append(Path(tmp) / f"{name}.c")
-        for i, src in enumerate(sources):
-            files.append(Path(tmp) / f"{name}_extra{i}.c")
-            files[-1].write_text(src)
-        out = Path(tmp) / f"{name}.so"
-        levels = [flags] + [tuple(level if f.startswith("-O") else f for f in flags) for level in FALLBACK_LEVELS]
-        if files[0].stat().st_size > LARGE_SOURCE:
-            levels = levels[1:]
-        errors = []
-        for attempt in levels:
-            proc = subprocess.run(
-                [cc, *attempt, *map(str, files), "-o", str(out), "-lm"],
-                capture_output=True,
-                text=True,
-            )
-            if proc.returncode == 0 and out.is_file():
-                break
-            if proc.returncode == 0:  # a compiler that reports success must have written the library
-                errors.append(f"{' '.join(attempt)}: exited 0 but wrote no {out.name}")
-                continue
-            if proc.returncode < 0:  # killed: an interrupt, not a reason to try a lower level
-                sig = signal.Signals(-proc.returncode)
-                msg = f"{cc} was killed by {sig.name} while compiling {lib.name}; nothing was cached, run again"
-                if sig == signal.SIGINT:
-                    raise KeyboardInterrupt(msg)
-                raise CompilerInterrupted(msg, int(sig))
-            errors.append(f"{' '.join(attempt)}: {proc.stderr[-600:]}")
+    return cc
+
+
+def write_sources(functions, name: str, sources: tuple[str, ...], tmp: Path) -> list[tuple[Path, str | None]]:
+    """The C files of a library in ``tmp``: CasADi's code of ``functions`` split into units
+    (:func:`~ssmm_pin.dynamics.units.split`), then the hand-written ``sources``; each with the
+    level its unit is compiled at (None: the flags' level)."""
+    files: list[tuple[Path, str | None]] = []
+    if functions:
+        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        for f in functions:
+            gen.add(f)
+        gen.generate(str(tmp) + os.sep)
+        main = tmp / f"{name}.c"
+        parts = split(main.read_text())
+        if len(parts) > 1:
+            main.write_text(parts[0].source)
+        files.append((main, None))
+        for i, unit in enumerate(parts[1:]):
+            files.append((tmp / f"{name}_unit{i}.c", unit.level))
+            files[-1][0].write_text(unit.source)
+    for i, src in enumerate(sources):
+        files.append((tmp / f"{name}_extra{i}.c", None))
+        files[-1][0].write_text(src)
+    return files
+
+
+def _with_level(flags: tuple[str, ...], level: str) -> tuple[str, ...]:
+    return tuple(level if f.startswith("-O") else f for f in flags)
+
+
+def _levels(flags: tuple[str, ...], path: Path, level: str | None = None) -> list[tuple[str, ...]]:
+    """The flag sets to try on ``path`` in turn: its level (the flags' unless ``level``), then the
+    lower :data:`FALLBACK_LEVELS`; a source above :data:`LARGE_SOURCE` starts at the first of these."""
+    start = _with_level(flags, level) if level else flags
+    lower = [_with_level(flags, x) for x in FALLBACK_LEVELS if x < _level(start)]
+    levels = [start] + [x for x in lower if x != start]
+    if path.stat().st_size > LARGE_SOURCE and len(levels) > 1:
+        levels = levels[1:]
+    return levels
+
+
+def _run_compiler(cc: str, command: list[str], out: Path, lib: Path) -> str | None:
+    """Run one compiler ``command`` that writes ``out``: None when it did, else why not.
+
+    Raises:
+        CompilerInterrupted: the compiler was killed by a signal (KeyboardInterrupt for SIGINT).
+    """
+    proc = subprocess.run([cc, *command], capture_output=True, text=True)
+    if proc.returncode == 0 and out.is_file():
+        return None
+    if proc.returncode == 0:  # a compiler that reports success must have written its output
+        return "exited 0 but wrote no " + out.name
+    if proc.returncode < 0:  # killed: an interrupt, not a reason to try a lower level
+        sig = signal.Signals(-proc.returncode)
+        msg = f"{cc} was killed by {sig.name} while compiling {lib.name}; nothing was cached, run again"
+        if sig == signal.SIGINT:
+            raise KeyboardInterrupt(msg)
+        raise CompilerInterrupted(msg, int(sig))
+    return proc.stderr[-600:]
+
+
+def _compile_unit(cc: str, path: Path, levels: list[tuple[str, ...]], lib: Path, obj: Path | None) -> tuple[str, list]:
+    """Compile ``path`` (to the object ``obj``, or with the rest of a one-file library to ``lib``'s
+    temporary ``.so`` when ``obj`` is None) at the first of ``levels`` that works: (its level, the
+    failures before it).
+
+    Raises:
+        CompilationError: it fails at every level.
+        CompilerInterrupted: the compiler was killed by a signal (KeyboardInterrupt for SIGINT).
+    """
+    errors: list[str] = []
+    for attempt in levels:
+        if obj is None:
+            out = path.with_suffix(".so")
+            command = [*attempt, str(path), "-o", str(out), "-lm"]
         else:
-            raise CompilationError(f"{cc} failed on {name}.c with every flag set: {' | '.join(errors)}")
-        manifest = {
-            "level": _level(attempt),
-            "intended": _level(levels[0]),
-            "failed": errors,
-            "compiler": compiler_id(cc),
-            "casadi": ca.__version__,
-            "sha256": file_sha256(out),
-            "built": time.time(),
-        }
-        os.replace(out, lib)
-        write_manifest(lib, manifest)
-        return manifest
+            out = obj
+            command = [*(f for f in attempt if f != "-shared"), "-c", str(path), "-o", str(obj)]
+        why = _run_compiler(cc, command, out, lib)
+        if why is None:
+            return _level(attempt), errors
+        errors.append(f"{' '.join(attempt)}: {why}")
+    raise CompilationError(f"{cc} failed on {path.name} with every flag set: {' | '.join(errors)}")
+
+
+def compile_into(
+    files: list[tuple[Path, str | None]], name: str, flags: tuple[str, ...], lib: Path, cc: str | None = None
+) -> dict:
+    """Compile the C ``files`` (:func:`write_sources`) into ``lib`` with ``cc`` (default
+    :func:`c_compiler`) and write its manifest: one compiler call for one file, else one per
+    file, :func:`build_jobs` at once, then a link."""
+    cc = cc or c_compiler(name)
+    tmp = files[0][0].parent
+    out = tmp / f"{name}.so"
+    start = time.perf_counter()
+    if len(files) == 1:
+        path = files[0][0]
+        levels = _levels(flags, path)
+        level, errors = _compile_unit(cc, path, levels, lib, None)
+        os.replace(path.with_suffix(".so"), out)
+        intended, units = _level(levels[0]), [{"file": path.name, "level": level}]
+    else:
+        with ThreadPoolExecutor(max_workers=build_jobs()) as pool:
+            jobs = [
+                pool.submit(_compile_unit, cc, path, _levels(flags, path, level), lib, path.with_suffix(".o"))
+                for path, level in files
+            ]
+            results = [job.result() for job in jobs]
+        errors = [e for _, errs in results for e in errs]
+        units = [{"file": path.name, "level": lvl} for (path, _), (lvl, _) in zip(files, results)]
+        intended = _level(flags)
+        level = min([lvl for lvl, errs in results if errs], default=intended)
+        link = [*(f for f in flags if not f.startswith("-O")), *(str(p.with_suffix(".o")) for p, _ in files)]
+        why = _run_compiler(cc, [*link, "-o", str(out), "-lm"], out, lib)
+        if why is not None:
+            raise CompilationError(f"{cc} failed to link {name} from {len(files)} units: {why}")
+    manifest = {
+        "level": level,
+        "intended": intended,
+        "failed": errors,
+        "units": units,
+        "compiler": compiler_id(cc),
+        "casadi": ca.__version__,
+        "sha256": file_sha256(out),
+        "built": time.time(),
+        "seconds": round(time.perf_counter() - start, 2),
+    }
+    os.replace(out, lib)
+    write_manifest(lib, manifest)
+    return manifest
+
+
+def build_jobs() -> int:
+    """How many compiler processes a build runs at once: the cores this process may use."""
+    return max(1, len(os.sched_getaffinity(0)))
 
 
 def _loads(lib: Path) -> str | None:
@@ -238,11 +336,17 @@ def compiled_source(source: str, name: str, flags: tuple[str, ...] = KERNEL_CFLA
     return _library([], name, flags, (source,))
 
 
-def _library(functions, name: str, flags: tuple[str, ...], sources: tuple[str, ...]) -> Path:
-    """The cached library of ``functions`` and ``sources``, built if it is not there yet."""
+def library_path(functions, name: str, flags: tuple[str, ...] = CFLAGS, sources: tuple[str, ...] = ()) -> Path:
+    """Where the cached library of ``functions`` and ``sources`` is (or will be)."""
     folder = cache_root() / "codegen"
     folder.mkdir(parents=True, exist_ok=True)
-    lib = folder / f"{name}-{_key(functions, flags, sources)}.so"
+    return folder / f"{name}-{_key(functions, flags, sources)}.so"
+
+
+def _library(functions, name: str, flags: tuple[str, ...], sources: tuple[str, ...]) -> Path:
+    """The cached library of ``functions`` and ``sources``, built if it is not there yet."""
+    lib = library_path(functions, name, flags, sources)
+    folder = lib.parent
     with entry_lock(lib):  # a second process building the same library waits, then loads it
         why = unusable(lib) if lib.is_file() else "new"
         if why:
@@ -266,21 +370,43 @@ class BufferedFunction:
     """
 
     def __init__(self, function: ca.Function):
-        for i in range(function.n_out()):
-            if not function.sparsity_out(i).is_dense():
-                raise CompilationError(f"{function.name()}: output {function.name_out(i)} is sparse; densify it")
-        self.function = function
-        self._buf, self._trigger = function.buffer()
+        self._check(function)
         self._in = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
         self._out = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
-        for i, a in enumerate(self._in):
-            self._buf.set_arg(i, a.data)
-        for i, a in enumerate(self._out):
-            self._buf.set_res(i, a.data)
+        self._bind(function)
         self._views = [
             a.reshape(function.size_out(i), order="F") if function.size2_out(i) > 1 else a
             for i, a in enumerate(self._out)
         ]
+
+    @staticmethod
+    def _check(function: ca.Function) -> None:
+        for i in range(function.n_out()):
+            if not function.sparsity_out(i).is_dense():
+                raise CompilationError(f"{function.name()}: output {function.name_out(i)} is sparse; densify it")
+
+    def _bind(self, function: ca.Function) -> None:
+        self.function = function
+        self._buf, self._trigger = function.buffer()
+        for i, a in enumerate(self._in):
+            self._buf.set_arg(i, a.data)
+        for i, a in enumerate(self._out):
+            self._buf.set_res(i, a.data)
+
+    def rebind(self, function: ca.Function) -> None:
+        """Evaluate ``function`` from now on, on the same buffers (e.g. the compiled twin of an
+        interpreted function, once built): it must have the same inputs' and outputs' sparsity.
+
+        Raises:
+            CompilationError: ``function`` has other shapes or sparsity.
+        """
+        old = self.function
+        same = function.n_in() == old.n_in() and function.n_out() == old.n_out()
+        same = same and all(function.sparsity_in(i) == old.sparsity_in(i) for i in range(old.n_in()))
+        same = same and all(function.sparsity_out(i) == old.sparsity_out(i) for i in range(old.n_out()))
+        if not same:
+            raise CompilationError(f"{function.name()}: its inputs or outputs differ from {old.name()}'s")
+        self._bind(function)
 
     def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
         for dst, src in zip(self._in, args):

@@ -245,6 +245,8 @@ class _ClosedLoop:
     abort_error: float | None = None
     observer: Callable[[float, np.ndarray, tuple], None] | None = None
     stop: threading.Event | None = None
+    #: Steps the controller ran while its compiled code was being built (``Controller.building``).
+    interpreted_steps: int = 0
 
     @property
     def _name(self) -> str:
@@ -285,6 +287,10 @@ class _ClosedLoop:
         """The closed loop's steps; the world's error when it failed mid-run ("" if not)."""
         for _ in range(n_steps):
             self._check_stop(meas)
+            building = self.controller.building  # its compiled code is not there yet: it runs without
+            if building or self.interpreted_steps:
+                self.interpreted_steps += bool(building)
+                bar.set_postfix_str(building or "compiled", refresh=False)
             cmd = self.controller.step(meas.t, meas, self.reference)
             # The command is applied as the controller returned it (no clipping here: a controller
             # that leaves its bounds is counted, not silently corrected); a NaN or inf cannot be
@@ -340,6 +346,7 @@ class _ClosedLoop:
             solve_time_ms_median=float(np.median(st)),
             solve_time_ms_p95=float(np.percentile(st, 95)),
             solver_failures=int(series["failed"].sum()),
+            interpreted_steps=self.interpreted_steps,
             input_bound_violations=int(series["bound_violation"].sum()),
             non_finite_inputs=int(series["non_finite"].sum()),
             realtime_factor=float(scenario.duration / wall),

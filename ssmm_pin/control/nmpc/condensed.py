@@ -66,6 +66,18 @@ class CondensedRti:
         self.proxqp = DenseProxQp(PROXQP)
         self.reset()
 
+    def use(self, functions: QpFunctions) -> None:
+        """Evaluate ``functions`` from now on (the compiled twins of the ones it has: the QP's
+        warm start and active set are kept)."""
+        self.qp_data.rebind(functions.qp)
+        self.states.rebind(functions.states)
+        for buffered, fn in (
+            (self.passivity_stage, functions.passivity_stage),
+            (self.error_stage, functions.error_stage),
+        ):
+            if buffered is not None and fn is not None:
+                buffered.rebind(fn)
+
     def reset(self) -> None:
         self.proxqp.reset()
         #: The active set of the last QP: ((constraint, side), ...), constraints numbered as

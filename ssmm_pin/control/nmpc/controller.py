@@ -132,6 +132,7 @@ class NmpcController(Controller):
         NaN), with :class:`NmpcStats` (``solve_time``: the whole step, parameters, warm start and
         solve; ``passivity_active`` counts the plan's rows within ``ACTIVE_ROW_TOL`` of their bound
         or past it)."""
+        self.switch_when_built()
         start = time.perf_counter()
         pvec, ref_rows = self.ocp.parameters(t, x0, reference)
         w0 = self.warm_start(x0, ref_rows)
@@ -157,6 +158,34 @@ class NmpcController(Controller):
                 "passivity_active": int(np.count_nonzero(rows >= PASSIVITY_EPS - ACTIVE_ROW_TOL)),
             }
         return Plan(u, w, NmpcStats.of(sol, elapsed, failed, **passivity))
+
+    @property
+    def building(self) -> str:
+        """What is being built in the background for this controller ("" when nothing is)."""
+        build = self.functions.build if self.functions is not None else None
+        return build.status() if build is not None and not build.done() else ""
+
+    def switch_when_built(self, wait: bool = False) -> bool:
+        """Run the compiled QP data from now on if its background build is done (after waiting for
+        it when ``wait``): the same functions, so the plans stay the same, only faster. Returns
+        whether the controller runs compiled code (:attr:`codegen`)."""
+        f = self.functions
+        if f is None or f.build is None:
+            return self.codegen
+        if wait:
+            f.build.wait()
+        new = f.compiled()
+        if new is None:
+            return False
+        self.functions, self.codegen = new, new.codegen
+        if new.codegen:
+            if self.rti is not None:
+                self.rti.use(new)
+            if self._step_buf is not None:
+                self._step_buf.rebind(new.step)
+            if self._passivity is not None and new.passivity_rows is not None:
+                self._passivity.rebind(new.passivity_rows)
+        return self.codegen
 
     def passivity_rows(self, w: np.ndarray, pvec: np.ndarray) -> np.ndarray:
         """The NLP's passivity rows at the plan ``w`` [J] (N energy rows, or the one error row;

@@ -11,7 +11,7 @@ compiles them with the prediction step and the passivity rows into one library.
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -20,7 +20,7 @@ from ssmm_pin.control.nmpc.condensing import SX_OPTS, StageLinearization, conden
 from ssmm_pin.control.nmpc.kernels import condensing_backward, condensing_columns
 from ssmm_pin.control.nmpc.ocp import broadcast_map
 from ssmm_pin.control.nmpc.params import CONDENSED, PASSIVITY_EPS
-from ssmm_pin.dynamics.codegen import compiled
+from ssmm_pin.dynamics.background import Build, compiled_later
 from ssmm_pin.errors import CompilationError
 
 #: Flags of the small per-stage functions of the RTI (compiled in seconds, so -O3 pays).
@@ -99,6 +99,8 @@ class QpFunctions:
         passivity_rows: ``(w, p) -> rows``: the NLP's passivity rows at a plan, or ``None``.
         lbg, ubg: bounds of the sparse QP's rows (gaps, then passivity rows, per stage).
         codegen: whether they are compiled C (else CasADi's virtual machine).
+        build: the background build of their library while they run interpreted
+            (:mod:`~ssmm_pin.dynamics.background`), else None; :meth:`compiled` swaps them.
     """
 
     qp: ca.Function
@@ -111,6 +113,32 @@ class QpFunctions:
     lbg: np.ndarray
     ubg: np.ndarray
     codegen: bool
+    build: Build | None = None
+
+    def compiled(self) -> QpFunctions | None:
+        """These functions loaded from their library once its background build is done (None while
+        it runs; without a build, after one that failed, with a RuntimeWarning). They are the same
+        functions, so a plan does not change with the switch, only its time."""
+        if self.build is None or not self.build.done():
+            return None
+        try:
+            lib = self.build.functions()
+        except CompilationError as exc:
+            warnings.warn(f"NMPC runs its QP data interpreted (slower): {exc}", RuntimeWarning, stacklevel=2)
+            return replace(self, build=None)
+        twin = lambda f: None if f is None else lib[f.name()]  # noqa: E731
+        return replace(
+            self,
+            qp=lib[self.qp.name()],
+            states=twin(self.states),
+            dynamics=lib[self.dynamics.name()],
+            step=lib[self.step.name()],
+            passivity_stage=twin(self.passivity_stage),
+            error_stage=twin(self.error_stage),
+            passivity_rows=twin(self.passivity_rows),
+            codegen=True,
+            build=None,
+        )
 
 
 def qp_functions(ocp) -> QpFunctions:
@@ -138,7 +166,11 @@ def qp_functions(ocp) -> QpFunctions:
         funs += [ocp.passivity_stage, ocp.passivity_rows]
     if error:
         funs += [ocp.error_stage, ocp.passivity_rows]
-    funs, codegen = compile_functions(funs, f"nmpc_{fn.name()}", sources) if p.codegen else (funs, False)
+    funs, codegen, build = (
+        compile_functions(funs, f"nmpc_{fn.name()}", sources, f"the NMPC of {ocp.robot.urdf_path.stem.split('-')[0]}")
+        if p.codegen
+        else (funs, False, None)
+    )
     named = {f.name(): f for f in funs}
     lbg, ubg = sparse_bounds(N, nx, energy)
     return QpFunctions(
@@ -152,6 +184,7 @@ def qp_functions(ocp) -> QpFunctions:
         lbg=lbg,
         ubg=ubg,
         codegen=codegen,
+        build=build,
     )
 
 
@@ -282,12 +315,18 @@ def condensing_kernels(N: int, nx: int, nu: int) -> tuple[tuple | None, tuple]:
     return (columns, backward), (src_columns, src_backward)
 
 
-def compile_functions(funs: list, name: str, sources: tuple) -> tuple[list, bool]:
-    """``funs`` compiled into the library ``name`` (with the kernels' ``sources``), and ``True``;
-    or as they are, interpreted, and ``False``, with a RuntimeWarning when compiling fails."""
+def compile_functions(funs: list, name: str, sources: tuple, label: str = "") -> tuple[list, bool, Build | None]:
+    """``funs`` compiled into the library ``name`` (with the kernels' ``sources``): ``(compiled,
+    True, None)`` when the library is in the cache, else ``(funs, False, build)``: the functions
+    as they are, interpreted, while ``build`` compiles them in the background
+    (:func:`~ssmm_pin.dynamics.background.compiled_later`; ``label`` names it); ``(funs, False,
+    None)`` with a RuntimeWarning when that fails at once."""
     try:
-        lib = compiled(funs, name, FAST_CFLAGS, sources)
+        build = compiled_later(funs, name, FAST_CFLAGS, sources, label)
+        if not build.done():
+            return funs, False, build
+        lib = build.functions()
     except CompilationError as exc:
         warnings.warn(f"NMPC runs its QP data interpreted (slower): {exc}", RuntimeWarning, stacklevel=3)
-        return funs, False
-    return [lib[f.name()] for f in funs], True
+        return funs, False, None
+    return [lib[f.name()] for f in funs], True, None

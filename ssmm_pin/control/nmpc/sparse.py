@@ -39,6 +39,10 @@ class SparseRti:
             return {"error_on_fail": False, "print_iter": False, "print_header": False}
         return {"error_on_fail": False, "print_problem": False}
 
+    def use(self, functions: QpFunctions) -> None:
+        """Evaluate ``functions`` from now on (the compiled twins of the ones it has)."""
+        self.qp_data = functions.qp
+
     def reset(self) -> None:
         pass
 
