@@ -44,7 +44,7 @@ from ssmm_pin.dynamics.cache import (
     touch,
     write_manifest,
 )
-from ssmm_pin.dynamics.units import LARGE_FUNCTION, LARGE_FUNCTION_LEVEL, split
+from ssmm_pin.dynamics.units import LARGE_FUNCTION, LARGE_FUNCTION_FLAGS, split
 from ssmm_pin.errors import CacheRebuildWarning, CompilationError, CompilerInterrupted
 
 #: Compiler flags. -O2 keeps the compile of large expression graphs within a minute.
@@ -83,7 +83,7 @@ def _key(functions: list[ca.Function], flags: tuple[str, ...], sources: tuple[st
         h.update(src.encode())
     h.update(" ".join(flags).encode())
     # They decide the level a large source or function is compiled at.
-    h.update(f"{LARGE_SOURCE} {LARGE_FUNCTION} {LARGE_FUNCTION_LEVEL}".encode())
+    h.update(f"{LARGE_SOURCE} {LARGE_FUNCTION} {' '.join(LARGE_FUNCTION_FLAGS)}".encode())
     h.update(ca.__version__.encode())
     return h.hexdigest()[:20]
 
@@ -156,11 +156,13 @@ def c_compiler(name: str) -> str:
     return cc
 
 
-def write_sources(functions, name: str, sources: tuple[str, ...], tmp: Path) -> list[tuple[Path, str | None]]:
+def write_sources(
+    functions, name: str, sources: tuple[str, ...], tmp: Path
+) -> list[tuple[Path, tuple[str, ...] | None]]:
     """The C files of a library in ``tmp``: CasADi's code of ``functions`` split into units
     (:func:`~ssmm_pin.dynamics.units.split`), then the hand-written ``sources``; each with the
-    level its unit is compiled at (None: the flags' level)."""
-    files: list[tuple[Path, str | None]] = []
+    optimization flags its unit is compiled with (None: the library's)."""
+    files: list[tuple[Path, tuple[str, ...] | None]] = []
     if functions:
         gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
         for f in functions:
@@ -172,7 +174,7 @@ def write_sources(functions, name: str, sources: tuple[str, ...], tmp: Path) -> 
             main.write_text(parts[0].source)
         files.append((main, None))
         for i, unit in enumerate(parts[1:]):
-            files.append((tmp / f"{name}_unit{i}.c", unit.level))
+            files.append((tmp / f"{name}_unit{i}.c", unit.flags))
             files[-1][0].write_text(unit.source)
     for i, src in enumerate(sources):
         files.append((tmp / f"{name}_extra{i}.c", None))
@@ -184,10 +186,13 @@ def _with_level(flags: tuple[str, ...], level: str) -> tuple[str, ...]:
     return tuple(level if f.startswith("-O") else f for f in flags)
 
 
-def _levels(flags: tuple[str, ...], path: Path, level: str | None = None) -> list[tuple[str, ...]]:
-    """The flag sets to try on ``path`` in turn: its level (the flags' unless ``level``), then the
-    lower :data:`FALLBACK_LEVELS`; a source above :data:`LARGE_SOURCE` starts at the first of these."""
-    start = _with_level(flags, level) if level else flags
+def _levels(flags: tuple[str, ...], path: Path, optimization: tuple[str, ...] | None = None) -> list[tuple[str, ...]]:
+    """The flag sets to try on ``path`` in turn: ``flags`` (their optimization flags replaced by
+    ``optimization`` when given), then at the lower :data:`FALLBACK_LEVELS`; a source above
+    :data:`LARGE_SOURCE` starts at the first of these."""
+    start = flags
+    if optimization:
+        start = tuple(f for f in flags if not f.startswith("-O")) + tuple(optimization)
     lower = [_with_level(flags, x) for x in FALLBACK_LEVELS if x < _level(start)]
     levels = [start] + [x for x in lower if x != start]
     if path.stat().st_size > LARGE_SOURCE and len(levels) > 1:
@@ -215,16 +220,19 @@ def _run_compiler(cc: str, command: list[str], out: Path, lib: Path) -> str | No
     return proc.stderr[-600:]
 
 
-def _compile_unit(cc: str, path: Path, levels: list[tuple[str, ...]], lib: Path, obj: Path | None) -> tuple[str, list]:
+def _compile_unit(
+    cc: str, path: Path, levels: list[tuple[str, ...]], lib: Path, obj: Path | None
+) -> tuple[str, list, float]:
     """Compile ``path`` (to the object ``obj``, or with the rest of a one-file library to ``lib``'s
     temporary ``.so`` when ``obj`` is None) at the first of ``levels`` that works: (its level, the
-    failures before it).
+    failures before it, the seconds it took).
 
     Raises:
         CompilationError: it fails at every level.
         CompilerInterrupted: the compiler was killed by a signal (KeyboardInterrupt for SIGINT).
     """
     errors: list[str] = []
+    start = time.perf_counter()
     for attempt in levels:
         if obj is None:
             out = path.with_suffix(".so")
@@ -234,13 +242,17 @@ def _compile_unit(cc: str, path: Path, levels: list[tuple[str, ...]], lib: Path,
             command = [*(f for f in attempt if f != "-shared"), "-c", str(path), "-o", str(obj)]
         why = _run_compiler(cc, command, out, lib)
         if why is None:
-            return _level(attempt), errors
+            return _level(attempt), errors, round(time.perf_counter() - start, 2)
         errors.append(f"{' '.join(attempt)}: {why}")
     raise CompilationError(f"{cc} failed on {path.name} with every flag set: {' | '.join(errors)}")
 
 
 def compile_into(
-    files: list[tuple[Path, str | None]], name: str, flags: tuple[str, ...], lib: Path, cc: str | None = None
+    files: list[tuple[Path, tuple[str, ...] | None]],
+    name: str,
+    flags: tuple[str, ...],
+    lib: Path,
+    cc: str | None = None,
 ) -> dict:
     """Compile the C ``files`` (:func:`write_sources`) into ``lib`` with ``cc`` (default
     :func:`c_compiler`) and write its manifest: one compiler call for one file, else one per
@@ -252,20 +264,20 @@ def compile_into(
     if len(files) == 1:
         path = files[0][0]
         levels = _levels(flags, path)
-        level, errors = _compile_unit(cc, path, levels, lib, None)
+        level, errors, seconds = _compile_unit(cc, path, levels, lib, None)
         os.replace(path.with_suffix(".so"), out)
-        intended, units = _level(levels[0]), [{"file": path.name, "level": level}]
+        intended, units = _level(levels[0]), [{"file": path.name, "level": level, "seconds": seconds}]
     else:
         with ThreadPoolExecutor(max_workers=build_jobs()) as pool:
             jobs = [
-                pool.submit(_compile_unit, cc, path, _levels(flags, path, level), lib, path.with_suffix(".o"))
-                for path, level in files
+                pool.submit(_compile_unit, cc, path, _levels(flags, path, opt), lib, path.with_suffix(".o"))
+                for path, opt in files
             ]
             results = [job.result() for job in jobs]
-        errors = [e for _, errs in results for e in errs]
-        units = [{"file": path.name, "level": lvl} for (path, _), (lvl, _) in zip(files, results)]
+        errors = [e for _, errs, _ in results for e in errs]
+        units = [{"file": p.name, "level": lvl, "seconds": sec} for (p, _), (lvl, _, sec) in zip(files, results)]
         intended = _level(flags)
-        level = min([lvl for lvl, errs in results if errs], default=intended)
+        level = min([lvl for lvl, errs, _ in results if errs], default=intended)
         link = [*(f for f in flags if not f.startswith("-O")), *(str(p.with_suffix(".o")) for p, _ in files)]
         why = _run_compiler(cc, [*link, "-o", str(out), "-lm"], out, lib)
         if why is not None:

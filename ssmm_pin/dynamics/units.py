@@ -4,12 +4,12 @@ CasADi writes a set of functions as one C file: a prelude (macros, helpers, spar
 constants), then one ``static int casadi_fN(...)`` per function, then the exported wrappers. In
 the NMPC of a 6-7 DoF arm one function, the stage sensitivities (straight-line code of the ABA
 Jacobian and the RK4 transfer), is 80 % of the file, and gcc spends superlinear time on it at
--O2/-O3 (175 s at -O3 against 10 s at -O1 for panda's, on a loaded machine) for no speed:
-straight-line scalar code gains nothing from the passes -O1 leaves out (measured in
+-O2/-O3 (175 s at -O3 against 10 s at -O1 for panda's, on a loaded machine) for little speed:
+straight-line scalar code needs few of the passes -O1 leaves out (measured in
 docs/design/codegen.md).
 
 :func:`split` moves every function of at least :data:`LARGE_FUNCTION` bytes into a unit of its
-own, compiled at :data:`LARGE_FUNCTION_LEVEL`; the rest stays in the main unit at the intended
+own, compiled with :data:`LARGE_FUNCTION_FLAGS`; the rest stays in the main unit at the intended
 level. A function called across units loses ``static`` and is hidden instead (not exported from
 the library). The side units carry the prelude with its helpers made ``static`` and only the
 constants their function reads.
@@ -22,9 +22,11 @@ from dataclasses import dataclass
 
 #: A generated function of at least this many bytes of C gets a unit of its own.
 LARGE_FUNCTION = 500_000
-#: The optimization level of those units: gcc's time at -O2/-O3 grows much faster than such code's
-#: speed (none measured for the NMPC's sensitivities, docs/design/codegen.md).
-LARGE_FUNCTION_LEVEL = "-O1"
+#: The optimization flags of those units: gcc's time at -O2/-O3 grows much faster than such code's
+#: speed. -O1 with strict aliasing, the second scheduling pass and the "expensive" optimizations
+#: compiles z1's sensitivities in the time of -O1 and evaluates within 2 % of -O3 (plain -O1: 25 %
+#: slower; docs/design/codegen.md).
+LARGE_FUNCTION_FLAGS = ("-O1", "-fstrict-aliasing", "-fschedule-insns2", "-fexpensive-optimizations")
 
 _ARGS = "(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem)"
 _DEF = re.compile(r"^static int (casadi_f\d+)" + re.escape(_ARGS) + r" \{$")
@@ -37,10 +39,11 @@ _HIDDEN = '__attribute__((visibility("hidden"))) int '
 
 @dataclass(frozen=True)
 class Unit:
-    """One translation unit: its C source and, for a large function's unit, its level."""
+    """One translation unit: its C source and, for a large function's unit, its optimization flags
+    (None: the library's)."""
 
     source: str
-    level: str | None = None
+    flags: tuple[str, ...] | None = None
     function: str = ""
 
 
@@ -120,5 +123,5 @@ def split(source: str, large: int | None = None) -> list[Unit]:
     for n, c in moved:
         body = "\n".join(c)
         text = _side_prelude(prelude, body) + protos + [f"int {n}{_ARGS} {{"] + c[1:]
-        units.append(Unit("\n".join(text) + "\n", LARGE_FUNCTION_LEVEL, n))
+        units.append(Unit("\n".join(text) + "\n", LARGE_FUNCTION_FLAGS, n))
     return units
