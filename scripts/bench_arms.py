@@ -36,6 +36,7 @@ def cold_start(arm: str) -> dict:
     from nothing, closed-loop steps until the NMPC runs compiled code. Times from
     ``$BENCH_T0`` (the parent's clock when it started this process) [s]."""
     t0 = float(os.environ["BENCH_T0"])
+    from ssmm_pin.dynamics.cache import cache_root, read_manifest
     from ssmm_pin.experiments.runner import build_plant, initial_configuration
 
     robot = load_robot(arm=None if arm == "3r" else arm)
@@ -59,6 +60,10 @@ def cold_start(arm: str) -> dict:
         if not compiled:
             out["interpreted_ms"].append(1e3 * step)
         meas = plant.advance(cmd.u)
+    out["units"] = {
+        lib.name.split("-")[0]: (read_manifest(lib) or {}).get("units", [])
+        for lib in sorted((cache_root() / "codegen").glob("*.so"))
+    }
     return out
 
 
@@ -97,6 +102,8 @@ def main(argv=None) -> int:
             c = cold_row(arm)
             interp = np.median(c["interpreted_ms"]) if c["interpreted_ms"] else float("nan")
             print(f"{arm:6s} {c['first_step_s']:14.1f} {c.get('full_speed_s', float('nan')):14.1f} {interp:24.1f}")
+            for lib, parts in c["units"].items():
+                print(f"{'':6s}   {lib}: " + ", ".join(f"{u['file']} {u['level']} {u['seconds']:.1f} s" for u in parts))
         print("(cold starts: a new process on an empty cache, times from its start; then, on the cache:)", flush=True)
     scen = load_scenario("circle-disturbance").with_duration(args.duration)
     print(
@@ -106,6 +113,7 @@ def main(argv=None) -> int:
         robot = load_robot(arm=None if arm == "3r" else arm)
         start = time.perf_counter()
         ctrl = NmpcController(robot)
+        ctrl.wait_for_build()  # the medians are the compiled code's
         build = time.perf_counter() - start
         runs = []
         for _ in range(args.repeat):

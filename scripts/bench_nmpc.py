@@ -111,6 +111,7 @@ def _measure(mode: str, scen, robot, model, repeats: int) -> dict:
         ctrl = OptiBaseline(robot, NmpcController(model, NmpcParams(solver="ipopt")))
     else:
         ctrl = NmpcController(model, NmpcParams(**MODES[mode]))
+        ctrl.wait_for_build()  # the step times are the compiled code's
     fast = mode != "opti" and ctrl.params.solver in QP_SOLVERS
     results = [run(scen, ctrl, robot, progress=True, label=mode) for _ in range(repeats if fast else 1)]
     times = 1e3 * np.concatenate([r["solve_time"] for r in results])

@@ -138,6 +138,8 @@ def run_case(python, robot, scen_name: str, duration: float, peers: list[str], o
     scen = load_scenario(scen_name).with_duration(duration)
     model = controller_robot(scen, robot, out / f"model-{label}")
     ours = {name: NmpcController(model, NmpcParams(**over)) for name, over in OURS.items()}
+    for ctrl in ours.values():
+        ctrl.wait_for_build()  # the step times are the compiled code's
     spec = export_problem(ours["ours"])
     n_steps = int(round(scen.duration / scen.timing.control_period))
     with PeerProcess(python) as proc:

@@ -65,6 +65,7 @@ def check(arm: str, controller: str, duration: float, sets: tuple[str, ...] = ()
     start = time.perf_counter()
     options = scen.control.nmpc_options() | {"codegen": codegen}
     ctrl = make_controller(controller, robot, scen.timing.control_period, pid=scen.pid, adrc=scen.adrc, **options)
+    ctrl.wait_for_build()  # the step times are the compiled code's
     build = time.perf_counter() - start
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RunFailedWarning)  # the row says it

@@ -243,6 +243,9 @@ class RobustNmpcController(Controller):
     def building(self) -> str:
         return self.nmpc.building
 
+    def wait_for_build(self) -> None:
+        self.nmpc.wait_for_build()
+
     def reset(self) -> None:
         self.nmpc.reset()
         self.adrc.reset()

@@ -116,6 +116,10 @@ class Controller(abc.ABC):
         (e.g. the NMPC's QP data), for a progress bar; "" when nothing is."""
         return ""
 
+    def wait_for_build(self) -> None:
+        """Wait until the code being built for this controller (:attr:`building`) runs, e.g.
+        before timing its steps."""
+
     @abc.abstractmethod
     def reset(self) -> None:
         """Restore the state the controller had when it was built."""

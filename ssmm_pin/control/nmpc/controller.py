@@ -165,6 +165,9 @@ class NmpcController(Controller):
         build = self.functions.build if self.functions is not None else None
         return build.status() if build is not None and not build.done() else ""
 
+    def wait_for_build(self) -> None:
+        self.switch_when_built(wait=True)
+
     def switch_when_built(self, wait: bool = False) -> bool:
         """Run the compiled QP data from now on if its background build is done (after waiting for
         it when ``wait``): the same functions, so the plans stay the same, only faster. Returns
