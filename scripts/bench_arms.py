@@ -8,7 +8,9 @@ Before that, per arm, a new process on an empty cache (``SSMM_PIN_CACHE`` a new 
 ``ssmm-pin run`` does until its NMPC runs compiled code: ``first step`` is the time from the
 process's start to the end of its first closed-loop step (the NMPC on its interpreted functions
 while its library is built in the background), ``full speed`` to the end of its first step on the
-compiled library (docs/design/codegen.md). ``--no-cold`` skips it.
+compiled library (docs/design/codegen.md); ``compilers CPU`` is the CPU time of its compiler
+processes until then (what the build costs on free cores), ``load`` the machine's load average
+then. ``--no-cold`` skips it.
 
     python scripts/bench_arms.py [--duration 10] [--arms 3r,z1,panda,kinova,so100] [--repeat 3] [--no-cold]
 """
@@ -18,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -56,6 +59,9 @@ def cold_start(arm: str) -> dict:
         if ctrl.codegen:
             out["full_speed_s"] = time.time() - t0
             out["switched_at_step"] = len(out["interpreted_ms"])
+            children = resource.getrusage(resource.RUSAGE_CHILDREN)
+            out["compilers_cpu_s"] = children.ru_utime + children.ru_stime
+            out["load"] = os.getloadavg()[0]
             break
         if not compiled:
             out["interpreted_ms"].append(1e3 * step)
@@ -97,11 +103,17 @@ def main(argv=None) -> int:
     if not args.no_cold:
         import numpy as np
 
-        print(f"{'arm':6s} {'first step [s]':>14s} {'full speed [s]':>14s} {'interpreted median [ms]':>24s}")
+        print(
+            f"{'arm':6s} {'first step [s]':>14s} {'full speed [s]':>14s} {'interpreted median [ms]':>24s} "
+            f"{'compilers CPU [s]':>18s} {'load':>5s}"
+        )
         for arm in args.arms.split(","):
             c = cold_row(arm)
             interp = np.median(c["interpreted_ms"]) if c["interpreted_ms"] else float("nan")
-            print(f"{arm:6s} {c['first_step_s']:14.1f} {c.get('full_speed_s', float('nan')):14.1f} {interp:24.1f}")
+            print(
+                f"{arm:6s} {c['first_step_s']:14.1f} {c.get('full_speed_s', float('nan')):14.1f} {interp:24.1f} "
+                f"{c.get('compilers_cpu_s', float('nan')):18.1f} {c.get('load', float('nan')):5.1f}"
+            )
             for lib, parts in c["units"].items():
                 print(f"{'':6s}   {lib}: " + ", ".join(f"{u['file']} {u['level']} {u['seconds']:.1f} s" for u in parts))
         print("(cold starts: a new process on an empty cache, times from its start; then, on the cache:)", flush=True)

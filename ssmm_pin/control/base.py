@@ -116,7 +116,7 @@ class Controller(abc.ABC):
         (e.g. the NMPC's QP data), for a progress bar; "" when nothing is."""
         return ""
 
-    def wait_for_build(self) -> None:
+    def wait_for_build(self) -> None:  # noqa: B027 - nothing to wait for unless a controller builds
         """Wait until the code being built for this controller (:attr:`building`) runs, e.g.
         before timing its steps."""
 

@@ -268,12 +268,14 @@ def compile_into(
         os.replace(path.with_suffix(".so"), out)
         intended, units = _level(levels[0]), [{"file": path.name, "level": level, "seconds": seconds}]
     else:
-        with ThreadPoolExecutor(max_workers=build_jobs()) as pool:
-            jobs = [
-                pool.submit(_compile_unit, cc, path, _levels(flags, path, opt), lib, path.with_suffix(".o"))
-                for path, opt in files
-            ]
-            results = [job.result() for job in jobs]
+        with ThreadPoolExecutor(max_workers=build_jobs()) as pool:  # the largest units first
+            order = sorted(range(len(files)), key=lambda i: -files[i][0].stat().st_size)
+            jobs = {
+                i: pool.submit(_compile_unit, cc, path, _levels(flags, path, opt), lib, path.with_suffix(".o"))
+                for i in order
+                for path, opt in [files[i]]
+            }
+            results = [jobs[i].result() for i in range(len(files))]
         errors = [e for _, errs, _ in results for e in errs]
         units = [{"file": p.name, "level": lvl, "seconds": sec} for (p, _), (lvl, _, sec) in zip(files, results)]
         intended = _level(flags)

@@ -60,7 +60,9 @@ def dynamics_linearization(ocp) -> ca.Function:
         # d/dt of the configuration in its own coordinates (e.g. cos/sin of the yaw).
         qdot = ca.substitute(ca.jacobian(m.sym.integrate(q, h * v), h), h, 0)
         f = ca.vertcat(qdot, m.ode(x, u, th)[nv:])
-        A, B = rk4_transfer(ca.jacobian(f, x), ca.jacobian(f, u), p.dt / p.substeps, p.substeps)
+        Jx, Ju = ca.jacobian(f, x), ca.jacobian(f, u)
+        Jxs, Jus = ca.SX.sym("Jx", Jx.sparsity()), ca.SX.sym("Ju", Ju.sparsity())
+        A, B = rk4_transfer(Jxs, Jus, p.dt / p.substeps, p.substeps)
         # A continuous joint (the yaw, and any such arm joint) as (cos, sin): only its tangent
         # direction moves the robot (the exact step renormalizes); project the radial one out, or
         # the linearization sees ABA with a scaled rotation and the RTI diverges.
@@ -70,12 +72,15 @@ def dynamics_linearization(ocp) -> ca.Function:
                 t = ca.vertcat(-q[i + 1], q[i])
                 Pi[i : i + 2, i : i + 2] = ca.mtimes(t, t.T) / ca.dot(t, t)
             A = ca.mtimes(A, Pi)
-        # The step as calls of the ODE (m.step is an MX function), beside one SX function of the
+        # The step as calls of the ODE (m.step is an MX function), beside two SX functions of the
         # sensitivities: inlined, the step's ODE evaluations would lengthen the stage's code
-        # several times (docs/design/rti.md).
-        sens = ca.Function("nmpc_sens", [x, u, th], [A, B], SX_OPTS)
+        # several times (docs/design/rti.md). The ODE's Jacobians and their RK4 transfer matrices
+        # are two functions of about equal size, so that their generated C compiles as two units
+        # in parallel (docs/design/codegen.md).
+        jac = ca.Function("nmpc_ode_jac", [x, u, th], [Jx, Ju], SX_OPTS)
+        transfer = ca.Function("nmpc_transfer", [Jxs, Jus, x], [A, B], SX_OPTS)
         X, U, TH = ca.MX.sym("x", nx), ca.MX.sym("u", nu), ca.MX.sym("theta", th.numel())
-        fn = ca.Function("nmpc_dyn", [X, U, TH], [m.step(X, U, TH), *sens(X, U, TH)])
+        fn = ca.Function("nmpc_dyn", [X, U, TH], [m.step(X, U, TH), *transfer(*jac(X, U, TH), X)])
     return fn
 
 
