@@ -148,3 +148,26 @@ def test_a_controller_whose_compile_is_slow_steps_at_once_and_switches_to_the_sa
     for meas, plan, _ in history:
         twin.step(meas.t, meas, ref)
         assert np.abs(twin.last_plan - plan).max() <= 1e-9 * max(1.0, np.abs(plan).max())
+
+
+@pytest.mark.slow
+def test_a_sweep_of_two_workers_on_an_empty_cache_builds_each_library_once(tmp_path, monkeypatch):
+    """Two pool workers start NMPC runs of one structure at once on an empty cache: each runs
+    while one of them compiles, and every library is in the build log once."""
+    from ssmm_pin.experiments.sweep import SweepSpec, sweep
+
+    monkeypatch.setenv("SSMM_PIN_CACHE", str(tmp_path / "cache"))
+    spec = SweepSpec(
+        scenario="circle-disturbance",
+        controllers=("nmpc",),
+        vary={"disturbance.angular_amplitude": (0.0, 0.3, 4)},
+        duration=0.3,
+    )
+    rows = sweep(spec, tmp_path / "out", workers=2, progress=False)
+    assert [r["status"] for r in rows] == ["ok"] * 4
+    assert any(r["interpreted_steps"] > 0 for r in rows)  # they ran before the library was there
+    names = [
+        line.split()[1].split("-")[0]
+        for line in (tmp_path / "cache" / "codegen" / "build.log").read_text().splitlines()
+    ]
+    assert sorted(set(names)) == sorted(names) and "nmpc_nmpc_qp_condensed" in names, names
