@@ -115,7 +115,13 @@ def main(argv=None) -> int:
                 f"{c.get('compilers_cpu_s', float('nan')):18.1f} {c.get('load', float('nan')):5.1f}"
             )
             for lib, parts in c["units"].items():
-                print(f"{'':6s}   {lib}: " + ", ".join(f"{u['file']} {u['level']} {u['seconds']:.1f} s" for u in parts))
+                print(
+                    f"{'':6s}   {lib}: "
+                    + ", ".join(
+                        f"{u['file']} {u['level']} {u['seconds']:.1f} s ({u.get('cpu_s', float('nan')):.1f} CPU s)"
+                        for u in parts
+                    )
+                )
         print("(cold starts: a new process on an empty cache, times from its start; then, on the cache:)", flush=True)
     scen = load_scenario("circle-disturbance").with_duration(args.duration)
     print(

@@ -200,39 +200,51 @@ def _levels(flags: tuple[str, ...], path: Path, optimization: tuple[str, ...] | 
     return levels
 
 
-def _run_compiler(cc: str, command: list[str], out: Path, lib: Path) -> str | None:
-    """Run one compiler ``command`` that writes ``out``: None when it did, else why not.
+def _run_compiler(cc: str, command: list[str], out: Path, lib: Path) -> tuple[str | None, float]:
+    """Run one compiler ``command`` that writes ``out``: (None when it did, else why not; the CPU
+    seconds of the compiler and its children).
 
     Raises:
         CompilerInterrupted: the compiler was killed by a signal (KeyboardInterrupt for SIGINT).
     """
-    proc = subprocess.run([cc, *command], capture_output=True, text=True)
+    with tempfile.TemporaryFile("w+") as err:
+        proc = subprocess.Popen([cc, *command], stdout=subprocess.DEVNULL, stderr=err, text=True)
+        try:  # wait4: the compiler's own resource usage (threads compile units side by side)
+            _, status, usage = os.wait4(proc.pid, 0)
+        except BaseException:  # e.g. KeyboardInterrupt in this thread: the compiler goes too
+            proc.kill()
+            proc.wait()
+            raise
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        err.seek(0)
+        stderr = err.read()
+    cpu = usage.ru_utime + usage.ru_stime
     if proc.returncode == 0 and out.is_file():
-        return None
+        return None, cpu
     if proc.returncode == 0:  # a compiler that reports success must have written its output
-        return "exited 0 but wrote no " + out.name
+        return "exited 0 but wrote no " + out.name, cpu
     if proc.returncode < 0:  # killed: an interrupt, not a reason to try a lower level
         sig = signal.Signals(-proc.returncode)
         msg = f"{cc} was killed by {sig.name} while compiling {lib.name}; nothing was cached, run again"
         if sig == signal.SIGINT:
             raise KeyboardInterrupt(msg)
         raise CompilerInterrupted(msg, int(sig))
-    return proc.stderr[-600:]
+    return stderr[-600:], cpu
 
 
 def _compile_unit(
     cc: str, path: Path, levels: list[tuple[str, ...]], lib: Path, obj: Path | None
-) -> tuple[str, list, float]:
+) -> tuple[str, list, float, float]:
     """Compile ``path`` (to the object ``obj``, or with the rest of a one-file library to ``lib``'s
     temporary ``.so`` when ``obj`` is None) at the first of ``levels`` that works: (its level, the
-    failures before it, the seconds it took).
+    failures before it, the seconds it took and the compiler's CPU seconds).
 
     Raises:
         CompilationError: it fails at every level.
         CompilerInterrupted: the compiler was killed by a signal (KeyboardInterrupt for SIGINT).
     """
     errors: list[str] = []
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), 0.0
     for attempt in levels:
         if obj is None:
             out = path.with_suffix(".so")
@@ -240,9 +252,10 @@ def _compile_unit(
         else:
             out = obj
             command = [*(f for f in attempt if f != "-shared"), "-c", str(path), "-o", str(obj)]
-        why = _run_compiler(cc, command, out, lib)
+        why, used = _run_compiler(cc, command, out, lib)
+        cpu += used
         if why is None:
-            return _level(attempt), errors, round(time.perf_counter() - start, 2)
+            return _level(attempt), errors, round(time.perf_counter() - start, 2), round(cpu, 2)
         errors.append(f"{' '.join(attempt)}: {why}")
     raise CompilationError(f"{cc} failed on {path.name} with every flag set: {' | '.join(errors)}")
 
@@ -264,9 +277,10 @@ def compile_into(
     if len(files) == 1:
         path = files[0][0]
         levels = _levels(flags, path)
-        level, errors, seconds = _compile_unit(cc, path, levels, lib, None)
+        level, errors, seconds, cpu = _compile_unit(cc, path, levels, lib, None)
         os.replace(path.with_suffix(".so"), out)
-        intended, units = _level(levels[0]), [{"file": path.name, "level": level, "seconds": seconds}]
+        intended = _level(levels[0])
+        units = [{"file": path.name, "level": level, "seconds": seconds, "cpu_s": cpu}]
     else:
         with ThreadPoolExecutor(max_workers=build_jobs()) as pool:  # the largest units first
             order = sorted(range(len(files)), key=lambda i: -files[i][0].stat().st_size)
@@ -276,12 +290,15 @@ def compile_into(
                 for path, opt in [files[i]]
             }
             results = [jobs[i].result() for i in range(len(files))]
-        errors = [e for _, errs, _ in results for e in errs]
-        units = [{"file": p.name, "level": lvl, "seconds": sec} for (p, _), (lvl, _, sec) in zip(files, results)]
+        errors = [e for r in results for e in r[1]]
+        units = [
+            {"file": p.name, "level": lvl, "seconds": sec, "cpu_s": cpu}
+            for (p, _), (lvl, _, sec, cpu) in zip(files, results)
+        ]
         intended = _level(flags)
-        level = min([lvl for lvl, errs, _ in results if errs], default=intended)
+        level = min([r[0] for r in results if r[1]], default=intended)
         link = [*(f for f in flags if not f.startswith("-O")), *(str(p.with_suffix(".o")) for p, _ in files)]
-        why = _run_compiler(cc, [*link, "-o", str(out), "-lm"], out, lib)
+        why, _ = _run_compiler(cc, [*link, "-o", str(out), "-lm"], out, lib)
         if why is not None:
             raise CompilationError(f"{cc} failed to link {name} from {len(files)} units: {why}")
     manifest = {
