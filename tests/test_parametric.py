@@ -157,7 +157,7 @@ def test_parameters_of_another_structure_are_refused_by_name(robot):
 def test_an_nmpc_of_a_mismatched_model_compiles_and_generates_nothing_new(robot, tmp_path):
     """Building the NMPC of a new mismatched model after the nominal one's adds no build to the
     cache's logs (no symbolic generation, no C compilation)."""
-    NmpcController(robot)
+    NmpcController(robot).wait_for_build()  # its library in the cache (built now if it was not)
 
     def builds():
         logs = [cache_root() / part / "build.log" for part in ("codegen", "symbolic", "parametric")]
