@@ -24,8 +24,8 @@ from dataclasses import dataclass
 LARGE_FUNCTION = 500_000
 #: The optimization flags of those units: gcc's time at -O2/-O3 grows much faster than such code's
 #: speed. -O1 with strict aliasing, the second scheduling pass and the "expensive" optimizations
-#: compiles z1's sensitivities in the time of -O1 and evaluates within 2 % of -O3 (plain -O1: 25 %
-#: slower; docs/design/codegen.md).
+#: compiles z1's sensitivities in the time of -O1 and runs as fast as -O3 (plain -O1: 25 % slower;
+#: docs/design/codegen.md).
 LARGE_FUNCTION_FLAGS = ("-O1", "-fstrict-aliasing", "-fschedule-insns2", "-fexpensive-optimizations")
 
 _ARGS = "(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem)"
