@@ -99,6 +99,20 @@ def test_a_background_build_runs_once_and_hands_over_the_compiled_functions(tmp_
     assert len(_builds(tmp_path, "slowf")) == 1
 
 
+def test_finish_waits_for_the_builds_still_running(tmp_path, monkeypatch):
+    """What a command ends with: the build released later is waited for, and its library cached."""
+    import threading
+
+    monkeypatch.setenv("SSMM_PIN_CACHE", str(tmp_path))
+    flag = tmp_path / "release"
+    monkeypatch.setenv("CC", _slow_cc(tmp_path, flag, "late"))
+    build = background.compiled_later([_chain("late", 1.0)], "late")
+    assert background.pending() == [build]
+    threading.Timer(0.2, flag.touch).start()
+    background.finish(progress=False)
+    assert build.done() and background.pending() == [] and build.lib.is_file()
+
+
 def test_a_failing_background_build_says_why_when_asked(tmp_path, monkeypatch):
     from ssmm_pin.errors import CompilationError
 
