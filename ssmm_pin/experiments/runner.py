@@ -287,7 +287,9 @@ class _ClosedLoop:
         """The closed loop's steps; the world's error when it failed mid-run ("" if not)."""
         for _ in range(n_steps):
             self._check_stop(meas)
-            building = self.controller.building  # its compiled code is not there yet: it runs without
+            # What is compiled for the controller in the background while it runs without it (a
+            # controller that is not a Controller, e.g. a test's wrapper, builds nothing).
+            building = getattr(self.controller, "building", "")
             if building or self.interpreted_steps:
                 self.interpreted_steps += bool(building)
                 bar.set_postfix_str(building or "compiled", refresh=False)
