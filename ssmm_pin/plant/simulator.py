@@ -10,8 +10,7 @@ stage moves ``q`` with Pinocchio's ``integrate``). RK4 because the contact frict
 (``mu N / v_eps`` up to ~1e3 N s/m per wheel) and the light arm links are fast: at 1 ms its
 stability region covers both with margin, and its 4th order keeps the energy balance of long
 runs tight. The control input, the slip and the friction under each wheel are held over one
-control period (zero-order hold); the whole period is one call of a compiled CasADi function
-(interpreted by CasADi while its library is built in the background, :mod:`~ssmm_pin.dynamics.background`).
+control period (zero-order hold); the whole period is one call of a compiled CasADi function.
 """
 
 from __future__ import annotations
@@ -23,7 +22,7 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from ssmm_pin.dynamics.background import Build, compiled_later
+from ssmm_pin.dynamics.codegen import compiled
 from ssmm_pin.dynamics.symbolic import SymbolicDynamics
 from ssmm_pin.errors import CompilationError, ScenarioError, SimulationError, SsmmError
 from ssmm_pin.plant.contact import ContactParams, WheelContactModel
@@ -148,30 +147,15 @@ class Plant:
         )
         self.ode = ode
         self.codegen = False
-        self._advance = advance
-        self._wheels = wheels
-        self._build_later: Build | None = None
         if codegen:
-            try:  # the cache is keyed by the functions' content; not cached: built in the background
-                self._build_later = compiled_later([advance, wheels], "plant", label="the plant")
+            try:
+                fns = compiled([advance, wheels], "plant")  # the cache is keyed by the functions' content
+                advance, wheels = fns["plant_advance"], fns["plant_wheels"]
+                self.codegen = True
             except CompilationError as exc:
                 warnings.warn(f"plant runs interpreted (slower): {exc}", RuntimeWarning, stacklevel=2)
-            self._switch_when_built()
-
-    def _switch_when_built(self) -> None:
-        """Run the compiled period and wheel functions once their background build is done (the
-        same functions: the same states, only faster)."""
-        build = self._build_later
-        if build is None or not build.done():
-            return
-        self._build_later = None
-        try:
-            fns = build.functions()
-        except CompilationError as exc:
-            warnings.warn(f"plant runs interpreted (slower): {exc}", RuntimeWarning, stacklevel=3)
-            return
-        self._advance, self._wheels = fns["plant_advance"], fns["plant_wheels"]
-        self.codegen = True
+        self._advance = advance
+        self._wheels = wheels
 
     # ------------------------------------------------------------------ state
     def reset(self, q0: np.ndarray, v0: np.ndarray | None = None) -> Measurement:
@@ -217,7 +201,6 @@ class Plant:
         u = np.asarray(u, dtype=float).ravel()
         if u.shape != (self.robot.nu,) or not np.all(np.isfinite(u)):
             raise SsmmError(f"plant: input u must be {self.robot.nu} finite values, got {u}")
-        self._switch_when_built()
         x = np.concatenate([self.q, self.v, self.work])
         self.last_mu = self.wheel_friction()
         x = np.asarray(self._advance(x, u, self.last_mu, self.slip(self.t))).ravel()
