@@ -28,8 +28,10 @@ __all__ = [
     "LogTooShortError",
     "MissingJointError",
     "ModelStructureError",
+    "ModelValuesError",
     "NameNotFoundError",
     "NotExcitedError",
+    "OutputFolderError",
     "PeerSetupError",
     "ResultError",
     "RunAborted",
@@ -142,6 +144,11 @@ class ScenarioError(SsmmError):
     """A scenario file or override is invalid."""
 
 
+class ModelValuesError(ScenarioError):
+    """Values for the prediction model (a model file's ``[values]``) that do not fit the robot's:
+    a name that is not one of its parameters, a value that is not a finite number."""
+
+
 class TrajectoryError(SsmmError):
     """A reference cannot be built (e.g. an unreachable arm target)."""
 
@@ -181,6 +188,12 @@ class RunFailedWarning(UserWarning):
 
 class ResultError(SsmmError):
     """A run folder cannot be read or written."""
+
+
+class OutputFolderError(ResultError):
+    """An output path (``--out``) that would lose a user's files, or that cannot be written: a
+    file, a folder of files that are not ssmm-pin's output, a read-only place. Raised before any
+    work."""
 
 
 class ViewerError(SsmmError):

@@ -4,11 +4,18 @@ from __future__ import annotations
 
 import os
 import re
+import secrets
 import shutil
-import tempfile
-from collections.abc import Iterator
+import sys
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+from ssmm_pin.errors import OutputFolderError
+
+#: The file that marks a folder as ssmm-pin's output (a run, a comparison, a sweep, a tune); its
+#: text names the kind. A run folder of an older ssmm-pin is known by its ``metadata.json``.
+MARKER = ".ssmm-pin"
 
 
 def cache_root() -> Path:
@@ -47,23 +54,214 @@ def _remove_stale(folder: Path) -> None:
             shutil.rmtree(old, ignore_errors=True)
 
 
+def is_output_folder(folder: str | Path) -> bool:
+    """Whether ``folder`` is a folder ssmm-pin wrote: it holds :data:`MARKER` (or a run
+    folder's ``metadata.json``)."""
+    folder = Path(folder)
+    return folder.is_dir() and ((folder / MARKER).is_file() or (folder / "metadata.json").is_file())
+
+
+def output_kind(folder: str | Path) -> str:
+    """The kind :data:`MARKER` names in ``folder`` ("run", "comparison", "sweep", "tune"), "run"
+    for an older run folder, "" for a folder that is not ssmm-pin's."""
+    folder = Path(folder)
+    if (folder / MARKER).is_file():
+        return (folder / MARKER).read_text().strip()
+    return "run" if (folder / "metadata.json").is_file() else ""
+
+
+def mark_output(folder: Path, kind: str) -> None:
+    """Mark ``folder`` as ssmm-pin's output of ``kind`` (:data:`MARKER`)."""
+    (folder / MARKER).write_text(kind + "\n")
+
+
+def _is_empty_folder(folder: Path) -> bool:
+    return folder.is_dir() and not any(folder.iterdir())
+
+
+def _user_files(folder: Path, most: int = 5) -> str:
+    """A few of the names in ``folder``, for a message."""
+    names = sorted(p.name for p in folder.iterdir())
+    return ", ".join(names[:most]) + (f" and {len(names) - most} more" if len(names) > most else "")
+
+
+def check_writable(folder: str | Path, what: str = "--out") -> None:
+    """Check that ``folder`` can be written (made, or replaced beside it) by making and removing
+    a probe folder in its nearest existing ancestor, and inside it when it exists.
+
+    Raises:
+        OutputFolderError: an ancestor is a file, or the place is read-only (permissions, an
+            immutable folder, a read-only file system).
+    """
+    folder = Path(folder).absolute()
+    places = [folder] if folder.is_dir() else []
+    parent = folder.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OutputFolderError(f"{what} {folder}: {parent} is a file, not a folder; give another {what}")
+    places.append(parent)
+    for place in places:
+        probe = place / f".ssmm-pin-probe-{os.getpid()}-{secrets.token_hex(4)}"
+        try:
+            probe.mkdir()
+            probe.rmdir()
+        except OSError as exc:
+            raise OutputFolderError(
+                f"{what} {folder}: cannot write in {place} ({exc.strerror or exc}); nothing was run: "
+                f"give a writable {what}"
+            ) from None
+
+
+def output_folder(
+    folder: str | Path,
+    kind: str,
+    *,
+    overwrite: bool = False,
+    resume: Callable[[Path], bool] | None = None,
+    what: str = "--out",
+) -> Path:
+    """The folder a command writes its output of ``kind`` to when asked for ``folder``; checked
+    before any work, so that nothing a user had is lost:
+
+    - a new folder, or an empty one: ``folder``;
+    - ssmm-pin's own output folder (:func:`is_output_folder`): ``folder`` with ``overwrite`` (the
+      command replaces it) or when ``resume(folder)`` is true (the command continues it, e.g. a
+      sweep of the same spec); else the next free ``folder.1``, ``folder.2``... (said on stderr);
+    - a file, or a folder holding anything else: refused.
+
+    Raises:
+        OutputFolderError: ``folder`` is a file, a folder of other files, or not writable.
+    """
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise OutputFolderError(f"{what} {folder}: is a file, not a folder; nothing was run: give a folder's path")
+    if folder.is_dir() and not _is_empty_folder(folder) and not is_output_folder(folder):
+        raise OutputFolderError(
+            f"{what} {folder}: the folder holds files that are not ssmm-pin's output ({_user_files(folder)}); "
+            f"nothing was run and nothing there was touched: give a new or empty folder"
+        )
+    chosen = folder
+    if is_output_folder(folder) and not overwrite and not (resume is not None and resume(folder)):
+        n = 1
+        while (chosen := folder.with_name(f"{folder.name}.{n}")).exists() and not _is_empty_folder(chosen):
+            n += 1
+        print(
+            f"ssmm-pin: {folder} holds an earlier {output_kind(folder) or 'output'}: writing to {chosen} "
+            f"(--overwrite replaces it)",
+            file=sys.stderr,
+        )
+    check_writable(chosen, what)
+    return chosen
+
+
+def output_file(
+    path: str | Path,
+    ours: Callable[[Path], bool],
+    *,
+    overwrite: bool = False,
+    companions: tuple[str, ...] = (),
+    what: str = "--out",
+) -> Path:
+    """The file a command writes when asked for ``path`` (with files of the same name and the
+    suffixes ``companions`` beside it, e.g. its figure), checked before any work:
+
+    - a new path: ``path``;
+    - a file ssmm-pin wrote (``ours(path)``): ``path`` with ``overwrite``, else the next free
+      ``<stem>.1<suffix>``, ``<stem>.2<suffix>``... (said on stderr);
+    - a folder, a user's file, or a user's companion file beside a new ``path``: refused.
+
+    Raises:
+        OutputFolderError: ``path`` is a folder or a user's file, or cannot be written.
+    """
+    path = Path(path)
+
+    def taken(p: Path) -> list[Path]:
+        return [q for q in (p, *(p.with_suffix(c) for c in companions)) if q.exists() or q.is_symlink()]
+
+    if path.is_dir():
+        raise OutputFolderError(f"{what} {path}: is a folder, not a file; nothing was run: give a file's path")
+    if path.exists() and not ours(path):
+        raise OutputFolderError(
+            f"{what} {path}: the file exists and is not one ssmm-pin wrote; nothing was run and it was not "
+            "touched: give a new path"
+        )
+    if not path.exists() and taken(path):
+        raise OutputFolderError(
+            f"{what} {path}: {taken(path)[0]} exists and would be overwritten; nothing was run: give a new path"
+        )
+    chosen = path
+    if path.exists() and not overwrite:
+        n = 1
+        while taken(chosen := path.with_name(f"{path.stem}.{n}{path.suffix}")):
+            n += 1
+        print(f"ssmm-pin: {path} exists: writing to {chosen} (--overwrite replaces it)", file=sys.stderr)
+    check_writable(chosen, what)
+    return chosen
+
+
+def remove_output(folder: str | Path) -> None:
+    """Remove ``folder`` if it is ssmm-pin's output folder (``--overwrite``); anything else stays."""
+    folder = Path(folder)
+    if is_output_folder(folder):
+        shutil.rmtree(folder)
+
+
+def refuse_foreign(folder: str | Path, cache: bool = False) -> None:
+    """Refuse to replace or write into ``folder`` unless it is absent, empty, ssmm-pin's output
+    or (``cache``) an entry of ssmm-pin's cache.
+
+    Raises:
+        OutputFolderError: ``folder`` is a file, or a folder of files that are not ssmm-pin's.
+    """
+    folder = Path(folder)
+    if not (folder.exists() or folder.is_symlink()):
+        return
+    if not folder.is_dir():
+        raise OutputFolderError(f"{folder}: is a file, not a folder: it is left as it is and nothing was written")
+    if not (cache or _is_empty_folder(folder) or is_output_folder(folder)):
+        raise OutputFolderError(
+            f"{folder}: the folder holds files that are not ssmm-pin's output ({_user_files(folder)}): "
+            "it is left as it is and nothing was written"
+        )
+
+
+def _temporary_folder(folder: Path) -> Path:
+    """A new hidden folder beside ``folder`` named with this process's pid (made with the
+    umask's mode, as ``mkdir`` makes folders)."""
+    while True:
+        tmp = folder.with_name(f".{folder.name}-{os.getpid()}-{secrets.token_hex(4)}")
+        try:
+            tmp.mkdir()
+            return tmp
+        except FileExistsError:
+            continue
+
+
 @contextmanager
-def atomic_folder(folder: str | Path) -> Iterator[Path]:
+def atomic_folder(folder: str | Path, *, cache: bool = False) -> Iterator[Path]:
     """A temporary folder beside ``folder`` to write into; on success it replaces ``folder``
     (rename), on an error it is removed and ``folder`` is left as it was.
 
-    A process killed at any instant leaves ``folder`` complete (old or new) or absent, never half
-    written: an old ``folder`` is first renamed away, then the new one renamed into place, and
-    only then is the old one removed. What a killed process left (hidden ``.<name>-<pid>-*``
-    folders) is removed by the next write of ``folder``.
+    Only a folder that is absent, empty or ssmm-pin's output (:func:`is_output_folder`; with
+    ``cache``, any entry of ssmm-pin's cache) is replaced: a file, or a folder of a user's files,
+    is refused before anything is written. A process killed at any instant leaves ``folder``
+    complete (old or new) or absent, never half written: an old ``folder`` is first renamed away,
+    then the new one renamed into place, and only then is the old one removed. What a killed
+    process left (hidden ``.<name>-<pid>-*`` folders) is removed by the next write of ``folder``.
+
+    Raises:
+        OutputFolderError: ``folder`` is a file or a folder of other files.
     """
     folder = Path(folder)
+    refuse_foreign(folder, cache)
     folder.parent.mkdir(parents=True, exist_ok=True)
     _remove_stale(folder)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}-{os.getpid()}-", dir=folder.parent))
+    tmp = _temporary_folder(folder)
     trash = tmp.with_name(tmp.name + "-old")
     try:
         yield tmp
+        refuse_foreign(folder, cache)  # still so (a user may have put files there meanwhile)
         if folder.exists():
             folder.rename(trash)
         tmp.rename(folder)

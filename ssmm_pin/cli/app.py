@@ -52,6 +52,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ssmm-pin: error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return exc.exit_status  # 2 for bad input; 1 for an environment that cannot do the work
     except KeyboardInterrupt as exc:
-        why = str(exc) or "the servers are stopped; an unfinished run leaves no folder"
+        why = str(exc) or "an unfinished run leaves no folder"
         print(f"ssmm-pin: interrupted: {why}", file=sys.stderr)
         return 130

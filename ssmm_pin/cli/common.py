@@ -24,9 +24,26 @@ def scenario_of(args: argparse.Namespace) -> Scenario:
     return scen.with_duration(args.duration) if args.duration is not None else scen
 
 
-def out_folder(args: argparse.Namespace, default: str) -> Path:
-    """``--out``, or ``runs/<default>``."""
-    return Path(args.out) if args.out else Path("runs") / default
+#: The help of ``--overwrite``.
+OVERWRITE_HELP = (
+    "replace an earlier output of ssmm-pin at --out (without it, the new one goes to the next free "
+    "OUT.1, OUT.2, ...); a folder of other files is never touched"
+)
+
+
+def add_out(p: argparse.ArgumentParser, help: str) -> None:
+    """``--out`` and ``--overwrite``."""
+    p.add_argument("--out", default=None, help=help)
+    p.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
+
+
+def out_folder(args: argparse.Namespace, default: str, kind: str, resume=None) -> Path:
+    """``--out``, or ``runs/<default>``, as :func:`~ssmm_pin.files.output_folder` resolves it for
+    an output of ``kind`` (checked before any work: a user's files are never replaced)."""
+    from ssmm_pin.files import output_folder
+
+    asked = Path(args.out) if args.out else Path("runs") / default
+    return output_folder(asked, kind, overwrite=args.overwrite, resume=resume)
 
 
 def gains_and_sets(args: argparse.Namespace) -> tuple[str, ...]:

@@ -8,7 +8,7 @@ import json
 import threading
 from pathlib import Path
 
-from ssmm_pin.cli.common import GAINS_HELP, failed_runs, out_folder, scenario_of
+from ssmm_pin.cli.common import GAINS_HELP, add_out, failed_runs, out_folder, scenario_of
 from ssmm_pin.cli.views import html_for, live_view
 
 
@@ -30,13 +30,26 @@ def stop_at_the_next_step() -> threading.Event:
     return stop
 
 
+def _checked(scen, robot, out: Path) -> int:
+    """``--check``: say what was checked, run nothing."""
+    print(
+        f"inputs checked: {scen.source}, the robot ({robot.nq} coordinates, {robot.nu} inputs), "
+        f"the output folder {out}; nothing was run"
+    )
+    return 0
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from ssmm_pin import load_robot
+    from ssmm_pin.experiments.checks import check_inputs
     from ssmm_pin.experiments.compare import run_one
 
     scen = scenario_of(args)
-    out = out_folder(args, f"{scen.name}-{args.controller}")
+    out = out_folder(args, f"{scen.name}-{args.controller}", "run")
     robot = load_robot(arm=args.arm)
+    check_inputs(scen, robot, [args.controller])
+    if args.check:
+        return _checked(scen, robot, out)
     with live_view(args, scen, robot, [args.controller], out.parent / f"{out.name}-meshcat.log") as live:
         observer = live.observer(args.controller) if live else None
         res = run_one(scen, args.controller, robot, out, observer=observer, stop=args.stop)
@@ -49,12 +62,16 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_compare(args: argparse.Namespace) -> int:
     from ssmm_pin import load_robot
     from ssmm_pin.control import CONTROLLERS
+    from ssmm_pin.experiments.checks import check_inputs
     from ssmm_pin.experiments.compare import compare
 
     scen = scenario_of(args)
-    out = out_folder(args, f"{scen.name}-compare")
+    out = out_folder(args, f"{scen.name}-compare", "comparison")
     robot = load_robot(arm=args.arm)
-    with live_view(args, scen, robot, list(CONTROLLERS), out / "meshcat.log") as live:
+    check_inputs(scen, robot, CONTROLLERS)
+    if args.check:
+        return _checked(scen, robot, out)
+    with live_view(args, scen, robot, list(CONTROLLERS), out.parent / f"{out.name}-meshcat.log") as live:
         results = compare(scen, robot, out, live=live, stop=args.stop)
     html_for(args, [out / name for name in results], together=out / "animation.html")
     print((out / "report.md").read_text())
@@ -64,16 +81,19 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     from ssmm_pin import load_robot
+    from ssmm_pin.control import CONTROLLERS
     from ssmm_pin.experiments import Result, load_scenario
+    from ssmm_pin.experiments.checks import check_inputs
     from ssmm_pin.experiments.compare import compare
     from ssmm_pin.viz.meshcat import write_html
 
     scen = load_scenario("circle-disturbance").with_duration(args.duration)
-    out = Path(args.out) if args.out else Path("runs") / "demo"
+    out = out_folder(args, "demo", "comparison")
     print(
         f"demo: PID, NMPC, R-NMPC and the offset-free NMPC on {scen.name}, {scen.duration:.0f} s (first run compiles the NMPC, ~1 min)"
     )
     robot = load_robot()
+    check_inputs(scen, robot, CONTROLLERS)
     results = compare(scen, robot, out, stop=args.stop)
     path = write_html(
         {name: Result.load(out / name) for name in results}, robot, out / "animation.html", terrain=scen.terrain
@@ -115,7 +135,12 @@ def register_run_and_compare(sub) -> None:
         if name == "run":
             p.add_argument("--controller", choices=CONTROLLERS, default="rnmpc")
         p.add_argument("--duration", type=float, default=None, help="run length [s] (default: the scenario's)")
-        p.add_argument("--out", default=None, help="output folder (default: runs/<scenario>-...)")
+        add_out(p, "output folder (default: runs/<scenario>-...)")
+        p.add_argument(
+            "--check",
+            action="store_true",
+            help="check the inputs (scenario, arm, model file, problem size, output folder) and stop: run nothing",
+        )
         p.add_argument(
             "--set",
             action="append",
@@ -142,5 +167,5 @@ def register_demo(sub) -> None:
     """``ssmm-pin demo``."""
     p = sub.add_parser("demo", help="a short circle-disturbance comparison with figures (the Quick start job)")
     p.add_argument("--duration", type=float, default=30.0)
-    p.add_argument("--out", default=None)
+    add_out(p, "output folder (default: runs/demo)")
     p.set_defaults(func=cmd_demo)

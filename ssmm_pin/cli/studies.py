@@ -8,12 +8,24 @@ import json
 import os
 from pathlib import Path
 
-from ssmm_pin.cli.common import GAINS_HELP, gains_and_sets
+from ssmm_pin.cli.common import GAINS_HELP, add_out, gains_and_sets, out_folder
 from ssmm_pin.errors import ScenarioError
+from ssmm_pin.files import remove_output
+
+
+def _check_points(spec, robot) -> None:
+    """Every point of the sweep loaded and checked (:func:`~ssmm_pin.experiments.checks.check_inputs`)
+    before any run: a bad value fails the command, not its rows."""
+    from ssmm_pin.experiments.checks import check_inputs
+    from ssmm_pin.experiments.sweep.points import point_scenario
+
+    for i, point in enumerate(spec.points()):
+        check_inputs(point_scenario(spec, point), robot, [point["controller"]], reference=i == 0)
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from ssmm_pin.experiments.sweep import SweepSpec, parse_vary, sweep
+    from ssmm_pin import load_robot
+    from ssmm_pin.experiments.sweep import SweepSpec, parse_vary, resumes, sweep
 
     if not args.vary:
         raise ScenarioError("sweep: give at least one --vary KEY=LO:HI:N")
@@ -26,7 +38,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         duration=args.duration,
         overrides=gains_and_sets(args),
     )
-    out = Path(args.out) if args.out else Path("runs") / f"sweep-{Path(args.scenario).stem}"
+    out = out_folder(args, f"sweep-{Path(args.scenario).stem}", "sweep", resume=lambda f: resumes(f, spec))
+    _check_points(spec, load_robot(arm=getattr(args, "arm", None)))
+    if args.overwrite and not resumes(out, spec):
+        remove_output(out)
     rows = sweep(spec, out, workers=args.workers, scheduler=args.scheduler, dask_local=args.dask_local)
     failed = sum(r["status"] != "ok" for r in rows)
     print(f"{len(rows)} runs ({failed} failed) in {out / 'results.csv'}; figures: {out}/sweep_*.png")
@@ -41,13 +56,24 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
-    from ssmm_pin.experiments.tuning import TrainingSet, neighbours_markdown, tune, write_tune_folder
+    from ssmm_pin import load_robot
+    from ssmm_pin.experiments.checks import check_inputs
+    from ssmm_pin.experiments.tuning import EVALUATED_BY, TrainingSet, neighbours_markdown, tune, write_tune_folder
+    from ssmm_pin.experiments.tuning.evaluator import resumes
 
     training = TrainingSet(
         scenarios=tuple(args.scenario), n=args.conditions, duration=args.duration, overrides=gains_and_sets(args)
     )
-    world = training.load()[0].plant.engine
-    out = Path(args.out) if args.out else Path("runs") / f"tune-{args.controller}-{world}"
+    scenarios = training.load()
+    world = scenarios[0].plant.engine
+    out = out_folder(
+        args, f"tune-{args.controller}-{world}", "tune", resume=lambda f: resumes(f, args.controller, training, world)
+    )
+    robot = load_robot(arm=getattr(args, "arm", None))
+    for i, scen in enumerate(scenarios):
+        check_inputs(scen, robot, [EVALUATED_BY[args.controller]], reference=i == 0)
+    if args.overwrite:
+        remove_output(out)
     result = tune(
         args.controller,
         training,
@@ -91,9 +117,11 @@ def _excitation_logs(args: argparse.Namespace, robot, out: Path) -> tuple[Path, 
 def cmd_identify(args: argparse.Namespace) -> int:
     from ssmm_pin import load_robot
     from ssmm_pin.experiments.identify import identify, summary_markdown
+    from ssmm_pin.experiments.identify.model_file import is_model_file
+    from ssmm_pin.files import output_file
 
+    out = output_file(args.out, is_model_file, overwrite=args.overwrite, companions=(".png",))
     robot = load_robot(arm=args.arm)
-    out = Path(args.out)
     folders, holdout = list(args.run_dir), list(args.holdout or [])
     if args.excite:
         fit_log, held_log = _excitation_logs(args, robot, out)
@@ -128,7 +156,11 @@ def register_sweep(sub) -> None:
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="fixed override of every run")
     p.add_argument("--gains", action="append", metavar="FILE", help=GAINS_HELP)
     _add_workers(p, None, "ADDRESS", "an existing Dask scheduler, e.g. tcp://host:8786")
-    p.add_argument("--out", default=None)
+    add_out(
+        p,
+        "output folder (default: runs/sweep-<scenario>); a sweep into its own folder with the same "
+        "settings goes on from its results.csv",
+    )
     p.set_defaults(func=cmd_sweep)
 
 
@@ -164,10 +196,9 @@ def register_tune(sub) -> None:
     p.add_argument(
         "--gains", action="append", metavar="FILE", help="start from these gains (default: the world's shipped ones)"
     )
-    p.add_argument(
-        "--out",
-        default=None,
-        help="output folder (default: runs/tune-<controller>-<world>); a tune into a folder "
+    add_out(
+        p,
+        "output folder (default: runs/tune-<controller>-<world>); a tune into its own folder "
         "with the same settings resumes from its history.csv",
     )
     p.set_defaults(func=cmd_tune)
@@ -178,6 +209,12 @@ def register_identify(sub) -> None:
     p = sub.add_parser("identify", help="fit the prediction model's parameters to logged runs (a model file)")
     p.add_argument("run_dir", nargs="*", help="run folders to fit (any world's, in the run-folder format)")
     p.add_argument("--out", required=True, help="the model file to write (TOML; its figure beside it, .png)")
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an earlier model file of ssmm-pin identify at --out (without it: the next free "
+        "NAME.1.toml, ...); a user's file is never touched",
+    )
     p.add_argument(
         "--params",
         action="append",

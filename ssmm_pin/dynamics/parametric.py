@@ -140,7 +140,7 @@ def parametric_functions(model: pin.Model) -> dict[str, ca.Function]:
 
 def _generate(model: pin.Model, folder: Path) -> None:
     """The compiled generator's parametric functions into ``folder`` (temporary folder, then rename)."""
-    with atomic_folder(folder) as tmp:
+    with atomic_folder(folder, cache=True) as tmp:
         _generate_with_symgen(model, tmp, ("--parametric",))
         check_generated(tmp, PARAMETRIC_NAMES, "ssmm-symgen --parametric")
 

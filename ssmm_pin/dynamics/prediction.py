@@ -32,7 +32,7 @@ import casadi as ca
 import numpy as np
 
 from ssmm_pin.dynamics.parametric import ParametricDynamics
-from ssmm_pin.errors import ModelStructureError, SsmmError
+from ssmm_pin.errors import ModelValuesError, SsmmError
 
 #: Lateral damping of the idealised contact [N s/m].
 DEFAULT_LATERAL_DAMPING = 200.0
@@ -97,7 +97,7 @@ class NominalModel:
         mu = params.ground_mu if params.ground_mu is not None else 0.0
         ground_value = [mu, params.rolling_resistance, params.friction_v_eps, params.lateral_damping]
         self.nominal_value = np.concatenate([sym.values(robot), ground_value, np.zeros(nu)])
-        self.theta_value = self.with_values(values or {}, where="NominalModel(values=...)")
+        self.theta_value = self.with_values(values or {}, where="[values]")
         th = self.theta
         self.nx = nq + nv
         x, u = ca.SX.sym("x", self.nx), ca.SX.sym("u", nu)
@@ -143,19 +143,19 @@ class NominalModel:
         """The nominal ``theta`` with the entries named in ``values`` (name -> value) replaced.
 
         Raises:
-            ModelStructureError: a name that is not one of :attr:`names` (the valid ones listed),
+            ModelValuesError: a name that is not one of :attr:`names` (the valid ones listed),
                 or a value that is not a finite number.
         """
         out = self.nominal_value.copy()
         index = {n: i for i, n in enumerate(self.names)}
         for name, value in values.items():
             if name not in index:
-                raise ModelStructureError(
+                raise ModelValuesError(
                     f"{where}: '{name}' is not a parameter of this robot's prediction model (valid: "
                     f"{', '.join(self.names)})"
                 )
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
-                raise ModelStructureError(f"{where}: '{name}' = {value!r} is not a finite number")
+                raise ModelValuesError(f"{where}: '{name}' = {value!r} is not a finite number")
             out[index[name]] = float(value)
         return out
 

@@ -180,7 +180,7 @@ def generate_functions(model: pin.Model) -> tuple[dict[str, ca.Function], str, P
 def _generate_into(model: pin.Model, backend: str, folder: Path) -> None:
     """Generate the functions of ``model`` into ``folder`` (temporary folder, then rename; an
     incomplete entry of an older crash is replaced)."""
-    with atomic_folder(folder) as tmp:
+    with atomic_folder(folder, cache=True) as tmp:
         if backend == "pinocchio.casadi":
             for name, fn in _generate_with_pinocchio_casadi(model).items():
                 (tmp / f"{name}.casadi").write_text(fn.serialize())

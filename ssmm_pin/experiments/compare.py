@@ -17,7 +17,7 @@ from ssmm_pin.experiments.controllers import controller_robot, scenario_controll
 from ssmm_pin.experiments.effort import holding_effort
 from ssmm_pin.experiments.metrics import REPORTED
 from ssmm_pin.experiments.runner import Result, run
-from ssmm_pin.files import write_text_atomic
+from ssmm_pin.files import atomic_folder, mark_output, write_text_atomic
 from ssmm_pin.model.urdf import default_urdf_path
 
 __all__ = [
@@ -111,20 +111,29 @@ def compare(
     scenario, robot, out: Path, controllers=CONTROLLERS, progress: bool = True, live=None, stop=None
 ) -> dict[str, Result]:
     """All ``controllers`` on ``scenario``: run folders, metrics.csv, report.md and figures in
-    ``out``; with ``live`` (a :class:`~ssmm_pin.viz.meshcat.LiveScene` with one robot per
-    controller), each run is shown while it computes; ``stop`` as in
+    ``out`` (written to a temporary folder beside it, then renamed into place: an interrupted
+    comparison leaves no folder, and an earlier comparison there is replaced; a folder of other
+    files is refused, :class:`~ssmm_pin.errors.OutputFolderError`); with ``live`` (a
+    :class:`~ssmm_pin.viz.meshcat.LiveScene` with one robot per controller), each run is shown while it computes; ``stop`` as in
     :func:`~ssmm_pin.experiments.runner.run` (it stops the run in hand)."""
-    from ssmm_pin.viz.figures import metrics_figure, tracking_figure
-
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     results = {}
     scenario.build_reference(robot)  # fail early on an unreachable arm square, before any run
-    for name in controllers:
-        observer = live.observer(name) if live is not None else None
-        results[name] = run_one(
-            scenario, name, robot, out / name, progress=progress, figures=False, observer=observer, stop=stop
-        )
+    with atomic_folder(out) as tmp:
+        mark_output(tmp, "comparison")
+        for name in controllers:
+            observer = live.observer(name) if live is not None else None
+            results[name] = run_one(
+                scenario, name, robot, tmp / name, progress=progress, figures=False, observer=observer, stop=stop
+            )
+        _comparison_files(scenario, robot, results, tmp)
+    return results
+
+
+def _comparison_files(scenario, robot, results: dict[str, Result], out: Path) -> None:
+    """metrics.csv, the figures, scenario.toml, report.md and summary.json of a comparison."""
+    from ssmm_pin.viz.figures import metrics_figure, tracking_figure
+
     keys = list(next(iter(results.values())).metrics)
     tmp = out / ".metrics.csv.tmp"
     with tmp.open("w", newline="") as f:
@@ -147,7 +156,6 @@ def compare(
     write_text_atomic(out / "report.md", report)
     summary = {**{n: r.metrics for n, r in results.items()}, "holding_effort": holding}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    return results
 
 
 def report_markdown(scenario, metrics: dict[str, dict], holding: dict[str, float] | None = None) -> str:

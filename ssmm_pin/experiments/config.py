@@ -4,8 +4,10 @@ One loader for every section of a scenario: a table's keys are the dataclass's f
 value is checked against the field's type hint (a number, an integer, true or false, a string, a
 list of numbers or strings, a nested table for a nested dataclass, an array of tables for a tuple
 of dataclasses) and the dataclass validates the whole. A dataclass may declare, as class
-variables, ``key_aliases`` (an accepted older spelling -> the key path it stands for) and
-``derived_keys`` (a field that is not a key of its own -> the key that sets it). Every error is a
+variables, ``key_aliases`` (an accepted older spelling -> the key path it stands for),
+``derived_keys`` (a field that is not a key of its own -> the key that sets it) and
+``unbounded_keys`` (a number that may be ``inf`` -> what ``inf`` means there). Every number must
+be finite (NaN never is; ``inf`` only for an unbounded key). Every error is a
 :class:`~ssmm_pin.errors.ScenarioError` naming the source, the key path, the bad value and what
 is valid.
 """
@@ -13,6 +15,7 @@ is valid.
 from __future__ import annotations
 
 import dataclasses
+import math
 import typing
 
 from ssmm_pin.errors import ScenarioError, SsmmError
@@ -83,6 +86,19 @@ def coerce(value, hint, source: str, key: str):
     return tuple(coerce(v, h, source, f"{key}[{i}]") for i, (v, h) in enumerate(zip(value, args)))
 
 
+def _check_finite(value, source: str, key: str, unbounded: str | None) -> None:
+    """Refuse NaN anywhere in ``value`` (a number or a tuple of them), and ``inf`` unless the key
+    is unbounded (``unbounded``: what ``inf`` means there)."""
+    if isinstance(value, tuple):
+        for i, v in enumerate(value):
+            _check_finite(v, source, f"{key}[{i}]", unbounded)
+    elif isinstance(value, float) and not math.isfinite(value):
+        if math.isinf(value) and value > 0 and unbounded is not None:
+            return
+        valid = f"a finite number, or inf ({unbounded})" if unbounded is not None else "a finite number"
+        raise _fail(source, key, f"expected {valid}, got {value}")
+
+
 def keys(cls) -> list[str]:
     """The keys of a table read into ``cls``: its fields, without the ones other keys set."""
     derived = getattr(cls, "derived_keys", {})
@@ -131,7 +147,11 @@ def build(cls, data, source: str, path: str = "", given: dict | None = None):
         if key not in names:
             raise _fail(source, path, f"unknown key '{key}' (valid: {names})")
         kwargs[key] = coerce(value, hints[key], source, at)
+        _check_finite(kwargs[key], source, at, getattr(cls, "unbounded_keys", {}).get(key))
     try:
         return cls(**kwargs)
     except SsmmError as exc:  # the dataclass's own validation (a ScenarioError or a ControllerError)
-        raise _fail(source, path, str(exc)) from exc
+        message = str(exc)
+        if path and message.startswith((f"{path}.", f"{path}:")):  # it names the key path itself
+            raise _fail(source, "", message) from exc
+        raise _fail(source, path, message) from exc

@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ssmm_pin.control import make_controller
+from ssmm_pin.errors import ModelValuesError
 from ssmm_pin.model.variants import PAPER_MISMATCH, mismatched_robot
 
 __all__ = ["controller_robot", "scenario_controller"]
@@ -21,8 +22,19 @@ def controller_robot(scenario, robot, folder: Path):
 
 def scenario_controller(scenario, controller_name: str, model_robot):
     """The controller ``controller_name`` with the scenario's settings (``[control]`` for the
-    NMPC, ``[pid]``, ``[adrc]``) for the robot model it predicts with."""
+    NMPC, ``[pid]``, ``[adrc]``) for the robot model it predicts with.
+
+    Raises:
+        ModelValuesError: the ``model.file``'s values do not fit the robot (the file named).
+    """
     options = scenario.control.nmpc_options() if controller_name != "pid" else {}
+    try:
+        return _make(scenario, controller_name, model_robot, options)
+    except ModelValuesError as exc:
+        raise ModelValuesError(f"model.file {scenario.model.file}: {exc}") from None
+
+
+def _make(scenario, controller_name: str, model_robot, options: dict):
     return make_controller(
         controller_name,
         model_robot,

@@ -1,7 +1,7 @@
 """A run's saved result: the run folder.
 
-A run folder holds ``metrics.json``, ``scenario.toml`` (the exact configuration), ``metadata.json``
-and ``timeseries.npz`` (NumPy arrays, one row per control instant; names in
+A run folder holds ``metrics.json``, ``scenario.toml`` (the exact configuration), ``metadata.json``,
+the marker :data:`~ssmm_pin.files.MARKER` and ``timeseries.npz`` (NumPy arrays, one row per control instant; names in
 :data:`TIMESERIES_DOC`); it is written to a temporary folder and renamed into place.
 """
 
@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from ssmm_pin.errors import ResultError
-from ssmm_pin.files import atomic_folder
+from ssmm_pin.files import atomic_folder, mark_output
 
 #: Arrays of ``timeseries.npz``: name -> meaning [unit].
 TIMESERIES_DOC = {
@@ -57,8 +57,14 @@ class Result:
         return self.series[key]
 
     def save(self, folder: str | Path) -> Path:
-        """Write the run folder (atomically: temporary folder, then rename). Returns its path."""
+        """Write the run folder (atomically: temporary folder, then rename). Returns its path.
+
+        Raises:
+            OutputFolderError: ``folder`` is a file, or a folder of files that are not ssmm-pin's
+                output (nothing is written; an earlier run folder there is replaced).
+        """
         with atomic_folder(folder) as tmp:
+            mark_output(tmp, "run")
             np.savez_compressed(tmp / "timeseries.npz", **self.series)  # type: ignore[arg-type]  # numpy's stub
             (tmp / "metrics.json").write_text(json.dumps(self.metrics, indent=2))
             (tmp / "metadata.json").write_text(json.dumps(self.metadata, indent=2, default=str))

@@ -58,9 +58,31 @@ def input_events(u: np.ndarray, u_max: np.ndarray) -> tuple[int, int]:
     return int(beyond.sum()), int((~finite).sum())
 
 
+def check_world(scenario, robot) -> None:
+    """Refuse what the world of ``scenario`` cannot run, before it is built: rough terrain on our
+    planar plant, continuous arm joints on MuJoCo.
+
+    Raises:
+        ScenarioError: the world cannot run the scenario with ``robot``.
+    """
+    if scenario.plant.engine != "mujoco":
+        from ssmm_pin.plant.simulator import check_flat
+
+        check_flat(scenario.terrain)
+        return
+    continuous = [n for n in robot.arm_joint_names if robot.joint(n).nq == 2]
+    if continuous:
+        raise ScenarioError(
+            f"plant.engine = 'mujoco': arm joints {continuous} are continuous, which the MuJoCo "
+            "world does not run yet: kinova's NMPC diverges there while it tracks on our plant "
+            "(docs/howto/arm.md); use plant.engine = 'pinocchio'"
+        )
+
+
 def build_plant(scenario, robot, codegen: bool = True) -> World:
     """The world of ``scenario`` for the true ``robot``: our plant, or MuJoCo's when the
     scenario's ``[plant] engine`` is "mujoco"."""
+    check_world(scenario, robot)
     common = {
         "terrain": scenario.terrain,
         "contact": scenario.contact,
@@ -71,13 +93,6 @@ def build_plant(scenario, robot, codegen: bool = True) -> World:
     if scenario.plant.engine == "mujoco":
         from ssmm_pin.plant.mujoco import MujocoPlant
 
-        continuous = [n for n in robot.arm_joint_names if robot.joint(n).nq == 2]
-        if continuous:
-            raise ScenarioError(
-                f"plant.engine = 'mujoco': arm joints {continuous} are continuous, which the MuJoCo "
-                "world does not run yet: kinova's NMPC diverges there while it tracks on our plant "
-                "(docs/howto/arm.md); use plant.engine = 'pinocchio'"
-            )
         return MujocoPlant(robot, params=scenario.plant.mujoco_params(), **common)
     return Plant(robot, dt=scenario.timing.plant_dt, codegen=codegen, **common)
 

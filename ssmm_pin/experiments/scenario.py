@@ -22,7 +22,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-import os
 import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -57,6 +56,7 @@ from ssmm_pin.experiments.sections import (
     PlantSpec,
     Timing,
 )
+from ssmm_pin.limits import MEMORY_SHARE, memory_bytes
 from ssmm_pin.plant import ContactParams, SpeedDisturbance, Terrain
 from ssmm_pin.reference import ArmSquare
 
@@ -86,13 +86,6 @@ __all__ = [
 #: What a run keeps per control step while it runs [bytes] (the rows of its time series as NumPy
 #: arrays in lists; about 1.5 kB measured with the paper's robot, rounded up for bigger arms).
 BYTES_PER_STEP = 4096
-#: A run may use at most this share of the machine's memory for its time series [-].
-MEMORY_SHARE = 0.5
-
-
-def memory_bytes() -> int:
-    """The machine's physical memory [bytes]."""
-    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
 
 
 @dataclass(frozen=True)
@@ -134,6 +127,11 @@ class Scenario:
         where = self.source or "scenario"
         if not (self.duration > 0 and math.isfinite(self.duration)):
             raise ScenarioError(f"{where}: duration must be > 0 s and finite, got {self.duration}")
+        if self.duration < self.timing.control_period * (1 - 1e-9):
+            raise ScenarioError(
+                f"{where}: duration {self.duration:g} s is shorter than one control period "
+                f"(timing.control_period = {self.timing.control_period:g} s): a run needs at least one control step"
+            )
         steps = self.duration / self.timing.control_period
         need, have = steps * BYTES_PER_STEP, memory_bytes()
         if need > MEMORY_SHARE * have:

@@ -46,6 +46,19 @@ class Measurement:
     v: np.ndarray
 
 
+def check_flat(terrain: Terrain) -> None:
+    """Refuse rough terrain: this plant's wheel law is planar.
+
+    Raises:
+        ScenarioError: ``terrain.rough_amplitude > 0``.
+    """
+    if terrain.rough_amplitude > 0:
+        raise ScenarioError(
+            f"terrain.rough_amplitude = {terrain.rough_amplitude} m: this plant's ground is flat (a planar "
+            'wheel law); rough terrain runs on MuJoCo (plant.engine = "mujoco")'
+        )
+
+
 class Plant:
     """Closed-loop simulator of one robot on one terrain.
 
@@ -76,11 +89,7 @@ class Plant:
             raise SsmmError(f"plant: control_period {control_period} s must be a positive multiple of dt {dt} s")
         if duration <= 0:
             raise SsmmError(f"plant: duration must be > 0 s, got {duration}")
-        if terrain.rough_amplitude > 0:
-            raise ScenarioError(
-                f"terrain.rough_amplitude = {terrain.rough_amplitude} m: this plant's ground is flat (a planar "
-                'wheel law); rough terrain runs on MuJoCo (plant.engine = "mujoco")'
-            )
+        check_flat(terrain)
         self.robot = robot
         self.terrain = terrain
         self.contact = WheelContactModel(robot, contact)

@@ -88,7 +88,7 @@ class Terrain:
 
     def __post_init__(self):
         if not (np.isfinite(self.mu) and self.mu > 0):
-            raise ScenarioError(f"terrain: mu must be > 0, got {self.mu}")
+            raise ScenarioError(f"terrain.mu: must be a finite number > 0, got {self.mu}")
         if not (0.0 <= self.rough_amplitude <= 0.1):
             raise ScenarioError(
                 f"terrain.rough_amplitude: needs 0 (flat) to 0.1 m RMS (the wheel radius is 0.1 m), "

@@ -12,7 +12,7 @@ from ssmm_pin.control.nmpc.iterations import EarlyStoppedRti, Sqp
 from ssmm_pin.control.nmpc.linearization import qp_functions
 from ssmm_pin.control.nmpc.nlp import NlpSolver
 from ssmm_pin.control.nmpc.ocp import Ocp
-from ssmm_pin.control.nmpc.params import CONDENSED, PASSIVITY_EPS, QP_SOLVERS, NmpcParams
+from ssmm_pin.control.nmpc.params import CONDENSED, PASSIVITY_EPS, QP_SOLVERS, NmpcParams, check_problem_size
 from ssmm_pin.control.nmpc.results import NmpcStats, Plan, Solution
 from ssmm_pin.control.nmpc.sparse import SparseRti
 from ssmm_pin.dynamics.codegen import BufferedFunction
@@ -37,6 +37,11 @@ class NmpcController(Controller):
             robot's (name -> value, :attr:`~ssmm_pin.dynamics.prediction.NominalModel.names`),
             e.g. an identified model (:mod:`ssmm_pin.experiments.identify`); data, no new code.
 
+    Raises:
+        ControllerError: a horizon whose construction would not fit in the machine's memory
+            (:func:`~ssmm_pin.control.nmpc.params.check_problem_size`), checked before anything
+            is built.
+
     Attributes:
         ocp: the :class:`Ocp`.
         solver: the solver (``solve(w0, p) -> Solution``).
@@ -49,6 +54,7 @@ class NmpcController(Controller):
 
     def __init__(self, robot, params: NmpcParams = NmpcParams(), model_values: dict | None = None):
         super().__init__(robot)
+        check_problem_size(params, robot.nq + robot.nv, robot.nu)  # before anything is built
         self.params = params
         self.model = NominalModel(
             robot,

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import casadi as ca
 
 from ssmm_pin.errors import ControllerError
+from ssmm_pin.limits import MEMORY_SHARE, memory_bytes, memory_limit
 from ssmm_pin.paper import P_N_3R, Q_POS_3R, Q_U_3R, Q_VEL_3R
 from ssmm_pin.paper import arm_weights as arm_weights  # the NMPC extends Table 2 by this rule
 
@@ -22,6 +25,41 @@ PASSIVITY_EPS = 1e-3
 #: Modes of ``NmpcParams.passivity``: no constraint, the paper's energy balance (eq. 10-14) on every
 #: interval, or a decrease of a storage function of the tracking error on the first interval.
 PASSIVITY_MODES = (False, "energy", "error")
+
+
+#: Memory the NMPC's construction takes per entry of the horizon's ``N^2 nx nu`` [bytes]: the
+#: condensed QP's ``N (N - 1) / 2`` blocks ``Gam_{j,i}`` of ``nx x nu`` and its dense rows, as
+#: CasADi graphs (measured peaks: 88 on the 3R arm at N = 640, 107 on the panda at N = 160;
+#: rounded up). The RK4 substeps, built once per stage, change it by less than 2 %.
+BYTES_PER_HORIZON_ENTRY = 128
+#: The construction's memory at any horizon [bytes] (measured: 20 MB at N = 10 on the 3R arm).
+NMPC_BASE_BYTES = 64e6
+
+
+def problem_bytes(horizon: int, nx: int, nu: int) -> float:
+    """A conservative estimate of the peak memory of building the NMPC of ``horizon`` intervals
+    for ``nx`` states and ``nu`` inputs [bytes] (quadratic in the horizon: the condensed QP)."""
+    return NMPC_BASE_BYTES + BYTES_PER_HORIZON_ENTRY * float(horizon) ** 2 * nx * nu
+
+
+def check_problem_size(params: NmpcParams, nx: int, nu: int, limit: float | None = None) -> None:
+    """Refuse an NMPC whose construction would need more memory than ``limit`` (default: the
+    machine's :func:`~ssmm_pin.limits.memory_limit`), before anything is built.
+
+    Raises:
+        ControllerError: the estimate (:func:`problem_bytes`) is above the limit; the message
+            gives both and the longest horizon that fits.
+    """
+    limit = memory_limit() if limit is None else limit
+    need = problem_bytes(params.horizon, nx, nu)
+    if need > limit:
+        longest = math.isqrt(int(max(limit - NMPC_BASE_BYTES, 0.0) / (BYTES_PER_HORIZON_ENTRY * nx * nu)))
+        raise ControllerError(
+            f"control.horizon: {params.horizon} intervals for {nx} states and {nu} inputs would need about "
+            f"{need / 1e9:.3g} GB to build (the condensed QP grows as horizon^2 x states x inputs), more than "
+            f"the limit of {limit / 1e9:.3g} GB ({MEMORY_SHARE:.0%} of this machine's {memory_bytes() / 1e9:.3g} GB); "
+            f"the longest horizon here is {longest}"
+        )
 
 
 def passivity_mode(value) -> bool | str:
@@ -98,6 +136,9 @@ class NmpcParams:
         error_gain: the feedback's damping per unit of inertia, ``K_d = error_gain M(q)`` [1/s].
         error_penalty: exact-penalty weight of the "error" row's violation [1/W] (``inf``: hard).
     """
+
+    #: The settings that may be ``inf``, and what it means there (every other number is finite).
+    unbounded_keys: ClassVar[dict[str, str]] = {"rti_step_tol": "never iterate again", "error_penalty": "a hard row"}
 
     horizon: int = 20
     dt: float = 0.05

@@ -24,7 +24,7 @@ The modules: :mod:`.spec` (the points), :mod:`.points` (one run in a worker, its
 
 from __future__ import annotations
 
-from ssmm_pin.experiments.sweep.driver import sweep
+from ssmm_pin.experiments.sweep.driver import resumes, sweep
 from ssmm_pin.experiments.sweep.plots import FIGURE_BINS, figure_groups, figures
 from ssmm_pin.experiments.sweep.points import ATTEMPTS_DIR, MAX_ATTEMPTS, attempts_of, run_point
 from ssmm_pin.experiments.sweep.spec import SweepSpec, parse_vary
@@ -50,6 +50,7 @@ __all__ = [
     "parse_vary",
     "read_table",
     "reliability_summary",
+    "resumes",
     "run_point",
     "sweep",
 ]

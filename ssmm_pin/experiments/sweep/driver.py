@@ -14,7 +14,7 @@ from ssmm_pin.experiments.sweep.points import ATTEMPTS_DIR, tracked_run_point
 from ssmm_pin.experiments.sweep.spec import SweepSpec
 from ssmm_pin.experiments.sweep.table import read_table, reliability_summary, write_table
 from ssmm_pin.experiments.workers import main_thread, raise_interrupt
-from ssmm_pin.files import write_text_atomic
+from ssmm_pin.files import mark_output, output_kind, refuse_foreign, write_text_atomic
 
 
 def _run_all(spec: SweepSpec, todo: list[dict], finished, workers: int, scheduler, dask_local, attempts: str) -> None:
@@ -25,6 +25,16 @@ def _run_all(spec: SweepSpec, todo: list[dict], finished, workers: int, schedule
     else:
         for p in todo:
             finished(tracked_run_point(spec, p, attempts))
+
+
+def resumes(folder: str | Path, spec: SweepSpec) -> bool:
+    """Whether a sweep of ``spec`` into ``folder`` continues the sweep there: a sweep folder of
+    the same spec (its ``sweep.json``), or one interrupted before it wrote that."""
+    folder = Path(folder)
+    if output_kind(folder) != "sweep":
+        return False
+    recorded = folder / "sweep.json"
+    return not recorded.is_file() or json.loads(recorded.read_text()) == json.loads(json.dumps(spec.as_dict()))
 
 
 def _write_outputs(spec: SweepSpec, out: Path, table: Path, keys: list[str]) -> list[dict]:
@@ -46,7 +56,8 @@ def sweep(
     max_runs: int | None = None,
     progress: bool = True,
 ) -> list[dict]:
-    """Run the sweep into ``out`` (``results.csv`` and figures); returns the rows.
+    """Run the sweep into ``out`` (``results.csv`` and figures); returns the rows. A sweep into
+    a sweep folder goes on from its ``results.csv`` (finished runs are not redone).
 
     Args:
         workers: processes of the local pool (or Dask LocalCluster workers).
@@ -55,13 +66,17 @@ def sweep(
         max_runs: stop after this many new runs (for tests of interruption; None: all).
 
     Raises:
+        OutputFolderError: ``out`` is a file, or a folder of files that are not ssmm-pin's output.
         KeyboardInterrupt: on Ctrl-C or SIGTERM, after the workers are stopped; its message says
             how many runs ``results.csv`` holds and how to resume.
     """
     from tqdm import tqdm
 
     out = Path(out)
+    refuse_foreign(out)
     out.mkdir(parents=True, exist_ok=True)
+    mark_output(out, "sweep")
+    (out / "sweep.json").write_text(json.dumps(spec.as_dict(), indent=2))
     table = out / "results.csv"
     keys = sorted(spec.vary)
     done = {r["run_id"]: r for r in read_table(table)}

@@ -17,20 +17,28 @@ MAX_ATTEMPTS = 2
 ATTEMPTS_DIR = ".attempts"
 
 
+def point_scenario(spec: SweepSpec, point: dict):
+    """The scenario of one point: the sweep's overrides, then the point's values, its duration.
+
+    Raises:
+        ScenarioError: a bad value.
+    """
+    from ssmm_pin.experiments.scenario import load_scenario
+
+    scen = load_scenario(spec.scenario, list(spec.overrides) + [f"{k}={v!r}" for k, v in point["values"].items()])
+    return scen.with_duration(spec.duration) if spec.duration else scen
+
+
 def run_point(spec: SweepSpec, point: dict) -> dict:
     """One closed-loop run of the sweep; never raises: errors are returned in the row."""
     from ssmm_pin import load_robot
     from ssmm_pin.experiments.compare import controller_robot, scenario_controller
     from ssmm_pin.experiments.runner import run
-    from ssmm_pin.experiments.scenario import load_scenario
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     row = {"run_id": point["run_id"], "controller": point["controller"], **point["values"]}
     try:
-        sets = list(spec.overrides) + [f"{k}={v!r}" for k, v in point["values"].items()]
-        scen = load_scenario(spec.scenario, sets)
-        if spec.duration:
-            scen = scen.with_duration(spec.duration)
+        scen = point_scenario(spec, point)
         robot = load_robot()
         with tempfile.TemporaryDirectory() as tmp:
             model = controller_robot(scen, robot, Path(tmp))

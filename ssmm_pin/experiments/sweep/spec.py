@@ -58,7 +58,8 @@ class SweepSpec:
         """The varied values of each point, per controller: the grid, or the random draws."""
         if self.samples is None:
             axes = [np.linspace(lo, hi, n) if n > 1 else np.array([lo]) for lo, hi, n in (self.vary[k] for k in keys)]
-            return [tuple(float(v) for v in c) for c in itertools.product(*axes)]
+            # to 15 significant digits: linspace's round-off (0.6000000000000001) is no value of its own
+            return [tuple(float(f"{v:.15g}") for v in c) for c in itertools.product(*axes)]
         rng = np.random.default_rng(self.seed)
         return [tuple(float(rng.uniform(*self.vary[k][:2])) for k in keys) for _ in range(self.samples)]
 

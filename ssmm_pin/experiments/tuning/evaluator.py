@@ -5,15 +5,15 @@ from __future__ import annotations
 
 import csv
 import json
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ssmm_pin.experiments.tuning.knobs import KNOBS, params_overrides, values_of
+from ssmm_pin.experiments.tuning.knobs import EVALUATED_BY, KNOBS, params_overrides, values_of
 from ssmm_pin.experiments.tuning.objective import GROUP_OBJECTIVE, KEPT_METRICS, run_condition, summarize
 from ssmm_pin.experiments.tuning.training import TrainingSet
-from ssmm_pin.files import write_text_atomic
+from ssmm_pin.files import mark_output, refuse_foreign, write_text_atomic
 
 
 @dataclass
@@ -36,6 +36,17 @@ REPLAY_KEYS = ("controller", "evaluated_in", "training", "world")
 RECORD_COLUMNS = (*KEPT_METRICS, *(f"objective_{g}" for g in GROUP_OBJECTIVE))
 
 
+def resumes(folder: str | Path, controller: str, training: TrainingSet, world: str) -> bool:
+    """Whether a tune of ``controller`` on ``training`` in ``world`` into ``folder`` replays the
+    evaluations there: a tune folder whose ``progress.json`` has the same :data:`REPLAY_KEYS`."""
+    marker = Path(folder) / "progress.json"
+    if not marker.is_file():
+        return False
+    now = {"controller": controller, "evaluated_in": EVALUATED_BY[controller], "training": asdict(training)}
+    earlier, now = json.loads(marker.read_text()), json.loads(json.dumps({**now, "world": world}))
+    return all(earlier.get(k) == now.get(k) for k in REPLAY_KEYS)
+
+
 class Evaluator:
     """Evaluates gain sets on the training set through an executor, memoized, counted against the
     budget, with a progress bar; with a ``folder``, each evaluation is appended to its
@@ -56,6 +67,9 @@ class Evaluator:
         self.names = [k.name for k in KNOBS[controller]]
         self.stored = self._read_stored() if self.folder is not None else {}
         if self.folder is not None:
+            refuse_foreign(self.folder)
+            self.folder.mkdir(parents=True, exist_ok=True)
+            mark_output(self.folder, "tune")
             write_text_atomic(self.folder / "progress.json", json.dumps(self.settings, indent=2, sort_keys=True))
         self.bar = tqdm(total=budget, desc=f"tune {controller}", unit="eval", disable=not progress)
 

@@ -9,7 +9,7 @@ from ssmm_pin.experiments.tuning.evaluator import write_history
 from ssmm_pin.experiments.tuning.knobs import KNOBS, values_of
 from ssmm_pin.experiments.tuning.result import TuneResult
 from ssmm_pin.experiments.tuning.search import NEIGHBOUR_STEP
-from ssmm_pin.files import atomic_folder
+from ssmm_pin.files import atomic_folder, mark_output
 
 
 def gains_toml(result: TuneResult) -> str:
@@ -43,6 +43,7 @@ def write_tune_folder(result: TuneResult, out: Path) -> Path:
 
     settings = {k: v for k, v in result.settings.items() if k not in ("evaluations", "replayed", "date")}
     with atomic_folder(out) as tmp:
+        mark_output(tmp, "tune")
         (tmp / "gains.toml").write_text(gains_toml(result))
         write_history(result.rows, [k.name for k in KNOBS[result.controller]], tmp / "history.csv")
         (tmp / "progress.json").write_text(json.dumps(settings, indent=2, sort_keys=True))
