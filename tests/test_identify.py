@@ -102,7 +102,7 @@ def test_a_model_file_sets_what_the_controllers_predict_with(robot, tmp_path):
         others = [i for i, n in enumerate(model.names) if n not in values]
         assert np.array_equal(th[others], model.theta_value[others])
     (tmp_path / "bad.toml").write_text("[values]\nmu = 'x'\n")
-    with pytest.raises(ScenarioError, match="not a number"):
+    with pytest.raises(ScenarioError, match="is not a finite number"):
         load_scenario("circle-disturbance", [f"model.file={tmp_path / 'bad.toml'}"]).model.values()
 
 

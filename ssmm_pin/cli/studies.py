@@ -14,13 +14,14 @@ from ssmm_pin.files import remove_output
 
 
 def _check_points(spec, robot) -> None:
-    """Every point of the sweep loaded and checked (:func:`~ssmm_pin.experiments.checks.check_inputs`)
-    before any run: a bad value fails the command, not its rows."""
+    """Every point of the sweep loaded and checked (:func:`~ssmm_pin.experiments.checks.check_inputs`,
+    but the arm square's reach: an unreachable one is a row of its own) before any run: a bad
+    value fails the command, not its rows."""
     from ssmm_pin.experiments.checks import check_inputs
     from ssmm_pin.experiments.sweep.points import point_scenario
 
-    for i, point in enumerate(spec.points()):
-        check_inputs(point_scenario(spec, point), robot, [point["controller"]], reference=i == 0)
+    for point in spec.points():
+        check_inputs(point_scenario(spec, point), robot, [point["controller"]], reference=False)
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
@@ -40,7 +41,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     )
     out = out_folder(args, f"sweep-{Path(args.scenario).stem}", "sweep", resume=lambda f: resumes(f, spec))
     _check_points(spec, load_robot(arm=getattr(args, "arm", None)))
-    if args.overwrite and not resumes(out, spec):
+    if args.overwrite:
         remove_output(out)
     rows = sweep(spec, out, workers=args.workers, scheduler=args.scheduler, dask_local=args.dask_local)
     failed = sum(r["status"] != "ok" for r in rows)

@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from ssmm_pin.control.nmpc.params import check_problem_size
+from ssmm_pin.errors import ModelValuesError
 from ssmm_pin.experiments.runner import check_world
 
 
@@ -24,12 +25,27 @@ def check_inputs(scenario, robot, controllers: Sequence[str], reference: bool = 
             joints on MuJoCo), or the model file is missing or not a model file.
         ControllerError: the NMPC's horizon would not fit in memory (the estimate and the limit
             in the message).
+        ModelValuesError: the model file names a parameter the robot's prediction model does not
+            have.
         UnreachableTargetError: the arm square is out of the arm's reach.
     """
     check_world(scenario, robot)
     predicting = [c for c in controllers if c != "pid"]
     if predicting:
         check_problem_size(scenario.control, robot.nq + robot.nv, robot.nu)
-        scenario.model.values()  # the model file read and checked
+        _check_model_file(scenario, robot)
     if reference:
         scenario.build_reference(robot)
+
+
+def _check_model_file(scenario, robot) -> None:
+    """The model file read, and its names checked against the robot's prediction model."""
+    values = scenario.model.values()
+    if not values:
+        return
+    from ssmm_pin.dynamics.prediction import NominalModel, NominalModelParams
+
+    try:
+        NominalModel(robot, NominalModelParams(dt=scenario.timing.control_period), values=values)
+    except ModelValuesError as exc:
+        raise ModelValuesError(f"model.file {scenario.model.file}: {exc}") from None

@@ -27,6 +27,10 @@ ENGINES = ("pinocchio", "mujoco")
 WEIGHTS = ("q_pos", "q_vel", "q_u", "p_n", "p_n_vel")
 
 
+#: The path's lengths and times, each > 0, and their units.
+_PATH_UNITS = {"radius": "m", "speed": "m/s", "length": "m", "width": "m", "period": "s", "side": "m", "turn_time": "s"}
+
+
 @dataclass(frozen=True)
 class PathSpec:
     """The base's path.
@@ -55,6 +59,9 @@ class PathSpec:
     def __post_init__(self):
         if self.kind not in ("circle", "lemniscate", "square"):
             raise ScenarioError(f"path.kind: unknown path '{self.kind}' (valid: circle, lemniscate, square)")
+        for name, unit in _PATH_UNITS.items():
+            if not getattr(self, name) > 0:
+                raise ScenarioError(f"path.{name}: must be > 0 {unit}, got {getattr(self, name)}")
 
     def build(self):
         from ssmm_pin.reference import Circle, Lemniscate, SquarePath

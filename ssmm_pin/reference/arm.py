@@ -191,12 +191,13 @@ class ArmReference:
         try:
             return cls._solved(robot, square, duration)
         except UnreachableTargetError as exc:
+            keys = f"arm.center = {list(square.center)} m, arm.width = {square.width} m, arm.height = {square.height} m"
             center = reachable_center(robot, square)
             if center is None:
-                raise
+                raise UnreachableTargetError(f"the arm square ({keys}): {exc}") from exc
             error = UnreachableTargetError(
-                f"{exc}; this arm reaches the same square centred at {list(center)} m from its shoulder "
-                f"(base frame): set arm.center = {list(center)}"
+                f"the arm square ({keys}): {exc}; this arm reaches the same square centred at {list(center)} m "
+                f"from its shoulder (base frame): set arm.center = {list(center)}"
             )
             error.center = center
             raise error from exc

@@ -1,0 +1,446 @@
+"""Nothing a user had is lost, and every input is checked before any work: ``--out`` of every
+command, NaN and inf, durations, the NMPC's size, model files; and a fuzz pass of ``--set`` over
+every scenario key."""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import json
+import os
+import resource
+import stat
+import subprocess
+import sys
+import typing
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, example, given, settings
+from hypothesis import strategies as st
+
+from ssmm_pin.cli import main
+from ssmm_pin.errors import ControllerError, OutputFolderError, ScenarioError
+from ssmm_pin.experiments import Result, load_scenario
+from ssmm_pin.files import MARKER, atomic_folder, output_file, output_folder
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _user_folder(path: Path) -> Path:
+    """A folder of a user's files: ``notes.txt`` and ``sub/data.csv``."""
+    (path / "sub").mkdir(parents=True)
+    (path / "notes.txt").write_text("my notes\n")
+    (path / "sub" / "data.csv").write_text("a,b\n1,2\n")
+    return path
+
+
+def _intact(path: Path) -> bool:
+    return (path / "notes.txt").read_text() == "my notes\n" and (path / "sub" / "data.csv").read_text() == "a,b\n1,2\n"
+
+
+#: Every command that takes ``--out``, cut short (each is refused before it runs anything).
+COMMANDS = {
+    "run": ["run", "circle-disturbance", "--controller", "pid", "--duration", "0.2"],
+    "compare": ["compare", "circle-disturbance", "--duration", "0.2"],
+    "demo": ["demo", "--duration", "0.2"],
+    "sweep": [
+        "sweep",
+        "circle-disturbance",
+        "--controller",
+        "pid",
+        "--vary",
+        "terrain.mu=0.5:0.7:2",
+        "--duration",
+        "0.2",
+    ],
+    "tune": [
+        "tune",
+        "circle-disturbance",
+        "--controller",
+        "pid",
+        "--budget",
+        "1",
+        "--conditions",
+        "1",
+        "--duration",
+        "0.2",
+    ],
+    "identify": ["identify", "--excite", "--excite-duration", "0.2"],
+}
+
+
+@pytest.fixture()
+def no_runs(monkeypatch, tmp_path):
+    """Fail the test if a closed loop starts (in ``tmp_path``: a default ``runs/`` would go there)."""
+    from ssmm_pin.experiments import runner
+
+    monkeypatch.chdir(tmp_path)
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("a run started")
+
+    monkeypatch.setattr(runner._ClosedLoop, "run", refuse)
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+@pytest.mark.parametrize("target", ["folder of user files", "user file"])
+def test_a_users_files_survive_every_command_that_takes_out(command, target, tmp_path, capsys, no_runs):
+    if target == "user file":
+        out = tmp_path / "notes.txt"
+        out.write_text("my notes\n")
+    else:
+        out = _user_folder(tmp_path / "mine")
+    rc = main([*COMMANDS[command], "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "OutputFolderError" in err and str(out) in err and "Traceback" not in err, err
+    assert out.read_text() == "my notes\n" if target == "user file" else _intact(out)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [out.name]  # nothing beside it, nothing hidden
+
+
+def test_overwrite_never_replaces_a_users_folder(tmp_path, capsys, no_runs):
+    out = _user_folder(tmp_path / "mine")
+    assert main([*COMMANDS["run"], "--out", str(out), "--overwrite"]) == 2
+    assert _intact(out) and "not ssmm-pin's output" in capsys.readouterr().err
+
+
+def test_an_empty_folder_is_a_fine_out(tmp_path):
+    (tmp_path / "empty").mkdir()
+    assert output_folder(tmp_path / "empty", "run") == tmp_path / "empty"
+
+
+def _mu(folder: Path) -> float:
+    """The friction coefficient the run in ``folder`` had under its wheels."""
+    return float(np.unique(Result.load(folder)["mu"])[0])
+
+
+def test_an_earlier_output_goes_to_the_next_free_name_unless_overwrite(tmp_path, capsys):
+    earlier = tmp_path / "out"
+    earlier.mkdir()
+    (earlier / MARKER).write_text("comparison\n")
+    (tmp_path / "out.1").mkdir()  # empty: free
+    assert output_folder(earlier, "comparison") == tmp_path / "out.1"
+    assert f"{earlier} holds an earlier comparison: writing to {earlier}.1" in capsys.readouterr().err
+    (tmp_path / "out.1" / "x").write_text("")
+    assert output_folder(earlier, "comparison") == tmp_path / "out.2"
+    assert output_folder(earlier, "comparison", overwrite=True) == earlier
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "out.1"]
+
+
+@pytest.mark.slow
+def test_an_earlier_run_goes_to_the_next_free_name_and_overwrite_replaces_it(tmp_path, capsys):
+    out = tmp_path / "run"
+    for mu, extra in ((0.5, []), (0.6, []), (0.4, ["--overwrite"])):
+        assert main([*COMMANDS["run"], "--set", f"terrain.mu={mu}", "--out", str(out), *extra]) == 0
+    err = capsys.readouterr().err
+    assert f"writing to {out}.1" in err
+    assert _mu(out) == 0.4 and _mu(tmp_path / "run.1") == 0.6  # the second run kept, the first replaced
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run", "run.1"]  # no hidden leftovers
+    assert (out / MARKER).read_text().strip() == "run"
+    made = tmp_path / "made"
+    made.mkdir()
+    assert stat.S_IMODE(out.stat().st_mode) == stat.S_IMODE(made.stat().st_mode)  # the umask's mode, as mkdir
+
+
+@pytest.mark.slow
+def test_demo_twice_keeps_the_first_comparison(tmp_path, capsys):
+    out = tmp_path / "demo"
+    for _ in range(2):
+        assert main(["demo", "--duration", "0.2", "--out", str(out)]) == 0
+    assert f"writing to {out}.1" in capsys.readouterr().err
+    for folder in (out, tmp_path / "demo.1"):
+        assert (folder / "report.md").is_file() and Result.load(folder / "rnmpc").metrics["steps"] == 4
+        assert (folder / MARKER).read_text().strip() == "comparison"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["demo", "demo.1"]
+
+
+def test_save_and_atomic_folder_never_rename_a_users_folder_away(tmp_path):
+    mine = _user_folder(tmp_path / "mine")
+    plain = tmp_path / "plain"
+    plain.write_text("x")
+    for target in (mine, plain):
+        with pytest.raises(OutputFolderError, match=str(target)):
+            Result(series={"t": np.zeros(1)}, metrics={}, metadata={}).save(target)
+        with pytest.raises(OutputFolderError), atomic_folder(target) as tmp:
+            (tmp / "new.txt").write_text("new")
+    assert _intact(mine) and plain.read_text() == "x"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine", "plain"]  # no hidden .mine-PID-...-old
+
+
+def test_a_sweep_goes_on_in_its_own_folder_and_another_spec_goes_beside(tmp_path):
+    from ssmm_pin.experiments.sweep import SweepSpec, resumes
+
+    spec = SweepSpec(scenario="circle-disturbance", controllers=("pid",), vary={"terrain.mu": (0.5, 0.7, 2)})
+    other = dataclasses.replace(spec, seed=1, samples=2)
+    folder = tmp_path / "sweep"
+    folder.mkdir()
+    (folder / MARKER).write_text("sweep\n")
+    (folder / "sweep.json").write_text(json.dumps(spec.as_dict()))
+    assert resumes(folder, spec) and not resumes(folder, other)
+    assert output_folder(folder, "sweep", resume=lambda f: resumes(f, spec)) == folder
+    assert output_folder(folder, "sweep", resume=lambda f: resumes(f, other)) == tmp_path / "sweep.1"
+    assert output_folder(folder, "sweep", overwrite=True, resume=lambda f: resumes(f, other)) == folder
+
+
+def test_identify_keeps_a_users_file_and_an_earlier_model_file(tmp_path):
+    from ssmm_pin.experiments.identify.model_file import HEADER, is_model_file
+
+    mine = tmp_path / "model.toml"
+    mine.write_text("[values]\nmine = 1.0\n")
+    with pytest.raises(OutputFolderError, match="not one ssmm-pin wrote"):
+        output_file(mine, is_model_file, companions=(".png",))
+    ours = tmp_path / "fit.toml"
+    ours.write_text(HEADER + "\n[values]\nx = 1.0\n")
+    (tmp_path / "fit.1.png").write_text("a user's figure")  # taken: the next free name skips it
+    assert output_file(ours, is_model_file, companions=(".png",)) == tmp_path / "fit.2.toml"
+    assert output_file(ours, is_model_file, overwrite=True, companions=(".png",)) == ours
+    (tmp_path / "new.png").write_text("a user's figure")
+    with pytest.raises(OutputFolderError, match="new.png exists"):
+        output_file(tmp_path / "new.toml", is_model_file, companions=(".png",))
+
+
+def _read_only(folder: Path) -> bool:
+    """Make ``folder`` read-only (``chattr +i`` for root, who ignores permissions); whether it is."""
+    if os.geteuid() == 0:
+        subprocess.run(["chattr", "+i", str(folder)], check=False, capture_output=True)
+    else:
+        folder.chmod(0o555)
+    try:
+        (folder / "probe").mkdir()
+    except OSError:
+        return True
+    (folder / "probe").rmdir()
+    return False
+
+
+def _writable(folder: Path) -> None:
+    if os.geteuid() == 0:
+        subprocess.run(["chattr", "-i", str(folder)], check=False, capture_output=True)
+    folder.chmod(0o755)
+
+
+def test_an_unwritable_out_is_refused_before_the_run(tmp_path, capsys, no_runs):
+    parent = tmp_path / "ro"
+    parent.mkdir()
+    if not _read_only(parent):
+        _writable(parent)
+        pytest.skip("no way to make a read-only folder here (chattr +i or permissions)")
+    try:
+        for command in ("run", "sweep"):
+            rc = main([*COMMANDS[command], "--out", str(parent / "out")])
+            err = capsys.readouterr().err
+            assert rc == 2 and "cannot write in" in err and str(parent) in err, err
+    finally:
+        _writable(parent)
+    assert list(parent.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    "override, named",
+    [
+        ("disturbance.angular_amplitude=nan", "disturbance.angular_amplitude: expected a finite number, got nan"),
+        ("terrain.mu=inf", "terrain.mu: expected a finite number, got inf"),
+        ("control.q_pos=[1.0, 2.0, nan]", "control.q_pos[2]: expected a finite number, got nan"),
+        ("control.rti_step_tol=nan", "control.rti_step_tol: expected a finite number, or inf"),
+        ("control.error_penalty=-inf", "control.error_penalty: expected a finite number, or inf (a hard row)"),
+    ],
+)
+def test_nan_and_inf_are_refused_with_the_key_and_value(override, named, capsys, no_runs):
+    assert main([*COMMANDS["run"], "--set", override]) == 2
+    err = capsys.readouterr().err
+    assert named in err and "Traceback" not in err
+
+
+def test_inf_is_a_value_only_where_it_means_something():
+    scen = load_scenario("circle-disturbance", ["control.error_penalty=inf", "control.rti_step_tol=inf"])
+    assert scen.control.error_penalty == scen.control.rti_step_tol == float("inf")
+
+
+@pytest.mark.parametrize("duration", ["1e-9", "0.02", "0.049"])
+def test_a_duration_shorter_than_one_control_period_is_refused(duration, capsys, no_runs):
+    assert main([*COMMANDS["run"][:-2], "--duration", duration]) == 2
+    err = capsys.readouterr().err
+    assert "shorter than one control period" in err and "Traceback" not in err
+
+
+def test_a_horizon_too_large_for_the_memory_is_refused_with_its_estimate(tmp_path, capsys, no_runs, monkeypatch):
+    from ssmm_pin.control.nmpc import controller
+
+    monkeypatch.setattr(controller, "Ocp", None)  # nothing of the NMPC may be built
+    out = tmp_path / "out"
+    assert main(["run", "circle-disturbance", "--set", "control.horizon=5000", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "ControllerError: control.horizon: 5000 intervals for 13 states and 5 inputs" in err
+    assert "would need about 208 GB" in err and "more than the limit of" in err and not out.exists()
+
+
+def test_the_limit_is_the_estimate_against_the_given_memory():
+    from ssmm_pin.control.nmpc.params import NmpcParams, check_problem_size, problem_bytes
+
+    check_problem_size(NmpcParams(horizon=20), 13, 5, limit=1e9)
+    with pytest.raises(ControllerError, match=r"longest horizon here is (\d+)") as info:
+        check_problem_size(NmpcParams(horizon=400), 13, 5, limit=1e9)
+    longest = int(info.value.args[0].rsplit(" ", 1)[1])
+    assert problem_bytes(longest, 13, 5) <= 1e9 < problem_bytes(longest + 1, 13, 5)
+
+
+MEASURE = """
+import resource, sys
+from ssmm_pin import load_robot
+from ssmm_pin.control.nmpc import NmpcController, NmpcParams
+robot = load_robot()
+before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+NmpcController(robot, NmpcParams(horizon=int(sys.argv[1]), codegen=False))
+print((resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) * 1024)
+"""
+
+
+@pytest.mark.slow
+def test_the_memory_estimate_is_above_what_building_the_nmpc_takes():
+    from ssmm_pin.control.nmpc.params import problem_bytes
+
+    for horizon in (160, 320):  # above the import's own peak
+        used = int(
+            subprocess.run(
+                [sys.executable, "-c", MEASURE, str(horizon)], capture_output=True, text=True, check=True
+            ).stdout
+        )
+        assert used < problem_bytes(horizon, 13, 5) < 4 * used + 64e6, (horizon, used)
+
+
+@pytest.mark.parametrize(
+    "content, named",
+    [
+        (b"\x00\x01\xff\xfe not text", "not a text file"),
+        (b"values = 3\n", "no [values] table"),
+        (b"[values]\n[values.x]\ny = 1\n", "[values] x = {'y': 1} is not a finite number"),
+        (b'[values]\n"ground.mu" = nan\n', "[values] ground.mu = nan is not a finite number"),
+        (b"[values]\nnot_a_parameter = 1.0\n", "'not_a_parameter' is not a parameter of this robot's prediction model"),
+        (b"[values\n", "not a readable TOML file"),
+    ],
+)
+def test_a_bad_model_file_exits_2_with_the_file_named(content, named, tmp_path, capsys, no_runs):
+    path = tmp_path / "model.toml"
+    path.write_bytes(content)
+    assert main(["run", "circle-disturbance", "--set", f"model.file={path}", "--check"]) == 2
+    err = capsys.readouterr().err
+    assert f"model.file {path}: " in err and named in err and "Traceback" not in err, err
+
+
+def test_check_runs_nothing_and_says_so(tmp_path, capsys, no_runs):
+    assert main(["compare", "circle-disturbance", "--check", "--out", str(tmp_path / "c")]) == 0
+    assert "nothing was run" in capsys.readouterr().out and not (tmp_path / "c").exists()
+
+
+# ---------------------------------------------------------------- the fuzz pass over every key
+
+
+def _scenario_keys() -> list[tuple[str, type, object]]:
+    """Every key of a scenario file as (key path, its type hint, a valid value of the table it is
+    in), from the dataclasses as scripts/gen_key_reference.py enumerates them."""
+    spec = importlib.util.spec_from_file_location("gen_key_reference", ROOT / "scripts" / "gen_key_reference.py")
+    gen = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(gen)
+    from ssmm_pin.experiments.config import element_types, keys
+
+    out = []
+    for path, heading, cls in gen.tables():
+        hints = typing.get_type_hints(cls)
+        for name in keys(cls):
+            hint, args = hints[name], element_types(hints[name])
+            if dataclasses.is_dataclass(hint) or (args and dataclasses.is_dataclass(args[0])):
+                continue  # a table of its own: its keys are listed with it
+            out.append((f"{path}.{name}" if path else name, hint, heading))
+    return out
+
+
+KEYS = _scenario_keys()
+#: Values a user might type, as TOML text after ``KEY=`` (a bare word is read as a string).
+SPECIAL = [
+    "nan", "inf", "-inf", "+nan", "1e309", "-1e309", "1e300", "-1e300", "1e-300", "0", "-0.0", "-1", "-1.5",
+    "9223372036854775807", "-9223372036854775808", "123456789012345678901234567890", "''", "", " ", "[]",
+    "[nan]", "[1e300, 1e300, 1e300]", "[-1, -1, -1]", "[1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11]", "true", "false",
+    "{}", "{a = 1}", "'☃ 🤖 ü'", "ünïcödé", "'\\u0000'", "[[1]]", "'nan'", "0x10", "1979-05-27",
+]  # fmt: skip
+VALUES = st.one_of(
+    st.sampled_from(SPECIAL),
+    st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.integers(min_value=-(2**70), max_value=2**70).map(str),
+    st.lists(st.floats(allow_nan=True, allow_infinity=True).map(repr), max_size=6).map(lambda v: f"[{', '.join(v)}]"),
+    st.text(max_size=12),
+)
+#: Patches are an array of tables: each of their keys is set in a patch that is valid otherwise.
+PATCH = {"name": "'p'", "surface": "'custom'", "center": "[0.0, 0.0]", "size": "[1.0, 1.0]", "mu": "0.5"}
+
+
+def _override(key: str, raw: str) -> tuple[str, str]:
+    """The ``--set`` text for ``key`` = ``raw`` and the key path the error must name."""
+    if key.startswith("terrain.patches."):
+        field = key.rsplit(".", 1)[1]
+        table = ", ".join(f"{k} = {raw if k == field else v}" for k, v in PATCH.items())
+        return f"terrain.patches=[{{{table}}}]", "terrain.patches"
+    return f"{key}={raw}", key
+
+
+def _names(message: str, key: str) -> bool:
+    """Whether ``message`` names ``key``: its path, or its table's path and its name."""
+    table, _, name = key.rpartition(".")
+    return key in message or (name in message and (not table or table in message))
+
+
+@pytest.fixture(scope="module")
+def quick_reach():
+    """The arm square's refusal without its slow search for a centre the arm would reach (the
+    search is tests/test_arms.py's)."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr("ssmm_pin.reference.arm.reachable_center", lambda robot, square, seed=0: None)
+        yield
+
+
+@pytest.mark.slow  # each key's 15 examples take about 0.3 s: all of them, about 40 s
+@pytest.mark.parametrize("key", [k for k, *_ in KEYS])
+@settings(max_examples=8, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(raw=VALUES)
+@example(raw="nan")  # each kind for every key, and 8 drawn values on top
+@example(raw="-inf")
+@example(raw="1e300")
+@example(raw="-1")
+@example(raw="")
+@example(raw="'☃ ü'")
+@example(raw="[true, 'x']")
+def test_fuzz_every_scenario_key_is_refused_with_its_name_or_accepted(key, raw, tmp_path, capsys, quick_reach):
+    """``ssmm-pin run --check`` with ``--set KEY=VALUE``: exit 2 with a message naming the key,
+    or 0 (a valid value: the inputs checked, nothing run); never a traceback, and within bounded
+    memory (no value makes the check allocate a problem)."""
+    override, named = _override(key, raw)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    rc = main(
+        [
+            "run",
+            "circle-disturbance",
+            "--controller",
+            "rnmpc",
+            "--set",
+            override,
+            "--check",
+            "--out",
+            str(tmp_path / "o"),
+        ]
+    )
+    err = capsys.readouterr().err
+    assert rc in (0, 2), (override, rc, err)
+    assert "Traceback" not in err
+    if rc == 2:
+        assert err.startswith("ssmm-pin: error: ") and _names(err, named), (override, err)
+    else:
+        load_scenario("circle-disturbance", [override])  # accepted: a valid scenario
+    assert (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) * 1024 < 1e9
+    assert not (tmp_path / "o").exists()
+
+
+def test_the_fuzz_covers_every_key_of_the_reference():
+    reference = (ROOT / "docs" / "reference" / "scenario-keys.md").read_text()
+    assert len(KEYS) > 100 and all(f"| `{key.rsplit('.', 1)[-1]}` |" in reference for key, *_ in KEYS)
+    with pytest.raises(ScenarioError):
+        load_scenario("circle-disturbance", [_override("terrain.patches.mu", "nan")[0]])
