@@ -286,27 +286,32 @@ def test_the_limit_is_the_estimate_against_the_given_memory():
 
 
 MEASURE = """
-import resource, sys
+import sys
 from ssmm_pin import load_robot
 from ssmm_pin.control.nmpc import NmpcController, NmpcParams
+
+def status(key):
+    return int(next(line for line in open("/proc/self/status") if line.startswith(key)).split()[1]) * 1024
+
 robot = load_robot()
-before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+NmpcController(robot, NmpcParams(horizon=10, codegen=False))  # everything but the horizon's graphs loaded
+before = status("VmRSS:")
+open("/proc/self/clear_refs", "w").write("5")  # the peak (VmHWM) restarts from here
 NmpcController(robot, NmpcParams(horizon=int(sys.argv[1]), codegen=False))
-print((resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) * 1024)
+print(status("VmHWM:") - before)
 """
 
 
 @pytest.mark.slow
 def test_the_memory_estimate_is_above_what_building_the_nmpc_takes():
+    """Beyond what a horizon of 10 needs, building the NMPC takes less memory than the estimate
+    says (and more than a quarter of it: conservative, not absurd)."""
     from ssmm_pin.control.nmpc.params import problem_bytes
 
-    for horizon in (160, 320):  # above the import's own peak
-        used = int(
-            subprocess.run(
-                [sys.executable, "-c", MEASURE, str(horizon)], capture_output=True, text=True, check=True
-            ).stdout
-        )
-        assert used < problem_bytes(horizon, 13, 5) < 4 * used + 64e6, (horizon, used)
+    for horizon in (160, 320):
+        done = subprocess.run([sys.executable, "-c", MEASURE, str(horizon)], capture_output=True, text=True, check=True)
+        used, estimated = int(done.stdout), problem_bytes(horizon, 13, 5) - problem_bytes(10, 13, 5)
+        assert used < estimated < 4 * used, (horizon, used, estimated)
 
 
 @pytest.mark.parametrize(
