@@ -168,6 +168,35 @@ def test_save_and_atomic_folder_never_rename_a_users_folder_away(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["mine", "plain"]  # no hidden .mine-PID-...-old
 
 
+def test_a_run_folder_gets_the_mode_mkdir_gives(tmp_path):
+    folder = Result(series={"t": np.zeros(1)}, metrics={}, metadata={}).save(tmp_path / "run")
+    (tmp_path / "made").mkdir()
+    assert stat.S_IMODE(folder.stat().st_mode) == stat.S_IMODE((tmp_path / "made").stat().st_mode)
+
+
+def test_a_sweep_grid_has_its_values_as_given():
+    from ssmm_pin.experiments.sweep import SweepSpec
+
+    spec = SweepSpec(scenario="circle-disturbance", controllers=("pid",), vary={"terrain.mu": (0.3, 0.9, 5)})
+    assert [p["values"]["terrain.mu"] for p in spec.points()] == [0.3, 0.45, 0.6, 0.75, 0.9]  # not 0.6000000000000001
+
+
+def test_an_error_names_its_key_once():
+    with pytest.raises(ScenarioError, match=r": terrain\.mu: must be a finite number > 0, got -1\.0$") as info:
+        load_scenario("circle-disturbance", ["terrain.mu=-1"])
+    assert "terrain: terrain" not in str(info.value)
+
+
+def test_an_interrupt_before_any_run_speaks_of_no_server(capsys, monkeypatch, tmp_path):
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("ssmm_pin.experiments.checks.check_inputs", interrupted)
+    assert main([*COMMANDS["run"], "--out", str(tmp_path / "r")]) == 130
+    err = capsys.readouterr().err
+    assert "interrupted" in err and "server" not in err and not (tmp_path / "r").exists()
+
+
 def test_a_sweep_goes_on_in_its_own_folder_and_another_spec_goes_beside(tmp_path):
     from ssmm_pin.experiments.sweep import SweepSpec, resumes
 
