@@ -300,7 +300,7 @@ def test_a_horizon_too_large_for_the_memory_is_refused_with_its_estimate(tmp_pat
     out = tmp_path / "out"
     assert main(["run", "circle-disturbance", "--set", "control.horizon=5000", "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert "ControllerError: control.horizon: 5000 intervals for 13 states and 5 inputs" in err
+    assert "ControllerError: control.horizon: 5000 intervals of 2 RK4 substeps for 13 states and 5 inputs" in err
     assert "would need about 208 GB" in err and "more than the limit of" in err and not out.exists()
 
 
@@ -311,7 +311,9 @@ def test_the_limit_is_the_estimate_against_the_given_memory():
     with pytest.raises(ControllerError, match=r"longest horizon here is (\d+)") as info:
         check_problem_size(NmpcParams(horizon=400), 13, 5, limit=1e9)
     longest = int(info.value.args[0].rsplit(" ", 1)[1])
-    assert problem_bytes(longest, 13, 5) <= 1e9 < problem_bytes(longest + 1, 13, 5)
+    assert problem_bytes(longest, 13, 5, 2) <= 1e9 < problem_bytes(longest + 1, 13, 5, 2)
+    with pytest.raises(ScenarioError, match=r"1 <= substeps <= 100; got .* substeps=1000000"):
+        load_scenario("circle-disturbance", ["control.substeps=1000000"])
 
 
 MEASURE = """
@@ -326,7 +328,7 @@ robot = load_robot()
 NmpcController(robot, NmpcParams(horizon=10, codegen=False))  # everything but the horizon's graphs loaded
 before = status("VmRSS:")
 open("/proc/self/clear_refs", "w").write("5")  # the peak (VmHWM) restarts from here
-NmpcController(robot, NmpcParams(horizon=int(sys.argv[1]), codegen=False))
+NmpcController(robot, NmpcParams(horizon=int(sys.argv[1]), substeps=int(sys.argv[2]), codegen=False))
 print(status("VmHWM:") - before)
 """
 
@@ -337,10 +339,11 @@ def test_the_memory_estimate_is_above_what_building_the_nmpc_takes():
     says (and more than a quarter of it: conservative, not absurd)."""
     from ssmm_pin.control.nmpc.params import problem_bytes
 
-    for horizon in (160, 320):
-        done = subprocess.run([sys.executable, "-c", MEASURE, str(horizon)], capture_output=True, text=True, check=True)
-        used, estimated = int(done.stdout), problem_bytes(horizon, 13, 5) - problem_bytes(10, 13, 5)
-        assert used < estimated < 4 * used, (horizon, used, estimated)
+    for horizon, substeps in ((160, 2), (320, 2), (20, 40)):
+        args = [sys.executable, "-c", MEASURE, str(horizon), str(substeps)]
+        used = int(subprocess.run(args, capture_output=True, text=True, check=True).stdout)
+        estimated = problem_bytes(horizon, 13, 5, substeps) - problem_bytes(10, 13, 5, 2)
+        assert used < estimated < 4 * used, (horizon, substeps, used, estimated)
 
 
 @pytest.mark.parametrize(

@@ -30,16 +30,25 @@ PASSIVITY_MODES = (False, "energy", "error")
 #: Memory the NMPC's construction takes per entry of the horizon's ``N^2 nx nu`` [bytes]: the
 #: condensed QP's ``N (N - 1) / 2`` blocks ``Gam_{j,i}`` of ``nx x nu`` and its dense rows, as
 #: CasADi graphs (measured peaks: 88 on the 3R arm at N = 640, 107 on the panda at N = 160;
-#: rounded up). The RK4 substeps, built once per stage, change it by less than 2 %.
+#: rounded up).
 BYTES_PER_HORIZON_ENTRY = 128
+#: Memory per RK4 substep and entry of ``nx^2 nu`` [bytes]: the prediction step and its
+#: sensitivities, built once (measured: 2.6 kB on the 3R arm and 2.7 kB on the panda at 50
+#: substeps; rounded up).
+BYTES_PER_SUBSTEP_ENTRY = 4096
+#: Most RK4 substeps per interval: 100 of the default 50 ms interval are 0.5 ms steps, finer than
+#: the plants' 1 ms; building them takes about 1 min and 1 GB on a 7-DoF arm.
+MAX_SUBSTEPS = 100
 #: The construction's memory at any horizon [bytes] (measured: 20 MB at N = 10 on the 3R arm).
 NMPC_BASE_BYTES = 64e6
 
 
-def problem_bytes(horizon: int, nx: int, nu: int) -> float:
+def problem_bytes(horizon: int, nx: int, nu: int, substeps: int = 1) -> float:
     """A conservative estimate of the peak memory of building the NMPC of ``horizon`` intervals
-    for ``nx`` states and ``nu`` inputs [bytes] (quadratic in the horizon: the condensed QP)."""
-    return NMPC_BASE_BYTES + BYTES_PER_HORIZON_ENTRY * float(horizon) ** 2 * nx * nu
+    of ``substeps`` RK4 steps for ``nx`` states and ``nu`` inputs [bytes]: quadratic in the
+    horizon (the condensed QP), linear in the substeps (the prediction step)."""
+    horizon_part = BYTES_PER_HORIZON_ENTRY * float(horizon) ** 2 * nx * nu
+    return NMPC_BASE_BYTES + horizon_part + BYTES_PER_SUBSTEP_ENTRY * float(substeps) * nx**2 * nu
 
 
 def check_problem_size(params: NmpcParams, nx: int, nu: int, limit: float | None = None) -> None:
@@ -51,14 +60,15 @@ def check_problem_size(params: NmpcParams, nx: int, nu: int, limit: float | None
             gives both and the longest horizon that fits.
     """
     limit = memory_limit() if limit is None else limit
-    need = problem_bytes(params.horizon, nx, nu)
+    need = problem_bytes(params.horizon, nx, nu, params.substeps)
     if need > limit:
-        longest = math.isqrt(int(max(limit - NMPC_BASE_BYTES, 0.0) / (BYTES_PER_HORIZON_ENTRY * nx * nu)))
+        room = limit - problem_bytes(0, nx, nu, params.substeps)
+        longest = math.isqrt(int(max(room, 0.0) / (BYTES_PER_HORIZON_ENTRY * nx * nu)))
         raise ControllerError(
-            f"control.horizon: {params.horizon} intervals for {nx} states and {nu} inputs would need about "
-            f"{need / 1e9:.3g} GB to build (the condensed QP grows as horizon^2 x states x inputs), more than "
-            f"the limit of {limit / 1e9:.3g} GB ({MEMORY_SHARE:.0%} of this machine's {memory_bytes() / 1e9:.3g} GB); "
-            f"the longest horizon here is {longest}"
+            f"control.horizon: {params.horizon} intervals of {params.substeps} RK4 substeps for {nx} states and "
+            f"{nu} inputs would need about {need / 1e9:.3g} GB to build (the condensed QP grows as horizon^2 x "
+            f"states x inputs), more than the limit of {limit / 1e9:.3g} GB ({MEMORY_SHARE:.0%} of this "
+            f"machine's {memory_bytes() / 1e9:.3g} GB); the longest horizon here is {longest}"
         )
 
 
@@ -200,8 +210,8 @@ class NmpcParams:
             raise ControllerError(
                 f"nmpc: need max_iter >= 1 and sqp_tol > 0; got max_iter={self.max_iter}, sqp_tol={self.sqp_tol}"
             )
-        if self.horizon < 1 or self.dt <= 0 or self.substeps < 1:
+        if self.horizon < 1 or self.dt <= 0 or not 1 <= self.substeps <= MAX_SUBSTEPS:
             raise ControllerError(
-                f"nmpc: need horizon >= 1, dt > 0 s, substeps >= 1; got horizon={self.horizon}, "
+                f"nmpc: need horizon >= 1, dt > 0 s, 1 <= substeps <= {MAX_SUBSTEPS}; got horizon={self.horizon}, "
                 f"dt={self.dt}, substeps={self.substeps}"
             )
