@@ -316,6 +316,23 @@ def test_the_limit_is_the_estimate_against_the_given_memory():
         load_scenario("circle-disturbance", ["control.substeps=1000000"])
 
 
+@pytest.mark.parametrize(
+    "override",
+    [
+        "control.max_iter=1001",
+        "control.rti_max_iter=51",
+        "control.passivity_soc=101",
+        "adrc.substeps=1001",
+        "control.substeps=101",
+    ],
+)
+def test_counts_that_would_let_a_step_run_away_have_a_top(override):
+    key, value = override.split("=")
+    with pytest.raises(ScenarioError, match=rf"{key.split('.')[1]}.*{value}"):
+        load_scenario("circle-disturbance", [override])
+    load_scenario("circle-disturbance", [f"{key}={int(value) - 1}"])  # the top itself is a value
+
+
 MEASURE = """
 import sys
 from ssmm_pin import load_robot

@@ -51,6 +51,11 @@ def fal(e, alpha: float, delta: float):
     return np.where(small, e / delta ** (1.0 - alpha), np.abs(e) ** alpha * np.sign(e))
 
 
+#: Most Euler sub-steps of the observer per control period: 1000 are 50 us steps of the default
+#: 50 ms period, each one a few NumPy operations in every control step.
+MAX_OBSERVER_SUBSTEPS = 1000
+
+
 @dataclass(frozen=True)
 class AdrcParams:
     """ADRC settings (base channels: heading, along-track; arm channels: joints).
@@ -118,8 +123,10 @@ class AdrcParams:
             ),
             unit_interval=("observer_alpha", "control_alpha"),
         )
-        if not isinstance(self.substeps, int):
-            raise ControllerError(f"AdrcParams.substeps: needs an integer >= 1, got {self.substeps!r}")
+        if not isinstance(self.substeps, int) or self.substeps > MAX_OBSERVER_SUBSTEPS:
+            raise ControllerError(
+                f"AdrcParams.substeps: needs an integer from 1 to {MAX_OBSERVER_SUBSTEPS}, got {self.substeps!r}"
+            )
 
 
 class AdrcCompensator:

@@ -39,6 +39,9 @@ BYTES_PER_SUBSTEP_ENTRY = 4096
 #: Most RK4 substeps per interval: 100 of the default 50 ms interval are 0.5 ms steps, finer than
 #: the plants' 1 ms; building them takes about 1 min and 1 GB on a 7-DoF arm.
 MAX_SUBSTEPS = 100
+#: The most of each count of iterations a control step may make (more would let one step run
+#: away): SQP iterations, RTI iterations, passivity corrections per QP.
+ITERATION_LIMITS = {"max_iter": 1000, "rti_max_iter": 50, "passivity_soc": 100}
 #: The construction's memory at any horizon [bytes] (measured: 20 MB at N = 10 on the 3R arm).
 NMPC_BASE_BYTES = 64e6
 
@@ -215,3 +218,6 @@ class NmpcParams:
                 f"nmpc: need horizon >= 1, dt > 0 s, 1 <= substeps <= {MAX_SUBSTEPS}; got horizon={self.horizon}, "
                 f"dt={self.dt}, substeps={self.substeps}"
             )
+        for name, most in ITERATION_LIMITS.items():  # each one's work is done in every control step
+            if getattr(self, name) > most:
+                raise ControllerError(f"nmpc.{name}: at most {most}, got {getattr(self, name)}")
