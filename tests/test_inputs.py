@@ -229,6 +229,12 @@ def test_identify_keeps_a_users_file_and_an_earlier_model_file(tmp_path):
         output_file(tmp_path / "new.toml", is_model_file, companions=(".png",))
 
 
+def test_identify_excite_keeps_a_users_folder_where_its_logs_would_go(tmp_path, capsys, no_runs):
+    mine = _user_folder(tmp_path / "model-excitation" / "fit")
+    assert main([*COMMANDS["identify"], "--out", str(tmp_path / "model.toml")]) == 2
+    assert str(mine) in capsys.readouterr().err and _intact(mine)
+
+
 def _read_only(folder: Path) -> bool:
     """Make ``folder`` read-only (``chattr +i`` for root, who ignores permissions); whether it is."""
     if os.geteuid() == 0:

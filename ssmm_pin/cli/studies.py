@@ -10,7 +10,7 @@ from pathlib import Path
 
 from ssmm_pin.cli.common import GAINS_HELP, add_out, gains_and_sets, out_folder
 from ssmm_pin.errors import ScenarioError
-from ssmm_pin.files import remove_output
+from ssmm_pin.files import refuse_foreign, remove_output
 
 
 def _check_points(spec, robot) -> None:
@@ -97,13 +97,18 @@ def cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def excitation_folder(out: Path) -> Path:
+    """Where ``identify --excite --out OUT`` logs its excitation runs (``fit`` and ``holdout``)."""
+    return out.parent / f"{out.stem}-excitation"
+
+
 def _excitation_logs(args: argparse.Namespace, robot, out: Path) -> tuple[Path, Path]:
     """``--excite``: log an excitation run to fit and a held-out one of half its length."""
     from ssmm_pin.experiments import load_scenario
     from ssmm_pin.experiments.excitation import ExcitationParams, excite
 
     scen = load_scenario(args.scenario, args.set or [])
-    base = out.parent / f"{out.stem}-excitation"
+    base = excitation_folder(out)
     fit_params = ExcitationParams(duration=args.excite_duration, seed=0)
     held_params = ExcitationParams(duration=args.excite_duration / 2, seed=1)
     print(
@@ -122,6 +127,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from ssmm_pin.files import output_file
 
     out = output_file(args.out, is_model_file, overwrite=args.overwrite, companions=(".png",))
+    if args.excite:  # its run folders: a user's folder there is refused before the excitation runs
+        for log in ("fit", "holdout"):
+            refuse_foreign(excitation_folder(out) / log)
     robot = load_robot(arm=args.arm)
     folders, holdout = list(args.run_dir), list(args.holdout or [])
     if args.excite:
