@@ -388,6 +388,16 @@ def test_a_bad_model_file_exits_2_with_the_file_named(content, named, tmp_path, 
     assert f"model.file {path}: " in err and named in err and "Traceback" not in err, err
 
 
+@pytest.mark.parametrize("where", ["scenario", "--gains"])
+def test_a_binary_scenario_or_gains_file_exits_2_with_the_file_named(where, tmp_path, capsys, no_runs):
+    path = tmp_path / "bad.toml"
+    path.write_bytes(b"\x00\x01\xff\xfe not text")
+    args = [str(path)] if where == "scenario" else ["circle-disturbance", "--gains", str(path)]
+    assert main(["run", *args, "--check"]) == 2
+    err = capsys.readouterr().err
+    assert f"{path}: not a text file" in err and "Traceback" not in err
+
+
 def test_check_runs_nothing_and_says_so(tmp_path, capsys, no_runs):
     assert main(["compare", "circle-disturbance", "--check", "--out", str(tmp_path / "c")]) == 0
     assert "nothing was run" in capsys.readouterr().out and not (tmp_path / "c").exists()

@@ -56,6 +56,8 @@ def read_gains(path: str | Path) -> dict[str, dict]:
         data = tomllib.loads(path.read_text())
     except OSError as exc:
         raise ScenarioError(f"--gains {path}: cannot read it ({exc})") from exc
+    except UnicodeDecodeError:
+        raise ScenarioError(f"--gains {path}: not a text file (a gains file is TOML)") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"--gains {path}: not valid TOML ({exc})") from exc
     unknown = {k for k in data if k not in GAIN_SECTIONS and not k.startswith("tune")}

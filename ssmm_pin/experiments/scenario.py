@@ -254,6 +254,10 @@ def load_scenario(
         )
     try:
         data = tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read it ({exc})") from exc
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{path}: not a text file (a scenario is TOML)") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML ({exc})") from exc
     for gains_file in gains:

@@ -34,7 +34,12 @@ def resumes(folder: str | Path, spec: SweepSpec) -> bool:
     if output_kind(folder) != "sweep":
         return False
     recorded = folder / "sweep.json"
-    return not recorded.is_file() or json.loads(recorded.read_text()) == json.loads(json.dumps(spec.as_dict()))
+    if not recorded.is_file():
+        return True
+    try:
+        return json.loads(recorded.read_text()) == json.loads(json.dumps(spec.as_dict()))
+    except (OSError, ValueError):  # unreadable: another sweep's, for all we know
+        return False
 
 
 def _write_outputs(spec: SweepSpec, out: Path, table: Path, keys: list[str]) -> list[dict]:

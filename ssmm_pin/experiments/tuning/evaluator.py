@@ -43,8 +43,12 @@ def resumes(folder: str | Path, controller: str, training: TrainingSet, world: s
     if not marker.is_file():
         return False
     now = {"controller": controller, "evaluated_in": EVALUATED_BY[controller], "training": asdict(training)}
-    earlier, now = json.loads(marker.read_text()), json.loads(json.dumps({**now, "world": world}))
-    return all(earlier.get(k) == now.get(k) for k in REPLAY_KEYS)
+    try:
+        earlier = json.loads(marker.read_text())
+    except (OSError, ValueError):  # unreadable: another tune's, for all we know
+        return False
+    now = json.loads(json.dumps({**now, "world": world}))
+    return isinstance(earlier, dict) and all(earlier.get(k) == now.get(k) for k in REPLAY_KEYS)
 
 
 class Evaluator:
