@@ -67,7 +67,7 @@ COMMANDS = {
         "--duration",
         "0.2",
     ],
-    "identify": ["identify", "--excite", "--excite-duration", "0.2"],
+    "identify": ["identify", "--excite", "--excite-duration", "2"],
 }
 
 
@@ -233,6 +233,21 @@ def test_identify_excite_keeps_a_users_folder_where_its_logs_would_go(tmp_path, 
     mine = _user_folder(tmp_path / "model-excitation" / "fit")
     assert main([*COMMANDS["identify"], "--out", str(tmp_path / "model.toml")]) == 2
     assert str(mine) in capsys.readouterr().err and _intact(mine)
+
+
+@pytest.mark.parametrize(
+    "command, named",
+    [
+        (["sweep", "circle-disturbance", "--vary", "terrain.mu=0.5:0.7:2", "--samples", "0"], "--samples needs >= 1"),
+        (["sweep", "circle-disturbance", "--vary", "terrain.mu=0.5:0.7:2", "--workers", "0"], "--workers needs >= 1"),
+        (["sweep", "circle-disturbance", "--vary", "terrain.mu=nan:0.7:2"], "terrain.mu: expected a finite number"),
+        (["identify", "--excite", "--steps", "0", "--out", "m.toml"], "--steps and --stride need >= 1"),
+        (["identify", "--excite", "--excite-duration", "0.2", "--out", "m.toml"], "give at least 2 s"),
+    ],
+)
+def test_a_commands_own_options_are_checked_before_it_runs(command, named, capsys, no_runs):
+    assert main(command) == 2
+    assert named in capsys.readouterr().err
 
 
 def _read_only(folder: Path) -> bool:

@@ -30,6 +30,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     if not args.vary:
         raise ScenarioError("sweep: give at least one --vary KEY=LO:HI:N")
+    if args.workers < 1:
+        raise ScenarioError(f"sweep: --workers needs >= 1 processes, got {args.workers}")
     spec = SweepSpec(
         scenario=args.scenario,
         controllers=tuple(args.controller or ["pid", "nmpc", "rnmpc"]),
@@ -120,6 +122,28 @@ def _excitation_logs(args: argparse.Namespace, robot, out: Path) -> tuple[Path, 
     return base / "fit", base / "holdout"
 
 
+def _check_fit_options(args: argparse.Namespace) -> None:
+    """``--steps``, ``--stride`` and (with ``--excite``) a held-out excitation run long enough for
+    one rollout, checked before the excitation runs.
+
+    Raises:
+        ScenarioError: a count below 1, or an excitation too short to fit.
+    """
+    if args.steps < 1 or args.stride < 1:
+        raise ScenarioError(f"identify: --steps and --stride need >= 1 period, got {args.steps} and {args.stride}")
+    if args.excite:
+        from ssmm_pin.experiments import load_scenario
+
+        period = load_scenario(args.scenario, args.set or []).with_duration(args.excite_duration).timing.control_period
+        instants = int(round(args.excite_duration / 2 / period)) + 1
+        if instants < args.steps + 1:
+            shortest = 2 * args.steps * period
+            raise ScenarioError(
+                f"identify: --excite-duration {args.excite_duration:g} s: its held-out half logs {instants} control "
+                f"instants, a rollout of --steps {args.steps} needs {args.steps + 1}: give at least {shortest:g} s"
+            )
+
+
 def cmd_identify(args: argparse.Namespace) -> int:
     from ssmm_pin import load_robot
     from ssmm_pin.experiments.identify import identify, summary_markdown
@@ -130,6 +154,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     if args.excite:  # its run folders: a user's folder there is refused before the excitation runs
         for log in ("fit", "holdout"):
             refuse_foreign(excitation_folder(out) / log)
+    _check_fit_options(args)
     robot = load_robot(arm=args.arm)
     folders, holdout = list(args.run_dir), list(args.holdout or [])
     if args.excite:

@@ -54,6 +54,12 @@ class SweepSpec:
     duration: float | None = None
     overrides: tuple[str, ...] = ()
 
+    def __post_init__(self):
+        if self.samples is not None and self.samples < 1:
+            raise ScenarioError(f"sweep: --samples needs >= 1 draws, got {self.samples}")
+        if not self.controllers:
+            raise ScenarioError("sweep: give at least one controller")
+
     def _combinations(self, keys: list[str]) -> list[tuple[float, ...]]:
         """The varied values of each point, per controller: the grid, or the random draws."""
         if self.samples is None:
