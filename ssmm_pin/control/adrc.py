@@ -73,7 +73,7 @@ class AdrcParams:
         control_alpha: fal exponents (c1, c2) of the control law.
         control_delta: linear zone of the control law's fal.
         linear: use the linear ESO and control law (all exponents 1).
-        substeps: Euler sub-steps of the observer per control period.
+        substeps: Euler sub-steps of the observer per control period (1 to 1000).
         u_c_max: bound on ``|u_c|`` as a fraction of the input bounds.
 
     The default bandwidths and ``cross_track_gain`` are hand-placed (the shipped ``hand-tuned``

@@ -33,7 +33,7 @@ _PATH_UNITS = {"radius": "m", "speed": "m/s", "length": "m", "width": "m", "peri
 
 @dataclass(frozen=True)
 class PathSpec:
-    """The base's path.
+    """The base's path; every length and time is > 0.
 
     Attributes:
         kind: "circle" (radius, speed), "lemniscate" (length, width, period) or "square" (side,

@@ -95,7 +95,7 @@ class NmpcParams:
     Attributes:
         horizon: number of shooting intervals N.
         dt: interval length [s] (= the control period).
-        substeps: RK4 steps per interval of the prediction model.
+        substeps: RK4 steps per interval of the prediction model (1 to :data:`MAX_SUBSTEPS` = 100).
         solver: one of :data:`SOLVERS`.
         qp_solver: QP of "rti" and "sqp": ``"proxqp-dense"`` (default: states condensed out, the dense QP
             of N nu inputs solved on its predicted active set, else by proxsuite's ProxQP; see
@@ -125,17 +125,17 @@ class NmpcParams:
         friction_v_eps: smoothing of the nominal model's wheel-terrain friction [m/s].
         input_scaling: weigh ``q_u`` on inputs normalized by their bounds (default; Table 2's
             values in N and N m would outweigh metre-scale tracking errors).
-        max_iter: iteration limit of the converging solvers.
+        max_iter: iteration limit of the converging solvers (at most 1000).
         sqp_tol: "sqp" has converged when its step is below this, states as they are [m, rad,
             m/s, rad/s], inputs over their bounds.
-        passivity_soc: second-order corrections of the passivity rows per QP of the condensed
+        passivity_soc: second-order corrections (at most 100) of the passivity rows per QP of the condensed
             "rti" and "sqp" (0: none). After a QP step in which a passivity row is active, its
             bound is shifted by the row's linearization error at the new plan (the nonlinear row
             minus its linear model along the step) and the QP re-solved with the same matrices,
             up to this many times. The shift is zero at a converged plan: the problem is unchanged.
             Without it the RTI's input chatters under disturbance (the rows are concave in u; their
             tangent cuts off the optimum: see docs/design/rti.md).
-        rti_max_iter: SQP iterations of "rti" in one control step: a further iteration (from the
+        rti_max_iter: SQP iterations of "rti" in one control step (at most 50): a further iteration (from the
             last one's plan, re-linearized) only while the passivity corrections of the last one
             did not settle within ``passivity_soc``, or its step was larger than
             ``rti_step_tol``; 1 gives the plain real-time iteration.
