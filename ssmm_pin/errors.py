@@ -17,12 +17,15 @@ __all__ = [
     "CompilationError",
     "CompilerInterrupted",
     "ControllerError",
+    "ControllerFactoryError",
+    "ControllerNotFoundError",
     "EXIT_ENVIRONMENT",
     "EXIT_RUN_FAILED",
     "EXIT_USAGE",
     "FrameNotFoundError",
     "IdentificationError",
     "InertiaError",
+    "InfeasibleTrajectoryError",
     "JointNotFoundError",
     "LogNotFiniteError",
     "LogTooShortError",
@@ -37,6 +40,7 @@ __all__ = [
     "ScenarioError",
     "SimulationError",
     "SsmmError",
+    "StepTimingWarning",
     "SymbolicBackendError",
     "TrajectoryError",
     "UnreachableTargetError",
@@ -157,8 +161,29 @@ class UnreachableTargetError(TrajectoryError):
     center: tuple[float, float, float] | None = None
 
 
+class InfeasibleTrajectoryError(TrajectoryError):
+    """A trajectory asks for more than the robot can do: a speed beyond its joints' velocity
+    limits or an input beyond its bounds; the message names the first offending sample."""
+
+
 class ControllerError(SsmmError):
     """A controller is misconfigured."""
+
+
+class ControllerNotFoundError(ControllerError):
+    """A controller name that is neither shipped, nor installed (entry point group
+    ``ssmm_pin.controllers``), nor an importable ``module:factory``; the message lists the valid
+    names."""
+
+
+class ControllerFactoryError(ControllerError):
+    """A controller's factory failed, or returned something that is not a
+    :class:`~ssmm_pin.control.Controller`."""
+
+
+class StepTimingWarning(UserWarning):
+    """A controller's ``step`` was called at a time that does not advance by its period (the
+    rate its prediction and its observers assume)."""
 
 
 class RunAborted(SsmmError):

@@ -23,15 +23,18 @@ PACKAGE = Path(ssmm_pin.__file__).parent
 #: matching prefix places a module.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("errors", "paper", "files", "angles"),  # imports nothing of the package
-    ("model", ""),  # URDF -> Robot; the package exports the errors, Robot and load_robot
+    ("model",),  # URDF -> Robot
     # Pinocchio's algorithms as CasADi functions and the prediction model, with the wheel-terrain
     # contact law they share with the plants
     ("dynamics", "plant.contact"),
     ("plant", "reference"),  # what the world does; the references to track
-    ("control",),
+    # the controllers; make_controller reads the shipped gains files (experiments.gains: data)
+    ("control", "experiments.gains"),
     ("viz",),  # figures and 3D views: they draw results, they import no experiment
     ("experiments",),  # runs, comparisons, sweeps, tunes (they write figures through viz)
-    ("cli", "__main__"),  # the command line (``python -m ssmm_pin`` runs it)
+    # the command line (``python -m ssmm_pin`` runs it); the package, which hands out what a user
+    # calls from every layer (loaded on first use: ``import ssmm_pin`` loads the model only)
+    ("cli", "__main__", ""),
 )
 
 

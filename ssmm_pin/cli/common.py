@@ -13,6 +13,9 @@ if TYPE_CHECKING:
 
 from ssmm_pin.errors import EXIT_RUN_FAILED
 
+CONTROLLER_HELP = (
+    "pid, nmpc, rnmpc, ofnmpc, an installed controller (see `ssmm-pin info`) or your own as module:factory"
+)
 GAINS_HELP = "a gains file ([pid] / [adrc] tables, e.g. from `ssmm-pin tune`) over the scenario's (repeatable)"
 
 

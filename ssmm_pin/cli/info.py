@@ -31,6 +31,7 @@ def cmd_info(args: argparse.Namespace) -> int:
         print(
             f"gains on the {engine} world (unless --gains or the scenario says otherwise): {name} ({available_gains()[name]})"
         )
+    print_controllers()
     sym = SymbolicDynamics.for_robot(robot)
     print(f"symbolic functions cached in: {sym.cache_dir}")
     with np.printoptions(precision=4, suppress=True, linewidth=120):
@@ -38,6 +39,27 @@ def cmd_info(args: argparse.Namespace) -> int:
         print(f"M(q0) =\n{robot.mass_matrix(q0)}")
         print(f"G(q0) = {robot.gravity(q0)}")
     return 0
+
+
+def print_controllers() -> None:
+    """The controllers ``--controller`` takes: the shipped ones and those installed packages
+    register (entry point group ``ssmm_pin.controllers``), with their factories and knobs."""
+    from ssmm_pin.control.registry import ENTRY_POINT_GROUP, SHIPPED, installed_controllers, resolve
+    from ssmm_pin.errors import ControllerError
+
+    print(f"controllers (--controller NAME): shipped {', '.join(SHIPPED)}")
+    installed = installed_controllers()
+    for name, value in installed.items():
+        try:
+            entry = resolve(name)
+            params = entry.params_class.__name__ if entry.params_class else "no parameters"
+            knobs = f", tunable: {', '.join(k.name for k in entry.knobs)}" if entry.knobs else ""
+            print(f"  {name}: {value} ({params}, table [{entry.name}]{knobs})")
+        except ControllerError as exc:
+            print(f"  {name}: {value} (does not load: {exc})")
+    if not installed:
+        print(f"  none installed (a package registers one under the entry point group {ENTRY_POINT_GROUP})")
+    print("  or your own as module:factory (factory(robot, period[, params]) -> Controller)")
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:

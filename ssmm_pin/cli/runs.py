@@ -8,7 +8,7 @@ import json
 import threading
 from pathlib import Path
 
-from ssmm_pin.cli.common import GAINS_HELP, failed_runs, out_folder, scenario_of
+from ssmm_pin.cli.common import CONTROLLER_HELP, GAINS_HELP, failed_runs, out_folder, scenario_of
 from ssmm_pin.cli.views import html_for, live_view
 
 
@@ -33,29 +33,37 @@ def stop_at_the_next_step() -> threading.Event:
 def cmd_run(args: argparse.Namespace) -> int:
     from ssmm_pin import load_robot
     from ssmm_pin.experiments.compare import run_one
+    from ssmm_pin.experiments.controllers import check_controllers, controller_name
 
+    controller_name(args.controller)  # resolved first: the scenario may hold its table
     scen = scenario_of(args)
-    out = out_folder(args, f"{scen.name}-{args.controller}")
+    (name,) = check_controllers(scen, [args.controller])
+    out = out_folder(args, f"{scen.name}-{name}")
     robot = load_robot(arm=args.arm)
-    with live_view(args, scen, robot, [args.controller], out.parent / f"{out.name}-meshcat.log") as live:
-        observer = live.observer(args.controller) if live else None
+    with live_view(args, scen, robot, [name], out.parent / f"{out.name}-meshcat.log") as live:
+        observer = live.observer(name) if live else None
         res = run_one(scen, args.controller, robot, out, observer=observer, stop=args.stop)
     html_for(args, [out])
     print(json.dumps(res.metrics, indent=2))
     print(f"run folder: {out}")
-    return failed_runs({args.controller: res})
+    return failed_runs({name: res})
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
     from ssmm_pin import load_robot
     from ssmm_pin.control import CONTROLLERS
     from ssmm_pin.experiments.compare import compare
+    from ssmm_pin.experiments.controllers import check_controllers, controller_name
 
+    controllers = args.controller or list(CONTROLLERS)
+    for spec in controllers:  # resolved first: the scenario may hold their tables
+        controller_name(spec)
     scen = scenario_of(args)
+    names = check_controllers(scen, controllers)
     out = out_folder(args, f"{scen.name}-compare")
     robot = load_robot(arm=args.arm)
-    with live_view(args, scen, robot, list(CONTROLLERS), out / "meshcat.log") as live:
-        results = compare(scen, robot, out, live=live, stop=args.stop)
+    with live_view(args, scen, robot, names, out / "meshcat.log") as live:
+        results = compare(scen, robot, out, controllers=controllers, live=live, stop=args.stop)
     html_for(args, [out / name for name in results], together=out / "animation.html")
     print((out / "report.md").read_text())
     print(f"comparison folder: {out}")
@@ -104,8 +112,6 @@ def _add_view_options(p: argparse.ArgumentParser) -> None:
 
 def register_run_and_compare(sub) -> None:
     """``ssmm-pin run`` and ``ssmm-pin compare``."""
-    from ssmm_pin.control import CONTROLLERS
-
     for name, func, hlp in (
         ("run", cmd_run, "one controller on a scenario"),
         ("compare", cmd_compare, "PID, NMPC, R-NMPC and the offset-free NMPC on a scenario"),
@@ -113,7 +119,14 @@ def register_run_and_compare(sub) -> None:
         p = sub.add_parser(name, help=hlp)
         p.add_argument("scenario", help="a shipped scenario name (see `ssmm-pin scenarios`) or a TOML path")
         if name == "run":
-            p.add_argument("--controller", choices=CONTROLLERS, default="rnmpc")
+            p.add_argument("--controller", default="rnmpc", metavar="NAME", help=f"{CONTROLLER_HELP} (default: rnmpc)")
+        else:
+            p.add_argument(
+                "--controller",
+                action="append",
+                metavar="NAME",
+                help=f"{CONTROLLER_HELP}; repeatable (default: pid, nmpc, rnmpc, ofnmpc)",
+            )
         p.add_argument("--duration", type=float, default=None, help="run length [s] (default: the scenario's)")
         p.add_argument("--out", default=None, help="output folder (default: runs/<scenario>-...)")
         p.add_argument(

@@ -8,7 +8,7 @@ import json
 import os
 from pathlib import Path
 
-from ssmm_pin.cli.common import GAINS_HELP, gains_and_sets
+from ssmm_pin.cli.common import CONTROLLER_HELP, GAINS_HELP, gains_and_sets
 from ssmm_pin.errors import ScenarioError
 
 
@@ -17,9 +17,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     if not args.vary:
         raise ScenarioError("sweep: give at least one --vary KEY=LO:HI:N")
+    controllers = tuple(args.controller or ["pid", "nmpc", "rnmpc"])
+    _check_controllers(args, controllers)
     spec = SweepSpec(
         scenario=args.scenario,
-        controllers=tuple(args.controller or ["pid", "nmpc", "rnmpc"]),
+        controllers=controllers,
         vary=dict(parse_vary(v) for v in args.vary),
         samples=args.samples,
         seed=args.seed,
@@ -40,14 +42,26 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_controllers(args: argparse.Namespace, controllers) -> None:
+    """Every controller resolved and its scenario table read, before any run starts."""
+    from ssmm_pin.experiments import load_scenario
+    from ssmm_pin.experiments.controllers import check_controllers, controller_name
+
+    for spec in controllers:
+        controller_name(spec)
+    check_controllers(load_scenario(args.scenario, gains_and_sets(args)), controllers)
+
+
 def cmd_tune(args: argparse.Namespace) -> int:
     from ssmm_pin.experiments.tuning import TrainingSet, neighbours_markdown, tune, write_tune_folder
+    from ssmm_pin.experiments.tuning.knobs import section_of, tunable
 
+    tunable(args.controller)  # a named error before any run; one from outside resolved
     training = TrainingSet(
         scenarios=tuple(args.scenario), n=args.conditions, duration=args.duration, overrides=gains_and_sets(args)
     )
     world = training.load()[0].plant.engine
-    out = Path(args.out) if args.out else Path("runs") / f"tune-{args.controller}-{world}"
+    out = Path(args.out) if args.out else Path("runs") / f"tune-{section_of(args.controller)}-{world}"
     result = tune(
         args.controller,
         training,
@@ -116,11 +130,14 @@ def _add_workers(p: argparse.ArgumentParser, workers_help: str | None, scheduler
 
 def register_sweep(sub) -> None:
     """``ssmm-pin sweep``."""
-    from ssmm_pin.control import CONTROLLERS
-
     p = sub.add_parser("sweep", help="many runs over scenario parameters (local process pool, or Dask)")
     p.add_argument("scenario", help="a shipped scenario name or a TOML path")
-    p.add_argument("--controller", action="append", choices=CONTROLLERS, help="repeatable (default: all three)")
+    p.add_argument(
+        "--controller",
+        action="append",
+        metavar="NAME",
+        help=f"{CONTROLLER_HELP}; repeatable (default: pid, nmpc, rnmpc)",
+    )
     p.add_argument("--vary", action="append", metavar="KEY=LO:HI:N", help="a swept parameter (repeatable; grid of all)")
     p.add_argument("--samples", type=int, default=None, help="random draws in the --vary ranges instead of the grid")
     p.add_argument("--seed", type=int, default=0)
@@ -146,9 +163,10 @@ def register_tune(sub) -> None:
     )
     p.add_argument(
         "--controller",
-        choices=["pid", "adrc", "offset_free"],
         required=True,
-        help="pid, adrc (run in the R-NMPC) or offset_free (the observer of the offset-free NMPC, run in it)",
+        metavar="NAME",
+        help="pid, adrc (run in the R-NMPC), offset_free (the observer of the offset-free NMPC, run in it), or a "
+        "controller from outside whose parameters declare knobs (installed, or module:factory)",
     )
     p.add_argument("--budget", type=int, default=150, help="evaluations (one run per training condition each)")
     p.add_argument(

@@ -125,7 +125,7 @@ def live_view(args: argparse.Namespace, scen, robot, names: list[str], log: Path
         return
     from ssmm_pin.experiments.runner import initial_configuration
     from ssmm_pin.viz.meshcat import LiveScene, ViewServer
-    from ssmm_pin.viz.style import COLORS, LABELS
+    from ssmm_pin.viz.style import color_of, label_of
 
     ref = scen.build_reference(robot)
     t = np.arange(0.0, scen.duration, scen.timing.control_period)
@@ -136,7 +136,7 @@ def live_view(args: argparse.Namespace, scen, robot, names: list[str], log: Path
             server,
             robot,
             np.column_stack([rows["x"], rows["y"]]),
-            {n: (COLORS.get(n, "tab:gray"), LABELS.get(n, n)) for n in names},
+            {n: (color_of(n), label_of(n)) for n in names},
             rate=args.view_rate,
             terrain=scen.terrain,
             q0=initial_configuration(scen, robot, ref),

@@ -2,15 +2,47 @@
 
 from __future__ import annotations
 
+import dataclasses
+from pathlib import Path
+from typing import Any
+
 from ssmm_pin.control.adrc import AdrcCompensator, AdrcParams, RobustNmpcController, fal
 from ssmm_pin.control.base import Command, Controller, StepStats, tracking_errors
 from ssmm_pin.control.nmpc import NmpcController, NmpcParams
 from ssmm_pin.control.offset_free import InputDisturbanceObserver, OffsetFreeNmpc, OffsetFreeParams
 from ssmm_pin.control.pid import PidController, PidGains
+from ssmm_pin.control.registry import SHIPPED, resolve
+from ssmm_pin.errors import ControllerError
+from ssmm_pin.plant.world import ENGINES
 
 #: ``control.disturbance_model``: "none" (the plain NMPC) or "input" (offset-free, as "ofnmpc").
 DISTURBANCE_MODELS = ("none", "input")
-CONTROLLERS = ("pid", "nmpc", "rnmpc", "ofnmpc")
+CONTROLLERS = SHIPPED
+#: ``make_controller(gains=...)``'s name of no file: the dataclasses' defaults (Table 2's NMPC
+#: weights and ADRC scales, the hand-placed PID and ADRC bandwidths).
+PAPER_GAINS = "paper"
+#: The worlds whose tuned gains ``make_controller(world=...)`` starts from.
+WORLDS = ENGINES
+
+
+def _gain_tables(world: str, gains) -> dict[str, dict]:
+    """The gains tables ``make_controller`` builds from: none for "paper", else the gains file
+    ``gains`` (a shipped name, e.g. "hand-tuned", or a path; default: ``world``'s tuned ones)."""
+    from ssmm_pin.experiments.gains import read_gains, world_gains
+
+    if world not in WORLDS:
+        raise ControllerError(f"make_controller: unknown world '{world}' (valid: {', '.join(WORLDS)})")
+    if gains == PAPER_GAINS:
+        return {}
+    return read_gains(world_gains(world) if gains is None else gains)
+
+
+def _from_table(cls, table: dict, where: str):
+    """``cls(**table)``, a key it does not have named."""
+    unknown = sorted(set(table) - {f.name for f in dataclasses.fields(cls)})
+    if unknown:
+        raise ControllerError(f"{where}: unknown key(s) {unknown} of {cls.__name__}")
+    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in table.items()})
 
 
 def make_controller(
@@ -18,45 +50,78 @@ def make_controller(
     robot,
     period: float = 0.05,
     *,
+    world: str = "pinocchio",
+    gains: str | Path | None = None,
     pid: PidGains | None = None,
     adrc: AdrcParams | None = None,
     offset_free: OffsetFreeParams | None = None,
+    params=None,
     model_values: dict | None = None,
     disturbance_model: str = "none",
     **nmpc_options,
 ) -> Controller:
-    """Build a controller by name for the robot model it predicts with: ``pid`` gains for "pid"
-    (default :class:`PidGains`' tuned ones), ``nmpc_options`` (:class:`NmpcParams` fields) for
-    "nmpc", "rnmpc" and "ofnmpc", ``adrc`` for "rnmpc" (default :class:`AdrcParams`' tuned ones),
-    ``offset_free`` for "ofnmpc" (the observer's gains, default :class:`OffsetFreeParams`);
-    ``model_values``: entries of the prediction model's ``theta`` to predict with (e.g. an
-    identified model; the NMPC's and the ADRC's nominal model); ``disturbance_model`` "input"
-    makes "nmpc" the offset-free one.
+    """The controller ``name`` for the robot model it predicts with, at the control period
+    ``period`` [s], with the gains tuned for ``world`` ("pinocchio", our plant, or "mujoco"): what
+    ``ssmm-pin run`` uses there.
+
+    Args:
+        name: "pid", "nmpc", "rnmpc" (NMPC + ADRC), "ofnmpc" (offset-free NMPC), or a controller
+            from outside (an installed entry point's name, or ``module:factory``:
+            :mod:`ssmm_pin.control.registry`).
+        world: whose tuned gains (``tuned-<world>``) the gains not given here come from.
+        gains: instead of the world's: "paper" (the dataclasses' defaults: Table 2's NMPC weights
+            and ADRC scales, hand-placed PID and ADRC bandwidths), "hand-tuned" (the shipped file)
+            or a gains file of ``ssmm-pin tune``.
+        pid, adrc, offset_free: the PID's gains, the ADRC's (in "rnmpc") and the offset-free
+            observer's (in "ofnmpc"), over the gains file's.
+        params: a controller from outside: its parameters dataclass (default: its defaults).
+        model_values: entries of the prediction model's ``theta`` to predict with (e.g. an
+            identified model; the NMPC's and the ADRC's nominal model).
+        disturbance_model: "input" makes "nmpc" the offset-free one.
+        nmpc_options: :class:`NmpcParams` fields (not ``dt``: it is ``period``).
+
+    Every shipped controller's ``step`` runs BLAS on one thread, warns
+    (:class:`~ssmm_pin.errors.StepTimingWarning`) when ``t`` does not advance by ``period``, and
+    takes a :class:`~ssmm_pin.plant.Measurement` built from any state estimate.
 
     Raises:
-        ControllerError: unknown name (lists the valid ones).
+        ControllerNotFoundError: unknown name (lists the valid ones).
+        ControllerError: an unknown world, a bad gains table or value.
+        ScenarioError: a gains file that does not exist or does not read.
     """
-    from ssmm_pin.errors import ControllerError
-
+    if name not in SHIPPED:
+        return resolve(name).build(robot, period, params)
     if name == "pid":
-        return PidController(robot, pid or PidGains(), period=period)
+        if pid is None:
+            pid = _from_table(PidGains, _gain_tables(world, gains).get("pid", {}), "gains [pid]")
+        return PidController(robot, pid, period=period)
     if disturbance_model not in DISTURBANCE_MODELS:
         raise ControllerError(
             f"control.disturbance_model: unknown '{disturbance_model}' (valid: {', '.join(DISTURBANCE_MODELS)})"
         )
-    nmpc = NmpcParams(dt=period, **nmpc_options)
+    needed = {"rnmpc": adrc, "ofnmpc": offset_free, "nmpc": offset_free if disturbance_model == "input" else 0}
+    tables = _gain_tables(world, gains) if needed[name] is None else {}
+    nmpc_fields = {f.name for f in dataclasses.fields(NmpcParams)} - {"dt"}
+    for table in tables.values():  # NMPC settings a gains file holds (e.g. tuned weights)
+        nmpc_options = {**{k: v for k, v in table.items() if k in nmpc_fields}, **nmpc_options}
+    settings: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in nmpc_options.items()}
+    nmpc = NmpcParams(dt=period, **settings)
     if name == "ofnmpc" or (name == "nmpc" and disturbance_model == "input"):
-        return OffsetFreeNmpc(robot, nmpc, offset_free or OffsetFreeParams(), model_values=model_values)
+        if offset_free is None:
+            offset_free = _from_table(OffsetFreeParams, tables.get("offset_free", {}), "gains [offset_free]")
+        return OffsetFreeNmpc(robot, nmpc, offset_free, model_values=model_values)
     if name == "nmpc":
         return NmpcController(robot, nmpc, model_values=model_values)
-    if name == "rnmpc":
-        return RobustNmpcController(robot, nmpc, adrc or AdrcParams(), model_values=model_values)
-    raise ControllerError(f"unknown controller '{name}' (valid: {', '.join(CONTROLLERS)})")
+    if adrc is None:
+        adrc = _from_table(AdrcParams, tables.get("adrc", {}), "gains [adrc]")
+    return RobustNmpcController(robot, nmpc, adrc, model_values=model_values)
 
 
 __all__ = [
     "CONTROLLERS",
     "DISTURBANCE_MODELS",
+    "PAPER_GAINS",
+    "WORLDS",
     "InputDisturbanceObserver",
     "OffsetFreeNmpc",
     "OffsetFreeParams",

@@ -232,6 +232,7 @@ class RobustNmpcController(Controller):
         model_values: dict | None = None,
     ):
         super().__init__(robot)
+        self.period = nmpc.dt
         self.plan_from_nominal = plan_from_nominal
         # model_values: the prediction model's parameters (e.g. identified), which the ADRC's
         # nominal model shares (it advances with the NMPC's step).
@@ -242,17 +243,19 @@ class RobustNmpcController(Controller):
     def reset(self) -> None:
         self.nmpc.reset()
         self.adrc.reset()
+        self.restart_clock()
 
     def step(self, t, measurement, reference) -> Command:
-        # The ancillary loop first: it (re)synchronizes the nominal state, from which the NMPC
-        # plans; the NMPC input drives the nominal model, the ADRC pulls the robot onto it.
-        u_c = self.adrc.compensation(measurement)
-        x0 = self.nmpc.model.state(measurement.q, measurement.v)
-        if self.plan_from_nominal and self.adrc.x_nom is not None:  # x_nom: set by compensation()
-            x0 = self.adrc.x_nom
-        plan = self.nmpc.plan(t, x0, reference)
-        u_n = plan.u
-        u = self.saturate(u_n + u_c)
-        self.adrc.advance_nominal(u_n, u - u_n)
-        stats = RobustNmpcStats(**vars(plan.stats), resyncs=self.adrc.resyncs)
-        return Command(u_n=u_n, u_c=u - u_n, u=u, stats=stats)
+        with self.stepping(t, measurement):
+            # The ancillary loop first: it (re)synchronizes the nominal state, from which the NMPC
+            # plans; the NMPC input drives the nominal model, the ADRC pulls the robot onto it.
+            u_c = self.adrc.compensation(measurement)
+            x0 = self.nmpc.model.state(measurement.q, measurement.v)
+            if self.plan_from_nominal and self.adrc.x_nom is not None:  # x_nom: set by compensation()
+                x0 = self.adrc.x_nom
+            plan = self.nmpc.plan(t, x0, reference)
+            u_n = plan.u
+            u = self.saturate(u_n + u_c)
+            self.adrc.advance_nominal(u_n, u - u_n)
+            stats = RobustNmpcStats(**vars(plan.stats), resyncs=self.adrc.resyncs)
+            return Command(u_n=u_n, u_c=u - u_n, u=u, stats=stats)

@@ -7,11 +7,14 @@ returns a :class:`Command`. Everything that changes during a run lives on the in
 from __future__ import annotations
 
 import abc
+import contextlib
+import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ssmm_pin.errors import ControllerError
+from ssmm_pin.errors import ControllerError, StepTimingWarning
 from ssmm_pin.reference.errors import base_errors
 
 
@@ -97,14 +100,68 @@ def tracking_errors(robot, q, v, ref: dict, k: int = 0) -> dict[str, np.ndarray]
     }
 
 
+#: Relative tolerance of :meth:`Controller.stepping`'s check that ``t`` advances by the period [-].
+PERIOD_TOLERANCE = 1e-6
+
+
 class Controller(abc.ABC):
-    """Base class of all controllers (PID, NMPC, R-NMPC)."""
+    """Base class of all controllers (PID, NMPC, R-NMPC, and yours).
+
+    Attributes:
+        name: the controller's name (run folders, figures, reports).
+        period: the control period its prediction and observers assume [s] (``None``: any rate);
+            :meth:`stepping` checks the times ``step`` is called at against it.
+    """
 
     name: str = "controller"
+    period: float | None = None
 
     def __init__(self, robot):
         self.robot = robot
         self.u_max = robot.input_limits.copy()
+        self._last_t: float | None = None
+        self._threadpools = None
+
+    @contextlib.contextmanager
+    def stepping(self, t: float, measurement) -> Iterator[None]:
+        """What every shipped controller's ``step`` runs in, for a loop the project does not own:
+        the measurement's shape is checked (:class:`~ssmm_pin.errors.ControllerError` naming the
+        sizes), a time ``t`` [s] that does not advance by :attr:`period` since the last step (after
+        :meth:`reset`: any) issues a :class:`~ssmm_pin.errors.StepTimingWarning`, and BLAS runs on
+        one thread (threadpoolctl; the matrices are small, and its threads only cost: with two
+        loops on two cores an NMPC step was many times slower)."""
+        from threadpoolctl import ThreadpoolController
+
+        self._check_measurement(measurement)
+        period, last = self.period, getattr(self, "_last_t", None)
+        if period is not None and last is not None and abs(t - last - period) > PERIOD_TOLERANCE * max(period, 1.0):
+            warnings.warn(
+                f"{self.name}: step at t = {t:.6g} s, {t - last:.6g} s after the last one at {last:.6g} s; "
+                f"it assumes its period {period:g} s (its prediction and observers run at that rate): call step "
+                "once per period, or build the controller with your loop's period",
+                StepTimingWarning,
+                stacklevel=3,
+            )
+        self._last_t = float(t)
+        if getattr(self, "_threadpools", None) is None:  # found once: the libraries loaded by now
+            self._threadpools = ThreadpoolController()
+        with self._threadpools.limit(limits=1, user_api="blas"):
+            yield
+
+    def _check_measurement(self, measurement) -> None:
+        r = self.robot
+        for key, size in (("q", r.nq), ("v", r.nv)):
+            value = np.asarray(getattr(measurement, key, None), dtype=object)
+            if value.shape != (size,):
+                raise ControllerError(
+                    f"{self.name}: measurement.{key} needs shape ({size},) for this robot, got {value.shape}; "
+                    "build it as Measurement(t, q=robot.configuration(x, y, yaw, arm=...), v=...) "
+                    "(v: base vx, vy [m/s] in the world frame, yaw rate [rad/s], arm rates)"
+                )
+
+    def restart_clock(self) -> None:
+        """Forget the last step's time (the next step may be at any ``t``); :meth:`reset` calls it."""
+        self._last_t = None
 
     def saturate(self, u: np.ndarray) -> np.ndarray:
         """Clip ``u`` into the input bounds; a non-finite entry becomes 0."""

@@ -153,13 +153,14 @@ class OffsetFreeNmpc(NmpcController):
             self.set_theta(self.theta_model)
 
     def step(self, t, measurement, reference) -> Command:
-        x0 = self.model.state(measurement.q, measurement.v)
-        d = self.observer.update(x0, self.model.theta_value)
-        theta = self.theta_model.copy()
-        theta[self.observer.offset_idx] += d
-        self.set_theta(theta)
-        plan = self.plan(t, x0, reference)
-        u = plan.u
-        self.observer.remember(x0, u)
-        stats = OffsetFreeStats(**vars(plan.stats), input_offset=d.copy())
-        return Command(u_n=u, u_c=np.zeros_like(u), u=u, stats=stats)
+        with self.stepping(t, measurement):
+            x0 = self.model.state(measurement.q, measurement.v)
+            d = self.observer.update(x0, self.model.theta_value)
+            theta = self.theta_model.copy()
+            theta[self.observer.offset_idx] += d
+            self.set_theta(theta)
+            plan = self.plan(t, x0, reference)
+            u = plan.u
+            self.observer.remember(x0, u)
+            stats = OffsetFreeStats(**vars(plan.stats), input_offset=d.copy())
+            return Command(u_n=u, u_c=np.zeros_like(u), u=u, stats=stats)

@@ -45,6 +45,7 @@ class PidController(Controller):
     """Independent PID loops (see module docstring)."""
 
     name = "pid"
+    period: float = 0.05
 
     def __init__(self, robot, gains: PidGains = PidGains(), period: float = 0.05):
         super().__init__(robot)
@@ -57,29 +58,31 @@ class PidController(Controller):
         self._integral = np.zeros(n)
         self._deriv = np.zeros(n)
         self._prev_err = None
+        self.restart_clock()
 
     def step(self, t, measurement, reference) -> Command:
-        g, r = self.gains, self.robot
-        ref = reference.sample([t])
-        e = tracking_errors(r, measurement.q, measurement.v, ref)
-        heading_err = e["yaw"][0] + np.clip(
-            g.cross_to_heading * e["cross"][0], -g.cross_heading_max, g.cross_heading_max
-        )
-        err = np.concatenate([[heading_err, e["along"][0]], e["arm"]])
-        rate = np.concatenate([[e["w"][0], e["v"][0]], e["arm_v"]])
-        a = self.period / (g.derivative_filter + self.period)
-        self._deriv = (1 - a) * self._deriv + a * rate
-        kp = np.array([g.heading[0], g.along[0]] + [g.arm[0]] * r.n_arm)
-        ki = np.array([g.heading[1], g.along[1]] + [g.arm[1]] * r.n_arm)
-        kd = np.array([g.heading[2], g.along[2]] + [g.arm[2]] * r.n_arm)
-        q_ref = r.with_arm(measurement.q, ref["arm"][0])
-        ff = np.zeros(r.nu)
-        ff[0] = r.damping[r.joint("base_yaw").idx_v] * ref["w"][0]
-        ff[1] = r.damping[r.joint("base_x").idx_v] * ref["v"][0]
-        ff[2:] = r.gravity(q_ref)[r.arm_idx_v]
-        u_free = ff + kp * err + ki * self._integral + kd * self._deriv
-        u = self.saturate(u_free)
-        # Conditional integration: integrate only the channels that are not saturated.
-        free = np.abs(u_free) < self.u_max
-        self._integral = np.clip(self._integral + free * err * self.period, -g.integral_limit, g.integral_limit)
-        return Command(u_n=u, u_c=np.zeros_like(u), u=u, stats=StepStats())
+        with self.stepping(t, measurement):
+            g, r = self.gains, self.robot
+            ref = reference.sample([t])
+            e = tracking_errors(r, measurement.q, measurement.v, ref)
+            heading_err = e["yaw"][0] + np.clip(
+                g.cross_to_heading * e["cross"][0], -g.cross_heading_max, g.cross_heading_max
+            )
+            err = np.concatenate([[heading_err, e["along"][0]], e["arm"]])
+            rate = np.concatenate([[e["w"][0], e["v"][0]], e["arm_v"]])
+            a = self.period / (g.derivative_filter + self.period)
+            self._deriv = (1 - a) * self._deriv + a * rate
+            kp = np.array([g.heading[0], g.along[0]] + [g.arm[0]] * r.n_arm)
+            ki = np.array([g.heading[1], g.along[1]] + [g.arm[1]] * r.n_arm)
+            kd = np.array([g.heading[2], g.along[2]] + [g.arm[2]] * r.n_arm)
+            q_ref = r.with_arm(measurement.q, ref["arm"][0])
+            ff = np.zeros(r.nu)
+            ff[0] = r.damping[r.joint("base_yaw").idx_v] * ref["w"][0]
+            ff[1] = r.damping[r.joint("base_x").idx_v] * ref["v"][0]
+            ff[2:] = r.gravity(q_ref)[r.arm_idx_v]
+            u_free = ff + kp * err + ki * self._integral + kd * self._deriv
+            u = self.saturate(u_free)
+            # Conditional integration: integrate only the channels that are not saturated.
+            free = np.abs(u_free) < self.u_max
+            self._integral = np.clip(self._integral + free * err * self.period, -g.integral_limit, g.integral_limit)
+            return Command(u_n=u, u_c=np.zeros_like(u), u=u, stats=StepStats())

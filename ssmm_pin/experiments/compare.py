@@ -13,7 +13,8 @@ import tempfile
 from pathlib import Path
 
 from ssmm_pin.control import CONTROLLERS
-from ssmm_pin.experiments.controllers import controller_robot, scenario_controller
+from ssmm_pin.experiments.controllers import check_controllers, controller_robot, scenario_controller
+from ssmm_pin.experiments.controllers import controller_name as controller_name_of
 from ssmm_pin.experiments.effort import holding_effort
 from ssmm_pin.experiments.metrics import REPORTED
 from ssmm_pin.experiments.runner import Result, run
@@ -77,8 +78,9 @@ def run_one(
     observer=None,
     stop=None,
 ) -> Result:
-    """One run into the folder ``out`` (metrics, time series, scenario, figures); ``observer``
-    and ``stop`` as in :func:`~ssmm_pin.experiments.runner.run` (e.g. a live view, a Ctrl-C)."""
+    """One run of the controller ``controller_name`` (shipped, installed or ``module:factory``)
+    into the folder ``out`` (metrics, time series, scenario, figures); ``observer`` and ``stop`` as
+    in :func:`~ssmm_pin.experiments.runner.run` (e.g. a live view, a Ctrl-C)."""
     from ssmm_pin.viz.figures import tracking_figure
 
     work = Path(tempfile.mkdtemp(prefix="ssmm-model-"))
@@ -88,7 +90,7 @@ def run_one(
         res = run(scenario, ctrl, robot, progress=progress, observer=observer, stop=stop)
         if scenario.mismatch.enabled:
             res.extra_files.append(model_robot.urdf_path)
-        if scenario.model.file and controller_name != "pid":  # the model predicted with, kept
+        if scenario.model.file and controller_name in ("nmpc", "rnmpc", "ofnmpc"):  # the model predicted with, kept
             res.extra_files.append(Path(scenario.model.file))
             res.metadata["model_file"] = str(Path(scenario.model.file).resolve())
             res.metadata["model_values"] = scenario.model.values()
@@ -98,7 +100,8 @@ def run_one(
     finally:
         shutil.rmtree(work, ignore_errors=True)
     if figures:
-        tracking_figure({controller_name: res}, folder / "tracking.png", f"{scenario.name}: {controller_name}")
+        name = controller_name_of(controller_name)
+        tracking_figure({name: res}, folder / "tracking.png", f"{scenario.name}: {name}")
     return res
 
 
@@ -110,20 +113,23 @@ def improvement(new: float, base: float) -> float:
 def compare(
     scenario, robot, out: Path, controllers=CONTROLLERS, progress: bool = True, live=None, stop=None
 ) -> dict[str, Result]:
-    """All ``controllers`` on ``scenario``: run folders, metrics.csv, report.md and figures in
-    ``out``; with ``live`` (a :class:`~ssmm_pin.viz.meshcat.LiveScene` with one robot per
-    controller), each run is shown while it computes; ``stop`` as in
-    :func:`~ssmm_pin.experiments.runner.run` (it stops the run in hand)."""
+    """All ``controllers`` (shipped names, installed ones, ``module:factory``; default the
+    shipped four) on ``scenario``: run folders (by controller name), metrics.csv, report.md and
+    figures in ``out``; with ``live`` (a :class:`~ssmm_pin.viz.meshcat.LiveScene` with one robot
+    per controller), each run is shown while it computes; ``stop`` as in
+    :func:`~ssmm_pin.experiments.runner.run` (it stops the run in hand). Every controller is
+    resolved and its table read before the first run."""
     from ssmm_pin.viz.figures import metrics_figure, tracking_figure
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results = {}
+    names = check_controllers(scenario, controllers)  # a bad name or table fails before any run
     scenario.build_reference(robot)  # fail early on an unreachable arm square, before any run
-    for name in controllers:
+    for spec, name in zip(controllers, names):
         observer = live.observer(name) if live is not None else None
         results[name] = run_one(
-            scenario, name, robot, out / name, progress=progress, figures=False, observer=observer, stop=stop
+            scenario, spec, robot, out / name, progress=progress, figures=False, observer=observer, stop=stop
         )
     keys = list(next(iter(results.values())).metrics)
     tmp = out / ".metrics.csv.tmp"

@@ -78,7 +78,7 @@ class ExcitationController(Controller):
         self.integral = np.zeros(2)
         self._t: float | None = None
 
-    def period(self, t: float) -> float:
+    def elapsed(self, t: float) -> float:
         """The time since the last step [s] (0 at the first)."""
         last, self._t = getattr(self, "_t", None), t
         return 0.0 if last is None or t < last else t - last
@@ -107,7 +107,7 @@ class ExcitationController(Controller):
         dither = self.prbs[int(t // 0.25) % self.prbs.shape[0]]
         err = np.array([w_ref - vel[iw], v_ref - forward])
         lim = p.limit * self.u_max[:2] / p.k_i
-        self.integral = np.clip(self.integral + err * self.period(t), -lim, lim)
+        self.integral = np.clip(self.integral + err * self.elapsed(t), -lim, lim)
         u = np.zeros(r.nu)
         u[0] = p.k_w * err[0] + p.k_i * self.integral[0] + 10.0 * dither[0]
         u[1] = p.k_v * err[1] + p.k_i * self.integral[1] + 5.0 * dither[1]

@@ -9,7 +9,7 @@ from pathlib import Path
 import tomli_w
 
 from ssmm_pin.errors import ScenarioError
-from ssmm_pin.experiments.sections import ENGINES
+from ssmm_pin.plant.world import ENGINES
 
 #: Sections a gains file (``ssmm-pin tune``'s output, ``--gains FILE``) may hold.
 GAIN_SECTIONS = ("pid", "adrc", "offset_free")
@@ -58,13 +58,16 @@ def read_gains(path: str | Path) -> dict[str, dict]:
         raise ScenarioError(f"--gains {path}: cannot read it ({exc})") from exc
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"--gains {path}: not valid TOML ({exc})") from exc
-    unknown = {k for k in data if k not in GAIN_SECTIONS and not k.startswith("tune")}
+    from ssmm_pin.control.registry import resolved_names
+
+    outside = resolved_names()  # the tables of controllers from outside (tuned by ssmm-pin tune)
+    unknown = {k for k in data if k not in GAIN_SECTIONS and not k.startswith("tune") and k not in outside}
     if unknown:
         raise ScenarioError(
             f"--gains {path}: unknown table(s) {sorted(unknown)} (valid: {', '.join(GAIN_SECTIONS)}, and tune records "
             "tune, tune_pid, tune_adrc)"
         )
-    return {k: data[k] for k in GAIN_SECTIONS if k in data}
+    return {k: data[k] for k in (*GAIN_SECTIONS, *sorted(outside)) if k in data}
 
 
 def gains_overrides(path: str | Path) -> list[str]:

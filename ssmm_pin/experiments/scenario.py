@@ -55,6 +55,7 @@ from ssmm_pin.experiments.sections import (
     ModelSpec,
     PathSpec,
     PlantSpec,
+    ReferenceSpec,
     Timing,
 )
 from ssmm_pin.plant import ContactParams, SpeedDisturbance, Terrain
@@ -69,6 +70,7 @@ __all__ = [
     "ModelSpec",
     "PathSpec",
     "PlantSpec",
+    "ReferenceSpec",
     "Scenario",
     "Timing",
     "available_gains",
@@ -105,14 +107,20 @@ class Scenario:
         description: one line on what the scenario tests.
         gains: the gains files laid under the ``[pid]``, ``[adrc]`` and ``[offset_free]`` tables,
             by shipped name or path (default: the world's, ``tuned-pinocchio`` or ``tuned-mujoco``).
+        tables: the tables of controllers from outside (:mod:`ssmm_pin.control.registry`), by the
+            controller's name, read into its parameters dataclass when it is built.
     """
 
-    derived_keys: ClassVar[dict[str, str]] = {"source": "the loader records where the scenario was read from"}
+    derived_keys: ClassVar[dict[str, str]] = {
+        "source": "the loader records where the scenario was read from",
+        "tables": "a controller from outside reads the top-level table of its own name",
+    }
 
     name: str
     duration: float
     description: str = ""
     path: PathSpec = field(default_factory=PathSpec)
+    reference: ReferenceSpec = field(default_factory=ReferenceSpec)
     arm: ArmSquare = field(default_factory=ArmSquare)
     disturbance: SpeedDisturbance = field(default_factory=lambda: SpeedDisturbance(enabled=False))
     terrain: Terrain = field(default_factory=Terrain)
@@ -128,6 +136,7 @@ class Scenario:
     model: ModelSpec = field(default_factory=ModelSpec)
     condition: Condition = field(default_factory=Condition)
     gains: tuple[str, ...] = ()
+    tables: dict = field(default_factory=dict)
     source: str = ""
 
     def __post_init__(self):
@@ -150,6 +159,9 @@ class Scenario:
         """The scenario as plain TOML-able data (what was run, overrides applied)."""
         d = dataclasses.asdict(self)
         d.pop("source")
+        d.update(d.pop("tables"))
+        if not self.reference.active:
+            d.pop("reference")
         d["gains"] = list(self.gains)
         d["control"].pop("dt")  # timing.control_period
         if not self.condition.active:
@@ -167,9 +179,12 @@ class Scenario:
         return dataclasses.replace(self, duration=float(duration))
 
     def build_reference(self, robot):
+        """The whole-body reference: ``[reference]``'s trajectory (checked feasible) or ``[path]``,
+        and the arm's trajectory of the ``[reference]`` file or the ``[arm]`` square."""
         from ssmm_pin.reference import ArmReference, Reference
 
-        return Reference(path=self.path.build(), arm=ArmReference.build(robot, self.arm, self.duration))
+        base, arm = self.reference.build(robot) if self.reference.active else (self.path.build(), None)
+        return Reference(path=base, arm=arm if arm is not None else ArmReference.build(robot, self.arm, self.duration))
 
 
 def _engine(data: dict) -> str | None:
@@ -203,11 +218,32 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
         if key not in data:
             raise ScenarioError(f"{source}: missing required key '{key}'")
     gains = _apply_gains(data, source)
+    tables = _controller_tables(data, source)
     if "condition" in data:
         condition = build(Condition, data["condition"], source, "condition")
         if condition.active:
             data = apply_condition(data, condition, source)
-    return build(Scenario, data, source, given={"gains": gains, "source": source})
+    return build(Scenario, data, source, given={"gains": gains, "source": source, "tables": tables})
+
+
+def _controller_tables(data: dict, source: str) -> dict[str, dict]:
+    """Pop the top-level tables of controllers from outside (their names: installed, or resolved in
+    this process, :func:`~ssmm_pin.control.registry.resolved_names`); another unknown table is an
+    error that says what is valid."""
+    from ssmm_pin.control.registry import resolved_names
+    from ssmm_pin.experiments.config import keys
+
+    known = resolved_names()
+    sections = keys(Scenario)
+    tables = {k: data.pop(k) for k in list(data) if k in known and k not in sections and isinstance(data[k], dict)}
+    for k, v in data.items():
+        if isinstance(v, dict) and k not in sections:
+            raise ScenarioError(
+                f"{source}: unknown table [{k}] (valid: {[s for s in sections if s not in ('name', 'duration')]}, "
+                f"or the table of a controller from outside: known now {sorted(known) or 'none'}; name one by "
+                "--controller module:factory, or install it under the entry point group ssmm_pin.controllers)"
+            )
+    return tables
 
 
 def parse_override(text: str) -> tuple[list[str], object]:

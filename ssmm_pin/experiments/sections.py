@@ -18,11 +18,10 @@ from ssmm_pin.control.nmpc.params import NmpcParams
 from ssmm_pin.errors import ScenarioError
 from ssmm_pin.model.variants import PAPER_MISMATCH
 from ssmm_pin.plant.mujoco import MujocoParams
+from ssmm_pin.plant.world import ENGINES
 
 #: The NMPC's defaults, which the scenarios' ``[control]`` section starts from.
 _NMPC_DEFAULTS = NmpcParams()
-#: The worlds a scenario can run in (``[plant] engine``).
-ENGINES = ("pinocchio", "mujoco")
 #: The weight lists of ``[control]`` (3R layout: base heading, base along-track, arm joints...).
 WEIGHTS = ("q_pos", "q_vel", "q_u", "p_n", "p_n_vel")
 
@@ -64,6 +63,56 @@ class PathSpec:
         if self.kind == "lemniscate":
             return Lemniscate(self.length, self.width, self.period)
         return SquarePath(self.side, self.speed, self.turn_time)
+
+
+@dataclass(frozen=True)
+class ReferenceSpec:
+    """A base trajectory from outside, instead of ``[path]``: a planner's CSV file or waypoints
+    (:mod:`ssmm_pin.reference.trajectory`). Its feasibility is checked against the robot's velocity
+    limits and input bounds before a run starts.
+
+    Attributes:
+        file: a CSV file with the columns ``t, x, y`` and optionally ``yaw``, the arm's joints or
+            ``ee_x, ee_y, ee_z`` (arm columns replace the ``[arm]`` square); speeds by a cubic
+            spline. A relative path is taken from the working directory.
+        waypoints: points ``[x, y]`` [m] the base drives through along a cubic spline, from rest to
+            rest, with a trapezoidal speed profile.
+        speed: the waypoints' cruise speed [m/s].
+        accel: the waypoints' acceleration and deceleration [m/s^2].
+    """
+
+    file: str = ""
+    waypoints: tuple[tuple[float, float], ...] = ()
+    speed: float = 0.5
+    accel: float = 0.25
+
+    def __post_init__(self):
+        if self.file and self.waypoints:
+            raise ScenarioError("reference: give a file or waypoints, not both")
+        if self.waypoints and len(self.waypoints) < 2:
+            raise ScenarioError(f"reference.waypoints: needs at least 2 points [x, y], got {list(self.waypoints)}")
+        if not (self.speed > 0 and self.accel > 0):
+            raise ScenarioError(f"reference: speed ({self.speed} m/s) and accel ({self.accel} m/s^2) must be > 0")
+
+    @property
+    def active(self) -> bool:
+        """Whether it replaces ``[path]``."""
+        return bool(self.file or self.waypoints)
+
+    def build(self, robot):
+        """The base trajectory and the arm's (``None``: the ``[arm]`` square), checked feasible.
+
+        Raises:
+            TrajectoryError: a bad file or points; InfeasibleTrajectoryError: the robot cannot follow.
+        """
+        from ssmm_pin.reference import check_feasible, read_csv, waypoints_trajectory
+
+        if self.file:
+            base, arm = read_csv(self.file, robot)
+        else:
+            base, arm = waypoints_trajectory(self.waypoints, self.speed, self.accel), None
+        check_feasible(robot, base, arm)
+        return base, arm
 
 
 @dataclass(frozen=True)

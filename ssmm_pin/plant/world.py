@@ -15,6 +15,9 @@ import numpy as np
 
 from ssmm_pin.plant.simulator import Measurement
 
+#: The worlds a scenario can run in (``[plant] engine``): our plant, MuJoCo's.
+ENGINES = ("pinocchio", "mujoco")
+
 
 @runtime_checkable
 class World(Protocol):

@@ -1,4 +1,5 @@
-"""References: base paths (circle, lemniscate, square) and the arm square through Pinocchio IK."""
+"""References: base paths (circle, lemniscate, square), trajectories from outside (a CSV file,
+waypoints; :mod:`ssmm_pin.reference.trajectory`) and the arm square through Pinocchio IK."""
 
 from __future__ import annotations
 
@@ -7,7 +8,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from ssmm_pin.reference.arm import ArmReference, ArmSquare, arm_reach, shoulder_position, solve_ik
-from ssmm_pin.reference.paths import BaseReference, Circle, Lemniscate, SquarePath
+from ssmm_pin.reference.paths import (
+    ArmReferenceLike,
+    BaseReference,
+    Circle,
+    Lemniscate,
+    ReferenceLike,
+    SquarePath,
+)
+from ssmm_pin.reference.trajectory import ArmTrajectory, Trajectory, check_feasible, read_csv, waypoints_trajectory
 
 
 @dataclass(frozen=True)
@@ -16,10 +25,14 @@ class Reference:
 
     ``sample(t)`` returns a dict of arrays (one row per time): ``x, y, yaw, v, w, s`` of the base
     and ``arm`` (joint angles [rad], shape (n, n_arm)).
+
+    Attributes:
+        path: the base's (a shipped path, a :class:`Trajectory`, or yours: :class:`ReferenceLike`).
+        arm: the arm's (:class:`ArmReference`, :class:`ArmTrajectory`, or yours: :class:`ArmReferenceLike`).
     """
 
-    path: Circle | Lemniscate | SquarePath
-    arm: ArmReference
+    path: ReferenceLike
+    arm: ArmReferenceLike
 
     def sample(self, t) -> dict[str, np.ndarray]:
         t = np.atleast_1d(np.asarray(t, dtype=float))
@@ -29,12 +42,19 @@ class Reference:
 
 __all__ = [
     "ArmReference",
+    "ArmReferenceLike",
     "ArmSquare",
+    "ArmTrajectory",
     "BaseReference",
     "Circle",
     "Lemniscate",
     "Reference",
+    "ReferenceLike",
     "SquarePath",
+    "Trajectory",
+    "check_feasible",
+    "read_csv",
+    "waypoints_trajectory",
     "arm_reach",
     "shoulder_position",
     "solve_ik",

@@ -9,6 +9,7 @@ kinematics to generate rotational and translational speed").
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -26,6 +27,27 @@ class BaseReference:
     v: np.ndarray
     w: np.ndarray
     s: np.ndarray
+
+
+@runtime_checkable
+class ReferenceLike(Protocol):
+    """What a base reference is to the controllers and the runner: ``sample(t)`` at an array of
+    instants [s] returns a :class:`BaseReference` of the same length, whose fields are the
+    positions ``x, y`` [m], the heading ``yaw`` [rad], the forward speed ``v`` [m/s], the yaw rate
+    ``w`` [rad/s] and the travelled distance ``s`` [m]. :class:`Circle`, :class:`Lemniscate`,
+    :class:`SquarePath` and :class:`~ssmm_pin.reference.trajectory.Trajectory` are ones; so is
+    any object of yours with that method."""
+
+    def sample(self, t: np.ndarray) -> BaseReference: ...
+
+
+@runtime_checkable
+class ArmReferenceLike(Protocol):
+    """What an arm reference is: ``angles(t)`` at an array of instants [s] returns the joint
+    references [rad], shape (len(t), n_arm) (:class:`~ssmm_pin.reference.ArmReference`,
+    :class:`~ssmm_pin.reference.trajectory.ArmTrajectory`)."""
+
+    def angles(self, t) -> np.ndarray: ...
 
 
 def _from_derivatives(t, x, y, dx, dy, ddx, ddy) -> BaseReference:

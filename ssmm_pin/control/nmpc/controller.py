@@ -50,6 +50,7 @@ class NmpcController(Controller):
     def __init__(self, robot, params: NmpcParams = NmpcParams(), model_values: dict | None = None):
         super().__init__(robot)
         self.params = params
+        self.period = params.dt
         self.model = NominalModel(
             robot,
             NominalModelParams(
@@ -83,6 +84,7 @@ class NmpcController(Controller):
         self.failures = 0
         self.last_plan: np.ndarray | None = None
         self.last_solution: Solution | None = None
+        self.restart_clock()
 
     def set_theta(self, theta: np.ndarray) -> None:
         """Predict with the model parameters ``theta`` from the next step on (data: no new code),
@@ -174,6 +176,7 @@ class NmpcController(Controller):
         return float(np.max(self.passivity_rows(w, pvec)))
 
     def step(self, t, measurement, reference) -> Command:
-        x0 = self.model.state(measurement.q, measurement.v)
-        plan = self.plan(t, x0, reference)
-        return Command(u_n=plan.u, u_c=np.zeros_like(plan.u), u=plan.u, stats=plan.stats)
+        with self.stepping(t, measurement):
+            x0 = self.model.state(measurement.q, measurement.v)
+            plan = self.plan(t, x0, reference)
+            return Command(u_n=plan.u, u_c=np.zeros_like(plan.u), u=plan.u, stats=plan.stats)

@@ -21,12 +21,14 @@ def run_point(spec: SweepSpec, point: dict) -> dict:
     """One closed-loop run of the sweep; never raises: errors are returned in the row."""
     from ssmm_pin import load_robot
     from ssmm_pin.experiments.compare import controller_robot, scenario_controller
+    from ssmm_pin.experiments.controllers import controller_name
     from ssmm_pin.experiments.runner import run
     from ssmm_pin.experiments.scenario import load_scenario
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     row = {"run_id": point["run_id"], "controller": point["controller"], **point["values"]}
     try:
+        controller_name(point["controller"])  # one from outside resolved first: the scenario may hold its table
         sets = list(spec.overrides) + [f"{k}={v!r}" for k, v in point["values"].items()]
         scen = load_scenario(spec.scenario, sets)
         if spec.duration:

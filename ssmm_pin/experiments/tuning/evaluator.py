@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ssmm_pin.experiments.tuning.knobs import KNOBS, params_overrides, values_of
+from ssmm_pin.experiments.tuning.knobs import params_overrides, tunable, values_of
 from ssmm_pin.experiments.tuning.objective import GROUP_OBJECTIVE, KEPT_METRICS, run_condition, summarize
 from ssmm_pin.experiments.tuning.training import TrainingSet
 from ssmm_pin.files import write_text_atomic
@@ -53,7 +53,7 @@ class Evaluator:
         self.replayed = 0
         self.folder = Path(folder) if folder is not None else None
         self.settings = json.loads(json.dumps(settings or {}))  # as progress.json reads back (lists, not tuples)
-        self.names = [k.name for k in KNOBS[controller]]
+        self.names = [k.name for k in tunable(controller)]
         self.stored = self._read_stored() if self.folder is not None else {}
         if self.folder is not None:
             write_text_atomic(self.folder / "progress.json", json.dumps(self.settings, indent=2, sort_keys=True))
@@ -86,7 +86,7 @@ class Evaluator:
         return len(self.rows)
 
     def __call__(self, params_list, group: str, phase: str, knobs) -> list[dict]:
-        keys = [tuple(np.round(values_of(p, KNOBS[self.controller]), 12)) for p in params_list]
+        keys = [tuple(np.round(values_of(p, tunable(self.controller)), 12)) for p in params_list]
         todo = []
         for k, p in dict(zip(keys, params_list)).items():
             if k in self.cache:
@@ -111,7 +111,7 @@ class Evaluator:
         for key, p in zip(keys, params_list):  # a point the other group evaluated is recorded for this one too
             if (key, group) not in self.recorded:
                 self.recorded.add((key, group))
-                values = dict(zip(self.names, values_of(p, KNOBS[self.controller])))
+                values = dict(zip(self.names, values_of(p, tunable(self.controller))))
                 self.history.append(Evaluation(len(self.history), group, phase, values, self.cache[key]))
         best = min((e.objective() for e in self.history if e.group == group), default=float("nan"))
         self.bar.set_postfix_str(f"{group}: best {best:.5g}")

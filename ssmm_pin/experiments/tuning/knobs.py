@@ -59,10 +59,56 @@ EVALUATED_BY = {"pid": "pid", "adrc": "rnmpc", "offset_free": "ofnmpc"}
 
 
 def tunable(controller: str) -> tuple[Knob, ...]:
-    """The knobs of ``controller``; a named error for another name."""
-    if controller not in KNOBS:
-        raise ScenarioError(f"tune: unknown controller '{controller}' (tunable: {', '.join(KNOBS)})")
-    return KNOBS[controller]
+    """The knobs of ``controller``: a shipped gains section's (:data:`KNOBS`), or those a
+    controller from outside declares on its parameters dataclass (``knobs``); a named error for
+    another name."""
+    if controller in KNOBS:
+        return KNOBS[controller]
+    if ":" not in controller and controller not in _outside():
+        raise ScenarioError(
+            f"tune: unknown controller '{controller}' (tunable: {', '.join(KNOBS)}, a controller from outside "
+            f"whose parameters declare knobs: installed {sorted(_outside()) or 'none'}, or module:factory)"
+        )
+    from ssmm_pin.control.registry import resolve
+
+    entry = resolve(controller)
+    if not entry.knobs or not all(isinstance(k, Knob) for k in entry.knobs):
+        raise ScenarioError(
+            f"tune: controller '{entry.name}' ({entry.spec}) is not tunable: its parameters "
+            f"({entry.params_class.__name__ if entry.params_class else 'none'}) declare no knobs, a class "
+            "variable knobs = (Knob(name, field, index, group, low, high, unit), ...)"
+        )
+    return entry.knobs
+
+
+def _outside() -> set[str]:
+    from ssmm_pin.control.registry import resolved_names
+
+    return resolved_names()
+
+
+def section_of(controller: str) -> str:
+    """The scenario table ``controller``'s gains live in (a controller from outside: its name)."""
+    if controller in KNOBS:
+        return controller
+    from ssmm_pin.control.registry import resolve
+
+    return resolve(controller).name
+
+
+def evaluated_by(controller: str) -> str:
+    """The controller whose closed loop evaluates ``controller``'s gains (one from outside: itself)."""
+    return EVALUATED_BY.get(controller, controller)
+
+
+def start_params(scenario, controller: str):
+    """``controller``'s gains in ``scenario`` (its table read into its dataclass)."""
+    if controller in KNOBS:
+        return getattr(scenario, controller)
+    from ssmm_pin.control.registry import resolve
+    from ssmm_pin.experiments.controllers import controller_params
+
+    return controller_params(scenario, resolve(controller))
 
 
 def values_of(params, knobs) -> np.ndarray:
@@ -90,10 +136,10 @@ def with_values(params, knobs, values):
 def params_overrides(controller: str, params) -> list[str]:
     """The tunable fields of ``params`` as ``--set`` overrides of the section ``controller``."""
     out = []
-    for f in sorted({k.field for k in KNOBS[controller]}):
+    for f in sorted({k.field for k in tunable(controller)}):
         v = getattr(params, f)
         out.append(
-            f"{controller}.{f}="
+            f"{section_of(controller)}.{f}="
             + (f"[{', '.join(repr(float(x)) for x in v)}]" if isinstance(v, tuple) else repr(float(v)))
         )
     return out

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ssmm_pin.errors import RunAborted, RunFailedWarning
-from ssmm_pin.experiments.tuning.knobs import EVALUATED_BY
+from ssmm_pin.experiments.tuning.knobs import evaluated_by, tunable
 
 #: Group -> the per-condition metric its knobs minimise (aggregated by :func:`aggregate`).
 GROUP_OBJECTIVE = {"base": "J_b", "arm": "J_a"}
@@ -66,6 +66,7 @@ def run_condition(task: tuple) -> dict[str, float]:
     from ssmm_pin.model import load_robot
 
     controller, name, overrides, duration = task
+    tunable(controller)  # a controller from outside resolved first: the overrides set its table
     scen = load_scenario(name, list(overrides)).with_duration(duration)
     if None not in _ROBOTS:
         _ROBOTS[None] = load_robot()
@@ -73,7 +74,7 @@ def run_condition(task: tuple) -> dict[str, float]:
     failed = dict.fromkeys(KEPT_METRICS, FAILED_OBJECTIVE)
     with tempfile.TemporaryDirectory() as tmp:
         model = controller_robot(scen, robot, Path(tmp))
-        ctrl = scenario_controller(scen, EVALUATED_BY[controller], model)
+        ctrl = scenario_controller(scen, evaluated_by(controller), model)
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RunFailedWarning)  # a failed run is a bad point, scored below

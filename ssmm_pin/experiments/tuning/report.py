@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from ssmm_pin.experiments.tuning.evaluator import write_history
-from ssmm_pin.experiments.tuning.knobs import KNOBS, values_of
+from ssmm_pin.experiments.tuning.knobs import section_of, tunable, values_of
 from ssmm_pin.experiments.tuning.result import TuneResult
 from ssmm_pin.experiments.tuning.search import NEIGHBOUR_STEP
 from ssmm_pin.files import atomic_folder
@@ -16,7 +16,7 @@ def gains_toml(result: TuneResult) -> str:
     """The tuned gains as a gains file (``[pid]`` or ``[adrc]``, and ``[tune]``: how)."""
     import tomli_w
 
-    table = {k.field: getattr(result.params, k.field) for k in KNOBS[result.controller]}
+    table = {k.field: getattr(result.params, k.field) for k in tunable(result.controller)}
     info = {
         **result.settings,
         "objective_start": result.start_objective,
@@ -31,7 +31,10 @@ def gains_toml(result: TuneResult) -> str:
         "# Use them with `--gains FILE` (run, compare, sweep, reproduce_paper.py).\n"
     )
     return head + tomli_w.dumps(
-        {result.controller: {k: list(v) if isinstance(v, tuple) else v for k, v in table.items()}, "tune": info}
+        {
+            section_of(result.controller): {k: list(v) if isinstance(v, tuple) else v for k, v in table.items()},
+            "tune": info,
+        }
     )
 
 
@@ -44,7 +47,7 @@ def write_tune_folder(result: TuneResult, out: Path) -> Path:
     settings = {k: v for k, v in result.settings.items() if k not in ("evaluations", "replayed", "date")}
     with atomic_folder(out) as tmp:
         (tmp / "gains.toml").write_text(gains_toml(result))
-        write_history(result.rows, [k.name for k in KNOBS[result.controller]], tmp / "history.csv")
+        write_history(result.rows, [k.name for k in tunable(result.controller)], tmp / "history.csv")
         (tmp / "progress.json").write_text(json.dumps(settings, indent=2, sort_keys=True))
         (tmp / "neighbours.md").write_text(neighbours_markdown(result))
         tuning_figure(result, tmp / "tuning.png")
@@ -53,7 +56,7 @@ def write_tune_folder(result: TuneResult, out: Path) -> Path:
 
 def neighbours_markdown(result: TuneResult) -> str:
     """The tuned gains and their ±20 % check as a Markdown table."""
-    knobs = {k.name: k for k in KNOBS[result.controller]}
+    knobs = {k.name: k for k in tunable(result.controller)}
     lines = [
         f"# {result.controller}: tuned gains and their ±{NEIGHBOUR_STEP:.0%} neighbours",
         "",

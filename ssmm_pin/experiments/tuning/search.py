@@ -14,7 +14,14 @@ import numpy as np
 from ssmm_pin.errors import ScenarioError
 from ssmm_pin.experiments.executor import Executor
 from ssmm_pin.experiments.tuning.evaluator import Evaluation, Evaluator
-from ssmm_pin.experiments.tuning.knobs import EVALUATED_BY, params_overrides, tunable, values_of, with_values
+from ssmm_pin.experiments.tuning.knobs import (
+    evaluated_by,
+    params_overrides,
+    start_params,
+    tunable,
+    values_of,
+    with_values,
+)
 from ssmm_pin.experiments.tuning.objective import GROUP_OBJECTIVE, TAIL_SHARE
 from ssmm_pin.experiments.tuning.result import Neighbour, TuneResult
 from ssmm_pin.experiments.tuning.training import TrainingSet
@@ -75,7 +82,7 @@ def tune(
     if budget < 1 or n_init < 0 or workers < 1:
         raise ScenarioError(f"tune: need budget >= 1, n_init >= 0, workers >= 1 (got {budget}, {n_init}, {workers})")
     first = training.load()[0]
-    start = getattr(first, controller) if start is None else start
+    start = start_params(first, controller) if start is None else start
     settings = _settings(controller, training, first.plant.engine, budget, seed, n_init, start)
     executor = Executor(workers, scheduler, dask_local)
     evaluator = Evaluator(controller, training, budget, executor, progress, folder, settings)
@@ -108,7 +115,7 @@ def _settings(controller, training, world: str, budget: int, seed: int, n_init: 
     """How the tune is set (recorded in ``progress.json`` and the gains file)."""
     return {
         "controller": controller,
-        "evaluated_in": EVALUATED_BY[controller],
+        "evaluated_in": evaluated_by(controller),
         "training": dataclasses.asdict(training),
         "world": world,
         "budget": budget,

@@ -57,7 +57,7 @@ def write_html(results, robot, path: str | Path, fps: float = DEFAULT_FPS, terra
     """
     import meshcat
 
-    from ssmm_pin.viz.style import COLORS, LABELS
+    from ssmm_pin.viz.style import color_of, label_of
 
     single = not isinstance(results, dict)
     runs = {"ssmm": results} if single else dict(results)
@@ -69,8 +69,8 @@ def write_html(results, robot, path: str | Path, fps: float = DEFAULT_FPS, terra
         viewers = {}
         for name, res in runs.items():
             ctrl = res.metadata.get("controller", name) if single else name
-            color = None if single else COLORS.get(name, "tab:gray")
-            viewers[name] = RobotViewer(robot, vis=vis, root=name, color=color, label=LABELS.get(ctrl, ctrl))
+            color = None if single else color_of(name)
+            viewers[name] = RobotViewer(robot, vis=vis, root=name, color=color, label=label_of(ctrl))
         first = next(iter(runs.values()))
         if terrain is not None:
             viewers[next(iter(viewers))].add_terrain(terrain, first)
