@@ -25,7 +25,7 @@ import numpy as np
 
 from ssmm_pin import load_robot
 from ssmm_pin.control import Command, Controller, NmpcController, NmpcParams, StepStats
-from ssmm_pin.control.nmpc import QP_SOLVERS
+from ssmm_pin.control.nmpc.params import QP_SOLVERS
 from ssmm_pin.experiments import available_scenarios, load_scenario, run
 from ssmm_pin.experiments.compare import controller_robot
 from ssmm_pin.experiments.metrics import input_variation

@@ -13,7 +13,7 @@ from tqdm import tqdm
 
 from ssmm_pin import load_robot
 from ssmm_pin.control import make_controller
-from ssmm_pin.control.nmpc import PASSIVITY_EPS
+from ssmm_pin.control.nmpc.params import PASSIVITY_EPS
 from ssmm_pin.dynamics.prediction import NominalModel
 from ssmm_pin.experiments import available_scenarios, load_scenario, run
 from ssmm_pin.experiments.compare import controller_robot

@@ -174,7 +174,7 @@ def test_the_checks_see_a_new_violation(tmp_path):
     assert not upward_arrows(import_graph()) and not cycles(import_graph())  # the package itself is clean
 
 
-def test_every_public_error_is_in_all_and_exported_by_the_package():
+def test_every_public_error_is_in_the_errors_module_and_only_there():
     classes = {
         name
         for name, obj in vars(errors).items()
@@ -182,8 +182,38 @@ def test_every_public_error_is_in_all_and_exported_by_the_package():
     }
     public = {n for n in classes if not n.startswith("_")}
     assert public <= set(errors.__all__), sorted(public - set(errors.__all__))
-    missing = sorted(n for n in public if getattr(ssmm_pin, n, None) is not getattr(errors, n))
-    assert not missing and public <= set(ssmm_pin.__all__), missing
+    assert not public & set(ssmm_pin.__all__)  # the package hands out what a user calls, not its errors
+    assert not [n for n in public if hasattr(ssmm_pin, n)]
+
+
+#: What ``import ssmm_pin`` hands out, and ``ssmm_pin.control.nmpc``: the names a user calls.
+PUBLIC = {
+    "ssmm_pin": [
+        "Command", "Controller", "Measurement", "Reference", "ReferenceLike", "Robot", "Trajectory", "__version__",
+        "compare", "load_robot", "load_scenario", "make_controller", "run",
+    ],
+    "ssmm_pin.control.nmpc": ["NmpcController", "NmpcParams", "NmpcStats"],
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("module", sorted(PUBLIC))
+def test_the_public_names_are_these_and_the_api_reference_lists_them(module):
+    """The curated ``__all__`` of the package and of the NMPC package: each name resolves, and the
+    API reference (``docs/reference/api.md``, between two ``<!-- public:MODULE -->`` markers)
+    lists exactly these. The internals stay importable from their own modules."""
+    import importlib
+    import re
+
+    mod = importlib.import_module(module)
+    assert sorted(mod.__all__) == sorted(PUBLIC[module])
+    assert all(getattr(mod, name) is not None for name in mod.__all__)
+    api = (PACKAGE.parent / "docs" / "reference" / "api.md").read_text()
+    parts = api.split(f"<!-- public:{module} -->")
+    assert len(parts) == 3, f"docs/reference/api.md: no list of {module}'s public names between two markers"
+    assert sorted(re.findall(r"`([A-Za-z_]+)`", parts[1])) == sorted(PUBLIC[module])
+    from ssmm_pin.control.nmpc.linearization import rk4_transfer  # an internal, from its module
+
+    assert callable(rk4_transfer)
 
 
 def test_lookup_errors_share_their_base_and_say_what_exists(robot):

@@ -4,10 +4,9 @@ it is active, what it does to a short-horizon closed loop; the modes' validation
 import numpy as np
 import pytest
 
-import ssmm_pin
 from ssmm_pin.control import NmpcController, NmpcParams
-from ssmm_pin.control.nmpc import PASSIVITY_EPS
-from ssmm_pin.errors import ControllerError
+from ssmm_pin.control.nmpc.params import PASSIVITY_EPS
+from ssmm_pin.errors import ControllerError, ScenarioError
 from ssmm_pin.experiments import load_scenario, run
 
 
@@ -123,7 +122,7 @@ def test_passivity_modes_are_validated_and_set_from_a_scenario(robot):
     assert scen.control.nmpc_options()["passivity"] == "error"
     assert 'passivity = "error"' in scen.to_toml()
     assert load_scenario("circle-disturbance", ["control.passivity=true"]).control.passivity == "energy"
-    with pytest.raises(ssmm_pin.ScenarioError, match=r"control.*unknown mode 'lyapunov'"):
+    with pytest.raises(ScenarioError, match=r"control.*unknown mode 'lyapunov'"):
         load_scenario("circle-disturbance", ["control.passivity=lyapunov"])
-    with pytest.raises(ssmm_pin.ScenarioError, match=r"control.passivity: expected true, false or a string"):
+    with pytest.raises(ScenarioError, match=r"control.passivity: expected true, false or a string"):
         load_scenario("circle-disturbance", ["control.passivity=3"])

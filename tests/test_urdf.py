@@ -7,7 +7,7 @@ import pytest
 import yourdfpy
 
 import ssmm_pin
-from ssmm_pin import paper
+from ssmm_pin import errors, paper
 from ssmm_pin.dynamics import SymbolicDynamics
 from ssmm_pin.model.urdf import default_urdf_path
 
@@ -80,51 +80,51 @@ def _edit(tmp_path, pattern, repl, count=1):
 
 def test_missing_file(tmp_path):
     path = tmp_path / "nope.urdf"
-    with pytest.raises(ssmm_pin.UrdfNotFoundError, match=re.escape(str(path))):
+    with pytest.raises(errors.UrdfNotFoundError, match=re.escape(str(path))):
         ssmm_pin.load_robot(path)
 
 
 def test_malformed_xml(tmp_path):
     path = tmp_path / "bad.urdf"
     path.write_text("<robot name='x'><link name='a'></robot>")
-    with pytest.raises(ssmm_pin.UrdfParseError, match=re.escape(str(path))):
+    with pytest.raises(errors.UrdfParseError, match=re.escape(str(path))):
         ssmm_pin.load_robot(path)
 
 
 def test_missing_base_joint(tmp_path):
     path = _edit(tmp_path, r'joint name="base_y"', 'joint name="base_lateral"')
-    with pytest.raises(ssmm_pin.MissingJointError, match=r"base_y.*found joints") as err:
+    with pytest.raises(errors.MissingJointError, match=r"base_y.*found joints") as err:
         ssmm_pin.load_robot(path)
     assert str(path) in str(err.value)
 
 
 def test_wrong_base_joint_type(tmp_path):
     path = _edit(tmp_path, r'name="base_x" type="prismatic"', 'name="base_x" type="revolute"')
-    with pytest.raises(ssmm_pin.MissingJointError, match="base_x.*revolute"):
+    with pytest.raises(errors.MissingJointError, match="base_x.*revolute"):
         ssmm_pin.load_robot(path)
 
 
 def test_missing_end_effector(tmp_path):
     path = _edit(tmp_path, r'"end_effector"', '"tool0"', count=0)
-    with pytest.raises(ssmm_pin.FrameNotFoundError, match="end_effector") as err:
+    with pytest.raises(errors.FrameNotFoundError, match="end_effector") as err:
         ssmm_pin.load_robot(path)
     assert str(path) in str(err.value) and "tool0" in str(err.value)
 
 
 def test_non_physical_inertia(tmp_path):
     path = _edit(tmp_path, r'izz="0.5"', 'izz="5.0"')  # violates I_a + I_b >= I_c
-    with pytest.raises(ssmm_pin.InertiaError, match=r"base_link.*triangle") as err:
+    with pytest.raises(errors.InertiaError, match=r"base_link.*triangle") as err:
         ssmm_pin.load_robot(path)
     assert str(path) in str(err.value)
     path = _edit(tmp_path, r'<mass value="0.79"/>', '<mass value="-0.79"/>')
-    with pytest.raises(ssmm_pin.InertiaError, match=r"arm_link_3.*-0.79"):
+    with pytest.raises(errors.InertiaError, match=r"arm_link_3.*-0.79"):
         ssmm_pin.load_robot(path)
 
 
 def test_unknown_joint_and_frame_names(robot):
-    with pytest.raises(ssmm_pin.JointNotFoundError, match="arm_joint_1"):
+    with pytest.raises(errors.JointNotFoundError, match="arm_joint_1"):
         robot.joint("elbow")
-    with pytest.raises(ssmm_pin.FrameNotFoundError, match="wheel_fl_contact"):
+    with pytest.raises(errors.FrameNotFoundError, match="wheel_fl_contact"):
         robot.frame_id("camera")
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-import ssmm_pin
+from ssmm_pin import errors
 from ssmm_pin.control import PidController, make_controller
 from ssmm_pin.experiments import Result, available_scenarios, load_scenario, run
 from ssmm_pin.experiments.scenario import scenario_from_dict
@@ -140,9 +140,9 @@ def test_ik_reaches_and_refuses(robot):
         assert np.all(angles >= robot.model.lowerPositionLimit[robot.arm_idx_q])
         assert np.all(angles <= robot.model.upperPositionLimit[robot.arm_idx_q])
     paper = shoulder_position(robot) + np.array([0.35, 0.0, 0.25])
-    with pytest.raises(ssmm_pin.UnreachableTargetError, match=r"reach is 0.158"):
+    with pytest.raises(errors.UnreachableTargetError, match=r"reach is 0.158"):
         solve_ik(robot, paper)
-    with pytest.raises(ssmm_pin.UnreachableTargetError):
+    with pytest.raises(errors.UnreachableTargetError):
         ArmReference.build(robot, ArmSquare(width=0.35, height=0.25), 190.0)
 
 
@@ -194,10 +194,10 @@ def test_scenario_errors_name_file_and_key(tmp_path):
     for label, (text, pattern) in cases.items():
         path = tmp_path / f"{label.replace(' ', '_')}.toml"
         path.write_text(text)
-        with pytest.raises(ssmm_pin.ScenarioError, match=pattern) as err:
+        with pytest.raises(errors.ScenarioError, match=pattern) as err:
             load_scenario(path)
         assert str(path) in str(err.value), label
-    with pytest.raises(ssmm_pin.ScenarioError, match="circle-disturbance"):
+    with pytest.raises(errors.ScenarioError, match="circle-disturbance"):
         load_scenario("no-such-scenario")
 
 
@@ -224,7 +224,7 @@ def test_scenario_control_section_sets_the_nmpc_solver(robot):
         ("control.qp_solver=gurobi2", r"control.*unknown QP solver 'gurobi2'"),
         ("control.horizon=2.5", r"control.horizon: expected an integer"),
     ):
-        with pytest.raises(ssmm_pin.ScenarioError, match=pattern):
+        with pytest.raises(errors.ScenarioError, match=pattern):
             load_scenario("circle-disturbance", [override])
 
 
@@ -240,9 +240,9 @@ def test_scenario_control_defaults_are_the_nmpc_defaults_and_are_recorded():
     written = tomllib.loads(scen.to_toml())["control"]
     assert written["solver"] == defaults.solver == "rti" and written["horizon"] == defaults.horizon == 20
     assert tuple(written["q_pos"]) == defaults.q_pos and written["passivity_soc"] == defaults.passivity_soc
-    with pytest.raises(ssmm_pin.ScenarioError, match=r"control.*horizon=0"):
+    with pytest.raises(errors.ScenarioError, match=r"control.*horizon=0"):
         load_scenario("circle-disturbance", ["control.horizon=0"])
-    with pytest.raises(ssmm_pin.ScenarioError, match=r"q_pos: needs >= 3 weights.*Table 2's"):
+    with pytest.raises(errors.ScenarioError, match=r"q_pos: needs >= 3 weights.*Table 2's"):
         load_scenario("circle-disturbance", ["control.q_pos=[]"])
 
 

@@ -168,7 +168,10 @@ def report_markdown(scenario, metrics: dict[str, dict], holding: dict[str, float
         for key in ("C_u_b", "C_u_a"):
             lines.append(
                 f"| {key} holding the reference (any controller) | "
-                + " | ".join(f"{holding[key]:.4g} ({100 * holding[key] / m[key]:.0f} %)" for m in metrics.values())
+                + " | ".join(
+                    f"{holding[key]:.4g} ({100 * holding[key] / m[key]:.0f} %)" if m[key] else f"{holding[key]:.4g}"
+                    for m in metrics.values()
+                )
                 + " |"
             )
     claims = PAPER_CLAIMS.get(scenario.name, [])

@@ -45,7 +45,13 @@ def controller_params(scenario, entry: ControllerEntry):
                 "(its factory has no parameters dataclass)"
             )
         return None
-    return build(entry.params_class, table, scenario.source or "scenario", entry.name)
+    where = scenario.source or "scenario"
+    try:
+        return build(entry.params_class, table, where, entry.name)
+    except (ValueError, TypeError) as exc:  # a user's dataclass validates with its own errors
+        from ssmm_pin.errors import ScenarioError
+
+        raise ScenarioError(f"{where}: {entry.name}: {exc}") from exc
 
 
 def check_controllers(scenario, names) -> list[str]:

@@ -44,64 +44,13 @@ RTI's stage functions, compiled), :mod:`.condensing` (the states condensed out),
 second-order corrections), :mod:`.sparse` (one RTI step by a CasADi conic plugin),
 :mod:`.iterations` (the RTI's early stop, the SQP), :mod:`.nlp` (``casadi.nlpsol``);
 :mod:`.controller` (warm start, fallback, statistics).
+
+The package hands out the controller, its settings and its step statistics; every other part is
+imported from its own module (``from ssmm_pin.control.nmpc.params import QP_SOLVERS``).
 """
 
-from ssmm_pin.control.nmpc.condensed import CondensedRti
-from ssmm_pin.control.nmpc.condensing import QpData, StageLinearization
 from ssmm_pin.control.nmpc.controller import NmpcController
-from ssmm_pin.control.nmpc.corrections import SocResult
-from ssmm_pin.control.nmpc.iterations import EarlyStoppedRti, Sqp
-from ssmm_pin.control.nmpc.linearization import QpFunctions, dynamics_linearization, qp_functions, rk4_transfer
-from ssmm_pin.control.nmpc.nlp import NlpSolver
-from ssmm_pin.control.nmpc.ocp import Ocp
-from ssmm_pin.control.nmpc.params import (
-    CONDENSED,
-    PASSIVITY_EPS,
-    PASSIVITY_MODES,
-    Q_POS_3R,
-    Q_U_3R,
-    Q_VEL_3R,
-    QP_SOLVERS,
-    SENSITIVITIES,
-    SOLVERS,
-    NmpcParams,
-    arm_weights,
-    passivity_mode,
-)
-from ssmm_pin.control.nmpc.proxqp import PROXQP, ProxQpSettings
-from ssmm_pin.control.nmpc.results import NmpcStats, Plan, Solution
-from ssmm_pin.control.nmpc.sparse import SparseRti
+from ssmm_pin.control.nmpc.params import NmpcParams
+from ssmm_pin.control.nmpc.results import NmpcStats
 
-__all__ = [
-    "CONDENSED",
-    "PASSIVITY_EPS",
-    "PASSIVITY_MODES",
-    "PROXQP",
-    "QP_SOLVERS",
-    "Q_POS_3R",
-    "Q_U_3R",
-    "Q_VEL_3R",
-    "SENSITIVITIES",
-    "SOLVERS",
-    "CondensedRti",
-    "EarlyStoppedRti",
-    "NlpSolver",
-    "NmpcController",
-    "NmpcParams",
-    "NmpcStats",
-    "Ocp",
-    "Plan",
-    "ProxQpSettings",
-    "QpData",
-    "QpFunctions",
-    "SocResult",
-    "Solution",
-    "SparseRti",
-    "Sqp",
-    "StageLinearization",
-    "arm_weights",
-    "passivity_mode",
-    "dynamics_linearization",
-    "qp_functions",
-    "rk4_transfer",
-]
+__all__ = ["NmpcController", "NmpcParams", "NmpcStats"]

@@ -56,7 +56,7 @@ class StepRows:
     """The nonlinear passivity rows at the plan of a condensed step from the plan ``w0``.
 
     Args:
-        ocp: the :class:`~ssmm_pin.control.nmpc.Ocp`.
+        ocp: the :class:`~ssmm_pin.control.nmpc.ocp.Ocp`.
         passivity_stage: one stage's energy row ``(x, u, theta) -> p`` (buffered), or ``None``.
         error_stage: the error row ``(x, u, ref, theta) -> p`` (buffered), or ``None``.
         w0, pvec: the plan linearized at and the parameters.

@@ -95,7 +95,7 @@ class QpFunctions:
         passivity_stage: ``(x, u, theta) -> p(x, u, F(x, u))``, one stage's passivity row, or
             ``None``.
         error_stage: ``(x, u, ref, theta) -> ``, the error row at the measurement
-            (:attr:`~ssmm_pin.control.nmpc.Ocp.error_row`), or ``None``.
+            (:attr:`~ssmm_pin.control.nmpc.ocp.Ocp.error_row`), or ``None``.
         passivity_rows: ``(w, p) -> rows``: the NLP's passivity rows at a plan, or ``None``.
         lbg, ubg: bounds of the sparse QP's rows (gaps, then passivity rows, per stage).
         codegen: whether they are compiled C (else CasADi's virtual machine).
@@ -114,7 +114,7 @@ class QpFunctions:
 
 
 def qp_functions(ocp) -> QpFunctions:
-    """The RTI's QP of ``ocp`` (an :class:`~ssmm_pin.control.nmpc.Ocp`) from per-stage functions:
+    """The RTI's QP of ``ocp`` (an :class:`~ssmm_pin.control.nmpc.ocp.Ocp`) from per-stage functions:
     the condensed QP (default) or the sparse one (:func:`sparse_qp`), with the prediction step
     and the passivity rows, compiled into one generated C library when ``params.codegen``."""
     p = ocp.params

@@ -57,7 +57,9 @@ class PdController(Controller):
         p, r = self.params, self.robot
         ref = reference.sample([t])
         e = tracking_errors(r, measurement.q, measurement.v, ref)
-        err = np.concatenate([[e["yaw"][0] + np.clip(p.cross_to_heading * e["cross"][0], -0.6, 0.6), e["along"][0]], e["arm"]])
+        err = np.concatenate(
+            [[e["yaw"][0] + np.clip(p.cross_to_heading * e["cross"][0], -0.6, 0.6), e["along"][0]], e["arm"]]
+        )
         rate = np.concatenate([[e["w"][0], e["v"][0]], e["arm_v"]])
         kp = np.array([p.kp_heading, p.kp_along] + [p.kp_arm] * r.n_arm)
         kd = np.array([p.kd_heading, p.kd_along] + [p.kd_arm] * r.n_arm)
