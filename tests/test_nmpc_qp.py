@@ -182,10 +182,9 @@ def test_the_corrections_move_the_rows_their_tangent_held_back_toward_their_boun
     energy rows whose nonlinear values are far below the bound (the rows are concave in u); the
     corrections (a settled :class:`SocResult`) bring both at least 5x closer to it, none past it,
     and give the recorded plan."""
-    from ssmm_pin.control.nmpc.corrections import SocResult
-    from ssmm_pin.control.nmpc.params import PASSIVITY_EPS
     from ssmm_pin.control.nmpc.active_set import solve_qp
-    from ssmm_pin.control.nmpc.corrections import PassivityCorrections, StepRows
+    from ssmm_pin.control.nmpc.corrections import PassivityCorrections, SocResult, StepRows
+    from ssmm_pin.control.nmpc.params import PASSIVITY_EPS
     from ssmm_pin.control.nmpc.proxqp import DenseProxQp
     from ssmm_pin.control.nmpc.qp import ACTIVE_TOL
 

@@ -60,10 +60,10 @@ class HeldOut:
 
 def run_task(task: dict) -> dict:
     """One held-out run; its row (``status`` ok, diverged, or failed with the error)."""
-    from ssmm_pin.model import load_robot
     from ssmm_pin.experiments.compare import controller_robot, scenario_controller
     from ssmm_pin.experiments.runner import run
     from ssmm_pin.experiments.scenario import load_scenario
+    from ssmm_pin.model import load_robot
 
     spec: HeldOut = task["spec"]
     row = {"seed": task["seed"], "scenario": task["scenario"], "controller": task["controller"]}

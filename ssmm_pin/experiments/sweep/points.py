@@ -19,11 +19,11 @@ ATTEMPTS_DIR = ".attempts"
 
 def run_point(spec: SweepSpec, point: dict) -> dict:
     """One closed-loop run of the sweep; never raises: errors are returned in the row."""
-    from ssmm_pin.model import load_robot
     from ssmm_pin.experiments.compare import controller_robot, scenario_controller
     from ssmm_pin.experiments.controllers import controller_name
     from ssmm_pin.experiments.runner import run
     from ssmm_pin.experiments.scenario import load_scenario
+    from ssmm_pin.model import load_robot
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     row = {"run_id": point["run_id"], "controller": point["controller"], **point["values"]}
