@@ -78,7 +78,9 @@ def test_an_infeasible_trajectory_names_its_first_offending_sample(robot, tmp_pa
     t = np.arange(0.0, 2.01, 0.1)
     fast = 0.5 * t + np.where(t > 1.0, 6.0 * (t - 1.0), 0.0)  # 6.5 m/s after 1 s: beyond the 5 m/s limit
     base, _ = read_csv(write_csv(tmp_path / "fast.csv", {"t": t, "x": fast, "y": 0 * t}), robot)
-    with pytest.raises(InfeasibleTrajectoryError, match=r"sample 1[01] \(t = 1\.[01] s.*forward speed v \[m/s\] .* beyond its bound 5"):
+    with pytest.raises(
+        InfeasibleTrajectoryError, match=r"sample 1[01] \(t = 1\.[01] s.*forward speed v \[m/s\] .* beyond its bound 5"
+    ):
         check_feasible(robot, base)
     short = t[t < 0.75]
     jerk = np.where(short < 0.3, 0.0, 4.0 * (short - 0.3) ** 2)  # 8 m/s^2 from 0.3 s: F_b = m a > 50 N
