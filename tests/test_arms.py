@@ -254,7 +254,7 @@ def test_an_arm_with_continuous_joints_runs_closed_loop(kinova, controller):
     ctrl = {
         "nmpc": lambda: NmpcController(kinova, interpreted),
         "rnmpc": lambda: RobustNmpcController(kinova, nmpc=interpreted),
-        "pid": lambda: make_controller("pid", kinova, scen.timing.control_period),
+        "pid": lambda: make_controller("pid", kinova, scen.timing.control_period, gains="paper"),
     }[controller]()
     res = run(scen, ctrl, kinova, progress=False)
     assert np.all(np.isfinite(res["q"])) and np.all(np.isfinite(res["u"]))

@@ -66,7 +66,11 @@ def test_python_blocks_run(page, tmp_path, monkeypatch):
     one's names), in an empty folder, so that what a reader copies works."""
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("MPLBACKEND", "Agg")
-    namespace: dict = {"__name__": "__snippet__"}
+    import types
+
+    module = types.ModuleType("__snippet__")  # a module, as a reader's script is (a dataclass looks it up)
+    monkeypatch.setitem(sys.modules, "__snippet__", module)
+    namespace: dict = module.__dict__
     ran = 0
     for lang, line, text, skip in code_blocks(page):
         if lang != "python" or skip:
@@ -129,7 +133,7 @@ def _validate_ssmm_pin(words: list[str]) -> None:
 def test_shell_commands_name_todays_options_and_keys():
     """Every ``ssmm-pin`` command of the README and the manual parses with the CLI's parser, its
     ``--set`` / ``--vary`` keys and ``--gains`` files are valid for its scenario, and every
-    ``python scripts/...`` command names a script that exists."""
+    ``python scripts/...`` or ``python examples/...`` command names a script that exists."""
     checked, bad = 0, []
     for page in PAGES:
         for line, words in shell_commands(page):
@@ -142,7 +146,7 @@ def test_shell_commands_name_todays_options_and_keys():
                 except Exception as exc:  # noqa: BLE001 (reported with the line that raised it)
                     bad.append(f"{where}: {type(exc).__name__}: {exc}")
                 checked += 1
-            elif words[0] == "python" and len(words) > 1 and words[1].startswith("scripts/"):
+            elif words[0] == "python" and len(words) > 1 and words[1].startswith(("scripts/", "examples/")):
                 if not (ROOT / words[1]).is_file():
                     bad.append(f"{where}: no such script")
                 checked += 1

@@ -137,7 +137,7 @@ def test_offset_free_nmpc_removes_a_constant_input_disturbances_steady_error(rob
     ref = scen.build_reference(robot)
     steady = {}
     for name in ("nmpc", "ofnmpc"):
-        ctrl = make_controller(name, robot, 0.05)
+        ctrl = make_controller(name, robot, 0.05, gains="paper")
         res = run(
             scen, ctrl, robot, plant=_Pushed(NominalModel(robot, NominalModelParams(dt=0.05)), 15.0), progress=False
         )

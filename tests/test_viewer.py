@@ -398,7 +398,7 @@ def test_a_run_of_an_arm_with_continuous_joints_replays_with_its_targets(tmp_pat
 
     kinova = load_robot(arm="kinova")
     scen = load_scenario("circle-disturbance", ["disturbance.enabled=false"]).with_duration(2.0)
-    res = run(scen, make_controller("pid", kinova, scen.timing.control_period), kinova, progress=False)
+    res = run(scen, make_controller("pid", kinova, scen.timing.control_period, gains="paper"), kinova, progress=False)
     with MeshcatServer() as server:
         assert any(n.startswith("j2s6s200_link_6") for n in RobotViewer(kinova, server.zmq_url).link_nodes)
     page = write_html(res, kinova, tmp_path / "animation.html")
