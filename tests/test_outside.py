@@ -79,6 +79,12 @@ def test_the_table_of_its_name_fills_its_parameters(outside, robot):
         scenario_controller(load_scenario("circle-disturbance", ["pd.kp_arm=-1.0"]), "pd", robot)
     with pytest.raises(ScenarioError, match=r"unknown table \[lqr\].*known now"):
         load_scenario("circle-disturbance", ["lqr.gain=1"])
+    from ssmm_pin.experiments.scenario import scenario_from_dict
+
+    recorded = {**tomllib.loads(scen.to_toml()), "elsewhere": {"gain": 1.0}}  # a run of a controller not here
+    with pytest.raises(ScenarioError, match=r"unknown table \[elsewhere\]"):
+        scenario_from_dict(recorded)
+    assert scenario_from_dict(recorded, any_tables=True).tables["elsewhere"] == {"gain": 1.0}  # viewed all the same
 
 
 @pytest.mark.slow

@@ -47,7 +47,9 @@ def cmd_view(args: argparse.Namespace) -> int:
 
     run_dir = Path(args.run_dir)
     res = Result.load(run_dir)
-    terrain = scenario_from_dict(tomllib.loads(res.scenario_toml), str(run_dir / "scenario.toml")).terrain
+    terrain = scenario_from_dict(
+        tomllib.loads(res.scenario_toml), str(run_dir / "scenario.toml"), any_tables=True
+    ).terrain
     robot = _view_robot(args, res, run_dir)
     if args.html:
         start = time.perf_counter()
@@ -96,7 +98,7 @@ def html_for(args: argparse.Namespace, folders: list[Path], together: Path | Non
     runs = {}
     for folder in folders:
         res = runs[folder.name] = Result.load(folder)
-        terrain = scenario_from_dict(tomllib.loads(res.scenario_toml), str(folder)).terrain
+        terrain = scenario_from_dict(tomllib.loads(res.scenario_toml), str(folder), any_tables=True).terrain
         print(f"3D view: {write_html(res, robot, folder / 'animation.html', terrain=terrain)}")
     if together is not None:
         print(f"3D view, all controllers: {write_html(runs, robot, together, terrain=terrain)}")

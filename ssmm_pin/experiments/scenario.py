@@ -211,14 +211,16 @@ def _apply_gains(data: dict, source: str) -> tuple[str, ...]:
     return tuple(gains)
 
 
-def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
-    """Validate ``data`` (parsed TOML) into a :class:`Scenario`; ``source`` names it in errors."""
+def scenario_from_dict(data: dict, source: str = "<dict>", any_tables: bool = False) -> Scenario:
+    """Validate ``data`` (parsed TOML) into a :class:`Scenario`; ``source`` names it in errors.
+    ``any_tables``: keep every unknown top-level table as a controller's (a recorded run of a
+    controller from outside is viewed where that controller is not installed)."""
     data = copy.deepcopy(data)
     for key in ("name", "duration"):
         if key not in data:
             raise ScenarioError(f"{source}: missing required key '{key}'")
     gains = _apply_gains(data, source)
-    tables = _controller_tables(data, source)
+    tables = _controller_tables(data, source, any_tables)
     if "condition" in data:
         condition = build(Condition, data["condition"], source, "condition")
         if condition.active:
@@ -226,7 +228,7 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
     return build(Scenario, data, source, given={"gains": gains, "source": source, "tables": tables})
 
 
-def _controller_tables(data: dict, source: str) -> dict[str, dict]:
+def _controller_tables(data: dict, source: str, any_tables: bool = False) -> dict[str, dict]:
     """Pop the top-level tables of controllers from outside (their names: installed, or resolved in
     this process, :func:`~ssmm_pin.control.registry.resolved_names`); another unknown table is an
     error that says what is valid."""
@@ -235,7 +237,11 @@ def _controller_tables(data: dict, source: str) -> dict[str, dict]:
 
     known = resolved_names()
     sections = keys(Scenario)
-    tables = {k: data.pop(k) for k in list(data) if k in known and k not in sections and isinstance(data[k], dict)}
+    tables = {
+        k: data.pop(k)
+        for k in list(data)
+        if (any_tables or k in known) and k not in sections and isinstance(data[k], dict)
+    }
     for k, v in data.items():
         if isinstance(v, dict) and k not in sections:
             raise ScenarioError(
