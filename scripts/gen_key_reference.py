@@ -76,7 +76,10 @@ def type_name(hint) -> str:
     args = element_types(hint)
     if args is not None:
         if len(args) == 2 and args[1] is Ellipsis:
-            return "array of tables" if dataclasses.is_dataclass(args[0]) else f"list of {type_name(args[0])}s"
+            if dataclasses.is_dataclass(args[0]):
+                return "array of tables"
+            inner = type_name(args[0])
+            return f"list of {inner}s" if element_types(args[0]) is None else f"list of ({inner})"
         return f"list of {len(args)} {type_name(args[0])}s"
     if typing.get_origin(hint) is typing.Literal:
         return " or ".join(repr(a) for a in typing.get_args(hint))

@@ -2,15 +2,17 @@
 
 A scenario file has a top level (``name``, ``description``, ``duration``, ``gains``) and a table
 per part it sets, each read by :func:`~ssmm_pin.experiments.config.build` into that part's own
-parameter dataclass: ``[path]``, ``[arm]``, ``[disturbance]``, ``[terrain]`` (with
+parameter dataclass: ``[path]``, ``[reference]`` (a trajectory from outside instead of the path,
+:class:`~ssmm_pin.experiments.sections.ReferenceSpec`), ``[arm]``, ``[disturbance]``, ``[terrain]`` (with
 ``[[terrain.patches]]``), ``[contact]``, ``[mismatch]``, ``[timing]``, ``[plant]`` (the world's
 engine, with ``[plant.mujoco]`` :class:`~ssmm_pin.plant.mujoco_world.MujocoParams`),
 ``[initial]``, ``[control]`` (every :class:`~ssmm_pin.control.NmpcParams` setting), ``[pid]``
 (:class:`~ssmm_pin.control.PidGains`), ``[adrc]`` (:class:`~ssmm_pin.control.AdrcParams`),
 ``[offset_free]`` (:class:`~ssmm_pin.control.OffsetFreeParams`), ``[model]`` (what the
 controllers predict with, :class:`~ssmm_pin.experiments.sections.ModelSpec`), ``[condition]`` (a
-random disturbed and mismatched condition, :mod:`ssmm_pin.experiments.conditions`); every key is
-optional except ``name`` and ``duration``. The ``[pid]`` and ``[adrc]`` tables start from the
+random disturbed and mismatched condition, :mod:`ssmm_pin.experiments.conditions`), and the
+table of each controller from outside by its name (:attr:`Scenario.tables`,
+:mod:`ssmm_pin.control.registry`); every key is optional except ``name`` and ``duration``. The ``[pid]`` and ``[adrc]`` tables start from the
 gains shipped for the scenario's world (``tuned-pinocchio`` or ``tuned-mujoco``,
 :func:`~ssmm_pin.experiments.gains.world_gains`); the top-level ``gains`` list records which
 gains files were applied. An unknown key, a wrong type or a bad value is a
