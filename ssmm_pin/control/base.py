@@ -130,8 +130,6 @@ class Controller(abc.ABC):
         :meth:`reset`: any) issues a :class:`~ssmm_pin.errors.StepTimingWarning`, and BLAS runs on
         one thread (threadpoolctl; the matrices are small, and its threads only cost: with two
         loops on two cores an NMPC step was many times slower)."""
-        from threadpoolctl import ThreadpoolController
-
         self._check_measurement(measurement)
         period, last = self.period, getattr(self, "_last_t", None)
         if period is not None and last is not None and abs(t - last - period) > PERIOD_TOLERANCE * max(period, 1.0):
@@ -143,18 +141,29 @@ class Controller(abc.ABC):
                 stacklevel=3,
             )
         self._last_t = float(t)
-        if getattr(self, "_threadpools", None) is None:  # found once: the libraries loaded by now
-            self._threadpools = ThreadpoolController()
-        with self._threadpools.limit(limits=1, user_api="blas"):
+        if getattr(self, "_threadpools", None) is None:  # found once: the BLAS libraries loaded by now
+            from threadpoolctl import ThreadpoolController
+
+            self._threadpools = ThreadpoolController().select(user_api="blas").lib_controllers
+        libraries = self._threadpools
+        threads = [lib.get_num_threads() for lib in libraries]
+        for lib, n in zip(libraries, threads):
+            if n != 1:
+                lib.set_num_threads(1)
+        try:
             yield
+        finally:
+            for lib, n in zip(libraries, threads):
+                if n != 1:
+                    lib.set_num_threads(n)
 
     def _check_measurement(self, measurement) -> None:
         r = self.robot
         for key, size in (("q", r.nq), ("v", r.nv)):
-            value = np.asarray(getattr(measurement, key, None), dtype=object)
-            if value.shape != (size,):
+            shape = np.shape(getattr(measurement, key, None))
+            if shape != (size,):
                 raise ControllerError(
-                    f"{self.name}: measurement.{key} needs shape ({size},) for this robot, got {value.shape}; "
+                    f"{self.name}: measurement.{key} needs shape ({size},) for this robot, got {shape}; "
                     "build it as Measurement(t, q=robot.configuration(x, y, yaw, arm=...), v=...) "
                     "(v: base vx, vy [m/s] in the world frame, yaw rate [rad/s], arm rates)"
                 )
