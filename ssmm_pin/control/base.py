@@ -160,7 +160,7 @@ class Controller(abc.ABC):
     def _check_measurement(self, measurement) -> None:
         r = self.robot
         for key, size in (("q", r.nq), ("v", r.nv)):
-            shape = np.shape(getattr(measurement, key, None))
+            shape = np.shape(getattr(measurement, key, ()))
             if shape != (size,):
                 raise ControllerError(
                     f"{self.name}: measurement.{key} needs shape ({size},) for this robot, got {shape}; "
