@@ -35,9 +35,7 @@ def test_the_entry_point_is_found_and_listed(outside, capsys):
     entry = resolve("pd")
     assert entry.name == "pd" and entry.params_class.__name__ == "PdParams"
     assert [k.name for k in entry.knobs] == ["kp_along", "kp_heading", "kp_arm"]
-    from ssmm_pin.cli.info import print_controllers
-
-    print_controllers()
+    assert main(["info"]) == 0
     out = capsys.readouterr().out
     assert "pd: ssmm_outside_demo:pd (PdParams, table [pd], tunable: kp_along, kp_heading, kp_arm)" in out
 
