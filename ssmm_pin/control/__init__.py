@@ -99,10 +99,9 @@ def make_controller(
         raise ControllerError(
             f"control.disturbance_model: unknown '{disturbance_model}' (valid: {', '.join(DISTURBANCE_MODELS)})"
         )
-    needed = {"rnmpc": adrc, "ofnmpc": offset_free, "nmpc": offset_free if disturbance_model == "input" else 0}
-    tables = _gain_tables(world, gains) if needed[name] is None else {}
+    tables = _gain_tables(world, gains)
     nmpc_fields = {f.name for f in dataclasses.fields(NmpcParams)} - {"dt"}
-    for table in tables.values():  # NMPC settings a gains file holds (e.g. tuned weights)
+    for table in tables.values():  # NMPC settings a gains file holds (e.g. tuned weights), under the given ones
         nmpc_options = {**{k: v for k, v in table.items() if k in nmpc_fields}, **nmpc_options}
     settings: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in nmpc_options.items()}
     nmpc = NmpcParams(dt=period, **settings)

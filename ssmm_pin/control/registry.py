@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import inspect
+import sys
 import typing
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -109,9 +110,18 @@ class ControllerEntry:
 _RESOLVED: dict[str, ControllerEntry] = {}
 
 
+#: The last scan of the entry points, by the ``sys.path`` it was made on.
+_INSTALLED: dict[tuple[str, ...], dict[str, str]] = {}
+
+
 def installed_controllers() -> dict[str, str]:
-    """The controllers installed packages register (entry point name -> ``module:factory``)."""
-    return {ep.name: ep.value for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)}
+    """The controllers installed packages register (entry point name -> ``module:factory``),
+    scanned again when ``sys.path`` changes."""
+    key = tuple(sys.path)
+    if key not in _INSTALLED:
+        _INSTALLED.clear()
+        _INSTALLED[key] = {ep.name: ep.value for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)}
+    return dict(_INSTALLED[key])
 
 
 def known_controllers() -> list[str]:

@@ -27,6 +27,7 @@ from ssmm_pin.experiments.metrics import compute_metrics
 from ssmm_pin.experiments.result import TIMESERIES_DOC, Result
 from ssmm_pin.plant import Plant
 from ssmm_pin.plant.world import World
+from ssmm_pin.reference import ArmReference
 
 #: A run whose controller failed (did not converge, infeasible QP) in more than this share of its
 #: steps is a failed run [-]. An occasional failed solve is survivable (the controller falls back
@@ -366,7 +367,9 @@ class _ClosedLoop:
             "arm_joints": list(robot.arm_joint_names),
             "input_names": list(robot.input_names),
             "disturbance_step_times": world["disturbance_step_times"],
-            "arm_switch_times": [f * scenario.duration for f in scenario.arm.switch_fractions],
+            "arm_switch_times": [f * scenario.duration for f in scenario.arm.switch_fractions]
+            if isinstance(getattr(self.reference, "arm", None), ArmReference)
+            else [],  # an arm trajectory from outside has no corners
             "wall_time_s": wall,
             "plant_codegen": world.get("codegen", False),
             "world": world,

@@ -53,7 +53,7 @@ def _increasing(t: np.ndarray, source: str) -> None:
         raise TrajectoryError(f"{source}: t must increase, but sample {k} (t = {t[k]:g} s) follows t = {t[k - 1]:g} s")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Trajectory:
     """A time-stamped base trajectory (see the module docstring); a
     :class:`~ssmm_pin.reference.ReferenceLike`.
@@ -150,7 +150,7 @@ class Trajectory:
         return -np.sin(yaw) * d[:, 0] + np.cos(yaw) * d[:, 1]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ArmTrajectory:
     """Arm joint references at instants, linear between them, held outside them.
 
