@@ -11,7 +11,7 @@ from ssmm_pin.control.base import Command, Controller, StepStats, tracking_error
 from ssmm_pin.control.nmpc import NmpcController, NmpcParams
 from ssmm_pin.control.offset_free import InputDisturbanceObserver, OffsetFreeNmpc, OffsetFreeParams
 from ssmm_pin.control.pid import PidController, PidGains
-from ssmm_pin.control.registry import SHIPPED, resolve
+from ssmm_pin.control.registry import SHIPPED, resolve, resolved_names
 from ssmm_pin.errors import ControllerError
 from ssmm_pin.plant.world import ENGINES
 
@@ -101,7 +101,9 @@ def make_controller(
         )
     tables = _gain_tables(world, gains)
     nmpc_fields = {f.name for f in dataclasses.fields(NmpcParams)} - {"dt"}
-    for table in tables.values():  # NMPC settings a gains file holds (e.g. tuned weights), under the given ones
+    others = {"pid", "adrc", "offset_free", *resolved_names()}  # the tables that are not the NMPC's
+    for table in (t for section, t in tables.items() if section not in others):
+        # NMPC settings a gains file holds (e.g. tuned weights), under the given ones
         nmpc_options = {**{k: v for k, v in table.items() if k in nmpc_fields}, **nmpc_options}
     settings: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in nmpc_options.items()}
     nmpc = NmpcParams(dt=period, **settings)
