@@ -143,7 +143,10 @@ def test_the_embedding_example_runs_the_tuned_rnmpc_on_one_blas_thread(tmp_path,
 
 
 @pytest.mark.slow
-def test_your_controller_and_a_csv_trajectory_examples_run(tmp_path):
+def test_your_controller_and_a_csv_trajectory_examples_run(tmp_path, monkeypatch):
+    from ssmm_pin.control import registry
+
+    monkeypatch.setattr(registry, "_RESOLVED", {})  # the example's "pd" stays in this test
     results = example("own_controller").main(["--duration", "1", "--out", str(tmp_path / "own")])
     assert list(results) == ["pid", "rnmpc", "pd"]
     assert "| metric | pid | rnmpc | pd |" in (tmp_path / "own" / "report.md").read_text()

@@ -21,7 +21,11 @@ OUTSIDE = Path(__file__).parent / "data" / "outside"
 
 @pytest.fixture()
 def outside(monkeypatch):
-    """The package and its dist-info on ``sys.path`` (and on the workers' ``PYTHONPATH``)."""
+    """The package and its dist-info on ``sys.path`` (and on the workers' ``PYTHONPATH``), and no
+    controller resolved before in this process."""
+    from ssmm_pin.control import registry
+
+    monkeypatch.setattr(registry, "_RESOLVED", {})
     monkeypatch.syspath_prepend(str(OUTSIDE))
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(OUTSIDE), os.environ.get("PYTHONPATH", "")]))
     yield OUTSIDE

@@ -217,12 +217,15 @@ def resolve(name: str) -> ControllerEntry:
             shipped name (built by :func:`~ssmm_pin.control.make_controller`, not here).
         ControllerFactoryError: it names something that is not a factory.
     """
-    if name in _RESOLVED:
-        return _RESOLVED[name]
     installed = installed_controllers()
-    if name in installed:
+    cached = _RESOLVED.get(name)
+    if name in installed:  # an installed name is the installed controller
+        if cached is not None and cached.spec == name:
+            return cached
         factory = _import_factory(installed[name], f"{name} = {installed[name]}")
         return controller_entry(factory, name=name, spec=name)
+    if cached is not None:
+        return cached
     module_name, colon, attr = name.partition(":")
     if not colon or not module_name or not attr.isidentifier():
         raise ControllerNotFoundError(f"unknown controller '{name}' (valid: {_valid()})")
