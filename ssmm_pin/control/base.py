@@ -138,7 +138,7 @@ class Controller(abc.ABC):
                 f"it assumes its period {period:g} s (its prediction and observers run at that rate): call step "
                 "once per period, or build the controller with your loop's period",
                 StepTimingWarning,
-                stacklevel=3,
+                stacklevel=4,  # the caller of step
             )
         self._last_t = float(t)
         if getattr(self, "_threadpools", None) is None:  # found once: the BLAS libraries loaded by now
