@@ -32,18 +32,18 @@ def planner_csv(path: Path, duration: float) -> Path:
 def main(argv: list[str] | None = None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=4.0, help="length of the trajectory and the run [s]")
-    parser.add_argument("--out", default="runs/csv", help="the run folder")
+    parser.add_argument("--out", default="runs/csv", help="the folder of the CSV file and the run folder")
     parser.add_argument("--controller", default="rnmpc")
     args = parser.parse_args(argv)
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    csv = planner_csv(out.parent / f"{out.name}-planner.csv", args.duration)
+    csv = planner_csv(out / "planner.csv", args.duration)
     scenario = load_scenario("circle-disturbance", [f"reference.file={csv}", "disturbance.enabled=false"])
-    result = run_one(scenario.with_duration(args.duration), args.controller, load_robot(), out, progress=False)
-    print(
-        f"{args.controller} on {csv}: max position error {result.metrics['max_position_error_b']:.3f} m; run folder {out}"
-    )
+    folder = out / args.controller
+    result = run_one(scenario.with_duration(args.duration), args.controller, load_robot(), folder, progress=False)
+    error = result.metrics["max_position_error_b"]
+    print(f"{args.controller} on {csv}: max position error {error:.3f} m; run folder {folder}")
     return result
 
 
