@@ -101,8 +101,7 @@ class ControllerEntry:
                 f"controller '{self.name}' ({self.spec}): its factory returned {type(ctrl).__name__}, "
                 "not a ssmm_pin.control.Controller (reset() and step(t, measurement, reference) -> Command)"
             )
-        if ctrl.name == Controller.name:
-            ctrl.name = self.name  # runs, folders and figures say which controller it was
+        ctrl.name = self.name  # runs, folders, reports and figures know it by the name it was given
         return ctrl
 
 
