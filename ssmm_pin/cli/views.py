@@ -47,7 +47,9 @@ def cmd_view(args: argparse.Namespace) -> int:
 
     run_dir = Path(args.run_dir)
     res = Result.load(run_dir)
-    terrain = scenario_from_dict(tomllib.loads(res.scenario_toml), str(run_dir / "scenario.toml")).terrain
+    terrain = scenario_from_dict(
+        tomllib.loads(res.scenario_toml), str(run_dir / "scenario.toml"), any_tables=True
+    ).terrain
     robot = _view_robot(args, res, run_dir)
     if args.html:
         start = time.perf_counter()
@@ -96,7 +98,7 @@ def html_for(args: argparse.Namespace, folders: list[Path], together: Path | Non
     runs = {}
     for folder in folders:
         res = runs[folder.name] = Result.load(folder)
-        terrain = scenario_from_dict(tomllib.loads(res.scenario_toml), str(folder)).terrain
+        terrain = scenario_from_dict(tomllib.loads(res.scenario_toml), str(folder), any_tables=True).terrain
         print(f"3D view: {write_html(res, robot, folder / 'animation.html', terrain=terrain)}")
     if together is not None:
         print(f"3D view, all controllers: {write_html(runs, robot, together, terrain=terrain)}")
@@ -125,7 +127,7 @@ def live_view(args: argparse.Namespace, scen, robot, names: list[str], log: Path
         return
     from ssmm_pin.experiments.runner import initial_configuration
     from ssmm_pin.viz.meshcat import LiveScene, ViewServer
-    from ssmm_pin.viz.style import COLORS, LABELS
+    from ssmm_pin.viz.style import color_of, label_of
 
     ref = scen.build_reference(robot)
     t = np.arange(0.0, scen.duration, scen.timing.control_period)
@@ -136,7 +138,7 @@ def live_view(args: argparse.Namespace, scen, robot, names: list[str], log: Path
             server,
             robot,
             np.column_stack([rows["x"], rows["y"]]),
-            {n: (COLORS.get(n, "tab:gray"), LABELS.get(n, n)) for n in names},
+            {n: (color_of(n), label_of(n)) for n in names},
             rate=args.view_rate,
             terrain=scen.terrain,
             q0=initial_configuration(scen, robot, ref),
