@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ssmm_pin.experiments.tuning.knobs import EVALUATED_BY, KNOBS, params_overrides, values_of
+from ssmm_pin.experiments.tuning.knobs import evaluated_by, params_overrides, tunable, values_of
 from ssmm_pin.experiments.tuning.objective import GROUP_OBJECTIVE, KEPT_METRICS, run_condition, summarize
 from ssmm_pin.experiments.tuning.training import TrainingSet
 from ssmm_pin.files import mark_output, refuse_foreign, write_text_atomic
@@ -42,7 +42,7 @@ def resumes(folder: str | Path, controller: str, training: TrainingSet, world: s
     marker = Path(folder) / "progress.json"
     if not marker.is_file():
         return False
-    now = {"controller": controller, "evaluated_in": EVALUATED_BY[controller], "training": asdict(training)}
+    now = {"controller": controller, "evaluated_in": evaluated_by(controller), "training": asdict(training)}
     try:
         earlier = json.loads(marker.read_text())
     except (OSError, ValueError):  # unreadable: another tune's, for all we know
@@ -68,7 +68,7 @@ class Evaluator:
         self.replayed = 0
         self.folder = Path(folder) if folder is not None else None
         self.settings = json.loads(json.dumps(settings or {}))  # as progress.json reads back (lists, not tuples)
-        self.names = [k.name for k in KNOBS[controller]]
+        self.names = [k.name for k in tunable(controller)]
         self.stored = self._read_stored() if self.folder is not None else {}
         if self.folder is not None:
             refuse_foreign(self.folder)
@@ -104,7 +104,7 @@ class Evaluator:
         return len(self.rows)
 
     def __call__(self, params_list, group: str, phase: str, knobs) -> list[dict]:
-        keys = [tuple(np.round(values_of(p, KNOBS[self.controller]), 12)) for p in params_list]
+        keys = [tuple(np.round(values_of(p, tunable(self.controller)), 12)) for p in params_list]
         todo = []
         for k, p in dict(zip(keys, params_list)).items():
             if k in self.cache:
@@ -129,7 +129,7 @@ class Evaluator:
         for key, p in zip(keys, params_list):  # a point the other group evaluated is recorded for this one too
             if (key, group) not in self.recorded:
                 self.recorded.add((key, group))
-                values = dict(zip(self.names, values_of(p, KNOBS[self.controller])))
+                values = dict(zip(self.names, values_of(p, tunable(self.controller))))
                 self.history.append(Evaluation(len(self.history), group, phase, values, self.cache[key]))
         best = min((e.objective() for e in self.history if e.group == group), default=float("nan"))
         self.bar.set_postfix_str(f"{group}: best {best:.5g}")
