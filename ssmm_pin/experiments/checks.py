@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from ssmm_pin.control.nmpc.params import check_problem_size
+from ssmm_pin.control.registry import SHIPPED
 from ssmm_pin.errors import ModelValuesError
 from ssmm_pin.experiments.runner import check_world
 
@@ -30,7 +31,7 @@ def check_inputs(scenario, robot, controllers: Sequence[str], reference: bool = 
         UnreachableTargetError: the arm square is out of the arm's reach.
     """
     check_world(scenario, robot)
-    predicting = [c for c in controllers if c != "pid"]
+    predicting = [c for c in controllers if c in SHIPPED and c != "pid"]  # the NMPC's, the model file's
     if predicting:
         check_problem_size(scenario.control, robot.nq + robot.nv, robot.nu)
         _check_model_file(scenario, robot)
