@@ -485,7 +485,13 @@ def quick_reach():
 
 @pytest.mark.slow  # each key's 15 examples take about 0.3 s: all of them, about 40 s
 @pytest.mark.parametrize("key", [k for k, *_ in KEYS])
-@settings(max_examples=8, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=8,
+    deadline=None,
+    derandomize=True,
+    database=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
 @given(raw=VALUES)
 @example(raw="nan")  # each kind for every key, and 8 drawn values on top
 @example(raw="-inf")
