@@ -8,15 +8,30 @@ import json
 import os
 from pathlib import Path
 
-from ssmm_pin.cli.common import CONTROLLER_HELP, GAINS_HELP, gains_and_sets
+from ssmm_pin.cli.common import CONTROLLER_HELP, GAINS_HELP, add_out, gains_and_sets, out_folder
 from ssmm_pin.errors import ScenarioError
+from ssmm_pin.files import refuse_foreign, remove_output
+
+
+def _check_points(spec, robot) -> None:
+    """Every point of the sweep loaded and checked (:func:`~ssmm_pin.experiments.checks.check_inputs`,
+    but the arm square's reach: an unreachable one is a row of its own) before any run: a bad
+    value fails the command, not its rows."""
+    from ssmm_pin.experiments.checks import check_inputs
+    from ssmm_pin.experiments.sweep.points import point_scenario
+
+    for point in spec.points():
+        check_inputs(point_scenario(spec, point), robot, [point["controller"]], reference=False)
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from ssmm_pin.experiments.sweep import SweepSpec, parse_vary, sweep
+    from ssmm_pin import load_robot
+    from ssmm_pin.experiments.sweep import SweepSpec, parse_vary, resumes, sweep
 
     if not args.vary:
         raise ScenarioError("sweep: give at least one --vary KEY=LO:HI:N")
+    if args.workers < 1:
+        raise ScenarioError(f"sweep: --workers needs >= 1 processes, got {args.workers}")
     controllers = tuple(args.controller or ["pid", "nmpc", "rnmpc"])
     _check_controllers(args, controllers)
     spec = SweepSpec(
@@ -28,7 +43,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         duration=args.duration,
         overrides=gains_and_sets(args),
     )
-    out = Path(args.out) if args.out else Path("runs") / f"sweep-{Path(args.scenario).stem}"
+    out = out_folder(args, f"sweep-{Path(args.scenario).stem}", "sweep", resume=lambda f: resumes(f, spec))
+    _check_points(spec, load_robot(arm=getattr(args, "arm", None)))
+    if args.overwrite:
+        remove_output(out)
     rows = sweep(spec, out, workers=args.workers, scheduler=args.scheduler, dask_local=args.dask_local)
     failed = sum(r["status"] != "ok" for r in rows)
     print(f"{len(rows)} runs ({failed} failed) in {out / 'results.csv'}; figures: {out}/sweep_*.png")
@@ -53,15 +71,29 @@ def _check_controllers(args: argparse.Namespace, controllers) -> None:
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
+    from ssmm_pin.experiments.checks import check_inputs
     from ssmm_pin.experiments.tuning import TrainingSet, neighbours_markdown, tune, write_tune_folder
-    from ssmm_pin.experiments.tuning.knobs import section_of, tunable
+    from ssmm_pin.experiments.tuning.evaluator import resumes
+    from ssmm_pin.experiments.tuning.knobs import evaluated_by, section_of, tunable
+    from ssmm_pin.model import load_robot
 
     tunable(args.controller)  # a named error before any run; one from outside resolved
     training = TrainingSet(
         scenarios=tuple(args.scenario), n=args.conditions, duration=args.duration, overrides=gains_and_sets(args)
     )
-    world = training.load()[0].plant.engine
-    out = Path(args.out) if args.out else Path("runs") / f"tune-{section_of(args.controller)}-{world}"
+    scenarios = training.load()
+    world = scenarios[0].plant.engine
+    out = out_folder(
+        args,
+        f"tune-{section_of(args.controller)}-{world}",
+        "tune",
+        resume=lambda f: resumes(f, args.controller, training, world),
+    )
+    robot = load_robot(arm=getattr(args, "arm", None))
+    for i, scen in enumerate(scenarios):
+        check_inputs(scen, robot, [evaluated_by(args.controller)], reference=i == 0)
+    if args.overwrite:
+        remove_output(out)
     result = tune(
         args.controller,
         training,
@@ -84,13 +116,18 @@ def cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def excitation_folder(out: Path) -> Path:
+    """Where ``identify --excite --out OUT`` logs its excitation runs (``fit`` and ``holdout``)."""
+    return out.parent / f"{out.stem}-excitation"
+
+
 def _excitation_logs(args: argparse.Namespace, robot, out: Path) -> tuple[Path, Path]:
     """``--excite``: log an excitation run to fit and a held-out one of half its length."""
     from ssmm_pin.experiments import load_scenario
     from ssmm_pin.experiments.excitation import ExcitationParams, excite
 
     scen = load_scenario(args.scenario, args.set or [])
-    base = out.parent / f"{out.stem}-excitation"
+    base = excitation_folder(out)
     fit_params = ExcitationParams(duration=args.excite_duration, seed=0)
     held_params = ExcitationParams(duration=args.excite_duration / 2, seed=1)
     print(
@@ -102,12 +139,40 @@ def _excitation_logs(args: argparse.Namespace, robot, out: Path) -> tuple[Path, 
     return base / "fit", base / "holdout"
 
 
+def _check_fit_options(args: argparse.Namespace) -> None:
+    """``--steps``, ``--stride`` and (with ``--excite``) a held-out excitation run long enough for
+    one rollout, checked before the excitation runs.
+
+    Raises:
+        ScenarioError: a count below 1, or an excitation too short to fit.
+    """
+    if args.steps < 1 or args.stride < 1:
+        raise ScenarioError(f"identify: --steps and --stride need >= 1 period, got {args.steps} and {args.stride}")
+    if args.excite:
+        from ssmm_pin.experiments import load_scenario
+
+        period = load_scenario(args.scenario, args.set or []).with_duration(args.excite_duration).timing.control_period
+        instants = int(round(args.excite_duration / 2 / period)) + 1
+        if instants < args.steps + 1:
+            shortest = 2 * args.steps * period
+            raise ScenarioError(
+                f"identify: --excite-duration {args.excite_duration:g} s: its held-out half logs {instants} control "
+                f"instants, a rollout of --steps {args.steps} needs {args.steps + 1}: give at least {shortest:g} s"
+            )
+
+
 def cmd_identify(args: argparse.Namespace) -> int:
     from ssmm_pin import load_robot
     from ssmm_pin.experiments.identify import identify, summary_markdown
+    from ssmm_pin.experiments.identify.model_file import is_model_file
+    from ssmm_pin.files import output_file
 
+    out = output_file(args.out, is_model_file, overwrite=args.overwrite, companions=(".png",))
+    if args.excite:  # its run folders: a user's folder there is refused before the excitation runs
+        for log in ("fit", "holdout"):
+            refuse_foreign(excitation_folder(out) / log)
+    _check_fit_options(args)
     robot = load_robot(arm=args.arm)
-    out = Path(args.out)
     folders, holdout = list(args.run_dir), list(args.holdout or [])
     if args.excite:
         fit_log, held_log = _excitation_logs(args, robot, out)
@@ -145,7 +210,11 @@ def register_sweep(sub) -> None:
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="fixed override of every run")
     p.add_argument("--gains", action="append", metavar="FILE", help=GAINS_HELP)
     _add_workers(p, None, "ADDRESS", "an existing Dask scheduler, e.g. tcp://host:8786")
-    p.add_argument("--out", default=None)
+    add_out(
+        p,
+        "output folder (default: runs/sweep-<scenario>); a sweep into its own folder with the same "
+        "settings goes on from its results.csv",
+    )
     p.set_defaults(func=cmd_sweep)
 
 
@@ -182,10 +251,9 @@ def register_tune(sub) -> None:
     p.add_argument(
         "--gains", action="append", metavar="FILE", help="start from these gains (default: the world's shipped ones)"
     )
-    p.add_argument(
-        "--out",
-        default=None,
-        help="output folder (default: runs/tune-<controller>-<world>); a tune into a folder "
+    add_out(
+        p,
+        "output folder (default: runs/tune-<controller>-<world>); a tune into its own folder "
         "with the same settings resumes from its history.csv",
     )
     p.set_defaults(func=cmd_tune)
@@ -196,6 +264,12 @@ def register_identify(sub) -> None:
     p = sub.add_parser("identify", help="fit the prediction model's parameters to logged runs (a model file)")
     p.add_argument("run_dir", nargs="*", help="run folders to fit (any world's, in the run-folder format)")
     p.add_argument("--out", required=True, help="the model file to write (TOML; its figure beside it, .png)")
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an earlier model file of ssmm-pin identify at --out (without it: the next free "
+        "NAME.1.toml, ...); a user's file is never touched",
+    )
     p.add_argument(
         "--params",
         action="append",

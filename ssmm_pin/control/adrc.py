@@ -51,6 +51,11 @@ def fal(e, alpha: float, delta: float):
     return np.where(small, e / delta ** (1.0 - alpha), np.abs(e) ** alpha * np.sign(e))
 
 
+#: Most Euler sub-steps of the observer per control period: 1000 are 50 us steps of the default
+#: 50 ms period, each one a few NumPy operations in every control step.
+MAX_OBSERVER_SUBSTEPS = 1000
+
+
 @dataclass(frozen=True)
 class AdrcParams:
     """ADRC settings (base channels: heading, along-track; arm channels: joints).
@@ -68,7 +73,7 @@ class AdrcParams:
         control_alpha: fal exponents (c1, c2) of the control law.
         control_delta: linear zone of the control law's fal.
         linear: use the linear ESO and control law (all exponents 1).
-        substeps: Euler sub-steps of the observer per control period.
+        substeps: Euler sub-steps of the observer per control period (1 to 1000).
         u_c_max: bound on ``|u_c|`` as a fraction of the input bounds.
 
     The default bandwidths and ``cross_track_gain`` are hand-placed (the shipped ``hand-tuned``
@@ -118,8 +123,10 @@ class AdrcParams:
             ),
             unit_interval=("observer_alpha", "control_alpha"),
         )
-        if not isinstance(self.substeps, int):
-            raise ControllerError(f"AdrcParams.substeps: needs an integer >= 1, got {self.substeps!r}")
+        if not isinstance(self.substeps, int) or self.substeps > MAX_OBSERVER_SUBSTEPS:
+            raise ControllerError(
+                f"AdrcParams.substeps: needs an integer from 1 to {MAX_OBSERVER_SUBSTEPS}, got {self.substeps!r}"
+            )
 
 
 class AdrcCompensator:

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from ssmm_pin.control import make_controller
 from ssmm_pin.control.registry import SHIPPED, ControllerEntry, resolve
+from ssmm_pin.errors import ModelValuesError
 from ssmm_pin.experiments.config import build
 from ssmm_pin.model.variants import PAPER_MISMATCH, mismatched_robot
 
@@ -77,20 +78,27 @@ def check_controllers(scenario, names) -> list[str]:
 def scenario_controller(scenario, controller_name: str, model_robot):
     """The controller ``controller_name`` (shipped, installed or ``module:factory``) with the
     scenario's settings (``[control]`` for the NMPC, ``[pid]``, ``[adrc]``, ``[offset_free]``; a
-    controller from outside: the table of its name) for the robot model it predicts with."""
+    controller from outside: the table of its name) for the robot model it predicts with.
+
+    Raises:
+        ModelValuesError: the ``model.file``'s values do not fit the robot (the file named).
+    """
     period = scenario.timing.control_period
     if controller_name not in SHIPPED:
         entry = resolve(controller_name)
         return entry.build(model_robot, period, controller_params(scenario, entry))
     options = scenario.control.nmpc_options() if controller_name != "pid" else {}
-    return make_controller(
-        controller_name,
-        model_robot,
-        period,
-        pid=scenario.pid,
-        adrc=scenario.adrc,
-        offset_free=scenario.offset_free,
-        model_values=scenario.model.values() if controller_name != "pid" else None,
-        disturbance_model=scenario.control.disturbance_model,
-        **options,
-    )
+    try:
+        return make_controller(
+            controller_name,
+            model_robot,
+            period,
+            pid=scenario.pid,
+            adrc=scenario.adrc,
+            offset_free=scenario.offset_free,
+            model_values=scenario.model.values() if controller_name != "pid" else None,
+            disturbance_model=scenario.control.disturbance_model,
+            **options,
+        )
+    except ModelValuesError as exc:
+        raise ModelValuesError(f"model.file {scenario.model.file}: {exc}") from None

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import casadi as ca
 
 from ssmm_pin.errors import ControllerError
+from ssmm_pin.limits import MEMORY_SHARE, memory_bytes, memory_limit
 from ssmm_pin.paper import P_N_3R, Q_POS_3R, Q_U_3R, Q_VEL_3R
 from ssmm_pin.paper import arm_weights as arm_weights  # the NMPC extends Table 2 by this rule
 
@@ -22,6 +25,54 @@ PASSIVITY_EPS = 1e-3
 #: Modes of ``NmpcParams.passivity``: no constraint, the paper's energy balance (eq. 10-14) on every
 #: interval, or a decrease of a storage function of the tracking error on the first interval.
 PASSIVITY_MODES = (False, "energy", "error")
+
+
+#: Memory the NMPC's construction takes per entry of the horizon's ``N^2 nx nu`` [bytes]: the
+#: condensed QP's ``N (N - 1) / 2`` blocks ``Gam_{j,i}`` of ``nx x nu`` and its dense rows, as
+#: CasADi graphs (measured peaks: 88 on the 3R arm at N = 640, 107 on the panda at N = 160;
+#: rounded up).
+BYTES_PER_HORIZON_ENTRY = 128
+#: Memory per RK4 substep and entry of ``nx^2 nu`` [bytes]: the prediction step and its
+#: sensitivities, built once (measured: 2.6 kB on the 3R arm and 2.7 kB on the panda at 50
+#: substeps; rounded up).
+BYTES_PER_SUBSTEP_ENTRY = 4096
+#: Most RK4 substeps per interval: 100 of the default 50 ms interval are 0.5 ms steps, finer than
+#: the plants' 1 ms; building them takes about 1 min and 1 GB on a 7-DoF arm.
+MAX_SUBSTEPS = 100
+#: The most of each count of iterations a control step may make (more would let one step run
+#: away): SQP iterations, RTI iterations, passivity corrections per QP.
+ITERATION_LIMITS = {"max_iter": 1000, "rti_max_iter": 50, "passivity_soc": 100}
+#: The construction's memory at any horizon [bytes] (measured: 20 MB at N = 10 on the 3R arm).
+NMPC_BASE_BYTES = 64e6
+
+
+def problem_bytes(horizon: int, nx: int, nu: int, substeps: int = 1) -> float:
+    """A conservative estimate of the peak memory of building the NMPC of ``horizon`` intervals
+    of ``substeps`` RK4 steps for ``nx`` states and ``nu`` inputs [bytes]: quadratic in the
+    horizon (the condensed QP), linear in the substeps (the prediction step)."""
+    horizon_part = BYTES_PER_HORIZON_ENTRY * float(horizon) ** 2 * nx * nu
+    return NMPC_BASE_BYTES + horizon_part + BYTES_PER_SUBSTEP_ENTRY * float(substeps) * nx**2 * nu
+
+
+def check_problem_size(params: NmpcParams, nx: int, nu: int, limit: float | None = None) -> None:
+    """Refuse an NMPC whose construction would need more memory than ``limit`` (default: the
+    machine's :func:`~ssmm_pin.limits.memory_limit`), before anything is built.
+
+    Raises:
+        ControllerError: the estimate (:func:`problem_bytes`) is above the limit; the message
+            gives both and the longest horizon that fits.
+    """
+    limit = memory_limit() if limit is None else limit
+    need = problem_bytes(params.horizon, nx, nu, params.substeps)
+    if need > limit:
+        room = limit - problem_bytes(0, nx, nu, params.substeps)
+        longest = math.isqrt(int(max(room, 0.0) / (BYTES_PER_HORIZON_ENTRY * nx * nu)))
+        raise ControllerError(
+            f"control.horizon: {params.horizon} intervals of {params.substeps} RK4 substeps for {nx} states and "
+            f"{nu} inputs would need about {need / 1e9:.3g} GB to build (the condensed QP grows as horizon^2 x "
+            f"states x inputs), more than the limit of {limit / 1e9:.3g} GB ({MEMORY_SHARE:.0%} of this "
+            f"machine's {memory_bytes() / 1e9:.3g} GB); the longest horizon here is {longest}"
+        )
 
 
 def passivity_mode(value) -> bool | str:
@@ -44,7 +95,7 @@ class NmpcParams:
     Attributes:
         horizon: number of shooting intervals N.
         dt: interval length [s] (= the control period).
-        substeps: RK4 steps per interval of the prediction model.
+        substeps: RK4 steps per interval of the prediction model (1 to :data:`MAX_SUBSTEPS` = 100).
         solver: one of :data:`SOLVERS`.
         qp_solver: QP of "rti" and "sqp": ``"proxqp-dense"`` (default: states condensed out, the dense QP
             of N nu inputs solved on its predicted active set, else by proxsuite's ProxQP; see
@@ -74,17 +125,17 @@ class NmpcParams:
         friction_v_eps: smoothing of the nominal model's wheel-terrain friction [m/s].
         input_scaling: weigh ``q_u`` on inputs normalized by their bounds (default; Table 2's
             values in N and N m would outweigh metre-scale tracking errors).
-        max_iter: iteration limit of the converging solvers.
+        max_iter: iteration limit of the converging solvers (at most 1000).
         sqp_tol: "sqp" has converged when its step is below this, states as they are [m, rad,
             m/s, rad/s], inputs over their bounds.
-        passivity_soc: second-order corrections of the passivity rows per QP of the condensed
+        passivity_soc: second-order corrections (at most 100) of the passivity rows per QP of the condensed
             "rti" and "sqp" (0: none). After a QP step in which a passivity row is active, its
             bound is shifted by the row's linearization error at the new plan (the nonlinear row
             minus its linear model along the step) and the QP re-solved with the same matrices,
             up to this many times. The shift is zero at a converged plan: the problem is unchanged.
             Without it the RTI's input chatters under disturbance (the rows are concave in u; their
             tangent cuts off the optimum: see docs/design/rti.md).
-        rti_max_iter: SQP iterations of "rti" in one control step: a further iteration (from the
+        rti_max_iter: SQP iterations of "rti" in one control step (at most 50): a further iteration (from the
             last one's plan, re-linearized) only while the passivity corrections of the last one
             did not settle within ``passivity_soc``, or its step was larger than
             ``rti_step_tol``; 1 gives the plain real-time iteration.
@@ -98,6 +149,9 @@ class NmpcParams:
         error_gain: the feedback's damping per unit of inertia, ``K_d = error_gain M(q)`` [1/s].
         error_penalty: exact-penalty weight of the "error" row's violation [1/W] (``inf``: hard).
     """
+
+    #: The settings that may be ``inf``, and what it means there (every other number is finite).
+    unbounded_keys: ClassVar[dict[str, str]] = {"rti_step_tol": "never iterate again", "error_penalty": "a hard row"}
 
     horizon: int = 20
     dt: float = 0.05
@@ -159,8 +213,11 @@ class NmpcParams:
             raise ControllerError(
                 f"nmpc: need max_iter >= 1 and sqp_tol > 0; got max_iter={self.max_iter}, sqp_tol={self.sqp_tol}"
             )
-        if self.horizon < 1 or self.dt <= 0 or self.substeps < 1:
+        if self.horizon < 1 or self.dt <= 0 or not 1 <= self.substeps <= MAX_SUBSTEPS:
             raise ControllerError(
-                f"nmpc: need horizon >= 1, dt > 0 s, substeps >= 1; got horizon={self.horizon}, "
+                f"nmpc: need horizon >= 1, dt > 0 s, 1 <= substeps <= {MAX_SUBSTEPS}; got horizon={self.horizon}, "
                 f"dt={self.dt}, substeps={self.substeps}"
             )
+        for name, most in ITERATION_LIMITS.items():  # each one's work is done in every control step
+            if getattr(self, name) > most:
+                raise ControllerError(f"nmpc.{name}: at most {most}, got {getattr(self, name)}")
