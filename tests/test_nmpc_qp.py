@@ -155,6 +155,17 @@ def test_sqp_ipopt_and_fatrop_converge_to_the_same_plan(robot, problem):
 GOLDEN = Path(__file__).with_name("data") / "nmpc_golden.npz"
 
 
+def golden_parameters(ocp, p: np.ndarray) -> np.ndarray:
+    """The recorded parameter vector ``p`` (measurement, reference rows, then the model's
+    parameters as far as they had joined p when it was recorded) in today's layout, with the
+    OCP's weights (Table 2's, as recorded) and the rest of ``theta`` from the model."""
+    head = ocp.nx + (ocp.N + 1) * ocp.nref
+    theta = p[head:]
+    if theta.size < ocp.ntheta:
+        theta = np.concatenate([theta, ocp.theta_value[theta.size :]])
+    return ocp.parameter_vector(p[: ocp.nx], p[ocp.nx : head], theta)
+
+
 def test_the_nmpc_reproduces_its_recorded_step_and_closed_loop(robot):
     """``tests/data/nmpc_golden.npz`` (``tests/data/record_nmpc_golden.py``): the same step at a
     state where a passivity correction is active, and the same 3 s closed loop under the paper's
@@ -165,10 +176,7 @@ def test_the_nmpc_reproduces_its_recorded_step_and_closed_loop(robot):
     against unintended change."""
     gold = np.load(GOLDEN)
     ctrl = NmpcController(robot)
-    p = gold["p"]
-    extra = ctrl.ocp.np_ - p.size  # recorded before (some of) the model's parameters joined p
-    if 0 < extra <= ctrl.ocp.ntheta:
-        p = np.concatenate([p, ctrl.ocp.theta_value[-extra:]])
+    p = golden_parameters(ctrl.ocp, gold["p"])
     sol = ctrl.rti.solve(gold["w0"], p)
     assert sol.found and sol.socs > 0
     assert np.abs(sol.w - gold["w"]).max() < 1e-7 * np.abs(gold["w"]).max()
@@ -190,10 +198,7 @@ def test_the_corrections_move_the_rows_their_tangent_held_back_toward_their_boun
 
     gold = np.load(GOLDEN)
     ctrl = NmpcController(robot)
-    rti, p, w0 = ctrl.rti, gold["p"], gold["w0"]
-    extra = ctrl.ocp.np_ - p.size  # recorded before (some of) the model's parameters joined p
-    if 0 < extra <= ctrl.ocp.ntheta:
-        p = np.concatenate([p, ctrl.ocp.theta_value[-extra:]])
+    rti, p, w0 = ctrl.rti, golden_parameters(ctrl.ocp, gold["p"]), gold["w0"]
     data = rti.linearize(w0, p)
     qp = rti.dense_qp(data)
     n_inputs = ctrl.ocp.N * ctrl.ocp.nu

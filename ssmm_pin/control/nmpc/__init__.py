@@ -56,6 +56,7 @@ from ssmm_pin.control.nmpc.nlp import NlpSolver
 from ssmm_pin.control.nmpc.ocp import Ocp
 from ssmm_pin.control.nmpc.params import (
     CONDENSED,
+    PAPER_WEIGHTS,
     PASSIVITY_EPS,
     PASSIVITY_MODES,
     Q_POS_3R,
@@ -64,7 +65,9 @@ from ssmm_pin.control.nmpc.params import (
     QP_SOLVERS,
     SENSITIVITIES,
     SOLVERS,
+    WEIGHT_FIELDS,
     NmpcParams,
+    NmpcWeights,
     arm_weights,
     passivity_mode,
 )
@@ -88,6 +91,9 @@ __all__ = [
     "NlpSolver",
     "NmpcController",
     "NmpcParams",
+    "NmpcWeights",
+    "PAPER_WEIGHTS",
+    "WEIGHT_FIELDS",
     "NmpcStats",
     "Ocp",
     "Plan",

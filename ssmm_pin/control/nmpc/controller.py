@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -12,7 +13,7 @@ from ssmm_pin.control.nmpc.iterations import EarlyStoppedRti, Sqp
 from ssmm_pin.control.nmpc.linearization import qp_functions
 from ssmm_pin.control.nmpc.nlp import NlpSolver
 from ssmm_pin.control.nmpc.ocp import Ocp
-from ssmm_pin.control.nmpc.params import CONDENSED, PASSIVITY_EPS, QP_SOLVERS, NmpcParams
+from ssmm_pin.control.nmpc.params import CONDENSED, PASSIVITY_EPS, QP_SOLVERS, NmpcParams, NmpcWeights
 from ssmm_pin.control.nmpc.results import NmpcStats, Plan, Solution
 from ssmm_pin.control.nmpc.sparse import SparseRti
 from ssmm_pin.dynamics.codegen import BufferedFunction
@@ -94,6 +95,15 @@ class NmpcController(Controller):
             )
         self.model.theta_value = theta.copy()
         self.ocp.theta_value = self.model.theta_value
+
+    def set_weights(self, weights: NmpcWeights) -> None:
+        """Plan with the OCP's ``weights`` (:class:`NmpcWeights`) from the next step on: data of
+        the compiled OCP, as ``theta`` is (no new code); :attr:`params` records them."""
+        if not isinstance(weights, NmpcWeights):
+            raise ControllerError(f"set_weights: needs NmpcWeights, got {type(weights).__name__}")
+        changes: dict = weights.as_dict()
+        self.params = self.ocp.params = replace(self.params, **changes)
+        self.ocp.weights_value = self.ocp.residual_weights(weights)
 
     def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """One step of ``dt`` of the nominal model from ``x = [q, v]`` under ``u`` (the compiled step

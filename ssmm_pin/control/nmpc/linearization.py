@@ -2,7 +2,8 @@
 
 Per stage k (all ``map``'ed over the horizon): the prediction step ``F_k`` with its sensitivities
 ``A_k, B_k`` (:func:`dynamics_linearization`), the Gauss-Newton cost ``J_r^T J_r``, ``J_r^T r``
-and the passivity row with its gradient (:func:`stage_linearization`). The sparse
+and the passivity row with its gradient (:func:`stage_linearization`), the OCP's weights and the
+model's parameters inputs of them (data: one library per robot structure and horizon). The sparse
 stage-structured QP (HPIPM's layout, :func:`sparse_qp`) or, by default, the same QP with the
 states eliminated (:func:`~ssmm_pin.control.nmpc.condensing.condensed_qp`). :func:`qp_functions`
 compiles them with the prediction step and the passivity rows into one library.
@@ -156,20 +157,21 @@ def qp_functions(ocp) -> QpFunctions:
 
 
 def cost_linearization(ocp, x, u, ref) -> tuple[ca.Function, ca.Function]:
-    """``nmpc_stage_cost(x, u, ref, theta) -> (J_r^T J_r, J_r^T r)`` in ``z = (x, u)`` and
-    ``nmpc_terminal_cost(x, ref)`` likewise in ``x``: the Gauss-Newton cost of one stage (on the
-    stage's SX symbols ``x, u, ref``)."""
-    th = ocp.model.theta
+    """``nmpc_stage_cost(x, u, ref, weights, theta) -> (J_r^T J_r, J_r^T r)`` in ``z = (x, u)``
+    and ``nmpc_terminal_cost(x, ref, weights)`` likewise in ``x``: the Gauss-Newton cost of one
+    stage (on the stage's SX symbols ``x, u, ref``), the residuals' square-root weights an input
+    (data: another weight set is the same code)."""
+    th, wts = ocp.model.theta, ca.SX.sym("weights", ocp.nweights)
     z = ca.vertcat(x, u)
-    res = ca.vertcat(ocp.stage_residual(x, ref), ocp.input_weights * (u - ocp.uref(ref, th)))
+    res = ca.vertcat(ocp.stage_residual(x, ref, wts), ocp.input_residual(u, ocp.uref(ref, th), wts))
     Jr = ca.jacobian(res, z)
     stage_cost = ca.Function(
-        "nmpc_stage_cost", [x, u, ref, th], [ca.densify(ca.mtimes(Jr.T, Jr)), ca.mtimes(Jr.T, res)], SX_OPTS
+        "nmpc_stage_cost", [x, u, ref, wts, th], [ca.densify(ca.mtimes(Jr.T, Jr)), ca.mtimes(Jr.T, res)], SX_OPTS
     )
-    rN = ocp.terminal_residual(x, ref)
+    rN = ocp.terminal_residual(x, ref, wts)
     JN = ca.jacobian(rN, x)
     term_cost = ca.Function(
-        "nmpc_terminal_cost", [x, ref], [ca.densify(ca.mtimes(JN.T, JN)), ca.mtimes(JN.T, rN)], SX_OPTS
+        "nmpc_terminal_cost", [x, ref, wts], [ca.densify(ca.mtimes(JN.T, JN)), ca.mtimes(JN.T, rN)], SX_OPTS
     )
     return stage_cost, term_cost
 
@@ -214,11 +216,12 @@ def stage_linearization(ocp, dyn: ca.Function) -> StageLinearization:
     Xs, Us = Z[:nx, :], Z[nx:, :]
     XN = W[N * nz :]
     X1 = ca.horzcat(Xs[:, 1:], XN)
-    R = ca.reshape(P[nx : nx + (N + 1) * ocp.nref], ocp.nref, N + 1)
-    TH = P[nx + (N + 1) * ocp.nref :]
+    head = nx + (N + 1) * ocp.nref
+    R = ca.reshape(P[nx:head], ocp.nref, N + 1)
+    WT, TH = P[head : head + ocp.nweights], P[head + ocp.nweights :]
     Fs, As, Bs = broadcast_map(dyn, N)(Xs, Us, TH)
-    Hs, gs = broadcast_map(stage_cost, N)(Xs, Us, R[:, :N], TH)
-    HN, gN = term_cost(XN, R[:, N])
+    Hs, gs = broadcast_map(stage_cost, N, shared=2)(Xs, Us, R[:, :N], WT, TH)
+    HN, gN = term_cost(XN, R[:, N], WT)
     energy = tuple(broadcast_map(passivity_lin, N)(Xs, Us, Fs, As, Bs, TH)) if passivity_lin is not None else None
     # The error row: at the measurement x_0 = p[:nx], affine in u_0 (exact linearization).
     error = (

@@ -2,9 +2,12 @@
 
 Decision variables, interleaved stage by stage: ``w = [x_0, u_0, x_1, u_1, ..., x_N]`` with
 ``x = [q, v]`` (nq + nv) and ``u`` the paper's input; parameters ``p = [x_meas, ref_0, ...,
-ref_N, theta]`` with reference rows ``[x, y, yaw, v, w, arm...]`` and ``theta`` the prediction
-model's parameters (:attr:`~ssmm_pin.dynamics.prediction.NominalModel.theta`: masses, inertias,
-lengths, friction; data, so that a mismatched model needs no new code). Everything a solver needs of the
+ref_N, weights, theta]`` with reference rows ``[x, y, yaw, v, w, arm...]``, ``weights`` the
+residuals' square-root weights (:meth:`Ocp.residual_weights` of the
+:class:`~ssmm_pin.control.nmpc.params.NmpcWeights`) and ``theta`` the prediction model's
+parameters (:attr:`~ssmm_pin.dynamics.prediction.NominalModel.theta`: masses, inertias, lengths,
+friction). Both are data, so that a mismatched model or another weight set needs no new code
+(the generated library is the same). Everything a solver needs of the
 problem is here as named ``casadi.Function`` s and arrays; the solvers (:mod:`.solvers`) and the
 stage linearization (:mod:`.linearization`) only read it.
 """
@@ -14,12 +17,13 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ssmm_pin.control.nmpc.params import PASSIVITY_EPS, NmpcParams, arm_weights
+from ssmm_pin.control.nmpc.params import PASSIVITY_EPS, NmpcParams, NmpcWeights, arm_weights
 
 
-def broadcast_map(fn: ca.Function, n: int) -> ca.Function:
-    """``fn`` mapped over ``n`` stages, its last input (the model parameters) shared by all."""
-    return fn.map(f"{fn.name()}_map", "serial", n, [fn.n_in() - 1], [])
+def broadcast_map(fn: ca.Function, n: int, shared: int = 1) -> ca.Function:
+    """``fn`` mapped over ``n`` stages, its last ``shared`` inputs (the model parameters, and the
+    weights before them) shared by all."""
+    return fn.map(f"{fn.name()}_map", "serial", n, list(range(fn.n_in() - shared, fn.n_in())), [])
 
 
 class Ocp:
@@ -31,12 +35,16 @@ class Ocp:
         params: :class:`~ssmm_pin.control.nmpc.NmpcParams`.
 
     Attributes:
-        N, nx, nu, nz, nref, ntheta: horizon, state, input, stage (nx + nu), reference-row and
-            model-parameter sizes.
+        N, nx, nu, nz, nref, nweights, ntheta: horizon, state, input, stage (nx + nu),
+            reference-row, weight and model-parameter sizes.
         nw, np_: sizes of the decision vector ``w`` and the parameter vector ``p``.
         u_max: input bounds (section 6.1) [N m, N, N m...].
-        stage_residual, terminal_residual: ``(x, ref) -> r`` (weighted output errors, Table 2).
-        input_weights: ``sqrt(Q_u)`` per input (over ``u_max`` when ``params.input_scaling``).
+        weights_value: the residuals' square-root weights the parameter vector carries
+            (:meth:`residual_weights` of ``params``; ``NmpcController.set_weights`` changes them).
+        stage_residual, terminal_residual: ``(x, ref, weights) -> r`` (the output errors, each
+            times its square-root weight).
+        input_residual: ``(u, u_ref, weights) -> sqrt(Q_u) (u - u_ref)`` (``Q_u`` over ``u_max^2``
+            when ``params.input_scaling``).
         uref: ``(ref, theta) -> u_ref``: what the nominal model needs to hold the reference motion.
         passivity_row: ``(x, u, xn, theta) -> V(xn) - V(x) - dt/2 (v + vn)^T B(q) u`` [J] (eq. 10-14,
             trapezoidal supplied energy); constrained ``<= PASSIVITY_EPS`` with ``xn = F(x, u)``.
@@ -55,6 +63,7 @@ class Ocp:
         passivity_rows: ``(w, p) -> rows``: the NLP's passivity rows at a plan: N energy rows, or
             the one error row (``None`` without passivity).
         objective: ``(w, p) -> 1/2 ||residual||^2``.
+        residuals: ``(w, p) -> residual``: every stage's, the inputs', the terminal one.
         lbx, ubx, lbg, ubg: bounds of ``w`` and of the NLP's constraints ``g``.
         w_scale: per-entry scale of ``w`` (1 for states, ``u_max`` for inputs).
         nlp: the NLP as a dict for ``casadi.nlpsol`` (``x``, ``p``, ``f``, ``g``).
@@ -69,6 +78,8 @@ class Ocp:
         self.ntheta = model.theta.numel()
         self.theta_value = model.theta_value
         self.u_max = robot.input_limits.copy()
+        self.weights_value = self.residual_weights(params)
+        self.nweights = self.weights_value.size
         self._residuals()
         self._input_reference()
         self._passivity()
@@ -76,18 +87,29 @@ class Ocp:
         self._nlp()
 
     # ------------------------------------------------------------------ pieces
-    def _residuals(self) -> None:
-        r, p, na = self.robot, self.params, self.robot.n_arm
-        ix, iy, iw = r.base_idx_v
-        wq = np.sqrt([p.q_pos[0], p.q_pos[1], p.q_pos[1]] + arm_weights(p.q_pos, na))
-        wv = np.sqrt([p.q_vel[0], p.q_vel[1], p.q_vel[1]] + arm_weights(p.q_vel, na))
-        # Q_u on inputs normalized by their bounds (see NmpcParams.input_scaling).
-        wu = np.sqrt([p.q_u[0], p.q_u[1]] + arm_weights(p.q_u, na))
-        if p.input_scaling:
+    def residual_weights(self, weights) -> np.ndarray:
+        """The square-root weights of the residuals, one per residual entry: stage position and
+        velocity errors (nv each), inputs (nu; over ``u_max`` when ``params.input_scaling``),
+        terminal position and velocity errors (nv each), from ``weights`` (an
+        :class:`~ssmm_pin.control.nmpc.params.NmpcWeights`, or NmpcParams: its weight fields) in
+        the 3R layout (:func:`~ssmm_pin.paper.arm_weights` extends it to the arm)."""
+        na = self.robot.n_arm
+        w = NmpcWeights.of(weights)
+        per_dof = lambda v: np.sqrt([v[0], v[1], v[1]] + arm_weights(v, na))  # noqa: E731
+        wu = np.sqrt([w.q_u[0], w.q_u[1]] + arm_weights(w.q_u, na))
+        if self.params.input_scaling:
             wu = wu / self.u_max
-        wn = np.sqrt([p.p_n[0], p.p_n[1], p.p_n[1]] + arm_weights(p.p_n, na))
-        wnv = np.sqrt([p.p_n_vel[0], p.p_n_vel[1], p.p_n_vel[1]] + arm_weights(p.p_n_vel, na))
+        return np.concatenate([per_dof(w.q_pos), per_dof(w.q_vel), wu, per_dof(w.p_n), per_dof(w.p_n_vel)])
+
+    def _residuals(self) -> None:
+        r = self.robot
+        nv, nu = r.nv, self.nu
+        ix, iy, iw = r.base_idx_v
+        wts = ca.SX.sym("weights", self.nweights)
+        wq, wv, wu = wts[:nv], wts[nv : 2 * nv], wts[2 * nv : 2 * nv + nu]
+        wn, wnv = wts[2 * nv + nu : 3 * nv + nu], wts[3 * nv + nu :]
         x, ref = ca.SX.sym("x", self.nx), ca.SX.sym("ref", self.nref)
+        u, u_ref = ca.SX.sym("u", nu), ca.SX.sym("u_ref", nu)
         q, v = x[: r.nq], x[r.nq :]
         c, s = r.heading(q)
         rc, rs = ca.cos(ref[2]), ca.sin(ref[2])
@@ -99,13 +121,23 @@ class Ocp:
         pos_err = ca.vertcat(dq[iw], rc * dx + rs * dy, -rs * dx + rc * dy, dq[list(r.arm_idx_v)])
         fwd, lat = c * v[ix] + s * v[iy], -s * v[ix] + c * v[iy]
         vel_err = ca.vertcat(ref[4] - v[iw], ref[3] - fwd, -lat, -v[list(r.arm_idx_v)])
+        names = ["x", "ref", "weights"]
         self.stage_residual = ca.Function(
-            "stage_residual", [x, ref], [ca.vertcat(wq * pos_err, wv * vel_err)], ["x", "ref"], ["r"]
+            "stage_residual", [x, ref, wts], [ca.vertcat(wq * pos_err, wv * vel_err)], names, ["r"]
         )
         self.terminal_residual = ca.Function(
-            "terminal_residual", [x, ref], [ca.vertcat(wn * pos_err, wnv * vel_err)], ["x", "ref"], ["r"]
+            "terminal_residual", [x, ref, wts], [ca.vertcat(wn * pos_err, wnv * vel_err)], names, ["r"]
         )
-        self.input_weights = wu
+        self.input_residual = ca.Function(
+            "input_residual", [u, u_ref, wts], [wu * (u - u_ref)], ["u", "u_ref", "weights"], ["r"]
+        )
+
+    @property
+    def input_weights(self) -> np.ndarray:
+        """``sqrt(Q_u)`` per input of :attr:`weights_value` (over ``u_max`` when
+        ``params.input_scaling``)."""
+        nv = self.robot.nv
+        return self.weights_value[2 * nv : 2 * nv + self.nu]
 
     def reference_configuration(self, ref):
         """The configuration (SX) of a reference row ``[x, y, yaw, v, w, arm...]``: the neutral
@@ -189,14 +221,15 @@ class Ocp:
         r, p = self.robot, self.params
         N, nx, nz = self.N, self.nx, self.nz
         W = ca.MX.sym("w", N * nz + nx)
-        P = ca.MX.sym("p", nx + (N + 1) * self.nref + self.ntheta)
-        TH = P[P.shape[0] - self.ntheta :]
+        head = nx + (N + 1) * self.nref
+        P = ca.MX.sym("p", head + self.nweights + self.ntheta)
+        WT, TH = P[head : head + self.nweights], P[head + self.nweights :]
         xs = [W[k * nz : k * nz + nx] for k in range(N + 1)]
         us = [W[k * nz + nx : (k + 1) * nz] for k in range(N)]
         refs = [P[nx + k * self.nref : nx + (k + 1) * self.nref] for k in range(N + 1)]
-        res: list = [self.stage_residual(xs[k], refs[k]) for k in range(N)]
-        res += [self.input_weights * (us[k] - self.uref(refs[k], TH)) for k in range(N)]
-        res.append(self.terminal_residual(xs[N], refs[N]))
+        res: list = [self.stage_residual(xs[k], refs[k], WT) for k in range(N)]
+        res += [self.input_residual(us[k], self.uref(refs[k], TH), WT) for k in range(N)]
+        res.append(self.terminal_residual(xs[N], refs[N], WT))
         residual = ca.vertcat(*res)
         g, lbg, ubg = [xs[0] - P[:nx]], [0.0] * nx, [0.0] * nx
         step, prow = self.model.step, self.passivity_row
@@ -233,6 +266,7 @@ class Ocp:
         self.W, self.P = W, P
         self.nw, self.np_ = W.shape[0], P.shape[0]
         self.objective = ca.Function("objective", [W, P], [0.5 * ca.sumsqr(residual)], ["w", "p"], ["f"])
+        self.residuals = ca.Function("residuals", [W, P], [residual], ["w", "p"], ["r"])
         self.constraints = ca.Function("constraints", [W, P], [self.G], ["w", "p"], ["g"])
         # The NLP's passivity rows at a plan (x_{k+1} = F(x_k, u_k): the energy balance of the
         # plan's inputs on the nominal model): what the stats report.
@@ -261,15 +295,26 @@ class Ocp:
     # ------------------------------------------------------------------ layout
     def parameters(self, t: float, x0: np.ndarray, reference) -> tuple[np.ndarray, np.ndarray]:
         """The parameter vector (measured state ``x0``, the reference rows ``[x, y, yaw, v, w,
-        arm]`` at ``t + k dt`` [s], k = 0..N, then the model's ``theta``) and those rows as an
-        (N + 1, nref) array."""
+        arm]`` at ``t + k dt`` [s], k = 0..N, then :attr:`weights_value` and the model's
+        ``theta``) and those rows as an (N + 1, nref) array."""
         ref = reference.sample(t + self.params.dt * np.arange(self.N + 1))
         rows = np.column_stack([ref["x"], ref["y"], ref["yaw"], ref["v"], ref["w"], ref["arm"]])
-        return np.concatenate([x0, rows.ravel(), self.theta_value]), rows
+        return self.parameter_vector(x0, rows), rows
+
+    def parameter_vector(self, x0: np.ndarray, rows: np.ndarray, theta: np.ndarray | None = None) -> np.ndarray:
+        """``p`` of the measured state ``x0`` and the reference ``rows`` ((N + 1, nref)), with the
+        current weights and ``theta`` (default: :attr:`theta_value`)."""
+        theta = self.theta_value if theta is None else theta
+        return np.concatenate([x0, np.ravel(rows), self.weights_value, theta])
 
     def theta(self, pvec: np.ndarray) -> np.ndarray:
         """The model parameters ``theta`` of the parameter vector ``pvec``."""
         return pvec[pvec.size - self.ntheta :]
+
+    def weights(self, pvec: np.ndarray) -> np.ndarray:
+        """The residuals' square-root weights of the parameter vector ``pvec``."""
+        head = self.nx + (self.N + 1) * self.nref
+        return pvec[head : head + self.nweights]
 
     def first_input(self, w: np.ndarray) -> np.ndarray:
         """u_0 of the plan ``w``."""

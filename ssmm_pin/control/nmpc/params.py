@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, fields
 
 import casadi as ca
 
@@ -22,6 +23,56 @@ PASSIVITY_EPS = 1e-3
 #: Modes of ``NmpcParams.passivity``: no constraint, the paper's energy balance (eq. 10-14) on every
 #: interval, or a decrease of a storage function of the tracking error on the first interval.
 PASSIVITY_MODES = (False, "energy", "error")
+
+
+#: The OCP's weight fields (of :class:`NmpcWeights` and :class:`NmpcParams`), 3R layout.
+WEIGHT_FIELDS = ("q_pos", "q_vel", "q_u", "p_n", "p_n_vel")
+
+
+@dataclass(frozen=True)
+class NmpcWeights:
+    """The OCP's weights (Table 2 by default, :mod:`ssmm_pin.paper`), in the paper's 3R layout:
+    base heading, base along-track (also the cross-track and lateral terms), then the arm joints
+    (the last value repeats for longer arms, :func:`~ssmm_pin.paper.arm_weights`). They are data
+    of the compiled OCP, as the model parameters are (``NmpcController.set_weights``): a new set
+    compiles nothing.
+
+    Attributes:
+        q_pos: ``Q_zeta``'s position weights [1/m^2, 1/rad^2].
+        q_vel: ``Q_zeta``'s velocity weights [s^2/m^2, s^2/rad^2].
+        q_u: ``Q_u``, the input weights (tau_b, F_b, tau_arm...; on inputs over their bounds
+            with ``NmpcParams.input_scaling``) [-, or 1/(N m)^2, 1/N^2].
+        p_n: ``P_N``, the terminal position weights.
+        p_n_vel: terminal weights on the velocity errors (Table 2 has none: zeros).
+    """
+
+    q_pos: tuple = Q_POS_3R
+    q_vel: tuple = Q_VEL_3R
+    q_u: tuple = Q_U_3R
+    p_n: tuple = P_N_3R
+    p_n_vel: tuple = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        for name in WEIGHT_FIELDS:
+            values = tuple(float(v) for v in getattr(self, name))
+            object.__setattr__(self, name, values)
+            if len(values) < 3 or not all(math.isfinite(v) and v >= 0 for v in values):
+                raise ControllerError(
+                    f"{name}: needs >= 3 finite weights >= 0 (base heading, along, arm...), got {values} "
+                    f"(Table 2's: {getattr(PAPER_WEIGHTS, name)})"
+                )
+
+    @classmethod
+    def of(cls, params) -> NmpcWeights:
+        """The weights of ``params`` (any object with the :data:`WEIGHT_FIELDS`, e.g. NmpcParams)."""
+        return cls(**{name: getattr(params, name) for name in WEIGHT_FIELDS})
+
+    def as_dict(self) -> dict[str, tuple]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+#: Table 2's weights (the paper's), the NMPC's defaults.
+PAPER_WEIGHTS = NmpcWeights()
 
 
 def passivity_mode(value) -> bool | str:
@@ -68,7 +119,8 @@ class NmpcParams:
             construction. Hard by default; soft with an exact (L1) penalty ``error_penalty`` when
             that is finite. "rti"/"sqp" take it on the condensed QP only; the NLP solvers, hard.
         q_pos, q_vel, q_u, p_n: Table 2 weights (:mod:`ssmm_pin.paper`), 3R layout (first two:
-            base; then arm joints, the last value repeats for longer arms).
+            base; then arm joints, the last value repeats for longer arms); data of the compiled
+            OCP (:class:`NmpcWeights`): another set compiles nothing.
         p_n_vel: terminal weights on the velocity errors, the same layout (Table 2 has none: zeros).
         lateral_damping: the nominal model's lateral grip [N s/m].
         friction_v_eps: smoothing of the nominal model's wheel-terrain friction [m/s].
@@ -126,6 +178,8 @@ class NmpcParams:
     error_penalty: float = float("inf")
 
     def __post_init__(self):
+        for name, values in NmpcWeights.of(self).as_dict().items():  # validated, as tuples of floats
+            object.__setattr__(self, name, values)
         object.__setattr__(self, "passivity", passivity_mode(self.passivity))
         if self.passivity == "error" and self.solver in QP_SOLVERS and self.qp_solver != CONDENSED:
             raise ControllerError(
@@ -164,3 +218,8 @@ class NmpcParams:
                 f"nmpc: need horizon >= 1, dt > 0 s, substeps >= 1; got horizon={self.horizon}, "
                 f"dt={self.dt}, substeps={self.substeps}"
             )
+
+    @property
+    def weights(self) -> NmpcWeights:
+        """The OCP's weights of these settings."""
+        return NmpcWeights.of(self)

@@ -119,9 +119,9 @@ def export_problem(ctrl) -> dict:
     nq, nv, th = robot.nq, robot.nv, ca.DM(model.theta_value)
     xs, r, J = _tangent_jacobian(model.sym, lambda xm: model.resistance(xm, th), nq, nv)
     fns = [ca.Function("peer_resistance", [xs], [r, ca.densify(J)], ["x"], ["r", "J"])]
-    ref = ca.SX.sym("ref", ocp.nref)
+    ref, wts = ca.SX.sym("ref", ocp.nref), ca.DM(ocp.weights_value)  # the controller's weights, compiled in
     for name, res in (("stage", ocp.stage_residual), ("terminal", ocp.terminal_residual)):
-        xs, r, J = _tangent_jacobian(model.sym, lambda xm, res=res: res(xm, ref), nq, nv)
+        xs, r, J = _tangent_jacobian(model.sym, lambda xm, res=res: res(xm, ref, wts), nq, nv)
         fns.append(ca.Function(f"peer_{name}", [xs, ref], [ca.densify(r), ca.densify(J)], ["x", "ref"], ["r", "J"]))
     # Compiled as our own stage functions are: the peers' model calls them from Python, where an
     # interpreted CasADi call would cost more than Pinocchio's ABA and its derivatives (docs/peers.md).

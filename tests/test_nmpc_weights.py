@@ -1,0 +1,106 @@
+"""The OCP's weights are data of the compiled NMPC: a new set plans as if it were the controller's
+own, its cost is the weighted sum of the errors, and it compiles nothing."""
+
+import numpy as np
+import pytest
+
+from ssmm_pin.control import NmpcController, NmpcParams
+from ssmm_pin.control.nmpc import PAPER_WEIGHTS, NmpcWeights
+from ssmm_pin.dynamics import codegen
+from ssmm_pin.errors import ControllerError
+
+#: A weight set far from Table 2's (every field changed; terminal velocity weights too).
+OTHER = NmpcWeights(
+    q_pos=(20.0, 300.0, 40.0, 200.0, 30.0),
+    q_vel=(1.0, 0.2, 0.5, 0.3, 0.05),
+    q_u=(0.01, 0.05, 3.0, 0.5, 0.02),
+    p_n=(10.0, 30.0, 60.0, 5.0, 80.0),
+    p_n_vel=(0.2, 0.1, 0.0, 0.4, 0.3),
+)
+
+
+@pytest.fixture(scope="module")
+def disturbed(circle_start, robot):
+    """The circle's reference and a state off it, moving (a plan with every term at work)."""
+    ref, x0 = circle_start
+    x = x0.copy()
+    x[robot.nq :] = [0.3, -0.2, 0.4, 0.5, -0.3, 0.2]
+    x[0] += 0.4
+    return ref, x
+
+
+def _expected_weights(robot, w: NmpcWeights) -> np.ndarray:
+    """Per residual entry, the weight of the squared error (not its square root), written out for
+    the 3R: heading, along, cross (the along weight), arm joints; the same for velocities; the
+    inputs over their bounds squared; the terminal ones."""
+    assert robot.n_arm == 3
+    per_dof = lambda v: [v[0], v[1], v[1], v[2], v[3], v[4]]  # noqa: E731
+    inputs = np.array(w.q_u) / robot.input_limits**2
+    return np.concatenate([per_dof(w.q_pos), per_dof(w.q_vel), inputs, per_dof(w.p_n), per_dof(w.p_n_vel)])
+
+
+def test_the_cost_is_the_errors_weighted_by_the_weights_given_at_run_time(robot, disturbed):
+    """``objective(w, p) = 1/2 sum_i W_i e_i^2`` with the errors ``e`` of unit weights and ``W``
+    written out from the fields (numpy, not the OCP's own mapping), for Table 2's and another set."""
+    ref, x0 = disturbed
+    ctrl = NmpcController(robot, NmpcParams(codegen=False))
+    ocp = ctrl.ocp
+    pvec, rows = ocp.parameters(1.0, x0, ref)
+    w = ctrl.warm_start(x0, rows) + np.random.default_rng(3).normal(scale=0.05, size=ocp.nw)
+    ocp.weights_value = np.ones(ocp.nweights)
+    unit = ocp.parameters(1.0, x0, ref)[0]
+    N, nv, nu = ocp.N, robot.nv, robot.nu
+    e = np.asarray(ocp.residuals(w, unit)).ravel()
+    stage = e[: N * 2 * nv].reshape(N, 2 * nv)
+    inputs = e[N * 2 * nv : N * (2 * nv + nu)].reshape(N, nu)
+    terminal = e[N * (2 * nv + nu) :]
+    for weights in (PAPER_WEIGHTS, OTHER):
+        ctrl.set_weights(weights)
+        W = _expected_weights(robot, weights)
+        expected = 0.5 * (
+            np.sum(stage**2 @ W[: 2 * nv])
+            + np.sum(inputs**2 @ W[2 * nv : 2 * nv + nu])
+            + terminal**2 @ W[2 * nv + nu :]
+        )
+        got = float(ocp.objective(w, ocp.parameters(1.0, x0, ref)[0]))
+        assert got == pytest.approx(expected, rel=1e-12)
+    assert not np.allclose(_expected_weights(robot, OTHER), _expected_weights(robot, PAPER_WEIGHTS))
+    assert np.array_equal(ocp.weights(pvec), ocp.residual_weights(PAPER_WEIGHTS))
+
+
+def test_weights_set_at_run_time_plan_as_the_controllers_own_and_compile_nothing(robot, disturbed, monkeypatch):
+    """A controller on Table 2's weights given ``OTHER`` by ``set_weights`` plans the plan of a
+    controller built with ``OTHER`` in its params (to 1e-9), which is far from Table 2's plan;
+    building the second compiles nothing (the generated library is the first one's)."""
+    ref, x0 = disturbed
+    first = NmpcController(robot)
+    assert first.codegen
+    builds = []
+    monkeypatch.setattr(codegen, "_build", lambda *a, **k: builds.append(a[1]))
+    own = NmpcController(robot, NmpcParams(**OTHER.as_dict()))
+    assert builds == [] and own.codegen
+    paper_plan = first.plan(1.0, x0, ref).w.copy()
+    first.reset()
+    first.set_weights(OTHER)
+    assert first.params.weights == OTHER
+    given, built = first.plan(1.0, x0, ref), own.plan(1.0, x0, ref)
+    assert not (given.stats.failed or built.stats.failed)
+    scale = np.abs(built.w).max()
+    assert np.abs(given.w - built.w).max() <= 1e-9 * scale
+    assert np.abs(given.w - paper_plan).max() > 1e-3 * scale  # the weights matter
+    first.reset()
+    first.set_weights(PAPER_WEIGHTS)
+    assert np.abs(first.plan(1.0, x0, ref).w - paper_plan).max() <= 1e-9 * scale
+
+
+def test_bad_weights_are_named():
+    with pytest.raises(ControllerError, match=r"q_u: needs >= 3 finite weights >= 0.*Table 2's"):
+        NmpcWeights(q_u=(0.1, -1.0, 1.0))
+    with pytest.raises(ControllerError, match=r"p_n: needs >= 3"):
+        NmpcParams(p_n=(1.0, 2.0))
+
+
+def test_set_weights_refuses_what_is_not_a_weight_set(robot):
+    ctrl = NmpcController(robot, NmpcParams(codegen=False))
+    with pytest.raises(ControllerError, match="set_weights: needs NmpcWeights, got dict"):
+        ctrl.set_weights({"q_pos": (1.0, 1.0, 1.0)})
