@@ -104,3 +104,43 @@ def test_set_weights_refuses_what_is_not_a_weight_set(robot):
     ctrl = NmpcController(robot, NmpcParams(codegen=False))
     with pytest.raises(ControllerError, match="set_weights: needs NmpcWeights, got dict"):
         ctrl.set_weights({"q_pos": (1.0, 1.0, 1.0)})
+
+
+def _gains_file(tmp_path, mpc: str, weights: NmpcWeights):
+    import tomli_w
+
+    path = tmp_path / f"{mpc}-weights.toml"
+    path.write_text(tomli_w.dumps({"weights": {mpc: {k: list(v) for k, v in weights.as_dict().items()}}}))
+    return path
+
+
+def test_the_paper_gains_are_table_2s_weights_for_every_mpc():
+    from ssmm_pin.experiments.gains import read_gains
+
+    tables = read_gains("paper")["weights"]
+    assert sorted(tables) == ["nmpc", "ofnmpc", "rnmpc"]
+    assert all(NmpcWeights(**t) == PAPER_WEIGHTS for t in tables.values())
+
+
+def test_a_gains_files_weights_reach_their_mpc_and_the_run_says_where_they_came_from(robot, tmp_path):
+    """A gains file's ``[weights.rnmpc]`` is the R-NMPC's (built from the scenario, and in its
+    run's metadata with the file's name); the NMPC, which the file has no weights for, runs on
+    Table 2's and its metadata says so; ``--gains paper`` after the file puts Table 2's back;
+    the file as ``--set`` overrides gives the same weights."""
+    from ssmm_pin.experiments import load_scenario, run
+    from ssmm_pin.experiments.controllers import scenario_controller
+    from ssmm_pin.experiments.gains import gains_overrides
+
+    path = _gains_file(tmp_path, "rnmpc", OTHER)
+    scen = load_scenario("circle-disturbance", ["control.codegen=false"], gains=[path]).with_duration(0.1)
+    assert scen.weights.rnmpc == OTHER and scen.weights.nmpc == PAPER_WEIGHTS
+    rnmpc = scenario_controller(scen, "rnmpc", robot)
+    assert rnmpc.nmpc.params.weights == OTHER
+    meta = run(scen, rnmpc, robot, progress=False).metadata
+    assert meta["nmpc_weights_source"] == f"gains file {path} ([weights.rnmpc])"
+    assert NmpcWeights(**meta["nmpc_weights"]) == OTHER
+    meta = run(scen, scenario_controller(scen, "nmpc", robot), robot, progress=False).metadata
+    assert meta["nmpc_weights_source"].startswith("Table 2's (the paper's): no gains file of the scenario")
+    assert NmpcWeights(**meta["nmpc_weights"]) == PAPER_WEIGHTS
+    assert load_scenario("circle-disturbance", gains=[path, "paper"]).weights.rnmpc == PAPER_WEIGHTS
+    assert load_scenario("circle-disturbance", gains_overrides(path)).weights.rnmpc == OTHER

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 import tomli_w
 
-from ssmm_pin.control.nmpc.params import SENSITIVITIES, SOLVERS, NmpcParams
+from ssmm_pin.control.nmpc.params import SENSITIVITIES, SOLVERS, WEIGHT_FIELDS, NmpcParams
 from ssmm_pin.errors import ScenarioError
 from ssmm_pin.experiments.config import build
 from ssmm_pin.experiments.scenario import available_scenarios, load_scenario, scenario_from_dict
@@ -57,7 +57,8 @@ def as_loaded(value):
     return tuple(float(v) for v in value) if isinstance(value, list) else value
 
 
-NMPC_KEYS = [f.name for f in dataclasses.fields(NmpcParams) if f.name != "dt"] + ["disturbance_model"]
+NMPC_KEYS = [f.name for f in dataclasses.fields(NmpcParams) if f.name not in ("dt", *WEIGHT_FIELDS)]
+NMPC_KEYS += ["disturbance_model"]
 MUJOCO_KEYS = [f.name for f in dataclasses.fields(MujocoParams)]
 
 
@@ -73,6 +74,25 @@ def test_every_nmpc_setting_is_a_control_key_in_a_file_and_as_set(name):
     assert tomllib.loads(over.to_toml())["control"][name] == value  # the run folder records it
     if name != "disturbance_model":
         assert over.control.nmpc_options()[name] == as_loaded(value)  # and the controller gets it
+
+
+@pytest.mark.parametrize("mpc", ["nmpc", "rnmpc", "ofnmpc"])
+@pytest.mark.parametrize("name", WEIGHT_FIELDS)
+def test_every_weight_is_a_key_of_each_mpc_in_a_file_and_as_set_and_reaches_only_that_mpc(name, mpc):
+    from ssmm_pin.control.nmpc import NmpcWeights
+    from ssmm_pin.experiments.sections import ControlSpec
+
+    value = other_value(NmpcWeights, name)
+    scen = scenario_from_dict({"name": "t", "duration": 1.0, "weights": {mpc: {name: value}}})
+    assert getattr(scen.weights.of(mpc), name) == as_loaded(value) != getattr(NmpcWeights(), name)
+    over = load_scenario("circle-disturbance", [f"weights.{mpc}.{name}={toml_value(value)}"])
+    assert getattr(over.weights.of(mpc), name) == as_loaded(value)
+    assert tomllib.loads(over.to_toml())["weights"][mpc][name] == value  # the run folder records it
+    others = [m for m in ("nmpc", "rnmpc", "ofnmpc") if m != mpc]
+    assert all(over.weights.of(m) == NmpcWeights() for m in others)
+    with pytest.raises(ScenarioError, match=f"control.{name}: is not a key of control: each MPC has its own"):
+        load_scenario("circle-disturbance", [f"control.{name}={toml_value(value)}"])
+    assert name not in ControlSpec().nmpc_options()
 
 
 @pytest.mark.parametrize("name", MUJOCO_KEYS)
@@ -110,11 +130,12 @@ def test_the_nmpc_interval_is_the_control_period_not_a_key_of_its_own():
         ("plant.mujoco=3", r"plant.mujoco: expected a table, got 3"),
         ("control.horizon=big", r"control.horizon: expected an integer, got 'big'"),
         ("control.codegen=1", r"control.codegen: expected true or false, got 1"),
-        ("control.q_u=[1.0, 'a', 2.0]", r"control.q_u\[1\]: expected a number, got 'a'"),
+        ("weights.nmpc.q_u=[1.0, 'a', 2.0]", r"weights.nmpc.q_u\[1\]: expected a number, got 'a'"),
+        ("control.q_u=[1.0, 1.0, 2.0]", r"control.q_u: is not a key of control: each MPC has its own weights"),
         ("control.passivity=3", r"control.passivity: expected true, false or a string, got 3"),
         ("control.passivity=lyapunov", r"control: nmpc.passivity: unknown mode 'lyapunov' \(valid: false"),
         ("control.sqp_tol=0.0", r"control: nmpc: need max_iter >= 1 and sqp_tol > 0"),
-        ("control.p_n_vel=[1.0]", r"control: p_n_vel: needs >= 3 weights >= 0"),
+        ("weights.ofnmpc.p_n_vel=[1.0]", r"weights.ofnmpc: p_n_vel: needs >= 3 finite weights >= 0"),
         ("control.disturbance_model=output", r"control.disturbance_model: unknown 'output' \(valid: none, input"),
         ("plant.mujoco.timestep=0.5", r"plant.mujoco: .*needs 0 < dt <= 0.01 s, got 0.5"),
         ("plant.mujoco.wheel_rated_speed=50.0", r"plant.mujoco: .*need 0 < rated < max"),
@@ -143,7 +164,7 @@ def test_a_saved_scenario_with_every_kind_of_override_loads_back_the_same():
         "control.solver=sqp",
         "control.passivity=false",
         "control.error_penalty=inf",
-        "control.p_n_vel=[0.5, 0.5, 0.1]",
+        "weights.rnmpc.p_n_vel=[0.5, 0.5, 0.1]",
         "plant.engine=mujoco",
         "plant.mujoco.tyre_stiffness=0.0",
         "timing.control_period=0.1",

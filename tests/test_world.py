@@ -239,11 +239,13 @@ def test_scenario_control_defaults_are_the_nmpc_defaults_and_are_recorded():
     defaults = NmpcParams()
     written = tomllib.loads(scen.to_toml())["control"]
     assert written["solver"] == defaults.solver == "rti" and written["horizon"] == defaults.horizon == 20
-    assert tuple(written["q_pos"]) == defaults.q_pos and written["passivity_soc"] == defaults.passivity_soc
+    assert written["passivity_soc"] == defaults.passivity_soc and "q_pos" not in written
+    weights = tomllib.loads(scen.to_toml())["weights"]
+    assert {tuple(weights[m]["q_pos"]) for m in ("nmpc", "rnmpc", "ofnmpc")} <= {tuple(scen.weights.nmpc.q_pos)}
     with pytest.raises(ssmm_pin.ScenarioError, match=r"control.*horizon=0"):
         load_scenario("circle-disturbance", ["control.horizon=0"])
-    with pytest.raises(ssmm_pin.ScenarioError, match=r"q_pos: needs >= 3 weights.*Table 2's"):
-        load_scenario("circle-disturbance", ["control.q_pos=[]"])
+    with pytest.raises(ssmm_pin.ScenarioError, match=r"q_pos: needs >= 3 finite weights.*Table 2's"):
+        load_scenario("circle-disturbance", ["weights.rnmpc.q_pos=[]"])
 
 
 def test_both_plants_implement_the_world_contract_and_the_runner_refuses_others(robot):

@@ -11,6 +11,8 @@ from ssmm_pin.control.pid import PidController, PidGains
 #: ``control.disturbance_model``: "none" (the plain NMPC) or "input" (offset-free, as "ofnmpc").
 DISTURBANCE_MODELS = ("none", "input")
 CONTROLLERS = ("pid", "nmpc", "rnmpc", "ofnmpc")
+#: The controllers built on the NMPC, each with its own weights.
+MPCS = ("nmpc", "rnmpc", "ofnmpc")
 
 
 def make_controller(
@@ -57,6 +59,7 @@ def make_controller(
 __all__ = [
     "CONTROLLERS",
     "DISTURBANCE_MODELS",
+    "MPCS",
     "InputDisturbanceObserver",
     "OffsetFreeNmpc",
     "OffsetFreeParams",

@@ -20,9 +20,13 @@ def controller_robot(scenario, robot, folder: Path):
 
 
 def scenario_controller(scenario, controller_name: str, model_robot):
-    """The controller ``controller_name`` with the scenario's settings (``[control]`` for the
-    NMPC, ``[pid]``, ``[adrc]``) for the robot model it predicts with."""
-    options = scenario.control.nmpc_options() if controller_name != "pid" else {}
+    """The controller ``controller_name`` with the scenario's settings (``[control]`` and the
+    MPC's ``[weights.<name>]`` for an NMPC, ``[pid]``, ``[adrc]``, ``[offset_free]``) for the
+    robot model it predicts with."""
+    options = {}
+    if controller_name != "pid":
+        weights = scenario.weights.of(scenario.control.mpc(controller_name))
+        options = {**scenario.control.nmpc_options(), **weights.as_dict()}
     return make_controller(
         controller_name,
         model_robot,

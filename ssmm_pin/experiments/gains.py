@@ -11,8 +11,12 @@ import tomli_w
 from ssmm_pin.errors import ScenarioError
 from ssmm_pin.experiments.sections import ENGINES
 
-#: Sections a gains file (``ssmm-pin tune``'s output, ``--gains FILE``) may hold.
-GAIN_SECTIONS = ("pid", "adrc", "offset_free")
+#: Sections a gains file (``ssmm-pin tune``'s output, ``--gains FILE``) may hold: the PID's,
+#: the ADRC's and the offset-free observer's gains, and each MPC's weights (``[weights.nmpc]``,
+#: ``[weights.rnmpc]``, ``[weights.ofnmpc]``).
+GAIN_SECTIONS = ("pid", "adrc", "offset_free", "weights")
+#: The shipped gains file of Table 2's NMPC weights (``--gains paper``).
+PAPER_GAINS = "paper"
 
 
 def scenario_dir() -> Path:
@@ -38,10 +42,22 @@ def world_gains(engine: str) -> str:
     return f"tuned-{engine}"
 
 
+def merged_table(low: dict, high: dict) -> dict:
+    """The table ``low`` with ``high``'s keys over it, nested tables merged key by key (e.g. a
+    gains file's ``[weights.rnmpc]`` under a scenario's ``[weights.nmpc]``: both kept)."""
+    out = dict(low)
+    for key, value in high.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = merged_table(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
 def read_gains(path: str | Path) -> dict[str, dict]:
-    """The ``[pid]`` / ``[adrc]`` tables of a gains file (``ssmm-pin tune``'s output; its
-    ``[tune]`` tables, how the gains were found, are not read), by path or by the name of a
-    shipped one (:func:`available_gains`, e.g. ``hand-tuned``).
+    """The gain tables of a gains file (:data:`GAIN_SECTIONS`; ``ssmm-pin tune``'s output; its
+    ``[tune_*]`` tables, how the gains were found, are not read), by path or by the name of a
+    shipped one (:func:`available_gains`, e.g. ``hand-tuned``, ``paper``).
 
     Raises:
         ScenarioError: missing or unreadable file, or another top-level table.
@@ -62,20 +78,30 @@ def read_gains(path: str | Path) -> dict[str, dict]:
     if unknown:
         raise ScenarioError(
             f"--gains {path}: unknown table(s) {sorted(unknown)} (valid: {', '.join(GAIN_SECTIONS)}, and tune records "
-            "tune, tune_pid, tune_adrc)"
+            "tune, tune_pid, tune_adrc...)"
+        )
+    weights = data.get("weights", {})
+    bad = [k for k, v in weights.items() if k not in ("nmpc", "rnmpc", "ofnmpc") or not isinstance(v, dict)]
+    if not isinstance(weights, dict) or bad:
+        raise ScenarioError(
+            f"--gains {path}: [weights] holds a table per MPC, weights.nmpc, weights.rnmpc or weights.ofnmpc; got {bad}"
         )
     return {k: data[k] for k in GAIN_SECTIONS if k in data}
 
 
 def gains_overrides(path: str | Path) -> list[str]:
-    """A gains file as ``--set`` overrides (``pid.along=[...]``...), e.g. for a sweep's workers,
-    which may not see the file."""
+    """A gains file as ``--set`` overrides (``pid.along=[...]``, ``weights.nmpc.q_u=[...]``...),
+    e.g. for a sweep's workers, which may not see the file."""
 
     def toml(value) -> str:
         if isinstance(value, list):
             return "[" + ", ".join(toml(v) for v in value) + "]"
         return tomli_w.dumps({"v": value})[4:].strip()
 
-    return [
-        f"{section}.{key}={toml(value)}" for section, table in read_gains(path).items() for key, value in table.items()
-    ]
+    def flat(prefix: str, table: dict) -> list[str]:
+        out = []
+        for key, value in table.items():
+            out += flat(f"{prefix}.{key}", value) if isinstance(value, dict) else [f"{prefix}.{key}={toml(value)}"]
+        return out
+
+    return [o for section, table in read_gains(path).items() for o in flat(section, table)]

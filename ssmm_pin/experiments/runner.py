@@ -21,7 +21,9 @@ from typing import Any
 import numpy as np
 
 from ssmm_pin.angles import wrap_angle
+from ssmm_pin.control import MPCS
 from ssmm_pin.control.base import zero_non_finite
+from ssmm_pin.control.nmpc.params import NmpcParams
 from ssmm_pin.errors import RunAborted, RunFailedWarning, ScenarioError, SimulationError, SsmmError
 from ssmm_pin.experiments.metrics import compute_metrics
 from ssmm_pin.experiments.result import TIMESERIES_DOC, Result
@@ -356,6 +358,20 @@ class _ClosedLoop:
             warnings.warn(f"{self._name}: run failed: {reason}", RunFailedWarning, stacklevel=4)
         return metrics
 
+    def _weights(self) -> dict:
+        """An MPC's weights and where they came from (``nmpc_weights``, ``nmpc_weights_source``:
+        a gains file's, or Table 2's when the scenario's gains have none for it); nothing for
+        another controller."""
+        params = getattr(getattr(self.controller, "nmpc", self.controller), "params", None)
+        mpc = self.controller.name
+        if not isinstance(params, NmpcParams) or mpc not in MPCS:
+            return {}
+        weights = params.weights
+        source = self.scenario.weights_source(mpc)
+        if weights != self.scenario.weights.of(mpc):
+            source = "the controller's own (not the scenario's)"
+        return {"nmpc_weights": {k: list(v) for k, v in weights.as_dict().items()}, "nmpc_weights_source": source}
+
     def _metadata(self, world: dict, wall: float) -> dict:
         """What ran where: the controller, the scenario, the robot, the world, the wall time."""
         scenario, robot = self.scenario, self.robot
@@ -369,6 +385,7 @@ class _ClosedLoop:
             "arm_switch_times": [f * scenario.duration for f in scenario.arm.switch_fractions],
             "wall_time_s": wall,
             "plant_codegen": world.get("codegen", False),
+            **self._weights(),
             "world": world,
             "timeseries": TIMESERIES_DOC,
         }

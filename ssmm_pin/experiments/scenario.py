@@ -5,13 +5,14 @@ per part it sets, each read by :func:`~ssmm_pin.experiments.config.build` into t
 parameter dataclass: ``[path]``, ``[arm]``, ``[disturbance]``, ``[terrain]`` (with
 ``[[terrain.patches]]``), ``[contact]``, ``[mismatch]``, ``[timing]``, ``[plant]`` (the world's
 engine, with ``[plant.mujoco]`` :class:`~ssmm_pin.plant.mujoco_world.MujocoParams`),
-``[initial]``, ``[control]`` (every :class:`~ssmm_pin.control.NmpcParams` setting), ``[pid]``
-(:class:`~ssmm_pin.control.PidGains`), ``[adrc]`` (:class:`~ssmm_pin.control.AdrcParams`),
+``[initial]``, ``[control]`` (every :class:`~ssmm_pin.control.NmpcParams` setting but the
+weights), ``[weights]`` (each MPC's weights, :class:`~ssmm_pin.experiments.sections.MpcWeights`),
+``[pid]`` (:class:`~ssmm_pin.control.PidGains`), ``[adrc]`` (:class:`~ssmm_pin.control.AdrcParams`),
 ``[offset_free]`` (:class:`~ssmm_pin.control.OffsetFreeParams`), ``[model]`` (what the
 controllers predict with, :class:`~ssmm_pin.experiments.sections.ModelSpec`), ``[condition]`` (a
 random disturbed and mismatched condition, :mod:`ssmm_pin.experiments.conditions`); every key is
-optional except ``name`` and ``duration``. The ``[pid]`` and ``[adrc]`` tables start from the
-gains shipped for the scenario's world (``tuned-pinocchio`` or ``tuned-mujoco``,
+optional except ``name`` and ``duration``. The ``[pid]``, ``[adrc]``, ``[offset_free]`` and
+``[weights]`` tables start from the gains shipped for the scenario's world (``tuned-pinocchio`` or ``tuned-mujoco``,
 :func:`~ssmm_pin.experiments.gains.world_gains`); the top-level ``gains`` list records which
 gains files were applied. An unknown key, a wrong type or a bad value is a
 :class:`~ssmm_pin.errors.ScenarioError` naming the file and the key.
@@ -43,6 +44,7 @@ from ssmm_pin.experiments.gains import (
     available_gains,
     available_scenarios,
     gains_overrides,
+    merged_table,
     read_gains,
     scenario_dir,
     world_gains,
@@ -53,6 +55,7 @@ from ssmm_pin.experiments.sections import (
     Initial,
     Mismatch,
     ModelSpec,
+    MpcWeights,
     PathSpec,
     PlantSpec,
     Timing,
@@ -67,6 +70,7 @@ __all__ = [
     "Initial",
     "Mismatch",
     "ModelSpec",
+    "MpcWeights",
     "PathSpec",
     "PlantSpec",
     "Scenario",
@@ -103,8 +107,9 @@ class Scenario:
         name: the scenario's name (run folders and reports show it).
         duration: length of the run [s].
         description: one line on what the scenario tests.
-        gains: the gains files laid under the ``[pid]``, ``[adrc]`` and ``[offset_free]`` tables,
-            by shipped name or path (default: the world's, ``tuned-pinocchio`` or ``tuned-mujoco``).
+        gains: the gains files laid under the ``[pid]``, ``[adrc]``, ``[offset_free]`` and
+            ``[weights]`` tables, by shipped name or path (default: the world's,
+            ``tuned-pinocchio`` or ``tuned-mujoco``).
     """
 
     derived_keys: ClassVar[dict[str, str]] = {"source": "the loader records where the scenario was read from"}
@@ -122,6 +127,7 @@ class Scenario:
     plant: PlantSpec = field(default_factory=PlantSpec)
     initial: Initial = field(default_factory=Initial)
     control: ControlSpec = field(default_factory=ControlSpec)
+    weights: MpcWeights = field(default_factory=MpcWeights)
     pid: PidGains = field(default_factory=PidGains)
     adrc: AdrcParams = field(default_factory=AdrcParams)
     offset_free: OffsetFreeParams = field(default_factory=OffsetFreeParams)
@@ -151,7 +157,8 @@ class Scenario:
         d = dataclasses.asdict(self)
         d.pop("source")
         d["gains"] = list(self.gains)
-        d["control"].pop("dt")  # timing.control_period
+        for key in ControlSpec.derived_keys:  # dt: timing.control_period; the weights: [weights]
+            d["control"].pop(key)
         if not self.condition.active:
             d.pop("condition")
         d["terrain"]["patches"] = [
@@ -162,6 +169,22 @@ class Scenario:
 
     def to_toml(self) -> str:
         return tomli_w.dumps(self.to_dict())
+
+    def weights_source(self, mpc: str) -> str:
+        """Where the weights of the MPC ``mpc`` came from: the last of :attr:`gains` that has a
+        ``[weights.<mpc>]`` table (and whether this scenario or ``--set`` changed them after),
+        or Table 2's when none has."""
+        mine = self.weights.of(mpc)
+        for name in reversed(self.gains):
+            table = read_gains(name).get("weights", {}).get(mpc)
+            if table is not None:
+                if build(type(mine), table, name, f"weights.{mpc}") == mine:
+                    return f"gains file {name} ([weights.{mpc}])"
+                return f"gains file {name} ([weights.{mpc}]), changed by the scenario or --set"
+        if mine == type(mine)():
+            files = ", ".join(self.gains) or "none"
+            return f"Table 2's (the paper's): no gains file of the scenario ({files}) has [weights.{mpc}]"
+        return "the scenario's [weights] table or --set (no gains file has its weights)"
 
     def with_duration(self, duration: float) -> Scenario:
         return dataclasses.replace(self, duration=float(duration))
@@ -188,11 +211,11 @@ def _apply_gains(data: dict, source: str) -> tuple[str, ...]:
         gains = [world_gains(engine)] if engine else []
     if not (isinstance(gains, list) and all(isinstance(g, str) for g in gains)):
         raise ScenarioError(f"{source}: gains: expected a list of gains file names or paths, got {gains!r}")
-    for gains_file in gains:  # under the file's own [pid] / [adrc] tables
+    for gains_file in gains:  # under the file's own [pid] / [adrc] / [weights] tables
         for section, table in read_gains(gains_file).items():
             if not isinstance(data.get(section, {}), dict):
                 raise ScenarioError(f"{source}: {section}: expected a table, got {data[section]!r}")
-            data[section] = {**table, **data.get(section, {})}
+            data[section] = merged_table(table, data.get(section, {}))
     return tuple(gains)
 
 
@@ -260,7 +283,7 @@ def load_scenario(
         raise ScenarioError(f"{path}: not valid TOML ({exc})") from exc
     for gains_file in gains:
         for section, table in read_gains(gains_file).items():
-            data[section] = {**data.get(section, {}), **table}
+            data[section] = merged_table(data.get(section, {}), table)
     merged = _with_overrides(data, overrides)
     condition = merged.get("condition")
     if isinstance(condition, dict) and condition.get("seed", -1) != -1:

@@ -3,7 +3,8 @@
 ``[path]`` :class:`PathSpec`, ``[mismatch]`` :class:`Mismatch`, ``[timing]`` :class:`Timing`,
 ``[plant]`` :class:`PlantSpec` (its ``[plant.mujoco]`` table is the MuJoCo world's own
 :class:`~ssmm_pin.plant.mujoco.MujocoParams`), ``[control]`` :class:`ControlSpec` (every
-:class:`~ssmm_pin.control.NmpcParams` setting), ``[model]`` :class:`ModelSpec` and ``[initial]``
+:class:`~ssmm_pin.control.NmpcParams` setting but the weights), ``[weights]`` :class:`MpcWeights`
+(each MPC's weights), ``[model]`` :class:`ModelSpec` and ``[initial]``
 :class:`Initial`. Each validates itself; :mod:`ssmm_pin.experiments.config` reads the tables.
 """
 
@@ -13,18 +14,14 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import ClassVar
 
-from ssmm_pin.control import DISTURBANCE_MODELS
-from ssmm_pin.control.nmpc.params import NmpcParams
+from ssmm_pin.control import DISTURBANCE_MODELS, MPCS
+from ssmm_pin.control.nmpc.params import WEIGHT_FIELDS, NmpcParams, NmpcWeights
 from ssmm_pin.errors import ScenarioError
 from ssmm_pin.model.variants import PAPER_MISMATCH
 from ssmm_pin.plant.mujoco import MujocoParams
 
-#: The NMPC's defaults, which the scenarios' ``[control]`` section starts from.
-_NMPC_DEFAULTS = NmpcParams()
 #: The worlds a scenario can run in (``[plant] engine``).
 ENGINES = ("pinocchio", "mujoco")
-#: The weight lists of ``[control]`` (3R layout: base heading, base along-track, arm joints...).
-WEIGHTS = ("q_pos", "q_vel", "q_u", "p_n", "p_n_vel")
 
 
 @dataclass(frozen=True)
@@ -151,18 +148,24 @@ class PlantSpec:
 
 @dataclass(frozen=True)
 class ControlSpec(NmpcParams):
-    """The NMPC's settings: every field of :class:`~ssmm_pin.control.NmpcParams`, with its
-    defaults (so a run folder's ``scenario.toml`` records the values the controller used), and
-    which NMPC the name "nmpc" builds. ``dt`` is no key: the NMPC's interval is
-    ``timing.control_period``. Each weight list needs at least 3 values >= 0.
+    """The NMPC's settings: every field of :class:`~ssmm_pin.control.NmpcParams` but the weights,
+    with its defaults (so a run folder's ``scenario.toml`` records the values the controller used),
+    and which NMPC the name "nmpc" builds. ``dt`` is no key: the NMPC's interval is
+    ``timing.control_period``; nor are the weights: each MPC has its own (``[weights]``,
+    :class:`MpcWeights`).
 
     Attributes:
         disturbance_model: "none" (the plain NMPC) or "input": "nmpc" predicts with an
-            input-disturbance estimate, as "ofnmpc" does.
+            input-disturbance estimate, as "ofnmpc" does (and with its weights,
+            ``[weights.ofnmpc]``).
     """
 
     derived_keys: ClassVar[dict[str, str]] = {
-        "dt": "the NMPC's interval is the control period: set timing.control_period"
+        "dt": "the NMPC's interval is the control period: set timing.control_period",
+        **{
+            name: f"each MPC has its own weights: set weights.nmpc.{name}, weights.rnmpc.{name} or weights.ofnmpc.{name}"
+            for name in WEIGHT_FIELDS
+        },
     }
 
     disturbance_model: str = "none"
@@ -173,21 +176,44 @@ class ControlSpec(NmpcParams):
                 f"control.disturbance_model: unknown '{self.disturbance_model}' (valid: {', '.join(DISTURBANCE_MODELS)}: "
                 "'input' makes the NMPC predict with an input-disturbance estimate, as 'ofnmpc')"
             )
-        for name in WEIGHTS:
-            values = tuple(float(v) for v in getattr(self, name))
-            object.__setattr__(self, name, values)
-            if len(values) < 3 or min(values) < 0:
-                raise ScenarioError(
-                    f"{name}: needs >= 3 weights >= 0 (base heading, along, arm...), got {values} "
-                    f"(Table 2's: {getattr(_NMPC_DEFAULTS, name)})"
-                )
         super().__post_init__()  # the solver settings, validated where they are defined
+
+    def mpc(self, name: str) -> str:
+        """The MPC the controller name ``name`` builds with these settings (whose weights it
+        takes): "nmpc" with ``disturbance_model = "input"`` is the offset-free one."""
+        return "ofnmpc" if name == "nmpc" and self.disturbance_model == "input" else name
 
     def nmpc_options(self) -> dict:
         """Keyword arguments for :class:`~ssmm_pin.control.NmpcParams` but ``dt`` (the control
-        period, which :func:`~ssmm_pin.control.make_controller` takes)."""
-        skip = ("dt", "disturbance_model")
+        period, which :func:`~ssmm_pin.control.make_controller` takes) and the weights (the
+        MPC's own, :meth:`MpcWeights.of`)."""
+        skip = ("dt", "disturbance_model", *WEIGHT_FIELDS)
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in skip}
+
+
+@dataclass(frozen=True)
+class MpcWeights:
+    """Each MPC's weights (:class:`~ssmm_pin.control.nmpc.NmpcWeights`: ``q_pos``, ``q_vel``,
+    ``q_u``, ``p_n``, ``p_n_vel``; Table 2's by default), the ``[weights.nmpc]``,
+    ``[weights.rnmpc]`` and ``[weights.ofnmpc]`` tables. They start from the gains file of the
+    scenario's world (``ssmm-pin tune --controller nmpc | rnmpc | ofnmpc``); ``--gains paper``
+    puts Table 2's back. Data of the compiled OCP: another set compiles nothing.
+
+    Attributes:
+        nmpc: the NMPC's weights.
+        rnmpc: the R-NMPC's (its NMPC's).
+        ofnmpc: the offset-free NMPC's.
+    """
+
+    nmpc: NmpcWeights = field(default_factory=NmpcWeights)
+    rnmpc: NmpcWeights = field(default_factory=NmpcWeights)
+    ofnmpc: NmpcWeights = field(default_factory=NmpcWeights)
+
+    def of(self, mpc: str) -> NmpcWeights:
+        """The weights of the MPC ``mpc`` (one of :data:`MPCS`)."""
+        if mpc not in MPCS:
+            raise ScenarioError(f"weights: unknown MPC '{mpc}' (valid: {', '.join(MPCS)})")
+        return getattr(self, mpc)
 
 
 @dataclass(frozen=True)
