@@ -67,9 +67,12 @@ def test_bad_gains_are_named_errors(tmp_path):
     bad.write_text("[nmpc]\nhorizon = 3\n")
     with pytest.raises(ScenarioError, match=r"unknown table\(s\) \['nmpc'\]"):
         load_scenario("circle-disturbance", gains=[bad])
+    bad.write_text("[weights.mpc]\nq_u = [1.0, 1.0, 1.0]\n")
+    with pytest.raises(ScenarioError, match=r"\[weights\] holds a table per MPC.*got \['mpc'\]"):
+        load_scenario("circle-disturbance", gains=[bad])
     with pytest.raises(
         ScenarioError,
-        match=r"missing.toml: no such file, nor a shipped gains name \(hand-tuned, tuned-mujoco, tuned-pinocchio\)",
+        match=r"missing.toml: no such file, nor a shipped gains name \(hand-tuned, paper, tuned-mujoco, tuned-pinocchio\)",
     ):
         load_scenario("circle-disturbance", gains=[tmp_path / "missing.toml"])
     with pytest.raises(ControllerError, match="along: needs 3 values"):
@@ -167,15 +170,31 @@ def test_condition_draws_stay_in_their_stated_ranges():
     assert 0 < rough <= RANGES["rough_amplitude"][1]
 
 
-def test_knob_vectors_round_trip():
-    from ssmm_pin.control import OffsetFreeParams
+def test_knob_vectors_round_trip_and_reach_the_scenario_through_a_gains_file(tmp_path):
+    """For every tunable controller: its start gains (the world's, Table 2's weights) are inside
+    the boxes; a vector set and read back is the same; the gains file of a gain set, loaded,
+    gives those values to the scenario's sections (an MPC's weights to ``[weights.<mpc>]``
+    only) and keeps the others."""
+    import tomli_w
 
-    for controller, cls in (("pid", PidGains), ("adrc", AdrcParams), ("offset_free", OffsetFreeParams)):
-        knobs = KNOBS[controller]
-        x = np.linspace(0.1, 0.7, len(knobs))  # inside every box
-        p = with_values(cls(), knobs, x)
+    from ssmm_pin.experiments.tuning import start_gains, tuned_tables
+
+    scen = load_scenario("circle-disturbance")
+    for controller, knobs in KNOBS.items():
+        start = start_gains(controller, scen)
+        inside = [k.low * (1 - 1e-12) <= v <= k.high * (1 + 1e-12) for k, v in zip(knobs, values_of(start, knobs))]
+        assert all(inside), controller  # (a shipped tune may end on its box's edge, to rounding)
+        x = np.exp(np.linspace(np.log([k.low for k in knobs]), np.log([k.high for k in knobs]), 3)[1] * 0.9)
+        p = with_values(start, knobs, x)
         assert np.array_equal(values_of(p, knobs), x)
-        assert all(k.low <= v <= k.high for k, v in zip(knobs, values_of(cls(), knobs))), "start gains outside the box"
+        path = tmp_path / f"{controller}.toml"
+        path.write_text(tomli_w.dumps(tuned_tables(controller, p)))
+        loaded = start_gains(controller, load_scenario("circle-disturbance", gains=[path]))
+        assert np.allclose(values_of(loaded, knobs), x, rtol=1e-15), controller
+    rnmpc = load_scenario("circle-disturbance", gains=[tmp_path / "rnmpc.toml"])
+    assert rnmpc.weights.nmpc == rnmpc.weights.ofnmpc == scen.weights.nmpc != rnmpc.weights.rnmpc
+    assert rnmpc.weights.rnmpc.q_pos[1:] == scen.weights.rnmpc.q_pos[1:]  # the unit and the arm's stay
+    assert rnmpc.pid == scen.pid and rnmpc.adrc != scen.adrc
 
 
 def test_the_objective_adds_the_worst_quarter_to_the_mean():
@@ -201,7 +220,7 @@ def test_tuning_improves_and_resumes_from_its_history(tmp_path):
     assert again.params == res.params
     write_tune_folder(res, folder)
     loaded = load_scenario("circle-disturbance", gains=[folder / "gains.toml"])
-    assert loaded.pid == res.params  # the written file gives back the tuned gains
+    assert loaded.pid == res.params["pid"]  # the written file gives back the tuned gains
     assert (folder / "tuning.png").stat().st_size > 10_000 and "±20" in (folder / "neighbours.md").read_text()
     more = tune("pid", training, budget=44, n_init=2, workers=1, start=poor, progress=False, folder=folder)
     assert more.settings["replayed"] >= 10 and more.settings["evaluations"] > more.settings["replayed"]  # goes on
@@ -239,20 +258,30 @@ def test_only_an_aborted_run_is_scored_every_other_error_raises(monkeypatch, err
 
 
 def test_shipped_gains_come_from_the_procedure_and_pass_its_neighbour_check():
-    """Each world's shipped gains file holds the record of the tune that made it: trained on the
-    training split of that world, and no ±20 % one-knob neighbour better by more than 2 %, except
-    where the record says otherwise and the manual says why (MuJoCo's PID: its budget ran out)."""
+    """Each world's shipped gains file holds, for each of its tables, the record of the tune that
+    made it (and no record of a tune whose tables are gone): trained on the training split of
+    that world, and no ±20 % one-knob neighbour better by more than 2 %, except where the record
+    says otherwise and the manual says why (MuJoCo's PID: its budget ran out)."""
     import tomllib
 
     from ssmm_pin.experiments.scenario import available_gains
 
     for world in ("pinocchio", "mujoco"):
         data = tomllib.loads(available_gains()[f"tuned-{world}"].read_text())
-        for controller in ("pid", "adrc", "offset_free"):
-            record = data[f"tune_{controller}"]
+        records = {k[len("tune_") :]: v for k, v in data.items() if k.startswith("tune_")}
+        claimed = {k.section for c in records for k in KNOBS[c]}
+        present = {s for s in ("pid", "adrc", "offset_free") if s in data}
+        present |= {f"weights.{m}" for m in data.get("weights", {})}
+        assert present == claimed and {"pid", "adrc", "offset_free"} <= present, world  # each table says its tune
+        for controller, record in records.items():
+            assert record["controller"] == controller
             assert record["world"] == world and record["training"]["split"] == "training"
             assert record["worst_neighbour_change"] > ACCEPTED_NEIGHBOUR_GAIN[world, controller], (world, controller)
-            assert set(data[controller]) == {k.field for k in KNOBS[controller]}
+            for section in {k.section for k in KNOBS[controller]}:  # every tuned table is there
+                table = data
+                for part in section.split("."):
+                    table = table[part]
+                assert {k.field for k in KNOBS[controller] if k.section == section} <= set(table), (world, section)
 
 
 def test_holding_inputs_match_rolling_resistance_and_gravity_on_a_straight_line(robot):
@@ -331,3 +360,63 @@ def test_held_out_summary_counts_wins_over_each_controller():
     assert s["rnmpc_beats_pid"] == {"wins": 1, "of": 3, "share": 1 / 3}  # a diverged R-NMPC loses
     assert s["rnmpc_beats_nmpc"]["wins"] == 2  # a diverged NMPC loses
     assert s["controllers"]["nmpc"]["not_finished"] == 1 and s["controllers"]["pid"]["worst_C_zeta_b"] == 3.0
+
+
+def test_ship_gains_adds_an_mpc_tune_and_drops_the_record_whose_tables_it_replaced(tmp_path):
+    """``scripts/ship_gains.py --add``: an R-NMPC tune (its weights and the ADRC's gains) over a
+    world's file keeps the PID's and the observer's tables and records, replaces the ADRC's table
+    and drops the ADRC tune's record (none of its tables is left); the file loads, and the
+    R-NMPC gets the tuned weights."""
+    import importlib.util
+    import shutil
+    import tomllib
+    from pathlib import Path
+
+    import tomli_w
+
+    from ssmm_pin.experiments.scenario import available_gains
+
+    spec = importlib.util.spec_from_file_location("ship_gains", Path(__file__).parents[1] / "scripts" / "ship_gains.py")
+    ship = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ship)
+    world = tmp_path / "tuned-pinocchio.toml"
+    shutil.copy(available_gains()["tuned-pinocchio"], world)
+    before = tomllib.loads(world.read_text())
+    record = {**before["tune_adrc"], "controller": "rnmpc", "evaluated_in": "rnmpc", "worst_neighbour_change": 0.0}
+    tables = {"weights": {"rnmpc": {"q_pos": [30.0, 100.0, 150.0, 70.0, 90.0]}}, "adrc": {"cross_track_gain": 0.9}}
+    (tmp_path / "tune").mkdir()
+    (tmp_path / "tune" / "gains.toml").write_text(tomli_w.dumps({**tables, "tune": record}))
+    ship.main([str(tmp_path / "tune"), "--add", "--out", str(world)])
+    after = tomllib.loads(world.read_text())
+    assert "tune_adrc" not in after and {"tune_pid", "tune_offset_free", "tune_rnmpc"} <= set(after)
+    assert after["pid"] == before["pid"] and after["offset_free"] == before["offset_free"]
+    assert (
+        after["adrc"]["cross_track_gain"] == 0.9
+        and after["adrc"]["observer_bandwidth"] == before["adrc"]["observer_bandwidth"]
+    )
+    scen = load_scenario("circle-disturbance", gains=[world])
+    assert scen.weights.rnmpc.q_pos[0] == 30.0 and scen.weights.nmpc.q_pos[0] == 60.0
+
+
+@pytest.mark.slow
+def test_an_mpc_tune_improves_its_weights_with_its_observers_gains_and_writes_its_record(tmp_path):
+    """The offset-free NMPC tuned from heavy base input weights on one short condition: its base
+    objective improves, and the written gains file gives the scenario the tuned weights (only to
+    ``[weights.ofnmpc]``) and the observer's gains, with the tune's record."""
+    import tomllib
+
+    from ssmm_pin.control.nmpc import NmpcWeights
+    from ssmm_pin.experiments.tuning import start_gains
+
+    training = TrainingSet(scenarios=("circle-disturbance",), n=1, duration=4.0)
+    start = start_gains("ofnmpc", training.load()[0])
+    start["weights.ofnmpc"] = NmpcWeights(q_u=(5.0, 50.0, 1.0, 0.1, 0.1))
+    folder = tmp_path / "tune"
+    res = tune("ofnmpc", training, budget=16, n_init=2, workers=1, start=start, progress=False, folder=folder)
+    assert res.objective["base"] < 0.9 * res.start_objective["base"]
+    write_tune_folder(res, folder)
+    record = tomllib.loads((folder / "gains.toml").read_text())["tune"]
+    assert record["controller"] == "ofnmpc" and record["evaluated_in"] == "ofnmpc"
+    loaded = load_scenario("circle-disturbance", gains=[folder / "gains.toml"])
+    assert loaded.weights.ofnmpc == res.params["weights.ofnmpc"] and loaded.offset_free == res.params["offset_free"]
+    assert loaded.weights.nmpc == NmpcWeights()

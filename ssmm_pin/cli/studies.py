@@ -134,8 +134,12 @@ def register_sweep(sub) -> None:
 
 def register_tune(sub) -> None:
     """``ssmm-pin tune``."""
+    from ssmm_pin.experiments.tuning.knobs import KNOBS
+
     p = sub.add_parser(
-        "tune", help="tune the PID's or the ADRC's free gains on random disturbed and mismatched training conditions"
+        "tune",
+        help="tune a controller's free gains (an MPC's: its NMPC weights, with its observer's gains) on random "
+        "disturbed and mismatched training conditions",
     )
     p.add_argument(
         "scenario",
@@ -146,11 +150,18 @@ def register_tune(sub) -> None:
     )
     p.add_argument(
         "--controller",
-        choices=["pid", "adrc", "offset_free"],
+        choices=list(KNOBS),
         required=True,
-        help="pid, adrc (run in the R-NMPC) or offset_free (the observer of the offset-free NMPC, run in it)",
+        help="pid; adrc (run in the R-NMPC) or offset_free (the observer of the offset-free NMPC, run in it); "
+        "nmpc, rnmpc or ofnmpc: the MPC's NMPC weights, the R-NMPC's with the ADRC's gains, the offset-free "
+        "NMPC's with its observer's",
     )
-    p.add_argument("--budget", type=int, default=150, help="evaluations (one run per training condition each)")
+    p.add_argument(
+        "--budget",
+        type=int,
+        default=None,
+        help="evaluations (one run per training condition each; default 200, or 20 per knob)",
+    )
     p.add_argument(
         "--conditions", type=int, default=12, help="training conditions (seeds 0, 1, ... of the training split)"
     )
@@ -159,7 +170,10 @@ def register_tune(sub) -> None:
     p.add_argument("--n-init", type=int, default=8, help="Sobol start points per channel group")
     _add_workers(p, "processes running the evaluations' runs", "ADDR", "a Dask scheduler's address (tcp://host:8786)")
     p.add_argument(
-        "--set", action="append", metavar="KEY=VALUE", help="override of every run, e.g. plant.engine=mujoco"
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override of every run, e.g. plant.engine=mujoco, model.file=model.toml (an identified model)",
     )
     p.add_argument(
         "--gains", action="append", metavar="FILE", help="start from these gains (default: the world's shipped ones)"

@@ -1,5 +1,6 @@
 """One tuning procedure for every controller's free gains (the PID's, the ADRC compensator's in
-the R-NMPC), on random disturbed and mismatched training conditions of one world.
+the R-NMPC, the offset-free NMPC's observer, and each MPC's NMPC weights, with its observer's
+gains), on random disturbed and mismatched training conditions of one world.
 
 **Training set** (:class:`TrainingSet`): ``n`` conditions of the ``training`` split
 (:mod:`ssmm_pin.experiments.conditions`: random slip, friction, patches, model mismatch, path
@@ -59,12 +60,16 @@ from ssmm_pin.experiments.tuning.evaluator import (
 )
 from ssmm_pin.experiments.tuning.knobs import (
     EVALUATED_BY,
-    GAINS_CLASS,
     KNOBS,
+    GainSet,
     Knob,
+    default_budget,
     params_overrides,
+    start_gains,
     tunable,
+    tuned_tables,
     values_of,
+    weight_knobs,
     with_values,
 )
 from ssmm_pin.experiments.tuning.objective import (
@@ -102,7 +107,7 @@ __all__ = [
     "Evaluation",
     "Evaluator",
     "FAILED_OBJECTIVE",
-    "GAINS_CLASS",
+    "GainSet",
     "GROUP_OBJECTIVE",
     "KEPT_METRICS",
     "KNOBS",
@@ -116,15 +121,19 @@ __all__ = [
     "TuneResult",
     "VARIATION_WEIGHT",
     "aggregate",
+    "default_budget",
     "gains_toml",
     "neighbours",
     "neighbours_markdown",
     "params_overrides",
     "run_condition",
+    "start_gains",
     "summarize",
     "tunable",
     "tune",
+    "tuned_tables",
     "values_of",
+    "weight_knobs",
     "with_values",
     "write_history",
     "write_tune_folder",

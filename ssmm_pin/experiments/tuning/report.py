@@ -6,17 +6,17 @@ import json
 from pathlib import Path
 
 from ssmm_pin.experiments.tuning.evaluator import write_history
-from ssmm_pin.experiments.tuning.knobs import KNOBS, values_of
+from ssmm_pin.experiments.tuning.knobs import KNOBS, tuned_tables, values_of
 from ssmm_pin.experiments.tuning.result import TuneResult
 from ssmm_pin.experiments.tuning.search import NEIGHBOUR_STEP
 from ssmm_pin.files import atomic_folder
 
 
 def gains_toml(result: TuneResult) -> str:
-    """The tuned gains as a gains file (``[pid]`` or ``[adrc]``, and ``[tune]``: how)."""
+    """The tuned gains as a gains file (their tables, e.g. ``[pid]``, or ``[weights.rnmpc]`` and
+    ``[adrc]``, and ``[tune]``: how)."""
     import tomli_w
 
-    table = {k.field: getattr(result.params, k.field) for k in KNOBS[result.controller]}
     info = {
         **result.settings,
         "objective_start": result.start_objective,
@@ -30,9 +30,7 @@ def gains_toml(result: TuneResult) -> str:
         f"{t['n']} random {t['split']} conditions of {t['duration']:g} s (path kinds of {', '.join(t['scenarios'])}).\n"
         "# Use them with `--gains FILE` (run, compare, sweep, reproduce_paper.py).\n"
     )
-    return head + tomli_w.dumps(
-        {result.controller: {k: list(v) if isinstance(v, tuple) else v for k, v in table.items()}, "tune": info}
-    )
+    return head + tomli_w.dumps({**tuned_tables(result.controller, result.params), "tune": info})
 
 
 def write_tune_folder(result: TuneResult, out: Path) -> Path:

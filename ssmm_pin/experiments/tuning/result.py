@@ -24,8 +24,8 @@ class TuneResult:
     the neighbours' check, every evaluation, and how the search was set."""
 
     controller: str
-    params: object
-    start: object
+    params: dict  # the tuned gain set: scenario section -> its dataclass (knobs.GainSet)
+    start: dict
     objective: dict[str, float]
     start_objective: dict[str, float]
     neighbours: list[Neighbour]

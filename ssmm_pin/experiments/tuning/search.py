@@ -14,7 +14,16 @@ import numpy as np
 from ssmm_pin.errors import ScenarioError
 from ssmm_pin.experiments.executor import Executor
 from ssmm_pin.experiments.tuning.evaluator import Evaluation, Evaluator
-from ssmm_pin.experiments.tuning.knobs import EVALUATED_BY, params_overrides, tunable, values_of, with_values
+from ssmm_pin.experiments.tuning.knobs import (
+    EVALUATED_BY,
+    default_budget,
+    params_overrides,
+    sections,
+    start_gains,
+    tunable,
+    values_of,
+    with_values,
+)
 from ssmm_pin.experiments.tuning.objective import GROUP_OBJECTIVE, TAIL_SHARE
 from ssmm_pin.experiments.tuning.result import Neighbour, TuneResult
 from ssmm_pin.experiments.tuning.training import TrainingSet
@@ -44,7 +53,7 @@ def tune(
     controller: str,
     training: TrainingSet,
     *,
-    budget: int = 150,
+    budget: int | None = None,
     seed: int = 0,
     n_init: int = 8,
     workers: int = 1,
@@ -58,24 +67,35 @@ def tune(
     ``training`` conditions with at most about ``budget`` evaluations (each: one run per condition).
 
     Args:
-        controller: "pid" or "adrc" (evaluated in the R-NMPC).
+        controller: "pid", "adrc" (evaluated in the R-NMPC), "offset_free" (the observer of the
+            offset-free NMPC, evaluated in it), or an MPC, "nmpc", "rnmpc" (with the ADRC's
+            gains) or "ofnmpc" (with the observer's): its weights (:data:`KNOBS`).
         training: the conditions (:class:`TrainingSet`).
         budget: evaluations in all, shared by the groups in proportion to their knobs (the
-            neighbours' check of the result is counted too).
+            neighbours' check of the result is counted too); default
+            :func:`~ssmm_pin.experiments.tuning.knobs.default_budget` (200, or 20 per knob).
         seed: seed of the Sobol points.
         n_init: Sobol points per group before Nelder-Mead.
         workers: processes running the evaluations' runs (local pool, or Dask workers).
         scheduler, dask_local: run on Dask (a scheduler's address, or a LocalCluster).
-        start: the gains to start from (default: the training scenarios' own).
+        start: the gain set to start from (section -> dataclass, or the one dataclass of a
+            controller whose knobs are in one section; default: the training scenarios' own).
         folder: where ``history.csv`` grows during the tune; a tune of the same controller on the
             same training set into the same folder replays the evaluations found there (resume
             after an interrupt, or a larger budget).
     """
     knobs_all = tunable(controller)
+    budget = default_budget(controller) if budget is None else budget
     if budget < 1 or n_init < 0 or workers < 1:
         raise ScenarioError(f"tune: need budget >= 1, n_init >= 0, workers >= 1 (got {budget}, {n_init}, {workers})")
     first = training.load()[0]
-    start = getattr(first, controller) if start is None else start
+    if start is None:
+        start = start_gains(controller, first)
+    elif not isinstance(start, dict):
+        names = sections(knobs_all)
+        if len(names) != 1:
+            raise ScenarioError(f"tune {controller}: start needs a gain set of the sections {names}, got {start!r}")
+        start = {names[0]: start}
     settings = _settings(controller, training, first.plant.engine, budget, seed, n_init, start)
     executor = Executor(workers, scheduler, dask_local)
     evaluator = Evaluator(controller, training, budget, executor, progress, folder, settings)
