@@ -63,7 +63,7 @@ def check(arm: str, controller: str, duration: float, sets: tuple[str, ...] = ()
         scen = load_scenario("circle-disturbance", [*sets, f"arm.center={centre}"]).with_duration(duration)
         reference = scen.build_reference(robot)
     start = time.perf_counter()
-    options = scen.control.nmpc_options() | {"codegen": codegen}
+    options = (scen.nmpc_options(controller) if controller != "pid" else {}) | {"codegen": codegen}
     ctrl = make_controller(controller, robot, scen.timing.control_period, pid=scen.pid, adrc=scen.adrc, **options)
     build = time.perf_counter() - start
     with warnings.catch_warnings():

@@ -103,7 +103,7 @@ def finding(args) -> int:
             scen = scen.with_duration(args.duration)
         model_robot = controller_robot(scen, robot, out / "models")
         for mode in ("energy", "false"):
-            opts = {**scen.control.nmpc_options(), "passivity": MODES[mode]}
+            opts = {**scen.nmpc_options("nmpc"), "passivity": MODES[mode]}
             probe = Probe(make_controller("nmpc", model_robot, scen.timing.control_period, **opts), every=40)
             res = run(scen, probe, robot, progress=False)
             st = probe.stats

@@ -66,7 +66,7 @@ def rnmpc(args) -> int:
         model_robot = controller_robot(scen, robot, out / "models")
         czb, step = [], []
         for mode in MODES.values():
-            opts = {**scen.control.nmpc_options(), "passivity": mode}
+            opts = {**scen.nmpc_options("rnmpc"), "passivity": mode}
             ctrl = make_controller("rnmpc", model_robot, scen.timing.control_period, adrc=scen.adrc, **opts)
             m = run(scen, ctrl, robot, progress=False).metrics
             czb.append(f"{m['C_zeta_b']:.4g}")

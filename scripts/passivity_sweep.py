@@ -88,7 +88,7 @@ def sweep_run(robot, cond: dict, horizon: int, mode: str, duration: float, folde
     """One held-out run; a diverged one is recorded as such."""
     scen = load_scenario(cond["base"], [*cond["sets"], f"control.horizon={horizon}", *extra]).with_duration(duration)
     model_robot = controller_robot(scen, robot, folder)
-    opts = {**scen.control.nmpc_options(), "passivity": MODES[mode]}
+    opts = {**scen.nmpc_options("nmpc"), "passivity": MODES[mode]}
     probe = Probe(NmpcController(model_robot, NmpcParams(**opts)))
     start = time.perf_counter()
     row = {"horizon": horizon, "mode": mode, "condition": cond["id"], "base": cond["base"]}

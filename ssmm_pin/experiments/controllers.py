@@ -23,10 +23,7 @@ def scenario_controller(scenario, controller_name: str, model_robot):
     """The controller ``controller_name`` with the scenario's settings (``[control]`` and the
     MPC's ``[weights.<name>]`` for an NMPC, ``[pid]``, ``[adrc]``, ``[offset_free]``) for the
     robot model it predicts with."""
-    options = {}
-    if controller_name != "pid":
-        weights = scenario.weights.of(scenario.control.mpc(controller_name))
-        options = {**scenario.control.nmpc_options(), **weights.as_dict()}
+    options = scenario.nmpc_options(controller_name) if controller_name != "pid" else {}
     return make_controller(
         controller_name,
         model_robot,

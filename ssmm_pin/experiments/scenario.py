@@ -170,6 +170,12 @@ class Scenario:
     def to_toml(self) -> str:
         return tomli_w.dumps(self.to_dict())
 
+    def nmpc_options(self, controller: str) -> dict:
+        """Keyword arguments for the :class:`~ssmm_pin.control.NmpcParams` of the NMPC controller
+        ``controller`` ("nmpc", "rnmpc", "ofnmpc"): ``[control]``'s settings and the MPC's own
+        weights (``[weights.<mpc>]``)."""
+        return {**self.control.nmpc_options(), **self.weights.of(self.control.mpc(controller)).as_dict()}
+
     def weights_source(self, mpc: str) -> str:
         """Where the weights of the MPC ``mpc`` came from: the last of :attr:`gains` that has a
         ``[weights.<mpc>]`` table (and whether this scenario or ``--set`` changed them after),
