@@ -24,12 +24,19 @@ def cmd_info(args: argparse.Namespace) -> int:
     print(f"damping (b): {robot.damping.tolist()}")
     print(f"armature: {np.asarray(robot.model.armature).tolist()}")
     print(f"symbolic backend: {backend_name()}")
-    from ssmm_pin.experiments.scenario import ENGINES, available_gains, world_gains
+    from ssmm_pin.experiments.scenario import ENGINES, available_gains, read_gains, world_gains
 
     for engine in ENGINES:
         name = world_gains(engine)
+        tuned = sorted(read_gains(name).get("weights", {}))
+        weights = (
+            f"tuned weights of {', '.join(tuned)} (--gains paper: Table 2's)"
+            if tuned
+            else "no MPC weights: the MPCs run on Table 2's"
+        )
         print(
-            f"gains on the {engine} world (unless --gains or the scenario says otherwise): {name} ({available_gains()[name]})"
+            f"gains on the {engine} world (unless --gains or the scenario says otherwise): {name} "
+            f"({available_gains()[name]}; {weights})"
         )
     sym = SymbolicDynamics.for_robot(robot)
     print(f"symbolic functions cached in: {sym.cache_dir}")
