@@ -2,7 +2,7 @@
 data of the compiled OCP, so a new set should cost no build and no step time.
 
     python scripts/bench_weights.py [--scenario circle-disturbance] [--duration 60] [--sets 3]
-                                    [--out runs/bench_weights]
+                                    [--repeats 3] [--out runs/bench_weights]
 
 First a controller on Table 2's weights is built (compiling its library if the cache does not have
 it yet) and run once to warm up. Then, in turn: "cached", a controller built again on Table 2's
@@ -10,8 +10,9 @@ weights; "paper by set_weights", the first controller given Table 2's weights at
 same problem: the runtime path's own cost); "new weights", a controller built on a weight set
 drawn at random (each weight x exp(U(-2, 2))) that no run has used; "set_weights", the first
 controller given such a set at run time. Per case: the libraries compiled while it was built
-(counted), the build's wall time, the closed loop's wall time, the median / p95 of the control
-step and the mean linearizations per step, and the ratios to "cached". Another weight set is
+(counted), the build's wall time, the first closed loop's wall time, the median / p95 of the
+control step over ``--repeats`` closed loops and the mean linearizations per step, and the ratios
+to "cached". Another weight set is
 another problem: its steps may take more or fewer iterations.
 The table is also written to ``OUT/bench_weights.md``.
 """
@@ -59,8 +60,9 @@ class BuildCounter:
         codegen._build = self._real
 
 
-def case(robot, scen, build) -> dict:
-    """Build a controller by ``build()`` (timed, compiles counted) and run it closed loop."""
+def case(robot, scen, build, repeats: int) -> dict:
+    """Build a controller by ``build()`` (timed, compiles counted) and run it closed loop
+    ``repeats`` times (the step times pooled; the run's wall time, the first run's)."""
     with BuildCounter() as counter:
         start = time.perf_counter()
         ctrl = build()
@@ -77,8 +79,11 @@ def case(robot, scen, build) -> dict:
     start = time.perf_counter()
     res = run(scen, ctrl, robot, progress=False)
     wall = time.perf_counter() - start
+    times = [np.asarray(res["solve_time"])]
+    for _ in range(repeats - 1):
+        times.append(np.asarray(run(scen, ctrl, robot, progress=False)["solve_time"]))
     del ctrl.plan
-    steps = np.asarray(res["solve_time"]) * 1e3
+    steps = np.concatenate(times) * 1e3
     return {
         "compiles": counter.count,
         "build": built,
@@ -95,6 +100,7 @@ def main(argv=None) -> int:
     ap.add_argument("--scenario", default="circle-disturbance")
     ap.add_argument("--duration", type=float, default=60.0, help="closed-loop length [s] (default 60)")
     ap.add_argument("--sets", type=int, default=3, help="new weight sets (default 3)")
+    ap.add_argument("--repeats", type=int, default=3, help="closed loops per case, step times pooled (default 3)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="runs/bench_weights")
     args = ap.parse_args(argv)
@@ -103,17 +109,20 @@ def main(argv=None) -> int:
     rng = np.random.default_rng(args.seed)
     first = NmpcController(robot)  # compiles the library if the cache has not got it
     run(scen, first, robot, progress=False)  # warm-up
-    rows: list[tuple[str, dict]] = [("cached", case(robot, scen, lambda: NmpcController(robot)))]
+    rows: list[tuple[str, dict]] = [("cached", case(robot, scen, lambda: NmpcController(robot), args.repeats))]
 
     def paper():
         first.set_weights(PAPER_WEIGHTS)
         return first
 
-    rows.append(("paper by set_weights", case(robot, scen, paper)))
+    rows.append(("paper by set_weights", case(robot, scen, paper, args.repeats)))
     for i in range(args.sets):
         w = random_weights(rng)
         rows.append(
-            (f"new weights {i + 1}", case(robot, scen, lambda w=w: NmpcController(robot, NmpcParams(**w.as_dict()))))
+            (
+                f"new weights {i + 1}",
+                case(robot, scen, lambda w=w: NmpcController(robot, NmpcParams(**w.as_dict())), args.repeats),
+            )
         )
     for i in range(args.sets):
         w = random_weights(rng)
@@ -122,7 +131,7 @@ def main(argv=None) -> int:
             first.set_weights(w)
             return first
 
-        rows.append((f"set_weights {i + 1}", case(robot, scen, given)))
+        rows.append((f"set_weights {i + 1}", case(robot, scen, given, args.repeats)))
     ref = rows[0][1]
     lines = [
         f"{args.scenario}, {args.duration:g} s closed loops, one process; ratios to `cached` (Table 2's weights, "
