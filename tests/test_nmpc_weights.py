@@ -144,3 +144,22 @@ def test_a_gains_files_weights_reach_their_mpc_and_the_run_says_where_they_came_
     assert NmpcWeights(**meta["nmpc_weights"]) == PAPER_WEIGHTS
     assert load_scenario("circle-disturbance", gains=[path, "paper"]).weights.rnmpc == PAPER_WEIGHTS
     assert load_scenario("circle-disturbance", gains_overrides(path)).weights.rnmpc == OTHER
+
+
+@pytest.mark.slow
+def test_the_rti_on_weights_given_at_run_time_converges_to_the_nlps_plan_on_those_weights(robot, disturbed):
+    """The compiled RTI's QP iterated to convergence (exact sensitivities) on ``OTHER`` given by
+    ``set_weights`` lands on IPOPT's plan of the whole NLP built with ``OTHER`` in its params (the
+    expression graph, exact Hessian): the two routes carry the weights alike."""
+    ref, x0 = disturbed
+    sqp = NmpcController(robot, NmpcParams(solver="sqp", sensitivities="exact", sqp_tol=1e-9))
+    sqp.set_weights(OTHER)
+    ipopt = NmpcController(robot, NmpcParams(solver="ipopt", **OTHER.as_dict()))
+    plans = {}
+    for name, ctrl in (("sqp", sqp), ("ipopt", ipopt)):
+        plan = ctrl.plan(1.0, x0, ref)
+        assert not plan.stats.failed, (name, plan.stats)
+        nz = ctrl.model.nx + robot.nu
+        plans[name] = plan.w[: ctrl.params.horizon * nz].reshape(-1, nz)[:, ctrl.model.nx :] / robot.input_limits
+    assert np.abs(plans["sqp"]).max() > 0.05
+    assert np.abs(plans["ipopt"] - plans["sqp"]).max() < 1e-4
