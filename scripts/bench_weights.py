@@ -27,7 +27,8 @@ import numpy as np
 
 from ssmm_pin import load_robot
 from ssmm_pin.control import NmpcController, NmpcParams
-from ssmm_pin.control.nmpc import PAPER_WEIGHTS, WEIGHT_FIELDS, NmpcWeights
+from ssmm_pin.control.nmpc import NmpcWeights
+from ssmm_pin.control.nmpc.params import PAPER_WEIGHTS, WEIGHT_FIELDS
 from ssmm_pin.dynamics import codegen
 from ssmm_pin.experiments import load_scenario, run
 

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from ssmm_pin.control import NmpcController, NmpcParams
-from ssmm_pin.control.nmpc import PAPER_WEIGHTS, NmpcWeights
+from ssmm_pin.control.nmpc import NmpcWeights
+from ssmm_pin.control.nmpc.params import PAPER_WEIGHTS
 from ssmm_pin.dynamics import codegen
 from ssmm_pin.errors import ControllerError
 
@@ -163,3 +164,26 @@ def test_the_rti_on_weights_given_at_run_time_converges_to_the_nlps_plan_on_thos
         plans[name] = plan.w[: ctrl.params.horizon * nz].reshape(-1, nz)[:, ctrl.model.nx :] / robot.input_limits
     assert np.abs(plans["sqp"]).max() > 0.05
     assert np.abs(plans["ipopt"] - plans["sqp"]).max() < 1e-4
+
+
+def test_make_controller_takes_each_mpcs_weights_from_the_gains_file(robot, tmp_path):
+    """``make_controller(gains=FILE)``: the R-NMPC gets the file's ``[weights.rnmpc]``, the NMPC
+    (which the file has none for) Table 2's, given weights go over the file's, "nmpc" with the
+    input-disturbance model takes ``[weights.ofnmpc]``; an unknown key is named."""
+    import tomli_w
+
+    from ssmm_pin.control import make_controller
+
+    tables = {m: {k: list(v) for k, v in OTHER.as_dict().items()} for m in ("rnmpc", "ofnmpc")}
+    path = tmp_path / "gains.toml"
+    path.write_text(tomli_w.dumps({"weights": tables}))
+    off = {"codegen": False}
+    assert make_controller("rnmpc", robot, gains=path, **off).nmpc.params.weights == OTHER
+    assert make_controller("nmpc", robot, gains=path, **off).params.weights == PAPER_WEIGHTS
+    given = make_controller("rnmpc", robot, gains=path, q_u=(1.0, 1.0, 1.0), **off).nmpc.params
+    assert given.q_u == (1.0, 1.0, 1.0) and given.q_pos == OTHER.q_pos
+    assert make_controller("nmpc", robot, gains=path, disturbance_model="input", **off).params.weights == OTHER
+    tables["rnmpc"]["q_posx"] = [1.0, 1.0, 1.0]
+    path.write_text(tomli_w.dumps({"weights": tables}))
+    with pytest.raises(ControllerError, match=r"gains \[weights.rnmpc\]: unknown key\(s\) \['q_posx'\]"):
+        make_controller("rnmpc", robot, gains=path, **off)

@@ -9,7 +9,7 @@ from pathlib import Path
 import tomli_w
 
 from ssmm_pin.errors import ScenarioError
-from ssmm_pin.experiments.sections import ENGINES
+from ssmm_pin.plant.world import ENGINES
 
 #: Sections a gains file (``ssmm-pin tune``'s output, ``--gains FILE``) may hold: the PID's,
 #: the ADRC's and the offset-free observer's gains, and each MPC's weights (``[weights.nmpc]``,
@@ -74,7 +74,10 @@ def read_gains(path: str | Path) -> dict[str, dict]:
         raise ScenarioError(f"--gains {path}: cannot read it ({exc})") from exc
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"--gains {path}: not valid TOML ({exc})") from exc
-    unknown = {k for k in data if k not in GAIN_SECTIONS and not k.startswith("tune")}
+    from ssmm_pin.control.registry import resolved_names
+
+    outside = resolved_names()  # the tables of controllers from outside (tuned by ssmm-pin tune)
+    unknown = {k for k in data if k not in GAIN_SECTIONS and not k.startswith("tune") and k not in outside}
     if unknown:
         raise ScenarioError(
             f"--gains {path}: unknown table(s) {sorted(unknown)} (valid: {', '.join(GAIN_SECTIONS)}, and tune records "
@@ -86,7 +89,7 @@ def read_gains(path: str | Path) -> dict[str, dict]:
         raise ScenarioError(
             f"--gains {path}: [weights] holds a table per MPC, weights.nmpc, weights.rnmpc or weights.ofnmpc; got {bad}"
         )
-    return {k: data[k] for k in GAIN_SECTIONS if k in data}
+    return {k: data[k] for k in (*GAIN_SECTIONS, *sorted(outside)) if k in data}
 
 
 def gains_overrides(path: str | Path) -> list[str]:

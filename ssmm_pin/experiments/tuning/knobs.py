@@ -21,7 +21,8 @@ GainSet = dict
 @dataclass(frozen=True)
 class Knob:
     """One free gain: ``field`` of the scenario section ``section``'s dataclass (entry ``index``
-    of a tuple field), in the channel ``group``, searched in ``[low, high]`` (its ``unit``)."""
+    of a tuple field), in the channel ``group``, searched in ``[low, high]`` (its ``unit``). A
+    controller from outside declares its knobs without a section: they are of its own table."""
 
     name: str
     field: str
@@ -30,7 +31,7 @@ class Knob:
     low: float
     high: float
     unit: str
-    section: str
+    section: str = ""
 
 
 def _in(section: str, *knobs: tuple) -> tuple[Knob, ...]:
@@ -116,7 +117,10 @@ def sections(knobs) -> list[str]:
 
 
 def start_gains(controller: str, scenario) -> GainSet:
-    """The gain set of ``controller``'s knobs in ``scenario`` (the dataclass of each section)."""
+    """The gain set of ``controller``'s knobs in ``scenario`` (the dataclass of each section; a
+    controller from outside: its table read into its dataclass)."""
+    if controller not in KNOBS:
+        return {section_of(controller): start_params(scenario, controller)}
     out = {}
     for section in sections(tunable(controller)):
         node = scenario
@@ -127,10 +131,56 @@ def start_gains(controller: str, scenario) -> GainSet:
 
 
 def tunable(controller: str) -> tuple[Knob, ...]:
-    """The knobs of ``controller``; a named error for another name."""
-    if controller not in KNOBS:
-        raise ScenarioError(f"tune: unknown controller '{controller}' (tunable: {', '.join(KNOBS)})")
-    return KNOBS[controller]
+    """The knobs of ``controller``: a shipped gains section's (:data:`KNOBS`), or those a
+    controller from outside declares on its parameters dataclass (``knobs``); a named error for
+    another name."""
+    if controller in KNOBS:
+        return KNOBS[controller]
+    if ":" not in controller and controller not in _outside():
+        raise ScenarioError(
+            f"tune: unknown controller '{controller}' (tunable: {', '.join(KNOBS)}, a controller from outside "
+            f"whose parameters declare knobs: installed {sorted(_outside()) or 'none'}, or module:factory)"
+        )
+    from ssmm_pin.control.registry import resolve
+
+    entry = resolve(controller)
+    if not entry.knobs or not all(isinstance(k, Knob) for k in entry.knobs):
+        raise ScenarioError(
+            f"tune: controller '{entry.name}' ({entry.spec}) is not tunable: its parameters "
+            f"({entry.params_class.__name__ if entry.params_class else 'none'}) declare no knobs, a class "
+            "variable knobs = (Knob(name, field, index, group, low, high, unit), ...)"
+        )
+    return tuple(k if k.section else dataclasses.replace(k, section=entry.name) for k in entry.knobs)
+
+
+def _outside() -> set[str]:
+    from ssmm_pin.control.registry import resolved_names
+
+    return resolved_names()
+
+
+def section_of(controller: str) -> str:
+    """The scenario table ``controller``'s gains live in (a controller from outside: its name)."""
+    if controller in KNOBS:
+        return controller
+    from ssmm_pin.control.registry import resolve
+
+    return resolve(controller).name
+
+
+def evaluated_by(controller: str) -> str:
+    """The controller whose closed loop evaluates ``controller``'s gains (one from outside: itself)."""
+    return EVALUATED_BY.get(controller, controller)
+
+
+def start_params(scenario, controller: str):
+    """``controller``'s gains in ``scenario`` (its table read into its dataclass)."""
+    if controller in KNOBS:
+        return getattr(scenario, controller)
+    from ssmm_pin.control.registry import resolve
+    from ssmm_pin.experiments.controllers import controller_params
+
+    return controller_params(scenario, resolve(controller))
 
 
 def values_of(params: GainSet, knobs) -> np.ndarray:
@@ -172,7 +222,7 @@ def tuned_tables(controller: str, params: GainSet) -> dict:
 def params_overrides(controller: str, params: GainSet) -> list[str]:
     """The tunable fields of ``params`` as ``--set`` overrides of their sections."""
     out = []
-    for section, f in sorted({(k.section, k.field) for k in KNOBS[controller]}):
+    for section, f in sorted({(k.section, k.field) for k in tunable(controller)}):
         v = getattr(params[section], f)
         out.append(
             f"{section}.{f}="

@@ -15,8 +15,8 @@ from ssmm_pin.errors import ScenarioError
 from ssmm_pin.experiments.executor import Executor
 from ssmm_pin.experiments.tuning.evaluator import Evaluation, Evaluator
 from ssmm_pin.experiments.tuning.knobs import (
-    EVALUATED_BY,
     default_budget,
+    evaluated_by,
     params_overrides,
     sections,
     start_gains,
@@ -128,7 +128,7 @@ def _settings(controller, training, world: str, budget: int, seed: int, n_init: 
     """How the tune is set (recorded in ``progress.json`` and the gains file)."""
     return {
         "controller": controller,
-        "evaluated_in": EVALUATED_BY[controller],
+        "evaluated_in": evaluated_by(controller),
         "training": dataclasses.asdict(training),
         "world": world,
         "budget": budget,
