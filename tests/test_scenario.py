@@ -90,9 +90,15 @@ def test_every_weight_is_a_key_of_each_mpc_in_a_file_and_as_set_and_reaches_only
     assert tomllib.loads(over.to_toml())["weights"][mpc][name] == value  # the run folder records it
     others = [m for m in ("nmpc", "rnmpc", "ofnmpc") if m != mpc]
     assert all(over.weights.of(m) == NmpcWeights() for m in others)
-    with pytest.raises(ScenarioError, match=f"control.{name}: is not a key of control: each MPC has its own"):
-        load_scenario("circle-disturbance", [f"control.{name}={toml_value(value)}"])
-    assert name not in ControlSpec().nmpc_options()
+    assert name not in ControlSpec().nmpc_options() and name not in tomllib.loads(over.to_toml())["control"]
+    # the older spelling, [control] (older run folders), is every MPC's, under its own table
+    older = load_scenario("circle-disturbance", [f"control.{name}={toml_value(value)}"])
+    assert all(getattr(older.weights.of(m), name) == as_loaded(value) for m in ("nmpc", "rnmpc", "ofnmpc"))
+    own = scenario_from_dict(
+        {"name": "t", "duration": 1.0, "control": {name: value}, "weights": {mpc: {name: [1.0, 1.0, 1.0]}}}
+    )
+    assert getattr(own.weights.of(mpc), name) == (1.0, 1.0, 1.0)
+    assert all(getattr(own.weights.of(m), name) == as_loaded(value) for m in others)
 
 
 @pytest.mark.parametrize("name", MUJOCO_KEYS)
@@ -131,7 +137,6 @@ def test_the_nmpc_interval_is_the_control_period_not_a_key_of_its_own():
         ("control.horizon=big", r"control.horizon: expected an integer, got 'big'"),
         ("control.codegen=1", r"control.codegen: expected true or false, got 1"),
         ("weights.nmpc.q_u=[1.0, 'a', 2.0]", r"weights.nmpc.q_u\[1\]: expected a number, got 'a'"),
-        ("control.q_u=[1.0, 1.0, 2.0]", r"control.q_u: is not a key of control: each MPC has its own weights"),
         ("control.passivity=3", r"control.passivity: expected true, false or a string, got 3"),
         ("control.passivity=lyapunov", r"control: nmpc.passivity: unknown mode 'lyapunov' \(valid: false"),
         ("control.sqp_tol=0.0", r"control: nmpc: need max_iter >= 1 and sqp_tol > 0"),

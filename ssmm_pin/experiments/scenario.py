@@ -35,7 +35,9 @@ from typing import ClassVar
 
 import tomli_w
 
+from ssmm_pin.control import MPCS
 from ssmm_pin.control.adrc import AdrcParams
+from ssmm_pin.control.nmpc.params import WEIGHT_FIELDS
 from ssmm_pin.control.offset_free import OffsetFreeParams
 from ssmm_pin.control.pid import PidGains
 from ssmm_pin.errors import ScenarioError
@@ -243,6 +245,24 @@ def _apply_gains(data: dict, source: str) -> tuple[str, ...]:
     return tuple(gains)
 
 
+def _older_weights(data: dict, source: str) -> None:
+    """Move ``[control]``'s weight keys (their older spelling, one set for every MPC, as older run
+    folders hold them) to every MPC's ``[weights.<mpc>]`` table, under what that table sets."""
+    control = data.get("control")
+    if not isinstance(control, dict):
+        return
+    older = {k: control.pop(k) for k in WEIGHT_FIELDS if k in control}
+    if not older:
+        return
+    weights = data.setdefault("weights", {})
+    if not isinstance(weights, dict):
+        raise ScenarioError(f"{source}: weights: expected a table, got {weights!r}")
+    for mpc in MPCS:
+        table = weights.setdefault(mpc, {})
+        if isinstance(table, dict):
+            weights[mpc] = {**older, **table}
+
+
 def scenario_from_dict(data: dict, source: str = "<dict>", any_tables: bool = False) -> Scenario:
     """Validate ``data`` (parsed TOML) into a :class:`Scenario`; ``source`` names it in errors.
     ``any_tables``: keep every unknown top-level table as a controller's (a recorded run of a
@@ -251,6 +271,7 @@ def scenario_from_dict(data: dict, source: str = "<dict>", any_tables: bool = Fa
     for key in ("name", "duration"):
         if key not in data:
             raise ScenarioError(f"{source}: missing required key '{key}'")
+    _older_weights(data, source)
     gains = _apply_gains(data, source)
     tables = _controller_tables(data, source, any_tables)
     if "condition" in data:

@@ -211,7 +211,8 @@ class ControlSpec(NmpcParams):
     derived_keys: ClassVar[dict[str, str]] = {
         "dt": "the NMPC's interval is the control period: set timing.control_period",
         **{
-            name: f"each MPC has its own weights: set weights.nmpc.{name}, weights.rnmpc.{name} or weights.ofnmpc.{name}"
+            name: f"each MPC has its own weights, weights.nmpc.{name}, weights.rnmpc.{name} and weights.ofnmpc.{name}; "
+            f"control.{name} (as older run folders hold it) is read as every MPC's"
             for name in WEIGHT_FIELDS
         },
     }
