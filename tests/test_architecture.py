@@ -192,7 +192,7 @@ PUBLIC = {
         "Command", "Controller", "Measurement", "Reference", "ReferenceLike", "Robot", "Trajectory", "__version__",
         "compare", "load_robot", "load_scenario", "make_controller", "run",
     ],
-    "ssmm_pin.control.nmpc": ["NmpcController", "NmpcParams", "NmpcStats"],
+    "ssmm_pin.control.nmpc": ["NmpcController", "NmpcParams", "NmpcStats", "NmpcWeights"],
 }  # fmt: skip
 
 

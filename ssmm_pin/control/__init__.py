@@ -9,15 +9,19 @@ from typing import Any
 from ssmm_pin.control.adrc import AdrcCompensator, AdrcParams, RobustNmpcController, fal
 from ssmm_pin.control.base import Command, Controller, StepStats, tracking_errors
 from ssmm_pin.control.nmpc import NmpcController, NmpcParams
+from ssmm_pin.control.nmpc.params import WEIGHT_FIELDS
 from ssmm_pin.control.offset_free import InputDisturbanceObserver, OffsetFreeNmpc, OffsetFreeParams
 from ssmm_pin.control.pid import PidController, PidGains
-from ssmm_pin.control.registry import SHIPPED, resolve, resolved_names
+from ssmm_pin.control.registry import SHIPPED, resolve
 from ssmm_pin.errors import ControllerError
 from ssmm_pin.plant.world import ENGINES
 
 #: ``control.disturbance_model``: "none" (the plain NMPC) or "input" (offset-free, as "ofnmpc").
 DISTURBANCE_MODELS = ("none", "input")
 CONTROLLERS = SHIPPED
+#: The controllers built on the NMPC, each with its own weights (a gains file's
+#: ``[weights.<name>]``).
+MPCS = ("nmpc", "rnmpc", "ofnmpc")
 #: ``make_controller(gains=...)``'s name of no file: the dataclasses' defaults (Table 2's NMPC
 #: weights and ADRC scales, the hand-placed PID and ADRC bandwidths).
 PAPER_GAINS = "paper"
@@ -71,7 +75,9 @@ def make_controller(
         world: whose tuned gains (``tuned-<world>``) the gains not given here come from.
         gains: instead of the world's: "paper" (the dataclasses' defaults: Table 2's NMPC weights
             and ADRC scales, hand-placed PID and ADRC bandwidths), "hand-tuned" (the shipped file)
-            or a gains file of ``ssmm-pin tune``.
+            or a gains file of ``ssmm-pin tune``. An MPC's weights come from the file's
+            ``[weights.<name>]`` (``[weights.ofnmpc]`` for "nmpc" with ``disturbance_model``
+            "input"), Table 2's where it has none; ``nmpc_options`` go over them.
         pid, adrc, offset_free: the PID's gains, the ADRC's (in "rnmpc") and the offset-free
             observer's (in "ofnmpc"), over the gains file's.
         params: a controller from outside: its parameters dataclass (default: its defaults).
@@ -100,11 +106,13 @@ def make_controller(
             f"control.disturbance_model: unknown '{disturbance_model}' (valid: {', '.join(DISTURBANCE_MODELS)})"
         )
     tables = _gain_tables(world, gains)
-    nmpc_fields = {f.name for f in dataclasses.fields(NmpcParams)} - {"dt"}
-    others = {"pid", "adrc", "offset_free", *resolved_names()}  # the tables that are not the NMPC's
-    for table in (t for section, t in tables.items() if section not in others):
-        # NMPC settings a gains file holds (e.g. tuned weights), under the given ones
-        nmpc_options = {**{k: v for k, v in table.items() if k in nmpc_fields}, **nmpc_options}
+    mpc = "ofnmpc" if name == "nmpc" and disturbance_model == "input" else name
+    # the MPC's weights a gains file holds ([weights.<mpc>]: tuned ones), under the given ones
+    weights = tables.get("weights", {}).get(mpc, {})
+    unknown = sorted(set(weights) - set(WEIGHT_FIELDS))
+    if unknown:
+        raise ControllerError(f"gains [weights.{mpc}]: unknown key(s) {unknown} (valid: {', '.join(WEIGHT_FIELDS)})")
+    nmpc_options = {**weights, **nmpc_options}
     settings: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in nmpc_options.items()}
     nmpc = NmpcParams(dt=period, **settings)
     if name == "ofnmpc" or (name == "nmpc" and disturbance_model == "input"):
@@ -121,6 +129,7 @@ def make_controller(
 __all__ = [
     "CONTROLLERS",
     "DISTURBANCE_MODELS",
+    "MPCS",
     "PAPER_GAINS",
     "WORLDS",
     "InputDisturbanceObserver",

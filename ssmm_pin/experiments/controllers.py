@@ -77,8 +77,9 @@ def check_controllers(scenario, names) -> list[str]:
 
 def scenario_controller(scenario, controller_name: str, model_robot):
     """The controller ``controller_name`` (shipped, installed or ``module:factory``) with the
-    scenario's settings (``[control]`` for the NMPC, ``[pid]``, ``[adrc]``, ``[offset_free]``; a
-    controller from outside: the table of its name) for the robot model it predicts with.
+    scenario's settings (``[control]`` and the MPC's ``[weights.<name>]`` for an NMPC, ``[pid]``,
+    ``[adrc]``, ``[offset_free]``; a controller from outside: the table of its name) for the robot
+    model it predicts with.
 
     Raises:
         ModelValuesError: the ``model.file``'s values do not fit the robot (the file named).
@@ -87,7 +88,7 @@ def scenario_controller(scenario, controller_name: str, model_robot):
     if controller_name not in SHIPPED:
         entry = resolve(controller_name)
         return entry.build(model_robot, period, controller_params(scenario, entry))
-    options = scenario.control.nmpc_options() if controller_name != "pid" else {}
+    options = scenario.nmpc_options(controller_name) if controller_name != "pid" else {}
     try:
         return make_controller(
             controller_name,

@@ -45,12 +45,13 @@ second-order corrections), :mod:`.sparse` (one RTI step by a CasADi conic plugin
 :mod:`.iterations` (the RTI's early stop, the SQP), :mod:`.nlp` (``casadi.nlpsol``);
 :mod:`.controller` (warm start, fallback, statistics).
 
-The package hands out the controller, its settings and its step statistics; every other part is
+The package hands out the controller, its settings (with its weights, :class:`NmpcWeights`: data
+of the compiled OCP, ``NmpcController.set_weights``) and its step statistics; every other part is
 imported from its own module (``from ssmm_pin.control.nmpc.params import QP_SOLVERS``).
 """
 
 from ssmm_pin.control.nmpc.controller import NmpcController
-from ssmm_pin.control.nmpc.params import NmpcParams
+from ssmm_pin.control.nmpc.params import NmpcParams, NmpcWeights
 from ssmm_pin.control.nmpc.results import NmpcStats
 
-__all__ = ["NmpcController", "NmpcParams", "NmpcStats"]
+__all__ = ["NmpcController", "NmpcParams", "NmpcStats", "NmpcWeights"]
