@@ -291,7 +291,7 @@ def test_an_unwritable_out_is_refused_before_the_run(tmp_path, capsys, no_runs):
     [
         ("disturbance.angular_amplitude=nan", "disturbance.angular_amplitude: expected a finite number, got nan"),
         ("terrain.mu=inf", "terrain.mu: expected a finite number, got inf"),
-        ("control.q_pos=[1.0, 2.0, nan]", "control.q_pos[2]: expected a finite number, got nan"),
+        ("weights.nmpc.q_pos=[1.0, 2.0, nan]", "weights.nmpc.q_pos[2]: expected a finite number, got nan"),
         ("control.rti_step_tol=nan", "control.rti_step_tol: expected a finite number, or inf"),
         ("control.error_penalty=-inf", "control.error_penalty: expected a finite number, or inf (a hard row)"),
     ],

@@ -21,7 +21,6 @@ from ssmm_pin.model.variants import PAPER_MISMATCH
 from ssmm_pin.plant.mujoco import MujocoParams
 from ssmm_pin.plant.world import ENGINES
 
-
 #: The path's lengths and times, each > 0, and their units.
 _PATH_UNITS = {"radius": "m", "speed": "m/s", "length": "m", "width": "m", "period": "s", "side": "m", "turn_time": "s"}
 

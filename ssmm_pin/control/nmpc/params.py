@@ -73,6 +73,8 @@ def check_problem_size(params: NmpcParams, nx: int, nu: int, limit: float | None
             f"states x inputs), more than the limit of {limit / 1e9:.3g} GB ({MEMORY_SHARE:.0%} of this "
             f"machine's {memory_bytes() / 1e9:.3g} GB); the longest horizon here is {longest}"
         )
+
+
 #: The OCP's weight fields (of :class:`NmpcWeights` and :class:`NmpcParams`), 3R layout.
 WEIGHT_FIELDS = ("q_pos", "q_vel", "q_u", "p_n", "p_n_vel")
 
