@@ -64,5 +64,34 @@ def animate_scene(entries: dict, fps: float = DEFAULT_FPS) -> int:
                 frame[f"{TERRAIN_PATH}/{HEIGHTS_NODE}"].set_transform(
                     tf.translation_matrix([x, y, 0.0]) @ tf.rotation_matrix(yaw, [0, 0, 1])
                 )
-    vis.set_animation(anim, play=True, repetitions=1000)
+    vis.window.send(CompactAnimation(anim, repetitions=1000))
     return len(idx)
+
+
+class CompactAnimation:
+    """meshcat's ``set_animation`` command with each track sent as two float32 arrays (frame
+    numbers and values), as three.js' ``KeyframeTrack`` takes them, instead of one map per key
+    with float64 values: a third of the size, and float32 keeps positions to 2 um at 30 m."""
+
+    def __init__(self, animation, play: bool = True, repetitions: int = 1):
+        self.animation, self.play, self.repetitions = animation, play, repetitions
+
+    def lower(self) -> dict:
+        import umsgpack
+
+        def f32(values) -> umsgpack.Ext:  # 0x17: a Float32Array for meshcat's msgpack
+            return umsgpack.Ext(0x17, np.asarray(values, dtype="<f4").ravel().tobytes())
+
+        animations = []
+        for path, clip in self.animation.clips.items():
+            tracks = [
+                {"name": f".{t.name}", "type": t.jstype, "times": f32(t.frames), "values": f32(t.values)}
+                for t in clip.tracks.values()
+            ]
+            animations.append({"path": path.lower(), "clip": {"fps": clip.fps, "name": clip.name, "tracks": tracks}})
+        return {
+            "type": "set_animation",
+            "path": "",
+            "animations": animations,
+            "options": {"play": self.play, "repetitions": self.repetitions},
+        }

@@ -6,12 +6,14 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import re
 from pathlib import Path
 
 import numpy as np
 
 from ssmm_pin.errors import ViewerError
 from ssmm_pin.viz.meshcat.animation import DEFAULT_FPS, animate_scene
+from ssmm_pin.viz.meshcat.meshes import MeshTable
 from ssmm_pin.viz.meshcat.process import MeshcatServer
 from ssmm_pin.viz.meshcat.robot import RobotViewer
 
@@ -40,20 +42,43 @@ def view_script(config: dict) -> str:
     return f"<script>window.SSMM_VIEW = {json.dumps(config)};</script>\n<script>\n{js}\n</script>\n"
 
 
-def with_view(html: str, config: dict) -> str:
-    """A meshcat page (static or live) with :func:`view_script` before its ``</body>``."""
+#: Where a meshcat page creates its viewer (the light meshes' script goes before it).
+_VIEWER_SCRIPT = re.compile(r"<script>\s*var viewer = new MeshCat\.Viewer\(")
+
+
+def with_view(html: str, config: dict, meshes: MeshTable | None = None) -> str:
+    """A meshcat page (static or live) with :func:`view_script` before its ``</body>`` and, with
+    ``meshes``, their script before meshcat's viewer is created (the robots' placeholders are
+    filled as meshcat sets them)."""
     cut = html.rfind("</body>")
     if cut < 0:
         raise ViewerError("not a meshcat page: no </body>")
-    return html[:cut] + view_script(config) + html[cut:]
+    html = html[:cut] + view_script(config) + html[cut:]
+    if meshes is None:
+        return html
+    found = _VIEWER_SCRIPT.search(html)
+    if found is None:
+        raise ViewerError("not a meshcat page: no script that creates its viewer")
+    return html[: found.start()] + meshes.script() + html[found.start() :]
 
 
-def write_html(results, robot, path: str | Path, fps: float = DEFAULT_FPS, terrain=None, follow: bool = True) -> Path:
+def write_html(
+    results,
+    robot,
+    path: str | Path,
+    fps: float = DEFAULT_FPS,
+    terrain=None,
+    follow: bool = True,
+    light: bool = True,
+) -> Path:
     """Write a self-contained animation page to ``path`` (temporary file, then rename): one run
     (a :class:`~ssmm_pin.experiments.Result`, the robot in its URDF colours) or several on the
     same path (a dict controller -> Result: one robot per controller, coloured as in the
-    figures, with a legend to show or hide each). The camera follows the robot(s) (a control in
-    the page, key F); a minimap shows the whole path. Starts and stops its own meshcat server.
+    figures, with a legend to show or hide each and to choose the one drawn solid, the others
+    being translucent ghosts). The camera follows the robot(s) (a control in the page, key F);
+    a minimap shows the whole path. ``light``: the meshes decimated and each embedded once
+    (:mod:`~ssmm_pin.viz.meshcat.meshes`); False: every robot's mesh files as they are. Starts
+    and stops its own meshcat server.
     """
     import meshcat
 
@@ -67,10 +92,13 @@ def write_html(results, robot, path: str | Path, fps: float = DEFAULT_FPS, terra
         with contextlib.redirect_stdout(io.StringIO()):
             vis = meshcat.Visualizer(zmq_url=server.zmq_url)
         viewers = {}
+        meshes = MeshTable() if light else None
         for name, res in runs.items():
             ctrl = res.metadata.get("controller", name) if single else name
             color = None if single else COLORS.get(name, "tab:gray")
-            viewers[name] = RobotViewer(robot, vis=vis, root=name, color=color, label=LABELS.get(ctrl, ctrl))
+            viewers[name] = RobotViewer(
+                robot, vis=vis, root=name, color=color, label=LABELS.get(ctrl, ctrl), meshes=meshes
+            )
         first = next(iter(runs.values()))
         if terrain is not None:
             viewers[next(iter(viewers))].add_terrain(terrain, first)
@@ -79,10 +107,10 @@ def write_html(results, robot, path: str | Path, fps: float = DEFAULT_FPS, terra
     config = page_config(viewers, np.column_stack([first["ref_x"], first["ref_y"]]), follow)
     from ssmm_pin.files import write_text_atomic
 
-    return write_text_atomic(path, with_view(html, config))
+    return write_text_atomic(path, with_view(html, config, meshes))
 
 
-def live_page(config: dict) -> str:
+def live_page(config: dict, meshes: MeshTable | None = None) -> str:
     """A page that connects to the websocket of the meshcat server that serves it and shows its
     scene with ssmm_pin's camera, minimap and legend (the live view)."""
     import meshcat
@@ -95,4 +123,4 @@ def live_page(config: dict) -> str:
         'var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));'
         "viewer.connect();</script></body></html>"
     )
-    return with_view(page, config)
+    return with_view(page, config, meshes)

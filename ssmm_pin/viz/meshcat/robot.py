@@ -31,6 +31,32 @@ def _visual_model(robot):
     )
 
 
+def _page_visualizer():
+    """pinocchio's ``MeshcatVisualizer`` whose mesh files become placeholders of a
+    :class:`~ssmm_pin.viz.meshcat.meshes.MeshTable` (when it has one)."""
+    from pinocchio.visualize import MeshcatVisualizer
+
+    from ssmm_pin.viz.meshcat.meshes import placeholder
+
+    class PageVisualizer(MeshcatVisualizer):
+        meshes = None  # a MeshTable, or None: the files as they are
+        visual_color = None  # the robot's one colour (RGBA in 0..1), or None
+
+        def loadMeshFromFile(self, geometry_object):
+            key = None if self.meshes is None else self.meshes.add(geometry_object.meshPath)
+            if key is None:
+                return super().loadMeshFromFile(geometry_object)
+            # as meshcat draws them: a Collada file in its own materials (meshcat's loader
+            # ignores the material pinocchio sends with it), other files in the URDF's colour
+            if Path(geometry_object.meshPath).suffix.lower() == ".dae":
+                return placeholder(key, None)
+            rgba = self.visual_color if self.visual_color is not None else geometry_object.meshColor
+            color = int(rgba[0] * 255) * 256**2 + int(rgba[1] * 255) * 256 + int(rgba[2] * 255)
+            return placeholder(key, {"color": color, "opacity": float(rgba[3])})
+
+    return PageVisualizer
+
+
 def _hex(color) -> int:
     """A matplotlib colour as 0xRRGGBB."""
     from matplotlib.colors import to_hex
@@ -49,11 +75,22 @@ class RobotViewer:
             trail, end-effector trace and arm target under ``<root>/``.
         color: one colour for all its links (a matplotlib colour; default: the URDF's materials).
         label: its name in the page's legend.
+        meshes: a :class:`~ssmm_pin.viz.meshcat.meshes.MeshTable`: the links' mesh files are sent
+            as its light meshes (the page must carry its script, see
+            :func:`~ssmm_pin.viz.meshcat.pages.with_view`); None: the files as they are.
     """
 
-    def __init__(self, robot, zmq_url: str | None = None, root: str = "ssmm", vis=None, color=None, label: str = ""):
+    def __init__(
+        self,
+        robot,
+        zmq_url: str | None = None,
+        root: str = "ssmm",
+        vis=None,
+        color=None,
+        label: str = "",
+        meshes=None,
+    ):
         import meshcat
-        from pinocchio.visualize import MeshcatVisualizer
 
         if vis is None:
             if zmq_url is None:
@@ -62,14 +99,17 @@ class RobotViewer:
                 vis = meshcat.Visualizer(zmq_url=zmq_url)
         self.robot, self.vis, self.root, self.color = robot, vis, root, color
         self.label = label or root
+        self.meshes = meshes
         self.visual_model = _visual_model(robot)
-        self.viz = MeshcatVisualizer(robot.model, self.visual_model, self.visual_model)
+        # no collision model: the view never shows it, and it would double the scene
+        self.viz = _page_visualizer()(robot.model, None, self.visual_model)
         self.viz.initViewer(viewer=self.vis)
         rgba = None
         if color is not None:
             from matplotlib.colors import to_rgba
 
             rgba = list(to_rgba(color))
+        self.viz.meshes, self.viz.visual_color = meshes, rgba
         self.viz.loadViewerModel(rootNodeName=root, visual_color=rgba)
         self._trail: list[np.ndarray] = []
 
