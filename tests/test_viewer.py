@@ -252,6 +252,108 @@ def test_compare_page_has_every_controller_in_frame(robot, circle_runs, browser,
     page.close()
 
 
+#: Per robot of a comparison page: whether every material of its visuals is opaque (opacity
+#: 1, not transparent) and whether every one is a ghost's (transparent, opacity < 1).
+LOOKS = """() => Object.fromEntries(ssmmView.robots.map((n) => {
+    const ms = [];
+    viewer.scene_tree.find(['meshcat', n, 'visuals']).object.traverse((o) => { if (o.isMesh) ms.push(o.material); });
+    return [n, {solid: ms.length > 0 && ms.every((m) => !m.transparent && m.opacity === 1),
+                ghost: ms.length > 0 && ms.every((m) => m.transparent && m.opacity < 1)}]; }))"""
+
+
+def robot_changes(page) -> dict[str, np.ndarray]:
+    """Per robot, how much its visuals change each pixel of the main view (only it shown
+    against none shown, largest channel change in 0..1)."""
+    caps = page.evaluate("ssmmView.captureSet()")
+    none = _png(caps["none"])
+    return {name: np.abs(_png(url) - none).max(axis=-1) for name, url in caps["alone"].items()}
+
+
+@pytest.mark.browser
+def test_compare_page_draws_one_robot_solid_and_the_others_as_ghosts(robot, circle_runs, browser, tmp_path):
+    """Robots that track alike overlap: the comparison draws the first one solid and the others
+    as translucent ghosts; a click on another name in the legend makes that one solid and the
+    first a ghost. In the scene: the ghosts' materials are transparent with opacity < 1, the
+    solid one's opaque; in the pixels (the animation paused): where a robot is, it changes the
+    background less than half as much as a ghost as it does solid."""
+    page = browser.new_page(viewport={"width": 1200, "height": 800})
+    page.goto(write_html(circle_runs, robot, tmp_path / "compare.html").as_uri())
+    page.wait_for_function("window.ssmmView !== undefined && ssmmView.solid() !== null", timeout=30000)
+    page.evaluate("ssmmView.pause()")
+    page.wait_for_timeout(300)
+    assert page.evaluate("ssmmView.solid()") == "pid"
+    looks = page.evaluate(LOOKS)
+    assert looks["pid"]["solid"] and looks["nmpc"]["ghost"] and looks["rnmpc"]["ghost"], looks
+    first = robot_changes(page)
+    page.screenshot(path=str(SHOTS / "compare-ghosts-pid.png"))
+    page.click("span[data-solid=nmpc]")  # the legend's entry
+    page.wait_for_timeout(300)
+    assert page.evaluate("ssmmView.solid()") == "nmpc"
+    looks = page.evaluate(LOOKS)
+    assert looks["nmpc"]["solid"] and looks["pid"]["ghost"] and looks["rnmpc"]["ghost"], looks
+    second = robot_changes(page)
+    page.screenshot(path=str(SHOTS / "compare-ghosts-nmpc.png"))
+    for name, solid, ghost in (("pid", first, second), ("nmpc", second, first)):
+        where = solid[name] > 0.04
+        assert where.mean() > MIN_ROBOT_FRACTION / 2, name
+        ratio = ghost[name][where].mean() / solid[name][where].mean()
+        assert ratio < 0.5, f"{name} as a ghost changes its pixels {ratio:.0%} as much as solid"
+    page.close()
+
+
+#: What "the look unchanged at a glance" allows between a page's light meshes and the files'
+#: full ones, where the robot is: decimation moves surfaces by under a pixel (tests/
+#: test_page_meshes.py), so differences sit on silhouettes and creases, one pixel wide. Measured
+#: on z1 and panda at eight instants: 0.1-0.8 % of the robot's pixels differ by more than 0.1
+#: (of full intensity), the mean difference is 0.001-0.004.
+MAX_CHANGED_FRACTION, CHANGE, MAX_MEAN_CHANGE = 0.02, 0.1, 0.01
+
+
+def _still_frame(browser, path: Path, t: float) -> tuple[np.ndarray, np.ndarray]:
+    """The main view of the page at ``path`` paused at ``t`` [s] of the animation, following
+    the robot, and the same frame without the robot."""
+    page = browser.new_page(viewport={"width": 1200, "height": 800})
+    page.goto(path.as_uri())
+    page.wait_for_function("window.ssmmView !== undefined", timeout=120000)
+    triangles = """() => { let n = 0; viewer.scene_tree.find(['meshcat', 'ssmm', 'visuals']).object.traverse(
+        (o) => { if (o.isMesh) n += 1; }); return n; }"""
+    counts: list[int] = []
+
+    def loaded() -> bool:  # a Collada file's mesh appears once it is parsed
+        counts.append(page.evaluate(triangles))
+        return len(counts) > 10 and counts[-1] > 0 and len(set(counts[-10:])) == 1
+
+    wait_until(page, loaded, "the page's meshes do not finish loading", deadline=180)
+    page.evaluate(f"ssmmView.pause(); ssmmView.seek({t}); ssmmView.followView()")
+    page.wait_for_timeout(300)
+    shot = _png(page.evaluate("ssmmView.capture([])"))
+    empty = _png(page.evaluate("ssmmView.capture(ssmmView.robots)"))
+    page.close()
+    return shot, empty
+
+
+@pytest.mark.slow
+@pytest.mark.browser
+def test_light_meshes_look_like_the_files_at_a_glance(browser, tmp_path):
+    """panda (Collada files of 1-17 materials each): the page with its light meshes and the page
+    with the files' full meshes, paused at the same instant, differ only at the robot's edges."""
+    from ssmm_pin import load_robot
+    from ssmm_pin.control import make_controller
+
+    panda = load_robot(arm="panda")
+    scen = load_scenario("circle-disturbance", ["disturbance.enabled=false"]).with_duration(1.5)
+    res = run(scen, make_controller("pid", panda, scen.timing.control_period), panda, progress=False)
+    light, empty = _still_frame(browser, write_html(res, panda, tmp_path / "light.html"), 1.0)
+    full, _ = _still_frame(browser, write_html(res, panda, tmp_path / "full.html", light=False), 1.0)
+    where = (np.abs(full - empty).max(axis=-1) > 0.04) | (np.abs(light - empty).max(axis=-1) > 0.04)
+    assert where.mean() > MIN_ROBOT_FRACTION
+    change = np.abs(light - full).max(axis=-1)
+    changed = float((change[where] > CHANGE).mean())
+    assert changed <= MAX_CHANGED_FRACTION, f"{changed:.2%} of the robot's pixels differ by more than {CHANGE}"
+    assert float(change[where].mean()) <= MAX_MEAN_CHANGE
+    assert (change[~where] <= CHANGE).all()  # nothing else moved
+
+
 @pytest.mark.browser
 def test_live_view_in_browser_and_server_stopped(robot, run_dir, browser, tmp_path):
     proc, url = start_cli(["view", str(run_dir), "--exit-after", "120"], r"at (http://\S+)", 60)

@@ -43,7 +43,7 @@ def cmd_view(args: argparse.Namespace) -> int:
 
     from ssmm_pin.experiments import Result
     from ssmm_pin.experiments.scenario import scenario_from_dict
-    from ssmm_pin.viz.meshcat import RobotViewer, ViewServer, page_config, write_html
+    from ssmm_pin.viz.meshcat import MeshTable, RobotViewer, ViewServer, page_config, write_html
 
     run_dir = Path(args.run_dir)
     res = Result.load(run_dir)
@@ -56,10 +56,11 @@ def cmd_view(args: argparse.Namespace) -> int:
         return 0
     with ViewServer(run_dir / "meshcat.log") as server:
         signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
-        viewer = RobotViewer(robot, server.zmq_url)
+        meshes = MeshTable()
+        viewer = RobotViewer(robot, server.zmq_url, meshes=meshes)
         viewer.add_terrain(terrain, res)
         frames = viewer.animate(res, args.fps)
-        server.set_page(page_config({"ssmm": viewer}, np.column_stack([res["ref_x"], res["ref_y"]])))
+        server.set_page(page_config({"ssmm": viewer}, np.column_stack([res["ref_x"], res["ref_y"]])), meshes)
         print(f"playing {frames} frames of {run_dir} at {server.url}", flush=True)
         print("stop with Ctrl-C", flush=True)
         _sleep_until(args.exit_after)

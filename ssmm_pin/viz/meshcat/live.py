@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ssmm_pin.errors import ViewerError
+from ssmm_pin.viz.meshcat.meshes import MeshTable
 from ssmm_pin.viz.meshcat.pages import CAMERA_OFFSET, live_page, page_config
 from ssmm_pin.viz.meshcat.process import MeshcatServer
 from ssmm_pin.viz.meshcat.robot import RobotViewer
@@ -34,11 +35,11 @@ class ViewServer:
         self.meshcat = MeshcatServer(log_path, page=self.page_path)
         self.zmq_url, self.url = self.meshcat.zmq_url, self.meshcat.page_url
 
-    def set_page(self, config: dict) -> None:
-        """The robots, path box and camera of the page."""
+    def set_page(self, config: dict, meshes: MeshTable | None = None) -> None:
+        """The robots, path box and camera of the page, and the light meshes its robots use."""
         from ssmm_pin.files import write_text_atomic
 
-        write_text_atomic(self.page_path, live_page(config))
+        write_text_atomic(self.page_path, live_page(config, meshes))
 
     def stop(self) -> None:
         self.meshcat.stop()
@@ -78,8 +79,9 @@ class LiveScene:
             raise ViewerError(f"live view: rate must be > 0 updates/s, got {rate}")
         with contextlib.redirect_stdout(io.StringIO()):
             vis = meshcat.Visualizer(zmq_url=server.zmq_url)
+        meshes = MeshTable()
         self.viewers = {
-            name: RobotViewer(robot, vis=vis, root=name, color=color, label=label)
+            name: RobotViewer(robot, vis=vis, root=name, color=color, label=label, meshes=meshes)
             for name, (color, label) in names.items()
         }
         first = next(iter(self.viewers.values()))
@@ -90,7 +92,7 @@ class LiveScene:
         if q0 is not None:
             for viewer in self.viewers.values():
                 viewer.show(q0)
-        server.set_page(page_config(self.viewers, reference_xy, follow=True))
+        server.set_page(page_config(self.viewers, reference_xy, follow=True), meshes)
         self.period = 1.0 / rate
         self.updates = dict.fromkeys(self.viewers, 0)
 

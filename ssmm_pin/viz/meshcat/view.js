@@ -5,7 +5,8 @@
 //   robots: [{name, label, color: "#rrggbb", root: "meshcat/<root>", base: "<scene path of the
 //             base visual>", extras: [scene paths shown and hidden with the robot]}]
 //   bbox: [xmin, ymin, xmax, ymax] of the path [m]; offset: camera offset from the robot [m];
-//   follow: follow the robot from the start.
+//   follow: follow the robot from the start; solid: the robot drawn solid when there are several
+//   (the others are translucent ghosts in their colour; a click on a name in the legend picks).
 // The main view follows the robots' centroid (a translation: the user may orbit and zoom while
 // it follows); the minimap (bottom left) shows the whole path from above, each robot as a disc.
 (function () {
@@ -15,7 +16,8 @@
   const v = viewer;
   const INSET = 0.3; // minimap side / the window's smaller side
   const MINIMAP_LAYER = 1;
-  const state = { follow: !!cfg.follow, last: null };
+  const state = { follow: !!cfg.follow, last: null, solid: null };
+  const GHOST_OPACITY = 0.3; // of a ghost's material
 
   // Live updates: one set_transform per link visual, then a commit (the property ssmm_commit on
   // <root>/commit). A frame drawn between two links' transforms shows a torn robot (a wheel half
@@ -153,11 +155,13 @@
     cfg.robots
       .map(
         (r) =>
-          `<div><label><input type="checkbox" checked data-robot="${r.name}"> ` +
+          `<div><input type="checkbox" checked data-robot="${r.name}" title="show or hide"> ` +
+          `<span data-solid="${r.name}" style="cursor:pointer" title="draw it solid, the others as ghosts">` +
           `<span style="display:inline-block;width:11px;height:11px;background:${r.color};` +
-          `border-radius:2px"></span> ${r.label}</label></div>`
+          `border-radius:2px"></span> ${r.label}</span></div>`
       )
-      .join("");
+      .join("") +
+    (cfg.robots.length > 1 ? '<div style="color:#555;font-size:11px">click a name: drawn solid</div>' : "");
   document.body.appendChild(panel);
   const frame = document.createElement("div");
   frame.id = "ssmm-minimap";
@@ -175,6 +179,9 @@
   panel.querySelectorAll("input[data-robot]").forEach((box) =>
     box.addEventListener("change", (e) => showRobot(e.target.dataset.robot, e.target.checked))
   );
+  panel.querySelectorAll("span[data-solid]").forEach((entry) =>
+    entry.addEventListener("click", () => setSolid(entry.dataset.solid))
+  );
   window.addEventListener("keydown", (e) => {
     if (e.key === "f" || e.key === "F") setFollow(!state.follow);
     if (e.key === "w" || e.key === "W") wholePath();
@@ -184,6 +191,65 @@
     [r.root, ...(r.extras || [])].forEach((p) => (node(p).object.visible = !!on));
     discs[cfg.robots.indexOf(r)].visible = !!on;
     if (state.follow) state.last = centroid();
+    v.set_dirty();
+  }
+
+  // --- several robots: one solid, the others translucent ghosts in their legend colour. Robots
+  // that track alike overlap, and drawn solid together they z-fight into patches of every
+  // colour; a ghost writes no depth and is pushed back where it coincides with the solid one.
+  function materials(r) {
+    const out = [];
+    node(r.root + "/visuals").object.traverse((o) => {
+      if (o.isMesh) out.push(...(Array.isArray(o.material) ? o.material : [o.material]));
+    });
+    return out;
+  }
+  function look(r, ghost) {
+    materials(r).forEach((m) => {
+      if (m.userData.ssmmGhost === ghost) return;
+      if (m.userData.ssmmSaved === undefined) {
+        m.userData.ssmmSaved = {
+          color: m.color ? m.color.clone() : null,
+          opacity: m.opacity,
+          transparent: m.transparent,
+          depthWrite: m.depthWrite,
+          polygonOffset: m.polygonOffset,
+          side: m.side,
+        };
+      }
+      const saved = m.userData.ssmmSaved;
+      m.userData.ssmmGhost = ghost;
+      if (ghost) {
+        if (m.color) m.color.set(r.color);
+        m.transparent = true;
+        m.opacity = GHOST_OPACITY * saved.opacity;
+        m.depthWrite = false;
+        m.side = THREE.FrontSide; // a double-sided ghost would be drawn twice as dense
+        m.polygonOffset = true;
+        m.polygonOffsetFactor = 1;
+        m.polygonOffsetUnits = 4;
+      } else {
+        if (saved.color) m.color.copy(saved.color);
+        m.transparent = saved.transparent;
+        m.opacity = saved.opacity;
+        m.depthWrite = saved.depthWrite;
+        m.polygonOffset = saved.polygonOffset;
+        m.side = saved.side;
+      }
+      m.needsUpdate = true;
+    });
+  }
+  function applyLooks() {
+    // every frame: a live view's links arrive after the page is up
+    if (state.solid !== null) cfg.robots.forEach((r) => look(r, r.name !== state.solid));
+  }
+  function setSolid(name) {
+    if (cfg.robots.length < 2 || !cfg.robots.some((r) => r.name === name)) return;
+    state.solid = name;
+    panel.querySelectorAll("span[data-solid]").forEach((e) => {
+      e.style.fontWeight = e.dataset.solid === name ? "bold" : "normal";
+    });
+    applyLooks();
     v.set_dirty();
   }
 
@@ -202,6 +268,7 @@
   function tick() {
     requestAnimationFrame(tick);
     placeFrame();
+    applyLooks();
     followStep();
     v.set_dirty();
   }
@@ -209,6 +276,7 @@
   function start() {
     followView();
     setFollow(state.follow);
+    if (cfg.robots.length > 1) setSolid(cfg.solid || cfg.robots[0].name);
     tick();
   }
   // The scene's commands run before this script; the robot's transforms exist once it is drawn.
@@ -243,6 +311,8 @@
     wholePath,
     followView,
     showRobot,
+    setSolid,
+    solid: () => state.solid,
     insetRect,
     following: () => state.follow,
     pause: () => v.animator.pause(),
