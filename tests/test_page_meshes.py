@@ -17,7 +17,6 @@ from ssmm_pin.viz.meshcat import PAGE_FACES, page_mesh, write_html
 from ssmm_pin.viz.meshcat.meshes import _file_parts
 
 
-
 def _visual_files(robot) -> list[str]:
     from ssmm_pin.viz.meshcat.robot import _visual_model
 
@@ -50,7 +49,9 @@ def test_decimation_keeps_the_shape_within_tolerance_and_is_cached_once(z1, cach
         assert mesh.faces <= 1.1 * PAGE_FACES, (f, mesh.faces)
         assert mesh.faces <= mesh.faces_in
         err = np.abs(mesh.bounds() - box).max()
-        assert err <= min(0.004, 0.02 * diag), f"{Path(f).name}: box moved by {err * 1e3:.2f} mm (diagonal {diag * 1e3:.0f} mm)"
+        assert err <= min(0.004, 0.02 * diag), (
+            f"{Path(f).name}: box moved by {err * 1e3:.2f} mm (diagonal {diag * 1e3:.0f} mm)"
+        )
     big = max(files, key=lambda f: Path(f).stat().st_size)
     assert page_mesh(big).faces_in > 10 * page_mesh(big).faces  # really decimated
     cached = sorted((cache / "page_meshes").glob("*.npz"))

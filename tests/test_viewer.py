@@ -269,6 +269,16 @@ def robot_changes(page) -> dict[str, np.ndarray]:
     return {name: np.abs(_png(url) - none).max(axis=-1) for name, url in caps["alone"].items()}
 
 
+def solid_one(page, name: str, shot: str) -> dict[str, np.ndarray]:
+    """Check that ``name`` is the robot drawn solid and every other one a ghost (their
+    materials); save a screenshot; return :func:`robot_changes`."""
+    assert page.evaluate("ssmmView.solid()") == name
+    looks = page.evaluate(LOOKS)
+    assert all(look["solid"] if n == name else look["ghost"] for n, look in looks.items()), looks
+    page.screenshot(path=str(SHOTS / f"{shot}.png"))
+    return robot_changes(page)
+
+
 @pytest.mark.browser
 def test_compare_page_draws_one_robot_solid_and_the_others_as_ghosts(robot, circle_runs, browser, tmp_path):
     """Robots that track alike overlap: the comparison draws the first one solid and the others
@@ -281,18 +291,10 @@ def test_compare_page_draws_one_robot_solid_and_the_others_as_ghosts(robot, circ
     page.wait_for_function("window.ssmmView !== undefined && ssmmView.solid() !== null", timeout=30000)
     page.evaluate("ssmmView.pause()")
     page.wait_for_timeout(300)
-    assert page.evaluate("ssmmView.solid()") == "pid"
-    looks = page.evaluate(LOOKS)
-    assert looks["pid"]["solid"] and looks["nmpc"]["ghost"] and looks["rnmpc"]["ghost"], looks
-    first = robot_changes(page)
-    page.screenshot(path=str(SHOTS / "compare-ghosts-pid.png"))
+    first = solid_one(page, "pid", "compare-ghosts-pid")  # the first robot, from the start
     page.click("span[data-solid=nmpc]")  # the legend's entry
     page.wait_for_timeout(300)
-    assert page.evaluate("ssmmView.solid()") == "nmpc"
-    looks = page.evaluate(LOOKS)
-    assert looks["nmpc"]["solid"] and looks["pid"]["ghost"] and looks["rnmpc"]["ghost"], looks
-    second = robot_changes(page)
-    page.screenshot(path=str(SHOTS / "compare-ghosts-nmpc.png"))
+    second = solid_one(page, "nmpc", "compare-ghosts-nmpc")
     for name, solid, ghost in (("pid", first, second), ("nmpc", second, first)):
         where = solid[name] > 0.04
         assert where.mean() > MIN_ROBOT_FRACTION / 2, name
