@@ -56,9 +56,9 @@ def test_decimation_keeps_the_shape_within_tolerance_and_is_cached_once(z1, cach
     assert page_mesh(big).faces_in > 10 * page_mesh(big).faces  # really decimated
     cached = sorted((cache / "page_meshes").glob("*.npz"))
     assert len(cached) == len(files)
-    stamps = [p.stat().st_mtime_ns for p in cached]
+    files_before = [p.stat().st_ino for p in cached]
     again = page_mesh(big)
-    assert [p.stat().st_mtime_ns for p in cached] == stamps  # read, not rewritten
+    assert [p.stat().st_ino for p in cached] == files_before  # read, not rewritten
     np.testing.assert_array_equal(again.parts[0].positions, page_mesh(big).parts[0].positions)
 
 

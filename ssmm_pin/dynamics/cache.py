@@ -3,7 +3,8 @@ several processes build the same entry at once.
 
 Entries are the compiled libraries (``codegen/*.so``), the symbolic functions of a model
 (``symbolic/<key>/``), the parametric functions of a structure (``parametric/<key>/``) and
-composed URDFs (``arms/*.urdf``) under :func:`cache_root`. An entry's
+composed URDFs (``arms/*.urdf``) and the 3D pages' decimated meshes (``page_meshes/*.npz``) under
+:func:`cache_root`. An entry's
 modification time is its last use (:func:`touch`). After a build, :func:`enforce_limit` removes the
 least recently used entries until the cache is below ``$SSMM_PIN_CACHE_MAX_MB`` (default
 :data:`DEFAULT_LIMIT_MB`); a process that has a library loaded keeps using it (Linux unlinks the
@@ -35,7 +36,7 @@ from ssmm_pin.files import cache_root  # the folder (model/ caches composed URDF
 #: Default size limit of the cache [MB].
 DEFAULT_LIMIT_MB = 2048.0
 #: The cache's parts, each a folder of entries.
-PARTS = ("codegen", "symbolic", "parametric", "arms")
+PARTS = ("codegen", "symbolic", "parametric", "arms", "page_meshes")
 #: Suffix of an entry's manifest (beside the entry; not an entry of its own).
 MANIFEST_SUFFIX = ".manifest.json"
 

@@ -28,6 +28,8 @@ from typing import Any
 
 import numpy as np
 
+from ssmm_pin.files import cache_root
+
 #: Most triangles kept of one mesh file (all its parts).
 PAGE_FACES = 4000
 #: Vertices are split where neighbouring faces meet at more than this angle [rad].
@@ -189,8 +191,6 @@ def decimate(vertices: np.ndarray, faces: np.ndarray, target: int) -> tuple[np.n
 
 
 def _cache_path(path: Path, max_faces: int) -> Path:
-    from ssmm_pin.files import cache_root
-
     digest = hashlib.sha256(path.read_bytes())
     digest.update(f"{_FORMAT}:{max_faces}:{CREASE_ANGLE:.6f}".encode())
     return cache_root() / "page_meshes" / f"{digest.hexdigest()[:24]}.npz"
@@ -213,11 +213,14 @@ def page_mesh(path: str | Path, max_faces: int = PAGE_FACES) -> PageMesh:
     Raises:
         UnsupportedMesh: a file this does not reproduce (the page then embeds it as it is).
     """
+    from ssmm_pin.dynamics.cache import enforce_limit, touch
+
     path = Path(path)
     cached = _cache_path(path, max_faces)
     if cached.is_file():
         found = _load_cached(cached)
         if found is not None:
+            touch(cached)  # its last use, for the cache's size limit
             return found
     raw = _file_parts(path)
     faces_in = sum(len(f) for _, f, _ in raw)
@@ -239,6 +242,7 @@ def page_mesh(path: str | Path, max_faces: int = PAGE_FACES) -> PageMesh:
     arrays["info"] = np.array(json.dumps(info))
     np.savez(tmp, **arrays)
     tmp.replace(cached)
+    enforce_limit(keep=(cached,))
     return mesh
 
 
