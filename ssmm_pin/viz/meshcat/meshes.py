@@ -17,6 +17,7 @@ with the shared geometry when meshcat sets it (``meshes.js``).
 from __future__ import annotations
 
 import base64
+import functools
 import hashlib
 import json
 import os
@@ -300,15 +301,16 @@ class MeshTable:
         return f"<script>window.SSMM_MESHES = {json.dumps(self.data())};</script>\n<script>\n{js}\n</script>\n"
 
 
-def placeholder(key: str, material: dict | None):
-    """A meshcat scene element for the mesh ``key`` of a :class:`MeshTable`: an empty group that
-    ``meshes.js`` fills; ``material`` overrides the file's (``{"color": 0xRRGGBB, "opacity": o,
-    ...}``, pinocchio's rule for a URDF colour) or is None (the file's materials)."""
+@functools.cache
+def _placeholder_class():
     import meshcat.geometry as mg
 
     class MeshPlaceholder(mg.Object):
-        def __init__(self) -> None:
+        """An empty ``Group`` that names a mesh of the page's table (filled by ``meshes.js``)."""
+
+        def __init__(self, key: str, material: dict | None) -> None:
             mg.SceneElement.__init__(self)
+            self.key, self.override = key, material
 
         def lower(self) -> dict:
             return {
@@ -318,8 +320,15 @@ def placeholder(key: str, material: dict | None):
                 "object": {
                     "uuid": self.uuid,
                     "type": "Group",
-                    "userData": {"ssmm_mesh": key, "ssmm_material": material},
+                    "userData": {"ssmm_mesh": self.key, "ssmm_material": self.override},
                 },
             }
 
-    return MeshPlaceholder()
+    return MeshPlaceholder
+
+
+def placeholder(key: str, material: dict | None):
+    """A meshcat scene element for the mesh ``key`` of a :class:`MeshTable`: an empty group that
+    ``meshes.js`` fills; ``material`` overrides the file's (``{"color": 0xRRGGBB, "opacity": o}``,
+    the URDF's colour as pinocchio gives it) or is None (the file's materials)."""
+    return _placeholder_class()(key, material)
