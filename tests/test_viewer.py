@@ -499,6 +499,7 @@ def test_a_run_of_an_arm_with_continuous_joints_replays_with_its_targets(tmp_pat
     from ssmm_pin.control import make_controller
     from ssmm_pin.experiments import load_scenario, run
     from ssmm_pin.viz.meshcat import MeshcatServer, RobotViewer, arm_targets, write_html
+    from ssmm_pin.viz.meshcat.robot import _visual_model
 
     kinova = load_robot(arm="kinova")
     scen = load_scenario("circle-disturbance", ["disturbance.enabled=false"]).with_duration(2.0)
@@ -506,7 +507,10 @@ def test_a_run_of_an_arm_with_continuous_joints_replays_with_its_targets(tmp_pat
     with MeshcatServer() as server:
         assert any(n.startswith("j2s6s200_link_6") for n in RobotViewer(kinova, server.zmq_url).link_nodes)
     page = write_html(res, kinova, tmp_path / "animation.html")
-    assert page.stat().st_size > 100_000  # the arm's meshes inlined
+    table = json.loads(re.search(r"window\.SSMM_MESHES = (\{.*?\});</script>", page.read_text())[1])
+    assert len(table) == len(  # each of the arm's mesh files inlined, once
+        {g.meshPath for g in _visual_model(kinova).geometryObjects if Path(g.meshPath).is_file()}
+    )
     targets = arm_targets(kinova, res)
     reached = np.array([kinova.frame_position(q) for q in res["q"]])
     assert np.linalg.norm(targets[-1] - reached[-1]) < 0.03  # the PID has settled on the corner
