@@ -246,6 +246,7 @@
   function setSolid(name) {
     if (cfg.robots.length < 2 || !cfg.robots.some((r) => r.name === name)) return;
     state.solid = name;
+    cfg.robots.forEach((r, i) => (discs[i].renderOrder = r.name === name ? 11 : 10)); // its disc on top
     panel.querySelectorAll("span[data-solid]").forEach((e) => {
       e.style.fontWeight = e.dataset.solid === name ? "bold" : "normal";
     });
