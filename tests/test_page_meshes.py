@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import umsgpack
 
-from ssmm_pin import load_robot
+from ssmm_pin import CacheRebuildWarning, load_robot
 from ssmm_pin.control import make_controller
 from ssmm_pin.experiments import load_scenario, run
 from ssmm_pin.viz.meshcat import PAGE_FACES, page_mesh, write_html
@@ -34,6 +34,7 @@ def cache(tmp_path, monkeypatch):
     return tmp_path / "cache"
 
 
+@pytest.mark.slow
 def test_decimation_keeps_the_shape_within_tolerance_and_is_cached_once(z1, cache):
     """Each z1 mesh keeps at most about PAGE_FACES triangles (from up to 56 000) and its
     bounding box within 4 mm and 2 % of its diagonal of the file's (a pixel of the page's
@@ -62,12 +63,13 @@ def test_decimation_keeps_the_shape_within_tolerance_and_is_cached_once(z1, cach
     np.testing.assert_array_equal(again.parts[0].positions, page_mesh(big).parts[0].positions)
 
 
-def test_a_damaged_cache_entry_is_rebuilt(z1, cache):
-    f = _visual_files(z1)[0]
+def test_a_damaged_cache_entry_is_rebuilt_with_a_warning_naming_it(z1, cache):
+    f = min(_visual_files(z1), key=lambda f: Path(f).stat().st_size)
     first = page_mesh(f)
     (entry,) = (cache / "page_meshes").glob("*.npz")
     entry.write_bytes(b"not a zip file")
-    rebuilt = page_mesh(f)
+    with pytest.warns(CacheRebuildWarning, match=entry.name):
+        rebuilt = page_mesh(f)
     assert rebuilt.faces == first.faces
     assert entry.stat().st_size > 1000
 

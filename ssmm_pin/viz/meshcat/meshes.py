@@ -22,6 +22,7 @@ import hashlib
 import json
 import os
 import uuid
+import warnings
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from ssmm_pin.errors import CacheRebuildWarning
 from ssmm_pin.files import cache_root
 
 #: Most triangles kept of one mesh file (all its parts).
@@ -202,8 +204,9 @@ def _load_cached(cached: Path) -> PageMesh | None:
         with np.load(cached, allow_pickle=False) as data:
             info = json.loads(str(data["info"]))
             parts = tuple(PagePart(data[f"p{k}"], data[f"f{k}"], m) for k, m in enumerate(info["materials"]))
-    except (OSError, KeyError, ValueError):
-        return None  # damaged or foreign: rebuilt
+    except (OSError, KeyError, ValueError) as exc:  # damaged (a full disk) or foreign: rebuilt
+        warnings.warn(f"cache entry {cached}: unreadable ({exc}); rebuilding it", CacheRebuildWarning, 3)
+        return None
     return PageMesh(info["key"], parts, int(info["faces_in"]))
 
 
