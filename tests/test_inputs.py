@@ -24,6 +24,7 @@ from ssmm_pin.cli import main
 from ssmm_pin.errors import ControllerError, OutputFolderError, ScenarioError
 from ssmm_pin.experiments import Result, load_scenario
 from ssmm_pin.files import MARKER, atomic_folder, output_file, output_folder
+from ssmm_pin.viz.meshcat import is_page
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -103,6 +104,21 @@ def test_overwrite_never_replaces_a_users_folder(tmp_path, capsys, no_runs):
     out = _user_folder(tmp_path / "mine")
     assert main([*COMMANDS["run"], "--out", str(out), "--overwrite"]) == 2
     assert _intact(out) and "not ssmm-pin's output" in capsys.readouterr().err
+
+
+def test_view_html_never_overwrites_a_users_file_and_keeps_an_earlier_page(tmp_path, capsys, no_runs):
+    from ssmm_pin.viz.meshcat import PAGE_MARK
+
+    mine = tmp_path / "page.html"
+    mine.write_text("<html>my page</html>")
+    # Refused before the run folder is even read (it does not exist).
+    assert main(["view", str(tmp_path / "no-run"), "--html", str(mine), "--overwrite"]) == 2
+    err = capsys.readouterr().err
+    assert "OutputFolderError" in err and str(mine) in err and mine.read_text() == "<html>my page</html>"
+    ours = tmp_path / "ours.html"
+    ours.write_text(f"<html><body>{PAGE_MARK}</body></html>")
+    assert output_file(ours, is_page) == tmp_path / "ours.1.html"  # kept; the new page beside it
+    assert output_file(ours, is_page, overwrite=True) == ours
 
 
 def test_an_empty_folder_is_a_fine_out(tmp_path):

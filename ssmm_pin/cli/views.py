@@ -43,17 +43,21 @@ def cmd_view(args: argparse.Namespace) -> int:
 
     from ssmm_pin.experiments import Result
     from ssmm_pin.experiments.scenario import scenario_from_dict
-    from ssmm_pin.viz.meshcat import MeshTable, RobotViewer, ViewServer, page_config, write_html
+    from ssmm_pin.files import output_file
+    from ssmm_pin.viz.meshcat import MeshTable, RobotViewer, ViewServer, is_page, page_config, write_html
 
+    # A page of ours is replaced only with --overwrite (else the next free NAME.1.html); a user's
+    # file or a folder is refused, before any work.
+    html = output_file(args.html, is_page, overwrite=args.overwrite, what="--html") if args.html else None
     run_dir = Path(args.run_dir)
     res = Result.load(run_dir)
     terrain = scenario_from_dict(
         tomllib.loads(res.scenario_toml), str(run_dir / "scenario.toml"), any_tables=True
     ).terrain
     robot = _view_robot(args, res, run_dir)
-    if args.html:
+    if html is not None:
         start = time.perf_counter()
-        path = write_html(res, robot, args.html, fps=args.fps, terrain=terrain)
+        path = write_html(res, robot, html, fps=args.fps, terrain=terrain)
         print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - start:.1f} s")
         return 0
     with ViewServer(run_dir / "meshcat.log") as server:
@@ -74,6 +78,9 @@ def register_view(sub) -> None:
     p = sub.add_parser("view", help="play a run folder in the browser (meshcat), or write it as HTML")
     p.add_argument("run_dir", help="a run folder (from `ssmm-pin run` or `compare`)")
     p.add_argument("--html", default=None, metavar="FILE", help="write a self-contained HTML page instead of serving")
+    p.add_argument(
+        "--overwrite", action="store_true", help="replace a page ssmm-pin wrote at --html (never a user's file)"
+    )
     p.add_argument("--fps", type=float, default=10.0, help="animation frame rate [frames/s] (subsampling)")
     p.add_argument("--urdf", default=None, help="robot URDF (default: the one recorded in the run)")
     p.add_argument(

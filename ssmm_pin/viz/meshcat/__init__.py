@@ -16,12 +16,23 @@ meshcat is imported lazily: importing this package starts nothing.
 from ssmm_pin.viz.meshcat.animation import DEFAULT_FPS, animate_scene, arm_targets, frame_indices
 from ssmm_pin.viz.meshcat.live import LIVE_RATE, LiveScene, ViewServer
 from ssmm_pin.viz.meshcat.meshes import PAGE_FACES, MeshTable, page_mesh
-from ssmm_pin.viz.meshcat.pages import CAMERA_OFFSET, live_page, page_config, view_script, with_view, write_html
+from ssmm_pin.viz.meshcat.pages import (
+    CAMERA_OFFSET,
+    PAGE_MARK,
+    is_page,
+    live_page,
+    page_config,
+    view_script,
+    with_view,
+    write_html,
+)
 from ssmm_pin.viz.meshcat.process import MeshcatServer
 from ssmm_pin.viz.meshcat.robot import RobotViewer
 from ssmm_pin.viz.meshcat.scene import COMMIT_PROPERTY
 
 __all__ = [
+    "PAGE_MARK",
+    "is_page",
     "CAMERA_OFFSET",
     "COMMIT_PROPERTY",
     "DEFAULT_FPS",

@@ -46,6 +46,22 @@ def view_script(config: dict) -> str:
 _VIEWER_SCRIPT = re.compile(r"<script>\s*var viewer = new MeshCat\.Viewer\(")
 
 
+#: What every page of ours carries (before its ``</body>``): how ``view --html`` tells a page it
+#: may replace from a user's file.
+PAGE_MARK = "<!-- ssmm-pin page -->"
+
+
+def is_page(path: str | Path) -> bool:
+    """Whether ``path`` is a page :func:`write_html` wrote (its end holds :data:`PAGE_MARK`)."""
+    path = Path(path)
+    try:
+        with path.open("rb") as f:
+            f.seek(max(0, path.stat().st_size - 65536))
+            return PAGE_MARK.encode() in f.read()
+    except OSError:
+        return False
+
+
 def with_view(html: str, config: dict, meshes: MeshTable | None = None) -> str:
     """A meshcat page (static or live) with :func:`view_script` before its ``</body>`` and, with
     ``meshes``, their script before meshcat's viewer is created (the robots' placeholders are
@@ -53,7 +69,7 @@ def with_view(html: str, config: dict, meshes: MeshTable | None = None) -> str:
     cut = html.rfind("</body>")
     if cut < 0:
         raise ViewerError("not a meshcat page: no </body>")
-    html = html[:cut] + view_script(config) + html[cut:]
+    html = html[:cut] + view_script(config) + PAGE_MARK + html[cut:]
     if meshes is None:
         return html
     found = _VIEWER_SCRIPT.search(html)
