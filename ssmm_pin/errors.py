@@ -28,6 +28,7 @@ __all__ = [
     "LogTooShortError",
     "MissingJointError",
     "ModelStructureError",
+    "ModelTooStiffError",
     "NameNotFoundError",
     "NotExcitedError",
     "PeerSetupError",
@@ -37,6 +38,7 @@ __all__ = [
     "ScenarioError",
     "SimulationError",
     "SsmmError",
+    "StepOverrunError",
     "SymbolicBackendError",
     "TrajectoryError",
     "UnreachableTargetError",
@@ -159,6 +161,19 @@ class UnreachableTargetError(TrajectoryError):
 
 class ControllerError(SsmmError):
     """A controller is misconfigured."""
+
+
+class ModelTooStiffError(ControllerError):
+    """The prediction model is too stiff for the NMPC's RK4 step: RK4 amplifies a mode the model
+    damps (e.g. the wheels' friction at rest with a small smoothing speed ``v_eps``), so its
+    predictions and the QP's data grow over the horizon."""
+
+
+class StepOverrunError(SsmmError):
+    """A controller step took far longer than its budget (a solver that ran away); the run
+    stops there as failed."""
+
+    exit_status = EXIT_RUN_FAILED
 
 
 class RunAborted(SsmmError):

@@ -24,12 +24,15 @@ class StepStats:
         failed: the step failed (e.g. the solver did not succeed) and a fallback was applied.
         iterations: the solver's iterations (0 for a controller without one).
         status: the solver's status text.
+        time_limited: the step reached its time limit (``control.time_limit``) and returned the
+            best plan it had so far, or the shifted previous plan (not a failure).
     """
 
     solve_time: float = 0.0
     failed: bool = False
     iterations: int = 0
     status: str = ""
+    time_limited: bool = False
 
 
 @dataclass(frozen=True)

@@ -38,6 +38,39 @@ from ssmm_pin.errors import ModelStructureError, SsmmError
 DEFAULT_LATERAL_DAMPING = 200.0
 #: Names of the wheel-ground law's entries of ``theta`` (after the parametric dynamics').
 GROUND_NAMES = ("ground.mu", "ground.rolling_resistance", "ground.v_eps", "ground.lateral_damping")
+#: Configurations (the neutral one, then random ones within the arm's limits) at which
+#: :meth:`NominalModel.rk4_margin` looks for the model's stiffest mode at rest.
+REST_CONFIGURATIONS = 16
+#: A mode decays when its real part is below this [1/s] (the base's position modes are 0).
+DECAYING = -1e-9
+
+
+def rk4_amplification(z):
+    """``|R(z)|``, RK4's amplification of the mode ``dx/dt = lambda x`` over one step ``h``, at
+    ``z = h lambda``."""
+    return np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)
+
+
+def rk4_margin(modes: np.ndarray, h: float) -> tuple[float, complex]:
+    """How far the decaying ``modes`` (eigenvalues [1/s] with a negative real part) are from
+    making RK4 steps of ``h`` [s] unstable: the largest factor ``s`` by which all of them can
+    stiffen with ``|R(s h lambda)| <= 1``, and the mode that sets it; ``(inf, 0)`` without any.
+    Below 1, RK4 amplifies a mode the model damps: its predictions oscillate and grow, and so do
+    its sensitivities. For a real mode it is ``2.785 / (h |lambda|)`` (RK4's limit on the negative
+    real axis)."""
+    modes = np.asarray(modes, dtype=complex).ravel()
+    modes = modes[modes.real < DECAYING]
+    if modes.size == 0:
+        return float("inf"), 0j
+    # Along the ray of each mode, the first scale at which RK4 amplifies it (the region is
+    # within |z| < 3, so a scan of 3.5 in steps of 1e-3 of |z| finds it).
+    t = np.linspace(0.0, 3.5, 3501)[1:, None]
+    z = t * (h * modes / np.abs(h * modes))[None, :]
+    unstable = rk4_amplification(z) > 1.0 + 1e-12
+    first = np.where(unstable.any(axis=0), t[np.argmax(unstable, axis=0), 0], np.inf)
+    scales = first / np.abs(h * modes)
+    k = int(np.argmin(scales))
+    return float(scales[k]), complex(modes[k])
 
 
 @dataclass(frozen=True)
@@ -171,6 +204,42 @@ class NominalModel:
         k3 = self.ode(moved(x, k2, h / 2), u, th)
         k4 = self.ode(moved(x, k3, h), u, th)
         return moved(x, (k1 + 2 * k2 + 2 * k3 + k4) / 6, h)
+
+    def rest_modes(self, q: np.ndarray, theta: np.ndarray | None = None) -> np.ndarray:
+        """The modes of the model at rest in the configuration ``q`` with no input: the
+        eigenvalues [1/s] of its dynamics linearized on the configuration's tangent space, at the
+        parameters ``theta`` (default: :attr:`theta_value`). At rest the wheel-ground law is at its
+        steepest (``mu N / v_eps`` per wheel), so these hold the stiffest friction modes."""
+        if not hasattr(self, "_rest_jacobian"):
+            nq, nv = self.robot.nq, self.robot.nv
+            qs, dq, v = ca.SX.sym("q", nq), ca.SX.sym("dq", nv), ca.SX.sym("v", nv)
+            x = ca.vertcat(self.sym.integrate(qs, dq), v)
+            f = self.ode(x, ca.SX.zeros(self.robot.nu), self.theta)
+            z = ca.vertcat(dq, v)
+            J = ca.substitute(ca.jacobian(f, z), z, ca.SX.zeros(2 * nv))
+            self._rest_jacobian = ca.Function("nominal_rest_jacobian", [qs, self.theta], [J], {"cse": True})
+        th = self.theta_value if theta is None else theta
+        return np.linalg.eigvals(np.asarray(self._rest_jacobian(q, th)))
+
+    def rk4_margin(self, theta: np.ndarray | None = None) -> tuple[float, complex, np.ndarray]:
+        """:func:`rk4_margin` of the model's RK4 step (``dt / substeps``) at rest, over the neutral
+        configuration and ``REST_CONFIGURATIONS - 1`` random ones within the arm's limits (seeded:
+        the same every call), at the parameters ``theta`` (default: :attr:`theta_value`): the
+        margin, the mode that sets it [1/s] and the configuration it was found in. Below 1 the
+        model's prediction is unstable for RK4 at this step (a smoothing speed ``v_eps`` too small
+        for its friction and inertias)."""
+        if not hasattr(self, "_rest_configurations"):
+            rng = np.random.default_rng(0)
+            qs = [self.robot.configuration()]
+            qs += [self.robot.random_configuration(rng, yaw_turns=0.0) for _ in range(REST_CONFIGURATIONS - 1)]
+            self._rest_configurations = qs
+        h = self.params.dt / self.params.substeps
+        best = (float("inf"), 0j, self._rest_configurations[0])
+        for q in self._rest_configurations:
+            margin, mode = rk4_margin(self.rest_modes(q, theta), h)
+            if margin < best[0]:
+                best = (margin, mode, q)
+        return best
 
     def state(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """``x = [q, v]``."""

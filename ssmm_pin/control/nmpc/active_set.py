@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ssmm_pin.control.nmpc.cholesky import Factor, cho_solve
+from ssmm_pin.control.nmpc.deadline import NONE, TIME_LIMIT, passed
 from ssmm_pin.control.nmpc.proxqp import DenseProxQp
 from ssmm_pin.control.nmpc.qp import ACTIVE_TOL, FEAS_TOL, PREDICTED, DenseQp, QpResult, WorkingSet
 
@@ -17,11 +18,14 @@ from ssmm_pin.control.nmpc.qp import ACTIVE_TOL, FEAS_TOL, PREDICTED, DenseQp, Q
 ACTIVE_SET_CHANGES = 4
 
 
-def solve_qp(qp: DenseQp, guess: WorkingSet, proxqp: DenseProxQp, hi: np.ndarray | None = None) -> QpResult:
+def solve_qp(
+    qp: DenseQp, guess: WorkingSet, proxqp: DenseProxQp, hi: np.ndarray | None = None, deadline: float = NONE
+) -> QpResult:
     """``qp`` (upper row bounds ``hi``, else its own) from the active set ``guess``, then from no
     active constraint: each start is amended up to ``ACTIVE_SET_CHANGES`` times (the most violated
     constraint joins, or the constraint with the most wrongly signed multiplier leaves) until it is
-    the QP's KKT point; else by ``proxqp``."""
+    the QP's KKT point; else by ``proxqp``, unless the ``deadline`` (:mod:`.deadline`) has passed:
+    then unsolved, with the status :data:`~ssmm_pin.control.nmpc.deadline.TIME_LIMIT`."""
     hi = qp.hi if hi is None else hi
     if qp.factor is not None:
         tried = set()
@@ -33,6 +37,8 @@ def solve_qp(qp: DenseQp, guess: WorkingSet, proxqp: DenseProxQp, hi: np.ndarray
                 result, ws = on_working_set(qp, ws, hi)
                 if result is not None:
                     return result
+    if passed(deadline):
+        return QpResult(None, None, TIME_LIMIT)
     return proxqp.solve(qp, hi)
 
 

@@ -8,11 +8,12 @@ import numpy as np
 from ssmm_pin.control.nmpc.active_set import solve_qp
 from ssmm_pin.control.nmpc.condensing import INFINITY, QpData
 from ssmm_pin.control.nmpc.corrections import PassivityCorrections, StepRows
+from ssmm_pin.control.nmpc.deadline import NONE, TIME_LIMIT
 from ssmm_pin.control.nmpc.linearization import QpFunctions
 from ssmm_pin.control.nmpc.params import CONDENSED
 from ssmm_pin.control.nmpc.proxqp import PROXQP, DenseProxQp
-from ssmm_pin.control.nmpc.qp import DenseQp, WorkingSet, working_set
-from ssmm_pin.control.nmpc.results import Solution, non_finite
+from ssmm_pin.control.nmpc.qp import DenseQp, WorkingSet, usable, working_set
+from ssmm_pin.control.nmpc.results import Solution, non_finite, out_of_time
 from ssmm_pin.dynamics.codegen import BufferedFunction
 from ssmm_pin.errors import ControllerError
 
@@ -88,15 +89,21 @@ class CondensedRti:
         w[:nx] = pvec[:nx]
         return w
 
-    def solve(self, w0: np.ndarray, pvec: np.ndarray) -> Solution:
+    def solve(self, w0: np.ndarray, pvec: np.ndarray, deadline: float = NONE) -> Solution:
+        """One RTI step from the plan ``w0``; the QP data that are not finite, or larger than
+        :data:`~ssmm_pin.control.nmpc.qp.QP_DATA_LIMIT`, are a failed step handed to no solver.
+        After the ``deadline`` (:mod:`~ssmm_pin.control.nmpc.deadline`) neither ProxQP nor a
+        passivity correction starts: the step returns the QP step it has, or ``w0``."""
         data = self.linearize(w0, pvec)
         nU = self.ocp.N * self.ocp.nu
         dx_of = lambda du: self.states(data.A, data.B, data.c, du[:nU])[0]  # noqa: E731
-        if not data.finite():
+        if not usable(data.H, data.g, data.C_T, data.lo, data.hi, data.lb, data.ub):
             return non_finite(w0)
         qp = self.dense_qp(data)
-        first = solve_qp(qp, self.working, self.proxqp)
-        socs, settled = 0, True
+        first = solve_qp(qp, self.working, self.proxqp, deadline=deadline)
+        if first.status == TIME_LIMIT:
+            return out_of_time(w0, 1)
+        socs, settled, limited = 0, True, False
         if first.du is None or first.z is None:
             du, found = np.zeros_like(qp.g), False
         else:
@@ -105,9 +112,9 @@ class CondensedRti:
             if self.n_passivity and self.params.passivity_soc:
                 rows = StepRows(self.ocp, self.passivity_stage, self.error_stage, w0, pvec)
                 soc = PassivityCorrections(
-                    qp, self.proxqp, rows, dx_of, self.n_passivity, nU, self.params.passivity_soc
+                    qp, self.proxqp, rows, dx_of, self.n_passivity, nU, self.params.passivity_soc, deadline
                 ).run(du, first.z)
-                du, socs, found, settled = soc.du, soc.corrections, soc.found, soc.settled
+                du, socs, found, settled, limited = soc.du, soc.corrections, soc.found, soc.settled, soc.time_limited
         return Solution(
             self.plan_of_step(w0, pvec, du, dx_of(du)),
             found,
@@ -117,6 +124,7 @@ class CondensedRti:
             socs=socs,
             settled=settled,
             error_slack=float(du[nU]) if self.soft else 0.0,
+            time_limited=limited,
         )
 
     def dense_qp(self, data: QpData) -> DenseQp:

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
 
 from ssmm_pin.control.base import Command, Controller
 from ssmm_pin.control.nmpc.condensed import CondensedRti
+from ssmm_pin.control.nmpc.deadline import deadline_after
 from ssmm_pin.control.nmpc.iterations import EarlyStoppedRti, Sqp
 from ssmm_pin.control.nmpc.linearization import qp_functions
 from ssmm_pin.control.nmpc.nlp import NlpSolver
@@ -17,10 +19,34 @@ from ssmm_pin.control.nmpc.results import NmpcStats, Plan, Solution
 from ssmm_pin.control.nmpc.sparse import SparseRti
 from ssmm_pin.dynamics.codegen import BufferedFunction
 from ssmm_pin.dynamics.prediction import NominalModel, NominalModelParams
-from ssmm_pin.errors import ControllerError
+from ssmm_pin.errors import ControllerError, ModelTooStiffError
 
 #: A passivity row of the plan within this of its bound [J] counts as active (``passivity_active``).
 ACTIVE_ROW_TOL = 1e-6
+
+
+def check_rk4_stable(model: NominalModel) -> None:
+    """Refuse a prediction model whose RK4 step (``dt / substeps``) amplifies one of its decaying
+    modes at rest (:meth:`~ssmm_pin.dynamics.prediction.NominalModel.rk4_margin` below 1): its
+    predictions would oscillate and grow over the horizon, and with them the QP's data.
+
+    Raises:
+        ModelTooStiffError: with the mode, the step, and the substeps or the smoothing speed that
+            would make it stable.
+    """
+    margin, mode, _ = model.rk4_margin()
+    if margin >= 1.0:
+        return
+    p = model.params
+    h = p.dt / p.substeps
+    v_eps = model.theta_value[model.names.index("ground.v_eps")]
+    raise ModelTooStiffError(
+        f"nmpc: the prediction model is too stiff for its RK4 step of {h:g} s (dt / substeps): its mode of "
+        f"{mode.real:.1f} 1/s at rest is amplified by RK4 (stability margin {margin:.2f} < 1), so its predictions "
+        f"and the QP's data would grow over the horizon. With the model's values (ground.v_eps = {v_eps:.4g} m/s), "
+        f"set control.substeps = {math.ceil(p.substeps / margin)}, or give the model a smoothing speed "
+        f"ground.v_eps >= {v_eps / margin:.3g} m/s (ssmm-pin identify fits models that are stable)"
+    )
 
 
 class NmpcController(Controller):
@@ -57,6 +83,7 @@ class NmpcController(Controller):
             ),
             values=model_values,
         )
+        check_rk4_stable(self.model)
         self.ocp = Ocp(robot, self.model, params)
         self._step_buf: BufferedFunction | None = None
         self.codegen, self.functions = False, None
@@ -131,17 +158,21 @@ class NmpcController(Controller):
         """Solve the OCP from state ``x0`` at time ``t`` [s]: the :class:`Plan` (its ``u`` never
         NaN), with :class:`NmpcStats` (``solve_time``: the whole step, parameters, warm start and
         solve; ``passivity_active`` counts the plan's rows within ``ACTIVE_ROW_TOL`` of their bound
-        or past it)."""
+        or past it). A step that reaches ``params.time_limit`` is flagged ``time_limited``: its
+        plan is the best the solver had, or the shifted previous plan; it is not a failure."""
         start = time.perf_counter()
+        deadline = deadline_after(self.params.time_limit)
         pvec, ref_rows = self.ocp.parameters(t, x0, reference)
         w0 = self.warm_start(x0, ref_rows)
-        sol: Solution = self.solver.solve(w0, pvec)
+        sol: Solution = self.solver.solve(w0, pvec, deadline)
         elapsed = time.perf_counter() - start
         w = sol.w
-        failed = (not sol.found) or not np.isfinite(w.sum())
+        limited = sol.time_limited or elapsed > self.params.time_limit
+        failed = (not sol.found and not sol.time_limited) or not np.isfinite(w.sum())
+        if failed or not sol.found:
+            w = w0  # the shifted previous plan (or the initial rollout)
         if failed:
             self.failures += 1
-            w = w0  # the shifted previous plan (or the initial rollout)
         if np.isfinite(w.sum()):
             self._w = w
         else:  # nothing finite to shift (e.g. a non-finite measurement): restart from a rollout
@@ -156,7 +187,7 @@ class NmpcController(Controller):
                 "passivity_max": float(np.max(rows)),
                 "passivity_active": int(np.count_nonzero(rows >= PASSIVITY_EPS - ACTIVE_ROW_TOL)),
             }
-        return Plan(u, w, NmpcStats.of(sol, elapsed, failed, **passivity))
+        return Plan(u, w, NmpcStats.of(sol, elapsed, failed, limited, **passivity))
 
     def passivity_rows(self, w: np.ndarray, pvec: np.ndarray) -> np.ndarray:
         """The NLP's passivity rows at the plan ``w`` [J] (N energy rows, or the one error row;

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ssmm_pin.control.nmpc.active_set import ActiveSetSystem, solve_qp
+from ssmm_pin.control.nmpc.deadline import NONE, TIME_LIMIT, passed
 from ssmm_pin.control.nmpc.params import PASSIVITY_EPS
 from ssmm_pin.control.nmpc.proxqp import DenseProxQp
 from ssmm_pin.control.nmpc.qp import ACTIVE_TOL, DenseQp, working_set
@@ -44,12 +45,14 @@ class SocResult:
         corrections: the corrections made.
         found: a step was found: always, since the QP's own step stands when a correction fails.
         settled: the shifts settled (or no passivity row was active) within the corrections allowed.
+        time_limited: the corrections stopped at the step's deadline (``du`` the last corrected step).
     """
 
     du: np.ndarray
     corrections: int
     found: bool
     settled: bool
+    time_limited: bool = False
 
 
 class StepRows:
@@ -96,6 +99,8 @@ class PassivityCorrections:
         n_passivity: the passivity rows (N energy rows, or the one error row).
         n_inputs: ``du``'s entries (a slack follows them when the error row is soft).
         limit: corrections allowed (``params.passivity_soc``).
+        deadline: the step's deadline (:mod:`~ssmm_pin.control.nmpc.deadline`): no correction
+            starts after it.
     """
 
     def __init__(
@@ -107,8 +112,10 @@ class PassivityCorrections:
         n_passivity: int,
         n_inputs: int,
         limit: int,
+        deadline: float = NONE,
     ):
         self.qp, self.proxqp, self.rows, self.states = qp, proxqp, rows, states
+        self.deadline = deadline
         self.n_rows = qp.C.shape[0]
         self.first = self.n_rows - n_passivity  # the passivity rows follow the joint-limit rows
         self.n_inputs, self.limit = n_inputs, limit
@@ -131,12 +138,16 @@ class PassivityCorrections:
                 return SocResult(du, self.corrections, True, True)
             if self.violation < least:
                 best, least = du, self.violation
+            if passed(self.deadline):
+                return SocResult(du, self.corrections, True, False, time_limited=True)
             self.corrections += 1
             step = self.direct_step(active) if direct else None
             if step is not None:
                 du = step
                 continue
-            result = solve_qp(self.qp, working_set(z), self.proxqp, self.hi)  # the active set changes
+            result = solve_qp(self.qp, working_set(z), self.proxqp, self.hi, self.deadline)  # the active set changes
+            if result.status == TIME_LIMIT:
+                return SocResult(best, self.corrections, True, False, time_limited=True)
             if result.du is None or result.z is None:
                 # The corrected bounds leave no feasible step (the rows far from linear, next to
                 # other active constraints: the UR10's elbow and wrists at their limits). The

@@ -9,6 +9,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from ssmm_pin.control.nmpc.deadline import NONE, passed
 from ssmm_pin.control.nmpc.results import Solution
 
 
@@ -33,11 +34,12 @@ class EarlyStoppedRti(_Iterations):
     ``params.rti_max_iter`` in all, only while the last one did not converge enough: its passivity
     corrections did not settle, or its step (scaled by ``ocp.w_scale``) was larger than
     ``params.rti_step_tol`` (an SQP with an early stop: a further iteration runs where the slip the
-    model does not know moves the plan most; see docs/design/rti.md)."""
+    model does not know moves the plan most; see docs/design/rti.md). No further iteration starts
+    after the ``deadline``; one that reaches it unsolved leaves the last iteration's plan."""
 
-    def solve(self, w: np.ndarray, pvec: np.ndarray) -> Solution:
+    def solve(self, w: np.ndarray, pvec: np.ndarray, deadline: float = NONE) -> Solution:
         p = self.ocp.params
-        sol, socs, it = self.step.solve(w, pvec), 0, 1
+        sol, socs, it = self.step.solve(w, pvec, deadline), 0, 1
         while True:
             socs += sol.socs
             if not sol.found or it >= p.rti_max_iter:
@@ -45,24 +47,37 @@ class EarlyStoppedRti(_Iterations):
             size = step_size(self.ocp, sol.w, w)
             if sol.settled and size <= p.rti_step_tol:
                 break
-            w = sol.w
-            sol = self.step.solve(w, pvec)
+            if passed(deadline):  # a further iteration was due: the best plan so far, flagged
+                sol = replace(sol, time_limited=True)
+                break
+            w, last = sol.w, sol
+            sol = self.step.solve(w, pvec, deadline)
             it += 1
+            if sol.time_limited and not sol.found:  # out of time before its QP: the last plan
+                sol = replace(last, time_limited=True)
+                break
         return replace(sol, iterations=it, socs=socs)
 
 
 class Sqp(_Iterations):
     """Gauss-Newton SQP: an RTI step (``step.solve``) repeated until the step, scaled by
-    ``ocp.w_scale``, is below ``params.sqp_tol``, at most ``params.max_iter`` times."""
+    ``ocp.w_scale``, is below ``params.sqp_tol``, at most ``params.max_iter`` times, and none
+    after the ``deadline``: then the last iterate, flagged ``time_limited``."""
 
-    def solve(self, w: np.ndarray, pvec: np.ndarray) -> Solution:
+    def solve(self, w: np.ndarray, pvec: np.ndarray, deadline: float = NONE) -> Solution:
         p = self.ocp.params
+        sol = self.step.solve(w, pvec, deadline)
         for it in range(1, p.max_iter + 1):
-            sol = self.step.solve(w, pvec)
-            if not sol.found:
-                return replace(sol, w=w, iterations=it)
+            if not sol.found:  # failed, or out of time before its QP (then the last iterate stands)
+                found = sol.time_limited and it > 1
+                return replace(sol, w=w, found=found, iterations=it - 1 if found else it)
             size = step_size(self.ocp, sol.w, w)
             w = sol.w
             if size < p.sqp_tol:
                 return replace(sol, iterations=it, step=size)
+            if it == p.max_iter:
+                break
+            if sol.time_limited or passed(deadline):
+                return replace(sol, status="time limit", iterations=it, step=size, time_limited=True)
+            sol = self.step.solve(w, pvec, deadline)
         return replace(sol, w=w, found=False, status="iteration limit", iterations=p.max_iter, step=size)

@@ -5,13 +5,16 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ssmm_pin.control.nmpc.deadline import NONE
 from ssmm_pin.control.nmpc.proxqp import PROXQP
 from ssmm_pin.control.nmpc.results import Solution
 
 
 class NlpSolver:
     """The whole NLP by ``casadi.nlpsol`` (``params.solver``: ipopt, fatrop, sqpmethod), with the
-    constraint multipliers of the last success as the next warm start."""
+    constraint multipliers of the last success as the next warm start. Its iterations are bounded
+    by ``params.max_iter``; a finite ``params.time_limit`` is IPOPT's ``max_wall_time`` (the others
+    cannot be stopped in a call: the controller flags their late steps)."""
 
     def __init__(self, ocp):
         self.ocp = ocp
@@ -33,6 +36,7 @@ class NlpSolver:
                     "sb": "yes",
                     "warm_start_init_point": "yes",
                     "mu_init": 1e-3,
+                    **({"max_wall_time": p.time_limit} if np.isfinite(p.time_limit) else {}),
                 },
             }
         if p.solver == "fatrop":
@@ -56,7 +60,7 @@ class NlpSolver:
     def reset(self) -> None:
         self.lam_g = None
 
-    def solve(self, w0: np.ndarray, pvec: np.ndarray) -> Solution:
+    def solve(self, w0: np.ndarray, pvec: np.ndarray, deadline: float = NONE) -> Solution:
         o = self.ocp
         sol = self.nlp(
             x0=w0,

@@ -97,6 +97,13 @@ class NmpcParams:
         error_lateral: cross-track error's share of the heading error in ``e`` [rad/m].
         error_gain: the feedback's damping per unit of inertia, ``K_d = error_gain M(q)`` [1/s].
         error_penalty: exact-penalty weight of the "error" row's violation [1/W] (``inf``: hard).
+        time_limit: wall time a step may take [s] (``inf``: no limit, the default). The RTI and
+            the SQP look at it between their phases (:mod:`~ssmm_pin.control.nmpc.deadline`): past
+            it, no ProxQP fallback, passivity correction or further SQP iteration starts, and the
+            step returns the best plan so far, or the shifted previous plan when its first QP is
+            not solved. Such a step is flagged (``NmpcStats.time_limited``), counted in a run's
+            metrics (``time_limited_steps``), and not a failure. A compiled call is never cut, so
+            a step can end later than the limit by one of them (about 0.3 ms on the paper's robot).
     """
 
     horizon: int = 20
@@ -124,6 +131,7 @@ class NmpcParams:
     error_gain: float = 2.0
     error_lateral: float = 0.0
     error_penalty: float = float("inf")
+    time_limit: float = float("inf")
 
     def __post_init__(self):
         object.__setattr__(self, "passivity", passivity_mode(self.passivity))
@@ -149,6 +157,8 @@ class NmpcParams:
                 f"nmpc.qp_solver: unknown QP solver '{self.qp_solver}' (valid: {CONDENSED}, or a CasADi "
                 f"conic plugin such as hpipm, proxqp, osqp, qrqp)"
             )
+        if not self.time_limit > 0:
+            raise ControllerError(f"nmpc.time_limit: needs a time > 0 s (inf: no limit), got {self.time_limit}")
         if self.rti_max_iter < 1:
             raise ControllerError(f"nmpc.rti_max_iter: needs >= 1 iteration, got {self.rti_max_iter}")
         if not self.rti_step_tol > 0:

@@ -19,14 +19,23 @@ from ssmm_pin.control.nmpc.qp import DenseQp, QpResult
 class ProxQpSettings:
     """ProxQP's settings.
 
+    Both iteration limits are the project's, not proxsuite's defaults (10 000 outer, 1 500 inner
+    per outer: on a QP of non-finite or overflowing data, about 300 000 iterations, 6 s, were
+    measured). The QPs the condensed RTI hands over take at most 6 inner iterations in all
+    (MuJoCo's and our plant's square, the lemniscate), so a solve is bounded at ``max_iter *
+    (max_iter_in + 1)`` = 1 050 iterations, about 40 ms on the paper's robot.
+
     Attributes:
         eps_abs: absolute tolerance of the primal and dual residuals.
-        max_iter: iteration limit of a solve.
+        max_iter: outer (proximal) iteration limit of a solve.
+        max_iter_in: inner (semi-smooth Newton) iteration limit of each outer iteration
+            (proxsuite's dense solver only: CasADi's ``proxqp`` plugin does not take it).
         verbose: print ProxQP's iterations.
     """
 
     eps_abs: float = 1e-6
-    max_iter: int = 200
+    max_iter: int = 50
+    max_iter_in: int = 20
     verbose: bool = False
 
     def apply(self, settings) -> None:
@@ -35,8 +44,11 @@ class ProxQpSettings:
             setattr(settings, name, value)
 
     def casadi_options(self) -> dict:
-        """These as the options of CasADi's ``proxqp`` conic plugin (its ``"proxqp"`` entry)."""
-        return asdict(self)
+        """These as the options of CasADi's ``proxqp`` conic plugin (its ``"proxqp"`` entry): all
+        but ``max_iter_in``, which the plugin does not take (its inner limit is proxsuite's)."""
+        options = asdict(self)
+        del options["max_iter_in"]
+        return options
 
 
 #: The NMPC's ProxQP settings.

@@ -20,6 +20,11 @@ ACTIVE_TOL = 1e-10
 FEAS_TOL = 1e-7
 #: Status of a QP solved on its predicted active set (not by ProxQP).
 PREDICTED = "PREDICTED_ACTIVE_SET"
+#: Largest magnitude of a QP's data (Hessian, gradient, rows, bounds) handed to a solver. The
+#: paper's robot's condensed Hessian is about 1e2; data near 1e150 overflow in the solvers'
+#: products (a prediction that diverged over the horizon: an RK4 step too long for the model).
+#: "No bound" is :data:`~ssmm_pin.control.nmpc.condensing.INFINITY` = 1e20, below it.
+QP_DATA_LIMIT = 1e30
 
 #: An active set: ``((constraint, side), ...)``, side +1 upper, -1 lower.
 WorkingSet = tuple[tuple[int, int], ...]
@@ -80,6 +85,12 @@ class QpResult:
     @property
     def found(self) -> bool:
         return self.du is not None
+
+
+def usable(*arrays: np.ndarray) -> bool:
+    """Every entry of ``arrays`` is finite and at most :data:`QP_DATA_LIMIT` in magnitude (a QP
+    with other data is a failed step at once, never handed to a solver)."""
+    return all(max(float(a.max()), -float(a.min())) <= QP_DATA_LIMIT for a in arrays if a.size)  # NaN compares False
 
 
 def constraint_excess(du, C, lo, hi, lb, ub) -> np.ndarray:

@@ -25,6 +25,9 @@ class Solution:
         settled: the last iteration's passivity corrections settled (``True`` without any).
         error_slack: the soft error row's slack in the last step [J] (0 when the row is hard).
         step: the last step's size, scaled by ``Ocp.w_scale`` ("sqp" only, else ``None``).
+        time_limited: the solve stopped at its deadline (:mod:`~ssmm_pin.control.nmpc.deadline`):
+            ``w`` is the best plan so far, or the warm start (the shifted previous plan) when
+            ``found`` is false.
     """
 
     w: np.ndarray
@@ -36,11 +39,20 @@ class Solution:
     settled: bool = True
     error_slack: float = 0.0
     step: float | None = None
+    time_limited: bool = False
 
 
 def non_finite(w0: np.ndarray) -> Solution:
-    """The :class:`Solution` of a step whose linearization at ``w0`` is not finite."""
+    """The :class:`Solution` of a step whose linearization at ``w0`` is not finite, or so large
+    that the QP's products would overflow (:data:`~ssmm_pin.control.nmpc.qp.QP_DATA_LIMIT`):
+    a failed step, handed to no QP solver."""
     return Solution(w0, False, "non-finite linearization", 0)
+
+
+def out_of_time(w0: np.ndarray, iterations: int = 0) -> Solution:
+    """The :class:`Solution` of a step that reached its deadline before its first QP was solved:
+    the warm start ``w0`` (the shifted previous plan)."""
+    return Solution(w0, False, "time limit", iterations, time_limited=True)
 
 
 @dataclass(frozen=True)
@@ -66,11 +78,13 @@ class NmpcStats(StepStats):
     passivity_active: int | None = None
 
     @classmethod
-    def of(cls, sol: Solution, solve_time: float, failed: bool, **passivity) -> NmpcStats:
-        """The stats of a step whose solver returned ``sol``."""
+    def of(cls, sol: Solution, solve_time: float, failed: bool, time_limited: bool = False, **passivity) -> NmpcStats:
+        """The stats of a step whose solver returned ``sol`` (``time_limited``: it, or the step
+        around it, reached the time limit)."""
         return cls(
             solve_time=solve_time,
             failed=failed,
+            time_limited=time_limited or sol.time_limited,
             iterations=sol.iterations,
             status=sol.status,
             qp_iterations=sol.qp_iterations,

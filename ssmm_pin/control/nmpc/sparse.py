@@ -5,13 +5,23 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ssmm_pin.control.nmpc.deadline import NONE
 from ssmm_pin.control.nmpc.linearization import QpFunctions
 from ssmm_pin.control.nmpc.proxqp import PROXQP
+from ssmm_pin.control.nmpc.qp import usable
 from ssmm_pin.control.nmpc.results import Solution, non_finite
+
+#: Iteration limits of the sparse QP's plugins (HPIPM's is its ``iter_max`` below; ProxQP's are
+#: :data:`~ssmm_pin.control.nmpc.proxqp.PROXQP`'s): bounded, as every solver of a step is.
+OSQP_MAX_ITER, QRQP_MAX_ITER = 4000, 200
 
 
 class SparseRti:
-    """One RTI step on the sparse stage-structured QP, by a CasADi conic plugin (HPIPM, ...)."""
+    """One RTI step on the sparse stage-structured QP, by a CasADi conic plugin (HPIPM, ...).
+
+    The plugin's one call has no deadline to look at (``solve`` takes one, as every step
+    solver does, and ignores it); its iterations are bounded.
+    """
 
     def __init__(self, ocp, functions: QpFunctions):
         self.ocp, p = ocp, ocp.params
@@ -34,18 +44,21 @@ class SparseRti:
             # stalled at its iteration limit on every step; 1e4 is far above any state.
             return {"error_on_fail": False, "inf": 1e4, "hpipm": {"mode": "speed", "iter_max": 50}}
         if qp_solver == "osqp":
-            return {"error_on_fail": False, "osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6}}
+            return {
+                "error_on_fail": False,
+                "osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6, "max_iter": OSQP_MAX_ITER},
+            }
         if qp_solver == "qrqp":
-            return {"error_on_fail": False, "print_iter": False, "print_header": False}
+            return {"error_on_fail": False, "print_iter": False, "print_header": False, "max_iter": QRQP_MAX_ITER}
         return {"error_on_fail": False, "print_problem": False}
 
     def reset(self) -> None:
         pass
 
-    def solve(self, w0: np.ndarray, pvec: np.ndarray) -> Solution:
+    def solve(self, w0: np.ndarray, pvec: np.ndarray, deadline: float = NONE) -> Solution:
         H, g, A, G = self.qp_data(w0, pvec)
         Gv = np.asarray(G).ravel()
-        if not (np.all(np.isfinite(Gv)) and np.all(np.isfinite(np.asarray(g)))):
+        if not usable(Gv, np.asarray(g).ravel(), np.asarray(H.nonzeros()), np.asarray(A.nonzeros())):
             return non_finite(w0)
         nx = self.ocp.nx
         lbx, ubx = self.ocp.lbx - w0, self.ocp.ubx - w0

@@ -20,6 +20,14 @@ from ssmm_pin.experiments.identify.rollouts import Rollouts
 S2_FLOOR = 1e-10
 #: Levenberg-Marquardt: the damping's start, its floor, and the tries per iteration.
 LAMBDA_START, LAMBDA_FLOOR, LM_TRIES = 1e-3, 1e-7, 12
+#: The RK4 stability margin an identified model keeps
+#: (:meth:`~ssmm_pin.dynamics.prediction.NominalModel.rk4_margin` at the NMPC's step): its
+#: stiffest mode at rest may stiffen by 15 % (another arm pose, a heavier load) before RK4
+#: amplifies it. Below 1 the NMPC's predictions and QP data grow over its horizon (measured on
+#: MuJoCo's model at margin 0.94: 28 % failed steps, QP data to 1e112).
+IDENTIFIED_RK4_MARGIN = 1.15
+#: Raises of ``v_eps`` that :func:`stable` tries before it rejects a step.
+STABLE_TRIES = 4
 
 
 @dataclass
@@ -73,9 +81,27 @@ def _check_excitation(par: ModelParametrization, J: np.ndarray, s2: float) -> No
         )
 
 
+def stable(par: ModelParametrization, s: np.ndarray) -> np.ndarray | None:
+    """The parameters ``s`` with a prediction model that keeps :data:`IDENTIFIED_RK4_MARGIN`:
+    ``s`` itself, or ``s`` with its smoothing speed ``v_eps`` raised until it does (the friction
+    modes at rest scale as ``1 / v_eps``); ``None`` when that is not possible (``v_eps`` not
+    fitted, or at its upper bound)."""
+    k = par.names.index("v_eps") if "v_eps" in par.names else None
+    for _ in range(STABLE_TRIES):
+        margin = par.model.rk4_margin(np.asarray(par.theta(s)).ravel())[0]
+        if margin >= IDENTIFIED_RK4_MARGIN:
+            return s
+        if k is None or s[k] >= par.upper[k]:
+            return None
+        s = s.copy()
+        s[k] = min(s[k] * 1.01 * IDENTIFIED_RK4_MARGIN / margin, par.upper[k])
+    return None
+
+
 class _GaussNewton:
     """The iterations, in prior units ``z = s / prior``:
-    ``(J^T J / s2 + 1 + lam D) dz = -(J^T r / s2 + z - z0)``, each step clipped to the bounds."""
+    ``(J^T J / s2 + 1 + lam D) dz = -(J^T r / s2 + z - z0)``, each step clipped to the bounds and
+    kept stable for the NMPC's RK4 step (:func:`stable`)."""
 
     def __init__(self, par: ModelParametrization, roll: Rollouts, segs, s: np.ndarray):
         self.par, self.roll, self.segs = par, roll, segs
@@ -93,7 +119,10 @@ class _GaussNewton:
         g = Js.T @ self.r / self.s2 + (z - z0)
         for _ in range(LM_TRIES):
             dz = np.linalg.solve(H + self.lam * np.diag(np.diag(H)), -g)
-            s_new = np.clip((z + dz) * scale, par.lower, par.upper)
+            s_new = stable(par, np.clip((z + dz) * scale, par.lower, par.upper))
+            if s_new is None:
+                self.lam *= 10.0
+                continue
             r_new = self.roll.evaluate(self.segs, s_new, jac=False)
             cost_new = _objective(par, r_new, s_new, self.s2) if np.all(np.isfinite(r_new)) else math.inf
             if cost_new < cost:

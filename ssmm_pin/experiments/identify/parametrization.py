@@ -13,8 +13,9 @@ from ssmm_pin.dynamics.prediction import NominalModel
 from ssmm_pin.errors import IdentificationError
 from ssmm_pin.experiments.identify.knobs import GROUPS, available_parameters
 
-#: Gravity [m/s^2] and RK4's stability limit on the negative real axis (|lambda h|).
-G, RK4_LIMIT = 9.81, 2.785
+#: The smoothing speed's bound [m/s]; what keeps the model stable for the NMPC's RK4 step is the
+#: fit's stability margin (:data:`~ssmm_pin.experiments.identify.fitting.IDENTIFIED_RK4_MARGIN`).
+V_EPS_FLOOR = 0.005
 #: The ground law's knobs and their entries of ``theta``.
 GROUND = ("mu", "rolling_resistance", "v_eps", "lateral_damping")
 GN = ("ground.mu", "ground.rolling_resistance", "ground.v_eps", "ground.lateral_damping")
@@ -68,13 +69,10 @@ def _ground(th: _Theta, rg: _Ranges, model: NominalModel) -> None:
     for k, g in zip(GROUND, GN):
         rg.nominal[k] = float(ground[k])
         th.put(g, th.value.get(k, rg.nominal[k]))
-    # The smoothing speed's floor keeps the prediction's RK4 step (h = dt / substeps) stable on
-    # the lateral friction at twice the nominal mu: |lambda h| = 2 mu g h / v_eps < 2.785 (a
-    # sharper law fits a Coulomb world's one-step data as well, but makes the NMPC's step and
-    # its linearization stiff).
-    h = model.params.dt / model.params.substeps
-    v_min = max(2.0 * rg.nominal["mu"] * G * h / RK4_LIMIT, 0.005)
-    rg.lower.update(mu=0.05, rolling_resistance=0.0, v_eps=v_min, lateral_damping=0.0)
+    # A sharper law fits a Coulomb world's data better, but makes the prediction stiff: how sharp
+    # it may be depends on the friction and the inertias fitted with it, so the fit keeps the
+    # model's RK4 stability margin instead of a fixed floor (fitting.stable).
+    rg.lower.update(mu=0.05, rolling_resistance=0.0, v_eps=V_EPS_FLOOR, lateral_damping=0.0)
     rg.upper.update(mu=3.0, rolling_resistance=0.3, v_eps=2.0, lateral_damping=5000.0)
     rg.prior.update(
         mu=0.5 * rg.nominal["mu"],
