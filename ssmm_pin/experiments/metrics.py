@@ -31,8 +31,8 @@ from ssmm_pin.reference.errors import base_errors
 REPORTED = (
     "C_zeta_b", "C_u_b", "C_tot_b", "C_zeta_a", "C_u_a", "C_tot_a",
     "rms_position_error_b", "max_position_error_b", "du_tau_b", "du_F_b", "du_a",
-    "solve_time_ms_median", "solve_time_ms_p95",
-    "solver_failures", "input_bound_violations", "non_finite_inputs", "realtime_factor",
+    "solve_time_ms_median", "solve_time_ms_p95", "solve_time_ms_p99", "solve_time_ms_max",
+    "solver_failures", "time_limited_steps", "input_bound_violations", "non_finite_inputs", "realtime_factor",
 )  # fmt: skip
 
 #: Table 2's weights, from their one definition (:mod:`ssmm_pin.paper`): base

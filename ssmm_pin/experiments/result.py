@@ -33,6 +33,7 @@ TIMESERIES_DOC = {
     "mu": "friction coefficient under wheels fl, fr, rl, rr, (K, 4)",
     "solve_time": "controller wall time per step [s], (K,)",
     "failed": "controller step failed / did not converge (1) or not (0), (K,)",
+    "time_limited": "controller step reached its time limit control.time_limit (1) or not (0), (K,)",
     "bound_violation": "inputs the controller returned outside their bounds |u| <= u_max (applied as returned), (K,)",
     "non_finite": "inputs the controller returned as NaN or inf (0 was applied instead), (K,)",
     "world_body": "MuJoCo world only: base position [m] and quaternion (w, x, y, z) at each instant, (K, 7)",

@@ -3,9 +3,11 @@
 
 A run says whether it failed: ``metrics["status"]`` is "ok" or "failed", and
 ``metrics["status_reason"]`` says why. A run fails when its controller failed in more than
-:data:`MAX_FAILED_SHARE` of its steps, or when its world went unstable
-(:class:`~ssmm_pin.errors.SimulationError`: a non-finite state, a MuJoCo reset); the run then
-stops there, its folder holds the steps until then, and :func:`run` issues a
+:data:`MAX_FAILED_SHARE` of its steps, when its world went unstable
+(:class:`~ssmm_pin.errors.SimulationError`: a non-finite state, a MuJoCo reset), or when a
+controller step took more than :data:`OVERRUN_FACTOR` times its budget
+(:class:`~ssmm_pin.errors.StepOverrunError`: a solver that ran away); the run then stops there,
+its folder holds the steps until then, and :func:`run` issues a
 :class:`~ssmm_pin.errors.RunFailedWarning`.
 """
 
@@ -22,7 +24,7 @@ import numpy as np
 
 from ssmm_pin.angles import wrap_angle
 from ssmm_pin.control.base import zero_non_finite
-from ssmm_pin.errors import RunAborted, RunFailedWarning, ScenarioError, SimulationError, SsmmError
+from ssmm_pin.errors import RunAborted, RunFailedWarning, ScenarioError, SimulationError, SsmmError, StepOverrunError
 from ssmm_pin.experiments.metrics import compute_metrics
 from ssmm_pin.experiments.result import TIMESERIES_DOC, Result
 from ssmm_pin.plant import Plant
@@ -32,13 +34,20 @@ from ssmm_pin.plant.world import World
 #: steps is a failed run [-]. An occasional failed solve is survivable (the controller falls back
 #: to its last plan); one in twenty steps is not a controller that works.
 MAX_FAILED_SHARE = 0.05
+#: A controller step that takes more than this many times its budget (the control period, or
+#: ``control.time_limit`` when that is longer) stops the run as failed (:class:`StepOverrunError`):
+#: no real-time loop survives it, and a solver that ran away would make a run take hours.
+OVERRUN_FACTOR = 100
 
 
-def run_status(failed_steps: int, steps: int, world_error: str = "") -> tuple[str, str]:
-    """(status, reason) of a run: "failed" when its world failed (``world_error``) or its
-    controller failed in more than :data:`MAX_FAILED_SHARE` of its ``steps``, else "ok"."""
+def run_status(failed_steps: int, steps: int, world_error: str = "", overrun: str = "") -> tuple[str, str]:
+    """(status, reason) of a run: "failed" when its world failed (``world_error``), a step overran
+    its budget (``overrun``) or its controller failed in more than :data:`MAX_FAILED_SHARE` of its
+    ``steps``, else "ok"."""
     if world_error:
         return "failed", f"world unstable: {world_error}"
+    if overrun:
+        return "failed", f"step overrun: {overrun}"
     if steps and failed_steps > MAX_FAILED_SHARE * steps:
         return "failed", (
             f"the controller failed in {failed_steps} of {steps} steps ({100.0 * failed_steps / steps:.0f} %, "
@@ -163,6 +172,7 @@ _STEP_KEYS = (
     "mu",
     "solve_time",
     "failed",
+    "time_limited",
     "bound_violation",
     "non_finite",
     "ee",
@@ -193,6 +203,7 @@ class _Log:
         rows["u"].append(u)
         rows["solve_time"].append(float(cmd.stats.solve_time))
         rows["failed"].append(bool(cmd.stats.failed))
+        rows["time_limited"].append(bool(cmd.stats.time_limited))
         rows["bound_violation"].append(beyond)
         rows["non_finite"].append(non_finite)
 
@@ -205,8 +216,9 @@ class _Log:
             if k not in ("slip", "mu"):
                 rows.setdefault(f"world_{k}", []).append(value)
 
-    def world_failed(self) -> None:
-        """The world failed in the period that followed: NaN for what it would have reported."""
+    def world_missing(self) -> None:
+        """The world did not report the period that followed (it failed, or the run stopped before
+        it): NaN for what it would have reported."""
         rows = self.rows
         for k in ("slip", "mu"):
             rows[k].append(np.full(len(rows[k][-1]) if rows[k] else {"slip": 2, "mu": 4}[k], np.nan))
@@ -218,6 +230,7 @@ class _Log:
         robot = self.robot
         series = {k: np.asarray(v, dtype=float) for k, v in self.rows.items()}
         series["failed"] = series["failed"].astype(np.int8)
+        series["time_limited"] = series["time_limited"].astype(np.int8)
         for k in ("bound_violation", "non_finite"):
             series[k] = series[k].astype(np.int32)
         ref = reference.sample(series["t"])
@@ -269,10 +282,10 @@ class _ClosedLoop:
             leave=False,
             mininterval=0.5,
         ) as bar:
-            world_error = self._loop(meas, n_steps, log, bar)
+            world_error, overrun = self._loop(meas, n_steps, log, bar)
         wall = time.perf_counter() - wall
         series, ref = log.series(self.reference)
-        metrics = self._metrics(series, ref, n_steps, wall, world_error)
+        metrics = self._metrics(series, ref, n_steps, wall, world_error, overrun)
         return Result(
             series=series,
             metrics=metrics,
@@ -281,8 +294,18 @@ class _ClosedLoop:
             extra_texts=plant.model_files(),
         )
 
-    def _loop(self, meas, n_steps: int, log: _Log, bar) -> str:
-        """The closed loop's steps; the world's error when it failed mid-run ("" if not)."""
+    @property
+    def step_budget(self) -> float:
+        """A controller step's budget [s]: the control period, or ``control.time_limit`` when that
+        is longer (a shorter limit cuts the step itself)."""
+        limit = self.scenario.control.time_limit
+        period = float(self.scenario.timing.control_period)
+        return max(float(limit), period) if np.isfinite(limit) else period
+
+    def _loop(self, meas, n_steps: int, log: _Log, bar) -> tuple[str, str]:
+        """The closed loop's steps; the world's error when it failed mid-run, and the
+        :class:`StepOverrunError` of a step that overran its budget ("" if not)."""
+        budget = OVERRUN_FACTOR * self.step_budget
         for _ in range(n_steps):
             self._check_stop(meas)
             cmd = self.controller.step(meas.t, meas, self.reference)
@@ -298,15 +321,24 @@ class _ClosedLoop:
             if self.observer is not None:
                 self.observer(meas.t, meas.q, (x, y, yaw))
             log.step(meas, cmd, u, beyond, non_finite, yaw)
+            if cmd.stats.solve_time > budget:  # the run ends here, after this step's row
+                exc = StepOverrunError(
+                    f"{self._name}: the step at t = {meas.t:.2f} s took {cmd.stats.solve_time:.3g} s, more than "
+                    f"{OVERRUN_FACTOR} times its budget of {self.step_budget:g} s (the control period, or "
+                    "control.time_limit if longer): its solver ran away; the run stops"
+                )
+                log.world_missing()
+                bar.update(1)
+                return "", f"{type(exc).__name__}: {exc}"
             try:
                 meas = self.plant.advance(u)
             except SimulationError as exc:  # the run ends here; its rows so far are its result
-                log.world_failed()
+                log.world_missing()
                 bar.update(1)
-                return str(exc)
+                return str(exc), ""
             log.world(self.plant.record())  # the slip and the friction under each wheel during that period
             bar.update(1)
-        return ""
+        return "", ""
 
     def _check_stop(self, meas) -> None:
         """Stop (``KeyboardInterrupt``) when :attr:`stop` is set, and clear it."""
@@ -326,8 +358,9 @@ class _ClosedLoop:
                 f"at t = {meas.t:.2f} s (abort_error = {self.abort_error} m)"
             )
 
-    def _metrics(self, series: dict, ref: dict, n_steps: int, wall: float, world_error: str) -> dict:
-        """The tracking metrics, the solver's and the inputs' counts, and the run's status."""
+    def _metrics(self, series: dict, ref: dict, n_steps: int, wall: float, world_error: str, overrun: str) -> dict:
+        """The tracking metrics, the solver's and the inputs' counts, the step times (median,
+        p95, p99, max), and the run's status."""
         scenario, t = self.scenario, series["t"]
         metrics: dict[str, Any] = compute_metrics(
             series["base_pose"], ref, series["arm"], series["u"], scenario.timing.control_period
@@ -335,11 +368,14 @@ class _ClosedLoop:
         st = series["solve_time"] * 1e3
         warned = getattr(self.plant, "warnings", None)
         world_warnings = dict(warned()) if callable(warned) else {}
-        status, reason = run_status(int(series["failed"].sum()), len(t), world_error)
+        status, reason = run_status(int(series["failed"].sum()), len(t), world_error, overrun)
         metrics.update(
             solve_time_ms_median=float(np.median(st)),
             solve_time_ms_p95=float(np.percentile(st, 95)),
+            solve_time_ms_p99=float(np.percentile(st, 99)),
+            solve_time_ms_max=float(np.max(st)),
             solver_failures=int(series["failed"].sum()),
+            time_limited_steps=int(series["time_limited"].sum()),
             input_bound_violations=int(series["bound_violation"].sum()),
             non_finite_inputs=int(series["non_finite"].sum()),
             realtime_factor=float(scenario.duration / wall),

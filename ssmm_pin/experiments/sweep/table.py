@@ -9,8 +9,16 @@ from pathlib import Path
 
 from ssmm_pin.experiments.metrics import REPORTED
 
-#: Columns whose values depend on the machine's load, not on the run (left out of comparisons).
-TIMING_COLUMNS = ("solve_time_ms_median", "solve_time_ms_p95", "realtime_factor")
+#: Columns whose values depend on the machine's load, not on the run (left out of comparisons);
+#: the steps cut by ``control.time_limit`` are among them.
+TIMING_COLUMNS = (
+    "solve_time_ms_median",
+    "solve_time_ms_p95",
+    "solve_time_ms_p99",
+    "solve_time_ms_max",
+    "time_limited_steps",
+    "realtime_factor",
+)
 #: results.csv's metric columns: the reported indices, the machine-dependent ones last.
 METRIC_COLUMNS = (*(k for k in REPORTED if k not in TIMING_COLUMNS), *TIMING_COLUMNS)
 #: Per-run counts that the sweep's summary totals.
