@@ -22,10 +22,13 @@ S2_FLOOR = 1e-10
 LAMBDA_START, LAMBDA_FLOOR, LM_TRIES = 1e-3, 1e-7, 12
 #: The RK4 stability margin an identified model keeps
 #: (:meth:`~ssmm_pin.dynamics.prediction.NominalModel.rk4_margin` at the NMPC's step): its
-#: stiffest mode at rest may stiffen by 15 % (another arm pose, a heavier load) before RK4
-#: amplifies it. Below 1 the NMPC's predictions and QP data grow over its horizon (measured on
-#: MuJoCo's model at margin 0.94: 28 % failed steps, QP data to 1e112).
-IDENTIFIED_RK4_MARGIN = 1.15
+#: stiffest mode at rest resolved by the step, ``h |lambda| <= 2.785 / 2.5 = 1.1``, not only
+#: stable. Below 1 the NMPC's predictions and QP data grow over its horizon (MuJoCo's model at
+#: 0.94: 28 % failed steps, QP data to 1e112). Just above it the law is so sharp that the energy
+#: rows, linearized at a plan, cut each other and the arm's limits off under the late slip: at
+#: 1.15, 1149 of 3800 steps of MuJoCo's circle-disturbance failed on infeasible QPs from 126 s on;
+#: at 2.3 none did.
+IDENTIFIED_RK4_MARGIN = 2.5
 #: Raises of ``v_eps`` that :func:`stable` tries before it rejects a step.
 STABLE_TRIES = 4
 
