@@ -20,7 +20,7 @@ ACTIVE_TOL = 1e-10
 FEAS_TOL = 1e-7
 #: Status of a QP solved on its predicted active set (not by ProxQP).
 PREDICTED = "PREDICTED_ACTIVE_SET"
-#: Largest magnitude of a QP's data (Hessian, gradient, rows, bounds) handed to a solver. The
+#: Largest norm of each of a QP's data (Hessian, gradient, rows, bounds) handed to a solver. The
 #: paper's robot's condensed Hessian is about 1e2; data near 1e150 overflow in the solvers'
 #: products (a prediction that diverged over the horizon: an RK4 step too long for the model).
 #: "No bound" is :data:`~ssmm_pin.control.nmpc.condensing.INFINITY` = 1e20, below it.
@@ -88,9 +88,15 @@ class QpResult:
 
 
 def usable(*arrays: np.ndarray) -> bool:
-    """Every entry of ``arrays`` is finite and at most :data:`QP_DATA_LIMIT` in magnitude (a QP
-    with other data is a failed step at once, never handed to a solver)."""
-    return all(max(float(a.max()), -float(a.min())) <= QP_DATA_LIMIT for a in arrays if a.size)  # NaN compares False
+    """Every one of ``arrays`` is finite with a Euclidean norm of at most :data:`QP_DATA_LIMIT`
+    (a QP with other data is a failed step at once, never handed to a solver). One BLAS dot
+    product per array: a quarter of the time of its largest and smallest entries."""
+    limit = QP_DATA_LIMIT * QP_DATA_LIMIT
+    for a in arrays:
+        v = a.ravel(order="K")  # a view of any contiguous array, as the QP's are
+        if not float(np.dot(v, v)) <= limit:  # NaN compares False, inf and overflow exceed it
+            return False
+    return True
 
 
 def constraint_excess(du, C, lo, hi, lb, ub) -> np.ndarray:
