@@ -18,8 +18,10 @@ from ssmm_pin.experiments.identify import fit, load_log, model_file_text, read_m
 from ssmm_pin.experiments.runner import run
 from ssmm_pin.plant.nominal_plant import NominalPlant
 
-#: The world's parameters the fit must find (the prediction model's nominal: 0.7, 0.5 m/s, 1, 12 kg).
-TRUTH = {"ground.mu": 0.9, "ground.v_eps": 0.3, "damping[2]": 1.5, "base_yaw.m": 14.0}
+#: The world's parameters the fit must find (the prediction model's nominal: 0.7, 0.5 m/s, 1, 12 kg);
+#: a world the fit can reach: its RK4 margin is 2.8, above the fit's 2.5 (at v_eps 0.3 m/s it is
+#: 2.39, and the fit stops on the margin instead).
+TRUTH = {"ground.mu": 0.9, "ground.v_eps": 0.35, "damping[2]": 1.5, "base_yaw.m": 14.0}
 FITTED = {"mu": "ground.mu", "v_eps": "ground.v_eps", "b1": "damping[2]", "base_mass": "base_yaw.m"}
 
 

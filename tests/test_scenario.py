@@ -114,6 +114,7 @@ def test_the_nmpc_interval_is_the_control_period_not_a_key_of_its_own():
         ("control.passivity=3", r"control.passivity: expected true, false or a string, got 3"),
         ("control.passivity=lyapunov", r"control: nmpc.passivity: unknown mode 'lyapunov' \(valid: false"),
         ("control.sqp_tol=0.0", r"control: nmpc: need max_iter >= 1 and sqp_tol > 0"),
+        ("control.time_limit=0.0", r"control: nmpc.time_limit: needs a time > 0 s \(inf: no limit\), got 0.0"),
         ("control.p_n_vel=[1.0]", r"control: p_n_vel: needs >= 3 weights >= 0"),
         ("control.disturbance_model=output", r"control.disturbance_model: unknown 'output' \(valid: none, input"),
         ("plant.mujoco.timestep=0.5", r"plant.mujoco: .*needs 0 < dt <= 0.01 s, got 0.5"),

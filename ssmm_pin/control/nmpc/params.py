@@ -102,8 +102,9 @@ class NmpcParams:
             it, no ProxQP fallback, passivity correction or further SQP iteration starts, and the
             step returns the best plan so far, or the shifted previous plan when its first QP is
             not solved. Such a step is flagged (``NmpcStats.time_limited``), counted in a run's
-            metrics (``time_limited_steps``), and not a failure. A compiled call is never cut, so
-            a step can end later than the limit by one of them (about 0.3 ms on the paper's robot).
+            metrics (``time_limited_steps``), and not a failure. A call in progress is never cut,
+            so a step can end later than the limit by one of them: the QP data (about 0.3 ms on
+            the paper's robot), or a ProxQP solve begun before it (at most 1 050 iterations).
     """
 
     horizon: int = 20
