@@ -203,37 +203,3 @@ def test_a_step_that_overran_its_budget_a_hundredfold_stops_the_run_as_failed(ro
     assert m["steps"] == 4 and m["steps_planned"] == 20 and len(res["t"]) == 4
     assert np.isnan(res["slip"][-1]).all()  # the world never ran the period after it
     assert np.all(np.isfinite(res["u"]))
-
-
-def test_a_qp_whose_energy_rows_cannot_hold_is_solved_elastically_not_failed(robot, circle_start, monkeypatch):
-    """The energy rows asking every stage to lose 1 kJ cannot hold within the input bounds: the
-    hard QP is infeasible, the elastic one (one slack on the energy rows, exact penalty) is
-    solved: the step is not failed, says so in its status and slack, and its command is finite
-    within its bounds. On a QP that is feasible, the elastic step is the hard one."""
-    from ssmm_pin.control.nmpc.condensed import ELASTIC, ELASTIC_PENALTY, CondensedRti
-
-    ref, x0 = circle_start
-    ctrl = NmpcController(robot, NmpcParams(rti_max_iter=1, passivity_soc=0))  # the elastic QP alone
-    linearize, N = ctrl.rti.linearize, ctrl.ocp.N
-
-    def impossible(w0, pvec):
-        data = linearize(w0, pvec)
-        hi = data.hi.copy()
-        hi[-N:] = -1e3
-        return dataclasses.replace(data, hi=hi)
-
-    monkeypatch.setattr(ctrl.rti, "linearize", impossible)
-    plan = ctrl.plan(0.0, x0, ref)
-    assert not plan.stats.failed and ctrl.failures == 0
-    assert plan.stats.status.startswith(ELASTIC) and plan.stats.relaxed > 100.0
-    assert np.all(np.isfinite(plan.u)) and np.all(np.abs(plan.u) <= robot.input_limits)
-    monkeypatch.undo()
-    data = ctrl.rti.linearize(
-        ctrl.warm_start(x0, ctrl.ocp.parameters(0.0, x0, ref)[1]), ctrl.ocp.parameters(0.0, x0, ref)[0]
-    )
-    qp = ctrl.rti.dense_qp(data)
-    hard = active_set.solve_qp(qp, (), DenseProxQp())
-    H, g, C, lb, ub = CondensedRti.with_slack(qp.H, qp.g, qp.C, qp.lb, qp.ub, ELASTIC_PENALTY, N)
-    elastic = active_set.solve_qp(DenseQp(H, g, C, qp.lo, qp.hi, lb, ub), (), DenseProxQp())
-    assert hard.du is not None and elastic.du is not None and elastic.du[-1] <= 1e-6  # ProxQP's tolerance
-    assert np.abs(elastic.du[:-1] - hard.du).max() < 1e-5 * max(1.0, np.abs(hard.du).max())

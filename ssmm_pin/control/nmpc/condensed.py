@@ -20,11 +20,6 @@ from ssmm_pin.errors import ControllerError
 #: Hessian of the soft error row's slack [1/J^2] (keeps the QP's Hessian positive definite; the
 #: slack's cost is its L1 penalty).
 SLACK_HESSIAN = 1e-3
-#: Exact-penalty weight of the energy rows' one slack in an elastic step [1/J] (far above their
-#: multipliers, 7.2 at the largest recorded: a feasible QP's solution is the hard one).
-ELASTIC_PENALTY = 1e3
-#: ``Solution.status`` prefix of a step solved elastically.
-ELASTIC = "ELASTIC"
 
 
 class CondensedRti:
@@ -50,14 +45,6 @@ class CondensedRti:
     ``params.passivity_soc`` times (:mod:`~ssmm_pin.control.nmpc.corrections`): without it the step
     chatters under disturbance (the rows are concave in u: their tangent cuts off the optimum).
 
-    With the energy rows (``passivity="energy"``), a QP that is infeasible is solved once more in
-    elastic mode: the energy rows share one slack ``s >= 0`` (``row - s <= eps``) of cost
-    ``ELASTIC_PENALTY s + SLACK_HESSIAN s^2 / 2``, an exact penalty, as SQP solvers do when a
-    linearization is inconsistent. Under a large slip the model does not know, the rows linearized
-    at the plan can cut each other and the arm's limits off while the nonlinear rows hold. Such a
-    step is not a failure; its status starts with :data:`ELASTIC` and
-    :attr:`Solution.relaxed` [J] is its slack.
-
     Attributes:
         proxqp: the :class:`~ssmm_pin.control.nmpc.proxqp.DenseProxQp` of the QPs not solved on
             their predicted active set (kept from step to step).
@@ -78,12 +65,10 @@ class CondensedRti:
         self.n_passivity = {"energy": ocp.N, "error": 1}.get(self.params.passivity, 0)
         self.soft = self.error_stage is not None and np.isfinite(self.params.error_penalty)
         self.proxqp = DenseProxQp(PROXQP)
-        self.elastic = DenseProxQp(PROXQP)  # the elastic QPs have one variable more
         self.reset()
 
     def reset(self) -> None:
         self.proxqp.reset()
-        self.elastic.reset()
         #: The active set of the last QP: ((constraint, side), ...), constraints numbered as
         #: ProxQP's multipliers ``z`` (rows, then the box on ``du``), side +1 upper, -1 lower.
         self.working: WorkingSet = ()
@@ -116,11 +101,6 @@ class CondensedRti:
             return non_finite(w0)
         qp = self.dense_qp(data)
         first = solve_qp(qp, self.working, self.proxqp, deadline=deadline)
-        status, slack, solver = first.status, None, self.proxqp
-        if first.du is None and first.status != TIME_LIMIT and self.params.passivity == "energy":
-            qp, solver = self.elastic_qp(qp), self.elastic
-            first = solve_qp(qp, self.working, solver, deadline=deadline)  # the slack: the last variable
-            status, slack = f"{ELASTIC} {first.status}", qp.g.size - 1
         if first.status == TIME_LIMIT:
             return out_of_time(w0, 1)
         socs, settled, limited = 0, True, False
@@ -128,25 +108,23 @@ class CondensedRti:
             du, found = np.zeros_like(qp.g), False
         else:
             du, found = first.du, True
-            if slack is None:  # an elastic step's set has the slack: the next hard QP's guess stays
-                self.working = working_set(first.z)
+            self.working = working_set(first.z)
             if self.n_passivity and self.params.passivity_soc:
                 rows = StepRows(self.ocp, self.passivity_stage, self.error_stage, w0, pvec)
                 soc = PassivityCorrections(
-                    qp, solver, rows, dx_of, self.n_passivity, nU, self.params.passivity_soc, deadline
+                    qp, self.proxqp, rows, dx_of, self.n_passivity, nU, self.params.passivity_soc, deadline
                 ).run(du, first.z)
                 du, socs, found, settled, limited = soc.du, soc.corrections, soc.found, soc.settled, soc.time_limited
         return Solution(
             self.plan_of_step(w0, pvec, du, dx_of(du)),
             found,
-            status,
+            first.status,
             1,
             qp_iterations=first.iterations,
             socs=socs,
             settled=settled,
             error_slack=float(du[nU]) if self.soft else 0.0,
             time_limited=limited,
-            relaxed=float(du[slack]) if slack is not None and found else 0.0,
         )
 
     def dense_qp(self, data: QpData) -> DenseQp:
@@ -157,21 +135,15 @@ class CondensedRti:
             H, g, C, lb, ub = self.with_slack(H, g, C, lb, ub, self.params.error_penalty)
         return DenseQp(H, g, C, data.lo, data.hi, lb, ub)
 
-    def elastic_qp(self, qp: DenseQp) -> DenseQp:
-        """``qp`` with one slack on its energy rows (its last ``n_passivity`` rows), of cost
-        ``ELASTIC_PENALTY s + SLACK_HESSIAN s^2 / 2``."""
-        H, g, C, lb, ub = self.with_slack(qp.H, qp.g, qp.C, qp.lb, qp.ub, ELASTIC_PENALTY, self.n_passivity)
-        return DenseQp(H, g, C, qp.lo, qp.hi, lb, ub)
-
     @staticmethod
-    def with_slack(H, g, C, lb, ub, penalty: float, rows: int = 1) -> tuple:
-        """The QP with a slack ``s >= 0`` on its last ``rows`` rows (``C_i du - s``), of cost
-        ``penalty s + SLACK_HESSIAN s^2 / 2``: ``(H, g, C, lb, ub)`` of the variables ``[du, s]``."""
+    def with_slack(H, g, C, lb, ub, penalty: float) -> tuple:
+        """The QP with a slack ``s >= 0`` on its last row (``C_last du - s``), of cost ``penalty s
+        + SLACK_HESSIAN s^2 / 2``: ``(H, g, C, lb, ub)`` of the variables ``[du, s]``."""
         n, m = H.shape[0], C.shape[0]
         Hs = np.zeros((n + 1, n + 1))
         Hs[:n, :n] = H
         Hs[n, n] = SLACK_HESSIAN
         Cs = np.zeros((m, n + 1))
         Cs[:, :n] = C
-        Cs[m - rows :, n] = -1.0
+        Cs[m - 1, n] = -1.0
         return Hs, np.append(g, penalty), Cs, np.append(lb, 0.0), np.append(ub, INFINITY)

@@ -28,8 +28,6 @@ class Solution:
         time_limited: the solve stopped at its deadline (:mod:`~ssmm_pin.control.nmpc.deadline`):
             ``w`` is the best plan so far, or the warm start (the shifted previous plan) when
             ``found`` is false.
-        relaxed: the energy rows' slack of a step solved in elastic mode, its QP infeasible with
-            them hard [J] (0 otherwise; :class:`~ssmm_pin.control.nmpc.condensed.CondensedRti`).
     """
 
     w: np.ndarray
@@ -42,7 +40,6 @@ class Solution:
     error_slack: float = 0.0
     step: float | None = None
     time_limited: bool = False
-    relaxed: float = 0.0
 
 
 def non_finite(w0: np.ndarray) -> Solution:
@@ -65,7 +62,7 @@ class NmpcStats(StepStats):
     :class:`Solution`'s counts, and the plan's passivity rows.
 
     Attributes:
-        qp_iterations, socs, settled, error_slack, step, relaxed: as :class:`Solution`.
+        qp_iterations, socs, settled, error_slack, step: as :class:`Solution`.
         passivity_max: the largest of the applied plan's passivity rows [J] (``None`` without
             passivity).
         passivity_active: the plan's passivity rows within ``ACTIVE_ROW_TOL`` of their bound or
@@ -77,7 +74,6 @@ class NmpcStats(StepStats):
     settled: bool = True
     error_slack: float = 0.0
     step: float | None = None
-    relaxed: float = 0.0
     passivity_max: float | None = None
     passivity_active: int | None = None
 
@@ -96,7 +92,6 @@ class NmpcStats(StepStats):
             settled=sol.settled,
             error_slack=sol.error_slack,
             step=sol.step,
-            relaxed=sol.relaxed,
             **passivity,
         )
 
