@@ -203,3 +203,15 @@ def test_a_step_that_overran_its_budget_a_hundredfold_stops_the_run_as_failed(ro
     assert m["steps"] == 4 and m["steps_planned"] == 20 and len(res["t"]) == 4
     assert np.isnan(res["slip"][-1]).all()  # the world never ran the period after it
     assert np.all(np.isfinite(res["u"]))
+
+
+def test_the_fit_never_asks_for_a_smoother_law_than_its_nominal_model():
+    """ur10's heavy arm makes its nominal model's margin 1.5: the fit keeps that, not 2.5 (which
+    would move v_eps away from the nominal whatever the data)."""
+    from ssmm_pin import load_robot
+    from ssmm_pin.experiments.identify.fitting import target_margin
+
+    par = ModelParametrization(NominalModel(load_robot(arm="ur10_limited")), ["mu", "v_eps"])
+    margin = target_margin(par)
+    assert 1.0 < margin < IDENTIFIED_RK4_MARGIN
+    assert np.array_equal(stable(par, par.nominal.copy(), margin), par.nominal)

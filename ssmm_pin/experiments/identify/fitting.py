@@ -84,27 +84,35 @@ def _check_excitation(par: ModelParametrization, J: np.ndarray, s2: float) -> No
         )
 
 
-def stable(par: ModelParametrization, s: np.ndarray) -> np.ndarray | None:
-    """The parameters ``s`` with a prediction model that keeps :data:`IDENTIFIED_RK4_MARGIN`:
-    ``s`` itself, or ``s`` with its smoothing speed ``v_eps`` raised until it does (the friction
-    modes at rest scale as ``1 / v_eps``); ``None`` when that is not possible (``v_eps`` not
-    fitted, or at its upper bound)."""
+def target_margin(par: ModelParametrization) -> float:
+    """The RK4 margin the fit keeps: :data:`IDENTIFIED_RK4_MARGIN`, or the nominal model's when
+    that is smaller (a heavy arm's, e.g. ur10's 1.5: the fit never asks for a smoother law than
+    the model it starts from)."""
+    nominal = par.model.rk4_margin(np.asarray(par.theta(par.nominal)).ravel())[0]
+    return min(IDENTIFIED_RK4_MARGIN, nominal)
+
+
+def stable(par: ModelParametrization, s: np.ndarray, target: float = IDENTIFIED_RK4_MARGIN) -> np.ndarray | None:
+    """The parameters ``s`` with a prediction model that keeps the RK4 margin ``target``
+    (:func:`target_margin`): ``s`` itself, or ``s`` with its smoothing speed ``v_eps`` raised until
+    it does (the friction modes at rest scale as ``1 / v_eps``); ``None`` when that is not
+    possible (``v_eps`` not fitted, or at its upper bound)."""
     k = par.names.index("v_eps") if "v_eps" in par.names else None
     for _ in range(STABLE_TRIES):
         margin = par.model.rk4_margin(np.asarray(par.theta(s)).ravel())[0]
-        if margin >= IDENTIFIED_RK4_MARGIN:
+        if margin >= target:
             return s
         if k is None or s[k] >= par.upper[k]:
             return None
         s = s.copy()
-        s[k] = min(s[k] * 1.01 * IDENTIFIED_RK4_MARGIN / margin, par.upper[k])
+        s[k] = min(s[k] * 1.01 * target / margin, par.upper[k])
     return None
 
 
 class _GaussNewton:
     """The iterations, in prior units ``z = s / prior``:
     ``(J^T J / s2 + 1 + lam D) dz = -(J^T r / s2 + z - z0)``, each step clipped to the bounds and
-    kept stable for the NMPC's RK4 step (:func:`stable`)."""
+    kept stable for the NMPC's RK4 step (:func:`stable`, at :func:`target_margin`)."""
 
     def __init__(self, par: ModelParametrization, roll: Rollouts, segs, s: np.ndarray):
         self.par, self.roll, self.segs = par, roll, segs
@@ -112,6 +120,7 @@ class _GaussNewton:
         self.r, self.J = roll.evaluate(segs, s)
         self.s2 = _noise(self.r)
         self.lam = LAMBDA_START
+        self.margin = target_margin(par)
 
     def _try_step(self, cost: float) -> np.ndarray | None:
         """A step that lowers the cost (the damping raised until one does), or None."""
@@ -122,7 +131,7 @@ class _GaussNewton:
         g = Js.T @ self.r / self.s2 + (z - z0)
         for _ in range(LM_TRIES):
             dz = np.linalg.solve(H + self.lam * np.diag(np.diag(H)), -g)
-            s_new = stable(par, np.clip((z + dz) * scale, par.lower, par.upper))
+            s_new = stable(par, np.clip((z + dz) * scale, par.lower, par.upper), self.margin)
             if s_new is None:
                 self.lam *= 10.0
                 continue
