@@ -215,26 +215,3 @@ def test_the_fit_never_asks_for_a_smoother_law_than_its_nominal_model():
     margin = target_margin(par)
     assert 1.0 < margin < IDENTIFIED_RK4_MARGIN
     assert np.array_equal(stable(par, par.nominal.copy(), margin), par.nominal)
-
-
-def test_a_further_rti_iteration_that_fails_leaves_the_last_iterations_plan(robot, circle_start, monkeypatch):
-    """The early-stopped RTI's second iteration is a refinement: when its QP fails, the step keeps
-    the first iteration's solved plan, is not failed, and says so in its status."""
-    from ssmm_pin.control.nmpc.results import Solution
-
-    ref, x0 = circle_start
-    ctrl = NmpcController(robot, NmpcParams(rti_step_tol=1e-12))  # always a further iteration
-    solve, calls = ctrl.rti.solve, []
-
-    def second_fails(w0, pvec, deadline):
-        calls.append(w0)
-        if len(calls) == 2:
-            return Solution(w0, False, "PROXQP_PRIMAL_INFEASIBLE", 1)
-        return solve(w0, pvec, deadline)
-
-    monkeypatch.setattr(ctrl.rti, "solve", second_fails)
-    plan = ctrl.plan(0.0, x0, ref)
-    assert len(calls) == 2 and not plan.stats.failed and ctrl.failures == 0
-    assert plan.stats.iterations == 2 and "iteration 2: PROXQP_PRIMAL_INFEASIBLE" in plan.stats.status
-    assert np.array_equal(plan.w, calls[1])  # the first iteration's plan, from which the second started
-    assert np.all(np.isfinite(plan.u)) and np.all(np.abs(plan.u) <= robot.input_limits)

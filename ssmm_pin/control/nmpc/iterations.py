@@ -34,9 +34,8 @@ class EarlyStoppedRti(_Iterations):
     ``params.rti_max_iter`` in all, only while the last one did not converge enough: its passivity
     corrections did not settle, or its step (scaled by ``ocp.w_scale``) was larger than
     ``params.rti_step_tol`` (an SQP with an early stop: a further iteration runs where the slip the
-    model does not know moves the plan most; see docs/design/rti.md). A further iteration is a
-    refinement: one whose QP fails (infeasible, or unsolved at the ``deadline``) leaves the last
-    iteration's plan, which is a solved QP step; none starts after the deadline."""
+    model does not know moves the plan most; see docs/design/rti.md). No further iteration starts
+    after the ``deadline``; one that reaches it unsolved leaves the last iteration's plan."""
 
     def solve(self, w: np.ndarray, pvec: np.ndarray, deadline: float = NONE) -> Solution:
         p = self.ocp.params
@@ -54,10 +53,8 @@ class EarlyStoppedRti(_Iterations):
             w, last = sol.w, sol
             sol = self.step.solve(w, pvec, deadline)
             it += 1
-            if not sol.found:  # a refinement that failed or ran out of time: the last plan stands
-                sol = replace(
-                    last, status=f"{last.status}; iteration {it}: {sol.status}", time_limited=sol.time_limited
-                )
+            if sol.time_limited and not sol.found:  # out of time before its QP: the last plan
+                sol = replace(last, time_limited=True)
                 break
         return replace(sol, iterations=it, socs=socs)
 
