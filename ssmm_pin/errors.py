@@ -31,6 +31,7 @@ __all__ = [
     "LogTooShortError",
     "MissingJointError",
     "ModelStructureError",
+    "ModelTooStiffError",
     "ModelValuesError",
     "NameNotFoundError",
     "NotExcitedError",
@@ -42,6 +43,7 @@ __all__ = [
     "ScenarioError",
     "SimulationError",
     "SsmmError",
+    "StepOverrunError",
     "StepTimingWarning",
     "SymbolicBackendError",
     "TrajectoryError",
@@ -191,6 +193,19 @@ class ControllerFactoryError(ControllerError):
 class StepTimingWarning(UserWarning):
     """A controller's ``step`` was called at a time that does not advance by its period (the
     rate its prediction and its observers assume)."""
+
+
+class ModelTooStiffError(ControllerError):
+    """The prediction model is too stiff for the NMPC's RK4 step: RK4 amplifies a mode the model
+    damps (e.g. the wheels' friction at rest with a small smoothing speed ``v_eps``), so its
+    predictions and the QP's data grow over the horizon."""
+
+
+class StepOverrunError(SsmmError):
+    """A controller step took far longer than its budget (a solver that ran away); the run
+    stops there as failed."""
+
+    exit_status = EXIT_RUN_FAILED
 
 
 class RunAborted(SsmmError):

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ssmm_pin.control import make_controller
 from ssmm_pin.control.registry import SHIPPED, ControllerEntry, resolve
-from ssmm_pin.errors import ModelValuesError
+from ssmm_pin.errors import ModelTooStiffError, ModelValuesError
 from ssmm_pin.experiments.config import build
 from ssmm_pin.model.variants import PAPER_MISMATCH, mismatched_robot
 
@@ -83,6 +83,8 @@ def scenario_controller(scenario, controller_name: str, model_robot):
 
     Raises:
         ModelValuesError: the ``model.file``'s values do not fit the robot (the file named).
+        ModelTooStiffError: the prediction model (with ``model.file``'s values, named) is too
+            stiff for the NMPC's RK4 step.
     """
     period = scenario.timing.control_period
     if controller_name not in SHIPPED:
@@ -103,3 +105,7 @@ def scenario_controller(scenario, controller_name: str, model_robot):
         )
     except ModelValuesError as exc:
         raise ModelValuesError(f"model.file {scenario.model.file}: {exc}") from None
+    except ModelTooStiffError as exc:
+        if not scenario.model.file:
+            raise
+        raise ModelTooStiffError(f"model.file {scenario.model.file}: {exc}") from exc

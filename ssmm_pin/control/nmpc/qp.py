@@ -20,6 +20,11 @@ ACTIVE_TOL = 1e-10
 FEAS_TOL = 1e-7
 #: Status of a QP solved on its predicted active set (not by ProxQP).
 PREDICTED = "PREDICTED_ACTIVE_SET"
+#: Largest norm of each of a QP's data (Hessian, gradient, rows, bounds) handed to a solver. The
+#: paper's robot's condensed Hessian is about 1e2; data near 1e150 overflow in the solvers'
+#: products (a prediction that diverged over the horizon: an RK4 step too long for the model).
+#: "No bound" is :data:`~ssmm_pin.control.nmpc.condensing.INFINITY` = 1e20, below it.
+QP_DATA_LIMIT = 1e30
 
 #: An active set: ``((constraint, side), ...)``, side +1 upper, -1 lower.
 WorkingSet = tuple[tuple[int, int], ...]
@@ -80,6 +85,18 @@ class QpResult:
     @property
     def found(self) -> bool:
         return self.du is not None
+
+
+def usable(*arrays: np.ndarray) -> bool:
+    """Every one of ``arrays`` is finite with a Euclidean norm of at most :data:`QP_DATA_LIMIT`
+    (a QP with other data is a failed step at once, never handed to a solver). One BLAS dot
+    product per array: a quarter of the time of its largest and smallest entries."""
+    limit = QP_DATA_LIMIT * QP_DATA_LIMIT
+    for a in arrays:
+        v = a.ravel(order="K")  # a view of any contiguous array, as the QP's are
+        if not float(np.dot(v, v)) <= limit:  # NaN compares False, inf and overflow exceed it
+            return False
+    return True
 
 
 def constraint_excess(du, C, lo, hi, lb, ub) -> np.ndarray:
