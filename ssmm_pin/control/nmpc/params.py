@@ -210,7 +210,11 @@ class NmpcParams:
     """
 
     #: The settings that may be ``inf``, and what it means there (every other number is finite).
-    unbounded_keys: ClassVar[dict[str, str]] = {"rti_step_tol": "never iterate again", "error_penalty": "a hard row"}
+    unbounded_keys: ClassVar[dict[str, str]] = {
+        "rti_step_tol": "never iterate again",
+        "error_penalty": "a hard row",
+        "time_limit": "no limit",
+    }
 
     horizon: int = 20
     dt: float = 0.05
