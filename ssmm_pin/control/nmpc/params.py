@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, fields
+from typing import ClassVar
 
 import casadi as ca
 
 from ssmm_pin.errors import ControllerError
+from ssmm_pin.limits import MEMORY_SHARE, memory_bytes, memory_limit
 from ssmm_pin.paper import P_N_3R, Q_POS_3R, Q_U_3R, Q_VEL_3R
 from ssmm_pin.paper import arm_weights as arm_weights  # the NMPC extends Table 2 by this rule
 
@@ -22,6 +25,104 @@ PASSIVITY_EPS = 1e-3
 #: Modes of ``NmpcParams.passivity``: no constraint, the paper's energy balance (eq. 10-14) on every
 #: interval, or a decrease of a storage function of the tracking error on the first interval.
 PASSIVITY_MODES = (False, "energy", "error")
+
+
+#: Memory the NMPC's construction takes per entry of the horizon's ``N^2 nx nu`` [bytes]: the
+#: condensed QP's ``N (N - 1) / 2`` blocks ``Gam_{j,i}`` of ``nx x nu`` and its dense rows, as
+#: CasADi graphs (measured peaks: 88 on the 3R arm at N = 640, 107 on the panda at N = 160;
+#: rounded up).
+BYTES_PER_HORIZON_ENTRY = 128
+#: Memory per RK4 substep and entry of ``nx^2 nu`` [bytes]: the prediction step and its
+#: sensitivities, built once (measured: 2.6 kB on the 3R arm and 2.7 kB on the panda at 50
+#: substeps; rounded up).
+BYTES_PER_SUBSTEP_ENTRY = 4096
+#: Most RK4 substeps per interval: 100 of the default 50 ms interval are 0.5 ms steps, finer than
+#: the plants' 1 ms; building them takes about 1 min and 1 GB on a 7-DoF arm.
+MAX_SUBSTEPS = 100
+#: The most of each count of iterations a control step may make (more would let one step run
+#: away): SQP iterations, RTI iterations, passivity corrections per QP.
+ITERATION_LIMITS = {"max_iter": 1000, "rti_max_iter": 50, "passivity_soc": 100}
+#: The construction's memory at any horizon [bytes] (measured: 20 MB at N = 10 on the 3R arm).
+NMPC_BASE_BYTES = 64e6
+
+
+def problem_bytes(horizon: int, nx: int, nu: int, substeps: int = 1) -> float:
+    """A conservative estimate of the peak memory of building the NMPC of ``horizon`` intervals
+    of ``substeps`` RK4 steps for ``nx`` states and ``nu`` inputs [bytes]: quadratic in the
+    horizon (the condensed QP), linear in the substeps (the prediction step)."""
+    horizon_part = BYTES_PER_HORIZON_ENTRY * float(horizon) ** 2 * nx * nu
+    return NMPC_BASE_BYTES + horizon_part + BYTES_PER_SUBSTEP_ENTRY * float(substeps) * nx**2 * nu
+
+
+def check_problem_size(params: NmpcParams, nx: int, nu: int, limit: float | None = None) -> None:
+    """Refuse an NMPC whose construction would need more memory than ``limit`` (default: the
+    machine's :func:`~ssmm_pin.limits.memory_limit`), before anything is built.
+
+    Raises:
+        ControllerError: the estimate (:func:`problem_bytes`) is above the limit; the message
+            gives both and the longest horizon that fits.
+    """
+    limit = memory_limit() if limit is None else limit
+    need = problem_bytes(params.horizon, nx, nu, params.substeps)
+    if need > limit:
+        room = limit - problem_bytes(0, nx, nu, params.substeps)
+        longest = math.isqrt(int(max(room, 0.0) / (BYTES_PER_HORIZON_ENTRY * nx * nu)))
+        raise ControllerError(
+            f"control.horizon: {params.horizon} intervals of {params.substeps} RK4 substeps for {nx} states and "
+            f"{nu} inputs would need about {need / 1e9:.3g} GB to build (the condensed QP grows as horizon^2 x "
+            f"states x inputs), more than the limit of {limit / 1e9:.3g} GB ({MEMORY_SHARE:.0%} of this "
+            f"machine's {memory_bytes() / 1e9:.3g} GB); the longest horizon here is {longest}"
+        )
+
+
+#: The OCP's weight fields (of :class:`NmpcWeights` and :class:`NmpcParams`), 3R layout.
+WEIGHT_FIELDS = ("q_pos", "q_vel", "q_u", "p_n", "p_n_vel")
+
+
+@dataclass(frozen=True)
+class NmpcWeights:
+    """The OCP's weights (Table 2 by default, :mod:`ssmm_pin.paper`), in the paper's 3R layout:
+    base heading, base along-track (also the cross-track and lateral terms), then the arm joints
+    (the last value repeats for longer arms, :func:`~ssmm_pin.paper.arm_weights`). They are data
+    of the compiled OCP, as the model parameters are (``NmpcController.set_weights``): a new set
+    compiles nothing.
+
+    Attributes:
+        q_pos: ``Q_zeta``'s position weights [1/m^2, 1/rad^2].
+        q_vel: ``Q_zeta``'s velocity weights [s^2/m^2, s^2/rad^2].
+        q_u: ``Q_u``, the input weights (tau_b, F_b, tau_arm...; on inputs over their bounds
+            with ``NmpcParams.input_scaling``) [-, or 1/(N m)^2, 1/N^2].
+        p_n: ``P_N``, the terminal position weights.
+        p_n_vel: terminal weights on the velocity errors (Table 2 has none: zeros).
+    """
+
+    q_pos: tuple = Q_POS_3R
+    q_vel: tuple = Q_VEL_3R
+    q_u: tuple = Q_U_3R
+    p_n: tuple = P_N_3R
+    p_n_vel: tuple = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        for name in WEIGHT_FIELDS:
+            values = tuple(float(v) for v in getattr(self, name))
+            object.__setattr__(self, name, values)
+            if len(values) < 3 or not all(math.isfinite(v) and v >= 0 for v in values):
+                raise ControllerError(
+                    f"{name}: needs >= 3 finite weights >= 0 (base heading, along, arm...), got {values} "
+                    f"(Table 2's: {getattr(PAPER_WEIGHTS, name)})"
+                )
+
+    @classmethod
+    def of(cls, params) -> NmpcWeights:
+        """The weights of ``params`` (any object with the :data:`WEIGHT_FIELDS`, e.g. NmpcParams)."""
+        return cls(**{name: getattr(params, name) for name in WEIGHT_FIELDS})
+
+    def as_dict(self) -> dict[str, tuple]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+#: Table 2's weights (the paper's), the NMPC's defaults.
+PAPER_WEIGHTS = NmpcWeights()
 
 
 def passivity_mode(value) -> bool | str:
@@ -44,7 +145,7 @@ class NmpcParams:
     Attributes:
         horizon: number of shooting intervals N.
         dt: interval length [s] (= the control period).
-        substeps: RK4 steps per interval of the prediction model.
+        substeps: RK4 steps per interval of the prediction model (1 to :data:`MAX_SUBSTEPS` = 100).
         solver: one of :data:`SOLVERS`.
         qp_solver: QP of "rti" and "sqp": ``"proxqp-dense"`` (default: states condensed out, the dense QP
             of N nu inputs solved on its predicted active set, else by proxsuite's ProxQP; see
@@ -68,23 +169,24 @@ class NmpcParams:
             construction. Hard by default; soft with an exact (L1) penalty ``error_penalty`` when
             that is finite. "rti"/"sqp" take it on the condensed QP only; the NLP solvers, hard.
         q_pos, q_vel, q_u, p_n: Table 2 weights (:mod:`ssmm_pin.paper`), 3R layout (first two:
-            base; then arm joints, the last value repeats for longer arms).
+            base; then arm joints, the last value repeats for longer arms); data of the compiled
+            OCP (:class:`NmpcWeights`): another set compiles nothing.
         p_n_vel: terminal weights on the velocity errors, the same layout (Table 2 has none: zeros).
         lateral_damping: the nominal model's lateral grip [N s/m].
         friction_v_eps: smoothing of the nominal model's wheel-terrain friction [m/s].
         input_scaling: weigh ``q_u`` on inputs normalized by their bounds (default; Table 2's
             values in N and N m would outweigh metre-scale tracking errors).
-        max_iter: iteration limit of the converging solvers.
+        max_iter: iteration limit of the converging solvers (at most 1000).
         sqp_tol: "sqp" has converged when its step is below this, states as they are [m, rad,
             m/s, rad/s], inputs over their bounds.
-        passivity_soc: second-order corrections of the passivity rows per QP of the condensed
+        passivity_soc: second-order corrections (at most 100) of the passivity rows per QP of the condensed
             "rti" and "sqp" (0: none). After a QP step in which a passivity row is active, its
             bound is shifted by the row's linearization error at the new plan (the nonlinear row
             minus its linear model along the step) and the QP re-solved with the same matrices,
             up to this many times. The shift is zero at a converged plan: the problem is unchanged.
             Without it the RTI's input chatters under disturbance (the rows are concave in u; their
             tangent cuts off the optimum: see docs/design/rti.md).
-        rti_max_iter: SQP iterations of "rti" in one control step: a further iteration (from the
+        rti_max_iter: SQP iterations of "rti" in one control step (at most 50): a further iteration (from the
             last one's plan, re-linearized) only while the passivity corrections of the last one
             did not settle within ``passivity_soc``, or its step was larger than
             ``rti_step_tol``; 1 gives the plain real-time iteration.
@@ -97,7 +199,22 @@ class NmpcParams:
         error_lateral: cross-track error's share of the heading error in ``e`` [rad/m].
         error_gain: the feedback's damping per unit of inertia, ``K_d = error_gain M(q)`` [1/s].
         error_penalty: exact-penalty weight of the "error" row's violation [1/W] (``inf``: hard).
+        time_limit: wall time a step may take [s] (``inf``: no limit, the default). The RTI and
+            the SQP look at it between their phases (:mod:`~ssmm_pin.control.nmpc.deadline`): past
+            it, no ProxQP fallback, passivity correction or further SQP iteration starts, and the
+            step returns the best plan so far, or the shifted previous plan when its first QP is
+            not solved. Such a step is flagged (``NmpcStats.time_limited``), counted in a run's
+            metrics (``time_limited_steps``), and not a failure. A call in progress is never cut,
+            so a step can end later than the limit by one of them: the QP data (about 0.3 ms on
+            the paper's robot), or a ProxQP solve begun before it (at most 1 050 iterations).
     """
+
+    #: The settings that may be ``inf``, and what it means there (every other number is finite).
+    unbounded_keys: ClassVar[dict[str, str]] = {
+        "rti_step_tol": "never iterate again",
+        "error_penalty": "a hard row",
+        "time_limit": "no limit",
+    }
 
     horizon: int = 20
     dt: float = 0.05
@@ -124,8 +241,11 @@ class NmpcParams:
     error_gain: float = 2.0
     error_lateral: float = 0.0
     error_penalty: float = float("inf")
+    time_limit: float = float("inf")
 
     def __post_init__(self):
+        for name, values in NmpcWeights.of(self).as_dict().items():  # validated, as tuples of floats
+            object.__setattr__(self, name, values)
         object.__setattr__(self, "passivity", passivity_mode(self.passivity))
         if self.passivity == "error" and self.solver in QP_SOLVERS and self.qp_solver != CONDENSED:
             raise ControllerError(
@@ -149,6 +269,8 @@ class NmpcParams:
                 f"nmpc.qp_solver: unknown QP solver '{self.qp_solver}' (valid: {CONDENSED}, or a CasADi "
                 f"conic plugin such as hpipm, proxqp, osqp, qrqp)"
             )
+        if not self.time_limit > 0:
+            raise ControllerError(f"nmpc.time_limit: needs a time > 0 s (inf: no limit), got {self.time_limit}")
         if self.rti_max_iter < 1:
             raise ControllerError(f"nmpc.rti_max_iter: needs >= 1 iteration, got {self.rti_max_iter}")
         if not self.rti_step_tol > 0:
@@ -159,8 +281,16 @@ class NmpcParams:
             raise ControllerError(
                 f"nmpc: need max_iter >= 1 and sqp_tol > 0; got max_iter={self.max_iter}, sqp_tol={self.sqp_tol}"
             )
-        if self.horizon < 1 or self.dt <= 0 or self.substeps < 1:
+        if self.horizon < 1 or self.dt <= 0 or not 1 <= self.substeps <= MAX_SUBSTEPS:
             raise ControllerError(
-                f"nmpc: need horizon >= 1, dt > 0 s, substeps >= 1; got horizon={self.horizon}, "
+                f"nmpc: need horizon >= 1, dt > 0 s, 1 <= substeps <= {MAX_SUBSTEPS}; got horizon={self.horizon}, "
                 f"dt={self.dt}, substeps={self.substeps}"
             )
+        for name, most in ITERATION_LIMITS.items():  # each one's work is done in every control step
+            if getattr(self, name) > most:
+                raise ControllerError(f"nmpc.{name}: at most {most}, got {getattr(self, name)}")
+
+    @property
+    def weights(self) -> NmpcWeights:
+        """The OCP's weights of these settings."""
+        return NmpcWeights.of(self)
