@@ -185,3 +185,29 @@ def test_a_sweep_of_two_workers_on_an_empty_cache_builds_each_library_once(tmp_p
         for line in (tmp_path / "cache" / "codegen" / "build.log").read_text().splitlines()
     ]
     assert sorted(set(names)) == sorted(names) and "nmpc_nmpc_qp_condensed" in names, names
+
+
+def test_a_run_counts_the_steps_its_controller_ran_before_its_code_was_built(robot):
+    """The runner asks the controller what it builds before each step: the steps while it says
+    something are ``interpreted_steps`` in the metrics, and a controller that builds nothing has 0."""
+    from ssmm_pin.control import PidController
+    from ssmm_pin.experiments import load_scenario, run
+
+    class Building(PidController):
+        """A PID that says it is building for its first 3 steps."""
+
+        def reset(self) -> None:
+            super().reset()
+            self.steps = 0
+
+        @property
+        def building(self) -> str:
+            return "building the test's code (1 s)" if self.steps < 3 else ""
+
+        def step(self, t, measurement, reference):
+            self.steps += 1
+            return super().step(t, measurement, reference)
+
+    scen = load_scenario("circle-disturbance").with_duration(0.5)
+    assert run(scen, Building(robot), robot, progress=False).metrics["interpreted_steps"] == 3
+    assert run(scen, PidController(robot), robot, progress=False).metrics["interpreted_steps"] == 0
