@@ -247,6 +247,13 @@ class RobustNmpcController(Controller):
         self.adrc = AdrcCompensator(robot, self.nmpc.model, adrc, nmpc.dt, simulate=self.nmpc.predict)
         self.reset()
 
+    @property
+    def building(self) -> str:
+        return self.nmpc.building
+
+    def wait_for_build(self) -> None:
+        self.nmpc.wait_for_build()
+
     def reset(self) -> None:
         self.nmpc.reset()
         self.adrc.reset()

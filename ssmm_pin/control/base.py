@@ -179,6 +179,16 @@ class Controller(abc.ABC):
         """Clip ``u`` into the input bounds; a non-finite entry becomes 0."""
         return np.clip(zero_non_finite(u), -self.u_max, self.u_max)
 
+    @property
+    def building(self) -> str:
+        """What is being compiled in the background for this controller while it runs without it
+        (e.g. the NMPC's QP data), for a progress bar; "" when nothing is."""
+        return ""
+
+    def wait_for_build(self) -> None:  # noqa: B027 - nothing to wait for unless a controller builds
+        """Wait until the code being built for this controller (:attr:`building`) runs, e.g.
+        before timing its steps."""
+
     @abc.abstractmethod
     def reset(self) -> None:
         """Restore the state the controller had when it was built."""

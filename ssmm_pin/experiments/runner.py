@@ -276,6 +276,8 @@ class _ClosedLoop:
     abort_error: float | None = None
     observer: Callable[[float, np.ndarray, tuple], None] | None = None
     stop: threading.Event | None = None
+    #: Steps the controller ran while its compiled code was being built (``Controller.building``).
+    interpreted_steps: int = 0
 
     @property
     def _name(self) -> str:
@@ -326,6 +328,12 @@ class _ClosedLoop:
         budget = OVERRUN_FACTOR * self.step_budget
         for _ in range(n_steps):
             self._check_stop(meas)
+            # What is compiled for the controller in the background while it runs without it (a
+            # controller that is not a Controller, e.g. a test's wrapper, builds nothing).
+            building = getattr(self.controller, "building", "")
+            if building or self.interpreted_steps:
+                self.interpreted_steps += bool(building)
+                bar.set_postfix_str(building or "compiled", refresh=False)
             cmd = self.controller.step(meas.t, meas, self.reference)
             # The command is applied as the controller returned it (no clipping here: a controller
             # that leaves its bounds is counted, not silently corrected); a NaN or inf cannot be
@@ -393,6 +401,7 @@ class _ClosedLoop:
             solve_time_ms_p99=float(np.percentile(st, 99)),
             solve_time_ms_max=float(np.max(st)),
             solver_failures=int(series["failed"].sum()),
+            interpreted_steps=self.interpreted_steps,
             time_limited_steps=int(series["time_limited"].sum()),
             input_bound_violations=int(series["bound_violation"].sum()),
             non_finite_inputs=int(series["non_finite"].sum()),

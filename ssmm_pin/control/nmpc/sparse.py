@@ -52,6 +52,10 @@ class SparseRti:
             return {"error_on_fail": False, "print_iter": False, "print_header": False, "max_iter": QRQP_MAX_ITER}
         return {"error_on_fail": False, "print_problem": False}
 
+    def use(self, functions: QpFunctions) -> None:
+        """Evaluate ``functions`` from now on (the compiled twins of the ones it has)."""
+        self.qp_data = functions.qp
+
     def reset(self) -> None:
         pass
 
