@@ -7,6 +7,9 @@ Each error says how the CLI ends on it, in ``exit_status``: 2 for bad input (a f
 setting: the default), 3 for a run that failed at run time (:class:`SimulationError`,
 :class:`RunAborted`), 1 for an environment that cannot do the work (a compiler, a backend, a
 server, the peers' packages); a compiler killed by a signal ends with ``128 + signal``.
+
+:class:`Interrupted` (SIGINT, SIGTERM) is not an :class:`SsmmError`: it derives from
+``KeyboardInterrupt``, so that no ``except Exception`` swallows it; it ends with ``128 + signal``.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ __all__ = [
     "FrameNotFoundError",
     "IdentificationError",
     "InertiaError",
+    "Interrupted",
     "JointNotFoundError",
     "LogNotFiniteError",
     "LogTooShortError",
@@ -210,3 +214,23 @@ class LogNotFiniteError(IdentificationError):
 
 class NotExcitedError(IdentificationError):
     """The logs do not excite a parameter: they say less about it than its prior."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """The work was stopped by a signal: SIGINT (Ctrl-C) or SIGTERM (a supervisor, ``timeout``).
+
+    It derives from ``KeyboardInterrupt``, not from :class:`SsmmError`: no ``except Exception``
+    swallows it, and whatever cleans up after a Ctrl-C cleans up after it.
+
+    Attributes:
+        signal: the number of the signal.
+    """
+
+    def __init__(self, message: str = "", signal: int = 2):
+        super().__init__(message)
+        self.signal = signal
+
+    @property
+    def exit_status(self) -> int:
+        """``128 + signal`` (130 for SIGINT, 143 for SIGTERM), as a shell reports it."""
+        return 128 + self.signal

@@ -22,7 +22,7 @@ PACKAGE = Path(ssmm_pin.__file__).parent
 #: Modules are named without the ``ssmm_pin.`` prefix (``""`` is the package itself); the longest
 #: matching prefix places a module.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("errors", "paper", "files", "angles"),  # imports nothing of the package
+    ("errors", "paper", "files", "angles", "interrupts"),  # imports no layer above
     ("model", ""),  # URDF -> Robot; the package exports the errors, Robot and load_robot
     # Pinocchio's algorithms as CasADi functions and the prediction model, with the wheel-terrain
     # contact law they share with the plants

@@ -8,10 +8,11 @@ import sys
 
 from ssmm_pin.cli.common import EXIT_RUN_FAILED
 from ssmm_pin.cli.info import register_arms, register_cache, register_info
-from ssmm_pin.cli.runs import register_demo, register_run_and_compare, stop_at_the_next_step
+from ssmm_pin.cli.runs import register_demo, register_run_and_compare
 from ssmm_pin.cli.studies import register_identify, register_sweep, register_tune
 from ssmm_pin.cli.views import register_view
 from ssmm_pin.errors import CompilerInterrupted, SimulationError, SsmmError
+from ssmm_pin.interrupts import handle_signals, interrupt_message, interrupt_signal
 
 #: The parser's description (``ssmm-pin --help``).
 DESCRIPTION = "The ``ssmm-pin`` command line."
@@ -37,9 +38,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``ssmm-pin``."""
+    """Entry point of ``ssmm-pin``: SIGINT and SIGTERM stop every command at once, in any stage
+    (:func:`ssmm_pin.interrupts.handle_signals`; exit 130 and 143)."""
+    stop = handle_signals()
     args = build_parser().parse_args(argv)
-    args.stop = stop_at_the_next_step() if args.command in ("run", "compare", "demo") else None
+    args.stop = stop
     try:
         return int(args.func(args) or 0)
     except SimulationError as exc:
@@ -52,6 +55,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ssmm-pin: error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return exc.exit_status  # 2 for bad input; 1 for an environment that cannot do the work
     except KeyboardInterrupt as exc:
-        why = str(exc) or "the servers are stopped; an unfinished run leaves no folder"
-        print(f"ssmm-pin: interrupted: {why}", file=sys.stderr)
-        return 130
+        return _interrupted(str(exc), interrupt_signal(exc))
+    except SystemError:  # an interrupt raised inside C code (CasADi's, NumPy's) can surface so
+        if stop.signal is None:
+            raise
+        return _interrupted("", stop.signal)
+
+
+def _interrupted(why: str, sig: int) -> int:
+    """Say that the command was interrupted (why, or which signal); returns ``128 + sig``."""
+    print(f"ssmm-pin: interrupted: {why or interrupt_message(sig)}", file=sys.stderr)
+    return 128 + sig

@@ -13,6 +13,7 @@ if TYPE_CHECKING:
 
 from ssmm_pin.errors import EXIT_RUN_FAILED
 
+ARM_HELP = "mount another arm: an example-robot-data name (z1, panda, ur5, ...) or a fixed-base arm URDF"
 GAINS_HELP = "a gains file ([pid] / [adrc] tables, e.g. from `ssmm-pin tune`) over the scenario's (repeatable)"
 
 

@@ -5,29 +5,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import threading
 from pathlib import Path
 
-from ssmm_pin.cli.common import GAINS_HELP, failed_runs, out_folder, scenario_of
+from ssmm_pin.cli.common import ARM_HELP, GAINS_HELP, failed_runs, out_folder, scenario_of
 from ssmm_pin.cli.views import html_for, live_view
-
-
-def stop_at_the_next_step() -> threading.Event:
-    """Ctrl-C and SIGTERM set the returned event, which the running closed loop reads to stop at
-    its next control step (a ``KeyboardInterrupt`` raised inside CasADi's C code can surface as a
-    ``SystemError``); a second Ctrl-C interrupts at once."""
-    import signal
-
-    stop = threading.Event()
-
-    def handler(signum, frame):
-        if stop.is_set() and signum == signal.SIGINT:
-            raise KeyboardInterrupt
-        stop.set()
-
-    signal.signal(signal.SIGINT, handler)
-    signal.signal(signal.SIGTERM, handler)
-    return stop
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -133,7 +114,7 @@ def register_run_and_compare(sub) -> None:
             "--arm",
             default=None,
             metavar="NAME|PATH",
-            help="mount another arm: an example-robot-data name (z1, panda, ur5, ...) or a fixed-base arm URDF",
+            help=ARM_HELP,
         )
         p.set_defaults(func=func)
 

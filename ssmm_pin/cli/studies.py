@@ -8,7 +8,7 @@ import json
 import os
 from pathlib import Path
 
-from ssmm_pin.cli.common import GAINS_HELP, gains_and_sets
+from ssmm_pin.cli.common import ARM_HELP, GAINS_HELP, gains_and_sets
 from ssmm_pin.errors import ScenarioError
 
 
@@ -25,6 +25,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         seed=args.seed,
         duration=args.duration,
         overrides=gains_and_sets(args),
+        arm=args.arm,
     )
     out = Path(args.out) if args.out else Path("runs") / f"sweep-{Path(args.scenario).stem}"
     rows = sweep(spec, out, workers=args.workers, scheduler=args.scheduler, dask_local=args.dask_local)
@@ -44,7 +45,11 @@ def cmd_tune(args: argparse.Namespace) -> int:
     from ssmm_pin.experiments.tuning import TrainingSet, neighbours_markdown, tune, write_tune_folder
 
     training = TrainingSet(
-        scenarios=tuple(args.scenario), n=args.conditions, duration=args.duration, overrides=gains_and_sets(args)
+        scenarios=tuple(args.scenario),
+        n=args.conditions,
+        duration=args.duration,
+        overrides=gains_and_sets(args),
+        arm=args.arm,
     )
     world = training.load()[0].plant.engine
     out = Path(args.out) if args.out else Path("runs") / f"tune-{args.controller}-{world}"
@@ -128,6 +133,7 @@ def register_sweep(sub) -> None:
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="fixed override of every run")
     p.add_argument("--gains", action="append", metavar="FILE", help=GAINS_HELP)
     _add_workers(p, None, "ADDRESS", "an existing Dask scheduler, e.g. tcp://host:8786")
+    p.add_argument("--arm", default=None, metavar="NAME|PATH", help=f"{ARM_HELP} (every run)")
     p.add_argument("--out", default=None)
     p.set_defaults(func=cmd_sweep)
 
@@ -164,6 +170,7 @@ def register_tune(sub) -> None:
     p.add_argument(
         "--gains", action="append", metavar="FILE", help="start from these gains (default: the world's shipped ones)"
     )
+    p.add_argument("--arm", default=None, metavar="NAME|PATH", help=f"{ARM_HELP} (every run)")
     p.add_argument(
         "--out",
         default=None,

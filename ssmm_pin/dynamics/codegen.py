@@ -25,7 +25,6 @@ import os
 import shutil
 import signal
 import subprocess
-import tempfile
 import time
 import warnings
 from pathlib import Path
@@ -44,6 +43,7 @@ from ssmm_pin.dynamics.cache import (
     write_manifest,
 )
 from ssmm_pin.errors import CacheRebuildWarning, CompilationError, CompilerInterrupted
+from ssmm_pin.interrupts import run_process, temporary_directory
 
 #: Compiler flags. -O2 keeps the compile of large expression graphs within a minute.
 CFLAGS = ("-O2", "-fPIC", "-shared", "-march=native")
@@ -57,6 +57,8 @@ FALLBACK_LEVELS = ("-O1", "-O0")
 #: are 4-7 MB since the plan's passivity rows call the step instead of inlining it (z1: -O3 in
 #: 51 s and 0.65 ms per QP today, where its 16 MB source took 115 s at -O1 for 1.28 ms).
 LARGE_SOURCE = 10_000_000
+#: Prefix of a build's temporary folder in the cache, followed by the building process's pid.
+TMP_PREFIX = ".tmp-"
 #: A library built at a fallback level is built again at the intended level this long after its
 #: build [s] (sooner when the compiler changed): the failure may have been a passing one.
 FALLBACK_RETRY_S = 24 * 3600.0
@@ -143,7 +145,8 @@ def _build(functions, name: str, flags: tuple[str, ...], folder: Path, lib: Path
     cc = os.environ.get("CC", "cc")
     if shutil.which(cc) is None:
         raise CompilationError(f"no C compiler '{cc}' on PATH (set $CC) to compile {name}")
-    with tempfile.TemporaryDirectory(dir=folder, prefix=".tmp-") as tmp:
+    with temporary_directory(prefix=f"{TMP_PREFIX}{os.getpid()}-", dir=folder) as tmp_path:
+        tmp = str(tmp_path)
         files = []
         if functions:
             gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
@@ -160,11 +163,7 @@ def _build(functions, name: str, flags: tuple[str, ...], folder: Path, lib: Path
             levels = levels[1:]
         errors = []
         for attempt in levels:
-            proc = subprocess.run(
-                [cc, *attempt, *map(str, files), "-o", str(out), "-lm"],
-                capture_output=True,
-                text=True,
-            )
+            proc = run_process([cc, *attempt, *map(str, files), "-o", str(out), "-lm"])
             if proc.returncode == 0 and out.is_file():
                 break
             if proc.returncode == 0:  # a compiler that reports success must have written the library

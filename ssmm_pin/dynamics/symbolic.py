@@ -18,7 +18,6 @@ from __future__ import annotations
 import hashlib
 import os
 import shutil
-import subprocess
 import sysconfig
 import time
 from dataclasses import dataclass
@@ -31,6 +30,7 @@ import pinocchio as pin
 from ssmm_pin.dynamics.cache import cache_root, enforce_limit, entry_lock, log_build, touch
 from ssmm_pin.errors import SymbolicBackendError
 from ssmm_pin.files import atomic_folder
+from ssmm_pin.interrupts import run_process
 
 if TYPE_CHECKING:
     from ssmm_pin.model.robot import Robot
@@ -64,7 +64,11 @@ def _has_pinocchio_casadi() -> bool:
 
 
 def symgen_executable() -> Path | None:
-    """Path of the compiled generator, or None when it is not installed."""
+    """Path of the compiled generator (``$SSMM_PIN_SYMGEN``, else the one installed beside this
+    Python, else ``ssmm-symgen`` on ``PATH``), or None when it is not installed."""
+    chosen = os.environ.get("SSMM_PIN_SYMGEN")
+    if chosen:
+        return Path(chosen)
     candidate = Path(sysconfig.get_path("scripts")) / "ssmm-symgen"
     if candidate.is_file():
         return candidate
@@ -101,9 +105,7 @@ def _generate_with_symgen(model: pin.Model, out_dir: Path, flags: tuple[str, ...
         )
     model_txt = out_dir / "model.txt"
     model.saveToText(str(model_txt))
-    proc = subprocess.run(
-        [str(exe), *flags, str(model_txt), str(out_dir)], capture_output=True, text=True, env=_runtime_env()
-    )
+    proc = run_process([str(exe), *flags, str(model_txt), str(out_dir)], env=_runtime_env())
     if proc.returncode != 0:
         raise SymbolicBackendError(
             f"{exe} failed (exit {proc.returncode}) on the model text {model_txt}: {proc.stderr.strip()}"

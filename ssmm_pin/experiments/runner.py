@@ -11,6 +11,7 @@ stops there, its folder holds the steps until then, and :func:`run` issues a
 
 from __future__ import annotations
 
+import signal
 import threading
 import time
 import warnings
@@ -22,7 +23,7 @@ import numpy as np
 
 from ssmm_pin.angles import wrap_angle
 from ssmm_pin.control.base import zero_non_finite
-from ssmm_pin.errors import RunAborted, RunFailedWarning, ScenarioError, SimulationError, SsmmError
+from ssmm_pin.errors import Interrupted, RunAborted, RunFailedWarning, ScenarioError, SimulationError, SsmmError
 from ssmm_pin.experiments.metrics import compute_metrics
 from ssmm_pin.experiments.result import TIMESERIES_DOC, Result
 from ssmm_pin.plant import Plant
@@ -124,10 +125,11 @@ def run(
             than this from the reference [m] (a diverging loop, e.g. while tuning; default: never).
         observer: called as ``observer(t, q, base_pose)`` at each control instant, e.g. a
             :class:`~ssmm_pin.viz.meshcat.LiveScene`'s (it should return quickly).
-        stop: when set (e.g. by a Ctrl-C handler: it is signal-handler safe), the run stops at its
-            next control step with ``KeyboardInterrupt`` and clears it. A signal that raises
-            inside CasADi's or NumPy's C code can surface as a ``SystemError`` instead, so the CLI's
-            handler only sets this.
+        stop: when set (e.g. by a signal handler: it is signal-handler safe), the run stops at
+            its next control step with :class:`~ssmm_pin.errors.Interrupted` (of the event's
+            ``signal``, SIGINT by default) and clears it. The CLI's handler also raises at once
+            (:func:`ssmm_pin.interrupts.handle_signals`); the event stops the loop as well when
+            that exception is lost inside CasADi's or NumPy's C code.
     """
     from threadpoolctl import threadpool_limits
 
@@ -312,7 +314,10 @@ class _ClosedLoop:
         """Stop (``KeyboardInterrupt``) when :attr:`stop` is set, and clear it."""
         if self.stop is not None and self.stop.is_set():
             self.stop.clear()
-            raise KeyboardInterrupt(f"{self._name} stopped at t = {meas.t:.2f} s; no run folder written")
+            raise Interrupted(
+                f"{self._name} stopped at t = {meas.t:.2f} s; no run folder written",
+                getattr(self.stop, "signal", None) or signal.SIGINT,
+            )
 
     def _check_abort(self, meas, x: float, y: float) -> None:
         """:class:`~ssmm_pin.errors.RunAborted` when the base is beyond :attr:`abort_error`."""

@@ -12,10 +12,14 @@ import signal
 import threading
 import time
 
+from ssmm_pin.interrupts import clean_up, exit_at_signal
+
 #: prctl(2) option: the signal the kernel sends this process when its parent dies.
 PR_SET_PDEATHSIG = 1
 #: How often a pool worker's watchdog checks that the sweep's main process lives [s].
 WATCHDOG_PERIOD = 1.0
+#: How long the workers of a stopped pool have, together, to end after SIGTERM before SIGKILL [s].
+TERMINATE_WAIT = 1.0
 
 
 def main_thread() -> bool:
@@ -23,31 +27,31 @@ def main_thread() -> bool:
     return threading.current_thread() is threading.main_thread()
 
 
-def raise_interrupt(*_) -> None:
-    """A signal handler that raises :class:`KeyboardInterrupt`."""
-    raise KeyboardInterrupt
-
-
 def worker_signals() -> None:
     """Worker start-up: Ctrl-C to the process group is the main process's to handle (it stops
     the workers); a worker that took it would die mid-run with a traceback of its own, and a Dask
-    nanny would start it again. SIGTERM ends a worker (a forked one inherits the main process's
-    handler, which would only interrupt the run in hand)."""
+    nanny would start it again. SIGTERM ends a worker at once, after it has killed the programs
+    it runs (a compiler building the run's controller) and removed their partial outputs
+    (:func:`ssmm_pin.interrupts.exit_at_signal`). A forked worker inherits the main process's
+    handler, which would only interrupt the run in hand, and a pool worker would then take the
+    next one."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, exit_at_signal)
 
 
 def die_with_parent(parent: int) -> None:
     """End this worker when the process ``parent`` dies, even by SIGKILL: the kernel's parent-death
-    signal (Linux ``prctl``), and a watchdog thread on the parent's pid (other systems, and a
-    parent that died before the ``prctl``)."""
+    signal (Linux ``prctl``; SIGTERM, whose handler kills the worker's compiler too), and a
+    watchdog thread on the parent's pid (other systems, a parent that died before the ``prctl``,
+    and a main thread that cannot take the signal's handler soon)."""
     with contextlib.suppress(OSError, AttributeError):
-        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL))
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM))
 
     def watch():
         while os.getppid() == parent:
             time.sleep(WATCHDOG_PERIOD)
-        os._exit(1)  # reparented: the main process is gone
+        clean_up()  # reparented: the main process is gone
+        os._exit(1)
 
     threading.Thread(target=watch, name="ssmm-pin-parent-watchdog", daemon=True).start()
 
@@ -74,8 +78,10 @@ def stop_pool(pool) -> None:
     procs = list((getattr(pool, "_processes", None) or {}).values())  # no public API before Python 3.14
     for proc in procs:
         proc.terminate()
+    deadline = time.monotonic() + TERMINATE_WAIT
     for proc in procs:
-        proc.join(timeout=1.0)
+        proc.join(timeout=max(0.0, deadline - time.monotonic()))
+    for proc in procs:
         if proc.is_alive():
             proc.kill()
     pool.shutdown(wait=False, cancel_futures=True)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import functools
+import os
 import re
 import tempfile
 from dataclasses import dataclass
@@ -401,7 +402,12 @@ def compose_urdf(
     robot.name = f"ssmm_{Path(str(arm)).stem}"
     out_path = Path(out_path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkstemp(suffix=".urdf", dir=out_path.parent)[1])
-    yourdfpy.URDF(robot=robot, build_scene_graph=False, load_meshes=False).write_xml_file(str(tmp))
-    tmp.replace(out_path)
+    fd, name = tempfile.mkstemp(prefix=f".{out_path.name}-", suffix=".tmp", dir=out_path.parent)
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        yourdfpy.URDF(robot=robot, build_scene_graph=False, load_meshes=False).write_xml_file(str(tmp))
+        tmp.replace(out_path)
+    finally:  # an interrupt or an error leaves no partial file
+        tmp.unlink(missing_ok=True)
     return out_path

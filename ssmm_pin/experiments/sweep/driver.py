@@ -5,16 +5,16 @@ from __future__ import annotations
 
 import json
 import shutil
-import signal
 from pathlib import Path
 
+from ssmm_pin.errors import Interrupted
 from ssmm_pin.experiments.sweep.backends import run_dask, run_pool
 from ssmm_pin.experiments.sweep.plots import figures
 from ssmm_pin.experiments.sweep.points import ATTEMPTS_DIR, tracked_run_point
 from ssmm_pin.experiments.sweep.spec import SweepSpec
 from ssmm_pin.experiments.sweep.table import read_table, reliability_summary, write_table
-from ssmm_pin.experiments.workers import main_thread, raise_interrupt
 from ssmm_pin.files import write_text_atomic
+from ssmm_pin.interrupts import interrupt_signal, raising_signals
 
 
 def _run_all(spec: SweepSpec, todo: list[dict], finished, workers: int, scheduler, dask_local, attempts: str) -> None:
@@ -55,11 +55,15 @@ def sweep(
         max_runs: stop after this many new runs (for tests of interruption; None: all).
 
     Raises:
-        KeyboardInterrupt: on Ctrl-C or SIGTERM, after the workers are stopped; its message says
-            how many runs ``results.csv`` holds and how to resume.
+        Interrupted: on Ctrl-C or SIGTERM (its ``signal``), after the workers are stopped; its
+            message says how many runs ``results.csv`` holds and how to resume.
     """
     from tqdm import tqdm
 
+    from ssmm_pin.model import load_robot
+
+    if spec.arm is not None:  # a bad arm is an error before any run; its URDF is composed once, here
+        load_robot(arm=spec.arm)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     table = out / "results.csv"
@@ -78,20 +82,18 @@ def sweep(
 
     # Ctrl-C (SIGINT to the process group or to this process) and SIGTERM stop the sweep: the
     # pending runs are cancelled and the workers stopped, results.csv keeps every finished run.
-    previous = signal.signal(signal.SIGTERM, raise_interrupt) if main_thread() else None
     attempts = str(out / ATTEMPTS_DIR)
     shutil.rmtree(attempts, ignore_errors=True)  # every run to do starts with no attempt
     try:
-        _run_all(spec, todo, finished, workers, scheduler, dask_local, attempts)
-    except KeyboardInterrupt:
+        with raising_signals():
+            _run_all(spec, todo, finished, workers, scheduler, dask_local, attempts)
+    except KeyboardInterrupt as exc:
         bar.close()
-        raise KeyboardInterrupt(
+        raise Interrupted(
             f"sweep stopped: {len(rows)} of {len(done) + len(todo)} runs are in {table}; "
-            "run the same command again to resume (finished runs are not redone)"
+            "run the same command again to resume (finished runs are not redone)",
+            interrupt_signal(exc),
         ) from None
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
     bar.close()
     shutil.rmtree(attempts, ignore_errors=True)
     return _write_outputs(spec, out, table, keys)

@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
 from pathlib import Path
 
 from ssmm_pin.experiments.sweep.spec import SweepSpec
 from ssmm_pin.experiments.sweep.table import METRIC_COLUMNS
+from ssmm_pin.interrupts import temporary_directory
 
 #: Starts of a run whose worker died before it is recorded as an error (one retry).
 MAX_ATTEMPTS = 2
@@ -31,9 +31,9 @@ def run_point(spec: SweepSpec, point: dict) -> dict:
         scen = load_scenario(spec.scenario, sets)
         if spec.duration:
             scen = scen.with_duration(spec.duration)
-        robot = load_robot()
-        with tempfile.TemporaryDirectory() as tmp:
-            model = controller_robot(scen, robot, Path(tmp))
+        robot = load_robot(arm=spec.arm)
+        with temporary_directory(prefix="ssmm-sweep-") as tmp:
+            model = controller_robot(scen, robot, tmp)
             ctrl = scenario_controller(scen, point["controller"], model)
             metrics = run(scen, ctrl, robot, progress=False).metrics
         row.update({k: metrics[k] for k in METRIC_COLUMNS}, status=metrics["status"], error=metrics["status_reason"])

@@ -44,6 +44,8 @@ class SweepSpec:
         seed: seed of the random draws.
         duration: run length [s] (None: the scenario's).
         overrides: fixed ``KEY=VALUE`` overrides applied to every run.
+        arm: the arm every run mounts (a name or URDF path, as ``load_robot(arm=...)``; None:
+            the paper's 3R arm).
     """
 
     scenario: str
@@ -53,6 +55,7 @@ class SweepSpec:
     seed: int = 0
     duration: float | None = None
     overrides: tuple[str, ...] = ()
+    arm: str | None = None
 
     def _combinations(self, keys: list[str]) -> list[tuple[float, ...]]:
         """The varied values of each point, per controller: the grid, or the random draws."""
@@ -70,7 +73,10 @@ class SweepSpec:
         for ctrl in self.controllers:
             for combo in combos:
                 values = dict(zip(keys, combo))
-                ident = json.dumps([ctrl, values, self.scenario, self.duration, list(self.overrides)], sort_keys=True)
+                ident_parts = [ctrl, values, self.scenario, self.duration, list(self.overrides)]
+                if self.arm is not None:  # the paper's arm keeps the run ids it always had
+                    ident_parts.append(self.arm)
+                ident = json.dumps(ident_parts, sort_keys=True)
                 pts.append(
                     {"run_id": hashlib.sha256(ident.encode()).hexdigest()[:12], "controller": ctrl, "values": values}
                 )
@@ -86,4 +92,5 @@ class SweepSpec:
             "seed": self.seed,
             "duration": self.duration,
             "overrides": list(self.overrides),
+            "arm": self.arm,
         }

@@ -98,7 +98,13 @@ class Evaluator:
                 todo.append((k, p))
         conditions = self.training.conditions()
         tasks = [
-            (self.controller, name, (*sets, *params_overrides(self.controller, p)), self.training.duration)
+            (
+                self.controller,
+                name,
+                (*sets, *params_overrides(self.controller, p)),
+                self.training.duration,
+                self.training.arm,
+            )
             for _, p in todo
             for name, sets in conditions
         ]

@@ -5,14 +5,13 @@
 from __future__ import annotations
 
 import math
-import tempfile
 import warnings
-from pathlib import Path
 
 import numpy as np
 
 from ssmm_pin.errors import RunAborted, RunFailedWarning
 from ssmm_pin.experiments.tuning.knobs import EVALUATED_BY
+from ssmm_pin.interrupts import temporary_directory
 
 #: Group -> the per-condition metric its knobs minimise (aggregated by :func:`aggregate`).
 GROUP_OBJECTIVE = {"base": "J_b", "arm": "J_a"}
@@ -53,7 +52,8 @@ _HOLDING: dict = {}
 
 
 def run_condition(task: tuple) -> dict[str, float]:
-    """One closed-loop run of the tuner: ``(controller, scenario, overrides, duration)``; its
+    """One closed-loop run of the tuner: ``(controller, scenario, overrides, duration[, arm])``
+    (``arm``: as ``load_robot(arm=...)``, default the paper's); its
     :data:`KEPT_METRICS`, or :data:`FAILED_OBJECTIVE` for a run that diverged (its base left the
     reference by :data:`ABORT_ERROR`) or failed (its ``status``: the solver failed too often, or
     the world went unstable). A bad scenario or a bug raises."""
@@ -65,14 +65,15 @@ def run_condition(task: tuple) -> dict[str, float]:
     from ssmm_pin.experiments.scenario import load_scenario
     from ssmm_pin.model import load_robot
 
-    controller, name, overrides, duration = task
+    controller, name, overrides, duration, *rest = task
+    arm = rest[0] if rest else None
     scen = load_scenario(name, list(overrides)).with_duration(duration)
-    if None not in _ROBOTS:
-        _ROBOTS[None] = load_robot()
-    robot = _ROBOTS[None]
+    if arm not in _ROBOTS:
+        _ROBOTS[arm] = load_robot(arm=arm)
+    robot = _ROBOTS[arm]
     failed = dict.fromkeys(KEPT_METRICS, FAILED_OBJECTIVE)
-    with tempfile.TemporaryDirectory() as tmp:
-        model = controller_robot(scen, robot, Path(tmp))
+    with temporary_directory(prefix="ssmm-tune-") as tmp:
+        model = controller_robot(scen, robot, tmp)
         ctrl = scenario_controller(scen, EVALUATED_BY[controller], model)
         try:
             with warnings.catch_warnings():

@@ -74,6 +74,10 @@ def tune(
     knobs_all = tunable(controller)
     if budget < 1 or n_init < 0 or workers < 1:
         raise ScenarioError(f"tune: need budget >= 1, n_init >= 0, workers >= 1 (got {budget}, {n_init}, {workers})")
+    if training.arm is not None:  # a bad arm is an error before any run; its URDF is composed once, here
+        from ssmm_pin.model import load_robot
+
+        load_robot(arm=training.arm)
     first = training.load()[0]
     start = getattr(first, controller) if start is None else start
     settings = _settings(controller, training, first.plant.engine, budget, seed, n_init, start)
@@ -90,9 +94,12 @@ def tune(
                 controller, params, knobs, group, evaluator, stop_at, seed + gi, n_init
             )
             checks += near
+    except BaseException:  # an interrupt (or an error) stops the workers at once: no run is waited for
+        executor.stop()
+        raise
     finally:
         evaluator.close()
-        executor.close()
+    executor.close()
     settings = {
         **settings,
         "evaluations": evaluator.used,

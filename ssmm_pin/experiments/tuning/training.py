@@ -11,7 +11,8 @@ from ssmm_pin.errors import ScenarioError
 class TrainingSet:
     """The conditions a tune runs on: ``n`` seeds of ``split`` from its ``start``-th, on the path
     kinds of ``scenarios`` in turn, each ``duration`` [s] long, with the ``overrides`` (e.g.
-    ``plant.engine=mujoco``) on every run."""
+    ``plant.engine=mujoco``) on every run, on the robot with ``arm`` (a name or URDF path as
+    ``load_robot(arm=...)`` takes; None: the paper's 3R arm)."""
 
     scenarios: tuple[str, ...] = ("circle-disturbance", "lemniscate-disturbance", "square-mismatch")
     n: int = 12
@@ -19,6 +20,7 @@ class TrainingSet:
     split: str = "training"
     start: int = 0
     overrides: tuple[str, ...] = ()
+    arm: str | None = None
 
     def __post_init__(self):
         from ssmm_pin.experiments.conditions import seeds

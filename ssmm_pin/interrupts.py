@@ -1,0 +1,160 @@
+"""SIGINT and SIGTERM stop the work at once, whatever stage it is in, and leave nothing behind.
+
+- :func:`handle_signals` (the CLI's first step): each signal raises
+  :class:`~ssmm_pin.errors.Interrupted` in the main thread, wherever it is (loading a URDF,
+  waiting for the C compiler, in a closed loop, saving), as Ctrl-C's ``KeyboardInterrupt``
+  does, and sets the returned :class:`StopRequest`, which a closed loop also reads at each
+  control step (an exception raised inside CasADi's C code can surface as a ``SystemError``;
+  the loop then still stops). The ``finally`` blocks and context managers on the way out
+  remove what the work had half written (temporary folders, a compiler's output).
+- :func:`run_process`: a program (the C compiler, ``ssmm-symgen``) in a process group of its own,
+  so that its whole group (gcc's ``cc1``, ``as`` and ``ld`` too) is killed when the waiting
+  thread is interrupted; a Ctrl-C in the terminal then reaches this process only.
+- :func:`exit_at_signal` (the SIGTERM of a sweep's or a tune's worker): kill the process groups
+  :func:`run_process` has running, remove the paths registered with :func:`removed_at_exit`,
+  and end the process with ``128 + signal`` at once. A pool worker that raised instead would
+  return the interrupt as its run's result and take the next run; a Dask worker runs its task
+  in another thread than the one a signal interrupts.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import signal
+import subprocess
+import tempfile
+import threading
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+from ssmm_pin.errors import Interrupted
+
+#: The signals that stop the work: Ctrl-C, and a supervisor's (or ``timeout``'s) request.
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+#: Process groups of running :func:`run_process` programs (their leaders' pids).
+_GROUPS: set[int] = set()
+#: Paths removed by :func:`exit_at_signal` (temporary outputs of the work in hand).
+_TEMPORARIES: set[Path] = set()
+
+
+class StopRequest(threading.Event):
+    """An event set by :func:`handle_signals`'s handler; ``signal`` is the last signal's number
+    (None: none came)."""
+
+    signal: int | None = None
+
+
+def interrupt_message(signum: int) -> str:
+    """What an interrupt by ``signum`` did (the CLI's message)."""
+    return f"{signal.Signals(signum).name}: stopped; an unfinished run leaves no folder and no partial cache entry"
+
+
+def handle_signals(stop: StopRequest | None = None) -> StopRequest:
+    """Install the handlers of :data:`SIGNALS` (main thread only): each signal sets ``stop``
+    (returned; a new one by default), records its number there and raises
+    :class:`~ssmm_pin.errors.Interrupted` (``exit_status`` 130 for SIGINT, 143 for SIGTERM)."""
+    stop = StopRequest() if stop is None else stop
+
+    def handler(signum, frame):
+        stop.signal = signum
+        stop.set()
+        raise Interrupted(interrupt_message(signum), signum)
+
+    handler.ssmm_pin = True  # type: ignore[attr-defined]  # marks ours (see raising_signals)
+    for sig in SIGNALS:
+        signal.signal(sig, handler)
+    return stop
+
+
+@contextlib.contextmanager
+def raising_signals() -> Iterator[None]:
+    """Within: SIGINT and SIGTERM raise :class:`~ssmm_pin.errors.Interrupted` (the handlers of
+    :func:`handle_signals`, unless they are installed already); the previous handlers come back
+    after. Outside the main thread (where handlers cannot be set) it does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {sig: signal.getsignal(sig) for sig in SIGNALS}
+    if not all(getattr(h, "ssmm_pin", False) for h in previous.values()):
+        handle_signals()
+    try:
+        yield
+    finally:
+        for sig, h in previous.items():
+            signal.signal(sig, h)
+
+
+def interrupt_signal(exc: BaseException) -> int:
+    """The signal an interrupt came from: ``exc.signal`` for :class:`Interrupted`, else SIGINT
+    (a plain ``KeyboardInterrupt`` is Ctrl-C's)."""
+    return int(getattr(exc, "signal", signal.SIGINT))
+
+
+def _kill_group(pgid: int) -> None:
+    with contextlib.suppress(ProcessLookupError, PermissionError):
+        os.killpg(pgid, signal.SIGKILL)
+
+
+def run_process(args: Sequence[str], env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+    """Run ``args`` to its end (its output captured as text) in a process group of its own;
+    an exception in the waiting thread (:class:`~ssmm_pin.errors.Interrupted`) kills the whole
+    group, reaps it and is raised on."""
+    proc = subprocess.Popen(
+        list(args),
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        process_group=0,
+    )
+    _GROUPS.add(proc.pid)
+    try:
+        out, err = proc.communicate()
+    except BaseException:
+        _kill_group(proc.pid)
+        proc.wait()
+        raise
+    finally:
+        _GROUPS.discard(proc.pid)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+
+
+@contextlib.contextmanager
+def removed_at_exit(path: str | Path) -> Iterator[Path]:
+    """Within: :func:`exit_at_signal` removes ``path`` (a temporary output) before it exits."""
+    path = Path(path)
+    _TEMPORARIES.add(path)
+    try:
+        yield path
+    finally:
+        _TEMPORARIES.discard(path)
+
+
+@contextlib.contextmanager
+def temporary_directory(prefix: str = "ssmm-", dir: str | Path | None = None) -> Iterator[Path]:
+    """A temporary folder, removed at the end, on an exception and by :func:`exit_at_signal`."""
+    with tempfile.TemporaryDirectory(prefix=prefix, dir=dir) as tmp, removed_at_exit(tmp) as path:
+        yield path
+
+
+def clean_up() -> None:
+    """Kill the running programs' process groups and remove the registered temporary paths."""
+    for pgid in list(_GROUPS):
+        _kill_group(pgid)
+    for path in list(_TEMPORARIES):
+        if path.is_dir():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            with contextlib.suppress(OSError):
+                path.unlink()
+
+
+def exit_at_signal(signum: int, frame=None) -> None:
+    """A worker's signal handler: :func:`clean_up`, then end the process with ``128 + signum``
+    (at once: no ``finally`` block, no ``atexit`` handler runs)."""
+    clean_up()
+    os._exit(128 + signum)
