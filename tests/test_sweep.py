@@ -12,6 +12,20 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from proctools import (
+    STOP_WITHIN,
+    alive,
+    built_once,
+    children,
+    cli,
+    descends_from,
+    recorded_pids,
+    run_cli,
+    slow_compiler,
+    start,
+    stop,
+    wait_for,
+)
 
 from ssmm_pin.cli import main
 from ssmm_pin.experiments.sweep import TIMING_COLUMNS, SweepSpec, read_table, reliability_summary, sweep
@@ -152,93 +166,61 @@ def _rows(path) -> int:
     return len(read_table(path)) if path.is_file() else 0
 
 
-#: What a sweep promises on Ctrl-C or SIGTERM: the main process and every worker gone within [s].
-STOP_WITHIN = 5.0
-
-
 @pytest.mark.parametrize(
-    ("backend", "how"),
+    ("backend", "sig", "group"),
     [
-        ("pool", "SIGINT to the group"),
-        ("pool", "SIGINT to the main process"),
-        ("pool", "SIGTERM"),
-        ("dask", "SIGINT to the group"),
+        ("pool", signal.SIGINT, True),  # Ctrl-C in the terminal
+        ("pool", signal.SIGINT, False),
+        ("pool", signal.SIGTERM, False),  # a supervisor, `timeout`
+        ("dask", signal.SIGINT, True),
     ],
+    ids=["pool-ctrl-c", "pool-sigint-to-main", "pool-sigterm", "dask-ctrl-c"],
 )
 @pytest.mark.slow
-def test_a_signal_stops_the_sweep_and_its_workers_within_5_s(tmp_path, backend, how):
+def test_a_signal_stops_the_sweep_and_its_workers_within_2_s(tmp_path, backend, sig, group):
     out = tmp_path / "sweep"
-    args = [sys.executable, "-m", "ssmm_pin.cli", *LONG, "--out", str(out)] + (
-        ["--dask-local"] if backend == "dask" else []
-    )
-    log = tmp_path / "output.txt"  # a file, not a pipe: the sweep can never block on writing its output
-    with log.open("w") as fh:
-        proc = subprocess.Popen(args, stdout=fh, stderr=subprocess.STDOUT, text=True, start_new_session=True)
-    try:
-        deadline = time.monotonic() + 120
-        while _rows(out / "results.csv") < 2 and time.monotonic() < deadline and proc.poll() is None:
-            time.sleep(0.1)
-        assert proc.poll() is None and _rows(out / "results.csv") >= 2, "the sweep did not start"
-        children = _children(proc.pid)
-        before = _rows(out / "results.csv")
-        deadline = time.monotonic() + STOP_WITHIN
-        if how == "SIGINT to the group":
-            os.killpg(proc.pid, signal.SIGINT)
-        elif how == "SIGINT to the main process":
-            proc.send_signal(signal.SIGINT)
-        else:
-            proc.send_signal(signal.SIGTERM)
-        while (proc.poll() is None or any(_alive(p) for p in children)) and time.monotonic() < deadline:
-            time.sleep(0.05)
-        running = ["main"] * (proc.poll() is None) + [p for p in children if _alive(p)]
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=30)
+    log = tmp_path / "output.txt"
+    proc = start(cli(*LONG, "--out", str(out), *(["--dask-local"] if backend == "dask" else [])), log)
+    wait_for(proc, lambda: _rows(out / "results.csv") >= 2, log, "its second finished run")
+    before = _rows(out / "results.csv")
+    running = stop(proc, sig, group=group)
     out_text = log.read_text()
-    assert not running, f"{how}: still running {STOP_WITHIN} s after the signal: {running}\n{out_text}"
-    assert proc.returncode == 130, out_text
+    assert not running, f"still running {STOP_WITHIN} s after the signal: {running}\n{out_text}"
+    assert proc.returncode == 128 + sig, out_text
     assert "run the same command again to resume" in out_text
     assert "Traceback" not in out_text, out_text  # the workers leave Ctrl-C to the main process
     rows = read_table(out / "results.csv")  # complete rows only, every one finished
     assert before <= len(rows) < 40 and all(r["status"] == "ok" for r in rows)  # stopped, not completed
 
 
-def _parent(pid: int) -> int | None:
-    """The parent process of ``pid`` (from /proc; None when it is gone)."""
-    try:
-        return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
-    except (OSError, IndexError, ValueError):
-        return None
+@pytest.mark.slow
+def test_a_signal_stops_the_workers_compilers_and_leaves_no_partial_library(tmp_path, monkeypatch):
+    """On a cold cache each worker compiles its controller: a signal then kills the compilers
+    (the gcc driver and its cc1) with the workers and leaves only the entries' locks."""
+    monkeypatch.setenv("SSMM_PIN_CACHE", str(tmp_path / "cache"))
+    pids = tmp_path / "compiler.pids"
+    monkeypatch.setenv("CC", slow_compiler(tmp_path, pids))
+    out, log = tmp_path / "sweep", tmp_path / "output.txt"
+    proc = start(cli(*LONG[:3], "nmpc", *LONG[4:], "--out", str(out)), log)
+    wait_for(proc, lambda: len(recorded_pids(pids)) >= 2, log, "a worker's compile")  # the driver and its cc1
+    running = stop(proc, signal.SIGINT, also=recorded_pids(pids), group=False)
+    assert not running, f"still running {STOP_WITHIN} s after the signal: {running}\n{log.read_text()}"
+    assert proc.returncode == 130 and "Traceback" not in log.read_text()
+    left = sorted(p.name for p in (tmp_path / "cache" / "codegen").iterdir())
+    assert left and all(n.endswith(".lock") for n in left), left  # no partial library, no temporary folder
 
 
-def _descends_from(pid: int, ancestor: int) -> bool:
-    """Whether process ``pid`` is a descendant of ``ancestor``."""
-    while pid not in (None, 0, 1):
-        pid = _parent(pid)
-        if pid == ancestor:
-            return True
-    return False
-
-
-def _children(pid: int) -> list[int]:
-    """Every descendant process of ``pid`` (one pass over /proc)."""
-    parents = {int(d.name): _parent(int(d.name)) for d in Path("/proc").glob("[0-9]*")}
-    kids, frontier = [], [pid]
-    while frontier:
-        parent = frontier.pop()
-        found = [child for child, p in parents.items() if p == parent]
-        kids += found
-        frontier += found
-    return kids
-
-
-def _alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except OSError:
-        return False
-    return state != "Z"
+@pytest.mark.slow
+def test_cli_sweep_on_another_arm_builds_its_code_once_on_a_cold_cache(tmp_path, monkeypatch):
+    """``sweep --arm``: the two workers want the arm's functions and world at once; one builds
+    each entry, the other waits for it (the cache's lock) and loads it."""
+    cache, out = tmp_path / "cache", tmp_path / "sweep"
+    monkeypatch.setenv("SSMM_PIN_CACHE", str(cache))
+    args = ["--controller", "pid", "--vary", "disturbance.angular_amplitude=0:0.2:2", "--duration", "0.5"]
+    run_cli("sweep", "circle-disturbance", *args, "--arm", "so100", "--workers", "2", "--out", str(out))
+    assert [r["status"] for r in read_table(out / "results.csv")] == ["ok", "ok"]
+    assert json.loads((out / "sweep.json").read_text())["arm"] == "so100"
+    built_once(cache, "so100")
 
 
 def test_sweep_figures_group_grid_values_and_bin_random_draws():
@@ -301,7 +283,7 @@ def _kill_a_worker_mid_run(out: Path, proc, deadline: float = 120.0) -> tuple[st
     end = time.monotonic() + deadline
     while time.monotonic() < end and proc.poll() is None:
         for run_id, pids in _attempt_pids(out / ".attempts").items():
-            if len(pids) != 1 or not _descends_from(pids[0], proc.pid):
+            if len(pids) != 1 or not descends_from(pids[0], proc.pid):
                 continue
             pid = pids[0]
             os.kill(pid, signal.SIGSTOP)
@@ -417,14 +399,14 @@ def test_killing_the_main_process_takes_its_pool_workers_within_5_s(tmp_path):
         deadline = time.monotonic() + 120
         while _rows(out / "results.csv") < 1 and time.monotonic() < deadline and proc.poll() is None:
             time.sleep(0.1)
-        workers = _children(proc.pid)
+        workers = children(proc.pid)
         assert proc.poll() is None and workers, "the sweep did not start"
         proc.kill()
         proc.wait(timeout=10)
         deadline = time.monotonic() + 5.0
-        while any(_alive(p) for p in workers) and time.monotonic() < deadline:
+        while any(alive(p) for p in workers) and time.monotonic() < deadline:
             time.sleep(0.1)
-        assert not [p for p in workers if _alive(p)], "pool workers outlived the main process"
+        assert not [p for p in workers if alive(p)], "pool workers outlived the main process"
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)

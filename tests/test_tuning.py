@@ -3,9 +3,12 @@ conditions, the tuning procedure (objective, resume), the world's shipped gains,
 that holds the reference."""
 
 import dataclasses
+import json
+import signal
 
 import numpy as np
 import pytest
+from proctools import STOP_WITHIN, built_once, cli, run_cli, start, stop, wait_for
 
 from ssmm_pin.control import AdrcParams, PidController, PidGains, RobustNmpcController
 from ssmm_pin.errors import ControllerError, RunAborted, ScenarioError
@@ -331,3 +334,37 @@ def test_held_out_summary_counts_wins_over_each_controller():
     assert s["rnmpc_beats_pid"] == {"wins": 1, "of": 3, "share": 1 / 3}  # a diverged R-NMPC loses
     assert s["rnmpc_beats_nmpc"]["wins"] == 2  # a diverged NMPC loses
     assert s["controllers"]["nmpc"]["not_finished"] == 1 and s["controllers"]["pid"]["worst_C_zeta_b"] == 3.0
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.slow
+def test_a_signal_stops_the_tune_and_its_workers_within_2_s(tmp_path, sig):
+    out, log = tmp_path / "tune", tmp_path / "output.txt"
+    args = ["--controller", "pid", "--conditions", "2", "--duration", "20", "--budget", "30", "--workers", "2"]
+    proc = start(cli("tune", "circle-disturbance", *args, "--out", str(out)), log)
+    wait_for(proc, lambda: len(_history(out)) >= 1, log, "its first evaluation")
+    running = stop(proc, sig)
+    text = log.read_text()
+    assert not running, f"still running {STOP_WITHIN} s after the signal: {running}\n{text}"
+    assert proc.returncode == 128 + sig and "ssmm-pin: interrupted" in text and "Traceback" not in text, text
+    assert 1 <= len(_history(out)) < 30  # stopped, not finished; what was evaluated is kept
+
+
+def _history(out) -> list[dict]:
+    import csv
+
+    path = out / "history.csv"
+    return list(csv.DictReader(path.open())) if path.is_file() else []
+
+
+@pytest.mark.slow
+def test_cli_tune_on_another_arm_builds_its_code_once_on_a_cold_cache(tmp_path, monkeypatch):
+    """``tune --arm``: its workers run the conditions on that arm; on a cold cache one of them
+    builds each entry, the other waits for it (the cache's lock)."""
+    cache, out = tmp_path / "cache", tmp_path / "tune"
+    monkeypatch.setenv("SSMM_PIN_CACHE", str(cache))
+    args = ["--controller", "pid", "--conditions", "2", "--duration", "0.5", "--budget", "1", "--n-init", "0"]
+    run_cli("tune", "circle-disturbance", *args, "--arm", "so100", "--workers", "2", "--out", str(out))
+    assert json.loads((out / "progress.json").read_text())["training"]["arm"] == "so100"
+    assert len(_history(out)) >= 1
+    built_once(cache, "so100")

@@ -21,6 +21,9 @@ from ssmm_pin.experiments.workers import (
     stop_pool,
 )
 
+#: Exit codes of a worker that the pool's SIGTERM ended (or that had ended): by the signal's
+#: default action, or by its handler (:func:`ssmm_pin.interrupts.exit_at_signal`: 128 + signal).
+STOPPED_WITH_THE_POOL = (None, 0, -signal.SIGTERM, 128 + signal.SIGTERM)
 #: Called with each finished run's row.
 Finished = Callable[[dict], None]
 
@@ -64,7 +67,7 @@ def run_pool(spec: SweepSpec, todo: list[dict], finished: Finished, workers: int
     pending, deaths = list(todo), dict.fromkeys((p["run_id"] for p in todo), 0)
     while pending:
         lost, procs = _pool_round(spec, pending, finished, workers, attempts)
-        died = {pid for pid, proc in procs.items() if proc.exitcode not in (None, 0, -signal.SIGTERM)}
+        died = {pid for pid, proc in procs.items() if proc.exitcode not in STOPPED_WITH_THE_POOL}
         pending = []
         for p in lost:
             starts = attempts_of(attempts, p["run_id"])

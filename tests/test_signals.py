@@ -1,0 +1,118 @@
+"""SIGINT and SIGTERM stop ``ssmm-pin run`` within 2 s in every stage (set-up, symbolic
+generation, CasADi's code generation, the C compiler, the simulation, the save), with exit 130
+or 143, and leave no run folder, no partial cache entry and no program running.
+
+Each test starts the command in its own session, polls (against a generous deadline) until it is
+in the stage, sends the signal (SIGINT to the process group, as Ctrl-C in a terminal; SIGTERM to
+the process, as a supervisor or ``timeout``), and polls until the process, its descendants and
+the programs it started are gone. A stage that is too short to catch is made long: a compiler or
+generator that never finishes (``$CC``, ``$SSMM_PIN_SYMGEN``), or the stage's own work repeated
+without end (``prelude``).
+"""
+
+import signal
+from pathlib import Path
+
+import pytest
+from proctools import STOP_WITHIN, cli, recorded_pids, slow_compiler, slow_generator, start, stop, wait_for
+
+RUN = ("run", "circle-disturbance", "--controller", "pid")
+
+#: Repeats the stage's own work without end once it is reached, after touching the file MARK.
+_REPEATED = """
+import pathlib
+import {module} as _m
+_once = _m.{name}
+def _forever(*args, **kwargs):
+    pathlib.Path({mark!r}).touch()
+    while True:
+        _once(*args, **kwargs)
+_m.{name} = _forever
+"""
+
+
+def _repeated(module: str, name: str, mark: Path) -> str:
+    return _REPEATED.format(module=module, name=name, mark=str(mark))
+
+
+def _stopped(tmp_path, sig, proc, log, also=()):
+    """The stop's checks: gone within STOP_WITHIN, 128 + signal, said so, no run folder."""
+    running = stop(proc, sig, also=also)
+    text = log.read_text()
+    assert not running, f"still running {STOP_WITHIN} s after {signal.Signals(sig).name}: {running}\n{text}"
+    assert proc.returncode == 128 + sig, text
+    assert "ssmm-pin: interrupted" in text and "Traceback" not in text, text
+    assert not (tmp_path / "out").exists()
+    assert not [p.name for p in tmp_path.glob(".out*")]  # no temporary run folder beside it
+
+
+def _cache_holds_only_locks(cache: Path, part: str) -> None:
+    left = sorted(p.name for p in (cache / part).iterdir() if p.name != "build.log")
+    assert all(n.endswith(".lock") for n in left), left  # no partial entry, no temporary folder
+
+
+@pytest.mark.slow
+def test_a_signal_stops_the_set_up(tmp_path):
+    """In the arm's inverse kinematics (the reference's set-up, before the run's world exists)."""
+    mark = tmp_path / "in-ik"
+    log = tmp_path / "log.txt"
+    prelude = _repeated("ssmm_pin.reference.arm", "solve_ik", mark)
+    proc = start(cli(*RUN, "--out", str(tmp_path / "out"), prelude=prelude), log)
+    wait_for(proc, mark.exists, log, "the inverse kinematics")
+    _stopped(tmp_path, signal.SIGTERM, proc, log)
+
+
+#: A program of a stage, made never to finish: (the cache part it writes, the variable that
+#: chooses it, the fake, where its partial output shows).
+PROGRAMS = {
+    "ssmm-symgen": ("symbolic", "SSMM_PIN_SYMGEN", slow_generator, ".*/aba.casadi"),
+    "the C compiler": ("codegen", "CC", slow_compiler, ".tmp-*/*.so"),
+}
+
+
+@pytest.mark.parametrize(
+    ("program", "sig"),
+    [("ssmm-symgen", signal.SIGINT), ("the C compiler", signal.SIGINT), ("the C compiler", signal.SIGTERM)],
+)
+@pytest.mark.slow
+def test_a_signal_kills_the_stages_program_and_removes_its_partial_output(tmp_path, monkeypatch, program, sig):
+    """The symbolic generation's ``ssmm-symgen``, or the compile's C compiler, and their child
+    (gcc's cc1) killed, their partial output removed: the cache part holds only the lock."""
+    part, variable, fake, partial = PROGRAMS[program]
+    cache, pids, log = tmp_path / "cache", tmp_path / "program.pids", tmp_path / "log.txt"
+    monkeypatch.setenv("SSMM_PIN_CACHE", str(cache))
+    monkeypatch.setenv(variable, fake(tmp_path, pids))
+    proc = start(cli(*RUN, "--out", str(tmp_path / "out")), log)
+    wait_for(proc, lambda: len(recorded_pids(pids)) >= 2, log, program)  # the program and its child run
+    assert list((cache / part).glob(partial))  # its partial output is there
+    _stopped(tmp_path, sig, proc, log, also=recorded_pids(pids))
+    _cache_holds_only_locks(cache, part)
+
+
+@pytest.mark.slow
+def test_a_signal_stops_casadis_code_generation(tmp_path, monkeypatch):
+    cache, mark, log = tmp_path / "cache", tmp_path / "generating", tmp_path / "log.txt"
+    monkeypatch.setenv("SSMM_PIN_CACHE", str(cache))
+    prelude = _repeated("casadi", "CodeGenerator.generate", mark)
+    proc = start(cli(*RUN, "--out", str(tmp_path / "out"), prelude=prelude), log)
+    wait_for(proc, lambda: mark.exists() and list((cache / "codegen").glob(".tmp-*/*.c")), log, "code generation")
+    _stopped(tmp_path, signal.SIGTERM, proc, log)
+    _cache_holds_only_locks(cache, "codegen")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.slow
+def test_a_signal_stops_the_simulation(tmp_path, sig):
+    log = tmp_path / "log.txt"
+    proc = start(cli(*RUN, "--duration", "600", "--out", str(tmp_path / "out")), log)
+    wait_for(proc, lambda: "step/s" in log.read_text(), log, "the closed loop")  # its progress bar
+    _stopped(tmp_path, sig, proc, log)
+
+
+@pytest.mark.slow
+def test_a_signal_stops_the_save_and_leaves_no_half_written_folder(tmp_path):
+    mark, log = tmp_path / "saving", tmp_path / "log.txt"
+    prelude = _repeated("numpy", "savez_compressed", mark)
+    proc = start(cli(*RUN, "--duration", "1", "--out", str(tmp_path / "out"), prelude=prelude), log)
+    wait_for(proc, lambda: mark.exists() and list(tmp_path.glob(".out-*/timeseries.npz")), log, "the save")
+    _stopped(tmp_path, signal.SIGTERM, proc, log)
