@@ -11,14 +11,14 @@ import pytest
 
 from ssmm_pin.cli import main
 from ssmm_pin.dynamics import cache
-from ssmm_pin.dynamics.codegen import compiled
+from ssmm_pin.dynamics.codegen import compiled, compiled_library
 from ssmm_pin.errors import SsmmError
 
 BUILD = textwrap.dedent(
     """
     import sys, time
     import casadi as ca
-    from ssmm_pin.dynamics.codegen import compiled
+    from ssmm_pin.dynamics.codegen import compiled, compiled_library
     x = ca.SX.sym("x", 40)
     y = x
     for k in range(60):  # enough straight-line code for the compiler to take a moment
@@ -187,6 +187,21 @@ def test_a_compiler_killed_by_a_signal_is_an_interrupt_and_caches_nothing(tmp_pa
     with pytest.raises(KeyboardInterrupt, match="killed by SIGINT"):
         compiled([_fn("k", 1.0)], "k")
     assert [p.suffix for p in (tmp_path / "codegen").glob("k-*")] == [".lock"]
+
+
+def test_the_partial_output_of_a_build_killed_outright_is_removed_by_the_next_build(tmp_path, monkeypatch):
+    """A process killed by SIGKILL mid-compile cannot clean up: its temporary folder is removed by
+    the next build of that library (which holds the entry's lock, so no other build owns it)."""
+    monkeypatch.setenv("SSMM_PIN_CACHE", str(tmp_path))
+    lib = compiled_library([_fn("k", 1.0)], "k")
+    lib.unlink()
+    stale = lib.parent / f".tmp-{lib.name}-x1y2z3"
+    stale.mkdir()
+    (stale / "k.so").write_bytes(b"part of a library")
+    other = lib.parent / ".tmp-other.so-a1b2c3"  # another library's build, perhaps running
+    other.mkdir()
+    compiled([_fn("k", 1.0)], "k")
+    assert not stale.exists() and other.is_dir() and lib.is_file()
 
 
 def test_a_compiler_that_reports_success_without_a_library_is_a_named_error(tmp_path, monkeypatch):

@@ -109,10 +109,17 @@ def test_a_signal_stops_the_simulation(tmp_path, sig):
     _stopped(tmp_path, sig, proc, log)
 
 
+@pytest.mark.parametrize(
+    ("module", "name", "sig"),
+    [("numpy", "savez_compressed", signal.SIGTERM), ("ssmm_pin.viz.figures", "tracking_figure", signal.SIGINT)],
+    ids=["time-series", "figure"],
+)
 @pytest.mark.slow
-def test_a_signal_stops_the_save_and_leaves_no_half_written_folder(tmp_path):
+def test_a_signal_stops_the_save_and_leaves_no_half_written_folder(tmp_path, module, name, sig):
+    """In the time series' compression, or in the run's figure (drawn into the folder before it
+    is renamed into place): no run folder at all."""
     mark, log = tmp_path / "saving", tmp_path / "log.txt"
-    prelude = _repeated("numpy", "savez_compressed", mark)
+    prelude = _repeated(module, name, mark)
     proc = start(cli(*RUN, "--duration", "1", "--out", str(tmp_path / "out"), prelude=prelude), log)
     wait_for(proc, lambda: mark.exists() and list(tmp_path.glob(".out-*/timeseries.npz")), log, "the save")
-    _stopped(tmp_path, signal.SIGTERM, proc, log)
+    _stopped(tmp_path, sig, proc, log)

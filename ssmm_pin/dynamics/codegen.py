@@ -57,7 +57,7 @@ FALLBACK_LEVELS = ("-O1", "-O0")
 #: are 4-7 MB since the plan's passivity rows call the step instead of inlining it (z1: -O3 in
 #: 51 s and 0.65 ms per QP today, where its 16 MB source took 115 s at -O1 for 1.28 ms).
 LARGE_SOURCE = 10_000_000
-#: Prefix of a build's temporary folder in the cache, followed by the building process's pid.
+#: Prefix of a build's temporary folder in the cache (``.tmp-<library>-<random>``).
 TMP_PREFIX = ".tmp-"
 #: A library built at a fallback level is built again at the intended level this long after its
 #: build [s] (sooner when the compiler changed): the failure may have been a passing one.
@@ -145,7 +145,7 @@ def _build(functions, name: str, flags: tuple[str, ...], folder: Path, lib: Path
     cc = os.environ.get("CC", "cc")
     if shutil.which(cc) is None:
         raise CompilationError(f"no C compiler '{cc}' on PATH (set $CC) to compile {name}")
-    with temporary_directory(prefix=f"{TMP_PREFIX}{os.getpid()}-", dir=folder) as tmp_path:
+    with temporary_directory(prefix=f"{TMP_PREFIX}{lib.name}-", dir=folder) as tmp_path:
         tmp = str(tmp_path)
         files = []
         if functions:
@@ -244,6 +244,8 @@ def _library(functions, name: str, flags: tuple[str, ...], sources: tuple[str, .
     lib = folder / f"{name}-{_key(functions, flags, sources)}.so"
     with entry_lock(lib):  # a second process building the same library waits, then loads it
         why = unusable(lib) if lib.is_file() else "new"
+        for stale in folder.glob(f"{TMP_PREFIX}{lib.name}-*"):  # of a build killed outright (SIGKILL)
+            shutil.rmtree(stale, ignore_errors=True)  # no other build of it runs: this one holds its lock
         if why:
             if why != "new":
                 warnings.warn(f"cache entry {lib}: {why}; rebuilding it", CacheRebuildWarning, stacklevel=3)

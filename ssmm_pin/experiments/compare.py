@@ -94,11 +94,15 @@ def run_one(
             res.metadata["model_values"] = scenario.model.values()
         if robot.urdf_path.resolve() != default_urdf_path().resolve():
             res.extra_files.append(robot.urdf_path)  # e.g. the composed URDF of another arm
-        folder = res.save(out)
+        title = f"{scenario.name}: {controller_name}"
+        res.save(
+            out,
+            also=(lambda tmp: tracking_figure({controller_name: res}, tmp / "tracking.png", title))
+            if figures
+            else None,
+        )
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    if figures:
-        tracking_figure({controller_name: res}, folder / "tracking.png", f"{scenario.name}: {controller_name}")
     return res
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -56,8 +57,13 @@ class Result:
     def __getitem__(self, key: str) -> np.ndarray:
         return self.series[key]
 
-    def save(self, folder: str | Path) -> Path:
-        """Write the run folder (atomically: temporary folder, then rename). Returns its path."""
+    def save(self, folder: str | Path, also: Callable[[Path], object] | None = None) -> Path:
+        """Write the run folder (atomically: temporary folder, then rename). Returns its path.
+
+        Args:
+            also: called with the temporary folder to write more into it (e.g. the figures),
+                so that an interrupt while it draws leaves no folder without them either.
+        """
         with atomic_folder(folder) as tmp:
             np.savez_compressed(tmp / "timeseries.npz", **self.series)  # type: ignore[arg-type]  # numpy's stub
             (tmp / "metrics.json").write_text(json.dumps(self.metrics, indent=2))
@@ -67,6 +73,8 @@ class Result:
                 shutil.copy(extra, tmp / Path(extra).name)
             for name, text in self.extra_texts.items():
                 (tmp / name).write_text(text)
+            if also is not None:
+                also(tmp)
         return Path(folder)
 
     @classmethod
