@@ -37,7 +37,6 @@ def _sleep_until(exit_after: float | None) -> None:
 
 
 def cmd_view(args: argparse.Namespace) -> int:
-    import signal
     import time
     import tomllib
 
@@ -55,7 +54,6 @@ def cmd_view(args: argparse.Namespace) -> int:
         print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - start:.1f} s")
         return 0
     with ViewServer(run_dir / "meshcat.log") as server:
-        signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
         viewer = RobotViewer(robot, server.zmq_url)
         viewer.add_terrain(terrain, res)
         frames = viewer.animate(res, args.fps)
