@@ -151,9 +151,14 @@ def slow_tool(path: Path, pids: Path, output: str, version: str = "") -> str:
     return str(path)
 
 
+#: The file a :func:`slow_compiler` writes in its ``$TMPDIR``, as gcc's cc1 writes its assembly there.
+ASSEMBLY = "ssmm-test-part.s"
+
+
 def slow_compiler(folder: Path, pids: Path) -> str:
-    """A C compiler (``$CC``) that writes part of its ``-o`` library and never finishes."""
-    return slow_tool(folder / "slowcc", pids, '"$(echo "$@" | sed "s/.* -o \\([^ ]*\\).*/\\1/")"', version="cc")
+    """A C compiler (``$CC``) whose working part writes part of its assembly in ``$TMPDIR``
+    (:data:`ASSEMBLY`) and never finishes."""
+    return slow_tool(folder / "slowcc", pids, f'"${{TMPDIR:-/tmp}}/{ASSEMBLY}"', version="cc")
 
 
 def slow_generator(folder: Path, pids: Path) -> str:

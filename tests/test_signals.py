@@ -14,7 +14,7 @@ import signal
 from pathlib import Path
 
 import pytest
-from proctools import STOP_WITHIN, cli, recorded_pids, slow_compiler, slow_generator, start, stop, wait_for
+from proctools import ASSEMBLY, STOP_WITHIN, cli, recorded_pids, slow_compiler, slow_generator, start, stop, wait_for
 
 RUN = ("run", "circle-disturbance", "--controller", "pid")
 
@@ -66,7 +66,7 @@ def test_a_signal_stops_the_set_up(tmp_path):
 #: chooses it, the fake, where its partial output shows).
 PROGRAMS = {
     "ssmm-symgen": ("symbolic", "SSMM_PIN_SYMGEN", slow_generator, ".*/aba.casadi"),
-    "the C compiler": ("codegen", "CC", slow_compiler, ".tmp-*/*.so"),
+    "the C compiler": ("codegen", "CC", slow_compiler, f".tmp-*/{ASSEMBLY}"),  # its TMPDIR is there
 }
 
 

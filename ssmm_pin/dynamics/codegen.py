@@ -163,7 +163,11 @@ def _build(functions, name: str, flags: tuple[str, ...], folder: Path, lib: Path
             levels = levels[1:]
         errors = []
         for attempt in levels:
-            proc = run_process([cc, *attempt, *map(str, files), "-o", str(out), "-lm"])
+            # TMPDIR: the compiler's own temporary files (cc1's assembly) go with the build's
+            # folder, so that a compiler killed on an interrupt leaves none in /tmp
+            proc = run_process(
+                [cc, *attempt, *map(str, files), "-o", str(out), "-lm"], env={**os.environ, "TMPDIR": tmp}
+            )
             if proc.returncode == 0 and out.is_file():
                 break
             if proc.returncode == 0:  # a compiler that reports success must have written the library
