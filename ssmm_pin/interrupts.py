@@ -1,6 +1,6 @@
 """SIGINT and SIGTERM stop the work at once, whatever stage it is in, and leave nothing behind.
 
-- :func:`handle_signals` (the CLI's first step): each signal raises
+- :func:`handled_signals` (around each CLI command): each signal raises
   :class:`~ssmm_pin.errors.Interrupted` in the main thread, wherever it is (loading a URDF,
   waiting for the C compiler, in a closed loop, saving), as Ctrl-C's ``KeyboardInterrupt``
   does, and sets the returned :class:`StopRequest`, which a closed loop also reads at each
@@ -41,7 +41,7 @@ _TEMPORARIES: set[Path] = set()
 
 
 class StopRequest(threading.Event):
-    """An event set by :func:`handle_signals`'s handler; ``signal`` is the last signal's number
+    """An event set by the handlers of :func:`handled_signals`; ``signal`` is the last signal's number
     (None: none came)."""
 
     signal: int | None = None
@@ -52,36 +52,36 @@ def interrupt_message(signum: int) -> str:
     return f"{signal.Signals(signum).name}: stopped; an unfinished run leaves no folder and no partial cache entry"
 
 
-def handle_signals(stop: StopRequest | None = None) -> StopRequest:
-    """Install the handlers of :data:`SIGNALS` (main thread only): each signal sets ``stop``
-    (returned; a new one by default), records its number there and raises
-    :class:`~ssmm_pin.errors.Interrupted` (``exit_status`` 130 for SIGINT, 143 for SIGTERM)."""
-    stop = StopRequest() if stop is None else stop
-
+def _install(stop: StopRequest) -> None:
     def handler(signum, frame):
         stop.signal = signum
         stop.set()
         raise Interrupted(interrupt_message(signum), signum)
 
-    handler.ssmm_pin = True  # type: ignore[attr-defined]  # marks ours (see raising_signals)
+    handler.stop = stop  # type: ignore[attr-defined]  # marks ours (see handled_signals)
     for sig in SIGNALS:
         signal.signal(sig, handler)
-    return stop
 
 
 @contextlib.contextmanager
-def raising_signals() -> Iterator[None]:
-    """Within: SIGINT and SIGTERM raise :class:`~ssmm_pin.errors.Interrupted` (the handlers of
-    :func:`handle_signals`, unless they are installed already); the previous handlers come back
-    after. Outside the main thread (where handlers cannot be set) it does nothing."""
+def handled_signals() -> Iterator[StopRequest]:
+    """Within: each of :data:`SIGNALS` raises :class:`~ssmm_pin.errors.Interrupted`
+    (``exit_status`` 130 for SIGINT, 143 for SIGTERM) in the main thread, and sets the yielded
+    :class:`StopRequest` with its number; the previous handlers come back after. Within another
+    such block, or outside the main thread (where no handler can be set), the handlers stay as
+    they are (the yielded request is then the outer block's, or one no signal sets)."""
     if threading.current_thread() is not threading.main_thread():
-        yield
+        yield StopRequest()
         return
     previous = {sig: signal.getsignal(sig) for sig in SIGNALS}
-    if not all(getattr(h, "ssmm_pin", False) for h in previous.values()):
-        handle_signals()
+    outer = getattr(previous[signal.SIGINT], "stop", None)
+    if outer is not None and all(getattr(h, "stop", None) is outer for h in previous.values()):
+        yield outer
+        return
+    stop = StopRequest()
+    _install(stop)
     try:
-        yield
+        yield stop
     finally:
         for sig, h in previous.items():
             signal.signal(sig, h)

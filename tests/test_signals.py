@@ -123,3 +123,23 @@ def test_a_signal_stops_the_save_and_leaves_no_half_written_folder(tmp_path, mod
     proc = start(cli(*RUN, "--duration", "1", "--out", str(tmp_path / "out"), prelude=prelude), log)
     wait_for(proc, lambda: mark.exists() and list(tmp_path.glob(".out-*/timeseries.npz")), log, "the save")
     _stopped(tmp_path, sig, proc, log)
+
+
+def test_handled_signals_raise_interrupted_set_the_request_and_restore_the_handlers():
+    """In-process: SIGTERM within the block raises ``Interrupted`` (143) and sets the request; a
+    nested block keeps the outer handlers; the previous handlers come back after."""
+    import os
+    import time
+
+    from ssmm_pin.errors import Interrupted
+    from ssmm_pin.interrupts import handled_signals
+
+    before = signal.getsignal(signal.SIGTERM)
+    with handled_signals() as stop:
+        with handled_signals() as inner:
+            assert inner is stop
+        with pytest.raises(Interrupted, match="SIGTERM: stopped") as info:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5.0)  # not reached: the handler raises as os.kill returns
+        assert info.value.exit_status == 143 and stop.is_set() and stop.signal == signal.SIGTERM
+    assert signal.getsignal(signal.SIGTERM) is before

@@ -128,7 +128,7 @@ def run(
         stop: when set (e.g. by a signal handler: it is signal-handler safe), the run stops at
             its next control step with :class:`~ssmm_pin.errors.Interrupted` (of the event's
             ``signal``, SIGINT by default) and clears it. The CLI's handler also raises at once
-            (:func:`ssmm_pin.interrupts.handle_signals`); the event stops the loop as well when
+            (:func:`ssmm_pin.interrupts.handled_signals`); the event stops the loop as well when
             that exception is lost inside CasADi's or NumPy's C code.
     """
     from threadpoolctl import threadpool_limits

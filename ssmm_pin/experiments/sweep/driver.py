@@ -14,7 +14,7 @@ from ssmm_pin.experiments.sweep.points import ATTEMPTS_DIR, tracked_run_point
 from ssmm_pin.experiments.sweep.spec import SweepSpec
 from ssmm_pin.experiments.sweep.table import read_table, reliability_summary, write_table
 from ssmm_pin.files import write_text_atomic
-from ssmm_pin.interrupts import interrupt_signal, raising_signals
+from ssmm_pin.interrupts import handled_signals, interrupt_signal
 
 
 def _run_all(spec: SweepSpec, todo: list[dict], finished, workers: int, scheduler, dask_local, attempts: str) -> None:
@@ -85,7 +85,7 @@ def sweep(
     attempts = str(out / ATTEMPTS_DIR)
     shutil.rmtree(attempts, ignore_errors=True)  # every run to do starts with no attempt
     try:
-        with raising_signals():
+        with handled_signals():
             _run_all(spec, todo, finished, workers, scheduler, dask_local, attempts)
     except KeyboardInterrupt as exc:
         bar.close()
