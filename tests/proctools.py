@@ -68,11 +68,8 @@ def cli(*argv: str, prelude: str = "") -> list[str]:
     (code run first in the same process, e.g. a slow stage) ``python -c``."""
     if not prelude:
         return [sys.executable, "-m", "ssmm_pin", *argv]
-    return [
-        sys.executable,
-        "-c",
-        f"{prelude}\nimport sys\nfrom ssmm_pin.cli import main\nsys.exit(main({list(argv)!r}))",
-    ]
+    program = "import sys\nfrom ssmm_pin.cli import main\nsys.argv[1:] = {!r}\nsys.exit(main())"  # as the program
+    return [sys.executable, "-c", prelude + "\n" + program.format(list(argv))]
 
 
 def run_cli(*argv: str) -> subprocess.CompletedProcess:

@@ -51,12 +51,24 @@ def _cache_holds_only_locks(cache: Path, part: str) -> None:
     assert all(n.endswith(".lock") for n in left), left  # no partial entry, no temporary folder
 
 
+#: What the work had built, slow to free (as a large NMPC's expression graphs are: 10 s at
+#: horizon 1000); an interrupted command ends without freeing it.
+_SLOW_TO_FREE = """
+import time
+class _Built:
+    def __del__(self):
+        time.sleep(60)
+_built = _Built()
+"""
+
+
 @pytest.mark.slow
 def test_a_signal_stops_the_set_up(tmp_path):
-    """In the arm's inverse kinematics (the reference's set-up, before the run's world exists)."""
+    """In the arm's inverse kinematics (the reference's set-up, before the run's world exists),
+    with something built that takes a minute to free."""
     mark = tmp_path / "in-ik"
     log = tmp_path / "log.txt"
-    prelude = _repeated("ssmm_pin.reference.arm", "solve_ik", mark)
+    prelude = _SLOW_TO_FREE + _repeated("ssmm_pin.reference.arm", "solve_ik", mark)
     proc = start(cli(*RUN, "--out", str(tmp_path / "out"), prelude=prelude), log)
     wait_for(proc, mark.exists, log, "the inverse kinematics")
     _stopped(tmp_path, signal.SIGTERM, proc, log)

@@ -39,27 +39,51 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ssmm-pin``: SIGINT and SIGTERM stop every command at once, in any stage
-    (:func:`ssmm_pin.interrupts.handled_signals`; exit 130 and 143)."""
+    (:func:`ssmm_pin.interrupts.handled_signals`; exit 130 and 143).
+
+    Called as the program (no ``argv``), an interrupted command then ends the process at once: what
+    it had built is not torn down (a large NMPC's expression graphs take seconds to free: 10 s at
+    horizon 1000), and what it had half written is removed already, on the way out of the work.
+    """
+    status, interrupt = _run(argv)
+    if interrupt is not None and argv is None:
+        _exit_now(status)  # the interrupt, held here, holds the frames of the work: nothing is freed
+    return status
+
+
+def _run(argv: list[str] | None) -> tuple[int, BaseException | None]:
+    """The command's exit status, and the interrupt that stopped it (None: none did)."""
     with handled_signals() as stop:
         args = build_parser().parse_args(argv)
         args.stop = stop
         try:
-            return int(args.func(args) or 0)
+            return int(args.func(args) or 0), None
         except SimulationError as exc:
             print(f"ssmm-pin: run failed: {type(exc).__name__}: {exc}", file=sys.stderr)
-            return EXIT_RUN_FAILED
+            return EXIT_RUN_FAILED, None
         except CompilerInterrupted as exc:
             print(f"ssmm-pin: interrupted: {exc}", file=sys.stderr)
-            return 128 + exc.signal
+            return 128 + exc.signal, None
         except SsmmError as exc:
             print(f"ssmm-pin: error: {type(exc).__name__}: {exc}", file=sys.stderr)
-            return exc.exit_status  # 2 for bad input; 1 for an environment that cannot do the work
+            return exc.exit_status, None  # 2 for bad input; 1 for an environment that cannot do the work
         except KeyboardInterrupt as exc:
-            return _interrupted(str(exc), interrupt_signal(exc))
-        except SystemError:  # an interrupt raised inside C code (CasADi's, NumPy's) can surface so
+            return _interrupted(str(exc), interrupt_signal(exc)), exc
+        except SystemError as exc:  # an interrupt raised inside C code (CasADi's, NumPy's) can surface so
             if stop.signal is None:
                 raise
-            return _interrupted("", stop.signal)
+            return _interrupted("", stop.signal), exc
+
+
+def _exit_now(status: int) -> None:
+    """End the process with ``status`` now, its output flushed (no teardown of its objects)."""
+    import logging
+    import os
+
+    for stream in (sys.stdout, sys.stderr):
+        stream.flush()
+    logging.shutdown()
+    os._exit(status)
 
 
 def _interrupted(why: str, sig: int) -> int:
