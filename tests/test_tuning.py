@@ -366,5 +366,6 @@ def test_cli_tune_on_another_arm_builds_its_code_once_on_a_cold_cache(tmp_path, 
     args = ["--controller", "pid", "--conditions", "2", "--duration", "0.5", "--budget", "1", "--n-init", "0"]
     run_cli("tune", "circle-disturbance", *args, "--arm", "so100", "--workers", "2", "--out", str(out))
     assert json.loads((out / "progress.json").read_text())["training"]["arm"] == "so100"
+    assert "world with the arm so100:" in (out / "gains.toml").read_text()
     assert len(_history(out)) >= 1
     built_once(cache, "so100")

@@ -26,7 +26,7 @@ def gains_toml(result: TuneResult) -> str:
     t = result.settings["training"]
     head = (
         f"# {result.controller} gains from `ssmm-pin tune` ({result.settings['date']}) on the {result.settings['world']} "
-        f"world: per group, the {result.settings['objective']['base'].split(' of ')[0]} of J = C_track + w C_var over "
+        f"world{' with the arm ' + t['arm'] if t.get('arm') else ''}: per group, the {result.settings['objective']['base'].split(' of ')[0]} of J = C_track + w C_var over "
         f"{t['n']} random {t['split']} conditions of {t['duration']:g} s (path kinds of {', '.join(t['scenarios'])}).\n"
         "# Use them with `--gains FILE` (run, compare, sweep, reproduce_paper.py).\n"
     )

@@ -116,7 +116,8 @@ def _settings(controller, training, world: str, budget: int, seed: int, n_init: 
     return {
         "controller": controller,
         "evaluated_in": EVALUATED_BY[controller],
-        "training": dataclasses.asdict(training),
+        # TOML has no null: the paper's arm is a training set without "arm" (as earlier tunes record it)
+        "training": {k: v for k, v in dataclasses.asdict(training).items() if v is not None},
         "world": world,
         "budget": budget,
         "seed": seed,
