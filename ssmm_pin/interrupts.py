@@ -5,8 +5,10 @@
   waiting for the C compiler, in a closed loop, saving), as Ctrl-C's ``KeyboardInterrupt``
   does, and sets the returned :class:`StopRequest`, which a closed loop also reads at each
   control step (an exception raised inside CasADi's C code can surface as a ``SystemError``;
-  the loop then still stops). The ``finally`` blocks and context managers on the way out
-  remove what the work had half written (temporary folders, a compiler's output).
+  the loop then still stops). An interrupt that CasADi's Python layer catches and drops (it has
+  bare ``except:`` clauses) is sent again until one propagates. The ``finally`` blocks and
+  context managers on the way out remove what the work had half written (temporary folders, a
+  compiler's output).
 - :func:`run_process`: a program (the C compiler, ``ssmm-symgen``) in a process group of its own,
   so that its whole group (gcc's ``cc1``, ``as`` and ``ld`` too) is killed when the waiting
   thread is interrupted; a Ctrl-C in the terminal then reaches this process only.
@@ -24,10 +26,14 @@ import os
 import shutil
 import signal
 import subprocess
+import sys
 import tempfile
 import threading
+import time
+import weakref
 from collections.abc import Iterator, Sequence
 from pathlib import Path
+from types import FrameType
 
 from ssmm_pin.errors import Interrupted
 
@@ -52,11 +58,56 @@ def interrupt_message(signum: int) -> str:
     return f"{signal.Signals(signum).name}: stopped; an unfinished run leaves no folder and no partial cache entry"
 
 
+#: Packages whose Python code catches every exception in places (CasADi's ``casadi.py`` has bare
+#: ``except:`` clauses, and its SWIG layer clears errors while it converts arguments).
+_SWALLOWING = ("casadi",)
+#: How often a lost interrupt's sender checks that the main thread is ready for it again [s].
+REDELIVER_POLL = 0.0005
+
+
+def _frame_module(frame) -> str:
+    return str(frame.f_globals.get("__name__", "")).partition(".")[0]
+
+
+def _delivered_again_if_lost(signum: int) -> None:
+    """Called when an :class:`~ssmm_pin.errors.Interrupted` of ``signum`` is freed: when that
+    happens in the code of :data:`_SWALLOWING` (it caught the interrupt and dropped it, where a
+    handled interrupt is freed in the code that handled it), the signal is sent to the main thread
+    once more (:func:`_send_again`); its handler raises again, until one interrupt propagates."""
+    frame: FrameType | None = sys._getframe(1)
+    while frame is not None and _frame_module(frame) == "weakref":  # weakref.finalize's own frames
+        frame = frame.f_back
+    if frame is not None and _frame_module(frame) in _SWALLOWING:
+        threading.Thread(target=_send_again, args=(signum,), name="ssmm-pin-interrupt", daemon=True).start()
+
+
+def _send_again(signum: int) -> None:
+    """Send ``signum`` to the main thread once it is out of :func:`_delivered_again_if_lost` (a
+    finalizer, where the handler's exception would only be printed and dropped)."""
+    main = threading.main_thread().ident
+    while True:
+        frame = sys._current_frames().get(main)  # type: ignore[arg-type]
+        while frame is not None and frame.f_code is not _delivered_again_if_lost.__code__:
+            frame = frame.f_back
+        if frame is None:
+            break
+        time.sleep(REDELIVER_POLL)
+    if main is not None and threading.main_thread().is_alive():
+        signal.pthread_kill(main, signum)
+
+
+def _interrupt(signum: int) -> Interrupted:
+    """The interrupt of ``signum``, watched (:func:`_delivered_again_if_lost`)."""
+    exc = Interrupted(interrupt_message(signum), signum)
+    weakref.finalize(exc, _delivered_again_if_lost, signum)
+    return exc
+
+
 def _install(stop: StopRequest) -> None:
     def handler(signum, frame):
         stop.signal = signum
         stop.set()
-        raise Interrupted(interrupt_message(signum), signum)
+        raise _interrupt(signum)  # no local name: the handler's frame does not keep it alive
 
     handler.stop = stop  # type: ignore[attr-defined]  # marks ours (see handled_signals)
     for sig in SIGNALS:

@@ -155,3 +155,32 @@ def test_handled_signals_raise_interrupted_set_the_request_and_restore_the_handl
             time.sleep(5.0)  # not reached: the handler raises as os.kill returns
         assert info.value.exit_status == 143 and stop.is_set() and stop.signal == signal.SIGTERM
     assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_an_interrupt_that_casadi_drops_is_delivered_again():
+    """CasADi's Python layer catches every exception in places (bare ``except:``), so a signal
+    that lands there while the main thread builds expressions was lost about one time in three;
+    it is sent again until an interrupt propagates. Twenty signals at different instants of a
+    tight loop of CasADi operations: each one stops it."""
+    import os
+    import threading
+    import time
+
+    import casadi as ca
+
+    from ssmm_pin.errors import Interrupted
+    from ssmm_pin.interrupts import handled_signals
+
+    late = []
+    for trial in range(20):
+        with handled_signals():
+            threading.Timer(0.01 + 0.0013 * trial, os.kill, (os.getpid(), signal.SIGTERM)).start()
+            start = time.monotonic()
+            try:
+                while time.monotonic() - start < 0.5 + STOP_WITHIN:
+                    ca.vertcat(ca.SX.sym("z", 3) * 2, 1.0)
+            except Interrupted as exc:
+                assert exc.signal == signal.SIGTERM
+            else:
+                late.append(trial)
+    assert not late, f"signals not delivered within {STOP_WITHIN} s in trials {late}"
