@@ -112,11 +112,15 @@ def test_a_signal_stops_casadis_code_generation(tmp_path, monkeypatch):
     _cache_holds_only_locks(cache, "codegen")
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize(
+    ("controller", "sig"), [("pid", signal.SIGINT), ("pid", signal.SIGTERM), ("nmpc", signal.SIGTERM)]
+)
 @pytest.mark.slow
-def test_a_signal_stops_the_simulation(tmp_path, sig):
+def test_a_signal_stops_the_simulation(tmp_path, controller, sig):
+    """The closed loop of the PID, and of the NMPC (its steps in CasADi's code)."""
     log = tmp_path / "log.txt"
-    proc = start(cli(*RUN, "--duration", "600", "--out", str(tmp_path / "out")), log)
+    argv = ("run", "circle-disturbance", "--controller", controller, "--duration", "600")
+    proc = start(cli(*argv, "--out", str(tmp_path / "out")), log)
     wait_for(proc, lambda: "step/s" in log.read_text(), log, "the closed loop")  # its progress bar
     _stopped(tmp_path, sig, proc, log)
 
