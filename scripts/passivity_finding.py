@@ -13,7 +13,7 @@ from tqdm import tqdm
 
 from ssmm_pin import load_robot
 from ssmm_pin.control import make_controller
-from ssmm_pin.control.nmpc import PASSIVITY_EPS
+from ssmm_pin.control.nmpc.params import PASSIVITY_EPS
 from ssmm_pin.dynamics.prediction import NominalModel
 from ssmm_pin.experiments import available_scenarios, load_scenario, run
 from ssmm_pin.experiments.compare import controller_robot
@@ -103,7 +103,7 @@ def finding(args) -> int:
             scen = scen.with_duration(args.duration)
         model_robot = controller_robot(scen, robot, out / "models")
         for mode in ("energy", "false"):
-            opts = {**scen.control.nmpc_options(), "passivity": MODES[mode]}
+            opts = {**scen.nmpc_options("nmpc"), "passivity": MODES[mode]}
             probe = Probe(make_controller("nmpc", model_robot, scen.timing.control_period, **opts), every=40)
             res = run(scen, probe, robot, progress=False)
             st = probe.stats

@@ -20,20 +20,26 @@ __all__ = [
     "CompilationError",
     "CompilerInterrupted",
     "ControllerError",
+    "ControllerFactoryError",
+    "ControllerNotFoundError",
     "EXIT_ENVIRONMENT",
     "EXIT_RUN_FAILED",
     "EXIT_USAGE",
     "FrameNotFoundError",
     "IdentificationError",
     "InertiaError",
+    "InfeasibleTrajectoryError",
     "Interrupted",
     "JointNotFoundError",
     "LogNotFiniteError",
     "LogTooShortError",
     "MissingJointError",
     "ModelStructureError",
+    "ModelTooStiffError",
+    "ModelValuesError",
     "NameNotFoundError",
     "NotExcitedError",
+    "OutputFolderError",
     "PeerSetupError",
     "ResultError",
     "RunAborted",
@@ -41,6 +47,8 @@ __all__ = [
     "ScenarioError",
     "SimulationError",
     "SsmmError",
+    "StepOverrunError",
+    "StepTimingWarning",
     "SymbolicBackendError",
     "TrajectoryError",
     "UnreachableTargetError",
@@ -146,6 +154,11 @@ class ScenarioError(SsmmError):
     """A scenario file or override is invalid."""
 
 
+class ModelValuesError(ScenarioError):
+    """Values for the prediction model (a model file's ``[values]``) that do not fit the robot's:
+    a name that is not one of its parameters, a value that is not a finite number."""
+
+
 class TrajectoryError(SsmmError):
     """A reference cannot be built (e.g. an unreachable arm target)."""
 
@@ -161,8 +174,42 @@ class UnreachableTargetError(TrajectoryError):
     center: tuple[float, float, float] | None = None
 
 
+class InfeasibleTrajectoryError(TrajectoryError):
+    """A trajectory asks for more than the robot can do: a speed beyond its joints' velocity
+    limits or an input beyond its bounds; the message names the first offending sample."""
+
+
 class ControllerError(SsmmError):
     """A controller is misconfigured."""
+
+
+class ControllerNotFoundError(ControllerError):
+    """A controller name that is neither shipped, nor installed (entry point group
+    ``ssmm_pin.controllers``), nor an importable ``module:factory``; the message lists the valid
+    names."""
+
+
+class ControllerFactoryError(ControllerError):
+    """A controller's factory failed, or returned something that is not a
+    :class:`~ssmm_pin.control.Controller`."""
+
+
+class StepTimingWarning(UserWarning):
+    """A controller's ``step`` was called at a time that does not advance by its period (the
+    rate its prediction and its observers assume)."""
+
+
+class ModelTooStiffError(ControllerError):
+    """The prediction model is too stiff for the NMPC's RK4 step: RK4 amplifies a mode the model
+    damps (e.g. the wheels' friction at rest with a small smoothing speed ``v_eps``), so its
+    predictions and the QP's data grow over the horizon."""
+
+
+class StepOverrunError(SsmmError):
+    """A controller step took far longer than its budget (a solver that ran away); the run
+    stops there as failed."""
+
+    exit_status = EXIT_RUN_FAILED
 
 
 class RunAborted(SsmmError):
@@ -185,6 +232,12 @@ class RunFailedWarning(UserWarning):
 
 class ResultError(SsmmError):
     """A run folder cannot be read or written."""
+
+
+class OutputFolderError(ResultError):
+    """An output path (``--out``) that would lose a user's files, or that cannot be written: a
+    file, a folder of files that are not ssmm-pin's output, a read-only place. Raised before any
+    work."""
 
 
 class ViewerError(SsmmError):

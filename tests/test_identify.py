@@ -18,8 +18,10 @@ from ssmm_pin.experiments.identify import fit, load_log, model_file_text, read_m
 from ssmm_pin.experiments.runner import run
 from ssmm_pin.plant.nominal_plant import NominalPlant
 
-#: The world's parameters the fit must find (the prediction model's nominal: 0.7, 0.5 m/s, 1, 12 kg).
-TRUTH = {"ground.mu": 0.9, "ground.v_eps": 0.3, "damping[2]": 1.5, "base_yaw.m": 14.0}
+#: The world's parameters the fit must find (the prediction model's nominal: 0.7, 0.5 m/s, 1, 12 kg);
+#: a world the fit can reach: its RK4 margin is 2.8, above the fit's 2.5 (at v_eps 0.3 m/s it is
+#: 2.39, and the fit stops on the margin instead).
+TRUTH = {"ground.mu": 0.9, "ground.v_eps": 0.35, "damping[2]": 1.5, "base_yaw.m": 14.0}
 FITTED = {"mu": "ground.mu", "v_eps": "ground.v_eps", "b1": "damping[2]", "base_mass": "base_yaw.m"}
 
 
@@ -102,7 +104,7 @@ def test_a_model_file_sets_what_the_controllers_predict_with(robot, tmp_path):
         others = [i for i, n in enumerate(model.names) if n not in values]
         assert np.array_equal(th[others], model.theta_value[others])
     (tmp_path / "bad.toml").write_text("[values]\nmu = 'x'\n")
-    with pytest.raises(ScenarioError, match="not a number"):
+    with pytest.raises(ScenarioError, match="is not a finite number"):
         load_scenario("circle-disturbance", [f"model.file={tmp_path / 'bad.toml'}"]).model.values()
 
 
@@ -137,7 +139,7 @@ def test_offset_free_nmpc_removes_a_constant_input_disturbances_steady_error(rob
     ref = scen.build_reference(robot)
     steady = {}
     for name in ("nmpc", "ofnmpc"):
-        ctrl = make_controller(name, robot, 0.05)
+        ctrl = make_controller(name, robot, 0.05, gains="paper")
         res = run(
             scen, ctrl, robot, plant=_Pushed(NominalModel(robot, NominalModelParams(dt=0.05)), 15.0), progress=False
         )

@@ -42,22 +42,29 @@ def cmd_view(args: argparse.Namespace) -> int:
 
     from ssmm_pin.experiments import Result
     from ssmm_pin.experiments.scenario import scenario_from_dict
-    from ssmm_pin.viz.meshcat import RobotViewer, ViewServer, page_config, write_html
+    from ssmm_pin.files import output_file
+    from ssmm_pin.viz.meshcat import MeshTable, RobotViewer, ViewServer, is_page, page_config, write_html
 
+    # A page of ours is replaced only with --overwrite (else the next free NAME.1.html); a user's
+    # file or a folder is refused, before any work.
+    html = output_file(args.html, is_page, overwrite=args.overwrite, what="--html") if args.html else None
     run_dir = Path(args.run_dir)
     res = Result.load(run_dir)
-    terrain = scenario_from_dict(tomllib.loads(res.scenario_toml), str(run_dir / "scenario.toml")).terrain
+    terrain = scenario_from_dict(
+        tomllib.loads(res.scenario_toml), str(run_dir / "scenario.toml"), any_tables=True
+    ).terrain
     robot = _view_robot(args, res, run_dir)
-    if args.html:
+    if html is not None:
         start = time.perf_counter()
-        path = write_html(res, robot, args.html, fps=args.fps, terrain=terrain)
+        path = write_html(res, robot, html, fps=args.fps, terrain=terrain)
         print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - start:.1f} s")
         return 0
     with ViewServer(run_dir / "meshcat.log") as server:
-        viewer = RobotViewer(robot, server.zmq_url)
+        meshes = MeshTable()
+        viewer = RobotViewer(robot, server.zmq_url, meshes=meshes)
         viewer.add_terrain(terrain, res)
         frames = viewer.animate(res, args.fps)
-        server.set_page(page_config({"ssmm": viewer}, np.column_stack([res["ref_x"], res["ref_y"]])))
+        server.set_page(page_config({"ssmm": viewer}, np.column_stack([res["ref_x"], res["ref_y"]])), meshes)
         print(f"playing {frames} frames of {run_dir} at {server.url}", flush=True)
         print("stop with Ctrl-C", flush=True)
         _sleep_until(args.exit_after)
@@ -69,6 +76,9 @@ def register_view(sub) -> None:
     p = sub.add_parser("view", help="play a run folder in the browser (meshcat), or write it as HTML")
     p.add_argument("run_dir", help="a run folder (from `ssmm-pin run` or `compare`)")
     p.add_argument("--html", default=None, metavar="FILE", help="write a self-contained HTML page instead of serving")
+    p.add_argument(
+        "--overwrite", action="store_true", help="replace a page ssmm-pin wrote at --html (never a user's file)"
+    )
     p.add_argument("--fps", type=float, default=10.0, help="animation frame rate [frames/s] (subsampling)")
     p.add_argument("--urdf", default=None, help="robot URDF (default: the one recorded in the run)")
     p.add_argument(
@@ -94,7 +104,7 @@ def html_for(args: argparse.Namespace, folders: list[Path], together: Path | Non
     runs = {}
     for folder in folders:
         res = runs[folder.name] = Result.load(folder)
-        terrain = scenario_from_dict(tomllib.loads(res.scenario_toml), str(folder)).terrain
+        terrain = scenario_from_dict(tomllib.loads(res.scenario_toml), str(folder), any_tables=True).terrain
         print(f"3D view: {write_html(res, robot, folder / 'animation.html', terrain=terrain)}")
     if together is not None:
         print(f"3D view, all controllers: {write_html(runs, robot, together, terrain=terrain)}")
@@ -123,7 +133,7 @@ def live_view(args: argparse.Namespace, scen, robot, names: list[str], log: Path
         return
     from ssmm_pin.experiments.runner import initial_configuration
     from ssmm_pin.viz.meshcat import LiveScene, ViewServer
-    from ssmm_pin.viz.style import COLORS, LABELS
+    from ssmm_pin.viz.style import color_of, label_of
 
     ref = scen.build_reference(robot)
     t = np.arange(0.0, scen.duration, scen.timing.control_period)
@@ -134,7 +144,7 @@ def live_view(args: argparse.Namespace, scen, robot, names: list[str], log: Path
             server,
             robot,
             np.column_stack([rows["x"], rows["y"]]),
-            {n: (COLORS.get(n, "tab:gray"), LABELS.get(n, n)) for n in names},
+            {n: (color_of(n), label_of(n)) for n in names},
             rate=args.view_rate,
             terrain=scen.terrain,
             q0=initial_configuration(scen, robot, ref),

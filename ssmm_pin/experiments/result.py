@@ -1,7 +1,7 @@
 """A run's saved result: the run folder.
 
-A run folder holds ``metrics.json``, ``scenario.toml`` (the exact configuration), ``metadata.json``
-and ``timeseries.npz`` (NumPy arrays, one row per control instant; names in
+A run folder holds ``metrics.json``, ``scenario.toml`` (the exact configuration), ``metadata.json``,
+the marker :data:`~ssmm_pin.files.MARKER` and ``timeseries.npz`` (NumPy arrays, one row per control instant; names in
 :data:`TIMESERIES_DOC`); it is written to a temporary folder and renamed into place.
 """
 
@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from ssmm_pin.errors import ResultError
-from ssmm_pin.files import atomic_folder
+from ssmm_pin.files import atomic_folder, mark_output
 
 #: Arrays of ``timeseries.npz``: name -> meaning [unit].
 TIMESERIES_DOC = {
@@ -34,6 +34,7 @@ TIMESERIES_DOC = {
     "mu": "friction coefficient under wheels fl, fr, rl, rr, (K, 4)",
     "solve_time": "controller wall time per step [s], (K,)",
     "failed": "controller step failed / did not converge (1) or not (0), (K,)",
+    "time_limited": "controller step reached its time limit control.time_limit (1) or not (0), (K,)",
     "bound_violation": "inputs the controller returned outside their bounds |u| <= u_max (applied as returned), (K,)",
     "non_finite": "inputs the controller returned as NaN or inf (0 was applied instead), (K,)",
     "world_body": "MuJoCo world only: base position [m] and quaternion (w, x, y, z) at each instant, (K, 7)",
@@ -63,8 +64,13 @@ class Result:
         Args:
             also: called with the temporary folder to write more into it (e.g. the figures),
                 so that an interrupt while it draws leaves no folder without them either.
+
+        Raises:
+            OutputFolderError: ``folder`` is a file, or a folder of files that are not ssmm-pin's
+                output (nothing is written; an earlier run folder there is replaced).
         """
         with atomic_folder(folder) as tmp:
+            mark_output(tmp, "run")
             np.savez_compressed(tmp / "timeseries.npz", **self.series)  # type: ignore[arg-type]  # numpy's stub
             (tmp / "metrics.json").write_text(json.dumps(self.metrics, indent=2))
             (tmp / "metadata.json").write_text(json.dumps(self.metadata, indent=2, default=str))

@@ -3,9 +3,11 @@
 
 A run says whether it failed: ``metrics["status"]`` is "ok" or "failed", and
 ``metrics["status_reason"]`` says why. A run fails when its controller failed in more than
-:data:`MAX_FAILED_SHARE` of its steps, or when its world went unstable
-(:class:`~ssmm_pin.errors.SimulationError`: a non-finite state, a MuJoCo reset); the run then
-stops there, its folder holds the steps until then, and :func:`run` issues a
+:data:`MAX_FAILED_SHARE` of its steps, when its world went unstable
+(:class:`~ssmm_pin.errors.SimulationError`: a non-finite state, a MuJoCo reset), or when a
+controller step took more than :data:`OVERRUN_FACTOR` times its budget
+(:class:`~ssmm_pin.errors.StepOverrunError`: a solver that ran away); the run then stops there,
+its folder holds the steps until then, and :func:`run` issues a
 :class:`~ssmm_pin.errors.RunFailedWarning`.
 """
 
@@ -22,24 +24,42 @@ from typing import Any
 import numpy as np
 
 from ssmm_pin.angles import wrap_angle
+from ssmm_pin.control import MPCS
 from ssmm_pin.control.base import zero_non_finite
-from ssmm_pin.errors import Interrupted, RunAborted, RunFailedWarning, ScenarioError, SimulationError, SsmmError
+from ssmm_pin.control.nmpc.params import NmpcParams
+from ssmm_pin.errors import (
+    Interrupted,
+    RunAborted,
+    RunFailedWarning,
+    ScenarioError,
+    SimulationError,
+    SsmmError,
+    StepOverrunError,
+)
 from ssmm_pin.experiments.metrics import compute_metrics
 from ssmm_pin.experiments.result import TIMESERIES_DOC, Result
 from ssmm_pin.plant import Plant
 from ssmm_pin.plant.world import World
+from ssmm_pin.reference import ArmReference
 
 #: A run whose controller failed (did not converge, infeasible QP) in more than this share of its
 #: steps is a failed run [-]. An occasional failed solve is survivable (the controller falls back
 #: to its last plan); one in twenty steps is not a controller that works.
 MAX_FAILED_SHARE = 0.05
+#: A controller step that takes more than this many times its budget (the control period, or
+#: ``control.time_limit`` when that is longer) stops the run as failed (:class:`StepOverrunError`):
+#: no real-time loop survives it, and a solver that ran away would make a run take hours.
+OVERRUN_FACTOR = 100
 
 
-def run_status(failed_steps: int, steps: int, world_error: str = "") -> tuple[str, str]:
-    """(status, reason) of a run: "failed" when its world failed (``world_error``) or its
-    controller failed in more than :data:`MAX_FAILED_SHARE` of its ``steps``, else "ok"."""
+def run_status(failed_steps: int, steps: int, world_error: str = "", overrun: str = "") -> tuple[str, str]:
+    """(status, reason) of a run: "failed" when its world failed (``world_error``), a step overran
+    its budget (``overrun``) or its controller failed in more than :data:`MAX_FAILED_SHARE` of its
+    ``steps``, else "ok"."""
     if world_error:
         return "failed", f"world unstable: {world_error}"
+    if overrun:
+        return "failed", f"step overrun: {overrun}"
     if steps and failed_steps > MAX_FAILED_SHARE * steps:
         return "failed", (
             f"the controller failed in {failed_steps} of {steps} steps ({100.0 * failed_steps / steps:.0f} %, "
@@ -59,9 +79,31 @@ def input_events(u: np.ndarray, u_max: np.ndarray) -> tuple[int, int]:
     return int(beyond.sum()), int((~finite).sum())
 
 
+def check_world(scenario, robot) -> None:
+    """Refuse what the world of ``scenario`` cannot run, before it is built: rough terrain on our
+    planar plant, continuous arm joints on MuJoCo.
+
+    Raises:
+        ScenarioError: the world cannot run the scenario with ``robot``.
+    """
+    if scenario.plant.engine != "mujoco":
+        from ssmm_pin.plant.simulator import check_flat
+
+        check_flat(scenario.terrain)
+        return
+    continuous = [n for n in robot.arm_joint_names if robot.joint(n).nq == 2]
+    if continuous:
+        raise ScenarioError(
+            f"plant.engine = 'mujoco': arm joints {continuous} are continuous, which the MuJoCo "
+            "world does not run yet: kinova's NMPC diverges there while it tracks on our plant "
+            "(docs/howto/arm.md); use plant.engine = 'pinocchio'"
+        )
+
+
 def build_plant(scenario, robot, codegen: bool = True) -> World:
     """The world of ``scenario`` for the true ``robot``: our plant, or MuJoCo's when the
     scenario's ``[plant] engine`` is "mujoco"."""
+    check_world(scenario, robot)
     common = {
         "terrain": scenario.terrain,
         "contact": scenario.contact,
@@ -72,13 +114,6 @@ def build_plant(scenario, robot, codegen: bool = True) -> World:
     if scenario.plant.engine == "mujoco":
         from ssmm_pin.plant.mujoco import MujocoPlant
 
-        continuous = [n for n in robot.arm_joint_names if robot.joint(n).nq == 2]
-        if continuous:
-            raise ScenarioError(
-                f"plant.engine = 'mujoco': arm joints {continuous} are continuous, which the MuJoCo "
-                "world does not run yet: kinova's NMPC diverges there while it tracks on our plant "
-                "(docs/howto/arm.md); use plant.engine = 'pinocchio'"
-            )
         return MujocoPlant(robot, params=scenario.plant.mujoco_params(), **common)
     return Plant(robot, dt=scenario.timing.plant_dt, codegen=codegen, **common)
 
@@ -165,6 +200,7 @@ _STEP_KEYS = (
     "mu",
     "solve_time",
     "failed",
+    "time_limited",
     "bound_violation",
     "non_finite",
     "ee",
@@ -195,6 +231,7 @@ class _Log:
         rows["u"].append(u)
         rows["solve_time"].append(float(cmd.stats.solve_time))
         rows["failed"].append(bool(cmd.stats.failed))
+        rows["time_limited"].append(bool(cmd.stats.time_limited))
         rows["bound_violation"].append(beyond)
         rows["non_finite"].append(non_finite)
 
@@ -207,8 +244,9 @@ class _Log:
             if k not in ("slip", "mu"):
                 rows.setdefault(f"world_{k}", []).append(value)
 
-    def world_failed(self) -> None:
-        """The world failed in the period that followed: NaN for what it would have reported."""
+    def world_missing(self) -> None:
+        """The world did not report the period that followed (it failed, or the run stopped before
+        it): NaN for what it would have reported."""
         rows = self.rows
         for k in ("slip", "mu"):
             rows[k].append(np.full(len(rows[k][-1]) if rows[k] else {"slip": 2, "mu": 4}[k], np.nan))
@@ -220,6 +258,7 @@ class _Log:
         robot = self.robot
         series = {k: np.asarray(v, dtype=float) for k, v in self.rows.items()}
         series["failed"] = series["failed"].astype(np.int8)
+        series["time_limited"] = series["time_limited"].astype(np.int8)
         for k in ("bound_violation", "non_finite"):
             series[k] = series[k].astype(np.int32)
         ref = reference.sample(series["t"])
@@ -271,10 +310,10 @@ class _ClosedLoop:
             leave=False,
             mininterval=0.5,
         ) as bar:
-            world_error = self._loop(meas, n_steps, log, bar)
+            world_error, overrun = self._loop(meas, n_steps, log, bar)
         wall = time.perf_counter() - wall
         series, ref = log.series(self.reference)
-        metrics = self._metrics(series, ref, n_steps, wall, world_error)
+        metrics = self._metrics(series, ref, n_steps, wall, world_error, overrun)
         return Result(
             series=series,
             metrics=metrics,
@@ -283,8 +322,18 @@ class _ClosedLoop:
             extra_texts=plant.model_files(),
         )
 
-    def _loop(self, meas, n_steps: int, log: _Log, bar) -> str:
-        """The closed loop's steps; the world's error when it failed mid-run ("" if not)."""
+    @property
+    def step_budget(self) -> float:
+        """A controller step's budget [s]: the control period, or ``control.time_limit`` when that
+        is longer (a shorter limit cuts the step itself)."""
+        limit = self.scenario.control.time_limit
+        period = float(self.scenario.timing.control_period)
+        return max(float(limit), period) if np.isfinite(limit) else period
+
+    def _loop(self, meas, n_steps: int, log: _Log, bar) -> tuple[str, str]:
+        """The closed loop's steps; the world's error when it failed mid-run, and the
+        :class:`StepOverrunError` of a step that overran its budget ("" if not)."""
+        budget = OVERRUN_FACTOR * self.step_budget
         for _ in range(n_steps):
             self._check_stop(meas)
             cmd = self.controller.step(meas.t, meas, self.reference)
@@ -300,15 +349,24 @@ class _ClosedLoop:
             if self.observer is not None:
                 self.observer(meas.t, meas.q, (x, y, yaw))
             log.step(meas, cmd, u, beyond, non_finite, yaw)
+            if cmd.stats.solve_time > budget:  # the run ends here, after this step's row
+                exc = StepOverrunError(
+                    f"{self._name}: the step at t = {meas.t:.2f} s took {cmd.stats.solve_time:.3g} s, more than "
+                    f"{OVERRUN_FACTOR} times its budget of {self.step_budget:g} s (the control period, or "
+                    "control.time_limit if longer): its solver ran away; the run stops"
+                )
+                log.world_missing()
+                bar.update(1)
+                return "", f"{type(exc).__name__}: {exc}"
             try:
                 meas = self.plant.advance(u)
             except SimulationError as exc:  # the run ends here; its rows so far are its result
-                log.world_failed()
+                log.world_missing()
                 bar.update(1)
-                return str(exc)
+                return str(exc), ""
             log.world(self.plant.record())  # the slip and the friction under each wheel during that period
             bar.update(1)
-        return ""
+        return "", ""
 
     def _check_stop(self, meas) -> None:
         """Stop (``KeyboardInterrupt``) when :attr:`stop` is set, and clear it."""
@@ -331,8 +389,9 @@ class _ClosedLoop:
                 f"at t = {meas.t:.2f} s (abort_error = {self.abort_error} m)"
             )
 
-    def _metrics(self, series: dict, ref: dict, n_steps: int, wall: float, world_error: str) -> dict:
-        """The tracking metrics, the solver's and the inputs' counts, and the run's status."""
+    def _metrics(self, series: dict, ref: dict, n_steps: int, wall: float, world_error: str, overrun: str) -> dict:
+        """The tracking metrics, the solver's and the inputs' counts, the step times (median,
+        p95, p99, max), and the run's status."""
         scenario, t = self.scenario, series["t"]
         metrics: dict[str, Any] = compute_metrics(
             series["base_pose"], ref, series["arm"], series["u"], scenario.timing.control_period
@@ -340,11 +399,14 @@ class _ClosedLoop:
         st = series["solve_time"] * 1e3
         warned = getattr(self.plant, "warnings", None)
         world_warnings = dict(warned()) if callable(warned) else {}
-        status, reason = run_status(int(series["failed"].sum()), len(t), world_error)
+        status, reason = run_status(int(series["failed"].sum()), len(t), world_error, overrun)
         metrics.update(
             solve_time_ms_median=float(np.median(st)),
             solve_time_ms_p95=float(np.percentile(st, 95)),
+            solve_time_ms_p99=float(np.percentile(st, 99)),
+            solve_time_ms_max=float(np.max(st)),
             solver_failures=int(series["failed"].sum()),
+            time_limited_steps=int(series["time_limited"].sum()),
             input_bound_violations=int(series["bound_violation"].sum()),
             non_finite_inputs=int(series["non_finite"].sum()),
             realtime_factor=float(scenario.duration / wall),
@@ -361,6 +423,20 @@ class _ClosedLoop:
             warnings.warn(f"{self._name}: run failed: {reason}", RunFailedWarning, stacklevel=4)
         return metrics
 
+    def _weights(self) -> dict:
+        """An MPC's weights and where they came from (``nmpc_weights``, ``nmpc_weights_source``:
+        a gains file's, or Table 2's when the scenario's gains have none for it); nothing for
+        another controller."""
+        params = getattr(getattr(self.controller, "nmpc", self.controller), "params", None)
+        mpc = self.controller.name
+        if not isinstance(params, NmpcParams) or mpc not in MPCS:
+            return {}
+        weights = params.weights
+        source = self.scenario.weights_source(mpc)
+        if weights != self.scenario.weights.of(mpc):
+            source = "the controller's own (not the scenario's)"
+        return {"nmpc_weights": {k: list(v) for k, v in weights.as_dict().items()}, "nmpc_weights_source": source}
+
     def _metadata(self, world: dict, wall: float) -> dict:
         """What ran where: the controller, the scenario, the robot, the world, the wall time."""
         scenario, robot = self.scenario, self.robot
@@ -371,9 +447,12 @@ class _ClosedLoop:
             "arm_joints": list(robot.arm_joint_names),
             "input_names": list(robot.input_names),
             "disturbance_step_times": world["disturbance_step_times"],
-            "arm_switch_times": [f * scenario.duration for f in scenario.arm.switch_fractions],
+            "arm_switch_times": [f * scenario.duration for f in scenario.arm.switch_fractions]
+            if isinstance(getattr(self.reference, "arm", None), ArmReference)
+            else [],  # an arm trajectory from outside has no corners
             "wall_time_s": wall,
             "plant_codegen": world.get("codegen", False),
+            **self._weights(),
             "world": world,
             "timeseries": TIMESERIES_DOC,
         }

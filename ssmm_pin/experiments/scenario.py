@@ -2,16 +2,20 @@
 
 A scenario file has a top level (``name``, ``description``, ``duration``, ``gains``) and a table
 per part it sets, each read by :func:`~ssmm_pin.experiments.config.build` into that part's own
-parameter dataclass: ``[path]``, ``[arm]``, ``[disturbance]``, ``[terrain]`` (with
+parameter dataclass: ``[path]``, ``[reference]`` (a trajectory from outside instead of the path,
+:class:`~ssmm_pin.experiments.sections.ReferenceSpec`), ``[arm]``, ``[disturbance]``, ``[terrain]`` (with
 ``[[terrain.patches]]``), ``[contact]``, ``[mismatch]``, ``[timing]``, ``[plant]`` (the world's
 engine, with ``[plant.mujoco]`` :class:`~ssmm_pin.plant.mujoco_world.MujocoParams`),
-``[initial]``, ``[control]`` (every :class:`~ssmm_pin.control.NmpcParams` setting), ``[pid]``
-(:class:`~ssmm_pin.control.PidGains`), ``[adrc]`` (:class:`~ssmm_pin.control.AdrcParams`),
+``[initial]``, ``[control]`` (every :class:`~ssmm_pin.control.NmpcParams` setting but the
+weights), ``[weights]`` (each MPC's weights, :class:`~ssmm_pin.experiments.sections.MpcWeights`),
+``[pid]`` (:class:`~ssmm_pin.control.PidGains`), ``[adrc]`` (:class:`~ssmm_pin.control.AdrcParams`),
 ``[offset_free]`` (:class:`~ssmm_pin.control.OffsetFreeParams`), ``[model]`` (what the
 controllers predict with, :class:`~ssmm_pin.experiments.sections.ModelSpec`), ``[condition]`` (a
-random disturbed and mismatched condition, :mod:`ssmm_pin.experiments.conditions`); every key is
-optional except ``name`` and ``duration``. The ``[pid]`` and ``[adrc]`` tables start from the
-gains shipped for the scenario's world (``tuned-pinocchio`` or ``tuned-mujoco``,
+random disturbed and mismatched condition, :mod:`ssmm_pin.experiments.conditions`), and the
+table of each controller from outside by its name (:attr:`Scenario.tables`,
+:mod:`ssmm_pin.control.registry`); every key is optional except ``name`` and ``duration``. The
+``[pid]``, ``[adrc]``, ``[offset_free]`` and ``[weights]`` tables start from the gains shipped
+for the scenario's world (``tuned-pinocchio`` or ``tuned-mujoco``,
 :func:`~ssmm_pin.experiments.gains.world_gains`); the top-level ``gains`` list records which
 gains files were applied. An unknown key, a wrong type or a bad value is a
 :class:`~ssmm_pin.errors.ScenarioError` naming the file and the key.
@@ -22,7 +26,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-import os
 import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -31,7 +34,9 @@ from typing import ClassVar
 
 import tomli_w
 
+from ssmm_pin.control import MPCS
 from ssmm_pin.control.adrc import AdrcParams
+from ssmm_pin.control.nmpc.params import WEIGHT_FIELDS
 from ssmm_pin.control.offset_free import OffsetFreeParams
 from ssmm_pin.control.pid import PidGains
 from ssmm_pin.errors import ScenarioError
@@ -43,6 +48,7 @@ from ssmm_pin.experiments.gains import (
     available_gains,
     available_scenarios,
     gains_overrides,
+    merged_table,
     read_gains,
     scenario_dir,
     world_gains,
@@ -53,10 +59,13 @@ from ssmm_pin.experiments.sections import (
     Initial,
     Mismatch,
     ModelSpec,
+    MpcWeights,
     PathSpec,
     PlantSpec,
+    ReferenceSpec,
     Timing,
 )
+from ssmm_pin.limits import MEMORY_SHARE, memory_bytes
 from ssmm_pin.plant import ContactParams, SpeedDisturbance, Terrain
 from ssmm_pin.reference import ArmSquare
 
@@ -67,8 +76,10 @@ __all__ = [
     "Initial",
     "Mismatch",
     "ModelSpec",
+    "MpcWeights",
     "PathSpec",
     "PlantSpec",
+    "ReferenceSpec",
     "Scenario",
     "Timing",
     "available_gains",
@@ -86,13 +97,6 @@ __all__ = [
 #: What a run keeps per control step while it runs [bytes] (the rows of its time series as NumPy
 #: arrays in lists; about 1.5 kB measured with the paper's robot, rounded up for bigger arms).
 BYTES_PER_STEP = 4096
-#: A run may use at most this share of the machine's memory for its time series [-].
-MEMORY_SHARE = 0.5
-
-
-def memory_bytes() -> int:
-    """The machine's physical memory [bytes]."""
-    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
 
 
 @dataclass(frozen=True)
@@ -103,16 +107,23 @@ class Scenario:
         name: the scenario's name (run folders and reports show it).
         duration: length of the run [s].
         description: one line on what the scenario tests.
-        gains: the gains files laid under the ``[pid]``, ``[adrc]`` and ``[offset_free]`` tables,
-            by shipped name or path (default: the world's, ``tuned-pinocchio`` or ``tuned-mujoco``).
+        gains: the gains files laid under the ``[pid]``, ``[adrc]``, ``[offset_free]`` and
+            ``[weights]`` tables, by shipped name or path (default: the world's,
+            ``tuned-pinocchio`` or ``tuned-mujoco``).
+        tables: the tables of controllers from outside (:mod:`ssmm_pin.control.registry`), by the
+            controller's name, read into its parameters dataclass when it is built.
     """
 
-    derived_keys: ClassVar[dict[str, str]] = {"source": "the loader records where the scenario was read from"}
+    derived_keys: ClassVar[dict[str, str]] = {
+        "source": "the loader records where the scenario was read from",
+        "tables": "a controller from outside reads the top-level table of its own name",
+    }
 
     name: str
     duration: float
     description: str = ""
     path: PathSpec = field(default_factory=PathSpec)
+    reference: ReferenceSpec = field(default_factory=ReferenceSpec)
     arm: ArmSquare = field(default_factory=ArmSquare)
     disturbance: SpeedDisturbance = field(default_factory=lambda: SpeedDisturbance(enabled=False))
     terrain: Terrain = field(default_factory=Terrain)
@@ -122,18 +133,25 @@ class Scenario:
     plant: PlantSpec = field(default_factory=PlantSpec)
     initial: Initial = field(default_factory=Initial)
     control: ControlSpec = field(default_factory=ControlSpec)
+    weights: MpcWeights = field(default_factory=MpcWeights)
     pid: PidGains = field(default_factory=PidGains)
     adrc: AdrcParams = field(default_factory=AdrcParams)
     offset_free: OffsetFreeParams = field(default_factory=OffsetFreeParams)
     model: ModelSpec = field(default_factory=ModelSpec)
     condition: Condition = field(default_factory=Condition)
     gains: tuple[str, ...] = ()
+    tables: dict = field(default_factory=dict)
     source: str = ""
 
     def __post_init__(self):
         where = self.source or "scenario"
         if not (self.duration > 0 and math.isfinite(self.duration)):
             raise ScenarioError(f"{where}: duration must be > 0 s and finite, got {self.duration}")
+        if self.duration < self.timing.control_period * (1 - 1e-9):
+            raise ScenarioError(
+                f"{where}: duration {self.duration:g} s is shorter than one control period "
+                f"(timing.control_period = {self.timing.control_period:g} s): a run needs at least one control step"
+            )
         steps = self.duration / self.timing.control_period
         need, have = steps * BYTES_PER_STEP, memory_bytes()
         if need > MEMORY_SHARE * have:
@@ -150,8 +168,12 @@ class Scenario:
         """The scenario as plain TOML-able data (what was run, overrides applied)."""
         d = dataclasses.asdict(self)
         d.pop("source")
+        d.update(d.pop("tables"))
+        if not self.reference.active:
+            d.pop("reference")
         d["gains"] = list(self.gains)
-        d["control"].pop("dt")  # timing.control_period
+        for key in ControlSpec.derived_keys:  # dt: timing.control_period; the weights: [weights]
+            d["control"].pop(key)
         if not self.condition.active:
             d.pop("condition")
         d["terrain"]["patches"] = [
@@ -163,13 +185,38 @@ class Scenario:
     def to_toml(self) -> str:
         return tomli_w.dumps(self.to_dict())
 
+    def nmpc_options(self, controller: str) -> dict:
+        """Keyword arguments for the :class:`~ssmm_pin.control.NmpcParams` of the NMPC controller
+        ``controller`` ("nmpc", "rnmpc", "ofnmpc"): ``[control]``'s settings and the MPC's own
+        weights (``[weights.<mpc>]``)."""
+        return {**self.control.nmpc_options(), **self.weights.of(self.control.mpc(controller)).as_dict()}
+
+    def weights_source(self, mpc: str) -> str:
+        """Where the weights of the MPC ``mpc`` came from: the last of :attr:`gains` that has a
+        ``[weights.<mpc>]`` table (and whether this scenario or ``--set`` changed them after),
+        or Table 2's when none has."""
+        mine = self.weights.of(mpc)
+        for name in reversed(self.gains):
+            table = read_gains(name).get("weights", {}).get(mpc)
+            if table is not None:
+                if build(type(mine), table, name, f"weights.{mpc}") == mine:
+                    return f"gains file {name} ([weights.{mpc}])"
+                return f"gains file {name} ([weights.{mpc}]), changed by the scenario or --set"
+        if mine == type(mine)():
+            files = ", ".join(self.gains) or "none"
+            return f"Table 2's (the paper's): no gains file of the scenario ({files}) has [weights.{mpc}]"
+        return "the scenario's [weights] table or --set (no gains file has its weights)"
+
     def with_duration(self, duration: float) -> Scenario:
         return dataclasses.replace(self, duration=float(duration))
 
     def build_reference(self, robot):
+        """The whole-body reference: ``[reference]``'s trajectory (checked feasible) or ``[path]``,
+        and the arm's trajectory of the ``[reference]`` file or the ``[arm]`` square."""
         from ssmm_pin.reference import ArmReference, Reference
 
-        return Reference(path=self.path.build(), arm=ArmReference.build(robot, self.arm, self.duration))
+        base, arm = self.reference.build(robot) if self.reference.active else (self.path.build(), None)
+        return Reference(path=base, arm=arm if arm is not None else ArmReference.build(robot, self.arm, self.duration))
 
 
 def _engine(data: dict) -> str | None:
@@ -188,26 +235,72 @@ def _apply_gains(data: dict, source: str) -> tuple[str, ...]:
         gains = [world_gains(engine)] if engine else []
     if not (isinstance(gains, list) and all(isinstance(g, str) for g in gains)):
         raise ScenarioError(f"{source}: gains: expected a list of gains file names or paths, got {gains!r}")
-    for gains_file in gains:  # under the file's own [pid] / [adrc] tables
+    for gains_file in gains:  # under the file's own [pid] / [adrc] / [weights] tables
         for section, table in read_gains(gains_file).items():
             if not isinstance(data.get(section, {}), dict):
                 raise ScenarioError(f"{source}: {section}: expected a table, got {data[section]!r}")
-            data[section] = {**table, **data.get(section, {})}
+            data[section] = merged_table(table, data.get(section, {}))
     return tuple(gains)
 
 
-def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
-    """Validate ``data`` (parsed TOML) into a :class:`Scenario`; ``source`` names it in errors."""
+def _older_weights(data: dict, source: str) -> None:
+    """Move ``[control]``'s weight keys (their older spelling, one set for every MPC, as older run
+    folders hold them) to every MPC's ``[weights.<mpc>]`` table, under what that table sets."""
+    control = data.get("control")
+    if not isinstance(control, dict):
+        return
+    older = {k: control.pop(k) for k in WEIGHT_FIELDS if k in control}
+    if not older:
+        return
+    weights = data.setdefault("weights", {})
+    if not isinstance(weights, dict):
+        raise ScenarioError(f"{source}: weights: expected a table, got {weights!r}")
+    for mpc in MPCS:
+        table = weights.setdefault(mpc, {})
+        if isinstance(table, dict):
+            weights[mpc] = {**older, **table}
+
+
+def scenario_from_dict(data: dict, source: str = "<dict>", any_tables: bool = False) -> Scenario:
+    """Validate ``data`` (parsed TOML) into a :class:`Scenario`; ``source`` names it in errors.
+    ``any_tables``: keep every unknown top-level table as a controller's (a recorded run of a
+    controller from outside is viewed where that controller is not installed)."""
     data = copy.deepcopy(data)
     for key in ("name", "duration"):
         if key not in data:
             raise ScenarioError(f"{source}: missing required key '{key}'")
+    _older_weights(data, source)
     gains = _apply_gains(data, source)
+    tables = _controller_tables(data, source, any_tables)
     if "condition" in data:
         condition = build(Condition, data["condition"], source, "condition")
         if condition.active:
             data = apply_condition(data, condition, source)
-    return build(Scenario, data, source, given={"gains": gains, "source": source})
+    return build(Scenario, data, source, given={"gains": gains, "source": source, "tables": tables})
+
+
+def _controller_tables(data: dict, source: str, any_tables: bool = False) -> dict[str, dict]:
+    """Pop the top-level tables of controllers from outside (their names: installed, or resolved in
+    this process, :func:`~ssmm_pin.control.registry.resolved_names`); another unknown table is an
+    error that says what is valid."""
+    from ssmm_pin.control.registry import resolved_names
+    from ssmm_pin.experiments.config import keys
+
+    known = resolved_names()
+    sections = keys(Scenario)
+    tables = {
+        k: data.pop(k)
+        for k in list(data)
+        if (any_tables or k in known) and k not in sections and isinstance(data[k], dict)
+    }
+    for k, v in data.items():
+        if isinstance(v, dict) and k not in sections:
+            raise ScenarioError(
+                f"{source}: unknown table [{k}] (valid: {[s for s in sections if s not in ('name', 'duration')]}, "
+                f"or the table of a controller from outside: known now {sorted(known) or 'none'}; name one by "
+                "--controller module:factory, or install it under the entry point group ssmm_pin.controllers)"
+            )
+    return tables
 
 
 def parse_override(text: str) -> tuple[list[str], object]:
@@ -256,11 +349,15 @@ def load_scenario(
         )
     try:
         data = tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read it ({exc})") from exc
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{path}: not a text file (a scenario is TOML)") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML ({exc})") from exc
     for gains_file in gains:
         for section, table in read_gains(gains_file).items():
-            data[section] = {**data.get(section, {}), **table}
+            data[section] = merged_table(data.get(section, {}), table)
     merged = _with_overrides(data, overrides)
     condition = merged.get("condition")
     if isinstance(condition, dict) and condition.get("seed", -1) != -1:

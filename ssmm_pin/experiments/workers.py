@@ -22,11 +22,6 @@ WATCHDOG_PERIOD = 1.0
 TERMINATE_WAIT = 1.0
 
 
-def main_thread() -> bool:
-    """Whether this is the main thread (the only one that may set signal handlers)."""
-    return threading.current_thread() is threading.main_thread()
-
-
 def worker_signals() -> None:
     """Worker start-up: Ctrl-C to the process group is the main process's to handle (it stops
     the workers); a worker that took it would die mid-run with a traceback of its own, and a Dask

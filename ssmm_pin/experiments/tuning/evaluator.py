@@ -10,10 +10,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ssmm_pin.experiments.tuning.knobs import KNOBS, params_overrides, values_of
+from ssmm_pin.experiments.tuning.knobs import evaluated_by, params_overrides, tunable, values_of
 from ssmm_pin.experiments.tuning.objective import GROUP_OBJECTIVE, KEPT_METRICS, run_condition, summarize
 from ssmm_pin.experiments.tuning.training import TrainingSet
-from ssmm_pin.files import write_text_atomic
+from ssmm_pin.files import mark_output, refuse_foreign, write_text_atomic
 
 
 @dataclass
@@ -36,6 +36,21 @@ REPLAY_KEYS = ("controller", "evaluated_in", "training", "world")
 RECORD_COLUMNS = (*KEPT_METRICS, *(f"objective_{g}" for g in GROUP_OBJECTIVE))
 
 
+def resumes(folder: str | Path, controller: str, training: TrainingSet, world: str) -> bool:
+    """Whether a tune of ``controller`` on ``training`` in ``world`` into ``folder`` replays the
+    evaluations there: a tune folder whose ``progress.json`` has the same :data:`REPLAY_KEYS`."""
+    marker = Path(folder) / "progress.json"
+    if not marker.is_file():
+        return False
+    now = {"controller": controller, "evaluated_in": evaluated_by(controller), "training": training.as_dict()}
+    try:
+        earlier = json.loads(marker.read_text())
+    except (OSError, ValueError):  # unreadable: another tune's, for all we know
+        return False
+    now = json.loads(json.dumps({**now, "world": world}))
+    return isinstance(earlier, dict) and all(earlier.get(k) == now.get(k) for k in REPLAY_KEYS)
+
+
 class Evaluator:
     """Evaluates gain sets on the training set through an executor, memoized, counted against the
     budget, with a progress bar; with a ``folder``, each evaluation is appended to its
@@ -53,9 +68,12 @@ class Evaluator:
         self.replayed = 0
         self.folder = Path(folder) if folder is not None else None
         self.settings = json.loads(json.dumps(settings or {}))  # as progress.json reads back (lists, not tuples)
-        self.names = [k.name for k in KNOBS[controller]]
+        self.names = [k.name for k in tunable(controller)]
         self.stored = self._read_stored() if self.folder is not None else {}
         if self.folder is not None:
+            refuse_foreign(self.folder)
+            self.folder.mkdir(parents=True, exist_ok=True)
+            mark_output(self.folder, "tune")
             write_text_atomic(self.folder / "progress.json", json.dumps(self.settings, indent=2, sort_keys=True))
         self.bar = tqdm(total=budget, desc=f"tune {controller}", unit="eval", disable=not progress)
 
@@ -86,7 +104,7 @@ class Evaluator:
         return len(self.rows)
 
     def __call__(self, params_list, group: str, phase: str, knobs) -> list[dict]:
-        keys = [tuple(np.round(values_of(p, KNOBS[self.controller]), 12)) for p in params_list]
+        keys = [tuple(np.round(values_of(p, tunable(self.controller)), 12)) for p in params_list]
         todo = []
         for k, p in dict(zip(keys, params_list)).items():
             if k in self.cache:
@@ -117,7 +135,7 @@ class Evaluator:
         for key, p in zip(keys, params_list):  # a point the other group evaluated is recorded for this one too
             if (key, group) not in self.recorded:
                 self.recorded.add((key, group))
-                values = dict(zip(self.names, values_of(p, KNOBS[self.controller])))
+                values = dict(zip(self.names, values_of(p, tunable(self.controller))))
                 self.history.append(Evaluation(len(self.history), group, phase, values, self.cache[key]))
         best = min((e.objective() for e in self.history if e.group == group), default=float("nan"))
         self.bar.set_postfix_str(f"{group}: best {best:.5g}")

@@ -10,7 +10,7 @@ import warnings
 import numpy as np
 
 from ssmm_pin.errors import RunAborted, RunFailedWarning
-from ssmm_pin.experiments.tuning.knobs import EVALUATED_BY
+from ssmm_pin.experiments.tuning.knobs import evaluated_by, tunable
 from ssmm_pin.interrupts import temporary_directory
 
 #: Group -> the per-condition metric its knobs minimise (aggregated by :func:`aggregate`).
@@ -67,6 +67,7 @@ def run_condition(task: tuple) -> dict[str, float]:
 
     controller, name, overrides, duration, *rest = task
     arm = rest[0] if rest else None
+    tunable(controller)  # a controller from outside resolved first: the overrides set its table
     scen = load_scenario(name, list(overrides)).with_duration(duration)
     if arm not in _ROBOTS:
         _ROBOTS[arm] = load_robot(arm=arm)
@@ -74,7 +75,7 @@ def run_condition(task: tuple) -> dict[str, float]:
     failed = dict.fromkeys(KEPT_METRICS, FAILED_OBJECTIVE)
     with temporary_directory(prefix="ssmm-tune-") as tmp:
         model = controller_robot(scen, robot, tmp)
-        ctrl = scenario_controller(scen, EVALUATED_BY[controller], model)
+        ctrl = scenario_controller(scen, evaluated_by(controller), model)
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RunFailedWarning)  # a failed run is a bad point, scored below

@@ -6,17 +6,17 @@ import json
 from pathlib import Path
 
 from ssmm_pin.experiments.tuning.evaluator import write_history
-from ssmm_pin.experiments.tuning.knobs import KNOBS, values_of
+from ssmm_pin.experiments.tuning.knobs import tunable, tuned_tables, values_of
 from ssmm_pin.experiments.tuning.result import TuneResult
 from ssmm_pin.experiments.tuning.search import NEIGHBOUR_STEP
-from ssmm_pin.files import atomic_folder
+from ssmm_pin.files import atomic_folder, mark_output
 
 
 def gains_toml(result: TuneResult) -> str:
-    """The tuned gains as a gains file (``[pid]`` or ``[adrc]``, and ``[tune]``: how)."""
+    """The tuned gains as a gains file (their tables, e.g. ``[pid]``, or ``[weights.rnmpc]`` and
+    ``[adrc]``, and ``[tune]``: how)."""
     import tomli_w
 
-    table = {k.field: getattr(result.params, k.field) for k in KNOBS[result.controller]}
     info = {
         **result.settings,
         "objective_start": result.start_objective,
@@ -30,9 +30,7 @@ def gains_toml(result: TuneResult) -> str:
         f"{t['n']} random {t['split']} conditions of {t['duration']:g} s (path kinds of {', '.join(t['scenarios'])}).\n"
         "# Use them with `--gains FILE` (run, compare, sweep, reproduce_paper.py).\n"
     )
-    return head + tomli_w.dumps(
-        {result.controller: {k: list(v) if isinstance(v, tuple) else v for k, v in table.items()}, "tune": info}
-    )
+    return head + tomli_w.dumps({**tuned_tables(result.controller, result.params), "tune": info})
 
 
 def write_tune_folder(result: TuneResult, out: Path) -> Path:
@@ -43,8 +41,9 @@ def write_tune_folder(result: TuneResult, out: Path) -> Path:
 
     settings = {k: v for k, v in result.settings.items() if k not in ("evaluations", "replayed", "date")}
     with atomic_folder(out) as tmp:
+        mark_output(tmp, "tune")
         (tmp / "gains.toml").write_text(gains_toml(result))
-        write_history(result.rows, [k.name for k in KNOBS[result.controller]], tmp / "history.csv")
+        write_history(result.rows, [k.name for k in tunable(result.controller)], tmp / "history.csv")
         (tmp / "progress.json").write_text(json.dumps(settings, indent=2, sort_keys=True))
         (tmp / "neighbours.md").write_text(neighbours_markdown(result))
         tuning_figure(result, tmp / "tuning.png")
@@ -53,7 +52,7 @@ def write_tune_folder(result: TuneResult, out: Path) -> Path:
 
 def neighbours_markdown(result: TuneResult) -> str:
     """The tuned gains and their ±20 % check as a Markdown table."""
-    knobs = {k.name: k for k in KNOBS[result.controller]}
+    knobs = {k.name: k for k in tunable(result.controller)}
     lines = [
         f"# {result.controller}: tuned gains and their ±{NEIGHBOUR_STEP:.0%} neighbours",
         "",

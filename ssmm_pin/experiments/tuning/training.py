@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 from ssmm_pin.errors import ScenarioError
@@ -31,6 +32,11 @@ class TrainingSet:
                 f"{self.n}, {self.duration})"
             )
         seeds(self.split, self.n, self.start)  # named error for a split or range that does not exist
+
+    def as_dict(self) -> dict:
+        """The training set as a tune records it (``progress.json``, the gains file): TOML has no
+        null, so the paper's arm is a record without ``arm``, as earlier tunes wrote it."""
+        return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
 
     def conditions(self) -> list[tuple[str, list[str]]]:
         """``(scenario, overrides)`` of each condition, in a fixed order."""
