@@ -8,7 +8,7 @@ import json
 import os
 from pathlib import Path
 
-from ssmm_pin.cli.common import CONTROLLER_HELP, GAINS_HELP, add_out, gains_and_sets, out_folder
+from ssmm_pin.cli.common import ARM_HELP, CONTROLLER_HELP, GAINS_HELP, add_out, gains_and_sets, out_folder
 from ssmm_pin.errors import ScenarioError
 from ssmm_pin.files import refuse_foreign, remove_output
 
@@ -42,9 +42,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         seed=args.seed,
         duration=args.duration,
         overrides=gains_and_sets(args),
+        arm=args.arm,
     )
     out = out_folder(args, f"sweep-{Path(args.scenario).stem}", "sweep", resume=lambda f: resumes(f, spec))
-    _check_points(spec, load_robot(arm=getattr(args, "arm", None)))
+    _check_points(spec, load_robot(arm=args.arm))
     if args.overwrite:
         remove_output(out)
     rows = sweep(spec, out, workers=args.workers, scheduler=args.scheduler, dask_local=args.dask_local)
@@ -79,7 +80,11 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
     tunable(args.controller)  # a named error before any run; one from outside resolved
     training = TrainingSet(
-        scenarios=tuple(args.scenario), n=args.conditions, duration=args.duration, overrides=gains_and_sets(args)
+        scenarios=tuple(args.scenario),
+        n=args.conditions,
+        duration=args.duration,
+        overrides=gains_and_sets(args),
+        arm=args.arm,
     )
     scenarios = training.load()
     world = scenarios[0].plant.engine
@@ -89,7 +94,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         "tune",
         resume=lambda f: resumes(f, args.controller, training, world),
     )
-    robot = load_robot(arm=getattr(args, "arm", None))
+    robot = load_robot(arm=args.arm)
     for i, scen in enumerate(scenarios):
         check_inputs(scen, robot, [evaluated_by(args.controller)], reference=i == 0)
     if args.overwrite:
@@ -210,6 +215,7 @@ def register_sweep(sub) -> None:
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="fixed override of every run")
     p.add_argument("--gains", action="append", metavar="FILE", help=GAINS_HELP)
     _add_workers(p, None, "ADDRESS", "an existing Dask scheduler, e.g. tcp://host:8786")
+    p.add_argument("--arm", default=None, metavar="NAME|PATH", help=f"{ARM_HELP} (every run)")
     add_out(
         p,
         "output folder (default: runs/sweep-<scenario>); a sweep into its own folder with the same "
@@ -263,6 +269,7 @@ def register_tune(sub) -> None:
     p.add_argument(
         "--gains", action="append", metavar="FILE", help="start from these gains (default: the world's shipped ones)"
     )
+    p.add_argument("--arm", default=None, metavar="NAME|PATH", help=f"{ARM_HELP} (every run)")
     add_out(
         p,
         "output folder (default: runs/tune-<controller>-<world>); a tune into its own folder "

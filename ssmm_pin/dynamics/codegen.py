@@ -46,6 +46,7 @@ from ssmm_pin.dynamics.cache import (
 )
 from ssmm_pin.dynamics.units import LARGE_FUNCTION, LARGE_FUNCTION_FLAGS, split
 from ssmm_pin.errors import CacheRebuildWarning, CompilationError, CompilerInterrupted
+from ssmm_pin.interrupts import kill_processes, killed_on_interrupt, temporary_directory
 
 #: Compiler flags. -O2 keeps the compile of large expression graphs within a minute.
 CFLAGS = ("-O2", "-fPIC", "-shared", "-march=native")
@@ -59,6 +60,8 @@ FALLBACK_LEVELS = ("-O1", "-O0")
 #: are 4-7 MB since the plan's passivity rows call the step instead of inlining it (z1: -O3 in
 #: 51 s and 0.65 ms per QP today, where its 16 MB source took 115 s at -O1 for 1.28 ms).
 LARGE_SOURCE = 10_000_000
+#: Prefix of a build's temporary folder in the cache (``.tmp-<library>-<random>``).
+TMP_PREFIX = ".tmp-"
 #: A library built at a fallback level is built again at the intended level this long after its
 #: build [s] (sooner when the compiler changed): the failure may have been a passing one.
 FALLBACK_RETRY_S = 24 * 3600.0
@@ -144,8 +147,9 @@ def _build(functions, name: str, flags: tuple[str, ...], folder: Path, lib: Path
         CompilerInterrupted: the compiler was killed by a signal (KeyboardInterrupt for SIGINT).
     """
     c_compiler(name)
-    with tempfile.TemporaryDirectory(dir=folder, prefix=".tmp-") as tmp:
-        return compile_into(write_sources(functions, name, sources, Path(tmp)), name, flags, lib)
+    # named after the library: the next build of it removes what a build killed outright left
+    with temporary_directory(prefix=f"{TMP_PREFIX}{lib.name}-", dir=folder) as tmp:
+        return compile_into(write_sources(functions, name, sources, tmp), name, flags, lib)
 
 
 def c_compiler(name: str) -> str:
@@ -208,13 +212,19 @@ def _run_compiler(cc: str, command: list[str], out: Path, lib: Path) -> tuple[st
         CompilerInterrupted: the compiler was killed by a signal (KeyboardInterrupt for SIGINT).
     """
     with tempfile.TemporaryFile("w+") as err:
-        proc = subprocess.Popen([cc, *command], stdout=subprocess.DEVNULL, stderr=err, text=True)
-        try:  # wait4: the compiler's own resource usage (threads compile units side by side)
+        # In a process group of its own (killed whole on an interrupt: cc and its cc1); TMPDIR:
+        # its own temporary files (cc1's assembly) go with the build's folder, not /tmp.
+        proc = subprocess.Popen(
+            [cc, *command],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+            text=True,
+            env={**os.environ, "TMPDIR": str(out.parent)},
+            process_group=0,
+        )
+        with killed_on_interrupt(proc):  # wait4: the compiler's own resource usage
             _, status, usage = os.wait4(proc.pid, 0)
-        except BaseException:  # e.g. KeyboardInterrupt in this thread: the compiler goes too
-            proc.kill()
-            proc.wait()
-            raise
         proc.returncode = os.waitstatus_to_exitcode(status)
         err.seek(0)
         stderr = err.read()
@@ -289,7 +299,11 @@ def compile_into(
                 for i in order
                 for path, opt in [files[i]]
             }
-            results = [jobs[i].result() for i in range(len(files))]
+            try:
+                results = [jobs[i].result() for i in range(len(files))]
+            except (KeyboardInterrupt, CompilerInterrupted):  # the other units' compilers go too
+                kill_processes()
+                raise
         errors = [e for r in results for e in r[1]]
         units = [
             {"file": p.name, "level": lvl, "seconds": sec, "cpu_s": cpu}
@@ -380,6 +394,8 @@ def _library(functions, name: str, flags: tuple[str, ...], sources: tuple[str, .
     folder = lib.parent
     with entry_lock(lib):  # a second process building the same library waits, then loads it
         why = unusable(lib) if lib.is_file() else "new"
+        for stale in folder.glob(f"{TMP_PREFIX}{lib.name}-*"):  # of a build killed outright (SIGKILL)
+            shutil.rmtree(stale, ignore_errors=True)  # no other build of it runs: this one holds its lock
         if why:
             if why != "new":
                 warnings.warn(f"cache entry {lib}: {why}; rebuilding it", CacheRebuildWarning, stacklevel=3)

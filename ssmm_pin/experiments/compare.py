@@ -96,12 +96,14 @@ def run_one(
             res.metadata["model_values"] = scenario.model.values()
         if robot.urdf_path.resolve() != default_urdf_path().resolve():
             res.extra_files.append(robot.urdf_path)  # e.g. the composed URDF of another arm
-        folder = res.save(out)
+        name = controller_name_of(controller_name)
+        title = f"{scenario.name}: {name}"
+        res.save(
+            out,
+            also=(lambda tmp: tracking_figure({name: res}, tmp / "tracking.png", title)) if figures else None,
+        )
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    if figures:
-        name = controller_name_of(controller_name)
-        tracking_figure({name: res}, folder / "tracking.png", f"{scenario.name}: {name}")
     return res
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -57,8 +58,12 @@ class Result:
     def __getitem__(self, key: str) -> np.ndarray:
         return self.series[key]
 
-    def save(self, folder: str | Path) -> Path:
+    def save(self, folder: str | Path, also: Callable[[Path], object] | None = None) -> Path:
         """Write the run folder (atomically: temporary folder, then rename). Returns its path.
+
+        Args:
+            also: called with the temporary folder to write more into it (e.g. the figures),
+                so that an interrupt while it draws leaves no folder without them either.
 
         Raises:
             OutputFolderError: ``folder`` is a file, or a folder of files that are not ssmm-pin's
@@ -74,6 +79,8 @@ class Result:
                 shutil.copy(extra, tmp / Path(extra).name)
             for name, text in self.extra_texts.items():
                 (tmp / name).write_text(text)
+            if also is not None:
+                also(tmp)
         return Path(folder)
 
     @classmethod

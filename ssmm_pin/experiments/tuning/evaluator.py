@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +42,7 @@ def resumes(folder: str | Path, controller: str, training: TrainingSet, world: s
     marker = Path(folder) / "progress.json"
     if not marker.is_file():
         return False
-    now = {"controller": controller, "evaluated_in": evaluated_by(controller), "training": asdict(training)}
+    now = {"controller": controller, "evaluated_in": evaluated_by(controller), "training": training.as_dict()}
     try:
         earlier = json.loads(marker.read_text())
     except (OSError, ValueError):  # unreadable: another tune's, for all we know
@@ -116,7 +116,13 @@ class Evaluator:
                 todo.append((k, p))
         conditions = self.training.conditions()
         tasks = [
-            (self.controller, name, (*sets, *params_overrides(self.controller, p)), self.training.duration)
+            (
+                self.controller,
+                name,
+                (*sets, *params_overrides(self.controller, p)),
+                self.training.duration,
+                self.training.arm,
+            )
             for _, p in todo
             for name, sets in conditions
         ]

@@ -4,7 +4,6 @@ the result; if one is better, Nelder-Mead restarts from it, while the group's bu
 
 from __future__ import annotations
 
-import dataclasses
 import datetime
 import math
 from pathlib import Path
@@ -88,6 +87,10 @@ def tune(
     budget = default_budget(controller) if budget is None else budget
     if budget < 1 or n_init < 0 or workers < 1:
         raise ScenarioError(f"tune: need budget >= 1, n_init >= 0, workers >= 1 (got {budget}, {n_init}, {workers})")
+    if training.arm is not None:  # a bad arm is an error before any run; its URDF is composed once, here
+        from ssmm_pin.model import load_robot
+
+        load_robot(arm=training.arm)
     first = training.load()[0]
     if start is None:
         start = start_gains(controller, first)
@@ -110,9 +113,12 @@ def tune(
                 controller, params, knobs, group, evaluator, stop_at, seed + gi, n_init
             )
             checks += near
+    except BaseException:  # an interrupt (or an error) stops the workers at once: no run is waited for
+        executor.stop()
+        raise
     finally:
         evaluator.close()
-        executor.close()
+    executor.close()
     settings = {
         **settings,
         "evaluations": evaluator.used,
@@ -129,7 +135,7 @@ def _settings(controller, training, world: str, budget: int, seed: int, n_init: 
     return {
         "controller": controller,
         "evaluated_in": evaluated_by(controller),
-        "training": dataclasses.asdict(training),
+        "training": training.as_dict(),
         "world": world,
         "budget": budget,
         "seed": seed,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 from ssmm_pin.errors import ScenarioError
@@ -11,7 +12,8 @@ from ssmm_pin.errors import ScenarioError
 class TrainingSet:
     """The conditions a tune runs on: ``n`` seeds of ``split`` from its ``start``-th, on the path
     kinds of ``scenarios`` in turn, each ``duration`` [s] long, with the ``overrides`` (e.g.
-    ``plant.engine=mujoco``) on every run."""
+    ``plant.engine=mujoco``) on every run, on the robot with ``arm`` (a name or URDF path as
+    ``load_robot(arm=...)`` takes; None: the paper's 3R arm)."""
 
     scenarios: tuple[str, ...] = ("circle-disturbance", "lemniscate-disturbance", "square-mismatch")
     n: int = 12
@@ -19,6 +21,7 @@ class TrainingSet:
     split: str = "training"
     start: int = 0
     overrides: tuple[str, ...] = ()
+    arm: str | None = None
 
     def __post_init__(self):
         from ssmm_pin.experiments.conditions import seeds
@@ -29,6 +32,11 @@ class TrainingSet:
                 f"{self.n}, {self.duration})"
             )
         seeds(self.split, self.n, self.start)  # named error for a split or range that does not exist
+
+    def as_dict(self) -> dict:
+        """The training set as a tune records it (``progress.json``, the gains file): TOML has no
+        null, so the paper's arm is a record without ``arm``, as earlier tunes wrote it."""
+        return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
 
     def conditions(self) -> list[tuple[str, list[str]]]:
         """``(scenario, overrides)`` of each condition, in a fixed order."""

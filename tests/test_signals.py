@@ -1,0 +1,190 @@
+"""SIGINT and SIGTERM stop ``ssmm-pin run`` within 2 s in every stage (set-up, symbolic
+generation, CasADi's code generation, the C compiler, the simulation, the save), with exit 130
+or 143, and leave no run folder, no partial cache entry and no program running.
+
+Each test starts the command in its own session, polls (against a generous deadline) until it is
+in the stage, sends the signal (SIGINT to the process group, as Ctrl-C in a terminal; SIGTERM to
+the process, as a supervisor or ``timeout``), and polls until the process, its descendants and
+the programs it started are gone. A stage that is too short to catch is made long: a compiler or
+generator that never finishes (``$CC``, ``$SSMM_PIN_SYMGEN``), or the stage's own work repeated
+without end (``prelude``).
+"""
+
+import signal
+from pathlib import Path
+
+import pytest
+from proctools import ASSEMBLY, STOP_WITHIN, cli, recorded_pids, slow_compiler, slow_generator, start, stop, wait_for
+
+RUN = ("run", "circle-disturbance", "--controller", "pid")
+
+#: Repeats the stage's own work without end once it is reached, after touching the file MARK.
+_REPEATED = """
+import pathlib
+import {module} as _m
+_once = _m.{name}
+def _forever(*args, **kwargs):
+    pathlib.Path({mark!r}).touch()
+    while True:
+        _once(*args, **kwargs)
+_m.{name} = _forever
+"""
+
+
+def _repeated(module: str, name: str, mark: Path) -> str:
+    return _REPEATED.format(module=module, name=name, mark=str(mark))
+
+
+def _stopped(tmp_path, sig, proc, log, also=()):
+    """The stop's checks: gone within STOP_WITHIN, 128 + signal, said so, no run folder."""
+    running = stop(proc, sig, also=also)
+    text = log.read_text()
+    assert not running, f"still running {STOP_WITHIN} s after {signal.Signals(sig).name}: {running}\n{text}"
+    assert proc.returncode == 128 + sig, text
+    assert "ssmm-pin: interrupted" in text and "Traceback" not in text, text
+    assert not (tmp_path / "out").exists()
+    assert not [p.name for p in tmp_path.glob(".out*")]  # no temporary run folder beside it
+
+
+def _cache_holds_only_locks(cache: Path, part: str) -> None:
+    left = sorted(p.name for p in (cache / part).iterdir() if p.name != "build.log")
+    assert all(n.endswith(".lock") for n in left), left  # no partial entry, no temporary folder
+
+
+#: What the work had built, slow to free (as a large NMPC's expression graphs are: 10 s at
+#: horizon 1000); an interrupted command ends without freeing it.
+_SLOW_TO_FREE = """
+import time
+class _Built:
+    def __del__(self):
+        time.sleep(60)
+_built = _Built()
+"""
+
+
+@pytest.mark.slow
+def test_a_signal_stops_the_set_up(tmp_path):
+    """In the arm's inverse kinematics (the reference's set-up, before the run's world exists),
+    with something built that takes a minute to free."""
+    mark = tmp_path / "in-ik"
+    log = tmp_path / "log.txt"
+    prelude = _SLOW_TO_FREE + _repeated("ssmm_pin.reference.arm", "solve_ik", mark)
+    proc = start(cli(*RUN, "--out", str(tmp_path / "out"), prelude=prelude), log)
+    wait_for(proc, mark.exists, log, "the inverse kinematics")
+    _stopped(tmp_path, signal.SIGTERM, proc, log)
+
+
+#: A program of a stage, made never to finish: (the cache part it writes, the variable that
+#: chooses it, the fake, where its partial output shows).
+PROGRAMS = {
+    "ssmm-symgen": ("symbolic", "SSMM_PIN_SYMGEN", slow_generator, ".*/aba.casadi"),
+    "the C compiler": ("codegen", "CC", slow_compiler, f".tmp-*/{ASSEMBLY}"),  # its TMPDIR is there
+}
+
+
+@pytest.mark.parametrize(
+    ("program", "sig"),
+    [("ssmm-symgen", signal.SIGINT), ("the C compiler", signal.SIGINT), ("the C compiler", signal.SIGTERM)],
+)
+@pytest.mark.slow
+def test_a_signal_kills_the_stages_program_and_removes_its_partial_output(tmp_path, monkeypatch, program, sig):
+    """The symbolic generation's ``ssmm-symgen``, or the compile's C compiler, and their child
+    (gcc's cc1) killed, their partial output removed: the cache part holds only the lock."""
+    part, variable, fake, partial = PROGRAMS[program]
+    cache, pids, log = tmp_path / "cache", tmp_path / "program.pids", tmp_path / "log.txt"
+    monkeypatch.setenv("SSMM_PIN_CACHE", str(cache))
+    monkeypatch.setenv(variable, fake(tmp_path, pids))
+    proc = start(cli(*RUN, "--out", str(tmp_path / "out")), log)
+    wait_for(proc, lambda: len(recorded_pids(pids)) >= 2, log, program)  # the program and its child run
+    assert list((cache / part).glob(partial))  # its partial output is there
+    _stopped(tmp_path, sig, proc, log, also=recorded_pids(pids))
+    _cache_holds_only_locks(cache, part)
+
+
+@pytest.mark.slow
+def test_a_signal_stops_casadis_code_generation(tmp_path, monkeypatch):
+    cache, mark, log = tmp_path / "cache", tmp_path / "generating", tmp_path / "log.txt"
+    monkeypatch.setenv("SSMM_PIN_CACHE", str(cache))
+    prelude = _repeated("casadi", "CodeGenerator.generate", mark)
+    proc = start(cli(*RUN, "--out", str(tmp_path / "out"), prelude=prelude), log)
+    wait_for(proc, lambda: mark.exists() and list((cache / "codegen").glob(".tmp-*/*.c")), log, "code generation")
+    _stopped(tmp_path, signal.SIGTERM, proc, log)
+    _cache_holds_only_locks(cache, "codegen")
+
+
+@pytest.mark.parametrize(
+    ("controller", "sig"), [("pid", signal.SIGINT), ("pid", signal.SIGTERM), ("nmpc", signal.SIGTERM)]
+)
+@pytest.mark.slow
+def test_a_signal_stops_the_simulation(tmp_path, controller, sig):
+    """The closed loop of the PID, and of the NMPC (its steps in CasADi's code)."""
+    log = tmp_path / "log.txt"
+    argv = ("run", "circle-disturbance", "--controller", controller, "--duration", "600")
+    proc = start(cli(*argv, "--out", str(tmp_path / "out")), log)
+    wait_for(proc, lambda: "step/s" in log.read_text(), log, "the closed loop")  # its progress bar
+    _stopped(tmp_path, sig, proc, log)
+
+
+@pytest.mark.parametrize(
+    ("module", "name", "sig"),
+    [("numpy", "savez_compressed", signal.SIGTERM), ("ssmm_pin.viz.figures", "tracking_figure", signal.SIGINT)],
+    ids=["time-series", "figure"],
+)
+@pytest.mark.slow
+def test_a_signal_stops_the_save_and_leaves_no_half_written_folder(tmp_path, module, name, sig):
+    """In the time series' compression, or in the run's figure (drawn into the folder before it
+    is renamed into place): no run folder at all."""
+    mark, log = tmp_path / "saving", tmp_path / "log.txt"
+    prelude = _repeated(module, name, mark)
+    proc = start(cli(*RUN, "--duration", "1", "--out", str(tmp_path / "out"), prelude=prelude), log)
+    wait_for(proc, lambda: mark.exists() and list(tmp_path.glob(".out-*/timeseries.npz")), log, "the save")
+    _stopped(tmp_path, sig, proc, log)
+
+
+def test_handled_signals_raise_interrupted_set_the_request_and_restore_the_handlers():
+    """In-process: SIGTERM within the block raises ``Interrupted`` (143) and sets the request; a
+    nested block keeps the outer handlers; the previous handlers come back after."""
+    import os
+    import time
+
+    from ssmm_pin.errors import Interrupted
+    from ssmm_pin.interrupts import handled_signals
+
+    before = signal.getsignal(signal.SIGTERM)
+    with handled_signals() as stop:
+        with handled_signals() as inner:
+            assert inner is stop
+        with pytest.raises(Interrupted, match="SIGTERM: stopped") as info:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5.0)  # not reached: the handler raises as os.kill returns
+        assert info.value.exit_status == 143 and stop.is_set() and stop.signal == signal.SIGTERM
+    assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_an_interrupt_that_casadi_drops_is_delivered_again():
+    """CasADi's Python layer catches every exception in places (bare ``except:``), so a signal
+    that lands there while the main thread builds expressions was lost about one time in three;
+    it is sent again until an interrupt propagates. Twenty signals at different instants of a
+    tight loop of CasADi operations: each one stops it."""
+    import os
+    import threading
+    import time
+
+    import casadi as ca
+
+    from ssmm_pin.errors import Interrupted
+    from ssmm_pin.interrupts import handled_signals
+
+    late = []
+    for trial in range(20):
+        with handled_signals():
+            threading.Timer(0.01 + 0.0013 * trial, os.kill, (os.getpid(), signal.SIGTERM)).start()
+            start = time.monotonic()
+            try:
+                while time.monotonic() - start < 0.5 + STOP_WITHIN:
+                    ca.vertcat(ca.SX.sym("z", 3) * 2, 1.0)
+            except Interrupted as exc:
+                assert exc.signal == signal.SIGTERM
+            else:
+                late.append(trial)
+    assert not late, f"signals not delivered within {STOP_WITHIN} s in trials {late}"
