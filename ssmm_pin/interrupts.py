@@ -44,6 +44,12 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _GROUPS: set[int] = set()
 #: Paths removed by :func:`exit_at_signal` (temporary outputs of the work in hand).
 _TEMPORARIES: set[Path] = set()
+#: The stop request of the :func:`handled_signals` block whose handlers are installed now (None:
+#: none): a lost interrupt is sent again only while the block it came from is still open.
+_ACTIVE: list[StopRequest] = []
+#: Held while a lost interrupt is sent again and while a block closes: a signal sent again never
+#: reaches the handlers the block put back.
+_RESEND_LOCK = threading.Lock()
 
 
 class StopRequest(threading.Event):
@@ -69,19 +75,28 @@ def _frame_module(frame) -> str:
     return str(frame.f_globals.get("__name__", "")).partition(".")[0]
 
 
-def _delivered_again_if_lost(signum: int) -> None:
+def _open(stop: StopRequest, signum: int) -> bool:
+    """Whether the block of ``stop`` is still open with its handler of ``signum`` installed."""
+    return bool(_ACTIVE) and _ACTIVE[-1] is stop and getattr(signal.getsignal(signum), "stop", None) is stop
+
+
+def _delivered_again_if_lost(signum: int, stop: StopRequest) -> None:
     """Called when an :class:`~ssmm_pin.errors.Interrupted` of ``signum`` is freed: when that
     happens in the code of :data:`_SWALLOWING` (it caught the interrupt and dropped it, where a
     handled interrupt is freed in the code that handled it), the signal is sent to the main thread
-    once more (:func:`_send_again`); its handler raises again, until one interrupt propagates."""
+    once more (:func:`_send_again`); its handler raises again, until one interrupt propagates.
+    An interrupt freed after its block closed (a traceback kept by a caller, collected later) is
+    sent no more: outside the block the signal's own handler would end the process."""
+    if not _open(stop, signum):
+        return
     frame: FrameType | None = sys._getframe(1)
     while frame is not None and _frame_module(frame) == "weakref":  # weakref.finalize's own frames
         frame = frame.f_back
     if frame is not None and _frame_module(frame) in _SWALLOWING:
-        threading.Thread(target=_send_again, args=(signum,), name="ssmm-pin-interrupt", daemon=True).start()
+        threading.Thread(target=_send_again, args=(signum, stop), name="ssmm-pin-interrupt", daemon=True).start()
 
 
-def _send_again(signum: int) -> None:
+def _send_again(signum: int, stop: StopRequest) -> None:
     """Send ``signum`` to the main thread once it is out of :func:`_delivered_again_if_lost` (a
     finalizer, where the handler's exception would only be printed and dropped)."""
     main = threading.main_thread().ident
@@ -92,14 +107,15 @@ def _send_again(signum: int) -> None:
         if frame is None:
             break
         time.sleep(REDELIVER_POLL)
-    if main is not None and threading.main_thread().is_alive():
-        signal.pthread_kill(main, signum)
+    with _RESEND_LOCK:
+        if main is not None and threading.main_thread().is_alive() and _open(stop, signum):
+            signal.pthread_kill(main, signum)
 
 
-def _interrupt(signum: int) -> Interrupted:
-    """The interrupt of ``signum``, watched (:func:`_delivered_again_if_lost`)."""
+def _interrupt(signum: int, stop: StopRequest) -> Interrupted:
+    """The interrupt of ``signum`` in the block of ``stop``, watched (:func:`_delivered_again_if_lost`)."""
     exc = Interrupted(interrupt_message(signum), signum)
-    weakref.finalize(exc, _delivered_again_if_lost, signum)
+    weakref.finalize(exc, _delivered_again_if_lost, signum, stop)
     return exc
 
 
@@ -107,7 +123,7 @@ def _install(stop: StopRequest) -> None:
     def handler(signum, frame):
         stop.signal = signum
         stop.set()
-        raise _interrupt(signum)  # no local name: the handler's frame does not keep it alive
+        raise _interrupt(signum, stop)  # no local name: the handler's frame does not keep it alive
 
     handler.stop = stop  # type: ignore[attr-defined]  # marks ours (see handled_signals)
     for sig in SIGNALS:
@@ -131,11 +147,14 @@ def handled_signals() -> Iterator[StopRequest]:
         return
     stop = StopRequest()
     _install(stop)
+    _ACTIVE.append(stop)
     try:
         yield stop
     finally:
-        for sig, h in previous.items():
-            signal.signal(sig, h)
+        with _RESEND_LOCK:
+            _ACTIVE.remove(stop)
+            for sig, h in previous.items():
+                signal.signal(sig, h)
 
 
 def interrupt_signal(exc: BaseException) -> int:

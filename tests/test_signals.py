@@ -188,3 +188,21 @@ def test_an_interrupt_that_casadi_drops_is_delivered_again():
             else:
                 late.append(trial)
     assert not late, f"signals not delivered within {STOP_WITHIN} s in trials {late}"
+
+
+def test_an_interrupt_freed_in_casadi_after_its_block_closed_is_not_sent_again(monkeypatch):
+    """An interrupt kept by a caller (a traceback) and collected later, while CasADi's code runs,
+    must not be sent again: outside its block the signal's own handler would end the process (a
+    SIGTERM then killed the test session)."""
+    import threading
+
+    from ssmm_pin.interrupts import _interrupt, handled_signals
+
+    started = []
+    monkeypatch.setattr(threading, "Thread", lambda *a, **k: started.append(k) or pytest.fail("sent again"))
+    with handled_signals() as stop:
+        kept = _interrupt(signal.SIGTERM, stop)
+    freed_in_casadi = {"__name__": "casadi.casadi", "kept": kept}
+    del kept
+    exec("kept = None", freed_in_casadi)  # the last reference dropped in a frame of CasADi's module
+    assert started == []
