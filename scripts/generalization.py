@@ -5,7 +5,7 @@ held-out split (seeds disjoint from the tuner's training ones), with the world's
     python scripts/generalization.py --engine mujoco --out runs/heldout-mujoco
 
 Writes results.csv (one row per run; a run started again into the same folder resumes),
-summary.json, table.md, heldout_pairs.png (R-NMPC against PID and NMPC, one dot per condition)
+summary.json, table.md, heldout_pairs.png (each controller against --reference, one dot per condition)
 and heldout_box.png; prints the table.
 """
 
@@ -26,6 +26,7 @@ def main() -> None:
     ap.add_argument("--controller", action="append", help="repeatable (default: pid, nmpc, rnmpc)")
     ap.add_argument("--gains", action="append", default=[], help="gains files over the world's shipped ones")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override of every run")
+    ap.add_argument("--reference", default="pid", help="the controller the win rates and dots are against")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
@@ -38,7 +39,7 @@ def main() -> None:
         gains=tuple(args.gains),
     )
     out = Path(args.out or f"runs/heldout-{args.engine}")
-    summary = evaluate(spec, out, workers=args.workers)
+    summary = evaluate(spec, out, workers=args.workers, reference=args.reference)
     print(table_markdown(summary))
     print(f"folder: {out} (results.csv, summary.json, heldout_pairs.png, heldout_box.png)")
 

@@ -150,3 +150,25 @@ def test_offset_free_nmpc_removes_a_constant_input_disturbances_steady_error(rob
     for k in ("along", "cross", "arm"):
         assert steady["ofnmpc"][k] < 0.1 * steady["nmpc"][k], steady
     assert np.allclose(ctrl.observer.d, _Pushed.push, atol=1e-3)
+
+
+@pytest.mark.parametrize("world", ["mujoco", "pinocchio"])
+def test_a_shipped_model_is_named_by_its_world_and_is_stable_for_the_nmpcs_rk4(world, robot, tmp_path, monkeypatch):
+    """``model.file = mujoco | pinocchio`` reads the model identified from that world's excitation
+    run (its file says the command that made it), from any working directory; the NMPC's RK4
+    step is stable on it (margin >= 1, the fit's floor of 2.5 kept); a name that is neither a
+    file nor a shipped model is refused naming both."""
+    from ssmm_pin.experiments.gains import available_models
+    from ssmm_pin.experiments.identify.model_file import HEADER
+
+    monkeypatch.chdir(tmp_path)
+    path = available_models()[world]
+    lines = path.read_text().splitlines()
+    assert lines[0] == HEADER and "ssmm-pin identify --excite" in lines[1]
+    assert ("plant.engine=mujoco" in lines[1]) == (world == "mujoco")
+    scen = load_scenario("circle-disturbance", [f"model.file={world}"])
+    assert scen.model.path() == path and scen.model.values() == read_model_file(path)
+    model = NominalModel(robot, NominalModelParams(dt=scen.timing.control_period), values=scen.model.values())
+    assert model.rk4_margin()[0] >= 2.5
+    with pytest.raises(ScenarioError, match=r"model.file nope: no such file, nor a shipped model's name \(mujoco"):
+        load_scenario("circle-disturbance", ["model.file=nope"]).model.values()

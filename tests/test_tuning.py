@@ -362,6 +362,24 @@ def test_held_out_summary_counts_wins_over_each_controller():
     assert s["controllers"]["nmpc"]["not_finished"] == 1 and s["controllers"]["pid"]["worst_C_zeta_b"] == 3.0
 
 
+def test_held_out_summary_judges_every_controller_against_the_reference():
+    from ssmm_pin.experiments.generalization import summarize, table_markdown
+
+    def row(seed, ctrl, czb, cza=0.01, fails=0.0, status="ok"):
+        return {"seed": seed, "controller": ctrl, "C_zeta_b": czb, "C_zeta_a": cza, "du_tau_b": 0.1,
+                "du_F_b": 0.2, "solver_failures": fails, "solve_time_ms_median": 0.5, "status": status}  # fmt: skip
+
+    rows = [row(1, "pid", 2.0), row(1, "ofnmpc", 1.0, 0.004, fails=2.0), row(2, "pid", 1.0), row(2, "ofnmpc", 1.5)]
+    rows += [row(3, "pid", float("nan"), status="diverged"), row(3, "ofnmpc", 0.5, 0.006)]
+    s = summarize(rows, ("pid", "ofnmpc"))
+    assert s["ofnmpc_beats_pid"] == {"wins": 2, "of": 3, "share": 2 / 3}  # a diverged PID loses
+    of = s["controllers"]["ofnmpc"]
+    assert of["median_C_zeta_a"] == 0.006 and of["worst_C_zeta_a"] == 0.01
+    assert of["solver_failures"] == 2.0 and of["runs_with_failed_solves"] == 1
+    assert s["controllers"]["pid"]["worst_C_zeta_b"] == 2.0 and s["controllers"]["pid"]["not_finished"] == 1
+    assert "| ofnmpc | 1 / 1.5 | 0.006 / 0.01 |" in table_markdown(s) and "| 2 of 3 |" in table_markdown(s)
+
+
 def test_ship_gains_adds_an_mpc_tune_and_drops_the_record_whose_tables_it_replaced(tmp_path):
     """``scripts/ship_gains.py --add``: an R-NMPC tune (its weights and the ADRC's gains) over a
     world's file keeps the PID's and the observer's tables and records, replaces the ADRC's table

@@ -90,9 +90,10 @@ def run_one(
         res = run(scenario, ctrl, robot, progress=progress, observer=observer, stop=stop)
         if scenario.mismatch.enabled:
             res.extra_files.append(model_robot.urdf_path)
-        if scenario.model.file and controller_name in ("nmpc", "rnmpc", "ofnmpc"):  # the model predicted with, kept
-            res.extra_files.append(Path(scenario.model.file))
-            res.metadata["model_file"] = str(Path(scenario.model.file).resolve())
+        model_path = scenario.model.path()
+        if model_path is not None and controller_name in ("nmpc", "rnmpc", "ofnmpc"):  # the model predicted with, kept
+            res.extra_files.append(model_path)
+            res.metadata["model_file"] = str(model_path.resolve())
             res.metadata["model_values"] = scenario.model.values()
         if robot.urdf_path.resolve() != default_urdf_path().resolve():
             res.extra_files.append(robot.urdf_path)  # e.g. the composed URDF of another arm

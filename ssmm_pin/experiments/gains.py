@@ -34,6 +34,12 @@ def available_gains() -> dict[str, Path]:
     return {p.stem: p for p in sorted((scenario_dir() / "gains").glob("*.toml"))}
 
 
+def available_models() -> dict[str, Path]:
+    """Shipped identified models (``scenarios/models/*.toml``, ``ssmm-pin identify --excite`` on
+    each world) by name: ``mujoco``, ``pinocchio``."""
+    return {p.stem: p for p in sorted((scenario_dir() / "models").glob("*.toml"))}
+
+
 def world_gains(engine: str) -> str:
     """The name of the gains shipped for the world ``engine`` (``ssmm-pin tune`` on that world's
     training conditions): ``tuned-pinocchio`` or ``tuned-mujoco``."""

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import ClassVar
 
 from ssmm_pin.control import DISTURBANCE_MODELS, MPCS
@@ -279,22 +280,41 @@ class ModelSpec:
         file: a model file of ``ssmm-pin identify`` (:mod:`ssmm_pin.experiments.identify`;
             empty: the robot's nominal model), whose values replace those entries of the NMPC's
             and the ADRC's nominal model (data: no recompile). A relative path is taken from the
-            working directory.
+            working directory; a name that is no file there is a shipped model's
+            (:func:`~ssmm_pin.experiments.gains.available_models`: ``mujoco``, ``pinocchio``,
+            each identified from an excitation run of that world).
     """
 
     file: str = ""
+
+    def path(self) -> Path | None:
+        """The model file read (``file``, or the shipped model of that name); None without one."""
+        if not self.file:
+            return None
+        from ssmm_pin.experiments.gains import available_models
+
+        path = Path(self.file)
+        shipped = available_models()
+        return shipped[self.file] if not path.exists() and self.file in shipped else path
 
     def values(self) -> dict[str, float]:
         """The model file's values (empty without a file).
 
         Raises:
-            ScenarioError: the file is missing or not a model file.
+            ScenarioError: the file is missing (and no shipped model's name) or not a model file.
         """
-        if not self.file:
+        path = self.path()
+        if path is None:
             return {}
+        from ssmm_pin.experiments.gains import available_models
         from ssmm_pin.experiments.identify import read_model_file
 
-        return read_model_file(self.file)
+        if not path.exists():
+            raise ScenarioError(
+                f"model.file {self.file}: no such file, nor a shipped model's name "
+                f"({', '.join(available_models())}); write one with `ssmm-pin identify --excite --out {self.file}`"
+            )
+        return read_model_file(path)
 
 
 @dataclass(frozen=True)
