@@ -13,7 +13,8 @@ were found; not read by the loader). With --add, the tunes go over the world's f
 other tables and records kept). A later tune's table replaces an earlier one's (e.g. the R-NMPC's
 tune, which tunes the ADRC's gains with its weights, replaces the ADRC's own tune): the record of
 a tune none of whose tables is left is dropped, so that each table says which tune made it.
-Refuses tunes of different worlds or training sets, and (unless --accept-unconverged) a tune
+Refuses tunes of different worlds or training sets (an MPC's model.file is no part of the
+training set: the record keeps it), and (unless --accept-unconverged) a tune
 whose ±20 % check found a neighbour better by more than 2 %.
 """
 
@@ -88,7 +89,8 @@ def main(argv=None) -> None:
         records[f"tune_{controller}"] = record
 
     def conditions(training: dict) -> str:  # what the runs are, less the gains each tune started from
-        sets = [o for o in training["overrides"] if o.split(".")[0] not in GAIN_SECTIONS]
+        # and the model an MPC predicted with (model.file: the controller's, not the conditions')
+        sets = [o for o in training["overrides"] if o.split(".")[0] not in (*GAIN_SECTIONS, "model")]
         return tomli_w.dumps({**training, "overrides": sets})
 
     if len({conditions(r["training"]) for r in records.values()}) != 1:

@@ -384,7 +384,8 @@ def test_ship_gains_adds_an_mpc_tune_and_drops_the_record_whose_tables_it_replac
     """``scripts/ship_gains.py --add``: an R-NMPC tune (its weights and the ADRC's gains) over a
     world's file keeps the PID's and the observer's tables and records, replaces the ADRC's table
     and drops the ADRC tune's record (none of its tables is left); the file loads, and the
-    R-NMPC gets the tuned weights."""
+    R-NMPC gets the tuned weights. A tune that predicted with an identified model (``model.file``)
+    was trained on the same conditions as the others."""
     import importlib.util
     import shutil
     import tomllib
@@ -401,12 +402,15 @@ def test_ship_gains_adds_an_mpc_tune_and_drops_the_record_whose_tables_it_replac
     shutil.copy(available_gains()["tuned-pinocchio"], world)
     before = tomllib.loads(world.read_text())
     record = {**before["tune_adrc"], "controller": "rnmpc", "evaluated_in": "rnmpc", "worst_neighbour_change": 0.0}
+    training = before["tune_adrc"]["training"]  # tuned predicting with an identified model: the same training set
+    record["training"] = {**training, "overrides": [*training["overrides"], "model.file=pinocchio"]}
     tables = {"weights": {"rnmpc": {"q_pos": [30.0, 100.0, 150.0, 70.0, 90.0]}}, "adrc": {"cross_track_gain": 0.9}}
     (tmp_path / "tune").mkdir()
     (tmp_path / "tune" / "gains.toml").write_text(tomli_w.dumps({**tables, "tune": record}))
     ship.main([str(tmp_path / "tune"), "--add", "--out", str(world)])
     after = tomllib.loads(world.read_text())
     assert "tune_adrc" not in after and {"tune_pid", "tune_offset_free", "tune_rnmpc"} <= set(after)
+    assert "model.file=pinocchio" in after["tune_rnmpc"]["training"]["overrides"]  # the record keeps the model
     assert after["pid"] == before["pid"] and after["offset_free"] == before["offset_free"]
     assert (
         after["adrc"]["cross_track_gain"] == 0.9
