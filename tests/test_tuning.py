@@ -284,6 +284,26 @@ def test_shipped_gains_come_from_the_procedure_and_pass_its_neighbour_check():
                 assert {k.field for k in KNOBS[controller] if k.section == section} <= set(table), (world, section)
 
 
+def test_info_names_each_worlds_tuned_mpc_weights_with_the_model_they_were_tuned_on(capsys):
+    """``ssmm-pin info`` says which MPCs' weights each world's gains file holds, and for a tune
+    that predicted with an identified model, that model; and it lists the shipped models."""
+    import tomllib
+
+    from ssmm_pin.cli import main
+    from ssmm_pin.experiments.scenario import available_gains
+
+    assert main(["info"]) == 0
+    out = capsys.readouterr().out
+    assert "identified models (--set model.file=NAME): mujoco (" in out and "pinocchio (" in out
+    for world in ("pinocchio", "mujoco"):
+        data = tomllib.loads(available_gains()[f"tuned-{world}"].read_text())
+        line = next(s for s in out.splitlines() if s.startswith(f"gains on the {world} world"))
+        assert ("no MPC weights" in line) == (not data.get("weights")), line
+        for mpc in data.get("weights", {}):
+            files = [o for o in data[f"tune_{mpc}"]["training"]["overrides"] if o.startswith("model.file=")]
+            assert (f"{mpc} (tuned with {files[-1]})" if files else mpc) in line, line
+
+
 def test_holding_inputs_match_rolling_resistance_and_gravity_on_a_straight_line(robot):
     """A (nearly) straight path at 0.5 m/s: F_b holds rolling resistance and the drive's viscous
     friction, tau_b ~ 0, the arm torques hold gravity; a linear slip of 0.2 m/s along the

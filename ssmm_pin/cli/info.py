@@ -24,11 +24,12 @@ def cmd_info(args: argparse.Namespace) -> int:
     print(f"damping (b): {robot.damping.tolist()}")
     print(f"armature: {np.asarray(robot.model.armature).tolist()}")
     print(f"symbolic backend: {backend_name()}")
+    from ssmm_pin.experiments.gains import available_models
     from ssmm_pin.experiments.scenario import ENGINES, available_gains, read_gains, world_gains
 
     for engine in ENGINES:
         name = world_gains(engine)
-        tuned = sorted(read_gains(name).get("weights", {}))
+        tuned = [f"{m}{_tuned_with(available_gains()[name], m)}" for m in sorted(read_gains(name).get("weights", {}))]
         weights = (
             f"tuned weights of {', '.join(tuned)} (--gains paper: Table 2's)"
             if tuned
@@ -38,6 +39,8 @@ def cmd_info(args: argparse.Namespace) -> int:
             f"gains on the {engine} world (unless --gains or the scenario says otherwise): {name} "
             f"({available_gains()[name]}; {weights})"
         )
+    models = ", ".join(f"{n} ({p})" for n, p in available_models().items())
+    print(f"identified models (--set model.file=NAME): {models}")
     print_controllers()
     sym = SymbolicDynamics.for_robot(robot)
     print(f"symbolic functions cached in: {sym.cache_dir}")
@@ -46,6 +49,16 @@ def cmd_info(args: argparse.Namespace) -> int:
         print(f"M(q0) =\n{robot.mass_matrix(q0)}")
         print(f"G(q0) = {robot.gravity(q0)}")
     return 0
+
+
+def _tuned_with(path, mpc: str) -> str:
+    """`` with model.file=...`` when the tune record of ``mpc``'s weights in the gains file at
+    ``path`` predicted with a model file, else empty."""
+    import tomllib
+
+    record = tomllib.loads(path.read_text()).get(f"tune_{mpc}", {})
+    files = [o for o in record.get("training", {}).get("overrides", []) if o.startswith("model.file=")]
+    return f" (tuned with {files[-1]})" if files else ""
 
 
 def print_controllers() -> None:
