@@ -34,6 +34,8 @@ ACCEPTED_NEIGHBOUR_GAIN = {
     ("mujoco", "adrc"): -0.02,
     ("pinocchio", "offset_free"): -0.02,
     ("mujoco", "offset_free"): -0.02,
+    ("pinocchio", "ofnmpc"): -0.02,
+    ("mujoco", "ofnmpc"): -0.05,
 }
 
 
@@ -261,7 +263,8 @@ def test_shipped_gains_come_from_the_procedure_and_pass_its_neighbour_check():
     """Each world's shipped gains file holds, for each of its tables, the record of the tune that
     made it (and no record of a tune whose tables are gone): trained on the training split of
     that world, and no ±20 % one-knob neighbour better by more than 2 %, except where the record
-    says otherwise and the manual says why (MuJoCo's PID: its budget ran out)."""
+    says otherwise and the manual says why (MuJoCo's PID and offset-free NMPC: their budgets ran
+    out)."""
     import tomllib
 
     from ssmm_pin.experiments.scenario import available_gains
