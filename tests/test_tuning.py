@@ -405,7 +405,7 @@ def test_held_out_summary_judges_every_controller_against_the_reference():
 
 def test_ship_gains_adds_an_mpc_tune_and_drops_the_record_whose_tables_it_replaced(tmp_path):
     """``scripts/ship_gains.py --add``: an R-NMPC tune (its weights and the ADRC's gains) over a
-    world's file keeps the PID's and the observer's tables and records, replaces the ADRC's table
+    world's file keeps the other tunes' tables and records (the PID's, the observer's), replaces the ADRC's table
     and drops the ADRC tune's record (none of its tables is left); the file loads, and the
     R-NMPC gets the tuned weights. A tune that predicted with an identified model (``model.file``)
     was trained on the same conditions as the others."""
@@ -432,7 +432,8 @@ def test_ship_gains_adds_an_mpc_tune_and_drops_the_record_whose_tables_it_replac
     (tmp_path / "tune" / "gains.toml").write_text(tomli_w.dumps({**tables, "tune": record}))
     ship.main([str(tmp_path / "tune"), "--add", "--out", str(world)])
     after = tomllib.loads(world.read_text())
-    assert "tune_adrc" not in after and {"tune_pid", "tune_offset_free", "tune_rnmpc"} <= set(after)
+    kept = {k for k in before if k.startswith("tune_") and k != "tune_adrc"}  # the PID's, the observer's...
+    assert {k for k in after if k.startswith("tune_")} == kept | {"tune_rnmpc"}
     assert "model.file=pinocchio" in after["tune_rnmpc"]["training"]["overrides"]  # the record keeps the model
     assert after["pid"] == before["pid"] and after["offset_free"] == before["offset_free"]
     assert (
