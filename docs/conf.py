@@ -23,7 +23,7 @@ extensions = [
     "sphinxarg.ext",
 ]
 source_suffix = {".md": "markdown"}
-exclude_patterns = ["_build"]
+exclude_patterns = ["_build", "results"]  # results/: measured data (reports, tables) the pages cite
 myst_enable_extensions = ["colon_fence", "dollarmath"]
 myst_heading_anchors = 3
 

@@ -89,7 +89,8 @@ def test_every_weight_is_a_key_of_each_mpc_in_a_file_and_as_set_and_reaches_only
     assert getattr(over.weights.of(mpc), name) == as_loaded(value)
     assert tomllib.loads(over.to_toml())["weights"][mpc][name] == value  # the run folder records it
     others = [m for m in ("nmpc", "rnmpc", "ofnmpc") if m != mpc]
-    assert all(over.weights.of(m) == NmpcWeights() for m in others)
+    world = load_scenario("circle-disturbance")  # the others keep the world's (tuned or Table 2's)
+    assert all(over.weights.of(m) == world.weights.of(m) for m in others)
     assert name not in ControlSpec().nmpc_options() and name not in tomllib.loads(over.to_toml())["control"]
     # the older spelling, [control] (older run folders), is every MPC's, under its own table
     older = load_scenario("circle-disturbance", [f"control.{name}={toml_value(value)}"])

@@ -194,7 +194,8 @@ def test_knob_vectors_round_trip_and_reach_the_scenario_through_a_gains_file(tmp
         loaded = start_gains(controller, load_scenario("circle-disturbance", gains=[path]))
         assert np.allclose(values_of(loaded, knobs), x, rtol=1e-15), controller
     rnmpc = load_scenario("circle-disturbance", gains=[tmp_path / "rnmpc.toml"])
-    assert rnmpc.weights.nmpc == rnmpc.weights.ofnmpc == scen.weights.nmpc != rnmpc.weights.rnmpc
+    assert rnmpc.weights.nmpc == scen.weights.nmpc != rnmpc.weights.rnmpc  # only the R-NMPC's weights move
+    assert rnmpc.weights.ofnmpc == scen.weights.ofnmpc  # (the world's own, tuned or Table 2's)
     assert rnmpc.weights.rnmpc.q_pos[1:] == scen.weights.rnmpc.q_pos[1:]  # the unit and the arm's stay
     assert rnmpc.pid == scen.pid and rnmpc.adrc != scen.adrc
 

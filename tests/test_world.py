@@ -241,7 +241,7 @@ def test_scenario_control_defaults_are_the_nmpc_defaults_and_are_recorded():
     assert written["solver"] == defaults.solver == "rti" and written["horizon"] == defaults.horizon == 20
     assert written["passivity_soc"] == defaults.passivity_soc and "q_pos" not in written
     weights = tomllib.loads(scen.to_toml())["weights"]
-    assert {tuple(weights[m]["q_pos"]) for m in ("nmpc", "rnmpc", "ofnmpc")} <= {tuple(scen.weights.nmpc.q_pos)}
+    assert all(tuple(weights[m]["q_pos"]) == scen.weights.of(m).q_pos for m in ("nmpc", "rnmpc", "ofnmpc"))
     with pytest.raises(errors.ScenarioError, match=r"control.*horizon=0"):
         load_scenario("circle-disturbance", ["control.horizon=0"])
     with pytest.raises(errors.ScenarioError, match=r"q_pos: needs >= 3 finite weights.*Table 2's"):
