@@ -37,6 +37,8 @@ ACCEPTED_NEIGHBOUR_GAIN = {
     ("mujoco", "adrc"): -0.02,
     ("pinocchio", "offset_free"): -0.02,
     ("mujoco", "offset_free"): -0.02,
+    ("pinocchio", "ofnmpc"): -0.02,
+    ("mujoco", "ofnmpc"): -0.05,
 }
 
 
@@ -195,7 +197,8 @@ def test_knob_vectors_round_trip_and_reach_the_scenario_through_a_gains_file(tmp
         loaded = start_gains(controller, load_scenario("circle-disturbance", gains=[path]))
         assert np.allclose(values_of(loaded, knobs), x, rtol=1e-15), controller
     rnmpc = load_scenario("circle-disturbance", gains=[tmp_path / "rnmpc.toml"])
-    assert rnmpc.weights.nmpc == rnmpc.weights.ofnmpc == scen.weights.nmpc != rnmpc.weights.rnmpc
+    assert rnmpc.weights.nmpc == scen.weights.nmpc != rnmpc.weights.rnmpc  # only the R-NMPC's weights move
+    assert rnmpc.weights.ofnmpc == scen.weights.ofnmpc  # (the world's own, tuned or Table 2's)
     assert rnmpc.weights.rnmpc.q_pos[1:] == scen.weights.rnmpc.q_pos[1:]  # the unit and the arm's stay
     assert rnmpc.pid == scen.pid and rnmpc.adrc != scen.adrc
 
@@ -264,7 +267,8 @@ def test_shipped_gains_come_from_the_procedure_and_pass_its_neighbour_check():
     """Each world's shipped gains file holds, for each of its tables, the record of the tune that
     made it (and no record of a tune whose tables are gone): trained on the training split of
     that world, and no ±20 % one-knob neighbour better by more than 2 %, except where the record
-    says otherwise and the manual says why (MuJoCo's PID: its budget ran out)."""
+    says otherwise and the manual says why (MuJoCo's PID and offset-free NMPC: their budgets ran
+    out)."""
     import tomllib
 
     from ssmm_pin.experiments.scenario import available_gains
@@ -285,6 +289,26 @@ def test_shipped_gains_come_from_the_procedure_and_pass_its_neighbour_check():
                 for part in section.split("."):
                     table = table[part]
                 assert {k.field for k in KNOBS[controller] if k.section == section} <= set(table), (world, section)
+
+
+def test_info_names_each_worlds_tuned_mpc_weights_with_the_model_they_were_tuned_on(capsys):
+    """``ssmm-pin info`` says which MPCs' weights each world's gains file holds, and for a tune
+    that predicted with an identified model, that model; and it lists the shipped models."""
+    import tomllib
+
+    from ssmm_pin.cli import main
+    from ssmm_pin.experiments.scenario import available_gains
+
+    assert main(["info"]) == 0
+    out = capsys.readouterr().out
+    assert "identified models (--set model.file=NAME): mujoco (" in out and "pinocchio (" in out
+    for world in ("pinocchio", "mujoco"):
+        data = tomllib.loads(available_gains()[f"tuned-{world}"].read_text())
+        line = next(s for s in out.splitlines() if s.startswith(f"gains on the {world} world"))
+        assert ("no MPC weights" in line) == (not data.get("weights")), line
+        for mpc in data.get("weights", {}):
+            files = [o for o in data[f"tune_{mpc}"]["training"]["overrides"] if o.startswith("model.file=")]
+            assert (f"{mpc} (tuned with {files[-1]})" if files else mpc) in line, line
 
 
 def test_holding_inputs_match_rolling_resistance_and_gravity_on_a_straight_line(robot):
@@ -365,11 +389,30 @@ def test_held_out_summary_counts_wins_over_each_controller():
     assert s["controllers"]["nmpc"]["not_finished"] == 1 and s["controllers"]["pid"]["worst_C_zeta_b"] == 3.0
 
 
+def test_held_out_summary_judges_every_controller_against_the_reference():
+    from ssmm_pin.experiments.generalization import summarize, table_markdown
+
+    def row(seed, ctrl, czb, cza=0.01, fails=0.0, status="ok"):
+        return {"seed": seed, "controller": ctrl, "C_zeta_b": czb, "C_zeta_a": cza, "du_tau_b": 0.1,
+                "du_F_b": 0.2, "solver_failures": fails, "solve_time_ms_median": 0.5, "status": status}  # fmt: skip
+
+    rows = [row(1, "pid", 2.0), row(1, "ofnmpc", 1.0, 0.004, fails=2.0), row(2, "pid", 1.0), row(2, "ofnmpc", 1.5)]
+    rows += [row(3, "pid", float("nan"), status="diverged"), row(3, "ofnmpc", 0.5, 0.006)]
+    s = summarize(rows, ("pid", "ofnmpc"))
+    assert s["ofnmpc_beats_pid"] == {"wins": 2, "of": 3, "share": 2 / 3}  # a diverged PID loses
+    of = s["controllers"]["ofnmpc"]
+    assert of["median_C_zeta_a"] == 0.006 and of["worst_C_zeta_a"] == 0.01
+    assert of["solver_failures"] == 2.0 and of["runs_with_failed_solves"] == 1
+    assert s["controllers"]["pid"]["worst_C_zeta_b"] == 2.0 and s["controllers"]["pid"]["not_finished"] == 1
+    assert "| ofnmpc | 1 / 1.5 | 0.006 / 0.01 |" in table_markdown(s) and "| 2 of 3 |" in table_markdown(s)
+
+
 def test_ship_gains_adds_an_mpc_tune_and_drops_the_record_whose_tables_it_replaced(tmp_path):
     """``scripts/ship_gains.py --add``: an R-NMPC tune (its weights and the ADRC's gains) over a
-    world's file keeps the PID's and the observer's tables and records, replaces the ADRC's table
+    world's file keeps the other tunes' tables and records (the PID's, the observer's), replaces the ADRC's table
     and drops the ADRC tune's record (none of its tables is left); the file loads, and the
-    R-NMPC gets the tuned weights."""
+    R-NMPC gets the tuned weights. A tune that predicted with an identified model (``model.file``)
+    was trained on the same conditions as the others."""
     import importlib.util
     import shutil
     import tomllib
@@ -386,12 +429,16 @@ def test_ship_gains_adds_an_mpc_tune_and_drops_the_record_whose_tables_it_replac
     shutil.copy(available_gains()["tuned-pinocchio"], world)
     before = tomllib.loads(world.read_text())
     record = {**before["tune_adrc"], "controller": "rnmpc", "evaluated_in": "rnmpc", "worst_neighbour_change": 0.0}
+    training = before["tune_adrc"]["training"]  # tuned predicting with an identified model: the same training set
+    record["training"] = {**training, "overrides": [*training["overrides"], "model.file=pinocchio"]}
     tables = {"weights": {"rnmpc": {"q_pos": [30.0, 100.0, 150.0, 70.0, 90.0]}}, "adrc": {"cross_track_gain": 0.9}}
     (tmp_path / "tune").mkdir()
     (tmp_path / "tune" / "gains.toml").write_text(tomli_w.dumps({**tables, "tune": record}))
     ship.main([str(tmp_path / "tune"), "--add", "--out", str(world)])
     after = tomllib.loads(world.read_text())
-    assert "tune_adrc" not in after and {"tune_pid", "tune_offset_free", "tune_rnmpc"} <= set(after)
+    kept = {k for k in before if k.startswith("tune_") and k != "tune_adrc"}  # the PID's, the observer's...
+    assert {k for k in after if k.startswith("tune_")} == kept | {"tune_rnmpc"}
+    assert "model.file=pinocchio" in after["tune_rnmpc"]["training"]["overrides"]  # the record keeps the model
     assert after["pid"] == before["pid"] and after["offset_free"] == before["offset_free"]
     assert (
         after["adrc"]["cross_track_gain"] == 0.9
