@@ -207,7 +207,7 @@ def test_the_public_names_are_these_and_the_api_reference_lists_them(module):
     mod = importlib.import_module(module)
     assert sorted(mod.__all__) == sorted(PUBLIC[module])
     assert all(getattr(mod, name) is not None for name in mod.__all__)
-    api = (PACKAGE.parent / "docs" / "reference" / "api.md").read_text()
+    api = (Path(__file__).resolve().parents[1] / "docs" / "reference" / "api.md").read_text()
     parts = api.split(f"<!-- public:{module} -->")
     assert len(parts) == 3, f"docs/reference/api.md: no list of {module}'s public names between two markers"
     assert sorted(re.findall(r"`([A-Za-z_]+)`", parts[1])) == sorted(PUBLIC[module])
