@@ -181,15 +181,8 @@ def run_process(args: Sequence[str], env: dict[str, str] | None = None) -> subpr
         env=env,
         process_group=0,
     )
-    _GROUPS.add(proc.pid)
-    try:
+    with killed_on_interrupt(proc):
         out, err = proc.communicate()
-    except BaseException:
-        _kill_group(proc.pid)
-        proc.wait()
-        raise
-    finally:
-        _GROUPS.discard(proc.pid)
     return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
 
 
