@@ -172,11 +172,8 @@ def golden_parameters(ocp, p: np.ndarray) -> np.ndarray:
 def test_the_nmpc_reproduces_its_recorded_step_and_closed_loop(robot):
     """``tests/data/nmpc_golden.npz`` (``tests/data/record_nmpc_golden.py``): the same step at a
     state where a passivity correction is active, and the same 3 s closed loop under the paper's
-    disturbances. First recorded by the single-module NMPC: this test passed against it after the
-    package split (commit ddb2bc7); re-recorded when the corrections were meant to change
-    (commit 2c1ce20), when the RTI was given its step-size criterion (``rti_step_tol``) and when
-    its QP came to be solved exactly on a predicted active set, it now guards the controller
-    against unintended change."""
+    disturbances. It guards the controller against unintended change: an intended change of the
+    plan records the vector again."""
     gold = np.load(GOLDEN)
     ctrl = NmpcController(robot)
     p = golden_parameters(ctrl.ocp, gold["p"])

@@ -18,7 +18,7 @@ SOLVERS = ("rti", "sqp", "ipopt", "fatrop", "sqpmethod")
 QP_SOLVERS = ("rti", "sqp")
 SENSITIVITIES = ("frozen", "exact")
 #: ``qp_solver`` value of the condensed dense QP (the default): solved on its predicted active set,
-#: with proxsuite's dense ProxQP as the fallback (the name is ProxQP's, as it was the solver).
+#: with proxsuite's dense ProxQP as the fallback (the name is the fallback solver's).
 CONDENSED = "proxqp-dense"
 #: Slack of the discrete passivity constraint [J] (absorbs the trapezoidal rule's error).
 PASSIVITY_EPS = 1e-3
