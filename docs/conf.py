@@ -11,6 +11,7 @@ from pathlib import Path
 
 DOCS = Path(__file__).resolve().parent
 sys.path.insert(0, str(DOCS.parent))  # the checkout's ssmm_pin, also when it is not installed
+sys.path.insert(0, str(DOCS / "_ext"))
 
 project = "ssmm_pin"
 author = "the ssmm_pin authors"
@@ -21,6 +22,7 @@ extensions = [
     "sphinx.ext.autodoc",
     "sphinx.ext.napoleon",
     "sphinxarg.ext",
+    "live_refs",  # docs/_ext: a reference to ssmm_pin code resolves only if the object exists
 ]
 source_suffix = {".md": "markdown"}
 exclude_patterns = ["_build", "results"]  # results/: measured data (reports, tables) the pages cite
@@ -36,6 +38,17 @@ autodoc_typehints = "description"
 autodoc_default_options = {"members": True, "show-inheritance": True}
 napoleon_google_docstring = True
 napoleon_numpy_docstring = False
+
+# Every cross-reference must find its target: a renamed or removed name fails the -W build.
+nitpicky = True
+#: Third-party names, from type hints and docstrings, that cannot resolve: the manual has no
+#: intersphinx (the build runs offline), so the Python, NumPy, CasADi, Pinocchio, ProxSuite and
+#: MuJoCo documentation is not linked. ssmm_pin's own names are never ignored (docs/_ext/live_refs.py).
+nitpick_ignore_regex = [
+    ("py:.*", r"(pathlib\.)?Path"),
+    ("py:.*", r"(abc|collections\.abc|threading|time|xml\.etree\.ElementTree|typing)\..+"),
+    ("py:.*", r"(numpy|np|casadi|ca|pinocchio|pin|proxsuite|mujoco)\..+"),
+]
 
 #: The pages of this manual at the top of docs/. Any other top-level page (a topic added beside
 #: them) is listed under "More topics" on the front page, so that it is in a toctree.

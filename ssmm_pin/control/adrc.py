@@ -51,7 +51,7 @@ def fal(e, alpha: float, delta: float):
     return np.where(small, e / delta ** (1.0 - alpha), np.abs(e) ** alpha * np.sign(e))
 
 
-#: Most Euler sub-steps of the observer per control period: 1000 are 50 us steps of the default
+#: Most Euler sub-steps of the observer per control period; 1000 are 50 us steps of the default
 #: 50 ms period, each one a few NumPy operations in every control step.
 MAX_OBSERVER_SUBSTEPS = 1000
 

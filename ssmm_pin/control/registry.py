@@ -75,7 +75,7 @@ class ControllerEntry:
 
     @property
     def knobs(self) -> tuple:
-        """The knobs its parameters declare (empty: not tunable)."""
+        """The knobs its parameters declare (none for a controller that is not tunable)."""
         return tuple(getattr(self.params_class, "knobs", ()) or ())
 
     def build(self, robot, period: float, params=None) -> Controller:

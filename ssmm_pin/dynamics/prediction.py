@@ -2,8 +2,8 @@
 
 Eq. 7 of the paper on Pinocchio's symbolic ABA, with the viscous friction ``b1..b5`` of the URDF
 and the wheel-terrain interaction the controller can know (section 4: "integrated into the
-prediction model"): the plant's contact law (:meth:`~ssmm_pin.plant.contact.WheelContactModel.
-resistance_forces`: rolling resistance and the lateral friction that resists turning) on the
+prediction model"): the plant's contact law (:meth:`~ssmm_pin.plant.contact.WheelContactModel.resistance_forces`:
+rolling resistance and the lateral friction that resists turning) on the
 nominal ground ``ground_mu``, smoothed over ``friction_v_eps`` (the plant's 0.02 m/s would make
 the prediction too stiff for RK4 at 25 ms), without the friction circle; plus the wheels'
 lateral grip as a viscous force ``-c_lat v_lat`` at the base (the skid-steer's "no side slip").

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 #: A generated function of at least this many bytes of C gets a unit of its own.
 LARGE_FUNCTION = 500_000
-#: The optimization flags of those units: gcc's time at -O2/-O3 grows much faster than such code's
+#: The optimization flags of those units. gcc's time at -O2/-O3 grows much faster than such code's
 #: speed. -O1 with strict aliasing, the second scheduling pass and the "expensive" optimizations
 #: compiles z1's sensitivities in the time of -O1 and runs as fast as -O3 (plain -O1: 25 % slower;
 #: docs/design/codegen.md).

@@ -31,7 +31,7 @@ __all__ = [
     "scenario_controller",
 ]
 
-#: The paper's reported changes (section 6), in %: (metric, controller, baseline) -> percent.
+#: The paper's reported changes (section 6) in %, as (metric, controller, baseline) -> percent.
 PAPER_CLAIMS: dict[str, list[tuple[str, str, str, float]]] = {
     "circle-disturbance": [
         ("C_zeta_b", "nmpc", "pid", -40),

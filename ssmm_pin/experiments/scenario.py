@@ -5,7 +5,7 @@ per part it sets, each read by :func:`~ssmm_pin.experiments.config.build` into t
 parameter dataclass: ``[path]``, ``[reference]`` (a trajectory from outside instead of the path,
 :class:`~ssmm_pin.experiments.sections.ReferenceSpec`), ``[arm]``, ``[disturbance]``, ``[terrain]`` (with
 ``[[terrain.patches]]``), ``[contact]``, ``[mismatch]``, ``[timing]``, ``[plant]`` (the world's
-engine, with ``[plant.mujoco]`` :class:`~ssmm_pin.plant.mujoco_world.MujocoParams`),
+engine, with ``[plant.mujoco]`` :class:`~ssmm_pin.plant.mujoco.params.MujocoParams`),
 ``[initial]``, ``[control]`` (every :class:`~ssmm_pin.control.NmpcParams` setting but the
 weights), ``[weights]`` (each MPC's weights, :class:`~ssmm_pin.experiments.sections.MpcWeights`),
 ``[pid]`` (:class:`~ssmm_pin.control.PidGains`), ``[adrc]`` (:class:`~ssmm_pin.control.AdrcParams`),

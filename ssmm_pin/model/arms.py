@@ -31,8 +31,9 @@ from ssmm_pin.errors import ArmError, SsmmError, UrdfNotFoundError
 from ssmm_pin.model.build import robot_from_urdf
 from ssmm_pin.model.urdf import default_urdf_path
 
-#: Default tool link of an arm: the first of these patterns that names a link reached from the
-#: last actuated joint through fixed joints (the deepest such link); else that joint's child.
+#: The patterns that choose an arm's default tool link, the first of them that names a link
+#: reached from the last actuated joint through fixed joints (the deepest such link); else that
+#: joint's child.
 TOOL_PATTERNS = (r"tcp", r"tool", r"flange|end_?effector|(^|_)ee($|_)", r"hand")
 #: Version of the composition rules (a composed URDF cached by an older version is made again).
 COMPOSE_VERSION = 2
@@ -40,9 +41,9 @@ COMPOSE_VERSION = 2
 MIN_ARM_DOF = 3
 #: URDF joint types that move (the rest are fixed, or locked into fixed).
 ACTUATED = ("revolute", "continuous", "prismatic")
-#: Default mount of the arm: on the top face of the base, at its centre [m, rad].
+#: Default mount of the arm, on the top face of the base at its centre [m, rad].
 DEFAULT_MOUNT = (0.0, 0.0, 0.1, 0.0, 0.0, 0.0)
-#: Joints locked by default: names matching this pattern, and every mimic joint.
+#: The names of the joints locked by default (every mimic joint is locked too).
 LOCK_PATTERN = re.compile(r"finger|gripper", re.IGNORECASE)
 #: Links and joints of the paper's 3R arm (removed before mounting another arm).
 PAPER_ARM = {

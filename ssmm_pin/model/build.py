@@ -23,8 +23,8 @@ __all__ = [
     "set_armature_and_gravity",
 ]
 
-#: Reflected motor inertia added to every arm joint [kg m^2]: a rotor of 1e-5 kg m^2 behind a
-#: 100:1 gearbox (1e-5 * 100^2). Without it the Table 3 arm (joint inertias ~0.005 kg m^2) is too
+#: Reflected motor inertia added to every arm joint [kg m^2], that of a rotor of 1e-5 kg m^2
+#: behind a 100:1 gearbox (1e-5 * 100^2). Without it the Table 3 arm (joint inertias ~0.005 kg m^2) is too
 #: stiff for a 50 ms shooting interval (see docs/concepts/robot.md, "The arm is stiff").
 DEFAULT_ARM_ARMATURE = 0.1
 #: Name of the end-effector frame of the paper's SSMM.

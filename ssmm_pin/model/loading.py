@@ -76,7 +76,11 @@ def load_robot(
         gravity: gravity acceleration [m/s^2] (Table 3: :data:`ssmm_pin.paper.GRAVITY`).
 
     Raises:
-        UrdfNotFoundError, UrdfParseError, MissingJointError, InertiaError, FrameNotFoundError.
+        UrdfNotFoundError: no file at the path.
+        UrdfParseError: a file that is not well-formed XML or not a URDF.
+        MissingJointError: a planar base joint is missing or has the wrong type.
+        InertiaError: a link's inertial parameters are not physical.
+        FrameNotFoundError: no frame named ``ee_frame``.
     """
     path = default_urdf_path() if urdf is None else Path(urdf)
     if arm is not None:

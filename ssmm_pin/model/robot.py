@@ -50,9 +50,10 @@ class JointInfo:
 class Robot:
     """An SSMM model: the planar base joints plus a fixed-base arm, loaded from a URDF.
 
-    Build it with :func:`load_robot`. The Pinocchio model is the single source of truth; numeric
-    methods use Pinocchio's algorithms (CRBA, RNEA, ABA, energies) and :meth:`symbolic` returns
-    the same algorithms as named ``casadi.Function`` objects.
+    Build it with :func:`~ssmm_pin.model.loading.load_robot`. The Pinocchio model is the single
+    source of truth; numeric methods use Pinocchio's algorithms (CRBA, RNEA, ABA, energies) and
+    :meth:`SymbolicDynamics.for_robot <ssmm_pin.dynamics.symbolic.SymbolicDynamics.for_robot>`
+    returns the same algorithms as named ``casadi.Function`` objects.
     """
 
     def __init__(self, model: pin.Model, urdf_path: Path, ee_frame: str, visual_model=None):

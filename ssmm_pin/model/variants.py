@@ -14,7 +14,7 @@ import numpy as np
 from ssmm_pin.model.loading import load_robot
 from ssmm_pin.model.robot import Robot
 
-#: Section 6.3's model mismatch, relative changes of the controller's model: the one definition
+#: Section 6.3's model mismatch as relative changes of the controller's model, the one definition
 #: (the keys and defaults of the scenarios' ``[mismatch]`` section come from here).
 PAPER_MISMATCH = {"base_mass": 0.30, "arm_mass": 0.10, "base_inertia": 0.30, "link1_length": 0.35}
 

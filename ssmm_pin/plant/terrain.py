@@ -99,7 +99,7 @@ class Terrain:
 
     @property
     def rough_cell(self) -> float:
-        """Grid spacing of the sampled heights [m]: a tenth of the wavelength, 5-25 cm."""
+        """Grid spacing of the sampled heights [m], a tenth of the wavelength within 5-25 cm."""
         return float(np.clip(self.rough_wavelength / 10, 0.05, 0.25))
 
     def height(self, x, y) -> np.ndarray:

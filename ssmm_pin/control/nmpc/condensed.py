@@ -61,7 +61,7 @@ class CondensedRti:
             BufferedFunction(functions.passivity_stage) if functions.passivity_stage is not None else None
         )
         self.error_stage = BufferedFunction(functions.error_stage) if functions.error_stage is not None else None
-        #: Passivity rows at the end of the QP's rows: N energy rows, or the one error row.
+        #: Passivity rows at the end of the QP's rows, N energy rows or the one error row.
         self.n_passivity = {"energy": ocp.N, "error": 1}.get(self.params.passivity, 0)
         self.soft = self.error_stage is not None and np.isfinite(self.params.error_penalty)
         self.proxqp = DenseProxQp(PROXQP)

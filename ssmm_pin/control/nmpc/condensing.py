@@ -27,7 +27,7 @@ from ssmm_pin.control.nmpc.params import PASSIVITY_EPS
 
 #: "No bound" for the dense QP (ProxQP takes large finite values).
 INFINITY = 1e20
-#: Options of the RTI's SX functions: common subexpressions eliminated (e.g. the RK4 step and the
+#: Options of the RTI's SX functions, with common subexpressions eliminated (e.g. the RK4 step and the
 #: Jacobian share the ODE at the stage).
 SX_OPTS = {"cse": True}
 

@@ -36,13 +36,13 @@ BYTES_PER_HORIZON_ENTRY = 128
 #: sensitivities, built once (measured: 2.6 kB on the 3R arm and 2.7 kB on the panda at 50
 #: substeps; rounded up).
 BYTES_PER_SUBSTEP_ENTRY = 4096
-#: Most RK4 substeps per interval: 100 of the default 50 ms interval are 0.5 ms steps, finer than
+#: Most RK4 substeps per interval; 100 of the default 50 ms interval are 0.5 ms steps, finer than
 #: the plants' 1 ms; building them takes about 1 min and 1 GB on a 7-DoF arm.
 MAX_SUBSTEPS = 100
 #: The most of each count of iterations a control step may make (more would let one step run
 #: away): SQP iterations, RTI iterations, passivity corrections per QP.
 ITERATION_LIMITS = {"max_iter": 1000, "rti_max_iter": 50, "passivity_soc": 100}
-#: The construction's memory at any horizon [bytes] (measured: 20 MB at N = 10 on the 3R arm).
+#: The construction's memory at any horizon [bytes] (20 MB measured at N = 10 on the 3R arm).
 NMPC_BASE_BYTES = 64e6
 
 
@@ -149,7 +149,7 @@ class NmpcParams:
         solver: one of :data:`SOLVERS`.
         qp_solver: QP of "rti" and "sqp": ``"proxqp-dense"`` (default: states condensed out, the dense QP
             of N nu inputs solved on its predicted active set, else by proxsuite's ProxQP; see
-            :class:`~ssmm_pin.control.nmpc.solvers.CondensedRti`) or a CasADi conic plugin on
+            :class:`~ssmm_pin.control.nmpc.condensed.CondensedRti`) or a CasADi conic plugin on
             the sparse stage-structured QP: "hpipm" (Riccati interior point), "proxqp", "osqp",
             "qrqp"...
         sensitivities: "frozen" (default): the RTI's A_k, B_k are the RK4 transfer matrices of the

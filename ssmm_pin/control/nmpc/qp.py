@@ -26,7 +26,7 @@ PREDICTED = "PREDICTED_ACTIVE_SET"
 #: "No bound" is :data:`~ssmm_pin.control.nmpc.condensing.INFINITY` = 1e20, below it.
 QP_DATA_LIMIT = 1e30
 
-#: An active set: ``((constraint, side), ...)``, side +1 upper, -1 lower.
+#: An active set ``((constraint, side), ...)``, with side +1 upper and -1 lower.
 WorkingSet = tuple[tuple[int, int], ...]
 
 

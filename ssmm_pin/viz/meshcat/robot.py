@@ -69,7 +69,7 @@ class RobotViewer:
 
     Args:
         robot: the :class:`~ssmm_pin.model.Robot` to show (its URDF visuals).
-        zmq_url: a running meshcat server (e.g. :attr:`MeshcatServer.zmq_url`); or
+        zmq_url: a running meshcat server (e.g. :attr:`~ssmm_pin.viz.meshcat.process.MeshcatServer.zmq_url`); or
         vis: a ``meshcat.Visualizer`` shared with other robots (one scene, one animation).
         root: scene path of the robot: its links are under ``<root>/visuals/<link>_<k>``, its
             trail, end-effector trace and arm target under ``<root>/``.
