@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ssmm_pin import load_robot, load_scenario
-from ssmm_pin.experiments.compare import run_one
+from ssmm_pin.studies.compare import run_one
 
 
 def planner_csv(path: Path, duration: float) -> Path:

@@ -29,8 +29,9 @@ import time
 from pathlib import Path
 
 from ssmm_pin import load_robot
+from ssmm_pin.closed_loop import run
 from ssmm_pin.control import NmpcController
-from ssmm_pin.experiments import load_scenario, run
+from ssmm_pin.scenarios import load_scenario
 from ssmm_pin.viz.meshcat import write_html
 
 #: How long a cold start may take to reach compiled code before the bench gives up [s].
@@ -42,8 +43,8 @@ def cold_start(arm: str) -> dict:
     from nothing, closed-loop steps until the NMPC runs compiled code. Times from
     ``$BENCH_T0`` (the parent's clock when it started this process) [s]."""
     t0 = float(os.environ["BENCH_T0"])
+    from ssmm_pin.closed_loop.runner import build_plant, initial_configuration
     from ssmm_pin.dynamics.cache import cache_root, read_manifest
-    from ssmm_pin.experiments.runner import build_plant, initial_configuration
 
     robot = load_robot(arm=None if arm == "3r" else arm)
     scen = load_scenario("circle-disturbance").with_duration(COLD_DEADLINE_S)

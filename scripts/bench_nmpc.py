@@ -24,11 +24,12 @@ import casadi as ca
 import numpy as np
 
 from ssmm_pin import load_robot
+from ssmm_pin.closed_loop import run
+from ssmm_pin.closed_loop.metrics import input_variation
 from ssmm_pin.control import Command, Controller, NmpcController, NmpcParams, StepStats
 from ssmm_pin.control.nmpc.params import QP_SOLVERS
-from ssmm_pin.experiments import available_scenarios, load_scenario, run
-from ssmm_pin.experiments.compare import controller_robot
-from ssmm_pin.experiments.metrics import input_variation
+from ssmm_pin.scenarios import available_scenarios, load_scenario
+from ssmm_pin.studies.compare import controller_robot
 
 #: Benchmark modes: NmpcParams overrides (and "opti", the plain baseline).
 MODES = {

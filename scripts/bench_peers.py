@@ -33,6 +33,7 @@ from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from ssmm_pin import load_robot
+from ssmm_pin.closed_loop.metrics import input_variation
 from ssmm_pin.control import NmpcController, NmpcParams
 from ssmm_pin.control.nmpc.active_set import solve_qp
 from ssmm_pin.control.nmpc.kernels import condensing_backward, condensing_columns
@@ -40,12 +41,11 @@ from ssmm_pin.control.nmpc.linearization import qp_functions
 from ssmm_pin.control.nmpc.ocp import broadcast_map
 from ssmm_pin.control.nmpc.qp import DenseQp
 from ssmm_pin.dynamics.codegen import BufferedFunction
-from ssmm_pin.experiments import load_scenario
-from ssmm_pin.experiments.compare import controller_robot
-from ssmm_pin.experiments.metrics import input_variation
 from ssmm_pin.experiments.peers import SOLVERS, PeerController, PeerProcess, export_problem, peers_python
 from ssmm_pin.experiments.peers.interleave import interleaved_runs
 from ssmm_pin.files import write_text_atomic
+from ssmm_pin.scenarios import load_scenario
+from ssmm_pin.studies.compare import controller_robot
 
 DEFAULT_PEERS = ("fddp-1it", "fddp", "boxfddp", "csqp")
 #: Peers on the Python model of exactly our formulation (slow: the 3R only).

@@ -18,7 +18,7 @@ import argparse
 import tempfile
 import time
 
-from ssmm_pin.experiments.sweep import SweepSpec, sweep
+from ssmm_pin.studies.sweep import SweepSpec, sweep
 
 
 def main(argv=None) -> int:

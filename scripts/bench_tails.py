@@ -18,9 +18,10 @@ from collections import defaultdict
 import numpy as np
 
 from ssmm_pin import load_robot
+from ssmm_pin.closed_loop import run
 from ssmm_pin.control.base import Controller
-from ssmm_pin.experiments import load_scenario, run
-from ssmm_pin.experiments.compare import scenario_controller
+from ssmm_pin.scenarios import load_scenario
+from ssmm_pin.studies.compare import scenario_controller
 
 
 class Timed(Controller):

@@ -18,8 +18,9 @@ import time
 from pathlib import Path
 
 from ssmm_pin import load_robot
+from ssmm_pin.closed_loop import run
 from ssmm_pin.control import PidController
-from ssmm_pin.experiments import load_scenario, run
+from ssmm_pin.scenarios import load_scenario
 from ssmm_pin.viz.meshcat import DEFAULT_FPS, write_html
 
 
@@ -27,7 +28,7 @@ def bench_live(duration: float, rate: float, repeats: int) -> None:
     """The live view's overhead on an NMPC run, as a ratio of wall times."""
     import numpy as np
 
-    from ssmm_pin.experiments.compare import scenario_controller
+    from ssmm_pin.studies.compare import scenario_controller
     from ssmm_pin.viz.meshcat import LiveScene, ViewServer
 
     robot = load_robot()

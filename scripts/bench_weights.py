@@ -26,11 +26,12 @@ from pathlib import Path
 import numpy as np
 
 from ssmm_pin import load_robot
+from ssmm_pin.closed_loop import run
 from ssmm_pin.control import NmpcController, NmpcParams
 from ssmm_pin.control.nmpc import NmpcWeights
 from ssmm_pin.control.nmpc.params import PAPER_WEIGHTS, WEIGHT_FIELDS
 from ssmm_pin.dynamics import codegen
-from ssmm_pin.experiments import load_scenario, run
+from ssmm_pin.scenarios import load_scenario
 
 
 def random_weights(rng) -> NmpcWeights:

@@ -24,11 +24,12 @@ from pathlib import Path
 import numpy as np
 
 from ssmm_pin import load_robot
+from ssmm_pin.closed_loop import run
 from ssmm_pin.control import make_controller
 from ssmm_pin.errors import RunFailedWarning, SsmmError, UnreachableTargetError
-from ssmm_pin.experiments import load_scenario, run
 from ssmm_pin.files import write_text_atomic
 from ssmm_pin.model.arms import registry_arms
+from ssmm_pin.scenarios import load_scenario
 
 COLUMNS = (
     "arm",

@@ -19,10 +19,10 @@ from pathlib import Path
 from tqdm import tqdm
 
 from ssmm_pin import load_robot
-from ssmm_pin.experiments import available_scenarios, load_scenario
-from ssmm_pin.experiments.compare import run_one
-from ssmm_pin.experiments.scenario import ENGINES
 from ssmm_pin.files import write_text_atomic
+from ssmm_pin.scenarios import available_scenarios, load_scenario
+from ssmm_pin.scenarios.scenario import ENGINES
+from ssmm_pin.studies.compare import run_one
 
 #: The variants: folder name -> (controller, extra --set overrides; {model} is the model file).
 VARIANTS = {

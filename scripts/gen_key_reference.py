@@ -1,6 +1,6 @@
 """Write the scenario key reference from the parameter dataclasses themselves.
 
-Each table of a scenario file is read into one dataclass (:mod:`ssmm_pin.experiments.config`), so
+Each table of a scenario file is read into one dataclass (:mod:`ssmm_pin.scenarios.config`), so
 its keys, their types and defaults are the dataclass's fields, and their meaning and units are
 the docstring's ``Attributes:`` entries (or a field's trailing comment). This script writes them
 between the ``<!-- keys:... -->`` markers of ``docs/reference/scenario-keys.md`` (every key) and
@@ -24,8 +24,8 @@ from pathlib import Path
 
 import tomli_w
 
-from ssmm_pin.experiments.config import element_types, keys
-from ssmm_pin.experiments.scenario import Scenario
+from ssmm_pin.scenarios.config import element_types, keys
+from ssmm_pin.scenarios.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = {"full": ROOT / "docs/reference/scenario-keys.md", "summary": ROOT / "docs/concepts/scenarios.md"}

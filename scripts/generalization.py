@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ssmm_pin.experiments.generalization import HeldOut, evaluate, table_markdown
+from ssmm_pin.studies.generalization import HeldOut, evaluate, table_markdown
 
 
 def main() -> None:

@@ -12,13 +12,14 @@ from passivity_common import MODES, Probe, save_png
 from tqdm import tqdm
 
 from ssmm_pin import load_robot
+from ssmm_pin.closed_loop import run
+from ssmm_pin.closed_loop.metrics import input_variation
 from ssmm_pin.control import make_controller
 from ssmm_pin.control.nmpc.params import PASSIVITY_EPS
 from ssmm_pin.dynamics.prediction import NominalModel
-from ssmm_pin.experiments import available_scenarios, load_scenario, run
-from ssmm_pin.experiments.compare import controller_robot
-from ssmm_pin.experiments.metrics import input_variation
 from ssmm_pin.files import write_text_atomic
+from ssmm_pin.scenarios import available_scenarios, load_scenario
+from ssmm_pin.studies.compare import controller_robot
 
 #: Fine RK4 steps per interval of the energy reference.
 FINE_STEPS = 400

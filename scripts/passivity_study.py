@@ -38,10 +38,11 @@ from passivity_sweep import sweep
 from tqdm import tqdm
 
 from ssmm_pin import load_robot
+from ssmm_pin.closed_loop import run
 from ssmm_pin.control import make_controller
-from ssmm_pin.experiments import available_scenarios, load_scenario, run
-from ssmm_pin.experiments.compare import controller_robot
 from ssmm_pin.files import write_text_atomic
+from ssmm_pin.scenarios import available_scenarios, load_scenario
+from ssmm_pin.studies.compare import controller_robot
 
 
 def rnmpc(args) -> int:

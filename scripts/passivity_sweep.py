@@ -12,11 +12,12 @@ from passivity_common import MODES, Probe, save_png
 from tqdm import tqdm
 
 from ssmm_pin import load_robot
+from ssmm_pin.closed_loop import run
 from ssmm_pin.control.nmpc import NmpcController, NmpcParams
 from ssmm_pin.errors import RunAborted
-from ssmm_pin.experiments import load_scenario, run
-from ssmm_pin.experiments.compare import controller_robot
 from ssmm_pin.files import write_text_atomic
+from ssmm_pin.scenarios import load_scenario
+from ssmm_pin.studies.compare import controller_robot
 
 #: A run has diverged when its base is farther than this from the reference [m].
 DIVERGED_M = 3.0

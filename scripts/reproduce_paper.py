@@ -34,11 +34,11 @@ import numpy as np
 from tqdm import tqdm
 
 from ssmm_pin import load_robot
-from ssmm_pin.experiments import available_scenarios, load_scenario
-from ssmm_pin.experiments.compare import compare, run_one
-from ssmm_pin.experiments.metrics import input_variation
-from ssmm_pin.experiments.scenario import ENGINES
+from ssmm_pin.closed_loop.metrics import input_variation
 from ssmm_pin.files import write_text_atomic
+from ssmm_pin.scenarios import available_scenarios, load_scenario
+from ssmm_pin.scenarios.scenario import ENGINES
+from ssmm_pin.studies.compare import compare, run_one
 
 #: Acceptance of the default NMPC against the converged OCP: C_zeta_b within this
 #: fraction, input variation at most ``DU_FACTOR`` x the converged one's + ``DU_SLACK`` [N m or N].

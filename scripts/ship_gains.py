@@ -26,10 +26,10 @@ from pathlib import Path
 
 import tomli_w
 
-from ssmm_pin.experiments.gains import GAIN_SECTIONS, merged_table
-from ssmm_pin.experiments.scenario import scenario_dir
-from ssmm_pin.experiments.tuning.knobs import sections, tunable
 from ssmm_pin.files import write_text_atomic
+from ssmm_pin.scenarios.gains import GAIN_SECTIONS, merged_table
+from ssmm_pin.scenarios.scenario import scenario_dir
+from ssmm_pin.studies.tuning.knobs import sections, tunable
 
 
 def tuned_sections(controller: str) -> set[str]:

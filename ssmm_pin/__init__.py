@@ -16,11 +16,12 @@ from typing import TYPE_CHECKING
 from ssmm_pin.model import Robot, load_robot
 
 if TYPE_CHECKING:
+    from ssmm_pin.closed_loop import run
     from ssmm_pin.control import Command, Controller, make_controller
-    from ssmm_pin.experiments import load_scenario, run
-    from ssmm_pin.experiments.compare import compare
     from ssmm_pin.plant import Measurement
     from ssmm_pin.reference import Reference, ReferenceLike, Trajectory
+    from ssmm_pin.scenarios import load_scenario
+    from ssmm_pin.studies.compare import compare
 
 __version__ = "0.1.0"
 
@@ -32,10 +33,10 @@ _LAZY = {
     "Reference": "ssmm_pin.reference",
     "ReferenceLike": "ssmm_pin.reference",
     "Trajectory": "ssmm_pin.reference",
-    "compare": "ssmm_pin.experiments.compare",
-    "load_scenario": "ssmm_pin.experiments",
+    "compare": "ssmm_pin.studies.compare",
+    "load_scenario": "ssmm_pin.scenarios",
     "make_controller": "ssmm_pin.control",
-    "run": "ssmm_pin.experiments",
+    "run": "ssmm_pin.closed_loop",
 }
 
 

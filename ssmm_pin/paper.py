@@ -5,7 +5,7 @@ The shipped URDF (``urdf/ssmm.urdf``) carries Table 3's masses, inertia, frictio
 section 6.1's limits as the robot description; the tests check it against the values here. The
 code reads Table 2 and the gravity from here: the NMPC's default weights
 (:class:`~ssmm_pin.control.nmpc.params.NmpcParams`), the performance indices
-(:mod:`ssmm_pin.experiments.metrics`), the ADRC's scales and the model's gravity.
+(:mod:`ssmm_pin.closed_loop.metrics`), the ADRC's scales and the model's gravity.
 """
 
 from __future__ import annotations

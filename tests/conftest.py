@@ -25,8 +25,8 @@ def rng():
 @pytest.fixture(scope="session")
 def circle_start(robot):
     """The undisturbed circle's reference and the state at its start, at rest (NMPC tests)."""
-    from ssmm_pin.experiments import load_scenario
-    from ssmm_pin.experiments.runner import initial_configuration
+    from ssmm_pin.closed_loop.runner import initial_configuration
+    from ssmm_pin.scenarios import load_scenario
 
     scen = load_scenario("circle-disturbance", ["disturbance.enabled=false"])
     ref = scen.build_reference(robot)

@@ -28,10 +28,11 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     # contact law they share with the plants
     ("dynamics", "plant.contact"),
     ("plant", "reference"),  # what the world does; the references to track
-    # the controllers; make_controller reads the shipped gains files (experiments.gains: data)
-    ("control", "experiments.gains"),
+    # the controllers; make_controller reads the shipped gains files (scenarios.gains: data)
+    ("control", "scenarios.gains"),
     ("viz",),  # figures and 3D views: they draw results, they import no experiment
-    ("experiments",),  # runs, comparisons, sweeps, tunes (they write figures through viz)
+    ("scenarios", "closed_loop", "identification", "experiments"),  # the scenario, the closed loop, identification
+    ("studies",),  # comparisons, sweeps, tunes (they write figures through viz)
     # the command line (``python -m ssmm_pin`` runs it); the package, which hands out what a user
     # calls from every layer (loaded on first use: ``import ssmm_pin`` loads the model only)
     ("cli", "__main__", ""),
@@ -157,19 +158,19 @@ def test_every_import_points_down_the_layers():
 
 
 def test_the_checks_see_a_new_violation(tmp_path):
-    """A copy of the package with one upward arrow (viz -> experiments, in a function) and one
+    """A copy of the package with one upward arrow (viz -> studies, in a function) and one
     cycle (model.robot -> model.arms, which imports it) added: both checks see them."""
     copy = tmp_path / "ssmm_pin"
     for p in PACKAGE.rglob("*.py"):
         (copy / p.relative_to(PACKAGE)).parent.mkdir(parents=True, exist_ok=True)
         (copy / p.relative_to(PACKAGE)).write_text(p.read_text())
     figures = copy / "viz" / "figures.py"
-    figures.write_text(figures.read_text() + "\n\ndef _f():\n    from ssmm_pin.experiments.tuning import KNOBS\n")
+    figures.write_text(figures.read_text() + "\n\ndef _f():\n    from ssmm_pin.studies.tuning import KNOBS\n")
     robot = copy / "model" / "robot.py"
     robot.write_text(robot.read_text() + "\n\ndef _g():\n    from ssmm_pin.model.arms import load_arm\n")
     graph = import_graph(copy)
     arrows = upward_arrows(graph)
-    assert any(a.startswith("ssmm_pin.viz.figures:") and "-> ssmm_pin.experiments.tuning " in a for a in arrows)
+    assert any(a.startswith("ssmm_pin.viz.figures:") and "-> ssmm_pin.studies.tuning " in a for a in arrows)
     assert any({"model.arms", "model.robot"} <= set(c) for c in cycles(graph))
     assert not upward_arrows(import_graph()) and not cycles(import_graph())  # the package itself is clean
 

@@ -9,11 +9,12 @@ import pinocchio as pin
 import pytest
 
 import ssmm_pin
+from ssmm_pin.closed_loop import run
 from ssmm_pin.control import NmpcController, NmpcParams, RobustNmpcController
 from ssmm_pin.dynamics import SymbolicDynamics
-from ssmm_pin.experiments import load_scenario, run
 from ssmm_pin.model.append import append_arm_model
 from ssmm_pin.model.arms import ArmError, registry_arms
+from ssmm_pin.scenarios import load_scenario
 
 ARM_NAMES = ("z1", "panda")
 

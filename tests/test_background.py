@@ -132,9 +132,10 @@ def test_a_controller_whose_compile_is_slow_steps_at_once_and_switches_to_the_sa
     functions (the run counts those steps); released, the build finishes while it steps, it
     switches, and a controller compiled from the start gives the same plans, to 1e-9, on the
     same measurements; the library was built once."""
+    from ssmm_pin.closed_loop import run
+    from ssmm_pin.closed_loop.runner import build_plant, initial_configuration
     from ssmm_pin.control import NmpcController
-    from ssmm_pin.experiments import load_scenario, run
-    from ssmm_pin.experiments.runner import build_plant, initial_configuration
+    from ssmm_pin.scenarios import load_scenario
 
     monkeypatch.setenv("SSMM_PIN_CACHE", str(tmp_path))
     flag = tmp_path / "release"
@@ -168,7 +169,7 @@ def test_a_controller_whose_compile_is_slow_steps_at_once_and_switches_to_the_sa
 def test_a_sweep_of_two_workers_on_an_empty_cache_builds_each_library_once(tmp_path, monkeypatch):
     """Two pool workers start NMPC runs of one structure at once on an empty cache: each runs
     while one of them compiles, and every library is in the build log once."""
-    from ssmm_pin.experiments.sweep import SweepSpec, sweep
+    from ssmm_pin.studies.sweep import SweepSpec, sweep
 
     monkeypatch.setenv("SSMM_PIN_CACHE", str(tmp_path / "cache"))
     spec = SweepSpec(
@@ -190,8 +191,9 @@ def test_a_sweep_of_two_workers_on_an_empty_cache_builds_each_library_once(tmp_p
 def test_a_run_counts_the_steps_its_controller_ran_before_its_code_was_built(robot):
     """The runner asks the controller what it builds before each step: the steps while it says
     something are ``interpreted_steps`` in the metrics, and a controller that builds nothing has 0."""
+    from ssmm_pin.closed_loop import run
     from ssmm_pin.control import PidController
-    from ssmm_pin.experiments import load_scenario, run
+    from ssmm_pin.scenarios import load_scenario
 
     class Building(PidController):
         """A PID that says it is building for its first 3 steps."""

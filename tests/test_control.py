@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
+from ssmm_pin.closed_loop import run
 from ssmm_pin.control import AdrcParams, Command, NmpcController, PidController, RobustNmpcController, fal
-from ssmm_pin.experiments import load_scenario, run
 from ssmm_pin.plant.nominal_plant import NominalPlant
+from ssmm_pin.scenarios import load_scenario
 
 
 @pytest.fixture(scope="module")
@@ -140,7 +141,7 @@ def test_passivity_constraint_holds_at_converged_steps(robot, disturbed):
     scen = disturbed.with_duration(5.0)
     ctrl = NmpcController(robot)
     worst = []
-    from ssmm_pin.experiments.runner import build_plant, initial_configuration
+    from ssmm_pin.closed_loop.runner import build_plant, initial_configuration
 
     ref = scen.build_reference(robot)
     plant = build_plant(scen, robot)

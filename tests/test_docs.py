@@ -54,7 +54,7 @@ def test_the_manual_builds_without_a_warning(tmp_path):
     cli = (tmp_path / "html" / "reference" / "cli.html").read_text()
     assert "--controller" in cli and "--vary" in cli  # generated from build_parser, not copied
     api = (tmp_path / "html" / "reference" / "api.html").read_text()
-    assert "ssmm_pin.experiments.runner.run" in api and "NmpcParams" in api
+    assert "ssmm_pin.closed_loop.runner.run" in api and "NmpcParams" in api
 
 
 @pytest.mark.parametrize(
@@ -83,10 +83,10 @@ def test_python_blocks_run(page, tmp_path, monkeypatch):
 
 def test_scenario_files_shown_load():
     """Every TOML block that is a scenario (it has a top-level ``name`` and ``duration``) loads
-    into a valid :class:`~ssmm_pin.experiments.Scenario`; a gains file loads as gains."""
+    into a valid :class:`~ssmm_pin.scenarios.Scenario`; a gains file loads as gains."""
     import tomllib
 
-    from ssmm_pin.experiments.scenario import scenario_from_dict
+    from ssmm_pin.scenarios.scenario import scenario_from_dict
 
     checked = 0
     for page in PAGES:
@@ -115,8 +115,8 @@ def shell_commands(page: Path) -> list[tuple[int, list[str]]]:
 
 def _validate_ssmm_pin(words: list[str]) -> None:
     from ssmm_pin.cli import build_parser
-    from ssmm_pin.experiments.scenario import available_scenarios, load_scenario
-    from ssmm_pin.experiments.sweep import parse_vary
+    from ssmm_pin.scenarios.scenario import available_scenarios, load_scenario
+    from ssmm_pin.studies.sweep import parse_vary
 
     args = build_parser().parse_args(words)
     scenario = getattr(args, "scenario", None)

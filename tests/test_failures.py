@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from ssmm_pin.cli import EXIT_RUN_FAILED, main
+from ssmm_pin.closed_loop.runner import MAX_FAILED_SHARE, build_plant, run, run_status
 from ssmm_pin.control.base import Command
 from ssmm_pin.errors import RunFailedWarning, ScenarioError, SimulationError
-from ssmm_pin.experiments import load_scenario
-from ssmm_pin.experiments.compare import scenario_controller
-from ssmm_pin.experiments.runner import MAX_FAILED_SHARE, build_plant, run, run_status
+from ssmm_pin.scenarios import load_scenario
+from ssmm_pin.studies.compare import scenario_controller
 
 
 class FailingEvery:
@@ -95,7 +95,7 @@ def test_mujoco_resetting_the_world_is_a_simulation_error_and_its_warnings_are_c
 
 @pytest.mark.slow
 def test_cli_run_that_failed_exits_3_and_records_its_status(tmp_path, monkeypatch, capsys):
-    import ssmm_pin.experiments.compare as compare
+    import ssmm_pin.studies.compare as compare
 
     real = compare.scenario_controller
     monkeypatch.setattr(compare, "scenario_controller", lambda *a: FailingEvery(real(*a), 1))
@@ -126,7 +126,7 @@ def test_command_stats_default_is_not_failed():
 
 SAVER = """
 import sys, numpy as np
-from ssmm_pin.experiments.runner import Result
+from ssmm_pin.closed_loop.runner import Result
 series = {"t": np.arange(20000.0), "q": np.random.default_rng(0).normal(size=(20000, 12))}
 k = 0
 while True:  # the same run folder written again and again, until killed
@@ -145,7 +145,7 @@ def test_a_process_killed_mid_save_leaves_the_run_folder_complete_or_absent(tmp_
     import sys
     import time
 
-    from ssmm_pin.experiments.runner import Result
+    from ssmm_pin.closed_loop.runner import Result
 
     folder = tmp_path / "run"
     rng = random.Random(3)

@@ -7,16 +7,16 @@ import dataclasses
 import numpy as np
 import pytest
 
+from ssmm_pin.closed_loop.runner import run
 from ssmm_pin.control import make_controller
 from ssmm_pin.control.base import Command, Controller, tracking_errors
 from ssmm_pin.dynamics.prediction import NominalModel, NominalModelParams
 from ssmm_pin.errors import LogNotFiniteError, LogTooShortError, NotExcitedError, ScenarioError
-from ssmm_pin.experiments import load_scenario
-from ssmm_pin.experiments.compare import scenario_controller
-from ssmm_pin.experiments.excitation import ExcitationController, ExcitationParams
-from ssmm_pin.experiments.identify import fit, load_log, model_file_text, read_model_file
-from ssmm_pin.experiments.runner import run
+from ssmm_pin.identification import fit, load_log, model_file_text, read_model_file
+from ssmm_pin.identification.excitation import ExcitationController, ExcitationParams
 from ssmm_pin.plant.nominal_plant import NominalPlant
+from ssmm_pin.scenarios import load_scenario
+from ssmm_pin.studies.compare import scenario_controller
 
 #: The world's parameters the fit must find (the prediction model's nominal: 0.7, 0.5 m/s, 1, 12 kg);
 #: a world the fit can reach: its RK4 margin is 2.8, above the fit's 2.5 (at v_eps 0.3 m/s it is
@@ -158,8 +158,8 @@ def test_a_shipped_model_is_named_by_its_world_and_is_stable_for_the_nmpcs_rk4(w
     run (its file says the command that made it), from any working directory; the NMPC's RK4
     step is stable on it (margin >= 1, the fit's floor of 2.5 kept); a name that is neither a
     file nor a shipped model is refused naming both."""
-    from ssmm_pin.experiments.gains import available_models
-    from ssmm_pin.experiments.identify.model_file import HEADER
+    from ssmm_pin.identification.model_file import HEADER
+    from ssmm_pin.scenarios.gains import available_models
 
     monkeypatch.chdir(tmp_path)
     path = available_models()[world]

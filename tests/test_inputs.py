@@ -21,9 +21,10 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from ssmm_pin.cli import main
+from ssmm_pin.closed_loop import Result
 from ssmm_pin.errors import ControllerError, OutputFolderError, ScenarioError
-from ssmm_pin.experiments import Result, load_scenario
 from ssmm_pin.files import MARKER, atomic_folder, output_file, output_folder
+from ssmm_pin.scenarios import load_scenario
 from ssmm_pin.viz.meshcat import is_page
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -75,7 +76,7 @@ COMMANDS = {
 @pytest.fixture()
 def no_runs(monkeypatch, tmp_path):
     """Fail the test if a closed loop starts (in ``tmp_path``: a default ``runs/`` would go there)."""
-    from ssmm_pin.experiments import runner
+    from ssmm_pin.closed_loop import runner
 
     monkeypatch.chdir(tmp_path)
 
@@ -191,7 +192,7 @@ def test_a_run_folder_gets_the_mode_mkdir_gives(tmp_path):
 
 
 def test_a_sweep_grid_has_its_values_as_given():
-    from ssmm_pin.experiments.sweep import SweepSpec
+    from ssmm_pin.studies.sweep import SweepSpec
 
     spec = SweepSpec(scenario="circle-disturbance", controllers=("pid",), vary={"terrain.mu": (0.3, 0.9, 5)})
     assert [p["values"]["terrain.mu"] for p in spec.points()] == [0.3, 0.45, 0.6, 0.75, 0.9]  # not 0.6000000000000001
@@ -207,14 +208,14 @@ def test_an_interrupt_before_any_run_speaks_of_no_server(capsys, monkeypatch, tm
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr("ssmm_pin.experiments.checks.check_inputs", interrupted)
+    monkeypatch.setattr("ssmm_pin.closed_loop.checks.check_inputs", interrupted)
     assert main([*COMMANDS["run"], "--out", str(tmp_path / "r")]) == 130
     err = capsys.readouterr().err
     assert "interrupted" in err and "server" not in err and not (tmp_path / "r").exists()
 
 
 def test_a_sweep_goes_on_in_its_own_folder_and_another_spec_goes_beside(tmp_path):
-    from ssmm_pin.experiments.sweep import SweepSpec, resumes
+    from ssmm_pin.studies.sweep import SweepSpec, resumes
 
     spec = SweepSpec(scenario="circle-disturbance", controllers=("pid",), vary={"terrain.mu": (0.5, 0.7, 2)})
     other = dataclasses.replace(spec, seed=1, samples=2)
@@ -229,7 +230,7 @@ def test_a_sweep_goes_on_in_its_own_folder_and_another_spec_goes_beside(tmp_path
 
 
 def test_identify_keeps_a_users_file_and_an_earlier_model_file(tmp_path):
-    from ssmm_pin.experiments.identify.model_file import HEADER, is_model_file
+    from ssmm_pin.identification.model_file import HEADER, is_model_file
 
     mine = tmp_path / "model.toml"
     mine.write_text("[values]\nmine = 1.0\n")
@@ -443,7 +444,7 @@ def _scenario_keys() -> list[tuple[str, type, object]]:
     spec = importlib.util.spec_from_file_location("gen_key_reference", ROOT / "scripts" / "gen_key_reference.py")
     gen = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(gen)
-    from ssmm_pin.experiments.config import element_types, keys
+    from ssmm_pin.scenarios.config import element_types, keys
 
     out = []
     for path, heading, cls in gen.tables():

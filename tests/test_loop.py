@@ -17,8 +17,8 @@ import pytest
 
 from ssmm_pin.control import AdrcParams, PidGains, make_controller
 from ssmm_pin.errors import ControllerError, ScenarioError, StepTimingWarning
-from ssmm_pin.experiments.gains import read_gains
 from ssmm_pin.plant import Measurement
+from ssmm_pin.scenarios.gains import read_gains
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 

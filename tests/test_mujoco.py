@@ -5,11 +5,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from ssmm_pin.closed_loop import build_plant, run
 from ssmm_pin.errors import ScenarioError
-from ssmm_pin.experiments import build_plant, load_scenario, run
 from ssmm_pin.plant import Plant, SpeedDisturbance, Terrain
 from ssmm_pin.plant.mujoco import MujocoPlant
 from ssmm_pin.plant.world import World
+from ssmm_pin.scenarios import load_scenario
 
 
 @pytest.fixture(scope="module")
@@ -177,7 +178,7 @@ def test_scenario_selects_the_engine_and_refuses_rough_terrain_on_ours(robot):
 
 @pytest.mark.slow
 def test_pid_tracks_on_mujoco_flat_and_rough(robot):
-    from ssmm_pin.experiments.compare import scenario_controller
+    from ssmm_pin.studies.compare import scenario_controller
 
     for extra in ([], ["terrain.rough_amplitude=0.005", "terrain.rough_wavelength=2.0"]):
         scen = load_scenario("circle-disturbance", ["plant.engine=mujoco", "disturbance.enabled=false", *extra])
@@ -227,7 +228,7 @@ def test_tyres_keep_the_four_wheels_on_rough_ground(robot):
 
 @pytest.mark.slow
 def test_a_sweep_runs_on_mujoco_over_the_terrain_roughness(tmp_path):
-    from ssmm_pin.experiments.sweep import SweepSpec, sweep
+    from ssmm_pin.studies.sweep import SweepSpec, sweep
 
     spec = SweepSpec(
         scenario="circle-disturbance",

@@ -7,12 +7,13 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from ssmm_pin.closed_loop import run
+from ssmm_pin.closed_loop.metrics import input_variation
 from ssmm_pin.control import NmpcController, NmpcParams
 from ssmm_pin.control.nmpc.linearization import dynamics_linearization, rk4_transfer
 from ssmm_pin.dynamics.codegen import BufferedFunction
 from ssmm_pin.errors import CompilationError, ControllerError
-from ssmm_pin.experiments import load_scenario, run
-from ssmm_pin.experiments.metrics import input_variation
+from ssmm_pin.scenarios import load_scenario
 
 
 def test_rk4_transfer_is_the_jacobian_of_rk4_on_a_linear_system(rng):

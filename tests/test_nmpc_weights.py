@@ -116,7 +116,7 @@ def _gains_file(tmp_path, mpc: str, weights: NmpcWeights):
 
 
 def test_the_paper_gains_are_table_2s_weights_for_every_mpc():
-    from ssmm_pin.experiments.gains import read_gains
+    from ssmm_pin.scenarios.gains import read_gains
 
     tables = read_gains("paper")["weights"]
     assert sorted(tables) == ["nmpc", "ofnmpc", "rnmpc"]
@@ -128,9 +128,10 @@ def test_a_gains_files_weights_reach_their_mpc_and_the_run_says_where_they_came_
     run's metadata with the file's name); the NMPC, which the file has no weights for, runs on
     Table 2's and its metadata says so; ``--gains paper`` after the file puts Table 2's back;
     the file as ``--set`` overrides gives the same weights."""
-    from ssmm_pin.experiments import load_scenario, run
-    from ssmm_pin.experiments.controllers import scenario_controller
-    from ssmm_pin.experiments.gains import gains_overrides
+    from ssmm_pin.closed_loop import run
+    from ssmm_pin.closed_loop.controllers import scenario_controller
+    from ssmm_pin.scenarios import load_scenario
+    from ssmm_pin.scenarios.gains import gains_overrides
 
     path = _gains_file(tmp_path, "rnmpc", OTHER)
     scen = load_scenario("circle-disturbance", ["control.codegen=false"], gains=[path]).with_duration(0.1)

@@ -66,9 +66,9 @@ def test_a_bad_name_or_a_failing_factory_is_a_named_error(outside, robot, tmp_pa
 
 
 def test_the_table_of_its_name_fills_its_parameters(outside, robot):
+    from ssmm_pin.closed_loop.controllers import scenario_controller
     from ssmm_pin.control.registry import resolve
-    from ssmm_pin.experiments import load_scenario
-    from ssmm_pin.experiments.controllers import scenario_controller
+    from ssmm_pin.scenarios import load_scenario
 
     resolve("pd")
     scen = load_scenario("circle-disturbance", ["pd.kp_along=123.0"])
@@ -81,7 +81,7 @@ def test_the_table_of_its_name_fills_its_parameters(outside, robot):
         scenario_controller(load_scenario("circle-disturbance", ["pd.kp_arm=-1.0"]), "pd", robot)
     with pytest.raises(ScenarioError, match=r"unknown table \[lqr\].*known now"):
         load_scenario("circle-disturbance", ["lqr.gain=1"])
-    from ssmm_pin.experiments.scenario import scenario_from_dict
+    from ssmm_pin.scenarios.scenario import scenario_from_dict
 
     recorded = {**tomllib.loads(scen.to_toml()), "elsewhere": {"gain": 1.0}}  # a run of a controller not here
     with pytest.raises(ScenarioError, match=r"unknown table \[elsewhere\]"):

@@ -11,9 +11,10 @@ import pytest
 import umsgpack
 
 from ssmm_pin import load_robot
+from ssmm_pin.closed_loop import run
 from ssmm_pin.control import make_controller
 from ssmm_pin.errors import CacheRebuildWarning
-from ssmm_pin.experiments import load_scenario, run
+from ssmm_pin.scenarios import load_scenario
 from ssmm_pin.viz.meshcat import PAGE_FACES, page_mesh, write_html
 from ssmm_pin.viz.meshcat.meshes import _file_parts
 

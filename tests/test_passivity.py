@@ -4,10 +4,11 @@ it is active, what it does to a short-horizon closed loop; the modes' validation
 import numpy as np
 import pytest
 
+from ssmm_pin.closed_loop import run
 from ssmm_pin.control import NmpcController, NmpcParams
 from ssmm_pin.control.nmpc.params import PASSIVITY_EPS
 from ssmm_pin.errors import ControllerError, ScenarioError
-from ssmm_pin.experiments import load_scenario, run
+from ssmm_pin.scenarios import load_scenario
 
 
 def composite_error_numpy(robot, params: NmpcParams, x: np.ndarray, ref: np.ndarray) -> np.ndarray:

@@ -17,10 +17,10 @@ import pinocchio as pin
 import pytest
 
 from ssmm_pin import load_robot
+from ssmm_pin.closed_loop.runner import initial_configuration
 from ssmm_pin.control import NmpcController
-from ssmm_pin.experiments import load_scenario
 from ssmm_pin.experiments.peers import PeerProcess, PeerSetupError, export_problem, peers_python
-from ssmm_pin.experiments.runner import initial_configuration
+from ssmm_pin.scenarios import load_scenario
 
 
 @pytest.fixture(scope="module")

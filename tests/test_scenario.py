@@ -17,9 +17,9 @@ import tomli_w
 
 from ssmm_pin.control.nmpc.params import SENSITIVITIES, SOLVERS, WEIGHT_FIELDS, NmpcParams
 from ssmm_pin.errors import ScenarioError
-from ssmm_pin.experiments.config import build
-from ssmm_pin.experiments.scenario import available_scenarios, load_scenario, scenario_from_dict
 from ssmm_pin.plant.mujoco import MujocoParams
+from ssmm_pin.scenarios.config import build
+from ssmm_pin.scenarios.scenario import available_scenarios, load_scenario, scenario_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 #: A valid value other than the default of each string-valued setting.
@@ -64,7 +64,7 @@ MUJOCO_KEYS = [f.name for f in dataclasses.fields(MujocoParams)]
 
 @pytest.mark.parametrize("name", NMPC_KEYS)
 def test_every_nmpc_setting_is_a_control_key_in_a_file_and_as_set(name):
-    from ssmm_pin.experiments.sections import ControlSpec
+    from ssmm_pin.scenarios.sections import ControlSpec
 
     value = other_value(ControlSpec, name)
     scen = scenario_from_dict({"name": "t", "duration": 1.0, "control": {name: value}})
@@ -80,7 +80,7 @@ def test_every_nmpc_setting_is_a_control_key_in_a_file_and_as_set(name):
 @pytest.mark.parametrize("name", WEIGHT_FIELDS)
 def test_every_weight_is_a_key_of_each_mpc_in_a_file_and_as_set_and_reaches_only_that_mpc(name, mpc):
     from ssmm_pin.control.nmpc import NmpcWeights
-    from ssmm_pin.experiments.sections import ControlSpec
+    from ssmm_pin.scenarios.sections import ControlSpec
 
     value = other_value(NmpcWeights, name)
     scen = scenario_from_dict({"name": "t", "duration": 1.0, "weights": {mpc: {name: value}}})
@@ -241,7 +241,7 @@ def test_the_cli_refuses_a_bad_plant_mujoco_key_by_name(tmp_path, capsys):
 
 def test_the_loader_leaves_the_callers_tables_as_they_were():
     data = {"engine": "mujoco", "wheel_mass": 0.7, "mujoco": {"timestep": 0.002}}
-    from ssmm_pin.experiments.sections import PlantSpec
+    from ssmm_pin.scenarios.sections import PlantSpec
 
     plant = build(PlantSpec, data, "t", "plant")
     assert (plant.mujoco.wheel_mass, plant.mujoco.timestep) == (0.7, 0.002)

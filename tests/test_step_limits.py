@@ -11,17 +11,17 @@ import numpy as np
 import proxsuite
 import pytest
 
+from ssmm_pin.closed_loop.runner import OVERRUN_FACTOR, run
 from ssmm_pin.control import NmpcController, NmpcParams
 from ssmm_pin.control.nmpc import active_set
 from ssmm_pin.control.nmpc.proxqp import PROXQP, DenseProxQp, ProxQpSettings
 from ssmm_pin.control.nmpc.qp import QP_DATA_LIMIT, DenseQp
 from ssmm_pin.dynamics.prediction import NominalModel, NominalModelParams, rk4_amplification, rk4_margin
 from ssmm_pin.errors import ModelTooStiffError, RunFailedWarning
-from ssmm_pin.experiments import load_scenario
-from ssmm_pin.experiments.compare import scenario_controller
-from ssmm_pin.experiments.identify.fitting import IDENTIFIED_RK4_MARGIN, stable
-from ssmm_pin.experiments.identify.parametrization import ModelParametrization
-from ssmm_pin.experiments.runner import OVERRUN_FACTOR, run
+from ssmm_pin.identification.fitting import IDENTIFIED_RK4_MARGIN, stable
+from ssmm_pin.identification.parametrization import ModelParametrization
+from ssmm_pin.scenarios import load_scenario
+from ssmm_pin.studies.compare import scenario_controller
 
 #: A wheel law a little sharper than the first model identified on MuJoCo with a fixed floor on
 #: v_eps (mu 0.903, v_eps 0.123 m/s, b1 and the lateral grip 0, base inertia 0.434 kg m^2): at
@@ -209,7 +209,7 @@ def test_the_fit_never_asks_for_a_smoother_law_than_its_nominal_model():
     """ur10's heavy arm makes its nominal model's margin 1.5: the fit keeps that, not 2.5 (which
     would move v_eps away from the nominal whatever the data)."""
     from ssmm_pin import load_robot
-    from ssmm_pin.experiments.identify.fitting import target_margin
+    from ssmm_pin.identification.fitting import target_margin
 
     par = ModelParametrization(NominalModel(load_robot(arm="ur10_limited")), ["mu", "v_eps"])
     margin = target_margin(par)

@@ -28,7 +28,7 @@ from proctools import (
 )
 
 from ssmm_pin.cli import main
-from ssmm_pin.experiments.sweep import TIMING_COLUMNS, SweepSpec, read_table, reliability_summary, sweep
+from ssmm_pin.studies.sweep import TIMING_COLUMNS, SweepSpec, read_table, reliability_summary, sweep
 
 SPEC = SweepSpec(
     scenario="circle-disturbance",
@@ -225,7 +225,7 @@ def test_cli_sweep_on_another_arm_builds_its_code_once_on_a_cold_cache(tmp_path,
 
 def test_sweep_figures_group_grid_values_and_bin_random_draws():
     """A grid's figure has a point per value; random draws are binned (each run in one bin)."""
-    from ssmm_pin.experiments.sweep import FIGURE_BINS, figure_groups
+    from ssmm_pin.studies.sweep import FIGURE_BINS, figure_groups
 
     centers, members = figure_groups(np.repeat([0.2, 0.6, 1.0], 4))
     assert np.allclose(centers, [0.2, 0.6, 1.0]) and [m.size for m in members] == [4, 4, 4]
@@ -238,7 +238,7 @@ def test_sweep_figures_group_grid_values_and_bin_random_draws():
 
 
 def test_a_failed_run_is_counted_as_failed_and_the_sweep_goes_on(tmp_path, monkeypatch):
-    import ssmm_pin.experiments.runner as runner
+    import ssmm_pin.closed_loop.runner as runner
 
     real = runner.run
 
@@ -333,7 +333,7 @@ THREE_SLIPS = SweepSpec(
 
 @pytest.mark.slow
 def test_a_run_whose_worker_dies_every_time_is_an_error_after_one_retry(tmp_path, monkeypatch):
-    import ssmm_pin.experiments.runner as runner
+    import ssmm_pin.closed_loop.runner as runner
 
     real = runner.run
 
@@ -356,8 +356,8 @@ def test_a_worker_that_dies_while_the_runs_are_submitted_costs_one_attempt(tmp_p
     process preempted right after the first submit would."""
     from concurrent.futures import ProcessPoolExecutor
 
-    import ssmm_pin.experiments.runner as runner
-    import ssmm_pin.experiments.sweep.backends as sweep_module
+    import ssmm_pin.closed_loop.runner as runner
+    import ssmm_pin.studies.sweep.backends as sweep_module
 
     real, pools = runner.run, []
 

@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from ssmm_pin.errors import InfeasibleTrajectoryError, ScenarioError, TrajectoryError
-from ssmm_pin.experiments import load_scenario
 from ssmm_pin.reference import (
     ArmReferenceLike,
     ReferenceLike,
@@ -20,6 +19,7 @@ from ssmm_pin.reference import (
     read_csv,
     waypoints_trajectory,
 )
+from ssmm_pin.scenarios import load_scenario
 
 
 def write_csv(path: Path, columns: dict[str, np.ndarray]) -> Path:
@@ -154,7 +154,7 @@ def test_a_reference_of_your_own_is_what_the_reference_holds(robot):
 def test_a_planner_csv_runs_closed_loop_with_every_controller(robot, tmp_path, world):
     """A 1.5 s planner-style CSV (t, x, y, yaw), from ``--set reference.file=...``, run by the four
     shipped controllers: every run ok, the recorded reference is the file's, the base follows it."""
-    from ssmm_pin.experiments.compare import compare
+    from ssmm_pin.studies.compare import compare
 
     t = np.arange(0.0, 1.51, 0.1)
     x, y, yaw, _, _ = arc(t, radius=5.0, accel=0.4)

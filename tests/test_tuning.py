@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 from proctools import STOP_WITHIN, built_once, cli, run_cli, start, stop, wait_for
 
+from ssmm_pin.closed_loop.controllers import scenario_controller
+from ssmm_pin.closed_loop.effort import holding_inputs
 from ssmm_pin.control import AdrcParams, PidController, PidGains, RobustNmpcController
 from ssmm_pin.errors import ControllerError, RunAborted, ScenarioError
-from ssmm_pin.experiments import load_scenario
-from ssmm_pin.experiments.controllers import scenario_controller
-from ssmm_pin.experiments.effort import holding_inputs
-from ssmm_pin.experiments.scenario import gains_overrides
-from ssmm_pin.experiments.tuning import (
+from ssmm_pin.scenarios import load_scenario
+from ssmm_pin.scenarios.scenario import gains_overrides
+from ssmm_pin.studies.tuning import (
     FAILED_OBJECTIVE,
     KNOBS,
     TrainingSet,
@@ -92,7 +92,7 @@ def test_the_hand_placed_gains_are_shipped_by_name():
 
 
 def test_each_world_starts_from_its_own_shipped_gains():
-    from ssmm_pin.experiments.scenario import read_gains
+    from ssmm_pin.scenarios.scenario import read_gains
 
     ours = load_scenario("circle-disturbance")
     theirs = load_scenario("circle-disturbance", ["plant.engine=mujoco"])
@@ -112,8 +112,8 @@ def test_a_conditions_seed_reproduces_its_run(tmp_path, robot):
     back to it (replay), and two runs from it give the same metrics; another seed differs."""
     import tomllib
 
-    from ssmm_pin.experiments.runner import run
-    from ssmm_pin.experiments.scenario import scenario_from_dict
+    from ssmm_pin.closed_loop.runner import run
+    from ssmm_pin.scenarios.scenario import scenario_from_dict
 
     a = load_scenario("square-mismatch", ["condition.seed=41"]).with_duration(3.0)
     b = load_scenario("square-mismatch", ["condition.seed=41"]).with_duration(3.0)
@@ -135,8 +135,8 @@ def test_a_conditions_seed_reproduces_its_run(tmp_path, robot):
 
 
 def test_training_and_held_out_seeds_never_overlap():
-    from ssmm_pin.experiments.conditions import SPLITS, seeds
-    from ssmm_pin.experiments.generalization import HeldOut
+    from ssmm_pin.scenarios.conditions import SPLITS, seeds
+    from ssmm_pin.studies.generalization import HeldOut
 
     training = set(seeds("training", SPLITS["training"][1] - SPLITS["training"][0]))
     held_out = set(seeds("held-out", SPLITS["held-out"][1] - SPLITS["held-out"][0]))
@@ -151,7 +151,7 @@ def test_training_and_held_out_seeds_never_overlap():
 
 
 def test_condition_draws_stay_in_their_stated_ranges():
-    from ssmm_pin.experiments.conditions import RANGES
+    from ssmm_pin.scenarios.conditions import RANGES
 
     for seed in range(40):
         s = load_scenario(
@@ -182,7 +182,7 @@ def test_knob_vectors_round_trip_and_reach_the_scenario_through_a_gains_file(tmp
     only) and keeps the others."""
     import tomli_w
 
-    from ssmm_pin.experiments.tuning import start_gains, tuned_tables
+    from ssmm_pin.studies.tuning import start_gains, tuned_tables
 
     scen = load_scenario("circle-disturbance")
     for controller, knobs in KNOBS.items():
@@ -249,7 +249,7 @@ def test_a_diverging_run_is_a_failed_evaluation():
 def test_only_an_aborted_run_is_scored_every_other_error_raises(monkeypatch, error, scored):
     """The tuner scores a diverging run as a failed evaluation; a bug (any other exception from
     the run) reaches the caller instead of being optimised around."""
-    from ssmm_pin.experiments import runner
+    from ssmm_pin.closed_loop import runner
 
     def run(*args, **kwargs):
         raise error
@@ -271,7 +271,7 @@ def test_shipped_gains_come_from_the_procedure_and_pass_its_neighbour_check():
     out)."""
     import tomllib
 
-    from ssmm_pin.experiments.scenario import available_gains
+    from ssmm_pin.scenarios.scenario import available_gains
 
     for world in ("pinocchio", "mujoco"):
         data = tomllib.loads(available_gains()[f"tuned-{world}"].read_text())
@@ -297,7 +297,7 @@ def test_info_names_each_worlds_tuned_mpc_weights_with_the_model_they_were_tuned
     import tomllib
 
     from ssmm_pin.cli import main
-    from ssmm_pin.experiments.scenario import available_gains
+    from ssmm_pin.scenarios.scenario import available_gains
 
     assert main(["info"]) == 0
     out = capsys.readouterr().out
@@ -346,8 +346,8 @@ def test_rnmpc_takes_the_scenarios_adrc_gains(robot):
 
 
 def test_run_aborts_when_the_base_leaves_the_reference(robot):
+    from ssmm_pin.closed_loop.runner import run
     from ssmm_pin.errors import RunAborted
-    from ssmm_pin.experiments.runner import run
 
     scen = load_scenario("circle-disturbance", ["initial.offset=[0.5, 0.0, 0.0]"]).with_duration(2.0)
     with pytest.raises(RunAborted, match=r"0\.5 m from the reference at t = 0\.00 s \(abort_error = 0\.2 m\)"):
@@ -362,7 +362,7 @@ def _square(x):
 @pytest.mark.slow
 @pytest.mark.parametrize("how", [{"workers": 1}, {"workers": 2}, {"workers": 2, "dask_local": True}])
 def test_the_tuners_executor_runs_every_item_once_on_each_backend(how):
-    from ssmm_pin.experiments.executor import Executor
+    from ssmm_pin.studies.executor import Executor
 
     ex = Executor(**how)
     try:
@@ -374,7 +374,7 @@ def test_the_tuners_executor_runs_every_item_once_on_each_backend(how):
 
 
 def test_held_out_summary_counts_wins_over_each_controller():
-    from ssmm_pin.experiments.generalization import summarize
+    from ssmm_pin.studies.generalization import summarize
 
     def row(seed, ctrl, czb, status="ok"):
         return {"seed": seed, "controller": ctrl, "C_zeta_b": czb, "status": status}
@@ -390,7 +390,7 @@ def test_held_out_summary_counts_wins_over_each_controller():
 
 
 def test_held_out_summary_judges_every_controller_against_the_reference():
-    from ssmm_pin.experiments.generalization import summarize, table_markdown
+    from ssmm_pin.studies.generalization import summarize, table_markdown
 
     def row(seed, ctrl, czb, cza=0.01, fails=0.0, status="ok"):
         return {"seed": seed, "controller": ctrl, "C_zeta_b": czb, "C_zeta_a": cza, "du_tau_b": 0.1,
@@ -420,7 +420,7 @@ def test_ship_gains_adds_an_mpc_tune_and_drops_the_record_whose_tables_it_replac
 
     import tomli_w
 
-    from ssmm_pin.experiments.scenario import available_gains
+    from ssmm_pin.scenarios.scenario import available_gains
 
     spec = importlib.util.spec_from_file_location("ship_gains", Path(__file__).parents[1] / "scripts" / "ship_gains.py")
     ship = importlib.util.module_from_spec(spec)
@@ -456,7 +456,7 @@ def test_an_mpc_tune_improves_its_weights_with_its_observers_gains_and_writes_it
     import tomllib
 
     from ssmm_pin.control.nmpc import NmpcWeights
-    from ssmm_pin.experiments.tuning import start_gains
+    from ssmm_pin.studies.tuning import start_gains
 
     training = TrainingSet(scenarios=("circle-disturbance",), n=1, duration=4.0)
     start = start_gains("ofnmpc", training.load()[0])

@@ -19,8 +19,9 @@ import numpy as np
 import pytest
 from playwright.sync_api import sync_playwright
 
+from ssmm_pin.closed_loop import run
 from ssmm_pin.control import PidController
-from ssmm_pin.experiments import load_scenario, run
+from ssmm_pin.scenarios import load_scenario
 from ssmm_pin.viz.meshcat import MeshcatServer, RobotViewer, write_html
 
 CHROMIUM = "/usr/bin/chromium"
@@ -179,7 +180,7 @@ def assert_in_frame(mask: np.ndarray, what: str, min_fraction: float = MIN_ROBOT
 
 @pytest.mark.browser
 def test_self_contained_html_in_browser(robot, run_dir, browser, tmp_path):
-    from ssmm_pin.experiments import Result
+    from ssmm_pin.closed_loop import Result
 
     page_path = write_html(
         Result.load(run_dir), robot, tmp_path / "animation.html", terrain=load_scenario("square-mismatch").terrain
@@ -197,7 +198,7 @@ def test_self_contained_html_in_browser(robot, run_dir, browser, tmp_path):
 @pytest.fixture(scope="module")
 def circle_runs(robot):
     """20 s of the circle with disturbances, each controller (what the demo's page shows)."""
-    from ssmm_pin.experiments.compare import scenario_controller
+    from ssmm_pin.studies.compare import scenario_controller
 
     scen = load_scenario("circle-disturbance").with_duration(20.0)
     return {
@@ -458,7 +459,7 @@ def _placement_in_scene(page, path: list[str]) -> np.ndarray:
 def test_mujoco_run_replays_with_the_base_tilting_and_the_wheels_turning(robot, browser, tmp_path):
     """A MuJoCo run on rough ground: the replay tilts the base as the run did and turns the
     wheels (their spokes), and keeps the robot in frame."""
-    from ssmm_pin.experiments.compare import scenario_controller
+    from ssmm_pin.studies.compare import scenario_controller
 
     scen = load_scenario(
         "circle-disturbance",
@@ -496,8 +497,9 @@ def test_a_run_of_an_arm_with_continuous_joints_replays_with_its_targets(tmp_pat
     """Kinova (continuous joints): the page holds its links, and the arm targets the viewer draws
     are the forward kinematics of the reference on the manifold (the end effector reaches them)."""
     from ssmm_pin import load_robot
+    from ssmm_pin.closed_loop import run
     from ssmm_pin.control import make_controller
-    from ssmm_pin.experiments import load_scenario, run
+    from ssmm_pin.scenarios import load_scenario
     from ssmm_pin.viz.meshcat import MeshcatServer, RobotViewer, arm_targets, write_html
     from ssmm_pin.viz.meshcat.robot import _visual_model
 

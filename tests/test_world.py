@@ -5,12 +5,13 @@ import pinocchio as pin
 import pytest
 
 from ssmm_pin import errors
+from ssmm_pin.closed_loop import Result, run
 from ssmm_pin.control import PidController, make_controller
-from ssmm_pin.experiments import Result, available_scenarios, load_scenario, run
-from ssmm_pin.experiments.scenario import scenario_from_dict
 from ssmm_pin.model.variants import mismatched_robot
 from ssmm_pin.plant import Patch, Plant, SpeedDisturbance, Terrain
 from ssmm_pin.reference import ArmReference, ArmSquare, Circle, Lemniscate, shoulder_position, solve_ik
+from ssmm_pin.scenarios import available_scenarios, load_scenario
+from ssmm_pin.scenarios.scenario import scenario_from_dict
 
 
 @pytest.fixture(scope="module")
@@ -78,7 +79,7 @@ def test_turning_costs_more_yaw_torque_on_grippier_ground(robot):
 @pytest.mark.slow
 def test_energy_balance_over_a_run(robot):
     scen = load_scenario("circle-disturbance", ["disturbance.enabled=false"]).with_duration(20.0)
-    from ssmm_pin.experiments import build_plant
+    from ssmm_pin.closed_loop import build_plant
 
     plant = build_plant(scen, robot)
     ref = scen.build_reference(robot)
@@ -249,13 +250,14 @@ def test_scenario_control_defaults_are_the_nmpc_defaults_and_are_recorded():
 
 
 def test_both_plants_implement_the_world_contract_and_the_runner_refuses_others(robot):
+    from ssmm_pin.closed_loop import run
+    from ssmm_pin.closed_loop.runner import build_plant
     from ssmm_pin.control import PidController
     from ssmm_pin.dynamics.prediction import NominalModel
     from ssmm_pin.errors import SsmmError
-    from ssmm_pin.experiments import load_scenario, run
-    from ssmm_pin.experiments.runner import build_plant
     from ssmm_pin.plant.nominal_plant import NominalPlant
     from ssmm_pin.plant.world import World
+    from ssmm_pin.scenarios import load_scenario
 
     scen = load_scenario("circle-disturbance").with_duration(13.0)  # past the first two slip steps
     plant = build_plant(scen, robot)

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from ssmm_pin.experiments.scenario import Scenario
+    from ssmm_pin.scenarios.scenario import Scenario
 
 from ssmm_pin.errors import EXIT_RUN_FAILED
 
@@ -22,7 +22,7 @@ GAINS_HELP = "a gains file ([pid] / [adrc] tables, e.g. from `ssmm-pin tune`) ov
 
 def scenario_of(args: argparse.Namespace) -> Scenario:
     """The scenario of ``args.scenario`` with its ``--set`` and ``--gains``, cut to ``--duration``."""
-    from ssmm_pin.experiments import load_scenario
+    from ssmm_pin.scenarios import load_scenario
 
     scen = load_scenario(args.scenario, args.set or [], gains=args.gains or [])
     return scen.with_duration(args.duration) if args.duration is not None else scen
@@ -52,7 +52,7 @@ def out_folder(args: argparse.Namespace, default: str, kind: str, resume=None) -
 
 def gains_and_sets(args: argparse.Namespace) -> tuple[str, ...]:
     """The ``KEY=VALUE`` overrides of ``--gains`` files, then of ``--set`` (which win)."""
-    from ssmm_pin.experiments.scenario import gains_overrides
+    from ssmm_pin.scenarios.scenario import gains_overrides
 
     return tuple(o for g in args.gains or [] for o in gains_overrides(g)) + tuple(args.set or [])
 

@@ -24,8 +24,8 @@ def cmd_info(args: argparse.Namespace) -> int:
     print(f"damping (b): {robot.damping.tolist()}")
     print(f"armature: {np.asarray(robot.model.armature).tolist()}")
     print(f"symbolic backend: {backend_name()}")
-    from ssmm_pin.experiments.gains import available_models
-    from ssmm_pin.experiments.scenario import ENGINES, available_gains, read_gains, world_gains
+    from ssmm_pin.scenarios.gains import available_models
+    from ssmm_pin.scenarios.scenario import ENGINES, available_gains, read_gains, world_gains
 
     for engine in ENGINES:
         name = world_gains(engine)
@@ -83,7 +83,7 @@ def print_controllers() -> None:
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
-    from ssmm_pin.experiments import available_scenarios, load_scenario
+    from ssmm_pin.scenarios import available_scenarios, load_scenario
 
     for name in available_scenarios():
         s = load_scenario(name)

@@ -30,9 +30,9 @@ def _checked(scen, robot, out: Path) -> int:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from ssmm_pin import load_robot
-    from ssmm_pin.experiments.checks import check_inputs
-    from ssmm_pin.experiments.compare import run_one
-    from ssmm_pin.experiments.controllers import check_controllers, controller_name
+    from ssmm_pin.closed_loop.checks import check_inputs
+    from ssmm_pin.closed_loop.controllers import check_controllers, controller_name
+    from ssmm_pin.studies.compare import run_one
 
     controller_name(args.controller)  # resolved first: the scenario may hold its table
     scen = scenario_of(args)
@@ -53,10 +53,10 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_compare(args: argparse.Namespace) -> int:
     from ssmm_pin import load_robot
+    from ssmm_pin.closed_loop.checks import check_inputs
+    from ssmm_pin.closed_loop.controllers import check_controllers, controller_name
     from ssmm_pin.control import CONTROLLERS
-    from ssmm_pin.experiments.checks import check_inputs
-    from ssmm_pin.experiments.compare import compare
-    from ssmm_pin.experiments.controllers import check_controllers, controller_name
+    from ssmm_pin.studies.compare import compare
 
     controllers = args.controller or list(CONTROLLERS)
     for spec in controllers:  # resolved first: the scenario may hold their tables
@@ -78,10 +78,11 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     from ssmm_pin import load_robot
+    from ssmm_pin.closed_loop import Result
+    from ssmm_pin.closed_loop.checks import check_inputs
     from ssmm_pin.control import CONTROLLERS
-    from ssmm_pin.experiments import Result, load_scenario
-    from ssmm_pin.experiments.checks import check_inputs
-    from ssmm_pin.experiments.compare import compare
+    from ssmm_pin.scenarios import load_scenario
+    from ssmm_pin.studies.compare import compare
     from ssmm_pin.viz.meshcat import write_html
 
     scen = load_scenario("circle-disturbance").with_duration(args.duration)

@@ -14,11 +14,11 @@ from ssmm_pin.files import refuse_foreign, remove_output
 
 
 def _check_points(spec, robot) -> None:
-    """Every point of the sweep loaded and checked (:func:`~ssmm_pin.experiments.checks.check_inputs`,
+    """Every point of the sweep loaded and checked (:func:`~ssmm_pin.closed_loop.checks.check_inputs`,
     but the arm square's reach: an unreachable one is a row of its own) before any run: a bad
     value fails the command, not its rows."""
-    from ssmm_pin.experiments.checks import check_inputs
-    from ssmm_pin.experiments.sweep.points import point_scenario
+    from ssmm_pin.closed_loop.checks import check_inputs
+    from ssmm_pin.studies.sweep.points import point_scenario
 
     for point in spec.points():
         check_inputs(point_scenario(spec, point), robot, [point["controller"]], reference=False)
@@ -26,7 +26,7 @@ def _check_points(spec, robot) -> None:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     from ssmm_pin import load_robot
-    from ssmm_pin.experiments.sweep import SweepSpec, parse_vary, resumes, sweep
+    from ssmm_pin.studies.sweep import SweepSpec, parse_vary, resumes, sweep
 
     if not args.vary:
         raise ScenarioError("sweep: give at least one --vary KEY=LO:HI:N")
@@ -63,8 +63,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 def _check_controllers(args: argparse.Namespace, controllers) -> None:
     """Every controller resolved and its scenario table read, before any run starts."""
-    from ssmm_pin.experiments import load_scenario
-    from ssmm_pin.experiments.controllers import check_controllers, controller_name
+    from ssmm_pin.closed_loop.controllers import check_controllers, controller_name
+    from ssmm_pin.scenarios import load_scenario
 
     for spec in controllers:
         controller_name(spec)
@@ -72,11 +72,11 @@ def _check_controllers(args: argparse.Namespace, controllers) -> None:
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
-    from ssmm_pin.experiments.checks import check_inputs
-    from ssmm_pin.experiments.tuning import TrainingSet, neighbours_markdown, tune, write_tune_folder
-    from ssmm_pin.experiments.tuning.evaluator import resumes
-    from ssmm_pin.experiments.tuning.knobs import evaluated_by, section_of, tunable
+    from ssmm_pin.closed_loop.checks import check_inputs
     from ssmm_pin.model import load_robot
+    from ssmm_pin.studies.tuning import TrainingSet, neighbours_markdown, tune, write_tune_folder
+    from ssmm_pin.studies.tuning.evaluator import resumes
+    from ssmm_pin.studies.tuning.knobs import evaluated_by, section_of, tunable
 
     tunable(args.controller)  # a named error before any run; one from outside resolved
     training = TrainingSet(
@@ -128,8 +128,8 @@ def excitation_folder(out: Path) -> Path:
 
 def _excitation_logs(args: argparse.Namespace, robot, out: Path) -> tuple[Path, Path]:
     """``--excite``: log an excitation run to fit and a held-out one of half its length."""
-    from ssmm_pin.experiments import load_scenario
-    from ssmm_pin.experiments.excitation import ExcitationParams, excite
+    from ssmm_pin.identification.excitation import ExcitationParams, excite
+    from ssmm_pin.scenarios import load_scenario
 
     scen = load_scenario(args.scenario, args.set or [])
     base = excitation_folder(out)
@@ -154,7 +154,7 @@ def _check_fit_options(args: argparse.Namespace) -> None:
     if args.steps < 1 or args.stride < 1:
         raise ScenarioError(f"identify: --steps and --stride need >= 1 period, got {args.steps} and {args.stride}")
     if args.excite:
-        from ssmm_pin.experiments import load_scenario
+        from ssmm_pin.scenarios import load_scenario
 
         period = load_scenario(args.scenario, args.set or []).with_duration(args.excite_duration).timing.control_period
         instants = int(round(args.excite_duration / 2 / period)) + 1
@@ -168,9 +168,9 @@ def _check_fit_options(args: argparse.Namespace) -> None:
 
 def cmd_identify(args: argparse.Namespace) -> int:
     from ssmm_pin import load_robot
-    from ssmm_pin.experiments.identify import identify, summary_markdown
-    from ssmm_pin.experiments.identify.model_file import is_model_file
     from ssmm_pin.files import output_file
+    from ssmm_pin.identification import identify, summary_markdown
+    from ssmm_pin.identification.model_file import is_model_file
 
     out = output_file(args.out, is_model_file, overwrite=args.overwrite, companions=(".png",))
     if args.excite:  # its run folders: a user's folder there is refused before the excitation runs

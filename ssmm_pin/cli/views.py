@@ -40,9 +40,9 @@ def cmd_view(args: argparse.Namespace) -> int:
     import time
     import tomllib
 
-    from ssmm_pin.experiments import Result
-    from ssmm_pin.experiments.scenario import scenario_from_dict
+    from ssmm_pin.closed_loop import Result
     from ssmm_pin.files import output_file
+    from ssmm_pin.scenarios.scenario import scenario_from_dict
     from ssmm_pin.viz.meshcat import MeshTable, RobotViewer, ViewServer, is_page, page_config, write_html
 
     # A page of ours is replaced only with --overwrite (else the next free NAME.1.html); a user's
@@ -96,8 +96,8 @@ def html_for(args: argparse.Namespace, folders: list[Path], together: Path | Non
     import tomllib
 
     from ssmm_pin import load_robot
-    from ssmm_pin.experiments import Result
-    from ssmm_pin.experiments.scenario import scenario_from_dict
+    from ssmm_pin.closed_loop import Result
+    from ssmm_pin.scenarios.scenario import scenario_from_dict
     from ssmm_pin.viz.meshcat import write_html
 
     robot = load_robot(arm=getattr(args, "arm", None))
@@ -131,7 +131,7 @@ def live_view(args: argparse.Namespace, scen, robot, names: list[str], log: Path
     if not getattr(args, "view", False):
         yield None
         return
-    from ssmm_pin.experiments.runner import initial_configuration
+    from ssmm_pin.closed_loop.runner import initial_configuration
     from ssmm_pin.viz.meshcat import LiveScene, ViewServer
     from ssmm_pin.viz.style import color_of, label_of
 

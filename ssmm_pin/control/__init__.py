@@ -32,7 +32,7 @@ WORLDS = ENGINES
 def _gain_tables(world: str, gains) -> dict[str, dict]:
     """The gains tables ``make_controller`` builds from: none for "paper", else the gains file
     ``gains`` (a shipped name, e.g. "hand-tuned", or a path; default: ``world``'s tuned ones)."""
-    from ssmm_pin.experiments.gains import read_gains, world_gains
+    from ssmm_pin.scenarios.gains import read_gains, world_gains
 
     if world not in WORLDS:
         raise ControllerError(f"make_controller: unknown world '{world}' (valid: {', '.join(WORLDS)})")

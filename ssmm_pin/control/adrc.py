@@ -27,7 +27,7 @@ Gains: bandwidth parametrization (Gao 2003): ``beta = (3 w_o, 3 w_o^2, w_o^3)``,
 define a working design as printed, enter as the scale of the observer (``beta_i = 0.9``) and
 of the controller gains (``beta_bar = 0.5`` base, ``0.8`` arm); see docs/deviations.md. The bandwidths
 and the cross-track gain are tuned by the project's one procedure
-(:mod:`ssmm_pin.experiments.tuning`, docs/howto/tuning.md) per world, on random disturbed and
+(:mod:`ssmm_pin.studies.tuning`, docs/howto/tuning.md) per world, on random disturbed and
 mismatched training conditions.
 """
 

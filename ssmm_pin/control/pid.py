@@ -5,7 +5,7 @@ error plus a cross-track correction (the heading is steered towards the path), a
 arm joint. Each has feed-forward of the nominal friction/gravity the reference needs.
 
 Gains: the defaults of :class:`PidGains` are hand-placed; the gains a scenario runs with are
-its world's, from the project's one tuning procedure (:mod:`ssmm_pin.experiments.tuning`) on
+its world's, from the project's one tuning procedure (:mod:`ssmm_pin.studies.tuning`) on
 random disturbed and mismatched training conditions. The integrator is clamped when the output
 saturates (conditional integration).
 """

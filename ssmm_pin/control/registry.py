@@ -13,7 +13,7 @@ period [s]) and returns a :class:`~ssmm_pin.control.base.Controller`. A factory 
 parameter annotated with a frozen dataclass: its parameters, filled from the scenario's table of
 the controller's name (``[lqr]``, ``--set lqr.gain=2``) and validated by the dataclass. A
 parameters dataclass that declares ``knobs`` (a class variable, a tuple of
-:class:`~ssmm_pin.experiments.tuning.Knob`: name, field, index, group, box, unit) makes the
+:class:`~ssmm_pin.studies.tuning.Knob`: name, field, index, group, box, unit) makes the
 controller tunable by ``ssmm-pin tune``.
 
 Every name that resolves is remembered in this process (:func:`resolved_names`), so that a

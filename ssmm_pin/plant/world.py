@@ -21,9 +21,9 @@ ENGINES = ("pinocchio", "mujoco")
 
 @runtime_checkable
 class World(Protocol):
-    """The plant contract of :func:`~ssmm_pin.experiments.runner.run` (and of every command
+    """The plant contract of :func:`~ssmm_pin.closed_loop.runner.run` (and of every command
     that runs a scenario: the scenario's ``[plant] engine`` picks the world,
-    :func:`~ssmm_pin.experiments.runner.build_plant`).
+    :func:`~ssmm_pin.closed_loop.runner.build_plant`).
 
     Attributes:
         robot: the true :class:`~ssmm_pin.model.Robot`.

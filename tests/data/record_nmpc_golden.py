@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 
 from ssmm_pin import load_robot
+from ssmm_pin.closed_loop.runner import build_plant, initial_configuration
 from ssmm_pin.control import NmpcController
-from ssmm_pin.experiments import load_scenario
-from ssmm_pin.experiments.runner import build_plant, initial_configuration
+from ssmm_pin.scenarios import load_scenario
 
 
 def main() -> None:

@@ -69,7 +69,7 @@ class NmpcController(Controller):
         params: :class:`NmpcParams`.
         model_values: entries of the prediction model's ``theta`` to predict with instead of the
             robot's (name -> value, :attr:`~ssmm_pin.dynamics.prediction.NominalModel.names`),
-            e.g. an identified model (:mod:`ssmm_pin.experiments.identify`); data, no new code.
+            e.g. an identified model (:mod:`ssmm_pin.identification`); data, no new code.
 
     Raises:
         ControllerError: a horizon whose construction would not fit in the machine's memory

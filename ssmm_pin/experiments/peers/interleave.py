@@ -1,5 +1,5 @@
 """Closed loops run interleaved step by step: each in its own thread through the runner
-(:func:`~ssmm_pin.experiments.runner.run`, unchanged: the same plant, the same metrics), one at a
+(:func:`~ssmm_pin.closed_loop.runner.run`, unchanged: the same plant, the same metrics), one at a
 time in a fixed round, so that every controller meets the machine's load of the same moments.
 
 A loop's turn lasts from one control step to its next one (its solve, then the plant's step and
@@ -13,8 +13,8 @@ import dataclasses
 import threading
 import time
 
+from ssmm_pin.closed_loop.runner import run
 from ssmm_pin.control.base import Controller
-from ssmm_pin.experiments.runner import run
 
 
 class Turns:

@@ -60,7 +60,7 @@ class LiveScene:
     sent at most ``rate`` times per second of wall time.
 
     ``observer(name)`` is the runner's ``observer`` for that robot's run
-    (:func:`~ssmm_pin.experiments.runner.run`).
+    (:func:`~ssmm_pin.closed_loop.runner.run`).
     """
 
     def __init__(

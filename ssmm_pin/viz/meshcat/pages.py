@@ -88,7 +88,7 @@ def write_html(
     light: bool = True,
 ) -> Path:
     """Write a self-contained animation page to ``path`` (temporary file, then rename): one run
-    (a :class:`~ssmm_pin.experiments.Result`, the robot in its URDF colours) or several on the
+    (a :class:`~ssmm_pin.closed_loop.Result`, the robot in its URDF colours) or several on the
     same path (a dict controller -> Result: one robot per controller, coloured as in the
     figures, with a legend to show or hide each and to choose the one drawn solid, the others
     being translucent ghosts). The camera follows the robot(s) (a control in the page, key F);

@@ -12,7 +12,7 @@ from typing import ClassVar
 import numpy as np
 
 from ssmm_pin.control import Command, Controller, tracking_errors
-from ssmm_pin.experiments.tuning import Knob
+from ssmm_pin.studies.tuning import Knob
 
 
 @dataclass(frozen=True)

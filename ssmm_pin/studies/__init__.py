@@ -1,0 +1,1 @@
+"""Studies of many closed loops: comparisons, held-out conditions, sweeps, tunes."""
