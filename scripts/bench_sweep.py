@@ -7,8 +7,8 @@ run: 8 NMPC runs of 10 s on the circle with disturbances.
 ``--mismatch`` measures the cost of model mismatch in a sweep instead: a sweep of random model
 mismatch (``mismatch.base_mass``, ``mismatch.arm_mass``: every run a new mismatched model) against
 the same sweep over a key that is not a model parameter (``disturbance.angular_amplitude``), same
-scenario, runs and workers, on a cache warmed with the scenario's own models. The goal is a ratio
-of at most 1.3: a mismatched model is the nominal structure's generated code with other parameter
+scenario, runs and workers, on a cache warmed with the scenario's own models. The criterion is a
+ratio of at most 1.3: a mismatched model is the nominal structure's generated code with other parameter
 values, so no run generates or compiles code.
 """
 
@@ -74,7 +74,7 @@ def mismatch_ratio(runs: int, duration: float) -> int:
         times[label] = time.perf_counter() - start
         ok = sum(r["status"] == "ok" for r in rows)
         print(f"{label:22s}: {times[label]:6.1f} s for {len(rows)} runs ({ok} ok)", flush=True)
-    print(f"ratio (goal <= 1.3): {times['random mismatch'] / times['without mismatch keys']:.2f}")
+    print(f"ratio (criterion <= 1.3): {times['random mismatch'] / times['without mismatch keys']:.2f}")
     return 0
 
 

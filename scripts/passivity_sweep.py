@@ -189,8 +189,8 @@ def _sweep_outputs(rows: list[dict], out: Path, args) -> None:
         e3 = summary[3, "error"]
         lines += [
             "",
-            f'Goal (N = 3 "error" against the N = 20 default): C_zeta_b ratio {e3["czb"] / ref["czb"]:.2f} '
-            f"(goal <= 2), step-time ratio {e3['step'] / ref['step']:.2f} (goal <= 0.5).",
+            f'Criteria (N = 3 "error" against the N = 20 default): C_zeta_b ratio {e3["czb"] / ref["czb"]:.2f} '
+            f"(criterion <= 2), step-time ratio {e3['step'] / ref['step']:.2f} (criterion <= 0.5).",
         ]
     write_text_atomic(out / "sweep.md", "\n".join(lines) + "\n")
     _horizon_figure(summary, horizons, modes, out / "czb_vs_horizon.png")

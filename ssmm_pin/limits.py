@@ -1,4 +1,4 @@
-"""What this machine allows a run: its physical memory and the share of it a run may plan to use."""
+"""What the host allows a run: its physical memory and the share of it a run may plan to use."""
 
 from __future__ import annotations
 

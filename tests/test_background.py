@@ -180,7 +180,7 @@ def test_a_sweep_of_two_workers_on_an_empty_cache_builds_each_library_once(tmp_p
     )
     rows = sweep(spec, tmp_path / "out", workers=2, progress=False)
     assert [r["status"] for r in rows] == ["ok"] * 4
-    assert any(r["interpreted_steps"] > 0 for r in rows)  # they ran before the library was there
+    assert any(r["interpreted_steps"] > 0 for r in rows)  # stepped on interpreted functions while the library compiled
     names = [
         line.split()[1].split("-")[0]
         for line in (tmp_path / "cache" / "codegen" / "build.log").read_text().splitlines()

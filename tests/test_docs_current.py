@@ -4,7 +4,9 @@ user pages and code describe the software as it is, not the history of its makin
 
 from __future__ import annotations
 
+import re
 import sys
+import tokenize
 from pathlib import Path
 
 import pytest
@@ -50,3 +52,61 @@ def test_the_documented_name_of_a_re_export():
     assert live_refs.canonical(NmpcController, "ssmm_pin.control.NmpcController") == (
         "ssmm_pin.control.nmpc.controller.NmpcController"
     )
+
+
+#: Words that tell the story of the work rather than what the software does: an aim, what one
+#: machine had time for, an earlier state. Matched case-insensitively, anywhere in a word.
+HISTORY = re.compile(r"goal|this machine|had given|not yet|now guards|was the", re.IGNORECASE)
+#: Legitimate uses, as (file relative to the checkout, the matched text in lower case):
+ALLOWED = {
+    ("tests/test_docs_current.py", None),  # this file names the words (None: every match)
+}
+
+
+def user_pages() -> list[Path]:
+    """README.md and the manual's pages, but not the design notes (which may tell why the code
+    came to be as it is) or the changelog."""
+    pages = [ROOT / "README.md", *(ROOT / "docs").rglob("*.md")]
+    skip = (ROOT / "docs" / "design", ROOT / "docs" / "_build")
+    return sorted(p for p in pages if not any(p.is_relative_to(s) for s in skip) and p.name != "changelog.md")
+
+
+def code_text(path: Path) -> list[tuple[int, str]]:
+    """The comments, docstrings and string literals of a Python file, with their line numbers."""
+    with path.open("rb") as f:
+        tokens = tokenize.tokenize(f.readline)
+        return [(t.start[0], t.string) for t in tokens if t.type in (tokenize.COMMENT, tokenize.STRING)]
+
+
+def history_hits(path: Path, texts: list[tuple[int, str]]) -> list[str]:
+    where = str(path.relative_to(ROOT))
+    if (where, None) in ALLOWED:
+        return []
+    return [
+        f"{where}:{line}: {m.group(0)!r} in {text.strip()[:120]!r}"
+        for line, text in texts
+        for m in HISTORY.finditer(text)
+        if (where, m.group(0).lower()) not in ALLOWED
+    ]
+
+
+def test_user_pages_and_code_describe_the_software_as_it_is():
+    """No user page, and no comment, docstring or string of ssmm_pin/, tests/ or scripts/, speaks
+    of goals, of what a machine had time for, or of an earlier state: they say what the software
+    does and measures. History goes to CHANGELOG.md or a design note under docs/design/."""
+    hits = []
+    for page in user_pages():
+        hits += history_hits(page, list(enumerate(page.read_text().splitlines(), start=1)))
+    for folder in ("ssmm_pin", "tests", "scripts"):
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            hits += history_hits(path, code_text(path))
+    assert not hits, "\n".join(hits)
+
+
+def test_the_history_check_reads_comments_and_strings_not_names(tmp_path):
+    """The check sees the words in a comment, a docstring and an f-string, not in a name."""
+    src = tmp_path / "x.py"
+    src.write_text('"""The goal."""\ngoal = 1  # not yet\nprint(f"{goal} was then")\n')
+    texts = [t for _, t in code_text(src)]
+    assert [bool(HISTORY.search(t)) for t in texts] == [True, True, True]
+    assert not any("goal = 1" in t for t in texts)

@@ -115,7 +115,7 @@ def test_a_duration_no_run_can_have_is_a_named_error(duration, capsys):
     code = main(["run", "circle-disturbance", "--controller", "pid", "--duration", duration])
     err = capsys.readouterr().err
     assert code == 2 and "ScenarioError" in err and "Traceback" not in err
-    assert ("GB of this machine's" in err) if duration == "1e12" else ("duration must be > 0 s and finite" in err)
+    assert ("GB of the host's" in err) if duration == "1e12" else ("duration must be > 0 s and finite" in err)
     with pytest.raises(ScenarioError):
         _scen(float(duration))
 

@@ -157,10 +157,10 @@ GOLDEN = Path(__file__).with_name("data") / "nmpc_golden.npz"
 
 
 def golden_parameters(ocp, p: np.ndarray) -> np.ndarray:
-    """The recorded parameter vector ``p`` (measurement, reference rows, then the model's
-    parameters as far as they had joined p when it was recorded) in today's layout, with the
-    OCP's weights (Table 2's, as recorded) and the rest of ``theta`` from the model; a vector
-    recorded in today's layout as it is."""
+    """The golden file's parameter vector ``p`` in the OCP's layout. A shorter recorded vector
+    (measurement, reference rows, then a leading part of the model's parameters) is completed with
+    the OCP's weights (Table 2's, as recorded) and the rest of ``theta`` from the model; a vector
+    of the OCP's size is returned as it is."""
     if p.size == ocp.np_:
         return p
     head = ocp.nx + (ocp.N + 1) * ocp.nref

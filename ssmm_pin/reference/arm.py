@@ -117,15 +117,15 @@ def solve_ik(
     lo, hi = lo + margin * span, hi - margin * span
     start_lo, start_hi = np.where(continuous, -np.pi, lo), np.where(continuous, np.pi, hi)
     base = robot.frame_position(robot.configuration(), "base_link")
-    goal = base + np.asarray(target, dtype=float)
+    target_w = base + np.asarray(target, dtype=float)
     rng = np.random.default_rng(0)
     starts = [np.zeros(robot.n_arm) if q_arm0 is None else np.asarray(q_arm0, dtype=float)]
     starts += [rng.uniform(start_lo, start_hi) for _ in range(15)]
     best, best_err = starts[0], np.inf
     for careful in (False, True):
         for qa in starts:
-            qa = _descend(robot, goal, np.clip(qa, lo, hi), lo, hi, tol, max_iter, careful)
-            e = float(np.linalg.norm(goal - robot.frame_position(robot.configuration(arm=qa))))
+            qa = _descend(robot, target_w, np.clip(qa, lo, hi), lo, hi, tol, max_iter, careful)
+            e = float(np.linalg.norm(target_w - robot.frame_position(robot.configuration(arm=qa))))
             if e < best_err:
                 best, best_err = qa, e
             if e < tol:
@@ -149,14 +149,15 @@ def _wrapped(qa: np.ndarray, continuous: np.ndarray) -> np.ndarray:
 IK_TRUST = 0.5
 
 
-def _descend(robot, goal, qa, lo, hi, tol, max_iter, careful: bool) -> np.ndarray:
-    """Damped least-squares iterations from ``qa`` towards the world point ``goal``; ``careful``:
-    trust-region steps with the limits inside the step (see :func:`solve_ik`)."""
+def _descend(robot, target_w, qa, lo, hi, tol, max_iter, careful: bool) -> np.ndarray:
+    """Damped least-squares iterations from ``qa`` towards ``target_w``, the target in the world
+    frame [m]; ``careful``: trust-region steps with the limits inside the step (see
+    :func:`solve_ik`)."""
     model, data = robot.model, robot.data
     for _ in range(max_iter):
         q = robot.configuration(arm=qa)
         pin.framesForwardKinematics(model, data, q)
-        err = goal - data.oMf[robot.ee_frame_id].translation
+        err = target_w - data.oMf[robot.ee_frame_id].translation
         if np.linalg.norm(err) < tol:
             break
         J = pin.computeFrameJacobian(model, data, q, robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)[:3, robot.arm_idx_v]

@@ -158,7 +158,7 @@ class Scenario:
             longest = MEMORY_SHARE * have / BYTES_PER_STEP * self.timing.control_period
             raise ScenarioError(
                 f"{where}: duration {self.duration:g} s is {steps:.3g} control steps, whose time series "
-                f"(~{BYTES_PER_STEP} bytes a step) would need {need / 1e9:.3g} GB of this machine's "
+                f"(~{BYTES_PER_STEP} bytes a step) would need {need / 1e9:.3g} GB of the host's "
                 f"{have / 1e9:.3g} GB; the longest run here is {longest:.4g} s"
             )
         if self.control.dt != self.timing.control_period:  # one fact: the NMPC's interval

@@ -1,19 +1,16 @@
-"""Records ``nmpc_golden.npz``: what the default NMPC does. First recorded by the single-module
-``ssmm_pin/control/nmpc.py`` to check its split into a package (commit ddb2bc7), re-recorded when
-the passivity corrections were meant to change (commit 2c1ce20), again when the real-time
-iteration was given its step-size criterion (``rti_step_tol``; with ``rti_step_tol=inf`` the
-previous recording is reproduced to 1e-12), and when the QP came to be solved exactly on its
-predicted active set instead of by ProxQP to 1e-6 (the recorded step reproduced to 1e-7, the
-3 s closed loop moved by 1.8e-4 N m).
+"""Records ``nmpc_golden.npz``: what the default NMPC does, so that a change meant to keep the
+controller's output is checked against it (``git log tests/data/nmpc_golden.npz`` lists each
+recording and why it was made).
 
     python tests/data/record_nmpc_golden.py
 
 Contents: ``u`` (the commands of a 3 s ``circle-disturbance`` closed loop, (60, nu)), and one
 recorded RTI step at a disturbed state where a passivity correction is active: its warm start
 ``w0``, parameters ``p`` and the plan ``w`` a freshly built controller's step makes of them (a
-fresh ProxQP: the closed loop's one carries its state from step to step). ``tests/test_nmpc_qp.py`` checks that the
-current code reproduces both. Re-recording it with the current code makes the test vacuous: do it
-only when the controller is meant to change, and say so in the commit.
+fresh ProxQP: the closed loop's one carries its state from step to step).
+``tests/test_nmpc_qp.py`` checks that the current code reproduces both. Re-recording it with the
+current code makes the test vacuous: do it only when the controller is meant to change, and say
+so in the commit.
 """
 
 from pathlib import Path

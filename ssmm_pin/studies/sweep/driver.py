@@ -1,4 +1,4 @@
-"""The sweep itself: the points not yet in ``results.csv`` run on the chosen backend, each row
+"""The sweep itself: the points missing from ``results.csv`` run on the chosen backend, each row
 written as it finishes, and at the end the spec, the summary and the figures."""
 
 from __future__ import annotations
