@@ -43,8 +43,9 @@ def page_id(page: Path) -> str:
 
 @pytest.mark.slow
 def test_the_manual_builds_without_a_warning(tmp_path):
-    """sphinx-build -W --keep-going: a broken reference, a docstring autodoc cannot read, a page in
-    no toctree or a stale CLI option fails here."""
+    """sphinx-build -W --keep-going, nitpicky (docs/conf.py): a broken or stale reference (a name
+    of ssmm_pin that no longer exists), a docstring autodoc cannot read, a page in no toctree or a
+    stale CLI option fails here."""
     cmd = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html", "-d", str(tmp_path / "doctrees")]
     proc = subprocess.run([*cmd, str(ROOT / "docs"), str(tmp_path / "html")], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-6000:]
