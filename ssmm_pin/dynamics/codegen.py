@@ -58,7 +58,7 @@ FALLBACK_LEVELS = ("-O1", "-O0")
 #: Generated sources larger than this [bytes] start at -O1: gcc's time at -O2/-O3 grows much
 #: faster than the code's speed on very large straight-line code. The NMPCs of the 6-7 DoF arms
 #: are 4-7 MB, as the plan's passivity rows call the step instead of inlining it (z1's 5.1 MB
-#: compile at -O3 in 51 s and solve a QP in 0.65 ms; docs/design/codegen.md).
+#: source compiles at -O3 in 51 s and runs 0.65 ms per QP; docs/design/codegen.md).
 LARGE_SOURCE = 10_000_000
 #: Prefix of a build's temporary folder in the cache (``.tmp-<library>-<random>``).
 TMP_PREFIX = ".tmp-"
