@@ -91,15 +91,19 @@ def history_hits(path: Path, texts: list[tuple[int, str]]) -> list[str]:
 
 
 def test_user_pages_and_code_describe_the_software_as_it_is():
-    """No user page, and no comment, docstring or string of ssmm_pin/, tests/ or scripts/, speaks
-    of goals, of what a machine had time for, or of an earlier state: they say what the software
-    does and measures. History goes to CHANGELOG.md or a design note under docs/design/."""
+    """No user page, no comment, docstring or string of ssmm_pin/, tests/ or scripts/, and none of
+    their TOML and JavaScript files speaks of goals, of what a machine had time for, or of an
+    earlier state: they say what the software does and measures. History goes to CHANGELOG.md or
+    a design note under docs/design/."""
     hits = []
     for page in user_pages():
         hits += history_hits(page, list(enumerate(page.read_text().splitlines(), start=1)))
     for folder in ("ssmm_pin", "tests", "scripts"):
-        for path in sorted((ROOT / folder).rglob("*.py")):
-            hits += history_hits(path, code_text(path))
+        for path in sorted((ROOT / folder).rglob("*")):
+            if path.suffix == ".py":
+                hits += history_hits(path, code_text(path))
+            elif path.suffix in (".toml", ".js", ".md"):  # shipped scenarios and gains, the view's script
+                hits += history_hits(path, list(enumerate(path.read_text().splitlines(), start=1)))
     assert not hits, "\n".join(hits)
 
 
