@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 
 from ssmm_pin import Measurement, load_robot, load_scenario, make_controller
+from ssmm_pin.plant import WorldSetup
 from ssmm_pin.plant.contact import side_tractions
 from ssmm_pin.plant.mujoco import MujocoPlant
 
@@ -67,7 +68,7 @@ def main(argv: list[str] | None = None) -> dict:
     reference = scenario.build_reference(robot)
     controller = make_controller("rnmpc", robot, PERIOD, world="mujoco")
 
-    world = MujocoPlant(robot, duration=args.duration, control_period=PERIOD)  # the model, settled
+    world = MujocoPlant(robot, WorldSetup(duration=args.duration, control_period=PERIOD))  # the model, settled
     r0 = reference.sample([0.0])
     world.reset(robot.configuration(r0["x"][0], r0["y"][0], r0["yaw"][0], arm=r0["arm"][0]))
     model, data = world.model, world.data

@@ -12,12 +12,13 @@ compiled plant in the same run.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import numpy as np
 
 from ssmm_pin import load_robot
-from ssmm_pin.plant import Plant, SpeedDisturbance, Terrain
+from ssmm_pin.plant import Plant, SpeedDisturbance, Terrain, WorldSetup
 from ssmm_pin.plant.mujoco import MujocoParams, MujocoPlant
 
 
@@ -42,16 +43,13 @@ def main(argv=None) -> int:
     robot = load_robot()
     dist = SpeedDisturbance()
     rough = Terrain(rough_amplitude=0.005, rough_wavelength=2.0)
+    flat = WorldSetup(disturbance=dist, duration=args.seconds)
     worlds = {
-        "ours, compiled C (1 ms RK4)": lambda: Plant(robot, disturbance=dist, duration=args.seconds),
-        "ours, CasADi VM (1 ms RK4)": lambda: Plant(robot, disturbance=dist, duration=args.seconds, codegen=False),
-        "MuJoCo, 1 ms (default)": lambda: MujocoPlant(robot, disturbance=dist, duration=args.seconds),
-        "MuJoCo, 2 ms": lambda: MujocoPlant(
-            robot, disturbance=dist, duration=args.seconds, params=MujocoParams(timestep=0.002)
-        ),
-        "MuJoCo, 1 ms, rough 5 mm RMS": lambda: MujocoPlant(
-            robot, terrain=rough, disturbance=dist, duration=args.seconds
-        ),
+        "ours, compiled C (1 ms RK4)": lambda: Plant(robot, flat),
+        "ours, CasADi VM (1 ms RK4)": lambda: Plant(robot, flat, codegen=False),
+        "MuJoCo, 1 ms (default)": lambda: MujocoPlant(robot, flat),
+        "MuJoCo, 2 ms": lambda: MujocoPlant(robot, flat, params=MujocoParams(timestep=0.002)),
+        "MuJoCo, 1 ms, rough 5 mm RMS": lambda: MujocoPlant(robot, dataclasses.replace(flat, terrain=rough)),
     }
     baseline = None
     print(f"{'world':32s} {'x real time':>12s} {'ms / sim. s':>12s} {'vs ours (C)':>12s}")

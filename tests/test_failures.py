@@ -79,11 +79,12 @@ def test_a_world_that_goes_unstable_ends_the_run_as_failed(robot):
 
 @pytest.mark.slow
 def test_mujoco_resetting_the_world_is_a_simulation_error_and_its_warnings_are_counted(robot, tmp_path, monkeypatch):
+    from ssmm_pin.plant import WorldSetup
     from ssmm_pin.plant.mujoco import MESSAGES, MujocoParams, MujocoPlant
 
     monkeypatch.chdir(tmp_path)
 
-    plant = MujocoPlant(robot, duration=1.0, params=MujocoParams(settle_time=0.0))
+    plant = MujocoPlant(robot, WorldSetup(duration=1.0), params=MujocoParams(settle_time=0.0))
     plant.advance(np.zeros(robot.nu))
     assert plant.warnings() == {}
     plant.data.qvel[:] = 1e30  # what a blown-up contact leaves: MuJoCo warns and resets

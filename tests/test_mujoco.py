@@ -7,14 +7,14 @@ import pytest
 
 from ssmm_pin.errors import ScenarioError
 from ssmm_pin.experiments import build_plant, load_scenario, run
-from ssmm_pin.plant import Plant, SpeedDisturbance, Terrain
+from ssmm_pin.plant import Plant, SpeedDisturbance, Terrain, WorldSetup
 from ssmm_pin.plant.mujoco import MujocoPlant
 from ssmm_pin.plant.world import World
 
 
 @pytest.fixture(scope="module")
 def world(robot):
-    return MujocoPlant(robot, duration=100.0)
+    return MujocoPlant(robot, WorldSetup(duration=100.0))
 
 
 def _hold(robot, q):
@@ -118,7 +118,7 @@ def test_mass_matrix_and_gravity_equal_pinocchio(robot, rng, arm):
     from ssmm_pin import load_robot
 
     robot = robot if arm is None else load_robot(arm=arm)
-    world = MujocoPlant(robot, duration=10.0)
+    world = MujocoPlant(robot, WorldSetup(duration=10.0))
     m = world.model
     d = mujoco.MjData(m)
     b = world._base_v
@@ -144,7 +144,7 @@ def test_mass_matrix_and_gravity_equal_pinocchio(robot, rng, arm):
 
 def test_moving_ground_carries_a_braked_robot_by_the_disturbance(robot):
     dist = SpeedDisturbance(linear_levels=(0.2,), angular_amplitude=0.3, angular_start=0.0)
-    world = MujocoPlant(robot, disturbance=dist, duration=4.0)
+    world = MujocoPlant(robot, WorldSetup(disturbance=dist, duration=4.0))
     q0 = robot.configuration(2.0, 1.0, 0.5, arm=[0.0, 0.0, 0.0])
     world.reset(q0)
     world.set_brakes(True)
@@ -166,8 +166,12 @@ def test_moving_ground_carries_a_braked_robot_by_the_disturbance(robot):
 
 
 def test_scenario_selects_the_engine_and_refuses_rough_terrain_on_ours(robot):
+    from ssmm_pin.experiments.runner import world_setup
+
     scen = load_scenario("circle-disturbance", ["plant.engine=mujoco"]).with_duration(1.0)
-    assert isinstance(build_plant(scen, robot), MujocoPlant)
+    world = build_plant(scen, robot)
+    assert isinstance(world, MujocoPlant) and world.setup == world_setup(scen)  # the setup our plant takes too
+    assert (world.duration, world.control_period, world.n_sub) == (1.0, 0.05, 50)
     with pytest.raises(ScenarioError, match="plant.engine"):
         load_scenario("circle-disturbance", ["plant.engine=bullet"])
     rough = load_scenario("circle-disturbance", ["terrain.rough_amplitude=0.02"])
@@ -216,7 +220,7 @@ def test_tyres_keep_the_four_wheels_on_rough_ground(robot):
     rough = Terrain(rough_amplitude=0.01, rough_wavelength=2.0, rough_seed=3)
     counts = {}
     for k in (4000.0, 0.0):
-        plant = MujocoPlant(robot, terrain=rough, duration=10.0, params=MujocoParams(tyre_stiffness=k))
+        plant = MujocoPlant(robot, WorldSetup(terrain=rough, duration=10.0), params=MujocoParams(tyre_stiffness=k))
         counts[k] = []
         for x in np.linspace(-10, 10, 9):
             plant.reset(robot.configuration(x, 0.5 * x, 0.3 * x, arm=[0.0, 0.0, 0.0]))
@@ -250,7 +254,7 @@ def test_a_friction_patch_acts_where_the_scenario_puts_it(robot):
     ice = Terrain(mu=0.9, patches=(Patch("ice", "ice", center=(0.0, 0.0), size=(4.0, 4.0)),))
     speeds = {}
     for name, terrain in (("ice", ice), ("ground", Terrain(mu=0.9))):
-        plant = MujocoPlant(robot, terrain=terrain, duration=10.0)
+        plant = MujocoPlant(robot, WorldSetup(terrain=terrain, duration=10.0))
         speeds[name] = _speed_after(robot, plant, 30.0, 1.0)
         if name == "ice":
             np.testing.assert_allclose(plant.record()["mu"], 0.1)

@@ -9,13 +9,13 @@ from ssmm_pin.control import PidController, make_controller
 from ssmm_pin.experiments import Result, available_scenarios, load_scenario, run
 from ssmm_pin.experiments.scenario import scenario_from_dict
 from ssmm_pin.model.variants import mismatched_robot
-from ssmm_pin.plant import Patch, Plant, SpeedDisturbance, Terrain
+from ssmm_pin.plant import Patch, Plant, SpeedDisturbance, Terrain, WorldSetup
 from ssmm_pin.reference import ArmReference, ArmSquare, Circle, Lemniscate, shoulder_position, solve_ik
 
 
 @pytest.fixture(scope="module")
 def plant(robot):
-    return Plant(robot, duration=100.0)
+    return Plant(robot, WorldSetup(duration=100.0))
 
 
 def test_rest_stays_at_rest(robot, plant):
@@ -53,7 +53,7 @@ def test_straight_drive_settles_where_traction_balances_friction(robot, plant):
 
 
 def _steady_turn_torque(robot, mu, w=0.3):
-    plant = Plant(robot, terrain=Terrain(mu=mu), duration=10.0)
+    plant = Plant(robot, WorldSetup(terrain=Terrain(mu=mu), duration=10.0))
     q = robot.configuration(arm=[0.0, 0.0, 0.0])
     v = np.zeros(robot.nv)
     v[robot.joint("base_yaw").idx_v] = w
@@ -110,7 +110,9 @@ def test_disturbance_instants_and_amplitudes():
 
 
 def test_slip_moves_the_base(robot):
-    plant = Plant(robot, disturbance=SpeedDisturbance(linear_levels=(0.4,), angular_amplitude=0.0), duration=10.0)
+    plant = Plant(
+        robot, WorldSetup(disturbance=SpeedDisturbance(linear_levels=(0.4,), angular_amplitude=0.0), duration=10.0)
+    )
     q0 = robot.configuration(arm=[0.0, 0.0, 0.0])
     plant.reset(q0)
     hold = np.zeros(robot.nu)
@@ -173,7 +175,7 @@ def test_each_scenario_loads_and_runs(robot, name):
 
 def test_terrain_patches_change_wheel_friction(robot):
     t = Terrain(mu=0.7, patches=(Patch("mud hole", "mud", (0.0, 0.0), (0.5, 0.2)),))
-    plant = Plant(robot, terrain=t, duration=1.0)
+    plant = Plant(robot, WorldSetup(terrain=t, duration=1.0))
     plant.reset(robot.configuration(0.0, 0.0, 0.0))
     assert plant.wheel_friction().tolist() == [0.7] * 4  # wheels at y = +-0.27 lie outside
     plant.reset(robot.configuration(0.0, 0.27, 0.0))
@@ -306,3 +308,39 @@ def test_a_stop_request_ends_the_run_at_its_next_control_step_and_is_consumed(ro
     assert len(seen) == 3 and not stop.is_set()
     res = run(scen, PidController(robot), robot, progress=False, stop=stop)
     assert res.metrics["steps"] == res.metrics["steps_planned"] == round(1.0 / scen.timing.control_period)
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("duration", 0.0, r"duration must be a finite number > 0 s, got 0.0"),
+        ("duration", float("nan"), r"duration must be a finite number > 0 s, got nan"),
+        ("control_period", -0.05, r"control_period must be a finite number > 0 s, got -0.05"),
+        ("control_period", "0.05", r"control_period must be a finite number > 0 s, got '0.05'"),
+        ("duration", True, r"duration must be a finite number > 0 s, got True"),
+        ("terrain", 0.5, r"terrain needs a Terrain, got float"),
+        ("disturbance", None, r"disturbance needs a SpeedDisturbance, got NoneType"),
+    ],
+)
+def test_world_setup_refuses_bad_values_with_a_scenario_error(field, value, message):
+    from ssmm_pin.plant import WorldSetup
+
+    with pytest.raises(errors.ScenarioError, match=message):
+        WorldSetup(**{field: value})
+
+
+def test_world_setup_is_what_the_plant_runs_and_the_scenario_gives(robot):
+    from ssmm_pin.experiments.runner import build_plant, world_setup
+    from ssmm_pin.plant import WorldSetup
+
+    setup = WorldSetup(terrain=Terrain(mu=0.4), disturbance=SpeedDisturbance(linear_levels=(0.3,)), duration=3)
+    assert isinstance(setup.duration, float) and setup.duration == 3.0
+    plant = Plant(robot, setup)
+    assert (plant.setup, plant.terrain, plant.disturbance) == (setup, setup.terrain, setup.disturbance)
+    assert (plant.duration, plant.control_period, plant.n_sub) == (3.0, 0.05, 50)
+    with pytest.raises(errors.SsmmError, match=r"control_period 0.05 s must be a positive multiple of dt 0.03 s"):
+        Plant(robot, setup, dt=0.03)
+    scen = load_scenario("lemniscate-mismatch").with_duration(7.0)
+    made = world_setup(scen)
+    assert made == WorldSetup(scen.terrain, scen.contact, scen.disturbance, 7.0, scen.timing.control_period)
+    assert build_plant(scen, robot).setup == made

@@ -39,7 +39,7 @@ from ssmm_pin.errors import (
 from ssmm_pin.experiments.metrics import compute_metrics
 from ssmm_pin.experiments.result import TIMESERIES_DOC, Result
 from ssmm_pin.plant import Plant
-from ssmm_pin.plant.world import World
+from ssmm_pin.plant.world import World, WorldSetup
 from ssmm_pin.reference import ArmReference
 
 #: A run whose controller failed (did not converge, infeasible QP) in more than this share of its
@@ -100,22 +100,27 @@ def check_world(scenario, robot) -> None:
         )
 
 
+def world_setup(scenario) -> WorldSetup:
+    """What the world of ``scenario`` is built from, whatever its engine."""
+    return WorldSetup(
+        terrain=scenario.terrain,
+        contact=scenario.contact,
+        disturbance=scenario.disturbance,
+        duration=scenario.duration,
+        control_period=scenario.timing.control_period,
+    )
+
+
 def build_plant(scenario, robot, codegen: bool = True) -> World:
     """The world of ``scenario`` for the true ``robot``: our plant, or MuJoCo's when the
     scenario's ``[plant] engine`` is "mujoco"."""
     check_world(scenario, robot)
-    common = {
-        "terrain": scenario.terrain,
-        "contact": scenario.contact,
-        "disturbance": scenario.disturbance,
-        "duration": scenario.duration,
-        "control_period": scenario.timing.control_period,
-    }
+    setup = world_setup(scenario)
     if scenario.plant.engine == "mujoco":
         from ssmm_pin.plant.mujoco import MujocoPlant
 
-        return MujocoPlant(robot, params=scenario.plant.mujoco_params(), **common)
-    return Plant(robot, dt=scenario.timing.plant_dt, codegen=codegen, **common)
+        return MujocoPlant(robot, setup, params=scenario.plant.mujoco_params())
+    return Plant(robot, setup, dt=scenario.timing.plant_dt, codegen=codegen)
 
 
 def initial_configuration(scenario, robot, reference) -> np.ndarray:

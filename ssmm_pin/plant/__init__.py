@@ -2,8 +2,9 @@
 
 from ssmm_pin.plant.contact import ContactParams, WheelContactModel
 from ssmm_pin.plant.disturbances import SpeedDisturbance
-from ssmm_pin.plant.simulator import Measurement, Plant
+from ssmm_pin.plant.simulator import Plant
 from ssmm_pin.plant.terrain import SURFACES, Patch, Terrain
+from ssmm_pin.plant.world import Measurement, WorldSetup
 
 __all__ = [
     "SURFACES",
@@ -14,4 +15,5 @@ __all__ = [
     "SpeedDisturbance",
     "Terrain",
     "WheelContactModel",
+    "WorldSetup",
 ]

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ssmm_pin.plant.simulator import Measurement
+from ssmm_pin.plant.world import Measurement
 
 
 class NominalPlant:

@@ -16,7 +16,6 @@ control period (zero-order hold); the whole period is one call of a compiled Cas
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -25,25 +24,9 @@ import pinocchio as pin
 from ssmm_pin.dynamics.codegen import compiled
 from ssmm_pin.dynamics.symbolic import SymbolicDynamics
 from ssmm_pin.errors import CompilationError, ScenarioError, SimulationError, SsmmError
-from ssmm_pin.plant.contact import ContactParams, WheelContactModel
-from ssmm_pin.plant.disturbances import SpeedDisturbance
+from ssmm_pin.plant.contact import WheelContactModel
 from ssmm_pin.plant.terrain import Terrain
-
-
-@dataclass(frozen=True)
-class Measurement:
-    """What the controller measures at one control instant.
-
-    Attributes:
-        t: time [s].
-        q: configuration (Pinocchio layout).
-        v: rate of the configuration in generalized coordinates [m/s, rad/s]: the velocity
-            relative to the ground plus the ground's slip velocity.
-    """
-
-    t: float
-    q: np.ndarray
-    v: np.ndarray
+from ssmm_pin.plant.world import Measurement, WorldSetup
 
 
 def check_flat(terrain: Terrain) -> None:
@@ -64,39 +47,30 @@ class Plant:
 
     Args:
         robot: the robot the world moves (the *true* robot, never the controller's model).
-        terrain: friction map.
-        contact: contact parameters.
-        disturbance: slip velocities over the run.
-        duration: run length [s] (the disturbance instants are fractions of it).
+        setup: the terrain (flat), the contact, the disturbance, the run length and the control
+            period (a multiple of ``dt``).
         dt: integration step [s].
-        control_period: zero-order-hold period of the input [s]; a multiple of ``dt``.
         codegen: compile the period function to C (falls back to CasADi's VM when False).
+
+    Raises:
+        SsmmError: the control period is not a positive multiple of ``dt``.
+        ScenarioError: rough terrain (:func:`check_flat`).
     """
 
-    def __init__(
-        self,
-        robot,
-        terrain: Terrain = Terrain(),
-        contact: ContactParams = ContactParams(),
-        disturbance: SpeedDisturbance = SpeedDisturbance(enabled=False),
-        duration: float = 60.0,
-        dt: float = 1e-3,
-        control_period: float = 0.05,
-        codegen: bool = True,
-    ):
+    def __init__(self, robot, setup: WorldSetup = WorldSetup(), dt: float = 1e-3, codegen: bool = True):
+        control_period = setup.control_period
         n_sub = round(control_period / dt)
         if dt <= 0 or n_sub < 1 or abs(n_sub * dt - control_period) > 1e-9:
             raise SsmmError(f"plant: control_period {control_period} s must be a positive multiple of dt {dt} s")
-        if duration <= 0:
-            raise SsmmError(f"plant: duration must be > 0 s, got {duration}")
-        check_flat(terrain)
+        check_flat(setup.terrain)
         self.robot = robot
-        self.terrain = terrain
-        self.contact = WheelContactModel(robot, contact)
-        self.disturbance = disturbance
-        self.duration = float(duration)
+        self.setup = setup
+        self.terrain = setup.terrain
+        self.contact = WheelContactModel(robot, setup.contact)
+        self.disturbance = setup.disturbance
+        self.duration = setup.duration
         self.dt = float(dt)
-        self.control_period = float(control_period)
+        self.control_period = control_period
         self.n_sub = n_sub
         self._build(codegen)
         self.reset(robot.configuration())

@@ -8,15 +8,13 @@ import dataclasses
 import numpy as np
 
 from ssmm_pin.errors import ScenarioError, SimulationError, SsmmError
-from ssmm_pin.plant.contact import WHEELS, ContactParams, side_tractions
-from ssmm_pin.plant.disturbances import SpeedDisturbance
+from ssmm_pin.plant.contact import WHEELS, side_tractions
 from ssmm_pin.plant.mujoco.diagnostics import RESET_WARNINGS, WARNINGS, capture_mujoco_warnings, warning_counts
 from ssmm_pin.plant.mujoco.drive import drive_torque
 from ssmm_pin.plant.mujoco.params import MujocoParams
 from ssmm_pin.plant.mujoco.spec import ground_half_size, mujoco_spec
 from ssmm_pin.plant.mujoco.urdf import PLANAR_JOINTS
-from ssmm_pin.plant.simulator import Measurement
-from ssmm_pin.plant.terrain import Terrain
+from ssmm_pin.plant.world import Measurement, WorldSetup
 
 
 class MujocoPlant:
@@ -24,39 +22,33 @@ class MujocoPlant:
 
     Args:
         robot: the true robot (its URDF is what MuJoCo imports).
-        terrain, contact, disturbance, duration, control_period: as :class:`~ssmm_pin.plant.Plant`.
+        setup: the terrain, the contact, the disturbance, the run length and the control period
+            (a multiple of ``params.timestep``).
         params: the MuJoCo world's own settings.
+
+    Raises:
+        ScenarioError: ``params.timestep`` does not divide the control period.
     """
 
-    def __init__(
-        self,
-        robot,
-        terrain: Terrain = Terrain(),
-        contact: ContactParams = ContactParams(),
-        disturbance: SpeedDisturbance = SpeedDisturbance(enabled=False),
-        duration: float = 60.0,
-        control_period: float = 0.05,
-        params: MujocoParams = MujocoParams(),
-    ):
+    def __init__(self, robot, setup: WorldSetup = WorldSetup(), params: MujocoParams = MujocoParams()):
         import mujoco
 
         capture_mujoco_warnings()
+        control_period = setup.control_period
         n_sub = round(control_period / params.timestep)
         if n_sub < 1 or abs(n_sub * params.timestep - control_period) > 1e-9:
             raise ScenarioError(
                 f"plant.mujoco_timestep: {params.timestep} s must divide the control period {control_period} s"
             )
-        if duration <= 0:
-            raise SsmmError(f"mujoco plant: duration must be > 0 s, got {duration}")
-        self.robot, self.terrain, self.contact_params = robot, terrain, contact
-        self.disturbance, self.params = disturbance, params
-        self.duration, self.control_period, self.n_sub = float(duration), float(control_period), n_sub
+        self.robot, self.setup, self.params = robot, setup, params
+        self.terrain, self.contact_params, self.disturbance = setup.terrain, setup.contact, setup.disturbance
+        self.duration, self.control_period, self.n_sub = setup.duration, control_period, n_sub
         # the drives update their torque every drive_period: whole MuJoCo steps dividing the period
         k = max(1, round(params.drive_period / params.timestep))
         while n_sub % k:
             k -= 1
         self.drive_steps = k
-        self.spec = mujoco_spec(robot, terrain, contact, params)
+        self.spec = mujoco_spec(robot, setup.terrain, setup.contact, params)
         self.model = self.spec.compile()
         self.data = mujoco.MjData(self.model)
         self._index_model()
