@@ -1,11 +1,13 @@
 """The paper's constants, each defined once: Table 2 (the NMPC's weights and the ADRC's
-configuration), Table 3 (the SSMM's parameters) and the bounds of section 6.1.
+configuration), Table 3 (the SSMM's parameters), the bounds of section 6.1 and the changes of the
+performance indices section 6 reports.
 
 The shipped URDF (``urdf/ssmm.urdf``) carries Table 3's masses, inertia, friction and lengths and
 section 6.1's limits as the robot description; the tests check it against the values here. The
 code reads Table 2 and the gravity from here: the NMPC's default weights
 (:class:`~ssmm_pin.control.nmpc.params.NmpcParams`), the performance indices
-(:mod:`ssmm_pin.experiments.metrics`), the ADRC's scales and the model's gravity.
+(:mod:`ssmm_pin.experiments.metrics`), the ADRC's scales and the model's gravity; a comparison
+(:mod:`ssmm_pin.experiments.compare`) reports its changes beside section 6's.
 """
 
 from __future__ import annotations
@@ -64,6 +66,44 @@ INPUT_BOUNDS = {"tau_b": 100.0, "F_b": 50.0, "tau_arm": 100.0}
 #: Joint limits ``|theta| <= limit`` of the arm [rad].
 JOINT_LIMITS = {"arm_joint_1": math.pi, "arm_joint_2": 0.7 * math.pi, "arm_joint_3": 0.6 * math.pi}
 
+# ---------------------------------------------------------------------------- section 6
+#: The changes the paper reports (section 6), per test scenario: (index, controller, baseline,
+#: change of the index from the baseline's [%]); ``ssmm-pin compare`` sets ours beside them.
+PAPER_CLAIMS: dict[str, list[tuple[str, str, str, float]]] = {
+    "circle-disturbance": [
+        ("C_zeta_b", "nmpc", "pid", -40),
+        ("C_zeta_b", "rnmpc", "pid", -69),
+        ("C_zeta_a", "rnmpc", "nmpc", +19),
+        ("C_u_b", "rnmpc", "pid", -72),
+        ("C_u_a", "rnmpc", "pid", -40),
+    ],
+    "lemniscate-disturbance": [
+        ("C_zeta_b", "rnmpc", "pid", -89),
+        ("C_zeta_b", "rnmpc", "nmpc", -79),
+        ("C_zeta_a", "rnmpc", "pid", -14),
+        ("C_zeta_a", "rnmpc", "nmpc", -27),
+        ("C_u_b", "rnmpc", "pid", -76),
+        ("C_u_b", "nmpc", "pid", -58),
+    ],
+    "circle-mismatch": [
+        ("C_zeta_b", "nmpc", "pid", -55),
+        ("C_zeta_b", "rnmpc", "pid", -76),
+        ("C_u_b", "nmpc", "pid", -60),
+        ("C_u_b", "rnmpc", "pid", -24),
+        ("C_u_a", "nmpc", "pid", -90),
+        ("C_u_a", "rnmpc", "pid", -90),
+    ],
+    "lemniscate-mismatch": [
+        ("C_zeta_b", "pid", "nmpc", -80),
+        ("C_zeta_b", "rnmpc", "nmpc", -95),
+        ("C_zeta_a", "rnmpc", "pid", -48),
+        ("C_zeta_a", "nmpc", "pid", -4),
+        ("C_u_b", "nmpc", "pid", -81),
+        ("C_u_b", "rnmpc", "pid", -79),
+    ],
+    "square-mismatch": [],
+}
+
 __all__ = [
     "ADRC_CONTROLLER_SCALE",
     "ADRC_OBSERVER_DELTA",
@@ -75,6 +115,7 @@ __all__ = [
     "JOINT_LIMITS",
     "LINK_LENGTHS",
     "MASSES",
+    "PAPER_CLAIMS",
     "P_N_3R",
     "Q_POS_3R",
     "Q_U_3R",

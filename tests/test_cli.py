@@ -121,7 +121,7 @@ def test_circle_disturbance_30s_the_disturbance_estimates_beat_the_plain_nmpc(tm
 
 
 def test_index_figure_compares_with_pid_as_the_paper_does():
-    from ssmm_pin.experiments.compare import PAPER_CLAIMS
+    from ssmm_pin.paper import PAPER_CLAIMS
     from ssmm_pin.viz.figures import relative_to_pid
 
     metrics = {

@@ -20,9 +20,9 @@ from ssmm_pin.experiments.metrics import REPORTED
 from ssmm_pin.experiments.runner import Result, run
 from ssmm_pin.files import atomic_folder, mark_output, write_text_atomic
 from ssmm_pin.model.urdf import default_urdf_path
+from ssmm_pin.paper import PAPER_CLAIMS
 
 __all__ = [
-    "PAPER_CLAIMS",
     "compare",
     "controller_robot",
     "improvement",
@@ -30,42 +30,6 @@ __all__ = [
     "run_one",
     "scenario_controller",
 ]
-
-#: The paper's reported changes (section 6), in %: (metric, controller, baseline) -> percent.
-PAPER_CLAIMS: dict[str, list[tuple[str, str, str, float]]] = {
-    "circle-disturbance": [
-        ("C_zeta_b", "nmpc", "pid", -40),
-        ("C_zeta_b", "rnmpc", "pid", -69),
-        ("C_zeta_a", "rnmpc", "nmpc", +19),
-        ("C_u_b", "rnmpc", "pid", -72),
-        ("C_u_a", "rnmpc", "pid", -40),
-    ],
-    "lemniscate-disturbance": [
-        ("C_zeta_b", "rnmpc", "pid", -89),
-        ("C_zeta_b", "rnmpc", "nmpc", -79),
-        ("C_zeta_a", "rnmpc", "pid", -14),
-        ("C_zeta_a", "rnmpc", "nmpc", -27),
-        ("C_u_b", "rnmpc", "pid", -76),
-        ("C_u_b", "nmpc", "pid", -58),
-    ],
-    "circle-mismatch": [
-        ("C_zeta_b", "nmpc", "pid", -55),
-        ("C_zeta_b", "rnmpc", "pid", -76),
-        ("C_u_b", "nmpc", "pid", -60),
-        ("C_u_b", "rnmpc", "pid", -24),
-        ("C_u_a", "nmpc", "pid", -90),
-        ("C_u_a", "rnmpc", "pid", -90),
-    ],
-    "lemniscate-mismatch": [
-        ("C_zeta_b", "pid", "nmpc", -80),
-        ("C_zeta_b", "rnmpc", "nmpc", -95),
-        ("C_zeta_a", "rnmpc", "pid", -48),
-        ("C_zeta_a", "nmpc", "pid", -4),
-        ("C_u_b", "nmpc", "pid", -81),
-        ("C_u_b", "rnmpc", "pid", -79),
-    ],
-    "square-mismatch": [],
-}
 
 
 def run_one(

@@ -163,7 +163,7 @@ def metrics_figure(metrics: dict[str, dict], path: Path, title: str = "", claims
     controller, on linear axes from zero, each bar labelled with its value. Bottom row: the
     change of each index against PID in % (the paper's way), with the paper's own figures
     (``claims``: (metric, controller, baseline, percent), e.g.
-    :data:`~ssmm_pin.experiments.compare.PAPER_CLAIMS`) as black outlines beside ours."""
+    :data:`~ssmm_pin.paper.PAPER_CLAIMS`) as black outlines beside ours."""
     keys = [k for k in INDEX_PANELS if all(k in m for m in metrics.values())]
     names = list(metrics)
     others = [n for n in names if n != "pid"]
