@@ -76,7 +76,7 @@ def test_condensed_qp_step_equals_the_sparse_qp_step(robot, problem):
     """The default condensed QP, and HPIPM on the stage structure, give the sparse QP's step."""
     ref, x0 = problem
     steps = {}
-    for qp in ("proxqp-dense", "proxqp", "hpipm"):
+    for qp in ("condensed", "proxqp", "hpipm"):
         ctrl = NmpcController(robot, NmpcParams(qp_solver=qp))
         p, rows = ctrl.ocp.parameters(0.0, x0, ref)
         w0 = ctrl.warm_start(x0, rows)
@@ -85,7 +85,7 @@ def test_condensed_qp_step_equals_the_sparse_qp_step(robot, problem):
         steps[qp] = sol.w - w0
     scale = np.abs(steps["proxqp"]).max()
     assert scale > 1e-2  # the step is not trivial
-    assert np.abs(steps["proxqp-dense"] - steps["proxqp"]).max() < 1e-4 * scale
+    assert np.abs(steps["condensed"] - steps["proxqp"]).max() < 1e-4 * scale
     assert np.abs(steps["hpipm"] - steps["proxqp"]).max() < 1e-4 * scale
 
 

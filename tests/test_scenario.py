@@ -122,6 +122,22 @@ def test_the_flat_plant_spelling_of_older_run_folders_is_read_as_plant_mujoco():
         scenario_from_dict({"name": "t", "duration": 1.0, "plant": {"wheel_mass": 0.7, "mujoco": {"wheel_mass": 0.6}}})
 
 
+def test_the_condensed_qp_is_named_condensed_and_the_older_proxqp_dense_is_read_as_it():
+    """``qp_solver = "condensed"`` selects the condensed dense QP (ProxQP is only its fallback); the
+    spelling of older run folders, ``"proxqp-dense"``, loads as it and is saved as the new one."""
+    assert NmpcParams().qp_solver == "condensed"
+    assert NmpcParams(qp_solver="proxqp-dense") == NmpcParams()
+    old = scenario_from_dict({"name": "t", "duration": 1.0, "control": {"qp_solver": "proxqp-dense"}})
+    assert old.control.qp_solver == "condensed" and old.control == load_scenario("circle-disturbance").control
+    assert tomllib.loads(old.to_toml())["control"]["qp_solver"] == "condensed"
+    over = load_scenario("circle-disturbance", ["control.qp_solver=proxqp-dense"])
+    assert over.control.nmpc_options()["qp_solver"] == "condensed"
+    with pytest.raises(
+        ScenarioError, match=r"unknown QP solver 'proxqp_dense' \(valid: condensed, the condensed dense QP"
+    ):
+        load_scenario("circle-disturbance", ["control.qp_solver=proxqp_dense"])
+
+
 def test_the_nmpc_interval_is_the_control_period_not_a_key_of_its_own():
     scen = load_scenario("circle-disturbance", ["timing.control_period=0.1"])
     assert scen.control.dt == 0.1 and "dt" not in tomllib.loads(scen.to_toml())["control"]

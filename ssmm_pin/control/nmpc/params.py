@@ -17,9 +17,12 @@ SOLVERS = ("rti", "sqp", "ipopt", "fatrop", "sqpmethod")
 #: Solvers built on the RTI's stage functions and QP (the others build one NLP for ``nlpsol``).
 QP_SOLVERS = ("rti", "sqp")
 SENSITIVITIES = ("frozen", "exact")
-#: ``qp_solver`` value of the condensed dense QP (the default): solved on its predicted active set,
-#: with proxsuite's dense ProxQP as the fallback (the name is the fallback solver's).
-CONDENSED = "proxqp-dense"
+#: ``qp_solver`` value of the condensed dense QP (the default): the states condensed out, the QP of
+#: the inputs solved on its predicted active set, with proxsuite's dense ProxQP as the fallback.
+CONDENSED = "condensed"
+#: Older spellings of ``qp_solver`` values, read as the current ones (run folders written before
+#: the rename record them in their ``scenario.toml``): old -> current.
+QP_SOLVER_ALIASES = {"proxqp-dense": CONDENSED}
 #: Slack of the discrete passivity constraint [J] (absorbs the trapezoidal rule's error).
 PASSIVITY_EPS = 1e-3
 #: Modes of ``NmpcParams.passivity``: no constraint, the paper's energy balance (eq. 10-14) on every
@@ -147,11 +150,11 @@ class NmpcParams:
         dt: interval length [s] (= the control period).
         substeps: RK4 steps per interval of the prediction model (1 to :data:`MAX_SUBSTEPS` = 100).
         solver: one of :data:`SOLVERS`.
-        qp_solver: QP of "rti" and "sqp": ``"proxqp-dense"`` (default: states condensed out, the dense QP
+        qp_solver: QP of "rti" and "sqp": ``"condensed"`` (default: states condensed out, the dense QP
             of N nu inputs solved on its predicted active set, else by proxsuite's ProxQP; see
             :class:`~ssmm_pin.control.nmpc.solvers.CondensedRti`) or a CasADi conic plugin on
             the sparse stage-structured QP: "hpipm" (Riccati interior point), "proxqp", "osqp",
-            "qrqp"...
+            "qrqp"... The older spelling ``"proxqp-dense"`` is read as ``"condensed"``.
         sensitivities: "frozen" (default): the RTI's A_k, B_k are the RK4 transfer matrices of the
             dynamics linearized at (x_k, u_k) (an inexact-Jacobian SQP: the gaps use the exact
             step, so a converged plan is still dynamically exact); "exact": the Jacobians of the
@@ -247,6 +250,7 @@ class NmpcParams:
         for name, values in NmpcWeights.of(self).as_dict().items():  # validated, as tuples of floats
             object.__setattr__(self, name, values)
         object.__setattr__(self, "passivity", passivity_mode(self.passivity))
+        object.__setattr__(self, "qp_solver", QP_SOLVER_ALIASES.get(self.qp_solver, self.qp_solver))
         if self.passivity == "error" and self.solver in QP_SOLVERS and self.qp_solver != CONDENSED:
             raise ControllerError(
                 f"nmpc.passivity: 'error' is built on the condensed QP (qp_solver='{CONDENSED}'), "
@@ -266,8 +270,8 @@ class NmpcParams:
             )
         if self.qp_solver != CONDENSED and not ca.has_conic(self.qp_solver):
             raise ControllerError(
-                f"nmpc.qp_solver: unknown QP solver '{self.qp_solver}' (valid: {CONDENSED}, or a CasADi "
-                f"conic plugin such as hpipm, proxqp, osqp, qrqp)"
+                f"nmpc.qp_solver: unknown QP solver '{self.qp_solver}' (valid: {CONDENSED}, the condensed dense "
+                f"QP, or a CasADi conic plugin on the sparse QP such as hpipm, proxqp, osqp, qrqp)"
             )
         if not self.time_limit > 0:
             raise ControllerError(f"nmpc.time_limit: needs a time > 0 s (inf: no limit), got {self.time_limit}")
