@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from ssmm_pin.cli import main
-from ssmm_pin.experiments import Result
-from ssmm_pin.experiments.metrics import base_errors
+from ssmm_pin.closed_loop import Result
+from ssmm_pin.closed_loop.metrics import base_errors
 
 
 @pytest.mark.slow

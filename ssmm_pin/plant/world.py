@@ -49,7 +49,7 @@ _PARTS = {"terrain": Terrain, "contact": ContactParams, "disturbance": SpeedDist
 class WorldSetup:
     """What a world is built from, whatever its engine (:class:`~ssmm_pin.plant.Plant`,
     :class:`~ssmm_pin.plant.mujoco.MujocoPlant`; a scenario's world:
-    :func:`~ssmm_pin.experiments.runner.build_plant`).
+    :func:`~ssmm_pin.closed_loop.runner.build_plant`).
 
     Attributes:
         terrain: the friction map (and, on MuJoCo, the ground's relief).
@@ -87,9 +87,9 @@ class WorldSetup:
 
 @runtime_checkable
 class World(Protocol):
-    """The plant contract of :func:`~ssmm_pin.experiments.runner.run` (and of every command
+    """The plant contract of :func:`~ssmm_pin.closed_loop.runner.run` (and of every command
     that runs a scenario: the scenario's ``[plant] engine`` picks the world,
-    :func:`~ssmm_pin.experiments.runner.build_plant`).
+    :func:`~ssmm_pin.closed_loop.runner.build_plant`).
 
     Attributes:
         robot: the true :class:`~ssmm_pin.model.Robot`.

@@ -221,7 +221,7 @@ def save_figure(fig, path: Path) -> Path:
 
 
 def tuning_figure(result, path: Path) -> Path:
-    """A tune (:class:`~ssmm_pin.experiments.tuning.TuneResult`): per channel group, the objective
+    """A tune (:class:`~ssmm_pin.studies.tuning.TuneResult`): per channel group, the objective
     of every evaluation (by phase) and the best so far; and the ±20 % neighbours' changes."""
     groups = list(result.objective)
     fig, axes = subplots(1, len(groups) + 1, figsize=(5.0 * (len(groups) + 1), 3.8))
