@@ -64,7 +64,7 @@ class OptiBaseline(Controller):
         ocp = ref_ctrl.ocp
         self.opti = ca.Opti()
         self.w = self.opti.variable(ocp.nw)
-        self.p = self.opti.parameter(ocp.np_)
+        self.p = self.opti.parameter(ocp.nparameters)
         self.opti.minimize(ocp.objective(self.w, self.p))
         self.opti.subject_to(self.opti.bounded(ocp.lbg, ocp.constraints(self.w, self.p), ocp.ubg))
         idx = np.flatnonzero(np.isfinite(ocp.lbx) | np.isfinite(ocp.ubx))
@@ -80,8 +80,8 @@ class OptiBaseline(Controller):
         start = time.perf_counter()
         ctrl = self.ref_ctrl
         x0 = ctrl.model.state(measurement.q, measurement.v)
-        pvec, rows = ctrl.ocp.parameters(t, x0, reference)
-        self.opti.set_value(self.p, pvec)
+        p, rows = ctrl.ocp.parameters(t, x0, reference)
+        self.opti.set_value(self.p, p)
         self.opti.set_initial(self.w, ctrl.warm_start(x0, rows))
         try:
             sol = self.opti.solve()

@@ -66,7 +66,7 @@ def median_time(fn, repeats: int) -> float:
     return 1e3 * float(np.median(times))
 
 
-def floor(ctrl: NmpcController, w: np.ndarray, pvec: np.ndarray, repeats: int = 300) -> dict:
+def floor(ctrl: NmpcController, w: np.ndarray, p: np.ndarray, repeats: int = 300) -> dict:
     """What one linearization of the horizon and one QP cost at least [ms], at the plan ``w``:
     the stage functions alone (the compiled prediction step with its sensitivities, N times
     through one map), the condensing alone (the two hand-written sweeps), the QP alone (the
@@ -80,12 +80,12 @@ def floor(ctrl: NmpcController, w: np.ndarray, pvec: np.ndarray, repeats: int = 
         ca.Function("floor_stages", [X, U, TH], [ca.densify(o) for o in broadcast_map(fns.dynamics, N)(X, U, TH)])
     )
     Z = w[: N * nz].reshape(N, nz).T
-    xs, us, th = Z[:nx], Z[nx:], ocp.theta(pvec)
+    xs, us, th = Z[:nx], Z[nx:], ocp.theta(p)
     kernels = [BufferedFunction(k(N, nx, nu)[0]) for k in (condensing_columns, condensing_backward)]
     rng = np.random.default_rng(0)
     kin = [[rng.standard_normal(k.function.nnz_in(i)) for i in range(k.function.n_in())] for k in kernels]
     data = BufferedFunction(fns.qp)
-    H, g, C_T, lo, hi, lb, ub = (a.copy() for a in data(w, pvec)[:7])
+    H, g, C_T, lo, hi, lb, ub = (a.copy() for a in data(w, p)[:7])
     rti = ctrl.rti
     working = rti.working
 
@@ -100,7 +100,7 @@ def floor(ctrl: NmpcController, w: np.ndarray, pvec: np.ndarray, repeats: int = 
         "condensing": sum(median_time(lambda k=k, a=a: k(*a), repeats) for k, a in zip(kernels, kin)),
         "qp": median_time(qp_alone, repeats),
         "proxqp": median_time(proxqp_alone, repeats),
-        "qp_data": median_time(lambda: data(w, pvec), repeats),
+        "qp_data": median_time(lambda: data(w, p), repeats),
     }
     out["floor"] = out["stages"] + out["condensing"] + out["qp"]
     return out
@@ -194,8 +194,8 @@ def _case_floor(ours, res, robot, scen_name: str, duration: float, case: list[di
     x0 = ours.model.state(res["q"][k], res["v"][k])
     reference = load_scenario(scen_name).with_duration(duration).build_reference(robot)
     ours.plan(float(res["t"][k]), x0, reference)
-    pvec, _ = ours.ocp.parameters(float(res["t"][k]), x0, reference)
-    out = floor(ours, ours.last_plan, pvec)
+    p, _ = ours.ocp.parameters(float(res["t"][k]), x0, reference)
+    out = floor(ours, ours.last_plan, p)
     out["step"] = next(r["median"] for r in case if r["solver"] == "ours")
     out["crocoddyl"] = croc
     return out

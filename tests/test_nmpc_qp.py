@@ -161,7 +161,7 @@ def golden_parameters(ocp, p: np.ndarray) -> np.ndarray:
     parameters as far as they had joined p when it was recorded) in today's layout, with the
     OCP's weights (Table 2's, as recorded) and the rest of ``theta`` from the model; a vector
     recorded in today's layout as it is."""
-    if p.size == ocp.np_:
+    if p.size == ocp.nparameters:
         return p
     head = ocp.nx + (ocp.N + 1) * ocp.nref
     theta = p[head:]

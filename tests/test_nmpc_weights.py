@@ -46,7 +46,7 @@ def test_the_cost_is_the_errors_weighted_by_the_weights_given_at_run_time(robot,
     ref, x0 = disturbed
     ctrl = NmpcController(robot, NmpcParams(codegen=False))
     ocp = ctrl.ocp
-    pvec, rows = ocp.parameters(1.0, x0, ref)
+    p, rows = ocp.parameters(1.0, x0, ref)
     w = ctrl.warm_start(x0, rows) + np.random.default_rng(3).normal(scale=0.05, size=ocp.nw)
     ocp.weights_value = np.ones(ocp.nweights)
     unit = ocp.parameters(1.0, x0, ref)[0]
@@ -66,7 +66,7 @@ def test_the_cost_is_the_errors_weighted_by_the_weights_given_at_run_time(robot,
         got = float(ocp.objective(w, ocp.parameters(1.0, x0, ref)[0]))
         assert got == pytest.approx(expected, rel=1e-12)
     assert not np.allclose(_expected_weights(robot, OTHER), _expected_weights(robot, PAPER_WEIGHTS))
-    assert np.array_equal(ocp.weights(pvec), ocp.residual_weights(PAPER_WEIGHTS))
+    assert np.array_equal(ocp.weights(p), ocp.residual_weights(PAPER_WEIGHTS))
 
 
 def test_weights_set_at_run_time_plan_as_the_controllers_own_and_compile_nothing(robot, disturbed, monkeypatch):

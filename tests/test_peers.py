@@ -97,7 +97,7 @@ def test_peer_cost_equals_ours_at_a_random_plan(peers):
     scen = load_scenario("circle-disturbance")
     reference = scen.build_reference(robot)
     x0 = ctrl.model.state(initial_configuration(scen, robot, reference), np.zeros(robot.nv))
-    pvec, rows = ocp.parameters(3.0, x0, reference)
+    p, rows = ocp.parameters(3.0, x0, reference)
     rng = np.random.default_rng(1)
     N, nx, nz, nq = ocp.N, ocp.nx, ocp.nz, robot.nq
     w = ctrl.warm_start(x0, rows)
@@ -112,7 +112,7 @@ def test_peer_cost_equals_ours_at_a_random_plan(peers):
     for k, u in enumerate(us):
         w[k * nz + nx : (k + 1) * nz] = u
     urefs = np.asarray(ocp.uref_map(rows[:-1].T, ocp.theta_value)).T
-    ours = float(ocp.objective(w, pvec))
+    ours = float(ocp.objective(w, p))
     theirs = proc.request("cost", xs=xs, us=us, rows=rows, urefs=urefs)["cost"]
     assert ours > 1.0  # a plan away from the optimum: every residual counts
     assert theirs == pytest.approx(ours, rel=1e-9)

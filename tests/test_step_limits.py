@@ -111,8 +111,8 @@ def test_a_qp_with_unusable_data_is_a_failed_step_handed_to_no_solver(robot, cir
     monkeypatch.setattr(active_set, "on_working_set", _never)
     for bad in (1e3 * QP_DATA_LIMIT, np.nan):
 
-        def spoiled(w0, pvec, bad=bad):
-            data = linearize(w0, pvec)
+        def spoiled(w0, p, bad=bad):
+            data = linearize(w0, p)
             H = data.H.copy()
             H[0, 0] = bad
             return dataclasses.replace(data, H=H)

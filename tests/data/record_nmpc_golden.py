@@ -36,11 +36,11 @@ def main() -> None:
     us, step = [], None
     for _ in range(60):
         x0 = ctrl.model.state(meas.q, meas.v)
-        pvec, rows = ctrl.ocp.parameters(meas.t, x0, ref)
+        p, rows = ctrl.ocp.parameters(meas.t, x0, ref)
         w0 = ctrl.warm_start(x0, rows)
         cmd = ctrl.step(meas.t, meas, ref)
         if step is None and cmd.stats.socs > 0:
-            step = {"w0": w0, "p": pvec, "w": NmpcController(robot).rti.solve(w0, pvec).w}
+            step = {"w0": w0, "p": p, "w": NmpcController(robot).rti.solve(w0, p).w}
         us.append(cmd.u)
         meas = plant.advance(cmd.u)
     if step is None:

@@ -85,11 +85,11 @@ class CondensedRti:
         #: ProxQP's multipliers ``z`` (rows, then the box on ``du``), side +1 upper, -1 lower.
         self.working: WorkingSet = ()
 
-    def linearize(self, w0: np.ndarray, pvec: np.ndarray) -> QpData:
+    def linearize(self, w0: np.ndarray, p: np.ndarray) -> QpData:
         """The condensed QP's data at the plan ``w0`` (views of buffers the next call overwrites)."""
-        return QpData(*self.qp_data(w0, pvec))
+        return QpData(*self.qp_data(w0, p))
 
-    def plan_of_step(self, w0: np.ndarray, pvec: np.ndarray, du: np.ndarray, dx: np.ndarray) -> np.ndarray:
+    def plan_of_step(self, w0: np.ndarray, p: np.ndarray, du: np.ndarray, dx: np.ndarray) -> np.ndarray:
         """The plan ``w0 + dw`` of a condensed QP step ``du`` whose states move by ``dx``
         (:attr:`states`)."""
         N, nx, nu, nz = self.ocp.N, self.ocp.nx, self.ocp.nu, self.ocp.nz
@@ -98,15 +98,15 @@ class CondensedRti:
         Zw[:, nx:] += du[: N * nu].reshape(N, nu)
         Zw[1:, :nx] += dx[: (N - 1) * nx].reshape(N - 1, nx)
         w[-nx:] += dx[-nx:]
-        w[:nx] = pvec[:nx]
+        w[:nx] = p[:nx]
         return w
 
-    def solve(self, w0: np.ndarray, pvec: np.ndarray, deadline: float = NONE) -> Solution:
+    def solve(self, w0: np.ndarray, p: np.ndarray, deadline: float = NONE) -> Solution:
         """One RTI step from the plan ``w0``; the QP data that are not finite, or larger than
         :data:`~ssmm_pin.control.nmpc.qp.QP_DATA_LIMIT`, are a failed step handed to no solver.
         After the ``deadline`` (:mod:`~ssmm_pin.control.nmpc.deadline`) neither ProxQP nor a
         passivity correction starts: the step returns the QP step it has, or ``w0``."""
-        data = self.linearize(w0, pvec)
+        data = self.linearize(w0, p)
         nU = self.ocp.N * self.ocp.nu
         dx_of = lambda du: self.states(data.A, data.B, data.c, du[:nU])[0]  # noqa: E731
         if not usable(data.H, data.g, data.C_T, data.lo, data.hi, data.lb, data.ub):
@@ -122,13 +122,13 @@ class CondensedRti:
             du, found = first.du, True
             self.working = working_set(first.z)
             if self.n_passivity and self.params.passivity_soc:
-                rows = StepRows(self.ocp, self.passivity_stage, self.error_stage, w0, pvec)
+                rows = StepRows(self.ocp, self.passivity_stage, self.error_stage, w0, p)
                 soc = PassivityCorrections(
                     qp, self.proxqp, rows, dx_of, self.n_passivity, nU, self.params.passivity_soc, deadline
                 ).run(du, first.z)
                 du, socs, found, settled, limited = soc.du, soc.corrections, soc.found, soc.settled, soc.time_limited
         return Solution(
-            self.plan_of_step(w0, pvec, du, dx_of(du)),
+            self.plan_of_step(w0, p, du, dx_of(du)),
             found,
             first.status,
             1,

@@ -188,9 +188,9 @@ class NmpcController(Controller):
         self.switch_when_built()
         start = time.perf_counter()
         deadline = deadline_after(self.params.time_limit)
-        pvec, ref_rows = self.ocp.parameters(t, x0, reference)
+        p, ref_rows = self.ocp.parameters(t, x0, reference)
         w0 = self.warm_start(x0, ref_rows)
-        sol: Solution = self.solver.solve(w0, pvec, deadline)
+        sol: Solution = self.solver.solve(w0, p, deadline)
         elapsed = time.perf_counter() - start
         w = sol.w
         limited = sol.time_limited or elapsed > self.params.time_limit
@@ -208,7 +208,7 @@ class NmpcController(Controller):
         u = self.saturate(self.ocp.first_input(w))
         passivity = {}
         if self._passivity is not None:
-            rows = self.passivity_rows(w, pvec)
+            rows = self.passivity_rows(w, p)
             passivity = {
                 "passivity_max": float(np.max(rows)),
                 "passivity_active": int(np.count_nonzero(rows >= PASSIVITY_EPS - ACTIVE_ROW_TOL)),
@@ -246,7 +246,7 @@ class NmpcController(Controller):
                 self._passivity.rebind(new.passivity_rows)
         return self.codegen
 
-    def passivity_rows(self, w: np.ndarray, pvec: np.ndarray) -> np.ndarray:
+    def passivity_rows(self, w: np.ndarray, p: np.ndarray) -> np.ndarray:
         """The NLP's passivity rows at the plan ``w`` [J] (N energy rows, or the one error row;
         each <= ``PASSIVITY_EPS`` when it holds).
 
@@ -255,11 +255,11 @@ class NmpcController(Controller):
         """
         if self._passivity is None:
             raise ControllerError("passivity_rows: the OCP has none (nmpc.passivity is false)")
-        return np.asarray(self._passivity(w, pvec)[0]).ravel().copy()
+        return np.asarray(self._passivity(w, p)[0]).ravel().copy()
 
-    def passivity_residual(self, w: np.ndarray, pvec: np.ndarray) -> float:
+    def passivity_residual(self, w: np.ndarray, p: np.ndarray) -> float:
         """max_k of the NLP's passivity rows at the plan ``w`` [J] (<= 1e-3 J when it holds)."""
-        return float(np.max(self.passivity_rows(w, pvec)))
+        return float(np.max(self.passivity_rows(w, p)))
 
     def step(self, t, measurement, reference) -> Command:
         with self.stepping(t, measurement):

@@ -62,30 +62,30 @@ class StepRows:
         ocp: the :class:`~ssmm_pin.control.nmpc.ocp.Ocp`.
         passivity_stage: one stage's energy row ``(x, u, theta) -> p`` (buffered), or ``None``.
         error_stage: the error row ``(x, u, ref, theta) -> p`` (buffered), or ``None``.
-        w0, pvec: the plan linearized at and the parameters.
+        w0, p: the plan linearized at and the parameters.
     """
 
-    def __init__(self, ocp, passivity_stage, error_stage, w0: np.ndarray, pvec: np.ndarray):
+    def __init__(self, ocp, passivity_stage, error_stage, w0: np.ndarray, p: np.ndarray):
         self.ocp, self.passivity_stage, self.error_stage = ocp, passivity_stage, error_stage
-        self.w0, self.pvec = w0, pvec
+        self.w0, self.p = w0, p
 
     def stage(self, k: int, du: np.ndarray, dx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(x_k, u_k)`` of the plan of the step ``du`` whose states move by ``dx``."""
         nx, nu, nz = self.ocp.nx, self.ocp.nu, self.ocp.nz
-        w0, pvec = self.w0, self.pvec
+        w0, p = self.w0, self.p
         u = w0[k * nz + nx : (k + 1) * nz] + du[k * nu : (k + 1) * nu]
         if k == 0:
-            return pvec[:nx], u
+            return p[:nx], u
         return w0[k * nz : k * nz + nx] + dx[(k - 1) * nx : k * nx], u
 
     def __call__(self, k: int, du: np.ndarray, dx: np.ndarray) -> float:
         """Passivity row ``k`` (the energy row of stage k, or the error row) [J]."""
         x, u = self.stage(k, du, dx)
-        theta = self.ocp.theta(self.pvec)
+        theta = self.ocp.theta(self.p)
         if self.error_stage is None:
             return float(self.passivity_stage(x, u, theta)[0][0])
         nx, nref = self.ocp.nx, self.ocp.nref
-        return float(self.error_stage(x, u, self.pvec[nx : nx + nref], theta)[0][0])
+        return float(self.error_stage(x, u, self.p[nx : nx + nref], theta)[0][0])
 
 
 class PassivityCorrections:

@@ -37,21 +37,21 @@ class EarlyStoppedRti(_Iterations):
     model does not know moves the plan most; see docs/design/rti.md). No further iteration starts
     after the ``deadline``; one that reaches it unsolved leaves the last iteration's plan."""
 
-    def solve(self, w: np.ndarray, pvec: np.ndarray, deadline: float = NONE) -> Solution:
-        p = self.ocp.params
-        sol, socs, it = self.step.solve(w, pvec, deadline), 0, 1
+    def solve(self, w: np.ndarray, p: np.ndarray, deadline: float = NONE) -> Solution:
+        params = self.ocp.params
+        sol, socs, it = self.step.solve(w, p, deadline), 0, 1
         while True:
             socs += sol.socs
-            if not sol.found or it >= p.rti_max_iter:
+            if not sol.found or it >= params.rti_max_iter:
                 break
             size = step_size(self.ocp, sol.w, w)
-            if sol.settled and size <= p.rti_step_tol:
+            if sol.settled and size <= params.rti_step_tol:
                 break
             if passed(deadline):  # a further iteration was due: the best plan so far, flagged
                 sol = replace(sol, time_limited=True)
                 break
             w, last = sol.w, sol
-            sol = self.step.solve(w, pvec, deadline)
+            sol = self.step.solve(w, p, deadline)
             it += 1
             if sol.time_limited and not sol.found:  # out of time before its QP: the last plan
                 sol = replace(last, time_limited=True)
@@ -64,20 +64,20 @@ class Sqp(_Iterations):
     ``ocp.w_scale``, is below ``params.sqp_tol``, at most ``params.max_iter`` times, and none
     after the ``deadline``: then the last iterate, flagged ``time_limited``."""
 
-    def solve(self, w: np.ndarray, pvec: np.ndarray, deadline: float = NONE) -> Solution:
-        p = self.ocp.params
-        sol = self.step.solve(w, pvec, deadline)
-        for it in range(1, p.max_iter + 1):
+    def solve(self, w: np.ndarray, p: np.ndarray, deadline: float = NONE) -> Solution:
+        params = self.ocp.params
+        sol = self.step.solve(w, p, deadline)
+        for it in range(1, params.max_iter + 1):
             if not sol.found:  # failed, or out of time before its QP (then the last iterate stands)
                 found = sol.time_limited and it > 1
                 return replace(sol, w=w, found=found, iterations=it - 1 if found else it)
             size = step_size(self.ocp, sol.w, w)
             w = sol.w
-            if size < p.sqp_tol:
+            if size < params.sqp_tol:
                 return replace(sol, iterations=it, step=size)
-            if it == p.max_iter:
+            if it == params.max_iter:
                 break
             if sol.time_limited or passed(deadline):
                 return replace(sol, status="time limit", iterations=it, step=size, time_limited=True)
-            sol = self.step.solve(w, pvec, deadline)
-        return replace(sol, w=w, found=False, status="iteration limit", iterations=p.max_iter, step=size)
+            sol = self.step.solve(w, p, deadline)
+        return replace(sol, w=w, found=False, status="iteration limit", iterations=params.max_iter, step=size)

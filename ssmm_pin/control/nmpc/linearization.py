@@ -249,7 +249,7 @@ def stage_linearization(ocp, dyn: ca.Function) -> StageLinearization:
     x, u, xn, ref = ca.SX.sym("x", nx), ca.SX.sym("u", ocp.nu), ca.SX.sym("xn", nx), ca.SX.sym("ref", ocp.nref)
     stage_cost, term_cost = cost_linearization(ocp, x, u, ref)
     passivity_lin = energy_linearization(ocp, dyn, x, u, xn) if p.passivity == "energy" else None
-    W, P = ca.MX.sym("w", N * nz + nx), ca.MX.sym("p", ocp.np_)
+    W, P = ca.MX.sym("w", N * nz + nx), ca.MX.sym("p", ocp.nparameters)
     Z = ca.reshape(W[: N * nz], nz, N)
     Xs, Us = Z[:nx, :], Z[nx:, :]
     XN = W[N * nz :]

@@ -60,11 +60,11 @@ class NlpSolver:
     def reset(self) -> None:
         self.lam_g = None
 
-    def solve(self, w0: np.ndarray, pvec: np.ndarray, deadline: float = NONE) -> Solution:
+    def solve(self, w0: np.ndarray, p: np.ndarray, deadline: float = NONE) -> Solution:
         o = self.ocp
         sol = self.nlp(
             x0=w0,
-            p=pvec,
+            p=p,
             lbx=o.lbx,
             ubx=o.ubx,
             lbg=o.lbg,

@@ -37,7 +37,7 @@ class Ocp:
     Attributes:
         N, nx, nu, nz, nref, nweights, ntheta: horizon, state, input, stage (nx + nu),
             reference-row, weight and model-parameter sizes.
-        nw, np_: sizes of the decision vector ``w`` and the parameter vector ``p``.
+        nw, nparameters: sizes of the decision vector ``w`` and the parameter vector ``p``.
         u_max: input bounds (section 6.1) [N m, N, N m...].
         weights_value: the residuals' square-root weights the parameter vector carries
             (:meth:`residual_weights` of ``params``; ``NmpcController.set_weights`` changes them).
@@ -105,9 +105,9 @@ class Ocp:
         r = self.robot
         nv, nu = r.nv, self.nu
         ix, iy, iw = r.base_idx_v
-        wts = ca.SX.sym("weights", self.nweights)
-        wq, wv, wu = wts[:nv], wts[nv : 2 * nv], wts[2 * nv : 2 * nv + nu]
-        wn, wnv = wts[2 * nv + nu : 3 * nv + nu], wts[3 * nv + nu :]
+        weights = ca.SX.sym("weights", self.nweights)
+        w_pos, w_vel, w_u = weights[:nv], weights[nv : 2 * nv], weights[2 * nv : 2 * nv + nu]
+        w_pos_n, w_vel_n = weights[2 * nv + nu : 3 * nv + nu], weights[3 * nv + nu :]
         x, ref = ca.SX.sym("x", self.nx), ca.SX.sym("ref", self.nref)
         u, u_ref = ca.SX.sym("u", nu), ca.SX.sym("u_ref", nu)
         q, v = x[: r.nq], x[r.nq :]
@@ -123,13 +123,13 @@ class Ocp:
         vel_err = ca.vertcat(ref[4] - v[iw], ref[3] - fwd, -lat, -v[list(r.arm_idx_v)])
         names = ["x", "ref", "weights"]
         self.stage_residual = ca.Function(
-            "stage_residual", [x, ref, wts], [ca.vertcat(wq * pos_err, wv * vel_err)], names, ["r"]
+            "stage_residual", [x, ref, weights], [ca.vertcat(w_pos * pos_err, w_vel * vel_err)], names, ["r"]
         )
         self.terminal_residual = ca.Function(
-            "terminal_residual", [x, ref, wts], [ca.vertcat(wn * pos_err, wnv * vel_err)], names, ["r"]
+            "terminal_residual", [x, ref, weights], [ca.vertcat(w_pos_n * pos_err, w_vel_n * vel_err)], names, ["r"]
         )
         self.input_residual = ca.Function(
-            "input_residual", [u, u_ref, wts], [wu * (u - u_ref)], ["u", "u_ref", "weights"], ["r"]
+            "input_residual", [u, u_ref, weights], [w_u * (u - u_ref)], ["u", "u_ref", "weights"], ["r"]
         )
 
     @property
@@ -157,13 +157,13 @@ class Ocp:
         q_ref = self.reference_configuration(ref)
         v_ref = ca.SX.zeros(r.nv)
         v_ref[ix], v_ref[iy], v_ref[iw] = ref[3] * ca.cos(ref[2]), ref[3] * ca.sin(ref[2]), ref[4]
-        th = self.model.theta
-        need = self.model.resistance(ca.vertcat(q_ref, v_ref), th) + self.model.sym.gravity(q_ref)
+        theta = self.model.theta
+        need = self.model.resistance(ca.vertcat(q_ref, v_ref), theta) + self.model.sym.gravity(q_ref)
         uref = ca.SX.zeros(nu)
         uref[0] = need[iw]
         uref[1] = ca.cos(ref[2]) * need[ix] + ca.sin(ref[2]) * need[iy]
         uref[2:] = need[list(r.arm_idx_v)]
-        self.uref = ca.Function("nmpc_uref", [ref, th], [uref], ["ref", "theta"], ["u_ref"])
+        self.uref = ca.Function("nmpc_uref", [ref, theta], [uref], ["ref", "theta"], ["u_ref"])
         #: ``(refs (nref x N), theta) -> u_refs (nu x N)``.
         self.uref_map = self.uref.map("nmpc_uref_map", "serial", self.N, [1], [])
 
@@ -174,9 +174,13 @@ class Ocp:
         # energy it is supplied includes the offset's.
         u_model = u + self.model.input_offset
         supplied = self.params.dt / 2 * ca.dot(x[nq:] + xn[nq:], ca.mtimes(self.model.sym.input_map(x[:nq]), u_model))
-        V, th = self.model.storage, self.model.theta
+        V, theta = self.model.storage, self.model.theta
         self.passivity_row = ca.Function(
-            "nmpc_passivity_row", [x, u, xn, th], [V(xn, th) - V(x, th) - supplied], ["x", "u", "xn", "theta"], ["p"]
+            "nmpc_passivity_row",
+            [x, u, xn, theta],
+            [V(xn, theta) - V(x, theta) - supplied],
+            ["x", "u", "xn", "theta"],
+            ["p"],
         )
 
     def _error_storage(self) -> None:
@@ -184,10 +188,10 @@ class Ocp:
         storage of the tracking error of Slotine and Li's passivity-based tracking, the feedback
         that dissipates it, and the first input's constraint of Raff, Ebenbauer and Allgower
         (2007): dissipate the storage at least as fast as that feedback would."""
-        r, p, m = self.robot, self.params, self.model
+        r, params, m = self.robot, self.params, self.model
         nq, nv = r.nq, r.nv
         ix, iy, iw = r.base_idx_v
-        x, u, ref, th = ca.SX.sym("x", self.nx), ca.SX.sym("u", self.nu), ca.SX.sym("ref", self.nref), m.theta
+        x, u, ref, theta = ca.SX.sym("x", self.nx), ca.SX.sym("u", self.nu), ca.SX.sym("ref", self.nref), m.theta
         q, v = x[:nq], x[nq:]
         e = m.sym.difference(r.normalized(q), self.reference_configuration(ref))
         v_ref = ca.SX.zeros(nv)
@@ -195,57 +199,57 @@ class Ocp:
         # A skid-steer corrects a lateral error by turning: the heading error includes
         # error_lateral times the cross-track error (in the reference's frame).
         e_lat = -ca.sin(ref[2]) * e[ix] + ca.cos(ref[2]) * e[iy]
-        e[iw] = e[iw] + p.error_lateral * e_lat
-        s = v_ref - v + p.error_lambda * e  # the composite error (the "sliding variable")
+        e[iw] = e[iw] + params.error_lateral * e_lat
+        s = v_ref - v + params.error_lambda * e  # the composite error (the "sliding variable")
         storage = m.sym.kinetic_energy(q, s)
         B = m.sym.input_map(q)
-        feedback = self.uref(ref, th) + p.error_gain * ca.mtimes(B.T, ca.mtimes(m.sym.crba(q), s))
+        feedback = self.uref(ref, theta) + params.error_gain * ca.mtimes(B.T, ca.mtimes(m.sym.crba(q), s))
         feedback = ca.fmin(ca.fmax(feedback, -self.u_max), self.u_max)
         # The part of dV/dt that the input moves: dV/dv . a(x, u) (affine in u: ABA is).
         dV_dv = ca.jacobian(storage, v)
-        power = ca.Function("nmpc_error_power", [x, u, ref, th], [ca.mtimes(dV_dv, m.ode(x, u, th)[nv:])])
-        self.error_storage = ca.Function("nmpc_error_storage", [x, ref, th], [storage], ["x", "ref", "theta"], ["V"])
+        power = ca.Function("nmpc_error_power", [x, u, ref, theta], [ca.mtimes(dV_dv, m.ode(x, u, theta)[nv:])])
+        self.error_storage = ca.Function("nmpc_error_storage", [x, ref, theta], [storage], ["x", "ref", "theta"], ["V"])
         self.error_feedback = ca.Function(
-            "nmpc_error_feedback", [x, ref, th], [feedback], ["x", "ref", "theta"], ["u_p"]
+            "nmpc_error_feedback", [x, ref, theta], [feedback], ["x", "ref", "theta"], ["u_p"]
         )
         self.error_row = ca.Function(
             "nmpc_error_row",
-            [x, u, ref, th],
-            [power(x, u, ref, th) - power(x, feedback, ref, th)],
+            [x, u, ref, theta],
+            [power(x, u, ref, theta) - power(x, feedback, ref, theta)],
             ["x", "u", "ref", "theta"],
             ["p"],
         )
 
     def _nlp(self) -> None:
         """The whole OCP as one NLP (IPOPT, sqpmethod, FATROP; also the reference of the RTI)."""
-        r, p = self.robot, self.params
+        r, params = self.robot, self.params
         N, nx, nz = self.N, self.nx, self.nz
         W = ca.MX.sym("w", N * nz + nx)
-        head = nx + (N + 1) * self.nref
-        P = ca.MX.sym("p", head + self.nweights + self.ntheta)
-        WT, TH = P[head : head + self.nweights], P[head + self.nweights :]
+        weights_at = nx + (N + 1) * self.nref
+        P = ca.MX.sym("p", weights_at + self.nweights + self.ntheta)
+        p_weights, p_theta = P[weights_at : weights_at + self.nweights], P[weights_at + self.nweights :]
         xs = [W[k * nz : k * nz + nx] for k in range(N + 1)]
         us = [W[k * nz + nx : (k + 1) * nz] for k in range(N)]
         refs = [P[nx + k * self.nref : nx + (k + 1) * self.nref] for k in range(N + 1)]
-        res: list = [self.stage_residual(xs[k], refs[k], WT) for k in range(N)]
-        res += [self.input_residual(us[k], self.uref(refs[k], TH), WT) for k in range(N)]
-        res.append(self.terminal_residual(xs[N], refs[N], WT))
+        res: list = [self.stage_residual(xs[k], refs[k], p_weights) for k in range(N)]
+        res += [self.input_residual(us[k], self.uref(refs[k], p_theta), p_weights) for k in range(N)]
+        res.append(self.terminal_residual(xs[N], refs[N], p_weights))
         residual = ca.vertcat(*res)
         g, lbg, ubg = [xs[0] - P[:nx]], [0.0] * nx, [0.0] * nx
-        step, prow = self.model.step, self.passivity_row
+        step, passivity_row = self.model.step, self.passivity_row
         for k in range(N):
-            Fk = step(xs[k], us[k], TH)
-            g.append(xs[k + 1] - Fk)  # gap first, as FATROP expects
+            x_next = step(xs[k], us[k], p_theta)
+            g.append(xs[k + 1] - x_next)  # gap first, as FATROP expects
             lbg += [0.0] * nx
             ubg += [0.0] * nx
-            if p.passivity == "error" and k == 0:
-                g.append(self.error_row(xs[0], us[0], refs[0], TH))
+            if params.passivity == "error" and k == 0:
+                g.append(self.error_row(xs[0], us[0], refs[0], p_theta))
                 lbg.append(-ca.inf)
                 ubg.append(PASSIVITY_EPS)
-            if p.passivity == "energy":
+            if params.passivity == "energy":
                 # With x_{k+1} = F(x_k, u_k) (equal at a closed gap): the row then involves stage k
                 # only, the structure FATROP (and the RTI's stage QP) need.
-                g.append(prow(xs[k], us[k], Fk, TH))
+                g.append(passivity_row(xs[k], us[k], x_next, p_theta))
                 lbg.append(-ca.inf)
                 ubg.append(PASSIVITY_EPS)
         self.G = ca.vertcat(*g)
@@ -264,7 +268,7 @@ class Ocp:
         self.lbx, self.ubx = np.array(lbx + list(qlo)), np.array(ubx + list(qhi))
         self.w_scale = np.concatenate([*([np.ones(nx), self.u_max] * N), np.ones(nx)])
         self.W, self.P = W, P
-        self.nw, self.np_ = W.shape[0], P.shape[0]
+        self.nw, self.nparameters = W.shape[0], P.shape[0]
         self.objective = ca.Function("objective", [W, P], [0.5 * ca.sumsqr(residual)], ["w", "p"], ["f"])
         self.residuals = ca.Function("residuals", [W, P], [residual], ["w", "p"], ["r"])
         self.constraints = ca.Function("constraints", [W, P], [self.G], ["w", "p"], ["g"])
@@ -273,22 +277,22 @@ class Ocp:
         # Both call the step (MX) rather than inline it: expanded, the N rows were a large share of
         # the NMPC's generated C and of its compile time (docs/design/rti.md).
         self.passivity_stage = self.passivity_rows = self.error_stage = None
-        if p.passivity == "error":
+        if params.passivity == "error":
             self.error_stage = self.error_row
-            rows = self.error_row(xs[0], us[0], refs[0], TH)
+            rows = self.error_row(xs[0], us[0], refs[0], p_theta)
             self.passivity_rows = ca.Function("nmpc_passivity", [W, P], [rows], ["w", "p"], ["rows"])
-        if p.passivity == "energy":
-            X, U, TH1 = ca.MX.sym("x", nx), ca.MX.sym("u", self.nu), ca.MX.sym("theta", self.ntheta)
+        if params.passivity == "energy":
+            x_stage, u_stage, theta_stage = ca.MX.sym("x", nx), ca.MX.sym("u", self.nu), ca.MX.sym("theta", self.ntheta)
             self.passivity_stage = ca.Function(
                 "nmpc_passivity_stage",
-                [X, U, TH1],
-                [prow(X, U, step(X, U, TH1), TH1)],
+                [x_stage, u_stage, theta_stage],
+                [passivity_row(x_stage, u_stage, step(x_stage, u_stage, theta_stage), theta_stage)],
                 ["x", "u", "theta"],
                 ["p"],
             )
             Xs = ca.horzcat(*xs[:N])
             Us = ca.horzcat(*us)
-            rows = broadcast_map(self.passivity_stage, N)(Xs, Us, TH)
+            rows = broadcast_map(self.passivity_stage, N)(Xs, Us, p_theta)
             self.passivity_rows = ca.Function("nmpc_passivity", [W, P], [rows.T], ["w", "p"], ["rows"])
         self.nlp = {"x": W, "p": P, "f": 0.5 * ca.sumsqr(residual), "g": self.G}
 
@@ -307,14 +311,14 @@ class Ocp:
         theta = self.theta_value if theta is None else theta
         return np.concatenate([x0, np.ravel(rows), self.weights_value, theta])
 
-    def theta(self, pvec: np.ndarray) -> np.ndarray:
-        """The model parameters ``theta`` of the parameter vector ``pvec``."""
-        return pvec[pvec.size - self.ntheta :]
+    def theta(self, p: np.ndarray) -> np.ndarray:
+        """The model parameters ``theta`` of the parameter vector ``p``."""
+        return p[p.size - self.ntheta :]
 
-    def weights(self, pvec: np.ndarray) -> np.ndarray:
-        """The residuals' square-root weights of the parameter vector ``pvec``."""
-        head = self.nx + (self.N + 1) * self.nref
-        return pvec[head : head + self.nweights]
+    def weights(self, p: np.ndarray) -> np.ndarray:
+        """The residuals' square-root weights of the parameter vector ``p``."""
+        weights_at = self.nx + (self.N + 1) * self.nref
+        return p[weights_at : weights_at + self.nweights]
 
     def first_input(self, w: np.ndarray) -> np.ndarray:
         """u_0 of the plan ``w``."""

@@ -59,14 +59,14 @@ class SparseRti:
     def reset(self) -> None:
         pass
 
-    def solve(self, w0: np.ndarray, pvec: np.ndarray, deadline: float = NONE) -> Solution:
-        H, g, A, G = self.qp_data(w0, pvec)
+    def solve(self, w0: np.ndarray, p: np.ndarray, deadline: float = NONE) -> Solution:
+        H, g, A, G = self.qp_data(w0, p)
         Gv = np.asarray(G).ravel()
         if not usable(Gv, np.asarray(g).ravel(), np.asarray(H.nonzeros()), np.asarray(A.nonzeros())):
             return non_finite(w0)
         nx = self.ocp.nx
         lbx, ubx = self.ocp.lbx - w0, self.ocp.ubx - w0
-        lbx[:nx] = ubx[:nx] = pvec[:nx] - w0[:nx]  # x_0 = measurement
+        lbx[:nx] = ubx[:nx] = p[:nx] - w0[:nx]  # x_0 = measurement
         sol = self.qp(h=H, g=g, a=A, lbx=lbx, ubx=ubx, lba=self.lbg - Gv, uba=self.ubg - Gv)
         st = self.qp.stats()
         dw = np.asarray(sol["x"]).ravel()
