@@ -1,17 +1,21 @@
-"""Files and folders written whole or not at all: results, generated code, caches."""
+"""Files and folders written whole or not at all (results, generated code, caches), and the
+tables a user or a run wrote read back (TOML, CSV)."""
 
 from __future__ import annotations
 
+import csv
+import io
 import os
 import re
 import secrets
 import shutil
 import sys
-from collections.abc import Callable, Iterator
+import tomllib
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
-from ssmm_pin.errors import OutputFolderError
+from ssmm_pin.errors import OutputFolderError, ScenarioError
 
 #: The file that marks a folder as ssmm-pin's output (a run, a comparison, a sweep, a tune); its
 #: text names the kind. A run folder of an older ssmm-pin is known by its ``metadata.json``.
@@ -32,6 +36,47 @@ def write_text_atomic(path: str | Path, text: str) -> Path:
     tmp.write_text(text)
     tmp.replace(path)
     return path
+
+
+def write_csv(path: str | Path, rows: Iterable[Mapping], columns: Sequence[str]) -> Path:
+    """``rows`` as the CSV table ``path`` of ``columns`` (a row's missing value is an empty cell;
+    its other keys are left out), in their order, written whole (:func:`write_text_atomic`)."""
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(columns))
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({c: row.get(c, "") for c in columns})
+    return write_text_atomic(path, buf.getvalue())
+
+
+def read_csv(path: str | Path) -> list[dict[str, str]]:
+    """The rows of the CSV table ``path`` (column -> text), none when there is no such file."""
+    path = Path(path)
+    if not path.is_file():
+        return []
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def read_toml(path: str | Path, where: str, kind: str) -> dict:
+    """The tables of the TOML file ``path`` a user gave.
+
+    Args:
+        path: the file.
+        where: how the message names it (e.g. ``"--gains gains.toml"``).
+        kind: what it is, for the message (e.g. ``"a gains file"``).
+
+    Raises:
+        ScenarioError: it cannot be read, is not text or is not valid TOML (the message says which).
+    """
+    try:
+        return tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ScenarioError(f"{where}: cannot read it ({exc})") from exc
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{where}: not a text file ({kind} is TOML)") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{where}: not valid TOML ({exc})") from exc
 
 
 def _alive(pid: int) -> bool:

@@ -8,6 +8,7 @@ import dataclasses
 import importlib.util
 import json
 import os
+import re
 import resource
 import stat
 import subprocess
@@ -409,7 +410,7 @@ def test_the_memory_estimate_is_above_what_building_the_nmpc_takes():
         (b"[values]\n[values.x]\ny = 1\n", "[values] x = {'y': 1} is not a finite number"),
         (b'[values]\n"ground.mu" = nan\n', "[values] ground.mu = nan is not a finite number"),
         (b"[values]\nnot_a_parameter = 1.0\n", "'not_a_parameter' is not a parameter of this robot's prediction model"),
-        (b"[values\n", "not a readable TOML file"),
+        (b"[values\n", "not valid TOML"),
     ],
 )
 def test_a_bad_model_file_exits_2_with_the_file_named(content, named, tmp_path, capsys, no_runs):
@@ -552,3 +553,32 @@ def test_the_fuzz_covers_every_key_of_the_reference():
     assert len(KEYS) > 100 and all(f"| `{key.rsplit('.', 1)[-1]}` |" in reference for key, *_ in KEYS)
     with pytest.raises(ScenarioError):
         load_scenario("circle-disturbance", [_override("terrain.patches.mu", "nan")[0]])
+
+
+def test_tables_are_written_whole_in_their_columns_and_read_back(tmp_path):
+    from ssmm_pin.files import read_csv, write_csv
+
+    path = tmp_path / "out" / "t.csv"
+    assert read_csv(path) == []  # no table yet: no rows
+    write_csv(path, [{"b": 2, "a": 1, "extra": 9}, {"a": 3}], ["a", "b"])
+    assert path.read_bytes() == b"a,b\r\n1,2\r\n3,\r\n"  # csv's own line ends; a missing value is empty
+    assert read_csv(path) == [{"a": "1", "b": "2"}, {"a": "3", "b": ""}]
+    assert [p.name for p in path.parent.iterdir()] == ["t.csv"]  # no temporary file left
+
+
+@pytest.mark.parametrize(
+    "content, named",
+    [(b"\xff\xfe not text", "not a text file (a thing is TOML)"), (b"[a\n", "not valid TOML (")],
+)
+def test_a_toml_file_that_cannot_be_read_is_a_named_scenario_error(content, named, tmp_path):
+    from ssmm_pin.errors import ScenarioError
+    from ssmm_pin.files import read_toml
+
+    path = tmp_path / "x.toml"
+    path.write_bytes(content)
+    with pytest.raises(ScenarioError, match=rf"^--thing {path}: {re.escape(named)}"):
+        read_toml(path, f"--thing {path}", "a thing")
+    with pytest.raises(ScenarioError, match=rf"^--thing {tmp_path}: cannot read it \(\[Errno 21\] Is a directory"):
+        read_toml(tmp_path, f"--thing {tmp_path}", "a thing")
+    path.write_text('[a]\nb = "c"\n')
+    assert read_toml(path, "x", "a thing") == {"a": {"b": "c"}}

@@ -4,11 +4,11 @@ prediction model's entries by name), ``[parameters.<name>]`` and ``[fit]``."""
 from __future__ import annotations
 
 import math
-import tomllib
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ssmm_pin.errors import ScenarioError
+from ssmm_pin.files import read_toml
 from ssmm_pin.identification.knobs import unit
 
 if TYPE_CHECKING:
@@ -62,14 +62,7 @@ def read_model_file(path: str | Path) -> dict[str, float]:
     path = Path(path)
     if not path.is_file():
         raise ScenarioError(f"model.file {path}: no such file (write one with `ssmm-pin identify ... --out {path}`)")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise ScenarioError(
-            f"model.file {path}: not a text file (a model file is TOML, as `ssmm-pin identify` writes)"
-        ) from None
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise ScenarioError(f"model.file {path}: not a readable TOML file ({exc})") from exc
+    data = read_toml(path, f"model.file {path}", "a model file, as `ssmm-pin identify` writes,")
     values = data.get("values")
     if not isinstance(values, dict) or not values:
         raise ScenarioError(f"model.file {path}: no [values] table (name = value), as `ssmm-pin identify` writes")

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import tomllib
 from importlib import resources
 from pathlib import Path
 
 import tomli_w
 
 from ssmm_pin.errors import ScenarioError
+from ssmm_pin.files import read_toml
 from ssmm_pin.plant.world import ENGINES
 
 #: Sections a gains file (``ssmm-pin tune``'s output, ``--gains FILE``) may hold: the PID's,
@@ -74,14 +74,7 @@ def read_gains(path: str | Path) -> dict[str, dict]:
         path = shipped[str(path)]
     elif not path.exists():
         raise ScenarioError(f"--gains {path}: no such file, nor a shipped gains name ({', '.join(shipped)})")
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise ScenarioError(f"--gains {path}: cannot read it ({exc})") from exc
-    except UnicodeDecodeError:
-        raise ScenarioError(f"--gains {path}: not a text file (a gains file is TOML)") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"--gains {path}: not valid TOML ({exc})") from exc
+    data = read_toml(path, f"--gains {path}", "a gains file")
     from ssmm_pin.control.registry import resolved_names
 
     outside = resolved_names()  # the tables of controllers from outside (tuned by ssmm-pin tune)

@@ -40,6 +40,7 @@ from ssmm_pin.control.nmpc.params import WEIGHT_FIELDS
 from ssmm_pin.control.offset_free import OffsetFreeParams
 from ssmm_pin.control.pid import PidGains
 from ssmm_pin.errors import ScenarioError
+from ssmm_pin.files import read_toml
 from ssmm_pin.limits import MEMORY_SHARE, memory_bytes
 from ssmm_pin.plant import ContactParams, SpeedDisturbance, Terrain
 from ssmm_pin.reference import ArmSquare
@@ -347,14 +348,7 @@ def load_scenario(
         raise ScenarioError(
             f"unknown scenario '{name_or_path}': neither a shipped scenario ({', '.join(shipped)}) nor a file"
         )
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read it ({exc})") from exc
-    except UnicodeDecodeError:
-        raise ScenarioError(f"{path}: not a text file (a scenario is TOML)") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML ({exc})") from exc
+    data = read_toml(path, str(path), "a scenario")
     for gains_file in gains:
         for section, table in read_gains(gains_file).items():
             data[section] = merged_table(data.get(section, {}), table)

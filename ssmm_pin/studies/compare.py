@@ -6,7 +6,6 @@ The controllers are built by :mod:`ssmm_pin.closed_loop.controllers` (``controll
 
 from __future__ import annotations
 
-import csv
 import json
 import shutil
 import tempfile
@@ -18,7 +17,7 @@ from ssmm_pin.closed_loop.effort import holding_effort
 from ssmm_pin.closed_loop.metrics import REPORTED
 from ssmm_pin.closed_loop.runner import Result, run
 from ssmm_pin.control import CONTROLLERS
-from ssmm_pin.files import atomic_folder, mark_output, write_text_atomic
+from ssmm_pin.files import atomic_folder, mark_output, write_csv, write_text_atomic
 from ssmm_pin.model.urdf import default_urdf_path
 from ssmm_pin.paper import PAPER_CLAIMS
 
@@ -107,14 +106,7 @@ def _comparison_files(scenario, robot, results: dict[str, Result], out: Path) ->
     """metrics.csv, the figures, scenario.toml, report.md and summary.json of a comparison."""
     from ssmm_pin.viz.figures import metrics_figure, tracking_figure
 
-    keys = list(next(iter(results.values())).metrics)
-    tmp = out / ".metrics.csv.tmp"
-    with tmp.open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=keys)
-        w.writeheader()
-        for res in results.values():
-            w.writerow(res.metrics)
-    tmp.replace(out / "metrics.csv")
+    write_csv(out / "metrics.csv", [r.metrics for r in results.values()], list(next(iter(results.values())).metrics))
     tracking_figure(results, out / "tracking.png", f"{scenario.name} ({scenario.duration:.0f} s)")
     metrics_figure(
         {n: r.metrics for n, r in results.items()},

@@ -13,8 +13,6 @@ controller against the reference) and ``heldout_box.png``.
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 import tempfile
@@ -25,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ssmm_pin.errors import RunAborted, RunFailedWarning
-from ssmm_pin.files import write_text_atomic
+from ssmm_pin.files import read_csv, write_csv, write_text_atomic
 
 #: results.csv's metric columns.
 COLUMNS = (
@@ -97,19 +95,11 @@ FIELDS = ("seed", "scenario", "controller", *COLUMNS, "status", "error", "gains"
 
 
 def _write(rows: list[dict], path: Path) -> None:
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=FIELDS)
-    w.writeheader()
-    for r in sorted(rows, key=lambda r: (r["seed"], r["controller"])):
-        w.writerow({k: r.get(k, "") for k in FIELDS})
-    write_text_atomic(path, buf.getvalue())
+    write_csv(path, sorted(rows, key=lambda r: (r["seed"], r["controller"])), FIELDS)
 
 
 def _read(path: Path) -> list[dict]:
-    if not path.is_file():
-        return []
-    with path.open(newline="") as f:
-        rows = list(csv.DictReader(f))
+    rows: list[dict] = list(read_csv(path))
     for r in rows:
         r["seed"] = int(r["seed"])
         for k in COLUMNS:  # a column an older results.csv lacks reads as nan

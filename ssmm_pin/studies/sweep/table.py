@@ -4,10 +4,10 @@ reliability summary per controller (``summary.json``)."""
 from __future__ import annotations
 
 import contextlib
-import csv
 from pathlib import Path
 
 from ssmm_pin.closed_loop.metrics import REPORTED
+from ssmm_pin.files import read_csv, write_csv
 
 #: Columns whose values depend on the machine's load, not on the run (left out of comparisons);
 #: the steps cut by ``control.time_limit`` are among them, and ``interpreted_steps``: the steps run
@@ -32,21 +32,12 @@ TEXT_COLUMNS = ("run_id", "controller", "status", "error")
 def write_table(rows: list[dict], path: Path, keys: list[str]) -> None:
     """``rows`` (sorted by run id) as ``path``, written to a temporary file and renamed."""
     cols = ["run_id", "controller", *keys, *METRIC_COLUMNS, "status", "error", "attempts"]
-    tmp = path.with_name(f".{path.name}.tmp")
-    with tmp.open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=cols)
-        w.writeheader()
-        for row in sorted(rows, key=lambda r: r["run_id"]):
-            w.writerow({c: row.get(c, "") for c in cols})
-    tmp.replace(path)
+    write_csv(path, sorted(rows, key=lambda r: r["run_id"]), cols)
 
 
 def read_table(path: Path) -> list[dict]:
     """Rows of a ``results.csv`` (numbers parsed)."""
-    if not path.is_file():
-        return []
-    with path.open(newline="") as f:
-        rows = list(csv.DictReader(f))
+    rows: list[dict] = list(read_csv(path))
     for row in rows:
         for k, v in row.items():
             if k == "attempts":

@@ -3,14 +3,13 @@ budget, recorded in ``history.csv`` as they end and replayed from it on a resume
 
 from __future__ import annotations
 
-import csv
 import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ssmm_pin.files import mark_output, refuse_foreign, write_text_atomic
+from ssmm_pin.files import mark_output, read_csv, refuse_foreign, write_csv, write_text_atomic
 from ssmm_pin.studies.tuning.knobs import evaluated_by, params_overrides, tunable, values_of
 from ssmm_pin.studies.tuning.objective import GROUP_OBJECTIVE, KEPT_METRICS, run_condition, summarize
 from ssmm_pin.studies.tuning.training import TrainingSet
@@ -88,8 +87,7 @@ class Evaluator:
         earlier = json.loads(marker.read_text())
         if any(earlier.get(k) != self.settings.get(k) for k in REPLAY_KEYS):
             return {}
-        with table.open(newline="") as fh:
-            rows = list(csv.DictReader(fh))
+        rows = read_csv(table)
         return {
             tuple(np.round([float(r[n]) for n in self.names], 12)): {c: float(r[c]) for c in RECORD_COLUMNS}
             for r in rows
@@ -160,12 +158,4 @@ class Evaluator:
 def write_history(rows: list[dict], names: list[str], path: Path) -> None:
     """``history.csv``: one row per evaluation (its index, the group and phase that asked for it,
     every knob, the metrics' means over the training set and both groups' objectives)."""
-    import io
-
-    buf = io.StringIO()
-    w = csv.writer(buf)
-    cols = ["evaluation", "group", "phase", *names, *RECORD_COLUMNS]
-    w.writerow(cols)
-    for r in rows:
-        w.writerow([r[c] for c in cols])
-    write_text_atomic(path, buf.getvalue())
+    write_csv(path, rows, ["evaluation", "group", "phase", *names, *RECORD_COLUMNS])
