@@ -16,7 +16,6 @@ with ``nice``; ``--arms`` checks some only. The table goes to stdout and to ``<o
 from __future__ import annotations
 
 import argparse
-import csv
 import time
 import warnings
 from pathlib import Path
@@ -27,7 +26,7 @@ from ssmm_pin import load_robot
 from ssmm_pin.closed_loop import run
 from ssmm_pin.control import make_controller
 from ssmm_pin.errors import RunFailedWarning, SsmmError, UnreachableTargetError
-from ssmm_pin.files import write_text_atomic
+from ssmm_pin.files import write_csv, write_text_atomic
 from ssmm_pin.model.arms import registry_arms
 from ssmm_pin.scenarios import load_scenario
 
@@ -120,12 +119,7 @@ def main(argv=None) -> int:
             rows.append(row)
             print("| " + " | ".join(str(row[c]) for c in COLUMNS) + " |", flush=True)
             write_text_atomic(out / "check_arms.md", markdown(rows))
-            tmp = out / ".check_arms.csv.tmp"
-            with tmp.open("w", newline="") as f:
-                w = csv.DictWriter(f, fieldnames=COLUMNS)
-                w.writeheader()
-                w.writerows(rows)
-            tmp.replace(out / "check_arms.csv")
+            write_csv(out / "check_arms.csv", rows, COLUMNS)
     bad = [r for r in rows if r["status"] != "ok" or r["failures"] not in (0, "0")]
     print(f"{len(rows)} runs, {len(bad)} with failed solves or a failed status; table: {out / 'check_arms.md'}")
     return 1 if bad else 0

@@ -3,7 +3,6 @@ model mismatch and slip), resumable (see ``passivity_study.py``)."""
 
 from __future__ import annotations
 
-import csv
 import time
 from pathlib import Path
 
@@ -15,7 +14,7 @@ from ssmm_pin import load_robot
 from ssmm_pin.closed_loop import run
 from ssmm_pin.control.nmpc import NmpcController, NmpcParams
 from ssmm_pin.errors import RunAborted
-from ssmm_pin.files import write_text_atomic
+from ssmm_pin.files import read_csv, write_csv, write_text_atomic
 from ssmm_pin.scenarios import load_scenario
 from ssmm_pin.studies.compare import controller_robot
 
@@ -70,19 +69,11 @@ SWEEP_COLUMNS = (
 
 
 def _read_rows(path: Path) -> list[dict]:
-    if not path.exists():
-        return []
-    with path.open() as f:
-        return list(csv.DictReader(f))
+    return list(read_csv(path))
 
 
 def _write_rows(rows: list[dict], path: Path) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    with tmp.open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=SWEEP_COLUMNS)
-        w.writeheader()
-        w.writerows(rows)
-    tmp.replace(path)
+    write_csv(path, rows, SWEEP_COLUMNS)
 
 
 def sweep_run(robot, cond: dict, horizon: int, mode: str, duration: float, folder: Path, extra=()) -> dict:
