@@ -27,9 +27,10 @@ gravity), ``P_N = diag(60, 100, 150, 70, 90)`` on the terminal positions.
 
 Solvers (``solver=``): ``"rti"`` (default: one Gauss-Newton SQP iteration per control step; per
 stage the RK4 step, its sensitivities and the cost and passivity linearizations, the states
-condensed out, all in one CasADi-generated C library; the dense QP by proxsuite's ProxQP, or the
-sparse stage-structured QP by a CasADi conic plugin, see ``NmpcParams.qp_solver``),
-``"sqp"`` (the RTI's Gauss-Newton step iterated to convergence: an SQP on proxsuite's ProxQP,
+condensed out, all in one CasADi-generated C library; the dense QP on its predicted active set,
+with proxsuite's ProxQP as the fallback, or the sparse stage-structured QP by a CasADi conic
+plugin, see ``NmpcParams.qp_solver``),
+``"sqp"`` (the RTI's Gauss-Newton step iterated to convergence: an SQP on the same QP,
 full steps from the shifted plan, stopped when the scaled step is below ``NmpcParams.sqp_tol``),
 ``"ipopt"`` (converged reference, exact Hessian), ``"fatrop"`` (exact Hessian, the passivity row
 written with ``x_{k+1} = F(x_k, u_k)`` so that it is stage-wise, as FATROP's structure needs),
