@@ -27,7 +27,7 @@ from ssmm_pin import load_robot
 from ssmm_pin.closed_loop import run
 from ssmm_pin.closed_loop.metrics import input_variation
 from ssmm_pin.control import Command, Controller, NmpcController, NmpcParams, StepStats
-from ssmm_pin.control.nmpc.params import QP_SOLVERS
+from ssmm_pin.control.nmpc.params import RTI_SOLVERS
 from ssmm_pin.scenarios import available_scenarios, load_scenario
 from ssmm_pin.studies.compare import controller_robot
 
@@ -113,7 +113,7 @@ def _measure(mode: str, scen, robot, model, repeats: int) -> dict:
     else:
         ctrl = NmpcController(model, NmpcParams(**MODES[mode]))
         ctrl.wait_for_build()  # the step times are the compiled code's
-    fast = mode != "opti" and ctrl.params.solver in QP_SOLVERS
+    fast = mode != "opti" and ctrl.params.solver in RTI_SOLVERS
     results = [run(scen, ctrl, robot, progress=True, label=mode) for _ in range(repeats if fast else 1)]
     times = 1e3 * np.concatenate([r["solve_time"] for r in results])
     res = results[0]

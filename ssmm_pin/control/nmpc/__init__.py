@@ -48,7 +48,7 @@ second-order corrections), :mod:`.sparse` (one RTI step by a CasADi conic plugin
 
 The package hands out the controller, its settings (with its weights, :class:`NmpcWeights`: data
 of the compiled OCP, ``NmpcController.set_weights``) and its step statistics; every other part is
-imported from its own module (``from ssmm_pin.control.nmpc.params import QP_SOLVERS``).
+imported from its own module (``from ssmm_pin.control.nmpc.params import RTI_SOLVERS``).
 """
 
 from ssmm_pin.control.nmpc.controller import NmpcController

@@ -18,7 +18,7 @@ from ssmm_pin.control.nmpc.ocp import Ocp
 from ssmm_pin.control.nmpc.params import (
     CONDENSED,
     PASSIVITY_EPS,
-    QP_SOLVERS,
+    RTI_SOLVERS,
     NmpcParams,
     NmpcWeights,
     check_problem_size,
@@ -105,7 +105,7 @@ class NmpcController(Controller):
         self.rti: CondensedRti | SparseRti | None = None
         self.solver: EarlyStoppedRti | Sqp | NlpSolver
         passivity_rows = self.ocp.passivity_rows
-        if params.solver in QP_SOLVERS:
+        if params.solver in RTI_SOLVERS:
             functions = self.functions = qp_functions(self.ocp)
             self.codegen = functions.codegen
             self._step_buf = BufferedFunction(functions.step)

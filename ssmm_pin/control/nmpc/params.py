@@ -14,8 +14,10 @@ from ssmm_pin.paper import P_N_3R, Q_POS_3R, Q_U_3R, Q_VEL_3R
 from ssmm_pin.paper import arm_weights as arm_weights  # the NMPC extends Table 2 by this rule
 
 SOLVERS = ("rti", "sqp", "ipopt", "fatrop", "sqpmethod")
-#: Solvers built on the RTI's stage functions and QP (the others build one NLP for ``nlpsol``).
-QP_SOLVERS = ("rti", "sqp")
+#: The solvers built on the RTI's stage functions and its QP (the one ``qp_solver`` selects): one
+#: Gauss-Newton iteration per step ("rti") or iterated to convergence ("sqp"); the others build one
+#: NLP for ``nlpsol``.
+RTI_SOLVERS = ("rti", "sqp")
 SENSITIVITIES = ("frozen", "exact")
 #: ``qp_solver`` value of the condensed dense QP (the default): the states condensed out, the QP of
 #: the inputs solved on its predicted active set, with proxsuite's dense ProxQP as the fallback.
@@ -251,7 +253,7 @@ class NmpcParams:
             object.__setattr__(self, name, values)
         object.__setattr__(self, "passivity", passivity_mode(self.passivity))
         object.__setattr__(self, "qp_solver", QP_SOLVER_ALIASES.get(self.qp_solver, self.qp_solver))
-        if self.passivity == "error" and self.solver in QP_SOLVERS and self.qp_solver != CONDENSED:
+        if self.passivity == "error" and self.solver in RTI_SOLVERS and self.qp_solver != CONDENSED:
             raise ControllerError(
                 f"nmpc.passivity: 'error' is built on the condensed QP (qp_solver='{CONDENSED}'), "
                 f"not on qp_solver='{self.qp_solver}'"
