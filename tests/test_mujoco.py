@@ -98,7 +98,7 @@ def test_traction_and_turning_order_with_friction_as_in_our_plant(robot):
         speeds, yaws = [], []
         for mu in mus:
             kind = MujocoPlant if engine == "mujoco" else Plant
-            plant = kind(robot, terrain=Terrain(mu=mu), duration=10.0)
+            plant = kind(robot, WorldSetup(terrain=Terrain(mu=mu), duration=10.0))
             speeds.append(_speed_after(robot, plant, 30.0, 1.0))  # below the drives' rated speed
             yaws.append(_yaw_after(robot, plant, 12.0, 2.0))
         results[engine] = (speeds, yaws)
