@@ -27,7 +27,7 @@ from ssmm_pin import load_robot
 from ssmm_pin.closed_loop import run
 from ssmm_pin.closed_loop.metrics import input_variation
 from ssmm_pin.control import Command, Controller, NmpcController, NmpcParams, StepStats
-from ssmm_pin.control.nmpc.params import QP_SOLVERS
+from ssmm_pin.control.nmpc.params import RTI_SOLVERS
 from ssmm_pin.scenarios import available_scenarios, load_scenario
 from ssmm_pin.studies.compare import controller_robot
 
@@ -64,7 +64,7 @@ class OptiBaseline(Controller):
         ocp = ref_ctrl.ocp
         self.opti = ca.Opti()
         self.w = self.opti.variable(ocp.nw)
-        self.p = self.opti.parameter(ocp.np_)
+        self.p = self.opti.parameter(ocp.nparameters)
         self.opti.minimize(ocp.objective(self.w, self.p))
         self.opti.subject_to(self.opti.bounded(ocp.lbg, ocp.constraints(self.w, self.p), ocp.ubg))
         idx = np.flatnonzero(np.isfinite(ocp.lbx) | np.isfinite(ocp.ubx))
@@ -80,8 +80,8 @@ class OptiBaseline(Controller):
         start = time.perf_counter()
         ctrl = self.ref_ctrl
         x0 = ctrl.model.state(measurement.q, measurement.v)
-        pvec, rows = ctrl.ocp.parameters(t, x0, reference)
-        self.opti.set_value(self.p, pvec)
+        p, rows = ctrl.ocp.parameters(t, x0, reference)
+        self.opti.set_value(self.p, p)
         self.opti.set_initial(self.w, ctrl.warm_start(x0, rows))
         try:
             sol = self.opti.solve()
@@ -113,7 +113,7 @@ def _measure(mode: str, scen, robot, model, repeats: int) -> dict:
     else:
         ctrl = NmpcController(model, NmpcParams(**MODES[mode]))
         ctrl.wait_for_build()  # the step times are the compiled code's
-    fast = mode != "opti" and ctrl.params.solver in QP_SOLVERS
+    fast = mode != "opti" and ctrl.params.solver in RTI_SOLVERS
     results = [run(scen, ctrl, robot, progress=True, label=mode) for _ in range(repeats if fast else 1)]
     times = 1e3 * np.concatenate([r["solve_time"] for r in results])
     res = results[0]

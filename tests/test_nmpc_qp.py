@@ -77,7 +77,7 @@ def test_condensed_qp_step_equals_the_sparse_qp_step(robot, problem):
     """The default condensed QP, and HPIPM on the stage structure, give the sparse QP's step."""
     ref, x0 = problem
     steps = {}
-    for qp in ("proxqp-dense", "proxqp", "hpipm"):
+    for qp in ("condensed", "proxqp", "hpipm"):
         ctrl = NmpcController(robot, NmpcParams(qp_solver=qp))
         p, rows = ctrl.ocp.parameters(0.0, x0, ref)
         w0 = ctrl.warm_start(x0, rows)
@@ -86,7 +86,7 @@ def test_condensed_qp_step_equals_the_sparse_qp_step(robot, problem):
         steps[qp] = sol.w - w0
     scale = np.abs(steps["proxqp"]).max()
     assert scale > 1e-2  # the step is not trivial
-    assert np.abs(steps["proxqp-dense"] - steps["proxqp"]).max() < 1e-4 * scale
+    assert np.abs(steps["condensed"] - steps["proxqp"]).max() < 1e-4 * scale
     assert np.abs(steps["hpipm"] - steps["proxqp"]).max() < 1e-4 * scale
 
 
@@ -161,7 +161,7 @@ def golden_parameters(ocp, p: np.ndarray) -> np.ndarray:
     (measurement, reference rows, then a leading part of the model's parameters) is completed with
     the OCP's weights (Table 2's, as recorded) and the rest of ``theta`` from the model; a vector
     of the OCP's size is returned as it is."""
-    if p.size == ocp.np_:
+    if p.size == ocp.nparameters:
         return p
     head = ocp.nx + (ocp.N + 1) * ocp.nref
     theta = p[head:]
