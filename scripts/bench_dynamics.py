@@ -15,6 +15,7 @@ import pinocchio as pin
 from ssmm_pin import load_robot
 from ssmm_pin.dynamics.codegen import compiled
 from ssmm_pin.dynamics.symbolic import SymbolicDynamics
+from ssmm_pin.files import write_results
 
 
 def ca_rename(f, name):
@@ -39,7 +40,9 @@ def per_call_us(fn, n: int) -> float:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeat", type=int, default=2000)
+    ap.add_argument("--results", metavar="PATH", help="also write the results file (docs/results/bench-dynamics.json)")
     args = ap.parse_args(argv)
+    table = []
     robot = load_robot()
     sym = SymbolicDynamics.for_robot(robot)
     model, data = robot.model, robot.data
@@ -69,9 +72,15 @@ def main(argv=None) -> int:
         d = per_call_us(lambda: mapped[key](*args_of[key]), 20) / batch  # noqa: B023 (called at once)
         e = per_call_us(lambda: mapped_c[f"{key}_map"](*args_of[key]), 20) / batch  # noqa: B023 (called at once)
         print(f"{name:8s} {a:10.2f} {b:10.2f} {c:9.2f} | {d:10.2f} {e:9.2f} | {e / a:21.2f}")
+        table.append(
+            {"algorithm": name, "pinocchio": a, "casadi_vm": b, "casadi_c": c, "vm_batched": d, "c_batched": e}
+        )
     print("microseconds per evaluation; the first three columns are single calls from Python (a")
     print("casadi.Function call from Python costs ~20-50 us by itself), 'batched' runs 1000 evaluations")
     print("in one call (casadi map), which is how the plant and the NMPC use them.")
+    if args.results:
+        unit = "us per evaluation; batched: per evaluation of one call of 1000"
+        write_results(args.results, {"unit": unit, "batch": batch, "repeat": args.repeat, "rows": table})
     return 0
 
 

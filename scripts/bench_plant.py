@@ -17,6 +17,7 @@ import time
 import numpy as np
 
 from ssmm_pin import load_robot
+from ssmm_pin.files import write_results
 from ssmm_pin.plant import Plant, SpeedDisturbance, Terrain
 from ssmm_pin.plant.mujoco import MujocoParams, MujocoPlant
 
@@ -38,7 +39,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--results", metavar="PATH", help="also write the results file (docs/results/bench-plant.json)")
     args = ap.parse_args(argv)
+    table = []
     robot = load_robot()
     dist = SpeedDisturbance()
     rough = Terrain(rough_amplitude=0.005, rough_wavelength=2.0)
@@ -63,6 +66,16 @@ def main(argv=None) -> int:
             f"{label:32s} {args.seconds / wall:12.1f} {wall / args.seconds * 1e3:12.2f} {baseline / wall:11.2f}x",
             flush=True,
         )
+        table.append(
+            {
+                "world": label,
+                "realtime_factor": args.seconds / wall,
+                "ms_per_simulated_s": wall / args.seconds * 1e3,
+                "vs_ours_compiled": baseline / wall,
+            }
+        )
+    if args.results:
+        write_results(args.results, {"seconds": args.seconds, "repeats": args.repeats, "rows": table})
     return 0
 
 

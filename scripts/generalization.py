@@ -6,7 +6,10 @@ held-out split (seeds disjoint from the tuner's training ones), with the world's
 
 Writes results.csv (one row per run; a run started again into the same folder resumes),
 summary.json, table.md, heldout_pairs.png (each controller against --reference, one dot per condition)
-and heldout_box.png; prints the table.
+and heldout_box.png; prints the table. ``--results PATH`` also writes the results file the
+manual's held-out tables are generated from (``docs/results/verdict-<world>.json``: the command,
+date, machine and commit, the spec, the summary and where each MPC's weights came from;
+``python scripts/gen_tables.py`` then rewrites the tables).
 """
 
 from __future__ import annotations
@@ -15,6 +18,17 @@ import argparse
 from pathlib import Path
 
 from ssmm_pin.experiments.generalization import HeldOut, evaluate, table_markdown
+from ssmm_pin.files import write_results
+
+
+def weights_sources(spec: HeldOut) -> dict[str, str]:
+    """Where each MPC of ``spec`` took its NMPC weights from (a gains file's, or Table 2's), as
+    its runs' metadata says it."""
+    from ssmm_pin.control import MPCS
+    from ssmm_pin.experiments.scenario import load_scenario
+
+    scen = load_scenario(spec.scenarios[0], list(spec.overrides), gains=list(spec.gains))
+    return {c: scen.weights_source(c) for c in spec.controllers if c in MPCS}
 
 
 def main() -> None:
@@ -29,6 +43,8 @@ def main() -> None:
     ap.add_argument("--reference", default="pid", help="the controller the win rates and dots are against")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default=None)
+    ap.add_argument("--results", metavar="PATH", help="also write the results file (docs/results/verdict-*.json)")
+    ap.add_argument("--note", default="", help="a line the results file keeps (what differs about this run)")
     args = ap.parse_args()
     spec = HeldOut(
         n=args.n,
@@ -41,6 +57,10 @@ def main() -> None:
     out = Path(args.out or f"runs/heldout-{args.engine}")
     summary = evaluate(spec, out, workers=args.workers, reference=args.reference)
     print(table_markdown(summary))
+    if args.results:
+        data = {"spec": {**spec.__dict__}, "summary": summary, "weights": weights_sources(spec)}
+        write_results(args.results, {**({"note": args.note} if args.note else {}), **data})
+        print(f"results: {args.results}")
     print(f"folder: {out} (results.csv, summary.json, heldout_pairs.png, heldout_box.png)")
 
 

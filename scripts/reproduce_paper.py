@@ -21,11 +21,17 @@ and R-NMPC with the OCP solved to convergence (``control.solver=sqp``, folders `
 ``rnmpc-sqp``) and REPORT.md checks the default real-time iteration against it: C_zeta_b within
 10 %, the mean |du| per step of every input at most 1.5x the converged one's + 0.05 (N m or N),
 no failed solve.
+
+``--results PATH`` also writes the results file the manual's tables of these tests are generated
+from (``docs/results/paper-*.json``: the command, date, machine and commit, the world and its
+overrides, per test every controller's metrics and, unless ``--no-converged``, the check against
+the converged OCP; ``python scripts/gen_tables.py`` then rewrites the tables).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -36,18 +42,18 @@ from tqdm import tqdm
 from ssmm_pin import load_robot
 from ssmm_pin.experiments import available_scenarios, load_scenario
 from ssmm_pin.experiments.compare import compare, run_one
-from ssmm_pin.experiments.metrics import input_variation
+from ssmm_pin.experiments.metrics import REPORTED, input_variation
 from ssmm_pin.experiments.scenario import ENGINES
-from ssmm_pin.files import write_text_atomic
+from ssmm_pin.files import write_results, write_text_atomic
 
 #: Acceptance of the default NMPC against the converged OCP: C_zeta_b within this
 #: fraction, input variation at most ``DU_FACTOR`` x the converged one's + ``DU_SLACK`` [N m or N].
 CZB_TOLERANCE, DU_FACTOR, DU_SLACK = 0.10, 1.5, 0.05
 
 
-def converged_check(results: dict, converged: dict) -> tuple[list[str], bool]:
+def converged_check(results: dict, converged: dict, data: dict | None = None) -> tuple[list[str], bool]:
     """Markdown rows comparing each default controller with its converged-OCP run, and whether
-    every row passes."""
+    every row passes; each row's figures also go into ``data`` (by controller), when given."""
     rows, ok_all = [], True
     for name, conv in converged.items():
         res = results[name]
@@ -61,6 +67,19 @@ def converged_check(results: dict, converged: dict) -> tuple[list[str], bool]:
         )
         ok_all &= ok
         worst = int(np.argmax(du / limit))
+        if data is not None:
+            data[name] = {
+                "C_zeta_b": czb,
+                "C_zeta_b_converged": czb_c,
+                "du": du.tolist(),
+                "du_converged": du_c.tolist(),
+                "worst_du_over_limit": float(du[worst] / limit[worst]),
+                "solver_failures": res.metrics["solver_failures"],
+                "solver_failures_converged": conv.metrics["solver_failures"],
+                "solve_time_ms_median": res.metrics["solve_time_ms_median"],
+                "solve_time_ms_p95": res.metrics["solve_time_ms_p95"],
+                "passes": bool(ok),
+            }
         rows.append(
             f"| {name} | {czb:.4g} | {czb_c:.4g} | {100 * (czb - czb_c) / czb_c:+.1f} % | "
             f"{du[0]:.3f} / {du_c[0]:.3f} | {du[1]:.3f} / {du_c[1]:.3f} | {np.max(du[2:]):.4f} / {np.max(du_c[2:]):.4f} | "
@@ -86,9 +105,9 @@ def _one_test(
     gains: tuple[str, ...] = (),
     engine: str = "pinocchio",
     sets: tuple[str, ...] = (),
-) -> tuple[str, str, float]:
+) -> tuple[str, str, float, dict]:
     """Run the four controllers on one test (and NMPC, R-NMPC with the converged OCP) in the
-    world ``engine``; returns (name, report section, wall time [s])."""
+    world ``engine``; returns (name, report section, wall time [s], the test's results data)."""
     robot = load_robot()
     world = [f"plant.engine={engine}", *sets]
     scen = load_scenario(name, world, gains=gains)
@@ -98,12 +117,17 @@ def _one_test(
     folder = Path(out) / name
     results = compare(scen, robot, folder, progress=progress)
     section = (folder / "report.md").read_text()
+    data: dict = {
+        "duration": scen.duration,
+        "metrics": {n: {k: r.metrics[k] for k in REPORTED} for n, r in results.items()},
+        "holding": json.loads((folder / "summary.json").read_text()).get("holding_effort"),
+    }
     if converged:
         conv_scen = load_scenario(name, [*world, "control.solver=sqp"], gains=gains)
         if duration:
             conv_scen = conv_scen.with_duration(duration)
         conv = {n: run_one(conv_scen, n, robot, folder / f"{n}-sqp", progress=progress) for n in ("nmpc", "rnmpc")}
-        rows, ok = converged_check(results, conv)
+        rows, ok = converged_check(results, conv, data.setdefault("converged", {}))
         section += (
             "\nDefault (RTI) against the OCP solved to convergence (`control.solver=sqp`): "
             + ("every criterion holds." if ok else "**a criterion fails.**")
@@ -112,7 +136,13 @@ def _one_test(
             + "\n\n"
         )
     wall = time.perf_counter() - t0
-    return name, section + f"wall time: {wall:.1f} s; figures: `{name}/tracking.png`, `{name}/indices.png`\n", wall
+    data["wall_s"] = wall
+    return (
+        name,
+        section + f"wall time: {wall:.1f} s; figures: `{name}/tracking.png`, `{name}/indices.png`\n",
+        wall,
+        data,
+    )
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -147,24 +177,27 @@ def _parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="scenario override of every test, e.g. control.passivity=error",
     )
+    ap.add_argument("--results", metavar="PATH", help="also write the results file (docs/results/paper-*.json)")
     return ap
 
 
-def _run_tests(args, names: list[str], out: Path) -> dict[str, str]:
-    """Each test's report section: in this process (``--workers 1``) or on a process pool."""
+def _run_tests(args, names: list[str], out: Path) -> tuple[dict[str, str], dict[str, dict]]:
+    """Each test's report section and results data: in this process (``--workers 1``) or on a
+    process pool."""
     sections: dict[str, str] = {}
+    data: dict[str, dict] = {}
     common = (args.converged, tuple(args.gains), args.engine, tuple(args.set))
     if args.workers == 1:
         for name in names:
-            _, sections[name], wall = _one_test(name, str(out), args.duration, True, *common)
+            _, sections[name], wall, data[name] = _one_test(name, str(out), args.duration, True, *common)
             print(f"{name}: done in {wall:.1f} s", flush=True)
-        return sections
+        return sections, data
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         jobs = [pool.submit(_one_test, n, str(out), args.duration, False, *common) for n in names]
         for job in tqdm(as_completed(jobs), total=len(jobs), desc="tests", unit="test"):
-            name, sections[name], wall = job.result()
+            name, sections[name], wall, data[name] = job.result()
             tqdm.write(f"{name}: done in {wall:.1f} s")
-    return sections
+    return sections, data
 
 
 def main(argv=None) -> int:
@@ -180,13 +213,21 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    sections = _run_tests(args, names, out)
+    sections, data = _run_tests(args, names, out)
     world = "our plant (Pinocchio)" if args.engine == "pinocchio" else "MuJoCo (real wheels, free-floating base)"
     sets = f" Overrides: `{' '.join(args.set)}`." if args.set else ""
     text = ["# Reproduction of the paper's tests", "", f"World: {world}.{sets}", ""] + [sections[n] for n in names]
     text.append(f"Total wall time: {time.perf_counter() - start:.1f} s ({args.workers} worker(s))")
     write_text_atomic(out / "REPORT.md", "\n".join(text))
     print((out / "REPORT.md").read_text())
+    if args.results:
+        world = {"engine": args.engine, "overrides": list(args.set), "gains": list(args.gains)}
+        write_results(
+            args.results,
+            {"world": world, "tests": {n: data[n] for n in names}},
+            None if argv is None else [__file__, *argv],
+        )
+        print(f"results: {args.results}")
     return 0
 
 

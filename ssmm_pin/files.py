@@ -269,3 +269,72 @@ def atomic_folder(folder: str | Path, *, cache: bool = False) -> Iterator[Path]:
         for leftover in (tmp, trash):
             if leftover.exists():
                 shutil.rmtree(leftover, ignore_errors=True)
+
+
+def provenance(argv: list[str] | None = None) -> dict:
+    """What a results file says about how it was made: ``command`` (the script and its arguments,
+    as run), ``date`` (UTC, ISO 8601), ``machine`` (host, CPU model and count, load average when
+    it ended) and ``commit`` (the checkout's short hash, ``+dirty`` when tracked files differ)."""
+    import datetime
+    import platform
+    import shlex
+    import subprocess
+
+    args = sys.argv if argv is None else argv
+    script = Path(args[0])
+    try:
+        script = script.resolve().relative_to(Path.cwd())
+    except ValueError:
+        pass
+    root = Path(__file__).resolve().parents[1]
+
+    def git(*cmd: str) -> str:
+        try:
+            done = subprocess.run(["git", "-C", str(root), *cmd], capture_output=True, text=True, timeout=10)
+        except (OSError, subprocess.TimeoutExpired):
+            return ""
+        return done.stdout.strip() if done.returncode == 0 else ""
+
+    commit = git("rev-parse", "--short", "HEAD") or "unknown"
+    if git("status", "--porcelain", "--untracked-files=no"):
+        commit += "+dirty"
+    cpu = platform.processor() or platform.machine()
+    try:
+        cpu = next(
+            line.split(":", 1)[1].strip()
+            for line in Path("/proc/cpuinfo").read_text().splitlines()
+            if line.startswith("model name")
+        )
+    except (OSError, StopIteration):
+        pass
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    return {
+        "command": shlex.join(["python", str(script), *args[1:]]),
+        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "machine": {
+            "host": platform.node(),
+            "cpu": cpu,
+            "cpus": os.cpu_count(),
+            "load": [round(x, 2) for x in load],
+            "python": platform.python_version(),
+        },
+        "commit": commit,
+    }
+
+
+def write_results(path: str | Path, data: dict, argv: list[str] | None = None) -> Path:
+    """Write a results file: ``data`` after :func:`provenance`'s keys, as JSON, atomically (the
+    tables of the README and the manual are generated from these, ``scripts/gen_tables.py``)."""
+    import json
+
+    record = {**provenance(argv), **data}
+    return write_text_atomic(path, json.dumps(record, indent=2, default=_jsonable) + "\n")
+
+
+def _jsonable(value):
+    """numpy scalars and arrays, tuples of dataclasses' fields, paths: as JSON values."""
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
