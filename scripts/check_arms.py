@@ -27,7 +27,7 @@ from ssmm_pin import load_robot
 from ssmm_pin.control import make_controller
 from ssmm_pin.errors import RunFailedWarning, SsmmError, UnreachableTargetError
 from ssmm_pin.experiments import load_scenario, run
-from ssmm_pin.files import write_text_atomic
+from ssmm_pin.files import write_results, write_text_atomic
 from ssmm_pin.model.arms import registry_arms
 
 COLUMNS = (
@@ -88,6 +88,14 @@ def check(arm: str, controller: str, duration: float, sets: tuple[str, ...] = ()
     }
 
 
+def _value(cell):
+    """A table cell as data: a number where it is one."""
+    try:
+        return float(cell)
+    except (TypeError, ValueError):
+        return cell
+
+
 def markdown(rows: list[dict]) -> str:
     lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
     lines += ["| " + " | ".join(str(r[c]) for c in COLUMNS) + " |" for r in rows]
@@ -104,6 +112,7 @@ def main(argv=None) -> int:
         "--set", action="append", default=[], metavar="KEY=VALUE", help="scenario override (as ssmm-pin run --set)"
     )
     ap.add_argument("--interpreted", action="store_true", help="CasADi's VM instead of compiled code (no compile)")
+    ap.add_argument("--results", metavar="PATH", help="also write the results file (docs/results/check-arms.json)")
     args = ap.parse_args(argv)
     mountable = [n for n, i in registry_arms().items() if i.mountable]
     arms = args.arms.split(",") if args.arms else mountable
@@ -125,6 +134,9 @@ def main(argv=None) -> int:
                 w.writeheader()
                 w.writerows(rows)
             tmp.replace(out / "check_arms.csv")
+    if args.results:
+        data = {"duration": args.duration, "overrides": args.set, "codegen": not args.interpreted}
+        write_results(args.results, {**data, "rows": [{c: _value(r[c]) for c in COLUMNS} for r in rows]})
     bad = [r for r in rows if r["status"] != "ok" or r["failures"] not in (0, "0")]
     print(f"{len(rows)} runs, {len(bad)} with failed solves or a failed status; table: {out / 'check_arms.md'}")
     return 1 if bad else 0
