@@ -1,0 +1,716 @@
+"""Write every results table of the README and the manual from the results files.
+
+A table lives between ``<!-- table:NAME -->`` and ``<!-- /table -->`` in any page (README.md,
+docs/**/*.md); the same NAME may stand in several pages and is written alike in each. The tables
+(:data:`TABLES`) read:
+
+- ``docs/results/verdict-*.json``: the held-out verdict of each world
+  (``scripts/generalization.py --results``), every controller row a file has;
+- ``docs/results/paper-*.json``: the paper's five tests (``scripts/reproduce_paper.py
+  --results``), beside the paper's own percentages
+  (:data:`~ssmm_pin.experiments.compare.PAPER_CLAIMS`);
+- the ``[tune_*]`` records of the shipped gains files (``ssmm_pin/scenarios/gains/tuned-*.toml``,
+  written by ``scripts/ship_gains.py``);
+- ``docs/results/bench-*.json``: the benchmarks (``scripts/bench_*.py --results``).
+
+No controller list is fixed here beyond the order and the names of :data:`LABELS`: a results file
+with more rows gives a table with more rows, and the verdict's sentences (which controller tracks
+best, on how many conditions) are computed from the rows.
+
+    python scripts/gen_tables.py          # rewrite the pages
+    python scripts/gen_tables.py --check  # exit 1 if a page is out of date or a figure has no source
+
+``--check`` also applies the figure rule of :func:`unsourced_figures` to the user pages
+(:data:`USER_PAGES`); ``tests/test_tables.py`` runs both checks.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+import subprocess
+import sys
+import tomllib
+from collections.abc import Callable
+from functools import cache
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "docs" / "results"
+GAINS = ROOT / "ssmm_pin" / "scenarios" / "gains"
+REGION = re.compile(r"(<!-- table:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- /table -->)", re.DOTALL)
+
+#: Controllers' names in the tables, in this order; a controller not listed keeps its own name, after them.
+LABELS = {
+    "pid": "PID",
+    "nmpc": "NMPC",
+    "rnmpc": "R-NMPC",
+    "ofnmpc": "offset-free NMPC",
+    "adrc": "ADRC (in R-NMPC)",
+    "offset_free": "offset-free observer (in the offset-free NMPC)",
+}
+WORLDS = {"pinocchio": "our plant", "mujoco": "MuJoCo"}
+MPCS = ("nmpc", "rnmpc", "ofnmpc")
+#: The results files of the paper's tests that the verdict's percentages come from, per world.
+CLAIMS_FROM = "paper-tuned-{world}.json"
+
+
+def label(name: str) -> str:
+    return LABELS.get(name, name)
+
+
+def order(names) -> list[str]:
+    """``names`` in :data:`LABELS`' order, the others after them by name."""
+    rank = {n: i for i, n in enumerate(LABELS)}
+    return sorted(names, key=lambda n: (rank.get(n, len(rank)), n))
+
+
+def fmt(x, digits: int = 3) -> str:
+    """A figure to ``digits`` significant digits, without an exponent; "-" for none."""
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    x = float(x)
+    if x == 0:
+        return "0"
+    if abs(x) >= 10 ** (digits - 1):
+        return f"{x:.0f}"
+    return f"{x:#.{digits}g}".rstrip(".")
+
+
+def load(name: str) -> dict:
+    """The results file ``docs/results/<name>``.
+
+    Raises:
+        SystemExit: there is no such file (a page holds a table of it).
+    """
+    path = RESULTS / name
+    if not path.is_file():
+        raise SystemExit(
+            f"docs/results/{name}: no such results file; the script that measures it writes it with --results"
+        )
+    return json.loads(path.read_text())
+
+
+def source_line(files: list[str]) -> str:
+    """Where a table's figures come from: each file with its command, commit and date."""
+    parts = []
+    for name in files:
+        d = load(name)
+        date = str(d.get("date", "?"))[:10]
+        machine = d.get("machine")
+        where = f"{machine['cpus']} × {machine['cpu']}" if isinstance(machine, dict) else "machine not recorded"
+        parts.append(
+            f"`docs/results/{name}` (`{d.get('command', '?')}`; commit {d.get('commit', '?')}, {date}, {where})"
+        )
+    return "Data: " + "; ".join(parts) + "."
+
+
+# ----------------------------------------------------------------------------------------------
+# the held-out verdict
+
+
+def _world_of(overrides) -> str:
+    return next((o.split("=", 1)[1] for o in overrides if o.startswith("plant.engine=")), "pinocchio")
+
+
+def _model_of(overrides) -> str:
+    return "identified" if any(o.startswith("model.file=") for o in overrides) else "nominal"
+
+
+@cache
+def _shipped_at(commit: str, world: str) -> dict:
+    """The world's shipped gains file at ``commit`` (empty when git has no such commit)."""
+    path = f"ssmm_pin/scenarios/gains/tuned-{world}.toml"
+    done = subprocess.run(["git", "-C", str(ROOT), "show", f"{commit}:{path}"], capture_output=True, text=True)
+    return tomllib.loads(done.stdout) if done.returncode == 0 else {}
+
+
+def weights_of(data: dict, controller: str) -> str:
+    """Whose weights an MPC of a verdict file ran on: "tuned" (a gains file's) or "Table 2"; the
+    file's own ``weights`` record, else the gains the spec names as shipped at the file's commit."""
+    if controller not in MPCS:
+        return "tuned"
+    recorded = data.get("weights", {}).get(controller)
+    if recorded is not None:
+        return "tuned" if recorded.startswith("gains file") and "paper" not in recorded else "Table 2"
+    if "paper" in data["spec"].get("gains", []):
+        return "Table 2"
+    shipped = _shipped_at(str(data.get("commit", "")).split("+")[0], _world_of(data["spec"]["overrides"]))
+    if not shipped:
+        return "not recorded"
+    return "tuned" if controller in shipped.get("weights", {}) else "Table 2"
+
+
+def verdict_rows() -> list[dict]:
+    """Every controller row of every verdict file, by world: its label, the file, its summary
+    and its wins against the file's reference. A reference row that another file of the same
+    world already has (the same runs, copied) is given once."""
+    rows: list[dict] = []
+    seen: list[tuple[str, str, dict]] = []
+    for path in sorted(RESULTS.glob("verdict-*.json")):
+        data = json.loads(path.read_text())
+        spec, summary = data["spec"], data["summary"]
+        world, model = _world_of(spec["overrides"]), _model_of(spec["overrides"])
+        ref = summary.get("reference", "pid")
+        for c in order(summary["controllers"]):
+            s = summary["controllers"][c]
+            if (world, c, s) in seen:
+                continue
+            seen.append((world, c, s))
+            weights = weights_of(data, c)
+            what = (
+                "tuned gains"
+                if c not in MPCS
+                else f"{weights} weights"
+                if weights != "Table 2"
+                else "Table 2's weights"
+            )
+            rows.append(
+                {
+                    "world": world,
+                    "controller": c,
+                    "label": f"{label(c)} ({what}, {model} model)" if c in MPCS else f"{label(c)} ({what})",
+                    "file": path.name,
+                    "summary": s,
+                    "reference": ref,
+                    "wins": summary.get(f"{c}_beats_{ref}"),
+                    "conditions": summary["conditions"],
+                }
+            )
+    world_rank, rank = (
+        {w: i for i, w in enumerate(WORLDS)},
+        {c: i for i, c in enumerate(order({r["controller"] for r in rows}))},
+    )
+    return sorted(rows, key=lambda r: (world_rank.get(r["world"], len(world_rank)), rank[r["controller"]], r["label"]))
+
+
+def _best(rows: list[dict], key: str) -> dict:
+    ok = [r for r in rows if math.isfinite(r["summary"][key])]
+    return min(ok, key=lambda r: r["summary"][key])
+
+
+def verdict_table() -> str:
+    rows = verdict_rows()
+    head = (
+        "| world | controller | C_zeta_b median / worst | C_zeta_a median / worst | mean abs input change per step, "
+        "tau_b [N m] / F_b [N] (median) | failed solves (runs) | runs not finished | step median [ms] | "
+        "C_zeta_b below the reference's |"
+    )
+    lines = [head, "|---|---|---|---|---|---|---|---|---|"]
+    for world in dict.fromkeys(r["world"] for r in rows):
+        mine = [r for r in rows if r["world"] == world]
+        best, safest = _best(mine, "median_C_zeta_b"), _best(mine, "worst_C_zeta_b")
+        for r in mine:
+            s, w = r["summary"], r["wins"]
+            med, worst = fmt(s["median_C_zeta_b"]), fmt(s["worst_C_zeta_b"])
+            med = f"**{med}**" if r is best else med
+            worst = f"**{worst}**" if r is safest else worst
+            name = f"**{r['label']}**" if r is best else r["label"]
+            step = fmt(s["median_step_ms"]) if s["median_step_ms"] else "-"
+            wins = f"{w['wins']} of {w['of']} ({label(r['reference'])})" if w else "-"
+            lines.append(
+                f"| {WORLDS.get(world, world)} | {name} | {med} / {worst} | {fmt(s['median_C_zeta_a'])} / "
+                f"{fmt(s['worst_C_zeta_a'])} | {fmt(s['median_du_tau_b'])} / {fmt(s['median_du_F_b'])} | "
+                f"{s['solver_failures']:g} ({s['runs_with_failed_solves']}) | {s['not_finished']} | {step} | {wins} |"
+            )
+    files = sorted(dict.fromkeys(r["file"] for r in rows))
+    return "\n".join([*lines, "", source_line(files)])
+
+
+def verdict_lines() -> str:
+    """Per world, the controller with the lowest median C_zeta_b on the held-out conditions, and
+    the one with the lowest worst case when another."""
+    rows = verdict_rows()
+    out = []
+    for world in dict.fromkeys(r["world"] for r in rows):
+        mine = [r for r in rows if r["world"] == world]
+        best, safest = _best(mine, "median_C_zeta_b"), _best(mine, "worst_C_zeta_b")
+        s, w = best["summary"], best["wins"]
+        vs = f", below the {label(best['reference'])}'s on {w['wins']} of {w['of']} conditions" if w else ""
+        line = (
+            f"- **{WORLDS.get(world, world)}**: the {best['label']} tracks the base best on "
+            f"{best['conditions']} held-out conditions (median C_zeta_b {fmt(s['median_C_zeta_b'])}{vs}"
+        )
+        if safest is not best:
+            line += f"; the smallest worst case: {safest['label']}, {fmt(safest['summary']['worst_C_zeta_b'])}"
+        out.append(line + ").")
+    return "\n".join(out)
+
+
+# ----------------------------------------------------------------------------------------------
+# the paper's tests
+
+
+def paper_files() -> dict[str, dict]:
+    """The results files of the paper's tests by world, as :data:`CLAIMS_FROM` names them."""
+    out = {}
+    for world in WORLDS:
+        path = RESULTS / CLAIMS_FROM.format(world=world)
+        if path.is_file():
+            out[world] = json.loads(path.read_text())
+    return out
+
+
+def change(metrics: dict, metric: str, controller: str, baseline: str) -> float:
+    """``controller``'s change of ``metric`` against ``baseline`` [%]."""
+    a, b = metrics[controller][metric], metrics[baseline][metric]
+    return 100 * (a - b) / b
+
+
+def reproduced(paper: float, ours: float) -> str:
+    """ "yes": the same sign and at least half the paper's size; "in part": the same sign,
+    smaller; "no": the other sign."""
+    if paper * ours <= 0:
+        return "no"
+    return "yes" if abs(ours) >= abs(paper) / 2 else "in part"
+
+
+def claims_table() -> str:
+    from ssmm_pin.experiments.compare import PAPER_CLAIMS
+
+    files = paper_files()
+    worlds = list(files)
+    head = (
+        "| test | metric | R-NMPC against | the paper | " + " | ".join(WORLDS[w] for w in worlds) + " | reproduced? |"
+    )
+    lines = [head, "|---|---|---|---|" + "---|" * len(worlds) + "---|"]
+    for test, claims in PAPER_CLAIMS.items():
+        for metric, controller, baseline, paper in claims:
+            if controller != "rnmpc":
+                continue
+            ours = [change(files[w]["tests"][test]["metrics"], metric, controller, baseline) for w in worlds]
+            verdicts = " / ".join(reproduced(paper, o) for o in ours)
+            cells = " | ".join(f"{o:+.0f} %" for o in ours)
+            lines.append(f"| {test} | {metric} | {label(baseline)} | {paper:+.0f} % | {cells} | {verdicts} |")
+    names = [CLAIMS_FROM.format(world=w) for w in worlds]
+    what = "; ".join(f"{WORLDS[w]}: {_world_words(files[w])}" for w in worlds)
+    return "\n".join(
+        [
+            *lines,
+            "",
+            f'Ours: the paper\'s tests at full length ({what}). "reproduced?" per world: yes, the same '
+            "sign and at least half the paper's size; in part, the same sign, smaller; no, the other sign.",
+            "",
+            source_line(names),
+        ]
+    )
+
+
+def _world_words(data: dict) -> str:
+    world = data["world"]
+    gains = "Table 2's weights" if "paper" in world.get("gains", []) else "the shipped gains"
+    return f"{gains}, the {_model_of(world.get('overrides', []))} model"
+
+
+def paper_tests_table() -> str:
+    """C_zeta_b of every controller in each of the paper's tests, per world; the solver failures."""
+    files = paper_files()
+    lines = []
+    worlds = list(files)
+    names = {w: order(next(iter(files[w]["tests"].values()))["metrics"]) for w in worlds}
+    cols = [f"{WORLDS[w]}: {' / '.join(label(c) for c in names[w])}" for w in worlds]
+    lines += ["| test | " + " | ".join(cols) + " | failed solves |", "|---|" + "---|" * len(worlds) + "---|"]
+    for test in next(iter(files.values()))["tests"]:
+        cells, fails = [], []
+        for w in worlds:
+            m = files[w]["tests"][test]["metrics"]
+            cells.append(" / ".join(fmt(m[c]["C_zeta_b"]) for c in names[w]))
+            fails += [
+                f"{WORLDS[w]} {label(c)} {m[c]['solver_failures']:g}" for c in names[w] if m[c]["solver_failures"]
+            ]
+        lines.append(f"| {test} | " + " | ".join(cells) + f" | {', '.join(fails) or '0'} |")
+    what = "; ".join(f"{WORLDS[w]}: {_world_words(files[w])}" for w in worlds)
+    return "\n".join(
+        [
+            *lines,
+            "",
+            f"C_zeta_b, the base's tracking error ({what}).",
+            "",
+            source_line([CLAIMS_FROM.format(world=w) for w in worlds]),
+        ]
+    )
+
+
+def holding_table() -> str:
+    """Per test and world, the share of each controller's C_u_b and C_u_a that only holds the
+    reference (:func:`~ssmm_pin.experiments.effort.holding_effort`)."""
+    files = paper_files()
+    worlds = list(files)
+    names = {w: order(next(iter(files[w]["tests"].values()))["metrics"]) for w in worlds}
+    cols = [
+        f"{WORLDS[w]}, {key}: {' / '.join(label(c) for c in names[w])}" for w in worlds for key in ("C_u_b", "C_u_a")
+    ]
+    lines = ["| test | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
+    for test in next(iter(files.values()))["tests"]:
+        cells = []
+        for w in worlds:
+            t = files[w]["tests"][test]
+            for key in ("C_u_b", "C_u_a"):
+                cells.append(" / ".join(f"{100 * t['holding'][key] / t['metrics'][c][key]:.0f} %" for c in names[w]))
+        lines.append(f"| {test} | " + " | ".join(cells) + " |")
+    return "\n".join([*lines, "", source_line([CLAIMS_FROM.format(world=w) for w in worlds])])
+
+
+# ----------------------------------------------------------------------------------------------
+# the tunes
+
+
+def tune_records() -> list[tuple[str, str, dict]]:
+    """(world, gains file, record) of every ``[tune_*]`` table of the shipped gains files."""
+    out = []
+    for path in sorted(GAINS.glob("tuned-*.toml")):
+        data = tomllib.loads(path.read_text())
+        for key, record in data.items():
+            if key.startswith("tune_"):
+                out.append((record["world"], path.name, record))
+    rank = {w: i for i, w in enumerate(WORLDS)}
+    by = {c: i for i, c in enumerate(order({r["controller"] for _, _, r in out}))}
+    return sorted(out, key=lambda t: (rank.get(t[0], len(rank)), by[t[2]["controller"]]))
+
+
+def _flat(table: dict, prefix: str = "") -> dict[str, object]:
+    """A gains table's values by dotted key (``weights.ofnmpc.q_pos``), the records left out."""
+    out: dict[str, object] = {}
+    for key, value in table.items():
+        if key.startswith("tune_"):
+            continue
+        if isinstance(value, dict):
+            out |= _flat(value, f"{prefix}{key}.")
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def _values(value) -> str:
+    if isinstance(value, list):
+        return "[" + ", ".join(fmt(v) for v in value) + "]"
+    return fmt(value) if isinstance(value, (int, float)) else str(value)
+
+
+def shipped_gains_table() -> str:
+    """Every value of the shipped gains files, per world, beside the hand-placed ones."""
+    files = {w: GAINS / f"tuned-{w}.toml" for w in WORLDS if (GAINS / f"tuned-{w}.toml").is_file()}
+    values = {w: _flat(tomllib.loads(p.read_text())) for w, p in files.items()}
+    hand = _flat(tomllib.loads((GAINS / "hand-tuned.toml").read_text()))
+    keys = list(dict.fromkeys(k for v in values.values() for k in v))
+    lines = [
+        "| key | " + " | ".join(WORLDS[w] for w in files) + " | hand-placed (`hand-tuned`) |",
+        "|---|" + "---|" * (len(files) + 1),
+    ]
+    for key in keys:
+        cells = [
+            _values(values[w][key]) if key in values[w] else "Table 2's" if key.startswith("weights.") else "-"
+            for w in files
+        ]
+        default = _values(hand[key]) if key in hand else "Table 2's" if key.startswith("weights.") else "-"
+        lines.append(f"| `{key}` | " + " | ".join(cells) + f" | {default} |")
+    names = ", ".join(f"`ssmm_pin/scenarios/gains/{p.name}`" for p in files.values())
+    return "\n".join([*lines, "", f"Data: {names} (units: {{doc}}`/reference/scenario-keys`)."])
+
+
+def tuning_table() -> str:
+    lines = [
+        "| world | controller | training set | evaluations (budget) | objective, base (start → tuned) | arm | "
+        "worst ±20 % neighbour | date |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for world, _, r in tune_records():
+        t = r["training"]
+        model = next((o.split("=", 1)[1] for o in t["overrides"] if o.startswith("model.file=")), None)
+        name = label(r["controller"]) + (f", with `{Path(model).stem}` identified model" if model else "")
+        s, e = r["objective_start"], r["objective_tuned"]
+        lines.append(
+            f"| {WORLDS.get(world, world)} | {name} | {t['n']} × {t['duration']:g} s | {r['evaluations']} ({r['budget']}) "
+            f"| {fmt(s['base'])} → {fmt(e['base'])} | {fmt(s['arm'], 4)} → {fmt(e['arm'], 4)} "
+            f"| {100 * r['worst_neighbour_change']:+.1f} % | {r['date']} |"
+        )
+    files = sorted({f for _, f, _ in tune_records()})
+    return "\n".join(
+        [
+            *lines,
+            "",
+            "Data: the `[tune_*]` records of " + ", ".join(f"`ssmm_pin/scenarios/gains/{f}`" for f in files) + ".",
+        ]
+    )
+
+
+def tuning_commands() -> str:
+    """The ``ssmm-pin tune`` command of each shipped record: its training set, search settings and
+    start gains (the record's overrides, as ``--set``)."""
+    import shlex
+
+    lines = ["```bash"]
+    for world, _, r in tune_records():
+        t = r["training"]
+        sets = [o for o in t["overrides"] if not o.startswith("plant.engine=")]
+        starts = [s for s in r.get("start", []) if s.split("=", 1)[0] not in {o.split("=", 1)[0] for o in sets}]
+        parts = ["ssmm-pin", "tune", "--controller", r["controller"]]
+        if world != "pinocchio":
+            parts += ["--set", f"plant.engine={world}"]
+        for o in [*sets, *starts]:
+            parts += ["--set", o]
+        parts += ["--conditions", str(t["n"]), "--duration", f"{t['duration']:g}", "--budget", str(r["budget"])]
+        parts += ["--n-init", str(r["n_init"]), "--seed", str(r["seed"]), "--workers", "2"]
+        parts += ["--out", f"runs/tune-{r['controller']}-{world}"]
+        lines.append(shlex.join(parts))
+    lines.append("```")
+    return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------------------------
+# the benchmarks
+
+
+def bench_dynamics_table() -> str:
+    d = load("bench-dynamics.json")
+    lines = [
+        "| algorithm | Pinocchio | CasADi VM | generated C | VM batched | C batched | C batched / Pinocchio |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in d["rows"]:
+        cells = [r["pinocchio"], r["casadi_vm"], r["casadi_c"], r["vm_batched"], r["c_batched"]]
+        lines.append(
+            f"| {r['algorithm']} | "
+            + " | ".join(fmt(c) for c in cells)
+            + f" | {fmt(r['c_batched'] / r['pinocchio'])} |"
+        )
+    return "\n".join(
+        [
+            *lines,
+            "",
+            f"µs per evaluation; batched: {d['batch']} evaluations in one call.",
+            "",
+            source_line(["bench-dynamics.json"]),
+        ]
+    )
+
+
+def bench_plant_table() -> str:
+    d = load("bench-plant.json")
+    lines = ["| world | × real time | ms per simulated s | against ours (compiled) |", "|---|---|---|---|"]
+    for r in d["rows"]:
+        lines.append(
+            f"| {r['world']} | {fmt(r['realtime_factor'])} | {fmt(r['ms_per_simulated_s'])} | {fmt(r['vs_ours_compiled'])} |"
+        )
+    return "\n".join(
+        [
+            *lines,
+            "",
+            f"Best of {d['repeats']} runs of {d['seconds']:g} simulated s each.",
+            "",
+            source_line(["bench-plant.json"]),
+        ]
+    )
+
+
+def check_arms_table() -> str:
+    """Every mountable arm with each controller: step median / p95, failed solves of the steps,
+    the base's and the arm's RMS errors, and the run's status when it failed."""
+    d = load("check-arms.json")
+    rows = d["rows"]
+    controllers = order(dict.fromkeys(r["controller"] for r in rows))
+    names = " / ".join(label(c) for c in controllers)
+    lines = [
+        f"| arm | DoF | step median / p95 [ms], {names} | failed solves (of the steps) | RMS base [m] | RMS arm [rad] | status |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for arm in dict.fromkeys(r["arm"] for r in rows):
+        mine = {r["controller"]: r for r in rows if r["arm"] == arm}
+        got = [mine[c] for c in controllers if c in mine]
+        centre = next(
+            (r["arm square centre [m]"] for r in got if r["arm square centre [m]"] not in ("shipped", "-")), None
+        )
+        name = f"{arm} (square at {centre})" if centre else arm
+
+        def cells(key: str, digits: int = 3, rs=got) -> str:
+            return " / ".join(fmt(r[key], digits) if isinstance(r[key], float) else str(r[key]) for r in rs)
+
+        steps = " / ".join(
+            f"{fmt(r['median [ms]'])} / {fmt(r['p95 [ms]'])}" if isinstance(r["median [ms]"], float) else "-"
+            for r in got
+        )
+        fails = " / ".join(
+            f"{r['failures']:g} of {r['steps']:g}" if isinstance(r["failures"], float) else "-" for r in got
+        )
+        status = " / ".join("ok" if r["status"] == "ok" else str(r["status"]).split(":")[0] for r in got)
+        lines.append(
+            f"| {name} | {cells('DoF').split(' / ')[0]} | {steps} | {fails} | {cells('RMS base [m]')} | {cells('RMS arm [rad]')} | {status} |"
+        )
+    return "\n".join(
+        [*lines, "", f"{d['duration']:g} s of circle-disturbance per run.", "", source_line(["check-arms.json"])]
+    )
+
+
+#: Every table a page can hold: its name in the markers -> the function that writes it.
+TABLES: dict[str, Callable[[], str]] = {
+    "verdict": verdict_lines,
+    "verdict-table": verdict_table,
+    "paper-claims": claims_table,
+    "paper-tests": paper_tests_table,
+    "holding": holding_table,
+    "tuning": tuning_table,
+    "shipped-gains": shipped_gains_table,
+    "tuning-commands": tuning_commands,
+    "check-arms": check_arms_table,
+    "bench-dynamics": bench_dynamics_table,
+    "bench-plant": bench_plant_table,
+}
+
+
+# ----------------------------------------------------------------------------------------------
+# the pages
+
+
+def pages() -> list[Path]:
+    """README.md and every page of the manual (not its build, not the results folder)."""
+    docs = [p for p in sorted((ROOT / "docs").rglob("*.md")) if "_build" not in p.parts and RESULTS not in p.parents]
+    return [ROOT / "README.md", *docs]
+
+
+def render(text: str, where: str = "") -> str:
+    """``text`` with every table region written anew.
+
+    Raises:
+        SystemExit: a region names no table of :data:`TABLES`.
+    """
+    bodies: dict[str, str] = {}
+
+    def one(m: re.Match) -> str:
+        name = m["name"]
+        if name not in TABLES:
+            raise SystemExit(f"{where}: <!-- table:{name} --> names no table (known: {', '.join(TABLES)})")
+        if name not in bodies:
+            bodies[name] = TABLES[name]()
+        return f"{m.group(1)}{bodies[name]}\n{m.group(4)}"
+
+    return REGION.sub(one, text)
+
+
+def generated() -> dict[Path, str]:
+    """Each page that has a table region, as this script writes it."""
+    out = {}
+    for page in pages():
+        text = page.read_text()
+        if "<!-- table:" in text:
+            out[page] = render(text, str(page.relative_to(ROOT)))
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# the figure rule
+
+#: The user pages: what the software does and measures. The studies (identification, passivity,
+#: peers, robustness), the design notes, the deviations and the changelog are outside the rule.
+USER_PAGES = (
+    "README.md",
+    "docs/index.md",
+    "docs/getting-started.md",
+    "docs/results.md",
+    "docs/concepts/*.md",
+    "docs/howto/*.md",
+    "docs/reference/*.md",
+)
+#: The files whose number literals are constants a page may state: the paper's values, the
+#: scenarios, the parameter dataclasses, the search boxes (not the tuned or identified gains).
+CONSTANT_SOURCES = ("ssmm_pin/**/*.py", "ssmm_pin/scenarios/*.toml", "urdf/*.urdf")
+#: Numbers the pages may state that no source file spells, each with its reason.
+ALLOWED = {
+    "±20 %": "the neighbour check's step (tuning.NEIGHBOUR_STEP = 0.2)",
+    "5 %": "the failed-run share robustness.md guarantees",
+    "3.11": "the Python version the package needs",
+    "1200×": "the browser tests' frame, 1200 × 800 pixels (tests/test_viewer.py)",
+}
+NUMBER = r"[−-]?\d+(?:\.\d+)*"
+UNITS = r"%|×|x\b|ms\b|µs\b|s\b|min\b|minutes?\b|hours?\b|MB\b|kB\b|m/s\b|rad/s\b|rad/m\b|rad\b|m\b|mm\b|N m\b|N\b|kg\b"
+FIGURE = re.compile(rf"(?<![\w.±/])(?P<num>{NUMBER})(?:\s*[–-]\s*(?P<num2>{NUMBER}))?(?:\s*(?P<unit>{UNITS}))?")
+
+
+@cache
+def constants() -> frozenset[float]:
+    """Every number literal of :data:`CONSTANT_SOURCES`, as a value."""
+    values: set[float] = set()
+    for pattern in CONSTANT_SOURCES:
+        for path in ROOT.glob(pattern):
+            for m in re.finditer(r"(?<![\w.])\d+(?:\.\d+)?(?:[eE][-+]?\d+)?", path.read_text()):
+                values.add(float(m.group()))
+    return frozenset(values)
+
+
+def prose(text: str) -> list[tuple[int, str]]:
+    """The lines of a page that the rule reads, with their numbers: not in a code block, a table
+    region or a generated key reference, without inline code, link targets and HTML comments."""
+    out, fence, region = [], False, False
+    for i, line in enumerate(text.splitlines(), 1):
+        if line.startswith("```"):
+            fence = not fence
+            continue
+        if re.match(r"<!-- (table:[\w-]+|keys:\w+ begin)", line):
+            region = True
+        if re.match(r"<!-- (/table|keys:\w+ end) -->", line):
+            region = False
+            continue
+        if fence or region:
+            continue
+        line = re.sub(r"`[^`]*`", "", line)
+        line = re.sub(r"\]\([^)]*\)|<!--.*?-->|\{\w+\}|<[^>]+>", "", line)
+        out.append((i, line))
+    return out
+
+
+def unsourced_figures(text: str) -> list[tuple[int, str]]:
+    """The figures of ``text`` (a page) that have no source: a figure is a number with a decimal
+    point, or a number with a unit (``60 s``, ``2–11×``, ``22 %``), outside code, links and the
+    generated regions; it has a source when every number of it is a constant (a literal of
+    :data:`CONSTANT_SOURCES`) or the figure is in :data:`ALLOWED`. A measured result (a time, a
+    percentage, a ratio, an index) belongs in a generated table, and the prose cites that table."""
+    bad = []
+    for i, line in prose(text):
+        for m in FIGURE.finditer(line):
+            nums = [n for n in (m["num"], m["num2"]) if n]
+            unit = m["unit"]
+            decimal = any("." in n for n in nums)
+            if not decimal and unit is None:
+                continue
+            if m.group().strip() in ALLOWED or any(n.count(".") > 1 for n in nums):  # a version: 4.1.0
+                continue
+            values = [abs(float(n.replace("−", "-"))) for n in nums]
+            if all(v in constants() for v in values):
+                continue
+            bad.append((i, m.group().strip()))
+    return bad
+
+
+def user_pages() -> list[Path]:
+    return sorted({p for pattern in USER_PAGES for p in ROOT.glob(pattern)})
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument(
+        "--check", action="store_true", help="exit 1 if a page is out of date or a figure has no source"
+    )
+    args = parser.parse_args(argv)
+    pages_now = generated()
+    stale = [page for page, text in pages_now.items() if page.read_text() != text]
+    if args.check:
+        for page in stale:
+            print(f"{page.relative_to(ROOT)} is out of date: run python scripts/gen_tables.py", file=sys.stderr)
+        figures = [(p, i, f) for p in user_pages() for i, f in unsourced_figures(p.read_text())]
+        for page, i, fig in figures:
+            print(
+                f"{page.relative_to(ROOT)}:{i}: {fig!r} has no source (a generated table, or a constant)",
+                file=sys.stderr,
+            )
+        return 1 if stale or figures else 0
+    for page in stale:
+        tmp = page.with_name(f".{page.name}.tmp")
+        tmp.write_text(pages_now[page])
+        tmp.replace(page)
+    print(f"wrote {', '.join(str(p.relative_to(ROOT)) for p in stale) or 'nothing (up to date)'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

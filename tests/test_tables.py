@@ -1,0 +1,102 @@
+"""Every results table of the README and the manual is generated from a results file, and no
+figure in a user page's prose is without a source.
+
+The rule (``scripts/gen_tables.py``, :func:`unsourced_figures`): in the user pages (README,
+index, getting-started, results, concepts, how-to, reference), outside code blocks, inline code,
+link targets and the generated regions (``<!-- table:NAME -->`` ... ``<!-- /table -->``, and the
+key reference's markers), a *figure* is a number with a decimal point (``0.048``) or a number
+with a unit (``60 s``, ``2–11×``, ``22 %``, ``1.2 rad/s``). A figure has a source when each of
+its numbers is a constant, a number literal of the package's code, its scenarios or the URDF
+(the paper's parameters and percentages, the defaults, the search boxes; not the tuned or
+identified gains files), or when it is in the short allow-list ``ALLOWED`` with its reason.
+Everything measured (a time, a share, a ratio, an index) goes in a generated table, and the
+prose cites that table instead of copying its numbers. A hand-typed results table in a user page
+is caught by the same rule, as its cells are figures.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def gen():
+    spec = importlib.util.spec_from_file_location("gen_tables", ROOT / "scripts" / "gen_tables.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["gen_tables"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_every_generated_table_is_current(gen):
+    """A page whose table differs from what ``python scripts/gen_tables.py`` writes fails here."""
+    pages = gen.generated()
+    assert pages, "no page holds a generated table"
+    stale = [str(p.relative_to(ROOT)) for p, text in pages.items() if p.read_text() != text]
+    assert not stale, f"out of date: {stale}; run python scripts/gen_tables.py"
+
+
+def test_no_figure_in_a_user_page_is_without_a_source(gen):
+    bad = [
+        f"{p.relative_to(ROOT)}:{i}: {fig}" for p in gen.user_pages() for i, fig in gen.unsourced_figures(p.read_text())
+    ]
+    assert not bad, "figures without a source (put them in a generated table and cite it):\n" + "\n".join(bad)
+
+
+def test_the_readme_and_the_index_open_with_the_generated_verdict(gen):
+    for page in ("README.md", "docs/index.md"):
+        text = (ROOT / page).read_text()
+        head = text[: text.index("<!-- /table -->", text.index("<!-- table:paper-claims -->"))]
+        assert "<!-- table:verdict -->" in head and "passivity row" in head, page
+        assert text.index("<!-- table:verdict -->") < text.index("## "), f"{page}: the verdict is not the opening"
+
+
+def test_a_hand_typed_figure_and_a_stale_table_are_caught(gen):
+    planted = "Intro.\n\n| test | C_zeta_b |\n|---|---|\n| circle | 0.0123 |\n\nIt took 17.25 ms.\n"
+    assert [f for _, f in gen.unsourced_figures(planted)] == ["0.0123", "17.25 ms"]
+    # inside a generated region, in code, or a constant of the code, a number is no finding
+    fine = (
+        "<!-- table:verdict -->\n| a | 0.0123 |\n<!-- /table -->\n`0.0123` and ```\n```\nTable 2's q_u 0.1, 9.8062 m.\n"
+    )
+    assert gen.unsourced_figures(fine) == []
+    page = (ROOT / "README.md").read_text()
+    start = page.index("<!-- table:verdict-table -->\n") + len("<!-- table:verdict-table -->\n")
+    edited = page[:start] + "| our plant | PID | 0.001 |\n" + page[start:]
+    assert gen.render(edited) == page  # the generator puts the data's table back
+    with pytest.raises(SystemExit, match="names no table"):
+        gen.render("<!-- table:nonesuch -->\n<!-- /table -->\n")
+
+
+def test_the_verdict_reads_whatever_rows_the_files_have(gen, tmp_path, monkeypatch):
+    """A results file with another controller row: the table shows it, and when it tracks best
+    the verdict's sentence names it, with its win count."""
+    for name in ("verdict-pinocchio.json", "verdict-mujoco.json"):
+        shutil.copy(gen.RESULTS / name, tmp_path / name)
+    data = json.loads((tmp_path / "verdict-pinocchio.json").read_text())
+    best = dict(data["summary"]["controllers"]["nmpc"], median_C_zeta_b=0.001, worst_C_zeta_b=0.002)
+    data["summary"]["controllers"]["nmpc-nominal"] = best
+    data["summary"]["nmpc-nominal_beats_pid"] = {"wins": 49, "of": 50, "share": 0.98}
+    (tmp_path / "verdict-pinocchio.json").write_text(json.dumps(data))
+    monkeypatch.setattr(gen, "RESULTS", tmp_path)
+    table, lines = gen.verdict_table(), gen.verdict_lines()
+    assert "| our plant | **nmpc-nominal (" in table
+    ours = next(line for line in lines.splitlines() if "our plant" in line)
+    assert "nmpc-nominal" in ours and "0.00100" in ours and "49 of 50" in ours
+    assert "smallest worst case" not in ours  # the best median is also the best worst case
+    mujoco = next(line for line in lines.splitlines() if "MuJoCo" in line)
+    assert "nmpc-nominal" not in mujoco
+
+
+def test_reproduced_compares_sign_and_size(gen):
+    assert gen.reproduced(-69, -56) == "yes"
+    assert gen.reproduced(-90, -31) == "in part"
+    assert gen.reproduced(-69, +126) == "no"
+    assert gen.change({"a": {"m": 1.0}, "b": {"m": 4.0}}, "m", "a", "b") == -75.0
