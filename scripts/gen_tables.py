@@ -8,7 +8,7 @@ docs/**/*.md); the same NAME may stand in several pages and is written alike in 
   (``scripts/generalization.py --results``), every controller row a file has;
 - ``docs/results/paper-*.json``: the paper's five tests (``scripts/reproduce_paper.py
   --results``), beside the paper's own percentages
-  (:data:`~ssmm_pin.experiments.compare.PAPER_CLAIMS`);
+  (:data:`~ssmm_pin.studies.compare.PAPER_CLAIMS`);
 - the ``[tune_*]`` records of the shipped gains files (``ssmm_pin/scenarios/gains/tuned-*.toml``,
   written by ``scripts/ship_gains.py``);
 - ``docs/results/bench-*.json``: the benchmarks (``scripts/bench_*.py --results``).
@@ -268,7 +268,7 @@ def reproduced(paper: float, ours: float) -> str:
 
 
 def claims_table() -> str:
-    from ssmm_pin.experiments.compare import PAPER_CLAIMS
+    from ssmm_pin.studies.compare import PAPER_CLAIMS
 
     files = paper_files()
     worlds = list(files)
@@ -335,7 +335,7 @@ def paper_tests_table() -> str:
 
 def holding_table() -> str:
     """Per test and world, the share of each controller's C_u_b and C_u_a that only holds the
-    reference (:func:`~ssmm_pin.experiments.effort.holding_effort`)."""
+    reference (:func:`~ssmm_pin.closed_loop.effort.holding_effort`)."""
     files = paper_files()
     worlds = list(files)
     names = {w: order(next(iter(files[w]["tests"].values()))["metrics"]) for w in worlds}

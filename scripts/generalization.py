@@ -17,15 +17,15 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ssmm_pin.experiments.generalization import HeldOut, evaluate, table_markdown
 from ssmm_pin.files import write_results
+from ssmm_pin.studies.generalization import HeldOut, evaluate, table_markdown
 
 
 def weights_sources(spec: HeldOut) -> dict[str, str]:
     """Where each MPC of ``spec`` took its NMPC weights from (a gains file's, or Table 2's), as
     its runs' metadata says it."""
     from ssmm_pin.control import MPCS
-    from ssmm_pin.experiments.scenario import load_scenario
+    from ssmm_pin.scenarios import load_scenario
 
     scen = load_scenario(spec.scenarios[0], list(spec.overrides), gains=list(spec.gains))
     return {c: scen.weights_source(c) for c in spec.controllers if c in MPCS}
