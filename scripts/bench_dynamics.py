@@ -15,7 +15,7 @@ import pinocchio as pin
 from ssmm_pin import load_robot
 from ssmm_pin.dynamics.codegen import compiled
 from ssmm_pin.dynamics.symbolic import SymbolicDynamics
-from ssmm_pin.files import write_results
+from ssmm_pin.files import provenance, write_results
 
 
 def ca_rename(f, name):
@@ -42,6 +42,9 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=2000)
     ap.add_argument("--results", metavar="PATH", help="also write the results file (docs/results/bench-dynamics.json)")
     args = ap.parse_args(argv)
+    started = provenance(
+        None if argv is None else [__file__, *argv]
+    )  # what a results file records: how the measurement began
     table = []
     robot = load_robot()
     sym = SymbolicDynamics.for_robot(robot)
@@ -80,7 +83,7 @@ def main(argv=None) -> int:
     print("in one call (casadi map), which is how the plant and the NMPC use them.")
     if args.results:
         unit = "us per evaluation; batched: per evaluation of one call of 1000"
-        write_results(args.results, {"unit": unit, "batch": batch, "repeat": args.repeat, "rows": table})
+        write_results(args.results, {"unit": unit, "batch": batch, "repeat": args.repeat, "rows": table}, started)
     return 0
 
 

@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from ssmm_pin import load_robot
-from ssmm_pin.files import write_results
+from ssmm_pin.files import provenance, write_results
 from ssmm_pin.plant import Plant, SpeedDisturbance, Terrain
 from ssmm_pin.plant.mujoco import MujocoParams, MujocoPlant
 
@@ -41,6 +41,9 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--results", metavar="PATH", help="also write the results file (docs/results/bench-plant.json)")
     args = ap.parse_args(argv)
+    started = provenance(
+        None if argv is None else [__file__, *argv]
+    )  # what a results file records: how the measurement began
     table = []
     robot = load_robot()
     dist = SpeedDisturbance()
@@ -75,7 +78,7 @@ def main(argv=None) -> int:
             }
         )
     if args.results:
-        write_results(args.results, {"seconds": args.seconds, "repeats": args.repeats, "rows": table})
+        write_results(args.results, {"seconds": args.seconds, "repeats": args.repeats, "rows": table}, started)
     return 0
 
 

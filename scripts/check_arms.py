@@ -27,7 +27,7 @@ from ssmm_pin import load_robot
 from ssmm_pin.closed_loop import run
 from ssmm_pin.control import make_controller
 from ssmm_pin.errors import RunFailedWarning, SsmmError, UnreachableTargetError
-from ssmm_pin.files import write_results, write_text_atomic
+from ssmm_pin.files import provenance, write_results, write_text_atomic
 from ssmm_pin.model.arms import registry_arms
 from ssmm_pin.scenarios import load_scenario
 
@@ -115,6 +115,9 @@ def main(argv=None) -> int:
     ap.add_argument("--interpreted", action="store_true", help="CasADi's VM instead of compiled code (no compile)")
     ap.add_argument("--results", metavar="PATH", help="also write the results file (docs/results/check-arms.json)")
     args = ap.parse_args(argv)
+    started = provenance(
+        None if argv is None else [__file__, *argv]
+    )  # what a results file records: how the measurement began
     mountable = [n for n, i in registry_arms().items() if i.mountable]
     arms = args.arms.split(",") if args.arms else mountable
     out = Path(args.out)
@@ -137,7 +140,7 @@ def main(argv=None) -> int:
             tmp.replace(out / "check_arms.csv")
     if args.results:
         data = {"duration": args.duration, "overrides": args.set, "codegen": not args.interpreted}
-        write_results(args.results, {**data, "rows": [{c: _value(r[c]) for c in COLUMNS} for r in rows]})
+        write_results(args.results, {**data, "rows": [{c: _value(r[c]) for c in COLUMNS} for r in rows]}, started)
     bad = [r for r in rows if r["status"] != "ok" or r["failures"] not in (0, "0")]
     print(f"{len(rows)} runs, {len(bad)} with failed solves or a failed status; table: {out / 'check_arms.md'}")
     return 1 if bad else 0

@@ -17,7 +17,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ssmm_pin.files import write_results
+from ssmm_pin.files import provenance, write_results
 from ssmm_pin.studies.generalization import HeldOut, evaluate, table_markdown
 
 
@@ -46,6 +46,7 @@ def main() -> None:
     ap.add_argument("--results", metavar="PATH", help="also write the results file (docs/results/verdict-*.json)")
     ap.add_argument("--note", default="", help="a line the results file keeps (what differs about this run)")
     args = ap.parse_args()
+    started = provenance()  # what a results file records: how the measurement began
     spec = HeldOut(
         n=args.n,
         duration=args.duration,
@@ -59,7 +60,7 @@ def main() -> None:
     print(table_markdown(summary))
     if args.results:
         data = {"spec": {**spec.__dict__}, "summary": summary, "weights": weights_sources(spec)}
-        write_results(args.results, {**({"note": args.note} if args.note else {}), **data})
+        write_results(args.results, {**({"note": args.note} if args.note else {}), **data}, started)
         print(f"results: {args.results}")
     print(f"folder: {out} (results.csv, summary.json, heldout_pairs.png, heldout_box.png)")
 

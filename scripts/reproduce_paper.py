@@ -41,7 +41,7 @@ from tqdm import tqdm
 
 from ssmm_pin import load_robot
 from ssmm_pin.closed_loop.metrics import REPORTED, input_variation
-from ssmm_pin.files import write_results, write_text_atomic
+from ssmm_pin.files import provenance, write_results, write_text_atomic
 from ssmm_pin.scenarios import available_scenarios, load_scenario
 from ssmm_pin.scenarios.scenario import ENGINES
 from ssmm_pin.studies.compare import compare, run_one
@@ -203,6 +203,9 @@ def _run_tests(args, names: list[str], out: Path) -> tuple[dict[str, str], dict[
 def main(argv=None) -> int:
     ap = _parser()
     args = ap.parse_args(argv)
+    started = provenance(
+        None if argv is None else [__file__, *argv]
+    )  # what a results file records: how the measurement began
     names = args.tests.split(",")
     known = available_scenarios()
     for name in names:
@@ -222,11 +225,7 @@ def main(argv=None) -> int:
     print((out / "REPORT.md").read_text())
     if args.results:
         world = {"engine": args.engine, "overrides": list(args.set), "gains": list(args.gains)}
-        write_results(
-            args.results,
-            {"world": world, "tests": {n: data[n] for n in names}},
-            None if argv is None else [__file__, *argv],
-        )
+        write_results(args.results, {"world": world, "tests": {n: data[n] for n in names}}, started)
         print(f"results: {args.results}")
     return 0
 

@@ -322,12 +322,15 @@ def provenance(argv: list[str] | None = None) -> dict:
     }
 
 
-def write_results(path: str | Path, data: dict, argv: list[str] | None = None) -> Path:
-    """Write a results file: ``data`` after :func:`provenance`'s keys, as JSON, atomically (the
-    tables of the README and the manual are generated from these, ``scripts/gen_tables.py``)."""
+def write_results(path: str | Path, data: dict, started: dict | None = None) -> Path:
+    """Write a results file: ``data`` after the :func:`provenance` taken when the measurement
+    started (``started``; now if None) and its ``finished`` date, as JSON, atomically (the tables
+    of the README and the manual are generated from these, ``scripts/gen_tables.py``)."""
+    import datetime
     import json
 
-    record = {**provenance(argv), **data}
+    finished = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
+    record = {**(started or provenance()), "finished": finished, **data}
     return write_text_atomic(path, json.dumps(record, indent=2, default=_jsonable) + "\n")
 
 
