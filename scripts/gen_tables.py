@@ -219,6 +219,10 @@ def verdict_table() -> str:
     return "\n".join([*lines, "", source_line(files)])
 
 
+def _capital(text: str) -> str:
+    return text[:1].upper() + text[1:]
+
+
 def verdict_lines() -> str:
     """Per world, the controller with the lowest median C_zeta_b on the held-out conditions, and
     the one with the lowest worst case when another."""
@@ -230,7 +234,7 @@ def verdict_lines() -> str:
         s, w = best["summary"], best["wins"]
         vs = f", below the {label(best['reference'])}'s on {w['wins']} of {w['of']} conditions" if w else ""
         line = (
-            f"- **{WORLDS.get(world, world)}**: the {best['label']} tracks the base best on "
+            f"- **{_capital(WORLDS.get(world, world))}**: the {best['label']} tracks the base best on "
             f"{best['conditions']} held-out conditions (median C_zeta_b {fmt(s['median_C_zeta_b'])}{vs}"
         )
         if safest is not best:
@@ -536,7 +540,7 @@ def check_arms_table() -> str:
         )
         status = " / ".join("ok" if r["status"] == "ok" else str(r["status"]).split(":")[0] for r in got)
         lines.append(
-            f"| {name} | {cells('DoF').split(' / ')[0]} | {steps} | {fails} | {cells('RMS base [m]')} | {cells('RMS arm [rad]')} | {status} |"
+            f"| {name} | {int(dof) if isinstance(dof := got[0]['DoF'], float) else dof} | {steps} | {fails} | {cells('RMS base [m]')} | {cells('RMS arm [rad]')} | {status} |"
         )
     return "\n".join(
         [*lines, "", f"{d['duration']:g} s of circle-disturbance per run.", "", source_line(["check-arms.json"])]

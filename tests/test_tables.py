@@ -56,7 +56,8 @@ def test_the_readme_and_the_index_open_with_the_generated_verdict(gen):
         text = (ROOT / page).read_text()
         head = text[: text.index("<!-- /table -->", text.index("<!-- table:paper-claims -->"))]
         assert "<!-- table:verdict -->" in head and "passivity row" in head, page
-        assert text.index("<!-- table:verdict -->") < text.index("## "), f"{page}: the verdict is not the opening"
+        # the opening: before the first code block (the install, the manual's contents)
+        assert text.index("<!-- table:paper-claims -->") < text.index("```"), f"{page}: the verdict is not the opening"
 
 
 def test_a_hand_typed_figure_and_a_stale_table_are_caught(gen):
@@ -88,7 +89,7 @@ def test_the_verdict_reads_whatever_rows_the_files_have(gen, tmp_path, monkeypat
     monkeypatch.setattr(gen, "RESULTS", tmp_path)
     table, lines = gen.verdict_table(), gen.verdict_lines()
     assert "| our plant | **nmpc-nominal (" in table
-    ours = next(line for line in lines.splitlines() if "our plant" in line)
+    ours = next(line for line in lines.splitlines() if "Our plant" in line)
     assert "nmpc-nominal" in ours and "0.00100" in ours and "49 of 50" in ours
     assert "smallest worst case" not in ours  # the best median is also the best worst case
     mujoco = next(line for line in lines.splitlines() if "MuJoCo" in line)
