@@ -277,7 +277,11 @@ def claims_table() -> str:
     files = paper_files()
     worlds = list(files)
     head = (
-        "| test | metric | R-NMPC against | the paper | " + " | ".join(WORLDS[w] for w in worlds) + " | reproduced? |"
+        "| test | metric | R-NMPC against | the paper | "
+        + " | ".join(WORLDS[w] for w in worlds)
+        + " | reproduced? ("
+        + " / ".join(WORLDS[w] for w in worlds)
+        + ") |"
     )
     lines = [head, "|---|---|---|---|" + "---|" * len(worlds) + "---|"]
     for test, claims in PAPER_CLAIMS.items():
@@ -294,7 +298,7 @@ def claims_table() -> str:
         [
             *lines,
             "",
-            f'Ours: the paper\'s tests at full length ({what}). "reproduced?" per world: yes, the same '
+            f'Ours: the paper\'s tests at full length ({what}). "reproduced?": yes, the same '
             "sign and at least half the paper's size; in part, the same sign, smaller; no, the other sign.",
             "",
             source_line(names),
