@@ -31,6 +31,7 @@ from pathlib import Path
 from ssmm_pin import load_robot
 from ssmm_pin.closed_loop import run
 from ssmm_pin.control import NmpcController
+from ssmm_pin.files import provenance, write_results
 from ssmm_pin.scenarios import load_scenario
 from ssmm_pin.viz.meshcat import write_html
 
@@ -98,7 +99,15 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--no-cold", action="store_true", help="skip the cold starts (first step, full speed)")
     ap.add_argument("--cold-start", metavar="ARM", help=argparse.SUPPRESS)  # the child process of cold_row
+    ap.add_argument(
+        "--results",
+        metavar="PATH",
+        help="also write the results file (command, date, machine, commit and the figures, as JSON)",
+    )
     args = ap.parse_args(argv)
+    started = provenance(None if argv is None else [__file__, *argv])  # what a results file records
+    cold_rows: dict[str, dict] = {}
+    rows: list[dict] = []
     if args.cold_start:
         print(json.dumps(cold_start(args.cold_start)))
         return 0
@@ -113,6 +122,7 @@ def main(argv=None) -> int:
         )
         for arm in args.arms.split(","):
             c = cold_row(arm)
+            cold_rows[arm] = c
             interp = np.median(c["interpreted_ms"]) if c["interpreted_ms"] else float("nan")
             print(
                 f"{arm:6s} {c['first_step_s']:14.1f} {c.get('full_speed_s', float('nan')):14.1f} {interp:24.1f} "
@@ -150,10 +160,15 @@ def main(argv=None) -> int:
             f"{m['solver_failures']:9d} {m['rms_position_error_b']:13.3f} {page_mb:9.2f}",
             flush=True,
         )
+        keys = ("solve_time_ms_median", "solve_time_ms_p95", "solver_failures", "rms_position_error_b", "steps")
+        rows.append({"arm": arm, "dof": robot.n_arm, "build_s": build, "page_MB": page_mb, **{k: m[k] for k in keys}})
     print(
         f"(build: generating and compiling the QP data, cached on disk after the first run; each row: the run "
         f"with the lowest median of {args.repeat})"
     )
+    if args.results:
+        data = {"duration": args.duration, "repeat": args.repeat, "cold": cold_rows, "rows": rows}
+        write_results(args.results, data, started)
     return 0
 
 

@@ -28,6 +28,7 @@ from ssmm_pin.closed_loop import run
 from ssmm_pin.closed_loop.metrics import input_variation
 from ssmm_pin.control import Command, Controller, NmpcController, NmpcParams, StepStats
 from ssmm_pin.control.nmpc.params import QP_SOLVERS
+from ssmm_pin.files import provenance, write_results
 from ssmm_pin.scenarios import available_scenarios, load_scenario
 from ssmm_pin.studies.compare import controller_robot
 
@@ -103,6 +104,11 @@ def _parser() -> argparse.ArgumentParser:
         "--repeats", type=int, default=3, help="closed-loop runs pooled per mode on the RTI's QP (default 3)"
     )
     ap.add_argument("--out", default="runs/bench_nmpc", help="folder of bench_nmpc.md (default runs/bench_nmpc)")
+    ap.add_argument(
+        "--results",
+        metavar="PATH",
+        help="also write the results file (command, date, machine, commit and the figures, as JSON)",
+    )
     return ap
 
 
@@ -151,6 +157,7 @@ def _table(rows: dict, args) -> str:
 def main(argv=None) -> int:
     ap = _parser()
     args = ap.parse_args(argv)
+    started = provenance(None if argv is None else [__file__, *argv])  # what a results file records
     if args.repeats < 1:
         ap.error(f"--repeats: need at least 1 run, got {args.repeats}")
     if args.scenario not in available_scenarios():
@@ -179,6 +186,9 @@ def main(argv=None) -> int:
     tmp = out / ".bench_nmpc.md.tmp"
     tmp.write_text(text)
     tmp.replace(out / "bench_nmpc.md")
+    if args.results:
+        data = {"scenario": args.scenario, "duration": args.duration, "repeats": args.repeats}
+        write_results(args.results, {**data, "modes": rows}, started)
     return 0
 
 

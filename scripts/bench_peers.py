@@ -43,7 +43,7 @@ from ssmm_pin.control.nmpc.qp import DenseQp
 from ssmm_pin.dynamics.codegen import BufferedFunction
 from ssmm_pin.experiments.peers import SOLVERS, PeerController, PeerProcess, export_problem, peers_python
 from ssmm_pin.experiments.peers.interleave import interleaved_runs
-from ssmm_pin.files import write_text_atomic
+from ssmm_pin.files import provenance, write_results, write_text_atomic
 from ssmm_pin.scenarios import load_scenario
 from ssmm_pin.studies.compare import controller_robot
 
@@ -229,7 +229,13 @@ def _report(versions: dict, rows: list[dict], floors: dict) -> str:
 
 def main(argv=None) -> int:
     ap = _parser()
+    ap.add_argument(
+        "--results",
+        metavar="PATH",
+        help="also write the results file (command, date, machine, commit and the figures, as JSON)",
+    )
     args = ap.parse_args(argv)
+    started = provenance(None if argv is None else [__file__, *argv])  # what a results file records
     peers = [p for p in args.peers.split(",") if p]
     exact = [p for p in args.exact_peers.split(",") if p]
     unknown = [p for p in peers + exact if p not in SOLVERS]
@@ -261,6 +267,8 @@ def main(argv=None) -> int:
     text = _report(versions, rows, floors)
     print(text)
     write_text_atomic(out / "bench_peers.md", text)
+    if args.results:
+        write_results(args.results, {"versions": versions, "rows": rows, "floors": floors}, started)
     return 0
 
 

@@ -18,6 +18,7 @@ import argparse
 import tempfile
 import time
 
+from ssmm_pin.files import provenance, write_results
 from ssmm_pin.studies.sweep import SweepSpec, sweep
 
 
@@ -26,14 +27,30 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", type=int, default=8)
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--mismatch", action="store_true", help="mismatch sweep against a sweep without mismatch keys")
+    ap.add_argument(
+        "--results",
+        metavar="PATH",
+        help="also write the results file (command, date, machine, commit and the figures, as JSON)",
+    )
     args = ap.parse_args(argv)
+    started = provenance(None if argv is None else [__file__, *argv])  # what a results file records
     if args.mismatch:
-        return mismatch_ratio(args.runs, args.duration)
+        times = mismatch_ratio(args.runs, args.duration)
+    else:
+        times = speed_up(args.runs, args.duration)
+    if args.results:
+        data = {"runs": args.runs, "duration": args.duration, "mismatch": args.mismatch}
+        write_results(args.results, {**data, "wall_s": times}, started)
+    return 0
+
+
+def speed_up(runs: int, duration: float) -> dict[str, float]:
+    """Wall times [s] of the same sweep on 1 and 2 workers, local pool and Dask."""
     spec = SweepSpec(
         scenario="circle-disturbance",
         controllers=("nmpc",),
-        vary={"disturbance.angular_amplitude": (0.0, 0.3, args.runs)},
-        duration=args.duration,
+        vary={"disturbance.angular_amplitude": (0.0, 0.3, runs)},
+        duration=duration,
     )
     sweep(
         SweepSpec(spec.scenario, spec.controllers, {"terrain.mu": (0.7, 0.7, 1)}, duration=1.0),
@@ -55,11 +72,11 @@ def main(argv=None) -> int:
         f"speed-up with 2 workers: local {times['local, 1 worker'] / times['local, 2 workers']:.2f}x, "
         f"dask {times['dask, 1 worker'] / times['dask, 2 workers']:.2f}x"
     )
-    return 0
+    return times
 
 
-def mismatch_ratio(runs: int, duration: float) -> int:
-    """Wall time of a random-mismatch sweep over that of a sweep without mismatch keys."""
+def mismatch_ratio(runs: int, duration: float) -> dict[str, float]:
+    """Wall times [s] of a random-mismatch sweep and of a sweep without mismatch keys."""
     common = {"scenario": "lemniscate-mismatch", "controllers": ("nmpc",), "samples": runs, "duration": duration}
     sweep(SweepSpec(**{**common, "samples": 1}, vary={"terrain.mu": (0.7, 0.7, 1)}), tempfile.mkdtemp(), progress=False)
     times = {}
@@ -75,7 +92,7 @@ def mismatch_ratio(runs: int, duration: float) -> int:
         ok = sum(r["status"] == "ok" for r in rows)
         print(f"{label:22s}: {times[label]:6.1f} s for {len(rows)} runs ({ok} ok)", flush=True)
     print(f"ratio (goal <= 1.3): {times['random mismatch'] / times['without mismatch keys']:.2f}")
-    return 0
+    return times
 
 
 if __name__ == "__main__":

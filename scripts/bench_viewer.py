@@ -20,12 +20,13 @@ from pathlib import Path
 from ssmm_pin import load_robot
 from ssmm_pin.closed_loop import run
 from ssmm_pin.control import PidController
+from ssmm_pin.files import provenance, write_results
 from ssmm_pin.scenarios import load_scenario
 from ssmm_pin.viz.meshcat import DEFAULT_FPS, write_html
 
 
-def bench_live(duration: float, rate: float, repeats: int) -> None:
-    """The live view's overhead on an NMPC run, as a ratio of wall times."""
+def bench_live(duration: float, rate: float, repeats: int) -> dict:
+    """The live view's overhead on an NMPC run: the median wall times [s] without and with it."""
     import numpy as np
 
     from ssmm_pin.studies.compare import scenario_controller
@@ -55,6 +56,14 @@ def bench_live(duration: float, rate: float, repeats: int) -> None:
         f"live view, NMPC on circle-disturbance, {duration:.0f} s, at most {rate:g} updates/s, {repeats} pairs: "
         f"median wall {w0:.2f} s without, {w1:.2f} s with ({updates} updates sent): ratio {w1 / w0:.3f}"
     )
+    return {
+        "duration": duration,
+        "rate": rate,
+        "repeats": repeats,
+        "wall_without_s": w0,
+        "wall_with_s": w1,
+        "updates": updates,
+    }
 
 
 def main(argv=None) -> int:
@@ -64,13 +73,28 @@ def main(argv=None) -> int:
     ap.add_argument("--live-duration", type=float, default=60.0, help="run length of the live benchmark [s]")
     ap.add_argument("--rate", type=float, default=10.0, help="live view updates per second at most")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument(
+        "--results",
+        metavar="PATH",
+        help="also write the results file (command, date, machine, commit and the figures, as JSON)",
+    )
     args = ap.parse_args(argv)
+    started = provenance(None if argv is None else [__file__, *argv])  # what a results file records
+    data: dict = {}
     if args.part in ("live", "all"):
-        bench_live(args.live_duration, args.rate, args.repeats)
-    if args.part == "live":
-        return 0
+        data["live"] = bench_live(args.live_duration, args.rate, args.repeats)
+    if args.part != "live":
+        data["pages"] = bench_page(args.duration)
+    if args.results:
+        write_results(args.results, data, started)
+    return 0
+
+
+def bench_page(duration: float) -> list[dict]:
+    """Size [MB] and write time [s] of a ``duration`` [s] run's page, at the default frame rate and twice it."""
+    pages = []
     robot = load_robot()
-    scen = load_scenario("circle-disturbance").with_duration(args.duration)
+    scen = load_scenario("circle-disturbance").with_duration(duration)
     res = run(scen, PidController(robot), robot, progress=False)
     with tempfile.TemporaryDirectory() as tmp:
         for fps in (DEFAULT_FPS, 2 * DEFAULT_FPS):
@@ -78,9 +102,10 @@ def main(argv=None) -> int:
             path = write_html(res, robot, Path(tmp) / f"a{fps:.0f}.html", fps=fps)
             wall = time.perf_counter() - start
             print(
-                f"{args.duration:.0f} s run at {fps:.0f} frames/s: {path.stat().st_size / 1e6:.1f} MB, written in {wall:.1f} s"
+                f"{duration:.0f} s run at {fps:.0f} frames/s: {path.stat().st_size / 1e6:.1f} MB, written in {wall:.1f} s"
             )
-    return 0
+            pages.append({"duration": duration, "fps": fps, "size_MB": path.stat().st_size / 1e6, "write_s": wall})
+    return pages
 
 
 if __name__ == "__main__":

@@ -31,6 +31,7 @@ from ssmm_pin.control import NmpcController, NmpcParams
 from ssmm_pin.control.nmpc import NmpcWeights
 from ssmm_pin.control.nmpc.params import PAPER_WEIGHTS, WEIGHT_FIELDS
 from ssmm_pin.dynamics import codegen
+from ssmm_pin.files import provenance, write_results, write_text_atomic
 from ssmm_pin.scenarios import load_scenario
 
 
@@ -105,7 +106,13 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3, help="closed loops per case, step times pooled (default 3)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="runs/bench_weights")
+    ap.add_argument(
+        "--results",
+        metavar="PATH",
+        help="also write the results file (command, date, machine, commit and the figures, as JSON)",
+    )
     args = ap.parse_args(argv)
+    started = provenance(None if argv is None else [__file__, *argv])  # what a results file records
     robot = load_robot()
     scen = load_scenario(args.scenario).with_duration(args.duration)
     rng = np.random.default_rng(args.seed)
@@ -153,7 +160,10 @@ def main(argv=None) -> int:
     print(text)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "bench_weights.md").write_text(text)
+    write_text_atomic(out / "bench_weights.md", text)
+    if args.results:
+        data = {"scenario": args.scenario, "duration": args.duration, "repeats": args.repeats, "sets": args.sets}
+        write_results(args.results, {**data, "cases": [{"case": n, **r} for n, r in rows]}, started)
     return 0
 
 
