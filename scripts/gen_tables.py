@@ -30,7 +30,6 @@ import argparse
 import json
 import math
 import re
-import subprocess
 import sys
 import tomllib
 from collections.abc import Callable
@@ -101,8 +100,9 @@ def source_line(files: list[str]) -> str:
         date = str(d.get("date", "?"))[:10]
         machine = d.get("machine")
         where = f"{machine['cpus']} × {machine['cpu']}" if isinstance(machine, dict) else "machine not recorded"
+        note = f"; {d['note']}" if d.get("note") else ""
         parts.append(
-            f"`docs/results/{name}` (`{d.get('command', '?')}`; commit {d.get('commit', '?')}, {date}, {where})"
+            f"`docs/results/{name}` (`{d.get('command', '?')}`; commit {d.get('commit', '?')}, {date}, {where}{note})"
         )
     return "Data: " + "; ".join(parts) + "."
 
@@ -119,28 +119,15 @@ def _model_of(overrides) -> str:
     return "identified" if any(o.startswith("model.file=") for o in overrides) else "nominal"
 
 
-@cache
-def _shipped_at(commit: str, world: str) -> dict:
-    """The world's shipped gains file at ``commit`` (empty when git has no such commit)."""
-    path = f"ssmm_pin/scenarios/gains/tuned-{world}.toml"
-    done = subprocess.run(["git", "-C", str(ROOT), "show", f"{commit}:{path}"], capture_output=True, text=True)
-    return tomllib.loads(done.stdout) if done.returncode == 0 else {}
-
-
 def weights_of(data: dict, controller: str) -> str:
-    """Whose weights an MPC of a verdict file ran on: "tuned" (a gains file's) or "Table 2"; the
-    file's own ``weights`` record, else the gains the spec names as shipped at the file's commit."""
+    """Whose weights an MPC of a verdict file ran on: "tuned" (a gains file's) or "Table 2", as
+    the file's ``weights`` record says (``scripts/generalization.py --results`` writes it)."""
     if controller not in MPCS:
         return "tuned"
     recorded = data.get("weights", {}).get(controller)
     if recorded is not None:
-        return "tuned" if recorded.startswith("gains file") and "paper" not in recorded else "Table 2"
-    if "paper" in data["spec"].get("gains", []):
-        return "Table 2"
-    shipped = _shipped_at(str(data.get("commit", "")).split("+")[0], _world_of(data["spec"]["overrides"]))
-    if not shipped:
-        return "not recorded"
-    return "tuned" if controller in shipped.get("weights", {}) else "Table 2"
+        return "tuned" if recorded.startswith("gains file") else "Table 2"
+    return "Table 2" if "paper" in data["spec"].get("gains", []) else "not recorded"
 
 
 def verdict_rows() -> list[dict]:
