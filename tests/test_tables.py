@@ -51,6 +51,16 @@ def test_no_figure_in_a_user_page_is_without_a_source(gen):
     assert not bad, "figures without a source (put them in a generated table and cite it):\n" + "\n".join(bad)
 
 
+def test_every_page_is_a_user_page_or_named_outside_the_rule(gen):
+    """A new page of the manual falls under the figure rule unless it is named, with a reason,
+    in ``OUTSIDE_THE_RULE``."""
+    outside = {p for pattern in gen.OUTSIDE_THE_RULE for p in ROOT.glob(pattern)}
+    users = set(gen.user_pages())
+    assert not outside & users
+    unclassified = [str(p.relative_to(ROOT)) for p in gen.pages() if p not in users | outside]
+    assert not unclassified, f"pages in neither USER_PAGES nor OUTSIDE_THE_RULE: {unclassified}"
+
+
 def test_the_readme_and_the_index_open_with_the_generated_verdict(gen):
     for page in ("README.md", "docs/index.md"):
         text = (ROOT / page).read_text()
