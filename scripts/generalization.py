@@ -61,7 +61,7 @@ def main() -> None:
     if args.results:
         data = {"spec": {**spec.__dict__}, "summary": summary, "weights": weights_sources(spec)}
         write_results(args.results, {**({"note": args.note} if args.note else {}), **data}, started)
-        print(f"results: {args.results}")
+        print(f"results: {args.results} (the docs' tables: python scripts/gen_tables.py)")
     print(f"folder: {out} (results.csv, summary.json, heldout_pairs.png, heldout_box.png)")
 
 

@@ -1,7 +1,7 @@
 """A results file from a REPORT.md that ``scripts/reproduce_paper.py`` wrote without
 ``--results``: its metrics tables read back as data, in the schema ``--results`` writes.
 
-    python scripts/report_to_results.py docs/results/paper-tuned-pinocchio.md \
+    python scripts/report_to_results.py runs/paper-tuned/REPORT.md \
         --command "python scripts/reproduce_paper.py --no-converged --set model.file=pinocchio --out runs/paper-tuned" \
         --out docs/results/paper-tuned-pinocchio.json
 

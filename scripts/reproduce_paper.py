@@ -226,7 +226,7 @@ def main(argv=None) -> int:
     if args.results:
         world = {"engine": args.engine, "overrides": list(args.set), "gains": list(args.gains)}
         write_results(args.results, {"world": world, "tests": {n: data[n] for n in names}}, started)
-        print(f"results: {args.results}")
+        print(f"results: {args.results} (the docs' tables: python scripts/gen_tables.py)")
     return 0
 
 

@@ -108,7 +108,7 @@ def main(argv=None) -> None:
         f"# {budgets}; [tune_*] say how (scripts/ship_gains.py).\n"
     )
     write_text_atomic(out, head + tomli_w.dumps({**tables, **records}))
-    print(f"wrote {out}")
+    print(f"wrote {out}; the docs' tuning tables come from it: python scripts/gen_tables.py")
 
 
 if __name__ == "__main__":
