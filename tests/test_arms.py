@@ -1,6 +1,7 @@
 """Other arms on the skid-steer base: composition, locking, errors, dynamics, the closed loop."""
 
 import csv
+import json
 import tempfile
 from pathlib import Path
 
@@ -285,11 +286,18 @@ def test_check_arms_runs_the_newly_mountable_arms_without_a_failed_solve(tmp_pat
     check_arms = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(check_arms)
     argv = ["--arms", "so100,so101", "--duration", "1", "--controllers", "nmpc", "--out", str(tmp_path)]
-    assert check_arms.main([*argv, "--interpreted"]) == 0, capsys.readouterr().out
+    results = tmp_path / "check-arms.json"
+    assert check_arms.main([*argv, "--interpreted", "--results", str(results)]) == 0, capsys.readouterr().out
     rows = list(csv.DictReader((tmp_path / "check_arms.csv").open()))
     assert [r["arm"] for r in rows] == ["so100", "so101"]
     assert all(r["status"] == "ok" and r["failures"] == "0" and r["steps"] == "20" for r in rows)
     assert all(float(r["RMS base [m]"]) < 0.5 for r in rows)
+    # the results file holds the same rows as numbers, with how they were measured
+    data = json.loads(results.read_text())
+    assert "--results" in data["command"] and data["machine"]["cpus"] >= 1 and data["commit"]
+    assert [(r["arm"], r["steps"], r["RMS base [m]"]) for r in data["rows"]] == [
+        (r["arm"], float(r["steps"]), float(r["RMS base [m]"])) for r in rows
+    ]
 
 
 def test_ur10_limited_plans_next_to_its_joint_limits_without_a_failed_solve():

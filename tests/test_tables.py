@@ -111,3 +111,18 @@ def test_reproduced_compares_sign_and_size(gen):
     assert gen.reproduced(-90, -31) == "in part"
     assert gen.reproduced(-69, +126) == "no"
     assert gen.change({"a": {"m": 1.0}, "b": {"m": 4.0}}, "m", "a", "b") == -75.0
+
+
+def test_a_results_file_says_how_it_was_made_and_is_never_half_written(tmp_path):
+    from ssmm_pin.files import provenance, write_results
+
+    started = provenance(["scripts/bench_x.py", "--results", "out dir/x.json"])
+    path = write_results(tmp_path / "x.json", {"rows": [{"median": 0.5}]}, started)
+    data = json.loads(path.read_text())
+    assert data["command"] == "python scripts/bench_x.py --results 'out dir/x.json'"
+    assert data["date"] <= data["finished"] and data["machine"]["cpus"] >= 1
+    assert data["commit"] and data["rows"] == [{"median": 0.5}]
+    with pytest.raises(TypeError):  # a value JSON cannot hold: the earlier file stays whole
+        write_results(path, {"rows": [object()]}, started)
+    assert json.loads(path.read_text())["rows"] == [{"median": 0.5}]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.json"]
