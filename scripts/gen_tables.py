@@ -133,13 +133,24 @@ def weights_of(data: dict, controller: str) -> str:
 def verdict_rows() -> list[dict]:
     """Every controller row of every verdict file, by world: its label, the file, its summary
     and its wins against the file's reference. A reference row that another file of the same
-    world already has (the same runs, copied) is given once."""
+    world already has (the same runs, copied) is given once. Each row says whether its file ran
+    the world's conditions (those of ``verdict-<world>.json``, else of the world's first file):
+    only those rows are compared in the verdict; another file's rows say their conditions."""
     rows: list[dict] = []
     seen: list[tuple[str, str, dict]] = []
-    for path in sorted(RESULTS.glob("verdict-*.json")):
-        data = json.loads(path.read_text())
+    files = [(p, json.loads(p.read_text())) for p in sorted(RESULTS.glob("verdict-*.json"))]
+    main: dict[str, tuple] = {}
+    for _path, data in sorted(
+        files, key=lambda f: not f[0].name.startswith(f"verdict-{_world_of(f[1]['spec']['overrides'])}.")
+    ):
+        main.setdefault(_world_of(data["spec"]["overrides"]), _conditions(data["spec"]))
+    for path, data in files:
         spec, summary = data["spec"], data["summary"]
         world, model = _world_of(spec["overrides"]), _model_of(spec["overrides"])
+        same = _conditions(spec) == main[world]
+        other = (
+            "" if same else f", other conditions: {spec['n']} × {spec['duration']:g} s from seed {spec.get('start', 0)}"
+        )
         ref = summary.get("reference", "pid")
         for c in order(summary["controllers"]):
             s = summary["controllers"][c]
@@ -158,7 +169,10 @@ def verdict_rows() -> list[dict]:
                 {
                     "world": world,
                     "controller": c,
-                    "label": f"{label(c)} ({what}, {model} model)" if c in MPCS else f"{label(c)} ({what})",
+                    "label": f"{label(c)} ({what}, {model} model{other})"
+                    if c in MPCS
+                    else f"{label(c)} ({what}{other})",
+                    "compared": same,
                     "file": path.name,
                     "summary": s,
                     "reference": ref,
@@ -173,8 +187,14 @@ def verdict_rows() -> list[dict]:
     return sorted(rows, key=lambda r: (world_rank.get(r["world"], len(world_rank)), rank[r["controller"]], r["label"]))
 
 
+def _conditions(spec: dict) -> tuple:
+    """What makes two verdict files' runs the same conditions: their number, first seed, length
+    and path kinds."""
+    return spec["n"], spec.get("start", 0), spec["duration"], tuple(spec["scenarios"])
+
+
 def _best(rows: list[dict], key: str) -> dict:
-    ok = [r for r in rows if math.isfinite(r["summary"][key])]
+    ok = [r for r in rows if r["compared"] and math.isfinite(r["summary"][key])]
     return min(ok, key=lambda r: r["summary"][key])
 
 

@@ -104,6 +104,16 @@ def test_the_verdict_reads_whatever_rows_the_files_have(gen, tmp_path, monkeypat
     assert "smallest worst case" not in ours  # the best median is also the best worst case
     mujoco = next(line for line in lines.splitlines() if "MuJoCo" in line)
     assert "nmpc-nominal" not in mujoco
+    # a file of other conditions (fewer, shorter runs) is shown, labelled, and not compared
+    short = json.loads((tmp_path / "verdict-pinocchio.json").read_text())
+    short["spec"] = {**short["spec"], "n": 2, "duration": 1.0}
+    short["summary"]["controllers"] = {
+        "pid": dict(best, median_C_zeta_b=1e-4),
+        "rnmpc": dict(best, median_C_zeta_b=1e-5),
+    }
+    (tmp_path / "verdict-short-pinocchio.json").write_text(json.dumps(short))
+    assert "other conditions: 2 × 1 s" in gen.verdict_table()
+    assert "nmpc-nominal" in next(line for line in gen.verdict_lines().splitlines() if "Our plant" in line)
 
 
 def test_reproduced_compares_sign_and_size(gen):
