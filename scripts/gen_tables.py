@@ -93,8 +93,9 @@ def load(name: str) -> dict:
 
 
 def source_line(files: list[str]) -> str:
-    """Where a table's figures come from: each file with its command, commit and date."""
-    parts = []
+    """Where a table's figures come from: each file with its command, commit, date and machine
+    (and its note, when it has one)."""
+    parts = ["Data:", ""]
     for name in files:
         d = load(name)
         date = str(d.get("date", "?"))[:10]
@@ -102,9 +103,9 @@ def source_line(files: list[str]) -> str:
         where = f"{machine['cpus']} × {machine['cpu']}" if isinstance(machine, dict) else "machine not recorded"
         note = f"; {d['note']}" if d.get("note") else ""
         parts.append(
-            f"`docs/results/{name}` (`{d.get('command', '?')}`; commit {d.get('commit', '?')}, {date}, {where}{note})"
+            f"- `docs/results/{name}`: `{d.get('command', '?')}` (commit {d.get('commit', '?')}, {date}, {where}{note})"
         )
-    return "Data: " + "; ".join(parts) + "."
+    return "\n".join(parts)
 
 
 # ----------------------------------------------------------------------------------------------
