@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 from ssmm_pin import Measurement, load_robot, load_scenario, make_controller
-from ssmm_pin.plant.contact import side_tractions
+from ssmm_pin.dynamics.contact import side_tractions
 from ssmm_pin.plant.mujoco import MujocoPlant
 
 PERIOD = 0.05  # the control period [s]: one controller step per period

@@ -24,6 +24,7 @@ full-actuation horizon without our resistance and costs). Writes ``OUT/bench_pee
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
@@ -41,11 +42,13 @@ from ssmm_pin.control.nmpc.linearization import qp_functions
 from ssmm_pin.control.nmpc.ocp import broadcast_map
 from ssmm_pin.control.nmpc.qp import DenseQp
 from ssmm_pin.dynamics.codegen import BufferedFunction
-from ssmm_pin.experiments.peers import SOLVERS, PeerController, PeerProcess, export_problem, peers_python
-from ssmm_pin.experiments.peers.interleave import interleaved_runs
 from ssmm_pin.files import write_text_atomic
 from ssmm_pin.scenarios import load_scenario
 from ssmm_pin.studies.compare import controller_robot
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))  # the peers' bench: benchmarks/peers
+from peers import SOLVERS, PeerController, PeerProcess, export_problem, peers_python  # noqa: E402
+from peers.interleave import interleaved_runs  # noqa: E402
 
 DEFAULT_PEERS = ("fddp-1it", "fddp", "boxfddp", "csqp")
 #: Peers on the Python model of exactly our formulation (slow: the 3R only).

@@ -24,15 +24,17 @@ PACKAGE = Path(ssmm_pin.__file__).parent
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("errors", "paper", "files", "angles", "limits", "interrupts"),  # imports nothing of the package but the errors
     ("model",),  # URDF -> Robot
-    # Pinocchio's algorithms as CasADi functions and the prediction model, with the wheel-terrain
-    # contact law they share with the plants
-    ("dynamics", "plant.contact"),
+    # Pinocchio's algorithms as CasADi functions, the prediction model, and the wheel-terrain
+    # contact law the prediction model and both plants build on (dynamics.contact)
+    ("dynamics",),
     ("plant", "reference"),  # what the world does; the references to track
     # the controllers; make_controller reads the shipped gains files (scenarios.gains: data)
     ("control", "scenarios.gains"),
-    ("viz",),  # figures and 3D views: they draw results, they import no experiment
-    ("scenarios", "closed_loop", "identification", "experiments"),  # the scenario, the closed loop, identification
-    ("studies",),  # comparisons, sweeps, tunes (they write figures through viz)
+    ("viz",),  # figures and 3D views: they draw results, they import no scenario, run or study
+    ("scenarios",),  # the scenario: its schema and its shipped files (model files read by model.file)
+    ("closed_loop",),  # one run: the runner, its record, its metrics, the scenario's controllers
+    ("identification",),  # excitation runs and the prediction model's parameters fitted to their logs
+    ("studies",),  # many runs: comparisons, held-out conditions, sweeps, tunes, their process pool
     # the command line (``python -m ssmm_pin`` runs it); the package, which hands out what a user
     # calls from every layer (loaded on first use: ``import ssmm_pin`` loads the model only)
     ("cli", "__main__", ""),
@@ -258,7 +260,7 @@ for name in names:
         continue
     try:
         importlib.import_module(name)
-    except ImportError as exc:  # an optional dependency that is not installed (the peers' crocoddyl)
+    except ImportError as exc:  # an optional dependency that is not installed
         failed[name] = exc.name
 after = matplotlib.rcParams._get_backend_or_none()
 pyplot = sys.modules.get("matplotlib.pyplot")

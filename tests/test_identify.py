@@ -158,8 +158,8 @@ def test_a_shipped_model_is_named_by_its_world_and_is_stable_for_the_nmpcs_rk4(w
     run (its file says the command that made it), from any working directory; the NMPC's RK4
     step is stable on it (margin >= 1, the fit's floor of 2.5 kept); a name that is neither a
     file nor a shipped model is refused naming both."""
-    from ssmm_pin.identification.model_file import HEADER
     from ssmm_pin.scenarios.gains import available_models
+    from ssmm_pin.scenarios.model_file import HEADER
 
     monkeypatch.chdir(tmp_path)
     path = available_models()[world]

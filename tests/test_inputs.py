@@ -230,7 +230,7 @@ def test_a_sweep_goes_on_in_its_own_folder_and_another_spec_goes_beside(tmp_path
 
 
 def test_identify_keeps_a_users_file_and_an_earlier_model_file(tmp_path):
-    from ssmm_pin.identification.model_file import HEADER, is_model_file
+    from ssmm_pin.scenarios.model_file import HEADER, is_model_file
 
     mine = tmp_path / "model.toml"
     mine.write_text("[values]\nmine = 1.0\n")

@@ -9,8 +9,10 @@ crocoddyl 3.2.1 wheel for this Python), with pip's message as the reason.
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -19,8 +21,10 @@ import pytest
 from ssmm_pin import load_robot
 from ssmm_pin.closed_loop.runner import initial_configuration
 from ssmm_pin.control import NmpcController
-from ssmm_pin.experiments.peers import PeerProcess, PeerSetupError, export_problem, peers_python
 from ssmm_pin.scenarios import load_scenario
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))  # the peers' bench: benchmarks/peers
+from peers import PeerProcess, PeerSetupError, export_problem, peers_python  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -119,7 +123,7 @@ def test_peer_cost_equals_ours_at_a_random_plan(peers):
 
 
 def test_interleaved_loops_take_turns_one_at_a_time():
-    from ssmm_pin.experiments.peers.interleave import Turns
+    from peers.interleave import Turns
 
     rounds = []
     turns = Turns(["a", "b", "c"], on_round=lambda: rounds.append(1))

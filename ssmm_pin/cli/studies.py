@@ -170,7 +170,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from ssmm_pin import load_robot
     from ssmm_pin.files import output_file
     from ssmm_pin.identification import identify, summary_markdown
-    from ssmm_pin.identification.model_file import is_model_file
+    from ssmm_pin.scenarios.model_file import is_model_file
 
     out = output_file(args.out, is_model_file, overwrite=args.overwrite, companions=(".png",))
     if args.excite:  # its run folders: a user's folder there is refused before the excitation runs

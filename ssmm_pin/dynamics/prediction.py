@@ -2,7 +2,7 @@
 
 Eq. 7 of the paper on Pinocchio's symbolic ABA, with the viscous friction ``b1..b5`` of the URDF
 and the wheel-terrain interaction the controller can know (section 4: "integrated into the
-prediction model"): the plant's contact law (:meth:`~ssmm_pin.plant.contact.WheelContactModel.
+prediction model"): the plant's contact law (:meth:`~ssmm_pin.dynamics.contact.WheelContactModel.
 resistance_forces`: rolling resistance and the lateral friction that resists turning) on the
 nominal ground ``ground_mu``, smoothed over ``friction_v_eps`` (the plant's 0.02 m/s would make
 the prediction too stiff for RK4 at 25 ms), without the friction circle; plus the wheels'
@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ssmm_pin.dynamics.contact import WheelContactModel
 from ssmm_pin.dynamics.parametric import ParametricDynamics
 from ssmm_pin.errors import ModelValuesError, SsmmError
 
@@ -143,8 +144,7 @@ class NominalModel:
         passive[ix] -= c_lat * v_lat * (-s)
         passive[iy] -= c_lat * v_lat * c
         if params.ground_mu is not None:
-            from ssmm_pin.plant.contact import WheelContactModel  # the plant's law, nominal ground
-
+            # the plant's law, on the nominal ground
             passive += WheelContactModel(robot).resistance_forces(sym, q, v, ground[0], ground[1], ground[2])
         # The input offset acts as an input: what holding the reference needs is reduced by it.
         passive += ca.mtimes(sym.input_map(q), offset)

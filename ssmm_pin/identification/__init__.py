@@ -49,11 +49,11 @@ from ssmm_pin.identification.knobs import (
     expand_params,
 )
 from ssmm_pin.identification.logs import Log, load_log
-from ssmm_pin.identification.model_file import model_file_text, read_model_file
 from ssmm_pin.identification.parametrization import ModelParametrization
 from ssmm_pin.identification.rollouts import SIGMA_Q, SIGMA_V, Rollouts
 from ssmm_pin.identification.validation import prediction_errors, prediction_figure, predictions
-from ssmm_pin.identification.workflow import identify, split_holdout, summary_markdown
+from ssmm_pin.identification.workflow import identify, model_file_text, split_holdout, summary_markdown
+from ssmm_pin.scenarios.model_file import read_model_file
 
 __all__ = [
     "DEFAULT_PARAMS",

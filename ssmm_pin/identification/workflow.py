@@ -14,8 +14,32 @@ from ssmm_pin.files import write_text_atomic
 from ssmm_pin.identification.fitting import FitResult, fit
 from ssmm_pin.identification.knobs import STEPS, unit
 from ssmm_pin.identification.logs import Log, load_log
-from ssmm_pin.identification.model_file import model_file_text
 from ssmm_pin.identification.validation import prediction_errors, prediction_figure
+from ssmm_pin.scenarios.model_file import HEADER
+
+
+def model_file_text(result: FitResult) -> str:
+    """The model file (TOML): ``[values]`` (what ``model.file`` reads), ``[parameters.<name>]``
+    (value, standard error, nominal) and ``[fit]``."""
+    import tomli_w
+
+    data = {
+        "values": result.values,
+        "parameters": {
+            n: {"value": float(v), "standard_error": float(e), "nominal": float(m), "unit": unit(n)}
+            for n, v, e, m in zip(result.names, result.value, result.standard_error, result.nominal)
+        },
+        "fit": {
+            "logs": result.logs,
+            "holdout": result.holdout,
+            "rollout_steps": result.steps,
+            "iterations": result.iterations,
+            "residual_rms_before": result.rms_before,
+            "residual_rms_after": result.rms_after,
+            "errors": result.errors,
+        },
+    }
+    return HEADER + "\n" + tomli_w.dumps(data)
 
 
 def split_holdout(logs: list[Log], fraction: float, steps: int) -> tuple[list[Log], list[Log]]:

@@ -1,6 +1,6 @@
 """The world: wheel-terrain contact, terrain friction map, slip disturbances, the simulator."""
 
-from ssmm_pin.plant.contact import ContactParams, WheelContactModel
+from ssmm_pin.dynamics.contact import ContactParams, WheelContactModel
 from ssmm_pin.plant.disturbances import SpeedDisturbance
 from ssmm_pin.plant.simulator import Measurement, Plant
 from ssmm_pin.plant.terrain import SURFACES, Patch, Terrain

@@ -1,7 +1,7 @@
 """The plant: what the world does to the SSMM.
 
 Pinocchio's forward dynamics (ABA, through its CasADi algorithms) of the whole robot, driven by
-the paper's input ``u`` through the wheel-terrain contact of :mod:`ssmm_pin.plant.contact`, plus
+the paper's input ``u`` through the wheel-terrain contact of :mod:`ssmm_pin.dynamics.contact`, plus
 the viscous friction ``b1..b5`` of the URDF, with the ground itself moving under the base by the
 slip disturbance (:mod:`ssmm_pin.plant.disturbances`).
 
@@ -23,9 +23,9 @@ import numpy as np
 import pinocchio as pin
 
 from ssmm_pin.dynamics.codegen import compiled
+from ssmm_pin.dynamics.contact import ContactParams, WheelContactModel
 from ssmm_pin.dynamics.symbolic import SymbolicDynamics
 from ssmm_pin.errors import CompilationError, ScenarioError, SimulationError, SsmmError
-from ssmm_pin.plant.contact import ContactParams, WheelContactModel
 from ssmm_pin.plant.disturbances import SpeedDisturbance
 from ssmm_pin.plant.terrain import Terrain
 

@@ -306,8 +306,8 @@ class ModelSpec:
         path = self.path()
         if path is None:
             return {}
-        from ssmm_pin.identification import read_model_file
         from ssmm_pin.scenarios.gains import available_models
+        from ssmm_pin.scenarios.model_file import read_model_file
 
         if not path.exists():
             raise ScenarioError(

@@ -3,7 +3,7 @@
 The MuJoCo model is built by the program from the robot's URDF (the paper's, or the composed URDF
 of another arm), read by MuJoCo's own URDF importer (:mod:`~ssmm_pin.plant.mujoco.urdf`), then
 completed (:mod:`~ssmm_pin.plant.mujoco.spec`) with what a wheeled robot on real ground has and
-our Pinocchio plant models by a force law (:mod:`ssmm_pin.plant.contact`):
+our Pinocchio plant models by a force law (:mod:`ssmm_pin.dynamics.contact`):
 
 - the base is **free-floating** (MuJoCo free joint): it can pitch, roll and bounce;
 - four **wheels** are bodies on hinge joints (axis along the base's y) with cylinder geoms in
@@ -15,7 +15,7 @@ our Pinocchio plant models by a force law (:mod:`ssmm_pin.plant.contact`):
 - the arm's joints keep the URDF's damping; the armature is Pinocchio's (not in the URDF);
   gravity is Pinocchio's (Table 3's, not MuJoCo's default);
 - the paper's input ``u = [tau_b, F_b, arm torques]`` drives wheel motors through the skid-steer
-  relation (:func:`~ssmm_pin.plant.contact.side_tractions`, the same as our plant's), each side's
+  relation (:func:`~ssmm_pin.dynamics.contact.side_tractions`, the same as our plant's), each side's
   traction split over its two wheels, times the wheel radius;
 - rolling resistance ``c_rr`` is a Coulomb friction torque of each wheel's hinge,
   ``c_rr N r`` with ``N`` the wheel's static load; the paper's lumped viscous friction b1 (yaw)

@@ -7,8 +7,8 @@ import dataclasses
 
 import numpy as np
 
+from ssmm_pin.dynamics.contact import WHEELS, ContactParams, side_tractions
 from ssmm_pin.errors import ScenarioError, SimulationError, SsmmError
-from ssmm_pin.plant.contact import WHEELS, ContactParams, side_tractions
 from ssmm_pin.plant.disturbances import SpeedDisturbance
 from ssmm_pin.plant.mujoco.diagnostics import RESET_WARNINGS, WARNINGS, capture_mujoco_warnings, warning_counts
 from ssmm_pin.plant.mujoco.drive import drive_torque
@@ -183,7 +183,7 @@ class MujocoPlant:
 
     def wheel_torques(self, u: np.ndarray) -> np.ndarray:
         """Wheel motor torques fl, fr, rl, rr [N m] of ``u = [tau_b, F_b, ...]`` (skid-steer
-        relation, :func:`~ssmm_pin.plant.contact.side_tractions`: half per wheel, times the
+        relation, :func:`~ssmm_pin.dynamics.contact.side_tractions`: half per wheel, times the
         radius)."""
         left, right = side_tractions(float(u[0]), float(u[1]), self.track)
         return np.where(self._left, left, right) / 2 * self.wheel_radius

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ssmm_pin.plant.contact import WHEELS, ContactParams
+from ssmm_pin.dynamics.contact import WHEELS, ContactParams
 from ssmm_pin.plant.mujoco.params import MujocoParams
 from ssmm_pin.plant.mujoco.urdf import WheelGeometry, robot_urdf_for_mujoco, wheel_inertia
 from ssmm_pin.plant.terrain import Terrain

@@ -8,9 +8,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ssmm_pin.dynamics.contact import WHEELS
 from ssmm_pin.errors import ScenarioError, SsmmError
 from ssmm_pin.model.urdf import BASE_JOINT_NAMES, read_inertial, read_urdf
-from ssmm_pin.plant.contact import WHEELS
 
 #: The planar base of the URDF (replaced by MuJoCo's free joint).
 PLANAR_JOINTS = BASE_JOINT_NAMES

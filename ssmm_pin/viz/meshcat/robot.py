@@ -242,7 +242,7 @@ class RobotViewer:
         import pinocchio as pin
         from pinocchio.visualize.meshcat_visualizer import applyScalingOnHomegeneousTransform
 
-        from ssmm_pin.plant.contact import WHEELS
+        from ssmm_pin.dynamics.contact import WHEELS
 
         viz, model = self.viz, self.robot.model
         pin.forwardKinematics(model, viz.data, q)
@@ -272,7 +272,7 @@ class RobotViewer:
         """A light bar across each wheel's face, so a replay shows the wheels turning."""
         import meshcat.geometry as g
 
-        from ssmm_pin.plant.contact import WHEELS
+        from ssmm_pin.dynamics.contact import WHEELS
 
         for n in WHEELS:
             self.vis[f"{self.root}/{SPOKES_PATH}/{n}"].set_object(

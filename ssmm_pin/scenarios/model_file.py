@@ -1,19 +1,14 @@
-"""The model file ``identify`` writes and ``model.file`` reads (TOML): ``[values]`` (the
-prediction model's entries by name), ``[parameters.<name>]`` and ``[fit]``."""
+"""The model file ``model.file`` reads and ``identify`` writes (TOML): ``[values]`` (the
+prediction model's entries by name), ``[parameters.<name>]`` and ``[fit]``. Its writer is
+:func:`~ssmm_pin.identification.workflow.model_file_text`."""
 
 from __future__ import annotations
 
 import math
 import tomllib
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from ssmm_pin.errors import ScenarioError
-from ssmm_pin.identification.knobs import unit
-
-if TYPE_CHECKING:
-    from ssmm_pin.identification.fitting import FitResult
-
 
 #: The first line of a model file (what tells it from a user's file).
 HEADER = "# ssmm-pin identify: the prediction model's parameters fitted to logged runs"
@@ -26,30 +21,6 @@ def is_model_file(path: str | Path) -> bool:
             return fh.readline().decode("utf-8", "replace").strip() == HEADER
     except OSError:
         return False
-
-
-def model_file_text(result: FitResult) -> str:
-    """The model file (TOML): ``[values]`` (what ``model.file`` reads), ``[parameters.<name>]``
-    (value, standard error, nominal) and ``[fit]``."""
-    import tomli_w
-
-    data = {
-        "values": result.values,
-        "parameters": {
-            n: {"value": float(v), "standard_error": float(e), "nominal": float(m), "unit": unit(n)}
-            for n, v, e, m in zip(result.names, result.value, result.standard_error, result.nominal)
-        },
-        "fit": {
-            "logs": result.logs,
-            "holdout": result.holdout,
-            "rollout_steps": result.steps,
-            "iterations": result.iterations,
-            "residual_rms_before": result.rms_before,
-            "residual_rms_after": result.rms_after,
-            "errors": result.errors,
-        },
-    }
-    return HEADER + "\n" + tomli_w.dumps(data)
 
 
 def read_model_file(path: str | Path) -> dict[str, float]:

@@ -1,7 +1,7 @@
 """The peers' side of ``scripts/bench_peers.py``: our OCP in Crocoddyl, solved by its FDDP and
 BoxFDDP and by mim-solvers' CSQP.
 
-This file runs in the peers' own virtual environment (:mod:`ssmm_pin.experiments.peers` makes it:
+This file runs in the peers' own virtual environment (:mod:`peers` makes it:
 crocoddyl 3.2.1 next to pin 4.1.0 drops gravity from its forward dynamics, so the peers run on
 pin 4.0.0), as ``python crocoddyl_side.py``: it imports only NumPy, CasADi, Pinocchio, Crocoddyl
 and mim-solvers, never ``ssmm_pin``. It reads requests from stdin and answers on stdout (pickled

@@ -1,6 +1,9 @@
 """Our OCP in the field's own solvers (Crocoddyl's FDDP and BoxFDDP, mim-solvers' CSQP), run in
 their own virtual environment and driven from ours (``scripts/bench_peers.py``, ``docs/peers.md``).
 
+A benchmark, not part of the package: ``scripts/bench_peers.py`` and ``tests/test_peers.py`` put
+``benchmarks/`` on ``sys.path`` and import this folder as ``peers``.
+
 Why a second environment: crocoddyl 3.2.1's wheel installed beside pin 4.1.0 (ours: the symbolic
 generator is built against it) silently drops gravity from its forward dynamics (a binary
 mismatch: its ABA differs from Pinocchio's by the gravity term at any state); with pin 4.0.0 it
@@ -32,19 +35,15 @@ from ssmm_pin.control.nmpc.linearization import FAST_CFLAGS
 from ssmm_pin.dynamics.cache import cache_root, entry_lock
 from ssmm_pin.dynamics.codegen import compiled_library
 from ssmm_pin.errors import ControllerError, PeerSetupError
-from ssmm_pin.experiments.peers.protocol import SOLVERS, read_message, write_message
 
-#: The peers' environment: pinned, pin 4.0.0 (see the module docstring); numpy and casadi as ours.
-PEER_REQUIREMENTS = (
-    "crocoddyl==3.2.1",
-    "libcrocoddyl==3.2.1",
-    "mim-solvers==0.3.0",
-    "libmim-solvers==0.3.0",
-    "pin==4.0.0",
-    "libpinocchio==4.0.0",
-    "casadi==3.8.2",
-    "numpy==2.4.6",
-    "proxsuite==0.8.0",
+from .protocol import SOLVERS, read_message, write_message
+
+#: The peers' environment's pinned requirements (``requirements.txt`` beside this file: pin 4.0.0,
+#: see the module docstring; numpy and casadi as ours).
+PEER_REQUIREMENTS = tuple(
+    line.strip()
+    for line in Path(__file__).with_name("requirements.txt").read_text().splitlines()
+    if line.strip() and not line.lstrip().startswith("#")
 )
 #: The peers' side, run by the peers' interpreter as a script.
 PEER_SCRIPT = Path(__file__).with_name("crocoddyl_side.py")
