@@ -357,7 +357,7 @@ def test_a_worker_that_dies_while_the_runs_are_submitted_costs_one_attempt(tmp_p
     from concurrent.futures import ProcessPoolExecutor
 
     import ssmm_pin.closed_loop.runner as runner
-    import ssmm_pin.studies.sweep.backends as sweep_module
+    import ssmm_pin.studies.pool as pool_module
 
     real, pools = runner.run, []
 
@@ -379,7 +379,7 @@ def test_a_worker_that_dies_while_the_runs_are_submitted_costs_one_attempt(tmp_p
             return future
 
     monkeypatch.setattr(runner, "run", dies_on_its_first_attempt)
-    monkeypatch.setattr(sweep_module, "ProcessPoolExecutor", PreemptedPool)
+    monkeypatch.setattr(pool_module, "ProcessPoolExecutor", PreemptedPool)
     rows = {r["disturbance.angular_amplitude"]: r for r in sweep(THREE_SLIPS, tmp_path, workers=2, progress=False)}
     assert pools[0]._broken  # the first pool did break during the submits
     assert all(r["status"] == "ok" for r in rows.values()), rows

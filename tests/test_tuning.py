@@ -362,7 +362,7 @@ def _square(x):
 @pytest.mark.slow
 @pytest.mark.parametrize("how", [{"workers": 1}, {"workers": 2}, {"workers": 2, "dask_local": True}])
 def test_the_tuners_executor_runs_every_item_once_on_each_backend(how):
-    from ssmm_pin.studies.executor import Executor
+    from ssmm_pin.studies.pool import Executor
 
     ex = Executor(**how)
     try:

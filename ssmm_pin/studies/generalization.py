@@ -122,7 +122,7 @@ def evaluate(spec: HeldOut, out: str | Path, workers: int = 1, progress: bool = 
     ``reference``; returns the summary."""
     from tqdm import tqdm
 
-    from ssmm_pin.studies.executor import Executor
+    from ssmm_pin.studies.pool import Executor
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -17,9 +17,9 @@ A local pool's workers die with the sweep's main process, even when it is killed
 (``PR_SET_PDEATHSIG``, and a watchdog on the parent's pid where that is not available).
 
 The modules: :mod:`.spec` (the points), :mod:`.points` (one run in a worker, its attempts),
-:mod:`.table` (``results.csv``, ``summary.json``), :mod:`.backends` (pool, Dask),
-:mod:`.plots` and :mod:`.driver` (``sweep`` itself); the workers' start-up and stopping are
-:mod:`ssmm_pin.studies.workers`.
+:mod:`.table` (``results.csv``, ``summary.json``), :mod:`.plots` and :mod:`.driver` (``sweep``
+itself); the runs go through the studies' process pool, :mod:`ssmm_pin.studies.pool` (the local
+pool or Dask, the workers' start-up, retries and stopping).
 """
 
 from __future__ import annotations

@@ -3,6 +3,7 @@ written as it finishes, and at the end the spec, the summary and the figures."""
 
 from __future__ import annotations
 
+import functools
 import json
 import shutil
 from pathlib import Path
@@ -10,21 +11,26 @@ from pathlib import Path
 from ssmm_pin.errors import Interrupted
 from ssmm_pin.files import mark_output, output_kind, refuse_foreign, write_text_atomic
 from ssmm_pin.interrupts import handled_signals, interrupt_signal
-from ssmm_pin.studies.sweep.backends import run_dask, run_pool
+from ssmm_pin.studies.pool import Executor, Retries
 from ssmm_pin.studies.sweep.plots import figures
-from ssmm_pin.studies.sweep.points import ATTEMPTS_DIR, tracked_run_point
+from ssmm_pin.studies.sweep.points import ATTEMPTS_DIR, MAX_ATTEMPTS, attempts_of, died_row, tracked_run_point
 from ssmm_pin.studies.sweep.spec import SweepSpec
 from ssmm_pin.studies.sweep.table import read_table, reliability_summary, write_table
 
 
 def _run_all(spec: SweepSpec, todo: list[dict], finished, workers: int, scheduler, dask_local, attempts: str) -> None:
-    if scheduler or dask_local:
-        run_dask(spec, todo, finished, workers, scheduler, attempts)
-    elif workers > 1:
-        run_pool(spec, todo, finished, workers, attempts)
-    else:
-        for p in todo:
-            finished(tracked_run_point(spec, p, attempts))
+    """The runs ``todo`` in this process, on a local pool or on Dask; a run whose worker died each
+    of :data:`MAX_ATTEMPTS` times is an error row, and the sweep goes on."""
+    retries: Retries[dict, dict] = Retries(
+        max_deaths=MAX_ATTEMPTS,
+        started_by=lambda p: attempts_of(attempts, p["run_id"]),
+        given_up=lambda p, why: died_row(p, attempts, why),
+    )
+    executor = Executor(workers, scheduler, dask_local, allowed_failures=MAX_ATTEMPTS - 1)
+    try:
+        executor.run_each(functools.partial(tracked_run_point, spec, folder=attempts), todo, finished, retries)
+    finally:
+        executor.close()
 
 
 def resumes(folder: str | Path, spec: SweepSpec) -> bool:

@@ -32,7 +32,7 @@ points, then scipy's bounded Nelder-Mead from the best, then the ±20 % one-knob
 result (:func:`neighbours`): if one is better, Nelder-Mead restarts from it, while the group's
 share of the ``budget`` lasts. The runs are deterministic, and so is the result for a seed.
 
-**Scale**: each evaluation's runs go through an :class:`~ssmm_pin.studies.executor.Executor`
+**Scale**: each evaluation's runs go through an :class:`~ssmm_pin.studies.pool.Executor`
 (the local process pool, or Dask); every evaluation is appended to ``history.csv`` as it ends, and
 a tune started again into the same folder with the same settings replays it from there instead of
 running it again (resume after Ctrl-C).

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ssmm_pin.errors import ScenarioError
-from ssmm_pin.studies.executor import Executor
+from ssmm_pin.studies.pool import Executor
 from ssmm_pin.studies.tuning.evaluator import Evaluation, Evaluator
 from ssmm_pin.studies.tuning.knobs import (
     default_budget,
