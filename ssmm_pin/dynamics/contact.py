@@ -1,4 +1,6 @@
-"""Wheel-terrain contact of a four-wheel skid-steer base, as CasADi expressions.
+"""Wheel-terrain contact of a four-wheel skid-steer base, as CasADi expressions: the law our plant
+integrates, whose side tractions drive the MuJoCo world's wheels, and whose resistance the
+prediction model predicts with (:mod:`ssmm_pin.dynamics.prediction`).
 
 Per wheel ``i`` (contact frame ``wheel_<i>_contact`` of the URDF, rigidly on the base):
 
