@@ -159,6 +159,30 @@ def test_every_import_points_down_the_layers():
     assert not arrows, "imports of a higher layer:\n" + "\n".join("  " + a for a in arrows)
 
 
+def test_no_folder_of_the_package_holds_over_a_third_of_its_lines():
+    """Each room holds one idea: none of the package's folders (with its subfolders) is a third of it."""
+    lines = {p: len(p.read_text().splitlines()) for p in PACKAGE.rglob("*.py")}
+    total = sum(lines.values())
+    folders = {p.parent for p in lines if p.parent != PACKAGE}
+    share = {
+        str(f.relative_to(PACKAGE)): sum(n for p, n in lines.items() if f in p.parents or p.parent == f) / total
+        for f in folders
+    }
+    assert len(share) >= 8 and max(share.values()) <= 1 / 3, sorted(share.items(), key=lambda kv: -kv[1])[:3]
+
+
+def test_the_package_runs_no_installer():
+    """The package installs nothing at run time: no module runs pip or makes a virtual
+    environment (the peers' bench, which does, lives in benchmarks/peers, outside it)."""
+    found = [
+        f"{p.relative_to(PACKAGE)}:{i}"
+        for p in PACKAGE.rglob("*.py")
+        for i, line in enumerate(p.read_text().splitlines(), 1)
+        if any(s in line for s in ('"pip"', '"-m", "pip"', '"venv"', "ensurepip"))
+    ]
+    assert not found, found
+
+
 def test_the_checks_see_a_new_violation(tmp_path):
     """A copy of the package with one upward arrow (viz -> studies, in a function) and one
     cycle (model.robot -> model.arms, which imports it) added: both checks see them."""
