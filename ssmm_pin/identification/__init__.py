@@ -26,9 +26,11 @@ parameters settle (relative change below ``tol``). The standard errors are the s
 the diagonal of ``(J^T J / s2 + P)^-1`` at the optimum (``P`` the prior's precision); a
 rollout's residuals are correlated, so they are a lower bound of the true uncertainty.
 
-The modules: :mod:`.knobs` (what can be fitted), :mod:`.parametrization` (the parameters as
-``theta``), :mod:`.logs`, :mod:`.rollouts` (the residuals), :mod:`.fitting`, :mod:`.validation`
-(held-out errors, the figure), :mod:`.model_file` and :mod:`.workflow` (``identify`` itself).
+The modules: :mod:`.excitation` (the excitation run), :mod:`.knobs` (what can be fitted),
+:mod:`.parametrization` (the parameters as ``theta``), :mod:`.logs`, :mod:`.rollouts` (the
+residuals), :mod:`.fitting`, :mod:`.validation` (held-out errors, the figure) and
+:mod:`.workflow` (``identify`` itself, and the model file it writes, which a scenario reads
+through :mod:`ssmm_pin.scenarios.model_file`).
 
 **Bad logs** raise named errors: :class:`~ssmm_pin.errors.LogTooShortError` (fewer samples than
 one rollout needs), :class:`~ssmm_pin.errors.LogNotFiniteError` (a NaN or inf: which array, which
