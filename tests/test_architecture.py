@@ -24,15 +24,17 @@ PACKAGE = Path(ssmm_pin.__file__).parent
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("errors", "paper", "files", "angles", "limits", "interrupts"),  # imports nothing of the package but the errors
     ("model",),  # URDF -> Robot
-    # Pinocchio's algorithms as CasADi functions and the prediction model, with the wheel-terrain
-    # contact law they share with the plants
-    ("dynamics", "plant.contact"),
+    # Pinocchio's algorithms as CasADi functions, the prediction model, and the wheel-terrain
+    # contact law the prediction model and both plants build on (dynamics.contact)
+    ("dynamics",),
     ("plant", "reference"),  # what the world does; the references to track
     # the controllers; make_controller reads the shipped gains files (scenarios.gains: data)
     ("control", "scenarios.gains"),
-    ("viz",),  # figures and 3D views: they draw results, they import no experiment
-    ("scenarios", "closed_loop", "identification", "experiments"),  # the scenario, the closed loop, identification
-    ("studies",),  # comparisons, sweeps, tunes (they write figures through viz)
+    ("viz",),  # figures and 3D views: they draw results, they import no scenario, run or study
+    ("scenarios",),  # the scenario: its schema and its shipped files (model files read by model.file)
+    ("closed_loop",),  # one run: the runner, its record, its metrics, the scenario's controllers
+    ("identification",),  # excitation runs and the prediction model's parameters fitted to their logs
+    ("studies",),  # many runs: comparisons, held-out conditions, sweeps, tunes, their process pool
     # the command line (``python -m ssmm_pin`` runs it); the package, which hands out what a user
     # calls from every layer (loaded on first use: ``import ssmm_pin`` loads the model only)
     ("cli", "__main__", ""),
@@ -157,6 +159,30 @@ def test_every_import_points_down_the_layers():
     assert not arrows, "imports of a higher layer:\n" + "\n".join("  " + a for a in arrows)
 
 
+def test_no_folder_of_the_package_holds_over_a_third_of_its_lines():
+    """Each room holds one idea: none of the package's folders (with its subfolders) is a third of it."""
+    lines = {p: len(p.read_text().splitlines()) for p in PACKAGE.rglob("*.py")}
+    total = sum(lines.values())
+    folders = {p.parent for p in lines if p.parent != PACKAGE}
+    share = {
+        str(f.relative_to(PACKAGE)): sum(n for p, n in lines.items() if f in p.parents or p.parent == f) / total
+        for f in folders
+    }
+    assert len(share) >= 8 and max(share.values()) <= 1 / 3, sorted(share.items(), key=lambda kv: -kv[1])[:3]
+
+
+def test_the_package_runs_no_installer():
+    """The package installs nothing at run time: no module runs pip or makes a virtual
+    environment (the peers' bench, which does, lives in benchmarks/peers, outside it)."""
+    found = [
+        f"{p.relative_to(PACKAGE)}:{i}"
+        for p in PACKAGE.rglob("*.py")
+        for i, line in enumerate(p.read_text().splitlines(), 1)
+        if any(s in line for s in ('"pip"', '"-m", "pip"', '"venv"', "ensurepip"))
+    ]
+    assert not found, found
+
+
 def test_the_checks_see_a_new_violation(tmp_path):
     """A copy of the package with one upward arrow (viz -> studies, in a function) and one
     cycle (model.robot -> model.arms, which imports it) added: both checks see them."""
@@ -258,7 +284,7 @@ for name in names:
         continue
     try:
         importlib.import_module(name)
-    except ImportError as exc:  # an optional dependency that is not installed (the peers' crocoddyl)
+    except ImportError as exc:  # an optional dependency that is not installed
         failed[name] = exc.name
 after = matplotlib.rcParams._get_backend_or_none()
 pyplot = sys.modules.get("matplotlib.pyplot")
