@@ -22,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from ssmm_pin.dynamics.codegen import compiled
-from ssmm_pin.dynamics.contact import ContactParams, WheelContactModel
+from ssmm_pin.dynamics.contact import WheelContactModel
 from ssmm_pin.dynamics.symbolic import SymbolicDynamics
 from ssmm_pin.errors import CompilationError, ScenarioError, SimulationError, SsmmError
 from ssmm_pin.plant.terrain import Terrain

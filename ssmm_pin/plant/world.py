@@ -16,8 +16,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from ssmm_pin.dynamics.contact import ContactParams
 from ssmm_pin.errors import ScenarioError
-from ssmm_pin.plant.contact import ContactParams
 from ssmm_pin.plant.disturbances import SpeedDisturbance
 from ssmm_pin.plant.terrain import Terrain
 

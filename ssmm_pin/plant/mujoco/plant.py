@@ -7,7 +7,7 @@ import dataclasses
 
 import numpy as np
 
-from ssmm_pin.dynamics.contact import WHEELS, ContactParams, side_tractions
+from ssmm_pin.dynamics.contact import WHEELS, side_tractions
 from ssmm_pin.errors import ScenarioError, SimulationError, SsmmError
 from ssmm_pin.plant.mujoco.diagnostics import RESET_WARNINGS, WARNINGS, capture_mujoco_warnings, warning_counts
 from ssmm_pin.plant.mujoco.drive import drive_torque
