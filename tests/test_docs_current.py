@@ -25,7 +25,7 @@ import live_refs  # noqa: E402 (docs/_ext is no package)
         "ssmm_pin.reference.arm.IK_TRUST",  # a module constant
         "ssmm_pin.dynamics.prediction.NominalModel.theta_value",  # set in __init__
         "ssmm_pin.control.nmpc.params.NmpcParams.horizon",  # a dataclass field
-        "ssmm_pin.experiments",  # a package
+        "ssmm_pin.studies",  # a package
     ],
 )
 def test_an_existing_object_is_found(path):
