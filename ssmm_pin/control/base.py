@@ -11,6 +11,7 @@ import contextlib
 import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -123,7 +124,7 @@ class Controller(abc.ABC):
         self.robot = robot
         self.u_max = robot.input_limits.copy()
         self._last_t: float | None = None
-        self._threadpools = None
+        self._threadpools: list[Any] | None = None  # threadpoolctl's BLAS controllers, found at the first step
 
     @contextlib.contextmanager
     def stepping(self, t: float, measurement) -> Iterator[None]:
@@ -144,11 +145,11 @@ class Controller(abc.ABC):
                 stacklevel=4,  # the caller of step
             )
         self._last_t = float(t)
-        if getattr(self, "_threadpools", None) is None:  # found once: the BLAS libraries loaded by now
+        libraries = getattr(self, "_threadpools", None)
+        if libraries is None:  # found once: the BLAS libraries loaded by now
             from threadpoolctl import ThreadpoolController
 
-            self._threadpools = ThreadpoolController().select(user_api="blas").lib_controllers
-        libraries = self._threadpools
+            libraries = self._threadpools = ThreadpoolController().select(user_api="blas").lib_controllers
         threads = [lib.get_num_threads() for lib in libraries]
         for lib, n in zip(libraries, threads):
             if n != 1:
