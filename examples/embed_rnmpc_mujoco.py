@@ -69,7 +69,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     world = MujocoPlant(robot, duration=args.duration, control_period=PERIOD)  # the model, settled
     r0 = reference.sample([0.0])
-    world.reset(robot.configuration(r0["x"][0], r0["y"][0], r0["yaw"][0], arm=r0["arm"][0]))
+    world.reset(robot.configuration(r0.x[0], r0.y[0], r0.yaw[0], arm=r0.arm[0]))
     model, data = world.model, world.data
     substeps = round(PERIOD / model.opt.timestep)
 
@@ -82,7 +82,7 @@ def main(argv: list[str] | None = None) -> dict:
         mujoco.mj_step(model, data, nstep=substeps)
         ref = reference.sample([t])
         x, y, _ = robot.base_pose(meas.q)
-        errors.append(float(np.hypot(x - ref["x"][0], y - ref["y"][0])))
+        errors.append(float(np.hypot(x - ref.x[0], y - ref.y[0])))
         t += PERIOD
     log = {"steps": len(errors), "max_position_error_m": max(errors), "final_position_error_m": errors[-1]}
     out = Path(args.out)

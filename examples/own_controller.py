@@ -46,12 +46,12 @@ class PdController(Controller):
             p, r = self.params, self.robot
             ref = reference.sample([t])
             e = tracking_errors(r, measurement.q, measurement.v, ref)
-            err = np.concatenate([[e["yaw"][0] + 0.6 * e["cross"][0], e["along"][0]], e["arm"]])
-            rate = np.concatenate([[e["w"][0], e["v"][0]], e["arm_v"]])
+            err = np.concatenate([[e.yaw + 0.6 * e.cross, e.along], e.arm])
+            rate = np.concatenate([[e.w, e.v], e.arm_v])
             kp = np.array([p.heading[0], p.along[0]] + [p.arm[0]] * r.n_arm)
             kd = np.array([p.heading[1], p.along[1]] + [p.arm[1]] * r.n_arm)
             ff = np.zeros(r.nu)
-            ff[2:] = r.gravity(r.with_arm(measurement.q, ref["arm"][0]))[r.arm_idx_v]
+            ff[2:] = r.gravity(r.with_arm(measurement.q, ref.arm[0]))[r.arm_idx_v]
             u = self.saturate(ff + kp * err + kd * rate)
             return Command(u_n=u, u_c=np.zeros_like(u), u=u)
 

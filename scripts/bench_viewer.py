@@ -38,9 +38,7 @@ def bench_live(duration: float, rate: float, repeats: int) -> None:
     walls: dict[str, list[float]] = {"without": [], "with": []}
     updates = 0
     with ViewServer() as server:
-        live = LiveScene(
-            server, robot, np.column_stack([ref["x"], ref["y"]]), {"nmpc": ("tab:blue", "NMPC")}, rate=rate
-        )
+        live = LiveScene(server, robot, np.column_stack([ref.x, ref.y]), {"nmpc": ("tab:blue", "NMPC")}, rate=rate)
         print(f"live view of the benchmark: {server.url}")
         for _ in range(repeats):
             for mode in ("without", "with"):

@@ -144,7 +144,7 @@ def test_offset_free_nmpc_removes_a_constant_input_disturbances_steady_error(rob
             scen, ctrl, robot, plant=_Pushed(NominalModel(robot, NominalModelParams(dt=0.05)), 15.0), progress=False
         )
         errs = [tracking_errors(robot, q, v, ref.sample([t])) for q, v, t in zip(res["q"], res["v"], res["t"])][-40:]
-        steady[name] = {k: max(float(np.max(np.abs(e[k]))) for e in errs) for k in ("along", "cross", "arm")}
+        steady[name] = {k: max(float(np.max(np.abs(getattr(e, k)))) for e in errs) for k in ("along", "cross", "arm")}
     # the plain NMPC keeps an offset (measured: along 0.016 m, cross 0.048 m, arm 0.086 rad)
     assert steady["nmpc"]["along"] > 0.005 and steady["nmpc"]["cross"] > 0.02 and steady["nmpc"]["arm"] > 0.03
     for k in ("along", "cross", "arm"):

@@ -108,7 +108,7 @@ def test_waypoints_drive_through_their_points_from_rest_to_rest(robot):
     check_feasible(robot, traj)
     scen = load_scenario("circle-disturbance", ["reference.waypoints=[[0, 0], [4, 0], [6, 2], [6, 5]]"])
     ref = scen.build_reference(robot).sample([0.0, 10.0])
-    assert np.allclose(ref["x"], traj.sample([0.0, 10.0]).x)
+    assert np.allclose(ref.x, traj.sample([0.0, 10.0]).x)
     with pytest.raises(ScenarioError, match="a file or waypoints, not both"):
         load_scenario("circle-disturbance", ["reference.waypoints=[[0, 0], [1, 0]]", "reference.file=a.csv"])
     with pytest.raises(TrajectoryError, match=r"points 1 and 2 are the same"):
@@ -144,7 +144,7 @@ def test_a_reference_of_your_own_is_what_the_reference_holds(robot):
 
     assert isinstance(Circle(), ReferenceLike) and isinstance(Still(), ReferenceLike)
     ref = Reference(path=Still(), arm=ArmReference.build(robot, ArmSquare(), 10.0))
-    assert ref.sample([0.0, 5.0])["x"].tolist() == [1.0, 1.0]
+    assert ref.sample([0.0, 5.0]).x.tolist() == [1.0, 1.0]
     assert not isinstance(object(), ReferenceLike)
     assert isinstance(Trajectory(np.array([0.0, 1.0]), np.zeros(2), np.zeros(2)), ReferenceLike)
 

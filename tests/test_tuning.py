@@ -324,10 +324,10 @@ def test_holding_inputs_match_rolling_resistance_and_gravity_on_a_straight_line(
     assert u[1, 1] == pytest.approx(crr * weight * np.tanh(0.5 / veps) + b_x * 0.5, rel=1e-3)
     assert abs(u[1, 0]) < 1e-3
     ref = scen.build_reference(robot).sample(t)
-    q = robot.configuration(ref["x"][1], ref["y"][1], ref["yaw"][1], arm=ref["arm"][1])
+    q = robot.configuration(ref.x[1], ref.y[1], ref.yaw[1], arm=ref.arm[1])
     g_arm = robot.gravity(q)[robot.arm_idx_v]
     b_arm = robot.damping[robot.arm_idx_v]
-    rate = (ref["arm"][2] - ref["arm"][0]) / 0.1
+    rate = (ref.arm[2] - ref.arm[0]) / 0.1
     assert np.allclose(u[1, 2:], g_arm + b_arm * rate, atol=1e-4)
     slipped = dataclasses.replace(
         scen,

@@ -143,7 +143,7 @@ def live_view(args: argparse.Namespace, scen, robot, names: list[str], log: Path
         live = LiveScene(
             server,
             robot,
-            np.column_stack([rows["x"], rows["y"]]),
+            np.column_stack([rows.x, rows.y]),
             {n: (color_of(n), label_of(n)) for n in names},
             rate=args.view_rate,
             terrain=scen.terrain,

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from ssmm_pin.control.adrc import AdrcCompensator, AdrcParams, RobustNmpcController, fal
-from ssmm_pin.control.base import Command, Controller, StepStats, tracking_errors
+from ssmm_pin.control.base import Command, Controller, StepStats, TrackingErrors, tracking_errors
 from ssmm_pin.control.nmpc import NmpcController, NmpcParams
 from ssmm_pin.control.nmpc.params import WEIGHT_FIELDS
 from ssmm_pin.control.offset_free import InputDisturbanceObserver, OffsetFreeNmpc, OffsetFreeParams
@@ -145,6 +145,7 @@ __all__ = [
     "PidGains",
     "RobustNmpcController",
     "StepStats",
+    "TrackingErrors",
     "fal",
     "make_controller",
     "tracking_errors",

@@ -9,14 +9,19 @@ from __future__ import annotations
 import abc
 import contextlib
 import warnings
-from collections.abc import Iterator
+from collections.abc import Collection, Iterator
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ssmm_pin.errors import ControllerError, StepTimingWarning
 from ssmm_pin.reference.errors import base_errors
+
+if TYPE_CHECKING:
+    from ssmm_pin.model import Robot
+    from ssmm_pin.plant import Measurement
+    from ssmm_pin.reference import Reference, ReferenceSamples
 
 
 @dataclass(frozen=True)
@@ -61,7 +66,9 @@ def zero_non_finite(u: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(u), u, 0.0)
 
 
-def check_gains(params, lengths: dict[str, int], positive=(), unit_interval=()) -> None:
+def check_gains(
+    params: object, lengths: dict[str, int], positive: Collection[str] = (), unit_interval: Collection[str] = ()
+) -> None:
     """Validate the numeric fields of a frozen gain dataclass ``params``: finite and >= 0 (> 0 for
     the fields in ``positive``, in (0, 1] for those in ``unit_interval``), tuples of the lengths in
     ``lengths``. Raises :class:`~ssmm_pin.errors.ControllerError` naming the field and its value."""
@@ -82,26 +89,57 @@ def check_gains(params, lengths: dict[str, int], positive=(), unit_interval=()) 
                 raise ControllerError(f"{owner}.{name}: needs values {valid}, got {value!r}")
 
 
-def tracking_errors(robot, q, v, ref: dict, k: int = 0) -> dict[str, np.ndarray]:
+@dataclass(frozen=True)
+class TrackingErrors:
+    """The errors of the paper's outputs at one instant, as reference minus measurement (what
+    :func:`tracking_errors` returns).
+
+    Attributes:
+        yaw: the wrapped heading error [rad].
+        along, cross: the position error along and across the reference heading [m].
+        v: the forward speed error [m/s].
+        w: the yaw-rate error [rad/s].
+        arm: the arm's joint errors [rad], shape (n_arm,).
+        arm_v: the arm's joint speed errors [rad/s] (the reference is at rest), shape (n_arm,).
+    """
+
+    yaw: float
+    along: float
+    cross: float
+    v: float
+    w: float
+    arm: np.ndarray
+    arm_v: np.ndarray
+
+
+def tracking_errors(robot: Robot, q: np.ndarray, v: np.ndarray, ref: ReferenceSamples, k: int = 0) -> TrackingErrors:
     """Errors of the paper's outputs at reference row ``k``, as reference minus measurement.
 
-    Base: ``yaw`` (wrapped heading error [rad]), ``along`` and ``cross`` (position error along
-    and across the reference heading [m]), ``v`` (forward speed error [m/s]), ``w`` (yaw-rate
-    error [rad/s]); arm: ``arm`` (joint errors [rad]), ``arm_v`` (joint speed errors [rad/s]).
+    Args:
+        robot: the robot ``q`` and ``v`` are of.
+        q: the measured configuration, shape (nq,).
+        v: the measured velocity (base vx, vy [m/s] in the world frame, yaw rate [rad/s], arm
+            rates [rad/s]), shape (nv,).
+        ref: the reference rows (:meth:`~ssmm_pin.reference.Reference.sample`).
+        k: the row of ``ref`` to compare with.
+
+    Returns:
+        The base's heading, along, cross, speed and yaw-rate errors and the arm's joint and
+        joint speed errors.
     """
     x, y, yaw = robot.base_pose(q)
-    e_yaw, e_along, e_cross = base_errors(x, y, yaw, ref["x"][k], ref["y"][k], ref["yaw"][k])[0]
+    e_yaw, e_along, e_cross = base_errors(x, y, yaw, ref.x[k], ref.y[k], ref.yaw[k])[0]
     ix, iy, iw = robot.base_idx_v
     fwd = np.cos(yaw) * v[ix] + np.sin(yaw) * v[iy]
-    return {
-        "yaw": np.array([e_yaw]),
-        "along": np.array([e_along]),
-        "cross": np.array([e_cross]),
-        "v": np.array([ref["v"][k] - fwd]),
-        "w": np.array([ref["w"][k] - v[iw]]),
-        "arm": robot.arm_errors(q, ref["arm"][k]),
-        "arm_v": -v[robot.arm_idx_v],
-    }
+    return TrackingErrors(
+        yaw=e_yaw,
+        along=e_along,
+        cross=e_cross,
+        v=ref.v[k] - fwd,
+        w=ref.w[k] - v[iw],
+        arm=robot.arm_errors(q, ref.arm[k]),
+        arm_v=-v[robot.arm_idx_v],
+    )
 
 
 #: Relative tolerance of :meth:`Controller.stepping`'s check that ``t`` advances by the period [-].
@@ -120,14 +158,14 @@ class Controller(abc.ABC):
     name: str = "controller"
     period: float | None = None
 
-    def __init__(self, robot):
+    def __init__(self, robot: Robot):
         self.robot = robot
         self.u_max = robot.input_limits.copy()
         self._last_t: float | None = None
         self._threadpools: list[Any] | None = None  # threadpoolctl's BLAS controllers, found at the first step
 
     @contextlib.contextmanager
-    def stepping(self, t: float, measurement) -> Iterator[None]:
+    def stepping(self, t: float, measurement: Measurement) -> Iterator[None]:
         """What every shipped controller's ``step`` runs in, for a loop the project does not own:
         the measurement's shape is checked (:class:`~ssmm_pin.errors.ControllerError` naming the
         sizes), a time ``t`` [s] that does not advance by :attr:`period` since the last step (after
@@ -161,7 +199,7 @@ class Controller(abc.ABC):
                 if n != 1:
                     lib.set_num_threads(n)
 
-    def _check_measurement(self, measurement) -> None:
+    def _check_measurement(self, measurement: Measurement) -> None:
         r = self.robot
         for key, size in (("q", r.nq), ("v", r.nv)):
             shape = np.shape(getattr(measurement, key, ()))
@@ -195,6 +233,6 @@ class Controller(abc.ABC):
         """Restore the state the controller had when it was built."""
 
     @abc.abstractmethod
-    def step(self, t: float, measurement, reference) -> Command:
+    def step(self, t: float, measurement: Measurement, reference: Reference) -> Command:
         """The command at time ``t`` [s] from a :class:`~ssmm_pin.plant.Measurement` and a
         :class:`~ssmm_pin.reference.Reference`."""

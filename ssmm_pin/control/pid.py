@@ -65,20 +65,18 @@ class PidController(Controller):
             g, r = self.gains, self.robot
             ref = reference.sample([t])
             e = tracking_errors(r, measurement.q, measurement.v, ref)
-            heading_err = e["yaw"][0] + np.clip(
-                g.cross_to_heading * e["cross"][0], -g.cross_heading_max, g.cross_heading_max
-            )
-            err = np.concatenate([[heading_err, e["along"][0]], e["arm"]])
-            rate = np.concatenate([[e["w"][0], e["v"][0]], e["arm_v"]])
+            heading_err = e.yaw + np.clip(g.cross_to_heading * e.cross, -g.cross_heading_max, g.cross_heading_max)
+            err = np.concatenate([[heading_err, e.along], e.arm])
+            rate = np.concatenate([[e.w, e.v], e.arm_v])
             a = self.period / (g.derivative_filter + self.period)
             self._deriv = (1 - a) * self._deriv + a * rate
             kp = np.array([g.heading[0], g.along[0]] + [g.arm[0]] * r.n_arm)
             ki = np.array([g.heading[1], g.along[1]] + [g.arm[1]] * r.n_arm)
             kd = np.array([g.heading[2], g.along[2]] + [g.arm[2]] * r.n_arm)
-            q_ref = r.with_arm(measurement.q, ref["arm"][0])
+            q_ref = r.with_arm(measurement.q, ref.arm[0])
             ff = np.zeros(r.nu)
-            ff[0] = r.damping[r.joint("base_yaw").idx_v] * ref["w"][0]
-            ff[1] = r.damping[r.joint("base_x").idx_v] * ref["v"][0]
+            ff[0] = r.damping[r.joint("base_yaw").idx_v] * ref.w[0]
+            ff[1] = r.damping[r.joint("base_x").idx_v] * ref.v[0]
             ff[2:] = r.gravity(q_ref)[r.arm_idx_v]
             u_free = ff + kp * err + ki * self._integral + kd * self._deriv
             u = self.saturate(u_free)

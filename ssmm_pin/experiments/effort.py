@@ -34,17 +34,17 @@ def holding_inputs(robot, scenario, t: np.ndarray) -> np.ndarray:
             friction_v_eps=scenario.contact.v_eps,
         ),
     )
-    arm_rate = np.gradient(ref["arm"], t, axis=0) if len(t) > 1 else np.zeros_like(ref["arm"])
+    arm_rate = np.gradient(ref.arm, t, axis=0) if len(t) > 1 else np.zeros_like(ref.arm)
     jx, jy, jyaw = robot.base_idx_v
     out = np.zeros((len(t), robot.nu))
     for k in range(len(t)):
-        q = robot.configuration(ref["x"][k], ref["y"][k], ref["yaw"][k], arm=ref["arm"][k])
+        q = robot.configuration(ref.x[k], ref.y[k], ref.yaw[k], arm=ref.arm[k])
         v = np.zeros(robot.nv)
-        v[jx], v[jy] = ref["v"][k] * np.cos(ref["yaw"][k]), ref["v"][k] * np.sin(ref["yaw"][k])
-        v[jyaw] = ref["w"][k]
+        v[jx], v[jy] = ref.v[k] * np.cos(ref.yaw[k]), ref.v[k] * np.sin(ref.yaw[k])
+        v[jyaw] = ref.w[k]
         dv, dw = scenario.disturbance.at(float(t[k]), scenario.duration)
-        v[jx] -= dv * np.cos(ref["yaw"][k])
-        v[jy] -= dv * np.sin(ref["yaw"][k])
+        v[jx] -= dv * np.cos(ref.yaw[k])
+        v[jy] -= dv * np.sin(ref.yaw[k])
         v[jyaw] -= dw
         v[robot.arm_idx_v] = arm_rate[k]
         tau = robot.rnea(q, v, np.zeros(robot.nv)) + model.resistance_at(model.state(q, v))

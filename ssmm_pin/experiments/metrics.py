@@ -21,11 +21,16 @@ across the reference heading [m]) and ``e_a`` the arm joint errors [rad], ``u_b 
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ssmm_pin.paper import Q_POS_3R, Q_U_3R
 from ssmm_pin.paper import arm_weights as layout_arm_weights
 from ssmm_pin.reference.errors import base_errors
+
+if TYPE_CHECKING:
+    from ssmm_pin.reference import ReferenceSamples
 
 #: The indices a report, a comparison table and a sweep's results.csv show, in this order.
 REPORTED = (
@@ -56,7 +61,9 @@ def input_variation(u: np.ndarray) -> np.ndarray:
     return np.mean(np.abs(np.diff(u, axis=0)), axis=0)
 
 
-def compute_metrics(base_pose: np.ndarray, ref: dict, arm_q: np.ndarray, u: np.ndarray, dt: float) -> dict[str, float]:
+def compute_metrics(
+    base_pose: np.ndarray, ref: ReferenceSamples, arm_q: np.ndarray, u: np.ndarray, dt: float
+) -> dict[str, float]:
     """Metrics of one run.
 
     Args:
@@ -66,8 +73,8 @@ def compute_metrics(base_pose: np.ndarray, ref: dict, arm_q: np.ndarray, u: np.n
         u: (K, nu) applied inputs.
         dt: control period [s].
     """
-    eb = base_errors(base_pose[:, 0], base_pose[:, 1], base_pose[:, 2], ref["x"], ref["y"], ref["yaw"])
-    ea = ref["arm"] - arm_q
+    eb = base_errors(base_pose[:, 0], base_pose[:, 1], base_pose[:, 2], ref.x, ref.y, ref.yaw)
+    ea = ref.arm - arm_q
     ub, ua = u[:, :2], u[:, 2:]
     qa, ra = arm_weights(ea.shape[1])
     pos = np.hypot(eb[:, 1], eb[:, 2])

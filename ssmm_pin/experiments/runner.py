@@ -19,7 +19,7 @@ import time
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -41,6 +41,9 @@ from ssmm_pin.experiments.result import TIMESERIES_DOC, Result
 from ssmm_pin.plant import Plant
 from ssmm_pin.plant.world import World
 from ssmm_pin.reference import ArmReference
+
+if TYPE_CHECKING:
+    from ssmm_pin.reference import Reference, ReferenceSamples
 
 #: A run whose controller failed (did not converge, infeasible QP) in more than this share of its
 #: steps is a failed run [-]. An occasional failed solve is survivable (the controller falls back
@@ -122,7 +125,7 @@ def initial_configuration(scenario, robot, reference) -> np.ndarray:
     """Start on the reference (plus the scenario's offset) with the arm at its first target."""
     r0 = reference.sample([0.0])
     dx, dy, dyaw = scenario.initial.offset
-    return robot.configuration(r0["x"][0] + dx, r0["y"][0] + dy, r0["yaw"][0] + dyaw, arm=r0["arm"][0])
+    return robot.configuration(r0.x[0] + dx, r0.y[0] + dy, r0.yaw[0] + dyaw, arm=r0.arm[0])
 
 
 def run(
@@ -253,7 +256,7 @@ class _Log:
         for k in [k for k in rows if k.startswith("world_")]:
             rows[k].append(np.full_like(np.asarray(rows[k][-1], dtype=float), np.nan))
 
-    def series(self, reference) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    def series(self, reference: Reference) -> tuple[dict[str, np.ndarray], ReferenceSamples]:
         """The run's time series (:data:`TIMESERIES_DOC`), and the reference at its instants."""
         robot = self.robot
         series = {k: np.asarray(v, dtype=float) for k, v in self.rows.items()}
@@ -263,14 +266,14 @@ class _Log:
             series[k] = series[k].astype(np.int32)
         ref = reference.sample(series["t"])
         for k in ("x", "y", "yaw", "v", "w", "s"):
-            series[f"ref_{k}"] = ref[k]
-        series["ref_arm"] = ref["arm"]
+            series[f"ref_{k}"] = getattr(ref, k)
+        series["ref_arm"] = ref.arm
         pose = np.array([robot.base_pose(q) for q in series["q"]])
         pose[:, 2] = self.yaw_unwrapped
         series["base_pose"] = pose
         # The arm's positions as reference minus the manifold's error: a continuous joint's angle on
         # the turn nearest its reference (the metrics and figures then never see a 2 pi jump).
-        series["arm"] = np.array([ra - robot.arm_errors(q, ra) for q, ra in zip(series["q"], ref["arm"])])
+        series["arm"] = np.array([ra - robot.arm_errors(q, ra) for q, ra in zip(series["q"], ref.arm)])
         return series, ref
 
 
@@ -390,14 +393,16 @@ class _ClosedLoop:
         if self.abort_error is None:
             return
         r = self.reference.sample([meas.t])
-        off = float(np.hypot(x - r["x"][0], y - r["y"][0]))
+        off = float(np.hypot(x - r.x[0], y - r.y[0]))
         if not off <= self.abort_error:
             raise RunAborted(
                 f"{self._name}: the base is {off:.3g} m from the reference "
                 f"at t = {meas.t:.2f} s (abort_error = {self.abort_error} m)"
             )
 
-    def _metrics(self, series: dict, ref: dict, n_steps: int, wall: float, world_error: str, overrun: str) -> dict:
+    def _metrics(
+        self, series: dict, ref: ReferenceSamples, n_steps: int, wall: float, world_error: str, overrun: str
+    ) -> dict:
         """The tracking metrics, the solver's and the inputs' counts, the step times (median,
         p95, p99, max), and the run's status."""
         scenario, t = self.scenario, series["t"]

@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ssmm_pin.reference.arm import ArmReference, ArmSquare, arm_reach, shoulder_position, solve_ik
 from ssmm_pin.reference.paths import (
@@ -20,11 +21,24 @@ from ssmm_pin.reference.trajectory import ArmTrajectory, Trajectory, check_feasi
 
 
 @dataclass(frozen=True)
+class ReferenceSamples(BaseReference):
+    """The whole-body reference at instants (what :meth:`Reference.sample` returns): the base's
+    fields of :class:`BaseReference` (``t`` [s], ``x, y`` [m], ``yaw`` [rad], ``v`` [m/s], ``w``
+    [rad/s], ``s`` [m], each of shape (n,)) and the arm's.
+
+    Attributes:
+        arm: the arm's joint references [rad], shape (n, n_arm).
+    """
+
+    arm: np.ndarray
+
+
+@dataclass(frozen=True)
 class Reference:
     """The whole-body reference of a run: a base path and the arm's joint references.
 
-    ``sample(t)`` returns a dict of arrays (one row per time): ``x, y, yaw, v, w, s`` of the base
-    and ``arm`` (joint angles [rad], shape (n, n_arm)).
+    ``sample(t)`` returns them at the instants ``t`` as :class:`ReferenceSamples` (one row per
+    instant): ``x, y, yaw, v, w, s`` of the base and ``arm`` (joint angles [rad], shape (n, n_arm)).
 
     Attributes:
         path: the base's (a shipped path, a :class:`Trajectory`, or yours: :class:`ReferenceLike`).
@@ -34,10 +48,18 @@ class Reference:
     path: ReferenceLike
     arm: ArmReferenceLike
 
-    def sample(self, t) -> dict[str, np.ndarray]:
+    def sample(self, t: ArrayLike) -> ReferenceSamples:
+        """The reference at the instants ``t`` [s].
+
+        Args:
+            t: the instants [s], a number or an array of them.
+
+        Returns:
+            The base's and the arm's references at each instant, one row per instant.
+        """
         t = np.atleast_1d(np.asarray(t, dtype=float))
         b = self.path.sample(t)
-        return {"t": t, "x": b.x, "y": b.y, "yaw": b.yaw, "v": b.v, "w": b.w, "s": b.s, "arm": self.arm.angles(t)}
+        return ReferenceSamples(t=t, x=b.x, y=b.y, yaw=b.yaw, v=b.v, w=b.w, s=b.s, arm=self.arm.angles(t))
 
 
 __all__ = [
@@ -50,6 +72,7 @@ __all__ = [
     "Lemniscate",
     "Reference",
     "ReferenceLike",
+    "ReferenceSamples",
     "SquarePath",
     "Trajectory",
     "check_feasible",

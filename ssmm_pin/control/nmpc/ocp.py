@@ -298,7 +298,7 @@ class Ocp:
         arm]`` at ``t + k dt`` [s], k = 0..N, then :attr:`weights_value` and the model's
         ``theta``) and those rows as an (N + 1, nref) array."""
         ref = reference.sample(t + self.params.dt * np.arange(self.N + 1))
-        rows = np.column_stack([ref["x"], ref["y"], ref["yaw"], ref["v"], ref["w"], ref["arm"]])
+        rows = np.column_stack([ref.x, ref.y, ref.yaw, ref.v, ref.w, ref.arm])
         return self.parameter_vector(x0, rows), rows
 
     def parameter_vector(self, x0: np.ndarray, rows: np.ndarray, theta: np.ndarray | None = None) -> np.ndarray:

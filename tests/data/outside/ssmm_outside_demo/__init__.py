@@ -57,16 +57,14 @@ class PdController(Controller):
         p, r = self.params, self.robot
         ref = reference.sample([t])
         e = tracking_errors(r, measurement.q, measurement.v, ref)
-        err = np.concatenate(
-            [[e["yaw"][0] + np.clip(p.cross_to_heading * e["cross"][0], -0.6, 0.6), e["along"][0]], e["arm"]]
-        )
-        rate = np.concatenate([[e["w"][0], e["v"][0]], e["arm_v"]])
+        err = np.concatenate([[e.yaw + np.clip(p.cross_to_heading * e.cross, -0.6, 0.6), e.along], e.arm])
+        rate = np.concatenate([[e.w, e.v], e.arm_v])
         kp = np.array([p.kp_heading, p.kp_along] + [p.kp_arm] * r.n_arm)
         kd = np.array([p.kd_heading, p.kd_along] + [p.kd_arm] * r.n_arm)
         ff = np.zeros(r.nu)
-        ff[0] = r.damping[r.joint("base_yaw").idx_v] * ref["w"][0]
-        ff[1] = r.damping[r.joint("base_x").idx_v] * ref["v"][0]
-        ff[2:] = r.gravity(r.with_arm(measurement.q, ref["arm"][0]))[r.arm_idx_v]
+        ff[0] = r.damping[r.joint("base_yaw").idx_v] * ref.w[0]
+        ff[1] = r.damping[r.joint("base_x").idx_v] * ref.v[0]
+        ff[2:] = r.gravity(r.with_arm(measurement.q, ref.arm[0]))[r.arm_idx_v]
         u = self.saturate(ff + kp * err + kd * rate)
         return Command(u_n=u, u_c=np.zeros_like(u), u=u)
 
