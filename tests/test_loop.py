@@ -32,6 +32,18 @@ def example(name: str):
     return module
 
 
+def test_make_controllers_typed_options_are_the_nmpc_settings_but_dt():
+    """``**nmpc_options`` is typed by ``NmpcOptions``: its keys are NmpcParams' fields but ``dt``
+    (``period``), all optional; a field added to NmpcParams and not to it fails here."""
+    import dataclasses
+
+    from ssmm_pin.control.nmpc.params import NmpcOptions, NmpcParams
+
+    settings = {f.name for f in dataclasses.fields(NmpcParams)} - {"dt"}
+    assert set(NmpcOptions.__annotations__) == settings
+    assert NmpcOptions.__optional_keys__ == settings and not NmpcOptions.__required_keys__
+
+
 def test_make_controller_starts_from_its_worlds_tuned_gains(robot, tmp_path):
     for world in ("pinocchio", "mujoco"):
         tuned = read_gains(f"tuned-{world}")["pid"]

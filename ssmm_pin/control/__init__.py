@@ -4,17 +4,20 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Unpack
 
 from ssmm_pin.control.adrc import AdrcCompensator, AdrcParams, RobustNmpcController, fal
 from ssmm_pin.control.base import Command, Controller, StepStats, TrackingErrors, tracking_errors
 from ssmm_pin.control.nmpc import NmpcController, NmpcParams
-from ssmm_pin.control.nmpc.params import WEIGHT_FIELDS
+from ssmm_pin.control.nmpc.params import WEIGHT_FIELDS, NmpcOptions
 from ssmm_pin.control.offset_free import InputDisturbanceObserver, OffsetFreeNmpc, OffsetFreeParams
 from ssmm_pin.control.pid import PidController, PidGains
 from ssmm_pin.control.registry import SHIPPED, resolve
 from ssmm_pin.errors import ControllerError
 from ssmm_pin.plant.world import ENGINES
+
+if TYPE_CHECKING:
+    from ssmm_pin.model import Robot
 
 #: ``control.disturbance_model``: "none" (the plain NMPC) or "input" (offset-free, as "ofnmpc").
 DISTURBANCE_MODELS = ("none", "input")
@@ -51,7 +54,7 @@ def _from_table(cls, table: dict, where: str):
 
 def make_controller(
     name: str,
-    robot,
+    robot: Robot,
     period: float = 0.05,
     *,
     world: str = "pinocchio",
@@ -59,10 +62,10 @@ def make_controller(
     pid: PidGains | None = None,
     adrc: AdrcParams | None = None,
     offset_free: OffsetFreeParams | None = None,
-    params=None,
-    model_values: dict | None = None,
+    params: object | None = None,
+    model_values: dict[str, float] | None = None,
     disturbance_model: str = "none",
-    **nmpc_options,
+    **nmpc_options: Unpack[NmpcOptions],
 ) -> Controller:
     """The controller ``name`` for the robot model it predicts with, at the control period
     ``period`` [s], with the gains tuned for ``world`` ("pinocchio", our plant, or "mujoco"): what
@@ -84,11 +87,17 @@ def make_controller(
         model_values: entries of the prediction model's ``theta`` to predict with (e.g. an
             identified model; the NMPC's and the ADRC's nominal model).
         disturbance_model: "input" makes "nmpc" the offset-free one.
-        nmpc_options: :class:`NmpcParams` fields (not ``dt``: it is ``period``).
+        nmpc_options: :class:`NmpcParams` fields (not ``dt``: it is ``period``), typed by
+            :class:`~ssmm_pin.control.nmpc.params.NmpcOptions`.
 
     Every shipped controller's ``step`` runs BLAS on one thread, warns
     (:class:`~ssmm_pin.errors.StepTimingWarning`) when ``t`` does not advance by ``period``, and
     takes a :class:`~ssmm_pin.plant.Measurement` built from any state estimate.
+
+    Returns:
+        The controller: a :class:`PidController`, :class:`NmpcController`,
+        :class:`OffsetFreeNmpc`, :class:`RobustNmpcController`, or the one the factory from
+        outside returns (its ``name`` set to ``name``).
 
     Raises:
         ControllerNotFoundError: unknown name (lists the valid ones).
@@ -112,8 +121,8 @@ def make_controller(
     unknown = sorted(set(weights) - set(WEIGHT_FIELDS))
     if unknown:
         raise ControllerError(f"gains [weights.{mpc}]: unknown key(s) {unknown} (valid: {', '.join(WEIGHT_FIELDS)})")
-    nmpc_options = {**weights, **nmpc_options}
-    settings: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in nmpc_options.items()}
+    options: dict[str, Any] = {**weights, **nmpc_options}
+    settings: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in options.items()}
     nmpc = NmpcParams(dt=period, **settings)
     if name == "ofnmpc" or (name == "nmpc" and disturbance_model == "input"):
         if offset_free is None:

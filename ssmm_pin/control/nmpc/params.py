@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
-from typing import ClassVar
+from typing import ClassVar, TypedDict
 
 import casadi as ca
 
@@ -294,3 +295,36 @@ class NmpcParams:
     def weights(self) -> NmpcWeights:
         """The OCP's weights of these settings."""
         return NmpcWeights.of(self)
+
+
+class NmpcOptions(TypedDict, total=False):
+    """The :class:`NmpcParams` fields but ``dt`` (the control period, given on its own), as keyword
+    arguments: :func:`~ssmm_pin.control.make_controller`'s ``**nmpc_options``, typed. Their
+    meanings, units and defaults are :class:`NmpcParams`'s; a weight may be any sequence of
+    numbers (it is read as a tuple). Every key is optional."""
+
+    horizon: int
+    substeps: int
+    solver: str
+    qp_solver: str
+    sensitivities: str
+    passivity: bool | str
+    q_pos: Sequence[float]
+    q_vel: Sequence[float]
+    q_u: Sequence[float]
+    p_n: Sequence[float]
+    p_n_vel: Sequence[float]
+    lateral_damping: float
+    friction_v_eps: float
+    input_scaling: bool
+    max_iter: int
+    sqp_tol: float
+    passivity_soc: int
+    rti_max_iter: int
+    rti_step_tol: float
+    codegen: bool
+    error_lambda: float
+    error_gain: float
+    error_lateral: float
+    error_penalty: float
+    time_limit: float
