@@ -34,6 +34,7 @@ mismatched training conditions.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -42,6 +43,9 @@ from ssmm_pin.control.base import Command, Controller, check_gains
 from ssmm_pin.control.nmpc import NmpcController, NmpcParams, NmpcStats
 from ssmm_pin.errors import ControllerError
 from ssmm_pin.paper import ADRC_CONTROLLER_SCALE, ADRC_OBSERVER_DELTA, ADRC_OBSERVER_SCALE
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 
 def fal(e, alpha: float, delta: float):
@@ -136,7 +140,7 @@ class AdrcCompensator:
     the R-NMPC passes its NMPC's compiled step).
     """
 
-    def __init__(self, robot, model, params: AdrcParams, period: float, simulate=None):
+    def __init__(self, robot: Robot, model, params: AdrcParams, period: float, simulate=None):
         self.robot = robot
         self.model = model
         self.simulate = model.simulate if simulate is None else simulate
@@ -232,7 +236,7 @@ class RobustNmpcController(Controller):
 
     def __init__(
         self,
-        robot,
+        robot: Robot,
         nmpc: NmpcParams = NmpcParams(),
         adrc: AdrcParams = AdrcParams(),
         plan_from_nominal: bool = False,

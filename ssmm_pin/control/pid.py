@@ -13,10 +13,14 @@ saturates (conditional integration).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ssmm_pin.control.base import Command, Controller, StepStats, check_gains, tracking_errors
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 
 @dataclass(frozen=True)
@@ -47,7 +51,7 @@ class PidController(Controller):
     name = "pid"
     period: float = 0.05
 
-    def __init__(self, robot, gains: PidGains = PidGains(), period: float = 0.05):
+    def __init__(self, robot: Robot, gains: PidGains = PidGains(), period: float = 0.05):
         super().__init__(robot)
         self.gains = gains
         self.period = period

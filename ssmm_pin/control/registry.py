@@ -30,9 +30,13 @@ import typing
 from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import metadata
+from typing import TYPE_CHECKING
 
 from ssmm_pin.control.base import Controller
 from ssmm_pin.errors import ControllerError, ControllerFactoryError, ControllerNotFoundError
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 __all__ = [
     "ENTRY_POINT_GROUP",
@@ -78,7 +82,7 @@ class ControllerEntry:
         """The knobs its parameters declare (empty: not tunable)."""
         return tuple(getattr(self.params_class, "knobs", ()) or ())
 
-    def build(self, robot, period: float, params=None) -> Controller:
+    def build(self, robot: Robot, period: float, params=None) -> Controller:
         """The controller for ``robot`` at the control period ``period`` [s], with ``params`` (an
         instance of :attr:`params_class`; default: its defaults).
 

@@ -39,6 +39,7 @@ from __future__ import annotations
 import hashlib
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -48,6 +49,9 @@ from ssmm_pin.dynamics.cache import cache_root, enforce_limit, entry_lock, log_b
 from ssmm_pin.dynamics.symbolic import SYMGEN_VERSION, _generate_with_symgen, _input_map_function, check_generated
 from ssmm_pin.errors import ModelStructureError, SymbolicBackendError
 from ssmm_pin.files import atomic_folder
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 #: The functions :func:`parametric_functions` returns.
 PARAMETRIC_NAMES = (
@@ -169,7 +173,7 @@ class ParametricDynamics:
 
     _memo: dict[str, ParametricDynamics] = {}
 
-    def __init__(self, robot):
+    def __init__(self, robot: Robot):
         model = robot.model
         self.robot = robot
         self.fns = parametric_functions(model)
@@ -190,7 +194,7 @@ class ParametricDynamics:
         self.integrate, self.difference = self.fns["integrate"], self.fns["difference"]
 
     @staticmethod
-    def _full_vector(robot) -> np.ndarray:
+    def _full_vector(robot: Robot) -> np.ndarray:
         return np.concatenate([parameter_vector(robot.model), robot.damping])
 
     @staticmethod
@@ -198,13 +202,13 @@ class ParametricDynamics:
         return parameter_names(model) + [f"damping[{k}]" for k in range(model.nv)]
 
     @staticmethod
-    def _key(robot, free: np.ndarray) -> str:
+    def _key(robot: Robot, free: np.ndarray) -> str:
         h = hashlib.sha256(structure_key(robot.model).encode())
         h.update(np.asarray(free, dtype=np.int64).tobytes())
         return h.hexdigest()[:20]
 
     @classmethod
-    def for_robot(cls, robot) -> ParametricDynamics:
+    def for_robot(cls, robot: Robot) -> ParametricDynamics:
         """The instance of ``robot``'s structure and zero pattern (one per process)."""
         full = cls._full_vector(robot)
         key = cls._key(robot, np.flatnonzero(full != 0.0))
@@ -212,7 +216,7 @@ class ParametricDynamics:
             cls._memo[key] = cls(robot)
         return cls._memo[key]
 
-    def values(self, robot) -> np.ndarray:
+    def values(self, robot: Robot) -> np.ndarray:
         """``theta`` of ``robot`` (a robot of this structure, e.g. a mismatched copy).
 
         Raises:

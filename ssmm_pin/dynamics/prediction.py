@@ -27,12 +27,16 @@ identified model of a structure. ``theta`` is, in this order (:attr:`NominalMode
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
 from ssmm_pin.dynamics.parametric import ParametricDynamics
 from ssmm_pin.errors import ModelValuesError, SsmmError
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 #: Lateral damping of the idealised contact [N s/m].
 DEFAULT_LATERAL_DAMPING = 200.0
@@ -117,7 +121,7 @@ class NominalModel:
         supply: ``(x, u) -> v^T B(q) u`` [W].
     """
 
-    def __init__(self, robot, params: NominalModelParams = NominalModelParams(), values: dict | None = None):
+    def __init__(self, robot: Robot, params: NominalModelParams = NominalModelParams(), values: dict | None = None):
         self.robot = robot
         self.params = params
         sym = ParametricDynamics.for_robot(robot)

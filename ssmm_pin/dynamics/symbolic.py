@@ -235,7 +235,7 @@ class SymbolicDynamics:
     _memo: ClassVar[dict[str, SymbolicDynamics]] = {}  # content hash -> SymbolicDynamics (class-level, per process)
 
     @classmethod
-    def for_robot(cls, robot) -> SymbolicDynamics:
+    def for_robot(cls, robot: Robot) -> SymbolicDynamics:
         """Build (or fetch from the caches) the functions of ``robot``'s model."""
         key = robot.content_hash
         if key in cls._memo:
@@ -270,7 +270,7 @@ class SymbolicDynamics:
         return ca.Function(f"frame_jacobian_{name}", [q], [J], ["q"], ["J"])
 
 
-def _frame_position_function(robot, frames_placement: ca.Function, name: str) -> ca.Function:
+def _frame_position_function(robot: Robot, frames_placement: ca.Function, name: str) -> ca.Function:
     fid = robot.frame_id(name)
     q = ca.SX.sym("q", robot.nq)
     pos, _ = frames_placement(q)
@@ -278,7 +278,7 @@ def _frame_position_function(robot, frames_placement: ca.Function, name: str) ->
     return ca.Function(label, [q], [pos[:, fid]], ["q"], ["p"])
 
 
-def _input_map_function(robot) -> ca.Function:
+def _input_map_function(robot: Robot) -> ca.Function:
     q = ca.SX.sym("q", robot.nq)
     j = robot.joint("base_yaw")
     c, s = robot.heading(q)

@@ -163,11 +163,11 @@ def _load_problem(path: Path) -> str | None:
     return None
 
 
-def _serial_chain_problem(robot) -> str | None:
+def _serial_chain_problem(robot: yourdfpy.Robot) -> str | None:
     """None if the actuated joints form one chain from the root; else what branches."""
     by_child = {j.child: j for j in robot.joints}
 
-    def actuated_ancestor(joint):
+    def actuated_ancestor(joint: yourdfpy.Joint) -> str | None:
         link = joint.parent
         while link in by_child:
             parent = by_child[link]
@@ -220,11 +220,11 @@ def arm_urdf_path(arm: str | Path) -> tuple[Path, str | None]:
     )
 
 
-def _deepest_actuated(robot):
+def _deepest_actuated(robot: yourdfpy.Robot) -> yourdfpy.Joint:
     """The actuated joint with the most joints between it and the root."""
     by_child = {j.child: j for j in robot.joints}
 
-    def depth(joint) -> int:
+    def depth(joint: yourdfpy.Joint) -> int:
         n, link = 0, joint.parent
         while link in by_child:
             n, link = n + 1, by_child[link].parent
@@ -233,7 +233,7 @@ def _deepest_actuated(robot):
     return max((j for j in robot.joints if j.type in ACTUATED), key=depth)
 
 
-def default_tool(robot, last_actuated) -> str:
+def default_tool(robot: yourdfpy.Robot, last_actuated: yourdfpy.Joint) -> str:
     """The tool link of :data:`TOOL_PATTERNS`' rule, below the joint ``last_actuated``."""
     fixed_children: dict[str, list[str]] = {}
     for j in robot.joints:

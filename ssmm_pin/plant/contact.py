@@ -21,11 +21,15 @@ Jacobians (``frames_jacobian``); nothing here writes the base equations by hand.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
 from ssmm_pin.errors import ScenarioError
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 WHEELS = ("fl", "fr", "rl", "rr")
 
@@ -63,7 +67,7 @@ def _smooth_norm(x, y, eps=1e-9):
 class WheelContactModel:
     """Builds the contact forces of the four wheels for a :class:`~ssmm_pin.model.Robot`."""
 
-    def __init__(self, robot, params: ContactParams = ContactParams()):
+    def __init__(self, robot: Robot, params: ContactParams = ContactParams()):
         self.robot = robot
         self.params = params
         self.frame_ids = [robot.frame_id(f"wheel_{w}_contact") for w in WHEELS]

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 
 from ssmm_pin.angles import wrap_angle
 from ssmm_pin.errors import TrajectoryError, UnreachableTargetError
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 #: The paper's corner-change instants of the circle test (15, 65, 115 s of a 190 s run), as fractions.
 PAPER_SWITCH_FRACTIONS = (15 / 190, 65 / 190, 115 / 190)
@@ -51,7 +55,7 @@ class ArmSquare:
         return np.array([c + np.array([0.0, dy, dz]) for dy, dz in offsets])
 
 
-def shoulder_position(robot) -> np.ndarray:
+def shoulder_position(robot: Robot) -> np.ndarray:
     """Shoulder (origin of the second arm joint, or the first) at the neutral configuration,
     relative to the base frame origin [m]."""
     q0 = robot.configuration()
@@ -62,7 +66,7 @@ def shoulder_position(robot) -> np.ndarray:
     return robot.data.oMi[joint.id].translation - base
 
 
-def arm_reach(robot) -> float:
+def arm_reach(robot: Robot) -> float:
     """Upper bound of the end effector's distance from the shoulder [m] (sum of segment lengths)."""
     q0 = robot.configuration()
     pin.forwardKinematics(robot.model, robot.data, q0)
@@ -91,7 +95,7 @@ def _bounded_step(J: np.ndarray, err: np.ndarray, lo: np.ndarray, hi: np.ndarray
 
 
 def solve_ik(
-    robot, target: np.ndarray, q_arm0=None, tol: float = 1e-6, max_iter: int = 200, margin: float = 0.02
+    robot: Robot, target: np.ndarray, q_arm0=None, tol: float = 1e-6, max_iter: int = 200, margin: float = 0.02
 ) -> np.ndarray:
     """Arm joint angles [rad] putting the end effector at ``target`` (base frame, relative to the
     base origin) [m], within the joint limits (damped least squares on Pinocchio's frame
@@ -149,7 +153,7 @@ def _wrapped(qa: np.ndarray, continuous: np.ndarray) -> np.ndarray:
 IK_TRUST = 0.5
 
 
-def _descend(robot, goal, qa, lo, hi, tol, max_iter, careful: bool) -> np.ndarray:
+def _descend(robot: Robot, goal, qa, lo, hi, tol, max_iter, careful: bool) -> np.ndarray:
     """Damped least-squares iterations from ``qa`` towards the world point ``goal``; ``careful``:
     trust-region steps with the limits inside the step (see :func:`solve_ik`)."""
     model, data = robot.model, robot.data
@@ -181,7 +185,7 @@ class ArmReference:
     duration: float
 
     @classmethod
-    def build(cls, robot, square: ArmSquare, duration: float) -> ArmReference:
+    def build(cls, robot: Robot, square: ArmSquare, duration: float) -> ArmReference:
         """The corners' joint angles by :func:`solve_ik`.
 
         Raises:
@@ -203,7 +207,7 @@ class ArmReference:
             raise error from exc
 
     @classmethod
-    def _solved(cls, robot, square: ArmSquare, duration: float) -> ArmReference:
+    def _solved(cls, robot: Robot, square: ArmSquare, duration: float) -> ArmReference:
         targets = square.corners() + shoulder_position(robot)
         angles, prev = [], None
         for target in targets:
@@ -226,7 +230,7 @@ class ArmReference:
 WORKSPACE_SAMPLES, CENTRE_TRIES = 2000, 12
 
 
-def reachable_center(robot, square: ArmSquare, seed: int = 0) -> tuple[float, float, float] | None:
+def reachable_center(robot: Robot, square: ArmSquare, seed: int = 0) -> tuple[float, float, float] | None:
     """A centre for ``square`` (relative to the shoulder, base frame, rounded to 1 cm) [m] at which
     ``robot``'s arm reaches all four corners within its joint limits, or ``None``.
 

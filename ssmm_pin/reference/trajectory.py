@@ -22,11 +22,15 @@ from __future__ import annotations
 import csv
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ssmm_pin.errors import InfeasibleTrajectoryError, TrajectoryError
 from ssmm_pin.reference.paths import BaseReference
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 __all__ = [
     "ArmTrajectory",
@@ -198,7 +202,7 @@ def _read_rows(path: Path) -> tuple[list[str], np.ndarray]:
     return header, values
 
 
-def read_csv(path: str | Path, robot) -> tuple[Trajectory, ArmTrajectory | None]:
+def read_csv(path: str | Path, robot: Robot) -> tuple[Trajectory, ArmTrajectory | None]:
     """The base trajectory and, when the file has arm columns, the arm's (see the module
     docstring) of the CSV file ``path`` for ``robot``.
 
@@ -289,7 +293,7 @@ def waypoints_trajectory(points, speed: float, accel: float, sample_time: float 
     return Trajectory(t, xy[:, 0], xy[:, 1], np.unwrap(np.arctan2(d[:, 1], d[:, 0])), source="reference.waypoints")
 
 
-def check_feasible(robot, base: Trajectory, arm: ArmTrajectory | None = None) -> None:
+def check_feasible(robot: Robot, base: Trajectory, arm: ArmTrajectory | None = None) -> None:
     """Check at each sample of ``base`` that the robot can follow it: the forward speed and the
     yaw rate within the URDF's velocity limits of the base joints, no sideways speed (a skid-steer
     base has none), the arm's rates within its joints' limits, and the inputs the motion needs

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,6 +29,9 @@ from ssmm_pin.control.nmpc.sparse import SparseRti
 from ssmm_pin.dynamics.codegen import BufferedFunction
 from ssmm_pin.dynamics.prediction import NominalModel, NominalModelParams
 from ssmm_pin.errors import ControllerError, ModelTooStiffError
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 #: A passivity row of the plan within this of its bound [J] counts as active (``passivity_active``).
 ACTIVE_ROW_TOL = 1e-6
@@ -86,7 +90,7 @@ class NmpcController(Controller):
 
     name = "nmpc"
 
-    def __init__(self, robot, params: NmpcParams = NmpcParams(), model_values: dict | None = None):
+    def __init__(self, robot: Robot, params: NmpcParams = NmpcParams(), model_values: dict | None = None):
         super().__init__(robot)
         check_problem_size(params, robot.nq + robot.nv, robot.nu)  # before anything is built
         self.params = params

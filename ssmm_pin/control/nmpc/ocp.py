@@ -14,10 +14,15 @@ stage linearization (:mod:`.linearization`) only read it.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import casadi as ca
 import numpy as np
 
 from ssmm_pin.control.nmpc.params import PASSIVITY_EPS, NmpcParams, NmpcWeights, arm_weights
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 
 def broadcast_map(fn: ca.Function, n: int, shared: int = 1) -> ca.Function:
@@ -70,7 +75,7 @@ class Ocp:
         W, P, G: the NLP's symbols and constraint expression (MX).
     """
 
-    def __init__(self, robot, model, params: NmpcParams):
+    def __init__(self, robot: Robot, model, params: NmpcParams):
         self.robot, self.model, self.params = robot, model, params
         self.N, self.nx, self.nu = params.horizon, model.nx, robot.nu
         self.nz = self.nx + self.nu

@@ -7,12 +7,17 @@ Names: free joint ``base``, wheel hinges ``wheel_<w>`` and motors ``wheel_<w>_mo
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ssmm_pin.plant.contact import WHEELS, ContactParams
 from ssmm_pin.plant.mujoco.params import MujocoParams
 from ssmm_pin.plant.mujoco.urdf import WheelGeometry, robot_urdf_for_mujoco, wheel_inertia
 from ssmm_pin.plant.terrain import Terrain
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 #: Half size of the simulated ground [m]: the platform's flat box, and its heightfield on rough
 #: terrain (sampled every ``Terrain.rough_cell``, so kept smaller).
@@ -35,7 +40,7 @@ def _surface_color(mu: float) -> list[float]:
     return [1 - shade, 0.8 * shade, 0.15, 0.5]
 
 
-def _set_options(spec, robot, params: MujocoParams) -> None:
+def _set_options(spec, robot: Robot, params: MujocoParams) -> None:
     """Time step, Pinocchio's gravity, ``implicitfast``, elliptic cones and ``impratio``."""
     import mujoco
 
@@ -47,7 +52,7 @@ def _set_options(spec, robot, params: MujocoParams) -> None:
     spec.option.impratio = params.impratio
 
 
-def _arm_joints(spec, robot) -> None:
+def _arm_joints(spec, robot: Robot) -> None:
     """The arm's joints: Pinocchio's armature (not in the URDF), the URDF's damping."""
     for name in robot.arm_joint_names:
         j = robot.joint(name)
@@ -71,7 +76,9 @@ def _chassis(base, chassis: dict) -> None:
     )
 
 
-def _wheel(spec, base, robot, w: str, center: np.ndarray, wheels: WheelGeometry, terrain, contact, params) -> None:
+def _wheel(
+    spec, base, robot: Robot, w: str, center: np.ndarray, wheels: WheelGeometry, terrain, contact, params
+) -> None:
     """Wheel ``w``: a body at ``center`` on its tyre (a preloaded slide along the base's z), a
     hinge with the rolling resistance as Coulomb friction, a cylinder geom, a motor."""
     import mujoco
@@ -171,7 +178,7 @@ def _patches(spec, terrain: Terrain) -> None:
         )
 
 
-def mujoco_spec(robot, terrain: Terrain, contact: ContactParams, params: MujocoParams):
+def mujoco_spec(robot: Robot, terrain: Terrain, contact: ContactParams, params: MujocoParams):
     """The MuJoCo model (an ``mujoco.MjSpec``) of ``robot`` on ``terrain``: what it holds is in
     :mod:`ssmm_pin.plant.mujoco`, its names in this module's text."""
     import mujoco

@@ -5,12 +5,16 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ssmm_pin.errors import ScenarioError, SsmmError
 from ssmm_pin.model.urdf import BASE_JOINT_NAMES, read_inertial, read_urdf
 from ssmm_pin.plant.contact import WHEELS
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 #: The planar base of the URDF (replaced by MuJoCo's free joint).
 PLANAR_JOINTS = BASE_JOINT_NAMES
@@ -32,7 +36,7 @@ class WheelGeometry:
         return float(self.centers[:, 1].max() - self.centers[:, 1].min())
 
 
-def wheel_geometry(robot, root: ET.Element) -> WheelGeometry:
+def wheel_geometry(robot: Robot, root: ET.Element) -> WheelGeometry:
     """Wheel centres from the model's ``wheel_<w>_link`` frames, radius from the contact frames
     under them, width from the URDF's wheel cylinder (:data:`DEFAULT_WHEEL_WIDTH` when it has
     none)."""
@@ -99,7 +103,7 @@ def _chassis_box(link: ET.Element) -> dict:
     }
 
 
-def _base_without_wheels(robot, link: ET.Element, wheels: WheelGeometry, wheel_mass: float):
+def _base_without_wheels(robot: Robot, link: ET.Element, wheels: WheelGeometry, wheel_mass: float):
     """The base link's inertia (link frame) minus the wheels' (parallel-axis terms included).
 
     Raises:
@@ -121,7 +125,7 @@ def _base_without_wheels(robot, link: ET.Element, wheels: WheelGeometry, wheel_m
     return total
 
 
-def robot_urdf_for_mujoco(robot, wheel_mass: float) -> tuple[str, WheelGeometry, dict]:
+def robot_urdf_for_mujoco(robot: Robot, wheel_mass: float) -> tuple[str, WheelGeometry, dict]:
     """The robot's URDF as MuJoCo's importer gets it: without the planar base joints (MuJoCo's
     free joint replaces them), without the wheel links (added as bodies with hinges), without
     visuals and collisions (the 3D view uses the URDF itself), and with the wheels' mass taken out

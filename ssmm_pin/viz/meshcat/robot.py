@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import io
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,8 +23,11 @@ from ssmm_pin.viz.meshcat.scene import (
     TRAIL_PATH,
 )
 
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
-def _visual_model(robot):
+
+def _visual_model(robot: Robot):
     import pinocchio as pin
 
     return pin.buildGeomFromUrdf(
@@ -82,7 +86,7 @@ class RobotViewer:
 
     def __init__(
         self,
-        robot,
+        robot: Robot,
         zmq_url: str | None = None,
         root: str = "ssmm",
         vis=None,
