@@ -32,7 +32,7 @@ PAPER_GAINS = "paper"
 WORLDS = ENGINES
 
 
-def _gain_tables(world: str, gains) -> dict[str, dict]:
+def _gain_tables(world: str, gains: str | Path | None) -> dict[str, dict]:
     """The gains tables ``make_controller`` builds from: none for "paper", else the gains file
     ``gains`` (a shipped name, e.g. "hand-tuned", or a path; default: ``world``'s tuned ones)."""
     from ssmm_pin.experiments.gains import read_gains, world_gains

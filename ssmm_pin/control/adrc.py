@@ -45,10 +45,17 @@ from ssmm_pin.errors import ControllerError
 from ssmm_pin.paper import ADRC_CONTROLLER_SCALE, ADRC_OBSERVER_DELTA, ADRC_OBSERVER_SCALE
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from numpy.typing import ArrayLike
+
+    from ssmm_pin.dynamics.prediction import NominalModel
     from ssmm_pin.model.robot import Robot
+    from ssmm_pin.plant.simulator import Measurement
+    from ssmm_pin.reference import Reference
 
 
-def fal(e, alpha: float, delta: float):
+def fal(e: ArrayLike, alpha: float, delta: float):
     """Han's fal function (eq. 25)."""
     e = np.asarray(e, dtype=float)
     small = np.abs(e) <= delta
@@ -99,7 +106,7 @@ class AdrcParams:
     substeps: int = 5
     u_c_max: float = 1.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name, value in vars(self).items():
             if isinstance(value, list):
                 object.__setattr__(self, name, tuple(value))
@@ -140,7 +147,14 @@ class AdrcCompensator:
     the R-NMPC passes its NMPC's compiled step).
     """
 
-    def __init__(self, robot: Robot, model, params: AdrcParams, period: float, simulate=None):
+    def __init__(
+        self,
+        robot: Robot,
+        model: NominalModel,
+        params: AdrcParams,
+        period: float,
+        simulate: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+    ):
         self.robot = robot
         self.model = model
         self.simulate = model.simulate if simulate is None else simulate
@@ -163,7 +177,7 @@ class AdrcCompensator:
         self.last_u_c = np.zeros(self.n)
         self.resyncs = 0
 
-    def _too_far(self, q) -> bool:
+    def _too_far(self, q: np.ndarray) -> bool:
         r, x_nom = self.robot, self.x_nom
         assert x_nom is not None, "the nominal state is set at the first step"
         pose, pose_n = r.base_pose(q), r.base_pose(x_nom[: r.nq])
@@ -171,7 +185,7 @@ class AdrcCompensator:
         ang = max(ang, float(np.max(np.abs(r.difference(x_nom[: r.nq], q)[r.arm_idx_v]))))
         return np.hypot(*(pose[:2] - pose_n[:2])) > self.params.resync_error[0] or ang > self.params.resync_error[1]
 
-    def outputs(self, q, q_nom) -> np.ndarray:
+    def outputs(self, q: np.ndarray, q_nom: np.ndarray) -> np.ndarray:
         """Channel outputs ``y = zeta - zeta_bar``: heading [rad], along-track [m], joints [rad]."""
         r = self.robot
         x, y, yaw = r.base_pose(q)
@@ -181,14 +195,14 @@ class AdrcCompensator:
         dyaw = wrap_angle(yaw - yawn) + self.params.cross_track_gain * cross
         return np.concatenate([[dyaw, along], r.difference(q_nom, q)[r.arm_idx_v]])
 
-    def b0(self, q) -> np.ndarray:
+    def b0(self, q: np.ndarray) -> np.ndarray:
         """Input gains per channel: the diagonal of ``B^T M^-1 B`` of the nominal model."""
         r = self.model.robot
         B = r.input_map(q)
         Minv = np.linalg.inv(r.mass_matrix(q))
         return np.einsum("ij,jk,ki->i", B.T, Minv, B)
 
-    def compensation(self, measurement) -> np.ndarray:
+    def compensation(self, measurement: Measurement) -> np.ndarray:
         """Update the observer with the measurement and return ``u_c``."""
         p, r = self.params, self.robot
         if self.x_nom is None or self._too_far(measurement.q):
@@ -217,6 +231,7 @@ class AdrcCompensator:
 
     def advance_nominal(self, u_n: np.ndarray, u_c_applied: np.ndarray) -> None:
         """Move the nominal model by one period with ``u_n``; remember the applied ``u_c``."""
+        assert self.x_nom is not None, "the nominal state is set by the step's compensation"
         self.x_nom = self.simulate(self.x_nom, u_n)
         self.last_u_c = u_c_applied
 
@@ -263,7 +278,7 @@ class RobustNmpcController(Controller):
         self.adrc.reset()
         self.restart_clock()
 
-    def step(self, t, measurement, reference) -> Command:
+    def step(self, t: float, measurement: Measurement, reference: Reference) -> Command:
         with self.stepping(t, measurement):
             # The ancillary loop first: it (re)synchronizes the nominal state, from which the NMPC
             # plans; the NMPC input drives the nominal model, the ADRC pulls the robot onto it.

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -36,6 +37,11 @@ import numpy as np
 from ssmm_pin.control.base import Command, check_gains
 from ssmm_pin.control.nmpc import NmpcController, NmpcParams, NmpcStats
 from ssmm_pin.errors import ControllerError
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
+    from ssmm_pin.plant.simulator import Measurement
+    from ssmm_pin.reference import Reference
 
 
 @dataclass(frozen=True)
@@ -53,7 +59,7 @@ class OffsetFreeParams:
     gain: tuple[float, float] = (0.3, 0.3)
     max_offset: float = 1.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if isinstance(self.gain, list):
             object.__setattr__(self, "gain", tuple(self.gain))
         check_gains(self, {"gain": 2}, positive=("gain", "max_offset"), unit_interval=("gain",))
@@ -142,7 +148,7 @@ class OffsetFreeNmpc(NmpcController):
 
     def __init__(
         self,
-        robot,
+        robot: Robot,
         params: NmpcParams = NmpcParams(),
         offset_free: OffsetFreeParams = OffsetFreeParams(),
         model_values: dict | None = None,
@@ -161,7 +167,7 @@ class OffsetFreeNmpc(NmpcController):
             observer.reset()
             self.set_theta(self.theta_model)
 
-    def step(self, t, measurement, reference) -> Command:
+    def step(self, t: float, measurement: Measurement, reference: Reference) -> Command:
         with self.stepping(t, measurement):
             x0 = self.model.state(measurement.q, measurement.v)
             d = self.observer.update(x0, self.model.theta_value)

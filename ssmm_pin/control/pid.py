@@ -21,6 +21,8 @@ from ssmm_pin.control.base import Command, Controller, StepStats, check_gains, t
 
 if TYPE_CHECKING:
     from ssmm_pin.model.robot import Robot
+    from ssmm_pin.plant.simulator import Measurement
+    from ssmm_pin.reference import Reference
 
 
 @dataclass(frozen=True)
@@ -39,7 +41,7 @@ class PidGains:
     derivative_filter: float = 0.02  # time constant of the derivative filter [s]
     integral_limit: float = 5.0  # |integral state| bound [error unit * s]
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in ("along", "heading", "arm"):
             object.__setattr__(self, name, tuple(getattr(self, name)))
         check_gains(self, {"along": 3, "heading": 3, "arm": 3}, positive=("cross_heading_max", "integral_limit"))
@@ -64,7 +66,7 @@ class PidController(Controller):
         self._prev_err = None
         self.restart_clock()
 
-    def step(self, t, measurement, reference) -> Command:
+    def step(self, t: float, measurement: Measurement, reference: Reference) -> Command:
         with self.stepping(t, measurement):
             g, r = self.gains, self.robot
             ref = reference.sample([t])

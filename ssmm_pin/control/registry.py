@@ -82,7 +82,7 @@ class ControllerEntry:
         """The knobs its parameters declare (empty: not tunable)."""
         return tuple(getattr(self.params_class, "knobs", ()) or ())
 
-    def build(self, robot: Robot, period: float, params=None) -> Controller:
+    def build(self, robot: Robot, period: float, params: object | None = None) -> Controller:
         """The controller for ``robot`` at the control period ``period`` [s], with ``params`` (an
         instance of :attr:`params_class`; default: its defaults).
 

@@ -90,7 +90,7 @@ class NominalModelParams:
     rolling_resistance: float = 0.01
     friction_v_eps: float = 0.5
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.ground_mu is not None and not (
             self.ground_mu > 0 and self.friction_v_eps > 0 and self.rolling_resistance >= 0
         ):

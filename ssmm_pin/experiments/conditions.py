@@ -87,7 +87,7 @@ class Condition:
     seed: int = -1
     split: str = "training"
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.split not in SPLITS:
             raise ScenarioError(f"condition.split: unknown split '{self.split}' (valid: {', '.join(SPLITS)})")
         lo, hi = SPLITS[self.split]

@@ -143,7 +143,7 @@ class Scenario:
     tables: dict = field(default_factory=dict)
     source: str = ""
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         where = self.source or "scenario"
         if not (self.duration > 0 and math.isfinite(self.duration)):
             raise ScenarioError(f"{where}: duration must be > 0 s and finite, got {self.duration}")

@@ -51,7 +51,7 @@ class PathSpec:
     side: float = 20.0
     turn_time: float = 6.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.kind not in ("circle", "lemniscate", "square"):
             raise ScenarioError(f"path.kind: unknown path '{self.kind}' (valid: circle, lemniscate, square)")
         for name, unit in _PATH_UNITS.items():
@@ -89,7 +89,7 @@ class ReferenceSpec:
     speed: float = 0.5
     accel: float = 0.25
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.file and self.waypoints:
             raise ScenarioError("reference: give a file or waypoints, not both")
         if self.waypoints and len(self.waypoints) < 2:
@@ -136,7 +136,7 @@ class Mismatch:
     base_inertia: float = PAPER_MISMATCH["base_inertia"]
     link1_length: float = PAPER_MISMATCH["link1_length"]
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for f in PAPER_MISMATCH:
             if getattr(self, f) <= -1:
                 raise ScenarioError(f"mismatch.{f}: a relative change must be > -1, got {getattr(self, f)}")
@@ -155,7 +155,7 @@ class Timing:
     plant_dt: float = 0.001
     control_period: float = 0.05
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not (self.plant_dt > 0 and self.control_period > 0):
             raise ScenarioError("timing: plant_dt and control_period must be > 0 s")
         n = round(self.control_period / self.plant_dt)
@@ -192,7 +192,7 @@ class PlantSpec:
     engine: str = "pinocchio"
     mujoco: MujocoParams = field(default_factory=MujocoParams)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.engine not in ENGINES:
             raise ScenarioError(f"plant.engine: unknown engine '{self.engine}' (valid: {', '.join(ENGINES)})")
 
@@ -226,7 +226,7 @@ class ControlSpec(NmpcParams):
 
     disturbance_model: str = "none"
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.disturbance_model not in DISTURBANCE_MODELS:
             raise ScenarioError(
                 f"control.disturbance_model: unknown '{self.disturbance_model}' (valid: {', '.join(DISTURBANCE_MODELS)}: "
@@ -327,7 +327,7 @@ class Initial:
 
     offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "offset", tuple(float(v) for v in self.offset))
         if len(self.offset) != 3:
             raise ScenarioError(f"initial.offset: needs (dx, dy, dyaw), got {self.offset}")

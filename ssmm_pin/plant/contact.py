@@ -46,7 +46,7 @@ class ContactParams:
     rolling_resistance: float = 0.01
     v_eps: float = 0.02
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not (self.rolling_resistance >= 0):
             raise ScenarioError(f"contact.rolling_resistance must be >= 0, got {self.rolling_resistance}")
         if not (self.v_eps > 0):

@@ -35,7 +35,7 @@ class SpeedDisturbance:
     angular_start: float = 0.6
     angular_end: float = 1.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "linear_levels", tuple(float(v) for v in self.linear_levels))
         if not self.linear_levels:
             raise ScenarioError("disturbance.linear_levels: needs at least one level [m/s]")

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -28,6 +29,9 @@ from ssmm_pin.errors import CompilationError, ScenarioError, SimulationError, Ss
 from ssmm_pin.plant.contact import ContactParams, WheelContactModel
 from ssmm_pin.plant.disturbances import SpeedDisturbance
 from ssmm_pin.plant.terrain import Terrain
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 
 @dataclass(frozen=True)
@@ -75,7 +79,7 @@ class Plant:
 
     def __init__(
         self,
-        robot,
+        robot: Robot,
         terrain: Terrain = Terrain(),
         contact: ContactParams = ContactParams(),
         disturbance: SpeedDisturbance = SpeedDisturbance(enabled=False),

@@ -42,7 +42,7 @@ class Patch:
     size: tuple[float, float]
     mu: float = float("nan")
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.surface == "custom":
             if not (np.isfinite(self.mu) and self.mu > 0):
                 raise ScenarioError(f"patch '{self.name}': a custom surface needs mu > 0, got {self.mu}")
@@ -86,7 +86,7 @@ class Terrain:
     rough_wavelength: float = 2.0
     rough_seed: int = 0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not (np.isfinite(self.mu) and self.mu > 0):
             raise ScenarioError(f"terrain.mu: must be a finite number > 0, got {self.mu}")
         if not (0.0 <= self.rough_amplitude <= 0.1):

@@ -9,11 +9,14 @@ own model) implement it, and so does :class:`~ssmm_pin.plant.mujoco.MujocoPlant`
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
 from ssmm_pin.plant.simulator import Measurement
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 #: The worlds a scenario can run in (``[plant] engine``): our plant, MuJoCo's.
 ENGINES = ("pinocchio", "mujoco")
@@ -31,7 +34,7 @@ class World(Protocol):
         control_period: how long :meth:`advance` holds an input [s].
     """
 
-    robot: object
+    robot: Robot
     duration: float
     control_period: float
 

@@ -36,7 +36,7 @@ class ArmSquare:
     center: tuple[float, float, float] = (0.14, 0.0, 0.03)
     switch_fractions: tuple[float, ...] = PAPER_SWITCH_FRACTIONS
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "center", tuple(float(c) for c in self.center))
         object.__setattr__(self, "switch_fractions", tuple(float(c) for c in self.switch_fractions))
         if len(self.center) != 3:

@@ -66,7 +66,7 @@ class Circle:
     radius: float = 15.0
     speed: float = 0.5
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.radius <= 0 or self.speed <= 0:
             raise TrajectoryError(f"circle: radius ({self.radius} m) and speed ({self.speed} m/s) must be > 0")
 
@@ -94,7 +94,7 @@ class Lemniscate:
     width: float = 15.0
     period: float = 190.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if min(self.length, self.width, self.period) <= 0:
             raise TrajectoryError("lemniscate: length, width [m] and period [s] must be > 0")
 
@@ -117,7 +117,7 @@ class SquarePath:
     speed: float = 0.5
     turn_time: float = 6.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if min(self.side, self.speed, self.turn_time) <= 0:
             raise TrajectoryError("square: side [m], speed [m/s] and turn_time [s] must be > 0")
 

@@ -76,7 +76,7 @@ class Trajectory:
     source: str = "trajectory"
     _grid: dict = field(init=False, repr=False, compare=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         from scipy.interpolate import CubicSpline
 
         arrays = {k: np.asarray(getattr(self, k), dtype=float).ravel() for k in ("t", "x", "y")}

@@ -3,6 +3,8 @@ second-order corrections of the active passivity rows."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ssmm_pin.control.nmpc.active_set import solve_qp
@@ -16,6 +18,9 @@ from ssmm_pin.control.nmpc.qp import DenseQp, WorkingSet, usable, working_set
 from ssmm_pin.control.nmpc.results import Solution, non_finite, out_of_time
 from ssmm_pin.dynamics.codegen import BufferedFunction
 from ssmm_pin.errors import ControllerError
+
+if TYPE_CHECKING:
+    from ssmm_pin.control.nmpc.ocp import Ocp
 
 #: Hessian of the soft error row's slack [1/J^2] (keeps the QP's Hessian positive definite; the
 #: slack's cost is its L1 penalty).
@@ -51,7 +56,7 @@ class CondensedRti:
         working: the active set of the last QP.
     """
 
-    def __init__(self, ocp, functions: QpFunctions):
+    def __init__(self, ocp: Ocp, functions: QpFunctions):
         self.ocp, self.params = ocp, ocp.params
         if functions.states is None:
             raise ControllerError(f"CondensedRti: needs the condensed QP's functions (qp_solver='{CONDENSED}')")
@@ -62,7 +67,8 @@ class CondensedRti:
         )
         self.error_stage = BufferedFunction(functions.error_stage) if functions.error_stage is not None else None
         #: Passivity rows at the end of the QP's rows: N energy rows, or the one error row.
-        self.n_passivity = {"energy": ocp.N, "error": 1}.get(self.params.passivity, 0)
+        rows: dict[bool | str, int] = {"energy": ocp.N, "error": 1}
+        self.n_passivity = rows.get(self.params.passivity, 0)
         self.soft = self.error_stage is not None and np.isfinite(self.params.error_penalty)
         self.proxqp = DenseProxQp(PROXQP)
         self.reset()
@@ -148,7 +154,9 @@ class CondensedRti:
         return DenseQp(H, g, C, data.lo, data.hi, lb, ub)
 
     @staticmethod
-    def with_slack(H, g, C, lb, ub, penalty: float) -> tuple:
+    def with_slack(
+        H: np.ndarray, g: np.ndarray, C: np.ndarray, lb: np.ndarray, ub: np.ndarray, penalty: float
+    ) -> tuple:
         """The QP with a slack ``s >= 0`` on its last row (``C_last du - s``), of cost ``penalty s
         + SLACK_HESSIAN s^2 / 2``: ``(H, g, C, lb, ub)`` of the variables ``[du, s]``."""
         n, m = H.shape[0], C.shape[0]

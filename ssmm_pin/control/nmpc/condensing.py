@@ -18,12 +18,15 @@ compiler; dense, so without the sparsity of ``A`` and the symmetry of ``P``).
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import casadi as ca
 import numpy as np
 
 from ssmm_pin.control.nmpc.params import PASSIVITY_EPS
+
+if TYPE_CHECKING:
+    from ssmm_pin.control.nmpc.ocp import Ocp
 
 #: "No bound" for the dense QP (ProxQP takes large finite values).
 INFINITY = 1e20
@@ -111,13 +114,13 @@ class _Pool:
     def __init__(self):
         self._blocks, self._offset = [], 1
 
-    def add(self, block) -> _Piece:
+    def add(self, block: ca.MX) -> _Piece:
         piece = _Piece(self._offset, block.shape)
         self._blocks.append(block)
         self._offset += block.numel()
         return piece
 
-    def split(self, block, width: int) -> list[_Piece]:
+    def split(self, block: ca.MX, width: int) -> list[_Piece]:
         whole = self.add(block)
         rows, cols = whole.shape
         return [_Piece(whole.base + m * width * rows, (rows, width)) for m in range(cols // width)]
@@ -131,12 +134,12 @@ class _Pool:
         return ca.vertcat(ca.MX.zeros(1), *[ca.vec(b) for b in self._blocks])
 
     @staticmethod
-    def gather(src, idx: np.ndarray):
+    def gather(src: ca.MX, idx: np.ndarray):
         rows, cols = idx.shape
         return ca.reshape(src[idx.ravel(order="F").tolist()], rows, cols)
 
 
-def symmetric_congruence(a, P):
+def symmetric_congruence(a: ca.SX, P: ca.SX):
     """``a^T P a`` for a symmetric ``P`` (SX), each entry below the diagonal computed once and
     mirrored: ``P a`` and half of ``a^T (P a)``, 3/4 of the products of the plain
     ``mtimes([a.T, P, a])`` (which cannot know that ``P`` is symmetric)."""
@@ -149,7 +152,7 @@ def symmetric_congruence(a, P):
     return out
 
 
-def condensed_states(ocp) -> ca.Function:
+def condensed_states(ocp: Ocp) -> ca.Function:
     """``nmpc_cond_states(A, B, c, du) -> dx``: the states' steps ``dx_1..dx_N`` (stacked) of a
     condensed QP step ``du``: ``c`` (the free response) plus ``e_{k+1} = A_k e_k + B_k du_k`` from
     ``e_0 = 0``, i.e. ``Gam du + c`` without forming ``Gam`` (N nx x N nu, the largest output
@@ -167,7 +170,7 @@ def condensed_states(ocp) -> ca.Function:
     return ca.Function("nmpc_cond_states", [A, B, c, du], [ca.vec(es) + c], ["A", "B", "c", "du"], ["dx"])
 
 
-def condensed_qp(ocp, lin: StageLinearization, kernels: tuple | None = None) -> ca.Function:
+def condensed_qp(ocp: Ocp, lin: StageLinearization, kernels: tuple | None = None) -> ca.Function:
     """``nmpc_qp_condensed(w, p) -> QpData``: the RTI's QP with the states eliminated (``dx = Gam
     du + c``; module docstring). ``kernels``: the compiled ``(condensing_columns,
     condensing_backward)``, or ``None`` for the SX sweeps. The rows: the arm's joint limits on
@@ -203,7 +206,9 @@ def free_response(lin: StageLinearization, N: int, nx: int) -> list:
     return c
 
 
-def backward_sweep(lin: StageLinearization, C, N: int, nx: int, nu: int, kernels) -> tuple:
+def backward_sweep(
+    lin: StageLinearization, C: ca.MX, N: int, nx: int, nu: int, kernels: tuple[ca.Function, ca.Function] | None
+) -> tuple:
     """The backward sweep: ``P_k``, ``lam_k``; per stage ``K_k = S_k + B_k^T P_{k+1} A_k``, ``Rbar_k
     = R_k + B_k^T P_{k+1} B_k`` and ``gbar_k``, side by side: ``(Ks, Rbar, gbar)``."""
     As, Bs, Hs, gs = lin.A, lin.B, lin.hessians, lin.gradients
@@ -238,7 +243,13 @@ def backward_sweep(lin: StageLinearization, C, N: int, nx: int, nu: int, kernels
 
 
 def column_sweep(
-    pool: _Pool, lin: StageLinearization, Ks, N: int, nx: int, nu: int, kernels
+    pool: _Pool,
+    lin: StageLinearization,
+    Ks: ca.MX,
+    N: int,
+    nx: int,
+    nu: int,
+    kernels: tuple[ca.Function, ca.Function] | None,
 ) -> tuple[dict, dict, dict]:
     """The forward sweep, per input i (exact lower-triangular work): ``Gam_{i+1,i} = B_i``,
     ``Gam_{j+1,i} = A_j Gam_{j,i}``, with ``K_j Gam_{j,i}`` (condensed Hessian) and ``dpx_j
@@ -283,7 +294,7 @@ def column_sweep(
     return gam_at, y_at, d_at
 
 
-def hessian_index(pool: _Pool, Rbar, y_at: dict, N: int, nu: int) -> np.ndarray:
+def hessian_index(pool: _Pool, Rbar: ca.MX, y_at: dict, N: int, nu: int) -> np.ndarray:
     """The condensed Hessian's entries as pool indices: the diagonal blocks ``R_i + B_i^T P_{i+1}
     B_i``, below them ``K_j Gam_{j,i}``, above them the transpose."""
     rbar = pool.split(Rbar, nu)
@@ -297,7 +308,9 @@ def hessian_index(pool: _Pool, Rbar, y_at: dict, N: int, nu: int) -> np.ndarray:
     return hc
 
 
-def inequality_rows(ocp, lin: StageLinearization, pool: _Pool, gam_idx: np.ndarray, cs, c: list, d_at: dict) -> tuple:
+def inequality_rows(
+    ocp: Ocp, lin: StageLinearization, pool: _Pool, gam_idx: np.ndarray, cs: ca.MX, c: list, d_at: dict
+) -> tuple:
     """The QP's rows ``lo <= C du <= hi``: the arm's joint limits on ``x_1..x_N`` (the joints that
     have limits), then the energy rows or the error row. Returns ``(C as pool indices, lo, hi)``."""
     N, nx, nu = ocp.params.horizon, ocp.nx, ocp.nu

@@ -32,6 +32,8 @@ from ssmm_pin.errors import ControllerError, ModelTooStiffError
 
 if TYPE_CHECKING:
     from ssmm_pin.model.robot import Robot
+    from ssmm_pin.plant.simulator import Measurement
+    from ssmm_pin.reference import Reference
 
 #: A passivity row of the plan within this of its bound [J] counts as active (``passivity_active``).
 ACTIVE_ROW_TOL = 1e-6
@@ -183,7 +185,7 @@ class NmpcController(Controller):
         stages.append(x)
         return np.concatenate(stages)
 
-    def plan(self, t: float, x0: np.ndarray, reference) -> Plan:
+    def plan(self, t: float, x0: np.ndarray, reference: Reference) -> Plan:
         """Solve the OCP from state ``x0`` at time ``t`` [s]: the :class:`Plan` (its ``u`` never
         NaN), with :class:`NmpcStats` (``solve_time``: the whole step, parameters, warm start and
         solve; ``passivity_active`` counts the plan's rows within ``ACTIVE_ROW_TOL`` of their bound
@@ -265,7 +267,7 @@ class NmpcController(Controller):
         """max_k of the NLP's passivity rows at the plan ``w`` [J] (<= 1e-3 J when it holds)."""
         return float(np.max(self.passivity_rows(w, pvec)))
 
-    def step(self, t, measurement, reference) -> Command:
+    def step(self, t: float, measurement: Measurement, reference: Reference) -> Command:
         with self.stepping(t, measurement):
             x0 = self.model.state(measurement.q, measurement.v)
             plan = self.plan(t, x0, reference)

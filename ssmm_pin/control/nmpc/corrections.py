@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,6 +29,9 @@ from ssmm_pin.control.nmpc.deadline import NONE, TIME_LIMIT, passed
 from ssmm_pin.control.nmpc.params import PASSIVITY_EPS
 from ssmm_pin.control.nmpc.proxqp import DenseProxQp
 from ssmm_pin.control.nmpc.qp import ACTIVE_TOL, DenseQp, working_set
+
+if TYPE_CHECKING:
+    from ssmm_pin.control.nmpc.ocp import Ocp
 
 #: The passivity corrections stop when no row's shift changes by more than this [J].
 SOC_TOL = 1e-7
@@ -65,7 +69,7 @@ class StepRows:
         w0, pvec: the plan linearized at and the parameters.
     """
 
-    def __init__(self, ocp, passivity_stage, error_stage, w0: np.ndarray, pvec: np.ndarray):
+    def __init__(self, ocp: Ocp, passivity_stage, error_stage, w0: np.ndarray, pvec: np.ndarray):
         self.ocp, self.passivity_stage, self.error_stage = ocp, passivity_stage, error_stage
         self.w0, self.pvec = w0, pvec
 

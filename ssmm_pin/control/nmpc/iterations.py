@@ -6,14 +6,18 @@ SQP iterated to convergence. Each wraps a one-step solver (``step.solve(w, p) ->
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ssmm_pin.control.nmpc.deadline import NONE, passed
 from ssmm_pin.control.nmpc.results import Solution
 
+if TYPE_CHECKING:
+    from ssmm_pin.control.nmpc.ocp import Ocp
 
-def step_size(ocp, w_new: np.ndarray, w_old: np.ndarray) -> float:
+
+def step_size(ocp: Ocp, w_new: np.ndarray, w_old: np.ndarray) -> float:
     """The largest change of the plan, scaled by ``ocp.w_scale`` (states as they are, inputs by
     their bounds): what "rti" and "sqp" compare with ``rti_step_tol`` and ``sqp_tol``."""
     return float(np.max(np.abs(w_new - w_old) / ocp.w_scale))
@@ -22,7 +26,7 @@ def step_size(ocp, w_new: np.ndarray, w_old: np.ndarray) -> float:
 class _Iterations:
     """SQP steps of the one-step solver ``step`` on ``ocp`` (subclasses say how many)."""
 
-    def __init__(self, ocp, step):
+    def __init__(self, ocp: Ocp, step):
         self.ocp, self.step = ocp, step
 
     def reset(self) -> None:

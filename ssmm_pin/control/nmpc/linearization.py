@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -24,11 +25,14 @@ from ssmm_pin.control.nmpc.params import CONDENSED, PASSIVITY_EPS
 from ssmm_pin.dynamics.background import Build, compiled_later
 from ssmm_pin.errors import CompilationError
 
+if TYPE_CHECKING:
+    from ssmm_pin.control.nmpc.ocp import Ocp
+
 #: Flags of the small per-stage functions of the RTI (compiled in seconds, so -O3 pays).
 FAST_CFLAGS = ("-O3", "-fPIC", "-shared", "-march=native")
 
 
-def rk4_transfer(J, Bc, h: float, substeps: int):
+def rk4_transfer(J: ca.SX, Bc: ca.SX, h: float, substeps: int):
     """Transfer matrices of ``substeps`` RK4 steps of length ``h`` [s] on the linear system
     ``dx/dt = J x + Bc u`` (J, Bc frozen): ``Phi = sum_{i<=4} (hJ)^i / i!`` and
     ``Gamma = h sum_{i<=3} (hJ)^i / (i+1)! Bc``, composed ``substeps`` times."""
@@ -46,7 +50,7 @@ def rk4_transfer(J, Bc, h: float, substeps: int):
     return A, B
 
 
-def dynamics_linearization(ocp) -> ca.Function:
+def dynamics_linearization(ocp: Ocp) -> ca.Function:
     """``nmpc_dyn(x, u, theta) -> (F, A, B)``: the prediction step and its sensitivities (see
     ``NmpcParams.sensitivities``) at the model parameters ``theta``."""
     r, p, m = ocp.robot, ocp.params, ocp.model
@@ -147,7 +151,7 @@ class QpFunctions:
         )
 
 
-def qp_functions(ocp) -> QpFunctions:
+def qp_functions(ocp: Ocp) -> QpFunctions:
     """The RTI's QP of ``ocp`` (an :class:`~ssmm_pin.control.nmpc.ocp.Ocp`) from per-stage functions:
     the condensed QP (default) or the sparse one (:func:`sparse_qp`), with the prediction step
     and the passivity rows, compiled into one generated C library when ``params.codegen``."""
@@ -194,7 +198,7 @@ def qp_functions(ocp) -> QpFunctions:
     )
 
 
-def cost_linearization(ocp, x, u, ref) -> tuple[ca.Function, ca.Function]:
+def cost_linearization(ocp: Ocp, x: ca.SX, u: ca.SX, ref: ca.SX) -> tuple[ca.Function, ca.Function]:
     """``nmpc_stage_cost(x, u, ref, weights, theta) -> (J_r^T J_r, J_r^T r)`` in ``z = (x, u)``
     and ``nmpc_terminal_cost(x, ref, weights)`` likewise in ``x``: the Gauss-Newton cost of one
     stage (on the stage's SX symbols ``x, u, ref``), the residuals' square-root weights an input
@@ -214,7 +218,7 @@ def cost_linearization(ocp, x, u, ref) -> tuple[ca.Function, ca.Function]:
     return stage_cost, term_cost
 
 
-def energy_linearization(ocp, dyn: ca.Function, x, u, xn) -> ca.Function:
+def energy_linearization(ocp: Ocp, dyn: ca.Function, x: ca.SX, u: ca.SX, xn: ca.SX) -> ca.Function:
     """``nmpc_passivity_lin(x, u, xn, A, B, theta) -> (p, dp/dz)``: one stage's energy row and its
     gradient in ``z = (x, u)`` through ``xn = F(x, u)`` (``dxn/dz = [A, B]``; on the stage's SX
     symbols)."""
@@ -229,7 +233,7 @@ def energy_linearization(ocp, dyn: ca.Function, x, u, xn) -> ca.Function:
     )
 
 
-def error_linearization(ocp, x, u, ref) -> ca.Function:
+def error_linearization(ocp: Ocp, x: ca.SX, u: ca.SX, ref: ca.SX) -> ca.Function:
     """``nmpc_error_lin(x, u, ref, theta) -> (v, dv/du)``: the error row and its gradient in
     ``u`` (the row is affine in ``u``: the linearization is exact; on the stage's SX symbols)."""
     th = ocp.model.theta
@@ -237,7 +241,7 @@ def error_linearization(ocp, x, u, ref) -> ca.Function:
     return ca.Function("nmpc_error_lin", [x, u, ref, th], [ev, ca.densify(ca.jacobian(ev, u))], SX_OPTS)
 
 
-def stage_linearization(ocp, dyn: ca.Function) -> StageLinearization:
+def stage_linearization(ocp: Ocp, dyn: ca.Function) -> StageLinearization:
     """The horizon's per-stage linearization at a symbolic plan ``w`` with parameters ``p``: the
     dynamics ``dyn`` (:func:`dynamics_linearization`), the costs and the passivity rows of every
     stage, each ``map``'ed over the horizon."""

@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import casadi as ca
 import numpy as np
 
 from ssmm_pin.control.nmpc.deadline import NONE
 from ssmm_pin.control.nmpc.proxqp import PROXQP
 from ssmm_pin.control.nmpc.results import Solution
+
+if TYPE_CHECKING:
+    from ssmm_pin.control.nmpc.ocp import Ocp
 
 
 class NlpSolver:
@@ -16,13 +21,13 @@ class NlpSolver:
     by ``params.max_iter``; a finite ``params.time_limit`` is IPOPT's ``max_wall_time`` (the others
     cannot be stopped in a call: the controller flags their late steps)."""
 
-    def __init__(self, ocp):
+    def __init__(self, ocp: Ocp):
         self.ocp = ocp
         self.nlp = ca.nlpsol("nmpc_nlp", ocp.params.solver, ocp.nlp, self.options(ocp))
-        self.lam_g = None
+        self.lam_g: np.ndarray | None = None  # the last success's constraint multipliers
 
     @staticmethod
-    def options(ocp) -> dict:
+    def options(ocp: Ocp) -> dict:
         """Options of ``nlpsol`` for ``ocp.params.solver``."""
         p = ocp.params
         common = {"expand": True, "print_time": False, "error_on_fail": False}

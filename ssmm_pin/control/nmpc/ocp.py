@@ -22,7 +22,11 @@ import numpy as np
 from ssmm_pin.control.nmpc.params import PASSIVITY_EPS, NmpcParams, NmpcWeights, arm_weights
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from ssmm_pin.dynamics.prediction import NominalModel
     from ssmm_pin.model.robot import Robot
+    from ssmm_pin.reference import Reference
 
 
 def broadcast_map(fn: ca.Function, n: int, shared: int = 1) -> ca.Function:
@@ -75,7 +79,7 @@ class Ocp:
         W, P, G: the NLP's symbols and constraint expression (MX).
     """
 
-    def __init__(self, robot: Robot, model, params: NmpcParams):
+    def __init__(self, robot: Robot, model: NominalModel, params: NmpcParams):
         self.robot, self.model, self.params = robot, model, params
         self.N, self.nx, self.nu = params.horizon, model.nx, robot.nu
         self.nz = self.nx + self.nu
@@ -92,7 +96,7 @@ class Ocp:
         self._nlp()
 
     # ------------------------------------------------------------------ pieces
-    def residual_weights(self, weights) -> np.ndarray:
+    def residual_weights(self, weights: NmpcWeights | NmpcParams) -> np.ndarray:
         """The square-root weights of the residuals, one per residual entry: stage position and
         velocity errors (nv each), inputs (nu; over ``u_max`` when ``params.input_scaling``),
         terminal position and velocity errors (nv each), from ``weights`` (an
@@ -144,7 +148,7 @@ class Ocp:
         nv = self.robot.nv
         return self.weights_value[2 * nv : 2 * nv + self.nu]
 
-    def reference_configuration(self, ref):
+    def reference_configuration(self, ref: ca.SX):
         """The configuration (SX) of a reference row ``[x, y, yaw, v, w, arm...]``: the neutral
         configuration moved by the row's positions (Pinocchio's integrate)."""
         r = self.robot
@@ -298,7 +302,7 @@ class Ocp:
         self.nlp = {"x": W, "p": P, "f": 0.5 * ca.sumsqr(residual), "g": self.G}
 
     # ------------------------------------------------------------------ layout
-    def parameters(self, t: float, x0: np.ndarray, reference) -> tuple[np.ndarray, np.ndarray]:
+    def parameters(self, t: float, x0: np.ndarray, reference: Reference) -> tuple[np.ndarray, np.ndarray]:
         """The parameter vector (measured state ``x0``, the reference rows ``[x, y, yaw, v, w,
         arm]`` at ``t + k dt`` [s], k = 0..N, then :attr:`weights_value` and the model's
         ``theta``) and those rows as an (N + 1, nref) array."""
@@ -325,7 +329,9 @@ class Ocp:
         """u_0 of the plan ``w``."""
         return w[self.nx : self.nz]
 
-    def shifted(self, w: np.ndarray, x0: np.ndarray, predict) -> np.ndarray:
+    def shifted(
+        self, w: np.ndarray, x0: np.ndarray, predict: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    ) -> np.ndarray:
         """The plan ``w`` moved on by one interval (the last input repeated, the last state
         predicted by ``predict(x, u)``), starting at the measurement ``x0``."""
         nx, nz = self.nx, self.nz

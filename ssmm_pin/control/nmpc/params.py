@@ -103,7 +103,7 @@ class NmpcWeights:
     p_n: tuple = P_N_3R
     p_n_vel: tuple = (0.0, 0.0, 0.0, 0.0, 0.0)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in WEIGHT_FIELDS:
             values = tuple(float(v) for v in getattr(self, name))
             object.__setattr__(self, name, values)
@@ -114,7 +114,7 @@ class NmpcWeights:
                 )
 
     @classmethod
-    def of(cls, params) -> NmpcWeights:
+    def of(cls, params: object) -> NmpcWeights:
         """The weights of ``params`` (any object with the :data:`WEIGHT_FIELDS`, e.g. NmpcParams)."""
         return cls(**{name: getattr(params, name) for name in WEIGHT_FIELDS})
 
@@ -126,7 +126,7 @@ class NmpcWeights:
 PAPER_WEIGHTS = NmpcWeights()
 
 
-def passivity_mode(value) -> bool | str:
+def passivity_mode(value: bool | str) -> bool | str:
     """``NmpcParams.passivity`` normalized to one of :data:`PASSIVITY_MODES` (``True`` is "energy").
 
     Raises:
@@ -244,7 +244,7 @@ class NmpcParams:
     error_penalty: float = float("inf")
     time_limit: float = float("inf")
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name, values in NmpcWeights.of(self).as_dict().items():  # validated, as tuples of floats
             object.__setattr__(self, name, values)
         object.__setattr__(self, "passivity", passivity_mode(self.passivity))

@@ -38,7 +38,7 @@ class ProxQpSettings:
     max_iter_in: int = 20
     verbose: bool = False
 
-    def apply(self, settings) -> None:
+    def apply(self, settings: object) -> None:
         """Write these into a proxsuite ``QP``'s ``settings``."""
         for name, value in asdict(self).items():
             setattr(settings, name, value)

@@ -99,7 +99,9 @@ def usable(*arrays: np.ndarray) -> bool:
     return True
 
 
-def constraint_excess(du, C, lo, hi, lb, ub) -> np.ndarray:
+def constraint_excess(
+    du: np.ndarray, C: np.ndarray, lo: np.ndarray, hi: np.ndarray, lb: np.ndarray, ub: np.ndarray
+) -> np.ndarray:
     """How far ``du`` is past each bound, numbered as ProxQP's multipliers (rows, then the box)
     for the upper bounds, then again for the lower ones: ``[C du - hi, du - ub, lo - C du,
     lb - du]`` (<= 0 where it holds)."""

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import casadi as ca
 import numpy as np
 
@@ -10,6 +12,9 @@ from ssmm_pin.control.nmpc.linearization import QpFunctions
 from ssmm_pin.control.nmpc.proxqp import PROXQP
 from ssmm_pin.control.nmpc.qp import usable
 from ssmm_pin.control.nmpc.results import Solution, non_finite
+
+if TYPE_CHECKING:
+    from ssmm_pin.control.nmpc.ocp import Ocp
 
 #: Iteration limits of the sparse QP's plugins (HPIPM's is its ``iter_max`` below; ProxQP's are
 #: :data:`~ssmm_pin.control.nmpc.proxqp.PROXQP`'s): bounded, as every solver of a step is.
@@ -23,7 +28,7 @@ class SparseRti:
     solver does, and ignores it); its iterations are bounded.
     """
 
-    def __init__(self, ocp, functions: QpFunctions):
+    def __init__(self, ocp: Ocp, functions: QpFunctions):
         self.ocp, p = ocp, ocp.params
         self.qp_data, self.lbg, self.ubg = functions.qp, functions.lbg, functions.ubg
         N, nx, nu = ocp.N, ocp.nx, ocp.nu

@@ -57,7 +57,7 @@ class SweepSpec:
     overrides: tuple[str, ...] = ()
     arm: str | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.samples is not None and self.samples < 1:
             raise ScenarioError(f"sweep: --samples needs >= 1 draws, got {self.samples}")
         if not self.controllers:

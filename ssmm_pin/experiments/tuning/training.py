@@ -23,7 +23,7 @@ class TrainingSet:
     overrides: tuple[str, ...] = ()
     arm: str | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         from ssmm_pin.experiments.conditions import seeds
 
         if not self.scenarios or self.n < 1 or not self.duration > 0:

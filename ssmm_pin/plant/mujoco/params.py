@@ -36,7 +36,7 @@ class MujocoParams:
     wheel_max_speed: float = 40.0
     drive_period: float = 0.002
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not (0 < self.timestep <= 0.01):
             raise ScenarioError(f"plant.mujoco_timestep: needs 0 < dt <= 0.01 s, got {self.timestep}")
         if not (self.wheel_mass > 0):

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -18,6 +19,9 @@ from ssmm_pin.plant.mujoco.urdf import PLANAR_JOINTS
 from ssmm_pin.plant.simulator import Measurement
 from ssmm_pin.plant.terrain import Terrain
 
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
+
 
 class MujocoPlant:
     """The :class:`~ssmm_pin.plant.world.World` contract on MuJoCo (see :mod:`ssmm_pin.plant.mujoco`).
@@ -30,7 +34,7 @@ class MujocoPlant:
 
     def __init__(
         self,
-        robot,
+        robot: Robot,
         terrain: Terrain = Terrain(),
         contact: ContactParams = ContactParams(),
         disturbance: SpeedDisturbance = SpeedDisturbance(enabled=False),

@@ -7,6 +7,7 @@ import io
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -15,6 +16,9 @@ from ssmm_pin.viz.meshcat.meshes import MeshTable
 from ssmm_pin.viz.meshcat.pages import CAMERA_OFFSET, live_page, page_config
 from ssmm_pin.viz.meshcat.process import MeshcatServer
 from ssmm_pin.viz.meshcat.robot import RobotViewer
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 #: Most updates per second of wall time of the live view (``ssmm-pin run --view``).
 LIVE_RATE = 10.0
@@ -66,7 +70,7 @@ class LiveScene:
     def __init__(
         self,
         server: ViewServer,
-        robot,
+        robot: Robot,
         reference_xy: np.ndarray,
         names: dict,
         rate: float = LIVE_RATE,

@@ -8,6 +8,7 @@ import io
 import json
 import re
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -16,6 +17,9 @@ from ssmm_pin.viz.meshcat.animation import DEFAULT_FPS, animate_scene
 from ssmm_pin.viz.meshcat.meshes import MeshTable
 from ssmm_pin.viz.meshcat.process import MeshcatServer
 from ssmm_pin.viz.meshcat.robot import RobotViewer
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 #: Where the camera sits relative to the robot it follows (world axes) [m]: behind-left and
 #: above, so the robot stays readable in the window whatever its heading (the page's minimap
@@ -80,7 +84,7 @@ def with_view(html: str, config: dict, meshes: MeshTable | None = None) -> str:
 
 def write_html(
     results,
-    robot,
+    robot: Robot,
     path: str | Path,
     fps: float = DEFAULT_FPS,
     terrain=None,
