@@ -135,7 +135,7 @@ def cmd_cache(args: argparse.Namespace) -> int:
     return 0
 
 
-def register_info(sub) -> None:
+def register_info(sub: argparse._SubParsersAction) -> None:
     """``ssmm-pin info`` and ``ssmm-pin scenarios``."""
     p = sub.add_parser("info", help="print the model, the symbolic backend, M(q0) and G(q0)")
     p.add_argument("--urdf", default=None, help="an SSMM URDF (default: the paper's robot)")
@@ -144,14 +144,14 @@ def register_info(sub) -> None:
     p.set_defaults(func=cmd_scenarios)
 
 
-def register_arms(sub) -> None:
+def register_arms(sub: argparse._SubParsersAction) -> None:
     """``ssmm-pin arms``."""
     p = sub.add_parser("arms", help="the arms of example-robot-data's registry that mount on the base (DoF, tool link)")
     p.add_argument("--all", action="store_true", help="also the registry's robots that are not fixed-base serial arms")
     p.set_defaults(func=cmd_arms)
 
 
-def register_cache(sub) -> None:
+def register_cache(sub: argparse._SubParsersAction) -> None:
     """``ssmm-pin cache``."""
     p = sub.add_parser("cache", help="the generated-code cache: size and entries, or clear it")
     p.add_argument("action", choices=["info", "clear"])

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ssmm_pin.cli.common import (
     ARM_HELP,
@@ -18,8 +19,12 @@ from ssmm_pin.cli.common import (
 )
 from ssmm_pin.cli.views import html_for, live_view
 
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
+    from ssmm_pin.scenarios.scenario import Scenario
 
-def _checked(scen, robot, out: Path) -> int:
+
+def _checked(scen: Scenario, robot: Robot, out: Path) -> int:
     """``--check``: say what was checked, run nothing."""
     print(
         f"inputs checked: {scen.source}, the robot ({robot.nq} coordinates, {robot.nu} inputs), "
@@ -120,7 +125,7 @@ def _add_view_options(p: argparse.ArgumentParser) -> None:
     )
 
 
-def register_run_and_compare(sub) -> None:
+def register_run_and_compare(sub: argparse._SubParsersAction) -> None:
     """``ssmm-pin run`` and ``ssmm-pin compare``."""
     for name, func, hlp in (
         ("run", cmd_run, "one controller on a scenario"),
@@ -166,7 +171,7 @@ def register_run_and_compare(sub) -> None:
         p.set_defaults(func=func)
 
 
-def register_demo(sub) -> None:
+def register_demo(sub: argparse._SubParsersAction) -> None:
     """``ssmm-pin demo``."""
     p = sub.add_parser("demo", help="a short circle-disturbance comparison with figures (the Quick start job)")
     p.add_argument("--duration", type=float, default=30.0)

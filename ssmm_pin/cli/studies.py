@@ -7,13 +7,17 @@ import argparse
 import json
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ssmm_pin.cli.common import ARM_HELP, CONTROLLER_HELP, GAINS_HELP, add_out, gains_and_sets, out_folder
 from ssmm_pin.errors import ScenarioError
 from ssmm_pin.files import refuse_foreign, remove_output
 
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
-def _check_points(spec, robot) -> None:
+
+def _check_points(spec, robot: Robot) -> None:
     """Every point of the sweep loaded and checked (:func:`~ssmm_pin.closed_loop.checks.check_inputs`,
     but the arm square's reach: an unreachable one is a row of its own) before any run: a bad
     value fails the command, not its rows."""
@@ -126,7 +130,7 @@ def excitation_folder(out: Path) -> Path:
     return out.parent / f"{out.stem}-excitation"
 
 
-def _excitation_logs(args: argparse.Namespace, robot, out: Path) -> tuple[Path, Path]:
+def _excitation_logs(args: argparse.Namespace, robot: Robot, out: Path) -> tuple[Path, Path]:
     """``--excite``: log an excitation run to fit and a held-out one of half its length."""
     from ssmm_pin.identification.excitation import ExcitationParams, excite
     from ssmm_pin.scenarios import load_scenario
@@ -198,7 +202,7 @@ def _add_workers(p: argparse.ArgumentParser, workers_help: str | None, scheduler
     p.add_argument("--dask-local", action="store_true", help="run on a Dask LocalCluster of --workers processes")
 
 
-def register_sweep(sub) -> None:
+def register_sweep(sub: argparse._SubParsersAction) -> None:
     """``ssmm-pin sweep``."""
     p = sub.add_parser("sweep", help="many runs over scenario parameters (local process pool, or Dask)")
     p.add_argument("scenario", help="a shipped scenario name or a TOML path")
@@ -224,7 +228,7 @@ def register_sweep(sub) -> None:
     p.set_defaults(func=cmd_sweep)
 
 
-def register_tune(sub) -> None:
+def register_tune(sub: argparse._SubParsersAction) -> None:
     """``ssmm-pin tune``."""
     p = sub.add_parser(
         "tune",
@@ -278,7 +282,7 @@ def register_tune(sub) -> None:
     p.set_defaults(func=cmd_tune)
 
 
-def register_identify(sub) -> None:
+def register_identify(sub: argparse._SubParsersAction) -> None:
     """``ssmm-pin identify``."""
     p = sub.add_parser("identify", help="fit the prediction model's parameters to logged runs (a model file)")
     p.add_argument("run_dir", nargs="*", help="run folders to fit (any world's, in the run-folder format)")

@@ -8,8 +8,13 @@ import contextlib
 import threading
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
+    from ssmm_pin.scenarios.scenario import Scenario
 
 
 def _view_robot(args: argparse.Namespace, res, run_dir: Path):
@@ -71,7 +76,7 @@ def cmd_view(args: argparse.Namespace) -> int:
     return 0
 
 
-def register_view(sub) -> None:
+def register_view(sub: argparse._SubParsersAction) -> None:
     """``ssmm-pin view``."""
     p = sub.add_parser("view", help="play a run folder in the browser (meshcat), or write it as HTML")
     p.add_argument("run_dir", help="a run folder (from `ssmm-pin run` or `compare`)")
@@ -125,7 +130,7 @@ def serve_until_interrupted(exit_after: float | None, stop: threading.Event | No
 
 
 @contextlib.contextmanager
-def live_view(args: argparse.Namespace, scen, robot, names: list[str], log: Path) -> Iterator:
+def live_view(args: argparse.Namespace, scen: Scenario, robot: Robot, names: list[str], log: Path) -> Iterator:
     """With ``--view``: the managed meshcat server and the page of a live scene with one robot
     per name; yields the scene (or None without ``--view``)."""
     if not getattr(args, "view", False):

@@ -10,14 +10,19 @@ square out of the arm's reach. The CLI calls it, with :func:`~ssmm_pin.files.out
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from ssmm_pin.closed_loop.runner import check_world
 from ssmm_pin.control.nmpc.params import check_problem_size
 from ssmm_pin.control.registry import SHIPPED
 from ssmm_pin.errors import ModelValuesError
 
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
+    from ssmm_pin.scenarios.scenario import Scenario
 
-def check_inputs(scenario, robot, controllers: Sequence[str], reference: bool = True) -> None:
+
+def check_inputs(scenario: Scenario, robot: Robot, controllers: Sequence[str], reference: bool = True) -> None:
     """Check that ``controllers`` can run ``scenario`` with the true ``robot`` (``reference``:
     the arm square's inverse kinematics too, the slowest check: about 0.1 s).
 
@@ -39,7 +44,7 @@ def check_inputs(scenario, robot, controllers: Sequence[str], reference: bool = 
         scenario.build_reference(robot)
 
 
-def _check_model_file(scenario, robot) -> None:
+def _check_model_file(scenario: Scenario, robot: Robot) -> None:
     """The model file read, and its names checked against the robot's prediction model."""
     values = scenario.model.values()
     if not values:

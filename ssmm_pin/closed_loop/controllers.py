@@ -5,6 +5,7 @@ the shipped ones and those from outside (:mod:`ssmm_pin.control.registry`) alike
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ssmm_pin.control import make_controller
 from ssmm_pin.control.registry import SHIPPED, ControllerEntry, resolve
@@ -12,10 +13,14 @@ from ssmm_pin.errors import ModelTooStiffError, ModelValuesError
 from ssmm_pin.model.variants import PAPER_MISMATCH, mismatched_robot
 from ssmm_pin.scenarios.config import build
 
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
+    from ssmm_pin.scenarios.scenario import Scenario
+
 __all__ = ["check_controllers", "controller_name", "controller_params", "controller_robot", "scenario_controller"]
 
 
-def controller_robot(scenario, robot, folder: Path):
+def controller_robot(scenario: Scenario, robot: Robot, folder: Path):
     """The robot model the controllers predict with: the true one, or the mismatched one."""
     m = scenario.mismatch
     if not m.enabled:
@@ -29,7 +34,7 @@ def controller_name(spec: str) -> str:
     return spec if spec in SHIPPED else resolve(spec).name
 
 
-def controller_params(scenario, entry: ControllerEntry):
+def controller_params(scenario: Scenario, entry: ControllerEntry):
     """The parameters of a controller from outside: its dataclass filled from the scenario's table
     of its name (``None`` for a factory without parameters).
 
@@ -55,7 +60,7 @@ def controller_params(scenario, entry: ControllerEntry):
         raise ScenarioError(f"{where}: {entry.name}: {exc}") from exc
 
 
-def check_controllers(scenario, names) -> list[str]:
+def check_controllers(scenario: Scenario, names) -> list[str]:
     """Resolve every controller of ``names`` and read its parameters from ``scenario`` before
     any run starts; their names.
 
@@ -75,7 +80,7 @@ def check_controllers(scenario, names) -> list[str]:
     return out
 
 
-def scenario_controller(scenario, controller_name: str, model_robot):
+def scenario_controller(scenario: Scenario, controller_name: str, model_robot: Robot):
     """The controller ``controller_name`` (shipped, installed or ``module:factory``) with the
     scenario's settings (``[control]`` and the MPC's ``[weights.<name>]`` for an NMPC, ``[pid]``,
     ``[adrc]``, ``[offset_free]``; a controller from outside: the table of its name) for the robot

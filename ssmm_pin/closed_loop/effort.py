@@ -16,10 +16,16 @@ C_u comparisons cannot show when every controller pays it.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
+    from ssmm_pin.scenarios.scenario import Scenario
 
-def holding_inputs(robot, scenario, t: np.ndarray) -> np.ndarray:
+
+def holding_inputs(robot: Robot, scenario: Scenario, t: np.ndarray) -> np.ndarray:
     """The holding inputs ``u = [tau_b, F_b, arm torques]`` (K, nu) at the instants ``t`` [s] of
     ``scenario``'s reference, under its slip disturbance, on its base ground (``terrain.mu``)."""
     from ssmm_pin.dynamics.prediction import NominalModel, NominalModelParams
@@ -52,7 +58,7 @@ def holding_inputs(robot, scenario, t: np.ndarray) -> np.ndarray:
     return out
 
 
-def holding_effort(robot, scenario, t: np.ndarray) -> dict[str, float]:
+def holding_effort(robot: Robot, scenario: Scenario, t: np.ndarray) -> dict[str, float]:
     """``C_u_b`` and ``C_u_a`` [N^2 m^2 s...] of :func:`holding_inputs` over the instants ``t``
     (uniform, the control period apart)."""
     u = holding_inputs(robot, scenario, t)

@@ -43,7 +43,10 @@ from ssmm_pin.plant.world import World
 from ssmm_pin.reference import ArmReference
 
 if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
+    from ssmm_pin.plant.simulator import Measurement
     from ssmm_pin.reference import Reference, ReferenceSamples
+    from ssmm_pin.scenarios.scenario import Scenario
 
 #: A run whose controller failed (did not converge, infeasible QP) in more than this share of its
 #: steps is a failed run [-]. An occasional failed solve is survivable (the controller falls back
@@ -82,7 +85,7 @@ def input_events(u: np.ndarray, u_max: np.ndarray) -> tuple[int, int]:
     return int(beyond.sum()), int((~finite).sum())
 
 
-def check_world(scenario, robot) -> None:
+def check_world(scenario: Scenario, robot: Robot) -> None:
     """Refuse what the world of ``scenario`` cannot run, before it is built: rough terrain on our
     planar plant, continuous arm joints on MuJoCo.
 
@@ -103,11 +106,11 @@ def check_world(scenario, robot) -> None:
         )
 
 
-def build_plant(scenario, robot, codegen: bool = True) -> World:
+def build_plant(scenario: Scenario, robot: Robot, codegen: bool = True) -> World:
     """The world of ``scenario`` for the true ``robot``: our plant, or MuJoCo's when the
     scenario's ``[plant] engine`` is "mujoco"."""
     check_world(scenario, robot)
-    common = {
+    common: dict[str, Any] = {
         "terrain": scenario.terrain,
         "contact": scenario.contact,
         "disturbance": scenario.disturbance,
@@ -121,7 +124,7 @@ def build_plant(scenario, robot, codegen: bool = True) -> World:
     return Plant(robot, dt=scenario.timing.plant_dt, codegen=codegen, **common)
 
 
-def initial_configuration(scenario, robot, reference) -> np.ndarray:
+def initial_configuration(scenario: Scenario, robot: Robot, reference) -> np.ndarray:
     """Start on the reference (plus the scenario's offset) with the arm at its first target."""
     r0 = reference.sample([0.0])
     dx, dy, dyaw = scenario.initial.offset
@@ -129,9 +132,9 @@ def initial_configuration(scenario, robot, reference) -> np.ndarray:
 
 
 def run(
-    scenario,
+    scenario: Scenario,
     controller,
-    robot,
+    robot: Robot,
     *,
     reference=None,
     plant=None,
@@ -213,13 +216,13 @@ _STEP_KEYS = (
 class _Log:
     """The rows of a closed loop, one per control step, and the base's unwrapped yaw."""
 
-    def __init__(self, robot) -> None:
+    def __init__(self, robot: Robot) -> None:
         self.robot = robot
         self.rows: dict[str, list] = {k: [] for k in _STEP_KEYS}
         self.yaw_unwrapped: list[float] = []
         self._prev_yaw: float | None = None
 
-    def step(self, meas, cmd, u: np.ndarray, beyond: int, non_finite: int, yaw: float) -> None:
+    def step(self, meas: Measurement, cmd, u: np.ndarray, beyond: int, non_finite: int, yaw: float) -> None:
         """The measurement, the controller's command and the input applied at one instant."""
         rows, prev_yaw = self.rows, self._prev_yaw
         prev_yaw = yaw if prev_yaw is None else prev_yaw + wrap_angle(yaw - prev_yaw)
@@ -335,7 +338,7 @@ class _ClosedLoop:
         period = float(self.scenario.timing.control_period)
         return max(float(limit), period) if np.isfinite(limit) else period
 
-    def _loop(self, meas, n_steps: int, log: _Log, bar) -> tuple[str, str]:
+    def _loop(self, meas: Measurement, n_steps: int, log: _Log, bar) -> tuple[str, str]:
         """The closed loop's steps; the world's error when it failed mid-run, and the
         :class:`StepOverrunError` of a step that overran its budget ("" if not)."""
         budget = OVERRUN_FACTOR * self.step_budget
@@ -379,7 +382,7 @@ class _ClosedLoop:
             bar.update(1)
         return "", ""
 
-    def _check_stop(self, meas) -> None:
+    def _check_stop(self, meas: Measurement) -> None:
         """Stop (``KeyboardInterrupt``) when :attr:`stop` is set, and clear it."""
         if self.stop is not None and self.stop.is_set():
             self.stop.clear()
@@ -388,7 +391,7 @@ class _ClosedLoop:
                 getattr(self.stop, "signal", None) or signal.SIGINT,
             )
 
-    def _check_abort(self, meas, x: float, y: float) -> None:
+    def _check_abort(self, meas: Measurement, x: float, y: float) -> None:
         """:class:`~ssmm_pin.errors.RunAborted` when the base is beyond :attr:`abort_error`."""
         if self.abort_error is None:
             return

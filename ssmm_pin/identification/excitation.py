@@ -20,10 +20,16 @@ whole input is clipped to ``limit`` of the input bounds:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ssmm_pin.control.base import Command, Controller
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
+    from ssmm_pin.plant.simulator import Measurement
+    from ssmm_pin.scenarios.scenario import Scenario
 
 #: Forward-speed reference steps [m/s] (one every ``step_time``, cycled).
 SPEED_STEPS = (0.6, 0.2, -0.3, 0.9, 0.0, -0.6, 0.4, 1.0, -0.1)
@@ -61,7 +67,7 @@ class ExcitationController(Controller):
 
     name = "excitation"
 
-    def __init__(self, robot, params: ExcitationParams = ExcitationParams()):
+    def __init__(self, robot: Robot, params: ExcitationParams = ExcitationParams()):
         super().__init__(robot)
         self.params = params
         rng = np.random.default_rng(params.seed)
@@ -97,7 +103,7 @@ class ExcitationController(Controller):
         )
         return float(v), float(w), arm
 
-    def step(self, t, measurement, reference) -> Command:
+    def step(self, t: float, measurement: Measurement, reference) -> Command:
         r, p = self.robot, self.params
         q, vel = measurement.q, measurement.v
         v_ref, w_ref, arm_ref = self.references(t)
@@ -118,7 +124,7 @@ class ExcitationController(Controller):
         return Command(u_n=u, u_c=np.zeros_like(u), u=u)
 
 
-def excite(scenario, robot, out, params: ExcitationParams = ExcitationParams(), progress: bool = True):
+def excite(scenario: Scenario, robot: Robot, out, params: ExcitationParams = ExcitationParams(), progress: bool = True):
     """Run the excitation sequence in ``scenario``'s world (its disturbances and mismatch off,
     ``params.duration`` long) and save the run folder ``out``. Returns the
     :class:`~ssmm_pin.closed_loop.result.Result`."""

@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -15,6 +16,9 @@ from ssmm_pin.identification.knobs import STEPS, excited_by, expand_params
 from ssmm_pin.identification.logs import Log
 from ssmm_pin.identification.parametrization import ModelParametrization
 from ssmm_pin.identification.rollouts import Rollouts
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 #: Least mean square of the scaled residuals (a noise-free log's fit stays finite).
 S2_FLOOR = 1e-10
@@ -164,7 +168,7 @@ class _GaussNewton:
         return iterations, trace
 
 
-def _model_of(logs: list[Log], robot, substeps: int) -> NominalModel:
+def _model_of(logs: list[Log], robot: Robot, substeps: int) -> NominalModel:
     """The prediction model at the logs' control period.
 
     Raises:
@@ -180,7 +184,7 @@ def _model_of(logs: list[Log], robot, substeps: int) -> NominalModel:
 
 def fit(
     logs: list[Log],
-    robot,
+    robot: Robot,
     params: list[str] | None = None,
     steps: int = STEPS,
     stride: int = 5,

@@ -4,6 +4,10 @@ default set, and the fit's rollout length."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 #: Rollout length of the fit [periods] (the NMPC's horizon at 50 ms: 1 s).
 STEPS = 20
@@ -60,7 +64,7 @@ GROUPS = {
 DEFAULT_PARAMS = ("ground", "b1", "arm_friction", "base_mass", "base_inertia", "arm_mass", "payload_mass")
 
 
-def available_parameters(robot) -> list[str]:
+def available_parameters(robot: Robot) -> list[str]:
     """The parameter names of :data:`KNOBS` for ``robot`` (b3, b4... one per arm joint)."""
     arm_b = [f"b{3 + k}" for k in range(robot.n_arm)]
     names = list(KNOBS)
@@ -68,7 +72,7 @@ def available_parameters(robot) -> list[str]:
     return names[:at] + arm_b + names[at:]
 
 
-def expand_params(robot, spec: list[str] | None) -> list[str]:
+def expand_params(robot: Robot, spec: list[str] | None) -> list[str]:
     """``--params`` (names and group names, comma-separated or repeated) as parameter names."""
     items = [p.strip() for s in (spec or DEFAULT_PARAMS) for p in str(s).split(",") if p.strip()]
     arm_b = tuple(f"b{3 + k}" for k in range(robot.n_arm))

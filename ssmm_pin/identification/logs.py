@@ -5,11 +5,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ssmm_pin.errors import LogNotFiniteError, LogTooShortError, ResultError
 from ssmm_pin.identification.knobs import STEPS
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 
 @dataclass
@@ -25,7 +29,7 @@ class Log:
         return Log(f"{self.name}{suffix}", self.x[start:stop], self.u[start:stop], self.period)
 
 
-def _check_shapes(folder, robot, t: np.ndarray, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> None:
+def _check_shapes(folder, robot: Robot, t: np.ndarray, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> None:
     shapes = {"q": (robot.nq,), "v": (robot.nv,), "u": (robot.nu,)}
     for k, arr in (("q", q), ("v", v), ("u", u)):
         if arr.ndim != 2 or arr.shape[1:] != shapes[k] or arr.shape[0] != t.shape[0]:
@@ -56,7 +60,7 @@ def _control_period(folder, t: np.ndarray) -> float:
     return period
 
 
-def load_log(folder: str | Path, robot, min_samples: int = STEPS + 1) -> Log:
+def load_log(folder: str | Path, robot: Robot, min_samples: int = STEPS + 1) -> Log:
     """A run folder as a :class:`Log`.
 
     Raises:
@@ -64,7 +68,7 @@ def load_log(folder: str | Path, robot, min_samples: int = STEPS + 1) -> Log:
         LogNotFiniteError: a NaN or inf in ``t``, ``q``, ``v`` or ``u`` (which, at which row).
         LogTooShortError: fewer than ``min_samples`` control instants.
     """
-    from ssmm_pin.closed_loop.runner import Result
+    from ssmm_pin.closed_loop.result import Result
 
     res = Result.load(folder)
     series = res.series

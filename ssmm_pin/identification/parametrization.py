@@ -5,6 +5,7 @@ payload), with each parameter's nominal value, physical bounds and prior."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -12,6 +13,9 @@ import numpy as np
 from ssmm_pin.dynamics.prediction import NominalModel
 from ssmm_pin.errors import IdentificationError
 from ssmm_pin.identification.knobs import GROUPS, available_parameters
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 #: The smoothing speed's bound [m/s]; what keeps the model stable for the NMPC's RK4 step is the
 #: fit's stability margin (:data:`~ssmm_pin.identification.fitting.IDENTIFIED_RK4_MARGIN`).
@@ -82,7 +86,7 @@ def _ground(th: _Theta, rg: _Ranges, model: NominalModel) -> None:
     )
 
 
-def damping_dofs(robot) -> dict[str, list[int]]:
+def damping_dofs(robot: Robot) -> dict[str, list[int]]:
     """The velocity indices of each viscous friction: b1 the yaw, b2 x and y, b3.. the arm joints."""
     ix, iy, iw = robot.base_idx_v
     out = {"b1": [iw], "b2": [ix, iy]}
@@ -91,7 +95,7 @@ def damping_dofs(robot) -> dict[str, list[int]]:
     return out
 
 
-def _damping(th: _Theta, rg: _Ranges, robot) -> None:
+def _damping(th: _Theta, rg: _Ranges, robot: Robot) -> None:
     """The viscous friction: b1 on the yaw, b2 on x and y, b3.. on the arm joints."""
     for b, dofs in damping_dofs(robot).items():
         entries = [f"damping[{i}]" for i in dofs if f"damping[{i}]" in th.idx]

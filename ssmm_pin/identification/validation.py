@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -13,6 +14,9 @@ from ssmm_pin.dynamics.prediction import NominalModel
 from ssmm_pin.errors import LogTooShortError
 from ssmm_pin.identification.knobs import STEPS
 from ssmm_pin.identification.logs import Log
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 
 def _predicted_and_logged(model: NominalModel, theta: np.ndarray, logs: list[Log], horizons, stride: int):
@@ -33,7 +37,7 @@ def _predicted_and_logged(model: NominalModel, theta: np.ndarray, logs: list[Log
     return preds, truth
 
 
-def _errors(robot, P: np.ndarray, T: np.ndarray) -> dict[str, float]:
+def _errors(robot: Robot, P: np.ndarray, T: np.ndarray) -> dict[str, float]:
     """RMS errors of predicted states ``P`` against logged ``T``: base position [m], heading
     [rad], arm joints [rad], velocity (all DoF) [m/s, rad/s]."""
     nq = robot.nq
@@ -80,7 +84,7 @@ def predictions(model: NominalModel, theta: np.ndarray, log: Log, horizon: int) 
     return out
 
 
-def _panels(robot) -> list[tuple[str, Callable[..., np.ndarray]]]:
+def _panels(robot: Robot) -> list[tuple[str, Callable[..., np.ndarray]]]:
     """The figure's panels: (label, (states, base poses) -> the plotted series)."""
     nq = robot.nq
     ix, iy, iw = robot.base_idx_v

@@ -6,6 +6,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -16,6 +17,9 @@ from ssmm_pin.identification.knobs import STEPS, unit
 from ssmm_pin.identification.logs import Log, load_log
 from ssmm_pin.identification.model_file import model_file_text
 from ssmm_pin.identification.validation import prediction_errors, prediction_figure
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 
 def split_holdout(logs: list[Log], fraction: float, steps: int) -> tuple[list[Log], list[Log]]:
@@ -39,7 +43,7 @@ def split_holdout(logs: list[Log], fraction: float, steps: int) -> tuple[list[Lo
 
 def identify(
     folders: Sequence[str | Path],
-    robot,
+    robot: Robot,
     out: str | Path,
     params: list[str] | None = None,
     holdout: Sequence[str | Path] = (),

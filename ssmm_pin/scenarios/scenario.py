@@ -30,7 +30,7 @@ import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import tomli_w
 
@@ -68,6 +68,9 @@ from ssmm_pin.scenarios.sections import (
     ReferenceSpec,
     Timing,
 )
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 __all__ = [
     "ENGINES",
@@ -210,7 +213,7 @@ class Scenario:
     def with_duration(self, duration: float) -> Scenario:
         return dataclasses.replace(self, duration=float(duration))
 
-    def build_reference(self, robot):
+    def build_reference(self, robot: Robot):
         """The whole-body reference: ``[reference]``'s trajectory (checked feasible) or ``[path]``,
         and the arm's trajectory of the ``[reference]`` file or the ``[arm]`` square."""
         from ssmm_pin.reference import ArmReference, Reference

@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 from ssmm_pin.control import DISTURBANCE_MODELS, MPCS
 from ssmm_pin.control.nmpc.params import WEIGHT_FIELDS, NmpcParams, NmpcWeights
@@ -21,6 +21,9 @@ from ssmm_pin.errors import ScenarioError
 from ssmm_pin.model.variants import PAPER_MISMATCH
 from ssmm_pin.plant.mujoco import MujocoParams
 from ssmm_pin.plant.world import ENGINES
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 #: The path's lengths and times, each > 0, and their units.
 _PATH_UNITS = {"radius": "m", "speed": "m/s", "length": "m", "width": "m", "period": "s", "side": "m", "turn_time": "s"}
@@ -102,7 +105,7 @@ class ReferenceSpec:
         """Whether it replaces ``[path]``."""
         return bool(self.file or self.waypoints)
 
-    def build(self, robot):
+    def build(self, robot: Robot):
         """The base trajectory and the arm's (``None``: the ``[arm]`` square), checked feasible.
 
         Raises:

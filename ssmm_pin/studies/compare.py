@@ -11,6 +11,7 @@ import json
 import shutil
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ssmm_pin.closed_loop.controllers import check_controllers, controller_robot, scenario_controller
 from ssmm_pin.closed_loop.controllers import controller_name as controller_name_of
@@ -20,6 +21,10 @@ from ssmm_pin.closed_loop.runner import Result, run
 from ssmm_pin.control import CONTROLLERS
 from ssmm_pin.files import atomic_folder, mark_output, write_text_atomic
 from ssmm_pin.model.urdf import default_urdf_path
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
+    from ssmm_pin.scenarios.scenario import Scenario
 
 __all__ = [
     "PAPER_CLAIMS",
@@ -69,9 +74,9 @@ PAPER_CLAIMS: dict[str, list[tuple[str, str, str, float]]] = {
 
 
 def run_one(
-    scenario,
+    scenario: Scenario,
     controller_name: str,
-    robot,
+    robot: Robot,
     out: Path,
     progress: bool = True,
     figures: bool = True,
@@ -114,7 +119,7 @@ def improvement(new: float, base: float) -> float:
 
 
 def compare(
-    scenario, robot, out: Path, controllers=CONTROLLERS, progress: bool = True, live=None, stop=None
+    scenario: Scenario, robot: Robot, out: Path, controllers=CONTROLLERS, progress: bool = True, live=None, stop=None
 ) -> dict[str, Result]:
     """All ``controllers`` (shipped names, installed ones, ``module:factory``; default the
     shipped four) on ``scenario``: run folders (by controller name), metrics.csv, report.md and
@@ -139,7 +144,7 @@ def compare(
     return results
 
 
-def _comparison_files(scenario, robot, results: dict[str, Result], out: Path) -> None:
+def _comparison_files(scenario: Scenario, robot: Robot, results: dict[str, Result], out: Path) -> None:
     """metrics.csv, the figures, scenario.toml, report.md and summary.json of a comparison."""
     from ssmm_pin.viz.figures import metrics_figure, tracking_figure
 
@@ -167,7 +172,7 @@ def _comparison_files(scenario, robot, results: dict[str, Result], out: Path) ->
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
 
 
-def report_markdown(scenario, metrics: dict[str, dict], holding: dict[str, float] | None = None) -> str:
+def report_markdown(scenario: Scenario, metrics: dict[str, dict], holding: dict[str, float] | None = None) -> str:
     """The improvement table of one test, ours next to the paper's; with ``holding``
     (:func:`~ssmm_pin.closed_loop.effort.holding_effort`), the share of each controller's C_u
     that only holds the reference against the ground, friction and gravity."""

@@ -9,10 +9,14 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ssmm_pin.errors import ScenarioError
+
+if TYPE_CHECKING:
+    from ssmm_pin.scenarios.scenario import Scenario
 
 #: A gain set: scenario section -> its dataclass.
 GainSet = dict
@@ -116,7 +120,7 @@ def sections(knobs) -> list[str]:
     return list(dict.fromkeys(k.section for k in knobs))
 
 
-def start_gains(controller: str, scenario) -> GainSet:
+def start_gains(controller: str, scenario: Scenario) -> GainSet:
     """The gain set of ``controller``'s knobs in ``scenario`` (the dataclass of each section; a
     controller from outside: its table read into its dataclass)."""
     if controller not in KNOBS:
@@ -173,7 +177,7 @@ def evaluated_by(controller: str) -> str:
     return EVALUATED_BY.get(controller, controller)
 
 
-def start_params(scenario, controller: str):
+def start_params(scenario: Scenario, controller: str):
     """``controller``'s gains in ``scenario`` (its table read into its dataclass)."""
     if controller in KNOBS:
         return getattr(scenario, controller)
