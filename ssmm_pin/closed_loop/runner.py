@@ -43,10 +43,15 @@ from ssmm_pin.plant.world import World
 from ssmm_pin.reference import ArmReference
 
 if TYPE_CHECKING:
+    from ssmm_pin.control.base import Command, Controller
     from ssmm_pin.model.robot import Robot
     from ssmm_pin.plant.simulator import Measurement
     from ssmm_pin.reference import Reference, ReferenceSamples
     from ssmm_pin.scenarios.scenario import Scenario
+
+#: ``observer(t, q, (x, y, yaw))`` of :func:`run`: called at each control instant with the time [s],
+#: the measured configuration and the base pose (x, y [m], unwrapped yaw [rad]).
+Observer = Callable[[float, np.ndarray, tuple[float, float, float]], None]
 
 #: A run whose controller failed (did not converge, infeasible QP) in more than this share of its
 #: steps is a failed run [-]. An occasional failed solve is survivable (the controller falls back
@@ -124,7 +129,7 @@ def build_plant(scenario: Scenario, robot: Robot, codegen: bool = True) -> World
     return Plant(robot, dt=scenario.timing.plant_dt, codegen=codegen, **common)
 
 
-def initial_configuration(scenario: Scenario, robot: Robot, reference) -> np.ndarray:
+def initial_configuration(scenario: Scenario, robot: Robot, reference: Reference) -> np.ndarray:
     """Start on the reference (plus the scenario's offset) with the arm at its first target."""
     r0 = reference.sample([0.0])
     dx, dy, dyaw = scenario.initial.offset
@@ -133,15 +138,15 @@ def initial_configuration(scenario: Scenario, robot: Robot, reference) -> np.nda
 
 def run(
     scenario: Scenario,
-    controller,
+    controller: Controller,
     robot: Robot,
     *,
-    reference=None,
-    plant=None,
+    reference: Reference | None = None,
+    plant: World | None = None,
     progress: bool = True,
     label: str = "",
     abort_error: float | None = None,
-    observer=None,
+    observer: Observer | None = None,
     stop: threading.Event | None = None,
 ) -> Result:
     """Run ``controller`` in ``scenario``'s world on the true ``robot``, with one BLAS thread.
@@ -183,7 +188,7 @@ def run(
         return loop.run(progress=progress, label=label)
 
 
-def _checked_world(plant) -> World:
+def _checked_world(plant: World) -> World:
     """``plant``, if it implements the :class:`~ssmm_pin.plant.world.World` contract."""
     if not isinstance(plant, World):
         raise SsmmError(
@@ -222,7 +227,7 @@ class _Log:
         self.yaw_unwrapped: list[float] = []
         self._prev_yaw: float | None = None
 
-    def step(self, meas: Measurement, cmd, u: np.ndarray, beyond: int, non_finite: int, yaw: float) -> None:
+    def step(self, meas: Measurement, cmd: Command, u: np.ndarray, beyond: int, non_finite: int, yaw: float) -> None:
         """The measurement, the controller's command and the input applied at one instant."""
         rows, prev_yaw = self.rows, self._prev_yaw
         prev_yaw = yaw if prev_yaw is None else prev_yaw + wrap_angle(yaw - prev_yaw)
@@ -290,7 +295,7 @@ class _ClosedLoop:
     reference: Any
     plant: World
     abort_error: float | None = None
-    observer: Callable[[float, np.ndarray, tuple], None] | None = None
+    observer: Observer | None = None
     stop: threading.Event | None = None
     #: Steps the controller ran while its compiled code was being built (``Controller.building``).
     interpreted_steps: int = 0

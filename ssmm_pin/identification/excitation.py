@@ -27,8 +27,11 @@ import numpy as np
 from ssmm_pin.control.base import Command, Controller
 
 if TYPE_CHECKING:
+    from pathlib import Path
+
     from ssmm_pin.model.robot import Robot
     from ssmm_pin.plant.simulator import Measurement
+    from ssmm_pin.reference import Reference
     from ssmm_pin.scenarios.scenario import Scenario
 
 #: Forward-speed reference steps [m/s] (one every ``step_time``, cycled).
@@ -103,7 +106,7 @@ class ExcitationController(Controller):
         )
         return float(v), float(w), arm
 
-    def step(self, t: float, measurement: Measurement, reference) -> Command:
+    def step(self, t: float, measurement: Measurement, reference: Reference) -> Command:
         r, p = self.robot, self.params
         q, vel = measurement.q, measurement.v
         v_ref, w_ref, arm_ref = self.references(t)
@@ -124,7 +127,13 @@ class ExcitationController(Controller):
         return Command(u_n=u, u_c=np.zeros_like(u), u=u)
 
 
-def excite(scenario: Scenario, robot: Robot, out, params: ExcitationParams = ExcitationParams(), progress: bool = True):
+def excite(
+    scenario: Scenario,
+    robot: Robot,
+    out: str | Path,
+    params: ExcitationParams = ExcitationParams(),
+    progress: bool = True,
+):
     """Run the excitation sequence in ``scenario``'s world (its disturbances and mismatch off,
     ``params.duration`` long) and save the run folder ``out``. Returns the
     :class:`~ssmm_pin.closed_loop.result.Result`."""

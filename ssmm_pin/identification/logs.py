@@ -29,7 +29,7 @@ class Log:
         return Log(f"{self.name}{suffix}", self.x[start:stop], self.u[start:stop], self.period)
 
 
-def _check_shapes(folder, robot: Robot, t: np.ndarray, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> None:
+def _check_shapes(folder: str | Path, robot: Robot, t: np.ndarray, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> None:
     shapes = {"q": (robot.nq,), "v": (robot.nv,), "u": (robot.nu,)}
     for k, arr in (("q", q), ("v", v), ("u", u)):
         if arr.ndim != 2 or arr.shape[1:] != shapes[k] or arr.shape[0] != t.shape[0]:
@@ -39,7 +39,7 @@ def _check_shapes(folder, robot: Robot, t: np.ndarray, q: np.ndarray, v: np.ndar
             )
 
 
-def _check_finite(folder, t: np.ndarray, arrays: dict[str, np.ndarray]) -> None:
+def _check_finite(folder: str | Path, t: np.ndarray, arrays: dict[str, np.ndarray]) -> None:
     for k, arr in arrays.items():
         bad = ~np.isfinite(arr.reshape(arr.shape[0], -1)).all(axis=1)
         if bad.any():
@@ -50,7 +50,7 @@ def _check_finite(folder, t: np.ndarray, arrays: dict[str, np.ndarray]) -> None:
             )
 
 
-def _control_period(folder, t: np.ndarray) -> float:
+def _control_period(folder: str | Path, t: np.ndarray) -> float:
     dt = np.diff(t)
     period = float(np.median(dt))
     if not np.allclose(dt, period, rtol=1e-6, atol=1e-9):

@@ -8,6 +8,7 @@ from __future__ import annotations
 import copy
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pinocchio as pin
 import yourdfpy
@@ -16,12 +17,15 @@ from ssmm_pin.model.arms import DEFAULT_MOUNT, PAPER_ARM, arm_urdf_path, load_ar
 from ssmm_pin.model.build import DEFAULT_ARM_ARMATURE, GRAVITY, set_armature_and_gravity
 from ssmm_pin.model.urdf import default_urdf_path
 
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
 __all__ = ["append_arm_model"]
 
 
 def append_arm_model(
     arm: str | Path,
-    mount=DEFAULT_MOUNT,
+    mount: Sequence[float] = DEFAULT_MOUNT,
     lock: dict[str, float] | None = None,
     armature: float = DEFAULT_ARM_ARMATURE,
     gravity: float = GRAVITY,

@@ -23,6 +23,7 @@ import re
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import yourdfpy
@@ -30,6 +31,9 @@ import yourdfpy
 from ssmm_pin.errors import ArmError, SsmmError, UrdfNotFoundError
 from ssmm_pin.model.build import robot_from_urdf
 from ssmm_pin.model.urdf import default_urdf_path
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
 
 #: Default tool link of an arm: the first of these patterns that names a link reached from the
 #: last actuated joint through fixed joints (the deepest such link); else that joint's child.
@@ -279,7 +283,7 @@ def _motion(joint, value: float) -> np.ndarray:
     return T
 
 
-def rpy_matrix(xyz_rpy) -> np.ndarray:
+def rpy_matrix(xyz_rpy: Sequence[float]) -> np.ndarray:
     x, y, z, r, p, yw = (float(v) for v in xyz_rpy)
     cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(yw), np.sin(yw)
     T = np.eye(4)
@@ -353,7 +357,7 @@ def load_arm(arm: str | Path, lock: dict[str, float] | None = None, tool: str | 
 def compose_urdf(
     arm: str | Path,
     out_path: str | Path,
-    mount=DEFAULT_MOUNT,
+    mount: Sequence[float] = DEFAULT_MOUNT,
     lock: dict[str, float] | None = None,
     base_urdf: str | Path | None = None,
     tool: str | None = None,
@@ -378,7 +382,7 @@ def compose_urdf(
     arm_robot, arm_path, root, tool, _ = load_arm(arm, lock, tool)
     taken = {link.name for link in robot.links} | {j.name for j in robot.joints}
 
-    def rename(name):
+    def rename(name: str):
         return f"arm_{name}" if name in taken or name == "end_effector" else name
 
     names = {link.name: rename(link.name) for link in arm_robot.links}

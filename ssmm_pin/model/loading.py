@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ssmm_pin.errors import SsmmError
 from ssmm_pin.files import cache_root
@@ -16,10 +17,19 @@ from ssmm_pin.model.build import DEFAULT_ARM_ARMATURE, DEFAULT_EE_FRAME, GRAVITY
 from ssmm_pin.model.robot import Robot
 from ssmm_pin.model.urdf import default_urdf_path
 
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
 __all__ = ["load_robot"]
 
 
-def _composed_arm_urdf(arm, mount, lock, base_urdf, tool=None) -> Path:
+def _composed_arm_urdf(
+    arm: str | Path,
+    mount: Sequence[float] | None,
+    lock: dict[str, float] | None,
+    base_urdf: str | Path | None,
+    tool: str | None = None,
+) -> Path:
     """Compose (once per arm, mount, lock and base) the URDF of the base carrying ``arm``."""
     # imported here: arms.py reads URDFs with yourdfpy (and trimesh), seconds to import
     from ssmm_pin.model.arms import COMPOSE_VERSION, DEFAULT_MOUNT, arm_urdf_path, compose_urdf
@@ -51,7 +61,7 @@ def load_robot(
     urdf: str | Path | None = None,
     *,
     arm: str | Path | None = None,
-    mount=None,
+    mount: Sequence[float] | None = None,
     lock: dict[str, float] | None = None,
     tool: str | None = None,
     armature: float = DEFAULT_ARM_ARMATURE,

@@ -24,6 +24,7 @@ import hashlib
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -31,6 +32,9 @@ import pinocchio as pin
 
 from ssmm_pin.errors import FrameNotFoundError, JointNotFoundError, SsmmError
 from ssmm_pin.model.urdf import BASE_JOINT_NAMES
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 __all__ = ["JointInfo", "Robot"]
 
@@ -192,7 +196,7 @@ class Robot:
     def _neutral(self) -> np.ndarray:
         return pin.neutral(self.model)
 
-    def heading(self, q):
+    def heading(self, q: np.ndarray | ca.SX | ca.MX):
         """``(cos yaw, sin yaw)`` of the base in ``q`` (NumPy or CasADi): the yaw joint's own
         coordinates when it is continuous, else the cosine and sine of its angle."""
         j = self.joint("base_yaw")
@@ -202,7 +206,7 @@ class Robot:
             return ca.cos(q[j.idx_q]), ca.sin(q[j.idx_q])
         return np.cos(q[j.idx_q]), np.sin(q[j.idx_q])
 
-    def normalized(self, q):
+    def normalized(self, q: np.ndarray | ca.SX | ca.MX):
         """``q`` with each continuous joint's (cos, sin) scaled onto the unit circle (NumPy or
         CasADi). Pinocchio's ``difference`` reads a pair off the circle as no angle at all (0), so
         a symbolic difference of states that an optimizer moves off it normalizes them first: its
@@ -218,13 +222,13 @@ class Robot:
         """The arm joints' positions in ``q`` [rad or m] (continuous joints in (-pi, pi])."""
         return self.coordinates(q)[self.arm_idx_v]
 
-    def with_arm(self, q: np.ndarray, arm) -> np.ndarray:
+    def with_arm(self, q: np.ndarray, arm: ArrayLike) -> np.ndarray:
         """``q`` with the arm joints at the positions ``arm`` [rad or m]."""
         c = self.coordinates(q)
         c[self.arm_idx_v] = np.asarray(arm, dtype=float)
         return self.from_coordinates(c)
 
-    def arm_errors(self, q: np.ndarray, arm_ref) -> np.ndarray:
+    def arm_errors(self, q: np.ndarray, arm_ref: ArrayLike) -> np.ndarray:
         """Arm reference minus the arm's positions in ``q`` [rad or m]: a difference on the
         manifold, so a continuous joint's error is the short way round (in (-pi, pi])."""
         return self.difference(q, self.with_arm(q, arm_ref))[self.arm_idx_v]
@@ -247,7 +251,9 @@ class Robot:
         keep = np.isfinite(lo) | np.isfinite(hi)
         return self.arm_idx_q[keep]
 
-    def configuration(self, x: float = 0.0, y: float = 0.0, yaw: float = 0.0, arm=None) -> np.ndarray:
+    def configuration(
+        self, x: float = 0.0, y: float = 0.0, yaw: float = 0.0, arm: ArrayLike | None = None
+    ) -> np.ndarray:
         """Configuration ``q`` from a base pose (x, y [m], yaw [rad]) and arm positions [rad]."""
         c = np.zeros(self.nv)
         c[self.base_idx_v] = (x, y, yaw)

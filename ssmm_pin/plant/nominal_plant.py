@@ -21,7 +21,7 @@ class NominalPlant:
         self.control_period = model.params.dt
         self.reset(self.robot.configuration())
 
-    def reset(self, q0, v0=None) -> Measurement:
+    def reset(self, q0: np.ndarray, v0: np.ndarray | None = None) -> Measurement:
         self.t = 0.0
         v0 = np.zeros(self.robot.nv) if v0 is None else np.asarray(v0, dtype=float)
         self.x = self.model.state(np.asarray(q0, dtype=float), v0)
@@ -31,7 +31,7 @@ class NominalPlant:
         nq = self.robot.nq
         return Measurement(t=self.t, q=self.x[:nq].copy(), v=self.x[nq:].copy())
 
-    def advance(self, u) -> Measurement:
+    def advance(self, u: np.ndarray) -> Measurement:
         self.x = self.model.simulate(self.x, np.asarray(u, dtype=float))
         self.t += self.control_period
         return self.measure()

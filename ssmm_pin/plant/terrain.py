@@ -8,10 +8,14 @@ wheel law is planar and refuses it).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ssmm_pin.errors import ScenarioError
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 #: Friction coefficients of named surfaces (dimensionless), typical tyre-on-ground values.
 SURFACES: dict[str, float] = {
@@ -102,7 +106,7 @@ class Terrain:
         """Grid spacing of the sampled heights [m]: a tenth of the wavelength, 5-25 cm."""
         return float(np.clip(self.rough_wavelength / 10, 0.05, 0.25))
 
-    def height(self, x, y) -> np.ndarray:
+    def height(self, x: ArrayLike, y: ArrayLike) -> np.ndarray:
         """Ground height at the points (x, y) [m]: 0 on flat ground; else ``rough_amplitude``
         times a sum of :data:`ROUGH_WAVES` unit plane waves scaled to unit RMS."""
         x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
@@ -117,7 +121,7 @@ class Terrain:
             h += np.sin(kk * (np.cos(a) * x + np.sin(a) * y) + ph)
         return self.rough_amplitude * np.sqrt(2.0 / ROUGH_WAVES) * h
 
-    def mu_at(self, x, y) -> np.ndarray:
+    def mu_at(self, x: ArrayLike, y: ArrayLike) -> np.ndarray:
         """Friction coefficient at the points (x, y) [m]."""
         x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
         mu = np.full(np.broadcast(x, y).shape, self.mu)

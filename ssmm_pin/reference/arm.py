@@ -12,6 +12,8 @@ from ssmm_pin.angles import wrap_angle
 from ssmm_pin.errors import TrajectoryError, UnreachableTargetError
 
 if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
     from ssmm_pin.model.robot import Robot
 
 #: The paper's corner-change instants of the circle test (15, 65, 115 s of a 190 s run), as fractions.
@@ -95,7 +97,12 @@ def _bounded_step(J: np.ndarray, err: np.ndarray, lo: np.ndarray, hi: np.ndarray
 
 
 def solve_ik(
-    robot: Robot, target: np.ndarray, q_arm0=None, tol: float = 1e-6, max_iter: int = 200, margin: float = 0.02
+    robot: Robot,
+    target: np.ndarray,
+    q_arm0: ArrayLike | None = None,
+    tol: float = 1e-6,
+    max_iter: int = 200,
+    margin: float = 0.02,
 ) -> np.ndarray:
     """Arm joint angles [rad] putting the end effector at ``target`` (base frame, relative to the
     base origin) [m], within the joint limits (damped least squares on Pinocchio's frame
@@ -215,12 +222,12 @@ class ArmReference:
             angles.append(prev)
         return cls(square=square, targets=targets, joint_angles=np.array(angles), duration=duration)
 
-    def index(self, t) -> np.ndarray:
+    def index(self, t: ArrayLike) -> np.ndarray:
         """Index of the held corner at times ``t`` [s]."""
         edges = np.array(self.square.switch_fractions) * self.duration
         return np.minimum(np.searchsorted(edges, np.asarray(t), side="right"), len(self.targets) - 1)
 
-    def angles(self, t) -> np.ndarray:
+    def angles(self, t: ArrayLike) -> np.ndarray:
         """Joint references at times ``t`` [s], shape (len(t), n_arm)."""
         return self.joint_angles[self.index(np.atleast_1d(t))]
 

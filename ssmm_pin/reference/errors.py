@@ -7,7 +7,14 @@ import numpy as np
 from ssmm_pin.angles import wrap_angle
 
 
-def base_errors(x, y, yaw, rx, ry, ryaw) -> np.ndarray:
+def base_errors(
+    x: np.ndarray | float,
+    y: np.ndarray | float,
+    yaw: np.ndarray | float,
+    rx: np.ndarray | float,
+    ry: np.ndarray | float,
+    ryaw: np.ndarray | float,
+) -> np.ndarray:
     """Rows ``[e_yaw, e_along, e_cross]`` (reference minus robot)."""
     dx, dy = rx - x, ry - y
     c, s = np.cos(ryaw), np.sin(ryaw)

@@ -9,11 +9,14 @@ kinematics to generate rotational and translational speed").
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
 from ssmm_pin.errors import TrajectoryError
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 
 @dataclass(frozen=True)
@@ -47,7 +50,7 @@ class ArmReferenceLike(Protocol):
     references [rad], shape (len(t), n_arm) (:class:`~ssmm_pin.reference.ArmReference`,
     :class:`~ssmm_pin.reference.trajectory.ArmTrajectory`)."""
 
-    def angles(self, t) -> np.ndarray: ...
+    def angles(self, t: ArrayLike) -> np.ndarray: ...
 
 
 def _from_derivatives(t, x, y, dx, dy, ddx, ddy) -> BaseReference:

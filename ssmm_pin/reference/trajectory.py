@@ -30,6 +30,8 @@ from ssmm_pin.errors import InfeasibleTrajectoryError, TrajectoryError
 from ssmm_pin.reference.paths import BaseReference
 
 if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
     from ssmm_pin.model.robot import Robot
 
 __all__ = [
@@ -121,7 +123,7 @@ class Trajectory:
         """Time from the first sample to the last [s]."""
         return float(self.t[-1] - self.t[0])
 
-    def sample(self, t) -> BaseReference:
+    def sample(self, t: ArrayLike) -> BaseReference:
         """The base reference at the instants ``t`` [s] (held at rest outside the samples)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         g = self._grid
@@ -146,7 +148,7 @@ class Trajectory:
             s=np.interp(tc, g["t"], g["s"]),
         )
 
-    def lateral_speed(self, t) -> np.ndarray:
+    def lateral_speed(self, t: ArrayLike) -> np.ndarray:
         """The spline's speed across the heading at ``t`` [m/s] (a skid-steer base has none)."""
         tc = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), self.t[0], self.t[-1])
         d = self._grid["xy"](tc, 1)
@@ -166,7 +168,7 @@ class ArmTrajectory:
     t: np.ndarray
     joint_angles: np.ndarray
 
-    def angles(self, t) -> np.ndarray:
+    def angles(self, t: ArrayLike) -> np.ndarray:
         """Joint references at the instants ``t`` [s], shape (len(t), n_arm)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         return np.column_stack([np.interp(t, self.t, a) for a in self.joint_angles.T])
@@ -249,7 +251,7 @@ def read_csv(path: str | Path, robot: Robot) -> tuple[Trajectory, ArmTrajectory 
     return base, None
 
 
-def waypoints_trajectory(points, speed: float, accel: float, sample_time: float = 0.05) -> Trajectory:
+def waypoints_trajectory(points: ArrayLike, speed: float, accel: float, sample_time: float = 0.05) -> Trajectory:
     """A trajectory through ``points`` ((n, 2) [m]): a cubic spline in arc length, driven from
     rest to rest with a trapezoidal speed profile (up to ``speed`` [m/s] at ``accel`` [m/s^2]),
     sampled every ``sample_time`` [s], heading along the spline's tangent.

@@ -17,14 +17,18 @@ from ssmm_pin.closed_loop.controllers import check_controllers, controller_robot
 from ssmm_pin.closed_loop.controllers import controller_name as controller_name_of
 from ssmm_pin.closed_loop.effort import holding_effort
 from ssmm_pin.closed_loop.metrics import REPORTED
-from ssmm_pin.closed_loop.runner import Result, run
+from ssmm_pin.closed_loop.runner import Observer, Result, run
 from ssmm_pin.control import CONTROLLERS
 from ssmm_pin.files import atomic_folder, mark_output, write_text_atomic
 from ssmm_pin.model.urdf import default_urdf_path
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+    from threading import Event
+
     from ssmm_pin.model.robot import Robot
     from ssmm_pin.scenarios.scenario import Scenario
+    from ssmm_pin.viz.meshcat.live import LiveScene
 
 __all__ = [
     "PAPER_CLAIMS",
@@ -80,8 +84,8 @@ def run_one(
     out: Path,
     progress: bool = True,
     figures: bool = True,
-    observer=None,
-    stop=None,
+    observer: Observer | None = None,
+    stop: Event | None = None,
 ) -> Result:
     """One run of the controller ``controller_name`` (shipped, installed or ``module:factory``)
     into the folder ``out`` (metrics, time series, scenario, figures); ``observer`` and ``stop`` as
@@ -119,7 +123,13 @@ def improvement(new: float, base: float) -> float:
 
 
 def compare(
-    scenario: Scenario, robot: Robot, out: Path, controllers=CONTROLLERS, progress: bool = True, live=None, stop=None
+    scenario: Scenario,
+    robot: Robot,
+    out: Path,
+    controllers: Sequence[str] = CONTROLLERS,
+    progress: bool = True,
+    live: LiveScene | None = None,
+    stop: Event | None = None,
 ) -> dict[str, Result]:
     """All ``controllers`` (shipped names, installed ones, ``module:factory``; default the
     shipped four) on ``scenario``: run folders (by controller name), metrics.csv, report.md and

@@ -19,6 +19,7 @@ from ssmm_pin.viz.meshcat.robot import RobotViewer
 
 if TYPE_CHECKING:
     from ssmm_pin.model.robot import Robot
+    from ssmm_pin.plant.terrain import Terrain
 
 #: Most updates per second of wall time of the live view (``ssmm-pin run --view``).
 LIVE_RATE = 10.0
@@ -74,7 +75,7 @@ class LiveScene:
         reference_xy: np.ndarray,
         names: dict,
         rate: float = LIVE_RATE,
-        terrain=None,
+        terrain: Terrain | None = None,
         q0: np.ndarray | None = None,
     ):
         import meshcat
