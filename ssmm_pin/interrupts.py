@@ -71,7 +71,7 @@ _SWALLOWING = ("casadi",)
 REDELIVER_POLL = 0.0005
 
 
-def _frame_module(frame) -> str:
+def _frame_module(frame: FrameType) -> str:
     return str(frame.f_globals.get("__name__", "")).partition(".")[0]
 
 
@@ -120,7 +120,7 @@ def _interrupt(signum: int, stop: StopRequest) -> Interrupted:
 
 
 def _install(stop: StopRequest) -> None:
-    def handler(signum, frame):
+    def handler(signum: int, frame: FrameType | None):
         stop.signal = signum
         stop.set()
         raise _interrupt(signum, stop)  # no local name: the handler's frame does not keep it alive
@@ -238,7 +238,7 @@ def clean_up() -> None:
                 path.unlink()
 
 
-def exit_at_signal(signum: int, frame=None) -> None:
+def exit_at_signal(signum: int, frame: FrameType | None = None) -> None:
     """A worker's signal handler: :func:`clean_up`, then end the process with ``128 + signum``
     (at once: no ``finally`` block, no ``atexit`` handler runs)."""
     clean_up()

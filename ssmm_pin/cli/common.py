@@ -9,6 +9,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from ssmm_pin.scenarios.scenario import Scenario
 
 from ssmm_pin.errors import EXIT_RUN_FAILED
@@ -41,7 +43,7 @@ def add_out(p: argparse.ArgumentParser, help: str) -> None:
     p.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
 
 
-def out_folder(args: argparse.Namespace, default: str, kind: str, resume=None) -> Path:
+def out_folder(args: argparse.Namespace, default: str, kind: str, resume: Callable[[Path], bool] | None = None) -> Path:
     """``--out``, or ``runs/<default>``, as :func:`~ssmm_pin.files.output_folder` resolves it for
     an output of ``kind`` (checked before any work: a user's files are never replaced)."""
     from ssmm_pin.files import output_folder

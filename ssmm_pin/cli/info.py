@@ -4,8 +4,12 @@
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from pathlib import Path
 
 
 def cmd_info(args: argparse.Namespace) -> int:
@@ -51,7 +55,7 @@ def cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
-def _tuned_with(path, mpc: str) -> str:
+def _tuned_with(path: Path, mpc: str) -> str:
     """`` with model.file=...`` when the tune record of ``mpc``'s weights in the gains file at
     ``path`` predicted with a model file, else empty."""
     import tomllib

@@ -14,10 +14,13 @@ from ssmm_pin.errors import ScenarioError
 from ssmm_pin.files import refuse_foreign, remove_output
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
     from ssmm_pin.model.robot import Robot
+    from ssmm_pin.studies.sweep.spec import SweepSpec
 
 
-def _check_points(spec, robot: Robot) -> None:
+def _check_points(spec: SweepSpec, robot: Robot) -> None:
     """Every point of the sweep loaded and checked (:func:`~ssmm_pin.closed_loop.checks.check_inputs`,
     but the arm square's reach: an unreachable one is a row of its own) before any run: a bad
     value fails the command, not its rows."""
@@ -65,7 +68,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
-def _check_controllers(args: argparse.Namespace, controllers) -> None:
+def _check_controllers(args: argparse.Namespace, controllers: Sequence[str]) -> None:
     """Every controller resolved and its scenario table read, before any run starts."""
     from ssmm_pin.closed_loop.controllers import check_controllers, controller_name
     from ssmm_pin.scenarios import load_scenario

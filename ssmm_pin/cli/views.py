@@ -13,11 +13,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
+    from ssmm_pin.closed_loop.result import Result
     from ssmm_pin.model.robot import Robot
     from ssmm_pin.scenarios.scenario import Scenario
 
 
-def _view_robot(args: argparse.Namespace, res, run_dir: Path):
+def _view_robot(args: argparse.Namespace, res: Result, run_dir: Path):
     """The robot of ``view``: ``--arm``, ``--urdf``, else the URDF kept with the run (or recorded)."""
     from ssmm_pin import load_robot
 

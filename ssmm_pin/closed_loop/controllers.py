@@ -14,6 +14,8 @@ from ssmm_pin.model.variants import PAPER_MISMATCH, mismatched_robot
 from ssmm_pin.scenarios.config import build
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
     from ssmm_pin.model.robot import Robot
     from ssmm_pin.scenarios.scenario import Scenario
 
@@ -60,7 +62,7 @@ def controller_params(scenario: Scenario, entry: ControllerEntry):
         raise ScenarioError(f"{where}: {entry.name}: {exc}") from exc
 
 
-def check_controllers(scenario: Scenario, names) -> list[str]:
+def check_controllers(scenario: Scenario, names: Sequence[str]) -> list[str]:
     """Resolve every controller of ``names`` and read its parameters from ``scenario`` before
     any run starts; their names.
 

@@ -92,7 +92,9 @@ class Build:
         except RuntimeError as exc:
             raise CompilationError(f"the library {self.lib} does not load in CasADi: {exc}") from None
 
-    def _run(self, files, name: str, flags: tuple[str, ...], tmp: Path, cc: str) -> None:
+    def _run(
+        self, files: list[tuple[Path, tuple[str, ...] | None]], name: str, flags: tuple[str, ...], tmp: Path, cc: str
+    ) -> None:
         """The thread: compile under the entry's lock (unless another process built it meanwhile)."""
         try:
             with entry_lock(self.lib):

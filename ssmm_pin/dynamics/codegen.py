@@ -138,7 +138,14 @@ def _level(flags: tuple[str, ...]) -> str:
     return next((f for f in flags if f.startswith("-O")), "-O0")
 
 
-def _build(functions, name: str, flags: tuple[str, ...], folder: Path, lib: Path, sources=()) -> dict:
+def _build(
+    functions: list[ca.Function],
+    name: str,
+    flags: tuple[str, ...],
+    folder: Path,
+    lib: Path,
+    sources: tuple[str, ...] = (),
+) -> dict:
     """Generate and compile ``functions`` (and the C ``sources``) into ``lib`` (temporary folder,
     then rename); returns its manifest (written beside it).
 
@@ -161,7 +168,7 @@ def c_compiler(name: str) -> str:
 
 
 def write_sources(
-    functions, name: str, sources: tuple[str, ...], tmp: Path
+    functions: list[ca.Function], name: str, sources: tuple[str, ...], tmp: Path
 ) -> list[tuple[Path, tuple[str, ...] | None]]:
     """The C files of a library in ``tmp``: CasADi's code of ``functions`` split into units
     (:func:`~ssmm_pin.dynamics.units.split`), then the hand-written ``sources``; each with the
@@ -381,14 +388,16 @@ def compiled_source(source: str, name: str, flags: tuple[str, ...] = KERNEL_CFLA
     return _library([], name, flags, (source,))
 
 
-def library_path(functions, name: str, flags: tuple[str, ...] = CFLAGS, sources: tuple[str, ...] = ()) -> Path:
+def library_path(
+    functions: list[ca.Function], name: str, flags: tuple[str, ...] = CFLAGS, sources: tuple[str, ...] = ()
+) -> Path:
     """Where the cached library of ``functions`` and ``sources`` is (or will be)."""
     folder = cache_root() / "codegen"
     folder.mkdir(parents=True, exist_ok=True)
     return folder / f"{name}-{_key(functions, flags, sources)}.so"
 
 
-def _library(functions, name: str, flags: tuple[str, ...], sources: tuple[str, ...]) -> Path:
+def _library(functions: list[ca.Function], name: str, flags: tuple[str, ...], sources: tuple[str, ...]) -> Path:
     """The cached library of ``functions`` and ``sources``, built if it is not there yet."""
     lib = library_path(functions, name, flags, sources)
     folder = lib.parent

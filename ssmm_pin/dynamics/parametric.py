@@ -240,39 +240,39 @@ class ParametricDynamics:
         return full[self.free].copy()
 
     # ------------------------------------------------------------------ algorithms at theta
-    def aba(self, q, v, tau):
+    def aba(self, q: ca.SX | np.ndarray, v: ca.SX | np.ndarray, tau: ca.SX | np.ndarray):
         """Joint accelerations (Pinocchio's ABA) [m/s^2, rad/s^2]."""
         return self.fns["aba_p"](q, v, tau, self._p)
 
-    def rnea(self, q, v, a):
+    def rnea(self, q: ca.SX | np.ndarray, v: ca.SX | np.ndarray, a: ca.SX | np.ndarray):
         """Generalized forces (Pinocchio's RNEA) [N, N m]."""
         return self.fns["rnea_p"](q, v, a, self._p)
 
-    def crba(self, q):
+    def crba(self, q: ca.SX | np.ndarray):
         """The mass matrix with the armature (Pinocchio's CRBA, full and symmetric)."""
         return self.fns["crba_p"](q, self._p)
 
-    def gravity(self, q):
+    def gravity(self, q: ca.SX | np.ndarray):
         """Generalized gravity ``G(q)`` [N, N m] (RNEA at rest)."""
         zero = ca.SX.zeros(self.robot.nv)
         return self.fns["rnea_p"](q, zero, zero, self._p)
 
-    def kinetic_energy(self, q, v):
+    def kinetic_energy(self, q: ca.SX | np.ndarray, v: ca.SX | np.ndarray):
         """The bodies' kinetic energy [J] (Pinocchio's ``computeKineticEnergy``: no armature)."""
         return self.fns["kinetic_energy_p"](q, v, self._p)
 
-    def potential_energy(self, q):
+    def potential_energy(self, q: ca.SX | np.ndarray):
         """Gravitational potential energy [J] (zero at height 0)."""
         return self.fns["potential_energy_p"](q, self._p)
 
-    def center_of_mass(self, q):
+    def center_of_mass(self, q: ca.SX | np.ndarray):
         """World position of the robot's centre of mass [m]."""
         return self.fns["center_of_mass_p"](q, self._p)
 
-    def frames_position(self, q):
+    def frames_position(self, q: ca.SX | np.ndarray):
         """World positions of every frame (3 x nframes) [m]."""
         return self.fns["frames_position_p"](q, self._p)
 
-    def frames_jacobian(self, q):
+    def frames_jacobian(self, q: ca.SX | np.ndarray):
         """Stacked LOCAL_WORLD_ALIGNED frame Jacobians (6 nframes x nv)."""
         return self.fns["frames_jacobian_p"](q, self._p)

@@ -49,7 +49,7 @@ REST_CONFIGURATIONS = 16
 DECAYING = -1e-9
 
 
-def rk4_amplification(z):
+def rk4_amplification(z: np.ndarray | complex):
     """``|R(z)|``, RK4's amplification of the mode ``dx/dt = lambda x`` over one step ``h``, at
     ``z = h lambda``."""
     return np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)
@@ -196,11 +196,11 @@ class NominalModel:
             out[index[name]] = float(value)
         return out
 
-    def _rk4(self, x, u, th, h):
+    def _rk4(self, x: ca.SX, u: ca.SX, th: ca.SX, h: float):
         nq = self.robot.nq
         integ = self.sym.integrate
 
-        def moved(xx, d, scale):
+        def moved(xx: ca.SX, d: ca.SX, scale: float):
             return ca.vertcat(integ(xx[:nq], scale * d[: self.robot.nv]), xx[nq:] + scale * d[self.robot.nv :])
 
         k1 = self.ode(x, u, th)

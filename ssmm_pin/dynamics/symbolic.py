@@ -33,6 +33,8 @@ from ssmm_pin.files import atomic_folder
 from ssmm_pin.interrupts import run_process
 
 if TYPE_CHECKING:
+    from collections.abc import Iterable
+
     from ssmm_pin.model.robot import Robot
 
 #: Bump when the set or meaning of the generated functions changes (invalidates caches).
@@ -191,7 +193,7 @@ def _generate_into(model: pin.Model, backend: str, folder: Path) -> None:
         check_generated(tmp, FUNCTION_NAMES, f"backend {backend}")
 
 
-def check_generated(folder: Path, names, producer: str) -> None:
+def check_generated(folder: Path, names: Iterable[str], producer: str) -> None:
     """Raise :class:`SymbolicBackendError` unless ``folder`` holds ``<name>.casadi`` for every name."""
     missing = [n for n in names if not (folder / f"{n}.casadi").is_file()]
     if missing:

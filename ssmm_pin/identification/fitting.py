@@ -118,7 +118,7 @@ class _GaussNewton:
     ``(J^T J / s2 + 1 + lam D) dz = -(J^T r / s2 + z - z0)``, each step clipped to the bounds and
     kept stable for the NMPC's RK4 step (:func:`stable`, at :func:`target_margin`)."""
 
-    def __init__(self, par: ModelParametrization, roll: Rollouts, segs, s: np.ndarray):
+    def __init__(self, par: ModelParametrization, roll: Rollouts, segs: tuple, s: np.ndarray):
         self.par, self.roll, self.segs = par, roll, segs
         self.s = s
         self.r, self.J = roll.evaluate(segs, s)

@@ -41,15 +41,15 @@ class _Theta:
         """The nominal of an entry; one that is zero in the structure is not in theta."""
         return float(self.th0[self.idx[name]]) if name in self.idx else 0.0
 
-    def put(self, name: str, expr) -> None:
+    def put(self, name: str, expr: ca.SX | float) -> None:
         if name in self.idx:
             self.entries[self.idx[name]] = expr
 
-    def scale(self, name: str, factor) -> None:
+    def scale(self, name: str, factor: ca.SX | float) -> None:
         if name in self.idx:
             self.entries[self.idx[name]] = self.entries[self.idx[name]] * factor
 
-    def add(self, name: str, expr) -> None:
+    def add(self, name: str, expr: ca.SX | float) -> None:
         if name in self.idx:
             self.entries[self.idx[name]] = self.entries[self.idx[name]] + expr
 
@@ -205,7 +205,7 @@ class ModelParametrization:
         self.theta = ca.Function("identified_theta", [th.s], [expr], ["s"], ["theta"])
         self._touched = [i for i in range(expr.numel()) if ca.depends_on(expr[i], th.s)]  # what a model file records
 
-    def _check_each_moves_theta(self, expr, s) -> None:
+    def _check_each_moves_theta(self, expr: ca.SX, s: ca.SX) -> None:
         inert = [n for k, n in enumerate(self.names) if not ca.depends_on(expr, s[k])]
         if inert:
             raise IdentificationError(

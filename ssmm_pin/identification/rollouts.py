@@ -69,7 +69,7 @@ class Rollouts:
             raise LogTooShortError(f"no log has the {n + 1} samples of one rollout")
         return np.array(x0s).T, np.hstack(us), np.hstack(xls), len(x0s)
 
-    def evaluate(self, segs, s: np.ndarray, jac: bool = True):
+    def evaluate(self, segs: tuple, s: np.ndarray, jac: bool = True):
         """The residuals of every segment at ``s`` (stacked), and with ``jac`` their Jacobian."""
         x0, U, XL, count = segs
         fn = self.jacobian if jac else self.residual

@@ -16,10 +16,14 @@ from ssmm_pin.identification.knobs import STEPS
 from ssmm_pin.identification.logs import Log
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
     from ssmm_pin.model.robot import Robot
 
 
-def _predicted_and_logged(model: NominalModel, theta: np.ndarray, logs: list[Log], horizons, stride: int):
+def _predicted_and_logged(
+    model: NominalModel, theta: np.ndarray, logs: list[Log], horizons: Sequence[int], stride: int
+):
     """Per horizon: the states predicted that many periods ahead from every ``stride``-th start
     under the logged inputs, and the logged states they predict."""
     H = max(horizons)
@@ -52,7 +56,9 @@ def _errors(robot: Robot, P: np.ndarray, T: np.ndarray) -> dict[str, float]:
     }
 
 
-def prediction_errors(model: NominalModel, theta: np.ndarray, logs: list[Log], horizons=(1, STEPS), stride: int = 5):
+def prediction_errors(
+    model: NominalModel, theta: np.ndarray, logs: list[Log], horizons: Sequence[int] = (1, STEPS), stride: int = 5
+):
     """Prediction errors of the model at ``theta`` on ``logs``, per horizon [periods]: RMS over
     the starts of the base position error [m], the heading error [rad], the arm joints' error
     [rad] and the velocity error (all DoF, RMS) [m/s, rad/s] after that many periods under the
@@ -101,7 +107,9 @@ def _panels(robot: Robot) -> list[tuple[str, Callable[..., np.ndarray]]]:
     return panels
 
 
-def prediction_figure(model: NominalModel, nominal: np.ndarray, identified: np.ndarray, log: Log, path: Path, horizon):
+def prediction_figure(
+    model: NominalModel, nominal: np.ndarray, identified: np.ndarray, log: Log, path: Path, horizon: int
+):
     """Logged states against the ``horizon``-period predictions of the nominal and the identified
     model on ``log``."""
     import matplotlib

@@ -270,7 +270,7 @@ def _resolve_mesh(filename: str, urdf_path: Path) -> Path:
     return p if p.is_absolute() else (urdf_path.parent / p).resolve()
 
 
-def _motion(joint, value: float) -> np.ndarray:
+def _motion(joint: yourdfpy.Joint, value: float) -> np.ndarray:
     """Homogeneous transform of ``joint`` moved to ``value`` [rad or m]."""
     axis = np.asarray(joint.axis if joint.axis is not None else (1.0, 0.0, 0.0), dtype=float)
     axis = axis / np.linalg.norm(axis)

@@ -59,7 +59,7 @@ class Robot:
     the same algorithms as named ``casadi.Function`` objects.
     """
 
-    def __init__(self, model: pin.Model, urdf_path: Path, ee_frame: str, visual_model=None):
+    def __init__(self, model: pin.Model, urdf_path: Path, ee_frame: str, visual_model: pin.GeometryModel | None = None):
         self.model = model
         self.data = model.createData()
         self.urdf_path = Path(urdf_path)

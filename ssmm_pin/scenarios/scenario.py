@@ -318,7 +318,7 @@ def parse_override(text: str) -> tuple[list[str], object]:
     return key.strip().split("."), value
 
 
-def _with_overrides(data: dict, overrides) -> dict:
+def _with_overrides(data: dict, overrides: Sequence[str]) -> dict:
     """A copy of ``data`` with the ``KEY=VALUE`` overrides set."""
     data = copy.deepcopy(data)
     for text in overrides:

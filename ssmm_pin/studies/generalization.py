@@ -21,11 +21,15 @@ import tempfile
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ssmm_pin.errors import RunAborted, RunFailedWarning
 from ssmm_pin.files import write_text_atomic
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Sequence
 
 #: results.csv's metric columns.
 COLUMNS = (
@@ -160,13 +164,13 @@ def _wins(by: dict, seeds: list[int], a: str, b: str) -> dict:
     return {"wins": wins, "of": total, "share": wins / total if total else math.nan}
 
 
-def _stat(rows: list[dict], key: str, how) -> float:
+def _stat(rows: list[dict], key: str, how: Callable[[np.ndarray], float]) -> float:
     vals = np.array([r.get(key, math.nan) for r in rows], dtype=float)
     vals = vals[np.isfinite(vals)]
     return float(how(vals)) if vals.size else math.nan
 
 
-def summarize(rows: list[dict], controllers, reference: str = "pid") -> dict:
+def summarize(rows: list[dict], controllers: Sequence[str], reference: str = "pid") -> dict:
     """Per controller, over its finished runs: runs, diverged or failed runs, median and worst
     C_zeta_b and C_zeta_a, median base input variation (du_tau_b, du_F_b), failed solves (in
     all and the runs with any), the median of the runs' median step times; for each controller

@@ -8,12 +8,16 @@ as they were, and works headless.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from ssmm_pin.viz.style import COLORS, LABELS
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping
 
 __all__ = [
     "COLORS",
@@ -24,6 +28,16 @@ __all__ = [
     "tracking_figure",
     "tuning_figure",
 ]
+
+
+class RunLike(Protocol):
+    """What the figures and views read of a run: a :class:`~ssmm_pin.closed_loop.result.Result`
+    (a higher layer, so named here by its shape)."""
+
+    series: dict[str, np.ndarray]
+    metadata: dict
+
+    def __getitem__(self, key: str) -> np.ndarray: ...
 
 
 def subplots(nrows: int = 1, ncols: int = 1, *, figsize=None, **kwargs):
@@ -40,7 +54,7 @@ def _mark(ax, times):
         ax.axvline(t, color="0.6", lw=0.8, ls=":")
 
 
-def _arm_positions(res) -> np.ndarray:
+def _arm_positions(res: RunLike) -> np.ndarray:
     """The run's arm positions (``arm``; a run folder written before it existed: the last
     entries of ``q``, its arm joints all revolute then)."""
     if "arm" in res.series:
@@ -48,7 +62,7 @@ def _arm_positions(res) -> np.ndarray:
     return res["q"][:, -res["ref_arm"].shape[1] :]
 
 
-def tracking_figure(results: dict, path: Path, title: str = "") -> Path:
+def tracking_figure(results: Mapping[str, RunLike], path: Path, title: str = "") -> Path:
     """3 x 4 grid: base path, arm EE path, joint errors/efforts, base x/y errors and efforts."""
     fig, axes = subplots(3, 4, figsize=(18, 11))
     any_res = next(iter(results.values()))
@@ -99,7 +113,7 @@ def tracking_figure(results: dict, path: Path, title: str = "") -> Path:
 ZOOM_WINDOW = 3.0
 
 
-def _chatter_inset(ax, results: dict, col: int, unit: str) -> None:
+def _chatter_inset(ax, results: Mapping[str, RunLike], col: int, unit: str) -> None:
     """An inset of input ``col`` over the :data:`ZOOM_WINDOW` where it changes most from step to
     step (any controller), at a scale where a step-to-step chatter is visible, and each
     controller's mean |du| per step in the legend (the input-variation index)."""
@@ -116,7 +130,7 @@ def _chatter_inset(ax, results: dict, col: int, unit: str) -> None:
     inset = ax.inset_axes([0.56, 0.56, 0.42, 0.4])
     for name, res in results.items():
         sel = (res["t"] >= where[0]) & (res["t"] <= where[1])
-        du = float(np.mean(np.abs(np.diff(res["u"][:, col])))) if len(res["t"]) > 1 else 0.0
+        mean_du = float(np.mean(np.abs(np.diff(res["u"][:, col])))) if len(res["t"]) > 1 else 0.0
         inset.plot(
             res["t"][sel],
             res["u"][sel, col],
@@ -124,7 +138,7 @@ def _chatter_inset(ax, results: dict, col: int, unit: str) -> None:
             lw=0.8,
             marker=".",
             ms=2,
-            label=f"{LABELS.get(name, name)}: mean |du| {du:.3g} {unit}",
+            label=f"{LABELS.get(name, name)}: mean |du| {mean_du:.3g} {unit}",
         )
     inset.set_title(f"zoom: {where[0]:.0f}-{where[1]:.0f} s (largest step-to-step change)", fontsize=7)
     inset.tick_params(labelsize=6)
@@ -220,7 +234,7 @@ def save_figure(fig, path: Path) -> Path:
     return path
 
 
-def tuning_figure(result, path: Path) -> Path:
+def tuning_figure(result, path: Path) -> Path:  # a studies.tuning.TuneResult (a higher layer)
     """A tune (:class:`~ssmm_pin.studies.tuning.TuneResult`): per channel group, the objective
     of every evaluation (by phase) and the best so far; and the ±20 % neighbours' changes."""
     groups = list(result.objective)

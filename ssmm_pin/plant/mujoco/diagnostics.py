@@ -5,6 +5,10 @@ from __future__ import annotations
 import collections
 import functools
 import logging
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import mujoco
 
 #: MuJoCo's warnings (``mjtWarning``) read after each control period, by name in the run's
 #: ``world_warnings``. The first three are those after which MuJoCo resets the simulation to the
@@ -34,14 +38,14 @@ def capture_mujoco_warnings() -> None:
 
     log = logging.getLogger("ssmm_pin.mujoco")
 
-    def handler(message):
+    def handler(message: str):
         MESSAGES.append(str(message))
         log.warning("MuJoCo: %s", message)
 
     mujoco.set_mju_user_warning(handler)
 
 
-def warning_counts(data) -> dict[str, int]:
+def warning_counts(data: mujoco.MjData) -> dict[str, int]:
     """How many times each of :data:`WARNINGS` was raised in ``data`` (an ``MjData``) since its
     last reset, the ones raised only."""
     import mujoco

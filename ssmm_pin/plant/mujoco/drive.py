@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
 
-def drive_torque(command, speed, rated: float, top: float) -> list[float]:
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+
+def drive_torque(command: Sequence[float], speed: Sequence[float], rated: float, top: float) -> list[float]:
     """What a wheel drive delivers [N m] of its ``command`` at the wheel's ``speed`` [rad/s]: all of
     it up to the ``rated`` speed, then linearly less, nothing at the ``top`` speed, when it drives
     the wheel faster (braking and reversing always get all of it). Without such a curve a wheel

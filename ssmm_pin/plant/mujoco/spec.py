@@ -17,6 +17,8 @@ from ssmm_pin.plant.mujoco.urdf import WheelGeometry, robot_urdf_for_mujoco, whe
 from ssmm_pin.plant.terrain import Terrain
 
 if TYPE_CHECKING:
+    import mujoco
+
     from ssmm_pin.model.robot import Robot
 
 #: Half size of the simulated ground [m]: the platform's flat box, and its heightfield on rough
@@ -40,7 +42,7 @@ def _surface_color(mu: float) -> list[float]:
     return [1 - shade, 0.8 * shade, 0.15, 0.5]
 
 
-def _set_options(spec, robot: Robot, params: MujocoParams) -> None:
+def _set_options(spec: mujoco.MjSpec, robot: Robot, params: MujocoParams) -> None:
     """Time step, Pinocchio's gravity, ``implicitfast``, elliptic cones and ``impratio``."""
     import mujoco
 
@@ -52,7 +54,7 @@ def _set_options(spec, robot: Robot, params: MujocoParams) -> None:
     spec.option.impratio = params.impratio
 
 
-def _arm_joints(spec, robot: Robot) -> None:
+def _arm_joints(spec: mujoco.MjSpec, robot: Robot) -> None:
     """The arm's joints: Pinocchio's armature (not in the URDF), the URDF's damping."""
     for name in robot.arm_joint_names:
         j = robot.joint(name)
@@ -77,7 +79,15 @@ def _chassis(base, chassis: dict) -> None:
 
 
 def _wheel(
-    spec, base, robot: Robot, w: str, center: np.ndarray, wheels: WheelGeometry, terrain, contact, params
+    spec: mujoco.MjSpec,
+    base,
+    robot: Robot,
+    w: str,
+    center: np.ndarray,
+    wheels: WheelGeometry,
+    terrain: Terrain,
+    contact: ContactParams,
+    params: MujocoParams,
 ) -> None:
     """Wheel ``w``: a body at ``center`` on its tyre (a preloaded slide along the base's z), a
     hinge with the rolling resistance as Coulomb friction, a cylinder geom, a motor."""
@@ -121,7 +131,7 @@ def _wheel(
     spec.add_actuator(name=f"wheel_{w}_motor", target=f"wheel_{w}", trntype=mujoco.mjtTrn.mjTRN_JOINT)
 
 
-def _ground(spec, terrain: Terrain) -> None:
+def _ground(spec: mujoco.MjSpec, terrain: Terrain) -> None:
     """The ground: a heavy platform on slides x, y and a hinge about z (the slip moves it), its
     geom a flat box or, on rough terrain, a heightfield of the terrain's heights."""
     import mujoco
@@ -161,7 +171,7 @@ def _ground(spec, terrain: Terrain) -> None:
         ground.add_geom(name="ground", type=mujoco.mjtGeom.mjGEOM_BOX, size=[L, L, 0.5], pos=[0, 0, -0.5], **common)
 
 
-def _patches(spec, terrain: Terrain) -> None:
+def _patches(spec: mujoco.MjSpec, terrain: Terrain) -> None:
     """The friction patches, drawn only: the wheels carry the map's friction."""
     import mujoco
 

@@ -14,6 +14,8 @@ from ssmm_pin.model.urdf import BASE_JOINT_NAMES, read_inertial, read_urdf
 from ssmm_pin.plant.contact import WHEELS
 
 if TYPE_CHECKING:
+    import pinocchio as pin
+
     from ssmm_pin.model.robot import Robot
 
 #: The planar base of the URDF (replaced by MuJoCo's free joint).
@@ -66,7 +68,7 @@ def wheel_inertia(mass: float, radius: float, width: float):
     return pin.Inertia(mass, np.zeros(3), np.diag([i_diam, i_axle, i_diam]))
 
 
-def _write_inertial(link: ET.Element, inertia) -> None:
+def _write_inertial(link: ET.Element, inertia: pin.Inertia) -> None:
     """Replace the ``<inertial>`` of ``link`` by the Pinocchio inertia ``inertia`` (link frame)."""
     for el in link.findall("inertial"):
         link.remove(el)

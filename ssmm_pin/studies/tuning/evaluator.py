@@ -7,6 +7,7 @@ import csv
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -14,6 +15,11 @@ from ssmm_pin.files import mark_output, refuse_foreign, write_text_atomic
 from ssmm_pin.studies.tuning.knobs import evaluated_by, params_overrides, tunable, values_of
 from ssmm_pin.studies.tuning.objective import GROUP_OBJECTIVE, KEPT_METRICS, run_condition, summarize
 from ssmm_pin.studies.tuning.training import TrainingSet
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from ssmm_pin.studies.tuning.knobs import GainSet, Knob
 
 
 @dataclass
@@ -103,7 +109,7 @@ class Evaluator:
         """Evaluations so far, replayed ones included (a memoized point is not counted again)."""
         return len(self.rows)
 
-    def __call__(self, params_list, group: str, phase: str, knobs) -> list[dict]:
+    def __call__(self, params_list: Sequence[GainSet], group: str, phase: str, knobs: Sequence[Knob]) -> list[dict]:
         keys = [tuple(np.round(values_of(p, tunable(self.controller)), 12)) for p in params_list]
         todo = []
         for k, p in dict(zip(keys, params_list)).items():
@@ -141,7 +147,7 @@ class Evaluator:
         self.bar.set_postfix_str(f"{group}: best {best:.5g}")
         return [self.cache[k] for k in keys]
 
-    def _done(self, key, record: dict, group: str, phase: str) -> None:
+    def _done(self, key: tuple, record: dict, group: str, phase: str) -> None:
         self.cache[key] = record
         self.rows.append(
             {"evaluation": len(self.rows), "group": group, "phase": phase, **dict(zip(self.names, key)), **record}

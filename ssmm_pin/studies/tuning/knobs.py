@@ -16,6 +16,8 @@ import numpy as np
 from ssmm_pin.errors import ScenarioError
 
 if TYPE_CHECKING:
+    from collections.abc import Iterable
+
     from ssmm_pin.scenarios.scenario import Scenario
 
 #: A gain set: scenario section -> its dataclass.
@@ -115,7 +117,7 @@ def default_budget(controller: str) -> int:
     return max(LEAST_BUDGET, EVALUATIONS_PER_KNOB * len(tunable(controller)))
 
 
-def sections(knobs) -> list[str]:
+def sections(knobs: Iterable[Knob]) -> list[str]:
     """The scenario sections ``knobs`` change, in order."""
     return list(dict.fromkeys(k.section for k in knobs))
 
@@ -187,7 +189,7 @@ def start_params(scenario: Scenario, controller: str):
     return controller_params(scenario, resolve(controller))
 
 
-def values_of(params: GainSet, knobs) -> np.ndarray:
+def values_of(params: GainSet, knobs: Iterable[Knob]) -> np.ndarray:
     """The knobs' current values in the gain set ``params``."""
     out = []
     for k in knobs:
@@ -196,7 +198,7 @@ def values_of(params: GainSet, knobs) -> np.ndarray:
     return np.array(out)
 
 
-def with_values(params: GainSet, knobs, values) -> GainSet:
+def with_values(params: GainSet, knobs: Iterable[Knob], values: Iterable[float]) -> GainSet:
     """``params`` with the knobs set to ``values`` (new frozen dataclasses)."""
     changes: dict = {}
     for k, v in zip(knobs, values):

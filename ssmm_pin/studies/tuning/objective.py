@@ -6,12 +6,16 @@ from __future__ import annotations
 
 import math
 import warnings
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ssmm_pin.errors import RunAborted, RunFailedWarning
 from ssmm_pin.interrupts import temporary_directory
 from ssmm_pin.studies.tuning.knobs import evaluated_by, tunable
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 #: Group -> the per-condition metric its knobs minimise (aggregated by :func:`aggregate`).
 GROUP_OBJECTIVE = {"base": "J_b", "arm": "J_a"}
@@ -30,7 +34,7 @@ ABORT_ERROR = 3.0
 TAIL_SHARE = 0.25
 
 
-def aggregate(values) -> float:
+def aggregate(values: ArrayLike) -> float:
     """A group's objective over the training set: the mean of the per-condition values plus the
     mean of their worst :data:`TAIL_SHARE` (at least one condition)."""
     v = np.sort(np.asarray(values, dtype=float))[::-1]

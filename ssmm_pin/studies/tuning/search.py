@@ -7,6 +7,7 @@ from __future__ import annotations
 import datetime
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -27,11 +28,23 @@ from ssmm_pin.studies.tuning.objective import GROUP_OBJECTIVE, TAIL_SHARE
 from ssmm_pin.studies.tuning.result import Neighbour, TuneResult
 from ssmm_pin.studies.tuning.training import TrainingSet
 
+if TYPE_CHECKING:
+    from collections.abc import Callable, Sequence
+
+    from ssmm_pin.studies.tuning.knobs import GainSet, Knob
+
 #: Relative change of each knob in the local-optimality check (:func:`neighbours`).
 NEIGHBOUR_STEP = 0.2
 
 
-def neighbours(controller, params, knobs, group, evaluator, step=NEIGHBOUR_STEP) -> tuple[float, list[Neighbour]]:
+def neighbours(
+    controller: str,
+    params: GainSet,
+    knobs: Sequence[Knob],
+    group: str,
+    evaluator: Evaluator,
+    step: float = NEIGHBOUR_STEP,
+) -> tuple[float, list[Neighbour]]:
     """The group objective at ``params`` and at each of its ±``step`` one-knob neighbours."""
     x = values_of(params, knobs)
     cands = [params]
@@ -58,7 +71,7 @@ def tune(
     workers: int = 1,
     scheduler: str | None = None,
     dask_local: bool = False,
-    start=None,
+    start: GainSet | object | None = None,
     folder: str | Path | None = None,
     progress: bool = True,
 ) -> TuneResult:
@@ -130,7 +143,9 @@ def tune(
     )
 
 
-def _settings(controller, training, world: str, budget: int, seed: int, n_init: int, start) -> dict:
+def _settings(
+    controller: str, training: TrainingSet, world: str, budget: int, seed: int, n_init: int, start: GainSet
+) -> dict:
     """How the tune is set (recorded in ``progress.json`` and the gains file)."""
     return {
         "controller": controller,
@@ -146,7 +161,7 @@ def _settings(controller, training, world: str, budget: int, seed: int, n_init: 
     }
 
 
-def _group_share(left: int, knobs, knobs_all, groups: list[str], gi: int) -> int:
+def _group_share(left: int, knobs: Sequence[Knob], knobs_all: Sequence[Knob], groups: list[str], gi: int) -> int:
     """The evaluations of group ``gi`` out of the ``left`` ones: in proportion to its knobs among
     those of the groups still to tune; the last group takes the rest."""
     if gi == len(groups) - 1:
@@ -154,7 +169,16 @@ def _group_share(left: int, knobs, knobs_all, groups: list[str], gi: int) -> int
     return int(round(left * len(knobs) / sum(1 for k in knobs_all if k.group in groups[gi:])))
 
 
-def _tune_group(controller, params, knobs, group: str, evaluator, stop_at: int, sobol_seed: int, n_init: int):
+def _tune_group(
+    controller: str,
+    params: GainSet,
+    knobs: Sequence[Knob],
+    group: str,
+    evaluator: Evaluator,
+    stop_at: int,
+    sobol_seed: int,
+    n_init: int,
+):
     """Search the knobs of one ``group`` from ``params`` (the other groups' gains stay as they are
     there) until the neighbours' check passes or ``stop_at`` evaluations are used. Returns the
     gains, the group's objective at the start and at the end, and the neighbours' check."""
@@ -166,7 +190,7 @@ def _tune_group(controller, params, knobs, group: str, evaluator, stop_at: int, 
     obj = f"objective_{group}"
     base = params  # Nelder-Mead moves this group's knobs of the gains it started from
 
-    def f(x):
+    def f(x: np.ndarray):
         if evaluator.used >= stop_at:
             raise _BudgetSpent
         return evaluator([with_values(base, knobs, np.exp(x))], group, "nelder-mead", knobs)[0][obj]
@@ -194,7 +218,7 @@ def _tune_group(controller, params, knobs, group: str, evaluator, stop_at: int, 
         best_x[i] += math.log(n_best.factor)
 
 
-def _nelder_mead(f, x0, lo, hi) -> None:
+def _nelder_mead(f: Callable[[np.ndarray], float], x0: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
     """scipy's bounded Nelder-Mead on ``f`` from ``x0`` (a simplex of +30 % steps), until it
     converges or the group's budget is spent (the evaluator keeps every point it tried)."""
     from scipy.optimize import minimize

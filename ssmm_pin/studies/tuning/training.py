@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from ssmm_pin.errors import ScenarioError
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
 
 
 @dataclass(frozen=True)
@@ -50,7 +54,7 @@ class TrainingSet:
             for i, seed in enumerate(seeds(self.split, self.n, self.start))
         ]
 
-    def load(self, gains_overrides=()) -> list:
+    def load(self, gains_overrides: Sequence[str] = ()) -> list:
         """The conditions' scenarios (with the ``gains_overrides`` set)."""
         from ssmm_pin.scenarios.scenario import load_scenario
 

@@ -10,12 +10,13 @@ from ssmm_pin.viz.meshcat.scene import HEIGHTS_NODE, TERRAIN_PATH
 
 if TYPE_CHECKING:
     from ssmm_pin.model.robot import Robot
+    from ssmm_pin.viz.figures import RunLike
 
 #: Default frame rate of recorded animations [frames/s].
 DEFAULT_FPS = 10.0
 
 
-def arm_targets(robot: Robot, result) -> np.ndarray:
+def arm_targets(robot: Robot, result: RunLike) -> np.ndarray:
     """World position of the arm's target at each instant of ``result`` [m]: the end effector at
     the measured base with the arm at its joint reference (on the manifold: continuous joints too)."""
     out = np.zeros((len(result["t"]), 3))
