@@ -16,6 +16,7 @@ if TYPE_CHECKING:
     from ssmm_pin.closed_loop.result import Result
     from ssmm_pin.model.robot import Robot
     from ssmm_pin.scenarios.scenario import Scenario
+    from ssmm_pin.viz.figures import RunLike
 
 
 def _view_robot(args: argparse.Namespace, res: Result, run_dir: Path):
@@ -107,7 +108,7 @@ def html_for(args: argparse.Namespace, folders: list[Path], together: Path | Non
     from ssmm_pin.viz.meshcat import write_html
 
     robot = load_robot(arm=getattr(args, "arm", None))
-    runs = {}
+    runs: dict[str, RunLike] = {}
     for folder in folders:
         res = runs[folder.name] = Result.load(folder)
         terrain = scenario_from_dict(tomllib.loads(res.scenario_toml), str(folder), any_tables=True).terrain

@@ -6,15 +6,20 @@ It implements the :class:`~ssmm_pin.plant.world.World` contract the runner uses.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ssmm_pin.plant.simulator import Measurement
+
+if TYPE_CHECKING:
+    from ssmm_pin.dynamics.prediction import NominalModel
 
 
 class NominalPlant:
     """Advances a :class:`~ssmm_pin.dynamics.prediction.NominalModel` by its own step."""
 
-    def __init__(self, model, duration: float):
+    def __init__(self, model: NominalModel, duration: float):
         self.model = model
         self.robot = model.robot
         self.duration = float(duration)

@@ -17,7 +17,7 @@ from matplotlib.figure import Figure
 from ssmm_pin.viz.style import COLORS, LABELS
 
 if TYPE_CHECKING:
-    from collections.abc import Mapping
+    from collections.abc import Iterable, Mapping
 
 __all__ = [
     "COLORS",
@@ -159,7 +159,9 @@ INDEX_PANELS = {
 }
 
 
-def relative_to_pid(metrics: dict[str, dict], key: str, claims=()) -> tuple[dict, dict]:
+def relative_to_pid(
+    metrics: dict[str, dict], key: str, claims: Iterable[tuple[str, str, str, float]] = ()
+) -> tuple[dict, dict]:
     """Change of index ``key`` of each controller but PID against PID [%], ours and the
     paper's (NaN where ``claims`` gives none)."""
     base = metrics["pid"][key]
@@ -172,7 +174,9 @@ def relative_to_pid(metrics: dict[str, dict], key: str, claims=()) -> tuple[dict
     return ours, paper
 
 
-def metrics_figure(metrics: dict[str, dict], path: Path, title: str = "", claims=()) -> Path:
+def metrics_figure(
+    metrics: dict[str, dict], path: Path, title: str = "", claims: Iterable[tuple[str, str, str, float]] = ()
+) -> Path:
     """Top row: bars of C_zeta, C_u, C_tot (base, arm) and of the input-variation indices per
     controller, on linear axes from zero, each bar labelled with its value. Bottom row: the
     change of each index against PID in % (the paper's way), with the paper's own figures

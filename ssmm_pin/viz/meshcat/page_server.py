@@ -42,7 +42,7 @@ class PageBridge(zmqserver.ZMQWebSocketBridge):
         return app
 
 
-def main(argv=None) -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--page", required=True, help="the HTML file served at /ssmm/")
     args = ap.parse_args(argv)

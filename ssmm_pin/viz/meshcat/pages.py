@@ -20,6 +20,8 @@ from ssmm_pin.viz.meshcat.robot import RobotViewer
 
 if TYPE_CHECKING:
     from ssmm_pin.model.robot import Robot
+    from ssmm_pin.plant.terrain import Terrain
+    from ssmm_pin.viz.figures import RunLike
 
 #: Where the camera sits relative to the robot it follows (world axes) [m]: behind-left and
 #: above, so the robot stays readable in the window whatever its heading (the page's minimap
@@ -83,11 +85,11 @@ def with_view(html: str, config: dict, meshes: MeshTable | None = None) -> str:
 
 
 def write_html(
-    results,
+    results: RunLike | dict[str, RunLike],
     robot: Robot,
     path: str | Path,
     fps: float = DEFAULT_FPS,
-    terrain=None,
+    terrain: Terrain | None = None,
     follow: bool = True,
     light: bool = True,
 ) -> Path:
@@ -105,7 +107,7 @@ def write_html(
     from ssmm_pin.viz.style import color_of, label_of
 
     single = not isinstance(results, dict)
-    runs = {"ssmm": results} if single else dict(results)
+    runs = dict(results) if isinstance(results, dict) else {"ssmm": results}
     if not runs:
         raise ViewerError("write_html: no run to show")
     with MeshcatServer() as server:

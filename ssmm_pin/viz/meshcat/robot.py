@@ -25,6 +25,8 @@ from ssmm_pin.viz.meshcat.scene import (
 
 if TYPE_CHECKING:
     from ssmm_pin.model.robot import Robot
+    from ssmm_pin.plant.terrain import Terrain
+    from ssmm_pin.viz.figures import RunLike
 
 
 def _visual_model(robot: Robot):
@@ -157,7 +159,7 @@ class RobotViewer:
         """The base reference path as a line on the ground (shared by every robot of the scene)."""
         self.add_line(REFERENCE_PATH, np.column_stack([x, y, np.full(len(x), z)]), 0x222222)
 
-    def add_terrain(self, terrain, result=None) -> None:
+    def add_terrain(self, terrain: Terrain, result: RunLike | None = None) -> None:
         """Terrain patches as flat boxes coloured by friction (red: slippery, green: grippy);
         and a rough terrain's heights as a mesh over where ``result``'s robot drove."""
         import meshcat.geometry as g
@@ -175,7 +177,7 @@ class RobotViewer:
             )
             node.set_transform(tf.translation_matrix([patch.center[0], patch.center[1], 0.002]))
 
-    def add_heights(self, terrain, result, margin: float = 3.0, max_side: int = 200) -> None:
+    def add_heights(self, terrain: Terrain, result: RunLike, margin: float = 3.0, max_side: int = 200) -> None:
         """The rough terrain's heights as a mesh (shaded brown to green with height) over the
         box the robot covered on the ground (in the ground's frame: the slip moves it) plus
         ``margin`` [m], at most ``max_side`` x ``max_side`` vertices."""
@@ -204,7 +206,7 @@ class RobotViewer:
     def trail_color(self) -> int:
         return _hex(self.color) if self.color is not None else 0x1F77B4
 
-    def add_overlays(self, result, idx: np.ndarray) -> None:
+    def add_overlays(self, result: RunLike, idx: np.ndarray) -> None:
         """The run's base trail and end-effector trace at the frames ``idx``, and the arm target."""
         import meshcat.geometry as g
 
@@ -283,7 +285,7 @@ class RobotViewer:
                 g.Box([0.17, 0.065, 0.025]), g.MeshLambertMaterial(color=0xDDDDDD)
             )
 
-    def animate(self, result, fps: float = DEFAULT_FPS) -> int:
+    def animate(self, result: RunLike, fps: float = DEFAULT_FPS) -> int:
         """Load a recorded run as an animation (subsampled to ``fps``); returns the frame count.
 
         Adds the reference, the base trail, the end-effector trace and a moving arm target.
