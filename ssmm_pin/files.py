@@ -19,7 +19,11 @@ MARKER = ".ssmm-pin"
 
 
 def cache_root() -> Path:
-    """Folder of ssmm_pin's on-disk caches (``$SSMM_PIN_CACHE`` or ``~/.cache/ssmm_pin``)."""
+    """Folder of ssmm_pin's on-disk caches (``$SSMM_PIN_CACHE`` or ``~/.cache/ssmm_pin``).
+
+    Returns:
+        The folder's path (not created here).
+    """
     return Path(os.environ.get("SSMM_PIN_CACHE", Path.home() / ".cache" / "ssmm_pin"))
 
 

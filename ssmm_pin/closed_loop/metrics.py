@@ -72,6 +72,9 @@ def compute_metrics(
         arm_q: (K, n_arm) arm joint angles [rad].
         u: (K, nu) applied inputs.
         dt: control period [s].
+
+    Returns:
+        The metrics of the module docstring, by name.
     """
     eb = base_errors(base_pose[:, 0], base_pose[:, 1], base_pose[:, 2], ref.x, ref.y, ref.yaw)
     ea = ref.arm - arm_q

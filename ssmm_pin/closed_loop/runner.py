@@ -113,7 +113,15 @@ def check_world(scenario: Scenario, robot: Robot) -> None:
 
 def build_plant(scenario: Scenario, robot: Robot, codegen: bool = True) -> World:
     """The world of ``scenario`` for the true ``robot``: our plant, or MuJoCo's when the
-    scenario's ``[plant] engine`` is "mujoco"."""
+    scenario's ``[plant] engine`` is "mujoco".
+
+    Returns:
+        The world (:class:`~ssmm_pin.plant.world.World`): a :class:`~ssmm_pin.plant.simulator.Plant`
+        or a :class:`~ssmm_pin.plant.mujoco.MujocoPlant`.
+
+    Raises:
+        ScenarioError: MuJoCo's world cannot run ``robot`` (continuous arm joints).
+    """
     check_world(scenario, robot)
     common: dict[str, Any] = {
         "terrain": scenario.terrain,
@@ -176,6 +184,17 @@ def run(
             ``signal``, SIGINT by default) and clears it. The CLI's handler also raises at once
             (:func:`ssmm_pin.interrupts.handled_signals`); the event stops the loop as well when
             that exception is lost inside CasADi's or NumPy's C code.
+
+    Returns:
+        The run's :class:`~ssmm_pin.closed_loop.result.Result`: its time series, metrics and
+        metadata (``Result.save`` writes its folder).
+
+    Raises:
+        ScenarioError: the scenario's world cannot run ``robot`` (e.g. continuous arm joints in
+            MuJoCo).
+        SsmmError: ``plant`` does not implement the :class:`~ssmm_pin.plant.world.World` contract.
+        RunAborted: the base went farther than ``abort_error`` from the reference.
+        Interrupted: ``stop`` was set.
     """
     from threadpoolctl import threadpool_limits
 

@@ -56,7 +56,11 @@ if TYPE_CHECKING:
 
 
 def fal(e: ArrayLike, alpha: float, delta: float):
-    """Han's fal function (eq. 25)."""
+    """Han's fal function (eq. 25).
+
+    Returns:
+        ``fal(e, alpha, delta)``, element-wise, of the shape of ``e``.
+    """
     e = np.asarray(e, dtype=float)
     small = np.abs(e) <= delta
     return np.where(small, e / delta ** (1.0 - alpha), np.abs(e) ** alpha * np.sign(e))

@@ -119,7 +119,11 @@ _INSTALLED: dict[tuple[str, ...], dict[str, str]] = {}
 
 def installed_controllers() -> dict[str, str]:
     """The controllers installed packages register (entry point name -> ``module:factory``),
-    scanned again when ``sys.path`` changes."""
+    scanned again when ``sys.path`` changes.
+
+    Returns:
+        A new dict: entry point name -> ``module:factory``.
+    """
     key = tuple(sys.path)
     if key not in _INSTALLED:
         _INSTALLED.clear()
@@ -129,7 +133,11 @@ def installed_controllers() -> dict[str, str]:
 
 def known_controllers() -> list[str]:
     """Every name a controller can be given by now: the shipped ones, the installed ones and the
-    ``module:factory`` ones resolved in this process."""
+    ``module:factory`` ones resolved in this process.
+
+    Returns:
+        The names, shipped ones first, each once.
+    """
     return list(dict.fromkeys([*SHIPPED, *installed_controllers(), *_RESOLVED]))
 
 
@@ -177,6 +185,9 @@ def controller_entry(factory: Callable, name: str | None = None, spec: str | Non
     """A factory as a controller entry (``name``: default the factory's ``__name__``), remembered
     in this process so that a scenario loaded later may hold its table.
 
+    Returns:
+        The entry, under the name given (or the factory's).
+
     Raises:
         ControllerError: the name is a scenario section or a shipped controller's.
         ControllerFactoryError: ``factory`` is no factory (see the module docstring).
@@ -214,6 +225,9 @@ def _import_factory(spec: str, what: str) -> Callable:
 def resolve(name: str) -> ControllerEntry:
     """The controller from outside named ``name``: an installed one (entry point), one resolved
     before in this process, or ``module:factory``.
+
+    Returns:
+        Its entry: name, how it was named, factory and parameters class.
 
     Raises:
         ControllerNotFoundError: nothing of that name (the message lists what is valid), e.g. a

@@ -127,6 +127,9 @@ def compiled_later(
     the same build). A compiler that fails is a failed build (:meth:`Build.functions` raises its
     :class:`~ssmm_pin.errors.CompilationError`).
 
+    Returns:
+        The build: :meth:`Build.functions` gives the compiled functions once it is done.
+
     Raises:
         CompilationError: there is no C compiler (``$CC``, default ``cc``) on the PATH.
     """
@@ -160,7 +163,11 @@ def compiled_later(
 
 
 def pending() -> list[Build]:
-    """The builds still running in this process."""
+    """The builds still running in this process.
+
+    Returns:
+        The running builds, in the order they started.
+    """
     with _LOCK:
         return list(_RUNNING.values())
 

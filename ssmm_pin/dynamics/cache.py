@@ -55,7 +55,11 @@ def limit_bytes() -> int:
 
 @contextlib.contextmanager
 def entry_lock(entry: Path) -> Iterator[None]:
-    """Hold the exclusive lock of ``entry`` (blocks while another process or thread holds it)."""
+    """Hold the exclusive lock of ``entry`` (blocks while another process or thread holds it).
+
+    Yields:
+        Nothing; the lock is held until the block ends.
+    """
     entry.parent.mkdir(parents=True, exist_ok=True)
     with open(entry.with_name(entry.name + ".lock"), "a") as fh:
         fcntl.flock(fh, fcntl.LOCK_EX)
@@ -153,7 +157,11 @@ def log_build(part: str, name: str, seconds: float) -> None:
 
 def enforce_limit(keep: tuple[Path, ...] = ()) -> list[Path]:
     """Remove the least recently used entries (never those in ``keep``) until the cache is within
-    :func:`limit_bytes`; returns the removed paths."""
+    :func:`limit_bytes`; returns the removed paths.
+
+    Returns:
+        The paths of the removed entries, least recently used first.
+    """
     limit = limit_bytes()
     items = entries()
     total = sum(e["size"] for e in items)
@@ -179,7 +187,12 @@ def enforce_limit(keep: tuple[Path, ...] = ()) -> list[Path]:
 
 def info() -> dict:
     """Where the cache is, its limit, per part the entries and their size, and the libraries
-    built at a fallback level (``fallbacks``: path, level, intended level)."""
+    built at a fallback level (``fallbacks``: path, level, intended level).
+
+    Returns:
+        A dict: ``root``, ``limit_bytes``, ``bytes``, ``parts`` (per part ``entries`` and
+        ``bytes``), ``oldest`` and ``newest`` (entry paths, or None) and ``fallbacks``.
+    """
     items = entries()
     parts = {p: {"entries": 0, "bytes": 0} for p in PARTS}
     for e in items:
@@ -201,7 +214,11 @@ def info() -> dict:
 
 
 def clear() -> int:
-    """Remove every entry (and the locks and logs); returns how many entries there were."""
+    """Remove every entry (and the locks and logs); returns how many entries there were.
+
+    Returns:
+        The number of entries removed.
+    """
     n = len(entries())
     for part in PARTS:
         shutil.rmtree(cache_root() / part, ignore_errors=True)

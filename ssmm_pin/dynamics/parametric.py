@@ -71,7 +71,12 @@ PER_JOINT = 13
 
 
 def parameter_vector(model: pin.Model) -> np.ndarray:
-    """The parameters of ``model`` in the layout of the parametric functions (see the module)."""
+    """The parameters of ``model`` in the layout of the parametric functions (see the module).
+
+    Returns:
+        The parameter vector (masses [kg], first moments [kg m], inertias [kg m^2], armatures [kg
+        m^2]), one entry per name of :func:`parameter_names`.
+    """
     parts = []
     for j in range(1, model.njoints):
         parts.append(np.asarray(model.inertias[j].toDynamicParameters()).ravel())
@@ -81,14 +86,25 @@ def parameter_vector(model: pin.Model) -> np.ndarray:
 
 
 def parameter_names(model: pin.Model) -> list[str]:
-    """A name per entry of :func:`parameter_vector`, e.g. ``arm_joint_2.m``, ``arm_joint_2.x``."""
+    """A name per entry of :func:`parameter_vector`, e.g. ``arm_joint_2.m``, ``arm_joint_2.x``.
+
+    Returns:
+        The names, in the order of the vector's entries.
+    """
     dyn = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz", "x", "y", "z")
     names = [f"{model.names[j]}.{d}" for j in range(1, model.njoints) for d in dyn]
     return names + [f"armature[{k}]" for k in range(model.nv)]
 
 
 def with_parameters(model: pin.Model, p: np.ndarray) -> pin.Model:
-    """A copy of ``model`` carrying the parameters ``p`` (the numeric reference of the functions)."""
+    """A copy of ``model`` carrying the parameters ``p`` (the numeric reference of the functions).
+
+    Returns:
+        The copy; ``model`` is not changed.
+
+    Raises:
+        SymbolicBackendError: ``p`` has not the size the model's structure needs.
+    """
     p = np.asarray(p, dtype=float).ravel()
     expected = PER_JOINT * (model.njoints - 1) + model.nv
     if p.shape != (expected,):
@@ -109,7 +125,11 @@ def structure_key(model: pin.Model) -> str:
     """What identifies the model's structure: each joint's name, type, parent and whether its body
     is massless, the placements' rotations, the frames (name, parent, placement) and the sizes;
     not the masses, inertias, joint translations or armature. Models that differ only there
-    share functions."""
+    share functions.
+
+    Returns:
+        A 20-hex-digit hash of the structure.
+    """
     h = hashlib.sha256()
     h.update(f"{model.nq} {model.nv} {model.njoints} {model.nframes}".encode())
     for j in range(1, model.njoints):
@@ -126,6 +146,9 @@ def structure_key(model: pin.Model) -> str:
 def parametric_functions(model: pin.Model) -> dict[str, ca.Function]:
     """The functions of :data:`PARAMETRIC_NAMES` for ``model``'s structure, generated once per
     structure (cached under ``$SSMM_PIN_CACHE/parametric``) and loaded from there afterwards.
+
+    Returns:
+        The named ``casadi.Function`` of each name of :data:`PARAMETRIC_NAMES`, by that name.
 
     Raises:
         SymbolicBackendError: the compiled generator is not installed or fails.

@@ -51,7 +51,11 @@ DECAYING = -1e-9
 
 def rk4_amplification(z: np.ndarray | complex):
     """``|R(z)|``, RK4's amplification of the mode ``dx/dt = lambda x`` over one step ``h``, at
-    ``z = h lambda``."""
+    ``z = h lambda``.
+
+    Returns:
+        ``|R(z)|`` [-], of the shape of ``z``.
+    """
     return np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)
 
 
@@ -61,7 +65,11 @@ def rk4_margin(modes: np.ndarray, h: float) -> tuple[float, complex]:
     stiffen with ``|R(s h lambda)| <= 1``, and the mode that sets it; ``(inf, 0)`` without any.
     Below 1, RK4 amplifies a mode the model damps: its predictions oscillate and grow, and so do
     its sensitivities. For a real mode it is ``2.785 / (h |lambda|)`` (RK4's limit on the negative
-    real axis)."""
+    real axis).
+
+    Returns:
+        ``(s, lambda)``: the margin [-] and the mode that sets it [1/s].
+    """
     modes = np.asarray(modes, dtype=complex).ravel()
     modes = modes[modes.real < DECAYING]
     if modes.size == 0:

@@ -79,7 +79,12 @@ def symgen_executable() -> Path | None:
 
 
 def backend_name() -> str:
-    """Which symbolic backend :meth:`SymbolicDynamics.for_robot` will use."""
+    """Which symbolic backend :meth:`SymbolicDynamics.for_robot` will use.
+
+    Returns:
+        "pinocchio.casadi" (Pinocchio's CasADi bindings), "ssmm-symgen" (the compiled generator on
+        the PATH) or "none".
+    """
     if _has_pinocchio_casadi():
         return "pinocchio.casadi"
     if symgen_executable() is not None:

@@ -95,7 +95,11 @@ def _side_prelude(prelude: list[str], body: str) -> list[str]:
 def split(source: str, large: int | None = None) -> list[Unit]:
     """The units of CasADi's generated ``source``: the main one first, then one per function of at
     least ``large`` bytes (none when there is no such function, or the file is not in the layout
-    this module knows: then the one unit is ``source`` itself)."""
+    this module knows: then the one unit is ``source`` itself).
+
+    Returns:
+        The units, the main one first.
+    """
     large = LARGE_FUNCTION if large is None else large
     lines = source.split("\n")
     chunks = _chunks(lines)

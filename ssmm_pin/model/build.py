@@ -33,7 +33,11 @@ DEFAULT_EE_FRAME = "end_effector"
 
 def set_armature_and_gravity(model: pin.Model, armature: float, gravity: float) -> pin.Model:
     """Set ``model``'s gravity to ``gravity`` [m/s^2] (along -z) and the reflected motor inertia
-    ``armature`` [kg m^2] on every joint but the base's (the one place both are applied)."""
+    ``armature`` [kg m^2] on every joint but the base's (the one place both are applied).
+
+    Returns:
+        ``model`` itself, changed in place.
+    """
     model.gravity.linear = np.array([0.0, 0.0, -gravity])
     for jid, name in enumerate(model.names):
         if jid > 0 and name not in BASE_JOINT_NAMES:
@@ -59,6 +63,10 @@ def robot_from_urdf(
 ) -> Robot:
     """The :class:`Robot` of the SSMM URDF at ``path`` (arguments as
     :func:`~ssmm_pin.model.loading.load_robot`'s).
+
+    Returns:
+        The robot: its Pinocchio model with the armature and gravity set, its frames and its
+        skid-steer input map.
 
     Raises:
         SsmmError: a negative or non-finite armature; the errors of :func:`build_model` and

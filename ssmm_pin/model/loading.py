@@ -85,6 +85,10 @@ def load_robot(
         ee_frame: name of the end-effector frame.
         gravity: gravity acceleration [m/s^2] (Table 3: :data:`ssmm_pin.paper.GRAVITY`).
 
+    Returns:
+        The robot (:class:`~ssmm_pin.model.robot.Robot`): the URDF's Pinocchio model, with the arm
+        mounted when ``arm`` is given.
+
     Raises:
         UrdfNotFoundError, UrdfParseError, MissingJointError, InertiaError, FrameNotFoundError.
     """

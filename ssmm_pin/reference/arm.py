@@ -69,7 +69,11 @@ def shoulder_position(robot: Robot) -> np.ndarray:
 
 
 def arm_reach(robot: Robot) -> float:
-    """Upper bound of the end effector's distance from the shoulder [m] (sum of segment lengths)."""
+    """Upper bound of the end effector's distance from the shoulder [m] (sum of segment lengths).
+
+    Returns:
+        The reach [m].
+    """
     q0 = robot.configuration()
     pin.forwardKinematics(robot.model, robot.data, q0)
     pin.updateFramePlacements(robot.model, robot.data)
@@ -114,6 +118,9 @@ def solve_ik(
     (:func:`_bounded_step`): the full steps overshoot far from the solution and the clip
     stalls them against a limit (UR5/UR10 with their limited joints missed reachable targets by
     2-6 cm). The first pass is the original scheme, so every target it reached keeps its angles.
+
+    Returns:
+        The arm's joint angles [rad], shape (n_arm,).
 
     Raises:
         UnreachableTargetError: no start reaches the target within 1e-4 m; the message gives

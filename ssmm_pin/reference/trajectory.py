@@ -208,6 +208,10 @@ def read_csv(path: str | Path, robot: Robot) -> tuple[Trajectory, ArmTrajectory 
     """The base trajectory and, when the file has arm columns, the arm's (see the module
     docstring) of the CSV file ``path`` for ``robot``.
 
+    Returns:
+        ``(base, arm)``: the base's :class:`Trajectory`, and the arm's :class:`ArmTrajectory` or
+        ``None`` when the file has no arm columns.
+
     Raises:
         TrajectoryError: a missing file, a missing or unknown column, a value that is no number,
             instants that do not increase.
@@ -255,6 +259,10 @@ def waypoints_trajectory(points: ArrayLike, speed: float, accel: float, sample_t
     """A trajectory through ``points`` ((n, 2) [m]): a cubic spline in arc length, driven from
     rest to rest with a trapezoidal speed profile (up to ``speed`` [m/s] at ``accel`` [m/s^2]),
     sampled every ``sample_time`` [s], heading along the spline's tangent.
+
+    Returns:
+        The trajectory, its samples every ``sample_time`` from rest at the first point to rest at
+        the last.
 
     Raises:
         TrajectoryError: fewer than 2 points, two equal consecutive points, a speed or an

@@ -25,7 +25,11 @@ def scenario_dir() -> Path:
 
 
 def available_scenarios() -> dict[str, Path]:
-    """Shipped scenario names and their files."""
+    """Shipped scenario names and their files.
+
+    Returns:
+        Name -> file of every shipped scenario, by name.
+    """
     return {p.stem: p for p in sorted(scenario_dir().glob("*.toml"))}
 
 

@@ -339,6 +339,9 @@ def load_scenario(
     ``[adrc]`` tables of the ``gains`` files (see :func:`read_gains`) over the file's, and then
     ``KEY=VALUE`` overrides.
 
+    Returns:
+        The scenario, validated.
+
     Raises:
         ScenarioError: unknown name (lists the shipped ones), unreadable file, bad key or value.
     """

@@ -138,7 +138,16 @@ def compare(
     of other files is refused, :class:`~ssmm_pin.errors.OutputFolderError`); with ``live`` (a
     :class:`~ssmm_pin.viz.meshcat.LiveScene` with one robot per controller), each run is shown
     while it computes; ``stop`` as in :func:`~ssmm_pin.closed_loop.runner.run` (it stops the run
-    in hand). Every controller is resolved and its table read before the first run."""
+    in hand). Every controller is resolved and its table read before the first run.
+
+    Returns:
+        The runs, by controller name, in the order of ``controllers``.
+
+    Raises:
+        OutputFolderError: ``out`` is a file, or a folder of files that are not ssmm-pin's output.
+        ControllerNotFoundError: a controller name that is not known.
+        Interrupted: ``stop`` was set (the run in hand stops, no folder is left).
+    """
     out = Path(out)
     results = {}
     names = check_controllers(scenario, controllers)  # a bad name or table fails before any run

@@ -25,7 +25,14 @@ def solve_qp(
     active constraint: each start is amended up to ``ACTIVE_SET_CHANGES`` times (the most violated
     constraint joins, or the constraint with the most wrongly signed multiplier leaves) until it is
     the QP's KKT point; else by ``proxqp``, unless the ``deadline`` (:mod:`.deadline`) has passed:
-    then unsolved, with the status :data:`~ssmm_pin.control.nmpc.deadline.TIME_LIMIT`."""
+    then unsolved, with the status :data:`~ssmm_pin.control.nmpc.deadline.TIME_LIMIT`.
+
+    Returns:
+        The result (:class:`~ssmm_pin.control.nmpc.qp.QpResult`): the step ``du`` and its
+        multipliers ``z`` (``None`` when unsolved), the status
+        (:data:`~ssmm_pin.control.nmpc.qp.PREDICTED` on an amended active set, else ProxQP's) and
+        ProxQP's iterations.
+    """
     hi = qp.hi if hi is None else hi
     if qp.factor is not None:
         tried = set()

@@ -174,7 +174,11 @@ def condensed_qp(ocp: Ocp, lin: StageLinearization, kernels: tuple | None = None
     """``nmpc_qp_condensed(w, p) -> QpData``: the RTI's QP with the states eliminated (``dx = Gam
     du + c``; module docstring). ``kernels``: the compiled ``(condensing_columns,
     condensing_backward)``, or ``None`` for the SX sweeps. The rows: the arm's joint limits on
-    ``x_1..x_N``, then the energy rows, or the error row ``dv/du_0 du_0 <= eps - v`` last."""
+    ``x_1..x_N``, then the energy rows, or the error row ``dv/du_0 du_0 <= eps - v`` last.
+
+    Returns:
+        The ``casadi.Function`` ``nmpc_qp_condensed``.
+    """
     N, nx, nu = ocp.params.horizon, ocp.nx, ocp.nu
     c = free_response(lin, N, nx)
     C = ca.horzcat(*c)

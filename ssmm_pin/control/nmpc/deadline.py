@@ -18,10 +18,18 @@ TIME_LIMIT = "TIME_LIMIT"
 
 
 def deadline_after(limit: float) -> float:
-    """The deadline ``limit`` [s] from now (``inf``: none)."""
+    """The deadline ``limit`` [s] from now (``inf``: none).
+
+    Returns:
+        The deadline on ``time.perf_counter``'s clock [s], or ``inf``.
+    """
     return time.perf_counter() + limit if limit < NONE else NONE
 
 
 def passed(deadline: float) -> bool:
-    """The deadline has passed (never for ``inf``)."""
+    """The deadline has passed (never for ``inf``).
+
+    Returns:
+        True once ``time.perf_counter()`` has reached ``deadline``.
+    """
     return deadline < NONE and time.perf_counter() >= deadline

@@ -111,5 +111,9 @@ def constraint_excess(
 
 def working_set(z: np.ndarray) -> WorkingSet:
     """The active set of a QP's multipliers ``z`` (ProxQP's: rows, then the box; positive at an
-    upper bound): ``((constraint, side), ...)``, side +1 upper, -1 lower."""
+    upper bound): ``((constraint, side), ...)``, side +1 upper, -1 lower.
+
+    Returns:
+        The active set: ``(constraint index, side)`` pairs, in the order of ``z``.
+    """
     return tuple((int(j), 1 if z[j] > 0 else -1) for j in np.flatnonzero(np.abs(z) > ACTIVE_TOL))

@@ -190,7 +190,11 @@ def _patches(spec: mujoco.MjSpec, terrain: Terrain) -> None:
 
 def mujoco_spec(robot: Robot, terrain: Terrain, contact: ContactParams, params: MujocoParams):
     """The MuJoCo model (an ``mujoco.MjSpec``) of ``robot`` on ``terrain``: what it holds is in
-    :mod:`ssmm_pin.plant.mujoco`, its names in this module's text."""
+    :mod:`ssmm_pin.plant.mujoco`, its names in this module's text.
+
+    Returns:
+        The ``mujoco.MjSpec``, not compiled (``spec.compile()`` gives the ``MjModel``).
+    """
     import mujoco
 
     text, wheels, chassis = robot_urdf_for_mujoco(robot, params.wheel_mass)

@@ -70,6 +70,9 @@ def sweep(
         dask_local: run on a Dask LocalCluster of ``workers`` processes.
         max_runs: stop after this many new runs (for tests of interruption; None: all).
 
+    Returns:
+        The rows of ``results.csv`` (one per run, earlier runs of a resumed sweep included).
+
     Raises:
         OutputFolderError: ``out`` is a file, or a folder of files that are not ssmm-pin's output.
         Interrupted: on Ctrl-C or SIGTERM (its ``signal``), after the workers are stopped; its

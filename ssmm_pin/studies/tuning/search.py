@@ -95,6 +95,14 @@ def tune(
         folder: where ``history.csv`` grows during the tune; a tune of the same controller on the
             same training set into the same folder replays the evaluations found there (resume
             after an interrupt, or a larger budget).
+
+    Returns:
+        The tune's result: the gains, the objectives at the start and the end per group, the
+        neighbours' check and the history of evaluations.
+
+    Raises:
+        ScenarioError: a budget, ``n_init`` or ``workers`` out of range, or a ``start`` that is not
+            a gain set of the controller's sections.
     """
     knobs_all = tunable(controller)
     budget = default_budget(controller) if budget is None else budget

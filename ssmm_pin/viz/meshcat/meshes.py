@@ -214,6 +214,9 @@ def page_mesh(path: str | Path, max_faces: int = PAGE_FACES) -> PageMesh:
     """The mesh file ``path`` as the pages show it, decimated once and then read from the cache
     (``$SSMM_PIN_CACHE/page_meshes/``, keyed by the file's content and ``max_faces``).
 
+    Returns:
+        The decimated mesh, with its key and the file's triangle count.
+
     Raises:
         UnsupportedMesh: a file this does not reproduce (the page then embeds it as it is).
     """

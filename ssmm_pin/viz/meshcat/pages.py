@@ -101,6 +101,12 @@ def write_html(
     a minimap shows the whole path. ``light``: the meshes decimated and each embedded once
     (:mod:`~ssmm_pin.viz.meshcat.meshes`); False: every robot's mesh files as they are. Starts
     and stops its own meshcat server.
+
+    Returns:
+        ``path``.
+
+    Raises:
+        ViewerError: no run to show.
     """
     import meshcat
 
