@@ -171,7 +171,14 @@ class Controller(abc.ABC):
         sizes), a time ``t`` [s] that does not advance by :attr:`period` since the last step (after
         :meth:`reset`: any) issues a :class:`~ssmm_pin.errors.StepTimingWarning`, and BLAS runs on
         one thread (threadpoolctl; the matrices are small, and its threads only cost: with two
-        loops on two cores an NMPC step was many times slower)."""
+        loops on two cores an NMPC step was many times slower).
+
+        Yields:
+            Nothing; the step's code runs inside the block.
+
+        Raises:
+            ControllerError: the measurement's ``q`` or ``v`` has not the robot's size.
+        """
         self._check_measurement(measurement)
         period, last = self.period, getattr(self, "_last_t", None)
         if period is not None and last is not None and abs(t - last - period) > PERIOD_TOLERANCE * max(period, 1.0):
@@ -215,7 +222,11 @@ class Controller(abc.ABC):
         self._last_t = None
 
     def saturate(self, u: np.ndarray) -> np.ndarray:
-        """Clip ``u`` into the input bounds; a non-finite entry becomes 0."""
+        """Clip ``u`` into the input bounds; a non-finite entry becomes 0.
+
+        Returns:
+            The clipped input, shape (nu,).
+        """
         return np.clip(zero_non_finite(u), -self.u_max, self.u_max)
 
     @property
@@ -235,4 +246,9 @@ class Controller(abc.ABC):
     @abc.abstractmethod
     def step(self, t: float, measurement: Measurement, reference: Reference) -> Command:
         """The command at time ``t`` [s] from a :class:`~ssmm_pin.plant.Measurement` and a
-        :class:`~ssmm_pin.reference.Reference`."""
+        :class:`~ssmm_pin.reference.Reference`.
+
+        Returns:
+            The command: the nominal input ``u_n``, the compensation ``u_c`` and the applied ``u``
+            (``u = [tau_b, F_b, arm torques]`` [N m, N, N m]), with the step's statistics.
+        """

@@ -122,6 +122,9 @@ class Robot:
     def joint(self, name: str) -> JointInfo:
         """Index information of the joint called ``name``.
 
+        Returns:
+            Its name, Pinocchio id, first indices in ``q`` and ``v``, and sizes there.
+
         Raises:
             JointNotFoundError: listing the joints of the model.
         """
@@ -134,6 +137,9 @@ class Robot:
 
     def frame_id(self, name: str) -> int:
         """Pinocchio index of the frame ``name``.
+
+        Returns:
+            The frame's index in ``model.frames``.
 
         Raises:
             FrameNotFoundError: listing the frames of the model.
@@ -175,21 +181,37 @@ class Robot:
     # difference (a continuous joint, the base yaw included, is a unit complex number (cos, sin) in
     # q). Everything else reads positions as coordinates and errors as differences.
     def integrate(self, q: np.ndarray, dv: np.ndarray) -> np.ndarray:
-        """``q`` moved by the tangent step ``dv`` (nv) [m, rad] (Pinocchio's ``integrate``)."""
+        """``q`` moved by the tangent step ``dv`` (nv) [m, rad] (Pinocchio's ``integrate``).
+
+        Returns:
+            The configuration, shape (nq,).
+        """
         return pin.integrate(self.model, np.asarray(q, dtype=float), np.asarray(dv, dtype=float))
 
     def difference(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
         """The tangent step ``dv`` (nv) from ``q0`` to ``q1`` [m, rad] (Pinocchio's ``difference``:
-        a continuous joint's in (-pi, pi])."""
+        a continuous joint's in (-pi, pi]).
+
+        Returns:
+            The step, shape (nv,).
+        """
         return pin.difference(self.model, np.asarray(q0, dtype=float), np.asarray(q1, dtype=float))
 
     def coordinates(self, q: np.ndarray) -> np.ndarray:
         """Positions (nv) of every joint of ``q``: base x, y [m], yaw [rad], arm joints [rad or m]
-        (the difference from the neutral configuration: continuous joints in (-pi, pi])."""
+        (the difference from the neutral configuration: continuous joints in (-pi, pi]).
+
+        Returns:
+            The positions, shape (nv,).
+        """
         return self.difference(self._neutral, q)
 
     def from_coordinates(self, c: np.ndarray) -> np.ndarray:
-        """The configuration of the joint positions ``c`` (nv) (inverse of :meth:`coordinates`)."""
+        """The configuration of the joint positions ``c`` (nv) (inverse of :meth:`coordinates`).
+
+        Returns:
+            The configuration, shape (nq,).
+        """
         return self.integrate(self._neutral, c)
 
     @cached_property
@@ -198,7 +220,11 @@ class Robot:
 
     def heading(self, q: np.ndarray | ca.SX | ca.MX):
         """``(cos yaw, sin yaw)`` of the base in ``q`` (NumPy or CasADi): the yaw joint's own
-        coordinates when it is continuous, else the cosine and sine of its angle."""
+        coordinates when it is continuous, else the cosine and sine of its angle.
+
+        Returns:
+            ``(cos yaw, sin yaw)``, of ``q``'s kind (floats, or CasADi expressions).
+        """
         j = self.joint("base_yaw")
         if j.nq == 2:
             return q[j.idx_q], q[j.idx_q + 1]
@@ -210,7 +236,12 @@ class Robot:
         """``q`` with each continuous joint's (cos, sin) scaled onto the unit circle (NumPy or
         CasADi). Pinocchio's ``difference`` reads a pair off the circle as no angle at all (0), so
         a symbolic difference of states that an optimizer moves off it normalizes them first: its
-        derivative then has no radial part, as the angle itself."""
+        derivative then has no radial part, as the angle itself.
+
+        Returns:
+            The normalized configuration, shape (nq,): a NumPy array, or a CasADi expression for a
+            symbolic ``q``.
+        """
         if not isinstance(q, (ca.SX, ca.MX)):
             return pin.normalize(self.model, np.asarray(q, dtype=float))
         out = ca.vertcat(q)
@@ -219,18 +250,30 @@ class Robot:
         return out
 
     def arm_positions(self, q: np.ndarray) -> np.ndarray:
-        """The arm joints' positions in ``q`` [rad or m] (continuous joints in (-pi, pi])."""
+        """The arm joints' positions in ``q`` [rad or m] (continuous joints in (-pi, pi]).
+
+        Returns:
+            The positions, shape (n_arm,).
+        """
         return self.coordinates(q)[self.arm_idx_v]
 
     def with_arm(self, q: np.ndarray, arm: ArrayLike) -> np.ndarray:
-        """``q`` with the arm joints at the positions ``arm`` [rad or m]."""
+        """``q`` with the arm joints at the positions ``arm`` [rad or m].
+
+        Returns:
+            A new configuration, shape (nq,); ``q`` is not changed.
+        """
         c = self.coordinates(q)
         c[self.arm_idx_v] = np.asarray(arm, dtype=float)
         return self.from_coordinates(c)
 
     def arm_errors(self, q: np.ndarray, arm_ref: ArrayLike) -> np.ndarray:
         """Arm reference minus the arm's positions in ``q`` [rad or m]: a difference on the
-        manifold, so a continuous joint's error is the short way round (in (-pi, pi])."""
+        manifold, so a continuous joint's error is the short way round (in (-pi, pi]).
+
+        Returns:
+            The errors, shape (n_arm,).
+        """
         return self.difference(q, self.with_arm(q, arm_ref))[self.arm_idx_v]
 
     @cached_property
@@ -254,7 +297,11 @@ class Robot:
     def configuration(
         self, x: float = 0.0, y: float = 0.0, yaw: float = 0.0, arm: ArrayLike | None = None
     ) -> np.ndarray:
-        """Configuration ``q`` from a base pose (x, y [m], yaw [rad]) and arm positions [rad]."""
+        """Configuration ``q`` from a base pose (x, y [m], yaw [rad]) and arm positions [rad].
+
+        Returns:
+            The configuration, shape (nq,) (arm: the neutral positions when ``arm`` is None).
+        """
         c = np.zeros(self.nv)
         c[self.base_idx_v] = (x, y, yaw)
         if arm is not None:
@@ -262,12 +309,20 @@ class Robot:
         return self.from_coordinates(c)
 
     def base_pose(self, q: np.ndarray) -> np.ndarray:
-        """Base pose ``[x, y, yaw]`` from ``q`` (yaw in (-pi, pi] when the yaw joint is continuous)."""
+        """Base pose ``[x, y, yaw]`` from ``q`` (yaw in (-pi, pi] when the yaw joint is continuous).
+
+        Returns:
+            ``[x, y, yaw]`` [m, m, rad], shape (3,).
+        """
         return self.coordinates(q)[self.base_idx_v]
 
     def random_configuration(self, rng: np.random.Generator, yaw_turns: float = 3.0) -> np.ndarray:
         """A random configuration within the arm limits (continuous joints over a turn), with a
-        yaw over several turns."""
+        yaw over several turns.
+
+        Returns:
+            The configuration, shape (nq,).
+        """
         lo, hi = self.arm_position_limits
         lo, hi = np.where(np.isfinite(lo), lo, -np.pi), np.where(np.isfinite(hi), hi, np.pi)
         return self.configuration(
@@ -283,6 +338,9 @@ class Robot:
 
         ``F_b`` [N] acts along the heading, ``tau_b`` [N m] about the vertical axis, each arm
         torque [N m] on its joint.
+
+        Returns:
+            ``B(q)``, shape (nv, nu).
         """
         _, _, yaw = self.base_pose(q)
         B = np.zeros((self.nv, self.nu))
@@ -308,46 +366,86 @@ class Robot:
 
     # ------------------------------------------------------------------ numeric dynamics
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        """Full symmetric joint-space inertia ``M(q)`` (CRBA, including armature)."""
+        """Full symmetric joint-space inertia ``M(q)`` (CRBA, including armature).
+
+        Returns:
+            ``M(q)`` [kg, kg m, kg m^2], shape (nv, nv).
+        """
         M = pin.crba(self.model, self.data, q).copy()
         return np.triu(M) + np.triu(M, 1).T
 
     def coriolis_matrix(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Coriolis matrix ``C(q, v)`` with ``Mdot - 2 C`` skew-symmetric."""
+        """Coriolis matrix ``C(q, v)`` with ``Mdot - 2 C`` skew-symmetric.
+
+        Returns:
+            ``C(q, v)``, shape (nv, nv).
+        """
         return pin.computeCoriolisMatrix(self.model, self.data, q, v).copy()
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
-        """Generalized gravity ``G(q)`` (RNEA with v = a = 0)."""
+        """Generalized gravity ``G(q)`` (RNEA with v = a = 0).
+
+        Returns:
+            ``G(q)`` [N, N m], shape (nv,).
+        """
         return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
 
     def nonlinear_effects(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """``C(q, v) v + G(q)`` (RNEA with a = 0)."""
+        """``C(q, v) v + G(q)`` (RNEA with a = 0).
+
+        Returns:
+            ``C(q, v) v + G(q)`` [N, N m], shape (nv,).
+        """
         return pin.nonLinearEffects(self.model, self.data, q, v).copy()
 
     def rnea(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-        """Inverse dynamics ``M a + C v + G`` (RNEA)."""
+        """Inverse dynamics ``M a + C v + G`` (RNEA).
+
+        Returns:
+            The generalized forces [N, N m], shape (nv,).
+        """
         return pin.rnea(self.model, self.data, q, v, a).copy()
 
     def forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """Accelerations ``M^-1 (tau - C v - G)`` (ABA); ``tau`` are generalized forces."""
+        """Accelerations ``M^-1 (tau - C v - G)`` (ABA); ``tau`` are generalized forces.
+
+        Returns:
+            The accelerations [m/s^2, rad/s^2], shape (nv,).
+        """
         return pin.aba(self.model, self.data, q, v, tau).copy()
 
     def kinetic_energy(self, q: np.ndarray, v: np.ndarray) -> float:
-        """``1/2 v^T M(q) v`` [J], including the armature."""
+        """``1/2 v^T M(q) v`` [J], including the armature.
+
+        Returns:
+            The kinetic energy [J].
+        """
         return float(pin.computeKineticEnergy(self.model, self.data, q, v))
 
     def potential_energy(self, q: np.ndarray) -> float:
-        """Gravitational potential energy ``P(q)`` [J] (zero at height 0)."""
+        """Gravitational potential energy ``P(q)`` [J] (zero at height 0).
+
+        Returns:
+            The potential energy [J].
+        """
         return float(pin.computePotentialEnergy(self.model, self.data, q))
 
     def frame_position(self, q: np.ndarray, frame: str | None = None) -> np.ndarray:
-        """World position [m] of ``frame`` (default: the end effector)."""
+        """World position [m] of ``frame`` (default: the end effector).
+
+        Returns:
+            The position [m], shape (3,).
+        """
         fid = self.ee_frame_id if frame is None else self.frame_id(frame)
         pin.framesForwardKinematics(self.model, self.data, q)
         return self.data.oMf[fid].translation.copy()
 
     def center_of_mass(self, q: np.ndarray) -> np.ndarray:
-        """World position of the whole robot's centre of mass [m]."""
+        """World position of the whole robot's centre of mass [m].
+
+        Returns:
+            The position [m], shape (3,).
+        """
         return pin.centerOfMass(self.model, self.data, q).copy()
 
     @property

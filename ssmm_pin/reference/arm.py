@@ -50,7 +50,11 @@ class ArmSquare:
             raise TrajectoryError(f"arm square: switch_fractions must increase within (0, 1), got {f}")
 
     def corners(self) -> np.ndarray:
-        """The corners (relative to the shoulder, base frame) in visiting order [m]."""
+        """The corners (relative to the shoulder, base frame) in visiting order [m].
+
+        Returns:
+            The corners [m], shape (4, 3).
+        """
         c = np.array(self.center)
         w, h = self.width / 2, self.height / 2
         offsets = [(-w, -h), (w, -h), (w, h), (-w, h)]

@@ -41,7 +41,13 @@ class ReferenceLike(Protocol):
     :class:`SquarePath` and :class:`~ssmm_pin.reference.trajectory.Trajectory` are ones; so is
     any object of yours with that method."""
 
-    def sample(self, t: np.ndarray) -> BaseReference: ...
+    def sample(self, t: np.ndarray) -> BaseReference:
+        """The base reference at the instants ``t`` [s].
+
+        Returns:
+            The base reference, one entry per instant.
+        """
+        ...
 
 
 @runtime_checkable
@@ -50,7 +56,13 @@ class ArmReferenceLike(Protocol):
     references [rad], shape (len(t), n_arm) (:class:`~ssmm_pin.reference.ArmReference`,
     :class:`~ssmm_pin.reference.trajectory.ArmTrajectory`)."""
 
-    def angles(self, t: ArrayLike) -> np.ndarray: ...
+    def angles(self, t: ArrayLike) -> np.ndarray:
+        """The joint references at the instants ``t`` [s].
+
+        Returns:
+            The joint references [rad], shape (len(t), n_arm).
+        """
+        ...
 
 
 def _from_derivatives(t, x, y, dx, dy, ddx, ddy) -> BaseReference:
@@ -74,6 +86,11 @@ class Circle:
             raise TrajectoryError(f"circle: radius ({self.radius} m) and speed ({self.speed} m/s) must be > 0")
 
     def sample(self, t: np.ndarray) -> BaseReference:
+        """The base reference at the instants ``t`` [s] (:meth:`ReferenceLike.sample`).
+
+        Returns:
+            The base reference, one entry per instant.
+        """
         t = np.asarray(t, dtype=float)
         w = self.speed / self.radius
         th = w * t
@@ -102,6 +119,11 @@ class Lemniscate:
             raise TrajectoryError("lemniscate: length, width [m] and period [s] must be > 0")
 
     def sample(self, t: np.ndarray) -> BaseReference:
+        """The base reference at the instants ``t`` [s] (:meth:`ReferenceLike.sample`).
+
+        Returns:
+            The base reference, one entry per instant.
+        """
         t = np.asarray(t, dtype=float)
         a, b, k = self.length / 2, self.width / 2, 2 * np.pi / self.period
         ph = k * t
@@ -125,6 +147,11 @@ class SquarePath:
             raise TrajectoryError("square: side [m], speed [m/s] and turn_time [s] must be > 0")
 
     def sample(self, t: np.ndarray) -> BaseReference:
+        """The base reference at the instants ``t`` [s] (:meth:`ReferenceLike.sample`).
+
+        Returns:
+            The base reference, one entry per instant.
+        """
         t = np.asarray(t, dtype=float)
         t_edge = self.side / self.speed
         cycle = t_edge + self.turn_time

@@ -124,7 +124,11 @@ class Trajectory:
         return float(self.t[-1] - self.t[0])
 
     def sample(self, t: ArrayLike) -> BaseReference:
-        """The base reference at the instants ``t`` [s] (held at rest outside the samples)."""
+        """The base reference at the instants ``t`` [s] (held at rest outside the samples).
+
+        Returns:
+            The base reference, one entry per instant.
+        """
         t = np.atleast_1d(np.asarray(t, dtype=float))
         g = self._grid
         inside = (t >= self.t[0]) & (t <= self.t[-1])
@@ -149,7 +153,11 @@ class Trajectory:
         )
 
     def lateral_speed(self, t: ArrayLike) -> np.ndarray:
-        """The spline's speed across the heading at ``t`` [m/s] (a skid-steer base has none)."""
+        """The spline's speed across the heading at ``t`` [m/s] (a skid-steer base has none).
+
+        Returns:
+            The lateral speeds [m/s], shape (len(t),).
+        """
         tc = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), self.t[0], self.t[-1])
         d = self._grid["xy"](tc, 1)
         yaw = self.sample(tc).yaw
@@ -169,12 +177,20 @@ class ArmTrajectory:
     joint_angles: np.ndarray
 
     def angles(self, t: ArrayLike) -> np.ndarray:
-        """Joint references at the instants ``t`` [s], shape (len(t), n_arm)."""
+        """Joint references at the instants ``t`` [s], shape (len(t), n_arm).
+
+        Returns:
+            The joint references [rad], shape (len(t), n_arm).
+        """
         t = np.atleast_1d(np.asarray(t, dtype=float))
         return np.column_stack([np.interp(t, self.t, a) for a in self.joint_angles.T])
 
     def rates(self) -> np.ndarray:
-        """The joint rates between samples [rad/s], shape (len(t) - 1, n_arm)."""
+        """The joint rates between samples [rad/s], shape (len(t) - 1, n_arm).
+
+        Returns:
+            The rates [rad/s], shape (len(t) - 1, n_arm).
+        """
         return np.diff(self.joint_angles, axis=0) / np.diff(self.t)[:, None]
 
 

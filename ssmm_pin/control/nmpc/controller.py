@@ -135,7 +135,11 @@ class NmpcController(Controller):
 
     def set_theta(self, theta: np.ndarray) -> None:
         """Predict with the model parameters ``theta`` from the next step on (data: no new code),
-        e.g. an estimator's input offset (:class:`~ssmm_pin.control.offset_free.OffsetFreeNmpc`)."""
+        e.g. an estimator's input offset (:class:`~ssmm_pin.control.offset_free.OffsetFreeNmpc`).
+
+        Raises:
+            ControllerError: ``theta`` has not the model's size, or a value that is not finite.
+        """
         theta = np.asarray(theta, dtype=float).ravel()
         if theta.shape != self.model.theta_value.shape or not np.all(np.isfinite(theta)):
             raise ControllerError(
@@ -146,7 +150,11 @@ class NmpcController(Controller):
 
     def set_weights(self, weights: NmpcWeights) -> None:
         """Plan with the OCP's ``weights`` (:class:`NmpcWeights`) from the next step on: data of
-        the compiled OCP, as ``theta`` is (no new code); :attr:`params` records them."""
+        the compiled OCP, as ``theta`` is (no new code); :attr:`params` records them.
+
+        Raises:
+            ControllerError: ``weights`` is not an :class:`NmpcWeights`.
+        """
         if not isinstance(weights, NmpcWeights):
             raise ControllerError(f"set_weights: needs NmpcWeights, got {type(weights).__name__}")
         changes: dict = weights.as_dict()
@@ -155,7 +163,11 @@ class NmpcController(Controller):
 
     def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """One step of ``dt`` of the nominal model from ``x = [q, v]`` under ``u`` (the compiled step
-        when the RTI has it)."""
+        when the RTI has it).
+
+        Returns:
+            The next state ``[q, v]``, shape (nq + nv,).
+        """
         if self._step_buf is not None:
             return self._step_buf(x, u, self.model.theta_value)[0].copy()
         return self.model.simulate(x, u)
@@ -170,7 +182,11 @@ class NmpcController(Controller):
     def warm_start(self, x0: np.ndarray, ref_rows: np.ndarray) -> np.ndarray:
         """The previous plan shifted by one interval from the measurement ``x0``, or (first step,
         or after a diverged plan) a rollout of ``u_ref`` (clipped to the bounds) along the
-        reference rows ``ref_rows``."""
+        reference rows ``ref_rows``.
+
+        Returns:
+            The initial guess of the decision variables ``w``, shape (N (nx + nu) + nx,).
+        """
         if self._w is not None:
             w = self.ocp.shifted(self._w, x0, self.predict)
             if np.all(np.isfinite(w)):
@@ -190,7 +206,12 @@ class NmpcController(Controller):
         NaN), with :class:`NmpcStats` (``solve_time``: the whole step, parameters, warm start and
         solve; ``passivity_active`` counts the plan's rows within ``ACTIVE_ROW_TOL`` of their bound
         or past it). A step that reaches ``params.time_limit`` is flagged ``time_limited``: its
-        plan is the best the solver had, or the shifted previous plan; it is not a failure."""
+        plan is the best the solver had, or the shifted previous plan; it is not a failure.
+
+        Returns:
+            The plan: its first input ``u`` (within the bounds), the decision variables ``w`` it
+            applied from, and its :class:`NmpcStats`.
+        """
         self.switch_when_built()
         start = time.perf_counter()
         deadline = deadline_after(self.params.time_limit)
@@ -233,7 +254,11 @@ class NmpcController(Controller):
     def switch_when_built(self, wait: bool = False) -> bool:
         """Run the compiled QP data from now on if its background build is done (after waiting for
         it when ``wait``): the same functions, so the plans stay the same, only faster. Returns
-        whether the controller runs compiled code (:attr:`codegen`)."""
+        whether the controller runs compiled code (:attr:`codegen`).
+
+        Returns:
+            Whether the controller runs compiled code now.
+        """
         f = self.functions
         if f is None or f.build is None:
             return self.codegen
@@ -256,6 +281,9 @@ class NmpcController(Controller):
         """The NLP's passivity rows at the plan ``w`` [J] (N energy rows, or the one error row;
         each <= ``PASSIVITY_EPS`` when it holds).
 
+        Returns:
+            The rows [J], shape (N,) (energy) or (1,) (error).
+
         Raises:
             ControllerError: the OCP has no passivity rows (``params.passivity`` is false).
         """
@@ -264,7 +292,11 @@ class NmpcController(Controller):
         return np.asarray(self._passivity(w, pvec)[0]).ravel().copy()
 
     def passivity_residual(self, w: np.ndarray, pvec: np.ndarray) -> float:
-        """max_k of the NLP's passivity rows at the plan ``w`` [J] (<= 1e-3 J when it holds)."""
+        """max_k of the NLP's passivity rows at the plan ``w`` [J] (<= 1e-3 J when it holds).
+
+        Returns:
+            The largest row [J].
+        """
         return float(np.max(self.passivity_rows(w, pvec)))
 
     def step(self, t: float, measurement: Measurement, reference: Reference) -> Command:
