@@ -65,6 +65,9 @@ class Result:
             also: called with the temporary folder to write more into it (e.g. the figures),
                 so that an interrupt while it draws leaves no folder without them either.
 
+        Returns:
+            The run folder's path.
+
         Raises:
             OutputFolderError: ``folder`` is a file, or a folder of files that are not ssmm-pin's
                 output (nothing is written; an earlier run folder there is replaced).
@@ -86,6 +89,9 @@ class Result:
     @classmethod
     def load(cls, folder: str | Path) -> Result:
         """Read a run folder written by :meth:`save`.
+
+        Returns:
+            The run: its series, metrics, metadata and scenario.
 
         Raises:
             ResultError: the folder or one of its files is missing or unreadable.

@@ -190,7 +190,11 @@ class AdrcCompensator:
         return np.hypot(*(pose[:2] - pose_n[:2])) > self.params.resync_error[0] or ang > self.params.resync_error[1]
 
     def outputs(self, q: np.ndarray, q_nom: np.ndarray) -> np.ndarray:
-        """Channel outputs ``y = zeta - zeta_bar``: heading [rad], along-track [m], joints [rad]."""
+        """Channel outputs ``y = zeta - zeta_bar``: heading [rad], along-track [m], joints [rad].
+
+        Returns:
+            ``y``, shape (2 + n_arm,).
+        """
         r = self.robot
         x, y, yaw = r.base_pose(q)
         xn, yn, yawn = r.base_pose(q_nom)
@@ -200,14 +204,22 @@ class AdrcCompensator:
         return np.concatenate([[dyaw, along], r.difference(q_nom, q)[r.arm_idx_v]])
 
     def b0(self, q: np.ndarray) -> np.ndarray:
-        """Input gains per channel: the diagonal of ``B^T M^-1 B`` of the nominal model."""
+        """Input gains per channel: the diagonal of ``B^T M^-1 B`` of the nominal model.
+
+        Returns:
+            The gains, shape (2 + n_arm,).
+        """
         r = self.model.robot
         B = r.input_map(q)
         Minv = np.linalg.inv(r.mass_matrix(q))
         return np.einsum("ij,jk,ki->i", B.T, Minv, B)
 
     def compensation(self, measurement: Measurement) -> np.ndarray:
-        """Update the observer with the measurement and return ``u_c``."""
+        """Update the observer with the measurement and return ``u_c``.
+
+        Returns:
+            ``u_c`` (within ``u_c_max`` of the input bounds), shape (nu,).
+        """
         p, r = self.params, self.robot
         if self.x_nom is None or self._too_far(measurement.q):
             self.resyncs += self.x_nom is not None

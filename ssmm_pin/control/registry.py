@@ -86,6 +86,9 @@ class ControllerEntry:
         """The controller for ``robot`` at the control period ``period`` [s], with ``params`` (an
         instance of :attr:`params_class`; default: its defaults).
 
+        Returns:
+            The controller, its ``name`` set to this entry's.
+
         Raises:
             ControllerFactoryError: the factory raised, or returned no Controller.
         """

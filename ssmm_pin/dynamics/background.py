@@ -57,27 +57,46 @@ class Build:
 
     @classmethod
     def ready(cls, lib: Path, names: list[str], label: str) -> Build:
-        """A build of a library that is already in the cache."""
+        """A build of a library that is already in the cache.
+
+        Returns:
+            The build, already done.
+        """
         build = cls(lib, names, label)
         build._done.set()
         return build
 
     def done(self) -> bool:
-        """Whether the build finished (successfully or not); never blocks."""
+        """Whether the build finished (successfully or not); never blocks.
+
+        Returns:
+            True once the build has finished.
+        """
         return self._done.is_set()
 
     def wait(self, timeout: float | None = None) -> bool:
-        """Wait until the build finished, at most ``timeout`` [s]; returns :meth:`done`."""
+        """Wait until the build finished, at most ``timeout`` [s]; returns :meth:`done`.
+
+        Returns:
+            Whether the build has finished.
+        """
         return self._done.wait(timeout)
 
     def status(self) -> str:
-        """What is being built and for how long, or that it is done (for a progress bar)."""
+        """What is being built and for how long, or that it is done (for a progress bar).
+
+        Returns:
+            The text, e.g. for a progress bar's postfix.
+        """
         if self.done():
             return f"{self.label}: {'failed' if self._error else 'compiled'}"
         return f"building {self.label} ({time.perf_counter() - self.started:.0f} s)"
 
     def functions(self) -> dict[str, ca.Function]:
         """The compiled functions by name (waits for the build).
+
+        Returns:
+            The functions, by name.
 
         Raises:
             CompilationError: the build failed (the compiler's message), or its library does not

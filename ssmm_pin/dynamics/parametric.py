@@ -232,7 +232,11 @@ class ParametricDynamics:
 
     @classmethod
     def for_robot(cls, robot: Robot) -> ParametricDynamics:
-        """The instance of ``robot``'s structure and zero pattern (one per process)."""
+        """The instance of ``robot``'s structure and zero pattern (one per process).
+
+        Returns:
+            The functions of that structure (built on the first call, then the same instance).
+        """
         full = cls._full_vector(robot)
         key = cls._key(robot, np.flatnonzero(full != 0.0))
         if key not in cls._memo:
@@ -241,6 +245,9 @@ class ParametricDynamics:
 
     def values(self, robot: Robot) -> np.ndarray:
         """``theta`` of ``robot`` (a robot of this structure, e.g. a mismatched copy).
+
+        Returns:
+            ``theta``: the robot's parameters at the free entries of this structure.
 
         Raises:
             ModelStructureError: ``robot`` has another structure, or a parameter that is zero here
@@ -264,38 +271,74 @@ class ParametricDynamics:
 
     # ------------------------------------------------------------------ algorithms at theta
     def aba(self, q: ca.SX | np.ndarray, v: ca.SX | np.ndarray, tau: ca.SX | np.ndarray):
-        """Joint accelerations (Pinocchio's ABA) [m/s^2, rad/s^2]."""
+        """Joint accelerations (Pinocchio's ABA) [m/s^2, rad/s^2].
+
+        Returns:
+            The accelerations, shape (nv,), of the inputs' kind (numeric or symbolic).
+        """
         return self.fns["aba_p"](q, v, tau, self._p)
 
     def rnea(self, q: ca.SX | np.ndarray, v: ca.SX | np.ndarray, a: ca.SX | np.ndarray):
-        """Generalized forces (Pinocchio's RNEA) [N, N m]."""
+        """Generalized forces (Pinocchio's RNEA) [N, N m].
+
+        Returns:
+            The forces, shape (nv,), of the inputs' kind (numeric or symbolic).
+        """
         return self.fns["rnea_p"](q, v, a, self._p)
 
     def crba(self, q: ca.SX | np.ndarray):
-        """The mass matrix with the armature (Pinocchio's CRBA, full and symmetric)."""
+        """The mass matrix with the armature (Pinocchio's CRBA, full and symmetric).
+
+        Returns:
+            ``M(q)``, shape (nv, nv), of the input's kind (numeric or symbolic).
+        """
         return self.fns["crba_p"](q, self._p)
 
     def gravity(self, q: ca.SX | np.ndarray):
-        """Generalized gravity ``G(q)`` [N, N m] (RNEA at rest)."""
+        """Generalized gravity ``G(q)`` [N, N m] (RNEA at rest).
+
+        Returns:
+            ``G(q)``, shape (nv,), of the input's kind (numeric or symbolic).
+        """
         zero = ca.SX.zeros(self.robot.nv)
         return self.fns["rnea_p"](q, zero, zero, self._p)
 
     def kinetic_energy(self, q: ca.SX | np.ndarray, v: ca.SX | np.ndarray):
-        """The bodies' kinetic energy [J] (Pinocchio's ``computeKineticEnergy``: no armature)."""
+        """The bodies' kinetic energy [J] (Pinocchio's ``computeKineticEnergy``: no armature).
+
+        Returns:
+            The energy [J], of the inputs' kind (numeric or symbolic).
+        """
         return self.fns["kinetic_energy_p"](q, v, self._p)
 
     def potential_energy(self, q: ca.SX | np.ndarray):
-        """Gravitational potential energy [J] (zero at height 0)."""
+        """Gravitational potential energy [J] (zero at height 0).
+
+        Returns:
+            The energy [J], of the input's kind (numeric or symbolic).
+        """
         return self.fns["potential_energy_p"](q, self._p)
 
     def center_of_mass(self, q: ca.SX | np.ndarray):
-        """World position of the robot's centre of mass [m]."""
+        """World position of the robot's centre of mass [m].
+
+        Returns:
+            The position [m], shape (3,), of the input's kind (numeric or symbolic).
+        """
         return self.fns["center_of_mass_p"](q, self._p)
 
     def frames_position(self, q: ca.SX | np.ndarray):
-        """World positions of every frame (3 x nframes) [m]."""
+        """World positions of every frame (3 x nframes) [m].
+
+        Returns:
+            The positions [m], shape (3, nframes), of the input's kind (numeric or symbolic).
+        """
         return self.fns["frames_position_p"](q, self._p)
 
     def frames_jacobian(self, q: ca.SX | np.ndarray):
-        """Stacked LOCAL_WORLD_ALIGNED frame Jacobians (6 nframes x nv)."""
+        """Stacked LOCAL_WORLD_ALIGNED frame Jacobians (6 nframes x nv).
+
+        Returns:
+            The Jacobians, shape (6 nframes, nv), of the input's kind (numeric or symbolic).
+        """
         return self.fns["frames_jacobian_p"](q, self._p)

@@ -187,6 +187,9 @@ class NominalModel:
     def with_values(self, values: dict, where: str = "model values") -> np.ndarray:
         """The nominal ``theta`` with the entries named in ``values`` (name -> value) replaced.
 
+        Returns:
+            The new ``theta``; the model is not changed.
+
         Raises:
             ModelValuesError: a name that is not one of :attr:`names` (the valid ones listed),
                 or a value that is not a finite number.
@@ -221,7 +224,11 @@ class NominalModel:
         """The modes of the model at rest in the configuration ``q`` with no input: the
         eigenvalues [1/s] of its dynamics linearized on the configuration's tangent space, at the
         parameters ``theta`` (default: :attr:`theta_value`). At rest the wheel-ground law is at its
-        steepest (``mu N / v_eps`` per wheel), so these hold the stiffest friction modes."""
+        steepest (``mu N / v_eps`` per wheel), so these hold the stiffest friction modes.
+
+        Returns:
+            The eigenvalues [1/s], complex, one per state of the tangent space.
+        """
         if not hasattr(self, "_rest_jacobian"):
             nq, nv = self.robot.nq, self.robot.nv
             qs, dq, v = ca.SX.sym("q", nq), ca.SX.sym("dq", nv), ca.SX.sym("v", nv)
@@ -239,7 +246,12 @@ class NominalModel:
         the same every call), at the parameters ``theta`` (default: :attr:`theta_value`): the
         margin, the mode that sets it [1/s] and the configuration it was found in. Below 1 the
         model's prediction is unstable for RK4 at this step (a smoothing speed ``v_eps`` too small
-        for its friction and inertias)."""
+        for its friction and inertias).
+
+        Returns:
+            ``(margin, mode, q)``: the margin [-], the mode that sets it [1/s] and its configuration
+            (nq,).
+        """
         if not hasattr(self, "_rest_configurations"):
             rng = np.random.default_rng(0)
             qs = [self.robot.configuration()]
@@ -254,13 +266,25 @@ class NominalModel:
         return best
 
     def state(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """``x = [q, v]``."""
+        """``x = [q, v]``.
+
+        Returns:
+            The state ``[q, v]``, shape (nq + nv,).
+        """
         return np.concatenate([q, v])
 
     def simulate(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """One numeric step of ``dt`` at the robot's parameters."""
+        """One numeric step of ``dt`` at the robot's parameters.
+
+        Returns:
+            The next state ``[q, v]``, shape (nq + nv,).
+        """
         return np.asarray(self.step(x, u, self.theta_value)).ravel()
 
     def resistance_at(self, x: np.ndarray) -> np.ndarray:
-        """The resistance at the robot's parameters [N, N m] (numeric)."""
+        """The resistance at the robot's parameters [N, N m] (numeric).
+
+        Returns:
+            The generalized resistance forces, shape (nv,).
+        """
         return np.asarray(self.resistance(x, self.theta_value)).ravel()

@@ -243,7 +243,11 @@ class SymbolicDynamics:
 
     @classmethod
     def for_robot(cls, robot: Robot) -> SymbolicDynamics:
-        """Build (or fetch from the caches) the functions of ``robot``'s model."""
+        """Build (or fetch from the caches) the functions of ``robot``'s model.
+
+        Returns:
+            The robot's symbolic dynamics (one instance per model, reused).
+        """
         key = robot.content_hash
         if key in cls._memo:
             return cls._memo[key]
@@ -266,11 +270,19 @@ class SymbolicDynamics:
         return self.robot.total_mass
 
     def frame(self, name: str) -> ca.Function:
-        """``frame_position_<name>(q) -> p``: world position [m] of the frame ``name``."""
+        """``frame_position_<name>(q) -> p``: world position [m] of the frame ``name``.
+
+        Returns:
+            The ``casadi.Function`` (built once per frame).
+        """
         return _frame_position_function(self.robot, self.frames_placement, name)
 
     def frame_jacobian(self, name: str) -> ca.Function:
-        """``frame_jacobian_<name>(q) -> J``: LOCAL_WORLD_ALIGNED Jacobian (6 x nv) of ``name``."""
+        """``frame_jacobian_<name>(q) -> J``: LOCAL_WORLD_ALIGNED Jacobian (6 x nv) of ``name``.
+
+        Returns:
+            The ``casadi.Function`` (built once per frame).
+        """
         fid = self.robot.frame_id(name)
         q = ca.SX.sym("q", self.robot.nq)
         J = self.frames_jacobian(q)[6 * fid : 6 * fid + 6, :]

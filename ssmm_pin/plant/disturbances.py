@@ -58,7 +58,11 @@ class SpeedDisturbance:
             )
 
     def at(self, t: float, duration: float) -> tuple[float, float]:
-        """``(dv [m/s], domega [rad/s])`` at time ``t`` [s] of a run of ``duration`` [s]."""
+        """``(dv [m/s], domega [rad/s])`` at time ``t`` [s] of a run of ``duration`` [s].
+
+        Returns:
+            ``(dv, domega)``; zeros when the disturbance is off.
+        """
         if not self.enabled:
             return 0.0, 0.0
         frac = t / duration
@@ -71,12 +75,20 @@ class SpeedDisturbance:
         return float(dv), float(self.angular_amplitude if on else 0.0)
 
     def starts(self) -> np.ndarray:
-        """Fraction of the run where each linear level starts."""
+        """Fraction of the run where each linear level starts.
+
+        Returns:
+            The fractions [-], one per linear level.
+        """
         n = len(self.linear_levels)
         return np.array(self.linear_times) if self.linear_times else np.arange(n) / n
 
     def step_times(self, duration: float) -> list[float]:
-        """Instants [s] where a level changes (for figures)."""
+        """Instants [s] where a level changes (for figures).
+
+        Returns:
+            The instants [s], increasing; empty when the disturbance is off.
+        """
         if not self.enabled:
             return []
         times = [duration * float(f) for f in self.starts()[1:]]

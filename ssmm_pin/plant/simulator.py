@@ -172,7 +172,11 @@ class Plant:
 
     # ------------------------------------------------------------------ state
     def reset(self, q0: np.ndarray, v0: np.ndarray | None = None) -> Measurement:
-        """Put the robot at ``q0`` with velocity ``v0`` (default at rest) at t = 0."""
+        """Put the robot at ``q0`` with velocity ``v0`` (default at rest) at t = 0.
+
+        Returns:
+            The measurement at t = 0.
+        """
         self.t = 0.0
         self.q = np.array(q0, dtype=float)
         self.v = np.zeros(self.robot.nv) if v0 is None else np.array(v0, dtype=float)
@@ -181,7 +185,11 @@ class Plant:
         return self.measure()
 
     def slip(self, t: float) -> np.ndarray:
-        """Generalized slip velocity of the ground under the base at ``t`` (nv)."""
+        """Generalized slip velocity of the ground under the base at ``t`` (nv).
+
+        Returns:
+            The slip velocity, shape (nv,).
+        """
         dv, dw = self.disturbance.at(t, self.duration)
         r = self.robot
         _, _, yaw = r.base_pose(self.q)
@@ -192,20 +200,35 @@ class Plant:
         return s
 
     def wheel_friction(self) -> np.ndarray:
-        """Friction coefficient under each wheel (fl, fr, rl, rr) at the current pose."""
+        """Friction coefficient under each wheel (fl, fr, rl, rr) at the current pose.
+
+        Returns:
+            The coefficients [-], shape (4,).
+        """
         xy = np.asarray(self._wheels(self.q)[0])
         return self.terrain.mu_at(xy[0], xy[1])
 
     def normal_loads(self) -> np.ndarray:
-        """Normal load of each wheel [N] at the current configuration."""
+        """Normal load of each wheel [N] at the current configuration.
+
+        Returns:
+            The loads [N], shape (4,).
+        """
         return np.asarray(self._wheels(self.q)[1]).ravel()
 
     def measure(self) -> Measurement:
-        """The measurement at the current instant."""
+        """The measurement at the current instant.
+
+        Returns:
+            The measurement (copies of the state).
+        """
         return Measurement(t=self.t, q=self.q.copy(), v=self.v + self.slip(self.t))
 
     def advance(self, u: np.ndarray) -> Measurement:
         """Apply ``u`` for one control period and return the next measurement.
+
+        Returns:
+            The measurement at the end of the period.
 
         Raises:
             SsmmError: ``u`` has the wrong size or is not finite (nothing is applied).
@@ -228,18 +251,30 @@ class Plant:
 
     def record(self) -> dict[str, np.ndarray]:
         """The slip applied at the start of the last period and the friction under each wheel
-        during it (the :class:`~ssmm_pin.plant.world.World` contract)."""
+        during it (the :class:`~ssmm_pin.plant.world.World` contract).
+
+        Returns:
+            ``slip`` (2,) [m/s, rad/s] and ``mu`` (4,).
+        """
         return {
             "slip": np.asarray(self.disturbance.at(self.t - self.control_period, self.duration), dtype=float),
             "mu": np.asarray(self.last_mu, dtype=float),
         }
 
     def model_files(self) -> dict[str, str]:
-        """Nothing beyond the scenario: the plant is generated from the robot's URDF (in the run folder)."""
+        """Nothing beyond the scenario: the plant is generated from the robot's URDF (in the run folder).
+
+        Returns:
+            An empty dict.
+        """
         return {}
 
     def describe(self) -> dict:
-        """``engine``, the disturbance's step times [s] and whether the plant runs generated C."""
+        """``engine``, the disturbance's step times [s] and whether the plant runs generated C.
+
+        Returns:
+            The description, TOML- and JSON-able.
+        """
         return {
             "engine": "pinocchio",
             "disturbance_step_times": self.disturbance.step_times(self.duration),
@@ -247,5 +282,9 @@ class Plant:
         }
 
     def energy(self) -> float:
-        """Kinetic + potential energy of the robot [J] (velocity relative to the ground)."""
+        """Kinetic + potential energy of the robot [J] (velocity relative to the ground).
+
+        Returns:
+            The energy [J].
+        """
         return self.robot.kinetic_energy(self.q, self.v) + self.robot.potential_energy(self.q)

@@ -62,7 +62,11 @@ class Patch:
         object.__setattr__(self, "size", tuple(float(s) for s in self.size))
 
     def contains(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Whether the points (x, y) [m] lie on the patch."""
+        """Whether the points (x, y) [m] lie on the patch.
+
+        Returns:
+            A boolean array, of the points' shape.
+        """
         return (np.abs(np.asarray(x) - self.center[0]) <= self.size[0] / 2) & (
             np.abs(np.asarray(y) - self.center[1]) <= self.size[1] / 2
         )
@@ -108,7 +112,11 @@ class Terrain:
 
     def height(self, x: ArrayLike, y: ArrayLike) -> np.ndarray:
         """Ground height at the points (x, y) [m]: 0 on flat ground; else ``rough_amplitude``
-        times a sum of :data:`ROUGH_WAVES` unit plane waves scaled to unit RMS."""
+        times a sum of :data:`ROUGH_WAVES` unit plane waves scaled to unit RMS.
+
+        Returns:
+            The heights [m], of the points' shape.
+        """
         x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
         h = np.zeros(np.broadcast(x, y).shape)
         if self.rough_amplitude == 0:
@@ -122,7 +130,12 @@ class Terrain:
         return self.rough_amplitude * np.sqrt(2.0 / ROUGH_WAVES) * h
 
     def mu_at(self, x: ArrayLike, y: ArrayLike) -> np.ndarray:
-        """Friction coefficient at the points (x, y) [m]."""
+        """Friction coefficient at the points (x, y) [m].
+
+        Returns:
+            The coefficients [-], of the points' shape: the last patch that holds a point, else
+            ``mu``.
+        """
         x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
         mu = np.full(np.broadcast(x, y).shape, self.mu)
         for patch in self.patches:

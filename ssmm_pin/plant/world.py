@@ -39,24 +39,44 @@ class World(Protocol):
     control_period: float
 
     def reset(self, q0: np.ndarray, v0: np.ndarray | None = None) -> Measurement:
-        """Put the robot at ``q0`` (velocity ``v0``, default rest) at t = 0; the measurement."""
+        """Put the robot at ``q0`` (velocity ``v0``, default rest) at t = 0; the measurement.
+
+        Returns:
+            The measurement at t = 0.
+        """
         ...
 
     def advance(self, u: np.ndarray) -> Measurement:
-        """Hold ``u = [tau_b, F_b, arm torques]`` for one control period; the next measurement."""
+        """Hold ``u = [tau_b, F_b, arm torques]`` for one control period; the next measurement.
+
+        Returns:
+            The measurement at the end of the period.
+        """
         ...
 
     def record(self) -> dict[str, np.ndarray]:
         """What the last period was for the run's record: ``slip`` (linear [m/s] along the
         heading, angular [rad/s]) applied at its start and ``mu`` under wheels fl, fr, rl, rr
-        (NaN where the world has no such notion)."""
+        (NaN where the world has no such notion).
+
+        Returns:
+            ``slip`` (2,) and ``mu`` (4,), and what else the world records.
+        """
         ...
 
     def describe(self) -> dict:
         """The world for the run's metadata: ``engine``, ``disturbance_step_times`` [s], and any
-        engine facts (e.g. ``codegen``)."""
+        engine facts (e.g. ``codegen``).
+
+        Returns:
+            The description, TOML- and JSON-able.
+        """
         ...
 
     def model_files(self) -> dict[str, str]:
-        """Files that describe the world's model, for the run folder: name -> text (may be empty)."""
+        """Files that describe the world's model, for the run folder: name -> text (may be empty).
+
+        Returns:
+            File name -> text.
+        """
         ...

@@ -71,6 +71,7 @@ from ssmm_pin.scenarios.sections import (
 
 if TYPE_CHECKING:
     from ssmm_pin.model.robot import Robot
+    from ssmm_pin.reference import Reference
 
 __all__ = [
     "ENGINES",
@@ -168,7 +169,11 @@ class Scenario:
             object.__setattr__(self, "control", dataclasses.replace(self.control, dt=self.timing.control_period))
 
     def to_dict(self) -> dict:
-        """The scenario as plain TOML-able data (what was run, overrides applied)."""
+        """The scenario as plain TOML-able data (what was run, overrides applied).
+
+        Returns:
+            Section -> table, as a scenario file holds them.
+        """
         d = dataclasses.asdict(self)
         d.pop("source")
         d.update(d.pop("tables"))
@@ -186,18 +191,31 @@ class Scenario:
         return d
 
     def to_toml(self) -> str:
+        """The scenario as TOML text (:meth:`to_dict`): the run folder's ``scenario.toml``.
+
+        Returns:
+            The text.
+        """
         return tomli_w.dumps(self.to_dict())
 
     def nmpc_options(self, controller: str) -> dict:
         """Keyword arguments for the :class:`~ssmm_pin.control.NmpcParams` of the NMPC controller
         ``controller`` ("nmpc", "rnmpc", "ofnmpc"): ``[control]``'s settings and the MPC's own
-        weights (``[weights.<mpc>]``)."""
+        weights (``[weights.<mpc>]``).
+
+        Returns:
+            ``NmpcParams`` field -> value, without ``dt``.
+        """
         return {**self.control.nmpc_options(), **self.weights.of(self.control.mpc(controller)).as_dict()}
 
     def weights_source(self, mpc: str) -> str:
         """Where the weights of the MPC ``mpc`` came from: the last of :attr:`gains` that has a
         ``[weights.<mpc>]`` table (and whether this scenario or ``--set`` changed them after),
-        or Table 2's when none has."""
+        or Table 2's when none has.
+
+        Returns:
+            The text, for the run's metadata.
+        """
         mine = self.weights.of(mpc)
         for name in reversed(self.gains):
             table = read_gains(name).get("weights", {}).get(mpc)
@@ -211,11 +229,20 @@ class Scenario:
         return "the scenario's [weights] table or --set (no gains file has its weights)"
 
     def with_duration(self, duration: float) -> Scenario:
+        """This scenario, ``duration`` [s] long.
+
+        Returns:
+            A new scenario; this one is not changed.
+        """
         return dataclasses.replace(self, duration=float(duration))
 
-    def build_reference(self, robot: Robot):
+    def build_reference(self, robot: Robot) -> Reference:
         """The whole-body reference: ``[reference]``'s trajectory (checked feasible) or ``[path]``,
-        and the arm's trajectory of the ``[reference]`` file or the ``[arm]`` square."""
+        and the arm's trajectory of the ``[reference]`` file or the ``[arm]`` square.
+
+        Returns:
+            The reference.
+        """
         from ssmm_pin.reference import ArmReference, Reference
 
         base, arm = self.reference.build(robot) if self.reference.active else (self.path.build(), None)

@@ -110,7 +110,11 @@ class ActiveSetSystem:
     def step(self, b_active: np.ndarray) -> np.ndarray | None:
         """``argmin 1/2 du^T H du + g^T du`` with the active rows as equalities ``C_A du = b_A``;
         while a multiplier is negative, the row with the most negative one leaves. ``None`` if a
-        block of ``S`` is singular."""
+        block of ``S`` is singular.
+
+        Returns:
+            The step ``du``, or ``None``.
+        """
         keep = np.arange(len(b_active))
         while keep.size:
             key = tuple(keep)

@@ -92,12 +92,20 @@ class CondensedRti:
         self.working: WorkingSet = ()
 
     def linearize(self, w0: np.ndarray, pvec: np.ndarray) -> QpData:
-        """The condensed QP's data at the plan ``w0`` (views of buffers the next call overwrites)."""
+        """The condensed QP's data at the plan ``w0`` (views of buffers the next call overwrites).
+
+        Returns:
+            The QP's data (views of this solver's buffers).
+        """
         return QpData(*self.qp_data(w0, pvec))
 
     def plan_of_step(self, w0: np.ndarray, pvec: np.ndarray, du: np.ndarray, dx: np.ndarray) -> np.ndarray:
         """The plan ``w0 + dw`` of a condensed QP step ``du`` whose states move by ``dx``
-        (:attr:`states`)."""
+        (:attr:`states`).
+
+        Returns:
+            The new plan ``w``.
+        """
         N, nx, nu, nz = self.ocp.N, self.ocp.nx, self.ocp.nu, self.ocp.nz
         w = w0.copy()
         Zw = w[: N * nz].reshape(N, nz)
@@ -111,7 +119,11 @@ class CondensedRti:
         """One RTI step from the plan ``w0``; the QP data that are not finite, or larger than
         :data:`~ssmm_pin.control.nmpc.qp.QP_DATA_LIMIT`, are a failed step handed to no solver.
         After the ``deadline`` (:mod:`~ssmm_pin.control.nmpc.deadline`) neither ProxQP nor a
-        passivity correction starts: the step returns the QP step it has, or ``w0``."""
+        passivity correction starts: the step returns the QP step it has, or ``w0``.
+
+        Returns:
+            The step's solution: its plan, whether it was found, and its counts.
+        """
         data = self.linearize(w0, pvec)
         nU = self.ocp.N * self.ocp.nu
         dx_of = lambda du: self.states(data.A, data.B, data.c, du[:nU])[0]  # noqa: E731
@@ -146,7 +158,11 @@ class CondensedRti:
         )
 
     def dense_qp(self, data: QpData) -> DenseQp:
-        """The QP of ``data`` in ProxQP's row-major layout, with the error row's slack when soft."""
+        """The QP of ``data`` in ProxQP's row-major layout, with the error row's slack when soft.
+
+        Returns:
+            The dense QP (its last variable the slack when the error row is soft).
+        """
         # Row-major views, as ProxQP stores its matrices (H is symmetric: H.T is H).
         H, g, C, lb, ub = data.H.T, data.g, data.C_T.T, data.lb, data.ub
         if self.soft:
@@ -158,7 +174,11 @@ class CondensedRti:
         H: np.ndarray, g: np.ndarray, C: np.ndarray, lb: np.ndarray, ub: np.ndarray, penalty: float
     ) -> tuple:
         """The QP with a slack ``s >= 0`` on its last row (``C_last du - s``), of cost ``penalty s
-        + SLACK_HESSIAN s^2 / 2``: ``(H, g, C, lb, ub)`` of the variables ``[du, s]``."""
+        + SLACK_HESSIAN s^2 / 2``: ``(H, g, C, lb, ub)`` of the variables ``[du, s]``.
+
+        Returns:
+            ``(H, g, C, lb, ub)`` of the QP in ``[du, s]``.
+        """
         n, m = H.shape[0], C.shape[0]
         Hs = np.zeros((n + 1, n + 1))
         Hs[:n, :n] = H

@@ -91,7 +91,11 @@ class QpData:
     c: np.ndarray
 
     def finite(self) -> bool:
-        """No NaN or inf in the QP's matrices and gradient."""
+        """No NaN or inf in the QP's matrices and gradient.
+
+        Returns:
+            Whether every entry is finite.
+        """
         return bool(np.isfinite(self.H.sum() + self.C_T.sum() + self.g.sum()))  # any NaN or inf makes the sum one
 
 

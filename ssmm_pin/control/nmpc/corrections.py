@@ -130,7 +130,11 @@ class PassivityCorrections:
         self.violation = 0.0  # the largest excess of the active rows over eps at the last shift [J]
 
     def run(self, du: np.ndarray, z: np.ndarray) -> SocResult:
-        """The corrected step from the QP's solution ``du`` and multipliers ``z``."""
+        """The corrected step from the QP's solution ``du`` and multipliers ``z``.
+
+        Returns:
+            What the corrections did: the step, how many, and whether they settled.
+        """
         active, direct = self.active_rows(z)
         best, least = du, np.inf  # the step whose active rows exceed eps least, and by how much
         while True:
@@ -163,7 +167,12 @@ class PassivityCorrections:
 
     def active_rows(self, z: np.ndarray) -> tuple[np.ndarray, bool]:
         """The active passivity rows of the multipliers ``z``, and whether they are the only active
-        constraints (then the re-solve is direct); forgets the history of the rows that left."""
+        constraints (then the re-solve is direct); forgets the history of the rows that left.
+
+        Returns:
+            ``(rows, only)``: the active rows' indices among the passivity rows, and whether they
+            are the only active constraints.
+        """
         first, n_rows = self.first, self.n_rows
         active = first + np.flatnonzero(z[first:n_rows] > ACTIVE_TOL)
         others = np.any(np.abs(z[:first]) > ACTIVE_TOL) or np.any(np.abs(z[n_rows:]) > ACTIVE_TOL)
@@ -172,7 +181,11 @@ class PassivityCorrections:
 
     def shift_bounds(self, active: np.ndarray, du: np.ndarray) -> float:
         """Shift the bounds of the ``active`` rows by their linearization errors at the plan of
-        ``du`` (by a secant step where a row has a trusted history); returns the largest shift."""
+        ``du`` (by a secant step where a row has a trusted history); returns the largest shift.
+
+        Returns:
+            The largest shift [J].
+        """
         C, nU, hi = self.qp.C, self.n_inputs, self.hi
         shift, self.violation = 0.0, 0.0
         dx = self.states(du)
@@ -195,7 +208,11 @@ class PassivityCorrections:
 
     def direct_step(self, active: np.ndarray) -> np.ndarray | None:
         """The QP's step with the ``active`` rows as equalities at their shifted bounds, if it holds
-        every bound and row; else ``None``."""
+        every bound and row; else ``None``.
+
+        Returns:
+            The step ``du``, or ``None``.
+        """
         factor = self.qp.factor
         if factor is None:
             return None

@@ -42,6 +42,11 @@ class EarlyStoppedRti(_Iterations):
     after the ``deadline``; one that reaches it unsolved leaves the last iteration's plan."""
 
     def solve(self, w: np.ndarray, pvec: np.ndarray, deadline: float = NONE) -> Solution:
+        """Up to ``params.rti_max_iter`` RTI steps from the plan ``w`` (see the class).
+
+        Returns:
+            The last step's solution, with the iterations and corrections over all of them.
+        """
         p = self.ocp.params
         sol, socs, it = self.step.solve(w, pvec, deadline), 0, 1
         while True:
@@ -69,6 +74,11 @@ class Sqp(_Iterations):
     after the ``deadline``: then the last iterate, flagged ``time_limited``."""
 
     def solve(self, w: np.ndarray, pvec: np.ndarray, deadline: float = NONE) -> Solution:
+        """RTI steps from the plan ``w`` until the SQP converges (see the class).
+
+        Returns:
+            The last iterate's solution, with the iterations and corrections over all of them.
+        """
         p = self.ocp.params
         sol = self.step.solve(w, pvec, deadline)
         for it in range(1, p.max_iter + 1):

@@ -28,7 +28,11 @@ class NlpSolver:
 
     @staticmethod
     def options(ocp: Ocp) -> dict:
-        """Options of ``nlpsol`` for ``ocp.params.solver``."""
+        """Options of ``nlpsol`` for ``ocp.params.solver``.
+
+        Returns:
+            The options, by name.
+        """
         p = ocp.params
         common = {"expand": True, "print_time": False, "error_on_fail": False}
         if p.solver == "ipopt":
@@ -66,6 +70,11 @@ class NlpSolver:
         self.lam_g = None
 
     def solve(self, w0: np.ndarray, pvec: np.ndarray, deadline: float = NONE) -> Solution:
+        """The NLP from the plan ``w0``, warm-started with the last success's multipliers.
+
+        Returns:
+            The solution: the solver's plan, found when it converged to a finite plan.
+        """
         o = self.ocp
         sol = self.nlp(
             x0=w0,

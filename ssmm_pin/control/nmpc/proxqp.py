@@ -45,7 +45,11 @@ class ProxQpSettings:
 
     def casadi_options(self) -> dict:
         """These as the options of CasADi's ``proxqp`` conic plugin (its ``"proxqp"`` entry): all
-        but ``max_iter_in``, which the plugin does not take (its inner limit is proxsuite's)."""
+        but ``max_iter_in``, which the plugin does not take (its inner limit is proxsuite's).
+
+        Returns:
+            The options, by name.
+        """
         options = asdict(self)
         del options["max_iter_in"]
         return options
@@ -72,7 +76,11 @@ class DenseProxQp:
         self._held: DenseQp | None = None
 
     def load(self, qp: DenseQp, hi: np.ndarray) -> proxsuite.proxqp.dense.QP:
-        """Make ``qp`` (with the upper row bounds ``hi``) the QP ProxQP holds; returns ProxQP."""
+        """Make ``qp`` (with the upper row bounds ``hi``) the QP ProxQP holds; returns ProxQP.
+
+        Returns:
+            proxsuite's dense ``QP``, set up with ``qp``.
+        """
         solver = self.qp
         if solver is None:
             solver = self.qp = proxsuite.proxqp.dense.QP(qp.H.shape[0], 0, qp.C.shape[0], True)
@@ -84,7 +92,12 @@ class DenseProxQp:
         return solver
 
     def solve(self, qp: DenseQp, hi: np.ndarray | None = None) -> QpResult:
-        """``qp`` with the upper row bounds ``hi`` (else its own) by ProxQP."""
+        """``qp`` with the upper row bounds ``hi`` (else its own) by ProxQP.
+
+        Returns:
+            The result: ``du`` and ``z`` (``None`` when ProxQP did not solve it), its status and
+            iterations.
+        """
         hi = qp.hi if hi is None else hi
         solver = self.qp
         if solver is not None and self._held is qp:

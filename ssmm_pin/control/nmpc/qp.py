@@ -58,11 +58,20 @@ class DenseQp:
 
     def excess(self, du: np.ndarray, hi: np.ndarray | None = None) -> np.ndarray:
         """How far ``du`` is past each bound (upper row bounds ``hi``, else the QP's own):
-        :func:`constraint_excess`."""
+        :func:`constraint_excess`.
+
+        Returns:
+            How far past each bound: the rows' upper bounds, the box's upper, the rows' lower, the
+            box's lower (negative within), shape (2 (m + n),).
+        """
         return constraint_excess(du, self.C, self.lo, self.hi if hi is None else hi, self.lb, self.ub)
 
     def feasible(self, du: np.ndarray, hi: np.ndarray | None = None) -> bool:
-        """``du`` within its box and every row within its bounds (up to ``FEAS_TOL``)."""
+        """``du`` within its box and every row within its bounds (up to ``FEAS_TOL``).
+
+        Returns:
+            Whether ``du`` is feasible.
+        """
         return bool(self.excess(du, hi).max() <= FEAS_TOL)
 
 

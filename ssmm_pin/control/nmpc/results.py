@@ -80,7 +80,11 @@ class NmpcStats(StepStats):
     @classmethod
     def of(cls, sol: Solution, solve_time: float, failed: bool, time_limited: bool = False, **passivity) -> NmpcStats:
         """The stats of a step whose solver returned ``sol`` (``time_limited``: it, or the step
-        around it, reached the time limit)."""
+        around it, reached the time limit).
+
+        Returns:
+            The step's stats.
+        """
         return cls(
             solve_time=solve_time,
             failed=failed,

@@ -41,7 +41,11 @@ class SparseRti:
 
     @staticmethod
     def options(qp_solver: str) -> dict:
-        """Options of the conic plugin ``qp_solver``."""
+        """Options of the conic plugin ``qp_solver``.
+
+        Returns:
+            The options, by name.
+        """
         if qp_solver == "proxqp":
             return {"error_on_fail": False, "proxqp": PROXQP.casadi_options()}
         if qp_solver == "hpipm":
@@ -65,6 +69,12 @@ class SparseRti:
         pass
 
     def solve(self, w0: np.ndarray, pvec: np.ndarray, deadline: float = NONE) -> Solution:
+        """One RTI step from the plan ``w0``, the sparse QP by the conic plugin; QP data that are
+        not finite are a failed step handed to no solver.
+
+        Returns:
+            The step's solution: its plan, whether it was found, and its counts.
+        """
         H, g, A, G = self.qp_data(w0, pvec)
         Gv = np.asarray(G).ravel()
         if not usable(Gv, np.asarray(g).ravel(), np.asarray(H.nonzeros()), np.asarray(A.nonzeros())):

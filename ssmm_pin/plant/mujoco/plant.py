@@ -107,7 +107,11 @@ class MujocoPlant:
     # ------------------------------------------------------------------ state
     def reset(self, q0: np.ndarray, v0: np.ndarray | None = None) -> Measurement:
         """Put the robot at ``q0`` on the ground (at rest unless ``v0``), let it settle onto its
-        wheels for ``settle_time`` with the arm held at ``q0``, and start the clock at 0."""
+        wheels for ``settle_time`` with the arm held at ``q0``, and start the clock at 0.
+
+        Returns:
+            The measurement at t = 0, after the settling.
+        """
         import mujoco
 
         m, d = self.model, self.data
@@ -155,7 +159,11 @@ class MujocoPlant:
         return np.array([self.model.body_pos[b][:2] for b in self._wheel_bodies])
 
     def base_pose3d(self) -> np.ndarray:
-        """The base's world position [m] and orientation quaternion (w, x, y, z)."""
+        """The base's world position [m] and orientation quaternion (w, x, y, z).
+
+        Returns:
+            ``[x, y, z, qw, qx, qy, qz]``, shape (7,).
+        """
         return self.data.qpos[self._base_q : self._base_q + 7].copy()
 
     def _rotation(self) -> np.ndarray:
@@ -167,7 +175,11 @@ class MujocoPlant:
 
     def measure(self) -> Measurement:
         """The planar base state (x, y, yaw and their world rates) and the arm's joints, in the
-        true robot's Pinocchio layout: what the controllers measure on our plant too."""
+        true robot's Pinocchio layout: what the controllers measure on our plant too.
+
+        Returns:
+            The measurement.
+        """
         d, r = self.data, self.robot
         R = self._rotation()
         c = np.zeros(r.nv)  # every joint's position, then q on the manifold
@@ -182,13 +194,21 @@ class MujocoPlant:
         return Measurement(t=self.t, q=q, v=v)
 
     def wheel_positions(self) -> np.ndarray:
-        """World (x, y) of the wheel centres (4, 2) [m]."""
+        """World (x, y) of the wheel centres (4, 2) [m].
+
+        Returns:
+            The positions [m], shape (4, 2).
+        """
         return self.data.xpos[self._wheel_bodies, :2].copy()
 
     def wheel_torques(self, u: np.ndarray) -> np.ndarray:
         """Wheel motor torques fl, fr, rl, rr [N m] of ``u = [tau_b, F_b, ...]`` (skid-steer
         relation, :func:`~ssmm_pin.plant.contact.side_tractions`: half per wheel, times the
-        radius)."""
+        radius).
+
+        Returns:
+            The torques [N m], shape (4,).
+        """
         left, right = side_tractions(float(u[0]), float(u[1]), self.track)
         return np.where(self._left, left, right) / 2 * self.wheel_radius
 
@@ -233,7 +253,11 @@ class MujocoPlant:
             )
 
     def warnings(self) -> dict[str, int]:
-        """How many times each of MuJoCo's :data:`WARNINGS` was raised since the last reset."""
+        """How many times each of MuJoCo's :data:`WARNINGS` was raised since the last reset.
+
+        Returns:
+            Warning name -> count, for every name of :data:`WARNINGS`.
+        """
         return warning_counts(self.data)
 
     def _check_warnings(self) -> None:
@@ -248,6 +272,9 @@ class MujocoPlant:
 
     def advance(self, u: np.ndarray) -> Measurement:
         """Hold ``u`` for one control period (MuJoCo steps in one call); the next measurement.
+
+        Returns:
+            The measurement at the end of the period.
 
         Raises:
             SsmmError: ``u`` has the wrong size or is not finite (nothing is applied).
@@ -296,7 +323,11 @@ class MujocoPlant:
         """The slip and the friction under the wheels of the last period, plus what only this
         world has, at the period's start (the instant of the measurement the controller acted
         on): ``body`` (base position [m] and quaternion w, x, y, z), ``wheel_angle`` [rad] and
-        ``ground`` (:meth:`ground_pose`), and ``warnings``: MuJoCo's warnings so far (a count)."""
+        ``ground`` (:meth:`ground_pose`), and ``warnings``: MuJoCo's warnings so far (a count).
+
+        Returns:
+            ``slip``, ``mu``, ``body``, ``wheel_angle``, ``ground`` and ``warnings``, by name.
+        """
         body, wheels, ground = self._start
         return {
             "slip": self._slip.copy(),
@@ -309,13 +340,21 @@ class MujocoPlant:
 
     def ground_pose(self) -> np.ndarray:
         """Where the slip has carried the ground: x [m], y [m], yaw [rad] of its geom, which
-        starts at the world's origin (a terrain point (x0, y0) is now at this pose times it)."""
+        starts at the world's origin (a terrain point (x0, y0) is now at this pose times it).
+
+        Returns:
+            ``[x, y, yaw]`` [m, m, rad], shape (3,).
+        """
         g = self._ground_geom
         R = self.data.geom_xmat[g].reshape(3, 3)
         return np.array([*self.data.geom_xpos[g, :2], np.arctan2(R[1, 0], R[0, 0])])
 
     def describe(self) -> dict:
-        """``engine`` "mujoco", its version, time step and settings, the disturbance's step times."""
+        """``engine`` "mujoco", its version, time step and settings, the disturbance's step times.
+
+        Returns:
+            The description, TOML- and JSON-able.
+        """
         import mujoco
 
         return {
@@ -332,7 +371,11 @@ class MujocoPlant:
     def model_files(self) -> dict[str, str]:
         """The MuJoCo model as MJCF, for the run folder (to read, or to open in MuJoCo's viewer:
         MuJoCo writes 6 significant digits). A rough terrain's heights are left out of it (the
-        scenario's seed and amplitude give them); the ground is then the flat box."""
+        scenario's seed and amplitude give them); the ground is then the flat box.
+
+        Returns:
+            ``{"mujoco_world.xml": MJCF text}``.
+        """
         if self.terrain.rough_amplitude > 0:
             flat = mujoco_spec(
                 self.robot,

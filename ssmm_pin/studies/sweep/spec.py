@@ -73,7 +73,11 @@ class SweepSpec:
         return [tuple(float(rng.uniform(*self.vary[k][:2])) for k in keys) for _ in range(self.samples)]
 
     def points(self) -> list[dict]:
-        """Every point of the sweep, in a fixed order, each with a stable ``run_id``."""
+        """Every point of the sweep, in a fixed order, each with a stable ``run_id``.
+
+        Returns:
+            The points: ``run_id``, ``controller`` and the varied ``values``.
+        """
         keys = sorted(self.vary)
         combos = self._combinations(keys)
         pts = []
@@ -90,7 +94,11 @@ class SweepSpec:
         return pts
 
     def as_dict(self) -> dict:
-        """The spec as ``sweep.json`` records it."""
+        """The spec as ``sweep.json`` records it.
+
+        Returns:
+            The spec, JSON-able.
+        """
         return {
             "scenario": self.scenario,
             "controllers": list(self.controllers),

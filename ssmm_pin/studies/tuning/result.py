@@ -34,5 +34,9 @@ class TuneResult:
     rows: list[dict] = dataclasses.field(default_factory=list)  # history.csv, one row per evaluation
 
     def worst_neighbour(self) -> Neighbour:
-        """The neighbour that improves most (most negative ``change``)."""
+        """The neighbour that improves most (most negative ``change``).
+
+        Returns:
+            That neighbour.
+        """
         return min(self.neighbours, key=lambda n: n.change)

@@ -268,7 +268,11 @@ class MeshTable:
 
     def add(self, path: str | Path) -> str | None:
         """The key of the mesh file ``path`` in this table (decimated or read from the cache), or
-        None when the page must embed the file as it is."""
+        None when the page must embed the file as it is.
+
+        Returns:
+            The key, or None.
+        """
         name = str(Path(path).resolve())
         if name not in self._by_path:
             try:
@@ -283,7 +287,11 @@ class MeshTable:
 
     def data(self) -> dict:
         """The meshes as ``meshes.js`` reads them: key -> parts (base64 little-endian float32
-        positions, uint16 or uint32 indices, material)."""
+        positions, uint16 or uint32 indices, material).
+
+        Returns:
+            Key -> parts.
+        """
         out = {}
         for key, mesh in self.meshes.items():
             parts = []
@@ -302,7 +310,11 @@ class MeshTable:
 
     def script(self) -> str:
         """The ``<script>`` blocks that must run after meshcat's ``main.min.js`` and before its
-        viewer is created: the meshes and the code that fills the placeholders."""
+        viewer is created: the meshes and the code that fills the placeholders.
+
+        Returns:
+            The HTML text of the blocks.
+        """
         js = Path(__file__).with_name("meshes.js").read_text()
         return f"<script>window.SSMM_MESHES = {json.dumps(self.data())};</script>\n<script>\n{js}\n</script>\n"
 

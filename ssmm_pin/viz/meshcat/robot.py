@@ -132,7 +132,11 @@ class RobotViewer:
         return f"meshcat/{self.root}/visuals/{name}"
 
     def page_entry(self, name: str) -> dict:
-        """This robot in the page's legend and camera (see ``view.js``)."""
+        """This robot in the page's legend and camera (see ``view.js``).
+
+        Returns:
+            The entry, JSON-able.
+        """
         from matplotlib.colors import to_hex
 
         return {
@@ -204,6 +208,11 @@ class RobotViewer:
         )
 
     def trail_color(self) -> int:
+        """The colour of this robot's trail: its own, else matplotlib's first.
+
+        Returns:
+            The colour as ``0xRRGGBB``.
+        """
         return _hex(self.color) if self.color is not None else 0x1F77B4
 
     def add_overlays(self, result: RunLike, idx: np.ndarray) -> None:
@@ -289,6 +298,9 @@ class RobotViewer:
         """Load a recorded run as an animation (subsampled to ``fps``); returns the frame count.
 
         Adds the reference, the base trail, the end-effector trace and a moving arm target.
+
+        Returns:
+            The number of frames.
         """
         return animate_scene({self.root: (self, result)}, fps)
 
@@ -309,5 +321,9 @@ class RobotViewer:
                 self.add_line(f"{self.root}/{TRAIL_PATH}", np.array(self._trail), self.trail_color())
 
     def static_html(self) -> str:
-        """The scene as a self-contained HTML page (three.js and geometry inlined)."""
+        """The scene as a self-contained HTML page (three.js and geometry inlined).
+
+        Returns:
+            The HTML text.
+        """
         return self.vis.static_html()
