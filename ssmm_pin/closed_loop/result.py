@@ -91,7 +91,7 @@ class Result:
         """Read a run folder written by :meth:`save`.
 
         Returns:
-            The run: its series, metrics, metadata and scenario.
+            The run, with its series, metrics, metadata and scenario.
 
         Raises:
             ResultError: the folder or one of its files is missing or unreadable.

@@ -116,8 +116,8 @@ def build_plant(scenario: Scenario, robot: Robot, codegen: bool = True) -> World
     scenario's ``[plant] engine`` is "mujoco".
 
     Returns:
-        The world (:class:`~ssmm_pin.plant.world.World`): a :class:`~ssmm_pin.plant.simulator.Plant`
-        or a :class:`~ssmm_pin.plant.mujoco.MujocoPlant`.
+        The world, a :class:`~ssmm_pin.plant.simulator.Plant` or a
+        :class:`~ssmm_pin.plant.mujoco.MujocoPlant` (a :class:`~ssmm_pin.plant.world.World`).
 
     Raises:
         ScenarioError: MuJoCo's world cannot run ``robot`` (continuous arm joints).
@@ -186,7 +186,7 @@ def run(
             that exception is lost inside CasADi's or NumPy's C code.
 
     Returns:
-        The run's :class:`~ssmm_pin.closed_loop.result.Result`: its time series, metrics and
+        The run's :class:`~ssmm_pin.closed_loop.result.Result`, with its time series, metrics and
         metadata (``Result.save`` writes its folder).
 
     Raises:

@@ -95,7 +95,7 @@ def make_controller(
     takes a :class:`~ssmm_pin.plant.Measurement` built from any state estimate.
 
     Returns:
-        The controller: a :class:`PidController`, :class:`NmpcController`,
+        The controller, a :class:`PidController`, :class:`NmpcController`,
         :class:`OffsetFreeNmpc`, :class:`RobustNmpcController`, or the one the factory from
         outside returns (its ``name`` set to ``name``).
 

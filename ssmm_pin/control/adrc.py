@@ -37,6 +37,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ssmm_pin.angles import wrap_angle
 from ssmm_pin.control.base import Command, Controller, check_gains
@@ -46,8 +47,6 @@ from ssmm_pin.paper import ADRC_CONTROLLER_SCALE, ADRC_OBSERVER_DELTA, ADRC_OBSE
 
 if TYPE_CHECKING:
     from collections.abc import Callable
-
-    from numpy.typing import ArrayLike
 
     from ssmm_pin.dynamics.prediction import NominalModel
     from ssmm_pin.model.robot import Robot

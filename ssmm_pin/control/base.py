@@ -249,6 +249,6 @@ class Controller(abc.ABC):
         :class:`~ssmm_pin.reference.Reference`.
 
         Returns:
-            The command: the nominal input ``u_n``, the compensation ``u_c`` and the applied ``u``
+            The command, with the nominal input ``u_n``, the compensation ``u_c`` and the applied ``u``
             (``u = [tau_b, F_b, arm torques]`` [N m, N, N m]), with the step's statistics.
         """

@@ -125,7 +125,7 @@ def installed_controllers() -> dict[str, str]:
     scanned again when ``sys.path`` changes.
 
     Returns:
-        A new dict: entry point name -> ``module:factory``.
+        A new dict, entry point name -> ``module:factory``.
     """
     key = tuple(sys.path)
     if key not in _INSTALLED:
@@ -230,7 +230,7 @@ def resolve(name: str) -> ControllerEntry:
     before in this process, or ``module:factory``.
 
     Returns:
-        Its entry: name, how it was named, factory and parameters class.
+        Its entry (name, how it was named, factory and parameters class).
 
     Raises:
         ControllerNotFoundError: nothing of that name (the message lists what is valid), e.g. a

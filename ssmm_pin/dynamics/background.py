@@ -147,7 +147,7 @@ def compiled_later(
     :class:`~ssmm_pin.errors.CompilationError`).
 
     Returns:
-        The build: :meth:`Build.functions` gives the compiled functions once it is done.
+        The build (:meth:`Build.functions` gives the compiled functions once it is done).
 
     Raises:
         CompilationError: there is no C compiler (``$CC``, default ``cc``) on the PATH.

@@ -190,7 +190,7 @@ def info() -> dict:
     built at a fallback level (``fallbacks``: path, level, intended level).
 
     Returns:
-        A dict: ``root``, ``limit_bytes``, ``bytes``, ``parts`` (per part ``entries`` and
+        A dict of ``root``, ``limit_bytes``, ``bytes``, ``parts`` (per part ``entries`` and
         ``bytes``), ``oldest`` and ``newest`` (entry paths, or None) and ``fallbacks``.
     """
     items = entries()

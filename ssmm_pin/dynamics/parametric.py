@@ -247,7 +247,7 @@ class ParametricDynamics:
         """``theta`` of ``robot`` (a robot of this structure, e.g. a mismatched copy).
 
         Returns:
-            ``theta``: the robot's parameters at the free entries of this structure.
+            The robot's ``theta``, its parameters at the free entries of this structure.
 
         Raises:
             ModelStructureError: ``robot`` has another structure, or a parameter that is zero here

@@ -68,7 +68,7 @@ def rk4_margin(modes: np.ndarray, h: float) -> tuple[float, complex]:
     real axis).
 
     Returns:
-        ``(s, lambda)``: the margin [-] and the mode that sets it [1/s].
+        The pair ``(s, lambda)`` of the margin [-] and the mode that sets it [1/s].
     """
     modes = np.asarray(modes, dtype=complex).ravel()
     modes = modes[modes.real < DECAYING]
@@ -249,7 +249,7 @@ class NominalModel:
         for its friction and inertias).
 
         Returns:
-            ``(margin, mode, q)``: the margin [-], the mode that sets it [1/s] and its configuration
+            The triple ``(margin, mode, q)`` of the margin [-], the mode that sets it [1/s] and its configuration
             (nq,).
         """
         if not hasattr(self, "_rest_configurations"):

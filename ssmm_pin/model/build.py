@@ -65,7 +65,7 @@ def robot_from_urdf(
     :func:`~ssmm_pin.model.loading.load_robot`'s).
 
     Returns:
-        The robot: its Pinocchio model with the armature and gravity set, its frames and its
+        The robot, with its Pinocchio model with the armature and gravity set, its frames and its
         skid-steer input map.
 
     Raises:

@@ -86,7 +86,7 @@ def load_robot(
         gravity: gravity acceleration [m/s^2] (Table 3: :data:`ssmm_pin.paper.GRAVITY`).
 
     Returns:
-        The robot (:class:`~ssmm_pin.model.robot.Robot`): the URDF's Pinocchio model, with the arm
+        The robot (:class:`~ssmm_pin.model.robot.Robot`), the URDF's Pinocchio model with the arm
         mounted when ``arm`` is given.
 
     Raises:

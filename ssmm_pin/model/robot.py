@@ -24,17 +24,14 @@ import hashlib
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from ssmm_pin.errors import FrameNotFoundError, JointNotFoundError, SsmmError
 from ssmm_pin.model.urdf import BASE_JOINT_NAMES
-
-if TYPE_CHECKING:
-    from numpy.typing import ArrayLike
 
 __all__ = ["JointInfo", "Robot"]
 
@@ -239,7 +236,7 @@ class Robot:
         derivative then has no radial part, as the angle itself.
 
         Returns:
-            The normalized configuration, shape (nq,): a NumPy array, or a CasADi expression for a
+            The normalized configuration, shape (nq,), a NumPy array or a CasADi expression for a
             symbolic ``q``.
         """
         if not isinstance(q, (ca.SX, ca.MX)):
@@ -300,7 +297,7 @@ class Robot:
         """Configuration ``q`` from a base pose (x, y [m], yaw [rad]) and arm positions [rad].
 
         Returns:
-            The configuration, shape (nq,) (arm: the neutral positions when ``arm`` is None).
+            The configuration, shape (nq,) (the arm at its neutral positions when ``arm`` is None).
         """
         c = np.zeros(self.nv)
         c[self.base_idx_v] = (x, y, yaw)

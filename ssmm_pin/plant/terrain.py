@@ -8,14 +8,11 @@ wheel law is planar and refuses it).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ssmm_pin.errors import ScenarioError
-
-if TYPE_CHECKING:
-    from numpy.typing import ArrayLike
 
 #: Friction coefficients of named surfaces (dimensionless), typical tyre-on-ground values.
 SURFACES: dict[str, float] = {
@@ -133,8 +130,8 @@ class Terrain:
         """Friction coefficient at the points (x, y) [m].
 
         Returns:
-            The coefficients [-], of the points' shape: the last patch that holds a point, else
-            ``mu``.
+            The coefficients [-], of the points' shape (the last patch that holds a point, else
+            ``mu``).
         """
         x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
         mu = np.full(np.broadcast(x, y).shape, self.mu)

@@ -23,7 +23,7 @@ from ssmm_pin.reference.trajectory import ArmTrajectory, Trajectory, check_feasi
 @dataclass(frozen=True)
 class ReferenceSamples(BaseReference):
     """The whole-body reference at instants (what :meth:`Reference.sample` returns): the base's
-    fields of :class:`BaseReference` (``t`` [s], ``x, y`` [m], ``yaw`` [rad], ``v`` [m/s], ``w``
+    fields of :class:`~ssmm_pin.reference.paths.BaseReference` (``t`` [s], ``x, y`` [m], ``yaw`` [rad], ``v`` [m/s], ``w``
     [rad/s], ``s`` [m], each of shape (n,)) and the arm's.
 
     Attributes:

@@ -7,13 +7,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from ssmm_pin.angles import wrap_angle
 from ssmm_pin.errors import TrajectoryError, UnreachableTargetError
 
 if TYPE_CHECKING:
-    from numpy.typing import ArrayLike
-
     from ssmm_pin.model.robot import Robot
 
 #: The paper's corner-change instants of the circle test (15, 65, 115 s of a 190 s run), as fractions.

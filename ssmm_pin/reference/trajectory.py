@@ -25,13 +25,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ssmm_pin.errors import InfeasibleTrajectoryError, TrajectoryError
 from ssmm_pin.reference.paths import BaseReference
 
 if TYPE_CHECKING:
-    from numpy.typing import ArrayLike
-
     from ssmm_pin.model.robot import Robot
 
 __all__ = [
@@ -225,7 +224,7 @@ def read_csv(path: str | Path, robot: Robot) -> tuple[Trajectory, ArmTrajectory 
     docstring) of the CSV file ``path`` for ``robot``.
 
     Returns:
-        ``(base, arm)``: the base's :class:`Trajectory`, and the arm's :class:`ArmTrajectory` or
+        The pair ``(base, arm)`` of the base's :class:`Trajectory`, and the arm's :class:`ArmTrajectory` or
         ``None`` when the file has no arm columns.
 
     Raises:

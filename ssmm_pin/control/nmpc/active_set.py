@@ -28,7 +28,7 @@ def solve_qp(
     then unsolved, with the status :data:`~ssmm_pin.control.nmpc.deadline.TIME_LIMIT`.
 
     Returns:
-        The result (:class:`~ssmm_pin.control.nmpc.qp.QpResult`): the step ``du`` and its
+        The result (:class:`~ssmm_pin.control.nmpc.qp.QpResult`), with the step ``du`` and its
         multipliers ``z`` (``None`` when unsolved), the status
         (:data:`~ssmm_pin.control.nmpc.qp.PREDICTED` on an amended active set, else ProxQP's) and
         ProxQP's iterations.

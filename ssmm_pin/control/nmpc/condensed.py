@@ -122,7 +122,7 @@ class CondensedRti:
         passivity correction starts: the step returns the QP step it has, or ``w0``.
 
         Returns:
-            The step's solution: its plan, whether it was found, and its counts.
+            The step's solution, with its plan, whether it was found, and its counts.
         """
         data = self.linearize(w0, pvec)
         nU = self.ocp.N * self.ocp.nu

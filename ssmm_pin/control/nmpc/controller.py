@@ -209,7 +209,7 @@ class NmpcController(Controller):
         plan is the best the solver had, or the shifted previous plan; it is not a failure.
 
         Returns:
-            The plan: its first input ``u`` (within the bounds), the decision variables ``w`` it
+            The plan, with its first input ``u`` (within the bounds), the decision variables ``w`` it
             applied from, and its :class:`NmpcStats`.
         """
         self.switch_when_built()

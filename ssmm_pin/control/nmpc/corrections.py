@@ -133,7 +133,7 @@ class PassivityCorrections:
         """The corrected step from the QP's solution ``du`` and multipliers ``z``.
 
         Returns:
-            What the corrections did: the step, how many, and whether they settled.
+            What the corrections did (the step, how many, and whether they settled).
         """
         active, direct = self.active_rows(z)
         best, least = du, np.inf  # the step whose active rows exceed eps least, and by how much
@@ -170,7 +170,7 @@ class PassivityCorrections:
         constraints (then the re-solve is direct); forgets the history of the rows that left.
 
         Returns:
-            ``(rows, only)``: the active rows' indices among the passivity rows, and whether they
+            The pair ``(rows, only)`` of the active rows' indices among the passivity rows, and whether they
             are the only active constraints.
         """
         first, n_rows = self.first, self.n_rows

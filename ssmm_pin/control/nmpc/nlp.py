@@ -73,7 +73,7 @@ class NlpSolver:
         """The NLP from the plan ``w0``, warm-started with the last success's multipliers.
 
         Returns:
-            The solution: the solver's plan, found when it converged to a finite plan.
+            The solution, with the solver's plan, found when it converged to a finite plan.
         """
         o = self.ocp
         sol = self.nlp(

@@ -95,7 +95,7 @@ class DenseProxQp:
         """``qp`` with the upper row bounds ``hi`` (else its own) by ProxQP.
 
         Returns:
-            The result: ``du`` and ``z`` (``None`` when ProxQP did not solve it), its status and
+            The result, with ``du`` and ``z`` (``None`` when ProxQP did not solve it), its status and
             iterations.
         """
         hi = qp.hi if hi is None else hi

@@ -61,7 +61,7 @@ class DenseQp:
         :func:`constraint_excess`.
 
         Returns:
-            How far past each bound: the rows' upper bounds, the box's upper, the rows' lower, the
+            How far past each bound ``du`` is, for the rows' upper bounds, the box's upper, the rows' lower, the
             box's lower (negative within), shape (2 (m + n),).
         """
         return constraint_excess(du, self.C, self.lo, self.hi if hi is None else hi, self.lb, self.ub)
@@ -123,6 +123,6 @@ def working_set(z: np.ndarray) -> WorkingSet:
     upper bound): ``((constraint, side), ...)``, side +1 upper, -1 lower.
 
     Returns:
-        The active set: ``(constraint index, side)`` pairs, in the order of ``z``.
+        The active set, as ``(constraint index, side)`` pairs, in the order of ``z``.
     """
     return tuple((int(j), 1 if z[j] > 0 else -1) for j in np.flatnonzero(np.abs(z) > ACTIVE_TOL))

@@ -73,7 +73,7 @@ class SparseRti:
         not finite are a failed step handed to no solver.
 
         Returns:
-            The step's solution: its plan, whether it was found, and its counts.
+            The step's solution, with its plan, whether it was found, and its counts.
         """
         H, g, A, G = self.qp_data(w0, pvec)
         Gv = np.asarray(G).ravel()

@@ -76,7 +76,7 @@ class SweepSpec:
         """Every point of the sweep, in a fixed order, each with a stable ``run_id``.
 
         Returns:
-            The points: ``run_id``, ``controller`` and the varied ``values``.
+            The points, each with its ``run_id``, ``controller`` and varied ``values``.
         """
         keys = sorted(self.vary)
         combos = self._combinations(keys)

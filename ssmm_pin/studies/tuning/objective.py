@@ -6,16 +6,13 @@ from __future__ import annotations
 
 import math
 import warnings
-from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ssmm_pin.errors import RunAborted, RunFailedWarning
 from ssmm_pin.interrupts import temporary_directory
 from ssmm_pin.studies.tuning.knobs import evaluated_by, tunable
-
-if TYPE_CHECKING:
-    from numpy.typing import ArrayLike
 
 #: Group -> the per-condition metric its knobs minimise (aggregated by :func:`aggregate`).
 GROUP_OBJECTIVE = {"base": "J_b", "arm": "J_a"}

@@ -97,7 +97,7 @@ def tune(
             after an interrupt, or a larger budget).
 
     Returns:
-        The tune's result: the gains, the objectives at the start and the end per group, the
+        The tune's result, with the gains, the objectives at the start and the end per group, the
         neighbours' check and the history of evaluations.
 
     Raises:
