@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
+from typing import overload
+
 import numpy as np
-from numpy.typing import ArrayLike
 
 __all__ = ["wrap_angle"]
 
 
-def wrap_angle(angle: ArrayLike):
-    """``angle`` [rad] wrapped into (-pi, pi] as ``arctan2(sin, cos)`` (element-wise)."""
+@overload
+def wrap_angle(angle: float) -> float: ...
+@overload
+def wrap_angle(angle: np.ndarray) -> np.ndarray: ...
+def wrap_angle(angle: float | np.ndarray) -> float | np.ndarray:
+    """``angle`` [rad] wrapped into (-pi, pi] as ``arctan2(sin, cos)`` (element-wise).
+
+    Returns:
+        The wrapped angle [rad], a number for a number, else an array of ``angle``'s shape.
+    """
     return np.arctan2(np.sin(angle), np.cos(angle))

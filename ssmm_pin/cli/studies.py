@@ -198,7 +198,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_workers(p: argparse.ArgumentParser, workers_help: str | None, scheduler_metavar: str, scheduler_help: str):
+def _add_workers(
+    p: argparse.ArgumentParser, workers_help: str | None, scheduler_metavar: str, scheduler_help: str
+) -> None:
     """``--workers``, ``--scheduler`` and ``--dask-local`` (the sweep's and the tuner's)."""
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help=workers_help)
     p.add_argument("--scheduler", default=None, metavar=scheduler_metavar, help=scheduler_help)

@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from ssmm_pin.viz.figures import RunLike
 
 
-def _view_robot(args: argparse.Namespace, res: Result, run_dir: Path):
+def _view_robot(args: argparse.Namespace, res: Result, run_dir: Path) -> Robot:
     """The robot of ``view``: ``--arm``, ``--urdf``, else the URDF kept with the run (or recorded)."""
     from ssmm_pin import load_robot
 

@@ -16,13 +16,14 @@ from ssmm_pin.scenarios.config import build
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
+    from ssmm_pin.control.base import Controller
     from ssmm_pin.model.robot import Robot
     from ssmm_pin.scenarios.scenario import Scenario
 
 __all__ = ["check_controllers", "controller_name", "controller_params", "controller_robot", "scenario_controller"]
 
 
-def controller_robot(scenario: Scenario, robot: Robot, folder: Path):
+def controller_robot(scenario: Scenario, robot: Robot, folder: Path) -> Robot:
     """The robot model the controllers predict with: the true one, or the mismatched one."""
     m = scenario.mismatch
     if not m.enabled:
@@ -36,7 +37,7 @@ def controller_name(spec: str) -> str:
     return spec if spec in SHIPPED else resolve(spec).name
 
 
-def controller_params(scenario: Scenario, entry: ControllerEntry):
+def controller_params(scenario: Scenario, entry: ControllerEntry) -> object | None:
     """The parameters of a controller from outside: its dataclass filled from the scenario's table
     of its name (``None`` for a factory without parameters).
 
@@ -82,7 +83,7 @@ def check_controllers(scenario: Scenario, names: Sequence[str]) -> list[str]:
     return out
 
 
-def scenario_controller(scenario: Scenario, controller_name: str, model_robot: Robot):
+def scenario_controller(scenario: Scenario, controller_name: str, model_robot: Robot) -> Controller:
     """The controller ``controller_name`` (shipped, installed or ``module:factory``) with the
     scenario's settings (``[control]`` and the MPC's ``[weights.<name>]`` for an NMPC, ``[pid]``,
     ``[adrc]``, ``[offset_free]``; a controller from outside: the table of its name) for the robot

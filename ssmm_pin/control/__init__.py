@@ -44,7 +44,7 @@ def _gain_tables(world: str, gains: str | Path | None) -> dict[str, dict]:
     return read_gains(world_gains(world) if gains is None else gains)
 
 
-def _from_table(cls, table: dict, where: str):
+def _from_table(cls, table: dict, where: str) -> Any:
     """``cls(**table)``, a key it does not have named."""
     unknown = sorted(set(table) - {f.name for f in dataclasses.fields(cls)})
     if unknown:

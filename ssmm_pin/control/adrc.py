@@ -54,7 +54,7 @@ if TYPE_CHECKING:
     from ssmm_pin.reference import Reference
 
 
-def fal(e: ArrayLike, alpha: float, delta: float):
+def fal(e: ArrayLike, alpha: float, delta: float) -> np.ndarray:
     """Han's fal function (eq. 25).
 
     Returns:

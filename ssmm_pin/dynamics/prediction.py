@@ -49,7 +49,7 @@ REST_CONFIGURATIONS = 16
 DECAYING = -1e-9
 
 
-def rk4_amplification(z: np.ndarray | complex):
+def rk4_amplification(z: np.ndarray | complex) -> np.ndarray:
     """``|R(z)|``, RK4's amplification of the mode ``dx/dt = lambda x`` over one step ``h``, at
     ``z = h lambda``.
 
@@ -207,11 +207,11 @@ class NominalModel:
             out[index[name]] = float(value)
         return out
 
-    def _rk4(self, x: ca.SX, u: ca.SX, th: ca.SX, h: float):
+    def _rk4(self, x: ca.SX, u: ca.SX, th: ca.SX, h: float) -> ca.SX:
         nq = self.robot.nq
         integ = self.sym.integrate
 
-        def moved(xx: ca.SX, d: ca.SX, scale: float):
+        def moved(xx: ca.SX, d: ca.SX, scale: float) -> ca.SX:
             return ca.vertcat(integ(xx[:nq], scale * d[: self.robot.nv]), xx[nq:] + scale * d[self.robot.nv :])
 
         k1 = self.ode(x, u, th)

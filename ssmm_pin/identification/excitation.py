@@ -29,6 +29,7 @@ from ssmm_pin.control.base import Command, Controller
 if TYPE_CHECKING:
     from pathlib import Path
 
+    from ssmm_pin.closed_loop.result import Result
     from ssmm_pin.model.robot import Robot
     from ssmm_pin.plant.simulator import Measurement
     from ssmm_pin.reference import Reference
@@ -133,7 +134,7 @@ def excite(
     out: str | Path,
     params: ExcitationParams = ExcitationParams(),
     progress: bool = True,
-):
+) -> Result:
     """Run the excitation sequence in ``scenario``'s world (its disturbances and mismatch off,
     ``params.duration`` long) and save the run folder ``out``. Returns the
     :class:`~ssmm_pin.closed_loop.result.Result`."""

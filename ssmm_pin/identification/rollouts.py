@@ -52,7 +52,7 @@ class Rollouts:
         except CompilationError as exc:
             warnings.warn(f"identify runs its rollouts interpreted (slower): {exc}", RuntimeWarning, stacklevel=3)
 
-    def segments(self, logs: list[Log], stride: int):
+    def segments(self, logs: list[Log], stride: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
         """(x0 (nx, S), U (nu, steps S), XL (nx, steps S), S) of every ``stride``-th start.
 
         Raises:

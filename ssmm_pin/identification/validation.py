@@ -58,7 +58,7 @@ def _errors(robot: Robot, P: np.ndarray, T: np.ndarray) -> dict[str, float]:
 
 def prediction_errors(
     model: NominalModel, theta: np.ndarray, logs: list[Log], horizons: Sequence[int] = (1, STEPS), stride: int = 5
-):
+) -> dict[str, dict[str, float]]:
     """Prediction errors of the model at ``theta`` on ``logs``, per horizon [periods]: RMS over
     the starts of the base position error [m], the heading error [rad], the arm joints' error
     [rad] and the velocity error (all DoF, RMS) [m/s, rad/s] after that many periods under the
@@ -126,7 +126,7 @@ def prediction_figure(
         "identified": predictions(model, identified, log, horizon),
     }
 
-    def pose(X):
+    def pose(X: np.ndarray) -> np.ndarray:
         return np.array([r.base_pose(q) if np.all(np.isfinite(q)) else np.full(3, np.nan) for q in X[:, : r.nq]])
 
     logged = pose(log.x)

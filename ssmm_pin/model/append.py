@@ -29,7 +29,7 @@ def append_arm_model(
     lock: dict[str, float] | None = None,
     armature: float = DEFAULT_ARM_ARMATURE,
     gravity: float = GRAVITY,
-):
+) -> pin.Model:
     """The same robot built with ``pinocchio.appendModel`` (base without its 3R arm + the arm model
     with its locked joints removed by ``buildReducedModel``). Returns a ``pinocchio.Model``."""
     base = yourdfpy.URDF.load(str(default_urdf_path()), load_meshes=False, build_scene_graph=False)

@@ -296,7 +296,9 @@ def rpy_matrix(xyz_rpy: Sequence[float]) -> np.ndarray:
     return T
 
 
-def load_arm(arm: str | Path, lock: dict[str, float] | None = None, tool: str | None = None):
+def load_arm(
+    arm: str | Path, lock: dict[str, float] | None = None, tool: str | None = None
+) -> tuple[yourdfpy.URDF, Path, str, str, list[str]]:
     """The arm's URDF (yourdfpy, meshes not loaded) with absolute mesh paths, locked joints and
     its root link. Returns ``(urdf, path, root_link, tool_link, locked_names)``.
 
@@ -382,7 +384,7 @@ def compose_urdf(
     arm_robot, arm_path, root, tool, _ = load_arm(arm, lock, tool)
     taken = {link.name for link in robot.links} | {j.name for j in robot.joints}
 
-    def rename(name: str):
+    def rename(name: str) -> str:
         return f"arm_{name}" if name in taken or name == "end_effector" else name
 
     names = {link.name: rename(link.name) for link in arm_robot.links}

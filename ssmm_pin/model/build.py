@@ -46,7 +46,7 @@ def set_armature_and_gravity(model: pin.Model, armature: float, gravity: float) 
     return model
 
 
-def build_model(urdf_path: Path, armature: float, gravity: float):
+def build_model(urdf_path: Path, armature: float, gravity: float) -> pin.Model:
     """Parse and check a URDF into a Pinocchio model (and its visual model)."""
     root = read_urdf(urdf_path)
     check_base_joints(root, urdf_path)

@@ -215,7 +215,7 @@ class Robot:
     def _neutral(self) -> np.ndarray:
         return pin.neutral(self.model)
 
-    def heading(self, q: np.ndarray | ca.SX | ca.MX):
+    def heading(self, q: np.ndarray | ca.SX | ca.MX) -> tuple:
         """``(cos yaw, sin yaw)`` of the base in ``q`` (NumPy or CasADi): the yaw joint's own
         coordinates when it is continuous, else the cosine and sine of its angle.
 
@@ -229,7 +229,7 @@ class Robot:
             return ca.cos(q[j.idx_q]), ca.sin(q[j.idx_q])
         return np.cos(q[j.idx_q]), np.sin(q[j.idx_q])
 
-    def normalized(self, q: np.ndarray | ca.SX | ca.MX):
+    def normalized(self, q: np.ndarray | ca.SX | ca.MX) -> np.ndarray | ca.SX | ca.MX:
         """``q`` with each continuous joint's (cos, sin) scaled onto the unit circle (NumPy or
         CasADi). Pinocchio's ``difference`` reads a pair off the circle as no angle at all (0), so
         a symbolic difference of states that an optimizer moves off it normalizes them first: its

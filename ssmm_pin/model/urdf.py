@@ -10,10 +10,14 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ssmm_pin.errors import InertiaError, MissingJointError, UrdfNotFoundError, UrdfParseError
+
+if TYPE_CHECKING:
+    import pinocchio as pin
 
 #: Names of the planar base joints every SSMM URDF must have, with their URDF types.
 BASE_JOINTS: dict[str, tuple[str, ...]] = {
@@ -113,7 +117,7 @@ class Inertial:
             [[c["ixx"], c["ixy"], c["ixz"]], [c["ixy"], c["iyy"], c["iyz"]], [c["ixz"], c["iyz"], c["izz"]]]
         )
 
-    def inertia(self):
+    def inertia(self) -> pin.Inertia:
         """As a Pinocchio inertia in the link frame (its tensor rotated by ``rpy``), as
         Pinocchio's URDF parser reads it."""
         import pinocchio as pin

@@ -131,7 +131,7 @@ class Plant:
         h = self.dt
         w = ca.SX.sym("w", 2)  # accumulated [actuator work, dissipated energy] [J]
 
-        def stage(qq: ca.SX, vv: ca.SX):
+        def stage(qq: ca.SX, vv: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
             qd, acc, pi, pd = ode(qq, vv, u, mu, slip)
             return qd, acc, ca.vertcat(pi, pd)
 

@@ -134,16 +134,16 @@ class _Pool:
         rows, cols = piece.shape
         return piece.base + np.arange(rows * cols).reshape(cols, rows).T
 
-    def vector(self):
+    def vector(self) -> ca.MX:
         return ca.vertcat(ca.MX.zeros(1), *[ca.vec(b) for b in self._blocks])
 
     @staticmethod
-    def gather(src: ca.MX, idx: np.ndarray):
+    def gather(src: ca.MX, idx: np.ndarray) -> ca.MX:
         rows, cols = idx.shape
         return ca.reshape(src[idx.ravel(order="F").tolist()], rows, cols)
 
 
-def symmetric_congruence(a: ca.SX, P: ca.SX):
+def symmetric_congruence(a: ca.SX, P: ca.SX) -> ca.SX:
     """``a^T P a`` for a symmetric ``P`` (SX), each entry below the diagonal computed once and
     mirrored: ``P a`` and half of ``a^T (P a)``, 3/4 of the products of the plain
     ``mtimes([a.T, P, a])`` (which cannot know that ``P`` is symmetric)."""

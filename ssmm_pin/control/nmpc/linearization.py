@@ -32,7 +32,7 @@ if TYPE_CHECKING:
 FAST_CFLAGS = ("-O3", "-fPIC", "-shared", "-march=native")
 
 
-def rk4_transfer(J: ca.SX, Bc: ca.SX, h: float, substeps: int):
+def rk4_transfer(J: ca.SX, Bc: ca.SX, h: float, substeps: int) -> tuple[ca.SX, ca.SX]:
     """Transfer matrices of ``substeps`` RK4 steps of length ``h`` [s] on the linear system
     ``dx/dt = J x + Bc u`` (J, Bc frozen): ``Phi = sum_{i<=4} (hJ)^i / i!`` and
     ``Gamma = h sum_{i<=3} (hJ)^i / (i+1)! Bc``, composed ``substeps`` times."""

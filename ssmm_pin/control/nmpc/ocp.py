@@ -148,7 +148,7 @@ class Ocp:
         nv = self.robot.nv
         return self.weights_value[2 * nv : 2 * nv + self.nu]
 
-    def reference_configuration(self, ref: ca.SX):
+    def reference_configuration(self, ref: ca.SX) -> ca.SX:
         """The configuration (SX) of a reference row ``[x, y, yaw, v, w, arm...]``: the neutral
         configuration moved by the row's positions (Pinocchio's integrate)."""
         r = self.robot

@@ -188,7 +188,7 @@ def _patches(spec: mujoco.MjSpec, terrain: Terrain) -> None:
         )
 
 
-def mujoco_spec(robot: Robot, terrain: Terrain, contact: ContactParams, params: MujocoParams):
+def mujoco_spec(robot: Robot, terrain: Terrain, contact: ContactParams, params: MujocoParams) -> mujoco.MjSpec:
     """The MuJoCo model (an ``mujoco.MjSpec``) of ``robot`` on ``terrain``: what it holds is in
     :mod:`ssmm_pin.plant.mujoco`, its names in this module's text.
 

@@ -59,7 +59,7 @@ def wheel_geometry(robot: Robot, root: ET.Element) -> WheelGeometry:
     return WheelGeometry(centers=centers, radius=radius, width=width)
 
 
-def wheel_inertia(mass: float, radius: float, width: float):
+def wheel_inertia(mass: float, radius: float, width: float) -> pin.Inertia:
     """A solid disc of ``mass`` [kg] with its axle along y, as a Pinocchio inertia at its centre."""
     import pinocchio as pin
 

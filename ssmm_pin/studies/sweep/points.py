@@ -6,10 +6,14 @@ from __future__ import annotations
 import contextlib
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ssmm_pin.interrupts import temporary_directory
 from ssmm_pin.studies.sweep.spec import SweepSpec
 from ssmm_pin.studies.sweep.table import METRIC_COLUMNS
+
+if TYPE_CHECKING:
+    from ssmm_pin.scenarios.scenario import Scenario
 
 #: Starts of a run whose worker died before it is recorded as an error (one retry).
 MAX_ATTEMPTS = 2
@@ -17,7 +21,7 @@ MAX_ATTEMPTS = 2
 ATTEMPTS_DIR = ".attempts"
 
 
-def point_scenario(spec: SweepSpec, point: dict):
+def point_scenario(spec: SweepSpec, point: dict) -> Scenario:
     """The scenario of one point: the sweep's overrides, then the point's values, its duration.
 
     Raises:

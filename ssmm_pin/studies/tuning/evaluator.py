@@ -101,7 +101,7 @@ class Evaluator:
             for r in rows
         }
 
-    def close(self):
+    def close(self) -> None:
         self.bar.close()
 
     @property

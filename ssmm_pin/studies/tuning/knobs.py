@@ -179,7 +179,7 @@ def evaluated_by(controller: str) -> str:
     return EVALUATED_BY.get(controller, controller)
 
 
-def start_params(scenario: Scenario, controller: str):
+def start_params(scenario: Scenario, controller: str) -> object | None:
     """``controller``'s gains in ``scenario`` (its table read into its dataclass)."""
     if controller in KNOBS:
         return getattr(scenario, controller)

@@ -24,12 +24,14 @@ from ssmm_pin.viz.meshcat.scene import (
 )
 
 if TYPE_CHECKING:
+    import pinocchio as pin
+
     from ssmm_pin.model.robot import Robot
     from ssmm_pin.plant.terrain import Terrain
     from ssmm_pin.viz.figures import RunLike
 
 
-def _visual_model(robot: Robot):
+def _visual_model(robot: Robot) -> pin.GeometryModel:
     import pinocchio as pin
 
     return pin.buildGeomFromUrdf(
