@@ -228,7 +228,7 @@ def apply(data: dict, condition: Condition, source: str, strict: bool = True) ->
     return data
 
 
-def _same(given, drawn, patches: bool) -> bool:
+def _same(given: object, drawn: object, patches: bool) -> bool:
     if patches:  # a saved patch has its mu too
         return (
             isinstance(given, list)

@@ -25,7 +25,7 @@ def _fail(source: str, key: str, message: str) -> ScenarioError:
     return ScenarioError(f"{source}: {key}: {message}" if key else f"{source}: {message}")
 
 
-def _scalar(value, hint, source: str, key: str):
+def _scalar(value: object, hint: object, source: str, key: str) -> object:
     """``value`` checked as the scalar type ``hint`` (float, int, bool, str, a union or a Literal)."""
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -55,7 +55,7 @@ def _scalar(value, hint, source: str, key: str):
     raise _fail(source, key, f"unsupported type {hint}")
 
 
-def element_types(hint) -> tuple | None:
+def element_types(hint: object) -> tuple | None:
     """The element hints of a tuple hint, one per element, or ``(T, ...)`` for any length; None if
     ``hint`` is no tuple (a bare ``tuple`` is a tuple of numbers)."""
     if hint is tuple:
@@ -65,7 +65,7 @@ def element_types(hint) -> tuple | None:
     return typing.get_args(hint)
 
 
-def coerce(value, hint, source: str, key: str):
+def coerce(value: object, hint: object, source: str, key: str) -> object:
     """``value`` (parsed TOML) as the type ``hint`` of the key path ``key`` of ``source``.
 
     Raises:
@@ -86,7 +86,7 @@ def coerce(value, hint, source: str, key: str):
     return tuple(coerce(v, h, source, f"{key}[{i}]") for i, (v, h) in enumerate(zip(value, args)))
 
 
-def _check_finite(value, source: str, key: str, unbounded: str | None) -> None:
+def _check_finite(value: object, source: str, key: str, unbounded: str | None) -> None:
     """Refuse NaN anywhere in ``value`` (a number or a tuple of them), and ``inf`` unless the key
     is unbounded (``unbounded``: what ``inf`` means there)."""
     if isinstance(value, tuple):
@@ -124,7 +124,7 @@ def _unalias(cls, data: dict, source: str, path: str) -> dict:
     return out
 
 
-def build(cls, data, source: str, path: str = "", given: dict | None = None):
+def build(cls, data: object, source: str, path: str = "", given: dict | None = None):
     """The dataclass ``cls`` from the table ``data`` at the key path ``path`` of ``source``;
     ``given``: values of fields that are no keys (e.g. where the data came from).
 

@@ -108,7 +108,7 @@ def gains_overrides(path: str | Path) -> list[str]:
     """A gains file as ``--set`` overrides (``pid.along=[...]``, ``weights.nmpc.q_u=[...]``...),
     e.g. for a sweep's workers, which may not see the file."""
 
-    def toml(value) -> str:
+    def toml(value: object) -> str:
         if isinstance(value, list):
             return "[" + ", ".join(toml(v) for v in value) + "]"
         return tomli_w.dumps({"v": value})[4:].strip()

@@ -19,6 +19,8 @@ from ssmm_pin.viz.style import COLORS, LABELS
 if TYPE_CHECKING:
     from collections.abc import Iterable, Mapping
 
+    from matplotlib.axes import Axes
+
 __all__ = [
     "COLORS",
     "LABELS",
@@ -40,7 +42,7 @@ class RunLike(Protocol):
     def __getitem__(self, key: str) -> np.ndarray: ...
 
 
-def subplots(nrows: int = 1, ncols: int = 1, *, figsize=None, **kwargs):
+def subplots(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float] | None = None, **kwargs):
     """``(figure, axes)`` as :func:`matplotlib.pyplot.subplots` returns them, on a figure of its
     own Agg canvas (not pyplot's: no backend is selected, no window opens); ``kwargs`` go to
     :meth:`~matplotlib.figure.Figure.subplots`. Write it with :func:`save_figure`."""
@@ -49,7 +51,7 @@ def subplots(nrows: int = 1, ncols: int = 1, *, figsize=None, **kwargs):
     return fig, fig.subplots(nrows, ncols, **kwargs)
 
 
-def _mark(ax, times):
+def _mark(ax: Axes, times: Iterable[float]) -> None:
     for t in times:
         ax.axvline(t, color="0.6", lw=0.8, ls=":")
 
@@ -113,7 +115,7 @@ def tracking_figure(results: Mapping[str, RunLike], path: Path, title: str = "")
 ZOOM_WINDOW = 3.0
 
 
-def _chatter_inset(ax, results: Mapping[str, RunLike], col: int, unit: str) -> None:
+def _chatter_inset(ax: Axes, results: Mapping[str, RunLike], col: int, unit: str) -> None:
     """An inset of input ``col`` over the :data:`ZOOM_WINDOW` where it changes most from step to
     step (any controller), at a scale where a step-to-step chatter is visible, and each
     controller's mean |du| per step in the legend (the input-variation index)."""
@@ -127,7 +129,7 @@ def _chatter_inset(ax, results: Mapping[str, RunLike], col: int, unit: str) -> N
         k = int(np.argmax(window))
         if window[k] > best:
             best, where = float(window[k]), (t[k], t[min(k + n, len(t) - 1)])
-    inset = ax.inset_axes([0.56, 0.56, 0.42, 0.4])
+    inset = ax.inset_axes((0.56, 0.56, 0.42, 0.4))
     for name, res in results.items():
         sel = (res["t"] >= where[0]) & (res["t"] <= where[1])
         mean_du = float(np.mean(np.abs(np.diff(res["u"][:, col])))) if len(res["t"]) > 1 else 0.0
@@ -224,7 +226,7 @@ def metrics_figure(
     return save_figure(fig, path)
 
 
-def save_figure(fig, path: Path) -> Path:
+def save_figure(fig: Figure, path: Path) -> Path:
     """Write ``fig`` as PNG to ``path`` (temporary file, then rename); a pyplot figure is closed."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

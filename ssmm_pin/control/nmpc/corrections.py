@@ -29,9 +29,11 @@ from ssmm_pin.control.nmpc.deadline import NONE, TIME_LIMIT, passed
 from ssmm_pin.control.nmpc.params import PASSIVITY_EPS
 from ssmm_pin.control.nmpc.proxqp import DenseProxQp
 from ssmm_pin.control.nmpc.qp import ACTIVE_TOL, DenseQp, working_set
+from ssmm_pin.errors import ControllerError
 
 if TYPE_CHECKING:
     from ssmm_pin.control.nmpc.ocp import Ocp
+    from ssmm_pin.dynamics.codegen import BufferedFunction
 
 #: The passivity corrections stop when no row's shift changes by more than this [J].
 SOC_TOL = 1e-7
@@ -69,7 +71,14 @@ class StepRows:
         w0, pvec: the plan linearized at and the parameters.
     """
 
-    def __init__(self, ocp: Ocp, passivity_stage, error_stage, w0: np.ndarray, pvec: np.ndarray):
+    def __init__(
+        self,
+        ocp: Ocp,
+        passivity_stage: BufferedFunction | None,
+        error_stage: BufferedFunction | None,
+        w0: np.ndarray,
+        pvec: np.ndarray,
+    ):
         self.ocp, self.passivity_stage, self.error_stage = ocp, passivity_stage, error_stage
         self.w0, self.pvec = w0, pvec
 
@@ -87,6 +96,8 @@ class StepRows:
         x, u = self.stage(k, du, dx)
         theta = self.ocp.theta(self.pvec)
         if self.error_stage is None:
+            if self.passivity_stage is None:
+                raise ControllerError("PassivityCorrections: the OCP has no passivity row to correct")
             return float(self.passivity_stage(x, u, theta)[0][0])
         nx, nref = self.ocp.nx, self.ocp.nref
         return float(self.error_stage(x, u, self.pvec[nx : nx + nref], theta)[0][0])

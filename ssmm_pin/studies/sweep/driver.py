@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import shutil
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ssmm_pin.errors import Interrupted
 from ssmm_pin.files import mark_output, output_kind, refuse_foreign, write_text_atomic
@@ -16,8 +17,19 @@ from ssmm_pin.studies.sweep.points import ATTEMPTS_DIR, tracked_run_point
 from ssmm_pin.studies.sweep.spec import SweepSpec
 from ssmm_pin.studies.sweep.table import read_table, reliability_summary, write_table
 
+if TYPE_CHECKING:
+    from collections.abc import Callable
 
-def _run_all(spec: SweepSpec, todo: list[dict], finished, workers: int, scheduler, dask_local, attempts: str) -> None:
+
+def _run_all(
+    spec: SweepSpec,
+    todo: list[dict],
+    finished: Callable[[dict], None],
+    workers: int,
+    scheduler: str | None,
+    dask_local: bool,
+    attempts: str,
+) -> None:
     if scheduler or dask_local:
         run_dask(spec, todo, finished, workers, scheduler, attempts)
     elif workers > 1:
@@ -98,7 +110,7 @@ def sweep(
     rows = list(done.values())
     bar = tqdm(total=len(todo), desc=f"sweep {spec.scenario}", unit="run", disable=not progress)
 
-    def finished(row):
+    def finished(row: dict) -> None:
         rows.append(row)
         write_table(rows, table, keys)
         bar.update(1)

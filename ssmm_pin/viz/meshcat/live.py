@@ -18,6 +18,8 @@ from ssmm_pin.viz.meshcat.process import MeshcatServer
 from ssmm_pin.viz.meshcat.robot import RobotViewer
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from ssmm_pin.model.robot import Robot
     from ssmm_pin.plant.terrain import Terrain
 
@@ -101,11 +103,11 @@ class LiveScene:
         self.period = 1.0 / rate
         self.updates = dict.fromkeys(self.viewers, 0)
 
-    def observer(self, name: str):
+    def observer(self, name: str) -> Callable[[float, np.ndarray, tuple[float, float, float]], None]:
         """The per-step callback of robot ``name``'s run."""
         viewer, last = self.viewers[name], [-float("inf")]
 
-        def update(t: float, q: np.ndarray, pose) -> None:
+        def update(t: float, q: np.ndarray, pose: tuple[float, float, float]) -> None:
             now = time.monotonic()
             if now - last[0] >= self.period:
                 last[0] = now

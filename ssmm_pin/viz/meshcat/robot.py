@@ -65,7 +65,7 @@ def _page_visualizer():
     return PageVisualizer
 
 
-def _hex(color) -> int:
+def _hex(color: str) -> int:
     """A matplotlib colour as 0xRRGGBB."""
     from matplotlib.colors import to_hex
 
