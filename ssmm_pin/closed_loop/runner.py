@@ -43,6 +43,8 @@ from ssmm_pin.plant.world import World
 from ssmm_pin.reference import ArmReference
 
 if TYPE_CHECKING:
+    from tqdm import tqdm
+
     from ssmm_pin.control.base import Command, Controller
     from ssmm_pin.model.robot import Robot
     from ssmm_pin.plant.simulator import Measurement
@@ -362,7 +364,7 @@ class _ClosedLoop:
         period = float(self.scenario.timing.control_period)
         return max(float(limit), period) if np.isfinite(limit) else period
 
-    def _loop(self, meas: Measurement, n_steps: int, log: _Log, bar) -> tuple[str, str]:
+    def _loop(self, meas: Measurement, n_steps: int, log: _Log, bar: tqdm) -> tuple[str, str]:
         """The closed loop's steps; the world's error when it failed mid-run, and the
         :class:`StepOverrunError` of a step that overran its budget ("" if not)."""
         budget = OVERRUN_FACTOR * self.step_budget

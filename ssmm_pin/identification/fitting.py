@@ -18,6 +18,8 @@ from ssmm_pin.identification.parametrization import ModelParametrization
 from ssmm_pin.identification.rollouts import Rollouts
 
 if TYPE_CHECKING:
+    from tqdm import tqdm
+
     from ssmm_pin.model.robot import Robot
 
 #: Least mean square of the scaled residuals (a noise-free log's fit stays finite).
@@ -146,7 +148,7 @@ class _GaussNewton:
             self.lam *= 10.0
         return None
 
-    def run(self, max_iter: int, tol: float, bar) -> tuple[int, list]:
+    def run(self, max_iter: int, tol: float, bar: tqdm) -> tuple[int, list]:
         """Iterate until no step improves, the fit's RMS or the parameters settle, or ``max_iter``."""
         iterations, trace = 0, []
         while iterations < max_iter:

@@ -64,7 +64,7 @@ def mismatched_urdf(
     return out_path
 
 
-def mismatched_robot(robot: Robot, folder: Path | None = None, **changes) -> Robot:
+def mismatched_robot(robot: Robot, folder: Path | None = None, **changes: float) -> Robot:
     """A new :class:`Robot` with the section 6.3 mismatch (see :func:`mismatched_urdf`).
 
     The edited URDF is written into ``folder`` (default: a new temporary folder) and kept there.

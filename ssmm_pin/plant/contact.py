@@ -29,6 +29,8 @@ import numpy as np
 from ssmm_pin.errors import ScenarioError
 
 if TYPE_CHECKING:
+    from ssmm_pin.dynamics.parametric import ParametricDynamics
+    from ssmm_pin.dynamics.symbolic import SymbolicDynamics
     from ssmm_pin.model.robot import Robot
 
 WHEELS = ("fl", "fr", "rl", "rr")
@@ -53,14 +55,14 @@ class ContactParams:
             raise ScenarioError(f"contact.v_eps must be > 0 m/s, got {self.v_eps}")
 
 
-def side_tractions(tau_b, F_b, track):
+def side_tractions(tau_b: float | ca.SX, F_b: float | ca.SX, track: float) -> tuple:
     """The skid-steer relation: the left and right side tractions [N] of the base command
     ``tau_b`` [N m], ``F_b`` [N] on a base of track ``W`` [m]: ``F_L = F_b/2 - tau_b/W``,
     ``F_R = F_b/2 + tau_b/W`` (floats or CasADi expressions)."""
     return F_b / 2 - tau_b / track, F_b / 2 + tau_b / track
 
 
-def _smooth_norm(x, y, eps=1e-9):
+def _smooth_norm(x: ca.SX, y: ca.SX, eps: float = 1e-9) -> ca.SX:
     return ca.sqrt(x * x + y * y + eps * eps)
 
 
@@ -80,7 +82,7 @@ class WheelContactModel:
         self.sign_x = np.sign(pts[:, 0])
         self.sign_y = np.sign(pts[:, 1])
 
-    def normal_loads(self, sym, q):
+    def normal_loads(self, sym: SymbolicDynamics | ParametricDynamics, q: ca.SX) -> ca.SX:
         """Normal load of each wheel [N] (CasADi, 4 entries) from the CoM position."""
         r = self.robot
         com = sym.center_of_mass(q)
@@ -96,7 +98,7 @@ class WheelContactModel:
             loads.append(weight * ca.fmax(fx, 0.0) * ca.fmax(fy, 0.0))
         return ca.vertcat(*loads)
 
-    def _wheels(self, sym, q, v):
+    def _wheels(self, sym: SymbolicDynamics | ParametricDynamics, q: ca.SX, v: ca.SX) -> tuple:
         """Per wheel (Jacobian rows of its world x, y velocity, v_long, v_lat); the base's heading
         and lateral directions; the normal loads; a zero generalized-force vector of q's type."""
         r = self.robot
@@ -112,7 +114,15 @@ class WheelContactModel:
         zero = ca.SX.zeros(r.nv) if isinstance(q, ca.SX) else ca.MX.zeros(r.nv)
         return wheels, heading, lateral, loads, zero
 
-    def resistance_forces(self, sym, q, v, mu: float, rolling_resistance: float, v_eps: float):
+    def resistance_forces(
+        self,
+        sym: SymbolicDynamics | ParametricDynamics,
+        q: ca.SX,
+        v: ca.SX,
+        mu: float,
+        rolling_resistance: float,
+        v_eps: float,
+    ) -> ca.SX:
         """Generalized resistive forces of the ground alone (nv, CasADi): rolling resistance and
         lateral friction of each wheel with smoothing ``v_eps`` [m/s], no friction circle, one
         friction coefficient ``mu`` for every wheel. What a prediction model can know of the
@@ -125,7 +135,9 @@ class WheelContactModel:
             tau = tau + ca.mtimes(Ji.T, f)
         return tau
 
-    def generalized_forces(self, sym, q, v, u, mu):
+    def generalized_forces(
+        self, sym: SymbolicDynamics | ParametricDynamics, q: ca.SX, v: ca.SX, u: ca.SX, mu: ca.SX
+    ) -> tuple[ca.SX, ca.SX, ca.SX]:
         """Contact forces on the robot.
 
         Args:

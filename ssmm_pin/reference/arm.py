@@ -170,7 +170,16 @@ def _wrapped(qa: np.ndarray, continuous: np.ndarray) -> np.ndarray:
 IK_TRUST = 0.5
 
 
-def _descend(robot: Robot, goal, qa, lo, hi, tol, max_iter, careful: bool) -> np.ndarray:
+def _descend(
+    robot: Robot,
+    goal: np.ndarray,
+    qa: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    tol: float,
+    max_iter: int,
+    careful: bool,
+) -> np.ndarray:
     """Damped least-squares iterations from ``qa`` towards the world point ``goal``; ``careful``:
     trust-region steps with the limits inside the step (see :func:`solve_ik`)."""
     model, data = robot.model, robot.data

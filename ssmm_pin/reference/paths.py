@@ -63,7 +63,9 @@ class ArmReferenceLike(Protocol):
         ...
 
 
-def _from_derivatives(t, x, y, dx, dy, ddx, ddy) -> BaseReference:
+def _from_derivatives(
+    t: np.ndarray, x: np.ndarray, y: np.ndarray, dx: np.ndarray, dy: np.ndarray, ddx: np.ndarray, ddy: np.ndarray
+) -> BaseReference:
     v = np.hypot(dx, dy)
     yaw = np.unwrap(np.arctan2(dy, dx))
     w = np.where(v > 1e-9, (dx * ddy - dy * ddx) / np.maximum(v, 1e-9) ** 2, 0.0)

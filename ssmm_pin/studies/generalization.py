@@ -235,7 +235,7 @@ def table_markdown(summary: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def figures(rows: list[dict], controllers, out: Path, reference: str = "pid") -> None:
+def figures(rows: list[dict], controllers: Sequence[str], out: Path, reference: str = "pid") -> None:
     """Per-condition dots, each controller's C_zeta_b against the ``reference`` one's (below the
     diagonal: that controller better), by path kind; and the distribution per controller."""
     from ssmm_pin.viz.figures import COLORS, LABELS, save_figure, subplots

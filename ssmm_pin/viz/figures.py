@@ -8,7 +8,7 @@ as they were, and works headless.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -42,7 +42,7 @@ class RunLike(Protocol):
     def __getitem__(self, key: str) -> np.ndarray: ...
 
 
-def subplots(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float] | None = None, **kwargs):
+def subplots(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float] | None = None, **kwargs: Any):
     """``(figure, axes)`` as :func:`matplotlib.pyplot.subplots` returns them, on a figure of its
     own Agg canvas (not pyplot's: no backend is selected, no window opens); ``kwargs`` go to
     :meth:`~matplotlib.figure.Figure.subplots`. Write it with :func:`save_figure`."""

@@ -14,7 +14,9 @@ from ssmm_pin.control.nmpc.deadline import NONE, passed
 from ssmm_pin.control.nmpc.results import Solution
 
 if TYPE_CHECKING:
+    from ssmm_pin.control.nmpc.condensed import CondensedRti
     from ssmm_pin.control.nmpc.ocp import Ocp
+    from ssmm_pin.control.nmpc.sparse import SparseRti
 
 
 def step_size(ocp: Ocp, w_new: np.ndarray, w_old: np.ndarray) -> float:
@@ -26,7 +28,7 @@ def step_size(ocp: Ocp, w_new: np.ndarray, w_old: np.ndarray) -> float:
 class _Iterations:
     """SQP steps of the one-step solver ``step`` on ``ocp`` (subclasses say how many)."""
 
-    def __init__(self, ocp: Ocp, step):
+    def __init__(self, ocp: Ocp, step: CondensedRti | SparseRti):
         self.ocp, self.step = ocp, step
 
     def reset(self) -> None:

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -78,7 +79,9 @@ class NmpcStats(StepStats):
     passivity_active: int | None = None
 
     @classmethod
-    def of(cls, sol: Solution, solve_time: float, failed: bool, time_limited: bool = False, **passivity) -> NmpcStats:
+    def of(
+        cls, sol: Solution, solve_time: float, failed: bool, time_limited: bool = False, **passivity: Any
+    ) -> NmpcStats:
         """The stats of a step whose solver returned ``sol`` (``time_limited``: it, or the step
         around it, reached the time limit).
 

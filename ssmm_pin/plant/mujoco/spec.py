@@ -63,7 +63,7 @@ def _arm_joints(spec: mujoco.MjSpec, robot: Robot) -> None:
         joint.damping = [float(robot.damping[j.idx_v]), 0.0, 0.0]  # linear (no polynomial terms)
 
 
-def _chassis(base, chassis: dict) -> None:
+def _chassis(base: mujoco.MjsBody, chassis: dict) -> None:
     """The base's visual box, drawn (no mass)."""
     import mujoco
 
@@ -80,7 +80,7 @@ def _chassis(base, chassis: dict) -> None:
 
 def _wheel(
     spec: mujoco.MjSpec,
-    base,
+    base: mujoco.MjsBody,
     robot: Robot,
     w: str,
     center: np.ndarray,

@@ -9,6 +9,8 @@ import numpy as np
 from ssmm_pin.viz.meshcat.scene import HEIGHTS_NODE, TERRAIN_PATH
 
 if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
     from ssmm_pin.model.robot import Robot
     from ssmm_pin.viz.figures import RunLike
 
@@ -85,7 +87,7 @@ class CompactAnimation:
     def lower(self) -> dict:
         import umsgpack
 
-        def f32(values) -> umsgpack.Ext:  # 0x17: a Float32Array for meshcat's msgpack
+        def f32(values: ArrayLike) -> umsgpack.Ext:  # 0x17: a Float32Array for meshcat's msgpack
             return umsgpack.Ext(0x17, np.asarray(values, dtype="<f4").ravel().tobytes())
 
         animations = []

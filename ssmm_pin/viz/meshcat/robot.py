@@ -24,6 +24,7 @@ from ssmm_pin.viz.meshcat.scene import (
 )
 
 if TYPE_CHECKING:
+    import meshcat.animation
     import pinocchio as pin
 
     from ssmm_pin.model.robot import Robot
@@ -229,7 +230,7 @@ class RobotViewer:
 
     def display_in(
         self,
-        frame,
+        frame: meshcat.animation.AnimationFrameVisualizer,
         q: np.ndarray,
         target: np.ndarray | None = None,
         body: np.ndarray | None = None,
