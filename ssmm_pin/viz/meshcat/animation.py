@@ -9,6 +9,7 @@ import numpy as np
 from ssmm_pin.viz.meshcat.scene import HEIGHTS_NODE, TERRAIN_PATH
 
 if TYPE_CHECKING:
+    import meshcat.animation
     from numpy.typing import ArrayLike
 
     from ssmm_pin.model.robot import Robot
@@ -81,7 +82,7 @@ class CompactAnimation:
     numbers and values), as three.js' ``KeyframeTrack`` takes them, instead of one map per key
     with float64 values: a third of the size, and float32 keeps positions to 2 um at 30 m."""
 
-    def __init__(self, animation, play: bool = True, repetitions: int = 1):
+    def __init__(self, animation: meshcat.animation.Animation, play: bool = True, repetitions: int = 1):
         self.animation, self.play, self.repetitions = animation, play, repetitions
 
     def lower(self) -> dict:

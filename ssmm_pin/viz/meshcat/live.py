@@ -57,7 +57,7 @@ class ViewServer:
     def __enter__(self) -> ViewServer:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.stop()
 
 

@@ -85,17 +85,17 @@ class PageMesh:
         return np.array([pts.min(axis=0), pts.max(axis=0)])
 
 
-def _color(node) -> list[float] | None:
+def _color(node: ET.Element | None) -> list[float] | None:
     c = node.find(f"{_NS}color") if node is not None else None
     return None if c is None or not c.text else [float(x) for x in c.text.split()[:4]]
 
 
-def _float(node) -> float | None:
+def _float(node: ET.Element | None) -> float | None:
     f = node.find(f"{_NS}float") if node is not None else None
     return None if f is None or not f.text else float(f.text)
 
 
-def _material(effect_node) -> dict:
+def _material(effect_node: ET.Element) -> dict:
     """A Collada effect as three.js' ColladaLoader turns it into a material (its rules: only the
     parameters the file states; opacity from ``<transparent>`` and ``<transparency>``)."""
     technique = next(iter(effect_node.iter(f"{_NS}technique")), None)

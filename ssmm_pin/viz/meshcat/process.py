@@ -74,5 +74,5 @@ class MeshcatServer:
     def __enter__(self) -> MeshcatServer:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.stop()

@@ -30,6 +30,7 @@ if TYPE_CHECKING:
     from ssmm_pin.model.robot import Robot
     from ssmm_pin.plant.terrain import Terrain
     from ssmm_pin.viz.figures import RunLike
+    from ssmm_pin.viz.meshcat.meshes import MeshTable
 
 
 def _visual_model(robot: Robot) -> pin.GeometryModel:
@@ -51,7 +52,7 @@ def _page_visualizer():
         meshes = None  # a MeshTable, or None: the files as they are
         visual_color = None  # the robot's one colour (RGBA in 0..1), or None
 
-        def loadMeshFromFile(self, geometry_object):
+        def loadMeshFromFile(self, geometry_object: pin.GeometryObject):
             key = None if self.meshes is None else self.meshes.add(geometry_object.meshPath)
             if key is None:
                 return super().loadMeshFromFile(geometry_object)
@@ -94,10 +95,10 @@ class RobotViewer:
         robot: Robot,
         zmq_url: str | None = None,
         root: str = "ssmm",
-        vis=None,
-        color=None,
+        vis: meshcat.Visualizer | None = None,
+        color: str | None = None,
         label: str = "",
-        meshes=None,
+        meshes: MeshTable | None = None,
     ):
         import meshcat
 
