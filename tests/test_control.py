@@ -154,3 +154,39 @@ def test_passivity_constraint_holds_at_converged_steps(robot, disturbed):
         m = plant.advance(cmd.u)
     assert len(worst) >= 95
     assert max(worst) <= 1e-3 + 1e-6
+
+
+def test_reference_rows_and_tracking_errors_are_typed_rows_of_the_right_values(robot, disturbed):
+    """``Reference.sample`` gives the path's rows and the arm's angles as a frozen
+    ``ReferenceSamples``; ``tracking_errors`` is zero on the reference at its speeds, and a base
+    moved along or across the reference heading gives that error, reference minus robot."""
+    import dataclasses
+
+    from ssmm_pin.control import TrackingErrors, tracking_errors
+    from ssmm_pin.reference import ReferenceSamples
+
+    ref = disturbed.build_reference(robot)
+    t = np.array([0.0, 3.0, 7.5])
+    rows = ref.sample(t)
+    base = ref.path.sample(t)
+    assert isinstance(rows, ReferenceSamples)
+    for name in ("t", "x", "y", "yaw", "v", "w", "s"):
+        assert np.array_equal(getattr(rows, name), getattr(base, name)), name
+    assert np.array_equal(rows.arm, ref.arm.angles(t)) and rows.arm.shape == (3, robot.n_arm)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        rows.x = rows.y
+
+    k = 1
+    x, y, yaw = rows.x[k], rows.y[k], rows.yaw[k]
+    ix, iy, iw = robot.base_idx_v
+    v = np.zeros(robot.nv)
+    v[ix], v[iy], v[iw] = rows.v[k] * np.cos(yaw), rows.v[k] * np.sin(yaw), rows.w[k]
+    on = tracking_errors(robot, robot.configuration(x, y, yaw, arm=rows.arm[k]), v, rows, k)
+    assert isinstance(on, TrackingErrors)
+    assert max(abs(on.yaw), abs(on.along), abs(on.cross), abs(on.v), abs(on.w)) < 1e-12
+    assert np.allclose(on.arm, 0.0) and np.allclose(on.arm_v, 0.0)
+    c, s = np.cos(yaw), np.sin(yaw)
+    ahead = tracking_errors(robot, robot.configuration(x + 0.1 * c, y + 0.1 * s, yaw, arm=rows.arm[k]), v, rows, k)
+    left = tracking_errors(robot, robot.configuration(x - 0.2 * s, y + 0.2 * c, yaw, arm=rows.arm[k]), v, rows, k)
+    assert ahead.along == pytest.approx(-0.1) and abs(ahead.cross) < 1e-12
+    assert left.cross == pytest.approx(-0.2) and abs(left.along) < 1e-12
