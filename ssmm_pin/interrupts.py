@@ -34,8 +34,12 @@ import weakref
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from types import FrameType
+from typing import TYPE_CHECKING
 
 from ssmm_pin.errors import Interrupted
+
+if TYPE_CHECKING:
+    from typing import NoReturn
 
 #: The signals that stop the work: Ctrl-C, and a supervisor's (or ``timeout``'s) request.
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -120,7 +124,7 @@ def _interrupt(signum: int, stop: StopRequest) -> Interrupted:
 
 
 def _install(stop: StopRequest) -> None:
-    def handler(signum: int, frame: FrameType | None):
+    def handler(signum: int, frame: FrameType | None) -> NoReturn:
         stop.signal = signum
         stop.set()
         raise _interrupt(signum, stop)  # no local name: the handler's frame does not keep it alive

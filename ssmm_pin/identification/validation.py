@@ -109,7 +109,7 @@ def _panels(robot: Robot) -> list[tuple[str, Callable[..., np.ndarray]]]:
 
 def prediction_figure(
     model: NominalModel, nominal: np.ndarray, identified: np.ndarray, log: Log, path: Path, horizon: int
-):
+) -> None:
     """Logged states against the ``horizon``-period predictions of the nominal and the identified
     model on ``log``."""
     import matplotlib

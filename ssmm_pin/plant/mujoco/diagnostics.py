@@ -38,7 +38,7 @@ def capture_mujoco_warnings() -> None:
 
     log = logging.getLogger("ssmm_pin.mujoco")
 
-    def handler(message: str):
+    def handler(message: str) -> None:
         MESSAGES.append(str(message))
         log.warning("MuJoCo: %s", message)
 

@@ -105,7 +105,7 @@ def _chassis_box(link: ET.Element) -> dict:
     }
 
 
-def _base_without_wheels(robot: Robot, link: ET.Element, wheels: WheelGeometry, wheel_mass: float):
+def _base_without_wheels(robot: Robot, link: ET.Element, wheels: WheelGeometry, wheel_mass: float) -> pin.Inertia:
     """The base link's inertia (link frame) minus the wheels' (parallel-axis terms included).
 
     Raises:

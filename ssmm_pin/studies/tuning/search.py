@@ -198,7 +198,7 @@ def _tune_group(
     obj = f"objective_{group}"
     base = params  # Nelder-Mead moves this group's knobs of the gains it started from
 
-    def f(x: np.ndarray):
+    def f(x: np.ndarray) -> float:
         if evaluator.used >= stop_at:
             raise _BudgetSpent
         return evaluator([with_values(base, knobs, np.exp(x))], group, "nelder-mead", knobs)[0][obj]
