@@ -4,8 +4,12 @@
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from pathlib import Path
 
 
 def cmd_info(args: argparse.Namespace) -> int:
@@ -51,7 +55,7 @@ def cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
-def _tuned_with(path, mpc: str) -> str:
+def _tuned_with(path: Path, mpc: str) -> str:
     """`` with model.file=...`` when the tune record of ``mpc``'s weights in the gains file at
     ``path`` predicted with a model file, else empty."""
     import tomllib
@@ -135,7 +139,7 @@ def cmd_cache(args: argparse.Namespace) -> int:
     return 0
 
 
-def register_info(sub) -> None:
+def register_info(sub: argparse._SubParsersAction) -> None:
     """``ssmm-pin info`` and ``ssmm-pin scenarios``."""
     p = sub.add_parser("info", help="print the model, the symbolic backend, M(q0) and G(q0)")
     p.add_argument("--urdf", default=None, help="an SSMM URDF (default: the paper's robot)")
@@ -144,14 +148,14 @@ def register_info(sub) -> None:
     p.set_defaults(func=cmd_scenarios)
 
 
-def register_arms(sub) -> None:
+def register_arms(sub: argparse._SubParsersAction) -> None:
     """``ssmm-pin arms``."""
     p = sub.add_parser("arms", help="the arms of example-robot-data's registry that mount on the base (DoF, tool link)")
     p.add_argument("--all", action="store_true", help="also the registry's robots that are not fixed-base serial arms")
     p.set_defaults(func=cmd_arms)
 
 
-def register_cache(sub) -> None:
+def register_cache(sub: argparse._SubParsersAction) -> None:
     """``ssmm-pin cache``."""
     p = sub.add_parser("cache", help="the generated-code cache: size and entries, or clear it")
     p.add_argument("action", choices=["info", "clear"])

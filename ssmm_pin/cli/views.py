@@ -8,11 +8,18 @@ import contextlib
 import threading
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+if TYPE_CHECKING:
+    from ssmm_pin.closed_loop.result import Result
+    from ssmm_pin.model.robot import Robot
+    from ssmm_pin.scenarios.scenario import Scenario
+    from ssmm_pin.viz.figures import RunLike
 
-def _view_robot(args: argparse.Namespace, res, run_dir: Path):
+
+def _view_robot(args: argparse.Namespace, res: Result, run_dir: Path) -> Robot:
     """The robot of ``view``: ``--arm``, ``--urdf``, else the URDF kept with the run (or recorded)."""
     from ssmm_pin import load_robot
 
@@ -71,7 +78,7 @@ def cmd_view(args: argparse.Namespace) -> int:
     return 0
 
 
-def register_view(sub) -> None:
+def register_view(sub: argparse._SubParsersAction) -> None:
     """``ssmm-pin view``."""
     p = sub.add_parser("view", help="play a run folder in the browser (meshcat), or write it as HTML")
     p.add_argument("run_dir", help="a run folder (from `ssmm-pin run` or `compare`)")
@@ -101,7 +108,7 @@ def html_for(args: argparse.Namespace, folders: list[Path], together: Path | Non
     from ssmm_pin.viz.meshcat import write_html
 
     robot = load_robot(arm=getattr(args, "arm", None))
-    runs = {}
+    runs: dict[str, RunLike] = {}
     for folder in folders:
         res = runs[folder.name] = Result.load(folder)
         terrain = scenario_from_dict(tomllib.loads(res.scenario_toml), str(folder), any_tables=True).terrain
@@ -125,7 +132,7 @@ def serve_until_interrupted(exit_after: float | None, stop: threading.Event | No
 
 
 @contextlib.contextmanager
-def live_view(args: argparse.Namespace, scen, robot, names: list[str], log: Path) -> Iterator:
+def live_view(args: argparse.Namespace, scen: Scenario, robot: Robot, names: list[str], log: Path) -> Iterator:
     """With ``--view``: the managed meshcat server and the page of a live scene with one robot
     per name; yields the scene (or None without ``--view``)."""
     if not getattr(args, "view", False):
@@ -143,7 +150,7 @@ def live_view(args: argparse.Namespace, scen, robot, names: list[str], log: Path
         live = LiveScene(
             server,
             robot,
-            np.column_stack([rows["x"], rows["y"]]),
+            np.column_stack([rows.x, rows.y]),
             {n: (color_of(n), label_of(n)) for n in names},
             rate=args.view_rate,
             terrain=scen.terrain,

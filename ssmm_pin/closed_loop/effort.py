@@ -16,10 +16,16 @@ C_u comparisons cannot show when every controller pays it.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
+    from ssmm_pin.scenarios.scenario import Scenario
 
-def holding_inputs(robot, scenario, t: np.ndarray) -> np.ndarray:
+
+def holding_inputs(robot: Robot, scenario: Scenario, t: np.ndarray) -> np.ndarray:
     """The holding inputs ``u = [tau_b, F_b, arm torques]`` (K, nu) at the instants ``t`` [s] of
     ``scenario``'s reference, under its slip disturbance, on its base ground (``terrain.mu``)."""
     from ssmm_pin.dynamics.prediction import NominalModel, NominalModelParams
@@ -34,17 +40,17 @@ def holding_inputs(robot, scenario, t: np.ndarray) -> np.ndarray:
             friction_v_eps=scenario.contact.v_eps,
         ),
     )
-    arm_rate = np.gradient(ref["arm"], t, axis=0) if len(t) > 1 else np.zeros_like(ref["arm"])
+    arm_rate = np.gradient(ref.arm, t, axis=0) if len(t) > 1 else np.zeros_like(ref.arm)
     jx, jy, jyaw = robot.base_idx_v
     out = np.zeros((len(t), robot.nu))
     for k in range(len(t)):
-        q = robot.configuration(ref["x"][k], ref["y"][k], ref["yaw"][k], arm=ref["arm"][k])
+        q = robot.configuration(ref.x[k], ref.y[k], ref.yaw[k], arm=ref.arm[k])
         v = np.zeros(robot.nv)
-        v[jx], v[jy] = ref["v"][k] * np.cos(ref["yaw"][k]), ref["v"][k] * np.sin(ref["yaw"][k])
-        v[jyaw] = ref["w"][k]
+        v[jx], v[jy] = ref.v[k] * np.cos(ref.yaw[k]), ref.v[k] * np.sin(ref.yaw[k])
+        v[jyaw] = ref.w[k]
         dv, dw = scenario.disturbance.at(float(t[k]), scenario.duration)
-        v[jx] -= dv * np.cos(ref["yaw"][k])
-        v[jy] -= dv * np.sin(ref["yaw"][k])
+        v[jx] -= dv * np.cos(ref.yaw[k])
+        v[jy] -= dv * np.sin(ref.yaw[k])
         v[jyaw] -= dw
         v[robot.arm_idx_v] = arm_rate[k]
         tau = robot.rnea(q, v, np.zeros(robot.nv)) + model.resistance_at(model.state(q, v))
@@ -52,7 +58,7 @@ def holding_inputs(robot, scenario, t: np.ndarray) -> np.ndarray:
     return out
 
 
-def holding_effort(robot, scenario, t: np.ndarray) -> dict[str, float]:
+def holding_effort(robot: Robot, scenario: Scenario, t: np.ndarray) -> dict[str, float]:
     """``C_u_b`` and ``C_u_a`` [N^2 m^2 s...] of :func:`holding_inputs` over the instants ``t``
     (uniform, the control period apart)."""
     u = holding_inputs(robot, scenario, t)

@@ -19,7 +19,7 @@ import time
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -41,6 +41,19 @@ from ssmm_pin.errors import (
 from ssmm_pin.plant import Plant
 from ssmm_pin.plant.world import World, WorldSetup
 from ssmm_pin.reference import ArmReference
+
+if TYPE_CHECKING:
+    from tqdm import tqdm
+
+    from ssmm_pin.control.base import Command, Controller
+    from ssmm_pin.model.robot import Robot
+    from ssmm_pin.plant.simulator import Measurement
+    from ssmm_pin.reference import Reference, ReferenceSamples
+    from ssmm_pin.scenarios.scenario import Scenario
+
+#: ``observer(t, q, (x, y, yaw))`` of :func:`run`: called at each control instant with the time [s],
+#: the measured configuration and the base pose (x, y [m], unwrapped yaw [rad]).
+Observer = Callable[[float, np.ndarray, tuple[float, float, float]], None]
 
 #: A run whose controller failed (did not converge, infeasible QP) in more than this share of its
 #: steps is a failed run [-]. An occasional failed solve is survivable (the controller falls back
@@ -79,7 +92,7 @@ def input_events(u: np.ndarray, u_max: np.ndarray) -> tuple[int, int]:
     return int(beyond.sum()), int((~finite).sum())
 
 
-def check_world(scenario, robot) -> None:
+def check_world(scenario: Scenario, robot: Robot) -> None:
     """Refuse what the world of ``scenario`` cannot run, before it is built: rough terrain on our
     planar plant, continuous arm joints on MuJoCo.
 
@@ -100,7 +113,7 @@ def check_world(scenario, robot) -> None:
         )
 
 
-def world_setup(scenario) -> WorldSetup:
+def world_setup(scenario: Scenario) -> WorldSetup:
     """What the world of ``scenario`` is built from, whatever its engine."""
     return WorldSetup(
         terrain=scenario.terrain,
@@ -111,9 +124,17 @@ def world_setup(scenario) -> WorldSetup:
     )
 
 
-def build_plant(scenario, robot, codegen: bool = True) -> World:
+def build_plant(scenario: Scenario, robot: Robot, codegen: bool = True) -> World:
     """The world of ``scenario`` for the true ``robot``: our plant, or MuJoCo's when the
-    scenario's ``[plant] engine`` is "mujoco"."""
+    scenario's ``[plant] engine`` is "mujoco".
+
+    Returns:
+        The world, a :class:`~ssmm_pin.plant.simulator.Plant` or a
+        :class:`~ssmm_pin.plant.mujoco.MujocoPlant` (a :class:`~ssmm_pin.plant.world.World`).
+
+    Raises:
+        ScenarioError: MuJoCo's world cannot run ``robot`` (continuous arm joints).
+    """
     check_world(scenario, robot)
     setup = world_setup(scenario)
     if scenario.plant.engine == "mujoco":
@@ -123,24 +144,24 @@ def build_plant(scenario, robot, codegen: bool = True) -> World:
     return Plant(robot, setup, dt=scenario.timing.plant_dt, codegen=codegen)
 
 
-def initial_configuration(scenario, robot, reference) -> np.ndarray:
+def initial_configuration(scenario: Scenario, robot: Robot, reference: Reference) -> np.ndarray:
     """Start on the reference (plus the scenario's offset) with the arm at its first target."""
     r0 = reference.sample([0.0])
     dx, dy, dyaw = scenario.initial.offset
-    return robot.configuration(r0["x"][0] + dx, r0["y"][0] + dy, r0["yaw"][0] + dyaw, arm=r0["arm"][0])
+    return robot.configuration(r0.x[0] + dx, r0.y[0] + dy, r0.yaw[0] + dyaw, arm=r0.arm[0])
 
 
 def run(
-    scenario,
-    controller,
-    robot,
+    scenario: Scenario,
+    controller: Controller,
+    robot: Robot,
     *,
-    reference=None,
-    plant=None,
+    reference: Reference | None = None,
+    plant: World | None = None,
     progress: bool = True,
     label: str = "",
     abort_error: float | None = None,
-    observer=None,
+    observer: Observer | None = None,
     stop: threading.Event | None = None,
 ) -> Result:
     """Run ``controller`` in ``scenario``'s world on the true ``robot``, with one BLAS thread.
@@ -170,6 +191,17 @@ def run(
             ``signal``, SIGINT by default) and clears it. The CLI's handler also raises at once
             (:func:`ssmm_pin.interrupts.handled_signals`); the event stops the loop as well when
             that exception is lost inside CasADi's or NumPy's C code.
+
+    Returns:
+        The run's :class:`~ssmm_pin.closed_loop.result.Result`, with its time series, metrics and
+        metadata (``Result.save`` writes its folder).
+
+    Raises:
+        ScenarioError: the scenario's world cannot run ``robot`` (e.g. continuous arm joints in
+            MuJoCo).
+        SsmmError: ``plant`` does not implement the :class:`~ssmm_pin.plant.world.World` contract.
+        RunAborted: the base went farther than ``abort_error`` from the reference.
+        Interrupted: ``stop`` was set.
     """
     from threadpoolctl import threadpool_limits
 
@@ -182,7 +214,7 @@ def run(
         return loop.run(progress=progress, label=label)
 
 
-def _checked_world(plant) -> World:
+def _checked_world(plant: World) -> World:
     """``plant``, if it implements the :class:`~ssmm_pin.plant.world.World` contract."""
     if not isinstance(plant, World):
         raise SsmmError(
@@ -215,13 +247,13 @@ _STEP_KEYS = (
 class _Log:
     """The rows of a closed loop, one per control step, and the base's unwrapped yaw."""
 
-    def __init__(self, robot) -> None:
+    def __init__(self, robot: Robot) -> None:
         self.robot = robot
         self.rows: dict[str, list] = {k: [] for k in _STEP_KEYS}
         self.yaw_unwrapped: list[float] = []
         self._prev_yaw: float | None = None
 
-    def step(self, meas, cmd, u: np.ndarray, beyond: int, non_finite: int, yaw: float) -> None:
+    def step(self, meas: Measurement, cmd: Command, u: np.ndarray, beyond: int, non_finite: int, yaw: float) -> None:
         """The measurement, the controller's command and the input applied at one instant."""
         rows, prev_yaw = self.rows, self._prev_yaw
         prev_yaw = yaw if prev_yaw is None else prev_yaw + wrap_angle(yaw - prev_yaw)
@@ -258,7 +290,7 @@ class _Log:
         for k in [k for k in rows if k.startswith("world_")]:
             rows[k].append(np.full_like(np.asarray(rows[k][-1], dtype=float), np.nan))
 
-    def series(self, reference) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    def series(self, reference: Reference) -> tuple[dict[str, np.ndarray], ReferenceSamples]:
         """The run's time series (:data:`TIMESERIES_DOC`), and the reference at its instants."""
         robot = self.robot
         series = {k: np.asarray(v, dtype=float) for k, v in self.rows.items()}
@@ -268,14 +300,14 @@ class _Log:
             series[k] = series[k].astype(np.int32)
         ref = reference.sample(series["t"])
         for k in ("x", "y", "yaw", "v", "w", "s"):
-            series[f"ref_{k}"] = ref[k]
-        series["ref_arm"] = ref["arm"]
+            series[f"ref_{k}"] = getattr(ref, k)
+        series["ref_arm"] = ref.arm
         pose = np.array([robot.base_pose(q) for q in series["q"]])
         pose[:, 2] = self.yaw_unwrapped
         series["base_pose"] = pose
         # The arm's positions as reference minus the manifold's error: a continuous joint's angle on
         # the turn nearest its reference (the metrics and figures then never see a 2 pi jump).
-        series["arm"] = np.array([ra - robot.arm_errors(q, ra) for q, ra in zip(series["q"], ref["arm"])])
+        series["arm"] = np.array([ra - robot.arm_errors(q, ra) for q, ra in zip(series["q"], ref.arm)])
         return series, ref
 
 
@@ -289,7 +321,7 @@ class _ClosedLoop:
     reference: Any
     plant: World
     abort_error: float | None = None
-    observer: Callable[[float, np.ndarray, tuple], None] | None = None
+    observer: Observer | None = None
     stop: threading.Event | None = None
     #: Steps the controller ran while its compiled code was being built (``Controller.building``).
     interpreted_steps: int = 0
@@ -337,7 +369,7 @@ class _ClosedLoop:
         period = float(self.scenario.timing.control_period)
         return max(float(limit), period) if np.isfinite(limit) else period
 
-    def _loop(self, meas, n_steps: int, log: _Log, bar) -> tuple[str, str]:
+    def _loop(self, meas: Measurement, n_steps: int, log: _Log, bar: tqdm) -> tuple[str, str]:
         """The closed loop's steps; the world's error when it failed mid-run, and the
         :class:`StepOverrunError` of a step that overran its budget ("" if not)."""
         budget = OVERRUN_FACTOR * self.step_budget
@@ -381,7 +413,7 @@ class _ClosedLoop:
             bar.update(1)
         return "", ""
 
-    def _check_stop(self, meas) -> None:
+    def _check_stop(self, meas: Measurement) -> None:
         """Stop (``KeyboardInterrupt``) when :attr:`stop` is set, and clear it."""
         if self.stop is not None and self.stop.is_set():
             self.stop.clear()
@@ -390,19 +422,21 @@ class _ClosedLoop:
                 getattr(self.stop, "signal", None) or signal.SIGINT,
             )
 
-    def _check_abort(self, meas, x: float, y: float) -> None:
+    def _check_abort(self, meas: Measurement, x: float, y: float) -> None:
         """:class:`~ssmm_pin.errors.RunAborted` when the base is beyond :attr:`abort_error`."""
         if self.abort_error is None:
             return
         r = self.reference.sample([meas.t])
-        off = float(np.hypot(x - r["x"][0], y - r["y"][0]))
+        off = float(np.hypot(x - r.x[0], y - r.y[0]))
         if not off <= self.abort_error:
             raise RunAborted(
                 f"{self._name}: the base is {off:.3g} m from the reference "
                 f"at t = {meas.t:.2f} s (abort_error = {self.abort_error} m)"
             )
 
-    def _metrics(self, series: dict, ref: dict, n_steps: int, wall: float, world_error: str, overrun: str) -> dict:
+    def _metrics(
+        self, series: dict, ref: ReferenceSamples, n_steps: int, wall: float, world_error: str, overrun: str
+    ) -> dict:
         """The tracking metrics, the solver's and the inputs' counts, the step times (median,
         p95, p99, max), and the run's status."""
         scenario, t = self.scenario, series["t"]

@@ -13,10 +13,16 @@ saturates (conditional integration).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ssmm_pin.control.base import Command, Controller, StepStats, check_gains, tracking_errors
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
+    from ssmm_pin.plant.simulator import Measurement
+    from ssmm_pin.reference import Reference
 
 
 @dataclass(frozen=True)
@@ -35,7 +41,7 @@ class PidGains:
     derivative_filter: float = 0.02  # time constant of the derivative filter [s]
     integral_limit: float = 5.0  # |integral state| bound [error unit * s]
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in ("along", "heading", "arm"):
             object.__setattr__(self, name, tuple(getattr(self, name)))
         check_gains(self, {"along": 3, "heading": 3, "arm": 3}, positive=("cross_heading_max", "integral_limit"))
@@ -47,7 +53,7 @@ class PidController(Controller):
     name = "pid"
     period: float = 0.05
 
-    def __init__(self, robot, gains: PidGains = PidGains(), period: float = 0.05):
+    def __init__(self, robot: Robot, gains: PidGains = PidGains(), period: float = 0.05):
         super().__init__(robot)
         self.gains = gains
         self.period = period
@@ -60,25 +66,23 @@ class PidController(Controller):
         self._prev_err = None
         self.restart_clock()
 
-    def step(self, t, measurement, reference) -> Command:
+    def step(self, t: float, measurement: Measurement, reference: Reference) -> Command:
         with self.stepping(t, measurement):
             g, r = self.gains, self.robot
             ref = reference.sample([t])
             e = tracking_errors(r, measurement.q, measurement.v, ref)
-            heading_err = e["yaw"][0] + np.clip(
-                g.cross_to_heading * e["cross"][0], -g.cross_heading_max, g.cross_heading_max
-            )
-            err = np.concatenate([[heading_err, e["along"][0]], e["arm"]])
-            rate = np.concatenate([[e["w"][0], e["v"][0]], e["arm_v"]])
+            heading_err = e.yaw + np.clip(g.cross_to_heading * e.cross, -g.cross_heading_max, g.cross_heading_max)
+            err = np.concatenate([[heading_err, e.along], e.arm])
+            rate = np.concatenate([[e.w, e.v], e.arm_v])
             a = self.period / (g.derivative_filter + self.period)
             self._deriv = (1 - a) * self._deriv + a * rate
             kp = np.array([g.heading[0], g.along[0]] + [g.arm[0]] * r.n_arm)
             ki = np.array([g.heading[1], g.along[1]] + [g.arm[1]] * r.n_arm)
             kd = np.array([g.heading[2], g.along[2]] + [g.arm[2]] * r.n_arm)
-            q_ref = r.with_arm(measurement.q, ref["arm"][0])
+            q_ref = r.with_arm(measurement.q, ref.arm[0])
             ff = np.zeros(r.nu)
-            ff[0] = r.damping[r.joint("base_yaw").idx_v] * ref["w"][0]
-            ff[1] = r.damping[r.joint("base_x").idx_v] * ref["v"][0]
+            ff[0] = r.damping[r.joint("base_yaw").idx_v] * ref.w[0]
+            ff[1] = r.damping[r.joint("base_x").idx_v] * ref.v[0]
             ff[2:] = r.gravity(q_ref)[r.arm_idx_v]
             u_free = ff + kp * err + ki * self._integral + kd * self._deriv
             u = self.saturate(u_free)

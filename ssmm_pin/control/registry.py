@@ -30,9 +30,13 @@ import typing
 from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import metadata
+from typing import TYPE_CHECKING
 
 from ssmm_pin.control.base import Controller
 from ssmm_pin.errors import ControllerError, ControllerFactoryError, ControllerNotFoundError
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 __all__ = [
     "ENTRY_POINT_GROUP",
@@ -78,9 +82,12 @@ class ControllerEntry:
         """The knobs its parameters declare (none for a controller that is not tunable)."""
         return tuple(getattr(self.params_class, "knobs", ()) or ())
 
-    def build(self, robot, period: float, params=None) -> Controller:
+    def build(self, robot: Robot, period: float, params: object | None = None) -> Controller:
         """The controller for ``robot`` at the control period ``period`` [s], with ``params`` (an
         instance of :attr:`params_class`; default: its defaults).
+
+        Returns:
+            The controller, its ``name`` set to this entry's.
 
         Raises:
             ControllerFactoryError: the factory raised, or returned no Controller.
@@ -115,7 +122,11 @@ _INSTALLED: dict[tuple[str, ...], dict[str, str]] = {}
 
 def installed_controllers() -> dict[str, str]:
     """The controllers installed packages register (entry point name -> ``module:factory``),
-    scanned again when ``sys.path`` changes."""
+    scanned again when ``sys.path`` changes.
+
+    Returns:
+        A new dict, entry point name -> ``module:factory``.
+    """
     key = tuple(sys.path)
     if key not in _INSTALLED:
         _INSTALLED.clear()
@@ -125,7 +136,11 @@ def installed_controllers() -> dict[str, str]:
 
 def known_controllers() -> list[str]:
     """Every name a controller can be given by now: the shipped ones, the installed ones and the
-    ``module:factory`` ones resolved in this process."""
+    ``module:factory`` ones resolved in this process.
+
+    Returns:
+        The names, shipped ones first, each once.
+    """
     return list(dict.fromkeys([*SHIPPED, *installed_controllers(), *_RESOLVED]))
 
 
@@ -173,6 +188,9 @@ def controller_entry(factory: Callable, name: str | None = None, spec: str | Non
     """A factory as a controller entry (``name``: default the factory's ``__name__``), remembered
     in this process so that a scenario loaded later may hold its table.
 
+    Returns:
+        The entry, under the name given (or the factory's).
+
     Raises:
         ControllerError: the name is a scenario section or a shipped controller's.
         ControllerFactoryError: ``factory`` is no factory (see the module docstring).
@@ -210,6 +228,9 @@ def _import_factory(spec: str, what: str) -> Callable:
 def resolve(name: str) -> ControllerEntry:
     """The controller from outside named ``name``: an installed one (entry point), one resolved
     before in this process, or ``module:factory``.
+
+    Returns:
+        Its entry (name, how it was named, factory and parameters class).
 
     Raises:
         ControllerNotFoundError: nothing of that name (the message lists what is valid), e.g. a

@@ -57,27 +57,46 @@ class Build:
 
     @classmethod
     def ready(cls, lib: Path, names: list[str], label: str) -> Build:
-        """A build of a library that is already in the cache."""
+        """A build of a library that is already in the cache.
+
+        Returns:
+            The build, already done.
+        """
         build = cls(lib, names, label)
         build._done.set()
         return build
 
     def done(self) -> bool:
-        """Whether the build finished (successfully or not); never blocks."""
+        """Whether the build finished (successfully or not); never blocks.
+
+        Returns:
+            True once the build has finished.
+        """
         return self._done.is_set()
 
     def wait(self, timeout: float | None = None) -> bool:
-        """Wait until the build finished, at most ``timeout`` [s]; returns :meth:`done`."""
+        """Wait until the build finished, at most ``timeout`` [s]; returns :meth:`done`.
+
+        Returns:
+            Whether the build has finished.
+        """
         return self._done.wait(timeout)
 
     def status(self) -> str:
-        """What is being built and for how long, or that it is done (for a progress bar)."""
+        """What is being built and for how long, or that it is done (for a progress bar).
+
+        Returns:
+            The text, e.g. for a progress bar's postfix.
+        """
         if self.done():
             return f"{self.label}: {'failed' if self._error else 'compiled'}"
         return f"building {self.label} ({time.perf_counter() - self.started:.0f} s)"
 
     def functions(self) -> dict[str, ca.Function]:
         """The compiled functions by name (waits for the build).
+
+        Returns:
+            The functions, by name.
 
         Raises:
             CompilationError: the build failed (the compiler's message), or its library does not
@@ -92,7 +111,9 @@ class Build:
         except RuntimeError as exc:
             raise CompilationError(f"the library {self.lib} does not load in CasADi: {exc}") from None
 
-    def _run(self, files, name: str, flags: tuple[str, ...], tmp: Path, cc: str) -> None:
+    def _run(
+        self, files: list[tuple[Path, tuple[str, ...] | None]], name: str, flags: tuple[str, ...], tmp: Path, cc: str
+    ) -> None:
         """The thread: compile under the entry's lock (unless another process built it meanwhile)."""
         try:
             with entry_lock(self.lib):
@@ -124,6 +145,9 @@ def compiled_later(
     else compiled by a thread of this process (one per library: a second call while it runs gets
     the same build). A compiler that fails is a failed build (:meth:`Build.functions` raises its
     :class:`~ssmm_pin.errors.CompilationError`).
+
+    Returns:
+        The build (:meth:`Build.functions` gives the compiled functions once it is done).
 
     Raises:
         CompilationError: there is no C compiler (``$CC``, default ``cc``) on the PATH.
@@ -158,7 +182,11 @@ def compiled_later(
 
 
 def pending() -> list[Build]:
-    """The builds still running in this process."""
+    """The builds still running in this process.
+
+    Returns:
+        The running builds, in the order they started.
+    """
     with _LOCK:
         return list(_RUNNING.values())
 

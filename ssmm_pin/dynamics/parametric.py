@@ -39,6 +39,7 @@ from __future__ import annotations
 import hashlib
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -48,6 +49,9 @@ from ssmm_pin.dynamics.cache import cache_root, enforce_limit, entry_lock, log_b
 from ssmm_pin.dynamics.symbolic import SYMGEN_VERSION, _generate_with_symgen, _input_map_function, check_generated
 from ssmm_pin.errors import ModelStructureError, SymbolicBackendError
 from ssmm_pin.files import atomic_folder
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 #: The functions :func:`parametric_functions` returns.
 PARAMETRIC_NAMES = (
@@ -67,7 +71,12 @@ PER_JOINT = 13
 
 
 def parameter_vector(model: pin.Model) -> np.ndarray:
-    """The parameters of ``model`` in the layout of the parametric functions (see the module)."""
+    """The parameters of ``model`` in the layout of the parametric functions (see the module).
+
+    Returns:
+        The parameter vector (masses [kg], first moments [kg m], inertias [kg m^2], armatures [kg
+        m^2]), one entry per name of :func:`parameter_names`.
+    """
     parts = []
     for j in range(1, model.njoints):
         parts.append(np.asarray(model.inertias[j].toDynamicParameters()).ravel())
@@ -77,14 +86,25 @@ def parameter_vector(model: pin.Model) -> np.ndarray:
 
 
 def parameter_names(model: pin.Model) -> list[str]:
-    """A name per entry of :func:`parameter_vector`, e.g. ``arm_joint_2.m``, ``arm_joint_2.x``."""
+    """A name per entry of :func:`parameter_vector`, e.g. ``arm_joint_2.m``, ``arm_joint_2.x``.
+
+    Returns:
+        The names, in the order of the vector's entries.
+    """
     dyn = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz", "x", "y", "z")
     names = [f"{model.names[j]}.{d}" for j in range(1, model.njoints) for d in dyn]
     return names + [f"armature[{k}]" for k in range(model.nv)]
 
 
 def with_parameters(model: pin.Model, p: np.ndarray) -> pin.Model:
-    """A copy of ``model`` carrying the parameters ``p`` (the numeric reference of the functions)."""
+    """A copy of ``model`` carrying the parameters ``p`` (the numeric reference of the functions).
+
+    Returns:
+        The copy; ``model`` is not changed.
+
+    Raises:
+        SymbolicBackendError: ``p`` has not the size the model's structure needs.
+    """
     p = np.asarray(p, dtype=float).ravel()
     expected = PER_JOINT * (model.njoints - 1) + model.nv
     if p.shape != (expected,):
@@ -105,7 +125,11 @@ def structure_key(model: pin.Model) -> str:
     """What identifies the model's structure: each joint's name, type, parent and whether its body
     is massless, the placements' rotations, the frames (name, parent, placement) and the sizes;
     not the masses, inertias, joint translations or armature. Models that differ only there
-    share functions."""
+    share functions.
+
+    Returns:
+        A 20-hex-digit hash of the structure.
+    """
     h = hashlib.sha256()
     h.update(f"{model.nq} {model.nv} {model.njoints} {model.nframes}".encode())
     for j in range(1, model.njoints):
@@ -122,6 +146,9 @@ def structure_key(model: pin.Model) -> str:
 def parametric_functions(model: pin.Model) -> dict[str, ca.Function]:
     """The functions of :data:`PARAMETRIC_NAMES` for ``model``'s structure, generated once per
     structure (cached under ``$SSMM_PIN_CACHE/parametric``) and loaded from there afterwards.
+
+    Returns:
+        The named ``casadi.Function`` of each name of :data:`PARAMETRIC_NAMES`, by that name.
 
     Raises:
         SymbolicBackendError: the compiled generator is not installed or fails.
@@ -169,7 +196,7 @@ class ParametricDynamics:
 
     _memo: dict[str, ParametricDynamics] = {}
 
-    def __init__(self, robot):
+    def __init__(self, robot: Robot):
         model = robot.model
         self.robot = robot
         self.fns = parametric_functions(model)
@@ -190,7 +217,7 @@ class ParametricDynamics:
         self.integrate, self.difference = self.fns["integrate"], self.fns["difference"]
 
     @staticmethod
-    def _full_vector(robot) -> np.ndarray:
+    def _full_vector(robot: Robot) -> np.ndarray:
         return np.concatenate([parameter_vector(robot.model), robot.damping])
 
     @staticmethod
@@ -198,22 +225,29 @@ class ParametricDynamics:
         return parameter_names(model) + [f"damping[{k}]" for k in range(model.nv)]
 
     @staticmethod
-    def _key(robot, free: np.ndarray) -> str:
+    def _key(robot: Robot, free: np.ndarray) -> str:
         h = hashlib.sha256(structure_key(robot.model).encode())
         h.update(np.asarray(free, dtype=np.int64).tobytes())
         return h.hexdigest()[:20]
 
     @classmethod
-    def for_robot(cls, robot) -> ParametricDynamics:
-        """The instance of ``robot``'s structure and zero pattern (one per process)."""
+    def for_robot(cls, robot: Robot) -> ParametricDynamics:
+        """The instance of ``robot``'s structure and zero pattern (one per process).
+
+        Returns:
+            The functions of that structure (built on the first call, then the same instance).
+        """
         full = cls._full_vector(robot)
         key = cls._key(robot, np.flatnonzero(full != 0.0))
         if key not in cls._memo:
             cls._memo[key] = cls(robot)
         return cls._memo[key]
 
-    def values(self, robot) -> np.ndarray:
+    def values(self, robot: Robot) -> np.ndarray:
         """``theta`` of ``robot`` (a robot of this structure, e.g. a mismatched copy).
+
+        Returns:
+            The robot's ``theta``, its parameters at the free entries of this structure.
 
         Raises:
             ModelStructureError: ``robot`` has another structure, or a parameter that is zero here
@@ -236,39 +270,75 @@ class ParametricDynamics:
         return full[self.free].copy()
 
     # ------------------------------------------------------------------ algorithms at theta
-    def aba(self, q, v, tau):
-        """Joint accelerations (Pinocchio's ABA) [m/s^2, rad/s^2]."""
+    def aba(self, q: ca.SX | np.ndarray, v: ca.SX | np.ndarray, tau: ca.SX | np.ndarray):
+        """Joint accelerations (Pinocchio's ABA) [m/s^2, rad/s^2].
+
+        Returns:
+            The accelerations, shape (nv,), of the inputs' kind (numeric or symbolic).
+        """
         return self.fns["aba_p"](q, v, tau, self._p)
 
-    def rnea(self, q, v, a):
-        """Generalized forces (Pinocchio's RNEA) [N, N m]."""
+    def rnea(self, q: ca.SX | np.ndarray, v: ca.SX | np.ndarray, a: ca.SX | np.ndarray):
+        """Generalized forces (Pinocchio's RNEA) [N, N m].
+
+        Returns:
+            The forces, shape (nv,), of the inputs' kind (numeric or symbolic).
+        """
         return self.fns["rnea_p"](q, v, a, self._p)
 
-    def crba(self, q):
-        """The mass matrix with the armature (Pinocchio's CRBA, full and symmetric)."""
+    def crba(self, q: ca.SX | np.ndarray):
+        """The mass matrix with the armature (Pinocchio's CRBA, full and symmetric).
+
+        Returns:
+            ``M(q)``, shape (nv, nv), of the input's kind (numeric or symbolic).
+        """
         return self.fns["crba_p"](q, self._p)
 
-    def gravity(self, q):
-        """Generalized gravity ``G(q)`` [N, N m] (RNEA at rest)."""
+    def gravity(self, q: ca.SX | np.ndarray):
+        """Generalized gravity ``G(q)`` [N, N m] (RNEA at rest).
+
+        Returns:
+            ``G(q)``, shape (nv,), of the input's kind (numeric or symbolic).
+        """
         zero = ca.SX.zeros(self.robot.nv)
         return self.fns["rnea_p"](q, zero, zero, self._p)
 
-    def kinetic_energy(self, q, v):
-        """The bodies' kinetic energy [J] (Pinocchio's ``computeKineticEnergy``: no armature)."""
+    def kinetic_energy(self, q: ca.SX | np.ndarray, v: ca.SX | np.ndarray):
+        """The bodies' kinetic energy [J] (Pinocchio's ``computeKineticEnergy``: no armature).
+
+        Returns:
+            The energy [J], of the inputs' kind (numeric or symbolic).
+        """
         return self.fns["kinetic_energy_p"](q, v, self._p)
 
-    def potential_energy(self, q):
-        """Gravitational potential energy [J] (zero at height 0)."""
+    def potential_energy(self, q: ca.SX | np.ndarray):
+        """Gravitational potential energy [J] (zero at height 0).
+
+        Returns:
+            The energy [J], of the input's kind (numeric or symbolic).
+        """
         return self.fns["potential_energy_p"](q, self._p)
 
-    def center_of_mass(self, q):
-        """World position of the robot's centre of mass [m]."""
+    def center_of_mass(self, q: ca.SX | np.ndarray):
+        """World position of the robot's centre of mass [m].
+
+        Returns:
+            The position [m], shape (3,), of the input's kind (numeric or symbolic).
+        """
         return self.fns["center_of_mass_p"](q, self._p)
 
-    def frames_position(self, q):
-        """World positions of every frame (3 x nframes) [m]."""
+    def frames_position(self, q: ca.SX | np.ndarray):
+        """World positions of every frame (3 x nframes) [m].
+
+        Returns:
+            The positions [m], shape (3, nframes), of the input's kind (numeric or symbolic).
+        """
         return self.fns["frames_position_p"](q, self._p)
 
-    def frames_jacobian(self, q):
-        """Stacked LOCAL_WORLD_ALIGNED frame Jacobians (6 nframes x nv)."""
+    def frames_jacobian(self, q: ca.SX | np.ndarray):
+        """Stacked LOCAL_WORLD_ALIGNED frame Jacobians (6 nframes x nv).
+
+        Returns:
+            The Jacobians, shape (6 nframes, nv), of the input's kind (numeric or symbolic).
+        """
         return self.fns["frames_jacobian_p"](q, self._p)

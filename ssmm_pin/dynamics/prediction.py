@@ -27,6 +27,7 @@ identified model of a structure. ``theta`` is, in this order (:attr:`NominalMode
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -34,6 +35,9 @@ import numpy as np
 from ssmm_pin.dynamics.contact import WheelContactModel
 from ssmm_pin.dynamics.parametric import ParametricDynamics
 from ssmm_pin.errors import ModelValuesError, SsmmError
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 #: Lateral damping of the idealised contact [N s/m].
 DEFAULT_LATERAL_DAMPING = 200.0
@@ -46,9 +50,13 @@ REST_CONFIGURATIONS = 16
 DECAYING = -1e-9
 
 
-def rk4_amplification(z):
+def rk4_amplification(z: np.ndarray | complex) -> np.ndarray:
     """``|R(z)|``, RK4's amplification of the mode ``dx/dt = lambda x`` over one step ``h``, at
-    ``z = h lambda``."""
+    ``z = h lambda``.
+
+    Returns:
+        ``|R(z)|`` [-], of the shape of ``z``.
+    """
     return np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)
 
 
@@ -58,7 +66,11 @@ def rk4_margin(modes: np.ndarray, h: float) -> tuple[float, complex]:
     stiffen with ``|R(s h lambda)| <= 1``, and the mode that sets it; ``(inf, 0)`` without any.
     Below 1, RK4 amplifies a mode the model damps: its predictions oscillate and grow, and so do
     its sensitivities. For a real mode it is ``2.785 / (h |lambda|)`` (RK4's limit on the negative
-    real axis)."""
+    real axis).
+
+    Returns:
+        The pair ``(s, lambda)`` of the margin [-] and the mode that sets it [1/s].
+    """
     modes = np.asarray(modes, dtype=complex).ravel()
     modes = modes[modes.real < DECAYING]
     if modes.size == 0:
@@ -87,7 +99,7 @@ class NominalModelParams:
     rolling_resistance: float = 0.01
     friction_v_eps: float = 0.5
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.ground_mu is not None and not (
             self.ground_mu > 0 and self.friction_v_eps > 0 and self.rolling_resistance >= 0
         ):
@@ -118,7 +130,7 @@ class NominalModel:
         supply: ``(x, u) -> v^T B(q) u`` [W].
     """
 
-    def __init__(self, robot, params: NominalModelParams = NominalModelParams(), values: dict | None = None):
+    def __init__(self, robot: Robot, params: NominalModelParams = NominalModelParams(), values: dict | None = None):
         self.robot = robot
         self.params = params
         sym = ParametricDynamics.for_robot(robot)
@@ -175,6 +187,9 @@ class NominalModel:
     def with_values(self, values: dict, where: str = "model values") -> np.ndarray:
         """The nominal ``theta`` with the entries named in ``values`` (name -> value) replaced.
 
+        Returns:
+            The new ``theta``; the model is not changed.
+
         Raises:
             ModelValuesError: a name that is not one of :attr:`names` (the valid ones listed),
                 or a value that is not a finite number.
@@ -192,11 +207,11 @@ class NominalModel:
             out[index[name]] = float(value)
         return out
 
-    def _rk4(self, x, u, th, h):
+    def _rk4(self, x: ca.SX, u: ca.SX, th: ca.SX, h: float) -> ca.SX:
         nq = self.robot.nq
         integ = self.sym.integrate
 
-        def moved(xx, d, scale):
+        def moved(xx: ca.SX, d: ca.SX, scale: float) -> ca.SX:
             return ca.vertcat(integ(xx[:nq], scale * d[: self.robot.nv]), xx[nq:] + scale * d[self.robot.nv :])
 
         k1 = self.ode(x, u, th)
@@ -209,7 +224,11 @@ class NominalModel:
         """The modes of the model at rest in the configuration ``q`` with no input: the
         eigenvalues [1/s] of its dynamics linearized on the configuration's tangent space, at the
         parameters ``theta`` (default: :attr:`theta_value`). At rest the wheel-ground law is at its
-        steepest (``mu N / v_eps`` per wheel), so these hold the stiffest friction modes."""
+        steepest (``mu N / v_eps`` per wheel), so these hold the stiffest friction modes.
+
+        Returns:
+            The eigenvalues [1/s], complex, one per state of the tangent space.
+        """
         if not hasattr(self, "_rest_jacobian"):
             nq, nv = self.robot.nq, self.robot.nv
             qs, dq, v = ca.SX.sym("q", nq), ca.SX.sym("dq", nv), ca.SX.sym("v", nv)
@@ -227,7 +246,12 @@ class NominalModel:
         the same every call), at the parameters ``theta`` (default: :attr:`theta_value`): the
         margin, the mode that sets it [1/s] and the configuration it was found in. Below 1 the
         model's prediction is unstable for RK4 at this step (a smoothing speed ``v_eps`` too small
-        for its friction and inertias)."""
+        for its friction and inertias).
+
+        Returns:
+            The triple ``(margin, mode, q)`` of the margin [-], the mode that sets it [1/s] and its configuration
+            (nq,).
+        """
         if not hasattr(self, "_rest_configurations"):
             rng = np.random.default_rng(0)
             qs = [self.robot.configuration()]
@@ -242,13 +266,25 @@ class NominalModel:
         return best
 
     def state(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """``x = [q, v]``."""
+        """``x = [q, v]``.
+
+        Returns:
+            The state ``[q, v]``, shape (nq + nv,).
+        """
         return np.concatenate([q, v])
 
     def simulate(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """One numeric step of ``dt`` at the robot's parameters."""
+        """One numeric step of ``dt`` at the robot's parameters.
+
+        Returns:
+            The next state ``[q, v]``, shape (nq + nv,).
+        """
         return np.asarray(self.step(x, u, self.theta_value)).ravel()
 
     def resistance_at(self, x: np.ndarray) -> np.ndarray:
-        """The resistance at the robot's parameters [N, N m] (numeric)."""
+        """The resistance at the robot's parameters [N, N m] (numeric).
+
+        Returns:
+            The generalized resistance forces, shape (nv,).
+        """
         return np.asarray(self.resistance(x, self.theta_value)).ravel()

@@ -33,6 +33,8 @@ from ssmm_pin.files import atomic_folder
 from ssmm_pin.interrupts import run_process
 
 if TYPE_CHECKING:
+    from collections.abc import Iterable
+
     from ssmm_pin.model.robot import Robot
 
 #: Bump when the set or meaning of the generated functions changes (invalidates caches).
@@ -77,7 +79,12 @@ def symgen_executable() -> Path | None:
 
 
 def backend_name() -> str:
-    """Which symbolic backend :meth:`SymbolicDynamics.for_robot` will use."""
+    """Which symbolic backend :meth:`SymbolicDynamics.for_robot` will use.
+
+    Returns:
+        "pinocchio.casadi" (Pinocchio's CasADi bindings), "ssmm-symgen" (the compiled generator on
+        the PATH) or "none".
+    """
     if _has_pinocchio_casadi():
         return "pinocchio.casadi"
     if symgen_executable() is not None:
@@ -191,7 +198,7 @@ def _generate_into(model: pin.Model, backend: str, folder: Path) -> None:
         check_generated(tmp, FUNCTION_NAMES, f"backend {backend}")
 
 
-def check_generated(folder: Path, names, producer: str) -> None:
+def check_generated(folder: Path, names: Iterable[str], producer: str) -> None:
     """Raise :class:`SymbolicBackendError` unless ``folder`` holds ``<name>.casadi`` for every name."""
     missing = [n for n in names if not (folder / f"{n}.casadi").is_file()]
     if missing:
@@ -235,8 +242,12 @@ class SymbolicDynamics:
     _memo: ClassVar[dict[str, SymbolicDynamics]] = {}  # content hash -> SymbolicDynamics (class-level, per process)
 
     @classmethod
-    def for_robot(cls, robot) -> SymbolicDynamics:
-        """Build (or fetch from the caches) the functions of ``robot``'s model."""
+    def for_robot(cls, robot: Robot) -> SymbolicDynamics:
+        """Build (or fetch from the caches) the functions of ``robot``'s model.
+
+        Returns:
+            The robot's symbolic dynamics (one instance per model, reused).
+        """
         key = robot.content_hash
         if key in cls._memo:
             return cls._memo[key]
@@ -259,18 +270,26 @@ class SymbolicDynamics:
         return self.robot.total_mass
 
     def frame(self, name: str) -> ca.Function:
-        """``frame_position_<name>(q) -> p``: world position [m] of the frame ``name``."""
+        """``frame_position_<name>(q) -> p``: world position [m] of the frame ``name``.
+
+        Returns:
+            The ``casadi.Function`` (built once per frame).
+        """
         return _frame_position_function(self.robot, self.frames_placement, name)
 
     def frame_jacobian(self, name: str) -> ca.Function:
-        """``frame_jacobian_<name>(q) -> J``: LOCAL_WORLD_ALIGNED Jacobian (6 x nv) of ``name``."""
+        """``frame_jacobian_<name>(q) -> J``: LOCAL_WORLD_ALIGNED Jacobian (6 x nv) of ``name``.
+
+        Returns:
+            The ``casadi.Function`` (built once per frame).
+        """
         fid = self.robot.frame_id(name)
         q = ca.SX.sym("q", self.robot.nq)
         J = self.frames_jacobian(q)[6 * fid : 6 * fid + 6, :]
         return ca.Function(f"frame_jacobian_{name}", [q], [J], ["q"], ["J"])
 
 
-def _frame_position_function(robot, frames_placement: ca.Function, name: str) -> ca.Function:
+def _frame_position_function(robot: Robot, frames_placement: ca.Function, name: str) -> ca.Function:
     fid = robot.frame_id(name)
     q = ca.SX.sym("q", robot.nq)
     pos, _ = frames_placement(q)
@@ -278,7 +297,7 @@ def _frame_position_function(robot, frames_placement: ca.Function, name: str) ->
     return ca.Function(label, [q], [pos[:, fid]], ["q"], ["p"])
 
 
-def _input_map_function(robot) -> ca.Function:
+def _input_map_function(robot: Robot) -> ca.Function:
     q = ca.SX.sym("q", robot.nq)
     j = robot.joint("base_yaw")
     c, s = robot.heading(q)

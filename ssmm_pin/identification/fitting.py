@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -15,6 +16,11 @@ from ssmm_pin.identification.knobs import STEPS, excited_by, expand_params
 from ssmm_pin.identification.logs import Log
 from ssmm_pin.identification.parametrization import ModelParametrization
 from ssmm_pin.identification.rollouts import Rollouts
+
+if TYPE_CHECKING:
+    from tqdm import tqdm
+
+    from ssmm_pin.model.robot import Robot
 
 #: Least mean square of the scaled residuals (a noise-free log's fit stays finite).
 S2_FLOOR = 1e-10
@@ -114,7 +120,7 @@ class _GaussNewton:
     ``(J^T J / s2 + 1 + lam D) dz = -(J^T r / s2 + z - z0)``, each step clipped to the bounds and
     kept stable for the NMPC's RK4 step (:func:`stable`, at :func:`target_margin`)."""
 
-    def __init__(self, par: ModelParametrization, roll: Rollouts, segs, s: np.ndarray):
+    def __init__(self, par: ModelParametrization, roll: Rollouts, segs: tuple, s: np.ndarray):
         self.par, self.roll, self.segs = par, roll, segs
         self.s = s
         self.r, self.J = roll.evaluate(segs, s)
@@ -142,7 +148,7 @@ class _GaussNewton:
             self.lam *= 10.0
         return None
 
-    def run(self, max_iter: int, tol: float, bar) -> tuple[int, list]:
+    def run(self, max_iter: int, tol: float, bar: tqdm) -> tuple[int, list]:
         """Iterate until no step improves, the fit's RMS or the parameters settle, or ``max_iter``."""
         iterations, trace = 0, []
         while iterations < max_iter:
@@ -164,7 +170,7 @@ class _GaussNewton:
         return iterations, trace
 
 
-def _model_of(logs: list[Log], robot, substeps: int) -> NominalModel:
+def _model_of(logs: list[Log], robot: Robot, substeps: int) -> NominalModel:
     """The prediction model at the logs' control period.
 
     Raises:
@@ -180,7 +186,7 @@ def _model_of(logs: list[Log], robot, substeps: int) -> NominalModel:
 
 def fit(
     logs: list[Log],
-    robot,
+    robot: Robot,
     params: list[str] | None = None,
     steps: int = STEPS,
     stride: int = 5,

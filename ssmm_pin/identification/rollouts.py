@@ -52,7 +52,7 @@ class Rollouts:
         except CompilationError as exc:
             warnings.warn(f"identify runs its rollouts interpreted (slower): {exc}", RuntimeWarning, stacklevel=3)
 
-    def segments(self, logs: list[Log], stride: int):
+    def segments(self, logs: list[Log], stride: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
         """(x0 (nx, S), U (nu, steps S), XL (nx, steps S), S) of every ``stride``-th start.
 
         Raises:
@@ -69,7 +69,7 @@ class Rollouts:
             raise LogTooShortError(f"no log has the {n + 1} samples of one rollout")
         return np.array(x0s).T, np.hstack(us), np.hstack(xls), len(x0s)
 
-    def evaluate(self, segs, s: np.ndarray, jac: bool = True):
+    def evaluate(self, segs: tuple, s: np.ndarray, jac: bool = True):
         """The residuals of every segment at ``s`` (stacked), and with ``jac`` their Jacobian."""
         x0, U, XL, count = segs
         fn = self.jacobian if jac else self.residual

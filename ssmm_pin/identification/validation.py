@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -14,8 +15,15 @@ from ssmm_pin.errors import LogTooShortError
 from ssmm_pin.identification.knobs import STEPS
 from ssmm_pin.identification.logs import Log
 
+if TYPE_CHECKING:
+    from collections.abc import Sequence
 
-def _predicted_and_logged(model: NominalModel, theta: np.ndarray, logs: list[Log], horizons, stride: int):
+    from ssmm_pin.model.robot import Robot
+
+
+def _predicted_and_logged(
+    model: NominalModel, theta: np.ndarray, logs: list[Log], horizons: Sequence[int], stride: int
+):
     """Per horizon: the states predicted that many periods ahead from every ``stride``-th start
     under the logged inputs, and the logged states they predict."""
     H = max(horizons)
@@ -33,7 +41,7 @@ def _predicted_and_logged(model: NominalModel, theta: np.ndarray, logs: list[Log
     return preds, truth
 
 
-def _errors(robot, P: np.ndarray, T: np.ndarray) -> dict[str, float]:
+def _errors(robot: Robot, P: np.ndarray, T: np.ndarray) -> dict[str, float]:
     """RMS errors of predicted states ``P`` against logged ``T``: base position [m], heading
     [rad], arm joints [rad], velocity (all DoF) [m/s, rad/s]."""
     nq = robot.nq
@@ -48,7 +56,9 @@ def _errors(robot, P: np.ndarray, T: np.ndarray) -> dict[str, float]:
     }
 
 
-def prediction_errors(model: NominalModel, theta: np.ndarray, logs: list[Log], horizons=(1, STEPS), stride: int = 5):
+def prediction_errors(
+    model: NominalModel, theta: np.ndarray, logs: list[Log], horizons: Sequence[int] = (1, STEPS), stride: int = 5
+) -> dict[str, dict[str, float]]:
     """Prediction errors of the model at ``theta`` on ``logs``, per horizon [periods]: RMS over
     the starts of the base position error [m], the heading error [rad], the arm joints' error
     [rad] and the velocity error (all DoF, RMS) [m/s, rad/s] after that many periods under the
@@ -80,7 +90,7 @@ def predictions(model: NominalModel, theta: np.ndarray, log: Log, horizon: int) 
     return out
 
 
-def _panels(robot) -> list[tuple[str, Callable[..., np.ndarray]]]:
+def _panels(robot: Robot) -> list[tuple[str, Callable[..., np.ndarray]]]:
     """The figure's panels: (label, (states, base poses) -> the plotted series)."""
     nq = robot.nq
     ix, iy, iw = robot.base_idx_v
@@ -97,7 +107,9 @@ def _panels(robot) -> list[tuple[str, Callable[..., np.ndarray]]]:
     return panels
 
 
-def prediction_figure(model: NominalModel, nominal: np.ndarray, identified: np.ndarray, log: Log, path: Path, horizon):
+def prediction_figure(
+    model: NominalModel, nominal: np.ndarray, identified: np.ndarray, log: Log, path: Path, horizon: int
+) -> None:
     """Logged states against the ``horizon``-period predictions of the nominal and the identified
     model on ``log``."""
     import matplotlib
@@ -114,7 +126,7 @@ def prediction_figure(model: NominalModel, nominal: np.ndarray, identified: np.n
         "identified": predictions(model, identified, log, horizon),
     }
 
-    def pose(X):
+    def pose(X: np.ndarray) -> np.ndarray:
         return np.array([r.base_pose(q) if np.all(np.isfinite(q)) else np.full(3, np.nan) for q in X[:, : r.nq]])
 
     logged = pose(log.x)

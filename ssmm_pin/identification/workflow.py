@@ -6,6 +6,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -42,6 +43,10 @@ def model_file_text(result: FitResult) -> str:
     return HEADER + "\n" + tomli_w.dumps(data)
 
 
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
+
+
 def split_holdout(logs: list[Log], fraction: float, steps: int) -> tuple[list[Log], list[Log]]:
     """Each log's first part to fit and its last ``fraction`` held out.
 
@@ -63,7 +68,7 @@ def split_holdout(logs: list[Log], fraction: float, steps: int) -> tuple[list[Lo
 
 def identify(
     folders: Sequence[str | Path],
-    robot,
+    robot: Robot,
     out: str | Path,
     params: list[str] | None = None,
     holdout: Sequence[str | Path] = (),

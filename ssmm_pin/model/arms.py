@@ -23,6 +23,7 @@ import re
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import yourdfpy
@@ -30,6 +31,9 @@ import yourdfpy
 from ssmm_pin.errors import ArmError, SsmmError, UrdfNotFoundError
 from ssmm_pin.model.build import robot_from_urdf
 from ssmm_pin.model.urdf import default_urdf_path
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
 
 #: The patterns that choose an arm's default tool link, the first of them that names a link
 #: reached from the last actuated joint through fixed joints (the deepest such link); else that
@@ -164,11 +168,11 @@ def _load_problem(path: Path) -> str | None:
     return None
 
 
-def _serial_chain_problem(robot) -> str | None:
+def _serial_chain_problem(robot: yourdfpy.Robot) -> str | None:
     """None if the actuated joints form one chain from the root; else what branches."""
     by_child = {j.child: j for j in robot.joints}
 
-    def actuated_ancestor(joint):
+    def actuated_ancestor(joint: yourdfpy.Joint) -> str | None:
         link = joint.parent
         while link in by_child:
             parent = by_child[link]
@@ -221,11 +225,11 @@ def arm_urdf_path(arm: str | Path) -> tuple[Path, str | None]:
     )
 
 
-def _deepest_actuated(robot):
+def _deepest_actuated(robot: yourdfpy.Robot) -> yourdfpy.Joint:
     """The actuated joint with the most joints between it and the root."""
     by_child = {j.child: j for j in robot.joints}
 
-    def depth(joint) -> int:
+    def depth(joint: yourdfpy.Joint) -> int:
         n, link = 0, joint.parent
         while link in by_child:
             n, link = n + 1, by_child[link].parent
@@ -234,7 +238,7 @@ def _deepest_actuated(robot):
     return max((j for j in robot.joints if j.type in ACTUATED), key=depth)
 
 
-def default_tool(robot, last_actuated) -> str:
+def default_tool(robot: yourdfpy.Robot, last_actuated: yourdfpy.Joint) -> str:
     """The tool link of :data:`TOOL_PATTERNS`' rule, below the joint ``last_actuated``."""
     fixed_children: dict[str, list[str]] = {}
     for j in robot.joints:
@@ -267,7 +271,7 @@ def _resolve_mesh(filename: str, urdf_path: Path) -> Path:
     return p if p.is_absolute() else (urdf_path.parent / p).resolve()
 
 
-def _motion(joint, value: float) -> np.ndarray:
+def _motion(joint: yourdfpy.Joint, value: float) -> np.ndarray:
     """Homogeneous transform of ``joint`` moved to ``value`` [rad or m]."""
     axis = np.asarray(joint.axis if joint.axis is not None else (1.0, 0.0, 0.0), dtype=float)
     axis = axis / np.linalg.norm(axis)
@@ -280,7 +284,7 @@ def _motion(joint, value: float) -> np.ndarray:
     return T
 
 
-def rpy_matrix(xyz_rpy) -> np.ndarray:
+def rpy_matrix(xyz_rpy: Sequence[float]) -> np.ndarray:
     x, y, z, r, p, yw = (float(v) for v in xyz_rpy)
     cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(yw), np.sin(yw)
     T = np.eye(4)
@@ -293,7 +297,9 @@ def rpy_matrix(xyz_rpy) -> np.ndarray:
     return T
 
 
-def load_arm(arm: str | Path, lock: dict[str, float] | None = None, tool: str | None = None):
+def load_arm(
+    arm: str | Path, lock: dict[str, float] | None = None, tool: str | None = None
+) -> tuple[yourdfpy.URDF, Path, str, str, list[str]]:
     """The arm's URDF (yourdfpy, meshes not loaded) with absolute mesh paths, locked joints and
     its root link. Returns ``(urdf, path, root_link, tool_link, locked_names)``.
 
@@ -354,7 +360,7 @@ def load_arm(arm: str | Path, lock: dict[str, float] | None = None, tool: str | 
 def compose_urdf(
     arm: str | Path,
     out_path: str | Path,
-    mount=DEFAULT_MOUNT,
+    mount: Sequence[float] = DEFAULT_MOUNT,
     lock: dict[str, float] | None = None,
     base_urdf: str | Path | None = None,
     tool: str | None = None,
@@ -379,7 +385,7 @@ def compose_urdf(
     arm_robot, arm_path, root, tool, _ = load_arm(arm, lock, tool)
     taken = {link.name for link in robot.links} | {j.name for j in robot.joints}
 
-    def rename(name):
+    def rename(name: str) -> str:
         return f"arm_{name}" if name in taken or name == "end_effector" else name
 
     names = {link.name: rename(link.name) for link in arm_robot.links}

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ssmm_pin.errors import ScenarioError
 
@@ -42,7 +43,7 @@ class Patch:
     size: tuple[float, float]
     mu: float = float("nan")
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.surface == "custom":
             if not (np.isfinite(self.mu) and self.mu > 0):
                 raise ScenarioError(f"patch '{self.name}': a custom surface needs mu > 0, got {self.mu}")
@@ -58,7 +59,11 @@ class Patch:
         object.__setattr__(self, "size", tuple(float(s) for s in self.size))
 
     def contains(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Whether the points (x, y) [m] lie on the patch."""
+        """Whether the points (x, y) [m] lie on the patch.
+
+        Returns:
+            A boolean array, of the points' shape.
+        """
         return (np.abs(np.asarray(x) - self.center[0]) <= self.size[0] / 2) & (
             np.abs(np.asarray(y) - self.center[1]) <= self.size[1] / 2
         )
@@ -86,7 +91,7 @@ class Terrain:
     rough_wavelength: float = 2.0
     rough_seed: int = 0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not (np.isfinite(self.mu) and self.mu > 0):
             raise ScenarioError(f"terrain.mu: must be a finite number > 0, got {self.mu}")
         if not (0.0 <= self.rough_amplitude <= 0.1):
@@ -102,9 +107,13 @@ class Terrain:
         """Grid spacing of the sampled heights [m], a tenth of the wavelength within 5-25 cm."""
         return float(np.clip(self.rough_wavelength / 10, 0.05, 0.25))
 
-    def height(self, x, y) -> np.ndarray:
+    def height(self, x: ArrayLike, y: ArrayLike) -> np.ndarray:
         """Ground height at the points (x, y) [m]: 0 on flat ground; else ``rough_amplitude``
-        times a sum of :data:`ROUGH_WAVES` unit plane waves scaled to unit RMS."""
+        times a sum of :data:`ROUGH_WAVES` unit plane waves scaled to unit RMS.
+
+        Returns:
+            The heights [m], of the points' shape.
+        """
         x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
         h = np.zeros(np.broadcast(x, y).shape)
         if self.rough_amplitude == 0:
@@ -117,8 +126,13 @@ class Terrain:
             h += np.sin(kk * (np.cos(a) * x + np.sin(a) * y) + ph)
         return self.rough_amplitude * np.sqrt(2.0 / ROUGH_WAVES) * h
 
-    def mu_at(self, x, y) -> np.ndarray:
-        """Friction coefficient at the points (x, y) [m]."""
+    def mu_at(self, x: ArrayLike, y: ArrayLike) -> np.ndarray:
+        """Friction coefficient at the points (x, y) [m].
+
+        Returns:
+            The coefficients [-], of the points' shape (the last patch that holds a point, else
+            ``mu``).
+        """
         x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
         mu = np.full(np.broadcast(x, y).shape, self.mu)
         for patch in self.patches:

@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from ssmm_pin.angles import wrap_angle
 from ssmm_pin.errors import TrajectoryError, UnreachableTargetError
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 #: The paper's corner-change instants of the circle test (15, 65, 115 s of a 190 s run), as fractions.
 PAPER_SWITCH_FRACTIONS = (15 / 190, 65 / 190, 115 / 190)
@@ -32,7 +37,7 @@ class ArmSquare:
     center: tuple[float, float, float] = (0.14, 0.0, 0.03)
     switch_fractions: tuple[float, ...] = PAPER_SWITCH_FRACTIONS
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "center", tuple(float(c) for c in self.center))
         object.__setattr__(self, "switch_fractions", tuple(float(c) for c in self.switch_fractions))
         if len(self.center) != 3:
@@ -44,14 +49,18 @@ class ArmSquare:
             raise TrajectoryError(f"arm square: switch_fractions must increase within (0, 1), got {f}")
 
     def corners(self) -> np.ndarray:
-        """The corners (relative to the shoulder, base frame) in visiting order [m]."""
+        """The corners (relative to the shoulder, base frame) in visiting order [m].
+
+        Returns:
+            The corners [m], shape (4, 3).
+        """
         c = np.array(self.center)
         w, h = self.width / 2, self.height / 2
         offsets = [(-w, -h), (w, -h), (w, h), (-w, h)]
         return np.array([c + np.array([0.0, dy, dz]) for dy, dz in offsets])
 
 
-def shoulder_position(robot) -> np.ndarray:
+def shoulder_position(robot: Robot) -> np.ndarray:
     """Shoulder (origin of the second arm joint, or the first) at the neutral configuration,
     relative to the base frame origin [m]."""
     q0 = robot.configuration()
@@ -62,8 +71,12 @@ def shoulder_position(robot) -> np.ndarray:
     return robot.data.oMi[joint.id].translation - base
 
 
-def arm_reach(robot) -> float:
-    """Upper bound of the end effector's distance from the shoulder [m] (sum of segment lengths)."""
+def arm_reach(robot: Robot) -> float:
+    """Upper bound of the end effector's distance from the shoulder [m] (sum of segment lengths).
+
+    Returns:
+        The reach [m].
+    """
     q0 = robot.configuration()
     pin.forwardKinematics(robot.model, robot.data, q0)
     pin.updateFramePlacements(robot.model, robot.data)
@@ -91,7 +104,12 @@ def _bounded_step(J: np.ndarray, err: np.ndarray, lo: np.ndarray, hi: np.ndarray
 
 
 def solve_ik(
-    robot, target: np.ndarray, q_arm0=None, tol: float = 1e-6, max_iter: int = 200, margin: float = 0.02
+    robot: Robot,
+    target: np.ndarray,
+    q_arm0: ArrayLike | None = None,
+    tol: float = 1e-6,
+    max_iter: int = 200,
+    margin: float = 0.02,
 ) -> np.ndarray:
     """Arm joint angles [rad] putting the end effector at ``target`` (base frame, relative to the
     base origin) [m], within the joint limits (damped least squares on Pinocchio's frame
@@ -103,6 +121,9 @@ def solve_ik(
     (:func:`_bounded_step`): the full steps overshoot far from the solution and the clip
     stalls them against a limit (UR5/UR10 with their limited joints missed reachable targets by
     2-6 cm). The first pass is the original scheme, so every target it reached keeps its angles.
+
+    Returns:
+        The arm's joint angles [rad], shape (n_arm,).
 
     Raises:
         UnreachableTargetError: no start reaches the target within 1e-4 m; the message gives
@@ -149,7 +170,16 @@ def _wrapped(qa: np.ndarray, continuous: np.ndarray) -> np.ndarray:
 IK_TRUST = 0.5
 
 
-def _descend(robot, target_w, qa, lo, hi, tol, max_iter, careful: bool) -> np.ndarray:
+def _descend(
+    robot: Robot,
+    target_w: np.ndarray,
+    qa: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    tol: float,
+    max_iter: int,
+    careful: bool,
+) -> np.ndarray:
     """Damped least-squares iterations from ``qa`` towards ``target_w``, the target in the world
     frame [m]; ``careful``: trust-region steps with the limits inside the step (see
     :func:`solve_ik`)."""
@@ -182,7 +212,7 @@ class ArmReference:
     duration: float
 
     @classmethod
-    def build(cls, robot, square: ArmSquare, duration: float) -> ArmReference:
+    def build(cls, robot: Robot, square: ArmSquare, duration: float) -> ArmReference:
         """The corners' joint angles by :func:`solve_ik`.
 
         Raises:
@@ -204,7 +234,7 @@ class ArmReference:
             raise error from exc
 
     @classmethod
-    def _solved(cls, robot, square: ArmSquare, duration: float) -> ArmReference:
+    def _solved(cls, robot: Robot, square: ArmSquare, duration: float) -> ArmReference:
         targets = square.corners() + shoulder_position(robot)
         angles, prev = [], None
         for target in targets:
@@ -212,12 +242,12 @@ class ArmReference:
             angles.append(prev)
         return cls(square=square, targets=targets, joint_angles=np.array(angles), duration=duration)
 
-    def index(self, t) -> np.ndarray:
+    def index(self, t: ArrayLike) -> np.ndarray:
         """Index of the held corner at times ``t`` [s]."""
         edges = np.array(self.square.switch_fractions) * self.duration
         return np.minimum(np.searchsorted(edges, np.asarray(t), side="right"), len(self.targets) - 1)
 
-    def angles(self, t) -> np.ndarray:
+    def angles(self, t: ArrayLike) -> np.ndarray:
         """Joint references at times ``t`` [s], shape (len(t), n_arm)."""
         return self.joint_angles[self.index(np.atleast_1d(t))]
 
@@ -227,7 +257,7 @@ class ArmReference:
 WORKSPACE_SAMPLES, CENTRE_TRIES = 2000, 12
 
 
-def reachable_center(robot, square: ArmSquare, seed: int = 0) -> tuple[float, float, float] | None:
+def reachable_center(robot: Robot, square: ArmSquare, seed: int = 0) -> tuple[float, float, float] | None:
     """A centre for ``square`` (relative to the shoulder, base frame, rounded to 1 cm) [m] at which
     ``robot``'s arm reaches all four corners within its joint limits, or ``None``.
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ssmm_pin.errors import TrajectoryError
 
@@ -38,7 +39,13 @@ class ReferenceLike(Protocol):
     :class:`SquarePath` and :class:`~ssmm_pin.reference.trajectory.Trajectory` are ones; so is
     any object of yours with that method."""
 
-    def sample(self, t: np.ndarray) -> BaseReference: ...
+    def sample(self, t: np.ndarray) -> BaseReference:
+        """The base reference at the instants ``t`` [s].
+
+        Returns:
+            The base reference, one entry per instant.
+        """
+        ...
 
 
 @runtime_checkable
@@ -47,10 +54,18 @@ class ArmReferenceLike(Protocol):
     references [rad], shape (len(t), n_arm) (:class:`~ssmm_pin.reference.ArmReference`,
     :class:`~ssmm_pin.reference.trajectory.ArmTrajectory`)."""
 
-    def angles(self, t) -> np.ndarray: ...
+    def angles(self, t: ArrayLike) -> np.ndarray:
+        """The joint references at the instants ``t`` [s].
+
+        Returns:
+            The joint references [rad], shape (len(t), n_arm).
+        """
+        ...
 
 
-def _from_derivatives(t, x, y, dx, dy, ddx, ddy) -> BaseReference:
+def _from_derivatives(
+    t: np.ndarray, x: np.ndarray, y: np.ndarray, dx: np.ndarray, dy: np.ndarray, ddx: np.ndarray, ddy: np.ndarray
+) -> BaseReference:
     v = np.hypot(dx, dy)
     yaw = np.unwrap(np.arctan2(dy, dx))
     w = np.where(v > 1e-9, (dx * ddy - dy * ddx) / np.maximum(v, 1e-9) ** 2, 0.0)
@@ -66,11 +81,16 @@ class Circle:
     radius: float = 15.0
     speed: float = 0.5
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.radius <= 0 or self.speed <= 0:
             raise TrajectoryError(f"circle: radius ({self.radius} m) and speed ({self.speed} m/s) must be > 0")
 
     def sample(self, t: np.ndarray) -> BaseReference:
+        """The base reference at the instants ``t`` [s] (:meth:`ReferenceLike.sample`).
+
+        Returns:
+            The base reference, one entry per instant.
+        """
         t = np.asarray(t, dtype=float)
         w = self.speed / self.radius
         th = w * t
@@ -94,11 +114,16 @@ class Lemniscate:
     width: float = 15.0
     period: float = 190.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if min(self.length, self.width, self.period) <= 0:
             raise TrajectoryError("lemniscate: length, width [m] and period [s] must be > 0")
 
     def sample(self, t: np.ndarray) -> BaseReference:
+        """The base reference at the instants ``t`` [s] (:meth:`ReferenceLike.sample`).
+
+        Returns:
+            The base reference, one entry per instant.
+        """
         t = np.asarray(t, dtype=float)
         a, b, k = self.length / 2, self.width / 2, 2 * np.pi / self.period
         ph = k * t
@@ -117,11 +142,16 @@ class SquarePath:
     speed: float = 0.5
     turn_time: float = 6.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if min(self.side, self.speed, self.turn_time) <= 0:
             raise TrajectoryError("square: side [m], speed [m/s] and turn_time [s] must be > 0")
 
     def sample(self, t: np.ndarray) -> BaseReference:
+        """The base reference at the instants ``t`` [s] (:meth:`ReferenceLike.sample`).
+
+        Returns:
+            The base reference, one entry per instant.
+        """
         t = np.asarray(t, dtype=float)
         t_edge = self.side / self.speed
         cycle = t_edge + self.turn_time

@@ -22,11 +22,16 @@ from __future__ import annotations
 import csv
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ssmm_pin.errors import InfeasibleTrajectoryError, TrajectoryError
 from ssmm_pin.reference.paths import BaseReference
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 __all__ = [
     "ArmTrajectory",
@@ -72,7 +77,7 @@ class Trajectory:
     source: str = "trajectory"
     _grid: dict = field(init=False, repr=False, compare=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         from scipy.interpolate import CubicSpline
 
         arrays = {k: np.asarray(getattr(self, k), dtype=float).ravel() for k in ("t", "x", "y")}
@@ -117,8 +122,12 @@ class Trajectory:
         """Time from the first sample to the last [s]."""
         return float(self.t[-1] - self.t[0])
 
-    def sample(self, t) -> BaseReference:
-        """The base reference at the instants ``t`` [s] (held at rest outside the samples)."""
+    def sample(self, t: ArrayLike) -> BaseReference:
+        """The base reference at the instants ``t`` [s] (held at rest outside the samples).
+
+        Returns:
+            The base reference, one entry per instant.
+        """
         t = np.atleast_1d(np.asarray(t, dtype=float))
         g = self._grid
         inside = (t >= self.t[0]) & (t <= self.t[-1])
@@ -142,8 +151,12 @@ class Trajectory:
             s=np.interp(tc, g["t"], g["s"]),
         )
 
-    def lateral_speed(self, t) -> np.ndarray:
-        """The spline's speed across the heading at ``t`` [m/s] (a skid-steer base has none)."""
+    def lateral_speed(self, t: ArrayLike) -> np.ndarray:
+        """The spline's speed across the heading at ``t`` [m/s] (a skid-steer base has none).
+
+        Returns:
+            The lateral speeds [m/s], shape (len(t),).
+        """
         tc = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), self.t[0], self.t[-1])
         d = self._grid["xy"](tc, 1)
         yaw = self.sample(tc).yaw
@@ -162,13 +175,21 @@ class ArmTrajectory:
     t: np.ndarray
     joint_angles: np.ndarray
 
-    def angles(self, t) -> np.ndarray:
-        """Joint references at the instants ``t`` [s], shape (len(t), n_arm)."""
+    def angles(self, t: ArrayLike) -> np.ndarray:
+        """Joint references at the instants ``t`` [s], shape (len(t), n_arm).
+
+        Returns:
+            The joint references [rad], shape (len(t), n_arm).
+        """
         t = np.atleast_1d(np.asarray(t, dtype=float))
         return np.column_stack([np.interp(t, self.t, a) for a in self.joint_angles.T])
 
     def rates(self) -> np.ndarray:
-        """The joint rates between samples [rad/s], shape (len(t) - 1, n_arm)."""
+        """The joint rates between samples [rad/s], shape (len(t) - 1, n_arm).
+
+        Returns:
+            The rates [rad/s], shape (len(t) - 1, n_arm).
+        """
         return np.diff(self.joint_angles, axis=0) / np.diff(self.t)[:, None]
 
 
@@ -198,9 +219,13 @@ def _read_rows(path: Path) -> tuple[list[str], np.ndarray]:
     return header, values
 
 
-def read_csv(path: str | Path, robot) -> tuple[Trajectory, ArmTrajectory | None]:
+def read_csv(path: str | Path, robot: Robot) -> tuple[Trajectory, ArmTrajectory | None]:
     """The base trajectory and, when the file has arm columns, the arm's (see the module
     docstring) of the CSV file ``path`` for ``robot``.
+
+    Returns:
+        The pair ``(base, arm)`` of the base's :class:`Trajectory`, and the arm's :class:`ArmTrajectory` or
+        ``None`` when the file has no arm columns.
 
     Raises:
         TrajectoryError: a missing file, a missing or unknown column, a value that is no number,
@@ -245,10 +270,14 @@ def read_csv(path: str | Path, robot) -> tuple[Trajectory, ArmTrajectory | None]
     return base, None
 
 
-def waypoints_trajectory(points, speed: float, accel: float, sample_time: float = 0.05) -> Trajectory:
+def waypoints_trajectory(points: ArrayLike, speed: float, accel: float, sample_time: float = 0.05) -> Trajectory:
     """A trajectory through ``points`` ((n, 2) [m]): a cubic spline in arc length, driven from
     rest to rest with a trapezoidal speed profile (up to ``speed`` [m/s] at ``accel`` [m/s^2]),
     sampled every ``sample_time`` [s], heading along the spline's tangent.
+
+    Returns:
+        The trajectory, its samples every ``sample_time`` from rest at the first point to rest at
+        the last.
 
     Raises:
         TrajectoryError: fewer than 2 points, two equal consecutive points, a speed or an
@@ -289,7 +318,7 @@ def waypoints_trajectory(points, speed: float, accel: float, sample_time: float 
     return Trajectory(t, xy[:, 0], xy[:, 1], np.unwrap(np.arctan2(d[:, 1], d[:, 0])), source="reference.waypoints")
 
 
-def check_feasible(robot, base: Trajectory, arm: ArmTrajectory | None = None) -> None:
+def check_feasible(robot: Robot, base: Trajectory, arm: ArmTrajectory | None = None) -> None:
     """Check at each sample of ``base`` that the robot can follow it: the forward speed and the
     yaw rate within the URDF's velocity limits of the base joints, no sideways speed (a skid-steer
     base has none), the arm's rates within its joints' limits, and the inputs the motion needs

@@ -87,7 +87,7 @@ class Condition:
     seed: int = -1
     split: str = "training"
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.split not in SPLITS:
             raise ScenarioError(f"condition.split: unknown split '{self.split}' (valid: {', '.join(SPLITS)})")
         lo, hi = SPLITS[self.split]
@@ -228,7 +228,7 @@ def apply(data: dict, condition: Condition, source: str, strict: bool = True) ->
     return data
 
 
-def _same(given, drawn, patches: bool) -> bool:
+def _same(given: object, drawn: object, patches: bool) -> bool:
     if patches:  # a saved patch has its mu too
         return (
             isinstance(given, list)

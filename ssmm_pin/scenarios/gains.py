@@ -25,7 +25,11 @@ def scenario_dir() -> Path:
 
 
 def available_scenarios() -> dict[str, Path]:
-    """Shipped scenario names and their files."""
+    """Shipped scenario names and their files.
+
+    Returns:
+        Name -> file of every shipped scenario, by name.
+    """
     return {p.stem: p for p in sorted(scenario_dir().glob("*.toml"))}
 
 
@@ -97,7 +101,7 @@ def gains_overrides(path: str | Path) -> list[str]:
     """A gains file as ``--set`` overrides (``pid.along=[...]``, ``weights.nmpc.q_u=[...]``...),
     e.g. for a sweep's workers, which may not see the file."""
 
-    def toml(value) -> str:
+    def toml(value: object) -> str:
         if isinstance(value, list):
             return "[" + ", ".join(toml(v) for v in value) + "]"
         return tomli_w.dumps({"v": value})[4:].strip()

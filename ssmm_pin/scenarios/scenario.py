@@ -30,7 +30,7 @@ import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import tomli_w
 
@@ -69,6 +69,10 @@ from ssmm_pin.scenarios.sections import (
     ReferenceSpec,
     Timing,
 )
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
+    from ssmm_pin.reference import Reference
 
 __all__ = [
     "ENGINES",
@@ -144,7 +148,7 @@ class Scenario:
     tables: dict = field(default_factory=dict)
     source: str = ""
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         where = self.source or "scenario"
         if not (self.duration > 0 and math.isfinite(self.duration)):
             raise ScenarioError(f"{where}: duration must be > 0 s and finite, got {self.duration}")
@@ -166,7 +170,11 @@ class Scenario:
             object.__setattr__(self, "control", dataclasses.replace(self.control, dt=self.timing.control_period))
 
     def to_dict(self) -> dict:
-        """The scenario as plain TOML-able data (what was run, overrides applied)."""
+        """The scenario as plain TOML-able data (what was run, overrides applied).
+
+        Returns:
+            Section -> table, as a scenario file holds them.
+        """
         d = dataclasses.asdict(self)
         d.pop("source")
         d.update(d.pop("tables"))
@@ -184,18 +192,31 @@ class Scenario:
         return d
 
     def to_toml(self) -> str:
+        """The scenario as TOML text (:meth:`to_dict`): the run folder's ``scenario.toml``.
+
+        Returns:
+            The text.
+        """
         return tomli_w.dumps(self.to_dict())
 
     def nmpc_options(self, controller: str) -> dict:
         """Keyword arguments for the :class:`~ssmm_pin.control.NmpcParams` of the NMPC controller
         ``controller`` ("nmpc", "rnmpc", "ofnmpc"): ``[control]``'s settings and the MPC's own
-        weights (``[weights.<mpc>]``)."""
+        weights (``[weights.<mpc>]``).
+
+        Returns:
+            ``NmpcParams`` field -> value, without ``dt``.
+        """
         return {**self.control.nmpc_options(), **self.weights.of(self.control.mpc(controller)).as_dict()}
 
     def weights_source(self, mpc: str) -> str:
         """Where the weights of the MPC ``mpc`` came from: the last of :attr:`gains` that has a
         ``[weights.<mpc>]`` table (and whether this scenario or ``--set`` changed them after),
-        or Table 2's when none has."""
+        or Table 2's when none has.
+
+        Returns:
+            The text, for the run's metadata.
+        """
         mine = self.weights.of(mpc)
         for name in reversed(self.gains):
             table = read_gains(name).get("weights", {}).get(mpc)
@@ -209,11 +230,20 @@ class Scenario:
         return "the scenario's [weights] table or --set (no gains file has its weights)"
 
     def with_duration(self, duration: float) -> Scenario:
+        """This scenario, ``duration`` [s] long.
+
+        Returns:
+            A new scenario; this one is not changed.
+        """
         return dataclasses.replace(self, duration=float(duration))
 
-    def build_reference(self, robot):
+    def build_reference(self, robot: Robot) -> Reference:
         """The whole-body reference: ``[reference]``'s trajectory (checked feasible) or ``[path]``,
-        and the arm's trajectory of the ``[reference]`` file or the ``[arm]`` square."""
+        and the arm's trajectory of the ``[reference]`` file or the ``[arm]`` square.
+
+        Returns:
+            The reference.
+        """
         from ssmm_pin.reference import ArmReference, Reference
 
         base, arm = self.reference.build(robot) if self.reference.active else (self.path.build(), None)
@@ -316,7 +346,7 @@ def parse_override(text: str) -> tuple[list[str], object]:
     return key.strip().split("."), value
 
 
-def _with_overrides(data: dict, overrides) -> dict:
+def _with_overrides(data: dict, overrides: Sequence[str]) -> dict:
     """A copy of ``data`` with the ``KEY=VALUE`` overrides set."""
     data = copy.deepcopy(data)
     for text in overrides:
@@ -336,6 +366,9 @@ def load_scenario(
     """Load a shipped scenario by name or any scenario TOML by path, with the ``[pid]`` /
     ``[adrc]`` tables of the ``gains`` files (see :func:`read_gains`) over the file's, and then
     ``KEY=VALUE`` overrides.
+
+    Returns:
+        The scenario, validated.
 
     Raises:
         ScenarioError: unknown name (lists the shipped ones), unreadable file, bad key or value.

@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 from ssmm_pin.control import DISTURBANCE_MODELS, MPCS
 from ssmm_pin.control.nmpc.params import WEIGHT_FIELDS, NmpcParams, NmpcWeights
@@ -21,6 +21,9 @@ from ssmm_pin.errors import ScenarioError
 from ssmm_pin.model.variants import PAPER_MISMATCH
 from ssmm_pin.plant.mujoco import MujocoParams
 from ssmm_pin.plant.world import ENGINES
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
 
 #: The path's lengths and times, each > 0, and their units.
 _PATH_UNITS = {"radius": "m", "speed": "m/s", "length": "m", "width": "m", "period": "s", "side": "m", "turn_time": "s"}
@@ -51,7 +54,7 @@ class PathSpec:
     side: float = 20.0
     turn_time: float = 6.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.kind not in ("circle", "lemniscate", "square"):
             raise ScenarioError(f"path.kind: unknown path '{self.kind}' (valid: circle, lemniscate, square)")
         for name, unit in _PATH_UNITS.items():
@@ -89,7 +92,7 @@ class ReferenceSpec:
     speed: float = 0.5
     accel: float = 0.25
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.file and self.waypoints:
             raise ScenarioError("reference: give a file or waypoints, not both")
         if self.waypoints and len(self.waypoints) < 2:
@@ -102,7 +105,7 @@ class ReferenceSpec:
         """Whether it replaces ``[path]``."""
         return bool(self.file or self.waypoints)
 
-    def build(self, robot):
+    def build(self, robot: Robot):
         """The base trajectory and the arm's (``None``: the ``[arm]`` square), checked feasible.
 
         Raises:
@@ -136,7 +139,7 @@ class Mismatch:
     base_inertia: float = PAPER_MISMATCH["base_inertia"]
     link1_length: float = PAPER_MISMATCH["link1_length"]
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for f in PAPER_MISMATCH:
             if getattr(self, f) <= -1:
                 raise ScenarioError(f"mismatch.{f}: a relative change must be > -1, got {getattr(self, f)}")
@@ -155,7 +158,7 @@ class Timing:
     plant_dt: float = 0.001
     control_period: float = 0.05
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not (self.plant_dt > 0 and self.control_period > 0):
             raise ScenarioError("timing: plant_dt and control_period must be > 0 s")
         n = round(self.control_period / self.plant_dt)
@@ -192,7 +195,7 @@ class PlantSpec:
     engine: str = "pinocchio"
     mujoco: MujocoParams = field(default_factory=MujocoParams)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.engine not in ENGINES:
             raise ScenarioError(f"plant.engine: unknown engine '{self.engine}' (valid: {', '.join(ENGINES)})")
 
@@ -226,7 +229,7 @@ class ControlSpec(NmpcParams):
 
     disturbance_model: str = "none"
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.disturbance_model not in DISTURBANCE_MODELS:
             raise ScenarioError(
                 f"control.disturbance_model: unknown '{self.disturbance_model}' (valid: {', '.join(DISTURBANCE_MODELS)}: "
@@ -327,7 +330,7 @@ class Initial:
 
     offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "offset", tuple(float(v) for v in self.offset))
         if len(self.offset) != 3:
             raise ScenarioError(f"initial.offset: needs (dx, dy, dyaw), got {self.offset}")

@@ -10,16 +10,25 @@ import json
 import shutil
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ssmm_pin.closed_loop.controllers import check_controllers, controller_robot, scenario_controller
 from ssmm_pin.closed_loop.controllers import controller_name as controller_name_of
 from ssmm_pin.closed_loop.effort import holding_effort
 from ssmm_pin.closed_loop.metrics import REPORTED
-from ssmm_pin.closed_loop.runner import Result, run
+from ssmm_pin.closed_loop.runner import Observer, Result, run
 from ssmm_pin.control import CONTROLLERS
 from ssmm_pin.files import atomic_folder, mark_output, write_csv, write_text_atomic
 from ssmm_pin.model.urdf import default_urdf_path
 from ssmm_pin.paper import PAPER_CLAIMS
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+    from threading import Event
+
+    from ssmm_pin.model.robot import Robot
+    from ssmm_pin.scenarios.scenario import Scenario
+    from ssmm_pin.viz.meshcat.live import LiveScene
 
 __all__ = [
     "compare",
@@ -32,14 +41,14 @@ __all__ = [
 
 
 def run_one(
-    scenario,
+    scenario: Scenario,
     controller_name: str,
-    robot,
+    robot: Robot,
     out: Path,
     progress: bool = True,
     figures: bool = True,
-    observer=None,
-    stop=None,
+    observer: Observer | None = None,
+    stop: Event | None = None,
 ) -> Result:
     """One run of the controller ``controller_name`` (shipped, installed or ``module:factory``)
     into the folder ``out`` (metrics, time series, scenario, figures); ``observer`` and ``stop`` as
@@ -77,7 +86,13 @@ def improvement(new: float, base: float) -> float:
 
 
 def compare(
-    scenario, robot, out: Path, controllers=CONTROLLERS, progress: bool = True, live=None, stop=None
+    scenario: Scenario,
+    robot: Robot,
+    out: Path,
+    controllers: Sequence[str] = CONTROLLERS,
+    progress: bool = True,
+    live: LiveScene | None = None,
+    stop: Event | None = None,
 ) -> dict[str, Result]:
     """All ``controllers`` (shipped names, installed ones, ``module:factory``; default the
     shipped four) on ``scenario``: run folders (by controller name), metrics.csv, report.md and
@@ -86,7 +101,16 @@ def compare(
     of other files is refused, :class:`~ssmm_pin.errors.OutputFolderError`); with ``live`` (a
     :class:`~ssmm_pin.viz.meshcat.LiveScene` with one robot per controller), each run is shown
     while it computes; ``stop`` as in :func:`~ssmm_pin.closed_loop.runner.run` (it stops the run
-    in hand). Every controller is resolved and its table read before the first run."""
+    in hand). Every controller is resolved and its table read before the first run.
+
+    Returns:
+        The runs, by controller name, in the order of ``controllers``.
+
+    Raises:
+        OutputFolderError: ``out`` is a file, or a folder of files that are not ssmm-pin's output.
+        ControllerNotFoundError: a controller name that is not known.
+        Interrupted: ``stop`` was set (the run in hand stops, no folder is left).
+    """
     out = Path(out)
     results = {}
     names = check_controllers(scenario, controllers)  # a bad name or table fails before any run
@@ -102,7 +126,7 @@ def compare(
     return results
 
 
-def _comparison_files(scenario, robot, results: dict[str, Result], out: Path) -> None:
+def _comparison_files(scenario: Scenario, robot: Robot, results: dict[str, Result], out: Path) -> None:
     """metrics.csv, the figures, scenario.toml, report.md and summary.json of a comparison."""
     from ssmm_pin.viz.figures import metrics_figure, tracking_figure
 
@@ -123,7 +147,7 @@ def _comparison_files(scenario, robot, results: dict[str, Result], out: Path) ->
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
 
 
-def report_markdown(scenario, metrics: dict[str, dict], holding: dict[str, float] | None = None) -> str:
+def report_markdown(scenario: Scenario, metrics: dict[str, dict], holding: dict[str, float] | None = None) -> str:
     """The improvement table of one test, ours next to the paper's; with ``holding``
     (:func:`~ssmm_pin.closed_loop.effort.holding_effort`), the share of each controller's C_u
     that only holds the reference against the ground, friction and gravity."""

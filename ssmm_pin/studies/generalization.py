@@ -19,11 +19,15 @@ import tempfile
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ssmm_pin.errors import RunAborted, RunFailedWarning
 from ssmm_pin.files import read_csv, write_csv, write_text_atomic
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Sequence
 
 #: results.csv's metric columns.
 COLUMNS = (
@@ -150,13 +154,13 @@ def _wins(by: dict, seeds: list[int], a: str, b: str) -> dict:
     return {"wins": wins, "of": total, "share": wins / total if total else math.nan}
 
 
-def _stat(rows: list[dict], key: str, how) -> float:
+def _stat(rows: list[dict], key: str, how: Callable[[np.ndarray], float]) -> float:
     vals = np.array([r.get(key, math.nan) for r in rows], dtype=float)
     vals = vals[np.isfinite(vals)]
     return float(how(vals)) if vals.size else math.nan
 
 
-def summarize(rows: list[dict], controllers, reference: str = "pid") -> dict:
+def summarize(rows: list[dict], controllers: Sequence[str], reference: str = "pid") -> dict:
     """Per controller, over its finished runs: runs, diverged or failed runs, median and worst
     C_zeta_b and C_zeta_a, median base input variation (du_tau_b, du_F_b), failed solves (in
     all and the runs with any), the median of the runs' median step times; for each controller
@@ -221,7 +225,7 @@ def table_markdown(summary: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def figures(rows: list[dict], controllers, out: Path, reference: str = "pid") -> None:
+def figures(rows: list[dict], controllers: Sequence[str], out: Path, reference: str = "pid") -> None:
     """Per-condition dots, each controller's C_zeta_b against the ``reference`` one's (below the
     diagonal: that controller better), by path kind; and the distribution per controller."""
     from ssmm_pin.viz.figures import COLORS, LABELS, save_figure, subplots

@@ -3,6 +3,8 @@ second-order corrections of the active passivity rows."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ssmm_pin.control.nmpc.active_set import solve_qp
@@ -16,6 +18,9 @@ from ssmm_pin.control.nmpc.qp import DenseQp, WorkingSet, usable, working_set
 from ssmm_pin.control.nmpc.results import Solution, non_finite, out_of_time
 from ssmm_pin.dynamics.codegen import BufferedFunction
 from ssmm_pin.errors import ControllerError
+
+if TYPE_CHECKING:
+    from ssmm_pin.control.nmpc.ocp import Ocp
 
 #: Hessian of the soft error row's slack [1/J^2] (keeps the QP's Hessian positive definite; the
 #: slack's cost is its L1 penalty).
@@ -51,7 +56,7 @@ class CondensedRti:
         working: the active set of the last QP.
     """
 
-    def __init__(self, ocp, functions: QpFunctions):
+    def __init__(self, ocp: Ocp, functions: QpFunctions):
         self.ocp, self.params = ocp, ocp.params
         if functions.states is None:
             raise ControllerError(f"CondensedRti: needs the condensed QP's functions (qp_solver='{CONDENSED}')")
@@ -61,8 +66,9 @@ class CondensedRti:
             BufferedFunction(functions.passivity_stage) if functions.passivity_stage is not None else None
         )
         self.error_stage = BufferedFunction(functions.error_stage) if functions.error_stage is not None else None
-        #: Passivity rows at the end of the QP's rows, N energy rows or the one error row.
-        self.n_passivity = {"energy": ocp.N, "error": 1}.get(self.params.passivity, 0)
+        #: Passivity rows at the end of the QP's rows: N energy rows, or the one error row.
+        rows: dict[bool | str, int] = {"energy": ocp.N, "error": 1}
+        self.n_passivity = rows.get(self.params.passivity, 0)
         self.soft = self.error_stage is not None and np.isfinite(self.params.error_penalty)
         self.proxqp = DenseProxQp(PROXQP)
         self.reset()
@@ -86,12 +92,20 @@ class CondensedRti:
         self.working: WorkingSet = ()
 
     def linearize(self, w0: np.ndarray, p: np.ndarray) -> QpData:
-        """The condensed QP's data at the plan ``w0`` (views of buffers the next call overwrites)."""
+        """The condensed QP's data at the plan ``w0`` (views of buffers the next call overwrites).
+
+        Returns:
+            The QP's data (views of this solver's buffers).
+        """
         return QpData(*self.qp_data(w0, p))
 
     def plan_of_step(self, w0: np.ndarray, p: np.ndarray, du: np.ndarray, dx: np.ndarray) -> np.ndarray:
         """The plan ``w0 + dw`` of a condensed QP step ``du`` whose states move by ``dx``
-        (:attr:`states`)."""
+        (:attr:`states`).
+
+        Returns:
+            The new plan ``w``.
+        """
         N, nx, nu, nz = self.ocp.N, self.ocp.nx, self.ocp.nu, self.ocp.nz
         w = w0.copy()
         Zw = w[: N * nz].reshape(N, nz)
@@ -105,7 +119,11 @@ class CondensedRti:
         """One RTI step from the plan ``w0``; the QP data that are not finite, or larger than
         :data:`~ssmm_pin.control.nmpc.qp.QP_DATA_LIMIT`, are a failed step handed to no solver.
         After the ``deadline`` (:mod:`~ssmm_pin.control.nmpc.deadline`) neither ProxQP nor a
-        passivity correction starts: the step returns the QP step it has, or ``w0``."""
+        passivity correction starts: the step returns the QP step it has, or ``w0``.
+
+        Returns:
+            The step's solution, with its plan, whether it was found, and its counts.
+        """
         data = self.linearize(w0, p)
         nU = self.ocp.N * self.ocp.nu
         dx_of = lambda du: self.states(data.A, data.B, data.c, du[:nU])[0]  # noqa: E731
@@ -140,7 +158,11 @@ class CondensedRti:
         )
 
     def dense_qp(self, data: QpData) -> DenseQp:
-        """The QP of ``data`` in ProxQP's row-major layout, with the error row's slack when soft."""
+        """The QP of ``data`` in ProxQP's row-major layout, with the error row's slack when soft.
+
+        Returns:
+            The dense QP (its last variable the slack when the error row is soft).
+        """
         # Row-major views, as ProxQP stores its matrices (H is symmetric: H.T is H).
         H, g, C, lb, ub = data.H.T, data.g, data.C_T.T, data.lb, data.ub
         if self.soft:
@@ -148,9 +170,15 @@ class CondensedRti:
         return DenseQp(H, g, C, data.lo, data.hi, lb, ub)
 
     @staticmethod
-    def with_slack(H, g, C, lb, ub, penalty: float) -> tuple:
+    def with_slack(
+        H: np.ndarray, g: np.ndarray, C: np.ndarray, lb: np.ndarray, ub: np.ndarray, penalty: float
+    ) -> tuple:
         """The QP with a slack ``s >= 0`` on its last row (``C_last du - s``), of cost ``penalty s
-        + SLACK_HESSIAN s^2 / 2``: ``(H, g, C, lb, ub)`` of the variables ``[du, s]``."""
+        + SLACK_HESSIAN s^2 / 2``: ``(H, g, C, lb, ub)`` of the variables ``[du, s]``.
+
+        Returns:
+            ``(H, g, C, lb, ub)`` of the QP in ``[du, s]``.
+        """
         n, m = H.shape[0], C.shape[0]
         Hs = np.zeros((n + 1, n + 1))
         Hs[:n, :n] = H

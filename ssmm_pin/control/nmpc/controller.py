@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,6 +29,11 @@ from ssmm_pin.control.nmpc.sparse import SparseRti
 from ssmm_pin.dynamics.codegen import BufferedFunction
 from ssmm_pin.dynamics.prediction import NominalModel, NominalModelParams
 from ssmm_pin.errors import ControllerError, ModelTooStiffError
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
+    from ssmm_pin.plant.simulator import Measurement
+    from ssmm_pin.reference import Reference
 
 #: A passivity row of the plan within this of its bound [J] counts as active (``passivity_active``).
 ACTIVE_ROW_TOL = 1e-6
@@ -86,7 +92,7 @@ class NmpcController(Controller):
 
     name = "nmpc"
 
-    def __init__(self, robot, params: NmpcParams = NmpcParams(), model_values: dict | None = None):
+    def __init__(self, robot: Robot, params: NmpcParams = NmpcParams(), model_values: dict | None = None):
         super().__init__(robot)
         check_problem_size(params, robot.nq + robot.nv, robot.nu)  # before anything is built
         self.params = params
@@ -129,7 +135,11 @@ class NmpcController(Controller):
 
     def set_theta(self, theta: np.ndarray) -> None:
         """Predict with the model parameters ``theta`` from the next step on (data: no new code),
-        e.g. an estimator's input offset (:class:`~ssmm_pin.control.offset_free.OffsetFreeNmpc`)."""
+        e.g. an estimator's input offset (:class:`~ssmm_pin.control.offset_free.OffsetFreeNmpc`).
+
+        Raises:
+            ControllerError: ``theta`` has not the model's size, or a value that is not finite.
+        """
         theta = np.asarray(theta, dtype=float).ravel()
         if theta.shape != self.model.theta_value.shape or not np.all(np.isfinite(theta)):
             raise ControllerError(
@@ -140,7 +150,11 @@ class NmpcController(Controller):
 
     def set_weights(self, weights: NmpcWeights) -> None:
         """Plan with the OCP's ``weights`` (:class:`NmpcWeights`) from the next step on: data of
-        the compiled OCP, as ``theta`` is (no new code); :attr:`params` records them."""
+        the compiled OCP, as ``theta`` is (no new code); :attr:`params` records them.
+
+        Raises:
+            ControllerError: ``weights`` is not an :class:`NmpcWeights`.
+        """
         if not isinstance(weights, NmpcWeights):
             raise ControllerError(f"set_weights: needs NmpcWeights, got {type(weights).__name__}")
         changes: dict = weights.as_dict()
@@ -149,7 +163,11 @@ class NmpcController(Controller):
 
     def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """One step of ``dt`` of the nominal model from ``x = [q, v]`` under ``u`` (the compiled step
-        when the RTI has it)."""
+        when the RTI has it).
+
+        Returns:
+            The next state ``[q, v]``, shape (nq + nv,).
+        """
         if self._step_buf is not None:
             return self._step_buf(x, u, self.model.theta_value)[0].copy()
         return self.model.simulate(x, u)
@@ -164,7 +182,11 @@ class NmpcController(Controller):
     def warm_start(self, x0: np.ndarray, ref_rows: np.ndarray) -> np.ndarray:
         """The previous plan shifted by one interval from the measurement ``x0``, or (first step,
         or after a diverged plan) a rollout of ``u_ref`` (clipped to the bounds) along the
-        reference rows ``ref_rows``."""
+        reference rows ``ref_rows``.
+
+        Returns:
+            The initial guess of the decision variables ``w``, shape (N (nx + nu) + nx,).
+        """
         if self._w is not None:
             w = self.ocp.shifted(self._w, x0, self.predict)
             if np.all(np.isfinite(w)):
@@ -179,12 +201,17 @@ class NmpcController(Controller):
         stages.append(x)
         return np.concatenate(stages)
 
-    def plan(self, t: float, x0: np.ndarray, reference) -> Plan:
+    def plan(self, t: float, x0: np.ndarray, reference: Reference) -> Plan:
         """Solve the OCP from state ``x0`` at time ``t`` [s]: the :class:`Plan` (its ``u`` never
         NaN), with :class:`NmpcStats` (``solve_time``: the whole step, parameters, warm start and
         solve; ``passivity_active`` counts the plan's rows within ``ACTIVE_ROW_TOL`` of their bound
         or past it). A step that reaches ``params.time_limit`` is flagged ``time_limited``: its
-        plan is the best the solver had, or the shifted previous plan; it is not a failure."""
+        plan is the best the solver had, or the shifted previous plan; it is not a failure.
+
+        Returns:
+            The plan, with its first input ``u`` (within the bounds), the decision variables ``w`` it
+            applied from, and its :class:`NmpcStats`.
+        """
         self.switch_when_built()
         start = time.perf_counter()
         deadline = deadline_after(self.params.time_limit)
@@ -227,7 +254,11 @@ class NmpcController(Controller):
     def switch_when_built(self, wait: bool = False) -> bool:
         """Run the compiled QP data from now on if its background build is done (after waiting for
         it when ``wait``): the same functions, so the plans stay the same, only faster. Returns
-        whether the controller runs compiled code (:attr:`codegen`)."""
+        whether the controller runs compiled code (:attr:`codegen`).
+
+        Returns:
+            Whether the controller runs compiled code now.
+        """
         f = self.functions
         if f is None or f.build is None:
             return self.codegen
@@ -250,6 +281,9 @@ class NmpcController(Controller):
         """The NLP's passivity rows at the plan ``w`` [J] (N energy rows, or the one error row;
         each <= ``PASSIVITY_EPS`` when it holds).
 
+        Returns:
+            The rows [J], shape (N,) (energy) or (1,) (error).
+
         Raises:
             ControllerError: the OCP has no passivity rows (``params.passivity`` is false).
         """
@@ -258,10 +292,14 @@ class NmpcController(Controller):
         return np.asarray(self._passivity(w, p)[0]).ravel().copy()
 
     def passivity_residual(self, w: np.ndarray, p: np.ndarray) -> float:
-        """max_k of the NLP's passivity rows at the plan ``w`` [J] (<= 1e-3 J when it holds)."""
+        """max_k of the NLP's passivity rows at the plan ``w`` [J] (<= 1e-3 J when it holds).
+
+        Returns:
+            The largest row [J].
+        """
         return float(np.max(self.passivity_rows(w, p)))
 
-    def step(self, t, measurement, reference) -> Command:
+    def step(self, t: float, measurement: Measurement, reference: Reference) -> Command:
         with self.stepping(t, measurement):
             x0 = self.model.state(measurement.q, measurement.v)
             plan = self.plan(t, x0, reference)

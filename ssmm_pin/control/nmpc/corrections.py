@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,6 +29,11 @@ from ssmm_pin.control.nmpc.deadline import NONE, TIME_LIMIT, passed
 from ssmm_pin.control.nmpc.params import PASSIVITY_EPS
 from ssmm_pin.control.nmpc.proxqp import DenseProxQp
 from ssmm_pin.control.nmpc.qp import ACTIVE_TOL, DenseQp, working_set
+from ssmm_pin.errors import ControllerError
+
+if TYPE_CHECKING:
+    from ssmm_pin.control.nmpc.ocp import Ocp
+    from ssmm_pin.dynamics.codegen import BufferedFunction
 
 #: The passivity corrections stop when no row's shift changes by more than this [J].
 SOC_TOL = 1e-7
@@ -65,7 +71,14 @@ class StepRows:
         w0, p: the plan linearized at and the parameters.
     """
 
-    def __init__(self, ocp, passivity_stage, error_stage, w0: np.ndarray, p: np.ndarray):
+    def __init__(
+        self,
+        ocp: Ocp,
+        passivity_stage: BufferedFunction | None,
+        error_stage: BufferedFunction | None,
+        w0: np.ndarray,
+        p: np.ndarray,
+    ):
         self.ocp, self.passivity_stage, self.error_stage = ocp, passivity_stage, error_stage
         self.w0, self.p = w0, p
 
@@ -83,6 +96,8 @@ class StepRows:
         x, u = self.stage(k, du, dx)
         theta = self.ocp.theta(self.p)
         if self.error_stage is None:
+            if self.passivity_stage is None:
+                raise ControllerError("PassivityCorrections: the OCP has no passivity row to correct")
             return float(self.passivity_stage(x, u, theta)[0][0])
         nx, nref = self.ocp.nx, self.ocp.nref
         return float(self.error_stage(x, u, self.p[nx : nx + nref], theta)[0][0])
@@ -126,7 +141,11 @@ class PassivityCorrections:
         self.violation = 0.0  # the largest excess of the active rows over eps at the last shift [J]
 
     def run(self, du: np.ndarray, z: np.ndarray) -> SocResult:
-        """The corrected step from the QP's solution ``du`` and multipliers ``z``."""
+        """The corrected step from the QP's solution ``du`` and multipliers ``z``.
+
+        Returns:
+            What the corrections did (the step, how many, and whether they settled).
+        """
         active, direct = self.active_rows(z)
         best, least = du, np.inf  # the step whose active rows exceed eps least, and by how much
         while True:
@@ -159,7 +178,12 @@ class PassivityCorrections:
 
     def active_rows(self, z: np.ndarray) -> tuple[np.ndarray, bool]:
         """The active passivity rows of the multipliers ``z``, and whether they are the only active
-        constraints (then the re-solve is direct); forgets the history of the rows that left."""
+        constraints (then the re-solve is direct); forgets the history of the rows that left.
+
+        Returns:
+            The pair ``(rows, only)`` of the active rows' indices among the passivity rows, and whether they
+            are the only active constraints.
+        """
         first, n_rows = self.first, self.n_rows
         active = first + np.flatnonzero(z[first:n_rows] > ACTIVE_TOL)
         others = np.any(np.abs(z[:first]) > ACTIVE_TOL) or np.any(np.abs(z[n_rows:]) > ACTIVE_TOL)
@@ -168,7 +192,11 @@ class PassivityCorrections:
 
     def shift_bounds(self, active: np.ndarray, du: np.ndarray) -> float:
         """Shift the bounds of the ``active`` rows by their linearization errors at the plan of
-        ``du`` (by a secant step where a row has a trusted history); returns the largest shift."""
+        ``du`` (by a secant step where a row has a trusted history); returns the largest shift.
+
+        Returns:
+            The largest shift [J].
+        """
         C, nU, hi = self.qp.C, self.n_inputs, self.hi
         shift, self.violation = 0.0, 0.0
         dx = self.states(du)
@@ -191,7 +219,11 @@ class PassivityCorrections:
 
     def direct_step(self, active: np.ndarray) -> np.ndarray | None:
         """The QP's step with the ``active`` rows as equalities at their shifted bounds, if it holds
-        every bound and row; else ``None``."""
+        every bound and row; else ``None``.
+
+        Returns:
+            The step ``du``, or ``None``.
+        """
         factor = self.qp.factor
         if factor is None:
             return None

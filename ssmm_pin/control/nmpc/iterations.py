@@ -6,14 +6,20 @@ SQP iterated to convergence. Each wraps a one-step solver (``step.solve(w, p) ->
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ssmm_pin.control.nmpc.deadline import NONE, passed
 from ssmm_pin.control.nmpc.results import Solution
 
+if TYPE_CHECKING:
+    from ssmm_pin.control.nmpc.condensed import CondensedRti
+    from ssmm_pin.control.nmpc.ocp import Ocp
+    from ssmm_pin.control.nmpc.sparse import SparseRti
 
-def step_size(ocp, w_new: np.ndarray, w_old: np.ndarray) -> float:
+
+def step_size(ocp: Ocp, w_new: np.ndarray, w_old: np.ndarray) -> float:
     """The largest change of the plan, scaled by ``ocp.w_scale`` (states as they are, inputs by
     their bounds): what "rti" and "sqp" compare with ``rti_step_tol`` and ``sqp_tol``."""
     return float(np.max(np.abs(w_new - w_old) / ocp.w_scale))
@@ -22,7 +28,7 @@ def step_size(ocp, w_new: np.ndarray, w_old: np.ndarray) -> float:
 class _Iterations:
     """SQP steps of the one-step solver ``step`` on ``ocp`` (subclasses say how many)."""
 
-    def __init__(self, ocp, step):
+    def __init__(self, ocp: Ocp, step: CondensedRti | SparseRti):
         self.ocp, self.step = ocp, step
 
     def reset(self) -> None:
@@ -38,6 +44,11 @@ class EarlyStoppedRti(_Iterations):
     after the ``deadline``; one that reaches it unsolved leaves the last iteration's plan."""
 
     def solve(self, w: np.ndarray, p: np.ndarray, deadline: float = NONE) -> Solution:
+        """Up to ``params.rti_max_iter`` RTI steps from the plan ``w`` (see the class).
+
+        Returns:
+            The last step's solution, with the iterations and corrections over all of them.
+        """
         params = self.ocp.params
         sol, socs, it = self.step.solve(w, p, deadline), 0, 1
         while True:
@@ -65,6 +76,11 @@ class Sqp(_Iterations):
     after the ``deadline``: then the last iterate, flagged ``time_limited``."""
 
     def solve(self, w: np.ndarray, p: np.ndarray, deadline: float = NONE) -> Solution:
+        """RTI steps from the plan ``w`` until the SQP converges (see the class).
+
+        Returns:
+            The last iterate's solution, with the iterations and corrections over all of them.
+        """
         params = self.ocp.params
         sol = self.step.solve(w, p, deadline)
         for it in range(1, params.max_iter + 1):

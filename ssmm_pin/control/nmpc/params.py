@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
-from typing import ClassVar
+from typing import ClassVar, TypedDict
 
 import casadi as ca
 
@@ -107,7 +108,7 @@ class NmpcWeights:
     p_n: tuple = P_N_3R
     p_n_vel: tuple = (0.0, 0.0, 0.0, 0.0, 0.0)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in WEIGHT_FIELDS:
             values = tuple(float(v) for v in getattr(self, name))
             object.__setattr__(self, name, values)
@@ -118,7 +119,7 @@ class NmpcWeights:
                 )
 
     @classmethod
-    def of(cls, params) -> NmpcWeights:
+    def of(cls, params: object) -> NmpcWeights:
         """The weights of ``params`` (any object with the :data:`WEIGHT_FIELDS`, e.g. NmpcParams)."""
         return cls(**{name: getattr(params, name) for name in WEIGHT_FIELDS})
 
@@ -130,7 +131,7 @@ class NmpcWeights:
 PAPER_WEIGHTS = NmpcWeights()
 
 
-def passivity_mode(value) -> bool | str:
+def passivity_mode(value: bool | str) -> bool | str:
     """``NmpcParams.passivity`` normalized to one of :data:`PASSIVITY_MODES` (``True`` is "energy").
 
     Raises:
@@ -248,7 +249,7 @@ class NmpcParams:
     error_penalty: float = float("inf")
     time_limit: float = float("inf")
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name, values in NmpcWeights.of(self).as_dict().items():  # validated, as tuples of floats
             object.__setattr__(self, name, values)
         object.__setattr__(self, "passivity", passivity_mode(self.passivity))
@@ -300,3 +301,36 @@ class NmpcParams:
     def weights(self) -> NmpcWeights:
         """The OCP's weights of these settings."""
         return NmpcWeights.of(self)
+
+
+class NmpcOptions(TypedDict, total=False):
+    """The :class:`NmpcParams` fields but ``dt`` (the control period, given on its own), as keyword
+    arguments: :func:`~ssmm_pin.control.make_controller`'s ``**nmpc_options``, typed. Their
+    meanings, units and defaults are :class:`NmpcParams`'s; a weight may be any sequence of
+    numbers (it is read as a tuple). Every key is optional."""
+
+    horizon: int
+    substeps: int
+    solver: str
+    qp_solver: str
+    sensitivities: str
+    passivity: bool | str
+    q_pos: Sequence[float]
+    q_vel: Sequence[float]
+    q_u: Sequence[float]
+    p_n: Sequence[float]
+    p_n_vel: Sequence[float]
+    lateral_damping: float
+    friction_v_eps: float
+    input_scaling: bool
+    max_iter: int
+    sqp_tol: float
+    passivity_soc: int
+    rti_max_iter: int
+    rti_step_tol: float
+    codegen: bool
+    error_lambda: float
+    error_gain: float
+    error_lateral: float
+    error_penalty: float
+    time_limit: float

@@ -58,11 +58,20 @@ class DenseQp:
 
     def excess(self, du: np.ndarray, hi: np.ndarray | None = None) -> np.ndarray:
         """How far ``du`` is past each bound (upper row bounds ``hi``, else the QP's own):
-        :func:`constraint_excess`."""
+        :func:`constraint_excess`.
+
+        Returns:
+            How far past each bound ``du`` is, for the rows' upper bounds, the box's upper, the rows' lower, the
+            box's lower (negative within), shape (2 (m + n),).
+        """
         return constraint_excess(du, self.C, self.lo, self.hi if hi is None else hi, self.lb, self.ub)
 
     def feasible(self, du: np.ndarray, hi: np.ndarray | None = None) -> bool:
-        """``du`` within its box and every row within its bounds (up to ``FEAS_TOL``)."""
+        """``du`` within its box and every row within its bounds (up to ``FEAS_TOL``).
+
+        Returns:
+            Whether ``du`` is feasible.
+        """
         return bool(self.excess(du, hi).max() <= FEAS_TOL)
 
 
@@ -99,7 +108,9 @@ def usable(*arrays: np.ndarray) -> bool:
     return True
 
 
-def constraint_excess(du, C, lo, hi, lb, ub) -> np.ndarray:
+def constraint_excess(
+    du: np.ndarray, C: np.ndarray, lo: np.ndarray, hi: np.ndarray, lb: np.ndarray, ub: np.ndarray
+) -> np.ndarray:
     """How far ``du`` is past each bound, numbered as ProxQP's multipliers (rows, then the box)
     for the upper bounds, then again for the lower ones: ``[C du - hi, du - ub, lo - C du,
     lb - du]`` (<= 0 where it holds)."""
@@ -109,5 +120,9 @@ def constraint_excess(du, C, lo, hi, lb, ub) -> np.ndarray:
 
 def working_set(z: np.ndarray) -> WorkingSet:
     """The active set of a QP's multipliers ``z`` (ProxQP's: rows, then the box; positive at an
-    upper bound): ``((constraint, side), ...)``, side +1 upper, -1 lower."""
+    upper bound): ``((constraint, side), ...)``, side +1 upper, -1 lower.
+
+    Returns:
+        The active set, as ``(constraint index, side)`` pairs, in the order of ``z``.
+    """
     return tuple((int(j), 1 if z[j] > 0 else -1) for j in np.flatnonzero(np.abs(z) > ACTIVE_TOL))

@@ -7,12 +7,19 @@ Names: free joint ``base``, wheel hinges ``wheel_<w>`` and motors ``wheel_<w>_mo
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ssmm_pin.dynamics.contact import WHEELS, ContactParams
 from ssmm_pin.plant.mujoco.params import MujocoParams
 from ssmm_pin.plant.mujoco.urdf import WheelGeometry, robot_urdf_for_mujoco, wheel_inertia
 from ssmm_pin.plant.terrain import Terrain
+
+if TYPE_CHECKING:
+    import mujoco
+
+    from ssmm_pin.model.robot import Robot
 
 #: Half size of the simulated ground [m]: the platform's flat box, and its heightfield on rough
 #: terrain (sampled every ``Terrain.rough_cell``, so kept smaller).
@@ -35,7 +42,7 @@ def _surface_color(mu: float) -> list[float]:
     return [1 - shade, 0.8 * shade, 0.15, 0.5]
 
 
-def _set_options(spec, robot, params: MujocoParams) -> None:
+def _set_options(spec: mujoco.MjSpec, robot: Robot, params: MujocoParams) -> None:
     """Time step, Pinocchio's gravity, ``implicitfast``, elliptic cones and ``impratio``."""
     import mujoco
 
@@ -47,7 +54,7 @@ def _set_options(spec, robot, params: MujocoParams) -> None:
     spec.option.impratio = params.impratio
 
 
-def _arm_joints(spec, robot) -> None:
+def _arm_joints(spec: mujoco.MjSpec, robot: Robot) -> None:
     """The arm's joints: Pinocchio's armature (not in the URDF), the URDF's damping."""
     for name in robot.arm_joint_names:
         j = robot.joint(name)
@@ -56,7 +63,7 @@ def _arm_joints(spec, robot) -> None:
         joint.damping = [float(robot.damping[j.idx_v]), 0.0, 0.0]  # linear (no polynomial terms)
 
 
-def _chassis(base, chassis: dict) -> None:
+def _chassis(base: mujoco.MjsBody, chassis: dict) -> None:
     """The base's visual box, drawn (no mass)."""
     import mujoco
 
@@ -71,7 +78,17 @@ def _chassis(base, chassis: dict) -> None:
     )
 
 
-def _wheel(spec, base, robot, w: str, center: np.ndarray, wheels: WheelGeometry, terrain, contact, params) -> None:
+def _wheel(
+    spec: mujoco.MjSpec,
+    base: mujoco.MjsBody,
+    robot: Robot,
+    w: str,
+    center: np.ndarray,
+    wheels: WheelGeometry,
+    terrain: Terrain,
+    contact: ContactParams,
+    params: MujocoParams,
+) -> None:
     """Wheel ``w``: a body at ``center`` on its tyre (a preloaded slide along the base's z), a
     hinge with the rolling resistance as Coulomb friction, a cylinder geom, a motor."""
     import mujoco
@@ -114,7 +131,7 @@ def _wheel(spec, base, robot, w: str, center: np.ndarray, wheels: WheelGeometry,
     spec.add_actuator(name=f"wheel_{w}_motor", target=f"wheel_{w}", trntype=mujoco.mjtTrn.mjTRN_JOINT)
 
 
-def _ground(spec, terrain: Terrain) -> None:
+def _ground(spec: mujoco.MjSpec, terrain: Terrain) -> None:
     """The ground: a heavy platform on slides x, y and a hinge about z (the slip moves it), its
     geom a flat box or, on rough terrain, a heightfield of the terrain's heights."""
     import mujoco
@@ -154,7 +171,7 @@ def _ground(spec, terrain: Terrain) -> None:
         ground.add_geom(name="ground", type=mujoco.mjtGeom.mjGEOM_BOX, size=[L, L, 0.5], pos=[0, 0, -0.5], **common)
 
 
-def _patches(spec, terrain: Terrain) -> None:
+def _patches(spec: mujoco.MjSpec, terrain: Terrain) -> None:
     """The friction patches, drawn only: the wheels carry the map's friction."""
     import mujoco
 
@@ -171,9 +188,13 @@ def _patches(spec, terrain: Terrain) -> None:
         )
 
 
-def mujoco_spec(robot, terrain: Terrain, contact: ContactParams, params: MujocoParams):
+def mujoco_spec(robot: Robot, terrain: Terrain, contact: ContactParams, params: MujocoParams) -> mujoco.MjSpec:
     """The MuJoCo model (an ``mujoco.MjSpec``) of ``robot`` on ``terrain``: what it holds is in
-    :mod:`ssmm_pin.plant.mujoco`, its names in this module's text."""
+    :mod:`ssmm_pin.plant.mujoco`, its names in this module's text.
+
+    Returns:
+        The ``mujoco.MjSpec``, not compiled (``spec.compile()`` gives the ``MjModel``).
+    """
     import mujoco
 
     text, wheels, chassis = robot_urdf_for_mujoco(robot, params.wheel_mass)

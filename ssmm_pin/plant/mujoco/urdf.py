@@ -5,12 +5,18 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ssmm_pin.dynamics.contact import WHEELS
 from ssmm_pin.errors import ScenarioError, SsmmError
 from ssmm_pin.model.urdf import BASE_JOINT_NAMES, read_inertial, read_urdf
+
+if TYPE_CHECKING:
+    import pinocchio as pin
+
+    from ssmm_pin.model.robot import Robot
 
 #: The planar base of the URDF (replaced by MuJoCo's free joint).
 PLANAR_JOINTS = BASE_JOINT_NAMES
@@ -32,7 +38,7 @@ class WheelGeometry:
         return float(self.centers[:, 1].max() - self.centers[:, 1].min())
 
 
-def wheel_geometry(robot, root: ET.Element) -> WheelGeometry:
+def wheel_geometry(robot: Robot, root: ET.Element) -> WheelGeometry:
     """Wheel centres from the model's ``wheel_<w>_link`` frames, radius from the contact frames
     under them, width from the URDF's wheel cylinder (:data:`DEFAULT_WHEEL_WIDTH` when it has
     none)."""
@@ -53,7 +59,7 @@ def wheel_geometry(robot, root: ET.Element) -> WheelGeometry:
     return WheelGeometry(centers=centers, radius=radius, width=width)
 
 
-def wheel_inertia(mass: float, radius: float, width: float):
+def wheel_inertia(mass: float, radius: float, width: float) -> pin.Inertia:
     """A solid disc of ``mass`` [kg] with its axle along y, as a Pinocchio inertia at its centre."""
     import pinocchio as pin
 
@@ -62,7 +68,7 @@ def wheel_inertia(mass: float, radius: float, width: float):
     return pin.Inertia(mass, np.zeros(3), np.diag([i_diam, i_axle, i_diam]))
 
 
-def _write_inertial(link: ET.Element, inertia) -> None:
+def _write_inertial(link: ET.Element, inertia: pin.Inertia) -> None:
     """Replace the ``<inertial>`` of ``link`` by the Pinocchio inertia ``inertia`` (link frame)."""
     for el in link.findall("inertial"):
         link.remove(el)
@@ -99,7 +105,7 @@ def _chassis_box(link: ET.Element) -> dict:
     }
 
 
-def _base_without_wheels(robot, link: ET.Element, wheels: WheelGeometry, wheel_mass: float):
+def _base_without_wheels(robot: Robot, link: ET.Element, wheels: WheelGeometry, wheel_mass: float) -> pin.Inertia:
     """The base link's inertia (link frame) minus the wheels' (parallel-axis terms included).
 
     Raises:
@@ -121,7 +127,7 @@ def _base_without_wheels(robot, link: ET.Element, wheels: WheelGeometry, wheel_m
     return total
 
 
-def robot_urdf_for_mujoco(robot, wheel_mass: float) -> tuple[str, WheelGeometry, dict]:
+def robot_urdf_for_mujoco(robot: Robot, wheel_mass: float) -> tuple[str, WheelGeometry, dict]:
     """The robot's URDF as MuJoCo's importer gets it: without the planar base joints (MuJoCo's
     free joint replaces them), without the wheel links (added as bodies with hinges), without
     visuals and collisions (the 3D view uses the URDF itself), and with the wheels' mass taken out

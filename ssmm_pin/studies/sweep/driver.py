@@ -7,6 +7,7 @@ import functools
 import json
 import shutil
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ssmm_pin.errors import Interrupted
 from ssmm_pin.files import mark_output, output_kind, refuse_foreign, write_text_atomic
@@ -17,8 +18,19 @@ from ssmm_pin.studies.sweep.points import ATTEMPTS_DIR, MAX_ATTEMPTS, attempts_o
 from ssmm_pin.studies.sweep.spec import SweepSpec
 from ssmm_pin.studies.sweep.table import read_table, reliability_summary, write_table
 
+if TYPE_CHECKING:
+    from collections.abc import Callable
 
-def _run_all(spec: SweepSpec, todo: list[dict], finished, workers: int, scheduler, dask_local, attempts: str) -> None:
+
+def _run_all(
+    spec: SweepSpec,
+    todo: list[dict],
+    finished: Callable[[dict], None],
+    workers: int,
+    scheduler: str | None,
+    dask_local: bool,
+    attempts: str,
+) -> None:
     """The runs ``todo`` in this process, on a local pool or on Dask; a run whose worker died each
     of :data:`MAX_ATTEMPTS` times is an error row, and the sweep goes on."""
     retries: Retries[dict, dict] = Retries(
@@ -76,6 +88,9 @@ def sweep(
         dask_local: run on a Dask LocalCluster of ``workers`` processes.
         max_runs: stop after this many new runs (for tests of interruption; None: all).
 
+    Returns:
+        The rows of ``results.csv`` (one per run, earlier runs of a resumed sweep included).
+
     Raises:
         OutputFolderError: ``out`` is a file, or a folder of files that are not ssmm-pin's output.
         Interrupted: on Ctrl-C or SIGTERM (its ``signal``), after the workers are stopped; its
@@ -101,7 +116,7 @@ def sweep(
     rows = list(done.values())
     bar = tqdm(total=len(todo), desc=f"sweep {spec.scenario}", unit="run", disable=not progress)
 
-    def finished(row):
+    def finished(row: dict) -> None:
         rows.append(row)
         write_table(rows, table, keys)
         bar.update(1)

@@ -9,10 +9,16 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ssmm_pin.errors import ScenarioError
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable
+
+    from ssmm_pin.scenarios.scenario import Scenario
 
 #: A gain set: scenario section -> its dataclass.
 GainSet = dict
@@ -111,12 +117,12 @@ def default_budget(controller: str) -> int:
     return max(LEAST_BUDGET, EVALUATIONS_PER_KNOB * len(tunable(controller)))
 
 
-def sections(knobs) -> list[str]:
+def sections(knobs: Iterable[Knob]) -> list[str]:
     """The scenario sections ``knobs`` change, in order."""
     return list(dict.fromkeys(k.section for k in knobs))
 
 
-def start_gains(controller: str, scenario) -> GainSet:
+def start_gains(controller: str, scenario: Scenario) -> GainSet:
     """The gain set of ``controller``'s knobs in ``scenario`` (the dataclass of each section; a
     controller from outside: its table read into its dataclass)."""
     if controller not in KNOBS:
@@ -173,7 +179,7 @@ def evaluated_by(controller: str) -> str:
     return EVALUATED_BY.get(controller, controller)
 
 
-def start_params(scenario, controller: str):
+def start_params(scenario: Scenario, controller: str) -> object | None:
     """``controller``'s gains in ``scenario`` (its table read into its dataclass)."""
     if controller in KNOBS:
         return getattr(scenario, controller)
@@ -183,7 +189,7 @@ def start_params(scenario, controller: str):
     return controller_params(scenario, resolve(controller))
 
 
-def values_of(params: GainSet, knobs) -> np.ndarray:
+def values_of(params: GainSet, knobs: Iterable[Knob]) -> np.ndarray:
     """The knobs' current values in the gain set ``params``."""
     out = []
     for k in knobs:
@@ -192,7 +198,7 @@ def values_of(params: GainSet, knobs) -> np.ndarray:
     return np.array(out)
 
 
-def with_values(params: GainSet, knobs, values) -> GainSet:
+def with_values(params: GainSet, knobs: Iterable[Knob], values: Iterable[float]) -> GainSet:
     """``params`` with the knobs set to ``values`` (new frozen dataclasses)."""
     changes: dict = {}
     for k, v in zip(knobs, values):

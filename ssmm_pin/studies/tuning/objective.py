@@ -8,6 +8,7 @@ import math
 import warnings
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ssmm_pin.errors import RunAborted, RunFailedWarning
 from ssmm_pin.interrupts import temporary_directory
@@ -30,7 +31,7 @@ ABORT_ERROR = 3.0
 TAIL_SHARE = 0.25
 
 
-def aggregate(values) -> float:
+def aggregate(values: ArrayLike) -> float:
     """A group's objective over the training set: the mean of the per-condition values plus the
     mean of their worst :data:`TAIL_SHARE` (at least one condition)."""
     v = np.sort(np.asarray(values, dtype=float))[::-1]

@@ -2,15 +2,24 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ssmm_pin.viz.meshcat.scene import HEIGHTS_NODE, TERRAIN_PATH
+
+if TYPE_CHECKING:
+    import meshcat.animation
+    from numpy.typing import ArrayLike
+
+    from ssmm_pin.model.robot import Robot
+    from ssmm_pin.viz.figures import RunLike
 
 #: Default frame rate of recorded animations [frames/s].
 DEFAULT_FPS = 10.0
 
 
-def arm_targets(robot, result) -> np.ndarray:
+def arm_targets(robot: Robot, result: RunLike) -> np.ndarray:
     """World position of the arm's target at each instant of ``result`` [m]: the end effector at
     the measured base with the arm at its joint reference (on the manifold: continuous joints too)."""
     out = np.zeros((len(result["t"]), 3))
@@ -73,13 +82,13 @@ class CompactAnimation:
     numbers and values), as three.js' ``KeyframeTrack`` takes them, instead of one map per key
     with float64 values: a third of the size, and float32 keeps positions to 2 um at 30 m."""
 
-    def __init__(self, animation, play: bool = True, repetitions: int = 1):
+    def __init__(self, animation: meshcat.animation.Animation, play: bool = True, repetitions: int = 1):
         self.animation, self.play, self.repetitions = animation, play, repetitions
 
     def lower(self) -> dict:
         import umsgpack
 
-        def f32(values) -> umsgpack.Ext:  # 0x17: a Float32Array for meshcat's msgpack
+        def f32(values: ArrayLike) -> umsgpack.Ext:  # 0x17: a Float32Array for meshcat's msgpack
             return umsgpack.Ext(0x17, np.asarray(values, dtype="<f4").ravel().tobytes())
 
         animations = []

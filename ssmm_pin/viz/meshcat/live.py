@@ -7,6 +7,7 @@ import io
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -15,6 +16,12 @@ from ssmm_pin.viz.meshcat.meshes import MeshTable
 from ssmm_pin.viz.meshcat.pages import CAMERA_OFFSET, live_page, page_config
 from ssmm_pin.viz.meshcat.process import MeshcatServer
 from ssmm_pin.viz.meshcat.robot import RobotViewer
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from ssmm_pin.model.robot import Robot
+    from ssmm_pin.plant.terrain import Terrain
 
 #: Most updates per second of wall time of the live view (``ssmm-pin run --view``).
 LIVE_RATE = 10.0
@@ -50,7 +57,7 @@ class ViewServer:
     def __enter__(self) -> ViewServer:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.stop()
 
 
@@ -66,11 +73,11 @@ class LiveScene:
     def __init__(
         self,
         server: ViewServer,
-        robot,
+        robot: Robot,
         reference_xy: np.ndarray,
         names: dict,
         rate: float = LIVE_RATE,
-        terrain=None,
+        terrain: Terrain | None = None,
         q0: np.ndarray | None = None,
     ):
         import meshcat
@@ -96,11 +103,11 @@ class LiveScene:
         self.period = 1.0 / rate
         self.updates = dict.fromkeys(self.viewers, 0)
 
-    def observer(self, name: str):
+    def observer(self, name: str) -> Callable[[float, np.ndarray, tuple[float, float, float]], None]:
         """The per-step callback of robot ``name``'s run."""
         viewer, last = self.viewers[name], [-float("inf")]
 
-        def update(t: float, q: np.ndarray, pose) -> None:
+        def update(t: float, q: np.ndarray, pose: tuple[float, float, float]) -> None:
             now = time.monotonic()
             if now - last[0] >= self.period:
                 last[0] = now

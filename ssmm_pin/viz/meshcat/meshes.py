@@ -85,17 +85,17 @@ class PageMesh:
         return np.array([pts.min(axis=0), pts.max(axis=0)])
 
 
-def _color(node) -> list[float] | None:
+def _color(node: ET.Element | None) -> list[float] | None:
     c = node.find(f"{_NS}color") if node is not None else None
     return None if c is None or not c.text else [float(x) for x in c.text.split()[:4]]
 
 
-def _float(node) -> float | None:
+def _float(node: ET.Element | None) -> float | None:
     f = node.find(f"{_NS}float") if node is not None else None
     return None if f is None or not f.text else float(f.text)
 
 
-def _material(effect_node) -> dict:
+def _material(effect_node: ET.Element) -> dict:
     """A Collada effect as three.js' ColladaLoader turns it into a material (its rules: only the
     parameters the file states; opacity from ``<transparent>`` and ``<transparency>``)."""
     technique = next(iter(effect_node.iter(f"{_NS}technique")), None)
@@ -214,6 +214,9 @@ def page_mesh(path: str | Path, max_faces: int = PAGE_FACES) -> PageMesh:
     """The mesh file ``path`` as the pages show it, decimated once and then read from the cache
     (``$SSMM_PIN_CACHE/page_meshes/``, keyed by the file's content and ``max_faces``).
 
+    Returns:
+        The decimated mesh, with its key and the file's triangle count.
+
     Raises:
         UnsupportedMesh: a file this does not reproduce (the page then embeds it as it is).
     """
@@ -265,7 +268,11 @@ class MeshTable:
 
     def add(self, path: str | Path) -> str | None:
         """The key of the mesh file ``path`` in this table (decimated or read from the cache), or
-        None when the page must embed the file as it is."""
+        None when the page must embed the file as it is.
+
+        Returns:
+            The key, or None.
+        """
         name = str(Path(path).resolve())
         if name not in self._by_path:
             try:
@@ -280,7 +287,11 @@ class MeshTable:
 
     def data(self) -> dict:
         """The meshes as ``meshes.js`` reads them: key -> parts (base64 little-endian float32
-        positions, uint16 or uint32 indices, material)."""
+        positions, uint16 or uint32 indices, material).
+
+        Returns:
+            Key -> parts.
+        """
         out = {}
         for key, mesh in self.meshes.items():
             parts = []
@@ -299,7 +310,11 @@ class MeshTable:
 
     def script(self) -> str:
         """The ``<script>`` blocks that must run after meshcat's ``main.min.js`` and before its
-        viewer is created: the meshes and the code that fills the placeholders."""
+        viewer is created: the meshes and the code that fills the placeholders.
+
+        Returns:
+            The HTML text of the blocks.
+        """
         js = Path(__file__).with_name("meshes.js").read_text()
         return f"<script>window.SSMM_MESHES = {json.dumps(self.data())};</script>\n<script>\n{js}\n</script>\n"
 

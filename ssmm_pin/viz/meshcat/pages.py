@@ -8,6 +8,7 @@ import io
 import json
 import re
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -16,6 +17,11 @@ from ssmm_pin.viz.meshcat.animation import DEFAULT_FPS, animate_scene
 from ssmm_pin.viz.meshcat.meshes import MeshTable
 from ssmm_pin.viz.meshcat.process import MeshcatServer
 from ssmm_pin.viz.meshcat.robot import RobotViewer
+
+if TYPE_CHECKING:
+    from ssmm_pin.model.robot import Robot
+    from ssmm_pin.plant.terrain import Terrain
+    from ssmm_pin.viz.figures import RunLike
 
 #: Where the camera sits relative to the robot it follows (world axes) [m]: behind-left and
 #: above, so the robot stays readable in the window whatever its heading (the page's minimap
@@ -79,11 +85,11 @@ def with_view(html: str, config: dict, meshes: MeshTable | None = None) -> str:
 
 
 def write_html(
-    results,
-    robot,
+    results: RunLike | dict[str, RunLike],
+    robot: Robot,
     path: str | Path,
     fps: float = DEFAULT_FPS,
-    terrain=None,
+    terrain: Terrain | None = None,
     follow: bool = True,
     light: bool = True,
 ) -> Path:
@@ -95,13 +101,19 @@ def write_html(
     a minimap shows the whole path. ``light``: the meshes decimated and each embedded once
     (:mod:`~ssmm_pin.viz.meshcat.meshes`); False: every robot's mesh files as they are. Starts
     and stops its own meshcat server.
+
+    Returns:
+        ``path``.
+
+    Raises:
+        ViewerError: no run to show.
     """
     import meshcat
 
     from ssmm_pin.viz.style import color_of, label_of
 
     single = not isinstance(results, dict)
-    runs = {"ssmm": results} if single else dict(results)
+    runs = dict(results) if isinstance(results, dict) else {"ssmm": results}
     if not runs:
         raise ViewerError("write_html: no run to show")
     with MeshcatServer() as server:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import io
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,8 +23,17 @@ from ssmm_pin.viz.meshcat.scene import (
     TRAIL_PATH,
 )
 
+if TYPE_CHECKING:
+    import meshcat.animation
+    import pinocchio as pin
 
-def _visual_model(robot):
+    from ssmm_pin.model.robot import Robot
+    from ssmm_pin.plant.terrain import Terrain
+    from ssmm_pin.viz.figures import RunLike
+    from ssmm_pin.viz.meshcat.meshes import MeshTable
+
+
+def _visual_model(robot: Robot) -> pin.GeometryModel:
     import pinocchio as pin
 
     return pin.buildGeomFromUrdf(
@@ -42,7 +52,7 @@ def _page_visualizer():
         meshes = None  # a MeshTable, or None: the files as they are
         visual_color = None  # the robot's one colour (RGBA in 0..1), or None
 
-        def loadMeshFromFile(self, geometry_object):
+        def loadMeshFromFile(self, geometry_object: pin.GeometryObject):
             key = None if self.meshes is None else self.meshes.add(geometry_object.meshPath)
             if key is None:
                 return super().loadMeshFromFile(geometry_object)
@@ -57,7 +67,7 @@ def _page_visualizer():
     return PageVisualizer
 
 
-def _hex(color) -> int:
+def _hex(color: str) -> int:
     """A matplotlib colour as 0xRRGGBB."""
     from matplotlib.colors import to_hex
 
@@ -82,13 +92,13 @@ class RobotViewer:
 
     def __init__(
         self,
-        robot,
+        robot: Robot,
         zmq_url: str | None = None,
         root: str = "ssmm",
-        vis=None,
-        color=None,
+        vis: meshcat.Visualizer | None = None,
+        color: str | None = None,
         label: str = "",
-        meshes=None,
+        meshes: MeshTable | None = None,
     ):
         import meshcat
 
@@ -126,7 +136,11 @@ class RobotViewer:
         return f"meshcat/{self.root}/visuals/{name}"
 
     def page_entry(self, name: str) -> dict:
-        """This robot in the page's legend and camera (see ``view.js``)."""
+        """This robot in the page's legend and camera (see ``view.js``).
+
+        Returns:
+            The entry, JSON-able.
+        """
         from matplotlib.colors import to_hex
 
         return {
@@ -153,7 +167,7 @@ class RobotViewer:
         """The base reference path as a line on the ground (shared by every robot of the scene)."""
         self.add_line(REFERENCE_PATH, np.column_stack([x, y, np.full(len(x), z)]), 0x222222)
 
-    def add_terrain(self, terrain, result=None) -> None:
+    def add_terrain(self, terrain: Terrain, result: RunLike | None = None) -> None:
         """Terrain patches as flat boxes coloured by friction (red: slippery, green: grippy);
         and a rough terrain's heights as a mesh over where ``result``'s robot drove."""
         import meshcat.geometry as g
@@ -171,7 +185,7 @@ class RobotViewer:
             )
             node.set_transform(tf.translation_matrix([patch.center[0], patch.center[1], 0.002]))
 
-    def add_heights(self, terrain, result, margin: float = 3.0, max_side: int = 200) -> None:
+    def add_heights(self, terrain: Terrain, result: RunLike, margin: float = 3.0, max_side: int = 200) -> None:
         """The rough terrain's heights as a mesh (shaded brown to green with height) over the
         box the robot covered on the ground (in the ground's frame: the slip moves it) plus
         ``margin`` [m], at most ``max_side`` x ``max_side`` vertices."""
@@ -198,9 +212,14 @@ class RobotViewer:
         )
 
     def trail_color(self) -> int:
+        """The colour of this robot's trail: its own, else matplotlib's first.
+
+        Returns:
+            The colour as ``0xRRGGBB``.
+        """
         return _hex(self.color) if self.color is not None else 0x1F77B4
 
-    def add_overlays(self, result, idx: np.ndarray) -> None:
+    def add_overlays(self, result: RunLike, idx: np.ndarray) -> None:
         """The run's base trail and end-effector trace at the frames ``idx``, and the arm target."""
         import meshcat.geometry as g
 
@@ -212,7 +231,7 @@ class RobotViewer:
 
     def display_in(
         self,
-        frame,
+        frame: meshcat.animation.AnimationFrameVisualizer,
         q: np.ndarray,
         target: np.ndarray | None = None,
         body: np.ndarray | None = None,
@@ -279,10 +298,13 @@ class RobotViewer:
                 g.Box([0.17, 0.065, 0.025]), g.MeshLambertMaterial(color=0xDDDDDD)
             )
 
-    def animate(self, result, fps: float = DEFAULT_FPS) -> int:
+    def animate(self, result: RunLike, fps: float = DEFAULT_FPS) -> int:
         """Load a recorded run as an animation (subsampled to ``fps``); returns the frame count.
 
         Adds the reference, the base trail, the end-effector trace and a moving arm target.
+
+        Returns:
+            The number of frames.
         """
         return animate_scene({self.root: (self, result)}, fps)
 
@@ -303,5 +325,9 @@ class RobotViewer:
                 self.add_line(f"{self.root}/{TRAIL_PATH}", np.array(self._trail), self.trail_color())
 
     def static_html(self) -> str:
-        """The scene as a self-contained HTML page (three.js and geometry inlined)."""
+        """The scene as a self-contained HTML page (three.js and geometry inlined).
+
+        Returns:
+            The HTML text.
+        """
         return self.vis.static_html()
