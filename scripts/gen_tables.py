@@ -426,6 +426,13 @@ def shipped_gains_table() -> str:
     return "\n".join([*lines, "", f"Data: {names} (units: {{doc}}`/reference/scenario-keys`)."])
 
 
+def arm_change(start: dict, tuned: dict) -> str:
+    """The arm group's objective, start -> tuned; a tune of base knobs only has none ("-")."""
+    if "arm" not in start or "arm" not in tuned:
+        return "-"
+    return f"{fmt(start['arm'], 4)} → {fmt(tuned['arm'], 4)}"
+
+
 def tuning_table() -> str:
     lines = [
         "| world | controller | training set | evaluations (budget) | objective, base (start → tuned) | arm | "
@@ -439,7 +446,7 @@ def tuning_table() -> str:
         s, e = r["objective_start"], r["objective_tuned"]
         lines.append(
             f"| {WORLDS.get(world, world)} | {name} | {t['n']} × {t['duration']:g} s | {r['evaluations']} ({r['budget']}) "
-            f"| {fmt(s['base'])} → {fmt(e['base'])} | {fmt(s['arm'], 4)} → {fmt(e['arm'], 4)} "
+            f"| {fmt(s['base'])} → {fmt(e['base'])} | {arm_change(s, e)} "
             f"| {100 * r['worst_neighbour_change']:+.1f} % | {r['date']} |"
         )
     files = sorted({f for _, f, _ in tune_records()})

@@ -38,6 +38,8 @@ ACCEPTED_NEIGHBOUR_GAIN = {
     ("pinocchio", "offset_free"): -0.02,
     ("mujoco", "offset_free"): -0.02,
     ("pinocchio", "ofnmpc"): -0.02,
+    ("pinocchio", "rnmpc"): -0.02,
+    ("pinocchio", "nmpc"): -0.05,  # shipped unconverged: its heading-position weight at its box's floor
     ("mujoco", "ofnmpc"): -0.05,
 }
 
@@ -428,24 +430,37 @@ def test_ship_gains_adds_an_mpc_tune_and_drops_the_record_whose_tables_it_replac
     world = tmp_path / "tuned-pinocchio.toml"
     shutil.copy(available_gains()["tuned-pinocchio"], world)
     before = tomllib.loads(world.read_text())
-    record = {**before["tune_adrc"], "controller": "rnmpc", "evaluated_in": "rnmpc", "worst_neighbour_change": 0.0}
-    training = before["tune_adrc"]["training"]  # tuned predicting with an identified model: the same training set
+    # the shipped file holds an R-NMPC tune (its weights and the ADRC's gains); a new one replaces
+    # both its tables, so its record goes and the new one's comes (marked by its evaluations)
+    assert {"weights", "adrc", "tune_rnmpc"} <= set(before) and "rnmpc" in before["weights"]
+    record = {**before["tune_pid"], "controller": "rnmpc", "evaluated_in": "rnmpc", "worst_neighbour_change": 0.0}
+    record["evaluations"] = 7
+    training = before["tune_pid"]["training"]  # tuned predicting with an identified model: the same training set
     record["training"] = {**training, "overrides": [*training["overrides"], "model.file=pinocchio"]}
     tables = {"weights": {"rnmpc": {"q_pos": [30.0, 100.0, 150.0, 70.0, 90.0]}}, "adrc": {"cross_track_gain": 0.9}}
     (tmp_path / "tune").mkdir()
     (tmp_path / "tune" / "gains.toml").write_text(tomli_w.dumps({**tables, "tune": record}))
     ship.main([str(tmp_path / "tune"), "--add", "--out", str(world)])
     after = tomllib.loads(world.read_text())
-    kept = {k for k in before if k.startswith("tune_") and k != "tune_adrc"}  # the PID's, the observer's...
-    assert {k for k in after if k.startswith("tune_")} == kept | {"tune_rnmpc"}
+    assert {k for k in after if k.startswith("tune_")} == {k for k in before if k.startswith("tune_")}
+    assert after["tune_rnmpc"]["evaluations"] == 7 != before["tune_rnmpc"]["evaluations"]
     assert "model.file=pinocchio" in after["tune_rnmpc"]["training"]["overrides"]  # the record keeps the model
     assert after["pid"] == before["pid"] and after["offset_free"] == before["offset_free"]
+    assert after["weights"]["nmpc"] == before["weights"]["nmpc"]  # another MPC's tuned weights stay
     assert (
         after["adrc"]["cross_track_gain"] == 0.9
         and after["adrc"]["observer_bandwidth"] == before["adrc"]["observer_bandwidth"]
     )
+    # an ADRC tune alone over it replaces only the ADRC's table: the R-NMPC's record keeps its weights
+    adrc = {**record, "controller": "adrc", "evaluated_in": "rnmpc", "evaluations": 5}
+    (tmp_path / "adrc").mkdir()
+    (tmp_path / "adrc" / "gains.toml").write_text(tomli_w.dumps({"adrc": {"cross_track_gain": 1.1}, "tune": adrc}))
+    ship.main([str(tmp_path / "adrc"), "--add", "--out", str(world)])
+    last = tomllib.loads(world.read_text())
+    assert last["adrc"]["cross_track_gain"] == 1.1 and last["tune_adrc"]["evaluations"] == 5
+    assert last["tune_rnmpc"] == after["tune_rnmpc"] and last["weights"]["rnmpc"] == after["weights"]["rnmpc"]
     scen = load_scenario("circle-disturbance", gains=[world])
-    assert scen.weights.rnmpc.q_pos[0] == 30.0 and scen.weights.nmpc.q_pos[0] == 60.0
+    assert scen.weights.rnmpc.q_pos[0] == 30.0 and scen.weights.nmpc.q_pos[0] == before["weights"]["nmpc"]["q_pos"][0]
 
 
 @pytest.mark.slow
@@ -469,7 +484,7 @@ def test_an_mpc_tune_improves_its_weights_with_its_observers_gains_and_writes_it
     assert record["controller"] == "ofnmpc" and record["evaluated_in"] == "ofnmpc"
     loaded = load_scenario("circle-disturbance", gains=[folder / "gains.toml"])
     assert loaded.weights.ofnmpc == res.params["weights.ofnmpc"] and loaded.offset_free == res.params["offset_free"]
-    assert loaded.weights.nmpc == NmpcWeights()
+    assert loaded.weights.nmpc == load_scenario("circle-disturbance").weights.nmpc  # the world's, untouched
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
