@@ -121,6 +121,19 @@ def test_buffered_function_equals_the_casadi_call(rng):
         BufferedFunction(sparse)
 
 
+def test_buffered_inputs_set_once_hold_over_evaluations(rng):
+    a, b = ca.SX.sym("a", 4), ca.SX.sym("b", 2)
+    f = ca.Function("f", [a, b], [ca.dot(a, a) * b])
+    fb = BufferedFunction(f)
+    A = rng.normal(size=4)
+    fb.set_inputs(0, A)
+    for _ in range(3):
+        B = rng.normal(size=2)
+        fb.set_inputs(1, B)
+        assert np.allclose(fb.evaluate()[0], np.array(f(A, B)).ravel(), rtol=1e-14)
+    assert np.allclose(fb(2 * A, B)[0], np.array(f(2 * A, B)).ravel(), rtol=1e-14)
+
+
 def test_a_non_finite_linearization_is_a_counted_failure_and_no_nan_leaves(robot, problem):
     ref, x0 = problem
     ctrl = NmpcController(robot, NmpcParams())

@@ -456,7 +456,17 @@ class BufferedFunction:
         self._bind(function)
 
     def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
-        for dst, src in zip(self._in, args):
+        self.set_inputs(0, *args)
+        self._trigger()
+        return self._views
+
+    def set_inputs(self, first: int, *args: np.ndarray) -> None:
+        """Copy ``args`` into the inputs ``first, first + 1, ...``; they stay until overwritten, so
+        that inputs fixed over several evaluations are copied once (:meth:`evaluate`)."""
+        for dst, src in zip(self._in[first:], args):
             np.copyto(dst, np.ravel(src, order="F"))
+
+    def evaluate(self) -> list[np.ndarray]:
+        """The outputs at the inputs as they are (:meth:`set_inputs`): views, as :meth:`__call__`'s."""
         self._trigger()
         return self._views

@@ -54,12 +54,18 @@ def on_working_set(qp: DenseQp, ws: WorkingSet, hi: np.ndarray) -> tuple[QpResul
     if ws:
         idx = np.array([j for j, _ in ws])
         side = np.array([s for _, s in ws], dtype=float)
-        rows = idx < m
-        CW = np.zeros((idx.size, n))
-        CW[rows] = C[idx[rows]]
-        CW[~rows, idx[~rows] - m] = 1.0
-        b = np.where(side > 0, np.concatenate([hi, qp.ub])[idx], np.concatenate([qp.lo, qp.lb])[idx])
-        X = cho_solve(factor, np.column_stack([g, CW.T]))
+        if max(ws)[0] < m:  # rows only: the usual set, of passivity rows
+            CW = C[idx]
+        else:
+            rows = idx < m
+            CW = np.zeros((idx.size, n))
+            CW[rows] = C[idx[rows]]
+            CW[~rows, idx[~rows] - m] = 1.0
+        b = np.array([bound(qp, hi, j, s) for j, s in ws])
+        RHS = np.empty((n, idx.size + 1), order="F")  # [g, CW^T], in LAPACK's layout
+        RHS[:, 0] = g
+        RHS[:, 1:] = CW.T
+        X = cho_solve(factor, RHS, overwrite=True)
         Hg, Y = X[:, 0], X[:, 1:]
         try:
             zW = np.linalg.solve(CW @ Y, -(b + CW @ Hg))
@@ -85,6 +91,15 @@ def on_working_set(qp: DenseQp, ws: WorkingSet, hi: np.ndarray) -> tuple[QpResul
     return QpResult(du, z, PREDICTED), ws
 
 
+def bound(qp: DenseQp, hi: np.ndarray, j: int, side: int) -> float:
+    """The bound of constraint ``j`` (numbered as ProxQP's multipliers) on its ``side`` (+1 upper,
+    -1 lower), with the upper row bounds ``hi``."""
+    m = hi.size
+    if side > 0:
+        return float(hi[j]) if j < m else float(qp.ub[j - m])
+    return float(qp.lo[j]) if j < m else float(qp.lb[j - m])
+
+
 class ActiveSetSystem:
     """The QP's rows ``active`` as equalities, ready for repeated solves with moving bounds.
 
@@ -98,23 +113,31 @@ class ActiveSetSystem:
         self.Hg, self.Y = X[:, 0], X[:, 1:]
         CA = C[active]
         self.S, self.CAHg = CA @ self.Y, CA @ self.Hg
-        self._inverses: dict[tuple, np.ndarray] = {}
+        self._minus_Hg = -self.Hg
+        self._all = tuple(range(len(active)))
+        #: Per subset of the rows: the inverse of its block of S, and its columns of Y.
+        self._inverses: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
 
     def step(self, b_active: np.ndarray) -> np.ndarray | None:
         """``argmin 1/2 du^T H du + g^T du`` with the active rows as equalities ``C_A du = b_A``;
         while a multiplier is negative, the row with the most negative one leaves. ``None`` if a
         block of ``S`` is singular."""
         keep = np.arange(len(b_active))
-        while keep.size:
-            key = tuple(keep)
+        key = self._all
+        while key:
             if key not in self._inverses:
                 try:
-                    self._inverses[key] = np.linalg.inv(self.S[np.ix_(keep, keep)])
+                    self._inverses[key] = (np.linalg.inv(self.S[np.ix_(keep, keep)]), self.Y[:, keep])
                 except np.linalg.LinAlgError:
                     return None
+            inverse, Yk = self._inverses[key]
             # multipliers of C_A du <= b_A (>= 0 when the row holds the step back)
-            lam = self._inverses[key] @ -(b_active[keep] + self.CAHg[keep])
-            if np.all(lam >= 0.0):
-                return -self.Hg - self.Y[:, keep] @ lam
+            if key is self._all:
+                lam = inverse @ -(b_active + self.CAHg)
+            else:
+                lam = inverse @ -(b_active[keep] + self.CAHg[keep])
+            if lam.min() >= 0.0:
+                return self._minus_Hg - Yk @ lam
             keep = np.delete(keep, int(np.argmin(lam)))
+            key = tuple(keep.tolist())
         return -self.Hg

@@ -22,9 +22,10 @@ def cho_factor(H: np.ndarray) -> Factor | None:
     return (c, False) if info == 0 else None
 
 
-def cho_solve(factor: Factor, b: np.ndarray) -> np.ndarray:
-    """``H^-1 b`` from ``cho_factor(H)`` (or ``scipy.linalg.cho_factor``'s)."""
-    x, info = _POTRS(factor[0], b, lower=factor[1])
+def cho_solve(factor: Factor, b: np.ndarray, overwrite: bool = False) -> np.ndarray:
+    """``H^-1 b`` from ``cho_factor(H)`` (or ``scipy.linalg.cho_factor``'s); with ``overwrite``, in
+    ``b``'s own memory when it is in LAPACK's (column-major) layout."""
+    x, info = _POTRS(factor[0], b, lower=factor[1], overwrite_b=overwrite)
     if info != 0:
         raise np.linalg.LinAlgError(f"potrs: argument {-info} is invalid")
     return x

@@ -108,7 +108,14 @@ class CondensedRti:
         passivity correction starts: the step returns the QP step it has, or ``w0``."""
         data = self.linearize(w0, pvec)
         nU = self.ocp.N * self.ocp.nu
-        dx_of = lambda du: self.states(data.A, data.B, data.c, du[:nU])[0]  # noqa: E731
+        # The states' steps of a step du: the sensitivities and the free response are copied in
+        # once, du at each call (the corrections call it a few times per step).
+        self.states.set_inputs(0, data.A, data.B, data.c)
+
+        def dx_of(du: np.ndarray) -> np.ndarray:
+            self.states.set_inputs(3, du[:nU])
+            return self.states.evaluate()[0]
+
         if not usable(data.H, data.g, data.C_T, data.lo, data.hi, data.lb, data.ub):
             return non_finite(w0)
         qp = self.dense_qp(data)

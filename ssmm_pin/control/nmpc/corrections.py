@@ -68,6 +68,8 @@ class StepRows:
     def __init__(self, ocp, passivity_stage, error_stage, w0: np.ndarray, pvec: np.ndarray):
         self.ocp, self.passivity_stage, self.error_stage = ocp, passivity_stage, error_stage
         self.w0, self.pvec = w0, pvec
+        self.theta = ocp.theta(pvec)
+        self.ref = pvec[ocp.nx : ocp.nx + ocp.nref]  # the error row's reference
 
     def stage(self, k: int, du: np.ndarray, dx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(x_k, u_k)`` of the plan of the step ``du`` whose states move by ``dx``."""
@@ -81,11 +83,9 @@ class StepRows:
     def __call__(self, k: int, du: np.ndarray, dx: np.ndarray) -> float:
         """Passivity row ``k`` (the energy row of stage k, or the error row) [J]."""
         x, u = self.stage(k, du, dx)
-        theta = self.ocp.theta(self.pvec)
         if self.error_stage is None:
-            return float(self.passivity_stage(x, u, theta)[0][0])
-        nx, nref = self.ocp.nx, self.ocp.nref
-        return float(self.error_stage(x, u, self.pvec[nx : nx + nref], theta)[0][0])
+            return float(self.passivity_stage(x, u, self.theta)[0][0])
+        return float(self.error_stage(x, u, self.ref, self.theta)[0][0])
 
 
 class PassivityCorrections:
@@ -170,11 +170,14 @@ class PassivityCorrections:
         """Shift the bounds of the ``active`` rows by their linearization errors at the plan of
         ``du`` (by a secant step where a row has a trusted history); returns the largest shift."""
         C, nU, hi = self.qp.C, self.n_inputs, self.hi
+        slack = du.size > nU
         shift, self.violation = 0.0, 0.0
         dx = self.states(du)
         for i in active:
             # The row's nonlinear value, its slack (if any) as in its linear model.
-            row = self.rows(i - self.first, du, dx) + float(C[i, nU:] @ du[nU:])
+            row = self.rows(i - self.first, du, dx)
+            if slack:
+                row += float(C[i, nU:] @ du[nU:])
             excess = row - PASSIVITY_EPS  # the row's distance above eps at this bound (0: settled)
             new = PASSIVITY_EPS - row + float(C[i] @ du)  # the plain correction
             if i in self.history:
