@@ -16,9 +16,11 @@ outside the Python parts of their models (the C++ of Crocoddyl and Pinocchio, pl
 dispatch), the wall-time median, failures, mean linearizations per step (iterations), C_zeta_b
 and its ratio to ours, the input variation (mean |u_{k+1} - u_k|: tau_b [N m], F_b [N], the
 arm's worst joint [N m]). The floor: one linearization of the horizon (the generated
-stage functions alone), the condensing alone, the QP alone, at a plan of the run; beside it
-Crocoddyl's own all-C++ floor on the robot (one linearization and one FDDP iteration of a
-full-actuation horizon without our resistance and costs). Writes ``OUT/bench_peers.md``.
+stage functions alone), the condensing alone, the QP alone, at a plan of the run, and our whole
+step re-planned there as often (hot, as the parts are timed; in the closed loop each step starts
+on caches the plant and the other solvers used); beside it Crocoddyl's own all-C++ floor on the
+robot (one linearization and one FDDP iteration of a full-actuation horizon without our
+resistance and costs), and its ratios to our step. Writes ``OUT/bench_peers.md``.
 """
 
 from __future__ import annotations
@@ -104,6 +106,21 @@ def floor(ctrl: NmpcController, w: np.ndarray, pvec: np.ndarray, repeats: int = 
     }
     out["floor"] = out["stages"] + out["condensing"] + out["qp"]
     return out
+
+
+def step_alone(ctrl: NmpcController, t: float, x0: np.ndarray, reference, repeats: int = 300) -> tuple[float, int]:
+    """Our whole step (parameters, warm start, solve, statistics) re-planned ``repeats`` times at
+    the state ``x0`` from the same controller state, as the floor's parts are timed: its median
+    CPU time [ms] and its RTI iterations there. In the closed loop each step runs after the plant
+    and the other solvers, on cold caches; here it runs as often as the floor's parts do."""
+    w, working = ctrl._w.copy(), ctrl.rti.working  # the state a step starts from
+
+    def once():
+        ctrl._w, ctrl.rti.working = w.copy(), working
+        ctrl.plan(t, x0, reference)
+
+    ms = median_time(once, repeats)
+    return ms, int(ctrl.last_solution.iterations)
 
 
 def case_rows(label: str, runs: dict, peers: set) -> list[dict]:
@@ -193,9 +210,10 @@ def _case_floor(ours, res, robot, scen_name: str, duration: float, case: list[di
     k = len(res["t"]) - 10
     x0 = ours.model.state(res["q"][k], res["v"][k])
     reference = load_scenario(scen_name).with_duration(duration).build_reference(robot)
-    ours.plan(float(res["t"][k]), x0, reference)
+    alone, iterations = step_alone(ours, float(res["t"][k]), x0, reference)
     pvec, _ = ours.ocp.parameters(float(res["t"][k]), x0, reference)
     out = floor(ours, ours.last_plan, pvec)
+    out["alone"], out["alone_iterations"] = alone, iterations
     out["step"] = next(r["median"] for r in case if r["solver"] == "ours")
     out["crocoddyl"] = croc
     return out
@@ -214,15 +232,18 @@ def _report(versions: dict, rows: list[dict], floors: dict) -> str:
         "",
         "| robot | stage functions (N x nmpc_dyn) | condensing (2 kernels) | QP (predicted active set) | floor | "
         "ProxQP on the same QP | QP data (all of it) | our step median | step / floor | "
-        "Crocoddyl C++: one linearization | one FDDP iteration |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "our step alone (RTI iterations) | alone / floor | "
+        "Crocoddyl C++: one linearization | one FDDP iteration | FDDP iteration / our step | / our step alone |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, f in floors.items():
         c = f["crocoddyl"]
         lines.append(
             f"| {name} | {f['stages']:.3f} | {f['condensing']:.3f} | {f['qp']:.3f} | {f['floor']:.3f} | "
             f"{f['proxqp']:.3f} | {f['qp_data']:.3f} | {f['step']:.3f} | {f['step'] / f['floor']:.2f} | "
-            f"{c['linearization']:.3f} | {c['fddp_iteration']:.3f} |"
+            f"{f['alone']:.3f} ({f['alone_iterations']}) | {f['alone'] / f['floor']:.2f} | "
+            f"{c['linearization']:.3f} | {c['fddp_iteration']:.3f} | {c['fddp_iteration'] / f['step']:.2f} | "
+            f"{c['fddp_iteration'] / f['alone']:.2f} |"
         )
     return "\n".join(lines) + "\n"
 

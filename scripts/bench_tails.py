@@ -1,11 +1,18 @@
 """Where the NMPC's step-time tail comes from, in one closed loop: per step, its wall time (the
 stats' ``solve_time``) and its CPU time (``time.thread_time``, which a preempted step does not
-accrue), its RTI iterations and passivity corrections, whether ProxQP ran, and the garbage
-collections during it. On a loaded machine the wall-time tail is the scheduler's; the CPU time's
-is the step's own.
+accrue), its RTI iterations and passivity corrections, its QP solves on a predicted active set and
+its ProxQP fallbacks, and the garbage collections during it. On a loaded machine the wall-time
+tail is the scheduler's; the CPU time's is the step's own.
 
     python scripts/bench_tails.py [--duration 20] [--scenario circle-disturbance] [--controller nmpc]
-                                  [--set KEY=VALUE]...
+                                  [--set KEY=VALUE]... [--profile]
+
+With ``--profile``, each kind of step (its RTI iterations, whether a passivity row was
+corrected) is split into the CPU time of its phases (medians over the steps of that kind): the
+parameters, the warm start, the QP data, the first QP solve of each iteration (Cholesky
+factorization, active-set solves, any ProxQP), the passivity corrections with their re-solves,
+the plan's passivity rows of the step's statistics, and the rest (the solver's and the
+controller's Python between them). The timers add about a microsecond per timed call.
 """
 
 from __future__ import annotations
@@ -14,44 +21,142 @@ import argparse
 import gc
 import time
 from collections import defaultdict
+from contextlib import ExitStack, contextmanager
 
 import numpy as np
 
 from ssmm_pin import load_robot
 from ssmm_pin.control.base import Controller
+from ssmm_pin.control.nmpc import active_set, condensed, controller, corrections, ocp, proxqp
 from ssmm_pin.experiments import load_scenario, run
 from ssmm_pin.experiments.compare import scenario_controller
 
+#: The phases of ``--profile``: name -> (owner, attribute) of the callable timed, none nested in another.
+PHASES = {
+    "parameters": (ocp.Ocp, "parameters"),
+    "warm start": (controller.NmpcController, "warm_start"),
+    "QP data": (condensed.CondensedRti, "linearize"),
+    "first QP": (condensed, "solve_qp"),
+    "corrections": (corrections.PassivityCorrections, "run"),
+    "stats rows": (controller.NmpcController, "passivity_rows"),
+}
+#: Calls counted per step: name -> (owner, attribute).
+COUNTED = {
+    "active-set solves": (active_set, "on_working_set"),
+    "ProxQP": (proxqp.DenseProxQp, "solve"),
+}
+
+
+@contextmanager
+def patched(owner, name: str, wrap):
+    """``owner.name`` replaced by ``wrap(original)`` while inside."""
+    original = getattr(owner, name)
+    setattr(owner, name, wrap(original))
+    try:
+        yield
+    finally:
+        setattr(owner, name, original)
+
 
 class Timed(Controller):
-    """``inner``'s steps, each with its CPU time and the garbage collections' time during it."""
+    """``inner``'s steps, each with its CPU time, its collections and (``profile``) its phases' CPU
+    times and its counted calls."""
 
-    def __init__(self, inner):
+    def __init__(self, inner, profile: bool = False):
         super().__init__(inner.robot)
-        self.inner, self.name = inner, inner.name
+        self.inner, self.name, self.profile = inner, inner.name, profile
         self.rows: list[tuple] = []
-        self._gc, self._gc_start = 0.0, 0.0
-        gc.callbacks.append(self._collect)
+        self.phases: list[dict] = []
+        self._acc: dict[str, float] = defaultdict(float)
+        self._collections = 0
 
     def _collect(self, phase, info) -> None:
         if phase == "start":
-            self._gc_start = time.perf_counter()
-        else:
-            self._gc += time.perf_counter() - self._gc_start
+            self._collections += 1
+
+    def timer(self, label: str):
+        acc = self._acc
+
+        def wrap(fn):
+            def timed(*args, **kwargs):
+                start = time.thread_time()
+                try:
+                    return fn(*args, **kwargs)
+                finally:
+                    acc[label] += time.thread_time() - start
+
+            return timed
+
+        return wrap
+
+    def counter(self, label: str):
+        acc = self._acc
+
+        def wrap(fn):
+            def counted(*args, **kwargs):
+                acc[label] += 1
+                return fn(*args, **kwargs)
+
+            return counted
+
+        return wrap
+
+    def instrumented(self) -> ExitStack:
+        """The context of the run: the collections' callback, the counters, and with ``profile``
+        the phases' timers."""
+        stack = ExitStack()
+        gc.callbacks.append(self._collect)
+        stack.callback(gc.callbacks.remove, self._collect)
+        for label, (owner, name) in COUNTED.items():
+            stack.enter_context(patched(owner, name, self.counter(label)))
+        if self.profile:
+            for label, (owner, name) in PHASES.items():
+                stack.enter_context(patched(owner, name, self.timer(label)))
+        return stack
 
     def reset(self) -> None:
         self.inner.reset()
-        self.rows = []
+        self.rows, self.phases = [], []
 
     def step(self, t, measurement, reference):
-        self._gc = 0.0
+        self._acc.clear()
+        self._collections = 0
         cpu = time.thread_time()
         cmd = self.inner.step(t, measurement, reference)
         cpu = time.thread_time() - cpu
         s = cmd.stats
-        proxqp = getattr(s, "qp_iterations", 0) > 0 or "PROXQP" in s.status
-        self.rows.append((s.solve_time, cpu, s.iterations, getattr(s, "socs", 0), proxqp, self._gc))
+        acc = self._acc
+        self.rows.append(
+            (s.solve_time, cpu, s.iterations, getattr(s, "socs", 0), acc["ProxQP"], self._collections,
+             acc["active-set solves"])
+        )  # fmt: skip
+        phases = {label: acc[label] for label in PHASES} if self.profile else {}
+        if phases:
+            phases["rest"] = cpu - sum(phases.values())
+        self.phases.append(phases)
         return cmd
+
+
+def profile_table(a: np.ndarray, phases: list[dict]) -> list[str]:
+    """Per kind of step (RTI iterations, corrected): steps, counts, the CPU time and its phases
+    (medians) [ms]."""
+    labels = [*PHASES, "rest"]
+    lines = [
+        "| RTI iterations | corrected | steps | CPU median | " + " | ".join(labels) + " | active-set solves | "
+        "corrections | ProxQP |",
+        "|---|---|---|---|" + "---|" * len(labels) + "---|---|---|",
+    ]
+    groups = defaultdict(list)
+    for i, row in enumerate(a):
+        groups[(int(row[2]), bool(row[3] > 0))].append(i)
+    for (iters, corrected), idx in sorted(groups.items()):
+        med = [np.median([phases[i][label] for i in idx]) * 1e3 for label in labels]
+        lines.append(
+            f"| {iters} | {'yes' if corrected else 'no'} | {len(idx)} | {np.median(a[idx, 1]) * 1e3:.3f} | "
+            + " | ".join(f"{m:.3f}" for m in med)
+            + f" | {a[idx, 6].mean():.1f} | {a[idx, 3].mean():.1f} | {int(a[idx, 4].sum())} |"
+        )
+    return lines
 
 
 def main(argv=None) -> int:
@@ -60,12 +165,13 @@ def main(argv=None) -> int:
     ap.add_argument("--scenario", default="circle-disturbance")
     ap.add_argument("--controller", default="nmpc", choices=("nmpc", "ofnmpc", "rnmpc"))
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a scenario override")
+    ap.add_argument("--profile", action="store_true", help="each kind of step's CPU time by phase")
     args = ap.parse_args(argv)
     scen = load_scenario(args.scenario, args.set).with_duration(args.duration)
     robot = load_robot()
-    ctrl = Timed(scenario_controller(scen, args.controller, robot))
-    run(scen, ctrl, robot, progress=False)
-    gc.callbacks.remove(ctrl._collect)
+    ctrl = Timed(scenario_controller(scen, args.controller, robot), profile=args.profile)
+    with ctrl.instrumented():
+        run(scen, ctrl, robot, progress=False)
     a = np.array(ctrl.rows, dtype=float)
     wall, cpu = a[:, 0] * 1e3, a[:, 1] * 1e3
     print(f"{args.controller} on {scen.name}, {len(a)} steps [ms]:")
@@ -76,14 +182,23 @@ def main(argv=None) -> int:
             f"p95/median {p95 / p50:.2f}  over 5 ms {int(np.sum(x > 5.0))}"
         )
     tail = wall >= np.percentile(wall, 95)
+    cpu_tail = cpu >= np.percentile(cpu, 95)
     print(f"  wall minus CPU in the wall-time tail (preemption): median {np.median((wall - cpu)[tail]):.3f}")
-    print(f"  garbage collections during a step: {int(np.sum(a[:, 5] > 0))}, {int(np.sum(a[tail, 5] > 0))} in the tail")
-    groups = defaultdict(list)
-    for row, c in zip(a, cpu):
-        groups[(int(row[2]), bool(row[3] > 0), bool(row[4]))].append(c)
-    print("  CPU time by (RTI iterations, corrected, ProxQP): steps, median")
-    for key in sorted(groups):
-        print(f"    {key}: {len(groups[key])}, {np.median(groups[key]):.3f}")
+    print(
+        f"  garbage collections during a step: {int(np.sum(a[:, 5]))} in {int(np.sum(a[:, 5] > 0))} steps, "
+        f"{int(np.sum(a[cpu_tail, 5] > 0))} of them in the CPU time's tail; ProxQP in {int(np.sum(a[:, 4] > 0))} steps"
+    )
+    if args.profile:
+        print("  CPU time by kind of step and phase (medians) [ms], and counts per step (means):")
+        for line in profile_table(a, ctrl.phases):
+            print("  " + line)
+    else:
+        groups = defaultdict(list)
+        for row, c in zip(a, cpu):
+            groups[(int(row[2]), bool(row[3] > 0), bool(row[4] > 0))].append(c)
+        print("  CPU time by (RTI iterations, corrected, ProxQP): steps, median")
+        for key in sorted(groups):
+            print(f"    {key}: {len(groups[key])}, {np.median(groups[key]):.3f}")
     return 0
 
 
