@@ -17,8 +17,8 @@ dispatch), the wall-time median, failures, mean linearizations per step (iterati
 and its ratio to ours, the input variation (mean |u_{k+1} - u_k|: tau_b [N m], F_b [N], the
 arm's worst joint [N m]). The floor: one linearization of the horizon (the generated
 stage functions alone), the condensing alone, the QP alone, at a plan of the run, and our whole
-step re-planned there as often (hot, as the parts are timed; in the closed loop each step starts
-on caches the plant and the other solvers used); beside it Crocoddyl's own all-C++ floor on the
+step re-planned hot, as the parts are timed, from 40 starts of the closed loop (there each step
+starts on caches the plant and the other solvers used); beside it Crocoddyl's own all-C++ floor on the
 robot (one linearization and one FDDP iteration of a full-actuation horizon without our
 resistance and costs), and its ratios to our step. Writes ``OUT/bench_peers.md``.
 """
@@ -108,19 +108,42 @@ def floor(ctrl: NmpcController, w: np.ndarray, pvec: np.ndarray, repeats: int = 
     return out
 
 
-def step_alone(ctrl: NmpcController, t: float, x0: np.ndarray, reference, repeats: int = 300) -> tuple[float, int]:
-    """Our whole step (parameters, warm start, solve, statistics) re-planned ``repeats`` times at
-    the state ``x0`` from the same controller state, as the floor's parts are timed: its median
-    CPU time [ms] and its RTI iterations there. In the closed loop each step runs after the plant
-    and the other solvers, on cold caches; here it runs as often as the floor's parts do."""
-    w, working = ctrl._w.copy(), ctrl.rti.working  # the state a step starts from
+#: Steps of our closed loop re-planned hot (spread over the run), and the calls of each.
+HOT_STEPS, HOT_REPEATS = 40, 20
 
-    def once():
-        ctrl._w, ctrl.rti.working = w.copy(), working
-        ctrl.plan(t, x0, reference)
 
-    ms = median_time(once, repeats)
-    return ms, int(ctrl.last_solution.iterations)
+def recording(ctrl: NmpcController, every: int) -> list[tuple]:
+    """Record, every ``every``-th step of ``ctrl`` from now on, what its step starts from: ``(t,
+    x0, reference, previous plan, active set)`` (the list is filled as it runs)."""
+    snapshots: list[tuple] = []
+    inner, count = ctrl.step, [0]
+
+    def step(t, measurement, reference):
+        if count[0] % every == 0 and ctrl._w is not None:
+            x0 = ctrl.model.state(measurement.q, measurement.v)
+            snapshots.append((t, x0, reference, ctrl._w.copy(), ctrl.rti.working))
+        count[0] += 1
+        return inner(t, measurement, reference)
+
+    ctrl.step = step  # type: ignore[method-assign]
+    return snapshots
+
+
+def hot_steps(ctrl: NmpcController, snapshots: list[tuple], repeats: int = HOT_REPEATS) -> tuple[float, float]:
+    """Our whole step (parameters, warm start, solve, statistics) re-planned ``repeats`` times from
+    each recorded start, as the floor's parts are timed (hot): the median over the starts of each
+    one's median CPU time [ms], and the share of the starts that take more than one RTI iteration.
+    In the closed loop each step starts on caches the plant and the other solvers used."""
+    times, multi = [], 0
+    for t, x0, reference, w, working in snapshots:
+
+        def once(t=t, x0=x0, reference=reference, w=w, working=working):
+            ctrl._w, ctrl.rti.working = w.copy(), working
+            ctrl.plan(t, x0, reference)
+
+        times.append(median_time(once, repeats))
+        multi += ctrl.last_solution.iterations > 1
+    return float(np.median(times)), multi / max(len(snapshots), 1)
 
 
 def case_rows(label: str, runs: dict, peers: set) -> list[dict]:
@@ -151,7 +174,7 @@ def case_rows(label: str, runs: dict, peers: set) -> list[dict]:
 
 def run_case(python, robot, scen_name: str, duration: float, peers: list[str], out: Path, label: str) -> tuple:
     """One scenario on one robot, every solver interleaved; returns (rows, our default controller,
-    its run, Crocoddyl's all-C++ floor on the robot)."""
+    its run, Crocoddyl's all-C++ floor on the robot, our step re-planned hot: :func:`hot_steps`)."""
     scen = load_scenario(scen_name).with_duration(duration)
     model = controller_robot(scen, robot, out / f"model-{label}")
     ours = {name: NmpcController(model, NmpcParams(**over)) for name, over in OURS.items()}
@@ -159,6 +182,7 @@ def run_case(python, robot, scen_name: str, duration: float, peers: list[str], o
         ctrl.wait_for_build()  # the step times are the compiled code's
     spec = export_problem(ours["ours"])
     n_steps = int(round(scen.duration / scen.timing.control_period))
+    snapshots = recording(ours["ours"], max(1, n_steps // HOT_STEPS))
     with PeerProcess(python) as proc:
         proc.request("setup", spec=spec, solvers=peers)
         ctrls = dict(ours)
@@ -167,7 +191,8 @@ def run_case(python, robot, scen_name: str, duration: float, peers: list[str], o
             runs = interleaved_runs(scen, robot, ctrls, on_round=lambda: bar.update(1))
         res = runs["ours"][0]
         croc = proc.request("cpp_floor", x0=ours["ours"].model.state(res["q"][-1], res["v"][-1]))
-    return case_rows(label, runs, set(peers)), ours["ours"], res, croc
+    hot = hot_steps(ours["ours"], snapshots)  # after the run: the closed loop is not disturbed
+    return case_rows(label, runs, set(peers)), ours["ours"], res, croc, hot
 
 
 def table(rows: list[dict]) -> list[str]:
@@ -205,15 +230,15 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _case_floor(ours, res, robot, scen_name: str, duration: float, case: list[dict], croc: dict) -> dict:
+def _case_floor(ours, res, robot, scen_name: str, duration: float, case: list[dict], croc: dict, hot) -> dict:
     """The floor of our step at a plan of the run: the state 10 steps before the end, re-planned by ours."""
     k = len(res["t"]) - 10
     x0 = ours.model.state(res["q"][k], res["v"][k])
     reference = load_scenario(scen_name).with_duration(duration).build_reference(robot)
-    alone, iterations = step_alone(ours, float(res["t"][k]), x0, reference)
+    out = {"hot": hot}
+    ours.plan(float(res["t"][k]), x0, reference)
     pvec, _ = ours.ocp.parameters(float(res["t"][k]), x0, reference)
-    out = floor(ours, ours.last_plan, pvec)
-    out["alone"], out["alone_iterations"] = alone, iterations
+    out.update(floor(ours, ours.last_plan, pvec))
     out["step"] = next(r["median"] for r in case if r["solver"] == "ours")
     out["crocoddyl"] = croc
     return out
@@ -232,8 +257,8 @@ def _report(versions: dict, rows: list[dict], floors: dict) -> str:
         "",
         "| robot | stage functions (N x nmpc_dyn) | condensing (2 kernels) | QP (predicted active set) | floor | "
         "ProxQP on the same QP | QP data (all of it) | our step median | step / floor | "
-        "our step alone (RTI iterations) | alone / floor | "
-        "Crocoddyl C++: one linearization | one FDDP iteration | FDDP iteration / our step | / our step alone |",
+        "our step hot (more than one RTI iteration) | hot / floor | "
+        "Crocoddyl C++: one linearization | one FDDP iteration | FDDP iteration / our step | / our step hot |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, f in floors.items():
@@ -241,9 +266,9 @@ def _report(versions: dict, rows: list[dict], floors: dict) -> str:
         lines.append(
             f"| {name} | {f['stages']:.3f} | {f['condensing']:.3f} | {f['qp']:.3f} | {f['floor']:.3f} | "
             f"{f['proxqp']:.3f} | {f['qp_data']:.3f} | {f['step']:.3f} | {f['step'] / f['floor']:.2f} | "
-            f"{f['alone']:.3f} ({f['alone_iterations']}) | {f['alone'] / f['floor']:.2f} | "
+            f"{f['hot'][0]:.3f} ({100 * f['hot'][1]:.0f} %) | {f['hot'][0] / f['floor']:.2f} | "
             f"{c['linearization']:.3f} | {c['fddp_iteration']:.3f} | {c['fddp_iteration'] / f['step']:.2f} | "
-            f"{c['fddp_iteration'] / f['alone']:.2f} |"
+            f"{c['fddp_iteration'] / f['hot'][0]:.2f} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -273,12 +298,12 @@ def main(argv=None) -> int:
             robot = load_robot(arm=arm)
             label = f"{robot_name} {scen_name} {duration:.0f} s"
             solvers = peers + (exact if arm is None else [])
-            case, ours, res, croc = run_case(python, robot, scen_name, duration, solvers, out, label)
+            case, ours, res, croc, hot = run_case(python, robot, scen_name, duration, solvers, out, label)
             rows += case
             for line in table(case)[2:]:
                 print(line, flush=True)
             if robot_name not in floors:
-                floors[robot_name] = _case_floor(ours, res, robot, scen_name, duration, case, croc)
+                floors[robot_name] = _case_floor(ours, res, robot, scen_name, duration, case, croc, hot)
     text = _report(versions, rows, floors)
     print(text)
     write_text_atomic(out / "bench_peers.md", text)

@@ -127,7 +127,8 @@ class ActiveSetSystem:
         while key:
             if key not in self._inverses:
                 try:
-                    self._inverses[key] = (np.linalg.inv(self.S[np.ix_(keep, keep)]), self.Y[:, keep])
+                    block = self.S if key is self._all else self.S[np.ix_(keep, keep)]
+                    self._inverses[key] = (np.linalg.inv(block), self.Y[:, keep])
                 except np.linalg.LinAlgError:
                     return None
             inverse, Yk = self._inverses[key]
