@@ -142,7 +142,8 @@ def hot_steps(ctrl: NmpcController, snapshots: list[tuple], repeats: int = HOT_R
             ctrl.plan(t, x0, reference)
 
         times.append(median_time(once, repeats))
-        multi += ctrl.last_solution.iterations > 1
+        sol = ctrl.last_solution
+        multi += sol is not None and sol.iterations > 1
     return float(np.median(times)), multi / max(len(snapshots), 1)
 
 
