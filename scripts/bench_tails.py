@@ -26,10 +26,11 @@ from contextlib import ExitStack, contextmanager
 import numpy as np
 
 from ssmm_pin import load_robot
+from ssmm_pin.closed_loop import run
 from ssmm_pin.control.base import Controller
 from ssmm_pin.control.nmpc import active_set, condensed, controller, corrections, ocp, proxqp
-from ssmm_pin.experiments import load_scenario, run
-from ssmm_pin.experiments.compare import scenario_controller
+from ssmm_pin.scenarios import load_scenario
+from ssmm_pin.studies.compare import scenario_controller
 
 #: The phases of ``--profile``: name -> (owner, attribute) of the callable timed, none nested in another.
 PHASES = {
