@@ -264,6 +264,30 @@ def test_without_passivity_corrections_the_rti_chatters(robot):
     assert du[0] > 2.0 and du[3] < 0.5, du
 
 
+def test_a_further_rti_iteration_runs_only_past_rti_step_tol(robot):
+    """The step-time tail's switch: under the angular slip the default ``rti_step_tol`` gives some
+    steps a second SQP iteration (never more than ``rti_max_iter``); ``rti_step_tol = inf`` gives
+    every step one."""
+    scen = load_scenario("circle-disturbance").with_duration(4.0)  # the angular slip from 2.4 s
+
+    def iterations(**params) -> np.ndarray:
+        ctrl = NmpcController(robot, NmpcParams(**params))
+        counts, plan = [], ctrl.plan
+
+        def counted(*args):
+            out = plan(*args)
+            counts.append(out.stats.iterations)
+            return out
+
+        ctrl.plan = counted  # type: ignore[method-assign]
+        run(scen, ctrl, robot, progress=False)
+        return np.array(counts)
+
+    default = iterations()
+    assert default.size == 80 and np.any(default == 2) and default.max() <= NmpcParams().rti_max_iter
+    assert np.all(iterations(rti_step_tol=float("inf")) == 1)
+
+
 def test_equality_step_of_the_corrections_equals_proxqp_on_the_inequality_qp(rng):
     """The corrections' direct solve (active rows as equalities, a row whose multiplier turns
     negative dropped) against ProxQP on the same inequality-constrained QP."""
