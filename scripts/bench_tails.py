@@ -5,7 +5,7 @@ its ProxQP fallbacks, and the garbage collections during it. On a loaded machine
 tail is the scheduler's; the CPU time's is the step's own.
 
     python scripts/bench_tails.py [--duration 20] [--scenario circle-disturbance] [--controller nmpc]
-                                  [--set KEY=VALUE]... [--profile]
+                                  [--arm panda] [--set KEY=VALUE]... [--profile]
 
 With ``--profile``, each kind of step (its RTI iterations, whether a passivity row was
 corrected) is split into the CPU time of its phases (medians over the steps of that kind): the
@@ -166,16 +166,17 @@ def main(argv=None) -> int:
     ap.add_argument("--scenario", default="circle-disturbance")
     ap.add_argument("--controller", default="nmpc", choices=("nmpc", "ofnmpc", "rnmpc"))
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a scenario override")
+    ap.add_argument("--arm", default=None, help="an arm of example-robot-data on the base (default: the 3R)")
     ap.add_argument("--profile", action="store_true", help="each kind of step's CPU time by phase")
     args = ap.parse_args(argv)
     scen = load_scenario(args.scenario, args.set).with_duration(args.duration)
-    robot = load_robot()
+    robot = load_robot(arm=args.arm)
     ctrl = Timed(scenario_controller(scen, args.controller, robot), profile=args.profile)
     with ctrl.instrumented():
         run(scen, ctrl, robot, progress=False)
     a = np.array(ctrl.rows, dtype=float)
     wall, cpu = a[:, 0] * 1e3, a[:, 1] * 1e3
-    print(f"{args.controller} on {scen.name}, {len(a)} steps [ms]:")
+    print(f"{args.controller} on {scen.name}{f' with {args.arm}' if args.arm else ''}, {len(a)} steps [ms]:")
     for name, x in (("wall", wall), ("CPU", cpu)):
         p50, p95 = np.median(x), np.percentile(x, 95)
         print(
