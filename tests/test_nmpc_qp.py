@@ -288,6 +288,29 @@ def test_a_further_rti_iteration_runs_only_past_rti_step_tol(robot):
     assert np.all(iterations(rti_step_tol=float("inf")) == 1)
 
 
+def test_per_iteration_active_sets_take_fewer_solves_for_the_same_plans(robot, monkeypatch):
+    """``per_iteration_active_set``: under the angular slip each SQP iteration's QP starts from the
+    active set its iteration ended with a step earlier, so the two-iteration steps need fewer
+    active-set solves; the QPs' solutions, and with them the inputs, are the default's."""
+    from ssmm_pin.control.nmpc import active_set
+
+    scen = load_scenario("circle-disturbance").with_duration(4.0)  # the angular slip from 2.4 s
+    solve, calls = active_set.on_working_set, [0]
+
+    def counted(*args):
+        calls[0] += 1
+        return solve(*args)
+
+    monkeypatch.setattr(active_set, "on_working_set", counted)
+    runs = {}
+    for each in (False, True):
+        calls[0] = 0
+        u = run(scen, NmpcController(robot, NmpcParams(per_iteration_active_set=each)), robot, progress=False)["u"]
+        runs[each] = (calls[0], np.asarray(u))
+    assert runs[True][0] < 0.9 * runs[False][0], runs
+    assert np.allclose(runs[True][1], runs[False][1], atol=1e-6, rtol=0)
+
+
 def test_equality_step_of_the_corrections_equals_proxqp_on_the_inequality_qp(rng):
     """The corrections' direct solve (active rows as equalities, a row whose multiplier turns
     negative dropped) against ProxQP on the same inequality-constrained QP."""

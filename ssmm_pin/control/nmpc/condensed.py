@@ -84,6 +84,8 @@ class CondensedRti:
         #: The active set of the last QP: ((constraint, side), ...), constraints numbered as
         #: ProxQP's multipliers ``z`` (rows, then the box on ``du``), side +1 upper, -1 lower.
         self.working: WorkingSet = ()
+        #: The active set of the last QP of each SQP iteration of a control step (1, 2, ...).
+        self.working_at: dict[int, WorkingSet] = {}
 
     def linearize(self, w0: np.ndarray, pvec: np.ndarray) -> QpData:
         """The condensed QP's data at the plan ``w0`` (views of buffers the next call overwrites)."""
@@ -101,11 +103,14 @@ class CondensedRti:
         w[:nx] = pvec[:nx]
         return w
 
-    def solve(self, w0: np.ndarray, pvec: np.ndarray, deadline: float = NONE) -> Solution:
+    def solve(self, w0: np.ndarray, pvec: np.ndarray, deadline: float = NONE, iteration: int | None = None) -> Solution:
         """One RTI step from the plan ``w0``; the QP data that are not finite, or larger than
         :data:`~ssmm_pin.control.nmpc.qp.QP_DATA_LIMIT`, are a failed step handed to no solver.
         After the ``deadline`` (:mod:`~ssmm_pin.control.nmpc.deadline`) neither ProxQP nor a
-        passivity correction starts: the step returns the QP step it has, or ``w0``."""
+        passivity correction starts: the step returns the QP step it has, or ``w0``. The QP
+        starts from the active set of the last QP, or, given the SQP ``iteration`` of the control
+        step (1, 2, ...), from the one that iteration ended with in the last control step: under a
+        slip the first and the second iteration of a step meet different active sets."""
         data = self.linearize(w0, pvec)
         nU = self.ocp.N * self.ocp.nu
         # The states' steps of a step du: the sensitivities and the free response are copied in
@@ -119,7 +124,8 @@ class CondensedRti:
         if not usable(data.H, data.g, data.C_T, data.lo, data.hi, data.lb, data.ub):
             return non_finite(w0)
         qp = self.dense_qp(data)
-        first = solve_qp(qp, self.working, self.proxqp, deadline=deadline)
+        guess = self.working if iteration is None else self.working_at.get(iteration, self.working)
+        first = solve_qp(qp, guess, self.proxqp, deadline=deadline)
         if first.status == TIME_LIMIT:
             return out_of_time(w0, 1)
         socs, settled, limited = 0, True, False
@@ -128,6 +134,8 @@ class CondensedRti:
         else:
             du, found = first.du, True
             self.working = working_set(first.z)
+            if iteration is not None:
+                self.working_at[iteration] = self.working
             if self.n_passivity and self.params.passivity_soc:
                 rows = StepRows(self.ocp, self.passivity_stage, self.error_stage, w0, pvec)
                 soc = PassivityCorrections(

@@ -35,11 +35,14 @@ class EarlyStoppedRti(_Iterations):
     corrections did not settle, or its step (scaled by ``ocp.w_scale``) was larger than
     ``params.rti_step_tol`` (an SQP with an early stop: a further iteration runs where the slip the
     model does not know moves the plan most; see docs/design/rti.md). No further iteration starts
-    after the ``deadline``; one that reaches it unsolved leaves the last iteration's plan."""
+    after the ``deadline``; one that reaches it unsolved leaves the last iteration's plan. With
+    ``params.per_iteration_active_set`` each iteration tells the step which it is (``iteration``),
+    so that its QP starts from that iteration's last active set."""
 
     def solve(self, w: np.ndarray, pvec: np.ndarray, deadline: float = NONE) -> Solution:
         p = self.ocp.params
-        sol, socs, it = self.step.solve(w, pvec, deadline), 0, 1
+        each = p.per_iteration_active_set  # each iteration's QP from that iteration's last active set
+        sol, socs, it = self.step.solve(w, pvec, deadline, iteration=1 if each else None), 0, 1
         while True:
             socs += sol.socs
             if not sol.found or it >= p.rti_max_iter:
@@ -51,8 +54,8 @@ class EarlyStoppedRti(_Iterations):
                 sol = replace(sol, time_limited=True)
                 break
             w, last = sol.w, sol
-            sol = self.step.solve(w, pvec, deadline)
             it += 1
+            sol = self.step.solve(w, pvec, deadline, iteration=it if each else None)
             if sol.time_limited and not sol.found:  # out of time before its QP: the last plan
                 sol = replace(last, time_limited=True)
                 break

@@ -194,6 +194,14 @@ class NmpcParams:
             are [m, rad, m/s, rad/s], inputs by their bounds), is followed by a further iteration
             (up to ``rti_max_iter``): the linearization was too far from the solution, as under a
             persistent slip the model does not know. ``inf``: never.
+        per_iteration_active_set: start the QP of each SQP iteration of "rti" (condensed) from the
+            active set that the same iteration ended with in the last control step, instead of the
+            last QP's (the default). Under a persistent slip the first and the second iteration of
+            a step meet different sets, and a step of two iterations then takes 2 active-set solves
+            instead of 4 (about 5 % less CPU time in those steps on the paper's robot: the
+            step-time tail). The QP's solution is the same KKT point, but where two active sets meet
+            its tolerances the other one can be found, so the closed loop can differ slightly (on
+            square-mismatch, up to 2e-5 in an input over 30 s).
         codegen: compile the generated C code (else CasADi's VM; slower).
         error_lambda: ``Lambda`` of the composite error ``s = de + Lambda e`` [1/s].
         error_lateral: cross-track error's share of the heading error in ``e`` [rad/m].
@@ -236,6 +244,7 @@ class NmpcParams:
     passivity_soc: int = 10
     rti_max_iter: int = 3
     rti_step_tol: float = 1.0
+    per_iteration_active_set: bool = False
     codegen: bool = True
     error_lambda: float = 1.0
     error_gain: float = 2.0

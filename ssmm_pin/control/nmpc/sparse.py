@@ -59,7 +59,7 @@ class SparseRti:
     def reset(self) -> None:
         pass
 
-    def solve(self, w0: np.ndarray, pvec: np.ndarray, deadline: float = NONE) -> Solution:
+    def solve(self, w0: np.ndarray, pvec: np.ndarray, deadline: float = NONE, iteration: int | None = None) -> Solution:
         H, g, A, G = self.qp_data(w0, pvec)
         Gv = np.asarray(G).ravel()
         if not usable(Gv, np.asarray(g).ravel(), np.asarray(H.nonzeros()), np.asarray(A.nonzeros())):
