@@ -70,6 +70,8 @@ class StepRows:
         self.w0, self.pvec = w0, pvec
         self.theta = ocp.theta(pvec)
         self.ref = pvec[ocp.nx : ocp.nx + ocp.nref]  # the error row's reference
+        if error_stage is None:
+            passivity_stage.set_inputs(2, self.theta)  # theta is the step's: copied in once
 
     def stage(self, k: int, du: np.ndarray, dx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(x_k, u_k)`` of the plan of the step ``du`` whose states move by ``dx``."""
@@ -84,7 +86,8 @@ class StepRows:
         """Passivity row ``k`` (the energy row of stage k, or the error row) [J]."""
         x, u = self.stage(k, du, dx)
         if self.error_stage is None:
-            return float(self.passivity_stage(x, u, self.theta)[0][0])
+            self.passivity_stage.set_inputs(0, x, u)
+            return float(self.passivity_stage.evaluate()[0][0])
         return float(self.error_stage(x, u, self.ref, self.theta)[0][0])
 
 
@@ -163,7 +166,9 @@ class PassivityCorrections:
         first, n_rows = self.first, self.n_rows
         active = first + np.flatnonzero(z[first:n_rows] > ACTIVE_TOL)
         others = np.any(np.abs(z[:first]) > ACTIVE_TOL) or np.any(np.abs(z[n_rows:]) > ACTIVE_TOL)
-        self.history = {i: h for i, h in self.history.items() if i in active}
+        if self.history:
+            rows = set(active.tolist())
+            self.history = {i: h for i, h in self.history.items() if i in rows}
         return active, not others and self.qp.factor is not None
 
     def shift_bounds(self, active: np.ndarray, du: np.ndarray) -> float:
@@ -173,7 +178,7 @@ class PassivityCorrections:
         slack = du.size > nU
         shift, self.violation = 0.0, 0.0
         dx = self.states(du)
-        for i in active:
+        for i in active.tolist():
             # The row's nonlinear value, its slack (if any) as in its linear model.
             row = self.rows(i - self.first, du, dx)
             if slack:
@@ -198,7 +203,7 @@ class PassivityCorrections:
         factor = self.qp.factor
         if factor is None:
             return None
-        key = tuple(active)
+        key = tuple(active.tolist())
         if key not in self.systems:
             self.systems[key] = ActiveSetSystem(factor, self.qp.g, self.qp.C, active)
         step = self.systems[key].step(self.hi[active])
