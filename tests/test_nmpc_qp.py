@@ -122,6 +122,19 @@ def test_buffered_function_equals_the_casadi_call(rng):
         BufferedFunction(sparse)
 
 
+def test_buffered_inputs_set_once_hold_over_evaluations(rng):
+    a, b = ca.SX.sym("a", 4), ca.SX.sym("b", 2)
+    f = ca.Function("f", [a, b], [ca.dot(a, a) * b])
+    fb = BufferedFunction(f)
+    A = rng.normal(size=4)
+    fb.set_inputs(0, A)
+    for _ in range(3):
+        B = rng.normal(size=2)
+        fb.set_inputs(1, B)
+        assert np.allclose(fb.evaluate()[0], np.array(f(A, B)).ravel(), rtol=1e-14)
+    assert np.allclose(fb(2 * A, B)[0], np.array(f(2 * A, B)).ravel(), rtol=1e-14)
+
+
 def test_a_non_finite_linearization_is_a_counted_failure_and_no_nan_leaves(robot, problem):
     ref, x0 = problem
     ctrl = NmpcController(robot, NmpcParams())
@@ -249,6 +262,53 @@ def test_without_passivity_corrections_the_rti_chatters(robot):
         for n in (0, 3)
     }
     assert du[0] > 2.0 and du[3] < 0.5, du
+
+
+def test_a_further_rti_iteration_runs_only_past_rti_step_tol(robot):
+    """The step-time tail's switch: under the angular slip the default ``rti_step_tol`` gives some
+    steps a second SQP iteration (never more than ``rti_max_iter``); ``rti_step_tol = inf`` gives
+    every step one."""
+    scen = load_scenario("circle-disturbance").with_duration(4.0)  # the angular slip from 2.4 s
+
+    def iterations(**params) -> np.ndarray:
+        ctrl = NmpcController(robot, NmpcParams(**params))
+        counts, plan = [], ctrl.plan
+
+        def counted(*args):
+            out = plan(*args)
+            counts.append(out.stats.iterations)
+            return out
+
+        ctrl.plan = counted  # type: ignore[method-assign]
+        run(scen, ctrl, robot, progress=False)
+        return np.array(counts)
+
+    default = iterations()
+    assert default.size == 80 and np.any(default == 2) and default.max() <= NmpcParams().rti_max_iter
+    assert np.all(iterations(rti_step_tol=float("inf")) == 1)
+
+
+def test_per_iteration_active_sets_take_fewer_solves_for_the_same_plans(robot, monkeypatch):
+    """``per_iteration_active_set``: under the angular slip each SQP iteration's QP starts from the
+    active set its iteration ended with a step earlier, so the two-iteration steps need fewer
+    active-set solves; the QPs' solutions, and with them the inputs, are the default's."""
+    from ssmm_pin.control.nmpc import active_set
+
+    scen = load_scenario("circle-disturbance").with_duration(4.0)  # the angular slip from 2.4 s
+    solve, calls = active_set.on_working_set, [0]
+
+    def counted(*args):
+        calls[0] += 1
+        return solve(*args)
+
+    monkeypatch.setattr(active_set, "on_working_set", counted)
+    runs = {}
+    for each in (False, True):
+        calls[0] = 0
+        u = run(scen, NmpcController(robot, NmpcParams(per_iteration_active_set=each)), robot, progress=False)["u"]
+        runs[each] = (calls[0], np.asarray(u))
+    assert runs[True][0] < 0.9 * runs[False][0], runs
+    assert np.allclose(runs[True][1], runs[False][1], atol=1e-6, rtol=0)
 
 
 def test_equality_step_of_the_corrections_equals_proxqp_on_the_inequality_qp(rng):

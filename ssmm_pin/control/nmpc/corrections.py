@@ -81,6 +81,10 @@ class StepRows:
     ):
         self.ocp, self.passivity_stage, self.error_stage = ocp, passivity_stage, error_stage
         self.w0, self.p = w0, p
+        self.theta = ocp.theta(p)
+        self.ref = p[ocp.nx : ocp.nx + ocp.nref]  # the error row's reference
+        if error_stage is None and passivity_stage is not None:
+            passivity_stage.set_inputs(2, self.theta)  # theta is the step's: copied in once
 
     def stage(self, k: int, du: np.ndarray, dx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(x_k, u_k)`` of the plan of the step ``du`` whose states move by ``dx``."""
@@ -94,13 +98,12 @@ class StepRows:
     def __call__(self, k: int, du: np.ndarray, dx: np.ndarray) -> float:
         """Passivity row ``k`` (the energy row of stage k, or the error row) [J]."""
         x, u = self.stage(k, du, dx)
-        theta = self.ocp.theta(self.p)
         if self.error_stage is None:
             if self.passivity_stage is None:
                 raise ControllerError("PassivityCorrections: the OCP has no passivity row to correct")
-            return float(self.passivity_stage(x, u, theta)[0][0])
-        nx, nref = self.ocp.nx, self.ocp.nref
-        return float(self.error_stage(x, u, self.p[nx : nx + nref], theta)[0][0])
+            self.passivity_stage.set_inputs(0, x, u)
+            return float(self.passivity_stage.evaluate()[0][0])
+        return float(self.error_stage(x, u, self.ref, self.theta)[0][0])
 
 
 class PassivityCorrections:
@@ -187,7 +190,9 @@ class PassivityCorrections:
         first, n_rows = self.first, self.n_rows
         active = first + np.flatnonzero(z[first:n_rows] > ACTIVE_TOL)
         others = np.any(np.abs(z[:first]) > ACTIVE_TOL) or np.any(np.abs(z[n_rows:]) > ACTIVE_TOL)
-        self.history = {i: h for i, h in self.history.items() if i in active}
+        if self.history:
+            rows = set(active.tolist())
+            self.history = {i: h for i, h in self.history.items() if i in rows}
         return active, not others and self.qp.factor is not None
 
     def shift_bounds(self, active: np.ndarray, du: np.ndarray) -> float:
@@ -198,11 +203,14 @@ class PassivityCorrections:
             The largest shift [J].
         """
         C, nU, hi = self.qp.C, self.n_inputs, self.hi
+        slack = du.size > nU
         shift, self.violation = 0.0, 0.0
         dx = self.states(du)
-        for i in active:
+        for i in active.tolist():
             # The row's nonlinear value, its slack (if any) as in its linear model.
-            row = self.rows(i - self.first, du, dx) + float(C[i, nU:] @ du[nU:])
+            row = self.rows(i - self.first, du, dx)
+            if slack:
+                row += float(C[i, nU:] @ du[nU:])
             excess = row - PASSIVITY_EPS  # the row's distance above eps at this bound (0: settled)
             new = PASSIVITY_EPS - row + float(C[i] @ du)  # the plain correction
             if i in self.history:
@@ -227,7 +235,7 @@ class PassivityCorrections:
         factor = self.qp.factor
         if factor is None:
             return None
-        key = tuple(active)
+        key = tuple(active.tolist())
         if key not in self.systems:
             self.systems[key] = ActiveSetSystem(factor, self.qp.g, self.qp.C, active)
         step = self.systems[key].step(self.hi[active])

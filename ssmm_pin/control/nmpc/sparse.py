@@ -68,7 +68,7 @@ class SparseRti:
     def reset(self) -> None:
         pass
 
-    def solve(self, w0: np.ndarray, p: np.ndarray, deadline: float = NONE) -> Solution:
+    def solve(self, w0: np.ndarray, p: np.ndarray, deadline: float = NONE, iteration: int | None = None) -> Solution:
         """One RTI step from the plan ``w0``, the sparse QP by the conic plugin; QP data that are
         not finite are a failed step handed to no solver.
 
