@@ -73,8 +73,9 @@ class QpData:
     """The outputs of ``nmpc_qp_condensed(w, p)`` (NumPy arrays, column-major as CasADi stores
     them): the condensed QP in the inputs' steps ``du``, ``min 1/2 du^T H du + g^T du`` with ``lo
     <= C du <= hi`` (``C_T``: C transposed, so that ``C_T.T`` is row-major as ProxQP stores it) and
-    ``lb <= du <= ub``; the stages' sensitivities ``A``, ``B`` and the states' free response ``c``
-    (the states' steps of a ``du``: ``nmpc_cond_states(A, B, c, du)``)."""
+    ``lb <= du <= ub`` (:data:`INFINITY` where there is no bound, never inf); the stages'
+    sensitivities ``A``, ``B`` and the states' free response ``c`` (the states' steps of a ``du``:
+    ``nmpc_cond_states(A, B, c, du)``)."""
 
     H: np.ndarray
     g: np.ndarray
@@ -189,7 +190,9 @@ def condensed_qp(ocp, lin: StageLinearization, kernels: tuple | None = None) -> 
     # C transposed: its NumPy view ``C_T.T`` is then row-major, as ProxQP stores it (no copy).
     Hc, CmT = pool.gather(src, hc), pool.gather(src, cm.T)
     u0 = ca.vec(lin.us)
-    umax = ca.DM(np.tile(ocp.u_max, N))
+    # An input without an effort limit (a URDF joint without one: Pinocchio's inf) is unbounded
+    # as the QP's rows are, by INFINITY: QP data that are not finite are a failed step (qp.usable).
+    umax = ca.DM(np.tile(np.minimum(ocp.u_max, INFINITY), N))
     outs = [Hc, gc, CmT, lo, hi, -umax - u0, umax - u0, ca.densify(lin.A), lin.B, cs]
     names = [f.name for f in fields(QpData)]
     return ca.Function("nmpc_qp_condensed", [lin.w, lin.p], outs, ["w", "p"], names)
