@@ -307,6 +307,25 @@ def test_ur10_limited_plans_next_to_its_joint_limits_without_a_failed_solve():
     assert res.metrics["rms_position_error_b"] < 0.05
 
 
+@pytest.mark.slow
+def test_bravo7_whose_continuous_joints_have_no_effort_limit_plans_every_step():
+    """bravo7's three continuous joints have no effort limit in its URDF (unbounded inputs): the
+    NMPC and the R-NMPC plan every step of its first 0.3 s (interpreted: the same QP data as its
+    compiled code, without a compile of minutes)."""
+    from ssmm_pin.control import make_controller
+
+    robot = ssmm_pin.load_robot(arm="bravo7_no_ee")
+    assert np.count_nonzero(~np.isfinite(robot.input_limits)) == 3
+    scen = load_scenario("circle-disturbance").with_duration(0.3)
+    for controller in ("nmpc", "rnmpc"):
+        options = scen.nmpc_options(controller) | {"codegen": False}
+        ctrl = make_controller(controller, robot, scen.timing.control_period, **options)
+        res = run(scen, ctrl, robot, progress=False)
+        steps = round(0.3 / scen.timing.control_period)
+        assert res.metrics["steps"] == steps and res.metrics["solver_failures"] == 0, controller
+        assert res.metrics["rms_position_error_b"] < 0.05
+
+
 def test_an_arm_that_misses_the_shipped_square_is_told_where_it_reaches_it():
     """The TALOS left arm reaches sideways: the shipped square (0.14 m ahead of the shoulder) is
     out of its workspace. The error names a centre where it reaches the same square, and there

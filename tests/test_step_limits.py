@@ -11,10 +11,12 @@ import numpy as np
 import proxsuite
 import pytest
 
+from ssmm_pin import load_robot
 from ssmm_pin.control import NmpcController, NmpcParams
 from ssmm_pin.control.nmpc import active_set
+from ssmm_pin.control.nmpc.condensing import INFINITY
 from ssmm_pin.control.nmpc.proxqp import PROXQP, DenseProxQp, ProxQpSettings
-from ssmm_pin.control.nmpc.qp import QP_DATA_LIMIT, DenseQp
+from ssmm_pin.control.nmpc.qp import QP_DATA_LIMIT, DenseQp, usable
 from ssmm_pin.dynamics.prediction import NominalModel, NominalModelParams, rk4_amplification, rk4_margin
 from ssmm_pin.errors import ModelTooStiffError, RunFailedWarning
 from ssmm_pin.experiments import load_scenario
@@ -122,6 +124,30 @@ def test_a_qp_with_unusable_data_is_a_failed_step_handed_to_no_solver(robot, cir
         assert plan.stats.failed and plan.stats.status == "non-finite linearization"
         assert np.all(np.isfinite(plan.u)) and np.all(np.abs(plan.u) <= robot.input_limits)
     assert ctrl.failures == 2
+
+
+def test_an_input_without_an_effort_limit_is_unbounded_in_usable_qp_data(circle_start):
+    """A joint whose URDF gives no effort limit (Pinocchio's inf; bravo7 has three): its input's box
+    in the condensed QP is INFINITY wide, not inf, so the QP data are usable and the step is
+    planned, not failed as a non-finite linearization."""
+    ref, x0 = circle_start
+    robot = load_robot()  # its own: the session's robot keeps its limits
+    unlimited = 2 + 1  # the arm's second joint (inputs: tau_b, F_b, the arm's torques)
+    robot.model.effortLimit[robot.arm_idx_v[1]] = np.inf
+    assert not np.isfinite(robot.input_limits[unlimited])
+    ctrl = NmpcController(robot, NmpcParams(codegen=False))
+    nu = robot.nu
+    pvec, ref_rows = ctrl.ocp.parameters(0.0, x0, ref)
+    w0 = ctrl.warm_start(x0, ref_rows)
+    data = ctrl.rti.linearize(w0, pvec)
+    assert usable(data.H, data.g, data.C_T, data.lo, data.hi, data.lb, data.ub)
+    u0 = w0[: ctrl.ocp.N * ctrl.ocp.nz].reshape(ctrl.ocp.N, ctrl.ocp.nz)[:, ctrl.ocp.nx :]
+    np.testing.assert_allclose(data.ub[unlimited::nu], INFINITY - u0[:, unlimited])
+    np.testing.assert_allclose(data.ub[2::nu], robot.input_limits[2] - u0[:, 2])  # a limited joint keeps its bound
+    for k in range(3):
+        plan = ctrl.plan(0.05 * k, x0, ref)
+        assert not plan.stats.failed, plan.stats.status
+    assert ctrl.failures == 0
 
 
 def test_proxqps_iterations_are_bounded_inner_ones_included(rng):
