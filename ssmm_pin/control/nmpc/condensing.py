@@ -73,9 +73,9 @@ class QpData:
     """The outputs of ``nmpc_qp_condensed(w, p)`` (NumPy arrays, column-major as CasADi stores
     them): the condensed QP in the inputs' steps ``du``, ``min 1/2 du^T H du + g^T du`` with ``lo
     <= C du <= hi`` (``C_T``: C transposed, so that ``C_T.T`` is row-major as ProxQP stores it) and
-    ``lb <= du <= ub`` (:data:`INFINITY` where there is no bound, never inf); the stages'
-    sensitivities ``A``, ``B`` and the states' free response ``c`` (the states' steps of a ``du``:
-    ``nmpc_cond_states(A, B, c, du)``)."""
+    ``lb <= du <= ub`` (:data:`~ssmm_pin.control.nmpc.condensing.INFINITY` where there is no
+    bound, never inf); the stages' sensitivities ``A``, ``B`` and the states' free response ``c``
+    (the states' steps of a ``du``: ``nmpc_cond_states(A, B, c, du)``)."""
 
     H: np.ndarray
     g: np.ndarray
