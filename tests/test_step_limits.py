@@ -6,6 +6,7 @@ command, and a run whose step overran its budget a hundredfold stops, failed, an
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import proxsuite
@@ -13,7 +14,7 @@ import pytest
 
 from ssmm_pin.control import NmpcController, NmpcParams
 from ssmm_pin.control.nmpc import active_set
-from ssmm_pin.control.nmpc.proxqp import PROXQP, DenseProxQp, ProxQpSettings
+from ssmm_pin.control.nmpc.proxqp import DENSE_ONLY, PROXQP, DenseProxQp, ProxQpSettings
 from ssmm_pin.control.nmpc.qp import QP_DATA_LIMIT, DenseQp
 from ssmm_pin.dynamics.prediction import NominalModel, NominalModelParams, rk4_amplification, rk4_margin
 from ssmm_pin.errors import ModelTooStiffError, RunFailedWarning
@@ -148,7 +149,38 @@ def test_proxqps_iterations_are_bounded_inner_ones_included(rng):
     solver.solve(qp)
     assert (solver.qp.settings.max_iter, solver.qp.settings.max_iter_in) == (PROXQP.max_iter, PROXQP.max_iter_in)
     assert PROXQP.max_iter * (PROXQP.max_iter_in + 1) <= 2000
-    assert "max_iter_in" not in PROXQP.casadi_options()  # CasADi's plugin does not take it
+    assert not set(DENSE_ONLY) & set(PROXQP.casadi_options())  # CasADi's plugin does not take them
+
+
+#: Two condensed QPs of MuJoCo runs with the identified model that ProxQP, at proxsuite's default
+#: infeasibility tolerances, called primal infeasible (each a failed step): the offset-free NMPC on
+#: Table 2's weights at t = 51.2 s of square-mismatch, the base turning in place at its second
+#: corner, and the NMPC at t = 26.6 s of held-out condition 100012 (circle-disturbance, 60 s).
+FEASIBLE_QPS = Path(__file__).parent / "data" / "proxqp_feasible_qp.npz"
+
+
+@pytest.mark.parametrize("case", ["square", "circle"])
+def test_proxqp_solves_the_feasible_qps_it_called_infeasible_at_proxsuites_default_tolerance(case):
+    """At proxsuite's default ``eps_primal_inf`` = 1e-4, ProxQP stops on a false certificate of
+    primal infeasibility (the energy rows' gradients are as small as that tolerance); with the
+    NMPC's settings it solves the same QP, from the same cold start, to a point within every row
+    and bound (so the QP is feasible) whose cost is within 1 % of the optimum's, that of the QP
+    solved to 1e-10 (``H``'s condition number is 5e7: at ProxQP's ``eps_abs`` of 1e-6 the cost
+    is 0.3 % above it on the circle's QP)."""
+    data = np.load(FEASIBLE_QPS)
+    qp = DenseQp(*(data[f"{case}_{k}"] for k in ("H", "g", "C", "lo", "hi", "lb", "ub")))
+    default = ProxQpSettings(eps_primal_inf=1e-4, eps_dual_inf=1e-4)
+    assert DenseProxQp(default).solve(qp).status == proxsuite.proxqp.PROXQP_PRIMAL_INFEASIBLE.name
+    result = DenseProxQp(PROXQP).solve(qp)
+    assert result.found and result.status == proxsuite.proxqp.PROXQP_SOLVED.name
+    assert qp.excess(result.du).max() <= PROXQP.eps_abs
+    tight = DenseProxQp(dataclasses.replace(PROXQP, eps_abs=1e-10, max_iter=1000)).solve(qp)
+    assert tight.found and qp.excess(tight.du).max() <= 1e-10
+
+    def cost(du):
+        return 0.5 * du @ qp.H @ du + qp.g @ du
+
+    assert cost(result.du) == pytest.approx(cost(tight.du), rel=0.01)
 
 
 def test_a_step_at_its_time_limit_before_its_qp_returns_the_shifted_plan_flagged(robot, circle_start, monkeypatch):

@@ -25,8 +25,25 @@ class ProxQpSettings:
     (MuJoCo's and our plant's square, the lemniscate), so a solve is bounded at ``max_iter *
     (max_iter_in + 1)`` = 1 050 iterations, about 40 ms on the paper's robot.
 
+    The infeasibility tolerances are the project's too. ProxQP declares a QP primal infeasible
+    when a step ``dz`` of its multipliers has ``|C^T dz| <= eps_primal_inf |dz|`` (and a negative
+    bound term). The condensed QP's energy rows are small: their gradient in the inputs is ``dt /
+    2 (v_k + v_k+1)^T B``, so it shrinks with the velocities: 1e-4 to 1e-2 J/(N m) for the active
+    rows of MuJoCo's runs (1e-4 while the base turns in place at a corner of the square), against
+    the box's unit rows. At proxsuite's default of 1e-4, a multiplier step on such a row passes
+    for a certificate: ProxQP calls feasible QPs (a linear program finds a point within every row
+    and bound) primal infeasible after 2 iterations, and the step fails
+    (``tests/data/proxqp_feasible_qp.npz``). The dual test ``|H dx| <= eps_dual_inf |dx|``
+    compares with ``H``'s smallest eigenvalue (about 1e-5 on Table 2's weights): ``H`` is
+    positive definite, so no certificate of that test is genuine. Both tolerances are 1e-9, below
+    either scale. They decide only when ProxQP stops on a certificate, never its iterates: a QP it
+    solved at 1e-4 it solves to the same bits.
+
     Attributes:
         eps_abs: absolute tolerance of the primal and dual residuals.
+        eps_primal_inf, eps_dual_inf: tolerances of ProxQP's primal and dual infeasibility
+            certificates (proxsuite's dense solver only: CasADi's ``proxqp`` plugin takes
+            neither).
         max_iter: outer (proximal) iteration limit of a solve.
         max_iter_in: inner (semi-smooth Newton) iteration limit of each outer iteration
             (proxsuite's dense solver only: CasADi's ``proxqp`` plugin does not take it).
@@ -34,6 +51,8 @@ class ProxQpSettings:
     """
 
     eps_abs: float = 1e-6
+    eps_primal_inf: float = 1e-9
+    eps_dual_inf: float = 1e-9
     max_iter: int = 50
     max_iter_in: int = 20
     verbose: bool = False
@@ -45,11 +64,13 @@ class ProxQpSettings:
 
     def casadi_options(self) -> dict:
         """These as the options of CasADi's ``proxqp`` conic plugin (its ``"proxqp"`` entry): all
-        but ``max_iter_in``, which the plugin does not take (its inner limit is proxsuite's)."""
-        options = asdict(self)
-        del options["max_iter_in"]
-        return options
+        but :data:`DENSE_ONLY`, which the plugin does not take (there they are proxsuite's)."""
+        return {k: v for k, v in asdict(self).items() if k not in DENSE_ONLY}
 
+
+#: The settings of :class:`ProxQpSettings` that only proxsuite's own dense solver takes (CasADi's
+#: ``proxqp`` plugin refuses them: "User-specified option ... not recognized").
+DENSE_ONLY = ("max_iter_in", "eps_primal_inf", "eps_dual_inf")
 
 #: The NMPC's ProxQP settings.
 PROXQP = ProxQpSettings()
