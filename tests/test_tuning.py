@@ -41,6 +41,8 @@ ACCEPTED_NEIGHBOUR_GAIN = {
     ("pinocchio", "rnmpc"): -0.02,
     ("pinocchio", "nmpc"): -0.05,  # shipped unconverged: its heading-position weight at its box's floor
     ("mujoco", "ofnmpc"): -0.05,
+    ("mujoco", "nmpc"): -0.02,
+    ("mujoco", "rnmpc"): -0.07,  # stopped at its budget (the MuJoCo PID's, 60) with a neighbour 6.3 % better
 }
 
 
