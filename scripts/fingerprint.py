@@ -4,7 +4,8 @@ A restructuring of the package must not change what it computes. This script run
 controller (PID, NMPC, R-NMPC, offset-free NMPC) and each world (our plant, MuJoCo), two short
 closed loops (the disturbed circle and the mismatched square), with the nominal model and with
 the world's identified one (``model.file``), and writes every time series and
-every numeric metric into one ``.npz``. Run it before and after a change, then compare:
+every numeric metric into one ``.npz``. Each controller is built as a run builds it, from its
+scenario: the world's shipped gains and the scenario's prediction model. Run it before and after a change, then compare:
 
     python scripts/fingerprint.py --out /tmp/before.npz
     python scripts/fingerprint.py --out /tmp/after.npz
@@ -39,7 +40,8 @@ def record(duration: float) -> dict[str, np.ndarray]:
     """Run every controller, world and scenario for ``duration`` s; their series and metrics."""
     from tqdm import tqdm
 
-    from ssmm_pin import load_robot, load_scenario, make_controller, run
+    from ssmm_pin import load_robot, load_scenario, run
+    from ssmm_pin.closed_loop.controllers import scenario_controller
 
     robot = load_robot()
     out: dict[str, np.ndarray] = {}
@@ -47,7 +49,7 @@ def record(duration: float) -> dict[str, np.ndarray]:
     for world, model, name, controller_name in tqdm(cases, desc="fingerprint", unit="run"):
         overrides = [f"plant.engine={world}"] + ([f"model.file={world}"] if model == "identified" else [])
         scenario = load_scenario(name, overrides=overrides).with_duration(duration)
-        controller = make_controller(controller_name, robot)
+        controller = scenario_controller(scenario, controller_name, robot)  # its world's gains and model
         result = run(scenario, controller, robot, progress=False)
         key = f"{world}/{model}/{name}/{controller_name}"
         for series, values in result.series.items():

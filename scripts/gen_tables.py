@@ -255,11 +255,16 @@ def verdict_lines() -> str:
 # the paper's tests
 
 
-def paper_files() -> dict[str, dict]:
-    """The results files of the paper's tests by world, as :data:`CLAIMS_FROM` names them."""
+#: The same tests with ``--gains paper``: the MPCs on Table 2's weights (the "paper weights" block).
+TABLE2_FROM = "paper-table2-{world}.json"
+
+
+def paper_files(pattern: str = CLAIMS_FROM) -> dict[str, dict]:
+    """The results files of the paper's tests by world, as ``pattern`` (default
+    :data:`CLAIMS_FROM`) names them."""
     out = {}
     for world in WORLDS:
-        path = RESULTS / CLAIMS_FROM.format(world=world)
+        path = RESULTS / pattern.format(world=world)
         if path.is_file():
             out[world] = json.loads(path.read_text())
     return out
@@ -320,9 +325,12 @@ def _world_words(data: dict) -> str:
     return f"{gains}, the {_model_of(world.get('overrides', []))} model"
 
 
-def paper_tests_table() -> str:
-    """C_zeta_b of every controller in each of the paper's tests, per world; the solver failures."""
-    files = paper_files()
+def paper_tests_table(pattern: str = CLAIMS_FROM) -> str:
+    """C_zeta_b of every controller in each of the paper's tests, per world; the solver failures
+    (the files ``pattern`` names: the shipped tuned gains, or Table 2's weights)."""
+    files = paper_files(pattern)
+    if not files:
+        raise SystemExit(f"gen_tables: no results file {pattern.format(world='<world>')} in {RESULTS}")
     lines = []
     worlds = list(files)
     names = {w: order(next(iter(files[w]["tests"].values()))["metrics"]) for w in worlds}
@@ -344,7 +352,7 @@ def paper_tests_table() -> str:
             "",
             f"C_zeta_b, the base's tracking error ({what}).",
             "",
-            source_line([CLAIMS_FROM.format(world=w) for w in worlds]),
+            source_line([pattern.format(world=w) for w in worlds]),
         ]
     )
 
@@ -572,6 +580,7 @@ TABLES: dict[str, Callable[[], str]] = {
     "verdict-table": verdict_table,
     "paper-claims": claims_table,
     "paper-tests": paper_tests_table,
+    "paper-tests-table2": lambda: paper_tests_table(TABLE2_FROM),
     "holding": holding_table,
     "tuning": tuning_table,
     "shipped-gains": shipped_gains_table,
