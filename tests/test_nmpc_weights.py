@@ -126,8 +126,8 @@ def test_the_paper_gains_are_table_2s_weights_for_every_mpc():
 def test_a_gains_files_weights_reach_their_mpc_and_the_run_says_where_they_came_from(robot, tmp_path):
     """A gains file's ``[weights.rnmpc]`` is the R-NMPC's (built from the scenario, and in its
     run's metadata with the file's name); the NMPC, which the file has no weights for, runs on
-    Table 2's and its metadata says so; ``--gains paper`` after the file puts Table 2's back;
-    the file as ``--set`` overrides gives the same weights."""
+    its world's shipped weights and its metadata names that file; ``--gains paper`` puts Table
+    2's in (and says so); the file as ``--set`` overrides gives the same weights."""
     from ssmm_pin.closed_loop import run
     from ssmm_pin.closed_loop.controllers import scenario_controller
     from ssmm_pin.scenarios import load_scenario
@@ -135,14 +135,19 @@ def test_a_gains_files_weights_reach_their_mpc_and_the_run_says_where_they_came_
 
     path = _gains_file(tmp_path, "rnmpc", OTHER)
     scen = load_scenario("circle-disturbance", ["control.codegen=false"], gains=[path]).with_duration(0.1)
-    assert scen.weights.rnmpc == OTHER and scen.weights.nmpc == PAPER_WEIGHTS
+    world = load_scenario("circle-disturbance").weights.nmpc  # tuned-pinocchio's [weights.nmpc]
+    assert scen.weights.rnmpc == OTHER and scen.weights.nmpc == world != PAPER_WEIGHTS
     rnmpc = scenario_controller(scen, "rnmpc", robot)
     assert rnmpc.nmpc.params.weights == OTHER
     meta = run(scen, rnmpc, robot, progress=False).metadata
     assert meta["nmpc_weights_source"] == f"gains file {path} ([weights.rnmpc])"
     assert NmpcWeights(**meta["nmpc_weights"]) == OTHER
     meta = run(scen, scenario_controller(scen, "nmpc", robot), robot, progress=False).metadata
-    assert meta["nmpc_weights_source"].startswith("Table 2's (the paper's): no gains file of the scenario")
+    assert meta["nmpc_weights_source"] == "gains file tuned-pinocchio ([weights.nmpc])"
+    assert NmpcWeights(**meta["nmpc_weights"]) == world
+    paper = load_scenario("circle-disturbance", ["control.codegen=false"], gains=["paper"]).with_duration(0.1)
+    meta = run(paper, scenario_controller(paper, "nmpc", robot), robot, progress=False).metadata
+    assert meta["nmpc_weights_source"] == "gains file paper ([weights.nmpc])"
     assert NmpcWeights(**meta["nmpc_weights"]) == PAPER_WEIGHTS
     assert load_scenario("circle-disturbance", gains=[path, "paper"]).weights.rnmpc == PAPER_WEIGHTS
     assert load_scenario("circle-disturbance", gains_overrides(path)).weights.rnmpc == OTHER

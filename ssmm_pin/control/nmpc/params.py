@@ -337,6 +337,7 @@ class NmpcOptions(TypedDict, total=False):
     passivity_soc: int
     rti_max_iter: int
     rti_step_tol: float
+    per_iteration_active_set: bool
     codegen: bool
     error_lambda: float
     error_gain: float
