@@ -383,7 +383,7 @@ def write_results(path: str | Path, data: dict, started: dict | None = None) -> 
     return write_text_atomic(path, json.dumps(record, indent=2, default=_jsonable) + "\n")
 
 
-def _jsonable(value):
+def _jsonable(value: object) -> object:
     """numpy scalars and arrays, tuples of dataclasses' fields, paths: as JSON values."""
     if hasattr(value, "tolist"):
         return value.tolist()

@@ -21,9 +21,12 @@ from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
-from typing import Any, Generic, TypeVar
+from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
 from ssmm_pin.interrupts import clean_up, exit_at_signal
+
+if TYPE_CHECKING:
+    from distributed import Client, LocalCluster, Worker
 
 #: prctl(2) option: the signal the kernel sends this process when its parent dies.
 PR_SET_PDEATHSIG = 1
@@ -74,18 +77,18 @@ def pool_worker(parent: int) -> None:
     die_with_parent(parent)
 
 
-def register_worker_signals(client) -> None:
+def register_worker_signals(client: Client) -> None:
     """Run :func:`worker_signals` at the start-up of each worker of a Dask ``client``'s cluster."""
     from dask.distributed import WorkerPlugin
 
     class WorkerSignals(WorkerPlugin):
-        def setup(self, worker):  # runs on the worker process's main thread
+        def setup(self, worker: Worker) -> None:  # runs on the worker process's main thread
             worker_signals()
 
     client.register_plugin(WorkerSignals(), name="ssmm-pin-worker-signals")
 
 
-def stop_pool(pool) -> None:
+def stop_pool(pool: ProcessPoolExecutor) -> None:
     """Terminate the pool's workers at once (``shutdown`` alone would wait for every queued run)."""
     procs = list((getattr(pool, "_processes", None) or {}).values())  # no public API before Python 3.14
     for proc in procs:
@@ -99,7 +102,7 @@ def stop_pool(pool) -> None:
     pool.shutdown(wait=False, cancel_futures=True)
 
 
-def kill_local_workers(cluster, wait: float = 2.0) -> None:
+def kill_local_workers(cluster: LocalCluster, wait: float = 2.0) -> None:
     """Kill a LocalCluster's worker processes at once, their nannies told first not to restart
     them (a run cannot be cancelled mid-step anyway; its row is simply not written)."""
     nannies = list(cluster.workers.values())
@@ -114,7 +117,7 @@ def kill_local_workers(cluster, wait: float = 2.0) -> None:
             time.sleep(0.05)
 
 
-def close_dask(client, cluster, log: logging.Logger, who: str) -> None:
+def close_dask(client: Client, cluster: LocalCluster | None, log: logging.Logger, who: str) -> None:
     """Close a Dask ``client`` and its LocalCluster ``cluster`` (None: a scheduler's), each within
     2 s; on a loaded machine (or a worker just restarted) a late one is left to end with this
     process, with a warning, rather than failing work that is done."""
@@ -227,7 +230,9 @@ class Executor:
             for it in items:
                 finished(fn(it))
 
-    def _pool_round(self, fn, pending: list[int], items: list, finished) -> tuple[list[int], dict]:
+    def _pool_round(
+        self, fn: Callable[[Any], Any], pending: list[int], items: list, finished: Callable[[Any], None]
+    ) -> tuple[list[int], dict]:
         """The ``pending`` items on the pool until they finish or the pool breaks. Returns the
         items lost with the pool and the processes whose ids tell who died (empty: not known)."""
         assert self.pool is not None
@@ -252,7 +257,9 @@ class Executor:
             raise
         return lost, procs
 
-    def _run_on_pool(self, fn, items: list, finished, retries: Retries) -> None:
+    def _run_on_pool(
+        self, fn: Callable[[Any], Any], items: list, finished: Callable[[Any], None], retries: Retries
+    ) -> None:
         pending, deaths = list(range(len(items))), [0] * len(items)
         while pending:
             if self.pool is None:
@@ -276,7 +283,9 @@ class Executor:
                     "a worker died; %d run(s) started again, %d given up", len(pending), len(lost) - len(pending)
                 )
 
-    def _run_on_dask(self, fn, items: list, finished, retries: Retries) -> None:
+    def _run_on_dask(
+        self, fn: Callable[[Any], Any], items: list, finished: Callable[[Any], None], retries: Retries
+    ) -> None:
         from dask.distributed import KilledWorker
         from dask.distributed import as_completed as dask_completed
 

@@ -240,7 +240,7 @@ def save_figure(fig: Figure, path: Path) -> Path:
     return path
 
 
-def tuning_figure(result, path: Path) -> Path:  # a studies.tuning.TuneResult (a higher layer)
+def tuning_figure(result: Any, path: Path) -> Path:  # a studies.tuning.TuneResult (a higher layer)
     """A tune (:class:`~ssmm_pin.studies.tuning.TuneResult`): per channel group, the objective
     of every evaluation (by phase) and the best so far; and the ±20 % neighbours' changes."""
     groups = list(result.objective)

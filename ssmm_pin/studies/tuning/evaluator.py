@@ -18,6 +18,7 @@ from ssmm_pin.studies.tuning.training import TrainingSet
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
+    from ssmm_pin.studies.pool import Executor
     from ssmm_pin.studies.tuning.knobs import GainSet, Knob
 
 
@@ -62,7 +63,16 @@ class Evaluator:
     ``history.csv`` as it ends, and the evaluations of an earlier tune with the same ``settings``
     found there are replayed instead of run (resume)."""
 
-    def __init__(self, controller, training: TrainingSet, budget, executor, progress, folder=None, settings=None):
+    def __init__(
+        self,
+        controller: str,
+        training: TrainingSet,
+        budget: int,
+        executor: Executor,
+        progress: bool,
+        folder: str | Path | None = None,
+        settings: dict | None = None,
+    ):
         from tqdm import tqdm
 
         self.controller, self.training, self.budget, self.executor = controller, training, budget, executor
