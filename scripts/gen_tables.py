@@ -127,7 +127,10 @@ def weights_of(data: dict, controller: str) -> str:
         return "tuned"
     recorded = data.get("weights", {}).get(controller)
     if recorded is not None:
-        return "tuned" if recorded.startswith("gains file") else "Table 2"
+        # "gains file paper (...)" is Table 2's, as --gains paper gives them; another file's are tuned
+        return (
+            "tuned" if recorded.startswith("gains file") and not recorded.startswith("gains file paper ") else "Table 2"
+        )
     return "Table 2" if "paper" in data["spec"].get("gains", []) else "not recorded"
 
 
@@ -285,28 +288,39 @@ def reproduced(paper: float, ours: float) -> str:
 
 
 def claims_table() -> str:
-    from ssmm_pin.studies.compare import PAPER_CLAIMS
+    """The paper's percentages for the R-NMPC beside ours, on Table 2's weights (the paper's
+    setting) and on the shipped tuned gains, per world, each with its "reproduced?"."""
+    from ssmm_pin.paper import PAPER_CLAIMS
 
-    files = paper_files()
-    worlds = list(files)
+    found = [
+        (name, pattern, paper_files(pattern)) for name, pattern in (("Table 2", TABLE2_FROM), ("tuned", CLAIMS_FROM))
+    ]
+    patterns = {name: pattern for name, pattern, files in found if files}
+    sets = [(name, files) for name, _, files in found if files]
+    if not sets:
+        raise SystemExit(f"gen_tables: no results file {CLAIMS_FROM.format(world='<world>')} in {RESULTS}")
+    cols = [(name, files, w) for name, files in sets for w in files]
     head = (
         "| test | metric | R-NMPC against | the paper | "
-        + " | ".join(WORLDS[w] for w in worlds)
-        + " | reproduced? ("
-        + " / ".join(WORLDS[w] for w in worlds)
-        + ") |"
+        + " | ".join(f"{name}, {WORLDS[w]}" for name, _, w in cols)
+        + " | "
+        + " | ".join(f"reproduced? {name} ({' / '.join(WORLDS[w] for w in files)})" for name, files in sets)
+        + " |"
     )
-    lines = [head, "|---|---|---|---|" + "---|" * len(worlds) + "---|"]
+    lines = [head, "|---|---|---|---|" + "---|" * (len(cols) + len(sets))]
     for test, claims in PAPER_CLAIMS.items():
         for metric, controller, baseline, paper in claims:
             if controller != "rnmpc":
                 continue
-            ours = [change(files[w]["tests"][test]["metrics"], metric, controller, baseline) for w in worlds]
-            verdicts = " / ".join(reproduced(paper, o) for o in ours)
-            cells = " | ".join(f"{o:+.0f} %" for o in ours)
+            ours = {
+                (name, w): change(files[w]["tests"][test]["metrics"], metric, controller, baseline)
+                for name, files, w in cols
+            }
+            cells = " | ".join(f"{ours[name, w]:+.0f} %" for name, _, w in cols)
+            verdicts = " | ".join(" / ".join(reproduced(paper, ours[name, w]) for w in files) for name, files in sets)
             lines.append(f"| {test} | {metric} | {label(baseline)} | {paper:+.0f} % | {cells} | {verdicts} |")
-    names = [CLAIMS_FROM.format(world=w) for w in worlds]
-    what = "; ".join(f"{WORLDS[w]}: {_world_words(files[w])}" for w in worlds)
+    names = [patterns[name].format(world=w) for name, files in sets for w in files]
+    what = "; ".join(f"{name}, {WORLDS[w]}: {_world_words(files[w])}" for name, files, w in cols)
     return "\n".join(
         [
             *lines,
