@@ -4,8 +4,12 @@ accrue), its RTI iterations and passivity corrections, its QP solves on a predic
 its ProxQP fallbacks, and the garbage collections during it. On a loaded machine the wall-time
 tail is the scheduler's; the CPU time's is the step's own.
 
-    python scripts/bench_tails.py [--duration 20] [--scenario circle-disturbance] [--controller nmpc]
-                                  [--arm panda] [--set KEY=VALUE]... [--profile]
+    python scripts/bench_tails.py [--duration 20] [--scenario circle-disturbance] [--controller nmpc]...
+                                  [--arm 3r|panda]... [--set KEY=VALUE]... [--profile] [--results PATH]
+
+Every ``--controller`` runs on every ``--arm``, each one closed loop, in this process;
+``--results`` writes their rows (the percentiles of both clocks) for the manual's table
+(``docs/results/bench-tails.json``; ``python scripts/gen_tables.py`` then rewrites it).
 
 With ``--profile``, each kind of step (its RTI iterations, whether a passivity row was
 corrected) is split into the CPU time of its phases (medians over the steps of that kind): the
@@ -29,6 +33,7 @@ from ssmm_pin import load_robot
 from ssmm_pin.closed_loop import run
 from ssmm_pin.control.base import Controller
 from ssmm_pin.control.nmpc import active_set, condensed, controller, corrections, ocp, proxqp
+from ssmm_pin.files import provenance, write_results
 from ssmm_pin.scenarios import load_scenario
 from ssmm_pin.studies.compare import scenario_controller
 
@@ -160,29 +165,32 @@ def profile_table(a: np.ndarray, phases: list[dict]) -> list[str]:
     return lines
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--duration", type=float, default=20.0, help="run length [s] (default 20)")
-    ap.add_argument("--scenario", default="circle-disturbance")
-    ap.add_argument("--controller", default="nmpc", choices=("nmpc", "ofnmpc", "rnmpc"))
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a scenario override")
-    ap.add_argument("--arm", default=None, help="an arm of example-robot-data on the base (default: the 3R)")
-    ap.add_argument("--profile", action="store_true", help="each kind of step's CPU time by phase")
-    args = ap.parse_args(argv)
+def measure(args: argparse.Namespace, name: str, arm: str | None) -> dict:
+    """One closed loop of the controller ``name`` (on ``arm``; None: the 3R): prints its step times and
+    where the tail comes from; returns the figures of its results row."""
     scen = load_scenario(args.scenario, args.set).with_duration(args.duration)
-    robot = load_robot(arm=args.arm)
-    ctrl = Timed(scenario_controller(scen, args.controller, robot), profile=args.profile)
+    robot = load_robot(arm=arm)
+    ctrl = Timed(scenario_controller(scen, name, robot), profile=args.profile)
     with ctrl.instrumented():
         run(scen, ctrl, robot, progress=False)
     a = np.array(ctrl.rows, dtype=float)
     wall, cpu = a[:, 0] * 1e3, a[:, 1] * 1e3
-    print(f"{args.controller} on {scen.name}{f' with {args.arm}' if args.arm else ''}, {len(a)} steps [ms]:")
-    for name, x in (("wall", wall), ("CPU", cpu)):
+    row: dict = {"controller": name, "arm": arm or "3r", "steps": len(a)}
+    print(f"{name} on {scen.name}{f' with {arm}' if arm else ''}, {len(a)} steps [ms]:")
+    for clock, x in (("wall", wall), ("CPU", cpu)):
         p50, p95 = np.median(x), np.percentile(x, 95)
         print(
-            f"  {name:4s} median {p50:.3f}  p95 {p95:.3f}  p99 {np.percentile(x, 99):.3f}  max {x.max():.3f}  "
+            f"  {clock:4s} median {p50:.3f}  p95 {p95:.3f}  p99 {np.percentile(x, 99):.3f}  max {x.max():.3f}  "
             f"p95/median {p95 / p50:.2f}  over 5 ms {int(np.sum(x > 5.0))}"
         )
+        key = clock.lower()
+        row |= {
+            f"{key}_median_ms": float(p50),
+            f"{key}_p95_ms": float(p95),
+            f"{key}_p99_ms": float(np.percentile(x, 99)),
+            f"{key}_max_ms": float(x.max()),
+            f"{key}_p95_over_median": float(p95 / p50),
+        }
     tail = wall >= np.percentile(wall, 95)
     cpu_tail = cpu >= np.percentile(cpu, 95)
     print(f"  wall minus CPU in the wall-time tail (preemption): median {np.median((wall - cpu)[tail]):.3f}")
@@ -190,17 +198,49 @@ def main(argv=None) -> int:
         f"  garbage collections during a step: {int(np.sum(a[:, 5]))} in {int(np.sum(a[:, 5] > 0))} steps, "
         f"{int(np.sum(a[cpu_tail, 5] > 0))} of them in the CPU time's tail; ProxQP in {int(np.sum(a[:, 4] > 0))} steps"
     )
+    row["two_iteration_share"] = float(np.mean(a[:, 2] > 1))
     if args.profile:
         print("  CPU time by kind of step and phase (medians) [ms], and counts per step (means):")
         for line in profile_table(a, ctrl.phases):
             print("  " + line)
     else:
         groups = defaultdict(list)
-        for row, c in zip(a, cpu):
-            groups[(int(row[2]), bool(row[3] > 0), bool(row[4] > 0))].append(c)
+        for r, c in zip(a, cpu):
+            groups[(int(r[2]), bool(r[3] > 0), bool(r[4] > 0))].append(c)
         print("  CPU time by (RTI iterations, corrected, ProxQP): steps, median")
         for key in sorted(groups):
             print(f"    {key}: {len(groups[key])}, {np.median(groups[key]):.3f}")
+    return row
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--duration", type=float, default=20.0, help="run length [s] (default 20)")
+    ap.add_argument("--scenario", default="circle-disturbance")
+    ap.add_argument(
+        "--controller",
+        action="append",
+        choices=("nmpc", "ofnmpc", "rnmpc"),
+        help="repeatable (default: nmpc); each runs on every --arm",
+    )
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a scenario override")
+    ap.add_argument(
+        "--arm", action="append", help="an arm of example-robot-data on the base, repeatable; 3r: the paper's (default)"
+    )
+    ap.add_argument("--profile", action="store_true", help="each kind of step's CPU time by phase")
+    ap.add_argument(
+        "--results", metavar="PATH", help="also write the results file (command, date, machine, commit, rows)"
+    )
+    args = ap.parse_args(argv)
+    started = provenance()
+    rows = [
+        measure(args, name, None if arm == "3r" else arm)
+        for arm in (args.arm or ["3r"])
+        for name in (args.controller or ["nmpc"])
+    ]
+    if args.results:
+        data = {"scenario": args.scenario, "duration": args.duration, "overrides": args.set, "rows": rows}
+        write_results(args.results, data, started)
     return 0
 
 

@@ -550,6 +550,64 @@ def bench_plant_table() -> str:
     )
 
 
+def bench_arms_table() -> str:
+    """A new arm's cold start (first closed-loop step and full speed, from a new process on an
+    empty cache) and its steps once compiled, per arm (``scripts/bench_arms.py``)."""
+    d = load("bench-arms.json")
+    lines = [
+        "| arm | DoF | first step [s] | full speed [s] | compilers' CPU [s] | step median / p95 [ms] | page [MB] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in d["rows"]:
+        c = d.get("cold", {}).get(r["arm"], {})
+        cold = (
+            f"{fmt(c['first_step_s'])} | {fmt(c['full_speed_s'])} | {fmt(c['compilers_cpu_s'])}" if c else "- | - | -"
+        )
+        lines.append(
+            f"| {r['arm']} | {r['dof']} | {cold} | {fmt(r['solve_time_ms_median'])} / "
+            f"{fmt(r['solve_time_ms_p95'])} | {fmt(r['page_MB'])} |"
+        )
+    load_avg = d["machine"]["load"][0] if isinstance(d.get("machine"), dict) else None
+    on = f"{d['machine']['cpus']} cores, load {fmt(load_avg)}" if load_avg is not None else "load not recorded"
+    return "\n".join(
+        [
+            *lines,
+            "",
+            f"The NMPC, {d['duration']:g} s of the disturbed circle per arm ({on}); the cold start's "
+            "first step runs on the interpreted functions while the library builds in the background.",
+            "",
+            source_line(["bench-arms.json"]),
+        ]
+    )
+
+
+def bench_tails_table() -> str:
+    """Each MPC's step times on each arm, both clocks: median, p95 and p95 / median
+    (``scripts/bench_tails.py``)."""
+    d = load("bench-tails.json")
+    lines = [
+        "| arm | controller | wall median / p95 / max [ms] | wall p95 / median | CPU median / p95 [ms] | "
+        "CPU p95 / median | steps with a second RTI iteration |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in d["rows"]:
+        lines.append(
+            f"| {r['arm']} | {label(r['controller'])} | {fmt(r['wall_median_ms'])} / {fmt(r['wall_p95_ms'])} / "
+            f"{fmt(r['wall_max_ms'])} | {fmt(r['wall_p95_over_median'])} | {fmt(r['cpu_median_ms'])} / "
+            f"{fmt(r['cpu_p95_ms'])} | {fmt(r['cpu_p95_over_median'])} | {100 * r['two_iteration_share']:.0f} % |"
+        )
+    return "\n".join(
+        [
+            *lines,
+            "",
+            f"One closed loop each, {d['duration']:g} s of {d['scenario']}, the world's shipped weights; "
+            "wall: the step's solve time, CPU: its thread's CPU time.",
+            "",
+            source_line(["bench-tails.json"]),
+        ]
+    )
+
+
 def check_arms_table() -> str:
     """Every mountable arm with each controller: step median / p95, failed solves of the steps,
     the base's and the arm's RMS errors, and the run's status when it failed."""
@@ -602,6 +660,8 @@ TABLES: dict[str, Callable[[], str]] = {
     "check-arms": check_arms_table,
     "bench-dynamics": bench_dynamics_table,
     "bench-plant": bench_plant_table,
+    "bench-arms": bench_arms_table,
+    "bench-tails": bench_tails_table,
 }
 
 
