@@ -42,12 +42,13 @@ napoleon_numpy_docstring = False
 # Every cross-reference must find its target: a renamed or removed name fails the -W build.
 nitpicky = True
 #: Third-party names, from type hints and docstrings, that cannot resolve: the manual has no
-#: intersphinx (the build runs offline), so the Python, NumPy, CasADi, Pinocchio, ProxSuite and
-#: MuJoCo documentation is not linked. ssmm_pin's own names are never ignored (docs/_ext/live_refs.py).
+#: intersphinx (the build runs offline), so the Python, NumPy, CasADi, Pinocchio, ProxSuite,
+#: MuJoCo and meshcat documentation is not linked (``Event``: threading's, in a type hint). ssmm_pin's own names are never ignored (docs/_ext/live_refs.py).
 nitpick_ignore_regex = [
     ("py:.*", r"(pathlib\.)?Path"),
     ("py:.*", r"(abc|collections\.abc|threading|time|xml\.etree\.ElementTree|typing)\..+"),
-    ("py:.*", r"(numpy|np|casadi|ca|pinocchio|pin|proxsuite|mujoco)\..+"),
+    ("py:.*", r"(numpy|np|casadi|ca|pinocchio|pin|proxsuite|mujoco|meshcat)\..+"),
+    ("py:.*", r"(threading\.)?Event"),
 ]
 
 #: The pages of this manual at the top of docs/. Any other top-level page (a topic added beside

@@ -99,10 +99,35 @@ def _object_scopes(path: str) -> list[str]:
     return out
 
 
+def type_checking_names(module: str) -> dict[str, str]:
+    """The names ``module`` imports under ``if TYPE_CHECKING:`` (for its annotations only), as
+    name -> dotted path: a type hint written with such a name refers there."""
+    import ast
+
+    try:
+        mod = importlib.import_module(module)
+        source = inspect.getsource(mod)
+    except (ImportError, OSError, TypeError):
+        return {}
+    out: dict[str, str] = {}
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.If) and getattr(node.test, "id", getattr(node.test, "attr", "")) == "TYPE_CHECKING":
+            for stmt in node.body:
+                if isinstance(stmt, ast.ImportFrom) and stmt.module and stmt.level == 0:
+                    out |= {(a.asname or a.name): f"{stmt.module}.{a.name}" for a in stmt.names}
+    return out
+
+
 def candidates(target: str, node) -> list[str]:
-    """Where a reference may point, nearest scope first."""
+    """Where a reference may point, nearest scope first (a bare name also where its scope's
+    module imports it for type checking)."""
     target = target.lstrip(".")
     out = [f"{scope}.{target}" for scope in scopes(node)] + [target]
+    if "." not in target:
+        for scope in scopes(node):
+            hinted = type_checking_names(scope).get(target)
+            if hinted:
+                out.append(hinted)
     return [c for c in dict.fromkeys(out) if c.split(".")[0] == "ssmm_pin"]
 
 
