@@ -10,6 +10,7 @@ generator that never finishes (``$CC``, ``$SSMM_PIN_SYMGEN``), or the stage's ow
 without end (``prelude``).
 """
 
+import contextlib
 import signal
 from pathlib import Path
 
@@ -177,16 +178,22 @@ def test_an_interrupt_that_casadi_drops_is_delivered_again():
 
     late = []
     for trial in range(20):
-        with handled_signals():
-            threading.Timer(0.01 + 0.0013 * trial, os.kill, (os.getpid(), signal.SIGTERM)).start()
-            start = time.monotonic()
-            try:
+        with handled_signals() as stop:
+            sender = threading.Timer(0.01 + 0.0013 * trial, os.kill, (os.getpid(), signal.SIGTERM))
+            try:  # the signal can land once the sender runs: in its start() too, on a loaded machine
+                sender.start()
+                start = time.monotonic()
                 while time.monotonic() - start < 0.5 + STOP_WITHIN:
                     ca.vertcat(ca.SX.sym("z", 3) * 2, 1.0)
             except Interrupted as exc:
                 assert exc.signal == signal.SIGTERM
             else:
                 late.append(trial)
+                with contextlib.suppress(Interrupted):  # a late signal lands in its own block
+                    sender.join()
+                    deadline = time.monotonic() + STOP_WITHIN
+                    while not stop.is_set() and time.monotonic() < deadline:
+                        time.sleep(0.01)
     assert not late, f"signals not delivered within {STOP_WITHIN} s in trials {late}"
 
 
