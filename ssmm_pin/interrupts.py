@@ -6,9 +6,11 @@
   does, and sets the returned :class:`StopRequest`, which a closed loop also reads at each
   control step (an exception raised inside CasADi's C code can surface as a ``SystemError``;
   the loop then still stops). An interrupt that CasADi's Python layer catches and drops (it has
-  bare ``except:`` clauses) is sent again until one propagates. The ``finally`` blocks and
-  context managers on the way out remove what the work had half written (temporary folders, a
-  compiler's output).
+  bare ``except:`` clauses) is sent again until one propagates, only while its block is open; a
+  signal that comes as the block closes only sets the request, and the block waits for the
+  handler of one sent again before it closed, so that the previous handlers never receive it.
+  The ``finally`` blocks and context managers on the way out remove what the work had half
+  written (temporary folders, a compiler's output).
 - :func:`run_process`: a program (the C compiler, ``ssmm-symgen``) in a process group of its own,
   so that its whole group (gcc's ``cc1``, ``as`` and ``ld`` too) is killed when the waiting
   thread is interrupted; a Ctrl-C in the terminal then reaches this process only.
@@ -34,12 +36,8 @@ import weakref
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from types import FrameType
-from typing import TYPE_CHECKING
 
 from ssmm_pin.errors import Interrupted
-
-if TYPE_CHECKING:
-    from typing import NoReturn
 
 #: The signals that stop the work: Ctrl-C, and a supervisor's (or ``timeout``'s) request.
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -61,6 +59,11 @@ class StopRequest(threading.Event):
     (None: none came)."""
 
     signal: int | None = None
+    #: Whether its block is closing: a signal then only sets the request (raised there, it would
+    #: leave the previous handlers not put back).
+    closing: bool = False
+    #: Whether a lost interrupt's signal was sent again and its handler has not run yet.
+    resent: bool = False
 
 
 def interrupt_message(signum: int) -> str:
@@ -73,6 +76,9 @@ def interrupt_message(signum: int) -> str:
 _SWALLOWING = ("casadi",)
 #: How often a lost interrupt's sender checks that the main thread is ready for it again [s].
 REDELIVER_POLL = 0.0005
+#: How long a closing block waits for the handler of a signal sent again before it closed [s]
+#: (the signal reaches the main thread at once; this bounds the wait, it is not a delay).
+REDELIVER_WAIT = 2.0
 
 
 def _frame_module(frame: FrameType) -> str:
@@ -112,7 +118,8 @@ def _send_again(signum: int, stop: StopRequest) -> None:
             break
         time.sleep(REDELIVER_POLL)
     with _RESEND_LOCK:
-        if main is not None and threading.main_thread().is_alive() and _open(stop, signum):
+        if main is not None and threading.main_thread().is_alive() and _open(stop, signum) and not stop.closing:
+            stop.resent = True
             signal.pthread_kill(main, signum)
 
 
@@ -124,10 +131,12 @@ def _interrupt(signum: int, stop: StopRequest) -> Interrupted:
 
 
 def _install(stop: StopRequest) -> None:
-    def handler(signum: int, frame: FrameType | None) -> NoReturn:
+    def handler(signum: int, frame: FrameType | None) -> None:
         stop.signal = signum
+        stop.resent = False
         stop.set()
-        raise _interrupt(signum, stop)  # no local name: the handler's frame does not keep it alive
+        if not stop.closing:
+            raise _interrupt(signum, stop)  # no local name: the handler's frame does not keep it alive
 
     handler.stop = stop  # type: ignore[attr-defined]  # marks ours (see handled_signals)
     for sig in SIGNALS:
@@ -138,7 +147,8 @@ def _install(stop: StopRequest) -> None:
 def handled_signals() -> Iterator[StopRequest]:
     """Within: each of :data:`SIGNALS` raises :class:`~ssmm_pin.errors.Interrupted`
     (``exit_status`` 130 for SIGINT, 143 for SIGTERM) in the main thread, and sets the yielded
-    :class:`StopRequest` with its number; the previous handlers come back after. Within another
+    :class:`StopRequest` with its number; the previous handlers come back after (a signal that
+    comes while they are put back only sets the request). Within another
     such block, or outside the main thread (where no handler can be set), the handlers stay as
     they are (the yielded request is then the outer block's, or one no signal sets)."""
     if threading.current_thread() is not threading.main_thread():
@@ -155,10 +165,21 @@ def handled_signals() -> Iterator[StopRequest]:
     try:
         yield stop
     finally:
-        with _RESEND_LOCK:
-            _ACTIVE.remove(stop)
-            for sig, h in previous.items():
-                signal.signal(sig, h)
+        _close(stop, previous)
+
+
+def _close(stop: StopRequest, previous: dict) -> None:
+    """Put ``previous`` back in place of the handlers of ``stop``'s block. A signal that comes while
+    it closes only sets ``stop``; one sent again (:func:`_send_again`) before the block closed is
+    waited for, so that it reaches the block's handler, not the previous one."""
+    stop.closing = True  # first: from here on no signal raises, not even in the lock's wait
+    with _RESEND_LOCK:  # no signal is sent again after this
+        _ACTIVE.remove(stop)
+    deadline = time.monotonic() + REDELIVER_WAIT
+    while stop.resent and time.monotonic() < deadline:
+        time.sleep(REDELIVER_POLL)  # the signal interrupts the sleep; its handler clears ``resent``
+    for sig, h in previous.items():
+        signal.signal(sig, h)
 
 
 def interrupt_signal(exc: BaseException) -> int:

@@ -213,3 +213,65 @@ def test_an_interrupt_freed_in_casadi_after_its_block_closed_is_not_sent_again(m
     del kept
     exec("kept = None", freed_in_casadi)  # the last reference dropped in a frame of CasADi's module
     assert started == []
+
+
+def test_an_interrupt_sent_again_as_its_block_closes_leaves_the_handlers_restored(monkeypatch):
+    """A lost interrupt's signal, sent again just as its block closes (the main thread waits in the
+    block's close for the sender's lock), is taken by the block: no ``Interrupted`` escapes from
+    the close, the previous handlers are all back, and none of them receives the signal."""
+    import inspect
+    import sys
+    import threading
+    import time
+
+    from ssmm_pin import interrupts
+    from ssmm_pin.errors import Interrupted
+
+    monkeypatch.setattr(interrupts, "_ACTIVE", [])  # a failed close leaves no block open for later tests
+    outside = {sig: signal.getsignal(sig) for sig in interrupts.SIGNALS}
+    received = []
+    signal.signal(signal.SIGTERM, lambda signum, frame: received.append(signum))
+    before = {sig: signal.getsignal(sig) for sig in interrupts.SIGNALS}
+    code = interrupts.handled_signals.__wrapped__.__code__
+    lines, first = inspect.getsourcelines(interrupts.handled_signals.__wrapped__)
+    after_body = first + next(i for i, line in enumerate(lines) if line.strip() == "yield stop")
+    main = threading.main_thread().ident
+    body_done, seen_closing = threading.Event(), []
+    real_kill = signal.pthread_kill
+
+    def kill_as_the_block_closes(thread_id, signum):
+        """The sender, holding its lock: waits until the main thread is in the block's close."""
+        assert body_done.wait(60)
+        deadline = time.monotonic() + 60
+        while not closing() and time.monotonic() < deadline:
+            time.sleep(0.001)
+        seen_closing.append(closing())
+        real_kill(thread_id, signum)
+
+    def closing() -> bool:
+        frame = sys._current_frames().get(main)
+        while frame is not None and not (frame.f_code is code and frame.f_lineno > after_body):
+            frame = frame.f_back
+        return frame is not None
+
+    monkeypatch.setattr(signal, "pthread_kill", kill_as_the_block_closes)
+    escaped = None
+    try:
+        with interrupts.handled_signals() as stop:
+            stop.signal = signal.SIGTERM
+            stop.set()  # an interrupt came, and was lost
+            sender = threading.Thread(target=interrupts._send_again, args=(signal.SIGTERM, stop))
+            sender.start()
+            body_done.set()
+    except Interrupted as exc:
+        escaped = exc
+    finally:
+        sender.join(60)
+        restored = {sig: signal.getsignal(sig) for sig in interrupts.SIGNALS}
+        for sig, handler in outside.items():
+            signal.signal(sig, handler)
+    assert escaped is None, f"raised by the block's close: {escaped!r}"
+    assert not sender.is_alive() and seen_closing == [True]
+    assert restored == before
+    assert interrupts._ACTIVE == []
+    assert received == []
