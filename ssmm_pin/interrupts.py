@@ -108,7 +108,9 @@ def _delivered_again_if_lost(signum: int, stop: StopRequest) -> None:
 
 def _send_again(signum: int, stop: StopRequest) -> None:
     """Send ``signum`` to the main thread once it is out of :func:`_delivered_again_if_lost` (a
-    finalizer, where the handler's exception would only be printed and dropped)."""
+    finalizer, where the handler's exception would only be printed and dropped), while the block
+    of ``stop`` is open and ``stop`` still set: a closed loop that took the request cleared it and
+    raised its own interrupt, which a second one would interrupt on its way out."""
     main = threading.main_thread().ident
     while True:
         frame = sys._current_frames().get(main)  # type: ignore[arg-type]
@@ -118,7 +120,13 @@ def _send_again(signum: int, stop: StopRequest) -> None:
             break
         time.sleep(REDELIVER_POLL)
     with _RESEND_LOCK:
-        if main is not None and threading.main_thread().is_alive() and _open(stop, signum) and not stop.closing:
+        if (
+            main is not None
+            and threading.main_thread().is_alive()
+            and _open(stop, signum)
+            and stop.is_set()
+            and not stop.closing
+        ):
             stop.resent = True
             signal.pthread_kill(main, signum)
 

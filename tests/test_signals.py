@@ -275,3 +275,22 @@ def test_an_interrupt_sent_again_as_its_block_closes_leaves_the_handlers_restore
     assert restored == before
     assert interrupts._ACTIVE == []
     assert received == []
+
+
+def test_a_stop_request_the_work_took_is_not_sent_again(monkeypatch):
+    """A closed loop that took the stop request (it cleared it and raised its own interrupt) gets
+    no second signal on that interrupt's way out; a request still set is sent again."""
+    from ssmm_pin import interrupts
+
+    sent = []
+    monkeypatch.setattr(signal, "pthread_kill", lambda thread_id, signum: sent.append(signum))
+    with interrupts.handled_signals() as stop:
+        stop.signal = signal.SIGTERM
+        stop.set()
+        stop.clear()  # what the closed loop does before it raises
+        interrupts._send_again(signal.SIGTERM, stop)
+        assert sent == []
+        stop.set()
+        interrupts._send_again(signal.SIGTERM, stop)
+        assert sent == [signal.SIGTERM]
+        stop.resent = False  # the fake sent nothing that the block's close would wait for
