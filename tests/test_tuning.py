@@ -522,3 +522,12 @@ def test_cli_tune_on_another_arm_builds_its_code_once_on_a_cold_cache(tmp_path, 
     assert "world with the arm so100:" in (out / "gains.toml").read_text()
     assert len(_history(out)) >= 1
     built_once(cache, "so100")
+
+
+def test_a_number_of_sobol_start_points_that_is_no_power_of_two_is_no_warning(tmp_path, recwarn):
+    """``--n-init 6`` (the documented tunes'): the Sobol start points of a local search may be
+    any number, so the tune does not pass on scipy's note about 2^m points to the user."""
+    training = TrainingSet(scenarios=("circle-disturbance",), n=1, duration=0.5)
+    res = tune("pid", training, budget=8, n_init=3, workers=1, progress=False, folder=tmp_path / "tune")
+    assert any(e.phase == "sobol" for e in res.history)  # the start points were drawn and run
+    assert not [w for w in recwarn if "Sobol" in str(w.message)]

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import datetime
 import math
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -205,7 +206,10 @@ def _tune_group(
 
     points = [x_start]
     if n_init:
-        sobol = qmc.Sobol(len(knobs), scramble=True, seed=sobol_seed).random(n_init)
+        with warnings.catch_warnings():  # scipy's note that only 2^m points keep Sobol's balance:
+            # these are start points of a local search, any number of them is a valid choice
+            warnings.filterwarnings("ignore", message="The balance properties of Sobol", category=UserWarning)
+            sobol = qmc.Sobol(len(knobs), scramble=True, seed=sobol_seed).random(n_init)
         points += list(lo + sobol * (hi - lo))
     first = evaluator([with_values(params, knobs, np.exp(x_start))], group, "start", knobs)
     res = first + evaluator([with_values(params, knobs, np.exp(x)) for x in points[1:]], group, "sobol", knobs)
