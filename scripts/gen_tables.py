@@ -717,17 +717,17 @@ USER_PAGES = (
     "docs/concepts/*.md",
     "docs/howto/*.md",
     "docs/reference/*.md",
+    "docs/robustness.md",
+    "docs/deviations.md",
 )
 #: The pages outside the rule, and why: each page of the manual is a user page or listed here.
 OUTSIDE_THE_RULE = {
     "docs/architecture.md": "design note",
     "docs/design/*.md": "design notes (their measurements are kept as they were measured)",
-    "docs/deviations.md": "the deviations from the paper, one line each",
     "docs/changelog.md": "the changelog (figures as measured when a change landed)",
     "docs/identification.md": "a study: its tables are its own measurements, without a results file",
     "docs/passivity.md": "a study: its tables are its own measurements, without a results file",
     "docs/peers.md": "a study: its tables are its own measurements, without a results file",
-    "docs/robustness.md": "the guarantees and the tests that check them",
 }
 #: The files whose number literals are constants a page may state: the paper's values, the
 #: scenarios, the parameter dataclasses, the search boxes (not the tuned or identified gains).
