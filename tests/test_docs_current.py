@@ -54,13 +54,15 @@ def test_the_documented_name_of_a_re_export():
     )
 
 
-#: Words that tell the story of the work rather than what the software does: an aim, what one
-#: machine had time for, an earlier state. Matched case-insensitively, anywhere in a word.
-HISTORY = re.compile(r"goal|this machine|had given|not yet|now guards|was the", re.IGNORECASE)
-#: Legitimate uses, as (file relative to the checkout, the matched text in lower case):
-ALLOWED = {
-    ("tests/test_docs_current.py", None),  # this file names the words (None: every match)
-}
+#: Words that tell the story of the work rather than what the software does (tests/data/
+#: history_words.txt: an aim, what one machine had time for, an earlier state).
+WORDS = [
+    w for w in (ROOT / "tests" / "data" / "history_words.txt").read_text().splitlines() if w and not w.startswith("#")
+]
+HISTORY = re.compile("|".join(map(re.escape, WORDS)), re.IGNORECASE)
+#: Legitimate uses, as (file relative to the checkout, the matched text in lower case; None: every
+#: match). None so far.
+ALLOWED: set[tuple[str, str | None]] = set()
 
 
 def user_pages() -> list[Path]:
@@ -91,14 +93,15 @@ def history_hits(path: Path, texts: list[tuple[int, str]]) -> list[str]:
 
 
 def test_user_pages_and_code_describe_the_software_as_it_is():
-    """No user page, no comment, docstring or string of ssmm_pin/, tests/ or scripts/, and none of
-    their TOML and JavaScript files speaks of goals, of what a machine had time for, or of an
-    earlier state: they say what the software does and measures. History goes to CHANGELOG.md or
-    a design note under docs/design/."""
+    """No user page, no comment, docstring or string of ssmm_pin/, tests/, scripts/ or
+    benchmarks/, and none of their TOML and JavaScript files, uses a word of
+    tests/data/history_words.txt (an aim, what a machine had time for, an earlier state): they say
+    what the software does and measures. History goes to CHANGELOG.md or a design note under
+    docs/design/."""
     hits = []
     for page in user_pages():
         hits += history_hits(page, list(enumerate(page.read_text().splitlines(), start=1)))
-    for folder in ("ssmm_pin", "tests", "scripts"):
+    for folder in ("ssmm_pin", "tests", "scripts", "benchmarks"):
         for path in sorted((ROOT / folder).rglob("*")):
             if path.suffix == ".py":
                 hits += history_hits(path, code_text(path))
@@ -110,7 +113,9 @@ def test_user_pages_and_code_describe_the_software_as_it_is():
 def test_the_history_check_reads_comments_and_strings_not_names(tmp_path):
     """The check sees the words in a comment, a docstring and an f-string, not in a name."""
     src = tmp_path / "x.py"
-    src.write_text('"""The goal."""\ngoal = 1  # not yet\nprint(f"{goal} was then")\n')
+    name, other = WORDS[0], WORDS[3]
+    assert name.isidentifier()
+    src.write_text(f'"""The {name}."""\n{name} = 1  # {other}\nprint(f"{{{name}}} {WORDS[-1]}n")\n')
     texts = [t for _, t in code_text(src)]
     assert [bool(HISTORY.search(t)) for t in texts] == [True, True, True]
-    assert not any("goal = 1" in t for t in texts)
+    assert not any(f"{name} = 1" in t for t in texts)
