@@ -92,6 +92,11 @@ def load(name: str) -> dict:
     return json.loads(path.read_text())
 
 
+def with_sources(lines: list[str], files: list[str], note: str | None = None) -> str:
+    """A table's ``lines``, then its ``note`` (if any) and the :func:`source_line` of ``files``."""
+    return "\n".join([*lines, "", *([note, ""] if note is not None else []), source_line(files)])
+
+
 def source_line(files: list[str]) -> str:
     """Where a table's figures come from: each file with its command, commit, date and machine
     (and its note, when it has one)."""
@@ -227,7 +232,7 @@ def verdict_table() -> str:
                 f"{s['solver_failures']:g} ({s['runs_with_failed_solves']}) | {s['not_finished']} | {step} | {wins} |"
             )
     files = sorted(dict.fromkeys(r["file"] for r in rows))
-    return "\n".join([*lines, "", source_line(files)])
+    return with_sources(lines, files)
 
 
 def _capital(text: str) -> str:
@@ -321,15 +326,11 @@ def claims_table() -> str:
             lines.append(f"| {test} | {metric} | {label(baseline)} | {paper:+.0f} % | {cells} | {verdicts} |")
     names = [patterns[name].format(world=w) for name, files in sets for w in files]
     what = "; ".join(f"{name}, {WORLDS[w]}: {_world_words(files[w])}" for name, files, w in cols)
-    return "\n".join(
-        [
-            *lines,
-            "",
-            f'Ours: the paper\'s tests at full length ({what}). "reproduced?": yes, the same '
-            "sign and at least half the paper's size; in part, the same sign, smaller; no, the other sign.",
-            "",
-            source_line(names),
-        ]
+    return with_sources(
+        lines,
+        names,
+        f'Ours: the paper\'s tests at full length ({what}). "reproduced?": yes, the same '
+        "sign and at least half the paper's size; in part, the same sign, smaller; no, the other sign.",
     )
 
 
@@ -360,14 +361,8 @@ def paper_tests_table(pattern: str = CLAIMS_FROM) -> str:
             ]
         lines.append(f"| {test} | " + " | ".join(cells) + f" | {', '.join(fails) or '0'} |")
     what = "; ".join(f"{WORLDS[w]}: {_world_words(files[w])}" for w in worlds)
-    return "\n".join(
-        [
-            *lines,
-            "",
-            f"C_zeta_b, the base's tracking error ({what}).",
-            "",
-            source_line([pattern.format(world=w) for w in worlds]),
-        ]
+    return with_sources(
+        lines, [pattern.format(world=w) for w in worlds], f"C_zeta_b, the base's tracking error ({what})."
     )
 
 
@@ -388,7 +383,7 @@ def holding_table() -> str:
             for key in ("C_u_b", "C_u_a"):
                 cells.append(" / ".join(f"{100 * t['holding'][key] / t['metrics'][c][key]:.0f} %" for c in names[w]))
         lines.append(f"| {test} | " + " | ".join(cells) + " |")
-    return "\n".join([*lines, "", source_line([CLAIMS_FROM.format(world=w) for w in worlds])])
+    return with_sources(lines, [CLAIMS_FROM.format(world=w) for w in worlds])
 
 
 # ----------------------------------------------------------------------------------------------
@@ -521,14 +516,8 @@ def bench_dynamics_table() -> str:
             + " | ".join(fmt(c) for c in cells)
             + f" | {fmt(r['c_batched'] / r['pinocchio'])} |"
         )
-    return "\n".join(
-        [
-            *lines,
-            "",
-            f"µs per evaluation; batched: {d['batch']} evaluations in one call.",
-            "",
-            source_line(["bench-dynamics.json"]),
-        ]
+    return with_sources(
+        lines, ["bench-dynamics.json"], f"µs per evaluation; batched: {d['batch']} evaluations in one call."
     )
 
 
@@ -539,14 +528,8 @@ def bench_plant_table() -> str:
         lines.append(
             f"| {r['world']} | {fmt(r['realtime_factor'])} | {fmt(r['ms_per_simulated_s'])} | {fmt(r['vs_ours_compiled'])} |"
         )
-    return "\n".join(
-        [
-            *lines,
-            "",
-            f"Best of {d['repeats']} runs of {d['seconds']:g} simulated s each.",
-            "",
-            source_line(["bench-plant.json"]),
-        ]
+    return with_sources(
+        lines, ["bench-plant.json"], f"Best of {d['repeats']} runs of {d['seconds']:g} simulated s each."
     )
 
 
@@ -569,15 +552,11 @@ def bench_arms_table() -> str:
         )
     load_avg = d["machine"]["load"][0] if isinstance(d.get("machine"), dict) else None
     on = f"{d['machine']['cpus']} cores, load {fmt(load_avg)}" if load_avg is not None else "load not recorded"
-    return "\n".join(
-        [
-            *lines,
-            "",
-            f"The NMPC, {d['duration']:g} s of the disturbed circle per arm ({on}); the cold start's "
-            "first step runs on the interpreted functions while the library builds in the background.",
-            "",
-            source_line(["bench-arms.json"]),
-        ]
+    return with_sources(
+        lines,
+        ["bench-arms.json"],
+        f"The NMPC, {d['duration']:g} s of the disturbed circle per arm ({on}); the cold start's "
+        "first step runs on the interpreted functions while the library builds in the background.",
     )
 
 
@@ -596,15 +575,11 @@ def bench_tails_table() -> str:
             f"{fmt(r['wall_max_ms'])} | {fmt(r['wall_p95_over_median'])} | {fmt(r['cpu_median_ms'])} / "
             f"{fmt(r['cpu_p95_ms'])} | {fmt(r['cpu_p95_over_median'])} | {100 * r['two_iteration_share']:.0f} % |"
         )
-    return "\n".join(
-        [
-            *lines,
-            "",
-            f"One closed loop each, {d['duration']:g} s of {d['scenario']}, the world's shipped weights; "
-            "wall: the step's solve time, CPU: its thread's CPU time.",
-            "",
-            source_line(["bench-tails.json"]),
-        ]
+    return with_sources(
+        lines,
+        ["bench-tails.json"],
+        f"One closed loop each, {d['duration']:g} s of {d['scenario']}, the world's shipped weights; "
+        "wall: the step's solve time, CPU: its thread's CPU time.",
     )
 
 
@@ -641,9 +616,7 @@ def check_arms_table() -> str:
         lines.append(
             f"| {name} | {int(dof) if isinstance(dof := got[0]['DoF'], float) else dof} | {steps} | {fails} | {cells('RMS base [m]')} | {cells('RMS arm [rad]')} | {status} |"
         )
-    return "\n".join(
-        [*lines, "", f"{d['duration']:g} s of circle-disturbance per run.", "", source_line(["check-arms.json"])]
-    )
+    return with_sources(lines, ["check-arms.json"], f"{d['duration']:g} s of circle-disturbance per run.")
 
 
 #: Every table a page can hold: its name in the markers -> the function that writes it.
