@@ -17,12 +17,16 @@ from ssmm_pin.closed_loop.metrics import input_variation
 from ssmm_pin.control import make_controller
 from ssmm_pin.control.nmpc.params import PASSIVITY_EPS
 from ssmm_pin.dynamics.prediction import NominalModel
-from ssmm_pin.files import write_text_atomic
+from ssmm_pin.files import write_results, write_text_atomic
 from ssmm_pin.scenarios import available_scenarios, load_scenario
 from ssmm_pin.studies.compare import controller_robot
 
 #: Fine RK4 steps per interval of the energy reference.
 FINE_STEPS = 400
+#: Every this many control steps, the plan's stages are kept for the energy check.
+PLAN_EVERY = 40
+#: About this many of a test's kept stages are checked.
+SAMPLES_PER_TEST = 150
 
 
 class EnergyCheck:
@@ -92,7 +96,9 @@ def _quantiles(values) -> str:
     return " / ".join(f"{v:.3g}" for v in np.quantile(a, [0.5, 0.95, 1.0]))
 
 
-def finding(args) -> int:
+def finding(args, started: dict | None = None) -> int:
+    """The finding of ``args``; with ``args.results``, also the results file (``spec``, ``runs``:
+    per test and mode, ``energy_samples``: one interval of a plan each, see :meth:`EnergyCheck.sample`)."""
     robot = load_robot()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -105,7 +111,7 @@ def finding(args) -> int:
         model_robot = controller_robot(scen, robot, out / "models")
         for mode in ("energy", "false"):
             opts = {**scen.nmpc_options("nmpc"), "passivity": MODES[mode]}
-            probe = Probe(make_controller("nmpc", model_robot, scen.timing.control_period, **opts), every=40)
+            probe = Probe(make_controller("nmpc", model_robot, scen.timing.control_period, **opts), every=PLAN_EVERY)
             res = run(scen, probe, robot, progress=False)
             st = probe.stats
             du = input_variation(res["u"])
@@ -129,12 +135,22 @@ def finding(args) -> int:
                     horizon=probe.inner.ocp.N,
                 )
                 check = EnergyCheck(probe.inner.model, probe.inner.params.dt, probe.inner.params.substeps)
-                for x, u in probe.stages[:: max(1, len(probe.stages) // 150)]:
+                for x, u in probe.stages[:: max(1, len(probe.stages) // SAMPLES_PER_TEST)]:
                     samples.append({"test": name, **check.sample(x, u)})
             rows.append(row)
             tqdm.write(f"{name} {mode}: " + ", ".join(f"{k}={v:.4g}" for k, v in row.items() if isinstance(v, float)))
     report["runs"], report["energy_samples"] = rows, samples
     write_text_atomic(out / "finding.json", json.dumps(report, indent=1))
+    if args.results:
+        spec = {
+            "tests": tests,
+            "duration": args.duration,
+            "plan_every": PLAN_EVERY,
+            "samples_per_test": SAMPLES_PER_TEST,
+            "fine_steps": FINE_STEPS,
+            "eps": PASSIVITY_EPS,
+        }
+        write_results(args.results, {"spec": spec, **report}, started)
     _finding_markdown(rows, samples, out)
     _energy_figure(samples, out / "energy.png")
     print((out / "finding.md").read_text())

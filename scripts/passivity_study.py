@@ -40,16 +40,22 @@ from tqdm import tqdm
 from ssmm_pin import load_robot
 from ssmm_pin.closed_loop import run
 from ssmm_pin.control import make_controller
-from ssmm_pin.files import write_text_atomic
+from ssmm_pin.files import provenance, write_results, write_text_atomic
 from ssmm_pin.scenarios import available_scenarios, load_scenario
 from ssmm_pin.studies.compare import controller_robot
 
+#: The metrics of each R-NMPC run that the results file keeps.
+RNMPC_METRICS = ("C_zeta_b", "max_position_error_b", "du_tau_b", "du_F_b", "solver_failures", "solve_time_ms_median")
 
-def rnmpc(args) -> int:
+
+def rnmpc(args, started: dict | None = None) -> int:
+    """The R-NMPC with each mode on the tests; with ``args.results``, also the results file
+    (``spec`` and, per test and mode, the run's metrics)."""
     robot = load_robot()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     tests = args.tests.split(",") if args.tests else list(available_scenarios())
+    runs: list[dict] = []
     lines = [
         "# R-NMPC with each passivity mode",
         "",
@@ -66,15 +72,21 @@ def rnmpc(args) -> int:
             scen = scen.with_duration(args.duration)
         model_robot = controller_robot(scen, robot, out / "models")
         czb, step = [], []
-        for mode in MODES.values():
+        for key, mode in MODES.items():
             opts = {**scen.nmpc_options("rnmpc"), "passivity": mode}
             ctrl = make_controller("rnmpc", model_robot, scen.timing.control_period, adrc=scen.adrc, **opts)
             m = run(scen, ctrl, robot, progress=False).metrics
+            runs.append(
+                {"test": name, "mode": key, "duration": scen.timing.duration, **{k: m[k] for k in RNMPC_METRICS}}
+            )
             czb.append(f"{m['C_zeta_b']:.4g}")
             step.append(f"{m['solve_time_ms_median']:.2f}")
         lines.append(f"| {name} | " + " | ".join(czb) + " | " + " | ".join(step) + " |")
         tqdm.write(lines[-1])
     write_text_atomic(out / "rnmpc.md", "\n".join(lines) + "\n")
+    if args.results:
+        spec = {"tests": tests, "duration": args.duration, "modes": list(MODES)}
+        write_results(args.results, {"spec": spec, "runs": runs}, started)
     print((out / "rnmpc.md").read_text())
     return 0
 
@@ -98,8 +110,11 @@ def main(argv=None) -> int:
     r.add_argument("--out", default="runs/passivity")
     r.add_argument("--duration", type=float, default=None)
     r.add_argument("--tests", default="")
+    for p in (f, s, r):
+        p.add_argument("--results", metavar="PATH", help="also write the results file (docs/results/passivity-*.json)")
+    started = provenance(None if argv is None else [__file__, *argv])  # what a results file records
     args = ap.parse_args(argv)
-    return {"finding": finding, "sweep": sweep, "rnmpc": rnmpc}[args.what](args)
+    return {"finding": finding, "sweep": sweep, "rnmpc": rnmpc}[args.what](args, started)
 
 
 if __name__ == "__main__":

@@ -14,7 +14,7 @@ from ssmm_pin import load_robot
 from ssmm_pin.closed_loop import run
 from ssmm_pin.control.nmpc import NmpcController, NmpcParams
 from ssmm_pin.errors import RunAborted
-from ssmm_pin.files import read_csv, write_csv, write_text_atomic
+from ssmm_pin.files import read_csv, write_csv, write_results, write_text_atomic
 from ssmm_pin.scenarios import load_scenario
 from ssmm_pin.studies.compare import controller_robot
 
@@ -61,6 +61,8 @@ SWEEP_COLUMNS = (
     "diverged",
     "failures",
     "step_ms",
+    "du_tau_b",
+    "du_F_b",
     "slack_steps",
     "active_steps",
     "soc_steps",
@@ -94,9 +96,12 @@ def sweep_run(robot, cond: dict, horizon: int, mode: str, duration: float, folde
             diverged=int(diverged),
             failures=m["solver_failures"],
             step_ms=m["solve_time_ms_median"],
+            du_tau_b=m["du_tau_b"],
+            du_F_b=m["du_F_b"],
         )
     except RunAborted:
-        row.update(C_zeta_b=float("nan"), max_error=float("nan"), diverged=1, failures=float("nan"))
+        nan = float("nan")
+        row.update(C_zeta_b=nan, max_error=nan, diverged=1, failures=nan, du_tau_b=nan, du_F_b=nan)
         times = [s.solve_time for s in probe.stats]
         row["step_ms"] = 1e3 * float(np.median(times)) if times else float("nan")
     slack = [s.error_slack > 1e-9 for s in probe.stats]
@@ -108,7 +113,8 @@ def sweep_run(robot, cond: dict, horizon: int, mode: str, duration: float, folde
     return row
 
 
-def sweep(args) -> int:
+def sweep(args, started: dict | None = None) -> int:
+    """The sweep of ``args``; with ``args.results``, also the results file (:func:`sweep_results`)."""
     robot = load_robot()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -127,8 +133,42 @@ def sweep(args) -> int:
         rows.append({k: row.get(k, "") for k in SWEEP_COLUMNS})
         _write_rows(rows, table)
     _sweep_outputs(rows, out, args)
+    if args.results:
+        write_results(args.results, sweep_results(rows, conds, args), started)
     print((out / "sweep.md").read_text())
     return 0
+
+
+def sweep_results(rows: list[dict], conds: list[dict], args) -> dict:
+    """What ``docs/passivity.md`` is written from: the sweep's spec, its conditions and every run
+    of the spec's horizons, modes and conditions (raw values; NaN, a diverged run's, as null)."""
+    horizons = [int(v) for v in args.horizons.split(",")]
+    modes, ids = args.modes.split(","), {c["id"] for c in conds}
+    runs = []
+    for r in rows:
+        if int(r["horizon"]) in horizons and r["mode"] in modes and int(r["condition"]) in ids:
+            run_ = {k: _f(r.get(k)) for k in SWEEP_COLUMNS if k not in ("mode", "base")}
+            run_ = {k: (v if np.isfinite(v) else None) for k, v in run_.items()}
+            runs.append(
+                {
+                    **run_,
+                    "horizon": int(r["horizon"]),
+                    "condition": int(r["condition"]),
+                    "mode": r["mode"],
+                    "base": r["base"],
+                }
+            )
+    spec = {
+        "horizons": horizons,
+        "modes": modes,
+        "conditions": args.conditions,
+        "duration": args.duration,
+        "seed": args.seed,
+        "sets": list(args.set),
+        "diverged_m": DIVERGED_M,
+        "bases": list(SWEEP_BASES),
+    }
+    return {"spec": spec, "conditions": conds, "runs": runs}
 
 
 def _f(v) -> float:
