@@ -76,9 +76,7 @@ def rnmpc(args, started: dict | None = None) -> int:
             opts = {**scen.nmpc_options("rnmpc"), "passivity": mode}
             ctrl = make_controller("rnmpc", model_robot, scen.timing.control_period, adrc=scen.adrc, **opts)
             m = run(scen, ctrl, robot, progress=False).metrics
-            runs.append(
-                {"test": name, "mode": key, "duration": scen.timing.duration, **{k: m[k] for k in RNMPC_METRICS}}
-            )
+            runs.append({"test": name, "mode": key, "duration": scen.duration, **{k: m[k] for k in RNMPC_METRICS}})
             czb.append(f"{m['C_zeta_b']:.4g}")
             step.append(f"{m['solve_time_ms_median']:.2f}")
         lines.append(f"| {name} | " + " | ".join(czb) + " | " + " | ".join(step) + " |")
