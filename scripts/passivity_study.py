@@ -4,6 +4,10 @@
     python scripts/passivity_study.py sweep --out runs/passivity [--horizons 2,3,5,10,20]
         [--modes false,energy,error] [--conditions 20] [--duration 60] [--seed 31]
     python scripts/passivity_study.py rnmpc --out runs/passivity [--duration S]
+    python scripts/passivity_study.py variants --out runs/passivity
+
+Each takes ``--results PATH``: also write the results file that ``docs/passivity.md``'s tables
+and sentences are generated from (``scripts/gen_tables.py``): ``docs/results/passivity-<what>.json``.
 
 ``finding``: the five shipped tests with the paper's constraint ("energy") and without it: how
 often its rows are active at the plan (per step: rows on their bound; the first interval's), the
@@ -23,8 +27,11 @@ each run). Writes ``sweep.md``, ``czb_vs_horizon.png``.
 
 ``rnmpc``: R-NMPC with each mode on the five tests. Writes ``rnmpc.md``.
 
+``variants``: single runs of the disturbed circle: the "error" row's settings at N = 3, and the
+RTI against the converged SQP with the row (``passivity_variants.py``). Writes ``variants.md``.
+
 Long: run with ``nice -n 10``; one run at a time (the machine's cores are shared). The studies
-are in ``passivity_finding.py`` and ``passivity_sweep.py`` beside this file.
+are in ``passivity_finding.py``, ``passivity_sweep.py`` and ``passivity_variants.py`` beside this file.
 """
 
 from __future__ import annotations
@@ -35,6 +42,7 @@ from pathlib import Path
 from passivity_common import MODES  # next to this file
 from passivity_finding import finding
 from passivity_sweep import sweep
+from passivity_variants import variants
 from tqdm import tqdm
 
 from ssmm_pin import load_robot
@@ -108,11 +116,13 @@ def main(argv=None) -> int:
     r.add_argument("--out", default="runs/passivity")
     r.add_argument("--duration", type=float, default=None)
     r.add_argument("--tests", default="")
-    for p in (f, s, r):
+    v = sub.add_parser("variants", help="the error row's settings at N = 3, and RTI against converged SQP")
+    v.add_argument("--out", default="runs/passivity")
+    for p in (f, s, r, v):
         p.add_argument("--results", metavar="PATH", help="also write the results file (docs/results/passivity-*.json)")
     started = provenance(None if argv is None else [__file__, *argv])  # what a results file records
     args = ap.parse_args(argv)
-    return {"finding": finding, "sweep": sweep, "rnmpc": rnmpc}[args.what](args, started)
+    return {"finding": finding, "sweep": sweep, "rnmpc": rnmpc, "variants": variants}[args.what](args, started)
 
 
 if __name__ == "__main__":
