@@ -11,7 +11,9 @@ docs/**/*.md); the same NAME may stand in several pages and is written alike in 
   (:data:`~ssmm_pin.studies.compare.PAPER_CLAIMS`);
 - the ``[tune_*]`` records of the shipped gains files (``ssmm_pin/scenarios/gains/tuned-*.toml``,
   written by ``scripts/ship_gains.py``);
-- ``docs/results/bench-*.json``: the benchmarks (``scripts/bench_*.py --results``).
+- ``docs/results/bench-*.json``: the benchmarks (``scripts/bench_*.py --results``);
+- ``docs/results/passivity-*.json``: the passivity study (``scripts/passivity_study.py
+  finding|sweep|rnmpc|variants --results``), the tables and sentences of ``docs/passivity.md``.
 
 No controller list is fixed here beyond the order and the names of :data:`LABELS`: a results file
 with more rows gives a table with more rows, and the verdict's sentences (which controller tracks
@@ -619,6 +621,497 @@ def check_arms_table() -> str:
     return with_sources(lines, ["check-arms.json"], f"{d['duration']:g} s of circle-disturbance per run.")
 
 
+# ----------------------------------------------------------------------------------------------
+# the passivity study
+
+#: The passivity modes in the order of the study's tables, and how the sentences name them.
+PASSIVITY_MODES = {"false": "no constraint", "energy": '"energy"', "error": '"error"'}
+#: The mode the NMPC runs by default (``NmpcParams.passivity``): the paper's row.
+PASSIVITY_DEFAULT = "energy"
+#: Two runs' figures "equal" when their relative difference is below this.
+SAME = 1e-9
+
+
+def _median(values) -> float:
+    v = sorted(x for x in values if x is not None and math.isfinite(x))
+    if not v:
+        return math.nan
+    h = len(v) // 2
+    return v[h] if len(v) % 2 else (v[h - 1] + v[h]) / 2
+
+
+def _quantile(values, q: float) -> float:
+    """The ``q`` quantile of ``values`` (linear between the order statistics, as numpy's)."""
+    v = sorted(x for x in values if x is not None and math.isfinite(x))
+    if not v:
+        return math.nan
+    pos = q * (len(v) - 1)
+    lo = math.floor(pos)
+    return v[lo] + (v[min(lo + 1, len(v) - 1)] - v[lo]) * (pos - lo)
+
+
+def _g(x, digits: int = 3) -> str:
+    """A figure to ``digits`` significant digits, an exponent where it is small ("-" for none)."""
+    if x is None or not math.isfinite(x):
+        return "-"
+    return f"{x:.{digits}g}"
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:+.1f} %".replace("-", "−")
+
+
+def _share(x: float) -> str:
+    return f"{100 * x:.1f} %"
+
+
+def _relative(a: float, b: float) -> float:
+    return abs(a - b) / max(abs(b), 1e-300)
+
+
+def _bound(x: float) -> str:
+    """The power of ten at or above ``x`` ("1e-12"): how far two figures agree."""
+    return f"1e{math.ceil(math.log10(x)):d}" if x > 0 else "0"
+
+
+def _counted(words: list[str]) -> str:
+    return words[0] if len(words) == 1 else ", ".join(words[:-1]) + " and " + words[-1]
+
+
+def _finding_length(spec: dict) -> str:
+    d = spec.get("duration")
+    return f"the first {d:g} s of each" if d else "each at full length"
+
+
+def passivity_finding_table() -> str:
+    """Per shipped test, the paper's row ("energy") against none: how often its rows are on their
+    bound at the returned plan, its corrections, and what it changes (``passivity-finding.json``)."""
+    d = load("passivity-finding.json")
+    by = {(r["test"], r["mode"]): r for r in d["runs"]}
+    lines = [
+        "| test | steps with a row active at the plan | active rows per step (of N) | steps with corrections | "
+        "C_zeta_b energy / false | max error [m] energy / false | mean abs Δτ_b per step [N m] energy / false | "
+        "failed solves | step median [ms] energy / false |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for test in d["spec"]["tests"]:
+        e, f = by[test, "energy"], by[test, "false"]
+        lines.append(
+            f"| {test} | {_share(e['active_steps'])} | {e['active_rows_mean']:.2f} of {e['horizon']} | "
+            f"{_share(e['socs_steps'])} | {fmt(e['C_zeta_b'], 4)} / {fmt(f['C_zeta_b'], 4)} | "
+            f"{fmt(e['max_error'])} / {fmt(f['max_error'])} | {fmt(e['du_tau_b'])} / {fmt(f['du_tau_b'])} | "
+            f"{e['failures'] + f['failures']:g} | {fmt(e['step_ms'])} / {fmt(f['step_ms'])} |"
+        )
+    return with_sources(
+        lines,
+        ["passivity-finding.json"],
+        f"The NMPC at its shipped settings on the {len(d['spec']['tests'])} shipped tests, "
+        f"{_finding_length(d['spec'])}, with the paper's row and without it.",
+    )
+
+
+def passivity_finding_lines() -> str:
+    """Whether the paper's row was ever on its bound at the returned plan, and whether it changed
+    a run's figures (``passivity-finding.json``)."""
+    d = load("passivity-finding.json")
+    energy = [r for r in d["runs"] if r["mode"] == "energy"]
+    by = {(r["test"], r["mode"]): r for r in d["runs"]}
+    steps = sum(r["steps"] for r in energy)
+    active = round(sum(r["active_steps"] * r["steps"] for r in energy))
+    keys = ("C_zeta_b", "max_error", "du_tau_b", "du_F_b")
+    worst = max(_relative(by[r["test"], "energy"][k], by[r["test"], "false"][k]) for r in energy for k in keys)
+    where = "none" if active == 0 else f"{active}"
+    same = (
+        f"are the same with and without the row to a relative {_bound(worst)}"
+        if worst < SAME
+        else f"differ by up to {100 * worst:.2g} % with and without the row"
+    )
+    return (
+        f"On the shipped tests the paper's row is on its bound at the returned plan in {where} of "
+        f"{steps} control steps, and C_zeta_b, the maximum error and the input variation {same} "
+        "(the table below)."
+    )
+
+
+#: The energy balance's rows: the sample's key, the quantity, whether the row gives its minimum.
+ENERGY_ROWS = (
+    ("balance_residual", "symbolic dV/dt − (vᵀ B u − vᵀ R) [W]"),
+    ("dissipation_rate", "dissipation vᵀ R [W]"),
+    ("fine_balance_residual", "fine RK4: dV − (supplied − dissipated) [J]"),
+    ("dissipated", "energy dissipated per interval [J]"),
+    ("rk4_energy_error", "RK4's energy error per interval [J]"),
+    ("trapezoid_error", "trapezoidal supply's error per interval [J]"),
+    ("row", "the row V(F) − V(x) − trapezoid [J]"),
+)
+
+
+def _energy(d: dict) -> dict[str, list[float]]:
+    return {k: [s[k] for s in d["energy_samples"]] for k, _ in ENERGY_ROWS}
+
+
+def passivity_energy_table() -> str:
+    """The energy balance on the plans' stages: median, 95 % and max of each quantity's absolute
+    value, and the signed extremes that the argument needs (``passivity-finding.json``)."""
+    d = load("passivity-finding.json")
+    s, spec = _energy(d), d["spec"]
+    lines = ["| quantity | median | 95 % | max | signed min / max |", "|---|---|---|---|---|"]
+    for key, name in ENERGY_ROWS:
+        a = [abs(v) for v in s[key]]
+        lines.append(
+            f"| {name} | {_g(_median(a))} | {_g(_quantile(a, 0.95))} | {_g(max(a))} | "
+            f"{_g(min(s[key]))} / {_g(max(s[key]))} |"
+        )
+    n = len(d["energy_samples"])
+    return with_sources(
+        lines,
+        ["passivity-finding.json"],
+        f'Absolute values over {n} stages of the plans of the finding\'s "energy" runs '
+        f"({_finding_length(spec)}): every {spec['plan_every']}th control step's "
+        f"plan, all its N stages, about {round(n / len(spec['tests']))} per test. Fine RK4: "
+        f"{spec['fine_steps']} RK4 steps over the same interval, integrating the supplied and the "
+        "dissipated energy along the way; the reference for RK4's energy error.",
+    )
+
+
+def passivity_energy_lines() -> str:
+    """What the energy table shows, in sentences: the row's margin to its bound, the sign of the
+    dissipation, the two errors against the energy friction takes out (``passivity-finding.json``)."""
+    d = load("passivity-finding.json")
+    s, eps = _energy(d), d["spec"]["eps"]
+    n = len(s["row"])
+    below = sum(r < eps - 1e-6 for r in s["row"])
+    positive = sum(v > 0 for v in s["dissipation_rate"])
+    covered = sum(
+        abs(a) + abs(b) < c
+        for a, b, c in zip(s["rk4_energy_error"], s["trapezoid_error"], s["dissipated"], strict=True)
+    )
+    rk4 = max(abs(v) for v in s["rk4_energy_error"])
+    share = max(abs(r) / c for r, c in zip(s["balance_residual"], s["dissipation_rate"], strict=True) if c > 0)
+    row = (
+        f"Every stage's row is below its bound eps = {eps:g} J (its largest value: {_g(max(s['row']))} J)."
+        if below == n
+        else f"On {n - below} of {n} stages the row is within 1e-6 J of its bound eps = {eps:g} J or above it."
+    )
+    diss = (
+        f"The dissipation is positive at every stage (minimum {_g(min(s['dissipation_rate']))} W)."
+        if positive == n
+        else f"The dissipation is positive at {positive} of {n} stages."
+    )
+    errors = (
+        f"RK4's energy error is at most {_g(rk4)} J per interval, {'below' if rk4 < eps else 'above'} eps, and "
+        f"the two errors together (RK4's and the trapezoidal rule's) are smaller than the energy that "
+        f"friction takes out of the same interval on {'every stage' if covered == n else f'{covered} of {n} stages'}."
+    )
+    return (
+        f"{row} {diss} {errors} The symbolic balance's residual is at most {100 * share:.2g} % of the "
+        "dissipation at its stage."
+    )
+
+
+def _sweep_cells(d: dict) -> dict[tuple[int, str], list[dict]]:
+    cells: dict[tuple[int, str], list[dict]] = {}
+    for r in d["runs"]:
+        cells.setdefault((r["horizon"], r["mode"]), []).append(r)
+    return cells
+
+
+def _mean(rows: list[dict], key: str) -> float:
+    return sum(r[key] for r in rows) / len(rows)
+
+
+def _finished(rows: list[dict], key: str) -> list[float]:
+    return [r[key] for r in rows if not r["diverged"] and r[key] is not None]
+
+
+def _box(box, scale: float = 100, unit: str = " %") -> str:
+    lo, hi = (f"{scale * v:+g}".replace("-", "−") if v else "0" for v in box)
+    return f"{lo}…{hi}{unit}"
+
+
+def _sweep_spec(d: dict) -> str:
+    """The sweep's conditions: how many, how long, their bases and the boxes they are drawn from."""
+    s = d["spec"]
+    sets = f", every run with {', '.join(f'`{o}`' for o in s['sets'])}" if s["sets"] else ""
+    text = (
+        f"{s['conditions']} held-out conditions (seed {s['seed']}), {s['duration']:g} s each{sets}, "
+        f"{len(d['runs'])} runs"
+    )
+    w = s.get("draws")
+    if w:
+        top = max(w["slip_levels"]) * w["slip_scale"][1]
+        text += (
+            f", on {_counted(s['bases'])} in turn: mismatch drawn uniformly in "
+            + ", ".join(f"{k.replace('_', ' ')} {_box(b)}" for k, b in w["mismatch"].items())
+            + f"; the slip schedule's linear levels scaled by {_box(w['slip_scale'], 1, '').replace('+', '')} "
+            f"(up to {top:.3g} m/s); angular slip {_box(w['angular_amplitude'], 1, ' rad/s').replace('+', '')} "
+            f"from {_box(w['angular_start'], 100, ' %').replace('+', '')} of the run"
+        )
+    return text
+
+
+def passivity_sweep_table() -> str:
+    """Per horizon and mode on the held-out conditions: C_zeta_b, max error and input variation
+    over the runs that finished, diverged runs, failed solves, step time and the shares of steps
+    on the slack, with a row active and with corrections (``passivity-sweep.json``)."""
+    d = load("passivity-sweep.json")
+    cells = _sweep_cells(d)
+    lines = [
+        "| N | mode | runs | C_zeta_b median [IQR] | max error median [m] | mean abs Δτ_b per step, median [N m] | "
+        "diverged | failed solves | step median [ms] | steps on the slack | steps with a row active | "
+        "steps with corrections |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for n in sorted(d["spec"]["horizons"]):
+        for m in PASSIVITY_MODES:
+            rs = cells.get((n, m))
+            if not rs:
+                continue
+            czb = _finished(rs, "C_zeta_b")
+            lines.append(
+                f"| {n} | {m} | {len(rs)} | {fmt(_median(czb), 4)} [{fmt(_quantile(czb, 0.25))}, "
+                f"{fmt(_quantile(czb, 0.75))}] | {fmt(_median(_finished(rs, 'max_error')))} | "
+                f"{fmt(_median(_finished(rs, 'du_tau_b')))} | {sum(int(r['diverged']) for r in rs)} | "
+                f"{sum(r['failures'] or 0 for r in rs):g} | {fmt(_median(r['step_ms'] for r in rs))} | "
+                f"{_share(_mean(rs, 'slack_steps'))} | {_share(_mean(rs, 'active_steps'))} | "
+                f"{_share(_mean(rs, 'soc_steps'))} |"
+            )
+    return with_sources(
+        lines,
+        ["passivity-sweep.json"],
+        f"{_sweep_spec(d)}. C_zeta_b, max error and Δτ_b: medians over the runs that did not "
+        f"diverge (base farther than {d['spec']['diverged_m']:g} m from the reference), C_zeta_b "
+        "with its interquartile range.",
+    )
+
+
+def _per_condition(d: dict, a: tuple[int, str], b: tuple[int, str], key: str = "C_zeta_b") -> list[tuple[float, float]]:
+    """(a's, b's) ``key`` on each condition where both runs finished."""
+    by = {(r["horizon"], r["mode"], r["condition"]): r for r in d["runs"]}
+    out = []
+    for c in d["conditions"]:
+        ra, rb = by.get((*a, c["id"])), by.get((*b, c["id"]))
+        if ra and rb and not ra["diverged"] and not rb["diverged"]:
+            out.append((ra[key], rb[key]))
+    return out
+
+
+def _against(d: dict, a: tuple[int, str], b: tuple[int, str]) -> str:
+    """a's median C_zeta_b against b's, the conditions where a is lower and the per-condition range."""
+    cells = _sweep_cells(d)
+    ma, mb = (_median(_finished(cells[x], "C_zeta_b")) for x in (a, b))
+    pairs = _per_condition(d, a, b)
+    rel = [x / y - 1 for x, y in pairs]
+    return (
+        f"{_pct(ma / mb - 1)} on the median ({fmt(ma, 4)} against {fmt(mb, 4)}), lower on {sum(r < 0 for r in rel)} "
+        f"of the {len(pairs)} conditions (per condition from {_pct(min(rel))} to {_pct(max(rel))})"
+    )
+
+
+def passivity_sweep_lines() -> str:
+    """The sweep in sentences: the short horizon's ``"error"`` row against the long horizon's
+    default, the row's effect at each horizon, against the next horizon up, and the paper's row
+    against none (``passivity-sweep.json``)."""
+    d = load("passivity-sweep.json")
+    cells = _sweep_cells(d)
+    hs = sorted(n for n in d["spec"]["horizons"] if (n, "error") in cells and (n, "false") in cells)
+    if not hs:
+        return 'The sweep has no horizon with both the "error" row and no constraint.'
+    short, long_ = hs[0] if 3 not in hs else 3, hs[-1]
+    out = []
+    czb = {k: _median(_finished(v, "C_zeta_b")) for k, v in cells.items()}
+    step = {k: _median(r["step_ms"] for r in v) for k, v in cells.items()}
+    default = (long_, PASSIVITY_DEFAULT) if (long_, PASSIVITY_DEFAULT) in cells else (long_, "false")
+    ratio = czb[short, "error"] / czb[default]
+    per = [x / y for x, y in _per_condition(d, (short, "error"), default)]
+    verb = "does not close" if ratio > 1 else "closes"
+    out.append(
+        f'**At N = {short} the "error" row {verb} the gap to N = {long_}.** At N = {short} it changes C_zeta_b by '
+        f"{_against(d, (short, 'error'), (short, 'false'))}. That leaves its median {fmt(ratio)}× the "
+        f"N = {long_} NMPC's (default mode; per condition {fmt(min(per))}× to {fmt(max(per))}×, median "
+        f"{fmt(_median(per))}×), at {fmt(step[short, 'error'] / step[default])}× its step time."
+    )
+    others = [n for n in hs if n != short]
+    if others:
+        out += ["", "At the other horizons the row changes C_zeta_b by:", ""]
+        out += [f"- N = {n}: {_against(d, (n, 'error'), (n, 'false'))};" for n in others]
+        out[-1] = out[-1][:-1] + "."
+        out.append("")
+    ups = [(n, m) for n, m in zip(hs, hs[1:], strict=False)]
+    if ups:
+        rs = [(n, m, czb[n, "error"] / czb[m, "false"]) for n, m in ups]
+        word = "above" if all(r > 1 for _, _, r in rs) else "against"
+        out.append(
+            f"Its median C_zeta_b stays {word} that of the next horizon up without a constraint: "
+            + ", ".join(f"{fmt(r)}× at N = {n} (against N = {m})" for n, m, r in rs)
+            + "."
+        )
+    # the paper's row against none, per horizon
+    same, differ = [], []
+    for n in sorted(d["spec"]["horizons"]):
+        pairs = _per_condition(d, (n, "energy"), (n, "false"))
+        if not pairs:
+            continue
+        rel = [_relative(a, b) for a, b in pairs]
+        if max(rel) < SAME:
+            same.append((n, max(rel)))
+        else:
+            differ.append((n, max(rel), sum(r < SAME for r in rel), len(rel)))
+    active = max((r["active_steps"] for r in d["runs"] if r["mode"] == "energy"), default=0.0)
+    never = "never" if active == 0 else f"in at most {_share(active)} of a run's steps"
+    parts = []
+    if same:
+        parts.append(
+            f"at N = {_counted([str(n) for n, _ in same])} its C_zeta_b equals no constraint's to a relative "
+            f"{_bound(max(r for _, r in same))} on every run"
+        )
+    if differ:
+        parts.append(
+            f"at N = {_counted([str(n) for n, *_ in differ])} it differs by up to "
+            + _counted([f"{100 * r:.2g} %" for _, r, _, _ in differ])
+            + " (the same on "
+            + _counted([str(k) for *_, k, _ in differ])
+            + f" of the {differ[0][3]} conditions)"
+        )
+    out.append(
+        f'The paper\'s "energy" row: {"; ".join(parts)}; its rows are {never} on their bound at the returned plan.'
+    )
+    du = {m: [_median(_finished(cells[n, m], "du_tau_b")) for n in hs] for m in ("error", "false")}
+    out.append(
+        f'The inputs vary more with the "error" row: the median Δτ_b per step is {fmt(min(du["error"]))} to '
+        f"{fmt(max(du['error']))} N m with it, {fmt(min(du['false']))} to {fmt(max(du['false']))} N m "
+        "without a constraint."
+    )
+    failed = sum(r["failures"] or 0 for r in d["runs"])
+    diverged = sum(int(r["diverged"]) for r in d["runs"])
+    out.append(f"Of the {len(d['runs'])} runs, {diverged} diverged, with {failed:g} failed solves in all.")
+    return "\n".join(out)
+
+
+def _variant_settings(r: dict, run: bool = True) -> str:
+    """A variant's settings: the horizon and solver (``run``), and the row's K, Λ and lateral share."""
+    head = [f"N = {r['horizon']}", r["solver"]] if run else []
+    if r["mode"] == "error":
+        head += [f"K = {r['error_gain']:g}", f"Λ = {r['error_lambda']:g}"]
+        head += [f"lateral {r['error_lateral']:g}"] if r["error_lateral"] else []
+    return ", ".join(head)
+
+
+def passivity_variants_table() -> str:
+    """The single runs of the disturbed circle (``passivity-variants.json``): each group's runs
+    with their settings, C_zeta_b, input variation of every input and failed solves."""
+    d = load("passivity-variants.json")
+    lines = [
+        "| group | mode | settings | length [s] | C_zeta_b | mean abs Δu per step: τ_b [N m] / F_b [N] / arm, worst "
+        "joint [N m] | failed solves | step median [ms] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in d["runs"]:
+        du = r["du"]
+        lines.append(
+            f"| {r['group']} | {r['mode']} | {_variant_settings(r)} | {r['duration']:g} | {fmt(r['C_zeta_b'], 4)} | "
+            f"{fmt(du[0])} / {fmt(du[1])} / {fmt(max(du[2:]))} | {r['failures']:g} | {fmt(r['step_ms'])} |"
+        )
+    return with_sources(
+        lines,
+        ["passivity-variants.json"],
+        f"The NMPC on {d['spec']['scenario']}; K: `error_gain`, Λ: `error_lambda`, lateral: `error_lateral`.",
+    )
+
+
+def passivity_variants_lines() -> str:
+    """The single runs in sentences: the best setting of the row at the short horizon against no
+    constraint, and the RTI's input variation against the converged SQP's (``passivity-variants.json``)."""
+    d = load("passivity-variants.json")
+    out = []
+    settings = [r for r in d["runs"] if r["group"] == "settings"]
+    none = next((r for r in settings if r["mode"] == "false"), None)
+    rows = [r for r in settings if r["mode"] == "error"]
+    if none and rows:
+        best = min(rows, key=lambda r: r["C_zeta_b"])
+        n, length = none["horizon"], none["duration"]
+        if best["C_zeta_b"] < none["C_zeta_b"]:
+            verdict = f"the best of them ({_variant_settings(best, False)}) is {_pct(best['C_zeta_b'] / none['C_zeta_b'] - 1)}"
+        else:
+            verdict = (
+                f"none of them reaches C_zeta_b without a constraint; the best ({_variant_settings(best, False)}) is "
+                f"{_pct(best['C_zeta_b'] / none['C_zeta_b'] - 1)}"
+            )
+        out.append(
+            f"At N = {n} over {length:g} s of the disturbed circle, with {len(rows)} settings of the row, {verdict} against no constraint (the table)."
+        )
+    solver = [r for r in d["runs"] if r["group"] == "solver"]
+    rti = next((r for r in solver if r["mode"] == "error" and r["solver"] == "rti"), None)
+    sqp = next((r for r in solver if r["mode"] == "error" and r["solver"] == "sqp"), None)
+    free = next((r for r in solver if r["mode"] == "false"), None)
+    if rti and sqp and free:
+        worst = max(a / b for a, b in zip(rti["du"], sqp["du"], strict=True) if b > 0)
+        fails = rti["failures"] + sqp["failures"]
+        out.append(
+            f"At N = {rti['horizon']}, the row's mean |Δτ_b| per step is {fmt(rti['du'][0])} N m with the RTI and "
+            f"{fmt(sqp['du'][0])} N m with the SQP iterated to convergence, against {fmt(free['du'][0])} N m "
+            f"without the row; the RTI's variation is at most {fmt(worst)}× the converged SQP's on every input, "
+            f"its C_zeta_b differs by {_pct(rti['C_zeta_b'] / sqp['C_zeta_b'] - 1)} from the converged one's, "
+            f"and {fails:g} solves failed (the table)."
+        )
+    return "\n".join(out)
+
+
+def passivity_rnmpc_table() -> str:
+    """The R-NMPC with each mode on the shipped tests (``passivity-rnmpc.json``)."""
+    d = load("passivity-rnmpc.json")
+    by = {(r["test"], r["mode"]): r for r in d["runs"]}
+    modes = [m for m in PASSIVITY_MODES if m in d["spec"]["modes"]]
+    lines = [
+        "| test | "
+        + " | ".join(f"C_zeta_b {m}" for m in modes)
+        + " | "
+        + " | ".join(f"step median [ms] {m}" for m in modes)
+        + " | failed solves |",
+        "|---|" + "---|" * (2 * len(modes) + 1),
+    ]
+    for t in d["spec"]["tests"]:
+        rs = [by[t, m] for m in modes]
+        lines.append(
+            f"| {t} | "
+            + " | ".join(fmt(r["C_zeta_b"], 4) for r in rs)
+            + " | "
+            + " | ".join(fmt(r["solve_time_ms_median"]) for r in rs)
+            + f" | {sum(r['solver_failures'] for r in rs):g} |"
+        )
+    length = "at full length" if not d["spec"]["duration"] else f"the first {d['spec']['duration']:g} s of each"
+    return with_sources(
+        lines,
+        ["passivity-rnmpc.json"],
+        f"The R-NMPC (the NMPC at its shipped settings with the ADRC, shipped gains) on the {len(d['spec']['tests'])} "
+        f"shipped tests, {length}.",
+    )
+
+
+def passivity_rnmpc_lines() -> str:
+    """Which mode the R-NMPC tracks best with, test by test (``passivity-rnmpc.json``)."""
+    d = load("passivity-rnmpc.json")
+    by = {(r["test"], r["mode"]): r["C_zeta_b"] for r in d["runs"]}
+    tests = d["spec"]["tests"]
+    worst = max(_relative(by[t, "energy"], by[t, "false"]) for t in tests)
+    energy = (
+        f'The paper\'s "energy" row equals no constraint to a relative {_bound(worst)} on every test.'
+        if worst < SAME
+        else f'The paper\'s "energy" row differs from no constraint by up to {100 * worst:.2g} %.'
+    )
+    rel = {t: by[t, "error"] / by[t, "false"] - 1 for t in tests}
+    worse = [t for t in tests if rel[t] > 0]
+    better = [t for t in tests if rel[t] < 0]
+    parts = []
+    if worse:
+        parts.append(
+            f"worse on {len(worse)} of the {len(tests)} tests ({_pct(min(rel[t] for t in worse))} to "
+            f"{_pct(max(rel[t] for t in worse))} C_zeta_b)"
+        )
+    if better:
+        parts.append(f"better on {len(better)} ({', '.join(f'{t} {_pct(rel[t])}' for t in better)})")
+    return f'{energy} With "error" the R-NMPC is {" and ".join(parts) or "unchanged"}.'
+
+
 #: Every table a page can hold: its name in the markers -> the function that writes it.
 TABLES: dict[str, Callable[[], str]] = {
     "verdict": verdict_lines,
@@ -635,6 +1128,16 @@ TABLES: dict[str, Callable[[], str]] = {
     "bench-plant": bench_plant_table,
     "bench-arms": bench_arms_table,
     "bench-tails": bench_tails_table,
+    "passivity-finding": passivity_finding_table,
+    "passivity-finding-lines": passivity_finding_lines,
+    "passivity-energy": passivity_energy_table,
+    "passivity-energy-lines": passivity_energy_lines,
+    "passivity-sweep": passivity_sweep_table,
+    "passivity-sweep-lines": passivity_sweep_lines,
+    "passivity-variants": passivity_variants_table,
+    "passivity-variants-lines": passivity_variants_lines,
+    "passivity-rnmpc": passivity_rnmpc_table,
+    "passivity-rnmpc-lines": passivity_rnmpc_lines,
 }
 
 
@@ -692,6 +1195,7 @@ USER_PAGES = (
     "docs/reference/*.md",
     "docs/robustness.md",
     "docs/deviations.md",
+    "docs/passivity.md",
 )
 #: The pages outside the rule, and why: each page of the manual is a user page or listed here.
 OUTSIDE_THE_RULE = {
@@ -699,7 +1203,6 @@ OUTSIDE_THE_RULE = {
     "docs/design/*.md": "design notes (their measurements are kept as they were measured)",
     "docs/changelog.md": "the changelog (figures as measured when a change landed)",
     "docs/identification.md": "a study: its tables are its own measurements, without a results file",
-    "docs/passivity.md": "a study: its tables are its own measurements, without a results file",
     "docs/peers.md": "a study: its tables are its own measurements, without a results file",
 }
 #: The files whose number literals are constants a page may state: the paper's values, the

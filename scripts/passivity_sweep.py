@@ -24,27 +24,47 @@ DIVERGED_M = 3.0
 SWEEP_BASES = ("circle-disturbance", "lemniscate-disturbance")
 
 
+#: The boxes the held-out conditions are drawn from (uniformly), in the order of the draws: the
+#: slip schedule's scale, each parameter's mismatch [fraction], the angular slip's amplitude
+#: [rad/s] and its start [fraction of the run].
+SLIP_SCALE = (0.3, 1.3)
+MISMATCH = {"base_mass": (-0.3, 0.5), "arm_mass": (-0.2, 0.3), "base_inertia": (-0.3, 0.5), "link1_length": (-0.2, 0.4)}
+ANGULAR_AMPLITUDE = (0.0, 0.4)
+ANGULAR_START = (0.3, 0.7)
+#: The slip schedule's linear levels before scaling [m/s].
+SLIP_LEVELS = (0.0, 0.1, 0.25, 0.35, 0.45)
+
+
+def draws() -> dict:
+    """The boxes of :func:`conditions`, as the results file records them."""
+    return {
+        "slip_scale": SLIP_SCALE,
+        "slip_levels": SLIP_LEVELS,
+        "mismatch": MISMATCH,
+        "angular_amplitude": ANGULAR_AMPLITUDE,
+        "angular_start": ANGULAR_START,
+    }
+
+
 def conditions(n: int, seed: int) -> list[dict]:
     """``n`` held-out conditions: a base scenario, mismatch of the four parameters, slip scaled."""
     rng = np.random.default_rng(seed)
     out = []
     for i in range(n):
-        scale = float(rng.uniform(0.3, 1.3))
-        levels = [round(scale * v, 4) for v in (0.0, 0.1, 0.25, 0.35, 0.45)]
+        scale = float(rng.uniform(*SLIP_SCALE))
+        levels = [round(scale * v, 4) for v in SLIP_LEVELS]
+        mismatch = [f"mismatch.{k}={rng.uniform(*box):.4f}" for k, box in MISMATCH.items()]
         out.append(
             {
                 "id": i,
                 "base": SWEEP_BASES[i % len(SWEEP_BASES)],
                 "sets": [
                     "mismatch.enabled=true",
-                    f"mismatch.base_mass={rng.uniform(-0.3, 0.5):.4f}",
-                    f"mismatch.arm_mass={rng.uniform(-0.2, 0.3):.4f}",
-                    f"mismatch.base_inertia={rng.uniform(-0.3, 0.5):.4f}",
-                    f"mismatch.link1_length={rng.uniform(-0.2, 0.4):.4f}",
+                    *mismatch,
                     "disturbance.enabled=true",
                     f"disturbance.linear_levels=[{', '.join(map(str, levels))}]",
-                    f"disturbance.angular_amplitude={rng.uniform(0.0, 0.4):.4f}",
-                    f"disturbance.angular_start={rng.uniform(0.3, 0.7):.4f}",
+                    f"disturbance.angular_amplitude={rng.uniform(*ANGULAR_AMPLITUDE):.4f}",
+                    f"disturbance.angular_start={rng.uniform(*ANGULAR_START):.4f}",
                 ],
             }
         )
@@ -167,6 +187,7 @@ def sweep_results(rows: list[dict], conds: list[dict], args) -> dict:
         "sets": list(args.set),
         "diverged_m": DIVERGED_M,
         "bases": list(SWEEP_BASES),
+        "draws": draws(),
     }
     return {"spec": spec, "conditions": conds, "runs": runs}
 
