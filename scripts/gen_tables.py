@@ -670,8 +670,9 @@ def _relative(a: float, b: float) -> float:
 
 
 def _bound(x: float) -> str:
-    """The power of ten at or above ``x`` ("1e-12"): how far two figures agree."""
-    return f"1e{math.ceil(math.log10(x)):d}" if x > 0 else "0"
+    """How far two figures agree whose relative difference is ``x``: "exactly", or "to a relative"
+    and the power of ten at or above ``x`` ("to a relative 1e-12")."""
+    return f"to a relative 1e{math.ceil(math.log10(x)):d}" if x > 0 else "exactly"
 
 
 def _counted(words: list[str]) -> str:
@@ -722,7 +723,7 @@ def passivity_finding_lines() -> str:
     worst = max(_relative(by[r["test"], "energy"][k], by[r["test"], "false"][k]) for r in energy for k in keys)
     where = "none" if active == 0 else f"{active}"
     same = (
-        f"are the same with and without the row to a relative {_bound(worst)}"
+        f"are the same with and without the row {_bound(worst)}"
         if worst < SAME
         else f"differ by up to {100 * worst:.2g} % with and without the row"
     )
@@ -961,7 +962,7 @@ def passivity_sweep_lines() -> str:
     parts = []
     if same:
         parts.append(
-            f"at N = {_counted([str(n) for n, _ in same])} its C_zeta_b equals no constraint's to a relative "
+            f"at N = {_counted([str(n) for n, _ in same])} its C_zeta_b equals no constraint's "
             f"{_bound(max(r for _, r in same))} on every run"
         )
     if differ:
@@ -1094,7 +1095,7 @@ def passivity_rnmpc_lines() -> str:
     tests = d["spec"]["tests"]
     worst = max(_relative(by[t, "energy"], by[t, "false"]) for t in tests)
     energy = (
-        f'The paper\'s "energy" row equals no constraint to a relative {_bound(worst)} on every test.'
+        f'The paper\'s "energy" row equals no constraint {_bound(worst)} on every test.'
         if worst < SAME
         else f'The paper\'s "energy" row differs from no constraint by up to {100 * worst:.2g} %.'
     )
