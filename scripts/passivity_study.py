@@ -37,6 +37,7 @@ are in ``passivity_finding.py``, ``passivity_sweep.py`` and ``passivity_variants
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from passivity_common import MODES  # next to this file
@@ -48,6 +49,7 @@ from tqdm import tqdm
 from ssmm_pin import load_robot
 from ssmm_pin.closed_loop import run
 from ssmm_pin.control import make_controller
+from ssmm_pin.errors import SsmmError
 from ssmm_pin.files import provenance, write_results, write_text_atomic
 from ssmm_pin.scenarios import available_scenarios, load_scenario
 from ssmm_pin.studies.compare import controller_robot
@@ -122,7 +124,11 @@ def main(argv=None) -> int:
         p.add_argument("--results", metavar="PATH", help="also write the results file (docs/results/passivity-*.json)")
     started = provenance(None if argv is None else [__file__, *argv])  # what a results file records
     args = ap.parse_args(argv)
-    return {"finding": finding, "sweep": sweep, "rnmpc": rnmpc, "variants": variants}[args.what](args, started)
+    try:
+        return {"finding": finding, "sweep": sweep, "rnmpc": rnmpc, "variants": variants}[args.what](args, started)
+    except SsmmError as exc:
+        print(f"passivity_study.py {args.what}: {exc}", file=sys.stderr)
+        return exc.exit_status
 
 
 if __name__ == "__main__":

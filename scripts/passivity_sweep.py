@@ -3,6 +3,7 @@ model mismatch and slip), resumable (see ``passivity_study.py``)."""
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
@@ -13,7 +14,7 @@ from tqdm import tqdm
 from ssmm_pin import load_robot
 from ssmm_pin.closed_loop import run
 from ssmm_pin.control.nmpc import NmpcController, NmpcParams
-from ssmm_pin.errors import RunAborted
+from ssmm_pin.errors import OutputFolderError, RunAborted
 from ssmm_pin.files import read_csv, write_csv, write_results, write_text_atomic
 from ssmm_pin.scenarios import load_scenario
 from ssmm_pin.studies.compare import controller_robot
@@ -133,12 +134,36 @@ def sweep_run(robot, cond: dict, horizon: int, mode: str, duration: float, folde
     return row
 
 
+def _check_resume(out: Path, args) -> None:
+    """Record the runs' spec in ``out/sweep-spec.json``, or check that the runs already in ``out``
+    share it: a resume with another length, seed or override would mix two sweeps in one table.
+
+    Raises:
+        OutputFolderError: ``out`` holds runs of another spec (before any run starts).
+    """
+    path = out / "sweep-spec.json"
+    mine = {"duration": args.duration, "seed": args.seed, "set": list(args.set)}
+    if path.is_file():
+        theirs = json.loads(path.read_text())
+        diff = sorted(k for k in mine if theirs.get(k) != mine[k])
+        if diff:
+            raise OutputFolderError(
+                f"sweep --out {out}: its runs were made with "
+                + ", ".join(f"--{k} {theirs.get(k)!r}" for k in diff)
+                + ", not "
+                + ", ".join(f"--{k} {mine[k]!r}" for k in diff)
+                + "; resume with the same, or give another --out"
+            )
+    write_text_atomic(path, json.dumps(mine) + "\n")
+
+
 def sweep(args, started: dict | None = None) -> int:
     """The sweep of ``args``; with ``args.results``, also the results file (:func:`sweep_results`)."""
     robot = load_robot()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     table = out / "sweep.csv"
+    _check_resume(out, args)
     rows = _read_rows(table)
     done = {(int(r["horizon"]), r["mode"], int(r["condition"])) for r in rows}
     horizons = [int(v) for v in args.horizons.split(",")]

@@ -33,7 +33,7 @@ def study(monkeypatch):
 
 
 @pytest.mark.slow
-def test_a_short_sweep_writes_a_results_file_the_page_is_generated_from(gen, study, tmp_path, monkeypatch):
+def test_a_short_sweep_writes_a_results_file_the_page_is_generated_from(gen, study, tmp_path, monkeypatch, capsys):
     results = tmp_path / "results"
     results.mkdir()
     args = ["sweep", "--out", str(tmp_path / "runs"), "--conditions", "2", "--duration", "1", "--horizons", "2"]
@@ -50,6 +50,13 @@ def test_a_short_sweep_writes_a_results_file_the_page_is_generated_from(gen, stu
     assert "2 held-out conditions (seed 31), 1 s each, 6 runs" in table
     lines = gen.passivity_sweep_lines()
     assert "At N = 2" in lines and "Of the 6 runs" in lines
+    # a resume with another length would mix two sweeps: refused before any run, nothing changed
+    before = (tmp_path / "runs" / "sweep.csv").read_text()
+    argv = [*args[:-4], "--duration", "2", *args[-2:], "--results", str(results / "passivity-sweep.json")]
+    assert study.main(argv) == 2
+    assert "--duration 1.0, not --duration 2.0" in capsys.readouterr().err
+    assert (tmp_path / "runs" / "sweep.csv").read_text() == before
+    assert json.loads((results / "passivity-sweep.json").read_text()) == data
 
 
 def test_the_energy_sentences_follow_the_samples(gen, tmp_path, monkeypatch):
