@@ -36,7 +36,9 @@ def study(monkeypatch):
 def test_a_short_sweep_writes_a_results_file_the_page_is_generated_from(gen, study, tmp_path, monkeypatch, capsys):
     results = tmp_path / "results"
     results.mkdir()
-    args = ["sweep", "--out", str(tmp_path / "runs"), "--conditions", "2", "--duration", "1", "--horizons", "2"]
+    # interpreted (no compile on a cold cache): the runs' figures are the same functions'
+    args = ["sweep", "--out", str(tmp_path / "runs"), "--set", "control.codegen=false", "--conditions", "2"]
+    args += ["--duration", "1", "--horizons", "2"]
     assert study.main([*args, "--results", str(results / "passivity-sweep.json")]) == 0
     data = json.loads((results / "passivity-sweep.json").read_text())
     assert data["command"].startswith("python") and "sweep" in data["command"]
@@ -47,12 +49,13 @@ def test_a_short_sweep_writes_a_results_file_the_page_is_generated_from(gen, stu
     table = gen.passivity_sweep_table()
     rows = [line for line in table.splitlines() if line.startswith("| 2 |")]
     assert len(rows) == 3
-    assert "2 held-out conditions (seed 31), 1 s each, 6 runs" in table
+    assert "2 held-out conditions (seed 31), 1 s each, every run with `control.codegen=false`, 6 runs" in table
     lines = gen.passivity_sweep_lines()
     assert "At N = 2" in lines and "Of the 6 runs" in lines
     # a resume with another length would mix two sweeps: refused before any run, nothing changed
     before = (tmp_path / "runs" / "sweep.csv").read_text()
     argv = [*args[:-4], "--duration", "2", *args[-2:], "--results", str(results / "passivity-sweep.json")]
+    assert argv[argv.index("--duration") + 1] == "2"
     assert study.main(argv) == 2
     assert "--duration 1.0, not --duration 2.0" in capsys.readouterr().err
     assert (tmp_path / "runs" / "sweep.csv").read_text() == before
