@@ -155,10 +155,18 @@ INDEX_PANELS = {
     "C_zeta_a": "C_zeta_a",
     "C_u_a": "C_u_a",
     "C_tot_a": "C_tot_a",
-    "du_tau_b": "mean |d tau_b| per step [N m]",
-    "du_F_b": "mean |d F_b| per step [N]",
-    "du_a": "mean |d tau_arm| per step [N m]",
+    "du_tau_b": "mean |d tau_b|\nper step [N m]",
+    "du_F_b": "mean |d F_b|\nper step [N]",
+    "du_a": "mean |d tau_arm|\nper step [N m]",
 }
+
+
+def bar_value(v: float) -> str:
+    """A bar's label, short enough for four bars side by side: three significant digits, and
+    thousands as "k" (61.8k), never an exponent."""
+    if abs(v) >= 1e3:
+        return f"{v / 1e3:.3g}k" if abs(v) < 1e6 else f"{v / 1e6:.3g}M"
+    return f"{v:.3g}"
 
 
 def relative_to_pid(
@@ -195,7 +203,7 @@ def metrics_figure(
         ax = axes[0, j]
         vals = [metrics[n][key] for n in names]
         bars = ax.bar([LABELS.get(n, n) for n in names], vals, color=[COLORS.get(n, "0.5") for n in names])
-        ax.bar_label(bars, labels=[f"{v:.3g}" for v in vals], fontsize=7)
+        ax.bar_label(bars, labels=[bar_value(v) for v in vals], fontsize=7)
         ax.set_ylim(0, 1.15 * max(max(vals), 1e-12))
         ax.set_title(INDEX_PANELS[key], fontsize=9)
         ax.tick_params(axis="x", labelsize=7, labelrotation=35)  # four names fit side by side only slanted
