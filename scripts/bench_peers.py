@@ -26,17 +26,21 @@ resistance and costs), and its ratios to our step. Writes ``OUT/bench_peers.md``
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import time
+from importlib import metadata
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
+import pinocchio as pin
 from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from ssmm_pin import load_robot
 from ssmm_pin.closed_loop.metrics import input_variation
+from ssmm_pin.closed_loop.runner import initial_configuration
 from ssmm_pin.control import NmpcController, NmpcParams
 from ssmm_pin.control.nmpc.active_set import solve_qp
 from ssmm_pin.control.nmpc.kernels import condensing_backward, condensing_columns
@@ -49,7 +53,7 @@ from ssmm_pin.scenarios import load_scenario
 from ssmm_pin.studies.compare import controller_robot
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))  # the peers' bench: benchmarks/peers
-from peers import SOLVERS, PeerController, PeerProcess, export_problem, peers_python  # noqa: E402
+from peers import PEER_REQUIREMENTS, SOLVERS, PeerController, PeerProcess, export_problem, peers_python  # noqa: E402
 from peers.interleave import interleaved_runs  # noqa: E402
 
 DEFAULT_PEERS = ("fddp-1it", "fddp", "boxfddp", "csqp")
@@ -71,7 +75,11 @@ def median_time(fn, repeats: int) -> float:
     return 1e3 * float(np.median(times))
 
 
-def floor(ctrl: NmpcController, w: np.ndarray, p: np.ndarray, repeats: int = 300) -> dict:
+#: Calls of each part of the floor, and how many steps before the end of the run its plan is.
+FLOOR_REPEATS, FLOOR_OFFSET = 300, 10
+
+
+def floor(ctrl: NmpcController, w: np.ndarray, p: np.ndarray, repeats: int = FLOOR_REPEATS) -> dict:
     """What one linearization of the horizon and one QP cost at least [ms], at the plan ``w``:
     the stage functions alone (the compiled prediction step with its sensitivities, N times
     through one map), the condensing alone (the two hand-written sweeps), the QP alone (the
@@ -132,7 +140,7 @@ def recording(ctrl: NmpcController, every: int) -> list[tuple]:
     return snapshots
 
 
-def hot_steps(ctrl: NmpcController, snapshots: list[tuple], repeats: int = HOT_REPEATS) -> tuple[float, float]:
+def hot_steps(ctrl: NmpcController, snapshots: list[tuple], repeats: int = HOT_REPEATS) -> dict:
     """Our whole step (parameters, warm start, solve, statistics) re-planned ``repeats`` times from
     each recorded start, as the floor's parts are timed (hot): the median over the starts of each
     one's median CPU time [ms], and the share of the starts that take more than one RTI iteration.
@@ -147,11 +155,12 @@ def hot_steps(ctrl: NmpcController, snapshots: list[tuple], repeats: int = HOT_R
         times.append(median_time(once, repeats))
         sol = ctrl.last_solution
         multi += sol is not None and sol.iterations > 1
-    return float(np.median(times)), multi / max(len(snapshots), 1)
+    return {"step": float(np.median(times)), "multi_share": multi / max(len(snapshots), 1), "starts": len(snapshots)}
 
 
-def case_rows(label: str, runs: dict, peers: set) -> list[dict]:
-    """One row per controller of an interleaved case (see the module docstring)."""
+def case_rows(label: str, runs: dict, peers: set, **case) -> list[dict]:
+    """One row per controller of an interleaved case (see the module docstring); ``case``'s
+    fields (robot, scenario, duration, steps) in each row."""
     rows = []
     for name, (res, log) in runs.items():
         t = 1e3 * np.asarray(res["solve_time"])
@@ -159,6 +168,7 @@ def case_rows(label: str, runs: dict, peers: set) -> list[dict]:
         du = input_variation(res["u"])
         row = {
             "case": label,
+            **case,
             "solver": name,
             "median": float(np.median(cpu)),
             "p95": float(np.percentile(cpu, 95)),
@@ -176,9 +186,42 @@ def case_rows(label: str, runs: dict, peers: set) -> list[dict]:
     return rows
 
 
-def run_case(python, robot, scen_name: str, duration: float, peers: list[str], out: Path, label: str) -> tuple:
+def model_checks(proc: PeerProcess, ctrl: NmpcController, scen, reference) -> dict:
+    """What the peers' side computes of the robot, against Pinocchio and ours: ``gravity``,
+    Crocoddyl's free forward dynamics against the peers' Pinocchio ABA at a random configuration
+    at rest with no torque (``difference``, largest entry [m/s², rad/s²]; ``arm_acceleration``,
+    the arm's largest, i.e. gravity's, to show that it is there); ``native_rk4``, Crocoddyl's RK4
+    (one step of ``dt``, the peers' own formulation) against our prediction step (``substeps``
+    RK4 steps) at the scenario's start with every velocity at :data:`CHECK_VELOCITY` and
+    ``u = u_ref`` (``difference``, the largest entry of the end states' tangent difference)."""
+    robot, model, ocp = ctrl.robot, ctrl.model, ctrl.ocp
+    rng = np.random.default_rng(3)
+    q = robot.random_configuration(rng)
+    ff = proc.request("free_fwd", x=np.concatenate([q, np.zeros(robot.nv)]), tau=np.zeros(robot.nv))
+    gravity = {
+        "difference": float(np.abs(ff["crocoddyl"] - ff["pinocchio"]).max()),
+        "arm_acceleration": float(np.abs(ff["pinocchio"][robot.arm_idx_v]).max()),
+    }
+    x = model.state(initial_configuration(scen, robot, reference), np.full(robot.nv, CHECK_VELOCITY))
+    _, rows = ocp.parameters(0.0, x, reference)
+    u = np.asarray(ocp.uref_map(rows[:-1].T, ocp.theta_value)).T[0]
+    theirs, ours = proc.request("native_step", x=x, u=u)["x_next"], model.simulate(x, u)
+    nq = robot.nq
+    diff = np.concatenate([pin.difference(robot.model, ours[:nq], theirs[:nq]), theirs[nq:] - ours[nq:]])
+    native = {"difference": float(np.abs(diff).max()), "velocity": CHECK_VELOCITY}
+    return {"gravity": gravity, "native_rk4": native}
+
+
+#: Every velocity of the state at which :func:`model_checks` compares the two integrations [m/s, rad/s].
+CHECK_VELOCITY = 0.3
+
+
+def run_case(
+    python, robot, scen_name: str, duration: float, peers: list[str], out: Path, label: str, name: str
+) -> tuple:
     """One scenario on one robot, every solver interleaved; returns (rows, our default controller,
-    its run, Crocoddyl's all-C++ floor on the robot, our step re-planned hot: :func:`hot_steps`)."""
+    its run, Crocoddyl's all-C++ floor on the robot, our step re-planned hot: :func:`hot_steps`,
+    the :func:`model_checks`)."""
     scen = load_scenario(scen_name).with_duration(duration)
     model = controller_robot(scen, robot, out / f"model-{label}")
     ours = {name: NmpcController(model, NmpcParams(**over)) for name, over in OURS.items()}
@@ -189,6 +232,7 @@ def run_case(python, robot, scen_name: str, duration: float, peers: list[str], o
     snapshots = recording(ours["ours"], max(1, n_steps // HOT_STEPS))
     with PeerProcess(python) as proc:
         proc.request("setup", spec=spec, solvers=peers)
+        checks = model_checks(proc, ours["ours"], scen, scen.build_reference(robot))
         ctrls = dict(ours)
         ctrls.update({p: PeerController(model, ours["ours"], proc, p) for p in peers})
         with tqdm(total=n_steps, desc=label, unit="step", leave=False, mininterval=5) as bar:
@@ -196,7 +240,8 @@ def run_case(python, robot, scen_name: str, duration: float, peers: list[str], o
         res = runs["ours"][0]
         croc = proc.request("cpp_floor", x0=ours["ours"].model.state(res["q"][-1], res["v"][-1]))
     hot = hot_steps(ours["ours"], snapshots)  # after the run: the closed loop is not disturbed
-    return case_rows(label, runs, set(peers)), ours["ours"], res, croc, hot
+    case = {"robot": name, "scenario": scen_name, "duration": scen.duration, "steps": n_steps}
+    return case_rows(label, runs, set(peers), **case), ours["ours"], res, croc, hot, checks
 
 
 def table(rows: list[dict]) -> list[str]:
@@ -215,6 +260,20 @@ def table(rows: list[dict]) -> list[str]:
             f"{r['du'][0]:.3f} | {r['du'][1]:.3f} | {r['du'][2]:.4f} |"
         )
     return lines
+
+
+def without_note(argv: list[str]) -> list[str]:
+    """``argv`` without ``--note`` and its value: the results file's command is the one that
+    repeats the measurement, the note (what else ran) is its own field."""
+    out, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a == "--note":
+            skip = True
+        elif not a.startswith("--note="):
+            out.append(a)
+    return out
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -236,7 +295,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def _case_floor(ours, res, robot, scen_name: str, duration: float, case: list[dict], croc: dict, hot) -> dict:
     """The floor of our step at a plan of the run: the state 10 steps before the end, re-planned by ours."""
-    k = len(res["t"]) - 10
+    k = len(res["t"]) - FLOOR_OFFSET
     x0 = ours.model.state(res["q"][k], res["v"][k])
     reference = load_scenario(scen_name).with_duration(duration).build_reference(robot)
     out = {"hot": hot}
@@ -270,9 +329,9 @@ def _report(versions: dict, rows: list[dict], floors: dict) -> str:
         lines.append(
             f"| {name} | {f['stages']:.3f} | {f['condensing']:.3f} | {f['qp']:.3f} | {f['floor']:.3f} | "
             f"{f['proxqp']:.3f} | {f['qp_data']:.3f} | {f['step']:.3f} | {f['step'] / f['floor']:.2f} | "
-            f"{f['hot'][0]:.3f} ({100 * f['hot'][1]:.0f} %) | {f['hot'][0] / f['floor']:.2f} | "
+            f"{f['hot']['step']:.3f} ({100 * f['hot']['multi_share']:.0f} %) | {f['hot']['step'] / f['floor']:.2f} | "
             f"{c['linearization']:.3f} | {c['fddp_iteration']:.3f} | {c['fddp_iteration'] / f['step']:.2f} | "
-            f"{c['fddp_iteration'] / f['hot'][0]:.2f} |"
+            f"{c['fddp_iteration'] / f['hot']['step']:.2f} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -284,8 +343,9 @@ def main(argv=None) -> int:
         metavar="PATH",
         help="also write the results file (command, date, machine, commit and the figures, as JSON)",
     )
+    ap.add_argument("--note", help="a note of the results file: what else ran on the machine (docs' tables show it)")
     args = ap.parse_args(argv)
-    started = provenance(None if argv is None else [__file__, *argv])  # what a results file records
+    started = provenance(without_note(sys.argv if argv is None else [__file__, *argv]))  # what a results file records
     peers = [p for p in args.peers.split(",") if p]
     exact = [p for p in args.exact_peers.split(",") if p]
     unknown = [p for p in peers + exact if p not in SOLVERS]
@@ -296,20 +356,24 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     python = peers_python(progress=print)
+    names = [re.split(r"[=<>!~ ]", r, maxsplit=1)[0] for r in PEER_REQUIREMENTS]
     with PeerProcess(python) as proc:
-        versions = proc.request("versions")
+        versions = proc.request("versions", names=names)
     print(f"peers: {versions}", flush=True)
     scenarios = [s for s in args.scenarios.split(",") if s]
     cases = [("3r", None, s, args.duration) for s in scenarios]
     cases += [(arm, arm, args.arm_scenario, args.arm_duration) for arm in args.arms.split(",") if arm]
-    rows, floors = [], {}
+    rows, floors, checks = [], {}, {}
     with threadpool_limits(limits=1, user_api="blas"):  # as the runner does, for every loop at once
         for robot_name, arm, scen_name, duration in cases:
             robot = load_robot(arm=arm)
             label = f"{robot_name} {scen_name} {duration:.0f} s"
             solvers = peers + (exact if arm is None else [])
-            case, ours, res, croc, hot = run_case(python, robot, scen_name, duration, solvers, out, label)
+            case, ours, res, croc, hot, checked = run_case(
+                python, robot, scen_name, duration, solvers, out, label, robot_name
+            )
             rows += case
+            checks.setdefault(robot_name, checked)
             for line in table(case)[2:]:
                 print(line, flush=True)
             if robot_name not in floors:
@@ -318,7 +382,33 @@ def main(argv=None) -> int:
     print(text)
     write_text_atomic(out / "bench_peers.md", text)
     if args.results:
-        write_results(args.results, {"versions": versions, "rows": rows, "floors": floors}, started)
+        ours_versions = {}
+        for name in names:
+            try:
+                ours_versions[name] = metadata.version(name)
+            except metadata.PackageNotFoundError:
+                pass
+        spec = {
+            "duration": args.duration,
+            "arm_duration": args.arm_duration,
+            "scenarios": scenarios,
+            "arm_scenario": args.arm_scenario,
+            "arms": [a for a in args.arms.split(",") if a],
+            "peers": peers,
+            "exact_peers": exact,
+            "horizon": NmpcParams().horizon,
+            "dt": NmpcParams().dt,
+            "substeps": NmpcParams().substeps,
+            "floor_repeats": FLOOR_REPEATS,
+            "floor_offset": FLOOR_OFFSET,
+            "hot_steps": HOT_STEPS,
+            "hot_repeats": HOT_REPEATS,
+        }
+        data = {"spec": spec, "versions": versions, "ours_versions": ours_versions, "rows": rows, "floors": floors}
+        data["checks"] = checks
+        if args.note:
+            data["note"] = args.note
+        write_results(args.results, data, started)
     return 0
 
 

@@ -54,7 +54,7 @@ class Server:
         return self.dyn, self.spec
 
     def answer(self, msg: dict) -> dict:
-        """The answer to one request: ``versions``, ``setup`` (``spec``, ``solvers``), ``reset``
+        """The answer to one request: ``versions`` (of ``names``), ``setup`` (``spec``, ``solvers``), ``reset``
         (one ``solver`` or all), ``step``, ``aba``, ``rk4`` and ``native_step`` (at ``x``,
         ``u``), ``free_fwd`` (Crocoddyl's and Pinocchio's forward dynamics at ``x``, ``tau``),
         ``cpp_floor``, ``cost`` (of a plan)."""
@@ -65,7 +65,9 @@ class Server:
         return handler(msg)
 
     def on_versions(self, msg: dict) -> dict:
-        return {name: metadata.version(name) for name in ("pin", "crocoddyl", "mim-solvers", "casadi", "numpy")}
+        """The installed versions of the packages ``names`` (default: the peers' main ones)."""
+        names = msg.get("names") or ("pin", "crocoddyl", "mim-solvers", "casadi", "numpy")
+        return {name: metadata.version(name) for name in names}
 
     def on_setup(self, msg: dict) -> dict:
         self.spec, self.dyn = msg["spec"], RobotDynamics(msg["spec"])
