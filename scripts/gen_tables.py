@@ -12,6 +12,9 @@ docs/**/*.md); the same NAME may stand in several pages and is written alike in 
 - the ``[tune_*]`` records of the shipped gains files (``ssmm_pin/scenarios/gains/tuned-*.toml``,
   written by ``scripts/ship_gains.py``);
 - ``docs/results/bench-*.json``: the benchmarks (``scripts/bench_*.py --results``).
+- ``docs/results/bench-peers.json``: our NMPC against Crocoddyl's and mim-solvers' solvers
+  (``scripts/bench_peers.py --results``): its tables, its model checks and the sentences of
+  ``docs/peers.md``'s "Reading it", computed from the rows.
 
 No controller list is fixed here beyond the order and the names of :data:`LABELS`: a results file
 with more rows gives a table with more rows, and the verdict's sentences (which controller tracks
@@ -619,6 +622,442 @@ def check_arms_table() -> str:
     return with_sources(lines, ["check-arms.json"], f"{d['duration']:g} s of circle-disturbance per run.")
 
 
+# ----------------------------------------------------------------------------------------------
+# docs/peers.md: our default NMPC against Crocoddyl's and mim-solvers' solvers
+
+
+PEERS_FROM = "bench-peers.json"
+#: Our controllers in the peers' bench (``scripts/bench_peers.py``'s OURS): the reference row, and
+#: the same without its passivity constraint.
+PEERS_OURS, PEERS_NOPASS = "ours", "ours-nopass"
+#: Tracking counts as alike when a peer's C_zeta_b is within this share of ours.
+PEERS_ALIKE = 0.10
+#: Two of our loops count as the same trajectory when C_zeta_b and du agree to this relative share.
+PEERS_SAME = 1e-6
+
+
+def _robot_label(robot: str) -> str:
+    return "3R" if robot == "3r" else robot
+
+
+def _span(values, digits: int = 2, unit: str = "") -> str:
+    """The range of ``values`` as "a–b" (one figure when they format alike), with ``unit``."""
+    lo, hi = fmt(min(values), digits), fmt(max(values), digits)
+    return (lo if lo == hi else f"{lo}–{hi}") + unit
+
+
+def _and(items: list[str]) -> str:
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
+
+
+def peers_cases(data: dict) -> dict[str, list[dict]]:
+    """The rows of ``bench-peers.json`` by case (in the run's order), each row with its ratios to
+    our default's: ``time_ratio`` (CPU median), ``czb_ratio``."""
+    cases: dict[str, list[dict]] = {}
+    for r in data["rows"]:
+        cases.setdefault(r["case"], []).append(dict(r))
+    for rows in cases.values():
+        base = next(r for r in rows if r["solver"] == PEERS_OURS)
+        for r in rows:
+            r["time_ratio"], r["czb_ratio"] = r["median"] / base["median"], r["czb"] / base["czb"]
+    return cases
+
+
+def _is_peer(row: dict) -> bool:
+    return row["solver"] not in (PEERS_OURS, PEERS_NOPASS)
+
+
+def peers_table(arms: bool) -> str:
+    """Every solver of the 3R's cases (``arms`` False) or of the arms' cases: the step's CPU and
+    wall times, linearizations, C_zeta_b and the input variation, with the ratios to ours."""
+    d = load(PEERS_FROM)
+    lines = [
+        "| case | solver | CPU median [ms] | CPU p95 [ms] | median / ours | outside Python [ms] | wall median [ms] | "
+        "failures | lin. | C_zeta_b | / ours | du tau_b [N m] | du F_b [N] | du arm [N m] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    mine = {c: rows for c, rows in peers_cases(d).items() if (rows[0]["robot"] != "3r") == arms}
+    for rows in mine.values():
+        for r in rows:
+            du = r["du"]
+            lines.append(
+                f"| {_robot_label(r['robot'])} {r['scenario']} | `{r['solver']}` | {fmt(r['median'])} | {fmt(r['p95'])} | "
+                f"{fmt(r['time_ratio'])} | {fmt(r['alone']) if r['alone'] is not None else ''} | {fmt(r['wall'])} | "
+                f"{r['fail']} | {fmt(r['iters'])} | {fmt(r['czb'])} | {fmt(r['czb_ratio'])} | {fmt(du[0])} | "
+                f"{fmt(du[1])} | {fmt(du[2])} |"
+            )
+    length = {(r["duration"], r["steps"]) for rows in mine.values() for r in rows}
+    runs = " or ".join(f"{dur:g} s ({steps} control steps)" for dur, steps in sorted(length))
+    only = sorted(
+        {r["solver"] for rows in peers_cases(d).values() for r in rows}
+        - {r["solver"] for rows in mine.values() for r in rows}
+    )
+    note = f"Each case ran {runs}, every solver interleaved in one process"
+    if only:
+        note += f" (not run here: {', '.join(f'`{s}`' for s in only)})"
+    return with_sources(lines, [PEERS_FROM], note + ". " + _peers_columns())
+
+
+def _peers_columns() -> str:
+    return (
+        'CPU times per control step. "outside Python": the peer\'s CPU time outside the Python bodies of its '
+        "callbacks (Crocoddyl's and Pinocchio's C++ and the callbacks' dispatch). \"lin.\": linearizations per "
+        "step (RTI or SQP iterations). du: the mean input change per step; arm: the arm's worst joint."
+    )
+
+
+def peers_floor_table() -> str:
+    """Per robot, the floor of our step (its parts, at a plan of the run), our step in the loop and
+    hot, and Crocoddyl's all-C++ floor, with their ratios."""
+    d = load(PEERS_FROM)
+    spec = d["spec"]
+    lines = [
+        "| robot | stage functions (N x `nmpc_dyn`) | condensing (2 kernels) | QP (predicted active set) | floor | "
+        "ProxQP on the same QP | QP data (all of it) | our step in the loop | loop / floor | "
+        "our step hot (starts with 2+ RTI iterations) | hot / floor | Crocoddyl, all C++: one linearization | "
+        "one FDDP iteration | FDDP iteration / our step in the loop | / our step hot |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for robot, f in d["floors"].items():
+        c, hot = f["crocoddyl"], f["hot"]
+        lines.append(
+            f"| {_robot_label(robot)} | {fmt(f['stages'])} | {fmt(f['condensing'])} | {fmt(f['qp'])} | "
+            f"{fmt(f['floor'])} | {fmt(f['proxqp'])} | {fmt(f['qp_data'])} | {fmt(f['step'])} | "
+            f"{fmt(f['step'] / f['floor'])} | {fmt(hot['step'])} ({100 * hot['multi_share']:.0f} %) | "
+            f"{fmt(hot['step'] / f['floor'])} | {fmt(c['linearization'])} | {fmt(c['fddp_iteration'])} | "
+            f"{fmt(c['fddp_iteration'] / f['step'])} | {fmt(c['fddp_iteration'] / hot['step'])} |"
+        )
+    return with_sources(
+        lines,
+        [PEERS_FROM],
+        f"CPU time [ms]. The parts: medians of {spec['floor_repeats']} calls at the plan "
+        f"{spec['floor_offset']} steps before the end of each robot's first case. Our step hot: the whole step "
+        f"re-planned {spec['hot_repeats']} times from each of up to {spec['hot_steps']} starts of that closed loop, "
+        "the median over the starts. In the loop: our default's CPU median of the tables above.",
+    )
+
+
+def peers_versions_table() -> str:
+    """The packages of the peers' environment as the run found them, beside ours."""
+    d = load(PEERS_FROM)
+    ours = d.get("ours_versions", {})
+    lines = ["| package | the peers' | ours |", "|---|---|---|"]
+    for name, version in d["versions"].items():
+        lines.append(f"| {name} | {version} | {ours.get(name, 'not installed')} |")
+    return with_sources(lines, [PEERS_FROM])
+
+
+def peers_checks_lines() -> str:
+    """What the peers' side computes of each robot against Pinocchio and ours (the bench's
+    ``checks``): Crocoddyl's forward dynamics against the ABA, Crocoddyl's RK4 against ours."""
+    d = load(PEERS_FROM)
+    checks = d["checks"]
+    native = _and([f"{fmt(c['native_rk4']['difference'])} on {_robot_label(r)}" for r, c in checks.items()])
+    vel = next(iter(checks.values()))["native_rk4"]["velocity"]
+    grav = [c["gravity"] for c in checks.values()]
+    worst = max(g["difference"] for g in grav)
+    agree = "agree to the last bit (difference 0)" if worst == 0 else f"differ by up to {fmt(worst)} m/s²"
+    return "\n".join(
+        [
+            f"- One interval from the scenario's start, with every velocity at {vel:g} (m/s, rad/s) and "
+            f"`u = u_ref`: Crocoddyl's RK4 and ours end in states that differ by {native} (largest entry).",
+            f"- In the peers' environment, Crocoddyl's forward dynamics and Pinocchio's ABA {agree} at a random "
+            "configuration at rest without torque, where gravity accelerates the arm's joints by up to "
+            + _and([fmt(c["gravity"]["arm_acceleration"]) + f" rad/s² ({_robot_label(r)})" for r, c in checks.items()])
+            + ".",
+            "",
+            source_line([PEERS_FROM]),
+        ]
+    )
+
+
+def peers_reading_lines() -> str:
+    """The bench's findings as sentences, computed from ``bench-peers.json``: whether the peers
+    track alike, how fast each is against ours, what the callbacks and the floor cost, where a
+    peer does better, what the passivity rows change and cost."""
+    d = load(PEERS_FROM)
+    cases = peers_cases(d)
+    floors = d["floors"]
+    rows = [r for rs in cases.values() for r in rs]
+    peers = [r for r in rows if _is_peer(r)]
+    ours = [r for r in rows if r["solver"] == PEERS_OURS]
+    out = [
+        _peers_tracking(cases),
+        *_peers_speed(cases),
+        _peers_callbacks(cases, floors),
+        _peers_wins(cases, peers, ours),
+        _peers_passivity(cases),
+        _peers_floor(cases, floors),
+        "",
+        source_line([PEERS_FROM]),
+    ]
+    return "\n".join(out)
+
+
+def _where(cases: dict, names: list[str]) -> str:
+    """The cases ``names`` in words: "both 3R scenarios", "z1", ..."""
+    robots = dict.fromkeys(cases[c][0]["robot"] for c in names)
+    words = []
+    for robot in robots:
+        mine = [c for c in names if cases[c][0]["robot"] == robot]
+        every = [c for c in cases if cases[c][0]["robot"] == robot]
+        if len(every) > 1 and len(mine) == len(every):
+            words.append(f"{'both' if len(every) == 2 else 'all'} {_robot_label(robot)} scenarios")
+        elif len(every) > 1:
+            words.append(_and([f"{_robot_label(robot)} {cases[c][0]['scenario']}" for c in mine]))
+        else:
+            words.append(_robot_label(robot))
+    return _and(words)
+
+
+def _peers_tracking(cases: dict) -> str:
+    alike, apart = [], []
+    for c, rs in cases.items():
+        (alike if all(abs(r["czb_ratio"] - 1) <= PEERS_ALIKE for r in rs if _is_peer(r)) else apart).append(c)
+    failed = sum(r["fail"] for rs in cases.values() for r in rs)
+    fail = "No solver failed." if not failed else f"{failed} solves failed (the tables' failures column)."
+    share = f"{100 * PEERS_ALIKE:.0f} %"
+    if not apart:
+        return (
+            f"- **Tracking is comparable.** Every peer's C_zeta_b is within {share} of ours in every case "
+            f"({_span([r['czb_ratio'] for rs in cases.values() for r in rs if _is_peer(r)], 3)} times ours), so the "
+            f"speed figures compare solvers that track alike. {fail}"
+        )
+    head = f"- **Tracking is comparable, except on {_where(cases, apart)}.**"
+    if alike:
+        ratios = [r["czb_ratio"] for c in alike for r in cases[c] if _is_peer(r)]
+        head += (
+            f" Every peer's C_zeta_b is within {share} of ours on {_where(cases, alike)} "
+            f"({_span(ratios, 3)} times ours), so the speed figures there compare solvers that track alike."
+        )
+    for c in apart:
+        ps = [r for r in cases[c] if _is_peer(r)]
+        ratios = [r["czb_ratio"] for r in ps]
+        head += f" On {_where(cases, [c])} the peers' C_zeta_b is {_span(ratios, 3)} times ours"
+        if max(ratios) - min(ratios) <= PEERS_ALIKE / 2:
+            head += (
+                ": converged or not, every peer lands on about the same figure, so the difference comes from the "
+                "problem they solve (Crocoddyl's formulation), not from the solver"
+            )
+        exact = [r for r in ps if r["solver"].startswith("exact-")]
+        if not exact:
+            probed = [k for k, rs in cases.items() if any(r["solver"].startswith("exact-") for r in rs)]
+            if probed:
+                fixed = all(
+                    abs(r["czb_ratio"] - 1) <= PEERS_ALIKE
+                    for k in probed
+                    for r in cases[k]
+                    if r["solver"].startswith("exact-")
+                )
+                head += (
+                    f"; the exact formulation {'tracks as ours' if fixed else 'does not track as ours either'} on "
+                    f"{_where(cases, probed)}, but it ran only there, so on {_where(cases, [c])} this is not checked"
+                )
+        head += "."
+    return f"{head} {fail}"
+
+
+def _fastest_peer(rs: list[dict]) -> dict:
+    return min((r for r in rs if _is_peer(r)), key=lambda r: r["median"])
+
+
+def _faster(ratio_span: list[float]) -> str:
+    """ "ours is 5.4–5.6× faster" from the peers' time ratios (peer / ours)."""
+    if min(ratio_span) >= 1:
+        return f"ours is {_span(ratio_span)}× faster"
+    if max(ratio_span) <= 1:
+        return f"ours is {_span([1 / r for r in ratio_span])}× slower"
+    return f"it takes {_span(ratio_span)} times our step"
+
+
+def _peers_speed(cases: dict) -> list[str]:
+    three = {c: rs for c, rs in cases.items() if rs[0]["robot"] == "3r"}
+    arms = {c: rs for c, rs in cases.items() if rs[0]["robot"] != "3r"}
+    out = []
+    if three:
+        ours = [r["median"] for rs in three.values() for r in rs if r["solver"] == PEERS_OURS]
+        fast = [_fastest_peer(rs) for rs in three.values()]
+        names = sorted({r["solver"] for r in fast})
+        line = (
+            f"- **Speed, 3R.** Our default takes {_span(ours, 2, ' ms')} per step (CPU, median, in the interleaved "
+            f"loop). The fastest peer, {_and([f'`{n}`' for n in names])}, takes {_span([r['median'] for r in fast], 2, ' ms')}: "
+            f"{_faster([r['time_ratio'] for r in fast])}."
+        )
+        others = dict.fromkeys(
+            r["solver"] for rs in three.values() for r in rs if _is_peer(r) and r["solver"] not in names
+        )
+        parts = []
+        for name in others:
+            mine = [r for rs in three.values() for r in rs if r["solver"] == name]
+            parts.append(
+                f"`{name}` ({_span([r['iters'] for r in mine])} linearizations per step) {_span([r['time_ratio'] for r in mine])}"
+            )
+        if parts:
+            line += f" The others take, in times our step: {'; '.join(parts)}."
+        out.append(line)
+    if arms:
+        parts = []
+        for rs in arms.values():
+            robot, scen = rs[0]["robot"], rs[0]["scenario"]
+            ours = next(r for r in rs if r["solver"] == PEERS_OURS)
+            fast = _fastest_peer(rs)
+            part = (
+                f"on {robot} ours takes {fmt(ours['median'], 2)} ms and `{fast['solver']}` "
+                f"{fmt(fast['median'], 2)} ms ({fmt(fast['time_ratio'], 2)} times ours)"
+            )
+            base = next((c for c, b in three.items() if b[0]["scenario"] == scen), None)
+            if base is not None:
+                o3 = next(r for r in three[base] if r["solver"] == PEERS_OURS)
+                p3 = next((r for r in three[base] if r["solver"] == fast["solver"]), None)
+                if p3 is not None:
+                    part += (
+                        f"; from the 3R our step grew {fmt(ours['median'] / o3['median'], 2)}×, "
+                        f"`{fast['solver']}`'s {fmt(fast['median'] / p3['median'], 2)}×"
+                    )
+            parts.append(part)
+        three_ratio = [_fastest_peer(rs)["time_ratio"] for rs in three.values()]
+        arm_ratio = [_fastest_peer(rs)["time_ratio"] for rs in arms.values()]
+        trend = ""
+        if three_ratio:
+            trend = (
+                " With the DoF the gap narrows: the fastest peer's time is mostly its callbacks', whose number does "
+                "not grow with the DoF."
+                if max(arm_ratio) < min(three_ratio)
+                else " The gap does not narrow with the DoF."
+            )
+        out.append(f"- **Speed, arms ({arms[next(iter(arms))][0]['scenario']}).**{trend} {_capital('; '.join(parts))}.")
+    return out
+
+
+def _peers_callbacks(cases: dict, floors: dict) -> str:
+    three = [rs for rs in cases.values() if rs[0]["robot"] == "3r"] or list(cases.values())
+    fast = [_fastest_peer(rs) for rs in three]
+    name = fast[0]["solver"]
+    outside = [r["alone"] for r in fast if r["alone"] is not None]
+    line = (
+        f"- **How much of that is the Python callbacks.** `{name}` spends {_span(outside, 2, ' ms')} of its "
+        f"{_span([r['median'] for r in fast], 2, ' ms')} outside the Python bodies of its two callbacks: Crocoddyl's "
+        "C++ work plus the dispatch of several hundred callback calls per iteration (16 per interval for each "
+        "linearization, 8 per interval for each trial of the line search). The bound that does not depend on the "
+        "callbacks is Crocoddyl's all-C++ floor (the floor table): "
+    )
+    per = {r: f for r, f in floors.items()}
+    it = [
+        f"{fmt(f['crocoddyl']['fddp_iteration'] / f['hot']['step'], 2)}× on {_robot_label(r)}" for r, f in per.items()
+    ]
+    lin = [f"{fmt(f['crocoddyl']['linearization'] / f['qp_data'], 2)}× on {_robot_label(r)}" for r, f in per.items()]
+    line += (
+        f"one FDDP iteration there, without our resistance and costs, costs {_and(it)} our whole step timed alike "
+        f"(hot); one linearization {_and(lin)} all of our QP data. There are two likely reasons, not measured "
+        "apart: the generated stage code, with common subexpressions eliminated, and the frozen sensitivities "
+        "(one ODE Jacobian per stage, against the exact Jacobians of 4 RK4 stages chained by Crocoddyl)."
+    )
+    return line
+
+
+def _peers_wins(cases: dict, peers: list[dict], ours: list[dict]) -> str:
+    base = {r["case"]: r for r in ours}
+    items = []
+    native = [r for r in peers if not r["solver"].startswith("exact-")]
+    fast = [_fastest_peer(rs) for rs in cases.values() if rs[0]["robot"] == "3r"]
+    if fast:
+        ratios = [r["czb_ratio"] for r in fast]
+        how = "lower than" if max(ratios) < 1 else "higher than" if min(ratios) > 1 else "about"
+        items.append(
+            f"  - *Tracking.* With Crocoddyl's own formulation, `{fast[0]['solver']}`'s C_zeta_b on the 3R is "
+            f'{_span(ratios, 3)} times ours ({how} ours; the 3R table\'s "/ ours").'
+        )
+    rel = [r["du"][2] / base[r["case"]]["du"][2] - 1 for r in native]
+    if rel:
+        more = sum(x > 0 for x in rel)
+        who = (
+            "Every peer on Crocoddyl's formulation varies"
+            if more == len(rel)
+            else f"On {more} of {len(rel)} peer rows on Crocoddyl's formulation the peer varies"
+        )
+        items.append(
+            f"  - *Arm inputs.* {who} the arm's input more than ours "
+            f"({_span([100 * x for x in rel if x > 0], 2, ' %')} more; du arm)."
+            if more
+            else "  - *Arm inputs.* No peer on Crocoddyl's formulation varies the arm's input more than ours."
+        )
+    exact = [r for r in peers if r["solver"].startswith("exact-")]
+    if exact:
+        same_du = all(math.isclose(r["du"][2], base[r["case"]]["du"][2], rel_tol=PEERS_ALIKE / 20) for r in exact)
+        alike = all(abs(r["czb_ratio"] - 1) <= PEERS_ALIKE / 2 for r in exact)
+        names = _and(sorted({f"`{r['solver']}`" for r in exact}))
+        words = f"  - *What the formulation does.* {names}, exactly our formulation, "
+        words += "varies the arm's input as ours" if same_du else "varies the arm's input otherwise than ours"
+        words += f" and tracks with {_span([r['czb_ratio'] for r in exact], 3)} times our C_zeta_b"
+        if same_du and alike:
+            words += (
+                ": the differences of the other peers come from Crocoddyl's formulation (one RK4 step per "
+                "interval, the running cost integrated along it), not from the solver."
+            )
+        else:
+            words += "."
+        items.append(words)
+    faster = [f"`{r['solver']}` on {r['case']}" for r in peers if r["time_ratio"] < 1]
+    items.append("  - *Speed.* No peer is faster." if not faster else f"  - *Speed.* Faster than ours: {_and(faster)}.")
+    return "\n".join(["- **Where a peer differs.**", *items])
+
+
+def _peers_passivity(cases: dict) -> str:
+    same, cost3, costa, share3, sharea = [], [], [], [], []
+    for rs in cases.values():
+        a = next(r for r in rs if r["solver"] == PEERS_OURS)
+        b = next((r for r in rs if r["solver"] == PEERS_NOPASS), None)
+        if b is None:
+            continue
+        same.append(
+            all(
+                math.isclose(x, y, rel_tol=PEERS_SAME, abs_tol=0)
+                for x, y in zip([a["czb"], *a["du"]], [b["czb"], *b["du"]], strict=True)
+            )
+        )
+        (cost3 if rs[0]["robot"] == "3r" else costa).append(a["median"] - b["median"])
+        (share3 if rs[0]["robot"] == "3r" else sharea).append(100 * (a["median"] - b["median"]) / a["median"])
+    if not same:
+        return "- **Passivity.** The run has no loop without the constraint."
+    head = (
+        "With and without the constraint our loops produced the same trajectory in every case (C_zeta_b and du "
+        f"equal to {round(-math.log10(PEERS_SAME))} digits), so no passivity row changed a plan in these runs."
+        if all(same)
+        else f"With and without the constraint our loops differ in {sum(not s for s in same)} of {len(same)} cases."
+    )
+    costs = []
+    if cost3:
+        costs.append(f"{_span(cost3, 2, ' ms')} per step on the 3R ({_span(share3, 2, ' %')} of it)")
+    if costa:
+        costs.append(f"{_span(costa, 2, ' ms')} on the arms ({_span(sharea, 2, ' %')})")
+    return f"- **Passivity.** {head} The rows cost {_and(costs)}."
+
+
+def _peers_floor(cases: dict, floors: dict) -> str:
+    names = [_robot_label(r) for r in floors]
+    f = list(floors.values())
+    ours = [r["iters"] for rs in cases.values() for r in rs if r["solver"] == PEERS_OURS]
+    fddp = [x["crocoddyl"]["fddp_iteration"] / x["step"] for x in f]
+    least = _and([fmt(x["floor"], 2) + f" ms on {n}" for x, n in zip(f, names)])
+    hot = _and([fmt(x["hot"]["step"] / x["floor"], 2) + f"× ({n})" for x, n in zip(f, names)])
+    multi = _and([f"{100 * x['hot']['multi_share']:.0f} %" for x in f])
+    loop = _and([fmt(x["step"] / x["floor"], 2) + f"× ({n})" for x, n in zip(f, names)])
+    return "\n".join(
+        [
+            f"- **The floor.** One linearization of the horizon and one QP cost at least {least}. Our step timed "
+            f"alike (hot) takes {hot} that, although {multi} of the starts take a second RTI iteration. "
+            f"In the interleaved loop it takes {loop} its floor, and "
+            f"one FDDP iteration of Crocoddyl's C++ costs {_span(fddp)} times our step: there every step of ours "
+            "starts on caches that the plant and the other solvers used. Beyond the floor the step also does "
+            '({doc}`design/rti`, "Where the time goes", has the 3R\'s step by phase):',
+            f"  - further RTI iterations ({_span(ours)} linearizations per step);",
+            "  - the passivity corrections (the QP re-solved);",
+            "  - the parameters, the warm start and the plan's passivity rows of the step's statistics;",
+            "  - the buffers' copies and the Python between the compiled calls.",
+        ]
+    )
+
+
 #: Every table a page can hold: its name in the markers -> the function that writes it.
 TABLES: dict[str, Callable[[], str]] = {
     "verdict": verdict_lines,
@@ -635,6 +1074,12 @@ TABLES: dict[str, Callable[[], str]] = {
     "bench-plant": bench_plant_table,
     "bench-arms": bench_arms_table,
     "bench-tails": bench_tails_table,
+    "peers-versions": peers_versions_table,
+    "peers-checks": peers_checks_lines,
+    "peers-3r": lambda: peers_table(arms=False),
+    "peers-arms": lambda: peers_table(arms=True),
+    "peers-floor": peers_floor_table,
+    "peers-reading": peers_reading_lines,
 }
 
 
@@ -692,6 +1137,7 @@ USER_PAGES = (
     "docs/reference/*.md",
     "docs/robustness.md",
     "docs/deviations.md",
+    "docs/peers.md",
 )
 #: The pages outside the rule, and why: each page of the manual is a user page or listed here.
 OUTSIDE_THE_RULE = {
@@ -700,7 +1146,6 @@ OUTSIDE_THE_RULE = {
     "docs/changelog.md": "the changelog (figures as measured when a change landed)",
     "docs/identification.md": "a study: its tables are its own measurements, without a results file",
     "docs/passivity.md": "a study: its tables are its own measurements, without a results file",
-    "docs/peers.md": "a study: its tables are its own measurements, without a results file",
 }
 #: The files whose number literals are constants a page may state: the paper's values, the
 #: scenarios, the parameter dataclasses, the search boxes (not the tuned or identified gains).
