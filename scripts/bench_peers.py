@@ -5,6 +5,7 @@ its own copy of the same plant, interleaved step by step; then the floor of our 
 
     python scripts/bench_peers.py [--duration 30] [--arm-duration 10] [--arms z1,panda]
                                   [--peers fddp-1it,fddp,boxfddp,csqp] [--out runs/bench_peers]
+                                  [--results docs/results/bench-peers.json] [--note TEXT]
 
 The peers run in their own virtual environment, made on the first run (crocoddyl 3.2.1 beside
 our pin 4.1.0 drops gravity; it is correct with pin 4.0.0: see ``docs/peers.md``), behind a
@@ -20,7 +21,9 @@ stage functions alone), the condensing alone, the QP alone, at a plan of the run
 step re-planned hot, as the parts are timed, from 40 starts of the closed loop (there each step
 starts on caches the plant and the other solvers used); beside it Crocoddyl's own all-C++ floor on the
 robot (one linearization and one FDDP iteration of a full-actuation horizon without our
-resistance and costs), and its ratios to our step. Writes ``OUT/bench_peers.md``.
+resistance and costs), and its ratios to our step. Writes ``OUT/bench_peers.md``; with
+``--results``, every figure of it as JSON (``docs/peers.md`` is generated from that file), with
+the run's settings (``spec``), both environments' versions and the :func:`model_checks` per robot.
 """
 
 from __future__ import annotations

@@ -149,3 +149,40 @@ def test_interleaved_loops_take_turns_one_at_a_time():
     assert log == ["a", "b", "c", "a", "b", "c", "a", "b"]  # a fixed round; c stops after 2 steps
     assert most[0] == 1
     assert len(rounds) >= 2
+
+
+@pytest.mark.slow
+def test_the_bench_writes_what_the_peers_page_is_generated_from(peers, tmp_path, monkeypatch):
+    """A short run of ``scripts/bench_peers.py --results``: the file holds the rows, floors,
+    versions and model checks that ``docs/peers.md``'s tables read (``scripts/gen_tables.py``),
+    with the peers' gravity intact and Crocoddyl's one-step RK4 apart from ours; the note is a
+    field of its own, not part of the recorded command."""
+    import importlib.util
+    import json
+
+    root = Path(__file__).resolve().parents[1]
+    modules = {}
+    for name in ("bench_peers", "gen_tables"):
+        spec = importlib.util.spec_from_file_location(name, root / "scripts" / f"{name}.py")
+        modules[name] = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(modules[name])
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "bench-peers.json"
+    argv = ["--duration", "1", "--scenarios", "circle-disturbance", "--arms", "", "--peers", "fddp-1it"]
+    argv += ["--exact-peers", "", "--out", "run", "--results", str(out), "--note", "a test"]
+    assert modules["bench_peers"].main(argv) == 0
+    data = json.loads(out.read_text())
+    assert data["note"] == "a test" and "--note" not in data["command"]
+    assert data["versions"]["pin"] == "4.0.0" and data["ours_versions"]["pin"] != "4.0.0"
+    assert {r["solver"] for r in data["rows"]} == {"ours", "ours-nopass", "fddp-1it"}
+    assert all(r["steps"] == 20 and r["robot"] == "3r" for r in data["rows"])
+    check = data["checks"]["3r"]
+    assert check["gravity"]["difference"] < 1e-10 < 1.0 < check["gravity"]["arm_acceleration"]
+    assert check["native_rk4"]["difference"] > 1e-6  # one step of dt is not our two substeps
+    floor = data["floors"]["3r"]
+    assert 0 < floor["floor"] < floor["hot"]["step"] and floor["crocoddyl"]["fddp_iteration"] > 0
+    gen = modules["gen_tables"]
+    monkeypatch.setattr(gen, "RESULTS", tmp_path)
+    assert "`fddp-1it`" in gen.peers_table(arms=False) and "| 3R |" in gen.peers_floor_table()
+    assert "a test" in gen.peers_versions_table()
+    assert "**Speed, 3R.**" in gen.peers_reading_lines() and "3R" in gen.peers_checks_lines()

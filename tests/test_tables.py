@@ -136,3 +136,29 @@ def test_a_results_file_says_how_it_was_made_and_is_never_half_written(tmp_path)
         write_results(path, {"rows": [object()]}, started)
     assert json.loads(path.read_text())["rows"] == [{"median": 0.5}]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.json"]
+
+
+def test_the_peers_sentences_follow_the_data(gen, tmp_path, monkeypatch):
+    """docs/peers.md's "Reading it" is computed from bench-peers.json: a peer made faster than
+    ours, or tracking apart on a case, changes the sentences that say so; a table has every row."""
+    data = json.loads((gen.RESULTS / "bench-peers.json").read_text())
+    monkeypatch.setattr(gen, "RESULTS", tmp_path)
+    (tmp_path / "bench-peers.json").write_text(json.dumps(data))
+    text = gen.peers_reading_lines()
+    assert "*Speed.* No peer is faster." in text
+    rows = data["rows"]
+    assert gen.peers_table(arms=False).count("| 3R ") == sum(r["robot"] == "3r" for r in rows)
+    ours = next(r for r in rows if r["robot"] == "3r" and r["solver"] == "ours")
+    peer = next(r for r in rows if r["case"] == ours["case"] and r["solver"] == "fddp-1it")
+    peer["median"] = ours["median"] / 2
+    for r in rows:  # every peer tracks alike everywhere
+        if r["solver"] not in ("ours", "ours-nopass"):
+            r["czb"] = next(o["czb"] for o in rows if o["case"] == r["case"] and o["solver"] == "ours")
+    (tmp_path / "bench-peers.json").write_text(json.dumps(data))
+    text = gen.peers_reading_lines()
+    assert f"Faster than ours: `fddp-1it` on {ours['case']}" in text
+    assert "**Tracking is comparable.** Every peer's C_zeta_b is within 10 % of ours in every case" in text
+    nopass = next(r for r in rows if r["case"] == ours["case"] and r["solver"] == "ours-nopass")
+    nopass["czb"] *= 1.01  # the passivity rows changed a plan
+    (tmp_path / "bench-peers.json").write_text(json.dumps(data))
+    assert "our loops differ in 1 of" in gen.peers_reading_lines()
