@@ -920,8 +920,7 @@ def _peers_speed(cases: dict) -> list[str]:
         trend = ""
         if three_ratio:
             trend = (
-                " With the DoF the gap narrows: the fastest peer's time is mostly its callbacks', whose number does "
-                "not grow with the DoF."
+                " With the DoF the gap narrows: from the 3R the fastest peer's step grows less than ours."
                 if max(arm_ratio) < min(three_ratio)
                 else " The gap does not narrow with the DoF."
             )
@@ -941,16 +940,15 @@ def _peers_callbacks(cases: dict, floors: dict) -> str:
         "linearization, 8 per interval for each trial of the line search). The bound that does not depend on the "
         "callbacks is Crocoddyl's all-C++ floor (the floor table): "
     )
-    per = {r: f for r, f in floors.items()}
     it = [
-        f"{fmt(f['crocoddyl']['fddp_iteration'] / f['hot']['step'], 2)}× on {_robot_label(r)}" for r, f in per.items()
+        f"{fmt(f['crocoddyl']['fddp_iteration'] / f['hot']['step'], 2)} ({_robot_label(r)})" for r, f in floors.items()
     ]
-    lin = [f"{fmt(f['crocoddyl']['linearization'] / f['qp_data'], 2)}× on {_robot_label(r)}" for r, f in per.items()]
+    lin = [f"{fmt(f['crocoddyl']['linearization'] / f['qp_data'], 2)} ({_robot_label(r)})" for r, f in floors.items()]
     line += (
-        f"one FDDP iteration there, without our resistance and costs, costs {_and(it)} our whole step timed alike "
-        f"(hot); one linearization {_and(lin)} all of our QP data. There are two likely reasons, not measured "
-        "apart: the generated stage code, with common subexpressions eliminated, and the frozen sensitivities "
-        "(one ODE Jacobian per stage, against the exact Jacobians of 4 RK4 stages chained by Crocoddyl)."
+        f"one FDDP iteration there, without our resistance and costs, costs {_and(it)} times our whole step timed "
+        f"alike (hot); one linearization {_and(lin)} times all of our QP data. There are two likely reasons, not "
+        "measured apart: the generated stage code, with common subexpressions eliminated, and the frozen "
+        "sensitivities (one ODE Jacobian per stage, against the exact Jacobians of 4 RK4 stages chained by Crocoddyl)."
     )
     return line
 
