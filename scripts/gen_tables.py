@@ -1111,10 +1111,6 @@ def _bound(x: float) -> str:
     return f"to a relative 1e{math.ceil(math.log10(x)):d}" if x > 0 else "exactly"
 
 
-def _counted(words: list[str]) -> str:
-    return words[0] if len(words) == 1 else ", ".join(words[:-1]) + " and " + words[-1]
-
-
 def _finding_length(spec: dict) -> str:
     d = spec.get("duration")
     return f"the first {d:g} s of each" if d else "each at full length"
@@ -1277,7 +1273,7 @@ def _sweep_spec(d: dict) -> str:
     if w:
         top = max(w["slip_levels"]) * w["slip_scale"][1]
         text += (
-            f", on {_counted(s['bases'])} in turn: mismatch drawn uniformly in "
+            f", on {_and(s['bases'])} in turn: mismatch drawn uniformly in "
             + ", ".join(f"{k.replace('_', ' ')} {_box(b)}" for k, b in w["mismatch"].items())
             + f"; the slip schedule's linear levels scaled by {_box(w['slip_scale'], 1, '').replace('+', '')} "
             f"(up to {top:.3g} m/s); angular slip {_box(w['angular_amplitude'], 1, ' rad/s').replace('+', '')} "
@@ -1398,15 +1394,15 @@ def passivity_sweep_lines() -> str:
     parts = []
     if same:
         parts.append(
-            f"at N = {_counted([str(n) for n, _ in same])} its C_zeta_b equals no constraint's "
+            f"at N = {_and([str(n) for n, _ in same])} its C_zeta_b equals no constraint's "
             f"{_bound(max(r for _, r in same))} on every run"
         )
     if differ:
         parts.append(
-            f"at N = {_counted([str(n) for n, *_ in differ])} it differs by up to "
-            + _counted([f"{100 * r:.2g} %" for _, r, _, _ in differ])
+            f"at N = {_and([str(n) for n, *_ in differ])} it differs by up to "
+            + _and([f"{100 * r:.2g} %" for _, r, _, _ in differ])
             + " (the same on "
-            + _counted([str(k) for *_, k, _ in differ])
+            + _and([str(k) for *_, k, _ in differ])
             + f" of the {differ[0][3]} conditions)"
         )
     out.append(
