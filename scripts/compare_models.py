@@ -1,12 +1,24 @@
-"""The NMPC with the nominal model, with an identified model, offset-free, and the R-NMPC, side
-by side on the paper's five tests in one world; writes one run folder per (test, variant) and
-REPORT.md with the indices and the step times.
+"""The controllers with and without an identified prediction model, side by side on the paper's
+five tests in one world; writes one run folder per (test, variant), REPORT.md with the indices
+and the step times, and with ``--results`` the results file the identification page's tables of
+these runs are generated from.
 
     python scripts/compare_models.py --model runs/mujoco/model.toml --engine mujoco \\
-        [--out runs/models-mujoco] [--duration S] [--tests a,b,...]
+        [--out runs/models-mujoco] [--duration S] [--tests a,b,...] [--variants a,b,...] \\
+        [--gains FILE ...] [--set KEY=VALUE ...] [--results docs/results/models-mujoco.json]
 
-The identified model (``--model``, from ``ssmm-pin identify``) must come from other runs than
-these (e.g. ``ssmm-pin identify --excite``): the tests are held out of the fit.
+The variants (:data:`VARIANTS`) are a controller on the world's nominal prediction model or on
+the identified one (``--model``, from ``ssmm-pin identify``, given as ``model.file``); the default
+runs :data:`DEFAULT_VARIANTS`. The identified model must come from other runs than these (e.g.
+``ssmm-pin identify --excite``): the tests are held out of the fit.
+
+``--gains`` and ``--set`` apply to every run, as in ``scripts/reproduce_paper.py`` (e.g.
+``--gains paper``: the MPCs on Table 2's weights).
+
+``--results PATH`` writes the command, date, machine and commit, the world (engine, gains,
+overrides), the model file with the command its second line records, each variant's controller
+and overrides, and per test its duration and every variant's metrics
+(:data:`~ssmm_pin.closed_loop.metrics.REPORTED`, and the run's wall time ``wall_s``).
 """
 
 from __future__ import annotations
@@ -19,63 +31,116 @@ from pathlib import Path
 from tqdm import tqdm
 
 from ssmm_pin import load_robot
-from ssmm_pin.files import write_text_atomic
+from ssmm_pin.closed_loop.metrics import REPORTED
+from ssmm_pin.files import provenance, write_results, write_text_atomic
 from ssmm_pin.scenarios import available_scenarios, load_scenario
 from ssmm_pin.scenarios.scenario import ENGINES
 from ssmm_pin.studies.compare import run_one
 
-#: The variants: folder name -> (controller, extra --set overrides; {model} is the model file).
+#: The variants: name -> (controller, extra --set overrides; {model} is the model file).
 VARIANTS = {
+    "pid": ("pid", []),
     "nmpc": ("nmpc", []),
     "nmpc-identified": ("nmpc", ["model.file={model}"]),
     "ofnmpc": ("ofnmpc", []),
+    "ofnmpc-identified": ("ofnmpc", ["model.file={model}"]),
     "rnmpc": ("rnmpc", []),
+    "rnmpc-identified": ("rnmpc", ["model.file={model}"]),
 }
-KEYS = ("C_zeta_b", "C_zeta_a", "C_u_b", "C_u_a", "solve_time_ms_median", "solve_time_ms_p95", "solver_failures")
+#: What runs without ``--variants``: the PID, and the NMPC on the nominal and the identified model,
+#: and the offset-free NMPC on the identified one.
+DEFAULT_VARIANTS = ("pid", "nmpc", "nmpc-identified", "ofnmpc-identified")
+#: The indices REPORT.md shows, one table each.
+SHOWN = ("C_zeta_b", "C_zeta_a", "C_u_b", "C_u_a", "solve_time_ms_median", "solve_time_ms_p95", "solver_failures")
 
 
-def main(argv=None) -> int:
+def model_command(path: str | Path) -> str | None:
+    """The command a model file's second line records (``# Made by `...` ...``), or None."""
+    lines = Path(path).read_text().splitlines()
+    if len(lines) > 1 and "`" in lines[1]:
+        return lines[1].split("`")[1]
+    return None
+
+
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--model", required=True, help="the identified model file (ssmm-pin identify --out)")
     ap.add_argument("--engine", choices=ENGINES, default="pinocchio")
-    ap.add_argument("--out", default=None)
+    ap.add_argument("--out", default=None, help="the run folders (default runs/models-<engine>)")
     ap.add_argument("--duration", type=float, default=None, help="shorten every test (default: full length)")
     ap.add_argument("--tests", default=",".join(available_scenarios()))
-    ap.add_argument("--variants", default=",".join(VARIANTS))
+    ap.add_argument(
+        "--variants", default=",".join(DEFAULT_VARIANTS), help=f"comma-separated, of: {', '.join(VARIANTS)}"
+    )
+    ap.add_argument("--gains", action="append", default=[], metavar="FILE", help="gains file(s) of every run")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override of every run")
+    ap.add_argument("--results", metavar="PATH", help="also write the results file (docs/results/models-*.json)")
+    return ap
+
+
+def main(argv=None) -> int:
+    ap = _parser()
     args = ap.parse_args(argv)
-    out = Path(args.out or f"runs/models-{args.engine}")
-    robot = load_robot()
+    started = provenance(None if argv is None else [__file__, *argv])
     tests = [t for t in args.tests.split(",") if t]
     variants = [v for v in args.variants.split(",") if v]
-    table: dict[str, dict[str, dict]] = {}
-    bar = tqdm(total=len(tests) * len(variants), desc=f"models on {args.engine}", unit="run")
+    known = available_scenarios()
     for test in tests:
-        table[test] = {}
-        for name in variants:
-            ctrl, extra = VARIANTS[name]
-            sets = [f"plant.engine={args.engine}", *(e.format(model=args.model) for e in extra)]
-            scen = load_scenario(test, sets)
-            if args.duration:
-                scen = scen.with_duration(args.duration)
-            t0 = time.perf_counter()
-            res = run_one(scen, ctrl, robot, out / test / name, progress=False, figures=False)
-            table[test][name] = {k: res.metrics[k] for k in KEYS} | {"wall_s": time.perf_counter() - t0}
-            bar.update(1)
-            (out / "summary.json").write_text(json.dumps(table, indent=2))
+        if test not in known:
+            ap.error(f"--tests: unknown test '{test}' (valid: {', '.join(known)})")
+    for name in variants:
+        if name not in VARIANTS:
+            ap.error(f"--variants: unknown variant '{name}' (valid: {', '.join(VARIANTS)})")
+    if not Path(args.model).is_file():
+        ap.error(f"--model: no such file '{args.model}' (a model file of ssmm-pin identify --out)")
+    out = Path(args.out or f"runs/models-{args.engine}")
+    world = [f"plant.engine={args.engine}", *args.set]
+    scenarios = {
+        (test, name): load_scenario(
+            test, [*world, *(e.format(model=args.model) for e in VARIANTS[name][1])], gains=args.gains
+        )
+        for test in tests
+        for name in variants
+    }  # every scenario is read and checked before the first run
+    if args.duration:
+        scenarios = {key: scen.with_duration(args.duration) for key, scen in scenarios.items()}
+    robot = load_robot()
+    table: dict[str, dict] = {}
+    bar = tqdm(total=len(scenarios), desc=f"models on {args.engine}", unit="run")
+    for (test, name), scen in scenarios.items():
+        t0 = time.perf_counter()
+        res = run_one(scen, VARIANTS[name][0], robot, out / test / name, progress=False, figures=False)
+        row = table.setdefault(test, {"duration": scen.duration, "metrics": {}})
+        row["metrics"][name] = {k: res.metrics[k] for k in REPORTED} | {"wall_s": time.perf_counter() - t0}
+        bar.update(1)
+        write_text_atomic(out / "summary.json", json.dumps(table, indent=2))
     bar.close()
     lines = [
-        f"# NMPC variants on {args.engine}" + (f" ({args.duration:g} s per test)" if args.duration else ""),
+        f"# Controllers with and without the identified model on {args.engine}"
+        + (f" ({args.duration:g} s per test)" if args.duration else ""),
         "",
         f"identified model: `{args.model}`",
         "",
     ]
-    for key in KEYS:
+    for key in SHOWN:
         lines += [f"## {key}", "", "| test | " + " | ".join(variants) + " |", "|---|" + "---|" * len(variants)]
         for test, row in table.items():
-            lines.append(f"| {test} | " + " | ".join(f"{row[v][key]:.4g}" for v in variants) + " |")
+            lines.append(f"| {test} | " + " | ".join(f"{row['metrics'][v][key]:.4g}" for v in variants) + " |")
         lines.append("")
     write_text_atomic(out / "REPORT.md", "\n".join(lines))
     print("\n".join(lines))
+    if args.results:
+        data = {
+            "world": {"engine": args.engine, "overrides": list(args.set), "gains": list(args.gains)},
+            "model": {"file": args.model, "command": model_command(args.model)},
+            "variants": {
+                n: {"controller": VARIANTS[n][0], "overrides": [e.format(model=args.model) for e in VARIANTS[n][1]]}
+                for n in variants
+            },
+            "tests": table,
+        }
+        write_results(args.results, data, started)
+        print(f"results: {args.results} (the docs' tables: python scripts/gen_tables.py)")
     return 0
 
 
