@@ -18,7 +18,8 @@ runs :data:`DEFAULT_VARIANTS`. The identified model must come from other runs th
 ``--results PATH`` writes the command, date, machine and commit, the world (engine, gains,
 overrides), the model file with the command its second line records, each variant's controller
 and overrides, and per test its duration and every variant's metrics
-(:data:`~ssmm_pin.closed_loop.metrics.REPORTED`, and the run's wall time ``wall_s``).
+(:data:`~ssmm_pin.closed_loop.metrics.REPORTED`; its control steps ``steps``, the times of
+its failed steps ``failed_at_s`` [s] and its wall time ``wall_s``).
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ import json
 import time
 from pathlib import Path
 
+import numpy as np
 from tqdm import tqdm
 
 from ssmm_pin import load_robot
@@ -111,7 +113,12 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         res = run_one(scen, VARIANTS[name][0], robot, out / test / name, progress=False, figures=False)
         row = table.setdefault(test, {"duration": scen.duration, "metrics": {}})
-        row["metrics"][name] = {k: res.metrics[k] for k in REPORTED} | {"wall_s": time.perf_counter() - t0}
+        failed = np.asarray(res["failed"], dtype=bool)
+        row["metrics"][name] = {k: res.metrics[k] for k in REPORTED} | {
+            "steps": int(failed.size),
+            "failed_at_s": [float(t) for t in np.asarray(res["t"])[failed]],
+            "wall_s": time.perf_counter() - t0,
+        }
         bar.update(1)
         write_text_atomic(out / "summary.json", json.dumps(table, indent=2))
     bar.close()

@@ -619,6 +619,277 @@ def check_arms_table() -> str:
     return with_sources(lines, ["check-arms.json"], f"{d['duration']:g} s of circle-disturbance per run.")
 
 
+# ----------------------------------------------------------------------------------------------
+# the identification page
+
+#: The shipped identified models: they are the fits' results files (``ssmm-pin identify`` wrote
+#: them; the second line records its command).
+MODELS = ROOT / "ssmm_pin" / "scenarios" / "models"
+#: The paper's tests with the identified model, per world (``scripts/compare_models.py --results``).
+MODELS_FROM = "models-{world}.json"
+#: The columns of the identified-model tables: variant -> (header, the file pattern it is read
+#: from, the controller's name there). The PID and the NMPC on the nominal model are the runs of
+#: :data:`TABLE2_FROM`, which :func:`identified_runs` checks are the same runs.
+ID_COLUMNS = {
+    "pid": ("PID", TABLE2_FROM, "pid"),
+    "nmpc": ("NMPC, nominal model", TABLE2_FROM, "nmpc"),
+    "nmpc-identified": ("NMPC, identified model", MODELS_FROM, "nmpc-identified"),
+    "ofnmpc-identified": ("offset-free NMPC, identified model", MODELS_FROM, "ofnmpc-identified"),
+}
+#: The identified-model columns in a sentence.
+ID_WORDS = {
+    "nmpc-identified": "NMPC with the identified model",
+    "ofnmpc-identified": "offset-free NMPC with the identified model",
+}
+#: The held-out prediction errors of a model file's ``[fit.errors]``: key -> what.
+ERRORS = {
+    "base_position_m": "base position [m]",
+    "heading_rad": "heading [rad]",
+    "arm_rad": "arm joints [rad]",
+    "velocity": "velocity (all DoF, RMS)",
+}
+
+
+def model_files() -> dict[str, dict]:
+    """The shipped model file of each world, read, with its ``path`` and the ``command`` its
+    second line records.
+
+    Raises:
+        SystemExit: a world has no model file.
+    """
+    out = {}
+    for world in WORLDS:
+        path = MODELS / f"{world}.toml"
+        if not path.is_file():
+            raise SystemExit(f"{path.relative_to(ROOT)}: no such model file (ssmm-pin identify --excite writes it)")
+        text = path.read_text()
+        lines = text.splitlines()
+        command = lines[1].split("`")[1] if len(lines) > 1 and "`" in lines[1] else "?"
+        out[world] = {**tomllib.loads(text), "path": str(path.relative_to(ROOT)), "command": command}
+    return out
+
+
+def model_source_line(models: dict[str, dict]) -> str:
+    """Where the identification tables' figures come from: each model file with its command, and
+    what it does not record."""
+    parts = ["Data:", ""]
+    for m in models.values():
+        parts.append(
+            f"- `{m['path']}`: `{m['command']}` (the file records the command, the logs fitted and held out, "
+            "the fit's iterations and errors; not its commit, date or machine)"
+        )
+    return "\n".join(parts)
+
+
+def with_model_sources(lines: list[str], models: dict[str, dict], note: str | None = None) -> str:
+    """A table's ``lines``, then its ``note`` (if any) and the :func:`model_source_line`."""
+    return "\n".join([*lines, "", *([note, ""] if note is not None else []), model_source_line(models)])
+
+
+def identified_values_table() -> str:
+    """Each fitted parameter's nominal and identified value ± standard error, per world."""
+    models = model_files()
+    params = {w: m["parameters"] for w, m in models.items()}
+    names = list(dict.fromkeys(n for p in params.values() for n in p))
+    lines = [
+        "| parameter | unit | nominal | " + " | ".join(WORLDS[w] for w in params) + " |",
+        "|---|---|---|" + "---|" * len(params),
+    ]
+    for name in names:
+        have = [p[name] for p in params.values() if name in p]
+        nominals = sorted({fmt(h["nominal"]) for h in have})
+        cells = [
+            f"{fmt(p[name]['value'])} ± {fmt(p[name]['standard_error'], 2)}" if name in p else "-"
+            for p in params.values()
+        ]
+        lines.append(f"| {name} | {have[0]['unit']} | {' / '.join(nominals)} | " + " | ".join(cells) + " |")
+    return with_model_sources(lines, models)
+
+
+def identification_fit_table() -> str:
+    """Per world, the fit: its logs, rollout length, Gauss-Newton iterations, the residuals' RMS
+    before and after, and its wall time."""
+    models = model_files()
+    lines = [
+        "| world | fitted / held-out logs | rollout [steps] | Gauss-Newton iterations | residual RMS, nominal → identified | fit and held-out check, wall time [s] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for world, m in models.items():
+        f = m["fit"]
+        lines.append(
+            f"| {WORLDS[world]} | {', '.join(f['logs'])} / {', '.join(f['holdout'])} | {f['rollout_steps']} | "
+            f"{f['iterations']} | {fmt(f['residual_rms_before'])} → {fmt(f['residual_rms_after'])} | "
+            f"{fmt(f['errors']['fit_wall_time_s'])} |"
+        )
+    return with_model_sources(lines, models)
+
+
+def _horizons(errors: dict) -> list[str]:
+    return sorted((k for k in errors["nominal"]), key=int)
+
+
+def prediction_errors_table() -> str:
+    """The held-out prediction errors of the nominal and the identified model, one step and a
+    rollout ahead, per world, with their ratio."""
+    models = model_files()
+    errs = {w: m["fit"]["errors"] for w, m in models.items()}
+    head = " | ".join(f"{WORLDS[w]}: nominal | identified | ratio" for w in errs)
+    lines = [f"| held-out prediction error | {head} |", "|---|" + "---|" * (3 * len(errs))]
+    first = next(iter(errs.values()))
+    for h in _horizons(first):
+        for key, what in ERRORS.items():
+            cells = []
+            for e in errs.values():
+                a, b = e["nominal"][h][key], e["identified"][h][key]
+                cells += [fmt(a), fmt(b), fmt(b / a if a else None)]
+            lines.append(
+                f"| {round(first['nominal'][h]['horizon_s'], 6):g} s ahead: {what} | " + " | ".join(cells) + " |"
+            )
+    return with_model_sources(
+        lines, models, "RMS over the rollout starts of the held-out log; ratio: identified / nominal."
+    )
+
+
+def prediction_errors_lines() -> str:
+    """Per world, the rollout-ahead base position and heading errors of the identified model as a
+    share of the nominal's, and whether the one-step base position error shrinks."""
+    out = []
+    for world, m in model_files().items():
+        e = m["fit"]["errors"]
+        one, far = _horizons(e)[0], _horizons(e)[-1]
+        share = {k: e["identified"][far][k] / e["nominal"][far][k] for k in ("base_position_m", "heading_rad")}
+        step = e["identified"][one]["base_position_m"] / e["nominal"][one]["base_position_m"]
+        out.append(
+            f"- **{_capital(WORLDS[world])}**: {round(e['nominal'][far]['horizon_s'], 6):g} s ahead, the identified "
+            f"model's base position error is {100 * share['base_position_m']:.0f} % of the nominal model's and its "
+            f"heading error {100 * share['heading_rad']:.0f} %; one step ahead, its base position error is "
+            f"{fmt(step)} times the nominal's ({'not smaller' if step >= 1 else 'smaller'})."
+        )
+    return "\n".join(out)
+
+
+def identified_runs(world: str) -> tuple[dict[str, dict], dict[str, dict], list[str]]:
+    """The paper's tests with and without the identified model in ``world``: per test each
+    column's metrics (:data:`ID_COLUMNS`), the tests' durations, and the files read.
+
+    Raises:
+        SystemExit: a file is missing, or the runs of :data:`TABLE2_FROM` are not those this table
+            needs: another engine or gains files, an override the identified runs do not have, or
+            other tests or lengths.
+    """
+    names = sorted({pattern.format(world=world) for _, pattern, _ in ID_COLUMNS.values()})
+    files = {n: load(n) for n in names}
+    ours, other = files[MODELS_FROM.format(world=world)], files[TABLE2_FROM.format(world=world)]
+    a, b = ours["world"], other["world"]
+    extra = set(a["overrides"]) - set(b["overrides"])
+    lengths = {t: r["duration"] for t, r in ours["tests"].items()}
+    if (
+        a["engine"] != b["engine"]
+        or a["gains"] != b["gains"]
+        or extra
+        or lengths != {t: r["duration"] for t, r in other["tests"].items()}
+    ):
+        raise SystemExit(
+            f"gen_tables: docs/results/{TABLE2_FROM.format(world=world)} did not run the tests as "
+            f"docs/results/{MODELS_FROM.format(world=world)} did (engine, gains, overrides {sorted(extra)}, "
+            "tests and lengths): its PID and NMPC rows are not the same runs"
+        )
+    table = {
+        test: {
+            col: files[pattern.format(world=world)]["tests"][test]["metrics"][name]
+            for col, (_, pattern, name) in ID_COLUMNS.items()
+        }
+        for test in ours["tests"]
+    }
+    return table, lengths, names
+
+
+def identified_tests_table(world: str) -> str:
+    """C_zeta_b of each column of :data:`ID_COLUMNS` on the paper's tests in ``world``, the best
+    in bold, and the identified-model runs' failed steps."""
+    table, lengths, names = identified_runs(world)
+    ident = [c for c in ID_COLUMNS if c.endswith("-identified")]
+    lines = [
+        f"| {WORLDS[world]} | "
+        + " | ".join(h for h, _, _ in ID_COLUMNS.values())
+        + f" | failed steps ({' / '.join(ID_COLUMNS[c][0] for c in ident)}) |",
+        "|---|" + "---|" * (len(ID_COLUMNS) + 1),
+    ]
+    for test, row in table.items():
+        best = min(row, key=lambda c: row[c]["C_zeta_b"])
+        cells = [f"**{fmt(m['C_zeta_b'])}**" if c == best else fmt(m["C_zeta_b"]) for c, m in row.items()]
+        fails = " / ".join(f"{row[c]['solver_failures']:g}" for c in ident)
+        lines.append(f"| {test} ({lengths[test]:g} s) | " + " | ".join(cells) + f" | {fails} |")
+    return with_sources(lines, names, "C_zeta_b, the base's tracking error (lower is better).")
+
+
+def _span(values: list[float], times: bool = False) -> str:
+    lo, hi = min(values), max(values)
+    unit = "×" if times else ""
+    return f"{fmt(lo, 2)}{unit}" if fmt(lo, 2) == fmt(hi, 2) else f"{fmt(lo, 2)}–{fmt(hi, 2)}{unit}"
+
+
+def identified_tests_lines() -> str:
+    """Per world: on how many tests the offset-free NMPC and the NMPC with the identified model
+    track the base better than the PID (and by how much), how much better the NMPC tracks with
+    the identified model than with the nominal one, the identified runs' C_zeta_a and failed
+    steps."""
+    out = []
+    for world in WORLDS:
+        table, _, _ = identified_runs(world)
+        n = len(table)
+        parts = []
+        for col in ("ofnmpc-identified", "nmpc-identified"):
+            ratios = {t: r["pid"]["C_zeta_b"] / r[col]["C_zeta_b"] for t, r in table.items()}
+            wins = [t for t, x in ratios.items() if x > 1]
+            by = f", by {_span([ratios[t] for t in wins], True)}" if wins else ""
+            which = f" ({', '.join(wins)})" if wins and len(wins) < n else ""
+            parts.append(
+                f"the {ID_WORDS[col]} tracks the base better than the PID on {len(wins)} of {n} tests{which}{by}"
+            )
+        gain = {t: r["nmpc"]["C_zeta_b"] / r["nmpc-identified"]["C_zeta_b"] for t, r in table.items()}
+        better = [t for t, x in gain.items() if x > 1]
+        parts.append(
+            f"the NMPC tracks it better with the identified model than with the nominal one on {len(better)} of {n}"
+            + (f", by {_span([gain[t] for t in better], True)}" if better else "")
+        )
+        ident = [c for c in ID_COLUMNS if c.endswith("-identified")]
+        zeta_a = [r[c]["C_zeta_a"] for r in table.values() for c in ident]
+        fails = sum(r[c]["solver_failures"] for r in table.values() for c in ident)
+        parts.append(f"C_zeta_a of the identified-model runs is {_span(zeta_a)}, and {fails:g} of their steps failed")
+        out.append(f"- **{_capital(WORLDS[world])}**: " + "; ".join(parts) + ".")
+    return "\n".join(out)
+
+
+def identified_steps_table() -> str:
+    """The step times of the identified-model runs per world and controller: the range over the
+    tests of the median, p99 and max (the step's wall clock)."""
+    lines = [
+        "| world | controller | step median [ms] | p99 [ms] | max [ms] | load average at the end |",
+        "|---|---|---|---|---|---|",
+    ]
+    names, tests = [], set()
+    for world in WORLDS:
+        name = MODELS_FROM.format(world=world)
+        d = load(name)
+        names.append(name)
+        tests.add(len(d["tests"]))
+        load_avg = d["machine"]["load"][0] if isinstance(d.get("machine"), dict) else None
+        for col in d["variants"]:
+            ms = [t["metrics"][col] for t in d["tests"].values()]
+            lines.append(
+                f"| {WORLDS[world]} | {ID_COLUMNS[col][0] if col in ID_COLUMNS else col} | "
+                f"{_span([m['solve_time_ms_median'] for m in ms])} | {_span([m['solve_time_ms_p99'] for m in ms])} | "
+                f"{_span([m['solve_time_ms_max'] for m in ms])} | {fmt(load_avg)} |"
+            )
+    return with_sources(
+        lines,
+        names,
+        f"Ranges over the {' / '.join(map(str, sorted(tests)))} tests; the step's wall-clock time (parameters, warm start and solve), on two "
+        "cores shared with other work.",
+    )
+
+
 #: Every table a page can hold: its name in the markers -> the function that writes it.
 TABLES: dict[str, Callable[[], str]] = {
     "verdict": verdict_lines,
@@ -635,6 +906,14 @@ TABLES: dict[str, Callable[[], str]] = {
     "bench-plant": bench_plant_table,
     "bench-arms": bench_arms_table,
     "bench-tails": bench_tails_table,
+    "id-values": identified_values_table,
+    "id-fit": identification_fit_table,
+    "id-errors": prediction_errors_table,
+    "id-errors-lines": prediction_errors_lines,
+    "id-tests-mujoco": lambda: identified_tests_table("mujoco"),
+    "id-tests-pinocchio": lambda: identified_tests_table("pinocchio"),
+    "id-tests-lines": identified_tests_lines,
+    "id-steps": identified_steps_table,
 }
 
 
