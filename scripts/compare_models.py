@@ -5,7 +5,7 @@ these runs are generated from.
 
     python scripts/compare_models.py --model runs/mujoco/model.toml --engine mujoco \\
         [--out runs/models-mujoco] [--duration S] [--tests a,b,...] [--variants a,b,...] \\
-        [--gains FILE ...] [--set KEY=VALUE ...] [--results docs/results/models-mujoco.json]
+        [--gains FILE ...] [--set KEY=VALUE ...] [--repeats N] [--results docs/results/models-mujoco.json]
 
 The variants (:data:`VARIANTS`) are a controller on the world's nominal prediction model or on
 the identified one (``--model``, from ``ssmm-pin identify``, given as ``model.file``); the default
@@ -19,7 +19,12 @@ runs :data:`DEFAULT_VARIANTS`. The identified model must come from other runs th
 overrides), the model file with the command its second line records, each variant's controller
 and overrides, and per test its duration and every variant's metrics
 (:data:`~ssmm_pin.closed_loop.metrics.REPORTED`; its control steps ``steps``, the times of
-its failed steps ``failed_at_s`` [s] and its wall time ``wall_s``).
+its failed steps ``failed_at_s`` [s] and its wall time ``wall_s``) of the first run, and
+``repeats``: :data:`REPEATED` of every run (``--repeats``; the first run is the first entry).
+
+Two runs of the same command are the same to the last bit in most tests; where a run amplifies
+the last bits of the linear algebra (which differ between processes) into another outcome,
+``--repeats`` shows the spread.
 """
 
 from __future__ import annotations
@@ -35,8 +40,9 @@ from tqdm import tqdm
 from ssmm_pin import load_robot
 from ssmm_pin.closed_loop.metrics import REPORTED
 from ssmm_pin.files import provenance, write_results, write_text_atomic
+from ssmm_pin.model.robot import Robot
 from ssmm_pin.scenarios import available_scenarios, load_scenario
-from ssmm_pin.scenarios.scenario import ENGINES
+from ssmm_pin.scenarios.scenario import ENGINES, Scenario
 from ssmm_pin.studies.compare import run_one
 
 #: The variants: name -> (controller, extra --set overrides; {model} is the model file).
@@ -52,8 +58,23 @@ VARIANTS = {
 #: What runs without ``--variants``: the PID, and the NMPC on the nominal and the identified model,
 #: and the offset-free NMPC on the identified one.
 DEFAULT_VARIANTS = ("pid", "nmpc", "nmpc-identified", "ofnmpc-identified")
+#: What each repeat of a run keeps (``--repeats``).
+REPEATED = ("C_zeta_b", "C_zeta_a", "solver_failures", "failed_at_s", "solve_time_ms_median", "solve_time_ms_max")
 #: The indices REPORT.md shows, one table each.
 SHOWN = ("C_zeta_b", "C_zeta_a", "C_u_b", "C_u_a", "solve_time_ms_median", "solve_time_ms_p95", "solver_failures")
+
+
+def _one_run(scen: Scenario, controller: str, robot: Robot, folder: Path) -> dict:
+    """One run into ``folder``: its :data:`REPORTED` metrics, its control steps, the times of
+    its failed steps [s] and its wall time [s]."""
+    t0 = time.perf_counter()
+    res = run_one(scen, controller, robot, folder, progress=False, figures=False)
+    failed = np.asarray(res["failed"], dtype=bool)
+    return {k: res.metrics[k] for k in REPORTED} | {
+        "steps": int(failed.size),
+        "failed_at_s": [float(t) for t in np.asarray(res["t"])[failed]],
+        "wall_s": time.perf_counter() - t0,
+    }
 
 
 def model_command(path: str | Path) -> str | None:
@@ -76,6 +97,13 @@ def _parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--gains", action="append", default=[], metavar="FILE", help="gains file(s) of every run")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override of every run")
+    ap.add_argument(
+        "--repeats",
+        type=int,
+        default=1,
+        help="run each (test, variant) this many times (default 1): runs that amplify the last bits of "
+        "the linear algebra, which differ between processes, into another outcome show their spread",
+    )
     ap.add_argument("--results", metavar="PATH", help="also write the results file (docs/results/models-*.json)")
     return ap
 
@@ -93,6 +121,8 @@ def main(argv=None) -> int:
     for name in variants:
         if name not in VARIANTS:
             ap.error(f"--variants: unknown variant '{name}' (valid: {', '.join(VARIANTS)})")
+    if args.repeats < 1:
+        ap.error(f"--repeats must be >= 1, got {args.repeats}")
     if not Path(args.model).is_file():
         ap.error(f"--model: no such file '{args.model}' (a model file of ssmm-pin identify --out)")
     out = Path(args.out or f"runs/models-{args.engine}")
@@ -108,18 +138,15 @@ def main(argv=None) -> int:
         scenarios = {key: scen.with_duration(args.duration) for key, scen in scenarios.items()}
     robot = load_robot()
     table: dict[str, dict] = {}
-    bar = tqdm(total=len(scenarios), desc=f"models on {args.engine}", unit="run")
+    bar = tqdm(total=len(scenarios) * args.repeats, desc=f"models on {args.engine}", unit="run")
     for (test, name), scen in scenarios.items():
-        t0 = time.perf_counter()
-        res = run_one(scen, VARIANTS[name][0], robot, out / test / name, progress=False, figures=False)
+        runs = []
+        for k in range(args.repeats):
+            folder = out / test / (name if k == 0 else f"{name}.{k + 1}")
+            runs.append(_one_run(scen, VARIANTS[name][0], robot, folder))
+            bar.update(1)
         row = table.setdefault(test, {"duration": scen.duration, "metrics": {}})
-        failed = np.asarray(res["failed"], dtype=bool)
-        row["metrics"][name] = {k: res.metrics[k] for k in REPORTED} | {
-            "steps": int(failed.size),
-            "failed_at_s": [float(t) for t in np.asarray(res["t"])[failed]],
-            "wall_s": time.perf_counter() - t0,
-        }
-        bar.update(1)
+        row["metrics"][name] = runs[0] | {"repeats": [{k: r[k] for k in REPEATED} for r in runs]}
         write_text_atomic(out / "summary.json", json.dumps(table, indent=2))
     bar.close()
     lines = [
@@ -140,6 +167,7 @@ def main(argv=None) -> int:
         data = {
             "world": {"engine": args.engine, "overrides": list(args.set), "gains": list(args.gains)},
             "model": {"file": args.model, "command": model_command(args.model)},
+            "repeats": args.repeats,
             "variants": {
                 n: {"controller": VARIANTS[n][0], "overrides": [e.format(model=args.model) for e in VARIANTS[n][1]]}
                 for n in variants

@@ -11,7 +11,11 @@ docs/**/*.md); the same NAME may stand in several pages and is written alike in 
   (:data:`~ssmm_pin.studies.compare.PAPER_CLAIMS`);
 - the ``[tune_*]`` records of the shipped gains files (``ssmm_pin/scenarios/gains/tuned-*.toml``,
   written by ``scripts/ship_gains.py``);
-- ``docs/results/bench-*.json``: the benchmarks (``scripts/bench_*.py --results``).
+- ``docs/results/bench-*.json``: the benchmarks (``scripts/bench_*.py --results``);
+- the shipped model files (``ssmm_pin/scenarios/models/*.toml``, written by ``ssmm-pin identify``:
+  the fit's values and held-out errors) and ``docs/results/models-*.json``: the paper's tests
+  with the identified model (``scripts/compare_models.py --results``), beside the PID and nominal
+  NMPC runs of ``paper-table2-*.json`` they are checked to share.
 
 No controller list is fixed here beyond the order and the names of :data:`LABELS`: a results file
 with more rows gives a table with more rows, and the verdict's sentences (which controller tracks
@@ -971,13 +975,13 @@ USER_PAGES = (
     "docs/reference/*.md",
     "docs/robustness.md",
     "docs/deviations.md",
+    "docs/identification.md",
 )
 #: The pages outside the rule, and why: each page of the manual is a user page or listed here.
 OUTSIDE_THE_RULE = {
     "docs/architecture.md": "design note",
     "docs/design/*.md": "design notes (their measurements are kept as they were measured)",
     "docs/changelog.md": "the changelog (figures as measured when a change landed)",
-    "docs/identification.md": "a study: its tables are its own measurements, without a results file",
     "docs/passivity.md": "a study: its tables are its own measurements, without a results file",
     "docs/peers.md": "a study: its tables are its own measurements, without a results file",
 }
