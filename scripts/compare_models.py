@@ -23,7 +23,7 @@ its failed steps ``failed_at_s`` [s] and its wall time ``wall_s``) of the first 
 ``repeats``: :data:`REPEATED` of every run (``--repeats``; the first run is the first entry).
 
 Two runs of the same command are the same to the last bit in most tests; where a run amplifies
-the last bits of the linear algebra (which differ between processes) into another outcome,
+last-bit floating-point differences (which vary between processes) into another outcome,
 ``--repeats`` shows the spread.
 """
 
@@ -101,8 +101,8 @@ def _parser() -> argparse.ArgumentParser:
         "--repeats",
         type=int,
         default=1,
-        help="run each (test, variant) this many times (default 1): runs that amplify the last bits of "
-        "the linear algebra, which differ between processes, into another outcome show their spread",
+        help="run each (test, variant) this many times (default 1): runs that amplify last-bit "
+        "floating-point differences between processes into another outcome show their spread",
     )
     ap.add_argument("--results", metavar="PATH", help="also write the results file (docs/results/models-*.json)")
     return ap

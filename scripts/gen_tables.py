@@ -34,6 +34,7 @@ import argparse
 import json
 import math
 import re
+import statistics
 import sys
 import tomllib
 from collections.abc import Callable
@@ -772,9 +773,30 @@ def prediction_errors_lines() -> str:
     return "\n".join(out)
 
 
+def _over_repeats(metrics: dict) -> dict:
+    """A column's figures over the runs of its command (``repeats``; one run when the file has
+    none): C_zeta_b's median and range, every run's C_zeta_a, the failed steps' range, the runs."""
+    runs = metrics.get("repeats") or [metrics]
+    zeta = sorted(r["C_zeta_b"] for r in runs)
+    fails = [r["solver_failures"] for r in runs]
+    return {
+        "C_zeta_b": statistics.median(zeta),
+        "C_zeta_b_range": (zeta[0], zeta[-1]),
+        "C_zeta_a": [r["C_zeta_a"] for r in runs],
+        "failures": (min(fails), max(fails)),
+        "runs": len(runs),
+    }
+
+
+def _range(lo: float, hi: float) -> str:
+    """``lo``–``hi``, or one figure when they read the same."""
+    return fmt(lo) if fmt(lo) == fmt(hi) else f"{fmt(lo)}–{fmt(hi)}"
+
+
 def identified_runs(world: str) -> tuple[dict[str, dict], dict[str, dict], list[str]]:
     """The paper's tests with and without the identified model in ``world``: per test each
-    column's metrics (:data:`ID_COLUMNS`), the tests' durations, and the files read.
+    column's figures over its runs (:data:`ID_COLUMNS`, :func:`_over_repeats`), the tests'
+    durations, and the files read.
 
     Raises:
         SystemExit: a file is missing, or the runs of :data:`TABLE2_FROM` are not those this table
@@ -800,7 +822,7 @@ def identified_runs(world: str) -> tuple[dict[str, dict], dict[str, dict], list[
         )
     table = {
         test: {
-            col: files[pattern.format(world=world)]["tests"][test]["metrics"][name]
+            col: _over_repeats(files[pattern.format(world=world)]["tests"][test]["metrics"][name])
             for col, (_, pattern, name) in ID_COLUMNS.items()
         }
         for test in ours["tests"]
@@ -821,10 +843,21 @@ def identified_tests_table(world: str) -> str:
     ]
     for test, row in table.items():
         best = min(row, key=lambda c: row[c]["C_zeta_b"])
-        cells = [f"**{fmt(m['C_zeta_b'])}**" if c == best else fmt(m["C_zeta_b"]) for c, m in row.items()]
-        fails = " / ".join(f"{row[c]['solver_failures']:g}" for c in ident)
+        cells = []
+        for c, m in row.items():
+            cell = f"**{fmt(m['C_zeta_b'])}**" if c == best else fmt(m["C_zeta_b"])
+            spread = _range(*m["C_zeta_b_range"])
+            cells.append(cell if "–" not in spread else f"{cell} ({spread})")
+        fails = " / ".join("–".join(dict.fromkeys(f"{n:g}" for n in row[c]["failures"])) for c in ident)
         lines.append(f"| {test} ({lengths[test]:g} s) | " + " | ".join(cells) + f" | {fails} |")
-    return with_sources(lines, names, "C_zeta_b, the base's tracking error (lower is better).")
+    runs = {c: sorted({r[c]["runs"] for r in table.values()}) for c in ID_COLUMNS}
+    each = "; ".join(f"{ID_COLUMNS[c][0]}: {' / '.join(map(str, n))}" for c, n in runs.items())
+    return with_sources(
+        lines,
+        names,
+        "C_zeta_b, the base's tracking error (lower is better): the median of the runs of each command, "
+        f"in brackets their range where they differ, and the failed steps' range (runs per command: {each}).",
+    )
 
 
 def _span(values: list[float], times: bool = False) -> str:
@@ -858,9 +891,16 @@ def identified_tests_lines() -> str:
             + (f", by {_span([gain[t] for t in better], True)}" if better else "")
         )
         ident = [c for c in ID_COLUMNS if c.endswith("-identified")]
-        zeta_a = [r[c]["C_zeta_a"] for r in table.values() for c in ident]
-        fails = sum(r[c]["solver_failures"] for r in table.values() for c in ident)
-        parts.append(f"C_zeta_a of the identified-model runs is {_span(zeta_a)}, and {fails:g} of their steps failed")
+        zeta_a = [z for r in table.values() for c in ident for z in r[c]["C_zeta_a"]]
+        failing = [
+            f"{t} ({'; '.join(ID_COLUMNS[c][0] for c in ident if r[c]['failures'][1])})"
+            for t, r in table.items()
+            if any(r[c]["failures"][1] for c in ident)
+        ]
+        parts.append(
+            f"C_zeta_a of the identified-model runs is {_span(zeta_a)}; "
+            + (f"steps failed on {', '.join(failing)}" if failing else "no step of theirs failed")
+        )
         out.append(f"- **{_capital(WORLDS[world])}**: " + "; ".join(parts) + ".")
     return "\n".join(out)
 
@@ -869,7 +909,7 @@ def identified_steps_table() -> str:
     """The step times of the identified-model runs per world and controller: the range over the
     tests of the median, p99 and max (the step's wall clock)."""
     lines = [
-        "| world | controller | step median [ms] | p99 [ms] | max [ms] | load average at the end |",
+        "| world | controller | step median [ms] | p99 [ms] | max [ms] | load average at the start |",
         "|---|---|---|---|---|---|",
     ]
     names, tests = [], set()
@@ -889,8 +929,8 @@ def identified_steps_table() -> str:
     return with_sources(
         lines,
         names,
-        f"Ranges over the {' / '.join(map(str, sorted(tests)))} tests; the step's wall-clock time (parameters, warm start and solve), on two "
-        "cores shared with other work.",
+        f"Ranges over the {' / '.join(map(str, sorted(tests)))} tests (the first run of each command); the step's "
+        "wall-clock time (parameters, warm start and solve), on two cores shared with other work.",
     )
 
 
