@@ -320,10 +320,17 @@ def atomic_folder(folder: str | Path, *, cache: bool = False) -> Iterator[Path]:
                 shutil.rmtree(leftover, ignore_errors=True)
 
 
-def provenance(argv: list[str] | None = None) -> dict:
+#: Tracked folders that the measurements themselves write (results files, the manual's figures):
+#: a change there does not make a checkout ``+dirty`` in :func:`provenance`, so the second of two
+#: measurements in a row records the commit its code is.
+MEASURED_OUTPUTS = ("docs/results", "docs/_static")
+
+
+def provenance(argv: list[str] | None = None, root: Path | None = None) -> dict:
     """What a results file says about how it was made: ``command`` (the script and its arguments,
     as run), ``date`` (UTC, ISO 8601), ``machine`` (host, CPU model and count, load average when
-    it ended) and ``commit`` (the checkout's short hash, ``+dirty`` when tracked files differ)."""
+    the measurement starts) and ``commit`` (the short hash of the checkout at ``root``, by default
+    this package's, with ``+dirty`` when a tracked file outside :data:`MEASURED_OUTPUTS` differs)."""
     import datetime
     import platform
     import shlex
@@ -335,7 +342,7 @@ def provenance(argv: list[str] | None = None) -> dict:
         script = script.resolve().relative_to(Path.cwd())
     except ValueError:
         pass
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[1] if root is None else Path(root)
 
     def git(*cmd: str) -> str:
         try:
@@ -345,7 +352,7 @@ def provenance(argv: list[str] | None = None) -> dict:
         return done.stdout.strip() if done.returncode == 0 else ""
 
     commit = git("rev-parse", "--short", "HEAD") or "unknown"
-    if git("status", "--porcelain", "--untracked-files=no"):
+    if git("status", "--porcelain", "--untracked-files=no", "--", ".", *(f":(exclude){p}" for p in MEASURED_OUTPUTS)):
         commit += "+dirty"
     cpu = platform.processor() or platform.machine()
     try:

@@ -138,6 +138,32 @@ def test_a_results_file_says_how_it_was_made_and_is_never_half_written(tmp_path)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.json"]
 
 
+def test_a_results_file_is_dirty_for_changed_code_not_for_changed_results(tmp_path):
+    """A measurement that rewrites a tracked results file or figure leaves the next one's commit
+    clean; a changed source file makes it ``+dirty``."""
+    import subprocess
+
+    from ssmm_pin.files import provenance
+
+    def git(*args):
+        subprocess.run(["git", "-C", str(tmp_path), *args], check=True, capture_output=True)
+
+    (tmp_path / "docs" / "results").mkdir(parents=True)
+    (tmp_path / "docs" / "_static").mkdir()
+    for name in ("code.py", "docs/results/x.json", "docs/_static/x.png"):
+        (tmp_path / name).write_text("0\n")
+    git("init", "-q")
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "start")
+    clean = provenance(["scripts/x.py"], root=tmp_path)["commit"]
+    assert clean and not clean.endswith("+dirty")
+    (tmp_path / "docs/results/x.json").write_text("1\n")
+    (tmp_path / "docs/_static/x.png").write_text("1\n")
+    assert provenance(["scripts/x.py"], root=tmp_path)["commit"] == clean
+    (tmp_path / "code.py").write_text("1\n")
+    assert provenance(["scripts/x.py"], root=tmp_path)["commit"] == f"{clean}+dirty"
+
+
 def test_the_peers_sentences_follow_the_data(gen, tmp_path, monkeypatch):
     """docs/peers.md's "Reading it" is computed from bench-peers.json: a peer made faster than
     ours, or tracking apart on a case, changes the sentences that say so; a table has every row."""
