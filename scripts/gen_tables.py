@@ -1944,6 +1944,7 @@ def generated() -> dict[Path, str]:
 #: notes and the changelog keep figures as they were measured (:data:`OUTSIDE_THE_RULE`).
 USER_PAGES = (
     "README.md",
+    "docs/architecture.md",
     "docs/index.md",
     "docs/getting-started.md",
     "docs/results.md",
@@ -1958,7 +1959,6 @@ USER_PAGES = (
 )
 #: The pages outside the rule, and why: each page of the manual is a user page or listed here.
 OUTSIDE_THE_RULE = {
-    "docs/architecture.md": "design note",
     "docs/design/*.md": "design notes (their measurements are kept as they were measured)",
     "docs/changelog.md": "the changelog (figures as measured when a change landed)",
 }
