@@ -163,14 +163,19 @@ def test_an_earlier_run_goes_to_the_next_free_name_and_overwrite_replaces_it(tmp
 
 @pytest.mark.slow
 def test_demo_twice_keeps_the_first_comparison(tmp_path, capsys):
+    """A second demo goes beside the first. The demo's MPCs predict with the identified model
+    their shipped weights were tuned with (the run folders keep it), ``--nominal`` with none."""
     out = tmp_path / "demo"
-    for _ in range(2):
-        assert main(["demo", "--duration", "0.2", "--out", str(out)]) == 0
+    for extra in ([], ["--nominal"]):
+        assert main(["demo", "--duration", "0.2", "--out", str(out), *extra]) == 0
     assert f"writing to {out}.1" in capsys.readouterr().err
     for folder in (out, tmp_path / "demo.1"):
         assert (folder / "report.md").is_file() and Result.load(folder / "rnmpc").metrics["steps"] == 4
         assert (folder / MARKER).read_text().strip() == "comparison"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["demo", "demo.1"]
+    tuned, nominal = (json.loads((f / "nmpc" / "metadata.json").read_text()) for f in (out, tmp_path / "demo.1"))
+    assert Path(tuned["model_file"]).name == "pinocchio.toml" and (out / "nmpc" / "pinocchio.toml").is_file()
+    assert nominal.get("model_file") is None and not (tmp_path / "demo.1" / "nmpc" / "pinocchio.toml").exists()
 
 
 def test_save_and_atomic_folder_never_rename_a_users_folder_away(tmp_path):

@@ -193,3 +193,19 @@ def test_make_controller_takes_each_mpcs_weights_from_the_gains_file(robot, tmp_
     path.write_text(tomli_w.dumps({"weights": tables}))
     with pytest.raises(ControllerError, match=r"gains \[weights.rnmpc\]: unknown key\(s\) \['q_posx'\]"):
         make_controller("rnmpc", robot, gains=path, **off)
+
+
+def test_the_model_a_gains_file_was_tuned_with_is_read_from_its_tune_records(tmp_path):
+    """tuned-<world> names the world's shipped identified model (as a name that resolves where
+    the package is installed); Table 2's weights name none; records that disagree name none."""
+    from ssmm_pin.scenarios.gains import available_models, tuned_model
+
+    assert tuned_model("tuned-pinocchio") == "pinocchio" and tuned_model("tuned-mujoco") == "mujoco"
+    assert {"pinocchio", "mujoco"} <= set(available_models())
+    assert tuned_model("paper") is None
+    mixed = tmp_path / "mixed.toml"
+    mixed.write_text(
+        '[tune_nmpc.training]\noverrides = ["model.file=pinocchio"]\n'
+        '[tune_rnmpc.training]\noverrides = ["model.file=mine.toml"]\n'
+    )
+    assert tuned_model(mixed) is None and tuned_model(mixed, ("rnmpc",)) == "mine.toml"

@@ -87,13 +87,21 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from ssmm_pin.closed_loop.checks import check_inputs
     from ssmm_pin.control import CONTROLLERS
     from ssmm_pin.scenarios import load_scenario
+    from ssmm_pin.scenarios.gains import tuned_model, world_gains
     from ssmm_pin.studies.compare import compare
     from ssmm_pin.viz.meshcat import write_html
 
-    scen = load_scenario("circle-disturbance").with_duration(args.duration)
+    scen = load_scenario("circle-disturbance")
+    # the MPCs as their shipped weights were tuned: predicting with the model file of the tune
+    model = None if args.nominal else tuned_model(world_gains(scen.plant.engine))
+    if model is not None:
+        scen = load_scenario("circle-disturbance", overrides=[f"model.file={model}"])
+    scen = scen.with_duration(args.duration)
     out = out_folder(args, "demo", "comparison")
+    predicts = f"the identified model {model}" if model is not None else "the nominal model"
     print(
-        f"demo: PID, NMPC, R-NMPC and the offset-free NMPC on {scen.name}, {scen.duration:.0f} s (first run compiles the NMPC, ~1 min)"
+        f"demo: PID, NMPC, R-NMPC and the offset-free NMPC on {scen.name}, {scen.duration:.0f} s, the MPCs predicting "
+        f"with {predicts} (first run compiles the NMPC, ~1 min)"
     )
     robot = load_robot()
     check_inputs(scen, robot, CONTROLLERS)
@@ -175,5 +183,10 @@ def register_demo(sub: argparse._SubParsersAction) -> None:
     """``ssmm-pin demo``."""
     p = sub.add_parser("demo", help="a short circle-disturbance comparison with figures (the Quick start job)")
     p.add_argument("--duration", type=float, default=30.0)
+    p.add_argument(
+        "--nominal",
+        action="store_true",
+        help="the MPCs predict with the nominal model (default: the identified model their shipped weights were tuned with)",
+    )
     add_out(p, "output folder (default: runs/demo)")
     p.set_defaults(func=cmd_demo)

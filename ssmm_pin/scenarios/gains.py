@@ -113,3 +113,33 @@ def gains_overrides(path: str | Path) -> list[str]:
         return out
 
     return [o for section, table in read_gains(path).items() for o in flat(section, table)]
+
+
+def tuned_model(path: str | Path, mpcs: tuple[str, ...] = ("nmpc", "rnmpc", "ofnmpc")) -> str | None:
+    """The ``model.file`` that the ``[tune_<mpc>]`` records of a gains file (by path or shipped
+    name) predicted with, when every record of ``mpcs`` that the file holds names the same one;
+    None when none does, or they differ (``tuned-pinocchio`` -> ``"pinocchio"``, the shipped
+    model's name; ``paper`` -> None: Table 2's weights were not tuned)."""
+    shipped = available_gains()
+    path = shipped[str(path)] if not Path(path).is_file() and str(path) in shipped else Path(path)
+    data = read_toml(path, f"--gains {path}", "a gains file")
+    models = set()
+    for mpc in mpcs:
+        record = data.get(f"tune_{mpc}")
+        if record is None:
+            continue
+        files = [
+            o.split("=", 1)[1] for o in record.get("training", {}).get("overrides", []) if o.startswith("model.file=")
+        ]
+        models.add(_shipped_model_name(files[-1]) if files else None)
+    return models.pop() if len(models) == 1 else None
+
+
+def _shipped_model_name(value: str) -> str:
+    """A tune record's ``model.file``: a shipped model's path in the source tree
+    (``ssmm_pin/scenarios/models/pinocchio.toml``) as its name, which resolves wherever the
+    package is installed; any other value as it is."""
+    path = Path(value)
+    if path.parts[-3:-1] == ("scenarios", "models") and path.stem in available_models():
+        return path.stem
+    return value
