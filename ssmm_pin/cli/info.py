@@ -58,11 +58,11 @@ def cmd_info(args: argparse.Namespace) -> int:
 def _tuned_with(path: Path, mpc: str) -> str:
     """`` with model.file=...`` when the tune record of ``mpc``'s weights in the gains file at
     ``path`` predicted with a model file, else empty."""
-    import tomllib
+    from ssmm_pin.files import read_toml
+    from ssmm_pin.scenarios.gains import tune_model_file
 
-    record = tomllib.loads(path.read_text()).get(f"tune_{mpc}", {})
-    files = [o for o in record.get("training", {}).get("overrides", []) if o.startswith("model.file=")]
-    return f" (tuned with {files[-1]})" if files else ""
+    file = tune_model_file(read_toml(path, str(path), "a gains file").get(f"tune_{mpc}", {}))
+    return "" if file is None else f" (tuned with model.file={file})"
 
 
 def print_controllers() -> None:

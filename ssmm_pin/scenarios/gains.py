@@ -64,6 +64,35 @@ def merged_table(low: dict, high: dict) -> dict:
     return out
 
 
+def gains_file(path: str | Path) -> Path:
+    """A gains file by path, or by the name of a shipped one (:func:`available_gains`).
+
+    Returns:
+        The file's path.
+
+    Raises:
+        ScenarioError: neither a file nor a shipped gains name (the message lists those).
+    """
+    path = Path(path)
+    shipped = available_gains()
+    if not path.is_file() and str(path) in shipped:
+        return shipped[str(path)]
+    if not path.exists():
+        raise ScenarioError(f"--gains {path}: no such file, nor a shipped gains name ({', '.join(shipped)})")
+    return path
+
+
+def tune_model_file(record: dict) -> str | None:
+    """The ``model.file`` a ``[tune_<mpc>]`` record of a gains file predicted with: the last
+    ``model.file=`` of its training overrides, as it is written there; None when it has none.
+
+    Returns:
+        The value after ``model.file=``, or None.
+    """
+    files = [o for o in record.get("training", {}).get("overrides", []) if o.startswith("model.file=")]
+    return files[-1].split("=", 1)[1] if files else None
+
+
 def read_gains(path: str | Path) -> dict[str, dict]:
     """The gain tables of a gains file (:data:`GAIN_SECTIONS`; ``ssmm-pin tune``'s output; its
     ``[tune_*]`` tables, how the gains were found, are not read), by path or by the name of a
@@ -72,12 +101,7 @@ def read_gains(path: str | Path) -> dict[str, dict]:
     Raises:
         ScenarioError: missing or unreadable file, or another top-level table.
     """
-    path = Path(path)
-    shipped = available_gains()
-    if not path.is_file() and str(path) in shipped:
-        path = shipped[str(path)]
-    elif not path.exists():
-        raise ScenarioError(f"--gains {path}: no such file, nor a shipped gains name ({', '.join(shipped)})")
+    path = gains_file(path)
     data = read_toml(path, f"--gains {path}", "a gains file")
     from ssmm_pin.control.registry import resolved_names
 
@@ -120,18 +144,15 @@ def tuned_model(path: str | Path, mpcs: tuple[str, ...] = ("nmpc", "rnmpc", "ofn
     name) predicted with, when every record of ``mpcs`` that the file holds names the same one;
     None when none does, or they differ (``tuned-pinocchio`` -> ``"pinocchio"``, the shipped
     model's name; ``paper`` -> None: Table 2's weights were not tuned)."""
-    shipped = available_gains()
-    path = shipped[str(path)] if not Path(path).is_file() and str(path) in shipped else Path(path)
+    path = gains_file(path)
     data = read_toml(path, f"--gains {path}", "a gains file")
     models = set()
     for mpc in mpcs:
         record = data.get(f"tune_{mpc}")
         if record is None:
             continue
-        files = [
-            o.split("=", 1)[1] for o in record.get("training", {}).get("overrides", []) if o.startswith("model.file=")
-        ]
-        models.add(_shipped_model_name(files[-1]) if files else None)
+        file = tune_model_file(record)
+        models.add(None if file is None else _shipped_model_name(file))
     return models.pop() if len(models) == 1 else None
 
 
