@@ -117,7 +117,7 @@ def kill_local_workers(cluster: LocalCluster, wait: float = 2.0) -> None:
             time.sleep(0.05)
 
 
-def close_dask(client: Client, cluster: LocalCluster | None, log: logging.Logger, who: str) -> None:
+def close_dask(client: Client, cluster: LocalCluster | None) -> None:
     """Close a Dask ``client`` and its LocalCluster ``cluster`` (None: a scheduler's), each within
     2 s; on a loaded machine (or a worker just restarted) a late one is left to end with this
     process, with a warning, rather than failing work that is done."""
@@ -126,7 +126,9 @@ def close_dask(client: Client, cluster: LocalCluster | None, log: logging.Logger
         if cluster is not None:
             cluster.close(timeout=2)
     except TimeoutError:
-        log.warning("%s: the Dask cluster did not close within 2 s; its processes end with this one", who)
+        logging.getLogger(__name__).warning(
+            "executor: the Dask cluster did not close within 2 s; its processes end with this one"
+        )
 
 
 @dataclass(frozen=True)
@@ -324,5 +326,5 @@ class Executor:
             self.pool.shutdown()
             self.pool = None
         if self.client is not None:
-            close_dask(self.client, self.cluster, logging.getLogger(__name__), "executor")
+            close_dask(self.client, self.cluster)
         self.client = self.cluster = None
