@@ -60,9 +60,8 @@ def resumes(folder: str | Path, spec: SweepSpec) -> bool:
         return False
 
 
-def _write_outputs(spec: SweepSpec, out: Path, table: Path, keys: list[str]) -> list[dict]:
-    """``sweep.json``, ``summary.json`` and the figures of the finished table; returns its rows."""
-    (out / "sweep.json").write_text(json.dumps(spec.as_dict(), indent=2))
+def _write_outputs(out: Path, table: Path, keys: list[str]) -> list[dict]:
+    """``summary.json`` and the figures of the finished table; returns its rows."""
     final = read_table(table)
     summary = reliability_summary(final)
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=2))
@@ -106,7 +105,7 @@ def sweep(
     refuse_foreign(out)
     out.mkdir(parents=True, exist_ok=True)
     mark_output(out, "sweep")
-    (out / "sweep.json").write_text(json.dumps(spec.as_dict(), indent=2))
+    write_text_atomic(out / "sweep.json", json.dumps(spec.as_dict(), indent=2))  # before any run: resumes() reads it
     table = out / "results.csv"
     keys = sorted(spec.vary)
     done = {r["run_id"]: r for r in read_table(table)}
@@ -137,4 +136,4 @@ def sweep(
         ) from None
     bar.close()
     shutil.rmtree(attempts, ignore_errors=True)
-    return _write_outputs(spec, out, table, keys)
+    return _write_outputs(out, table, keys)
