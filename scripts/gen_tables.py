@@ -88,6 +88,21 @@ def fmt(x, digits: int = 3) -> str:
     return f"{x:#.{digits}g}".rstrip(".")
 
 
+def _span(values, digits: int = 2, unit: str = "") -> str:
+    """The range of ``values`` as "a–b" (one figure when they format alike), with ``unit``."""
+    lo, hi = fmt(min(values), digits), fmt(max(values), digits)
+    return (lo if lo == hi else f"{lo}–{hi}") + unit
+
+
+def _and(items: list[str]) -> str:
+    """``items`` as a list in words: "a, b and c"."""
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
+
+
+def _capital(text: str) -> str:
+    return text[:1].upper() + text[1:]
+
+
 def load(name: str) -> dict:
     """The results file ``docs/results/<name>``.
 
@@ -102,9 +117,14 @@ def load(name: str) -> dict:
     return json.loads(path.read_text())
 
 
+def with_data(lines: list[str], data: str, note: str | None = None) -> str:
+    """A table's ``lines``, then its ``note`` (if any) and ``data``, where its figures come from."""
+    return "\n".join([*lines, "", *([note, ""] if note is not None else []), data])
+
+
 def with_sources(lines: list[str], files: list[str], note: str | None = None) -> str:
     """A table's ``lines``, then its ``note`` (if any) and the :func:`source_line` of ``files``."""
-    return "\n".join([*lines, "", *([note, ""] if note is not None else []), source_line(files)])
+    return with_data(lines, source_line(files), note)
 
 
 def source_line(files: list[str]) -> str:
@@ -243,10 +263,6 @@ def verdict_table() -> str:
             )
     files = sorted(dict.fromkeys(r["file"] for r in rows))
     return with_sources(lines, files)
-
-
-def _capital(text: str) -> str:
-    return text[:1].upper() + text[1:]
 
 
 def verdict_lines() -> str:
@@ -450,7 +466,7 @@ def shipped_gains_table() -> str:
         default = _values(hand[key]) if key in hand else "Table 2's" if key.startswith("weights.") else "-"
         lines.append(f"| `{key}` | " + " | ".join(cells) + f" | {default} |")
     names = ", ".join(f"`ssmm_pin/scenarios/gains/{p.name}`" for p in files.values())
-    return "\n".join([*lines, "", f"Data: {names} (units: {{doc}}`/reference/scenario-keys`)."])
+    return with_data(lines, f"Data: {names} (units: {{doc}}`/reference/scenario-keys`).")
 
 
 def arm_change(start: dict, tuned: dict) -> str:
@@ -477,12 +493,8 @@ def tuning_table() -> str:
             f"| {100 * r['worst_neighbour_change']:+.1f} % | {r['date']} |"
         )
     files = sorted({f for _, f, _ in tune_records()})
-    return "\n".join(
-        [
-            *lines,
-            "",
-            "Data: the `[tune_*]` records of " + ", ".join(f"`ssmm_pin/scenarios/gains/{f}`" for f in files) + ".",
-        ]
+    return with_data(
+        lines, "Data: the `[tune_*]` records of " + ", ".join(f"`ssmm_pin/scenarios/gains/{f}`" for f in files) + "."
     )
 
 
@@ -647,16 +659,6 @@ def _robot_label(robot: str) -> str:
     return "3R" if robot == "3r" else robot
 
 
-def _span(values, digits: int = 2, unit: str = "") -> str:
-    """The range of ``values`` as "a–b" (one figure when they format alike), with ``unit``."""
-    lo, hi = fmt(min(values), digits), fmt(max(values), digits)
-    return (lo if lo == hi else f"{lo}–{hi}") + unit
-
-
-def _and(items: list[str]) -> str:
-    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
-
-
 def peers_cases(data: dict) -> dict[str, list[dict]]:
     """The rows of ``bench-peers.json`` by case (in the run's order), each row with its ratios to
     our default's: ``time_ratio`` (CPU median), ``czb_ratio``."""
@@ -764,7 +766,7 @@ def peers_checks_lines() -> str:
     grav = [c["gravity"] for c in checks.values()]
     worst = max(g["difference"] for g in grav)
     agree = "agree to the last bit (difference 0)" if worst == 0 else f"differ by up to {fmt(worst)} m/s²"
-    return "\n".join(
+    return with_sources(
         [
             f"- One interval from the scenario's start, with every velocity at {vel:g} (m/s, rad/s) and "
             f"`u = u_ref`: Crocoddyl's RK4 and ours end in states that differ by {native} (largest entry).",
@@ -772,9 +774,8 @@ def peers_checks_lines() -> str:
             "configuration at rest without torque, where gravity accelerates the arm's joints by up to "
             + _and([fmt(c["gravity"]["arm_acceleration"]) + f" rad/s² ({_robot_label(r)})" for r, c in checks.items()])
             + ".",
-            "",
-            source_line([PEERS_FROM]),
-        ]
+        ],
+        [PEERS_FROM],
     )
 
 
@@ -795,10 +796,8 @@ def peers_reading_lines() -> str:
         _peers_wins(cases, peers, ours),
         _peers_passivity(cases),
         _peers_floor(cases, floors),
-        "",
-        source_line([PEERS_FROM]),
     ]
-    return "\n".join(out)
+    return with_sources(out, [PEERS_FROM])
 
 
 def _where(cases: dict, names: list[str]) -> str:
@@ -1125,11 +1124,6 @@ def model_source_line(models: dict[str, dict]) -> str:
     return "\n".join(parts)
 
 
-def with_model_sources(lines: list[str], models: dict[str, dict], note: str | None = None) -> str:
-    """A table's ``lines``, then its ``note`` (if any) and the :func:`model_source_line`."""
-    return "\n".join([*lines, "", *([note, ""] if note is not None else []), model_source_line(models)])
-
-
 def identified_values_table() -> str:
     """Each fitted parameter's nominal and identified value ± standard error, per world."""
     models = model_files()
@@ -1147,7 +1141,7 @@ def identified_values_table() -> str:
             for p in params.values()
         ]
         lines.append(f"| {name} | {have[0]['unit']} | {' / '.join(nominals)} | " + " | ".join(cells) + " |")
-    return with_model_sources(lines, models)
+    return with_data(lines, model_source_line(models))
 
 
 def identification_fit_table() -> str:
@@ -1165,7 +1159,7 @@ def identification_fit_table() -> str:
             f"{f['iterations']} | {fmt(f['residual_rms_before'])} → {fmt(f['residual_rms_after'])} | "
             f"{fmt(f['errors']['fit_wall_time_s'])} |"
         )
-    return with_model_sources(lines, models)
+    return with_data(lines, model_source_line(models))
 
 
 def _horizons(errors: dict) -> list[str]:
@@ -1189,8 +1183,10 @@ def prediction_errors_table() -> str:
             lines.append(
                 f"| {round(first['nominal'][h]['horizon_s'], 6):g} s ahead: {what} | " + " | ".join(cells) + " |"
             )
-    return with_model_sources(
-        lines, models, "RMS over the rollout starts of the held-out log; ratio: identified / nominal."
+    return with_data(
+        lines,
+        model_source_line(models),
+        "RMS over the rollout starts of the held-out log; ratio: identified / nominal.",
     )
 
 
@@ -1225,11 +1221,6 @@ def _over_repeats(metrics: dict) -> dict:
         "failures": (min(fails), max(fails)),
         "runs": len(runs),
     }
-
-
-def _range(lo: float, hi: float) -> str:
-    """``lo``–``hi``, or one figure when they read the same."""
-    return fmt(lo) if fmt(lo) == fmt(hi) else f"{fmt(lo)}–{fmt(hi)}"
 
 
 def identified_runs(world: str) -> tuple[dict[str, dict], dict[str, dict], list[str]]:
@@ -1285,7 +1276,7 @@ def identified_tests_table(world: str) -> str:
         cells = []
         for c, m in row.items():
             cell = f"**{fmt(m['C_zeta_b'])}**" if c == best else fmt(m["C_zeta_b"])
-            spread = _range(*m["C_zeta_b_range"])
+            spread = _span(m["C_zeta_b_range"], 3)
             cells.append(cell if "–" not in spread else f"{cell} ({spread})")
         fails = " / ".join("–".join(dict.fromkeys(f"{n:g}" for n in row[c]["failures"])) for c in ident)
         lines.append(f"| {test} ({lengths[test]:g} s) | " + " | ".join(cells) + f" | {fails} |")
