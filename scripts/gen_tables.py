@@ -70,6 +70,11 @@ def label(name: str) -> str:
     return LABELS.get(name, name)
 
 
+def world_label(world: str) -> str:
+    """A world's name in the tables; a world not in :data:`WORLDS` keeps its own."""
+    return WORLDS.get(world, world)
+
+
 def order(names) -> list[str]:
     """``names`` in :data:`LABELS`' order, the others after them by name."""
     rank = {n: i for i, n in enumerate(LABELS)}
@@ -147,12 +152,17 @@ def source_line(files: list[str]) -> str:
 # the held-out verdict
 
 
+def _override(overrides, key: str, default: str | None = None) -> str | None:
+    """The value that the first ``key=value`` of ``overrides`` sets, else ``default``."""
+    return next((o.split("=", 1)[1] for o in overrides if o.startswith(f"{key}=")), default)
+
+
 def _world_of(overrides) -> str:
-    return next((o.split("=", 1)[1] for o in overrides if o.startswith("plant.engine=")), "pinocchio")
+    return str(_override(overrides, "plant.engine", "pinocchio"))
 
 
 def _model_of(overrides) -> str:
-    return "identified" if any(o.startswith("model.file=") for o in overrides) else "nominal"
+    return "identified" if _override(overrides, "model.file") is not None else "nominal"
 
 
 def weights_of(data: dict, controller: str) -> str:
@@ -177,7 +187,7 @@ def verdict_rows() -> list[dict]:
     only those rows are compared in the verdict; another file's rows say their conditions."""
     rows: list[dict] = []
     seen: list[tuple[str, str, dict]] = []
-    files = [(p, json.loads(p.read_text())) for p in sorted(RESULTS.glob("verdict-*.json"))]
+    files = [(p, load(p.name)) for p in sorted(RESULTS.glob("verdict-*.json"))]
     main: dict[str, tuple] = {}
     for _path, data in sorted(
         files, key=lambda f: not f[0].name.startswith(f"verdict-{_world_of(f[1]['spec']['overrides'])}.")
@@ -257,7 +267,7 @@ def verdict_table() -> str:
             step = fmt(s["median_step_ms"]) if s["median_step_ms"] else "-"
             wins = f"{w['wins']} of {w['of']} ({label(r['reference'])})" if w else "-"
             lines.append(
-                f"| {WORLDS.get(world, world)} | {name} | {med} / {worst} | {fmt(s['median_C_zeta_a'])} / "
+                f"| {world_label(world)} | {name} | {med} / {worst} | {fmt(s['median_C_zeta_a'])} / "
                 f"{fmt(s['worst_C_zeta_a'])} | {fmt(s['median_du_tau_b'])} / {fmt(s['median_du_F_b'])} | "
                 f"{s['solver_failures']:g} ({s['runs_with_failed_solves']}) | {s['not_finished']} | {step} | {wins} |"
             )
@@ -276,7 +286,7 @@ def verdict_lines() -> str:
         s, w = best["summary"], best["wins"]
         vs = f", below the {label(best['reference'])}'s on {w['wins']} of {w['of']} conditions" if w else ""
         line = (
-            f"- **{_capital(WORLDS.get(world, world))}**: the {best['label']} tracks the base best on "
+            f"- **{_capital(world_label(world))}**: the {best['label']} tracks the base best on "
             f"{best['conditions']} held-out conditions (median C_zeta_b {fmt(s['median_C_zeta_b'])}{vs}"
         )
         if safest is not best:
@@ -298,9 +308,9 @@ def paper_files(pattern: str = CLAIMS_FROM) -> dict[str, dict]:
     :data:`CLAIMS_FROM`) names them."""
     out = {}
     for world in WORLDS:
-        path = RESULTS / pattern.format(world=world)
-        if path.is_file():
-            out[world] = json.loads(path.read_text())
+        name = pattern.format(world=world)
+        if (RESULTS / name).is_file():
+            out[world] = load(name)
     return out
 
 
@@ -374,7 +384,7 @@ def paper_tests_table(pattern: str = CLAIMS_FROM) -> str:
         raise SystemExit(f"gen_tables: no results file {pattern.format(world='<world>')} in {RESULTS}")
     lines = []
     worlds = list(files)
-    names = {w: order(next(iter(files[w]["tests"].values()))["metrics"]) for w in worlds}
+    names = {w: _paper_controllers(files[w]) for w in worlds}
     cols = [f"{WORLDS[w]}: {' / '.join(label(c) for c in names[w])}" for w in worlds]
     lines += ["| test | " + " | ".join(cols) + " | failed solves |", "|---|" + "---|" * len(worlds) + "---|"]
     for test in next(iter(files.values()))["tests"]:
@@ -392,12 +402,17 @@ def paper_tests_table(pattern: str = CLAIMS_FROM) -> str:
     )
 
 
+def _paper_controllers(data: dict) -> list[str]:
+    """The controllers of a paper-tests file (those of its first test), in :func:`order`."""
+    return order(next(iter(data["tests"].values()))["metrics"])
+
+
 def holding_table() -> str:
     """Per test and world, the share of each controller's C_u_b and C_u_a that only holds the
     reference (:func:`~ssmm_pin.closed_loop.effort.holding_effort`)."""
     files = paper_files()
     worlds = list(files)
-    names = {w: order(next(iter(files[w]["tests"].values()))["metrics"]) for w in worlds}
+    names = {w: _paper_controllers(files[w]) for w in worlds}
     cols = [
         f"{WORLDS[w]}, {key}: {' / '.join(label(c) for c in names[w])}" for w in worlds for key in ("C_u_b", "C_u_a")
     ]
@@ -484,11 +499,11 @@ def tuning_table() -> str:
     ]
     for world, _, r in tune_records():
         t = r["training"]
-        model = next((o.split("=", 1)[1] for o in t["overrides"] if o.startswith("model.file=")), None)
+        model = _override(t["overrides"], "model.file")
         name = label(r["controller"]) + (f", with `{Path(model).stem}` identified model" if model else "")
         s, e = r["objective_start"], r["objective_tuned"]
         lines.append(
-            f"| {WORLDS.get(world, world)} | {name} | {t['n']} × {t['duration']:g} s | {r['evaluations']} ({r['budget']}) "
+            f"| {world_label(world)} | {name} | {t['n']} × {t['duration']:g} s | {r['evaluations']} ({r['budget']}) "
             f"| {fmt(s['base'])} → {fmt(e['base'])} | {arm_change(s, e)} "
             f"| {100 * r['worst_neighbour_change']:+.1f} % | {r['date']} |"
         )
@@ -523,6 +538,11 @@ def tuning_commands() -> str:
 
 # ----------------------------------------------------------------------------------------------
 # the benchmarks
+
+
+def _load_average(data: dict) -> float | None:
+    """The 1-minute load average that a results file's machine record holds (None: not recorded)."""
+    return data["machine"]["load"][0] if isinstance(data.get("machine"), dict) else None
 
 
 def bench_dynamics_table() -> str:
@@ -572,7 +592,7 @@ def bench_arms_table() -> str:
             f"| {r['arm']} | {r['dof']} | {cold} | {fmt(r['solve_time_ms_median'])} / "
             f"{fmt(r['solve_time_ms_p95'])} | {fmt(r['page_MB'])} |"
         )
-    load_avg = d["machine"]["load"][0] if isinstance(d.get("machine"), dict) else None
+    load_avg = _load_average(d)
     on = f"{d['machine']['cpus']} cores, load {fmt(load_avg)}" if load_avg is not None else "load not recorded"
     return with_sources(
         lines,
@@ -659,6 +679,11 @@ def _robot_label(robot: str) -> str:
     return "3R" if robot == "3r" else robot
 
 
+def _on_3r(rows: list[dict]) -> bool:
+    """Whether a case's ``rows`` are on the paper's 3R arm (else on another arm)."""
+    return rows[0]["robot"] == "3r"
+
+
 def peers_cases(data: dict) -> dict[str, list[dict]]:
     """The rows of ``bench-peers.json`` by case (in the run's order), each row with its ratios to
     our default's: ``time_ratio`` (CPU median), ``czb_ratio``."""
@@ -685,7 +710,7 @@ def peers_table(arms: bool) -> str:
         "failures | lin. | C_zeta_b | / ours | du tau_b [N m] | du F_b [N] | du arm [N m] |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    mine = {c: rows for c, rows in peers_cases(d).items() if (rows[0]["robot"] != "3r") == arms}
+    mine = {c: rows for c, rows in peers_cases(d).items() if _on_3r(rows) != arms}
     for rows in mine.values():
         for r in rows:
             du = r["du"]
@@ -877,8 +902,8 @@ def _faster(ratio_span: list[float]) -> str:
 
 
 def _peers_speed(cases: dict) -> list[str]:
-    three = {c: rs for c, rs in cases.items() if rs[0]["robot"] == "3r"}
-    arms = {c: rs for c, rs in cases.items() if rs[0]["robot"] != "3r"}
+    three = {c: rs for c, rs in cases.items() if _on_3r(rs)}
+    arms = {c: rs for c, rs in cases.items() if not _on_3r(rs)}
     out = []
     if three:
         ours = [r["median"] for rs in three.values() for r in rs if r["solver"] == PEERS_OURS]
@@ -935,7 +960,7 @@ def _peers_speed(cases: dict) -> list[str]:
 
 
 def _peers_callbacks(cases: dict, floors: dict) -> str:
-    three = [rs for rs in cases.values() if rs[0]["robot"] == "3r"] or list(cases.values())
+    three = [rs for rs in cases.values() if _on_3r(rs)] or list(cases.values())
     fast = [_fastest_peer(rs) for rs in three]
     name = fast[0]["solver"]
     outside = [r["alone"] for r in fast if r["alone"] is not None]
@@ -963,7 +988,7 @@ def _peers_wins(cases: dict, peers: list[dict], ours: list[dict]) -> str:
     base = {r["case"]: r for r in ours}
     items = []
     native = [r for r in peers if not r["solver"].startswith("exact-")]
-    fast = [_fastest_peer(rs) for rs in cases.values() if rs[0]["robot"] == "3r"]
+    fast = [_fastest_peer(rs) for rs in cases.values() if _on_3r(rs)]
     if fast:
         ratios = [r["czb_ratio"] for r in fast]
         how = "lower than" if max(ratios) < 1 else "higher than" if min(ratios) > 1 else "about"
@@ -1019,8 +1044,9 @@ def _peers_passivity(cases: dict) -> str:
                 for x, y in zip([a["czb"], *a["du"]], [b["czb"], *b["du"]], strict=True)
             )
         )
-        (cost3 if rs[0]["robot"] == "3r" else costa).append(a["median"] - b["median"])
-        (share3 if rs[0]["robot"] == "3r" else sharea).append(100 * (a["median"] - b["median"]) / a["median"])
+        cost, share = (cost3, share3) if _on_3r(rs) else (costa, sharea)
+        cost.append(a["median"] - b["median"])
+        share.append(100 * (a["median"] - b["median"]) / a["median"])
     if not same:
         return "- **Passivity.** The run has no loop without the constraint."
     head = (
@@ -1342,7 +1368,7 @@ def identified_steps_table() -> str:
         d = load(name)
         names.append(name)
         tests.add(len(d["tests"]))
-        load_avg = d["machine"]["load"][0] if isinstance(d.get("machine"), dict) else None
+        load_avg = _load_average(d)
         for col in d["variants"]:
             ms = [t["metrics"][col] for t in d["tests"].values()]
             lines.append(
@@ -1369,17 +1395,20 @@ PASSIVITY_DEFAULT = "energy"
 SAME = 1e-9
 
 
+def _finite(values) -> list[float]:
+    """``values`` that are figures (not None, not nan or inf), sorted."""
+    return sorted(x for x in values if x is not None and math.isfinite(x))
+
+
 def _median(values) -> float:
-    v = sorted(x for x in values if x is not None and math.isfinite(x))
-    if not v:
-        return math.nan
-    h = len(v) // 2
-    return v[h] if len(v) % 2 else (v[h - 1] + v[h]) / 2
+    """The median of the finite ``values`` (nan: none)."""
+    v = _finite(values)
+    return statistics.median(v) if v else math.nan
 
 
 def _quantile(values, q: float) -> float:
     """The ``q`` quantile of ``values`` (linear between the order statistics, as numpy's)."""
-    v = sorted(x for x in values if x is not None and math.isfinite(x))
+    v = _finite(values)
     if not v:
         return math.nan
     pos = q * (len(v) - 1)
