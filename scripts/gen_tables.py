@@ -93,6 +93,11 @@ def fmt(x, digits: int = 3) -> str:
     return f"{x:#.{digits}g}".rstrip(".")
 
 
+def percent(x: float, spec: str = ".0f") -> str:
+    """The share ``x`` in percent, formatted by ``spec`` ("25 %")."""
+    return f"{100 * x:{spec}} %"
+
+
 def _span(values, digits: int = 2, unit: str = "") -> str:
     """The range of ``values`` as "a–b" (one figure when they format alike), with ``unit``."""
     lo, hi = fmt(min(values), digits), fmt(max(values), digits)
@@ -422,7 +427,7 @@ def holding_table() -> str:
         for w in worlds:
             t = files[w]["tests"][test]
             for key in ("C_u_b", "C_u_a"):
-                cells.append(" / ".join(f"{100 * t['holding'][key] / t['metrics'][c][key]:.0f} %" for c in names[w]))
+                cells.append(" / ".join(percent(t["holding"][key] / t["metrics"][c][key]) for c in names[w]))
         lines.append(f"| {test} | " + " | ".join(cells) + " |")
     return with_sources(lines, [CLAIMS_FROM.format(world=w) for w in worlds])
 
@@ -505,7 +510,7 @@ def tuning_table() -> str:
         lines.append(
             f"| {world_label(world)} | {name} | {t['n']} × {t['duration']:g} s | {r['evaluations']} ({r['budget']}) "
             f"| {fmt(s['base'])} → {fmt(e['base'])} | {arm_change(s, e)} "
-            f"| {100 * r['worst_neighbour_change']:+.1f} % | {r['date']} |"
+            f"| {percent(r['worst_neighbour_change'], '+.1f')} | {r['date']} |"
         )
     files = sorted({f for _, f, _ in tune_records()})
     return with_data(
@@ -615,7 +620,7 @@ def bench_tails_table() -> str:
         lines.append(
             f"| {r['arm']} | {label(r['controller'])} | {fmt(r['wall_median_ms'])} / {fmt(r['wall_p95_ms'])} / "
             f"{fmt(r['wall_max_ms'])} | {fmt(r['wall_p95_over_median'])} | {fmt(r['cpu_median_ms'])} / "
-            f"{fmt(r['cpu_p95_ms'])} | {fmt(r['cpu_p95_over_median'])} | {100 * r['two_iteration_share']:.0f} % |"
+            f"{fmt(r['cpu_p95_ms'])} | {fmt(r['cpu_p95_over_median'])} | {percent(r['two_iteration_share'])} |"
         )
     return with_sources(
         lines,
@@ -757,7 +762,7 @@ def peers_floor_table() -> str:
         lines.append(
             f"| {_robot_label(robot)} | {fmt(f['stages'])} | {fmt(f['condensing'])} | {fmt(f['qp'])} | "
             f"{fmt(f['floor'])} | {fmt(f['proxqp'])} | {fmt(f['qp_data'])} | {fmt(f['step'])} | "
-            f"{fmt(f['step'] / f['floor'])} | {fmt(hot['step'])} ({100 * hot['multi_share']:.0f} %) | "
+            f"{fmt(f['step'] / f['floor'])} | {fmt(hot['step'])} ({percent(hot['multi_share'])}) | "
             f"{fmt(hot['step'] / f['floor'])} | {fmt(c['linearization'])} | {fmt(c['fddp_iteration'])} | "
             f"{fmt(c['fddp_iteration'] / f['step'])} | {fmt(c['fddp_iteration'] / hot['step'])} |"
         )
@@ -847,7 +852,7 @@ def _peers_tracking(cases: dict) -> str:
         (alike if all(abs(r["czb_ratio"] - 1) <= PEERS_ALIKE for r in rs if _is_peer(r)) else apart).append(c)
     failed = sum(r["fail"] for rs in cases.values() for r in rs)
     fail = "No solver failed." if not failed else f"{failed} solves failed (the tables' failures column)."
-    share = f"{100 * PEERS_ALIKE:.0f} %"
+    share = percent(PEERS_ALIKE)
     if not apart:
         return (
             f"- **Tracking is comparable.** Every peer's C_zeta_b is within {share} of ours in every case "
@@ -1070,7 +1075,7 @@ def _peers_floor(cases: dict, floors: dict) -> str:
     fddp = [x["crocoddyl"]["fddp_iteration"] / x["step"] for x in f]
     least = _and([fmt(x["floor"], 2) + f" ms on {n}" for x, n in zip(f, names)])
     hot = _and([fmt(x["hot"]["step"] / x["floor"], 2) + f"× ({n})" for x, n in zip(f, names)])
-    multi = _and([f"{100 * x['hot']['multi_share']:.0f} %" for x in f])
+    multi = _and([percent(x["hot"]["multi_share"]) for x in f])
     loop = _and([fmt(x["step"] / x["floor"], 2) + f"× ({n})" for x, n in zip(f, names)])
     return "\n".join(
         [
@@ -1227,8 +1232,8 @@ def prediction_errors_lines() -> str:
         step = e["identified"][one]["base_position_m"] / e["nominal"][one]["base_position_m"]
         out.append(
             f"- **{_capital(WORLDS[world])}**: {round(e['nominal'][far]['horizon_s'], 6):g} s ahead, the identified "
-            f"model's base position error is {100 * share['base_position_m']:.0f} % of the nominal model's and its "
-            f"heading error {100 * share['heading_rad']:.0f} %; one step ahead, its base position error is "
+            f"model's base position error is {percent(share['base_position_m'])} of the nominal model's and its "
+            f"heading error {percent(share['heading_rad'])}; one step ahead, its base position error is "
             f"{fmt(step)} times the nominal's ({'not smaller' if step >= 1 else 'smaller'})."
         )
     return "\n".join(out)
@@ -1424,11 +1429,12 @@ def _g(x, digits: int = 3) -> str:
 
 
 def _pct(x: float) -> str:
-    return f"{100 * x:+.1f} %".replace("-", "−")
+    """A signed change in percent, with a minus sign ("−1.5 %")."""
+    return percent(x, "+.1f").replace("-", "−")
 
 
 def _share(x: float) -> str:
-    return f"{100 * x:.1f} %"
+    return percent(x, ".1f")
 
 
 def _relative(a: float, b: float) -> float:
@@ -1487,7 +1493,7 @@ def passivity_finding_lines() -> str:
     same = (
         f"are the same with and without the row {_bound(worst)}"
         if worst < SAME
-        else f"differ by up to {100 * worst:.2g} % with and without the row"
+        else f"differ by up to {percent(worst, '.2g')} with and without the row"
     )
     return (
         f"On the shipped tests the paper's row is on its bound at the returned plan in {where} of "
@@ -1566,7 +1572,7 @@ def passivity_energy_lines() -> str:
         f"friction takes out of the same interval on {'every stage' if covered == n else f'{covered} of {n} stages'}."
     )
     return (
-        f"{row} {diss} {errors} The symbolic balance's residual is at most {100 * share:.2g} % of the "
+        f"{row} {diss} {errors} The symbolic balance's residual is at most {percent(share, '.2g')} of the "
         "dissipation at its stage."
     )
 
@@ -1730,7 +1736,7 @@ def passivity_sweep_lines() -> str:
     if differ:
         parts.append(
             f"at N = {_and([str(n) for n, *_ in differ])} it differs by up to "
-            + _and([f"{100 * r:.2g} %" for _, r, _, _ in differ])
+            + _and([percent(r, ".2g") for _, r, _, _ in differ])
             + " (the same on "
             + _and([str(k) for *_, k, _ in differ])
             + f" of the {differ[0][3]} conditions)"
@@ -1859,7 +1865,7 @@ def passivity_rnmpc_lines() -> str:
     energy = (
         f'The paper\'s "energy" row equals no constraint {_bound(worst)} on every test.'
         if worst < SAME
-        else f'The paper\'s "energy" row differs from no constraint by up to {100 * worst:.2g} %.'
+        else f'The paper\'s "energy" row differs from no constraint by up to {percent(worst, ".2g")}.'
     )
     rel = {t: by[t, "error"] / by[t, "false"] - 1 for t in tests}
     worse = [t for t in tests if rel[t] > 0]
