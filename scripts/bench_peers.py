@@ -56,6 +56,8 @@ from ssmm_pin.scenarios import load_scenario
 from ssmm_pin.studies.compare import controller_robot
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))  # the peers' bench: benchmarks/peers
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # gen_tables, which renders docs/peers.md's tables
+from gen_tables import peers_cases, peers_floor_lines, peers_lengths, peers_rows_lines  # noqa: E402
 from peers import PEER_REQUIREMENTS, SOLVERS, PeerController, PeerProcess, export_problem, peers_python  # noqa: E402
 from peers.interleave import interleaved_runs  # noqa: E402
 
@@ -248,21 +250,8 @@ def run_case(
 
 
 def table(rows: list[dict]) -> list[str]:
-    lines = [
-        "| case | solver | CPU median [ms] | CPU p95 [ms] | median / ours | outside Python [ms] | wall median [ms] | "
-        "failures | linearizations | C_zeta_b | / ours | du tau_b [N m] | du F_b [N] | du arm [N m] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    ref = {r["case"]: r for r in rows if r["solver"] == "ours"}
-    for r in rows:
-        base = ref[r["case"]]
-        alone = "" if r["alone"] is None else f"{r['alone']:.2f}"
-        lines.append(
-            f"| {r['case']} | `{r['solver']}` | {r['median']:.2f} | {r['p95']:.2f} | {r['median'] / base['median']:.2f} | "
-            f"{alone} | {r['wall']:.2f} | {r['fail']} | {r['iters']:.2f} | {r['czb']:.4g} | {r['czb'] / base['czb']:.2f} | "
-            f"{r['du'][0]:.3f} | {r['du'][1]:.3f} | {r['du'][2]:.4f} |"
-        )
-    return lines
+    """The table of ``rows`` (one or more cases), as ``docs/peers.md`` has it."""
+    return peers_rows_lines(peers_cases({"rows": rows}))
 
 
 def without_note(argv: list[str]) -> list[str]:
@@ -315,27 +304,15 @@ def _report(versions: dict, rows: list[dict], floors: dict) -> str:
     lines = [
         f"Peers: {', '.join(f'{k} {v}' for k, v in versions.items())} (their own venv). N = 20, dt = 0.05 s, "
         f"2 RK4 steps per interval for every solver; each case's solvers interleaved step by step on copies of the "
-        f"same plant. Ratios against `ours` (the default RTI, passivity on) of the same case.",
+        f"same plant. Ratios against `ours` (the default RTI, passivity on) of the same case. Each case ran "
+        f"{peers_lengths(rows)}.",
         "",
         *table(rows),
         "",
-        "Floor of our step (CPU time, medians of 300 calls at a plan of the run) [ms]:",
+        f"Floor of our step (CPU time, medians of {FLOOR_REPEATS} calls at a plan of the run) [ms]:",
         "",
-        "| robot | stage functions (N x nmpc_dyn) | condensing (2 kernels) | QP (predicted active set) | floor | "
-        "ProxQP on the same QP | QP data (all of it) | our step median | step / floor | "
-        "our step hot (more than one RTI iteration) | hot / floor | "
-        "Crocoddyl C++: one linearization | one FDDP iteration | FDDP iteration / our step | / our step hot |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        *peers_floor_lines(floors),
     ]
-    for name, f in floors.items():
-        c = f["crocoddyl"]
-        lines.append(
-            f"| {name} | {f['stages']:.3f} | {f['condensing']:.3f} | {f['qp']:.3f} | {f['floor']:.3f} | "
-            f"{f['proxqp']:.3f} | {f['qp_data']:.3f} | {f['step']:.3f} | {f['step'] / f['floor']:.2f} | "
-            f"{f['hot']['step']:.3f} ({100 * f['hot']['multi_share']:.0f} %) | {f['hot']['step'] / f['floor']:.2f} | "
-            f"{c['linearization']:.3f} | {c['fddp_iteration']:.3f} | {c['fddp_iteration'] / f['step']:.2f} | "
-            f"{c['fddp_iteration'] / f['hot']['step']:.2f} |"
-        )
     return "\n".join(lines) + "\n"
 
 

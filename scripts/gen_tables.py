@@ -706,17 +706,16 @@ def _is_peer(row: dict) -> bool:
     return row["solver"] not in (PEERS_OURS, PEERS_NOPASS)
 
 
-def peers_table(arms: bool) -> str:
-    """Every solver of the 3R's cases (``arms`` False) or of the arms' cases: the step's CPU and
-    wall times, linearizations, C_zeta_b and the input variation, with the ratios to ours."""
-    d = load(PEERS_FROM)
+def peers_rows_lines(cases: dict[str, list[dict]]) -> list[str]:
+    """The table of every solver of ``cases`` (:func:`peers_cases`): the step's CPU and wall
+    times, linearizations, C_zeta_b and the input variation, with the ratios to ours
+    (``docs/peers.md``'s tables and ``scripts/bench_peers.py``'s report)."""
     lines = [
         "| case | solver | CPU median [ms] | CPU p95 [ms] | median / ours | outside Python [ms] | wall median [ms] | "
         "failures | lin. | C_zeta_b | / ours | du tau_b [N m] | du F_b [N] | du arm [N m] |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    mine = {c: rows for c, rows in peers_cases(d).items() if _on_3r(rows) != arms}
-    for rows in mine.values():
+    for rows in cases.values():
         for r in rows:
             du = r["du"]
             lines.append(
@@ -725,8 +724,21 @@ def peers_table(arms: bool) -> str:
                 f"{r['fail']} | {fmt(r['iters'])} | {fmt(r['czb'])} | {fmt(r['czb_ratio'])} | {fmt(du[0])} | "
                 f"{fmt(du[1])} | {fmt(du[2])} |"
             )
-    length = {(r["duration"], r["steps"]) for rows in mine.values() for r in rows}
-    runs = " or ".join(f"{dur:g} s ({steps} control steps)" for dur, steps in sorted(length))
+    return lines
+
+
+def peers_lengths(rows: list[dict]) -> str:
+    """How long the cases of ``rows`` ran: "30 s (600 control steps)", "or" between lengths."""
+    length = {(r["duration"], r["steps"]) for r in rows}
+    return " or ".join(f"{dur:g} s ({steps} control steps)" for dur, steps in sorted(length))
+
+
+def peers_table(arms: bool) -> str:
+    """Every solver of the 3R's cases (``arms`` False) or of the arms' cases (:func:`peers_rows_lines`)."""
+    d = load(PEERS_FROM)
+    mine = {c: rows for c, rows in peers_cases(d).items() if _on_3r(rows) != arms}
+    lines = peers_rows_lines(mine)
+    runs = peers_lengths([r for rows in mine.values() for r in rows])
     only = sorted(
         {r["solver"] for rows in peers_cases(d).values() for r in rows}
         - {r["solver"] for rows in mine.values() for r in rows}
@@ -745,11 +757,10 @@ def _peers_columns() -> str:
     )
 
 
-def peers_floor_table() -> str:
+def peers_floor_lines(floors: dict[str, dict]) -> list[str]:
     """Per robot, the floor of our step (its parts, at a plan of the run), our step in the loop and
-    hot, and Crocoddyl's all-C++ floor, with their ratios."""
-    d = load(PEERS_FROM)
-    spec = d["spec"]
+    hot, and Crocoddyl's all-C++ floor, with their ratios (``floors``: ``bench-peers.json``'s;
+    ``docs/peers.md``'s table and ``scripts/bench_peers.py``'s report)."""
     lines = [
         "| robot | stage functions (N x `nmpc_dyn`) | condensing (2 kernels) | QP (predicted active set) | floor | "
         "ProxQP on the same QP | QP data (all of it) | our step in the loop | loop / floor | "
@@ -757,7 +768,7 @@ def peers_floor_table() -> str:
         "one FDDP iteration | FDDP iteration / our step in the loop | / our step hot |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for robot, f in d["floors"].items():
+    for robot, f in floors.items():
         c, hot = f["crocoddyl"], f["hot"]
         lines.append(
             f"| {_robot_label(robot)} | {fmt(f['stages'])} | {fmt(f['condensing'])} | {fmt(f['qp'])} | "
@@ -766,8 +777,15 @@ def peers_floor_table() -> str:
             f"{fmt(hot['step'] / f['floor'])} | {fmt(c['linearization'])} | {fmt(c['fddp_iteration'])} | "
             f"{fmt(c['fddp_iteration'] / f['step'])} | {fmt(c['fddp_iteration'] / hot['step'])} |"
         )
+    return lines
+
+
+def peers_floor_table() -> str:
+    """The floors of ``bench-peers.json`` (:func:`peers_floor_lines`) with what they are."""
+    d = load(PEERS_FROM)
+    spec = d["spec"]
     return with_sources(
-        lines,
+        peers_floor_lines(d["floors"]),
         [PEERS_FROM],
         f"CPU time [ms]. The parts: medians of {spec['floor_repeats']} calls at the plan "
         f"{spec['floor_offset']} steps before the end of each robot's first case. Our step hot: the whole step "
