@@ -75,10 +75,21 @@ def world_label(world: str) -> str:
     return WORLDS.get(world, world)
 
 
+def _order_key(name: str) -> tuple[int, str]:
+    """Where a controller sorts: by :data:`LABELS`' order, the others after them by name."""
+    rank = list(LABELS)
+    return (rank.index(name) if name in rank else len(rank), name)
+
+
 def order(names) -> list[str]:
     """``names`` in :data:`LABELS`' order, the others after them by name."""
-    rank = {n: i for i, n in enumerate(LABELS)}
-    return sorted(names, key=lambda n: (rank.get(n, len(rank)), n))
+    return sorted(names, key=_order_key)
+
+
+def _world_key(world: str) -> int:
+    """Where a world sorts: by :data:`WORLDS`' order, the others after them."""
+    rank = list(WORLDS)
+    return rank.index(world) if world in rank else len(rank)
 
 
 def fmt(x, digits: int = 3) -> str:
@@ -234,11 +245,7 @@ def verdict_rows() -> list[dict]:
                     "conditions": summary["conditions"],
                 }
             )
-    world_rank, rank = (
-        {w: i for i, w in enumerate(WORLDS)},
-        {c: i for i, c in enumerate(order({r["controller"] for r in rows}))},
-    )
-    return sorted(rows, key=lambda r: (world_rank.get(r["world"], len(world_rank)), rank[r["controller"]], r["label"]))
+    return sorted(rows, key=lambda r: (_world_key(r["world"]), _order_key(r["controller"]), r["label"]))
 
 
 def _conditions(spec: dict) -> tuple:
@@ -252,6 +259,16 @@ def _best(rows: list[dict], key: str) -> dict:
     return min(ok, key=lambda r: r["summary"][key])
 
 
+def _verdict_worlds(rows: list[dict]) -> list[tuple[str, list[dict], dict, dict]]:
+    """Per world of the verdict's ``rows``: (world, its rows, the row of the lowest median C_zeta_b,
+    the row of the lowest worst case), among the rows compared."""
+    out = []
+    for world in dict.fromkeys(r["world"] for r in rows):
+        mine = [r for r in rows if r["world"] == world]
+        out.append((world, mine, _best(mine, "median_C_zeta_b"), _best(mine, "worst_C_zeta_b")))
+    return out
+
+
 def verdict_table() -> str:
     rows = verdict_rows()
     head = (
@@ -260,9 +277,7 @@ def verdict_table() -> str:
         "C_zeta_b below the reference's |"
     )
     lines = [head, "|---|---|---|---|---|---|---|---|---|"]
-    for world in dict.fromkeys(r["world"] for r in rows):
-        mine = [r for r in rows if r["world"] == world]
-        best, safest = _best(mine, "median_C_zeta_b"), _best(mine, "worst_C_zeta_b")
+    for world, mine, best, safest in _verdict_worlds(rows):
         for r in mine:
             s, w = r["summary"], r["wins"]
             med, worst = fmt(s["median_C_zeta_b"]), fmt(s["worst_C_zeta_b"])
@@ -285,9 +300,7 @@ def verdict_lines() -> str:
     the one with the lowest worst case when another."""
     rows = verdict_rows()
     out = []
-    for world in dict.fromkeys(r["world"] for r in rows):
-        mine = [r for r in rows if r["world"] == world]
-        best, safest = _best(mine, "median_C_zeta_b"), _best(mine, "worst_C_zeta_b")
+    for world, _, best, safest in _verdict_worlds(rows):
         s, w = best["summary"], best["wins"]
         vs = f", below the {label(best['reference'])}'s on {w['wins']} of {w['of']} conditions" if w else ""
         line = (
@@ -444,9 +457,7 @@ def tune_records() -> list[tuple[str, str, dict]]:
         for key, record in data.items():
             if key.startswith("tune_"):
                 out.append((record["world"], path.name, record))
-    rank = {w: i for i, w in enumerate(WORLDS)}
-    by = {c: i for i, c in enumerate(order({r["controller"] for _, _, r in out}))}
-    return sorted(out, key=lambda t: (rank.get(t[0], len(rank)), by[t[2]["controller"]]))
+    return sorted(out, key=lambda t: (_world_key(t[0]), _order_key(t[2]["controller"])))
 
 
 def _flat(table: dict, prefix: str = "") -> dict[str, object]:
@@ -696,10 +707,15 @@ def peers_cases(data: dict) -> dict[str, list[dict]]:
     for r in data["rows"]:
         cases.setdefault(r["case"], []).append(dict(r))
     for rows in cases.values():
-        base = next(r for r in rows if r["solver"] == PEERS_OURS)
+        base = _solver(rows, PEERS_OURS)
         for r in rows:
             r["time_ratio"], r["czb_ratio"] = r["median"] / base["median"], r["czb"] / base["czb"]
     return cases
+
+
+def _solver(rows: list[dict], name: str) -> dict | None:
+    """The row of the solver ``name`` among a case's ``rows`` (None: it did not run)."""
+    return next((r for r in rows if r["solver"] == name), None)
 
 
 def _is_peer(row: dict) -> bool:
@@ -953,7 +969,7 @@ def _peers_speed(cases: dict) -> list[str]:
         parts = []
         for rs in arms.values():
             robot, scen = rs[0]["robot"], rs[0]["scenario"]
-            ours = next(r for r in rs if r["solver"] == PEERS_OURS)
+            ours = _solver(rs, PEERS_OURS)
             fast = _fastest_peer(rs)
             part = (
                 f"on {robot} ours takes {fmt(ours['median'], 2)} ms and `{fast['solver']}` "
@@ -961,8 +977,8 @@ def _peers_speed(cases: dict) -> list[str]:
             )
             base = next((c for c, b in three.items() if b[0]["scenario"] == scen), None)
             if base is not None:
-                o3 = next(r for r in three[base] if r["solver"] == PEERS_OURS)
-                p3 = next((r for r in three[base] if r["solver"] == fast["solver"]), None)
+                o3 = _solver(three[base], PEERS_OURS)
+                p3 = _solver(three[base], fast["solver"])
                 if p3 is not None:
                     part += (
                         f"; from the 3R our step grew {fmt(ours['median'] / o3['median'], 2)}×, "
@@ -1057,8 +1073,8 @@ def _peers_wins(cases: dict, peers: list[dict], ours: list[dict]) -> str:
 def _peers_passivity(cases: dict) -> str:
     same, cost3, costa, share3, sharea = [], [], [], [], []
     for rs in cases.values():
-        a = next(r for r in rs if r["solver"] == PEERS_OURS)
-        b = next((r for r in rs if r["solver"] == PEERS_NOPASS), None)
+        a = _solver(rs, PEERS_OURS)
+        b = _solver(rs, PEERS_NOPASS)
         if b is None:
             continue
         same.append(
@@ -1128,6 +1144,8 @@ ID_COLUMNS = {
     "nmpc-identified": ("NMPC, identified model", MODELS_FROM, "nmpc-identified"),
     "ofnmpc-identified": ("offset-free NMPC, identified model", MODELS_FROM, "ofnmpc-identified"),
 }
+#: The columns of the runs with the identified model.
+ID_IDENTIFIED = [c for c in ID_COLUMNS if c.endswith("-identified")]
 #: The identified-model columns in a sentence.
 ID_WORDS = {
     "nmpc-identified": "NMPC with the identified model",
@@ -1313,7 +1331,7 @@ def identified_tests_table(world: str) -> str:
     """C_zeta_b of each column of :data:`ID_COLUMNS` on the paper's tests in ``world``, the best
     in bold, and the identified-model runs' failed steps."""
     table, lengths, names = identified_runs(world)
-    ident = [c for c in ID_COLUMNS if c.endswith("-identified")]
+    ident = ID_IDENTIFIED
     lines = [
         f"| {WORLDS[world]} | "
         + " | ".join(h for h, _, _ in ID_COLUMNS.values())
@@ -1363,7 +1381,7 @@ def identified_tests_lines() -> str:
             f"the NMPC tracks it better with the identified model than with the nominal one on {len(better)} of {n}"
             + (f", by {_span([gain[t] for t in better], 2, '×')}" if better else "")
         )
-        ident = [c for c in ID_COLUMNS if c.endswith("-identified")]
+        ident = ID_IDENTIFIED
         zeta_a = [z for r in table.values() for c in ident for z in r[c]["C_zeta_a"]]
         failing = [
             f"{t} ({'; '.join(ID_COLUMNS[c][0] for c in ident if r[c]['failures'][1])})"
@@ -1465,16 +1483,22 @@ def _bound(x: float) -> str:
     return f"to a relative 1e{math.ceil(math.log10(x)):d}" if x > 0 else "exactly"
 
 
-def _finding_length(spec: dict) -> str:
+def _by_test_mode(d: dict) -> dict[tuple[str, str], dict]:
+    """A study's runs by (test, passivity mode)."""
+    return {(r["test"], r["mode"]): r for r in d["runs"]}
+
+
+def _test_length(spec: dict, whole: str = "each at full length") -> str:
+    """How much of each test a study ran: "the first 20 s of each", or ``whole``."""
     d = spec.get("duration")
-    return f"the first {d:g} s of each" if d else "each at full length"
+    return f"the first {d:g} s of each" if d else whole
 
 
 def passivity_finding_table() -> str:
     """Per shipped test, the paper's row ("energy") against none: how often its rows are on their
     bound at the returned plan, its corrections, and what it changes (``passivity-finding.json``)."""
     d = load("passivity-finding.json")
-    by = {(r["test"], r["mode"]): r for r in d["runs"]}
+    by = _by_test_mode(d)
     lines = [
         "| test | steps with a row active at the plan | active rows per step (of N) | steps with corrections | "
         "C_zeta_b energy / false | max error [m] energy / false | mean abs Δτ_b per step [N m] energy / false | "
@@ -1493,7 +1517,7 @@ def passivity_finding_table() -> str:
         lines,
         ["passivity-finding.json"],
         f"The NMPC at its shipped settings on the {len(d['spec']['tests'])} shipped tests, "
-        f"{_finding_length(d['spec'])}, with the paper's row and without it.",
+        f"{_test_length(d['spec'])}, with the paper's row and without it.",
     )
 
 
@@ -1502,7 +1526,7 @@ def passivity_finding_lines() -> str:
     a run's figures (``passivity-finding.json``)."""
     d = load("passivity-finding.json")
     energy = [r for r in d["runs"] if r["mode"] == "energy"]
-    by = {(r["test"], r["mode"]): r for r in d["runs"]}
+    by = _by_test_mode(d)
     steps = sum(r["steps"] for r in energy)
     active = round(sum(r["active_steps"] * r["steps"] for r in energy))
     keys = ("C_zeta_b", "max_error", "du_tau_b", "du_F_b")
@@ -1553,7 +1577,7 @@ def passivity_energy_table() -> str:
         lines,
         ["passivity-finding.json"],
         f'Absolute values over {n} stages of the plans of the finding\'s "energy" runs '
-        f"({_finding_length(spec)}): every {spec['plan_every']}th control step's "
+        f"({_test_length(spec)}): every {spec['plan_every']}th control step's "
         f"plan, all its N stages, about {round(n / len(spec['tests']))} per test. Fine RK4: "
         f"{spec['fine_steps']} RK4 steps over the same interval, integrating the supplied and the "
         "dissipated energy along the way; the reference for RK4's energy error.",
@@ -1846,7 +1870,7 @@ def passivity_variants_lines() -> str:
 def passivity_rnmpc_table() -> str:
     """The R-NMPC with each mode on the shipped tests (``passivity-rnmpc.json``)."""
     d = load("passivity-rnmpc.json")
-    by = {(r["test"], r["mode"]): r for r in d["runs"]}
+    by = _by_test_mode(d)
     modes = [m for m in PASSIVITY_MODES if m in d["spec"]["modes"]]
     lines = [
         "| test | "
@@ -1865,19 +1889,18 @@ def passivity_rnmpc_table() -> str:
             + " | ".join(fmt(r["solve_time_ms_median"]) for r in rs)
             + f" | {sum(r['solver_failures'] for r in rs):g} |"
         )
-    length = "at full length" if not d["spec"]["duration"] else f"the first {d['spec']['duration']:g} s of each"
     return with_sources(
         lines,
         ["passivity-rnmpc.json"],
         f"The R-NMPC (the NMPC at its shipped settings with the ADRC, shipped gains) on the {len(d['spec']['tests'])} "
-        f"shipped tests, {length}.",
+        f"shipped tests, {_test_length(d['spec'], 'at full length')}.",
     )
 
 
 def passivity_rnmpc_lines() -> str:
     """Which mode the R-NMPC tracks best with, test by test (``passivity-rnmpc.json``)."""
     d = load("passivity-rnmpc.json")
-    by = {(r["test"], r["mode"]): r["C_zeta_b"] for r in d["runs"]}
+    by = {k: r["C_zeta_b"] for k, r in _by_test_mode(d).items()}
     tests = d["spec"]["tests"]
     worst = max(_relative(by[t, "energy"], by[t, "false"]) for t in tests)
     energy = (
