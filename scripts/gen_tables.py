@@ -151,7 +151,7 @@ def with_sources(lines: list[str], files: list[str], note: str | None = None) ->
 def source_line(files: list[str]) -> str:
     """Where a table's figures come from: each file with its command, commit, date and machine
     (and its note, when it has one)."""
-    parts = ["Data:", ""]
+    parts = []
     for name in files:
         d = load(name)
         date = str(d.get("date", "?"))[:10]
@@ -161,7 +161,12 @@ def source_line(files: list[str]) -> str:
         parts.append(
             f"- `docs/results/{name}`: `{d.get('command', '?')}` (commit {d.get('commit', '?')}, {date}, {where}{note})"
         )
-    return "\n".join(parts)
+    return _data_list(parts)
+
+
+def _data_list(items: list[str]) -> str:
+    """The "Data:" paragraph of a table: its sources' ``items``, one a line."""
+    return "\n".join(["Data:", "", *items])
 
 
 # ----------------------------------------------------------------------------------------------
@@ -332,6 +337,11 @@ def paper_files(pattern: str = CLAIMS_FROM) -> dict[str, dict]:
     return out
 
 
+def _no_results(pattern: str) -> SystemExit:
+    """The error of a table whose results files (``pattern``, per world) none exists of."""
+    return SystemExit(f"gen_tables: no results file {pattern.format(world='<world>')} in {RESULTS}")
+
+
 def change(metrics: dict, metric: str, controller: str, baseline: str) -> float:
     """``controller``'s change of ``metric`` against ``baseline`` [%]."""
     a, b = metrics[controller][metric], metrics[baseline][metric]
@@ -357,7 +367,7 @@ def claims_table() -> str:
     patterns = {name: pattern for name, pattern, files in found if files}
     sets = [(name, files) for name, _, files in found if files]
     if not sets:
-        raise SystemExit(f"gen_tables: no results file {CLAIMS_FROM.format(world='<world>')} in {RESULTS}")
+        raise _no_results(CLAIMS_FROM)
     cols = [(name, files, w) for name, files in sets for w in files]
     head = (
         "| test | metric | R-NMPC against | the paper | "
@@ -399,7 +409,7 @@ def paper_tests_table(pattern: str = CLAIMS_FROM) -> str:
     (the files ``pattern`` names: the shipped tuned gains, or Table 2's weights)."""
     files = paper_files(pattern)
     if not files:
-        raise SystemExit(f"gen_tables: no results file {pattern.format(world='<world>')} in {RESULTS}")
+        raise _no_results(pattern)
     lines = []
     worlds = list(files)
     names = {w: _paper_controllers(files[w]) for w in worlds}
@@ -513,7 +523,8 @@ def tuning_table() -> str:
         "worst ±20 % neighbour | date |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for world, _, r in tune_records():
+    records = tune_records()
+    for world, _, r in records:
         t = r["training"]
         model = _override(t["overrides"], "model.file")
         name = label(r["controller"]) + (f", with `{Path(model).stem}` identified model" if model else "")
@@ -523,7 +534,7 @@ def tuning_table() -> str:
             f"| {fmt(s['base'])} → {fmt(e['base'])} | {arm_change(s, e)} "
             f"| {percent(r['worst_neighbour_change'], '+.1f')} | {r['date']} |"
         )
-    files = sorted({f for _, f, _ in tune_records()})
+    files = sorted({f for _, f, _ in records})
     return with_data(
         lines, "Data: the `[tune_*]` records of " + ", ".join(f"`ssmm_pin/scenarios/gains/{f}`" for f in files) + "."
     )
@@ -850,14 +861,11 @@ def peers_reading_lines() -> str:
     d = load(PEERS_FROM)
     cases = peers_cases(d)
     floors = d["floors"]
-    rows = [r for rs in cases.values() for r in rs]
-    peers = [r for r in rows if _is_peer(r)]
-    ours = [r for r in rows if r["solver"] == PEERS_OURS]
     out = [
         _peers_tracking(cases),
         *_peers_speed(cases),
         _peers_callbacks(cases, floors),
-        _peers_wins(cases, peers, ours),
+        _peers_wins(cases),
         _peers_passivity(cases),
         _peers_floor(cases, floors),
     ]
@@ -1023,8 +1031,9 @@ def _peers_callbacks(cases: dict, floors: dict) -> str:
     return line
 
 
-def _peers_wins(cases: dict, peers: list[dict], ours: list[dict]) -> str:
-    base = {r["case"]: r for r in ours}
+def _peers_wins(cases: dict) -> str:
+    peers = [r for rs in cases.values() for r in rs if _is_peer(r)]
+    base = {c: _solver(rs, PEERS_OURS) for c, rs in cases.items()}
     items = []
     native = [r for r in peers if not r["solver"].startswith("exact-")]
     fast = [_fastest_peer(rs) for rs in cases.values() if _on_3r(rs)]
@@ -1182,13 +1191,13 @@ def model_files() -> dict[str, dict]:
 def model_source_line(models: dict[str, dict]) -> str:
     """Where the identification tables' figures come from: each model file with its command, and
     what it does not record."""
-    parts = ["Data:", ""]
-    for m in models.values():
-        parts.append(
+    return _data_list(
+        [
             f"- `{m['path']}`: `{m['command']}` (the file records the command, the logs fitted and held out, "
             "the fit's iterations and errors; not its commit, date or machine)"
-        )
-    return "\n".join(parts)
+            for m in models.values()
+        ]
+    )
 
 
 def identified_values_table() -> str:
