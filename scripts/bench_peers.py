@@ -21,7 +21,8 @@ stage functions alone), the condensing alone, the QP alone, at a plan of the run
 step re-planned hot, as the parts are timed, from 40 starts of the closed loop (there each step
 starts on caches the plant and the other solvers used); beside it Crocoddyl's own all-C++ floor on the
 robot (one linearization and one FDDP iteration of a full-actuation horizon without our
-resistance and costs), and its ratios to our step. Writes ``OUT/bench_peers.md``; with
+resistance and costs), and its ratios to our step. Writes ``OUT/bench_peers.md`` (its tables drawn by
+``scripts/gen_tables.py``'s renderers of ``docs/peers.md``'s); with
 ``--results``, every figure of it as JSON (``docs/peers.md`` is generated from that file), with
 the run's settings (``spec``), both environments' versions and the :func:`model_checks` per robot.
 """
