@@ -70,10 +70,26 @@ def label(name: str) -> str:
     return LABELS.get(name, name)
 
 
+def world_label(world: str) -> str:
+    """A world's name in the tables; a world not in :data:`WORLDS` keeps its own."""
+    return WORLDS.get(world, world)
+
+
+def _order_key(name: str) -> tuple[int, str]:
+    """Where a controller sorts: by :data:`LABELS`' order, the others after them by name."""
+    rank = list(LABELS)
+    return (rank.index(name) if name in rank else len(rank), name)
+
+
 def order(names) -> list[str]:
     """``names`` in :data:`LABELS`' order, the others after them by name."""
-    rank = {n: i for i, n in enumerate(LABELS)}
-    return sorted(names, key=lambda n: (rank.get(n, len(rank)), n))
+    return sorted(names, key=_order_key)
+
+
+def _world_key(world: str) -> int:
+    """Where a world sorts: by :data:`WORLDS`' order, the others after them."""
+    rank = list(WORLDS)
+    return rank.index(world) if world in rank else len(rank)
 
 
 def fmt(x, digits: int = 3) -> str:
@@ -86,6 +102,26 @@ def fmt(x, digits: int = 3) -> str:
     if abs(x) >= 10 ** (digits - 1):
         return f"{x:.0f}"
     return f"{x:#.{digits}g}".rstrip(".")
+
+
+def percent(x: float, spec: str = ".0f") -> str:
+    """The share ``x`` in percent, formatted by ``spec`` ("25 %")."""
+    return f"{100 * x:{spec}} %"
+
+
+def _span(values, digits: int = 2, unit: str = "") -> str:
+    """The range of ``values`` as "a–b" (one figure when they format alike), with ``unit``."""
+    lo, hi = fmt(min(values), digits), fmt(max(values), digits)
+    return (lo if lo == hi else f"{lo}–{hi}") + unit
+
+
+def _and(items: list[str]) -> str:
+    """``items`` as a list in words: "a, b and c"."""
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
+
+
+def _capital(text: str) -> str:
+    return text[:1].upper() + text[1:]
 
 
 def load(name: str) -> dict:
@@ -102,15 +138,20 @@ def load(name: str) -> dict:
     return json.loads(path.read_text())
 
 
+def with_data(lines: list[str], data: str, note: str | None = None) -> str:
+    """A table's ``lines``, then its ``note`` (if any) and ``data``, where its figures come from."""
+    return "\n".join([*lines, "", *([note, ""] if note is not None else []), data])
+
+
 def with_sources(lines: list[str], files: list[str], note: str | None = None) -> str:
     """A table's ``lines``, then its ``note`` (if any) and the :func:`source_line` of ``files``."""
-    return "\n".join([*lines, "", *([note, ""] if note is not None else []), source_line(files)])
+    return with_data(lines, source_line(files), note)
 
 
 def source_line(files: list[str]) -> str:
     """Where a table's figures come from: each file with its command, commit, date and machine
     (and its note, when it has one)."""
-    parts = ["Data:", ""]
+    parts = []
     for name in files:
         d = load(name)
         date = str(d.get("date", "?"))[:10]
@@ -120,19 +161,29 @@ def source_line(files: list[str]) -> str:
         parts.append(
             f"- `docs/results/{name}`: `{d.get('command', '?')}` (commit {d.get('commit', '?')}, {date}, {where}{note})"
         )
-    return "\n".join(parts)
+    return _data_list(parts)
+
+
+def _data_list(items: list[str]) -> str:
+    """The "Data:" paragraph of a table: its sources' ``items``, one a line."""
+    return "\n".join(["Data:", "", *items])
 
 
 # ----------------------------------------------------------------------------------------------
 # the held-out verdict
 
 
+def _override(overrides, key: str, default: str | None = None) -> str | None:
+    """The value that the first ``key=value`` of ``overrides`` sets, else ``default``."""
+    return next((o.split("=", 1)[1] for o in overrides if o.startswith(f"{key}=")), default)
+
+
 def _world_of(overrides) -> str:
-    return next((o.split("=", 1)[1] for o in overrides if o.startswith("plant.engine=")), "pinocchio")
+    return str(_override(overrides, "plant.engine", "pinocchio"))
 
 
 def _model_of(overrides) -> str:
-    return "identified" if any(o.startswith("model.file=") for o in overrides) else "nominal"
+    return "identified" if _override(overrides, "model.file") is not None else "nominal"
 
 
 def weights_of(data: dict, controller: str) -> str:
@@ -157,7 +208,7 @@ def verdict_rows() -> list[dict]:
     only those rows are compared in the verdict; another file's rows say their conditions."""
     rows: list[dict] = []
     seen: list[tuple[str, str, dict]] = []
-    files = [(p, json.loads(p.read_text())) for p in sorted(RESULTS.glob("verdict-*.json"))]
+    files = [(p, load(p.name)) for p in sorted(RESULTS.glob("verdict-*.json"))]
     main: dict[str, tuple] = {}
     for _path, data in sorted(
         files, key=lambda f: not f[0].name.startswith(f"verdict-{_world_of(f[1]['spec']['overrides'])}.")
@@ -199,11 +250,7 @@ def verdict_rows() -> list[dict]:
                     "conditions": summary["conditions"],
                 }
             )
-    world_rank, rank = (
-        {w: i for i, w in enumerate(WORLDS)},
-        {c: i for i, c in enumerate(order({r["controller"] for r in rows}))},
-    )
-    return sorted(rows, key=lambda r: (world_rank.get(r["world"], len(world_rank)), rank[r["controller"]], r["label"]))
+    return sorted(rows, key=lambda r: (_world_key(r["world"]), _order_key(r["controller"]), r["label"]))
 
 
 def _conditions(spec: dict) -> tuple:
@@ -217,6 +264,16 @@ def _best(rows: list[dict], key: str) -> dict:
     return min(ok, key=lambda r: r["summary"][key])
 
 
+def _verdict_worlds(rows: list[dict]) -> list[tuple[str, list[dict], dict, dict]]:
+    """Per world of the verdict's ``rows``: (world, its rows, the row of the lowest median C_zeta_b,
+    the row of the lowest worst case), among the rows compared."""
+    out = []
+    for world in dict.fromkeys(r["world"] for r in rows):
+        mine = [r for r in rows if r["world"] == world]
+        out.append((world, mine, _best(mine, "median_C_zeta_b"), _best(mine, "worst_C_zeta_b")))
+    return out
+
+
 def verdict_table() -> str:
     rows = verdict_rows()
     head = (
@@ -225,9 +282,7 @@ def verdict_table() -> str:
         "C_zeta_b below the reference's |"
     )
     lines = [head, "|---|---|---|---|---|---|---|---|---|"]
-    for world in dict.fromkeys(r["world"] for r in rows):
-        mine = [r for r in rows if r["world"] == world]
-        best, safest = _best(mine, "median_C_zeta_b"), _best(mine, "worst_C_zeta_b")
+    for world, mine, best, safest in _verdict_worlds(rows):
         for r in mine:
             s, w = r["summary"], r["wins"]
             med, worst = fmt(s["median_C_zeta_b"]), fmt(s["worst_C_zeta_b"])
@@ -237,7 +292,7 @@ def verdict_table() -> str:
             step = fmt(s["median_step_ms"]) if s["median_step_ms"] else "-"
             wins = f"{w['wins']} of {w['of']} ({label(r['reference'])})" if w else "-"
             lines.append(
-                f"| {WORLDS.get(world, world)} | {name} | {med} / {worst} | {fmt(s['median_C_zeta_a'])} / "
+                f"| {world_label(world)} | {name} | {med} / {worst} | {fmt(s['median_C_zeta_a'])} / "
                 f"{fmt(s['worst_C_zeta_a'])} | {fmt(s['median_du_tau_b'])} / {fmt(s['median_du_F_b'])} | "
                 f"{s['solver_failures']:g} ({s['runs_with_failed_solves']}) | {s['not_finished']} | {step} | {wins} |"
             )
@@ -245,22 +300,16 @@ def verdict_table() -> str:
     return with_sources(lines, files)
 
 
-def _capital(text: str) -> str:
-    return text[:1].upper() + text[1:]
-
-
 def verdict_lines() -> str:
     """Per world, the controller with the lowest median C_zeta_b on the held-out conditions, and
     the one with the lowest worst case when another."""
     rows = verdict_rows()
     out = []
-    for world in dict.fromkeys(r["world"] for r in rows):
-        mine = [r for r in rows if r["world"] == world]
-        best, safest = _best(mine, "median_C_zeta_b"), _best(mine, "worst_C_zeta_b")
+    for world, _, best, safest in _verdict_worlds(rows):
         s, w = best["summary"], best["wins"]
         vs = f", below the {label(best['reference'])}'s on {w['wins']} of {w['of']} conditions" if w else ""
         line = (
-            f"- **{_capital(WORLDS.get(world, world))}**: the {best['label']} tracks the base best on "
+            f"- **{_capital(world_label(world))}**: the {best['label']} tracks the base best on "
             f"{best['conditions']} held-out conditions (median C_zeta_b {fmt(s['median_C_zeta_b'])}{vs}"
         )
         if safest is not best:
@@ -282,10 +331,15 @@ def paper_files(pattern: str = CLAIMS_FROM) -> dict[str, dict]:
     :data:`CLAIMS_FROM`) names them."""
     out = {}
     for world in WORLDS:
-        path = RESULTS / pattern.format(world=world)
-        if path.is_file():
-            out[world] = json.loads(path.read_text())
+        name = pattern.format(world=world)
+        if (RESULTS / name).is_file():
+            out[world] = load(name)
     return out
+
+
+def _no_results(pattern: str) -> SystemExit:
+    """The error of a table whose results files (``pattern``, per world) none exists of."""
+    return SystemExit(f"gen_tables: no results file {pattern.format(world='<world>')} in {RESULTS}")
 
 
 def change(metrics: dict, metric: str, controller: str, baseline: str) -> float:
@@ -313,7 +367,7 @@ def claims_table() -> str:
     patterns = {name: pattern for name, pattern, files in found if files}
     sets = [(name, files) for name, _, files in found if files]
     if not sets:
-        raise SystemExit(f"gen_tables: no results file {CLAIMS_FROM.format(world='<world>')} in {RESULTS}")
+        raise _no_results(CLAIMS_FROM)
     cols = [(name, files, w) for name, files in sets for w in files]
     head = (
         "| test | metric | R-NMPC against | the paper | "
@@ -355,10 +409,10 @@ def paper_tests_table(pattern: str = CLAIMS_FROM) -> str:
     (the files ``pattern`` names: the shipped tuned gains, or Table 2's weights)."""
     files = paper_files(pattern)
     if not files:
-        raise SystemExit(f"gen_tables: no results file {pattern.format(world='<world>')} in {RESULTS}")
+        raise _no_results(pattern)
     lines = []
     worlds = list(files)
-    names = {w: order(next(iter(files[w]["tests"].values()))["metrics"]) for w in worlds}
+    names = {w: _paper_controllers(files[w]) for w in worlds}
     cols = [f"{WORLDS[w]}: {' / '.join(label(c) for c in names[w])}" for w in worlds]
     lines += ["| test | " + " | ".join(cols) + " | failed solves |", "|---|" + "---|" * len(worlds) + "---|"]
     for test in next(iter(files.values()))["tests"]:
@@ -376,12 +430,17 @@ def paper_tests_table(pattern: str = CLAIMS_FROM) -> str:
     )
 
 
+def _paper_controllers(data: dict) -> list[str]:
+    """The controllers of a paper-tests file (those of its first test), in :func:`order`."""
+    return order(next(iter(data["tests"].values()))["metrics"])
+
+
 def holding_table() -> str:
     """Per test and world, the share of each controller's C_u_b and C_u_a that only holds the
     reference (:func:`~ssmm_pin.closed_loop.effort.holding_effort`)."""
     files = paper_files()
     worlds = list(files)
-    names = {w: order(next(iter(files[w]["tests"].values()))["metrics"]) for w in worlds}
+    names = {w: _paper_controllers(files[w]) for w in worlds}
     cols = [
         f"{WORLDS[w]}, {key}: {' / '.join(label(c) for c in names[w])}" for w in worlds for key in ("C_u_b", "C_u_a")
     ]
@@ -391,7 +450,7 @@ def holding_table() -> str:
         for w in worlds:
             t = files[w]["tests"][test]
             for key in ("C_u_b", "C_u_a"):
-                cells.append(" / ".join(f"{100 * t['holding'][key] / t['metrics'][c][key]:.0f} %" for c in names[w]))
+                cells.append(" / ".join(percent(t["holding"][key] / t["metrics"][c][key]) for c in names[w]))
         lines.append(f"| {test} | " + " | ".join(cells) + " |")
     return with_sources(lines, [CLAIMS_FROM.format(world=w) for w in worlds])
 
@@ -408,9 +467,7 @@ def tune_records() -> list[tuple[str, str, dict]]:
         for key, record in data.items():
             if key.startswith("tune_"):
                 out.append((record["world"], path.name, record))
-    rank = {w: i for i, w in enumerate(WORLDS)}
-    by = {c: i for i, c in enumerate(order({r["controller"] for _, _, r in out}))}
-    return sorted(out, key=lambda t: (rank.get(t[0], len(rank)), by[t[2]["controller"]]))
+    return sorted(out, key=lambda t: (_world_key(t[0]), _order_key(t[2]["controller"])))
 
 
 def _flat(table: dict, prefix: str = "") -> dict[str, object]:
@@ -450,7 +507,7 @@ def shipped_gains_table() -> str:
         default = _values(hand[key]) if key in hand else "Table 2's" if key.startswith("weights.") else "-"
         lines.append(f"| `{key}` | " + " | ".join(cells) + f" | {default} |")
     names = ", ".join(f"`ssmm_pin/scenarios/gains/{p.name}`" for p in files.values())
-    return "\n".join([*lines, "", f"Data: {names} (units: {{doc}}`/reference/scenario-keys`)."])
+    return with_data(lines, f"Data: {names} (units: {{doc}}`/reference/scenario-keys`).")
 
 
 def arm_change(start: dict, tuned: dict) -> str:
@@ -466,23 +523,20 @@ def tuning_table() -> str:
         "worst ±20 % neighbour | date |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for world, _, r in tune_records():
+    records = tune_records()
+    for world, _, r in records:
         t = r["training"]
-        model = next((o.split("=", 1)[1] for o in t["overrides"] if o.startswith("model.file=")), None)
+        model = _override(t["overrides"], "model.file")
         name = label(r["controller"]) + (f", with `{Path(model).stem}` identified model" if model else "")
         s, e = r["objective_start"], r["objective_tuned"]
         lines.append(
-            f"| {WORLDS.get(world, world)} | {name} | {t['n']} × {t['duration']:g} s | {r['evaluations']} ({r['budget']}) "
+            f"| {world_label(world)} | {name} | {t['n']} × {t['duration']:g} s | {r['evaluations']} ({r['budget']}) "
             f"| {fmt(s['base'])} → {fmt(e['base'])} | {arm_change(s, e)} "
-            f"| {100 * r['worst_neighbour_change']:+.1f} % | {r['date']} |"
+            f"| {percent(r['worst_neighbour_change'], '+.1f')} | {r['date']} |"
         )
-    files = sorted({f for _, f, _ in tune_records()})
-    return "\n".join(
-        [
-            *lines,
-            "",
-            "Data: the `[tune_*]` records of " + ", ".join(f"`ssmm_pin/scenarios/gains/{f}`" for f in files) + ".",
-        ]
+    files = sorted({f for _, f, _ in records})
+    return with_data(
+        lines, "Data: the `[tune_*]` records of " + ", ".join(f"`ssmm_pin/scenarios/gains/{f}`" for f in files) + "."
     )
 
 
@@ -511,6 +565,11 @@ def tuning_commands() -> str:
 
 # ----------------------------------------------------------------------------------------------
 # the benchmarks
+
+
+def _load_average(data: dict) -> float | None:
+    """The 1-minute load average that a results file's machine record holds (None: not recorded)."""
+    return data["machine"]["load"][0] if isinstance(data.get("machine"), dict) else None
 
 
 def bench_dynamics_table() -> str:
@@ -560,7 +619,7 @@ def bench_arms_table() -> str:
             f"| {r['arm']} | {r['dof']} | {cold} | {fmt(r['solve_time_ms_median'])} / "
             f"{fmt(r['solve_time_ms_p95'])} | {fmt(r['page_MB'])} |"
         )
-    load_avg = d["machine"]["load"][0] if isinstance(d.get("machine"), dict) else None
+    load_avg = _load_average(d)
     on = f"{d['machine']['cpus']} cores, load {fmt(load_avg)}" if load_avg is not None else "load not recorded"
     return with_sources(
         lines,
@@ -583,7 +642,7 @@ def bench_tails_table() -> str:
         lines.append(
             f"| {r['arm']} | {label(r['controller'])} | {fmt(r['wall_median_ms'])} / {fmt(r['wall_p95_ms'])} / "
             f"{fmt(r['wall_max_ms'])} | {fmt(r['wall_p95_over_median'])} | {fmt(r['cpu_median_ms'])} / "
-            f"{fmt(r['cpu_p95_ms'])} | {fmt(r['cpu_p95_over_median'])} | {100 * r['two_iteration_share']:.0f} % |"
+            f"{fmt(r['cpu_p95_ms'])} | {fmt(r['cpu_p95_over_median'])} | {percent(r['two_iteration_share'])} |"
         )
     return with_sources(
         lines,
@@ -647,14 +706,9 @@ def _robot_label(robot: str) -> str:
     return "3R" if robot == "3r" else robot
 
 
-def _span(values, digits: int = 2, unit: str = "") -> str:
-    """The range of ``values`` as "a–b" (one figure when they format alike), with ``unit``."""
-    lo, hi = fmt(min(values), digits), fmt(max(values), digits)
-    return (lo if lo == hi else f"{lo}–{hi}") + unit
-
-
-def _and(items: list[str]) -> str:
-    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
+def _on_3r(rows: list[dict]) -> bool:
+    """Whether a case's ``rows`` are on the paper's 3R arm (else on another arm)."""
+    return rows[0]["robot"] == "3r"
 
 
 def peers_cases(data: dict) -> dict[str, list[dict]]:
@@ -664,27 +718,31 @@ def peers_cases(data: dict) -> dict[str, list[dict]]:
     for r in data["rows"]:
         cases.setdefault(r["case"], []).append(dict(r))
     for rows in cases.values():
-        base = next(r for r in rows if r["solver"] == PEERS_OURS)
+        base = _solver(rows, PEERS_OURS)
         for r in rows:
             r["time_ratio"], r["czb_ratio"] = r["median"] / base["median"], r["czb"] / base["czb"]
     return cases
+
+
+def _solver(rows: list[dict], name: str) -> dict | None:
+    """The row of the solver ``name`` among a case's ``rows`` (None: it did not run)."""
+    return next((r for r in rows if r["solver"] == name), None)
 
 
 def _is_peer(row: dict) -> bool:
     return row["solver"] not in (PEERS_OURS, PEERS_NOPASS)
 
 
-def peers_table(arms: bool) -> str:
-    """Every solver of the 3R's cases (``arms`` False) or of the arms' cases: the step's CPU and
-    wall times, linearizations, C_zeta_b and the input variation, with the ratios to ours."""
-    d = load(PEERS_FROM)
+def peers_rows_lines(cases: dict[str, list[dict]]) -> list[str]:
+    """The table of every solver of ``cases`` (:func:`peers_cases`): the step's CPU and wall
+    times, linearizations, C_zeta_b and the input variation, with the ratios to ours
+    (``docs/peers.md``'s tables and ``scripts/bench_peers.py``'s report)."""
     lines = [
         "| case | solver | CPU median [ms] | CPU p95 [ms] | median / ours | outside Python [ms] | wall median [ms] | "
         "failures | lin. | C_zeta_b | / ours | du tau_b [N m] | du F_b [N] | du arm [N m] |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    mine = {c: rows for c, rows in peers_cases(d).items() if (rows[0]["robot"] != "3r") == arms}
-    for rows in mine.values():
+    for rows in cases.values():
         for r in rows:
             du = r["du"]
             lines.append(
@@ -693,8 +751,21 @@ def peers_table(arms: bool) -> str:
                 f"{r['fail']} | {fmt(r['iters'])} | {fmt(r['czb'])} | {fmt(r['czb_ratio'])} | {fmt(du[0])} | "
                 f"{fmt(du[1])} | {fmt(du[2])} |"
             )
-    length = {(r["duration"], r["steps"]) for rows in mine.values() for r in rows}
-    runs = " or ".join(f"{dur:g} s ({steps} control steps)" for dur, steps in sorted(length))
+    return lines
+
+
+def peers_lengths(rows: list[dict]) -> str:
+    """How long the cases of ``rows`` ran: "30 s (600 control steps)", "or" between lengths."""
+    length = {(r["duration"], r["steps"]) for r in rows}
+    return " or ".join(f"{dur:g} s ({steps} control steps)" for dur, steps in sorted(length))
+
+
+def peers_table(arms: bool) -> str:
+    """Every solver of the 3R's cases (``arms`` False) or of the arms' cases (:func:`peers_rows_lines`)."""
+    d = load(PEERS_FROM)
+    mine = {c: rows for c, rows in peers_cases(d).items() if _on_3r(rows) != arms}
+    lines = peers_rows_lines(mine)
+    runs = peers_lengths([r for rows in mine.values() for r in rows])
     only = sorted(
         {r["solver"] for rows in peers_cases(d).values() for r in rows}
         - {r["solver"] for rows in mine.values() for r in rows}
@@ -713,11 +784,10 @@ def _peers_columns() -> str:
     )
 
 
-def peers_floor_table() -> str:
+def peers_floor_lines(floors: dict[str, dict]) -> list[str]:
     """Per robot, the floor of our step (its parts, at a plan of the run), our step in the loop and
-    hot, and Crocoddyl's all-C++ floor, with their ratios."""
-    d = load(PEERS_FROM)
-    spec = d["spec"]
+    hot, and Crocoddyl's all-C++ floor, with their ratios (``floors``: ``bench-peers.json``'s;
+    ``docs/peers.md``'s table and ``scripts/bench_peers.py``'s report)."""
     lines = [
         "| robot | stage functions (N x `nmpc_dyn`) | condensing (2 kernels) | QP (predicted active set) | floor | "
         "ProxQP on the same QP | QP data (all of it) | our step in the loop | loop / floor | "
@@ -725,17 +795,24 @@ def peers_floor_table() -> str:
         "one FDDP iteration | FDDP iteration / our step in the loop | / our step hot |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for robot, f in d["floors"].items():
+    for robot, f in floors.items():
         c, hot = f["crocoddyl"], f["hot"]
         lines.append(
             f"| {_robot_label(robot)} | {fmt(f['stages'])} | {fmt(f['condensing'])} | {fmt(f['qp'])} | "
             f"{fmt(f['floor'])} | {fmt(f['proxqp'])} | {fmt(f['qp_data'])} | {fmt(f['step'])} | "
-            f"{fmt(f['step'] / f['floor'])} | {fmt(hot['step'])} ({100 * hot['multi_share']:.0f} %) | "
+            f"{fmt(f['step'] / f['floor'])} | {fmt(hot['step'])} ({percent(hot['multi_share'])}) | "
             f"{fmt(hot['step'] / f['floor'])} | {fmt(c['linearization'])} | {fmt(c['fddp_iteration'])} | "
             f"{fmt(c['fddp_iteration'] / f['step'])} | {fmt(c['fddp_iteration'] / hot['step'])} |"
         )
+    return lines
+
+
+def peers_floor_table() -> str:
+    """The floors of ``bench-peers.json`` (:func:`peers_floor_lines`) with what they are."""
+    d = load(PEERS_FROM)
+    spec = d["spec"]
     return with_sources(
-        lines,
+        peers_floor_lines(d["floors"]),
         [PEERS_FROM],
         f"CPU time [ms]. The parts: medians of {spec['floor_repeats']} calls at the plan "
         f"{spec['floor_offset']} steps before the end of each robot's first case. Our step hot: the whole step "
@@ -764,7 +841,7 @@ def peers_checks_lines() -> str:
     grav = [c["gravity"] for c in checks.values()]
     worst = max(g["difference"] for g in grav)
     agree = "agree to the last bit (difference 0)" if worst == 0 else f"differ by up to {fmt(worst)} m/s²"
-    return "\n".join(
+    return with_sources(
         [
             f"- One interval from the scenario's start, with every velocity at {vel:g} (m/s, rad/s) and "
             f"`u = u_ref`: Crocoddyl's RK4 and ours end in states that differ by {native} (largest entry).",
@@ -772,9 +849,8 @@ def peers_checks_lines() -> str:
             "configuration at rest without torque, where gravity accelerates the arm's joints by up to "
             + _and([fmt(c["gravity"]["arm_acceleration"]) + f" rad/s² ({_robot_label(r)})" for r, c in checks.items()])
             + ".",
-            "",
-            source_line([PEERS_FROM]),
-        ]
+        ],
+        [PEERS_FROM],
     )
 
 
@@ -785,20 +861,15 @@ def peers_reading_lines() -> str:
     d = load(PEERS_FROM)
     cases = peers_cases(d)
     floors = d["floors"]
-    rows = [r for rs in cases.values() for r in rs]
-    peers = [r for r in rows if _is_peer(r)]
-    ours = [r for r in rows if r["solver"] == PEERS_OURS]
     out = [
         _peers_tracking(cases),
         *_peers_speed(cases),
         _peers_callbacks(cases, floors),
-        _peers_wins(cases, peers, ours),
+        _peers_wins(cases),
         _peers_passivity(cases),
         _peers_floor(cases, floors),
-        "",
-        source_line([PEERS_FROM]),
     ]
-    return "\n".join(out)
+    return with_sources(out, [PEERS_FROM])
 
 
 def _where(cases: dict, names: list[str]) -> str:
@@ -823,7 +894,7 @@ def _peers_tracking(cases: dict) -> str:
         (alike if all(abs(r["czb_ratio"] - 1) <= PEERS_ALIKE for r in rs if _is_peer(r)) else apart).append(c)
     failed = sum(r["fail"] for rs in cases.values() for r in rs)
     fail = "No solver failed." if not failed else f"{failed} solves failed (the tables' failures column)."
-    share = f"{100 * PEERS_ALIKE:.0f} %"
+    share = percent(PEERS_ALIKE)
     if not apart:
         return (
             f"- **Tracking is comparable.** Every peer's C_zeta_b is within {share} of ours in every case "
@@ -878,8 +949,8 @@ def _faster(ratio_span: list[float]) -> str:
 
 
 def _peers_speed(cases: dict) -> list[str]:
-    three = {c: rs for c, rs in cases.items() if rs[0]["robot"] == "3r"}
-    arms = {c: rs for c, rs in cases.items() if rs[0]["robot"] != "3r"}
+    three = {c: rs for c, rs in cases.items() if _on_3r(rs)}
+    arms = {c: rs for c, rs in cases.items() if not _on_3r(rs)}
     out = []
     if three:
         ours = [r["median"] for rs in three.values() for r in rs if r["solver"] == PEERS_OURS]
@@ -906,7 +977,7 @@ def _peers_speed(cases: dict) -> list[str]:
         parts = []
         for rs in arms.values():
             robot, scen = rs[0]["robot"], rs[0]["scenario"]
-            ours = next(r for r in rs if r["solver"] == PEERS_OURS)
+            ours = _solver(rs, PEERS_OURS)
             fast = _fastest_peer(rs)
             part = (
                 f"on {robot} ours takes {fmt(ours['median'], 2)} ms and `{fast['solver']}` "
@@ -914,8 +985,8 @@ def _peers_speed(cases: dict) -> list[str]:
             )
             base = next((c for c, b in three.items() if b[0]["scenario"] == scen), None)
             if base is not None:
-                o3 = next(r for r in three[base] if r["solver"] == PEERS_OURS)
-                p3 = next((r for r in three[base] if r["solver"] == fast["solver"]), None)
+                o3 = _solver(three[base], PEERS_OURS)
+                p3 = _solver(three[base], fast["solver"])
                 if p3 is not None:
                     part += (
                         f"; from the 3R our step grew {fmt(ours['median'] / o3['median'], 2)}×, "
@@ -936,7 +1007,7 @@ def _peers_speed(cases: dict) -> list[str]:
 
 
 def _peers_callbacks(cases: dict, floors: dict) -> str:
-    three = [rs for rs in cases.values() if rs[0]["robot"] == "3r"] or list(cases.values())
+    three = [rs for rs in cases.values() if _on_3r(rs)] or list(cases.values())
     fast = [_fastest_peer(rs) for rs in three]
     name = fast[0]["solver"]
     outside = [r["alone"] for r in fast if r["alone"] is not None]
@@ -960,11 +1031,12 @@ def _peers_callbacks(cases: dict, floors: dict) -> str:
     return line
 
 
-def _peers_wins(cases: dict, peers: list[dict], ours: list[dict]) -> str:
-    base = {r["case"]: r for r in ours}
+def _peers_wins(cases: dict) -> str:
+    peers = [r for rs in cases.values() for r in rs if _is_peer(r)]
+    base = {c: _solver(rs, PEERS_OURS) for c, rs in cases.items()}
     items = []
     native = [r for r in peers if not r["solver"].startswith("exact-")]
-    fast = [_fastest_peer(rs) for rs in cases.values() if rs[0]["robot"] == "3r"]
+    fast = [_fastest_peer(rs) for rs in cases.values() if _on_3r(rs)]
     if fast:
         ratios = [r["czb_ratio"] for r in fast]
         how = "lower than" if max(ratios) < 1 else "higher than" if min(ratios) > 1 else "about"
@@ -1010,8 +1082,8 @@ def _peers_wins(cases: dict, peers: list[dict], ours: list[dict]) -> str:
 def _peers_passivity(cases: dict) -> str:
     same, cost3, costa, share3, sharea = [], [], [], [], []
     for rs in cases.values():
-        a = next(r for r in rs if r["solver"] == PEERS_OURS)
-        b = next((r for r in rs if r["solver"] == PEERS_NOPASS), None)
+        a = _solver(rs, PEERS_OURS)
+        b = _solver(rs, PEERS_NOPASS)
         if b is None:
             continue
         same.append(
@@ -1020,8 +1092,9 @@ def _peers_passivity(cases: dict) -> str:
                 for x, y in zip([a["czb"], *a["du"]], [b["czb"], *b["du"]], strict=True)
             )
         )
-        (cost3 if rs[0]["robot"] == "3r" else costa).append(a["median"] - b["median"])
-        (share3 if rs[0]["robot"] == "3r" else sharea).append(100 * (a["median"] - b["median"]) / a["median"])
+        cost, share = (cost3, share3) if _on_3r(rs) else (costa, sharea)
+        cost.append(a["median"] - b["median"])
+        share.append(100 * (a["median"] - b["median"]) / a["median"])
     if not same:
         return "- **Passivity.** The run has no loop without the constraint."
     head = (
@@ -1045,7 +1118,7 @@ def _peers_floor(cases: dict, floors: dict) -> str:
     fddp = [x["crocoddyl"]["fddp_iteration"] / x["step"] for x in f]
     least = _and([fmt(x["floor"], 2) + f" ms on {n}" for x, n in zip(f, names)])
     hot = _and([fmt(x["hot"]["step"] / x["floor"], 2) + f"× ({n})" for x, n in zip(f, names)])
-    multi = _and([f"{100 * x['hot']['multi_share']:.0f} %" for x in f])
+    multi = _and([percent(x["hot"]["multi_share"]) for x in f])
     loop = _and([fmt(x["step"] / x["floor"], 2) + f"× ({n})" for x, n in zip(f, names)])
     return "\n".join(
         [
@@ -1080,6 +1153,8 @@ ID_COLUMNS = {
     "nmpc-identified": ("NMPC, identified model", MODELS_FROM, "nmpc-identified"),
     "ofnmpc-identified": ("offset-free NMPC, identified model", MODELS_FROM, "ofnmpc-identified"),
 }
+#: The columns of the runs with the identified model.
+ID_IDENTIFIED = [c for c in ID_COLUMNS if c.endswith("-identified")]
 #: The identified-model columns in a sentence.
 ID_WORDS = {
     "nmpc-identified": "NMPC with the identified model",
@@ -1116,18 +1191,13 @@ def model_files() -> dict[str, dict]:
 def model_source_line(models: dict[str, dict]) -> str:
     """Where the identification tables' figures come from: each model file with its command, and
     what it does not record."""
-    parts = ["Data:", ""]
-    for m in models.values():
-        parts.append(
+    return _data_list(
+        [
             f"- `{m['path']}`: `{m['command']}` (the file records the command, the logs fitted and held out, "
             "the fit's iterations and errors; not its commit, date or machine)"
-        )
-    return "\n".join(parts)
-
-
-def with_model_sources(lines: list[str], models: dict[str, dict], note: str | None = None) -> str:
-    """A table's ``lines``, then its ``note`` (if any) and the :func:`model_source_line`."""
-    return "\n".join([*lines, "", *([note, ""] if note is not None else []), model_source_line(models)])
+            for m in models.values()
+        ]
+    )
 
 
 def identified_values_table() -> str:
@@ -1147,7 +1217,7 @@ def identified_values_table() -> str:
             for p in params.values()
         ]
         lines.append(f"| {name} | {have[0]['unit']} | {' / '.join(nominals)} | " + " | ".join(cells) + " |")
-    return with_model_sources(lines, models)
+    return with_data(lines, model_source_line(models))
 
 
 def identification_fit_table() -> str:
@@ -1165,7 +1235,7 @@ def identification_fit_table() -> str:
             f"{f['iterations']} | {fmt(f['residual_rms_before'])} → {fmt(f['residual_rms_after'])} | "
             f"{fmt(f['errors']['fit_wall_time_s'])} |"
         )
-    return with_model_sources(lines, models)
+    return with_data(lines, model_source_line(models))
 
 
 def _horizons(errors: dict) -> list[str]:
@@ -1189,8 +1259,10 @@ def prediction_errors_table() -> str:
             lines.append(
                 f"| {round(first['nominal'][h]['horizon_s'], 6):g} s ahead: {what} | " + " | ".join(cells) + " |"
             )
-    return with_model_sources(
-        lines, models, "RMS over the rollout starts of the held-out log; ratio: identified / nominal."
+    return with_data(
+        lines,
+        model_source_line(models),
+        "RMS over the rollout starts of the held-out log; ratio: identified / nominal.",
     )
 
 
@@ -1205,8 +1277,8 @@ def prediction_errors_lines() -> str:
         step = e["identified"][one]["base_position_m"] / e["nominal"][one]["base_position_m"]
         out.append(
             f"- **{_capital(WORLDS[world])}**: {round(e['nominal'][far]['horizon_s'], 6):g} s ahead, the identified "
-            f"model's base position error is {100 * share['base_position_m']:.0f} % of the nominal model's and its "
-            f"heading error {100 * share['heading_rad']:.0f} %; one step ahead, its base position error is "
+            f"model's base position error is {percent(share['base_position_m'])} of the nominal model's and its "
+            f"heading error {percent(share['heading_rad'])}; one step ahead, its base position error is "
             f"{fmt(step)} times the nominal's ({'not smaller' if step >= 1 else 'smaller'})."
         )
     return "\n".join(out)
@@ -1225,11 +1297,6 @@ def _over_repeats(metrics: dict) -> dict:
         "failures": (min(fails), max(fails)),
         "runs": len(runs),
     }
-
-
-def _range(lo: float, hi: float) -> str:
-    """``lo``–``hi``, or one figure when they read the same."""
-    return fmt(lo) if fmt(lo) == fmt(hi) else f"{fmt(lo)}–{fmt(hi)}"
 
 
 def identified_runs(world: str) -> tuple[dict[str, dict], dict[str, dict], list[str]]:
@@ -1273,7 +1340,7 @@ def identified_tests_table(world: str) -> str:
     """C_zeta_b of each column of :data:`ID_COLUMNS` on the paper's tests in ``world``, the best
     in bold, and the identified-model runs' failed steps."""
     table, lengths, names = identified_runs(world)
-    ident = [c for c in ID_COLUMNS if c.endswith("-identified")]
+    ident = ID_IDENTIFIED
     lines = [
         f"| {WORLDS[world]} | "
         + " | ".join(h for h, _, _ in ID_COLUMNS.values())
@@ -1285,7 +1352,7 @@ def identified_tests_table(world: str) -> str:
         cells = []
         for c, m in row.items():
             cell = f"**{fmt(m['C_zeta_b'])}**" if c == best else fmt(m["C_zeta_b"])
-            spread = _range(*m["C_zeta_b_range"])
+            spread = _span(m["C_zeta_b_range"], 3)
             cells.append(cell if "–" not in spread else f"{cell} ({spread})")
         fails = " / ".join("–".join(dict.fromkeys(f"{n:g}" for n in row[c]["failures"])) for c in ident)
         lines.append(f"| {test} ({lengths[test]:g} s) | " + " | ".join(cells) + f" | {fails} |")
@@ -1323,7 +1390,7 @@ def identified_tests_lines() -> str:
             f"the NMPC tracks it better with the identified model than with the nominal one on {len(better)} of {n}"
             + (f", by {_span([gain[t] for t in better], 2, '×')}" if better else "")
         )
-        ident = [c for c in ID_COLUMNS if c.endswith("-identified")]
+        ident = ID_IDENTIFIED
         zeta_a = [z for r in table.values() for c in ident for z in r[c]["C_zeta_a"]]
         failing = [
             f"{t} ({'; '.join(ID_COLUMNS[c][0] for c in ident if r[c]['failures'][1])})"
@@ -1351,7 +1418,7 @@ def identified_steps_table() -> str:
         d = load(name)
         names.append(name)
         tests.add(len(d["tests"]))
-        load_avg = d["machine"]["load"][0] if isinstance(d.get("machine"), dict) else None
+        load_avg = _load_average(d)
         for col in d["variants"]:
             ms = [t["metrics"][col] for t in d["tests"].values()]
             lines.append(
@@ -1378,17 +1445,20 @@ PASSIVITY_DEFAULT = "energy"
 SAME = 1e-9
 
 
+def _finite(values) -> list[float]:
+    """``values`` that are figures (not None, not nan or inf), sorted."""
+    return sorted(x for x in values if x is not None and math.isfinite(x))
+
+
 def _median(values) -> float:
-    v = sorted(x for x in values if x is not None and math.isfinite(x))
-    if not v:
-        return math.nan
-    h = len(v) // 2
-    return v[h] if len(v) % 2 else (v[h - 1] + v[h]) / 2
+    """The median of the finite ``values`` (nan: none)."""
+    v = _finite(values)
+    return statistics.median(v) if v else math.nan
 
 
 def _quantile(values, q: float) -> float:
     """The ``q`` quantile of ``values`` (linear between the order statistics, as numpy's)."""
-    v = sorted(x for x in values if x is not None and math.isfinite(x))
+    v = _finite(values)
     if not v:
         return math.nan
     pos = q * (len(v) - 1)
@@ -1404,11 +1474,12 @@ def _g(x, digits: int = 3) -> str:
 
 
 def _pct(x: float) -> str:
-    return f"{100 * x:+.1f} %".replace("-", "−")
+    """A signed change in percent, with a minus sign ("−1.5 %")."""
+    return percent(x, "+.1f").replace("-", "−")
 
 
 def _share(x: float) -> str:
-    return f"{100 * x:.1f} %"
+    return percent(x, ".1f")
 
 
 def _relative(a: float, b: float) -> float:
@@ -1421,16 +1492,22 @@ def _bound(x: float) -> str:
     return f"to a relative 1e{math.ceil(math.log10(x)):d}" if x > 0 else "exactly"
 
 
-def _finding_length(spec: dict) -> str:
+def _by_test_mode(d: dict) -> dict[tuple[str, str], dict]:
+    """A study's runs by (test, passivity mode)."""
+    return {(r["test"], r["mode"]): r for r in d["runs"]}
+
+
+def _test_length(spec: dict, whole: str = "each at full length") -> str:
+    """How much of each test a study ran: "the first 20 s of each", or ``whole``."""
     d = spec.get("duration")
-    return f"the first {d:g} s of each" if d else "each at full length"
+    return f"the first {d:g} s of each" if d else whole
 
 
 def passivity_finding_table() -> str:
     """Per shipped test, the paper's row ("energy") against none: how often its rows are on their
     bound at the returned plan, its corrections, and what it changes (``passivity-finding.json``)."""
     d = load("passivity-finding.json")
-    by = {(r["test"], r["mode"]): r for r in d["runs"]}
+    by = _by_test_mode(d)
     lines = [
         "| test | steps with a row active at the plan | active rows per step (of N) | steps with corrections | "
         "C_zeta_b energy / false | max error [m] energy / false | mean abs Δτ_b per step [N m] energy / false | "
@@ -1449,7 +1526,7 @@ def passivity_finding_table() -> str:
         lines,
         ["passivity-finding.json"],
         f"The NMPC at its shipped settings on the {len(d['spec']['tests'])} shipped tests, "
-        f"{_finding_length(d['spec'])}, with the paper's row and without it.",
+        f"{_test_length(d['spec'])}, with the paper's row and without it.",
     )
 
 
@@ -1458,7 +1535,7 @@ def passivity_finding_lines() -> str:
     a run's figures (``passivity-finding.json``)."""
     d = load("passivity-finding.json")
     energy = [r for r in d["runs"] if r["mode"] == "energy"]
-    by = {(r["test"], r["mode"]): r for r in d["runs"]}
+    by = _by_test_mode(d)
     steps = sum(r["steps"] for r in energy)
     active = round(sum(r["active_steps"] * r["steps"] for r in energy))
     keys = ("C_zeta_b", "max_error", "du_tau_b", "du_F_b")
@@ -1467,7 +1544,7 @@ def passivity_finding_lines() -> str:
     same = (
         f"are the same with and without the row {_bound(worst)}"
         if worst < SAME
-        else f"differ by up to {100 * worst:.2g} % with and without the row"
+        else f"differ by up to {percent(worst, '.2g')} with and without the row"
     )
     return (
         f"On the shipped tests the paper's row is on its bound at the returned plan in {where} of "
@@ -1509,7 +1586,7 @@ def passivity_energy_table() -> str:
         lines,
         ["passivity-finding.json"],
         f'Absolute values over {n} stages of the plans of the finding\'s "energy" runs '
-        f"({_finding_length(spec)}): every {spec['plan_every']}th control step's "
+        f"({_test_length(spec)}): every {spec['plan_every']}th control step's "
         f"plan, all its N stages, about {round(n / len(spec['tests']))} per test. Fine RK4: "
         f"{spec['fine_steps']} RK4 steps over the same interval, integrating the supplied and the "
         "dissipated energy along the way; the reference for RK4's energy error.",
@@ -1546,7 +1623,7 @@ def passivity_energy_lines() -> str:
         f"friction takes out of the same interval on {'every stage' if covered == n else f'{covered} of {n} stages'}."
     )
     return (
-        f"{row} {diss} {errors} The symbolic balance's residual is at most {100 * share:.2g} % of the "
+        f"{row} {diss} {errors} The symbolic balance's residual is at most {percent(share, '.2g')} of the "
         "dissipation at its stage."
     )
 
@@ -1710,7 +1787,7 @@ def passivity_sweep_lines() -> str:
     if differ:
         parts.append(
             f"at N = {_and([str(n) for n, *_ in differ])} it differs by up to "
-            + _and([f"{100 * r:.2g} %" for _, r, _, _ in differ])
+            + _and([percent(r, ".2g") for _, r, _, _ in differ])
             + " (the same on "
             + _and([str(k) for *_, k, _ in differ])
             + f" of the {differ[0][3]} conditions)"
@@ -1802,7 +1879,7 @@ def passivity_variants_lines() -> str:
 def passivity_rnmpc_table() -> str:
     """The R-NMPC with each mode on the shipped tests (``passivity-rnmpc.json``)."""
     d = load("passivity-rnmpc.json")
-    by = {(r["test"], r["mode"]): r for r in d["runs"]}
+    by = _by_test_mode(d)
     modes = [m for m in PASSIVITY_MODES if m in d["spec"]["modes"]]
     lines = [
         "| test | "
@@ -1821,25 +1898,24 @@ def passivity_rnmpc_table() -> str:
             + " | ".join(fmt(r["solve_time_ms_median"]) for r in rs)
             + f" | {sum(r['solver_failures'] for r in rs):g} |"
         )
-    length = "at full length" if not d["spec"]["duration"] else f"the first {d['spec']['duration']:g} s of each"
     return with_sources(
         lines,
         ["passivity-rnmpc.json"],
         f"The R-NMPC (the NMPC at its shipped settings with the ADRC, shipped gains) on the {len(d['spec']['tests'])} "
-        f"shipped tests, {length}.",
+        f"shipped tests, {_test_length(d['spec'], 'at full length')}.",
     )
 
 
 def passivity_rnmpc_lines() -> str:
     """Which mode the R-NMPC tracks best with, test by test (``passivity-rnmpc.json``)."""
     d = load("passivity-rnmpc.json")
-    by = {(r["test"], r["mode"]): r["C_zeta_b"] for r in d["runs"]}
+    by = {k: r["C_zeta_b"] for k, r in _by_test_mode(d).items()}
     tests = d["spec"]["tests"]
     worst = max(_relative(by[t, "energy"], by[t, "false"]) for t in tests)
     energy = (
         f'The paper\'s "energy" row equals no constraint {_bound(worst)} on every test.'
         if worst < SAME
-        else f'The paper\'s "energy" row differs from no constraint by up to {100 * worst:.2g} %.'
+        else f'The paper\'s "energy" row differs from no constraint by up to {percent(worst, ".2g")}.'
     )
     rel = {t: by[t, "error"] / by[t, "false"] - 1 for t in tests}
     worse = [t for t in tests if rel[t] > 0]
